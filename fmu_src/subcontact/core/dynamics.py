@@ -1,0 +1,97 @@
+"""Free-vehicle dynamics terms of paper eq. (1): M_v v_dot + C_v(v) v + D_v(v) v + g_v(q) = u + F_c^(v).
+
+Conventions follow Fossen (1994, 2011):
+
+* C_v(v) = C_RB(v) + C_A(v), each built from its inertia matrix by the ``m2c`` construction
+  (Fossen 2011 Thm. 3.2 / eq. (6.43)); since it is linear in the inertia matrix,
+  C_v(v) = m2c(M_v, v):  with (a, b) = M_v v,   C = [[0, -S(a)], [-S(a), -S(b)]].
+  C is skew-symmetric, so v^T C_v(v) v = 0 (the paper's passivity property, Sec. 2.1).
+* D_v(v) = -diag(X_u, ..., N_r) - diag(X_u|u|, ..., N_r|r|) diag(|v|) (SNAME derivatives < 0).
+* g_v(q): weight W at r_g, buoyancy B at r_b (Fossen 2011 eq. (4.6)).
+
+The ``*_vector`` functions return the force 6-tuples on plain floats (hot path); the ``*_matrix``
+functions return numpy arrays for analysis and tests.
+"""
+
+from __future__ import annotations
+
+from math import cos, sin
+
+import numpy as np
+
+from .vehicle import skew
+
+__all__ = [
+    "coriolis_vector",
+    "damping_vector",
+    "restoring_vector",
+    "coriolis_matrix",
+    "damping_matrix",
+    "potential_energy",
+]
+
+
+def coriolis_vector(Mv: tuple[float, ...], v) -> tuple[float, ...]:
+    """C_v(v) v from (a, b) = M_v v: C v = (-a x v_2, -a x v_1 - b x v_2)."""
+    a0, a1, a2, b0, b1, b2 = Mv
+    v0, v1, v2, w0, w1, w2 = v
+    return (
+        -(a1 * w2 - a2 * w1),
+        -(a2 * w0 - a0 * w2),
+        -(a0 * w1 - a1 * w0),
+        -(a1 * v2 - a2 * v1) - (b1 * w2 - b2 * w1),
+        -(a2 * v0 - a0 * v2) - (b2 * w0 - b0 * w2),
+        -(a0 * v1 - a1 * v0) - (b0 * w1 - b1 * w0),
+    )
+
+
+def damping_vector(lin, quad, v) -> tuple[float, ...]:
+    """D_v(v) v = -(lin_i + quad_i |v_i|) v_i (diagonal linear + quadratic drag)."""
+    return tuple(-(l + c * abs(x)) * x for l, c, x in zip(lin, quad, v))
+
+
+def restoring_vector(W: float, B: float, r_g, r_b, phi: float, theta: float) -> tuple[float, ...]:
+    """g_v(q), body frame (Fossen 2011 eq. (4.6)): weight W at r_g and buoyancy B at r_b."""
+    cph, sph = cos(phi), sin(phi)
+    cth, sth = cos(theta), sin(theta)
+    xg, yg, zg = r_g
+    xb, yb, zb = r_b
+    WB = W - B
+    return (
+        WB * sth,
+        -WB * cth * sph,
+        -WB * cth * cph,
+        -(yg * W - yb * B) * cth * cph + (zg * W - zb * B) * cth * sph,
+        (zg * W - zb * B) * sth + (xg * W - xb * B) * cth * cph,
+        -(xg * W - xb * B) * cth * sph - (yg * W - yb * B) * sth,
+    )
+
+
+def potential_energy(W: float, B: float, r_g, r_b, q) -> float:
+    """U(q) whose gradient, mapped to the body frame, is g_v(q): U = -W z_G + B z_B (NED, z down).
+
+    z_G = z + (R r_g)_z and z_B = z + (R r_b)_z are the depths of the centres of gravity and buoyancy.
+    """
+    phi, theta = q[3], q[4]
+    # third row of R: (-s(theta), c(theta) s(phi), c(theta) c(phi))
+    r3 = (-sin(theta), cos(theta) * sin(phi), cos(theta) * cos(phi))
+    zG = q[2] + sum(a * b for a, b in zip(r3, r_g))
+    zB = q[2] + sum(a * b for a, b in zip(r3, r_b))
+    return -W * zG + B * zB
+
+
+def coriolis_matrix(M: np.ndarray, v) -> np.ndarray:
+    """C_v(v) = m2c(M_v, v) as a 6x6 array (skew-symmetric)."""
+    v = np.asarray(v, dtype=float)
+    ab = M @ v
+    Sa, Sb = skew(ab[0:3]), skew(ab[3:6])
+    C = np.zeros((6, 6))
+    C[0:3, 3:6] = -Sa
+    C[3:6, 0:3] = -Sa
+    C[3:6, 3:6] = -Sb
+    return C
+
+
+def damping_matrix(lin, quad, v) -> np.ndarray:
+    """D_v(v) as a 6x6 diagonal array."""
+    return np.diag([-(l + c * abs(x)) for l, c, x in zip(lin, quad, v)])

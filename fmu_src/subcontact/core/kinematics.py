@@ -1,0 +1,114 @@
+"""Kinematics of the 6-DOF vehicle (paper eq. (2); Fossen 2011 ch. 2).
+
+q = (x, y, z, phi, theta, psi): position of the body origin in NED and roll-pitch-yaw (ZYX) angles.
+v = (u, v, w, p, q, r): linear and angular velocity in the body frame.
+
+Paper notation:   v = J_v(q) q_dot,   J_v = J_R^T J_q,   J_q = diag(I, J_theta),
+                  J_R = diag(R, R) with R = R_v^0 (body -> NED), J_theta = R T^{-1}.
+Hence             J_v = diag(R^T, T^{-1})   and   q_dot = J_v^{-1} v = diag(R, T) v   (Fossen's J(eta)).
+
+Functions here work on plain floats (the per-step hot path); ``*_matrix`` variants return numpy
+arrays for tests and analysis.
+"""
+
+from __future__ import annotations
+
+from math import cos, sin, tan
+
+import numpy as np
+
+__all__ = [
+    "rotation",
+    "euler_rate_matrix",
+    "q_dot_from_v",
+    "map_u_q_to_u",
+    "J_v_matrix",
+    "rotation_matrix",
+]
+
+
+def rotation(phi: float, theta: float, psi: float) -> tuple[float, ...]:
+    """R = R_z(psi) R_y(theta) R_x(phi), body -> NED, row-major 9-tuple (Fossen 2011 eq. (2.18))."""
+    cph, sph = cos(phi), sin(phi)
+    cth, sth = cos(theta), sin(theta)
+    cps, sps = cos(psi), sin(psi)
+    return (
+        cps * cth, -sps * cph + cps * sth * sph, sps * sph + cps * cph * sth,
+        sps * cth, cps * cph + sph * sth * sps, -cps * sph + sth * sps * cph,
+        -sth, cth * sph, cth * cph,
+    )
+
+
+def euler_rate_matrix(phi: float, theta: float) -> tuple[float, ...]:
+    """T(phi, theta) with (phi, theta, psi)_dot = T omega_b, row-major (Fossen 2011 eq. (2.29)).
+
+    Singular at theta = +-pi/2 (the roll-pitch-yaw representation's gimbal lock).
+    """
+    cph, sph = cos(phi), sin(phi)
+    cth, tth = cos(theta), tan(theta)
+    return (
+        1.0, sph * tth, cph * tth,
+        0.0, cph, -sph,
+        0.0, sph / cth, cph / cth,
+    )
+
+
+def q_dot_from_v(q, v) -> tuple[float, ...]:
+    """q_dot = J_v(q)^{-1} v = (R v_1, T v_2) (paper eq. (2) solved for q_dot)."""
+    R = rotation(q[3], q[4], q[5])
+    T = euler_rate_matrix(q[3], q[4])
+    v0, v1, v2, v3, v4, v5 = v
+    return (
+        R[0] * v0 + R[1] * v1 + R[2] * v2,
+        R[3] * v0 + R[4] * v1 + R[5] * v2,
+        R[6] * v0 + R[7] * v1 + R[8] * v2,
+        v3 + T[1] * v4 + T[2] * v5,
+        T[4] * v4 + T[5] * v5,
+        T[7] * v4 + T[8] * v5,
+    )
+
+
+def v_from_q_dot(q, qd) -> tuple[float, ...]:
+    """v = J_v(q) q_dot = (R^T p_dot, T^{-1} Theta_dot) (paper eq. (2))."""
+    R = rotation(q[3], q[4], q[5])
+    cph, sph = cos(q[3]), sin(q[3])
+    cth, sth = cos(q[4]), sin(q[4])
+    a, b, c, d, e, f = qd
+    return (
+        R[0] * a + R[3] * b + R[6] * c,
+        R[1] * a + R[4] * b + R[7] * c,
+        R[2] * a + R[5] * b + R[8] * c,
+        d - sth * f,
+        cph * e + cth * sph * f,
+        -sph * e + cth * cph * f,
+    )
+
+
+def map_u_q_to_u(q, u_q) -> tuple[float, ...]:
+    """u = J_v(q)^{-T} u_q = (R^T u_q,1..3 , T^T u_q,4..6) (paper eq. (35)).
+
+    Inverse of eq. (4), u_q = J_v^T u; J_v^{-1} = diag(R, T) so J_v^{-T} = diag(R^T, T^T).
+    """
+    R = rotation(q[3], q[4], q[5])
+    T = euler_rate_matrix(q[3], q[4])
+    a, b, c, d, e, f = u_q
+    return (
+        R[0] * a + R[3] * b + R[6] * c,
+        R[1] * a + R[4] * b + R[7] * c,
+        R[2] * a + R[5] * b + R[8] * c,
+        d,  # T[0]=1, T[3]=T[6]=0
+        T[1] * d + T[4] * e + T[7] * f,
+        T[2] * d + T[5] * e + T[8] * f,
+    )
+
+
+def rotation_matrix(phi: float, theta: float, psi: float) -> np.ndarray:
+    return np.array(rotation(phi, theta, psi)).reshape(3, 3)
+
+
+def J_v_matrix(q) -> np.ndarray:
+    """J_v(q) = J_R^T J_q = diag(R^T, T^{-1}) as a 6x6 array (paper eq. (2))."""
+    J = np.zeros((6, 6))
+    J[0:3, 0:3] = rotation_matrix(q[3], q[4], q[5]).T
+    J[3:6, 3:6] = np.linalg.inv(np.array(euler_rate_matrix(q[3], q[4])).reshape(3, 3))
+    return J

@@ -1,0 +1,330 @@
+"""The constrained vehicle as a system x_dot = f(t, x, u, params) and its communication-step stepper.
+
+State x = (q, v), 12 floats: q = (x, y, z, phi, theta, psi) NED, v = (u, v, w, p, q, r) body frame.
+Input u: body-frame thrust wrench (X, Y, Z in N; K, M, N in N m), held over a step.
+
+Right-hand side (paper eqs. (1), (2), (10), (18)):
+
+    q_dot = J_v(q)^{-1} v
+    M_v v_dot = u - h_v(q, v) + a(q) lambda,          h_v = C_v(v) v + D_v(v) v + g_v(q)
+    lambda = [a^T M_v^{-1} a]^{-1} ( a^T M_v^{-1} (h_v - u) - adot^T v - D varphi_dot - P varphi )   (18)
+
+With lambda from (18) the constraint error obeys varphi'' + D varphi' + P varphi = 0 (17) exactly,
+whatever u is. Its roots are s = -252 and -35748 1/s for the paper's P = 9e6, D = 36e3: the system is
+stiff in one direction only, and that direction's motion is known in closed form.
+
+Stepper ("constraint-split RK4", derivation in docs/stepper.md): over a step the constraint error
+e(tau) = (varphi, varphi_dot) is the closed-form solution of (17) from its value at the step start;
+the stabilisation term -D varphi_dot - P varphi in (18) is replaced by the known function
+g(tau) = e_1''(tau). What remains is the ideal constrained dynamics plus a known forcing: not stiff.
+Classical RK4 integrates it; substeps are shortened only while a constraint mode is excited
+(resolution kappa/|s| per significant mode). At the next step the constraint error is measured
+again from the state, so integration drift decays through (17) exactly as the paper intends.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .contact import Wall, contact_geometry
+from .dynamics import coriolis_vector, damping_vector, restoring_vector
+from .kinematics import rotation
+from .vehicle import VehicleParams
+
+__all__ = ["Plant", "StepperOptions", "ConstraintErrorSolution"]
+
+
+@dataclass(frozen=True)
+class StepperOptions:
+    """Numerical options of :meth:`Plant.step`.
+
+    kappa: substep resolution of an excited constraint mode, h_sub <= kappa / |s_i|.
+    force_tol: a constraint mode whose contribution to lambda is below this (N) is not resolved.
+    max_substeps: safety cap on substeps per communication step.
+    """
+
+    kappa: float = 0.2
+    force_tol: float = 1e-9
+    max_substeps: int = 100000
+
+
+class ConstraintErrorSolution:
+    """Closed-form solution e(tau) of e1'' + D e1' + P e1 = 0 from e(0) = (e1, e2) (eq. (17))."""
+
+    __slots__ = ("kind", "s", "c", "P", "D", "rates")
+
+    def __init__(self, P: float, D: float, e1: float, e2: float):
+        self.P, self.D = P, D
+        disc = D * D - 4.0 * P
+        scale = max(D * D, 4.0 * P, 1e-300)
+        if P == 0.0 and D == 0.0:
+            self.kind, self.s, self.c, self.rates = "free", (), (e1, e2), ()
+        elif disc > 1e-12 * scale:
+            r = math.sqrt(disc)
+            s1, s2 = (-D + r) / 2.0, (-D - r) / 2.0
+            c2 = (e2 - s1 * e1) / (s2 - s1)
+            c1 = e1 - c2
+            self.kind, self.s, self.c = "real", (s1, s2), (c1, c2)
+            self.rates = (abs(s1), abs(s2))
+        elif disc < -1e-12 * scale:
+            sig, om = -D / 2.0, math.sqrt(-disc) / 2.0
+            self.kind, self.s, self.c = "complex", (sig, om), (e1, (e2 - sig * e1) / om)
+            self.rates = (math.sqrt(P),)
+        else:
+            s = -D / 2.0
+            self.kind, self.s, self.c = "repeated", (s,), (e1, e2 - s * e1)
+            self.rates = (abs(s),)
+
+    def at(self, tau: float) -> tuple[float, float]:
+        """(e1, e2) = (varphi, varphi_dot) at tau."""
+        k = self.kind
+        if k == "real":
+            s1, s2 = self.s
+            c1, c2 = self.c
+            x1, x2 = c1 * math.exp(s1 * tau), c2 * math.exp(s2 * tau)
+            return x1 + x2, s1 * x1 + s2 * x2
+        if k == "complex":
+            sig, om = self.s
+            c1, c2 = self.c
+            ex, co, si = math.exp(sig * tau), math.cos(om * tau), math.sin(om * tau)
+            e1 = ex * (c1 * co + c2 * si)
+            return e1, sig * e1 + ex * om * (-c1 * si + c2 * co)
+        if k == "repeated":
+            (s,) = self.s
+            c1, c2 = self.c
+            ex = math.exp(s * tau)
+            return (c1 + c2 * tau) * ex, (c2 + s * (c1 + c2 * tau)) * ex
+        e1, e2 = self.c
+        return e1 + e2 * tau, e2
+
+    def forcing(self, tau: float) -> float:
+        """g(tau) = e1''(tau) = -D e2 - P e1: the stabilisation term of (18) along the solution."""
+        e1, e2 = self.at(tau)
+        return -self.D * e2 - self.P * e1
+
+    def mode_strengths(self, tau: float) -> list[tuple[float, float]]:
+        """[(|contribution to e1''| in m/s^2, rate |s| in 1/s)] per mode at tau."""
+        k = self.kind
+        if k == "real":
+            (s1, s2), (c1, c2) = self.s, self.c
+            return [(abs(c1 * s1 * s1) * math.exp(s1 * tau), -s1),
+                    (abs(c2 * s2 * s2) * math.exp(s2 * tau), -s2)]
+        if k in ("complex", "repeated"):
+            e1, e2 = self.at(tau)
+            return [(self.P * abs(e1) + self.D * abs(e2), self.rates[0])]
+        return []
+
+
+class Plant:
+    """Constrained 6-DOF vehicle (paper Sec. 2). Pure: no FMI, no I/O, no hidden state.
+
+    ``rhs(x, u)`` is f(x, u); ``step(x, u, h)`` advances one communication step with u held;
+    ``contact_force(x, u)`` is lambda (N, > 0: the wall pushes the vehicle).
+    """
+
+    def __init__(self, vehicle: VehicleParams, wall: Wall | None = None,
+                 options: StepperOptions | None = None):
+        self.vehicle = vehicle
+        self.wall = wall if wall is not None else Wall()
+        self.options = options if options is not None else StepperOptions()
+        M = vehicle.M_v()
+        self.M = M
+        self.M_inv = np.linalg.inv(M)
+        self._M = tuple(float(x) for x in M.ravel())
+        self._Mi = tuple(float(x) for x in self.M_inv.ravel())
+        self._W, self._B = vehicle.weight, vehicle.buoyancy
+        self._rg, self._rb = vehicle.r_g, vehicle.r_b
+        self._lin, self._quad = vehicle.damping_linear, vehicle.damping_quadratic
+        self._mode = self.wall.mode
+
+    # ------------------------------------------------------------------------------------------
+    def _free_acceleration(self, x, u, R):
+        """(q_dot, M_v^{-1}(u - h_v)) for state x, input u, rotation R (paper eqs. (1)-(2))."""
+        ph, th = x[3], x[4]
+        v0, v1, v2, v3, v4, v5 = v = x[6:12]
+        qd = self._q_dot(x, v, R)
+        M = self._M
+        Mv = (
+            M[0] * v0 + M[1] * v1 + M[2] * v2 + M[3] * v3 + M[4] * v4 + M[5] * v5,
+            M[6] * v0 + M[7] * v1 + M[8] * v2 + M[9] * v3 + M[10] * v4 + M[11] * v5,
+            M[12] * v0 + M[13] * v1 + M[14] * v2 + M[15] * v3 + M[16] * v4 + M[17] * v5,
+            M[18] * v0 + M[19] * v1 + M[20] * v2 + M[21] * v3 + M[22] * v4 + M[23] * v5,
+            M[24] * v0 + M[25] * v1 + M[26] * v2 + M[27] * v3 + M[28] * v4 + M[29] * v5,
+            M[30] * v0 + M[31] * v1 + M[32] * v2 + M[33] * v3 + M[34] * v4 + M[35] * v5,
+        )
+        c = coriolis_vector(Mv, v)
+        d = damping_vector(self._lin, self._quad, v)
+        g = restoring_vector(self._W, self._B, self._rg, self._rb, ph, th)
+        f0 = u[0] - c[0] - d[0] - g[0]
+        f1 = u[1] - c[1] - d[1] - g[1]
+        f2 = u[2] - c[2] - d[2] - g[2]
+        f3 = u[3] - c[3] - d[3] - g[3]
+        f4 = u[4] - c[4] - d[4] - g[4]
+        f5 = u[5] - c[5] - d[5] - g[5]
+        Mi = self._Mi
+        acc = (
+            Mi[0] * f0 + Mi[1] * f1 + Mi[2] * f2 + Mi[3] * f3 + Mi[4] * f4 + Mi[5] * f5,
+            Mi[6] * f0 + Mi[7] * f1 + Mi[8] * f2 + Mi[9] * f3 + Mi[10] * f4 + Mi[11] * f5,
+            Mi[12] * f0 + Mi[13] * f1 + Mi[14] * f2 + Mi[15] * f3 + Mi[16] * f4 + Mi[17] * f5,
+            Mi[18] * f0 + Mi[19] * f1 + Mi[20] * f2 + Mi[21] * f3 + Mi[22] * f4 + Mi[23] * f5,
+            Mi[24] * f0 + Mi[25] * f1 + Mi[26] * f2 + Mi[27] * f3 + Mi[28] * f4 + Mi[29] * f5,
+            Mi[30] * f0 + Mi[31] * f1 + Mi[32] * f2 + Mi[33] * f3 + Mi[34] * f4 + Mi[35] * f5,
+        )
+        return qd, acc
+
+    def _constraint_terms(self, x, R):
+        """(varphi, varphi_dot, a, adot_v, w = M^-1 a, m_a = a^T M^-1 a)."""
+        phi, phid, a, adv = contact_geometry(self.wall, x, x[6:12], R)
+        a0, a1, a2, a3, a4, a5 = a
+        Mi = self._Mi
+        w = (
+            Mi[0] * a0 + Mi[1] * a1 + Mi[2] * a2 + Mi[3] * a3 + Mi[4] * a4 + Mi[5] * a5,
+            Mi[6] * a0 + Mi[7] * a1 + Mi[8] * a2 + Mi[9] * a3 + Mi[10] * a4 + Mi[11] * a5,
+            Mi[12] * a0 + Mi[13] * a1 + Mi[14] * a2 + Mi[15] * a3 + Mi[16] * a4 + Mi[17] * a5,
+            Mi[18] * a0 + Mi[19] * a1 + Mi[20] * a2 + Mi[21] * a3 + Mi[22] * a4 + Mi[23] * a5,
+            Mi[24] * a0 + Mi[25] * a1 + Mi[26] * a2 + Mi[27] * a3 + Mi[28] * a4 + Mi[29] * a5,
+            Mi[30] * a0 + Mi[31] * a1 + Mi[32] * a2 + Mi[33] * a3 + Mi[34] * a4 + Mi[35] * a5,
+        )
+        m_a = a0 * w[0] + a1 * w[1] + a2 * w[2] + a3 * w[3] + a4 * w[4] + a5 * w[5]
+        return phi, phid, a, adv, w, m_a
+
+    def rhs(self, x, u, forcing: float | None = None, active: bool | None = None):
+        """f(x, u): returns (x_dot as a 12-tuple, lambda).
+
+        forcing: if given, the value g of the stabilisation term -D varphi_dot - P varphi in (18)
+        (the constraint-split stepper passes the closed-form value); otherwise it is computed from x.
+        active: whether the constraint acts; default: by the contact mode at x (bilateral: always).
+        """
+        R = rotation(x[3], x[4], x[5])
+        qd, acc = self._free_acceleration(x, u, R)
+        if active is None:
+            active = self._is_active(x, u)
+        if not active:
+            return qd + acc, 0.0
+        phi, phid, a, adv, w, m_a = self._constraint_terms(x, R)
+        g = (-self.wall.D * phid - self.wall.P * phi) if forcing is None else forcing
+        lam = (-(a[0] * acc[0] + a[1] * acc[1] + a[2] * acc[2] + a[3] * acc[3] + a[4] * acc[4]
+                 + a[5] * acc[5]) - adv + g) / m_a
+        return qd + (
+            acc[0] + w[0] * lam, acc[1] + w[1] * lam, acc[2] + w[2] * lam,
+            acc[3] + w[3] * lam, acc[4] + w[4] * lam, acc[5] + w[5] * lam,
+        ), lam
+
+    def _is_active(self, x, u) -> bool:
+        mode = self._mode
+        if mode == "bilateral":
+            return True
+        if mode == "none":
+            return False
+        R = rotation(x[3], x[4], x[5])
+        phi, phid, a, adv, w, m_a = self._constraint_terms(x, R)
+        if phi > 0.0:
+            return False
+        _, lam = self.rhs(x, u, active=True)
+        return lam >= 0.0
+
+    def contact_force(self, x, u) -> float:
+        """lambda at (x, u), eq. (18) (0 when the constraint is inactive)."""
+        return self.rhs(x, u)[1]
+
+    def constraint_error(self, x) -> tuple[float, float]:
+        """(varphi, varphi_dot) at x."""
+        phi, phid, _, _ = contact_geometry(self.wall, x, x[6:12])
+        return phi, phid
+
+    def contact_wrench_inertial(self, x, lam: float) -> tuple[float, ...]:
+        """F_c^(0) = (n lambda, (R r_c) x n lambda), the wall's wrench on the vehicle in NED (eq. (9))."""
+        nx, ny, nz = self.wall.n
+        R = rotation(x[3], x[4], x[5])
+        cx, cy, cz = self.wall.r_c
+        rx = R[0] * cx + R[1] * cy + R[2] * cz
+        ry = R[3] * cx + R[4] * cy + R[5] * cz
+        rz = R[6] * cx + R[7] * cy + R[8] * cz
+        return (nx * lam, ny * lam, nz * lam,
+                (ry * nz - rz * ny) * lam, (rz * nx - rx * nz) * lam, (rx * ny - ry * nx) * lam)
+
+    # ------------------------------------------------------------------------------------------
+    def step(self, x, u, h: float) -> tuple[float, ...]:
+        """Advance x over one communication step of length h with u held (constraint-split RK4)."""
+        if not h > 0.0:
+            raise ValueError(f"step size h must be > 0, got {h!r}")
+        active = self._is_active(x, u)
+        rhs = self.rhs
+        if not active:
+            sol = None
+        else:
+            e1, e2 = self.constraint_error(x)
+            sol = ConstraintErrorSolution(self.wall.P, self.wall.D, e1, e2)
+            m_a = self._constraint_terms(x, rotation(x[3], x[4], x[5]))[5]
+            # mode strength in lambda units (N): |e1'' contribution| / m_a
+            tol = self.options.force_tol * m_a
+        opts = self.options
+        tau = 0.0
+        n = 0
+        x = tuple(x)
+        while tau < h:
+            hs = h - tau
+            if sol is not None:
+                for strength, rate in sol.mode_strengths(tau):
+                    if strength > tol:
+                        hs = min(hs, opts.kappa / rate)
+            if h - tau - hs < 1e-12 * h:  # avoid a sliver of a last substep
+                hs = h - tau
+            x = self._rk4(x, u, tau, hs, sol, active, rhs)
+            tau = h if hs == h - tau else tau + hs
+            n += 1
+            if n > opts.max_substeps:
+                raise RuntimeError(f"plant stepper exceeded {opts.max_substeps} substeps in a step of {h} s")
+        if sol is not None:
+            x = self._project(x, *sol.at(h))
+        return x
+
+    def _project(self, x, e1: float, e2: float):
+        """Put (varphi, varphi_dot) on their closed-form values e(h), in the M_v metric.
+
+        The quadrature error of the forcing acts on v along w = M_v^{-1} a (and on q along
+        J_v^{-1} w); correcting along those directions removes it without touching the motion
+        the constraint does not see: v += w (e2 - a.v)/m_a, q += J_v^{-1} w (e1 - varphi)/m_a.
+        """
+        R = rotation(x[3], x[4], x[5])
+        phi, phid, a, adv, w, m_a = self._constraint_terms(x, R)
+        dq = (e1 - phi) / m_a
+        wq = self._q_dot(x, w, R)
+        q = tuple(qi + dq * wi for qi, wi in zip(x[:6], wq))
+        # velocity correction at the corrected pose (a depends on q)
+        R = rotation(q[3], q[4], q[5])
+        phi, phid, a, adv, w, m_a = self._constraint_terms(q + x[6:12], R)
+        dv = (e2 - phid) / m_a
+        return q + tuple(vi + dv * wi for vi, wi in zip(x[6:12], w))
+
+    @staticmethod
+    def _q_dot(x, v, R):
+        """J_v(q)^{-1} v for a 6-vector v at the pose of x (paper eq. (2))."""
+        ph, th = x[3], x[4]
+        cph, sph, cth, tth = math.cos(ph), math.sin(ph), math.cos(th), math.tan(th)
+        v0, v1, v2, v3, v4, v5 = v
+        return (
+            R[0] * v0 + R[1] * v1 + R[2] * v2,
+            R[3] * v0 + R[4] * v1 + R[5] * v2,
+            R[6] * v0 + R[7] * v1 + R[8] * v2,
+            v3 + (sph * v4 + cph * v5) * tth,
+            cph * v4 - sph * v5,
+            (sph * v4 + cph * v5) / cth,
+        )
+
+    @staticmethod
+    def _rk4(x, u, tau, hs, sol, active, rhs):
+        if sol is None:
+            g1 = g2 = g4 = None
+        else:
+            g1, g2, g4 = sol.forcing(tau), sol.forcing(tau + 0.5 * hs), sol.forcing(tau + hs)
+        hh = 0.5 * hs
+        k1 = rhs(x, u, g1, active)[0]
+        k2 = rhs(tuple(a + hh * b for a, b in zip(x, k1)), u, g2, active)[0]
+        k3 = rhs(tuple(a + hh * b for a, b in zip(x, k2)), u, g2, active)[0]
+        k4 = rhs(tuple(a + hs * b for a, b in zip(x, k3)), u, g4, active)[0]
+        h6 = hs / 6.0
+        return tuple(a + h6 * (b1 + 2.0 * (b2 + b3) + b4) for a, b1, b2, b3, b4 in zip(x, k1, k2, k3, k4))
