@@ -1,0 +1,250 @@
+"""Control laws: the model-free second-order sliding "sliding PD" (paper Sec. 3) and the PD of Sec. 4.
+
+Both are pure objects: ``law.output(state, t, meas, ref) -> (ControlOutput, next_state)``; all memory
+lives in the explicit :class:`ControllerState` (no globals, nothing hidden). The controller knows the
+wall geometry (n, d, r_c) through :class:`~subcontact.core.contact.Wall`, as the paper's controller
+knows varphi(q).
+
+Measured at each sample t_k: q (m, rad), v (body-frame velocity, m/s, rad/s), lambda (N).
+References: q_d, q_dot_d, lambda_d.
+
+Discrete-time form (sample k at t_k, Delta_k = t_k - t_{k-1}; every integral is a right-rectangle sum,
+int_{t0}^{t_k} f dt ~ sum_{j=1..k} Delta_j f_j, so it is zero at t0 as the paper requires):
+
+    q~   = q - q_d,   q_dot = J_v(q)^{-1} v,   q~dot = q_dot - q_dot_d
+    S_p  = q~dot + sigma q~                                   (24)
+    S_dp = S_p(t0) exp(-alpha (t_k - t0))                     (25)
+    S_qp = S_p - S_dp                                          (26)   S_qp(t0) = 0
+    S_F  = S_F,k-1 + Delta_k (lambda_k - lambda_d,k)           (27)   S_F(t0) = 0
+    S_dF = S_F(t0) exp(-eta (t_k - t0)) = 0                    (28)
+    S_qF = S_F - S_dF                                          (29)
+    I_p  = I_p,k-1 + Delta_k sgn(S_qp),  I_F = I_F,k-1 + Delta_k sgn(S_qF)
+    S_vp = S_qp + gamma1 I_p,   S_vF = S_qF + gamma2 I_F       (32), (33)
+    J    = J_varphi / ||J_varphi||,  Q = I - J^T J              (20)
+    u_q  = -K_d (Q S_vp - beta J^T S_vF) + J^T (-lambda_d + S_F)
+           + gamma2 J^T (tanh(mu S_qF) + eta I_F)              (34)
+    u    = J_v(q)^{-T} u_q                                     (35)
+
+The output u_k is held by the plant over [t_k, t_k+1). The PD (Sec. 4) is
+u_q = -K_p q~ - K_d q~dot, u = J_v^{-T} u_q; it reports the same S_qp and S_qF as diagnostics
+(computed with the same sigma, alpha), which shows that it never drives S_qF to zero.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+
+from .contact import Wall, J_varphi_normalized
+from .kinematics import map_u_q_to_u, q_dot_from_v
+
+__all__ = [
+    "SlidingPDGains",
+    "PDGains",
+    "ControllerState",
+    "ControlOutput",
+    "Measurement",
+    "SlidingPD",
+    "PD",
+    "GainError",
+]
+
+
+class GainError(ValueError):
+    """Invalid controller gain (the message names it)."""
+
+
+def _check_gains(obj, names_positive, names_nonneg):
+    for name in names_positive + names_nonneg:
+        val = getattr(obj, name)
+        if isinstance(val, bool) or not isinstance(val, (int, float)) or not math.isfinite(val):
+            raise GainError(f"gain '{name}' must be a finite number, got {val!r}")
+    for name in names_positive:
+        if not getattr(obj, name) > 0.0:
+            raise GainError(f"gain '{name}' must be > 0, got {getattr(obj, name)}")
+    for name in names_nonneg:
+        if getattr(obj, name) < 0.0:
+            raise GainError(f"gain '{name}' must be >= 0, got {getattr(obj, name)}")
+    if len(obj.M_hat) != 6:
+        raise GainError(f"'M_hat' must have 6 entries, got {len(obj.M_hat)}")
+    for i, m in enumerate(obj.M_hat):
+        if isinstance(m, bool) or not isinstance(m, (int, float)) or not math.isfinite(m) or not m > 0.0:
+            raise GainError(f"'M_hat[{i + 1}]' must be a finite number > 0 (kg or kg m^2), got {m!r}")
+
+
+@dataclass(frozen=True)
+class SlidingPDGains:
+    """Sliding-PD parameters; defaults are the paper's table (Sec. 4). K_d = k_d * diag(M_hat).
+
+    M_hat is the diagonal of the vehicle-frame inertia M_v (kg, kg m^2): the only model knowledge
+    the controller uses, as a gain scaling.
+    """
+
+    M_hat: tuple[float, ...]
+    alpha: float = 4.0
+    beta: float = 0.025
+    gamma1: float = 0.0025
+    gamma2: float = 1e-3
+    k_d: float = 200.0
+    sigma: float = 5.0
+    eta: float = 1000.0
+    mu: float = 1.0
+
+    def __post_init__(self):
+        object.__setattr__(self, "M_hat", tuple(self.M_hat))
+        _check_gains(self, ["alpha", "sigma", "eta", "mu"], ["beta", "gamma1", "gamma2", "k_d"])
+
+    @property
+    def K_d(self) -> tuple[float, ...]:
+        return tuple(self.k_d * m for m in self.M_hat)
+
+
+@dataclass(frozen=True)
+class PDGains:
+    """PD of Sec. 4: K_p = k_p diag(M_hat), K_d = k_d diag(M_hat); sigma, alpha only for diagnostics."""
+
+    M_hat: tuple[float, ...]
+    k_p: float = 100.0
+    k_d: float = 20.0
+    sigma: float = 5.0
+    alpha: float = 4.0
+
+    def __post_init__(self):
+        object.__setattr__(self, "M_hat", tuple(self.M_hat))
+        _check_gains(self, ["sigma", "alpha"], ["k_p", "k_d"])
+
+    @property
+    def K_p(self) -> tuple[float, ...]:
+        return tuple(self.k_p * m for m in self.M_hat)
+
+    @property
+    def K_d(self) -> tuple[float, ...]:
+        return tuple(self.k_d * m for m in self.M_hat)
+
+
+@dataclass(frozen=True)
+class ControllerState:
+    """Everything a controller remembers between samples (JSON-safe numbers only)."""
+
+    k: int = 0                                   # number of committed samples
+    t0: float = 0.0                              # time of the first sample
+    t_prev: float = 0.0                          # time of the last committed sample
+    S_p0: tuple[float, ...] = (0.0,) * 6         # S_p(t0), eq. (25)
+    S_F: float = 0.0                             # int lambda~ dt, eq. (27)
+    I_p: tuple[float, ...] = (0.0,) * 6          # int sgn(S_qp) dt
+    I_F: float = 0.0                             # int sgn(S_qF) dt
+
+    def to_dict(self) -> dict:
+        return {"k": self.k, "t0": self.t0, "t_prev": self.t_prev, "S_p0": list(self.S_p0),
+                "S_F": self.S_F, "I_p": list(self.I_p), "I_F": self.I_F}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "ControllerState":
+        return cls(k=int(d["k"]), t0=float(d["t0"]), t_prev=float(d["t_prev"]),
+                   S_p0=tuple(float(x) for x in d["S_p0"]), S_F=float(d["S_F"]),
+                   I_p=tuple(float(x) for x in d["I_p"]), I_F=float(d["I_F"]))
+
+
+@dataclass(frozen=True)
+class Measurement:
+    q: tuple[float, ...]
+    v: tuple[float, ...]
+    lam: float
+
+
+@dataclass(frozen=True)
+class ControlOutput:
+    u: tuple[float, ...]        # body-frame thrust wrench (N, N m)
+    u_q: tuple[float, ...]      # generalized force, eq. (34)
+    S_qp: tuple[float, ...]     # eq. (26)
+    S_qF: float                 # eq. (29)
+
+
+def _sgn(x: float) -> float:
+    return 1.0 if x > 0.0 else (-1.0 if x < 0.0 else 0.0)
+
+
+def _errors(state: ControllerState, t: float, q, v, q_d, qd_d, alpha: float, sigma: float):
+    """(q~, q~dot, S_p, S_p0, S_qp) at sample time t (eqs. (24)-(26))."""
+    qd = q_dot_from_v(q, v)
+    qe = tuple(a - b for a, b in zip(q, q_d))
+    qde = tuple(a - b for a, b in zip(qd, qd_d))
+    S_p = tuple(a + sigma * b for a, b in zip(qde, qe))
+    if state.k == 0:
+        S_p0 = S_p
+        decay = 1.0
+    else:
+        S_p0 = state.S_p0
+        decay = math.exp(-alpha * (t - state.t0))
+    S_qp = tuple(a - decay * b for a, b in zip(S_p, S_p0))
+    return qe, qde, S_p0, S_qp
+
+
+def _force_integral(state: ControllerState, t: float, lam: float, lam_d: float) -> tuple[float, float]:
+    """(S_F, Delta) at sample t: right-rectangle sum of lambda~ (eq. (27)); S_F(t0) = 0."""
+    if state.k == 0:
+        return 0.0, 0.0
+    dt = t - state.t_prev
+    return state.S_F + dt * (lam - lam_d), dt
+
+
+class SlidingPD:
+    """Model-free second-order sliding-mode force/posture controller, paper eqs. (20)-(35)."""
+
+    name = "sliding_pd"
+
+    def __init__(self, gains: SlidingPDGains, wall: Wall):
+        self.gains = gains
+        self.wall = wall
+        self._Kd = gains.K_d
+
+    @staticmethod
+    def initial_state() -> ControllerState:
+        return ControllerState()
+
+    def output(self, state: ControllerState, t: float, meas: Measurement, q_d, qd_d, lam_d: float):
+        """Control at sample t: returns (ControlOutput, state after committing this sample)."""
+        g = self.gains
+        q, v = meas.q, meas.v
+        qe, qde, S_p0, S_qp = _errors(state, t, q, v, q_d, qd_d, g.alpha, g.sigma)
+        S_F, dt = _force_integral(state, t, meas.lam, lam_d)
+        S_qF = S_F  # S_dF = S_F(t0) exp(-eta (t - t0)) = 0 since S_F(t0) = 0, eqs. (28)-(29)
+        I_p = tuple(a + dt * _sgn(s) for a, s in zip(state.I_p, S_qp))
+        I_F = state.I_F + dt * _sgn(S_qF)
+        S_vp = tuple(s + g.gamma1 * i for s, i in zip(S_qp, I_p))     # (32)
+        S_vF = S_qF + g.gamma2 * I_F                                    # (33)
+        J = J_varphi_normalized(self.wall, q)
+        JS = sum(a * b for a, b in zip(J, S_vp))
+        # s = Q S_vp - beta J^T S_vF  with Q = I - J^T J  (20), (31)
+        s = tuple(sv - j * JS - g.beta * j * S_vF for sv, j in zip(S_vp, J))
+        f = -lam_d + S_F + g.gamma2 * (math.tanh(g.mu * S_qF) + g.eta * I_F)
+        u_q = tuple(-kd * si + j * f for kd, si, j in zip(self._Kd, s, J))   # (34)
+        u = map_u_q_to_u(q, u_q)                                             # (35)
+        nxt = ControllerState(k=state.k + 1, t0=(t if state.k == 0 else state.t0), t_prev=t,
+                              S_p0=S_p0, S_F=S_F, I_p=I_p, I_F=I_F)
+        return ControlOutput(u=u, u_q=u_q, S_qp=S_qp, S_qF=S_qF), nxt
+
+
+class PD:
+    """PD of Sec. 4: u_q = -K_p q~ - K_d q~dot, u = J_v^{-T} u_q. S_qp, S_qF as diagnostics only."""
+
+    name = "pd"
+
+    def __init__(self, gains: PDGains, wall: Wall | None = None):
+        self.gains = gains
+        self.wall = wall
+        self._Kp, self._Kd = gains.K_p, gains.K_d
+
+    @staticmethod
+    def initial_state() -> ControllerState:
+        return ControllerState()
+
+    def output(self, state: ControllerState, t: float, meas: Measurement, q_d, qd_d, lam_d: float):
+        g = self.gains
+        qe, qde, S_p0, S_qp = _errors(state, t, meas.q, meas.v, q_d, qd_d, g.alpha, g.sigma)
+        S_F, dt = _force_integral(state, t, meas.lam, lam_d)
+        u_q = tuple(-kp * e - kd * ed for kp, kd, e, ed in zip(self._Kp, self._Kd, qe, qde))
+        u = map_u_q_to_u(meas.q, u_q)
+        nxt = ControllerState(k=state.k + 1, t0=(t if state.k == 0 else state.t0), t_prev=t,
+                              S_p0=S_p0, S_F=S_F, I_p=state.I_p, I_F=state.I_F)
+        return ControlOutput(u=u, u_q=u_q, S_qp=S_qp, S_qF=S_F), nxt

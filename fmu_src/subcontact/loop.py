@@ -1,0 +1,99 @@
+"""Monolithic sampled-data reference loop: reference + controller + plant stepper, no FMUs.
+
+It has exactly the semantics of the co-simulation master's Gauss-Seidel mode (reference ->
+controller -> plant) and, with ``algorithm="jacobi"``, of its Jacobi mode, so FMU results can be
+compared with it number for number:
+
+* t_k = t0 + k h (integer-indexed, never accumulated);
+* at t_k the controller reads the plant outputs q_k, v_k and lambda_k = lambda(x_k, u_prev), where
+  u_prev is the input the plant held over the previous step (the initial input before the first);
+* Gauss-Seidel: the plant holds u_k = controller(t_k) over [t_k, t_k + h);
+  Jacobi: the plant holds the controller output of the previous sample (u_{k-1}; u_0 at k = 0,
+  after an initial propagation of outputs to inputs at t0).
+
+Recorded at each t_k: the plant outputs as the controller saw them, the controller output u_k and
+its diagnostics, and the references.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .core.control import ControllerState, Measurement
+from .core.kinematics import q_dot_from_v
+from .core.plant import Plant
+from .core.reference import Reference
+
+__all__ = ["LoopResult", "run_loop", "COLUMNS"]
+
+_Q = ("x", "y", "z", "phi", "theta", "psi")
+_V = ("u", "v", "w", "p", "q", "r")
+_U = ("X", "Y", "Z", "K", "M", "N")
+
+#: Column names of a result (also the CSV header of the master's results).
+COLUMNS = (
+    ["time"]
+    + [f"q.{c}" for c in _Q]
+    + [f"v.{c}" for c in _V]
+    + [f"q_dot.{c}" for c in _Q]
+    + ["lambda", "varphi"]
+    + [f"u.{c}" for c in _U]
+    + [f"S_qp.{c}" for c in _Q]
+    + ["S_qF"]
+    + [f"q_d.{c}" for c in _Q]
+    + [f"q_dot_d.{c}" for c in _Q]
+    + ["lambda_d"]
+)
+
+
+@dataclass
+class LoopResult:
+    data: np.ndarray                 # rows x len(COLUMNS)
+    columns: tuple[str, ...] = tuple(COLUMNS)
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        return self.data[:, self.columns.index(name)]
+
+    def block(self, prefix: str) -> np.ndarray:
+        idx = [i for i, c in enumerate(self.columns) if c.startswith(prefix + ".")]
+        return self.data[:, idx]
+
+
+def run_loop(plant: Plant, controller, reference: Reference, x0, t0: float, t_stop: float, h: float,
+             algorithm: str = "gauss-seidel", u_init=(0.0,) * 6,
+             state: ControllerState | None = None) -> LoopResult:
+    """Run the closed loop from t0 to t_stop with communication step h; returns every sample."""
+    if not h > 0.0:
+        raise ValueError(f"step h must be > 0, got {h!r}")
+    if algorithm not in ("gauss-seidel", "jacobi"):
+        raise ValueError(f"algorithm must be 'gauss-seidel' or 'jacobi', got {algorithm!r}")
+    n_steps = int(round((t_stop - t0) / h))
+    if abs(t0 + n_steps * h - t_stop) > 1e-9 * max(1.0, abs(t_stop)):
+        raise ValueError(f"(t_stop - t0) = {t_stop - t0} is not a whole number of steps h = {h}")
+    cstate = state if state is not None else controller.initial_state()
+    x = tuple(float(c) for c in x0)
+    u_held = tuple(float(c) for c in u_init)
+    rows = np.empty((n_steps + 1, len(COLUMNS)))
+    jacobi = algorithm == "jacobi"
+    u_prev_out = None
+    for k in range(n_steps + 1):
+        t = t0 + k * h
+        q_d, qd_d, lam_d = reference.evaluate(t)
+        q, v = x[:6], x[6:12]
+        lam = plant.contact_force(x, u_held)
+        out, cstate = controller.output(cstate, t, Measurement(q, v, lam), q_d, qd_d, lam_d)
+        varphi = plant.constraint_error(x)[0]
+        rows[k, :] = ((t,) + q + v + q_dot_from_v(q, v) + (lam, varphi) + out.u + out.S_qp
+                      + (out.S_qF,) + q_d + qd_d + (lam_d,))
+        if k == n_steps:
+            break
+        if jacobi:
+            u_apply = out.u if u_prev_out is None else u_prev_out
+            u_prev_out = out.u
+        else:
+            u_apply = out.u
+        x = plant.step(x, u_apply, h)
+        u_held = u_apply
+    return LoopResult(rows)
