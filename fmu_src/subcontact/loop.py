@@ -85,8 +85,11 @@ def run_loop(plant: Plant, controller, reference: Reference, x0, t0: float, t_st
         lam = plant.contact_force(x, u_held)
         out, cstate = controller.output(cstate, t, Measurement(q, v, lam), q_d, qd_d, lam_d)
         varphi = plant.constraint_error(x)[0]
-        rows[k, :] = ((t,) + q + v + q_dot_from_v(q, v) + (lam, varphi) + out.u + out.S_qp
-                      + (out.S_qF,) + q_d + qd_d + (lam_d,))
+        # the controller's output as read at t_k: under Jacobi the held output of the previous sample
+        shown = out if (not jacobi or u_prev_out is None) else shown_prev
+        rows[k, :] = ((t,) + q + v + q_dot_from_v(q, v) + (lam, varphi) + shown.u + shown.S_qp
+                      + (shown.S_qF,) + q_d + qd_d + (lam_d,))
+        shown_prev = out
         if k == n_steps:
             break
         if jacobi:

@@ -47,9 +47,14 @@ class ForceLoopBound:
                 f"h < {self.h_max:.6g} s ({self.algorithm}, loop gain G = {self.G:.6g} 1/s)")
 
 
-def force_loop_gain(gains: SlidingPDGains, vehicle: VehicleParams, wall: Wall, q) -> float:
-    """G (1/s) at pose q, the general formula above."""
-    M_inv = np.linalg.inv(vehicle.M_v())
+def force_loop_gain(gains: SlidingPDGains, vehicle: VehicleParams | np.ndarray, wall: Wall, q) -> float:
+    """G (1/s) at pose q, the general formula above.
+
+    ``vehicle`` is the plant's parameters, or a 6x6 inertia matrix (a controller that knows only
+    M_hat passes diag(M_hat); for the paper's wall the result does not depend on M).
+    """
+    M = vehicle.M_v() if isinstance(vehicle, VehicleParams) else np.asarray(vehicle, dtype=float)
+    M_inv = np.linalg.inv(M)
     _, _, a, _ = contact_geometry(wall, q, (0.0,) * 6)
     a = np.array(a)
     J = np.array(J_varphi_normalized(wall, q))
@@ -58,7 +63,7 @@ def force_loop_gain(gains: SlidingPDGains, vehicle: VehicleParams, wall: Wall, q
     return float(a @ M_inv @ Jv_inv_T @ K @ J / (a @ M_inv @ a))
 
 
-def force_loop_bound(gains: SlidingPDGains, vehicle: VehicleParams, wall: Wall, q,
+def force_loop_bound(gains: SlidingPDGains, vehicle: VehicleParams | np.ndarray, wall: Wall, q,
                      algorithm: str = "gauss-seidel") -> ForceLoopBound:
     if algorithm not in ALGORITHMS:
         raise ValueError(f"algorithm must be one of {', '.join(ALGORITHMS)}, got {algorithm!r}")

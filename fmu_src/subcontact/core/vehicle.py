@@ -145,10 +145,10 @@ class VehicleParams:
             flat[f"r_b.{c}"] = self.r_b[i]
         for i in range(3):
             for j in range(i, 3):
-                flat[f"I_o[{i + 1},{j + 1}]"] = self.inertia[i][j]
+                flat[f"I_o_{i + 1}{j + 1}"] = self.inertia[i][j]
         for i in range(6):
             for j in range(i, 6):
-                flat[f"M_A[{i + 1},{j + 1}]"] = self.added_mass[i][j]
+                flat[f"M_A_{i + 1}{j + 1}"] = self.added_mass[i][j]
         for i, dof in enumerate(DOF_NAMES):
             flat[f"D_lin.{dof}"] = self.damping_linear[i]
             flat[f"D_quad.{dof}"] = self.damping_quadratic[i]
@@ -180,11 +180,11 @@ def vehicle_from_flat(flat: Mapping[str, float], name: str = "custom", source: s
     inertia = [[0.0] * 3 for _ in range(3)]
     for i in range(3):
         for j in range(i, 3):
-            inertia[i][j] = inertia[j][i] = get(f"I_o[{i + 1},{j + 1}]")
+            inertia[i][j] = inertia[j][i] = get(f"I_o_{i + 1}{j + 1}")
     added = [[0.0] * 6 for _ in range(6)]
     for i in range(6):
         for j in range(i, 6):
-            added[i][j] = added[j][i] = get(f"M_A[{i + 1},{j + 1}]")
+            added[i][j] = added[j][i] = get(f"M_A_{i + 1}{j + 1}")
     return VehicleParams(
         name=name,
         mass=get("mass"),

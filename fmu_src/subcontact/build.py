@@ -1,0 +1,246 @@
+"""Build the four FMUs from their shells (``plant_fmu/``, ``controller_fmu/``) with pythonfmu.
+
+Steps per FMU:
+
+1. stage the shell script with its ``PACKAGE = "subcontact"`` line pointing at a private copy of the
+   package, ``_subcontact_<digest>`` (core, FMI glue, vehicle presets; relative imports only). The
+   digest is the SHA-256 of those sources, so an FMU never uses a host's ``subcontact`` (or another
+   build's copy) even when the host imported it first;
+2. ``pythonfmu`` builds the FMU (FMI 2.0 co-simulation);
+3. modelDescription.xml is post-processed with lxml: UnitDefinitions and a unit on every Real,
+   min/max, ModelStructure Outputs with the real direct-feedthrough ``dependencies``,
+   InitialUnknowns, canGetAndSetFMUstate / canSerializeFMUstate, a DefaultExperiment, and a GUID
+   and version derived from the digest (no timestamp), so the same sources give the same XML.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib.util
+import io
+import shutil
+import sys
+import tempfile
+import uuid
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+
+from lxml import etree
+
+from . import __version__
+from .fmu_glue.specs import UNITS_SI
+
+__all__ = ["FmuDef", "FMUS", "build_all", "build_fmu", "source_digest", "repo_root", "BuildError"]
+
+PKG_DIR = Path(__file__).resolve().parent
+
+
+class BuildError(RuntimeError):
+    pass
+
+
+def repo_root() -> Path:
+    return PKG_DIR.parent.parent
+
+
+@dataclass(frozen=True)
+class FmuDef:
+    model: str          # model identifier = class name
+    script: str         # shell path relative to the repository root
+    stop_time: float = 5.0
+    step_size: float = 5e-5
+
+    @property
+    def script_path(self) -> Path:
+        return repo_root() / self.script
+
+
+FMUS = (
+    FmuDef("SubmarinePlant", "plant_fmu/submarine_plant.py"),
+    FmuDef("SlidingPDController", "controller_fmu/sliding_pd_controller.py"),
+    FmuDef("PDController", "controller_fmu/pd_controller.py"),
+    FmuDef("ReferenceGenerator", "controller_fmu/reference_generator.py"),
+)
+
+_BUNDLED = ("core", "fmu_glue", "vehicles")
+_PACKAGE_LINE = 'PACKAGE = "subcontact"'
+
+
+def _bundle_files():
+    for sub in _BUNDLED:
+        for p in sorted((PKG_DIR / sub).rglob("*")):
+            if p.is_file() and p.suffix in (".py", ".toml") and "__pycache__" not in p.parts:
+                yield p
+
+
+def source_digest() -> str:
+    """SHA-256 (hex, 12 chars) of the bundled sources and the four shells."""
+    h = hashlib.sha256()
+    for p in list(_bundle_files()) + [d.script_path for d in FMUS]:
+        h.update(str(p.relative_to(repo_root())).encode())
+        h.update(p.read_bytes())
+    return h.hexdigest()[:12]
+
+
+def private_package_name(digest: str | None = None) -> str:
+    return f"_subcontact_{digest or source_digest()}"
+
+
+def _stage(fmu: FmuDef, stage: Path, digest: str) -> tuple[Path, Path]:
+    pkg_name = private_package_name(digest)
+    pkg = stage / pkg_name
+    if not pkg.exists():
+        pkg.mkdir(parents=True)
+        (pkg / "__init__.py").write_text(f'"""Private copy of subcontact {__version__} bundled in an FMU."""\n')
+        for p in _bundle_files():
+            dst = pkg / p.relative_to(PKG_DIR)
+            dst.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copyfile(p, dst)
+    src = fmu.script_path.read_text()
+    if src.count(_PACKAGE_LINE) != 1:
+        raise BuildError(f"{fmu.script}: expected exactly one line '{_PACKAGE_LINE}'")
+    script = stage / fmu.script_path.name
+    script.write_text(src.replace(_PACKAGE_LINE, f'PACKAGE = "{pkg_name}"'))
+    return script, pkg
+
+
+def _shell_class(fmu: FmuDef):
+    """Import the shell from the repository (development mode: PACKAGE = subcontact)."""
+    name = f"_subcontact_shell_{fmu.model}"
+    if name in sys.modules:
+        return getattr(sys.modules[name], fmu.model)
+    spec = importlib.util.spec_from_file_location(name, fmu.script_path)
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[name] = mod
+    spec.loader.exec_module(mod)
+    return getattr(mod, fmu.model)
+
+
+def variables_of(model: str):
+    """The variable table (list of specs.Var) of an FMU by model name."""
+    for d in FMUS:
+        if d.model == model:
+            return _shell_class(d).variables()
+    raise KeyError(model)
+
+
+def _fmt(x: float) -> str:
+    return repr(float(x))
+
+
+def postprocess_model_description(xml: bytes, variables, fmu: FmuDef, digest: str) -> bytes:
+    """Add units, ranges, dependencies, InitialUnknowns, capability flags; make it deterministic."""
+    parser = etree.XMLParser(remove_blank_text=True)
+    root = etree.fromstring(xml, parser)
+    root.set("guid", "{" + str(uuid.uuid5(uuid.NAMESPACE_URL, f"subcontact/{fmu.model}/{digest}")) + "}")
+    root.set("version", f"{__version__}+{digest}")
+    root.set("generationTool", f"subcontact {__version__} (pythonfmu 0.7.0)")
+    if "generationDateAndTime" in root.attrib:
+        del root.attrib["generationDateAndTime"]
+    root.set("variableNamingConvention", "flat")
+    cs = root.find("CoSimulation")
+    cs.set("canGetAndSetFMUstate", "true")
+    cs.set("canSerializeFMUstate", "true")
+    cs.set("canHandleVariableCommunicationStepSize", "true")
+    for tag in ("UnitDefinitions", "DefaultExperiment"):
+        old = root.find(tag)
+        if old is not None:
+            root.remove(old)
+    units = sorted({v.unit for v in variables if v.type == "Real"})
+    ud = etree.Element("UnitDefinitions")
+    for u in units:
+        el = etree.SubElement(ud, "Unit", name=u)
+        base = UNITS_SI[u]
+        if base:
+            etree.SubElement(el, "BaseUnit", **{k: str(e) for k, e in base.items()})
+    cs.addnext(ud)
+    after = root.find("LogCategories")
+    de = etree.Element("DefaultExperiment", startTime="0.0", stopTime=_fmt(fmu.stop_time),
+                       stepSize=_fmt(fmu.step_size))
+    (after if after is not None else ud).addnext(de)
+    svs = root.find("ModelVariables").findall("ScalarVariable")
+    if [sv.get("name") for sv in svs] != [v.name for v in variables]:
+        raise BuildError(f"{fmu.model}: modelDescription variables differ from the variable table")
+    index = {v.name: i + 1 for i, v in enumerate(variables)}
+    for sv, v in zip(svs, variables):
+        typ = sv.find(v.type)
+        if typ is None:
+            raise BuildError(f"{fmu.model}: variable {v.name} is not of type {v.type}")
+        if v.type == "Real":
+            typ.set("unit", v.unit)
+        if v.min is not None:
+            typ.set("min", _fmt(v.min) if v.type == "Real" else str(int(v.min)))
+        if v.max is not None:
+            typ.set("max", _fmt(v.max) if v.type == "Real" else str(int(v.max)))
+        if v.causality == "parameter":
+            sv.set("initial", "exact")
+    ms = root.find("ModelStructure")
+    for child in list(ms):
+        ms.remove(child)
+    outs = [v for v in variables if v.causality == "output"]
+    o = etree.SubElement(ms, "Outputs")
+    iu = etree.SubElement(ms, "InitialUnknowns")
+    for v in outs:
+        deps = " ".join(str(index[d]) for d in v.depends_on)
+        etree.SubElement(o, "Unknown", index=str(index[v.name]), dependencies=deps)
+        etree.SubElement(iu, "Unknown", index=str(index[v.name]), dependencies=deps)
+    if not outs:
+        ms.remove(o)
+        ms.remove(iu)
+    return etree.tostring(root, pretty_print=True, xml_declaration=True, encoding="UTF-8")
+
+
+def _rewrite_zip(fmu_path: Path, md: bytes):
+    buf = io.BytesIO()
+    with zipfile.ZipFile(fmu_path) as zin, zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as zout:
+        for item in zin.infolist():
+            data = md if item.filename == "modelDescription.xml" else zin.read(item.filename)
+            info = zipfile.ZipInfo(item.filename, date_time=(2020, 1, 1, 0, 0, 0))
+            info.compress_type = zipfile.ZIP_DEFLATED
+            info.external_attr = item.external_attr
+            zout.writestr(info, data)
+    tmp = fmu_path.with_suffix(".fmu.tmp")
+    tmp.write_bytes(buf.getvalue())
+    tmp.replace(fmu_path)
+
+
+def build_fmu(fmu: FmuDef, out_dir: Path, digest: str | None = None) -> Path:
+    from pythonfmu.builder import FmuBuilder
+
+    digest = digest or source_digest()
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    variables = _shell_class(fmu).variables()
+    with tempfile.TemporaryDirectory(prefix=f"subcontact-build-{fmu.model}-") as tmp:
+        stage = Path(tmp) / "stage"
+        stage.mkdir()
+        script, pkg = _stage(fmu, stage, digest)
+        dest = Path(tmp) / "out"
+        dest.mkdir()
+        try:
+            built = FmuBuilder.build_FMU(script, dest=dest, project_files=[pkg])
+        finally:
+            # the builder imported the staged script and the private package from a temporary
+            # directory: forget them, so that the next build imports its own copy
+            prefix = private_package_name(digest)
+            for name in [m for m in sys.modules if m == prefix or m.startswith(prefix + ".")
+                         or m == script.stem]:
+                del sys.modules[name]
+        built = Path(built)
+        with zipfile.ZipFile(built) as z:
+            md = z.read("modelDescription.xml")
+        _rewrite_zip(built, postprocess_model_description(md, variables, fmu, digest))
+        target = out_dir / f"{fmu.model}.fmu"
+        shutil.copyfile(built, target.with_suffix(".fmu.part"))
+        target.with_suffix(".fmu.part").replace(target)
+    return target
+
+
+def build_all(out_dir: Path | str = "build/fmus", models=None) -> dict[str, Path]:
+    digest = source_digest()
+    out = {}
+    for fmu in FMUS:
+        if models is None or fmu.model in models:
+            out[fmu.model] = build_fmu(fmu, Path(out_dir), digest)
+    return out

@@ -1,0 +1,344 @@
+"""Fixed-step co-simulation master on fmpy's FMU2Slave.
+
+Time is integer-indexed, t_k = t0 + k h. At every communication point t_k:
+
+* ``gauss-seidel`` (default): values flow along the instance order (e.g. reference -> controller ->
+  plant) within the instant: each instance's inputs are set from the outputs its sources have at t_k
+  (an instance later in the order is read before its own inputs change, so a feedthrough output such
+  as the plant's lambda is the value produced with the input it held over the previous step); then
+  every instance does doStep(t_k, h).
+* ``jacobi``: every instance's outputs are read first, then all inputs are set, then all step, so each
+  connection has one step of delay (as in libcosim and ecos). The values at t0 are propagated once in
+  Gauss-Seidel order.
+
+Every instance's outputs are read exactly once per step (the values it gives its consumers), and
+those are the values recorded. Calls go through fmpy's raw ctypes functions with preallocated arrays.
+FMUs are terminated and freed on every exit path.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import math
+import sys
+import time as _time
+from ctypes import byref, c_double, c_uint
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["Instance", "Connection", "Master", "MasterError", "CosimResult"]
+
+_STATUS = {0: "OK", 1: "Warning", 2: "Discard", 3: "Error", 4: "Fatal", 5: "Pending"}
+
+
+class MasterError(RuntimeError):
+    """A co-simulation failed: the message names the instance, the call, the time and the FMU's log."""
+
+
+@dataclass(frozen=True)
+class Instance:
+    name: str
+    fmu: Path
+    start_values: dict = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Connection:
+    src: str      # "instance.variable"
+    dst: str
+
+    def split(self, which: str) -> tuple[str, str]:
+        s = self.src if which == "src" else self.dst
+        inst, _, var = s.partition(".")
+        return inst, var
+
+
+@dataclass
+class CosimResult:
+    columns: list[str]
+    data: np.ndarray
+    wall_time: float = 0.0
+    steps: int = 0
+
+    def __getitem__(self, name):
+        return self.data[:, self.columns.index(name)]
+
+
+class _Unit:
+    """One instantiated FMU with its preallocated call buffers."""
+
+    def __init__(self, inst: Instance, unzip_dir: str, md, log_sink):
+        from fmpy.fmi2 import FMU2Slave
+
+        self.name = inst.name
+        self.md = md
+        self.vars = {v.name: v for v in md.modelVariables}
+        self.slave = FMU2Slave(guid=md.guid, unzipDirectory=unzip_dir,
+                               modelIdentifier=md.coSimulation.modelIdentifier, instanceName=inst.name)
+        self.log_sink = log_sink
+        self.instantiated = False
+        self.read_vrs: list[int] = []
+        self.read_names: list[str] = []
+
+    def var(self, name: str):
+        if name not in self.vars:
+            raise MasterError(f"instance '{self.name}' ({self.md.modelName}) has no variable '{name}'")
+        return self.vars[name]
+
+    def want(self, name: str) -> int:
+        """Register an output to read each step; returns its index in the read buffer."""
+        if name in self.read_names:
+            return self.read_names.index(name)
+        v = self.var(name)
+        if v.type != "Real":
+            raise MasterError(f"'{self.name}.{name}' is {v.type}; only Real variables can be connected or recorded")
+        self.read_names.append(name)
+        self.read_vrs.append(v.valueReference)
+        return len(self.read_names) - 1
+
+    def finalize_buffers(self):
+        n = len(self.read_vrs)
+        self.n_read = n
+        self.get_vr = (c_uint * max(n, 1))(*self.read_vrs)
+        self.get_buf = (c_double * max(n, 1))()
+        self.get_view = np.frombuffer(self.get_buf, dtype=np.float64, count=max(n, 1))
+        f = self.slave._functions if hasattr(self.slave, "_functions") else None
+        self._get = f["fmi2GetReal"] if f else None
+        self._set = f["fmi2SetReal"] if f else None
+        self._step = f["fmi2DoStep"] if f else None
+
+
+def _status_error(unit: _Unit, call: str, status: int, t: float | None = None) -> MasterError:
+    when = f" at t = {t:.9g} s" if t is not None else ""
+    logs = unit.log_sink.pop(unit.name, [])
+    detail = ("; FMU log: " + " | ".join(logs[-5:])) if logs else ""
+    return MasterError(f"instance '{unit.name}': {call}{when} returned {_STATUS.get(status, status)}{detail}")
+
+
+class Master:
+    """Fixed-step master. ``record``: list of (column name, "instance.variable")."""
+
+    def __init__(self, instances: list[Instance], connections: list[Connection],
+                 record: list[tuple[str, str]], algorithm: str = "gauss-seidel",
+                 logging_on: bool = True, warn=None):
+        if algorithm not in ("gauss-seidel", "jacobi"):
+            raise MasterError(f"algorithm must be 'gauss-seidel' or 'jacobi', got {algorithm!r}")
+        self.instances = list(instances)
+        self.connections = list(connections)
+        self.record = list(record)
+        self.algorithm = algorithm
+        self.logging_on = logging_on
+        self.warn = warn or (lambda msg: print(msg, file=sys.stderr))
+
+    # ------------------------------------------------------------------------------------------
+    def run(self, t0: float, t_stop: float, h: float, decimation: int = 1, progress: bool = False,
+            progress_desc: str = "co-simulation") -> CosimResult:
+        from fmpy import extract, read_model_description
+        from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                               fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+        from fmpy.fmi1 import calloc, free
+        from fmpy.logging import addLoggerProxy
+
+        if not (h > 0 and math.isfinite(h)):
+            raise MasterError(f"step must be a finite number > 0, got {h!r}")
+        n_steps = int(round((t_stop - t0) / h))
+        if n_steps < 1 or abs(t0 + n_steps * h - t_stop) > 1e-9 * max(1.0, abs(t_stop)):
+            raise MasterError(f"stop - start = {t_stop - t0} s is not a positive whole number of steps of {h} s")
+        if decimation < 1:
+            raise MasterError(f"decimation must be >= 1, got {decimation}")
+
+        log_sink: dict[str, list[str]] = {}
+        warn = self.warn
+
+        def _logger(env, instance_name, status, category, message):
+            name = instance_name.decode(errors="replace") if instance_name else "?"
+            msg = message.decode(errors="replace") if message else ""
+            log_sink.setdefault(name, []).append(msg)
+            if status in (1, 3, 4):  # warning, error, fatal: tell the user now
+                warn(f"[{_STATUS.get(status, status)}] {name}: {msg}")
+
+        callbacks = fmi2CallbackFunctions()
+        callbacks.logger = fmi2CallbackLoggerTYPE(_logger)
+        callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        addLoggerProxy(byref(callbacks))
+
+        unzip: dict[str, tuple[str, object]] = {}
+        units: dict[str, _Unit] = {}
+        try:
+            for inst in self.instances:
+                key = str(Path(inst.fmu).resolve())
+                if key not in unzip:
+                    if not Path(key).is_file():
+                        raise MasterError(f"instance '{inst.name}': FMU file not found: {inst.fmu}")
+                    md = read_model_description(key)
+                    unzip[key] = (extract(key), md)
+                ud, md = unzip[key]
+                if inst.name in units:
+                    raise MasterError(f"duplicate instance name '{inst.name}'")
+                units[inst.name] = _Unit(inst, ud, md, log_sink)
+            # plan: connections grouped per destination, reads per source
+            order = [units[i.name] for i in self.instances]
+            plans = {u.name: [] for u in order}
+            for c in self.connections:
+                si, sv = c.split("src")
+                di, dv = c.split("dst")
+                for inst in (si, di):
+                    if inst not in units:
+                        raise MasterError(f"connection {c.src} -> {c.dst}: no instance named '{inst}'")
+                su, du = units[si], units[di]
+                var = du.var(dv)
+                if var.causality != "input":
+                    raise MasterError(f"connection {c.src} -> {c.dst}: '{dv}' of '{di}' is not an input")
+                svar = su.var(sv)
+                if svar.causality != "output":
+                    raise MasterError(f"connection {c.src} -> {c.dst}: '{sv}' of '{si}' is not an output")
+                plans[di].append((su, su.want(sv), var.valueReference))
+            rec = []
+            for col, ref in self.record:
+                inst, _, var = ref.partition(".")
+                if inst not in units:
+                    raise MasterError(f"record '{col}': no instance named '{inst}'")
+                rec.append((units[inst], units[inst].want(var)))
+            for u in order:
+                u.finalize_buffers()
+            set_plans = {}
+            for u in order:
+                p = plans[u.name]
+                n = len(p)
+                set_plans[u.name] = (
+                    [(su, i) for su, i, _ in p],
+                    (c_uint * max(n, 1))(*[vr for _, _, vr in p]),
+                    (c_double * max(n, 1))(),
+                    n,
+                )
+            # instantiate and initialize
+            for inst in self.instances:
+                u = units[inst.name]
+                u.slave.instantiate(callbacks=callbacks, loggingOn=self.logging_on)
+                u.instantiated = True
+                u.slave.setupExperiment(startTime=t0, stopTime=t_stop)
+                u.slave.enterInitializationMode()
+                self._apply_start_values(u, inst.start_values)
+                try:
+                    u.slave.exitInitializationMode()
+                except Exception as exc:  # fmpy raises FMICallException
+                    raise _status_error(u, "fmi2ExitInitializationMode", getattr(exc, "status", 3)) from None
+            return self._loop(order, set_plans, rec, t0, h, n_steps, decimation, progress, progress_desc)
+        finally:
+            for u in units.values():
+                if u.instantiated:
+                    try:
+                        u.slave.terminate()
+                    except Exception:  # noqa: BLE001 - the instance may already be in an error state
+                        pass
+                    try:
+                        u.slave.freeInstance()
+                    except Exception:  # noqa: BLE001
+                        pass
+            import shutil
+            for ud, _ in unzip.values():
+                shutil.rmtree(ud, ignore_errors=True)
+
+    def _apply_start_values(self, u: _Unit, values: dict):
+        for name, val in values.items():
+            v = u.var(name)
+            if v.causality not in ("parameter", "input"):
+                raise MasterError(f"'{u.name}.{name}' is a {v.causality}; only parameters and inputs take values")
+            try:
+                if v.type == "Real":
+                    u.slave.setReal([v.valueReference], [float(val)])
+                elif v.type == "Integer":
+                    u.slave.setInteger([v.valueReference], [int(val)])
+                elif v.type == "Boolean":
+                    u.slave.setBoolean([v.valueReference], [bool(val)])
+                else:
+                    u.slave.setString([v.valueReference], [str(val)])
+            except Exception as exc:  # noqa: BLE001
+                raise _status_error(u, f"setting '{name}' = {val!r}", getattr(exc, "status", 3)) from None
+
+    # ------------------------------------------------------------------------------------------
+    def _loop(self, order, set_plans, rec, t0, h, n_steps, decimation, progress, desc):
+        n_rows = n_steps // decimation + 1
+        cols = [c for c, _ in self.record]
+        data = np.empty((n_rows, 1 + len(cols)))
+        rec_by_unit = {}
+        for j, (u, i) in enumerate(rec):
+            rec_by_unit.setdefault(u.name, ([], []))
+            rec_by_unit[u.name][0].append(1 + j)
+            rec_by_unit[u.name][1].append(i)
+        rec_plan = [(units_u, np.array(dst), np.array(src))
+                    for units_u in order for name, (dst, src) in rec_by_unit.items() if name == units_u.name]
+        jacobi = self.algorithm == "jacobi"
+
+        def read(u, t):
+            if u.n_read:
+                st = u._get(u.slave.component, u.get_vr, u.n_read, u.get_buf)
+                if st > 1:
+                    raise _status_error(u, "fmi2GetReal", st, t)
+
+        def write(u, t):
+            sources, vr, buf, n = set_plans[u.name]
+            if n:
+                for j, (su, i) in enumerate(sources):
+                    buf[j] = su.get_buf[i]
+                st = u._set(u.slave.component, vr, n, buf)
+                if st > 1:
+                    raise _status_error(u, "fmi2SetReal", st, t)
+
+        def propagate_gs(t):
+            done = set()
+            for u in order:
+                sources, _, _, _ = set_plans[u.name]
+                for su, _ in sources:
+                    if su.name not in done:
+                        read(su, t)
+                        done.add(su.name)
+                write(u, t)
+                if u.name not in done:
+                    read(u, t)
+                    done.add(u.name)
+
+        bar = None
+        if progress:
+            from tqdm import tqdm
+            bar = tqdm(total=n_steps, desc=desc, unit="step", mininterval=0.5, file=sys.stderr,
+                       dynamic_ncols=True)
+        t_wall = _time.perf_counter()
+        row = 0
+        try:
+            for k in range(n_steps + 1):
+                t = t0 + k * h
+                if jacobi and k > 0:
+                    for u in order:
+                        read(u, t)
+                    for u in order:
+                        write(u, t)
+                else:
+                    propagate_gs(t)
+                if k % decimation == 0:
+                    r = data[row]
+                    r[0] = t
+                    for u, dst, src in rec_plan:
+                        r[dst] = u.get_view[src]
+                    row += 1
+                if k == n_steps:
+                    break
+                for u in order:
+                    st = u._step(u.slave.component, t, h, 1)
+                    if st > 1:
+                        raise _status_error(u, "fmi2DoStep", st, t)
+                if bar is not None and k % 1000 == 999:
+                    bar.update(1000)
+            if bar is not None:
+                bar.update(n_steps - bar.n)
+        finally:
+            if bar is not None:
+                bar.close()
+        wall = _time.perf_counter() - t_wall
+        if not np.all(np.isfinite(data[:row])):
+            bad = [c for j, c in enumerate(["time"] + cols) if not np.all(np.isfinite(data[:row, j]))]
+            raise MasterError(f"non-finite values in {', '.join(bad[:5])}: the simulation diverged")
+        return CosimResult(columns=["time"] + cols, data=data[:row], wall_time=wall, steps=n_steps)

@@ -1,0 +1,102 @@
+"""Shared FMI glue of the two controller FMUs (identical interface; only the law differs)."""
+
+from __future__ import annotations
+
+import numpy as np
+from pythonfmu.enums import Fmi2Status
+
+from ..core.contact import Wall, WallError
+from ..core.control import ControllerState, GainError, Measurement
+from ..core.stability import force_loop_bound
+from .slave import FmuParameterError, SubcontactSlave
+from .specs import Q_NAMES, U_NAMES, V_NAMES
+
+__all__ = ["ControllerSlave"]
+
+
+class ControllerSlave(SubcontactSlave):
+    """Sampled controller: at each communication point t_k it reads its inputs and outputs u_k,
+    which it holds until its inputs change; doStep(t_k, h) commits the sample's integrals.
+
+    Subclasses provide ``_make_law(wall, M_hat)`` returning a core control law, and set
+    ``checks_force_bound``.
+    """
+
+    outputs_change_on_step = False
+    checks_force_bound = False
+
+    def _make_law(self, wall, M_hat):  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def _configure(self):
+        M_hat = self.values([s.name for s in self._specs if s.name.startswith("M_hat.")])
+        try:
+            wall = Wall(n=self.values(("wall.n.x", "wall.n.y", "wall.n.z")), d=self.value("wall.d"),
+                        r_c=self.values(("wall.r_c.x", "wall.r_c.y", "wall.r_c.z")))
+        except WallError as exc:
+            raise FmuParameterError(str(exc)) from None
+        try:
+            self.law = self._make_law(wall, M_hat)
+        except GainError as exc:
+            raise FmuParameterError(str(exc)) from None
+        self.wall = wall
+        idx = self._index
+        self._iq = [idx[f"q.{n}"] for n in Q_NAMES]
+        self._iv = [idx[f"v.{n}"] for n in V_NAMES]
+        self._ilam = idx["lambda"]
+        self._iqd = [idx[f"q_d.{n}"] for n in Q_NAMES]
+        self._iqdd = [idx[f"q_dot_d.{n}"] for n in Q_NAMES]
+        self._ilamd = idx["lambda_d"]
+        self._iout = ([idx[f"u.{n}"] for n in U_NAMES] + [idx[f"S_qp.{n}"] for n in Q_NAMES]
+                      + [idx["S_qF"]])
+        self.state = self.law.initial_state()
+        self._pending = None
+        self._step_checked = False
+        self._bound = None
+        if self.checks_force_bound:
+            q = [self._vals[i] for i in self._iq]
+            if not all(np.isfinite(q)):
+                q = [0.0] * 6
+            self._bound = force_loop_bound(self.law.gains, np.diag(M_hat), wall, q, "jacobi")
+            self._check_step(self.value("expected_step"), "expected_step")
+
+    def _check_step(self, h, what):
+        b = self._bound
+        if b is None or not h > 0.0:
+            return
+        if h >= b.h_max:
+            self.log(f"{self.instance_name}: {what} = {h:.6g} s breaks the sampled force-loop stability "
+                     f"bound: stable only for h < 1/G = {b.h_max:.6g} s under Jacobi masters (libcosim, "
+                     f"ecos) and h < 2/G = {2 * b.h_max:.6g} s under Gauss-Seidel (G = {b.G:.6g} 1/s); "
+                     f"see docs/force_loop_bound.md", Fmi2Status.warning)
+
+    def _compute(self):
+        v = self._vals
+        meas = Measurement(tuple(v[i] for i in self._iq), tuple(v[i] for i in self._iv), v[self._ilam])
+        out, nxt = self.law.output(self.state, self._time, meas, tuple(v[i] for i in self._iqd),
+                                   tuple(v[i] for i in self._iqdd), v[self._ilamd])
+        for i, val in zip(self._iout, out.u + out.S_qp + (out.S_qF,)):
+            v[i] = val
+        self._pending = (self._time, nxt)
+
+    def _advance(self, t, h):
+        if not self._step_checked:
+            self._step_checked = True
+            if abs(h - self.value("expected_step")) > 1e-12 * h:
+                self._check_step(h, "the communication step")
+        if self._pending is None or self._pending[0] != self._time:
+            self._check_inputs()
+            self._compute()
+        self.state = self._pending[1]
+        self._pending = None
+
+    def _hidden_state(self):
+        if not hasattr(self, "state"):
+            return {}
+        return {"state": self.state.to_dict(), "step_checked": self._step_checked}
+
+    def _restore_hidden_state(self, state):
+        if "state" in state:
+            self.state = ControllerState.from_dict(state["state"])
+            self._step_checked = state["step_checked"]
+            self._pending = None

@@ -1,0 +1,197 @@
+"""Shared FMI glue for the subcontact FMUs (pythonfmu 0.7.0, FMI 2.0 co-simulation).
+
+Adds no algorithm: it stores variables in one flat list indexed by value reference (fast
+get/set without per-variable lambdas), validates inputs for NaN/inf, reports errors through the FMI
+logger with the variable's name, and saves/restores the complete hidden state as JSON.
+
+Subclasses define ``variables()`` (a list of :class:`~.specs.Var`), ``_configure()`` (build the core
+objects from the parameters at exitInitializationMode; raise :class:`FmuParameterError` naming the
+parameter), ``_compute()`` (outputs from inputs and state, lazily, when an input or the state
+changed), ``_advance(t, h)`` (commit one communication step), and ``_hidden_state()`` /
+``_restore_hidden_state()``.
+"""
+
+from __future__ import annotations
+
+import math
+import traceback
+
+from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
+from pythonfmu.enums import Fmi2Status
+
+__all__ = ["SubcontactSlave", "FmuParameterError", "FmuInputError"]
+
+
+class FmuParameterError(ValueError):
+    """A parameter is invalid; the message names it."""
+
+
+class FmuInputError(ValueError):
+    """An input is invalid (NaN or inf); the message names it."""
+
+
+_CAUSALITY = {"input": Fmi2Causality.input, "output": Fmi2Causality.output,
+              "parameter": Fmi2Causality.parameter}
+
+
+class SubcontactSlave(Fmi2Slave):
+    author = "subcontact developers"
+    license = "MIT"
+    #: whether the outputs change with time at doStep (False: a sampled controller holds its output
+    #: until its inputs change)
+    outputs_change_on_step = True
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        specs = self.variables()
+        self._specs = specs
+        self._vals = [v.start for v in specs]
+        self._index = {v.name: i for i, v in enumerate(specs)}
+        self._inputs = [i for i, v in enumerate(specs) if v.causality == "input"]
+        self._outputs = [i for i, v in enumerate(specs) if v.causality == "output"]
+        self._dirty = True
+        self._configured = False
+        self._failed = False
+        self._start_time = 0.0
+        self._time = 0.0
+        for i, v in enumerate(specs):
+            cls = Integer if v.type == "Integer" else Real
+            kw = dict(causality=_CAUSALITY[v.causality], description=v.description,
+                      getter=(lambda i=i: self._vals[i]), setter=(lambda x, i=i: self._set_one(i, x)))
+            if v.causality == "parameter":
+                kw["variability"] = Fmi2Variability.fixed if v.type == "Integer" else Fmi2Variability.tunable
+            elif v.type == "Integer":
+                kw["variability"] = Fmi2Variability.discrete
+            self.register_variable(cls(v.name, **kw), nested=False)
+
+    # -- to be provided by the FMUs ---------------------------------------------------------------
+    @classmethod
+    def variables(cls):  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def _configure(self):  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def _compute(self):  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def _advance(self, t: float, h: float):  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def _hidden_state(self) -> dict:
+        return {}
+
+    def _restore_hidden_state(self, state: dict):
+        pass
+
+    # -- helpers ----------------------------------------------------------------------------------
+    def value(self, name: str):
+        return self._vals[self._index[name]]
+
+    def values(self, names) -> tuple:
+        idx, vals = self._index, self._vals
+        return tuple(vals[idx[n]] for n in names)
+
+    def set_output(self, names, values):
+        idx, vals = self._index, self._vals
+        for n, x in zip(names, values):
+            vals[idx[n]] = x
+
+    def _set_one(self, i, x):
+        self._vals[i] = x
+        self._dirty = True
+
+    def _check_inputs(self):
+        vals, specs = self._vals, self._specs
+        for i in self._inputs:
+            x = vals[i]
+            if not math.isfinite(x):
+                raise FmuInputError(f"{self.instance_name}: input '{specs[i].name}' is {x!r}; "
+                                    f"inputs must be finite numbers")
+
+    def _error(self, msg: str):
+        self.log(msg, Fmi2Status.error)
+
+    def _refresh(self):
+        if self._dirty and self._configured and not self._failed:
+            self._check_inputs()
+            self._compute()
+            self._dirty = False
+
+    # -- FMI entry points -------------------------------------------------------------------------
+    def setup_experiment(self, start_time, stop_time=None, tolerance=None):
+        self._start_time = float(start_time)
+        self._time = float(start_time)
+
+    def exit_initialization_mode(self):
+        try:
+            self._configure()
+        except (FmuParameterError, ValueError) as exc:
+            self._failed = True
+            self._error(f"{self.instance_name}: invalid parameter: {exc}")
+            raise FmuParameterError(str(exc)) from None
+        self._configured = True
+        self._dirty = True
+        try:
+            self._refresh()
+        except FmuInputError as exc:
+            self.log(f"{exc} (at initialization)", Fmi2Status.warning)
+        return True
+
+    def get_real(self, vrs):
+        if self._dirty:
+            try:
+                self._refresh()
+            except FmuInputError as exc:
+                self._error(f"{exc}; outputs keep their last valid values")
+        v = self._vals
+        return [v[i] for i in vrs]
+
+    get_integer = get_real
+
+    def set_real(self, vrs, values):
+        v = self._vals
+        for i, x in zip(vrs, values):
+            v[i] = x
+        self._dirty = True
+
+    set_integer = set_real
+
+    def do_step(self, current_time, step_size):
+        if self._failed or not self._configured:
+            self._error(f"{self.instance_name}: doStep called on an instance that is not initialized")
+            return False
+        try:
+            self._refresh()
+            self._advance(float(current_time), float(step_size))
+        except FmuInputError as exc:
+            self._error(str(exc))
+            return False
+        except Exception as exc:  # noqa: BLE001 - any failure of the model must become an FMI status
+            self._failed = True
+            self._error(f"{self.instance_name}: doStep at t = {current_time} failed: {exc!r}\n"
+                        f"{traceback.format_exc()}")
+            return False
+        self._time = float(current_time) + float(step_size)
+        if self.outputs_change_on_step:
+            self._dirty = True
+        return True
+
+    # -- FMU state: every variable plus the hidden state, JSON-safe -------------------------------
+    def _get_fmu_state(self):
+        return {"vals": list(self._vals), "time": self._time, "start_time": self._start_time,
+                "dirty": self._dirty, "configured": self._configured, "failed": self._failed,
+                "hidden": self._hidden_state()}
+
+    def _set_fmu_state(self, state):
+        self._vals = list(state["vals"])
+        self._time = state["time"]
+        self._start_time = state["start_time"]
+        self._failed = state["failed"]
+        if state["configured"]:
+            self._configure()
+            self._configured = True
+        self._restore_hidden_state(state["hidden"])
+        self._dirty = True
+        if not state["dirty"]:
+            self._refresh()

@@ -1,0 +1,203 @@
+"""Variable tables of the four FMUs: the public interface (names are stable; see each FMU README).
+
+Pure data (no pythonfmu import): the FMU shells register these variables, the builder writes units,
+ranges and dependencies into modelDescription.xml from them, and the master and docs read them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from ..core.vehicle import DOF_NAMES
+
+__all__ = ["Var", "Q_NAMES", "V_NAMES", "U_NAMES", "UNITS_SI", "plant_variables",
+           "sliding_pd_variables", "pd_variables", "reference_variables", "CONTACT_MODE_CODES",
+           "PROFILE_CODES"]
+
+Q_NAMES = ("x", "y", "z", "phi", "theta", "psi")
+V_NAMES = ("u", "v", "w", "p", "q", "r")
+U_NAMES = ("X", "Y", "Z", "K", "M", "N")
+_LIN = ("m", "m", "m", "rad", "rad", "rad")
+_VEL = ("m/s", "m/s", "m/s", "rad/s", "rad/s", "rad/s")
+_FRC = ("N", "N", "N", "N.m", "N.m", "N.m")
+
+#: Integer codes of the plant's contact mode parameter.
+CONTACT_MODE_CODES = {"bilateral": 0, "unilateral": 1, "none": 2}
+#: Integer codes of the reference generator's profile kinds.
+PROFILE_CODES = {"constant": 0, "step": 1, "smooth_step": 2, "sinusoid": 3, "ramp": 4}
+
+#: SI base-unit exponents of every unit used (kg, m, s, rad) for UnitDefinitions.
+UNITS_SI = {
+    "1": {}, "m": {"m": 1}, "rad": {"rad": 1}, "m/s": {"m": 1, "s": -1}, "rad/s": {"rad": 1, "s": -1},
+    "m/s2": {"m": 1, "s": -2}, "N": {"kg": 1, "m": 1, "s": -2}, "N.m": {"kg": 1, "m": 2, "s": -2},
+    "kg": {"kg": 1}, "kg.m": {"kg": 1, "m": 1}, "kg.m2": {"kg": 1, "m": 2}, "m3": {"m": 3},
+    "kg/m3": {"kg": 1, "m": -3}, "s": {"s": 1}, "1/s": {"s": -1}, "1/s2": {"s": -2},
+    "N.s": {"kg": 1, "m": 1, "s": -1},
+    "N.s/m": {"kg": 1, "s": -1}, "N.m.s/rad": {"kg": 1, "m": 2, "s": -1, "rad": -1},
+    "N.s2/m2": {"kg": 1, "m": -1}, "N.m.s2/rad2": {"kg": 1, "m": 2, "rad": -2},
+}
+
+
+@dataclass(frozen=True)
+class Var:
+    """One scalar variable. causality: input | output | parameter; type: Real | Integer."""
+
+    name: str
+    causality: str
+    unit: str = "1"
+    start: float = 0.0
+    description: str = ""
+    type: str = "Real"
+    min: float | None = None
+    max: float | None = None
+    depends_on: tuple[str, ...] = ()   # outputs: the inputs with direct feedthrough
+
+
+def _vec(prefix, names, causality, units, desc, starts=None, **kw):
+    starts = starts or (0.0,) * len(names)
+    return [Var(f"{prefix}.{n}", causality, u, s, f"{desc} ({n})", **kw)
+            for n, u, s in zip(names, units, starts)]
+
+
+def _wall_geometry(wall) -> list[Var]:
+    out = []
+    out += [Var(f"wall.n.{c}", "parameter", "1", wall.n[i], f"Wall unit normal (NED), {c}; points into free space")
+            for i, c in enumerate("xyz")]
+    out.append(Var("wall.d", "parameter", "m", wall.d, "Wall offset: the wall is n.p = d"))
+    out += [Var(f"wall.r_c.{c}", "parameter", "m", wall.r_c[i], f"Contact point in the body frame, {c}")
+            for i, c in enumerate("xyz")]
+    return out
+
+
+def _vehicle_units(name: str) -> str:
+    if name in ("mass",):
+        return "kg"
+    if name == "volume":
+        return "m3"
+    if name == "rho":
+        return "kg/m3"
+    if name == "g":
+        return "m/s2"
+    if name.startswith(("r_g.", "r_b.")):
+        return "m"
+    if name.startswith("I_o_"):
+        return "kg.m2"
+    if name.startswith("M_A_"):
+        i, j = int(name[4]), int(name[5])
+        return "kg" if i <= 3 and j <= 3 else ("kg.m2" if i > 3 and j > 3 else "kg.m")
+    dof = name.split(".")[1]
+    rot = DOF_NAMES.index(dof) >= 3
+    if name.startswith("D_lin."):
+        return "N.m.s/rad" if rot else "N.s/m"
+    return "N.m.s2/rad2" if rot else "N.s2/m2"
+
+
+def plant_variables(vehicle, wall) -> list[Var]:
+    """SubmarinePlant: input u; outputs q, v, q_dot, lambda, varphi, F_c; vehicle/wall parameters."""
+    fb = tuple(f"u.{n}" for n in U_NAMES)
+    out: list[Var] = []
+    out += _vec("u", U_NAMES, "input", _FRC, "Thrust wrench, body frame")
+    out += _vec("q", Q_NAMES, "output", _LIN, "Generalized coordinates, NED position and roll-pitch-yaw")
+    out += _vec("v", V_NAMES, "output", _VEL, "Body-frame velocity")
+    out += _vec("q_dot", Q_NAMES, "output", _VEL, "Time derivative of q")
+    out.append(Var("lambda", "output", "N", 0.0, "Normal contact force; > 0: the wall pushes the vehicle",
+                   depends_on=fb))
+    out.append(Var("varphi", "output", "m", 0.0, "Constraint value n.(p + R r_c) - d (> 0: off the wall)"))
+    out += [Var(f"F_c.{c}", "output", u, 0.0, f"Contact wrench of the wall on the vehicle, NED, {c}",
+                depends_on=fb)
+            for c, u in zip(("fx", "fy", "fz", "mx", "my", "mz"), _FRC)]
+    for k, val in vehicle.to_flat().items():
+        lo = 0.0 if k in ("mass", "volume", "rho", "g") else None
+        hi = 0.0 if k.startswith("D_") else None
+        out.append(Var(f"vehicle.{k}", "parameter", _vehicle_units(k), val, f"Vehicle parameter {k} "
+                       f"(default: {vehicle.name})", min=lo, max=hi))
+    out += _wall_geometry(wall)
+    out.append(Var("wall.P", "parameter", "1/s2", wall.P, "Constraint stabilization P of eq. (17)", min=0.0))
+    out.append(Var("wall.D", "parameter", "1/s", wall.D, "Constraint stabilization D of eq. (17)", min=0.0))
+    out.append(Var("wall.mode", "parameter", "1", CONTACT_MODE_CODES[wall.mode],
+                   "Contact mode: 0 bilateral (paper), 1 unilateral, 2 none", type="Integer", min=0, max=2))
+    out += _vec("q0", Q_NAMES, "parameter", _LIN, "Initial q", starts=(2.0, 0.0, 1.0, 0.0, 0.0, 0.0))
+    out += _vec("v0", V_NAMES, "parameter", _VEL, "Initial v")
+    return out
+
+
+def _controller_io() -> list[Var]:
+    ins = []
+    ins += _vec("q", Q_NAMES, "input", _LIN, "Measured q")
+    ins += _vec("v", V_NAMES, "input", _VEL, "Measured body-frame velocity")
+    ins.append(Var("lambda", "input", "N", 0.0, "Measured normal contact force"))
+    ins += _vec("q_d", Q_NAMES, "input", _LIN, "Desired q")
+    ins += _vec("q_dot_d", Q_NAMES, "input", _VEL, "Desired q_dot")
+    ins.append(Var("lambda_d", "input", "N", 0.0, "Desired normal contact force"))
+    all_in = tuple(v.name for v in ins)
+    outs = []
+    outs += _vec("u", U_NAMES, "output", _FRC, "Thrust wrench command, body frame", depends_on=all_in)
+    outs += _vec("S_qp", Q_NAMES, "output", _VEL, "Position manifold S_qp, eq. (26)", depends_on=all_in)
+    outs.append(Var("S_qF", "output", "N.s", 0.0, "Force manifold S_qF, eq. (29)", depends_on=all_in))
+    return ins + outs
+
+
+def _m_hat(vehicle) -> list[Var]:
+    units = ("kg", "kg", "kg", "kg.m2", "kg.m2", "kg.m2")
+    return [Var(f"M_hat.{d}", "parameter", u, m, f"Diagonal of M_v used to scale the gains, {d} "
+                f"(default: {vehicle.name})", min=0.0)
+            for d, u, m in zip(DOF_NAMES, units, vehicle.M_hat())]
+
+
+def _timing() -> list[Var]:
+    return [Var("expected_step", "parameter", "s", 5e-5,
+                "Communication step the importer will use (for the stability-bound check at initialization)",
+                min=0.0)]
+
+
+def sliding_pd_variables(vehicle, wall, gains) -> list[Var]:
+    g = gains
+    params = [
+        Var("alpha", "parameter", "1/s", g.alpha, "Decay rate of S_dp, eq. (25)", min=0.0),
+        Var("beta", "parameter", "1", g.beta, "Force-manifold weight beta, eq. (30)", min=0.0),
+        Var("gamma1", "parameter", "1", g.gamma1, "Sign-integral gain gamma1, eq. (32)", min=0.0),
+        Var("gamma2", "parameter", "1", g.gamma2, "Sign-integral gain gamma2, eqs. (33)-(34)", min=0.0),
+        Var("k_d", "parameter", "1/s", g.k_d, "K_d = k_d diag(M_hat), eq. (34)", min=0.0),
+        Var("sigma", "parameter", "1/s", g.sigma, "Position error weight sigma, eq. (24)", min=0.0),
+        Var("eta", "parameter", "1/s", g.eta, "Force integral gain eta, eq. (34)", min=0.0),
+        Var("mu", "parameter", "1", g.mu, "tanh slope mu, eq. (34)", min=0.0),
+    ]
+    return _controller_io() + params + _m_hat(vehicle) + _wall_geometry(wall) + _timing()
+
+
+def pd_variables(vehicle, wall, gains) -> list[Var]:
+    g = gains
+    params = [
+        Var("k_p", "parameter", "1/s2", g.k_p, "K_p = k_p diag(M_hat)", min=0.0),
+        Var("k_d", "parameter", "1/s", g.k_d, "K_d = k_d diag(M_hat)", min=0.0),
+        Var("sigma", "parameter", "1/s", g.sigma, "sigma of the S_qp diagnostic, eq. (24)", min=0.0),
+        Var("alpha", "parameter", "1/s", g.alpha, "alpha of the S_qp diagnostic, eq. (25)", min=0.0),
+    ]
+    return _controller_io() + params + _m_hat(vehicle) + _wall_geometry(wall) + _timing()
+
+
+REFERENCE_CHANNELS = Q_NAMES + ("lambda",)
+
+
+def reference_variables(reference) -> list[Var]:
+    """ReferenceGenerator: outputs q_d, q_dot_d, lambda_d; one profile per channel as parameters."""
+    outs = []
+    outs += _vec("q_d", Q_NAMES, "output", _LIN, "Desired q")
+    outs += _vec("q_dot_d", Q_NAMES, "output", _VEL, "Desired q_dot")
+    outs.append(Var("lambda_d", "output", "N", 0.0, "Desired normal contact force"))
+    params = []
+    profiles = tuple(reference.q) + (reference.lam,)
+    units = _LIN + ("N",)
+    for ch, prof, unit in zip(REFERENCE_CHANNELS, profiles, units):
+        p = f"ref.{ch}"
+        params += [
+            Var(f"{p}.kind", "parameter", "1", PROFILE_CODES[prof.kind],
+                "Profile: 0 constant, 1 step, 2 smooth_step, 3 sinusoid, 4 ramp", type="Integer", min=0, max=4),
+            Var(f"{p}.value", "parameter", unit, prof.value, "Constant / initial value / offset"),
+            Var(f"{p}.amplitude", "parameter", unit, prof.amplitude, "Step height or sinusoid amplitude"),
+            Var(f"{p}.t0", "parameter", "s", prof.t0, "Start time of the step / ramp; sinusoid time origin"),
+            Var(f"{p}.duration", "parameter", "s", prof.duration, "Duration of smooth_step or ramp", min=0.0),
+            Var(f"{p}.period", "parameter", "s", prof.period, "Sinusoid period", min=0.0),
+            Var(f"{p}.phase", "parameter", "rad", prof.phase, "Sinusoid phase"),
+        ]
+    return outs + params

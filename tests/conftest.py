@@ -1,0 +1,62 @@
+"""Shared fixtures for the core test suite (tests/test_core_*.py).
+
+Helpers that the tests use as *independent* references (rotation matrices from scipy, the Euler-rate
+map written out by hand) live here so that no test checks the core against the core.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from subcontact.core.vehicle import load_vehicle
+
+
+@pytest.fixture(scope="session")
+def rexrov():
+    return load_vehicle("rexrov")
+
+
+@pytest.fixture(scope="session")
+def bluerov():
+    return load_vehicle("bluerov2_heavy")
+
+
+def R_scipy(phi: float, theta: float, psi: float) -> np.ndarray:
+    """Body -> NED rotation R = Rz(psi) Ry(theta) Rx(phi) (intrinsic Z-Y'-X''), from scipy."""
+    return Rotation.from_euler("ZYX", [psi, theta, phi]).as_matrix()
+
+
+def T_inv_hand(phi: float, theta: float) -> np.ndarray:
+    """omega_body = T^{-1}(phi, theta) (phi, theta, psi)_dot, written out (Fossen 2011 eq. (2.28))."""
+    cph, sph, cth, sth = math.cos(phi), math.sin(phi), math.cos(theta), math.sin(theta)
+    return np.array([[1.0, 0.0, -sth], [0.0, cph, cth * sph], [0.0, -sph, cth * cph]])
+
+
+def skew_hand(r) -> np.ndarray:
+    x, y, z = r
+    return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+
+
+class _Indep:
+    """Namespace of independent reference helpers, exposed as the ``indep`` fixture."""
+
+    R = staticmethod(R_scipy)
+    T_inv = staticmethod(T_inv_hand)
+    skew = staticmethod(skew_hand)
+
+    @staticmethod
+    def J_v(q) -> np.ndarray:
+        """J_v(q) = diag(R^T, T^{-1}) (paper eq. (2)) from scipy's rotation and the hand T^{-1}."""
+        J = np.zeros((6, 6))
+        J[0:3, 0:3] = R_scipy(q[3], q[4], q[5]).T
+        J[3:6, 3:6] = T_inv_hand(q[3], q[4])
+        return J
+
+
+@pytest.fixture(scope="session")
+def indep():
+    return _Indep
