@@ -110,6 +110,32 @@ class _Unit:
         self._step = f["fmi2DoStep"] if f else None
 
 
+_EXTRACTED: dict[str, tuple[str, object]] = {}
+
+
+def _extracted(fmu_path: str):
+    """Unzip an FMU once per process and keep it: a Python FMU's modules stay imported (and refer to
+    their files) after the instance is freed, so the directory must outlive every run."""
+    import atexit
+    import hashlib
+    import shutil
+
+    from fmpy import extract, read_model_description
+
+    digest = hashlib.sha256(Path(fmu_path).read_bytes()).hexdigest()
+    if digest not in _EXTRACTED:
+        md = read_model_description(fmu_path)
+        ud = extract(fmu_path)
+        atexit.register(shutil.rmtree, ud, True)
+        _EXTRACTED[digest] = (ud, md)
+    return _EXTRACTED[digest]
+
+
+def _log_tail(log_sink, name) -> str:
+    logs = log_sink.pop(name, [])
+    return ("; FMU log: " + " | ".join(logs[-5:])) if logs else ""
+
+
 def _status_error(unit: _Unit, call: str, status: int, t: float | None = None) -> MasterError:
     when = f" at t = {t:.9g} s" if t is not None else ""
     logs = unit.log_sink.pop(unit.name, [])
@@ -135,7 +161,6 @@ class Master:
     # ------------------------------------------------------------------------------------------
     def run(self, t0: float, t_stop: float, h: float, decimation: int = 1, progress: bool = False,
             progress_desc: str = "co-simulation") -> CosimResult:
-        from fmpy import extract, read_model_description
         from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
                                fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
         from fmpy.fmi1 import calloc, free
@@ -173,8 +198,7 @@ class Master:
                 if key not in unzip:
                     if not Path(key).is_file():
                         raise MasterError(f"instance '{inst.name}': FMU file not found: {inst.fmu}")
-                    md = read_model_description(key)
-                    unzip[key] = (extract(key), md)
+                    unzip[key] = _extracted(key)
                 ud, md = unzip[key]
                 if inst.name in units:
                     raise MasterError(f"duplicate instance name '{inst.name}'")
@@ -217,7 +241,11 @@ class Master:
             # instantiate and initialize
             for inst in self.instances:
                 u = units[inst.name]
-                u.slave.instantiate(callbacks=callbacks, loggingOn=self.logging_on)
+                try:
+                    u.slave.instantiate(callbacks=callbacks, loggingOn=self.logging_on)
+                except Exception as exc:  # noqa: BLE001 - fmpy raises a bare Exception here
+                    raise MasterError(f"instance '{u.name}': could not instantiate {inst.fmu}: {exc}"
+                                      + _log_tail(log_sink, u.name)) from None
                 u.instantiated = True
                 u.slave.setupExperiment(startTime=t0, stopTime=t_stop)
                 u.slave.enterInitializationMode()
@@ -238,9 +266,6 @@ class Master:
                         u.slave.freeInstance()
                     except Exception:  # noqa: BLE001
                         pass
-            import shutil
-            for ud, _ in unzip.values():
-                shutil.rmtree(ud, ignore_errors=True)
 
     def _apply_start_values(self, u: _Unit, values: dict):
         for name, val in values.items():

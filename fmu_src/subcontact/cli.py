@@ -1,0 +1,141 @@
+"""Command line: ``subcontact build | run | validate | list | plot``.
+
+Exit status: 0 success, 1 failed run, 2 bad usage or bad scenario; always a one-line reason on stderr.
+Each branch calls a library function; nothing here computes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+__all__ = ["main"]
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # exit 2 with one line
+        self.print_usage(sys.stderr)
+        print(f"subcontact: error: {message}", file=sys.stderr)
+        raise SystemExit(2)
+
+
+def _fail(code: int, msg: str) -> int:
+    print(f"subcontact: error: {msg}", file=sys.stderr)
+    return code
+
+
+def _cmd_build(a) -> int:
+    from .build import build_all
+    for model, path in build_all(Path(a.out)).items():
+        print(f"{model}: {path}")
+    return 0
+
+
+def _cmd_run(a) -> int:
+    from .cosim.master import MasterError
+    from .runner import format_summary, run_scenario
+    from .scenario import ScenarioError, load_scenario
+
+    try:
+        scen = load_scenario(a.scenario)
+    except ScenarioError as exc:
+        return _fail(2, str(exc))
+    if a.stop is not None and not (scen.start < a.stop <= scen.stop):
+        return _fail(2, f"--stop {a.stop} must be in ({scen.start}, {scen.stop}]")
+    out = Path(a.out) if a.out else Path("results") / scen.name
+    try:
+        summaries = run_scenario(scen, out, fmu_dir=Path(a.fmus) if a.fmus else None, quiet=a.quiet,
+                                 stop=a.stop, figures=(False if a.no_figures else None))
+    except MasterError as exc:
+        return _fail(1, f"run failed: {exc}")
+    except KeyboardInterrupt:
+        return _fail(1, "interrupted; no partial result file was written")
+    if not a.quiet:
+        print(format_summary(summaries))
+    print(f"results: {out.resolve()} (CSV per run, summary.json, metadata.json"
+          f"{', figures fig*.png' if scen.figures and not a.no_figures else ''})")
+    return 0
+
+
+def _cmd_validate(a) -> int:
+    from fmpy.validation import validate_fmu
+
+    from .build import FMUS
+    from .runner import ensure_fmus
+
+    fmu_dir = ensure_fmus(Path(a.fmus) if a.fmus else None)
+    bad = 0
+    for d in FMUS:
+        p = fmu_dir / f"{d.model}.fmu"
+        problems = validate_fmu(str(p))
+        print(f"{d.model}: {'OK' if not problems else str(len(problems)) + ' problem(s)'}")
+        for pr in problems:
+            print(f"  {pr}")
+        bad += len(problems)
+    return 1 if bad else 0
+
+
+def _cmd_list(a) -> int:
+    from .build import FMUS, repo_root
+    from .scenario import ScenarioError, load_scenario
+
+    print("scenarios:")
+    for p in sorted((repo_root() / "scenarios").glob("*.toml")):
+        try:
+            s = load_scenario(p)
+            print(f"  {p.relative_to(repo_root())}: {s.description}")
+        except ScenarioError as exc:
+            print(f"  {p.relative_to(repo_root())}: INVALID: {exc}")
+    print("FMUs:")
+    for d in FMUS:
+        print(f"  {d.model} ({d.script})")
+    return 0
+
+
+def _cmd_plot(a) -> int:
+    from .plots import plot_results
+    d = Path(a.results_dir)
+    if not (d / "metadata.json").is_file():
+        return _fail(2, f"{d}: not a results directory (no metadata.json)")
+    for p in plot_results(d):
+        print(p)
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="subcontact", description="Co-simulate an underwater vehicle in contact with a wall "
+                "(Olguin-Diaz & Parra-Vega) from scenario files, with FMI 2.0 FMUs.")
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    b = sub.add_parser("build", help="build the four FMUs from the sources")
+    b.add_argument("--out", default="build/fmus", help="output directory (default: build/fmus)")
+    b.set_defaults(func=_cmd_build)
+    r = sub.add_parser("run", help="co-simulate a scenario file and write results and figures")
+    r.add_argument("scenario", help="scenario TOML file, e.g. scenarios/paper_setpoint.toml")
+    r.add_argument("--out", help="results directory (default: results/<scenario name>)")
+    r.add_argument("--quiet", action="store_true", help="no progress bar and no summary table")
+    r.add_argument("--stop", type=float, help="stop earlier than the scenario's experiment.stop (s)")
+    r.add_argument("--fmus", help="directory of built FMUs (default: build/fmus, built when missing or stale)")
+    r.add_argument("--no-figures", action="store_true", help="do not draw the figures")
+    r.set_defaults(func=_cmd_run)
+    v = sub.add_parser("validate", help="validate the built FMUs with fmpy")
+    v.add_argument("--fmus", help="directory of built FMUs (default: build/fmus)")
+    v.set_defaults(func=_cmd_validate)
+    ls = sub.add_parser("list", help="list the shipped scenarios and FMUs")
+    ls.set_defaults(func=_cmd_list)
+    pl = sub.add_parser("plot", help="(re)draw the figures of a results directory")
+    pl.add_argument("results_dir")
+    pl.set_defaults(func=_cmd_plot)
+    return p
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except KeyboardInterrupt:
+        return _fail(1, "interrupted")
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

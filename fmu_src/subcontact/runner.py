@@ -1,0 +1,263 @@
+"""Run a scenario: co-simulate each run's FMUs with the fmpy master, write results atomically.
+
+Results under ``out_dir``: ``<run>.csv`` per run, ``summary.json``, ``metadata.json``, figures.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+import platform
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from . import __version__
+from .build import FMUS, build_all, repo_root, source_digest
+from .cosim.master import Connection, Instance, Master
+from .fmu_glue.specs import CONTACT_MODE_CODES, PROFILE_CODES, Q_NAMES, U_NAMES, V_NAMES, REFERENCE_CHANNELS
+from .loop import COLUMNS
+from .scenario import CONTROLLERS, Scenario
+
+__all__ = ["run_scenario", "ensure_fmus", "closed_loop", "write_csv_atomic", "column_units", "summarize"]
+
+
+def default_fmu_dir() -> Path:
+    return repo_root() / "build" / "fmus"
+
+
+def ensure_fmus(fmu_dir: Path | None = None, quiet: bool = True) -> Path:
+    """Build the FMUs into fmu_dir unless they exist and were built from the current sources."""
+    import zipfile
+    fmu_dir = Path(fmu_dir or default_fmu_dir())
+    digest = source_digest()
+    stale = []
+    for d in FMUS:
+        p = fmu_dir / f"{d.model}.fmu"
+        try:
+            with zipfile.ZipFile(p) as z:
+                md = z.read("modelDescription.xml").decode()
+            if f"+{digest}" not in md:
+                stale.append(d.model)
+        except (FileNotFoundError, zipfile.BadZipFile, KeyError):
+            stale.append(d.model)
+    if stale:
+        if not quiet:
+            print(f"building FMUs into {fmu_dir} ({', '.join(stale)})", file=sys.stderr)
+        build_all(fmu_dir, models=stale)
+    return fmu_dir
+
+
+def column_units() -> dict[str, str]:
+    lin = ("m", "m", "m", "rad", "rad", "rad")
+    vel = ("m/s", "m/s", "m/s", "rad/s", "rad/s", "rad/s")
+    frc = ("N", "N", "N", "N.m", "N.m", "N.m")
+    u = {"time": "s", "lambda": "N", "varphi": "m", "S_qF": "N.s", "lambda_d": "N"}
+    for i, n in enumerate(Q_NAMES):
+        u[f"q.{n}"] = lin[i]
+        u[f"q_dot.{n}"] = vel[i]
+        u[f"S_qp.{n}"] = vel[i]
+        u[f"q_d.{n}"] = lin[i]
+        u[f"q_dot_d.{n}"] = vel[i]
+    for i, n in enumerate(V_NAMES):
+        u[f"v.{n}"] = vel[i]
+    for i, n in enumerate(U_NAMES):
+        u[f"u.{n}"] = frc[i]
+    return u
+
+
+def closed_loop(scen: Scenario, run, fmu_dir: Path):
+    """(instances, connections, record) of the reference -> controller -> plant loop of one run."""
+    fmu_dir = Path(fmu_dir)
+    ref_start = {}
+    for ch, p in zip(REFERENCE_CHANNELS, tuple(scen.reference.q) + (scen.reference.lam,)):
+        ref_start[f"ref.{ch}.kind"] = PROFILE_CODES[p.kind]
+        for f in ("value", "amplitude", "t0", "duration", "period", "phase"):
+            ref_start[f"ref.{ch}.{f}"] = getattr(p, f)
+    w = scen.wall
+    geometry = {"wall.n.x": w.n[0], "wall.n.y": w.n[1], "wall.n.z": w.n[2], "wall.d": w.d,
+                "wall.r_c.x": w.r_c[0], "wall.r_c.y": w.r_c[1], "wall.r_c.z": w.r_c[2]}
+    g = run.gains
+    ctrl_start = {k: v for k, v in g.__dict__.items() if k != "M_hat"}
+    from .core.vehicle import DOF_NAMES
+    ctrl_start.update({f"M_hat.{d}": m for d, m in zip(DOF_NAMES, g.M_hat)})
+    ctrl_start.update(geometry)
+    ctrl_start["expected_step"] = scen.step
+    plant_start = {f"vehicle.{k}": v for k, v in scen.vehicle.to_flat().items()}
+    plant_start.update(geometry)
+    plant_start.update({"wall.P": w.P, "wall.D": w.D, "wall.mode": CONTACT_MODE_CODES[w.mode]})
+    plant_start.update({f"q0.{n}": x for n, x in zip(Q_NAMES, scen.q0)})
+    plant_start.update({f"v0.{n}": x for n, x in zip(V_NAMES, scen.v0)})
+    instances = [
+        Instance("reference", fmu_dir / "ReferenceGenerator.fmu", ref_start),
+        Instance("controller", fmu_dir / f"{CONTROLLERS[run.controller]}.fmu", ctrl_start),
+        Instance("plant", fmu_dir / "SubmarinePlant.fmu", plant_start),
+    ]
+    con = []
+    for n in Q_NAMES:
+        con += [Connection(f"reference.q_d.{n}", f"controller.q_d.{n}"),
+                Connection(f"reference.q_dot_d.{n}", f"controller.q_dot_d.{n}"),
+                Connection(f"plant.q.{n}", f"controller.q.{n}")]
+    con += [Connection(f"plant.v.{n}", f"controller.v.{n}") for n in V_NAMES]
+    con += [Connection("plant.lambda", "controller.lambda"), Connection("reference.lambda_d", "controller.lambda_d")]
+    con += [Connection(f"controller.u.{n}", f"plant.u.{n}") for n in U_NAMES]
+    owner = {"q": "plant", "v": "plant", "q_dot": "plant", "lambda": "plant", "varphi": "plant",
+             "u": "controller", "S_qp": "controller", "S_qF": "controller",
+             "q_d": "reference", "q_dot_d": "reference", "lambda_d": "reference"}
+    record = [(c, f"{owner[c.split('.')[0]]}.{c}") for c in COLUMNS[1:]]
+    return instances, con, record
+
+
+def write_csv_atomic(path: Path, columns, data: np.ndarray):
+    """Write a CSV through a temporary file and rename: a failure never leaves a truncated file."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w") as fh:
+            fh.write(",".join(columns) + "\n")
+            np.savetxt(fh, data, delimiter=",", fmt="%.17g")
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except FileNotFoundError:
+            pass
+        raise
+
+
+def write_json_atomic(path: Path, obj):
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w") as fh:
+            json.dump(obj, fh, indent=2, default=_jsonable)
+            fh.write("\n")
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except FileNotFoundError:
+            pass
+        raise
+
+
+def _jsonable(o):
+    if isinstance(o, (np.floating, np.integer)):
+        return o.item()
+    if isinstance(o, (tuple, set)):
+        return list(o)
+    if isinstance(o, Path):
+        return str(o)
+    return str(o)
+
+
+def _settling_time(t, e, band):
+    """First time after which |e| <= band for the rest of the record (nan if never)."""
+    outside = np.nonzero(np.abs(e) > band)[0]
+    if len(outside) == 0:
+        return float(t[0])
+    if outside[-1] == len(t) - 1:
+        return float("nan")
+    return float(t[outside[-1] + 1])
+
+
+def summarize(columns, data, transient: float) -> dict:
+    """Final errors, 2% settling times, max |lambda~| after the transient, RMS errors."""
+    col = {c: data[:, i] for i, c in enumerate(columns)}
+    t = col["time"]
+    after = t >= t[0] + transient
+    out = {"final_error": {}, "settling_time_2pct": {}, "rms_error": {}}
+    for n in Q_NAMES:
+        e = col[f"q.{n}"] - col[f"q_d.{n}"]
+        out["final_error"][f"q.{n}"] = float(e[-1])
+        out["rms_error"][f"q.{n}"] = float(np.sqrt(np.mean(e ** 2)))
+        e0 = abs(e[0])
+        if e0 > 1e-9:
+            out["settling_time_2pct"][f"q.{n}"] = _settling_time(t, e, 0.02 * e0)
+    el = col["lambda"] - col["lambda_d"]
+    out["final_error"]["lambda"] = float(el[-1])
+    out["rms_error"]["lambda"] = float(np.sqrt(np.mean(el ** 2)))
+    lam_scale = max(float(np.max(np.abs(col["lambda_d"]))), 1e-9)
+    out["settling_time_2pct"]["lambda"] = _settling_time(t, el, 0.02 * lam_scale)
+    out["transient"] = transient
+    out["max_abs_lambda_error_after_transient"] = float(np.max(np.abs(el[after]))) if after.any() else float("nan")
+    out["max_abs_lambda_after_transient"] = float(np.max(np.abs(col["lambda"][after]))) if after.any() else float("nan")
+    return out
+
+
+def _sha256(p: Path) -> str:
+    return hashlib.sha256(Path(p).read_bytes()).hexdigest()
+
+
+def _versions() -> dict:
+    import fmpy
+    import scipy
+    out = {"subcontact": __version__, "fmpy": fmpy.__version__, "numpy": np.__version__,
+           "scipy": scipy.__version__, "python": platform.python_version(), "platform": platform.platform()}
+    try:
+        import pythonfmu
+        out["pythonfmu"] = pythonfmu.__version__
+    except ImportError:  # pragma: no cover
+        pass
+    return out
+
+
+def run_scenario(scen: Scenario, out_dir: Path, fmu_dir: Path | None = None, quiet: bool = False,
+                 stop: float | None = None, figures: bool | None = None, warn=None) -> dict:
+    """Run every run of the scenario; returns {run name: summary}. Writes all result files."""
+    out_dir = Path(out_dir)
+    fmu_dir = ensure_fmus(fmu_dir, quiet=quiet)
+    t_stop = scen.stop if stop is None else stop
+    summaries, files, perf = {}, {}, {}
+    results = {}
+    for run in scen.runs:
+        instances, con, record = closed_loop(scen, run, fmu_dir)
+        master = Master(instances, con, record, algorithm=scen.algorithm, warn=warn)
+        est = (t_stop - scen.start) / scen.step * 1.5e-4
+        res = master.run(scen.start, t_stop, scen.step, decimation=scen.decimation,
+                         progress=(not quiet and est > 2.0), progress_desc=f"{scen.name}/{run.name}")
+        write_csv_atomic(out_dir / f"{run.name}.csv", res.columns, res.data)
+        summaries[run.name] = summarize(res.columns, res.data, scen.transient)
+        perf[run.name] = {"steps": res.steps, "wall_time_s": res.wall_time,
+                          "us_per_step": 1e6 * res.wall_time / res.steps,
+                          "real_time_factor": (t_stop - scen.start) / res.wall_time if res.wall_time else None}
+        summaries[run.name]["performance"] = perf[run.name]
+        files[run.name] = str(out_dir / f"{run.name}.csv")
+        results[run.name] = res
+        fmus_used = {i.name: {"file": str(i.fmu), "sha256": _sha256(i.fmu)} for i in instances}
+    write_json_atomic(out_dir / "summary.json", summaries)
+    meta = {"units": column_units(), "scenario": scen.resolved(), "stop_used": t_stop,
+            "versions": _versions(), "fmus": {r.name: fmus_used for r in scen.runs}, "files": files}
+    for r in scen.runs:
+        instances, _, _ = closed_loop(scen, r, fmu_dir)
+        meta["fmus"][r.name] = {i.name: {"file": str(i.fmu), "sha256": _sha256(i.fmu)} for i in instances}
+    write_json_atomic(out_dir / "metadata.json", meta)
+    if (scen.figures if figures is None else figures):
+        from .plots import plot_results
+        plot_results(out_dir)
+    return summaries
+
+
+def format_summary(summaries: dict) -> str:
+    rows = [("run", "lambda err end [N]", "max|lambda err| after transient [N]", "t_s lambda 2% [s]",
+             "z err end [m]", "theta err end [deg]", "t_s z 2% [s]", "RMS z err [m]", "us/step")]
+    for name, s in summaries.items():
+        rows.append((
+            name,
+            f"{s['final_error']['lambda']:.4g}",
+            f"{s['max_abs_lambda_error_after_transient']:.4g}",
+            f"{s['settling_time_2pct'].get('lambda', float('nan')):.4g}",
+            f"{s['final_error']['q.z']:.3g}",
+            f"{math.degrees(s['final_error']['q.theta']):.3g}",
+            f"{s['settling_time_2pct'].get('q.z', float('nan')):.4g}",
+            f"{s['rms_error']['q.z']:.3g}",
+            f"{s.get('performance', {}).get('us_per_step', float('nan')):.1f}",
+        ))
+    widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
+    return "\n".join("  ".join(c.rjust(w) for c, w in zip(r, widths)) for r in rows)
