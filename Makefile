@@ -18,6 +18,7 @@ build: venv
 	$(PY) -m subcontact build --out build/fmus
 
 run: venv
+	$(PY) -m subcontact build --out build/fmus
 	$(PY) -m subcontact run scenarios/paper_setpoint.toml --out results/paper_setpoint
 
 test: venv

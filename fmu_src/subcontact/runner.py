@@ -136,7 +136,7 @@ def write_json_atomic(path: Path, obj):
     fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
     try:
         with os.fdopen(fd, "w") as fh:
-            json.dump(obj, fh, indent=2, default=_jsonable)
+            json.dump(_no_nan(obj), fh, indent=2, default=_jsonable, allow_nan=False)
             fh.write("\n")
         os.replace(tmp, path)
     except BaseException:
@@ -145,6 +145,17 @@ def write_json_atomic(path: Path, obj):
         except FileNotFoundError:
             pass
         raise
+
+
+def _no_nan(o):
+    """Strict JSON: NaN/inf (e.g. a settling time never reached) become null."""
+    if isinstance(o, dict):
+        return {k: _no_nan(v) for k, v in o.items()}
+    if isinstance(o, (list, tuple)):
+        return [_no_nan(v) for v in o]
+    if isinstance(o, (float, np.floating)) and not math.isfinite(o):
+        return None
+    return o
 
 
 def _jsonable(o):
@@ -244,6 +255,10 @@ def run_scenario(scen: Scenario, out_dir: Path, fmu_dir: Path | None = None, qui
     return summaries
 
 
+def _g(x) -> str:
+    return "never" if x is None or (isinstance(x, float) and not math.isfinite(x)) else f"{x:.4g}"
+
+
 def format_summary(summaries: dict) -> str:
     rows = [("run", "lambda err end [N]", "max|lambda err| after transient [N]", "t_s lambda 2% [s]",
              "z err end [m]", "theta err end [deg]", "t_s z 2% [s]", "RMS z err [m]", "us/step")]
@@ -252,10 +267,10 @@ def format_summary(summaries: dict) -> str:
             name,
             f"{s['final_error']['lambda']:.4g}",
             f"{s['max_abs_lambda_error_after_transient']:.4g}",
-            f"{s['settling_time_2pct'].get('lambda', float('nan')):.4g}",
+            _g(s['settling_time_2pct'].get('lambda')),
             f"{s['final_error']['q.z']:.3g}",
             f"{math.degrees(s['final_error']['q.theta']):.3g}",
-            f"{s['settling_time_2pct'].get('q.z', float('nan')):.4g}",
+            _g(s['settling_time_2pct'].get('q.z')),
             f"{s['rms_error']['q.z']:.3g}",
             f"{s.get('performance', {}).get('us_per_step', float('nan')):.1f}",
         ))
