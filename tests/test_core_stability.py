@@ -120,8 +120,23 @@ def test_loop_diverges_above_bound(rexrov, gains, algorithm, factor, horizon):
     print(f"\n[bound] {algorithm} h = {factor} h_max = {h:.4g} s: |lambda-170| > 1e4 N first at "
           f"{first if first is None else f'{first * 1e3:.2f} ms'}")
     assert bad.any(), f"no divergence within {horizon} s (max |lambda-170| = {np.nanmax(err):.3g})"
-    # it is the sampled force loop: the early error grows geometrically, alternating in sign for GS
-    assert first is not None and first < horizon
+    # It is the sampled force loop that diverges, at the rate the linear analysis predicts:
+    # GS root 1 - hG (real, alternating sign), Jacobi roots of z^2 - z + hG (modulus sqrt(hG)).
+    # Differences of lambda remove the slow posture-driven part; for Jacobi's complex roots the
+    # envelope (max over 12 samples, about two oscillation periods) is used.
+    G = force_loop_bound(gains, rexrov, Wall(), Q0).G
+    dl = np.diff(res["lambda"])
+    if algorithm == "gauss-seidel":
+        predicted, W, a, b = abs(1.0 - h * G), 1, 10, 40
+        sg = np.sign(dl[a:b + 1])
+        assert np.all(sg[1:] == -sg[:-1])                         # alternating sign
+    else:
+        predicted, W, a, b = math.sqrt(h * G), 12, 10, 130
+    env = lambda i: np.abs(dl[i:i + W]).max()
+    measured = (env(b) / env(a)) ** (1.0 / (b - a))
+    print(f"[bound]   growth per step: measured {measured:.5f}, linear analysis {predicted:.5f}")
+    assert np.isfinite(measured)
+    assert math.log(measured) == pytest.approx(math.log(predicted), rel=0.1)
 
 
 @pytest.mark.xfail(strict=True, reason="core bug: stability.force_loop_bound reports h_no_ringing = 1/G "
