@@ -14,6 +14,16 @@ _specs = importlib.import_module(PACKAGE + ".fmu_glue.specs")
 _cslave = importlib.import_module(PACKAGE + ".fmu_glue.controller_slave")
 
 _VARIABLES = None
+
+
+def _preset_file(resources):
+    """The default vehicle file inside this FMU's resources/ (the package's own copy in development)."""
+    from pathlib import Path
+    if resources:
+        p = Path(resources) / PACKAGE / "vehicles" / "rexrov.toml"
+        if p.is_file():
+            return p
+    return "rexrov"
 _GAINS = ("k_p", "k_d", "sigma", "alpha")
 
 
@@ -23,10 +33,10 @@ class PDController(_cslave.ControllerSlave):
     description = "PD posture controller of the paper's Sec. 4 (baseline), u = J_v^-T (-K_p q~ - K_d q~dot)"
 
     @classmethod
-    def variables(cls):
+    def variables(cls, resources=None):
         global _VARIABLES
         if _VARIABLES is None:
-            veh = _vehicle.load_vehicle("rexrov")
+            veh = _vehicle.load_vehicle(_preset_file(resources))
             _VARIABLES = _specs.pd_variables(veh, _contact.Wall(), _control.PDGains(M_hat=veh.M_hat()))
         return _VARIABLES
 

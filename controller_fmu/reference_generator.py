@@ -28,7 +28,7 @@ class ReferenceGenerator(_slave.SubcontactSlave):
     description = "Reference trajectories q_d, q_dot_d, lambda_d (constant, step, smooth_step, sinusoid, ramp)"
 
     @classmethod
-    def variables(cls):
+    def variables(cls, resources=None):
         global _VARIABLES
         if _VARIABLES is None:
             _VARIABLES = _specs.reference_variables(paper_setpoint_reference())

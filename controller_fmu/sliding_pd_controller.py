@@ -14,6 +14,16 @@ _specs = importlib.import_module(PACKAGE + ".fmu_glue.specs")
 _cslave = importlib.import_module(PACKAGE + ".fmu_glue.controller_slave")
 
 _VARIABLES = None
+
+
+def _preset_file(resources):
+    """The default vehicle file inside this FMU's resources/ (the package's own copy in development)."""
+    from pathlib import Path
+    if resources:
+        p = Path(resources) / PACKAGE / "vehicles" / "rexrov.toml"
+        if p.is_file():
+            return p
+    return "rexrov"
 _GAINS = ("alpha", "beta", "gamma1", "gamma2", "k_d", "sigma", "eta", "mu")
 
 
@@ -24,10 +34,10 @@ class SlidingPDController(_cslave.ControllerSlave):
     checks_force_bound = True
 
     @classmethod
-    def variables(cls):
+    def variables(cls, resources=None):
         global _VARIABLES
         if _VARIABLES is None:
-            veh = _vehicle.load_vehicle("rexrov")
+            veh = _vehicle.load_vehicle(_preset_file(resources))
             _VARIABLES = _specs.sliding_pd_variables(veh, _contact.Wall(),
                                                      _control.SlidingPDGains(M_hat=veh.M_hat()))
         return _VARIABLES

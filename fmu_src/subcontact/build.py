@@ -92,7 +92,13 @@ def _stage(fmu: FmuDef, stage: Path, digest: str) -> tuple[Path, Path]:
     pkg = stage / pkg_name
     if not pkg.exists():
         pkg.mkdir(parents=True)
-        (pkg / "__init__.py").write_text(f'"""Private copy of subcontact {__version__} bundled in an FMU."""\n')
+        (pkg / "__init__.py").write_text(
+            f'"""Private copy of subcontact {__version__} bundled in an FMU."""\n'
+            "# Import every module now: the package stays in sys.modules after this FMU's files are\n"
+            "# deleted (fmpy.simulate_fmu removes its unzip directory), and another FMU built from the\n"
+            "# same sources then reuses it without reading files.\n"
+            + "".join(f"from .{m.parent.name} import {m.stem}  # noqa: F401\n"
+                      for m in _bundle_files() if m.suffix == ".py" and m.stem != "__init__"))
         for p in _bundle_files():
             dst = pkg / p.relative_to(PKG_DIR)
             dst.parent.mkdir(parents=True, exist_ok=True)

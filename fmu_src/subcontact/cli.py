@@ -103,6 +103,14 @@ def _cmd_plot(a) -> int:
     return 0
 
 
+def _cmd_reffiles(a) -> int:
+    from .reffiles import make_reference_files
+    from .runner import ensure_fmus
+    for p in make_reference_files(ensure_fmus(Path(a.fmus) if a.fmus else None)):
+        print(p)
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="subcontact", description="Co-simulate an underwater vehicle in contact with a wall "
                 "(Olguin-Diaz & Parra-Vega) from scenario files, with FMI 2.0 FMUs.")
@@ -126,6 +134,9 @@ def build_parser() -> argparse.ArgumentParser:
     pl = sub.add_parser("plot", help="(re)draw the figures of a results directory")
     pl.add_argument("results_dir")
     pl.set_defaults(func=_cmd_plot)
+    rf = sub.add_parser("reference-files", help="write <Model>_in.csv, _ref.csv, _ref.opt beside each FMU's sources")
+    rf.add_argument("--fmus", help="directory of built FMUs (default: build/fmus)")
+    rf.set_defaults(func=_cmd_reffiles)
     return p
 
 

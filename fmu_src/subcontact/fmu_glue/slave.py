@@ -43,7 +43,7 @@ class SubcontactSlave(Fmi2Slave):
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
-        specs = self.variables()
+        specs = self.variables(self.resources)
         self._specs = specs
         self._vals = [v.start for v in specs]
         self._index = {v.name: i for i, v in enumerate(specs)}
@@ -66,7 +66,7 @@ class SubcontactSlave(Fmi2Slave):
 
     # -- to be provided by the FMUs ---------------------------------------------------------------
     @classmethod
-    def variables(cls):  # pragma: no cover - abstract
+    def variables(cls, resources=None):  # pragma: no cover - abstract
         raise NotImplementedError
 
     def _configure(self):  # pragma: no cover - abstract

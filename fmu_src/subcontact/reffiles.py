@@ -1,0 +1,99 @@
+"""FMI cross-check style reference files per FMU: ``<Model>_in.csv``, ``<Model>_ref.csv``, ``<Model>_ref.opt``.
+
+Made by ``subcontact reference-files``: each FMU is simulated alone with ``fmpy.simulate_fmu`` over
+0.05 s at a 5e-5 s step from the inputs in ``_in.csv`` (the plant: a constant push into the wall plus a
+heave command; the controllers: plant measurements and references recorded from the monolithic reference
+loop of the paper set-point case; the reference generator has no inputs).
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from .build import repo_root
+from .fmu_glue.specs import Q_NAMES, U_NAMES, V_NAMES
+
+__all__ = ["make_reference_files", "REF_OPTIONS", "model_inputs"]
+
+REF_OPTIONS = {"StartTime": 0.0, "StopTime": 0.05, "StepSize": 5e-5, "RelTol": 1e-6}
+FOLDERS = {"SubmarinePlant": "plant_fmu", "SlidingPDController": "controller_fmu",
+           "PDController": "controller_fmu", "ReferenceGenerator": "controller_fmu"}
+
+
+def _times():
+    n = int(round((REF_OPTIONS["StopTime"] - REF_OPTIONS["StartTime"]) / REF_OPTIONS["StepSize"]))
+    return REF_OPTIONS["StartTime"] + REF_OPTIONS["StepSize"] * np.arange(n + 1)
+
+
+def model_inputs(model: str):
+    """(names, rows) of the input signals of one FMU's reference simulation, or None."""
+    t = _times()
+    if model == "SubmarinePlant":
+        names = [f"u.{n}" for n in U_NAMES]
+        rows = np.zeros((len(t), 6))
+        rows[:, 0] = -170.0          # push into the wall (X < 0 along n = +x)
+        rows[:, 2] = 500.0 * (t > 0.01)
+        return names, np.column_stack([t, rows])
+    if model in ("SlidingPDController", "PDController"):
+        from .core.contact import Wall
+        from .core.control import SlidingPD, SlidingPDGains
+        from .core.plant import Plant
+        from .core.reference import Profile, Reference
+        from .core.vehicle import load_vehicle
+        from .loop import run_loop
+        veh = load_vehicle("rexrov")
+        wall = Wall()
+        ref = Reference(q=(Profile(value=2.0), Profile(), Profile(value=1.5), Profile(), Profile(), Profile()),
+                        lam=Profile(value=170.0))
+        res = run_loop(Plant(veh, wall), SlidingPD(SlidingPDGains(M_hat=veh.M_hat()), wall), ref,
+                       (2.0, 0.0, 1.0, 0.0, math.radians(5.0), 0.0) + (0.0,) * 6, t[0], t[-1],
+                       REF_OPTIONS["StepSize"])
+        names = ([f"q.{n}" for n in Q_NAMES] + [f"v.{n}" for n in V_NAMES] + ["lambda"]
+                 + [f"q_d.{n}" for n in Q_NAMES] + [f"q_dot_d.{n}" for n in Q_NAMES] + ["lambda_d"])
+        return names, np.column_stack([t] + [res[n] for n in names])
+    return None
+
+
+def model_outputs(model: str) -> list[str]:
+    if model == "SubmarinePlant":
+        return [f"q.{n}" for n in Q_NAMES] + [f"v.{n}" for n in V_NAMES] + ["lambda", "varphi"]
+    if model == "ReferenceGenerator":
+        return [f"q_d.{n}" for n in Q_NAMES] + [f"q_dot_d.{n}" for n in Q_NAMES] + ["lambda_d"]
+    return [f"u.{n}" for n in U_NAMES] + [f"S_qp.{n}" for n in Q_NAMES] + ["S_qF"]
+
+
+def simulate_alone(model: str, fmu: Path):
+    """Simulate one FMU with fmpy.simulate_fmu from its _in signals; returns (names, rows)."""
+    from fmpy import simulate_fmu
+    inp = model_inputs(model)
+    kw = {}
+    if inp is not None:
+        names, rows = inp
+        dtype = [("time", np.float64)] + [(n, np.float64) for n in names]
+        kw["input"] = np.array([tuple(r) for r in rows], dtype=dtype)
+    outs = model_outputs(model)
+    res = simulate_fmu(str(fmu), start_time=REF_OPTIONS["StartTime"], stop_time=REF_OPTIONS["StopTime"],
+                       step_size=REF_OPTIONS["StepSize"], output_interval=REF_OPTIONS["StepSize"],
+                       output=outs, fmi_type="CoSimulation", **kw)
+    return ["time"] + outs, np.column_stack([res[c] for c in ["time"] + outs])
+
+
+def make_reference_files(fmu_dir: Path, out_dirs: dict[str, Path] | None = None) -> list[Path]:
+    from .runner import write_csv_atomic
+    written = []
+    for model, folder in FOLDERS.items():
+        out = Path(out_dirs[model]) if out_dirs else repo_root() / folder
+        out.mkdir(parents=True, exist_ok=True)
+        inp = model_inputs(model)
+        if inp is not None:
+            names, rows = inp
+            write_csv_atomic(out / f"{model}_in.csv", ["time"] + names, rows)
+            written.append(out / f"{model}_in.csv")
+        cols, data = simulate_alone(model, Path(fmu_dir) / f"{model}.fmu")
+        write_csv_atomic(out / f"{model}_ref.csv", cols, data)
+        (out / f"{model}_ref.opt").write_text("".join(f"{k}, {v}\n" for k, v in REF_OPTIONS.items()))
+        written += [out / f"{model}_ref.csv", out / f"{model}_ref.opt"]
+    return written
