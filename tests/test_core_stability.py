@@ -139,8 +139,6 @@ def test_loop_diverges_above_bound(rexrov, gains, algorithm, factor, horizon):
     assert math.log(measured) == pytest.approx(math.log(predicted), rel=0.1)
 
 
-@pytest.mark.xfail(strict=True, reason="core bug: stability.force_loop_bound reports h_no_ringing = 1/G "
-                                       "also for Jacobi, where z^2 - z + hG = 0 has complex roots for hG > 1/4")
 def test_h_no_ringing_jacobi(rexrov, gains):
     """Below h_no_ringing the linearised loop must have real non-negative roots (no oscillating transient)."""
     b = force_loop_bound(gains, rexrov, Wall(), Q0, "jacobi")

@@ -16,7 +16,8 @@ S_F,k = S_F,k-1 + h lambda~_k. Linearised:
 * Gauss-Seidel (the controller's output reaches the plant in the same step):
       S_F,k = (1 - h G) S_F,k-1 + ...        stable iff h < 2/G, without ringing iff h < 1/G.
 * Jacobi (one more step of delay, as libcosim and ecos):
-      S_F,k = S_F,k-1 - h G S_F,k-2 + ...    z^2 - z + h G = 0, stable iff h < 1/G.
+      S_F,k = S_F,k-1 - h G S_F,k-2 + ...    z^2 - z + h G = 0, stable iff h < 1/G,
+      real (non-oscillating) roots iff h <= 1/(4G).
 """
 
 from __future__ import annotations
@@ -39,7 +40,7 @@ ALGORITHMS = ("gauss-seidel", "jacobi")
 class ForceLoopBound:
     G: float              # loop gain, 1/s
     h_max: float          # largest stable communication step, s
-    h_no_ringing: float   # largest step without alternating-sign transients (1/G), s
+    h_no_ringing: float   # largest step without oscillating transients (1/G GS, 1/(4G) Jacobi), s
     algorithm: str
 
     def message(self, h: float) -> str:
@@ -68,5 +69,8 @@ def force_loop_bound(gains: SlidingPDGains, vehicle: VehicleParams | np.ndarray,
     if algorithm not in ALGORITHMS:
         raise ValueError(f"algorithm must be one of {', '.join(ALGORITHMS)}, got {algorithm!r}")
     G = force_loop_gain(gains, vehicle, wall, q)
-    h_max = (2.0 if algorithm == "gauss-seidel" else 1.0) / G
-    return ForceLoopBound(G=G, h_max=h_max, h_no_ringing=1.0 / G, algorithm=algorithm)
+    gs = algorithm == "gauss-seidel"
+    h_max = (2.0 if gs else 1.0) / G
+    # ringing-free: root 1 - hG >= 0 (Gauss-Seidel); real roots of z^2 - z + hG, hG <= 1/4 (Jacobi)
+    h_no_ringing = (1.0 if gs else 0.25) / G
+    return ForceLoopBound(G=G, h_max=h_max, h_no_ringing=h_no_ringing, algorithm=algorithm)
