@@ -15,15 +15,6 @@ _cslave = importlib.import_module(PACKAGE + ".fmu_glue.controller_slave")
 
 _VARIABLES = None
 
-
-def _preset_file(resources):
-    """The default vehicle file inside this FMU's resources/ (the package's own copy in development)."""
-    from pathlib import Path
-    if resources:
-        p = Path(resources) / PACKAGE / "vehicles" / "rexrov.toml"
-        if p.is_file():
-            return p
-    return "rexrov"
 _GAINS = ("k_p", "k_d", "sigma", "alpha")
 
 
@@ -36,7 +27,7 @@ class PDController(_cslave.ControllerSlave):
     def variables(cls, resources=None):
         global _VARIABLES
         if _VARIABLES is None:
-            veh = _vehicle.load_vehicle(_preset_file(resources))
+            veh = _vehicle.load_vehicle(_specs.default_vehicle_file(resources, PACKAGE))
             _VARIABLES = _specs.pd_variables(veh, _contact.Wall(), _control.PDGains(M_hat=veh.M_hat()))
         return _VARIABLES
 

@@ -15,15 +15,6 @@ _cslave = importlib.import_module(PACKAGE + ".fmu_glue.controller_slave")
 
 _VARIABLES = None
 
-
-def _preset_file(resources):
-    """The default vehicle file inside this FMU's resources/ (the package's own copy in development)."""
-    from pathlib import Path
-    if resources:
-        p = Path(resources) / PACKAGE / "vehicles" / "rexrov.toml"
-        if p.is_file():
-            return p
-    return "rexrov"
 _GAINS = ("alpha", "beta", "gamma1", "gamma2", "k_d", "sigma", "eta", "mu")
 
 
@@ -37,7 +28,7 @@ class SlidingPDController(_cslave.ControllerSlave):
     def variables(cls, resources=None):
         global _VARIABLES
         if _VARIABLES is None:
-            veh = _vehicle.load_vehicle(_preset_file(resources))
+            veh = _vehicle.load_vehicle(_specs.default_vehicle_file(resources, PACKAGE))
             _VARIABLES = _specs.sliding_pd_variables(veh, _contact.Wall(),
                                                      _control.SlidingPDGains(M_hat=veh.M_hat()))
         return _VARIABLES

@@ -18,15 +18,6 @@ _slave = importlib.import_module(PACKAGE + ".fmu_glue.slave")
 
 _VARIABLES = None
 
-
-def _preset_file(resources):
-    """The default vehicle file inside this FMU's resources/ (the package's own copy in development)."""
-    from pathlib import Path
-    if resources:
-        p = Path(resources) / PACKAGE / "vehicles" / "rexrov.toml"
-        if p.is_file():
-            return p
-    return "rexrov"
 _MODES = {code: name for name, code in _specs.CONTACT_MODE_CODES.items()}
 
 
@@ -40,7 +31,7 @@ class SubmarinePlant(_slave.SubcontactSlave):
     def variables(cls, resources=None):
         global _VARIABLES
         if _VARIABLES is None:
-            _VARIABLES = _specs.plant_variables(_vehicle.load_vehicle(_preset_file(resources)), _contact.Wall())
+            _VARIABLES = _specs.plant_variables(_vehicle.load_vehicle(_specs.default_vehicle_file(resources, PACKAGE)), _contact.Wall())
         return _VARIABLES
 
     def _configure(self):

@@ -53,6 +53,17 @@ class Var:
     depends_on: tuple[str, ...] = ()   # outputs: the inputs with direct feedthrough
 
 
+def default_vehicle_file(resources, package: str, preset: str = "rexrov"):
+    """The default vehicle's file inside an FMU's resources/ (read from the FMU's own copy, never from a
+    package that another FMU imported); the preset name when not running inside an FMU."""
+    from pathlib import Path
+    if resources:
+        p = Path(resources) / package / "vehicles" / f"{preset}.toml"
+        if p.is_file():
+            return p
+    return preset
+
+
 def _vec(prefix, names, causality, units, desc, starts=None, **kw):
     starts = starts or (0.0,) * len(names)
     return [Var(f"{prefix}.{n}", causality, u, s, f"{desc} ({n})", **kw)
