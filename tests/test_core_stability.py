@@ -31,6 +31,8 @@ def test_G_paper_wall_formula(rexrov, gains):
     for q in [Q0] + [tuple(np.concatenate([rng.uniform(-1, 3, 3), rng.uniform(-0.8, 0.8, 3)]))
                      for _ in range(10)]:
         assert force_loop_gain(gains, rexrov, wall, q) == pytest.approx(expected, rel=1e-12)
+    # ... and whatever the inertia: a controller knowing only M_hat gets the same G (diag(M_hat) as M)
+    assert force_loop_gain(gains, np.diag(rexrov.M_hat()), wall, Q0) == pytest.approx(expected, rel=1e-12)
     gs = force_loop_bound(gains, rexrov, wall, Q0, "gauss-seidel")
     ja = force_loop_bound(gains, rexrov, wall, Q0, "jacobi")
     assert gs.h_max == pytest.approx(2.0 / expected, rel=1e-12)
@@ -145,6 +147,9 @@ def test_h_no_ringing_jacobi(rexrov, gains):
     h = 0.99 * b.h_no_ringing
     roots = np.roots([1.0, -1.0, h * b.G])
     assert np.all(np.abs(roots.imag) < 1e-12) and np.all(roots.real >= 0)
+    # and the bound is tight: just above it the roots are complex (oscillating transient)
+    roots = np.roots([1.0, -1.0, 1.01 * b.h_no_ringing * b.G])
+    assert np.all(np.abs(roots.imag) > 1e-3)
 
 
 def test_h_no_ringing_gauss_seidel(rexrov, gains):
