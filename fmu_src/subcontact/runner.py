@@ -112,15 +112,15 @@ def closed_loop(scen: Scenario, run, fmu_dir: Path):
     return instances, con, record
 
 
-def write_csv_atomic(path: Path, columns, data: np.ndarray):
-    """Write a CSV through a temporary file and rename: a failure never leaves a truncated file."""
+def _atomic_write(path: Path, write):
+    """Write through a temporary file in the same directory and rename it into place, so a failure or
+    an interrupt never leaves a truncated file where a good one was (or none was)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
     try:
         with os.fdopen(fd, "w") as fh:
-            fh.write(",".join(columns) + "\n")
-            np.savetxt(fh, data, delimiter=",", fmt="%.17g")
+            write(fh)
         os.replace(tmp, path)
     except BaseException:
         try:
@@ -128,23 +128,22 @@ def write_csv_atomic(path: Path, columns, data: np.ndarray):
         except FileNotFoundError:
             pass
         raise
+
+
+def write_csv_atomic(path: Path, columns, data: np.ndarray):
+    """CSV with a header row, written atomically."""
+    def write(fh):
+        fh.write(",".join(columns) + "\n")
+        np.savetxt(fh, data, delimiter=",", fmt="%.17g")
+    _atomic_write(path, write)
 
 
 def write_json_atomic(path: Path, obj):
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w") as fh:
-            json.dump(_no_nan(obj), fh, indent=2, default=_jsonable, allow_nan=False)
-            fh.write("\n")
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
+    """Strict JSON (NaN -> null), written atomically."""
+    def write(fh):
+        json.dump(_no_nan(obj), fh, indent=2, default=_jsonable, allow_nan=False)
+        fh.write("\n")
+    _atomic_write(path, write)
 
 
 def _no_nan(o):
