@@ -49,7 +49,7 @@ class SubmarinePlant(_slave.SubcontactSlave):
                                  r_c=self.values(("wall.r_c.x", "wall.r_c.y", "wall.r_c.z")),
                                  P=self.value("wall.P"), D=self.value("wall.D"), mode=_MODES[mode])
         except _contact.WallError as exc:
-            raise _slave.FmuParameterError(str(exc)) from None
+            raise _slave.FmuParameterError(_specs.fmu_wall_message(exc)) from None
         x0 = self.values([s.name for s in self._specs if s.name.startswith(("q0.", "v0."))])
         for s, x in zip([s for s in self._specs if s.name.startswith(("q0.", "v0."))], x0):
             if not _core_finite(x):

@@ -41,8 +41,12 @@ def _cmd_run(a) -> int:
         scen = load_scenario(a.scenario)
     except ScenarioError as exc:
         return _fail(2, str(exc))
-    if a.stop is not None and not (scen.start < a.stop <= scen.stop):
-        return _fail(2, f"--stop {a.stop} must be in ({scen.start}, {scen.stop}]")
+    if a.stop is not None:
+        if not (scen.start < a.stop <= scen.stop):
+            return _fail(2, f"--stop {a.stop} must be in ({scen.start}, {scen.stop}]")
+        n = round((a.stop - scen.start) / scen.step)
+        if abs(scen.start + n * scen.step - a.stop) > 1e-9 * max(1.0, abs(a.stop)):
+            return _fail(2, f"--stop {a.stop}: (stop - start) is not a whole number of steps of {scen.step} s")
     out = Path(a.out) if a.out else Path("results") / scen.name
     try:
         summaries = run_scenario(scen, out, fmu_dir=Path(a.fmus) if a.fmus else None, quiet=a.quiet,

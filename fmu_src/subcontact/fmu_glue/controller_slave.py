@@ -9,7 +9,7 @@ from ..core.contact import Wall, WallError
 from ..core.control import ControllerState, GainError, Measurement
 from ..core.stability import force_loop_bound
 from .slave import FmuParameterError, SubcontactSlave
-from .specs import Q_NAMES, U_NAMES, V_NAMES
+from .specs import Q_NAMES, U_NAMES, V_NAMES, fmu_wall_message
 
 __all__ = ["ControllerSlave"]
 
@@ -34,7 +34,7 @@ class ControllerSlave(SubcontactSlave):
             wall = Wall(n=self.values(("wall.n.x", "wall.n.y", "wall.n.z")), d=self.value("wall.d"),
                         r_c=self.values(("wall.r_c.x", "wall.r_c.y", "wall.r_c.z")))
         except WallError as exc:
-            raise FmuParameterError(str(exc)) from None
+            raise FmuParameterError(fmu_wall_message(exc)) from None
         try:
             self.law = self._make_law(wall, M_hat)
         except GainError as exc:

@@ -34,6 +34,14 @@ _CAUSALITY = {"input": Fmi2Causality.input, "output": Fmi2Causality.output,
               "parameter": Fmi2Causality.parameter}
 
 
+def _grid_time(t0: float, t: float, h: float) -> float:
+    """t + h, snapped to t0 + n h when it is that up to rounding, so that the FMU's clock equals a
+    master's integer-indexed t_k = t0 + k h exactly (no accumulation of t += h)."""
+    n = round((t + h - t0) / h)
+    tg = t0 + n * h
+    return tg if abs(tg - (t + h)) <= 1e-9 * h else t + h
+
+
 class SubcontactSlave(Fmi2Slave):
     author = "subcontact developers"
     license = "MIT"
@@ -127,9 +135,11 @@ class SubcontactSlave(Fmi2Slave):
         try:
             self._configure()
         except (FmuParameterError, ValueError) as exc:
+            # Raise without logging first: pythonfmu then reports the exception text as the Fatal
+            # status message and clears the Python error (logging before raising leaves the error
+            # set, which breaks the next FMI call of the host process).
             self._failed = True
-            self._error(f"{self.instance_name}: invalid parameter: {exc}")
-            raise FmuParameterError(str(exc)) from None
+            raise FmuParameterError(f"{self.instance_name}: invalid parameter: {exc}") from None
         self._configured = True
         self._dirty = True
         try:
@@ -172,7 +182,7 @@ class SubcontactSlave(Fmi2Slave):
             self._error(f"{self.instance_name}: doStep at t = {current_time} failed: {exc!r}\n"
                         f"{traceback.format_exc()}")
             return False
-        self._time = float(current_time) + float(step_size)
+        self._time = _grid_time(self._start_time, float(current_time), float(step_size))
         if self.outputs_change_on_step:
             self._dirty = True
         return True

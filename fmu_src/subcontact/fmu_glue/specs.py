@@ -64,6 +64,15 @@ def default_vehicle_file(resources, package: str, preset: str = "rexrov"):
     return preset
 
 
+def fmu_wall_message(exc) -> str:
+    """A core WallError message with the FMU's parameter names (n -> wall.n.x/y/z, P -> wall.P, ...)."""
+    msg = str(exc)
+    for core, fmu in (("'n'", "'wall.n.x', 'wall.n.y', 'wall.n.z'"), ("'P'", "'wall.P'"), ("'D'", "'wall.D'"),
+                      ("'d'", "'wall.d'"), ("'mode'", "'wall.mode'")):
+        msg = msg.replace(core, fmu)
+    return msg
+
+
 def _vec(prefix, names, causality, units, desc, starts=None, **kw):
     starts = starts or (0.0,) * len(names)
     return [Var(f"{prefix}.{n}", causality, u, s, f"{desc} ({n})", **kw)

@@ -1,0 +1,91 @@
+"""FMU state: getFMUstate/setFMUstate and serializeFMUstate/deSerializeFMUstate restore the complete
+state, so that repeating the same steps from a saved state gives bit-identical outputs."""
+
+from __future__ import annotations
+
+import pytest
+from conftest_fmu import H, MODELS, PLANT_U, Slave, controller_inputs, fmus  # noqa: F401
+
+# start values making the ReferenceGenerator's outputs change with time
+REF_START = {"ref.z.kind": 3, "ref.z.value": 1.5, "ref.z.amplitude": 0.2, "ref.z.period": 0.002,
+             "ref.lambda.kind": 4, "ref.lambda.amplitude": 170.0, "ref.lambda.duration": 0.01}
+
+
+def _inputs(model, k):
+    if model == "SubmarinePlant":
+        return PLANT_U
+    if model == "ReferenceGenerator":
+        return {}
+    return controller_inputs(k * H)
+
+
+def _start(model):
+    if model == "SubmarinePlant":
+        return {"q0.theta": 0.0872664626}
+    if model == "ReferenceGenerator":
+        return REF_START
+    return {}
+
+
+def _run(slave, model, k0, n):
+    """n communication steps from t = k0 h: set the inputs of t_k, read every output, doStep."""
+    rows = []
+    for k in range(k0, k0 + n):
+        if slave.inputs:
+            slave.set(_inputs(model, k))
+        rows.append(slave.get(slave.outputs))
+        slave.fmu.doStep(currentCommunicationPoint=k * H, communicationStepSize=H)
+    rows.append(slave.get(slave.outputs))
+    return rows
+
+
+N_BEFORE, N = 7, 40
+
+
+@pytest.fixture
+def stepped(fmus, request):
+    """An initialized instance of ``request.param`` after N_BEFORE steps; freed afterwards."""
+    model = request.param
+    s = Slave(fmus, model, name=f"state_{model}").instantiate().setup(_start(model))
+    _run(s, model, 0, N_BEFORE)
+    yield model, s
+    s.free()
+
+
+@pytest.mark.parametrize("stepped", MODELS, indirect=True)
+def test_get_set_fmu_state_repeats_bit_identically(stepped):
+    model, s = stepped
+    state = s.fmu.getFMUstate()
+    first = _run(s, model, N_BEFORE, N)
+    assert first[0] != first[-1], "outputs must change over the steps for the test to mean anything"
+    assert _run(s, model, N_BEFORE, N) != first, "without restoring, the steps must not repeat"
+    s.fmu.setFMUstate(state)
+    second = _run(s, model, N_BEFORE, N)
+    assert second == first
+    # the state can be restored more than once
+    s.fmu.setFMUstate(state)
+    assert _run(s, model, N_BEFORE, N) == first
+    s.fmu.freeFMUstate(state)
+
+
+@pytest.mark.parametrize("stepped", MODELS, indirect=True)
+def test_serialized_fmu_state_repeats_bit_identically(stepped, fmus):
+    model, s = stepped
+    state = s.fmu.getFMUstate()
+    blob = bytes(s.fmu.serializeFMUstate(state))
+    s.fmu.freeFMUstate(state)
+    assert blob
+    first = _run(s, model, N_BEFORE, N)
+    restored = s.fmu.deSerializeFMUstate(blob)
+    s.fmu.setFMUstate(restored)
+    s.fmu.freeFMUstate(restored)
+    assert _run(s, model, N_BEFORE, N) == first
+    # ... and into another, freshly initialized instance of the same FMU
+    other = Slave(fmus, model, name=f"state2_{model}").instantiate().setup()
+    try:
+        st = other.fmu.deSerializeFMUstate(blob)
+        other.fmu.setFMUstate(st)
+        other.fmu.freeFMUstate(st)
+        assert _run(other, model, N_BEFORE, N) == first
+    finally:
+        other.free()
