@@ -21,12 +21,8 @@ run: venv
 	$(PY) -m subcontact build --out build/fmus
 	$(PY) -m subcontact run scenarios/paper_setpoint.toml --out results/paper_setpoint
 
-# One pytest process per test file: pythonfmu 0.7.0 leaves process-wide state behind after an FMU
-# reports Fatal (the error-path tests do that on purpose), which would leak into later files.
 test: venv
-	@fail=0; for f in tests/test_*.py; do \
-	  echo "== $$f"; $(PY) -m pytest -q -p no:cacheprovider $$f || fail=1; \
-	done; test $$fail = 0 && echo "all test files passed"
+	$(PY) -m pytest -q
 
 bench: venv
 	$(PY) benchmarks/run.py

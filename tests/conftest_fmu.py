@@ -203,7 +203,9 @@ def controller_inputs(t: float) -> dict[str, float]:
     v = (0.01 * math.cos(w * 5 * t), 1e-4 * math.cos(w * 20 * t), 0.5, 0.001, -0.2, 1e-3)
     d = {f"q.{n}": x for n, x in zip(Q, q)}
     d.update({f"v.{n}": x for n, x in zip(V, v)})
-    d["lambda"] = 170.0 + 40.0 * math.sin(w * 50 * t)
+    # mean force error -10 N: the force integral S_F drifts away from 0, so that no sign function of the
+    # law sits on a rounding-level zero (fmpy passes step sizes (k+1)h - kh, not exactly h)
+    d["lambda"] = 160.0 + 40.0 * math.sin(w * 50 * t)
     d.update({f"q_d.{n}": x for n, x in zip(Q, (2.0, 0.0, 1.5, 0.0, 0.0, 0.0))})
     d.update({f"q_dot_d.{n}": 0.0 for n in Q})
     d["lambda_d"] = 170.0

@@ -18,7 +18,7 @@ import pytest
 from subcontact import cli, runner
 from subcontact.core.vehicle import load_vehicle
 from subcontact.cosim.master import Connection, Master, MasterError
-from subcontact.runner import closed_loop, ensure_fmus
+from subcontact.runner import closed_loop
 from subcontact.scenario import ScenarioError, load_scenario
 
 REPO = Path(__file__).resolve().parents[1]
@@ -28,9 +28,35 @@ SHIPPED = ("paper_setpoint.toml", "paper_tracking.toml", "force_tracking.toml")
 FMU_MODELS = ("SubmarinePlant", "SlidingPDController", "PDController", "ReferenceGenerator")
 
 
+def build_fmus_subprocess(out: Path) -> Path:
+    """``subcontact build --out out`` in a fresh process, checked to contain the Linux binaries.
+
+    Not ensure_fmus() in-process: once any pythonfmu FMU has been loaded in this process (the benchmark
+    test, the master tests), ``import pythonfmu`` resolves to the FMU's bundled copy and an in-process
+    build silently produces FMUs without binaries/ (see test_cli_scenario.py::
+    test_build_after_loading_an_fmu_in_process_keeps_binaries).
+    """
+    r = subprocess.run([PY, "-m", "subcontact", "build", "--out", str(out)], cwd=REPO, capture_output=True,
+                       text=True, timeout=300)
+    assert r.returncode == 0, f"subcontact build failed:\n{r.stderr}"
+    import zipfile
+    for m in ("SubmarinePlant", "SlidingPDController", "PDController", "ReferenceGenerator"):
+        with zipfile.ZipFile(out / f"{m}.fmu") as z:
+            assert f"binaries/linux64/{m}.so" in z.namelist(), f"{m}.fmu built without its Linux binary"
+    return out
+
+
 @pytest.fixture(scope="module")
 def fmus(tmp_path_factory):
-    return ensure_fmus(tmp_path_factory.mktemp("fmus"))
+    return build_fmus_subprocess(tmp_path_factory.mktemp("fmus"))
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _site_pythonfmu():
+    """Import pythonfmu from site-packages before this module loads FMUs in-process, so that the FMUs
+    reuse it instead of importing their bundled copy (which would break later in-process builds in the
+    same pytest session; see test_build_after_loading_an_fmu_in_process_keeps_binaries)."""
+    import pythonfmu.builder  # noqa: F401
 
 
 def variant(tmp_path: Path, name: str, pattern: str, repl: str, src: Path = SETPOINT) -> Path:
@@ -301,27 +327,84 @@ def test_unknown_variable_via_cli_exit_1(tmp_path, capsys, fmus, monkeypatch):
     assert rc == 1
     line = one_line_error(err)
     assert "plant" in line and "q.nonexistent" in line
-    assert not list(out.glob("*.csv")) if out.exists() else True
+    assert not (out.exists() and list(out.glob("*.csv"))), "a failed run wrote a result file"
 
 
-def test_fmu_without_binary_is_a_one_line_failure(tmp_path, capsys, fmus):
-    """An FMU that ensure_fmus accepts (current modelDescription) but that has no Linux binary: the run
-    fails with exit 1 and a one-line reason naming the instance, not with a traceback."""
+def test_fmu_without_binary_is_rebuilt_by_run(tmp_path, capsys, fmus):
+    """`run` does not accept an incomplete FMU (no Linux binary): ensure_fmus rebuilds it."""
     import shutil
     import zipfile
 
     d = shutil.copytree(fmus, tmp_path / "fmus")
-    src = d / "ReferenceGenerator.fmu"
-    broken = tmp_path / "broken.fmu"
-    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(broken, "w", zipfile.ZIP_DEFLATED) as zout:
+    _strip_binaries(d / "ReferenceGenerator.fmu")
+    rc, _, err = run_cli(capsys, ["run", str(SETPOINT), "--stop", "0.01", "--out", str(tmp_path / "out"),
+                                  "--fmus", str(d), "--quiet", "--no-figures"])
+    assert rc == 0, err
+    with zipfile.ZipFile(d / "ReferenceGenerator.fmu") as z:
+        assert "binaries/linux64/ReferenceGenerator.so" in z.namelist()
+
+
+def test_master_with_fmu_without_binary_is_a_one_line_failure(tmp_path, fmus):
+    """The master itself, given an FMU with no Linux binary, raises MasterError naming the instance."""
+    import shutil
+
+    from subcontact.cosim.master import Instance, Master, MasterError
+
+    d = shutil.copytree(fmus, tmp_path / "fmus")
+    _strip_binaries(d / "ReferenceGenerator.fmu")
+    m = Master([Instance("reference", d / "ReferenceGenerator.fmu")], [], [("z", "reference.q_d.z")])
+    with pytest.raises(MasterError) as ei:
+        m.run(0.0, 1e-3, 5e-5)
+    msg = str(ei.value)
+    assert "reference" in msg and "\n" not in msg
+
+
+def _strip_binaries(fmu: Path):
+    import zipfile
+    tmp = fmu.with_suffix(".stripped")
+    with zipfile.ZipFile(fmu) as zin, zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zout:
         for item in zin.infolist():
             if not item.filename.startswith("binaries/"):
                 zout.writestr(item, zin.read(item.filename))
-    broken.replace(src)
-    try:
-        rc, _, err = run_cli(capsys, ["run", str(SETPOINT), "--stop", "0.01", "--out", str(tmp_path / "out"),
-                                      "--fmus", str(d), "--quiet", "--no-figures"])
-    except Exception as exc:  # noqa: BLE001
-        pytest.fail(f"cli.main raised {type(exc).__name__} instead of exiting 1 with a reason: {exc}")
-    assert rc == 1
-    assert "reference" in one_line_error(err)
+    tmp.replace(fmu)
+
+
+def test_validate_flags_fmu_without_binary(tmp_path, capsys, fmus):
+    """`validate` must not report OK for an FMU that cannot be loaded (no binaries/ at all)."""
+    import shutil
+    d = shutil.copytree(fmus, tmp_path / "fmus")
+    _strip_binaries(d / "ReferenceGenerator.fmu")
+    rc, out, err = run_cli(capsys, ["validate", "--fmus", str(d)])
+    status = dict(ln.split(": ", 1) for ln in out.splitlines() if ": " in ln and not ln.startswith(" "))
+    assert status.get("ReferenceGenerator") != "OK" and rc == 1, f"exit {rc}:\n{out}{err}"
+
+
+_POLLUTE = """
+import json, sys, zipfile
+from pathlib import Path
+from subcontact.build import build_all
+from subcontact.cosim.master import Master
+from subcontact.runner import closed_loop
+from subcontact.scenario import load_scenario
+fmus = Path(sys.argv[1])
+s = load_scenario("scenarios/paper_setpoint.toml")
+inst, con, rec = closed_loop(s, s.runs[0], fmus)
+Master(inst, con, rec).run(0.0, 1e-3, 5e-5)          # loads the FMUs' Python code in this process
+pf = sys.modules["pythonfmu"].__file__
+out = Path(sys.argv[2])
+build_all(out)
+print(json.dumps({"pythonfmu": pf, "binaries": {p.stem: [n for n in zipfile.ZipFile(p).namelist()
+                  if n.startswith("binaries/")] for p in sorted(out.glob("*.fmu"))}}))
+"""
+
+
+def test_build_after_loading_an_fmu_in_process_keeps_binaries(fmus, tmp_path):
+    """Run the master (as the benchmark, a notebook or a test session does), then build in the same process:
+    the built FMUs must still contain their binaries (an FMU's bundled pythonfmu copy shadows the real one)."""
+    import json
+    r = subprocess.run([PY, "-c", _POLLUTE, str(fmus), str(tmp_path / "rebuilt")], cwd=REPO, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    res = json.loads(r.stdout.strip().splitlines()[-1])
+    missing = {m: b for m, b in res["binaries"].items() if f"binaries/linux64/{m}.so" not in b}
+    assert not missing, (f"FMUs built in-process after loading an FMU lack binaries/linux64 "
+                         f"(pythonfmu imported from {res['pythonfmu']}): {missing}")

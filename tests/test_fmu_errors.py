@@ -96,6 +96,11 @@ for i in range(cycles):
         c["raised"] = None
     except FMICallException as exc:
         c["raised"] = exc.status
+    try:
+        s.doStep(currentCommunicationPoint=0.0, communicationStepSize=5e-5)
+        c["step_status"] = 0
+    except FMICallException as exc:
+        c["step_status"] = exc.status
     c["logs"] = list(MSGS)
     MSGS.clear()
     s.freeInstance()
@@ -135,10 +140,13 @@ def test_bad_parameter_fails_initialization(fmus, model, params, name):
     proc, res = _bad_parameter_run(fmus, model, params)
     assert proc.returncode == 0 and res is not None, proc.stderr[-3000:]
     (c,) = res["cycles"]
-    # pythonfmu 0.7.0 turns the Python exception into fmi2Fatal (it cannot return fmi2Error here)
-    assert c["raised"] in (STATUS_ERROR, STATUS_FATAL), c
-    errors = [m for st, _, m in c["logs"] if st in (STATUS_ERROR, STATUS_FATAL)]
+    # pythonfmu 0.7.0 ignores the return value of exitInitializationMode and its only error path there
+    # (an exception -> fmi2Fatal) corrupts the process (see test_repeated_bad_parameter_keeps_process_usable),
+    # so the FMU logs an fmi2Error-status message at exitInitializationMode and refuses to step (Discard)
+    assert c["raised"] is None, c
+    errors = [m for st, _, m in c["logs"] if st == STATUS_ERROR]
     assert any("invalid parameter" in m for m in errors), c["logs"]
+    assert c["step_status"] == STATUS_DISCARD, c
     assert c["freed"] and c["fresh_finite"], c
 
 
@@ -151,13 +159,9 @@ def test_bad_parameter_log_names_the_parameter(fmus, model, params, name):
     assert any(pattern.search(m) for m in errors), errors
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "BUG (pythonfmu 0.7.0, triggered by fmu_glue/slave.py exit_initialization_mode raising, with or "
-    "without logging first): after a Python exception the wrapper's handle_py_exception() releases the "
-    "class/instance references (cleanPyObject) and fmi2FreeInstance releases them again; after 2-3 "
-    "bad-parameter initializations + freeInstance in one process the slave class is freed: instantiate "
-    "fails ('_FuncPtr' object has no attribute '_get_log_queue') or the process segfaults"))
-def test_repeated_fatal_then_free_keeps_process_usable(fmus):
+def test_repeated_bad_parameter_keeps_process_usable(fmus):
+    """pythonfmu 0.7.0 frees the slave's Python objects twice after an exception + freeInstance (a crash
+    after 2-3 cycles when the FMU raised); the FMUs therefore never raise from a callback."""
     cycles = 6
     proc, res = _bad_parameter_run(fmus, "SlidingPDController", {"beta": -1.0}, cycles)
     done = len(res["cycles"]) if res else 0

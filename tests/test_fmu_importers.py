@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest_fmu import H, Q, THETA0, U, V, core_law, fmus, loop_connections, paper_core  # noqa: F401
+from conftest_fmu import H, Q, THETA0, V, core_law, fmus, loop_connections, paper_core  # noqa: F401
 
 N_STEPS = 200
 INSTANCES = (("ref", "ReferenceGenerator"), ("ctrl", "SlidingPDController"), ("plant", "SubmarinePlant"),

@@ -93,11 +93,6 @@ def test_cycles_take_reasonable_time(lifecycle):
     assert total < 60.0, f"{CYCLES} cycles of the four FMUs took {total:.1f} s: {per}"
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "pythonfmu 0.7.0 inserts the FMU's resources/ directory at sys.path[0] on every fmi2Instantiate and "
-    "nothing removes it (fmu_glue/slave.py could, e.g. in setup_experiment, see FINDINGS.md section 2): "
-    "sys.path grows by one entry per instance, and the FMU's bundled pythonfmu/ and shell modules "
-    "shadow the host's"))
 def test_instantiation_does_not_grow_sys_path(lifecycle):
     grown = lifecycle["sys_path_after"] - lifecycle["sys_path_before"]
     assert grown <= len(MODELS), f"sys.path grew by {grown} entries over {CYCLES * len(MODELS)} instances"

@@ -18,6 +18,7 @@ from __future__ import annotations
 import hashlib
 import importlib.util
 import io
+import os
 import shutil
 import sys
 import tempfile
@@ -106,7 +107,9 @@ def _stage(fmu: FmuDef, stage: Path, digest: str) -> tuple[Path, Path]:
     src = fmu.script_path.read_text()
     if src.count(_PACKAGE_LINE) != 1:
         raise BuildError(f"{fmu.script}: expected exactly one line '{_PACKAGE_LINE}'")
-    script = stage / fmu.script_path.name
+    # pythonfmu imports the shell by its file name: a digest-specific name keeps two builds of the same
+    # model (or a host module of that name) apart in one process (cf. PythonFMU issue #228)
+    script = stage / f"{fmu.script_path.stem}_{digest}.py"
     script.write_text(src.replace(_PACKAGE_LINE, f'PACKAGE = "{pkg_name}"'))
     return script, pkg
 
@@ -190,7 +193,9 @@ def postprocess_model_description(xml: bytes, variables, fmu: FmuDef, digest: st
     for v in outs:
         deps = " ".join(str(index[d]) for d in v.depends_on)
         etree.SubElement(o, "Unknown", index=str(index[v.name]), dependencies=deps)
-        etree.SubElement(iu, "Unknown", index=str(index[v.name]), dependencies=deps)
+        # at initialization every output also depends on parameters (q0, v0, vehicle, gains): no
+        # dependencies attribute = "depends on all knowns", the exact statement here
+        etree.SubElement(iu, "Unknown", index=str(index[v.name]))
     if not outs:
         ms.remove(o)
         ms.remove(iu)
@@ -211,8 +216,56 @@ def _rewrite_zip(fmu_path: Path, md: bytes):
     tmp.replace(fmu_path)
 
 
+def _installed_pythonfmu_builder():
+    """pythonfmu's FmuBuilder from the installed distribution.
+
+    A host that loaded a pythonfmu FMU before importing pythonfmu itself has the FMU's bundled copy
+    (resources/pythonfmu, without the FMU binaries) in sys.modules; building with it would give FMUs
+    without binaries. Swap the installed package in if that happened.
+    """
+    import importlib
+    import importlib.metadata
+    root = Path(importlib.metadata.distribution("pythonfmu").locate_file("pythonfmu")).resolve()
+    mod = sys.modules.get("pythonfmu")
+    if mod is not None and Path(mod.__file__).resolve().parent != root:
+        for name in [m for m in sys.modules if m == "pythonfmu" or m.startswith("pythonfmu.")]:
+            del sys.modules[name]
+        sys.path.insert(0, str(root.parent))
+        try:
+            importlib.import_module("pythonfmu")
+        finally:
+            sys.path.remove(str(root.parent))
+    builder = importlib.import_module("pythonfmu.builder")
+    if Path(builder.__file__).resolve().parent != root:
+        raise BuildError(f"pythonfmu imported from {builder.__file__}, not the installed {root}")
+    return builder.FmuBuilder
+
+
+def _check_binaries(fmu_path: Path, model: str):
+    with zipfile.ZipFile(fmu_path) as z:
+        names = set(z.namelist())
+    if f"binaries/linux64/{model}.so" not in names:
+        raise BuildError(f"{fmu_path}: the built FMU has no binaries/linux64/{model}.so")
+
+
+def fmu_platform_problems(fmu_path: Path) -> list[str]:
+    """Problems fmpy's validation does not look for: a missing FMU file or a missing binary."""
+    try:
+        with zipfile.ZipFile(fmu_path) as z:
+            names = set(z.namelist())
+            root = etree.fromstring(z.read("modelDescription.xml"))
+    except (FileNotFoundError, zipfile.BadZipFile, KeyError) as exc:
+        return [f"{fmu_path}: not a readable FMU: {exc}"]
+    model = root.find("CoSimulation").get("modelIdentifier")
+    out = []
+    for plat, ext in (("linux64", "so"), ("win64", "dll")):
+        if f"binaries/{plat}/{model}.{ext}" not in names:
+            out.append(f"binaries/{plat}/{model}.{ext} is missing")
+    return out
+
+
 def build_fmu(fmu: FmuDef, out_dir: Path, digest: str | None = None) -> Path:
-    from pythonfmu.builder import FmuBuilder
+    FmuBuilder = _installed_pythonfmu_builder()
 
     digest = digest or source_digest()
     out_dir = Path(out_dir)
@@ -224,22 +277,30 @@ def build_fmu(fmu: FmuDef, out_dir: Path, digest: str | None = None) -> Path:
         script, pkg = _stage(fmu, stage, digest)
         dest = Path(tmp) / "out"
         dest.mkdir()
+        # The builder imports the staged script and the private package. A loaded FMU built from the
+        # same sources may already have that package in sys.modules (imported with the FMU's bundled
+        # pythonfmu): set it aside during the build, forget the build's copy, then put it back.
+        prefix = private_package_name(digest)
+
+        def ours(m):
+            return m == prefix or m.startswith(prefix + ".") or m == script.stem
+
+        saved = {m: sys.modules.pop(m) for m in [m for m in sys.modules if ours(m)]}
         try:
             built = FmuBuilder.build_FMU(script, dest=dest, project_files=[pkg])
         finally:
-            # the builder imported the staged script and the private package from a temporary
-            # directory: forget them, so that the next build imports its own copy
-            prefix = private_package_name(digest)
-            for name in [m for m in sys.modules if m == prefix or m.startswith(prefix + ".")
-                         or m == script.stem]:
+            for name in [m for m in sys.modules if ours(m)]:
                 del sys.modules[name]
+            sys.modules.update(saved)
         built = Path(built)
         with zipfile.ZipFile(built) as z:
             md = z.read("modelDescription.xml")
         _rewrite_zip(built, postprocess_model_description(md, variables, fmu, digest))
+        _check_binaries(built, fmu.model)
         target = out_dir / f"{fmu.model}.fmu"
-        shutil.copyfile(built, target.with_suffix(".fmu.part"))
-        target.with_suffix(".fmu.part").replace(target)
+        part = out_dir / f".{fmu.model}.fmu.{os.getpid()}.part"   # per process: concurrent builds don't collide
+        shutil.copyfile(built, part)
+        part.replace(target)
     return target
 
 

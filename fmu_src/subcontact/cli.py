@@ -65,14 +65,15 @@ def _cmd_run(a) -> int:
 def _cmd_validate(a) -> int:
     from fmpy.validation import validate_fmu
 
-    from .build import FMUS
+    from .build import FMUS, fmu_platform_problems
     from .runner import ensure_fmus
 
-    fmu_dir = ensure_fmus(Path(a.fmus) if a.fmus else None)
+    # validate what the user points at as it is; build the default directory when needed
+    fmu_dir = Path(a.fmus) if a.fmus else ensure_fmus(None)
     bad = 0
     for d in FMUS:
         p = fmu_dir / f"{d.model}.fmu"
-        problems = validate_fmu(str(p))
+        problems = list(validate_fmu(str(p))) + fmu_platform_problems(p)
         print(f"{d.model}: {'OK' if not problems else str(len(problems)) + ' problem(s)'}")
         for pr in problems:
             print(f"  {pr}")

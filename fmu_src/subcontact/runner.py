@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from . import __version__
-from .build import FMUS, build_all, repo_root, source_digest
+from .build import FMUS, build_all, fmu_platform_problems, repo_root, source_digest
 from .cosim.master import Connection, Instance, Master
 from .fmu_glue.specs import CONTACT_MODE_CODES, PROFILE_CODES, Q_NAMES, U_NAMES, V_NAMES, REFERENCE_CHANNELS
 from .loop import COLUMNS
@@ -41,7 +41,7 @@ def ensure_fmus(fmu_dir: Path | None = None, quiet: bool = True) -> Path:
         try:
             with zipfile.ZipFile(p) as z:
                 md = z.read("modelDescription.xml").decode()
-            if f"+{digest}" not in md:
+            if f"+{digest}" not in md or fmu_platform_problems(p):
                 stale.append(d.model)
         except (FileNotFoundError, zipfile.BadZipFile, KeyError):
             stale.append(d.model)
@@ -121,6 +121,9 @@ def _atomic_write(path: Path, write):
     try:
         with os.fdopen(fd, "w") as fh:
             write(fh)
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes files private (0600); results are ordinary files
         os.replace(tmp, path)
     except BaseException:
         try:

@@ -110,6 +110,26 @@ class _Unit:
         self._step = f["fmi2DoStep"] if f else None
 
 
+class _deferred_sigint:
+    """Ctrl-C during a run sets a flag that the loop checks between steps (every 1000), instead of
+    raising inside an FMU's Python code (which pythonfmu would turn into an fmi2Fatal)."""
+
+    def __enter__(self):
+        import signal
+        import threading
+        self.flag = [False]
+        self.old = None
+        if threading.current_thread() is threading.main_thread():
+            self.old = signal.signal(signal.SIGINT, lambda *a: self.flag.__setitem__(0, True))
+        return self.flag
+
+    def __exit__(self, *exc):
+        import signal
+        if self.old is not None:
+            signal.signal(signal.SIGINT, self.old)
+        return False
+
+
 _EXTRACTED: dict[str, tuple[str, object]] = {}
 
 
@@ -175,12 +195,15 @@ class Master:
             raise MasterError(f"decimation must be >= 1, got {decimation}")
 
         log_sink: dict[str, list[str]] = {}
+        errors_seen: dict[str, list[str]] = {}
         warn = self.warn
 
         def _logger(env, instance_name, status, category, message):
             name = instance_name.decode(errors="replace") if instance_name else "?"
             msg = message.decode(errors="replace") if message else ""
             log_sink.setdefault(name, []).append(msg)
+            if status in (3, 4):
+                errors_seen.setdefault(name, []).append(msg)
             if status in (1, 3, 4):  # warning, error, fatal: tell the user now
                 warn(f"[{_STATUS.get(status, status)}] {name}: {msg}")
 
@@ -202,7 +225,10 @@ class Master:
                 ud, md = unzip[key]
                 if inst.name in units:
                     raise MasterError(f"duplicate instance name '{inst.name}'")
-                units[inst.name] = _Unit(inst, ud, md, log_sink)
+                try:
+                    units[inst.name] = _Unit(inst, ud, md, log_sink)
+                except Exception as exc:  # noqa: BLE001 - fmpy raises a bare Exception (e.g. no binary)
+                    raise MasterError(f"instance '{inst.name}': cannot load {inst.fmu}: {exc}") from None
             # plan: connections grouped per destination, reads per source
             order = [units[i.name] for i in self.instances]
             plans = {u.name: [] for u in order}
@@ -254,7 +280,13 @@ class Master:
                     u.slave.exitInitializationMode()
                 except Exception as exc:  # fmpy raises FMICallException
                     raise _status_error(u, "fmi2ExitInitializationMode", getattr(exc, "status", 3)) from None
-            return self._loop(order, set_plans, rec, t0, h, n_steps, decimation, progress, progress_desc)
+                if u.name in errors_seen:
+                    # an FMU that can only log (pythonfmu cannot return fmi2Error here) reported an error
+                    raise MasterError(f"instance '{u.name}': fmi2ExitInitializationMode reported an error: "
+                                      + " | ".join(errors_seen[u.name][-3:]))
+            with _deferred_sigint() as interrupted:
+                return self._loop(order, set_plans, rec, t0, h, n_steps, decimation, progress, progress_desc,
+                                  interrupted)
         finally:
             for u in units.values():
                 if u.instantiated:
@@ -285,7 +317,7 @@ class Master:
                 raise _status_error(u, f"setting '{name}' = {val!r}", getattr(exc, "status", 3)) from None
 
     # ------------------------------------------------------------------------------------------
-    def _loop(self, order, set_plans, rec, t0, h, n_steps, decimation, progress, desc):
+    def _loop(self, order, set_plans, rec, t0, h, n_steps, decimation, progress, desc, interrupted):
         n_rows = n_steps // decimation + 1
         cols = [c for c, _ in self.record]
         data = np.empty((n_rows, 1 + len(cols)))
@@ -355,8 +387,11 @@ class Master:
                     st = u._step(u.slave.component, t, h, 1)
                     if st > 1:
                         raise _status_error(u, "fmi2DoStep", st, t)
-                if bar is not None and k % 1000 == 999:
-                    bar.update(1000)
+                if k % 1000 == 999:
+                    if interrupted[0]:
+                        raise KeyboardInterrupt
+                    if bar is not None:
+                        bar.update(1000)
             if bar is not None:
                 bar.update(n_steps - bar.n)
         finally:

@@ -130,16 +130,25 @@ class SubcontactSlave(Fmi2Slave):
     def setup_experiment(self, start_time, stop_time=None, tolerance=None):
         self._start_time = float(start_time)
         self._time = float(start_time)
+        # pythonfmu puts resources/ at sys.path[0] on every fmi2Instantiate and never removes it; our
+        # modules are all imported by now, so take it out again (it would shadow the host's modules)
+        if self.resources:
+            import os
+            import sys
+            res = os.path.realpath(str(self.resources))
+            sys.path[:] = [p for p in sys.path if not (p and os.path.realpath(p) == res)]
 
     def exit_initialization_mode(self):
         try:
             self._configure()
         except (FmuParameterError, ValueError) as exc:
-            # Raise without logging first: pythonfmu then reports the exception text as the Fatal
-            # status message and clears the Python error (logging before raising leaves the error
-            # set, which breaks the next FMI call of the host process).
+            # pythonfmu 0.7.0 cannot return fmi2Error from exitInitializationMode (the return value is
+            # ignored) and its Fatal path (an exception) releases the slave's Python objects twice,
+            # which crashes the host after a few such errors. So: log the error here, naming the
+            # parameter, and refuse every doStep (fmi2Discard). Our master stops on the logged error.
             self._failed = True
-            raise FmuParameterError(f"{self.instance_name}: invalid parameter: {exc}") from None
+            self._error(f"{self.instance_name}: invalid parameter: {exc}; the instance will not step")
+            return True
         self._configured = True
         self._dirty = True
         try:
@@ -169,7 +178,8 @@ class SubcontactSlave(Fmi2Slave):
 
     def do_step(self, current_time, step_size):
         if self._failed or not self._configured:
-            self._error(f"{self.instance_name}: doStep called on an instance that is not initialized")
+            self._error(f"{self.instance_name}: doStep refused: the instance failed or is not initialized "
+                        f"(see the earlier error)")
             return False
         try:
             self._refresh()
