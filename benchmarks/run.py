@@ -1,92 +1,287 @@
-"""Benchmarks (partial suite of issue 6): microseconds per communication step, median and spread.
+"""Benchmark suite (issue 6): microseconds per communication step, median and spread, one run, one machine.
 
-Measured here: (b) the paper set-point co-simulation through the fmpy master (reference + sliding PD +
-plant FMUs), (c) the plant stepper alone and the sliding-PD law alone (core, no FMI), (e) the
-monolithic reference loop. Not yet: (a) the no-work FMU floor, (a0) two trivial FMUs, (d) libcosim.
-Writes benchmarks/results.json. ``--short`` runs tiny sizes (CI proves it works; no timing is asserted).
+Measurements (benchmarks/README.md explains each one):
+
+  a0  two trivial FMUs (one input, one output each, wired both ways), our master: the scale of one FMU
+  a   the floor: the paper loop's three-FMU topology with the same variables and connections, built with
+      pythonfmu on the same shared glue, whose steps do no work, our master
+  a_lists  the floor again, stepped by a plain fmpy loop with list-building getReal/setReal calls
+      (what our master's preallocated ctypes arrays buy)
+  b   the paper set-point co-simulation (reference + sliding PD + plant FMUs), our master
+  c   the plant stepper alone and the sliding-PD law alone (core, no FMI)
+  d   the FMUs and step of (b) in libcosim (libcosimpy); d_floor: the floor FMUs of (a) in libcosim
+  e   the monolithic reference loop (core, no FMI)
+
+Per-step costs of the masters are the stepping loop only (the master's wall_time; libcosim: the timed
+``step(n)`` after initialization), not instantiation. Prints a table with ratios and writes
+benchmarks/results.json. ``--short`` runs tiny sizes (CI proves it works; nothing is asserted on timing).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import math
+import os
+import platform
 import statistics
+import sys
 import tempfile
 import time
 from pathlib import Path
 
-from subcontact.core.contact import Wall
-from subcontact.core.control import Measurement, SlidingPD, SlidingPDGains
+from subcontact.build import FmuDef, build_fmu, source_digest
+from subcontact.core.control import Measurement, SlidingPD
 from subcontact.core.plant import Plant
-from subcontact.core.reference import Profile, Reference
-from subcontact.core.vehicle import load_vehicle
-from subcontact.cosim.master import Master
+from subcontact.cosim.master import Connection, Instance, Master
 from subcontact.loop import run_loop
 from subcontact.runner import closed_loop, ensure_fmus
 from subcontact.scenario import load_scenario
 
-H = 5e-5
 ROOT = Path(__file__).resolve().parent.parent
+SCENARIO = ROOT / "scenarios" / "paper_setpoint.toml"
+
+#: floor FMUs of (a) and (a0): model identifier -> shell (relative to the repository root)
+FLOOR_FMUS = {
+    "FloorReference": "benchmarks/floor_fmus/floor_reference.py",
+    "FloorController": "benchmarks/floor_fmus/floor_controller.py",
+    "FloorPlant": "benchmarks/floor_fmus/floor_plant.py",
+    "TrivialA": "benchmarks/floor_fmus/trivial_a.py",
+    "TrivialB": "benchmarks/floor_fmus/trivial_b.py",
+}
+#: the real FMU of each instance of the paper loop -> its floor twin
+FLOOR_OF = {"ReferenceGenerator": "FloorReference", "SlidingPDController": "FloorController",
+            "PDController": "FloorController", "SubmarinePlant": "FloorPlant"}
 
 
-def _median(fn, n_steps, repeats):
+def _stats(vals, n_steps):
+    return {"median_us": statistics.median(vals), "min_us": min(vals), "max_us": max(vals),
+            "spread_us": max(vals) - min(vals), "repeats": len(vals), "steps": n_steps}
+
+
+def timed(fn, n_steps, repeats):
+    """fn() runs n_steps steps; returns stats of the wall time per step (us)."""
     vals = []
     for _ in range(repeats):
         t = time.perf_counter()
         fn()
         vals.append((time.perf_counter() - t) / n_steps * 1e6)
-    return {"median_us": statistics.median(vals), "min_us": min(vals), "max_us": max(vals), "repeats": repeats,
-            "steps": n_steps}
+    return _stats(vals, n_steps)
+
+
+def self_timed(fn, n_steps, repeats):
+    """fn() runs n_steps steps and returns the seconds its stepping loop took."""
+    return _stats([fn() / n_steps * 1e6 for _ in range(repeats)], n_steps)
+
+
+def build_floor_fmus(out_dir: Path) -> dict[str, Path]:
+    """Build the floor FMUs with pythonfmu (same builder and bundled glue as the real FMUs)."""
+    digest = source_digest()
+    return {m: build_fmu(FmuDef(m, s), out_dir, digest) for m, s in FLOOR_FMUS.items()}
+
+
+def floor_loop(instances, floor_paths):
+    """The paper loop's instances with every FMU replaced by its no-work twin (same start values)."""
+    return [Instance(i.name, floor_paths[FLOOR_OF[Path(i.fmu).stem]], dict(i.start_values)) for i in instances]
+
+
+def trivial_pair(floor_paths):
+    inst = [Instance("a", floor_paths["TrivialA"]), Instance("b", floor_paths["TrivialB"])]
+    con = [Connection("a.y", "b.u"), Connection("b.y", "a.u")]
+    rec = [("a.y", "a.y"), ("b.y", "b.y")]
+    return inst, con, rec
+
+
+def master_seconds(inst, con, rec, n, h, decimation):
+    return Master(inst, con, rec).run(0.0, n * h, h, decimation=decimation).wall_time
+
+
+def fmpy_list_loop_seconds(inst, con, n, h):
+    """Gauss-Seidel like our master, but with fmpy's list API: one getReal(list) per instance for its
+    connected outputs, one setReal(list) for its inputs, doStep; lists built on every call."""
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+
+    slaves, vrs, dirs = {}, {}, []
+    try:
+        for i in inst:
+            md = read_model_description(str(i.fmu))
+            ud = extract(str(i.fmu))
+            dirs.append(ud)
+            s = FMU2Slave(guid=md.guid, unzipDirectory=ud, modelIdentifier=md.coSimulation.modelIdentifier,
+                          instanceName=i.name)
+            s.instantiate(loggingOn=False)
+            s.setupExperiment(startTime=0.0)
+            s.enterInitializationMode()
+            s.exitInitializationMode()
+            slaves[i.name] = s
+            vrs[i.name] = {v.name: v.valueReference for v in md.modelVariables}
+        outs = {i.name: [] for i in inst}
+        ins = {i.name: ([], []) for i in inst}        # (src (instance, index in its outputs), dst vr)
+        for c in con:
+            si, sv = c.split("src")
+            di, dv = c.split("dst")
+            if sv not in outs[si]:
+                outs[si].append(sv)
+            ins[di][0].append((si, outs[si].index(sv)))
+            ins[di][1].append(vrs[di][dv])
+        out_vrs = {k: [vrs[k][v] for v in names] for k, names in outs.items()}
+        order = [i.name for i in inst]
+        t0 = time.perf_counter()
+        for k in range(n):
+            t = k * h
+            got = {}
+            for name in order:
+                srcs, dst_vrs = ins[name]
+                for si, _ in srcs:
+                    if si not in got:
+                        got[si] = slaves[si].getReal(out_vrs[si])
+                if dst_vrs:
+                    slaves[name].setReal(dst_vrs, [got[si][j] for si, j in srcs])
+                if name not in got and out_vrs[name]:
+                    got[name] = slaves[name].getReal(out_vrs[name])
+            for name in order:
+                slaves[name].doStep(t, h)
+        return time.perf_counter() - t0
+    finally:
+        import shutil
+        for s in slaves.values():
+            s.terminate()
+            s.freeInstance()
+        for d in dirs:
+            shutil.rmtree(d, ignore_errors=True)
+
+
+def libcosim_seconds(inst, con, n, h):
+    """The same instances, connections and start values in libcosim (fixed-step, Jacobi); times step(n)
+    after a first step that runs the initialization."""
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+    from libcosimpy.CosimSlave import CosimLocalSlave
+
+    log_output_level(CosimLogLevel.WARNING)
+    step_ns = int(round(h * 1e9))
+    ex = CosimExecution.from_step_size(step_size=step_ns)
+    idx, var = {}, {}
+    for i in inst:
+        idx[i.name] = ex.add_local_slave(CosimLocalSlave(fmu_path=str(i.fmu), instance_name=i.name))
+        if idx[i.name] < 0:
+            raise RuntimeError(f"libcosim could not load {i.fmu}")
+        var[i.name] = {v.name.decode(): v for v in ex.slave_variables(idx[i.name])}
+    for c in con:
+        si, sv = c.split("src")
+        di, dv = c.split("dst")
+        if ex.connect_real_variables(idx[si], var[si][sv].reference, idx[di], var[di][dv].reference) != 0:
+            raise RuntimeError(f"libcosim: cannot connect {c.src} -> {c.dst}")
+    from fmpy import read_model_description
+    for i in inst:
+        types = {v.name: v.type for v in read_model_description(str(i.fmu)).modelVariables}
+        for name, val in i.start_values.items():
+            v = var[i.name][name]
+            if types[name] == "Integer":
+                ok = ex.integer_initial_value(idx[i.name], v.reference, int(val))
+            else:
+                ok = ex.real_initial_value(idx[i.name], v.reference, float(val))
+            if not ok:
+                raise RuntimeError(f"libcosim: cannot set {i.name}.{name} = {val!r}")
+    if not ex.step(1):
+        raise RuntimeError("libcosim: initialization failed")
+    t0 = time.perf_counter()
+    if not ex.step(n):
+        raise RuntimeError("libcosim: step failed")
+    return time.perf_counter() - t0
+
+
+def _ratio(res, a, b):
+    return res[a]["median_us"] / res[b]["median_us"]
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__)
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--short", action="store_true", help="tiny sizes, only to prove the benchmark runs")
     ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results.json"))
+    ap.add_argument("--no-libcosim", action="store_true", help="skip (d)")
     a = ap.parse_args(argv)
-    n = 200 if a.short else 20000
-    rep = 2 if a.short else 5
-    veh = load_vehicle("rexrov")
-    wall = Wall()
+    n, rep = (200, 2) if a.short else (20000, 5)
+    n_lc, rep_lc = (50, 2) if a.short else (2000, 3)
+    scen = load_scenario(SCENARIO)
+    h = scen.step
+    decimation = scen.decimation
+    run = scen.runs[0]
+    assert run.controller == "sliding_pd", run.controller
+
+    # (c), (e): the core objects of the same scenario
+    veh = scen.vehicle
+    wall = scen.wall
     plant = Plant(veh, wall)
-    law = SlidingPD(SlidingPDGains(M_hat=veh.M_hat()), wall)
-    x0 = (2.0, 0.0, 1.0, 0.0, math.radians(5.0), 0.0) + (0.0,) * 6
-    ref = Reference(q=(Profile(value=2.0), Profile(), Profile(value=1.5), Profile(), Profile(), Profile()),
-                    lam=Profile(value=170.0))
+    law = SlidingPD(run.gains, wall)
+    x0 = tuple(scen.q0) + tuple(scen.v0)
+    ref = scen.reference
     u = (-170.0, 0.0, 500.0, 0.0, -50.0, 0.0)
-    res = {}
+    res: dict = {}
 
     def plant_only():
         x = x0
         for _ in range(n):
-            x = plant.step(x, u, H)
-    res["c_plant_step"] = _median(plant_only, n, rep)
+            x = plant.step(x, u, h)
 
     def law_only():
         st = law.initial_state()
         m = Measurement(x0[:6], x0[6:], 100.0)
         for k in range(n):
-            _, st = law.output(st, k * H, m, (2.0, 0.0, 1.5, 0.0, 0.0, 0.0), (0.0,) * 6, 170.0)
-    res["c_sliding_pd_law"] = _median(law_only, n, rep)
-    res["e_reference_loop"] = _median(lambda: run_loop(plant, law, ref, x0, 0.0, n * H, H), n, rep)
-    scen = load_scenario(ROOT / "scenarios" / "paper_setpoint.toml")
-    fmu_dir = ensure_fmus()
-    inst, con, rec = closed_loop(scen, scen.runs[0], fmu_dir)
+            _, st = law.output(st, k * h, m, (2.0, 0.0, 1.5, 0.0, 0.0, 0.0), (0.0,) * 6, 170.0)
 
-    def cosim():
-        Master(inst, con, rec).run(0.0, n * H, H, decimation=20)
-    res["b_cosim_master"] = _median(cosim, n, rep)
-    res["real_time_factor_b"] = H * 1e6 / res["b_cosim_master"]["median_us"]
-    Path(a.out).write_text(json.dumps(res, indent=2) + "\n")
-    print(f"{'measurement':<22} {'median us/step':>15} {'min':>9} {'max':>9}")
+    fmu_dir = ensure_fmus()
+    inst, con, rec = closed_loop(scen, run, fmu_dir)
+    with tempfile.TemporaryDirectory(prefix="subcontact-bench-fmus-") as tmp:
+        floor = build_floor_fmus(Path(tmp))
+        t_inst, t_con, t_rec = trivial_pair(floor)
+        f_inst = floor_loop(inst, floor)
+        res["a0_trivial_pair"] = self_timed(lambda: master_seconds(t_inst, t_con, t_rec, n, h, decimation), n, rep)
+        res["a_floor"] = self_timed(lambda: master_seconds(f_inst, con, rec, n, h, decimation), n, rep)
+        res["a_floor_fmpy_lists"] = self_timed(lambda: fmpy_list_loop_seconds(f_inst, con, n, h), n, rep)
+        res["b_cosim"] = self_timed(lambda: master_seconds(inst, con, rec, n, h, decimation), n, rep)
+        res["c_plant_step"] = timed(plant_only, n, rep)
+        res["c_sliding_pd_law"] = timed(law_only, n, rep)
+        if not a.no_libcosim:
+            res["d_libcosim"] = self_timed(lambda: libcosim_seconds(inst, con, n_lc, h), n_lc, rep_lc)
+            res["d_floor_libcosim"] = self_timed(lambda: libcosim_seconds(f_inst, con, n_lc, h), n_lc, rep_lc)
+    res["e_reference_loop"] = timed(lambda: run_loop(plant, law, ref, x0, 0.0, n * h, h), n, rep)
+
+    ratios = {
+        "b/a": _ratio(res, "b_cosim", "a_floor"),
+        "a/a0": _ratio(res, "a_floor", "a0_trivial_pair"),
+        "a_fmpy_lists/a": _ratio(res, "a_floor_fmpy_lists", "a_floor"),
+        "b/e": _ratio(res, "b_cosim", "e_reference_loop"),
+    }
+    if "d_libcosim" in res:
+        ratios["d/b"] = _ratio(res, "d_libcosim", "b_cosim")
+        ratios["d_floor/a"] = _ratio(res, "d_floor_libcosim", "a_floor")
+    targets = {"b/a <= 3": ratios["b/a"] <= 3.0}
+    if "d/b" in ratios:
+        targets["d/b >= 5"] = ratios["d/b"] >= 5.0
+    rtf = h * 1e6 / res["b_cosim"]["median_us"]
+    targets["real-time factor of (b) >= 1"] = rtf >= 1.0
+    out = {"measurements": res, "ratios": ratios, "real_time_factor_b": rtf, "step_s": h,
+           "targets_met": targets, "short": a.short,
+           "machine": {"python": platform.python_version(), "platform": platform.platform(),
+                       "cpus": os.cpu_count()}}
+    Path(a.out).parent.mkdir(parents=True, exist_ok=True)
+    Path(a.out).write_text(json.dumps(out, indent=2) + "\n")
+
+    print(f"{'measurement':<22} {'median us/step':>15} {'min':>9} {'max':>9} {'steps':>7} {'reps':>5}")
     for k, v in res.items():
-        if isinstance(v, dict):
-            print(f"{k:<22} {v['median_us']:>15.1f} {v['min_us']:>9.1f} {v['max_us']:>9.1f}")
-    print(f"real-time factor of (b) at h = {H} s: {res['real_time_factor_b']:.2f}")
-    print(f"ratio (b)/(e): {res['b_cosim_master']['median_us'] / res['e_reference_loop']['median_us']:.2f}")
+        print(f"{k:<22} {v['median_us']:>15.1f} {v['min_us']:>9.1f} {v['max_us']:>9.1f} {v['steps']:>7d}"
+              f" {v['repeats']:>5d}")
+    for k, v in ratios.items():
+        print(f"ratio {k:<16} {v:>8.2f}")
+    print(f"real-time factor of (b) at h = {h:g} s: {rtf:.2f}")
+    for k, ok in targets.items():
+        print(f"target {k}: {'met' if ok else 'NOT met'}")
+    if a.short:
+        print("(short mode: sizes too small for meaningful numbers)")
+    print(f"wrote {a.out}")
     return 0
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    sys.exit(main())

@@ -1,21 +1,52 @@
-"""The benchmark runs (short mode) and reports positive per-step costs; no timing is asserted."""
+"""The benchmark runs (short mode) and reports every measurement; its floor FMUs have the real FMUs'
+interface. No timing is asserted (timings belong to benchmarks/results.json, not to the test suite)."""
 
 import importlib.util
 import json
+import math
 from pathlib import Path
 
+from conftest_fmu import fmus  # noqa: F401
+
 ROOT = Path(__file__).resolve().parent.parent
+KEYS = ("a0_trivial_pair", "a_floor", "a_floor_fmpy_lists", "b_cosim", "c_plant_step", "c_sliding_pd_law",
+        "d_libcosim", "d_floor_libcosim", "e_reference_loop")
 
 
-def test_benchmark_short_mode_runs(tmp_path):
+def _bench():
     spec = importlib.util.spec_from_file_location("bench_run", ROOT / "benchmarks" / "run.py")
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
+    return mod
+
+
+def test_benchmark_short_mode_runs(tmp_path):
     out = tmp_path / "results.json"
-    assert mod.main(["--short", "--out", str(out)]) == 0
+    assert _bench().main(["--short", "--out", str(out)]) == 0
     res = json.loads(out.read_text())
-    for key in ("b_cosim_master", "c_plant_step", "c_sliding_pd_law", "e_reference_loop"):
-        assert res[key]["median_us"] > 0.0
-        assert res[key]["min_us"] <= res[key]["median_us"] <= res[key]["max_us"]
-    # the co-simulation does strictly more work per step than the plant stepper alone
-    assert res["b_cosim_master"]["min_us"] > res["c_plant_step"]["min_us"]
+    m = res["measurements"]
+    assert set(m) == set(KEYS)
+    for key in KEYS:
+        assert m[key]["median_us"] > 0.0, key
+        assert m[key]["min_us"] <= m[key]["median_us"] <= m[key]["max_us"], key
+        assert m[key]["steps"] > 0 and m[key]["repeats"] >= 2, key
+    assert set(res["ratios"]) == {"b/a", "a/a0", "a_fmpy_lists/a", "b/e", "d/b", "d_floor/a"}
+    assert all(math.isfinite(r) and r > 0.0 for r in res["ratios"].values())
+    assert res["real_time_factor_b"] > 0.0 and res["short"] is True
+
+
+def _interface(path):
+    from fmpy import read_model_description
+    return [(v.name, v.causality, v.type, v.valueReference) for v in read_model_description(str(path)).modelVariables]
+
+
+def test_floor_fmus_have_the_real_interfaces(fmus, tmp_path):  # noqa: F811
+    """The floor (a) differs from the paper loop (b) only in the work its steps do: same variables,
+    value references and causalities, so the master plans the same calls for both."""
+    bench = _bench()
+    floor = bench.build_floor_fmus(tmp_path)
+    for real, twin in (("ReferenceGenerator", "FloorReference"), ("SlidingPDController", "FloorController"),
+                       ("SubmarinePlant", "FloorPlant")):
+        assert _interface(floor[twin]) == _interface(fmus.path[real]), twin
+    for name in ("TrivialA", "TrivialB"):
+        assert [(n, c) for n, c, _, _ in _interface(floor[name])] == [("u", "input"), ("y", "output")]
