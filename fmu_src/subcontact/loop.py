@@ -8,8 +8,9 @@ compared with it number for number:
 * at t_k the controller reads the plant outputs q_k, v_k and lambda_k = lambda(x_k, u_prev), where
   u_prev is the input the plant held over the previous step (the initial input before the first);
 * Gauss-Seidel: the plant holds u_k = controller(t_k) over [t_k, t_k + h);
-  Jacobi: the plant holds the controller output of the previous sample (u_{k-1}; u_0 at k = 0,
-  after an initial propagation of outputs to inputs at t0).
+  Jacobi (libcosim's and ecos's scheme): the plant holds the controller output of the previous sample,
+  u_{k-1}, and over the first step the controller's initial output ``u_init`` (for our controller FMUs,
+  whose inputs start at zero, that output is exactly 0).
 
 Recorded at each t_k: the plant outputs as the controller saw them, the controller output u_k and
 its diagnostics, and the references.
@@ -21,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .core.control import ControllerState, Measurement
+from .core.control import ControlOutput, ControllerState, Measurement
 from .core.kinematics import q_dot_from_v
 from .core.plant import Plant
 from .core.reference import Reference
@@ -77,7 +78,6 @@ def run_loop(plant: Plant, controller, reference: Reference, x0, t0: float, t_st
     u_held = tuple(float(c) for c in u_init)
     rows = np.empty((n_steps + 1, len(COLUMNS)))
     jacobi = algorithm == "jacobi"
-    u_prev_out = None
     for k in range(n_steps + 1):
         t = t0 + k * h
         q_d, qd_d, lam_d = reference.evaluate(t)
@@ -86,17 +86,19 @@ def run_loop(plant: Plant, controller, reference: Reference, x0, t0: float, t_st
         out, cstate = controller.output(cstate, t, Measurement(q, v, lam), q_d, qd_d, lam_d)
         varphi = plant.constraint_error(x)[0]
         # the controller's output as read at t_k: under Jacobi the held output of the previous sample
-        shown = out if (not jacobi or u_prev_out is None) else shown_prev
+        # (at t0: the initial output, u_init with zero diagnostics)
+        if not jacobi:
+            shown = out
+        elif k == 0:
+            shown = ControlOutput(u=u_held, u_q=(0.0,) * 6, S_qp=(0.0,) * 6, S_qF=0.0)
+        else:
+            shown = shown_prev
         rows[k, :] = ((t,) + q + v + q_dot_from_v(q, v) + (lam, varphi) + shown.u + shown.S_qp
                       + (shown.S_qF,) + q_d + qd_d + (lam_d,))
         shown_prev = out
         if k == n_steps:
             break
-        if jacobi:
-            u_apply = out.u if u_prev_out is None else u_prev_out
-            u_prev_out = out.u
-        else:
-            u_apply = out.u
+        u_apply = shown.u if jacobi else out.u
         x = plant.step(x, u_apply, h)
         u_held = u_apply
     return LoopResult(rows)

@@ -8,8 +8,9 @@ Time is integer-indexed, t_k = t0 + k h. At every communication point t_k:
   as the plant's lambda is the value produced with the input it held over the previous step); then
   every instance does doStep(t_k, h).
 * ``jacobi``: every instance's outputs are read first, then all inputs are set, then all step, so each
-  connection has one step of delay (as in libcosim and ecos). The values at t0 are propagated once in
-  Gauss-Seidel order.
+  connection has one step of delay. This is exactly libcosim's and ecos's scheme, including the
+  first step: at t0 every instance's outputs are those it has after initialization (a controller's
+  output from its inputs' start values), so the plant holds that output over [t0, t0 + h).
 
 Every instance's outputs are read exactly once per step (the values it gives its consumers), and
 those are the values recorded. Calls go through fmpy's raw ctypes functions with preallocated arrays.
@@ -368,7 +369,7 @@ class Master:
         try:
             for k in range(n_steps + 1):
                 t = t0 + k * h
-                if jacobi and k > 0:
+                if jacobi:
                     for u in order:
                         read(u, t)
                     for u in order:

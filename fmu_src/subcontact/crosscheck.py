@@ -1,0 +1,211 @@
+"""Cross-tool validation: the same closed loop in our fmpy master (Jacobi), libcosim and ecos.
+
+``subcontact crosscheck SCENARIO [--tools fmpy,libcosim,ecos]`` runs one run of the scenario in each tool
+with identical FMUs and step, aligns the time labels and each tool's convention for when a connected
+value is observed, and compares q, v, lambda and u sample by sample (docs/crosscheck.md):
+
+* fmpy (our master, ``algorithm="jacobi"``): row k holds the outputs read at t_k = t0 + k h, before
+  the inputs are set (lambda is the plant's output produced with the input held over the last step).
+* libcosim (libcosimpy, from the exported SSP; parameters from its .ssv files): per step it transfers
+  the connections, steps, then observes; the time-series sample of step k is at t_k = k h (integer ns)
+  and holds exactly what our row k holds.
+* ecos (ecospy, from the same SSP; parameter sets applied by name): per step it steps, then transfers,
+  then calls the listener. Its time is a float sum of steps, so samples are labelled by step index.
+  q, v and u observed at step k equal our row k; but lambda is observed after the new input arrived,
+  i.e. lambda(x_k, u_k-held-next) instead of lambda(x_k, u_held-last), and a sampled controller's u is
+  read after its new inputs arrived, i.e. it already shows the next sample's output. So for ecos our
+  reference is put on ecos's convention (:func:`align_ecos`): lambda re-evaluated with the core plant model
+  from our own recorded q, v and u, lambda(x_k, u read at t_k); u taken from our row k + 1.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import json
+import math
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from .core.plant import Plant
+from .cosim.master import Master
+from .fmu_glue.specs import Q_NAMES, U_NAMES, V_NAMES
+from .runner import closed_loop, ensure_fmus, write_json_atomic
+from .scenario import Scenario
+from .ssp import export_ssp
+
+__all__ = ["SIGNALS", "run_tools", "compare", "crosscheck", "format_table", "TOOLS"]
+
+TOOLS = ("fmpy", "libcosim", "ecos")
+SIGNALS = ([("plant", f"q.{n}") for n in Q_NAMES] + [("plant", f"v.{n}") for n in V_NAMES]
+           + [("plant", "lambda")] + [("controller", f"u.{n}") for n in U_NAMES])
+
+
+def _columns():
+    return [f"{i}.{v}" for i, v in SIGNALS]
+
+
+def run_fmpy(scen: Scenario, run, fmu_dir: Path, n_steps: int) -> np.ndarray:
+    instances, connections, _ = closed_loop(scen, run, fmu_dir)
+    rec = [(f"{i}.{v}", f"{i}.{v}") for i, v in SIGNALS]
+    res = Master(instances, connections, rec, algorithm="jacobi").run(scen.start, scen.start + n_steps * scen.step,
+                                                                       scen.step)
+    return res.data  # rows k = 0..n, time first
+
+
+def run_libcosim(scen: Scenario, ssp: Path, n_steps: int) -> np.ndarray:
+    from libcosimpy.CosimEnums import CosimVariableType
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+    from libcosimpy.CosimObserver import CosimObserver
+
+    log_output_level(CosimLogLevel.WARNING)
+    step_ns = int(round(scen.step * 1e9))
+    if abs(step_ns * 1e-9 - scen.step) > 1e-15:
+        raise ValueError(f"step {scen.step} s is not a whole number of nanoseconds (libcosim's time unit)")
+    ex = CosimExecution.from_ssp_file(ssp_path=str(ssp), step_size=step_ns)
+    ts = CosimObserver.create_time_series(buffer_size=n_steps + 16)
+    ex.add_observer(ts)
+    keys = []
+    for inst, var in SIGNALS:
+        idx = ex.slave_index_from_instance_name(inst)
+        vr = {v.name.decode(): v.reference for v in ex.slave_variables(idx)}[var]
+        ts.start_time_series(idx, vr, CosimVariableType.REAL)
+        keys.append((idx, vr))
+    if not ex.step(n_steps):
+        raise RuntimeError("libcosim: step failed")
+    out = np.empty((n_steps, 1 + len(SIGNALS)))
+    for j, (idx, vr) in enumerate(keys):
+        # from_step=1: libcosimpy 0.0.6 drops the last sample when asked from step 0
+        t_ns, steps, vals = ts.time_series_real_samples(idx, vr, from_step=1, sample_count=n_steps)
+        if len(vals) != n_steps or list(steps) != list(range(1, n_steps + 1)):
+            raise RuntimeError(f"libcosim returned {len(vals)} samples (steps {steps[:3]}...) for {SIGNALS[j]}")
+        out[:, 1 + j] = vals
+        out[:, 0] = scen.start + np.array(t_ns, dtype=np.int64) * 1e-9
+    return out
+
+
+def _preload_tbb():
+    lib = Path(sys.prefix) / "lib" / "libtbb.so.12"
+    if lib.is_file():
+        ctypes.CDLL(str(lib), mode=ctypes.RTLD_GLOBAL)
+
+
+def run_ecos(scen: Scenario, ssp: Path, n_steps: int) -> np.ndarray:
+    _preload_tbb()
+    from ecospy import EcosSimulation, SimulationListener
+    from ecospy.lib import EcosLib
+
+    EcosLib.set_log_level("warn")
+    sim = EcosSimulation(ssp_path=str(ssp), step_size=scen.step)
+    names = [f"{i}::{v}" for i, v in SIGNALS]
+    rows = []
+
+    class _Rec(SimulationListener):
+        def post(self, info):
+            rows.append([sim.get_real(n) for n in names])
+
+    sim.add_listener("subcontact-crosscheck", _Rec())
+    try:
+        if not sim.init(parameter_set=scen.name):
+            raise RuntimeError("ecos: init failed")
+        sim.step(n_steps)
+    finally:
+        sim.terminate()
+    if len(rows) != n_steps:
+        raise RuntimeError(f"ecos: {len(rows)} samples for {n_steps} steps")
+    out = np.empty((n_steps, 1 + len(SIGNALS)))
+    out[:, 0] = scen.start + scen.step * np.arange(1, n_steps + 1)   # by step index, not ecos's float sum
+    out[:, 1:] = np.array(rows)
+    return out
+
+
+def ecos_convention_lambda(scen: Scenario, ref: np.ndarray) -> np.ndarray:
+    """lambda(x_k, u observed at t_k) from our own recorded q, v, u: ecos's observation convention."""
+    plant = Plant(scen.vehicle, scen.wall)
+    cols = _columns()
+    iq = [1 + cols.index(f"plant.q.{n}") for n in Q_NAMES]
+    iv = [1 + cols.index(f"plant.v.{n}") for n in V_NAMES]
+    iu = [1 + cols.index(f"controller.u.{n}") for n in U_NAMES]
+    return np.array([plant.contact_force(tuple(r[iq]) + tuple(r[iv]), tuple(r[iu])) for r in ref])
+
+
+def align_ecos(scen: Scenario, ref: np.ndarray, data: np.ndarray):
+    """Put our reference on ecos's observation convention (after the step's transfer).
+
+    * lambda: re-evaluated at (x_k, input after the transfer) with the core plant model;
+    * controller u: ecos reads it after its inputs were updated, so a sampled controller already shows
+      the next sample's output: ecos's step k is our row k + 1 (the last ecos sample is dropped).
+    """
+    cols = _columns()
+    aligned = ref.copy()
+    aligned[:, 1 + cols.index("plant.lambda")] = ecos_convention_lambda(scen, ref)
+    iu = [1 + cols.index(f"controller.u.{n}") for n in U_NAMES]
+    aligned = aligned[:-1]
+    aligned[:, iu] = ref[1:, iu]
+    return aligned, data[:-1]
+
+
+def compare(ref: np.ndarray, other: np.ndarray) -> dict:
+    """Per signal: max absolute error, max relative error (to the signal's max |value|), band verdict."""
+    from fmpy.util import validate_signal
+    cols = _columns()
+    out = {}
+    for j, c in enumerate(cols):
+        y_ref, y = ref[:, 1 + j], other[:, 1 + j]
+        err = np.abs(y - y_ref)
+        scale = float(np.max(np.abs(y_ref)))
+        # the band is built at the signals' own resolution: fmpy's default 1000-point resampling of
+        # the reference cannot follow lambda's sample-to-sample transient and flags identical signals
+        _, _, _, outliers = validate_signal(t=other[:, 0], y=y, t_ref=ref[:, 0].copy(), y_ref=y_ref,
+                                            num=max(1000, len(y_ref)))
+        out[c] = {"max_abs_error": float(err.max()), "max_rel_error": float(err.max() / scale) if scale > 0 else 0.0,
+                  "band_outliers": int(np.sum(outliers)), "band_pass": bool(np.sum(outliers) == 0)}
+    return out
+
+
+def crosscheck(scen: Scenario, tools=TOOLS, run: str | None = None, stop: float | None = None,
+               fmu_dir: Path | None = None, out_json: Path | None = None) -> dict:
+    """Run the tools, align, compare each against our Jacobi run. Returns the report dict."""
+    bad = [t for t in tools if t not in TOOLS]
+    if bad:
+        raise ValueError(f"unknown tool(s) {', '.join(bad)}; known: {', '.join(TOOLS)}")
+    runs = {r.name: r for r in scen.runs}
+    if run is not None and run not in runs:
+        raise ValueError(f"scenario {scen.name} has no run '{run}'; runs: {', '.join(runs)}")
+    spec = runs[run] if run else scen.runs[0]
+    t_stop = scen.stop if stop is None else stop
+    n = int(round((t_stop - scen.start) / scen.step))
+    fmu_dir = ensure_fmus(fmu_dir)
+    ref_full = run_fmpy(scen, spec, fmu_dir, n)
+    ref = ref_full[1:]            # rows k = 1..n: the samples the other tools report
+    report = {"scenario": scen.name, "run": spec.name, "step": scen.step, "steps": n,
+              "reference": "fmpy (subcontact master, Jacobi)", "tools": {}}
+    with tempfile.TemporaryDirectory(prefix="subcontact-crosscheck-") as tmp:
+        ssp = export_ssp(scen, Path(tmp) / f"{scen.name}.ssp", run=spec.name, fmu_dir=fmu_dir)
+        for tool in tools:
+            if tool == "fmpy":
+                continue
+            data = run_libcosim(scen, ssp, n) if tool == "libcosim" else run_ecos(scen, ssp, n)
+            if np.max(np.abs(data[:, 0] - ref[:, 0])) > 1e-9 * max(1.0, abs(t_stop)):
+                raise RuntimeError(f"{tool}: time labels do not match t_k = t0 + k h")
+            aligned = ref
+            if tool == "ecos":
+                aligned, data = align_ecos(scen, ref, data)
+            report["tools"][tool] = compare(aligned, data)
+    if out_json is not None:
+        write_json_atomic(Path(out_json), report)
+    return report
+
+
+def format_table(report: dict) -> str:
+    lines = []
+    for tool, sigs in report["tools"].items():
+        lines.append(f"{tool} vs {report['reference']} ({report['steps']} steps of {report['step']} s):")
+        lines.append(f"  {'signal':<22} {'max abs error':>14} {'max rel error':>14} {'band test':>10}")
+        for name, r in sigs.items():
+            lines.append(f"  {name:<22} {r['max_abs_error']:>14.3e} {r['max_rel_error']:>14.3e} "
+                         f"{'pass' if r['band_pass'] else 'FAIL':>10}")
+    return "\n".join(lines)
