@@ -116,6 +116,72 @@ def _cmd_reffiles(a) -> int:
     return 0
 
 
+def _cmd_export_ssp(a) -> int:
+    from .scenario import ScenarioError, load_scenario
+    from .ssp import export_ssp
+    try:
+        scen = load_scenario(a.scenario)
+    except ScenarioError as exc:
+        return _fail(2, str(exc))
+    if a.run and a.run not in {r.name for r in scen.runs}:
+        return _fail(2, f"--run {a.run!r}: no such run in {a.scenario}; runs: {', '.join(r.name for r in scen.runs)}")
+    if not str(a.out).endswith(".ssp"):
+        return _fail(2, f"{a.out}: the output file must end in .ssp")
+    print(export_ssp(scen, Path(a.out), run=a.run, fmu_dir=Path(a.fmus) if a.fmus else None))
+    return 0
+
+
+def _cmd_crosscheck(a) -> int:
+    from .crosscheck import TOOLS, crosscheck, format_table
+    from .scenario import ScenarioError, load_scenario
+    try:
+        scen = load_scenario(a.scenario)
+    except ScenarioError as exc:
+        return _fail(2, str(exc))
+    tools = [t.strip() for t in a.tools.split(",") if t.strip()]
+    bad = [t for t in tools if t not in TOOLS]
+    if bad or not tools:
+        return _fail(2, f"--tools: unknown tool(s) {', '.join(bad) or '(none given)'}; known: {', '.join(TOOLS)}")
+    if a.run and a.run not in {r.name for r in scen.runs}:
+        return _fail(2, f"--run {a.run!r}: no such run in {a.scenario}; runs: {', '.join(r.name for r in scen.runs)}")
+    if a.stop is not None and not (scen.start < a.stop <= scen.stop):
+        return _fail(2, f"--stop {a.stop} must be in ({scen.start}, {scen.stop}]")
+    if "jacobi" != scen.algorithm and not a.quiet:
+        print(f"note: {scen.path} uses {scen.algorithm}; the cross-check runs every tool with Jacobi "
+              "(libcosim's and ecos's only scheme)", file=sys.stderr)
+    out = Path(a.out) if a.out else Path("results") / scen.name / "crosscheck.json"
+    try:
+        report = crosscheck(scen, tools=tools, run=a.run, stop=a.stop,
+                            fmu_dir=Path(a.fmus) if a.fmus else None, out_json=out)
+    except (RuntimeError, ValueError) as exc:
+        return _fail(1, f"cross-check failed: {exc}")
+    print(format_table(report))
+    worst = max((r["max_rel_error"] for sig in report["tools"].values() for r in sig.values()), default=0.0)
+    print(f"worst relative difference {worst:.3e}; report: {out.resolve()}")
+    return 0
+
+
+def _cmd_crosscheck_export(a) -> int:
+    from .reffiles import crosscheck_export
+    from .runner import ensure_fmus
+    for p in crosscheck_export(Path(a.dir), ensure_fmus(Path(a.fmus) if a.fmus else None)):
+        print(p)
+    return 0
+
+
+def _cmd_bench(a) -> int:
+    import importlib.util
+
+    from .build import repo_root
+    path = repo_root() / "benchmarks" / "run.py"
+    if not path.is_file():
+        return _fail(2, f"{path} not found (the benchmarks live in the source tree)")
+    spec = importlib.util.spec_from_file_location("subcontact_benchmarks_run", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod.main(a.args)
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="subcontact", description="Co-simulate an underwater vehicle in contact with a wall "
                 "(Olguin-Diaz & Parra-Vega) from scenario files, with FMI 2.0 FMUs.")
@@ -139,6 +205,28 @@ def build_parser() -> argparse.ArgumentParser:
     pl = sub.add_parser("plot", help="(re)draw the figures of a results directory")
     pl.add_argument("results_dir")
     pl.set_defaults(func=_cmd_plot)
+    es = sub.add_parser("export-ssp", help="write an SSP 1.0 archive of a scenario's closed loop")
+    es.add_argument("scenario")
+    es.add_argument("out", help="output file, e.g. paper_setpoint.ssp")
+    es.add_argument("--run", help="which [[runs]] entry (default: the first)")
+    es.add_argument("--fmus", help="directory of built FMUs (default: build/fmus)")
+    es.set_defaults(func=_cmd_export_ssp)
+    cc = sub.add_parser("crosscheck", help="run the same closed loop in fmpy (our master), libcosim and ecos, compare")
+    cc.add_argument("scenario")
+    cc.add_argument("--tools", default="fmpy,libcosim,ecos", help="comma-separated subset of fmpy,libcosim,ecos")
+    cc.add_argument("--run", help="which [[runs]] entry (default: the first)")
+    cc.add_argument("--stop", type=float, help="stop earlier than the scenario (s)")
+    cc.add_argument("--out", help="JSON report (default: results/<scenario>/crosscheck.json)")
+    cc.add_argument("--fmus", help="directory of built FMUs (default: build/fmus)")
+    cc.add_argument("--quiet", action="store_true")
+    cc.set_defaults(func=_cmd_crosscheck)
+    ce = sub.add_parser("crosscheck-export", help="write the FMI cross-check layout (fmus/2.0/cs/linux64/...)")
+    ce.add_argument("dir")
+    ce.add_argument("--fmus", help="directory of built FMUs (default: build/fmus)")
+    ce.set_defaults(func=_cmd_crosscheck_export)
+    bn = sub.add_parser("bench", help="run benchmarks/run.py (arguments after -- are passed on, e.g. -- --short)")
+    bn.add_argument("args", nargs=argparse.REMAINDER)
+    bn.set_defaults(func=_cmd_bench)
     rf = sub.add_parser("reference-files", help="write <Model>_in.csv, _ref.csv, _ref.opt beside each FMU's sources")
     rf.add_argument("--fmus", help="directory of built FMUs (default: build/fmus)")
     rf.set_defaults(func=_cmd_reffiles)
@@ -151,6 +239,10 @@ def main(argv=None) -> int:
         return args.func(args)
     except KeyboardInterrupt:
         return _fail(1, "interrupted")
+    except BrokenPipeError:  # e.g. `subcontact list | head`: the reader left; not an error of ours
+        import os
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -55,7 +55,28 @@ def run_fmpy(scen: Scenario, run, fmu_dir: Path, n_steps: int) -> np.ndarray:
     return res.data  # rows k = 0..n, time first
 
 
-def run_libcosim(scen: Scenario, ssp: Path, n_steps: int) -> np.ndarray:
+class _Timing:
+    """The few scenario facts a tool run needs (so that a worker process need not re-read the scenario)."""
+
+    def __init__(self, name: str, start: float, step: float):
+        self.name, self.start, self.step = name, start, step
+
+
+def _run_isolated(tool: str, scen: Scenario, ssp: Path, n_steps: int, tmp: Path) -> np.ndarray:
+    """Run one external tool in its own process: libcosim and ecos each work alone, but loading both
+    into one process with these FMUs corrupts the heap at exit (glibc abort)."""
+    import subprocess
+    out = tmp / f"{tool}.npy"
+    cmd = [sys.executable, "-m", "subcontact.crosscheck", tool, str(ssp), str(n_steps), repr(scen.start),
+           repr(scen.step), scen.name, str(out)]
+    proc = subprocess.run(cmd, capture_output=True, text=True)
+    if proc.returncode != 0 or not out.is_file():
+        tail = (proc.stderr or proc.stdout).strip().splitlines()[-3:]
+        raise RuntimeError(f"{tool} run failed (exit {proc.returncode}): {' | '.join(tail)}")
+    return np.load(out)
+
+
+def run_libcosim(scen, ssp: Path, n_steps: int) -> np.ndarray:
     from libcosimpy.CosimEnums import CosimVariableType
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
@@ -93,7 +114,7 @@ def _preload_tbb():
         ctypes.CDLL(str(lib), mode=ctypes.RTLD_GLOBAL)
 
 
-def run_ecos(scen: Scenario, ssp: Path, n_steps: int) -> np.ndarray:
+def run_ecos(scen, ssp: Path, n_steps: int) -> np.ndarray:
     _preload_tbb()
     from ecospy import EcosSimulation, SimulationListener
     from ecospy.lib import EcosLib
@@ -188,7 +209,7 @@ def crosscheck(scen: Scenario, tools=TOOLS, run: str | None = None, stop: float 
         for tool in tools:
             if tool == "fmpy":
                 continue
-            data = run_libcosim(scen, ssp, n) if tool == "libcosim" else run_ecos(scen, ssp, n)
+            data = _run_isolated(tool, scen, ssp, n, Path(tmp))
             if np.max(np.abs(data[:, 0] - ref[:, 0])) > 1e-9 * max(1.0, abs(t_stop)):
                 raise RuntimeError(f"{tool}: time labels do not match t_k = t0 + k h")
             aligned = ref
@@ -209,3 +230,18 @@ def format_table(report: dict) -> str:
             lines.append(f"  {name:<22} {r['max_abs_error']:>14.3e} {r['max_rel_error']:>14.3e} "
                          f"{'pass' if r['band_pass'] else 'FAIL':>10}")
     return "\n".join(lines)
+
+
+def _worker(argv):
+    tool, ssp, n, start, step, name, out = argv
+    timing = _Timing(name, float(start), float(step))
+    data = (run_libcosim if tool == "libcosim" else run_ecos)(timing, Path(ssp), int(n))
+    np.save(out, data)
+    sys.stdout.flush()
+    # leave without running the native libraries' exit handlers (the result is on disk already)
+    import os
+    os._exit(0)
+
+
+if __name__ == "__main__":
+    _worker(sys.argv[1:])

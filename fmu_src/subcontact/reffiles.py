@@ -97,3 +97,30 @@ def make_reference_files(fmu_dir: Path, out_dirs: dict[str, Path] | None = None)
         (out / f"{model}_ref.opt").write_text("".join(f"{k}, {v}\n" for k, v in REF_OPTIONS.items()))
         written += [out / f"{model}_ref.csv", out / f"{model}_ref.opt"]
     return written
+
+
+def crosscheck_export(out_root: Path, fmu_dir: Path) -> list[Path]:
+    """The modelica/fmi-cross-check layout, one folder per FMU:
+    ``fmus/2.0/cs/linux64/subcontact/<version>/<Model>/{<Model>.fmu, _in.csv, _ref.csv, _ref.opt, ReadMe.md}``.
+    """
+    import shutil
+
+    from . import __version__
+    base = Path(out_root) / "fmus" / "2.0" / "cs" / "linux64" / "subcontact" / __version__
+    dirs = {m: base / m for m in FOLDERS}
+    written = make_reference_files(fmu_dir, dirs)
+    for model, d in dirs.items():
+        shutil.copyfile(Path(fmu_dir) / f"{model}.fmu", d / f"{model}.fmu")
+        readme = d / "ReadMe.md"
+        inputs = model_inputs(model)
+        readme.write_text(
+            f"# {model}\n\n"
+            f"Exported by subcontact {__version__} (pythonfmu 0.7.0; needs a Python 3.11+ with numpy at run time).\n\n"
+            f"Simulated alone with fmpy.simulate_fmu from {REF_OPTIONS['StartTime']} to {REF_OPTIONS['StopTime']} s, "
+            f"communication step {REF_OPTIONS['StepSize']} s"
+            + (f", inputs from `{model}_in.csv` ({len(inputs[0])} signals)" if inputs else ", no inputs")
+            + f". `{model}_ref.csv` holds the outputs {', '.join(model_outputs(model))}.\n\n"
+            "See https://github.com/modelica/fmi-cross-check for the layout rules; compare a result with "
+            "`fmpy.util.validate_result`.\n")
+        written += [d / f"{model}.fmu", readme]
+    return written
