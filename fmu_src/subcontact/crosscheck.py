@@ -169,21 +169,27 @@ def align_ecos(scen: Scenario, ref: np.ndarray, data: np.ndarray):
     return aligned, data[:-1]
 
 
+def band_outliers(t, y, t_ref, y_ref) -> int:
+    """Number of samples outside fmpy's cross-check band (``fmpy.util.validate_signal``) around the
+    reference. The band is built at the signals' own resolution: fmpy's default 1000-point resampling of
+    the reference cannot follow lambda's sample-to-sample transient and flags identical signals."""
+    from fmpy.util import validate_signal
+    _, _, _, outliers = validate_signal(t=np.asarray(t), y=np.asarray(y), t_ref=np.array(t_ref, dtype=float),
+                                        y_ref=np.asarray(y_ref), num=max(1000, len(y_ref)))
+    return int(np.sum(outliers))
+
+
 def compare(ref: np.ndarray, other: np.ndarray) -> dict:
     """Per signal: max absolute error, max relative error (to the signal's max |value|), band verdict."""
-    from fmpy.util import validate_signal
     cols = _columns()
     out = {}
     for j, c in enumerate(cols):
         y_ref, y = ref[:, 1 + j], other[:, 1 + j]
         err = np.abs(y - y_ref)
         scale = float(np.max(np.abs(y_ref)))
-        # the band is built at the signals' own resolution: fmpy's default 1000-point resampling of
-        # the reference cannot follow lambda's sample-to-sample transient and flags identical signals
-        _, _, _, outliers = validate_signal(t=other[:, 0], y=y, t_ref=ref[:, 0].copy(), y_ref=y_ref,
-                                            num=max(1000, len(y_ref)))
+        n_out = band_outliers(other[:, 0], y, ref[:, 0], y_ref)
         out[c] = {"max_abs_error": float(err.max()), "max_rel_error": float(err.max() / scale) if scale > 0 else 0.0,
-                  "band_outliers": int(np.sum(outliers)), "band_pass": bool(np.sum(outliers) == 0)}
+                  "band_outliers": n_out, "band_pass": n_out == 0}
     return out
 
 
