@@ -26,7 +26,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from .kinematics import rotation
+from .kinematics import pose_maps, rotation
 
 __all__ = ["Wall", "WallError", "CONTACT_MODES", "contact_geometry", "J_varphi", "J_varphi_normalized"]
 
@@ -114,26 +114,31 @@ def contact_geometry(wall: Wall, q, v, R=None):
     return varphi, varphi_dot, (nb0, nb1, nb2, m0, m1, m2), adot_v
 
 
-def J_varphi(wall: Wall, q) -> tuple[float, ...]:
+def J_varphi(wall: Wall, q, RT=None) -> tuple[float, ...]:
     """Constraint Jacobian d varphi / d q (eq. (8)), a 6-tuple: J_varphi = a^T J_v(q).
 
     Position part n; angle part (r_c x n_b)^T T^{-1}(phi, theta).
+    RT: (R, T) = kinematics.pose_maps(q[3], q[4], q[5]) if the caller already has them.
     """
-    _, _, a, _ = contact_geometry(wall, q, (0.0,) * 6)
-    cph, sph = math.cos(q[3]), math.sin(q[3])
-    cth, sth = math.cos(q[4]), math.sin(q[4])
+    if RT is None:
+        RT = pose_maps(q[3], q[4], q[5])
+    R, T = RT
+    _, _, a, _ = contact_geometry(wall, q, (0.0,) * 6, R)
+    # cos(phi) = T[4], sin(phi) = -T[5]; third row of R: (-sin(theta), cos(theta) sin(phi), cos(theta) cos(phi))
+    cph, sph = T[4], -T[5]
+    sth, cth_sph, cth_cph = -R[6], R[7], R[8]
     m0, m1, m2 = a[3], a[4], a[5]
     # row vector (m0, m1, m2) times T^{-1} = [[1, 0, -sth], [0, cph, cth sph], [0, -sph, cth cph]]
     return (
         wall.n[0], wall.n[1], wall.n[2],
         m0,
         m1 * cph - m2 * sph,
-        -m0 * sth + m1 * cth * sph + m2 * cth * cph,
+        -m0 * sth + m1 * cth_sph + m2 * cth_cph,
     )
 
 
-def J_varphi_normalized(wall: Wall, q) -> tuple[float, ...]:
+def J_varphi_normalized(wall: Wall, q, RT=None) -> tuple[float, ...]:
     """J = J_varphi / ||J_varphi||, the normalised Jacobian of eq. (9) used in Q = I - J^T J (20)."""
-    J = J_varphi(wall, q)
-    norm = math.sqrt(sum(c * c for c in J))
-    return tuple(c / norm for c in J)
+    J = J_varphi(wall, q, RT)
+    norm = math.sqrt(J[0] * J[0] + J[1] * J[1] + J[2] * J[2] + J[3] * J[3] + J[4] * J[4] + J[5] * J[5])
+    return (J[0] / norm, J[1] / norm, J[2] / norm, J[3] / norm, J[4] / norm, J[5] / norm)

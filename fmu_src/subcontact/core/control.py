@@ -33,10 +33,11 @@ u_q = -K_p q~ - K_d q~dot, u = J_v^{-T} u_q; it reports the same S_qp and S_qF a
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass
+from typing import NamedTuple
 
-from .contact import Wall, J_varphi_normalized
-from .kinematics import map_u_q_to_u, q_dot_from_v
+from .contact import J_varphi_normalized, Wall
+from .kinematics import map_u_q_to_u, pose_maps, q_dot_from_v
 
 __all__ = [
     "SlidingPDGains",
@@ -122,9 +123,12 @@ class PDGains:
         return tuple(self.k_d * m for m in self.M_hat)
 
 
-@dataclass(frozen=True)
-class ControllerState:
-    """Everything a controller remembers between samples (JSON-safe numbers only)."""
+class ControllerState(NamedTuple):
+    """Everything a controller remembers between samples (JSON-safe numbers only; immutable).
+
+    The three per-sample records (ControllerState, Measurement, ControlOutput) are named tuples: one is
+    built per sample, and a named tuple costs a fifth of a frozen dataclass to construct.
+    """
 
     k: int = 0                                   # number of committed samples
     t0: float = 0.0                              # time of the first sample
@@ -145,15 +149,13 @@ class ControllerState:
                    I_p=tuple(float(x) for x in d["I_p"]), I_F=float(d["I_F"]))
 
 
-@dataclass(frozen=True)
-class Measurement:
+class Measurement(NamedTuple):
     q: tuple[float, ...]
     v: tuple[float, ...]
     lam: float
 
 
-@dataclass(frozen=True)
-class ControlOutput:
+class ControlOutput(NamedTuple):
     u: tuple[float, ...]        # body-frame thrust wrench (N, N m)
     u_q: tuple[float, ...]      # generalized force, eq. (34)
     S_qp: tuple[float, ...]     # eq. (26)
@@ -164,19 +166,19 @@ def _sgn(x: float) -> float:
     return 1.0 if x > 0.0 else (-1.0 if x < 0.0 else 0.0)
 
 
-def _errors(state: ControllerState, t: float, q, v, q_d, qd_d, alpha: float, sigma: float):
-    """(q~, q~dot, S_p, S_p0, S_qp) at sample time t (eqs. (24)-(26))."""
-    qd = q_dot_from_v(q, v)
-    qe = tuple(a - b for a, b in zip(q, q_d))
-    qde = tuple(a - b for a, b in zip(qd, qd_d))
-    S_p = tuple(a + sigma * b for a, b in zip(qde, qe))
+def _errors(state: ControllerState, t: float, q, v, q_d, qd_d, alpha: float, sigma: float, RT=None):
+    """(q~, q~dot, S_p0, S_qp) at sample time t (eqs. (24)-(26)); RT = pose_maps(q) if known."""
+    qd = q_dot_from_v(q, v, RT)
+    qe = tuple([a - b for a, b in zip(q, q_d)])
+    qde = tuple([a - b for a, b in zip(qd, qd_d)])
+    S_p = tuple([a + sigma * b for a, b in zip(qde, qe)])
     if state.k == 0:
         S_p0 = S_p
         decay = 1.0
     else:
         S_p0 = state.S_p0
         decay = math.exp(-alpha * (t - state.t0))
-    S_qp = tuple(a - decay * b for a, b in zip(S_p, S_p0))
+    S_qp = tuple([a - decay * b for a, b in zip(S_p, S_p0)])
     return qe, qde, S_p0, S_qp
 
 
@@ -206,23 +208,24 @@ class SlidingPD:
         """Control at sample t: returns (ControlOutput, state after committing this sample)."""
         g = self.gains
         q, v = meas.q, meas.v
-        qe, qde, S_p0, S_qp = _errors(state, t, q, v, q_d, qd_d, g.alpha, g.sigma)
+        RT = pose_maps(q[3], q[4], q[5])       # R and T at q, shared by (2), (8) and (35)
+        qe, qde, S_p0, S_qp = _errors(state, t, q, v, q_d, qd_d, g.alpha, g.sigma, RT)
         S_F, dt = _force_integral(state, t, meas.lam, lam_d)
         S_qF = S_F  # S_dF = S_F(t0) exp(-eta (t - t0)) = 0 since S_F(t0) = 0, eqs. (28)-(29)
-        I_p = tuple(a + dt * _sgn(s) for a, s in zip(state.I_p, S_qp))
+        I_p = tuple([a + dt * _sgn(s) for a, s in zip(state.I_p, S_qp)])
         I_F = state.I_F + dt * _sgn(S_qF)
-        S_vp = tuple(s + g.gamma1 * i for s, i in zip(S_qp, I_p))     # (32)
-        S_vF = S_qF + g.gamma2 * I_F                                    # (33)
-        J = J_varphi_normalized(self.wall, q)
-        JS = sum(a * b for a, b in zip(J, S_vp))
+        gamma1, beta = g.gamma1, g.beta
+        S_vp = [s + gamma1 * i for s, i in zip(S_qp, I_p)]                 # (32)
+        S_vF = S_qF + g.gamma2 * I_F                                        # (33)
+        J = J_varphi_normalized(self.wall, q, RT)
+        JS = J[0] * S_vp[0] + J[1] * S_vp[1] + J[2] * S_vp[2] + J[3] * S_vp[3] + J[4] * S_vp[4] + J[5] * S_vp[5]
         # s = Q S_vp - beta J^T S_vF  with Q = I - J^T J  (20), (31)
-        s = tuple(sv - j * JS - g.beta * j * S_vF for sv, j in zip(S_vp, J))
+        s = [sv - j * JS - beta * j * S_vF for sv, j in zip(S_vp, J)]
         f = -lam_d + S_F + g.gamma2 * (math.tanh(g.mu * S_qF) + g.eta * I_F)
-        u_q = tuple(-kd * si + j * f for kd, si, j in zip(self._Kd, s, J))   # (34)
-        u = map_u_q_to_u(q, u_q)                                             # (35)
-        nxt = ControllerState(k=state.k + 1, t0=(t if state.k == 0 else state.t0), t_prev=t,
-                              S_p0=S_p0, S_F=S_F, I_p=I_p, I_F=I_F)
-        return ControlOutput(u=u, u_q=u_q, S_qp=S_qp, S_qF=S_qF), nxt
+        u_q = tuple([-kd * si + j * f for kd, si, j in zip(self._Kd, s, J)])  # (34)
+        u = map_u_q_to_u(q, u_q, RT)                                         # (35)
+        nxt = ControllerState(state.k + 1, t if state.k == 0 else state.t0, t, S_p0, S_F, I_p, I_F)
+        return ControlOutput(u, u_q, S_qp, S_qF), nxt
 
 
 class PD:
@@ -241,10 +244,12 @@ class PD:
 
     def output(self, state: ControllerState, t: float, meas: Measurement, q_d, qd_d, lam_d: float):
         g = self.gains
-        qe, qde, S_p0, S_qp = _errors(state, t, meas.q, meas.v, q_d, qd_d, g.alpha, g.sigma)
+        q = meas.q
+        RT = pose_maps(q[3], q[4], q[5])
+        qe, qde, S_p0, S_qp = _errors(state, t, q, meas.v, q_d, qd_d, g.alpha, g.sigma, RT)
         S_F, dt = _force_integral(state, t, meas.lam, lam_d)
-        u_q = tuple(-kp * e - kd * ed for kp, kd, e, ed in zip(self._Kp, self._Kd, qe, qde))
-        u = map_u_q_to_u(meas.q, u_q)
+        u_q = tuple([-kp * e - kd * ed for kp, kd, e, ed in zip(self._Kp, self._Kd, qe, qde)])
+        u = map_u_q_to_u(q, u_q, RT)
         nxt = ControllerState(k=state.k + 1, t0=(t if state.k == 0 else state.t0), t_prev=t,
                               S_p0=S_p0, S_F=S_F, I_p=state.I_p, I_F=state.I_F)
         return ControlOutput(u=u, u_q=u_q, S_qp=S_qp, S_qF=S_F), nxt

@@ -25,6 +25,8 @@ __all__ = [
     "coriolis_vector",
     "damping_vector",
     "restoring_vector",
+    "restoring_coefficients",
+    "restoring_from_down",
     "coriolis_matrix",
     "damping_matrix",
     "potential_energy",
@@ -47,23 +49,39 @@ def coriolis_vector(Mv: tuple[float, ...], v) -> tuple[float, ...]:
 
 def damping_vector(lin, quad, v) -> tuple[float, ...]:
     """D_v(v) v = -(lin_i + quad_i |v_i|) v_i (diagonal linear + quadratic drag)."""
-    return tuple(-(l + c * abs(x)) * x for l, c, x in zip(lin, quad, v))
+    l0, l1, l2, l3, l4, l5 = lin
+    c0, c1, c2, c3, c4, c5 = quad
+    v0, v1, v2, v3, v4, v5 = v
+    return (-(l0 + c0 * abs(v0)) * v0, -(l1 + c1 * abs(v1)) * v1, -(l2 + c2 * abs(v2)) * v2,
+            -(l3 + c3 * abs(v3)) * v3, -(l4 + c4 * abs(v4)) * v4, -(l5 + c5 * abs(v5)) * v5)
+
+
+def restoring_coefficients(W: float, B: float, r_g, r_b) -> tuple[float, float, float, float]:
+    """(W - B, x_g W - x_b B, y_g W - y_b B, z_g W - z_b B): the constants of g_v(q)."""
+    xg, yg, zg = r_g
+    xb, yb, zb = r_b
+    return W - B, xg * W - xb * B, yg * W - yb * B, zg * W - zb * B
 
 
 def restoring_vector(W: float, B: float, r_g, r_b, phi: float, theta: float) -> tuple[float, ...]:
     """g_v(q), body frame (Fossen 2011 eq. (4.6)): weight W at r_g and buoyancy B at r_b."""
-    cph, sph = cos(phi), sin(phi)
-    cth, sth = cos(theta), sin(theta)
-    xg, yg, zg = r_g
-    xb, yb, zb = r_b
-    WB = W - B
+    cth = cos(theta)
+    return restoring_from_down(restoring_coefficients(W, B, r_g, r_b), -sin(theta), cth * sin(phi),
+                               cth * cos(phi))
+
+
+def restoring_from_down(coef, d0: float, d1: float, d2: float) -> tuple[float, ...]:
+    """g_v from its constants and the body-frame "down" direction (d0, d1, d2) = R^T e_z
+    = (-sin theta, cos theta sin phi, cos theta cos phi), the third row of R (hot path):
+    g_v = -( (W - B) d, (r_g W - r_b B) x d ), i.e. Fossen 2011 eq. (4.6)."""
+    WB, xw, yw, zw = coef
     return (
-        WB * sth,
-        -WB * cth * sph,
-        -WB * cth * cph,
-        -(yg * W - yb * B) * cth * cph + (zg * W - zb * B) * cth * sph,
-        (zg * W - zb * B) * sth + (xg * W - xb * B) * cth * cph,
-        -(xg * W - xb * B) * cth * sph - (yg * W - yb * B) * sth,
+        -WB * d0,
+        -WB * d1,
+        -WB * d2,
+        -(yw * d2 - zw * d1),
+        -(zw * d0 - xw * d2),
+        -(xw * d1 - yw * d0),
     )
 
 

@@ -19,7 +19,10 @@ import numpy as np
 
 __all__ = [
     "rotation",
+    "rotation_cs",
     "euler_rate_matrix",
+    "euler_rate_matrix_cs",
+    "pose_maps",
     "q_dot_from_v",
     "map_u_q_to_u",
     "J_v_matrix",
@@ -29,9 +32,11 @@ __all__ = [
 
 def rotation(phi: float, theta: float, psi: float) -> tuple[float, ...]:
     """R = R_z(psi) R_y(theta) R_x(phi), body -> NED, row-major 9-tuple (Fossen 2011 eq. (2.18))."""
-    cph, sph = cos(phi), sin(phi)
-    cth, sth = cos(theta), sin(theta)
-    cps, sps = cos(psi), sin(psi)
+    return rotation_cs(cos(phi), sin(phi), cos(theta), sin(theta), cos(psi), sin(psi))
+
+
+def rotation_cs(cph: float, sph: float, cth: float, sth: float, cps: float, sps: float) -> tuple[float, ...]:
+    """R of eq. (2.18) from the cosines and sines of (phi, theta, psi) (the hot path computes them once)."""
     return (
         cps * cth, -sps * cph + cps * sth * sph, sps * sph + cps * cph * sth,
         sps * cth, cps * cph + sph * sth * sps, -cps * sph + sth * sps * cph,
@@ -44,8 +49,11 @@ def euler_rate_matrix(phi: float, theta: float) -> tuple[float, ...]:
 
     Singular at theta = +-pi/2 (the roll-pitch-yaw representation's gimbal lock).
     """
-    cph, sph = cos(phi), sin(phi)
-    cth, tth = cos(theta), tan(theta)
+    return euler_rate_matrix_cs(cos(phi), sin(phi), cos(theta), tan(theta))
+
+
+def euler_rate_matrix_cs(cph: float, sph: float, cth: float, tth: float) -> tuple[float, ...]:
+    """T of eq. (2.29) from cos, sin of phi and cos, tan of theta."""
     return (
         1.0, sph * tth, cph * tth,
         0.0, cph, -sph,
@@ -53,10 +61,19 @@ def euler_rate_matrix(phi: float, theta: float) -> tuple[float, ...]:
     )
 
 
-def q_dot_from_v(q, v) -> tuple[float, ...]:
-    """q_dot = J_v(q)^{-1} v = (R v_1, T v_2) (paper eq. (2) solved for q_dot)."""
-    R = rotation(q[3], q[4], q[5])
-    T = euler_rate_matrix(q[3], q[4])
+def pose_maps(phi: float, theta: float, psi: float) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """(R, T) at one pose, from a single evaluation of the trigonometric functions (hot path)."""
+    cph, sph, cth = cos(phi), sin(phi), cos(theta)
+    return (rotation_cs(cph, sph, cth, sin(theta), cos(psi), sin(psi)),
+            euler_rate_matrix_cs(cph, sph, cth, tan(theta)))
+
+
+def q_dot_from_v(q, v, RT=None) -> tuple[float, ...]:
+    """q_dot = J_v(q)^{-1} v = (R v_1, T v_2) (paper eq. (2) solved for q_dot).
+
+    RT: (R, T) = pose_maps(q[3], q[4], q[5]) if the caller already has them.
+    """
+    R, T = pose_maps(q[3], q[4], q[5]) if RT is None else RT
     v0, v1, v2, v3, v4, v5 = v
     return (
         R[0] * v0 + R[1] * v1 + R[2] * v2,
@@ -84,13 +101,13 @@ def v_from_q_dot(q, qd) -> tuple[float, ...]:
     )
 
 
-def map_u_q_to_u(q, u_q) -> tuple[float, ...]:
+def map_u_q_to_u(q, u_q, RT=None) -> tuple[float, ...]:
     """u = J_v(q)^{-T} u_q = (R^T u_q,1..3 , T^T u_q,4..6) (paper eq. (35)).
 
     Inverse of eq. (4), u_q = J_v^T u; J_v^{-1} = diag(R, T) so J_v^{-T} = diag(R^T, T^T).
+    RT: (R, T) = pose_maps(q[3], q[4], q[5]) if the caller already has them.
     """
-    R = rotation(q[3], q[4], q[5])
-    T = euler_rate_matrix(q[3], q[4])
+    R, T = pose_maps(q[3], q[4], q[5]) if RT is None else RT
     a, b, c, d, e, f = u_q
     return (
         R[0] * a + R[3] * b + R[6] * c,

@@ -30,9 +30,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from .contact import Wall, contact_geometry
-from .dynamics import coriolis_vector, damping_vector, restoring_vector
-from .kinematics import rotation
-from .vehicle import VehicleParams
+from .dynamics import coriolis_vector, damping_vector, restoring_coefficients, restoring_from_down
+from .kinematics import pose_maps, q_dot_from_v, rotation
+from .vehicle import VehicleParams, skew
 
 __all__ = ["Plant", "StepperOptions", "ConstraintErrorSolution"]
 
@@ -118,11 +118,28 @@ class ConstraintErrorSolution:
         return []
 
 
+def _mat6_vec(M, v0, v1, v2, v3, v4, v5) -> tuple[float, ...]:
+    """M v for a row-major 36-tuple M (plain floats: ~30x faster than a 6x6 numpy product)."""
+    return (
+        M[0] * v0 + M[1] * v1 + M[2] * v2 + M[3] * v3 + M[4] * v4 + M[5] * v5,
+        M[6] * v0 + M[7] * v1 + M[8] * v2 + M[9] * v3 + M[10] * v4 + M[11] * v5,
+        M[12] * v0 + M[13] * v1 + M[14] * v2 + M[15] * v3 + M[16] * v4 + M[17] * v5,
+        M[18] * v0 + M[19] * v1 + M[20] * v2 + M[21] * v3 + M[22] * v4 + M[23] * v5,
+        M[24] * v0 + M[25] * v1 + M[26] * v2 + M[27] * v3 + M[28] * v4 + M[29] * v5,
+        M[30] * v0 + M[31] * v1 + M[32] * v2 + M[33] * v3 + M[34] * v4 + M[35] * v5,
+    )
+
+
 class Plant:
     """Constrained 6-DOF vehicle (paper Sec. 2). Pure: no FMI, no I/O, no hidden state.
 
     ``rhs(x, u)`` is f(x, u); ``step(x, u, h)`` advances one communication step with u held;
-    ``contact_force(x, u)`` is lambda (N, > 0: the wall pushes the vehicle).
+    ``contact_force(x, u)`` is lambda (N, > 0: the wall pushes the vehicle); ``outputs(x, u)`` is
+    everything the FMU reports at (x, u) from one evaluation of the pose.
+
+    Hot path: plain floats, every pose-dependent map (R, T) computed once per state and passed on, and
+    the constants precomputed here: M_v, M_v^{-1}, the restoring-force constants and the constant factor
+    of the constraint direction, a = A n_b with A = [I; S(r_c)] (6x3), so w = M_v^{-1} a = (M_v^{-1} A) n_b.
     """
 
     def __init__(self, vehicle: VehicleParams, wall: Wall | None = None,
@@ -135,61 +152,51 @@ class Plant:
         self.M_inv = np.linalg.inv(M)
         self._M = tuple(float(x) for x in M.ravel())
         self._Mi = tuple(float(x) for x in self.M_inv.ravel())
-        self._W, self._B = vehicle.weight, vehicle.buoyancy
-        self._rg, self._rb = vehicle.r_g, vehicle.r_b
+        self._gcoef = restoring_coefficients(vehicle.weight, vehicle.buoyancy, vehicle.r_g, vehicle.r_b)
         self._lin, self._quad = vehicle.damping_linear, vehicle.damping_quadratic
+        A = np.vstack([np.eye(3), skew(self.wall.r_c)])
+        self._MiA = tuple(float(x) for x in (self.M_inv @ A).ravel())
+        self._P, self._D = self.wall.P, self.wall.D
         self._mode = self.wall.mode
 
     # ------------------------------------------------------------------------------------------
-    def _free_acceleration(self, x, u, R):
-        """(q_dot, M_v^{-1}(u - h_v)) for state x, input u, rotation R (paper eqs. (1)-(2))."""
-        ph, th = x[3], x[4]
-        v0, v1, v2, v3, v4, v5 = v = x[6:12]
-        qd = self._q_dot(x, v, R)
-        M = self._M
-        Mv = (
-            M[0] * v0 + M[1] * v1 + M[2] * v2 + M[3] * v3 + M[4] * v4 + M[5] * v5,
-            M[6] * v0 + M[7] * v1 + M[8] * v2 + M[9] * v3 + M[10] * v4 + M[11] * v5,
-            M[12] * v0 + M[13] * v1 + M[14] * v2 + M[15] * v3 + M[16] * v4 + M[17] * v5,
-            M[18] * v0 + M[19] * v1 + M[20] * v2 + M[21] * v3 + M[22] * v4 + M[23] * v5,
-            M[24] * v0 + M[25] * v1 + M[26] * v2 + M[27] * v3 + M[28] * v4 + M[29] * v5,
-            M[30] * v0 + M[31] * v1 + M[32] * v2 + M[33] * v3 + M[34] * v4 + M[35] * v5,
-        )
-        c = coriolis_vector(Mv, v)
+    def _free_acceleration(self, v, u, R):
+        """M_v^{-1}(u - h_v), h_v = C_v(v) v + D_v(v) v + g_v(q) (paper eq. (1)); R = R(q)."""
+        v0, v1, v2, v3, v4, v5 = v
+        c = coriolis_vector(_mat6_vec(self._M, v0, v1, v2, v3, v4, v5), v)
         d = damping_vector(self._lin, self._quad, v)
-        g = restoring_vector(self._W, self._B, self._rg, self._rb, ph, th)
-        f0 = u[0] - c[0] - d[0] - g[0]
-        f1 = u[1] - c[1] - d[1] - g[1]
-        f2 = u[2] - c[2] - d[2] - g[2]
-        f3 = u[3] - c[3] - d[3] - g[3]
-        f4 = u[4] - c[4] - d[4] - g[4]
-        f5 = u[5] - c[5] - d[5] - g[5]
-        Mi = self._Mi
-        acc = (
-            Mi[0] * f0 + Mi[1] * f1 + Mi[2] * f2 + Mi[3] * f3 + Mi[4] * f4 + Mi[5] * f5,
-            Mi[6] * f0 + Mi[7] * f1 + Mi[8] * f2 + Mi[9] * f3 + Mi[10] * f4 + Mi[11] * f5,
-            Mi[12] * f0 + Mi[13] * f1 + Mi[14] * f2 + Mi[15] * f3 + Mi[16] * f4 + Mi[17] * f5,
-            Mi[18] * f0 + Mi[19] * f1 + Mi[20] * f2 + Mi[21] * f3 + Mi[22] * f4 + Mi[23] * f5,
-            Mi[24] * f0 + Mi[25] * f1 + Mi[26] * f2 + Mi[27] * f3 + Mi[28] * f4 + Mi[29] * f5,
-            Mi[30] * f0 + Mi[31] * f1 + Mi[32] * f2 + Mi[33] * f3 + Mi[34] * f4 + Mi[35] * f5,
-        )
-        return qd, acc
+        g = restoring_from_down(self._gcoef, R[6], R[7], R[8])
+        return _mat6_vec(self._Mi, u[0] - c[0] - d[0] - g[0], u[1] - c[1] - d[1] - g[1],
+                         u[2] - c[2] - d[2] - g[2], u[3] - c[3] - d[3] - g[3],
+                         u[4] - c[4] - d[4] - g[4], u[5] - c[5] - d[5] - g[5])
 
     def _constraint_terms(self, x, R):
-        """(varphi, varphi_dot, a, adot_v, w = M^-1 a, m_a = a^T M^-1 a)."""
+        """(varphi, varphi_dot, a, adot_v, w = M^-1 a, m_a = a^T M^-1 a) at x; R = R(q)."""
         phi, phid, a, adv = contact_geometry(self.wall, x, x[6:12], R)
-        a0, a1, a2, a3, a4, a5 = a
-        Mi = self._Mi
-        w = (
-            Mi[0] * a0 + Mi[1] * a1 + Mi[2] * a2 + Mi[3] * a3 + Mi[4] * a4 + Mi[5] * a5,
-            Mi[6] * a0 + Mi[7] * a1 + Mi[8] * a2 + Mi[9] * a3 + Mi[10] * a4 + Mi[11] * a5,
-            Mi[12] * a0 + Mi[13] * a1 + Mi[14] * a2 + Mi[15] * a3 + Mi[16] * a4 + Mi[17] * a5,
-            Mi[18] * a0 + Mi[19] * a1 + Mi[20] * a2 + Mi[21] * a3 + Mi[22] * a4 + Mi[23] * a5,
-            Mi[24] * a0 + Mi[25] * a1 + Mi[26] * a2 + Mi[27] * a3 + Mi[28] * a4 + Mi[29] * a5,
-            Mi[30] * a0 + Mi[31] * a1 + Mi[32] * a2 + Mi[33] * a3 + Mi[34] * a4 + Mi[35] * a5,
-        )
-        m_a = a0 * w[0] + a1 * w[1] + a2 * w[2] + a3 * w[3] + a4 * w[4] + a5 * w[5]
+        n0, n1, n2 = a[0], a[1], a[2]
+        W = self._MiA
+        w = (W[0] * n0 + W[1] * n1 + W[2] * n2, W[3] * n0 + W[4] * n1 + W[5] * n2,
+             W[6] * n0 + W[7] * n1 + W[8] * n2, W[9] * n0 + W[10] * n1 + W[11] * n2,
+             W[12] * n0 + W[13] * n1 + W[14] * n2, W[15] * n0 + W[16] * n1 + W[17] * n2)
+        m_a = a[0] * w[0] + a[1] * w[1] + a[2] * w[2] + a[3] * w[3] + a[4] * w[4] + a[5] * w[5]
         return phi, phid, a, adv, w, m_a
+
+    def _rhs(self, x, u, forcing, active: bool, RT):
+        """(x_dot, lambda) at x with the contact decision made and (R, T) = pose_maps(q) given."""
+        R = RT[0]
+        v = x[6:12]
+        qd = q_dot_from_v(x, v, RT)
+        acc = self._free_acceleration(v, u, R)
+        if not active:
+            return qd + acc, 0.0
+        phi, phid, a, adv, w, m_a = self._constraint_terms(x, R)
+        g = (-self._D * phid - self._P * phi) if forcing is None else forcing
+        lam = (-(a[0] * acc[0] + a[1] * acc[1] + a[2] * acc[2] + a[3] * acc[3] + a[4] * acc[4]
+                 + a[5] * acc[5]) - adv + g) / m_a
+        return qd + (
+            acc[0] + w[0] * lam, acc[1] + w[1] * lam, acc[2] + w[2] * lam,
+            acc[3] + w[3] * lam, acc[4] + w[4] * lam, acc[5] + w[5] * lam,
+        ), lam
 
     def rhs(self, x, u, forcing: float | None = None, active: bool | None = None):
         """f(x, u): returns (x_dot as a 12-tuple, lambda).
@@ -198,20 +205,9 @@ class Plant:
         (the constraint-split stepper passes the closed-form value); otherwise it is computed from x.
         active: whether the constraint acts; default: by the contact mode at x (bilateral: always).
         """
-        R = rotation(x[3], x[4], x[5])
-        qd, acc = self._free_acceleration(x, u, R)
         if active is None:
             active = self._is_active(x, u)
-        if not active:
-            return qd + acc, 0.0
-        phi, phid, a, adv, w, m_a = self._constraint_terms(x, R)
-        g = (-self.wall.D * phid - self.wall.P * phi) if forcing is None else forcing
-        lam = (-(a[0] * acc[0] + a[1] * acc[1] + a[2] * acc[2] + a[3] * acc[3] + a[4] * acc[4]
-                 + a[5] * acc[5]) - adv + g) / m_a
-        return qd + (
-            acc[0] + w[0] * lam, acc[1] + w[1] * lam, acc[2] + w[2] * lam,
-            acc[3] + w[3] * lam, acc[4] + w[4] * lam, acc[5] + w[5] * lam,
-        ), lam
+        return self._rhs(x, u, forcing, active, pose_maps(x[3], x[4], x[5]))
 
     def _is_active(self, x, u) -> bool:
         mode = self._mode
@@ -219,9 +215,7 @@ class Plant:
             return True
         if mode == "none":
             return False
-        R = rotation(x[3], x[4], x[5])
-        phi, phid, a, adv, w, m_a = self._constraint_terms(x, R)
-        if phi > 0.0:
+        if self.constraint_error(x)[0] > 0.0:
             return False
         _, lam = self.rhs(x, u, active=True)
         return lam >= 0.0
@@ -235,10 +229,11 @@ class Plant:
         phi, phid, _, _ = contact_geometry(self.wall, x, x[6:12])
         return phi, phid
 
-    def contact_wrench_inertial(self, x, lam: float) -> tuple[float, ...]:
+    def contact_wrench_inertial(self, x, lam: float, R=None) -> tuple[float, ...]:
         """F_c^(0) = (n lambda, (R r_c) x n lambda), the wall's wrench on the vehicle in NED (eq. (9))."""
         nx, ny, nz = self.wall.n
-        R = rotation(x[3], x[4], x[5])
+        if R is None:
+            R = rotation(x[3], x[4], x[5])
         cx, cy, cz = self.wall.r_c
         rx = R[0] * cx + R[1] * cy + R[2] * cz
         ry = R[3] * cx + R[4] * cy + R[5] * cz
@@ -246,25 +241,32 @@ class Plant:
         return (nx * lam, ny * lam, nz * lam,
                 (ry * nz - rz * ny) * lam, (rz * nx - rx * nz) * lam, (rx * ny - ry * nx) * lam)
 
+    def outputs(self, x, u):
+        """(q_dot, lambda, varphi, F_c^(0)) at (x, u): the same numbers as q_dot_from_v,
+        contact_force, constraint_error and contact_wrench_inertial, from one evaluation of the pose."""
+        active = self._is_active(x, u)
+        RT = pose_maps(x[3], x[4], x[5])
+        xdot, lam = self._rhs(x, u, None, active, RT)
+        varphi = contact_geometry(self.wall, x, x[6:12], RT[0])[0]
+        return xdot[:6], lam, varphi, self.contact_wrench_inertial(x, lam, RT[0])
+
     # ------------------------------------------------------------------------------------------
     def step(self, x, u, h: float) -> tuple[float, ...]:
         """Advance x over one communication step of length h with u held (constraint-split RK4)."""
         if not h > 0.0:
             raise ValueError(f"step size h must be > 0, got {h!r}")
         active = self._is_active(x, u)
-        rhs = self.rhs
+        x = tuple(x)
+        opts = self.options
         if not active:
             sol = None
         else:
-            e1, e2 = self.constraint_error(x)
-            sol = ConstraintErrorSolution(self.wall.P, self.wall.D, e1, e2)
-            m_a = self._constraint_terms(x, rotation(x[3], x[4], x[5]))[5]
+            e1, e2, _, _, _, m_a = self._constraint_terms(x, rotation(x[3], x[4], x[5]))
+            sol = ConstraintErrorSolution(self._P, self._D, e1, e2)
             # mode strength in lambda units (N): |e1'' contribution| / m_a
-            tol = self.options.force_tol * m_a
-        opts = self.options
+            tol = opts.force_tol * m_a
         tau = 0.0
         n = 0
-        x = tuple(x)
         while tau < h:
             hs = h - tau
             if sol is not None:
@@ -273,7 +275,7 @@ class Plant:
                         hs = min(hs, opts.kappa / rate)
             if h - tau - hs < 1e-12 * h:  # avoid a sliver of a last substep
                 hs = h - tau
-            x = self._rk4(x, u, tau, hs, sol, active, rhs)
+            x = self._rk4(x, u, tau, hs, sol, active)
             tau = h if hs == h - tau else tau + hs
             n += 1
             if n > opts.max_substeps:
@@ -289,42 +291,31 @@ class Plant:
         J_v^{-1} w); correcting along those directions removes it without touching the motion
         the constraint does not see: v += w (e2 - a.v)/m_a, q += J_v^{-1} w (e1 - varphi)/m_a.
         """
-        R = rotation(x[3], x[4], x[5])
-        phi, phid, a, adv, w, m_a = self._constraint_terms(x, R)
+        RT = pose_maps(x[3], x[4], x[5])
+        phi, phid, a, adv, w, m_a = self._constraint_terms(x, RT[0])
         dq = (e1 - phi) / m_a
-        wq = self._q_dot(x, w, R)
-        q = tuple(qi + dq * wi for qi, wi in zip(x[:6], wq))
+        wq = q_dot_from_v(x, w, RT)
+        q = tuple([qi + dq * wi for qi, wi in zip(x[:6], wq)])
         # velocity correction at the corrected pose (a depends on q)
-        R = rotation(q[3], q[4], q[5])
-        phi, phid, a, adv, w, m_a = self._constraint_terms(q + x[6:12], R)
+        xq = q + x[6:12]
+        phi, phid, a, adv, w, m_a = self._constraint_terms(xq, rotation(q[3], q[4], q[5]))
         dv = (e2 - phid) / m_a
-        return q + tuple(vi + dv * wi for vi, wi in zip(x[6:12], w))
+        return q + tuple([vi + dv * wi for vi, wi in zip(x[6:12], w)])
 
-    @staticmethod
-    def _q_dot(x, v, R):
-        """J_v(q)^{-1} v for a 6-vector v at the pose of x (paper eq. (2))."""
-        ph, th = x[3], x[4]
-        cph, sph, cth, tth = math.cos(ph), math.sin(ph), math.cos(th), math.tan(th)
-        v0, v1, v2, v3, v4, v5 = v
-        return (
-            R[0] * v0 + R[1] * v1 + R[2] * v2,
-            R[3] * v0 + R[4] * v1 + R[5] * v2,
-            R[6] * v0 + R[7] * v1 + R[8] * v2,
-            v3 + (sph * v4 + cph * v5) * tth,
-            cph * v4 - sph * v5,
-            (sph * v4 + cph * v5) / cth,
-        )
-
-    @staticmethod
-    def _rk4(x, u, tau, hs, sol, active, rhs):
+    def _rk4(self, x, u, tau, hs, sol, active):
+        """One classical RK4 substep [tau, tau + hs] of the split system (forcing g(tau) known)."""
         if sol is None:
             g1 = g2 = g4 = None
         else:
             g1, g2, g4 = sol.forcing(tau), sol.forcing(tau + 0.5 * hs), sol.forcing(tau + hs)
+        rhs = self._rhs
         hh = 0.5 * hs
-        k1 = rhs(x, u, g1, active)[0]
-        k2 = rhs(tuple(a + hh * b for a, b in zip(x, k1)), u, g2, active)[0]
-        k3 = rhs(tuple(a + hh * b for a, b in zip(x, k2)), u, g2, active)[0]
-        k4 = rhs(tuple(a + hs * b for a, b in zip(x, k3)), u, g4, active)[0]
+        k1 = rhs(x, u, g1, active, pose_maps(x[3], x[4], x[5]))[0]
+        y = [a + hh * b for a, b in zip(x, k1)]
+        k2 = rhs(y, u, g2, active, pose_maps(y[3], y[4], y[5]))[0]
+        y = [a + hh * b for a, b in zip(x, k2)]
+        k3 = rhs(y, u, g2, active, pose_maps(y[3], y[4], y[5]))[0]
+        y = [a + hs * b for a, b in zip(x, k3)]
+        k4 = rhs(y, u, g4, active, pose_maps(y[3], y[4], y[5]))[0]
         h6 = hs / 6.0
-        return tuple(a + h6 * (b1 + 2.0 * (b2 + b3) + b4) for a, b1, b2, b3, b4 in zip(x, k1, k2, k3, k4))
+        return tuple([a + h6 * (b1 + 2.0 * (b2 + b3) + b4) for a, b1, b2, b3, b4 in zip(x, k1, k2, k3, k4)])
