@@ -5,6 +5,7 @@ private package name by ``subcontact build``). See README.md in this folder.
 """
 
 import importlib
+import operator
 
 PACKAGE = "subcontact"  # rewritten by `subcontact build` to the FMU's private copy of the package
 
@@ -12,7 +13,6 @@ _core = importlib.import_module(PACKAGE + ".core")
 _vehicle = importlib.import_module(PACKAGE + ".core.vehicle")
 _contact = importlib.import_module(PACKAGE + ".core.contact")
 _plant = importlib.import_module(PACKAGE + ".core.plant")
-_kin = importlib.import_module(PACKAGE + ".core.kinematics")
 _specs = importlib.import_module(PACKAGE + ".fmu_glue.specs")
 _slave = importlib.import_module(PACKAGE + ".fmu_glue.slave")
 
@@ -57,6 +57,7 @@ class SubmarinePlant(_slave.SubcontactSlave):
         self.plant = _plant.Plant(veh, wall)
         idx = self._index
         self._iu = [idx[f"u.{n}"] for n in _specs.U_NAMES]
+        self._get_u = operator.itemgetter(*self._iu)     # vals -> the input tuple u
         self._iout = ([idx[f"q.{n}"] for n in _specs.Q_NAMES] + [idx[f"v.{n}"] for n in _specs.V_NAMES]
                       + [idx[f"q_dot.{n}"] for n in _specs.Q_NAMES] + [idx["lambda"], idx["varphi"]]
                       + [idx[f"F_c.{c}"] for c in ("fx", "fy", "fz", "mx", "my", "mz")])
@@ -71,16 +72,12 @@ class SubmarinePlant(_slave.SubcontactSlave):
     def _compute(self):
         x = self.x
         vals = self._vals
-        u = [vals[i] for i in self._iu]
-        lam = self.plant.contact_force(x, u)
-        out = (x + _kin.q_dot_from_v(x[:6], x[6:12]) + (lam, self.plant.constraint_error(x)[0])
-               + self.plant.contact_wrench_inertial(x, lam))
-        for i, val in zip(self._iout, out):
+        q_dot, lam, varphi, F_c = self.plant.outputs(x, self._get_u(vals))
+        for i, val in zip(self._iout, x + q_dot + (lam, varphi) + F_c):
             vals[i] = val
 
     def _advance(self, t, h):
-        vals = self._vals
-        self.x = self.plant.step(self.x, [vals[i] for i in self._iu], h)
+        self.x = self.plant.step(self.x, self._get_u(self._vals), h)
 
     def _hidden_state(self):
         return {"x": list(self.x)} if hasattr(self, "x") else {}

@@ -131,7 +131,8 @@ def _mat6_vec(M, v0, v1, v2, v3, v4, v5) -> tuple[float, ...]:
 
 
 class Plant:
-    """Constrained 6-DOF vehicle (paper Sec. 2). Pure: no FMI, no I/O, no hidden state.
+    """Constrained 6-DOF vehicle (paper Sec. 2). Pure: no FMI, no I/O, no hidden state (the memo of the
+    last state's u-independent terms, see ``_state_terms``, never changes a result).
 
     ``rhs(x, u)`` is f(x, u); ``step(x, u, h)`` advances one communication step with u held;
     ``contact_force(x, u)`` is lambda (N, > 0: the wall pushes the vehicle); ``outputs(x, u)`` is
@@ -158,17 +159,33 @@ class Plant:
         self._MiA = tuple(float(x) for x in (self.M_inv @ A).ravel())
         self._P, self._D = self.wall.P, self.wall.D
         self._mode = self.wall.mode
+        self._last = None   # memo of _state_terms for the last state tuple
 
     # ------------------------------------------------------------------------------------------
-    def _free_acceleration(self, v, u, R):
-        """M_v^{-1}(u - h_v), h_v = C_v(v) v + D_v(v) v + g_v(q) (paper eq. (1)); R = R(q)."""
+    def _state_terms(self, x):
+        """The parts of f(x, u) that do not depend on u: (x, (R, T), q_dot, h_v, constraint terms),
+        h_v = C_v(v) v + D_v(v) v + g_v(q) (paper eq. (1)), q_dot = J_v^{-1} v (2).
+
+        Memoised for the last state *tuple* (immutable; compared by identity): a master asks for the
+        outputs at x_k with the old input and then steps from x_k with the new one, so the second call
+        reuses the first's pose, drag, Coriolis and constraint terms. The result is the same either way.
+        """
+        last = self._last
+        if last is not None and last[0] is x:
+            return last
+        RT = pose_maps(x[3], x[4], x[5])
+        R = RT[0]
+        v = x[6:12]
         v0, v1, v2, v3, v4, v5 = v
         c = coriolis_vector(_mat6_vec(self._M, v0, v1, v2, v3, v4, v5), v)
         d = damping_vector(self._lin, self._quad, v)
         g = restoring_from_down(self._gcoef, R[6], R[7], R[8])
-        return _mat6_vec(self._Mi, u[0] - c[0] - d[0] - g[0], u[1] - c[1] - d[1] - g[1],
-                         u[2] - c[2] - d[2] - g[2], u[3] - c[3] - d[3] - g[3],
-                         u[4] - c[4] - d[4] - g[4], u[5] - c[5] - d[5] - g[5])
+        h_v = (c[0] + d[0] + g[0], c[1] + d[1] + g[1], c[2] + d[2] + g[2],
+               c[3] + d[3] + g[3], c[4] + d[4] + g[4], c[5] + d[5] + g[5])
+        terms = (x, RT, q_dot_from_v(x, v, RT), h_v, self._constraint_terms(x, R))
+        if type(x) is tuple:
+            self._last = terms
+        return terms
 
     def _constraint_terms(self, x, R):
         """(varphi, varphi_dot, a, adot_v, w = M^-1 a, m_a = a^T M^-1 a) at x; R = R(q)."""
@@ -181,15 +198,17 @@ class Plant:
         m_a = a[0] * w[0] + a[1] * w[1] + a[2] * w[2] + a[3] * w[3] + a[4] * w[4] + a[5] * w[5]
         return phi, phid, a, adv, w, m_a
 
-    def _rhs(self, x, u, forcing, active: bool, RT):
-        """(x_dot, lambda) at x with the contact decision made and (R, T) = pose_maps(q) given."""
-        R = RT[0]
-        v = x[6:12]
-        qd = q_dot_from_v(x, v, RT)
-        acc = self._free_acceleration(v, u, R)
+    def _rhs(self, terms, u, forcing, active: bool):
+        """(x_dot, lambda) from the state terms of x (``_state_terms``), the input and the contact decision.
+
+        M_v v_dot = u - h_v + a lambda with lambda from (18): v_dot = acc + w lambda, acc = M_v^{-1}(u - h_v).
+        """
+        _, _, qd, h_v, con = terms
+        acc = _mat6_vec(self._Mi, u[0] - h_v[0], u[1] - h_v[1], u[2] - h_v[2],
+                        u[3] - h_v[3], u[4] - h_v[4], u[5] - h_v[5])
         if not active:
             return qd + acc, 0.0
-        phi, phid, a, adv, w, m_a = self._constraint_terms(x, R)
+        phi, phid, a, adv, w, m_a = con
         g = (-self._D * phid - self._P * phi) if forcing is None else forcing
         lam = (-(a[0] * acc[0] + a[1] * acc[1] + a[2] * acc[2] + a[3] * acc[3] + a[4] * acc[4]
                  + a[5] * acc[5]) - adv + g) / m_a
@@ -207,7 +226,7 @@ class Plant:
         """
         if active is None:
             active = self._is_active(x, u)
-        return self._rhs(x, u, forcing, active, pose_maps(x[3], x[4], x[5]))
+        return self._rhs(self._state_terms(x), u, forcing, active)
 
     def _is_active(self, x, u) -> bool:
         mode = self._mode
@@ -244,11 +263,9 @@ class Plant:
     def outputs(self, x, u):
         """(q_dot, lambda, varphi, F_c^(0)) at (x, u): the same numbers as q_dot_from_v,
         contact_force, constraint_error and contact_wrench_inertial, from one evaluation of the pose."""
-        active = self._is_active(x, u)
-        RT = pose_maps(x[3], x[4], x[5])
-        xdot, lam = self._rhs(x, u, None, active, RT)
-        varphi = contact_geometry(self.wall, x, x[6:12], RT[0])[0]
-        return xdot[:6], lam, varphi, self.contact_wrench_inertial(x, lam, RT[0])
+        terms = self._state_terms(x)
+        xdot, lam = self._rhs(terms, u, None, self._is_active(x, u))
+        return xdot[:6], lam, terms[4][0], self.contact_wrench_inertial(x, lam, terms[1][0])
 
     # ------------------------------------------------------------------------------------------
     def step(self, x, u, h: float) -> tuple[float, ...]:
@@ -261,7 +278,7 @@ class Plant:
         if not active:
             sol = None
         else:
-            e1, e2, _, _, _, m_a = self._constraint_terms(x, rotation(x[3], x[4], x[5]))
+            e1, e2, _, _, _, m_a = self._state_terms(x)[4]
             sol = ConstraintErrorSolution(self._P, self._D, e1, e2)
             # mode strength in lambda units (N): |e1'' contribution| / m_a
             tol = opts.force_tol * m_a
@@ -308,14 +325,14 @@ class Plant:
             g1 = g2 = g4 = None
         else:
             g1, g2, g4 = sol.forcing(tau), sol.forcing(tau + 0.5 * hs), sol.forcing(tau + hs)
-        rhs = self._rhs
+        rhs, terms = self._rhs, self._state_terms
         hh = 0.5 * hs
-        k1 = rhs(x, u, g1, active, pose_maps(x[3], x[4], x[5]))[0]
+        k1 = rhs(terms(x), u, g1, active)[0]
         y = [a + hh * b for a, b in zip(x, k1)]
-        k2 = rhs(y, u, g2, active, pose_maps(y[3], y[4], y[5]))[0]
+        k2 = rhs(terms(y), u, g2, active)[0]
         y = [a + hh * b for a, b in zip(x, k2)]
-        k3 = rhs(y, u, g2, active, pose_maps(y[3], y[4], y[5]))[0]
+        k3 = rhs(terms(y), u, g2, active)[0]
         y = [a + hs * b for a, b in zip(x, k3)]
-        k4 = rhs(y, u, g4, active, pose_maps(y[3], y[4], y[5]))[0]
+        k4 = rhs(terms(y), u, g4, active)[0]
         h6 = hs / 6.0
         return tuple([a + h6 * (b1 + 2.0 * (b2 + b3) + b4) for a, b1, b2, b3, b4 in zip(x, k1, k2, k3, k4)])

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import operator
+
 import numpy as np
 from pythonfmu.enums import Fmi2Status
 
@@ -47,6 +49,9 @@ class ControllerSlave(SubcontactSlave):
         self._iqd = [idx[f"q_d.{n}"] for n in Q_NAMES]
         self._iqdd = [idx[f"q_dot_d.{n}"] for n in Q_NAMES]
         self._ilamd = idx["lambda_d"]
+        # vals -> the input tuples (itemgetter: one C call each)
+        self._get_q, self._get_v, self._get_qd, self._get_qdd = (
+            operator.itemgetter(*ix) for ix in (self._iq, self._iv, self._iqd, self._iqdd))
         self._iout = ([idx[f"u.{n}"] for n in U_NAMES] + [idx[f"S_qp.{n}"] for n in Q_NAMES]
                       + [idx["S_qF"]])
         self.state = self.law.initial_state()
@@ -72,9 +77,9 @@ class ControllerSlave(SubcontactSlave):
 
     def _compute(self):
         v = self._vals
-        meas = Measurement(tuple(v[i] for i in self._iq), tuple(v[i] for i in self._iv), v[self._ilam])
-        out, nxt = self.law.output(self.state, self._time, meas, tuple(v[i] for i in self._iqd),
-                                   tuple(v[i] for i in self._iqdd), v[self._ilamd])
+        meas = Measurement(self._get_q(v), self._get_v(v), v[self._ilam])
+        out, nxt = self.law.output(self.state, self._time, meas, self._get_qd(v), self._get_qdd(v),
+                                   v[self._ilamd])
         for i, val in zip(self._iout, out.u + out.S_qp + (out.S_qF,)):
             v[i] = val
         self._pending = (self._time, nxt)

@@ -111,6 +111,9 @@ class SubcontactSlave(Fmi2Slave):
 
     def _check_inputs(self):
         vals, specs = self._vals, self._specs
+        # fast path: a sum of finite numbers is finite (unless it overflows: then the loop below decides)
+        if math.isfinite(sum(map(vals.__getitem__, self._inputs))):
+            return
         for i in self._inputs:
             x = vals[i]
             if not math.isfinite(x):
@@ -182,7 +185,13 @@ class SubcontactSlave(Fmi2Slave):
                         f"(see the earlier error)")
             return False
         try:
-            self._refresh()
+            if not self._dirty:
+                pass
+            elif self.outputs_change_on_step:
+                # the outputs are recomputed after the step anyway: validate the inputs, compute nothing
+                self._check_inputs()
+            else:
+                self._refresh()
             self._advance(float(current_time), float(step_size))
         except FmuInputError as exc:
             self._error(str(exc))
