@@ -191,6 +191,32 @@ def libcosim_seconds(inst, con, n, h):
     return time.perf_counter() - t0
 
 
+def libcosim_in_subprocess(inst, con, n, h, repeats):
+    """libcosim_seconds per repeat, each in a fresh process: libcosim and fmpy loading the same pythonfmu
+    FMUs in one process can corrupt the heap at interpreter exit (seen once here), and a fresh process
+    also keeps each measurement independent of the others."""
+    import subprocess
+    job = json.dumps({"inst": [[i.name, str(i.fmu), i.start_values] for i in inst],
+                      "con": [[c.src, c.dst] for c in con], "n": n, "h": h})
+    out = []
+    for _ in range(repeats):
+        r = subprocess.run([sys.executable, str(Path(__file__).resolve()), "--libcosim-worker"], input=job,
+                           capture_output=True, text=True, timeout=600)
+        lines = [ln for ln in r.stdout.splitlines() if ln.startswith("SECONDS ")]
+        if not lines:
+            raise RuntimeError(f"libcosim worker failed (exit {r.returncode}): {r.stderr.strip()[-2000:]}")
+        out.append(float(lines[-1].split()[1]))
+    return out
+
+
+def _libcosim_worker():
+    job = json.loads(sys.stdin.read())
+    inst = [Instance(name, Path(fmu), sv) for name, fmu, sv in job["inst"]]
+    con = [Connection(a, b) for a, b in job["con"]]
+    print(f"SECONDS {libcosim_seconds(inst, con, job['n'], job['h']):.9f}", flush=True)
+    return 0
+
+
 def _ratio(res, a, b):
     return res[a]["median_us"] / res[b]["median_us"]
 
@@ -243,8 +269,10 @@ def main(argv=None):
         res["c_plant_step"] = timed(plant_only, n, rep)
         res["c_sliding_pd_law"] = timed(law_only, n, rep)
         if not a.no_libcosim:
-            res["d_libcosim"] = self_timed(lambda: libcosim_seconds(inst, con, n_lc, h), n_lc, rep_lc)
-            res["d_floor_libcosim"] = self_timed(lambda: libcosim_seconds(f_inst, con, n_lc, h), n_lc, rep_lc)
+            res["d_libcosim"] = _stats([s / n_lc * 1e6 for s in libcosim_in_subprocess(inst, con, n_lc, h, rep_lc)],
+                                       n_lc)
+            res["d_floor_libcosim"] = _stats(
+                [s / n_lc * 1e6 for s in libcosim_in_subprocess(f_inst, con, n_lc, h, rep_lc)], n_lc)
     res["e_reference_loop"] = timed(lambda: run_loop(plant, law, ref, x0, 0.0, n * h, h), n, rep)
 
     ratios = {
@@ -284,4 +312,4 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(_libcosim_worker() if sys.argv[1:] == ["--libcosim-worker"] else main())

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import ctypes
 import math
+import operator
 import sys
 import time as _time
 from ctypes import byref, c_double, c_uint
@@ -152,6 +153,14 @@ def _extracted(fmu_path: str):
     return _EXTRACTED[digest]
 
 
+def _slice_getter(indices):
+    """buffer -> tuple of buffer[i] for i in indices (C-level; a tuple even for one index)."""
+    if len(indices) == 1:
+        i = indices[0]
+        return lambda buf: (buf[i],)
+    return operator.itemgetter(*indices)
+
+
 def _log_tail(log_sink, name) -> str:
     logs = log_sink.pop(name, [])
     return ("; FMU log: " + " | ".join(logs[-5:])) if logs else ""
@@ -256,14 +265,25 @@ class Master:
             for u in order:
                 u.finalize_buffers()
             set_plans = {}
+            position = {u.name: j for j, u in enumerate(order)}
             for u in order:
-                p = plans[u.name]
+                # inputs grouped by source (the order of one fmi2SetReal call's values is free), so that each
+                # source fills a contiguous slice of the set buffer with one C-level itemgetter call
+                p = sorted(plans[u.name], key=lambda e: position[e[0].name])
                 n = len(p)
+                groups = []
+                for j, (su, i, _) in enumerate(p):
+                    if groups and groups[-1][3] is su:
+                        groups[-1][1] = j + 1
+                        groups[-1][2].append(i)
+                    else:
+                        groups.append([j, j + 1, [i], su])
                 set_plans[u.name] = (
                     [(su, i) for su, i, _ in p],
                     (c_uint * max(n, 1))(*[vr for _, _, vr in p]),
                     (c_double * max(n, 1))(),
                     n,
+                    [(lo, hi, _slice_getter(idx), su) for lo, hi, idx, su in groups],
                 )
             # instantiate and initialize
             for inst in self.instances:
@@ -331,33 +351,35 @@ class Master:
                     for units_u in order for name, (dst, src) in rec_by_unit.items() if name == units_u.name]
         jacobi = self.algorithm == "jacobi"
 
-        def read(u, t):
-            if u.n_read:
-                st = u._get(u.slave.component, u.get_vr, u.n_read, u.get_buf)
-                if st > 1:
-                    raise _status_error(u, "fmi2GetReal", st, t)
+        # The per-step work as flat, precomputed call lists (no per-step dict lookups or attribute chains).
+        # A read: (unit, fmi2GetReal, component, vr array, n, value buffer). A write: (unit, fmi2SetReal,
+        # component, vr array, n, value buffer, [(lo, hi, getter, source buffer)]).
+        def read_op(u):
+            return (u, u._get, u.slave.component, u.get_vr, u.n_read, u.get_buf)
 
-        def write(u, t):
-            sources, vr, buf, n = set_plans[u.name]
-            if n:
-                for j, (su, i) in enumerate(sources):
-                    buf[j] = su.get_buf[i]
-                st = u._set(u.slave.component, vr, n, buf)
-                if st > 1:
-                    raise _status_error(u, "fmi2SetReal", st, t)
+        def write_op(u):
+            _, vr, buf, n, groups = set_plans[u.name]
+            return (u, u._set, u.slave.component, vr, n, buf, [(lo, hi, g, su.get_buf) for lo, hi, g, su in groups])
 
-        def propagate_gs(t):
-            done = set()
-            for u in order:
-                sources, _, _, _ = set_plans[u.name]
-                for su, _ in sources:
-                    if su.name not in done:
-                        read(su, t)
-                        done.add(su.name)
-                write(u, t)
-                if u.name not in done:
-                    read(u, t)
-                    done.add(u.name)
+        # Gauss-Seidel: along the instance order, read each source (once) before writing its consumer
+        gs_seq, done = [], set()
+        for u in order:
+            for su, _ in set_plans[u.name][0]:
+                if su.name not in done:
+                    done.add(su.name)
+                    if su.n_read:
+                        gs_seq.append((True, read_op(su)))
+            if set_plans[u.name][3]:
+                gs_seq.append((False, write_op(u)))
+            if u.name not in done:
+                done.add(u.name)
+                if u.n_read:
+                    gs_seq.append((True, read_op(u)))
+        # Jacobi: read everyone, then write everyone
+        jac_seq = ([(True, read_op(u)) for u in order if u.n_read]
+                   + [(False, write_op(u)) for u in order if set_plans[u.name][3]])
+        seq = jac_seq if jacobi else gs_seq
+        step_ops = [(u, u._step, u.slave.component) for u in order]
 
         bar = None
         if progress:
@@ -369,13 +391,19 @@ class Master:
         try:
             for k in range(n_steps + 1):
                 t = t0 + k * h
-                if jacobi:
-                    for u in order:
-                        read(u, t)
-                    for u in order:
-                        write(u, t)
-                else:
-                    propagate_gs(t)
+                for is_read, op in seq:
+                    if is_read:
+                        u, fn, comp, vr, n, buf = op
+                        st = fn(comp, vr, n, buf)
+                        if st > 1:
+                            raise _status_error(u, "fmi2GetReal", st, t)
+                    else:
+                        u, fn, comp, vr, n, buf, groups = op
+                        for lo, hi, get, src in groups:
+                            buf[lo:hi] = get(src)
+                        st = fn(comp, vr, n, buf)
+                        if st > 1:
+                            raise _status_error(u, "fmi2SetReal", st, t)
                 if k % decimation == 0:
                     r = data[row]
                     r[0] = t
@@ -384,8 +412,8 @@ class Master:
                     row += 1
                 if k == n_steps:
                     break
-                for u in order:
-                    st = u._step(u.slave.component, t, h, 1)
+                for u, fn, comp in step_ops:
+                    st = fn(comp, t, h, 1)
                     if st > 1:
                         raise _status_error(u, "fmi2DoStep", st, t)
                 if k % 1000 == 999:
