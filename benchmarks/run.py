@@ -226,6 +226,8 @@ def main(argv=None):
     ap.add_argument("--short", action="store_true", help="tiny sizes, only to prove the benchmark runs")
     ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results.json"))
     ap.add_argument("--no-libcosim", action="store_true", help="skip (d)")
+    if argv and argv[0] == "--":      # `subcontact bench -- --short` passes the separator on
+        argv = argv[1:]
     a = ap.parse_args(argv)
     n, rep = (200, 2) if a.short else (20000, 5)
     n_lc, rep_lc = (50, 2) if a.short else (2000, 3)
