@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from abc import abstractmethod
+
 import operator
 
 import numpy as np
@@ -27,8 +29,9 @@ class ControllerSlave(SubcontactSlave):
     outputs_change_on_step = False
     checks_force_bound = False
 
-    def _make_law(self, wall, M_hat):  # pragma: no cover - abstract
-        raise NotImplementedError
+    @abstractmethod
+    def _make_law(self, wall, M_hat):
+        """The core control law (SlidingPD or PD) from this FMU's gain parameters."""
 
     def _configure(self):
         M_hat = self.values([s.name for s in self._specs if s.name.startswith("M_hat.")])

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 import traceback
+from abc import abstractmethod
 
 from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
 from pythonfmu.enums import Fmi2Status
@@ -74,17 +75,21 @@ class SubcontactSlave(Fmi2Slave):
 
     # -- to be provided by the FMUs ---------------------------------------------------------------
     @classmethod
-    def variables(cls, resources=None):  # pragma: no cover - abstract
-        raise NotImplementedError
+    @abstractmethod
+    def variables(cls, resources=None):
+        """The FMU's variable table (list of specs.Var); ``resources`` is the FMU's resources/ dir."""
 
-    def _configure(self):  # pragma: no cover - abstract
-        raise NotImplementedError
+    @abstractmethod
+    def _configure(self):
+        """Build the core objects from the parameters; raise FmuParameterError naming a bad one."""
 
-    def _compute(self):  # pragma: no cover - abstract
-        raise NotImplementedError
+    @abstractmethod
+    def _compute(self):
+        """Write the outputs for the current inputs, state and time into the value list."""
 
-    def _advance(self, t: float, h: float):  # pragma: no cover - abstract
-        raise NotImplementedError
+    @abstractmethod
+    def _advance(self, t: float, h: float):
+        """Commit the communication step [t, t + h]."""
 
     def _hidden_state(self) -> dict:
         return {}
