@@ -45,8 +45,7 @@ FLOOR_FMUS = {
     "FloorReference": "benchmarks/floor_fmus/floor_reference.py",
     "FloorController": "benchmarks/floor_fmus/floor_controller.py",
     "FloorPlant": "benchmarks/floor_fmus/floor_plant.py",
-    "TrivialA": "benchmarks/floor_fmus/trivial_a.py",
-    "TrivialB": "benchmarks/floor_fmus/trivial_b.py",
+    "Trivial": "benchmarks/floor_fmus/trivial.py",
 }
 #: the real FMU of each instance of the paper loop -> its floor twin
 FLOOR_OF = {"ReferenceGenerator": "FloorReference", "SlidingPDController": "FloorController",
@@ -85,7 +84,7 @@ def floor_loop(instances, floor_paths):
 
 
 def trivial_pair(floor_paths):
-    inst = [Instance("a", floor_paths["TrivialA"]), Instance("b", floor_paths["TrivialB"])]
+    inst = [Instance("a", floor_paths["Trivial"]), Instance("b", floor_paths["Trivial"])]
     con = [Connection("a.y", "b.u"), Connection("b.y", "a.u")]
     rec = [("a.y", "a.y"), ("b.y", "b.y")]
     return inst, con, rec

@@ -48,5 +48,4 @@ def test_floor_fmus_have_the_real_interfaces(fmus, tmp_path):  # noqa: F811
     for real, twin in (("ReferenceGenerator", "FloorReference"), ("SlidingPDController", "FloorController"),
                        ("SubmarinePlant", "FloorPlant")):
         assert _interface(floor[twin]) == _interface(fmus.path[real]), twin
-    for name in ("TrivialA", "TrivialB"):
-        assert [(n, c) for n, c, _, _ in _interface(floor[name])] == [("u", "input"), ("y", "output")]
+    assert [(n, c) for n, c, _, _ in _interface(floor["Trivial"])] == [("u", "input"), ("y", "output")]

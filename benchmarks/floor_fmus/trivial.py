@@ -1,7 +1,7 @@
-"""TrivialB: one input u, one output y, steps do no work (benchmark (a0), for scale).
+"""Trivial: one input u, one output y, steps do no work (benchmark (a0), for scale).
 
-Same shared glue as the real FMUs (``fmu_glue.slave.SubcontactSlave``). Two of these, Trivial A and B
-(distinct module names, PythonFMU issue #228), are wired y -> u both ways.
+Same shared glue as the real FMUs (``fmu_glue.slave.SubcontactSlave``). Two instances of this FMU are
+wired y -> u both ways.
 """
 
 import importlib
@@ -12,7 +12,7 @@ _specs = importlib.import_module(PACKAGE + ".fmu_glue.specs")
 _slave = importlib.import_module(PACKAGE + ".fmu_glue.slave")
 
 
-class TrivialB(_slave.SubcontactSlave):
+class Trivial(_slave.SubcontactSlave):
     """u -> nothing; y stays at its start value."""
 
     description = "Benchmark (a0): one input, one output, no work"
