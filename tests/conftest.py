@@ -60,3 +60,24 @@ class _Indep:
 @pytest.fixture(scope="session")
 def indep():
     return _Indep
+
+
+@pytest.fixture(scope="session")
+def fmus(tmp_path_factory):
+    """The four FMUs built once per session by ``subcontact build`` in a fresh process, checked to contain
+    their Linux binaries. (A build in a process that has already loaded a pythonfmu FMU must take care to
+    use the installed pythonfmu, which subcontact.build does; a separate process keeps the tests honest.)"""
+    import subprocess
+    import sys
+    import zipfile
+    from pathlib import Path
+
+    out = tmp_path_factory.mktemp("fmus")
+    root = Path(__file__).resolve().parent.parent
+    r = subprocess.run([sys.executable, "-m", "subcontact", "build", "--out", str(out)], cwd=root,
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, f"subcontact build failed:\n{r.stderr}"
+    for m in ("SubmarinePlant", "SlidingPDController", "PDController", "ReferenceGenerator"):
+        with zipfile.ZipFile(out / f"{m}.fmu") as z:
+            assert f"binaries/linux64/{m}.so" in z.namelist(), f"{m}.fmu built without its Linux binary"
+    return out

@@ -49,27 +49,8 @@ DECIMATION = 20           # one CSV row per 1 ms
 # ------------------------------------------------------------------------------------------------
 # fixtures and helpers
 
-def build_fmus_subprocess(out: Path) -> Path:
-    """``subcontact build --out out`` in a fresh process, checked to contain the Linux binaries.
+# the session fixture `fmus` (tests/conftest.py) builds the FMUs once, in a fresh process
 
-    Not ensure_fmus() in-process: once any pythonfmu FMU has been loaded in this process (the benchmark
-    test, the master tests), ``import pythonfmu`` resolves to the FMU's bundled copy and an in-process
-    build silently produces FMUs without binaries/ (see test_cli_scenario.py::
-    test_build_after_loading_an_fmu_in_process_keeps_binaries).
-    """
-    r = subprocess.run([PY, "-m", "subcontact", "build", "--out", str(out)], cwd=REPO, capture_output=True,
-                       text=True, timeout=300)
-    assert r.returncode == 0, f"subcontact build failed:\n{r.stderr}"
-    import zipfile
-    for m in ("SubmarinePlant", "SlidingPDController", "PDController", "ReferenceGenerator"):
-        with zipfile.ZipFile(out / f"{m}.fmu") as z:
-            assert f"binaries/linux64/{m}.so" in z.namelist(), f"{m}.fmu built without its Linux binary"
-    return out
-
-
-@pytest.fixture(scope="module")
-def fmus(tmp_path_factory):
-    return build_fmus_subprocess(tmp_path_factory.mktemp("fmus"))
 
 
 def _run_cmd(scenario: str, stop: float, out: Path, fmu_dir: Path) -> list[str]:

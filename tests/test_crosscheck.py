@@ -28,12 +28,6 @@ def _cli(*args):
     return subprocess.run([sys.executable, "-m", "subcontact", *args], cwd=ROOT, capture_output=True, text=True)
 
 
-@pytest.fixture(scope="module")
-def fmus(tmp_path_factory):
-    d = tmp_path_factory.mktemp("fmus")
-    p = _cli("build", "--out", str(d))
-    assert p.returncode == 0, p.stderr
-    return d
 
 
 def _schema(name):

@@ -13,13 +13,6 @@ MODELS = {"SubmarinePlant": "plant_fmu", "SlidingPDController": "controller_fmu"
           "PDController": "controller_fmu", "ReferenceGenerator": "controller_fmu"}
 
 
-@pytest.fixture(scope="module")
-def fmus(tmp_path_factory):
-    d = tmp_path_factory.mktemp("fmus")
-    p = subprocess.run([sys.executable, "-m", "subcontact", "build", "--out", str(d)], cwd=ROOT,
-                       capture_output=True, text=True)
-    assert p.returncode == 0, p.stderr
-    return d
 
 
 @pytest.mark.parametrize("model", sorted(MODELS))
