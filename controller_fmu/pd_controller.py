@@ -13,7 +13,6 @@ _control = importlib.import_module(PACKAGE + ".core.control")
 _specs = importlib.import_module(PACKAGE + ".fmu_glue.specs")
 _cslave = importlib.import_module(PACKAGE + ".fmu_glue.controller_slave")
 
-_VARIABLES = None
 
 _GAINS = ("k_p", "k_d", "sigma", "alpha")
 
@@ -25,11 +24,10 @@ class PDController(_cslave.ControllerSlave):
 
     @classmethod
     def variables(cls, resources=None):
-        global _VARIABLES
-        if _VARIABLES is None:
+        def make():
             veh = _vehicle.load_vehicle(_specs.default_vehicle_file(resources, PACKAGE))
-            _VARIABLES = _specs.pd_variables(veh, _contact.Wall(), _control.PDGains(M_hat=veh.M_hat()))
-        return _VARIABLES
+            return _specs.pd_variables(veh, _contact.Wall(), _control.PDGains(M_hat=veh.M_hat()))
+        return _specs.variable_table("PDController", make)
 
     def _make_law(self, wall, M_hat):
         gains = _control.PDGains(M_hat=M_hat, **{g: self.value(g) for g in _GAINS})

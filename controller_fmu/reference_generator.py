@@ -11,7 +11,6 @@ _reference = importlib.import_module(PACKAGE + ".core.reference")
 _specs = importlib.import_module(PACKAGE + ".fmu_glue.specs")
 _slave = importlib.import_module(PACKAGE + ".fmu_glue.slave")
 
-_VARIABLES = None
 _KINDS = {code: name for name, code in _specs.PROFILE_CODES.items()}
 _FIELDS = ("value", "amplitude", "t0", "duration", "period", "phase")
 
@@ -29,10 +28,8 @@ class ReferenceGenerator(_slave.SubcontactSlave):
 
     @classmethod
     def variables(cls, resources=None):
-        global _VARIABLES
-        if _VARIABLES is None:
-            _VARIABLES = _specs.reference_variables(paper_setpoint_reference())
-        return _VARIABLES
+        return _specs.variable_table("ReferenceGenerator",
+                                     lambda: _specs.reference_variables(paper_setpoint_reference()))
 
     def _configure(self):
         profiles = []

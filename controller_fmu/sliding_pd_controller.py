@@ -13,7 +13,6 @@ _control = importlib.import_module(PACKAGE + ".core.control")
 _specs = importlib.import_module(PACKAGE + ".fmu_glue.specs")
 _cslave = importlib.import_module(PACKAGE + ".fmu_glue.controller_slave")
 
-_VARIABLES = None
 
 _GAINS = ("alpha", "beta", "gamma1", "gamma2", "k_d", "sigma", "eta", "mu")
 
@@ -26,12 +25,10 @@ class SlidingPDController(_cslave.ControllerSlave):
 
     @classmethod
     def variables(cls, resources=None):
-        global _VARIABLES
-        if _VARIABLES is None:
+        def make():
             veh = _vehicle.load_vehicle(_specs.default_vehicle_file(resources, PACKAGE))
-            _VARIABLES = _specs.sliding_pd_variables(veh, _contact.Wall(),
-                                                     _control.SlidingPDGains(M_hat=veh.M_hat()))
-        return _VARIABLES
+            return _specs.sliding_pd_variables(veh, _contact.Wall(), _control.SlidingPDGains(M_hat=veh.M_hat()))
+        return _specs.variable_table("SlidingPDController", make)
 
     def _make_law(self, wall, M_hat):
         gains = _control.SlidingPDGains(M_hat=M_hat, **{g: self.value(g) for g in _GAINS})

@@ -16,7 +16,6 @@ _plant = importlib.import_module(PACKAGE + ".core.plant")
 _specs = importlib.import_module(PACKAGE + ".fmu_glue.specs")
 _slave = importlib.import_module(PACKAGE + ".fmu_glue.slave")
 
-_VARIABLES = None
 
 _MODES = {code: name for name, code in _specs.CONTACT_MODE_CODES.items()}
 
@@ -29,10 +28,8 @@ class SubmarinePlant(_slave.SubcontactSlave):
 
     @classmethod
     def variables(cls, resources=None):
-        global _VARIABLES
-        if _VARIABLES is None:
-            _VARIABLES = _specs.plant_variables(_vehicle.load_vehicle(_specs.default_vehicle_file(resources, PACKAGE)), _contact.Wall())
-        return _VARIABLES
+        return _specs.variable_table("SubmarinePlant", lambda: _specs.plant_variables(
+            _vehicle.load_vehicle(_specs.default_vehicle_file(resources, PACKAGE)), _contact.Wall()))
 
     def _configure(self):
         flat = {s.name[len("vehicle."):]: self._vals[i] for i, s in enumerate(self._specs)

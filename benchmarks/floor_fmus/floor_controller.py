@@ -14,7 +14,6 @@ _control = importlib.import_module(PACKAGE + ".core.control")
 _specs = importlib.import_module(PACKAGE + ".fmu_glue.specs")
 _slave = importlib.import_module(PACKAGE + ".fmu_glue.slave")
 
-_VARIABLES = None
 
 
 class FloorController(_slave.SubcontactSlave):
@@ -25,12 +24,10 @@ class FloorController(_slave.SubcontactSlave):
 
     @classmethod
     def variables(cls, resources=None):
-        global _VARIABLES
-        if _VARIABLES is None:
+        def make():
             veh = _vehicle.load_vehicle(_specs.default_vehicle_file(resources, PACKAGE))
-            _VARIABLES = _specs.sliding_pd_variables(veh, _contact.Wall(),
-                                                     _control.SlidingPDGains(M_hat=veh.M_hat()))
-        return _VARIABLES
+            return _specs.sliding_pd_variables(veh, _contact.Wall(), _control.SlidingPDGains(M_hat=veh.M_hat()))
+        return _specs.variable_table("FloorController", make)
 
     def _configure(self):
         pass

@@ -13,7 +13,6 @@ _contact = importlib.import_module(PACKAGE + ".core.contact")
 _specs = importlib.import_module(PACKAGE + ".fmu_glue.specs")
 _slave = importlib.import_module(PACKAGE + ".fmu_glue.slave")
 
-_VARIABLES = None
 
 
 class FloorPlant(_slave.SubcontactSlave):
@@ -23,11 +22,8 @@ class FloorPlant(_slave.SubcontactSlave):
 
     @classmethod
     def variables(cls, resources=None):
-        global _VARIABLES
-        if _VARIABLES is None:
-            veh = _vehicle.load_vehicle(_specs.default_vehicle_file(resources, PACKAGE))
-            _VARIABLES = _specs.plant_variables(veh, _contact.Wall())
-        return _VARIABLES
+        return _specs.variable_table("FloorPlant", lambda: _specs.plant_variables(
+            _vehicle.load_vehicle(_specs.default_vehicle_file(resources, PACKAGE)), _contact.Wall()))
 
     def _configure(self):
         pass

@@ -11,7 +11,6 @@ _reference = importlib.import_module(PACKAGE + ".core.reference")
 _specs = importlib.import_module(PACKAGE + ".fmu_glue.specs")
 _slave = importlib.import_module(PACKAGE + ".fmu_glue.slave")
 
-_VARIABLES = None
 
 
 class FloorReference(_slave.SubcontactSlave):
@@ -21,10 +20,7 @@ class FloorReference(_slave.SubcontactSlave):
 
     @classmethod
     def variables(cls, resources=None):
-        global _VARIABLES
-        if _VARIABLES is None:
-            _VARIABLES = _specs.reference_variables(_reference.Reference())
-        return _VARIABLES
+        return _specs.variable_table("FloorReference", lambda: _specs.reference_variables(_reference.Reference()))
 
     def _configure(self):
         pass

@@ -64,6 +64,22 @@ def default_vehicle_file(resources, package: str, preset: str = "rexrov"):
     return preset
 
 
+_TABLES: dict = {}
+
+
+def variable_table(model: str, make):
+    """The variable table of ``model``, made once per process by ``make()``.
+
+    pythonfmu 0.7.0 executes an FMU's shell module again at every fmi2Instantiate (measured: one new
+    class object per instance, ~40 KB of resident memory that is never returned), so a cache in the
+    shell would be rebuilt, re-reading the vehicle file, per instance; this package module is imported
+    once per process.
+    """
+    if model not in _TABLES:
+        _TABLES[model] = make()
+    return _TABLES[model]
+
+
 def fmu_wall_message(exc) -> str:
     """A core WallError message with the FMU's parameter names (n -> wall.n.x/y/z, P -> wall.P, ...)."""
     msg = str(exc)
