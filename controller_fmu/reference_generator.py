@@ -43,6 +43,9 @@ class ReferenceGenerator(_slave.SubcontactSlave):
             except _reference.ReferenceError_ as exc:
                 raise _slave.FmuParameterError(f"channel 'ref.{ch}': {exc}") from None
         self.reference = _reference.Reference(q=tuple(profiles[:6]), lam=profiles[6])
+        # constant references (the paper's set-point case) do not change with time: nothing to
+        # recompute after a step
+        self.outputs_change_on_step = any(p.kind != "constant" for p in profiles)
         idx = self._index
         self._iout = ([idx[f"q_d.{n}"] for n in _specs.Q_NAMES] + [idx[f"q_dot_d.{n}"] for n in _specs.Q_NAMES]
                       + [idx["lambda_d"]])
