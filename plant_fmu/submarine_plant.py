@@ -74,7 +74,12 @@ class SubmarinePlant(_slave.SubcontactSlave):
             vals[i] = val
 
     def _advance(self, t, h):
-        self.x = self.plant.step(self.x, self._get_u(self._vals), h)
+        x = self.plant.step(self.x, self._get_u(self._vals), h)
+        if not _core_finite(sum(x)):
+            raise _slave.FmuDivergedError(
+                "the state is no longer finite (q, v = " + ", ".join(f"{c:.3g}" for c in x) + "); a too large "
+                "communication step for the controller's gains, or an unbounded input, is the usual cause")
+        self.x = x
 
     def _hidden_state(self):
         return {"x": list(self.x)} if hasattr(self, "x") else {}

@@ -4,6 +4,7 @@ state, so that repeating the same steps from a saved state gives bit-identical o
 from __future__ import annotations
 
 import pytest
+from fmpy.fmi1 import FMICallException
 from conftest_fmu import H, MODELS, PLANT_U, Slave, controller_inputs, fmus  # noqa: F401
 
 # start values making the ReferenceGenerator's outputs change with time
@@ -58,7 +59,11 @@ def test_get_set_fmu_state_repeats_bit_identically(stepped):
     state = s.fmu.getFMUstate()
     first = _run(s, model, N_BEFORE, N)
     assert first[0] != first[-1], "outputs must change over the steps for the test to mean anything"
-    assert _run(s, model, N_BEFORE, N) != first, "without restoring, the steps must not repeat"
+    # without restoring, the instance is at t = (N_BEFORE + N) h: stepping from N_BEFORE h is refused
+    with pytest.raises(FMICallException) as ei:
+        s.fmu.doStep(currentCommunicationPoint=N_BEFORE * H, communicationStepSize=H)
+    assert ei.value.status == 2  # fmi2Discard
+    assert _run(s, model, N_BEFORE + N, N) != first, "continuing must not repeat the same outputs"
     s.fmu.setFMUstate(state)
     second = _run(s, model, N_BEFORE, N)
     assert second == first

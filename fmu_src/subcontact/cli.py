@@ -1,4 +1,5 @@
-"""Command line: ``subcontact build | run | validate | list | plot``.
+"""Command line: ``subcontact build | run | validate | list | plot | export-ssp | crosscheck |
+crosscheck-export | reference-files | bench`` (``subcontact COMMAND --help`` for each).
 
 Exit status: 0 success, 1 failed run, 2 bad usage or bad scenario; always a one-line reason on stderr.
 Each branch calls a library function; nothing here computes.
@@ -9,6 +10,8 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
+
+from .timegrid import whole_steps
 
 __all__ = ["main"]
 
@@ -44,15 +47,18 @@ def _cmd_run(a) -> int:
     if a.stop is not None:
         if not (scen.start < a.stop <= scen.stop):
             return _fail(2, f"--stop {a.stop} must be in ({scen.start}, {scen.stop}]")
-        n = round((a.stop - scen.start) / scen.step)
-        if abs(scen.start + n * scen.step - a.stop) > 1e-9 * max(1.0, abs(a.stop)):
+        if whole_steps(scen.start, a.stop, scen.step) is None:
             return _fail(2, f"--stop {a.stop}: (stop - start) is not a whole number of steps of {scen.step} s")
     out = Path(a.out) if a.out else Path("results") / scen.name
+    if out.exists() and not out.is_dir():
+        return _fail(2, f"--out {out}: exists and is not a directory")
     try:
         summaries = run_scenario(scen, out, fmu_dir=Path(a.fmus) if a.fmus else None, quiet=a.quiet,
                                  stop=a.stop, figures=(False if a.no_figures else None))
     except MasterError as exc:
         return _fail(1, f"run failed: {exc}")
+    except OSError as exc:
+        return _fail(2, f"cannot write the results to {out}: {exc.strerror or exc}")
     except KeyboardInterrupt:
         return _fail(1, "interrupted; no partial result file was written")
     if not a.quiet:
@@ -103,8 +109,11 @@ def _cmd_plot(a) -> int:
     d = Path(a.results_dir)
     if not (d / "metadata.json").is_file():
         return _fail(2, f"{d}: not a results directory (no metadata.json)")
-    for p in plot_results(d):
-        print(p)
+    try:
+        for p in plot_results(d):
+            print(p)
+    except (ValueError, KeyError, OSError) as exc:  # a damaged metadata.json or CSV
+        return _fail(2, f"{d}: cannot read the results: {exc}")
     return 0
 
 
@@ -146,6 +155,8 @@ def _cmd_crosscheck(a) -> int:
         return _fail(2, f"--run {a.run!r}: no such run in {a.scenario}; runs: {', '.join(r.name for r in scen.runs)}")
     if a.stop is not None and not (scen.start < a.stop <= scen.stop):
         return _fail(2, f"--stop {a.stop} must be in ({scen.start}, {scen.stop}]")
+    if a.stop is not None and whole_steps(scen.start, a.stop, scen.step) is None:
+        return _fail(2, f"--stop {a.stop}: (stop - start) is not a whole number of steps of {scen.step} s")
     if "jacobi" != scen.algorithm and not a.quiet:
         print(f"note: {scen.path} uses {scen.algorithm}; the cross-check runs every tool with Jacobi "
               "(libcosim's and ecos's only scheme)", file=sys.stderr)

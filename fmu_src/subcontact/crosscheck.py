@@ -35,6 +35,7 @@ from .fmu_glue.specs import Q_NAMES, U_NAMES, V_NAMES
 from .runner import closed_loop, ensure_fmus, write_json_atomic
 from .scenario import Scenario
 from .ssp import export_ssp
+from .timegrid import whole_steps
 
 __all__ = ["SIGNALS", "run_tools", "compare", "crosscheck", "format_table", "TOOLS"]
 
@@ -204,7 +205,9 @@ def crosscheck(scen: Scenario, tools=TOOLS, run: str | None = None, stop: float 
         raise ValueError(f"scenario {scen.name} has no run '{run}'; runs: {', '.join(runs)}")
     spec = runs[run] if run else scen.runs[0]
     t_stop = scen.stop if stop is None else stop
-    n = int(round((t_stop - scen.start) / scen.step))
+    n = whole_steps(scen.start, t_stop, scen.step)
+    if n is None:
+        raise ValueError(f"stop {t_stop} s: (stop - start) is not a whole number of steps of {scen.step} s")
     fmu_dir = ensure_fmus(fmu_dir)
     ref_full = run_fmpy(scen, spec, fmu_dir, n)
     ref = ref_full[1:]            # rows k = 1..n: the samples the other tools report

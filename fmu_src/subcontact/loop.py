@@ -26,6 +26,7 @@ from .core.control import ControlOutput, ControllerState, Measurement
 from .core.kinematics import q_dot_from_v
 from .core.plant import Plant
 from .core.reference import Reference
+from .timegrid import whole_steps
 
 __all__ = ["LoopResult", "run_loop", "COLUMNS"]
 
@@ -70,8 +71,8 @@ def run_loop(plant: Plant, controller, reference: Reference, x0, t0: float, t_st
         raise ValueError(f"step h must be > 0, got {h!r}")
     if algorithm not in ("gauss-seidel", "jacobi"):
         raise ValueError(f"algorithm must be 'gauss-seidel' or 'jacobi', got {algorithm!r}")
-    n_steps = int(round((t_stop - t0) / h))
-    if abs(t0 + n_steps * h - t_stop) > 1e-9 * max(1.0, abs(t_stop)):
+    n_steps = whole_steps(t0, t_stop, h)
+    if n_steps is None:
         raise ValueError(f"(t_stop - t0) = {t_stop - t0} is not a whole number of steps h = {h}")
     cstate = state if state is not None else controller.initial_state()
     x = tuple(float(c) for c in x0)

@@ -10,6 +10,7 @@ import json
 import math
 import os
 import platform
+import shutil
 import sys
 import tempfile
 from pathlib import Path
@@ -18,8 +19,8 @@ import numpy as np
 
 from . import __version__
 from .build import FMUS, build_all, fmu_platform_problems, repo_root, source_digest
-from .cosim.master import Connection, Instance, Master
-from .fmu_glue.specs import CONTACT_MODE_CODES, PROFILE_CODES, Q_NAMES, U_NAMES, V_NAMES, REFERENCE_CHANNELS
+from .cosim.master import Connection, Instance, Master, MasterError
+from .fmu_glue.specs import ALGORITHM_CODES, CONTACT_MODE_CODES, PROFILE_CODES, Q_NAMES, U_NAMES, V_NAMES, REFERENCE_CHANNELS
 from .loop import COLUMNS
 from .scenario import CONTROLLERS, Scenario
 
@@ -87,6 +88,7 @@ def closed_loop(scen: Scenario, run, fmu_dir: Path):
     ctrl_start.update({f"M_hat.{d}": m for d, m in zip(DOF_NAMES, g.M_hat)})
     ctrl_start.update(geometry)
     ctrl_start["expected_step"] = scen.step
+    ctrl_start["expected_algorithm"] = ALGORITHM_CODES[scen.algorithm]
     plant_start = {f"vehicle.{k}": v for k, v in scen.vehicle.to_flat().items()}
     plant_start.update(geometry)
     plant_start.update({"wall.P": w.P, "wall.D": w.D, "wall.mode": CONTACT_MODE_CODES[w.mode]})
@@ -223,38 +225,77 @@ def _versions() -> dict:
 
 def run_scenario(scen: Scenario, out_dir: Path, fmu_dir: Path | None = None, quiet: bool = False,
                  stop: float | None = None, figures: bool | None = None, warn=None) -> dict:
-    """Run every run of the scenario; returns {run name: summary}. Writes all result files."""
+    """Run every run of the scenario; returns {run name: summary}.
+
+    All files are written to a staging directory beside ``out_dir`` and moved into ``out_dir`` only when
+    every run has finished, so a failed or interrupted run leaves the previous results as they were
+    (never a mixture). A run that diverges is an error, except with ``allow_unstable_step = true``: then
+    its samples up to the divergence are kept and its summary says ``"status": "diverged"``.
+    """
     out_dir = Path(out_dir)
     fmu_dir = ensure_fmus(fmu_dir, quiet=quiet)
     t_stop = scen.stop if stop is None else stop
-    summaries, files, perf = {}, {}, {}
-    results = {}
-    for run in scen.runs:
-        instances, con, record = closed_loop(scen, run, fmu_dir)
-        master = Master(instances, con, record, algorithm=scen.algorithm, warn=warn)
-        est = (t_stop - scen.start) / scen.step * 1.5e-4
-        res = master.run(scen.start, t_stop, scen.step, decimation=scen.decimation,
-                         progress=(not quiet and est > 2.0), progress_desc=f"{scen.name}/{run.name}")
-        write_csv_atomic(out_dir / f"{run.name}.csv", res.columns, res.data)
-        summaries[run.name] = summarize(res.columns, res.data, scen.transient)
-        perf[run.name] = {"steps": res.steps, "wall_time_s": res.wall_time,
-                          "us_per_step": 1e6 * res.wall_time / res.steps,
-                          "real_time_factor": (t_stop - scen.start) / res.wall_time if res.wall_time else None}
-        summaries[run.name]["performance"] = perf[run.name]
-        files[run.name] = str(out_dir / f"{run.name}.csv")
-        results[run.name] = res
-        fmus_used = {i.name: {"file": str(i.fmu), "sha256": _sha256(i.fmu)} for i in instances}
-    write_json_atomic(out_dir / "summary.json", summaries)
-    meta = {"units": column_units(), "scenario": scen.resolved(), "stop_used": t_stop,
-            "versions": _versions(), "fmus": {r.name: fmus_used for r in scen.runs}, "files": files}
-    for r in scen.runs:
-        instances, _, _ = closed_loop(scen, r, fmu_dir)
-        meta["fmus"][r.name] = {i.name: {"file": str(i.fmu), "sha256": _sha256(i.fmu)} for i in instances}
-    write_json_atomic(out_dir / "metadata.json", meta)
-    if (scen.figures if figures is None else figures):
-        from .plots import plot_results
-        plot_results(out_dir)
+    transient = min(scen.transient, 0.5 * (t_stop - scen.start))
+    stage = out_dir.parent / f".{out_dir.name}.partial-{os.getpid()}"
+    shutil.rmtree(stage, ignore_errors=True)
+    stage.mkdir(parents=True)
+    try:
+        summaries, files, fmus_used = {}, {}, {}
+        for run in scen.runs:
+            instances, con, record = closed_loop(scen, run, fmu_dir)
+            master = Master(instances, con, record, algorithm=scen.algorithm, warn=warn)
+            est = (t_stop - scen.start) / scen.step * 1.5e-4
+            status = "completed"
+            try:
+                res = master.run(scen.start, t_stop, scen.step, decimation=scen.decimation,
+                                 progress=(not quiet and est > 2.0), progress_desc=f"{scen.name}/{run.name}")
+            except MasterError as exc:
+                part = exc.partial
+                if not (scen.allow_unstable_step and part is not None and len(part.data) > 1):
+                    raise
+                res = part
+                status = f"diverged at t = {exc.time:.9g} s: {exc}"
+                if not quiet:
+                    print(f"{scen.name}/{run.name}: {status}; keeping the {len(part.data)} samples before it",
+                          file=sys.stderr)
+            write_csv_atomic(stage / f"{run.name}.csv", res.columns, res.data)
+            summary = summarize(res.columns, res.data, transient)
+            summary["status"] = status
+            summary["performance"] = {
+                "steps": res.steps, "wall_time_s": res.wall_time,
+                "us_per_step": 1e6 * res.wall_time / res.steps if res.steps else None,
+                "real_time_factor": (res.steps * scen.step) / res.wall_time if res.wall_time else None}
+            summaries[run.name] = summary
+            files[run.name] = str(out_dir / f"{run.name}.csv")
+            fmus_used[run.name] = {i.name: {"file": str(i.fmu), "sha256": _sha256(i.fmu)} for i in instances}
+        write_json_atomic(stage / "summary.json", summaries)
+        meta = {"units": column_units(), "scenario": scen.resolved(), "stop_used": t_stop,
+                "transient_used": transient, "versions": _versions(), "fmus": fmus_used, "files": files}
+        write_json_atomic(stage / "metadata.json", meta)
+        if (scen.figures if figures is None else figures):
+            from .plots import plot_results
+            plot_results(stage)
+        _publish(stage, out_dir)
+    finally:
+        shutil.rmtree(stage, ignore_errors=True)
     return summaries
+
+
+def _publish(stage: Path, out_dir: Path):
+    """Move the staged results into out_dir, removing the files of an earlier run there first."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    old = set()
+    meta = out_dir / "metadata.json"
+    if meta.is_file():
+        try:
+            old |= {Path(f).name for f in json.loads(meta.read_text()).get("files", {}).values()}
+        except (ValueError, OSError, AttributeError):
+            pass
+    old |= {p.name for p in out_dir.glob("fig*.png")} | {"summary.json", "metadata.json"}
+    for name in old:
+        (out_dir / name).unlink(missing_ok=True)
+    for p in sorted(stage.iterdir()):
+        os.replace(p, out_dir / p.name)
 
 
 def _g(x) -> str:

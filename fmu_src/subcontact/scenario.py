@@ -17,6 +17,7 @@ from .core.control import GainError, PDGains, SlidingPDGains
 from .core.reference import PROFILE_KINDS, Profile, Reference, ReferenceError_
 from .core.stability import force_loop_bound
 from .core.vehicle import VehicleError, VehicleParams, load_vehicle
+from .timegrid import whole_steps
 
 __all__ = ["Scenario", "RunSpec", "ScenarioError", "load_scenario", "CONTROLLERS"]
 
@@ -172,9 +173,16 @@ def load_scenario(path: str | Path, fmu_check=None) -> Scenario:
         raise ScenarioError(f"{path}: is a directory, not a scenario file") from None
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"{path}: not valid TOML: {exc}") from None
+    except UnicodeDecodeError as exc:
+        raise ScenarioError(f"{path}: not a UTF-8 text file ({exc.reason} at byte {exc.start})") from None
+    except OSError as exc:
+        raise ScenarioError(f"{path}: cannot read: {exc.strerror}") from None
     rd.no_unknown(data, "", _TOP)
     sc = rd.table(data, "scenario", {"name", "description"})
     name = rd.string(sc, "name", "scenario", default=path.stem)
+    if not name or not name.replace("_", "").replace("-", "").replace(".", "").isalnum() or name.startswith("."):
+        raise rd.err("scenario.name", f"must be letters, digits, '_', '-' or '.' (it names the results "
+                                      f"directory), got {name!r}")
     description = rd.string(sc, "description", "scenario", default="")
 
     ex = rd.table(data, "experiment", {"start", "stop", "step", "algorithm", "decimation", "allow_unstable_step"},
@@ -184,8 +192,8 @@ def load_scenario(path: str | Path, fmu_check=None) -> Scenario:
     step = rd.number(ex, "step", "experiment", positive=True)
     if not stop > start:
         raise rd.err("experiment.stop", f"must be > experiment.start ({start}), got {stop}")
-    n = round((stop - start) / step)
-    if abs(start + n * step - stop) > 1e-9 * max(1.0, abs(stop)):
+    n = whole_steps(start, stop, step)
+    if n is None:
         raise rd.err("experiment.step", f"(stop - start) = {stop - start} s is not a whole number of steps of {step} s")
     algorithm = rd.string(ex, "algorithm", "experiment", default="gauss-seidel", choices=_ALGORITHMS)
     dec = ex.get("decimation", 1)
@@ -194,9 +202,16 @@ def load_scenario(path: str | Path, fmu_check=None) -> Scenario:
     allow = ex.get("allow_unstable_step", False)
     if not isinstance(allow, bool):
         raise rd.err("experiment.allow_unstable_step", f"must be true or false, got {allow!r}")
+    rows = n // dec + 1
+    if rows * 64 * 8 > MAX_RESULT_BYTES:
+        raise rd.err("experiment.stop", f"{n} steps with decimation {dec} would record {rows} rows "
+                                        f"(~{rows * 64 * 8 / 2**30:.1f} GiB per run); raise experiment.decimation "
+                                        f"or shorten the run (limit {MAX_RESULT_BYTES / 2**30:.0f} GiB)")
 
     vt = rd.table(data, "vehicle", {"preset", "overrides"})
     preset = rd.string(vt, "preset", "vehicle", default="rexrov")
+    if preset.endswith(".toml") and not Path(preset).is_absolute():
+        preset = str(path.parent / preset)   # a vehicle file of one's own, beside the scenario
     try:
         veh = load_vehicle(preset)
     except VehicleError as exc:
@@ -235,7 +250,7 @@ def load_scenario(path: str | Path, fmu_check=None) -> Scenario:
         att = tuple(math.radians(a) for a in rd.vector(it, "attitude_deg", "initial", 3))
     else:
         att = rd.vector(it, "attitude", "initial", 3, default=(0.0, 0.0, 0.0))
-    if abs(att[1]) >= math.radians(89.0):
+    if abs(att[1]) >= PITCH_LIMIT:
         raise rd.err("initial.attitude", "pitch must be within +-89 deg (roll-pitch-yaw singularity at 90 deg)")
     v0 = rd.vector(it, "velocity", "initial", 6, default=(0.0,) * 6)
     q0 = pos + att
@@ -245,6 +260,10 @@ def load_scenario(path: str | Path, fmu_check=None) -> Scenario:
     for ch in CHANNELS:
         profiles.append(_profile(rd, rt.get(ch), ch, default_value=(q0[CHANNELS.index(ch)] if ch != "lambda" else 0.0)))
     reference = Reference(q=tuple(profiles[:6]), lam=profiles[6])
+    th = profiles[CHANNELS.index("theta")]
+    if abs(th.value) + abs(th.amplitude) >= PITCH_LIMIT:
+        raise rd.err("reference.theta", "the pitch reference must stay within +-89 deg (roll-pitch-yaw "
+                                        "singularity at 90 deg)")
 
     runs_raw = data.get("runs")
     if not isinstance(runs_raw, list) or not runs_raw:
@@ -283,12 +302,23 @@ def load_scenario(path: str | Path, fmu_check=None) -> Scenario:
     if not isinstance(figures, bool):
         raise rd.err("outputs.figures", f"must be true or false, got {figures!r}")
 
+    if wall.mode == "bilateral":
+        from .core.contact import contact_geometry
+        phi, phid, _, _ = contact_geometry(wall, q0, v0)
+        if abs(phi) > 1e-6 or abs(phid) > 1e-6:
+            raise rd.err("initial.position", f"the bilateral wall (the paper's constraint, always active) needs "
+                                             f"the vehicle on it: varphi(q0) = {phi:.6g} m, varphi_dot = "
+                                             f"{phid:.6g} m/s; start on the wall or use wall.mode = \"unilateral\"")
     scen = Scenario(path=path, name=name, description=description, start=start, stop=stop, step=step,
                     algorithm=algorithm, decimation=dec, allow_unstable_step=allow, vehicle=veh,
                     vehicle_preset=preset, vehicle_overrides=dict(overrides), wall=wall, q0=q0, v0=v0,
                     reference=reference, runs=tuple(runs), transient=transient, figures=figures, raw=data)
     check_step(scen)
     return scen
+
+
+MAX_RESULT_BYTES = 4 * 2**30
+PITCH_LIMIT = math.radians(89.0)
 
 
 def _profile(rd: _Reader, t, ch: str, default_value: float) -> Profile:

@@ -43,11 +43,13 @@ class StepperOptions:
 
     kappa: substep resolution of an excited constraint mode, h_sub <= kappa / |s_i|.
     force_tol: a constraint mode whose contribution to lambda is below this (N) is not resolved.
+    h_max: largest RK4 substep (s); the accuracy against Radau is established up to 1e-2 s.
     max_substeps: safety cap on substeps per communication step.
     """
 
     kappa: float = 0.2
     force_tol: float = 1e-9
+    h_max: float = 1e-2
     max_substeps: int = 100000
 
 
@@ -290,6 +292,7 @@ class Plant:
                 for strength, rate in sol.mode_strengths(tau):
                     if strength > tol:
                         hs = min(hs, opts.kappa / rate)
+            hs = min(hs, opts.h_max)
             if h - tau - hs < 1e-12 * h:  # avoid a sliver of a last substep
                 hs = h - tau
             x = self._rk4(x, u, tau, hs, sol, active)

@@ -30,13 +30,22 @@ from pathlib import Path
 
 import numpy as np
 
+from ..timegrid import whole_steps
+
 __all__ = ["Instance", "Connection", "Master", "MasterError", "CosimResult"]
 
 _STATUS = {0: "OK", 1: "Warning", 2: "Discard", 3: "Error", 4: "Fatal", 5: "Pending"}
 
 
 class MasterError(RuntimeError):
-    """A co-simulation failed: the message names the instance, the call, the time and the FMU's log."""
+    """A co-simulation failed: the message names the instance, the call, the time and the FMU's log.
+
+    ``partial``: the samples recorded before the failure (a CosimResult), when stepping had begun;
+    ``time``: the communication point of the failure.
+    """
+
+    partial = None
+    time = None
 
 
 @dataclass(frozen=True)
@@ -198,8 +207,8 @@ class Master:
 
         if not (h > 0 and math.isfinite(h)):
             raise MasterError(f"step must be a finite number > 0, got {h!r}")
-        n_steps = int(round((t_stop - t0) / h))
-        if n_steps < 1 or abs(t0 + n_steps * h - t_stop) > 1e-9 * max(1.0, abs(t_stop)):
+        n_steps = whole_steps(t0, t_stop, h)
+        if n_steps is None or n_steps < 1:
             raise MasterError(f"stop - start = {t_stop - t0} s is not a positive whole number of steps of {h} s")
         if decimation < 1:
             raise MasterError(f"decimation must be >= 1, got {decimation}")
@@ -388,6 +397,7 @@ class Master:
                        dynamic_ncols=True)
         t_wall = _time.perf_counter()
         row = 0
+        t = t0
         try:
             for k in range(n_steps + 1):
                 t = t0 + k * h
@@ -423,11 +433,27 @@ class Master:
                         bar.update(1000)
             if bar is not None:
                 bar.update(n_steps - bar.n)
+        except MasterError as exc:
+            good = row
+            finite = np.all(np.isfinite(data[:row]), axis=1)
+            if not finite.all():
+                good = int(np.argmin(finite))
+            exc.partial = CosimResult(columns=["time"] + cols, data=data[:good].copy(),
+                                      wall_time=_time.perf_counter() - t_wall, steps=k)
+            exc.time = t
+            raise
         finally:
             if bar is not None:
                 bar.close()
         wall = _time.perf_counter() - t_wall
-        if not np.all(np.isfinite(data[:row])):
-            bad = [c for j, c in enumerate(["time"] + cols) if not np.all(np.isfinite(data[:row, j]))]
-            raise MasterError(f"non-finite values in {', '.join(bad[:5])}: the simulation diverged")
+        finite = np.all(np.isfinite(data[:row]), axis=1)
+        if not finite.all():
+            first = int(np.argmin(finite))
+            bad = [c for j, c in enumerate(["time"] + cols) if not np.isfinite(data[first, j])]
+            exc = MasterError(f"non-finite values in {', '.join(bad[:5])} at t = {data[first, 0]:.9g} s: "
+                              f"the simulation diverged")
+            exc.partial = CosimResult(columns=["time"] + cols, data=data[:first].copy(), wall_time=wall,
+                                      steps=n_steps)
+            exc.time = float(data[first, 0])
+            raise exc
         return CosimResult(columns=["time"] + cols, data=data[:row], wall_time=wall, steps=n_steps)

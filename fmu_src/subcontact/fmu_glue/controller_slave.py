@@ -13,7 +13,7 @@ from ..core.contact import Wall, WallError
 from ..core.control import ControllerState, GainError, Measurement
 from ..core.stability import force_loop_bound
 from .slave import FmuParameterError, SubcontactSlave
-from .specs import Q_NAMES, U_NAMES, V_NAMES, fmu_wall_message
+from .specs import ALGORITHM_CODES, Q_NAMES, U_NAMES, V_NAMES, fmu_wall_message
 
 __all__ = ["ControllerSlave"]
 
@@ -65,7 +65,11 @@ class ControllerSlave(SubcontactSlave):
             q = [self._vals[i] for i in self._iq]
             if not all(np.isfinite(q)):
                 q = [0.0] * 6
-            self._bound = force_loop_bound(self.law.gains, np.diag(M_hat), wall, q, "jacobi")
+            code = self.value("expected_algorithm")
+            algorithms = {c: a for a, c in ALGORITHM_CODES.items()}
+            if code not in algorithms:
+                raise FmuParameterError(f"'expected_algorithm' must be 0 (Gauss-Seidel) or 1 (Jacobi), got {code!r}")
+            self._bound = force_loop_bound(self.law.gains, np.diag(M_hat), wall, q, algorithms[code])
             self._check_step(self.value("expected_step"), "expected_step")
 
     def _check_step(self, h, what):
@@ -73,9 +77,10 @@ class ControllerSlave(SubcontactSlave):
         if b is None or not h > 0.0:
             return
         if h >= b.h_max:
+            G = b.G
             self.log(f"{self.instance_name}: {what} = {h:.6g} s breaks the sampled force-loop stability "
-                     f"bound: stable only for h < 1/G = {b.h_max:.6g} s under Jacobi masters (libcosim, "
-                     f"ecos) and h < 2/G = {2 * b.h_max:.6g} s under Gauss-Seidel (G = {b.G:.6g} 1/s); "
+                     f"bound h < {b.h_max:.6g} s for a {b.algorithm} master (Jacobi, e.g. libcosim and ecos: "
+                     f"h < 1/G = {1.0 / G:.6g} s; Gauss-Seidel: h < 2/G = {2.0 / G:.6g} s; G = {G:.6g} 1/s); "
                      f"see docs/force_loop_bound.md", Fmi2Status.warning)
 
     def _compute(self):

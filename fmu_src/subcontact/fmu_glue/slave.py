@@ -31,6 +31,10 @@ class FmuInputError(ValueError):
     """An input is invalid (NaN or inf); the message names it."""
 
 
+class FmuDivergedError(ArithmeticError):
+    """The model's state left the finite numbers: the simulation diverged."""
+
+
 _CAUSALITY = {"input": Fmi2Causality.input, "output": Fmi2Causality.output,
               "parameter": Fmi2Causality.parameter}
 
@@ -57,6 +61,7 @@ class SubcontactSlave(Fmi2Slave):
         self._vals = [v.start for v in specs]
         self._index = {v.name: i for i, v in enumerate(specs)}
         self._inputs = [i for i, v in enumerate(specs) if v.causality == "input"]
+        self._params = frozenset(i for i, v in enumerate(specs) if v.causality == "parameter")
         self._outputs = [i for i, v in enumerate(specs) if v.causality == "output"]
         self._dirty = True
         self._configured = False
@@ -68,7 +73,9 @@ class SubcontactSlave(Fmi2Slave):
             kw = dict(causality=_CAUSALITY[v.causality], description=v.description,
                       getter=(lambda i=i: self._vals[i]), setter=(lambda x, i=i: self._set_one(i, x)))
             if v.causality == "parameter":
-                kw["variability"] = Fmi2Variability.fixed if v.type == "Integer" else Fmi2Variability.tunable
+                # fixed: read once, at exitInitializationMode (the vehicle, wall, gains and profiles
+                # define the model; changing them mid-run is a new experiment)
+                kw["variability"] = Fmi2Variability.fixed
             elif v.type == "Integer":
                 kw["variability"] = Fmi2Variability.discrete
             self.register_variable(cls(v.name, **kw), nested=False)
@@ -156,6 +163,8 @@ class SubcontactSlave(Fmi2Slave):
             # parameter, and refuse every doStep (fmi2Discard). Our master stops on the logged error.
             self._failed = True
             self._error(f"{self.instance_name}: invalid parameter: {exc}; the instance will not step")
+            for i in self._outputs:  # no plausible-looking zeros for an importer that ignores the log
+                self._vals[i] = float("nan")
             return True
         self._configured = True
         self._dirty = True
@@ -178,7 +187,14 @@ class SubcontactSlave(Fmi2Slave):
 
     def set_real(self, vrs, values):
         v = self._vals
-        for i, x in zip(vrs, values):
+        if self._configured and not self._params.isdisjoint(vrs):
+            bad = [self._specs[i].name for i in vrs if i in self._params]
+            self._error(f"{self.instance_name}: parameter(s) {', '.join(bad)} are fixed after initialization; "
+                        f"the new value(s) are ignored")
+            pairs = [(i, x) for i, x in zip(vrs, values) if i not in self._params]
+        else:
+            pairs = zip(vrs, values)
+        for i, x in pairs:
             v[i] = x
         self._dirty = True
 
@@ -189,6 +205,16 @@ class SubcontactSlave(Fmi2Slave):
             self._error(f"{self.instance_name}: doStep refused: the instance failed or is not initialized "
                         f"(see the earlier error)")
             return False
+        t, h = float(current_time), float(step_size)
+        if not (h > 0.0 and math.isfinite(h)):
+            self._error(f"{self.instance_name}: doStep with communicationStepSize = {step_size!r}: "
+                        f"the step must be a finite number > 0")
+            return False
+        if abs(t - self._time) > 1e-6 * h + 1e-9 * abs(t):
+            self._error(f"{self.instance_name}: doStep at currentCommunicationPoint = {t!r}, but the "
+                        f"instance is at t = {self._time!r} (steps must follow each other; use "
+                        f"setFMUstate to go back)")
+            return False
         try:
             if not self._dirty:
                 pass
@@ -197,16 +223,20 @@ class SubcontactSlave(Fmi2Slave):
                 self._check_inputs()
             else:
                 self._refresh()
-            self._advance(float(current_time), float(step_size))
+            self._advance(t, h)
         except FmuInputError as exc:
             self._error(str(exc))
+            return False
+        except FmuDivergedError as exc:
+            self._failed = True
+            self._error(f"{self.instance_name}: the simulation diverged in the step from t = {t}: {exc}")
             return False
         except Exception as exc:  # noqa: BLE001 - any failure of the model must become an FMI status
             self._failed = True
             self._error(f"{self.instance_name}: doStep at t = {current_time} failed: {exc!r}\n"
                         f"{traceback.format_exc()}")
             return False
-        self._time = _grid_time(self._start_time, float(current_time), float(step_size))
+        self._time = _grid_time(self._start_time, t, h)
         if self.outputs_change_on_step:
             self._dirty = True
         return True

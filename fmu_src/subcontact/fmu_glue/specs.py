@@ -12,7 +12,7 @@ from ..core.vehicle import DOF_NAMES
 
 __all__ = ["Var", "Q_NAMES", "V_NAMES", "U_NAMES", "UNITS_SI", "plant_variables",
            "sliding_pd_variables", "pd_variables", "reference_variables", "CONTACT_MODE_CODES",
-           "PROFILE_CODES"]
+           "PROFILE_CODES", "ALGORITHM_CODES"]
 
 Q_NAMES = ("x", "y", "z", "phi", "theta", "psi")
 V_NAMES = ("u", "v", "w", "p", "q", "r")
@@ -180,10 +180,18 @@ def _m_hat(vehicle) -> list[Var]:
             for d, u, m in zip(DOF_NAMES, units, vehicle.M_hat())]
 
 
+#: Integer codes of the controllers' ``expected_algorithm`` parameter.
+ALGORITHM_CODES = {"gauss-seidel": 0, "jacobi": 1}
+
+
 def _timing() -> list[Var]:
     return [Var("expected_step", "parameter", "s", 5e-5,
                 "Communication step the importer will use (for the stability-bound check at initialization)",
-                min=0.0)]
+                min=0.0),
+            Var("expected_algorithm", "parameter", "1", ALGORITHM_CODES["jacobi"],
+                "Importer's master algorithm for the stability-bound check: 0 Gauss-Seidel (output used in the "
+                "same step), 1 Jacobi (one step of delay: libcosim, ecos, most tools)", type="Integer",
+                min=0, max=1)]
 
 
 def sliding_pd_variables(vehicle, wall, gains) -> list[Var]:
