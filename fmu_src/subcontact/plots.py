@@ -15,8 +15,9 @@ import numpy as np
 __all__ = ["plot_results", "load_results"]
 
 _PLANAR_Q = (("q.x", "x [m]", 1.0), ("q.z", "z [m]", 1.0), ("q.theta", "theta [deg]", 180 / math.pi))
-_PLANAR_V = (("v.u", "u [m/s]", 1.0), ("v.w", "w [m/s]", 1.0), ("v.q", "q [deg/s]", 180 / math.pi))
-_PLANAR_U = (("u.X", "X [N]", 1.0), ("u.Z", "Z [N]", 1.0), ("u.M", "M [N m]", 1.0))
+_PLANAR_V = (("v.u", "surge velocity u [m/s]", 1.0), ("v.w", "heave velocity w [m/s]", 1.0),
+             ("v.q", "pitch rate q [deg/s]", 180 / math.pi))
+_PLANAR_U = (("u.X", "thrust X [N]", 1.0), ("u.Z", "thrust Z [N]", 1.0), ("u.M", "pitch moment M [N m]", 1.0))
 
 
 def load_results(results_dir: Path):
@@ -84,19 +85,19 @@ def plot_results(results_dir: Path) -> list[Path]:
     axes[0].legend(fontsize=8)
     save(fig, first + 1, "u")
 
-    # Fig 3/8: lambda, whole run and the first second
+    # Fig 3/8: lambda over the first second (as the paper shows it) and a zoom on the first 20 ms
     fig, axes = plt.subplots(1, 2, figsize=(11, 3.6))
-    for ax, window in zip(axes, (None, 1.0)):
+    for ax, window in zip(axes, (1.0, 0.02)):
         for r in runs:
             t = r["cols"]["time"]
             m = slice(None) if window is None else t <= t[0] + window
             ax.plot(t[m], r["cols"]["lambda"][m], label=r["spec"]["label"], **_style(r["spec"]))
         t = ref["time"]
         m = slice(None) if window is None else t <= t[0] + window
-        ax.plot(t[m], ref["lambda_d"][m], "k--", lw=1, label="lambda_d")
+        ax.plot(t[m], ref["lambda_d"][m], "k--", lw=1, label=r"$\lambda_d$")
         ax.set_xlabel("time [s]")
-        ax.set_ylabel("lambda [N]")
-        ax.set_title("whole run" if window is None else "first second", fontsize=9)
+        ax.set_ylabel(r"contact force $\lambda$ [N]")
+        ax.set_title("first second" if window == 1.0 else "first 20 ms", fontsize=9)
     lam_d = np.abs(ref["lambda_d"]).max()
     if lam_d > 0:
         axes[1].set_ylim(-0.5 * lam_d, 2.0 * lam_d)
