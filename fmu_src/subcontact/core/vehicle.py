@@ -280,7 +280,7 @@ _TOP_KEYS = {"name", "description", "source_frame", "physical", "inertia", "adde
 _SECTION_KEYS = {
     "physical": {"mass", "volume", "rho", "g", "r_g", "r_b"},
     "inertia": {"ixx", "iyy", "izz", "ixy", "ixz", "iyz"},
-    "added_mass": {"matrix", "diagonal", "reference_point"},
+    "added_mass": {"matrix", "diagonal", "reference_point", "frame"},
     "damping": {"linear", "quadratic"},
 }
 
@@ -346,9 +346,13 @@ def vehicle_from_mapping(data: Mapping, source: str = "<mapping>") -> VehiclePar
     damp = data["damping"]
     lin = np.array(_vec(damp, "linear", 6, "damping", src))
     quad = np.array(_vec(damp, "quadratic", 6, "damping", src))
+    ma_frame = am.get("frame", frame)
+    if ma_frame not in _FRAMES:
+        raise VehicleError(f"{src}: 'added_mass.frame' must be one of {', '.join(_FRAMES)}, got {ma_frame!r}")
     if frame == "ros_flu":
         r_g, r_b = _T3 @ r_g, _T3 @ r_b
         I = _T3 @ I @ _T3
+    if ma_frame == "ros_flu":
         MA = _T_FLU_TO_FRD @ MA @ _T_FLU_TO_FRD
         # diagonal damping derivatives are unchanged by the sign flips (T D T = D for diagonal D)
     return VehicleParams(
