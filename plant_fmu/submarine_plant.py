@@ -51,6 +51,9 @@ class SubmarinePlant(_slave.SubcontactSlave):
         for s, x in zip([s for s in self._specs if s.name.startswith(("q0.", "v0."))], x0):
             if not _core_finite(x):
                 raise _slave.FmuParameterError(f"initial state '{s.name}' must be finite, got {x!r}")
+        if abs(self.value("q0.theta")) >= 1.5533430342749532:  # 89 deg: roll-pitch-yaw is singular at 90
+            raise _slave.FmuParameterError(f"'q0.theta' = {self.value('q0.theta')!r} rad: the pitch must be within "
+                                           f"+-89 deg (the roll-pitch-yaw singularity is at 90 deg)")
         self.plant = _plant.Plant(veh, wall)
         idx = self._index
         self._iu = [idx[f"u.{n}"] for n in _specs.U_NAMES]

@@ -252,24 +252,47 @@ def test_divergence_is_an_error_naming_the_plant(plant):
     assert ei.value.status == 2
 
 
-def test_invalid_parameters_give_nan_outputs_not_zeros(fmus):
-    from fmpy import extract, read_model_description
-    from fmpy.fmi2 import FMU2Slave
-    path = str(fmus / "SubmarinePlant.fmu")
-    md = read_model_description(path)
-    vr = {v.name: v.valueReference for v in md.modelVariables}
-    code = f"""
-import json, math
-from fmpy.fmi2 import FMU2Slave
-from fmpy import extract, read_model_description
-md = read_model_description({path!r})
-s = FMU2Slave(guid=md.guid, unzipDirectory=extract({path!r}), modelIdentifier=md.coSimulation.modelIdentifier,
-              instanceName="bad")
-s.instantiate(loggingOn=False); s.setupExperiment(startTime=0.0); s.enterInitializationMode()
-s.setReal([{vr['vehicle.mass']}], [-1.0]); s.exitInitializationMode()
-print(json.dumps([str(x) for x in s.getReal([{vr['lambda']}, {vr['q.x']}])]))
-s.freeInstance()
-"""
+def test_initial_pitch_at_the_singularity_is_an_invalid_parameter(fmus):
+    code = _bad_param_script(fmus, "q0.theta", math.pi / 2)
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert p.returncode == 0, p.stderr
-    assert json.loads(p.stdout.strip().splitlines()[-1]) == ["nan", "nan"]
+    out = json.loads(p.stdout.strip().splitlines()[-1])
+    assert out["values"] == ["nan", "nan"]
+    assert any("q0.theta" in m and "89" in m for m in out["errors"]), out
+
+
+def _bad_param_script(fmus, name, value):
+    path = str(fmus / "SubmarinePlant.fmu")
+    return f"""
+import json
+from ctypes import byref
+from fmpy import extract, read_model_description
+from fmpy.fmi1 import calloc, free
+from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+from fmpy.logging import addLoggerProxy
+MSGS = []
+cb = fmi2CallbackFunctions()
+cb.logger = fmi2CallbackLoggerTYPE(lambda env, inst, st, cat, msg: MSGS.append((int(st), msg.decode())))
+cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+addLoggerProxy(byref(cb))
+md = read_model_description({path!r})
+vr = {{v.name: v.valueReference for v in md.modelVariables}}
+s = FMU2Slave(guid=md.guid, unzipDirectory=extract({path!r}), modelIdentifier=md.coSimulation.modelIdentifier,
+              instanceName="bad")
+s.instantiate(callbacks=cb, loggingOn=True); s.setupExperiment(startTime=0.0); s.enterInitializationMode()
+s.setReal([vr[{name!r}]], [{value!r}]); s.exitInitializationMode()
+vals = [str(x) for x in s.getReal([vr["lambda"], vr["q.x"]])]
+print(json.dumps({{"values": vals, "errors": [m for st, m in MSGS if st >= 3]}}))
+s.freeInstance()
+"""
+
+
+def test_invalid_parameters_give_nan_outputs_not_zeros(fmus):
+    p = subprocess.run([sys.executable, "-c", _bad_param_script(fmus, "vehicle.mass", -1.0)],
+                       capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr
+    out = json.loads(p.stdout.strip().splitlines()[-1])
+    assert out["values"] == ["nan", "nan"]
+    assert any("vehicle.mass" in m for m in out["errors"]), out
