@@ -62,6 +62,10 @@ class SubcontactSlave(Fmi2Slave):
         self._index = {v.name: i for i, v in enumerate(specs)}
         self._inputs = [i for i, v in enumerate(specs) if v.causality == "input"]
         self._params = frozenset(i for i, v in enumerate(specs) if v.causality == "parameter")
+        # the variable tables list the parameters last: then "any parameter among vrs" is max(vrs) >= first
+        self._first_param = min(self._params, default=len(specs))
+        if self._params != frozenset(range(self._first_param, len(specs))):
+            raise ValueError("the parameters must be the last variables of the table")
         self._outputs = [i for i, v in enumerate(specs) if v.causality == "output"]
         self._dirty = True
         self._configured = False
@@ -187,7 +191,7 @@ class SubcontactSlave(Fmi2Slave):
 
     def set_real(self, vrs, values):
         v = self._vals
-        if self._configured and not self._params.isdisjoint(vrs):
+        if self._configured and vrs and max(vrs) >= self._first_param:
             bad = [self._specs[i].name for i in vrs if i in self._params]
             self._error(f"{self.instance_name}: parameter(s) {', '.join(bad)} are fixed after initialization; "
                         f"the new value(s) are ignored")
