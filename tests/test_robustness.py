@@ -296,3 +296,34 @@ def test_invalid_parameters_give_nan_outputs_not_zeros(fmus):
     out = json.loads(p.stdout.strip().splitlines()[-1])
     assert out["values"] == ["nan", "nan"]
     assert any("vehicle.mass" in m for m in out["errors"]), out
+
+
+# -- --set overrides --------------------------------------------------------------------------------
+
+def test_set_overrides_a_scenario_value_and_is_recorded(tmp_path, capsys, fmus):
+    out = tmp_path / "o"
+    rc, _, err = run_cli(capsys, ["run", str(SETPOINT), "--set", "experiment.step=1e-4", "--set",
+                                  "runs.0.gains.k_d=150", "--stop", "0.01", "--out", str(out), "--quiet",
+                                  "--no-figures", "--fmus", str(fmus)])
+    assert rc == 0, err
+    meta = json.loads((out / "metadata.json").read_text())
+    assert meta["scenario"]["experiment"]["step"] == 1e-4
+    assert meta["scenario"]["runs"][0]["gains"]["k_d"] == 150.0
+    assert meta["scenario"]["overrides"] == ["experiment.step=1e-4", "runs.0.gains.k_d=150"]
+    data = np.genfromtxt(out / "sliding_pd.csv", delimiter=",", names=True)
+    assert np.allclose(np.diff(data["time"]), 20 * 1e-4)        # decimation 20 of the new step
+
+
+@pytest.mark.parametrize("item, words", [
+    ("experiment.step=2e-4", ["stability bound", "0.0002"]),        # validated like the file
+    ("experiment.algorithm=jacobi", ["quotes"]),                      # not a TOML value
+    ("runs.5.gains.k_d=1", ["runs.5", "0..1"]),
+    ("experiment.step", ["KEY=VALUE"]),
+    ("wall.colour=1", ["wall.colour", "unknown key"]),
+])
+def test_bad_set_is_bad_usage_with_a_reason(capsys, item, words):
+    rc, _, err = run_cli(capsys, ["run", str(SETPOINT), "--set", item])
+    line = one_line(err)
+    assert rc == 2
+    for w in words:
+        assert w in line, line

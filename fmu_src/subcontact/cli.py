@@ -41,7 +41,7 @@ def _cmd_run(a) -> int:
     from .scenario import ScenarioError, load_scenario
 
     try:
-        scen = load_scenario(a.scenario)
+        scen = load_scenario(a.scenario, overrides=a.set)
     except ScenarioError as exc:
         return _fail(2, str(exc))
     if a.stop is not None:
@@ -129,7 +129,7 @@ def _cmd_export_ssp(a) -> int:
     from .scenario import ScenarioError, load_scenario
     from .ssp import export_ssp
     try:
-        scen = load_scenario(a.scenario)
+        scen = load_scenario(a.scenario, overrides=a.set)
     except ScenarioError as exc:
         return _fail(2, str(exc))
     if a.run and a.run not in {r.name for r in scen.runs}:
@@ -144,7 +144,7 @@ def _cmd_crosscheck(a) -> int:
     from .crosscheck import TOOLS, crosscheck, format_table
     from .scenario import ScenarioError, load_scenario
     try:
-        scen = load_scenario(a.scenario)
+        scen = load_scenario(a.scenario, overrides=a.set)
     except ScenarioError as exc:
         return _fail(2, str(exc))
     tools = [t.strip() for t in a.tools.split(",") if t.strip()]
@@ -207,6 +207,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--stop", type=float, help="stop earlier than the scenario's experiment.stop (s)")
     r.add_argument("--fmus", help="directory of built FMUs (default: build/fmus, built when missing or stale)")
     r.add_argument("--no-figures", action="store_true", help="do not draw the figures")
+    r.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a scenario value, KEY=VALUE with a TOML value (repeatable), e.g. "
+                   "--set experiment.step=1e-4 --set runs.0.gains.k_d=150 --set 'experiment.algorithm=\"jacobi\"'")
     r.set_defaults(func=_cmd_run)
     v = sub.add_parser("validate", help="validate the built FMUs with fmpy")
     v.add_argument("--fmus", help="directory of built FMUs (default: build/fmus)")
@@ -221,6 +224,9 @@ def build_parser() -> argparse.ArgumentParser:
     es.add_argument("out", help="output file, e.g. paper_setpoint.ssp")
     es.add_argument("--run", help="which [[runs]] entry (default: the first)")
     es.add_argument("--fmus", help="directory of built FMUs (default: build/fmus)")
+    es.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a scenario value, KEY=VALUE with a TOML value (repeatable), e.g. "
+                   "--set experiment.step=1e-4 --set runs.0.gains.k_d=150 --set 'experiment.algorithm=\"jacobi\"'")
     es.set_defaults(func=_cmd_export_ssp)
     cc = sub.add_parser("crosscheck", help="run the same closed loop in fmpy (our master), libcosim and ecos, compare")
     cc.add_argument("scenario")
@@ -230,6 +236,9 @@ def build_parser() -> argparse.ArgumentParser:
     cc.add_argument("--out", help="JSON report (default: results/<scenario>/crosscheck.json)")
     cc.add_argument("--fmus", help="directory of built FMUs (default: build/fmus)")
     cc.add_argument("--quiet", action="store_true")
+    cc.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a scenario value, KEY=VALUE with a TOML value (repeatable), e.g. "
+                   "--set experiment.step=1e-4 --set runs.0.gains.k_d=150 --set 'experiment.algorithm=\"jacobi\"'")
     cc.set_defaults(func=_cmd_crosscheck)
     ce = sub.add_parser("crosscheck-export", help="write the FMI cross-check layout (fmus/2.0/cs/linux64/...)")
     ce.add_argument("dir")

@@ -63,6 +63,7 @@ class Scenario:
     runs: tuple[RunSpec, ...]
     transient: float = 0.5
     figures: bool = True
+    overrides: tuple = ()
     raw: dict = field(default_factory=dict, compare=False)
 
     def resolved(self) -> dict:
@@ -72,6 +73,7 @@ class Scenario:
                     "duration": p.duration, "period": p.period, "phase": p.phase}
         return {
             "name": self.name, "description": self.description, "file": str(self.path),
+            "overrides": list(self.overrides),
             "experiment": {"start": self.start, "stop": self.stop, "step": self.step,
                            "algorithm": self.algorithm, "decimation": self.decimation,
                            "allow_unstable_step": self.allow_unstable_step},
@@ -160,10 +162,53 @@ class _Reader:
 _TOP = {"scenario", "experiment", "vehicle", "wall", "initial", "reference", "runs", "outputs"}
 
 
-def load_scenario(path: str | Path, fmu_check=None) -> Scenario:
-    """Read and validate a scenario file; raise ScenarioError naming file, key and problem."""
+def apply_overrides(data: dict, overrides, source: str = "--set") -> dict:
+    """Apply ``KEY=VALUE`` overrides to parsed scenario data (a copy is returned).
+
+    KEY is a dotted path (``experiment.step``, ``runs.0.gains.k_d``, ``reference.z.amplitude``); VALUE is
+    a TOML value (``1e-4``, ``"jacobi"``, ``true``, ``[2.0, 0.0, 1.0]``, ``{ value = 1.5 }``). The
+    result is validated like the file itself.
+    """
+    import copy
+    data = copy.deepcopy(data)
+    for item in overrides:
+        key, sep, text = item.partition("=")
+        key = key.strip()
+        if not sep or not key:
+            raise ScenarioError(f"{source} {item!r}: expected KEY=VALUE, e.g. experiment.step=1e-4")
+        try:
+            value = tomllib.loads(f"v = {text.strip()}")["v"]
+        except tomllib.TOMLDecodeError as exc:
+            raise ScenarioError(f"{source} {item!r}: the value is not a TOML value ({exc}); strings need "
+                                f"quotes, e.g. experiment.algorithm=\"jacobi\"") from None
+        node = data
+        parts = key.split(".")
+        for i, part in enumerate(parts):
+            last = i == len(parts) - 1
+            where = ".".join(parts[: i + 1])
+            if isinstance(node, list):
+                if not part.isdigit() or int(part) >= len(node):
+                    raise ScenarioError(f"{source} {item!r}: '{where}': index {part!r} is not one of 0..{len(node) - 1}")
+                if last:
+                    node[int(part)] = value
+                else:
+                    node = node[int(part)]
+            elif isinstance(node, dict):
+                if last:
+                    node[part] = value
+                else:
+                    node = node.setdefault(part, {})
+            else:
+                raise ScenarioError(f"{source} {item!r}: '{'.'.join(parts[:i])}' is a value, not a table")
+    return data
+
+
+def load_scenario(path: str | Path, fmu_check=None, overrides=()) -> Scenario:
+    """Read and validate a scenario file (with optional ``KEY=VALUE`` overrides, see
+    :func:`apply_overrides`); raise ScenarioError naming file, key and problem."""
     path = Path(path)
     rd = _Reader(path)
+    set_values = tuple(overrides)
     try:
         with open(path, "rb") as fh:
             data = tomllib.load(fh)
@@ -177,6 +222,8 @@ def load_scenario(path: str | Path, fmu_check=None) -> Scenario:
         raise ScenarioError(f"{path}: not a UTF-8 text file ({exc.reason} at byte {exc.start})") from None
     except OSError as exc:
         raise ScenarioError(f"{path}: cannot read: {exc.strerror}") from None
+    if set_values:
+        data = apply_overrides(data, set_values)
     rd.no_unknown(data, "", _TOP)
     sc = rd.table(data, "scenario", {"name", "description"})
     name = rd.string(sc, "name", "scenario", default=path.stem)
@@ -312,7 +359,8 @@ def load_scenario(path: str | Path, fmu_check=None) -> Scenario:
     scen = Scenario(path=path, name=name, description=description, start=start, stop=stop, step=step,
                     algorithm=algorithm, decimation=dec, allow_unstable_step=allow, vehicle=veh,
                     vehicle_preset=preset, vehicle_overrides=dict(overrides), wall=wall, q0=q0, v0=v0,
-                    reference=reference, runs=tuple(runs), transient=transient, figures=figures, raw=data)
+                    reference=reference, runs=tuple(runs), transient=transient, figures=figures,
+                    overrides=set_values, raw=data)
     check_step(scen)
     return scen
 
