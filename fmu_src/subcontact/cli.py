@@ -28,6 +28,30 @@ def _fail(code: int, msg: str) -> int:
     return code
 
 
+class _Usage(Exception):
+    """Bad usage or a bad scenario: main() prints the reason and exits 2."""
+
+
+def _scenario(a):
+    """The scenario of a command (``a.scenario`` with ``a.set`` overrides), with its --run and --stop
+    options checked against it; raises _Usage."""
+    from .scenario import ScenarioError, load_scenario
+    try:
+        scen = load_scenario(a.scenario, overrides=a.set)
+    except ScenarioError as exc:
+        raise _Usage(str(exc)) from None
+    run = getattr(a, "run", None)
+    if run and run not in {r.name for r in scen.runs}:
+        raise _Usage(f"--run {run!r}: no such run in {a.scenario}; runs: {', '.join(r.name for r in scen.runs)}")
+    stop = getattr(a, "stop", None)
+    if stop is not None:
+        if not (scen.start < stop <= scen.stop):
+            raise _Usage(f"--stop {stop} must be in ({scen.start}, {scen.stop}]")
+        if whole_steps(scen.start, stop, scen.step) is None:
+            raise _Usage(f"--stop {stop}: (stop - start) is not a whole number of steps of {scen.step} s")
+    return scen
+
+
 def _cmd_build(a) -> int:
     from .build import build_all
     for model, path in build_all(Path(a.out)).items():
@@ -38,17 +62,8 @@ def _cmd_build(a) -> int:
 def _cmd_run(a) -> int:
     from .cosim.master import MasterError
     from .runner import format_summary, run_scenario
-    from .scenario import ScenarioError, load_scenario
 
-    try:
-        scen = load_scenario(a.scenario, overrides=a.set)
-    except ScenarioError as exc:
-        return _fail(2, str(exc))
-    if a.stop is not None:
-        if not (scen.start < a.stop <= scen.stop):
-            return _fail(2, f"--stop {a.stop} must be in ({scen.start}, {scen.stop}]")
-        if whole_steps(scen.start, a.stop, scen.step) is None:
-            return _fail(2, f"--stop {a.stop}: (stop - start) is not a whole number of steps of {scen.step} s")
+    scen = _scenario(a)
     out = Path(a.out) if a.out else Path("results") / scen.name
     if out.exists() and not out.is_dir():
         return _fail(2, f"--out {out}: exists and is not a directory")
@@ -126,14 +141,8 @@ def _cmd_reffiles(a) -> int:
 
 
 def _cmd_export_ssp(a) -> int:
-    from .scenario import ScenarioError, load_scenario
     from .ssp import export_ssp
-    try:
-        scen = load_scenario(a.scenario, overrides=a.set)
-    except ScenarioError as exc:
-        return _fail(2, str(exc))
-    if a.run and a.run not in {r.name for r in scen.runs}:
-        return _fail(2, f"--run {a.run!r}: no such run in {a.scenario}; runs: {', '.join(r.name for r in scen.runs)}")
+    scen = _scenario(a)
     if not str(a.out).endswith(".ssp"):
         return _fail(2, f"{a.out}: the output file must end in .ssp")
     print(export_ssp(scen, Path(a.out), run=a.run, fmu_dir=Path(a.fmus) if a.fmus else None))
@@ -142,21 +151,11 @@ def _cmd_export_ssp(a) -> int:
 
 def _cmd_crosscheck(a) -> int:
     from .crosscheck import TOOLS, crosscheck, format_table
-    from .scenario import ScenarioError, load_scenario
-    try:
-        scen = load_scenario(a.scenario, overrides=a.set)
-    except ScenarioError as exc:
-        return _fail(2, str(exc))
+    scen = _scenario(a)
     tools = [t.strip() for t in a.tools.split(",") if t.strip()]
     bad = [t for t in tools if t not in TOOLS]
     if bad or not tools:
         return _fail(2, f"--tools: unknown tool(s) {', '.join(bad) or '(none given)'}; known: {', '.join(TOOLS)}")
-    if a.run and a.run not in {r.name for r in scen.runs}:
-        return _fail(2, f"--run {a.run!r}: no such run in {a.scenario}; runs: {', '.join(r.name for r in scen.runs)}")
-    if a.stop is not None and not (scen.start < a.stop <= scen.stop):
-        return _fail(2, f"--stop {a.stop} must be in ({scen.start}, {scen.stop}]")
-    if a.stop is not None and whole_steps(scen.start, a.stop, scen.step) is None:
-        return _fail(2, f"--stop {a.stop}: (stop - start) is not a whole number of steps of {scen.step} s")
     if "jacobi" != scen.algorithm and not a.quiet:
         print(f"note: {scen.path} uses {scen.algorithm}; the cross-check runs every tool with Jacobi "
               "(libcosim's and ecos's only scheme)", file=sys.stderr)
@@ -257,6 +256,8 @@ def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)
+    except _Usage as exc:
+        return _fail(2, str(exc))
     except KeyboardInterrupt:
         return _fail(1, "interrupted")
     except BrokenPipeError:  # e.g. `subcontact list | head`: the reader left; not an error of ours
