@@ -23,6 +23,7 @@ import shutil
 import sys
 import tempfile
 import uuid
+import warnings
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -30,6 +31,7 @@ from pathlib import Path
 from lxml import etree
 
 from . import __version__
+from .accel import AccelResult, compile_bundle
 from .fmu_glue.specs import UNITS_SI
 
 __all__ = ["FmuDef", "FMUS", "build_all", "build_fmu", "source_digest", "repo_root", "BuildError"]
@@ -88,9 +90,10 @@ def private_package_name(digest: str | None = None) -> str:
     return f"_subcontact_{digest or source_digest()}"
 
 
-def _stage(fmu: FmuDef, stage: Path, digest: str) -> tuple[Path, Path]:
+def _stage(fmu: FmuDef, stage: Path, digest: str, pure: bool = False) -> tuple[Path, Path, AccelResult]:
     pkg_name = private_package_name(digest)
     pkg = stage / pkg_name
+    accel = AccelResult(False, "pure Python (--pure)")
     if not pkg.exists():
         pkg.mkdir(parents=True)
         (pkg / "__init__.py").write_text(
@@ -104,6 +107,8 @@ def _stage(fmu: FmuDef, stage: Path, digest: str) -> tuple[Path, Path]:
             dst = pkg / p.relative_to(PKG_DIR)
             dst.parent.mkdir(parents=True, exist_ok=True)
             shutil.copyfile(p, dst)
+        if not pure:
+            accel = compile_bundle(pkg, digest)
     src = fmu.script_path.read_text()
     if src.count(_PACKAGE_LINE) != 1:
         raise BuildError(f"{fmu.script}: expected exactly one line '{_PACKAGE_LINE}'")
@@ -111,7 +116,7 @@ def _stage(fmu: FmuDef, stage: Path, digest: str) -> tuple[Path, Path]:
     # model (or a host module of that name) apart in one process (cf. PythonFMU issue #228)
     script = stage / f"{fmu.script_path.stem}_{digest}.py"
     script.write_text(src.replace(_PACKAGE_LINE, f'PACKAGE = "{pkg_name}"'))
-    return script, pkg
+    return script, pkg, accel
 
 
 def _shell_class(fmu: FmuDef):
@@ -264,7 +269,9 @@ def fmu_platform_problems(fmu_path: Path) -> list[str]:
     return out
 
 
-def build_fmu(fmu: FmuDef, out_dir: Path, digest: str | None = None) -> Path:
+def build_fmu(fmu: FmuDef, out_dir: Path, digest: str | None = None, pure: bool = False) -> Path:
+    """Build one FMU into out_dir; its hot modules are compiled with Cython unless ``pure`` (or
+    SUBCONTACT_PURE) is set or compilation is impossible here (a warning then says why)."""
     FmuBuilder = _installed_pythonfmu_builder()
 
     digest = digest or source_digest()
@@ -274,7 +281,10 @@ def build_fmu(fmu: FmuDef, out_dir: Path, digest: str | None = None) -> Path:
     with tempfile.TemporaryDirectory(prefix=f"subcontact-build-{fmu.model}-") as tmp:
         stage = Path(tmp) / "stage"
         stage.mkdir()
-        script, pkg = _stage(fmu, stage, digest)
+        script, pkg, accel = _stage(fmu, stage, digest, pure)
+        if not accel.compiled and not pure and "SUBCONTACT_PURE" not in accel.reason:
+            warnings.warn(f"{fmu.model}: {accel.reason}; the FMU runs its core as pure Python (slower, "
+                          f"same results)", stacklevel=2)
         dest = Path(tmp) / "out"
         dest.mkdir()
         # The builder imports the staged script and the private package. A loaded FMU built from the
@@ -304,10 +314,10 @@ def build_fmu(fmu: FmuDef, out_dir: Path, digest: str | None = None) -> Path:
     return target
 
 
-def build_all(out_dir: Path | str = "build/fmus", models=None) -> dict[str, Path]:
+def build_all(out_dir: Path | str = "build/fmus", models=None, pure: bool = False) -> dict[str, Path]:
     digest = source_digest()
     out = {}
     for fmu in FMUS:
         if models is None or fmu.model in models:
-            out[fmu.model] = build_fmu(fmu, Path(out_dir), digest)
+            out[fmu.model] = build_fmu(fmu, Path(out_dir), digest, pure)
     return out

@@ -53,9 +53,11 @@ def _scenario(a):
 
 
 def _cmd_build(a) -> int:
+    from .accel import compiled_modules_in_fmu
     from .build import build_all
-    for model, path in build_all(Path(a.out)).items():
-        print(f"{model}: {path}")
+    for model, path in build_all(Path(a.out), pure=a.pure).items():
+        n = len(compiled_modules_in_fmu(path))
+        print(f"{model}: {path} ({f'{n} modules compiled with Cython' if n else 'pure Python'})")
     return 0
 
 
@@ -198,6 +200,8 @@ def build_parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
     b = sub.add_parser("build", help="build the four FMUs from the sources")
     b.add_argument("--out", default="build/fmus", help="output directory (default: build/fmus)")
+    b.add_argument("--pure", action="store_true",
+                   help="do not compile the hot modules with Cython (same results, about 2x slower)")
     b.set_defaults(func=_cmd_build)
     r = sub.add_parser("run", help="co-simulate a scenario file and write results and figures")
     r.add_argument("scenario", help="scenario TOML file, e.g. scenarios/paper_setpoint.toml")

@@ -75,8 +75,8 @@ class Wall:
         object.__setattr__(self, "P", float(self.P))
         object.__setattr__(self, "D", float(self.D))
 
-    def eigenvalues(self) -> tuple[complex, complex]:
-        """Roots of s^2 + D s + P = 0, the constraint-error dynamics (17)."""
+    def eigenvalues(self):
+        """Roots of s^2 + D s + P = 0, the constraint-error dynamics (17): a pair of complex numbers."""
         disc = complex(self.D * self.D - 4.0 * self.P) ** 0.5
         return ((-self.D + disc) / 2.0, (-self.D - disc) / 2.0)
 
@@ -89,18 +89,25 @@ def contact_geometry(wall: Wall, q, v, R=None):
     """
     if R is None:
         R = rotation(q[3], q[4], q[5])
+    # typed locals: C doubles when the module is compiled (docs/performance.md), plain floats otherwise
+    r0: float; r1: float; r2: float; r3: float; r4: float; r5: float; r6: float; r7: float; r8: float
+    nx: float; ny: float; nz: float; cx: float; cy: float; cz: float
+    x: float; y: float; z: float; v0: float; v1: float; v2: float; w0: float; w1: float; w2: float
+    r0, r1, r2, r3, r4, r5, r6, r7, r8 = R
     nx, ny, nz = wall.n
     cx, cy, cz = wall.r_c
     # n_b = R^T n
-    nb0 = R[0] * nx + R[3] * ny + R[6] * nz
-    nb1 = R[1] * nx + R[4] * ny + R[7] * nz
-    nb2 = R[2] * nx + R[5] * ny + R[8] * nz
+    nb0 = r0 * nx + r3 * ny + r6 * nz
+    nb1 = r1 * nx + r4 * ny + r7 * nz
+    nb2 = r2 * nx + r5 * ny + r8 * nz
     # r_c x n_b
     m0 = cy * nb2 - cz * nb1
     m1 = cz * nb0 - cx * nb2
     m2 = cx * nb1 - cy * nb0
     # n.(R r_c) = n_b . r_c
-    varphi = nx * q[0] + ny * q[1] + nz * q[2] + nb0 * cx + nb1 * cy + nb2 * cz - wall.d
+    x, y, z = q[0], q[1], q[2]
+    d: float = wall.d
+    varphi = nx * x + ny * y + nz * z + nb0 * cx + nb1 * cy + nb2 * cz - d
     v0, v1, v2, w0, w1, w2 = v
     varphi_dot = nb0 * v0 + nb1 * v1 + nb2 * v2 + m0 * w0 + m1 * w1 + m2 * w2
     # omega x n_b and v_1 + omega x r_c

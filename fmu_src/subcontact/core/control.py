@@ -168,17 +168,32 @@ def _sgn(x: float) -> float:
 
 def _errors(state: ControllerState, t: float, q, v, q_d, qd_d, alpha: float, sigma: float, RT=None):
     """(q~, q~dot, S_p0, S_qp) at sample time t (eqs. (24)-(26)); RT = pose_maps(q) if known."""
-    qd = q_dot_from_v(q, v, RT)
-    qe = tuple([a - b for a, b in zip(q, q_d)])
-    qde = tuple([a - b for a, b in zip(qd, qd_d)])
-    S_p = tuple([a + sigma * b for a, b in zip(qde, qe)])
+    # typed locals: C doubles when the module is compiled (docs/performance.md), plain floats otherwise
+    q0: float; q1: float; q2: float; q3: float; q4: float; q5: float
+    r0: float; r1: float; r2: float; r3: float; r4: float; r5: float
+    e0: float; e1: float; e2: float; e3: float; e4: float; e5: float
+    f0: float; f1: float; f2: float; f3: float; f4: float; f5: float
+    p0: float; p1: float; p2: float; p3: float; p4: float; p5: float
+    decay: float
+    q0, q1, q2, q3, q4, q5 = q
+    r0, r1, r2, r3, r4, r5 = q_d
+    e0, e1, e2, e3, e4, e5 = q0 - r0, q1 - r1, q2 - r2, q3 - r3, q4 - r4, q5 - r5
+    q0, q1, q2, q3, q4, q5 = q_dot_from_v(q, v, RT)
+    r0, r1, r2, r3, r4, r5 = qd_d
+    f0, f1, f2, f3, f4, f5 = q0 - r0, q1 - r1, q2 - r2, q3 - r3, q4 - r4, q5 - r5     # q~dot
+    p0, p1, p2, p3, p4, p5 = (f0 + sigma * e0, f1 + sigma * e1, f2 + sigma * e2, f3 + sigma * e3,
+                              f4 + sigma * e4, f5 + sigma * e5)                     # S_p (24)
     if state.k == 0:
-        S_p0 = S_p
+        S_p0 = (p0, p1, p2, p3, p4, p5)
         decay = 1.0
     else:
         S_p0 = state.S_p0
         decay = math.exp(-alpha * (t - state.t0))
-    S_qp = tuple([a - decay * b for a, b in zip(S_p, S_p0)])
+    r0, r1, r2, r3, r4, r5 = S_p0
+    qe = (e0, e1, e2, e3, e4, e5)
+    qde = (f0, f1, f2, f3, f4, f5)
+    S_qp = (p0 - decay * r0, p1 - decay * r1, p2 - decay * r2, p3 - decay * r3, p4 - decay * r4,
+            p5 - decay * r5)                                                        # (25), (26)
     return qe, qde, S_p0, S_qp
 
 

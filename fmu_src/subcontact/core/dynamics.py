@@ -35,6 +35,8 @@ __all__ = [
 
 def coriolis_vector(Mv: tuple[float, ...], v) -> tuple[float, ...]:
     """C_v(v) v from (a, b) = M_v v: C v = (-a x v_2, -a x v_1 - b x v_2)."""
+    a0: float; a1: float; a2: float; b0: float; b1: float; b2: float    # C doubles when compiled
+    v0: float; v1: float; v2: float; w0: float; w1: float; w2: float
     a0, a1, a2, b0, b1, b2 = Mv
     v0, v1, v2, w0, w1, w2 = v
     return (
@@ -49,6 +51,9 @@ def coriolis_vector(Mv: tuple[float, ...], v) -> tuple[float, ...]:
 
 def damping_vector(lin, quad, v) -> tuple[float, ...]:
     """D_v(v) v = -(lin_i + quad_i |v_i|) v_i (diagonal linear + quadratic drag)."""
+    l0: float; l1: float; l2: float; l3: float; l4: float; l5: float
+    c0: float; c1: float; c2: float; c3: float; c4: float; c5: float
+    v0: float; v1: float; v2: float; v3: float; v4: float; v5: float
     l0, l1, l2, l3, l4, l5 = lin
     c0, c1, c2, c3, c4, c5 = quad
     v0, v1, v2, v3, v4, v5 = v
@@ -74,6 +79,7 @@ def restoring_from_down(coef, d0: float, d1: float, d2: float) -> tuple[float, .
     """g_v from its constants and the body-frame "down" direction (d0, d1, d2) = R^T e_z
     = (-sin theta, cos theta sin phi, cos theta cos phi), the third row of R (hot path):
     g_v = -( (W - B) d, (r_g W - r_b B) x d ), i.e. Fossen 2011 eq. (4.6)."""
+    WB: float; xw: float; yw: float; zw: float
     WB, xw, yw, zw = coef
     return (
         -WB * d0,

@@ -63,7 +63,9 @@ def euler_rate_matrix_cs(cph: float, sph: float, cth: float, tth: float) -> tupl
 
 def pose_maps(phi: float, theta: float, psi: float) -> tuple[tuple[float, ...], tuple[float, ...]]:
     """(R, T) at one pose, from a single evaluation of the trigonometric functions (hot path)."""
-    cph, sph, cth = cos(phi), sin(phi), cos(theta)
+    cph: float = cos(phi)
+    sph: float = sin(phi)
+    cth: float = cos(theta)
     return (rotation_cs(cph, sph, cth, sin(theta), cos(psi), sin(psi)),
             euler_rate_matrix_cs(cph, sph, cth, tan(theta)))
 
@@ -74,14 +76,19 @@ def q_dot_from_v(q, v, RT=None) -> tuple[float, ...]:
     RT: (R, T) = pose_maps(q[3], q[4], q[5]) if the caller already has them.
     """
     R, T = pose_maps(q[3], q[4], q[5]) if RT is None else RT
+    r0: float; r1: float; r2: float; r3: float; r4: float; r5: float; r6: float; r7: float; r8: float
+    t1: float; t2: float; t4: float; t5: float; t7: float; t8: float
+    v0: float; v1: float; v2: float; v3: float; v4: float; v5: float
+    r0, r1, r2, r3, r4, r5, r6, r7, r8 = R
+    _, t1, t2, _, t4, t5, _, t7, t8 = T
     v0, v1, v2, v3, v4, v5 = v
     return (
-        R[0] * v0 + R[1] * v1 + R[2] * v2,
-        R[3] * v0 + R[4] * v1 + R[5] * v2,
-        R[6] * v0 + R[7] * v1 + R[8] * v2,
-        v3 + T[1] * v4 + T[2] * v5,
-        T[4] * v4 + T[5] * v5,
-        T[7] * v4 + T[8] * v5,
+        r0 * v0 + r1 * v1 + r2 * v2,
+        r3 * v0 + r4 * v1 + r5 * v2,
+        r6 * v0 + r7 * v1 + r8 * v2,
+        v3 + t1 * v4 + t2 * v5,
+        t4 * v4 + t5 * v5,
+        t7 * v4 + t8 * v5,
     )
 
 
@@ -108,14 +115,19 @@ def map_u_q_to_u(q, u_q, RT=None) -> tuple[float, ...]:
     RT: (R, T) = pose_maps(q[3], q[4], q[5]) if the caller already has them.
     """
     R, T = pose_maps(q[3], q[4], q[5]) if RT is None else RT
+    r0: float; r1: float; r2: float; r3: float; r4: float; r5: float; r6: float; r7: float; r8: float
+    t1: float; t2: float; t4: float; t5: float; t7: float; t8: float
+    a: float; b: float; c: float; d: float; e: float; f: float
+    r0, r1, r2, r3, r4, r5, r6, r7, r8 = R
+    _, t1, t2, _, t4, t5, _, t7, t8 = T
     a, b, c, d, e, f = u_q
     return (
-        R[0] * a + R[3] * b + R[6] * c,
-        R[1] * a + R[4] * b + R[7] * c,
-        R[2] * a + R[5] * b + R[8] * c,
+        r0 * a + r3 * b + r6 * c,
+        r1 * a + r4 * b + r7 * c,
+        r2 * a + r5 * b + r8 * c,
         d,  # T[0]=1, T[3]=T[6]=0
-        T[1] * d + T[4] * e + T[7] * f,
-        T[2] * d + T[5] * e + T[8] * f,
+        t1 * d + t4 * e + t7 * f,
+        t2 * d + t5 * e + t8 * f,
     )
 
 

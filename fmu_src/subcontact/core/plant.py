@@ -82,33 +82,34 @@ class ConstraintErrorSolution:
 
     def at(self, tau: float) -> tuple[float, float]:
         """(e1, e2) = (varphi, varphi_dot) at tau."""
+        s1: float; s2: float; c1: float; c2: float; x1: float; x2: float; ex: float; co: float; si: float
         k = self.kind
+        c1, c2 = self.c
         if k == "real":
             s1, s2 = self.s
-            c1, c2 = self.c
-            x1, x2 = c1 * math.exp(s1 * tau), c2 * math.exp(s2 * tau)
+            x1 = c1 * math.exp(s1 * tau)
+            x2 = c2 * math.exp(s2 * tau)
             return x1 + x2, s1 * x1 + s2 * x2
         if k == "complex":
-            sig, om = self.s
-            c1, c2 = self.c
-            ex, co, si = math.exp(sig * tau), math.cos(om * tau), math.sin(om * tau)
-            e1 = ex * (c1 * co + c2 * si)
-            return e1, sig * e1 + ex * om * (-c1 * si + c2 * co)
+            s1, s2 = self.s           # sigma, omega
+            ex, co, si = math.exp(s1 * tau), math.cos(s2 * tau), math.sin(s2 * tau)
+            x1 = ex * (c1 * co + c2 * si)
+            return x1, s1 * x1 + ex * s2 * (-c1 * si + c2 * co)
         if k == "repeated":
-            (s,) = self.s
-            c1, c2 = self.c
-            ex = math.exp(s * tau)
-            return (c1 + c2 * tau) * ex, (c2 + s * (c1 + c2 * tau)) * ex
-        e1, e2 = self.c
-        return e1 + e2 * tau, e2
+            (s1,) = self.s
+            ex = math.exp(s1 * tau)
+            return (c1 + c2 * tau) * ex, (c2 + s1 * (c1 + c2 * tau)) * ex
+        return c1 + c2 * tau, c2
 
     def forcing(self, tau: float) -> float:
         """g(tau) = e1''(tau) = -D e2 - P e1: the stabilisation term of (18) along the solution."""
+        e1: float; e2: float; D: float = self.D; P: float = self.P
         e1, e2 = self.at(tau)
-        return -self.D * e2 - self.P * e1
+        return -D * e2 - P * e1
 
     def mode_strengths(self, tau: float) -> list[tuple[float, float]]:
         """[(|contribution to e1''| in m/s^2, rate |s| in 1/s)] per mode at tau."""
+        s1: float; s2: float; c1: float; c2: float
         k = self.kind
         if k == "real":
             (s1, s2), (c1, c2) = self.s, self.c
@@ -120,16 +121,65 @@ class ConstraintErrorSolution:
         return []
 
 
-def _mat6_vec(M, v0, v1, v2, v3, v4, v5) -> tuple[float, ...]:
-    """M v for a row-major 36-tuple M (plain floats: ~30x faster than a 6x6 numpy product)."""
+def _mat6_vec(M, v0: float, v1: float, v2: float, v3: float, v4: float, v5: float) -> tuple[float, ...]:
+    """M v for a row-major 36-tuple M (plain floats: ~30x faster than a 6x6 numpy product).
+
+    The local annotations make every number a C double when the module is compiled
+    (docs/performance.md); they change nothing in pure Python.
+    """
+    m0: float; m1: float; m2: float; m3: float; m4: float; m5: float
+    m6: float; m7: float; m8: float; m9: float; m10: float; m11: float
+    m12: float; m13: float; m14: float; m15: float; m16: float; m17: float
+    m18: float; m19: float; m20: float; m21: float; m22: float; m23: float
+    m24: float; m25: float; m26: float; m27: float; m28: float; m29: float
+    m30: float; m31: float; m32: float; m33: float; m34: float; m35: float
+    (m0, m1, m2, m3, m4, m5, m6, m7, m8, m9, m10, m11, m12, m13, m14, m15, m16, m17,
+     m18, m19, m20, m21, m22, m23, m24, m25, m26, m27, m28, m29, m30, m31, m32, m33, m34, m35) = M
     return (
-        M[0] * v0 + M[1] * v1 + M[2] * v2 + M[3] * v3 + M[4] * v4 + M[5] * v5,
-        M[6] * v0 + M[7] * v1 + M[8] * v2 + M[9] * v3 + M[10] * v4 + M[11] * v5,
-        M[12] * v0 + M[13] * v1 + M[14] * v2 + M[15] * v3 + M[16] * v4 + M[17] * v5,
-        M[18] * v0 + M[19] * v1 + M[20] * v2 + M[21] * v3 + M[22] * v4 + M[23] * v5,
-        M[24] * v0 + M[25] * v1 + M[26] * v2 + M[27] * v3 + M[28] * v4 + M[29] * v5,
-        M[30] * v0 + M[31] * v1 + M[32] * v2 + M[33] * v3 + M[34] * v4 + M[35] * v5,
+        m0 * v0 + m1 * v1 + m2 * v2 + m3 * v3 + m4 * v4 + m5 * v5,
+        m6 * v0 + m7 * v1 + m8 * v2 + m9 * v3 + m10 * v4 + m11 * v5,
+        m12 * v0 + m13 * v1 + m14 * v2 + m15 * v3 + m16 * v4 + m17 * v5,
+        m18 * v0 + m19 * v1 + m20 * v2 + m21 * v3 + m22 * v4 + m23 * v5,
+        m24 * v0 + m25 * v1 + m26 * v2 + m27 * v3 + m28 * v4 + m29 * v5,
+        m30 * v0 + m31 * v1 + m32 * v2 + m33 * v3 + m34 * v4 + m35 * v5,
     )
+
+
+def _axpy12(x, h: float, k) -> tuple[float, ...]:
+    """x + h k for 12-tuples (an RK4 stage point)."""
+    x0: float; x1: float; x2: float; x3: float; x4: float; x5: float
+    x6: float; x7: float; x8: float; x9: float; x10: float; x11: float
+    k0: float; k1: float; k2: float; k3: float; k4: float; k5: float
+    k6: float; k7: float; k8: float; k9: float; k10: float; k11: float
+    x0, x1, x2, x3, x4, x5, x6, x7, x8, x9, x10, x11 = x
+    k0, k1, k2, k3, k4, k5, k6, k7, k8, k9, k10, k11 = k
+    return (x0 + h * k0, x1 + h * k1, x2 + h * k2, x3 + h * k3, x4 + h * k4, x5 + h * k5,
+            x6 + h * k6, x7 + h * k7, x8 + h * k8, x9 + h * k9, x10 + h * k10, x11 + h * k11)
+
+
+def _rk4_sum(x, h6: float, a, b, c, d) -> tuple[float, ...]:
+    """x + h/6 (a + 2 (b + c) + d) for 12-tuples (the RK4 update; h6 = h / 6)."""
+    x0: float; x1: float; x2: float; x3: float; x4: float; x5: float
+    x6: float; x7: float; x8: float; x9: float; x10: float; x11: float
+    a0: float; a1: float; a2: float; a3: float; a4: float; a5: float
+    a6: float; a7: float; a8: float; a9: float; a10: float; a11: float
+    b0: float; b1: float; b2: float; b3: float; b4: float; b5: float
+    b6: float; b7: float; b8: float; b9: float; b10: float; b11: float
+    c0: float; c1: float; c2: float; c3: float; c4: float; c5: float
+    c6: float; c7: float; c8: float; c9: float; c10: float; c11: float
+    d0: float; d1: float; d2: float; d3: float; d4: float; d5: float
+    d6: float; d7: float; d8: float; d9: float; d10: float; d11: float
+    x0, x1, x2, x3, x4, x5, x6, x7, x8, x9, x10, x11 = x
+    a0, a1, a2, a3, a4, a5, a6, a7, a8, a9, a10, a11 = a
+    b0, b1, b2, b3, b4, b5, b6, b7, b8, b9, b10, b11 = b
+    c0, c1, c2, c3, c4, c5, c6, c7, c8, c9, c10, c11 = c
+    d0, d1, d2, d3, d4, d5, d6, d7, d8, d9, d10, d11 = d
+    return (x0 + h6 * (a0 + 2.0 * (b0 + c0) + d0), x1 + h6 * (a1 + 2.0 * (b1 + c1) + d1),
+            x2 + h6 * (a2 + 2.0 * (b2 + c2) + d2), x3 + h6 * (a3 + 2.0 * (b3 + c3) + d3),
+            x4 + h6 * (a4 + 2.0 * (b4 + c4) + d4), x5 + h6 * (a5 + 2.0 * (b5 + c5) + d5),
+            x6 + h6 * (a6 + 2.0 * (b6 + c6) + d6), x7 + h6 * (a7 + 2.0 * (b7 + c7) + d7),
+            x8 + h6 * (a8 + 2.0 * (b8 + c8) + d8), x9 + h6 * (a9 + 2.0 * (b9 + c9) + d9),
+            x10 + h6 * (a10 + 2.0 * (b10 + c10) + d10), x11 + h6 * (a11 + 2.0 * (b11 + c11) + d11))
 
 
 class Plant:
@@ -178,12 +228,13 @@ class Plant:
         RT = pose_maps(x[3], x[4], x[5])
         R = RT[0]
         v = x[6:12]
-        v0, v1, v2, v3, v4, v5 = v
-        c = coriolis_vector(_mat6_vec(self._M, v0, v1, v2, v3, v4, v5), v)
-        d = damping_vector(self._lin, self._quad, v)
-        g = restoring_from_down(self._gcoef, R[6], R[7], R[8])
-        h_v = (c[0] + d[0] + g[0], c[1] + d[1] + g[1], c[2] + d[2] + g[2],
-               c[3] + d[3] + g[3], c[4] + d[4] + g[4], c[5] + d[5] + g[5])
+        c0: float; c1: float; c2: float; c3: float; c4: float; c5: float
+        d0: float; d1: float; d2: float; d3: float; d4: float; d5: float
+        g0: float; g1: float; g2: float; g3: float; g4: float; g5: float
+        c0, c1, c2, c3, c4, c5 = coriolis_vector(_mat6_vec(self._M, *v), v)
+        d0, d1, d2, d3, d4, d5 = damping_vector(self._lin, self._quad, v)
+        g0, g1, g2, g3, g4, g5 = restoring_from_down(self._gcoef, R[6], R[7], R[8])
+        h_v = (c0 + d0 + g0, c1 + d1 + g1, c2 + d2 + g2, c3 + d3 + g3, c4 + d4 + g4, c5 + d5 + g5)
         terms = (x, RT, q_dot_from_v(x, v, RT), h_v, self._constraint_terms(x, R))
         if type(x) is tuple:
             self._last = terms
@@ -192,13 +243,20 @@ class Plant:
     def _constraint_terms(self, x, R):
         """(varphi, varphi_dot, a, adot_v, w = M^-1 a, m_a = a^T M^-1 a) at x; R = R(q)."""
         phi, phid, a, adv = contact_geometry(self.wall, x, x[6:12], R)
-        n0, n1, n2 = a[0], a[1], a[2]
-        W = self._MiA
-        w = (W[0] * n0 + W[1] * n1 + W[2] * n2, W[3] * n0 + W[4] * n1 + W[5] * n2,
-             W[6] * n0 + W[7] * n1 + W[8] * n2, W[9] * n0 + W[10] * n1 + W[11] * n2,
-             W[12] * n0 + W[13] * n1 + W[14] * n2, W[15] * n0 + W[16] * n1 + W[17] * n2)
-        m_a = a[0] * w[0] + a[1] * w[1] + a[2] * w[2] + a[3] * w[3] + a[4] * w[4] + a[5] * w[5]
-        return phi, phid, a, adv, w, m_a
+        n0: float; n1: float; n2: float; a3: float; a4: float; a5: float
+        W0: float; W1: float; W2: float; W3: float; W4: float; W5: float; W6: float; W7: float; W8: float
+        W9: float; W10: float; W11: float; W12: float; W13: float; W14: float; W15: float; W16: float
+        W17: float
+        n0, n1, n2, a3, a4, a5 = a
+        W0, W1, W2, W3, W4, W5, W6, W7, W8, W9, W10, W11, W12, W13, W14, W15, W16, W17 = self._MiA
+        w0 = W0 * n0 + W1 * n1 + W2 * n2
+        w1 = W3 * n0 + W4 * n1 + W5 * n2
+        w2 = W6 * n0 + W7 * n1 + W8 * n2
+        w3 = W9 * n0 + W10 * n1 + W11 * n2
+        w4 = W12 * n0 + W13 * n1 + W14 * n2
+        w5 = W15 * n0 + W16 * n1 + W17 * n2
+        m_a = n0 * w0 + n1 * w1 + n2 * w2 + a3 * w3 + a4 * w4 + a5 * w5
+        return phi, phid, a, adv, (w0, w1, w2, w3, w4, w5), m_a
 
     def _rhs(self, terms, u, forcing, active: bool):
         """(x_dot, lambda) from the state terms of x (``_state_terms``), the input and the contact decision.
@@ -206,18 +264,25 @@ class Plant:
         M_v v_dot = u - h_v + a lambda with lambda from (18): v_dot = acc + w lambda, acc = M_v^{-1}(u - h_v).
         """
         _, _, qd, h_v, con = terms
-        acc = _mat6_vec(self._Mi, u[0] - h_v[0], u[1] - h_v[1], u[2] - h_v[2],
-                        u[3] - h_v[3], u[4] - h_v[4], u[5] - h_v[5])
+        u0: float; u1: float; u2: float; u3: float; u4: float; u5: float
+        h0: float; h1: float; h2: float; h3: float; h4: float; h5: float
+        u0, u1, u2, u3, u4, u5 = u
+        h0, h1, h2, h3, h4, h5 = h_v
+        acc = _mat6_vec(self._Mi, u0 - h0, u1 - h1, u2 - h2, u3 - h3, u4 - h4, u5 - h5)
         if not active:
             return qd + acc, 0.0
+        e0: float; e1: float; e2: float; e3: float; e4: float; e5: float
+        a0: float; a1: float; a2: float; a3: float; a4: float; a5: float
+        w0: float; w1: float; w2: float; w3: float; w4: float; w5: float
+        phi: float; phid: float; adv: float; m_a: float; g: float
         phi, phid, a, adv, w, m_a = con
+        e0, e1, e2, e3, e4, e5 = acc
+        a0, a1, a2, a3, a4, a5 = a
+        w0, w1, w2, w3, w4, w5 = w
         g = (-self._D * phid - self._P * phi) if forcing is None else forcing
-        lam = (-(a[0] * acc[0] + a[1] * acc[1] + a[2] * acc[2] + a[3] * acc[3] + a[4] * acc[4]
-                 + a[5] * acc[5]) - adv + g) / m_a
-        return qd + (
-            acc[0] + w[0] * lam, acc[1] + w[1] * lam, acc[2] + w[2] * lam,
-            acc[3] + w[3] * lam, acc[4] + w[4] * lam, acc[5] + w[5] * lam,
-        ), lam
+        lam = (-(a0 * e0 + a1 * e1 + a2 * e2 + a3 * e3 + a4 * e4 + a5 * e5) - adv + g) / m_a
+        return qd + (e0 + w0 * lam, e1 + w1 * lam, e2 + w2 * lam,
+                     e3 + w3 * lam, e4 + w4 * lam, e5 + w5 * lam), lam
 
     def rhs(self, x, u, forcing: float | None = None, active: bool | None = None):
         """f(x, u): returns (x_dot as a 12-tuple, lambda).
@@ -252,13 +317,16 @@ class Plant:
 
     def contact_wrench_inertial(self, x, lam: float, R=None) -> tuple[float, ...]:
         """F_c^(0) = (n lambda, (R r_c) x n lambda), the wall's wrench on the vehicle in NED (eq. (9))."""
+        nx: float; ny: float; nz: float; cx: float; cy: float; cz: float
+        r0: float; r1: float; r2: float; r3: float; r4: float; r5: float; r6: float; r7: float; r8: float
         nx, ny, nz = self.wall.n
         if R is None:
             R = rotation(x[3], x[4], x[5])
         cx, cy, cz = self.wall.r_c
-        rx = R[0] * cx + R[1] * cy + R[2] * cz
-        ry = R[3] * cx + R[4] * cy + R[5] * cz
-        rz = R[6] * cx + R[7] * cy + R[8] * cz
+        r0, r1, r2, r3, r4, r5, r6, r7, r8 = R
+        rx = r0 * cx + r1 * cy + r2 * cz
+        ry = r3 * cx + r4 * cy + r5 * cz
+        rz = r6 * cx + r7 * cy + r8 * cz
         return (nx * lam, ny * lam, nz * lam,
                 (ry * nz - rz * ny) * lam, (rz * nx - rx * nz) * lam, (rx * ny - ry * nx) * lam)
 
@@ -284,7 +352,8 @@ class Plant:
             sol = ConstraintErrorSolution(self._P, self._D, e1, e2)
             # mode strength in lambda units (N): |e1'' contribution| / m_a
             tol = opts.force_tol * m_a
-        tau = 0.0
+        tau: float = 0.0
+        hs: float
         n = 0
         while tau < h:
             hs = h - tau
@@ -311,16 +380,14 @@ class Plant:
         J_v^{-1} w); correcting along those directions removes it without touching the motion
         the constraint does not see: v += w (e2 - a.v)/m_a, q += J_v^{-1} w (e1 - varphi)/m_a.
         """
+        phi: float; phid: float; m_a: float
         RT = pose_maps(x[3], x[4], x[5])
         phi, phid, a, adv, w, m_a = self._constraint_terms(x, RT[0])
-        dq = (e1 - phi) / m_a
-        wq = q_dot_from_v(x, w, RT)
-        q = tuple([qi + dq * wi for qi, wi in zip(x[:6], wq)])
+        # q += J_v^{-1} w dq (a 12-vector step with a zero velocity part)
+        x = _axpy12(x, (e1 - phi) / m_a, q_dot_from_v(x, w, RT) + (0.0, 0.0, 0.0, 0.0, 0.0, 0.0))
         # velocity correction at the corrected pose (a depends on q)
-        xq = q + x[6:12]
-        phi, phid, a, adv, w, m_a = self._constraint_terms(xq, rotation(q[3], q[4], q[5]))
-        dv = (e2 - phid) / m_a
-        return q + tuple([vi + dv * wi for vi, wi in zip(x[6:12], w)])
+        phi, phid, a, adv, w, m_a = self._constraint_terms(x, rotation(x[3], x[4], x[5]))
+        return _axpy12(x, (e2 - phid) / m_a, (0.0, 0.0, 0.0, 0.0, 0.0, 0.0) + w)
 
     def _rk4(self, x, u, tau, hs, sol, active):
         """One classical RK4 substep [tau, tau + hs] of the split system (forcing g(tau) known)."""
@@ -331,11 +398,7 @@ class Plant:
         rhs, terms = self._rhs, self._state_terms
         hh = 0.5 * hs
         k1 = rhs(terms(x), u, g1, active)[0]
-        y = [a + hh * b for a, b in zip(x, k1)]
-        k2 = rhs(terms(y), u, g2, active)[0]
-        y = [a + hh * b for a, b in zip(x, k2)]
-        k3 = rhs(terms(y), u, g2, active)[0]
-        y = [a + hs * b for a, b in zip(x, k3)]
-        k4 = rhs(terms(y), u, g4, active)[0]
-        h6 = hs / 6.0
-        return tuple([a + h6 * (b1 + 2.0 * (b2 + b3) + b4) for a, b1, b2, b3, b4 in zip(x, k1, k2, k3, k4)])
+        k2 = rhs(terms(_axpy12(x, hh, k1)), u, g2, active)[0]
+        k3 = rhs(terms(_axpy12(x, hh, k2)), u, g2, active)[0]
+        k4 = rhs(terms(_axpy12(x, hs, k3)), u, g4, active)[0]
+        return _rk4_sum(x, hs / 6.0, k1, k2, k3, k4)

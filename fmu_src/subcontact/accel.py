@@ -1,0 +1,144 @@
+"""Optional compilation of the FMUs' hot modules with Cython (docs/performance.md).
+
+The hot modules of the bundled core (kinematics, dynamics, contact, plant, control, reference) and the
+FMI glue are plain Python whose local variables carry ``float`` annotations. Cython compiles those
+same files, unchanged, into extension modules in which the annotated numbers are C doubles: one
+source, two forms, no second implementation. The build puts the extension modules beside the ``.py``
+files in the FMU's private package; Python's import system prefers an extension module whose ABI tag
+matches the running interpreter and falls back to the ``.py`` file otherwise (another Python version or
+platform), so a compiled FMU runs everywhere a pure one does.
+
+Results are bit-identical to pure Python: the C code is compiled with ``-ffp-contract=off`` (no fused
+multiply-add, IEEE operations in the source's order), the elementary functions are the same libm
+calls, and the test suite compares the two forms bit for bit (tests/test_accel.py).
+
+Compiled modules are cached per source digest, interpreter ABI and Cython version under
+``$SUBCONTACT_CACHE_DIR`` (default ``~/.cache/subcontact``), so the four FMUs, and later builds of the
+same sources, compile once. ``SUBCONTACT_PURE=1`` (or ``subcontact build --pure``) skips compilation.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import os
+import shutil
+import subprocess
+import sys
+import sysconfig
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+__all__ = ["COMPILED_MODULES", "AccelResult", "compile_bundle", "cache_dir", "compiled_modules_in_fmu"]
+
+#: bundle-relative paths of the modules compiled (the per-step hot path)
+COMPILED_MODULES = (
+    "core/kinematics.py",
+    "core/dynamics.py",
+    "core/contact.py",
+    "core/plant.py",
+    "core/control.py",
+    "core/reference.py",
+    "fmu_glue/slave.py",
+    "fmu_glue/controller_slave.py",
+)
+#: bumped when the compile recipe changes (part of the cache key)
+RECIPE = "1"
+#: strict IEEE: no contraction of a*b+c into an FMA, so the doubles equal Python's floats
+CFLAGS = "-O2 -ffp-contract=off -fno-fast-math"
+
+
+@dataclass(frozen=True)
+class AccelResult:
+    compiled: bool
+    reason: str                 # what was done, or why not
+    files: tuple[Path, ...] = ()
+
+
+def cache_dir() -> Path:
+    return Path(os.environ.get("SUBCONTACT_CACHE_DIR") or Path.home() / ".cache" / "subcontact")
+
+
+def _ext_suffix() -> str:
+    return sysconfig.get_config_var("EXT_SUFFIX") or ".so"
+
+
+def _pure_requested() -> bool:
+    return os.environ.get("SUBCONTACT_PURE", "").strip().lower() not in ("", "0", "false", "no")
+
+
+_BUILD_SCRIPT = r"""
+import sys
+from setuptools import Extension, setup
+from Cython.Build import cythonize
+pkg, cflags, mods = sys.argv[1], sys.argv[2].split(), sys.argv[3:]
+exts = [Extension(pkg + "." + m[:-3].replace("/", "."), [pkg + "/" + m], extra_compile_args=cflags)
+        for m in mods]
+setup(name=pkg, ext_modules=cythonize(exts, compiler_directives={"language_level": 3}, quiet=True,
+                                      nthreads=0),
+      script_args=["build_ext", "--inplace", "-j", "2"])
+"""
+
+
+def compile_bundle(pkg_dir: Path, digest: str) -> AccelResult:
+    """Compile COMPILED_MODULES of the staged private package ``pkg_dir`` (named ``_subcontact_<digest>``)
+    and put the extension modules beside their ``.py`` files. Never raises for a missing compiler or
+    Cython: the FMU then stays pure Python, and the result says why."""
+    pkg_dir = Path(pkg_dir)
+    if _pure_requested():
+        return AccelResult(False, "pure Python (SUBCONTACT_PURE is set)")
+    if importlib.util.find_spec("Cython") is None:
+        return AccelResult(False, "pure Python (Cython is not installed)")
+    import Cython
+
+    suffix = _ext_suffix()
+    key = f"{digest}-{suffix.strip('.').replace('.', '-')}-cython{Cython.__version__}-r{RECIPE}"
+    cached = cache_dir() / "accel" / key
+    names = [(m, m[:-3] + suffix) for m in COMPILED_MODULES]
+    if not all((cached / so).is_file() for _, so in names):
+        err = _compile_into(cached, pkg_dir, names)
+        if err:
+            return AccelResult(False, f"pure Python (compilation failed: {err})")
+    files = []
+    for _, so in names:
+        dst = pkg_dir / so
+        shutil.copyfile(cached / so, dst)
+        files.append(dst)
+    return AccelResult(True, f"compiled with Cython {Cython.__version__} ({len(files)} modules, {suffix})",
+                       tuple(files))
+
+
+def _compile_into(cached: Path, pkg_dir: Path, names) -> str | None:
+    """Compile in a scratch copy of the package (the generated C stays out of the FMU); publish the
+    extension modules to ``cached`` atomically. Returns an error text, or None."""
+    cached.parent.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(prefix="subcontact-accel-", dir=cached.parent) as tmp:
+        work = Path(tmp) / "src"
+        shutil.copytree(pkg_dir, work / pkg_dir.name, ignore=shutil.ignore_patterns("__pycache__", "*.so"))
+        proc = subprocess.run([sys.executable, "-c", _BUILD_SCRIPT, pkg_dir.name, CFLAGS] + [m for m, _ in names],
+                              cwd=work, capture_output=True, text=True)
+        if proc.returncode != 0:
+            lines = [ln for ln in (proc.stderr + proc.stdout).splitlines() if ln.strip()]
+            return " | ".join(lines[-3:]) or f"exit status {proc.returncode}"
+        out = Path(tmp) / "out"
+        for _, so in names:
+            src = work / pkg_dir.name / so
+            if not src.is_file():
+                return f"{so} was not produced"
+            (out / so).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copyfile(src, out / so)
+        try:
+            out.rename(cached)
+        except OSError:
+            if not cached.is_dir():   # lost a race with another build of the same sources: theirs is equal
+                raise
+    return None
+
+
+def compiled_modules_in_fmu(fmu_path: Path) -> list[str]:
+    """The compiled extension modules inside an FMU (empty: a pure-Python FMU)."""
+    import zipfile
+
+    with zipfile.ZipFile(fmu_path) as z:
+        return sorted(n for n in z.namelist()
+                      if n.startswith("resources/_subcontact_") and n.endswith((".so", ".pyd")))

@@ -1,0 +1,185 @@
+"""The Cython-compiled hot modules (subcontact.accel, docs/performance.md).
+
+The same source files run compiled inside the FMUs and as pure Python everywhere else; these tests
+check that the FMUs really carry the compiled modules, that the two forms give bit-identical numbers
+(plant step and outputs, both control laws, the reference) over randomised states, inputs and step
+sizes, that a pure-Python FMU (the fallback on another interpreter) reproduces a compiled one exactly
+in co-simulation, and that a failed compilation is reported and leaves a working pure FMU.
+"""
+
+from __future__ import annotations
+
+import importlib
+import os
+import random
+import subprocess
+import sys
+import sysconfig
+import zipfile
+from pathlib import Path
+
+import pytest
+
+from conftest_fmu import fmus  # noqa: F401
+from subcontact.accel import COMPILED_MODULES, compiled_modules_in_fmu
+from subcontact.build import private_package_name, source_digest
+
+ROOT = Path(__file__).resolve().parent.parent
+SUFFIX = sysconfig.get_config_var("EXT_SUFFIX")
+
+
+@pytest.fixture(scope="module")
+def compiled_pkg(fmus, tmp_path_factory):
+    """The compiled private package of the session's SubmarinePlant FMU, imported from its resources."""
+    name = private_package_name(source_digest())
+    if name not in sys.modules:
+        res = tmp_path_factory.mktemp("compiled")
+        with zipfile.ZipFile(fmus.path["SubmarinePlant"]) as z:
+            z.extractall(res)
+        sys.path.insert(0, str(res / "resources"))
+        try:
+            importlib.import_module(name)
+        finally:
+            sys.path.remove(str(res / "resources"))
+    return name
+
+
+def _mod(pkg, sub):
+    return importlib.import_module(f"{pkg}.{sub}")
+
+
+def test_every_fmu_carries_the_compiled_modules(fmus):
+    pkg = private_package_name(source_digest())
+    want = sorted(f"resources/{pkg}/{m[:-3]}{SUFFIX}" for m in COMPILED_MODULES)
+    for model, path in fmus.path.items():
+        assert compiled_modules_in_fmu(path) == want, model
+        with zipfile.ZipFile(path) as z:     # the sources stay beside them (fallback), no generated C
+            names = z.namelist()
+        assert all(f"resources/{pkg}/{m}" in names for m in COMPILED_MODULES), model
+        assert not [n for n in names if n.endswith(".c")], model
+
+
+def test_the_fmu_core_is_the_compiled_one(compiled_pkg):
+    for m in COMPILED_MODULES:
+        mod = _mod(compiled_pkg, m[:-3].replace("/", "."))
+        assert mod.__file__.endswith(SUFFIX), mod.__file__
+    import subcontact.core.plant as pure
+    assert pure.__file__.endswith(".py")
+
+
+def _random_states(rng, n):
+    """States on the wall x = 2 (varphi = 0) and up to 1 mm / 1 mm/s off it, with attitudes up to
+    +-30 deg and body rates up to 0.5 rad/s."""
+    out = []
+    for _ in range(n):
+        q = (2.0 + rng.choice([0.0, rng.uniform(-1e-3, 1e-3)]), rng.uniform(-1, 1), rng.uniform(0, 3),
+             rng.uniform(-0.5, 0.5), rng.uniform(-0.5, 0.5), rng.uniform(-3, 3))
+        v = tuple(rng.uniform(-0.5, 0.5) for _ in range(6))
+        out.append(q + v)
+    return out
+
+
+@pytest.mark.parametrize("preset,mode", [("rexrov", "bilateral"), ("bluerov2_heavy", "bilateral"),
+                                         ("rexrov", "unilateral"), ("rexrov", "none")])
+def test_plant_compiled_equals_pure_bit_for_bit(compiled_pkg, preset, mode):
+    import subcontact.core.contact as pc
+    import subcontact.core.plant as pp
+    import subcontact.core.vehicle as pv
+    cc, cp, cv = (_mod(compiled_pkg, f"core.{m}") for m in ("contact", "plant", "vehicle"))
+    wall = dict(n=(1.0, 0.2, 0.0), d=2.0, r_c=(0.3, 0.0, 0.1), mode=mode)
+    pure = pp.Plant(pv.load_vehicle(preset), pc.Wall(**wall))
+    comp = cp.Plant(cv.load_vehicle(preset), cc.Wall(**wall))
+    rng = random.Random(7)
+    n_checked = 0
+    for x in _random_states(rng, 60):
+        u = tuple(rng.uniform(-500, 500) for _ in range(6))
+        for h in (1e-5, 5e-5, 1e-3, 1e-2):
+            a, b = pure.step(x, u, h), comp.step(x, u, h)
+            assert a == b, (x, u, h, [p - q for p, q in zip(a, b)])
+            assert pure.outputs(a, u) == comp.outputs(b, u)
+            n_checked += 1
+        assert pure.rhs(x, u) == comp.rhs(x, u)
+    assert n_checked == 240
+
+
+def _law_trace(mod_l, mod_c):
+    """600 samples of both laws (sliding PD with the paper's gains, PD) on random measurements."""
+    wall = mod_c.Wall(n=(1.0, 0.0, 0.0), d=2.0)
+    m_hat = (2643.0, 3085.0, 5523.0, 1060.0, 1637.0, 915.5)
+    laws = (mod_l.SlidingPD(mod_l.SlidingPDGains(M_hat=m_hat), wall), mod_l.PD(mod_l.PDGains(M_hat=m_hat), wall))
+    r = random.Random(3)
+    out = []
+    for law in laws:
+        st = law.initial_state()
+        for k in range(300):
+            q = (2.0, r.uniform(-1, 1), r.uniform(0, 3), r.uniform(-.4, .4), r.uniform(-.4, .4), r.uniform(-3, 3))
+            m = mod_l.Measurement(q, tuple(r.uniform(-.5, .5) for _ in range(6)), r.uniform(0, 400))
+            o, st = law.output(st, k * 5e-5, m, tuple(r.uniform(-1, 1) for _ in range(6)),
+                               tuple(r.uniform(-1, 1) for _ in range(6)), 170.0)
+            out.append((tuple(o.u), tuple(o.u_q), tuple(o.S_qp), o.S_qF))
+    return out
+
+
+def test_control_laws_compiled_equal_pure(compiled_pkg):
+    import subcontact.core.contact as pc
+    import subcontact.core.control as pl
+    pure = _law_trace(pl, pc)
+    comp = _law_trace(_mod(compiled_pkg, "core.control"), _mod(compiled_pkg, "core.contact"))
+    assert len(pure) == len(comp) == 600
+    assert max(abs(x) for row in pure for x in row[0]) > 100.0       # real forces, not zeros
+    for k, (a, b) in enumerate(zip(pure, comp)):
+        assert a == b, (k, a, b)
+
+
+def test_reference_compiled_equals_pure(compiled_pkg):
+    import subcontact.core.reference as pr
+    cr = _mod(compiled_pkg, "core.reference")
+    rng = random.Random(11)
+    profiles = [dict(kind="sinusoid", value=1.0, amplitude=0.3, period=0.7, phase=0.2),
+                dict(kind="smooth_step", value=0.5, amplitude=-2.0, t0=0.1, duration=0.9),
+                dict(kind="ramp", value=0.0, amplitude=1.0, t0=0.2, duration=0.5),
+                dict(kind="step", value=1.0, amplitude=3.0, t0=0.4)]
+    for p in profiles:
+        a, b = pr.Profile(**p), cr.Profile(**p)
+        for _ in range(200):
+            t = rng.uniform(-0.5, 2.0)
+            assert a.evaluate(t) == b.evaluate(t), (p, t)
+
+
+def _run(fmu_dir, out, env=None):
+    r = subprocess.run([sys.executable, "-m", "subcontact", "run", str(ROOT / "scenarios" / "paper_setpoint.toml"),
+                        "--fmus", str(fmu_dir), "--out", str(out), "--stop", "0.05", "--quiet", "--no-figures"],
+                       env=env, capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    return {c: (out / f"{c}.csv").read_bytes() for c in ("sliding_pd", "pd")}
+
+
+def test_pure_fmu_reproduces_the_compiled_one_in_cosimulation(fmus, tmp_path):
+    """The fallback FMUs (their core as .py files, as on an interpreter the extension does not fit) give
+    the same co-simulation, byte for byte in the result files. Each runs in its own process: FMUs of
+    the same sources share their private package within a process."""
+    pure_dir = tmp_path / "pure"
+    env = dict(os.environ, SUBCONTACT_PURE="1")
+    subprocess.run([sys.executable, "-m", "subcontact", "build", "--out", str(pure_dir)], check=True,
+                   env=env, capture_output=True, text=True)
+    for p in pure_dir.glob("*.fmu"):
+        assert compiled_modules_in_fmu(p) == [], p
+    pure = _run(pure_dir, tmp_path / "r_pure")
+    comp = _run(fmus.dir, tmp_path / "r_comp")
+    assert pure["sliding_pd"].count(b"\n") == 1 + 51      # header + 1000 steps / decimation 20 + 1
+    assert pure == comp
+
+
+def test_failed_compilation_warns_and_builds_a_working_pure_fmu(tmp_path):
+    env = dict(os.environ, CC="/bin/false", SUBCONTACT_CACHE_DIR=str(tmp_path / "cache"))
+    env.pop("SUBCONTACT_PURE", None)
+    proc = subprocess.run([sys.executable, "-m", "subcontact", "build", "--out", str(tmp_path / "fmus")],
+                          env=env, capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    assert "compilation failed" in proc.stderr and "pure Python" in proc.stderr, proc.stderr
+    assert "SubmarinePlant" in proc.stderr
+    assert "(pure Python)" in proc.stdout
+    for p in (tmp_path / "fmus").glob("*.fmu"):
+        assert compiled_modules_in_fmu(p) == []
+    # and it runs the paper loop
+    assert _run(tmp_path / "fmus", tmp_path / "res", env)["sliding_pd"].count(b"\n") == 52
