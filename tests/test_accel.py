@@ -65,6 +65,11 @@ def test_the_fmu_core_is_the_compiled_one(compiled_pkg):
         assert mod.__file__.endswith(SUFFIX), mod.__file__
     import subcontact.core.plant as pure
     assert pure.__file__.endswith(".py")
+    # the .pxd static types were applied: the hot path exists as C functions (a missing .pxd still
+    # compiles, to code three times slower, with no C functions exported)
+    plant = _mod(compiled_pkg, "core.plant")
+    assert {"_xdot", "_rk4", "_project", "_mat6_vec", "_w_ma"} <= set(plant.__pyx_capi__)
+    assert {"rotation_cs", "q_dot_rt", "trig_cs"} <= set(_mod(compiled_pkg, "core.kinematics").__pyx_capi__)
 
 
 def _random_states(rng, n):

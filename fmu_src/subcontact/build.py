@@ -73,7 +73,7 @@ _PACKAGE_LINE = 'PACKAGE = "subcontact"'
 def _bundle_files():
     for sub in _BUNDLED:
         for p in sorted((PKG_DIR / sub).rglob("*")):
-            if p.is_file() and p.suffix in (".py", ".toml") and "__pycache__" not in p.parts:
+            if p.is_file() and p.suffix in (".py", ".pxd", ".toml") and "__pycache__" not in p.parts:
                 yield p
 
 

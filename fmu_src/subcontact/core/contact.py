@@ -28,7 +28,7 @@ from dataclasses import dataclass
 
 from .kinematics import pose_maps, rotation
 
-__all__ = ["Wall", "WallError", "CONTACT_MODES", "contact_geometry", "J_varphi", "J_varphi_normalized"]
+__all__ = ["Wall", "WallError", "CONTACT_MODES", "contact_geometry", "contact_geometry_cs", "J_varphi", "J_varphi_normalized"]
 
 #: "bilateral": the paper's holonomic constraint, always active (lambda of either sign);
 #: "unilateral": active only while touching (varphi <= 0) and compressive (lambda >= 0);
@@ -89,13 +89,21 @@ def contact_geometry(wall: Wall, q, v, R=None):
     """
     if R is None:
         R = rotation(q[3], q[4], q[5])
+    phi, phid, a0, a1, a2, a3, a4, a5, adv = contact_geometry_cs(wall.n, wall.d, wall.r_c, q[0], q[1], q[2],
+                                                                 v, R)
+    return phi, phid, (a0, a1, a2, a3, a4, a5), adv
+
+
+def contact_geometry_cs(n, d: float, r_c, x: float, y: float, z: float, v, R):
+    """contact_geometry on plain numbers: (varphi, varphi_dot, a_1..a_6, adot_v) from the wall's n, d,
+    r_c, the position (x, y, z), v and R (row-major 9-tuple) - the plant's per-stage hot path."""
     # typed locals: C doubles when the module is compiled (docs/performance.md), plain floats otherwise
     r0: float; r1: float; r2: float; r3: float; r4: float; r5: float; r6: float; r7: float; r8: float
     nx: float; ny: float; nz: float; cx: float; cy: float; cz: float
-    x: float; y: float; z: float; v0: float; v1: float; v2: float; w0: float; w1: float; w2: float
+    v0: float; v1: float; v2: float; w0: float; w1: float; w2: float
     r0, r1, r2, r3, r4, r5, r6, r7, r8 = R
-    nx, ny, nz = wall.n
-    cx, cy, cz = wall.r_c
+    nx, ny, nz = n
+    cx, cy, cz = r_c
     # n_b = R^T n
     nb0 = r0 * nx + r3 * ny + r6 * nz
     nb1 = r1 * nx + r4 * ny + r7 * nz
@@ -105,8 +113,6 @@ def contact_geometry(wall: Wall, q, v, R=None):
     m1 = cz * nb0 - cx * nb2
     m2 = cx * nb1 - cy * nb0
     # n.(R r_c) = n_b . r_c
-    x, y, z = q[0], q[1], q[2]
-    d: float = wall.d
     varphi = nx * x + ny * y + nz * z + nb0 * cx + nb1 * cy + nb2 * cz - d
     v0, v1, v2, w0, w1, w2 = v
     varphi_dot = nb0 * v0 + nb1 * v1 + nb2 * v2 + m0 * w0 + m1 * w1 + m2 * w2
@@ -118,7 +124,7 @@ def contact_geometry(wall: Wall, q, v, R=None):
     s1 = v1 + (w2 * cx - w0 * cz)
     s2 = v2 + (w0 * cy - w1 * cx)
     adot_v = -(o0 * s0 + o1 * s1 + o2 * s2)
-    return varphi, varphi_dot, (nb0, nb1, nb2, m0, m1, m2), adot_v
+    return varphi, varphi_dot, nb0, nb1, nb2, m0, m1, m2, adot_v
 
 
 def J_varphi(wall: Wall, q, RT=None) -> tuple[float, ...]:

@@ -33,7 +33,7 @@ __all__ = [
 ]
 
 
-def coriolis_vector(Mv: tuple[float, ...], v) -> tuple[float, ...]:
+def coriolis_vector(Mv, v):
     """C_v(v) v from (a, b) = M_v v: C v = (-a x v_2, -a x v_1 - b x v_2)."""
     a0: float; a1: float; a2: float; b0: float; b1: float; b2: float    # C doubles when compiled
     v0: float; v1: float; v2: float; w0: float; w1: float; w2: float
@@ -49,7 +49,7 @@ def coriolis_vector(Mv: tuple[float, ...], v) -> tuple[float, ...]:
     )
 
 
-def damping_vector(lin, quad, v) -> tuple[float, ...]:
+def damping_vector(lin, quad, v):
     """D_v(v) v = -(lin_i + quad_i |v_i|) v_i (diagonal linear + quadratic drag)."""
     l0: float; l1: float; l2: float; l3: float; l4: float; l5: float
     c0: float; c1: float; c2: float; c3: float; c4: float; c5: float
@@ -75,7 +75,7 @@ def restoring_vector(W: float, B: float, r_g, r_b, phi: float, theta: float) -> 
                                cth * cos(phi))
 
 
-def restoring_from_down(coef, d0: float, d1: float, d2: float) -> tuple[float, ...]:
+def restoring_from_down(coef, d0: float, d1: float, d2: float):
     """g_v from its constants and the body-frame "down" direction (d0, d1, d2) = R^T e_z
     = (-sin theta, cos theta sin phi, cos theta cos phi), the third row of R (hot path):
     g_v = -( (W - B) d, (r_g W - r_b B) x d ), i.e. Fossen 2011 eq. (4.6)."""

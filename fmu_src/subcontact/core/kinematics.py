@@ -23,7 +23,10 @@ __all__ = [
     "euler_rate_matrix",
     "euler_rate_matrix_cs",
     "pose_maps",
+    "trig_cs",
     "q_dot_from_v",
+    "q_dot_rt",
+    "map_u_q_rt",
     "map_u_q_to_u",
     "J_v_matrix",
     "rotation_matrix",
@@ -35,7 +38,7 @@ def rotation(phi: float, theta: float, psi: float) -> tuple[float, ...]:
     return rotation_cs(cos(phi), sin(phi), cos(theta), sin(theta), cos(psi), sin(psi))
 
 
-def rotation_cs(cph: float, sph: float, cth: float, sth: float, cps: float, sps: float) -> tuple[float, ...]:
+def rotation_cs(cph: float, sph: float, cth: float, sth: float, cps: float, sps: float):
     """R of eq. (2.18) from the cosines and sines of (phi, theta, psi) (the hot path computes them once)."""
     return (
         cps * cth, -sps * cph + cps * sth * sph, sps * sph + cps * cph * sth,
@@ -52,7 +55,7 @@ def euler_rate_matrix(phi: float, theta: float) -> tuple[float, ...]:
     return euler_rate_matrix_cs(cos(phi), sin(phi), cos(theta), tan(theta))
 
 
-def euler_rate_matrix_cs(cph: float, sph: float, cth: float, tth: float) -> tuple[float, ...]:
+def euler_rate_matrix_cs(cph: float, sph: float, cth: float, tth: float):
     """T of eq. (2.29) from cos, sin of phi and cos, tan of theta."""
     return (
         1.0, sph * tth, cph * tth,
@@ -63,11 +66,15 @@ def euler_rate_matrix_cs(cph: float, sph: float, cth: float, tth: float) -> tupl
 
 def pose_maps(phi: float, theta: float, psi: float) -> tuple[tuple[float, ...], tuple[float, ...]]:
     """(R, T) at one pose, from a single evaluation of the trigonometric functions (hot path)."""
-    cph: float = cos(phi)
-    sph: float = sin(phi)
-    cth: float = cos(theta)
-    return (rotation_cs(cph, sph, cth, sin(theta), cos(psi), sin(psi)),
-            euler_rate_matrix_cs(cph, sph, cth, tan(theta)))
+    cph: float; sph: float; cth: float; sth: float; cps: float; sps: float; tth: float
+    cph, sph, cth, sth, cps, sps, tth = trig_cs(phi, theta, psi)
+    return rotation_cs(cph, sph, cth, sth, cps, sps), euler_rate_matrix_cs(cph, sph, cth, tth)
+
+
+def trig_cs(phi: float, theta: float, psi: float):
+    """(cos phi, sin phi, cos theta, sin theta, cos psi, sin psi, tan theta): every trigonometric value
+    that R (2.18) and T (2.29) need, computed once."""
+    return cos(phi), sin(phi), cos(theta), sin(theta), cos(psi), sin(psi), tan(theta)
 
 
 def q_dot_from_v(q, v, RT=None) -> tuple[float, ...]:
@@ -76,11 +83,16 @@ def q_dot_from_v(q, v, RT=None) -> tuple[float, ...]:
     RT: (R, T) = pose_maps(q[3], q[4], q[5]) if the caller already has them.
     """
     R, T = pose_maps(q[3], q[4], q[5]) if RT is None else RT
+    return q_dot_rt(R, T, v)
+
+
+def q_dot_rt(R, T, v):
+    """q_dot = (R v_1, T v_2) from R and T (row-major 9-tuples) and v: eq. (2) solved for q_dot."""
     r0: float; r1: float; r2: float; r3: float; r4: float; r5: float; r6: float; r7: float; r8: float
-    t1: float; t2: float; t4: float; t5: float; t7: float; t8: float
+    t0: float; t1: float; t2: float; t3: float; t4: float; t5: float; t6: float; t7: float; t8: float
     v0: float; v1: float; v2: float; v3: float; v4: float; v5: float
     r0, r1, r2, r3, r4, r5, r6, r7, r8 = R
-    _, t1, t2, _, t4, t5, _, t7, t8 = T
+    t0, t1, t2, t3, t4, t5, t6, t7, t8 = T    # T = [[1, ., .], [0, ., .], [0, ., .]]
     v0, v1, v2, v3, v4, v5 = v
     return (
         r0 * v0 + r1 * v1 + r2 * v2,
@@ -115,11 +127,16 @@ def map_u_q_to_u(q, u_q, RT=None) -> tuple[float, ...]:
     RT: (R, T) = pose_maps(q[3], q[4], q[5]) if the caller already has them.
     """
     R, T = pose_maps(q[3], q[4], q[5]) if RT is None else RT
+    return map_u_q_rt(R, T, u_q)
+
+
+def map_u_q_rt(R, T, u_q):
+    """u = (R^T u_q,1..3 , T^T u_q,4..6) from R and T (row-major 9-tuples): eq. (35)."""
     r0: float; r1: float; r2: float; r3: float; r4: float; r5: float; r6: float; r7: float; r8: float
-    t1: float; t2: float; t4: float; t5: float; t7: float; t8: float
+    t0: float; t1: float; t2: float; t3: float; t4: float; t5: float; t6: float; t7: float; t8: float
     a: float; b: float; c: float; d: float; e: float; f: float
     r0, r1, r2, r3, r4, r5, r6, r7, r8 = R
-    _, t1, t2, _, t4, t5, _, t7, t8 = T
+    t0, t1, t2, t3, t4, t5, t6, t7, t8 = T
     a, b, c, d, e, f = u_q
     return (
         r0 * a + r3 * b + r6 * c,

@@ -29,9 +29,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .contact import Wall, contact_geometry
+from .contact import Wall, contact_geometry, contact_geometry_cs
 from .dynamics import coriolis_vector, damping_vector, restoring_coefficients, restoring_from_down
-from .kinematics import pose_maps, q_dot_from_v, rotation
+from .kinematics import euler_rate_matrix_cs, q_dot_rt, rotation, rotation_cs, trig_cs
 from .vehicle import VehicleParams, skew
 
 __all__ = ["Plant", "StepperOptions", "ConstraintErrorSolution"]
@@ -121,8 +121,14 @@ class ConstraintErrorSolution:
         return []
 
 
-def _mat6_vec(M, v0: float, v1: float, v2: float, v3: float, v4: float, v5: float) -> tuple[float, ...]:
-    """M v for a row-major 36-tuple M (plain floats: ~30x faster than a 6x6 numpy product).
+# ----------------------------------------------------------------------------------------------
+# The per-stage hot path: module functions on plain numbers (C doubles when compiled, plant.pxd).
+# K is the plant's constant tuple (M_v, M_v^-1, D_lin, D_quad, restoring constants, M_v^-1 A, n, d, r_c,
+# P, D), built once by Plant.__init__; x is the 12-state, u the held 6-input.
+# ----------------------------------------------------------------------------------------------
+
+def _mat6_vec(M, v):
+    """M v for a row-major 36-tuple M and a 6-vector v (plain floats: ~30x faster than numpy at 6x6).
 
     The local annotations make every number a C double when the module is compiled
     (docs/performance.md); they change nothing in pure Python.
@@ -133,8 +139,10 @@ def _mat6_vec(M, v0: float, v1: float, v2: float, v3: float, v4: float, v5: floa
     m18: float; m19: float; m20: float; m21: float; m22: float; m23: float
     m24: float; m25: float; m26: float; m27: float; m28: float; m29: float
     m30: float; m31: float; m32: float; m33: float; m34: float; m35: float
+    v0: float; v1: float; v2: float; v3: float; v4: float; v5: float
     (m0, m1, m2, m3, m4, m5, m6, m7, m8, m9, m10, m11, m12, m13, m14, m15, m16, m17,
      m18, m19, m20, m21, m22, m23, m24, m25, m26, m27, m28, m29, m30, m31, m32, m33, m34, m35) = M
+    v0, v1, v2, v3, v4, v5 = v
     return (
         m0 * v0 + m1 * v1 + m2 * v2 + m3 * v3 + m4 * v4 + m5 * v5,
         m6 * v0 + m7 * v1 + m8 * v2 + m9 * v3 + m10 * v4 + m11 * v5,
@@ -145,35 +153,99 @@ def _mat6_vec(M, v0: float, v1: float, v2: float, v3: float, v4: float, v5: floa
     )
 
 
-def _axpy12(x, h: float, k) -> tuple[float, ...]:
-    """x + h k for 12-tuples (an RK4 stage point)."""
+def _w_ma(MiA, a):
+    """(w, m_a): w = M_v^{-1} a = (M_v^{-1} A) n_b (a = A n_b, A = [I; S(r_c)]) and m_a = a^T M_v^{-1} a,
+    the constraint's mobility (eq. (18)'s [a^T M_v^{-1} a]); 7 numbers."""
+    W0: float; W1: float; W2: float; W3: float; W4: float; W5: float; W6: float; W7: float; W8: float
+    W9: float; W10: float; W11: float; W12: float; W13: float; W14: float; W15: float; W16: float
+    W17: float
+    n0: float; n1: float; n2: float; a3: float; a4: float; a5: float
+    W0, W1, W2, W3, W4, W5, W6, W7, W8, W9, W10, W11, W12, W13, W14, W15, W16, W17 = MiA
+    n0, n1, n2, a3, a4, a5 = a
+    w0 = W0 * n0 + W1 * n1 + W2 * n2
+    w1 = W3 * n0 + W4 * n1 + W5 * n2
+    w2 = W6 * n0 + W7 * n1 + W8 * n2
+    w3 = W9 * n0 + W10 * n1 + W11 * n2
+    w4 = W12 * n0 + W13 * n1 + W14 * n2
+    w5 = W15 * n0 + W16 * n1 + W17 * n2
+    return w0, w1, w2, w3, w4, w5, n0 * w0 + n1 * w1 + n2 * w2 + a3 * w3 + a4 * w4 + a5 * w5
+
+
+def _xdot(K, x, u, g: float, use_g: bool, active: bool):
+    """f(x, u) of the module docstring: (x_dot (12), lambda, varphi), 14 numbers.
+
+    q_dot = J_v^{-1} v (2);  M_v v_dot = u - h_v + a lambda (1), (10), h_v = C_v v + D_v v + g_v;
+    lambda from (18), with the stabilisation term -D varphi_dot - P varphi replaced by g if use_g
+    (the constraint-split stepper's closed-form value). Inactive constraint: lambda = 0.
+    """
+    cph: float; sph: float; cth: float; sth: float; cps: float; sps: float; tth: float
+    c0: float; c1: float; c2: float; c3: float; c4: float; c5: float
+    d0: float; d1: float; d2: float; d3: float; d4: float; d5: float
+    g0: float; g1: float; g2: float; g3: float; g4: float; g5: float
+    e0: float; e1: float; e2: float; e3: float; e4: float; e5: float
+    a0: float; a1: float; a2: float; a3: float; a4: float; a5: float
+    w0: float; w1: float; w2: float; w3: float; w4: float; w5: float
+    u0: float; u1: float; u2: float; u3: float; u4: float; u5: float
+    phi: float; phid: float; adv: float; m_a: float; lam: float; P: float; D: float; d: float
+    M, Mi, lin, quad, gcoef, MiA, n, d, r_c, P, D = K
+    cph, sph, cth, sth, cps, sps, tth = trig_cs(x[3], x[4], x[5])
+    R = rotation_cs(cph, sph, cth, sth, cps, sps)
+    v = (x[6], x[7], x[8], x[9], x[10], x[11])
+    qd = q_dot_rt(R, euler_rate_matrix_cs(cph, sph, cth, tth), v)
+    c0, c1, c2, c3, c4, c5 = coriolis_vector(_mat6_vec(M, v), v)
+    d0, d1, d2, d3, d4, d5 = damping_vector(lin, quad, v)
+    g0, g1, g2, g3, g4, g5 = restoring_from_down(gcoef, R[6], R[7], R[8])
+    u0, u1, u2, u3, u4, u5 = u
+    # acc = M_v^{-1} (u - h_v)
+    e0, e1, e2, e3, e4, e5 = _mat6_vec(Mi, (u0 - (c0 + d0 + g0), u1 - (c1 + d1 + g1), u2 - (c2 + d2 + g2),
+                                            u3 - (c3 + d3 + g3), u4 - (c4 + d4 + g4), u5 - (c5 + d5 + g5)))
+    phi, phid, a0, a1, a2, a3, a4, a5, adv = contact_geometry_cs(n, d, r_c, x[0], x[1], x[2], v, R)
+    if not active:
+        return qd[0], qd[1], qd[2], qd[3], qd[4], qd[5], e0, e1, e2, e3, e4, e5, 0.0, phi
+    w0, w1, w2, w3, w4, w5, m_a = _w_ma(MiA, (a0, a1, a2, a3, a4, a5))
+    if not use_g:
+        g = -D * phid - P * phi
+    lam = (-(a0 * e0 + a1 * e1 + a2 * e2 + a3 * e3 + a4 * e4 + a5 * e5) - adv + g) / m_a
+    return (qd[0], qd[1], qd[2], qd[3], qd[4], qd[5], e0 + w0 * lam, e1 + w1 * lam, e2 + w2 * lam,
+            e3 + w3 * lam, e4 + w4 * lam, e5 + w5 * lam, lam, phi)
+
+
+def _axpy12(x, h: float, k):
+    """x + h k over the 12 state components (k: a 14-number _xdot result; its last two are ignored)."""
     x0: float; x1: float; x2: float; x3: float; x4: float; x5: float
     x6: float; x7: float; x8: float; x9: float; x10: float; x11: float
     k0: float; k1: float; k2: float; k3: float; k4: float; k5: float
-    k6: float; k7: float; k8: float; k9: float; k10: float; k11: float
+    k6: float; k7: float; k8: float; k9: float; k10: float; k11: float; k12: float; k13: float
     x0, x1, x2, x3, x4, x5, x6, x7, x8, x9, x10, x11 = x
-    k0, k1, k2, k3, k4, k5, k6, k7, k8, k9, k10, k11 = k
+    k0, k1, k2, k3, k4, k5, k6, k7, k8, k9, k10, k11, k12, k13 = k
     return (x0 + h * k0, x1 + h * k1, x2 + h * k2, x3 + h * k3, x4 + h * k4, x5 + h * k5,
             x6 + h * k6, x7 + h * k7, x8 + h * k8, x9 + h * k9, x10 + h * k10, x11 + h * k11)
 
 
-def _rk4_sum(x, h6: float, a, b, c, d) -> tuple[float, ...]:
-    """x + h/6 (a + 2 (b + c) + d) for 12-tuples (the RK4 update; h6 = h / 6)."""
+def _rk4(K, x, u, hs: float, g1: float, g2: float, g4: float, use_g: bool, active: bool):
+    """One classical RK4 substep of length hs of the split system: x + hs/6 (k1 + 2 k2 + 2 k3 + k4), with
+    the closed-form forcing g1, g2, g4 at the substep's start, middle and end (docs/stepper.md)."""
+    hh: float = 0.5 * hs
+    h6: float = hs / 6.0
     x0: float; x1: float; x2: float; x3: float; x4: float; x5: float
     x6: float; x7: float; x8: float; x9: float; x10: float; x11: float
     a0: float; a1: float; a2: float; a3: float; a4: float; a5: float
-    a6: float; a7: float; a8: float; a9: float; a10: float; a11: float
+    a6: float; a7: float; a8: float; a9: float; a10: float; a11: float; a12: float; a13: float
     b0: float; b1: float; b2: float; b3: float; b4: float; b5: float
-    b6: float; b7: float; b8: float; b9: float; b10: float; b11: float
+    b6: float; b7: float; b8: float; b9: float; b10: float; b11: float; b12: float; b13: float
     c0: float; c1: float; c2: float; c3: float; c4: float; c5: float
-    c6: float; c7: float; c8: float; c9: float; c10: float; c11: float
+    c6: float; c7: float; c8: float; c9: float; c10: float; c11: float; c12: float; c13: float
     d0: float; d1: float; d2: float; d3: float; d4: float; d5: float
-    d6: float; d7: float; d8: float; d9: float; d10: float; d11: float
+    d6: float; d7: float; d8: float; d9: float; d10: float; d11: float; d12: float; d13: float
+    k1 = _xdot(K, x, u, g1, use_g, active)
+    k2 = _xdot(K, _axpy12(x, hh, k1), u, g2, use_g, active)
+    k3 = _xdot(K, _axpy12(x, hh, k2), u, g2, use_g, active)
+    k4 = _xdot(K, _axpy12(x, hs, k3), u, g4, use_g, active)
     x0, x1, x2, x3, x4, x5, x6, x7, x8, x9, x10, x11 = x
-    a0, a1, a2, a3, a4, a5, a6, a7, a8, a9, a10, a11 = a
-    b0, b1, b2, b3, b4, b5, b6, b7, b8, b9, b10, b11 = b
-    c0, c1, c2, c3, c4, c5, c6, c7, c8, c9, c10, c11 = c
-    d0, d1, d2, d3, d4, d5, d6, d7, d8, d9, d10, d11 = d
+    a0, a1, a2, a3, a4, a5, a6, a7, a8, a9, a10, a11, a12, a13 = k1
+    b0, b1, b2, b3, b4, b5, b6, b7, b8, b9, b10, b11, b12, b13 = k2
+    c0, c1, c2, c3, c4, c5, c6, c7, c8, c9, c10, c11, c12, c13 = k3
+    d0, d1, d2, d3, d4, d5, d6, d7, d8, d9, d10, d11, d12, d13 = k4
     return (x0 + h6 * (a0 + 2.0 * (b0 + c0) + d0), x1 + h6 * (a1 + 2.0 * (b1 + c1) + d1),
             x2 + h6 * (a2 + 2.0 * (b2 + c2) + d2), x3 + h6 * (a3 + 2.0 * (b3 + c3) + d3),
             x4 + h6 * (a4 + 2.0 * (b4 + c4) + d4), x5 + h6 * (a5 + 2.0 * (b5 + c5) + d5),
@@ -182,17 +254,50 @@ def _rk4_sum(x, h6: float, a, b, c, d) -> tuple[float, ...]:
             x10 + h6 * (a10 + 2.0 * (b10 + c10) + d10), x11 + h6 * (a11 + 2.0 * (b11 + c11) + d11))
 
 
+def _project(K, x, e1: float, e2: float):
+    """Put (varphi, varphi_dot) on their closed-form values e(h), in the M_v metric.
+
+    The quadrature error of the forcing acts on v along w = M_v^{-1} a (and on q along
+    J_v^{-1} w); correcting along those directions removes it without touching the motion
+    the constraint does not see: q += J_v^{-1} w (e1 - varphi)/m_a, then, at the corrected pose
+    (a depends on q), v += w (e2 - a.v)/m_a.
+    """
+    cph: float; sph: float; cth: float; sth: float; cps: float; sps: float; tth: float
+    a0: float; a1: float; a2: float; a3: float; a4: float; a5: float
+    w0: float; w1: float; w2: float; w3: float; w4: float; w5: float
+    x0: float; x1: float; x2: float; x3: float; x4: float; x5: float
+    x6: float; x7: float; x8: float; x9: float; x10: float; x11: float
+    q0: float; q1: float; q2: float; q3: float; q4: float; q5: float
+    phi: float; phid: float; adv: float; m_a: float; dq: float; dv: float; d: float
+    M, Mi, lin, quad, gcoef, MiA, n, d, r_c, P, D = K
+    x0, x1, x2, x3, x4, x5, x6, x7, x8, x9, x10, x11 = x
+    v = (x6, x7, x8, x9, x10, x11)
+    cph, sph, cth, sth, cps, sps, tth = trig_cs(x3, x4, x5)
+    R = rotation_cs(cph, sph, cth, sth, cps, sps)
+    phi, phid, a0, a1, a2, a3, a4, a5, adv = contact_geometry_cs(n, d, r_c, x0, x1, x2, v, R)
+    w0, w1, w2, w3, w4, w5, m_a = _w_ma(MiA, (a0, a1, a2, a3, a4, a5))
+    q0, q1, q2, q3, q4, q5 = q_dot_rt(R, euler_rate_matrix_cs(cph, sph, cth, tth), (w0, w1, w2, w3, w4, w5))
+    dq = (e1 - phi) / m_a
+    x0, x1, x2, x3, x4, x5 = x0 + dq * q0, x1 + dq * q1, x2 + dq * q2, x3 + dq * q3, x4 + dq * q4, x5 + dq * q5
+    cph, sph, cth, sth, cps, sps, tth = trig_cs(x3, x4, x5)
+    R = rotation_cs(cph, sph, cth, sth, cps, sps)
+    phi, phid, a0, a1, a2, a3, a4, a5, adv = contact_geometry_cs(n, d, r_c, x0, x1, x2, v, R)
+    w0, w1, w2, w3, w4, w5, m_a = _w_ma(MiA, (a0, a1, a2, a3, a4, a5))
+    dv = (e2 - phid) / m_a
+    return (x0, x1, x2, x3, x4, x5,
+            x6 + dv * w0, x7 + dv * w1, x8 + dv * w2, x9 + dv * w3, x10 + dv * w4, x11 + dv * w5)
+
+
 class Plant:
-    """Constrained 6-DOF vehicle (paper Sec. 2). Pure: no FMI, no I/O, no hidden state (the memo of the
-    last state's u-independent terms, see ``_state_terms``, never changes a result).
+    """Constrained 6-DOF vehicle (paper Sec. 2). Pure: no FMI, no I/O, no hidden state.
 
     ``rhs(x, u)`` is f(x, u); ``step(x, u, h)`` advances one communication step with u held;
     ``contact_force(x, u)`` is lambda (N, > 0: the wall pushes the vehicle); ``outputs(x, u)`` is
     everything the FMU reports at (x, u) from one evaluation of the pose.
 
-    Hot path: plain floats, every pose-dependent map (R, T) computed once per state and passed on, and
-    the constants precomputed here: M_v, M_v^{-1}, the restoring-force constants and the constant factor
-    of the constraint direction, a = A n_b with A = [I; S(r_c)] (6x3), so w = M_v^{-1} a = (M_v^{-1} A) n_b.
+    Hot path: the module functions above, on plain numbers, with the constants precomputed here:
+    M_v, M_v^{-1}, the restoring-force constants and the constant factor of the constraint direction,
+    a = A n_b with A = [I; S(r_c)] (6x3), so w = M_v^{-1} a = (M_v^{-1} A) n_b.
     """
 
     def __init__(self, vehicle: VehicleParams, wall: Wall | None = None,
@@ -203,87 +308,16 @@ class Plant:
         M = vehicle.M_v()
         self.M = M
         self.M_inv = np.linalg.inv(M)
-        self._M = tuple(float(x) for x in M.ravel())
-        self._Mi = tuple(float(x) for x in self.M_inv.ravel())
-        self._gcoef = restoring_coefficients(vehicle.weight, vehicle.buoyancy, vehicle.r_g, vehicle.r_b)
-        self._lin, self._quad = vehicle.damping_linear, vehicle.damping_quadratic
-        A = np.vstack([np.eye(3), skew(self.wall.r_c)])
-        self._MiA = tuple(float(x) for x in (self.M_inv @ A).ravel())
-        self._P, self._D = self.wall.P, self.wall.D
-        self._mode = self.wall.mode
-        self._last = None   # memo of _state_terms for the last state tuple
+        wall = self.wall
+        A = np.vstack([np.eye(3), skew(wall.r_c)])
+        self._K = (tuple(float(x) for x in M.ravel()), tuple(float(x) for x in self.M_inv.ravel()),
+                   tuple(vehicle.damping_linear), tuple(vehicle.damping_quadratic),
+                   restoring_coefficients(vehicle.weight, vehicle.buoyancy, vehicle.r_g, vehicle.r_b),
+                   tuple(float(x) for x in (self.M_inv @ A).ravel()), wall.n, wall.d, wall.r_c, wall.P, wall.D)
+        self._P, self._D = wall.P, wall.D
+        self._mode = wall.mode
 
     # ------------------------------------------------------------------------------------------
-    def _state_terms(self, x):
-        """The parts of f(x, u) that do not depend on u: (x, (R, T), q_dot, h_v, constraint terms),
-        h_v = C_v(v) v + D_v(v) v + g_v(q) (paper eq. (1)), q_dot = J_v^{-1} v (2).
-
-        Memoised for the last state *tuple* (immutable; compared by identity): a master asks for the
-        outputs at x_k with the old input and then steps from x_k with the new one, so the second call
-        reuses the first's pose, drag, Coriolis and constraint terms. The result is the same either way.
-        """
-        last = self._last
-        if last is not None and last[0] is x:
-            return last
-        RT = pose_maps(x[3], x[4], x[5])
-        R = RT[0]
-        v = x[6:12]
-        c0: float; c1: float; c2: float; c3: float; c4: float; c5: float
-        d0: float; d1: float; d2: float; d3: float; d4: float; d5: float
-        g0: float; g1: float; g2: float; g3: float; g4: float; g5: float
-        c0, c1, c2, c3, c4, c5 = coriolis_vector(_mat6_vec(self._M, *v), v)
-        d0, d1, d2, d3, d4, d5 = damping_vector(self._lin, self._quad, v)
-        g0, g1, g2, g3, g4, g5 = restoring_from_down(self._gcoef, R[6], R[7], R[8])
-        h_v = (c0 + d0 + g0, c1 + d1 + g1, c2 + d2 + g2, c3 + d3 + g3, c4 + d4 + g4, c5 + d5 + g5)
-        terms = (x, RT, q_dot_from_v(x, v, RT), h_v, self._constraint_terms(x, R))
-        if type(x) is tuple:
-            self._last = terms
-        return terms
-
-    def _constraint_terms(self, x, R):
-        """(varphi, varphi_dot, a, adot_v, w = M^-1 a, m_a = a^T M^-1 a) at x; R = R(q)."""
-        phi, phid, a, adv = contact_geometry(self.wall, x, x[6:12], R)
-        n0: float; n1: float; n2: float; a3: float; a4: float; a5: float
-        W0: float; W1: float; W2: float; W3: float; W4: float; W5: float; W6: float; W7: float; W8: float
-        W9: float; W10: float; W11: float; W12: float; W13: float; W14: float; W15: float; W16: float
-        W17: float
-        n0, n1, n2, a3, a4, a5 = a
-        W0, W1, W2, W3, W4, W5, W6, W7, W8, W9, W10, W11, W12, W13, W14, W15, W16, W17 = self._MiA
-        w0 = W0 * n0 + W1 * n1 + W2 * n2
-        w1 = W3 * n0 + W4 * n1 + W5 * n2
-        w2 = W6 * n0 + W7 * n1 + W8 * n2
-        w3 = W9 * n0 + W10 * n1 + W11 * n2
-        w4 = W12 * n0 + W13 * n1 + W14 * n2
-        w5 = W15 * n0 + W16 * n1 + W17 * n2
-        m_a = n0 * w0 + n1 * w1 + n2 * w2 + a3 * w3 + a4 * w4 + a5 * w5
-        return phi, phid, a, adv, (w0, w1, w2, w3, w4, w5), m_a
-
-    def _rhs(self, terms, u, forcing, active: bool):
-        """(x_dot, lambda) from the state terms of x (``_state_terms``), the input and the contact decision.
-
-        M_v v_dot = u - h_v + a lambda with lambda from (18): v_dot = acc + w lambda, acc = M_v^{-1}(u - h_v).
-        """
-        _, _, qd, h_v, con = terms
-        u0: float; u1: float; u2: float; u3: float; u4: float; u5: float
-        h0: float; h1: float; h2: float; h3: float; h4: float; h5: float
-        u0, u1, u2, u3, u4, u5 = u
-        h0, h1, h2, h3, h4, h5 = h_v
-        acc = _mat6_vec(self._Mi, u0 - h0, u1 - h1, u2 - h2, u3 - h3, u4 - h4, u5 - h5)
-        if not active:
-            return qd + acc, 0.0
-        e0: float; e1: float; e2: float; e3: float; e4: float; e5: float
-        a0: float; a1: float; a2: float; a3: float; a4: float; a5: float
-        w0: float; w1: float; w2: float; w3: float; w4: float; w5: float
-        phi: float; phid: float; adv: float; m_a: float; g: float
-        phi, phid, a, adv, w, m_a = con
-        e0, e1, e2, e3, e4, e5 = acc
-        a0, a1, a2, a3, a4, a5 = a
-        w0, w1, w2, w3, w4, w5 = w
-        g = (-self._D * phid - self._P * phi) if forcing is None else forcing
-        lam = (-(a0 * e0 + a1 * e1 + a2 * e2 + a3 * e3 + a4 * e4 + a5 * e5) - adv + g) / m_a
-        return qd + (e0 + w0 * lam, e1 + w1 * lam, e2 + w2 * lam,
-                     e3 + w3 * lam, e4 + w4 * lam, e5 + w5 * lam), lam
-
     def rhs(self, x, u, forcing: float | None = None, active: bool | None = None):
         """f(x, u): returns (x_dot as a 12-tuple, lambda).
 
@@ -293,7 +327,8 @@ class Plant:
         """
         if active is None:
             active = self._is_active(x, u)
-        return self._rhs(self._state_terms(x), u, forcing, active)
+        f = _xdot(self._K, tuple(x), tuple(u), 0.0 if forcing is None else forcing, forcing is not None, active)
+        return f[:12], f[12]
 
     def _is_active(self, x, u) -> bool:
         mode = self._mode
@@ -303,8 +338,7 @@ class Plant:
             return False
         if self.constraint_error(x)[0] > 0.0:
             return False
-        _, lam = self.rhs(x, u, active=True)
-        return lam >= 0.0
+        return _xdot(self._K, tuple(x), tuple(u), 0.0, False, True)[12] >= 0.0
 
     def contact_force(self, x, u) -> float:
         """lambda at (x, u), eq. (18) (0 when the constraint is inactive)."""
@@ -332,26 +366,29 @@ class Plant:
 
     def outputs(self, x, u):
         """(q_dot, lambda, varphi, F_c^(0)) at (x, u): the same numbers as q_dot_from_v,
-        contact_force, constraint_error and contact_wrench_inertial, from one evaluation of the pose."""
-        terms = self._state_terms(x)
-        xdot, lam = self._rhs(terms, u, None, self._is_active(x, u))
-        return xdot[:6], lam, terms[4][0], self.contact_wrench_inertial(x, lam, terms[1][0])
+        contact_force, constraint_error and contact_wrench_inertial."""
+        x = tuple(x)
+        f = _xdot(self._K, x, tuple(u), 0.0, False, self._is_active(x, u))
+        lam = f[12]
+        return f[:6], lam, f[13], self.contact_wrench_inertial(x, lam)
 
     # ------------------------------------------------------------------------------------------
     def step(self, x, u, h: float) -> tuple[float, ...]:
         """Advance x over one communication step of length h with u held (constraint-split RK4)."""
         if not h > 0.0:
             raise ValueError(f"step size h must be > 0, got {h!r}")
-        active = self._is_active(x, u)
         x = tuple(x)
+        u = tuple(u)
+        active = self._is_active(x, u)
         opts = self.options
+        K = self._K
         if not active:
             sol = None
         else:
-            e1, e2, _, _, _, m_a = self._state_terms(x)[4]
+            e1, e2, a, _ = contact_geometry(self.wall, x, x[6:12])
             sol = ConstraintErrorSolution(self._P, self._D, e1, e2)
             # mode strength in lambda units (N): |e1'' contribution| / m_a
-            tol = opts.force_tol * m_a
+            tol = opts.force_tol * _w_ma(K[5], a)[6]
         tau: float = 0.0
         hs: float
         n = 0
@@ -364,41 +401,16 @@ class Plant:
             hs = min(hs, opts.h_max)
             if h - tau - hs < 1e-12 * h:  # avoid a sliver of a last substep
                 hs = h - tau
-            x = self._rk4(x, u, tau, hs, sol, active)
+            if sol is None:
+                x = _rk4(K, x, u, hs, 0.0, 0.0, 0.0, False, False)
+            else:
+                x = _rk4(K, x, u, hs, sol.forcing(tau), sol.forcing(tau + 0.5 * hs), sol.forcing(tau + hs),
+                         True, True)
             tau = h if hs == h - tau else tau + hs
             n += 1
             if n > opts.max_substeps:
                 raise RuntimeError(f"plant stepper exceeded {opts.max_substeps} substeps in a step of {h} s")
         if sol is not None:
-            x = self._project(x, *sol.at(h))
+            e1, e2 = sol.at(h)
+            x = _project(K, x, e1, e2)
         return x
-
-    def _project(self, x, e1: float, e2: float):
-        """Put (varphi, varphi_dot) on their closed-form values e(h), in the M_v metric.
-
-        The quadrature error of the forcing acts on v along w = M_v^{-1} a (and on q along
-        J_v^{-1} w); correcting along those directions removes it without touching the motion
-        the constraint does not see: v += w (e2 - a.v)/m_a, q += J_v^{-1} w (e1 - varphi)/m_a.
-        """
-        phi: float; phid: float; m_a: float
-        RT = pose_maps(x[3], x[4], x[5])
-        phi, phid, a, adv, w, m_a = self._constraint_terms(x, RT[0])
-        # q += J_v^{-1} w dq (a 12-vector step with a zero velocity part)
-        x = _axpy12(x, (e1 - phi) / m_a, q_dot_from_v(x, w, RT) + (0.0, 0.0, 0.0, 0.0, 0.0, 0.0))
-        # velocity correction at the corrected pose (a depends on q)
-        phi, phid, a, adv, w, m_a = self._constraint_terms(x, rotation(x[3], x[4], x[5]))
-        return _axpy12(x, (e2 - phid) / m_a, (0.0, 0.0, 0.0, 0.0, 0.0, 0.0) + w)
-
-    def _rk4(self, x, u, tau, hs, sol, active):
-        """One classical RK4 substep [tau, tau + hs] of the split system (forcing g(tau) known)."""
-        if sol is None:
-            g1 = g2 = g4 = None
-        else:
-            g1, g2, g4 = sol.forcing(tau), sol.forcing(tau + 0.5 * hs), sol.forcing(tau + hs)
-        rhs, terms = self._rhs, self._state_terms
-        hh = 0.5 * hs
-        k1 = rhs(terms(x), u, g1, active)[0]
-        k2 = rhs(terms(_axpy12(x, hh, k1)), u, g2, active)[0]
-        k3 = rhs(terms(_axpy12(x, hh, k2)), u, g2, active)[0]
-        k4 = rhs(terms(_axpy12(x, hs, k3)), u, g4, active)[0]
-        return _rk4_sum(x, hs / 6.0, k1, k2, k3, k4)

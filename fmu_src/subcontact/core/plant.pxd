@@ -1,0 +1,27 @@
+# Static types for compiling plant.py with Cython (subcontact.accel, docs/performance.md).
+# Ignored by pure Python; the .py file is the source of every formula.
+
+cimport cython
+
+from .contact cimport contact_geometry_cs
+from .dynamics cimport coriolis_vector, damping_vector, restoring_from_down
+from .kinematics cimport euler_rate_matrix_cs, mat3, q_dot_rt, rotation_cs, trig_cs, vec3, vec6, vec12
+
+ctypedef (double, double, double, double, double, double, double, double, double, double, double, double,
+          double, double) xdot14
+
+cpdef vec6 _mat6_vec(tuple M, vec6 v)
+cpdef (double, double, double, double, double, double, double) _w_ma(tuple MiA, vec6 a)
+
+@cython.locals(M=tuple, Mi=tuple, lin=vec6, quad=vec6, gcoef=(double, double, double, double), MiA=tuple,
+               n=vec3, r_c=vec3, R=mat3, v=vec6, qd=vec6)
+cpdef xdot14 _xdot(tuple K, vec12 x, vec6 u, double g, bint use_g, bint active)
+
+cpdef vec12 _axpy12(vec12 x, double h, xdot14 k)
+
+@cython.locals(k1=xdot14, k2=xdot14, k3=xdot14, k4=xdot14)
+cpdef vec12 _rk4(tuple K, vec12 x, vec6 u, double hs, double g1, double g2, double g4, bint use_g, bint active)
+
+@cython.locals(M=tuple, Mi=tuple, lin=vec6, quad=vec6, gcoef=(double, double, double, double), MiA=tuple,
+               n=vec3, r_c=vec3, R=mat3, v=vec6, P=double, D=double)
+cpdef vec12 _project(tuple K, vec12 x, double e1, double e2)
