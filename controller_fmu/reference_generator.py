@@ -52,9 +52,7 @@ class ReferenceGenerator(_slave.SubcontactSlave):
 
     def _compute(self):
         q_d, qd_d, lam_d = self.reference.evaluate(self._time)
-        v = self._vals
-        for i, val in zip(self._iout, q_d + qd_d + (lam_d,)):
-            v[i] = val
+        self.write(self._iout, q_d + qd_d + (lam_d,))
 
     def _advance(self, t, h):
         pass

@@ -71,10 +71,8 @@ class SubmarinePlant(_slave.SubcontactSlave):
 
     def _compute(self):
         x = self.x
-        vals = self._vals
-        q_dot, lam, varphi, F_c = self.plant.outputs(x, self._get_u(vals))
-        for i, val in zip(self._iout, x + q_dot + (lam, varphi) + F_c):
-            vals[i] = val
+        q_dot, lam, varphi, F_c = self.plant.outputs(x, self._get_u(self._vals))
+        self.write(self._iout, x + q_dot + (lam, varphi) + F_c)
 
     def _advance(self, t, h):
         x = self.plant.step(self.x, self._get_u(self._vals), h)

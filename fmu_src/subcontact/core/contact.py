@@ -28,7 +28,8 @@ from dataclasses import dataclass
 
 from .kinematics import pose_maps, rotation
 
-__all__ = ["Wall", "WallError", "CONTACT_MODES", "contact_geometry", "contact_geometry_cs", "J_varphi", "J_varphi_normalized"]
+__all__ = ["Wall", "WallError", "CONTACT_MODES", "contact_geometry", "contact_geometry_cs", "J_varphi",
+           "J_varphi_cs", "J_varphi_normalized", "J_varphi_normalized_cs"]
 
 #: "bilateral": the paper's holonomic constraint, always active (lambda of either sign);
 #: "unilateral": active only while touching (varphi <= 0) and compressive (lambda >= 0);
@@ -135,15 +136,21 @@ def J_varphi(wall: Wall, q, RT=None) -> tuple[float, ...]:
     """
     if RT is None:
         RT = pose_maps(q[3], q[4], q[5])
-    R, T = RT
-    _, _, a, _ = contact_geometry(wall, q, (0.0,) * 6, R)
+    return J_varphi_cs(wall.n, wall.d, wall.r_c, RT[0], RT[1])
+
+
+def J_varphi_cs(n, d: float, r_c, R, T):
+    """J_varphi on plain numbers, from the wall's n, d, r_c and R, T (row-major 9-tuples)."""
+    a0: float; a1: float; a2: float; m0: float; m1: float; m2: float; adv: float; phi: float; phid: float
+    cph: float; sph: float; sth: float; cth_sph: float; cth_cph: float
+    phi, phid, a0, a1, a2, m0, m1, m2, adv = contact_geometry_cs(n, d, r_c, 0.0, 0.0, 0.0,
+                                                                 (0.0, 0.0, 0.0, 0.0, 0.0, 0.0), R)
     # cos(phi) = T[4], sin(phi) = -T[5]; third row of R: (-sin(theta), cos(theta) sin(phi), cos(theta) cos(phi))
     cph, sph = T[4], -T[5]
     sth, cth_sph, cth_cph = -R[6], R[7], R[8]
-    m0, m1, m2 = a[3], a[4], a[5]
     # row vector (m0, m1, m2) times T^{-1} = [[1, 0, -sth], [0, cph, cth sph], [0, -sph, cth cph]]
     return (
-        wall.n[0], wall.n[1], wall.n[2],
+        n[0], n[1], n[2],
         m0,
         m1 * cph - m2 * sph,
         -m0 * sth + m1 * cth_sph + m2 * cth_cph,
@@ -152,6 +159,14 @@ def J_varphi(wall: Wall, q, RT=None) -> tuple[float, ...]:
 
 def J_varphi_normalized(wall: Wall, q, RT=None) -> tuple[float, ...]:
     """J = J_varphi / ||J_varphi||, the normalised Jacobian of eq. (9) used in Q = I - J^T J (20)."""
-    J = J_varphi(wall, q, RT)
-    norm = math.sqrt(J[0] * J[0] + J[1] * J[1] + J[2] * J[2] + J[3] * J[3] + J[4] * J[4] + J[5] * J[5])
-    return (J[0] / norm, J[1] / norm, J[2] / norm, J[3] / norm, J[4] / norm, J[5] / norm)
+    if RT is None:
+        RT = pose_maps(q[3], q[4], q[5])
+    return J_varphi_normalized_cs(wall.n, wall.d, wall.r_c, RT[0], RT[1])
+
+
+def J_varphi_normalized_cs(n, d: float, r_c, R, T):
+    """J_varphi_normalized on plain numbers (see J_varphi_cs)."""
+    j0: float; j1: float; j2: float; j3: float; j4: float; j5: float; norm: float
+    j0, j1, j2, j3, j4, j5 = J_varphi_cs(n, d, r_c, R, T)
+    norm = math.sqrt(j0 * j0 + j1 * j1 + j2 * j2 + j3 * j3 + j4 * j4 + j5 * j5)
+    return j0 / norm, j1 / norm, j2 / norm, j3 / norm, j4 / norm, j5 / norm

@@ -36,8 +36,8 @@ import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
-from .contact import J_varphi_normalized, Wall
-from .kinematics import map_u_q_to_u, pose_maps, q_dot_from_v
+from .contact import J_varphi_normalized_cs, Wall
+from .kinematics import map_u_q_rt, map_u_q_to_u, pose_maps, q_dot_from_v
 
 __all__ = [
     "SlidingPDGains",
@@ -223,24 +223,54 @@ class SlidingPD:
         """Control at sample t: returns (ControlOutput, state after committing this sample)."""
         g = self.gains
         q, v = meas.q, meas.v
-        RT = pose_maps(q[3], q[4], q[5])       # R and T at q, shared by (2), (8) and (35)
+        R, T = RT = pose_maps(q[3], q[4], q[5])       # R and T at q, shared by (2), (8) and (35)
         qe, qde, S_p0, S_qp = _errors(state, t, q, v, q_d, qd_d, g.alpha, g.sigma, RT)
         S_F, dt = _force_integral(state, t, meas.lam, lam_d)
-        S_qF = S_F  # S_dF = S_F(t0) exp(-eta (t - t0)) = 0 since S_F(t0) = 0, eqs. (28)-(29)
-        I_p = tuple([a + dt * _sgn(s) for a, s in zip(state.I_p, S_qp)])
-        I_F = state.I_F + dt * _sgn(S_qF)
-        gamma1, beta = g.gamma1, g.beta
-        S_vp = [s + gamma1 * i for s, i in zip(S_qp, I_p)]                 # (32)
-        S_vF = S_qF + g.gamma2 * I_F                                        # (33)
-        J = J_varphi_normalized(self.wall, q, RT)
-        JS = J[0] * S_vp[0] + J[1] * S_vp[1] + J[2] * S_vp[2] + J[3] * S_vp[3] + J[4] * S_vp[4] + J[5] * S_vp[5]
-        # s = Q S_vp - beta J^T S_vF  with Q = I - J^T J  (20), (31)
-        s = [sv - j * JS - beta * j * S_vF for sv, j in zip(S_vp, J)]
-        f = -lam_d + S_F + g.gamma2 * (math.tanh(g.mu * S_qF) + g.eta * I_F)
-        u_q = tuple([-kd * si + j * f for kd, si, j in zip(self._Kd, s, J)])  # (34)
-        u = map_u_q_to_u(q, u_q, RT)                                         # (35)
-        nxt = ControllerState(state.k + 1, t if state.k == 0 else state.t0, t, S_p0, S_F, I_p, I_F)
-        return ControlOutput(u, u_q, S_qp, S_qF), nxt
+        w = self.wall
+        r = _sliding_pd_cs(S_qp, state.I_p, state.I_F, S_F, dt, lam_d,
+                           J_varphi_normalized_cs(w.n, w.d, w.r_c, R, T), self._Kd,
+                           g.gamma1, g.gamma2, g.beta, g.mu, g.eta, R, T)
+        u, u_q, I_p = r[0:6], r[6:12], r[12:18]
+        nxt = ControllerState(state.k + 1, t if state.k == 0 else state.t0, t, S_p0, S_F, I_p, r[18])
+        return ControlOutput(u, u_q, S_qp, S_F), nxt
+
+
+def _sliding_pd_cs(S_qp, I_p0, I_F0: float, S_F: float, dt: float, lam_d: float, J, Kd, gamma1: float,
+                   gamma2: float, beta: float, mu: float, eta: float, R, T):
+    """The sliding PD's arithmetic on plain numbers, eqs. (29)-(35): (u (6), u_q (6), I_p (6), I_F).
+
+    S_qF = S_F (S_dF = S_F(t0) exp(-eta (t - t0)) = 0 since S_F(t0) = 0, eqs. (28)-(29));
+    I_p = I_p0 + dt sgn(S_qp), I_F = I_F0 + dt sgn(S_qF); S_vp = S_qp + gamma1 I_p (32),
+    S_vF = S_qF + gamma2 I_F (33); s = Q S_vp - beta J^T S_vF with Q = I - J^T J (20), (31);
+    u_q = -K_d s + J^T (-lambda_d + S_F + gamma2 (tanh(mu S_qF) + eta I_F)) (34); u = J_v^{-T} u_q (35).
+    """
+    s0: float; s1: float; s2: float; s3: float; s4: float; s5: float
+    i0: float; i1: float; i2: float; i3: float; i4: float; i5: float
+    j0: float; j1: float; j2: float; j3: float; j4: float; j5: float
+    k0: float; k1: float; k2: float; k3: float; k4: float; k5: float
+    I_F: float; S_vF: float; JS: float; f: float
+    u0: float; u1: float; u2: float; u3: float; u4: float; u5: float
+    s0, s1, s2, s3, s4, s5 = S_qp
+    i0, i1, i2, i3, i4, i5 = I_p0
+    i0, i1, i2 = i0 + dt * _sgn(s0), i1 + dt * _sgn(s1), i2 + dt * _sgn(s2)
+    i3, i4, i5 = i3 + dt * _sgn(s3), i4 + dt * _sgn(s4), i5 + dt * _sgn(s5)
+    I_F = I_F0 + dt * _sgn(S_F)
+    j0, j1, j2, j3, j4, j5 = J
+    k0, k1, k2, k3, k4, k5 = Kd
+    # S_vp; then s = S_vp - J (J.S_vp) - beta J S_vF in u_q
+    s0, s1, s2 = s0 + gamma1 * i0, s1 + gamma1 * i1, s2 + gamma1 * i2
+    s3, s4, s5 = s3 + gamma1 * i3, s4 + gamma1 * i4, s5 + gamma1 * i5
+    S_vF = S_F + gamma2 * I_F
+    JS = j0 * s0 + j1 * s1 + j2 * s2 + j3 * s3 + j4 * s4 + j5 * s5
+    f = -lam_d + S_F + gamma2 * (math.tanh(mu * S_F) + eta * I_F)
+    u0 = -k0 * (s0 - j0 * JS - beta * j0 * S_vF) + j0 * f
+    u1 = -k1 * (s1 - j1 * JS - beta * j1 * S_vF) + j1 * f
+    u2 = -k2 * (s2 - j2 * JS - beta * j2 * S_vF) + j2 * f
+    u3 = -k3 * (s3 - j3 * JS - beta * j3 * S_vF) + j3 * f
+    u4 = -k4 * (s4 - j4 * JS - beta * j4 * S_vF) + j4 * f
+    u5 = -k5 * (s5 - j5 * JS - beta * j5 * S_vF) + j5 * f
+    k0, k1, k2, k3, k4, k5 = map_u_q_rt(R, T, (u0, u1, u2, u3, u4, u5))     # u (35)
+    return k0, k1, k2, k3, k4, k5, u0, u1, u2, u3, u4, u5, i0, i1, i2, i3, i4, i5, I_F
 
 
 class PD:

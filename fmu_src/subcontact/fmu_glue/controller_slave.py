@@ -88,8 +88,7 @@ class ControllerSlave(SubcontactSlave):
         meas = Measurement(self._get_q(v), self._get_v(v), v[self._ilam])
         out, nxt = self.law.output(self.state, self._time, meas, self._get_qd(v), self._get_qdd(v),
                                    v[self._ilamd])
-        for i, val in zip(self._iout, out.u + out.S_qp + (out.S_qF,)):
-            v[i] = val
+        self.write(self._iout, out.u + out.S_qp + (out.S_qF,))
         self._pending = (self._time, nxt)
 
     def _advance(self, t, h):

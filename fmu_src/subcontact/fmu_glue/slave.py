@@ -121,6 +121,12 @@ class SubcontactSlave(Fmi2Slave):
         for n, x in zip(names, values):
             vals[idx[n]] = x
 
+    def write(self, indices, values):
+        """vals[indices[j]] = values[j]: a shell's outputs into the value list (compiled with the glue)."""
+        vals = self._vals
+        for i, x in zip(indices, values):
+            vals[i] = x
+
     def _set_one(self, i, x):
         self._vals[i] = x
         self._dirty = True
