@@ -41,6 +41,7 @@ COMPILED_MODULES = (
     "core/reference.py",
     "fmu_glue/slave.py",
     "fmu_glue/controller_slave.py",
+    "fmu_glue/plant_slave.py",
 )
 #: bumped when the compile recipe changes (part of the cache key)
 RECIPE = "1"

@@ -39,6 +39,16 @@ from typing import NamedTuple
 from .contact import J_varphi_normalized_cs, Wall
 from .kinematics import map_u_q_rt, map_u_q_to_u, pose_maps, q_dot_from_v
 
+try:
+    import cython
+except ImportError:  # pure Python without Cython installed
+    from . import _cython_pure as cython
+
+if cython.compiled:  # the C library's functions: the same libm calls as Python's math module
+    from cython.cimports.libc.math import exp, tanh
+else:
+    from math import exp, tanh
+
 __all__ = [
     "SlidingPDGains",
     "PDGains",
@@ -188,7 +198,7 @@ def _errors(state: ControllerState, t: float, q, v, q_d, qd_d, alpha: float, sig
         decay = 1.0
     else:
         S_p0 = state.S_p0
-        decay = math.exp(-alpha * (t - state.t0))
+        decay = exp(-alpha * (t - state.t0))
     r0, r1, r2, r3, r4, r5 = S_p0
     qe = (e0, e1, e2, e3, e4, e5)
     qde = (f0, f1, f2, f3, f4, f5)
@@ -262,7 +272,7 @@ def _sliding_pd_cs(S_qp, I_p0, I_F0: float, S_F: float, dt: float, lam_d: float,
     s3, s4, s5 = s3 + gamma1 * i3, s4 + gamma1 * i4, s5 + gamma1 * i5
     S_vF = S_F + gamma2 * I_F
     JS = j0 * s0 + j1 * s1 + j2 * s2 + j3 * s3 + j4 * s4 + j5 * s5
-    f = -lam_d + S_F + gamma2 * (math.tanh(mu * S_F) + eta * I_F)
+    f = -lam_d + S_F + gamma2 * (tanh(mu * S_F) + eta * I_F)
     u0 = -k0 * (s0 - j0 * JS - beta * j0 * S_vF) + j0 * f
     u1 = -k1 * (s1 - j1 * JS - beta * j1 * S_vF) + j1 * f
     u2 = -k2 * (s2 - j2 * JS - beta * j2 * S_vF) + j2 * f

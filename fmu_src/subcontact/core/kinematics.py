@@ -13,9 +13,17 @@ arrays for tests and analysis.
 
 from __future__ import annotations
 
-from math import cos, sin, tan
-
 import numpy as np
+
+try:
+    import cython
+except ImportError:  # pure Python without Cython installed
+    from . import _cython_pure as cython
+
+if cython.compiled:  # the C library's functions: the same libm calls as Python's math module
+    from cython.cimports.libc.math import cos, sin, tan
+else:
+    from math import cos, sin, tan
 
 __all__ = [
     "rotation",

@@ -25,3 +25,14 @@ cpdef vec12 _rk4(tuple K, vec12 x, vec6 u, double hs, double g1, double g2, doub
 @cython.locals(M=tuple, Mi=tuple, lin=vec6, quad=vec6, gcoef=(double, double, double, double), MiA=tuple,
                n=vec3, r_c=vec3, R=mat3, v=vec6, P=double, D=double)
 cpdef vec12 _project(tuple K, vec12 x, double e1, double e2)
+
+cdef class ConstraintErrorSolution:
+    cdef public int kind
+    cdef public double P, D, s1, s2, c1, c2, rate
+    cpdef (double, double) at(self, double tau)
+    cpdef double forcing(self, double tau)
+    cpdef double max_substep(self, double tau, double tol, double kappa)
+
+@cython.locals(M=tuple, Mi=tuple, lin=object, quad=object, gcoef=object, MiA=tuple, n=vec3, r_c=vec3,
+               P=object, D=object)
+cpdef (double, double, double) _constraint_error(tuple K, vec12 x)

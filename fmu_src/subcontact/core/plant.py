@@ -34,6 +34,16 @@ from .dynamics import coriolis_vector, damping_vector, restoring_coefficients, r
 from .kinematics import euler_rate_matrix_cs, q_dot_rt, rotation, rotation_cs, trig_cs
 from .vehicle import VehicleParams, skew
 
+try:
+    import cython
+except ImportError:  # pure Python without Cython installed
+    from . import _cython_pure as cython
+
+if cython.compiled:  # the C library's functions: the same libm calls as Python's math module
+    from cython.cimports.libc.math import cos, exp, sin
+else:
+    from math import cos, exp, sin
+
 __all__ = ["Plant", "StepperOptions", "ConstraintErrorSolution"]
 
 
@@ -53,72 +63,83 @@ class StepperOptions:
     max_substeps: int = 100000
 
 
-class ConstraintErrorSolution:
-    """Closed-form solution e(tau) of e1'' + D e1' + P e1 = 0 from e(0) = (e1, e2) (eq. (17))."""
+#: kinds of root pair of s^2 + D s + P = 0 (ConstraintErrorSolution.kind)
+FREE, REAL, COMPLEX, REPEATED = 0, 1, 2, 3
 
-    __slots__ = ("kind", "s", "c", "P", "D", "rates")
+
+class ConstraintErrorSolution:
+    """Closed-form solution e(tau) of e1'' + D e1' + P e1 = 0 from e(0) = (e1, e2) (eq. (17)).
+
+    kind REAL: e1 = c1 exp(s1 tau) + c2 exp(s2 tau); COMPLEX: e1 = exp(s1 tau) (c1 cos(s2 tau)
+    + c2 sin(s2 tau)) with (s1, s2) = (sigma, omega); REPEATED: e1 = (c1 + c2 tau) exp(s1 tau);
+    FREE (P = D = 0): e1 = c1 + c2 tau. ``rate`` is the mode's |s| (REAL: that of s2).
+    """
 
     def __init__(self, P: float, D: float, e1: float, e2: float):
+        disc: float = D * D - 4.0 * P
+        scale: float = max(D * D, 4.0 * P, 1e-300)
+        r: float
         self.P, self.D = P, D
-        disc = D * D - 4.0 * P
-        scale = max(D * D, 4.0 * P, 1e-300)
         if P == 0.0 and D == 0.0:
-            self.kind, self.s, self.c, self.rates = "free", (), (e1, e2), ()
+            self.kind, self.s1, self.s2, self.c1, self.c2, self.rate = FREE, 0.0, 0.0, e1, e2, 0.0
         elif disc > 1e-12 * scale:
             r = math.sqrt(disc)
-            s1, s2 = (-D + r) / 2.0, (-D - r) / 2.0
-            c2 = (e2 - s1 * e1) / (s2 - s1)
-            c1 = e1 - c2
-            self.kind, self.s, self.c = "real", (s1, s2), (c1, c2)
-            self.rates = (abs(s1), abs(s2))
+            self.s1, self.s2 = (-D + r) / 2.0, (-D - r) / 2.0
+            self.c2 = (e2 - self.s1 * e1) / (self.s2 - self.s1)
+            self.c1 = e1 - self.c2
+            self.kind, self.rate = REAL, abs(self.s2)
         elif disc < -1e-12 * scale:
-            sig, om = -D / 2.0, math.sqrt(-disc) / 2.0
-            self.kind, self.s, self.c = "complex", (sig, om), (e1, (e2 - sig * e1) / om)
-            self.rates = (math.sqrt(P),)
+            self.s1, self.s2 = -D / 2.0, math.sqrt(-disc) / 2.0
+            self.kind, self.c1, self.c2, self.rate = COMPLEX, e1, (e2 - self.s1 * e1) / self.s2, math.sqrt(P)
         else:
-            s = -D / 2.0
-            self.kind, self.s, self.c = "repeated", (s,), (e1, e2 - s * e1)
-            self.rates = (abs(s),)
+            self.s1 = self.s2 = -D / 2.0
+            self.kind, self.c1, self.c2, self.rate = REPEATED, e1, e2 - self.s1 * e1, abs(self.s1)
 
-    def at(self, tau: float) -> tuple[float, float]:
+    def at(self, tau: float):
         """(e1, e2) = (varphi, varphi_dot) at tau."""
-        s1: float; s2: float; c1: float; c2: float; x1: float; x2: float; ex: float; co: float; si: float
+        s1: float = self.s1
+        s2: float = self.s2
+        c1: float = self.c1
+        c2: float = self.c2
+        x1: float; x2: float; ex: float; co: float; si: float
         k = self.kind
-        c1, c2 = self.c
-        if k == "real":
-            s1, s2 = self.s
-            x1 = c1 * math.exp(s1 * tau)
-            x2 = c2 * math.exp(s2 * tau)
+        if k == REAL:
+            x1 = c1 * exp(s1 * tau)
+            x2 = c2 * exp(s2 * tau)
             return x1 + x2, s1 * x1 + s2 * x2
-        if k == "complex":
-            s1, s2 = self.s           # sigma, omega
-            ex, co, si = math.exp(s1 * tau), math.cos(s2 * tau), math.sin(s2 * tau)
+        if k == COMPLEX:
+            ex, co, si = exp(s1 * tau), cos(s2 * tau), sin(s2 * tau)
             x1 = ex * (c1 * co + c2 * si)
             return x1, s1 * x1 + ex * s2 * (-c1 * si + c2 * co)
-        if k == "repeated":
-            (s1,) = self.s
-            ex = math.exp(s1 * tau)
+        if k == REPEATED:
+            ex = exp(s1 * tau)
             return (c1 + c2 * tau) * ex, (c2 + s1 * (c1 + c2 * tau)) * ex
         return c1 + c2 * tau, c2
 
     def forcing(self, tau: float) -> float:
         """g(tau) = e1''(tau) = -D e2 - P e1: the stabilisation term of (18) along the solution."""
-        e1: float; e2: float; D: float = self.D; P: float = self.P
+        e1: float; e2: float
         e1, e2 = self.at(tau)
-        return -D * e2 - P * e1
+        return -self.D * e2 - self.P * e1
 
-    def mode_strengths(self, tau: float) -> list[tuple[float, float]]:
-        """[(|contribution to e1''| in m/s^2, rate |s| in 1/s)] per mode at tau."""
-        s1: float; s2: float; c1: float; c2: float
+    def max_substep(self, tau: float, tol: float, kappa: float) -> float:
+        """The longest substep that resolves every mode still significant at tau: kappa / |s| for each
+        mode whose contribution to e1'' exceeds tol (m/s^2); inf when none does."""
+        s1: float = self.s1
+        s2: float = self.s2
+        e1: float; e2: float
+        h: float = math.inf
         k = self.kind
-        if k == "real":
-            (s1, s2), (c1, c2) = self.s, self.c
-            return [(abs(c1 * s1 * s1) * math.exp(s1 * tau), -s1),
-                    (abs(c2 * s2 * s2) * math.exp(s2 * tau), -s2)]
-        if k in ("complex", "repeated"):
+        if k == REAL:
+            if abs(self.c1 * s1 * s1) * exp(s1 * tau) > tol:
+                h = kappa / -s1
+            if abs(self.c2 * s2 * s2) * exp(s2 * tau) > tol:
+                h = min(h, kappa / -s2)
+        elif k != FREE:
             e1, e2 = self.at(tau)
-            return [(self.P * abs(e1) + self.D * abs(e2), self.rates[0])]
-        return []
+            if self.P * abs(e1) + self.D * abs(e2) > tol:
+                h = kappa / self.rate
+        return h
 
 
 # ----------------------------------------------------------------------------------------------
@@ -288,6 +309,18 @@ def _project(K, x, e1: float, e2: float):
             x6 + dv * w0, x7 + dv * w1, x8 + dv * w2, x9 + dv * w3, x10 + dv * w4, x11 + dv * w5)
 
 
+def _constraint_error(K, x):
+    """(varphi, varphi_dot, m_a) at x (eqs. (6), (8), (18))."""
+    a0: float; a1: float; a2: float; a3: float; a4: float; a5: float
+    phi: float; phid: float; adv: float; d: float
+    cph: float; sph: float; cth: float; sth: float; cps: float; sps: float; tth: float
+    M, Mi, lin, quad, gcoef, MiA, n, d, r_c, P, D = K
+    cph, sph, cth, sth, cps, sps, tth = trig_cs(x[3], x[4], x[5])
+    phi, phid, a0, a1, a2, a3, a4, a5, adv = contact_geometry_cs(
+        n, d, r_c, x[0], x[1], x[2], (x[6], x[7], x[8], x[9], x[10], x[11]), rotation_cs(cph, sph, cth, sth, cps, sps))
+    return phi, phid, _w_ma(MiA, (a0, a1, a2, a3, a4, a5))[6]
+
+
 class Plant:
     """Constrained 6-DOF vehicle (paper Sec. 2). Pure: no FMI, no I/O, no hidden state.
 
@@ -382,22 +415,21 @@ class Plant:
         active = self._is_active(x, u)
         opts = self.options
         K = self._K
+        tol: float = 0.0
         if not active:
             sol = None
         else:
-            e1, e2, a, _ = contact_geometry(self.wall, x, x[6:12])
+            e1, e2, m_a = _constraint_error(K, x)
             sol = ConstraintErrorSolution(self._P, self._D, e1, e2)
             # mode strength in lambda units (N): |e1'' contribution| / m_a
-            tol = opts.force_tol * _w_ma(K[5], a)[6]
+            tol = opts.force_tol * m_a
         tau: float = 0.0
         hs: float
         n = 0
         while tau < h:
             hs = h - tau
             if sol is not None:
-                for strength, rate in sol.mode_strengths(tau):
-                    if strength > tol:
-                        hs = min(hs, opts.kappa / rate)
+                hs = min(hs, sol.max_substep(tau, tol, opts.kappa))
             hs = min(hs, opts.h_max)
             if h - tau - hs < 1e-12 * h:  # avoid a sliver of a last substep
                 hs = h - tau

@@ -1,0 +1,8 @@
+"""Stand-in for the ``cython`` module where Cython is not installed (docs/performance.md).
+
+The core's hot modules ask one thing of it, ``cython.compiled``: False when they run as pure Python;
+True, decided at compile time, in the extension modules the FMU build makes from the same files,
+which then take the elementary functions from C's libm (the same functions Python's math calls).
+"""
+
+compiled = False

@@ -1,0 +1,88 @@
+"""Shared FMI glue of the SubmarinePlant FMU: parameters -> core Plant, inputs -> step, outputs.
+
+Adds no algorithm (the plant is ``subcontact.core.plant.Plant``); lives here rather than in the shell so
+that it is compiled with the rest of the glue (subcontact.accel).
+"""
+
+from __future__ import annotations
+
+import math
+import operator
+
+from ..core.contact import Wall, WallError
+from ..core.plant import Plant
+from ..core.vehicle import VehicleError, vehicle_from_flat
+from .slave import FmuDivergedError, FmuParameterError, SubcontactSlave
+from .specs import CONTACT_MODE_CODES, Q_NAMES, U_NAMES, V_NAMES, fmu_wall_message
+
+__all__ = ["PlantSlave"]
+
+_MODES = {code: name for name, code in CONTACT_MODE_CODES.items()}
+#: 89 deg: the roll-pitch-yaw representation is singular at 90 deg
+_THETA_MAX = math.radians(89.0)
+
+
+class PlantSlave(SubcontactSlave):
+    """The constrained vehicle as an FMU: the state x = (q, v) advances by Plant.step with u held."""
+
+    def _configure(self):
+        flat = {s.name[len("vehicle."):]: self._vals[i] for i, s in enumerate(self._specs)
+                if s.name.startswith("vehicle.")}
+        try:
+            veh = vehicle_from_flat(flat, name="FMU parameters", source="vehicle.* parameters")
+        except VehicleError as exc:
+            raise FmuParameterError(str(exc).replace("'", "'vehicle.", 1)) from None
+        mode = self.value("wall.mode")
+        if mode not in _MODES:
+            raise FmuParameterError(f"'wall.mode' must be 0, 1 or 2, got {mode!r}")
+        try:
+            wall = Wall(n=self.values(("wall.n.x", "wall.n.y", "wall.n.z")), d=self.value("wall.d"),
+                        r_c=self.values(("wall.r_c.x", "wall.r_c.y", "wall.r_c.z")),
+                        P=self.value("wall.P"), D=self.value("wall.D"), mode=_MODES[mode])
+        except WallError as exc:
+            raise FmuParameterError(fmu_wall_message(exc)) from None
+        x_names = [s.name for s in self._specs if s.name.startswith(("q0.", "v0."))]
+        x0 = self.values(x_names)
+        for name, x in zip(x_names, x0):
+            if not _finite(x):
+                raise FmuParameterError(f"initial state '{name}' must be finite, got {x!r}")
+        if abs(self.value("q0.theta")) >= _THETA_MAX:
+            raise FmuParameterError(f"'q0.theta' = {self.value('q0.theta')!r} rad: the pitch must be within "
+                                    f"+-89 deg (the roll-pitch-yaw singularity is at 90 deg)")
+        self.plant = Plant(veh, wall)
+        idx = self._index
+        self._get_u = operator.itemgetter(*[idx[f"u.{n}"] for n in U_NAMES])   # vals -> the input tuple u
+        self._iout = ([idx[f"q.{n}"] for n in Q_NAMES] + [idx[f"v.{n}"] for n in V_NAMES]
+                      + [idx[f"q_dot.{n}"] for n in Q_NAMES] + [idx["lambda"], idx["varphi"]]
+                      + [idx[f"F_c.{c}"] for c in ("fx", "fy", "fz", "mx", "my", "mz")])
+        if not hasattr(self, "x"):
+            self.x = tuple(float(c) for c in x0)
+
+    def exit_initialization_mode(self):
+        if hasattr(self, "x"):
+            del self.x  # re-read q0, v0
+        return super().exit_initialization_mode()
+
+    def _compute(self):
+        x = self.x
+        q_dot, lam, varphi, F_c = self.plant.outputs(x, self._get_u(self._vals))
+        self.write(self._iout, x + q_dot + (lam, varphi) + F_c)
+
+    def _advance(self, t, h):
+        x = self.plant.step(self.x, self._get_u(self._vals), h)
+        if not math.isfinite(sum(x)):
+            raise FmuDivergedError(
+                "the state is no longer finite (q, v = " + ", ".join(f"{c:.3g}" for c in x) + "); a too large "
+                "communication step for the controller's gains, or an unbounded input, is the usual cause")
+        self.x = x
+
+    def _hidden_state(self):
+        return {"x": list(self.x)} if hasattr(self, "x") else {}
+
+    def _restore_hidden_state(self, state):
+        if "x" in state:
+            self.x = tuple(state["x"])
+
+
+def _finite(x) -> bool:
+    return isinstance(x, (int, float)) and math.isfinite(x)
