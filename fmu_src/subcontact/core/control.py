@@ -37,7 +37,7 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 from .contact import J_varphi_normalized_cs, Wall
-from .kinematics import map_u_q_rt, map_u_q_to_u, pose_maps, q_dot_from_v
+from .kinematics import euler_rate_matrix_cs, map_u_q_rt, map_u_q_to_u, pose_maps, q_dot_rt, rotation_cs, trig_cs
 
 try:
     import cython
@@ -178,33 +178,41 @@ def _sgn(x: float) -> float:
 
 def _errors(state: ControllerState, t: float, q, v, q_d, qd_d, alpha: float, sigma: float, RT=None):
     """(q~, q~dot, S_p0, S_qp) at sample time t (eqs. (24)-(26)); RT = pose_maps(q) if known."""
+    if RT is None:
+        RT = pose_maps(q[3], q[4], q[5])
+    first = state.k == 0
+    r = _errors_cs(q, v, q_d, qd_d, RT[0], RT[1], state.S_p0, first,
+                   1.0 if first else exp(-alpha * (t - state.t0)), sigma)
+    return r[0:6], r[6:12], r[12:18], r[18:24]
+
+
+def _errors_cs(q, v, q_d, qd_d, R, T, S_p0, first: bool, decay: float, sigma: float):
+    """Eqs. (24)-(26) on plain numbers: (q~, q~dot, S_p(t0), S_qp), 6 numbers each.
+
+    S_p0: the stored S_p(t0); at the first sample (first, decay = 1) it is this sample's S_p, so S_qp = 0.
+    decay = exp(-alpha (t - t0)).
+    """
     # typed locals: C doubles when the module is compiled (docs/performance.md), plain floats otherwise
     q0: float; q1: float; q2: float; q3: float; q4: float; q5: float
     r0: float; r1: float; r2: float; r3: float; r4: float; r5: float
     e0: float; e1: float; e2: float; e3: float; e4: float; e5: float
     f0: float; f1: float; f2: float; f3: float; f4: float; f5: float
     p0: float; p1: float; p2: float; p3: float; p4: float; p5: float
-    decay: float
     q0, q1, q2, q3, q4, q5 = q
     r0, r1, r2, r3, r4, r5 = q_d
-    e0, e1, e2, e3, e4, e5 = q0 - r0, q1 - r1, q2 - r2, q3 - r3, q4 - r4, q5 - r5
-    q0, q1, q2, q3, q4, q5 = q_dot_from_v(q, v, RT)
+    e0, e1, e2, e3, e4, e5 = q0 - r0, q1 - r1, q2 - r2, q3 - r3, q4 - r4, q5 - r5     # q~
+    q0, q1, q2, q3, q4, q5 = q_dot_rt(R, T, v)
     r0, r1, r2, r3, r4, r5 = qd_d
     f0, f1, f2, f3, f4, f5 = q0 - r0, q1 - r1, q2 - r2, q3 - r3, q4 - r4, q5 - r5     # q~dot
     p0, p1, p2, p3, p4, p5 = (f0 + sigma * e0, f1 + sigma * e1, f2 + sigma * e2, f3 + sigma * e3,
                               f4 + sigma * e4, f5 + sigma * e5)                     # S_p (24)
-    if state.k == 0:
-        S_p0 = (p0, p1, p2, p3, p4, p5)
-        decay = 1.0
+    if first:
+        r0, r1, r2, r3, r4, r5 = p0, p1, p2, p3, p4, p5
     else:
-        S_p0 = state.S_p0
-        decay = exp(-alpha * (t - state.t0))
-    r0, r1, r2, r3, r4, r5 = S_p0
-    qe = (e0, e1, e2, e3, e4, e5)
-    qde = (f0, f1, f2, f3, f4, f5)
-    S_qp = (p0 - decay * r0, p1 - decay * r1, p2 - decay * r2, p3 - decay * r3, p4 - decay * r4,
-            p5 - decay * r5)                                                        # (25), (26)
-    return qe, qde, S_p0, S_qp
+        r0, r1, r2, r3, r4, r5 = S_p0
+    return (e0, e1, e2, e3, e4, e5, f0, f1, f2, f3, f4, f5, r0, r1, r2, r3, r4, r5,
+            p0 - decay * r0, p1 - decay * r1, p2 - decay * r2, p3 - decay * r3, p4 - decay * r4,
+            p5 - decay * r5)                                                        # S_qp (25), (26)
 
 
 def _force_integral(state: ControllerState, t: float, lam: float, lam_d: float) -> tuple[float, float]:
@@ -224,6 +232,8 @@ class SlidingPD:
         self.gains = gains
         self.wall = wall
         self._Kd = gains.K_d
+        g = gains
+        self._K = (wall.n, wall.d, wall.r_c, self._Kd, g.sigma, g.gamma1, g.gamma2, g.beta, g.mu, g.eta)
 
     @staticmethod
     def initial_state() -> ControllerState:
@@ -231,18 +241,32 @@ class SlidingPD:
 
     def output(self, state: ControllerState, t: float, meas: Measurement, q_d, qd_d, lam_d: float):
         """Control at sample t: returns (ControlOutput, state after committing this sample)."""
-        g = self.gains
-        q, v = meas.q, meas.v
-        R, T = RT = pose_maps(q[3], q[4], q[5])       # R and T at q, shared by (2), (8) and (35)
-        qe, qde, S_p0, S_qp = _errors(state, t, q, v, q_d, qd_d, g.alpha, g.sigma, RT)
+        first = state.k == 0
         S_F, dt = _force_integral(state, t, meas.lam, lam_d)
-        w = self.wall
-        r = _sliding_pd_cs(S_qp, state.I_p, state.I_F, S_F, dt, lam_d,
-                           J_varphi_normalized_cs(w.n, w.d, w.r_c, R, T), self._Kd,
-                           g.gamma1, g.gamma2, g.beta, g.mu, g.eta, R, T)
-        u, u_q, I_p = r[0:6], r[6:12], r[12:18]
-        nxt = ControllerState(state.k + 1, t if state.k == 0 else state.t0, t, S_p0, S_F, I_p, r[18])
-        return ControlOutput(u, u_q, S_qp, S_F), nxt
+        r = _sliding_pd_sample(self._K, meas.q, meas.v, q_d, qd_d, lam_d, state.S_p0, first,
+                               1.0 if first else exp(-self.gains.alpha * (t - state.t0)),
+                               state.I_p, state.I_F, S_F, dt)
+        # r = (u, u_q, S_qp, S_p(t0), I_p, I_F); _make builds the named tuples without a Python frame
+        nxt = ControllerState._make((state.k + 1, t if first else state.t0, t, r[18:24], S_F, r[24:30], r[30]))
+        return ControlOutput._make((r[0:6], r[6:12], r[12:18], S_F)), nxt
+
+
+def _sliding_pd_sample(K, q, v, q_d, qd_d, lam_d: float, S_p0, first: bool, decay: float, I_p, I_F: float,
+                       S_F: float, dt: float):
+    """One sample of the sliding PD on plain numbers, eqs. (20)-(35): (u, u_q, S_qp, S_p(t0), I_p) (6
+    numbers each) and I_F. K = (n, d, r_c, K_d, sigma, gamma1, gamma2, beta, mu, eta), SlidingPD._K."""
+    cph: float; sph: float; cth: float; sth: float; cps: float; sps: float; tth: float
+    d: float; sigma: float; gamma1: float; gamma2: float; beta: float; mu: float; eta: float
+    n, d, r_c, Kd, sigma, gamma1, gamma2, beta, mu, eta = K
+    cph, sph, cth, sth, cps, sps, tth = trig_cs(q[3], q[4], q[5])
+    R = rotation_cs(cph, sph, cth, sth, cps, sps)          # R and T at q, shared by (2), (8) and (35)
+    T = euler_rate_matrix_cs(cph, sph, cth, tth)
+    e = _errors_cs(q, v, q_d, qd_d, R, T, S_p0, first, decay, sigma)
+    s = _sliding_pd_cs((e[18], e[19], e[20], e[21], e[22], e[23]), I_p, I_F, S_F, dt, lam_d,
+                       J_varphi_normalized_cs(n, d, r_c, R, T), Kd, gamma1, gamma2, beta, mu, eta, R, T)
+    return (s[0], s[1], s[2], s[3], s[4], s[5], s[6], s[7], s[8], s[9], s[10], s[11],
+            e[18], e[19], e[20], e[21], e[22], e[23], e[12], e[13], e[14], e[15], e[16], e[17],
+            s[12], s[13], s[14], s[15], s[16], s[17], s[18])
 
 
 def _sliding_pd_cs(S_qp, I_p0, I_F0: float, S_F: float, dt: float, lam_d: float, J, Kd, gamma1: float,

@@ -36,3 +36,9 @@ cdef class ConstraintErrorSolution:
 @cython.locals(M=tuple, Mi=tuple, lin=object, quad=object, gcoef=object, MiA=tuple, n=vec3, r_c=vec3,
                P=object, D=object)
 cpdef (double, double, double) _constraint_error(tuple K, vec12 x)
+
+cpdef vec6 _wrench(tuple K, vec12 x, double lam)
+cpdef vec6 _wrench_R(vec3 n, vec3 r_c, mat3 R, double lam)
+
+@cython.locals(sol=ConstraintErrorSolution, n=int, max_substeps=int)
+cpdef vec12 _step(tuple K, tuple S, vec12 x, vec6 u, double h, bint active)

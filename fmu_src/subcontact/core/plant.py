@@ -309,6 +309,27 @@ def _project(K, x, e1: float, e2: float):
             x6 + dv * w0, x7 + dv * w1, x8 + dv * w2, x9 + dv * w3, x10 + dv * w4, x11 + dv * w5)
 
 
+def _wrench(K, x, lam: float):
+    """F_c^(0) at x for the contact force lam (eq. (9)); see Plant.contact_wrench_inertial."""
+    cph: float; sph: float; cth: float; sth: float; cps: float; sps: float; tth: float
+    cph, sph, cth, sth, cps, sps, tth = trig_cs(x[3], x[4], x[5])
+    return _wrench_R(K[6], K[8], rotation_cs(cph, sph, cth, sth, cps, sps), lam)
+
+
+def _wrench_R(n, r_c, R, lam: float):
+    """F_c^(0) = (n lambda, (R r_c) x n lambda) from the wall's n, r_c and R (row-major 9-tuple)."""
+    nx: float; ny: float; nz: float; cx: float; cy: float; cz: float
+    r0: float; r1: float; r2: float; r3: float; r4: float; r5: float; r6: float; r7: float; r8: float
+    nx, ny, nz = n
+    cx, cy, cz = r_c
+    r0, r1, r2, r3, r4, r5, r6, r7, r8 = R
+    rx = r0 * cx + r1 * cy + r2 * cz
+    ry = r3 * cx + r4 * cy + r5 * cz
+    rz = r6 * cx + r7 * cy + r8 * cz
+    return (nx * lam, ny * lam, nz * lam,
+            (ry * nz - rz * ny) * lam, (rz * nx - rx * nz) * lam, (rx * ny - ry * nx) * lam)
+
+
 def _constraint_error(K, x):
     """(varphi, varphi_dot, m_a) at x (eqs. (6), (8), (18))."""
     a0: float; a1: float; a2: float; a3: float; a4: float; a5: float
@@ -347,6 +368,8 @@ class Plant:
                    tuple(vehicle.damping_linear), tuple(vehicle.damping_quadratic),
                    restoring_coefficients(vehicle.weight, vehicle.buoyancy, vehicle.r_g, vehicle.r_b),
                    tuple(float(x) for x in (self.M_inv @ A).ravel()), wall.n, wall.d, wall.r_c, wall.P, wall.D)
+        opts = self.options
+        self._S = (opts.kappa, opts.force_tol, opts.h_max, opts.max_substeps)
         self._P, self._D = wall.P, wall.D
         self._mode = wall.mode
 
@@ -384,18 +407,9 @@ class Plant:
 
     def contact_wrench_inertial(self, x, lam: float, R=None) -> tuple[float, ...]:
         """F_c^(0) = (n lambda, (R r_c) x n lambda), the wall's wrench on the vehicle in NED (eq. (9))."""
-        nx: float; ny: float; nz: float; cx: float; cy: float; cz: float
-        r0: float; r1: float; r2: float; r3: float; r4: float; r5: float; r6: float; r7: float; r8: float
-        nx, ny, nz = self.wall.n
         if R is None:
             R = rotation(x[3], x[4], x[5])
-        cx, cy, cz = self.wall.r_c
-        r0, r1, r2, r3, r4, r5, r6, r7, r8 = R
-        rx = r0 * cx + r1 * cy + r2 * cz
-        ry = r3 * cx + r4 * cy + r5 * cz
-        rz = r6 * cx + r7 * cy + r8 * cz
-        return (nx * lam, ny * lam, nz * lam,
-                (ry * nz - rz * ny) * lam, (rz * nx - rx * nz) * lam, (rx * ny - ry * nx) * lam)
+        return _wrench_R(self.wall.n, self.wall.r_c, R, lam)
 
     def outputs(self, x, u):
         """(q_dot, lambda, varphi, F_c^(0)) at (x, u): the same numbers as q_dot_from_v,
@@ -403,7 +417,7 @@ class Plant:
         x = tuple(x)
         f = _xdot(self._K, x, tuple(u), 0.0, False, self._is_active(x, u))
         lam = f[12]
-        return f[:6], lam, f[13], self.contact_wrench_inertial(x, lam)
+        return f[:6], lam, f[13], _wrench(self._K, x, lam)
 
     # ------------------------------------------------------------------------------------------
     def step(self, x, u, h: float) -> tuple[float, ...]:
@@ -412,37 +426,42 @@ class Plant:
             raise ValueError(f"step size h must be > 0, got {h!r}")
         x = tuple(x)
         u = tuple(u)
-        active = self._is_active(x, u)
-        opts = self.options
-        K = self._K
-        tol: float = 0.0
-        if not active:
-            sol = None
-        else:
-            e1, e2, m_a = _constraint_error(K, x)
-            sol = ConstraintErrorSolution(self._P, self._D, e1, e2)
-            # mode strength in lambda units (N): |e1'' contribution| / m_a
-            tol = opts.force_tol * m_a
-        tau: float = 0.0
-        hs: float
-        n = 0
-        while tau < h:
-            hs = h - tau
-            if sol is not None:
-                hs = min(hs, sol.max_substep(tau, tol, opts.kappa))
-            hs = min(hs, opts.h_max)
-            if h - tau - hs < 1e-12 * h:  # avoid a sliver of a last substep
-                hs = h - tau
-            if sol is None:
-                x = _rk4(K, x, u, hs, 0.0, 0.0, 0.0, False, False)
-            else:
-                x = _rk4(K, x, u, hs, sol.forcing(tau), sol.forcing(tau + 0.5 * hs), sol.forcing(tau + hs),
-                         True, True)
-            tau = h if hs == h - tau else tau + hs
-            n += 1
-            if n > opts.max_substeps:
-                raise RuntimeError(f"plant stepper exceeded {opts.max_substeps} substeps in a step of {h} s")
+        return _step(self._K, self._S, x, u, h, self._is_active(x, u))
+
+
+def _step(K, S, x, u, h: float, active: bool):
+    """Plant.step on plain numbers (docs/stepper.md): RK4 substeps of the split system, shortened to
+    kappa / |s| while a constraint mode is significant, then the projection on e(h).
+    S = (kappa, force_tol, h_max, max_substeps) from StepperOptions."""
+    kappa: float; force_tol: float; h_max: float
+    tau: float = 0.0
+    hs: float
+    tol: float = 0.0
+    e1: float; e2: float; m_a: float
+    kappa, force_tol, h_max, max_substeps = S
+    sol = None
+    if active:
+        e1, e2, m_a = _constraint_error(K, x)
+        sol = ConstraintErrorSolution(K[9], K[10], e1, e2)
+        tol = force_tol * m_a          # mode strength in lambda units (N): |e1'' contribution| / m_a
+    n = 0
+    while tau < h:
+        hs = h - tau
         if sol is not None:
-            e1, e2 = sol.at(h)
-            x = _project(K, x, e1, e2)
-        return x
+            hs = min(hs, sol.max_substep(tau, tol, kappa))
+        hs = min(hs, h_max)
+        if h - tau - hs < 1e-12 * h:  # avoid a sliver of a last substep
+            hs = h - tau
+        if sol is None:
+            x = _rk4(K, x, u, hs, 0.0, 0.0, 0.0, False, False)
+        else:
+            x = _rk4(K, x, u, hs, sol.forcing(tau), sol.forcing(tau + 0.5 * hs), sol.forcing(tau + hs),
+                     True, True)
+        tau = h if hs == h - tau else tau + hs
+        n += 1
+        if n > max_substeps:
+            raise RuntimeError(f"plant stepper exceeded {max_substeps} substeps in a step of {h} s")
+    if sol is not None:
+        e1, e2 = sol.at(h)
+        x = _project(K, x, e1, e2)
+    return x

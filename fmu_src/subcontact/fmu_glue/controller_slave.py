@@ -85,7 +85,7 @@ class ControllerSlave(SubcontactSlave):
 
     def _compute(self):
         v = self._vals
-        meas = Measurement(self._get_q(v), self._get_v(v), v[self._ilam])
+        meas = Measurement._make((self._get_q(v), self._get_v(v), v[self._ilam]))
         out, nxt = self.law.output(self.state, self._time, meas, self._get_qd(v), self._get_qdd(v),
                                    v[self._ilamd])
         self.write(self._iout, out.u + out.S_qp + (out.S_qF,))
