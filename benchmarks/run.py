@@ -29,7 +29,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from subcontact.build import FmuDef, build_fmu, source_digest
+from subcontact.build import FmuDef, build_fmu, private_package_name, source_digest
 from subcontact.core.control import Measurement, SlidingPD
 from subcontact.core.plant import Plant
 from subcontact.cosim.master import Connection, Instance, Master
@@ -70,6 +70,38 @@ def timed(fn, n_steps, repeats):
 def self_timed(fn, n_steps, repeats):
     """fn() runs n_steps steps and returns the seconds its stepping loop took."""
     return _stats([fn() / n_steps * 1e6 for _ in range(repeats)], n_steps)
+
+
+def compiled_core(plant_fmu: Path):
+    """The FMU's private package (its core compiled with Cython), imported from the FMU; None for a
+    pure-Python build. Unzipped into a temporary directory that lives as long as the process."""
+    import importlib
+    import zipfile
+    pkg = private_package_name(source_digest())
+    with zipfile.ZipFile(plant_fmu) as z:
+        if not any(nm.startswith(f"resources/{pkg}/core/plant.") and nm.endswith(".so") for nm in z.namelist()):
+            return None
+        tmp = tempfile.mkdtemp(prefix="subcontact-bench-core-")
+        z.extractall(tmp)
+    sys.path.insert(0, str(Path(tmp) / "resources"))
+    try:
+        return importlib.import_module(pkg)
+    finally:
+        sys.path.pop(0)
+
+
+def core_objects(scen, run, pkg):
+    """(Plant, SlidingPD, Measurement) of the scenario, from the pure package (pkg None) or a compiled one."""
+    if pkg is None:
+        return Plant(scen.vehicle, scen.wall), SlidingPD(run.gains, scen.wall), Measurement
+    import importlib
+    c = {m: importlib.import_module(f"{pkg.__name__}.core.{m}") for m in ("contact", "control", "plant", "vehicle")}
+    w = scen.wall
+    wall = c["contact"].Wall(n=w.n, d=w.d, r_c=w.r_c, P=w.P, D=w.D, mode=w.mode)
+    veh = c["vehicle"].vehicle_from_flat(scen.vehicle.to_flat(), name=scen.vehicle.name)
+    g = run.gains
+    gains = c["control"].SlidingPDGains(**{f: getattr(g, f) for f in g.__dataclass_fields__})
+    return c["plant"].Plant(veh, wall), c["control"].SlidingPD(gains, wall), c["control"].Measurement
 
 
 def build_floor_fmus(out_dir: Path) -> dict[str, Path]:
@@ -236,28 +268,29 @@ def main(argv=None):
     run = scen.runs[0]
     assert run.controller == "sliding_pd", run.controller
 
-    # (c), (e): the core objects of the same scenario
-    veh = scen.vehicle
-    wall = scen.wall
-    plant = Plant(veh, wall)
-    law = SlidingPD(run.gains, wall)
+    # (c), (e): the core objects of the same scenario, as pure Python (the subcontact package) and as
+    # the FMUs run them (their private package, compiled with Cython, imported from the built FMU)
+    fmu_dir = ensure_fmus()
     x0 = tuple(scen.q0) + tuple(scen.v0)
     ref = scen.reference
     u = (-170.0, 0.0, 500.0, 0.0, -50.0, 0.0)
     res: dict = {}
+    cores = {"": core_objects(scen, run, None)}
+    compiled = compiled_core(fmu_dir / "SubmarinePlant.fmu")
+    if compiled is not None:
+        cores["_compiled"] = core_objects(scen, run, compiled)
 
-    def plant_only():
+    def plant_only(plant):
         x = x0
         for _ in range(n):
             x = plant.step(x, u, h)
 
-    def law_only():
+    def law_only(law, measurement):
         st = law.initial_state()
-        m = Measurement(x0[:6], x0[6:], 100.0)
+        m = measurement(x0[:6], x0[6:], 100.0)
         for k in range(n):
             _, st = law.output(st, k * h, m, (2.0, 0.0, 1.5, 0.0, 0.0, 0.0), (0.0,) * 6, 170.0)
 
-    fmu_dir = ensure_fmus()
     inst, con, rec = closed_loop(scen, run, fmu_dir)
     with tempfile.TemporaryDirectory(prefix="subcontact-bench-fmus-") as tmp:
         floor = build_floor_fmus(Path(tmp))
@@ -267,14 +300,16 @@ def main(argv=None):
         res["a_floor"] = self_timed(lambda: master_seconds(f_inst, con, rec, n, h, decimation), n, rep)
         res["a_floor_fmpy_lists"] = self_timed(lambda: fmpy_list_loop_seconds(f_inst, con, n, h), n, rep)
         res["b_cosim"] = self_timed(lambda: master_seconds(inst, con, rec, n, h, decimation), n, rep)
-        res["c_plant_step"] = timed(plant_only, n, rep)
-        res["c_sliding_pd_law"] = timed(law_only, n, rep)
+        for tag, (plant, law, measurement) in cores.items():
+            res["c_plant_step" + tag] = timed(lambda: plant_only(plant), n, rep)
+            res["c_sliding_pd_law" + tag] = timed(lambda: law_only(law, measurement), n, rep)
         if not a.no_libcosim:
             res["d_libcosim"] = _stats([s / n_lc * 1e6 for s in libcosim_in_subprocess(inst, con, n_lc, h, rep_lc)],
                                        n_lc)
             res["d_floor_libcosim"] = _stats(
                 [s / n_lc * 1e6 for s in libcosim_in_subprocess(f_inst, con, n_lc, h, rep_lc)], n_lc)
-    res["e_reference_loop"] = timed(lambda: run_loop(plant, law, ref, x0, 0.0, n * h, h), n, rep)
+    for tag, (plant, law, _) in cores.items():
+        res["e_reference_loop" + tag] = timed(lambda: run_loop(plant, law, ref, x0, 0.0, n * h, h), n, rep)
 
     ratios = {
         "b/a": _ratio(res, "b_cosim", "a_floor"),
@@ -282,6 +317,10 @@ def main(argv=None):
         "a_fmpy_lists/a": _ratio(res, "a_floor_fmpy_lists", "a_floor"),
         "b/e": _ratio(res, "b_cosim", "e_reference_loop"),
     }
+    if "c_plant_step_compiled" in res:
+        ratios["c_plant_step pure/compiled"] = _ratio(res, "c_plant_step", "c_plant_step_compiled")
+        ratios["c_sliding_pd_law pure/compiled"] = _ratio(res, "c_sliding_pd_law", "c_sliding_pd_law_compiled")
+        ratios["b/e_compiled"] = _ratio(res, "b_cosim", "e_reference_loop_compiled")
     if "d_libcosim" in res:
         ratios["d/b"] = _ratio(res, "d_libcosim", "b_cosim")
         ratios["d_floor/a"] = _ratio(res, "d_floor_libcosim", "a_floor")
@@ -291,18 +330,19 @@ def main(argv=None):
     rtf = h * 1e6 / res["b_cosim"]["median_us"]
     targets["real-time factor of (b) >= 1"] = rtf >= 1.0
     out = {"measurements": res, "ratios": ratios, "real_time_factor_b": rtf, "step_s": h,
+           "fmu_core_compiled": compiled is not None,
            "targets_met": targets, "short": a.short,
            "machine": {"python": platform.python_version(), "platform": platform.platform(),
                        "cpus": os.cpu_count()}}
     Path(a.out).parent.mkdir(parents=True, exist_ok=True)
     Path(a.out).write_text(json.dumps(out, indent=2) + "\n")
 
-    print(f"{'measurement':<22} {'median us/step':>15} {'min':>9} {'max':>9} {'steps':>7} {'reps':>5}")
+    print(f"{'measurement':<26} {'median us/step':>15} {'min':>9} {'max':>9} {'steps':>7} {'reps':>5}")
     for k, v in res.items():
-        print(f"{k:<22} {v['median_us']:>15.1f} {v['min_us']:>9.1f} {v['max_us']:>9.1f} {v['steps']:>7d}"
+        print(f"{k:<26} {v['median_us']:>15.1f} {v['min_us']:>9.1f} {v['max_us']:>9.1f} {v['steps']:>7d}"
               f" {v['repeats']:>5d}")
     for k, v in ratios.items():
-        print(f"ratio {k:<16} {v:>8.2f}")
+        print(f"ratio {k:<30} {v:>8.2f}")
     print(f"real-time factor of (b) at h = {h:g} s: {rtf:.2f}")
     for k, ok in targets.items():
         print(f"target {k}: {'met' if ok else 'NOT met'}")

@@ -188,3 +188,42 @@ def test_failed_compilation_warns_and_builds_a_working_pure_fmu(tmp_path):
         assert compiled_modules_in_fmu(p) == []
     # and it runs the paper loop
     assert _run(tmp_path / "fmus", tmp_path / "res", env)["sliding_pd"].count(b"\n") == 52
+
+
+def test_pure_core_runs_without_cython_installed():
+    """Where Cython is absent (an FMU's fallback on another interpreter), the core takes
+    ``cython.compiled`` from its stand-in module and Python's math, and gives the same numbers."""
+    code = r"""
+import sys
+sys.modules["cython"] = None          # as if Cython were not installed: `import cython` raises ImportError
+from subcontact.core import control, kinematics, plant
+from subcontact.scenario import load_scenario
+assert kinematics.cython.__name__ == "subcontact.core._cython_pure", kinematics.cython
+assert kinematics.cos.__module__ == "math"
+scen = load_scenario(sys.argv[1])
+p = plant.Plant(scen.vehicle, scen.wall)
+law = control.SlidingPD(scen.runs[0].gains, scen.wall)
+x = tuple(scen.q0) + tuple(scen.v0)
+st = law.initial_state()
+for k in range(50):
+    m = control.Measurement(x[:6], x[6:], p.outputs(x, (0.0,) * 6)[1])
+    out, st = law.output(st, k * 5e-5, m, (2.0, 0.0, 1.5, 0.0, 0.0, 0.0), (0.0,) * 6, 170.0)
+    x = p.step(x, out.u, 5e-5)
+print(repr(x))
+"""
+    scen_path = ROOT / "scenarios" / "paper_setpoint.toml"
+    r = subprocess.run([sys.executable, "-c", code, str(scen_path)], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    from subcontact.core import control, plant
+    from subcontact.scenario import load_scenario
+    scen = load_scenario(scen_path)
+    p = plant.Plant(scen.vehicle, scen.wall)
+    law = control.SlidingPD(scen.runs[0].gains, scen.wall)
+    x = tuple(scen.q0) + tuple(scen.v0)
+    st = law.initial_state()
+    for k in range(50):
+        m = control.Measurement(x[:6], x[6:], p.outputs(x, (0.0,) * 6)[1])
+        out, st = law.output(st, k * 5e-5, m, (2.0, 0.0, 1.5, 0.0, 0.0, 0.0), (0.0,) * 6, 170.0)
+        x = p.step(x, out.u, 5e-5)
+    assert x[0] == pytest.approx(2.0, abs=1e-6) and abs(x[6]) > 0.0   # on the wall, and moving
+    assert r.stdout.strip() == repr(x)

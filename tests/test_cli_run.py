@@ -19,6 +19,7 @@ import subprocess
 import sys
 import threading
 import time
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -26,6 +27,7 @@ import pytest
 
 import subcontact
 from subcontact import cli, runner
+from subcontact.accel import COMPILED_MODULES
 from subcontact.runner import write_csv_atomic
 
 REPO = Path(__file__).resolve().parents[1]
@@ -262,6 +264,9 @@ def test_metadata_json(e2e, name, stop):
             f = Path(d["file"])
             if f.is_file():
                 assert d["sha256"] == hashlib.sha256(f.read_bytes()).hexdigest(), f"{run}.{iname}: digest"
+                with zipfile.ZipFile(f) as z:     # how the FMU ran: its compiled core modules (default build)
+                    n_so = sum(1 for nm in z.namelist() if nm.startswith("resources/") and nm.endswith(".so"))
+                assert d["compiled_modules"] == n_so == len(COMPILED_MODULES), f"{run}.{iname}: compiled"
 
 
 # ------------------------------------------------------------------------------------------------

@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from . import __version__
+from .accel import compiled_modules_in_fmu
 from .build import FMUS, build_all, fmu_platform_problems, repo_root, source_digest
 from .cosim.master import Connection, Instance, Master, MasterError
 from .fmu_glue.specs import ALGORITHM_CODES, CONTACT_MODE_CODES, PROFILE_CODES, Q_NAMES, U_NAMES, V_NAMES, REFERENCE_CHANNELS
@@ -267,7 +268,9 @@ def run_scenario(scen: Scenario, out_dir: Path, fmu_dir: Path | None = None, qui
                 "real_time_factor": (res.steps * scen.step) / res.wall_time if res.wall_time else None}
             summaries[run.name] = summary
             files[run.name] = str(out_dir / f"{run.name}.csv")
-            fmus_used[run.name] = {i.name: {"file": str(i.fmu), "sha256": _sha256(i.fmu)} for i in instances}
+            fmus_used[run.name] = {i.name: {"file": str(i.fmu), "sha256": _sha256(i.fmu),
+                                            "compiled_modules": len(compiled_modules_in_fmu(i.fmu))}
+                                   for i in instances}
         write_json_atomic(stage / "summary.json", summaries)
         meta = {"units": column_units(), "scenario": scen.resolved(), "stop_used": t_stop,
                 "transient_used": transient, "versions": _versions(), "fmus": fmus_used, "files": files}
