@@ -172,6 +172,11 @@ class ControlOutput(NamedTuple):
     S_qF: float                 # eq. (29)
 
 
+#: a named tuple from a tuple of all its fields in order: tuple.__new__ is the C constructor that the
+#: named tuple's own __new__ and _make call from a Python frame (per sample, that frame is the cost)
+new_record = tuple.__new__
+
+
 def _sgn(x: float) -> float:
     return 1.0 if x > 0.0 else (-1.0 if x < 0.0 else 0.0)
 
@@ -246,9 +251,10 @@ class SlidingPD:
         r = _sliding_pd_sample(self._K, meas.q, meas.v, q_d, qd_d, lam_d, state.S_p0, first,
                                1.0 if first else exp(-self.gains.alpha * (t - state.t0)),
                                state.I_p, state.I_F, S_F, dt)
-        # r = (u, u_q, S_qp, S_p(t0), I_p, I_F); _make builds the named tuples without a Python frame
-        nxt = ControllerState._make((state.k + 1, t if first else state.t0, t, r[18:24], S_F, r[24:30], r[30]))
-        return ControlOutput._make((r[0:6], r[6:12], r[12:18], S_F)), nxt
+        # r = (u, u_q, S_qp, S_p(t0), I_p, I_F)
+        nxt = new_record(ControllerState,
+                         (state.k + 1, t if first else state.t0, t, r[18:24], S_F, r[24:30], r[30]))
+        return new_record(ControlOutput, (r[0:6], r[6:12], r[12:18], S_F)), nxt
 
 
 def _sliding_pd_sample(K, q, v, q_d, qd_d, lam_d: float, S_p0, first: bool, decay: float, I_p, I_F: float,

@@ -10,7 +10,7 @@ import numpy as np
 from pythonfmu.enums import Fmi2Status
 
 from ..core.contact import Wall, WallError
-from ..core.control import ControllerState, GainError, Measurement
+from ..core.control import ControllerState, GainError, Measurement, new_record
 from ..core.stability import force_loop_bound
 from .slave import FmuParameterError, SubcontactSlave
 from .specs import ALGORITHM_CODES, Q_NAMES, U_NAMES, V_NAMES, fmu_wall_message
@@ -85,7 +85,7 @@ class ControllerSlave(SubcontactSlave):
 
     def _compute(self):
         v = self._vals
-        meas = Measurement._make((self._get_q(v), self._get_v(v), v[self._ilam]))
+        meas = new_record(Measurement, (self._get_q(v), self._get_v(v), v[self._ilam]))
         out, nxt = self.law.output(self.state, self._time, meas, self._get_qd(v), self._get_qdd(v),
                                    v[self._ilamd])
         self.write(self._iout, out.u + out.S_qp + (out.S_qF,))
