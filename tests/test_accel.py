@@ -9,6 +9,7 @@ in co-simulation, and that a failed compilation is reported and leaves a working
 
 from __future__ import annotations
 
+import ast
 import importlib
 import os
 import random
@@ -190,16 +191,13 @@ def test_failed_compilation_warns_and_builds_a_working_pure_fmu(tmp_path):
     assert _run(tmp_path / "fmus", tmp_path / "res", env)["sliding_pd"].count(b"\n") == 52
 
 
-def test_pure_core_runs_without_cython_installed():
-    """Where Cython is absent (an FMU's fallback on another interpreter), the core takes
-    ``cython.compiled`` from its stand-in module and Python's math, and gives the same numbers."""
-    code = r"""
+_TRACE = r"""
 import sys
-sys.modules["cython"] = None          # as if Cython were not installed: `import cython` raises ImportError
+if sys.argv[2] == "block":
+    sys.modules["cython"] = None      # as if Cython were not installed: `import cython` raises ImportError
 from subcontact.core import control, kinematics, plant
 from subcontact.scenario import load_scenario
-assert kinematics.cython.__name__ == "subcontact.core._cython_pure", kinematics.cython
-assert kinematics.cos.__module__ == "math"
+print(kinematics.cython.__name__, kinematics.cos.__module__)
 scen = load_scenario(sys.argv[1])
 p = plant.Plant(scen.vehicle, scen.wall)
 law = control.SlidingPD(scen.runs[0].gains, scen.wall)
@@ -211,19 +209,20 @@ for k in range(50):
     x = p.step(x, out.u, 5e-5)
 print(repr(x))
 """
-    scen_path = ROOT / "scenarios" / "paper_setpoint.toml"
-    r = subprocess.run([sys.executable, "-c", code, str(scen_path)], capture_output=True, text=True)
-    assert r.returncode == 0, r.stderr
-    from subcontact.core import control, plant
-    from subcontact.scenario import load_scenario
-    scen = load_scenario(scen_path)
-    p = plant.Plant(scen.vehicle, scen.wall)
-    law = control.SlidingPD(scen.runs[0].gains, scen.wall)
-    x = tuple(scen.q0) + tuple(scen.v0)
-    st = law.initial_state()
-    for k in range(50):
-        m = control.Measurement(x[:6], x[6:], p.outputs(x, (0.0,) * 6)[1])
-        out, st = law.output(st, k * 5e-5, m, (2.0, 0.0, 1.5, 0.0, 0.0, 0.0), (0.0,) * 6, 170.0)
-        x = p.step(x, out.u, 5e-5)
-    assert x[0] == pytest.approx(2.0, abs=1e-6) and abs(x[6]) > 0.0   # on the wall, and moving
-    assert r.stdout.strip() == repr(x)
+
+
+def test_pure_core_runs_without_cython_installed():
+    """Where Cython is absent (an FMU's fallback on another interpreter), the core takes
+    ``cython.compiled`` from its stand-in module and Python's math, and gives the same numbers."""
+    scen = str(ROOT / "scenarios" / "paper_setpoint.toml")
+    out = {}
+    for mode in ("block", "normal"):
+        r = subprocess.run([sys.executable, "-c", _TRACE, scen, mode], capture_output=True, text=True)
+        assert r.returncode == 0, r.stderr
+        out[mode] = r.stdout.splitlines()
+    assert out["block"][0] == "subcontact.core._cython_pure math"
+    assert out["normal"][0] == "cython math"          # Cython's own pure-Python shadow module
+    x = ast.literal_eval(out["block"][1])
+    assert x[0] == pytest.approx(2.0, abs=1e-6)        # still on the wall after 50 samples ...
+    assert max(abs(c) for c in x[6:]) > 1e-6           # ... and moving
+    assert out["block"][1] == out["normal"][1]
