@@ -226,3 +226,19 @@ def test_pure_core_runs_without_cython_installed():
     assert x[0] == pytest.approx(2.0, abs=1e-6)        # still on the wall after 50 samples ...
     assert max(abs(c) for c in x[6:]) > 1e-6           # ... and moving
     assert out["block"][1] == out["normal"][1]
+
+
+def test_unwritable_cache_directory_falls_back_to_a_temporary_one(tmp_path):
+    """A read-only home (SUBCONTACT_CACHE_DIR under a file) still gives compiled FMUs, cached under the
+    system's temporary directory."""
+    from subcontact import accel
+    blocker = tmp_path / "not_a_dir"
+    blocker.write_text("")
+    env = dict(os.environ, SUBCONTACT_CACHE_DIR=str(blocker / "cache"))
+    env.pop("SUBCONTACT_PURE", None)
+    r = subprocess.run([sys.executable, "-m", "subcontact", "build", "--out", str(tmp_path / "fmus")],
+                       env=env, capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert "warning" not in r.stderr.lower(), r.stderr
+    assert compiled_modules_in_fmu(tmp_path / "fmus" / "SubmarinePlant.fmu")
+    assert (accel._tmp_cache_root() / "accel").is_dir()

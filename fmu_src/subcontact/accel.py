@@ -13,8 +13,9 @@ multiply-add, IEEE operations in the source's order), the elementary functions a
 calls, and the test suite compares the two forms bit for bit (tests/test_accel.py).
 
 Compiled modules are cached per source digest, interpreter ABI and Cython version under
-``$SUBCONTACT_CACHE_DIR`` (default ``~/.cache/subcontact``), so the four FMUs, and later builds of the
-same sources, compile once. ``SUBCONTACT_PURE=1`` (or ``subcontact build --pure``) skips compilation.
+``$SUBCONTACT_CACHE_DIR`` (default ``~/.cache/subcontact``; a per-user directory under the system's
+temporary directory if that cannot be created), so the four FMUs, and later builds of the same sources,
+compile once. ``SUBCONTACT_PURE=1`` (or ``subcontact build --pure``) skips compilation.
 """
 
 from __future__ import annotations
@@ -60,6 +61,22 @@ def cache_dir() -> Path:
     return Path(os.environ.get("SUBCONTACT_CACHE_DIR") or Path.home() / ".cache" / "subcontact")
 
 
+def _tmp_cache_root() -> Path:
+    return Path(tempfile.gettempdir()) / f"subcontact-cache-{os.getuid() if hasattr(os, 'getuid') else 'user'}"
+
+
+def _writable_cache_root() -> Path | None:
+    """cache_dir(), or a per-user directory under the system's temporary directory when that cannot be
+    created (a read-only home); None when neither can."""
+    for root in (cache_dir(), _tmp_cache_root()):
+        try:
+            (root / "accel").mkdir(parents=True, exist_ok=True)
+            return root
+        except OSError:
+            continue
+    return None
+
+
 def _ext_suffix() -> str:
     return sysconfig.get_config_var("EXT_SUFFIX") or ".so"
 
@@ -94,10 +111,17 @@ def compile_bundle(pkg_dir: Path, digest: str) -> AccelResult:
 
     suffix = _ext_suffix()
     key = f"{digest}-{suffix.strip('.').replace('.', '-')}-cython{Cython.__version__}-r{RECIPE}"
-    cached = cache_dir() / "accel" / key
     names = [(m, m[:-3] + suffix) for m in COMPILED_MODULES]
+    root = _writable_cache_root()
+    if root is None:
+        return AccelResult(False, f"pure Python (no writable cache directory: {cache_dir()} and "
+                                  f"{_tmp_cache_root()} cannot be created)")
+    cached = root / "accel" / key
     if not all((cached / so).is_file() for _, so in names):
-        err = _compile_into(cached, pkg_dir, names)
+        try:
+            err = _compile_into(cached, pkg_dir, names)
+        except OSError as exc:
+            err = f"{type(exc).__name__}: {exc}"
         if err:
             return AccelResult(False, f"pure Python (compilation failed: {err})")
     files = []
