@@ -47,8 +47,8 @@ class ReferenceGenerator(_slave.SubcontactSlave):
         # recompute after a step
         self.outputs_change_on_step = any(p.kind != "constant" for p in profiles)
         idx = self._index
-        self._iout = ([idx[f"q_d.{n}"] for n in _specs.Q_NAMES] + [idx[f"q_dot_d.{n}"] for n in _specs.Q_NAMES]
-                      + [idx["lambda_d"]])
+        self._iout = self.slots([idx[f"q_d.{n}"] for n in _specs.Q_NAMES]
+                                + [idx[f"q_dot_d.{n}"] for n in _specs.Q_NAMES] + [idx["lambda_d"]])
 
     def _compute(self):
         q_d, qd_d, lam_d = self.reference.evaluate(self._time)

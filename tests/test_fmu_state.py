@@ -94,3 +94,33 @@ def test_serialized_fmu_state_repeats_bit_identically(stepped, fmus):
         assert _run(other, model, N_BEFORE, N) == first
     finally:
         other.free()
+
+
+def test_plant_outputs_after_a_step_follow_a_later_input(fmus):  # noqa: F811
+    """The plant writes its outputs at t + h during doStep (for the input it was stepped with); an input
+    set afterwards must still change the direct-feedthrough outputs (lambda, F_c), and setting the same
+    input back must give the step's outputs again."""
+    from subcontact.core.contact import Wall
+    from subcontact.core.plant import Plant
+    from subcontact.core.vehicle import load_vehicle
+    s = Slave(fmus, "SubmarinePlant", name="feedthrough").instantiate().setup({"q0.theta": 0.0872664626})
+    try:
+        s.set(PLANT_U)
+        s.fmu.doStep(currentCommunicationPoint=0.0, communicationStepSize=H)
+        names = ["lambda", "F_c.fx"] + [f"q.{n}" for n in ("x", "y", "z", "phi", "theta", "psi")] + \
+                [f"v.{n}" for n in ("u", "v", "w", "p", "q", "r")]
+        after_step = s.get(names)
+        x = tuple(after_step[2:])
+        core = Plant(load_vehicle("rexrov"), Wall())
+        u = tuple(PLANT_U[f"u.{n}"] for n in ("X", "Y", "Z", "K", "M", "N"))
+        assert after_step[0] == core.outputs(x, u)[1]                 # lambda(x_1, u) exactly
+        pushed = dict(PLANT_U, **{"u.X": PLANT_U["u.X"] - 500.0})
+        s.set(pushed)
+        lam_pushed = s.get(["lambda"])[0]
+        u2 = tuple(pushed[f"u.{n}"] for n in ("X", "Y", "Z", "K", "M", "N"))
+        assert lam_pushed == core.outputs(x, u2)[1]
+        assert abs(lam_pushed - after_step[0]) > 100.0                # 500 N more thrust into the wall
+        s.set(PLANT_U)
+        assert s.get(names) == after_step
+    finally:
+        s.free()

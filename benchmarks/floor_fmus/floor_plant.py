@@ -32,4 +32,4 @@ class FloorPlant(_slave.SubcontactSlave):
         pass
 
     def _advance(self, t, h):
-        pass
+        return True   # as the real plant: the outputs are written by the step (here: nothing to write)

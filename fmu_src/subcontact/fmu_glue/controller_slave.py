@@ -55,8 +55,8 @@ class ControllerSlave(SubcontactSlave):
         # vals -> the input tuples (itemgetter: one C call each)
         self._get_q, self._get_v, self._get_qd, self._get_qdd = (
             operator.itemgetter(*ix) for ix in (self._iq, self._iv, self._iqd, self._iqdd))
-        self._iout = ([idx[f"u.{n}"] for n in U_NAMES] + [idx[f"S_qp.{n}"] for n in Q_NAMES]
-                      + [idx["S_qF"]])
+        self._iout = self.slots([idx[f"u.{n}"] for n in U_NAMES] + [idx[f"S_qp.{n}"] for n in Q_NAMES]
+                                + [idx["S_qF"]])
         self.state = self.law.initial_state()
         self._pending = None
         self._step_checked = False

@@ -52,9 +52,9 @@ class PlantSlave(SubcontactSlave):
         self.plant = Plant(veh, wall)
         idx = self._index
         self._get_u = operator.itemgetter(*[idx[f"u.{n}"] for n in U_NAMES])   # vals -> the input tuple u
-        self._iout = ([idx[f"q.{n}"] for n in Q_NAMES] + [idx[f"v.{n}"] for n in V_NAMES]
-                      + [idx[f"q_dot.{n}"] for n in Q_NAMES] + [idx["lambda"], idx["varphi"]]
-                      + [idx[f"F_c.{c}"] for c in ("fx", "fy", "fz", "mx", "my", "mz")])
+        self._iout = self.slots([idx[f"q.{n}"] for n in Q_NAMES] + [idx[f"v.{n}"] for n in V_NAMES]
+                                + [idx[f"q_dot.{n}"] for n in Q_NAMES] + [idx["lambda"], idx["varphi"]]
+                                + [idx[f"F_c.{c}"] for c in ("fx", "fy", "fz", "mx", "my", "mz")])
         if not hasattr(self, "x"):
             self.x = tuple(float(c) for c in x0)
 
@@ -64,17 +64,24 @@ class PlantSlave(SubcontactSlave):
         return super().exit_initialization_mode()
 
     def _compute(self):
-        x = self.x
-        q_dot, lam, varphi, F_c = self.plant.outputs(x, self._get_u(self._vals))
+        self._write_outputs(self.x, self._get_u(self._vals))
+
+    def _write_outputs(self, x, u):
+        q_dot, lam, varphi, F_c = self.plant.outputs(x, u)
         self.write(self._iout, x + q_dot + (lam, varphi) + F_c)
 
     def _advance(self, t, h):
-        x = self.plant.step(self.x, self._get_u(self._vals), h)
+        u = self._get_u(self._vals)
+        x = self.plant.step(self.x, u, h)
         if not math.isfinite(sum(x)):
             raise FmuDivergedError(
                 "the state is no longer finite (q, v = " + ", ".join(f"{c:.3g}" for c in x) + "); a too large "
                 "communication step for the controller's gains, or an unbounded input, is the usual cause")
         self.x = x
+        # the outputs at t + h with the input still held: what the master reads next (one pass over the
+        # inputs and the pose instead of a second one in getReal)
+        self._write_outputs(x, u)
+        return True
 
     def _hidden_state(self):
         return {"x": list(self.x)} if hasattr(self, "x") else {}

@@ -100,7 +100,8 @@ class SubcontactSlave(Fmi2Slave):
 
     @abstractmethod
     def _advance(self, t: float, h: float):
-        """Commit the communication step [t, t + h]."""
+        """Commit the communication step [t, t + h]. Return True if it also wrote the outputs at t + h
+        for the current inputs (a master reads them next): they are then not computed again."""
 
     def _hidden_state(self) -> dict:
         return {}
@@ -121,10 +122,24 @@ class SubcontactSlave(Fmi2Slave):
         for n, x in zip(names, values):
             vals[idx[n]] = x
 
-    def write(self, indices, values):
-        """vals[indices[j]] = values[j]: a shell's outputs into the value list (compiled with the glue)."""
+    @staticmethod
+    def slots(indices):
+        """The value-list positions ``indices`` in the form ``write`` takes fastest: a slice when they are
+        consecutive (the outputs of every subcontact FMU are), else the list."""
+        idx = list(indices)
+        if idx and idx == list(range(idx[0], idx[0] + len(idx))):
+            return slice(idx[0], idx[0] + len(idx))
+        return idx
+
+    def write(self, slots, values):
+        """vals[slots] = values: a shell's outputs into the value list (slots from ``slots()``)."""
+        if type(slots) is slice:
+            if len(values) != slots.stop - slots.start:   # a slice assignment would resize the list
+                raise ValueError(f"{len(values)} values for {slots.stop - slots.start} outputs")
+            self._vals[slots] = values
+            return
         vals = self._vals
-        for i, x in zip(indices, values):
+        for i, x in zip(slots, values):
             vals[i] = x
 
     def _set_one(self, i, x):
@@ -233,7 +248,7 @@ class SubcontactSlave(Fmi2Slave):
                 self._check_inputs()
             else:
                 self._refresh()
-            self._advance(t, h)
+            fresh = self._advance(t, h)
         except FmuInputError as exc:
             self._error(str(exc))
             return False
@@ -248,7 +263,7 @@ class SubcontactSlave(Fmi2Slave):
             return False
         self._time = _grid_time(self._start_time, t, h)
         if self.outputs_change_on_step:
-            self._dirty = True
+            self._dirty = not fresh
         return True
 
     # -- FMU state: every variable plus the hidden state, JSON-safe -------------------------------
