@@ -20,9 +20,11 @@ benchmarks/results.json. ``--short`` runs tiny sizes (CI proves it works; nothin
 from __future__ import annotations
 
 import argparse
+import atexit
 import json
 import os
 import platform
+import shutil
 import statistics
 import sys
 import tempfile
@@ -82,6 +84,7 @@ def compiled_core(plant_fmu: Path):
         if not any(nm.startswith(f"resources/{pkg}/core/plant.") and nm.endswith(".so") for nm in z.namelist()):
             return None
         tmp = tempfile.mkdtemp(prefix="subcontact-bench-core-")
+        atexit.register(shutil.rmtree, tmp, ignore_errors=True)
         z.extractall(tmp)
     sys.path.insert(0, str(Path(tmp) / "resources"))
     try:

@@ -13,6 +13,7 @@ import ast
 import importlib
 import os
 import random
+import shutil
 import subprocess
 import sys
 import sysconfig
@@ -183,7 +184,8 @@ def test_failed_compilation_warns_and_builds_a_working_pure_fmu(tmp_path):
                           env=env, capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr
     assert "compilation failed" in proc.stderr and "pure Python" in proc.stderr, proc.stderr
-    assert "SubmarinePlant" in proc.stderr
+    assert "returned non-zero exit status" in proc.stderr, proc.stderr     # the compiler's own error
+    assert proc.stderr.count("compilation failed") == 1, proc.stderr     # once per build, not per FMU
     assert "(pure Python)" in proc.stdout
     for p in (tmp_path / "fmus").glob("*.fmu"):
         assert compiled_modules_in_fmu(p) == []
@@ -242,3 +244,44 @@ def test_unwritable_cache_directory_falls_back_to_a_temporary_one(tmp_path):
     assert "warning" not in r.stderr.lower(), r.stderr
     assert compiled_modules_in_fmu(tmp_path / "fmus" / "SubmarinePlant.fmu")
     assert (accel._tmp_cache_root() / "accel").is_dir()
+
+
+def test_incomplete_cache_entry_is_rebuilt(fmus, tmp_path):
+    """An entry with a module missing (an interrupted build) is compiled again and replaced whole."""
+    from subcontact import accel
+    key = accel.entry_key(source_digest())
+    entries = [root / "accel" / key for root in (accel.cache_dir(), accel._tmp_cache_root())
+               if (root / "accel" / key).is_dir()]
+    assert entries, "the session's build left no cache entry"
+    cache = tmp_path / "cache"
+    entry = cache / "accel" / key
+    shutil.copytree(entries[0], entry)
+    missing = entry / ("core/reference" + SUFFIX)
+    missing.unlink()
+    env = dict(os.environ, SUBCONTACT_CACHE_DIR=str(cache))
+    env.pop("SUBCONTACT_PURE", None)
+    r = subprocess.run([sys.executable, "-m", "subcontact", "build", "--out", str(tmp_path / "fmus")],
+                       env=env, capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert "warning" not in r.stderr.lower(), r.stderr
+    assert len(compiled_modules_in_fmu(tmp_path / "fmus" / "SubmarinePlant.fmu")) == len(COMPILED_MODULES)
+    assert missing.is_file()
+    assert sorted(p.name for p in entry.rglob("*.so")) == sorted(Path(m).stem + SUFFIX for m in COMPILED_MODULES)
+
+
+def test_unloadable_compiled_modules_fall_back_to_the_sources(fmus, tmp_path):
+    """Compiled modules with this interpreter's ABI tag that cannot be loaded here (e.g. built against a
+    newer C library; simulated by replacing them with junk) make the FMU import its .py files instead:
+    the same results, not a failed instantiation."""
+    broken = tmp_path / "broken"
+    broken.mkdir()
+    for src in Path(fmus.dir).glob("*.fmu"):
+        with zipfile.ZipFile(src) as zi, zipfile.ZipFile(broken / src.name, "w", zipfile.ZIP_DEFLATED) as zo:
+            n = 0
+            for item in zi.infolist():
+                data = zi.read(item.filename)
+                if item.filename.startswith("resources/_subcontact_") and item.filename.endswith(SUFFIX):
+                    data, n = b"not an ELF file", n + 1
+                zo.writestr(item, data)
+        assert n == len(COMPILED_MODULES), src.name
+    assert _run(broken, tmp_path / "r_broken") == _run(fmus.dir, tmp_path / "r_ok")

@@ -44,8 +44,6 @@ COMPILED_MODULES = (
     "fmu_glue/controller_slave.py",
     "fmu_glue/plant_slave.py",
 )
-#: bumped when the compile recipe changes (part of the cache key)
-RECIPE = "1"
 #: strict IEEE: no contraction of a*b+c into an FMA, so the doubles equal Python's floats
 CFLAGS = "-O2 -ffp-contract=off -fno-fast-math"
 
@@ -67,13 +65,14 @@ def _tmp_cache_root() -> Path:
 
 def _writable_cache_root() -> Path | None:
     """cache_dir(), or a per-user directory under the system's temporary directory when that cannot be
-    created (a read-only home); None when neither can."""
+    created or written (a read-only home); None when neither can."""
     for root in (cache_dir(), _tmp_cache_root()):
         try:
             (root / "accel").mkdir(parents=True, exist_ok=True)
-            return root
         except OSError:
             continue
+        if os.access(root / "accel", os.W_OK | os.X_OK):
+            return root
     return None
 
 
@@ -98,6 +97,34 @@ setup(name=pkg, ext_modules=cythonize(exts, compiler_directives={"language_level
 """
 
 
+def _toolchain_key(cython_version: str) -> str:
+    """What, besides the sources, decides the compiled modules: this recipe (accel.py itself: the module
+    list, the flags, the build script), Cython, the interpreter's ABI, and the C compiler with the flags
+    the environment adds (setuptools reads CC, CFLAGS, CPPFLAGS and LDFLAGS)."""
+    import hashlib
+    cc = os.environ.get("CC") or sysconfig.get_config_var("CC") or "cc"
+    try:
+        version = subprocess.run(cc.split() + ["--version"], capture_output=True, text=True,
+                                 timeout=30).stdout.splitlines()[:1]
+    except (OSError, subprocess.SubprocessError):
+        version = ["unknown"]
+    h = hashlib.sha256()
+    for part in [Path(__file__).read_bytes().decode(), cython_version, _ext_suffix(), cc, *version,
+                 *(os.environ.get(k, "") for k in ("CFLAGS", "CPPFLAGS", "LDFLAGS"))]:
+        h.update(part.encode() + b"\0")
+    return h.hexdigest()[:12]
+
+
+def entry_key(digest: str) -> str:
+    """The cache entry's name for sources of this digest with this toolchain (Cython must be installed)."""
+    import Cython
+    return f"{digest}-{_ext_suffix().strip('.').replace('.', '-')}-{_toolchain_key(Cython.__version__)}"
+
+
+#: per process: keys whose compilation failed (the four FMUs of one build ask four times)
+_FAILED: dict[str, str] = {}
+
+
 def compile_bundle(pkg_dir: Path, digest: str) -> AccelResult:
     """Compile COMPILED_MODULES of the staged private package ``pkg_dir`` (named ``_subcontact_<digest>``)
     and put the extension modules beside their ``.py`` files. Never raises for a missing compiler or
@@ -110,54 +137,79 @@ def compile_bundle(pkg_dir: Path, digest: str) -> AccelResult:
     import Cython
 
     suffix = _ext_suffix()
-    key = f"{digest}-{suffix.strip('.').replace('.', '-')}-cython{Cython.__version__}-r{RECIPE}"
+    key = entry_key(digest)
+    if key in _FAILED:
+        return AccelResult(False, _FAILED[key])
     names = [(m, m[:-3] + suffix) for m in COMPILED_MODULES]
     root = _writable_cache_root()
     if root is None:
-        return AccelResult(False, f"pure Python (no writable cache directory: {cache_dir()} and "
-                                  f"{_tmp_cache_root()} cannot be created)")
+        return AccelResult(False, f"pure Python (no writable cache directory: neither {cache_dir()} nor "
+                                  f"{_tmp_cache_root()})")
     cached = root / "accel" / key
+    src_dir = cached
     if not all((cached / so).is_file() for _, so in names):
+        scratch = tempfile.TemporaryDirectory(prefix="subcontact-accel-", dir=cached.parent)
         try:
-            err = _compile_into(cached, pkg_dir, names)
+            err = _compile(Path(scratch.name), pkg_dir, names)
         except OSError as exc:
             err = f"{type(exc).__name__}: {exc}"
         if err:
-            return AccelResult(False, f"pure Python (compilation failed: {err})")
-    files = []
-    for _, so in names:
-        dst = pkg_dir / so
-        shutil.copyfile(cached / so, dst)
-        files.append(dst)
+            scratch.cleanup()
+            _FAILED[key] = f"pure Python (compilation failed: {err})"
+            return AccelResult(False, _FAILED[key])
+        src_dir = Path(scratch.name) / "out"
+        _publish(src_dir, cached)
+    else:
+        scratch = None
+    try:
+        files = []
+        for _, so in names:
+            dst = pkg_dir / so
+            shutil.copyfile(src_dir / so, dst)
+            files.append(dst)
+    finally:
+        if scratch is not None:
+            scratch.cleanup()
     return AccelResult(True, f"compiled with Cython {Cython.__version__} ({len(files)} modules, {suffix})",
                        tuple(files))
 
 
-def _compile_into(cached: Path, pkg_dir: Path, names) -> str | None:
-    """Compile in a scratch copy of the package (the generated C stays out of the FMU); publish the
-    extension modules to ``cached`` atomically. Returns an error text, or None."""
-    cached.parent.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory(prefix="subcontact-accel-", dir=cached.parent) as tmp:
-        work = Path(tmp) / "src"
-        shutil.copytree(pkg_dir, work / pkg_dir.name, ignore=shutil.ignore_patterns("__pycache__", "*.so"))
-        proc = subprocess.run([sys.executable, "-c", _BUILD_SCRIPT, pkg_dir.name, CFLAGS] + [m for m, _ in names],
-                              cwd=work, capture_output=True, text=True)
-        if proc.returncode != 0:
-            lines = [ln for ln in (proc.stderr + proc.stdout).splitlines() if ln.strip()]
-            return " | ".join(lines[-3:]) or f"exit status {proc.returncode}"
-        out = Path(tmp) / "out"
-        for _, so in names:
-            src = work / pkg_dir.name / so
-            if not src.is_file():
-                return f"{so} was not produced"
-            (out / so).parent.mkdir(parents=True, exist_ok=True)
-            shutil.copyfile(src, out / so)
-        try:
-            out.rename(cached)
-        except OSError:
-            if not cached.is_dir():   # lost a race with another build of the same sources: theirs is equal
-                raise
+def _compile(tmp: Path, pkg_dir: Path, names) -> str | None:
+    """Compile in a scratch copy of the package (the generated C stays out of the FMU); the extension
+    modules end up under ``tmp/out``. Returns the compiler's error, or None."""
+    work = tmp / "src"
+    shutil.copytree(pkg_dir, work / pkg_dir.name, ignore=shutil.ignore_patterns("__pycache__", "*.so"))
+    proc = subprocess.run([sys.executable, "-c", _BUILD_SCRIPT, pkg_dir.name, CFLAGS] + [m for m, _ in names],
+                          cwd=work, capture_output=True, text=True)
+    if proc.returncode != 0:
+        lines = [ln.strip() for ln in proc.stderr.splitlines() if ln.strip()]
+        errors = [ln for ln in lines if "error" in ln.lower()]
+        return " | ".join((errors or lines)[-3:]) or f"exit status {proc.returncode}"
+    out = tmp / "out"
+    for _, so in names:
+        src = work / pkg_dir.name / so
+        if not src.is_file():
+            return f"{so} was not produced"
+        (out / so).parent.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(src, out / so)
     return None
+
+
+def _publish(out: Path, cached: Path):
+    """Put a finished set of extension modules into the cache: a copy renamed into place, so that a
+    reader sees a whole entry or none; an incomplete entry left by an interrupted build is replaced.
+    The cache is an optimisation: failing to write it changes nothing else."""
+    try:
+        staging = Path(tempfile.mkdtemp(prefix=".publish-", dir=cached.parent))
+        shutil.copytree(out, staging / "entry")
+        if cached.exists():
+            shutil.rmtree(cached, ignore_errors=True)   # incomplete (a complete one is never recompiled)
+        try:
+            (staging / "entry").rename(cached)
+        finally:
+            shutil.rmtree(staging, ignore_errors=True)
+    except OSError:
+        pass   # another build published the same entry first, or the cache is not writable
 
 
 def compiled_modules_in_fmu(fmu_path: Path) -> list[str]:

@@ -90,6 +90,44 @@ def private_package_name(digest: str | None = None) -> str:
     return f"_subcontact_{digest or source_digest()}"
 
 
+#: head of the private package's __init__: if its compiled modules carry this interpreter's ABI tag but
+#: cannot be loaded here (e.g. built against a newer C library), import every module of the package from
+#: its .py file instead (the same numbers, slower) rather than failing to instantiate
+_SOURCE_FALLBACK = '''
+import importlib.machinery as _machinery
+import importlib.util as _util
+import os as _os
+import sys as _sys
+
+
+class _SourcesFirst:
+    """Finds this package's modules as their .py files (installed only when an extension will not load)."""
+
+    def find_spec(self, name, path=None, target=None):
+        if not name.startswith(__name__ + "."):
+            return None
+        base = _os.path.join(_os.path.dirname(__file__), *name.split(".")[1:])
+        if _os.path.isfile(_os.path.join(base, "__init__.py")):
+            return _util.spec_from_file_location(name, _os.path.join(base, "__init__.py"),
+                                                 submodule_search_locations=[base])
+        if _os.path.isfile(base + ".py"):
+            return _util.spec_from_file_location(name, base + ".py")
+        return None
+
+
+try:
+    from .core import kinematics as _probe  # noqa: F401  (a compiled module, if any, that the others import)
+except ImportError as _exc:
+    if not str(getattr(_exc, "path", "") or "").endswith(tuple(_machinery.EXTENSION_SUFFIXES)):
+        raise
+    for _name in [n for n in _sys.modules if n.startswith(__name__ + ".")]:
+        del _sys.modules[_name]
+    _sys.meta_path.insert(0, _SourcesFirst())
+    COMPILED_MODULES_UNLOADABLE = str(_exc)
+
+'''
+
+
 def _stage(fmu: FmuDef, stage: Path, digest: str, pure: bool = False) -> tuple[Path, Path, AccelResult]:
     pkg_name = private_package_name(digest)
     pkg = stage / pkg_name
@@ -98,6 +136,7 @@ def _stage(fmu: FmuDef, stage: Path, digest: str, pure: bool = False) -> tuple[P
         pkg.mkdir(parents=True)
         (pkg / "__init__.py").write_text(
             f'"""Private copy of subcontact {__version__} bundled in an FMU."""\n'
+            + _SOURCE_FALLBACK +
             "# Import every module now: the package stays in sys.modules after this FMU's files are\n"
             "# deleted (fmpy.simulate_fmu removes its unzip directory), and another FMU built from the\n"
             "# same sources then reuses it without reading files.\n"
@@ -269,6 +308,10 @@ def fmu_platform_problems(fmu_path: Path) -> list[str]:
     return out
 
 
+#: reasons for a pure build already warned about in this process
+_WARNED: set[str] = set()
+
+
 def build_fmu(fmu: FmuDef, out_dir: Path, digest: str | None = None, pure: bool = False) -> Path:
     """Build one FMU into out_dir; its hot modules are compiled with Cython unless ``pure`` (or
     SUBCONTACT_PURE) is set or compilation is impossible here (a warning then says why)."""
@@ -282,7 +325,9 @@ def build_fmu(fmu: FmuDef, out_dir: Path, digest: str | None = None, pure: bool 
         stage = Path(tmp) / "stage"
         stage.mkdir()
         script, pkg, accel = _stage(fmu, stage, digest, pure)
-        if not accel.compiled and not pure and "SUBCONTACT_PURE" not in accel.reason:
+        if not accel.compiled and not pure and "SUBCONTACT_PURE" not in accel.reason \
+                and accel.reason not in _WARNED:
+            _WARNED.add(accel.reason)      # once per reason: the other FMUs of the build share it
             warnings.warn(f"{fmu.model}: {accel.reason}; the FMU runs its core as pure Python (slower, "
                           f"same results)", stacklevel=2)
         dest = Path(tmp) / "out"

@@ -77,10 +77,10 @@ class PlantSlave(SubcontactSlave):
             raise FmuDivergedError(
                 "the state is no longer finite (q, v = " + ", ".join(f"{c:.3g}" for c in x) + "); a too large "
                 "communication step for the controller's gains, or an unbounded input, is the usual cause")
-        self.x = x
         # the outputs at t + h with the input still held: what the master reads next (one pass over the
-        # inputs and the pose instead of a second one in getReal)
+        # inputs and the pose instead of a second one in getReal); then commit the state
         self._write_outputs(x, u)
+        self.x = x
         return True
 
     def _hidden_state(self):
