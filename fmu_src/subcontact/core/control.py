@@ -236,9 +236,8 @@ class SlidingPD:
     def __init__(self, gains: SlidingPDGains, wall: Wall):
         self.gains = gains
         self.wall = wall
-        self._Kd = gains.K_d
         g = gains
-        self._K = (wall.n, wall.d, wall.r_c, self._Kd, g.sigma, g.gamma1, g.gamma2, g.beta, g.mu, g.eta)
+        self._K = (wall.n, wall.d, wall.r_c, g.K_d, g.sigma, g.gamma1, g.gamma2, g.beta, g.mu, g.eta)
 
     @staticmethod
     def initial_state() -> ControllerState:

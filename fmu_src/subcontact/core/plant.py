@@ -370,7 +370,6 @@ class Plant:
                    tuple(float(x) for x in (self.M_inv @ A).ravel()), wall.n, wall.d, wall.r_c, wall.P, wall.D)
         opts = self.options
         self._S = (opts.kappa, opts.force_tol, opts.h_max, opts.max_substeps)
-        self._P, self._D = wall.P, wall.D
         self._mode = wall.mode
 
     # ------------------------------------------------------------------------------------------
