@@ -11,6 +11,12 @@ Measurements (benchmarks/README.md explains each one):
   c   the plant stepper alone and the sliding-PD law alone (core, no FMI)
   d   the FMUs and step of (b) in libcosim (libcosimpy); d_floor: the floor FMUs of (a) in libcosim
   e   the monolithic reference loop (core, no FMI)
+  d_ecos  the FMUs and step of (b) in ecos (ecospy, from the scenario's SSP)
+  native  ns per fmi2GetReal / fmi2SetReal / fmi2DoStep call of each FMU in a native C host
+      (tests/native/host.c; this thread's CPU time, median of 5), beside a call of a no-op C function
+  ctypes  us per call (this thread's CPU time) from Python through ctypes as our master calls (fmi2GetReal of 1 value,
+      fmi2SetReal of 1 value, the ReferenceGenerator's fmi2DoStep) beside fmi2GetReal with nvr = 0,
+      which returns before any Python runs: ctypes' own cost for the same call
 
 Per-step costs of the masters are the stepping loop only (the master's wall_time; libcosim: the timed
 ``step(n)`` after initialization), not instantiation. Prints a table with ratios and writes
@@ -251,6 +257,123 @@ def _libcosim_worker():
     return 0
 
 
+def ecos_seconds(scen, run_name: str, fmu_dir: Path, n: int, tmp: Path) -> float:
+    """The paper loop in ecos from the scenario's SSP (Jacobi): times step(n) after init and one step."""
+    from subcontact.crosscheck import _preload_tbb
+    from subcontact.ssp import export_ssp
+    ssp = export_ssp(scen, tmp / f"{scen.name}.ssp", run=run_name, fmu_dir=fmu_dir)
+    _preload_tbb()
+    from ecospy import EcosSimulation
+    from ecospy.lib import EcosLib
+    EcosLib.set_log_level("warn")
+    sim = EcosSimulation(ssp_path=str(ssp), step_size=scen.step)
+    try:
+        if not sim.init(parameter_set=scen.name):
+            raise RuntimeError("ecos: init failed")
+        sim.step(1)
+        t0 = time.perf_counter()
+        sim.step(n)
+        return time.perf_counter() - t0
+    finally:
+        sim.terminate()
+
+
+def ecos_in_subprocess(n, repeats):
+    import subprocess
+    out = []
+    for _ in range(repeats):
+        r = subprocess.run([sys.executable, str(Path(__file__).resolve()), "--ecos-worker", str(n)],
+                           capture_output=True, text=True, timeout=600)
+        lines = [ln for ln in r.stdout.splitlines() if ln.startswith("SECONDS ")]
+        if not lines:
+            raise RuntimeError(f"ecos worker failed (exit {r.returncode}): {r.stderr.strip()[-2000:]}")
+        out.append(float(lines[-1].split()[1]))
+    return out
+
+
+def _ecos_worker(n: int):
+    scen = load_scenario(SCENARIO)
+    with tempfile.TemporaryDirectory(prefix="subcontact-bench-ecos-") as tmp:
+        print(f"SECONDS {ecos_seconds(scen, scen.runs[0].name, ensure_fmus(), n, Path(tmp)):.9f}", flush=True)
+    return 0
+
+
+def native_calls(fmu_dir: Path, n: int, env_extra=None) -> dict:
+    """ns per FMI call of each FMU of the paper loop in the native C host (tests/native/host.c)."""
+    import subprocess
+    sys.path.insert(0, str(ROOT / "tests" / "native"))
+    from plan import compile_host, paper_plan
+    with tempfile.TemporaryDirectory(prefix="subcontact-bench-host-") as tmp:
+        host = compile_host(Path(tmp))
+        paper_plan(SCENARIO, None, fmu_dir, Path(tmp) / "plan.txt", 0.001, Path(tmp) / "unzipped")
+        env = {k: v for k, v in os.environ.items() if k not in ("LD_PRELOAD", "PYTHONPATH", "PYTHONHOME")}
+        env.update(env_extra or {})
+        r = subprocess.run([str(host), "bench", str(Path(tmp) / "plan.txt"), str(n)], capture_output=True,
+                           text=True, timeout=900, env=env)
+        if r.returncode != 0:
+            raise RuntimeError(f"native host bench failed (exit {r.returncode}): {r.stderr.strip()[-2000:]}")
+    out = {}
+    for line in r.stdout.splitlines():
+        name, call, ns = line.split("\t")
+        out[f"{name} {call}" if call != "-" else name] = float(ns)
+    return out
+
+
+def ctypes_calls(fmu_dir: Path, n: int, repeats: int) -> dict:
+    """us per call through ctypes (our master's raw calls): getReal(1), setReal(1), doStep, and
+    fmi2GetReal with nvr = 0 (the same ctypes call, returning before any Python: ctypes' own cost)."""
+    from ctypes import c_double, c_uint
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+    res = {}
+    for model, var in (("SubmarinePlant", "u.X"), ("ReferenceGenerator", None)):
+        fmu = str(fmu_dir / f"{model}.fmu")
+        md = read_model_description(fmu)
+        ud = extract(fmu)
+        try:
+            s = FMU2Slave(guid=md.guid, unzipDirectory=ud, modelIdentifier=model, instanceName=f"ctypes_{model}")
+            s.instantiate(loggingOn=False)
+            s.setupExperiment(startTime=0.0)
+            s.enterInitializationMode()
+            s.exitInitializationMode()
+            f, comp = s._functions, s.component
+            out_vr = next(v.valueReference for v in md.modelVariables if v.causality == "output")
+            vr, buf = (c_uint * 1)(out_vr), (c_double * 1)()
+            get, setr, step = f["fmi2GetReal"], f["fmi2SetReal"], f["fmi2DoStep"]
+            get(comp, vr, 1, buf)
+
+            def per_call(fn, *args):
+                ts = []
+                for _ in range(repeats):
+                    t0 = time.thread_time()        # this thread's CPU time: robust on a shared machine
+                    for _ in range(n):
+                        fn(*args)
+                    ts.append((time.thread_time() - t0) / n * 1e6)
+                return statistics.median(ts)
+
+            res[f"{model} getReal(nvr=0), no Python"] = per_call(get, comp, vr, 0, buf)
+            res[f"{model} getReal(1)"] = per_call(get, comp, vr, 1, buf)
+            if var is not None:
+                in_vr = (c_uint * 1)(next(v.valueReference for v in md.modelVariables if v.name == var))
+                val = (c_double * 1)(0.0)
+                res[f"{model} setReal(1)"] = per_call(setr, comp, in_vr, 1, val)
+            else:
+                k = [0]
+                h = 5e-5
+
+                def one_step():
+                    step(comp, k[0] * h, h, 1)
+                    k[0] += 1
+                res[f"{model} doStep (Python loop included)"] = per_call(one_step)
+                res["Python loop + no-op ctypes call (same closure)"] = per_call(
+                    lambda: (get(comp, vr, 0, buf), k.__setitem__(0, k[0] + 1)))
+            s.terminate()
+            s.freeInstance()
+        finally:
+            shutil.rmtree(ud, ignore_errors=True)
+    return res
+
+
 def _ratio(res, a, b):
     return res[a]["median_us"] / res[b]["median_us"]
 
@@ -260,6 +383,9 @@ def main(argv=None):
     ap.add_argument("--short", action="store_true", help="tiny sizes, only to prove the benchmark runs")
     ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results.json"))
     ap.add_argument("--no-libcosim", action="store_true", help="skip (d)")
+    ap.add_argument("--no-ecos", action="store_true", help="skip d_ecos")
+    ap.add_argument("--stock", action="store_true",
+                    help="also time the native-host calls with pythonfmu 0.7.0's binary (LD_PRELOAD)")
     if argv and argv[0] == "--":      # `subcontact bench -- --short` passes the separator on
         argv = argv[1:]
     a = ap.parse_args(argv)
@@ -313,6 +439,19 @@ def main(argv=None):
                 [s / n_lc * 1e6 for s in libcosim_in_subprocess(f_inst, con, n_lc, h, rep_lc)], n_lc)
     for tag, (plant, law, _) in cores.items():
         res["e_reference_loop" + tag] = timed(lambda: run_loop(plant, law, ref, x0, 0.0, n * h, h), n, rep)
+    if not a.no_ecos:
+        res["d_ecos"] = _stats([s / n_lc * 1e6 for s in ecos_in_subprocess(n_lc, rep_lc)], n_lc)
+    n_calls = 2000 if a.short else 100000
+    calls = {"native_ns": native_calls(fmu_dir, n_calls), "ctypes_us": ctypes_calls(fmu_dir, n_calls // 5, rep)}
+    if a.stock:
+        from subcontact.build import build_all
+        from subcontact.fmi2c import build_libpython
+        import sysconfig
+        with tempfile.TemporaryDirectory(prefix="subcontact-bench-stock-") as tmp:
+            build_all(Path(tmp), export="pythonfmu")
+            calls["native_ns_pythonfmu_binary"] = native_calls(
+                Path(tmp), n_calls, {"LD_PRELOAD": build_libpython(),
+                                     "PYTHONPATH": sysconfig.get_paths()["purelib"]})
 
     ratios = {
         "b/a": _ratio(res, "b_cosim", "a_floor"),
@@ -324,6 +463,8 @@ def main(argv=None):
         ratios["c_plant_step pure/compiled"] = _ratio(res, "c_plant_step", "c_plant_step_compiled")
         ratios["c_sliding_pd_law pure/compiled"] = _ratio(res, "c_sliding_pd_law", "c_sliding_pd_law_compiled")
         ratios["b/e_compiled"] = _ratio(res, "b_cosim", "e_reference_loop_compiled")
+    if "d_ecos" in res:
+        ratios["d_ecos/b"] = _ratio(res, "d_ecos", "b_cosim")
     if "d_libcosim" in res:
         ratios["d/b"] = _ratio(res, "d_libcosim", "b_cosim")
         ratios["d_floor/a"] = _ratio(res, "d_floor_libcosim", "a_floor")
@@ -332,7 +473,15 @@ def main(argv=None):
         targets["d/b >= 5"] = ratios["d/b"] >= 5.0
     rtf = h * 1e6 / res["b_cosim"]["median_us"]
     targets["real-time factor of (b) >= 1"] = rtf >= 1.0
-    out = {"measurements": res, "ratios": ratios, "real_time_factor_b": rtf, "step_s": h,
+    targets["(b) <= 12 us per step (issue 12)"] = res["b_cosim"]["median_us"] <= 12.0
+    targets["real-time factor of (b) >= 4"] = rtf >= 4.0
+    nat = calls["native_ns"]
+    layer = [v for k, v in nat.items() if k.endswith(("getReal(1)", "setReal(1)"))]
+    targets["native getReal(1)/setReal(1) <= 500 ns"] = bool(layer) and max(layer) <= 500.0
+    ct = calls["ctypes_us"]
+    targets["ctypes getReal(1) within 0.3 us of the no-op call"] = (
+        ct["SubmarinePlant getReal(1)"] - ct["SubmarinePlant getReal(nvr=0), no Python"] <= 0.3)
+    out = {"measurements": res, "calls": calls, "ratios": ratios, "real_time_factor_b": rtf, "step_s": h,
            "fmu_core_compiled": compiled is not None,
            "targets_met": targets, "short": a.short,
            "machine": {"python": platform.python_version(), "platform": platform.platform(),
@@ -344,6 +493,9 @@ def main(argv=None):
     for k, v in res.items():
         print(f"{k:<26} {v['median_us']:>15.1f} {v['min_us']:>9.1f} {v['max_us']:>9.1f} {v['steps']:>7d}"
               f" {v['repeats']:>5d}")
+    for group, vals in calls.items():
+        for k, v in vals.items():
+            print(f"{group:<10} {k:<55} {v:>10.3f}")
     for k, v in ratios.items():
         print(f"ratio {k:<30} {v:>8.2f}")
     print(f"real-time factor of (b) at h = {h:g} s: {rtf:.2f}")
@@ -356,4 +508,8 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    sys.exit(_libcosim_worker() if sys.argv[1:] == ["--libcosim-worker"] else main())
+    if sys.argv[1:] == ["--libcosim-worker"]:
+        sys.exit(_libcosim_worker())
+    if sys.argv[1:2] == ["--ecos-worker"]:
+        sys.exit(_ecos_worker(int(sys.argv[2])))
+    sys.exit(main())

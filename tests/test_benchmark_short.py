@@ -11,7 +11,7 @@ from conftest_fmu import fmus  # noqa: F401
 ROOT = Path(__file__).resolve().parent.parent
 KEYS = ("a0_trivial_pair", "a_floor", "a_floor_fmpy_lists", "b_cosim", "c_plant_step", "c_sliding_pd_law",
         "c_plant_step_compiled", "c_sliding_pd_law_compiled", "d_libcosim", "d_floor_libcosim", "e_reference_loop",
-        "e_reference_loop_compiled")
+        "e_reference_loop_compiled", "d_ecos")
 
 
 def _bench():
@@ -32,10 +32,16 @@ def test_benchmark_short_mode_runs(tmp_path):
         assert m[key]["min_us"] <= m[key]["median_us"] <= m[key]["max_us"], key
         assert m[key]["steps"] > 0 and m[key]["repeats"] >= 2, key
     assert set(res["ratios"]) == {"b/a", "a/a0", "a_fmpy_lists/a", "b/e", "d/b", "d_floor/a", "b/e_compiled",
-                                  "c_plant_step pure/compiled", "c_sliding_pd_law pure/compiled"}
+                                  "c_plant_step pure/compiled", "c_sliding_pd_law pure/compiled", "d_ecos/b"}
     assert res["fmu_core_compiled"] is True
     assert all(math.isfinite(r) and r > 0.0 for r in res["ratios"].values())
     assert res["real_time_factor_b"] > 0.0 and res["short"] is True
+    # per-call costs: the native host timed every FMU's calls, ctypes the master's calls
+    nat, ct = res["calls"]["native_ns"], res["calls"]["ctypes_us"]
+    for name in ("reference", "controller", "plant"):
+        assert nat[f"{name} getReal(1)"] > 0.0 and nat[f"{name} doStep"] > 0.0, nat
+    assert nat["plant setReal(1)"] > 0.0 and nat["noop"] >= 0.0
+    assert all(v > 0.0 for v in ct.values()) and "SubmarinePlant getReal(nvr=0), no Python" in ct
 
 
 def _interface(path):

@@ -52,9 +52,8 @@ def test_non_finite_input_fails_do_step_and_is_logged(fmus, model, name, value):
 # ------------------------------------------------------------------------------------------------
 # Bad parameters
 #
-# Each case runs in a fresh interpreter: pythonfmu 0.7.0 reports a Python exception as fmi2Fatal and its
-# fmi2FreeInstance after that corrupts the interpreter after a few repetitions (see
-# test_repeated_fatal_then_free_keeps_process_usable), which would crash the whole test session.
+# Each case runs in a fresh interpreter (pythonfmu 0.7.0's binary, which our FMI layer replaced, reported a
+# Python exception as fmi2Fatal and freed objects twice after it: a crash after a few repetitions).
 # ------------------------------------------------------------------------------------------------
 
 BAD_PARAM_SCRIPT = r"""
@@ -140,13 +139,12 @@ def test_bad_parameter_fails_initialization(fmus, model, params, name):
     proc, res = _bad_parameter_run(fmus, model, params)
     assert proc.returncode == 0 and res is not None, proc.stderr[-3000:]
     (c,) = res["cycles"]
-    # pythonfmu 0.7.0 ignores the return value of exitInitializationMode and its only error path there
-    # (an exception -> fmi2Fatal) corrupts the process (see test_repeated_bad_parameter_keeps_process_usable),
-    # so the FMU logs an fmi2Error-status message at exitInitializationMode and refuses to step (Discard)
-    assert c["raised"] is None, c
+    # FMI 2.0: an invalid parameter makes exitInitializationMode return fmi2Error (our FMI layer; pythonfmu
+    # 0.7.0's binary ignored the slave's status there), with a log line naming it; doStep is refused after it
+    assert c["raised"] == STATUS_ERROR, c
     errors = [m for st, _, m in c["logs"] if st == STATUS_ERROR]
     assert any("invalid parameter" in m for m in errors), c["logs"]
-    assert c["step_status"] == STATUS_DISCARD, c
+    assert c["step_status"] == STATUS_ERROR, c
     assert c["freed"] and c["fresh_finite"], c
 
 
@@ -160,8 +158,9 @@ def test_bad_parameter_log_names_the_parameter(fmus, model, params, name):
 
 
 def test_repeated_bad_parameter_keeps_process_usable(fmus):
-    """pythonfmu 0.7.0 frees the slave's Python objects twice after an exception + freeInstance (a crash
-    after 2-3 cycles when the FMU raised); the FMUs therefore never raise from a callback."""
+    """pythonfmu 0.7.0's binary freed the slave's Python objects twice after an exception + freeInstance (a
+    crash after 2-3 cycles); with our FMI layer failed instances are freed and fresh ones work, cycle after
+    cycle (tests/test_native_host.py does 1000 in a C host)."""
     cycles = 6
     proc, res = _bad_parameter_run(fmus, "SlidingPDController", {"beta": -1.0}, cycles)
     done = len(res["cycles"]) if res else 0

@@ -62,7 +62,7 @@ def test_get_set_fmu_state_repeats_bit_identically(stepped):
     # without restoring, the instance is at t = (N_BEFORE + N) h: stepping from N_BEFORE h is refused
     with pytest.raises(FMICallException) as ei:
         s.fmu.doStep(currentCommunicationPoint=N_BEFORE * H, communicationStepSize=H)
-    assert ei.value.status == 2  # fmi2Discard
+    assert ei.value.status == 3  # fmi2Error, with a log line
     assert _run(s, model, N_BEFORE + N, N) != first, "continuing must not repeat the same outputs"
     s.fmu.setFMUstate(state)
     second = _run(s, model, N_BEFORE, N)

@@ -200,8 +200,10 @@ def plant(fmus):
 def test_parameters_are_fixed_after_initialization(plant):
     s, vr = plant
     lam0 = s.getReal([vr["lambda"]])[0]
-    s.setReal([vr["vehicle.mass"]], [1e6])
-    assert s.getReal([vr["vehicle.mass"]])[0] == 1862.87      # ignored (and an error is logged)
+    with pytest.raises(FMICallException) as ei:
+        s.setReal([vr["vehicle.mass"]], [1e6])
+    assert ei.value.status == 3                               # fmi2Error (with a log line), the value ignored
+    assert s.getReal([vr["vehicle.mass"]])[0] == 1862.87
     s.doStep(currentCommunicationPoint=0.0, communicationStepSize=1e-3)
     state = s.getFMUstate()
     s.setFMUstate(state)                                      # the restored model is the same model
@@ -214,7 +216,7 @@ def test_bad_step_size_is_refused_and_the_instance_stays_usable(plant):
     for h in (0.0, -1e-3, float("nan")):
         with pytest.raises(FMICallException) as ei:
             s.doStep(currentCommunicationPoint=0.0, communicationStepSize=h)
-        assert ei.value.status == 2
+        assert ei.value.status == 3   # fmi2Error (FMI 2.0: an invalid argument)
     s.doStep(currentCommunicationPoint=0.0, communicationStepSize=1e-3)
     assert s.getReal([vr["q.x"]])[0] == pytest.approx(2.0, abs=1e-9)
 
@@ -249,7 +251,7 @@ def test_divergence_is_an_error_naming_the_plant(plant):
     with pytest.raises(FMICallException) as ei:
         for k in range(50):
             s.doStep(currentCommunicationPoint=k * 1.0, communicationStepSize=1.0)
-    assert ei.value.status == 2
+    assert ei.value.status == 3   # fmi2Error: the instance cannot go on (the log names the plant)
 
 
 def test_initial_pitch_at_the_singularity_is_an_invalid_parameter(fmus):

@@ -10,7 +10,11 @@ Steps per FMU:
 3. modelDescription.xml is post-processed with lxml: UnitDefinitions and a unit on every Real,
    min/max, ModelStructure Outputs with the real direct-feedthrough ``dependencies``,
    InitialUnknowns, canGetAndSetFMUstate / canSerializeFMUstate, a DefaultExperiment, and a GUID
-   and version derived from the digest (no timestamp), so the same sources give the same XML.
+   and version derived from the digest (no timestamp), so the same sources give the same XML;
+4. the FMI layer: pythonfmu's Linux binary is replaced by ours (``subcontact.fmi2c``, compiled from C
+   with the compiler of step 1) plus ``resources/subcontact_fmi2c.txt``; ``export="pythonfmu"`` keeps
+   pythonfmu's binary (for comparison). pythonfmu's win64 binary stays in the FMU either way (ours cannot
+   be built or tested here).
 """
 
 from __future__ import annotations
@@ -77,10 +81,14 @@ def _bundle_files():
                 yield p
 
 
+def _layer_source() -> Path:
+    return PKG_DIR / "fmi2c" / "fmi2c.c"
+
+
 def source_digest() -> str:
-    """SHA-256 (hex, 12 chars) of the bundled sources and the four shells."""
+    """SHA-256 (hex, 12 chars) of the bundled sources, the four shells and the C FMI layer."""
     h = hashlib.sha256()
-    for p in list(_bundle_files()) + [d.script_path for d in FMUS]:
+    for p in list(_bundle_files()) + [d.script_path for d in FMUS] + [_layer_source()]:
         h.update(str(p.relative_to(repo_root())).encode())
         h.update(p.read_bytes())
     return h.hexdigest()[:12]
@@ -246,14 +254,20 @@ def postprocess_model_description(xml: bytes, variables, fmu: FmuDef, digest: st
     return etree.tostring(root, pretty_print=True, xml_declaration=True, encoding="UTF-8")
 
 
-def _rewrite_zip(fmu_path: Path, md: bytes):
+def _rewrite_zip(fmu_path: Path, md: bytes, replace: dict[str, bytes] | None = None):
+    """Rewrite the FMU with this modelDescription.xml and the files in ``replace`` (replaced or added)."""
+    replace = dict(replace or {})
+    replace["modelDescription.xml"] = md
     buf = io.BytesIO()
     with zipfile.ZipFile(fmu_path) as zin, zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as zout:
-        for item in zin.infolist():
-            data = md if item.filename == "modelDescription.xml" else zin.read(item.filename)
-            info = zipfile.ZipInfo(item.filename, date_time=(2020, 1, 1, 0, 0, 0))
+        items = [(item.filename, item.external_attr) for item in zin.infolist()]
+        names = {n for n, _ in items}
+        items += [(n, (0o100755 if n.endswith(".so") else 0o100644) << 16) for n in sorted(replace) if n not in names]
+        for name, attr in items:
+            data = replace[name] if name in replace else zin.read(name)
+            info = zipfile.ZipInfo(name, date_time=(2020, 1, 1, 0, 0, 0))
             info.compress_type = zipfile.ZIP_DEFLATED
-            info.external_attr = item.external_attr
+            info.external_attr = attr
             zout.writestr(info, data)
     tmp = fmu_path.with_suffix(".fmu.tmp")
     tmp.write_bytes(buf.getvalue())
@@ -312,9 +326,43 @@ def fmu_platform_problems(fmu_path: Path) -> list[str]:
 _WARNED: set[str] = set()
 
 
-def build_fmu(fmu: FmuDef, out_dir: Path, digest: str | None = None, pure: bool = False) -> Path:
+#: the FMI layers an FMU can carry: ours (default) or pythonfmu 0.7.0's stock binary
+EXPORTS = ("subcontact", "pythonfmu")
+
+
+def _layer_files(export: str, model: str, module: str, md: bytes) -> dict[str, bytes]:
+    """The files that put our FMI layer into the FMU (none for ``export="pythonfmu"`` or when the C layer
+    cannot be compiled here: a warning then says why, and the FMU keeps pythonfmu's binary)."""
+    from .fmi2c import LayerError, compile_layer, config_text
+    if export == "pythonfmu":
+        return {}
+    try:
+        lib = compile_layer()
+    except LayerError as exc:
+        reason = f"the C FMI layer could not be compiled ({exc})"
+        if reason not in _WARNED:
+            _WARNED.add(reason)
+            warnings.warn(f"{model}: {reason}; the FMU keeps pythonfmu 0.7.0's binary (which needs LD_PRELOAD "
+                          f"in native hosts and can abort at exit; docs/performance.md)", stacklevel=3)
+        return {}
+    guid = etree.fromstring(md).get("guid")
+    return {f"binaries/linux64/{model}.so": lib.read_bytes(),
+            "resources/subcontact_fmi2c.txt": config_text(module, model, guid).encode()}
+
+
+def fmi_layer(fmu_path: Path) -> str:
+    """Which FMI layer an FMU's Linux binary is: "subcontact" or "pythonfmu"."""
+    with zipfile.ZipFile(fmu_path) as z:
+        return "subcontact" if "resources/subcontact_fmi2c.txt" in z.namelist() else "pythonfmu"
+
+
+def build_fmu(fmu: FmuDef, out_dir: Path, digest: str | None = None, pure: bool = False,
+              export: str = "subcontact") -> Path:
     """Build one FMU into out_dir; its hot modules are compiled with Cython unless ``pure`` (or
-    SUBCONTACT_PURE) is set or compilation is impossible here (a warning then says why)."""
+    SUBCONTACT_PURE) is set or compilation is impossible here (a warning then says why). ``export``:
+    the FMI layer of its Linux binary, ours ("subcontact") or pythonfmu's stock one ("pythonfmu")."""
+    if export not in EXPORTS:
+        raise BuildError(f"export must be one of {', '.join(EXPORTS)}, got {export!r}")
     FmuBuilder = _installed_pythonfmu_builder()
 
     digest = digest or source_digest()
@@ -350,7 +398,8 @@ def build_fmu(fmu: FmuDef, out_dir: Path, digest: str | None = None, pure: bool 
         built = Path(built)
         with zipfile.ZipFile(built) as z:
             md = z.read("modelDescription.xml")
-        _rewrite_zip(built, postprocess_model_description(md, variables, fmu, digest))
+        md = postprocess_model_description(md, variables, fmu, digest)
+        _rewrite_zip(built, md, _layer_files(export, fmu.model, script.stem, md))
         _check_binaries(built, fmu.model)
         target = out_dir / f"{fmu.model}.fmu"
         part = out_dir / f".{fmu.model}.fmu.{os.getpid()}.part"   # per process: concurrent builds don't collide
@@ -359,10 +408,11 @@ def build_fmu(fmu: FmuDef, out_dir: Path, digest: str | None = None, pure: bool 
     return target
 
 
-def build_all(out_dir: Path | str = "build/fmus", models=None, pure: bool = False) -> dict[str, Path]:
+def build_all(out_dir: Path | str = "build/fmus", models=None, pure: bool = False,
+              export: str = "subcontact") -> dict[str, Path]:
     digest = source_digest()
     out = {}
     for fmu in FMUS:
         if models is None or fmu.model in models:
-            out[fmu.model] = build_fmu(fmu, Path(out_dir), digest, pure)
+            out[fmu.model] = build_fmu(fmu, Path(out_dir), digest, pure, export)
     return out

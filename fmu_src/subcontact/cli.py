@@ -55,9 +55,11 @@ def _scenario(a):
 def _cmd_build(a) -> int:
     from .accel import compiled_modules_in_fmu
     from .build import build_all
-    for model, path in build_all(Path(a.out), pure=a.pure).items():
+    from .build import fmi_layer
+    for model, path in build_all(Path(a.out), pure=a.pure, export=a.export).items():
         n = len(compiled_modules_in_fmu(path))
-        print(f"{model}: {path} ({f'{n} modules compiled with Cython' if n else 'pure Python'})")
+        layer = "our FMI layer" if fmi_layer(path) == "subcontact" else "pythonfmu 0.7.0's FMI binary"
+        print(f"{model}: {path} ({f'{n} modules compiled with Cython' if n else 'pure Python'}) [{layer}]")
     return 0
 
 
@@ -202,6 +204,9 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--out", default="build/fmus", help="output directory (default: build/fmus)")
     b.add_argument("--pure", action="store_true",
                    help="do not compile the hot modules with Cython (same results, about 2x slower)")
+    b.add_argument("--export", choices=("subcontact", "pythonfmu"), default="subcontact",
+                   help="FMI layer of the Linux binary: ours (default) or pythonfmu 0.7.0's stock binary, for "
+                        "comparison (it needs LD_PRELOAD in native hosts and can abort at exit)")
     b.set_defaults(func=_cmd_build)
     r = sub.add_parser("run", help="co-simulate a scenario file and write results and figures")
     r.add_argument("scenario", help="scenario TOML file, e.g. scenarios/paper_setpoint.toml")

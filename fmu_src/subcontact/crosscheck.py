@@ -77,23 +77,6 @@ def _run_isolated(tool: str, scen: Scenario, ssp: Path, n_steps: int, tmp: Path)
     return np.load(out)
 
 
-def _run_fmpy_isolated(scen: Scenario, run: str, fmu_dir: Path, n_steps: int, tmp: Path) -> np.ndarray:
-    """run_fmpy in its own process as well, so that this process never loads an FMU: with pythonfmu FMUs
-    loaded, a later use of scipy's Fortran-backed code (fmpy's band test below) makes the process abort
-    at exit now and then ("corrupted double-linked list" in libgfortran's exit handler; measured: 1 to 3
-    exits in 20, with FMUs of this version and of earlier ones)."""
-    import pickle
-    import subprocess
-    job, out = tmp / "fmpy_job.pickle", tmp / "fmpy.npy"
-    job.write_bytes(pickle.dumps((scen, run, str(fmu_dir), n_steps)))
-    proc = subprocess.run([sys.executable, "-m", "subcontact.crosscheck", "fmpy", str(job), str(out)],
-                          capture_output=True, text=True)
-    if proc.returncode != 0 or not out.is_file():
-        tail = (proc.stderr or proc.stdout).strip().splitlines()[-3:]
-        raise RuntimeError(f"fmpy run failed (exit {proc.returncode}): {' | '.join(tail)}")
-    return np.load(out)
-
-
 def run_libcosim(scen, ssp: Path, n_steps: int) -> np.ndarray:
     from libcosimpy.CosimEnums import CosimVariableType
     from libcosimpy.CosimExecution import CosimExecution
@@ -229,7 +212,7 @@ def crosscheck(scen: Scenario, tools=TOOLS, run: str | None = None, stop: float 
     report = {"scenario": scen.name, "run": spec.name, "step": scen.step, "steps": n,
               "reference": "fmpy (subcontact master, Jacobi)", "tools": {}}
     with tempfile.TemporaryDirectory(prefix="subcontact-crosscheck-") as tmp:
-        ref = _run_fmpy_isolated(scen, spec.name, fmu_dir, n, Path(tmp))[1:]   # rows k = 1..n, as the tools
+        ref = run_fmpy(scen, spec, fmu_dir, n)[1:]   # rows k = 1..n, as the tools
         ssp = export_ssp(scen, Path(tmp) / f"{scen.name}.ssp", run=spec.name, fmu_dir=fmu_dir)
         for tool in tools:
             if tool == "fmpy":
@@ -258,14 +241,9 @@ def format_table(report: dict) -> str:
 
 
 def _worker(argv):
-    if argv[0] == "fmpy":
-        import pickle
-        scen, run, fmu_dir, n = pickle.loads(Path(argv[1]).read_bytes())
-        data, out = run_fmpy(scen, {r.name: r for r in scen.runs}[run], Path(fmu_dir), n), argv[2]
-    else:
-        tool, ssp, n, start, step, name, out = argv
-        timing = _Timing(name, float(start), float(step))
-        data = (run_libcosim if tool == "libcosim" else run_ecos)(timing, Path(ssp), int(n))
+    tool, ssp, n, start, step, name, out = argv
+    timing = _Timing(name, float(start), float(step))
+    data = (run_libcosim if tool == "libcosim" else run_ecos)(timing, Path(ssp), int(n))
     np.save(out, data)
     sys.stdout.flush()
     # leave without running the native libraries' exit handlers (the result is on disk already)

@@ -347,6 +347,16 @@ class Master:
                 raise _status_error(u, f"setting '{name}' = {val!r}", getattr(exc, "status", 3)) from None
 
     # ------------------------------------------------------------------------------------------
+    #: "compiled" or "python": which step loop the last run used (see cosim/_executor.py)
+    executor = "python"
+
+    def _compiled_loop(self, seq, step_ops, rec, t0, h, n_steps, decimation, data):
+        """The compiled executor for this plan, or None (no C compiler, SUBCONTACT_PYTHON_LOOP set)."""
+        from ._executor import CompiledLoop, executor_library
+        lib = executor_library()
+        self.executor = "python" if lib is None else "compiled"
+        return None if lib is None else CompiledLoop(lib, seq, step_ops, rec, t0, h, n_steps, decimation, data)
+
     def _loop(self, order, set_plans, rec, t0, h, n_steps, decimation, progress, desc, interrupted):
         n_rows = n_steps // decimation + 1
         cols = [c for c, _ in self.record]
@@ -389,6 +399,8 @@ class Master:
                    + [(False, write_op(u)) for u in order if set_plans[u.name][3]])
         seq = jac_seq if jacobi else gs_seq
         step_ops = [(u, u._step, u.slave.component) for u in order]
+        compiled = self._compiled_loop(seq, step_ops, [(u.get_buf, dst, src) for u, dst, src in rec_plan],
+                                       t0, h, n_steps, decimation, data)
 
         bar = None
         if progress:
@@ -399,7 +411,19 @@ class Master:
         row = 0
         t = t0
         try:
-            for k in range(n_steps + 1):
+            if compiled is not None:        # the same plan, run in C (cosim/_executor.py): same numbers
+                while compiled.k <= n_steps:
+                    st = compiled.run(compiled.k + 1000)
+                    row, k = compiled.row, min(compiled.k, n_steps)
+                    t = t0 + k * h
+                    if st:
+                        u, call = compiled.failed()
+                        raise _status_error(u, call, st, t)
+                    if interrupted[0]:
+                        raise KeyboardInterrupt
+                    if bar is not None:
+                        bar.update(k - bar.n)
+            for k in range(n_steps + 1) if compiled is None else ():
                 t = t0 + k * h
                 for is_read, op in seq:
                     if is_read:

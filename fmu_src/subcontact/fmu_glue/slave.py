@@ -226,45 +226,7 @@ class SubcontactSlave(Fmi2Slave):
     set_integer = set_real
 
     def do_step(self, current_time, step_size):
-        if self._failed or not self._configured:
-            self._error(f"{self.instance_name}: doStep refused: the instance failed or is not initialized "
-                        f"(see the earlier error)")
-            return False
-        t, h = float(current_time), float(step_size)
-        if not (h > 0.0 and math.isfinite(h)):
-            self._error(f"{self.instance_name}: doStep with communicationStepSize = {step_size!r}: "
-                        f"the step must be a finite number > 0")
-            return False
-        if abs(t - self._time) > 1e-6 * h + 1e-9 * abs(t):
-            self._error(f"{self.instance_name}: doStep at currentCommunicationPoint = {t!r}, but the "
-                        f"instance is at t = {self._time!r} (steps must follow each other; use "
-                        f"setFMUstate to go back)")
-            return False
-        try:
-            if not self._dirty:
-                pass
-            elif self.outputs_change_on_step:
-                # the outputs are recomputed after the step anyway: validate the inputs, compute nothing
-                self._check_inputs()
-            else:
-                self._refresh()
-            fresh = self._advance(t, h)
-        except FmuInputError as exc:
-            self._error(str(exc))
-            return False
-        except FmuDivergedError as exc:
-            self._failed = True
-            self._error(f"{self.instance_name}: the simulation diverged in the step from t = {t}: {exc}")
-            return False
-        except Exception as exc:  # noqa: BLE001 - any failure of the model must become an FMI status
-            self._failed = True
-            self._error(f"{self.instance_name}: doStep at t = {current_time} failed: {exc!r}\n"
-                        f"{traceback.format_exc()}")
-            return False
-        self._time = _grid_time(self._start_time, t, h)
-        if self.outputs_change_on_step:
-            self._dirty = not fresh
-        return True
+        return _do_step(self, float(current_time), float(step_size))
 
     # -- FMU state: every variable plus the hidden state, JSON-safe -------------------------------
     def _get_fmu_state(self):
@@ -272,7 +234,29 @@ class SubcontactSlave(Fmi2Slave):
                 "dirty": self._dirty, "configured": self._configured, "failed": self._failed,
                 "hidden": self._hidden_state()}
 
+    _STATE_KEYS = frozenset({"vals", "time", "start_time", "dirty", "configured", "failed", "hidden"})
+
+    def _check_fmu_state(self, state):
+        """Raise ValueError unless ``state`` has the shape _get_fmu_state gives (a deserialized state is
+        checked before it is used: fmi2DeSerializeFMUstate of a foreign JSON is then fmi2Error)."""
+        if not isinstance(state, dict) or set(state) != self._STATE_KEYS:
+            got = sorted(state) if isinstance(state, dict) else type(state).__name__
+            raise ValueError(f"expected an object with the keys {sorted(self._STATE_KEYS)}, got {got}"[:500])
+        vals = state["vals"]
+        if not (isinstance(vals, list) and len(vals) == len(self._vals)
+                and all(type(x) in (int, float) for x in vals)):
+            raise ValueError(f"'vals' must be a list of {len(self._vals)} numbers")
+        for k in ("time", "start_time"):
+            if type(state[k]) not in (int, float):
+                raise ValueError(f"'{k}' must be a number, got {state[k]!r}"[:200])
+        for k in ("dirty", "configured", "failed"):
+            if type(state[k]) is not bool:
+                raise ValueError(f"'{k}' must be true or false, got {state[k]!r}"[:200])
+        if not isinstance(state["hidden"], dict):
+            raise ValueError("'hidden' must be an object")
+
     def _set_fmu_state(self, state):
+        self._check_fmu_state(state)
         self._vals = list(state["vals"])
         self._time = state["time"]
         self._start_time = state["start_time"]
@@ -284,3 +268,89 @@ class SubcontactSlave(Fmi2Slave):
         self._dirty = True
         if not state["dirty"]:
             self._refresh()
+
+
+def _do_step(self, t, h):
+    """doStep(t, h) of a SubcontactSlave (the method and the C layer's fmi2c_do_step); True: fmi2OK."""
+    if self._failed or not self._configured:
+        self._error(f"{self.instance_name}: doStep refused: the instance failed or is not initialized "
+                    f"(see the earlier error)")
+        return False
+    if not (h > 0.0 and math.isfinite(h)):
+        self._error(f"{self.instance_name}: doStep with communicationStepSize = {h!r}: "
+                    f"the step must be a finite number > 0")
+        return False
+    if abs(t - self._time) > 1e-6 * h + 1e-9 * abs(t):
+        self._error(f"{self.instance_name}: doStep at currentCommunicationPoint = {t!r}, but the "
+                    f"instance is at t = {self._time!r} (steps must follow each other; use "
+                    f"setFMUstate to go back)")
+        return False
+    try:
+        if not self._dirty:
+            pass
+        elif self.outputs_change_on_step:
+            # the outputs are recomputed after the step anyway: validate the inputs, compute nothing
+            self._check_inputs()
+        else:
+            self._refresh()
+        fresh = self._advance(t, h)
+    except FmuInputError as exc:
+        self._error(str(exc))
+        return False
+    except FmuDivergedError as exc:
+        self._failed = True
+        self._error(f"{self.instance_name}: the simulation diverged in the step from t = {t}: {exc}")
+        return False
+    except Exception as exc:  # noqa: BLE001 - any failure of the model must become an FMI status
+        self._failed = True
+        self._error(f"{self.instance_name}: doStep at t = {t} failed: {exc!r}\n"
+                    f"{traceback.format_exc()}")
+        return False
+    self._time = _grid_time(self._start_time, t, h)
+    if self.outputs_change_on_step:
+        self._dirty = not fresh
+    return True
+
+
+# -- the C interface of the FMI layer (subcontact/fmi2c/fmi2c.c) ------------------------------------
+# Compiled, these are C functions (types in slave.pxd) that fmi2GetReal / fmi2SetReal / fmi2DoStep call
+# with the host's arrays: no Python call and no list between the host and the value list. The C layer has
+# checked that every value reference names a Real variable and that t and h are finite. Each returns an
+# fmi2Status (0 OK, 2 Discard); messages go through the slave's log queue, whose worst status the C
+# layer adds. They do what get_real / set_real / do_step do, number for number.
+
+def fmi2c_get_real(slave, vr, nvr, value):
+    if slave._dirty:
+        try:
+            slave._refresh()
+        except FmuInputError as exc:
+            slave._error(f"{exc}; outputs keep their last valid values")
+    vals = slave._vals
+    for i in range(nvr):
+        value[i] = vals[vr[i]]
+    return 0
+
+
+def fmi2c_set_real(slave, vr, nvr, value):
+    vals = slave._vals
+    if slave._configured:
+        first = slave._first_param
+        for i in range(nvr):
+            if vr[i] >= first:   # a fixed parameter among them: the method reports it
+                slave.set_real([vr[j] for j in range(nvr)], [value[j] for j in range(nvr)])
+                return 0
+    for i in range(nvr):
+        vals[vr[i]] = value[i]
+    slave._dirty = True
+    return 0
+
+
+def fmi2c_do_step(slave, t, h):
+    return 0 if _do_step(slave, t, h) else 2
+
+
+#: the C layer uses these functions when the slave's class exports them and does not override the
+#: methods they stand for (compiled: Cython's capsules of the functions above; pure Python: none)
+SubcontactSlave._fmi2c_capi = {k: v for k, v in (globals().get("__pyx_capi__") or {}).items()
+                               if k.startswith("fmi2c_")}
+SubcontactSlave._fmi2c_methods = ("get_real", "set_real", "do_step")

@@ -1,0 +1,163 @@
+"""The master's step loop, compiled (``_executor.c``): runs the master's precomputed call plan in C.
+
+The master builds its per-step work as flat lists of calls on preallocated ctypes arrays (reads: one
+fmi2GetReal per component; writes: the set buffer filled from source buffers, then fmi2SetReal; then one
+fmi2DoStep per component; then the recorded values). :class:`CompiledLoop` hands exactly that plan to
+``subcontact_run_plan``, which makes the same calls in the same order through the FMI function pointers
+fmpy loaded: the results are bit-identical (tests/test_executor.py), and no Python runs between the FMUs'
+own calls. The master runs it 1000 communication points at a time (Ctrl-C and the progress bar are
+handled between chunks) and falls back to its Python loop when the C compiler is missing
+(``SUBCONTACT_PYTHON_LOOP=1`` forces the Python loop).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import os
+from ctypes import POINTER, Structure, c_double, c_int, c_long, c_size_t, c_uint, c_void_p
+from pathlib import Path
+
+__all__ = ["CompiledLoop", "executor_library", "executor_unavailable"]
+
+SOURCE = Path(__file__).resolve().parent / "_executor.c"
+
+
+class _Op(Structure):
+    _fields_ = [("is_read", c_int), ("fn", c_void_p), ("comp", c_void_p), ("vr", POINTER(c_uint)),
+                ("n", c_size_t), ("buf", POINTER(c_double)), ("ncopy", c_int), ("copy_dst", POINTER(c_int)),
+                ("copy_src", POINTER(c_void_p))]
+
+
+class _StepOp(Structure):
+    _fields_ = [("fn", c_void_p), ("comp", c_void_p)]
+
+
+class _Plan(Structure):
+    _fields_ = [("ops", POINTER(_Op)), ("nops", c_int), ("steps", POINTER(_StepOp)), ("nsteps", c_int),
+                ("t0", c_double), ("h", c_double), ("n_steps", c_long), ("decimation", c_long),
+                ("data", POINTER(c_double)), ("nrec", c_int), ("rec_dst", POINTER(c_int)),
+                ("rec_src", POINTER(c_void_p))]
+
+
+class _Progress(Structure):
+    _fields_ = [("k", c_long), ("row", c_long), ("where", c_int), ("status", c_int)]
+
+
+_LIB: list = []          # [CDLL] once loaded, [None] if it cannot be
+_WHY: list = []
+
+
+def executor_unavailable() -> str | None:
+    """Why the compiled loop is not used (None: it is)."""
+    executor_library()
+    return _WHY[0] if _WHY else None
+
+
+def executor_library():
+    """The compiled executor (ctypes CDLL), or None when it cannot be compiled here or is switched off."""
+    if os.environ.get("SUBCONTACT_PYTHON_LOOP", "").strip().lower() not in ("", "0", "false", "no"):
+        if not _WHY:
+            _WHY.append("SUBCONTACT_PYTHON_LOOP is set")
+        return None
+    if not _LIB:
+        from ..fmi2c import LayerError, compile_shared
+        try:
+            lib = ctypes.CDLL(str(compile_shared(SOURCE, "executor")))
+            fn = lib.subcontact_run_plan
+            fn.argtypes = [POINTER(_Plan), c_long, POINTER(_Progress)]
+            fn.restype = c_int
+            _LIB.append(lib)
+        except (LayerError, OSError, AttributeError) as exc:
+            _LIB.append(None)
+            _WHY.append(f"the compiled step loop is not available ({exc})")
+    return _LIB[0]
+
+
+def _address(obj) -> int:
+    """The address of a ctypes array / function pointer / FMI component (int or c_void_p)."""
+    if obj is None:
+        return 0
+    if isinstance(obj, int):
+        return obj
+    if isinstance(obj, c_void_p):
+        return obj.value or 0
+    if isinstance(obj, ctypes._CFuncPtr):           # noqa: SLF001 - the function's address
+        return ctypes.cast(obj, c_void_p).value
+    return ctypes.addressof(obj)
+
+
+class CompiledLoop:
+    """One run's plan for the compiled loop.
+
+    ``seq``: (is_read, op) as the master builds them: a read op (unit, fmi2GetReal, component, vr array, n,
+    buffer), a write op (unit, fmi2SetReal, component, vr array, n, buffer, [(lo, hi, getter, source
+    buffer)]) where ``buffer[lo:hi] = getter(source buffer)``; ``step_ops``: (unit, fmi2DoStep,
+    component); ``rec``: (source buffer, destination columns, source indices); ``data``: the result
+    array (C-contiguous float64, rows of 1 + recorded columns).
+    """
+
+    def __init__(self, lib, seq, step_ops, rec, t0: float, h: float, n_steps: int, decimation: int, data):
+        self._fn = lib.subcontact_run_plan
+        self._keep = [data]
+        self.units = []                        # (unit, call name) per op, then per doStep
+        ops = (_Op * max(len(seq), 1))()
+        for j, (is_read, op) in enumerate(seq):
+            o = ops[j]
+            u, fn, comp, vr, n, buf = op[:6]
+            o.is_read = 1 if is_read else 0
+            o.fn, o.comp = _address(fn), _address(comp)
+            o.vr = ctypes.cast(vr, POINTER(c_uint))
+            o.n = n
+            o.buf = ctypes.cast(buf, POINTER(c_double))
+            if not is_read:
+                dst, src = [], []
+                for lo, hi, get, source in op[6]:
+                    indices = get(range(len(source)))     # the getter applied to 0..n-1: its indices
+                    if len(indices) != hi - lo:
+                        raise ValueError(f"write group {lo}:{hi} has {len(indices)} source values")
+                    base = _address(source)
+                    for d, i in enumerate(indices):
+                        dst.append(lo + d)
+                        src.append(base + 8 * int(i))
+                cd, cs = (c_int * max(len(dst), 1))(*dst), (c_void_p * max(len(src), 1))(*src)
+                self._keep += [cd, cs]
+                o.ncopy, o.copy_dst, o.copy_src = len(dst), cd, cs
+            self._keep += [vr, buf, fn]
+            self.units.append((u, "fmi2GetReal" if is_read else "fmi2SetReal"))
+        steps = (_StepOp * max(len(step_ops), 1))()
+        for j, (u, fn, comp) in enumerate(step_ops):
+            steps[j].fn, steps[j].comp = _address(fn), _address(comp)
+            self._keep.append(fn)
+            self.units.append((u, "fmi2DoStep"))
+        rd, rs = [], []
+        for source, dst, src in rec:
+            base = _address(source)
+            for d, i in zip(dst, src):
+                rd.append(int(d))
+                rs.append(base + 8 * int(i))
+        rec_dst, rec_src = (c_int * max(len(rd), 1))(*rd), (c_void_p * max(len(rs), 1))(*rs)
+        if not (data.flags["C_CONTIGUOUS"] and data.dtype.itemsize == 8 and data.shape[1] == 1 + len(rd)
+                or len(rd) == 0):
+            raise ValueError("the result array must be C-contiguous float64 with 1 + recorded columns")
+        self._keep += [ops, steps, rec_dst, rec_src]
+        self.plan = _Plan(ops, len(seq), steps, len(step_ops), float(t0), float(h), int(n_steps),
+                          int(decimation), data.ctypes.data_as(POINTER(c_double)), len(rd), rec_dst, rec_src)
+        self.progress = _Progress(0, 0, -1, 0)
+
+    @property
+    def k(self) -> int:
+        """The next communication point to run (the failing one after a failure)."""
+        return self.progress.k
+
+    @property
+    def row(self) -> int:
+        return self.progress.row
+
+    def run(self, k_end: int) -> int:
+        """Run communication points up to k_end - 1; 0, or the status of the call that failed
+        (``failed()`` says which)."""
+        return self._fn(ctypes.byref(self.plan), int(k_end), ctypes.byref(self.progress))
+
+    def failed(self):
+        """(unit, FMI call name) of the call that failed."""
+        return self.units[self.progress.where]

@@ -1,0 +1,110 @@
+"""subcontact's own FMI 2.0 co-simulation layer in C (fmi2c.c), which replaces pythonfmu 0.7.0's binary.
+
+``subcontact build`` compiles ``fmi2c.c`` once (cached like the Cython modules, per source, compiler and
+flags) with the C compiler that compiles the FMUs' hot modules, and puts the library into each FMU as
+``binaries/linux64/<modelIdentifier>.so`` together with ``resources/subcontact_fmi2c.txt``: the slave's
+module and class, the FMU's GUID, and the build interpreter (its executable, shared libpython and
+site-packages), which a native host without Python in the process uses to start one (docs/performance.md,
+"The FMI layer"). The library links neither libpython nor Python's headers.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import shlex
+import shutil
+import site
+import subprocess
+import sys
+import sysconfig
+import tempfile
+from pathlib import Path
+
+__all__ = ["SOURCE", "LayerError", "compile_layer", "compile_shared", "compiler", "config_text", "build_libpython"]
+
+SOURCE = Path(__file__).resolve().parent / "fmi2c.c"
+#: -z nodelete: the library stays mapped after dlclose (the per-thread state it keeps refers to it)
+CFLAGS = ["-O2", "-std=gnu11", "-ffp-contract=off", "-fno-fast-math", "-fPIC", "-fvisibility=hidden", "-Wall", "-Wextra", "-Wno-unused-parameter"]
+LDFLAGS = ["-shared", "-Wl,-z,nodelete", "-ldl", "-lpthread", "-lm"]
+
+
+class LayerError(RuntimeError):
+    """The C layer could not be compiled here (the message quotes the compiler)."""
+
+
+def compiler() -> list[str]:
+    """The C compiler the Cython modules are built with (setuptools: $CC, else Python's CC)."""
+    cc = os.environ.get("CC") or sysconfig.get_config_var("CC") or "cc"
+    return shlex.split(cc)
+
+
+def _key(source: Path) -> str:
+    cc = compiler()
+    try:
+        version = subprocess.run(cc + ["--version"], capture_output=True, text=True, timeout=30).stdout
+    except (OSError, subprocess.SubprocessError):
+        version = "unknown"
+    h = hashlib.sha256()
+    for part in (source.read_bytes(), Path(__file__).read_bytes(), " ".join(cc).encode(),
+                 version.splitlines()[0].encode() if version else b"",
+                 os.environ.get("CFLAGS", "").encode(), os.environ.get("LDFLAGS", "").encode()):
+        h.update(part + b"\0")
+    return h.hexdigest()[:16]
+
+
+def compile_layer() -> Path:
+    """The compiled FMI layer (cached); raises LayerError with the compiler's message if it cannot be built."""
+    return compile_shared(SOURCE, "fmi2c")
+
+
+def compile_shared(source: Path, stem: str) -> Path:
+    """A shared library from one C source, compiled with compiler() and cached per source, compiler and
+    flags under the accel cache directory; raises LayerError with the compiler's message."""
+    from ..accel import _writable_cache_root
+    key = _key(Path(source))
+    root = _writable_cache_root()
+    if root is None:
+        root = Path(tempfile.mkdtemp(prefix=f"subcontact-{stem}-"))
+    cached = root / "fmi2c" / f"{stem}-{key}.so"
+    if cached.is_file():
+        return cached
+    cached.parent.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(prefix=f"{stem}-", dir=cached.parent) as tmp:
+        out = Path(tmp) / f"{stem}.so"
+        cmd = (compiler() + CFLAGS + shlex.split(os.environ.get("CFLAGS", "")) + [str(source), "-o", str(out)]
+               + LDFLAGS + shlex.split(os.environ.get("LDFLAGS", "")))
+        try:
+            proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+        except (OSError, subprocess.SubprocessError) as exc:
+            raise LayerError(f"{' '.join(cmd[:1])}: {exc}") from None
+        if proc.returncode != 0 or not out.is_file():
+            lines = [ln for ln in proc.stderr.splitlines() if ln.strip()]
+            errors = [ln for ln in lines if "error" in ln.lower()] or lines
+            raise LayerError(f"{' '.join(cmd[:1])} failed: {' | '.join(errors[-3:]) or proc.returncode}")
+        part = cached.with_name(f".{cached.name}.{os.getpid()}.part")
+        shutil.copyfile(out, part)
+        part.replace(cached)    # readers see a whole library or none
+    return cached
+
+
+def build_libpython() -> str:
+    """This interpreter's shared libpython (empty when Python is linked statically)."""
+    if not sysconfig.get_config_var("Py_ENABLE_SHARED"):
+        return ""
+    libdir = sysconfig.get_config_var("LIBDIR") or ""
+    for name in (sysconfig.get_config_var("INSTSONAME"), sysconfig.get_config_var("LDLIBRARY")):
+        if name and (Path(libdir) / name).is_file():
+            return str(Path(libdir) / name)
+    return ""
+
+
+def config_text(module: str, cls: str, guid: str) -> str:
+    """resources/subcontact_fmi2c.txt: what the C layer loads, and the build's Python for native hosts."""
+    sites = [p for p in site.getsitepackages() if os.path.isdir(p)]
+    lines = {"module": module, "class": cls, "guid": guid, "python": sys.executable,
+             "libpython": build_libpython(), "site": os.pathsep.join(sites)}
+    for k, v in lines.items():
+        if "\n" in v or "\r" in v:
+            raise LayerError(f"{k} {v!r} contains a line break")
+    return "".join(f"{k}={v}\n" for k, v in lines.items())

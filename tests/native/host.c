@@ -1,0 +1,499 @@
+/*
+ * A small native FMI 2.0 co-simulation host (no Python in this program: it links neither libpython nor
+ * anything of ours), used by tests/test_native_host.py and benchmarks/run.py. It loads FMUs' shared
+ * libraries with dlopen as Simulink, Dymola or OMSimulator would, and
+ *
+ *   host run PLAN OUT [THREADS]     runs the co-simulation PLAN (written by the test from a scenario: which
+ *                                   FMUs, start values, the Gauss-Seidel call sequence, the recorded
+ *                                   values) and writes every sample to OUT (%.17g, exact); THREADS > 1
+ *                                   runs that many copies at once, one per thread (OUT.0, OUT.1, ...)
+ *   host misuse PLAN N              N bad calls of each class in this one process (every one must return
+ *                                   fmi2Error), then checks that a fresh instance still steps
+ *   host cycles PLAN N              N instantiate / initialize / free cycles of each FMU; prints the
+ *                                   resident memory before and after (kB)
+ *   host bench PLAN N               time per fmi2GetReal / fmi2SetReal / fmi2DoStep call (median of 5 x N;
+ *                                   this thread's CPU time, or wall time with HOST_WALL_CLOCK set)
+ *
+ * Messages the FMUs log go to stderr when HOST_VERBOSE is set; errors are counted.
+ */
+#define _GNU_SOURCE
+#include <dlfcn.h>
+#include <math.h>
+#include <pthread.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+#include <unistd.h>
+
+typedef void *fmi2Component;
+typedef unsigned int fmi2ValueReference;
+typedef enum { fmi2OK, fmi2Warning, fmi2Discard, fmi2Error, fmi2Fatal, fmi2Pending } fmi2Status;
+typedef void (*fmi2CallbackLogger)(void *, const char *, fmi2Status, const char *, const char *, ...);
+typedef struct {
+    fmi2CallbackLogger logger;
+    void *(*allocateMemory)(size_t, size_t);
+    void (*freeMemory)(void *);
+    void (*stepFinished)(void *, fmi2Status);
+    void *componentEnvironment;
+} fmi2CallbackFunctions;
+
+typedef struct {
+    fmi2Component (*instantiate)(const char *, int, const char *, const char *, const fmi2CallbackFunctions *,
+                                 int, int);
+    void (*freeInstance)(fmi2Component);
+    fmi2Status (*setupExperiment)(fmi2Component, int, double, double, int, double);
+    fmi2Status (*enterInit)(fmi2Component);
+    fmi2Status (*exitInit)(fmi2Component);
+    fmi2Status (*terminate)(fmi2Component);
+    fmi2Status (*getReal)(fmi2Component, const fmi2ValueReference *, size_t, double *);
+    fmi2Status (*setReal)(fmi2Component, const fmi2ValueReference *, size_t, const double *);
+    fmi2Status (*setInteger)(fmi2Component, const fmi2ValueReference *, size_t, const int *);
+    fmi2Status (*doStep)(fmi2Component, double, double, int);
+    fmi2Status (*getFMUstate)(fmi2Component, void **);
+    fmi2Status (*setFMUstate)(fmi2Component, void *);
+    fmi2Status (*freeFMUstate)(fmi2Component, void **);
+    fmi2Status (*deSerialize)(fmi2Component, const char *, size_t, void **);
+} Api;
+
+#define MAXI 16
+#define MAXV 256
+typedef struct {
+    char so[4096], uri[4096], guid[128], name[128];
+    Api api;
+    int nstart;
+    char start_kind[MAXV];
+    unsigned start_vr[MAXV];
+    double start_val[MAXV];
+    int nread;
+    unsigned read_vr[MAXV];
+    int nwrite;
+    unsigned write_vr[MAXV];
+    int write_src[MAXV], write_idx[MAXV];
+    int nvars;
+    int has_bad;                 /* an invalid parameter value (for misuse) */
+    char bad_kind;
+    unsigned bad_vr;
+    double bad_val;
+} Unit;
+
+typedef struct {
+    int n;
+    Unit u[MAXI];
+    double t0, h;
+    long nsteps;
+    int nseq;
+    char seq_kind[4 * MAXI];
+    int seq_inst[4 * MAXI];
+    int nrec;
+    int rec_inst[4 * MAXV], rec_idx[4 * MAXV];
+} Plan;
+
+static int g_verbose = 0;
+static long g_errors = 0;
+static pthread_mutex_t g_log_lock = PTHREAD_MUTEX_INITIALIZER;
+
+static void logger(void *env, const char *name, fmi2Status st, const char *cat, const char *msg, ...) {
+    (void)env;
+    pthread_mutex_lock(&g_log_lock);
+    if (st >= fmi2Error) g_errors++;
+    if (g_verbose) {
+        va_list ap;
+        va_start(ap, msg);
+        fprintf(stderr, "[%d] %s (%s): ", (int)st, name ? name : "?", cat ? cat : "");
+        vfprintf(stderr, msg, ap);
+        fputc('\n', stderr);
+        va_end(ap);
+    }
+    pthread_mutex_unlock(&g_log_lock);
+}
+
+static const fmi2CallbackFunctions CALLBACKS = {logger, calloc, free, NULL, NULL};
+
+static void die(const char *fmt, ...) {
+    va_list ap;
+    va_start(ap, fmt);
+    fprintf(stderr, "host: ");
+    vfprintf(stderr, fmt, ap);
+    fputc('\n', stderr);
+    va_end(ap);
+    exit(3);
+}
+
+static void *sym(void *h, const char *name) {
+    void *p = dlsym(h, name);
+    if (!p) die("%s: %s", name, dlerror());
+    return p;
+}
+
+static void load(Unit *u) {
+    void *h = dlopen(u->so, RTLD_NOW | RTLD_LOCAL);
+    if (!h) die("dlopen %s: %s", u->so, dlerror());
+    u->api.instantiate = sym(h, "fmi2Instantiate");
+    u->api.freeInstance = sym(h, "fmi2FreeInstance");
+    u->api.setupExperiment = sym(h, "fmi2SetupExperiment");
+    u->api.enterInit = sym(h, "fmi2EnterInitializationMode");
+    u->api.exitInit = sym(h, "fmi2ExitInitializationMode");
+    u->api.terminate = sym(h, "fmi2Terminate");
+    u->api.getReal = sym(h, "fmi2GetReal");
+    u->api.setReal = sym(h, "fmi2SetReal");
+    u->api.setInteger = sym(h, "fmi2SetInteger");
+    u->api.doStep = sym(h, "fmi2DoStep");
+    u->api.getFMUstate = sym(h, "fmi2GetFMUstate");
+    u->api.setFMUstate = sym(h, "fmi2SetFMUstate");
+    u->api.freeFMUstate = sym(h, "fmi2FreeFMUstate");
+    u->api.deSerialize = sym(h, "fmi2DeSerializeFMUstate");
+}
+
+static void read_plan(const char *path, Plan *p) {
+    FILE *f = fopen(path, "r");
+    if (!f) die("cannot open %s", path);
+    memset(p, 0, sizeof *p);
+    char key[64];
+    while (fscanf(f, "%63s", key) == 1) {
+        if (!strcmp(key, "instance")) {
+            if (p->n >= MAXI) die("too many instances");
+            Unit *u = &p->u[p->n++];
+            if (fscanf(f, "%4095s %4095s %127s %127s %d", u->so, u->uri, u->guid, u->name, &u->nvars) != 5)
+                die("bad instance line");
+        } else if (!strcmp(key, "start")) {
+            int i;
+            char kind[8];
+            Unit *u;
+            if (fscanf(f, "%d %7s", &i, kind) != 2 || i < 0 || i >= p->n) die("bad start line");
+            u = &p->u[i];
+            if (u->nstart >= MAXV) die("too many start values");
+            if (fscanf(f, "%u %lf", &u->start_vr[u->nstart], &u->start_val[u->nstart]) != 2) die("bad start");
+            u->start_kind[u->nstart++] = kind[0];
+        } else if (!strcmp(key, "badparam")) {
+            int i;
+            char kind[8];
+            if (fscanf(f, "%d %7s", &i, kind) != 2 || i < 0 || i >= p->n) die("bad badparam line");
+            if (fscanf(f, "%u %lf", &p->u[i].bad_vr, &p->u[i].bad_val) != 2) die("bad badparam");
+            p->u[i].bad_kind = kind[0];
+            p->u[i].has_bad = 1;
+        } else if (!strcmp(key, "time")) {
+            if (fscanf(f, "%lf %lf %ld", &p->t0, &p->h, &p->nsteps) != 3) die("bad time line");
+        } else if (!strcmp(key, "reads")) {
+            int i, n;
+            if (fscanf(f, "%d %d", &i, &n) != 2 || i < 0 || i >= p->n || n > MAXV) die("bad reads");
+            p->u[i].nread = n;
+            for (int k = 0; k < n; k++)
+                if (fscanf(f, "%u", &p->u[i].read_vr[k]) != 1) die("bad reads");
+        } else if (!strcmp(key, "write")) {
+            int i, n;
+            if (fscanf(f, "%d %d", &i, &n) != 2 || i < 0 || i >= p->n || n > MAXV) die("bad write");
+            p->u[i].nwrite = n;
+            for (int k = 0; k < n; k++)
+                if (fscanf(f, "%u %d %d", &p->u[i].write_vr[k], &p->u[i].write_src[k], &p->u[i].write_idx[k]) != 3)
+                    die("bad write");
+        } else if (!strcmp(key, "seq")) {
+            if (fscanf(f, "%d", &p->nseq) != 1 || p->nseq > 4 * MAXI) die("bad seq");
+            for (int k = 0; k < p->nseq; k++) {
+                char op[16];
+                if (fscanf(f, "%15s", op) != 1 || (op[0] != 'r' && op[0] != 'w')) die("bad seq op");
+                p->seq_kind[k] = op[0];
+                p->seq_inst[k] = atoi(op + 1);
+            }
+        } else if (!strcmp(key, "record")) {
+            if (fscanf(f, "%d", &p->nrec) != 1 || p->nrec > 4 * MAXV) die("bad record");
+            for (int k = 0; k < p->nrec; k++)
+                if (fscanf(f, "%d %d", &p->rec_inst[k], &p->rec_idx[k]) != 2) die("bad record");
+        } else {
+            die("unknown plan key %s", key);
+        }
+    }
+    fclose(f);
+    for (int i = 0; i < p->n; i++) load(&p->u[i]);
+}
+
+static fmi2Component start(Unit *u, const char *suffix, double t0, double t_stop, int apply_start) {
+    char name[256];
+    snprintf(name, sizeof name, "%s%s", u->name, suffix);
+    fmi2Component c = u->api.instantiate(name, 1, u->guid, u->uri, &CALLBACKS, 0, 1);
+    if (!c) return NULL;
+    if (u->api.setupExperiment(c, 0, 0.0, t0, 1, t_stop) > fmi2Warning) die("%s: setupExperiment", name);
+    if (u->api.enterInit(c) > fmi2Warning) die("%s: enterInitializationMode", name);
+    for (int k = 0; apply_start && k < u->nstart; k++) {
+        fmi2Status st;
+        if (u->start_kind[k] == 'I') {
+            int v = (int)u->start_val[k];
+            st = u->api.setInteger(c, &u->start_vr[k], 1, &v);
+        } else {
+            st = u->api.setReal(c, &u->start_vr[k], 1, &u->start_val[k]);
+        }
+        if (st > fmi2Warning) die("%s: start value of vr %u", name, u->start_vr[k]);
+    }
+    return c;
+}
+
+typedef struct {
+    Plan *p;
+    const char *out;
+    const char *suffix;
+    int rc;
+} RunArgs;
+
+static void *run_plan(void *arg) {
+    RunArgs *a = arg;
+    Plan *p = a->p;
+    fmi2Component c[MAXI];
+    static __thread double rbuf[MAXI][MAXV], wbuf[MAXI][MAXV];
+    double t_stop = p->t0 + p->nsteps * p->h;
+    for (int i = 0; i < p->n; i++) {
+        c[i] = start(&p->u[i], a->suffix, p->t0, t_stop, 1);
+        if (!c[i]) die("%s: fmi2Instantiate returned NULL", p->u[i].name);
+        if (p->u[i].api.exitInit(c[i]) > fmi2Warning) die("%s: exitInitializationMode", p->u[i].name);
+    }
+    FILE *out = fopen(a->out, "w");
+    if (!out) die("cannot write %s", a->out);
+    a->rc = 0;
+    for (long k = 0; k <= p->nsteps; k++) {
+        double t = p->t0 + k * p->h;
+        for (int s = 0; s < p->nseq; s++) {
+            int i = p->seq_inst[s];
+            Unit *u = &p->u[i];
+            fmi2Status st;
+            if (p->seq_kind[s] == 'r') {
+                st = u->api.getReal(c[i], u->read_vr, (size_t)u->nread, rbuf[i]);
+            } else {
+                for (int j = 0; j < u->nwrite; j++) wbuf[i][j] = rbuf[u->write_src[j]][u->write_idx[j]];
+                st = u->api.setReal(c[i], u->write_vr, (size_t)u->nwrite, wbuf[i]);
+            }
+            if (st > fmi2Warning) {
+                fprintf(stderr, "host: %s: %s at t = %g returned %d\n", u->name,
+                        p->seq_kind[s] == 'r' ? "fmi2GetReal" : "fmi2SetReal", t, (int)st);
+                a->rc = 1;
+                goto done;
+            }
+        }
+        fprintf(out, "%.17g", t);
+        for (int r = 0; r < p->nrec; r++) fprintf(out, ",%.17g", rbuf[p->rec_inst[r]][p->rec_idx[r]]);
+        fputc('\n', out);
+        if (k == p->nsteps) break;
+        for (int i = 0; i < p->n; i++) {
+            fmi2Status st = p->u[i].api.doStep(c[i], t, p->h, 1);
+            if (st > fmi2Warning) {
+                fprintf(stderr, "host: %s: fmi2DoStep at t = %g returned %d\n", p->u[i].name, t, (int)st);
+                a->rc = 1;
+                goto done;
+            }
+        }
+    }
+done:
+    fclose(out);
+    for (int i = 0; i < p->n; i++) {
+        p->u[i].api.terminate(c[i]);
+        p->u[i].api.freeInstance(c[i]);
+    }
+    return NULL;
+}
+
+static int cmd_run(Plan *p, const char *out, int threads) {
+    if (threads <= 1) {
+        RunArgs a = {p, out, "", 0};
+        run_plan(&a);
+        return a.rc;
+    }
+    pthread_t th[8];
+    RunArgs a[8];
+    char names[8][4200], sfx[8][16];
+    if (threads > 8) threads = 8;
+    for (int k = 0; k < threads; k++) {
+        snprintf(names[k], sizeof names[k], "%s.%d", out, k);
+        snprintf(sfx[k], sizeof sfx[k], "_t%d", k);
+        a[k] = (RunArgs){p, names[k], sfx[k], 0};
+        if (pthread_create(&th[k], NULL, run_plan, &a[k])) die("pthread_create");
+    }
+    int rc = 0;
+    for (int k = 0; k < threads; k++) {
+        pthread_join(th[k], NULL);
+        rc |= a[k].rc;
+    }
+    return rc;
+}
+
+/* N bad calls of each class; every one must return fmi2Error and the process must live on */
+static int cmd_misuse(Plan *p, long n) {
+    int bad = 0;
+    for (int i = 0; i < p->n; i++) {
+        Unit *u = &p->u[i];
+        fmi2Component c = start(u, "_misuse", p->t0, p->t0 + 1.0, 1);
+        if (!c || u->api.exitInit(c) > fmi2Warning) die("%s: could not initialize", u->name);
+        long counts[8] = {0};
+        const char *what[8] = {"getReal vr 0xFFFFFFFF", "getReal vr = number of variables", "setReal bad vr",
+                               "doStep t = NaN", "doStep h = NaN", "deserialize garbage",
+                               "deserialize JSON of the wrong shape", "setFMUstate of a foreign pointer"};
+        double v[2] = {1.0, 2.0};
+        unsigned vr_bad[2] = {0xFFFFFFFFu, (unsigned)u->nvars};
+        static const char garbage[] = "\x01\x02not json at all\xff";
+        static const char wrong[] = "{\"vals\": [1, 2], \"surprise\": true}";
+        for (long k = 0; k < n; k++) {
+            void *s = NULL;
+            double dummy = 0.0;
+            counts[0] += u->api.getReal(c, &vr_bad[0], 1, v) == fmi2Error;
+            counts[1] += u->api.getReal(c, &vr_bad[1], 1, v) == fmi2Error;
+            counts[2] += u->api.setReal(c, vr_bad, 2, v) == fmi2Error;
+            counts[3] += u->api.doStep(c, NAN, p->h, 1) == fmi2Error;
+            counts[4] += u->api.doStep(c, p->t0, NAN, 1) == fmi2Error;
+            counts[5] += u->api.deSerialize(c, garbage, sizeof garbage - 1, &s) == fmi2Error;
+            if (s) u->api.freeFMUstate(c, &s);
+            s = NULL;
+            counts[6] += u->api.deSerialize(c, wrong, sizeof wrong - 1, &s) == fmi2Error;
+            if (s) u->api.freeFMUstate(c, &s);
+            counts[7] += u->api.setFMUstate(c, &dummy) == fmi2Error;
+        }
+        for (int k = 0; k < 8; k++) {
+            printf("%s\t%s\t%ld/%ld\n", u->name, what[k], counts[k], n);
+            if (counts[k] != n) bad = 1;
+        }
+        /* the instance is still usable: a real step from t0 */
+        double out[MAXV];
+        if (u->api.doStep(c, p->t0, p->h, 1) > fmi2Warning) {
+            printf("%s\tstep after misuse failed\n", u->name);
+            bad = 1;
+        }
+        if (u->nread && u->api.getReal(c, u->read_vr, (size_t)u->nread, out) > fmi2Warning) bad = 1;
+        u->api.terminate(c);
+        u->api.freeInstance(c);
+        /* invalid parameters: fmi2Error from exitInitializationMode, n times */
+        long inval = 0;
+        for (long k = 0; k < n && u->has_bad; k++) {
+            fmi2Component d = start(u, "_badparam", p->t0, p->t0 + 1.0, 1);
+            if (!d) die("%s: instantiate", u->name);
+            if (u->bad_kind == 'I') {
+                int iv = (int)u->bad_val;
+                u->api.setInteger(d, &u->bad_vr, 1, &iv);
+            } else {
+                u->api.setReal(d, &u->bad_vr, 1, &u->bad_val);
+            }
+            inval += u->api.exitInit(d) == fmi2Error;
+            inval += u->api.doStep(d, p->t0, p->h, 1) >= fmi2Discard;
+            u->api.terminate(d);
+            u->api.freeInstance(d);
+        }
+        if (u->has_bad) {
+            printf("%s\tinvalid parameter -> exitInitializationMode fmi2Error, doStep refused\t%ld/%ld\n", u->name,
+                   inval, 2 * n);
+            if (inval != 2 * n) bad = 1;
+        }
+    }
+    printf("errors logged\t%ld\n", g_errors);
+    return bad;
+}
+
+static long rss_kb(void) {
+    FILE *f = fopen("/proc/self/statm", "r");
+    long pages = 0, resident = 0;
+    if (f) {
+        if (fscanf(f, "%ld %ld", &pages, &resident) != 2) resident = 0;
+        fclose(f);
+    }
+    return resident * (sysconf(_SC_PAGESIZE) / 1024);
+}
+
+static int cmd_cycles(Plan *p, long n) {
+    long warm = n / 10 > 20 ? n / 10 : 20;
+    for (int i = 0; i < p->n; i++) {
+        Unit *u = &p->u[i];
+        long before = 0;
+        for (long k = 0; k < n + warm; k++) {
+            if (k == warm) before = rss_kb();
+            fmi2Component c = start(u, "_cycle", p->t0, p->t0 + 1.0, 1);
+            if (!c) die("%s: instantiate in cycle %ld", u->name, k);
+            if (u->api.exitInit(c) > fmi2Warning) die("%s: exitInitializationMode in cycle %ld", u->name, k);
+            if (u->api.doStep(c, p->t0, p->h, 1) > fmi2Warning) die("%s: doStep in cycle %ld", u->name, k);
+            void *s = NULL;
+            u->api.getFMUstate(c, &s);
+            u->api.freeFMUstate(c, &s);
+            u->api.terminate(c);
+            u->api.freeInstance(c);
+        }
+        printf("%s\t%ld\t%ld\t%ld\n", u->name, n, before, rss_kb());
+    }
+    return 0;
+}
+
+static double now(void) {
+    struct timespec ts;
+    clock_gettime(getenv("HOST_WALL_CLOCK") ? CLOCK_MONOTONIC : CLOCK_THREAD_CPUTIME_ID, &ts);
+    return ts.tv_sec + 1e-9 * ts.tv_nsec;
+}
+
+static int cmp_double(const void *a, const void *b) {
+    double x = *(const double *)a, y = *(const double *)b;
+    return (x > y) - (x < y);
+}
+
+static __attribute__((noinline)) fmi2Status noop_call(fmi2Component c, const fmi2ValueReference *vr, size_t n,
+                                                      double *v) {
+    __asm__ volatile("" : : "r"(c), "r"(vr), "r"(n), "r"(v) : "memory");
+    return fmi2OK;
+}
+
+/* median of 5 timings of n calls, in ns per call */
+#define TIME5(expr, result)                                                                          \
+    do {                                                                                             \
+        double ts_[5];                                                                               \
+        for (int r_ = 0; r_ < 5; r_++) {                                                             \
+            double t0_ = now();                                                                      \
+            for (long k_ = 0; k_ < n; k_++) { expr; }                                                \
+            ts_[r_] = (now() - t0_) / n * 1e9;                                                       \
+        }                                                                                            \
+        qsort(ts_, 5, sizeof(double), cmp_double);                                                   \
+        result = ts_[2];                                                                             \
+    } while (0)
+
+static int cmd_bench(Plan *p, long n) {
+    fmi2Status (*volatile noop)(fmi2Component, const fmi2ValueReference *, size_t, double *) = noop_call;
+    double buf[MAXV], tn;
+    TIME5(noop(NULL, NULL, 1, buf), tn);
+    printf("noop\t-\t%.1f\n", tn);
+    for (int i = 0; i < p->n; i++) {
+        Unit *u = &p->u[i];
+        fmi2Component c = start(u, "_bench", p->t0, p->t0 + 1e6, 1);
+        if (!c || u->api.exitInit(c) > fmi2Warning) die("%s: could not initialize", u->name);
+        double tg1, tgn, ts1, tsn, td;
+        unsigned vr0 = u->read_vr[0];
+        u->api.getReal(c, u->read_vr, (size_t)u->nread, buf);
+        TIME5(u->api.getReal(c, &vr0, 1, buf), tg1);
+        TIME5(u->api.getReal(c, u->read_vr, (size_t)u->nread, buf), tgn);
+        printf("%s\tgetReal(1)\t%.1f\n%s\tgetReal(%d)\t%.1f\n", u->name, tg1, u->name, u->nread, tgn);
+        if (u->nwrite) {
+            double w[MAXV];
+            u->api.getReal(c, u->write_vr, (size_t)u->nwrite, w);   /* the inputs' current values */
+            TIME5(u->api.setReal(c, u->write_vr, 1, w), ts1);
+            TIME5(u->api.setReal(c, u->write_vr, (size_t)u->nwrite, w), tsn);
+            printf("%s\tsetReal(1)\t%.1f\n%s\tsetReal(%d)\t%.1f\n", u->name, ts1, u->name, u->nwrite, tsn);
+        }
+        long step = 0;
+        double t0 = p->t0;
+        TIME5((u->api.doStep(c, t0 + (double)step * p->h, p->h, 1), step++), td);
+        printf("%s\tdoStep\t%.1f\n", u->name, td);
+        u->api.terminate(c);
+        u->api.freeInstance(c);
+    }
+    return 0;
+}
+
+int main(int argc, char **argv) {
+    g_verbose = getenv("HOST_VERBOSE") != NULL;
+    if (argc < 4) {
+        fprintf(stderr, "usage: host run PLAN OUT [THREADS] | misuse PLAN N | cycles PLAN N | bench PLAN N\n");
+        return 2;
+    }
+    static Plan plan;
+    read_plan(argv[2], &plan);
+    int rc;
+    if (!strcmp(argv[1], "run")) rc = cmd_run(&plan, argv[3], argc > 4 ? atoi(argv[4]) : 1);
+    else if (!strcmp(argv[1], "misuse")) rc = cmd_misuse(&plan, atol(argv[3]));
+    else if (!strcmp(argv[1], "cycles")) rc = cmd_cycles(&plan, atol(argv[3]));
+    else if (!strcmp(argv[1], "bench")) rc = cmd_bench(&plan, atol(argv[3]));
+    else {
+        fprintf(stderr, "host: unknown command %s\n", argv[1]);
+        return 2;
+    }
+    fflush(stdout);
+    return rc;
+}

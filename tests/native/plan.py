@@ -1,0 +1,118 @@
+"""Plans for the native C host (tests/native/host.c): a scenario run as plain numbers.
+
+The plan is derived here from the run's instances, connections and recorded signals (the same data the
+master gets) by the master's documented Gauss-Seidel / Jacobi rules (cosim/master.py's module docstring),
+written independently of the master's code: which getReal / setReal calls happen at each communication
+point, in which order, with which value references.
+"""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+
+#: an invalid value of one parameter per model (the misuse mode's exitInitializationMode case)
+BAD_PARAMETER = {"SubmarinePlant": ("vehicle.mass", -1.0), "SlidingPDController": ("beta", -1.0),
+                 "PDController": ("k_p", -1.0), "ReferenceGenerator": ("ref.x.kind", 9)}
+
+
+def compile_host(out_dir: Path) -> Path:
+    """Compile host.c with the system C compiler (cc); returns the executable."""
+    cc = shutil.which("cc") or shutil.which("gcc")
+    if cc is None:
+        raise RuntimeError("no C compiler (cc) on PATH")
+    exe = Path(out_dir) / "host"
+    subprocess.run([cc, "-O2", "-std=gnu11", "-Wall", "-o", str(exe), str(HERE / "host.c"), "-ldl",
+                    "-lpthread", "-lm"], check=True, capture_output=True, text=True)
+    return exe
+
+
+def write_plan(path: Path, instances, connections, record, t0: float, h: float, n_steps: int,
+               unzip_root: Path, algorithm: str = "gauss-seidel") -> list[str]:
+    """Write the plan file; returns the recorded column names (after "time")."""
+    from fmpy import extract, read_model_description
+
+    units, md_of, dirs = [], {}, {}
+    for inst in instances:
+        fmu = str(Path(inst.fmu).resolve())
+        if fmu not in dirs:
+            dirs[fmu] = Path(extract(fmu, unzipdir=str(Path(unzip_root) / Path(fmu).stem)))
+            md_of[fmu] = read_model_description(fmu)
+        units.append((inst, md_of[fmu], dirs[fmu]))
+    index = {inst.name: j for j, (inst, _, _) in enumerate(units)}
+    var = [{v.name: v for v in md.modelVariables} for _, md, _ in units]
+    reads: list[list[int]] = [[] for _ in units]
+
+    def want(j: int, name: str) -> int:
+        vr = var[j][name].valueReference
+        if vr not in reads[j]:
+            reads[j].append(vr)
+        return reads[j].index(vr)
+
+    writes: list[list[tuple[int, int, int]]] = [[] for _ in units]
+    for c in connections:
+        si, _, sv = c.src.partition(".")
+        di, _, dv = c.dst.partition(".")
+        writes[index[di]].append((var[index[di]][dv].valueReference, index[si], want(index[si], sv)))
+    rec = []
+    for _, ref in record:
+        inst, _, name = ref.partition(".")
+        rec.append((index[inst], want(index[inst], name)))
+    # the call sequence of one communication point
+    seq = []
+    if algorithm == "jacobi":
+        seq = [f"r{j}" for j in range(len(units)) if reads[j]] + [f"w{j}" for j in range(len(units)) if writes[j]]
+    else:
+        done = set()
+        for j in range(len(units)):
+            for src in sorted({s for _, s, _ in writes[j]}):
+                if src not in done:
+                    done.add(src)
+                    if reads[src]:
+                        seq.append(f"r{src}")
+            if writes[j]:
+                seq.append(f"w{j}")
+            if j not in done:
+                done.add(j)
+                if reads[j]:
+                    seq.append(f"r{j}")
+    lines = []
+    for j, (inst, md, ud) in enumerate(units):
+        model = md.coSimulation.modelIdentifier
+        so = ud / "binaries" / "linux64" / f"{model}.so"
+        lines.append(f"instance {so} {(ud / 'resources').as_uri()} {md.guid} {inst.name} {len(md.modelVariables)}")
+        for name, value in inst.start_values.items():
+            v = var[j][name]
+            kind = "I" if v.type == "Integer" else "R"
+            lines.append(f"start {j} {kind} {v.valueReference} {float(value)!r}")
+        if model in BAD_PARAMETER:
+            name, value = BAD_PARAMETER[model]
+            v = var[j][name]
+            lines.append(f"badparam {j} {'I' if v.type == 'Integer' else 'R'} {v.valueReference} {float(value)!r}")
+    lines.append(f"time {t0!r} {h!r} {n_steps}")
+    for j in range(len(units)):
+        lines.append(f"reads {j} {len(reads[j])} " + " ".join(map(str, reads[j])))
+        if writes[j]:
+            lines.append(f"write {j} {len(writes[j])} " + " ".join(f"{vr} {s} {i}" for vr, s, i in writes[j]))
+    lines.append(f"seq {len(seq)} " + " ".join(seq))
+    lines.append(f"record {len(rec)} " + " ".join(f"{j} {i}" for j, i in rec))
+    Path(path).write_text("\n".join(lines) + "\n")
+    return [col for col, _ in record]
+
+
+def paper_plan(scenario: Path, run_name: str | None, fmu_dir: Path, path: Path, stop: float, unzip_root: Path):
+    """A plan for one run of a scenario file up to ``stop``; returns (scenario, run, instances, connections,
+    record, n_steps)."""
+    from subcontact.runner import closed_loop
+    from subcontact.scenario import load_scenario
+    from subcontact.timegrid import whole_steps
+
+    scen = load_scenario(scenario)
+    run = next(r for r in scen.runs if run_name in (None, r.name))
+    instances, con, record = closed_loop(scen, run, Path(fmu_dir))
+    n = whole_steps(scen.start, stop, scen.step)
+    write_plan(path, instances, con, record, scen.start, scen.step, n, unzip_root, scen.algorithm)
+    return scen, run, instances, con, record, n

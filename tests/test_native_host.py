@@ -1,0 +1,278 @@
+"""The FMUs in a native FMI host: tests/native/host.c, a C program that loads the FMUs' shared libraries
+with dlopen as Simulink, Dymola or OMSimulator do, with no Python of its own, NO LD_PRELOAD, no
+PYTHONPATH and no PYTHONHOME (our FMI layer, subcontact/fmi2c/fmi2c.c, finds and starts Python itself).
+
+Checked against independent expectations: the master's results for the same scenario (bit for bit),
+the FMI 2.0 status rules (every bad call fmi2Error, the host alive), resident memory, exit statuses.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+import zipfile
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+from urllib.parse import quote
+
+import numpy as np
+import pytest
+from conftest_fmu import fmus  # noqa: F401  (session fixture)
+
+sys.path.insert(0, str(Path(__file__).resolve().parent / "native"))
+from plan import compile_host, write_plan  # noqa: E402
+
+ROOT = Path(__file__).resolve().parent.parent
+SCENARIO = ROOT / "scenarios" / "paper_setpoint.toml"
+STOP = 0.1           # s: 2000 steps of 50 us, every FMU exercised on the paper loop
+SHORT_STOP = 0.005   # s: 100 steps, for the many-runs and URI tests
+RUNS = 100           # native-host runs per FMU kind (compiled, pure Python) in the no-abort test
+
+
+def clean_env(**extra) -> dict:
+    """The environment of a user's native tool: no LD_PRELOAD, PYTHONPATH, PYTHONHOME, and no venv on PATH."""
+    env = {k: v for k, v in os.environ.items()
+           if k not in ("LD_PRELOAD", "PYTHONPATH", "PYTHONHOME", "VIRTUAL_ENV", "SUBCONTACT_LIBPYTHON",
+                        "SUBCONTACT_PYTHON")}
+    env["PATH"] = os.pathsep.join(p for p in env.get("PATH", "").split(os.pathsep)
+                                  if p and not Path(p, "python3").exists()) or "/usr/bin:/bin"
+    env.update(extra)
+    return env
+
+
+@pytest.fixture(scope="module")
+def host(tmp_path_factory):
+    return compile_host(tmp_path_factory.mktemp("host"))
+
+
+@pytest.fixture(scope="module")
+def pure_fmus(tmp_path_factory):
+    from subcontact.build import build_all
+    out = tmp_path_factory.mktemp("pure_fmus")
+    return {k: Path(v) for k, v in build_all(out, pure=True).items()}
+
+
+def _loop(fmu_dir: Path, run_name: str, stop: float):
+    from subcontact.runner import closed_loop
+    from subcontact.scenario import load_scenario
+    from subcontact.timegrid import whole_steps
+    scen = load_scenario(SCENARIO)
+    run = next(r for r in scen.runs if r.name == run_name)
+    instances, con, record = closed_loop(scen, run, fmu_dir)
+    return scen, instances, con, record, whole_steps(scen.start, stop, scen.step)
+
+
+def _plan(tmp: Path, fmu_dir: Path, stop: float = STOP, run_name: str = "sliding_pd", with_pd: bool = True,
+          uri=None) -> tuple[Path, object]:
+    """The paper loop's plan (reference -> sliding PD -> plant), plus an unconnected PDController instance
+    so that all four FMUs are loaded by one host process."""
+    from subcontact.cosim.master import Instance
+    scen, instances, con, record, n = _loop(fmu_dir, run_name, stop)
+    if with_pd:
+        instances = instances + [Instance("pd_alone", Path(fmu_dir) / "PDController.fmu", {})]
+    plan = tmp / "plan.txt"
+    write_plan(plan, instances, con, record, scen.start, scen.step, n, tmp / "unzipped", scen.algorithm)
+    if uri is not None:
+        text = plan.read_text().splitlines()
+        for j, line in enumerate(text):
+            if line.startswith("instance "):
+                parts = line.split(" ")
+                parts[2] = uri(Path(parts[1]).parent.parent.parent / "resources")
+                text[j] = " ".join(parts)
+        plan.write_text("\n".join(text) + "\n")
+    return plan, (scen, instances, con, record, n)
+
+
+def _master(fmu_dir: Path, run_name: str, stop: float) -> np.ndarray:
+    from subcontact.cosim.master import Master
+    scen, instances, con, record, _ = _loop(fmu_dir, run_name, stop)
+    return Master(instances, con, record, algorithm=scen.algorithm).run(scen.start, stop, scen.step).data
+
+
+def _run_host(host, *args, env=None, timeout=300):
+    return subprocess.run([str(host), *map(str, args)], capture_output=True, text=True, timeout=timeout,
+                          env=env or clean_env())
+
+
+def _read(out: Path) -> np.ndarray:
+    return np.loadtxt(out, delimiter=",", ndmin=2)
+
+
+@pytest.fixture(scope="module")
+def master_paper(fmus):  # noqa: F811
+    return _master(fmus.dir, "sliding_pd", STOP)
+
+
+def test_paper_loop_bit_identical_to_the_master_without_preload(host, fmus, master_paper, tmp_path):  # noqa: F811
+    plan, _ = _plan(tmp_path, fmus.dir)
+    proc = _run_host(host, "run", plan, tmp_path / "out.csv")
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    got = _read(tmp_path / "out.csv")
+    assert got.shape == master_paper.shape == (2001, master_paper.shape[1])
+    assert np.array_equal(got, master_paper)          # every sample, every column, bit for bit
+    assert abs(got[-1, 0] - STOP) < 1e-12
+
+
+def test_pd_run_bit_identical(host, fmus, tmp_path):  # noqa: F811
+    plan, _ = _plan(tmp_path, fmus.dir, stop=0.02, run_name="pd", with_pd=False)
+    proc = _run_host(host, "run", plan, tmp_path / "out.csv")
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert np.array_equal(_read(tmp_path / "out.csv"), _master(fmus.dir, "pd", 0.02))
+
+
+def test_two_host_threads_drive_two_loops_at_once(host, fmus, master_paper, tmp_path):  # noqa: F811
+    """Two threads of the host, each with its own instances of the four FMUs, step at the same time (each
+    thread gets a persistent Python thread state); both give the single-threaded result."""
+    plan, _ = _plan(tmp_path, fmus.dir)
+    proc = _run_host(host, "run", plan, tmp_path / "out.csv", 2)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    for k in (0, 1):
+        assert np.array_equal(_read(tmp_path / f"out.csv.{k}"), master_paper), k
+
+
+@pytest.mark.parametrize("form", ["file:///p", "file:/p", "file://localhost/p", "percent-encoded"])
+def test_every_resource_uri_form(host, fmus, tmp_path, form):  # noqa: F811
+    """FMI 2.0 allows every file URI form of RFC 8089; the path here needs encoding (a space, a '%')."""
+    def uri(resources: Path) -> str:
+        link = tmp_path / "dir with space %41" / resources.parent.name
+        link.parent.mkdir(exist_ok=True)
+        link.symlink_to(resources.parent, target_is_directory=True)
+        s = str(link / "resources")
+        return {"file:///p": "file://" + quote(s), "file:/p": "file:" + quote(s),
+                "file://localhost/p": "file://localhost" + quote(s),
+                "percent-encoded": "file://" + "".join(ch if ch.isalnum() or ch == "/" else f"%{ord(ch):02x}"
+                                                       for ch in s)}[form]
+    plan, _ = _plan(tmp_path, fmus.dir, stop=SHORT_STOP, with_pd=False, uri=uri)
+    uris = [ln.split()[2] for ln in plan.read_text().splitlines() if ln.startswith("instance ")]
+    assert all("%2541" in u or "%2541" in u.lower() for u in uris), uris
+    proc = _run_host(host, "run", plan, tmp_path / "out.csv")
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert np.array_equal(_read(tmp_path / "out.csv"), _master(fmus.dir, "sliding_pd", SHORT_STOP))
+
+
+def _edit_config(unzipped: Path, **values):
+    cfg = unzipped / "resources" / "subcontact_fmi2c.txt"
+    lines = dict(ln.split("=", 1) for ln in cfg.read_text().splitlines() if "=" in ln)
+    lines.update(values)
+    cfg.write_text("".join(f"{k}={v}\n" for k, v in lines.items()))
+
+
+def _unzipped_dirs(plan: Path) -> list[Path]:
+    return [Path(ln.split()[1]).parent.parent.parent for ln in plan.read_text().splitlines()
+            if ln.startswith("instance ")]
+
+
+def test_no_python_found_is_a_logged_null_instance(host, fmus, tmp_path):  # noqa: F811
+    plan, _ = _plan(tmp_path, fmus.dir, stop=SHORT_STOP, with_pd=False)
+    for d in _unzipped_dirs(plan):
+        _edit_config(d, libpython="/nonexistent/libpython3.99.so", python="/nonexistent/python3")
+    proc = _run_host(host, "run", plan, tmp_path / "out.csv",
+                     env=clean_env(HOST_VERBOSE="1", SUBCONTACT_LIBPYTHON="/nowhere/libpython.so",
+                                   PATH="/nonexistent-bin"))
+    assert proc.returncode == 3, (proc.returncode, proc.stderr[-2000:])   # the host's "NULL instance" exit
+    assert "fmi2Instantiate returned NULL" in proc.stderr
+    msg = proc.stderr
+    # the log says what was tried, in order
+    assert "cannot start Python" in msg
+    for tried in ("/nowhere/libpython.so", "/nonexistent/libpython3.99.so", "python3 on PATH"):
+        assert tried in msg, msg[-2000:]
+
+
+@pytest.mark.parametrize("how", ["SUBCONTACT_LIBPYTHON", "python3 on PATH"])
+def test_python_found_without_the_recorded_one(host, fmus, tmp_path, how):  # noqa: F811
+    import sysconfig
+    from subcontact.fmi2c import build_libpython
+    lib = build_libpython()
+    if not lib:
+        pytest.skip("this Python has no shared libpython")
+    plan, _ = _plan(tmp_path, fmus.dir, stop=SHORT_STOP, with_pd=False)
+    site = sysconfig.get_paths()["purelib"]
+    for d in _unzipped_dirs(plan):
+        _edit_config(d, libpython="/nonexistent/libpython3.99.so", python="/nonexistent/python3",
+                     site="" if how == "python3 on PATH" else site)
+    if how == "SUBCONTACT_LIBPYTHON":
+        env = clean_env(SUBCONTACT_LIBPYTHON=lib, SUBCONTACT_PYTHON=sys.executable)
+    else:
+        env = clean_env(PATH=f"{Path(sys.executable).parent}{os.pathsep}/usr/bin{os.pathsep}/bin")
+    proc = _run_host(host, "run", plan, tmp_path / "out.csv", env=env)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert np.array_equal(_read(tmp_path / "out.csv"), _master(fmus.dir, "sliding_pd", SHORT_STOP))
+
+
+def test_thousand_bad_calls_of_each_class_in_one_process(host, fmus, tmp_path):  # noqa: F811
+    """Bad value references (0xFFFFFFFF, one past the last), NaN times and steps, garbage and foreign-JSON
+    serialized states, foreign state pointers, and invalid parameters (exitInitializationMode): every call
+    returns fmi2Error, 1000 times in a row per class and FMU, and each instance still steps afterwards."""
+    n = 1000
+    plan, _ = _plan(tmp_path, fmus.dir, stop=SHORT_STOP)
+    proc = _run_host(host, "misuse", plan, n, timeout=900)
+    assert proc.returncode == 0, (proc.stdout[-3000:], proc.stderr[-3000:])
+    rows = [ln.split("\t") for ln in proc.stdout.splitlines()]
+    per_class = [r for r in rows if len(r) == 3]
+    assert {r[0] for r in per_class} == {"reference", "controller", "plant", "pd_alone"}
+    assert len(per_class) == 4 * 9
+    for name, what, count in per_class:
+        want = 2 * n if "invalid parameter" in what else n
+        assert count == f"{want}/{want}", (name, what, count)
+    errors = int(next(r[1] for r in rows if r[0] == "errors logged"))
+    assert errors >= 4 * 8 * n          # every refused call also logged an error message
+
+
+def test_thousand_instantiate_free_cycles_keep_memory_flat(host, fmus, tmp_path):  # noqa: F811
+    n = 1000
+    plan, _ = _plan(tmp_path, fmus.dir, stop=SHORT_STOP)
+    proc = _run_host(host, "cycles", plan, n, timeout=900)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    rows = [ln.split("\t") for ln in proc.stdout.splitlines()]
+    assert len(rows) == 4
+    for name, cycles, before, after in rows:
+        assert int(cycles) == n
+        growth_mb = (int(after) - int(before)) / 1024
+        assert growth_mb < 5.0, (name, growth_mb)
+
+
+def _many_runs(host, fmu_dir: Path, tmp: Path, runs: int) -> list[int]:
+    plan, _ = _plan(tmp, fmu_dir, stop=SHORT_STOP)
+    expected = _master(fmu_dir, "sliding_pd", SHORT_STOP)
+
+    def one(k):
+        out = tmp / f"out{k}.csv"
+        proc = _run_host(host, "run", plan, out)
+        same = proc.returncode == 0 and np.array_equal(_read(out), expected)
+        return proc.returncode if proc.returncode != 0 else (0 if same else -1)
+
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        return list(pool.map(one, range(runs)))
+
+
+@pytest.mark.parametrize("kind", ["compiled", "pure"])
+def test_many_native_runs_without_an_abort_at_exit(host, fmus, pure_fmus, tmp_path, kind):  # noqa: F811
+    """pythonfmu 0.7.0's binary aborted at exit (use after free in its library destructor) in 20 of 20 such
+    runs with pure-Python FMUs; ours has no destructor and never finalises Python."""
+    from subcontact.accel import compiled_modules_in_fmu
+    fmu_dir = fmus.dir if kind == "compiled" else pure_fmus["SubmarinePlant"].parent
+    assert bool(compiled_modules_in_fmu(fmu_dir / "SubmarinePlant.fmu")) == (kind == "compiled")
+    codes = _many_runs(host, fmu_dir, tmp_path, RUNS)
+    assert codes == [0] * RUNS, {c: codes.count(c) for c in set(codes)}
+
+
+def test_stock_pythonfmu_export_keeps_its_binary(tmp_path):
+    """`subcontact build --export pythonfmu` ships pythonfmu 0.7.0's own binary (for comparison); the
+    default ships ours; both keep pythonfmu's win64 binary."""
+    import importlib.metadata
+    from subcontact.build import build_all, fmi_layer
+    stock = Path(importlib.metadata.distribution("pythonfmu").locate_file("pythonfmu")) / "resources" / "binaries"
+    a = build_all(tmp_path / "ours", models=["ReferenceGenerator"], pure=True)["ReferenceGenerator"]
+    b = build_all(tmp_path / "stock", models=["ReferenceGenerator"], pure=True,
+                  export="pythonfmu")["ReferenceGenerator"]
+    assert (fmi_layer(a), fmi_layer(b)) == ("subcontact", "pythonfmu")
+    with zipfile.ZipFile(a) as za, zipfile.ZipFile(b) as zb:
+        so = "binaries/linux64/ReferenceGenerator.so"
+        dll = "binaries/win64/ReferenceGenerator.dll"
+        assert zb.read(so) == (stock / "linux64" / "libpythonfmu-export.so").read_bytes()
+        assert za.read(so) != zb.read(so)
+        assert za.read(dll) == zb.read(dll) == (stock / "win64" / "pythonfmu-export.dll").read_bytes()
+        assert b"fmi2Instantiate" in za.read(so)
+    shutil.rmtree(tmp_path / "ours")
