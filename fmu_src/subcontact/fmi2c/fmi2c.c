@@ -287,9 +287,12 @@ static const char *STATUS_CATEGORY[] = {"logStatusOK", "logStatusWarning", "logS
 /* ---------------------------------------------------------------------------------------------- */
 /* Logging                                                                                         */
 /* ---------------------------------------------------------------------------------------------- */
+/* FMI 2.0: with logging off the logger is not called (errors included: the status says it). This also
+ * matters in practice: fmpy's default callbacks go through one process-wide proxy whose Python target
+ * the last fmpy.logging.addLoggerProxy call replaced, and that target may have been freed since. */
 static int wants(const Inst *c, int status) {
-    if (status >= fmi2Error) return 1;  /* errors are always reported */
     if (!c->logging_on) return 0;
+    if (status >= fmi2Error) return 1;  /* with logging on, errors whatever the categories */
     return c->all_categories || (c->categories & (1u << status));
 }
 
@@ -324,16 +327,19 @@ static void logf_(const Inst *c, int status, const char *fmt, ...) {
     deliver(c, status, NULL, buf);
 }
 
-/* Logging before an instance exists (fmi2Instantiate's failures) */
-static void log_early(const fmi2CallbackFunctions *f, fmi2String name, const char *fmt, ...)
-    __attribute__((format(printf, 3, 4)));
-static void log_early(const fmi2CallbackFunctions *f, fmi2String name, const char *fmt, ...) {
+/* Logging before an instance exists (fmi2Instantiate's failures): when logging is on, and always when
+ * Python cannot be started (the only way to say why fmi2Instantiate returns NULL) */
+static void log_early(const fmi2CallbackFunctions *f, fmi2String name, int on, const char *fmt, ...)
+    __attribute__((format(printf, 4, 5)));
+static void log_early(const fmi2CallbackFunctions *f, fmi2String name, int on, const char *fmt, ...) {
     if (!f || !f->logger) return;
     Inst tmp;
     memset(&tmp, 0, sizeof tmp);
     tmp.logger = f->logger;
     tmp.env = f->componentEnvironment;
     tmp.name = (char *)(name ? name : "");
+    tmp.logging_on = on;
+    tmp.all_categories = 1;
     char buf[12288];
     va_list ap;
     va_start(ap, fmt);
@@ -599,8 +605,8 @@ static int report_exception(Inst *c, const char *call) {
         PyObject *args = py.PyTuple_New(3);
         PyObject *items[3] = {t, v, tb};
         for (int i = 0; i < 3; i++) {
-            PyObject *x = items[i] ? items[i] : py.PyBool_FromLong(0);
-            if (items[i]) py.Py_IncRef(x);
+            PyObject *x = items[i] ? items[i] : g_none;
+            py.Py_IncRef(x);
             py.PyTuple_SetItem(args, i, x);
         }
         msg = py.PyObject_CallObject(f, args);
@@ -963,7 +969,7 @@ EXPORT fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, 
     if (!functions) return NULL;
     const char *name = instanceName ? instanceName : "";
     if (fmuType != fmi2CoSimulation) {
-        log_early(functions, name, "%s: this FMU supports co-simulation only (fmuType = %d)", name, (int)fmuType);
+        log_early(functions, name, loggingOn, "%s: this FMU supports co-simulation only (fmuType = %d)", name, (int)fmuType);
         return NULL;
     }
     char model[256] = "";
@@ -972,7 +978,7 @@ EXPORT fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, 
     char *resources = uri_to_path(fmuResourceLocation, &why);
     if (!resources) {
         if (!own) {
-            log_early(functions, name, "%s: fmuResourceLocation '%s': %s", name,
+            log_early(functions, name, loggingOn, "%s: fmuResourceLocation '%s': %s", name,
                       fmuResourceLocation ? fmuResourceLocation : "(null)", why);
             return NULL;
         }
@@ -988,7 +994,7 @@ EXPORT fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, 
     int found = 0;
     read_config(resources, cfg, &found);
     if (!cfg->module[0]) {
-        log_early(functions, name, "%s: no slave module named in %s (subcontact_fmi2c.txt or slavemodule.txt): "
+        log_early(functions, name, loggingOn, "%s: no slave module named in %s (subcontact_fmi2c.txt or slavemodule.txt): "
                   "is fmuResourceLocation (%s) this FMU's resources directory?", name, resources,
                   fmuResourceLocation ? fmuResourceLocation : "(null)");
         free(resources);
@@ -996,14 +1002,14 @@ EXPORT fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, 
         return NULL;
     }
     if (cfg->guid[0] && fmuGUID && strcmp(cfg->guid, fmuGUID) != 0) {
-        log_early(functions, name, "%s: fmuGUID %s does not match this FMU's GUID %s (modelDescription.xml of "
+        log_early(functions, name, loggingOn, "%s: fmuGUID %s does not match this FMU's GUID %s (modelDescription.xml of "
                   "another build?)", name, fmuGUID, cfg->guid);
         free(resources);
         free(cfg);
         return NULL;
     }
     if (!ensure_python(cfg)) {
-        log_early(functions, name, "%s: cannot start Python for this FMU; tried: %s. Set SUBCONTACT_LIBPYTHON to a "
+        log_early(functions, name, 1, "%s: cannot start Python for this FMU; tried: %s. Set SUBCONTACT_LIBPYTHON to a "
                   "shared libpython3.X.so (with numpy installed for that Python), or put such a python3 on PATH",
                   name, g_failure);
         free(resources);
@@ -1028,7 +1034,7 @@ EXPORT fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, 
     c->visible = visible ? 1 : 0;
     free(cfg);
     if (!python_alive()) {
-        log_early(functions, name, "%s: the host's Python is shutting down", name);
+        log_early(functions, name, loggingOn, "%s: the host's Python is shutting down", name);
         free_inst(c);
         return NULL;
     }
