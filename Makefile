@@ -17,8 +17,8 @@ $(STAMP): pyproject.toml
 build: venv
 	$(PY) -m subcontact build --out build/fmus
 
+# `subcontact run` builds build/fmus only when an FMU is missing or was built from other sources
 run: venv
-	$(PY) -m subcontact build --out build/fmus
 	$(PY) -m subcontact run scenarios/paper_setpoint.toml --out results/paper_setpoint
 
 test: venv

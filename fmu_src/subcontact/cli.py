@@ -1,5 +1,5 @@
-"""Command line: ``subcontact build | run | validate | list | plot | export-ssp | crosscheck |
-crosscheck-export | reference-files | bench`` (``subcontact COMMAND --help`` for each).
+"""Command line: ``subcontact build | run | validate | list | plot | compare | sweep | export-ssp |
+crosscheck | crosscheck-export | reference-files | bench`` (``subcontact COMMAND --help`` for each).
 
 Exit status: 0 success, 1 failed run, 2 bad usage or bad scenario; always a one-line reason on stderr.
 Each branch calls a library function; nothing here computes.
@@ -134,6 +134,29 @@ def _cmd_plot(a) -> int:
     return 0
 
 
+def _cmd_compare(a) -> int:
+    from .plots import compare_figure
+    signals = [x.strip() for x in a.signals.split(",") if x.strip()]
+    if not signals:
+        return _fail(2, "--signals: give at least one column name, e.g. --signals lambda,q.z")
+    out = Path(a.out)
+    if out.suffix.lower() not in (".png", ".pdf", ".svg"):
+        return _fail(2, f"--out {out}: the figure file must end in .png, .pdf or .svg")
+    try:
+        fig, drawn = compare_figure([Path(d) for d in a.results_dirs], signals,
+                                    runs=[x.strip() for x in a.runs.split(",")] if a.runs else None)
+    except ValueError as exc:
+        return _fail(2, str(exc))
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        from .runner import save_figure_atomic
+        save_figure_atomic(fig, out)
+    except OSError as exc:
+        return _fail(2, f"cannot write {out}: {exc.strerror or exc}")
+    print(f"{out} ({sum(len(v) for v in drawn.values())} lines in {len(signals)} panel(s))")
+    return 0
+
+
 def _cmd_reffiles(a) -> int:
     from .reffiles import make_reference_files
     from .runner import ensure_fmus
@@ -148,6 +171,9 @@ def _cmd_export_ssp(a) -> int:
     if not str(a.out).endswith(".ssp"):
         return _fail(2, f"{a.out}: the output file must end in .ssp")
     print(export_ssp(scen, Path(a.out), run=a.run, fmu_dir=Path(a.fmus) if a.fmus else None))
+    if a.run is None and len(scen.runs) > 1:
+        print(f"note: exported run '{scen.runs[0].name}' only (the first of {len(scen.runs)}: "
+              f"{', '.join(r.name for r in scen.runs)}); choose another with --run NAME", file=sys.stderr)
     return 0
 
 
@@ -250,6 +276,13 @@ def build_parser() -> argparse.ArgumentParser:
     bn = sub.add_parser("bench", help="run benchmarks/run.py (arguments after -- are passed on, e.g. -- --short)")
     bn.add_argument("args", nargs=argparse.REMAINDER)
     bn.set_defaults(func=_cmd_bench)
+    cm = sub.add_parser("compare", help="overlay signals of several results directories in one figure")
+    cm.add_argument("results_dirs", nargs="+", metavar="DIR", help="results directories (of `subcontact run`)")
+    cm.add_argument("--signals", default="lambda,q.z",
+                    help="comma-separated result columns, one panel each (default: lambda,q.z; angles in deg)")
+    cm.add_argument("--runs", help="comma-separated run names to show (default: all runs of each directory)")
+    cm.add_argument("--out", default="compare.png", help="figure file (.png, .pdf, .svg; default: compare.png)")
+    cm.set_defaults(func=_cmd_compare)
     rf = sub.add_parser("reference-files", help="write <Model>_in.csv, _ref.csv, _ref.opt beside each FMU's sources")
     rf.add_argument("--fmus", help="directory of built FMUs (default: build/fmus)")
     rf.set_defaults(func=_cmd_reffiles)

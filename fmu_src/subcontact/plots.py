@@ -1,4 +1,14 @@
-"""Figures of a results directory, in the layout of the paper's Figures 1-5 (set-point) / 6-10 (tracking).
+"""Figures of a results directory, and the overlay of several (``subcontact compare``).
+
+The two paper scenarios get the paper's numbers: ``paper_setpoint`` Figures 1-5, ``paper_tracking``
+Figures 6-10 (files ``fig<N>_<what>.png``). Any other scenario gets the same five figures without a
+paper number (``fig_<what>.png``), titled with its own name.
+
+Each figure shows what the paper's caption says, at a scale where it can be seen: a command or a
+force spike thousands of times larger than the regulated value (the PD's 17.8 kN impact and 275 kN
+heave command in the set-point case) would flatten everything else, so the panels that carry the
+regulation are scaled to the references and to the values after the transient, and each peak that
+falls outside is written on the panel (value and time); the full-scale transient has a panel of its own.
 
 Line convention of the paper: continuous line sliding PD, dotted line PD, dashed line the reference.
 Angles are shown in degrees (labelled); everything else in SI units.
@@ -12,15 +22,20 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["plot_results", "load_results"]
+__all__ = ["plot_results", "load_results", "make_figures", "PAPER_FIGURES", "compare_figure", "focus_ylim"]
 
-_PLANAR_Q = (("q.x", "x [m]", 1.0), ("q.z", "z [m]", 1.0), ("q.theta", "theta [deg]", 180 / math.pi))
+#: scenario name -> number of its first figure in the paper
+PAPER_FIGURES = {"paper_setpoint": 1, "paper_tracking": 6}
+
+_DEG = 180 / math.pi
+_PLANAR_Q = (("q.x", "x [m]", 1.0), ("q.z", "z [m]", 1.0), ("q.theta", "theta [deg]", _DEG))
 _PLANAR_V = (("v.u", "surge velocity u [m/s]", 1.0), ("v.w", "heave velocity w [m/s]", 1.0),
-             ("v.q", "pitch rate q [deg/s]", 180 / math.pi))
+             ("v.q", "pitch rate q [deg/s]", _DEG))
 _PLANAR_U = (("u.X", "thrust X [N]", 1.0), ("u.Z", "thrust Z [N]", 1.0), ("u.M", "pitch moment M [N m]", 1.0))
 
 
 def load_results(results_dir: Path):
+    """(metadata, runs) of a results directory; runs: [{"spec": run table, "cols": {column: array}}]."""
     results_dir = Path(results_dir)
     meta = json.loads((results_dir / "metadata.json").read_text())
     runs = []
@@ -34,97 +49,172 @@ def load_results(results_dir: Path):
 
 
 def _style(spec):
-    return {"sliding_pd": dict(ls="-", color="C0"), "pd": dict(ls=":", color="C3", lw=1.8)}[spec["controller"]]
+    return {"sliding_pd": dict(ls="-", color="C0"), "pd": dict(ls=":", color="C3", lw=1.8)}.get(
+        spec.get("controller"), dict(ls="-"))
 
 
-def plot_results(results_dir: Path) -> list[Path]:
+def _eng(x: float, unit: str) -> str:
+    a = abs(x)
+    for k, p in ((1e6, "M"), (1e3, "k")):
+        if a >= k:
+            return f"{x / k:.3g} {p}{unit}"
+    return f"{x:.3g} {unit}"
+
+
+def focus_ylim(ax, curves, refs=(), t_from: float = -math.inf, include_zero: bool = False, unit: str = "",
+               pad: float = 0.25, min_ratio: float = 4.0):
+    """Scale ``ax`` to what is regulated, not to the largest spike.
+
+    The y-limits cover every reference value (``refs``: arrays) and every curve's values at t >= t_from
+    (``curves``: (label, t, y)), padded by ``pad`` of that range (and 0 if ``include_zero``). Each curve
+    whose values anywhere leave these limits gets a note on the panel: its peak, the time of the peak,
+    "off scale". When the whole curves span less than ``min_ratio`` times these limits, nothing is
+    hidden: the limits cover everything. Returns the limits.
+    """
+    vals = [np.asarray(r, float) for r in refs]
+    for _, t, y in curves:
+        y = np.asarray(y, float)
+        vals.append(y[np.asarray(t) >= t_from])
+    vals = [v[np.isfinite(v)] for v in vals if v.size]
+    vals = [v for v in vals if v.size]
+    if not vals:
+        return ax.get_ylim()
+    lo = min(float(v.min()) for v in vals)
+    hi = max(float(v.max()) for v in vals)
+    if include_zero:
+        lo, hi = min(lo, 0.0), max(hi, 0.0)
+    span = max(hi - lo, 0.05 * max(abs(lo), abs(hi)), 1e-12)
+    lim = (lo - pad * span, hi + pad * span)
+    every = [np.asarray(y, float) for _, _, y in curves] + vals
+    every = np.concatenate([v[np.isfinite(v)] for v in every])
+    if every.size and (every.max() - every.min()) < min_ratio * (lim[1] - lim[0]):
+        lo, hi = min(lim[0], float(every.min())), max(lim[1], float(every.max()))
+        span = hi - lo
+        lim = (lo - 0.05 * span, hi + 0.05 * span)
+    ax.set_ylim(*lim)
+    notes = []
+    for label, t, y in curves:
+        y = np.asarray(y, float)
+        ok = np.isfinite(y)
+        if not ok.any():
+            continue
+        t, y = np.asarray(t)[ok], y[ok]
+        i_hi, i_lo = int(np.argmax(y)), int(np.argmin(y))
+        for i, out in ((i_hi, y[i_hi] > lim[1]), (i_lo, y[i_lo] < lim[0])):
+            if out:
+                notes.append(f"{label}: peak {_eng(float(y[i]), unit)} at t = {float(t[i]):.3g} s (off scale)")
+    if notes:
+        ax.text(0.99, 0.97, "\n".join(notes), transform=ax.transAxes, ha="right", va="top", fontsize=6.5,
+                bbox=dict(boxstyle="round", fc="white", ec="0.7", alpha=0.85))
+    return lim
+
+
+def make_figures(meta: dict, runs: list) -> list:
+    """The five figures of one results directory: [(file stem, figure)], not yet saved."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    results_dir = Path(results_dir)
-    meta, runs = load_results(results_dir)
     sc = meta["scenario"]
-    tracking = any(p["kind"] != "constant" for ch, p in sc["reference"].items() if ch != "lambda")
-    first = 6 if tracking else 1
+    first = PAPER_FIGURES.get(sc["name"])
     title = sc.get("description") or sc["name"]
-    written = []
-
-    def save(fig, n, stem):
-        fig.suptitle(f"Figure {n} ({sc['name']}): {title}", fontsize=9)
-        fig.tight_layout()
-        p = results_dir / f"fig{n}_{stem}.png"
-        fig.savefig(p, dpi=150)
-        plt.close(fig)
-        written.append(p)
-
+    transient = float(meta.get("transient_used", sc.get("outputs", {}).get("transient", 0.5)))
     ref = runs[0]["cols"]
+    t0 = float(ref["time"][0])
+    t_ss = t0 + transient
+    out = []
 
-    # Fig 1/6: q and v
+    def done(fig, k, stem, caption):
+        head = f"Figure {first + k} ({sc['name']})" if first else sc["name"]
+        fig.suptitle(f"{head}: {caption}\n{title}", fontsize=9)
+        fig.tight_layout()
+        out.append((f"fig{first + k}_{stem}" if first else f"fig_{stem}", fig))
+
+    def lines(ax, col, k=1.0, t_from=None, ref_col=None):
+        for r in runs:
+            c = r["cols"]
+            m = slice(None) if t_from is None else c["time"] >= t_from
+            ax.plot(c["time"][m], k * c[col][m], label=r["spec"]["label"], **_style(r["spec"]))
+        if ref_col:
+            m = slice(None) if t_from is None else ref["time"] >= t_from
+            ax.plot(ref["time"][m], k * ref[ref_col][m], "k--", lw=1, label="reference")
+
+    # Fig 1/6: q and v over the whole run
     fig, axes = plt.subplots(2, 3, figsize=(11, 5.5), sharex=True)
     for ax, (c, lab, k) in zip(axes[0], _PLANAR_Q):
-        for r in runs:
-            ax.plot(r["cols"]["time"], k * r["cols"][c], label=r["spec"]["label"], **_style(r["spec"]))
-        ax.plot(ref["time"], k * ref[c.replace("q.", "q_d.")], "k--", lw=1, label="reference")
+        lines(ax, c, k, ref_col=c.replace("q.", "q_d."))
         ax.set_ylabel(lab)
     for ax, (c, lab, k) in zip(axes[1], _PLANAR_V):
-        for r in runs:
-            ax.plot(r["cols"]["time"], k * r["cols"][c], label=r["spec"]["label"], **_style(r["spec"]))
+        lines(ax, c, k)
         ax.set_ylabel(lab)
         ax.set_xlabel("time [s]")
     axes[0][0].legend(fontsize=8)
-    save(fig, first, "q_v")
+    done(fig, 0, "q_v", "generalized coordinates q and body velocities v")
 
-    # Fig 2/7: inputs
-    fig, axes = plt.subplots(1, 3, figsize=(11, 3.2))
-    for ax, (c, lab, k) in zip(axes, _PLANAR_U):
-        for r in runs:
-            ax.plot(r["cols"]["time"], k * r["cols"][c], label=r["spec"]["label"], **_style(r["spec"]))
-        ax.set_ylabel(lab)
-        ax.set_xlabel("time [s]")
-    axes[0].legend(fontsize=8)
-    save(fig, first + 1, "u")
+    # Fig 2/7: inputs; top row full scale, bottom row after the transient (the steady state)
+    fig, axes = plt.subplots(2, 3, figsize=(11, 5.5))
+    for j, (c, lab, k) in enumerate(_PLANAR_U):
+        lines(axes[0][j], c, k)
+        axes[0][j].set_ylabel(lab)
+        axes[0][j].set_title("whole run, full scale", fontsize=8)
+        lines(axes[1][j], c, k, t_from=t_ss)
+        axes[1][j].set_ylabel(lab)
+        axes[1][j].set_title(f"after the transient (t >= {t_ss:.3g} s)", fontsize=8)
+        axes[1][j].set_xlabel("time [s]")
+    axes[0][0].legend(fontsize=8)
+    done(fig, 1, "u", "control inputs u")
 
-    # Fig 3/8: lambda over the first second (as the paper shows it) and a zoom on the first 20 ms
-    fig, axes = plt.subplots(1, 2, figsize=(11, 3.6))
-    for ax, window in zip(axes, (1.0, 0.02)):
+    # Fig 3/8: contact force. (a) whole run at the scale of the regulation, (b) first 20 ms: the impact
+    # transient of the sliding PD, (c) first second at full scale (the paper's window, with the PD spike)
+    fig, axes = plt.subplots(1, 3, figsize=(13, 3.8), gridspec_kw=dict(width_ratios=(2.2, 1, 1)))
+    lam_curves = [(r["spec"]["label"], r["cols"]["time"], r["cols"]["lambda"]) for r in runs]
+    for ax, (window, name) in zip(axes, ((None, "whole run, scale of the regulation"),
+                                         (0.02, "first 20 ms"), (1.0, "first second, full scale"))):
         for r in runs:
-            t = r["cols"]["time"]
-            m = slice(None) if window is None else t <= t[0] + window
-            ax.plot(t[m], r["cols"]["lambda"][m], label=r["spec"]["label"], **_style(r["spec"]))
-        t = ref["time"]
-        m = slice(None) if window is None else t <= t[0] + window
-        ax.plot(t[m], ref["lambda_d"][m], "k--", lw=1, label=r"$\lambda_d$")
+            c = r["cols"]
+            m = slice(None) if window is None else c["time"] <= t0 + window
+            ax.plot(c["time"][m], c["lambda"][m], label=r["spec"]["label"], **_style(r["spec"]))
+        m = slice(None) if window is None else ref["time"] <= t0 + window
+        ax.plot(ref["time"][m], ref["lambda_d"][m], "k--", lw=1, label=r"$\lambda_d$")
         ax.set_xlabel("time [s]")
-        ax.set_ylabel(r"contact force $\lambda$ [N]")
-        ax.set_title("first second" if window == 1.0 else "first 20 ms", fontsize=9)
-    lam_d = np.abs(ref["lambda_d"]).max()
-    if lam_d > 0:
-        axes[1].set_ylim(-0.5 * lam_d, 2.0 * lam_d)
-    axes[0].legend(fontsize=8)
-    save(fig, first + 2, "lambda")
+        ax.set_title(name, fontsize=9)
+    axes[0].set_ylabel(r"contact force $\lambda$ [N]")
+    focus_ylim(axes[0], lam_curves, refs=[ref["lambda_d"]], t_from=t_ss, include_zero=True, unit="N")
+    early = [(lab, t[t <= t0 + 0.02], y[t <= t0 + 0.02]) for lab, t, y in lam_curves]
+    lam_max = float(np.max(np.abs(ref["lambda_d"])))
+    focus_ylim(axes[1], early, refs=[ref["lambda_d"], [-0.3 * lam_max, 1.3 * lam_max]], t_from=math.inf,
+               include_zero=True, unit="N", pad=0.1)
+    axes[0].legend(fontsize=8, loc="lower right")
+    done(fig, 2, "lambda", r"contact force magnitude $\lambda$")
 
-    # Fig 4/9: errors
-    fig, axes = plt.subplots(1, 4, figsize=(13, 3.2))
-    for ax, (c, lab, k) in zip(axes, _PLANAR_Q):
+    # Fig 4/9: errors; top row whole run (force error at the scale of lambda_d), bottom row after the transient
+    fig, axes = plt.subplots(2, 4, figsize=(13, 5.5))
+    for row, t_from in ((0, None), (1, t_ss)):
+        for ax, (c, lab, k) in zip(axes[row], _PLANAR_Q):
+            for r in runs:
+                cc = r["cols"]
+                m = slice(None) if t_from is None else cc["time"] >= t_from
+                ax.plot(cc["time"][m], k * (cc[c] - cc[c.replace("q.", "q_d.")])[m], label=r["spec"]["label"],
+                        **_style(r["spec"]))
+            ax.set_ylabel("error " + lab)
+        ax = axes[row][3]
         for r in runs:
-            e = r["cols"][c] - r["cols"][c.replace("q.", "q_d.")]
-            ax.plot(r["cols"]["time"], k * e, label=r["spec"]["label"], **_style(r["spec"]))
-        ax.set_ylabel("error " + lab)
-        ax.set_xlabel("time [s]")
-    for r in runs:
-        axes[3].plot(r["cols"]["time"], r["cols"]["lambda"] - r["cols"]["lambda_d"], label=r["spec"]["label"],
-                     **_style(r["spec"]))
-    axes[3].set_ylabel("lambda error [N]")
-    axes[3].set_xlabel("time [s]")
-    if lam_d > 0:
-        axes[3].set_ylim(-1.5 * lam_d, 1.5 * lam_d)
-    axes[0].legend(fontsize=8)
-    save(fig, first + 3, "errors")
+            cc = r["cols"]
+            m = slice(None) if t_from is None else cc["time"] >= t_from
+            ax.plot(cc["time"][m], (cc["lambda"] - cc["lambda_d"])[m], label=r["spec"]["label"], **_style(r["spec"]))
+        ax.set_ylabel(r"error $\tilde\lambda$ [N]")
+        for ax in axes[row]:
+            ax.set_title("whole run" if t_from is None else f"after the transient (t >= {t_ss:.3g} s)", fontsize=8)
+            if row:
+                ax.set_xlabel("time [s]")
+    err_curves = [(r["spec"]["label"], r["cols"]["time"], r["cols"]["lambda"] - r["cols"]["lambda_d"]) for r in runs]
+    focus_ylim(axes[0][3], err_curves, refs=[-ref["lambda_d"]], t_from=t_ss, include_zero=True, unit="N")
+    axes[0][0].legend(fontsize=8)
+    done(fig, 3, "errors", r"errors $\tilde q = q - q_d$, $\tilde\lambda = \lambda - \lambda_d$")
 
     # Fig 5/10: S_qp and S_qF of the sliding PD
     sl = [r for r in runs if r["spec"]["controller"] == "sliding_pd"] or runs
-    fig, axes = plt.subplots(1, 2, figsize=(11, 3.4))
+    fig, axes = plt.subplots(1, 2, figsize=(11, 3.6))
     for r in sl:
         for c, lab in (("S_qp.x", "x"), ("S_qp.z", "z"), ("S_qp.theta", "theta")):
             axes[0].plot(r["cols"]["time"], r["cols"][c], label=f"S_qp.{lab} ({r['spec']['label']})")
@@ -134,5 +224,95 @@ def plot_results(results_dir: Path) -> list[Path]:
     for ax in axes:
         ax.set_xlabel("time [s]")
         ax.legend(fontsize=8)
-    save(fig, first + 4, "S")
+    done(fig, 4, "S", "extended position and force manifolds S_qp, S_qF")
+    return out
+
+
+def plot_results(results_dir: Path) -> list[Path]:
+    """Draw the five figures of a results directory into it; returns the files written."""
+    import matplotlib.pyplot as plt
+    results_dir = Path(results_dir)
+    meta, runs = load_results(results_dir)
+    written = []
+    for stem, fig in make_figures(meta, runs):
+        p = results_dir / f"{stem}.png"
+        fig.savefig(p, dpi=150)
+        plt.close(fig)
+        written.append(p)
     return written
+
+
+# ------------------------------------------------------------------------------------------------
+# subcontact compare: overlay runs of several results directories
+
+def _run_labels(metas: list[dict], dirs: list[Path]) -> list[str]:
+    """One label per results directory from its metadata: the scenario name, then the --set overrides;
+    the directory's name where two labels would be the same."""
+    labels = []
+    for meta in metas:
+        sc = meta["scenario"]
+        ov = sc.get("overrides") or []
+        labels.append(sc["name"] + (f" [{', '.join(ov)}]" if ov else ""))
+    if len(set(labels)) < len(labels):
+        labels = [f"{lab} ({d.name})" for lab, d in zip(labels, dirs)]
+    return labels
+
+
+def compare_figure(dirs, signals=("lambda", "q.z"), runs=None):
+    """A figure with one panel per signal, one line per (results directory, run).
+
+    ``signals``: column names of the results (e.g. ``lambda``, ``q.z``, ``u.Z``; angles in degrees);
+    ``runs``: run names to keep (default all). Returns (figure, {panel signal: [line labels]}).
+    Raises ValueError naming the directory or signal that is wrong.
+    """
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from .runner import column_units
+    dirs = [Path(d) for d in dirs]
+    loaded = []
+    for d in dirs:
+        if not (d / "metadata.json").is_file():
+            raise ValueError(f"{d}: not a results directory (no metadata.json)")
+        try:
+            loaded.append(load_results(d))
+        except (OSError, ValueError, KeyError) as exc:
+            raise ValueError(f"{d}: cannot read the results: {exc}") from None
+    units = column_units()
+    for s in signals:
+        for d, (_, rs) in zip(dirs, loaded):
+            for r in rs:
+                if s not in r["cols"]:
+                    raise ValueError(f"--signals {s!r}: no such column in {d}/{r['spec']['name']}.csv; "
+                                     f"columns: {', '.join(list(r['cols'])[1:])}")
+    if runs and not any(r["spec"]["name"] in runs for _, rs in loaded for r in rs):
+        raise ValueError(f"--runs {','.join(runs)}: no such run in the results directories; runs: "
+                         f"{', '.join(sorted({r['spec']['name'] for _, rs in loaded for r in rs}))}")
+    labels = _run_labels([m for m, _ in loaded], dirs)
+    fig, axes = plt.subplots(len(signals), 1, figsize=(9, 2.6 * len(signals) + 0.6), sharex=True, squeeze=False)
+    drawn = {s: [] for s in signals}
+    t_ss = max(float(r["cols"]["time"][0]) + float(m.get("transient_used", 0.0)) for m, rs in loaded for r in rs[:1])
+    for ax, s in zip(axes[:, 0], signals):
+        unit = units.get(s, "")
+        k = _DEG if unit.startswith("rad") else 1.0
+        unit = unit.replace("rad", "deg") if k != 1.0 else unit
+        curves = []
+        for j, (lab, (_, rs)) in enumerate(zip(labels, loaded)):
+            for r in rs:
+                if runs and r["spec"]["name"] not in runs:
+                    continue
+                name = f"{lab} / {r['spec']['label']}"
+                ls = _style(r["spec"]).get("ls", "-")
+                ax.plot(r["cols"]["time"], k * r["cols"][s], ls=ls, color=f"C{j % 10}", label=name)
+                drawn[s].append(name)
+                curves.append((name, r["cols"]["time"], k * r["cols"][s]))
+        # scaled to the values after the transient; the peaks outside are written on the panel
+        focus_ylim(ax, curves, t_from=t_ss, unit=unit, pad=0.15)
+        ax.set_ylabel(f"{s} [{unit}]" if unit else s)
+        ax.grid(alpha=0.3)
+    axes[0, 0].legend(fontsize=7, loc="best")
+    axes[-1, 0].set_xlabel("time [s]")
+    fig.suptitle(f"comparison of {len(dirs)} results directories", fontsize=9)
+    fig.tight_layout()
+    return fig, drawn

@@ -144,6 +144,26 @@ def write_csv_atomic(path: Path, columns, data: np.ndarray):
     _atomic_write(path, write)
 
 
+def save_figure_atomic(fig, path: Path, dpi: int = 150):
+    """Save a matplotlib figure atomically (the format from the file's suffix) and close it."""
+    import matplotlib.pyplot as plt
+    path = Path(path)
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp" + path.suffix, dir=path.parent)
+        os.close(fd)
+        try:
+            fig.savefig(tmp, dpi=dpi, format=path.suffix.lstrip(".").lower() or "png")
+            umask = os.umask(0)
+            os.umask(umask)
+            os.chmod(tmp, 0o666 & ~umask)
+            os.replace(tmp, path)
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
+    finally:
+        plt.close(fig)
+
+
 def write_json_atomic(path: Path, obj):
     """Strict JSON (NaN -> null), written atomically."""
     def write(fh):
@@ -199,8 +219,9 @@ def summarize(columns, data, transient: float) -> dict:
     el = col["lambda"] - col["lambda_d"]
     out["final_error"]["lambda"] = float(el[-1])
     out["rms_error"]["lambda"] = float(np.sqrt(np.mean(el ** 2)))
-    lam_scale = max(float(np.max(np.abs(col["lambda_d"]))), 1e-9)
-    out["settling_time_2pct"]["lambda"] = _settling_time(t, el, 0.02 * lam_scale)
+    lam_scale = float(np.max(np.abs(col["lambda_d"])))
+    if lam_scale > 1e-9:  # undefined (absent) when no force is commanded
+        out["settling_time_2pct"]["lambda"] = _settling_time(t, el, 0.02 * lam_scale)
     out["transient"] = transient
     out["max_abs_lambda_error_after_transient"] = float(np.max(np.abs(el[after]))) if after.any() else float("nan")
     out["max_abs_lambda_after_transient"] = float(np.max(np.abs(col["lambda"][after]))) if after.any() else float("nan")
@@ -295,14 +316,31 @@ def _publish(stage: Path, out_dir: Path):
         except (ValueError, OSError, AttributeError):
             pass
     old |= {p.name for p in out_dir.glob("fig*.png")} | {"summary.json", "metadata.json"}
+    if _is_our_crosscheck(out_dir / "crosscheck.json"):  # compared the old results: stale now
+        old.add("crosscheck.json")
     for name in old:
         (out_dir / name).unlink(missing_ok=True)
     for p in sorted(stage.iterdir()):
         os.replace(p, out_dir / p.name)
 
 
+def _is_our_crosscheck(p: Path) -> bool:
+    """True if p is a cross-check report written by `subcontact crosscheck` (never remove a user's file)."""
+    try:
+        d = json.loads(p.read_text())
+    except (OSError, ValueError):
+        return False
+    return isinstance(d, dict) and "tools" in d and "scenario" in d
+
+
 def _g(x) -> str:
-    return "never" if x is None or (isinstance(x, float) and not math.isfinite(x)) else f"{x:.4g}"
+    """A settling time for the table: "n/a" where it is undefined (no initial error to settle from, key
+    absent), "not settled" where the error was still outside the band at the end (nan), docs/metrics.md."""
+    if x is None:
+        return "n/a"
+    if isinstance(x, float) and not math.isfinite(x):
+        return "not settled"
+    return f"{x:.4g}"
 
 
 def format_summary(summaries: dict) -> str:

@@ -89,12 +89,26 @@ class Scenario:
         }
 
 
+def _blame(path: Path, overrides, key: str, problem: str) -> ScenarioError:
+    """The error of ``key``, attributed to the ``--set KEY=VALUE`` that gave the value when one did
+    (same key, a table above it, or a key inside it), else to the scenario file."""
+    dotted = key.replace("[", ".").replace("]", "")
+    for exact in (True, False):
+        for item in overrides:
+            k = item.partition("=")[0].strip()
+            hit = (dotted == k or dotted.startswith(k + ".")) if exact else k.startswith(dotted + ".")
+            if hit:
+                return ScenarioError(f"--set {item}: {key}: {problem} (scenario {path})")
+    return ScenarioError(f"{path}: {key}: {problem}")
+
+
 class _Reader:
-    def __init__(self, path: Path):
+    def __init__(self, path: Path, overrides=()):
         self.path = path
+        self.overrides = tuple(overrides)
 
     def err(self, key: str, problem: str) -> ScenarioError:
-        return ScenarioError(f"{self.path}: {key}: {problem}")
+        return _blame(self.path, self.overrides, key, problem)
 
     def table(self, data, key, allowed, required=()):
         val = data.get(key.split(".")[-1]) if isinstance(data, dict) else None
@@ -207,8 +221,8 @@ def load_scenario(path: str | Path, fmu_check=None, overrides=()) -> Scenario:
     """Read and validate a scenario file (with optional ``KEY=VALUE`` overrides, see
     :func:`apply_overrides`); raise ScenarioError naming file, key and problem."""
     path = Path(path)
-    rd = _Reader(path)
     set_values = tuple(overrides)
+    rd = _Reader(path, set_values)
     try:
         with open(path, "rb") as fh:
             data = tomllib.load(fh)
@@ -274,7 +288,10 @@ def load_scenario(path: str | Path, fmu_check=None, overrides=()) -> Scenario:
             if isinstance(v, bool) or not isinstance(v, (int, float)):
                 raise rd.err(f"vehicle.overrides.{k}", f"must be a number, got {v!r}")
         try:
-            veh = veh.with_flat(overrides, source=f"{path}: vehicle.overrides")
+            by_set = [i for i in set_values if i.partition("=")[0].strip().startswith("vehicle")]
+            src = (f"--set {', '.join(by_set)} (scenario {path}): vehicle.overrides" if by_set
+                   else f"{path}: vehicle.overrides")
+            veh = veh.with_flat(overrides, source=src)
         except VehicleError as exc:
             raise ScenarioError(str(exc)) from None
 
@@ -410,6 +427,6 @@ def check_step(scen: Scenario):
             continue
         b = force_bound(scen, r)
         if scen.step >= b.h_max and not scen.allow_unstable_step:
-            raise ScenarioError(
-                f"{scen.path}: experiment.step: {b.message(scen.step)} for run '{r.name}'; "
-                f"choose step < {b.h_max:.6g} s or set experiment.allow_unstable_step = true to study the instability")
+            raise _blame(scen.path, scen.overrides, "experiment.step",
+                         f"{b.message(scen.step)} for run '{r.name}'; choose step < {b.h_max:.6g} s or set "
+                         f"experiment.allow_unstable_step = true to study the instability")

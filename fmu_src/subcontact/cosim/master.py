@@ -224,7 +224,9 @@ class Master:
             if status in (3, 4):
                 errors_seen.setdefault(name, []).append(msg)
             if status in (1, 3, 4):  # warning, error, fatal: tell the user now
-                warn(f"[{_STATUS.get(status, status)}] {name}: {msg}")
+                # (our FMUs start their messages with the instance name: print it once)
+                shown = msg[len(name) + 2:] if msg.startswith(f"{name}: ") else msg
+                warn(f"[{_STATUS.get(status, status)}] {name}: {shown}")
 
         callbacks = fmi2CallbackFunctions()
         callbacks.logger = fmi2CallbackLoggerTYPE(_logger)
