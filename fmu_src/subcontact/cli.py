@@ -157,6 +157,32 @@ def _cmd_compare(a) -> int:
     return 0
 
 
+def _cmd_sweep(a) -> int:
+    from .cosim.master import MasterError
+    from .sweep import SweepError, format_report, load_sweep, run_sweep
+    if a.workers is not None and a.workers < 1:
+        raise _Usage(f"--workers {a.workers}: must be >= 1")
+    if a.workers is not None and a.dask:
+        raise _Usage("--workers and --dask: give one executor (the Dask cluster has its own workers)")
+    try:
+        sw = load_sweep(a.sweep, overrides=a.set)
+        out = Path(a.out) if a.out else Path("results") / "sweeps" / sw.name
+        report = run_sweep(sw, out, workers=a.workers, dask=a.dask, fmu_dir=Path(a.fmus) if a.fmus else None,
+                           progress=not a.quiet, plots=not a.no_plots)
+    except SweepError as exc:
+        raise _Usage(str(exc)) from None
+    except MasterError as exc:
+        return _fail(1, f"sweep failed: {exc}")
+    except OSError as exc:
+        return _fail(2, f"cannot write the sweep's results: {exc.strerror or exc}")
+    except KeyboardInterrupt:
+        return _fail(1, f"interrupted; the table holds the runs finished before the last checkpoint; "
+                        f"run the same command again to resume")
+    import pandas as pd
+    print(format_report(sw, report, pd.read_parquet(report["table"])))
+    return 0
+
+
 def _cmd_reffiles(a) -> int:
     from .reffiles import make_reference_files
     from .runner import ensure_fmus
@@ -283,6 +309,19 @@ def build_parser() -> argparse.ArgumentParser:
     cm.add_argument("--runs", help="comma-separated run names to show (default: all runs of each directory)")
     cm.add_argument("--out", default="compare.png", help="figure file (.png, .pdf, .svg; default: compare.png)")
     cm.set_defaults(func=_cmd_compare)
+    sw = sub.add_parser("sweep", help="run a sweep file (grid and/or Monte Carlo over scenario keys) into one table")
+    sw.add_argument("sweep", help="sweep TOML file, e.g. sweeps/example.toml (schema: docs/sweeps.md)")
+    sw.add_argument("--out", help="output directory (default: results/sweeps/<sweep name>); an existing one "
+                    "of the same sweep is resumed")
+    sw.add_argument("--workers", type=int, help="local worker processes (default: the number of cores)")
+    sw.add_argument("--dask", metavar="ADDRESS", help="run on a Dask cluster: a scheduler address "
+                    "(tcp://host:8786) or local:N for a LocalCluster of N processes (pip install 'subcontact[dask]')")
+    sw.add_argument("--fmus", help="directory of built FMUs (default: build/fmus, built when missing or stale)")
+    sw.add_argument("--quiet", action="store_true", help="no progress bar")
+    sw.add_argument("--no-plots", action="store_true", help="do not draw the sweep's [[plots]]")
+    sw.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="override a value of the base scenario for every run (like run --set), e.g. experiment.stop=1.0")
+    sw.set_defaults(func=_cmd_sweep)
     rf = sub.add_parser("reference-files", help="write <Model>_in.csv, _ref.csv, _ref.opt beside each FMU's sources")
     rf.add_argument("--fmus", help="directory of built FMUs (default: build/fmus)")
     rf.set_defaults(func=_cmd_reffiles)

@@ -351,11 +351,14 @@ def load_scenario(path: str | Path, fmu_check=None, overrides=()) -> Scenario:
         gt = r.get("gains", {})
         if not isinstance(gt, dict):
             raise rd.err(f"{where}.gains", "must be a table")
-        allowed = _SLIDING_GAINS if ctrl == "sliding_pd" else _PD_GAINS
+        allowed = (_SLIDING_GAINS if ctrl == "sliding_pd" else _PD_GAINS) + ("M_hat",)
         rd.no_unknown(gt, f"{where}.gains", allowed)
-        kw = {k: rd.number(gt, k, f"{where}.gains") for k in gt}
+        kw = {k: rd.number(gt, k, f"{where}.gains") for k in gt if k != "M_hat"}
+        # M_hat: the controller's only model knowledge (diag of M_v, scales the gains); default from the
+        # scenario's vehicle. A sweep over the vehicle pins it at the nominal vehicle (docs/sweeps.md).
+        m_hat = rd.vector(gt, "M_hat", f"{where}.gains", 6, default=veh.M_hat())
         try:
-            gains = (SlidingPDGains if ctrl == "sliding_pd" else PDGains)(M_hat=veh.M_hat(), **kw)
+            gains = (SlidingPDGains if ctrl == "sliding_pd" else PDGains)(M_hat=m_hat, **kw)
         except GainError as exc:
             raise rd.err(f"{where}.gains", str(exc)) from None
         runs.append(RunSpec(rname, ctrl, label, gains, style))

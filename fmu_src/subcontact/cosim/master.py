@@ -142,6 +142,7 @@ class _deferred_sigint:
 
 
 _EXTRACTED: dict[str, tuple[str, object]] = {}
+_DIGESTS: dict[tuple, str] = {}
 
 
 def _extracted(fmu_path: str):
@@ -153,7 +154,13 @@ def _extracted(fmu_path: str):
 
     from fmpy import extract, read_model_description
 
-    digest = hashlib.sha256(Path(fmu_path).read_bytes()).hexdigest()
+    # the digest of a file version (path, size, mtime) is computed once: hashing the four 3.6 MB FMUs
+    # was ~2/3 of a run's fixed cost (measured, issue 15), which matters for sweeps of many short runs
+    st = Path(fmu_path).stat()
+    key = (str(fmu_path), st.st_size, st.st_mtime_ns, st.st_ino)
+    digest = _DIGESTS.get(key)
+    if digest is None:
+        digest = _DIGESTS[key] = hashlib.sha256(Path(fmu_path).read_bytes()).hexdigest()
     if digest not in _EXTRACTED:
         md = read_model_description(fmu_path)
         ud = extract(fmu_path)

@@ -1,0 +1,773 @@
+"""Studies at scale: ``subcontact sweep SWEEP.toml`` (schema and metrics: docs/sweeps.md, docs/metrics.md).
+
+A sweep file names a base scenario and what varies: a ``[grid]`` (cartesian product of value lists)
+and/or ``[montecarlo]`` (uniform, normal, log-uniform or relative +-x % around the base value, with a
+seed and N samples) over any scenario key. Every sampled point becomes ``KEY=VALUE`` overrides applied
+and validated exactly like ``--set`` (:func:`subcontact.scenario.load_scenario`), so a sweep accepts
+precisely the keys and values a scenario accepts.
+
+The result is one tidy table, one row per (point, run of the scenario): the varied values, the run's
+metrics and its status (``completed`` / ``diverged`` at t / ``failed`` with the message), as Parquet and
+CSV. A failed or diverged run is a row. Rows are keyed by a hash of the resolved scenario and the run,
+so a sweep started again skips what its table already holds (resume).
+
+Executors: local processes (default, one per core) or Dask distributed (``--dask ADDRESS`` or
+``--dask local:N``; optional extra ``subcontact[dask]``). The client validates every point and ships the
+resolved scenario; the FMUs travel to the Dask workers as bytes, extracted once per worker process.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import itertools
+import json
+import math
+import os
+import sys
+import time
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .scenario import Scenario, ScenarioError, force_bound, load_scenario
+
+__all__ = ["SweepError", "Sweep", "Dist", "load_sweep", "expand", "run_sweep", "metrics", "scenario_hash",
+           "DISTRIBUTIONS", "TABLE"]
+
+DISTRIBUTIONS = ("uniform", "normal", "loguniform", "relative")
+#: columns of a row besides the varied keys (definitions: docs/metrics.md)
+METRICS = ("lambda_rms_error", "lambda_max_error", "lambda_final_error", "lambda_ok",
+           "x_rms_error", "x_max_error", "x_final_error", "z_rms_error", "z_max_error", "z_final_error",
+           "theta_rms_error", "theta_max_error", "theta_final_error",
+           "settling_lambda", "settling_z", "settling_theta", "posture_ok",
+           "diverged_at", "step", "h_bound", "steps", "sim_time_s", "task_time_s")
+TABLE = "table"          # <out>/table.parquet, <out>/table.csv
+_STATE = "sweep.json"
+
+
+class SweepError(ValueError):
+    """Invalid sweep file or options: the message names the file, key and problem."""
+
+
+@dataclass(frozen=True)
+class Dist:
+    """One Monte Carlo distribution. ``relative``: uniform in base * (1 +- pct/100)."""
+    kind: str
+    low: float = math.nan
+    high: float = math.nan
+    mean: float = math.nan
+    std: float = math.nan
+    pct: float = math.nan
+
+    def sample(self, rng: np.random.Generator, n: int, base: float | None = None) -> np.ndarray:
+        if self.kind == "uniform":
+            return rng.uniform(self.low, self.high, n)
+        if self.kind == "normal":
+            return rng.normal(self.mean, self.std, n)
+        if self.kind == "loguniform":
+            return np.exp(rng.uniform(math.log(self.low), math.log(self.high), n))
+        f = self.pct / 100.0
+        return base * rng.uniform(1.0 - f, 1.0 + f, n)
+
+
+@dataclass(frozen=True)
+class Plot:
+    kind: str                    # line | heatmap | ecdf | histogram | sensitivity
+    x: str = ""
+    y: str = ""
+    z: str = ""
+    metric: str = ""
+    by: str = "run"
+    logx: bool = False
+    logy: bool = False
+    threshold: float = math.nan
+    bound: bool = False
+    title: str = ""
+
+    @property
+    def column(self) -> str:
+        """The metric this plot shows: z of a heat map, y of a line, else metric."""
+        return self.z if self.kind == "heatmap" else (self.y if self.kind == "line" else (self.metric or self.y))
+
+
+@dataclass(frozen=True)
+class Sweep:
+    path: Path
+    name: str
+    description: str
+    scenario: Path
+    fixed: tuple[str, ...]                # KEY=VALUE applied to every point
+    grid: tuple[tuple[str, tuple], ...]   # (key, values)
+    montecarlo: tuple[tuple[str, Dist], ...]
+    samples: int
+    seed: int
+    runs: tuple[str, ...]                 # which [[runs]] of the scenario (empty: all)
+    pin_controller_model: bool            # M_hat of every run stays the nominal vehicle's
+    timeseries: bool
+    force_tolerance: float                # relative, for the lambda_ok criterion
+    plots: tuple[Plot, ...] = ()
+    base: Scenario | None = field(default=None, compare=False)
+    base_values: dict = field(default_factory=dict, compare=False)
+
+    @property
+    def varied(self) -> tuple[str, ...]:
+        return tuple(k for k, _ in self.grid) + tuple(k for k, _ in self.montecarlo)
+
+    def size(self) -> int:
+        n = math.prod(len(v) for _, v in self.grid) if self.grid else 1
+        return n * (self.samples if self.montecarlo else 1) * len(self.selected_runs())
+
+    def selected_runs(self) -> tuple[str, ...]:
+        return self.runs or tuple(r.name for r in self.base.runs)
+
+
+# ------------------------------------------------------------------------------------------------
+# loading and validation
+
+def _toml_value(v) -> str:
+    """A Python value as a TOML value for an override (floats round-trip exactly)."""
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (int, np.integer)):
+        return str(int(v))
+    if isinstance(v, (float, np.floating)):
+        return repr(float(v))
+    if isinstance(v, str):
+        return json.dumps(v)
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    if isinstance(v, dict):
+        return "{ " + ", ".join(f"{k} = {_toml_value(x)}" for k, x in v.items()) + " }"
+    raise TypeError(f"cannot write {v!r} as a TOML value")
+
+
+def _lookup(data, key: str):
+    node = data
+    for part in key.split("."):
+        if isinstance(node, list) and part.isdigit() and int(part) < len(node):
+            node = node[int(part)]
+        elif isinstance(node, dict) and part in node:
+            node = node[part]
+        else:
+            return None
+    return node
+
+
+def base_value(scen: Scenario, key: str):
+    """The value of a scenario key in the resolved base scenario (for ``relative`` distributions):
+    the file's value, else the vehicle preset's parameter, the run's gain, or the resolved value."""
+    v = _lookup(scen.raw, key)
+    if v is None and key.startswith("vehicle.overrides."):
+        v = scen.vehicle.to_flat().get(key[len("vehicle.overrides."):])
+    if v is None and key.startswith("runs."):
+        parts = key.split(".")
+        if len(parts) == 4 and parts[1].isdigit() and parts[2] == "gains" and int(parts[1]) < len(scen.runs):
+            v = getattr(scen.runs[int(parts[1])].gains, parts[3], None)
+    if v is None:
+        v = _lookup(scen.resolved(), key)
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        return None
+    return float(v)
+
+
+class _R:
+    def __init__(self, path):
+        self.path = path
+
+    def err(self, key, problem):
+        return SweepError(f"{self.path}: {key}: {problem}")
+
+    def num(self, d, key, where, default=None, positive=False, integer=False):
+        if key not in d:
+            if default is None:
+                raise self.err(f"{where}.{key}", "missing key")
+            return default
+        v = d[key]
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or (integer and not isinstance(v, int)):
+            raise self.err(f"{where}.{key}", f"must be {'an integer' if integer else 'a number'}, got {v!r}")
+        if not math.isfinite(v):
+            raise self.err(f"{where}.{key}", f"must be finite, got {v!r}")
+        if positive and not v > 0:
+            raise self.err(f"{where}.{key}", f"must be > 0, got {v!r}")
+        return v
+
+    def table(self, d, key, allowed):
+        t = d.get(key, {})
+        if not isinstance(t, dict):
+            raise self.err(key, f"must be a table, got {type(t).__name__}")
+        bad = sorted(set(t) - set(allowed)) if allowed is not None else []
+        if bad:
+            raise self.err(f"{key}.{bad[0]}", f"unknown key; allowed here: {', '.join(sorted(allowed))}")
+        return t
+
+
+_DIST_KEYS = {"uniform": ("low", "high"), "normal": ("mean", "std"), "loguniform": ("low", "high"),
+              "relative": ("pct",)}
+_PLOT_KINDS = ("line", "heatmap", "ecdf", "histogram", "sensitivity")
+
+
+def _dist(rd: _R, key: str, t) -> Dist:
+    where = f"montecarlo.{key}"
+    if not isinstance(t, dict):
+        raise rd.err(where, 'must be a table like { dist = "relative", pct = 50 }')
+    kind = t.get("dist")
+    if kind not in DISTRIBUTIONS:
+        raise rd.err(f"{where}.dist", f"must be one of {', '.join(DISTRIBUTIONS)}, got {kind!r}")
+    need = _DIST_KEYS[kind]
+    bad = sorted(set(t) - set(need) - {"dist"})
+    if bad:
+        raise rd.err(f"{where}.{bad[0]}", f"unknown key for dist = {kind!r}; give {', '.join(need)}")
+    kw = {k: float(rd.num(t, k, where)) for k in need}
+    if kind in ("uniform", "loguniform") and not kw["high"] > kw["low"]:
+        raise rd.err(f"{where}.high", f"must be > low ({kw['low']}), got {kw['high']}")
+    if kind == "loguniform" and not kw["low"] > 0:
+        raise rd.err(f"{where}.low", f"must be > 0 for a log-uniform distribution, got {kw['low']}")
+    if kind == "normal" and not kw["std"] > 0:
+        raise rd.err(f"{where}.std", f"must be > 0, got {kw['std']}")
+    if kind == "relative" and not 0 < kw["pct"] < 100:
+        raise rd.err(f"{where}.pct", f"must be in (0, 100) (per cent around the base value), got {kw['pct']}")
+    return Dist(kind, **kw)
+
+
+def load_sweep(path, overrides=()) -> Sweep:
+    """Read and validate a sweep file; raise SweepError naming file, key and problem.
+
+    The base scenario is loaded with the fixed overrides, and each varied key is checked once by
+    loading the scenario with that key set (to its first grid value or a sample), so an unknown key or
+    a value of the wrong type is reported here, not in the middle of the sweep."""
+    path = Path(path)
+    rd = _R(path)
+    try:
+        with open(path, "rb") as fh:
+            data = tomllib.load(fh)
+    except FileNotFoundError:
+        raise SweepError(f"{path}: sweep file not found") from None
+    except IsADirectoryError:
+        raise SweepError(f"{path}: is a directory, not a sweep file") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise SweepError(f"{path}: not valid TOML: {exc}") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise SweepError(f"{path}: cannot read: {exc}") from None
+    rd.table({"": data}, "", {"sweep", "grid", "montecarlo", "outputs", "plots"})
+    sw = rd.table(data, "sweep", {"name", "description", "scenario", "set", "runs", "samples", "seed",
+                                  "controller_model"})
+    if "scenario" not in sw:
+        raise rd.err("sweep.scenario", 'missing key: the base scenario file, e.g. scenario = "../scenarios/paper_setpoint.toml"')
+    if not isinstance(sw["scenario"], str):
+        raise rd.err("sweep.scenario", f"must be a file name, got {sw['scenario']!r}")
+    scen_path = Path(sw["scenario"])
+    if not scen_path.is_absolute():
+        scen_path = path.parent / scen_path
+    name = sw.get("name", path.stem)
+    if not isinstance(name, str) or not name or not name.replace("_", "").replace("-", "").isalnum():
+        raise rd.err("sweep.name", f"must be letters, digits, '_' or '-' (it names the output directory), got {name!r}")
+    desc = sw.get("description", "")
+    if not isinstance(desc, str):
+        raise rd.err("sweep.description", f"must be a string, got {desc!r}")
+    fixed = sw.get("set", [])
+    if not isinstance(fixed, list) or not all(isinstance(x, str) for x in fixed):
+        raise rd.err("sweep.set", 'must be a list of "KEY=VALUE" strings like --set, e.g. ["experiment.stop=2.0"]')
+    fixed = list(fixed) + list(overrides)
+    runs = sw.get("runs", [])
+    if not isinstance(runs, list) or not all(isinstance(x, str) for x in runs):
+        raise rd.err("sweep.runs", 'must be a list of run names of the scenario, e.g. ["sliding_pd"]')
+    cm = sw.get("controller_model", "nominal")
+    if cm not in ("nominal", "actual"):
+        raise rd.err("sweep.controller_model", f'must be "nominal" (M_hat of the base vehicle, the default) or '
+                                                f'"actual" (M_hat of each varied vehicle), got {cm!r}')
+
+    try:
+        base = load_scenario(scen_path, overrides=fixed)
+    except ScenarioError as exc:
+        raise SweepError(f"{path}: sweep.scenario / sweep.set: {exc}") from None
+    names = [r.name for r in base.runs]
+    for r in runs:
+        if r not in names:
+            raise rd.err("sweep.runs", f"no run {r!r} in {scen_path}; runs: {', '.join(names)}")
+
+    grid_t = rd.table(data, "grid", None)
+    grid = []
+    for key, vals in grid_t.items():
+        if not isinstance(vals, list) or not vals:
+            raise rd.err(f"grid.{key}", f"must be a non-empty list of values, got {vals!r}")
+        if len({_toml_value(v) for v in vals}) < len(vals):
+            raise rd.err(f"grid.{key}", f"has repeated values: {vals!r}")
+        grid.append((key, tuple(vals)))
+    mc_t = rd.table(data, "montecarlo", None)
+    mc = [(key, _dist(rd, key, t)) for key, t in mc_t.items()]
+    dup = set(grid_t) & set(mc_t)
+    if dup:
+        raise rd.err(f"montecarlo.{sorted(dup)[0]}", "is also in [grid]; vary a key one way")
+    samples = rd.num(sw, "samples", "sweep", default=0, integer=True)
+    if mc and samples < 1:
+        raise rd.err("sweep.samples", "[montecarlo] needs samples = N (an integer >= 1)")
+    if samples and not mc:
+        raise rd.err("sweep.samples", "given without a [montecarlo] table")
+    seed = rd.num(sw, "seed", "sweep", default=0, integer=True)
+    if not grid and not mc:
+        raise rd.err("grid", "nothing varies: give a [grid] and/or a [montecarlo] table")
+
+    base_values = {}
+    for key, d in mc:
+        if d.kind == "relative":
+            b = base_value(base, key)
+            if b is None:
+                raise rd.err(f"montecarlo.{key}", f"dist = \"relative\" needs a numeric base value, and {scen_path} "
+                                                  f"has none for {key!r}; give dist = \"uniform\" with low, high")
+            base_values[key] = b
+
+    ot = rd.table(data, "outputs", {"timeseries", "force_tolerance"})
+    ts = ot.get("timeseries", False)
+    if not isinstance(ts, bool):
+        raise rd.err("outputs.timeseries", f"must be true or false, got {ts!r}")
+    tol = float(rd.num(ot, "force_tolerance", "outputs", default=0.01, positive=True))
+
+    plots = []
+    pl = data.get("plots", [])
+    if not isinstance(pl, list):
+        raise rd.err("plots", "must be an array of tables: [[plots]]")
+    for i, p in enumerate(pl):
+        where = f"plots[{i}]"
+        if not isinstance(p, dict):
+            raise rd.err(where, "must be a table")
+        bad = sorted(set(p) - set(Plot.__dataclass_fields__))
+        if bad:
+            raise rd.err(f"{where}.{bad[0]}", f"unknown key; allowed: {', '.join(Plot.__dataclass_fields__)}")
+        if p.get("kind") not in _PLOT_KINDS:
+            raise rd.err(f"{where}.kind", f"must be one of {', '.join(_PLOT_KINDS)}, got {p.get('kind')!r}")
+        try:
+            plots.append(Plot(**{k: (float(v) if k == "threshold" else v) for k, v in p.items()}))
+        except (TypeError, ValueError) as exc:
+            raise rd.err(where, str(exc)) from None
+
+    sweep = Sweep(path=path, name=name, description=desc, scenario=scen_path, fixed=tuple(fixed),
+                  grid=tuple(grid), montecarlo=tuple(mc), samples=int(samples), seed=int(seed),
+                  runs=tuple(runs), pin_controller_model=(cm == "nominal"), timeseries=ts,
+                  force_tolerance=tol, plots=tuple(plots), base=base, base_values=base_values)
+    # each varied key once, at a representative value: unknown keys and wrong types are schema errors
+    probe = {k: v[0] for k, v in grid}
+    rng = np.random.default_rng(seed)
+    probe.update({k: float(d.sample(rng, 1, base_values.get(k))[0]) for k, d in mc})
+    for key, val in probe.items():
+        try:
+            load_scenario(scen_path, overrides=list(sweep_pins(sweep)) + fixed + [f"{key}={_toml_value(val)}"])
+        except ScenarioError as exc:
+            where = "grid" if key in grid_t else "montecarlo"
+            if "unknown" in str(exc) or "is a value, not a table" in str(exc) or "index" in str(exc):
+                raise SweepError(f"{path}: {where}.{key}: not a scenario key: {exc}") from None
+            if where == "grid":
+                raise SweepError(f"{path}: grid.{key}: value {val!r}: {exc}") from None
+    known = set(sweep.varied)
+    for i, p in enumerate(plots):
+        for attr in ("x", "y"):
+            v = getattr(p, attr)
+            if p.kind in ("line", "heatmap") and attr == "x" and v not in known:
+                raise rd.err(f"plots[{i}].x", f"must be one of the varied keys ({', '.join(sorted(known))}), got {v!r}")
+        if p.kind == "heatmap" and p.y not in known:
+            raise rd.err(f"plots[{i}].y", f"must be one of the varied keys ({', '.join(sorted(known))}), got {p.y!r}")
+        what = {"heatmap": "z", "line": "y"}.get(p.kind, "metric")
+        if p.column not in METRICS and p.column not in known:
+            raise rd.err(f"plots[{i}].{what}", f"must be a metric ({', '.join(METRICS)}) or a varied key, "
+                                               f"got {p.column!r}")
+    return sweep
+
+
+def sweep_pins(sweep: Sweep) -> list[str]:
+    """Overrides that keep each run's M_hat at the base (nominal) vehicle's, when the vehicle varies."""
+    if not sweep.pin_controller_model or not any(k.startswith("vehicle") for k in sweep.varied):
+        return []
+    return [f"runs.{i}.gains.M_hat={_toml_value(list(r.gains.M_hat))}" for i, r in enumerate(sweep.base.runs)]
+
+
+# ------------------------------------------------------------------------------------------------
+# expansion
+
+@dataclass(frozen=True)
+class Point:
+    index: int                  # 0.. in expansion order
+    values: dict                # varied key -> value
+    overrides: tuple[str, ...]  # fixed + pins + varied, as --set items
+
+
+def expand(sweep: Sweep) -> list[Point]:
+    """Every point of the sweep: the grid's cartesian product (in file order, last key fastest), each
+    combined with the same N Monte Carlo samples (common random numbers across grid points). Samples
+    are drawn per key in file order from numpy's default generator seeded with ``seed``."""
+    keys = [k for k, _ in sweep.grid]
+    combos = list(itertools.product(*[v for _, v in sweep.grid])) if keys else [()]
+    rng = np.random.default_rng(sweep.seed)
+    mc = {k: d.sample(rng, sweep.samples, sweep.base_values.get(k)) for k, d in sweep.montecarlo}
+    n_mc = sweep.samples if sweep.montecarlo else 1
+    pins = sweep_pins(sweep)
+    points = []
+    for combo in combos:
+        for j in range(n_mc):
+            vals = dict(zip(keys, combo))
+            vals.update({k: float(v[j]) for k, v in mc.items()})
+            ov = tuple(pins) + tuple(sweep.fixed) + tuple(f"{k}={_toml_value(v)}" for k, v in vals.items())
+            points.append(Point(len(points), vals, ov))
+    return points
+
+
+def scenario_hash(scen: Scenario, run: str, stop: float | None = None) -> str:
+    """SHA-256 (16 hex digits) of the resolved scenario (without its file name, name, description and
+    override list: the same values reached another way are the same run) and the run's name. Every
+    run of the scenario is in it, so each (point, run) of a sweep is one row even when a run does not
+    depend on the varied key (the PD when a sliding-PD gain varies)."""
+    r = scen.resolved()
+    for k in ("file", "overrides", "name", "description"):
+        r.pop(k, None)
+    text = json.dumps({"scenario": r, "run": run, "stop": stop}, sort_keys=True, default=_jsonable)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def _jsonable(o):
+    if isinstance(o, (np.floating, np.integer)):
+        return o.item()
+    if isinstance(o, (tuple, set)):
+        return list(o)
+    return str(o)
+
+
+# ------------------------------------------------------------------------------------------------
+# metrics of one run (definitions: docs/metrics.md)
+
+def metrics(columns, data, transient: float, tol: float = 0.01) -> dict:
+    """The row metrics of one run's samples (``columns`` with ``time`` first)."""
+    from .runner import summarize
+    m = {}
+    if data is None or len(data) < 2:
+        return m
+    s = summarize(list(columns), data, transient)
+    col = {c: data[:, i] for i, c in enumerate(columns)}
+    t = col["time"]
+    after = t >= t[0] + transient
+    el = col["lambda"] - col["lambda_d"]
+    lam_scale = float(np.max(np.abs(col["lambda_d"])))
+    m["lambda_rms_error"] = float(np.sqrt(np.mean(el[after] ** 2))) if after.any() else math.nan
+    m["lambda_max_error"] = s["max_abs_lambda_error_after_transient"]
+    m["lambda_final_error"] = s["final_error"]["lambda"]
+    m["lambda_ok"] = bool(lam_scale > 0 and after.any() and m["lambda_max_error"] < tol * lam_scale)
+    for n in ("x", "z", "theta"):
+        e = col[f"q.{n}"] - col[f"q_d.{n}"]
+        m[f"{n}_rms_error"] = float(np.sqrt(np.mean(e[after] ** 2))) if after.any() else math.nan
+        m[f"{n}_max_error"] = float(np.max(np.abs(e[after]))) if after.any() else math.nan
+        m[f"{n}_final_error"] = s["final_error"][f"q.{n}"]
+    for n in ("lambda", "q.z", "q.theta"):
+        v = s["settling_time_2pct"].get(n)
+        key = f"settling_{n.replace('q.', '')}"
+        m[key] = math.nan if v is None else (math.inf if not math.isfinite(v) else v)
+    # posture kept: z and theta end within 2 % of their initial error (or 1 mm / 0.01 deg when the
+    # initial error is zero) and x stays within 1 mm of the wall's reference after the transient
+    ok = True
+    for n, floor in (("z", 1e-3), ("theta", math.radians(0.01))):
+        e = col[f"q.{n}"] - col[f"q_d.{n}"]
+        band = max(0.02 * abs(e[0]), floor)
+        ok = ok and abs(e[-1]) <= band
+    ok = ok and (m["x_max_error"] <= 1e-3 if after.any() else False)
+    m["posture_ok"] = bool(ok)
+    return m
+
+
+# ------------------------------------------------------------------------------------------------
+# one run (the adapter onto the single-run machinery; switch to subcontact.run when it lands)
+
+_FMU_CACHE: dict[str, Path] = {}
+
+
+def _materialize(blobs: dict) -> Path:
+    """Write shipped FMUs ({file name: bytes}) once per worker process into a private directory."""
+    import tempfile
+    key = hashlib.sha256(b"".join(hashlib.sha256(b).digest() for _, b in sorted(blobs.items()))).hexdigest()
+    d = _FMU_CACHE.get(key)
+    if d is None:
+        d = Path(tempfile.mkdtemp(prefix="subcontact-fmus-"))
+        for name, b in blobs.items():
+            (d / name).write_bytes(b)
+        import atexit
+        import shutil
+        atexit.register(shutil.rmtree, d, True)
+        _FMU_CACHE[key] = d
+    return d
+
+
+def _simulate(scen: Scenario, run_name: str, fmu_dir: Path):
+    """(columns, data, status, diverged_at, message, wall_time, steps) of one run. A divergence keeps
+    the samples before it; any other failure has no samples."""
+    from .cosim.master import Master, MasterError
+    from .runner import closed_loop
+    run = next(r for r in scen.runs if r.name == run_name)
+    instances, con, record = closed_loop(scen, run, fmu_dir)
+    master = Master(instances, con, record, algorithm=scen.algorithm, warn=lambda msg: None)
+    try:
+        res = master.run(scen.start, scen.stop, scen.step, decimation=scen.decimation)
+        return res.columns, res.data, "completed", math.nan, "", res.wall_time, res.steps
+    except MasterError as exc:
+        part = exc.partial
+        msg = str(exc).splitlines()[0][:500]
+        diverged = "diverg" in msg or "non-finite" in msg
+        if diverged and part is not None and len(part.data) > 1 and exc.time is not None:
+            return part.columns, part.data, "diverged", float(exc.time), msg, part.wall_time, part.steps
+        return None, None, "failed", math.nan, msg, 0.0, 0
+
+
+def run_task(task: dict, fmu_dir=None, fmu_blobs=None) -> dict:
+    """One row: simulate ``task["scenario"]``'s run ``task["run"]`` and compute its metrics. Never
+    raises for a failure of the run itself: that is the row's status."""
+    t_start = time.perf_counter()
+    if fmu_blobs is not None:
+        fmu_dir = _materialize(fmu_blobs)
+    scen: Scenario = task["scenario"]
+    row = {"point": task["point"], "run": task["run"], "hash": task["hash"]}
+    row.update(task["values"])
+    try:
+        cols, data, status, t_div, msg, wall, steps = _simulate(scen, task["run"], Path(fmu_dir))
+    except Exception as exc:  # noqa: BLE001 - a row, never the end of the sweep
+        cols, data, status, t_div, msg, wall, steps = None, None, "failed", math.nan, f"{type(exc).__name__}: {exc}", 0.0, 0
+    row.update({"status": status, "diverged_at": t_div, "message": msg})
+    transient = min(scen.transient, 0.5 * (scen.stop - scen.start))
+    row.update(metrics(cols, data, transient, task.get("force_tolerance", 0.01)) if data is not None else {})
+    run = next(r for r in scen.runs if r.name == task["run"])
+    row["step"] = scen.step
+    row["h_bound"] = (force_bound(scen, run).h_max if run.controller == "sliding_pd" and scen.wall.mode != "none"
+                      else math.nan)
+    row["steps"] = steps
+    row["sim_time_s"] = wall
+    row["task_time_s"] = time.perf_counter() - t_start
+    if task.get("timeseries_dir") and data is not None:
+        import pandas as pd
+        p = Path(task["timeseries_dir"]) / f"{task['hash']}.parquet"
+        tmp = p.with_name(p.name + f".{os.getpid()}.tmp")
+        pd.DataFrame(data, columns=list(cols)).to_parquet(tmp, index=False)
+        os.replace(tmp, p)
+    return row
+
+
+# ------------------------------------------------------------------------------------------------
+# executors
+
+def _local_init():
+    import signal
+    signal.signal(signal.SIGINT, signal.SIG_IGN)   # Ctrl-C is the parent's to handle
+
+
+def _run_local(tasks, fmu_dir: Path, workers: int):
+    """Yield rows as they finish, from a pool of ``workers`` processes (spawned, so no FMU state is
+    inherited); each worker extracts the FMUs once (cosim.master caches extraction per process)."""
+    if workers == 1:
+        for t in tasks:
+            yield run_task(t, fmu_dir=fmu_dir)
+        return
+    import multiprocessing as mp
+    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+    ctx = mp.get_context("spawn")
+    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_local_init) as ex:
+        pending = set()
+        it = iter(tasks)
+        try:
+            for t in itertools.islice(it, 2 * workers):
+                pending.add(ex.submit(run_task, t, fmu_dir))
+            while pending:
+                done, pending = wait(pending, return_when=FIRST_COMPLETED)
+                for f in done:
+                    yield f.result()
+                    nxt = next(it, None)
+                    if nxt is not None:
+                        pending.add(ex.submit(run_task, nxt, fmu_dir))
+        except BaseException:
+            for f in pending:
+                f.cancel()
+            ex.shutdown(wait=True, cancel_futures=True)
+            raise
+
+
+def _run_dask(tasks, fmu_dir: Path, address: str):
+    """Yield rows from a Dask cluster: ``local:N`` starts a LocalCluster of N worker processes (one
+    thread each), anything else is a scheduler address. The FMUs are scattered to every worker as bytes."""
+    try:
+        from distributed import Client, LocalCluster, as_completed
+    except ImportError:
+        raise SweepError("--dask needs the optional extra: pip install 'subcontact[dask]'") from None
+    cluster = None
+    if address.startswith("local:"):
+        n = address.split(":", 1)[1]
+        if not n.isdigit() or int(n) < 1:
+            raise SweepError(f"--dask {address}: expected local:N with N >= 1 worker processes")
+        cluster = LocalCluster(n_workers=int(n), threads_per_worker=1, processes=True, dashboard_address=None)
+        client = Client(cluster)
+    else:
+        try:
+            client = Client(address, timeout="10s")
+        except (OSError, TimeoutError, ValueError) as exc:
+            raise SweepError(f"--dask {address}: cannot connect to the Dask scheduler: {exc}") from None
+    try:
+        blobs = {p.name: p.read_bytes() for p in sorted(Path(fmu_dir).glob("*.fmu"))}
+        [fut_blobs] = client.scatter([blobs], broadcast=True)
+        futures = [client.submit(run_task, t, None, fut_blobs, pure=False) for t in tasks]
+        try:
+            for f in as_completed(futures):
+                yield f.result()
+        except BaseException:
+            client.cancel(futures)
+            raise
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+# ------------------------------------------------------------------------------------------------
+# the table
+
+def _read_table(out: Path):
+    import pandas as pd
+    p = out / f"{TABLE}.parquet"
+    if not p.is_file():
+        return None
+    try:
+        return pd.read_parquet(p)
+    except Exception as exc:  # noqa: BLE001 - pyarrow raises several types for a damaged file
+        raise SweepError(f"{p}: cannot read the existing table to resume ({exc}); move it away to start over") from None
+
+
+def _write_table(out: Path, rows: list[dict], varied: list[str]):
+    """table.parquet and table.csv, each written to a temporary file and renamed into place."""
+    import pandas as pd
+    df = pd.DataFrame(rows)
+    if len(df):
+        first = ["point", "run", *[k for k in varied if k in df.columns], "status", "diverged_at", "message"]
+        df = df[first + [c for c in df.columns if c not in first]].sort_values(["point", "run"], kind="stable")
+    for suffix, write in (("parquet", lambda f: df.to_parquet(f, index=False)),
+                          ("csv", lambda f: df.to_csv(f, index=False))):
+        p = out / f"{TABLE}.{suffix}"
+        tmp = out / f".{TABLE}.{suffix}.{os.getpid()}.tmp"
+        try:
+            write(tmp)
+            os.replace(tmp, p)
+        finally:
+            tmp.unlink(missing_ok=True)
+    return df
+
+
+def default_workers() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover - not Linux
+        return os.cpu_count() or 1
+
+
+def run_sweep(sweep: Sweep, out: Path, workers: int | None = None, dask: str | None = None,
+              fmu_dir: Path | None = None, progress: bool = True, plots: bool = True,
+              checkpoint_s: float = 5.0) -> dict:
+    """Run every point of the sweep not already in ``out``'s table; returns a report dict
+    (points, rows, executed, skipped, by status, wall time, files).
+
+    The table is rewritten atomically every ``checkpoint_s`` seconds and at the end, so an interrupted
+    sweep resumes from its last checkpoint."""
+    import pandas as pd
+    from tqdm import tqdm
+
+    from .runner import ensure_fmus, write_json_atomic
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise SweepError(f"--out {out}: exists and is not a directory")
+    state_p = out / _STATE
+    if out.is_dir() and any(out.iterdir()):
+        try:
+            prev = json.loads(state_p.read_text())
+        except (OSError, ValueError):
+            prev = None
+        if not isinstance(prev, dict) or prev.get("kind") != "subcontact sweep":
+            raise SweepError(f"--out {out}: exists and is not a sweep's output directory (no {_STATE}); "
+                             "choose another directory")
+        if prev.get("name") != sweep.name:
+            raise SweepError(f"--out {out}: holds sweep {prev.get('name')!r}, not {sweep.name!r}; choose another directory")
+    out.mkdir(parents=True, exist_ok=True)
+    fmu_dir = ensure_fmus(fmu_dir)
+    points = expand(sweep)
+    old = _read_table(out)
+    rows = old.to_dict("records") if old is not None else []
+    done = set(old["hash"]) if old is not None and "hash" in old else set()
+    ts_dir = None
+    if sweep.timeseries:
+        ts_dir = out / "timeseries"
+        ts_dir.mkdir(exist_ok=True)
+    tasks, n_invalid, seen = [], 0, set(done)
+    for pt in points:
+        try:
+            scen = load_scenario(sweep.scenario, overrides=pt.overrides)
+        except ScenarioError as exc:
+            # a sampled value the scenario refuses (e.g. a negative mass from a normal distribution): a row
+            for run in sweep.selected_runs():
+                h = hashlib.sha256(json.dumps([list(pt.overrides), run]).encode()).hexdigest()[:16]
+                if h in seen:
+                    continue
+                seen.add(h)
+                rows.append({"point": pt.index, "run": run, "hash": h, **pt.values, "status": "failed",
+                             "diverged_at": math.nan, "message": f"invalid scenario: {exc}"})
+                n_invalid += 1
+            continue
+        for run in sweep.selected_runs():
+            h = scenario_hash(scen, run)
+            if h in seen:
+                continue
+            seen.add(h)
+            tasks.append({"point": pt.index, "run": run, "hash": h, "values": pt.values, "scenario": scen,
+                          "force_tolerance": sweep.force_tolerance,
+                          "timeseries_dir": str(ts_dir) if ts_dir else None})
+    total = len(points) * len(sweep.selected_runs())
+    workers = workers or default_workers()
+    executor = f"dask {dask}" if dask else f"local processes x {workers}"
+    state = {"kind": "subcontact sweep", "name": sweep.name, "description": sweep.description,
+             "sweep_file": str(sweep.path), "scenario_file": str(sweep.scenario), "fixed": list(sweep.fixed),
+             "varied": list(sweep.varied), "points": len(points), "rows_expected": total, "seed": sweep.seed,
+             "executor": executor, "base_values": sweep.base_values}
+    write_json_atomic(state_p, state)
+    t0 = time.perf_counter()
+    executed = 0
+    bar = tqdm(total=total, initial=total - len(tasks), desc=f"sweep {sweep.name}",
+               unit="run", disable=not progress, file=sys.stderr, dynamic_ncols=True, mininterval=0.5)
+    last = time.perf_counter()
+    try:
+        it = (_run_dask(tasks, fmu_dir, dask) if dask else _run_local(tasks, fmu_dir, workers)) if tasks else iter(())
+        for row in it:
+            rows.append(row)
+            executed += 1
+            bar.update(1)
+            if time.perf_counter() - last > checkpoint_s:
+                _write_table(out, rows, list(sweep.varied))
+                last = time.perf_counter()
+    finally:
+        bar.close()
+        df = _write_table(out, rows, list(sweep.varied))
+    wall = time.perf_counter() - t0
+    counts = df["status"].value_counts().to_dict() if len(df) else {}
+    report = {"points": len(points), "rows": len(df), "executed": executed, "skipped": total - executed - n_invalid,
+              "invalid": n_invalid, "status": {k: int(v) for k, v in counts.items()}, "wall_time_s": wall,
+              "executor": executor, "table": str(out / f"{TABLE}.parquet")}
+    state["last_invocation"] = report
+    write_json_atomic(state_p, state)
+    if plots and sweep.plots and len(df):
+        from .sweep_plots import draw_plots
+        report["figures"] = [str(p) for p in draw_plots(sweep, df, out)]
+    return report
+
+
+def format_report(sweep: Sweep, report: dict, df=None) -> str:
+    st = ", ".join(f"{v} {k}" for k, v in sorted(report["status"].items()))
+    lines = [f"sweep {sweep.name}: {report['rows']} rows ({st}); ran {report['executed']} now, "
+             f"{report['skipped']} already in the table; {report['wall_time_s']:.1f} s with {report['executor']}"]
+    if df is not None and len(df) and "lambda_ok" in df:
+        for run, g in df.groupby("run"):
+            n = len(g)
+            ok = g["lambda_ok"].fillna(False).astype(bool)
+            po = g["posture_ok"].fillna(False).astype(bool)
+            lines.append(f"  {run}: |lambda - lambda_d| < {100 * sweep.force_tolerance:g} % after the transient "
+                         f"in {ok.sum()}/{n} ({100 * ok.mean():.1f} %), posture kept in {po.sum()}/{n}, both in "
+                         f"{(ok & po).sum()}/{n}")
+    lines.append(f"table: {report['table']} (and .csv)")
+    for f in report.get("figures", []):
+        lines.append(f"figure: {f}")
+    return "\n".join(lines)

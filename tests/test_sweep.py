@@ -1,0 +1,371 @@
+"""Sweeps (issue 15 §1): schema errors, grid and Monte Carlo expansion against independent computation,
+failed and diverged runs as rows, resume, the local and Dask executors giving the same rows, and the
+`subcontact sweep` command. Runs are short (20-40 ms of simulated time) to keep the suite fast.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from subcontact import cli, sweep as sw
+from subcontact.core.vehicle import load_vehicle
+
+REPO = Path(__file__).resolve().parents[1]
+SETPOINT = (REPO / "scenarios" / "paper_setpoint.toml").as_posix()
+
+
+def _write(tmp_path, body: str, name="s.toml") -> Path:
+    p = tmp_path / name
+    p.write_text(textwrap.dedent(body))
+    return p
+
+
+def _head(extra_set=(), runs='["sliding_pd"]', stop=0.02):
+    sets = ", ".join(f'"{s}"' for s in (f"experiment.stop={stop}", *extra_set))
+    return f"""
+    [sweep]
+    name = "t"
+    scenario = "{SETPOINT}"
+    set = [{sets}]
+    runs = {runs}
+    """
+
+
+# ------------------------------------------------------------------------------------------------
+# schema errors: clear messages naming the key, exit 2
+
+BAD = [
+    ("[sweep]\nname = 't'\n", "sweep.scenario"),
+    (_head() + "\n[grid]\n'wall.colour' = [1, 2]\n", "grid.wall.colour"),
+    (_head() + "\n[grid]\n'wall.P' = []\n", "grid.wall.P"),
+    (_head() + "\n[grid]\n'wall.P' = 5\n", "grid.wall.P"),
+    (_head() + "\n[grid]\n'wall.P' = [1e6, 1e6]\n", "repeated"),
+    (_head() + "\n[grid]\n'wall.P' = ['stiff']\n", "must be a number"),
+    (_head() + "\nsamples = 10\n[montecarlo]\n'wall.P' = { dist = 'gamma', low = 1, high = 2 }\n", "montecarlo.wall.P.dist"),
+    (_head() + "\nsamples = 10\n[montecarlo]\n'wall.P' = { dist = 'uniform', low = 2, high = 1 }\n", "montecarlo.wall.P.high"),
+    (_head() + "\nsamples = 10\n[montecarlo]\n'wall.P' = { dist = 'loguniform', low = 0, high = 1 }\n", "montecarlo.wall.P.low"),
+    (_head() + "\nsamples = 10\n[montecarlo]\n'wall.P' = { dist = 'relative', pct = 150 }\n", "montecarlo.wall.P.pct"),
+    (_head() + "\nsamples = 10\n[montecarlo]\n'wall.P' = { dist = 'normal', mean = 1 }\n", "montecarlo.wall.P.std"),
+    (_head() + "\nsamples = 10\n[montecarlo]\n'wall.P' = { dist = 'uniform', low = 1, high = 2, pct = 3 }\n", "montecarlo.wall.P.pct"),
+    (_head() + "\n[montecarlo]\n'wall.P' = { dist = 'relative', pct = 10 }\n", "sweep.samples"),
+    (_head() + "\nsamples = 2.5\n[montecarlo]\n'wall.P' = { dist = 'relative', pct = 10 }\n", "sweep.samples"),
+    (_head(), "nothing varies"),
+    (_head(runs='["nosuch"]') + "\n[grid]\n'wall.P' = [1e6]\n", "sweep.runs"),
+    (_head(extra_set=("experiment.step=1",)) + "\n[grid]\n'wall.P' = [1e6]\n", "--set experiment.step=1"),
+    (_head() + "\n[grid]\n'wall.P' = [1e6]\n[[plots]]\nkind = 'pie'\n", "plots[0].kind"),
+    (_head() + "\n[grid]\n'wall.P' = [1e6]\n[[plots]]\nkind = 'line'\nx = 'wall.D'\ny = 'lambda_rms_error'\n", "plots[0].x"),
+    (_head() + "\n[grid]\n'wall.P' = [1e6]\n[frobnicate]\n", "frobnicate"),
+    (_head() + "\n[grid]\n'wall.P' = [1e6]\n[[plots]]\nkind = 'ecdf'\nmetric = 'bogus'\n", "plots[0].metric"),
+    ("not toml ]]", "not valid TOML"),
+]
+
+
+@pytest.mark.parametrize("body, words", BAD, ids=[w for _, w in BAD])
+def test_bad_sweep_file_is_exit_2_with_the_key(tmp_path, capsys, body, words):
+    p = _write(tmp_path, body)
+    rc = cli.main(["sweep", str(p), "--out", str(tmp_path / "o"), "--quiet"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2
+    assert len(err) == 1 and str(p) in err[0] and words in err[0], err
+    assert not (tmp_path / "o").exists()          # nothing written for a bad file
+
+
+def test_missing_sweep_file_is_exit_2(tmp_path, capsys):
+    assert cli.main(["sweep", str(tmp_path / "none.toml")]) == 2
+    assert "sweep file not found" in capsys.readouterr().err
+
+
+def test_out_dir_of_something_else_is_refused(tmp_path, capsys):
+    p = _write(tmp_path, _head() + "\n[grid]\n'wall.P' = [9e6]\n")
+    other = tmp_path / "mine"
+    other.mkdir()
+    (other / "thesis.tex").write_text("x")
+    assert cli.main(["sweep", str(p), "--out", str(other), "--quiet"]) == 2
+    assert "not a sweep's output directory" in capsys.readouterr().err
+    assert sorted(x.name for x in other.iterdir()) == ["thesis.tex"]
+
+
+# ------------------------------------------------------------------------------------------------
+# expansion
+
+def test_grid_is_the_cartesian_product_in_file_order(tmp_path):
+    p = _write(tmp_path, _head(runs='["sliding_pd", "pd"]') + """
+    [grid]
+    "wall.P" = [3e6, 9e6, 2.7e7]
+    "runs.0.gains.eta" = [500.0, 1000.0]
+    "experiment.algorithm" = ["gauss-seidel", "jacobi"]
+    """)
+    s = sw.load_sweep(p)
+    pts = sw.expand(s)
+    want = list(itertools.product([3e6, 9e6, 2.7e7], [500.0, 1000.0], ["gauss-seidel", "jacobi"]))
+    assert len(pts) == 3 * 2 * 2 and s.size() == 12 * 2
+    assert [tuple(pt.values.values()) for pt in pts] == want
+    assert pts[1].overrides[-3:] == ("wall.P=3000000.0", "runs.0.gains.eta=500.0", 'experiment.algorithm="jacobi"')
+    assert pts[0].overrides[0] == "experiment.stop=0.02"
+    # each point's overrides resolve, through the --set path, to the values asked for
+    from subcontact.scenario import load_scenario
+    sc = load_scenario(s.scenario, overrides=pts[-1].overrides)
+    assert (sc.wall.P, sc.runs[0].gains.eta, sc.algorithm) == (2.7e7, 1000.0, "jacobi")
+
+
+def _mc(tmp_path, dists: str, n: int, seed: int = 7, grid: str = ""):
+    p = _write(tmp_path, _head() + f"samples = {n}\nseed = {seed}\n[montecarlo]\n{dists}\n{grid}",
+               name=f"mc{seed}_{n}.toml")
+    return sw.load_sweep(p)
+
+
+def test_monte_carlo_moments_and_seeded_reproducibility(tmp_path):
+    n = 4000
+    rex = load_vehicle("rexrov")
+    m0 = rex.to_flat()["mass"]
+    s = _mc(tmp_path, """
+    "wall.P" = { dist = "uniform", low = 1e6, high = 3e6 }
+    "wall.D" = { dist = "normal", mean = 36e3, std = 2e3 }
+    "runs.0.gains.eta" = { dist = "loguniform", low = 100.0, high = 10000.0 }
+    "vehicle.overrides.mass" = { dist = "relative", pct = 50 }
+    """, n)
+    pts = sw.expand(s)
+    assert len(pts) == n
+    x = {k: np.array([pt.values[k] for pt in pts]) for k in s.varied}
+    se = lambda sd: 4 * sd / math.sqrt(n)                     # 4 standard errors of the mean
+    # uniform(a, b): mean (a+b)/2, variance (b-a)^2/12
+    assert abs(x["wall.P"].mean() - 2e6) < se(2e6 / math.sqrt(12))
+    assert x["wall.P"].var() == pytest.approx((2e6) ** 2 / 12, rel=0.08)
+    assert x["wall.P"].min() >= 1e6 and x["wall.P"].max() <= 3e6
+    # normal
+    assert abs(x["wall.D"].mean() - 36e3) < se(2e3)
+    assert x["wall.D"].std() == pytest.approx(2e3, rel=0.05)
+    # log-uniform: log x uniform on [ln 100, ln 1e4]; mean of x = (b - a) / ln(b/a)
+    lx = np.log(x["runs.0.gains.eta"])
+    assert abs(lx.mean() - math.log(1000.0)) < se(math.log(100) / math.sqrt(12))
+    assert x["runs.0.gains.eta"].mean() == pytest.approx((1e4 - 100) / math.log(100), rel=0.06)
+    # relative +-50 % around the preset's mass
+    assert s.base_values["vehicle.overrides.mass"] == m0
+    assert x["vehicle.overrides.mass"].min() >= 0.5 * m0 and x["vehicle.overrides.mass"].max() <= 1.5 * m0
+    assert abs(x["vehicle.overrides.mass"].mean() - m0) < se(m0 / math.sqrt(12))
+    # independent keys: no correlation between samples of two keys
+    assert abs(np.corrcoef(x["wall.P"], x["wall.D"])[0, 1]) < 4 / math.sqrt(n)
+    # seeded: same seed, same samples; another seed, other samples
+    again = sw.expand(_mc(tmp_path, """
+    "wall.P" = { dist = "uniform", low = 1e6, high = 3e6 }
+    "wall.D" = { dist = "normal", mean = 36e3, std = 2e3 }
+    "runs.0.gains.eta" = { dist = "loguniform", low = 100.0, high = 10000.0 }
+    "vehicle.overrides.mass" = { dist = "relative", pct = 50 }
+    """, n))
+    assert [pt.values for pt in again] == [pt.values for pt in pts]
+    other = sw.expand(_mc(tmp_path, '"wall.P" = { dist = "uniform", low = 1e6, high = 3e6 }', n, seed=8))
+    assert not np.allclose([pt.values["wall.P"] for pt in other], x["wall.P"])
+
+
+def test_grid_times_monte_carlo_shares_the_samples(tmp_path):
+    s = _mc(tmp_path, '"wall.D" = { dist = "relative", pct = 10 }', 5,
+            grid='[grid]\n"runs.0.gains.eta" = [500.0, 1000.0, 2000.0]\n')
+    pts = sw.expand(s)
+    assert len(pts) == 15
+    d = np.array([pt.values["wall.D"] for pt in pts]).reshape(3, 5)
+    assert np.all(d == d[0]) and len(set(d[0])) == 5
+    assert [pt.values["runs.0.gains.eta"] for pt in pts[::5]] == [500.0, 1000.0, 2000.0]
+
+
+def test_varying_the_vehicle_pins_the_controllers_model_at_the_nominal_vehicle(tmp_path):
+    """The model-free claim: the controller's M_hat (its only model knowledge) is the nominal vehicle's
+    while the plant's parameters vary (controller_model = "nominal", the default)."""
+    from subcontact.scenario import load_scenario
+    s = _mc(tmp_path, '"vehicle.overrides.mass" = { dist = "relative", pct = 50 }', 3)
+    nominal = load_vehicle("rexrov").M_hat()
+    for pt in sw.expand(s):
+        sc = load_scenario(s.scenario, overrides=pt.overrides)
+        assert sc.vehicle.mass == pytest.approx(pt.values["vehicle.overrides.mass"])
+        assert sc.runs[0].gains.M_hat == pytest.approx(nominal)
+        assert sc.vehicle.M_hat() != pytest.approx(nominal)
+
+
+def test_hash_depends_on_the_resolved_scenario_only(tmp_path):
+    from subcontact.scenario import load_scenario
+    a = load_scenario(SETPOINT, overrides=["wall.P=9e6"])          # the file's own value, written again
+    b = load_scenario(SETPOINT)
+    c = load_scenario(SETPOINT, overrides=["wall.P=9.000001e6"])
+    assert sw.scenario_hash(a, "pd") == sw.scenario_hash(b, "pd")
+    assert sw.scenario_hash(a, "pd") != sw.scenario_hash(c, "pd")
+    assert sw.scenario_hash(a, "pd") != sw.scenario_hash(a, "sliding_pd")
+
+
+# ------------------------------------------------------------------------------------------------
+# running: rows for failures, resume, executors
+
+@pytest.fixture()
+def counting(monkeypatch):
+    """Count the simulations actually executed in this process (workers = 1)."""
+    calls = []
+    real = sw._simulate
+
+    def counted(scen, run, fmu_dir):
+        calls.append((scen.step, scen.wall.P, run))
+        return real(scen, run, fmu_dir)
+    monkeypatch.setattr(sw, "_simulate", counted)
+    return calls
+
+
+STEPS = """
+[grid]
+"experiment.step" = [5e-5, 4e-4]
+"wall.P" = [9e6, -1.0]
+"""
+
+
+def test_failed_and_diverged_runs_are_rows(tmp_path, fmus, counting):
+    p = _write(tmp_path, _head(extra_set=("experiment.allow_unstable_step=true", "experiment.decimation=1"),
+                               stop=0.04) + STEPS)
+    s = sw.load_sweep(p)
+    rep = sw.run_sweep(s, tmp_path / "o", workers=1, fmu_dir=fmus, progress=False)
+    df = pd.read_parquet(tmp_path / "o" / "table.parquet")
+    assert len(df) == 4 and rep["executed"] == 2 and rep["invalid"] == 2 and len(counting) == 2
+    by = {(r["experiment.step"], r["wall.P"]): r for r in df.to_dict("records")}
+    ok = by[(5e-5, 9e6)]
+    assert ok["status"] == "completed" and math.isnan(ok["diverged_at"])
+    assert ok["h_bound"] == pytest.approx(1.51351e-4, rel=1e-4)        # docs/force_loop_bound.md
+    # 4e-4 s is beyond the bound: |1 - hG| = 4.3 per step, so it blows up within the 100 steps
+    dv = by[(4e-4, 9e6)]
+    assert dv["status"] == "diverged" and 0 < dv["diverged_at"] <= 0.04 and dv["message"]
+    for P in (-1.0,):
+        for h in (5e-5, 4e-4):
+            bad = by[(h, P)]
+            assert bad["status"] == "failed" and "wall" in bad["message"] and "invalid scenario" in bad["message"]
+    # the CSV holds the same table
+    csv = pd.read_csv(tmp_path / "o" / "table.csv")
+    assert list(csv.columns) == list(df.columns) and len(csv) == 4
+    assert list(df.columns[:6]) == ["point", "run", "experiment.step", "wall.P", "status", "diverged_at"]
+
+
+def test_resume_skips_the_runs_already_in_the_table(tmp_path, fmus, counting):
+    body = _head() + '\n[grid]\n"runs.0.gains.eta" = [500.0, 1000.0]\n'
+    p = _write(tmp_path, body)
+    out = tmp_path / "o"
+    r1 = sw.run_sweep(sw.load_sweep(p), out, workers=1, fmu_dir=fmus, progress=False)
+    assert r1["executed"] == 2 and len(counting) == 2
+    r2 = sw.run_sweep(sw.load_sweep(p), out, workers=1, fmu_dir=fmus, progress=False)
+    assert r2["executed"] == 0 and r2["skipped"] == 2 and len(counting) == 2
+    p.write_text(p.read_text().replace("[500.0, 1000.0]", "[500.0, 1000.0, 2000.0]"))
+    r3 = sw.run_sweep(sw.load_sweep(p), out, workers=1, fmu_dir=fmus, progress=False)
+    assert r3["executed"] == 1 and len(counting) == 3 and counting[-1][2] == "sliding_pd"
+    df = pd.read_parquet(out / "table.parquet")
+    assert sorted(df["runs.0.gains.eta"]) == [500.0, 1000.0, 2000.0] and df["hash"].is_unique
+
+
+def test_timeseries_are_optional(tmp_path, fmus):
+    body = _head() + '\n[grid]\n"runs.0.gains.eta" = [1000.0]\n'
+    s = sw.load_sweep(_write(tmp_path, body))
+    sw.run_sweep(s, tmp_path / "a", workers=1, fmu_dir=fmus, progress=False)
+    assert not (tmp_path / "a" / "timeseries").exists()
+    s2 = sw.load_sweep(_write(tmp_path, body + "\n[outputs]\ntimeseries = true\n", name="ts.toml"))
+    sw.run_sweep(s2, tmp_path / "b", workers=1, fmu_dir=fmus, progress=False)
+    [f] = list((tmp_path / "b" / "timeseries").glob("*.parquet"))
+    ts = pd.read_parquet(f)
+    df = pd.read_parquet(tmp_path / "b" / "table.parquet")
+    assert f.stem == df["hash"][0]
+    assert len(ts) == 0.02 / 1e-3 + 1 and ts["time"].iloc[-1] == pytest.approx(0.02)   # decimation 20 of 5e-5
+
+
+SAME = _head(runs='["sliding_pd", "pd"]') + """
+[grid]
+"runs.0.gains.eta" = [500.0, 2000.0]
+"wall.P" = [3e6, 9e6]
+"""
+
+_VOLATILE = ["sim_time_s", "task_time_s"]
+
+
+def _rows(out):
+    return pd.read_parquet(out / "table.parquet").drop(columns=_VOLATILE).sort_values(["point", "run"]).reset_index(drop=True)
+
+
+@pytest.fixture(scope="module")
+def local_two_workers(tmp_path_factory, fmus):
+    d = tmp_path_factory.mktemp("same")
+    p = d / "same.toml"
+    p.write_text(textwrap.dedent(SAME))
+    out = d / "local"
+    rep = sw.run_sweep(sw.load_sweep(p), out, workers=2, fmu_dir=fmus, progress=False)
+    return p, out, rep
+
+
+def test_two_local_workers_give_the_rows_of_one(local_two_workers, tmp_path, fmus):
+    p, out, rep = local_two_workers
+    assert rep["executed"] == 8 and rep["status"] == {"completed": 8}
+    one = tmp_path / "one"
+    sw.run_sweep(sw.load_sweep(p), one, workers=1, fmu_dir=fmus, progress=False)
+    pd.testing.assert_frame_equal(_rows(out), _rows(one))
+    df = _rows(out)
+    # the sliding PD regulates the force, the PD does not (paper §4): a check that the rows hold real runs
+    assert (df[df.run == "pd"]["lambda_final_error"].abs() > 100).all()
+    assert (df[df.run == "sliding_pd"]["lambda_final_error"].abs() < 17).all()
+
+
+def test_dask_local_cluster_gives_the_rows_of_local_processes(local_two_workers, tmp_path, fmus):
+    pytest.importorskip("distributed")
+    p, out, _ = local_two_workers
+    dk = tmp_path / "dask"
+    rep = sw.run_sweep(sw.load_sweep(p), dk, dask="local:2", fmu_dir=fmus, progress=False)
+    assert rep["executed"] == 8 and rep["executor"] == "dask local:2"
+    pd.testing.assert_frame_equal(_rows(out), _rows(dk))
+
+
+def test_bad_dask_address_is_exit_2(tmp_path, capsys, fmus):
+    p = _write(tmp_path, _head() + '\n[grid]\n"wall.P" = [9e6]\n')
+    assert cli.main(["sweep", str(p), "--dask", "local:zero", "--out", str(tmp_path / "o"), "--quiet",
+                     "--fmus", str(fmus)]) == 2
+    assert "local:N" in capsys.readouterr().err
+
+
+def test_sweep_command_end_to_end_with_plots(tmp_path, capsys, fmus):
+    p = _write(tmp_path, _head() + """
+    [grid]
+    "runs.0.gains.eta" = [500.0, 2000.0]
+    "wall.P" = [3e6, 9e6]
+    [[plots]]
+    kind = "heatmap"
+    x = "runs.0.gains.eta"
+    y = "wall.P"
+    z = "lambda_rms_error"
+    [[plots]]
+    kind = "line"
+    x = "runs.0.gains.eta"
+    y = "lambda_rms_error"
+    by = "wall.P"
+    logx = true
+    """)
+    out = tmp_path / "o"
+    assert cli.main(["sweep", str(p), "--out", str(out), "--workers", "1", "--quiet", "--fmus", str(fmus)]) == 0
+    text = capsys.readouterr().out
+    assert "4 rows (4 completed)" in text and "ran 4 now" in text
+    pngs = sorted(x.name for x in out.glob("*.png"))
+    assert pngs == ["plot1_heatmap_lambda_rms_error.png", "plot2_line_lambda_rms_error.png"]
+    assert cli.main(["sweep", str(p), "--out", str(out), "--quiet", "--fmus", str(fmus)]) == 0
+    assert "ran 0 now, 4 already in the table" in capsys.readouterr().out
+
+
+def test_sweep_plots_draw_what_the_table_holds(tmp_path):
+    """ECDF and sensitivity from a synthetic table with a known dependence."""
+    import matplotlib
+    matplotlib.use("Agg")
+    from subcontact import sweep_plots
+    s = _mc(tmp_path, '"wall.P" = { dist = "uniform", low = 1e6, high = 3e6 }\n'
+                      '"wall.D" = { dist = "uniform", low = 1e4, high = 5e4 }', 200)
+    pts = sw.expand(s)
+    df = pd.DataFrame([{"point": pt.index, "run": "sliding_pd", "status": "completed", **pt.values,
+                        "lambda_max_error": pt.values["wall.P"] * 1e-6} for pt in pts])
+    fig = sweep_plots.figure(s, df, sw.Plot(kind="ecdf", metric="lambda_max_error", threshold=2.0))
+    [line] = fig.axes[0].get_lines()[:1]
+    x, y = line.get_xdata(), line.get_ydata()
+    assert y[-1] == 1.0 and len(x) == 200 and np.all(np.diff(x) >= 0)
+    assert "below 2" in fig.axes[0].get_legend().get_texts()[0].get_text()
+    fig = sweep_plots.figure(s, df, sw.Plot(kind="sensitivity", metric="lambda_max_error"))
+    bars = [b.get_width() for b in fig.axes[0].patches]
+    assert bars[0] == pytest.approx(1.0) and abs(bars[1]) < 0.3          # P matters (monotone), D does not
