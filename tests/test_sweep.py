@@ -369,3 +369,20 @@ def test_sweep_plots_draw_what_the_table_holds(tmp_path):
     fig = sweep_plots.figure(s, df, sw.Plot(kind="sensitivity", metric="lambda_max_error"))
     bars = [b.get_width() for b in fig.axes[0].patches]
     assert bars[0] == pytest.approx(1.0) and abs(bars[1]) < 0.3          # P matters (monotone), D does not
+
+
+@pytest.mark.parametrize("name, rows", [("example", 4 * 3), ("model_uncertainty", 200), ("step_size", 11)])
+def test_shipped_sweeps_load_with_their_sizes(name, rows):
+    s = sw.load_sweep(REPO / "sweeps" / f"{name}.toml")
+    assert s.size() == rows and len(sw.expand(s)) * len(s.selected_runs()) == rows
+
+
+def test_vehicle_parameters_with_dots_are_one_key():
+    """`vehicle.overrides.D_lin.surge` names the parameter D_lin.surge (quoted or not)."""
+    from subcontact.scenario import load_scenario
+    sc = load_scenario(SETPOINT, overrides=["vehicle.overrides.D_lin.surge=-10",
+                                            'vehicle.overrides."D_quad.heave"=-11'])
+    flat = sc.vehicle.to_flat()
+    assert (flat["D_lin.surge"], flat["D_quad.heave"]) == (-10.0, -11.0)
+    s = sw.load_sweep(REPO / "sweeps" / "model_uncertainty.toml")
+    assert s.base_values["vehicle.overrides.D_quad.pitch"] == load_vehicle("rexrov").to_flat()["D_quad.pitch"]

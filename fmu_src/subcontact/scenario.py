@@ -196,7 +196,7 @@ def apply_overrides(data: dict, overrides, source: str = "--set") -> dict:
             raise ScenarioError(f"{source} {item!r}: the value is not a TOML value ({exc}); strings need "
                                 f"quotes, e.g. experiment.algorithm=\"jacobi\"") from None
         node = data
-        parts = key.split(".")
+        parts = _key_parts(key)
         for i, part in enumerate(parts):
             last = i == len(parts) - 1
             where = ".".join(parts[: i + 1])
@@ -215,6 +215,25 @@ def apply_overrides(data: dict, overrides, source: str = "--set") -> dict:
             else:
                 raise ScenarioError(f"{source} {item!r}: '{'.'.join(parts[:i])}' is a value, not a table")
     return data
+
+
+def _key_parts(key: str) -> list[str]:
+    """The segments of a dotted KEY, TOML's way (``vehicle.overrides."D_lin.surge"``); a vehicle
+    parameter's own dots need no quotes (``vehicle.overrides.D_lin.surge``)."""
+    parts = None
+    try:
+        node = tomllib.loads(f"{key} = 0")
+        parts = []
+        while isinstance(node, dict) and len(node) == 1:
+            k, node = next(iter(node.items()))
+            parts.append(k)
+    except tomllib.TOMLDecodeError:
+        pass
+    if not parts:
+        parts = key.split(".")
+    if parts[:2] == ["vehicle", "overrides"] and len(parts) > 3:
+        parts = parts[:2] + [".".join(parts[2:])]
+    return parts
 
 
 def load_scenario(path: str | Path, fmu_check=None, overrides=()) -> Scenario:

@@ -554,15 +554,19 @@ def _local_init():
 
 
 def _run_local(tasks, fmu_dir: Path, workers: int):
-    """Yield rows as they finish, from a pool of ``workers`` processes (spawned, so no FMU state is
-    inherited); each worker extracts the FMUs once (cosim.master caches extraction per process)."""
+    """Yield rows as they finish, from a pool of ``workers`` processes (no FMU state is inherited);
+    each worker extracts the FMUs once (cosim.master caches extraction per process)."""
     if workers == 1:
         for t in tasks:
             yield run_task(t, fmu_dir=fmu_dir)
         return
     import multiprocessing as mp
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
-    ctx = mp.get_context("spawn")
+
+    from .cosim import master
+    # fork starts a worker in milliseconds (spawn: ~1 s of imports each); it is safe while this process
+    # has loaded no FMU (an FMU's embedded state must not be duplicated), else spawn
+    ctx = mp.get_context("fork" if sys.platform == "linux" and not master._EXTRACTED else "spawn")
     with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_local_init) as ex:
         pending = set()
         it = iter(tasks)
