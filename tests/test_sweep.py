@@ -206,9 +206,9 @@ def counting(monkeypatch):
     calls = []
     real = sw._simulate
 
-    def counted(scen, run, fmu_dir):
+    def counted(scen, run, fmu_dir, **kw):
         calls.append((scen.step, scen.wall.P, run))
-        return real(scen, run, fmu_dir)
+        return real(scen, run, fmu_dir, **kw)
     monkeypatch.setattr(sw, "_simulate", counted)
     return calls
 
@@ -371,7 +371,7 @@ def test_sweep_plots_draw_what_the_table_holds(tmp_path):
     assert bars[0] == pytest.approx(1.0) and abs(bars[1]) < 0.3          # P matters (monotone), D does not
 
 
-@pytest.mark.parametrize("name, rows", [("example", 4 * 3), ("model_uncertainty", 200), ("step_size", 11)])
+@pytest.mark.parametrize("name, rows", [("example", 3 * 3), ("model_uncertainty", 200), ("step_size", 11)])
 def test_shipped_sweeps_load_with_their_sizes(name, rows):
     s = sw.load_sweep(REPO / "sweeps" / f"{name}.toml")
     assert s.size() == rows and len(sw.expand(s)) * len(s.selected_runs()) == rows
@@ -386,3 +386,28 @@ def test_vehicle_parameters_with_dots_are_one_key():
     assert (flat["D_lin.surge"], flat["D_quad.heave"]) == (-10.0, -11.0)
     s = sw.load_sweep(REPO / "sweeps" / "model_uncertainty.toml")
     assert s.base_values["vehicle.overrides.D_quad.pitch"] == load_vehicle("rexrov").to_flat()["D_quad.pitch"]
+
+
+def test_reused_instances_give_the_results_of_fresh_ones(fmus):
+    """fmi2Reset between runs (the sweep workers' instance pool): runs A, B, A through one pool are
+    bit-identical to the same runs on freshly instantiated FMUs, and the pool instantiated each FMU once."""
+    from subcontact.cosim.master import InstancePool, Master
+    from subcontact.runner import closed_loop
+    from subcontact.scenario import load_scenario
+    a = load_scenario(SETPOINT, overrides=["experiment.stop=0.01"])
+    b = load_scenario(SETPOINT, overrides=["experiment.stop=0.01", "runs.0.gains.eta=300", "wall.P=3e6"])
+
+    def run(scen, pool):
+        inst, con, rec = closed_loop(scen, scen.runs[0], fmus)
+        return Master(inst, con, rec, algorithm=scen.algorithm, pool=pool).run(scen.start, scen.stop, scen.step).data
+
+    fresh = [run(a, None), run(b, None)]
+    pool = InstancePool()
+    try:
+        pooled = [run(a, pool), run(b, pool), run(a, pool)]
+        assert pool.instantiations == 3 and pool.resets == 6
+    finally:
+        pool.close()
+    assert not np.array_equal(fresh[0], fresh[1])
+    assert np.array_equal(pooled[0], fresh[0]) and np.array_equal(pooled[1], fresh[1])
+    assert np.array_equal(pooled[2], fresh[0])

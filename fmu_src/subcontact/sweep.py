@@ -440,19 +440,22 @@ def metrics(columns, data, transient: float, tol: float = 0.01) -> dict:
     m = {}
     if data is None or len(data) < 2:
         return m
-    s = summarize(list(columns), data, transient)
+    with np.errstate(over="ignore", invalid="ignore"):   # the samples of a diverging run may be huge
+        s = summarize(list(columns), data, transient)
     col = {c: data[:, i] for i, c in enumerate(columns)}
     t = col["time"]
     after = t >= t[0] + transient
     el = col["lambda"] - col["lambda_d"]
     lam_scale = float(np.max(np.abs(col["lambda_d"])))
-    m["lambda_rms_error"] = float(np.sqrt(np.mean(el[after] ** 2))) if after.any() else math.nan
+    with np.errstate(over="ignore", invalid="ignore"):
+        m["lambda_rms_error"] = float(np.sqrt(np.mean(el[after] ** 2))) if after.any() else math.nan
     m["lambda_max_error"] = s["max_abs_lambda_error_after_transient"]
     m["lambda_final_error"] = s["final_error"]["lambda"]
     m["lambda_ok"] = bool(lam_scale > 0 and after.any() and m["lambda_max_error"] < tol * lam_scale)
     for n in ("x", "z", "theta"):
         e = col[f"q.{n}"] - col[f"q_d.{n}"]
-        m[f"{n}_rms_error"] = float(np.sqrt(np.mean(e[after] ** 2))) if after.any() else math.nan
+        with np.errstate(over="ignore", invalid="ignore"):
+            m[f"{n}_rms_error"] = float(np.sqrt(np.mean(e[after] ** 2))) if after.any() else math.nan
         m[f"{n}_max_error"] = float(np.max(np.abs(e[after]))) if after.any() else math.nan
         m[f"{n}_final_error"] = s["final_error"][f"q.{n}"]
     for n in ("lambda", "q.z", "q.theta"):
@@ -493,14 +496,31 @@ def _materialize(blobs: dict) -> Path:
     return d
 
 
-def _simulate(scen: Scenario, run_name: str, fmu_dir: Path):
+_POOL = None
+
+
+def worker_pool():
+    """This process's FMU instance pool (cosim.master.InstancePool): a worker instantiates each FMU
+    once and fmi2Reset's it for every later run."""
+    global _POOL
+    if _POOL is None:
+        import atexit
+
+        from .cosim.master import InstancePool
+        _POOL = InstancePool()
+        atexit.register(_POOL.close)
+    return _POOL
+
+
+def _simulate(scen: Scenario, run_name: str, fmu_dir: Path, reuse: bool = True):
     """(columns, data, status, diverged_at, message, wall_time, steps) of one run. A divergence keeps
     the samples before it; any other failure has no samples."""
     from .cosim.master import Master, MasterError
     from .runner import closed_loop
     run = next(r for r in scen.runs if r.name == run_name)
     instances, con, record = closed_loop(scen, run, fmu_dir)
-    master = Master(instances, con, record, algorithm=scen.algorithm, warn=lambda msg: None)
+    master = Master(instances, con, record, algorithm=scen.algorithm, warn=lambda msg: None,
+                    pool=worker_pool() if reuse else None)
     try:
         res = master.run(scen.start, scen.stop, scen.step, decimation=scen.decimation)
         return res.columns, res.data, "completed", math.nan, "", res.wall_time, res.steps
@@ -523,7 +543,8 @@ def run_task(task: dict, fmu_dir=None, fmu_blobs=None) -> dict:
     row = {"point": task["point"], "run": task["run"], "hash": task["hash"]}
     row.update(task["values"])
     try:
-        cols, data, status, t_div, msg, wall, steps = _simulate(scen, task["run"], Path(fmu_dir))
+        cols, data, status, t_div, msg, wall, steps = _simulate(scen, task["run"], Path(fmu_dir),
+                                                                reuse=task.get("reuse", True))
     except Exception as exc:  # noqa: BLE001 - a row, never the end of the sweep
         cols, data, status, t_div, msg, wall, steps = None, None, "failed", math.nan, f"{type(exc).__name__}: {exc}", 0.0, 0
     row.update({"status": status, "diverged_at": t_div, "message": msg})
@@ -664,12 +685,13 @@ def default_workers() -> int:
 
 def run_sweep(sweep: Sweep, out: Path, workers: int | None = None, dask: str | None = None,
               fmu_dir: Path | None = None, progress: bool = True, plots: bool = True,
-              checkpoint_s: float = 5.0) -> dict:
+              checkpoint_s: float = 5.0, reuse: bool = True) -> dict:
     """Run every point of the sweep not already in ``out``'s table; returns a report dict
     (points, rows, executed, skipped, by status, wall time, files).
 
     The table is rewritten atomically every ``checkpoint_s`` seconds and at the end, so an interrupted
-    sweep resumes from its last checkpoint."""
+    sweep resumes from its last checkpoint. ``reuse``: each worker keeps its FMU instances and
+    fmi2Reset's them between runs (default); False instantiates them for every run."""
     import pandas as pd
     from tqdm import tqdm
 
@@ -719,7 +741,7 @@ def run_sweep(sweep: Sweep, out: Path, workers: int | None = None, dask: str | N
                 continue
             seen.add(h)
             tasks.append({"point": pt.index, "run": run, "hash": h, "values": pt.values, "scenario": scen,
-                          "force_tolerance": sweep.force_tolerance,
+                          "force_tolerance": sweep.force_tolerance, "reuse": reuse,
                           "timeseries_dir": str(ts_dir) if ts_dir else None})
     total = len(points) * len(sweep.selected_runs())
     workers = workers or default_workers()

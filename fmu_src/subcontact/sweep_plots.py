@@ -48,11 +48,10 @@ def figure(sweep, df, p):
             good = g[g["status"] == "completed"]
             ax.plot(good[p.x], good[metric], "o-", ms=3.5, color=f"C{j}", label=str(name) or metric)
             bad = g[g["status"] != "completed"]
-            if len(bad):
-                ax.plot(bad[p.x], np.full(len(bad), np.nan), "x")  # keep the color cycle aligned
-                for x in bad[p.x]:
-                    ax.axvline(float(x), color=f"C{j}", ls=":", lw=0.8, alpha=0.6)
-                ax.plot([], [], "x", color=f"C{j}", label=f"{name}: diverged or failed ({len(bad)})")
+            if len(bad):   # no metric to draw: a cross at the top of the axes, at its x
+                ax.plot(bad[p.x], np.full(len(bad), 0.96 - 0.04 * j), "x", ms=8, mew=2, color=f"C{j}",
+                        transform=ax.get_xaxis_transform(), clip_on=False,
+                        label=f"{name}: " + ", ".join(f"{n} {k}" for k, n in bad["status"].value_counts().items()))
         if p.bound and "h_bound" in df.columns:
             hb = df["h_bound"].dropna()
             if len(hb):
@@ -76,8 +75,8 @@ def figure(sweep, df, p):
         for i in range(pv.shape[0]):
             for j in range(pv.shape[1]):
                 v = pv.values[i, j]
-                ax.text(j, i, "-" if not np.isfinite(v) else f"{v:.2g}", ha="center", va="center", fontsize=6,
-                        color="w")
+                ax.text(j, i, "-" if not np.isfinite(v) else f"{v:.4g}", ha="center", va="center", fontsize=7,
+                        color="w" if np.isfinite(v) and v < np.nanmean(pv.values) else "k")
         fig.colorbar(im, ax=ax, label=p.z)
         ax.set_xlabel(p.x)
         ax.set_ylabel(p.y)
@@ -126,7 +125,8 @@ def figure(sweep, df, p):
         ax.legend(fontsize=7)
     title = p.title or f"{sweep.name}: {p.kind} of {metric}"
     if n_bad:
-        title += f" ({n_bad} of {len(df)} rows not completed)"
+        title += f"\n({n_bad} of {len(df)} rows did not complete"
+        title += ": marked x)" if p.kind == "line" else ": left out)"
     ax.set_title(title, fontsize=9)
     fig.tight_layout()
     return fig

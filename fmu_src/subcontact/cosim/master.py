@@ -32,7 +32,7 @@ import numpy as np
 
 from ..timegrid import whole_steps
 
-__all__ = ["Instance", "Connection", "Master", "MasterError", "CosimResult"]
+__all__ = ["Instance", "Connection", "Master", "MasterError", "CosimResult", "InstancePool"]
 
 _STATUS = {0: "OK", 1: "Warning", 2: "Discard", 3: "Error", 4: "Fatal", 5: "Pending"}
 
@@ -88,10 +88,17 @@ class _Unit:
         self.vars = {v.name: v for v in md.modelVariables}
         self.slave = FMU2Slave(guid=md.guid, unzipDirectory=unzip_dir,
                                modelIdentifier=md.coSimulation.modelIdentifier, instanceName=inst.name)
+        self.unzip_dir = unzip_dir
         self.log_sink = log_sink
         self.instantiated = False
         self.read_vrs: list[int] = []
         self.read_names: list[str] = []
+
+    def rebind(self, log_sink):
+        """Ready a pooled unit for a new run: no outputs registered yet, the run's log sink."""
+        self.log_sink = log_sink
+        self.read_vrs = []
+        self.read_names = []
 
     def var(self, name: str):
         if name not in self.vars:
@@ -189,12 +196,46 @@ def _status_error(unit: _Unit, call: str, status: int, t: float | None = None) -
     return MasterError(f"instance '{unit.name}': {call}{when} returned {_STATUS.get(status, status)}{detail}")
 
 
+class InstancePool:
+    """FMU instances kept between the runs of one process (a sweep's worker), so that a run reuses an
+    instance of the same FMU file and instance name with fmi2Reset instead of loading and
+    instantiating it again (benchmarks/sweep_scaling.py measures the difference). An instance goes
+    back to the pool after fmi2Terminate only when its run ended without an error; otherwise it is
+    freed. The callbacks the instances were created with stay alive here and route the FMUs' log
+    messages to the current run. ``close()`` frees every pooled instance."""
+
+    def __init__(self):
+        self._free: dict[tuple, list] = {}
+        self.route: dict = {}
+        self.callbacks = None
+        self.resets = 0
+        self.instantiations = 0
+
+    def take(self, key):
+        lst = self._free.get(key)
+        return lst.pop() if lst else None
+
+    def give(self, key, unit):
+        self._free.setdefault(key, []).append(unit)
+
+    def close(self):
+        for lst in self._free.values():
+            for u in lst:
+                try:
+                    u.slave.freeInstance()
+                except Exception:  # noqa: BLE001
+                    pass
+        self._free.clear()
+
+
 class Master:
-    """Fixed-step master. ``record``: list of (column name, "instance.variable")."""
+    """Fixed-step master. ``record``: list of (column name, "instance.variable"). ``pool``: an
+    :class:`InstancePool` to reuse instances across runs (default: load and free them every run)."""
 
     def __init__(self, instances: list[Instance], connections: list[Connection],
                  record: list[tuple[str, str]], algorithm: str = "gauss-seidel",
-                 logging_on: bool = True, warn=None):
+                 logging_on: bool = True, warn=None, pool: InstancePool | None = None):
+        self.pool = pool
         if algorithm not in ("gauss-seidel", "jacobi"):
             raise MasterError(f"algorithm must be 'gauss-seidel' or 'jacobi', got {algorithm!r}")
         self.instances = list(instances)
@@ -224,25 +265,36 @@ class Master:
         errors_seen: dict[str, list[str]] = {}
         warn = self.warn
 
+        # the logger writes to the current run's sinks (a pooled instance keeps the callbacks it was
+        # instantiated with, so they look the sinks up through the route at each message)
+        pool = self.pool
+        route = pool.route if pool is not None else {}
+        route.update(log_sink=log_sink, errors_seen=errors_seen, warn=warn)
+
         def _logger(env, instance_name, status, category, message):
             name = instance_name.decode(errors="replace") if instance_name else "?"
             msg = message.decode(errors="replace") if message else ""
-            log_sink.setdefault(name, []).append(msg)
+            route["log_sink"].setdefault(name, []).append(msg)
             if status in (3, 4):
-                errors_seen.setdefault(name, []).append(msg)
+                route["errors_seen"].setdefault(name, []).append(msg)
             if status in (1, 3, 4):  # warning, error, fatal: tell the user now
                 # (our FMUs start their messages with the instance name: print it once)
                 shown = msg[len(name) + 2:] if msg.startswith(f"{name}: ") else msg
-                warn(f"[{_STATUS.get(status, status)}] {name}: {shown}")
+                route["warn"](f"[{_STATUS.get(status, status)}] {name}: {shown}")
 
-        callbacks = fmi2CallbackFunctions()
-        callbacks.logger = fmi2CallbackLoggerTYPE(_logger)
-        callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-        callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        addLoggerProxy(byref(callbacks))
+        callbacks = pool.callbacks if pool is not None else None
+        if callbacks is None:
+            callbacks = fmi2CallbackFunctions()
+            callbacks.logger = fmi2CallbackLoggerTYPE(_logger)
+            callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+            callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+            addLoggerProxy(byref(callbacks))
+            if pool is not None:
+                pool.callbacks = callbacks
 
         unzip: dict[str, tuple[str, object]] = {}
         units: dict[str, _Unit] = {}
+        clean = False
         try:
             for inst in self.instances:
                 key = str(Path(inst.fmu).resolve())
@@ -253,6 +305,11 @@ class Master:
                 ud, md = unzip[key]
                 if inst.name in units:
                     raise MasterError(f"duplicate instance name '{inst.name}'")
+                pooled = pool.take((ud, inst.name)) if pool is not None else None
+                if pooled is not None:
+                    pooled.rebind(log_sink)
+                    units[inst.name] = pooled
+                    continue
                 try:
                     units[inst.name] = _Unit(inst, ud, md, log_sink)
                 except Exception as exc:  # noqa: BLE001 - fmpy raises a bare Exception (e.g. no binary)
@@ -306,12 +363,21 @@ class Master:
             # instantiate and initialize
             for inst in self.instances:
                 u = units[inst.name]
-                try:
-                    u.slave.instantiate(callbacks=callbacks, loggingOn=self.logging_on)
-                except Exception as exc:  # noqa: BLE001 - fmpy raises a bare Exception here
-                    raise MasterError(f"instance '{u.name}': could not instantiate {inst.fmu}: {exc}"
-                                      + _log_tail(log_sink, u.name)) from None
-                u.instantiated = True
+                if u.instantiated:  # from the pool: back to the state after instantiation
+                    try:
+                        u.slave.reset()
+                    except Exception as exc:  # noqa: BLE001 - fmpy raises FMICallException
+                        raise _status_error(u, "fmi2Reset", getattr(exc, "status", 3)) from None
+                    pool.resets += 1
+                else:
+                    try:
+                        u.slave.instantiate(callbacks=callbacks, loggingOn=self.logging_on)
+                    except Exception as exc:  # noqa: BLE001 - fmpy raises a bare Exception here
+                        raise MasterError(f"instance '{u.name}': could not instantiate {inst.fmu}: {exc}"
+                                          + _log_tail(log_sink, u.name)) from None
+                    u.instantiated = True
+                    if pool is not None:
+                        pool.instantiations += 1
                 u.slave.setupExperiment(startTime=t0, stopTime=t_stop)
                 u.slave.enterInitializationMode()
                 self._apply_start_values(u, inst.start_values)
@@ -324,15 +390,20 @@ class Master:
                     raise MasterError(f"instance '{u.name}': fmi2ExitInitializationMode reported an error: "
                                       + " | ".join(errors_seen[u.name][-3:]))
             with _deferred_sigint() as interrupted:
-                return self._loop(order, set_plans, rec, t0, h, n_steps, decimation, progress, progress_desc,
-                                  interrupted)
+                result = self._loop(order, set_plans, rec, t0, h, n_steps, decimation, progress, progress_desc,
+                                    interrupted)
+            clean = not errors_seen
+            return result
         finally:
             for u in units.values():
                 if u.instantiated:
                     try:
                         u.slave.terminate()
                     except Exception:  # noqa: BLE001 - the instance may already be in an error state
-                        pass
+                        clean = False
+                    if pool is not None and clean:
+                        pool.give((u.unzip_dir, u.name), u)
+                        continue
                     try:
                         u.slave.freeInstance()
                     except Exception:  # noqa: BLE001
