@@ -5,8 +5,9 @@
 2. The same 16 runs on a Dask LocalCluster of 2 worker processes started beforehand (as an existing
    cluster): E = T1 / (2 T_dask); the cluster's start time is reported apart. Target >= 0.8.
 3. Per-run overhead of a 1 s run in one process: (task time - stepping time) / task time, where the
-   task is load, instantiate, initialise, step, metrics (the row's columns ``task_time_s`` and
-   ``sim_time_s``); writing the row is timed apart. Target <= 5 %.
+   task is load, instantiate or reset, initialise, step, metrics (the row's columns ``task_time_s``
+   and ``sim_time_s``), with the worker's instance pool (reuse, the default) and without (fresh);
+   writing the table is timed apart. Target <= 5 %.
 4. What fmi2Reset would save: fresh FMU2Slave + fmi2Instantiate + init + free of the three FMUs against
    fmi2Reset + init of the same instances (fmpy directly).
 
@@ -132,20 +133,24 @@ def main(argv=None) -> int:
                 res.update({"T_dask_s": td_, "efficiency_dask_2": t1 / (2 * td_)})
         # per-run overhead of 1 s runs, in this process
         import pandas as pd
-        sf1 = _sweep_file(td, 4 if not a.short else 2, stop1)
-        t = time.perf_counter()
-        _, rep = _time_sweep(sf1, td / "ovh", fmu_dir, workers=1)
-        wall = time.perf_counter() - t
-        df = pd.read_parquet(td / "ovh" / "table.parquet")
-        over = (df["task_time_s"] - df["sim_time_s"]) / df["task_time_s"]
-        t = time.perf_counter()
+        sf1 = _sweep_file(td, 6 if not a.short else 2, stop1)
         from subcontact.sweep import _write_table
-        _write_table(td / "ovh", df.to_dict("records"), ["runs.0.gains.eta"])
-        res.update({"run_1s_task_time_s": float(df["task_time_s"].median()),
-                    "run_1s_stepping_s": float(df["sim_time_s"].median()),
-                    "overhead_fraction_in_task": float(over.median()),
-                    "table_write_s": time.perf_counter() - t,
-                    "sweep_wall_minus_tasks_per_run_s": (wall - float(df["task_time_s"].sum())) / len(df)})
+        for reuse in (True, False):
+            tag = "reuse" if reuse else "fresh"
+            t = time.perf_counter()
+            _time_sweep(sf1, td / f"ovh_{tag}", fmu_dir, workers=1, reuse=reuse)
+            wall = time.perf_counter() - t
+            df = pd.read_parquet(td / f"ovh_{tag}" / "table.parquet")
+            df = df.iloc[1:] if reuse and len(df) > 1 else df     # the first run of a pool instantiates
+            over = (df["task_time_s"] - df["sim_time_s"]) / df["task_time_s"]
+            t = time.perf_counter()
+            _write_table(td / f"ovh_{tag}", df.to_dict("records"), ["runs.0.gains.eta"])
+            res.update({f"run_1s_task_time_s_{tag}": float(df["task_time_s"].median()),
+                        f"run_1s_stepping_s_{tag}": float(df["sim_time_s"].median()),
+                        f"overhead_fraction_{tag}": float(over.median()),
+                        f"overhead_per_run_s_{tag}": float((df["task_time_s"] - df["sim_time_s"]).median()),
+                        f"table_write_s_{tag}": time.perf_counter() - t,
+                        f"sweep_wall_per_run_s_{tag}": wall / (len(df) + (1 if reuse else 0))})
         res["reset_vs_instantiate"] = reset_vs_instantiate(fmu_dir, 3 if a.short else 20)
     for k, v in res.items():
         print(f"{k:36s} {v:.4g}" if isinstance(v, float) else f"{k:36s} {v}")
