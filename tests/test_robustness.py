@@ -259,7 +259,7 @@ def test_initial_pitch_at_the_singularity_is_an_invalid_parameter(fmus):
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert p.returncode == 0, p.stderr
     out = json.loads(p.stdout.strip().splitlines()[-1])
-    assert out["values"] == ["nan", "nan"]
+    assert out["values"] == ["nan", "nan"] and out["status"] == 3
     assert any("q0.theta" in m and "89" in m for m in out["errors"]), out
 
 
@@ -284,9 +284,15 @@ vr = {{v.name: v.valueReference for v in md.modelVariables}}
 s = FMU2Slave(guid=md.guid, unzipDirectory=extract({path!r}), modelIdentifier=md.coSimulation.modelIdentifier,
               instanceName="bad")
 s.instantiate(callbacks=cb, loggingOn=True); s.setupExperiment(startTime=0.0); s.enterInitializationMode()
-s.setReal([vr[{name!r}]], [{value!r}]); s.exitInitializationMode()
+s.setReal([vr[{name!r}]], [{value!r}])
+from fmpy.fmi1 import FMICallException
+try:
+    s.exitInitializationMode()
+    status = 0
+except FMICallException as exc:      # FMI 2.0: an invalid parameter is fmi2Error here
+    status = exc.status
 vals = [str(x) for x in s.getReal([vr["lambda"], vr["q.x"]])]
-print(json.dumps({{"values": vals, "errors": [m for st, m in MSGS if st >= 3]}}))
+print(json.dumps({{"values": vals, "errors": [m for st, m in MSGS if st >= 3], "status": status}}))
 s.freeInstance()
 """
 
@@ -296,7 +302,7 @@ def test_invalid_parameters_give_nan_outputs_not_zeros(fmus):
                        capture_output=True, text=True)
     assert p.returncode == 0, p.stderr
     out = json.loads(p.stdout.strip().splitlines()[-1])
-    assert out["values"] == ["nan", "nan"]
+    assert out["values"] == ["nan", "nan"] and out["status"] == 3
     assert any("vehicle.mass" in m for m in out["errors"]), out
 
 
