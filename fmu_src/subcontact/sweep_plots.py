@@ -72,11 +72,16 @@ def figure(sweep, df, p):
         im = ax.imshow(pv.values, origin="lower", aspect="auto", cmap="viridis")
         ax.set_xticks(range(len(pv.columns)), [f"{v:.3g}" for v in pv.columns], fontsize=7)
         ax.set_yticks(range(len(pv.index)), [f"{v:.3g}" for v in pv.index], fontsize=7)
+        vals = pv.values.astype(float)
+        fin = vals[np.isfinite(vals)]
+        mid = 0.5 * (fin.min() + fin.max()) if fin.size else 0.0
         for i in range(pv.shape[0]):
             for j in range(pv.shape[1]):
-                v = pv.values[i, j]
-                ax.text(j, i, "-" if not np.isfinite(v) else f"{v:.4g}", ha="center", va="center", fontsize=7,
-                        color="w" if np.isfinite(v) and v < np.nanmean(pv.values) else "k")
+                v = vals[i, j]
+                text = (f"{v:.4g}" if np.isfinite(v) else
+                        "not reached" if v == np.inf else "n/a" if np.isnan(v) else f"{v}")
+                ax.text(j, i, text, ha="center", va="center", fontsize=7,
+                        color="w" if np.isfinite(v) and v < mid else "k")
         fig.colorbar(im, ax=ax, label=p.z)
         ax.set_xlabel(p.x)
         ax.set_ylabel(p.y)
