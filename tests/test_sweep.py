@@ -411,3 +411,31 @@ def test_reused_instances_give_the_results_of_fresh_ones(fmus):
     assert not np.array_equal(fresh[0], fresh[1])
     assert np.array_equal(pooled[0], fresh[0]) and np.array_equal(pooled[1], fresh[1])
     assert np.array_equal(pooled[2], fresh[0])
+
+
+@pytest.mark.parametrize("workers", ["1", "2"])
+def test_sigterm_keeps_the_finished_rows_and_resume_completes(tmp_path, fmus, workers):
+    import signal
+    import subprocess
+    import sys
+    import time
+    p = _write(tmp_path, _head(stop=0.3) + '\n[grid]\n"runs.0.gains.eta" = [100.0, 200.0, 300.0, 400.0, 500.0, 600.0]\n')
+    out = tmp_path / "o"
+    cmd = [sys.executable, "-m", "subcontact", "sweep", str(p), "--out", str(out), "--fmus", str(fmus),
+           "--workers", workers, "--quiet"]
+    proc = subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    t_end = time.time() + 120
+    while time.time() < t_end and proc.poll() is None:   # wait for the first checkpoint of the table
+        if (out / "table.parquet").exists():
+            break
+        time.sleep(0.2)
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=120)
+    if proc.returncode in (0, -signal.SIGTERM) and len(pd.read_parquet(out / "table.parquet")) == 6:
+        pytest.skip("the sweep finished before the signal (machine too fast for this test)")
+    assert proc.returncode == 1 and "interrupted" in err and "resume" in err, err
+    n = len(pd.read_parquet(out / "table.parquet"))
+    assert n < 6 and set(pd.read_parquet(out / "table.parquet")["status"]) <= {"completed"}
+    r = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert f"ran {6 - n} now, {n} already in the table" in r.stdout, r.stdout

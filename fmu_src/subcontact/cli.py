@@ -164,11 +164,22 @@ def _cmd_sweep(a) -> int:
         raise _Usage(f"--workers {a.workers}: must be >= 1")
     if a.workers is not None and a.dask:
         raise _Usage("--workers and --dask: give one executor (the Dask cluster has its own workers)")
+    import signal
+
+    def _term(signum, frame):
+        # SIGTERM ends a sweep like Ctrl-C (which the master defers to between steps, never raising
+        # inside an FMU): the table keeps the finished runs
+        import os
+        os.kill(os.getpid(), signal.SIGINT)
+    old_term = signal.signal(signal.SIGTERM, _term)
     try:
         sw = load_sweep(a.sweep, overrides=a.set)
         out = Path(a.out) if a.out else Path("results") / "sweeps" / sw.name
         report = run_sweep(sw, out, workers=a.workers, dask=a.dask, fmu_dir=Path(a.fmus) if a.fmus else None,
                            progress=not a.quiet, plots=not a.no_plots)
+        import pandas as pd
+        print(format_report(sw, report, pd.read_parquet(report["table"])))
+        return 0
     except SweepError as exc:
         raise _Usage(str(exc)) from None
     except MasterError as exc:
@@ -176,11 +187,10 @@ def _cmd_sweep(a) -> int:
     except OSError as exc:
         return _fail(2, f"cannot write the sweep's results: {exc.strerror or exc}")
     except KeyboardInterrupt:
-        return _fail(1, f"interrupted; the table holds the runs finished before the last checkpoint; "
-                        f"run the same command again to resume")
-    import pandas as pd
-    print(format_report(sw, report, pd.read_parquet(report["table"])))
-    return 0
+        return _fail(1, "interrupted; the table holds every run finished so far; run the same command "
+                        "again to resume")
+    finally:
+        signal.signal(signal.SIGTERM, old_term)
 
 
 def _cmd_reffiles(a) -> int:

@@ -689,8 +689,8 @@ def run_sweep(sweep: Sweep, out: Path, workers: int | None = None, dask: str | N
     """Run every point of the sweep not already in ``out``'s table; returns a report dict
     (points, rows, executed, skipped, by status, wall time, files).
 
-    The table is rewritten atomically every ``checkpoint_s`` seconds and at the end, so an interrupted
-    sweep resumes from its last checkpoint. ``reuse``: each worker keeps its FMU instances and
+    The table is rewritten atomically after every row while it has fewer than 200 rows, then every
+    ``checkpoint_s`` seconds, and at the end, so an interrupted sweep resumes from its last checkpoint. ``reuse``: each worker keeps its FMU instances and
     fmi2Reset's them between runs (default); False instantiates them for every run."""
     import pandas as pd
     from tqdm import tqdm
@@ -762,7 +762,7 @@ def run_sweep(sweep: Sweep, out: Path, workers: int | None = None, dask: str | N
             rows.append(row)
             executed += 1
             bar.update(1)
-            if time.perf_counter() - last > checkpoint_s:
+            if len(rows) < 200 or time.perf_counter() - last > checkpoint_s:   # small tables: every row
                 _write_table(out, rows, list(sweep.varied))
                 last = time.perf_counter()
     finally:
