@@ -18,6 +18,7 @@ import pytest
 from subcontact import cli, runner
 from subcontact.core.vehicle import load_vehicle
 from subcontact.cosim.master import Connection, Master, MasterError
+from subcontact.cosim.system import InvalidSystem
 from subcontact.runner import closed_loop
 from subcontact.scenario import ScenarioError, load_scenario
 
@@ -285,7 +286,7 @@ def test_master_rejects_unknown_variable_before_stepping(fmus, monkeypatch):
         raise AssertionError("the master started stepping with a connection to a missing variable")
 
     monkeypatch.setattr(Master, "_loop", no_loop)
-    with pytest.raises(MasterError) as ei:
+    with pytest.raises(InvalidSystem) as ei:
         Master(instances, con, record).run(0.0, 1.0, 5e-5)
     msg = str(ei.value)
     assert "plant" in msg and "q.nonexistent" in msg, msg
@@ -294,20 +295,27 @@ def test_master_rejects_unknown_variable_before_stepping(fmus, monkeypatch):
 def test_master_rejects_unknown_destination_and_instance(fmus):
     scen = load_scenario(SETPOINT)
     instances, con, record = closed_loop(scen, scen.runs[0], fmus)
-    with pytest.raises(MasterError, match=r"controller.*q\.nowhere|q\.nowhere.*controller"):
+    with pytest.raises(InvalidSystem, match=r"controller.*q\.nowhere|q\.nowhere.*controller"):
         Master(instances, con + [Connection("plant.q.x", "controller.q.nowhere")], record).run(0.0, 1e-3, 5e-5)
-    with pytest.raises(MasterError, match="ghost"):
+    with pytest.raises(InvalidSystem, match="ghost"):
         Master(instances, con + [Connection("ghost.q.x", "controller.q.x")], record).run(0.0, 1e-3, 5e-5)
 
 
-def test_unknown_variable_via_cli_exit_1(tmp_path, capsys, fmus, monkeypatch):
-    monkeypatch.setattr(runner, "closed_loop", lambda scen, run, fmu_dir: _bad_loop(fmu_dir))
+def test_unknown_variable_via_cli_exit_2(tmp_path, capsys, fmus):
+    """A system whose connection names a variable the FMU lacks: exit 2 before any step, no result file."""
+    text = SETPOINT.read_text() + (
+        '\n[system]\nfile = "%s"\n' % (tmp_path / "bad_system.toml"))
+    system = (Path(runner.__file__).parent / "systems" / "paper_loop.toml").read_text()
+    (tmp_path / "bad_system.toml").write_text(system + '\n[[connections]]\nfrom = "plant.q.nonexistent"\n'
+                                              'to = "controller.q.x"\n')
+    scen = tmp_path / "s.toml"
+    scen.write_text(text)
     out = tmp_path / "out"
-    rc, _, err = run_cli(capsys, ["run", str(SETPOINT), "--stop", "0.01", "--out", str(out), "--fmus", str(fmus),
+    rc, _, err = run_cli(capsys, ["run", str(scen), "--stop", "0.01", "--out", str(out), "--fmus", str(fmus),
                                   "--quiet", "--no-figures"])
-    assert rc == 1
+    assert rc == 2
     line = one_line_error(err)
-    assert "plant" in line and "q.nonexistent" in line
+    assert "plant" in line and "q.nonexistent" in line and "run 'sliding_pd'" in line, line
     assert not (out.exists() and list(out.glob("*.csv"))), "a failed run wrote a result file"
 
 

@@ -17,7 +17,8 @@ def _master_run(fmus, controller, algorithm):
     inst = [Instance("ref", fmus.path["ReferenceGenerator"]),
             Instance("ctrl", fmus.path[controller]),
             Instance("plant", fmus.path["SubmarinePlant"], {"q0.theta": THETA0})]
-    con = [Connection(a, b) for a, b in loop_connections()]
+    # the loop u -> lambda -> u is torn where the default system tears it (systems/paper_loop.toml)
+    con = [Connection(a, b, delayed=(a == "plant.lambda")) for a, b in loop_connections()]
     rec = ([(f"q.{n}", f"plant.q.{n}") for n in Q] + [(f"v.{n}", f"plant.v.{n}") for n in V]
            + [("lambda", "plant.lambda")] + [(f"u.{n}", f"ctrl.u.{n}") for n in U])
     warnings = []

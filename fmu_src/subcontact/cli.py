@@ -63,6 +63,7 @@ def _cmd_build(a) -> int:
 
 def _cmd_run(a) -> int:
     from .cosim.master import MasterError
+    from .cosim.system import InvalidSystem
     from .runner import format_summary, run_scenario
 
     scen = _scenario(a)
@@ -72,6 +73,8 @@ def _cmd_run(a) -> int:
     try:
         summaries = run_scenario(scen, out, fmu_dir=Path(a.fmus) if a.fmus else None, quiet=a.quiet,
                                  stop=a.stop, figures=(False if a.no_figures else None))
+    except InvalidSystem as exc:
+        return _fail(2, str(exc))
     except MasterError as exc:
         return _fail(1, f"run failed: {exc}")
     except OSError as exc:

@@ -34,7 +34,8 @@ def load_results(results_dir: Path):
 
 
 def _style(spec):
-    return {"sliding_pd": dict(ls="-", color="C0"), "pd": dict(ls=":", color="C3", lw=1.8)}[spec["controller"]]
+    ours = {"sliding_pd": dict(ls="-", color="C0"), "pd": dict(ls=":", color="C3", lw=1.8)}
+    return ours.get(spec["controller"]) or dict(ls=spec.get("style") or "--")   # a user's controller
 
 
 def plot_results(results_dir: Path) -> list[Path]:
@@ -123,7 +124,10 @@ def plot_results(results_dir: Path) -> list[Path]:
     save(fig, first + 3, "errors")
 
     # Fig 5/10: S_qp and S_qF of the sliding PD
-    sl = [r for r in runs if r["spec"]["controller"] == "sliding_pd"] or runs
+    with_s = [r for r in runs if "S_qF" in r["cols"] and "S_qp.x" in r["cols"]]   # optional outputs
+    sl = [r for r in with_s if r["spec"]["controller"] == "sliding_pd"] or with_s
+    if not sl:
+        return written
     fig, axes = plt.subplots(1, 2, figsize=(11, 3.4))
     for r in sl:
         for c, lab in (("S_qp.x", "x"), ("S_qp.z", "z"), ("S_qp.theta", "theta")):

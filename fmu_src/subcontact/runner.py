@@ -13,6 +13,7 @@ import platform
 import shutil
 import sys
 import tempfile
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -21,11 +22,14 @@ from . import __version__
 from .accel import compiled_modules_in_fmu
 from .build import FMUS, build_all, fmu_platform_problems, repo_root, source_digest
 from .cosim.master import Connection, Instance, Master, MasterError
-from .fmu_glue.specs import ALGORITHM_CODES, CONTACT_MODE_CODES, PROFILE_CODES, Q_NAMES, U_NAMES, V_NAMES, REFERENCE_CHANNELS
+from .cosim.system import InvalidSystem
+from .fmu_glue.specs import (ALGORITHM_CODES, CONTACT_MODE_CODES, PROFILE_CODES, Q_NAMES, REFERENCE_CHANNELS,
+                             U_NAMES, V_NAMES)
 from .loop import COLUMNS
-from .scenario import CONTROLLERS, Scenario
+from .scenario import Scenario
 
-__all__ = ["run_scenario", "ensure_fmus", "closed_loop", "write_csv_atomic", "column_units", "summarize"]
+__all__ = ["run_scenario", "ensure_fmus", "closed_loop", "run_system", "RunSystem", "role_parameters",
+           "write_csv_atomic", "column_units", "summarize"]
 
 
 def default_fmu_dir() -> Path:
@@ -72,47 +76,143 @@ def column_units() -> dict[str, str]:
     return u
 
 
-def closed_loop(scen: Scenario, run, fmu_dir: Path):
-    """(instances, connections, record) of the reference -> controller -> plant loop of one run."""
-    fmu_dir = Path(fmu_dir)
-    ref_start = {}
-    for ch, p in zip(REFERENCE_CHANNELS, tuple(scen.reference.q) + (scen.reference.lam,)):
-        ref_start[f"ref.{ch}.kind"] = PROFILE_CODES[p.kind]
-        for f in ("value", "amplitude", "t0", "duration", "period", "phase"):
-            ref_start[f"ref.{ch}.{f}"] = getattr(p, f)
+#: which role owns each recorded column of the paper loop (the CSV columns, in loop.COLUMNS order)
+_OWNER = {"q": "plant", "v": "plant", "q_dot": "plant", "lambda": "plant", "varphi": "plant",
+          "u": "controller", "S_qp": "controller", "S_qF": "controller",
+          "q_d": "reference", "q_dot_d": "reference", "lambda_d": "reference"}
+
+
+@dataclass(frozen=True)
+class RunSystem:
+    """One run's system, ready for the master: instances with start values, connections, record."""
+
+    instances: list
+    connections: list
+    record: list
+    allow_unconnected: tuple
+    roles: dict                     # role -> instance name
+    user_fmus: frozenset            # instance names whose FMU the user named
+
+
+def role_parameters(scen: Scenario, run, role: str) -> dict:
+    """The scenario's values for a component of ``role`` (docs/interfaces.md); the runner sets each one
+    only when the FMU has a variable of that name."""
     w = scen.wall
     geometry = {"wall.n.x": w.n[0], "wall.n.y": w.n[1], "wall.n.z": w.n[2], "wall.d": w.d,
                 "wall.r_c.x": w.r_c[0], "wall.r_c.y": w.r_c[1], "wall.r_c.z": w.r_c[2]}
-    g = run.gains
-    ctrl_start = {k: v for k, v in g.__dict__.items() if k != "M_hat"}
-    from .core.vehicle import DOF_NAMES
-    ctrl_start.update({f"M_hat.{d}": m for d, m in zip(DOF_NAMES, g.M_hat)})
-    ctrl_start.update(geometry)
-    ctrl_start["expected_step"] = scen.step
-    ctrl_start["expected_algorithm"] = ALGORITHM_CODES[scen.algorithm]
-    plant_start = {f"vehicle.{k}": v for k, v in scen.vehicle.to_flat().items()}
-    plant_start.update(geometry)
-    plant_start.update({"wall.P": w.P, "wall.D": w.D, "wall.mode": CONTACT_MODE_CODES[w.mode]})
-    plant_start.update({f"q0.{n}": x for n, x in zip(Q_NAMES, scen.q0)})
-    plant_start.update({f"v0.{n}": x for n, x in zip(V_NAMES, scen.v0)})
-    instances = [
-        Instance("reference", fmu_dir / "ReferenceGenerator.fmu", ref_start),
-        Instance("controller", fmu_dir / f"{CONTROLLERS[run.controller]}.fmu", ctrl_start),
-        Instance("plant", fmu_dir / "SubmarinePlant.fmu", plant_start),
-    ]
-    con = []
-    for n in Q_NAMES:
-        con += [Connection(f"reference.q_d.{n}", f"controller.q_d.{n}"),
-                Connection(f"reference.q_dot_d.{n}", f"controller.q_dot_d.{n}"),
-                Connection(f"plant.q.{n}", f"controller.q.{n}")]
-    con += [Connection(f"plant.v.{n}", f"controller.v.{n}") for n in V_NAMES]
-    con += [Connection("plant.lambda", "controller.lambda"), Connection("reference.lambda_d", "controller.lambda_d")]
-    con += [Connection(f"controller.u.{n}", f"plant.u.{n}") for n in U_NAMES]
-    owner = {"q": "plant", "v": "plant", "q_dot": "plant", "lambda": "plant", "varphi": "plant",
-             "u": "controller", "S_qp": "controller", "S_qF": "controller",
-             "q_d": "reference", "q_dot_d": "reference", "lambda_d": "reference"}
-    record = [(c, f"{owner[c.split('.')[0]]}.{c}") for c in COLUMNS[1:]]
-    return instances, con, record
+    if role == "reference":
+        out = {}
+        for ch, p in zip(REFERENCE_CHANNELS, tuple(scen.reference.q) + (scen.reference.lam,)):
+            out[f"ref.{ch}.kind"] = PROFILE_CODES[p.kind]
+            for f in ("value", "amplitude", "t0", "duration", "period", "phase"):
+                out[f"ref.{ch}.{f}"] = getattr(p, f)
+        return out
+    if role == "controller":
+        from .core.vehicle import DOF_NAMES
+        out = {}
+        if run.gains is not None:
+            out.update({k: v for k, v in run.gains.__dict__.items() if k != "M_hat"})
+            out.update({f"M_hat.{d}": m for d, m in zip(DOF_NAMES, run.gains.M_hat)})
+        else:
+            out.update({f"M_hat.{d}": m for d, m in zip(DOF_NAMES, scen.vehicle.M_hat())})
+        out.update(geometry)
+        out["expected_step"] = scen.step
+        out["expected_algorithm"] = ALGORITHM_CODES[scen.algorithm]
+        return out
+    if role == "plant":
+        out = {f"vehicle.{k}": v for k, v in scen.vehicle.to_flat().items()}
+        out.update(geometry)
+        out.update({"wall.P": w.P, "wall.D": w.D, "wall.mode": CONTACT_MODE_CODES[w.mode]})
+        out.update({f"q0.{n}": x for n, x in zip(Q_NAMES, scen.q0)})
+        out.update({f"v0.{n}": x for n, x in zip(V_NAMES, scen.v0)})
+        return out
+    return {}
+
+
+def _expand(spec, src_info, dst_info) -> list[Connection]:
+    """A connection spec as master connections: a base name ("plant.q") expands over the source's
+    variables "q.<suffix>"; optional connections whose ends are missing are dropped."""
+    si, _, sv = spec.src.partition(".")
+    di, _, dv = spec.dst.partition(".")
+    src_vars = src_info.variables if src_info is not None else {}
+    dst_vars = dst_info.variables if dst_info is not None else {}
+    if sv in src_vars or src_info is None:
+        pairs = [(sv, dv)]
+    else:
+        pairs = [(n, dv + n[len(sv):]) for n in src_vars if n.startswith(sv + ".")]
+        if not pairs:
+            pairs = [(sv, dv)]
+    out = []
+    for a, b in pairs:
+        if spec.optional and (a not in src_vars or b not in dst_vars):
+            continue
+        out.append(Connection(f"{si}.{a}", f"{di}.{b}", delayed=spec.delayed))
+    return out
+
+
+def fmu_path(comp, fmu_dir: Path) -> Path:
+    return Path(fmu_dir) / f"{comp.fmu}.fmu" if comp.builtin else Path(comp.fmu)
+
+
+def run_system(scen: Scenario, run, fmu_dir: Path) -> RunSystem:
+    """The system of one run as master data (instances with start values, connections, record).
+
+    Role components get the scenario's values that their FMU has (role_parameters), then the
+    component's own ``parameters`` (which must exist: the master's check says so otherwise).
+    """
+    from .cosim.system import InvalidSystem, model_info
+
+    system = scen.system_of(run)
+    infos = {}
+    for c in system.components:
+        try:
+            infos[c.name] = model_info(fmu_path(c, fmu_dir))
+        except InvalidSystem:
+            infos[c.name] = None            # the master's check reports it with the component's name
+    instances = []
+    roles = {}
+    for c in system.components:
+        info = infos[c.name]
+        start = {}
+        if c.role:
+            roles[c.role] = c.name
+            if info is not None:
+                start = {k: v for k, v in role_parameters(scen, run, c.role).items()
+                         if k in info.variables and info.variables[k].causality in ("parameter", "input")}
+        start.update(c.parameters)
+        instances.append(Instance(c.name, fmu_path(c, fmu_dir), start))
+    connections = []
+    for spec in system.connections:
+        connections += _expand(spec, infos[spec.src.partition(".")[0]], infos[spec.dst.partition(".")[0]])
+    record = []
+    for col in COLUMNS[1:]:
+        role = _OWNER[col.split(".")[0]]
+        name = roles.get(role)
+        if name is not None and infos[name] is not None and col in infos[name].variables:
+            record.append((col, f"{name}.{col}"))
+    for c in system.components:
+        if not c.role and infos[c.name] is not None:
+            record += [(f"{c.name}.{v.name}", f"{c.name}.{v.name}") for v in infos[c.name].md.modelVariables
+                       if v.causality == "output" and v.type == "Real"]
+    return RunSystem(instances, connections, record, system.unconnected, roles,
+                     frozenset(c.name for c in system.components if not c.builtin))
+
+
+def closed_loop(scen: Scenario, run, fmu_dir: Path):
+    """(instances, connections, record) of one run's system (see run_system)."""
+    rs = run_system(scen, run, fmu_dir)
+    return rs.instances, rs.connections, rs.record
+
+
+def record_units(instances, record) -> dict[str, str]:
+    """Unit of every recorded column from the FMUs' modelDescriptions ("" when an FMU declares none)."""
+    from .cosim.system import model_info
+    by_name = {i.name: i for i in instances}
+    out = {"time": "s"}
+    for col, ref in record:
+        inst, _, var = ref.partition(".")
+        out[col] = model_info(by_name[inst].fmu).unit_of(var) or ""
+    return out
 
 
 def _atomic_write(path: Path, write):
@@ -241,10 +341,20 @@ def run_scenario(scen: Scenario, out_dir: Path, fmu_dir: Path | None = None, qui
     shutil.rmtree(stage, ignore_errors=True)
     stage.mkdir(parents=True)
     try:
-        summaries, files, fmus_used = {}, {}, {}
+        summaries, files, fmus_used, units = {}, {}, {}, {}
+        masters = {}
+        for run in scen.runs:      # every run's system is checked before the first one starts
+            rs = run_system(scen, run, fmu_dir)
+            m = Master(rs.instances, rs.connections, rs.record, algorithm=scen.algorithm, warn=warn,
+                       allow_unconnected=rs.allow_unconnected)
+            try:
+                m.check()
+            except InvalidSystem as exc:
+                raise InvalidSystem(exc.problems, where=f"{scen.path}: run '{run.name}'") from None
+            masters[run.name] = (rs, m)
         for run in scen.runs:
-            instances, con, record = closed_loop(scen, run, fmu_dir)
-            master = Master(instances, con, record, algorithm=scen.algorithm, warn=warn)
+            rs, master = masters[run.name]
+            instances, record = rs.instances, rs.record
             est = (t_stop - scen.start) / scen.step * 1.5e-4
             status = "completed"
             try:
@@ -269,10 +379,12 @@ def run_scenario(scen: Scenario, out_dir: Path, fmu_dir: Path | None = None, qui
             summaries[run.name] = summary
             files[run.name] = str(out_dir / f"{run.name}.csv")
             fmus_used[run.name] = {i.name: {"file": str(i.fmu), "sha256": _sha256(i.fmu),
+                                            "user_fmu": i.name in rs.user_fmus,
                                             "compiled_modules": len(compiled_modules_in_fmu(i.fmu))}
                                    for i in instances}
+            units.update(record_units(instances, record))
         write_json_atomic(stage / "summary.json", summaries)
-        meta = {"units": column_units(), "scenario": scen.resolved(), "stop_used": t_stop,
+        meta = {"units": units, "scenario": scen.resolved(), "stop_used": t_stop,
                 "transient_used": transient, "versions": _versions(), "fmus": fmus_used, "files": files}
         write_json_atomic(stage / "metadata.json", meta)
         if (scen.figures if figures is None else figures):

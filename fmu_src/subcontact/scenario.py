@@ -11,6 +11,8 @@ import math
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
+from types import MappingProxyType
+from typing import Any, Mapping
 
 from .core.contact import CONTACT_MODES, Wall, WallError
 from .core.control import GainError, PDGains, SlidingPDGains
@@ -19,9 +21,16 @@ from .core.stability import force_loop_bound
 from .core.vehicle import VehicleError, VehicleParams, load_vehicle
 from .timegrid import whole_steps
 
-__all__ = ["Scenario", "RunSpec", "ScenarioError", "load_scenario", "CONTROLLERS"]
+__all__ = ["Scenario", "RunSpec", "ScenarioError", "load_scenario", "CONTROLLERS", "ComponentSpec",
+           "ConnectionSpec", "SystemSpec", "BUILTIN_FMUS", "ROLES", "default_system"]
 
 CONTROLLERS = {"sliding_pd": "SlidingPDController", "pd": "PDController"}
+#: our FMUs, by model name (built from the sources into the FMU directory): build.FMUS lists them
+BUILTIN_FMUS = ("SubmarinePlant", "SlidingPDController", "PDController", "ReferenceGenerator")
+#: roles of the paper loop (docs/interfaces.md): the runner sets the scenario's values on these
+ROLES = ("reference", "controller", "plant")
+#: run keys that replace the component of a role
+_ROLE_KEYS = ("controller", "plant", "reference")
 _SLIDING_GAINS = ("alpha", "beta", "gamma1", "gamma2", "k_d", "sigma", "eta", "mu")
 _PD_GAINS = ("k_p", "k_d", "sigma", "alpha")
 CHANNELS = ("x", "y", "z", "phi", "theta", "psi", "lambda")
@@ -34,12 +43,72 @@ class ScenarioError(ValueError):
 
 
 @dataclass(frozen=True)
+class ComponentSpec:
+    """One component of a system: a name (no '.'), an FMU (one of BUILTIN_FMUS, or the absolute path
+    of a .fmu file, which is only read), an optional role, and parameter values by variable name."""
+
+    name: str
+    fmu: str
+    role: str | None = None
+    parameters: Mapping[str, Any] = field(default_factory=lambda: MappingProxyType({}))
+
+    @property
+    def builtin(self) -> bool:
+        return not self.fmu.endswith(".fmu")
+
+
+@dataclass(frozen=True)
+class ConnectionSpec:
+    """``src`` -> ``dst`` ("component.variable"; a base name such as "plant.q" expands over q.x..q.psi).
+    ``delayed``: read before the source's inputs are set at each step (tears an algebraic loop);
+    ``optional``: dropped when either side lacks the variable (the default system's optional signals)."""
+
+    src: str
+    dst: str
+    delayed: bool = False
+    optional: bool = False
+
+
+@dataclass(frozen=True)
+class SystemSpec:
+    components: tuple[ComponentSpec, ...]
+    connections: tuple[ConnectionSpec, ...]
+    unconnected: tuple[str, ...] = ()
+    source: str = "paper_loop"       # where it came from: "paper_loop" (the default), a file, or "inline"
+
+    def component(self, role: str) -> ComponentSpec | None:
+        for c in self.components:
+            if c.role == role:
+                return c
+        return None
+
+    def with_components(self, replacements) -> "SystemSpec":
+        """The system with each replacement put in place of the component of the same role."""
+        comps = list(self.components)
+        for rep in replacements:
+            for i, c in enumerate(comps):
+                if c.role == rep.role:
+                    comps[i] = ComponentSpec(c.name, rep.fmu, c.role, rep.parameters)
+                    break
+        return SystemSpec(tuple(comps), self.connections, self.unconnected, self.source)
+
+    def to_dict(self) -> dict:
+        return {"source": self.source,
+                "components": [{"name": c.name, "fmu": c.fmu, "role": c.role, "parameters": dict(c.parameters)}
+                               for c in self.components],
+                "connections": [{"from": c.src, "to": c.dst, "delayed": c.delayed, "optional": c.optional}
+                                for c in self.connections],
+                "unconnected": list(self.unconnected)}
+
+
+@dataclass(frozen=True)
 class RunSpec:
     name: str
-    controller: str                 # "sliding_pd" | "pd"
+    controller: str                 # "sliding_pd" | "pd" (our controllers, with gains) | "fmu" (a user's)
     label: str
-    gains: object                   # SlidingPDGains | PDGains
+    gains: object                   # SlidingPDGains | PDGains | None (controller = "fmu")
     style: str = "-"
+    components: tuple[ComponentSpec, ...] = ()    # replacements by role (controller, plant, reference)
 
 
 @dataclass(frozen=True)
@@ -65,6 +134,11 @@ class Scenario:
     figures: bool = True
     overrides: tuple = ()
     raw: dict = field(default_factory=dict, compare=False)
+    system: SystemSpec | None = None     # None: the default system (systems/paper_loop.toml)
+
+    def system_of(self, run: "RunSpec") -> SystemSpec:
+        """The system one run co-simulates: the scenario's (or the default) with the run's replacements."""
+        return (self.system or default_system()).with_components(run.components)
 
     def resolved(self) -> dict:
         """The scenario as resolved (SI units), for metadata.json."""
@@ -83,8 +157,9 @@ class Scenario:
                      "D": self.wall.D, "mode": self.wall.mode},
             "initial": {"q": self.q0, "v": self.v0},
             "reference": {ch: prof(p) for ch, p in zip(CHANNELS, tuple(self.reference.q) + (self.reference.lam,))},
-            "runs": [{"name": r.name, "controller": r.controller, "label": r.label,
-                      "gains": {k: v for k, v in r.gains.__dict__.items()}} for r in self.runs],
+            "runs": [{"name": r.name, "controller": r.controller, "label": r.label, "style": r.style,
+                      "gains": ({k: v for k, v in r.gains.__dict__.items()} if r.gains is not None else None),
+                      "system": self.system_of(r).to_dict()} for r in self.runs],
             "outputs": {"transient": self.transient, "figures": self.figures},
         }
 
@@ -159,7 +234,144 @@ class _Reader:
         return v
 
 
-_TOP = {"scenario", "experiment", "vehicle", "wall", "initial", "reference", "runs", "outputs"}
+_TOP = {"scenario", "experiment", "vehicle", "wall", "initial", "reference", "runs", "outputs", "system"}
+_SYSTEMS_DIR = Path(__file__).resolve().parent / "systems"
+
+
+def _flat_parameters(rd: "_Reader", d, where: str, prefix: str = "") -> dict:
+    """A parameters table as {variable name: value}; nested tables join with '.' (``wall = { d = 2 }`` is
+    ``wall.d``), so TOML's dotted keys work unquoted."""
+    if not isinstance(d, dict):
+        raise rd.err(where, "must be a table of variable = value")
+    out = {}
+    for k, v in d.items():
+        name = f"{prefix}{k}"
+        if isinstance(v, dict):
+            out.update(_flat_parameters(rd, v, where, prefix=name + "."))
+        elif isinstance(v, (bool, int, float, str)):
+            if isinstance(v, float) and not math.isfinite(v):
+                raise rd.err(f"{where}.{name}", f"must be finite, got {v!r}")
+            out[name] = v
+        else:
+            raise rd.err(f"{where}.{name}", f"must be a number, boolean or string, got {v!r}")
+    return out
+
+
+def _fmu_ref(rd: "_Reader", d, where: str, base: Path) -> str:
+    fmu = rd.string(d, "fmu", where)
+    if fmu.endswith(".fmu"):
+        p = Path(fmu).expanduser()
+        p = p if p.is_absolute() else (base / p)
+        if not p.is_file():
+            raise rd.err(f"{where}.fmu", f"FMU file not found: {p}")
+        return str(p.resolve())
+    if fmu not in BUILTIN_FMUS:
+        raise rd.err(f"{where}.fmu", f"must be a path ending in .fmu or one of our FMUs ({', '.join(BUILTIN_FMUS)}), "
+                                     f"got {fmu!r}")
+    return fmu
+
+
+def _component(rd: "_Reader", d, where: str, base: Path) -> ComponentSpec:
+    if not isinstance(d, dict):
+        raise rd.err(where, "must be a table like { name = \"plant\", fmu = \"my/Plant.fmu\" }")
+    rd.no_unknown(d, where, {"name", "fmu", "role", "parameters"})
+    name = rd.string(d, "name", where)
+    if not name or "." in name or not name.replace("_", "").replace("-", "").isalnum():
+        raise rd.err(f"{where}.name", f"must be letters, digits, '_' or '-' (no '.'), got {name!r}")
+    role = d.get("role")
+    if role is not None and role not in ROLES:
+        raise rd.err(f"{where}.role", f"must be one of {', '.join(ROLES)}, got {role!r}")
+    params = _flat_parameters(rd, d.get("parameters", {}), f"{where}.parameters")
+    return ComponentSpec(name, _fmu_ref(rd, d, where, base), role, MappingProxyType(params))
+
+
+def _system(rd: "_Reader", d: dict, where: str, base: Path, source: str) -> SystemSpec:
+    """Parse a system table (components, connections, unconnected); names must resolve."""
+    rd.no_unknown(d, where, {"components", "connections", "unconnected", "file"} if where == "system"
+                  else {"components", "connections", "unconnected"})
+    comps_raw = d.get("components")
+    if not isinstance(comps_raw, list) or not comps_raw:
+        raise rd.err(f"{where}.components", "missing: give at least one [[system.components]] table")
+    comps = [_component(rd, c, f"{where}.components[{i}]", base) for i, c in enumerate(comps_raw)]
+    names: dict[str, int] = {}
+    roles: set[str] = set()
+    for i, c in enumerate(comps):
+        if c.name in names:
+            raise rd.err(f"{where}.components[{i}].name", f"duplicate component name {c.name!r}")
+        names[c.name] = i
+        if c.role:
+            if c.role in roles:
+                raise rd.err(f"{where}.components[{i}].role", f"two components with role {c.role!r}")
+            roles.add(c.role)
+    cons_raw = d.get("connections", [])
+    if not isinstance(cons_raw, list):
+        raise rd.err(f"{where}.connections", "must be a list of tables { from = \"a.y\", to = \"b.u\" }")
+    cons = []
+    for i, c in enumerate(cons_raw):
+        w = f"{where}.connections[{i}]"
+        if not isinstance(c, dict):
+            raise rd.err(w, "must be a table like { from = \"plant.q\", to = \"controller.q\" }")
+        rd.no_unknown(c, w, {"from", "to", "delayed", "optional"})
+        ends = []
+        for key in ("from", "to"):
+            ref = rd.string(c, key, w)
+            comp, dot, var = ref.partition(".")
+            if not dot or not var:
+                raise rd.err(f"{w}.{key}", f"must be \"component.variable\", got {ref!r}")
+            if comp not in names:
+                raise rd.err(f"{w}.{key}", f"no component named {comp!r}; components: {', '.join(names)}")
+            ends.append(ref)
+        flags = []
+        for key in ("delayed", "optional"):
+            v = c.get(key, False)
+            if not isinstance(v, bool):
+                raise rd.err(f"{w}.{key}", f"must be true or false, got {v!r}")
+            flags.append(v)
+        cons.append(ConnectionSpec(ends[0], ends[1], flags[0], flags[1]))
+    unc = d.get("unconnected", [])
+    if not isinstance(unc, list) or not all(isinstance(x, str) for x in unc):
+        raise rd.err(f"{where}.unconnected", "must be a list of \"component.input\" strings")
+    for j, ref in enumerate(unc):
+        if ref.partition(".")[0] not in names:
+            raise rd.err(f"{where}.unconnected[{j}]", f"no component named {ref.partition('.')[0]!r}")
+    return SystemSpec(tuple(comps), tuple(cons), tuple(unc), source)
+
+
+_DEFAULT_SYSTEM: list[SystemSpec] = []
+
+
+def default_system() -> SystemSpec:
+    """The paper loop (systems/paper_loop.toml): reference -> controller <-> plant."""
+    if not _DEFAULT_SYSTEM:
+        p = _SYSTEMS_DIR / "paper_loop.toml"
+        with open(p, "rb") as fh:
+            _DEFAULT_SYSTEM.append(_system(_Reader(p), tomllib.load(fh), "", p.parent, "paper_loop"))
+    return _DEFAULT_SYSTEM[0]
+
+
+def _scenario_system(rd: "_Reader", data: dict, base: Path) -> SystemSpec | None:
+    st = data.get("system")
+    if st is None:
+        return None
+    if not isinstance(st, dict):
+        raise rd.err("system", "must be a table")
+    if "file" in st:
+        if set(st) - {"file"}:
+            raise rd.err("system.file", "give either system.file or the components and connections inline")
+        f = rd.string(st, "file", "system")
+        p = Path(f) if Path(f).is_absolute() else base / f
+        if f == "paper_loop":
+            return default_system()
+        try:
+            with open(p, "rb") as fh:
+                sd = tomllib.load(fh)
+        except FileNotFoundError:
+            raise rd.err("system.file", f"system file not found: {p}") from None
+        except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+            raise rd.err("system.file", f"{p}: not valid TOML: {exc}") from None
+        srd = _Reader(p)
+        return _system(srd, sd, "", p.parent, str(p))
+    return _system(rd, st, "system", base, "inline")
 
 
 def apply_overrides(data: dict, overrides, source: str = "--set") -> dict:
@@ -312,6 +524,8 @@ def load_scenario(path: str | Path, fmu_check=None, overrides=()) -> Scenario:
         raise rd.err("reference.theta", "the pitch reference must stay within +-89 deg (roll-pitch-yaw "
                                         "singularity at 90 deg)")
 
+    system = _scenario_system(rd, data, path.parent)
+    sys_for_roles = system or default_system()
     runs_raw = data.get("runs")
     if not isinstance(runs_raw, list) or not runs_raw:
         raise rd.err("runs", "missing: give at least one [[runs]] table (controller = \"sliding_pd\" or \"pd\")")
@@ -321,27 +535,55 @@ def load_scenario(path: str | Path, fmu_check=None, overrides=()) -> Scenario:
         where = f"runs[{i}]"
         if not isinstance(r, dict):
             raise rd.err(where, "must be a table")
-        rd.no_unknown(r, where, {"name", "controller", "label", "gains", "style"})
-        ctrl = rd.string(r, "controller", where, choices=tuple(CONTROLLERS))
-        rname = rd.string(r, "name", where, default=ctrl)
+        rd.no_unknown(r, where, {"name", "controller", "label", "gains", "style", "plant", "reference"})
+        replace = []
+        ctrl_raw = r.get("controller")
+        if ctrl_raw is None and system is None:
+            raise rd.err(f"{where}.controller", "missing key (\"sliding_pd\", \"pd\" or { fmu = \"my/Controller.fmu\" })")
+        gains = None
+        if isinstance(ctrl_raw, dict):
+            ctrl = "fmu"
+            replace.append(_role_component(rd, ctrl_raw, f"{where}.controller", path.parent, "controller"))
+            default_name = Path(replace[-1].fmu).stem if not replace[-1].builtin else replace[-1].fmu
+        elif ctrl_raw is None:
+            comp = sys_for_roles.component("controller")
+            ctrl = "fmu"
+            default_name = f"run{i}" if comp is None else (comp.fmu if comp.builtin else Path(comp.fmu).stem)
+        else:
+            ctrl = rd.string(r, "controller", where, choices=tuple(CONTROLLERS))
+            default_name = ctrl
+            if sys_for_roles.component("controller") is None:
+                raise rd.err(f"{where}.controller", "the system has no component with role \"controller\"")
+            replace.append(ComponentSpec("controller", CONTROLLERS[ctrl], "controller"))
+        for key in ("plant", "reference"):
+            if key in r:
+                replace.append(_role_component(rd, r[key], f"{where}.{key}", path.parent, key))
+        for rep in replace:
+            if sys_for_roles.component(rep.role) is None:
+                raise rd.err(f"{where}.{rep.role}", f"the system has no component with role {rep.role!r} to replace")
+        rname = rd.string(r, "name", where, default=default_name)
         if not rname.replace("_", "").replace("-", "").isalnum():
             raise rd.err(f"{where}.name", f"must be letters, digits, '_' or '-', got {rname!r}")
         if rname in names:
             raise rd.err(f"{where}.name", f"duplicate run name {rname!r}")
         names.add(rname)
-        label = rd.string(r, "label", where, default={"sliding_pd": "sliding PD", "pd": "PD"}[ctrl])
-        style = rd.string(r, "style", where, default={"sliding_pd": "-", "pd": ":"}[ctrl])
+        label = rd.string(r, "label", where, default={"sliding_pd": "sliding PD", "pd": "PD"}.get(ctrl, rname))
+        style = rd.string(r, "style", where, default={"sliding_pd": "-", "pd": ":"}.get(ctrl, "--"))
         gt = r.get("gains", {})
         if not isinstance(gt, dict):
             raise rd.err(f"{where}.gains", "must be a table")
-        allowed = _SLIDING_GAINS if ctrl == "sliding_pd" else _PD_GAINS
-        rd.no_unknown(gt, f"{where}.gains", allowed)
-        kw = {k: rd.number(gt, k, f"{where}.gains") for k in gt}
-        try:
-            gains = (SlidingPDGains if ctrl == "sliding_pd" else PDGains)(M_hat=veh.M_hat(), **kw)
-        except GainError as exc:
-            raise rd.err(f"{where}.gains", str(exc)) from None
-        runs.append(RunSpec(rname, ctrl, label, gains, style))
+        if ctrl in CONTROLLERS:
+            allowed = _SLIDING_GAINS if ctrl == "sliding_pd" else _PD_GAINS
+            rd.no_unknown(gt, f"{where}.gains", allowed)
+            kw = {k: rd.number(gt, k, f"{where}.gains") for k in gt}
+            try:
+                gains = (SlidingPDGains if ctrl == "sliding_pd" else PDGains)(M_hat=veh.M_hat(), **kw)
+            except GainError as exc:
+                raise rd.err(f"{where}.gains", str(exc)) from None
+        elif gt:
+            raise rd.err(f"{where}.gains", "gains are for our controllers (sliding_pd, pd); give a user FMU's "
+                                           "values in controller.parameters")
+        runs.append(RunSpec(rname, ctrl, label, gains, style, tuple(replace)))
 
     ot = rd.table(data, "outputs", {"transient", "figures"})
     transient = rd.number(ot, "transient", "outputs", default=min(0.5, 0.2 * (stop - start)), nonneg=True)
@@ -360,7 +602,7 @@ def load_scenario(path: str | Path, fmu_check=None, overrides=()) -> Scenario:
                     algorithm=algorithm, decimation=dec, allow_unstable_step=allow, vehicle=veh,
                     vehicle_preset=preset, vehicle_overrides=dict(overrides), wall=wall, q0=q0, v0=v0,
                     reference=reference, runs=tuple(runs), transient=transient, figures=figures,
-                    overrides=set_values, raw=data)
+                    overrides=set_values, raw=data, system=system)
     check_step(scen)
     return scen
 
@@ -397,6 +639,15 @@ def _profile(rd: _Reader, t, ch: str, default_value: float) -> Profile:
         return Profile(**kw)
     except ReferenceError_ as exc:
         raise rd.err(where, str(exc)) from None
+
+
+def _role_component(rd: _Reader, d, where: str, base: Path, role: str) -> ComponentSpec:
+    """A run's replacement of the component of ``role``: { fmu = "...", parameters = { ... } }."""
+    if not isinstance(d, dict):
+        raise rd.err(where, f"must be a table like {{ fmu = \"my/{role.title()}.fmu\", parameters = {{ ... }} }}")
+    rd.no_unknown(d, where, {"fmu", "parameters"})
+    params = _flat_parameters(rd, d.get("parameters", {}), f"{where}.parameters")
+    return ComponentSpec(role, _fmu_ref(rd, d, where, base), role, MappingProxyType(params))
 
 
 def force_bound(scen: Scenario, run: RunSpec):

@@ -1,25 +1,29 @@
-"""Fixed-step co-simulation master on fmpy's FMU2Slave.
+"""Fixed-step co-simulation master on fmpy's FMU2Slave, for any system of FMI 2.0 co-simulation FMUs.
 
-Time is integer-indexed, t_k = t0 + k h. At every communication point t_k:
+Time is integer-indexed, t_k = t0 + k h. Before anything is instantiated the system is checked
+(:func:`.system.check_system`: variables, causality, types, units, unconnected inputs, start values),
+all problems reported at once as :class:`.system.InvalidSystem`. At every communication point t_k:
 
-* ``gauss-seidel`` (default): values flow along the instance order (e.g. reference -> controller ->
-  plant) within the instant: each instance's inputs are set from the outputs its sources have at t_k
-  (an instance later in the order is read before its own inputs change, so a feedthrough output such
-  as the plant's lambda is the value produced with the input it held over the previous step); then
-  every instance does doStep(t_k, h).
-* ``jacobi``: every instance's outputs are read first, then all inputs are set, then all step, so each
-  connection has one step of delay. This is exactly libcosim's and ecos's scheme, including the
-  first step: at t0 every instance's outputs are those it has after initialization (a controller's
-  output from its inputs' start values), so the plant holds that output over [t0, t0 + h).
+* ``gauss-seidel`` (default): the components are ordered from the connection graph and each FMU's
+  declared direct feedthrough (:func:`.system.gauss_seidel_order`). Along that order each component's
+  inputs are set from its sources' outputs at t_k, then its outputs are read. A connection marked
+  ``delayed`` (and any connection whose source comes later in the order, which the sort allows only
+  for outputs without feedthrough from connected inputs) is read at the start of the step, before its
+  source's inputs are set: a feedthrough output such as the plant's lambda is then the value produced
+  with the input the source held over the previous step. Then every component does doStep(t_k, h).
+* ``jacobi``: every component's outputs are read first, then all inputs are set, then all step, so
+  each connection has one step of delay. This is exactly libcosim's and ecos's scheme, including the
+  first step: at t0 every component's outputs are those it has after initialization.
 
-Every instance's outputs are read exactly once per step (the values it gives its consumers), and
-those are the values recorded. Calls go through fmpy's raw ctypes functions with preallocated arrays.
-FMUs are terminated and freed on every exit path.
+The per-step work is a precomputed flat call plan (:class:`CallPlan`): a list of fmi2GetReal /
+fmi2SetReal calls on preallocated ctypes arrays, then one fmi2DoStep per component. A component is
+read at most twice per step (its delayed/early outputs before its inputs are set, the others after);
+the recorded value of an output is the last one read in the step. FMUs are terminated and freed on
+every exit path.
 """
 
 from __future__ import annotations
 
-import ctypes
 import math
 import operator
 import sys
@@ -27,14 +31,17 @@ import time as _time
 from ctypes import byref, c_double, c_uint
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Iterable, NamedTuple
 
 import numpy as np
 
 from ..timegrid import whole_steps
+from .system import InvalidSystem, ModelInfo, check_system, gauss_seidel_order, model_info
 
-__all__ = ["Instance", "Connection", "Master", "MasterError", "CosimResult"]
+__all__ = ["Instance", "Connection", "Master", "MasterError", "CosimResult", "CallPlan", "InvalidSystem"]
 
 _STATUS = {0: "OK", 1: "Warning", 2: "Discard", 3: "Error", 4: "Fatal", 5: "Pending"}
+ALGORITHMS = ("gauss-seidel", "jacobi")
 
 
 class MasterError(RuntimeError):
@@ -50,6 +57,8 @@ class MasterError(RuntimeError):
 
 @dataclass(frozen=True)
 class Instance:
+    """One component: a name (no '.'), its FMU file, and start values of parameters/inputs by name."""
+
     name: str
     fmu: Path
     start_values: dict = field(default_factory=dict)
@@ -57,8 +66,12 @@ class Instance:
 
 @dataclass(frozen=True)
 class Connection:
-    src: str      # "instance.variable"
+    """src -> dst, each "instance.variable". ``delayed``: the value is read at the start of the step,
+    before the source's inputs are set at t_k (it then does not constrain the Gauss-Seidel order)."""
+
+    src: str
     dst: str
+    delayed: bool = False
 
     def split(self, which: str) -> tuple[str, str]:
         s = self.src if which == "src" else self.dst
@@ -77,48 +90,75 @@ class CosimResult:
         return self.data[:, self.columns.index(name)]
 
 
+class _Read:
+    """One fmi2GetReal call of a step: value references and the buffer the values land in."""
+
+    def __init__(self, unit: "_Unit", phase: str):
+        self.unit = unit
+        self.phase = phase
+        self.names: list[str] = []
+        self.vrs: list[int] = []
+
+    def want(self, name: str, vr: int) -> int:
+        if name in self.names:
+            return self.names.index(name)
+        self.names.append(name)
+        self.vrs.append(vr)
+        return len(self.names) - 1
+
+    def finalize(self):
+        n = len(self.vrs)
+        self.n = n
+        self.vr = (c_uint * max(n, 1))(*self.vrs)
+        self.buf = (c_double * max(n, 1))()
+        self.view = np.frombuffer(self.buf, dtype=np.float64, count=max(n, 1))
+
+
 class _Unit:
     """One instantiated FMU with its preallocated call buffers."""
 
-    def __init__(self, inst: Instance, unzip_dir: str, md, log_sink):
+    def __init__(self, inst: Instance, unzip_dir: str, info: ModelInfo, log_sink):
         from fmpy.fmi2 import FMU2Slave
 
+        md = info.md
         self.name = inst.name
         self.md = md
-        self.vars = {v.name: v for v in md.modelVariables}
+        self.vars = info.variables
         self.slave = FMU2Slave(guid=md.guid, unzipDirectory=unzip_dir,
                                modelIdentifier=md.coSimulation.modelIdentifier, instanceName=inst.name)
         self.log_sink = log_sink
         self.instantiated = False
-        self.read_vrs: list[int] = []
-        self.read_names: list[str] = []
+        self.pre = _Read(self, "pre")     # read before this unit's inputs are set at t_k
+        self.post = _Read(self, "post")   # read after
 
     def var(self, name: str):
         if name not in self.vars:
             raise MasterError(f"instance '{self.name}' ({self.md.modelName}) has no variable '{name}'")
         return self.vars[name]
 
-    def want(self, name: str) -> int:
-        """Register an output to read each step; returns its index in the read buffer."""
-        if name in self.read_names:
-            return self.read_names.index(name)
-        v = self.var(name)
-        if v.type != "Real":
-            raise MasterError(f"'{self.name}.{name}' is {v.type}; only Real variables can be connected or recorded")
-        self.read_names.append(name)
-        self.read_vrs.append(v.valueReference)
-        return len(self.read_names) - 1
-
-    def finalize_buffers(self):
-        n = len(self.read_vrs)
-        self.n_read = n
-        self.get_vr = (c_uint * max(n, 1))(*self.read_vrs)
-        self.get_buf = (c_double * max(n, 1))()
-        self.get_view = np.frombuffer(self.get_buf, dtype=np.float64, count=max(n, 1))
+    def bind(self):
         f = self.slave._functions if hasattr(self.slave, "_functions") else None
         self._get = f["fmi2GetReal"] if f else None
         self._set = f["fmi2SetReal"] if f else None
         self._step = f["fmi2DoStep"] if f else None
+        for r in (self.pre, self.post):
+            r.finalize()
+
+
+class CallPlan(NamedTuple):
+    """The per-step work, precomputed (what a compiled executor would run).
+
+    ``seq``: (is_read, op) in call order. A read op is (unit, fmi2GetReal, component, vr array, n,
+    value buffer); a write op is (unit, fmi2SetReal, component, vr array, n, value buffer,
+    [(lo, hi, getter, source buffer)]) where ``buffer[lo:hi] = getter(source buffer)`` fills the
+    values. ``step_ops``: (unit, fmi2DoStep, component) in order. ``rec_plan``: (read, destination
+    columns, source indices) copying the recorded values out of the read buffers.
+    """
+
+    seq: list
+    step_ops: list
+    rec_plan: list
+    order: list
 
 
 class _deferred_sigint:
@@ -141,25 +181,23 @@ class _deferred_sigint:
         return False
 
 
-_EXTRACTED: dict[str, tuple[str, object]] = {}
+_EXTRACTED: dict[str, str] = {}
 
 
-def _extracted(fmu_path: str):
+def _extracted(info: ModelInfo) -> str:
     """Unzip an FMU once per process and keep it: a Python FMU's modules stay imported (and refer to
-    their files) after the instance is freed, so the directory must outlive every run."""
+    their files) after the instance is freed, so the directory must outlive every run. The user's FMU
+    file is only read."""
     import atexit
-    import hashlib
     import shutil
 
-    from fmpy import extract, read_model_description
+    from fmpy import extract
 
-    digest = hashlib.sha256(Path(fmu_path).read_bytes()).hexdigest()
-    if digest not in _EXTRACTED:
-        md = read_model_description(fmu_path)
-        ud = extract(fmu_path)
+    if info.sha256 not in _EXTRACTED:
+        ud = extract(info.path)
         atexit.register(shutil.rmtree, ud, True)
-        _EXTRACTED[digest] = (ud, md)
-    return _EXTRACTED[digest]
+        _EXTRACTED[info.sha256] = ud
+    return _EXTRACTED[info.sha256]
 
 
 def _slice_getter(indices):
@@ -183,12 +221,16 @@ def _status_error(unit: _Unit, call: str, status: int, t: float | None = None) -
 
 
 class Master:
-    """Fixed-step master. ``record``: list of (column name, "instance.variable")."""
+    """Fixed-step master. ``record``: list of (column name, "instance.variable").
+
+    ``allow_unconnected``: "instance.variable" inputs (or "instance.*") that may stay unconnected and
+    keep their start values; any other unconnected input without a start value is an error.
+    """
 
     def __init__(self, instances: list[Instance], connections: list[Connection],
                  record: list[tuple[str, str]], algorithm: str = "gauss-seidel",
-                 logging_on: bool = True, warn=None):
-        if algorithm not in ("gauss-seidel", "jacobi"):
+                 logging_on: bool = True, warn=None, allow_unconnected: Iterable[str] = ()):
+        if algorithm not in ALGORITHMS:
             raise MasterError(f"algorithm must be 'gauss-seidel' or 'jacobi', got {algorithm!r}")
         self.instances = list(instances)
         self.connections = list(connections)
@@ -196,13 +238,27 @@ class Master:
         self.algorithm = algorithm
         self.logging_on = logging_on
         self.warn = warn or (lambda msg: print(msg, file=sys.stderr))
+        self.allow_unconnected = tuple(allow_unconnected)
+        self._infos: dict[str, ModelInfo] | None = None
+        self._order: list[str] | None = None
+
+    def check(self) -> list[str]:
+        """Check the system (raises InvalidSystem listing every problem); returns the step order."""
+        if self._order is None:
+            infos = check_system(self.instances, self.connections, self.record, self.allow_unconnected)
+            if self.algorithm == "jacobi":
+                order = [i.name for i in self.instances]
+            else:
+                order = gauss_seidel_order(self.instances, self.connections, infos)
+            self._infos, self._order = infos, order
+        return list(self._order)
 
     # ------------------------------------------------------------------------------------------
     def run(self, t0: float, t_stop: float, h: float, decimation: int = 1, progress: bool = False,
             progress_desc: str = "co-simulation") -> CosimResult:
+        from fmpy.fmi1 import calloc, free
         from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
                                fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
-        from fmpy.fmi1 import calloc, free
         from fmpy.logging import addLoggerProxy
 
         if not (h > 0 and math.isfinite(h)):
@@ -212,6 +268,8 @@ class Master:
             raise MasterError(f"stop - start = {t_stop - t0} s is not a positive whole number of steps of {h} s")
         if decimation < 1:
             raise MasterError(f"decimation must be >= 1, got {decimation}")
+        order_names = self.check()
+        infos = self._infos
 
         log_sink: dict[str, list[str]] = {}
         errors_seen: dict[str, list[str]] = {}
@@ -232,69 +290,15 @@ class Master:
         callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
         addLoggerProxy(byref(callbacks))
 
-        unzip: dict[str, tuple[str, object]] = {}
         units: dict[str, _Unit] = {}
         try:
             for inst in self.instances:
-                key = str(Path(inst.fmu).resolve())
-                if key not in unzip:
-                    if not Path(key).is_file():
-                        raise MasterError(f"instance '{inst.name}': FMU file not found: {inst.fmu}")
-                    unzip[key] = _extracted(key)
-                ud, md = unzip[key]
-                if inst.name in units:
-                    raise MasterError(f"duplicate instance name '{inst.name}'")
+                info = infos[inst.name]
                 try:
-                    units[inst.name] = _Unit(inst, ud, md, log_sink)
+                    units[inst.name] = _Unit(inst, _extracted(info), info, log_sink)
                 except Exception as exc:  # noqa: BLE001 - fmpy raises a bare Exception (e.g. no binary)
                     raise MasterError(f"instance '{inst.name}': cannot load {inst.fmu}: {exc}") from None
-            # plan: connections grouped per destination, reads per source
-            order = [units[i.name] for i in self.instances]
-            plans = {u.name: [] for u in order}
-            for c in self.connections:
-                si, sv = c.split("src")
-                di, dv = c.split("dst")
-                for inst in (si, di):
-                    if inst not in units:
-                        raise MasterError(f"connection {c.src} -> {c.dst}: no instance named '{inst}'")
-                su, du = units[si], units[di]
-                var = du.var(dv)
-                if var.causality != "input":
-                    raise MasterError(f"connection {c.src} -> {c.dst}: '{dv}' of '{di}' is not an input")
-                svar = su.var(sv)
-                if svar.causality != "output":
-                    raise MasterError(f"connection {c.src} -> {c.dst}: '{sv}' of '{si}' is not an output")
-                plans[di].append((su, su.want(sv), var.valueReference))
-            rec = []
-            for col, ref in self.record:
-                inst, _, var = ref.partition(".")
-                if inst not in units:
-                    raise MasterError(f"record '{col}': no instance named '{inst}'")
-                rec.append((units[inst], units[inst].want(var)))
-            for u in order:
-                u.finalize_buffers()
-            set_plans = {}
-            position = {u.name: j for j, u in enumerate(order)}
-            for u in order:
-                # inputs grouped by source (the order of one fmi2SetReal call's values is free), so that each
-                # source fills a contiguous slice of the set buffer with one C-level itemgetter call
-                p = sorted(plans[u.name], key=lambda e: position[e[0].name])
-                n = len(p)
-                groups = []
-                for j, (su, i, _) in enumerate(p):
-                    if groups and groups[-1][3] is su:
-                        groups[-1][1] = j + 1
-                        groups[-1][2].append(i)
-                    else:
-                        groups.append([j, j + 1, [i], su])
-                set_plans[u.name] = (
-                    [(su, i) for su, i, _ in p],
-                    (c_uint * max(n, 1))(*[vr for _, _, vr in p]),
-                    (c_double * max(n, 1))(),
-                    n,
-                    [(lo, hi, _slice_getter(idx), su) for lo, hi, idx, su in groups],
-                )
-            # instantiate and initialize
+            # instantiate and initialize (in the listed order: parameters only, no values flow yet)
             for inst in self.instances:
                 u = units[inst.name]
                 try:
@@ -314,9 +318,9 @@ class Master:
                     # an FMU that can only log (pythonfmu cannot return fmi2Error here) reported an error
                     raise MasterError(f"instance '{u.name}': fmi2ExitInitializationMode reported an error: "
                                       + " | ".join(errors_seen[u.name][-3:]))
+            plan = self._plan(units, order_names)     # after instantiation: it holds the component handles
             with _deferred_sigint() as interrupted:
-                return self._loop(order, set_plans, rec, t0, h, n_steps, decimation, progress, progress_desc,
-                                  interrupted)
+                return self._loop(plan, t0, h, n_steps, decimation, progress, progress_desc, interrupted)
         finally:
             for u in units.values():
                 if u.instantiated:
@@ -329,6 +333,68 @@ class Master:
                     except Exception:  # noqa: BLE001
                         pass
 
+    def _plan(self, units: dict[str, _Unit], order_names: list[str]) -> CallPlan:
+        """The flat call plan of one step (see CallPlan)."""
+        order = [units[n] for n in order_names]
+        position = {u.name: j for j, u in enumerate(order)}
+        jacobi = self.algorithm == "jacobi"
+        inputs: dict[str, list] = {u.name: [] for u in order}   # dst -> [(read, index, vr)]
+        for c in self.connections:
+            si, sv = c.split("src")
+            di, dv = c.split("dst")
+            su, du = units[si], units[di]
+            early = jacobi or c.delayed or position[si] >= position[di]
+            rd = su.pre if early else su.post
+            inputs[di].append((rd, rd.want(sv, su.var(sv).valueReference), du.var(dv).valueReference))
+        rec = []
+        for col, ref in self.record:
+            inst, _, var = ref.partition(".")
+            u = units[inst]
+            # the last read of the step: after the inputs are set, unless the unit is only read early
+            rd = u.pre if (jacobi or (u.pre.names and not u.post.names)) else u.post
+            rec.append((rd, rd.want(var, u.var(var).valueReference)))
+        for u in order:
+            u.bind()
+
+        def read_op(rd: _Read):
+            u = rd.unit
+            return (u, u._get, u.slave.component, rd.vr, rd.n, rd.buf)
+
+        def write_op(u: _Unit):
+            # inputs grouped by source read (the order of one fmi2SetReal call's values is free), so
+            # that each source fills a contiguous slice of the set buffer with one C-level itemgetter
+            p = sorted(inputs[u.name], key=lambda e: (position[e[0].unit.name], e[0].phase == "post"))
+            n = len(p)
+            groups: list[list] = []
+            for j, (rd, i, _) in enumerate(p):
+                if groups and groups[-1][3] is rd:
+                    groups[-1][1] = j + 1
+                    groups[-1][2].append(i)
+                else:
+                    groups.append([j, j + 1, [i], rd])
+            vr = (c_uint * max(n, 1))(*[v for _, _, v in p])
+            buf = (c_double * max(n, 1))()
+            return (u, u._set, u.slave.component, vr, n, buf,
+                    [(lo, hi, _slice_getter(idx), rd.buf) for lo, hi, idx, rd in groups])
+
+        seq: list = [(True, read_op(u.pre)) for u in order if u.pre.n]
+        if jacobi:
+            seq += [(False, write_op(u)) for u in order if inputs[u.name]]
+        else:
+            for u in order:
+                if inputs[u.name]:
+                    seq.append((False, write_op(u)))
+                if u.post.n:
+                    seq.append((True, read_op(u.post)))
+        by_read: dict[int, tuple[_Read, list, list]] = {}
+        for j, (rd, i) in enumerate(rec):
+            by_read.setdefault(id(rd), (rd, [], []))
+            by_read[id(rd)][1].append(1 + j)
+            by_read[id(rd)][2].append(i)
+        rec_plan = [(rd, np.array(dst), np.array(src)) for rd, dst, src in by_read.values()]
+        step_ops = [(u, u._step, u.slave.component) for u in order]
+        return CallPlan(seq, step_ops, rec_plan, order)
+
     def _apply_start_values(self, u: _Unit, values: dict):
         for name, val in values.items():
             v = u.var(name)
@@ -337,7 +403,7 @@ class Master:
             try:
                 if v.type == "Real":
                     u.slave.setReal([v.valueReference], [float(val)])
-                elif v.type == "Integer":
+                elif v.type in ("Integer", "Enumeration"):
                     u.slave.setInteger([v.valueReference], [int(val)])
                 elif v.type == "Boolean":
                     u.slave.setBoolean([v.valueReference], [bool(val)])
@@ -347,48 +413,12 @@ class Master:
                 raise _status_error(u, f"setting '{name}' = {val!r}", getattr(exc, "status", 3)) from None
 
     # ------------------------------------------------------------------------------------------
-    def _loop(self, order, set_plans, rec, t0, h, n_steps, decimation, progress, desc, interrupted):
+    def _loop(self, plan: CallPlan, t0, h, n_steps, decimation, progress, desc, interrupted):
         n_rows = n_steps // decimation + 1
         cols = [c for c, _ in self.record]
         data = np.empty((n_rows, 1 + len(cols)))
-        rec_by_unit = {}
-        for j, (u, i) in enumerate(rec):
-            rec_by_unit.setdefault(u.name, ([], []))
-            rec_by_unit[u.name][0].append(1 + j)
-            rec_by_unit[u.name][1].append(i)
-        rec_plan = [(units_u, np.array(dst), np.array(src))
-                    for units_u in order for name, (dst, src) in rec_by_unit.items() if name == units_u.name]
-        jacobi = self.algorithm == "jacobi"
-
-        # The per-step work as flat, precomputed call lists (no per-step dict lookups or attribute chains).
-        # A read: (unit, fmi2GetReal, component, vr array, n, value buffer). A write: (unit, fmi2SetReal,
-        # component, vr array, n, value buffer, [(lo, hi, getter, source buffer)]).
-        def read_op(u):
-            return (u, u._get, u.slave.component, u.get_vr, u.n_read, u.get_buf)
-
-        def write_op(u):
-            _, vr, buf, n, groups = set_plans[u.name]
-            return (u, u._set, u.slave.component, vr, n, buf, [(lo, hi, g, su.get_buf) for lo, hi, g, su in groups])
-
-        # Gauss-Seidel: along the instance order, read each source (once) before writing its consumer
-        gs_seq, done = [], set()
-        for u in order:
-            for su, _ in set_plans[u.name][0]:
-                if su.name not in done:
-                    done.add(su.name)
-                    if su.n_read:
-                        gs_seq.append((True, read_op(su)))
-            if set_plans[u.name][3]:
-                gs_seq.append((False, write_op(u)))
-            if u.name not in done:
-                done.add(u.name)
-                if u.n_read:
-                    gs_seq.append((True, read_op(u)))
-        # Jacobi: read everyone, then write everyone
-        jac_seq = ([(True, read_op(u)) for u in order if u.n_read]
-                   + [(False, write_op(u)) for u in order if set_plans[u.name][3]])
-        seq = jac_seq if jacobi else gs_seq
-        step_ops = [(u, u._step, u.slave.component) for u in order]
+        seq, step_ops = plan.seq, plan.step_ops
+        rec_plan = [(rd.view, dst, src) for rd, dst, src in plan.rec_plan]
 
         bar = None
         if progress:
@@ -398,6 +428,7 @@ class Master:
         t_wall = _time.perf_counter()
         row = 0
         t = t0
+        k = 0
         try:
             for k in range(n_steps + 1):
                 t = t0 + k * h
@@ -417,8 +448,8 @@ class Master:
                 if k % decimation == 0:
                     r = data[row]
                     r[0] = t
-                    for u, dst, src in rec_plan:
-                        r[dst] = u.get_view[src]
+                    for view, dst, src in rec_plan:
+                        r[dst] = view[src]
                     row += 1
                 if k == n_steps:
                     break

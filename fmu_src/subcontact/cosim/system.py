@@ -1,0 +1,356 @@
+"""Load-time checks and the Gauss-Seidel order of a system of FMI 2.0 co-simulation FMUs.
+
+Everything here reads each FMU's own ``modelDescription.xml`` (with fmpy), so third-party FMUs are
+checked and ordered by what they declare, not by our variable tables:
+
+* :func:`check_system` collects every problem of a system (instances, connections, start values,
+  recorded variables) and raises one :class:`InvalidSystem` listing them all, each naming the
+  component, the variable and what was expected: missing FMU or variable, wrong causality, type
+  mismatch, unit mismatch (units reduced to SI base exponents, factor and offset through the FMUs'
+  UnitDefinitions), an input with two sources, and unconnected inputs (listed with the start value
+  they would keep; allowed only when named in ``allow_unconnected`` or given a start value).
+* :func:`gauss_seidel_order` sorts the components from the connection graph and each output's declared
+  direct feedthrough (ModelStructure/Outputs ``dependencies``; a missing attribute means "depends on
+  every input", FMI 2.0 sec. 2.2.8). A connection marked ``delayed`` is read before its source's inputs
+  are set at t_k (the source's output with the input it held over the previous step), so it does not
+  constrain the order. A cycle left is an algebraic loop: an error naming it as a path of components
+  and variables. Ties are broken by the listed order (a deterministic Kahn sort).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Iterable, Mapping, Sequence
+
+__all__ = ["InvalidSystem", "ModelInfo", "model_info", "check_system", "gauss_seidel_order", "reduce_unit"]
+
+
+class InvalidSystem(ValueError):
+    """A system that cannot run as given; ``problems`` lists every problem found (one line each)."""
+
+    def __init__(self, problems: Sequence[str], where: str = ""):
+        self.problems = list(problems)
+        head = f"{where}: " if where else ""
+        if len(self.problems) == 1:
+            msg = head + self.problems[0]
+        else:
+            msg = head + f"{len(self.problems)} problems: " + "; ".join(
+                f"({i}) {p}" for i, p in enumerate(self.problems, 1))
+        super().__init__(msg)
+
+
+@dataclass(frozen=True)
+class ModelInfo:
+    """What the master needs from one FMU's modelDescription."""
+
+    path: str
+    sha256: str
+    md: Any                                   # fmpy ModelDescription
+    variables: Mapping[str, Any]              # name -> fmpy ModelVariable
+    feedthrough: Mapping[str, frozenset[str]]  # output name -> names of the inputs it depends on directly
+    units: Mapping[str, tuple | None]         # unit name -> reduced (exponents..., factor, offset) or None
+
+    def unit_of(self, name: str) -> str | None:
+        v = self.variables[name]
+        if v.unit:
+            return v.unit
+        dt = getattr(v, "declaredType", None)
+        return getattr(dt, "unit", None) or None
+
+
+_INFO: dict[str, ModelInfo] = {}
+
+
+def _digest(path: Path) -> str:
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def reduce_unit(base) -> tuple:
+    """(kg, m, s, A, K, mol, cd, rad, factor, offset) of an fmpy BaseUnit."""
+    return (base.kg, base.m, base.s, base.A, base.K, base.mol, base.cd, base.rad,
+            float(base.factor), float(base.offset))
+
+
+def model_info(path: str | Path) -> ModelInfo:
+    """Read (once per file content) an FMU's modelDescription. Raises InvalidSystem (one problem) when
+    the file is not a readable FMI 2.0 co-simulation FMU."""
+    from fmpy import read_model_description
+
+    p = Path(path)
+    if not p.is_file():
+        raise InvalidSystem([f"{p}: FMU file not found"])
+    digest = _digest(p)
+    if digest in _INFO:
+        return _INFO[digest]
+    try:
+        md = read_model_description(str(p))
+    except zipfile.BadZipFile:
+        raise InvalidSystem([f"{p}: not an FMU (not a zip archive)"]) from None
+    except Exception as exc:  # noqa: BLE001 - fmpy raises bare Exception / ValidationError / KeyError
+        detail = "; ".join(str(x) for x in getattr(exc, "problems", [])[:3]) or str(exc).strip()
+        raise InvalidSystem([f"{p}: cannot read modelDescription.xml: {' '.join(detail.split())}"]) from None
+    if md.fmiVersion != "2.0" or md.coSimulation is None:
+        kind = "co-simulation" if md.coSimulation is not None else "model exchange only"
+        raise InvalidSystem([f"{p}: FMI {md.fmiVersion} {kind}; the master runs FMI 2.0 co-simulation FMUs"])
+    variables = {v.name: v for v in md.modelVariables}
+    inputs = frozenset(v.name for v in md.modelVariables if v.causality == "input")
+    feed: dict[str, frozenset[str]] = {}
+    declared = {u.variable.name: u for u in (md.outputs or [])}
+    for v in md.modelVariables:
+        if v.causality != "output":
+            continue
+        u = declared.get(v.name)
+        if u is None or u.dependencies is None:
+            feed[v.name] = inputs          # FMI 2.0: no dependencies attribute = depends on all inputs
+        else:
+            feed[v.name] = frozenset(d.name for d in u.dependencies if d.causality == "input")
+    units = {u.name: (reduce_unit(u.baseUnit) if u.baseUnit is not None else None)
+             for u in (md.unitDefinitions or [])}
+    info = ModelInfo(str(p), digest, md, variables, feed, units)
+    _INFO[digest] = info
+    return info
+
+
+def _units_problem(src: str, su: str | None, si: ModelInfo, dst: str, du: str | None, di: ModelInfo) -> str | None:
+    if not su or not du or su == du:
+        return None                       # a variable without a unit: nothing to compare
+    rs, rd = si.units.get(su), di.units.get(du)
+    if rs is not None and rd is not None:
+        if rs == rd:
+            return None
+        return (f"unit mismatch: {src} is in '{su}', {dst} in '{du}' (different SI base units, factor or "
+                f"offset; the master does not convert units)")
+    return (f"unit mismatch: {src} is in '{su}', {dst} in '{du}' (no BaseUnit definition to show they are "
+            f"the same; the master does not convert units)")
+
+
+def _type_of_value(val) -> str:
+    if isinstance(val, bool):
+        return "Boolean"
+    if isinstance(val, int):
+        return "Integer"
+    if isinstance(val, float):
+        return "Real"
+    if isinstance(val, str):
+        return "String"
+    return type(val).__name__
+
+
+def _value_problem(where: str, var, val) -> str | None:
+    t = _type_of_value(val)
+    if var.type == "Real":
+        if t not in ("Real", "Integer"):
+            return f"{where}: is Real, got {val!r} ({t})"
+        if not math.isfinite(float(val)):
+            return f"{where}: must be a finite number, got {val!r}"
+    elif var.type == "Integer" and t != "Integer":
+        if not (t == "Real" and float(val).is_integer()):
+            return f"{where}: is Integer, got {val!r}"
+    elif var.type == "Boolean" and t != "Boolean":
+        return f"{where}: is Boolean, got {val!r}"
+    elif var.type == "String" and t != "String":
+        return f"{where}: is String, got {val!r}"
+    elif var.type == "Enumeration" and t != "Integer":
+        return f"{where}: is an Enumeration (an integer), got {val!r}"
+    return None
+
+
+def _start_text(var) -> str:
+    return "no start value" if var.start is None else f"start value {var.start}"
+
+
+def check_system(instances, connections, record=(), allow_unconnected: Iterable[str] = (),
+                 infos: Mapping[str, ModelInfo] | None = None) -> dict[str, ModelInfo]:
+    """Check a system; returns {instance name: ModelInfo}. Raises InvalidSystem listing every problem.
+
+    ``instances``: objects with ``name``, ``fmu``, ``start_values``; ``connections``: with ``src``,
+    ``dst`` ("instance.variable"); ``record``: (column, "instance.variable") pairs.
+    """
+    problems: list[str] = []
+    infos = dict(infos or {})
+    names: set[str] = set()
+    for inst in instances:
+        if not inst.name or "." in inst.name:
+            problems.append(f"component name {inst.name!r}: must be non-empty and contain no '.'")
+        if inst.name in names:
+            problems.append(f"component '{inst.name}': duplicate name")
+        names.add(inst.name)
+        if inst.name not in infos:
+            try:
+                infos[inst.name] = model_info(inst.fmu)
+            except InvalidSystem as exc:
+                problems.append(f"component '{inst.name}': {exc.problems[0]}")
+    sources: dict[str, str] = {}
+    for c in connections:
+        ends = []
+        for role, ref, want in (("source", c.src, "output"), ("target", c.dst, "input")):
+            inst, _, var = ref.partition(".")
+            if inst not in names:
+                problems.append(f"connection {c.src} -> {c.dst}: no component named '{inst}' "
+                                f"(components: {', '.join(sorted(names))})")
+                ends.append(None)
+                continue
+            if inst not in infos:
+                ends.append(None)       # its FMU could not be read: reported above
+                continue
+            info = infos[inst]
+            v = info.variables.get(var)
+            if v is None:
+                near = sorted(n for n in info.variables if n.split(".")[0] == var.split(".")[0])[:6]
+                hint = f"; similar: {', '.join(near)}" if near else ""
+                problems.append(f"connection {c.src} -> {c.dst}: component '{inst}' ({info.md.modelName}) has "
+                                f"no variable '{var}'{hint}")
+                ends.append(None)
+                continue
+            if v.causality != want:
+                problems.append(f"connection {c.src} -> {c.dst}: {ref} is {v.causality}, expected an {want} "
+                                f"as the connection's {role}")
+            ends.append((ref, v, info))
+        if c.dst in sources:
+            problems.append(f"connection {c.src} -> {c.dst}: {c.dst} already has the source {sources[c.dst]} "
+                            f"(an input takes one source)")
+        sources.setdefault(c.dst, c.src)
+        if None in ends:
+            continue
+        (sref, sv, si), (dref, dv, di) = ends
+        if sv.type != dv.type:
+            problems.append(f"connection {c.src} -> {c.dst}: type mismatch, {sref} is {sv.type} and {dref} "
+                            f"is {dv.type}")
+        elif sv.type != "Real":
+            problems.append(f"connection {c.src} -> {c.dst}: {sv.type} connections are not supported "
+                            f"(only Real)")
+        up = _units_problem(sref, si.unit_of(sv.name), si, dref, di.unit_of(dv.name), di)
+        if up:
+            problems.append(f"connection {c.src} -> {c.dst}: {up}")
+    for inst in instances:
+        info = infos.get(inst.name)
+        if info is None:
+            continue
+        for key, val in dict(inst.start_values).items():
+            where = f"component '{inst.name}': parameter '{key}'"
+            v = info.variables.get(key)
+            if v is None:
+                problems.append(f"{where}: {info.md.modelName} has no such variable")
+                continue
+            if v.causality not in ("parameter", "input"):
+                problems.append(f"{where}: is {v.causality}; only parameters and inputs take values")
+                continue
+            if v.variability == "constant":
+                problems.append(f"{where}: is a constant")
+                continue
+            p = _value_problem(where, v, val)
+            if p:
+                problems.append(p)
+    allowed = set(allow_unconnected)
+    loose = []
+    for inst in instances:
+        info = infos.get(inst.name)
+        if info is None:
+            continue
+        given = set(dict(inst.start_values))
+        for v in info.md.modelVariables:
+            ref = f"{inst.name}.{v.name}"
+            if v.causality == "input" and ref not in sources and v.name not in given and ref not in allowed \
+                    and f"{inst.name}.*" not in allowed:
+                loose.append(f"{ref} ({_start_text(v)})")
+    if loose:
+        problems.append(f"unconnected input(s), which would keep their start values: {', '.join(loose)}; "
+                        f"connect them, give them a value in the component's parameters, or allow them "
+                        f"(system.unconnected)")
+    for col, ref in record:
+        inst, _, var = ref.partition(".")
+        if inst not in names:
+            problems.append(f"record '{col}': no component named '{inst}'")
+        elif inst in infos:
+            v = infos[inst].variables.get(var)
+            if v is None:
+                problems.append(f"record '{col}': component '{inst}' has no variable '{var}'")
+            elif v.type != "Real":
+                problems.append(f"record '{col}': {ref} is {v.type}; only Real variables are recorded")
+    if problems:
+        raise InvalidSystem(problems)
+    return infos
+
+
+def _depends_text(info: ModelInfo, comp: str, out: str, inp: str | None) -> str:
+    deps = info.feedthrough.get(out, frozenset())
+    if inp and inp in deps:
+        return f"depends on {comp}.{inp}"
+    return f"depends on {comp}'s inputs"
+
+
+def gauss_seidel_order(instances, connections, infos: Mapping[str, ModelInfo]) -> list[str]:
+    """Component names in Gauss-Seidel order; raises InvalidSystem naming an algebraic loop."""
+    names = [i.name for i in instances]
+    index = {n: k for k, n in enumerate(names)}
+    connected_inputs: dict[str, set[str]] = {n: set() for n in names}
+    for c in connections:
+        di, _, dv = c.dst.partition(".")
+        connected_inputs[di].add(dv)
+    # edge a -> b: a non-delayed connection a.y -> b.u whose y depends directly on a connected input of a
+    edges: dict[str, dict[str, list]] = {n: {} for n in names}
+    for c in connections:
+        if getattr(c, "delayed", False):
+            continue
+        si, _, sv = c.src.partition(".")
+        di, _, dv = c.dst.partition(".")
+        if infos[si].feedthrough.get(sv, frozenset()) & connected_inputs[si]:
+            edges[si].setdefault(di, []).append(c)
+    indeg = {n: 0 for n in names}
+    for a in names:
+        for b in edges[a]:
+            indeg[b] += 1
+    ready = sorted((n for n in names if indeg[n] == 0), key=index.__getitem__)
+    order: list[str] = []
+    while ready:
+        n = ready.pop(0)
+        order.append(n)
+        for b in edges[n]:
+            indeg[b] -= 1
+            if indeg[b] == 0:
+                ready.append(b)
+                ready.sort(key=index.__getitem__)
+    if len(order) == len(names):
+        return order
+    left = [n for n in names if n not in order]
+    raise InvalidSystem([_loop_message(left, edges, infos)])
+
+
+def _loop_message(left: list[str], edges, infos) -> str:
+    """Name one cycle among the components left by the sort, as a path of components and variables."""
+    rest = set(left)
+    path = [left[0]]
+    seen = {left[0]: 0}
+    while True:
+        nxt = sorted((b for b in edges[path[-1]] if b in rest), key=left.index)[0]
+        if nxt in seen:
+            cyc = path[seen[nxt]:] + [nxt]
+            break
+        seen[nxt] = len(path)
+        path.append(nxt)
+    steps = []
+    prev_input: str | None = None
+    # pick, for each edge, a connection whose source output depends on the input the previous edge reached
+    chosen = []
+    for a, b in zip(cyc, cyc[1:]):
+        cands = edges[a][b]
+        pick = cands[0]
+        if prev_input is not None:
+            for c in cands:
+                if prev_input in infos[a].feedthrough.get(c.src.partition(".")[2], ()):
+                    pick = c
+                    break
+        chosen.append(pick)
+        prev_input = pick.dst.partition(".")[2]
+    for k, c in enumerate(chosen):
+        a, _, out = c.src.partition(".")
+        prev = chosen[k - 1].dst.partition(".")[2]
+        steps.append(f"{c.src} ({_depends_text(infos[a], a, out, prev)}) -> {c.dst}")
+    comps = " -> ".join(cyc)
+    return (f"algebraic loop {comps}: {'; '.join(steps)}. Under Gauss-Seidel every output with direct "
+            f"feedthrough must be computed before its consumer; mark one connection of the loop "
+            f"delayed = true (read before its source's inputs are set at each step) or use the Jacobi algorithm")
