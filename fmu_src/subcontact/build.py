@@ -44,7 +44,9 @@ class BuildError(RuntimeError):
 
 
 def repo_root() -> Path:
-    return PKG_DIR.parent.parent
+    """The folder holding the FMU shells: the repository, or the installed package data (resources.py)."""
+    from .resources import data_root
+    return data_root()
 
 
 @dataclass(frozen=True)
@@ -80,8 +82,11 @@ def _bundle_files():
 def source_digest() -> str:
     """SHA-256 (hex, 12 chars) of the bundled sources and the four shells."""
     h = hashlib.sha256()
-    for p in list(_bundle_files()) + [d.script_path for d in FMUS]:
-        h.update(str(p.relative_to(repo_root())).encode())
+    # paths relative to the package and to the shells' root: the same digest from a source checkout and
+    # from an installed wheel (whose shells live under subcontact/_data/)
+    for rel, p in ([(f"fmu_src/subcontact/{q.relative_to(PKG_DIR).as_posix()}", q) for q in _bundle_files()]
+                   + [(d.script, d.script_path) for d in FMUS]):
+        h.update(rel.encode())
         h.update(p.read_bytes())
     return h.hexdigest()[:12]
 
@@ -200,7 +205,7 @@ def postprocess_model_description(xml: bytes, variables, fmu: FmuDef, digest: st
         old = root.find(tag)
         if old is not None:
             root.remove(old)
-    units = sorted({v.unit for v in variables if v.type == "Real"})
+    units = sorted({v.unit for v in variables if v.type == "Real" and v.unit})   # no unit: a user's unknown
     ud = etree.Element("UnitDefinitions")
     for u in units:
         el = etree.SubElement(ud, "Unit", name=u)
@@ -220,7 +225,7 @@ def postprocess_model_description(xml: bytes, variables, fmu: FmuDef, digest: st
         typ = sv.find(v.type)
         if typ is None:
             raise BuildError(f"{fmu.model}: variable {v.name} is not of type {v.type}")
-        if v.type == "Real":
+        if v.type == "Real" and v.unit:
             typ.set("unit", v.unit)
         if v.min is not None:
             typ.set("min", _fmt(v.min) if v.type == "Real" else str(int(v.min)))

@@ -35,9 +35,10 @@ class _Usage(Exception):
 def _scenario(a):
     """The scenario of a command (``a.scenario`` with ``a.set`` overrides), with its --run and --stop
     options checked against it; raises _Usage."""
+    from .resources import scenario_path
     from .scenario import ScenarioError, load_scenario
     try:
-        scen = load_scenario(a.scenario, overrides=a.set)
+        scen = load_scenario(scenario_path(a.scenario), overrides=a.set)
     except ScenarioError as exc:
         raise _Usage(str(exc)) from None
     run = getattr(a, "run", None)
@@ -94,6 +95,22 @@ def _cmd_validate(a) -> int:
     from .build import FMUS, fmu_platform_problems
     from .runner import ensure_fmus
 
+    if a.paths:                     # any FMU, optionally against a role's contract (docs/interfaces.md)
+        from .userfmu import validate_fmu_file
+        bad = 0
+        for path in a.paths:
+            if not Path(path).is_file():
+                return _fail(2, f"{path}: FMU file not found")
+            problems = validate_fmu_file(path, a.role)
+            role = f" (role {a.role})" if a.role else ""
+            print(f"{path}{role}: {'OK' if not problems else str(len(problems)) + ' problem(s)'}")
+            for pr in problems:
+                print(f"  {pr}")
+            bad += len(problems)
+        return 1 if bad else 0
+    if a.role:
+        return _fail(2, "--role needs an FMU to check: subcontact validate PATH.fmu --role controller")
+
     # validate what the user points at as it is; build the default directory when needed
     fmu_dir = Path(a.fmus) if a.fmus else ensure_fmus(None)
     bad = 0
@@ -107,17 +124,33 @@ def _cmd_validate(a) -> int:
     return 1 if bad else 0
 
 
+def _cmd_build_fmu(a) -> int:
+    from .userfmu import UserFmuError, build_user_fmu
+    try:
+        path, problems = build_user_fmu(a.script, a.out, role=a.role, overwrite=a.overwrite,
+                                        project_files=a.file)
+    except UserFmuError as exc:
+        return _fail(2, str(exc))
+    role = f", role {a.role}" if a.role else ""
+    print(f"{path}: {'valid (fmpy: 0 problems' + role + ')' if not problems else str(len(problems)) + ' problem(s)'}")
+    for pr in problems:
+        print(f"  {pr}")
+    return 1 if problems else 0
+
+
 def _cmd_list(a) -> int:
-    from .build import FMUS, repo_root
+    from .build import FMUS
+    from .resources import data_root, shipped_scenarios
     from .scenario import ScenarioError, load_scenario
 
-    print("scenarios:")
-    for p in sorted((repo_root() / "scenarios").glob("*.toml")):
+    print("scenarios (run one by name: subcontact run NAME):")
+    for p in shipped_scenarios():
         try:
             s = load_scenario(p)
-            print(f"  {p.relative_to(repo_root())}: {s.description}")
+            print(f"  {p.stem}: {s.description}")
         except ScenarioError as exc:
-            print(f"  {p.relative_to(repo_root())}: INVALID: {exc}")
+            print(f"  {p.stem}: INVALID: {exc}")
+    print(f"  (files in {data_root() / 'scenarios'})")
     print("FMUs:")
     for d in FMUS:
         print(f"  {d.model} ({d.script})")
@@ -200,6 +233,8 @@ def _cmd_bench(a) -> int:
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="subcontact", description="Co-simulate an underwater vehicle in contact with a wall "
                 "(Olguin-Diaz & Parra-Vega) from scenario files, with FMI 2.0 FMUs.")
+    from . import __version__
+    p.add_argument("--version", action="version", version=f"subcontact {__version__}")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
     b = sub.add_parser("build", help="build the four FMUs from the sources")
     b.add_argument("--out", default="build/fmus", help="output directory (default: build/fmus)")
@@ -207,7 +242,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="do not compile the hot modules with Cython (same results, about 2x slower)")
     b.set_defaults(func=_cmd_build)
     r = sub.add_parser("run", help="co-simulate a scenario file and write results and figures")
-    r.add_argument("scenario", help="scenario TOML file, e.g. scenarios/paper_setpoint.toml")
+    r.add_argument("scenario", help="scenario TOML file (e.g. my_study.toml) or the name of a shipped scenario "
+                   "(e.g. paper_setpoint; see subcontact list)")
     r.add_argument("--out", help="results directory (default: results/<scenario name>)")
     r.add_argument("--quiet", action="store_true", help="no progress bar and no summary table")
     r.add_argument("--stop", type=float, help="stop earlier than the scenario's experiment.stop (s)")
@@ -217,9 +253,21 @@ def build_parser() -> argparse.ArgumentParser:
                    help="override a scenario value, KEY=VALUE with a TOML value (repeatable), e.g. "
                    "--set experiment.step=1e-4 --set runs.0.gains.k_d=150 --set 'experiment.algorithm=\"jacobi\"'")
     r.set_defaults(func=_cmd_run)
-    v = sub.add_parser("validate", help="validate the built FMUs with fmpy")
+    v = sub.add_parser("validate", help="validate FMUs with fmpy (ours, or the given files) and check a role contract")
+    v.add_argument("paths", nargs="*", metavar="PATH.fmu", help="FMU files to validate (default: our four FMUs)")
+    v.add_argument("--role", choices=("plant", "controller", "reference"),
+                   help="also check each FMU against this role's contract (docs/interfaces.md)")
     v.add_argument("--fmus", help="directory of built FMUs (default: build/fmus)")
     v.set_defaults(func=_cmd_validate)
+    bf = sub.add_parser("build-fmu", help="build your own pythonfmu script into a valid FMU (units, dependencies, "
+                        "InitialUnknowns) and check it against a role contract")
+    bf.add_argument("script", help="pythonfmu script, e.g. examples/controller_template/pdpi_controller.py")
+    bf.add_argument("--role", choices=("plant", "controller", "reference"),
+                    help="the role it is made for (units from its contract; contract checked)")
+    bf.add_argument("--out", default=".", help="output directory (default: the current directory)")
+    bf.add_argument("--file", action="append", default=[], help="extra file or folder bundled in resources/")
+    bf.add_argument("--overwrite", action="store_true", help="replace an existing <Model>.fmu in --out")
+    bf.set_defaults(func=_cmd_build_fmu)
     ls = sub.add_parser("list", help="list the shipped scenarios and FMUs")
     ls.set_defaults(func=_cmd_list)
     pl = sub.add_parser("plot", help="(re)draw the figures of a results directory")

@@ -20,7 +20,7 @@ import numpy as np
 
 from . import __version__
 from .accel import compiled_modules_in_fmu
-from .build import FMUS, build_all, fmu_platform_problems, repo_root, source_digest
+from .build import FMUS, build_all, fmu_platform_problems, source_digest
 from .cosim.master import Connection, Instance, Master, MasterError
 from .cosim.system import InvalidSystem
 from .fmu_glue.specs import (ALGORITHM_CODES, CONTACT_MODE_CODES, PROFILE_CODES, Q_NAMES, REFERENCE_CHANNELS,
@@ -33,7 +33,8 @@ __all__ = ["run_scenario", "ensure_fmus", "closed_loop", "run_system", "RunSyste
 
 
 def default_fmu_dir() -> Path:
-    return repo_root() / "build" / "fmus"
+    from .resources import default_fmu_dir as _default
+    return _default()
 
 
 def ensure_fmus(fmu_dir: Path | None = None, quiet: bool = True) -> Path:

@@ -11,7 +11,6 @@ import math
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
-from types import MappingProxyType
 from typing import Any, Mapping
 
 from .core.contact import CONTACT_MODES, Wall, WallError
@@ -21,7 +20,8 @@ from .core.stability import force_loop_bound
 from .core.vehicle import VehicleError, VehicleParams, load_vehicle
 from .timegrid import whole_steps
 
-__all__ = ["Scenario", "RunSpec", "ScenarioError", "load_scenario", "CONTROLLERS", "ComponentSpec",
+__all__ = ["Scenario", "RunSpec", "ScenarioError", "load_scenario", "scenario_from_data", "apply_overrides_dict",
+           "CONTROLLERS", "ComponentSpec",
            "ConnectionSpec", "SystemSpec", "BUILTIN_FMUS", "ROLES", "default_system"]
 
 CONTROLLERS = {"sliding_pd": "SlidingPDController", "pd": "PDController"}
@@ -50,7 +50,7 @@ class ComponentSpec:
     name: str
     fmu: str
     role: str | None = None
-    parameters: Mapping[str, Any] = field(default_factory=lambda: MappingProxyType({}))
+    parameters: Mapping[str, Any] = field(default_factory=dict)   # a plain dict: Scenario objects pickle
 
     @property
     def builtin(self) -> bool:
@@ -135,6 +135,18 @@ class Scenario:
     overrides: tuple = ()
     raw: dict = field(default_factory=dict, compare=False)
     system: SystemSpec | None = None     # None: the default system (systems/paper_loop.toml)
+
+    def __post_init__(self):
+        if not getattr(_BUILDING, "active", False):
+            raise TypeError("a Scenario is made by load_scenario, scenario_from_data or Scenario.with_overrides "
+                            "(which validate it); dataclasses.replace or Scenario(...) would bypass the checks")
+
+    def with_overrides(self, overrides: Mapping[str, Any]) -> "Scenario":
+        """A new scenario with ``{"experiment.step": 1e-4, "runs.0.gains.k_d": 150.0}`` applied to this
+        one's data, validated like a file (ScenarioError naming the key otherwise)."""
+        data = apply_overrides_dict(self.raw, overrides)
+        items = tuple(f"{k}={v!r}" for k, v in overrides.items())
+        return scenario_from_data(data, self.path, tuple(self.overrides) + items)
 
     def system_of(self, run: "RunSpec") -> SystemSpec:
         """The system one run co-simulates: the scenario's (or the default) with the run's replacements."""
@@ -282,7 +294,7 @@ def _component(rd: "_Reader", d, where: str, base: Path) -> ComponentSpec:
     if role is not None and role not in ROLES:
         raise rd.err(f"{where}.role", f"must be one of {', '.join(ROLES)}, got {role!r}")
     params = _flat_parameters(rd, d.get("parameters", {}), f"{where}.parameters")
-    return ComponentSpec(name, _fmu_ref(rd, d, where, base), role, MappingProxyType(params))
+    return ComponentSpec(name, _fmu_ref(rd, d, where, base), role, dict(params))
 
 
 def _system(rd: "_Reader", d: dict, where: str, base: Path, source: str) -> SystemSpec:
@@ -374,6 +386,48 @@ def _scenario_system(rd: "_Reader", data: dict, base: Path) -> SystemSpec | None
     return _system(rd, st, "system", base, "inline")
 
 
+def apply_overrides_dict(data: dict, overrides: Mapping[str, Any], source: str = "overrides") -> dict:
+    """``{"experiment.step": 1e-4, "runs.0.gains.k_d": 150.0}`` applied to a copy of scenario data (the
+    same dotted keys as ``--set``; values are Python values). Validate the result with scenario_from_data."""
+    import copy
+    if not isinstance(overrides, Mapping):
+        raise ScenarioError(f"{source}: must be a dict of dotted key -> value, got {type(overrides).__name__}")
+    data = copy.deepcopy(dict(data))
+    for key, value in overrides.items():
+        if not isinstance(key, str) or not key:
+            raise ScenarioError(f"{source}: keys must be dotted strings such as 'experiment.step', got {key!r}")
+        _set_path(data, key, copy.deepcopy(value), f"{source} {key!r}")
+    return data
+
+
+def _set_path(data: dict, key: str, value, label: str):
+    node = data
+    parts = key.split(".")
+    for i, part in enumerate(parts):
+        last = i == len(parts) - 1
+        where = ".".join(parts[: i + 1])
+        if isinstance(node, list):
+            if not part.isdigit() or int(part) >= len(node):
+                raise ScenarioError(f"{label}: '{where}': index {part!r} is not one of 0..{len(node) - 1}")
+            if last:
+                node[int(part)] = value
+            else:
+                node = node[int(part)]
+        elif isinstance(node, dict):
+            if last:
+                node[part] = value
+            else:
+                node = node.setdefault(part, {})
+        else:
+            raise ScenarioError(f"{label}: '{'.'.join(parts[:i])}' is a value, not a table")
+
+
+import threading as _threading  # noqa: E402
+
+#: set while the loader constructs a Scenario (Scenario.__post_init__ refuses construction otherwise)
+_BUILDING = _threading.local()
+
+
 def apply_overrides(data: dict, overrides, source: str = "--set") -> dict:
     """Apply ``KEY=VALUE`` overrides to parsed scenario data (a copy is returned).
 
@@ -436,9 +490,19 @@ def load_scenario(path: str | Path, fmu_check=None, overrides=()) -> Scenario:
         raise ScenarioError(f"{path}: cannot read: {exc.strerror}") from None
     if set_values:
         data = apply_overrides(data, set_values)
+    return scenario_from_data(data, path, set_values)
+
+
+def scenario_from_data(data: Mapping[str, Any], path: str | Path, set_values: tuple = ()) -> Scenario:
+    """Validate parsed scenario data (a dict shaped like the TOML file); ``path`` names it in messages
+    and is the base of relative paths (vehicle files, FMUs). Raises ScenarioError."""
+    path = Path(path)
+    rd = _Reader(path)
+    if not isinstance(data, dict):
+        raise ScenarioError(f"{path}: a scenario must be a table (dict), got {type(data).__name__}")
     rd.no_unknown(data, "", _TOP)
     sc = rd.table(data, "scenario", {"name", "description"})
-    name = rd.string(sc, "name", "scenario", default=path.stem)
+    name = rd.string(sc, "name", "scenario", default=path.stem if path.suffix == ".toml" else "scenario")
     if not name or not name.replace("_", "").replace("-", "").replace(".", "").isalnum() or name.startswith("."):
         raise rd.err("scenario.name", f"must be letters, digits, '_', '-' or '.' (it names the results "
                                       f"directory), got {name!r}")
@@ -598,11 +662,15 @@ def load_scenario(path: str | Path, fmu_check=None, overrides=()) -> Scenario:
             raise rd.err("initial.position", f"the bilateral wall (the paper's constraint, always active) needs "
                                              f"the vehicle on it: varphi(q0) = {phi:.6g} m, varphi_dot = "
                                              f"{phid:.6g} m/s; start on the wall or use wall.mode = \"unilateral\"")
-    scen = Scenario(path=path, name=name, description=description, start=start, stop=stop, step=step,
-                    algorithm=algorithm, decimation=dec, allow_unstable_step=allow, vehicle=veh,
-                    vehicle_preset=preset, vehicle_overrides=dict(overrides), wall=wall, q0=q0, v0=v0,
-                    reference=reference, runs=tuple(runs), transient=transient, figures=figures,
-                    overrides=set_values, raw=data, system=system)
+    _BUILDING.active = True
+    try:
+        scen = Scenario(path=path, name=name, description=description, start=start, stop=stop, step=step,
+                        algorithm=algorithm, decimation=dec, allow_unstable_step=allow, vehicle=veh,
+                        vehicle_preset=preset, vehicle_overrides=dict(overrides), wall=wall, q0=q0, v0=v0,
+                        reference=reference, runs=tuple(runs), transient=transient, figures=figures,
+                        overrides=set_values, raw=data, system=system)
+    finally:
+        _BUILDING.active = False
     check_step(scen)
     return scen
 
@@ -647,7 +715,7 @@ def _role_component(rd: _Reader, d, where: str, base: Path, role: str) -> Compon
         raise rd.err(where, f"must be a table like {{ fmu = \"my/{role.title()}.fmu\", parameters = {{ ... }} }}")
     rd.no_unknown(d, where, {"fmu", "parameters"})
     params = _flat_parameters(rd, d.get("parameters", {}), f"{where}.parameters")
-    return ComponentSpec(role, _fmu_ref(rd, d, where, base), role, MappingProxyType(params))
+    return ComponentSpec(role, _fmu_ref(rd, d, where, base), role, dict(params))
 
 
 def force_bound(scen: Scenario, run: RunSpec):

@@ -1,0 +1,161 @@
+"""The Python API: run a scenario and get the results back as data.
+
+    import subcontact
+    res = subcontact.run("paper_setpoint", overrides={"experiment.stop": 1.0})
+    df = res["sliding_pd"].data            # pandas DataFrame indexed by time [s]
+    df.attrs["units"]["lambda"]            # 'N'
+    res["sliding_pd"].summary["final_error"]["lambda"]
+    again = subcontact.load_results("results/paper_setpoint")
+
+Scenarios come from a file, a shipped scenario's name, a dict shaped like the TOML file
+(:func:`scenario_from_dict`) or a loaded :class:`~subcontact.scenario.Scenario`; overrides are a dict
+of the dotted keys ``--set`` takes. Every change is validated like a file (ScenarioError naming the key).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, Mapping, Union
+
+from .scenario import Scenario, ScenarioError, load_scenario, scenario_from_data
+
+if TYPE_CHECKING:
+    import pandas as pd
+
+__all__ = ["run", "load_results", "scenario_from_dict", "load", "Results", "RunResult", "ScenarioLike"]
+
+#: what ``run`` accepts as a scenario
+ScenarioLike = Union[str, "os.PathLike[str]", Mapping[str, Any], Scenario]
+
+
+@dataclass(frozen=True)
+class RunResult:
+    """One run: ``data`` (DataFrame indexed by ``time`` [s], one column per recorded signal, units in
+    ``data.attrs["units"]``), its ``summary`` (summary.json's entry) and ``units`` (column -> unit)."""
+
+    name: str
+    data: "pd.DataFrame"
+    summary: dict[str, Any]
+    units: dict[str, str]
+    label: str = ""
+
+    def unit(self, column: str) -> str:
+        return self.units.get(column, "")
+
+
+@dataclass(frozen=True)
+class Results:
+    """The results of one scenario: ``runs`` by name, the whole ``metadata`` (metadata.json) and the
+    directory they were read from (None when ``run`` wrote them to a temporary directory)."""
+
+    runs: dict[str, RunResult]
+    metadata: dict[str, Any]
+    directory: Path | None = None
+    summary: dict[str, dict[str, Any]] = field(default_factory=dict)
+
+    def __getitem__(self, run: str) -> RunResult:
+        try:
+            return self.runs[run]
+        except KeyError:
+            raise KeyError(f"no run {run!r}; runs: {', '.join(self.runs)}") from None
+
+    def __iter__(self):
+        return iter(self.runs.values())
+
+    def __len__(self) -> int:
+        return len(self.runs)
+
+
+def scenario_from_dict(data: Mapping[str, Any], base_dir: str | os.PathLike[str] = ".") -> Scenario:
+    """A scenario from a dict shaped like the TOML file (``{"experiment": {"stop": 1.0, "step": 5e-5},
+    "runs": [{"controller": "sliding_pd"}], ...}``), validated like a file. Relative paths (vehicle
+    files, FMUs) are taken from ``base_dir``."""
+    import copy
+    if not isinstance(data, Mapping):
+        raise ScenarioError(f"a scenario must be a dict, got {type(data).__name__}")
+    return scenario_from_data(copy.deepcopy(dict(data)), Path(base_dir).resolve() / "<dict>")
+
+
+def load(scenario: ScenarioLike, overrides: Mapping[str, Any] | None = None) -> Scenario:
+    """The validated scenario of ``scenario`` (see run) with ``overrides`` applied."""
+    from .resources import scenario_path
+    if isinstance(scenario, Scenario):
+        scen = scenario
+    elif isinstance(scenario, Mapping):
+        scen = scenario_from_dict(scenario)
+    elif isinstance(scenario, (str, os.PathLike)):
+        scen = load_scenario(scenario_path(scenario))
+    else:
+        raise ScenarioError(f"scenario must be a path, a shipped scenario's name, a dict or a Scenario, "
+                            f"got {type(scenario).__name__}")
+    if overrides:
+        scen = scen.with_overrides(overrides)
+    return scen
+
+
+def run(scenario: ScenarioLike, overrides: Mapping[str, Any] | None = None,
+        out: str | os.PathLike[str] | None = None, *, fmu_dir: str | os.PathLike[str] | None = None,
+        stop: float | None = None, figures: bool = False, quiet: bool = True) -> Results:
+    """Co-simulate every run of a scenario and return the results.
+
+    ``out``: a results directory to write (CSV per run, summary.json, metadata.json, published
+    all-or-nothing as by ``subcontact run``); None: a temporary directory, removed after reading.
+    ``stop`` ends the runs earlier than the scenario. Raises ScenarioError (bad scenario or override),
+    InvalidSystem (a system that cannot run: names component and variable) or MasterError (a run failed).
+    """
+    from .runner import run_scenario
+
+    scen = load(scenario, overrides)
+    if stop is not None and not (scen.start < stop <= scen.stop):
+        raise ScenarioError(f"stop = {stop}: must be in ({scen.start}, {scen.stop}]")
+    tmp = None
+    if out is None:
+        tmp = Path(tempfile.mkdtemp(prefix="subcontact-run-"))
+        target = tmp / scen.name
+    else:
+        target = Path(out)
+    try:
+        run_scenario(scen, target, fmu_dir=Path(fmu_dir) if fmu_dir is not None else None, quiet=quiet,
+                     stop=stop, figures=figures)
+        res = load_results(target)
+    finally:
+        if tmp is not None:
+            shutil.rmtree(tmp, ignore_errors=True)
+    if tmp is not None:
+        res = Results(res.runs, res.metadata, None, res.summary)
+    return res
+
+
+def load_results(directory: str | os.PathLike[str]) -> Results:
+    """Read a results directory (written by ``subcontact run`` or :func:`run`) back as data."""
+    import pandas as pd
+
+    d = Path(directory)
+    try:
+        meta = json.loads((d / "metadata.json").read_text())
+        summary = json.loads((d / "summary.json").read_text())
+    except FileNotFoundError as exc:
+        raise FileNotFoundError(f"{d}: not a results directory ({Path(exc.filename).name} missing)") from None
+    except ValueError as exc:
+        raise ValueError(f"{d}: damaged results: {exc}") from None
+    units = dict(meta.get("units", {}))
+    runs = {}
+    for spec in meta["scenario"]["runs"]:
+        name = spec["name"]
+        path = d / f"{name}.csv"
+        # the CSV's 17 significant digits must read back to the same doubles: pandas >= 3 parses exactly by
+        # default (and deprecates the option); pandas 2 needs float_precision="round_trip"
+        kw = {} if int(pd.__version__.split(".")[0]) >= 3 else {"float_precision": "round_trip"}
+        df = pd.read_csv(path, **kw).set_index("time")
+        run_units = {c: units.get(c, "") for c in df.columns}
+        df.attrs["units"] = dict(run_units)
+        df.attrs["time_unit"] = "s"
+        df.attrs["run"] = name
+        df.attrs["scenario"] = meta["scenario"]["name"]
+        runs[name] = RunResult(name, df, summary.get(name, {}), run_units, spec.get("label", name))
+    return Results(runs, meta, d, summary)
