@@ -128,3 +128,59 @@ def test_unbroken_paper_loop_exit_2(tmp_path, fmus, capsys):  # noqa: F811
     assert "algebraic loop controller -> plant -> controller" in err, err
     assert "plant.lambda (depends on plant.u." in err and "-> controller.lambda" in err, err
     assert len(err.strip().splitlines()) == 1
+
+
+def test_build_fmu_makes_the_template_valid_and_checks_the_role(tmp_path, pdpi_fmu, capsys):
+    """pythonfmu alone gives an FMU that fmpy's validation rejects (no InitialUnknowns); build-fmu's
+    post-processing makes it valid with zero problems, with the contract's units; validate --role
+    reports a role mismatch; an existing output file is never overwritten."""
+    from fmpy import read_model_description
+    from fmpy.validation import validate_fmu
+
+    from subcontact import cli
+    assert validate_fmu(str(pdpi_fmu)), "expected the plain pythonfmu FMU to have validation problems"
+    script = tmp_path / "pdpi_controller.py"
+    shutil.copyfile(TEMPLATE, script)
+    out = tmp_path / "out"
+    rc = cli.main(["build-fmu", str(script), "--role", "controller", "--out", str(out)])
+    text = capsys.readouterr().out
+    assert rc == 0 and "valid (fmpy: 0 problems, role controller)" in text, text
+    fmu = out / "PDPIController.fmu"
+    assert validate_fmu(str(fmu)) == []
+    md = read_model_description(str(fmu))
+    units = {v.name: v.unit for v in md.modelVariables}
+    assert units["u.X"] == "N" and units["u.M"] == "N.m" and units["q.theta"] == "rad" and units["k_f"] is None
+    deps = {u.variable.name: {d.name for d in u.dependencies} for u in md.outputs}
+    assert "lambda" in deps["u.X"] and len(deps["u.X"]) == 26      # every input (26), declared explicitly
+    before = fmu.read_bytes()
+    rc = cli.main(["build-fmu", str(script), "--out", str(out)])
+    err = capsys.readouterr().err
+    assert rc == 2 and "exists; not overwriting" in err and fmu.read_bytes() == before
+    rc = cli.main(["validate", str(fmu), "--role", "plant"])
+    text = capsys.readouterr().out
+    assert rc == 1 and "role plant: u.X: is output, the plant role expects an input" in text, text
+    rc = cli.main(["validate", str(fmu), "--role", "controller"])
+    assert rc == 0 and ": OK" in capsys.readouterr().out
+    rc = cli.main(["validate", str(tmp_path / "nope.fmu")])
+    assert rc == 2 and "FMU file not found" in capsys.readouterr().err
+
+
+def test_readme_plug_in_walkthrough(tmp_path, fmus):  # noqa: F811
+    """The README's plug-in commands, as a user types them in an empty directory."""
+    readme = (REPO / "README.md").read_text()
+    block = readme.split("**Plug in your own FMU**", 1)[1].split("```sh", 1)[1].split("```", 1)[0]
+    cmds = [ln.split("#")[0].strip() for ln in block.strip().splitlines()]
+    assert cmds[0].startswith("cp examples/controller_template/pdpi_controller.py")
+    shutil.copyfile(TEMPLATE, tmp_path / "pdpi_controller.py")
+    shutil.copyfile(REPO / "examples" / "pdpi_scenario.toml", tmp_path / "pdpi_scenario.toml")
+    exe = Path(sys.executable).parent / "subcontact"
+    for cmd in cmds:
+        if cmd.startswith("cp "):
+            continue
+        args = cmd.split()[1:]
+        if args[0] == "run":
+            args = args[:2] + ["--stop", "0.05", "--quiet", "--no-figures", "--fmus", str(fmus.dir)]
+        r = subprocess.run([str(exe), *args], cwd=tmp_path, capture_output=True, text=True, timeout=600)
+        assert r.returncode == 0, (cmd, r.stdout, r.stderr)
+    data = np.genfromtxt(tmp_path / "results" / "pdpi_setpoint" / "pdpi.csv", delimiter=",", names=True)
+    assert len(data) == 51 and np.max(np.abs(data["qx"] - 2.0)) < 1e-6

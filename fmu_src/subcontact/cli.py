@@ -38,7 +38,19 @@ def _scenario(a):
     from .resources import scenario_path
     from .scenario import ScenarioError, load_scenario
     try:
-        scen = load_scenario(scenario_path(a.scenario), overrides=a.set)
+        if str(a.scenario).endswith(".ssp"):          # an SSP archive: its system, in our master
+            import atexit
+            import shutil
+            import tempfile
+
+            from .ssp import ssp_scenario
+            work = tempfile.mkdtemp(prefix="subcontact-ssp-")
+            atexit.register(shutil.rmtree, work, True)
+            scen = ssp_scenario(a.scenario, work, scenario=getattr(a, "with_scenario", None), overrides=a.set)
+        else:
+            if getattr(a, "with_scenario", None):
+                raise _Usage("--scenario is for running an SSP archive: subcontact run SYSTEM.ssp --scenario FILE")
+            scen = load_scenario(scenario_path(a.scenario), overrides=a.set)
     except ScenarioError as exc:
         raise _Usage(str(exc)) from None
     run = getattr(a, "run", None)
@@ -242,8 +254,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help="do not compile the hot modules with Cython (same results, about 2x slower)")
     b.set_defaults(func=_cmd_build)
     r = sub.add_parser("run", help="co-simulate a scenario file and write results and figures")
-    r.add_argument("scenario", help="scenario TOML file (e.g. my_study.toml) or the name of a shipped scenario "
-                   "(e.g. paper_setpoint; see subcontact list)")
+    r.add_argument("scenario", help="scenario TOML file (e.g. my_study.toml), the name of a shipped scenario "
+                   "(e.g. paper_setpoint; see subcontact list) or an SSP 1.0 archive (SYSTEM.ssp)")
+    r.add_argument("--scenario", dest="with_scenario", metavar="FILE",
+                   help="with SYSTEM.ssp: a scenario adding what SSP does not carry (algorithm, decimation, "
+                   "vehicle, wall, initial values, references, outputs)")
     r.add_argument("--out", help="results directory (default: results/<scenario name>)")
     r.add_argument("--quiet", action="store_true", help="no progress bar and no summary table")
     r.add_argument("--stop", type=float, help="stop earlier than the scenario's experiment.stop (s)")

@@ -287,6 +287,13 @@ def _settling_time(t, e, band):
 def summarize(columns, data, transient: float) -> dict:
     """Final errors, 2% settling times, max |lambda~| after the transient, RMS errors."""
     col = {c: data[:, i] for i, c in enumerate(columns)}
+    need = [f"q.{n}" for n in Q_NAMES] + [f"q_d.{n}" for n in Q_NAMES] + ["lambda", "lambda_d"]
+    missing = [c for c in need if c not in col]
+    if missing:
+        # a system without the plant and reference roles (e.g. an SSP without role annotations)
+        return {"final_error": {}, "settling_time_2pct": {}, "rms_error": {}, "transient": transient,
+                "note": f"no tracking summary: the recorded signals lack {', '.join(missing[:4])}"
+                        f"{' ...' if len(missing) > 4 else ''} (components with the plant and reference roles)"}
     t = col["time"]
     after = t >= t[0] + transient
     out = {"final_error": {}, "settling_time_2pct": {}, "rms_error": {}}
@@ -388,7 +395,8 @@ def run_scenario(scen: Scenario, out_dir: Path, fmu_dir: Path | None = None, qui
         meta = {"units": units, "scenario": scen.resolved(), "stop_used": t_stop,
                 "transient_used": transient, "versions": _versions(), "fmus": fmus_used, "files": files}
         write_json_atomic(stage / "metadata.json", meta)
-        if (scen.figures if figures is None else figures):
+        plottable = not any("note" in s for s in summaries.values())   # the figures need the roles' signals
+        if (scen.figures if figures is None else figures) and plottable:
             from .plots import plot_results
             plot_results(stage)
         _publish(stage, out_dir)
@@ -422,6 +430,10 @@ def format_summary(summaries: dict) -> str:
     rows = [("run", "lambda err end [N]", "max|lambda err| after transient [N]", "t_s lambda 2% [s]",
              "z err end [m]", "theta err end [deg]", "t_s z 2% [s]", "RMS z err [m]", "us/step")]
     for name, s in summaries.items():
+        if "note" in s:
+            rows.append((name,) + ("-",) * (len(rows[0]) - 2)
+                        + (f"{s.get('performance', {}).get('us_per_step', float('nan')):.1f}",))
+            continue
         rows.append((
             name,
             f"{s['final_error']['lambda']:.4g}",

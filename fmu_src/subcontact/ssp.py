@@ -1,10 +1,21 @@
-"""SSP 1.0 export of a scenario's closed loop (``subcontact export-ssp SCENARIO OUT.ssp``).
+"""SSP 1.0 export and import of a scenario's system (``subcontact export-ssp SCENARIO OUT.ssp``,
+``subcontact run SYSTEM.ssp [--scenario FILE]``).
 
 The archive holds ``SystemStructure.ssd`` (components reference -> controller -> plant with their
 connectors and units, the connections, DefaultExperiment with the OSP fixed-step annotation that
 libcosim reads), the FMUs under ``resources/``, and the scenario's parameter values as one SSV parameter
 set per component (``resources/<component>.ssv``), bound to its component with a ParameterBinding.
 Written with lxml; validated in the tests against the SSP 1.0 schemas shipped by ``pyssp-standard``.
+What SSP has no element for is written as annotations of type ``org.subcontact`` (ignored by other
+tools): a connection's ``delayed`` flag, a component's role, the run's name.
+
+Import (:func:`read_ssp`) runs an SSP 1.0 archive in our master: components (FMUs inside the archive),
+connections, parameter sets (``.ssv`` files and inline ParameterValues bound with ParameterBinding),
+DefaultExperiment (start, stop; the step from the OSP FixedStepAlgorithm annotation). What we cannot
+do is refused by name, never skipped: nested systems, signal dictionaries, parameter mappings,
+connection transformations (LinearTransformation and the mappings), connections to the system's own
+connectors, components that are not FMUs, parameter bindings with a prefix, parameter values whose
+unit differs from the FMU's (no unit conversion).
 """
 
 from __future__ import annotations
@@ -15,16 +26,25 @@ from pathlib import Path
 from lxml import etree
 
 from .fmu_glue.specs import UNITS_SI
-from .runner import closed_loop, ensure_fmus
-from .scenario import Scenario
+from .runner import ensure_fmus, run_system
+from .scenario import Scenario, ScenarioError
 
-__all__ = ["export_ssp", "NS", "ssd_tree", "ssv_tree"]
+__all__ = ["export_ssp", "NS", "ssd_tree", "ssv_tree", "read_ssp", "SspError", "ssp_scenario"]
+
+#: annotation type of what SSP has no element for (delayed connections, roles, the run's name)
+ANNOTATION = "org.subcontact"
+SC_NS = "https://subcontact.invalid/SSP/annotations/1"
+
+
+class SspError(ScenarioError):
+    """An SSP archive we cannot run: the message names the file, the element and what is unsupported."""
 
 NS = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
     "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
     "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues",
     "osp": "http://opensimulationplatform.com/SSP/OSPAnnotations",
+    "sc": "https://subcontact.invalid/SSP/annotations/1",
 }
 
 
@@ -65,6 +85,10 @@ def ssv_tree(name: str, values: dict, md) -> etree._Element:
         p = etree.SubElement(params, _q("ssv", "Parameter"), name=key)
         if var.type == "Integer":
             etree.SubElement(p, _q("ssv", "Integer"), value=str(int(val)))
+        elif var.type == "Boolean":
+            etree.SubElement(p, _q("ssv", "Boolean"), value="true" if val else "false")
+        elif var.type == "String":
+            etree.SubElement(p, _q("ssv", "String"), value=str(val))
         else:
             attrs = {"value": _fmt(val)}
             if var.unit:
@@ -76,7 +100,14 @@ def ssv_tree(name: str, values: dict, md) -> etree._Element:
     return root
 
 
-def ssd_tree(scen: Scenario, instances, connections, mds) -> etree._Element:
+def _annotation(parent, tag: str, **attrs):
+    anns = etree.SubElement(parent, _q("ssd", "Annotations"))
+    ann = etree.SubElement(anns, _q("ssc", "Annotation"), type=ANNOTATION)
+    etree.SubElement(ann, _q("sc", tag), **attrs)
+
+
+def ssd_tree(scen: Scenario, instances, connections, mds, roles=None, run_name=None) -> etree._Element:
+    roles = {v: k for k, v in (roles or {}).items()}      # instance name -> role
     root = etree.Element(_q("ssd", "SystemStructureDescription"), nsmap=NS, version="1.0", name=scen.name)
     system = etree.SubElement(root, _q("ssd", "System"), name=scen.name, description=scen.description)
     elements = etree.SubElement(system, _q("ssd", "Elements"))
@@ -101,12 +132,18 @@ def ssd_tree(scen: Scenario, instances, connections, mds) -> etree._Element:
             pbs = etree.SubElement(comp, _q("ssd", "ParameterBindings"))
             etree.SubElement(pbs, _q("ssd", "ParameterBinding"), type="application/x-ssp-parameter-set",
                              source=f"resources/{inst.name}.ssv")
+        if inst.name in roles:
+            _annotation(comp, "Role", name=roles[inst.name])
     conns = etree.SubElement(system, _q("ssd", "Connections"))
     for c in connections:
         si, sv = c.split("src")
         di, dv = c.split("dst")
-        etree.SubElement(conns, _q("ssd", "Connection"), startElement=si, startConnector=sv,
-                         endElement=di, endConnector=dv)
+        el = etree.SubElement(conns, _q("ssd", "Connection"), startElement=si, startConnector=sv,
+                              endElement=di, endConnector=dv)
+        if getattr(c, "delayed", False):
+            _annotation(el, "Connection", delayed="true")
+    if run_name:
+        _annotation(system, "Run", name=run_name)
     root.append(_units_element("ssd", used))
     de = etree.SubElement(root, _q("ssd", "DefaultExperiment"), startTime=_fmt(scen.start),
                           stopTime=_fmt(scen.stop))
@@ -122,22 +159,288 @@ def export_ssp(scen: Scenario, out: Path, run: str | None = None, fmu_dir: Path 
     out = Path(out)
     runs = {r.name: r for r in scen.runs}
     if run is not None and run not in runs:
-        raise ValueError(f"scenario {scen.name} has no run '{run}'; runs: {', '.join(runs)}")
+        raise SspError(f"scenario {scen.name} has no run '{run}'; runs: {', '.join(runs)}")
     spec = runs[run] if run else scen.runs[0]
     fmu_dir = ensure_fmus(fmu_dir)
-    instances, connections, _ = closed_loop(scen, spec, fmu_dir)
+    rs = run_system(scen, spec, fmu_dir)
+    instances, connections = rs.instances, rs.connections
+    names = [Path(i.fmu).name for i in instances]
+    dup = {n for n in names if names.count(n) > 1 and len({str(i.fmu) for i in instances if Path(i.fmu).name == n}) > 1}
+    if dup:
+        raise SspError(f"export-ssp: two different FMU files named {', '.join(sorted(dup))} (archive paths collide)")
     mds = {i.name: _variables(i.fmu)[0] for i in instances}
-    ssd = ssd_tree(scen, instances, connections, mds)
+    ssd = ssd_tree(scen, instances, connections, mds, roles=rs.roles, run_name=spec.name)
     tmp = out.with_name(out.name + ".part")
     out.parent.mkdir(parents=True, exist_ok=True)
     with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
         z.writestr("SystemStructure.ssd", etree.tostring(ssd, pretty_print=True, xml_declaration=True,
                                                         encoding="UTF-8"))
+        written = set()
         for inst in instances:
-            z.write(inst.fmu, f"resources/{Path(inst.fmu).name}")
+            if Path(inst.fmu).name not in written:
+                z.write(inst.fmu, f"resources/{Path(inst.fmu).name}")
+                written.add(Path(inst.fmu).name)
             if inst.start_values:
                 ssv = ssv_tree(scen.name, inst.start_values, mds[inst.name])
                 z.writestr(f"resources/{inst.name}.ssv",
                            etree.tostring(ssv, pretty_print=True, xml_declaration=True, encoding="UTF-8"))
     tmp.replace(out)
     return out
+
+
+# ------------------------------------------------------------------------------------------------
+# import
+
+_FMU_TYPES = ("application/x-fmu-sharedlibrary",)
+_REFUSED_IN_CONNECTION = ("LinearTransformation", "BooleanMappingTransformation", "IntegerMappingTransformation",
+                          "EnumerationMappingTransformation")
+
+
+def _local(el) -> str:
+    return etree.QName(el).localname
+
+
+def _children(el, tag: str, ns: str = "ssd"):
+    return el.findall(_q(ns, tag))
+
+
+def _sc_annotations(el):
+    """Our annotations (type org.subcontact) of an element: {tag: attributes}."""
+    out = {}
+    for anns in _children(el, "Annotations"):
+        for ann in anns.findall(_q("ssc", "Annotation")):
+            if ann.get("type") == ANNOTATION:
+                for child in ann:
+                    out[_local(child)] = dict(child.attrib)
+    return out
+
+
+def _ssv_values(root, where: str, fail) -> dict:
+    """{name: value} of an ssv:ParameterSet element (or inline ssd:ParameterValues' ParameterSet)."""
+    if _local(root) != "ParameterSet":
+        raise fail(f"{where}: expected an ssv:ParameterSet, got {_local(root)}")
+    units = {}
+    for u in root.iter(_q("ssc", "Unit")):
+        units[u.get("name")] = u
+    out = {}
+    for par in root.iter(_q("ssv", "Parameter")):
+        name = par.get("name")
+        kids = [k for k in par if isinstance(k.tag, str) and _local(k) != "Annotations"]
+        if len(kids) != 1:
+            raise fail(f"{where}: parameter '{name}': expected one value element")
+        k = kids[0]
+        kind, text = _local(k), k.get("value")
+        try:
+            if kind == "Real":
+                out[name] = (float(text), k.get("unit"))
+            elif kind == "Integer" or kind == "Enumeration":
+                if kind == "Enumeration":
+                    raise fail(f"{where}: parameter '{name}': Enumeration parameter values (by name) are not supported")
+                out[name] = (int(text), None)
+            elif kind == "Boolean":
+                if text not in ("true", "false", "1", "0"):
+                    raise ValueError(text)
+                out[name] = (text in ("true", "1"), None)
+            elif kind == "String":
+                out[name] = (text, None)
+            else:
+                raise fail(f"{where}: parameter '{name}': {kind} values are not supported")
+        except (TypeError, ValueError):
+            raise fail(f"{where}: parameter '{name}': {kind} value {text!r} does not parse") from None
+    return out
+
+
+def read_ssp(ssp: str | Path, workdir: str | Path, validate: bool = True) -> dict:
+    """Parse an SSP 1.0 archive into scenario data: {"name", "run", "system" (a [system] table, FMUs
+    extracted under ``workdir``), "experiment" (start, stop, step when given)}. Raises SspError."""
+    ssp = Path(ssp)
+    workdir = Path(workdir)
+
+    def fail(msg):
+        return SspError(f"{ssp}: {msg}")
+
+    try:
+        z = zipfile.ZipFile(ssp)
+    except FileNotFoundError:
+        raise fail("file not found") from None
+    except zipfile.BadZipFile:
+        raise fail("not an SSP archive (not a zip file)") from None
+    with z:
+        names = set(z.namelist())
+        if "SystemStructure.ssd" not in names:
+            raise fail("no SystemStructure.ssd at the archive's root")
+        try:
+            root = etree.fromstring(z.read("SystemStructure.ssd"))
+        except etree.XMLSyntaxError as exc:
+            raise fail(f"SystemStructure.ssd: not well-formed XML: {exc}") from None
+        if validate:
+            _validate_xsd(root, "SystemStructureDescription.xsd", "SystemStructure.ssd", fail)
+        if root.tag != _q("ssd", "SystemStructureDescription") or root.get("version") != "1.0":
+            raise fail(f"SystemStructure.ssd: expected an SSP 1.0 SystemStructureDescription, got "
+                       f"{_local(root)} version {root.get('version')!r}")
+        system = root.find(_q("ssd", "System"))
+        if system is None:
+            raise fail("SystemStructure.ssd: no System")
+        for tag in ("SignalDictionaries", "ParameterBindings"):
+            if system.find(_q("ssd", tag)) is not None:
+                raise fail(f"System '{system.get('name')}': {tag} (at system level) are not supported")
+        comps = []
+        elements = system.find(_q("ssd", "Elements"))
+        for el in (list(elements) if elements is not None else []):
+            if not isinstance(el.tag, str):
+                continue
+            kind = _local(el)
+            if kind == "System":
+                raise fail(f"nested System '{el.get('name')}' is not supported (flatten the hierarchy)")
+            if kind == "SignalDictionaryReference":
+                raise fail(f"SignalDictionaryReference '{el.get('name')}': signal dictionaries are not supported")
+            name = el.get("name")
+            typ = el.get("type", _FMU_TYPES[0])
+            if typ not in _FMU_TYPES:
+                raise fail(f"Component '{name}': type {typ!r} is not supported (only FMUs, {_FMU_TYPES[0]})")
+            src = el.get("source") or ""
+            if src.startswith(("http:", "https:", "file:", "/")) or ".." in Path(src).parts:
+                raise fail(f"Component '{name}': source {src!r}: only FMUs inside the archive are supported")
+            if el.get("implementation") not in (None, "any", "CoSimulation"):
+                raise fail(f"Component '{name}': implementation {el.get('implementation')!r} is not supported "
+                           f"(co-simulation only)")
+            if src not in names:
+                raise fail(f"Component '{name}': source {src!r} is not in the archive")
+            target = workdir / "fmus" / src
+            target.parent.mkdir(parents=True, exist_ok=True)
+            if not target.exists():
+                target.write_bytes(z.read(src))
+            params = {}
+            for pbs in _children(el, "ParameterBindings"):
+                for pb in _children(pbs, "ParameterBinding"):
+                    where = f"Component '{name}': ParameterBinding"
+                    if pb.find(_q("ssd", "ParameterMapping")) is not None:
+                        raise fail(f"{where}: ParameterMapping is not supported")
+                    if pb.get("prefix"):
+                        raise fail(f"{where}: prefix {pb.get('prefix')!r} is not supported")
+                    ptype = pb.get("type", "application/x-ssp-parameter-set")
+                    if ptype != "application/x-ssp-parameter-set":
+                        raise fail(f"{where}: type {ptype!r} is not supported")
+                    inline = pb.find(_q("ssd", "ParameterValues"))
+                    if pb.get("source"):
+                        psrc = pb.get("source")
+                        if psrc not in names:
+                            raise fail(f"{where}: source {psrc!r} is not in the archive")
+                        try:
+                            ps = etree.fromstring(z.read(psrc))
+                        except etree.XMLSyntaxError as exc:
+                            raise fail(f"{psrc}: not well-formed XML: {exc}") from None
+                        if validate:
+                            _validate_xsd(ps, "SystemStructureParameterValues.xsd", psrc, fail)
+                        params.update(_ssv_values(ps, psrc, fail))
+                    elif inline is not None:
+                        sets = [k for k in inline if isinstance(k.tag, str)]
+                        for ps in sets:
+                            params.update(_ssv_values(ps, f"{where} (inline)", fail))
+                    else:
+                        raise fail(f"{where}: neither a source nor inline ParameterValues")
+            role = _sc_annotations(el).get("Role", {}).get("name")
+            comps.append({"name": name, "fmu": str(target.resolve()), "parameters": params, "role": role})
+        if not comps:
+            raise fail("the System has no components")
+        conns = []
+        cons_el = system.find(_q("ssd", "Connections"))
+        for c in (cons_el.findall(_q("ssd", "Connection")) if cons_el is not None else []):
+            desc = (f"Connection {c.get('startElement')}.{c.get('startConnector')} -> "
+                    f"{c.get('endElement')}.{c.get('endConnector')}")
+            for k in c:
+                if isinstance(k.tag, str) and _local(k) in _REFUSED_IN_CONNECTION:
+                    raise fail(f"{desc}: {_local(k)} is not supported (no conversion is done)")
+            if not c.get("startElement") or not c.get("endElement"):
+                raise fail(f"{desc}: connections to the System's own connectors are not supported")
+            if c.get("suppressUnitConversion") == "true":
+                pass          # we never convert: units must match (checked at load)
+            delayed = _sc_annotations(c).get("Connection", {}).get("delayed") == "true"
+            conns.append({"from": f"{c.get('startElement')}.{c.get('startConnector')}",
+                          "to": f"{c.get('endElement')}.{c.get('endConnector')}", "delayed": delayed})
+        exp = {}
+        de = root.find(_q("ssd", "DefaultExperiment"))
+        if de is not None:
+            for key, attr in (("start", "startTime"), ("stop", "stopTime")):
+                if de.get(attr) is not None:
+                    exp[key] = float(de.get(attr))
+            for fs in de.iter(_q("osp", "FixedStepAlgorithm")):
+                exp["step"] = float(fs.get("baseStepSize"))
+        run = _sc_annotations(system).get("Run", {}).get("name") or system.get("name") or ssp.stem
+    return {"name": root.get("name") or ssp.stem, "run": run, "components": comps, "connections": conns,
+            "experiment": exp}
+
+
+def _validate_xsd(tree, schema: str, where: str, fail):
+    """Validate against the SSP 1.0 schema when the schemas are installed (pyssp-standard)."""
+    try:
+        import pyssp_standard
+    except ImportError:
+        return
+    xsd = Path(pyssp_standard.__file__).parent / "resources" / schema
+    if not xsd.is_file():
+        return
+    schema_doc = etree.XMLSchema(etree.parse(str(xsd)))
+    if not schema_doc.validate(tree):
+        e = schema_doc.error_log[0]
+        raise fail(f"{where}: not valid SSP 1.0 ({schema}), line {e.line}: {e.message}")
+
+
+def ssp_scenario(ssp: str | Path, workdir: str | Path, scenario: str | Path | None = None,
+                 overrides=()) -> Scenario:
+    """The scenario that runs an SSP archive: its system, parameter values and DefaultExperiment; the
+    optional scenario file adds what SSP does not carry (algorithm, decimation, vehicle, wall, initial
+    values and references for components with a role, outputs, the run's label)."""
+    import tomllib
+
+    from .fmu_glue.specs import Q_NAMES
+    from .scenario import apply_overrides, load_scenario, scenario_from_data
+
+    got = read_ssp(ssp, workdir)
+    base = load_scenario(scenario) if scenario is not None else None
+    data = dict(base.raw) if base is not None else {}
+    path = base.path if base is not None else Path(ssp).resolve()
+    ex = dict(data.get("experiment", {}))
+    for k, v in got["experiment"].items():
+        ex[k] = v
+    if "step" not in ex:
+        raise SspError(f"{ssp}: no step: the DefaultExperiment has no OSP FixedStepAlgorithm baseStepSize; give "
+                       f"it in a --scenario file's [experiment] step")
+    ex.setdefault("start", 0.0)
+    data["experiment"] = ex
+    if base is None:
+        data["scenario"] = {"name": "".join(ch if ch.isalnum() or ch in "_-." else "_" for ch in got["name"]),
+                            "description": f"SSP {Path(ssp).name}"}
+        data["outputs"] = {"figures": False}
+        # the plant role's initial position (the on-the-wall check) comes from the SSP's q0 values
+        plant = next((c for c in got["components"] if c["role"] == "plant"), None)
+        if plant is not None:
+            q0 = [plant["parameters"].get(f"q0.{n}", (None, None))[0] for n in Q_NAMES]
+            if None not in q0:
+                data["initial"] = {"position": q0[:3], "attitude": q0[3:]}
+    old_runs = {r["name"]: r for r in data.get("runs", []) if isinstance(r, dict) and "name" in r}
+    run = {"name": got["run"]}
+    prev = old_runs.get(got["run"])
+    if prev is not None:
+        run.update({k: prev[k] for k in ("label", "style") if k in prev})
+    data["runs"] = [run]
+    comps = []
+    for c in got["components"]:
+        params = {}
+        for k, (v, unit) in c["parameters"].items():
+            params[k] = v
+            if unit is not None:
+                from .cosim.system import model_info
+                info = model_info(c["fmu"])
+                if k in info.variables and info.unit_of(k) not in (None, unit):
+                    raise SspError(f"{ssp}: Component '{c['name']}': parameter '{k}' is given in '{unit}', the FMU "
+                                   f"declares '{info.unit_of(k)}' (unit conversion is not supported)")
+        comp = {"name": c["name"], "fmu": c["fmu"], "parameters": params}
+        if c["role"]:
+            comp["role"] = c["role"]
+        comps.append(comp)
+    data["system"] = {"components": comps, "connections": got["connections"]}
+    if overrides:
+        data = apply_overrides(data, overrides)
+    _ = tomllib
+    return scenario_from_data(data, path, tuple(overrides))
