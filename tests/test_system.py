@@ -143,3 +143,56 @@ def test_master_checks_before_loading(tmp_path):
     from subcontact.cosim.master import MasterError
     with pytest.raises(MasterError, match="cannot load"):
         Master(inst, con, [("u", "controller.u")], algorithm="jacobi").run(0.0, 1e-3, 1e-4)
+
+
+def test_cli_reports_every_connection_problem_with_exit_2(tmp_path, capsys):
+    """An inline [system] of fake FMUs: unit mismatch, type mismatch, wrong causality, missing variable and
+    an unconnected input, all in one line on stderr, exit 2, nothing written."""
+    from subcontact import cli
+    _ctrl(tmp_path)
+    fake_fmu(tmp_path / "P2.fmu", "P2",
+             [("u", "input", "Real", "kN", 0.0), ("y", "output", "Real", "m", None),
+              ("mode", "output", "Integer", None, None)],
+             units={"kN": {"kg": 1, "m": 1, "s": -2, "factor": 1000}, "m": {"m": 1}})
+    (tmp_path / "s.toml").write_text("""
+[experiment]
+stop = 0.01
+step = 1e-3
+
+[[system.components]]
+name = "controller"
+fmu = "Ctrl.fmu"
+
+[[system.components]]
+name = "plant"
+fmu = "P2.fmu"
+
+[[system.connections]]
+from = "controller.u"
+to = "plant.u"
+
+[[system.connections]]
+from = "plant.mode"
+to = "controller.lam"
+
+[[system.connections]]
+from = "plant.u"
+to = "controller.y"
+
+[[system.connections]]
+from = "plant.nope"
+to = "controller.y"
+
+[[runs]]
+name = "r"
+""")
+    rc = cli.main(["run", str(tmp_path / "s.toml"), "--out", str(tmp_path / "out"), "--quiet"])
+    err = capsys.readouterr().err
+    assert rc == 2, err
+    assert len(err.strip().splitlines()) == 1, err
+    for part in ("run 'r'", "unit mismatch: controller.u is in 'N', plant.u in 'kN'",
+                 "type mismatch, plant.mode is Integer and controller.lam is Real",
+                 "plant.u is input, expected an output", "component 'plant' (P2) has no variable 'nope'",
+                 "controller.y already has the source plant.u"):
+        assert part in err, (part, err)
+    assert not (tmp_path / "out").exists()

@@ -50,7 +50,12 @@ def _scenario(a):
         else:
             if getattr(a, "with_scenario", None):
                 raise _Usage("--scenario is for running an SSP archive: subcontact run SYSTEM.ssp --scenario FILE")
-            scen = load_scenario(scenario_path(a.scenario), overrides=a.set)
+            p = scenario_path(a.scenario)
+            if not p.exists() and len(p.parts) == 1 and p.suffix == "":
+                from .resources import shipped_scenarios
+                raise _Usage(f"{a.scenario}: no such scenario file, and no shipped scenario of that name "
+                             f"(shipped: {', '.join(q.stem for q in shipped_scenarios())})")
+            scen = load_scenario(p, overrides=a.set)
     except ScenarioError as exc:
         raise _Usage(str(exc)) from None
     run = getattr(a, "run", None)

@@ -342,7 +342,10 @@ def run_scenario(scen: Scenario, out_dir: Path, fmu_dir: Path | None = None, qui
     its samples up to the divergence are kept and its summary says ``"status": "diverged"``.
     """
     out_dir = Path(out_dir)
-    fmu_dir = ensure_fmus(fmu_dir, quiet=quiet)
+    if any(c.builtin for r in scen.runs for c in scen.system_of(r).components):
+        fmu_dir = ensure_fmus(fmu_dir, quiet=quiet)
+    else:                        # only the user's FMUs: build nothing
+        fmu_dir = Path(fmu_dir) if fmu_dir is not None else default_fmu_dir()
     t_stop = scen.stop if stop is None else stop
     transient = min(scen.transient, 0.5 * (t_stop - scen.start))
     stage = out_dir.parent / f".{out_dir.name}.partial-{os.getpid()}"
