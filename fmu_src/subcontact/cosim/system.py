@@ -63,10 +63,18 @@ class ModelInfo:
 
 
 _INFO: dict[str, ModelInfo] = {}
+_DIGESTS: dict[tuple, str] = {}
 
 
 def _digest(path: Path) -> str:
-    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+    """SHA-256 of a file, computed once per file version (path, size, mtime, inode): hashing the four
+    3.6 MB FMUs was ~2/3 of a run's fixed cost (measured for sweeps of many short runs, issue 15)."""
+    st = Path(path).stat()
+    key = (str(path), st.st_size, st.st_mtime_ns, st.st_ino)
+    digest = _DIGESTS.get(key)
+    if digest is None:
+        digest = _DIGESTS[key] = hashlib.sha256(Path(path).read_bytes()).hexdigest()
+    return digest
 
 
 def reduce_unit(base) -> tuple:
