@@ -256,7 +256,8 @@ def test_list_shows_shipped_scenarios(capsys):
     rc, out, err = run_cli(capsys, ["list"])
     assert rc == 0
     for name in SHIPPED:
-        line = next((ln for ln in out.splitlines() if f"scenarios/{name}" in ln), None)
+        stem = name[:-5] if name.endswith(".toml") else name
+        line = next((ln for ln in out.splitlines() if ln.strip().startswith(f"{stem}: ")), None)
         assert line is not None, f"{name} not listed:\n{out}"
         assert "INVALID" not in line, line
     for m in FMU_MODELS:
