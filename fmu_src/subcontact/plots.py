@@ -49,8 +49,8 @@ def load_results(results_dir: Path):
 
 
 def _style(spec):
-    return {"sliding_pd": dict(ls="-", color="C0"), "pd": dict(ls=":", color="C3", lw=1.8)}.get(
-        spec.get("controller"), dict(ls="-"))
+    ours = {"sliding_pd": dict(ls="-", color="C0"), "pd": dict(ls=":", color="C3", lw=1.8)}
+    return ours.get(spec["controller"]) or dict(ls=spec.get("style") or "--")   # a user's controller
 
 
 def _eng(x: float, unit: str) -> str:
@@ -213,7 +213,10 @@ def make_figures(meta: dict, runs: list) -> list:
     done(fig, 3, "errors", r"errors $\tilde q = q - q_d$, $\tilde\lambda = \lambda - \lambda_d$")
 
     # Fig 5/10: S_qp and S_qF of the sliding PD
-    sl = [r for r in runs if r["spec"]["controller"] == "sliding_pd"] or runs
+    with_s = [r for r in runs if "S_qF" in r["cols"] and "S_qp.x" in r["cols"]]   # optional outputs
+    sl = [r for r in with_s if r["spec"]["controller"] == "sliding_pd"] or with_s
+    if not sl:
+        return written
     fig, axes = plt.subplots(1, 2, figsize=(11, 3.6))
     for r in sl:
         for c, lab in (("S_qp.x", "x"), ("S_qp.z", "z"), ("S_qp.theta", "theta")):

@@ -83,6 +83,10 @@ def _address(obj) -> int:
         return obj.value or 0
     if isinstance(obj, ctypes._CFuncPtr):           # noqa: SLF001 - the function's address
         return ctypes.cast(obj, c_void_p).value
+    if hasattr(obj, "__array_interface__"):        # a numpy view of a buffer: where its first element is
+        if obj.dtype.itemsize != 8 or not obj.flags["C_CONTIGUOUS"]:
+            raise ValueError("recorded views must be contiguous float64")
+        return obj.__array_interface__["data"][0]
     return ctypes.addressof(obj)
 
 
