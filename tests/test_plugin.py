@@ -184,3 +184,46 @@ def test_readme_plug_in_walkthrough(tmp_path, fmus):  # noqa: F811
         assert r.returncode == 0, (cmd, r.stdout, r.stderr)
     data = np.genfromtxt(tmp_path / "results" / "pdpi_setpoint" / "pdpi.csv", delimiter=",", names=True)
     assert len(data) == 51 and np.max(np.abs(data["qx"] - 2.0)) < 1e-6
+
+
+def test_plant_replaced_from_a_scenario_and_describe(tmp_path, fmus, capsys):  # noqa: F811
+    """`plant = { fmu = ... }` puts a plant FMU at a user's path in the loop (here a copy of ours, so the
+    numbers must equal the built-in run bit for bit: the runner sets the plant role's values on it from
+    the scenario); its own parameters win over the scenario's (a different initial pitch moves the
+    result). `describe` shows the order and the delayed connection."""
+    from subcontact import cli
+    user = tmp_path / "vendor" / "TheirVehicle.fmu"
+    user.parent.mkdir()
+    shutil.copyfile(fmus.path["SubmarinePlant"], user)
+    text = _scenario_without_runs()
+    (tmp_path / "s.toml").write_text(text + """
+[[runs]]
+name = "builtin"
+controller = "sliding_pd"
+
+[[runs]]
+name = "theirs"
+controller = "sliding_pd"
+plant = { fmu = "vendor/TheirVehicle.fmu" }
+
+[[runs]]
+name = "theirs_pitched"
+controller = "sliding_pd"
+plant = { fmu = "vendor/TheirVehicle.fmu", parameters = { q0 = { theta = 0.0 } } }
+""")
+    rc = cli.main(["run", str(tmp_path / "s.toml"), "--stop", "0.05", "--out", str(tmp_path / "o"), "--quiet",
+                   "--fmus", str(fmus.dir)])
+    assert rc == 0, capsys.readouterr().err
+    a = (tmp_path / "o" / "builtin.csv").read_bytes()
+    assert a == (tmp_path / "o" / "theirs.csv").read_bytes()
+    c = np.genfromtxt(tmp_path / "o" / "theirs_pitched.csv", delimiter=",", names=True)
+    assert c["qtheta"][0] == 0.0
+    meta = json.loads((tmp_path / "o" / "metadata.json").read_text())
+    assert meta["fmus"]["theirs"]["plant"]["user_fmu"] is True and meta["fmus"]["builtin"]["plant"]["user_fmu"] is False
+    capsys.readouterr()
+    rc = cli.main(["describe", str(tmp_path / "s.toml"), "--run", "theirs", "--fmus", str(fmus.dir)])
+    out = capsys.readouterr().out
+    assert rc == 0 and "order: reference -> controller -> plant" in out, out
+    assert str(user.resolve()) in out
+    line = next(ln for ln in out.splitlines() if ln.strip().startswith("plant.lambda"))
+    assert line.split()[1:] == ["controller.lambda", "N", "yes"], line

@@ -141,6 +141,39 @@ def _cmd_validate(a) -> int:
     return 1 if bad else 0
 
 
+def _cmd_describe(a) -> int:
+    """The system of each run: components (role, FMU, parameters set), the step order, the connection table."""
+    from .cosim.master import Master
+    from .cosim.system import InvalidSystem, model_info
+    from .runner import ensure_fmus, run_system
+
+    scen = _scenario(a)
+    fmu_dir = ensure_fmus(Path(a.fmus) if a.fmus else None)
+    for run in scen.runs:
+        if a.run and run.name != a.run:
+            continue
+        rs = run_system(scen, run, fmu_dir)
+        m = Master(rs.instances, rs.connections, rs.record, algorithm=scen.algorithm,
+                   allow_unconnected=rs.allow_unconnected)
+        try:
+            order = m.check()
+        except InvalidSystem as exc:
+            return _fail(2, f"{scen.path}: run '{run.name}': {exc}")
+        roles = {v: k for k, v in rs.roles.items()}
+        print(f"run {run.name} ({scen.algorithm}; order: {' -> '.join(order)})")
+        for i in rs.instances:
+            print(f"  {i.name}: {roles.get(i.name, 'no role')}, {i.fmu} ({len(i.start_values)} values set)")
+        rows = [("source", "destination", "unit", "delayed")]
+        for c in rs.connections:
+            inst = next(x for x in rs.instances if x.name == c.split("src")[0])
+            rows.append((c.src, c.dst, model_info(inst.fmu).unit_of(c.split("src")[1]) or "-",
+                         "yes" if c.delayed else ""))
+        w = [max(len(r[k]) for r in rows) for k in range(4)]
+        for r in rows:
+            print("    " + "  ".join(x.ljust(n) for x, n in zip(r, w)).rstrip())
+    return 0
+
+
 def _cmd_build_fmu(a) -> int:
     from .userfmu import UserFmuError, build_user_fmu
     try:
@@ -341,6 +374,13 @@ def build_parser() -> argparse.ArgumentParser:
                    help="also check each FMU against this role's contract (docs/interfaces.md)")
     v.add_argument("--fmus", help="directory of built FMUs (default: build/fmus)")
     v.set_defaults(func=_cmd_validate)
+    ds = sub.add_parser("describe", help="show each run's system: components, step order, connection table")
+    ds.add_argument("scenario", help="scenario file, shipped scenario name or SYSTEM.ssp")
+    ds.add_argument("--run", help="only this [[runs]] entry")
+    ds.add_argument("--scenario", dest="with_scenario", metavar="FILE", help="with SYSTEM.ssp: see run --scenario")
+    ds.add_argument("--fmus", help="directory of built FMUs (default: build/fmus)")
+    ds.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a scenario value")
+    ds.set_defaults(func=_cmd_describe)
     bf = sub.add_parser("build-fmu", help="build your own pythonfmu script into a valid FMU (units, dependencies, "
                         "InitialUnknowns) and check it against a role contract")
     bf.add_argument("script", help="pythonfmu script, e.g. examples/controller_template/pdpi_controller.py")
