@@ -11,7 +11,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from .timegrid import whole_steps
+from .timegrid import grid_problem, whole_steps
 
 __all__ = ["main"]
 
@@ -24,8 +24,25 @@ class _Parser(argparse.ArgumentParser):
 
 
 def _fail(code: int, msg: str) -> int:
-    print(f"subcontact: error: {msg}", file=sys.stderr)
+    """Print the one-line reason (newlines folded, echoed values shortened) and return the exit status."""
+    from .core.textfile import clip
+    line = " | ".join(ln.strip() for ln in str(msg).splitlines() if ln.strip())
+    print(f"subcontact: error: {clip(line, 2000)}", file=sys.stderr)
     return code
+
+
+def _os_reason(exc: OSError) -> str:
+    """'FILE: reason' of an OSError (the file it concerns, as the system reported it)."""
+    where = f"{exc.filename}" + (f" -> {exc.filename2}" if exc.filename2 else "") if exc.filename else ""
+    return f"{where}: {exc.strerror or exc}" if where else str(exc.strerror or exc)
+
+
+class _Terminated(BaseException):
+    """SIGTERM (what `timeout`, schedulers and `kill` send): unwind so that temporary files are removed."""
+
+
+def _on_sigterm(signum, frame):
+    raise _Terminated
 
 
 class _Usage(Exception):
@@ -48,13 +65,28 @@ def _scenario(a):
         if not (scen.start < stop <= scen.stop):
             raise _Usage(f"--stop {stop} must be in ({scen.start}, {scen.stop}]")
         if whole_steps(scen.start, stop, scen.step) is None:
-            raise _Usage(f"--stop {stop}: (stop - start) is not a whole number of steps of {scen.step} s")
+            raise _Usage(f"--stop {stop}: {grid_problem(scen.start, stop, scen.step)}")
     return scen
+
+
+def _not_a_directory(path: Path, what: str):
+    """_Usage unless path is a directory or does not exist yet."""
+    if path.exists() and not path.is_dir():
+        raise _Usage(f"{what} {path}: exists and is not a directory")
+
+
+def _new_file(path: Path, what: str):
+    """_Usage if path is an existing directory (or its parent is a file)."""
+    if path.is_dir():
+        raise _Usage(f"{what} {path}: is a directory; give a file name")
+    if path.parent.exists() and not path.parent.is_dir():
+        raise _Usage(f"{what} {path}: {path.parent} is not a directory")
 
 
 def _cmd_build(a) -> int:
     from .accel import compiled_modules_in_fmu
     from .build import build_all
+    _not_a_directory(Path(a.out), "--out")
     for model, path in build_all(Path(a.out), pure=a.pure).items():
         n = len(compiled_modules_in_fmu(path))
         print(f"{model}: {path} ({f'{n} modules compiled with Cython' if n else 'pure Python'})")
@@ -63,25 +95,32 @@ def _cmd_build(a) -> int:
 
 def _cmd_run(a) -> int:
     from .cosim.master import MasterError
-    from .runner import format_summary, run_scenario
+    from .runner import FMUError, ResultsDirError, format_summary, run_failures, run_scenario
 
     scen = _scenario(a)
     out = Path(a.out) if a.out else Path("results") / scen.name
-    if out.exists() and not out.is_dir():
-        return _fail(2, f"--out {out}: exists and is not a directory")
     try:
         summaries = run_scenario(scen, out, fmu_dir=Path(a.fmus) if a.fmus else None, quiet=a.quiet,
                                  stop=a.stop, figures=(False if a.no_figures else None))
+    except (FMUError, ResultsDirError) as exc:
+        return _fail(2, str(exc))
     except MasterError as exc:
         return _fail(1, f"run failed: {exc}")
     except OSError as exc:
-        return _fail(2, f"cannot write the results to {out}: {exc.strerror or exc}")
+        return _fail(2, f"run failed: {_os_reason(exc)}")
     except KeyboardInterrupt:
         return _fail(1, "interrupted; no partial result file was written")
+    except _Terminated:
+        _fail(143, "terminated (SIGTERM); no partial result file was written")
+        raise
     if not a.quiet:
         print(format_summary(summaries))
     print(f"results: {out.resolve()} (CSV per run, summary.json, metadata.json"
           f"{', figures fig*.png' if scen.figures and not a.no_figures else ''})")
+    bad = run_failures(summaries)
+    if bad and not scen.allow_unstable_step:
+        return _fail(1, f"{'; '.join(bad)} (results written; set experiment.allow_unstable_step = true to study "
+                        f"an unstable run)")
     return 0
 
 
@@ -91,11 +130,19 @@ def _cmd_validate(a) -> int:
     from .build import FMUS, fmu_platform_problems
     from .runner import ensure_fmus
 
+    from .runner import FMUError, check_fmu
+
     # validate what the user points at as it is; build the default directory when needed
     fmu_dir = Path(a.fmus) if a.fmus else ensure_fmus(None)
+    if not fmu_dir.is_dir():
+        raise _Usage(f"--fmus {fmu_dir}: not a directory of FMUs")
     bad = 0
     for d in FMUS:
         p = fmu_dir / f"{d.model}.fmu"
+        try:
+            check_fmu(p, binaries=False)
+        except FMUError as exc:
+            raise _Usage(str(exc)) from None
         problems = list(validate_fmu(str(p))) + fmu_platform_problems(p)
         print(f"{d.model}: {'OK' if not problems else str(len(problems)) + ' problem(s)'}")
         for pr in problems:
@@ -122,32 +169,48 @@ def _cmd_list(a) -> int:
 
 
 def _cmd_plot(a) -> int:
-    from .plots import plot_results
+    from .plots import ResultsReadError, plot_results
+    from .results import MARKER, read_marker
     d = Path(a.results_dir)
     if not (d / "metadata.json").is_file():
         return _fail(2, f"{d}: not a results directory (no metadata.json)")
+    if read_marker(d) is None:
+        return _fail(2, f"{d}: not a results directory that subcontact wrote (no {MARKER} marker); "
+                        f"refusing to write figures there")
     try:
         for p in plot_results(d):
             print(p)
-    except (ValueError, KeyError, OSError) as exc:  # a damaged metadata.json or CSV
+    except ResultsReadError as exc:  # a damaged metadata.json or CSV
         return _fail(2, f"{d}: cannot read the results: {exc}")
+    except OSError as exc:
+        return _fail(2, f"{d}: cannot write the figures: {_os_reason(exc)}")
     return 0
 
 
 def _cmd_reffiles(a) -> int:
     from .reffiles import make_reference_files
-    from .runner import ensure_fmus
-    for p in make_reference_files(ensure_fmus(Path(a.fmus) if a.fmus else None)):
-        print(p)
+    from .runner import FMUError, ensure_fmus
+    try:
+        for p in make_reference_files(ensure_fmus(Path(a.fmus) if a.fmus else None)):
+            print(p)
+    except FMUError as exc:
+        return _fail(2, str(exc))
     return 0
 
 
 def _cmd_export_ssp(a) -> int:
     from .ssp import export_ssp
+    from .runner import FMUError
     scen = _scenario(a)
     if not str(a.out).endswith(".ssp"):
         return _fail(2, f"{a.out}: the output file must end in .ssp")
-    print(export_ssp(scen, Path(a.out), run=a.run, fmu_dir=Path(a.fmus) if a.fmus else None))
+    _new_file(Path(a.out), "export-ssp:")
+    try:
+        print(export_ssp(scen, Path(a.out), run=a.run, fmu_dir=Path(a.fmus) if a.fmus else None))
+    except FMUError as exc:
+        return _fail(2, str(exc))
+    except OSError as exc:
+        return _fail(2, f"export-ssp failed: {_os_reason(exc)}")
     return 0
 
 
@@ -161,12 +224,18 @@ def _cmd_crosscheck(a) -> int:
     if "jacobi" != scen.algorithm and not a.quiet:
         print(f"note: {scen.path} uses {scen.algorithm}; the cross-check runs every tool with Jacobi "
               "(libcosim's and ecos's only scheme)", file=sys.stderr)
+    from .runner import FMUError
     out = Path(a.out) if a.out else Path("results") / scen.name / "crosscheck.json"
+    _new_file(out, "--out")
     try:
         report = crosscheck(scen, tools=tools, run=a.run, stop=a.stop,
                             fmu_dir=Path(a.fmus) if a.fmus else None, out_json=out)
+    except FMUError as exc:
+        return _fail(2, str(exc))
     except (RuntimeError, ValueError) as exc:
         return _fail(1, f"cross-check failed: {exc}")
+    except OSError as exc:
+        return _fail(2, f"cross-check failed: {_os_reason(exc)}")
     print(format_table(report))
     worst = max((r["max_rel_error"] for sig in report["tools"].values() for r in sig.values()), default=0.0)
     print(f"worst relative difference {worst:.3e}; report: {out.resolve()}")
@@ -175,9 +244,15 @@ def _cmd_crosscheck(a) -> int:
 
 def _cmd_crosscheck_export(a) -> int:
     from .reffiles import crosscheck_export
-    from .runner import ensure_fmus
-    for p in crosscheck_export(Path(a.dir), ensure_fmus(Path(a.fmus) if a.fmus else None)):
-        print(p)
+    from .runner import FMUError, ensure_fmus
+    _not_a_directory(Path(a.dir), "crosscheck-export:")
+    try:
+        for p in crosscheck_export(Path(a.dir), ensure_fmus(Path(a.fmus) if a.fmus else None)):
+            print(p)
+    except FMUError as exc:
+        return _fail(2, str(exc))
+    except OSError as exc:
+        return _fail(2, f"crosscheck-export failed: {_os_reason(exc)}")
     return 0
 
 
@@ -257,17 +332,29 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
+    import signal
+    import threading
     args = build_parser().parse_args(argv)
+    old_term = None
+    if threading.current_thread() is threading.main_thread():
+        old_term = signal.signal(signal.SIGTERM, _on_sigterm)
     try:
         return args.func(args)
     except _Usage as exc:
         return _fail(2, str(exc))
     except KeyboardInterrupt:
         return _fail(1, "interrupted")
+    except _Terminated:
+        if args.func is not _cmd_run:
+            _fail(143, "terminated (SIGTERM)")
+        return 128 + signal.SIGTERM
     except BrokenPipeError:  # e.g. `subcontact list | head`: the reader left; not an error of ours
         import os
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
+    finally:
+        if old_term is not None:
+            signal.signal(signal.SIGTERM, old_term)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -70,11 +70,21 @@ def _run_isolated(tool: str, scen: Scenario, ssp: Path, n_steps: int, tmp: Path)
     out = tmp / f"{tool}.npy"
     cmd = [sys.executable, "-m", "subcontact.crosscheck", tool, str(ssp), str(n_steps), repr(scen.start),
            repr(scen.step), scen.name, str(out)]
-    proc = subprocess.run(cmd, capture_output=True, text=True)
+    proc = subprocess.run(cmd, capture_output=True, text=True, env=_worker_env(tmp, tool))
     if proc.returncode != 0 or not out.is_file():
         tail = (proc.stderr or proc.stdout).strip().splitlines()[-3:]
         raise RuntimeError(f"{tool} run failed (exit {proc.returncode}): {' | '.join(tail)}")
     return np.load(out)
+
+
+def _worker_env(tmp: Path, tool: str) -> dict:
+    """The environment of a worker process: its TMPDIR inside our temporary directory, so that what it
+    extracts (FMUs unzipped by fmpy, libcosim and ecos) is removed with that directory: a worker leaves
+    with os._exit (no exit handlers run), and SIGINT/SIGTERM end it as well."""
+    import os
+    d = Path(tmp) / f"tmp-{tool}"
+    d.mkdir(exist_ok=True)
+    return {**os.environ, "TMPDIR": str(d), "TEMP": str(d), "TMP": str(d)}
 
 
 def _run_fmpy_isolated(scen: Scenario, run: str, fmu_dir: Path, n_steps: int, tmp: Path) -> np.ndarray:
@@ -87,7 +97,7 @@ def _run_fmpy_isolated(scen: Scenario, run: str, fmu_dir: Path, n_steps: int, tm
     job, out = tmp / "fmpy_job.pickle", tmp / "fmpy.npy"
     job.write_bytes(pickle.dumps((scen, run, str(fmu_dir), n_steps)))
     proc = subprocess.run([sys.executable, "-m", "subcontact.crosscheck", "fmpy", str(job), str(out)],
-                          capture_output=True, text=True)
+                          capture_output=True, text=True, env=_worker_env(tmp, "fmpy"))
     if proc.returncode != 0 or not out.is_file():
         tail = (proc.stderr or proc.stdout).strip().splitlines()[-3:]
         raise RuntimeError(f"fmpy run failed (exit {proc.returncode}): {' | '.join(tail)}")
@@ -242,6 +252,8 @@ def crosscheck(scen: Scenario, tools=TOOLS, run: str | None = None, stop: float 
                 aligned, data = align_ecos(scen, ref, data)
             report["tools"][tool] = compare(aligned, data)
     if out_json is not None:
+        from .results import make_results_dir
+        make_results_dir(Path(out_json).parent)
         write_json_atomic(Path(out_json), report)
     return report
 

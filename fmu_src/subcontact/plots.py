@@ -12,7 +12,15 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["plot_results", "load_results"]
+__all__ = ["plot_results", "load_results", "ResultsReadError"]
+
+
+class ResultsReadError(ValueError):
+    """A results directory's metadata.json or CSV cannot be read as ours: the message says which and why."""
+
+
+#: metadata.json is a few tens of kB; a CSV of 4 GiB is the scenario limit but plotting reads it whole
+_META_LIMIT = 64 << 20
 
 _PLANAR_Q = (("q.x", "x [m]", 1.0), ("q.z", "z [m]", 1.0), ("q.theta", "theta [deg]", 180 / math.pi))
 _PLANAR_V = (("v.u", "surge velocity u [m/s]", 1.0), ("v.w", "heave velocity w [m/s]", 1.0),
@@ -21,14 +29,40 @@ _PLANAR_U = (("u.X", "thrust X [N]", 1.0), ("u.Z", "thrust Z [N]", 1.0), ("u.M",
 
 
 def load_results(results_dir: Path):
+    """(metadata, runs) of a results directory; ResultsReadError when a file is damaged."""
+    from .core.textfile import InputFileError, clip, read_bounded
     results_dir = Path(results_dir)
-    meta = json.loads((results_dir / "metadata.json").read_text())
+    try:
+        meta = json.loads(read_bounded(results_dir / "metadata.json", _META_LIMIT))
+        specs = meta["scenario"]["runs"]
+        if not isinstance(specs, list) or not specs:
+            raise TypeError("scenario.runs is not a list of runs")
+        sc = meta["scenario"]
+        if not isinstance(sc.get("reference"), dict) or not isinstance(sc.get("name"), str):
+            raise TypeError("scenario.reference or scenario.name is missing")
+    except InputFileError as exc:
+        raise ResultsReadError(f"metadata.json {exc}") from None
+    except (ValueError, KeyError, TypeError, AttributeError, RecursionError) as exc:
+        raise ResultsReadError(f"metadata.json is damaged: {clip(type(exc).__name__ + ': ' + str(exc))}") from None
     runs = []
-    for r in meta["scenario"]["runs"]:
-        path = results_dir / f"{r['name']}.csv"
-        with open(path) as fh:
-            header = fh.readline().strip().split(",")
-        data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    for r in specs:
+        try:
+            name = r["name"]
+            if not isinstance(name, str) or "/" in name or name.startswith("."):
+                raise TypeError(f"bad run name {clip(repr(name), 60)}")
+            for k in ("controller", "label"):
+                if not isinstance(r.get(k), str):
+                    raise TypeError(f"run {name}: '{k}' is not a string")
+            path = results_dir / f"{name}.csv"
+            with open(path) as fh:
+                header = fh.readline(1 << 16).strip().split(",")
+            data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+            if data.shape[1] != len(header):
+                raise ValueError(f"{path.name}: {data.shape[1]} columns but {len(header)} names in the header")
+        except (ValueError, KeyError, TypeError, IndexError, UnicodeDecodeError) as exc:
+            raise ResultsReadError(f"{clip(type(exc).__name__ + ': ' + str(exc))}") from None
+        except OSError as exc:
+            raise ResultsReadError(f"{exc.filename or ''}: {exc.strerror or exc}") from None
         runs.append({"spec": r, "cols": {c: data[:, i] for i, c in enumerate(header)}})
     return meta, runs
 
@@ -38,6 +72,16 @@ def _style(spec):
 
 
 def plot_results(results_dir: Path) -> list[Path]:
+    """Draw the figures of a results directory (each written atomically); ResultsReadError when its files
+    are damaged (a missing column, a controller we do not know)."""
+    try:
+        return _plot_results(results_dir)
+    except (KeyError, IndexError, TypeError) as exc:
+        from .core.textfile import clip
+        raise ResultsReadError(f"damaged results: {clip(type(exc).__name__ + ': ' + str(exc))}") from None
+
+
+def _plot_results(results_dir: Path) -> list[Path]:
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -47,15 +91,20 @@ def plot_results(results_dir: Path) -> list[Path]:
     sc = meta["scenario"]
     tracking = any(p["kind"] != "constant" for ch, p in sc["reference"].items() if ch != "lambda")
     first = 6 if tracking else 1
-    title = sc.get("description") or sc["name"]
+    title = str(sc.get("description") or sc["name"])[:500]
     written = []
 
     def save(fig, n, stem):
+        from .results import atomic_write
         fig.suptitle(f"Figure {n} ({sc['name']}): {title}", fontsize=9)
-        fig.tight_layout()
         p = results_dir / f"fig{n}_{stem}.png"
-        fig.savefig(p, dpi=150)
-        plt.close(fig)
+        try:
+            fig.tight_layout()
+            atomic_write(p, lambda fh: fig.savefig(fh, dpi=150, format="png"), mode="wb")
+        except (ValueError, KeyError, TypeError) as exc:   # e.g. a label that is not valid mathtext
+            raise ResultsReadError(f"cannot draw {p.name}: {type(exc).__name__}: {exc}") from None
+        finally:
+            plt.close(fig)
         written.append(p)
 
     ref = runs[0]["cols"]

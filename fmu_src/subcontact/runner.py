@@ -6,13 +6,13 @@ Results under ``out_dir``: ``<run>.csv`` per run, ``summary.json``, ``metadata.j
 from __future__ import annotations
 
 import hashlib
-import json
 import math
 import os
 import platform
 import shutil
+import stat
 import sys
-import tempfile
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -20,32 +20,98 @@ import numpy as np
 from . import __version__
 from .accel import compiled_modules_in_fmu
 from .build import FMUS, build_all, fmu_platform_problems, repo_root, source_digest
+from .core.textfile import clip
 from .cosim.master import Connection, Instance, Master, MasterError
 from .fmu_glue.specs import ALGORITHM_CODES, CONTACT_MODE_CODES, PROFILE_CODES, Q_NAMES, U_NAMES, V_NAMES, REFERENCE_CHANNELS
 from .loop import COLUMNS
+from .results import ResultsDirError, ResultsTarget, write_csv_atomic, write_json_atomic
 from .scenario import CONTROLLERS, Scenario
 
-__all__ = ["run_scenario", "ensure_fmus", "closed_loop", "write_csv_atomic", "column_units", "summarize"]
+__all__ = ["run_scenario", "ensure_fmus", "check_fmu", "FMUError", "closed_loop", "write_csv_atomic",
+           "write_json_atomic", "column_units", "summarize", "ResultsDirError", "run_failures"]
+
+
+class FMUError(ValueError):
+    """An FMU file that cannot be used (missing, not a regular file, damaged, or not built from these
+    sources): the message names the file."""
+
+
+#: an FMU of ours is a few MB; a zip's central directory is read from its end, so this only bounds hashing
+FMU_SIZE_LIMIT = 1 << 30
 
 
 def default_fmu_dir() -> Path:
     return repo_root() / "build" / "fmus"
 
 
+def check_fmu(path: Path, digest: str | None = None, binaries: bool = True) -> None:
+    """Raise FMUError (naming the file) unless ``path`` is a regular file holding a readable FMU 2.0
+    archive (with its Linux binary if ``binaries``), built from the current sources (``digest``; None:
+    any build)."""
+    path = Path(path)
+    try:
+        st = os.stat(path)
+    except FileNotFoundError:
+        raise FMUError(f"{path}: FMU file not found") from None
+    except (OSError, ValueError) as exc:
+        raise FMUError(f"{path}: cannot read the FMU: {getattr(exc, 'strerror', None) or exc}") from None
+    if stat.S_ISDIR(st.st_mode):
+        raise FMUError(f"{path}: is a directory, not an FMU file")
+    if not stat.S_ISREG(st.st_mode):
+        raise FMUError(f"{path}: is not a regular file (a FIFO or device?), not an FMU")
+    if st.st_size > FMU_SIZE_LIMIT:
+        raise FMUError(f"{path}: {st.st_size} bytes, larger than any FMU of ours (limit {FMU_SIZE_LIMIT})")
+    try:
+        with zipfile.ZipFile(path) as z:
+            info = z.getinfo("modelDescription.xml")
+            if info.file_size > 64 << 20:
+                raise FMUError(f"{path}: modelDescription.xml is {info.file_size} bytes; not an FMU of ours")
+            md = z.read(info)
+    except KeyError:
+        raise FMUError(f"{path}: not an FMU (no modelDescription.xml in the archive)") from None
+    except (zipfile.BadZipFile, zipfile.LargeZipFile, EOFError, NotImplementedError, ValueError) as exc:
+        raise FMUError(f"{path}: not an FMU (damaged or not a zip archive: {exc})") from None
+    except OSError as exc:
+        raise FMUError(f"{path}: cannot read the FMU: {exc.strerror or exc}") from None
+    from lxml import etree
+    try:
+        root = etree.fromstring(md, parser=etree.XMLParser(resolve_entities=False, no_network=True))
+    except etree.XMLSyntaxError as exc:
+        raise FMUError(f"{path}: modelDescription.xml is not well-formed XML: {exc}") from None
+    if root.tag != "fmiModelDescription" or root.get("fmiVersion") != "2.0" or root.find("CoSimulation") is None:
+        raise FMUError(f"{path}: not an FMI 2.0 co-simulation FMU")
+    if digest is not None and not root.get("version", "").endswith(f"+{digest}"):
+        raise FMUError(f"{path}: not an FMU built from these sources (its version is "
+                       f"{clip(root.get('version'), 60)!r}, these sources are {__version__}+{digest}; "
+                       f"model {clip(root.get('modelName'), 60)!r}); rebuild with `subcontact build --out DIR`")
+    problems = fmu_platform_problems(path) if binaries else []
+    linux = [p for p in problems if "linux64" in p or "not a readable" in p]
+    if linux:
+        raise FMUError(f"{path}: {linux[0]}")
+
+
 def ensure_fmus(fmu_dir: Path | None = None, quiet: bool = True) -> Path:
-    """Build the FMUs into fmu_dir unless they exist and were built from the current sources."""
-    import zipfile
-    fmu_dir = Path(fmu_dir or default_fmu_dir())
+    """The directory of the four FMUs.
+
+    Without ``fmu_dir`` (or with the default build/fmus), the FMUs are (re)built there unless they exist
+    and were built from the current sources. A directory the user gives is never written to: each FMU
+    must be present and built from the current sources, otherwise FMUError names the file."""
+    default = default_fmu_dir()
+    if fmu_dir is not None and os.path.realpath(fmu_dir) != os.path.realpath(default):
+        fmu_dir = Path(fmu_dir)
+        if not fmu_dir.is_dir():
+            raise FMUError(f"--fmus {fmu_dir}: not a directory of FMUs")
+        digest = source_digest()
+        for d in FMUS:
+            check_fmu(fmu_dir / f"{d.model}.fmu", digest)
+        return fmu_dir
+    fmu_dir = default
     digest = source_digest()
     stale = []
     for d in FMUS:
-        p = fmu_dir / f"{d.model}.fmu"
         try:
-            with zipfile.ZipFile(p) as z:
-                md = z.read("modelDescription.xml").decode()
-            if f"+{digest}" not in md or fmu_platform_problems(p):
-                stale.append(d.model)
-        except (FileNotFoundError, zipfile.BadZipFile, KeyError):
+            check_fmu(fmu_dir / f"{d.model}.fmu", digest)
+        except FMUError:
             stale.append(d.model)
     if stale:
         if not quiet:
@@ -115,64 +181,6 @@ def closed_loop(scen: Scenario, run, fmu_dir: Path):
     return instances, con, record
 
 
-def _atomic_write(path: Path, write):
-    """Write through a temporary file in the same directory and rename it into place, so a failure or
-    an interrupt never leaves a truncated file where a good one was (or none was)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w") as fh:
-            write(fh)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes files private (0600); results are ordinary files
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
-
-
-def write_csv_atomic(path: Path, columns, data: np.ndarray):
-    """CSV with a header row, written atomically."""
-    def write(fh):
-        fh.write(",".join(columns) + "\n")
-        np.savetxt(fh, data, delimiter=",", fmt="%.17g")
-    _atomic_write(path, write)
-
-
-def write_json_atomic(path: Path, obj):
-    """Strict JSON (NaN -> null), written atomically."""
-    def write(fh):
-        json.dump(_no_nan(obj), fh, indent=2, default=_jsonable, allow_nan=False)
-        fh.write("\n")
-    _atomic_write(path, write)
-
-
-def _no_nan(o):
-    """Strict JSON: NaN/inf (e.g. a settling time never reached) become null."""
-    if isinstance(o, dict):
-        return {k: _no_nan(v) for k, v in o.items()}
-    if isinstance(o, (list, tuple)):
-        return [_no_nan(v) for v in o]
-    if isinstance(o, (float, np.floating)) and not math.isfinite(o):
-        return None
-    return o
-
-
-def _jsonable(o):
-    if isinstance(o, (np.floating, np.integer)):
-        return o.item()
-    if isinstance(o, (tuple, set)):
-        return list(o)
-    if isinstance(o, Path):
-        return str(o)
-    return str(o)
-
-
 def _settling_time(t, e, band):
     """First time after which |e| <= band for the rest of the record (nan if never)."""
     outside = np.nonzero(np.abs(e) > band)[0]
@@ -185,6 +193,11 @@ def _settling_time(t, e, band):
 
 def summarize(columns, data, transient: float) -> dict:
     """Final errors, 2% settling times, max |lambda~| after the transient, RMS errors."""
+    if len(data) == 0:   # a run that diverged before its first sample
+        nan = float("nan")
+        return {"final_error": {**{f"q.{n}": nan for n in Q_NAMES}, "lambda": nan}, "settling_time_2pct": {},
+                "rms_error": {**{f"q.{n}": nan for n in Q_NAMES}, "lambda": nan}, "transient": transient,
+                "max_abs_lambda_error_after_transient": nan, "max_abs_lambda_after_transient": nan}
     col = {c: data[:, i] for i, c in enumerate(columns)}
     t = col["time"]
     after = t >= t[0] + transient
@@ -224,101 +237,134 @@ def _versions() -> dict:
     return out
 
 
+#: a run is flagged unstable when |lambda| after the transient exceeds this many times the larger of the
+#: force reference's peak and the vehicle's weight (the paper's runs stay within 1.1 x max(lambda_d))
+UNSTABLE_FORCE_FACTOR = 100.0
+
+
+def assess(scen: Scenario, run, summary: dict, columns, data) -> str | None:
+    """Why a finite run is unstable (None if it is not): the step breaks the sampled force-loop bound
+    of a sliding-PD run, or the contact force blows up after the transient."""
+    from .scenario import force_bound
+    if run.controller == "sliding_pd" and scen.wall.mode != "none":
+        b = force_bound(scen, run)
+        if scen.step >= b.h_max:
+            return f"unstable: step {scen.step:.6g} s >= the force-loop bound {b.h_max:.6g} s"
+    if len(data):
+        col = {c: data[:, i] for i, c in enumerate(columns)}
+        after = col["time"] >= col["time"][0] + summary.get("transient", 0.0)
+        if after.any():
+            scale = max(float(np.max(np.abs(col["lambda_d"]))), scen.vehicle.weight, 1.0)
+            peak = float(np.max(np.abs(col["lambda"][after])))
+            if peak > UNSTABLE_FORCE_FACTOR * scale:
+                return (f"unstable: |lambda| reaches {peak:.3g} N after the transient, more than "
+                        f"{UNSTABLE_FORCE_FACTOR:g} x {scale:.4g} N")
+    return None
+
+
+def run_failures(summaries: dict) -> list[str]:
+    """'name: status' of every run that did not complete normally."""
+    return [f"{n}: {s['status']}" for n, s in summaries.items() if s.get("status") != "completed"]
+
+
 def run_scenario(scen: Scenario, out_dir: Path, fmu_dir: Path | None = None, quiet: bool = False,
                  stop: float | None = None, figures: bool | None = None, warn=None) -> dict:
     """Run every run of the scenario; returns {run name: summary}.
 
-    All files are written to a staging directory beside ``out_dir`` and moved into ``out_dir`` only when
-    every run has finished, so a failed or interrupted run leaves the previous results as they were
-    (never a mixture). A run that diverges is an error, except with ``allow_unstable_step = true``: then
-    its samples up to the divergence are kept and its summary says ``"status": "diverged"``.
+    The results directory is locked for the whole run and published all-or-nothing when every run has
+    finished (:mod:`subcontact.results`), so a failed or interrupted run leaves the previous results as
+    they were (never a mixture). A run that diverges is an error, except with ``allow_unstable_step =
+    true``: then its samples up to the divergence are kept and its summary says ``"status": "diverged
+    ..."``. A finite run that is unstable (:func:`assess`) says ``"status": "unstable: ..."``; the
+    caller decides the exit status (:func:`run_failures`).
     """
-    out_dir = Path(out_dir)
+    target = ResultsTarget(Path(out_dir))
     fmu_dir = ensure_fmus(fmu_dir, quiet=quiet)
     t_stop = scen.stop if stop is None else stop
     transient = min(scen.transient, 0.5 * (t_stop - scen.start))
-    stage = out_dir.parent / f".{out_dir.name}.partial-{os.getpid()}"
-    shutil.rmtree(stage, ignore_errors=True)
-    stage.mkdir(parents=True)
-    try:
-        summaries, files, fmus_used = {}, {}, {}
-        for run in scen.runs:
-            instances, con, record = closed_loop(scen, run, fmu_dir)
-            master = Master(instances, con, record, algorithm=scen.algorithm, warn=warn)
-            est = (t_stop - scen.start) / scen.step * 1.5e-4
-            status = "completed"
-            try:
-                res = master.run(scen.start, t_stop, scen.step, decimation=scen.decimation,
-                                 progress=(not quiet and est > 2.0), progress_desc=f"{scen.name}/{run.name}")
-            except MasterError as exc:
-                part = exc.partial
-                if not (scen.allow_unstable_step and part is not None and len(part.data) > 1):
-                    raise
-                res = part
-                status = f"diverged at t = {exc.time:.9g} s: {exc}"
-                if not quiet:
-                    print(f"{scen.name}/{run.name}: {status}; keeping the {len(part.data)} samples before it",
-                          file=sys.stderr)
-            write_csv_atomic(stage / f"{run.name}.csv", res.columns, res.data)
-            summary = summarize(res.columns, res.data, transient)
-            summary["status"] = status
-            summary["performance"] = {
-                "steps": res.steps, "wall_time_s": res.wall_time,
-                "us_per_step": 1e6 * res.wall_time / res.steps if res.steps else None,
-                "real_time_factor": (res.steps * scen.step) / res.wall_time if res.wall_time else None}
-            summaries[run.name] = summary
-            files[run.name] = str(out_dir / f"{run.name}.csv")
-            fmus_used[run.name] = {i.name: {"file": str(i.fmu), "sha256": _sha256(i.fmu),
-                                            "compiled_modules": len(compiled_modules_in_fmu(i.fmu))}
-                                   for i in instances}
-        write_json_atomic(stage / "summary.json", summaries)
-        meta = {"units": column_units(), "scenario": scen.resolved(), "stop_used": t_stop,
-                "transient_used": transient, "versions": _versions(), "fmus": fmus_used, "files": files}
-        write_json_atomic(stage / "metadata.json", meta)
-        if (scen.figures if figures is None else figures):
-            from .plots import plot_results
-            plot_results(stage)
-        _publish(stage, out_dir)
-    finally:
-        shutil.rmtree(stage, ignore_errors=True)
+    with target.locked():
+        stage = target.new_stage()
+        try:
+            summaries = _run_all(scen, stage, target.requested, fmu_dir, quiet, t_stop, transient, warn)
+            if (scen.figures if figures is None else figures):
+                from .plots import plot_results
+                plot_results(stage)
+            target.publish(stage)
+        finally:
+            shutil.rmtree(stage, ignore_errors=True)
     return summaries
 
 
-def _publish(stage: Path, out_dir: Path):
-    """Move the staged results into out_dir, removing the files of an earlier run there first."""
-    out_dir.mkdir(parents=True, exist_ok=True)
-    old = set()
-    meta = out_dir / "metadata.json"
-    if meta.is_file():
+def _run_all(scen, stage, out_dir, fmu_dir, quiet, t_stop, transient, warn) -> dict:
+    summaries, files, fmus_used = {}, {}, {}
+    for run in scen.runs:
+        instances, con, record = closed_loop(scen, run, fmu_dir)
+        master = Master(instances, con, record, algorithm=scen.algorithm, warn=warn)
+        est = (t_stop - scen.start) / scen.step * 1.5e-4
+        status = "completed"
         try:
-            old |= {Path(f).name for f in json.loads(meta.read_text()).get("files", {}).values()}
-        except (ValueError, OSError, AttributeError):
-            pass
-    old |= {p.name for p in out_dir.glob("fig*.png")} | {"summary.json", "metadata.json"}
-    for name in old:
-        (out_dir / name).unlink(missing_ok=True)
-    for p in sorted(stage.iterdir()):
-        os.replace(p, out_dir / p.name)
+            res = master.run(scen.start, t_stop, scen.step, decimation=scen.decimation,
+                             progress=(not quiet and est > 2.0), progress_desc=f"{scen.name}/{run.name}")
+        except MasterError as exc:
+            part = exc.partial
+            if not (scen.allow_unstable_step and part is not None):
+                raise
+            res = part
+            status = f"diverged at t = {exc.time:.9g} s: {exc}"
+            if not quiet:
+                print(f"{scen.name}/{run.name}: {status}; keeping the {len(part.data)} samples before it",
+                      file=sys.stderr)
+        write_csv_atomic(stage / f"{run.name}.csv", res.columns, res.data)
+        summary = summarize(res.columns, res.data, transient)
+        if status == "completed":
+            status = assess(scen, run, summary, res.columns, res.data) or status
+        summary["status"] = status
+        summary["samples"] = int(len(res.data))
+        summary["performance"] = {
+            "steps": res.steps, "wall_time_s": res.wall_time,
+            "us_per_step": 1e6 * res.wall_time / res.steps if res.steps else None,
+            "real_time_factor": (res.steps * scen.step) / res.wall_time if res.wall_time else None}
+        summaries[run.name] = summary
+        files[run.name] = str(Path(out_dir) / f"{run.name}.csv")
+        fmus_used[run.name] = {i.name: {"file": str(i.fmu), "sha256": _sha256(i.fmu),
+                                        "compiled_modules": len(compiled_modules_in_fmu(i.fmu))}
+                               for i in instances}
+    write_json_atomic(stage / "summary.json", summaries)
+    meta = {"units": column_units(), "scenario": scen.resolved(), "stop_used": t_stop,
+            "transient_used": transient, "versions": _versions(), "fmus": fmus_used, "files": files}
+    write_json_atomic(stage / "metadata.json", meta)
+    return summaries
 
 
 def _g(x) -> str:
     return "never" if x is None or (isinstance(x, float) and not math.isfinite(x)) else f"{x:.4g}"
 
 
+def _n(x, fmt) -> str:
+    return "n/a" if x is None or (isinstance(x, float) and not math.isfinite(x)) else format(x, fmt)
+
+
 def format_summary(summaries: dict) -> str:
-    rows = [("run", "lambda err end [N]", "max|lambda err| after transient [N]", "t_s lambda 2% [s]",
+    """The summary table; a run that did not complete normally is marked (status column, and a
+    '!' after its name) and its values are the last finite ones."""
+    rows = [("run", "status", "lambda err end [N]", "max|lambda err| after transient [N]", "t_s lambda 2% [s]",
              "z err end [m]", "theta err end [deg]", "t_s z 2% [s]", "RMS z err [m]", "us/step")]
     for name, s in summaries.items():
+        st = s.get("status", "completed")
+        ok = st == "completed"
         rows.append((
-            name,
-            f"{s['final_error']['lambda']:.4g}",
-            f"{s['max_abs_lambda_error_after_transient']:.4g}",
+            name if ok else f"{name}!",
+            "completed" if ok else st.split(":")[0].split(" at ")[0].upper(),
+            _n(s['final_error']['lambda'], ".4g"),
+            _n(s['max_abs_lambda_error_after_transient'], ".4g"),
             _g(s['settling_time_2pct'].get('lambda')),
-            f"{s['final_error']['q.z']:.3g}",
-            f"{math.degrees(s['final_error']['q.theta']):.3g}",
+            _n(s['final_error']['q.z'], ".3g"),
+            _n(math.degrees(s['final_error']['q.theta']) if s['final_error']['q.theta'] is not None else None, ".3g"),
             _g(s['settling_time_2pct'].get('q.z')),
-            f"{s['rms_error']['q.z']:.3g}",
-            f"{s.get('performance', {}).get('us_per_step', float('nan')):.1f}",
+            _n(s['rms_error']['q.z'], ".3g"),
+            _n(s.get('performance', {}).get('us_per_step'), ".1f"),
         ))
     widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
-    return "\n".join("  ".join(c.rjust(w) for c, w in zip(r, widths)) for r in rows)
+    table = "\n".join("  ".join(c.rjust(w) for c, w in zip(r, widths)) for r in rows)
+    bad = run_failures(summaries)
+    return table + "".join(f"\n! {b}" for b in bad)

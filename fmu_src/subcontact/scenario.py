@@ -16,8 +16,9 @@ from .core.contact import CONTACT_MODES, Wall, WallError
 from .core.control import GainError, PDGains, SlidingPDGains
 from .core.reference import PROFILE_KINDS, Profile, Reference, ReferenceError_
 from .core.stability import force_loop_bound
+from .core.textfile import InputFileError, clip, load_toml
 from .core.vehicle import VehicleError, VehicleParams, load_vehicle
-from .timegrid import whole_steps
+from .timegrid import grid_problem, whole_steps
 
 __all__ = ["Scenario", "RunSpec", "ScenarioError", "load_scenario", "CONTROLLERS"]
 
@@ -30,7 +31,35 @@ _ALGORITHMS = ("gauss-seidel", "jacobi")
 
 
 class ScenarioError(ValueError):
-    """Invalid scenario: the message names the file, key and problem."""
+    """Invalid scenario: the message names the file, key and problem (one line, at most ~2000 characters:
+    echoed values are shortened)."""
+
+    def __init__(self, msg):
+        msg = " ".join(str(msg).split("\n"))
+        super().__init__(clip(msg, 2000))
+
+
+#: bounds on texts that end up in figures and tables (matplotlib lays out every character)
+MAX_DESCRIPTION = 500
+MAX_LABEL = 80
+MAX_NAME = 100
+#: an angle given under a radian key beyond this is almost surely degrees
+MAX_RADIANS = 2 * math.pi
+
+
+def _check_text(rd, key: str, text: str, limit: int):
+    """Bounded length, and valid matplotlib mathtext if it has a '$' (checked now, not after the run)."""
+    if len(text) > limit:
+        raise rd.err(key, f"at most {limit} characters, got {len(text)}")
+    if "\x00" in text:
+        raise rd.err(key, "must not contain a NUL character")
+    if text.count("$") >= 2:
+        from matplotlib.mathtext import MathTextParser
+        try:
+            MathTextParser("path").parse(text)
+        except Exception as exc:  # noqa: BLE001 - matplotlib raises ValueError or its parser's own errors
+            raise rd.err(key, f"is not valid matplotlib mathtext ({clip(' '.join(str(exc).split()), 120)}); "
+                              f"escape a literal dollar as \\$") from None
 
 
 @dataclass(frozen=True)
@@ -123,8 +152,12 @@ class _Reader:
             return float(default)
         v = d[key]
         if isinstance(v, bool) or not isinstance(v, (int, float)):
-            raise self.err(f"{where}.{key}", f"must be a number, got {v!r}")
-        v = float(v)
+            raise self.err(f"{where}.{key}", f"must be a number, got {clip(repr(v))}")
+        try:
+            v = float(v)
+        except OverflowError:
+            raise self.err(f"{where}.{key}", f"must be a finite number, got an integer of {len(str(abs(v)))} "
+                                             f"digits") from None
         if not math.isfinite(v):
             raise self.err(f"{where}.{key}", f"must be finite, got {v!r}")
         if positive and not v > 0:
@@ -141,10 +174,18 @@ class _Reader:
         v = d[key]
         if (not isinstance(v, list) or len(v) != n
                 or any(isinstance(x, bool) or not isinstance(x, (int, float)) for x in v)):
-            raise self.err(f"{where}.{key}", f"must be a list of {n} numbers, got {v!r}")
-        if not all(math.isfinite(float(x)) for x in v):
-            raise self.err(f"{where}.{key}", f"must be finite numbers, got {v!r}")
+            raise self.err(f"{where}.{key}", f"must be a list of {n} numbers, got {clip(repr(v))}")
+        if not all(_finite(x) for x in v):
+            raise self.err(f"{where}.{key}", f"must be finite numbers, got {clip(repr(v))}")
         return tuple(float(x) for x in v)
+
+    def radians(self, d, key, where, n=None, default=None):
+        """An angle (or n angles) under a radian key; refused beyond 2 pi (degrees given by mistake)."""
+        v = self.vector(d, key, where, n, default) if n else (self.number(d, key, where, default),)
+        if key in d and any(abs(x) > MAX_RADIANS for x in v):
+            raise self.err(f"{where}.{key}", f"is in radians; {clip(repr(d[key]))} is beyond 2 pi, which looks "
+                                             f"like degrees: use {key}_deg for degrees")
+        return v if n else v[0]
 
     def string(self, d, key, where, default=None, choices=None):
         if key not in d:
@@ -153,10 +194,17 @@ class _Reader:
             return default
         v = d[key]
         if not isinstance(v, str):
-            raise self.err(f"{where}.{key}", f"must be a string, got {v!r}")
+            raise self.err(f"{where}.{key}", f"must be a string, got {clip(repr(v))}")
         if choices and v not in choices:
-            raise self.err(f"{where}.{key}", f"must be one of {', '.join(choices)}, got {v!r}")
+            raise self.err(f"{where}.{key}", f"must be one of {', '.join(choices)}, got {clip(repr(v))}")
         return v
+
+
+def _finite(x) -> bool:
+    try:
+        return math.isfinite(float(x))
+    except OverflowError:   # an integer of hundreds of digits
+        return False
 
 
 _TOP = {"scenario", "experiment", "vehicle", "wall", "initial", "reference", "runs", "outputs"}
@@ -174,21 +222,34 @@ def apply_overrides(data: dict, overrides, source: str = "--set") -> dict:
     for item in overrides:
         key, sep, text = item.partition("=")
         key = key.strip()
+        shown = clip(repr(item), 120)
         if not sep or not key:
-            raise ScenarioError(f"{source} {item!r}: expected KEY=VALUE, e.g. experiment.step=1e-4")
+            raise ScenarioError(f"{source} {shown}: expected KEY=VALUE, e.g. experiment.step=1e-4")
+        if len(item) > _MAX_SET:
+            raise ScenarioError(f"{source} {shown}: longer than {_MAX_SET} characters")
+        if any(c in key for c in "\n\r\x00") or not all(p.strip() for p in key.split(".")):
+            raise ScenarioError(f"{source} {shown}: KEY must be a dotted path like runs.0.gains.k_d")
         try:
-            value = tomllib.loads(f"v = {text.strip()}")["v"]
+            parsed = tomllib.loads(f"v = {text.strip()}")
         except tomllib.TOMLDecodeError as exc:
-            raise ScenarioError(f"{source} {item!r}: the value is not a TOML value ({exc}); strings need "
+            raise ScenarioError(f"{source} {shown}: the value is not a TOML value ({exc}); strings need "
                                 f"quotes, e.g. experiment.algorithm=\"jacobi\"") from None
+        except (RecursionError, ValueError) as exc:
+            raise ScenarioError(f"{source} {shown}: the value is not a usable TOML value "
+                                f"({'nested too deeply' if isinstance(exc, RecursionError) else exc})") from None
+        if set(parsed) != {"v"}:
+            raise ScenarioError(f"{source} {shown}: the value must be one TOML value; it goes on to define "
+                                f"{', '.join(repr(k) for k in parsed if k != 'v')[:80]} (a second line?)")
+        value = parsed["v"]
         node = data
         parts = key.split(".")
         for i, part in enumerate(parts):
             last = i == len(parts) - 1
             where = ".".join(parts[: i + 1])
             if isinstance(node, list):
-                if not part.isdigit() or int(part) >= len(node):
-                    raise ScenarioError(f"{source} {item!r}: '{where}': index {part!r} is not one of 0..{len(node) - 1}")
+                if not (part.isascii() and part.isdigit()) or int(part) >= len(node):
+                    raise ScenarioError(f"{source} {shown}: '{clip(where, 80)}': index {clip(repr(part), 40)} is not "
+                                        f"one of 0..{len(node) - 1}")
                 if last:
                     node[int(part)] = value
                 else:
@@ -199,8 +260,11 @@ def apply_overrides(data: dict, overrides, source: str = "--set") -> dict:
                 else:
                     node = node.setdefault(part, {})
             else:
-                raise ScenarioError(f"{source} {item!r}: '{'.'.join(parts[:i])}' is a value, not a table")
+                raise ScenarioError(f"{source} {shown}: '{clip('.'.join(parts[:i]), 80)}' is a value, not a table")
     return data
+
+
+_MAX_SET = 100_000
 
 
 def load_scenario(path: str | Path, fmu_check=None, overrides=()) -> Scenario:
@@ -210,46 +274,53 @@ def load_scenario(path: str | Path, fmu_check=None, overrides=()) -> Scenario:
     rd = _Reader(path)
     set_values = tuple(overrides)
     try:
-        with open(path, "rb") as fh:
-            data = tomllib.load(fh)
-    except FileNotFoundError:
-        raise ScenarioError(f"{path}: scenario file not found") from None
-    except IsADirectoryError:
-        raise ScenarioError(f"{path}: is a directory, not a scenario file") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"{path}: not valid TOML: {exc}") from None
-    except UnicodeDecodeError as exc:
-        raise ScenarioError(f"{path}: not a UTF-8 text file ({exc.reason} at byte {exc.start})") from None
-    except OSError as exc:
-        raise ScenarioError(f"{path}: cannot read: {exc.strerror}") from None
+        data = load_toml(path)
+    except InputFileError as exc:
+        raise ScenarioError(f"{clip(path, 300)}: {'scenario ' if 'not found' in str(exc) else ''}{exc}") from None
     if set_values:
-        data = apply_overrides(data, set_values)
+        try:
+            data = apply_overrides(data, set_values)
+        except RecursionError:
+            raise ScenarioError(f"{clip(path, 300)}: nested too deeply") from None
     rd.no_unknown(data, "", _TOP)
     sc = rd.table(data, "scenario", {"name", "description"})
     name = rd.string(sc, "name", "scenario", default=path.stem)
-    if not name or not name.replace("_", "").replace("-", "").replace(".", "").isalnum() or name.startswith("."):
-        raise rd.err("scenario.name", f"must be letters, digits, '_', '-' or '.' (it names the results "
-                                      f"directory), got {name!r}")
+    if (not name or not name.replace("_", "").replace("-", "").replace(".", "").isalnum() or name.startswith(".")
+            or not name.isascii() or len(name) > MAX_NAME):
+        raise rd.err("scenario.name", f"must be at most {MAX_NAME} ASCII letters, digits, '_', '-' or '.' (it "
+                                      f"names the results directory), got {clip(repr(name))}")
     description = rd.string(sc, "description", "scenario", default="")
+    _check_text(rd, "scenario.description", description, MAX_DESCRIPTION)
 
-    ex = rd.table(data, "experiment", {"start", "stop", "step", "algorithm", "decimation", "allow_unstable_step"},
-                  required=("stop", "step"))
+    ex = rd.table(data, "experiment", {"start", "stop", "step", "algorithm", "decimation", "record_interval",
+                                       "allow_unstable_step"}, required=("stop", "step"))
     start = rd.number(ex, "start", "experiment", default=0.0)
     stop = rd.number(ex, "stop", "experiment")
     step = rd.number(ex, "step", "experiment", positive=True)
     if not stop > start:
         raise rd.err("experiment.stop", f"must be > experiment.start ({start}), got {stop}")
+    problem = grid_problem(start, stop, step)
+    if problem is not None:
+        raise rd.err("experiment.step", problem)
     n = whole_steps(start, stop, step)
-    if n is None:
-        raise rd.err("experiment.step", f"(stop - start) = {stop - start} s is not a whole number of steps of {step} s")
     algorithm = rd.string(ex, "algorithm", "experiment", default="gauss-seidel", choices=_ALGORITHMS)
-    dec = ex.get("decimation", 1)
-    if isinstance(dec, bool) or not isinstance(dec, int) or dec < 1:
-        raise rd.err("experiment.decimation", f"must be an integer >= 1, got {dec!r}")
+    if "decimation" in ex and "record_interval" in ex:
+        raise rd.err("experiment.record_interval", "give either decimation (samples) or record_interval (s), "
+                                                   "not both")
+    if "record_interval" in ex:
+        interval = rd.number(ex, "record_interval", "experiment", positive=True)
+        dec = round(interval / step) if interval / step < 2 ** 62 else 0
+        if dec < 1 or abs(dec * step - interval) > 1e-9 * interval:
+            raise rd.err("experiment.record_interval", f"must be a whole multiple of experiment.step ({step!r} s), "
+                                                       f"got {interval!r} s")
+    else:
+        dec = ex.get("decimation", 1)
+        if isinstance(dec, bool) or not isinstance(dec, int) or dec < 1:
+            raise rd.err("experiment.decimation", f"must be an integer >= 1, got {clip(repr(dec))}")
     allow = ex.get("allow_unstable_step", False)
     if not isinstance(allow, bool):
         raise rd.err("experiment.allow_unstable_step", f"must be true or false, got {allow!r}")
-    rows = n // dec + 1
+    rows = n // dec + 2
     if rows * 64 * 8 > MAX_RESULT_BYTES:
         raise rd.err("experiment.stop", f"{n} steps with decimation {dec} would record {rows} rows "
                                         f"(~{rows * 64 * 8 / 2**30:.1f} GiB per run); raise experiment.decimation "
@@ -257,6 +328,8 @@ def load_scenario(path: str | Path, fmu_check=None, overrides=()) -> Scenario:
 
     vt = rd.table(data, "vehicle", {"preset", "overrides"})
     preset = rd.string(vt, "preset", "vehicle", default="rexrov")
+    if "\x00" in preset:
+        raise rd.err("vehicle.preset", "must not contain a NUL character")
     if preset.endswith(".toml") and not Path(preset).is_absolute():
         preset = str(path.parent / preset)   # a vehicle file of one's own, beside the scenario
     try:
@@ -270,9 +343,9 @@ def load_scenario(path: str | Path, fmu_check=None, overrides=()) -> Scenario:
         flat = veh.to_flat()
         for k, v in overrides.items():
             if k not in flat:
-                raise rd.err(f"vehicle.overrides.{k}", f"unknown vehicle parameter; known: {', '.join(flat)}")
-            if isinstance(v, bool) or not isinstance(v, (int, float)):
-                raise rd.err(f"vehicle.overrides.{k}", f"must be a number, got {v!r}")
+                raise rd.err(f"vehicle.overrides.{clip(k, 60)}", f"unknown vehicle parameter; known: {', '.join(flat)}")
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not _finite(v):
+                raise rd.err(f"vehicle.overrides.{k}", f"must be a finite number, got {clip(repr(v))}")
         try:
             veh = veh.with_flat(overrides, source=f"{path}: vehicle.overrides")
         except VehicleError as exc:
@@ -295,8 +368,10 @@ def load_scenario(path: str | Path, fmu_check=None, overrides=()) -> Scenario:
         raise rd.err("initial.attitude", "give either attitude (rad) or attitude_deg (deg), not both")
     if "attitude_deg" in it:
         att = tuple(math.radians(a) for a in rd.vector(it, "attitude_deg", "initial", 3))
+        if any(abs(a) > 360.0 for a in rd.vector(it, "attitude_deg", "initial", 3)):
+            raise rd.err("initial.attitude_deg", f"angles beyond 360 deg, got {clip(repr(it['attitude_deg']))}")
     else:
-        att = rd.vector(it, "attitude", "initial", 3, default=(0.0, 0.0, 0.0))
+        att = rd.radians(it, "attitude", "initial", 3, default=(0.0, 0.0, 0.0))
     if abs(att[1]) >= PITCH_LIMIT:
         raise rd.err("initial.attitude", "pitch must be within +-89 deg (roll-pitch-yaw singularity at 90 deg)")
     v0 = rd.vector(it, "velocity", "initial", 6, default=(0.0,) * 6)
@@ -321,16 +396,19 @@ def load_scenario(path: str | Path, fmu_check=None, overrides=()) -> Scenario:
         where = f"runs[{i}]"
         if not isinstance(r, dict):
             raise rd.err(where, "must be a table")
-        rd.no_unknown(r, where, {"name", "controller", "label", "gains", "style"})
+        rd.no_unknown(r, where, {"name", "controller", "label", "gains"})
         ctrl = rd.string(r, "controller", where, choices=tuple(CONTROLLERS))
         rname = rd.string(r, "name", where, default=ctrl)
-        if not rname.replace("_", "").replace("-", "").isalnum():
-            raise rd.err(f"{where}.name", f"must be letters, digits, '_' or '-', got {rname!r}")
+        if (not rname.replace("_", "").replace("-", "").isalnum() or not rname.isascii()
+                or len(rname) > MAX_NAME):
+            raise rd.err(f"{where}.name", f"must be at most {MAX_NAME} ASCII letters, digits, '_' or '-' (it names "
+                                          f"the CSV file), got {clip(repr(rname))}")
         if rname in names:
             raise rd.err(f"{where}.name", f"duplicate run name {rname!r}")
         names.add(rname)
         label = rd.string(r, "label", where, default={"sliding_pd": "sliding PD", "pd": "PD"}[ctrl])
-        style = rd.string(r, "style", where, default={"sliding_pd": "-", "pd": ":"}[ctrl])
+        _check_text(rd, f"{where}.label", label, MAX_LABEL)
+        style = {"sliding_pd": "-", "pd": ":"}[ctrl]   # the paper's convention (plots.py), not a key
         gt = r.get("gains", {})
         if not isinstance(gt, dict):
             raise rd.err(f"{where}.gains", "must be a table")
@@ -387,7 +465,8 @@ def _profile(rd: _Reader, t, ch: str, default_value: float) -> Profile:
         if deg in t:
             kw[key] = math.radians(rd.number(t, deg, where))
         elif key in t:
-            kw[key] = rd.number(t, key, where)
+            angle = key == "phase" or ch in _ANGLES
+            kw[key] = rd.radians(t, key, where) if angle else rd.number(t, key, where)
     if "value" not in kw:
         kw["value"] = default_value
     for key in ("t0", "duration", "period"):

@@ -128,9 +128,18 @@ def export_ssp(scen: Scenario, out: Path, run: str | None = None, fmu_dir: Path 
     instances, connections, _ = closed_loop(scen, spec, fmu_dir)
     mds = {i.name: _variables(i.fmu)[0] for i in instances}
     ssd = ssd_tree(scen, instances, connections, mds)
-    tmp = out.with_name(out.name + ".part")
-    out.parent.mkdir(parents=True, exist_ok=True)
-    with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
+    if out.is_dir():
+        raise IsADirectoryError(21, "is a directory; give a file name ending in .ssp", str(out))
+    from .results import atomic_write
+
+    def write(fh):
+        _write_archive(fh, scen, ssd, instances, mds)
+    atomic_write(out, write, mode="wb")   # a temporary file beside out, removed on any failure
+    return out
+
+
+def _write_archive(fh, scen, ssd, instances, mds):
+    with zipfile.ZipFile(fh, "w", zipfile.ZIP_DEFLATED) as z:
         z.writestr("SystemStructure.ssd", etree.tostring(ssd, pretty_print=True, xml_declaration=True,
                                                         encoding="UTF-8"))
         for inst in instances:
@@ -139,5 +148,3 @@ def export_ssp(scen: Scenario, out: Path, run: str | None = None, fmu_dir: Path 
                 ssv = ssv_tree(scen.name, inst.start_values, mds[inst.name])
                 z.writestr(f"resources/{inst.name}.ssv",
                            etree.tostring(ssv, pretty_print=True, xml_declaration=True, encoding="UTF-8"))
-    tmp.replace(out)
-    return out

@@ -61,7 +61,8 @@ class Wall:
         for name, val in zip(names, vals):
             if not isinstance(val, (int, float)) or isinstance(val, bool) or not math.isfinite(val):
                 raise WallError(f"wall parameter '{name}' must be a finite number, got {val!r}")
-        norm = math.sqrt(sum(c * c for c in self.n))
+        scale = max(abs(float(c)) for c in self.n)   # scaled first: |n|^2 of [1e200, 0, 0] overflows
+        norm = scale * math.sqrt(sum((float(c) / scale) ** 2 for c in self.n)) if scale > 0.0 else 0.0
         if norm < 1e-12:
             raise WallError(f"wall normal 'n' must be non-zero, got {tuple(self.n)}")
         if self.P < 0.0:

@@ -19,12 +19,13 @@ Restoring forces use W = m g and B = rho g V.
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Mapping
 
 import numpy as np
+
+from .textfile import InputFileError, clip, load_toml
 
 __all__ = [
     "VehicleError",
@@ -161,6 +162,10 @@ class VehicleParams:
         if unknown:
             raise VehicleError(f"{source}: unknown vehicle parameter(s) {', '.join(unknown)}; "
                                f"known: {', '.join(flat)}")
+        bad = sorted(k for k, v in values.items()
+                     if isinstance(v, bool) or not isinstance(v, (int, float)) or not _finite_number(v))
+        if bad:
+            raise VehicleError(f"{source}: '{bad[0]}' must be a finite number, got {clip(repr(values[bad[0]]))}")
         flat.update({k: float(v) for k, v in values.items()})
         return vehicle_from_flat(flat, name=self.name, source=source, description=self.description)
 
@@ -206,6 +211,28 @@ def _finite(x) -> bool:
     return all(math.isfinite(float(v)) for v in np.ravel(x))
 
 
+#: relative tolerance between M_ij and M_ji: the published tables round the two triangles differently
+#: (RexROV: 10.774 / 10.775, a relative difference of 9.3e-5); a sign typo or a missing entry is far beyond it
+SYMMETRY_RTOL = 1e-3
+
+
+def _asymmetric_entries(M: np.ndarray, rtol: float = SYMMETRY_RTOL):
+    """(i, j) with i < j where |M_ij - M_ji| > rtol * max(|M_ij|, |M_ji|) (entries below 1e-9 of the
+    matrix's largest entry count as zero)."""
+    floor = 1e-9 * max(float(np.abs(M).max()), 1e-300)
+    n = M.shape[0]
+    return [(i, j) for i in range(n) for j in range(i + 1, n)
+            if abs(M[i, j] - M[j, i]) > max(rtol * max(abs(M[i, j]), abs(M[j, i])), floor)]
+
+
+def _check_symmetric(M: np.ndarray, what: str, src: str, name):
+    bad = _asymmetric_entries(M)
+    if bad:
+        shown = "; ".join(f"{name(i, j)} = {M[i, j]:.6g} but {name(j, i)} = {M[j, i]:.6g}" for i, j in bad[:4])
+        raise VehicleError(f"{src}: '{what}' must be symmetric (to a relative {SYMMETRY_RTOL:g}); {len(bad)} "
+                           f"pair(s) differ: {shown}{' ...' if len(bad) > 4 else ''}")
+
+
 def validate_vehicle(p: VehicleParams) -> None:
     """Check physical admissibility; raise :class:`VehicleError` naming the parameter."""
     src = p.source
@@ -220,16 +247,14 @@ def validate_vehicle(p: VehicleParams) -> None:
     I = np.array(p.inertia, dtype=float)
     if I.shape != (3, 3) or not _finite(I):
         raise VehicleError(f"{src}: 'inertia' must be a finite 3x3 matrix, got shape {I.shape}")
-    if not np.allclose(I, I.T, rtol=0, atol=1e-12 * max(1.0, np.abs(I).max())):
-        raise VehicleError(f"{src}: 'inertia' must be symmetric")
+    _check_symmetric(I, "inertia", src, lambda i, j: f"I_o_{i + 1}{j + 1}")
     if np.linalg.eigvalsh(I).min() <= 0.0:
         raise VehicleError(f"{src}: 'inertia' must be positive definite (eigenvalues "
                            f"{np.round(np.linalg.eigvalsh(I), 6).tolist()})")
     MA = np.array(p.added_mass, dtype=float)
     if MA.shape != (6, 6) or not _finite(MA):
         raise VehicleError(f"{src}: 'added_mass' must be a finite 6x6 matrix, got shape {MA.shape}")
-    if not np.allclose(MA, MA.T, rtol=0, atol=1e-9 * max(1.0, np.abs(MA).max())):
-        raise VehicleError(f"{src}: 'added_mass' must be symmetric")
+    _check_symmetric(MA, "added_mass", src, lambda i, j: f"M_A_{i + 1}{j + 1}")
     M = p.M_RB() + MA
     eig = np.linalg.eigvalsh(M)
     if eig.min() <= 0.0:
@@ -255,10 +280,10 @@ def preset_names() -> list[str]:
 
 
 def preset_path(name: str) -> Path:
-    path = VEHICLE_DIR / f"{name}.toml"
-    if not path.is_file():
-        raise VehicleError(f"unknown vehicle preset '{name}'; available: {', '.join(preset_names())}")
-    return path
+    if name not in preset_names():
+        raise VehicleError(f"unknown vehicle preset {clip(repr(name))}; available: {', '.join(preset_names())} "
+                           f"or a .toml file")
+    return VEHICLE_DIR / f"{name}.toml"
 
 
 def load_vehicle(name_or_path: str | Path = "rexrov") -> VehicleParams:
@@ -267,12 +292,10 @@ def load_vehicle(name_or_path: str | Path = "rexrov") -> VehicleParams:
     if path.suffix != ".toml":
         path = preset_path(str(name_or_path))
     try:
-        with open(path, "rb") as fh:
-            data = tomllib.load(fh)
-    except FileNotFoundError:
-        raise VehicleError(f"{path}: vehicle file not found") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise VehicleError(f"{path}: not valid TOML: {exc}") from None
+        data = load_toml(path)
+    except InputFileError as exc:
+        shown = clip(path, 300)
+        raise VehicleError(f"{shown}: vehicle file {exc}" if "not found" in str(exc) else f"{shown}: {exc}") from None
     return vehicle_from_mapping(data, source=str(path))
 
 
@@ -289,8 +312,8 @@ def _num(data: Mapping, key: str, where: str, src: str) -> float:
     if key not in data:
         raise VehicleError(f"{src}: missing key '{where}.{key}'")
     val = data[key]
-    if isinstance(val, bool) or not isinstance(val, (int, float)):
-        raise VehicleError(f"{src}: '{where}.{key}' must be a number, got {val!r}")
+    if isinstance(val, bool) or not isinstance(val, (int, float)) or not _finite_number(val):
+        raise VehicleError(f"{src}: '{where}.{key}' must be a finite number, got {clip(repr(val))}")
     return float(val)
 
 
@@ -299,9 +322,17 @@ def _vec(data: Mapping, key: str, n: int, where: str, src: str) -> list[float]:
         raise VehicleError(f"{src}: missing key '{where}.{key}'")
     val = data[key]
     if (not isinstance(val, list) or len(val) != n
-            or any(isinstance(x, bool) or not isinstance(x, (int, float)) for x in val)):
-        raise VehicleError(f"{src}: '{where}.{key}' must be a list of {n} numbers, got {val!r}")
+            or any(isinstance(x, bool) or not isinstance(x, (int, float)) or not _finite_number(x) for x in val)):
+        raise VehicleError(f"{src}: '{where}.{key}' must be a list of {n} finite numbers, got {clip(repr(val))}")
     return [float(x) for x in val]
+
+
+def _finite_number(x) -> bool:
+    """A float, or an int that converts to a finite float (a 400-digit integer does not)."""
+    try:
+        return math.isfinite(float(x))
+    except OverflowError:
+        return False
 
 
 def vehicle_from_mapping(data: Mapping, source: str = "<mapping>") -> VehicleParams:
@@ -337,9 +368,15 @@ def vehicle_from_mapping(data: Mapping, source: str = "<mapping>") -> VehiclePar
         if not isinstance(rows, list) or len(rows) != 6:
             raise VehicleError(f"{src}: 'added_mass.matrix' must be 6 rows of 6 numbers")
         MA = np.array([_vec({"row": r}, "row", 6, "added_mass.matrix", src) for r in rows])
+        bad = _asymmetric_entries(MA)
+        if bad:
+            shown = "; ".join(f"[{i}][{j}] = {MA[i, j]:.6g} but [{j}][{i}] = {MA[j, i]:.6g}" for i, j in bad[:4])
+            raise VehicleError(f"{src}: 'added_mass.matrix' must be symmetric to a relative {SYMMETRY_RTOL:g} "
+                               f"(rows and columns from 0); {len(bad)} pair(s) differ: {shown}"
+                               f"{' ...' if len(bad) > 4 else ''}")
     else:
         MA = np.diag(_vec(am, "diagonal", 6, "added_mass", src))
-    MA = 0.5 * (MA + MA.T)  # the sources round the two triangles differently (e.g. 10.774/10.775)
+    MA = 0.5 * (MA + MA.T)  # within SYMMETRY_RTOL: the sources round the two triangles differently
     if "reference_point" in am:
         H = transform_H(_vec(am, "reference_point", 3, "added_mass", src))
         MA = H.T @ MA @ H

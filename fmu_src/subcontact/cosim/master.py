@@ -122,23 +122,39 @@ class _Unit:
 
 
 class _deferred_sigint:
-    """Ctrl-C during a run sets a flag that the loop checks between steps (every 1000), instead of
-    raising inside an FMU's Python code (which pythonfmu would turn into an fmi2Fatal)."""
+    """Ctrl-C (SIGINT) or SIGTERM during a run sets a flag that the loop checks between steps (every
+    1000), instead of raising inside an FMU's Python code (which pythonfmu would turn into an fmi2Fatal);
+    the loop then raises KeyboardInterrupt, or calls the SIGTERM handler that was installed before."""
 
     def __enter__(self):
         import signal
         import threading
         self.flag = [False]
-        self.old = None
+        self.old = {}
         if threading.current_thread() is threading.main_thread():
-            self.old = signal.signal(signal.SIGINT, lambda *a: self.flag.__setitem__(0, True))
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                self.old[sig] = signal.signal(sig, lambda signum, frame: self.flag.__setitem__(0, signum))
         return self.flag
 
     def __exit__(self, *exc):
         import signal
-        if self.old is not None:
-            signal.signal(signal.SIGINT, self.old)
+        for sig, old in self.old.items():
+            signal.signal(sig, old)
         return False
+
+    def raise_it(self):
+        """Raise what the deferred signal would have raised."""
+        import signal
+        signum = self.flag[0]
+        old = self.old.get(signum)
+        if signum == signal.SIGTERM:
+            if old == signal.SIG_IGN:
+                self.flag[0] = False
+                return
+            if callable(old):
+                old(signum, None)
+            raise SystemExit(128 + signal.SIGTERM)
+        raise KeyboardInterrupt
 
 
 _EXTRACTED: dict[str, tuple[str, object]] = {}
@@ -314,9 +330,10 @@ class Master:
                     # an FMU that can only log (pythonfmu cannot return fmi2Error here) reported an error
                     raise MasterError(f"instance '{u.name}': fmi2ExitInitializationMode reported an error: "
                                       + " | ".join(errors_seen[u.name][-3:]))
-            with _deferred_sigint() as interrupted:
+            deferred = _deferred_sigint()
+            with deferred:
                 return self._loop(order, set_plans, rec, t0, h, n_steps, decimation, progress, progress_desc,
-                                  interrupted)
+                                  deferred)
         finally:
             for u in units.values():
                 if u.instantiated:
@@ -348,7 +365,9 @@ class Master:
 
     # ------------------------------------------------------------------------------------------
     def _loop(self, order, set_plans, rec, t0, h, n_steps, decimation, progress, desc, interrupted):
-        n_rows = n_steps // decimation + 1
+        # every decimation-th sample, and always the last one (t_stop), also when decimation does not
+        # divide the number of steps
+        n_rows = n_steps // decimation + 1 + (1 if n_steps % decimation else 0)
         cols = [c for c, _ in self.record]
         data = np.empty((n_rows, 1 + len(cols)))
         rec_by_unit = {}
@@ -414,7 +433,7 @@ class Master:
                         st = fn(comp, vr, n, buf)
                         if st > 1:
                             raise _status_error(u, "fmi2SetReal", st, t)
-                if k % decimation == 0:
+                if k % decimation == 0 or k == n_steps:
                     r = data[row]
                     r[0] = t
                     for u, dst, src in rec_plan:
@@ -427,8 +446,8 @@ class Master:
                     if st > 1:
                         raise _status_error(u, "fmi2DoStep", st, t)
                 if k % 1000 == 999:
-                    if interrupted[0]:
-                        raise KeyboardInterrupt
+                    if interrupted.flag[0]:
+                        interrupted.raise_it()
                     if bar is not None:
                         bar.update(1000)
             if bar is not None:
