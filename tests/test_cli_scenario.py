@@ -311,18 +311,18 @@ def test_unknown_variable_via_cli_exit_1(tmp_path, capsys, fmus, monkeypatch):
     assert not (out.exists() and list(out.glob("*.csv"))), "a failed run wrote a result file"
 
 
-def test_fmu_without_binary_is_rebuilt_by_run(tmp_path, capsys, fmus):
-    """`run` does not accept an incomplete FMU (no Linux binary): ensure_fmus rebuilds it."""
+def test_fmu_without_binary_is_refused_by_run_and_left_alone(tmp_path, capsys, fmus):
+    """`run` does not accept an incomplete FMU (no Linux binary) in a directory the user gave, and does
+    not rebuild over it (issue 10, item 3): exit 2 naming the file, the file unchanged."""
     import shutil
-    import zipfile
 
     d = shutil.copytree(fmus, tmp_path / "fmus")
     _strip_binaries(d / "ReferenceGenerator.fmu")
+    before = (d / "ReferenceGenerator.fmu").read_bytes()
     rc, _, err = run_cli(capsys, ["run", str(SETPOINT), "--stop", "0.01", "--out", str(tmp_path / "out"),
                                   "--fmus", str(d), "--quiet", "--no-figures"])
-    assert rc == 0, err
-    with zipfile.ZipFile(d / "ReferenceGenerator.fmu") as z:
-        assert "binaries/linux64/ReferenceGenerator.so" in z.namelist()
+    assert rc == 2 and "ReferenceGenerator.fmu" in one_line_error(err) and "linux64" in err
+    assert (d / "ReferenceGenerator.fmu").read_bytes() == before
 
 
 def test_master_with_fmu_without_binary_is_a_one_line_failure(tmp_path, fmus):

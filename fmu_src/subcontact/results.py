@@ -15,7 +15,9 @@ A results directory (``subcontact run --out DIR``) is written only by this modul
   target, i.e. in the same directory and on the same file system (``--out`` may be a symlink into
   /dev/shm or onto another mount), then swapped with the target in one ``renameat2(RENAME_EXCHANGE)``
   system call (Linux >= 3.15; ext4, xfs, btrfs, tmpfs, ...): a reader sees the complete old or the
-  complete new set at every instant. The old set is deleted only after the new one is in place.
+  complete new set at every instant (a reader of several files opens the directory once and reads the
+  files relative to it, or it may read one file of each set). The old set is deleted only after the
+  new one is in place.
 
   Fallbacks, in order: where the file system does not support the exchange, the old directory is
   renamed aside, the new one renamed in, the old one deleted (a reader may find no directory for the
