@@ -103,12 +103,29 @@ def test_ssp_structure_matches_the_fmus_and_the_scenario(ssp, fmus):
 
 
 @pytest.fixture(scope="module")
-def report(fmus, tmp_path_factory):
+def crosscheck_run(fmus, tmp_path_factory):
+    """One cross-check, with TMPDIR an empty directory of its own (to see what it leaves there)."""
+    import os
     out = tmp_path_factory.mktemp("cc") / "crosscheck.json"
-    p = _cli("crosscheck", str(SETPOINT), "--stop", "0.1", "--out", str(out), "--fmus", str(fmus), "--quiet")
+    tmpdir = tmp_path_factory.mktemp("cc-tmpdir")
+    p = subprocess.run([sys.executable, "-m", "subcontact", "crosscheck", str(SETPOINT), "--stop", "0.1", "--out",
+                        str(out), "--fmus", str(fmus), "--quiet"], cwd=ROOT, capture_output=True, text=True,
+                       env={**os.environ, "TMPDIR": str(tmpdir)})
     assert p.returncode == 0, p.stderr
     assert "libcosim vs" in p.stdout and "ecos vs" in p.stdout and "band test" in p.stdout
-    return json.loads(out.read_text())
+    return json.loads(out.read_text()), tmpdir
+
+
+@pytest.fixture(scope="module")
+def report(crosscheck_run):
+    return crosscheck_run[0]
+
+
+def test_crosscheck_leaves_nothing_in_tmpdir(crosscheck_run):
+    """Its workers leave with os._exit: what they extracted (26-63 MB per cross-check) stayed in TMPDIR
+    (issue 10, item 14). Now each worker's TMPDIR is inside the cross-check's own temporary directory."""
+    left = sorted(str(p) for p in crosscheck_run[1].rglob("*"))
+    assert not left, left[:10]
 
 
 @pytest.mark.parametrize("tool", ["libcosim", "ecos"])

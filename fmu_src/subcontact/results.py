@@ -220,7 +220,8 @@ class ResultsTarget:
             raise ResultsDirError(f"--out {shown}: exists and is not a directory")
         if real.is_dir():
             try:
-                entries = os.listdir(real)
+                entries = [n for n in os.listdir(real)
+                           if n != ".subcontact-lock" and not n.startswith(".subcontact-partial-")]
             except OSError as exc:
                 raise ResultsDirError(f"--out {shown}: cannot list it: {exc.strerror}") from None
             if entries and read_marker(real) is None:

@@ -279,6 +279,7 @@ def run_scenario(scen: Scenario, out_dir: Path, fmu_dir: Path | None = None, qui
     caller decides the exit status (:func:`run_failures`).
     """
     target = ResultsTarget(Path(out_dir))
+    target.check()                       # a foreign or unusable --out is refused before any work
     fmu_dir = ensure_fmus(fmu_dir, quiet=quiet)
     t_stop = scen.stop if stop is None else stop
     transient = min(scen.transient, 0.5 * (t_stop - scen.start))
