@@ -1,5 +1,6 @@
 """Fuzz suite over scenario files and --set (issue 10): for every generated input, ``subcontact run``
-exits 0, or exits 2 with one line on stderr and no traceback.
+exits 0, or exits 2 with one line on stderr and no traceback (or 1, with one line, for a valid scenario
+whose run is unstable or diverges: the status item 10 asks for).
 
 A seeded generator (no extra dependency; reproducible: the case number and seed are in every failure)
 mutates the shipped set-point scenario: 1-3 values replaced by hostile ones (400-digit integers, 5e-324,
@@ -196,8 +197,10 @@ def check(capsys, argv, case):
     assert "Traceback" not in err, (case, err[-2000:])
     if rc == 0:
         return rc
-    lines = [ln for ln in err.splitlines() if ln.strip()]
-    assert rc == 2, (case, rc, err[-2000:])
+    lines = [ln for ln in err.splitlines() if ln.strip() and not ln.startswith("[")]   # FMU log lines
+    # exit 1 is what item 10 asks for a run that a valid scenario makes unstable or diverge (e.g. a depth
+    # set-point of 200 km): still one line, and it says so
+    assert rc == 2 or (rc == 1 and ("results written" in err or "diverged" in err)), (case, rc, err[-2000:])
     assert len(lines) in (1, 2) and lines[-1].startswith("subcontact: error:"), (case, err[-2000:])
     if len(lines) == 2:                      # argparse: a usage line, then the reason
         assert lines[0].startswith("usage:"), (case, err[-2000:])
