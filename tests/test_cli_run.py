@@ -309,13 +309,18 @@ def test_plot_recreates_figures(e2e, tmp_path, capsys):
     src = _ok(e2e, "paper_setpoint")
     d = tmp_path / "copy"
     d.mkdir()
-    for f in ("sliding_pd.csv", "pd.csv", "summary.json", "metadata.json"):
+    for f in ("sliding_pd.csv", "pd.csv", "summary.json", "metadata.json", ".subcontact-results"):
         shutil.copy2(src / f, d / f)
+    for f in d.glob("fig*.png"):
+        f.unlink()
     assert not list(d.glob("*.png"))
     assert cli.main(["plot", str(d)]) == 0
     printed = capsys.readouterr().out.split()
     _assert_pngs(d, range(1, 6))
     assert sorted(Path(p).name for p in printed) == sorted(p.name for p in d.glob("fig*.png"))
+    # the redrawn figures are ours (a later run into this directory replaces them)
+    from subcontact.results import read_marker
+    assert {p.name for p in d.glob("fig*.png")} <= set(read_marker(d))
 
 
 def test_plot_nonexistent_dir_exits_2(capsys):
@@ -375,11 +380,14 @@ def test_write_csv_atomic_failure_leaves_no_file(tmp_path, monkeypatch):
 @pytest.fixture(scope="module")
 def interrupted(tmp_path_factory, fmus):
     """Start the full set-point run (5 s simulated, ~30 s), SIGINT it ~2 s into the co-simulation."""
+    import os
     out = tmp_path_factory.mktemp("interrupted") / "results"
+    tmpdir = tmp_path_factory.mktemp("interrupted-tmpdir")
     # a background child of a non-interactive shell may inherit SIGINT = ignored: restore the default
     p = subprocess.Popen([PY, "-m", "subcontact", "run", "scenarios/paper_setpoint.toml", "--out", str(out),
                           "--fmus", str(fmus)], cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+                         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+                         env={**os.environ, "TMPDIR": str(tmpdir)})
     err = bytearray()
 
     def pump():
@@ -401,7 +409,17 @@ def interrupted(tmp_path_factory, fmus):
         p.wait()
     so = p.stdout.read()
     th.join(timeout=10)
+    INTERRUPTED_TMPDIR.append(tmpdir)
     return out, p.returncode, so.decode(errors="replace"), err.decode(errors="replace")
+
+
+INTERRUPTED_TMPDIR = []
+
+
+def test_interrupted_run_leaves_nothing_in_tmpdir(interrupted):
+    """The FMUs the run extracted into TMPDIR are removed on Ctrl-C too (issue 10, item 14)."""
+    left = sorted(p.name for p in INTERRUPTED_TMPDIR[-1].iterdir())
+    assert not left, left
 
 
 def test_interrupted_run_exit_status_and_one_line_reason(interrupted):

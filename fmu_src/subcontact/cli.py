@@ -170,7 +170,7 @@ def _cmd_list(a) -> int:
 
 def _cmd_plot(a) -> int:
     from .plots import ResultsReadError, plot_results
-    from .results import MARKER, read_marker
+    from .results import MARKER, read_marker, record_files
     d = Path(a.results_dir)
     if not (d / "metadata.json").is_file():
         return _fail(2, f"{d}: not a results directory (no metadata.json)")
@@ -178,7 +178,9 @@ def _cmd_plot(a) -> int:
         return _fail(2, f"{d}: not a results directory that subcontact wrote (no {MARKER} marker); "
                         f"refusing to write figures there")
     try:
-        for p in plot_results(d):
+        written = plot_results(d)
+        record_files(d, written)
+        for p in written:
             print(p)
     except ResultsReadError as exc:  # a damaged metadata.json or CSV
         return _fail(2, f"{d}: cannot read the results: {exc}")

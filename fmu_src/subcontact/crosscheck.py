@@ -245,7 +245,8 @@ def crosscheck(scen: Scenario, tools=TOOLS, run: str | None = None, stop: float 
             if tool == "fmpy":
                 continue
             data = _run_isolated(tool, scen, ssp, n, Path(tmp))
-            if np.max(np.abs(data[:, 0] - ref[:, 0])) > 1e-9 * max(1.0, abs(t_stop)):
+            # a tolerance scaled by the step (as timegrid's), not by |stop|
+            if np.max(np.abs(data[:, 0] - ref[:, 0])) > max(1e-6 * scen.step, 4 * math.ulp(abs(t_stop))):
                 raise RuntimeError(f"{tool}: time labels do not match t_k = t0 + k h")
             aligned = ref
             if tool == "ecos":

@@ -43,7 +43,7 @@ from pathlib import Path
 import numpy as np
 
 __all__ = ["MARKER", "ResultsDirError", "ResultsTarget", "write_csv_atomic", "write_json_atomic",
-           "atomic_write", "exchange", "read_marker", "make_results_dir"]
+           "atomic_write", "exchange", "read_marker", "make_results_dir", "record_files"]
 
 MARKER = ".subcontact-results"
 _MARKER_MAX = 1 << 20
@@ -176,6 +176,11 @@ def read_marker(d: Path) -> list[str] | None:
 
 def _write_marker(d: Path, files):
     write_json_atomic(Path(d) / MARKER, {"format": 1, "written_by": "subcontact", "files": sorted(set(files))})
+
+
+def record_files(d: Path, names) -> None:
+    """Add names (files subcontact just wrote into d, e.g. figures redrawn by ``subcontact plot``) to d's marker."""
+    _write_marker(d, list(read_marker(d) or ()) + [Path(n).name for n in names])
 
 
 def make_results_dir(d: Path) -> None:
