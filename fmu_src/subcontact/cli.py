@@ -1,5 +1,5 @@
-"""Command line: ``subcontact build | run | validate | list | plot | export-ssp | crosscheck |
-crosscheck-export | reference-files | bench`` (``subcontact COMMAND --help`` for each).
+"""Command line: ``subcontact build | run | validate | list | plot | compare | sweep | export-ssp |
+crosscheck | crosscheck-export | reference-files | bench`` (``subcontact COMMAND --help`` for each).
 
 Exit status: 0 success, 1 failed run, 2 bad usage or bad scenario; always a one-line reason on stderr.
 Each branch calls a library function; nothing here computes.
@@ -189,6 +189,58 @@ def _cmd_plot(a) -> int:
     return 0
 
 
+def _cmd_compare(a) -> int:
+    from .plots import compare_figure
+    signals = [x.strip() for x in a.signals.split(",") if x.strip()]
+    if not signals:
+        return _fail(2, "--signals: give at least one column name, e.g. --signals lambda,q.z")
+    out = Path(a.out)
+    if out.suffix.lower() not in (".png", ".pdf", ".svg"):
+        return _fail(2, f"--out {out}: the figure file must end in .png, .pdf or .svg")
+    try:
+        fig, drawn = compare_figure([Path(d) for d in a.results_dirs], signals,
+                                    runs=[x.strip() for x in a.runs.split(",")] if a.runs else None)
+    except ValueError as exc:
+        return _fail(2, str(exc))
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        from .runner import save_figure_atomic
+        save_figure_atomic(fig, out)
+    except OSError as exc:
+        return _fail(2, f"cannot write {out}: {exc.strerror or exc}")
+    print(f"{out} ({sum(len(v) for v in drawn.values())} lines in {len(signals)} panel(s))")
+    return 0
+
+
+def _cmd_sweep(a) -> int:
+    from .cosim.master import MasterError
+    from .runner import FMUError
+    from .sweep import SweepError, format_report, load_sweep, run_sweep
+    if a.workers is not None and a.workers < 1:
+        raise _Usage(f"--workers {a.workers}: must be >= 1")
+    if a.workers is not None and a.dask:
+        raise _Usage("--workers and --dask: give one executor (the Dask cluster has its own workers)")
+    try:
+        sw = load_sweep(a.sweep, overrides=a.set)
+        out = Path(a.out) if a.out else Path("results") / "sweeps" / sw.name
+        report = run_sweep(sw, out, workers=a.workers, dask=a.dask, fmu_dir=Path(a.fmus) if a.fmus else None,
+                           progress=not a.quiet, plots=not a.no_plots)
+    except SweepError as exc:
+        raise _Usage(str(exc)) from None
+    except FMUError as exc:
+        return _fail(2, str(exc))
+    except MasterError as exc:
+        return _fail(1, f"sweep failed: {exc}")
+    except OSError as exc:
+        return _fail(2, f"sweep failed: {_os_reason(exc)}")
+    except KeyboardInterrupt:
+        return _fail(1, f"interrupted; the table holds the runs finished before the last checkpoint; "
+                        f"run the same command again to resume")
+    import pandas as pd
+    print(format_report(sw, report, pd.read_parquet(report["table"])))
+    return 0
+
+
 def _cmd_reffiles(a) -> int:
     from .reffiles import make_reference_files
     from .runner import FMUError, ensure_fmus
@@ -213,6 +265,9 @@ def _cmd_export_ssp(a) -> int:
         return _fail(2, str(exc))
     except OSError as exc:
         return _fail(2, f"export-ssp failed: {_os_reason(exc)}")
+    if a.run is None and len(scen.runs) > 1:
+        print(f"note: exported run '{scen.runs[0].name}' only (the first of {len(scen.runs)}: "
+              f"{', '.join(r.name for r in scen.runs)}); choose another with --run NAME", file=sys.stderr)
     return 0
 
 
@@ -327,6 +382,26 @@ def build_parser() -> argparse.ArgumentParser:
     bn = sub.add_parser("bench", help="run benchmarks/run.py (arguments after -- are passed on, e.g. -- --short)")
     bn.add_argument("args", nargs=argparse.REMAINDER)
     bn.set_defaults(func=_cmd_bench)
+    cm = sub.add_parser("compare", help="overlay signals of several results directories in one figure")
+    cm.add_argument("results_dirs", nargs="+", metavar="DIR", help="results directories (of `subcontact run`)")
+    cm.add_argument("--signals", default="lambda,q.z",
+                    help="comma-separated result columns, one panel each (default: lambda,q.z; angles in deg)")
+    cm.add_argument("--runs", help="comma-separated run names to show (default: all runs of each directory)")
+    cm.add_argument("--out", default="compare.png", help="figure file (.png, .pdf, .svg; default: compare.png)")
+    cm.set_defaults(func=_cmd_compare)
+    sw = sub.add_parser("sweep", help="run a sweep file (grid and/or Monte Carlo over scenario keys) into one table")
+    sw.add_argument("sweep", help="sweep TOML file, e.g. sweeps/example.toml (schema: docs/sweeps.md)")
+    sw.add_argument("--out", help="output directory (default: results/sweeps/<sweep name>); an existing one "
+                    "of the same sweep is resumed")
+    sw.add_argument("--workers", type=int, help="local worker processes (default: the number of cores)")
+    sw.add_argument("--dask", metavar="ADDRESS", help="run on a Dask cluster: a scheduler address "
+                    "(tcp://host:8786) or local:N for a LocalCluster of N processes (pip install 'subcontact[dask]')")
+    sw.add_argument("--fmus", help="directory of built FMUs (default: build/fmus, built when missing or stale)")
+    sw.add_argument("--quiet", action="store_true", help="no progress bar")
+    sw.add_argument("--no-plots", action="store_true", help="do not draw the sweep's [[plots]]")
+    sw.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="override a value of the base scenario for every run (like run --set), e.g. experiment.stop=1.0")
+    sw.set_defaults(func=_cmd_sweep)
     rf = sub.add_parser("reference-files", help="write <Model>_in.csv, _ref.csv, _ref.opt beside each FMU's sources")
     rf.add_argument("--fmus", help="directory of built FMUs (default: build/fmus)")
     rf.set_defaults(func=_cmd_reffiles)

@@ -43,7 +43,7 @@ from pathlib import Path
 import numpy as np
 
 __all__ = ["MARKER", "ResultsDirError", "ResultsTarget", "write_csv_atomic", "write_json_atomic",
-           "atomic_write", "exchange", "read_marker", "make_results_dir", "record_files"]
+           "atomic_write", "save_figure_atomic", "exchange", "read_marker", "make_results_dir", "record_files"]
 
 MARKER = ".subcontact-results"
 _MARKER_MAX = 1 << 20
@@ -91,6 +91,17 @@ def write_json_atomic(path: Path, obj):
         json.dump(_no_nan(obj), fh, indent=2, default=_jsonable, allow_nan=False)
         fh.write("\n")
     atomic_write(path, write)
+
+
+def save_figure_atomic(fig, path: Path, dpi: int = 150):
+    """Save a matplotlib figure atomically (the format from the file's suffix) and close it."""
+    import matplotlib.pyplot as plt
+    path = Path(path)
+    try:
+        atomic_write(path, lambda fh: fig.savefig(fh, dpi=dpi, format=path.suffix.lstrip(".").lower() or "png"),
+                     mode="wb")
+    finally:
+        plt.close(fig)
 
 
 def _no_nan(o):
@@ -310,17 +321,19 @@ class ResultsTarget:
         stage.mkdir()
         return stage
 
-    def publish(self, stage: Path) -> None:
-        """Make the staged files the content of the target (see the module docstring)."""
+    def publish(self, stage: Path, stale=()) -> None:
+        """Make the staged files the content of the target (see the module docstring). ``stale``: names in
+        the target that subcontact wrote outside a run (a crosscheck report of the old results) and
+        that must go with the old set."""
         new = sorted(p.name for p in Path(stage).iterdir() if p.name != MARKER)
         if self.inside:
-            return self._publish_inside(stage, new)
+            return self._publish_inside(stage, new, stale)
         real = self.real
         _write_marker(stage, new)
         if not real.exists():
             os.rename(stage, real)
             return
-        old_ours = set(read_marker(real) or ())
+        old_ours = set(read_marker(real) or ()) | set(stale)
         foreign_dirs = []
         for n in os.listdir(real):
             if n in old_ours or n == MARKER:
@@ -356,9 +369,9 @@ class ResultsTarget:
             os.rename(old / n, real / n)
         shutil.rmtree(old, ignore_errors=True)
 
-    def _publish_inside(self, stage: Path, new: list[str]):
+    def _publish_inside(self, stage: Path, new: list[str], stale=()):
         real = self.real
-        old_ours = set(read_marker(real) or ())
+        old_ours = set(read_marker(real) or ()) | set(stale)
         for n in new:
             if n not in old_ours and (real / n).exists():
                 raise ResultsDirError(f"--out {self.requested}: holds {n!r}, which subcontact did not write; "

@@ -6,6 +6,7 @@ Results under ``out_dir``: ``<run>.csv`` per run, ``summary.json``, ``metadata.j
 from __future__ import annotations
 
 import hashlib
+import json
 import math
 import os
 import platform
@@ -24,11 +25,11 @@ from .core.textfile import clip
 from .cosim.master import Connection, Instance, Master, MasterError
 from .fmu_glue.specs import ALGORITHM_CODES, CONTACT_MODE_CODES, PROFILE_CODES, Q_NAMES, U_NAMES, V_NAMES, REFERENCE_CHANNELS
 from .loop import COLUMNS
-from .results import ResultsDirError, ResultsTarget, write_csv_atomic, write_json_atomic
+from .results import ResultsDirError, ResultsTarget, save_figure_atomic, write_csv_atomic, write_json_atomic
 from .scenario import CONTROLLERS, Scenario
 
 __all__ = ["run_scenario", "ensure_fmus", "check_fmu", "FMUError", "closed_loop", "write_csv_atomic",
-           "write_json_atomic", "column_units", "summarize", "ResultsDirError", "run_failures"]
+           "write_json_atomic", "save_figure_atomic", "column_units", "summarize", "ResultsDirError", "run_failures"]
 
 
 class FMUError(ValueError):
@@ -212,8 +213,9 @@ def summarize(columns, data, transient: float) -> dict:
     el = col["lambda"] - col["lambda_d"]
     out["final_error"]["lambda"] = float(el[-1])
     out["rms_error"]["lambda"] = float(np.sqrt(np.mean(el ** 2)))
-    lam_scale = max(float(np.max(np.abs(col["lambda_d"]))), 1e-9)
-    out["settling_time_2pct"]["lambda"] = _settling_time(t, el, 0.02 * lam_scale)
+    lam_scale = float(np.max(np.abs(col["lambda_d"])))
+    if lam_scale > 1e-9:  # undefined (absent) when no force is commanded
+        out["settling_time_2pct"]["lambda"] = _settling_time(t, el, 0.02 * lam_scale)
     out["transient"] = transient
     out["max_abs_lambda_error_after_transient"] = float(np.max(np.abs(el[after]))) if after.any() else float("nan")
     out["max_abs_lambda_after_transient"] = float(np.max(np.abs(col["lambda"][after]))) if after.any() else float("nan")
@@ -290,7 +292,9 @@ def run_scenario(scen: Scenario, out_dir: Path, fmu_dir: Path | None = None, qui
             if (scen.figures if figures is None else figures):
                 from .plots import plot_results
                 plot_results(stage)
-            target.publish(stage)
+            # a crosscheck report of ours compared the old results: stale now (never a user's file)
+            stale = ["crosscheck.json"] if _is_our_crosscheck(target.real / "crosscheck.json") else []
+            target.publish(stage, stale=stale)
         finally:
             shutil.rmtree(stage, ignore_errors=True)
     return summaries
@@ -337,8 +341,26 @@ def _run_all(scen, stage, out_dir, fmu_dir, quiet, t_stop, transient, warn) -> d
     return summaries
 
 
+def _is_our_crosscheck(p: Path) -> bool:
+    """True if p is a cross-check report written by `subcontact crosscheck` (never remove a user's file)."""
+    from .core.textfile import InputFileError, read_bounded
+    if not p.is_file():
+        return False
+    try:
+        d = json.loads(read_bounded(p, 16 << 20))
+    except (InputFileError, ValueError, RecursionError):
+        return False
+    return isinstance(d, dict) and "tools" in d and "scenario" in d
+
+
 def _g(x) -> str:
-    return "never" if x is None or (isinstance(x, float) and not math.isfinite(x)) else f"{x:.4g}"
+    """A settling time for the table: "n/a" where it is undefined (no initial error to settle from, key
+    absent), "not settled" where the error was still outside the band at the end (nan), docs/metrics.md."""
+    if x is None:
+        return "n/a"
+    if isinstance(x, float) and not math.isfinite(x):
+        return "not settled"
+    return f"{x:.4g}"
 
 
 def _n(x, fmt) -> str:

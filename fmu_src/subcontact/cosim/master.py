@@ -158,6 +158,7 @@ class _deferred_sigint:
 
 
 _EXTRACTED: dict[str, tuple[str, object]] = {}
+_DIGESTS: dict[tuple, str] = {}
 
 
 def _extracted(fmu_path: str):
@@ -169,7 +170,13 @@ def _extracted(fmu_path: str):
 
     from fmpy import extract, read_model_description
 
-    digest = hashlib.sha256(Path(fmu_path).read_bytes()).hexdigest()
+    # the digest of a file version (path, size, mtime) is computed once: hashing the four 3.6 MB FMUs
+    # was ~2/3 of a run's fixed cost (measured, issue 15), which matters for sweeps of many short runs
+    st = Path(fmu_path).stat()
+    key = (str(fmu_path), st.st_size, st.st_mtime_ns, st.st_ino)
+    digest = _DIGESTS.get(key)
+    if digest is None:
+        digest = _DIGESTS[key] = hashlib.sha256(Path(fmu_path).read_bytes()).hexdigest()
     if digest not in _EXTRACTED:
         md = read_model_description(fmu_path)
         ud = extract(fmu_path)
@@ -240,7 +247,9 @@ class Master:
             if status in (3, 4):
                 errors_seen.setdefault(name, []).append(msg)
             if status in (1, 3, 4):  # warning, error, fatal: tell the user now
-                warn(f"[{_STATUS.get(status, status)}] {name}: {msg}")
+                # (our FMUs start their messages with the instance name: print it once)
+                shown = msg[len(name) + 2:] if msg.startswith(f"{name}: ") else msg
+                warn(f"[{_STATUS.get(status, status)}] {name}: {shown}")
 
         callbacks = fmi2CallbackFunctions()
         callbacks.logger = fmi2CallbackLoggerTYPE(_logger)
