@@ -130,7 +130,8 @@ def test_summary_prints_na_for_an_undefined_settling_time():
     header, row = table.splitlines()
     cells = row.split()
     assert "never" not in table
-    assert cells[3] == "0.2" and cells[6] == "n/a", table      # t_s lambda, t_s z
+    assert cells[1] == "completed"                             # the status column (issue 10, item 10)
+    assert cells[4] == "0.2" and cells[7] == "n/a", table      # t_s lambda, t_s z
     assert runner._g(float("nan")) == "not settled"
 
 
@@ -206,11 +207,12 @@ def test_export_ssp_says_it_exported_only_the_first_run(tmp_path, capsys, fmus):
 
 def test_a_rerun_removes_the_stale_crosscheck_report_but_not_a_users_file(tmp_path, fmus):
     out = tmp_path / "r"
-    out.mkdir()
-    (out / "crosscheck.json").write_text(json.dumps({"scenario": "paper_setpoint", "tools": {}}))
-    (out / "notes.json").write_text("{}")
     cmd = [sys.executable, "-m", "subcontact", "run", str(SETPOINT), "--stop", "0.01", "--out", str(out),
            "--quiet", "--no-figures", "--fmus", str(fmus)]
+    # a results directory of ours (issue 10: a foreign directory is refused), then a report and a user's file
+    assert cli.main(cmd[3:]) == 0
+    (out / "crosscheck.json").write_text(json.dumps({"scenario": "paper_setpoint", "tools": {}}))
+    (out / "notes.json").write_text("{}")
     p = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=120)
     assert p.returncode == 0, p.stderr
     assert not (out / "crosscheck.json").exists()

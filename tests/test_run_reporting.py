@@ -230,7 +230,7 @@ def _damage_meta(d: Path, f):
     (d / "metadata.json").write_text(json.dumps(meta))
 
 
-@pytest.mark.parametrize("damage", ["truncated_csv", "text_csv", "no_csv", "runs_not_list", "bad_controller",
+@pytest.mark.parametrize("damage", ["truncated_csv", "text_csv", "no_csv", "runs_not_list", "label_not_text",
                                     "missing_column", "nested", "csv_is_dir", "meta_is_fifo"])
 def test_plot_on_damaged_results(tmp_path, capsys, good_results, damage):
     import shutil
@@ -244,8 +244,8 @@ def test_plot_on_damaged_results(tmp_path, capsys, good_results, damage):
         (d / "pd.csv").unlink()
     elif damage == "runs_not_list":
         _damage_meta(d, lambda m: m["scenario"].__setitem__("runs", 5))
-    elif damage == "bad_controller":
-        _damage_meta(d, lambda m: m["scenario"]["runs"][0].__setitem__("controller", "mpc"))
+    elif damage == "label_not_text":
+        _damage_meta(d, lambda m: m["scenario"]["runs"][0].__setitem__("label", {"a": [1]}))
     elif damage == "missing_column":
         c = (d / "pd.csv").read_text().replace("q.theta,", "q.tilt,", 1)
         (d / "pd.csv").write_text(c)

@@ -266,7 +266,7 @@ def assess(scen: Scenario, run, summary: dict, columns, data) -> str | None:
 
 def run_failures(summaries: dict) -> list[str]:
     """'name: status' of every run that did not complete normally."""
-    return [f"{n}: {s['status']}" for n, s in summaries.items() if s.get("status") != "completed"]
+    return [f"{n}: {s['status']}" for n, s in summaries.items() if s.get("status", "completed") != "completed"]
 
 
 def run_scenario(scen: Scenario, out_dir: Path, fmu_dir: Path | None = None, quiet: bool = False,
