@@ -68,7 +68,8 @@ def _scenario(a):
             if getattr(a, "with_scenario", None):
                 raise _Usage("--scenario is for running an SSP archive: subcontact run SYSTEM.ssp --scenario FILE")
             p = scenario_path(a.scenario)
-            if not p.exists() and len(p.parts) == 1 and p.suffix == "":
+            import os
+            if not os.path.exists(p) and len(p.parts) == 1 and p.suffix == "":
                 from .resources import shipped_scenarios
                 raise _Usage(f"{a.scenario}: no such scenario file, and no shipped scenario of that name "
                              f"(shipped: {', '.join(q.stem for q in shipped_scenarios())})")

@@ -42,7 +42,7 @@ def scenario_path(name_or_path: str | os.PathLike) -> Path:
     """A scenario file: an existing path as given, else a shipped scenario by name (``paper_setpoint``
     or ``paper_setpoint.toml``). A name that is neither is returned unchanged (the loader reports it)."""
     p = Path(name_or_path)
-    if p.exists() or len(p.parts) > 1:
+    if os.path.exists(p) or len(p.parts) > 1:   # os.path: False (not OSError) for a name too long or with NUL
         return p
     stem = p.name[:-5] if p.name.endswith(".toml") else p.name
     shipped = data_root() / "scenarios" / f"{stem}.toml"
