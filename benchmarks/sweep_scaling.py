@@ -1,7 +1,8 @@
 """Sweep scaling and per-run overhead (issue 15): ``python benchmarks/sweep_scaling.py [--short]``.
 
 1. 16 runs of 0.5 s (paper set-point, sliding PD, a grid over its force gain eta) with 1 and 2 local
-   workers: parallel efficiency E2 = T1 / (2 T2), end to end (pool start included). Target >= 0.85.
+   workers: parallel efficiency E2 = T1 / (2 T2), end to end (`subcontact sweep --workers N` in a fresh
+   process: start, FMU loading in each worker, the table). Target >= 0.85.
 2. The same 16 runs on a Dask LocalCluster of 2 worker processes started beforehand (as an existing
    cluster): E = T1 / (2 T_dask); the cluster's start time is reported apart. Target >= 0.8.
 3. Per-run overhead of a 1 s run in one process: (task time - stepping time) / task time, where the
@@ -112,11 +113,22 @@ def main(argv=None) -> int:
     with tempfile.TemporaryDirectory() as td:
         td = Path(td)
         sf = _sweep_file(td, n, stop)
-        # warm-up (build cache, imports) in a throwaway directory
-        _time_sweep(_sweep_file(td, 1, stop), td / "warm", fmu_dir, workers=1)
-        t1, _ = _time_sweep(sf, td / "w1", fmu_dir, workers=1)
-        t2, _ = _time_sweep(sf, td / "w2", fmu_dir, workers=2)
-        res.update({"T1_s": t1, "T2_s": t2, "efficiency_local_2": t1 / (2 * t2)})
+        # as a user sees it: `subcontact sweep FILE --workers N` in a fresh process each (1 worker runs in
+        # that process; 2 workers are forked from it and each loads the FMUs once)
+        import subprocess
+
+        def cli(workers, out):
+            cmd = [sys.executable, "-m", "subcontact", "sweep", str(sf), "--workers", str(workers), "--quiet",
+                   "--no-plots", "--fmus", str(fmu_dir), "--out", str(out)]
+            t = time.perf_counter()
+            subprocess.run(cmd, check=True, capture_output=True)
+            return time.perf_counter() - t
+        cli(1, td / "warm")                                   # page cache, compiled modules
+        t1, t2 = cli(1, td / "w1"), cli(2, td / "w2")
+        t0 = cli(2, td / "w2")                                # resume with nothing to run: the fixed start cost
+        res.update({"T1_s": t1, "T2_s": t2, "efficiency_local_2": t1 / (2 * t2), "T_start_s": t0,
+                    "efficiency_local_2_without_start": (t1 - t0) / (2 * (t2 - t0))})
+        _time_sweep(_sweep_file(td, 1, stop), td / "warm2", fmu_dir, workers=1)   # this process: warm
         if not a.no_dask:
             try:
                 from distributed import LocalCluster
