@@ -11,7 +11,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from .timegrid import whole_steps
+from .timegrid import grid_problem, whole_steps
 
 __all__ = ["main"]
 
@@ -24,8 +24,25 @@ class _Parser(argparse.ArgumentParser):
 
 
 def _fail(code: int, msg: str) -> int:
-    print(f"subcontact: error: {msg}", file=sys.stderr)
+    """Print the one-line reason (newlines folded, echoed values shortened) and return the exit status."""
+    from .core.textfile import clip
+    line = " | ".join(ln.strip() for ln in str(msg).splitlines() if ln.strip())
+    print(f"subcontact: error: {clip(line, 2000)}", file=sys.stderr)
     return code
+
+
+def _os_reason(exc: OSError) -> str:
+    """'FILE: reason' of an OSError (the file it concerns, as the system reported it)."""
+    where = f"{exc.filename}" + (f" -> {exc.filename2}" if exc.filename2 else "") if exc.filename else ""
+    return f"{where}: {exc.strerror or exc}" if where else str(exc.strerror or exc)
+
+
+class _Terminated(BaseException):
+    """SIGTERM (what `timeout`, schedulers and `kill` send): unwind so that temporary files are removed."""
+
+
+def _on_sigterm(signum, frame):
+    raise _Terminated
 
 
 class _Usage(Exception):
@@ -51,7 +68,8 @@ def _scenario(a):
             if getattr(a, "with_scenario", None):
                 raise _Usage("--scenario is for running an SSP archive: subcontact run SYSTEM.ssp --scenario FILE")
             p = scenario_path(a.scenario)
-            if not p.exists() and len(p.parts) == 1 and p.suffix == "":
+            import os
+            if not os.path.exists(p) and len(p.parts) == 1 and p.suffix == "":
                 from .resources import shipped_scenarios
                 raise _Usage(f"{a.scenario}: no such scenario file, and no shipped scenario of that name "
                              f"(shipped: {', '.join(q.stem for q in shipped_scenarios())})")
@@ -66,14 +84,29 @@ def _scenario(a):
         if not (scen.start < stop <= scen.stop):
             raise _Usage(f"--stop {stop} must be in ({scen.start}, {scen.stop}]")
         if whole_steps(scen.start, stop, scen.step) is None:
-            raise _Usage(f"--stop {stop}: (stop - start) is not a whole number of steps of {scen.step} s")
+            raise _Usage(f"--stop {stop}: {grid_problem(scen.start, stop, scen.step)}")
     return scen
+
+
+def _not_a_directory(path: Path, what: str):
+    """_Usage unless path is a directory or does not exist yet."""
+    if path.exists() and not path.is_dir():
+        raise _Usage(f"{what} {path}: exists and is not a directory")
+
+
+def _new_file(path: Path, what: str):
+    """_Usage if path is an existing directory (or its parent is a file)."""
+    if path.is_dir():
+        raise _Usage(f"{what} {path}: is a directory; give a file name")
+    if path.parent.exists() and not path.parent.is_dir():
+        raise _Usage(f"{what} {path}: {path.parent} is not a directory")
 
 
 def _cmd_build(a) -> int:
     from .accel import compiled_modules_in_fmu
     from .build import build_all
     from .build import fmi_layer
+    _not_a_directory(Path(a.out), "--out")
     for model, path in build_all(Path(a.out), pure=a.pure, export=a.export).items():
         n = len(compiled_modules_in_fmu(path))
         layer = "our FMI layer" if fmi_layer(path) == "subcontact" else "pythonfmu 0.7.0's FMI binary"
@@ -84,27 +117,32 @@ def _cmd_build(a) -> int:
 def _cmd_run(a) -> int:
     from .cosim.master import MasterError
     from .cosim.system import InvalidSystem
-    from .runner import format_summary, run_scenario
+    from .runner import FMUError, ResultsDirError, format_summary, run_failures, run_scenario
 
     scen = _scenario(a)
     out = Path(a.out) if a.out else Path("results") / scen.name
-    if out.exists() and not out.is_dir():
-        return _fail(2, f"--out {out}: exists and is not a directory")
     try:
         summaries = run_scenario(scen, out, fmu_dir=Path(a.fmus) if a.fmus else None, quiet=a.quiet,
                                  stop=a.stop, figures=(False if a.no_figures else None))
-    except InvalidSystem as exc:
+    except (FMUError, ResultsDirError, InvalidSystem) as exc:
         return _fail(2, str(exc))
     except MasterError as exc:
         return _fail(1, f"run failed: {exc}")
     except OSError as exc:
-        return _fail(2, f"cannot write the results to {out}: {exc.strerror or exc}")
+        return _fail(2, f"run failed: {_os_reason(exc)}")
     except KeyboardInterrupt:
         return _fail(1, "interrupted; no partial result file was written")
+    except _Terminated:
+        _fail(143, "terminated (SIGTERM); no partial result file was written")
+        raise
     if not a.quiet:
         print(format_summary(summaries))
     print(f"results: {out.resolve()} (CSV per run, summary.json, metadata.json"
           f"{', figures fig*.png' if scen.figures and not a.no_figures else ''})")
+    bad = run_failures(summaries)
+    if bad and not scen.allow_unstable_step:
+        return _fail(1, f"{'; '.join(bad)} (results written; set experiment.allow_unstable_step = true to study "
+                        f"an unstable run)")
     return 0
 
 
@@ -118,8 +156,11 @@ def _cmd_validate(a) -> int:
         from .userfmu import validate_fmu_file
         bad = 0
         for path in a.paths:
-            if not Path(path).is_file():
-                return _fail(2, f"{path}: FMU file not found")
+            from .runner import FMUError, check_fmu
+            try:
+                check_fmu(Path(path), binaries=False)
+            except FMUError as exc:
+                return _fail(2, str(exc))
             problems = validate_fmu_file(path, a.role)
             role = f" (role {a.role})" if a.role else ""
             print(f"{path}{role}: {'OK' if not problems else str(len(problems)) + ' problem(s)'}")
@@ -129,18 +170,58 @@ def _cmd_validate(a) -> int:
         return 1 if bad else 0
     if a.role:
         return _fail(2, "--role needs an FMU to check: subcontact validate PATH.fmu --role controller")
+    from .runner import FMUError, check_fmu
 
     # validate what the user points at as it is; build the default directory when needed
     fmu_dir = Path(a.fmus) if a.fmus else ensure_fmus(None)
+    if not fmu_dir.is_dir():
+        raise _Usage(f"--fmus {fmu_dir}: not a directory of FMUs")
     bad = 0
     for d in FMUS:
         p = fmu_dir / f"{d.model}.fmu"
+        try:
+            check_fmu(p, binaries=False)
+        except FMUError as exc:
+            raise _Usage(str(exc)) from None
         problems = list(validate_fmu(str(p))) + fmu_platform_problems(p)
         print(f"{d.model}: {'OK' if not problems else str(len(problems)) + ' problem(s)'}")
         for pr in problems:
             print(f"  {pr}")
         bad += len(problems)
     return 1 if bad else 0
+
+
+def _cmd_describe(a) -> int:
+    """The system of each run: components (role, FMU, parameters set), the step order, the connection table."""
+    from .cosim.master import Master
+    from .cosim.system import InvalidSystem, model_info
+    from .runner import ensure_fmus, run_system
+
+    scen = _scenario(a)
+    fmu_dir = ensure_fmus(Path(a.fmus) if a.fmus else None)
+    for run in scen.runs:
+        if a.run and run.name != a.run:
+            continue
+        rs = run_system(scen, run, fmu_dir)
+        m = Master(rs.instances, rs.connections, rs.record, algorithm=scen.algorithm,
+                   allow_unconnected=rs.allow_unconnected)
+        try:
+            order = m.check()
+        except InvalidSystem as exc:
+            return _fail(2, f"{scen.path}: run '{run.name}': {exc}")
+        roles = {v: k for k, v in rs.roles.items()}
+        print(f"run {run.name} ({scen.algorithm}; order: {' -> '.join(order)})")
+        for i in rs.instances:
+            print(f"  {i.name}: {roles.get(i.name, 'no role')}, {i.fmu} ({len(i.start_values)} values set)")
+        rows = [("source", "destination", "unit", "delayed")]
+        for c in rs.connections:
+            inst = next(x for x in rs.instances if x.name == c.split("src")[0])
+            rows.append((c.src, c.dst, model_info(inst.fmu).unit_of(c.split("src")[1]) or "-",
+                         "yes" if c.delayed else ""))
+        w = [max(len(r[k]) for r in rows) for k in range(4)]
+        for r in rows:
+            print("    " + "  ".join(x.ljust(n) for x, n in zip(r, w)).rstrip())
+    return 0
 
 
 def _cmd_build_fmu(a) -> int:
@@ -177,15 +258,23 @@ def _cmd_list(a) -> int:
 
 
 def _cmd_plot(a) -> int:
-    from .plots import plot_results
+    from .plots import ResultsReadError, plot_results
+    from .results import MARKER, read_marker, record_files
     d = Path(a.results_dir)
     if not (d / "metadata.json").is_file():
         return _fail(2, f"{d}: not a results directory (no metadata.json)")
+    if read_marker(d) is None:
+        return _fail(2, f"{d}: not a results directory that subcontact wrote (no {MARKER} marker); "
+                        f"refusing to write figures there")
     try:
-        for p in plot_results(d):
+        written = plot_results(d)
+        record_files(d, written)
+        for p in written:
             print(p)
-    except (ValueError, KeyError, OSError) as exc:  # a damaged metadata.json or CSV
+    except ResultsReadError as exc:  # a damaged metadata.json or CSV
         return _fail(2, f"{d}: cannot read the results: {exc}")
+    except OSError as exc:
+        return _fail(2, f"{d}: cannot write the figures: {_os_reason(exc)}")
     return 0
 
 
@@ -214,6 +303,7 @@ def _cmd_compare(a) -> int:
 
 def _cmd_sweep(a) -> int:
     from .cosim.master import MasterError
+    from .runner import FMUError
     from .sweep import SweepError, format_report, load_sweep, run_sweep
     if a.workers is not None and a.workers < 1:
         raise _Usage(f"--workers {a.workers}: must be >= 1")
@@ -237,10 +327,12 @@ def _cmd_sweep(a) -> int:
         return 0
     except SweepError as exc:
         raise _Usage(str(exc)) from None
+    except FMUError as exc:
+        return _fail(2, str(exc))
     except MasterError as exc:
         return _fail(1, f"sweep failed: {exc}")
     except OSError as exc:
-        return _fail(2, f"cannot write the sweep's results: {exc.strerror or exc}")
+        return _fail(2, f"sweep failed: {_os_reason(exc)}")
     except KeyboardInterrupt:
         return _fail(1, "interrupted; the table holds every run finished so far; run the same command "
                         "again to resume")
@@ -250,18 +342,28 @@ def _cmd_sweep(a) -> int:
 
 def _cmd_reffiles(a) -> int:
     from .reffiles import make_reference_files
-    from .runner import ensure_fmus
-    for p in make_reference_files(ensure_fmus(Path(a.fmus) if a.fmus else None)):
-        print(p)
+    from .runner import FMUError, ensure_fmus
+    try:
+        for p in make_reference_files(ensure_fmus(Path(a.fmus) if a.fmus else None)):
+            print(p)
+    except FMUError as exc:
+        return _fail(2, str(exc))
     return 0
 
 
 def _cmd_export_ssp(a) -> int:
     from .ssp import export_ssp
+    from .runner import FMUError
     scen = _scenario(a)
     if not str(a.out).endswith(".ssp"):
         return _fail(2, f"{a.out}: the output file must end in .ssp")
-    print(export_ssp(scen, Path(a.out), run=a.run, fmu_dir=Path(a.fmus) if a.fmus else None))
+    _new_file(Path(a.out), "export-ssp:")
+    try:
+        print(export_ssp(scen, Path(a.out), run=a.run, fmu_dir=Path(a.fmus) if a.fmus else None))
+    except FMUError as exc:
+        return _fail(2, str(exc))
+    except OSError as exc:
+        return _fail(2, f"export-ssp failed: {_os_reason(exc)}")
     if a.run is None and len(scen.runs) > 1:
         print(f"note: exported run '{scen.runs[0].name}' only (the first of {len(scen.runs)}: "
               f"{', '.join(r.name for r in scen.runs)}); choose another with --run NAME", file=sys.stderr)
@@ -278,12 +380,18 @@ def _cmd_crosscheck(a) -> int:
     if "jacobi" != scen.algorithm and not a.quiet:
         print(f"note: {scen.path} uses {scen.algorithm}; the cross-check runs every tool with Jacobi "
               "(libcosim's and ecos's only scheme)", file=sys.stderr)
+    from .runner import FMUError
     out = Path(a.out) if a.out else Path("results") / scen.name / "crosscheck.json"
+    _new_file(out, "--out")
     try:
         report = crosscheck(scen, tools=tools, run=a.run, stop=a.stop,
                             fmu_dir=Path(a.fmus) if a.fmus else None, out_json=out)
+    except FMUError as exc:
+        return _fail(2, str(exc))
     except (RuntimeError, ValueError) as exc:
         return _fail(1, f"cross-check failed: {exc}")
+    except OSError as exc:
+        return _fail(2, f"cross-check failed: {_os_reason(exc)}")
     print(format_table(report))
     worst = max((r["max_rel_error"] for sig in report["tools"].values() for r in sig.values()), default=0.0)
     print(f"worst relative difference {worst:.3e}; report: {out.resolve()}")
@@ -292,9 +400,15 @@ def _cmd_crosscheck(a) -> int:
 
 def _cmd_crosscheck_export(a) -> int:
     from .reffiles import crosscheck_export
-    from .runner import ensure_fmus
-    for p in crosscheck_export(Path(a.dir), ensure_fmus(Path(a.fmus) if a.fmus else None)):
-        print(p)
+    from .runner import FMUError, ensure_fmus
+    _not_a_directory(Path(a.dir), "crosscheck-export:")
+    try:
+        for p in crosscheck_export(Path(a.dir), ensure_fmus(Path(a.fmus) if a.fmus else None)):
+            print(p)
+    except FMUError as exc:
+        return _fail(2, str(exc))
+    except OSError as exc:
+        return _fail(2, f"crosscheck-export failed: {_os_reason(exc)}")
     return 0
 
 
@@ -346,6 +460,13 @@ def build_parser() -> argparse.ArgumentParser:
                    help="also check each FMU against this role's contract (docs/interfaces.md)")
     v.add_argument("--fmus", help="directory of built FMUs (default: build/fmus)")
     v.set_defaults(func=_cmd_validate)
+    ds = sub.add_parser("describe", help="show each run's system: components, step order, connection table")
+    ds.add_argument("scenario", help="scenario file, shipped scenario name or SYSTEM.ssp")
+    ds.add_argument("--run", help="only this [[runs]] entry")
+    ds.add_argument("--scenario", dest="with_scenario", metavar="FILE", help="with SYSTEM.ssp: see run --scenario")
+    ds.add_argument("--fmus", help="directory of built FMUs (default: build/fmus)")
+    ds.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a scenario value")
+    ds.set_defaults(func=_cmd_describe)
     bf = sub.add_parser("build-fmu", help="build your own pythonfmu script into a valid FMU (units, dependencies, "
                         "InitialUnknowns) and check it against a role contract")
     bf.add_argument("script", help="pythonfmu script, e.g. examples/controller_template/pdpi_controller.py")
@@ -415,17 +536,29 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
+    import signal
+    import threading
     args = build_parser().parse_args(argv)
+    old_term = None
+    if threading.current_thread() is threading.main_thread():
+        old_term = signal.signal(signal.SIGTERM, _on_sigterm)
     try:
         return args.func(args)
     except _Usage as exc:
         return _fail(2, str(exc))
     except KeyboardInterrupt:
         return _fail(1, "interrupted")
+    except _Terminated:
+        if args.func is not _cmd_run:
+            _fail(143, "terminated (SIGTERM)")
+        return 128 + signal.SIGTERM
     except BrokenPipeError:  # e.g. `subcontact list | head`: the reader left; not an error of ours
         import os
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
+    finally:
+        if old_term is not None:
+            signal.signal(signal.SIGTERM, old_term)
 
 
 if __name__ == "__main__":  # pragma: no cover
