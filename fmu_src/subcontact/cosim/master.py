@@ -543,8 +543,8 @@ class Master:
                     if st:
                         u, call = compiled.failed()
                         raise _status_error(u, call, st, t)
-                    if interrupted[0]:
-                        raise KeyboardInterrupt
+                    if interrupted.flag[0]:
+                        interrupted.raise_it()
                     if bar is not None:
                         bar.update(k - bar.n)
             for k in range(n_steps + 1) if compiled is None else ():
