@@ -74,7 +74,7 @@ __attribute__((visibility("default"))) int subcontact_run_plan(const Plan *plan,
                 return st;
             }
         }
-        if (k % plan->decimation == 0) {
+        if (k % plan->decimation == 0 || k == plan->n_steps) {   /* the last sample is always recorded */
             double *r = plan->data + p->row * ncols;
             r[0] = t;
             for (int j = 0; j < plan->nrec; j++) r[plan->rec_dst[j]] = *plan->rec_src[j];

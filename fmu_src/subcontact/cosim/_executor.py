@@ -55,6 +55,11 @@ def executor_unavailable() -> str | None:
 
 def executor_library():
     """The compiled executor (ctypes CDLL), or None when it cannot be compiled here or is switched off."""
+    on = os.environ.get("SUBCONTACT_COMPILED_LOOP", "").strip().lower() not in ("", "0", "false", "no")
+    if not on and not _WHY:
+        _WHY.append("opt-in: set SUBCONTACT_COMPILED_LOOP=1")
+    if not on:
+        return None
     if os.environ.get("SUBCONTACT_PYTHON_LOOP", "").strip().lower() not in ("", "0", "false", "no"):
         if not _WHY:
             _WHY.append("SUBCONTACT_PYTHON_LOOP is set")
