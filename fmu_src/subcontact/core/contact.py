@@ -19,6 +19,28 @@ paper's normalisation of J_varphi (a row in mixed position/angle coordinates) is
 we keep F_c^(0) = (n lambda, (R r_c) x n lambda), so lambda stays the normal force magnitude
 (||force part of F_c|| = |lambda|), and the controller uses the normalised J_varphi for its
 projector Q (eq. (20)) as the paper prescribes.
+
+Friction at the contact point (the paper's Sec. 5.3 leaves it out; docs/physics.md). The contact point
+moves with v_c = v_1 + omega x r_c (body frame); its slip is the part along the wall,
+v_t = v_c - (n_b . v_c) n_b = v_c - varphi_dot n_b, s = |v_t|. The friction force opposes it:
+
+    f_t = -mu(s) |lambda| v_t / sqrt(s^2 + v_eps^2),     moment r_c x f_t   (body frame)      (F1)
+    mu(s) = mu_d + (mu_s - mu_d) / (1 + (s / v_s)^2)                                        (F2)
+
+(F2) is Stonefish's Stribeck-like transition (mu(v) = (mu_s - mu_d) / (sigma v^2 + 1) + mu_d, sigma =
+1 / v_s^2; Stonefish's sigma = 1000 s^2/m^2 is v_s = 0.0316 m/s); (F1) regularises Coulomb's sign(v_t)
+over the velocity v_eps, so the force is a smooth function of the state (no events cross an FMU
+boundary). A tangential push F below mu_s |lambda| creeps at s = v_eps F / sqrt((mu lambda)^2 - F^2).
+
+Compliant normal contact (mode "compliant", unilateral): Hunt and Crossley (1975),
+
+    lambda = max(0, k delta^n (1 + chi delta_dot)),   delta = -varphi (penetration)           (HC)
+
+with chi = alpha(e) / v_0 for the impact velocity v_0; alpha(e) solves
+(1 - e alpha) = (1 + alpha) exp(-(1 + e) alpha), the exact restitution relation of (HC) for one degree
+of freedom (integrate m delta_dot d delta_dot = -k delta^n (1 + chi delta_dot) d delta from v_0 to -e v_0:
+the result does not depend on m, k or n). The classic approximation chi = 3 (1 - e) / (2 v_0) is its
+limit for e -> 1.
 """
 
 from __future__ import annotations
@@ -29,12 +51,18 @@ from dataclasses import dataclass
 from .kinematics import pose_maps, rotation
 
 __all__ = ["Wall", "WallError", "CONTACT_MODES", "contact_geometry", "contact_geometry_cs", "J_varphi",
-           "J_varphi_cs", "J_varphi_normalized", "J_varphi_normalized_cs"]
+           "J_varphi_cs", "J_varphi_normalized", "J_varphi_normalized_cs", "friction_unit_cs",
+           "friction_coefficient", "hunt_crossley_cs", "restitution_alpha", "V0_MIN"]
 
 #: "bilateral": the paper's holonomic constraint, always active (lambda of either sign);
 #: "unilateral": active only while touching (varphi <= 0) and compressive (lambda >= 0);
-#: "none": no wall.
-CONTACT_MODES = ("bilateral", "unilateral", "none")
+#: "none": no wall;
+#: "compliant": unilateral, the normal force from the Hunt-Crossley law (HC) instead of the constraint.
+CONTACT_MODES = ("bilateral", "unilateral", "none", "compliant")
+
+#: smallest impact velocity used in chi = alpha(e) / v_0 (m/s): a contact that starts at rest is damped
+#: as one at 1 mm/s
+V0_MIN = 1e-3
 
 
 class WallError(ValueError):
@@ -54,10 +82,27 @@ class Wall:
     P: float = 9.0e6
     D: float = 36.0e3
     mode: str = "bilateral"
+    #: friction (F1), (F2): static and dynamic coefficients, regularisation velocity v_eps (m/s),
+    #: Stribeck velocity v_s (m/s). mu_s = mu_d = 0: no friction (the paper's wall)
+    mu_s: float = 0.0
+    mu_d: float = 0.0
+    v_eps: float = 1.0e-3
+    v_stribeck: float = 0.0316
+    #: Hunt-Crossley contact (HC), mode "compliant": stiffness k (N/m^n), exponent n, restitution e
+    k: float = 1.0e6
+    exponent: float = 1.5
+    restitution: float = 0.5
+
+    @property
+    def friction(self) -> bool:
+        """Whether the wall has friction (mu_s > 0 or mu_d > 0)."""
+        return self.mu_s > 0.0 or self.mu_d > 0.0
 
     def __post_init__(self):
-        vals = list(self.n) + [self.d] + list(self.r_c) + [self.P, self.D]
-        names = ["n.x", "n.y", "n.z", "d", "r_c.x", "r_c.y", "r_c.z", "P", "D"]
+        vals = (list(self.n) + [self.d] + list(self.r_c) + [self.P, self.D, self.mu_s, self.mu_d, self.v_eps,
+                                                           self.v_stribeck, self.k, self.exponent, self.restitution])
+        names = ["n.x", "n.y", "n.z", "d", "r_c.x", "r_c.y", "r_c.z", "P", "D", "mu_s", "mu_d", "v_eps",
+                 "v_stribeck", "k", "exponent", "restitution"]
         for name, val in zip(names, vals):
             if not isinstance(val, (int, float)) or isinstance(val, bool) or not math.isfinite(val):
                 raise WallError(f"wall parameter '{name}' must be a finite number, got {val!r}")
@@ -70,11 +115,23 @@ class Wall:
             raise WallError(f"constraint stabilization 'D' must be >= 0 (1/s), got {self.D}")
         if self.mode not in CONTACT_MODES:
             raise WallError(f"contact 'mode' must be one of {', '.join(CONTACT_MODES)}, got {self.mode!r}")
+        if self.mu_d < 0.0 or self.mu_s < self.mu_d:
+            raise WallError(f"friction coefficients must satisfy 'mu_s' >= 'mu_d' >= 0, got mu_s = {self.mu_s}, "
+                            f"mu_d = {self.mu_d}")
+        for name in ("v_eps", "v_stribeck", "k"):
+            if not getattr(self, name) > 0.0:
+                raise WallError(f"'{name}' must be > 0, got {getattr(self, name)}")
+        if self.exponent < 1.0:
+            raise WallError(f"Hunt-Crossley 'exponent' must be >= 1, got {self.exponent}")
+        if not 0.05 <= self.restitution <= 1.0:
+            raise WallError(f"coefficient of 'restitution' must be within [0.05, 1], got {self.restitution}")
         object.__setattr__(self, "n", tuple(float(c) / norm for c in self.n))
         object.__setattr__(self, "d", float(self.d) / norm)
         object.__setattr__(self, "r_c", tuple(float(c) for c in self.r_c))
         object.__setattr__(self, "P", float(self.P))
         object.__setattr__(self, "D", float(self.D))
+        for name in ("mu_s", "mu_d", "v_eps", "v_stribeck", "k", "exponent", "restitution"):
+            object.__setattr__(self, name, float(getattr(self, name)))
 
     def eigenvalues(self):
         """Roots of s^2 + D s + P = 0, the constraint-error dynamics (17): a pair of complex numbers."""
@@ -170,3 +227,61 @@ def J_varphi_normalized_cs(n, d: float, r_c, R, T):
     j0, j1, j2, j3, j4, j5 = J_varphi_cs(n, d, r_c, R, T)
     norm = math.sqrt(j0 * j0 + j1 * j1 + j2 * j2 + j3 * j3 + j4 * j4 + j5 * j5)
     return j0 / norm, j1 / norm, j2 / norm, j3 / norm, j4 / norm, j5 / norm
+
+
+def friction_coefficient(mu_s: float, mu_d: float, inv_vs2: float, s: float) -> float:
+    """mu(s) of (F2): mu_d + (mu_s - mu_d) / (1 + s^2 / v_s^2); inv_vs2 = 1 / v_s^2."""
+    return mu_d + (mu_s - mu_d) / (1.0 + inv_vs2 * s * s)
+
+
+def friction_unit_cs(fr, r_c, nb0: float, nb1: float, nb2: float, phid: float, v):
+    """The friction wrench per unit normal force, body frame, and the slip speed: (beta_1..6, s).
+
+    beta = (t, r_c x t), t = -mu(s) v_t / sqrt(s^2 + v_eps^2) (F1), (F2); the force is |lambda| beta.
+    fr = (mu_s, mu_d, v_eps, 1 / v_s^2); n_b the body-frame normal, phid = varphi_dot = n_b . v_c.
+    """
+    mu_s: float; mu_d: float; v_eps: float; inv_vs2: float; cx: float; cy: float; cz: float
+    v0: float; v1: float; v2: float; w0: float; w1: float; w2: float
+    s: float; f: float; t0: float; t1: float; t2: float
+    mu_s, mu_d, v_eps, inv_vs2 = fr
+    cx, cy, cz = r_c
+    v0, v1, v2, w0, w1, w2 = v
+    # slip v_t = v_c - varphi_dot n_b, v_c = v_1 + omega x r_c
+    st0 = v0 + (w1 * cz - w2 * cy) - phid * nb0
+    st1 = v1 + (w2 * cx - w0 * cz) - phid * nb1
+    st2 = v2 + (w0 * cy - w1 * cx) - phid * nb2
+    s = math.sqrt(st0 * st0 + st1 * st1 + st2 * st2)
+    f = -friction_coefficient(mu_s, mu_d, inv_vs2, s) / math.sqrt(s * s + v_eps * v_eps)
+    t0, t1, t2 = f * st0, f * st1, f * st2
+    return t0, t1, t2, cy * t2 - cz * t1, cz * t0 - cx * t2, cx * t1 - cy * t0, s
+
+
+def hunt_crossley_cs(k: float, n: float, phi: float, phid: float, chi: float) -> float:
+    """lambda of (HC): max(0, k delta^n (1 + chi delta_dot)), delta = -varphi; 0 off the wall."""
+    delta: float; lam: float
+    if phi >= 0.0:
+        return 0.0
+    delta = -phi
+    lam = k * delta ** n * (1.0 - chi * phid)
+    return lam if lam > 0.0 else 0.0
+
+
+def restitution_alpha(e: float) -> float:
+    """alpha(e) > 0 with (1 - e alpha) = (1 + alpha) exp(-(1 + e) alpha): chi = alpha / v_0 in (HC) gives
+    the coefficient of restitution e exactly for one degree of freedom (module docstring). 0 for e = 1."""
+    if e >= 1.0:
+        return 0.0
+
+    def f(a):   # > 0 on (0, root), < 0 on (root, 1/e)
+        return math.log1p(-e * a) - math.log1p(a) + (1.0 + e) * a
+
+    lo, hi = 1e-12, (1.0 - 1e-15) / e
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        if f(mid) > 0.0:
+            lo = mid
+        else:
+            hi = mid
+        if hi - lo <= 1e-15 * hi:
+            break
+    return 0.5 * (lo + hi)

@@ -29,7 +29,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .contact import Wall, contact_geometry, contact_geometry_cs
+from .contact import V0_MIN, Wall, contact_geometry, contact_geometry_cs, friction_unit_cs, hunt_crossley_cs, \
+    restitution_alpha
+from .current import Current
 from .dynamics import coriolis_vector, damping_vector, restoring_coefficients, restoring_from_down
 from .kinematics import euler_rate_matrix_cs, q_dot_rt, rotation, rotation_cs, trig_cs
 from .vehicle import VehicleParams, skew
@@ -40,9 +42,9 @@ except ImportError:  # pure Python without Cython installed
     from . import _cython_pure as cython
 
 if cython.compiled:  # the C library's functions: the same libm calls as Python's math module
-    from cython.cimports.libc.math import cos, exp, sin
+    from cython.cimports.libc.math import cos, exp, sin, sqrt
 else:
-    from math import cos, exp, sin
+    from math import cos, exp, sin, sqrt
 
 __all__ = ["Plant", "StepperOptions", "ConstraintErrorSolution"]
 
@@ -145,8 +147,16 @@ class ConstraintErrorSolution:
 # ----------------------------------------------------------------------------------------------
 # The per-stage hot path: module functions on plain numbers (C doubles when compiled, plant.pxd).
 # K is the plant's constant tuple (M_v, M_v^-1, D_lin, D_quad, restoring constants, M_v^-1 A, n, d, r_c,
-# P, D), built once by Plant.__init__; x is the 12-state, u the held 6-input.
+# P, D, flags, fr, cu, co), built once by Plant.__init__; x is the 12-state, u the held 6-input.
+# flags: FRICTION | CURRENT | COMPLIANT; fr = (mu_s, mu_d, v_eps, 1/v_s^2) of the friction (F1), (F2);
+# cu = (M_RB, M_A) for the relative-velocity form; co = (k, n, G) of the Hunt-Crossley law (HC), G a bound
+# of the mobility of any unit wrench at r_c (for the substep length). With flags = 0 the code is the
+# paper's model, operation for operation (bit-identical to the version without these terms).
+# E = (V_c,N, V_c,E, V_c,D, chi): the held environment of a step, the current (NED, m/s) and the
+# Hunt-Crossley damping chi = alpha(e) / v_0 of the current impact (s/m).
 # ----------------------------------------------------------------------------------------------
+
+FRICTION, CURRENT, COMPLIANT = 1, 2, 4
 
 def _mat6_vec(M, v):
     """M v for a row-major 36-tuple M and a 6-vector v (plain floats: ~30x faster than numpy at 6x6).
@@ -192,12 +202,17 @@ def _w_ma(MiA, a):
     return w0, w1, w2, w3, w4, w5, n0 * w0 + n1 * w1 + n2 * w2 + a3 * w3 + a4 * w4 + a5 * w5
 
 
-def _xdot(K, x, u, g: float, use_g: bool, active: bool):
-    """f(x, u) of the module docstring: (x_dot (12), lambda, varphi), 14 numbers.
+def _xdot(K, E, x, u, g: float, use_g: bool, active: bool):
+    """f(x, u): (x_dot (12), lambda, varphi), 14 numbers.
 
-    q_dot = J_v^{-1} v (2);  M_v v_dot = u - h_v + a lambda (1), (10), h_v = C_v v + D_v v + g_v;
-    lambda from (18), with the stabilisation term -D varphi_dot - P varphi replaced by g if use_g
-    (the constraint-split stepper's closed-form value). Inactive constraint: lambda = 0.
+    q_dot = J_v^{-1} v (2);  M_v v_dot = u - h_v + a lambda + |lambda| beta (1), (10), (F1),
+    h_v = C_v v + D_v v + g_v; lambda from (18), with the stabilisation term -D varphi_dot - P varphi
+    replaced by g if use_g (the constraint-split stepper's closed-form value). Inactive constraint:
+    lambda = 0. With friction, (18) becomes lambda (m_a + sgn(lambda) w^T beta) = rhs of (18), solved in
+    closed form (sgn(lambda) = sgn(rhs) while m_a - |w^T beta| > 0; beyond, the rigid contact with this
+    friction has no solution, Painleve's paradox, and lambda is NaN). With a current (flags & CURRENT),
+    h_v = C_RB(nu) nu + C_A(nu_r) nu_r + D(nu_r) nu_r + g + M_A (omega x nu_c, 0) (core/current.py).
+    Compliant contact (flags & COMPLIANT): lambda from (HC), no constraint.
     """
     cph: float; sph: float; cth: float; sth: float; cps: float; sps: float; tth: float
     c0: float; c1: float; c2: float; c3: float; c4: float; c5: float
@@ -208,27 +223,97 @@ def _xdot(K, x, u, g: float, use_g: bool, active: bool):
     w0: float; w1: float; w2: float; w3: float; w4: float; w5: float
     u0: float; u1: float; u2: float; u3: float; u4: float; u5: float
     phi: float; phid: float; adv: float; m_a: float; lam: float; P: float; D: float; d: float
-    M, Mi, lin, quad, gcoef, MiA, n, d, r_c, P, D = K
+    flags: int
+    M, Mi, lin, quad, gcoef, MiA, n, d, r_c, P, D, flags, fr, cu, co = K
     cph, sph, cth, sth, cps, sps, tth = trig_cs(x[3], x[4], x[5])
     R = rotation_cs(cph, sph, cth, sth, cps, sps)
     v = (x[6], x[7], x[8], x[9], x[10], x[11])
     qd = q_dot_rt(R, euler_rate_matrix_cs(cph, sph, cth, tth), v)
-    c0, c1, c2, c3, c4, c5 = coriolis_vector(_mat6_vec(M, v), v)
-    d0, d1, d2, d3, d4, d5 = damping_vector(lin, quad, v)
+    if flags & CURRENT:
+        c0, c1, c2, c3, c4, c5, d0, d1, d2, d3, d4, d5 = _relative_terms(cu, lin, quad, R, v, E)
+    else:
+        c0, c1, c2, c3, c4, c5 = coriolis_vector(_mat6_vec(M, v), v)
+        d0, d1, d2, d3, d4, d5 = damping_vector(lin, quad, v)
     g0, g1, g2, g3, g4, g5 = restoring_from_down(gcoef, R[6], R[7], R[8])
     u0, u1, u2, u3, u4, u5 = u
     # acc = M_v^{-1} (u - h_v)
     e0, e1, e2, e3, e4, e5 = _mat6_vec(Mi, (u0 - (c0 + d0 + g0), u1 - (c1 + d1 + g1), u2 - (c2 + d2 + g2),
                                             u3 - (c3 + d3 + g3), u4 - (c4 + d4 + g4), u5 - (c5 + d5 + g5)))
     phi, phid, a0, a1, a2, a3, a4, a5, adv = contact_geometry_cs(n, d, r_c, x[0], x[1], x[2], v, R)
+    if flags & COMPLIANT:
+        lam = hunt_crossley_cs(co[0], co[1], phi, phid, E[3])
+        if lam == 0.0:
+            return qd[0], qd[1], qd[2], qd[3], qd[4], qd[5], e0, e1, e2, e3, e4, e5, 0.0, phi
+        return _contact_accel(Mi, MiA, fr, r_c, flags, qd, (e0, e1, e2, e3, e4, e5), (a0, a1, a2, a3, a4, a5),
+                              phid, v, 0.0, lam, phi)
     if not active:
         return qd[0], qd[1], qd[2], qd[3], qd[4], qd[5], e0, e1, e2, e3, e4, e5, 0.0, phi
-    w0, w1, w2, w3, w4, w5, m_a = _w_ma(MiA, (a0, a1, a2, a3, a4, a5))
     if not use_g:
         g = -D * phid - P * phi
+    if flags & FRICTION:
+        return _contact_accel(Mi, MiA, fr, r_c, flags, qd, (e0, e1, e2, e3, e4, e5), (a0, a1, a2, a3, a4, a5),
+                              phid, v, g - adv, 0.0, phi)
+    w0, w1, w2, w3, w4, w5, m_a = _w_ma(MiA, (a0, a1, a2, a3, a4, a5))
     lam = (-(a0 * e0 + a1 * e1 + a2 * e2 + a3 * e3 + a4 * e4 + a5 * e5) - adv + g) / m_a
     return (qd[0], qd[1], qd[2], qd[3], qd[4], qd[5], e0 + w0 * lam, e1 + w1 * lam, e2 + w2 * lam,
             e3 + w3 * lam, e4 + w4 * lam, e5 + w5 * lam, lam, phi)
+
+
+def _relative_terms(cu, lin, quad, R, v, E):
+    """(C v-terms, D v-terms) of the relative-velocity form (core/current.py; Fossen 2011 eq. (8.1)):
+    C_RB(nu) nu + C_A(nu_r) nu_r + M_A (omega x nu_c, 0) and D(nu_r) nu_r, nu_c = (R^T V_c, 0)."""
+    r0: float; r1: float; r2: float; r3: float; r4: float; r5: float; r6: float; r7: float; r8: float
+    cn: float; ce: float; cd: float; b0: float; b1: float; b2: float
+    v0: float; v1: float; v2: float; p: float; q: float; r: float
+    c0: float; c1: float; c2: float; c3: float; c4: float; c5: float
+    k0: float; k1: float; k2: float; k3: float; k4: float; k5: float
+    m0: float; m1: float; m2: float; m3: float; m4: float; m5: float
+    MRB, MA = cu
+    r0, r1, r2, r3, r4, r5, r6, r7, r8 = R
+    cn, ce, cd = E[0], E[1], E[2]
+    v0, v1, v2, p, q, r = v
+    b0 = r0 * cn + r3 * ce + r6 * cd      # nu_c = R^T V_c
+    b1 = r1 * cn + r4 * ce + r7 * cd
+    b2 = r2 * cn + r5 * ce + r8 * cd
+    vr = (v0 - b0, v1 - b1, v2 - b2, p, q, r)
+    c0, c1, c2, c3, c4, c5 = coriolis_vector(_mat6_vec(MRB, v), v)
+    k0, k1, k2, k3, k4, k5 = coriolis_vector(_mat6_vec(MA, vr), vr)
+    m0, m1, m2, m3, m4, m5 = _mat6_vec(MA, (q * b2 - r * b1, r * b0 - p * b2, p * b1 - q * b0, 0.0, 0.0, 0.0))
+    d = damping_vector(lin, quad, vr)
+    return (c0 + k0 + m0, c1 + k1 + m1, c2 + k2 + m2, c3 + k3 + m3, c4 + k4 + m4, c5 + k5 + m5,
+            d[0], d[1], d[2], d[3], d[4], d[5])
+
+
+def _contact_accel(Mi, MiA, fr, r_c, flags, qd, e, a, phid: float, v, rhs: float, lam: float,
+                   phi: float):
+    """x_dot with a contact force: v_dot = e + w lambda + |lambda| M_v^{-1} beta (w = M_v^{-1} a).
+
+    Rigid (lam == 0 on entry): lambda from (18) with friction, lambda = rhs' / (m_a + sgn(rhs') w^T beta),
+    rhs' = rhs - a^T e (rhs = g - adot^T v). Compliant: lam given by (HC)."""
+    e0: float; e1: float; e2: float; e3: float; e4: float; e5: float
+    a0: float; a1: float; a2: float; a3: float; a4: float; a5: float
+    w0: float; w1: float; w2: float; w3: float; w4: float; w5: float
+    b0: float; b1: float; b2: float; b3: float; b4: float; b5: float
+    p0: float; p1: float; p2: float; p3: float; p4: float; p5: float
+    m_a: float; kf: float; den: float; al: float; s: float; num: float
+    e0, e1, e2, e3, e4, e5 = e
+    a0, a1, a2, a3, a4, a5 = a
+    w0, w1, w2, w3, w4, w5, m_a = _w_ma(MiA, a)
+    if flags & FRICTION:
+        b0, b1, b2, b3, b4, b5, s = friction_unit_cs(fr, r_c, a0, a1, a2, phid, v)
+        p0, p1, p2, p3, p4, p5 = _mat6_vec(Mi, (b0, b1, b2, b3, b4, b5))
+    else:
+        p0 = p1 = p2 = p3 = p4 = p5 = 0.0
+        b0 = b1 = b2 = b3 = b4 = b5 = 0.0
+    if not flags & COMPLIANT:
+        kf = w0 * b0 + w1 * b1 + w2 * b2 + w3 * b3 + w4 * b4 + w5 * b5
+        num = rhs - (a0 * e0 + a1 * e1 + a2 * e2 + a3 * e3 + a4 * e4 + a5 * e5)
+        den = m_a + kf if num >= 0.0 else m_a - kf
+        lam = num / den if den > 1e-2 * m_a else math.nan
+    al = abs(lam)
+    return (qd[0], qd[1], qd[2], qd[3], qd[4], qd[5], e0 + w0 * lam + p0 * al, e1 + w1 * lam + p1 * al,
+            e2 + w2 * lam + p2 * al, e3 + w3 * lam + p3 * al, e4 + w4 * lam + p4 * al, e5 + w5 * lam + p5 * al,
+            lam, phi)
 
 
 def _axpy12(x, h: float, k):
@@ -243,7 +328,7 @@ def _axpy12(x, h: float, k):
             x6 + h * k6, x7 + h * k7, x8 + h * k8, x9 + h * k9, x10 + h * k10, x11 + h * k11)
 
 
-def _rk4(K, x, u, hs: float, g1: float, g2: float, g4: float, use_g: bool, active: bool):
+def _rk4(K, E, x, u, hs: float, g1: float, g2: float, g4: float, use_g: bool, active: bool):
     """One classical RK4 substep of length hs of the split system: x + hs/6 (k1 + 2 k2 + 2 k3 + k4), with
     the closed-form forcing g1, g2, g4 at the substep's start, middle and end (docs/stepper.md)."""
     hh: float = 0.5 * hs
@@ -258,10 +343,10 @@ def _rk4(K, x, u, hs: float, g1: float, g2: float, g4: float, use_g: bool, activ
     c6: float; c7: float; c8: float; c9: float; c10: float; c11: float; c12: float; c13: float
     d0: float; d1: float; d2: float; d3: float; d4: float; d5: float
     d6: float; d7: float; d8: float; d9: float; d10: float; d11: float; d12: float; d13: float
-    k1 = _xdot(K, x, u, g1, use_g, active)
-    k2 = _xdot(K, _axpy12(x, hh, k1), u, g2, use_g, active)
-    k3 = _xdot(K, _axpy12(x, hh, k2), u, g2, use_g, active)
-    k4 = _xdot(K, _axpy12(x, hs, k3), u, g4, use_g, active)
+    k1 = _xdot(K, E, x, u, g1, use_g, active)
+    k2 = _xdot(K, E, _axpy12(x, hh, k1), u, g2, use_g, active)
+    k3 = _xdot(K, E, _axpy12(x, hh, k2), u, g2, use_g, active)
+    k4 = _xdot(K, E, _axpy12(x, hs, k3), u, g4, use_g, active)
     x0, x1, x2, x3, x4, x5, x6, x7, x8, x9, x10, x11 = x
     a0, a1, a2, a3, a4, a5, a6, a7, a8, a9, a10, a11, a12, a13 = k1
     b0, b1, b2, b3, b4, b5, b6, b7, b8, b9, b10, b11, b12, b13 = k2
@@ -290,7 +375,7 @@ def _project(K, x, e1: float, e2: float):
     x6: float; x7: float; x8: float; x9: float; x10: float; x11: float
     q0: float; q1: float; q2: float; q3: float; q4: float; q5: float
     phi: float; phid: float; adv: float; m_a: float; dq: float; dv: float; d: float
-    M, Mi, lin, quad, gcoef, MiA, n, d, r_c, P, D = K
+    M, Mi, lin, quad, gcoef, MiA, n, d, r_c, P, D, flags, fr, cu, co = K
     x0, x1, x2, x3, x4, x5, x6, x7, x8, x9, x10, x11 = x
     v = (x6, x7, x8, x9, x10, x11)
     cph, sph, cth, sth, cps, sps, tth = trig_cs(x3, x4, x5)
@@ -330,12 +415,72 @@ def _wrench_R(n, r_c, R, lam: float):
             (ry * nz - rz * ny) * lam, (rz * nx - rx * nz) * lam, (rx * ny - ry * nx) * lam)
 
 
+def _contact_out(K, x, lam: float):
+    """(F_c^(0) (6), friction force magnitude, slip speed s) at x for the normal force lam: the wall's
+    wrench on the vehicle in NED, normal (eq. (9)) plus friction (F1) at the contact point."""
+    cph: float; sph: float; cth: float; sth: float; cps: float; sps: float; tth: float
+    phi: float; phid: float; adv: float; nb0: float; nb1: float; nb2: float; m0: float; m1: float; m2: float
+    b0: float; b1: float; b2: float; b3: float; b4: float; b5: float; s: float; al: float; d: float
+    r0: float; r1: float; r2: float; r3: float; r4: float; r5: float; r6: float; r7: float; r8: float
+    fx: float; fy: float; fz: float; rx: float; ry: float; rz: float; cx: float; cy: float; cz: float
+    M, Mi, lin, quad, gcoef, MiA, n, d, r_c, P, D, flags, fr, cu, co = K
+    cph, sph, cth, sth, cps, sps, tth = trig_cs(x[3], x[4], x[5])
+    R = rotation_cs(cph, sph, cth, sth, cps, sps)
+    if not flags & FRICTION:
+        fx, fy, fz, rx, ry, rz = _wrench_R(n, r_c, R, lam)
+        return fx, fy, fz, rx, ry, rz, 0.0, 0.0
+    v = (x[6], x[7], x[8], x[9], x[10], x[11])
+    phi, phid, nb0, nb1, nb2, m0, m1, m2, adv = contact_geometry_cs(n, d, r_c, x[0], x[1], x[2], v, R)
+    b0, b1, b2, b3, b4, b5, s = friction_unit_cs(fr, r_c, nb0, nb1, nb2, phid, v)
+    al = abs(lam)
+    r0, r1, r2, r3, r4, r5, r6, r7, r8 = R
+    # force n lambda + R t |lambda| (NED), moment (R r_c) x force
+    fx = n[0] * lam + (r0 * b0 + r1 * b1 + r2 * b2) * al
+    fy = n[1] * lam + (r3 * b0 + r4 * b1 + r5 * b2) * al
+    fz = n[2] * lam + (r6 * b0 + r7 * b1 + r8 * b2) * al
+    cx, cy, cz = r_c
+    rx = r0 * cx + r1 * cy + r2 * cz
+    ry = r3 * cx + r4 * cy + r5 * cz
+    rz = r6 * cx + r7 * cy + r8 * cz
+    return (fx, fy, fz, ry * fz - rz * fy, rz * fx - rx * fz, rx * fy - ry * fx,
+            al * sqrt(b0 * b0 + b1 * b1 + b2 * b2), s)
+
+
+def _stiff_substep(K, E, x, u, g: float, use_g: bool, active: bool, rest: float, kappa: float) -> float:
+    """The longest substep that resolves the friction's regularised sticking (rate mu_s |lambda| G / v_eps)
+    and a compliant contact (rate sqrt(G dlambda/ddelta) + G chi k delta^n) over the remaining rest of
+    the step: kappa / rate; inf when neither is present. G bounds the mobility of a unit wrench at r_c."""
+    phi: float; phid: float; m_a: float; delta: float; kn: float; rate: float; lam: float; h: float
+    k: float; ne: float; G: float; chi: float; app: float
+    flags: int = K[11]
+    co = K[14]
+    G = co[2]
+    h = math.inf
+    lam = 0.0
+    if flags & COMPLIANT:
+        phi, phid, m_a = _constraint_error(K, x)
+        app = -phid if phid < 0.0 else 0.0
+        delta = (-phi if phi < 0.0 else 0.0) + app * rest
+        if delta > 0.0:
+            k, ne, chi = co[0], co[1], E[3]
+            kn = ne * k * delta ** (ne - 1.0) * (1.0 + chi * app)
+            rate = sqrt(G * kn) + G * chi * k * delta ** ne
+            h = kappa / rate
+            lam = k * delta ** ne * (1.0 + chi * app)
+    if flags & FRICTION and (active or flags & COMPLIANT):
+        lam = max(lam, abs(_xdot(K, E, x, u, g, use_g, active)[12]))
+        if lam > 0.0:
+            fr = K[12]
+            h = min(h, kappa * fr[2] / (fr[0] * lam * G))
+    return h
+
+
 def _constraint_error(K, x):
     """(varphi, varphi_dot, m_a) at x (eqs. (6), (8), (18))."""
     a0: float; a1: float; a2: float; a3: float; a4: float; a5: float
     phi: float; phid: float; adv: float; d: float
     cph: float; sph: float; cth: float; sth: float; cps: float; sps: float; tth: float
-    M, Mi, lin, quad, gcoef, MiA, n, d, r_c, P, D = K
+    M, Mi, lin, quad, gcoef, MiA, n, d, r_c, P, D, flags, fr, cu, co = K
     cph, sph, cth, sth, cps, sps, tth = trig_cs(x[3], x[4], x[5])
     phi, phid, a0, a1, a2, a3, a4, a5, adv = contact_geometry_cs(
         n, d, r_c, x[0], x[1], x[2], (x[6], x[7], x[8], x[9], x[10], x[11]), rotation_cs(cph, sph, cth, sth, cps, sps))
@@ -349,55 +494,96 @@ class Plant:
     ``contact_force(x, u)`` is lambda (N, > 0: the wall pushes the vehicle); ``outputs(x, u)`` is
     everything the FMU reports at (x, u) from one evaluation of the pose.
 
+    Beyond the paper (docs/physics.md): friction at the contact point (Wall.mu_s, mu_d, v_eps,
+    v_stribeck), the compliant Hunt-Crossley contact (Wall.mode = "compliant") and an ocean current
+    (``current``). What varies over a run, the current's value and the impact damping chi of (HC), is the
+    environment ``env`` = (V_c,N, V_c,E, V_c,D, chi) that the caller holds and passes per step
+    (:meth:`environment`); by default the constant current and the chi of an impact at V0_MIN.
+
     Hot path: the module functions above, on plain numbers, with the constants precomputed here:
     M_v, M_v^{-1}, the restoring-force constants and the constant factor of the constraint direction,
     a = A n_b with A = [I; S(r_c)] (6x3), so w = M_v^{-1} a = (M_v^{-1} A) n_b.
     """
 
     def __init__(self, vehicle: VehicleParams, wall: Wall | None = None,
-                 options: StepperOptions | None = None):
+                 options: StepperOptions | None = None, current: Current | None = None):
         self.vehicle = vehicle
         self.wall = wall if wall is not None else Wall()
         self.options = options if options is not None else StepperOptions()
+        self.current = current if current is not None else Current()
         M = vehicle.M_v()
         self.M = M
         self.M_inv = np.linalg.inv(M)
         wall = self.wall
         A = np.vstack([np.eye(3), skew(wall.r_c)])
+        flags = 0
+        if wall.friction and wall.mode != "none":
+            flags |= FRICTION
+        if self.current.active:
+            flags |= CURRENT
+        if wall.mode == "compliant":
+            flags |= COMPLIANT
+        self.flags = flags
+        #: bound of the mobility of a unit wrench (t, r_c x t) at the contact point: |M_v^-1| (1 + |r_c|^2)
+        G = float(np.linalg.eigvalsh(self.M_inv)[-1]) * (1.0 + sum(c * c for c in wall.r_c))
+        self.alpha = restitution_alpha(wall.restitution)
         self._K = (tuple(float(x) for x in M.ravel()), tuple(float(x) for x in self.M_inv.ravel()),
                    tuple(vehicle.damping_linear), tuple(vehicle.damping_quadratic),
                    restoring_coefficients(vehicle.weight, vehicle.buoyancy, vehicle.r_g, vehicle.r_b),
-                   tuple(float(x) for x in (self.M_inv @ A).ravel()), wall.n, wall.d, wall.r_c, wall.P, wall.D)
+                   tuple(float(x) for x in (self.M_inv @ A).ravel()), wall.n, wall.d, wall.r_c, wall.P, wall.D,
+                   flags, (wall.mu_s, wall.mu_d, wall.v_eps, 1.0 / (wall.v_stribeck * wall.v_stribeck)),
+                   (tuple(float(x) for x in vehicle.M_RB().ravel()), tuple(float(x) for x in vehicle.M_A().ravel())),
+                   (wall.k, wall.exponent, G))
         opts = self.options
         self._S = (opts.kappa, opts.force_tol, opts.h_max, opts.max_substeps)
         self._mode = wall.mode
+        self._E = self.current.velocity + (self.alpha / V0_MIN,)
 
     # ------------------------------------------------------------------------------------------
-    def rhs(self, x, u, forcing: float | None = None, active: bool | None = None):
+    def environment(self, x=None, current=None, chi: float | None = None) -> tuple[float, float, float, float]:
+        """env for a step from x: (V_c (NED, m/s), chi).
+
+        current: the current's value now (default: the constant one). chi: the Hunt-Crossley damping
+        held from the previous step. In the compliant mode, while the contact point is off the wall at
+        x (varphi > 0) chi is set for the coming impact, alpha(e) / max(v_0, V0_MIN) with v_0 = -varphi_dot
+        the approach speed; in contact it is kept (given chi, else the default).
+        """
+        V = self.current.velocity if current is None else tuple(float(c) for c in current)
+        if chi is None:
+            chi = self._E[3]
+        if self._mode == "compliant" and x is not None:
+            phi, phid = self.constraint_error(x)
+            if phi > 0.0:
+                chi = self.alpha / max(-phid, V0_MIN)
+        return V + (float(chi),)
+
+    def rhs(self, x, u, forcing: float | None = None, active: bool | None = None, env=None):
         """f(x, u): returns (x_dot as a 12-tuple, lambda).
 
         forcing: if given, the value g of the stabilisation term -D varphi_dot - P varphi in (18)
         (the constraint-split stepper passes the closed-form value); otherwise it is computed from x.
         active: whether the constraint acts; default: by the contact mode at x (bilateral: always).
         """
+        E = self._E if env is None else tuple(env)
         if active is None:
-            active = self._is_active(x, u)
-        f = _xdot(self._K, tuple(x), tuple(u), 0.0 if forcing is None else forcing, forcing is not None, active)
+            active = self._is_active(x, u, E)
+        f = _xdot(self._K, E, tuple(x), tuple(u), 0.0 if forcing is None else forcing, forcing is not None,
+                  active)
         return f[:12], f[12]
 
-    def _is_active(self, x, u) -> bool:
+    def _is_active(self, x, u, E=None) -> bool:
         mode = self._mode
         if mode == "bilateral":
             return True
-        if mode == "none":
+        if mode == "none" or mode == "compliant":
             return False
         if self.constraint_error(x)[0] > 0.0:
             return False
-        return _xdot(self._K, tuple(x), tuple(u), 0.0, False, True)[12] >= 0.0
+        return _xdot(self._K, self._E if E is None else E, tuple(x), tuple(u), 0.0, False, True)[12] >= 0.0
 
-    def contact_force(self, x, u) -> float:
-        """lambda at (x, u), eq. (18) (0 when the constraint is inactive)."""
-        return self.rhs(x, u)[1]
+    def contact_force(self, x, u, env=None) -> float:
+        """lambda at (x, u), eq. (18) or (HC) (0 when the contact is inactive)."""
+        return self.rhs(x, u, env=env)[1]
 
     def constraint_error(self, x) -> tuple[float, float]:
         """(varphi, varphi_dot) at x."""
@@ -405,38 +591,46 @@ class Plant:
         return phi, phid
 
     def contact_wrench_inertial(self, x, lam: float, R=None) -> tuple[float, ...]:
-        """F_c^(0) = (n lambda, (R r_c) x n lambda), the wall's wrench on the vehicle in NED (eq. (9))."""
-        if R is None:
+        """F_c^(0): the wall's wrench on the vehicle in NED, (n lambda, (R r_c) x n lambda) (eq. (9)),
+        plus the friction (F1) at the contact point if the wall has friction."""
+        if R is None and not self.flags & FRICTION:
             R = rotation(x[3], x[4], x[5])
-        return _wrench_R(self.wall.n, self.wall.r_c, R, lam)
+        if not self.flags & FRICTION:
+            return _wrench_R(self.wall.n, self.wall.r_c, R, lam)
+        return _contact_out(self._K, tuple(x), lam)[:6]
 
-    def outputs(self, x, u):
-        """(q_dot, lambda, varphi, F_c^(0)) at (x, u): the same numbers as q_dot_from_v,
-        contact_force, constraint_error and contact_wrench_inertial."""
+    def outputs(self, x, u, env=None):
+        """(q_dot, lambda, varphi, F_c^(0), friction force magnitude, slip speed) at (x, u): the same
+        numbers as q_dot_from_v, contact_force, constraint_error and contact_wrench_inertial."""
         x = tuple(x)
-        f = _xdot(self._K, x, tuple(u), 0.0, False, self._is_active(x, u))
+        E = self._E if env is None else tuple(env)
+        f = _xdot(self._K, E, x, tuple(u), 0.0, False, self._is_active(x, u, E))
         lam = f[12]
-        return f[:6], lam, f[13], _wrench(self._K, x, lam)
+        c = _contact_out(self._K, x, lam)
+        return f[:6], lam, f[13], c[:6], c[6], c[7]
 
     # ------------------------------------------------------------------------------------------
-    def step(self, x, u, h: float) -> tuple[float, ...]:
-        """Advance x over one communication step of length h with u held (constraint-split RK4)."""
+    def step(self, x, u, h: float, env=None) -> tuple[float, ...]:
+        """Advance x over one communication step of length h with u (and env) held (constraint-split RK4)."""
         if not h > 0.0:
             raise ValueError(f"step size h must be > 0, got {h!r}")
         x = tuple(x)
         u = tuple(u)
-        return _step(self._K, self._S, x, u, h, self._is_active(x, u))
+        E = self._E if env is None else tuple(env)
+        return _step(self._K, self._S, E, x, u, h, self._is_active(x, u, E))
 
 
-def _step(K, S, x, u, h: float, active: bool):
+def _step(K, S, E, x, u, h: float, active: bool):
     """Plant.step on plain numbers (docs/stepper.md): RK4 substeps of the split system, shortened to
-    kappa / |s| while a constraint mode is significant, then the projection on e(h).
+    kappa / |s| while a constraint mode is significant (and to the friction's and the compliant
+    contact's own rates, _stiff_substep), then the projection on e(h).
     S = (kappa, force_tol, h_max, max_substeps) from StepperOptions."""
     kappa: float; force_tol: float; h_max: float
     tau: float = 0.0
     hs: float
     tol: float = 0.0
     e1: float; e2: float; m_a: float
+    flags: int = K[11]
     kappa, force_tol, h_max, max_substeps = S
     sol = None
     if active:
@@ -448,13 +642,16 @@ def _step(K, S, x, u, h: float, active: bool):
         hs = h - tau
         if sol is not None:
             hs = min(hs, sol.max_substep(tau, tol, kappa))
+        if flags & (FRICTION | COMPLIANT):
+            hs = min(hs, _stiff_substep(K, E, x, u, 0.0 if sol is None else sol.forcing(tau), sol is not None,
+                                        active, h - tau, kappa))
         hs = min(hs, h_max)
         if h - tau - hs < 1e-12 * h:  # avoid a sliver of a last substep
             hs = h - tau
         if sol is None:
-            x = _rk4(K, x, u, hs, 0.0, 0.0, 0.0, False, False)
+            x = _rk4(K, E, x, u, hs, 0.0, 0.0, 0.0, False, False)
         else:
-            x = _rk4(K, x, u, hs, sol.forcing(tau), sol.forcing(tau + 0.5 * hs), sol.forcing(tau + hs),
+            x = _rk4(K, E, x, u, hs, sol.forcing(tau), sol.forcing(tau + 0.5 * hs), sol.forcing(tau + hs),
                      True, True)
         tau = h if hs == h - tau else tau + hs
         n += 1

@@ -10,7 +10,8 @@ import math
 import operator
 
 from ..core.contact import Wall, WallError
-from ..core.plant import Plant
+from ..core.current import Current, CurrentError, GaussMarkovCurrent
+from ..core.plant import COMPLIANT, CURRENT, Plant
 from ..core.vehicle import VehicleError, vehicle_from_flat
 from .slave import FmuDivergedError, FmuParameterError, SubcontactSlave
 from .specs import CONTACT_MODE_CODES, Q_NAMES, U_NAMES, V_NAMES, fmu_wall_message
@@ -34,13 +35,22 @@ class PlantSlave(SubcontactSlave):
             raise FmuParameterError(str(exc).replace("'", "'vehicle.", 1)) from None
         mode = self.value("wall.mode")
         if mode not in _MODES:
-            raise FmuParameterError(f"'wall.mode' must be 0, 1 or 2, got {mode!r}")
+            raise FmuParameterError(f"'wall.mode' must be 0, 1, 2 or 3, got {mode!r}")
         try:
             wall = Wall(n=self.values(("wall.n.x", "wall.n.y", "wall.n.z")), d=self.value("wall.d"),
                         r_c=self.values(("wall.r_c.x", "wall.r_c.y", "wall.r_c.z")),
-                        P=self.value("wall.P"), D=self.value("wall.D"), mode=_MODES[mode])
+                        P=self.value("wall.P"), D=self.value("wall.D"), mode=_MODES[mode],
+                        mu_s=self.value("wall.mu_s"), mu_d=self.value("wall.mu_d"), v_eps=self.value("wall.v_eps"),
+                        v_stribeck=self.value("wall.v_stribeck"), k=self.value("wall.k"),
+                        exponent=self.value("wall.exponent"), restitution=self.value("wall.restitution"))
         except WallError as exc:
             raise FmuParameterError(fmu_wall_message(exc)) from None
+        try:
+            current = Current(velocity=self.values(("current.n", "current.e", "current.d")),
+                              tau=self.value("current.tau"), sigma=self.value("current.sigma"),
+                              seed=self.value("current.seed"))
+        except CurrentError as exc:
+            raise FmuParameterError(str(exc).replace("current '", "'current.").replace("velocity.", "")) from None
         x_names = [s.name for s in self._specs if s.name.startswith(("q0.", "v0."))]
         x0 = self.values(x_names)
         for name, x in zip(x_names, x0):
@@ -49,14 +59,19 @@ class PlantSlave(SubcontactSlave):
         if abs(self.value("q0.theta")) >= _THETA_MAX:
             raise FmuParameterError(f"'q0.theta' = {self.value('q0.theta')!r} rad: the pitch must be within "
                                     f"+-89 deg (the roll-pitch-yaw singularity is at 90 deg)")
-        self.plant = Plant(veh, wall)
+        self.plant = Plant(veh, wall, current=current)
+        #: environment held by the FMU (current, compliant contact): None for the paper's plant
+        self._varying = bool(self.plant.flags & (CURRENT | COMPLIANT))
         idx = self._index
         self._get_u = operator.itemgetter(*[idx[f"u.{n}"] for n in U_NAMES])   # vals -> the input tuple u
         self._iout = self.slots([idx[f"q.{n}"] for n in Q_NAMES] + [idx[f"v.{n}"] for n in V_NAMES]
                                 + [idx[f"q_dot.{n}"] for n in Q_NAMES] + [idx["lambda"], idx["varphi"]]
-                                + [idx[f"F_c.{c}"] for c in ("fx", "fy", "fz", "mx", "my", "mz")])
+                                + [idx[f"F_c.{c}"] for c in ("fx", "fy", "fz", "mx", "my", "mz")]
+                                + [idx["F_t"], idx["slip"]])
         if not hasattr(self, "x"):
             self.x = tuple(float(c) for c in x0)
+            self.current = GaussMarkovCurrent(current)
+            self.env = self.plant.environment(self.x, self.current.value) if self._varying else None
 
     def exit_initialization_mode(self):
         if hasattr(self, "x"):
@@ -64,31 +79,43 @@ class PlantSlave(SubcontactSlave):
         return super().exit_initialization_mode()
 
     def _compute(self):
-        self._write_outputs(self.x, self._get_u(self._vals))
+        self._write_outputs(self.x, self._get_u(self._vals), self.env)
 
-    def _write_outputs(self, x, u):
-        q_dot, lam, varphi, F_c = self.plant.outputs(x, u)
-        self.write(self._iout, x + q_dot + (lam, varphi) + F_c)
+    def _write_outputs(self, x, u, env):
+        q_dot, lam, varphi, F_c, F_t, slip = self.plant.outputs(x, u, env)
+        self.write(self._iout, x + q_dot + (lam, varphi) + F_c + (F_t, slip))
 
     def _advance(self, t, h):
         u = self._get_u(self._vals)
-        x = self.plant.step(self.x, u, h)
+        env = self.env
+        x = self.plant.step(self.x, u, h, env)
         if not math.isfinite(sum(x)):
             raise FmuDivergedError(
                 "the state is no longer finite (q, v = " + ", ".join(f"{c:.3g}" for c in x) + "); a too large "
-                "communication step for the controller's gains, or an unbounded input, is the usual cause")
+                "communication step for the controller's gains, or an unbounded input, is the usual cause (with wall "
+                "friction also: a friction so large against the added-mass coupling that the rigid contact has no "
+                "solution, Painleve's paradox)")
         # the outputs at t + h with the input still held: what the master reads next (one pass over the
         # inputs and the pose instead of a second one in getReal); then commit the state
-        self._write_outputs(x, u)
+        if env is not None:   # the current at t + h, the impact damping held while in contact
+            env = self.plant.environment(x, self.current.advance(h), env[3])
+        self._write_outputs(x, u, env)
         self.x = x
+        self.env = env
         return True
 
     def _hidden_state(self):
-        return {"x": list(self.x)} if hasattr(self, "x") else {}
+        if not hasattr(self, "x"):
+            return {}
+        return {"x": list(self.x), "env": None if self.env is None else list(self.env),
+                "current": self.current.state()}
 
     def _restore_hidden_state(self, state):
         if "x" in state:
             self.x = tuple(state["x"])
+            self.env = None if state.get("env") is None else tuple(state["env"])
+            if "current" in state:
+                self.current.set_state(state["current"])
 
 
 def _finite(x) -> bool:

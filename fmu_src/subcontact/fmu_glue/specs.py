@@ -22,7 +22,7 @@ _VEL = ("m/s", "m/s", "m/s", "rad/s", "rad/s", "rad/s")
 _FRC = ("N", "N", "N", "N.m", "N.m", "N.m")
 
 #: Integer codes of the plant's contact mode parameter.
-CONTACT_MODE_CODES = {"bilateral": 0, "unilateral": 1, "none": 2}
+CONTACT_MODE_CODES = {"bilateral": 0, "unilateral": 1, "none": 2, "compliant": 3}
 #: Integer codes of the reference generator's profile kinds.
 PROFILE_CODES = {"constant": 0, "step": 1, "smooth_step": 2, "sinusoid": 3, "ramp": 4}
 
@@ -84,7 +84,10 @@ def fmu_wall_message(exc) -> str:
     """A core WallError message with the FMU's parameter names (n -> wall.n.x/y/z, P -> wall.P, ...)."""
     msg = str(exc)
     for core, fmu in (("'n'", "'wall.n.x', 'wall.n.y', 'wall.n.z'"), ("'P'", "'wall.P'"), ("'D'", "'wall.D'"),
-                      ("'d'", "'wall.d'"), ("'mode'", "'wall.mode'")):
+                      ("'d'", "'wall.d'"), ("'mode'", "'wall.mode'"), ("'mu_s'", "'wall.mu_s'"),
+                      ("'mu_d'", "'wall.mu_d'"), ("'v_eps'", "'wall.v_eps'"), ("'v_stribeck'", "'wall.v_stribeck'"),
+                      ("'k'", "'wall.k'"), ("'exponent'", "'wall.exponent'"),
+                      ("'restitution'", "'wall.restitution'")):
         msg = msg.replace(core, fmu)
     return msg
 
@@ -139,9 +142,12 @@ def plant_variables(vehicle, wall) -> list[Var]:
     out.append(Var("lambda", "output", "N", 0.0, "Normal contact force; > 0: the wall pushes the vehicle",
                    depends_on=fb))
     out.append(Var("varphi", "output", "m", 0.0, "Constraint value n.(p + R r_c) - d (> 0: off the wall)"))
-    out += [Var(f"F_c.{c}", "output", u, 0.0, f"Contact wrench of the wall on the vehicle, NED, {c}",
-                depends_on=fb)
+    out += [Var(f"F_c.{c}", "output", u, 0.0, f"Contact wrench of the wall on the vehicle (normal force and "
+                f"friction), NED, {c}", depends_on=fb)
             for c, u in zip(("fx", "fy", "fz", "mx", "my", "mz"), _FRC)]
+    out.append(Var("F_t", "output", "N", 0.0, "Friction force magnitude at the contact point", depends_on=fb))
+    out.append(Var("slip", "output", "m/s", 0.0, "Slip speed of the contact point along the wall (0 without "
+                   "friction)"))
     for k, val in vehicle.to_flat().items():
         lo = 0.0 if k in ("mass", "volume", "rho", "g") else None
         hi = 0.0 if k.startswith("D_") else None
@@ -151,9 +157,30 @@ def plant_variables(vehicle, wall) -> list[Var]:
     out.append(Var("wall.P", "parameter", "1/s2", wall.P, "Constraint stabilization P of eq. (17)", min=0.0))
     out.append(Var("wall.D", "parameter", "1/s", wall.D, "Constraint stabilization D of eq. (17)", min=0.0))
     out.append(Var("wall.mode", "parameter", "1", CONTACT_MODE_CODES[wall.mode],
-                   "Contact mode: 0 bilateral (paper), 1 unilateral, 2 none", type="Integer", min=0, max=2))
+                   "Contact mode: 0 bilateral (paper), 1 unilateral, 2 none, 3 compliant (Hunt-Crossley, unilateral)",
+                   type="Integer", min=0, max=3))
     out += _vec("q0", Q_NAMES, "parameter", _LIN, "Initial q", starts=(2.0, 0.0, 1.0, 0.0, 0.0, 0.0))
     out += _vec("v0", V_NAMES, "parameter", _VEL, "Initial v")
+    out += [
+        Var("wall.mu_s", "parameter", "1", wall.mu_s, "Static friction coefficient (0: frictionless wall)", min=0.0),
+        Var("wall.mu_d", "parameter", "1", wall.mu_d, "Dynamic friction coefficient (<= wall.mu_s)", min=0.0),
+        Var("wall.v_eps", "parameter", "m/s", wall.v_eps, "Friction regularisation velocity", min=0.0),
+        Var("wall.v_stribeck", "parameter", "m/s", wall.v_stribeck, "Stribeck velocity of the static-to-dynamic "
+            "transition, mu = mu_d + (mu_s - mu_d) / (1 + (s / v_s)^2)", min=0.0),
+        Var("wall.k", "parameter", "1", wall.k, "Hunt-Crossley stiffness k (N/m^exponent), wall.mode = 3",
+            min=0.0),
+        Var("wall.exponent", "parameter", "1", wall.exponent, "Hunt-Crossley exponent n (>= 1)", min=1.0),
+        Var("wall.restitution", "parameter", "1", wall.restitution, "Coefficient of restitution of the compliant "
+            "contact", min=0.05, max=1.0),
+    ]
+    out += [Var(f"current.{c}", "parameter", "m/s", 0.0, f"Ocean current velocity, NED, {c}") for c in "ned"]
+    out += [
+        Var("current.tau", "parameter", "s", 60.0, "Correlation time of the current's Gauss-Markov variation",
+            min=0.0),
+        Var("current.sigma", "parameter", "m/s", 0.0, "Stationary standard deviation of the current's "
+            "Gauss-Markov variation per NED component (0: constant current)", min=0.0),
+        Var("current.seed", "parameter", "1", 0, "Seed of the Gauss-Markov variation", type="Integer"),
+    ]
     return out
 
 
