@@ -87,18 +87,35 @@ def _random_states(rng, n):
 
 
 @pytest.mark.parametrize("preset,mode", [("rexrov", "bilateral"), ("bluerov2_heavy", "bilateral"),
-                                         ("rexrov", "unilateral"), ("rexrov", "none")])
+                                         ("rexrov", "unilateral"), ("rexrov", "none"),
+                                         ("rexrov", "bilateral+friction+current"), ("rexrov", "unilateral+friction"),
+                                         ("bluerov2_heavy", "compliant+friction+current")])
 def test_plant_compiled_equals_pure_bit_for_bit(compiled_pkg, preset, mode):
     import subcontact.core.contact as pc
+    import subcontact.core.current as pcur
     import subcontact.core.plant as pp
     import subcontact.core.vehicle as pv
-    cc, cp, cv = (_mod(compiled_pkg, f"core.{m}") for m in ("contact", "plant", "vehicle"))
-    wall = dict(n=(1.0, 0.2, 0.0), d=2.0, r_c=(0.3, 0.0, 0.1), mode=mode)
-    pure = pp.Plant(pv.load_vehicle(preset), pc.Wall(**wall))
-    comp = cp.Plant(cv.load_vehicle(preset), cc.Wall(**wall))
+    cc, cp, cv, ccur = (_mod(compiled_pkg, f"core.{m}") for m in ("contact", "plant", "vehicle", "current"))
+    mode, *extra = mode.split("+")
+    wall = dict(n=(1.0, 0.2, 0.0), d=2.0, r_c=(0.3, 0.0, 0.1), mode=mode, k=1e7)
+    if "friction" in extra:
+        wall.update(mu_s=0.6, mu_d=0.4, v_eps=1e-3)
+    cur = dict(velocity=(0.4, -0.3, 0.2)) if "current" in extra else {}
+    pure = pp.Plant(pv.load_vehicle(preset), pc.Wall(**wall), current=pcur.Current(**cur))
+    comp = cp.Plant(cv.load_vehicle(preset), cc.Wall(**wall), current=ccur.Current(**cur))
     rng = random.Random(7)
     n_checked = 0
     for x in _random_states(rng, 60):
+        if extra and mode != "compliant":
+            # on the wall: a rigid constraint excited by 1 mm gives lambda ~ 1e7 N, and the friction's
+            # regularised sticking then needs ~1e-8 s substeps (docs/physics.md)
+            phi, _ = pure.constraint_error(x)
+            n = pure.wall.n
+            x = (x[0] - phi * n[0], x[1] - phi * n[1], x[2] - phi * n[2]) + x[3:]
+            _, phid = pure.constraint_error(x)
+            R = pv.np.array(__import__("subcontact.core.kinematics", fromlist=["rotation"]).rotation(*x[3:6])).reshape(3, 3)
+            nb = R.T @ pv.np.array(n)
+            x = x[:6] + tuple(float(c) for c in pv.np.array(x[6:9]) - phid * nb) + x[9:]
         u = tuple(rng.uniform(-500, 500) for _ in range(6))
         for h in (1e-5, 5e-5, 1e-3, 1e-2):
             a, b = pure.step(x, u, h), comp.step(x, u, h)

@@ -119,6 +119,9 @@ WALL_N_ZERO = {"wall.n.x": 0.0, "wall.n.y": 0.0, "wall.n.z": 0.0}
 BAD_PARAMETERS = [
     ("SubmarinePlant", {"vehicle.mass": -1.0}, "vehicle.mass"),
     ("SubmarinePlant", WALL_N_ZERO, "wall.n"),
+    ("SubmarinePlant", {"wall.mu_s": 0.1, "wall.mu_d": 0.3}, "wall.mu_s"),
+    ("SubmarinePlant", {"current.tau": 0.0}, "current.tau"),
+    ("SubmarinePlant", {"wall.restitution": 0.0}, "wall.restitution"),
     ("SlidingPDController", {"beta": -1.0}, "beta"),
     ("SlidingPDController", WALL_N_ZERO, "wall.n"),
     ("PDController", {"k_p": -1.0}, "k_p"),

@@ -75,13 +75,13 @@ def test_plant_output_dependencies(fmus):
     outputs = {index[sv.get("name")] for sv in svs if sv.get("causality") == "output"}
     assert set(deps) == outputs, "every output must be listed exactly once in ModelStructure/Outputs"
     u_idx = {index[f"u.{n}"] for n in U}
-    feedthrough = ["lambda"] + [f"F_c.{c}" for c in FC]
+    feedthrough = ["lambda"] + [f"F_c.{c}" for c in FC] + ["F_t"]   # F_t: friction force, |lambda| times ...
     for name in feedthrough:
         d = deps[index[name]]
         assert d is not None, f"{name}: dependencies attribute missing (would mean 'all')"
         assert {int(i) for i in d.split()} == u_idx, (name, d)
     no_feedthrough = ([f"q.{n}" for n in Q] + [f"v.{n}" for n in V] + [f"q_dot.{n}" for n in Q]
-                      + ["varphi"])
+                      + ["varphi", "slip"])
     for name in no_feedthrough:
         assert deps[index[name]] == "", (name, deps[index[name]])
     assert len(feedthrough) + len(no_feedthrough) == len(outputs)

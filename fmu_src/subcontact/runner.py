@@ -93,6 +93,13 @@ def closed_loop(scen: Scenario, run, fmu_dir: Path):
     plant_start = {f"vehicle.{k}": v for k, v in scen.vehicle.to_flat().items()}
     plant_start.update(geometry)
     plant_start.update({"wall.P": w.P, "wall.D": w.D, "wall.mode": CONTACT_MODE_CODES[w.mode]})
+    # friction, compliant contact and current (issue 14): plant parameters
+    plant_start.update({"wall.mu_s": w.mu_s, "wall.mu_d": w.mu_d, "wall.v_eps": w.v_eps,
+                        "wall.v_stribeck": w.v_stribeck, "wall.k": w.k, "wall.exponent": w.exponent,
+                        "wall.restitution": w.restitution})
+    c = scen.current
+    plant_start.update({"current.n": c.velocity[0], "current.e": c.velocity[1], "current.d": c.velocity[2],
+                        "current.tau": c.tau, "current.sigma": c.sigma, "current.seed": c.seed})
     plant_start.update({f"q0.{n}": x for n, x in zip(Q_NAMES, scen.q0)})
     plant_start.update({f"v0.{n}": x for n, x in zip(V_NAMES, scen.v0)})
     instances = [

@@ -14,6 +14,7 @@ from pathlib import Path
 
 from .core.contact import CONTACT_MODES, Wall, WallError
 from .core.control import GainError, PDGains, SlidingPDGains
+from .core.current import Current, CurrentError
 from .core.reference import PROFILE_KINDS, Profile, Reference, ReferenceError_
 from .core.stability import force_loop_bound
 from .core.vehicle import VehicleError, VehicleParams, load_vehicle
@@ -64,6 +65,7 @@ class Scenario:
     transient: float = 0.5
     figures: bool = True
     overrides: tuple = ()
+    current: Current = Current()
     raw: dict = field(default_factory=dict, compare=False)
 
     def resolved(self) -> dict:
@@ -80,7 +82,11 @@ class Scenario:
             "vehicle": {"preset": self.vehicle_preset, "overrides": self.vehicle_overrides,
                         "parameters": self.vehicle.to_flat()},
             "wall": {"n": self.wall.n, "d": self.wall.d, "r_c": self.wall.r_c, "P": self.wall.P,
-                     "D": self.wall.D, "mode": self.wall.mode},
+                     "D": self.wall.D, "mode": self.wall.mode, "mu_s": self.wall.mu_s, "mu_d": self.wall.mu_d,
+                     "v_eps": self.wall.v_eps, "v_stribeck": self.wall.v_stribeck, "stiffness": self.wall.k,
+                     "exponent": self.wall.exponent, "restitution": self.wall.restitution},
+            "current": {"velocity": self.current.velocity, "tau": self.current.tau, "sigma": self.current.sigma,
+                        "seed": self.current.seed},
             "initial": {"q": self.q0, "v": self.v0},
             "reference": {ch: prof(p) for ch, p in zip(CHANNELS, tuple(self.reference.q) + (self.reference.lam,))},
             "runs": [{"name": r.name, "controller": r.controller, "label": r.label,
@@ -159,7 +165,7 @@ class _Reader:
         return v
 
 
-_TOP = {"scenario", "experiment", "vehicle", "wall", "initial", "reference", "runs", "outputs"}
+_TOP = {"scenario", "experiment", "vehicle", "wall", "current", "initial", "reference", "runs", "outputs"}
 
 
 def apply_overrides(data: dict, overrides, source: str = "--set") -> dict:
@@ -278,16 +284,36 @@ def load_scenario(path: str | Path, fmu_check=None, overrides=()) -> Scenario:
         except VehicleError as exc:
             raise ScenarioError(str(exc)) from None
 
-    wt = rd.table(data, "wall", {"normal", "offset", "contact_point", "P", "D", "mode"})
+    wt = rd.table(data, "wall", {"normal", "offset", "contact_point", "P", "D", "mode", "mu_s", "mu_d", "v_eps",
+                                 "v_stribeck", "stiffness", "exponent", "restitution"})
+    defaults = Wall()
+    mu_s = rd.number(wt, "mu_s", "wall", default=defaults.mu_s, nonneg=True)
     try:
         wall = Wall(n=rd.vector(wt, "normal", "wall", 3, default=(1.0, 0.0, 0.0)),
                     d=rd.number(wt, "offset", "wall", default=2.0),
                     r_c=rd.vector(wt, "contact_point", "wall", 3, default=(0.0, 0.0, 0.0)),
                     P=rd.number(wt, "P", "wall", default=9e6),
                     D=rd.number(wt, "D", "wall", default=36e3),
-                    mode=rd.string(wt, "mode", "wall", default="bilateral", choices=CONTACT_MODES))
+                    mode=rd.string(wt, "mode", "wall", default="bilateral", choices=CONTACT_MODES),
+                    mu_s=mu_s, mu_d=rd.number(wt, "mu_d", "wall", default=mu_s, nonneg=True),
+                    v_eps=rd.number(wt, "v_eps", "wall", default=defaults.v_eps, positive=True),
+                    v_stribeck=rd.number(wt, "v_stribeck", "wall", default=defaults.v_stribeck, positive=True),
+                    k=rd.number(wt, "stiffness", "wall", default=defaults.k, positive=True),
+                    exponent=rd.number(wt, "exponent", "wall", default=defaults.exponent),
+                    restitution=rd.number(wt, "restitution", "wall", default=defaults.restitution))
     except WallError as exc:
         raise rd.err("wall", str(exc)) from None
+
+    ct = rd.table(data, "current", {"velocity", "tau", "sigma", "seed"})
+    seed = ct.get("seed", 0)
+    if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2**31:
+        raise rd.err("current.seed", f"must be an integer within 0..2147483647, got {seed!r}")
+    try:
+        current = Current(velocity=rd.vector(ct, "velocity", "current", 3, default=(0.0, 0.0, 0.0)),
+                          tau=rd.number(ct, "tau", "current", default=60.0, positive=True),
+                          sigma=rd.number(ct, "sigma", "current", default=0.0, nonneg=True), seed=seed)
+    except CurrentError as exc:
+        raise rd.err("current", str(exc)) from None
 
     it = rd.table(data, "initial", {"position", "attitude_deg", "attitude", "velocity"})
     pos = rd.vector(it, "position", "initial", 3, default=(2.0, 0.0, 1.0))
@@ -360,7 +386,7 @@ def load_scenario(path: str | Path, fmu_check=None, overrides=()) -> Scenario:
                     algorithm=algorithm, decimation=dec, allow_unstable_step=allow, vehicle=veh,
                     vehicle_preset=preset, vehicle_overrides=dict(overrides), wall=wall, q0=q0, v0=v0,
                     reference=reference, runs=tuple(runs), transient=transient, figures=figures,
-                    overrides=set_values, raw=data)
+                    overrides=set_values, current=current, raw=data)
     check_step(scen)
     return scen
 

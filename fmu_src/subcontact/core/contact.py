@@ -50,6 +50,16 @@ from dataclasses import dataclass
 
 from .kinematics import pose_maps, rotation
 
+try:
+    import cython
+except ImportError:  # pure Python without Cython installed
+    from . import _cython_pure as cython
+
+if cython.compiled:  # the C library's pow: the same libm call as Python's math.pow
+    from cython.cimports.libc.math import pow
+else:
+    from math import pow
+
 __all__ = ["Wall", "WallError", "CONTACT_MODES", "contact_geometry", "contact_geometry_cs", "J_varphi",
            "J_varphi_cs", "J_varphi_normalized", "J_varphi_normalized_cs", "friction_unit_cs",
            "friction_coefficient", "hunt_crossley_cs", "restitution_alpha", "V0_MIN"]
@@ -262,7 +272,7 @@ def hunt_crossley_cs(k: float, n: float, phi: float, phid: float, chi: float) ->
     if phi >= 0.0:
         return 0.0
     delta = -phi
-    lam = k * delta ** n * (1.0 - chi * phid)
+    lam = k * pow(delta, n) * (1.0 - chi * phid)
     return lam if lam > 0.0 else 0.0
 
 

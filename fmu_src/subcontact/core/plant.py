@@ -42,9 +42,9 @@ except ImportError:  # pure Python without Cython installed
     from . import _cython_pure as cython
 
 if cython.compiled:  # the C library's functions: the same libm calls as Python's math module
-    from cython.cimports.libc.math import cos, exp, sin, sqrt
+    from cython.cimports.libc.math import cos, exp, pow, sin, sqrt
 else:
-    from math import cos, exp, sin, sqrt
+    from math import cos, exp, pow, sin, sqrt
 
 __all__ = ["Plant", "StepperOptions", "ConstraintErrorSolution"]
 
@@ -463,10 +463,10 @@ def _stiff_substep(K, E, x, u, g: float, use_g: bool, active: bool, rest: float,
         delta = (-phi if phi < 0.0 else 0.0) + app * rest
         if delta > 0.0:
             k, ne, chi = co[0], co[1], E[3]
-            kn = ne * k * delta ** (ne - 1.0) * (1.0 + chi * app)
-            rate = sqrt(G * kn) + G * chi * k * delta ** ne
+            kn = ne * k * pow(delta, ne - 1.0) * (1.0 + chi * app)
+            rate = sqrt(G * kn) + G * chi * k * pow(delta, ne)
             h = kappa / rate
-            lam = k * delta ** ne * (1.0 + chi * app)
+            lam = k * pow(delta, ne) * (1.0 + chi * app)
     if flags & FRICTION and (active or flags & COMPLIANT):
         lam = max(lam, abs(_xdot(K, E, x, u, g, use_g, active)[12]))
         if lam > 0.0:

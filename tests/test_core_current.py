@@ -1,0 +1,135 @@
+"""Ocean current in relative-velocity form (core/current.py; Fossen 2011 eq. (8.1)).
+
+Independent expectations: a free vehicle ends up moving with the water; held on the wall by a constant
+current and no thrust, the contact force equals the damping of the relative velocity (hand formula),
+and with friction the tangential drift settles where the drag equals the friction (scipy brentq);
+the Gauss-Markov variation has the stationary deviation and correlation of its definition, and its
+seed fixes it.
+"""
+
+import math
+
+import numpy as np
+import pytest
+from scipy.optimize import brentq
+
+from subcontact.core.contact import Wall, friction_coefficient
+from subcontact.core.current import Current, CurrentError, GaussMarkovCurrent
+from subcontact.core.kinematics import q_dot_from_v
+from subcontact.core.plant import Plant
+from subcontact.core.vehicle import load_vehicle
+
+
+def neutral(preset="rexrov"):
+    veh = load_vehicle(preset)
+    return veh.with_flat({"volume": veh.mass / veh.rho})
+
+
+def test_a_free_vehicle_drifts_with_the_current():
+    V = (0.5, -0.3, 0.1)
+    plant = Plant(neutral(), Wall(mode="none"), current=Current(velocity=V))
+    x = (0.0, 0.0, 5.0, 0.0, 0.0, 0.0) + (0.0,) * 6
+    h = 0.01
+    for _ in range(int(400 / h)):
+        x = plant.step(x, (0.0,) * 6, h)
+    p_dot = q_dot_from_v(x[:6], x[6:])[:3]
+    np.testing.assert_allclose(p_dot, V, atol=2e-3 * np.linalg.norm(V))
+    assert max(abs(c) for c in x[9:12]) < 1e-4          # no rotation left
+    # and in still water the same vehicle stays where it is
+    still = Plant(neutral(), Wall(mode="none"))
+    y = still.step((0.0, 0.0, 5.0, 0.0, 0.0, 0.0) + (0.0,) * 6, (0.0,) * 6, 1.0)
+    assert max(abs(c) for c in y[6:]) < 1e-12
+
+
+def decoupled():
+    """Neutral RexROV with a diagonal M_v and the same added mass along x, y, z (no Munk moment: the flow
+    past it turns it nowhere) and r_b = r_g."""
+    veh = neutral()
+    flat = veh.to_flat()
+    return veh.with_flat({k: 0.0 for k in flat if (k.startswith("M_A_") and k[4] != k[5])
+                          or k in ("I_o_12", "I_o_13", "I_o_23")}
+                         | {"r_b.z": 0.0, "M_A_22": flat["M_A_11"], "M_A_33": flat["M_A_11"]})
+
+
+@pytest.mark.parametrize("mode", ["bilateral", "unilateral"])
+def test_current_against_the_wall_no_thrust_steady_state_balances_damping(mode):
+    veh = decoupled()
+    V = (-0.4, 0.2, 0.0)                   # into the wall (n = +x) and along it
+    plant = Plant(veh, Wall(n=(1.0, 0.0, 0.0), d=2.0, mode=mode), current=Current(velocity=V))
+    x = (2.0, 0.0, 1.0, 0.0, 0.0, 0.0) + (0.0,) * 6
+    h = 0.01
+    for _ in range(int(300 / h)):
+        x = plant.step(x, (0.0,) * 6, h)
+    lam = plant.contact_force(x, (0.0,) * 6)
+    lin, quad = -veh.damping_linear[0], -veh.damping_quadratic[0]
+    # the water flows past the resting vehicle at 0.4 m/s towards the wall: drag = (l + q |v_r|) v_r
+    assert lam == pytest.approx((lin + quad * 0.4) * 0.4, rel=1e-6)
+    assert x[7] == pytest.approx(0.2, abs=1e-4)          # moves along the wall with the water
+    assert abs(x[0] - 2.0) < 1e-9
+
+
+def test_current_along_a_wall_with_friction_drifts_where_drag_equals_friction():
+    veh = decoupled()
+    fr = dict(mu_s=0.3, mu_d=0.2, v_eps=1e-3, v_stribeck=0.0316)
+    V = (-0.5, 0.0, 0.6)                  # presses on the wall, flows down along it
+    plant = Plant(veh, Wall(n=(1.0, 0.0, 0.0), d=2.0, mode="bilateral", **fr), current=Current(velocity=V))
+    x = (2.0, 0.0, 1.0, 0.0, 0.0, 0.0) + (0.0,) * 6
+    for _ in range(int(60 / 0.01)):
+        x = plant.step(x, (0.0,) * 6, 0.01)
+    lx, qx = -veh.damping_linear[0], -veh.damping_quadratic[0]
+    lz, qz = -veh.damping_linear[2], -veh.damping_quadratic[2]
+    lam = (lx + qx * 0.5) * 0.5
+
+    def balance(w):                        # drag of the relative flow (0.6 - w) = friction at slip w
+        vr = 0.6 - w
+        mu = friction_coefficient(fr["mu_s"], fr["mu_d"], 1.0 / fr["v_stribeck"] ** 2, w)
+        return (lz + qz * vr) * vr - mu * lam * w / math.sqrt(w * w + fr["v_eps"] ** 2)
+
+    w_ss = brentq(balance, 1e-9, 0.6, xtol=1e-14)
+    assert plant.contact_force(x, (0.0,) * 6) == pytest.approx(lam, rel=1e-6)
+    assert x[8] == pytest.approx(w_ss, rel=1e-5)
+    assert 0.05 < w_ss < 0.6                               # friction slows it, does not stop it
+
+
+def test_gauss_markov_statistics_and_seed():
+    c = Current(velocity=(0.3, 0.0, 0.0), tau=2.0, sigma=0.1, seed=42)
+    gm = GaussMarkovCurrent(c)
+    h = 0.05
+    vals = np.array([gm.advance(h) for _ in range(40000)])
+    n = vals[:, 0] - 0.3
+    assert np.mean(vals, axis=0) == pytest.approx((0.3, 0.0, 0.0), abs=0.01)
+    assert np.std(vals, axis=0) == pytest.approx((0.1, 0.1, 0.1), rel=0.05)
+    corr = np.corrcoef(n[:-1], n[1:])[0, 1]
+    assert corr == pytest.approx(math.exp(-h / 2.0), abs=0.01)
+    again = GaussMarkovCurrent(c)
+    assert [again.advance(h) for _ in range(5)] == [tuple(v) for v in vals[:5]]
+    # the state round-trips (FMU get/set state)
+    st = gm.state()
+    nxt = gm.advance(h)
+    gm2 = GaussMarkovCurrent(c)
+    gm2.set_state(st)
+    assert gm2.advance(h) == nxt
+    # sigma = 0: constant
+    const = GaussMarkovCurrent(Current(velocity=(0.1, 0.2, 0.3)))
+    assert const.advance(0.1) == (0.1, 0.2, 0.3)
+
+
+def test_zero_current_is_the_still_water_plant_bit_for_bit():
+    veh = load_vehicle("rexrov")
+    a, b = Plant(veh), Plant(veh, current=Current(velocity=(0.0, 0.0, 0.0), sigma=0.0, tau=5.0, seed=3))
+    rng = np.random.default_rng(1)
+    for _ in range(20):
+        x = (2.0, 0.0, 1.0) + tuple(rng.uniform(-0.3, 0.3, 9))
+        x = x[:6] + (x[6] * 0.0,) + x[7:]
+        u = tuple(rng.uniform(-500, 500, 6))
+        assert a.step(x, u, 1e-3) == b.step(x, u, 1e-3)
+        assert a.outputs(x, u) == b.outputs(x, u)
+
+
+def test_current_parameters_are_validated():
+    with pytest.raises(CurrentError, match="tau"):
+        Current(tau=0.0)
+    with pytest.raises(CurrentError, match="sigma"):
+        Current(sigma=-0.1)
+    with pytest.raises(CurrentError, match="velocity.e"):
+        Current(velocity=(0.0, float("inf"), 0.0))

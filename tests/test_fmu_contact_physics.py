@@ -1,0 +1,55 @@
+"""The plant FMU with friction, compliant contact and current: the FMU's parameters reach the core (the
+co-simulation equals the monolithic loop built from core objects), zero friction and current reproduce the
+shipped reference (made before these terms existed) bit for bit. (Bad parameters: tests/test_fmu_errors.py.)"""
+
+from __future__ import annotations
+
+import numpy as np
+from conftest_fmu import CONTROLLERS, H, Q, THETA0, U, V, core_law, fmus, loop_connections, paper_core, rel_err  # noqa: F401
+
+ROOT = __import__("pathlib").Path(__file__).resolve().parent.parent
+T_END = 0.1
+
+
+def test_zero_friction_and_current_reproduce_the_shipped_plant_reference_bit_for_bit(fmus):
+    from fmpy import simulate_fmu
+    from fmpy.util import read_csv
+    d = ROOT / "plant_fmu"
+    ref = read_csv(str(d / "SubmarinePlant_ref.csv"))
+    res = simulate_fmu(str(fmus.path["SubmarinePlant"]), start_time=0.0, stop_time=0.05, step_size=5e-5,
+                       output_interval=5e-5, output=list(ref.dtype.names[1:]),
+                       input=read_csv(str(d / "SubmarinePlant_in.csv")))
+    for name in ref.dtype.names:
+        assert np.array_equal(res[name], ref[name]), name
+
+
+def test_friction_and_current_in_cosimulation_equal_the_core_loop(fmus):
+    from subcontact.core.contact import Wall
+    from subcontact.core.current import Current
+    from subcontact.core.plant import Plant
+    from subcontact.cosim.master import Connection, Instance, Master
+    from subcontact.loop import run_loop
+
+    fr = dict(mu_s=0.5, mu_d=0.3, v_eps=2e-3, v_stribeck=0.05)
+    V_c = (0.3, -0.2, 0.1)
+    start = {"q0.theta": THETA0, "current.n": V_c[0], "current.e": V_c[1], "current.d": V_c[2]}
+    start.update({f"wall.{k}": v for k, v in fr.items()})
+    inst = [Instance("ref", fmus.path["ReferenceGenerator"]), Instance("ctrl", fmus.path["SlidingPDController"]),
+            Instance("plant", fmus.path["SubmarinePlant"], start)]
+    con = [Connection(a, b) for a, b in loop_connections()]
+    rec = ([(f"q.{n}", f"plant.q.{n}") for n in Q] + [(f"v.{n}", f"plant.v.{n}") for n in V]
+           + [("lambda", "plant.lambda"), ("F_t", "plant.F_t"), ("slip", "plant.slip")]
+           + [(f"u.{n}", f"ctrl.u.{n}") for n in U])
+    res = Master(inst, con, rec).run(0.0, T_END, H)
+    veh, wall, ref, x0 = paper_core()
+    wall_f = Wall(n=wall.n, d=wall.d, r_c=wall.r_c, P=wall.P, D=wall.D, mode=wall.mode, **fr)
+    plant = Plant(veh, wall_f, current=Current(velocity=V_c))
+    loop = run_loop(plant, core_law("SlidingPDController", veh, wall), ref, x0, 0.0, T_END, H)
+    for c in [f"q.{n}" for n in Q] + [f"v.{n}" for n in V] + ["lambda"] + [f"u.{n}" for n in U]:
+        assert rel_err(res[c], loop[c]) <= 1e-9, c
+    # friction really acted: the vehicle slides down the wall with a force near mu lambda opposing it
+    assert np.max(res["slip"]) > 0.01 and np.max(res["F_t"]) > 20.0
+    # and it changed the motion against the frictionless plant
+    free = run_loop(Plant(veh, wall, current=Current(velocity=V_c)), core_law("SlidingPDController", veh, wall),
+                    ref, x0, 0.0, T_END, H)
+    assert np.max(np.abs(free["q.z"] - loop["q.z"])) > 1e-6
