@@ -106,7 +106,7 @@ def test_plant_compiled_equals_pure_bit_for_bit(compiled_pkg, preset, mode):
     rng = random.Random(7)
     n_checked = 0
     for x in _random_states(rng, 60):
-        if extra and mode != "compliant":
+        if "friction" in extra:
             # on the wall: a rigid constraint excited by 1 mm gives lambda ~ 1e7 N, and the friction's
             # regularised sticking then needs ~1e-8 s substeps (docs/physics.md)
             phi, _ = pure.constraint_error(x)
