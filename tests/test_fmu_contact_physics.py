@@ -36,7 +36,8 @@ def test_friction_and_current_in_cosimulation_equal_the_core_loop(fmus):
     start.update({f"wall.{k}": v for k, v in fr.items()})
     inst = [Instance("ref", fmus.path["ReferenceGenerator"]), Instance("ctrl", fmus.path["SlidingPDController"]),
             Instance("plant", fmus.path["SubmarinePlant"], start)]
-    con = [Connection(a, b) for a, b in loop_connections()]
+    # the loop u -> lambda -> u is torn where the default system tears it (systems/paper_loop.toml)
+    con = [Connection(a, b, delayed=(a == "plant.lambda")) for a, b in loop_connections()]
     rec = ([(f"q.{n}", f"plant.q.{n}") for n in Q] + [(f"v.{n}", f"plant.v.{n}") for n in V]
            + [("lambda", "plant.lambda"), ("F_t", "plant.F_t"), ("slip", "plant.slip")]
            + [(f"u.{n}", f"ctrl.u.{n}") for n in U])
