@@ -22,7 +22,16 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["plot_results", "load_results", "make_figures", "PAPER_FIGURES", "compare_figure", "focus_ylim"]
+__all__ = ["plot_results", "load_results", "make_figures", "PAPER_FIGURES", "compare_figure", "focus_ylim",
+           "ResultsReadError"]
+
+
+class ResultsReadError(ValueError):
+    """A results directory's metadata.json or CSV cannot be read as ours: the message says which and why."""
+
+
+#: metadata.json is a few tens of kB; a CSV of 4 GiB is the scenario limit but plotting reads it whole
+_META_LIMIT = 64 << 20
 
 #: scenario name -> number of its first figure in the paper
 PAPER_FIGURES = {"paper_setpoint": 1, "paper_tracking": 6}
@@ -35,15 +44,41 @@ _PLANAR_U = (("u.X", "thrust X [N]", 1.0), ("u.Z", "thrust Z [N]", 1.0), ("u.M",
 
 
 def load_results(results_dir: Path):
-    """(metadata, runs) of a results directory; runs: [{"spec": run table, "cols": {column: array}}]."""
+    """(metadata, runs) of a results directory; runs: [{"spec": run table, "cols": {column: array}}];
+    ResultsReadError when a file is damaged."""
+    from .core.textfile import InputFileError, clip, read_bounded
     results_dir = Path(results_dir)
-    meta = json.loads((results_dir / "metadata.json").read_text())
+    try:
+        meta = json.loads(read_bounded(results_dir / "metadata.json", _META_LIMIT))
+        specs = meta["scenario"]["runs"]
+        if not isinstance(specs, list) or not specs:
+            raise TypeError("scenario.runs is not a list of runs")
+        sc = meta["scenario"]
+        if not isinstance(sc.get("reference"), dict) or not isinstance(sc.get("name"), str):
+            raise TypeError("scenario.reference or scenario.name is missing")
+    except InputFileError as exc:
+        raise ResultsReadError(f"metadata.json {exc}") from None
+    except (ValueError, KeyError, TypeError, AttributeError, RecursionError) as exc:
+        raise ResultsReadError(f"metadata.json is damaged: {clip(type(exc).__name__ + ': ' + str(exc))}") from None
     runs = []
-    for r in meta["scenario"]["runs"]:
-        path = results_dir / f"{r['name']}.csv"
-        with open(path) as fh:
-            header = fh.readline().strip().split(",")
-        data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    for r in specs:
+        try:
+            name = r["name"]
+            if not isinstance(name, str) or "/" in name or name.startswith("."):
+                raise TypeError(f"bad run name {clip(repr(name), 60)}")
+            for k in ("controller", "label"):
+                if not isinstance(r.get(k), str):
+                    raise TypeError(f"run {name}: '{k}' is not a string")
+            path = results_dir / f"{name}.csv"
+            with open(path) as fh:
+                header = fh.readline(1 << 16).strip().split(",")
+            data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+            if data.shape[1] != len(header):
+                raise ValueError(f"{path.name}: {data.shape[1]} columns but {len(header)} names in the header")
+        except (ValueError, KeyError, TypeError, IndexError, UnicodeDecodeError) as exc:
+            raise ResultsReadError(f"{clip(type(exc).__name__ + ': ' + str(exc))}") from None
+        except OSError as exc:
+            raise ResultsReadError(f"{exc.filename or ''}: {exc.strerror or exc}") from None
         runs.append({"spec": r, "cols": {c: data[:, i] for i, c in enumerate(header)}})
     return meta, runs
 
@@ -117,7 +152,7 @@ def make_figures(meta: dict, runs: list) -> list:
 
     sc = meta["scenario"]
     first = PAPER_FIGURES.get(sc["name"])
-    title = sc.get("description") or sc["name"]
+    title = str(sc.get("description") or sc["name"])[:500]
     transient = float(meta.get("transient_used", sc.get("outputs", {}).get("transient", 0.5)))
     ref = runs[0]["cols"]
     t0 = float(ref["time"][0])
@@ -232,16 +267,21 @@ def make_figures(meta: dict, runs: list) -> list:
 
 
 def plot_results(results_dir: Path) -> list[Path]:
-    """Draw the five figures of a results directory into it; returns the files written."""
-    import matplotlib.pyplot as plt
+    """Draw the five figures of a results directory into it, each written atomically; returns the files
+    written. ResultsReadError when its files are damaged (a missing column, a label that is not valid
+    mathtext)."""
+    from .core.textfile import clip
+    from .results import save_figure_atomic
     results_dir = Path(results_dir)
     meta, runs = load_results(results_dir)
     written = []
-    for stem, fig in make_figures(meta, runs):
-        p = results_dir / f"{stem}.png"
-        fig.savefig(p, dpi=150)
-        plt.close(fig)
-        written.append(p)
+    try:
+        for stem, fig in make_figures(meta, runs):
+            p = results_dir / f"{stem}.png"
+            save_figure_atomic(fig, p)
+            written.append(p)
+    except (KeyError, IndexError, TypeError, ValueError) as exc:
+        raise ResultsReadError(f"damaged results: {clip(type(exc).__name__ + ': ' + str(exc))}") from None
     return written
 
 
