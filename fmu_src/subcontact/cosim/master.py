@@ -199,8 +199,10 @@ class _deferred_sigint:
             if old == signal.SIG_IGN:
                 self.flag[0] = False
                 return
-            if callable(old):
+            if callable(old):        # the handler installed before (e.g. the CLI's, which raises); one that
+                self.flag[0] = False  # returns lets the run go on, as Python would (a sweep's sends SIGINT)
                 old(signum, None)
+                return
             raise SystemExit(128 + signal.SIGTERM)
         raise KeyboardInterrupt
 
