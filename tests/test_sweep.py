@@ -433,7 +433,7 @@ def test_sigterm_keeps_the_finished_rows_and_resume_completes(tmp_path, fmus, wo
     _, err = proc.communicate(timeout=120)
     if proc.returncode in (0, -signal.SIGTERM) and len(pd.read_parquet(out / "table.parquet")) == 6:
         pytest.skip("the sweep finished before the signal (machine too fast for this test)")
-    assert proc.returncode == 1 and "interrupted" in err and "resume" in err, err
+    assert proc.returncode == 143 and "terminated (SIGTERM)" in err and "resume" in err, err
     n = len(pd.read_parquet(out / "table.parquet"))
     assert n < 6 and set(pd.read_parquet(out / "table.parquet")["status"]) <= {"completed"}
     r = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=300)

@@ -309,11 +309,13 @@ def _cmd_sweep(a) -> int:
         raise _Usage("--workers and --dask: give one executor (the Dask cluster has its own workers)")
     import signal
 
+    termed = []
+
     def _term(signum, frame):
-        # SIGTERM ends a sweep like Ctrl-C (which the master defers to between steps, never raising
-        # inside an FMU): the table keeps the finished runs
-        import os
-        os.kill(os.getpid(), signal.SIGINT)
+        # SIGTERM ends a sweep like Ctrl-C (the master defers both to between steps, never raising inside
+        # an FMU, then calls this): the table keeps the finished runs; exit 128 + SIGTERM as `run` does
+        termed.append(signum)
+        raise KeyboardInterrupt
     old_term = signal.signal(signal.SIGTERM, _term)
     try:
         sw = load_sweep(a.sweep, overrides=a.set)
@@ -332,8 +334,9 @@ def _cmd_sweep(a) -> int:
     except OSError as exc:
         return _fail(2, f"sweep failed: {_os_reason(exc)}")
     except KeyboardInterrupt:
-        return _fail(1, "interrupted; the table holds every run finished so far; run the same command "
-                        "again to resume")
+        how = "terminated (SIGTERM)" if termed else "interrupted"
+        return _fail(128 + signal.SIGTERM if termed else 1,
+                     f"{how}; the table holds every run finished so far; run the same command again to resume")
     finally:
         signal.signal(signal.SIGTERM, old_term)
 
