@@ -191,6 +191,12 @@ def role_parameters(scen: Scenario, run, role: str) -> dict:
         out = {f"vehicle.{k}": v for k, v in scen.vehicle.to_flat().items()}
         out.update(geometry)
         out.update({"wall.P": w.P, "wall.D": w.D, "wall.mode": CONTACT_MODE_CODES[w.mode]})
+        # friction, compliant contact and current (issue 14)
+        out.update({"wall.mu_s": w.mu_s, "wall.mu_d": w.mu_d, "wall.v_eps": w.v_eps, "wall.v_stribeck": w.v_stribeck,
+                    "wall.k": w.k, "wall.exponent": w.exponent, "wall.restitution": w.restitution})
+        c = scen.current
+        out.update({"current.n": c.velocity[0], "current.e": c.velocity[1], "current.d": c.velocity[2],
+                    "current.tau": c.tau, "current.sigma": c.sigma, "current.seed": c.seed})
         out.update({f"q0.{n}": x for n, x in zip(Q_NAMES, scen.q0)})
         out.update({f"v0.{n}": x for n, x in zip(V_NAMES, scen.v0)})
         return out
