@@ -63,7 +63,7 @@ def build_once(tmp_path_factory) -> BuiltFmus:
         from subcontact.build import build_all
         out = tmp_path_factory.mktemp("fmus")
         paths = build_all(out)
-        assert set(paths) == set(MODELS), paths
+        assert set(MODELS) <= set(paths), paths   # (issue 13 adds Thrusters and Sensors)
         _SESSION["fmus"] = BuiltFmus(dir=out, path={k: Path(v) for k, v in paths.items()})
     return _SESSION["fmus"]
 

@@ -24,7 +24,8 @@ def _tables(path: Path):
 @pytest.mark.parametrize("readme, model", [("plant_fmu/README.md", "SubmarinePlant"),
                                            ("controller_fmu/README.md", "SlidingPDController"),
                                            ("controller_fmu/README.md", "PDController"),
-                                           ("controller_fmu/README.md", "ReferenceGenerator")])
+                                           ("controller_fmu/README.md", "ReferenceGenerator"),
+                                           ("thrusters_fmu/README.md", "Thrusters")])
 def test_readme_variable_table_matches_the_fmu(readme, model):
     rows = _tables(ROOT / readme)[model]
     expected = [(v.name, v.causality, v.unit) for v in variables_of(model)]

@@ -64,6 +64,7 @@ FMUS = (
     FmuDef("SlidingPDController", "controller_fmu/sliding_pd_controller.py"),
     FmuDef("PDController", "controller_fmu/pd_controller.py"),
     FmuDef("ReferenceGenerator", "controller_fmu/reference_generator.py"),
+    FmuDef("Thrusters", "thrusters_fmu/thrusters.py"),
 )
 
 _BUNDLED = ("core", "fmu_glue", "vehicles")

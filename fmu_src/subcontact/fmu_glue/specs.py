@@ -245,3 +245,53 @@ def reference_variables(reference) -> list[Var]:
             Var(f"{p}.phase", "parameter", "rad", prof.phase, "Sinusoid phase"),
         ]
     return outs + params
+
+
+# ------------------------------------------------------------------------------------------------
+# Thrusters FMU (issue 13): commanded wrench -> allocation within limits -> first-order lag -> tau
+# ------------------------------------------------------------------------------------------------
+
+#: Integer codes of the Thrusters FMU's ``allocation`` parameter.
+ALLOCATION_CODES = {"pinv-clip": 0, "pinv-scale": 1, "lsq": 2}
+#: thruster slots of the Thrusters FMU (idle slots: zero column and zero limits)
+THRUSTER_SLOTS = 8
+_COL_UNITS = ("1", "1", "1", "m", "m", "m")
+
+
+def thrusters_variables(thrusters, method: str = "lsq", n_slots: int = THRUSTER_SLOTS) -> list[Var]:
+    """Thrusters: input u; outputs tau, f, f_cmd, residual, saturated_fraction; per-thruster parameters."""
+    fb = tuple(f"u.{n}" for n in U_NAMES)
+    out: list[Var] = []
+    out += _vec("u", U_NAMES, "input", _FRC, "Commanded body wrench (from the controller)")
+    out += _vec("tau", U_NAMES, "output", _FRC, "Delivered body wrench B f (to the plant), SNAME body frame")
+    out += [Var(f"f.{i}", "output", "N", 0.0, f"Thrust of thruster {i} after the first-order lag")
+            for i in range(n_slots)]
+    out += [Var(f"f_cmd.{i}", "output", "N", 0.0, f"Allocated thrust command of thruster {i} (within its limits)",
+                depends_on=fb) for i in range(n_slots)]
+    out += _vec("residual", U_NAMES, "output", _FRC, "Allocation residual u - B f_cmd (what the limits cut)",
+                depends_on=fb)
+    out.append(Var("saturated_fraction", "output", "1", 0.0, "Fraction of the active thrusters at a limit",
+                   depends_on=fb))
+    flat = thrusters.to_flat(n_slots)
+    for i in range(n_slots):
+        for c, unit in zip(U_NAMES, _COL_UNITS):
+            out.append(Var(f"thruster{i}.{c}", "parameter", unit, flat[f"thruster{i}.{c}"],
+                           f"Column {i} of the configuration matrix B, {c} per newton of thrust "
+                           f"(default: {thrusters.name})"))
+        out.append(Var(f"thruster{i}.f_max", "parameter", "N", flat[f"thruster{i}.f_max"],
+                       f"Forward thrust limit of thruster {i}", min=0.0))
+        out.append(Var(f"thruster{i}.f_min", "parameter", "N", flat[f"thruster{i}.f_min"],
+                       f"Reverse thrust limit of thruster {i} (<= 0)", max=0.0))
+        out.append(Var(f"thruster{i}.T", "parameter", "s", flat[f"thruster{i}.T"],
+                       f"First-order time constant of thruster {i} (0: no lag)", min=0.0))
+        out.append(Var(f"thruster{i}.weight", "parameter", "1", 1.0,
+                       f"Weight of thruster {i} in the weighted pseudo-inverse / lsq tie-break", min=0.0))
+    out += [Var(f"dof_weight.{c}", "parameter", "1", 1.0, f"Weight of the {c} residual in lsq", min=0.0)
+            for c in U_NAMES]
+    out.append(Var("allocation", "parameter", "1", ALLOCATION_CODES[method],
+                   "Allocation: 0 pinv-clip (uuv_simulator), 1 pinv-scale (direction kept), 2 lsq (box-constrained "
+                   "least squares)", type="Integer", min=0, max=2))
+    out.append(Var("steady_start", "parameter", "1", 0,
+                   "1: the thrusters start at the allocation of the initial u (no start-up transient); 0: at 0 N",
+                   type="Integer", min=0, max=1))
+    return out
