@@ -25,7 +25,7 @@ REPO = Path(__file__).resolve().parents[1]
 PY = sys.executable
 SETPOINT = REPO / "scenarios" / "paper_setpoint.toml"
 SHIPPED = ("paper_setpoint.toml", "paper_tracking.toml", "force_tracking.toml")
-FMU_MODELS = ("SubmarinePlant", "SlidingPDController", "PDController", "ReferenceGenerator")
+FMU_MODELS = ("SubmarinePlant", "SlidingPDController", "PDController", "ReferenceGenerator", "Thrusters", "Sensors")
 
 
 # the session fixture `fmus` (tests/conftest.py) builds the FMUs once, in a fresh process

@@ -25,7 +25,8 @@ def _tables(path: Path):
                                            ("controller_fmu/README.md", "SlidingPDController"),
                                            ("controller_fmu/README.md", "PDController"),
                                            ("controller_fmu/README.md", "ReferenceGenerator"),
-                                           ("thrusters_fmu/README.md", "Thrusters")])
+                                           ("thrusters_fmu/README.md", "Thrusters"),
+                                           ("sensors_fmu/README.md", "Sensors")])
 def test_readme_variable_table_matches_the_fmu(readme, model):
     rows = _tables(ROOT / readme)[model]
     expected = [(v.name, v.causality, v.unit) for v in variables_of(model)]

@@ -65,6 +65,7 @@ FMUS = (
     FmuDef("PDController", "controller_fmu/pd_controller.py"),
     FmuDef("ReferenceGenerator", "controller_fmu/reference_generator.py"),
     FmuDef("Thrusters", "thrusters_fmu/thrusters.py"),
+    FmuDef("Sensors", "sensors_fmu/sensors.py"),
 )
 
 _BUNDLED = ("core", "fmu_glue", "vehicles")

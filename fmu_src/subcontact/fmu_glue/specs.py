@@ -295,3 +295,56 @@ def thrusters_variables(thrusters, method: str = "lsq", n_slots: int = THRUSTER_
                    "1: the thrusters start at the allocation of the initial u (no start-up transient); 0: at 0 N",
                    type="Integer", min=0, max=1))
     return out
+
+
+# ------------------------------------------------------------------------------------------------
+# Sensors FMU (issue 13): plant outputs -> sampled, delayed, noisy, quantised measurements
+# ------------------------------------------------------------------------------------------------
+
+#: (group, channels, units, default period s, source of the rate) of the Sensors FMU
+SENSOR_GROUPS = (
+    ("position", tuple(f"q.{n}" for n in Q_NAMES[:3]), _LIN[:3], 0.05, "pose 20 Hz (uuv_simulator default)"),
+    ("attitude", tuple(f"q.{n}" for n in Q_NAMES[3:]), _LIN[3:], 0.02, "IMU 50 Hz (uuv_simulator default)"),
+    ("velocity", tuple(f"v.{n}" for n in V_NAMES[:3]), _VEL[:3], 0.1, "DVL 10 Hz (Stonefish docs; uuv_simulator 7 Hz)"),
+    ("rate", tuple(f"v.{n}" for n in V_NAMES[3:]), _VEL[3:], 0.02, "IMU gyro 50 Hz (uuv_simulator default)"),
+    ("force", ("lambda",), ("N",), 0.01, "force/torque sensor 100 Hz (Stonefish docs)"),
+)
+#: default noise standard deviation and quantum per channel where a source gives one (else 0)
+SENSOR_DEFAULTS = {
+    "lambda": {"noise_std": (0.5, "Stonefish docs F/T example: sigma 0.5 N")},
+    "q.z": {"quantum": (0.002, "MS5837-30BA (Bar30) 0.2 mbar resolution, about 2 mm of water")},
+}
+
+
+def _measured(ch: str) -> str:
+    """Output name of a measured channel: q.x -> q_m.x, lambda -> lambda_m."""
+    head, _, tail = ch.partition(".")
+    return f"{head}_m.{tail}" if tail else f"{head}_m"
+
+
+def sensors_variables() -> list[Var]:
+    """Sensors: inputs q, v, lambda (true); outputs q_m, v_m, lambda_m (measured); per-group rates and
+    delays, per-channel noise, bias and quantum; seed."""
+    ins, outs, params, chan_params = [], [], [], []
+    for group, chans, units, period, source in SENSOR_GROUPS:
+        for ch, unit in zip(chans, units):
+            ins.append(Var(ch, "input", unit, 0.0, f"True value of {ch} (from the plant)"))
+        for ch, unit in zip(chans, units):
+            outs.append(Var(_measured(ch), "output", unit, 0.0, f"Measured {ch} ({group} group)",
+                            depends_on=(ch,)))
+        params.append(Var(f"{group}.period", "parameter", "s", period,
+                          f"Sample period of the {group} group (an integer multiple of the communication step; "
+                          f"0: every step); default {source}", min=0.0))
+        params.append(Var(f"{group}.delay", "parameter", "1", 0, f"Delay of the {group} group in samples",
+                          type="Integer", min=0))
+        for ch, unit in zip(chans, units):
+            d = SENSOR_DEFAULTS.get(ch, {})
+            for key, what in (("noise_std", "Standard deviation of the Gaussian noise"), ("bias", "Constant bias"),
+                              ("quantum", "Quantisation step (0: none)")):
+                val, src = d.get(key, (0.0, ""))
+                chan_params.append(Var(f"{key}.{ch}", "parameter", unit, val,
+                                       f"{what} of {ch}" + (f" (default: {src})" if src else ""),
+                                       min=None if key == "bias" else 0.0))
+    params.append(Var("seed", "parameter", "1", 1, "Seed of the noise generator (numpy PCG64)", type="Integer",
+                      min=0))
+    return ins + outs + params + chan_params
