@@ -79,7 +79,8 @@ def variant_plant(fmus, tmp_path_factory):
     var = tmp_path_factory.mktemp("variant")
     ignore = shutil.ignore_patterns("__pycache__", "*.pyc", "*.csv", "*.md", "*.png")
     shutil.copytree(root / "fmu_src", var / "fmu_src", ignore=ignore)
-    for d in ("plant_fmu", "controller_fmu"):
+    from subcontact.build import FMUS
+    for d in sorted({f.script.split("/")[0] for f in FMUS}):    # every FMU's shell folder
         shutil.copytree(root / d, var / d, ignore=ignore)
     specs = var / "fmu_src" / "subcontact" / "fmu_glue" / "specs.py"
     specs.write_text(specs.read_text() + VARIANT_PATCH)

@@ -74,3 +74,119 @@ def force_loop_bound(gains: SlidingPDGains, vehicle: VehicleParams | np.ndarray,
     # ringing-free: root 1 - hG >= 0 (Gauss-Seidel); real roots of z^2 - z + hG, hG <= 1/4 (Jacobi)
     h_no_ringing = (1.0 if gs else 0.25) / G
     return ForceLoopBound(G=G, h_max=h_max, h_no_ringing=h_no_ringing, algorithm=algorithm)
+
+
+# ------------------------------------------------------------------------------------------------
+# Generalisation (issue 13): the controller's own sample period, thruster lag, sensor rate and delay
+# ------------------------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class SampledForceLoop:
+    """The linearised force loop on the base grid t_k = k h (docs/force_loop_bound.md, "Generalised"):
+
+    controller every n_c steps (T_c = n_c h):  S_F <- S_F + T_c y_k,  u = S_F held;
+    delivered (e = extra_delay steps later):   w_k = u_{k-e};
+    thrusters (time constant T):               x_{k+1} = a x_k + (1 - a) w_k,  a = exp(-h/T)  (T = 0: x_{k+1} = w_k);
+    plant (rigid contact):                     lambda~_k = -G x_k;
+    force sensor every n_s steps, d samples:   y_k = lambda~ of the sample d samples back, held.
+
+    ``rho``: spectral radius of the monodromy matrix over one common period lcm(n_c, n_s) (stable iff < 1);
+    ``gain_margin``: the factor on G at which rho reaches 1 (inf if none below 1e6).
+    """
+
+    G: float
+    h: float
+    n_c: int
+    lag: float
+    n_s: int
+    sensor_delay: int
+    extra_delay: int
+    rho: float
+    gain_margin: float
+
+    @property
+    def stable(self) -> bool:
+        return self.rho < 1.0
+
+    @property
+    def T_c(self) -> float:
+        return self.n_c * self.h
+
+
+def _monodromy(G, h, n_c, lag, n_s, d, e):
+    """Monodromy matrix of the loop above (state: S_F, the u delay line, x, the sensor delay line, y)."""
+    import math as _m
+    a = _m.exp(-h / lag) if lag > 0.0 else 0.0
+    T_c = n_c * h
+    # indices: S | u_0 (held controller output) .. u_e (delivered) | x | m_0 (newest sample) .. m_d | y
+    iS, iu, ix = 0, 1, 2 + e
+    im = ix + 1
+    iy = im + d + 1
+    n = iy + 1
+    P = n_c * n_s // _gcd(n_c, n_s)
+    M = np.eye(n)
+    for k in range(P):
+        X = M                                  # columns: the state's response to each initial state
+        lam = -G * X[ix]
+        X = X.copy()
+        if k % n_s == 0:                       # sensor sample: shift the delay line, hold the delayed one
+            X[im + 1:im + d + 1] = X[im:im + d].copy()
+            X[im] = lam
+            X[iy] = X[im + d]
+        if k % n_c == 0:                       # controller sample
+            X[iS] = X[iS] + T_c * X[iy]
+            X[iu] = X[iS]
+        w = X[iu + e].copy()                   # what the thrusters / plant receive over [t_k, t_k+1)
+        X[ix] = a * X[ix] + (1.0 - a) * w
+        if e:
+            X[iu + 1:iu + e + 1] = X[iu:iu + e].copy()
+        M = X
+    return M
+
+
+def _gcd(a, b):
+    while b:
+        a, b = b, a % b
+    return a
+
+
+def _rho(G, h, n_c, lag, n_s, d, e):
+    return float(np.max(np.abs(np.linalg.eigvals(_monodromy(G, h, n_c, lag, n_s, d, e)))))
+
+
+def sampled_force_loop(G: float, h: float, n_c: int = 1, lag: float = 0.0, n_s: int = 1, sensor_delay: int = 0,
+                       extra_delay: int = 0) -> SampledForceLoop:
+    """Stability of the generalised sampled force loop (see :class:`SampledForceLoop`).
+
+    With n_c = n_s = 1, no lag and no sensor delay it is the loop of :func:`force_loop_bound`:
+    extra_delay = 0 is Gauss-Seidel (root 1 - hG), 1 is Jacobi (z^2 - z + hG).
+    """
+    for name, val in (("n_c", n_c), ("n_s", n_s)):
+        if not isinstance(val, int) or val < 1:
+            raise ValueError(f"'{name}' must be an integer >= 1, got {val!r}")
+    for name, val in (("sensor_delay", sensor_delay), ("extra_delay", extra_delay)):
+        if not isinstance(val, int) or val < 0:
+            raise ValueError(f"'{name}' must be an integer >= 0, got {val!r}")
+    if not (G > 0.0 and h > 0.0 and lag >= 0.0):
+        raise ValueError(f"need G > 0, h > 0, lag >= 0; got G = {G!r}, h = {h!r}, lag = {lag!r}")
+    args = (h, n_c, lag, n_s, sensor_delay, extra_delay)
+    rho = _rho(G, *args)
+    # gain margin: the smallest factor > 0 on G with rho = 1 (bisection in log space)
+    lo, hi = 1e-9, 1e6
+    if _rho(G * hi, *args) < 1.0:
+        margin = float("inf")
+    else:
+        if _rho(G * lo, *args) >= 1.0:
+            margin = 0.0
+        else:
+            for _ in range(200):
+                mid = (lo * hi) ** 0.5
+                if _rho(G * mid, *args) < 1.0:
+                    lo = mid
+                else:
+                    hi = mid
+                if hi / lo < 1.0 + 1e-12:
+                    break
+            margin = lo
+    return SampledForceLoop(G=G, h=h, n_c=n_c, lag=lag, n_s=n_s, sensor_delay=sensor_delay,
+                            extra_delay=extra_delay, rho=rho, gain_margin=margin)

@@ -52,7 +52,7 @@ import numpy as np
 
 __all__ = [
     "ThrusterError", "ThrusterSet", "Allocation", "Allocator", "METHODS", "configuration_matrix",
-    "axis_from_rpy", "bounded_lsq", "lag_factor", "lag_step", "load_thrusters", "thruster_preset_names",
+    "axis_from_rpy", "bounded_lsq", "lag_factor", "lag_step", "wrench", "load_thrusters", "thruster_preset_names",
     "thrusters_from_mapping", "saturation_capability",
 ]
 
@@ -345,6 +345,11 @@ def saturation_capability(thrusters: ThrusterSet, axis: int, method: str, sign: 
 def lag_factor(h: float, T: float) -> float:
     """exp(-h/T), the weight of the old thrust after a step h (0 for T = 0: no lag)."""
     return math.exp(-h / T) if T > 0.0 else 0.0
+
+
+def wrench(B_rows, f) -> tuple:
+    """tau = B f for B given as 6 row tuples (the delivered wrench of thrusts f)."""
+    return tuple(sum(b * x for b, x in zip(row, f)) for row in B_rows)
 
 
 def lag_step(f, f_cmd, factors):

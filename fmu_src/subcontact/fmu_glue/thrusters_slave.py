@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import operator
 
-from ..core.thrusters import Allocator, ThrusterError, lag_factor, thrusters_from_flat
+from ..core.thrusters import Allocator, ThrusterError, lag_factor, lag_step, thrusters_from_flat, wrench
 from .slave import FmuParameterError, SubcontactSlave
 from .specs import ALLOCATION_CODES, U_NAMES
 
@@ -71,9 +71,7 @@ class ThrustersSlave(SubcontactSlave):
         return self._cache[1]
 
     def _write(self, a):
-        f = self.f
-        tau = tuple(sum(b * x for b, x in zip(row, f)) for row in self._B)
-        self.write(self._i_state, tau + f)
+        self.write(self._i_state, wrench(self._B, self.f) + self.f)
         self.write(self._i_diag, a.f + a.residual + (a.saturated_fraction,))
 
     def _compute(self):
@@ -89,7 +87,7 @@ class ThrustersSlave(SubcontactSlave):
         if self._factors_h != h:
             self._factors = tuple(lag_factor(h, T) for T in self._T)
             self._factors_h = h
-        self.f = tuple(c + (x - c) * k for x, c, k in zip(self.f, a.f, self._factors))
+        self.f = lag_step(self.f, a.f, self._factors)
         self._stepped = True
         self._write(a)
         return True
