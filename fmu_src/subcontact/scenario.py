@@ -89,12 +89,26 @@ class Scenario:
         }
 
 
+def _blame(path: Path, overrides, key: str, problem: str) -> ScenarioError:
+    """The error of ``key``, attributed to the ``--set KEY=VALUE`` that gave the value when one did
+    (same key, a table above it, or a key inside it), else to the scenario file."""
+    dotted = key.replace("[", ".").replace("]", "")
+    for exact in (True, False):
+        for item in overrides:
+            k = item.partition("=")[0].strip()
+            hit = (dotted == k or dotted.startswith(k + ".")) if exact else k.startswith(dotted + ".")
+            if hit:
+                return ScenarioError(f"--set {item}: {key}: {problem} (scenario {path})")
+    return ScenarioError(f"{path}: {key}: {problem}")
+
+
 class _Reader:
-    def __init__(self, path: Path):
+    def __init__(self, path: Path, overrides=()):
         self.path = path
+        self.overrides = tuple(overrides)
 
     def err(self, key: str, problem: str) -> ScenarioError:
-        return ScenarioError(f"{self.path}: {key}: {problem}")
+        return _blame(self.path, self.overrides, key, problem)
 
     def table(self, data, key, allowed, required=()):
         val = data.get(key.split(".")[-1]) if isinstance(data, dict) else None
@@ -182,7 +196,7 @@ def apply_overrides(data: dict, overrides, source: str = "--set") -> dict:
             raise ScenarioError(f"{source} {item!r}: the value is not a TOML value ({exc}); strings need "
                                 f"quotes, e.g. experiment.algorithm=\"jacobi\"") from None
         node = data
-        parts = key.split(".")
+        parts = _key_parts(key)
         for i, part in enumerate(parts):
             last = i == len(parts) - 1
             where = ".".join(parts[: i + 1])
@@ -203,12 +217,31 @@ def apply_overrides(data: dict, overrides, source: str = "--set") -> dict:
     return data
 
 
+def _key_parts(key: str) -> list[str]:
+    """The segments of a dotted KEY, TOML's way (``vehicle.overrides."D_lin.surge"``); a vehicle
+    parameter's own dots need no quotes (``vehicle.overrides.D_lin.surge``)."""
+    parts = None
+    try:
+        node = tomllib.loads(f"{key} = 0")
+        parts = []
+        while isinstance(node, dict) and len(node) == 1:
+            k, node = next(iter(node.items()))
+            parts.append(k)
+    except tomllib.TOMLDecodeError:
+        pass
+    if not parts:
+        parts = key.split(".")
+    if parts[:2] == ["vehicle", "overrides"] and len(parts) > 3:
+        parts = parts[:2] + [".".join(parts[2:])]
+    return parts
+
+
 def load_scenario(path: str | Path, fmu_check=None, overrides=()) -> Scenario:
     """Read and validate a scenario file (with optional ``KEY=VALUE`` overrides, see
     :func:`apply_overrides`); raise ScenarioError naming file, key and problem."""
     path = Path(path)
-    rd = _Reader(path)
     set_values = tuple(overrides)
+    rd = _Reader(path, set_values)
     try:
         with open(path, "rb") as fh:
             data = tomllib.load(fh)
@@ -274,7 +307,10 @@ def load_scenario(path: str | Path, fmu_check=None, overrides=()) -> Scenario:
             if isinstance(v, bool) or not isinstance(v, (int, float)):
                 raise rd.err(f"vehicle.overrides.{k}", f"must be a number, got {v!r}")
         try:
-            veh = veh.with_flat(overrides, source=f"{path}: vehicle.overrides")
+            by_set = [i for i in set_values if i.partition("=")[0].strip().startswith("vehicle")]
+            src = (f"--set {', '.join(by_set)} (scenario {path}): vehicle.overrides" if by_set
+                   else f"{path}: vehicle.overrides")
+            veh = veh.with_flat(overrides, source=src)
         except VehicleError as exc:
             raise ScenarioError(str(exc)) from None
 
@@ -334,11 +370,14 @@ def load_scenario(path: str | Path, fmu_check=None, overrides=()) -> Scenario:
         gt = r.get("gains", {})
         if not isinstance(gt, dict):
             raise rd.err(f"{where}.gains", "must be a table")
-        allowed = _SLIDING_GAINS if ctrl == "sliding_pd" else _PD_GAINS
+        allowed = (_SLIDING_GAINS if ctrl == "sliding_pd" else _PD_GAINS) + ("M_hat",)
         rd.no_unknown(gt, f"{where}.gains", allowed)
-        kw = {k: rd.number(gt, k, f"{where}.gains") for k in gt}
+        kw = {k: rd.number(gt, k, f"{where}.gains") for k in gt if k != "M_hat"}
+        # M_hat: the controller's only model knowledge (diag of M_v, scales the gains); default from the
+        # scenario's vehicle. A sweep over the vehicle pins it at the nominal vehicle (docs/sweeps.md).
+        m_hat = rd.vector(gt, "M_hat", f"{where}.gains", 6, default=veh.M_hat())
         try:
-            gains = (SlidingPDGains if ctrl == "sliding_pd" else PDGains)(M_hat=veh.M_hat(), **kw)
+            gains = (SlidingPDGains if ctrl == "sliding_pd" else PDGains)(M_hat=m_hat, **kw)
         except GainError as exc:
             raise rd.err(f"{where}.gains", str(exc)) from None
         runs.append(RunSpec(rname, ctrl, label, gains, style))
@@ -410,6 +449,6 @@ def check_step(scen: Scenario):
             continue
         b = force_bound(scen, r)
         if scen.step >= b.h_max and not scen.allow_unstable_step:
-            raise ScenarioError(
-                f"{scen.path}: experiment.step: {b.message(scen.step)} for run '{r.name}'; "
-                f"choose step < {b.h_max:.6g} s or set experiment.allow_unstable_step = true to study the instability")
+            raise _blame(scen.path, scen.overrides, "experiment.step",
+                         f"{b.message(scen.step)} for run '{r.name}'; choose step < {b.h_max:.6g} s or set "
+                         f"experiment.allow_unstable_step = true to study the instability")
