@@ -85,7 +85,7 @@ def variant_plant(fmus, tmp_path_factory):
     specs = var / "fmu_src" / "subcontact" / "fmu_glue" / "specs.py"
     specs.write_text(specs.read_text() + VARIANT_PATCH)
     proc, res = run_python(BUILD_SCRIPT, var / "fmu_src", json.dumps(site_packages()), var / "out",
-                           no_site=True, cwd=var)
+                           no_site=True, cwd=var, timeout=400.0)   # a full Cython compile: > 120 s on a loaded machine
     assert proc.returncode == 0 and res, proc.stderr[-3000:]
     path = res["SubmarinePlant"]
     assert _start_value(path, "q0.x") == 3.0
