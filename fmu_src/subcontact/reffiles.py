@@ -20,7 +20,8 @@ __all__ = ["make_reference_files", "REF_OPTIONS", "model_inputs"]
 
 REF_OPTIONS = {"StartTime": 0.0, "StopTime": 0.05, "StepSize": 5e-5, "RelTol": 1e-6}
 FOLDERS = {"SubmarinePlant": "plant_fmu", "SlidingPDController": "controller_fmu",
-           "PDController": "controller_fmu", "ReferenceGenerator": "controller_fmu"}
+           "PDController": "controller_fmu", "ReferenceGenerator": "controller_fmu",
+           "Thrusters": "thrusters_fmu", "Sensors": "sensors_fmu"}
 
 
 def _times():
@@ -37,7 +38,7 @@ def model_inputs(model: str):
         rows[:, 0] = -170.0          # push into the wall (X < 0 along n = +x)
         rows[:, 2] = 500.0 * (t > 0.01)
         return names, np.column_stack([t, rows])
-    if model in ("SlidingPDController", "PDController"):
+    if model in ("SlidingPDController", "PDController", "Thrusters", "Sensors"):
         from .core.contact import Wall
         from .core.control import SlidingPD, SlidingPDGains
         from .core.plant import Plant
@@ -51,8 +52,13 @@ def model_inputs(model: str):
         res = run_loop(Plant(veh, wall), SlidingPD(SlidingPDGains(M_hat=veh.M_hat()), wall), ref,
                        (2.0, 0.0, 1.0, 0.0, math.radians(5.0), 0.0) + (0.0,) * 6, t[0], t[-1],
                        REF_OPTIONS["StepSize"])
-        names = ([f"q.{n}" for n in Q_NAMES] + [f"v.{n}" for n in V_NAMES] + ["lambda"]
-                 + [f"q_d.{n}" for n in Q_NAMES] + [f"q_dot_d.{n}" for n in Q_NAMES] + ["lambda_d"])
+        if model == "Thrusters":     # the sliding PD's commanded wrench (saturates RexROV's thrusters)
+            names = [f"u.{n}" for n in U_NAMES]
+        elif model == "Sensors":     # the plant's outputs
+            names = [f"q.{n}" for n in Q_NAMES] + [f"v.{n}" for n in V_NAMES] + ["lambda"]
+        else:
+            names = ([f"q.{n}" for n in Q_NAMES] + [f"v.{n}" for n in V_NAMES] + ["lambda"]
+                     + [f"q_d.{n}" for n in Q_NAMES] + [f"q_dot_d.{n}" for n in Q_NAMES] + ["lambda_d"])
         return names, np.column_stack([t] + [res[n] for n in names])
     return None
 
@@ -62,6 +68,10 @@ def model_outputs(model: str) -> list[str]:
         return [f"q.{n}" for n in Q_NAMES] + [f"v.{n}" for n in V_NAMES] + ["lambda", "varphi"]
     if model == "ReferenceGenerator":
         return [f"q_d.{n}" for n in Q_NAMES] + [f"q_dot_d.{n}" for n in Q_NAMES] + ["lambda_d"]
+    if model == "Thrusters":
+        return [f"tau.{n}" for n in U_NAMES] + [f"f.{i}" for i in range(8)] + ["saturated_fraction"]
+    if model == "Sensors":
+        return [f"q_m.{n}" for n in Q_NAMES] + [f"v_m.{n}" for n in V_NAMES] + ["lambda_m"]
     return [f"u.{n}" for n in U_NAMES] + [f"S_qp.{n}" for n in Q_NAMES] + ["S_qF"]
 
 
