@@ -109,3 +109,30 @@ def test_multirate_jacobi_equals_libcosim(fmus, tmp_path):
         assert err <= 1e-9, (inst, var, err)
     # the rates matter: the controller's output is held for 20 plant steps (lambda's steps show it)
     assert np.ptp(ours[:, 2]) > 10.0
+
+
+def test_master_multirate_jacobi_equals_libcosim(fmus, tmp_path):
+    """The same with our master (Instance.step_multiple): its Jacobi multi-rate run equals libcosim."""
+    from subcontact.cosim.master import Connection, Instance, Master
+    n = int(round(T_END / H))
+    _osp(fmus, tmp_path)
+    proc, res = run_python(LIBCOSIM, tmp_path, n, json.dumps(SIGNALS), timeout=300)
+    assert proc.returncode == 0 and res, proc.stderr[-3000:]
+    lib = np.array(res["values"]).T
+    inst = [Instance(name, fmus.path[MODEL[name]], START[name], step_multiple=M[name]) for name in MODEL]
+    con = [Connection(a, b) for a, b in loop_connections()]
+    out = Master(inst, con, [(f"{i}.{v}", f"{i}.{v}") for i, v in SIGNALS], algorithm="jacobi").run(0.0, T_END, H)
+    for inst_name, var in SIGNALS:
+        ours = out[f"{inst_name}.{var}"][1:]
+        lj = lib[:, SIGNALS.index((inst_name, var))]
+        err = float(np.abs(lj - ours).max()) / max(1.0, float(np.abs(ours).max()))
+        print(f"\n[multirate] master {inst_name}.{var}: max |libcosim - master| / scale = {err:.3g}")
+        assert err <= 1e-9, (inst_name, var, err)
+
+
+def test_master_refuses_a_stop_that_is_not_a_whole_number_of_component_steps(fmus):
+    import pytest
+    from subcontact.cosim.master import Instance, Master, MasterError
+    inst = [Instance("ref", fmus.path["ReferenceGenerator"], step_multiple=20)]
+    with pytest.raises(MasterError, match=r"instance 'ref': its communication step 20 x 5e-05 s does not divide"):
+        Master(inst, [], [("q_d.x", "ref.q_d.x")]).run(0.0, 0.0011, H)

@@ -26,7 +26,7 @@ from .cosim.system import InvalidSystem
 from .fmu_glue.specs import (ALGORITHM_CODES, CONTACT_MODE_CODES, PROFILE_CODES, Q_NAMES, REFERENCE_CHANNELS,
                              U_NAMES, V_NAMES)
 from .loop import COLUMNS
-from .scenario import Scenario
+from .scenario import Scenario, step_multiple
 
 __all__ = ["run_scenario", "ensure_fmus", "closed_loop", "run_system", "RunSystem", "role_parameters",
            "write_csv_atomic", "column_units", "summarize"]
@@ -180,8 +180,11 @@ def run_system(scen: Scenario, run, fmu_dir: Path) -> RunSystem:
             if info is not None:
                 start = {k: v for k, v in role_parameters(scen, run, c.role).items()
                          if k in info.variables and info.variables[k].causality in ("parameter", "input")}
+        if c.step is not None and info is not None and "expected_step" in info.variables:
+            start["expected_step"] = c.step          # the controller's own step (bound check at initialization)
         start.update(c.parameters)
-        instances.append(Instance(c.name, fmu_path(c, fmu_dir), start))
+        instances.append(Instance(c.name, fmu_path(c, fmu_dir), start,
+                                  step_multiple=step_multiple(c.step, scen.step) or 1))
     connections = []
     for spec in system.connections:
         connections += _expand(spec, infos[spec.src.partition(".")[0]], infos[spec.dst.partition(".")[0]])

@@ -26,7 +26,7 @@ __all__ = ["Scenario", "RunSpec", "ScenarioError", "load_scenario", "scenario_fr
 
 CONTROLLERS = {"sliding_pd": "SlidingPDController", "pd": "PDController"}
 #: our FMUs, by model name (built from the sources into the FMU directory): build.FMUS lists them
-BUILTIN_FMUS = ("SubmarinePlant", "SlidingPDController", "PDController", "ReferenceGenerator")
+BUILTIN_FMUS = ("SubmarinePlant", "SlidingPDController", "PDController", "ReferenceGenerator", "Thrusters", "Sensors")
 #: roles of the paper loop (docs/interfaces.md): the runner sets the scenario's values on these
 ROLES = ("reference", "controller", "plant")
 #: run keys that replace the component of a role
@@ -51,6 +51,9 @@ class ComponentSpec:
     fmu: str
     role: str | None = None
     parameters: Mapping[str, Any] = field(default_factory=dict)   # a plain dict: Scenario objects pickle
+    #: communication step of this component, s (an integer multiple of experiment.step; None: that step).
+    #: docs/multirate.md
+    step: float | None = None
 
     @property
     def builtin(self) -> bool:
@@ -88,13 +91,14 @@ class SystemSpec:
         for rep in replacements:
             for i, c in enumerate(comps):
                 if c.role == rep.role:
-                    comps[i] = ComponentSpec(c.name, rep.fmu, c.role, rep.parameters)
+                    comps[i] = ComponentSpec(c.name, rep.fmu, c.role, rep.parameters, c.step)
                     break
         return SystemSpec(tuple(comps), self.connections, self.unconnected, self.source)
 
     def to_dict(self) -> dict:
         return {"source": self.source,
-                "components": [{"name": c.name, "fmu": c.fmu, "role": c.role, "parameters": dict(c.parameters)}
+                "components": [{"name": c.name, "fmu": c.fmu, "role": c.role, "parameters": dict(c.parameters),
+                                **({"step": c.step} if c.step is not None else {})}
                                for c in self.components],
                 "connections": [{"from": c.src, "to": c.dst, "delayed": c.delayed, "optional": c.optional}
                                 for c in self.connections],
@@ -300,7 +304,7 @@ def _fmu_ref(rd: "_Reader", d, where: str, base: Path) -> str:
 def _component(rd: "_Reader", d, where: str, base: Path) -> ComponentSpec:
     if not isinstance(d, dict):
         raise rd.err(where, "must be a table like { name = \"plant\", fmu = \"my/Plant.fmu\" }")
-    rd.no_unknown(d, where, {"name", "fmu", "role", "parameters"})
+    rd.no_unknown(d, where, {"name", "fmu", "role", "parameters", "step"})
     name = rd.string(d, "name", where)
     if not name or "." in name or not name.replace("_", "").replace("-", "").isalnum():
         raise rd.err(f"{where}.name", f"must be letters, digits, '_' or '-' (no '.'), got {name!r}")
@@ -308,7 +312,12 @@ def _component(rd: "_Reader", d, where: str, base: Path) -> ComponentSpec:
     if role is not None and role not in ROLES:
         raise rd.err(f"{where}.role", f"must be one of {', '.join(ROLES)}, got {role!r}")
     params = _flat_parameters(rd, d.get("parameters", {}), f"{where}.parameters")
-    return ComponentSpec(name, _fmu_ref(rd, d, where, base), role, dict(params))
+    step = None
+    if "step" in d:
+        step = rd.number(d, "step", where)
+        if not step > 0.0:
+            raise rd.err(f"{where}.step", f"must be > 0 s (the component's communication step), got {step!r}")
+    return ComponentSpec(name, _fmu_ref(rd, d, where, base), role, dict(params), step)
 
 
 def _system(rd: "_Reader", d: dict, where: str, base: Path, source: str) -> SystemSpec:
@@ -625,6 +634,13 @@ def scenario_from_data(data: Mapping[str, Any], path: str | Path, set_values: tu
                                         "singularity at 90 deg)")
 
     system = _scenario_system(rd, data, path.parent)
+    for i, c in enumerate(system.components if system is not None else ()):
+        if c.step is not None:
+            m = step_multiple(c.step, step)
+            if m is None or whole_steps(start, stop, c.step) is None:
+                raise rd.err(f"system.components[{i}].step",
+                             f"{c.step!r} s must be an integer multiple of experiment.step = {step!r} s that divides "
+                             f"stop - start = {stop - start!r} s (docs/multirate.md)")
     sys_for_roles = system or default_system()
     runs_raw = data.get("runs")
     if not isinstance(runs_raw, list) or not runs_raw:
@@ -761,13 +777,59 @@ def force_bound(scen: Scenario, run: RunSpec):
     return force_loop_bound(run.gains, scen.vehicle, scen.wall, scen.q0, scen.algorithm)
 
 
+def step_multiple(component_step: float | None, base_step: float) -> int | None:
+    """component_step / base_step when it is an integer >= 1 (to 1e-9); 1 for None; else None."""
+    if component_step is None:
+        return 1
+    m = round(component_step / base_step)
+    return m if m >= 1 and abs(m * base_step - component_step) <= 1e-9 * component_step else None
+
+
 def check_step(scen: Scenario):
     """Refuse a step that breaks the sampled force-loop bound, unless allow_unstable_step = true."""
     for r in scen.runs:
         if r.controller != "sliding_pd" or scen.wall.mode == "none":
             continue
         b = force_bound(scen, r)
+        loop = realistic_force_loop(scen, r, b.G)
+        if loop is not None:
+            # a system with the controller at its own step and/or thrusters and sensors: the generalised
+            # bound (docs/force_loop_bound.md, "Generalised")
+            if not loop.stable and not scen.allow_unstable_step:
+                raise _blame(scen.path, scen.overrides, "experiment.step",
+                             f"run '{r.name}': the sampled force loop is unstable with the controller every "
+                             f"{loop.T_c:.6g} s, thruster lag {loop.lag:.6g} s, force sensor every "
+                             f"{loop.n_s * loop.h:.6g} s ({loop.sensor_delay} samples late): spectral radius "
+                             f"{loop.rho:.4g} >= 1, loop gain G = {b.G:.6g} 1/s > G_max = {b.G * loop.gain_margin:.6g}"
+                             f" 1/s; lower the gains or set experiment.allow_unstable_step = true to study it")
+            continue
         if scen.step >= b.h_max and not scen.allow_unstable_step:
             raise _blame(scen.path, scen.overrides, "experiment.step",
                          f"{b.message(scen.step)} for run '{r.name}'; choose step < {b.h_max:.6g} s or set "
                          f"experiment.allow_unstable_step = true to study the instability")
+
+
+def realistic_force_loop(scen: Scenario, run: RunSpec, G: float):
+    """The generalised sampled force loop of a run whose system has the controller at its own step, a
+    Thrusters or a Sensors component (None for the paper loop: the closed-form bound applies)."""
+    from .core.stability import sampled_force_loop
+    system = scen.system_of(run) if hasattr(scen, "system_of") else scen.system
+    if system is None:
+        return None
+    ctrl = system.component("controller")
+    thr = [c for c in system.components if c.fmu == "Thrusters"]
+    sen = [c for c in system.components if c.fmu == "Sensors"]
+    n_c = step_multiple(ctrl.step, scen.step) if ctrl is not None else 1
+    if n_c == 1 and not thr and not sen:
+        return None
+    lag = 0.0
+    for c in thr:
+        Ts = [float(v) for k, v in c.parameters.items() if k.startswith("thruster") and k.endswith(".T")]
+        lag = max(Ts) if Ts else 0.05          # the Thrusters FMU's default (RexROV, uuv_simulator)
+    n_s, delay = 1, 0
+    for c in sen:
+        n_s = step_multiple(float(c.parameters.get("force.period", 0.01)) or None, scen.step) or 1
+        delay = int(c.parameters.get("force.delay", 0))
+    n_s = max(n_s, 1)
+    return sampled_force_loop(G, scen.step, n_c=n_c or 1, lag=lag, n_s=n_s, sensor_delay=delay,
+                              extra_delay=1 if scen.algorithm == "jacobi" else 0)

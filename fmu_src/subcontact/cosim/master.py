@@ -63,6 +63,9 @@ class Instance:
     name: str
     fmu: Path
     start_values: dict = field(default_factory=dict)
+    #: this component's communication step in base steps (docs/multirate.md): it is read, has its inputs
+    #: set and does doStep(t_k, step_multiple h) only at t_k with k a multiple of it; outputs held between
+    step_multiple: int = 1
 
 
 @dataclass(frozen=True)
@@ -167,6 +170,9 @@ class CallPlan(NamedTuple):
     step_ops: list
     rec_plan: list
     order: list
+    #: multi-rate (docs/multirate.md): per phase k mod P, the ops and (unit, fmi2DoStep, component, step
+    #: multiple) of the components due then; P = lcm of the step multiples (1 for a single-rate system)
+    phases: tuple = ()
 
 
 class _deferred_sigint:
@@ -311,6 +317,14 @@ class Master:
             raise MasterError(f"stop - start = {t_stop - t0} s is not a positive whole number of steps of {h} s")
         if decimation < 1:
             raise MasterError(f"decimation must be >= 1, got {decimation}")
+        for inst in self.instances:
+            m = inst.step_multiple
+            if isinstance(m, bool) or not isinstance(m, int) or m < 1:
+                raise MasterError(f"instance '{inst.name}': step_multiple must be an integer >= 1 (its communication "
+                                  f"step in base steps of {h} s), got {m!r}")
+            if n_steps % m:
+                raise MasterError(f"instance '{inst.name}': its communication step {m} x {h} s does not divide "
+                                  f"stop - start = {t_stop - t0} s into whole steps")
         order_names = self.check()
         infos = self._infos
 
@@ -469,7 +483,14 @@ class Master:
             by_read[id(rd)][2].append(i)
         rec_plan = [(rd, np.array(dst), np.array(src)) for rd, dst, src in by_read.values()]
         step_ops = [(u, u._step, u.slave.component) for u in order]
-        return CallPlan(seq, step_ops, rec_plan, order)
+        mult = {i.name: i.step_multiple for i in self.instances}
+        period = 1
+        for m in mult.values():
+            period = period * m // math.gcd(period, m)
+        phases = tuple(([op for op in seq if k % mult[op[1][0].name] == 0],
+                        [(u, fn, comp, mult[u.name]) for u, fn, comp in step_ops if k % mult[u.name] == 0])
+                       for k in range(period))
+        return CallPlan(seq, step_ops, rec_plan, order, phases)
 
     def _apply_start_values(self, u: _Unit, values: dict):
         for name, val in values.items():
@@ -493,7 +514,9 @@ class Master:
         n_rows = n_steps // decimation + 1
         cols = [c for c, _ in self.record]
         data = np.empty((n_rows, 1 + len(cols)))
-        seq, step_ops = plan.seq, plan.step_ops
+        phases = plan.phases or ((plan.seq, [(u, fn, comp, 1) for u, fn, comp in plan.step_ops]),)
+        n_phases = len(phases)
+        seq, step_ops = phases[0]
         rec_plan = [(rd.view, dst, src) for rd, dst, src in plan.rec_plan]
 
         bar = None
@@ -508,6 +531,8 @@ class Master:
         try:
             for k in range(n_steps + 1):
                 t = t0 + k * h
+                if n_phases > 1:
+                    seq, step_ops = phases[k % n_phases]
                 for is_read, op in seq:
                     if is_read:
                         u, fn, comp, vr, n, buf = op
@@ -529,8 +554,8 @@ class Master:
                     row += 1
                 if k == n_steps:
                     break
-                for u, fn, comp in step_ops:
-                    st = fn(comp, t, h, 1)
+                for u, fn, comp, m in step_ops:
+                    st = fn(comp, t, h if m == 1 else m * h, 1)
                     if st > 1:
                         raise _status_error(u, "fmi2DoStep", st, t)
                 if k % 1000 == 999:
