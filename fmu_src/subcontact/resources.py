@@ -15,7 +15,7 @@ __all__ = ["data_root", "scenario_path", "shipped_scenarios", "default_fmu_dir",
 
 PKG_DIR = Path(__file__).resolve().parent
 #: the folders shipped as package data (pyproject.toml [tool.setuptools] package-dir)
-DATA_FOLDERS = ("plant_fmu", "controller_fmu", "scenarios", "examples")
+DATA_FOLDERS = ("plant_fmu", "controller_fmu", "thrusters_fmu", "sensors_fmu", "scenarios", "examples")
 
 
 def in_source_tree() -> bool:

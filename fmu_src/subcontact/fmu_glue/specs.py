@@ -272,3 +272,106 @@ def reference_variables(reference) -> list[Var]:
             Var(f"{p}.phase", "parameter", "rad", prof.phase, "Sinusoid phase"),
         ]
     return outs + params
+
+
+# ------------------------------------------------------------------------------------------------
+# Thrusters FMU (issue 13): commanded wrench -> allocation within limits -> first-order lag -> tau
+# ------------------------------------------------------------------------------------------------
+
+#: Integer codes of the Thrusters FMU's ``allocation`` parameter.
+ALLOCATION_CODES = {"pinv-clip": 0, "pinv-scale": 1, "lsq": 2}
+#: thruster slots of the Thrusters FMU (idle slots: zero column and zero limits)
+THRUSTER_SLOTS = 8
+_COL_UNITS = ("1", "1", "1", "m", "m", "m")
+
+
+def thrusters_variables(thrusters, method: str = "lsq", n_slots: int = THRUSTER_SLOTS) -> list[Var]:
+    """Thrusters: input u; outputs tau, f, f_cmd, residual, saturated_fraction; per-thruster parameters."""
+    fb = tuple(f"u.{n}" for n in U_NAMES)
+    out: list[Var] = []
+    out += _vec("u", U_NAMES, "input", _FRC, "Commanded body wrench (from the controller)")
+    out += _vec("tau", U_NAMES, "output", _FRC, "Delivered body wrench B f (to the plant), SNAME body frame")
+    out += [Var(f"f.{i}", "output", "N", 0.0, f"Thrust of thruster {i} after the first-order lag")
+            for i in range(n_slots)]
+    out += [Var(f"f_cmd.{i}", "output", "N", 0.0, f"Allocated thrust command of thruster {i} (within its limits)",
+                depends_on=fb) for i in range(n_slots)]
+    out += _vec("residual", U_NAMES, "output", _FRC, "Allocation residual u - B f_cmd (what the limits cut)",
+                depends_on=fb)
+    out.append(Var("saturated_fraction", "output", "1", 0.0, "Fraction of the active thrusters at a limit",
+                   depends_on=fb))
+    flat = thrusters.to_flat(n_slots)
+    for i in range(n_slots):
+        for c, unit in zip(U_NAMES, _COL_UNITS):
+            out.append(Var(f"thruster{i}.{c}", "parameter", unit, flat[f"thruster{i}.{c}"],
+                           f"Column {i} of the configuration matrix B, {c} per newton of thrust "
+                           f"(default: {thrusters.name})"))
+        out.append(Var(f"thruster{i}.f_max", "parameter", "N", flat[f"thruster{i}.f_max"],
+                       f"Forward thrust limit of thruster {i}", min=0.0))
+        out.append(Var(f"thruster{i}.f_min", "parameter", "N", flat[f"thruster{i}.f_min"],
+                       f"Reverse thrust limit of thruster {i} (<= 0)", max=0.0))
+        out.append(Var(f"thruster{i}.T", "parameter", "s", flat[f"thruster{i}.T"],
+                       f"First-order time constant of thruster {i} (0: no lag)", min=0.0))
+        out.append(Var(f"thruster{i}.weight", "parameter", "1", 1.0,
+                       f"Weight of thruster {i} in the weighted pseudo-inverse / lsq tie-break", min=0.0))
+    out += [Var(f"dof_weight.{c}", "parameter", "1", 1.0, f"Weight of the {c} residual in lsq", min=0.0)
+            for c in U_NAMES]
+    out.append(Var("allocation", "parameter", "1", ALLOCATION_CODES[method],
+                   "Allocation: 0 pinv-clip (uuv_simulator), 1 pinv-scale (direction kept), 2 lsq (box-constrained "
+                   "least squares)", type="Integer", min=0, max=2))
+    out.append(Var("steady_start", "parameter", "1", 0,
+                   "1: the thrusters start at the allocation of the initial u (no start-up transient); 0: at 0 N",
+                   type="Integer", min=0, max=1))
+    return out
+
+
+# ------------------------------------------------------------------------------------------------
+# Sensors FMU (issue 13): plant outputs -> sampled, delayed, noisy, quantised measurements
+# ------------------------------------------------------------------------------------------------
+
+#: (group, channels, units, default period s, source of the rate) of the Sensors FMU
+SENSOR_GROUPS = (
+    ("position", tuple(f"q.{n}" for n in Q_NAMES[:3]), _LIN[:3], 0.05, "pose 20 Hz (uuv_simulator default)"),
+    ("attitude", tuple(f"q.{n}" for n in Q_NAMES[3:]), _LIN[3:], 0.02, "IMU 50 Hz (uuv_simulator default)"),
+    ("velocity", tuple(f"v.{n}" for n in V_NAMES[:3]), _VEL[:3], 0.1, "DVL 10 Hz (Stonefish docs; uuv_simulator 7 Hz)"),
+    ("rate", tuple(f"v.{n}" for n in V_NAMES[3:]), _VEL[3:], 0.02, "IMU gyro 50 Hz (uuv_simulator default)"),
+    ("force", ("lambda",), ("N",), 0.01, "force/torque sensor 100 Hz (Stonefish docs)"),
+)
+#: default noise standard deviation and quantum per channel where a source gives one (else 0)
+SENSOR_DEFAULTS = {
+    "lambda": {"noise_std": (0.5, "Stonefish docs F/T example: sigma 0.5 N")},
+    "q.z": {"quantum": (0.002, "MS5837-30BA (Bar30) 0.2 mbar resolution, about 2 mm of water")},
+}
+
+
+def _measured(ch: str) -> str:
+    """Output name of a measured channel: q.x -> q_m.x, lambda -> lambda_m."""
+    head, _, tail = ch.partition(".")
+    return f"{head}_m.{tail}" if tail else f"{head}_m"
+
+
+def sensors_variables() -> list[Var]:
+    """Sensors: inputs q, v, lambda (true); outputs q_m, v_m, lambda_m (measured); per-group rates and
+    delays, per-channel noise, bias and quantum; seed."""
+    ins, outs, params, chan_params = [], [], [], []
+    for group, chans, units, period, source in SENSOR_GROUPS:
+        for ch, unit in zip(chans, units):
+            ins.append(Var(ch, "input", unit, 0.0, f"True value of {ch} (from the plant)"))
+        for ch, unit in zip(chans, units):
+            outs.append(Var(_measured(ch), "output", unit, 0.0, f"Measured {ch} ({group} group)",
+                            depends_on=(ch,)))
+        params.append(Var(f"{group}.period", "parameter", "s", period,
+                          f"Sample period of the {group} group (an integer multiple of the communication step; "
+                          f"0: every step); default {source}", min=0.0))
+        params.append(Var(f"{group}.delay", "parameter", "1", 0, f"Delay of the {group} group in samples",
+                          type="Integer", min=0))
+        for ch, unit in zip(chans, units):
+            d = SENSOR_DEFAULTS.get(ch, {})
+            for key, what in (("noise_std", "Standard deviation of the Gaussian noise"), ("bias", "Constant bias"),
+                              ("quantum", "Quantisation step (0: none)")):
+                val, src = d.get(key, (0.0, ""))
+                chan_params.append(Var(f"{key}.{ch}", "parameter", unit, val,
+                                       f"{what} of {ch}" + (f" (default: {src})" if src else ""),
+                                       min=None if key == "bias" else 0.0))
+    params.append(Var("seed", "parameter", "1", 1, "Seed of the noise generator (numpy PCG64)", type="Integer",
+                      min=0))
+    return ins + outs + params + chan_params
