@@ -100,7 +100,10 @@ def test_bad_parameter_is_named(fmus):
     log = FmiLog()
     s = Slave(fmus, "Sensors", name="bad", log=log).instantiate()
     try:
-        s.setup({"noise_std.lambda": -1.0})
+        # FMI 2.0: an invalid parameter makes fmi2ExitInitializationMode return fmi2Error, with the reason logged
+        with pytest.raises(FMICallException) as exc:
+            s.setup({"noise_std.lambda": -1.0})
+        assert exc.value.status == STATUS_ERROR
         assert "channel 'lambda': 'noise_std' must be >= 0" in "\n".join(log.with_status(STATUS_ERROR))
     finally:
         s.free()

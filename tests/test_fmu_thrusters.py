@@ -88,7 +88,10 @@ def test_bad_parameter_is_named(fmus):
     log = FmiLog()
     s = Slave(fmus, "Thrusters", name="bad", log=log).instantiate()
     try:
-        s.setup({"thruster3.f_min": 5.0})
+        # FMI 2.0: an invalid parameter makes fmi2ExitInitializationMode return fmi2Error, with the reason logged
+        with pytest.raises(FMICallException) as exc:
+            s.setup({"thruster3.f_min": 5.0})
+        assert exc.value.status == STATUS_ERROR
         text = "\n".join(log.with_status(STATUS_ERROR))
         assert "thruster 3: the limits must satisfy f_min <= 0 <= f_max" in text
         with pytest.raises(FMICallException):

@@ -548,7 +548,10 @@ class Master:
         n_phases = len(phases)
         seq, step_ops = phases[0]
         rec_plan = [(rd.view, dst, src) for rd, dst, src in plan.rec_plan]
-        compiled = self._compiled_loop(seq, step_ops, rec_plan, t0, h, n_steps, decimation, data)
+        compiled = None
+        if n_phases == 1 and all(m == 1 for *_, m in step_ops):   # the compiled loop is single-rate
+            compiled = self._compiled_loop(seq, [op[:3] for op in step_ops], rec_plan, t0, h, n_steps,
+                                           decimation, data)
 
         bar = None
         if progress:
