@@ -475,19 +475,21 @@ def apply_overrides_dict(data: dict, overrides: Mapping[str, Any], source: str =
     for key, value in overrides.items():
         if not isinstance(key, str) or not key:
             raise ScenarioError(f"{source}: keys must be dotted strings such as 'experiment.step', got {key!r}")
-        _set_path(data, key, copy.deepcopy(value), f"{source} {key!r}")
+        _set_path(data, _key_parts(key), copy.deepcopy(value), f"{source} {key!r}")
     return data
 
 
-def _set_path(data: dict, key: str, value, label: str):
+def _set_path(data: dict, parts: list[str], value, label: str):
+    """data[parts[0]][parts[1]]... = value (tables created as needed, list items by index); ``label`` starts
+    every error message (the override's source and key)."""
     node = data
-    parts = _key_parts(key)
     for i, part in enumerate(parts):
         last = i == len(parts) - 1
         where = ".".join(parts[: i + 1])
         if isinstance(node, list):
-            if not part.isdigit() or int(part) >= len(node):
-                raise ScenarioError(f"{label}: '{where}': index {part!r} is not one of 0..{len(node) - 1}")
+            if not (part.isascii() and part.isdigit()) or int(part) >= len(node):
+                raise ScenarioError(f"{label}: '{clip(where, 80)}': index {clip(repr(part), 40)} is not "
+                                    f"one of 0..{len(node) - 1}")
             if last:
                 node[int(part)] = value
             else:
@@ -498,7 +500,7 @@ def _set_path(data: dict, key: str, value, label: str):
             else:
                 node = node.setdefault(part, {})
         else:
-            raise ScenarioError(f"{label}: '{'.'.join(parts[:i])}' is a value, not a table")
+            raise ScenarioError(f"{label}: '{clip('.'.join(parts[:i]), 80)}' is a value, not a table")
 
 
 import threading as _threading  # noqa: E402
@@ -538,26 +540,7 @@ def apply_overrides(data: dict, overrides, source: str = "--set") -> dict:
         if set(parsed) != {"v"}:
             raise ScenarioError(f"{source} {shown}: the value must be one TOML value; it goes on to define "
                                 f"{', '.join(repr(k) for k in parsed if k != 'v')[:80]} (a second line?)")
-        value = parsed["v"]
-        node = data
-        for i, part in enumerate(parts):
-            last = i == len(parts) - 1
-            where = ".".join(parts[: i + 1])
-            if isinstance(node, list):
-                if not (part.isascii() and part.isdigit()) or int(part) >= len(node):
-                    raise ScenarioError(f"{source} {shown}: '{clip(where, 80)}': index {clip(repr(part), 40)} is not "
-                                        f"one of 0..{len(node) - 1}")
-                if last:
-                    node[int(part)] = value
-                else:
-                    node = node[int(part)]
-            elif isinstance(node, dict):
-                if last:
-                    node[part] = value
-                else:
-                    node = node.setdefault(part, {})
-            else:
-                raise ScenarioError(f"{source} {shown}: '{clip('.'.join(parts[:i]), 80)}' is a value, not a table")
+        _set_path(data, parts, parsed["v"], f"{source} {shown}")
     return data
 
 
