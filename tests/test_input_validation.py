@@ -15,24 +15,15 @@ from pathlib import Path
 
 import pytest
 
-from subcontact import cli
 from subcontact.core.contact import Wall
 from subcontact.core.vehicle import VehicleError, load_vehicle
 from subcontact.scenario import ScenarioError, load_scenario
+from cli_helpers import run_cli
 
 REPO = Path(__file__).resolve().parents[1]
 SETPOINT = REPO / "scenarios" / "paper_setpoint.toml"
 BASE = SETPOINT.read_text()
 HUGE = "9" * 400
-
-
-def run_cli(capsys, argv):
-    try:
-        rc = cli.main(argv)
-    except SystemExit as exc:
-        rc = exc.code
-    cap = capsys.readouterr()
-    return rc, cap.out, cap.err
 
 
 def refused(capsys, argv, *words, limit=2100):

@@ -21,29 +21,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from subcontact import cli, results
+from subcontact import results
 from subcontact.results import MARKER, ResultsDirError, ResultsTarget, read_marker
+from cli_helpers import one_line, run_cli
 
 REPO = Path(__file__).resolve().parents[1]
 PY = sys.executable
 SETPOINT = REPO / "scenarios" / "paper_setpoint.toml"
 SHM = Path("/dev/shm")
-
-
-def run_cli(capsys, argv):
-    try:
-        rc = cli.main(argv)
-    except SystemExit as exc:
-        rc = exc.code
-    cap = capsys.readouterr()
-    return rc, cap.out, cap.err
-
-
-def one_line(err: str) -> str:
-    assert "Traceback" not in err, err
-    lines = [ln for ln in err.strip().splitlines() if ln.startswith("subcontact: error:")]
-    assert len(lines) == 1, err
-    return lines[0]
 
 
 def snapshot(d: Path) -> dict:

@@ -21,27 +21,12 @@ import pytest
 
 from subcontact import cli, runner
 from subcontact.scenario import load_scenario
+from cli_helpers import one_line, run_cli
 
 REPO = Path(__file__).resolve().parents[1]
 PY = sys.executable
 SETPOINT = REPO / "scenarios" / "paper_setpoint.toml"
 BASE = SETPOINT.read_text()
-
-
-def run_cli(capsys, argv):
-    try:
-        rc = cli.main(argv)
-    except SystemExit as exc:
-        rc = exc.code
-    cap = capsys.readouterr()
-    return rc, cap.out, cap.err
-
-
-def one_line(err: str) -> str:
-    assert "Traceback" not in err, err
-    lines = [ln for ln in err.strip().splitlines() if ln.startswith("subcontact: error:")]
-    assert len(lines) == 1, err
-    return lines[0]
 
 
 def scenario(tmp_path, text, name="s.toml") -> Path:
