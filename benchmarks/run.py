@@ -14,6 +14,9 @@ Measurements (benchmarks/README.md explains each one):
   d_ecos  the FMUs and step of (b) in ecos (ecospy, from the scenario's SSP)
   native  ns per fmi2GetReal / fmi2SetReal / fmi2DoStep call of each FMU in a native C host
       (tests/native/host.c; this thread's CPU time, median of 5), beside a call of a no-op C function
+  b_realistic  scenarios/realistic_setpoint.toml, each run (five FMUs: reference and controller at 1 kHz,
+      thrusters and plant at the 50 us base step, sensors at 1 ms), our master: us per base step, and its
+      real-time factor; ``--only b_realistic`` runs this entry alone
   ctypes  us per call (this thread's CPU time) from Python through ctypes as our master calls (fmi2GetReal of 1 value,
       fmi2SetReal of 1 value, the ReferenceGenerator's fmi2DoStep) beside fmi2GetReal with nvr = 0,
       which returns before any Python runs: ctypes' own cost for the same call
@@ -28,6 +31,7 @@ from __future__ import annotations
 import argparse
 import atexit
 import json
+import math
 import os
 import platform
 import shutil
@@ -47,6 +51,9 @@ from subcontact.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parent.parent
 SCENARIO = ROOT / "scenarios" / "paper_setpoint.toml"
+REALISTIC = ROOT / "scenarios" / "realistic_setpoint.toml"
+#: the entries --only can run alone
+ONLY = ("b_realistic",)
 
 #: floor FMUs of (a) and (a0): model identifier -> shell (relative to the repository root)
 FLOOR_FMUS = {
@@ -129,6 +136,29 @@ def trivial_pair(floor_paths):
     con = [Connection("a.y", "b.u"), Connection("b.y", "a.u")]
     rec = [("a.y", "a.y"), ("b.y", "b.y")]
     return inst, con, rec
+
+
+def realistic_entries(fmu_dir: Path, n: int, repeats: int) -> tuple[dict, dict]:
+    """(b_realistic): per run of the realistic scenario, the stepping loop's us per base step over n base
+    steps (rounded up to a whole number of the slowest component's steps), and the real-time factor."""
+    from subcontact.runner import run_system
+    scen = load_scenario(REALISTIC)
+    h = scen.step
+    res, rtf = {}, {}
+    for run in scen.runs:
+        rs = run_system(scen, run, fmu_dir)
+        period = math.lcm(*(i.step_multiple for i in rs.instances))
+        n_run = -(-n // period) * period
+
+        def once(rs=rs, n_run=n_run):
+            m = Master(rs.instances, rs.connections, rs.record, algorithm=scen.algorithm, warn=lambda _msg: None,
+                       allow_unconnected=rs.allow_unconnected)
+            return m.run(scen.start, scen.start + n_run * h, h, decimation=scen.decimation).wall_time
+
+        key = f"b_realistic.{run.name}"
+        res[key] = self_timed(once, n_run, repeats)
+        rtf[key] = h * 1e6 / res[key]["median_us"]
+    return res, rtf
 
 
 def master_seconds(inst, con, rec, n, h, decimation):
@@ -384,12 +414,17 @@ def main(argv=None):
     ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results.json"))
     ap.add_argument("--no-libcosim", action="store_true", help="skip (d)")
     ap.add_argument("--no-ecos", action="store_true", help="skip d_ecos")
+    ap.add_argument("--only", action="append", choices=ONLY, metavar="ENTRY",
+                    help=f"run only this entry (repeatable; one of {', '.join(ONLY)}); writes "
+                         f"benchmarks/results_only.json unless --out is given")
     ap.add_argument("--stock", action="store_true",
                     help="also time the native-host calls with pythonfmu 0.7.0's binary (LD_PRELOAD)")
     if argv and argv[0] == "--":      # `subcontact bench -- --short` passes the separator on
         argv = argv[1:]
     a = ap.parse_args(argv)
     n, rep = (200, 2) if a.short else (20000, 5)
+    if a.only:
+        return main_only(a, n, rep)
     n_lc, rep_lc = (50, 2) if a.short else (10000, 3)
     scen = load_scenario(SCENARIO)
     h = scen.step
@@ -432,6 +467,8 @@ def main(argv=None):
         for tag, (plant, law, measurement) in cores.items():
             res["c_plant_step" + tag] = timed(lambda: plant_only(plant), n, rep)
             res["c_sliding_pd_law" + tag] = timed(lambda: law_only(law, measurement), n, rep)
+        real, real_rtf = realistic_entries(fmu_dir, n, rep)
+        res.update(real)
         if not a.no_libcosim:
             res["d_libcosim"] = _stats([s / n_lc * 1e6 for s in libcosim_in_subprocess(inst, con, n_lc, h, rep_lc)],
                                        n_lc)
@@ -481,7 +518,10 @@ def main(argv=None):
     ct = calls["ctypes_us"]
     targets["ctypes getReal(1) within 0.3 us of the no-op call"] = (
         ct["SubmarinePlant getReal(1)"] - ct["SubmarinePlant getReal(nvr=0), no Python"] <= 0.3)
-    out = {"measurements": res, "calls": calls, "ratios": ratios, "real_time_factor_b": rtf, "step_s": h,
+    for k, v in real_rtf.items():
+        targets[f"real-time factor of {k} >= 1 (issue 13)"] = v >= 1.0
+    out = {"measurements": res, "calls": calls, "ratios": ratios, "real_time_factor_b": rtf,
+           "real_time_factor_b_realistic": real_rtf, "step_s": h,
            "fmu_core_compiled": compiled is not None,
            "targets_met": targets, "short": a.short,
            "machine": {"python": platform.python_version(), "platform": platform.platform(),
@@ -499,11 +539,40 @@ def main(argv=None):
     for k, v in ratios.items():
         print(f"ratio {k:<30} {v:>8.2f}")
     print(f"real-time factor of (b) at h = {h:g} s: {rtf:.2f}")
+    for k, v in real_rtf.items():
+        print(f"real-time factor of {k}: {v:.2f}")
     for k, ok in targets.items():
         print(f"target {k}: {'met' if ok else 'NOT met'}")
     if a.short:
         print("(short mode: sizes too small for meaningful numbers)")
     print(f"wrote {a.out}")
+    return 0
+
+
+def main_only(a, n, rep) -> int:
+    """--only: the named entries alone (the same measurement as in the full suite)."""
+    fmu_dir = ensure_fmus()
+    res, rtf = {}, {}
+    if "b_realistic" in a.only:
+        r, f = realistic_entries(fmu_dir, n, rep)
+        res.update(r)
+        rtf.update(f)
+    out_path = Path(a.out if a.out != str(ROOT / "benchmarks" / "results.json")
+                    else ROOT / "benchmarks" / "results_only.json")
+    out = {"measurements": res, "real_time_factor": rtf, "only": a.only, "short": a.short,
+           "fmu_core_compiled": compiled_core(fmu_dir / "SubmarinePlant.fmu") is not None,
+           "machine": {"python": platform.python_version(), "platform": platform.platform(),
+                       "cpus": os.cpu_count(), "load_average": list(os.getloadavg())}}
+    out_path.parent.mkdir(parents=True, exist_ok=True)
+    out_path.write_text(json.dumps(out, indent=2) + "\n")
+    print(f"{'measurement':<34} {'median us/step':>15} {'min':>9} {'max':>9} {'steps':>7} {'reps':>5} {'RTF':>6}")
+    for k, v in res.items():
+        print(f"{k:<34} {v['median_us']:>15.1f} {v['min_us']:>9.1f} {v['max_us']:>9.1f} {v['steps']:>7d}"
+              f" {v['repeats']:>5d} {rtf.get(k, float('nan')):>6.2f}")
+    print(f"load average at the end: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
+    if a.short:
+        print("(short mode: sizes too small for meaningful numbers)")
+    print(f"wrote {out_path}")
     return 0
 
 

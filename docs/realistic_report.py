@@ -1,14 +1,18 @@
-"""Regenerate the numbers and figures of docs/realistic.md (issue 13 item 4).
+"""Regenerate the numbers and figures of docs/realistic.md (issue 13) from the FMU co-simulation itself.
 
-    python docs/realistic_report.py run      # the runs (core loops, no FMUs; several minutes), -> build/realistic/
-    python docs/realistic_report.py report   # table (markdown) and figures docs/img/realistic_*.png
+    python docs/realistic_report.py run      # the co-simulations (subcontact.run: FMUs under our master), -> build/realistic/
+    python docs/realistic_report.py report   # the table (markdown, stdout) and the figures docs/img/realistic_*.png
 
-The paper's set-point task on RexROV (scenarios/paper_setpoint.toml: z 1 -> 1.5 m, theta 5 -> 0 deg,
-lambda_d = 170 N) with RexROV's thrusters (lsq allocation, 8 x 2000 N, T = 0.05 s), the Sensors FMU's
-default sensors (position 20 Hz with 2 mm depth quantum, attitude and rates 50 Hz, DVL 10 Hz, force
-100 Hz with sigma 0.5 N, seed 1), the controller at 1 kHz or 100 Hz, the plant at 50 us; the loop of
-subcontact.realistic_loop (the multi-rate semantics of docs/multirate.md). The ideal loop is the paper's
-(controller and plant at 50 us, exact measurement and actuation: subcontact.loop).
+Cases (every one is built FMUs co-simulated by our master through the Python API ``subcontact.run``):
+
+* ``realistic_1k``: scenarios/realistic_setpoint.toml as shipped: ReferenceGenerator and controller at 1 kHz,
+  Thrusters (RexROV, lsq, 8 x 2000 N, T = 0.05 s) and the plant at 50 us, Sensors (published rates and noise,
+  seed 1) stepped at 1 ms; runs sliding_pd, sliding_pd_retuned, pd, pd_retuned;
+* ``realistic_100``: the same with the reference and the controller at 100 Hz (their ``step`` = 1e-2);
+* ``realistic_1k_seed2``, ``realistic_1k_seed3``: the 1 kHz case with the sensors' noise seeds 2 and 3 (the
+  spread of the metrics over noise realisations);
+* ``ideal``: scenarios/paper_setpoint.toml (the paper's loop: reference, controller and plant FMUs at 50 us,
+  exact measurement and actuation), runs sliding_pd and pd with the paper's gains.
 """
 
 from __future__ import annotations
@@ -16,187 +20,181 @@ from __future__ import annotations
 import json
 import math
 import sys
-from concurrent.futures import ProcessPoolExecutor
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
 OUT = ROOT / "build" / "realistic"
-H = 5e-5
-T_END = 5.0
+REALISTIC = ROOT / "scenarios" / "realistic_setpoint.toml"
+IDEAL = ROOT / "scenarios" / "paper_setpoint.toml"
+LAMBDA_D, Z_D = 170.0, 1.5
+#: [[system.components]] indices in realistic_setpoint.toml
+_REF, _CTRL, _SENS = 0, 1, 3
 
-#: retuned gains (docs/realistic.md, "How the gains were retuned")
-RETUNED_SPD = dict(k_d=5.0, sigma=1.25, beta=(5.0 - 1.0 - 1e-3) / (5.0 * 2642.66))
-RETUNED_PD = dict(k_p=6.25, k_d=5.0)
-
-
-def _objects():
-    from subcontact.core.contact import Wall
-    from subcontact.core.plant import Plant
-    from subcontact.core.reference import Profile, Reference
-    from subcontact.core.vehicle import load_vehicle
-    veh = load_vehicle("rexrov")
-    wall = Wall()
-    ref = Reference(q=(Profile(value=2.0), Profile(), Profile(value=1.5), Profile(), Profile(), Profile()),
-                    lam=Profile(value=170.0))
-    x0 = (2.0, 0.0, 1.0, 0.0, math.radians(5.0), 0.0) + (0.0,) * 6
-    return veh, wall, Plant(veh, wall), ref, x0
+CASES = {
+    "realistic_1k": (REALISTIC, {}),
+    "realistic_100": (REALISTIC, {f"system.components.{_REF}.step": 1e-2, f"system.components.{_CTRL}.step": 1e-2}),
+    "realistic_1k_seed2": (REALISTIC, {f"system.components.{_SENS}.parameters.seed": 2}),
+    "realistic_1k_seed3": (REALISTIC, {f"system.components.{_SENS}.parameters.seed": 3}),
+    "ideal": (IDEAL, {}),
+}
 
 
-def sensors():
-    """The Sensors FMU's defaults (fmu_glue/specs.SENSOR_GROUPS and SENSOR_DEFAULTS)."""
-    from subcontact.core.sensors import SensorGroup, Sensors
-    from subcontact.fmu_glue.specs import SENSOR_DEFAULTS, SENSOR_GROUPS
-    groups = []
-    for name, chans, _u, period, _src in SENSOR_GROUPS:
-        d = [SENSOR_DEFAULTS.get(c, {}) for c in chans]
-        groups.append(SensorGroup(name, chans, period=period,
-                                  noise_std=tuple(x.get("noise_std", (0.0,))[0] for x in d),
-                                  quantum=tuple(x.get("quantum", (0.0,))[0] for x in d)))
-    return Sensors(tuple(groups), seed=1)
+def run_cases(names=None):
+    import subcontact
+    for name, (path, overrides) in CASES.items():
+        if names and name not in names:
+            continue
+        res = subcontact.run(path, overrides=overrides, out=OUT / name, quiet=True)
+        for r, rr in res.runs.items():
+            perf = rr.summary.get("performance", {})
+            print(f"{name}/{r}: {rr.summary.get('status')}, {perf.get('us_per_step', float('nan')):.1f} us per base step",
+                  flush=True)
 
 
-def controller(kind: str, tuning: str, veh, wall):
-    from subcontact.core.control import PD, PDGains, SlidingPD, SlidingPDGains
-    if kind == "sliding_pd":
-        g = SlidingPDGains(M_hat=veh.M_hat())
-        return SlidingPD(replace(g, **RETUNED_SPD) if tuning == "retuned" else g, wall)
-    g = PDGains(M_hat=veh.M_hat())
-    return PD(replace(g, **RETUNED_PD) if tuning == "retuned" else g, wall)
+def load_case(name):
+    import subcontact
+    return subcontact.load_results(OUT / name)
 
 
-RUNS = [(kind, tuning, rate) for kind in ("sliding_pd", "pd") for tuning in ("paper", "retuned")
-        for rate in (1000, 100)] + [("sliding_pd", "paper", "ideal"), ("pd", "paper", "ideal")]
-
-
-def one_run(spec):
-    from subcontact.core.thrusters import Allocator, load_thrusters
-    from subcontact.loop import run_loop
-    from subcontact.realistic_loop import run_realistic_loop
-    kind, tuning, rate = spec
-    veh, wall, plant, ref, x0 = _objects()
-    ctrl = controller(kind, tuning, veh, wall)
-    name = f"{kind}_{tuning}_{rate}"
-    try:
-        if rate == "ideal":
-            r = run_loop(plant, ctrl, ref, x0, 0.0, T_END, H)
-            cols = {c: r[c][::20] for c in ("time", "lambda", "q.z", "q.theta", "q.x", "S_qF")}
-            cols.update({f"u.{c}": r[f"u.{c}"][::20] for c in "XYZKMN"})
-        else:
-            n_c = int(round(1.0 / (rate * H)))
-            r = run_realistic_loop(plant, ctrl, ref, x0, 0.0, T_END, H, n_c=n_c,
-                                   allocator=Allocator(load_thrusters("rexrov"), "lsq"), sensors=sensors(),
-                                   decimation=20)
-            cols = {c: r[c] for c in r.columns}
-        status = "ok"
-    except (FloatingPointError, OverflowError, ValueError) as exc:
-        cols, status = {}, f"diverged: {exc}"
-    OUT.mkdir(parents=True, exist_ok=True)
-    np.savez_compressed(OUT / f"{name}.npz", **{k.replace(".", "__"): v for k, v in cols.items()})
-    (OUT / f"{name}.json").write_text(json.dumps({"status": status}))
-    return name, status
-
-
-def metrics(d):
-    t = d["time"]
+def metrics(df) -> dict:
+    """Metrics of one run (a DataFrame indexed by time, 1 ms rows)."""
+    t = df.index.to_numpy()
     late = t >= 2.0
-    lam = d["lambda"]
-    m = {"force_rms_2_5": float(np.sqrt(np.mean((lam[late] - 170.0) ** 2))),
-         "force_max_2_5": float(np.abs(lam[late] - 170.0).max()),
-         "force_peak": float(np.abs(lam - 170.0).max()),
-         "z_err_5": float(abs(d["q__z"][-1] - 1.5) if "q__z" in d else abs(d["q.z"][-1] - 1.5)),
-         }
-    th = d["q__theta"]
-    m["theta_err_5_deg"] = float(abs(math.degrees(th[-1])))
-    m["theta_rms_2_5_deg"] = float(np.degrees(np.sqrt(np.mean(th[late] ** 2))))
-    m["z_rms_2_5"] = float(np.sqrt(np.mean((d["q__z"][late] - 1.5) ** 2)))
-    if "saturated_fraction" in d:
-        sat = d["saturated_fraction"]
+    lam = df["lambda"].to_numpy()
+    z = df["q.z"].to_numpy()
+    th = df["q.theta"].to_numpy()
+    m = {"force_rms_2_5": float(np.sqrt(np.mean((lam[late] - LAMBDA_D) ** 2))),
+         "force_max_2_5": float(np.abs(lam[late] - LAMBDA_D).max()),
+         "z_err_5": float(abs(z[-1] - Z_D)),
+         "z_rms_2_5": float(np.sqrt(np.mean((z[late] - Z_D) ** 2))),
+         "theta_rms_2_5_deg": float(np.degrees(np.sqrt(np.mean(th[late] ** 2)))),
+         "u_peak_Z": float(np.abs(df["u.Z"].to_numpy()).max())}
+    if "thrusters.saturated_fraction" in df:
+        sat = df["thrusters.saturated_fraction"].to_numpy()
         m["saturated_time"] = float(np.mean(sat > 0.0))
-        f = np.column_stack([d[f"f__{i}"] for i in range(8)])
-        dt = t[1] - t[0]
-        m["thrust_tv"] = float(np.abs(np.diff(f, axis=0)).sum(axis=0).mean() / (t[-1] - t[0]))   # N/s per thruster
-        df = np.diff(f, axis=0)
-        rev = (np.sign(df[1:]) * np.sign(df[:-1]) < 0).sum(axis=0).mean() / (t[-1] - t[0])
-        m["thrust_reversals_per_s"] = float(rev)
-        m["u_peak_Z"] = float(np.abs(d["u__Z"]).max())
-        del dt
-    else:
-        m["u_peak_Z"] = float(np.abs(d["u__Z"]).max())
+        f = np.column_stack([df[f"thrusters.f.{i}"].to_numpy() for i in range(8)])
+        df_ = np.diff(f, axis=0)
+        T = t[-1] - t[0]
+        # chattering: total variation of each thruster's thrust per second (N/s) and sign reversals of its
+        # change per second, both from the 1 ms samples, averaged over the eight thrusters
+        m["thrust_tv"] = float(np.abs(df_).sum(axis=0).mean() / T)
+        m["thrust_reversals_per_s"] = float((np.sign(df_[1:]) * np.sign(df_[:-1]) < 0).sum(axis=0).mean() / T)
     return m
+
+
+def bound_text(path, overrides, run_name) -> str:
+    from subcontact.api import load
+    from subcontact.scenario import force_bound, realistic_force_loop
+    scen = load(path, overrides)
+    run = next(r for r in scen.runs if r.name == run_name)
+    if run.controller != "sliding_pd":
+        return "(no force loop)"
+    b = force_bound(scen, run)
+    loop = realistic_force_loop(scen, run, b.G)
+    if loop is None:
+        return f"G = {b.G:.5g}, h < 2/G = {b.h_max * 1e6:.0f} µs: stable"
+    per = math.lcm(loop.n_c, loop.n_s) * loop.h
+    return (f"G = {b.G:.5g}, ρ = {loop.rho:.3g} per {per * 1e3:.0f} ms ({'stable' if loop.stable else 'unstable'}), "
+            f"G_max = {b.G * loop.gain_margin:.4g}")
 
 
 def report():
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from subcontact.core.stability import force_loop_gain, sampled_force_loop
-    veh, wall, _p, _r, x0 = _objects()
+    res = {name: load_case(name) for name in CASES}
+    label = {"sliding_pd": ("sliding PD", "paper"), "sliding_pd_retuned": ("sliding PD", "retuned"),
+             "pd": ("PD", "paper"), "pd_retuned": ("PD", "retuned")}
+    print("| controller | gains | loop | force-loop bound | force error RMS (N) | max (N) | z error at 5 s (mm) | "
+          "z RMS (mm) | θ RMS (deg) | thrusters saturated (time) | thrust TV (kN/s per thruster) | reversals per s |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
     rows = []
-    data = {}
-    for spec in RUNS:
-        name = "_".join(map(str, spec))
-        status = json.loads((OUT / f"{name}.json").read_text())["status"]
-        d = dict(np.load(OUT / f"{name}.npz"))
-        data[spec] = (status, d)
-        m = metrics(d) if status == "ok" else {}
-        kind, tuning, rate = spec
-        bound = ""
-        if kind == "sliding_pd":
-            G = force_loop_gain(controller(kind, tuning, veh, wall).gains, veh, wall, x0[:6])
-            if rate == "ideal":
-                b = sampled_force_loop(G, H)
-            else:
-                b = sampled_force_loop(G, H, n_c=int(round(1.0 / (rate * H))), lag=0.05, n_s=200)
-            bound = f"G = {G:.4g}, rho = {b.rho:.3g}, G_max = {G * b.gain_margin:.4g}"
-        rows.append((spec, status, m, bound))
-    print("| controller | gains | loop | bound (force loop) | force error RMS 2-5 s (N) | max 2-5 s (N) | "
-          "z error 5 s (mm) | theta RMS 2-5 s (deg) | saturated time | thrust TV (kN/s) | reversals/s |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|")
-    for (kind, tuning, rate), status, m, bound in rows:
-        loop = "ideal 20 kHz" if rate == "ideal" else f"{rate} Hz, thrusters, sensors"
-        if status != "ok":
-            print(f"| {kind} | {tuning} | {loop} | {bound} | {status} | | | | | | |")
-            continue
-        sat = f"{100 * m['saturated_time']:.0f} %" if "saturated_time" in m else "-"
-        tv = f"{m['thrust_tv'] / 1e3:.1f}" if "thrust_tv" in m else "-"
-        rv = f"{m['thrust_reversals_per_s']:.0f}" if "thrust_reversals_per_s" in m else "-"
-        print(f"| {kind} | {tuning} | {loop} | {bound} | {m['force_rms_2_5']:.1f} | {m['force_max_2_5']:.1f} | "
-              f"{1e3 * m['z_err_5']:.1f} | {m['theta_rms_2_5_deg']:.2f} | {sat} | {tv} | {rv} |")
-    (ROOT / "docs" / "img").mkdir(parents=True, exist_ok=True)
-    for kind in ("sliding_pd", "pd"):
+    for run in ("sliding_pd", "sliding_pd_retuned", "pd", "pd_retuned"):
+        kind, tuning = label[run]
+        if tuning == "paper":
+            rows.append((kind, tuning, "ideal 20 kHz (paper loop)", "ideal", run))
+        rows.append((kind, tuning, "1 kHz + thrusters + sensors", "realistic_1k", run))
+        rows.append((kind, tuning, "100 Hz + thrusters + sensors", "realistic_100", run))
+    for kind, tuning, loop, case, run in rows:
+        rr = res[case].runs[run]
+        m = metrics(rr.data)
+        path, ov = CASES[case]
+        status = rr.summary.get("status", "")
+        sat = f"{100 * m['saturated_time']:.0f} %" if "saturated_time" in m else "–"
+        tv = f"{m['thrust_tv'] / 1e3:.2f}" if "thrust_tv" in m else "–"
+        rv = f"{m['thrust_reversals_per_s']:.0f}" if "thrust_reversals_per_s" in m else "–"
+        note = "" if status == "completed" else f" ({status})"
+        print(f"| {kind} | {tuning} | {loop}{note} | {bound_text(path, ov, run)} | {m['force_rms_2_5']:.1f} | "
+              f"{m['force_max_2_5']:.1f} | {1e3 * m['z_err_5']:.1f} | {1e3 * m['z_rms_2_5']:.1f} | "
+              f"{m['theta_rms_2_5_deg']:.2f} | {sat} | {tv} | {rv} |")
+    # the noise seeds: spread of the retuned runs' metrics at 1 kHz
+    print()
+    print("| run (1 kHz) | seed | force error RMS (N) | max (N) | z RMS (mm) | θ RMS (deg) | saturated | thrust TV (kN/s) | reversals per s |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for run in ("sliding_pd_retuned", "pd_retuned"):
+        for seed, case in ((1, "realistic_1k"), (2, "realistic_1k_seed2"), (3, "realistic_1k_seed3")):
+            m = metrics(res[case].runs[run].data)
+            print(f"| {' '.join(label[run])} | {seed} | {m['force_rms_2_5']:.2f} | {m['force_max_2_5']:.2f} | "
+                  f"{1e3 * m['z_rms_2_5']:.2f} | {m['theta_rms_2_5_deg']:.3f} | {100 * m['saturated_time']:.1f} % | "
+                  f"{m['thrust_tv'] / 1e3:.3f} | {m['thrust_reversals_per_s']:.1f} |")
+    figures(res, plt)
+
+
+def figures(res, plt):
+    img = ROOT / "docs" / "img"
+    img.mkdir(parents=True, exist_ok=True)
+    for kind, runs in (("sliding_pd", ("sliding_pd", "sliding_pd_retuned")), ("pd", ("pd", "pd_retuned"))):
         fig, ax = plt.subplots(3, 2, figsize=(11, 8), sharex=True)
-        for j, tuning in enumerate(("paper", "retuned")):
-            for rate, style in (("ideal", "k-"), (1000, "C0-"), (100, "C3-")):
-                if (kind, tuning, rate) not in data:
-                    continue
-                status, d = data[(kind, tuning, rate)]
-                if status != "ok":
-                    continue
-                lbl = "ideal loop (20 kHz, paper gains)" if rate == "ideal" else f"{rate} Hz + thrusters + sensors"
-                ax[0, j].plot(d["time"], d["lambda"], style, lw=0.8, label=lbl)
-                ax[1, j].plot(d["time"], d["q__z"], style, lw=0.8)
-                ax[2, j].plot(d["time"], np.degrees(d["q__theta"]), style, lw=0.8)
-            ax[0, j].axhline(170.0, color="gray", ls=":")
+        for j, run in enumerate(runs):
+            series = [("ideal", "k-", "ideal loop (FMUs at 20 kHz, paper gains)")] if j == 0 else []
+            series += [("realistic_1k", "C0-", "1 kHz + thrusters + sensors (FMUs)"),
+                       ("realistic_100", "C3-", "100 Hz + thrusters + sensors (FMUs)")]
+            for case, style, lbl in series:
+                d = res[case].runs[kind if case == "ideal" else run].data
+                t = d.index.to_numpy()
+                ax[0, j].plot(t, d["lambda"], style, lw=0.8, label=lbl)
+                ax[1, j].plot(t, d["q.z"], style, lw=0.8)
+                ax[2, j].plot(t, np.degrees(d["q.theta"]), style, lw=0.8)
+            if j == 1:     # the ideal loop with the paper's gains, for comparison on the retuned side too
+                d = res["ideal"].runs[kind].data
+                t = d.index.to_numpy()
+                ax[0, j].plot(t, d["lambda"], "k-", lw=0.8, label="ideal loop (FMUs at 20 kHz, paper gains)")
+                ax[1, j].plot(t, d["q.z"], "k-", lw=0.8)
+                ax[2, j].plot(t, np.degrees(d["q.theta"]), "k-", lw=0.8)
+            ax[0, j].axhline(LAMBDA_D, color="gray", ls=":")
             ax[0, j].set_ylim(-500, 1000)
-            ax[0, j].set_title(f"{kind}, {tuning} gains")
+            ax[0, j].set_title(f"{kind.replace('_', ' ')}, {'retuned' if 'retuned' in run else 'paper'} gains")
             ax[0, j].set_ylabel("lambda (N)")
             ax[1, j].set_ylabel("z (m)")
             ax[2, j].set_ylabel("theta (deg)")
             ax[2, j].set_xlabel("time (s)")
             ax[0, j].legend(fontsize=7)
         fig.tight_layout()
-        fig.savefig(ROOT / "docs" / "img" / f"realistic_{kind}.png", dpi=110)
+        fig.savefig(img / f"realistic_{kind}.png", dpi=110)
         plt.close(fig)
+    # the thrusters: the eight thrusts of each run at 1 kHz (saturation at +-2000 N, chattering)
+    fig, ax = plt.subplots(2, 2, figsize=(11, 6), sharex=True)
+    for a, run in zip(ax.flat, ("sliding_pd", "sliding_pd_retuned", "pd", "pd_retuned")):
+        d = res["realistic_1k"].runs[run].data
+        t = d.index.to_numpy()
+        for i in range(8):
+            a.plot(t, d[f"thrusters.f.{i}"], lw=0.6)
+        a.axhline(2000.0, color="gray", ls=":")
+        a.axhline(-2000.0, color="gray", ls=":")
+        a.set_title(f"{run.replace('_', ' ')}: thrust f_0..f_7 (1 kHz)", fontsize=9)
+        a.set_ylabel("thrust (N)")
+    for a in ax[1]:
+        a.set_xlabel("time (s)")
+    fig.tight_layout()
+    fig.savefig(img / "realistic_thrusters.png", dpi=110)
+    plt.close(fig)
 
 
 if __name__ == "__main__":
-    if sys.argv[1:] == ["run"]:
-        with ProcessPoolExecutor(max_workers=2) as ex:
-            for name, status in ex.map(one_run, RUNS):
-                print(name, status, flush=True)
+    if sys.argv[1:2] == ["run"]:
+        run_cases(sys.argv[2:])
     elif sys.argv[1:] == ["report"]:
         report()
     else:

@@ -11,7 +11,8 @@ from conftest_fmu import fmus  # noqa: F401
 ROOT = Path(__file__).resolve().parent.parent
 KEYS = ("a0_trivial_pair", "a_floor", "a_floor_fmpy_lists", "b_cosim", "c_plant_step", "c_sliding_pd_law",
         "c_plant_step_compiled", "c_sliding_pd_law_compiled", "d_libcosim", "d_floor_libcosim", "e_reference_loop",
-        "e_reference_loop_compiled", "d_ecos")
+        "e_reference_loop_compiled", "d_ecos") + tuple(
+            f"b_realistic.{r}" for r in ("sliding_pd", "sliding_pd_retuned", "pd", "pd_retuned"))
 
 
 def _bench():
@@ -58,3 +59,16 @@ def test_floor_fmus_have_the_real_interfaces(fmus, tmp_path):  # noqa: F811
                        ("SubmarinePlant", "FloorPlant")):
         assert _interface(floor[twin]) == _interface(fmus.path[real]), twin
     assert [(n, c) for n, c, _, _ in _interface(floor["Trivial"])] == [("u", "input"), ("y", "output")]
+
+
+def test_benchmark_only_runs_the_realistic_entry_alone(tmp_path):
+    out = tmp_path / "only.json"
+    assert _bench().main(["--short", "--only", "b_realistic", "--out", str(out)]) == 0
+    res = json.loads(out.read_text())
+    runs = ("sliding_pd", "sliding_pd_retuned", "pd", "pd_retuned")
+    assert set(res["measurements"]) == {f"b_realistic.{r}" for r in runs}
+    for key, m in res["measurements"].items():
+        # whole controller periods (1 ms = 20 base steps) of at least the short size of 200 steps
+        assert m["steps"] >= 200 and m["steps"] % 20 == 0, key
+        assert m["min_us"] <= m["median_us"] <= m["max_us"], key
+        assert math.isclose(res["real_time_factor"][key], 50.0 / m["median_us"], rel_tol=1e-12), key

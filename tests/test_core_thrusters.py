@@ -133,7 +133,7 @@ def test_saturated_pinv_methods(preset):
         assert np.all(fs <= hi * (1 + 1e-12)) and np.all(fs >= lo * (1 + 1e-12))
         # direction kept: tau = s u with 0 < s <= 1, and one thruster exactly at its limit
         s = float(np.dot(a.tau, u) / np.dot(u, u))
-        assert 0.0 < s <= 1.0
+        assert 0.0 < s <= 1.0 + 1e-12      # (s = 1 to rounding when u is within capability)
         assert np.abs(np.array(a.tau) - s * u).max() < 1e-9 * np.abs(u).max()
         if a.saturated_fraction > 0.0:
             assert s < 1.0

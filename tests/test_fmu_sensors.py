@@ -107,3 +107,44 @@ def test_bad_parameter_is_named(fmus):
         assert "channel 'lambda': 'noise_std' must be >= 0" in "\n".join(log.with_status(STATUS_ERROR))
     finally:
         s.free()
+
+
+def test_measured_noise_std_and_delay_match_the_parameters_on_every_group(sen):
+    """Every channel group (position/depth, attitude, velocity, rate, force) with its default noise (the
+    cited SENSOR_DEFAULTS) and a delay of its own: at the sample instants, y_j - x_{j-d} has mean ~0 and the
+    std of the parameter (sqrt(sigma^2 + q^2/12) with a quantum q, Sheppard); the wrong delay would give a
+    mean of one staircase step (10 sigma)."""
+    from subcontact.fmu_glue.specs import SENSOR_DEFAULTS
+    h, n_samp = 1e-3, 2000
+    starts = {v.name: float(v.start) for v in sen.md.modelVariables if v.causality == "parameter"}
+    periods = {"position": 2e-3, "attitude": 1e-3, "velocity": 3e-3, "rate": 1e-3, "force": 2e-3}
+    delays = {"position": 1, "attitude": 2, "velocity": 3, "rate": 0, "force": 2}
+    params = {f"{g}.period": p for g, p in periods.items()}
+    params.update({f"{g}.delay": d for g, d in delays.items()})
+    params["seed"] = 11
+    sen.setup(params)
+    sigma = {c: starts[f"noise_std.{c}"] for c in CHANNELS}
+    quantum = {c: starts[f"quantum.{c}"] for c in CHANNELS}
+    for c, d in SENSOR_DEFAULTS.items():     # the FMU's defaults are the cited values
+        assert sigma[c] == d.get("noise_std", (0.0,))[0] and quantum[c] == d.get("quantum", (0.0,))[0], c
+    assert all(sigma[c] > 0.0 for c in CHANNELS)
+    group_of = {c: g for g, cs, *_ in SENSOR_GROUPS for c in cs}
+    steps = {g: round(p / h) for g, p in periods.items()}
+    n = n_samp * max(steps.values())
+    rise = {c: 10.0 * sigma[c] for c in CHANNELS}            # staircase step per sample of the channel's group
+    ys = np.empty((n, len(CHANNELS)))
+    for k in range(n):
+        x = {c: 1.234567 + rise[c] * (k // steps[group_of[c]]) for c in CHANNELS}
+        sen.set(x)
+        ys[k] = sen.get(OUTS)
+        sen.fmu.doStep(currentCommunicationPoint=k * h, communicationStepSize=h)
+    for j, c in enumerate(CHANNELS):
+        g = group_of[c]
+        N, d = steps[g], delays[g]
+        y = ys[::N, j]                                       # one value per sample instant
+        assert np.all(ys[:, j].reshape(-1, N) == y[:, None]), c     # held between samples
+        m = np.arange(len(y))
+        err = y[d:] - (1.234567 + rise[c] * m[:-d or None])
+        want = np.hypot(sigma[c], quantum[c] / np.sqrt(12.0))
+        assert abs(np.mean(err)) < 5.0 * want / np.sqrt(len(err)), (c, np.mean(err), want)
+        assert abs(np.std(err) / want - 1.0) < 0.08, (c, np.std(err), want)

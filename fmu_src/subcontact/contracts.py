@@ -74,6 +74,9 @@ CONTRACTS = {
                     ("wall.n.x, wall.n.y, wall.n.z, wall.d, wall.r_c.*", "[wall] geometry"),
                     ("expected_step", "experiment.step [s]"),
                     ("expected_algorithm", "experiment.algorithm: 0 gauss-seidel, 1 jacobi"),
+                    ("expected_plant_step, expected_thruster_lag, expected_sensor_period, expected_sensor_delay",
+                     "with a slower controller, Thrusters or Sensors: experiment.step [s], the thrusters' "
+                     "time constant [s], the force sensor's period [s] and delay [samples]"),
                     ("alpha, beta, gamma1, gamma2, k_d, sigma, eta, mu, k_p",
                      "[[runs]] gains, for controller = \"sliding_pd\" / \"pd\" only"))),
     "reference": Contract(

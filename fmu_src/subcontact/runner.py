@@ -29,7 +29,7 @@ from .fmu_glue.specs import (ALGORITHM_CODES, CONTACT_MODE_CODES, PROFILE_CODES,
                              U_NAMES, V_NAMES)
 from .loop import COLUMNS
 from .results import ResultsDirError, ResultsTarget, save_figure_atomic, write_csv_atomic, write_json_atomic
-from .scenario import Scenario, step_multiple
+from .scenario import Scenario, force_loop_inputs, step_multiple
 
 __all__ = ["run_scenario", "ensure_fmus", "check_fmu", "FMUError", "closed_loop", "run_system", "RunSystem",
            "role_parameters", "write_csv_atomic", "write_json_atomic", "save_figure_atomic", "column_units",
@@ -255,6 +255,14 @@ def run_system(scen: Scenario, run, fmu_dir: Path) -> RunSystem:
                          if k in info.variables and info.variables[k].causality in ("parameter", "input")}
         if c.step is not None and info is not None and "expected_step" in info.variables:
             start["expected_step"] = c.step          # the controller's own step (bound check at initialization)
+        if c.role == "controller" and info is not None:
+            # the rest of the loop, for the controller FMU's generalised bound check (the scenario's check
+            # uses the same numbers: scenario.force_loop_inputs)
+            loop = force_loop_inputs(scen, run)
+            if loop is not None:
+                extra = {"expected_plant_step": scen.step, "expected_thruster_lag": loop["lag"],
+                         "expected_sensor_period": loop["n_s"] * scen.step, "expected_sensor_delay": loop["delay"]}
+                start.update({k: v for k, v in extra.items() if k in info.variables})
         start.update(c.parameters)
         instances.append(Instance(c.name, fmu_path(c, fmu_dir), start,
                                   step_multiple=step_multiple(c.step, scen.step) or 1))

@@ -883,14 +883,11 @@ def check_step(scen: Scenario):
         loop = realistic_force_loop(scen, r, b.G)
         if loop is not None:
             # a system with the controller at its own step and/or thrusters and sensors: the generalised
-            # bound (docs/force_loop_bound.md, "Generalised")
+            # bound (docs/force_loop_bound.md, "Generalised"); the controller FMU warns with the same text
             if not loop.stable and not scen.allow_unstable_step:
                 raise _blame(scen.path, scen.overrides, "experiment.step",
-                             f"run '{r.name}': the sampled force loop is unstable with the controller every "
-                             f"{loop.T_c:.6g} s, thruster lag {loop.lag:.6g} s, force sensor every "
-                             f"{loop.n_s * loop.h:.6g} s ({loop.sensor_delay} samples late): spectral radius "
-                             f"{loop.rho:.4g} >= 1, loop gain G = {b.G:.6g} 1/s > G_max = {b.G * loop.gain_margin:.6g}"
-                             f" 1/s; lower the gains or set experiment.allow_unstable_step = true to study it")
+                             f"run '{r.name}': {loop.describe()}; lower the gains or set "
+                             f"experiment.allow_unstable_step = true to study it")
             continue
         if scen.step >= b.h_max and not scen.allow_unstable_step:
             raise _blame(scen.path, scen.overrides, "experiment.step",
@@ -898,10 +895,11 @@ def check_step(scen: Scenario):
                          f"experiment.allow_unstable_step = true to study the instability")
 
 
-def realistic_force_loop(scen: Scenario, run: RunSpec, G: float):
-    """The generalised sampled force loop of a run whose system has the controller at its own step, a
-    Thrusters or a Sensors component (None for the paper loop: the closed-form bound applies)."""
-    from .core.stability import sampled_force_loop
+def force_loop_inputs(scen: Scenario, run: RunSpec) -> dict | None:
+    """What the generalised force loop of a run's system takes besides G and the base step: the controller's
+    steps per sample ``n_c``, the thruster ``lag`` (s), the force sensor's steps per sample ``n_s`` and its
+    ``delay`` (samples); None for the paper loop (the controller at the base step, no Thrusters or Sensors
+    component: the closed-form bound applies)."""
     system = scen.system_of(run) if hasattr(scen, "system_of") else scen.system
     if system is None:
         return None
@@ -919,6 +917,15 @@ def realistic_force_loop(scen: Scenario, run: RunSpec, G: float):
     for c in sen:
         n_s = step_multiple(float(c.parameters.get("force.period", 0.01)) or None, scen.step) or 1
         delay = int(c.parameters.get("force.delay", 0))
-    n_s = max(n_s, 1)
-    return sampled_force_loop(G, scen.step, n_c=n_c or 1, lag=lag, n_s=n_s, sensor_delay=delay,
-                              extra_delay=1 if scen.algorithm == "jacobi" else 0)
+    return {"n_c": n_c or 1, "lag": lag, "n_s": max(n_s, 1), "delay": delay}
+
+
+def realistic_force_loop(scen: Scenario, run: RunSpec, G: float):
+    """The generalised sampled force loop of a run whose system has the controller at its own step, a
+    Thrusters or a Sensors component (None for the paper loop: the closed-form bound applies)."""
+    from .core.stability import sampled_force_loop
+    inp = force_loop_inputs(scen, run)
+    if inp is None:
+        return None
+    return sampled_force_loop(G, scen.step, n_c=inp["n_c"], lag=inp["lag"], n_s=inp["n_s"],
+                              sensor_delay=inp["delay"], extra_delay=1 if scen.algorithm == "jacobi" else 0)

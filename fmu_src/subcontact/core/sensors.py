@@ -137,7 +137,7 @@ class Sensors:
     def _sample(g: SensorGroup, x, noise) -> tuple:
         out = []
         for xc, s, b, q, n in zip(x, g.noise_std, g.bias, g.quantum, noise):
-            y = xc
+            y: float = xc
             if b != 0.0:
                 y = y + b
             if s != 0.0:
@@ -165,10 +165,10 @@ class Sensors:
 
     def measure(self, state: SensorState, x) -> tuple:
         """y(t_k) for the inputs x(t_k) (all channels, group order)."""
-        out = ()
+        out = []
         for gi in range(len(self.groups)):
-            out += self._group_output(gi, state, x)
-        return out
+            out.extend(self._group_output(gi, state, x))
+        return tuple(out)
 
     def advance(self, state: SensorState, x, h: float) -> SensorState:
         """Commit step k (inputs x(t_k)) and move to k + 1: at a group's sample instant its sample joins

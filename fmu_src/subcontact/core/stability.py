@@ -112,6 +112,17 @@ class SampledForceLoop:
     def T_c(self) -> float:
         return self.n_c * self.h
 
+    def describe(self) -> str:
+        """The loop and its verdict in words: one text for the scenario check and the controller FMU's
+        warning (docs/force_loop_bound.md, "Generalised")."""
+        master = "Jacobi" if self.extra_delay else "Gauss-Seidel"
+        return (f"the sampled force loop with the controller every {self.T_c:.6g} s, base step {self.h:.6g} s, "
+                f"thruster lag {self.lag:.6g} s, force sensor every {self.n_s * self.h:.6g} s "
+                f"({self.sensor_delay} samples late), {master} master, is "
+                f"{'stable' if self.stable else 'unstable'}: spectral radius {self.rho:.4g}"
+                f"{' < 1' if self.stable else ' >= 1'}, loop gain G = {self.G:.6g} 1/s "
+                f"{'<' if self.stable else '>'} G_max = {self.G * self.gain_margin:.6g} 1/s")
+
 
 def _monodromy(G, h, n_c, lag, n_s, d, e):
     """Monodromy matrix of the loop above (state: S_F, the u delay line, x, the sensor delay line, y)."""

@@ -50,6 +50,11 @@ from typing import Mapping
 
 import numpy as np
 
+try:
+    import cython
+except ImportError:  # pure Python without Cython installed
+    from . import _cython_pure as cython
+
 __all__ = [
     "ThrusterError", "ThrusterSet", "Allocation", "Allocator", "METHODS", "configuration_matrix",
     "axis_from_rpy", "bounded_lsq", "lag_factor", "lag_step", "wrench", "load_thrusters", "thruster_preset_names",
@@ -348,13 +353,32 @@ def lag_factor(h: float, T: float) -> float:
 
 
 def wrench(B_rows, f) -> tuple:
-    """tau = B f for B given as 6 row tuples (the delivered wrench of thrusts f)."""
-    return tuple(sum(b * x for b, x in zip(row, f)) for row in B_rows)
+    """tau = B f for B given as 6 row tuples (the delivered wrench of thrusts f).
+
+    Each row is summed left to right from 0.0 (explicit loops: the same doubles in pure Python, on every
+    Python version, and compiled with Cython, where the locals are C doubles)."""
+    n: cython.Py_ssize_t = len(f)
+    out = []
+    for row in B_rows:
+        acc: float = 0.0
+        for j in range(n):
+            b: float = row[j]
+            x: float = f[j]
+            acc = acc + b * x
+        out.append(acc)
+    return tuple(out)
 
 
 def lag_step(f, f_cmd, factors):
     """f_{k+1} = f_cmd + (f_k - f_cmd) exp(-h/T) per thruster (``factors`` from :func:`lag_factor`)."""
-    return tuple(c + (x - c) * a for x, c, a in zip(f, f_cmd, factors))
+    n: cython.Py_ssize_t = len(f)
+    out = []
+    for j in range(n):
+        x: float = f[j]
+        c: float = f_cmd[j]
+        a: float = factors[j]
+        out.append(c + (x - c) * a)
+    return tuple(out)
 
 
 # ------------------------------------------------------------------------------------------------

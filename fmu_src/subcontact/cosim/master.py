@@ -173,6 +173,77 @@ class CallPlan(NamedTuple):
     #: multi-rate (docs/multirate.md): per phase k mod P, the ops and (unit, fmi2DoStep, component, step
     #: multiple) of the components due then; P = lcm of the step multiples (1 for a single-rate system)
     phases: tuple = ()
+    #: the same phases without the calls that cannot change what the run computes or records (see
+    #: :func:`lean_phases`), and per phase the reads skipped there that feed the record (done only at a
+    #: recorded step, just before the row is taken); the Python loop runs these
+    lean: tuple = ()
+    deferred: tuple = ()
+
+
+def lean_phases(phases, recorded_bufs):
+    """Drop from a multi-rate schedule the calls whose result nothing uses (same numbers, fewer calls).
+
+    ``phases``: per phase k (0..P-1) the (seq, step_ops) of CallPlan.phases. Within a phase a read precedes
+    every write that takes its values (the plan's order), and the schedule repeats with period P.
+
+    * A read at phase k is needed iff a write that takes its buffer is due in the phases k, k+1, ... before
+      the read is due again (cyclically): otherwise its values are overwritten unused. Skipped reads whose
+      buffer is recorded are returned per phase, to be done at a recorded step only (a unit's outputs do
+      not change between its place in the step and the row: its inputs were set before).
+    * A write at phase k is needed iff one of its source reads was done in the phases after the write's
+      previous due phase, up to k (cyclically): otherwise it would set the values the inputs already hold
+      (an FMU's input keeps its value until set again, FMI 2.0 sec. 4.2.2).
+
+    Phase 0 keeps every write and every read a write takes (every component is due at phase 0), so the
+    first period equals the full schedule. Returns (lean phases, deferred reads per phase)."""
+    P = len(phases)
+    if P <= 1:
+        seq, steps = phases[0] if phases else ((), ())
+        keep = {id(src) for is_read, op in seq if not is_read for *_, src in op[6]}
+        lean = [(r, op) for r, op in seq if not r or id(op[5]) in keep]
+        deferred = [op for r, op in seq if r and id(op[5]) not in keep and id(op[5]) in recorded_bufs]
+        return ((lean, steps),), (deferred,)
+
+    reads, writes = {}, {}
+    for k, (seq, _) in enumerate(phases):
+        for is_read, op in seq:
+            (reads if is_read else writes).setdefault(id(op), (op, []))[1].append(k)
+
+    def window_after(k, ks):        # phases k, k+1, ... before the next of ks after k (cyclic)
+        nxt = min((j for j in ks if j > k), default=min(ks) + P)
+        return {j % P for j in range(k, nxt)}
+
+    def window_before(k, ks):       # phases after the previous of ks before k, up to k (cyclic)
+        prv = max((j for j in ks if j < k), default=max(ks) - P)
+        return {j % P for j in range(prv + 1, k + 1)}
+
+    consumers = {}                  # source buffer id -> [(write op, its due phases)]
+    for op, ks in writes.values():
+        for *_, src in op[6]:
+            consumers.setdefault(id(src), []).append(ks)
+    read_done = {}                  # source buffer id -> phases where its read is kept
+    for op, ks in reads.values():
+        b = id(op[5])
+        read_done[b] = {k for k in ks
+                        if any(window_after(k, ks) & set(wks) for wks in consumers.get(b, ()))}
+    write_done = {}
+    for op, ks in writes.values():
+        srcs = [id(src) for *_, src in op[6]]
+        write_done[id(op)] = {k for k in ks if any(window_before(k, ks) & read_done.get(b, set()) for b in srcs)}
+    lean, deferred = [], []
+    for k, (seq, steps) in enumerate(phases):
+        keep, later = [], []
+        for is_read, op in seq:
+            if is_read:
+                if k in read_done[id(op[5])]:
+                    keep.append((True, op))
+                elif id(op[5]) in recorded_bufs:
+                    later.append(op)
+            elif k in write_done[id(op)]:
+                keep.append((False, op))
+        lean.append((keep, steps))
+        deferred.append(later)
+    return tuple(lean), tuple(deferred)
 
 
 class _deferred_sigint:
@@ -508,7 +579,8 @@ class Master:
         phases = tuple(([op for op in seq if k % mult[op[1][0].name] == 0],
                         [(u, fn, comp, mult[u.name]) for u, fn, comp in step_ops if k % mult[u.name] == 0])
                        for k in range(period))
-        return CallPlan(seq, step_ops, rec_plan, order, phases)
+        lean, deferred = lean_phases(phases, {id(rd.buf) for rd, _, _ in rec_plan})
+        return CallPlan(seq, step_ops, rec_plan, order, phases, lean, deferred)
 
     def _apply_start_values(self, u: _Unit, values: dict):
         for name, val in values.items():
@@ -530,6 +602,8 @@ class Master:
     # ------------------------------------------------------------------------------------------
     #: "compiled" or "python": which step loop the last run used (see cosim/_executor.py)
     executor = "python"
+    #: the Python loop runs the lean schedule (lean_phases: the same numbers, fewer calls); False: the full one
+    lean = True
 
     def _compiled_loop(self, seq, step_ops, rec, t0, h, n_steps, decimation, data):
         """The compiled executor for this plan, or None (no C compiler, SUBCONTACT_PYTHON_LOOP set)."""
@@ -552,6 +626,11 @@ class Master:
         if n_phases == 1 and all(m == 1 for *_, m in step_ops):   # the compiled loop is single-rate
             compiled = self._compiled_loop(seq, [op[:3] for op in step_ops], rec_plan, t0, h, n_steps,
                                            decimation, data)
+        deferred = ((),) * n_phases
+        if compiled is None and self.lean and plan.lean and len(plan.lean) == n_phases:
+            phases, deferred = plan.lean, plan.deferred        # the same numbers with fewer calls
+            seq, step_ops = phases[0]
+        later = deferred[0]
 
         bar = None
         if progress:
@@ -579,6 +658,7 @@ class Master:
                 t = t0 + k * h
                 if n_phases > 1:
                     seq, step_ops = phases[k % n_phases]
+                    later = deferred[k % n_phases]
                 for is_read, op in seq:
                     if is_read:
                         u, fn, comp, vr, n, buf = op
@@ -593,6 +673,10 @@ class Master:
                         if st > 1:
                             raise _status_error(u, "fmi2SetReal", st, t)
                 if k % decimation == 0 or k == n_steps:
+                    for u, fn, comp, vr, n, buf in later:     # reads only the record needs
+                        st = fn(comp, vr, n, buf)
+                        if st > 1:
+                            raise _status_error(u, "fmi2GetReal", st, t)
                     r = data[row]
                     r[0] = t
                     for view, dst, src in rec_plan:

@@ -8,6 +8,8 @@ the next ones.
 
 from __future__ import annotations
 
+import operator
+
 from ..core.sensors import SensorError, SensorGroup, Sensors, SensorState
 from .slave import FmuInputError, FmuParameterError, SubcontactSlave
 from .specs import SENSOR_GROUPS, _measured
@@ -36,6 +38,7 @@ class SensorsSlave(SubcontactSlave):
         idx = self._index
         chans = [c for _g, cs, *_ in SENSOR_GROUPS for c in cs]
         self._iin = [idx[c] for c in chans]
+        self._get_x = operator.itemgetter(*self._iin)      # vals -> the inputs (one C call)
         self._iout = self.slots([idx[_measured(c)] for c in chans])
         if not hasattr(self, "state"):
             self.state = self.sensors.initial_state()
@@ -46,8 +49,7 @@ class SensorsSlave(SubcontactSlave):
         return super().exit_initialization_mode()
 
     def _x(self):
-        v = self._vals
-        return tuple(v[i] for i in self._iin)
+        return self._get_x(self._vals)
 
     def _compute(self):
         self.write(self._iout, self.sensors.measure(self.state, self._x()))

@@ -218,7 +218,18 @@ def _timing() -> list[Var]:
             Var("expected_algorithm", "parameter", "1", ALGORITHM_CODES["jacobi"],
                 "Importer's master algorithm for the stability-bound check: 0 Gauss-Seidel (output used in the "
                 "same step), 1 Jacobi (one step of delay: libcosim, ecos, most tools)", type="Integer",
-                min=0, max=1)]
+                min=0, max=1),
+            # the generalised bound (docs/force_loop_bound.md, "Generalised"): the rest of the loop, which the
+            # controller cannot see; all at their defaults, the closed-form bound on expected_step applies
+            Var("expected_plant_step", "parameter", "s", 0.0,
+                "Base (plant) step of the importer's loop when the controller runs slower, at expected_step = "
+                "n_c x this (0: the controller runs at the base step)", min=0.0),
+            Var("expected_thruster_lag", "parameter", "s", 0.0,
+                "Time constant of the thrusters between this controller and the plant (0: none)", min=0.0),
+            Var("expected_sensor_period", "parameter", "s", 0.0,
+                "Sample period of the contact-force sensor feeding lambda (0: every base step)", min=0.0),
+            Var("expected_sensor_delay", "parameter", "1", 0,
+                "Delay of the contact-force sensor in samples", type="Integer", min=0)]
 
 
 def sliding_pd_variables(vehicle, wall, gains) -> list[Var]:
@@ -337,9 +348,29 @@ SENSOR_GROUPS = (
     ("force", ("lambda",), ("N",), 0.01, "force/torque sensor 100 Hz (Stonefish docs)"),
 )
 #: default noise standard deviation and quantum per channel where a source gives one (else 0)
+#: (sources: ../shared/reference/actuators-contact-sensors.md, uuv_simulator, gz-sim; sensors_fmu/README.md;
+#: "~" marks an assumption that no published source gives)
+_POS_XY = (0.01, "~ assumption (no published default: uuv_simulator's pose sensor is ground truth, noise_sigma 0): "
+                 "a 1 cm fix near the wall")
+_ATT = (0.01, "uuv_simulator default IMU (ADIS16448), orientation_noise 0.01 rad (imu_snippets.xacro)")
+_DVL = (0.002, "gz-sim DVL example (examples/worlds/dvl_world.sdf), bottom-tracking noise stddev 0.002 m/s")
+_GYRO = (0.0024, "uuv_simulator default IMU (ADIS16448), gyroscope_noise_density 3.394e-4 rad/s/sqrt(Hz) "
+                 "x sqrt(50 Hz) at the 50 Hz rate")
 SENSOR_DEFAULTS = {
     "lambda": {"noise_std": (0.5, "Stonefish docs F/T example: sigma 0.5 N")},
-    "q.z": {"quantum": (0.002, "MS5837-30BA (Bar30) 0.2 mbar resolution, about 2 mm of water")},
+    "q.x": {"noise_std": _POS_XY},
+    "q.y": {"noise_std": _POS_XY},
+    "q.z": {"quantum": (0.002, "MS5837-30BA (Bar30) 0.2 mbar resolution, about 2 mm of water"),
+            "noise_std": (0.002, "MS5837-30BA (Bar30): 0.2 mbar RMS resolution, about 2 mm of water")},
+    "q.phi": {"noise_std": _ATT},
+    "q.theta": {"noise_std": _ATT},
+    "q.psi": {"noise_std": _ATT},
+    "v.u": {"noise_std": _DVL},
+    "v.v": {"noise_std": _DVL},
+    "v.w": {"noise_std": _DVL},
+    "v.p": {"noise_std": _GYRO},
+    "v.q": {"noise_std": _GYRO},
+    "v.r": {"noise_std": _GYRO},
 }
 
 

@@ -55,6 +55,7 @@ class ThrustersSlave(SubcontactSlave):
                                   + [idx["saturated_fraction"]])
         self._steady = self.value("steady_start") == 1
         self._cache = None
+        self._diag_of = None    # the allocation whose diagnostics the value list holds
         if not hasattr(self, "f"):
             self.f = (0.0,) * n
             self._stepped = False
@@ -71,8 +72,11 @@ class ThrustersSlave(SubcontactSlave):
         return self._cache[1]
 
     def _write(self, a):
-        self.write(self._i_state, wrench(self._B, self.f) + self.f)
-        self.write(self._i_diag, a.f + a.residual + (a.saturated_fraction,))
+        f = self.f
+        self.write(self._i_state, wrench(self._B, f) + f)
+        if a is not self._diag_of:      # the diagnostics change only with the allocation (u)
+            self.write(self._i_diag, a.f + a.residual + (a.saturated_fraction,))
+            self._diag_of = a
 
     def _compute(self):
         a = self._allocation(self._get_u(self._vals))
@@ -106,3 +110,4 @@ class ThrustersSlave(SubcontactSlave):
             self._stepped = state["stepped"]
             self.alloc._last = None if state["lsq_last"] is None else np.array(state["lsq_last"])
             self._cache = None
+            self._diag_of = None
