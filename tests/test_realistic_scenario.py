@@ -95,8 +95,8 @@ def test_paper_gains_are_refused_without_allow_unstable_step(tmp_path):
         load_scenario(p)
 
 
-@pytest.mark.parametrize("ctrl_step", [1e-3, 1e-2])
-def test_lean_schedule_gives_the_full_schedules_numbers_bit_for_bit(fmus, ctrl_step):
+@pytest.mark.parametrize("ctrl_step,algorithm", [(1e-3, "gauss-seidel"), (1e-2, "gauss-seidel"), (1e-3, "jacobi")])
+def test_lean_schedule_gives_the_full_schedules_numbers_bit_for_bit(fmus, ctrl_step, algorithm):
     """The Python loop's lean schedule (master.lean_phases: reads nobody takes and writes of unchanged values
     skipped) records exactly what the full schedule records, for every run of the realistic scenario, with
     every output of every component recorded (decimation 20 and 7: recorded steps off the 1 ms grid too)."""
@@ -104,7 +104,8 @@ def test_lean_schedule_gives_the_full_schedules_numbers_bit_for_bit(fmus, ctrl_s
     from subcontact.runner import run_system
     from subcontact.scenario import load_scenario
     s = load_scenario(ROOT / "scenarios" / "realistic_setpoint.toml",
-                      overrides=[f"system.components.0.step={ctrl_step}", f"system.components.1.step={ctrl_step}"])
+                      overrides=[f"system.components.0.step={ctrl_step}", f"system.components.1.step={ctrl_step}",
+                                 f'experiment.algorithm="{algorithm}"'])
     plans = []
     full_plan = Master._plan
 
@@ -117,7 +118,7 @@ def test_lean_schedule_gives_the_full_schedules_numbers_bit_for_bit(fmus, ctrl_s
         for dec in (20, 7):
             out = {}
             for lean in (True, False):
-                m = Master(rs.instances, rs.connections, rs.record, warn=lambda _m: None,
+                m = Master(rs.instances, rs.connections, rs.record, algorithm=s.algorithm, warn=lambda _m: None,
                            allow_unconnected=rs.allow_unconnected)
                 m.lean = lean
                 m._plan = keep_plan.__get__(m)

@@ -174,8 +174,9 @@ class CallPlan(NamedTuple):
     #: multiple) of the components due then; P = lcm of the step multiples (1 for a single-rate system)
     phases: tuple = ()
     #: the same phases without the calls that cannot change what the run computes or records (see
-    #: :func:`lean_phases`), and per phase the reads skipped there that feed the record (done only at a
-    #: recorded step, just before the row is taken); the Python loop runs these
+    #: :func:`lean_phases`), and per phase the reads skipped there that feed the record, as (early, late):
+    #: done only at a recorded step, before the phase's calls (a read that precedes every write of the step)
+    #: or after them, just before the row is taken; the Python loop runs these
     lean: tuple = ()
     deferred: tuple = ()
 
@@ -188,21 +189,22 @@ def lean_phases(phases, recorded_bufs):
 
     * A read at phase k is needed iff a write that takes its buffer is due in the phases k, k+1, ... before
       the read is due again (cyclically): otherwise its values are overwritten unused. Skipped reads whose
-      buffer is recorded are returned per phase, to be done at a recorded step only (a unit's outputs do
-      not change between its place in the step and the row: its inputs were set before).
+      buffer is recorded are returned per phase, to be done at a recorded step only: those that precede
+      every write of the step (pre reads, Jacobi's reads, units without inputs) before the step's calls,
+      the others after them (a unit's outputs do not change between its place in the step and the row:
+      its inputs were set before, and no later call of the step sets them).
     * A write at phase k is needed iff one of its source reads was done in the phases after the write's
       previous due phase, up to k (cyclically): otherwise it would set the values the inputs already hold
       (an FMU's input keeps its value until set again, FMI 2.0 sec. 4.2.2).
 
     Phase 0 keeps every write and every read a write takes (every component is due at phase 0), so the
-    first period equals the full schedule. Returns (lean phases, deferred reads per phase)."""
+    first period equals the full schedule. Returns (lean phases, (early, late) deferred reads per phase)."""
     P = len(phases)
     if P <= 1:
         seq, steps = phases[0] if phases else ((), ())
         keep = {id(src) for is_read, op in seq if not is_read for *_, src in op[6]}
         lean = [(r, op) for r, op in seq if not r or id(op[5]) in keep]
-        deferred = [op for r, op in seq if r and id(op[5]) not in keep and id(op[5]) in recorded_bufs]
-        return ((lean, steps),), (deferred,)
+        return ((lean, steps),), (_split_deferred(seq, lambda op: id(op[5]) not in keep, recorded_bufs),)
 
     reads, writes = {}, {}
     for k, (seq, _) in enumerate(phases):
@@ -232,18 +234,23 @@ def lean_phases(phases, recorded_bufs):
         write_done[id(op)] = {k for k in ks if any(window_before(k, ks) & read_done.get(b, set()) for b in srcs)}
     lean, deferred = [], []
     for k, (seq, steps) in enumerate(phases):
-        keep, later = [], []
-        for is_read, op in seq:
-            if is_read:
-                if k in read_done[id(op[5])]:
-                    keep.append((True, op))
-                elif id(op[5]) in recorded_bufs:
-                    later.append(op)
-            elif k in write_done[id(op)]:
-                keep.append((False, op))
+        keep = [(is_read, op) for is_read, op in seq
+                if (k in read_done[id(op[5])] if is_read else k in write_done[id(op)])]
         lean.append((keep, steps))
-        deferred.append(later)
+        deferred.append(_split_deferred(seq, lambda op, k=k: k not in read_done[id(op[5])], recorded_bufs))
     return tuple(lean), tuple(deferred)
+
+
+def _split_deferred(seq, skipped, recorded_bufs):
+    """(early, late): the skipped reads of ``seq`` whose buffer is recorded, split at the first write."""
+    early, late = [], []
+    wrote = False
+    for is_read, op in seq:
+        if not is_read:
+            wrote = True
+        elif skipped(op) and id(op[5]) in recorded_bufs:
+            (late if wrote else early).append(op)
+    return early, late
 
 
 class _deferred_sigint:
@@ -626,11 +633,11 @@ class Master:
         if n_phases == 1 and all(m == 1 for *_, m in step_ops):   # the compiled loop is single-rate
             compiled = self._compiled_loop(seq, [op[:3] for op in step_ops], rec_plan, t0, h, n_steps,
                                            decimation, data)
-        deferred = ((),) * n_phases
+        deferred = (((), ()),) * n_phases
         if compiled is None and self.lean and plan.lean and len(plan.lean) == n_phases:
             phases, deferred = plan.lean, plan.deferred        # the same numbers with fewer calls
             seq, step_ops = phases[0]
-        later = deferred[0]
+        early, late = deferred[0]
 
         bar = None
         if progress:
@@ -658,7 +665,12 @@ class Master:
                 t = t0 + k * h
                 if n_phases > 1:
                     seq, step_ops = phases[k % n_phases]
-                    later = deferred[k % n_phases]
+                    early, late = deferred[k % n_phases]
+                recorded = k % decimation == 0 or k == n_steps
+                for u, fn, comp, vr, n, buf in early if recorded else ():   # reads only the record needs
+                    st = fn(comp, vr, n, buf)
+                    if st > 1:
+                        raise _status_error(u, "fmi2GetReal", st, t)
                 for is_read, op in seq:
                     if is_read:
                         u, fn, comp, vr, n, buf = op
@@ -672,8 +684,8 @@ class Master:
                         st = fn(comp, vr, n, buf)
                         if st > 1:
                             raise _status_error(u, "fmi2SetReal", st, t)
-                if k % decimation == 0 or k == n_steps:
-                    for u, fn, comp, vr, n, buf in later:     # reads only the record needs
+                if recorded:
+                    for u, fn, comp, vr, n, buf in late:      # reads only the record needs
                         st = fn(comp, vr, n, buf)
                         if st > 1:
                             raise _status_error(u, "fmi2GetReal", st, t)
