@@ -439,3 +439,126 @@ def test_sigterm_keeps_the_finished_rows_and_resume_completes(tmp_path, fmus, wo
     r = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
     assert f"ran {6 - n} now, {n} already in the table" in r.stdout, r.stdout
+
+
+# ------------------------------------------------------------------------------------------------
+# a sweep run is a `subcontact run` of the same resolved scenario (any [system]), on a shared time grid
+
+REALISTIC = (REPO / "scenarios" / "realistic_setpoint.toml").as_posix()
+REAL_SWEEP = f"""
+[sweep]
+name = "real"
+scenario = "{REALISTIC}"
+set = ["experiment.stop=0.1", "outputs.transient=0.05"]
+runs = ["sliding_pd_retuned", "pd_retuned"]
+[grid]
+"runs.1.gains.k_d" = [5.0, 7.5]
+[outputs]
+timeseries = true
+"""
+
+
+@pytest.fixture(scope="module")
+def realistic_sweep(tmp_path_factory, fmus):
+    d = tmp_path_factory.mktemp("real")
+    p = d / "real.toml"
+    p.write_text(REAL_SWEEP)
+    rep = sw.run_sweep(sw.load_sweep(p), d / "o", workers=1, fmu_dir=fmus, progress=False)
+    return d / "o", rep
+
+
+def test_system_sweep_rows_equal_the_summaries_of_subcontact_run(realistic_sweep, fmus):
+    """Five FMUs, multi-rate (controller and reference at 1 kHz, plant at 50 us), thrusters and sensors:
+    each row (the worker's instances reused with fmi2Reset from the second run on) holds exactly the
+    numbers of a single subcontact.run of the same scenario, which instantiates its FMUs afresh."""
+    import subcontact
+    out, rep = realistic_sweep
+    assert rep["status"] == {"completed": 4}
+    df = pd.read_parquet(out / "table.parquet")
+    for k_d in (5.0, 7.5):
+        res = subcontact.run(REALISTIC, overrides={"experiment.stop": 0.1, "outputs.transient": 0.05,
+                                                   "runs.1.gains.k_d": k_d}, fmu_dir=fmus)
+        for run in ("sliding_pd_retuned", "pd_retuned"):
+            [row] = df[(df["runs.1.gains.k_d"] == k_d) & (df.run == run)].to_dict("records")
+            s = res[run].summary
+            assert s["status"] == "completed"
+            assert row["lambda_max_error"] == s["max_abs_lambda_error_after_transient"]
+            assert row["lambda_final_error"] == s["final_error"]["lambda"]
+            for n in ("x", "z", "theta"):
+                assert row[f"{n}_final_error"] == s["final_error"][f"q.{n}"]
+            assert row["settling_z"] == (s["settling_time_2pct"]["q.z"] if s["settling_time_2pct"]["q.z"] is not None
+                                         else math.inf)
+            assert row["steps"] == s["performance"]["steps"] == 2000
+            # after-transient RMS of the force error and the saturation share, from the run's CSV
+            data = res[run].data
+            t = data.index.to_numpy()
+            el = (data["lambda"] - data["lambda_d"]).to_numpy()[t >= 0.05]
+            assert row["lambda_rms_error"] == pytest.approx(np.sqrt(np.mean(el ** 2)), rel=1e-12)
+            sat = data["thrusters.saturated_fraction"].to_numpy()
+            assert row["saturation_fraction"] == pytest.approx(np.mean(sat[:-1] > 0), abs=1e-12)  # uniform samples
+            assert row["saturated_thrusters_max"] == sat.max()
+            for i in range(8):
+                assert row[f"thrust_max.{i}"] == np.abs(data[f"thrusters.f_cmd.{i}"]).max()
+    # the two k_d values change the retuned sliding PD and not the PD (whose rows hash differently only)
+    sp = df[df.run == "sliding_pd_retuned"]["lambda_rms_error"].to_numpy()
+    pdr = df[df.run == "pd_retuned"]["lambda_rms_error"].to_numpy()
+    assert sp[0] != sp[1] and pdr[0] == pdr[1]
+    # no h_max of the paper loop for this system: the generalised loop's spectral radius instead (< 1)
+    assert df[df.run == "sliding_pd_retuned"]["h_bound"].isna().all()
+    assert (df[df.run == "sliding_pd_retuned"]["force_loop_rho"] < 1).all()
+
+
+def test_saturation_columns_are_nan_without_thrusters(local_two_workers):
+    _, out, _ = local_two_workers
+    df = pd.read_parquet(out / "table.parquet")
+    assert df["saturation_fraction"].isna().all() and not any(c.startswith("thrust_max.") for c in df.columns)
+
+
+def test_time_share_holds_each_sample_until_the_next():
+    t = np.array([0.0, 0.1, 0.3, 0.6, 1.0])
+    flag = np.array([True, False, True, False, True])     # the last sample's value covers no time
+    assert sw._time_share(t, flag) == pytest.approx((0.1 + 0.3) / 1.0)
+
+
+def test_time_series_of_different_steps_share_one_grid(tmp_path, fmus):
+    """Steps 5e-5, 1e-4 and 4e-5, every step recorded: every series is on t_j = j x 1e-4 (the coarsest
+    recording interval); samples that fall on the grid are taken as they are (every other one of the
+    5e-5 run), the 4e-5 run's grid points between its samples are linear interpolation."""
+    p = _write(tmp_path, _head(extra_set=("experiment.decimation=1",)) + """
+    [grid]
+    "experiment.step" = [5e-5, 1e-4, 4e-5]
+    [outputs]
+    timeseries = true
+    """)
+    out = tmp_path / "o"
+    sw.run_sweep(sw.load_sweep(p), out, workers=1, fmu_dir=fmus, progress=False)
+    df = pd.read_parquet(out / "table.parquet")
+    import json
+    assert json.loads((out / "sweep.json").read_text())["timeseries_interval"] == 1e-4
+    series = {r["experiment.step"]: pd.read_parquet(out / "timeseries" / f"{r['hash']}.parquet")
+              for r in df.to_dict("records")}
+    grid = np.arange(201) * 1e-4
+    for h, ts in series.items():
+        assert np.array_equal(ts["time"].to_numpy(), grid), h
+    # the 5e-5 run's every other sample is on the grid: taken exactly from a full-rate run of the scenario
+    from subcontact.cosim.master import Master
+    from subcontact.runner import closed_loop
+    from subcontact.scenario import load_scenario
+    sc = load_scenario(SETPOINT, overrides=["experiment.stop=0.02", "experiment.decimation=1", "experiment.step=5e-5"])
+    inst, con, rec = closed_loop(sc, sc.runs[0], fmus)
+    full = Master(inst, con, rec).run(sc.start, sc.stop, sc.step)
+    assert np.array_equal(series[5e-5]["lambda"].to_numpy(), full["lambda"][::2])
+    # 4e-5: every other grid point (2e-4 j) is its sample 5 j, the others are halfway between two samples
+    sc4 = load_scenario(SETPOINT, overrides=["experiment.stop=0.02", "experiment.decimation=1", "experiment.step=4e-5"])
+    inst, con, rec = closed_loop(sc4, sc4.runs[0], fmus)
+    full4 = Master(inst, con, rec).run(sc4.start, sc4.stop, sc4.step)
+    lam4 = np.interp(grid, full4["time"], full4["lambda"])
+    np.testing.assert_allclose(series[4e-5]["lambda"].to_numpy(), lam4, rtol=1e-12, atol=1e-9)
+
+
+def test_resample_interpolates_between_samples():
+    t = np.array([0.0, 0.3, 0.6, 0.9])
+    data = np.column_stack([t, 2.0 * t + 1.0])
+    out = sw.resample(["time", "y"], data, 0.0, 0.2, 0.9)
+    np.testing.assert_allclose(out[:, 0], [0.0, 0.2, 0.4, 0.6, 0.8])
+    np.testing.assert_allclose(out[:, 1], 2.0 * out[:, 0] + 1.0, rtol=1e-15)

@@ -32,7 +32,7 @@ from .results import ResultsDirError, ResultsTarget, save_figure_atomic, write_c
 from .scenario import Scenario, step_multiple
 
 __all__ = ["run_scenario", "ensure_fmus", "check_fmu", "FMUError", "closed_loop", "run_system", "RunSystem",
-           "role_parameters", "write_csv_atomic", "write_json_atomic", "save_figure_atomic", "column_units",
+           "role_parameters", "simulate_run", "prepare_run", "RunOutcome", "write_csv_atomic", "write_json_atomic", "save_figure_atomic", "column_units",
            "summarize", "ResultsDirError", "run_failures"]
 
 
@@ -422,46 +422,86 @@ def run_scenario(scen: Scenario, out_dir: Path, fmu_dir: Path | None = None, qui
     return summaries
 
 
+@dataclass(frozen=True)
+class RunOutcome:
+    """One run co-simulated by :func:`simulate_run`: its samples (``result``), ``status``
+    (``completed``, ``diverged at t = ... s: <reason>`` or ``unstable: <reason>``), ``summary``
+    (summary.json's entry, with status, samples and performance), the divergence time (None if it did
+    not diverge) and the system it ran."""
+
+    result: object                  # cosim.master.CosimResult
+    status: str
+    summary: dict
+    diverged_at: float | None
+    system: RunSystem
+
+
+def prepare_run(scen: Scenario, run, fmu_dir: Path, warn=None, pool=None):
+    """(RunSystem, Master) of one run, its system checked (InvalidSystem names the scenario and run)."""
+    rs = run_system(scen, run, fmu_dir)
+    m = Master(rs.instances, rs.connections, rs.record, algorithm=scen.algorithm, warn=warn,
+               allow_unconnected=rs.allow_unconnected, pool=pool)
+    try:
+        m.check()
+    except InvalidSystem as exc:
+        raise InvalidSystem(exc.problems, where=f"{scen.path}: run '{run.name}'") from None
+    return rs, m
+
+
+def simulate_run(scen: Scenario, run, fmu_dir: Path, *, stop: float | None = None, warn=None, pool=None,
+                 keep_diverged: bool | None = None, progress: bool = False, prepared=None,
+                 quiet: bool = True) -> RunOutcome:
+    """Co-simulate one run of a scenario through its system (any ``[system]``: the paper loop, thrusters
+    and sensors, multi-rate components) and summarize it: the one path of ``subcontact run``,
+    :func:`subcontact.run` and every run of ``subcontact sweep``.
+
+    ``pool``: a :class:`~subcontact.cosim.master.InstancePool` (a sweep worker's: instances reused with
+    fmi2Reset). ``keep_diverged`` (default: the scenario's ``allow_unstable_step``): a divergence keeps
+    the samples before it and gives status ``diverged at ...``; otherwise MasterError propagates.
+    ``prepared``: (RunSystem, Master) from :func:`prepare_run`."""
+    t_stop = scen.stop if stop is None else stop
+    transient = min(scen.transient, 0.5 * (t_stop - scen.start))
+    rs, master = prepared if prepared is not None else prepare_run(scen, run, fmu_dir, warn=warn, pool=pool)
+    keep = scen.allow_unstable_step if keep_diverged is None else keep_diverged
+    status, t_div = "completed", None
+    try:
+        res = master.run(scen.start, t_stop, scen.step, decimation=scen.decimation, progress=progress,
+                         progress_desc=f"{scen.name}/{run.name}")
+    except MasterError as exc:
+        part = exc.partial
+        if not (keep and part is not None):
+            raise
+        res = part
+        t_div = float(exc.time) if exc.time is not None else math.nan
+        status = f"diverged at t = {exc.time:.9g} s: {exc}"
+        if not quiet:
+            print(f"{scen.name}/{run.name}: {status}; keeping the {len(part.data)} samples before it",
+                  file=sys.stderr)
+    summary = summarize(res.columns, res.data, transient)
+    if status == "completed":
+        status = assess(scen, run, summary, res.columns, res.data) or status
+    summary["status"] = status
+    summary["samples"] = int(len(res.data))
+    summary["performance"] = {
+        "steps": res.steps, "wall_time_s": res.wall_time,
+        "us_per_step": 1e6 * res.wall_time / res.steps if res.steps else None,
+        "real_time_factor": (res.steps * scen.step) / res.wall_time if res.wall_time else None}
+    return RunOutcome(res, status, summary, t_div, rs)
+
+
 def _run_all(scen, stage, out_dir, fmu_dir, quiet, t_stop, transient, warn) -> dict:
     summaries, files, fmus_used, units = {}, {}, {}, {}
-    masters = {}
-    for run in scen.runs:      # every run's system is checked before the first one starts
-        rs = run_system(scen, run, fmu_dir)
-        m = Master(rs.instances, rs.connections, rs.record, algorithm=scen.algorithm, warn=warn,
-                   allow_unconnected=rs.allow_unconnected)
-        try:
-            m.check()
-        except InvalidSystem as exc:
-            raise InvalidSystem(exc.problems, where=f"{scen.path}: run '{run.name}'") from None
-        masters[run.name] = (rs, m)
+    prepared = {run.name: prepare_run(scen, run, fmu_dir, warn=warn)   # every run's system is checked
+                for run in scen.runs}                                 # before the first one starts
     for run in scen.runs:
-        rs, master = masters[run.name]
+        rs = prepared[run.name][0]
         instances, record = rs.instances, rs.record
         est = (t_stop - scen.start) / scen.step * 1.5e-4
-        status = "completed"
-        try:
-            res = master.run(scen.start, t_stop, scen.step, decimation=scen.decimation,
-                             progress=(not quiet and est > 2.0), progress_desc=f"{scen.name}/{run.name}")
-        except MasterError as exc:
-            part = exc.partial
-            if not (scen.allow_unstable_step and part is not None):
-                raise
-            res = part
-            status = f"diverged at t = {exc.time:.9g} s: {exc}"
-            if not quiet:
-                print(f"{scen.name}/{run.name}: {status}; keeping the {len(part.data)} samples before it",
-                      file=sys.stderr)
+        out = simulate_run(scen, run, fmu_dir, stop=t_stop, prepared=prepared[run.name],
+                           progress=(not quiet and est > 2.0), quiet=quiet)
+        res = out.result
         write_csv_atomic(stage / f"{run.name}.csv", res.columns, res.data)
-        summary = summarize(res.columns, res.data, transient)
-        if status == "completed":
-            status = assess(scen, run, summary, res.columns, res.data) or status
-        summary["status"] = status
-        summary["samples"] = int(len(res.data))
-        summary["performance"] = {
-            "steps": res.steps, "wall_time_s": res.wall_time,
-            "us_per_step": 1e6 * res.wall_time / res.steps if res.steps else None,
-            "real_time_factor": (res.steps * scen.step) / res.wall_time if res.wall_time else None}
-        summaries[run.name] = summary
+        summaries[run.name] = out.summary
         files[run.name] = str(Path(out_dir) / f"{run.name}.csv")
         fmus_used[run.name] = {i.name: {"file": str(i.fmu), "sha256": _sha256(i.fmu),
                                         "user_fmu": i.name in rs.user_fmus,

@@ -42,7 +42,8 @@ METRICS = ("lambda_rms_error", "lambda_max_error", "lambda_final_error", "lambda
            "x_rms_error", "x_max_error", "x_final_error", "z_rms_error", "z_max_error", "z_final_error",
            "theta_rms_error", "theta_max_error", "theta_final_error",
            "settling_lambda", "settling_z", "settling_theta", "posture_ok",
-           "diverged_at", "step", "h_bound", "steps", "sim_time_s", "task_time_s")
+           "saturation_fraction", "saturation_fraction_after_transient", "saturated_thrusters_max",
+           "diverged_at", "step", "h_bound", "force_loop_rho", "steps", "sim_time_s", "task_time_s")
 TABLE = "table"          # <out>/table.parquet, <out>/table.csv
 _STATE = "sweep.json"
 
@@ -108,6 +109,7 @@ class Sweep:
     timeseries: bool
     force_tolerance: float                # relative, for the lambda_ok criterion
     plots: tuple[Plot, ...] = ()
+    timeseries_interval: float | None = None   # the shared time grid's spacing (None: the coarsest run's)
     base: Scenario | None = field(default=None, compare=False)
     base_values: dict = field(default_factory=dict, compare=False)
 
@@ -318,10 +320,16 @@ def load_sweep(path, overrides=()) -> Sweep:
                                                   f"has none for {key!r}; give dist = \"uniform\" with low, high")
             base_values[key] = b
 
-    ot = rd.table(data, "outputs", {"timeseries", "force_tolerance"})
+    ot = rd.table(data, "outputs", {"timeseries", "force_tolerance", "timeseries_interval"})
     ts = ot.get("timeseries", False)
     if not isinstance(ts, bool):
         raise rd.err("outputs.timeseries", f"must be true or false, got {ts!r}")
+    ts_dt = float(rd.num(ot, "timeseries_interval", "outputs", positive=True)) if "timeseries_interval" in ot else None
+    if ts_dt is not None and not ts:
+        raise rd.err("outputs.timeseries_interval", "given without timeseries = true")
+    if ts_dt is not None and not ts_dt < base.stop - base.start:
+        raise rd.err("outputs.timeseries_interval", f"must be shorter than the run ({base.stop - base.start} s), "
+                                                    f"got {ts_dt}")
     tol = float(rd.num(ot, "force_tolerance", "outputs", default=0.01, positive=True))
 
     plots = []
@@ -345,7 +353,7 @@ def load_sweep(path, overrides=()) -> Sweep:
     sweep = Sweep(path=path, name=name, description=desc, scenario=scen_path, fixed=tuple(fixed),
                   grid=tuple(grid), montecarlo=tuple(mc), samples=int(samples), seed=int(seed),
                   runs=tuple(runs), pin_controller_model=(cm == "nominal"), timeseries=ts,
-                  force_tolerance=tol, plots=tuple(plots), base=base, base_values=base_values)
+                  force_tolerance=tol, plots=tuple(plots), timeseries_interval=ts_dt, base=base, base_values=base_values)
     # each varied key once, at a representative value: unknown keys and wrong types are schema errors
     probe = {k: v[0] for k, v in grid}
     rng = np.random.default_rng(seed)
@@ -368,7 +376,7 @@ def load_sweep(path, overrides=()) -> Sweep:
         if p.kind == "heatmap" and p.y not in known:
             raise rd.err(f"plots[{i}].y", f"must be one of the varied keys ({', '.join(sorted(known))}), got {p.y!r}")
         what = {"heatmap": "z", "line": "y"}.get(p.kind, "metric")
-        if p.column not in METRICS and p.column not in known:
+        if p.column not in METRICS and p.column not in known and not p.column.startswith("thrust_max."):
             raise rd.err(f"plots[{i}].{what}", f"must be a metric ({', '.join(METRICS)}) or a varied key, "
                                                f"got {p.column!r}")
     return sweep
@@ -434,17 +442,24 @@ def _jsonable(o):
 # ------------------------------------------------------------------------------------------------
 # metrics of one run (definitions: docs/metrics.md)
 
-def metrics(columns, data, transient: float, tol: float = 0.01) -> dict:
-    """The row metrics of one run's samples (``columns`` with ``time`` first)."""
+def metrics(columns, data, transient: float, tol: float = 0.01, summary: dict | None = None) -> dict:
+    """The row metrics of one run's samples (``columns`` with ``time`` first). ``summary``: the run's
+    :func:`subcontact.runner.summarize` result when the caller has it (the numbers ``subcontact run``
+    writes to summary.json; computed here otherwise)."""
     from .runner import summarize
     m = {}
     if data is None or len(data) < 2:
         return m
-    with np.errstate(over="ignore", invalid="ignore"):   # the samples of a diverging run may be huge
-        s = summarize(list(columns), data, transient)
     col = {c: data[:, i] for i, c in enumerate(columns)}
     t = col["time"]
     after = t >= t[0] + transient
+    m.update(saturation_metrics(col, after))
+    if summary is None:
+        with np.errstate(over="ignore", invalid="ignore"):   # the samples of a diverging run may be huge
+            summary = summarize(list(columns), data, transient)
+    s = summary
+    if "note" in s:          # a system without the plant and reference roles: no tracking metrics
+        return m
     el = col["lambda"] - col["lambda_d"]
     lam_scale = float(np.max(np.abs(col["lambda_d"])))
     with np.errstate(over="ignore", invalid="ignore"):
@@ -471,6 +486,41 @@ def metrics(columns, data, transient: float, tol: float = 0.01) -> dict:
         ok = ok and abs(e[-1]) <= band
     ok = ok and (m["x_max_error"] <= 1e-3 if after.any() else False)
     m["posture_ok"] = bool(ok)
+    return m
+
+
+def _time_share(t: np.ndarray, flag: np.ndarray) -> float:
+    """Share of [t_0, t_end] during which ``flag`` holds, each sample's value held until the next one
+    (the master's samples are the FMUs' outputs at t_k, held over the interval that follows)."""
+    if len(t) < 2 or not t[-1] > t[0]:
+        return math.nan
+    dt = np.diff(t)
+    return float(np.sum(dt[flag[:-1]]) / (t[-1] - t[0]))
+
+
+def saturation_metrics(col: dict, after: np.ndarray) -> dict:
+    """Saturation of the thrusters (docs/metrics.md) when the system has a Thrusters component (its
+    recorded outputs ``<name>.saturated_fraction`` and ``<name>.f_cmd.<i>``): NaN columns otherwise.
+
+    ``saturation_fraction``: share of the run's time with at least one thruster at a limit (the FMU's
+    ``saturated_fraction`` > 0), ``saturation_fraction_after_transient`` the same after the transient,
+    ``saturated_thrusters_max``: the largest share of the thrusters at a limit at once, and one
+    ``thrust_max.<i>`` per thruster: max |f_cmd.i| [N] over the run."""
+    sat = [c for c in col if c.endswith(".saturated_fraction")]
+    nan = math.nan
+    if not sat:
+        return {"saturation_fraction": nan, "saturation_fraction_after_transient": nan,
+                "saturated_thrusters_max": nan}
+    t = col["time"]
+    frac = np.max(np.vstack([col[c] for c in sat]), axis=0)      # several Thrusters components: any of them
+    flag = frac > 0
+    m = {"saturation_fraction": _time_share(t, flag),
+         "saturation_fraction_after_transient": _time_share(t[after], flag[after]) if after.sum() > 1 else nan,
+         "saturated_thrusters_max": float(np.max(frac))}
+    prefix = sat[0][: -len("saturated_fraction")]
+    for c in col:
+        if c.startswith(prefix + "f_cmd."):
+            m[f"thrust_max.{c[len(prefix) + len('f_cmd.'):]}"] = float(np.max(np.abs(col[c])))
     return m
 
 
@@ -513,24 +563,50 @@ def worker_pool():
 
 
 def _simulate(scen: Scenario, run_name: str, fmu_dir: Path, reuse: bool = True):
-    """(columns, data, status, diverged_at, message, wall_time, steps) of one run. A divergence keeps
-    the samples before it; any other failure has no samples."""
-    from .cosim.master import Master, MasterError
-    from .runner import closed_loop
+    """(RunOutcome or None, status, diverged_at, message) of one run, co-simulated by
+    :func:`subcontact.runner.simulate_run`: the path of ``subcontact run`` and :func:`subcontact.run`
+    (any ``[system]``, multi-rate components), with this worker's instance pool when ``reuse``.
+    Status: ``completed``, ``unstable`` (finite but flagged by the runner's assessment: the step breaks
+    the force-loop bound or the force blows up; the reason is the message), ``diverged`` (the samples
+    before it are kept) or ``failed`` (no samples)."""
+    from .cosim.master import MasterError
+    from .runner import simulate_run
     run = next(r for r in scen.runs if r.name == run_name)
-    instances, con, record = closed_loop(scen, run, fmu_dir)
-    master = Master(instances, con, record, algorithm=scen.algorithm, warn=lambda msg: None,
-                    pool=worker_pool() if reuse else None)
     try:
-        res = master.run(scen.start, scen.stop, scen.step, decimation=scen.decimation)
-        return res.columns, res.data, "completed", math.nan, "", res.wall_time, res.steps
+        out = simulate_run(scen, run, fmu_dir, warn=lambda msg: None, pool=worker_pool() if reuse else None,
+                           keep_diverged=True)
     except MasterError as exc:
-        part = exc.partial
-        msg = str(exc).splitlines()[0][:500]
-        diverged = "diverg" in msg or "non-finite" in msg
-        if diverged and part is not None and len(part.data) > 1 and exc.time is not None:
-            return part.columns, part.data, "diverged", float(exc.time), msg, part.wall_time, part.steps
-        return None, None, "failed", math.nan, msg, 0.0, 0
+        return None, "failed", math.nan, str(exc).splitlines()[0][:500]
+    st = out.status
+    if st.startswith("diverged"):
+        msg = st.split(": ", 1)[1].splitlines()[0][:500] if ": " in st else st
+        if ("diverg" in msg or "non-finite" in msg) and len(out.result.data) > 1:
+            return out, "diverged", out.diverged_at, msg
+        return None, "failed", math.nan, msg
+    if st.startswith("unstable"):
+        return out, "unstable", math.nan, st.split(": ", 1)[-1][:500]
+    return out, "completed", math.nan, ""
+
+
+def resample(columns, data, t0: float, interval: float, t_stop: float) -> np.ndarray:
+    """The samples on the shared grid t_j = t0 + j interval (j = 0 .. while t_j <= t_stop and within
+    the run's samples): a sample at t_j (to 1e-9 of the interval) is taken as it is, anything between
+    two samples is linear interpolation of them. Used for the sweep's time series, so runs at different
+    steps (or decimations) share one time grid (docs/sweeps.md)."""
+    t = data[:, 0]
+    n = int(math.floor((t_stop - t0) / interval + 1e-9))
+    grid = t0 + interval * np.arange(n + 1)
+    grid = grid[grid <= t[-1] + 1e-9 * interval]
+    out = np.empty((len(grid), data.shape[1]))
+    out[:, 0] = grid
+    idx = np.clip(np.searchsorted(t, grid - 1e-9 * interval), 0, len(t) - 1)
+    exact = np.abs(t[idx] - grid) <= 1e-9 * interval
+    with np.errstate(over="ignore", invalid="ignore"):
+        for i in range(1, data.shape[1]):
+            col = np.interp(grid, t, data[:, i])
+            col[exact] = data[idx[exact], i]
+            out[:, i] = col
+    return out
 
 
 def run_task(task: dict, fmu_dir=None, fmu_blobs=None) -> dict:
@@ -543,27 +619,54 @@ def run_task(task: dict, fmu_dir=None, fmu_blobs=None) -> dict:
     row = {"point": task["point"], "run": task["run"], "hash": task["hash"]}
     row.update(task["values"])
     try:
-        cols, data, status, t_div, msg, wall, steps = _simulate(scen, task["run"], Path(fmu_dir),
-                                                                reuse=task.get("reuse", True))
+        out, status, t_div, msg = _simulate(scen, task["run"], Path(fmu_dir), reuse=task.get("reuse", True))
     except Exception as exc:  # noqa: BLE001 - a row, never the end of the sweep
-        cols, data, status, t_div, msg, wall, steps = None, None, "failed", math.nan, f"{type(exc).__name__}: {exc}", 0.0, 0
+        out, status, t_div, msg = None, "failed", math.nan, f"{type(exc).__name__}: {exc}"[:500]
     row.update({"status": status, "diverged_at": t_div, "message": msg})
     transient = min(scen.transient, 0.5 * (scen.stop - scen.start))
-    row.update(metrics(cols, data, transient, task.get("force_tolerance", 0.01)) if data is not None else {})
+    if out is not None:
+        row.update(metrics(out.result.columns, out.result.data, transient, task.get("force_tolerance", 0.01),
+                           summary=out.summary))
     run = next(r for r in scen.runs if r.name == task["run"])
     row["step"] = scen.step
-    row["h_bound"] = (force_bound(scen, run).h_max if run.controller == "sliding_pd" and scen.wall.mode != "none"
-                      else math.nan)
-    row["steps"] = steps
-    row["sim_time_s"] = wall
+    row["h_bound"], row["force_loop_rho"] = _bounds(scen, run)
+    row["steps"] = out.result.steps if out is not None else 0
+    row["sim_time_s"] = out.result.wall_time if out is not None else 0.0
+    if task.get("timeseries_dir") and out is not None and len(out.result.data):
+        _write_timeseries(Path(task["timeseries_dir"]) / f"{task['hash']}.parquet", out.result, scen,
+                          task.get("timeseries_interval"))
     row["task_time_s"] = time.perf_counter() - t_start
-    if task.get("timeseries_dir") and data is not None:
-        import pandas as pd
-        p = Path(task["timeseries_dir"]) / f"{task['hash']}.parquet"
-        tmp = p.with_name(p.name + f".{os.getpid()}.tmp")
-        pd.DataFrame(data, columns=list(cols)).to_parquet(tmp, index=False)
-        os.replace(tmp, p)
     return row
+
+
+def _bounds(scen: Scenario, run) -> tuple[float, float]:
+    """(h_bound, force_loop_rho): the paper loop's sampled force-loop bound h_max of a sliding-PD run,
+    or, for a system with the controller at its own step, thrusters or sensors, NaN and the spectral
+    radius of the generalised sampled force loop (< 1: stable; docs/force_loop_bound.md)."""
+    if run.controller != "sliding_pd" or run.gains is None or scen.wall.mode == "none":
+        return math.nan, math.nan
+    from .scenario import realistic_force_loop
+    b = force_bound(scen, run)
+    loop = realistic_force_loop(scen, run, b.G)
+    if loop is None:
+        return b.h_max, math.nan
+    return math.nan, float(loop.rho)
+
+
+def _write_timeseries(p: Path, res, scen: Scenario, interval):
+    """One run's samples as Parquet, on the sweep's shared time grid (``interval``; None: as recorded)."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+    data = res.data
+    if interval is not None:
+        data = resample(res.columns, data, scen.start, interval, scen.stop)
+    table = pa.Table.from_arrays([pa.array(data[:, i]) for i in range(data.shape[1])], names=list(res.columns))
+    tmp = p.with_name(p.name + f".{os.getpid()}.tmp")
+    try:
+        pq.write_table(table, tmp)
+        os.replace(tmp, p)
+    finally:
+        tmp.unlink(missing_ok=True)
 
 
 # ------------------------------------------------------------------------------------------------
@@ -676,6 +779,15 @@ def _write_table(out: Path, rows: list[dict], varied: list[str]):
     return df
 
 
+def shared_interval(sweep: Sweep, scenarios) -> float:
+    """The spacing of the sweep's shared time grid: ``[outputs] timeseries_interval``, else the coarsest
+    recording interval (step x decimation) of its runs, so no run's series is finer than it was
+    recorded and all share t_j = start + j interval."""
+    if sweep.timeseries_interval is not None:
+        return sweep.timeseries_interval
+    return max(s.step * s.decimation for s in scenarios)
+
+
 def default_workers() -> int:
     try:
         return len(os.sched_getaffinity(0))
@@ -700,6 +812,7 @@ def run_sweep(sweep: Sweep, out: Path, workers: int | None = None, dask: str | N
     if out.exists() and not out.is_dir():
         raise SweepError(f"--out {out}: exists and is not a directory")
     state_p = out / _STATE
+    prev = None
     if out.is_dir() and any(out.iterdir()):
         try:
             prev = json.loads(state_p.read_text())
@@ -720,7 +833,7 @@ def run_sweep(sweep: Sweep, out: Path, workers: int | None = None, dask: str | N
     if sweep.timeseries:
         ts_dir = out / "timeseries"
         ts_dir.mkdir(exist_ok=True)
-    tasks, n_invalid, seen = [], 0, set(done)
+    tasks, n_invalid, seen, valid = [], 0, set(done), []
     for pt in points:
         try:
             scen = load_scenario(sweep.scenario, overrides=pt.overrides)
@@ -735,6 +848,7 @@ def run_sweep(sweep: Sweep, out: Path, workers: int | None = None, dask: str | N
                              "diverged_at": math.nan, "message": f"invalid scenario: {exc}"})
                 n_invalid += 1
             continue
+        valid.append(scen)
         for run in sweep.selected_runs():
             h = scenario_hash(scen, run)
             if h in seen:
@@ -743,13 +857,23 @@ def run_sweep(sweep: Sweep, out: Path, workers: int | None = None, dask: str | N
             tasks.append({"point": pt.index, "run": run, "hash": h, "values": pt.values, "scenario": scen,
                           "force_tolerance": sweep.force_tolerance, "reuse": reuse,
                           "timeseries_dir": str(ts_dir) if ts_dir else None})
+    if ts_dir is not None:
+        interval = shared_interval(sweep, valid or [sweep.base])
+        prev_dt = prev.get("timeseries_interval") if isinstance(prev, dict) else None
+        if prev_dt is not None and prev_dt != interval:
+            interval = prev_dt          # resumed: keep the grid of the series already written
+        for t in tasks:
+            t["timeseries_interval"] = interval
     total = len(points) * len(sweep.selected_runs())
     workers = workers or default_workers()
     executor = f"dask {dask}" if dask else f"local processes x {workers}"
     state = {"kind": "subcontact sweep", "name": sweep.name, "description": sweep.description,
              "sweep_file": str(sweep.path), "scenario_file": str(sweep.scenario), "fixed": list(sweep.fixed),
              "varied": list(sweep.varied), "points": len(points), "rows_expected": total, "seed": sweep.seed,
-             "executor": executor, "base_values": sweep.base_values}
+             "executor": executor, "base_values": sweep.base_values,
+             "transient": min(sweep.base.transient, 0.5 * (sweep.base.stop - sweep.base.start))}
+    if ts_dir is not None:
+        state["timeseries_interval"] = interval
     write_json_atomic(state_p, state)
     t0 = time.perf_counter()
     executed = 0
