@@ -554,6 +554,21 @@ def test_time_series_of_different_steps_share_one_grid(tmp_path, fmus):
     full4 = Master(inst, con, rec).run(sc4.start, sc4.stop, sc4.step)
     lam4 = np.interp(grid, full4["time"], full4["lambda"])
     np.testing.assert_allclose(series[4e-5]["lambda"].to_numpy(), lam4, rtol=1e-12, atol=1e-9)
+    # subcontact compare overlays the three on that grid, one line per row, labelled by the step
+    from subcontact.plots import compare_figure
+    fig, drawn = compare_figure([out], ["lambda"])
+    lines = fig.axes[0].get_lines()
+    assert len(drawn["lambda"]) == 3 and sorted(drawn["lambda"]) == sorted(
+        f"t: step={h:.4g} / sliding_pd" for h in (5e-5, 1e-4, 4e-5))
+    assert all(np.array_equal(ln.get_xdata(), grid) for ln in lines[:3])
+    assert cli.main(["compare", str(out), "--signals", "lambda,q.z", "--out", str(tmp_path / "c.png")]) == 0
+    assert (tmp_path / "c.png").stat().st_size > 0
+
+
+def test_compare_of_a_sweep_without_time_series_says_so(local_two_workers, tmp_path, capsys):
+    _, out, _ = local_two_workers
+    assert cli.main(["compare", str(out), "--out", str(tmp_path / "c.png")]) == 2
+    assert "timeseries = true" in capsys.readouterr().err
 
 
 def test_resample_interpolates_between_samples():

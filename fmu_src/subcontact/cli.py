@@ -513,7 +513,7 @@ def build_parser() -> argparse.ArgumentParser:
     bn.add_argument("args", nargs=argparse.REMAINDER)
     bn.set_defaults(func=_cmd_bench)
     cm = sub.add_parser("compare", help="overlay signals of several results directories in one figure")
-    cm.add_argument("results_dirs", nargs="+", metavar="DIR", help="results directories (of `subcontact run`)")
+    cm.add_argument("results_dirs", nargs="+", metavar="DIR", help="results directories (of `subcontact run`) or sweep output directories with time series (one line per row)")
     cm.add_argument("--signals", default="lambda,q.z",
                     help="comma-separated result columns, one panel each (default: lambda,q.z; angles in deg)")
     cm.add_argument("--runs", help="comma-separated run names to show (default: all runs of each directory)")

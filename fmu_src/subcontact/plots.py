@@ -301,12 +301,67 @@ def _run_labels(metas: list[dict], dirs: list[Path]) -> list[str]:
     return labels
 
 
+#: most lines one compare figure draws (a sweep of hundreds of runs is a table's job, not an overlay's)
+COMPARE_MAX_LINES = 40
+
+
+def _short_key(key: str) -> str:
+    for prefix in ("experiment.", "vehicle.overrides."):
+        if key.startswith(prefix):
+            return key[len(prefix):]
+    return key
+
+
+def load_sweep_series(d: Path):
+    """The runs of a sweep's output directory (``subcontact sweep`` with ``[outputs] timeseries = true``)
+    as compare entries: [(metadata-like dict, [{"spec", "cols"}])], one per row with a time series,
+    labelled by the row's varied values. Every series is on the sweep's shared time grid."""
+    import pandas as pd
+    d = Path(d)
+    try:
+        state = json.loads((d / "sweep.json").read_text())
+        table = pd.read_parquet(d / "table.parquet")
+    except (OSError, ValueError) as exc:
+        raise ValueError(f"{d}: cannot read the sweep's table: {exc}") from None
+    ts = d / "timeseries"
+    if not ts.is_dir():
+        raise ValueError(f"{d}: a sweep without time series; run it with [outputs] timeseries = true "
+                         f"(docs/sweeps.md) to compare its runs")
+    varied = [k for k in state.get("varied", []) if k in table.columns]
+    run_names = list(dict.fromkeys(table["run"]))
+    styles = ("-", "--", ":", "-.")
+    entries = []
+    for point, g in table.sort_values(["point", "run"]).groupby("point", sort=True):
+        row0 = g.iloc[0]
+        vals = ", ".join(f"{_short_key(k)}={row0[k]:.4g}" if isinstance(row0[k], float) else f"{_short_key(k)}={row0[k]}"
+                         for k in varied)
+        rs = []
+        for row in g.to_dict("records"):
+            f = ts / f"{row['hash']}.parquet"
+            if not f.is_file():
+                continue
+            df = pd.read_parquet(f)
+            status = "" if row.get("status") == "completed" else f" ({row.get('status')})"
+            spec = {"name": row["run"], "label": f"{row['run']}{status}", "controller": "",
+                    "style": styles[run_names.index(row["run"]) % len(styles)]}
+            rs.append({"spec": spec, "cols": {c: df[c].to_numpy() for c in df.columns}})
+        if rs:
+            meta = {"scenario": {"name": f"{state.get('name', d.name)}: {vals}", "overrides": []},
+                    "transient_used": float(state.get("transient", 0.0))}
+            entries.append((meta, rs))
+    if not entries:
+        raise ValueError(f"{d}: no time series in {ts}")
+    return entries
+
+
 def compare_figure(dirs, signals=("lambda", "q.z"), runs=None):
     """A figure with one panel per signal, one line per (results directory, run).
 
-    ``signals``: column names of the results (e.g. ``lambda``, ``q.z``, ``u.Z``; angles in degrees);
-    ``runs``: run names to keep (default all). Returns (figure, {panel signal: [line labels]}).
-    Raises ValueError naming the directory or signal that is wrong.
+    ``dirs``: results directories of ``subcontact run`` and/or output directories of ``subcontact
+    sweep`` with time series (one line per row, labelled by its varied values; a sweep's series share
+    its time grid, docs/sweeps.md). ``signals``: column names of the results (e.g. ``lambda``,
+    ``q.z``, ``u.Z``; angles in degrees); ``runs``: run names to keep (default all). Returns (figure,
+    {panel signal: [line labels]}). Raises ValueError naming the directory or signal that is wrong.
     """
     import matplotlib
     matplotlib.use("Agg")
@@ -314,25 +369,35 @@ def compare_figure(dirs, signals=("lambda", "q.z"), runs=None):
 
     from .runner import column_units
     dirs = [Path(d) for d in dirs]
-    loaded = []
+    loaded, where = [], []
     for d in dirs:
+        if (d / "sweep.json").is_file():
+            for e in load_sweep_series(d):
+                loaded.append(e)
+                where.append(d)
+            continue
         if not (d / "metadata.json").is_file():
-            raise ValueError(f"{d}: not a results directory (no metadata.json)")
+            raise ValueError(f"{d}: not a results directory (no metadata.json) nor a sweep's (no sweep.json)")
         try:
             loaded.append(load_results(d))
         except (OSError, ValueError, KeyError) as exc:
             raise ValueError(f"{d}: cannot read the results: {exc}") from None
+        where.append(d)
     units = column_units()
     for s in signals:
-        for d, (_, rs) in zip(dirs, loaded):
+        for d, (_, rs) in zip(where, loaded):
             for r in rs:
                 if s not in r["cols"]:
-                    raise ValueError(f"--signals {s!r}: no such column in {d}/{r['spec']['name']}.csv; "
+                    raise ValueError(f"--signals {s!r}: no such column in {d}/{r['spec']['name']}; "
                                      f"columns: {', '.join(list(r['cols'])[1:])}")
     if runs and not any(r["spec"]["name"] in runs for _, rs in loaded for r in rs):
         raise ValueError(f"--runs {','.join(runs)}: no such run in the results directories; runs: "
                          f"{', '.join(sorted({r['spec']['name'] for _, rs in loaded for r in rs}))}")
-    labels = _run_labels([m for m, _ in loaded], dirs)
+    n_lines = sum(1 for _, rs in loaded for r in rs if not runs or r["spec"]["name"] in runs)
+    if n_lines > COMPARE_MAX_LINES:
+        raise ValueError(f"{n_lines} lines to overlay, more than {COMPARE_MAX_LINES}: select runs with --runs "
+                         f"or compare fewer directories (a large sweep is read from its table)")
+    labels = _run_labels([m for m, _ in loaded], where)
     fig, axes = plt.subplots(len(signals), 1, figsize=(9, 2.6 * len(signals) + 0.6), sharex=True, squeeze=False)
     drawn = {s: [] for s in signals}
     t_ss = max(float(r["cols"]["time"][0]) + float(m.get("transient_used", 0.0)) for m, rs in loaded for r in rs[:1])
@@ -356,6 +421,8 @@ def compare_figure(dirs, signals=("lambda", "q.z"), runs=None):
         ax.grid(alpha=0.3)
     axes[0, 0].legend(fontsize=7, loc="best")
     axes[-1, 0].set_xlabel("time [s]")
-    fig.suptitle(f"comparison of {len(dirs)} results directories", fontsize=9)
+    n_dirs = len(dict.fromkeys(where))
+    fig.suptitle(f"{sum(len(v) for v in drawn.values()) // max(1, len(signals))} runs from {n_dirs} "
+                 f"director{'y' if n_dirs == 1 else 'ies'}", fontsize=9)
     fig.tight_layout()
     return fig, drawn
