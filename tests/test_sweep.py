@@ -577,3 +577,37 @@ def test_resample_interpolates_between_samples():
     out = sw.resample(["time", "y"], data, 0.0, 0.2, 0.9)
     np.testing.assert_allclose(out[:, 0], [0.0, 0.2, 0.4, 0.6, 0.8])
     np.testing.assert_allclose(out[:, 1], 2.0 * out[:, 0] + 1.0, rtol=1e-15)
+
+
+def test_sigkill_loses_no_finished_row(tmp_path, fmus):
+    """A sweep killed without warning (SIGKILL: no handler, no final table) keeps every finished row in
+    its journal (rows.jsonl, one line per row); the next invocation runs only the others."""
+    import signal
+    import subprocess
+    import sys
+    import time
+    p = _write(tmp_path, _head(stop=0.3) + '\n[grid]\n"runs.0.gains.eta" = [100.0, 200.0, 300.0, 400.0, 500.0, 600.0]\n')
+    out = tmp_path / "o"
+    cmd = [sys.executable, "-m", "subcontact", "sweep", str(p), "--out", str(out), "--fmus", str(fmus),
+           "--workers", "1", "--quiet", "--no-plots"]
+    proc = subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    journal = out / "rows.jsonl"
+    t_end = time.time() + 120
+    while time.time() < t_end and proc.poll() is None:      # the table after row 1, then row 2 in the journal
+        if journal.is_file() and len(journal.read_text().splitlines()) >= 1 and (out / "table.parquet").is_file():
+            break
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGKILL)
+    proc.communicate(timeout=60)
+    if proc.returncode == 0:
+        pytest.skip("the sweep finished before the signal (machine too fast for this test)")
+    n_table = len(pd.read_parquet(out / "table.parquet"))
+    n_journal = len(journal.read_text().splitlines()) if journal.is_file() else 0
+    n = len(sw._read_table(out))
+    assert n_journal >= 1 and n == n_table + n_journal and n < 6
+    r = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert f"ran {6 - n} now, {n} already in the table" in r.stdout, r.stdout
+    df = pd.read_parquet(out / "table.parquet")
+    assert len(df) == 6 and df["hash"].is_unique and set(df["status"]) == {"completed"}
+    assert not journal.exists()

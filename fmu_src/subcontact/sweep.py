@@ -46,6 +46,7 @@ METRICS = ("lambda_rms_error", "lambda_max_error", "lambda_final_error", "lambda
            "diverged_at", "step", "h_bound", "force_loop_rho", "steps", "sim_time_s", "task_time_s")
 TABLE = "table"          # <out>/table.parquet, <out>/table.csv
 _STATE = "sweep.json"
+_JOURNAL = "rows.jsonl"  # the rows since the last checkpoint of the table, one JSON line each
 
 
 class SweepError(ValueError):
@@ -750,14 +751,53 @@ def _run_dask(tasks, fmu_dir: Path, address: str):
 # the table
 
 def _read_table(out: Path):
+    """The rows of a previous invocation: the table, plus the journal's rows recorded after its last
+    checkpoint (a sweep killed without a chance to write its table); None if there are none."""
     import pandas as pd
     p = out / f"{TABLE}.parquet"
-    if not p.is_file():
-        return None
-    try:
-        return pd.read_parquet(p)
-    except Exception as exc:  # noqa: BLE001 - pyarrow raises several types for a damaged file
-        raise SweepError(f"{p}: cannot read the existing table to resume ({exc}); move it away to start over") from None
+    df = None
+    if p.is_file():
+        try:
+            df = pd.read_parquet(p)
+        except Exception as exc:  # noqa: BLE001 - pyarrow raises several types for a damaged file
+            raise SweepError(f"{p}: cannot read the existing table to resume ({exc}); move it away to start over") from None
+    extra = []
+    j = out / _JOURNAL
+    if j.is_file():
+        have = set(df["hash"]) if df is not None and "hash" in df else set()
+        for line in j.read_text(errors="replace").splitlines():
+            try:
+                row = json.loads(line)
+            except ValueError:
+                continue                    # a line cut short by a kill: that run is simply run again
+            if isinstance(row, dict) and row.get("hash") not in have:
+                have.add(row.get("hash"))
+                extra.append(row)
+    if extra:
+        df = pd.concat([df, pd.DataFrame(extra)], ignore_index=True) if df is not None else pd.DataFrame(extra)
+    return df
+
+
+class _Journal:
+    """Append-only record of each row as it arrives (one JSON line, flushed to the OS: ~0.1 ms, so a
+    killed sweep loses no finished run), emptied at every checkpoint of the table."""
+
+    def __init__(self, out: Path):
+        self.path = out / _JOURNAL
+        self.fh = open(self.path, "a", encoding="utf-8")
+
+    def add(self, row: dict):
+        self.fh.write(json.dumps(row, default=_jsonable) + "\n")
+        self.fh.flush()
+
+    def checkpointed(self):
+        self.fh.truncate(0)
+        self.fh.seek(0)
+
+    def close(self, remove: bool):
+        self.fh.close()
+        if remove:
+            self.path.unlink(missing_ok=True)
 
 
 def _write_table(out: Path, rows: list[dict], varied: list[str]):
@@ -801,8 +841,9 @@ def run_sweep(sweep: Sweep, out: Path, workers: int | None = None, dask: str | N
     """Run every point of the sweep not already in ``out``'s table; returns a report dict
     (points, rows, executed, skipped, by status, wall time, files).
 
-    The table is rewritten atomically after every row while it has fewer than 200 rows, then every
-    ``checkpoint_s`` seconds, and at the end, so an interrupted sweep resumes from its last checkpoint. ``reuse``: each worker keeps its FMU instances and
+    Each row is appended to a journal (rows.jsonl) as it arrives; the table is rewritten atomically
+    after the first row, then every ``checkpoint_s`` seconds, and at the end (then the journal goes),
+    so an interrupted or killed sweep resumes with every row it finished. ``reuse``: each worker keeps its FMU instances and
     fmi2Reset's them between runs (default); False instantiates them for every run."""
     import pandas as pd
     from tqdm import tqdm
@@ -879,19 +920,27 @@ def run_sweep(sweep: Sweep, out: Path, workers: int | None = None, dask: str | N
     executed = 0
     bar = tqdm(total=total, initial=total - len(tasks), desc=f"sweep {sweep.name}",
                unit="run", disable=not progress, file=sys.stderr, dynamic_ncols=True, mininterval=0.5)
-    last = time.perf_counter()
+    journal = _Journal(out)
+    if old is not None and (out / _JOURNAL).stat().st_size:   # fold the previous journal into the table
+        _write_table(out, rows, list(sweep.varied))
+        journal.checkpointed()
+    last = None
     try:
         it = (_run_dask(tasks, fmu_dir, dask) if dask else _run_local(tasks, fmu_dir, workers)) if tasks else iter(())
         for row in it:
             rows.append(row)
+            journal.add(row)
             executed += 1
             bar.update(1)
-            if len(rows) < 200 or time.perf_counter() - last > checkpoint_s:   # small tables: every row
+            now = time.perf_counter()
+            if last is None or now - last > checkpoint_s:   # the first row at once, then every checkpoint_s
                 _write_table(out, rows, list(sweep.varied))
+                journal.checkpointed()
                 last = time.perf_counter()
     finally:
         bar.close()
         df = _write_table(out, rows, list(sweep.varied))
+        journal.close(remove=True)
     wall = time.perf_counter() - t0
     counts = df["status"].value_counts().to_dict() if len(df) else {}
     report = {"points": len(points), "rows": len(df), "executed": executed, "skipped": total - executed - n_invalid,
