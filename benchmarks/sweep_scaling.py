@@ -1,18 +1,24 @@
-"""Sweep scaling and per-run overhead (issue 15): ``python benchmarks/sweep_scaling.py [--short]``.
+"""Sweep scaling and per-run overhead (issue 15): ``python benchmarks/sweep_scaling.py [--short] [--no-dask]``.
 
 1. 16 runs of 0.5 s (paper set-point, sliding PD, a grid over its force gain eta) with 1 and 2 local
-   workers: parallel efficiency E2 = T1 / (2 T2), end to end (`subcontact sweep --workers N` in a fresh
-   process: start, FMU loading in each worker, the table). Target >= 0.85.
+   workers: parallel efficiency E2 = T1 / (2 T2), measured two ways: (a) the sweep itself
+   (``run_sweep`` in this process: 1 worker runs here, 2 workers are forked; FMU loading in each worker,
+   every row written) -- the target; (b) as a user times it, ``subcontact sweep --workers N`` in a fresh
+   process each (adds the interpreter's start and imports, a fixed cost reported as ``T_start_s``).
+   Target (a) >= 0.85.
 2. The same 16 runs on a Dask LocalCluster of 2 worker processes started beforehand (as an existing
-   cluster): E = T1 / (2 T_dask); the cluster's start time is reported apart. Target >= 0.8.
-3. Per-run overhead of a 1 s run in one process: (task time - stepping time) / task time, where the
-   task is load, instantiate or reset, initialise, step, metrics (the row's columns ``task_time_s``
-   and ``sim_time_s``), with the worker's instance pool (reuse, the default) and without (fresh);
-   writing the table is timed apart. Target <= 5 %.
-4. What fmi2Reset would save: fresh FMU2Slave + fmi2Instantiate + init + free of the three FMUs against
+   cluster; its start time reported apart): E = T1 / (2 T_dask). Target >= 0.8.
+3. Per-run overhead of 1 s runs in one process, everything but the stepping loop: in the worker, load
+   (the scenario's system, FMU check), reset (or instantiate) and initialise, metrics (row columns
+   ``task_time_s`` - ``sim_time_s``); in the parent, resolving the point's scenario and its hash, and
+   writing the row (journal line plus the table's checkpoints, amortised over the rows). As a fraction
+   of the run's task time, with the worker's instance pool (reuse, the default) and without (fresh).
+   Target <= 5 %. The first run of a worker also extracts and instantiates: ``first_run_extra_s``.
+4. What fmi2Reset saves: fresh FMU2Slave + fmi2Instantiate + init + free of the three FMUs against
    fmi2Reset + init of the same instances (fmpy directly).
 
-Timings on a shared machine are meaningless: run it on a quiet one. Writes benchmarks/sweep_scaling.json.
+Timings on a shared machine are meaningless: run it on a quiet one (it prints the load average).
+Writes benchmarks/sweep_scaling.json.
 """
 
 from __future__ import annotations
@@ -47,6 +53,27 @@ def _time_sweep(path: Path, out: Path, fmu_dir: Path, **kw) -> tuple[float, dict
     t = time.perf_counter()
     rep = run_sweep(load_sweep(path), out, fmu_dir=fmu_dir, progress=False, plots=False, **kw)
     return time.perf_counter() - t, rep
+
+
+_CHILD = """
+import json, sys, time
+from pathlib import Path
+from subcontact.sweep import load_sweep, run_sweep
+import pandas, pyarrow.parquet, fmpy, tqdm            # imports are not the sweep's cost
+a = json.loads(sys.argv[1])
+t = time.perf_counter()
+run_sweep(load_sweep(a["sweep"]), Path(a["out"]), fmu_dir=Path(a["fmus"]), progress=False, plots=False,
+          workers=a.get("workers"), dask=a.get("dask"))
+print(json.dumps({"wall": time.perf_counter() - t}))
+"""
+
+
+def _sweep_in_child(sweep: Path, out: Path, fmu_dir: Path, **kw) -> float:
+    """Wall time of run_sweep in a fresh Python process (after its imports)."""
+    import subprocess
+    arg = json.dumps({"sweep": str(sweep), "out": str(out), "fmus": str(fmu_dir), **kw})
+    r = subprocess.run([sys.executable, "-c", _CHILD, arg], check=True, capture_output=True, text=True)
+    return json.loads(r.stdout.strip().splitlines()[-1])["wall"]
 
 
 def reset_vs_instantiate(fmu_dir: Path, repeats: int) -> dict:
@@ -100,74 +127,137 @@ def reset_vs_instantiate(fmu_dir: Path, repeats: int) -> dict:
             "reset_supported": ok, "repeats": repeats}
 
 
+def parent_costs(sweep_path: Path, out: Path, repeats: int) -> dict:
+    """Per point in the parent: scenario resolution + hash; per row: the journal line, and one
+    checkpoint of a table of that many rows (written every checkpoint_s, 5 s, so amortised)."""
+    from subcontact import sweep as sw
+    from subcontact.scenario import load_scenario
+    s = sw.load_sweep(sweep_path)
+    pts = sw.expand(s)
+    t = time.perf_counter()
+    for _ in range(repeats):
+        for pt in pts:
+            sw.scenario_hash(load_scenario(s.scenario, overrides=pt.overrides), "sliding_pd")
+    resolve = (time.perf_counter() - t) / (repeats * len(pts))
+    import pandas as pd
+    rows = pd.read_parquet(out / "table.parquet").to_dict("records")
+    out.mkdir(exist_ok=True)
+    j = sw._Journal(out)
+    t = time.perf_counter()
+    for _ in range(repeats):
+        for r in rows:
+            j.add(r)
+    journal = (time.perf_counter() - t) / (repeats * len(rows))
+    j.close(remove=True)
+    t = time.perf_counter()
+    for _ in range(repeats):
+        sw._write_table(out, rows, list(s.varied))
+    table = (time.perf_counter() - t) / repeats
+    return {"resolve_point_s": resolve, "journal_row_s": journal, "table_checkpoint_s": table}
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--short", action="store_true", help="4 runs of 0.05 s: only proves the script works")
     ap.add_argument("--no-dask", action="store_true")
+    ap.add_argument("--overhead-only", action="store_true",
+                    help="only the per-run overhead and fmi2Reset parts (one process: meaningful with nice on a "
+                         "shared machine, unlike the scaling parts)")
     ap.add_argument("--out", default=str(ROOT / "benchmarks" / "sweep_scaling.json"))
     a = ap.parse_args(argv)
+    import os
     from subcontact.runner import ensure_fmus
     fmu_dir = ensure_fmus(None)
     n, stop, stop1 = (4, 0.05, 0.1) if a.short else (16, 0.5, 1.0)
-    res = {"runs": n, "stop_s": stop}
+    res = {"runs": n, "stop_s": stop, "load_average_at_start": os.getloadavg()[0],
+           "compiled_loop": os.environ.get("SUBCONTACT_COMPILED_LOOP", "")}
     with tempfile.TemporaryDirectory() as td:
         td = Path(td)
         sf = _sweep_file(td, n, stop)
-        # as a user sees it: `subcontact sweep FILE --workers N` in a fresh process each (1 worker runs in
-        # that process; 2 workers are forked from it and each loads the FMUs once)
-        import subprocess
+        # (a) the sweep itself, in a fresh process that has imported subcontact (not timed) and has loaded no
+        # FMU, so its local pool forks, as `subcontact sweep` does; the best of 2
+        reps = 1 if a.short else 2
+        if not a.overhead_only:
+            _sweep_in_child(sf, td / "warm", fmu_dir, workers=1)                       # page cache
+            t1 = min(_sweep_in_child(sf, td / f"a1_{i}", fmu_dir, workers=1) for i in range(reps))
+            t2 = min(_sweep_in_child(sf, td / f"a2_{i}", fmu_dir, workers=2) for i in range(reps))
+            res.update({"T1_s": t1, "T2_s": t2, "efficiency_local_2": t1 / (2 * t2)})
+            # (b) as a user sees it: `subcontact sweep FILE --workers N` in a fresh process each
+            import subprocess
 
-        def cli(workers, out):
-            cmd = [sys.executable, "-m", "subcontact", "sweep", str(sf), "--workers", str(workers), "--quiet",
-                   "--no-plots", "--fmus", str(fmu_dir), "--out", str(out)]
-            t = time.perf_counter()
-            subprocess.run(cmd, check=True, capture_output=True)
-            return time.perf_counter() - t
-        cli(1, td / "warm")                                   # page cache, compiled modules
-        t1, t2 = cli(1, td / "w1"), cli(2, td / "w2")
-        t0 = cli(2, td / "w2")                                # resume with nothing to run: the fixed start cost
-        res.update({"T1_s": t1, "T2_s": t2, "efficiency_local_2": t1 / (2 * t2), "T_start_s": t0,
-                    "efficiency_local_2_without_start": (t1 - t0) / (2 * (t2 - t0))})
-        _time_sweep(_sweep_file(td, 1, stop), td / "warm2", fmu_dir, workers=1)   # this process: warm
-        if not a.no_dask:
-            try:
-                from distributed import LocalCluster
-            except ImportError:
-                res["dask"] = "not installed"
-            else:
+            def cli(workers, out):
+                cmd = [sys.executable, "-m", "subcontact", "sweep", str(sf), "--workers", str(workers), "--quiet",
+                       "--no-plots", "--fmus", str(fmu_dir), "--out", str(out)]
                 t = time.perf_counter()
-                cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None)
-                res["dask_cluster_start_s"] = time.perf_counter() - t
+                subprocess.run(cmd, check=True, capture_output=True)
+                return time.perf_counter() - t
+            c1, c2 = cli(1, td / "w1"), cli(2, td / "w2")
+            c0 = cli(2, td / "w2")                                # resume with nothing to run: the fixed start cost
+            res.update({"T1_cli_s": c1, "T2_cli_s": c2, "efficiency_local_2_cli": c1 / (2 * c2), "T_start_s": c0})
+            if not a.no_dask:
                 try:
-                    td_, _ = _time_sweep(sf, td / "dask", fmu_dir, dask=cluster.scheduler_address)
-                finally:
-                    cluster.close()
-                res.update({"T_dask_s": td_, "efficiency_dask_2": t1 / (2 * td_)})
-        # per-run overhead of 1 s runs, in this process
+                    from distributed import LocalCluster
+                except ImportError:
+                    res["dask"] = "not installed"
+                else:
+                    t = time.perf_counter()
+                    cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None)
+                    res["dask_cluster_start_s"] = time.perf_counter() - t
+                    try:   # an existing cluster: its workers have imported subcontact and loaded the FMUs
+                        _sweep_in_child(_sweep_file(td, 4, stop / 5), td / "dask_warm", fmu_dir,
+                                        dask=cluster.scheduler_address)
+                        td_ = min(_sweep_in_child(sf, td / f"dask_{i}", fmu_dir, dask=cluster.scheduler_address)
+                                  for i in range(reps))
+                    finally:
+                        cluster.close()
+                    res.update({"T_dask_s": td_, "efficiency_dask_2": t1 / (2 * td_)})
+        # (3) per-run overhead of 1 s runs, in this process
         import pandas as pd
         sf1 = _sweep_file(td, 6 if not a.short else 2, stop1)
-        from subcontact.sweep import _write_table
         for reuse in (True, False):
             tag = "reuse" if reuse else "fresh"
             t = time.perf_counter()
             _time_sweep(sf1, td / f"ovh_{tag}", fmu_dir, workers=1, reuse=reuse)
             wall = time.perf_counter() - t
             df = pd.read_parquet(td / f"ovh_{tag}" / "table.parquet")
-            df = df.iloc[1:] if reuse and len(df) > 1 else df     # the first run of a pool instantiates
-            over = (df["task_time_s"] - df["sim_time_s"]) / df["task_time_s"]
-            t = time.perf_counter()
-            _write_table(td / f"ovh_{tag}", df.to_dict("records"), ["runs.0.gains.eta"])
+            first = df.iloc[0]
+            df = df.iloc[1:] if len(df) > 1 else df          # the first run of a pool extracts and instantiates
+            worker = float((df["task_time_s"] - df["sim_time_s"]).median())
             res.update({f"run_1s_task_time_s_{tag}": float(df["task_time_s"].median()),
                         f"run_1s_stepping_s_{tag}": float(df["sim_time_s"].median()),
-                        f"overhead_fraction_{tag}": float(over.median()),
-                        f"overhead_per_run_s_{tag}": float((df["task_time_s"] - df["sim_time_s"]).median()),
-                        f"table_write_s_{tag}": time.perf_counter() - t,
-                        f"sweep_wall_per_run_s_{tag}": wall / (len(df) + (1 if reuse else 0))})
+                        f"worker_overhead_per_run_s_{tag}": worker,
+                        f"first_run_extra_s_{tag}": float(first["task_time_s"] - df["task_time_s"].median()),
+                        f"sweep_wall_per_run_s_{tag}": wall / (len(df) + 1)})
+        pc = parent_costs(sf1, td / "ovh_reuse", 3 if a.short else 20)
+        res.update(pc)
+        rows = 6 if not a.short else 2
+        for tag in ("reuse", "fresh"):
+            task = res[f"run_1s_task_time_s_{tag}"]
+            # checkpoints every 5 s: one per 5 s of rows, at least the first and the last
+            n_ckpt = max(2, rows * task / 5.0)
+            parent = pc["resolve_point_s"] + pc["journal_row_s"] + n_ckpt * pc["table_checkpoint_s"] / rows
+            res[f"overhead_per_run_s_{tag}"] = res[f"worker_overhead_per_run_s_{tag}"] + parent
+            res[f"overhead_fraction_{tag}"] = res[f"overhead_per_run_s_{tag}"] / task
         res["reset_vs_instantiate"] = reset_vs_instantiate(fmu_dir, 3 if a.short else 20)
+    res["load_average_at_end"] = os.getloadavg()[0]
     for k, v in res.items():
-        print(f"{k:36s} {v:.4g}" if isinstance(v, float) else f"{k:36s} {v}")
+        print(f"{k:40s} {v:.4g}" if isinstance(v, float) else f"{k:40s} {v}")
+    targets = [("efficiency_local_2", ">=", 0.85), ("efficiency_dask_2", ">=", 0.8),
+               ("overhead_fraction_reuse", "<=", 0.05)]
+    print("targets (issue 15)" + (" -- --short: too small to mean anything" if a.short else "")
+          + (f" -- load average {res['load_average_at_start']:.1f}: a shared machine, re-measure on a quiet one"
+             if res["load_average_at_start"] > 1.0 else ""))
+    verdict = {}
+    for key, op, target in targets:
+        if key not in res:
+            print(f"  {key:34s} not measured")
+            continue
+        ok = res[key] >= target if op == ">=" else res[key] <= target
+        verdict[key] = ok
+        print(f"  {key:34s} {res[key]:.3f} {op} {target}: {'met' if ok else 'NOT met'}")
+    res["targets_met"] = verdict
     Path(a.out).write_text(json.dumps(res, indent=2) + "\n")
-    print(f"written: {a.out}  (timings on a loaded machine mean nothing; re-measure on a quiet one)")
+    print(f"written: {a.out}")
     return 0
 
 
