@@ -371,7 +371,8 @@ def test_sweep_plots_draw_what_the_table_holds(tmp_path):
     assert bars[0] == pytest.approx(1.0) and abs(bars[1]) < 0.3          # P matters (monotone), D does not
 
 
-@pytest.mark.parametrize("name, rows", [("example", 3 * 3), ("model_uncertainty", 200), ("step_size", 11)])
+@pytest.mark.parametrize("name, rows", [("example", 3 * 3), ("model_uncertainty", 200), ("step_size", 11),
+                                        ("realistic_gains", 9)])
 def test_shipped_sweeps_load_with_their_sizes(name, rows):
     s = sw.load_sweep(REPO / "sweeps" / f"{name}.toml")
     assert s.size() == rows and len(sw.expand(s)) * len(s.selected_runs()) == rows

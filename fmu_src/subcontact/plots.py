@@ -97,14 +97,15 @@ def _eng(x: float, unit: str) -> str:
 
 
 def focus_ylim(ax, curves, refs=(), t_from: float = -math.inf, include_zero: bool = False, unit: str = "",
-               pad: float = 0.25, min_ratio: float = 4.0):
+               pad: float = 0.25, min_ratio: float = 4.0, max_notes: int = 6):
     """Scale ``ax`` to what is regulated, not to the largest spike.
 
     The y-limits cover every reference value (``refs``: arrays) and every curve's values at t >= t_from
     (``curves``: (label, t, y)), padded by ``pad`` of that range (and 0 if ``include_zero``). Each curve
     whose values anywhere leave these limits gets a note on the panel: its peak, the time of the peak,
-    "off scale". When the whole curves span less than ``min_ratio`` times these limits, nothing is
-    hidden: the limits cover everything. Returns the limits.
+    "off scale" (more than ``max_notes`` such notes: one line saying how many curves and how far).
+    When the whole curves span less than ``min_ratio`` times these limits, nothing is hidden: the limits
+    cover everything. Returns the limits.
     """
     vals = [np.asarray(r, float) for r in refs]
     for _, t, y in curves:
@@ -138,6 +139,16 @@ def focus_ylim(ax, curves, refs=(), t_from: float = -math.inf, include_zero: boo
         for i, out in ((i_hi, y[i_hi] > lim[1]), (i_lo, y[i_lo] < lim[0])):
             if out:
                 notes.append(f"{label}: peak {_eng(float(y[i]), unit)} at t = {float(t[i]):.3g} s (off scale)")
+    if len(notes) > max_notes:      # many curves (a comparison): one summary line instead of a wall of text
+        n_curves = len({n.rsplit(": peak", 1)[0] for n in notes})
+        peaks = [float(y[np.isfinite(y)].max()) for _, _, y in curves if np.isfinite(np.asarray(y, float)).any()]
+        lows = [float(y[np.isfinite(y)].min()) for _, _, y in curves if np.isfinite(np.asarray(y, float)).any()]
+        parts = []
+        if max(peaks) > lim[1]:
+            parts.append(f"up to {_eng(max(peaks), unit)}")
+        if min(lows) < lim[0]:
+            parts.append(f"down to {_eng(min(lows), unit)}")
+        notes = [f"{n_curves} curves leave the scale ({', '.join(parts)})"]
     if notes:
         ax.text(0.99, 0.97, "\n".join(notes), transform=ax.transAxes, ha="right", va="top", fontsize=6.5,
                 bbox=dict(boxstyle="round", fc="white", ec="0.7", alpha=0.85))
@@ -343,7 +354,8 @@ def load_sweep_series(d: Path):
             df = pd.read_parquet(f)
             status = "" if row.get("status") == "completed" else f" ({row.get('status')})"
             spec = {"name": row["run"], "label": f"{row['run']}{status}", "controller": "",
-                    "style": styles[run_names.index(row["run"]) % len(styles)]}
+                    "style": styles[run_names.index(row["run"]) % len(styles)],
+                    "diverged": row.get("status") in ("diverged", "failed", "unstable")}
             rs.append({"spec": spec, "cols": {c: df[c].to_numpy() for c in df.columns}})
         if rs:
             meta = {"scenario": {"name": f"{state.get('name', d.name)}: {vals}", "overrides": []},
@@ -412,9 +424,11 @@ def compare_figure(dirs, signals=("lambda", "q.z"), runs=None):
                     continue
                 name = f"{lab} / {r['spec']['label']}"
                 ls = _style(r["spec"]).get("ls", "-")
-                ax.plot(r["cols"]["time"], k * r["cols"][s], ls=ls, color=f"C{j % 10}", label=name)
+                color = plt.get_cmap("tab20")(j % 20) if len(loaded) > 10 else f"C{j % 10}"
+                ax.plot(r["cols"]["time"], k * r["cols"][s], ls=ls, color=color, label=name)
                 drawn[s].append(name)
-                curves.append((name, r["cols"]["time"], k * r["cols"][s]))
+                if not r["spec"].get("diverged"):   # a diverged run's km and MN do not set the scale
+                    curves.append((name, r["cols"]["time"], k * r["cols"][s]))
         # scaled to the values after the transient; the peaks outside are written on the panel
         focus_ylim(ax, curves, t_from=t_ss, unit=unit, pad=0.15)
         ax.set_ylabel(f"{s} [{unit}]" if unit else s)
