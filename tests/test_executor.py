@@ -1,5 +1,7 @@
-"""The master's compiled step loop (cosim/_executor.py) against its Python loop: the same calls in the same
-order, so bit-identical results, the same failures (message, time, partial samples)."""
+"""The master's compiled step loop (cosim/_executor.py, the default) against its Python loop
+(SUBCONTACT_COMPILED_LOOP=0): the same calls in the same order, so bit-identical results (every shipped
+scenario's CSV files, single- and multi-rate, Gauss-Seidel and Jacobi, decimations that do not divide the
+steps), the same failures (message, time, partial samples), and a clean fall-back with a reason."""
 
 from __future__ import annotations
 
@@ -34,6 +36,7 @@ except MasterError as exc:
     data = exc.partial.data
 np.save(out, data)
 info["executor"] = m.executor
+info["reason"] = m.executor_reason
 print(json.dumps(info))
 """
 
@@ -43,9 +46,9 @@ def _run(fmus_dir, run, h, stop, algorithm, decimation, out: Path, python_loop: 
     import os
     env = dict(os.environ)
     env.pop("SUBCONTACT_PYTHON_LOOP", None)
-    env["SUBCONTACT_COMPILED_LOOP"] = "1"      # opt-in for now
+    env.pop("SUBCONTACT_COMPILED_LOOP", None)      # the compiled loop is the default
     if python_loop:
-        env["SUBCONTACT_PYTHON_LOOP"] = "1"
+        env["SUBCONTACT_COMPILED_LOOP"] = "0"
     p = subprocess.run([sys.executable, "-c", CHILD, str(ROOT / "scenarios" / "paper_setpoint.toml"),
                         str(fmus_dir), run, repr(h), repr(stop), algorithm, str(out), str(decimation)],
                        capture_output=True, text=True, env=env, timeout=600)
@@ -74,3 +77,71 @@ def test_compiled_loop_fails_like_the_python_loop(fmus, tmp_path):  # noqa: F811
         assert a_info[key] == b_info[key], key
     assert "fmi2DoStep" in a_info["error"] and 0.0 < a_info["time"] < 0.5
     assert np.array_equal(a, b) and len(a) >= 1
+
+
+def test_the_python_loop_says_why_it_ran(fmus, tmp_path):  # noqa: F811
+    info, _ = _run(fmus.dir, "pd", 5e-5, 0.001, "gauss-seidel", 1, tmp_path / "p.npy", True)
+    assert info["executor"] == "python" and info["reason"] == "SUBCONTACT_COMPILED_LOOP=0"
+
+
+SCENARIOS = sorted((ROOT / "scenarios").glob("*.toml"))
+
+
+def _cli(scenario: Path, out: Path, loop: str, *extra: str):
+    import json
+    import os
+    env = {k: v for k, v in os.environ.items() if k not in ("SUBCONTACT_PYTHON_LOOP", "SUBCONTACT_COMPILED_LOOP")}
+    if loop == "python":
+        env["SUBCONTACT_COMPILED_LOOP"] = "0"
+    p = subprocess.run([sys.executable, "-m", "subcontact", "run", str(scenario), "--out", str(out), "--quiet",
+                        "--no-figures", *extra], capture_output=True, text=True, env=env, timeout=600, cwd=ROOT)
+    assert p.returncode == 0, p.stderr[-3000:]
+    summary = json.loads((out / "summary.json").read_text())
+    assert {s["performance"]["step_loop"] for s in summary.values()} == {loop}, summary
+    return sorted(out.glob("*.csv"))
+
+
+@pytest.mark.parametrize("scenario, extra", [(s, ()) for s in SCENARIOS] + [
+    # multi-rate Jacobi with a decimation that does not divide the steps (the last sample still recorded)
+    (ROOT / "scenarios" / "realistic_setpoint.toml",
+     ("--set", 'experiment.algorithm="jacobi"', "--set", "experiment.decimation=7"))],
+    ids=[s.stem for s in SCENARIOS] + ["realistic_setpoint-jacobi-decimation7"])
+def test_every_shipped_scenario_writes_the_same_csv_bytes_with_both_loops(fmus, tmp_path, scenario, extra):  # noqa: F811
+    """Short horizons (0.03 s: 600 steps of 50 us, several 1 ms controller periods of the multi-rate
+    scenario); the CSV files of the compiled loop and of the Python loop are the same bytes."""
+    args = ("--stop", "0.03", "--fmus", str(fmus.dir), *extra)
+    a = _cli(scenario, tmp_path / "compiled", "compiled", *args)
+    b = _cli(scenario, tmp_path / "python", "python", *args)
+    assert [f.name for f in a] == [f.name for f in b] and a
+    for fa, fb in zip(a, b):
+        ta, tb = fa.read_bytes(), fb.read_bytes()
+        assert ta.count(b"\n") >= 5, fa           # a header and samples, not an empty file
+        assert ta == tb, fa.name
+
+
+def test_a_plan_the_compiled_loop_cannot_take_runs_in_python_with_a_reason(fmus, monkeypatch):  # noqa: F811
+    """If the plan cannot be handed to C (here: the executor refuses it), the master runs its Python loop,
+    says why, and the result is the same as the compiled one's."""
+    from subcontact.cosim import _executor
+    from subcontact.runner import closed_loop
+    from subcontact.scenario import load_scenario
+    monkeypatch.delenv("SUBCONTACT_COMPILED_LOOP", raising=False)
+    monkeypatch.delenv("SUBCONTACT_PYTHON_LOOP", raising=False)
+    from subcontact.cosim.master import Master
+    scen = load_scenario(ROOT / "scenarios" / "paper_setpoint.toml")
+    inst, con, rec = closed_loop(scen, scen.runs[0], fmus.dir)
+    m = Master(inst, con, rec, warn=lambda msg: None)
+    compiled = m.run(0.0, 0.005, 5e-5, decimation=3)
+    if _executor.executor_library() is None:
+        pytest.skip(f"no compiled loop here: {_executor.executor_unavailable()}")
+    assert m.executor == "compiled" and m.executor_reason is None
+
+    class Refuses:
+        def __init__(self, *a, **k):
+            raise ValueError("recorded views must be contiguous float64")
+
+    monkeypatch.setattr(_executor, "CompiledLoop", Refuses)
+    fallback = m.run(0.0, 0.005, 5e-5, decimation=3)
+    assert m.executor == "python" and "cannot run compiled" in m.executor_reason
+    assert "contiguous" in m.executor_reason
+    assert np.array_equal(compiled.data, fallback.data) and len(fallback.data) == 100 // 3 + 2

@@ -248,12 +248,17 @@ def test_plot_on_damaged_results(tmp_path, capsys, good_results, damage):
 
 # -- 14: SIGTERM leaves nothing behind ---------------------------------------------------------------------
 
-def test_sigterm_removes_the_stage_and_the_extracted_fmus(tmp_path, fmus):
+@pytest.mark.parametrize("loop", ["compiled", "python"])
+def test_sigterm_removes_the_stage_and_the_extracted_fmus(tmp_path, fmus, loop):
+    """With the compiled step loop (the default) and with the Python loop (SUBCONTACT_COMPILED_LOOP=0)."""
     tmpdir = tmp_path / "tmpdir"
     tmpdir.mkdir()
     out = tmp_path / "res"
+    env = {k: v for k, v in os.environ.items() if k not in ("SUBCONTACT_COMPILED_LOOP", "SUBCONTACT_PYTHON_LOOP")}
+    if loop == "python":
+        env["SUBCONTACT_COMPILED_LOOP"] = "0"
     p = subprocess.Popen([PY, "-m", "subcontact", "run", str(SETPOINT), "--out", str(out), "--fmus", str(fmus)],
-                         cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, env={**os.environ, "TMPDIR": str(tmpdir)})
+                         cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, env={**env, "TMPDIR": str(tmpdir)})
     err = bytearray()
     th = threading.Thread(target=lambda: [err.extend(c) for c in iter(lambda: p.stderr.read1(4096), b"")], daemon=True)
     th.start()

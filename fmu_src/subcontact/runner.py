@@ -460,7 +460,10 @@ def _run_all(scen, stage, out_dir, fmu_dir, quiet, t_stop, transient, warn) -> d
         summary["performance"] = {
             "steps": res.steps, "wall_time_s": res.wall_time,
             "us_per_step": 1e6 * res.wall_time / res.steps if res.steps else None,
-            "real_time_factor": (res.steps * scen.step) / res.wall_time if res.wall_time else None}
+            "real_time_factor": (res.steps * scen.step) / res.wall_time if res.wall_time else None,
+            "step_loop": master.executor}          # "compiled" (the default) or "python" (cosim/_executor.py)
+        if master.executor_reason:
+            summary["performance"]["step_loop_reason"] = master.executor_reason
         summaries[run.name] = summary
         files[run.name] = str(Path(out_dir) / f"{run.name}.csv")
         fmus_used[run.name] = {i.name: {"file": str(i.fmu), "sha256": _sha256(i.fmu),

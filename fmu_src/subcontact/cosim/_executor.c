@@ -1,12 +1,13 @@
 /*
  * The master's step loop in C (cosim/_executor.py): runs a precomputed call plan (the master's CallPlan:
- * fmi2GetReal / fmi2SetReal calls on preallocated arrays, then one fmi2DoStep per component, then the
- * recorded values copied out of the read buffers) through the FMI function pointers that fmpy loaded.
+ * per phase k mod P, fmi2GetReal / fmi2SetReal calls on preallocated arrays, then one fmi2DoStep per due
+ * component, then the recorded values copied out of the read buffers) through the FMI function pointers
+ * that fmpy loaded. Any FMI 2.0 co-simulation FMU works: only the standard entry points are called.
  *
  * It makes the same calls with the same arguments in the same order as the Python loop, and computes
- * t_k = t0 + k h the same way (k converted to double, one multiplication, one addition: IEEE, no FMA),
- * so the results are bit-identical. It is called through ctypes, which releases the GIL: the FMUs take it
- * themselves, as they do for any native host.
+ * t_k = t0 + k h the same way (k converted to double, one multiplication, one addition: IEEE, no FMA;
+ * a component's step m h is computed by the master in Python), so the results are bit-identical. It is
+ * called through ctypes, which releases the GIL: the FMUs take it themselves, as for any native host.
  */
 #include <stddef.h>
 
@@ -29,13 +30,21 @@ typedef struct {
 typedef struct {
     void *fn;
     void *comp;
+    double h;                      /* this component's communication step (m h) */
 } StepOp;
 
 typedef struct {
+    int op0, nops;                 /* ops[op0 .. op0 + nops - 1] */
+    int step0, nsteps;             /* steps[step0 .. step0 + nsteps - 1] */
+} Phase;
+
+typedef struct {
     const Op *ops;
-    int nops;
+    int nops;                      /* all phases */
     const StepOp *steps;
-    int nsteps;
+    int nsteps;                    /* all phases */
+    const Phase *phases;
+    int nphases;                   /* communication point k runs phases[k % nphases] */
     double t0, h;
     long n_steps;                  /* the last communication point is k = n_steps */
     long decimation;
@@ -48,19 +57,26 @@ typedef struct {
 typedef struct {
     long k;                        /* communication point reached (the failing one, or the next to run) */
     long row;                      /* rows written */
-    int where;                     /* failing op (0..nops-1), or nops + j for component j's doStep, -1: none */
+    int where;                     /* failing op (0..nops-1), or nops + j for step j, -1: none */
     int status;
 } Progress;
 
 /* Run communication points k = p->k .. k_end - 1 (or up to n_steps); returns 0, or the failing status. */
 __attribute__((visibility("default"))) int subcontact_run_plan(const Plan *plan, long k_end, Progress *p) {
     const int ncols = 1 + plan->nrec;
-    if (k_end > plan->n_steps + 1) k_end = plan->n_steps + 1;
-    for (long k = p->k; k < k_end; k++) {
-        const double t = plan->t0 + (double)k * plan->h;
-        p->k = k;
-        for (int s = 0; s < plan->nops; s++) {
-            const Op *op = &plan->ops[s];
+    const long n_steps = plan->n_steps, decimation = plan->decimation;
+    const double t0 = plan->t0, h = plan->h;
+    const int nrec = plan->nrec;
+    const int *rec_dst = plan->rec_dst;
+    const double *const *rec_src = plan->rec_src;
+    double *r = plan->data + p->row * ncols;
+    if (k_end > n_steps + 1) k_end = n_steps + 1;
+    long k = p->k;
+    for (; k < k_end; k++) {
+        const double t = t0 + (double)k * h;
+        const Phase *ph = &plan->phases[plan->nphases == 1 ? 0 : k % plan->nphases];
+        const Op *op = plan->ops + ph->op0, *op_end = op + ph->nops;
+        for (; op < op_end; op++) {
             int st;
             if (op->is_read) {
                 st = ((get_real_fn)op->fn)(op->comp, op->vr, op->n, op->buf);
@@ -68,26 +84,29 @@ __attribute__((visibility("default"))) int subcontact_run_plan(const Plan *plan,
                 for (int j = 0; j < op->ncopy; j++) op->buf[op->copy_dst[j]] = *op->copy_src[j];
                 st = ((set_real_fn)op->fn)(op->comp, op->vr, op->n, op->buf);
             }
-            if (st > 1) {
-                p->where = s;
+            if (__builtin_expect(st > 1, 0)) {
+                p->k = k;
+                p->where = (int)(op - plan->ops);
                 p->status = st;
                 return st;
             }
         }
-        if (k % plan->decimation == 0 || k == plan->n_steps) {   /* the last sample is always recorded */
-            double *r = plan->data + p->row * ncols;
+        if (k % decimation == 0 || k == n_steps) {   /* the last sample is always recorded */
             r[0] = t;
-            for (int j = 0; j < plan->nrec; j++) r[plan->rec_dst[j]] = *plan->rec_src[j];
+            for (int j = 0; j < nrec; j++) r[rec_dst[j]] = *rec_src[j];
+            r += ncols;
             p->row++;
         }
-        if (k == plan->n_steps) {
+        if (k == n_steps) {
             p->k = k + 1;
             return 0;
         }
-        for (int j = 0; j < plan->nsteps; j++) {
-            int st = ((do_step_fn)plan->steps[j].fn)(plan->steps[j].comp, t, plan->h, 1);
-            if (st > 1) {
-                p->where = plan->nops + j;
+        const StepOp *s = plan->steps + ph->step0, *s_end = s + ph->nsteps;
+        for (; s < s_end; s++) {
+            int st = ((do_step_fn)s->fn)(s->comp, t, s->h, 1);
+            if (__builtin_expect(st > 1, 0)) {
+                p->k = k;
+                p->where = plan->nops + (int)(s - plan->steps);
                 p->status = st;
                 return st;
             }

@@ -5,9 +5,10 @@ fmi2GetReal per component; writes: the set buffer filled from source buffers, th
 fmi2DoStep per component; then the recorded values). :class:`CompiledLoop` hands exactly that plan to
 ``subcontact_run_plan``, which makes the same calls in the same order through the FMI function pointers
 fmpy loaded: the results are bit-identical (tests/test_executor.py), and no Python runs between the FMUs'
-own calls. The master runs it 1000 communication points at a time (Ctrl-C and the progress bar are
-handled between chunks) and falls back to its Python loop when the C compiler is missing
-(``SUBCONTACT_PYTHON_LOOP=1`` forces the Python loop).
+own calls. It is the default; the master runs it 1000 communication points at a time (Ctrl-C, SIGTERM and
+the progress bar are handled between chunks exactly where the Python loop handles them) and falls back to
+its Python loop, saying why (``Master.executor_reason``), when the C compiler is missing or the plan cannot
+be handed over. ``SUBCONTACT_COMPILED_LOOP=0`` (or ``SUBCONTACT_PYTHON_LOOP=1``) forces the Python loop.
 """
 
 from __future__ import annotations
@@ -29,11 +30,16 @@ class _Op(Structure):
 
 
 class _StepOp(Structure):
-    _fields_ = [("fn", c_void_p), ("comp", c_void_p)]
+    _fields_ = [("fn", c_void_p), ("comp", c_void_p), ("h", c_double)]
+
+
+class _Phase(Structure):
+    _fields_ = [("op0", c_int), ("nops", c_int), ("step0", c_int), ("nsteps", c_int)]
 
 
 class _Plan(Structure):
     _fields_ = [("ops", POINTER(_Op)), ("nops", c_int), ("steps", POINTER(_StepOp)), ("nsteps", c_int),
+                ("phases", POINTER(_Phase)), ("nphases", c_int),
                 ("t0", c_double), ("h", c_double), ("n_steps", c_long), ("decimation", c_long),
                 ("data", POINTER(c_double)), ("nrec", c_int), ("rec_dst", POINTER(c_int)),
                 ("rec_src", POINTER(c_void_p))]
@@ -44,25 +50,35 @@ class _Progress(Structure):
 
 
 _LIB: list = []          # [CDLL] once loaded, [None] if it cannot be
-_WHY: list = []
+_WHY: list = []          # why it cannot be loaded (the compiler's message)
+
+_OFF = ("0", "false", "no", "off")
+
+
+def _switched_off() -> str | None:
+    """Why the environment switches the compiled loop off (None: it does not)."""
+    v = os.environ.get("SUBCONTACT_COMPILED_LOOP", "").strip().lower()
+    if v in _OFF:
+        return f"SUBCONTACT_COMPILED_LOOP={v}"
+    if os.environ.get("SUBCONTACT_PYTHON_LOOP", "").strip().lower() not in ("", *_OFF):
+        return "SUBCONTACT_PYTHON_LOOP is set"
+    return None
 
 
 def executor_unavailable() -> str | None:
     """Why the compiled loop is not used (None: it is)."""
+    off = _switched_off()
+    if off:
+        return off
     executor_library()
     return _WHY[0] if _WHY else None
 
 
 def executor_library():
-    """The compiled executor (ctypes CDLL), or None when it cannot be compiled here or is switched off."""
-    on = os.environ.get("SUBCONTACT_COMPILED_LOOP", "").strip().lower() not in ("", "0", "false", "no")
-    if not on and not _WHY:
-        _WHY.append("opt-in: set SUBCONTACT_COMPILED_LOOP=1")
-    if not on:
-        return None
-    if os.environ.get("SUBCONTACT_PYTHON_LOOP", "").strip().lower() not in ("", "0", "false", "no"):
-        if not _WHY:
-            _WHY.append("SUBCONTACT_PYTHON_LOOP is set")
+    """The compiled executor (ctypes CDLL), or None when it is switched off (SUBCONTACT_COMPILED_LOOP=0 or
+    SUBCONTACT_PYTHON_LOOP=1) or cannot be compiled here (no C compiler: ``executor_unavailable()`` says
+    why)."""
+    if _switched_off():
         return None
     if not _LIB:
         from ..fmi2c import LayerError, compile_shared
@@ -98,19 +114,22 @@ def _address(obj) -> int:
 class CompiledLoop:
     """One run's plan for the compiled loop.
 
-    ``seq``: (is_read, op) as the master builds them: a read op (unit, fmi2GetReal, component, vr array, n,
-    buffer), a write op (unit, fmi2SetReal, component, vr array, n, buffer, [(lo, hi, getter, source
-    buffer)]) where ``buffer[lo:hi] = getter(source buffer)``; ``step_ops``: (unit, fmi2DoStep,
-    component); ``rec``: (source buffer, destination columns, source indices); ``data``: the result
-    array (C-contiguous float64, rows of 1 + recorded columns).
+    ``phases``: per phase k mod P, (seq, step_ops) as the master builds them. ``seq``: (is_read, op): a
+    read op (unit, fmi2GetReal, component, vr array, n, buffer), a write op (unit, fmi2SetReal, component,
+    vr array, n, buffer, [(lo, hi, getter, source buffer)]) where ``buffer[lo:hi] = getter(source
+    buffer)``; ``step_ops``: (unit, fmi2DoStep, component, step multiple m), called with the step
+    ``h if m == 1 else m * h`` as the Python loop does; ``rec``: (source buffer, destination columns, source
+    indices); ``data``: the result array (C-contiguous float64, rows of 1 + recorded columns).
     """
 
-    def __init__(self, lib, seq, step_ops, rec, t0: float, h: float, n_steps: int, decimation: int, data):
+    def __init__(self, lib, phases, rec, t0: float, h: float, n_steps: int, decimation: int, data):
         self._fn = lib.subcontact_run_plan
         self._keep = [data]
+        all_seq = [op for seq, _ in phases for op in seq]
+        all_steps = [op for _, steps in phases for op in steps]
         self.units = []                        # (unit, call name) per op, then per doStep
-        ops = (_Op * max(len(seq), 1))()
-        for j, (is_read, op) in enumerate(seq):
+        ops = (_Op * max(len(all_seq), 1))()
+        for j, (is_read, op) in enumerate(all_seq):
             o = ops[j]
             u, fn, comp, vr, n, buf = op[:6]
             o.is_read = 1 if is_read else 0
@@ -133,11 +152,17 @@ class CompiledLoop:
                 o.ncopy, o.copy_dst, o.copy_src = len(dst), cd, cs
             self._keep += [vr, buf, fn]
             self.units.append((u, "fmi2GetReal" if is_read else "fmi2SetReal"))
-        steps = (_StepOp * max(len(step_ops), 1))()
-        for j, (u, fn, comp) in enumerate(step_ops):
+        steps = (_StepOp * max(len(all_steps), 1))()
+        for j, (u, fn, comp, m) in enumerate(all_steps):
             steps[j].fn, steps[j].comp = _address(fn), _address(comp)
+            steps[j].h = h if m == 1 else m * h           # exactly the Python loop's step argument
             self._keep.append(fn)
             self.units.append((u, "fmi2DoStep"))
+        table = (_Phase * max(len(phases), 1))()
+        o0 = s0 = 0
+        for j, (seq, st) in enumerate(phases):
+            table[j].op0, table[j].nops, table[j].step0, table[j].nsteps = o0, len(seq), s0, len(st)
+            o0, s0 = o0 + len(seq), s0 + len(st)
         rd, rs = [], []
         for source, dst, src in rec:
             base = _address(source)
@@ -148,9 +173,10 @@ class CompiledLoop:
         if not (data.flags["C_CONTIGUOUS"] and data.dtype.itemsize == 8 and data.shape[1] == 1 + len(rd)
                 or len(rd) == 0):
             raise ValueError("the result array must be C-contiguous float64 with 1 + recorded columns")
-        self._keep += [ops, steps, rec_dst, rec_src]
-        self.plan = _Plan(ops, len(seq), steps, len(step_ops), float(t0), float(h), int(n_steps),
-                          int(decimation), data.ctypes.data_as(POINTER(c_double)), len(rd), rec_dst, rec_src)
+        self._keep += [ops, steps, table, rec_dst, rec_src]
+        self.plan = _Plan(ops, len(all_seq), steps, len(all_steps), table, len(phases), float(t0), float(h),
+                          int(n_steps), int(decimation), data.ctypes.data_as(POINTER(c_double)), len(rd),
+                          rec_dst, rec_src)
         self.progress = _Progress(0, 0, -1, 0)
 
     @property

@@ -530,13 +530,26 @@ class Master:
     # ------------------------------------------------------------------------------------------
     #: "compiled" or "python": which step loop the last run used (see cosim/_executor.py)
     executor = "python"
+    #: why the last run used the Python loop (None when it ran compiled)
+    executor_reason: str | None = None
 
-    def _compiled_loop(self, seq, step_ops, rec, t0, h, n_steps, decimation, data):
-        """The compiled executor for this plan, or None (no C compiler, SUBCONTACT_PYTHON_LOOP set)."""
-        from ._executor import CompiledLoop, executor_library
+    def _compiled_loop(self, phases, rec, t0, h, n_steps, decimation, data):
+        """The compiled executor for this plan, or None (switched off, no C compiler, or a plan it cannot
+        take: ``executor_reason`` says why)."""
+        from ._executor import CompiledLoop, executor_library, executor_unavailable
+        self.executor, self.executor_reason = "python", None
         lib = executor_library()
-        self.executor = "python" if lib is None else "compiled"
-        return None if lib is None else CompiledLoop(lib, seq, step_ops, rec, t0, h, n_steps, decimation, data)
+        if lib is None:
+            self.executor_reason = executor_unavailable() or "the compiled step loop is not available"
+            return None
+        try:
+            loop = CompiledLoop(lib, phases, rec, t0, h, n_steps, decimation, data)
+        except (ValueError, TypeError, AttributeError, OverflowError) as exc:
+            # e.g. an importer without fmpy's function pointers: the Python loop makes the same calls
+            self.executor_reason = f"the plan cannot run compiled ({exc})"
+            return None
+        self.executor = "compiled"
+        return loop
 
     def _loop(self, plan: CallPlan, t0, h, n_steps, decimation, progress, desc, interrupted):
         # every decimation-th sample, and always the last one (t_stop), also when decimation does not
@@ -548,10 +561,7 @@ class Master:
         n_phases = len(phases)
         seq, step_ops = phases[0]
         rec_plan = [(rd.view, dst, src) for rd, dst, src in plan.rec_plan]
-        compiled = None
-        if n_phases == 1 and all(m == 1 for *_, m in step_ops):   # the compiled loop is single-rate
-            compiled = self._compiled_loop(seq, [op[:3] for op in step_ops], rec_plan, t0, h, n_steps,
-                                           decimation, data)
+        compiled = self._compiled_loop(phases, rec_plan, t0, h, n_steps, decimation, data)
 
         bar = None
         if progress:
@@ -564,6 +574,8 @@ class Master:
         k = 0
         try:
             if compiled is not None:        # the same plan, run in C (cosim/_executor.py): same numbers
+                # chunks of 1000 communication points: the signal flag and the bar are looked at after
+                # the doStep of k = 999, 1999, ... as in the Python loop below, never after the last sample
                 while compiled.k <= n_steps:
                     st = compiled.run(compiled.k + 1000)
                     row, k = compiled.row, min(compiled.k, n_steps)
@@ -571,6 +583,8 @@ class Master:
                     if st:
                         u, call = compiled.failed()
                         raise _status_error(u, call, st, t)
+                    if compiled.k > n_steps:
+                        break
                     if interrupted.flag[0]:
                         interrupted.raise_it()
                     if bar is not None:
