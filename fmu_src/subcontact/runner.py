@@ -485,7 +485,10 @@ def simulate_run(scen: Scenario, run, fmu_dir: Path, *, stop: float | None = Non
     summary["performance"] = {
         "steps": res.steps, "wall_time_s": res.wall_time,
         "us_per_step": 1e6 * res.wall_time / res.steps if res.steps else None,
-        "real_time_factor": (res.steps * scen.step) / res.wall_time if res.wall_time else None}
+        "real_time_factor": (res.steps * scen.step) / res.wall_time if res.wall_time else None,
+        "step_loop": master.executor}          # "compiled" (the default) or "python" (cosim/_executor.py)
+    if master.executor_reason:
+        summary["performance"]["step_loop_reason"] = master.executor_reason
     return RunOutcome(res, status, summary, t_div, rs)
 
 
