@@ -612,3 +612,42 @@ def test_sigkill_loses_no_finished_row(tmp_path, fmus):
     df = pd.read_parquet(out / "table.parquet")
     assert len(df) == 6 and df["hash"].is_unique and set(df["status"]) == {"completed"}
     assert not journal.exists()
+
+
+def test_users_fmus_travel_to_dask_workers_as_bytes(tmp_path, fmus):
+    """A system with a user's FMU: what a Dask worker gets is the bytes of our FMUs and of the user's
+    file, so a worker without the client's files (here: the user's file removed after the sweep read
+    it) runs it from its own copy, with the results of the original."""
+    import shutil
+    user = tmp_path / "user" / "MyController.fmu"
+    user.parent.mkdir()
+    shutil.copyfile(fmus / "SlidingPDController.fmu", user)
+    scen_file = tmp_path / "u.toml"
+    scen_file.write_text(Path(SETPOINT).read_text().split("[[runs]]")[0] + """
+[[runs]]
+name = "mine"
+controller = { fmu = "user/MyController.fmu" }
+""")
+    p = _write(tmp_path, f"""
+    [sweep]
+    name = "u"
+    scenario = "{scen_file.as_posix()}"
+    set = ["experiment.stop=0.02"]
+    [grid]
+    "wall.P" = [9e6]
+    """)
+    s = sw.load_sweep(p)
+    [pt] = sw.expand(s)
+    from subcontact.scenario import load_scenario
+    scen = load_scenario(s.scenario, overrides=pt.overrides)
+    task = {"point": 0, "run": "mine", "hash": "h", "values": pt.values, "scenario": scen, "reuse": False}
+    assert sw._user_fmus([task]) == [str(user.resolve())]
+    blobs = {"builtin": {f.name: f.read_bytes() for f in fmus.glob("*.fmu")},
+             "user": {str(user.resolve()): user.read_bytes()}}
+    here = sw.run_task(task, fmu_dir=fmus)
+    user.unlink()
+    there = sw.run_task(task, fmu_blobs=blobs)
+    assert here["status"] == there["status"] == "completed", there["message"]
+    assert here["lambda_final_error"] == there["lambda_final_error"] and here["steps"] == there["steps"] == 400
+    d, remap = sw._materialize(blobs)
+    assert Path(remap[str(user.resolve())]).is_file() and Path(remap[str(user.resolve())]).parent.parent == d

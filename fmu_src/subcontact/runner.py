@@ -224,15 +224,20 @@ def _expand(spec, src_info, dst_info) -> list[Connection]:
     return out
 
 
-def fmu_path(comp, fmu_dir: Path) -> Path:
-    return Path(fmu_dir) / f"{comp.fmu}.fmu" if comp.builtin else Path(comp.fmu)
+def fmu_path(comp, fmu_dir: Path, remap=None) -> Path:
+    """The FMU file of a component: ours from ``fmu_dir``, a user's from its path, or from ``remap``
+    ({the scenario's path: a local copy}, e.g. a Dask worker's copy of the client's file)."""
+    if comp.builtin:
+        return Path(fmu_dir) / f"{comp.fmu}.fmu"
+    return Path(remap[comp.fmu]) if remap and comp.fmu in remap else Path(comp.fmu)
 
 
-def run_system(scen: Scenario, run, fmu_dir: Path) -> RunSystem:
+def run_system(scen: Scenario, run, fmu_dir: Path, fmu_remap=None) -> RunSystem:
     """The system of one run as master data (instances with start values, connections, record).
 
     Role components get the scenario's values that their FMU has (role_parameters), then the
     component's own ``parameters`` (which must exist: the master's check says so otherwise).
+    ``fmu_remap``: local copies of users' FMU files (see fmu_path).
     """
     from .cosim.system import InvalidSystem, model_info
 
@@ -240,7 +245,7 @@ def run_system(scen: Scenario, run, fmu_dir: Path) -> RunSystem:
     infos = {}
     for c in system.components:
         try:
-            infos[c.name] = model_info(fmu_path(c, fmu_dir))
+            infos[c.name] = model_info(fmu_path(c, fmu_dir, fmu_remap))
         except InvalidSystem:
             infos[c.name] = None            # the master's check reports it with the component's name
     instances = []
@@ -256,7 +261,7 @@ def run_system(scen: Scenario, run, fmu_dir: Path) -> RunSystem:
         if c.step is not None and info is not None and "expected_step" in info.variables:
             start["expected_step"] = c.step          # the controller's own step (bound check at initialization)
         start.update(c.parameters)
-        instances.append(Instance(c.name, fmu_path(c, fmu_dir), start,
+        instances.append(Instance(c.name, fmu_path(c, fmu_dir, fmu_remap), start,
                                   step_multiple=step_multiple(c.step, scen.step) or 1))
     connections = []
     for spec in system.connections:
@@ -436,9 +441,9 @@ class RunOutcome:
     system: RunSystem
 
 
-def prepare_run(scen: Scenario, run, fmu_dir: Path, warn=None, pool=None):
+def prepare_run(scen: Scenario, run, fmu_dir: Path, warn=None, pool=None, fmu_remap=None):
     """(RunSystem, Master) of one run, its system checked (InvalidSystem names the scenario and run)."""
-    rs = run_system(scen, run, fmu_dir)
+    rs = run_system(scen, run, fmu_dir, fmu_remap)
     m = Master(rs.instances, rs.connections, rs.record, algorithm=scen.algorithm, warn=warn,
                allow_unconnected=rs.allow_unconnected, pool=pool)
     try:
@@ -450,7 +455,7 @@ def prepare_run(scen: Scenario, run, fmu_dir: Path, warn=None, pool=None):
 
 def simulate_run(scen: Scenario, run, fmu_dir: Path, *, stop: float | None = None, warn=None, pool=None,
                  keep_diverged: bool | None = None, progress: bool = False, prepared=None,
-                 quiet: bool = True) -> RunOutcome:
+                 quiet: bool = True, fmu_remap=None) -> RunOutcome:
     """Co-simulate one run of a scenario through its system (any ``[system]``: the paper loop, thrusters
     and sensors, multi-rate components) and summarize it: the one path of ``subcontact run``,
     :func:`subcontact.run` and every run of ``subcontact sweep``.
@@ -458,10 +463,11 @@ def simulate_run(scen: Scenario, run, fmu_dir: Path, *, stop: float | None = Non
     ``pool``: a :class:`~subcontact.cosim.master.InstancePool` (a sweep worker's: instances reused with
     fmi2Reset). ``keep_diverged`` (default: the scenario's ``allow_unstable_step``): a divergence keeps
     the samples before it and gives status ``diverged at ...``; otherwise MasterError propagates.
-    ``prepared``: (RunSystem, Master) from :func:`prepare_run`."""
+    ``prepared``: (RunSystem, Master) from :func:`prepare_run`; ``fmu_remap``: see :func:`fmu_path`."""
     t_stop = scen.stop if stop is None else stop
     transient = min(scen.transient, 0.5 * (t_stop - scen.start))
-    rs, master = prepared if prepared is not None else prepare_run(scen, run, fmu_dir, warn=warn, pool=pool)
+    rs, master = (prepared if prepared is not None
+                  else prepare_run(scen, run, fmu_dir, warn=warn, pool=pool, fmu_remap=fmu_remap))
     keep = scen.allow_unstable_step if keep_diverged is None else keep_diverged
     status, t_div = "completed", None
     try:

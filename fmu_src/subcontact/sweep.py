@@ -531,20 +531,40 @@ def saturation_metrics(col: dict, after: np.ndarray) -> dict:
 _FMU_CACHE: dict[str, Path] = {}
 
 
-def _materialize(blobs: dict) -> Path:
-    """Write shipped FMUs ({file name: bytes}) once per worker process into a private directory."""
+def _materialize(blobs: dict) -> tuple[Path, dict]:
+    """Write shipped FMUs once per worker process into a private directory: ``blobs["builtin"]``
+    ({file name: bytes}, our FMUs) and ``blobs["user"]`` ({the scenario's path: bytes}, users' FMUs of
+    the systems). Returns (our FMUs' directory, {the scenario's path: local copy})."""
     import tempfile
-    key = hashlib.sha256(b"".join(hashlib.sha256(b).digest() for _, b in sorted(blobs.items()))).hexdigest()
-    d = _FMU_CACHE.get(key)
-    if d is None:
+    parts = sorted(blobs.get("builtin", {}).items()) + sorted(blobs.get("user", {}).items())
+    key = hashlib.sha256(b"".join(n.encode() + hashlib.sha256(b).digest() for n, b in parts)).hexdigest()
+    got = _FMU_CACHE.get(key)
+    if got is None:
         d = Path(tempfile.mkdtemp(prefix="subcontact-fmus-"))
-        for name, b in blobs.items():
-            (d / name).write_bytes(b)
+        for name, b in blobs.get("builtin", {}).items():
+            (d / Path(name).name).write_bytes(b)
+        remap = {}
+        if blobs.get("user"):
+            (d / "user").mkdir()
+        for i, (orig, b) in enumerate(sorted(blobs.get("user", {}).items())):
+            local = d / "user" / f"{i}_{Path(orig).name}"
+            local.write_bytes(b)
+            remap[orig] = str(local)
         import atexit
         import shutil
         atexit.register(shutil.rmtree, d, True)
-        _FMU_CACHE[key] = d
-    return d
+        got = _FMU_CACHE[key] = (d, remap)
+    return got
+
+
+def _user_fmus(tasks) -> list[str]:
+    """The users' FMU files of every task's system (absolute paths, as the scenarios hold them)."""
+    out = set()
+    for t in tasks:
+        scen = t["scenario"]
+        run = next(r for r in scen.runs if r.name == t["run"])
+        out.update(c.fmu for c in scen.system_of(run).components if not c.builtin)
+    return sorted(out)
 
 
 _POOL = None
@@ -563,7 +583,7 @@ def worker_pool():
     return _POOL
 
 
-def _simulate(scen: Scenario, run_name: str, fmu_dir: Path, reuse: bool = True):
+def _simulate(scen: Scenario, run_name: str, fmu_dir: Path, reuse: bool = True, fmu_remap=None):
     """(RunOutcome or None, status, diverged_at, message) of one run, co-simulated by
     :func:`subcontact.runner.simulate_run`: the path of ``subcontact run`` and :func:`subcontact.run`
     (any ``[system]``, multi-rate components), with this worker's instance pool when ``reuse``.
@@ -575,7 +595,7 @@ def _simulate(scen: Scenario, run_name: str, fmu_dir: Path, reuse: bool = True):
     run = next(r for r in scen.runs if r.name == run_name)
     try:
         out = simulate_run(scen, run, fmu_dir, warn=lambda msg: None, pool=worker_pool() if reuse else None,
-                           keep_diverged=True)
+                           keep_diverged=True, fmu_remap=fmu_remap)
     except MasterError as exc:
         return None, "failed", math.nan, str(exc).splitlines()[0][:500]
     st = out.status
@@ -614,13 +634,15 @@ def run_task(task: dict, fmu_dir=None, fmu_blobs=None) -> dict:
     """One row: simulate ``task["scenario"]``'s run ``task["run"]`` and compute its metrics. Never
     raises for a failure of the run itself: that is the row's status."""
     t_start = time.perf_counter()
+    remap = None
     if fmu_blobs is not None:
-        fmu_dir = _materialize(fmu_blobs)
+        fmu_dir, remap = _materialize(fmu_blobs)
     scen: Scenario = task["scenario"]
     row = {"point": task["point"], "run": task["run"], "hash": task["hash"]}
     row.update(task["values"])
     try:
-        out, status, t_div, msg = _simulate(scen, task["run"], Path(fmu_dir), reuse=task.get("reuse", True))
+        out, status, t_div, msg = _simulate(scen, task["run"], Path(fmu_dir), reuse=task.get("reuse", True),
+                                            **({"fmu_remap": remap} if remap else {}))
     except Exception as exc:  # noqa: BLE001 - a row, never the end of the sweep
         out, status, t_div, msg = None, "failed", math.nan, f"{type(exc).__name__}: {exc}"[:500]
     row.update({"status": status, "diverged_at": t_div, "message": msg})
@@ -732,7 +754,13 @@ def _run_dask(tasks, fmu_dir: Path, address: str):
         except (OSError, TimeoutError, ValueError) as exc:
             raise SweepError(f"--dask {address}: cannot connect to the Dask scheduler: {exc}") from None
     try:
-        blobs = {p.name: p.read_bytes() for p in sorted(Path(fmu_dir).glob("*.fmu"))}
+        # our FMUs and the users' FMUs of the systems go to every worker as bytes (a remote worker has
+        # neither the client's build directory nor its files)
+        try:
+            blobs = {"builtin": {p.name: p.read_bytes() for p in sorted(Path(fmu_dir).glob("*.fmu"))},
+                     "user": {f: Path(f).read_bytes() for f in _user_fmus(tasks)}}
+        except OSError as exc:
+            raise SweepError(f"cannot read an FMU to send to the Dask workers: {exc}") from None
         [fut_blobs] = client.scatter([blobs], broadcast=True)
         futures = [client.submit(run_task, t, None, fut_blobs, pure=False) for t in tasks]
         try:
