@@ -11,7 +11,8 @@
 3. Per-run overhead of 1 s runs in one process, everything but the stepping loop: in the worker, load
    (the scenario's system, FMU check), reset (or instantiate) and initialise, metrics (row columns
    ``task_time_s`` - ``sim_time_s``); in the parent, resolving the point's scenario and its hash, and
-   writing the row (journal line plus the table's checkpoints, amortised over the rows). As a fraction
+   writing the row (journal line plus the table's checkpoints, amortised over a sweep of 16 rows: after
+   the first row, every 5 s and at the end). As a fraction
    of the run's task time, with the worker's instance pool (reuse, the default) and without (fresh).
    Target <= 5 %. The first run of a worker also extracts and instantiates: ``first_run_extra_s``.
 4. What fmi2Reset saves: fresh FMU2Slave + fmi2Instantiate + init + free of the three FMUs against
@@ -230,11 +231,11 @@ def main(argv=None) -> int:
                         f"sweep_wall_per_run_s_{tag}": wall / (len(df) + 1)})
         pc = parent_costs(sf1, td / "ovh_reuse", 3 if a.short else 20)
         res.update(pc)
-        rows = 6 if not a.short else 2
+        rows = 16          # the table's checkpoints amortised over a sweep of the size
         for tag in ("reuse", "fresh"):
             task = res[f"run_1s_task_time_s_{tag}"]
-            # checkpoints every 5 s: one per 5 s of rows, at least the first and the last
-            n_ckpt = max(2, rows * task / 5.0)
+            # checkpoints: after the first row, every 5 s, and at the end
+            n_ckpt = 2 + rows * task / 5.0
             parent = pc["resolve_point_s"] + pc["journal_row_s"] + n_ckpt * pc["table_checkpoint_s"] / rows
             res[f"overhead_per_run_s_{tag}"] = res[f"worker_overhead_per_run_s_{tag}"] + parent
             res[f"overhead_fraction_{tag}"] = res[f"overhead_per_run_s_{tag}"] / task

@@ -651,3 +651,19 @@ controller = { fmu = "user/MyController.fmu" }
     assert here["lambda_final_error"] == there["lambda_final_error"] and here["steps"] == there["steps"] == 400
     d, remap = sw._materialize(blobs)
     assert Path(remap[str(user.resolve())]).is_file() and Path(remap[str(user.resolve())]).parent.parent == d
+
+
+def test_a_finite_run_beyond_the_bound_is_an_unstable_row_as_run_says(tmp_path, fmus):
+    """h = 2e-4 s > h_max = 1.51e-4 s, stopped at 2 ms: finite yet (the divergence comes at 11 ms), so
+    subcontact run's assessment calls it unstable; the sweep's row says the same, with its metrics."""
+    import subcontact
+    p = _write(tmp_path, _head(extra_set=("experiment.allow_unstable_step=true", "experiment.decimation=1"),
+                               stop=0.002) + '\n[grid]\n"experiment.step" = [2e-4]\n')
+    sw.run_sweep(sw.load_sweep(p), tmp_path / "o", workers=1, fmu_dir=fmus, progress=False)
+    [row] = pd.read_parquet(tmp_path / "o" / "table.parquet").to_dict("records")
+    res = subcontact.run(SETPOINT, overrides={"experiment.stop": 0.002, "experiment.step": 2e-4,
+                                              "experiment.decimation": 1, "experiment.allow_unstable_step": True},
+                         fmu_dir=fmus)
+    st = res["sliding_pd"].summary["status"]
+    assert st.startswith("unstable: step") and row["status"] == "unstable" and row["message"] == st.split(": ", 1)[1]
+    assert row["lambda_final_error"] == res["sliding_pd"].summary["final_error"]["lambda"]

@@ -994,6 +994,10 @@ def format_report(sweep: Sweep, report: dict, df=None) -> str:
             lines.append(f"  {run}: |lambda - lambda_d| < {100 * sweep.force_tolerance:g} % after the transient "
                          f"in {ok.sum()}/{n} ({100 * ok.mean():.1f} %), posture kept in {po.sum()}/{n}, both in "
                          f"{(ok & po).sum()}/{n}")
+            if "saturation_fraction" in g and g["saturation_fraction"].notna().any():
+                sat = g["saturation_fraction"].dropna()
+                lines.append(f"  {run}: thrusters saturated {100 * sat.min():.3g}-{100 * sat.max():.3g} % of the time "
+                             f"(median {100 * sat.median():.3g} %)")
     lines.append(f"table: {report['table']} (and .csv)")
     for f in report.get("figures", []):
         lines.append(f"figure: {f}")
