@@ -595,7 +595,8 @@ def test_sigkill_loses_no_finished_row(tmp_path, fmus):
     journal = out / "rows.jsonl"
     t_end = time.time() + 120
     while time.time() < t_end and proc.poll() is None:      # the table after row 1, then row 2 in the journal
-        if journal.is_file() and len(journal.read_text().splitlines()) >= 1 and (out / "table.parquet").is_file():
+        # the table first: it is written (and the journal emptied) right after row 1
+        if (out / "table.parquet").is_file() and journal.is_file() and len(journal.read_text().splitlines()) >= 1:
             break
         time.sleep(0.05)
     proc.send_signal(signal.SIGKILL)

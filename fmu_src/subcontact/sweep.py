@@ -695,14 +695,54 @@ def _write_timeseries(p: Path, res, scen: Scenario, interval):
 # ------------------------------------------------------------------------------------------------
 # executors
 
-def _local_init():
+def _local_init(extracted=None):
     import signal
     signal.signal(signal.SIGINT, signal.SIG_IGN)   # Ctrl-C is the parent's to handle
+    if extracted:                                  # the parent's extraction of the FMUs (spawned workers)
+        from .cosim import master
+        for k, v in extracted.items():
+            master._EXTRACTED.setdefault(k, v)
+
+
+_SHARED_EXTRACTION: dict[str, str] = {}
+
+
+def _pre_extract(tasks, fmu_dir: Path) -> dict:
+    """Unzip every FMU the tasks' systems use once, in this process, without loading any (and without
+    touching this process's own extraction cache, cosim.master._EXTRACTED): the local workers share
+    these directories (read only) instead of each decompressing its own copy (0.1-0.3 s per worker).
+    Returns {FMU sha256: directory}, what the workers put into their extraction cache."""
+    from fmpy import extract
+
+    from .cosim.system import InvalidSystem, model_info
+    from .runner import fmu_path
+    paths = set()
+    for t in tasks:
+        scen = t["scenario"]
+        run = next(r for r in scen.runs if r.name == t["run"])
+        paths.update(fmu_path(c, fmu_dir) for c in scen.system_of(run).components)
+    out = {}
+    for p in sorted(paths):
+        try:
+            info = model_info(p)
+        except (InvalidSystem, OSError):
+            continue                               # the run's own check reports it, as a row
+        if info.sha256 not in _SHARED_EXTRACTION:
+            try:
+                ud = extract(str(p))
+            except Exception:  # noqa: BLE001 - zipfile and OS errors: the workers extract (and report) it
+                continue
+            import atexit
+            import shutil
+            atexit.register(shutil.rmtree, ud, True)
+            _SHARED_EXTRACTION[info.sha256] = ud
+        out[info.sha256] = _SHARED_EXTRACTION[info.sha256]
+    return out
 
 
 def _run_local(tasks, fmu_dir: Path, workers: int):
     """Yield rows as they finish, from a pool of ``workers`` processes (no FMU state is inherited);
-    each worker extracts the FMUs once (cosim.master caches extraction per process)."""
+    the FMUs are extracted once here and shared by the workers (each loads and instantiates its own)."""
     if workers == 1:
         for t in tasks:
             yield run_task(t, fmu_dir=fmu_dir)
@@ -714,7 +754,9 @@ def _run_local(tasks, fmu_dir: Path, workers: int):
     # fork starts a worker in milliseconds (spawn: ~1 s of imports each); it is safe while this process
     # has loaded no FMU (an FMU's embedded state must not be duplicated), else spawn
     ctx = mp.get_context("fork" if sys.platform == "linux" and not master._EXTRACTED else "spawn")
-    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_local_init) as ex:
+    extracted = _pre_extract(tasks, fmu_dir)
+    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_local_init,
+                             initargs=(extracted,)) as ex:
         pending = set()
         it = iter(tasks)
         try:
