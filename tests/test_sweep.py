@@ -668,3 +668,15 @@ def test_a_finite_run_beyond_the_bound_is_an_unstable_row_as_run_says(tmp_path, 
     st = res["sliding_pd"].summary["status"]
     assert st.startswith("unstable: step") and row["status"] == "unstable" and row["message"] == st.split(": ", 1)[1]
     assert row["lambda_final_error"] == res["sliding_pd"].summary["final_error"]["lambda"]
+
+
+def test_progress_bar_counts_runs_and_starts_at_the_rows_already_done(tmp_path, fmus, capsys):
+    p = _write(tmp_path, _head() + '\n[grid]\n"runs.0.gains.eta" = [500.0, 1000.0]\n')
+    out = tmp_path / "o"
+    sw.run_sweep(sw.load_sweep(p), out, workers=1, fmu_dir=fmus, progress=True, plots=False)
+    err = capsys.readouterr().err
+    assert "sweep t" in err and "2/2" in err and "run" in err
+    p.write_text(p.read_text().replace("[500.0, 1000.0]", "[500.0, 1000.0, 2000.0]"))
+    sw.run_sweep(sw.load_sweep(p), out, workers=1, fmu_dir=fmus, progress=True, plots=False)
+    err = capsys.readouterr().err
+    assert "2/3" in err and "3/3" in err            # resumed: starts at the two rows in the table
