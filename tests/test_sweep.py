@@ -64,6 +64,11 @@ BAD = [
     (_head() + "\n[grid]\n'wall.P' = [1e6]\n[frobnicate]\n", "frobnicate"),
     (_head() + "\n[grid]\n'wall.P' = [1e6]\n[[plots]]\nkind = 'ecdf'\nmetric = 'bogus'\n", "plots[0].metric"),
     ("not toml ]]", "not valid TOML"),
+    (_head() + "\n[grid]\n'wall.P' = [1e6]\n[outputs]\ntimeseries_interval = 1e-3\n", "outputs.timeseries_interval"),
+    (_head() + "\n[grid]\n'wall.P' = [1e6]\n[outputs]\ntimeseries = true\ntimeseries_interval = -1e-3\n",
+     "outputs.timeseries_interval: must be > 0"),
+    (_head() + "\n[grid]\n'wall.P' = [1e6]\n[outputs]\ntimeseries = true\ntimeseries_interval = 1.0\n",
+     "shorter than the run"),
 ]
 
 
