@@ -685,3 +685,14 @@ def test_progress_bar_counts_runs_and_starts_at_the_rows_already_done(tmp_path, 
     sw.run_sweep(sw.load_sweep(p), out, workers=1, fmu_dir=fmus, progress=True, plots=False)
     err = capsys.readouterr().err
     assert "2/3" in err and "3/3" in err            # resumed: starts at the two rows in the table
+
+
+def test_python_api_runs_a_sweep_and_returns_its_table(tmp_path, fmus):
+    import subcontact
+    p = _write(tmp_path, _head() + '\n[grid]\n"runs.0.gains.eta" = [500.0, 1000.0]\n')
+    df = subcontact.run_sweep(p, tmp_path / "o", overrides={"experiment.stop": 0.01}, workers=1, fmu_dir=fmus)
+    assert len(df) == 2 and set(df["status"]) == {"completed"} and (df["steps"] == 200).all()
+    assert df.attrs["report"]["executed"] == 2
+    pd.testing.assert_frame_equal(df, pd.read_parquet(tmp_path / "o" / "table.parquet"), check_like=False)
+    with pytest.raises(sw.SweepError, match="experiment.colour"):
+        subcontact.run_sweep(p, tmp_path / "o2", overrides={"experiment.colour": 1}, workers=1, fmu_dir=fmus)

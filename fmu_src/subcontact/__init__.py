@@ -6,15 +6,16 @@ The pure physics and control live in :mod:`subcontact.core`.
 
 Python API (:mod:`subcontact.api`): ``subcontact.run(scenario, overrides={...})`` returns the results
 (per run a pandas DataFrame with units, the summary, the metadata); ``subcontact.load_results(DIR)``
-reads a results directory; ``subcontact.scenario_from_dict({...})`` builds a validated scenario.
+reads a results directory; ``subcontact.scenario_from_dict({...})`` builds a validated scenario;
+``subcontact.run_sweep(SWEEP_FILE, OUT)`` runs a sweep (docs/sweeps.md) and returns its table.
 """
 
 __version__ = "0.1.0"
 
-from .api import Results, RunResult, load, load_results, run, scenario_from_dict  # noqa: E402
+from .api import Results, RunResult, load, load_results, run, run_sweep, scenario_from_dict  # noqa: E402
 from .cosim.master import MasterError  # noqa: E402
 from .cosim.system import InvalidSystem  # noqa: E402
 from .scenario import Scenario, ScenarioError  # noqa: E402
 
-__all__ = ["__version__", "run", "load_results", "load", "scenario_from_dict", "Results", "RunResult",
+__all__ = ["__version__", "run", "run_sweep", "load_results", "load", "scenario_from_dict", "Results", "RunResult",
            "Scenario", "ScenarioError", "InvalidSystem", "MasterError"]

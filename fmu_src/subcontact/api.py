@@ -27,7 +27,7 @@ from .scenario import Scenario, ScenarioError, load_scenario, scenario_from_data
 if TYPE_CHECKING:
     import pandas as pd
 
-__all__ = ["run", "load_results", "scenario_from_dict", "load", "Results", "RunResult", "ScenarioLike"]
+__all__ = ["run", "load_results", "scenario_from_dict", "load", "Results", "RunResult", "ScenarioLike", "run_sweep"]
 
 #: what ``run`` accepts as a scenario
 ScenarioLike = Union[str, "os.PathLike[str]", Mapping[str, Any], Scenario]
@@ -159,3 +159,26 @@ def load_results(directory: str | os.PathLike[str]) -> Results:
         df.attrs["scenario"] = meta["scenario"]["name"]
         runs[name] = RunResult(name, df, summary.get(name, {}), run_units, spec.get("label", name))
     return Results(runs, meta, d, summary)
+
+
+def run_sweep(sweep: str | os.PathLike[str], out: str | os.PathLike[str], *,
+              overrides: Mapping[str, Any] | None = None, workers: int | None = None, dask: str | None = None,
+              fmu_dir: str | os.PathLike[str] | None = None, progress: bool = False,
+              plots: bool = True) -> "pd.DataFrame":
+    """Run a sweep file (docs/sweeps.md) into ``out`` (resumed when ``out`` holds it already) and
+    return its table: one row per run, the varied values, the metrics (docs/metrics.md) and the
+    status. ``overrides``: dotted scenario keys applied to every run (``--set``); ``workers`` local
+    processes (default: one per core) or ``dask`` (a scheduler address or ``"local:N"``). The
+    invocation's report (counts, wall time, files) is ``table.attrs["report"]``. Raises SweepError (bad
+    sweep file or options, a ValueError naming the file and key)."""
+    import pandas as pd
+
+    from .sweep import _toml_value, load_sweep
+    from .sweep import run_sweep as _run_sweep
+    sets = [f"{k}={_toml_value(v)}" for k, v in (overrides or {}).items()]
+    sw = load_sweep(sweep, overrides=sets)
+    report = _run_sweep(sw, Path(out), workers=workers, dask=dask,
+                        fmu_dir=Path(fmu_dir) if fmu_dir is not None else None, progress=progress, plots=plots)
+    table = pd.read_parquet(report["table"])
+    table.attrs["report"] = report
+    return table
