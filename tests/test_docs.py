@@ -24,6 +24,7 @@ def _tables(path: Path):
 @pytest.mark.parametrize("readme, model", [("plant_fmu/README.md", "SubmarinePlant"),
                                            ("controller_fmu/README.md", "SlidingPDController"),
                                            ("controller_fmu/README.md", "PDController"),
+                                           ("controller_fmu/README.md", "ApproachPushController"),
                                            ("controller_fmu/README.md", "ReferenceGenerator"),
                                            ("thrusters_fmu/README.md", "Thrusters"),
                                            ("sensors_fmu/README.md", "Sensors")])

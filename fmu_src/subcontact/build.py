@@ -69,6 +69,7 @@ FMUS = (
     FmuDef("SubmarinePlant", "plant_fmu/submarine_plant.py"),
     FmuDef("SlidingPDController", "controller_fmu/sliding_pd_controller.py"),
     FmuDef("PDController", "controller_fmu/pd_controller.py"),
+    FmuDef("ApproachPushController", "controller_fmu/approach_push_controller.py"),
     FmuDef("ReferenceGenerator", "controller_fmu/reference_generator.py"),
     FmuDef("Thrusters", "thrusters_fmu/thrusters.py"),
     FmuDef("Sensors", "sensors_fmu/sensors.py"),

@@ -21,7 +21,7 @@ __all__ = ["make_reference_files", "REF_OPTIONS", "model_inputs"]
 REF_OPTIONS = {"StartTime": 0.0, "StopTime": 0.05, "StepSize": 5e-5, "RelTol": 1e-6}
 FOLDERS = {"SubmarinePlant": "plant_fmu", "SlidingPDController": "controller_fmu",
            "PDController": "controller_fmu", "ReferenceGenerator": "controller_fmu",
-           "Thrusters": "thrusters_fmu", "Sensors": "sensors_fmu"}
+           "Thrusters": "thrusters_fmu", "Sensors": "sensors_fmu", "ApproachPushController": "controller_fmu"}
 
 
 def _times():
@@ -38,7 +38,7 @@ def model_inputs(model: str):
         rows[:, 0] = -170.0          # push into the wall (X < 0 along n = +x)
         rows[:, 2] = 500.0 * (t > 0.01)
         return names, np.column_stack([t, rows])
-    if model in ("SlidingPDController", "PDController", "Thrusters", "Sensors"):
+    if model in ("SlidingPDController", "PDController", "Thrusters", "Sensors", "ApproachPushController"):
         from .core.contact import Wall
         from .core.control import SlidingPD, SlidingPDGains
         from .core.plant import Plant
@@ -72,7 +72,8 @@ def model_outputs(model: str) -> list[str]:
         return [f"tau.{n}" for n in U_NAMES] + [f"f.{i}" for i in range(8)] + ["saturated_fraction"]
     if model == "Sensors":
         return [f"q_m.{n}" for n in Q_NAMES] + [f"v_m.{n}" for n in V_NAMES] + ["lambda_m"]
-    return [f"u.{n}" for n in U_NAMES] + [f"S_qp.{n}" for n in Q_NAMES] + ["S_qF"]
+    extra = ["mode"] if model == "ApproachPushController" else []
+    return [f"u.{n}" for n in U_NAMES] + [f"S_qp.{n}" for n in Q_NAMES] + ["S_qF"] + extra
 
 
 def simulate_alone(model: str, fmu: Path):

@@ -267,6 +267,10 @@ def run_system(scen: Scenario, run, fmu_dir: Path) -> RunSystem:
         name = roles.get(role)
         if name is not None and infos[name] is not None and col in infos[name].variables:
             record.append((col, f"{name}.{col}"))
+    ctrl = roles.get("controller")
+    if ctrl is not None and infos[ctrl] is not None and "mode" in infos[ctrl].variables \
+            and infos[ctrl].variables["mode"].causality == "output":
+        record.append(("mode", f"{ctrl}.mode"))      # the approach-and-push supervisor's mode
     for c in system.components:
         if not c.role and infos[c.name] is not None:
             record += [(f"{c.name}.{v.name}", f"{c.name}.{v.name}") for v in infos[c.name].md.modelVariables
@@ -365,7 +369,7 @@ def assess(scen: Scenario, run, summary: dict, columns, data) -> str | None:
     """Why a finite run is unstable (None if it is not): the step breaks the sampled force-loop bound
     of a sliding-PD run, or the contact force blows up after the transient."""
     from .scenario import force_bound
-    if run.controller == "sliding_pd" and run.gains is not None and scen.wall.mode != "none":
+    if run.controller in ("sliding_pd", "approach_push") and run.gains is not None and scen.wall.mode != "none":
         b = force_bound(scen, run)
         if scen.step >= b.h_max:
             return f"unstable: step {scen.step:.6g} s >= the force-loop bound {b.h_max:.6g} s"

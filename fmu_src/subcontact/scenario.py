@@ -18,6 +18,7 @@ from .core.control import GainError, PDGains, SlidingPDGains
 from .core.current import Current, CurrentError
 from .core.reference import PROFILE_KINDS, Profile, Reference, ReferenceError_
 from .core.stability import force_loop_bound
+from .core.supervisor import SUPERVISOR_PARAMETERS, ApproachPushGains
 from .core.textfile import InputFileError, clip, load_toml
 from .core.vehicle import VehicleError, VehicleParams, load_vehicle
 from .timegrid import grid_problem, whole_steps
@@ -26,9 +27,12 @@ __all__ = ["Scenario", "RunSpec", "ScenarioError", "load_scenario", "scenario_fr
            "CONTROLLERS", "ComponentSpec",
            "ConnectionSpec", "SystemSpec", "BUILTIN_FMUS", "ROLES", "default_system"]
 
-CONTROLLERS = {"sliding_pd": "SlidingPDController", "pd": "PDController"}
+CONTROLLERS = {"sliding_pd": "SlidingPDController", "pd": "PDController", "approach_push": "ApproachPushController"}
+#: controllers whose force loop is the sliding PD's (the sampled force-loop bound applies)
+SLIDING_FORCE_LOOP = ("sliding_pd", "approach_push")
 #: our FMUs, by model name (built from the sources into the FMU directory): build.FMUS lists them
-BUILTIN_FMUS = ("SubmarinePlant", "SlidingPDController", "PDController", "ReferenceGenerator", "Thrusters", "Sensors")
+BUILTIN_FMUS = ("SubmarinePlant", "SlidingPDController", "PDController", "ReferenceGenerator", "Thrusters", "Sensors",
+                "ApproachPushController")
 #: roles of the paper loop (docs/interfaces.md): the runner sets the scenario's values on these
 ROLES = ("reference", "controller", "plant")
 #: run keys that replace the component of a role
@@ -770,25 +774,28 @@ def scenario_from_data(data: Mapping[str, Any], path: str | Path, set_values: tu
         if rname in names:
             raise rd.err(f"{where}.name", f"duplicate run name {rname!r}")
         names.add(rname)
-        label = rd.string(r, "label", where, default={"sliding_pd": "sliding PD", "pd": "PD"}.get(ctrl, rname))
+        label = rd.string(r, "label", where, default={"sliding_pd": "sliding PD", "pd": "PD",
+                                                      "approach_push": "approach + sliding PD"}.get(ctrl, rname))
         _check_text(rd, f"{where}.label", label, MAX_LABEL)
         style = {"sliding_pd": "-", "pd": ":"}.get(ctrl, "--")   # the paper's convention (plots.py), not a key
         gt = r.get("gains", {})
         if not isinstance(gt, dict):
             raise rd.err(f"{where}.gains", "must be a table")
         if ctrl in CONTROLLERS:
-            allowed = (_SLIDING_GAINS if ctrl == "sliding_pd" else _PD_GAINS) + ("M_hat",)
+            allowed = {"sliding_pd": _SLIDING_GAINS, "pd": _PD_GAINS,
+                       "approach_push": _SLIDING_GAINS + SUPERVISOR_PARAMETERS}[ctrl] + ("M_hat",)
             rd.no_unknown(gt, f"{where}.gains", allowed)
             kw = {k: rd.number(gt, k, f"{where}.gains") for k in gt if k != "M_hat"}
             # M_hat: the controller's only model knowledge (diag of M_v, scales the gains); default from the
             # scenario's vehicle. A sweep over the vehicle pins it at the nominal vehicle (docs/sweeps.md).
             m_hat = rd.vector(gt, "M_hat", f"{where}.gains", 6, default=veh.M_hat())
             try:
-                gains = (SlidingPDGains if ctrl == "sliding_pd" else PDGains)(M_hat=m_hat, **kw)
+                gains = {"sliding_pd": SlidingPDGains, "pd": PDGains,
+                         "approach_push": ApproachPushGains}[ctrl](M_hat=m_hat, **kw)
             except GainError as exc:
                 raise rd.err(f"{where}.gains", str(exc)) from None
         elif gt:
-            raise rd.err(f"{where}.gains", "gains are for our controllers (sliding_pd, pd); give a user FMU's "
+            raise rd.err(f"{where}.gains", "gains are for our controllers (sliding_pd, pd, approach_push); give a user FMU's "
                                            "values in controller.parameters")
         runs.append(RunSpec(rname, ctrl, label, gains, style, tuple(replace)))
 
@@ -877,7 +884,7 @@ def step_multiple(component_step: float | None, base_step: float) -> int | None:
 def check_step(scen: Scenario):
     """Refuse a step that breaks the sampled force-loop bound, unless allow_unstable_step = true."""
     for r in scen.runs:
-        if r.controller != "sliding_pd" or scen.wall.mode == "none":
+        if r.controller not in SLIDING_FORCE_LOOP or scen.wall.mode == "none":
             continue
         b = force_bound(scen, r)
         loop = realistic_force_loop(scen, r, b.G)

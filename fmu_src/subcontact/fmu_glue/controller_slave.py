@@ -15,7 +15,7 @@ from ..core.stability import force_loop_bound
 from .slave import FmuParameterError, SubcontactSlave
 from .specs import ALGORITHM_CODES, Q_NAMES, U_NAMES, V_NAMES, fmu_wall_message
 
-__all__ = ["ControllerSlave"]
+__all__ = ["ControllerSlave", "SupervisorSlave"]
 
 
 class ControllerSlave(SubcontactSlave):
@@ -110,5 +110,25 @@ class ControllerSlave(SubcontactSlave):
     def _restore_hidden_state(self, state):
         if "state" in state:
             self.state = ControllerState.from_dict(state["state"])
+            self._step_checked = state["step_checked"]
+            self._pending = None
+
+
+class SupervisorSlave(ControllerSlave):
+    """A controller whose law is the approach-and-push supervisor (core/supervisor.py): the same inputs
+    and outputs, plus the output ``mode``, and the supervisor's state as hidden state."""
+
+    def _configure(self):
+        super()._configure()
+        self._imode = self._index["mode"]
+
+    def _compute(self):
+        super()._compute()
+        self._vals[self._imode] = float(self._pending[1].mode)
+
+    def _restore_hidden_state(self, state):
+        if "state" in state:
+            from ..core.supervisor import SupervisorState
+            self.state = SupervisorState.from_dict(state["state"])
             self._step_checked = state["step_checked"]
             self._pending = None

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 from ..core.vehicle import DOF_NAMES
 
 __all__ = ["Var", "Q_NAMES", "V_NAMES", "U_NAMES", "UNITS_SI", "plant_variables",
-           "sliding_pd_variables", "pd_variables", "reference_variables", "CONTACT_MODE_CODES",
+           "sliding_pd_variables", "pd_variables", "approach_push_variables", "reference_variables", "CONTACT_MODE_CODES",
            "PROFILE_CODES", "ALGORITHM_CODES"]
 
 Q_NAMES = ("x", "y", "z", "phi", "theta", "psi")
@@ -245,6 +245,39 @@ def pd_variables(vehicle, wall, gains) -> list[Var]:
         Var("alpha", "parameter", "1/s", g.alpha, "alpha of the S_qp diagnostic, eq. (25)", min=0.0),
     ]
     return _controller_io() + params + _m_hat(vehicle) + _wall_geometry(wall) + _timing()
+
+
+#: the approach-and-push supervisor's own parameters: (name, unit, description), defaults from the core
+_SUPERVISOR_VARS = (
+    ("k_p_app", "1/s2", "Approach/back-off posture PD: K_p = k_p_app diag(M_hat)"),
+    ("k_d_app", "1/s", "Approach/back-off posture PD: K_d = k_d_app diag(M_hat)"),
+    ("v_far", "m/s", "Approach speed of the contact point farther than d_slow from the wall"),
+    ("v_contact", "m/s", "Approach speed at the wall (plastic impact below ~0.05 m/s)"),
+    ("d_slow", "m", "Distance from the wall over which the approach slows from v_far to v_contact"),
+    ("lam_on", "N", "Contact detected when lambda > lam_on for n_on consecutive samples"),
+    ("n_on", "1", "Samples above lam_on that detect the contact"),
+    ("lam_off", "N", "Contact lost when lambda < lam_off for n_off consecutive samples (push mode)"),
+    ("n_off", "1", "Samples below lam_off that detect the loss of contact"),
+    ("standoff", "m", "Distance from the wall the back-off goes to"),
+    ("settle_tol", "m", "Back-off done within settle_tol (m) of the standoff and slower than settle_tol (m/s)"),
+    ("t_blend", "s", "Posture reference blend q_s -> q_d after the switch (quintic smooth step)"),
+    ("t_force", "s", "Force reference blend lambda_s -> lambda_d after the switch (quintic smooth step)"),
+    ("tau_bumpless", "s", "Decay time of the switch offset (bumpless transfer)"),
+)
+
+
+def approach_push_variables(vehicle, wall, gains) -> list[Var]:
+    """ApproachPushController: the sliding PD's interface, plus the output ``mode`` and the supervisor's
+    parameters (core/supervisor.py)."""
+    io = _controller_io()
+    all_in = tuple(v.name for v in io if v.causality == "input")
+    io.append(Var("mode", "output", "1", 0.0, "Supervisor mode: 0 approach, 1 push (sliding PD), 2 back off",
+                  depends_on=all_in))
+    sup = [Var(n, "parameter", u, getattr(gains, n), d, min=0.0,
+               type="Integer" if n in ("n_on", "n_off") else "Real") for n, u, d in _SUPERVISOR_VARS]
+    sliding = [v for v in sliding_pd_variables(vehicle, wall, gains) if v.causality == "parameter"
+               and not v.name.startswith(("M_hat.", "wall.", "expected_"))]
+    return io + sliding + sup + _m_hat(vehicle) + _wall_geometry(wall) + _timing()
 
 
 REFERENCE_CHANNELS = Q_NAMES + ("lambda",)

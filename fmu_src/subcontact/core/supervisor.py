@@ -1,0 +1,264 @@
+"""Approach and push: a supervisor around the sliding PD (issue 14; the paper starts on the wall).
+
+The paper's sliding PD (Sec. 3) assumes the contact is kept from t0: its force integral S_F acts at once.
+Started off the wall it winds up while lambda = 0 and hits the wall fast (docs/physics.md). The
+supervisor is one control law with the sliding PD's interface, ``output(state, t, meas, q_d, qd_d,
+lam_d) -> (ControlOutput, next state)``, and three modes (``SupervisorState.mode``):
+
+* APPROACH (0): a posture PD holds the posture q_hold it had when the mode began, in the wall's tangent
+  space, and drives the contact point towards the wall at the speed v_cmd(varphi): ``v_far`` beyond
+  ``d_slow`` of the wall, falling linearly to ``v_contact`` at the wall. With J = J_varphi / ||J_varphi||
+  (eq. (20)), Q = I - J^T J:
+
+      u_q = -K_p Q (q - q_hold) - K_d (q_dot + v_cmd J^T),    u = J_v^{-T} u_q                    (A1)
+
+  (K_p = k_p_app M_hat, K_d = k_d_app M_hat). No force integral acts, so nothing winds up; at the wall
+  the normal part pushes with about K_d,n v_contact.
+* PUSH (1): after lambda > ``lam_on`` for ``n_on`` consecutive samples, the sliding PD (eqs. (20)-(35))
+  starts fresh at the switch sample t_s, as at the paper's t0 (S_qp(t_s) = 0, S_F(t_s) = 0, every sign
+  integral 0), with references that start where the vehicle and the force are:
+
+      q_ref = q_s + b(t) (q_d(t) - q_s),  q_dot_ref = b q_dot_d + b' (q_d - q_s),
+      lambda_ref = lambda_s + b_F(t) (lambda_d(t) - lambda_s)                                     (B1)
+
+  b the quintic smooth step 10 s^3 - 15 s^4 + 6 s^5, s = (t - t_s) / t_blend (posture), b_F the same with
+  s = (t - t_s) / t_force (force), q_s, lambda_s the measurement at t_s. The
+  difference between the approach law and the sliding PD at t_s decays (bumpless transfer):
+
+      u = u_slidingPD + exp(-(t - t_s) / tau_bumpless) (u_A1(t_s) - u_slidingPD(t_s))           (B2)
+
+  so the output at t_s is exactly the approach law's, and it moves away from it smoothly.
+* BACK_OFF (2): after lambda < ``lam_off`` for ``n_off`` consecutive samples in PUSH (contact lost), a
+  posture PD holds the posture of that moment tangentially and the contact point at ``standoff`` off the
+  wall:  u_q = -K_p (Q (q - q_hold) + J^T (varphi - standoff) / ||J_varphi||) - K_d q_dot.  Once there
+  (|varphi - standoff| < ``settle_tol``, |varphi_dot| < ``settle_tol`` / s) the supervisor approaches again.
+
+The wall geometry (n, d, r_c) is known to the controller, as the paper's controller knows varphi(q).
+Everything the supervisor remembers is in :class:`SupervisorState` (immutable, JSON-safe).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+from typing import NamedTuple
+
+from .contact import J_varphi, J_varphi_normalized, Wall, contact_geometry
+from .control import ControllerState, ControlOutput, GainError, PDGains, SlidingPD, SlidingPDGains, _check_gains
+from .kinematics import map_u_q_to_u, pose_maps, q_dot_rt
+
+__all__ = ["ApproachPushGains", "ApproachPush", "SupervisorState", "APPROACH", "PUSH", "BACK_OFF", "MODES"]
+
+APPROACH, PUSH, BACK_OFF = 0, 1, 2
+MODES = {APPROACH: "approach", PUSH: "push", BACK_OFF: "back_off"}
+
+#: the supervisor's own parameters (beyond the sliding PD's gains), in the FMU's order
+SUPERVISOR_PARAMETERS = ("k_p_app", "k_d_app", "v_far", "v_contact", "d_slow", "lam_on", "n_on", "lam_off",
+                         "n_off", "standoff", "settle_tol", "t_blend", "t_force", "tau_bumpless")
+
+
+@dataclass(frozen=True)
+class ApproachPushGains:
+    """The sliding PD's gains (the paper's table) plus the supervisor's (module docstring).
+
+    k_p_app (1/s^2), k_d_app (1/s): approach/back-off PD, x diag(M_hat). v_far, v_contact (m/s): approach
+    speed far from the wall and at it; d_slow (m): distance over which it slows down. lam_on (N), n_on
+    (samples): contact detection; lam_off (N), n_off (samples): loss of contact. standoff (m): back-off
+    distance; settle_tol (m, m/s): when the back-off is done. t_blend, t_force (s): posture and force
+    reference blends after the switch; tau_bumpless (s): decay of the switch offset.
+    """
+
+    M_hat: tuple[float, ...]
+    alpha: float = 4.0
+    beta: float = 0.025
+    gamma1: float = 0.0025
+    gamma2: float = 1e-3
+    k_d: float = 200.0
+    sigma: float = 5.0
+    eta: float = 1000.0
+    mu: float = 1.0
+    k_p_app: float = 4.0
+    k_d_app: float = 4.0
+    v_far: float = 0.1
+    v_contact: float = 0.02
+    d_slow: float = 0.1
+    lam_on: float = 20.0
+    n_on: int = 20
+    lam_off: float = 5.0
+    n_off: int = 200
+    standoff: float = 0.1
+    settle_tol: float = 0.01
+    t_blend: float = 2.0
+    t_force: float = 0.25
+    tau_bumpless: float = 0.2
+
+    def __post_init__(self):
+        object.__setattr__(self, "M_hat", tuple(self.M_hat))
+        _check_gains(self, ["v_contact", "t_blend", "t_force", "tau_bumpless", "settle_tol"],
+                     ["k_p_app", "k_d_app", "v_far", "d_slow", "lam_on", "lam_off", "standoff"])
+        for name in ("n_on", "n_off"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or v != int(v) or v < 1:
+                raise GainError(f"'{name}' must be an integer >= 1 (samples), got {v!r}")
+            object.__setattr__(self, name, int(v))
+        if self.lam_off > self.lam_on:
+            raise GainError(f"'lam_off' ({self.lam_off} N) must not exceed 'lam_on' ({self.lam_on} N)")
+        if self.v_far < self.v_contact:
+            raise GainError(f"'v_far' ({self.v_far} m/s) must not be below 'v_contact' ({self.v_contact} m/s)")
+        self.sliding                                      # validates the sliding PD's gains
+
+    @property
+    def sliding(self) -> SlidingPDGains:
+        return SlidingPDGains(M_hat=self.M_hat, **{f.name: getattr(self, f.name) for f in fields(SlidingPDGains)
+                                                   if f.name != "M_hat"})
+
+    @property
+    def K_d(self) -> tuple[float, ...]:
+        """The sliding PD's K_d (the force-loop bound, core/stability.py, reads it)."""
+        return self.sliding.K_d
+
+    @property
+    def approach(self) -> PDGains:
+        return PDGains(M_hat=self.M_hat, k_p=self.k_p_app, k_d=self.k_d_app, sigma=self.sigma, alpha=self.alpha)
+
+    def approach_speed(self, phi: float) -> float:
+        """v_cmd(varphi) (m/s): v_far beyond d_slow, linear down to v_contact at the wall (and inside it)."""
+        if self.d_slow <= 0.0 or phi >= self.d_slow:
+            return self.v_far
+        s = max(phi, 0.0) / self.d_slow
+        return self.v_contact + s * (self.v_far - self.v_contact)
+
+
+class SupervisorState(NamedTuple):
+    mode: int = APPROACH
+    k: int = 0                                   # committed samples
+    count: int = 0                               # consecutive samples beyond the active threshold
+    t_s: float = 0.0                             # time of the last switch to PUSH
+    q_s: tuple[float, ...] = (0.0,) * 6          # posture at that switch
+    lam_s: float = 0.0                           # contact force at that switch
+    u_off: tuple[float, ...] = (0.0,) * 6        # bumpless offset (B2)
+    q_hold: tuple[float, ...] = (0.0,) * 6       # posture held by the approach/back-off PD
+    switches: int = 0                            # number of switches to PUSH so far
+    inner: ControllerState = ControllerState()   # the sliding PD's memory
+
+    def to_dict(self) -> dict:
+        return {"mode": self.mode, "k": self.k, "count": self.count, "t_s": self.t_s, "q_s": list(self.q_s),
+                "lam_s": self.lam_s, "u_off": list(self.u_off), "q_hold": list(self.q_hold),
+                "switches": self.switches, "inner": self.inner.to_dict()}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "SupervisorState":
+        return cls(mode=int(d["mode"]), k=int(d["k"]), count=int(d["count"]), t_s=float(d["t_s"]),
+                   q_s=tuple(map(float, d["q_s"])), lam_s=float(d["lam_s"]), u_off=tuple(map(float, d["u_off"])),
+                   q_hold=tuple(map(float, d["q_hold"])), switches=int(d["switches"]),
+                   inner=ControllerState.from_dict(d["inner"]))
+
+
+def blend(s: float) -> tuple[float, float]:
+    """(b, db/ds) of the quintic smooth step 10 s^3 - 15 s^4 + 6 s^5 on [0, 1] (0 before, 1 after): its
+    first and second derivatives vanish at both ends, so the reference's acceleration starts at zero and
+    the command leaves the switch without a ramp of its own."""
+    if s >= 1.0:
+        return 1.0, 0.0
+    if s <= 0.0:
+        return 0.0, 0.0
+    return s * s * s * (10.0 + s * (-15.0 + 6.0 * s)), 30.0 * s * s * (1.0 - s) * (1.0 - s)
+
+
+_ZERO6 = (0.0,) * 6
+
+
+class ApproachPush:
+    """The supervisor (module docstring). ``output`` returns (ControlOutput, next state)."""
+
+    name = "approach_push"
+
+    def __init__(self, gains: ApproachPushGains, wall: Wall):
+        self.gains = gains
+        self.wall = wall
+        self.sliding = SlidingPD(gains.sliding, wall)
+        ap = gains.approach
+        self._Kp, self._Kd = ap.K_p, ap.K_d
+
+    @staticmethod
+    def initial_state() -> SupervisorState:
+        return SupervisorState()
+
+    # -- the posture PD of APPROACH (A1) and BACK_OFF -------------------------------------------
+    def _posture(self, q, v, q_hold, normal_rate: float, normal_err: float):
+        """u_q = -K_p (Q (q - q_hold) + J^T normal_err) - K_d (q_dot - J^T normal_rate); (u, u_q)."""
+        RT = pose_maps(q[3], q[4], q[5])
+        J = J_varphi_normalized(self.wall, q, RT)
+        qd = q_dot_rt(RT[0], RT[1], v)
+        e = [a - b for a, b in zip(q, q_hold)]
+        Je = sum(j * x for j, x in zip(J, e))
+        u_q = tuple(-kp * (x - j * Je + j * normal_err) - kd * (w - j * normal_rate)
+                    for kp, kd, x, j, w in zip(self._Kp, self._Kd, e, J, qd))
+        return map_u_q_to_u(q, u_q, RT), u_q
+
+    def _approach(self, meas, q_hold):
+        phi, _, _, _ = contact_geometry(self.wall, meas.q, meas.v)
+        scale = math.sqrt(sum(c * c for c in J_varphi(self.wall, meas.q)))
+        return self._posture(meas.q, meas.v, q_hold, -self.gains.approach_speed(phi) / scale, 0.0)
+
+    def _back_off(self, meas, q_hold):
+        phi, _, _, _ = contact_geometry(self.wall, meas.q, meas.v)
+        scale = math.sqrt(sum(c * c for c in J_varphi(self.wall, meas.q)))
+        return self._posture(meas.q, meas.v, q_hold, 0.0, (phi - self.gains.standoff) / scale)
+
+    # -- one sample -----------------------------------------------------------------------------
+    def output(self, state: SupervisorState, t: float, meas, q_d, qd_d, lam_d: float):
+        g = self.gains
+        if state.k == 0:
+            state = state._replace(q_hold=tuple(meas.q))
+        mode, count = state.mode, state.count
+        lam = meas.lam
+        if mode == APPROACH:
+            count = count + 1 if lam > g.lam_on else 0
+            if count >= g.n_on:
+                return self._start_push(state, t, meas, q_d, qd_d, lam_d)
+        elif mode == PUSH:
+            count = count + 1 if lam < g.lam_off else 0
+            if count >= g.n_off:
+                mode, count = BACK_OFF, 0
+                state = state._replace(q_hold=tuple(meas.q))
+        else:
+            phi, phid, _, _ = contact_geometry(self.wall, meas.q, meas.v)
+            if abs(phi - g.standoff) < g.settle_tol and abs(phid) < g.settle_tol:
+                mode, count = APPROACH, 0
+                state = state._replace(q_hold=tuple(meas.q))
+        state = state._replace(mode=mode, count=count, k=state.k + 1)
+        if mode == PUSH:
+            return self._push(state, t, meas, q_d, qd_d, lam_d)
+        u, u_q = self._approach(meas, state.q_hold) if mode == APPROACH else self._back_off(meas, state.q_hold)
+        return ControlOutput(u=u, u_q=u_q, S_qp=_ZERO6, S_qF=0.0), state
+
+    def _start_push(self, state, t, meas, q_d, qd_d, lam_d):
+        u_app, _ = self._approach(meas, state.q_hold)
+        inner0 = self.sliding.initial_state()
+        # the sliding PD's first output from the references (B1) at b = 0: q_ref = q_s, q_dot_ref = 0
+        first, _ = self.sliding.output(inner0, t, meas, tuple(meas.q), _ZERO6, meas.lam)
+        off = tuple(a - b for a, b in zip(u_app, first.u))
+        st = state._replace(mode=PUSH, count=0, k=state.k + 1, t_s=t, q_s=tuple(meas.q), lam_s=meas.lam,
+                            u_off=off, inner=inner0, switches=state.switches + 1)
+        return self._push(st, t, meas, q_d, qd_d, lam_d)
+
+    def references(self, state: SupervisorState, t: float, q_d, qd_d, lam_d: float):
+        """(q_ref, q_dot_ref, lambda_ref) of (B1) in PUSH."""
+        g = self.gains
+        b, db = blend((t - state.t_s) / g.t_blend)
+        q_ref = tuple(a + b * (c - a) for a, c in zip(state.q_s, q_d))
+        qd_ref = tuple(b * r + db / g.t_blend * (c - a) for r, a, c in zip(qd_d, state.q_s, q_d))
+        bF, _ = blend((t - state.t_s) / g.t_force)
+        return q_ref, qd_ref, state.lam_s + bF * (lam_d - state.lam_s)
+
+    def _push(self, state, t, meas, q_d, qd_d, lam_d):
+        q_ref, qd_ref, lam_ref = self.references(state, t, q_d, qd_d, lam_d)
+        out, inner = self.sliding.output(state.inner, t, meas, q_ref, qd_ref, lam_ref)
+        decay = math.exp(-(t - state.t_s) / self.gains.tau_bumpless)
+        u = tuple(a + decay * o for a, o in zip(out.u, state.u_off))
+        return out._replace(u=u), state._replace(inner=inner)
+
+    @staticmethod
+    def mode_of(state: SupervisorState) -> int:
+        return state.mode

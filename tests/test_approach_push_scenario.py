@@ -1,0 +1,90 @@
+"""scenarios/approach_and_push.toml through the FMUs (ApproachPushController, SubmarinePlant, ReferenceGenerator).
+
+Independent expectations: the paper's force target (170 N within 2 %, held), the commanded approach speed
+at the impact (v_contact, plus the velocity loop's lag), a plastic impact (the rigid unilateral constraint with the stabilisation (17):
+no rebound off the wall), the posture reached (z 1.5 m, theta 0), one switch and a bumpless one (output step
+at the switch far below the approach's own largest step and below 1 N); and the FMU against the
+monolithic core loop with the same supervisor (the shell adds nothing).
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest_fmu import fmus  # noqa: F401
+
+ROOT = Path(__file__).resolve().parent.parent
+SCENARIO = ROOT / "scenarios" / "approach_and_push.toml"
+
+
+def _cols(r):
+    df = r.data
+    c = {"time": df.index.to_numpy()}
+    c.update({k: df[k].to_numpy() for k in df.columns})
+    return c
+
+
+@pytest.fixture(scope="module")
+def result(fmus):
+    import subcontact
+    return subcontact.run(SCENARIO, fmu_dir=fmus.dir)["approach_push"]
+
+
+def test_scenario_reaches_170_N_within_2_percent_and_holds(result):
+    from subcontact.contact_metrics import approach_metrics
+    c = _cols(result)
+    m = approach_metrics(c)
+    assert m["contact"]
+    # the approach: 0.5 m at <= 0.1 m/s, slowing to 2 cm/s; the velocity loop (time constant 1/k_d_app =
+    # 0.25 s) lags the falling speed command a little: the impact is between v_contact and 0.05 m/s (the
+    # speed below which Stonefish takes an impact as plastic)
+    assert 5.0 < m["t_contact"] < 7.0
+    assert 0.02 <= m["v_impact"] < 0.05
+    # plastic: the contact point does not leave the wall again
+    after = c["time"] >= m["t_contact"]
+    assert np.max(c["varphi"][after]) < 1e-6
+    assert np.all(c["lambda"] >= 0.0)
+    # one switch, to push, within a few ms of the contact (n_on = 20 samples = 1 ms above 20 N)
+    mode = c["mode"]
+    assert set(np.unique(mode)) == {0.0, 1.0}
+    assert np.count_nonzero(np.diff(mode)) == 1
+    assert 0.0 < m["detection_delay"] < 0.01
+    # the force: within 2 % of 170 N within 0.5 s of the contact, and held to the end
+    assert m["settling_2pct"] < 0.5
+    assert m["max_abs_lambda_error_last_s"] < 0.02 * 170.0
+    assert abs(m["lambda_error_end"]) < 0.1
+    # the task along the wall, against friction (mu = 0.3): depth 1.5 m, pitch 0
+    assert abs(m["error_end.z"]) < 1e-3
+    assert abs(m["error_end.theta"]) < 0.01
+    assert m["max_abs_error_last_s.y"] < 1e-3
+
+
+def test_fmu_equals_the_core_loop(fmus):
+    """A start 3 mm off the wall moving at 2 cm/s (the contact within 0.2 s): the co-simulation, every sample,
+    against subcontact.loop with core.supervisor.ApproachPush."""
+    import subcontact
+    from subcontact.core.plant import Plant
+    from subcontact.core.supervisor import ApproachPush
+    from subcontact.loop import run_loop
+    over = {"initial.position": [2.003, 0.0, 1.0], "initial.velocity": [-0.02, 0.0, 0.0, 0.0, 0.0, 0.0],
+            "experiment.stop": 0.3, "experiment.decimation": 1}
+    scen = subcontact.load(SCENARIO, over)
+    res = subcontact.run(scen, fmu_dir=fmus.dir)["approach_push"]
+    c = _cols(res)
+    run = scen.runs[0]
+    core = run_loop(Plant(scen.vehicle, scen.wall), ApproachPush(run.gains, scen.wall), scen.reference,
+                    tuple(scen.q0) + tuple(scen.v0), scen.start, 0.3, scen.step)
+    assert np.any(c["mode"] == 1.0)                      # it switched within the horizon
+    # bumpless, sample by sample: the output step at the switch is below 1 N (N m) and far below the
+    # approach's own largest step (the impact stops the vehicle: its damping term jumps)
+    from subcontact.contact_metrics import approach_metrics
+    m = approach_metrics(c)
+    assert m["du_switch"] < 1.0
+    assert m["du_switch"] < 0.01 * m["du_approach_max"]
+    assert m["du_after_switch"] < 10.0                  # the force blend (t_force) moves it on
+    for col in ("q.x", "q.z", "q.theta", "v.u", "lambda", "u.X", "u.Z", "u.M", "S_qF"):
+        np.testing.assert_allclose(c[col], core[col], rtol=1e-9, atol=1e-9, err_msg=col)
+    assert math.isclose(c["time"][-1], 0.3)
