@@ -128,7 +128,8 @@ def report():
         lines.append("## Approach and push (scenarios/approach_and_push.toml)\n")
         lines.append("| quantity | value |\n|---|---|")
         for k, fmt in (("t_contact", ".4f"), ("v_impact", ".4f"), ("m_eff", ".1f"), ("impulse", ".2f"),
-                       ("peak_lambda", ".4g"), ("detection_delay", ".5f"), ("lambda_at_switch", ".2f"),
+                       ("peak_lambda", ".4g"), ("approach_drift.z", ".4f"), ("approach_drift.theta", ".3f"),
+                       ("detection_delay", ".5f"), ("lambda_at_switch", ".2f"),
                        ("du_switch", ".3g"), ("du_after_switch", ".3g"), ("du_approach_max", ".3g"),
                        ("settling_2pct", ".4f"), ("lambda_error_end", ".3g"), ("max_abs_lambda_error_last_s", ".3g"),
                        ("error_end.z", ".3g"), ("max_abs_error_last_s.z", ".3g"), ("error_end.theta", ".3g"),
@@ -163,22 +164,29 @@ def report():
         fig.tight_layout()
         fig.savefig(IMG / "contact_approach.png", dpi=110)
         plt.close(fig)
-        # zoom on the switch
-        i0 = max(ic - 200, 0)
-        i1 = min(ic + 600, len(t))
-        fig, ax = plt.subplots(2, 1, figsize=(7.5, 5), sharex=True)
-        ax[0].semilogy((t[i0:i1] - t[ic]) * 1000, np.maximum(c["lambda"][i0:i1], 1e-1), "C0.-", ms=2)
-        ax[0].set_ylabel(r"$\lambda$ (N)")
-        for n, col in (("X", "C0"), ("Z", "C2"), ("M", "C3")):
-            ax[1].plot((t[i0:i1] - t[ic]) * 1000, c[f"u.{n}"][i0:i1], col, label=f"u.{n}")
-        ax[1].axvline((m["t_switch"] - t[ic]) * 1000, color="k", lw=0.6, ls="--")
-        ax[1].set_xlabel("t - t_contact (ms)")
-        ax[1].set_ylabel("u (N, N m)")
-        ax[1].legend(fontsize=8)
-        ax[0].set_title("Impact and switch (dashed: switch to push)", fontsize=9)
-        fig.tight_layout()
-        fig.savefig(IMG / "contact_switch.png", dpi=110)
-        plt.close(fig)
+        # zoom on the impact and the switch, every sample (the core loop's record)
+        if (OUT / "approach_samples.npz").exists():
+            with np.load(OUT / "approach_samples.npz") as z:
+                f = {k: z[k] for k in z.files}
+            tf = f["time"]
+            icf = int(np.argmax(f["varphi"] <= 0.0))
+            tc = tf[icf]
+            sel = (tf >= tc - 0.002) & (tf <= tc + 0.02)
+            fig, ax = plt.subplots(2, 1, figsize=(7.5, 5), sharex=True)
+            ax[0].semilogy((tf[sel] - tc) * 1000, np.maximum(f["lambda"][sel], 1e-1), "C0.-", ms=3)
+            ax[0].set_ylabel(r"$\lambda$ (N, log; 0.1 = none)")
+            for n, col in (("X", "C0"), ("Z", "C2"), ("M", "C3")):
+                ax[1].plot((tf[sel] - tc) * 1000, f[f"u.{n}"][sel], col + ".-", ms=2, lw=0.8, label=f"u.{n}")
+            for a in ax:
+                a.axvline((m["t_switch"] - tc) * 1000, color="k", lw=0.6, ls="--")
+            ax[1].set_xlabel("t - t_contact (ms), one point per sample (50 us)")
+            ax[1].set_ylabel("u (N, N m)")
+            ax[1].legend(fontsize=8)
+            ax[0].set_title(f"Impact at {m['v_impact'] * 100:.1f} cm/s (sampled peak {m['peak_lambda']:.3g} N, "
+                            f"impulse {m['impulse']:.0f} N s) and the switch to push (dashed)", fontsize=9)
+            fig.tight_layout()
+            fig.savefig(IMG / "contact_switch.png", dpi=110)
+            plt.close(fig)
 
     def table(title, keys):
         rows = [f"## {title}\n", "| case | controller | lambda err end (N) | max abs lambda err after 0.5 s (N) | "

@@ -160,6 +160,53 @@ def test_the_compared_run_is_not_trivial(report, fmus):
     assert np.ptp(res["lambda"]) > 100.0 and abs(res["lambda"][-1] - 170.0) < 5.0
 
 
+FRICTION_CURRENT = ROOT / "scenarios" / "friction_current.toml"
+
+
+@pytest.fixture(scope="module")
+def friction_current_report(fmus, tmp_path_factory):
+    out = tmp_path_factory.mktemp("cc-fc") / "crosscheck.json"
+    p = _cli("crosscheck", str(FRICTION_CURRENT), "--stop", "0.1", "--out", str(out), "--fmus", str(fmus), "--quiet")
+    assert p.returncode == 0, p.stderr
+    return json.loads(out.read_text())
+
+
+@pytest.mark.parametrize("tool", ["libcosim", "ecos"])
+def test_friction_and_current_agree_across_tools_to_1e9(friction_current_report, tool):
+    """Issue 14's terms (friction with a Stribeck transition, a constant current in relative-velocity form)
+    through libcosim and ecos: every compared signal within 1e-9 of our Jacobi master."""
+    sigs = friction_current_report["tools"][tool]
+    names = [n for n in sigs if n.startswith(("plant.", "controller."))]
+    assert len(names) == 19
+    worst = {n: sigs[n]["max_rel_error"] for n in names}
+    assert max(worst.values()) < 1e-9, worst
+    assert all(sigs[n]["band_pass"] for n in names)
+
+
+def test_friction_current_scenario_exercises_friction_and_current():
+    """The compared window is not the frictionless still-water case: on our core loop (Jacobi, 0.1 s) the
+    friction force reaches tens of newtons and the current changes lambda by more than 1 N."""
+    from dataclasses import replace
+
+    from subcontact.core.control import SlidingPD
+    from subcontact.core.current import Current
+    from subcontact.core.plant import Plant
+    from subcontact.loop import run_loop
+    from subcontact.scenario import load_scenario
+    s = load_scenario(FRICTION_CURRENT)
+    x0 = tuple(s.q0) + tuple(s.v0)
+    law = SlidingPD(s.runs[0].gains, s.wall)
+    plant = Plant(s.vehicle, s.wall, current=s.current)
+    res = run_loop(plant, law, s.reference, x0, 0.0, 0.1, s.step, algorithm="jacobi")
+    still = run_loop(Plant(s.vehicle, s.wall, current=Current()), law, s.reference, x0, 0.0, 0.1, s.step,
+                     algorithm="jacobi")
+    iu = [res.columns.index(f"u.{n}") for n in ("X", "Y", "Z", "K", "M", "N")]
+    F_t = [plant.outputs(r[1:13], r[iu])[4] for r in res.data[::50]]
+    assert max(F_t) > 20.0
+    assert np.max(np.abs(res["lambda"] - still["lambda"])) > 1.0
+    assert replace(s.wall).mu_s == 0.4 and s.current.velocity == (-0.3, 0.4, 0.0)
+
+
 def test_crosscheck_cli_rejects_unknown_tool():
     p = _cli("crosscheck", str(SETPOINT), "--tools", "fmpy,simulink")
     assert p.returncode == 2

@@ -42,6 +42,7 @@ def approach_metrics(col, m_eff: float | None = None, band: float = 0.02) -> dic
       and the largest per-sample step over the 50 samples after it, both against the largest per-sample step
       of the approach (after its first 0.1 s);
     * settling: time after the contact from which |lambda - lambda_d| <= band |lambda_d| for good (s);
+    * approach drift: q at the contact minus q at the start (m, deg), the posture the approach PD holds;
     * posture errors: q - q_d at the end, and the largest |q - q_d| over the last second (m, deg).
     """
     t = np.asarray(col["time"], dtype=float)
@@ -59,6 +60,10 @@ def approach_metrics(col, m_eff: float | None = None, band: float = 0.02) -> dic
     out["t_contact"] = float(t[ic])
     out["v_impact"] = float(-(phi[ic - 1] - phi[ic - 2]) / (t[ic - 1] - t[ic - 2])) if ic >= 2 else float("nan")
     out["peak_lambda"] = float(lam.max())
+    for q in ("y", "z", "theta"):      # how far the approach's posture PD let the held posture drift
+        k = 180.0 / math.pi if q == "theta" else 1.0
+        x = np.asarray(col[f"q.{q}"], dtype=float)
+        out[f"approach_drift.{q}"] = float((x[ic] - x[0]) * k)
     if m_eff is not None:
         out["impulse"] = float(m_eff * out["v_impact"])
     pushing = np.flatnonzero(mode == 1.0)

@@ -155,8 +155,10 @@ def run_ecos(scen, ssp: Path, n_steps: int) -> np.ndarray:
 
 
 def ecos_convention_lambda(scen: Scenario, ref: np.ndarray) -> np.ndarray:
-    """lambda(x_k, u observed at t_k) from our own recorded q, v, u: ecos's observation convention."""
-    plant = Plant(scen.vehicle, scen.wall)
+    """lambda(x_k, u observed at t_k) from our own recorded q, v, u: ecos's observation convention.
+    With the scenario's constant current (a Gauss-Markov variation is held per step inside the plant FMU and
+    cannot be re-evaluated here: crosscheck refuses it)."""
+    plant = Plant(scen.vehicle, scen.wall, current=scen.current)
     cols = _columns()
     iq = [1 + cols.index(f"plant.q.{n}") for n in Q_NAMES]
     iv = [1 + cols.index(f"plant.v.{n}") for n in V_NAMES]
@@ -214,6 +216,9 @@ def crosscheck(scen: Scenario, tools=TOOLS, run: str | None = None, stop: float 
     if run is not None and run not in runs:
         raise ValueError(f"scenario {scen.name} has no run '{run}'; runs: {', '.join(runs)}")
     spec = runs[run] if run else scen.runs[0]
+    if "ecos" in tools and scen.current.sigma > 0.0:
+        raise ValueError("ecos: the cross-check re-evaluates lambda from the recorded states, which needs a "
+                         "constant current; set current.sigma = 0 or leave ecos out (--tools libcosim)")
     t_stop = scen.stop if stop is None else stop
     n = whole_steps(scen.start, t_stop, scen.step)
     if n is None:

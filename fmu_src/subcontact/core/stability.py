@@ -31,7 +31,8 @@ from .control import SlidingPDGains
 from .kinematics import J_v_matrix
 from .vehicle import VehicleParams
 
-__all__ = ["ForceLoopBound", "force_loop_gain", "force_loop_bound"]
+__all__ = ["ForceLoopBound", "force_loop_gain", "force_loop_bound", "CompliantForceLoop", "compliant_force_loop",
+           "hunt_crossley_linearised"]
 
 ALGORITHMS = ("gauss-seidel", "jacobi")
 
@@ -190,3 +191,55 @@ def sampled_force_loop(G: float, h: float, n_c: int = 1, lag: float = 0.0, n_s: 
             margin = lo
     return SampledForceLoop(G=G, h=h, n_c=n_c, lag=lag, n_s=n_s, sensor_delay=sensor_delay,
                             extra_delay=extra_delay, rho=rho, gain_margin=margin)
+
+
+# ------------------------------------------------------------------------------------------------
+# The sliding PD's force loop on a compliant wall (issue 14; docs/contact.md)
+
+@dataclass(frozen=True)
+class CompliantForceLoop:
+    """Linearised force loop of the sliding PD pressing on a spring-damper wall, one degree of freedom along
+    the normal (continuous time, the limit h -> 0 of the sampled loop):
+
+        m x''' + (c + d_h) x'' + (k + G c) x' + G k x = 0          (x: penetration deviation)
+
+    from m x'' = f - lambda - d_h x', lambda = k x + c x', f' = -G (lambda - lambda_d) (the force integral's
+    loop gain G of force_loop_gain; the sliding PD has no velocity feedback along the normal, Q removes it).
+    Routh-Hurwitz: stable iff (c + d_h)(k + G c) > m G k. ``margin`` = (c + d_h)(k + G c) / (m G k) (> 1:
+    stable); ``roots`` of the cubic (1/s); ``zeta`` = c / (2 sqrt(k m)), the wall's damping ratio with the
+    vehicle (for G c >> k the condition is zeta > 1/2 - d_h / (2 sqrt(k m)) approximately)."""
+
+    G: float
+    m: float
+    k: float
+    c: float
+    d_h: float
+    margin: float
+    roots: tuple
+    zeta: float
+
+    @property
+    def stable(self) -> bool:
+        return self.margin > 1.0
+
+
+def compliant_force_loop(G: float, m: float, k: float, c: float, d_h: float = 0.0) -> CompliantForceLoop:
+    """The loop above for loop gain G (1/s), effective mass m (kg) along the normal, wall stiffness k (N/m)
+    and damping c (N s/m) at the operating point, hydrodynamic damping d_h (N s/m)."""
+    for name, val in (("G", G), ("m", m), ("k", k)):
+        if not val > 0.0:
+            raise ValueError(f"'{name}' must be > 0, got {val!r}")
+    if c < 0.0 or d_h < 0.0:
+        raise ValueError(f"damping must be >= 0, got c = {c!r}, d_h = {d_h!r}")
+    margin = (c + d_h) * (k + G * c) / (m * G * k)
+    roots = tuple(complex(r) for r in np.roots([m, c + d_h, k + G * c, G * k]))
+    return CompliantForceLoop(G=G, m=m, k=k, c=c, d_h=d_h, margin=margin, roots=roots,
+                              zeta=c / (2.0 * float(np.sqrt(k * m))))
+
+
+def hunt_crossley_linearised(k: float, exponent: float, chi: float, lam0: float) -> tuple[float, float]:
+    """(k_lin, c) of the Hunt-Crossley law lambda = k delta^n (1 + chi delta_dot) at rest under the force lam0:
+    delta_0 = (lam0 / k)^(1/n), k_lin = n lam0 / delta_0, c = chi lam0 (N/m, N s/m). The damping is
+    proportional to the force, not to the stiffness: a stiff wall is lightly damped."""
+    delta0 = (lam0 / k) ** (1.0 / exponent)
+    return exponent * lam0 / delta0, chi * lam0
