@@ -25,8 +25,10 @@ from subcontact.scenario import ScenarioError, load_scenario
 REPO = Path(__file__).resolve().parents[1]
 PY = sys.executable
 SETPOINT = REPO / "scenarios" / "paper_setpoint.toml"
-SHIPPED = ("paper_setpoint.toml", "paper_tracking.toml", "force_tracking.toml")
-FMU_MODELS = ("SubmarinePlant", "SlidingPDController", "PDController", "ReferenceGenerator", "Thrusters", "Sensors")
+SHIPPED = ("paper_setpoint.toml", "paper_tracking.toml", "force_tracking.toml", "approach_and_push.toml",
+           "friction_current.toml")
+FMU_MODELS = ("SubmarinePlant", "SlidingPDController", "PDController", "ReferenceGenerator", "Thrusters", "Sensors",
+              "ApproachPushController")
 
 
 # the session fixture `fmus` (tests/conftest.py) builds the FMUs once, in a fresh process
@@ -69,11 +71,22 @@ def one_line_error(err: str) -> str:
 # ------------------------------------------------------------------------------------------------
 # the shipped scenarios load
 
-@pytest.mark.parametrize("name", SHIPPED)
+@pytest.mark.parametrize("name", [n for n in SHIPPED if n != "approach_and_push.toml"])
 def test_shipped_scenarios_load(name):
     s = load_scenario(REPO / "scenarios" / name)
     assert s.step == pytest.approx(5e-5) and len(s.runs) == 2
     assert {r.controller for r in s.runs} == {"sliding_pd", "pd"}
+
+
+def test_approach_and_push_loads_with_its_supervisor_gains():
+    s = load_scenario(REPO / "scenarios" / "approach_and_push.toml")
+    assert [r.controller for r in s.runs] == ["approach_push"]
+    assert s.wall.mode == "unilateral" and s.wall.mu_s == 0.3 and s.q0[0] == 2.5
+    g = s.runs[0].gains
+    assert (g.v_contact, g.n_on, g.k_d) == (0.02, 20, 200.0)
+    # a supervisor gain from --set is validated like the file (named key)
+    with pytest.raises(ScenarioError, match="n_on"):
+        s.with_overrides({"runs.0.gains.n_on": 0})
 
 
 def test_setpoint_scenario_resolves_degrees():
