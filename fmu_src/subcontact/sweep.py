@@ -666,9 +666,9 @@ def _bounds(scen: Scenario, run) -> tuple[float, float]:
     """(h_bound, force_loop_rho): the paper loop's sampled force-loop bound h_max of a sliding-PD run,
     or, for a system with the controller at its own step, thrusters or sensors, NaN and the spectral
     radius of the generalised sampled force loop (< 1: stable; docs/force_loop_bound.md)."""
-    if run.controller != "sliding_pd" or run.gains is None or scen.wall.mode == "none":
+    from .scenario import SLIDING_FORCE_LOOP, realistic_force_loop
+    if run.controller not in SLIDING_FORCE_LOOP or run.gains is None or scen.wall.mode == "none":
         return math.nan, math.nan
-    from .scenario import realistic_force_loop
     b = force_bound(scen, run)
     loop = realistic_force_loop(scen, run, b.G)
     if loop is None:
