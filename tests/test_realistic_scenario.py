@@ -96,7 +96,7 @@ def test_paper_gains_are_refused_without_allow_unstable_step(tmp_path):
 
 
 @pytest.mark.parametrize("ctrl_step,algorithm", [(1e-3, "gauss-seidel"), (1e-2, "gauss-seidel"), (1e-3, "jacobi")])
-def test_lean_schedule_gives_the_full_schedules_numbers_bit_for_bit(fmus, ctrl_step, algorithm):
+def test_lean_schedule_gives_the_full_schedules_numbers_bit_for_bit(fmus, ctrl_step, algorithm, monkeypatch):
     """The Python loop's lean schedule (master.lean_phases: reads nobody takes and writes of unchanged values
     skipped) records exactly what the full schedule records, for every run of the realistic scenario, with
     every output of every component recorded (decimation 20 and 7: recorded steps off the 1 ms grid too)."""
@@ -106,6 +106,7 @@ def test_lean_schedule_gives_the_full_schedules_numbers_bit_for_bit(fmus, ctrl_s
     s = load_scenario(ROOT / "scenarios" / "realistic_setpoint.toml",
                       overrides=[f"system.components.0.step={ctrl_step}", f"system.components.1.step={ctrl_step}",
                                  f'experiment.algorithm="{algorithm}"'])
+    monkeypatch.setenv("SUBCONTACT_PYTHON_LOOP", "1")        # the lean schedule is the Python loop's
     plans = []
     full_plan = Master._plan
 
