@@ -88,3 +88,25 @@ def test_fmu_equals_the_core_loop(fmus):
     for col in ("q.x", "q.z", "q.theta", "v.u", "lambda", "u.X", "u.Z", "u.M", "S_qF"):
         np.testing.assert_allclose(c[col], core[col], rtol=1e-9, atol=1e-9, err_msg=col)
     assert math.isclose(c["time"][-1], 0.3)
+
+
+def test_impact_spike_in_approach_mode_is_not_flagged_unstable():
+    """runner.assess flags |lambda| > 100 x max(lambda_d, weight) after the transient; the rigid wall's
+    impact sample (~m v0 D = 2.6 MN at 2.7 cm/s) happens in approach mode and is no blow-up. The same spike
+    in push mode is."""
+    from subcontact import runner
+    from subcontact.scenario import load_scenario
+    scen = load_scenario(SCENARIO)
+    run = scen.runs[0]
+    cols = ["time", "lambda", "lambda_d", "mode"]
+    t = np.arange(0.0, 10.0, 0.01)
+    lam = np.where(t > 6.0, 170.0, 0.0)
+    mode = np.where(t > 6.0, 1.0, 0.0)
+    lam[int(5.95 / 0.01)] = 2.6e6
+    data = np.column_stack([t, lam, np.full_like(t, 170.0), mode])
+    summary = {"transient": 5.0}
+    assert runner.assess(scen, run, summary, cols, data) is None
+    mode2 = mode.copy()
+    mode2[int(5.95 / 0.01)] = 1.0
+    verdict = runner.assess(scen, run, summary, cols, np.column_stack([t, lam, np.full_like(t, 170.0), mode2]))
+    assert verdict is not None and verdict.startswith("unstable")

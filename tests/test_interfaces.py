@@ -23,7 +23,8 @@ def test_docs_tables_equal_the_contracts():
 
 
 @pytest.mark.parametrize("model, role", [("SubmarinePlant", "plant"), ("SlidingPDController", "controller"),
-                                         ("PDController", "controller"), ("ReferenceGenerator", "reference")])
+                                         ("PDController", "controller"), ("ApproachPushController", "controller"),
+                                         ("ReferenceGenerator", "reference")])
 def test_our_fmus_fit_their_roles(fmus, model, role):  # noqa: F811
     assert check_contract(fmus.path[model], role) == []
 

@@ -69,13 +69,17 @@ CONTRACTS = {
                   + _vec("q_dot_d", Q_NAMES, "input", _VEL, "desired q_dot")
                   + (Signal("lambda_d", "input", "N", "desired contact force"),)
                   + _vec("S_qp", Q_NAMES, "output", _VEL, "position manifold (recorded)")
-                  + (Signal("S_qF", "output", "N.s", "force manifold (recorded)"),)),
+                  + (Signal("S_qF", "output", "N.s", "force manifold (recorded)"),
+                     Signal("mode", "output", "1", "supervisor mode, 0 approach 1 push 2 back off (recorded)"))),
         parameters=(("M_hat.<x..psi>", "diagonal of the vehicle's inertia M_v (gain scaling)"),
                     ("wall.n.x, wall.n.y, wall.n.z, wall.d, wall.r_c.*", "[wall] geometry"),
                     ("expected_step", "experiment.step [s]"),
                     ("expected_algorithm", "experiment.algorithm: 0 gauss-seidel, 1 jacobi"),
                     ("alpha, beta, gamma1, gamma2, k_d, sigma, eta, mu, k_p",
-                     "[[runs]] gains, for controller = \"sliding_pd\" / \"pd\" only"))),
+                     "[[runs]] gains, for controller = \"sliding_pd\" / \"pd\" / \"approach_push\" only"),
+                    ("k_p_app, k_d_app, v_far, v_contact, d_slow, lam_on, n_on, lam_off, n_off, standoff, "
+                     "settle_tol, t_blend, t_force, tau_bumpless",
+                     "[[runs]] gains, for controller = \"approach_push\" (controller_fmu/README.md)"))),
     "reference": Contract(
         "reference", "the desired motion and force",
         required=(_vec("q_d", Q_NAMES, "output", _LIN, "desired q")

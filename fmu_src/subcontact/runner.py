@@ -376,6 +376,10 @@ def assess(scen: Scenario, run, summary: dict, columns, data) -> str | None:
     if len(data) and "lambda" in columns and "lambda_d" in columns:
         col = {c: data[:, i] for i, c in enumerate(columns)}
         after = col["time"] >= col["time"][0] + summary.get("transient", 0.0)
+        if "mode" in col:
+            # the approach-and-push supervisor: the impact on a rigid wall is one sample of ~m v0 D (N) while
+            # it still approaches (docs/contact.md); a blow-up is judged in push mode
+            after &= col["mode"] == 1.0
         if after.any():
             scale = max(float(np.max(np.abs(col["lambda_d"]))), scen.vehicle.weight, 1.0)
             peak = float(np.max(np.abs(col["lambda"][after])))
