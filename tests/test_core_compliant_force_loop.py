@@ -77,3 +77,27 @@ def test_softer_compliant_wall_is_stable_as_predicted():
     assert np.all(res["lambda"] > 0.0)
     late, mid = e[t >= 0.2], e[(t >= 0.1) & (t < 0.2)]
     assert late.max() < 0.1 and late.max() < mid.max()
+
+
+def _scenario(stiffness, controller="sliding_pd", allow=False, x0=2.0):
+    from subcontact.api import scenario_from_dict
+    d = {"scenario": {"name": "cl"}, "experiment": {"stop": 0.1, "step": 5e-5, "allow_unstable_step": allow},
+         "wall": {"mode": "compliant", "stiffness": stiffness, "exponent": 1.0, "restitution": E},
+         "initial": {"position": [x0, 0.0, 1.0]},
+         "reference": {"lambda": {"kind": "constant", "value": LAM}},
+         "runs": [{"controller": controller}]}
+    return scenario_from_dict(d)
+
+
+def test_scenario_refuses_a_compliant_wall_the_sliding_pd_cannot_push_on():
+    """The load-time check uses the same linearisation as the tests above: k = 1e8 N/m is refused with the
+    margin and the way out in the message, k = 1e7 N/m loads; allow_unstable_step lets one study it; the
+    approach_push controller's contact speed (2 cm/s) makes the wall far less damped: 1e7 is refused for it."""
+    from subcontact.scenario import ScenarioError
+    with pytest.raises(ScenarioError, match=r"wall.stiffness: run 'sliding_pd'.*compliant wall is unstable.*margin 0\.2"):
+        _scenario(1e8)
+    assert _scenario(1e7).wall.k == 1e7
+    assert _scenario(1e8, allow=True).allow_unstable_step
+    with pytest.raises(ScenarioError, match=r"approach_push.*unilateral"):
+        _scenario(1e7, controller="approach_push", x0=2.5)
+    assert _scenario(1e4, controller="approach_push", x0=2.5).runs[0].controller == "approach_push"

@@ -24,6 +24,7 @@ from .core.vehicle import VehicleError, VehicleParams, load_vehicle
 from .timegrid import grid_problem, whole_steps
 
 __all__ = ["Scenario", "RunSpec", "ScenarioError", "load_scenario", "scenario_from_data", "apply_overrides_dict",
+           "compliant_loop",
            "CONTROLLERS", "ComponentSpec",
            "ConnectionSpec", "SystemSpec", "BUILTIN_FMUS", "ROLES", "default_system"]
 
@@ -881,12 +882,45 @@ def step_multiple(component_step: float | None, base_step: float) -> int | None:
     return m if m >= 1 and abs(m * base_step - component_step) <= 1e-9 * component_step else None
 
 
+def compliant_loop(scen: Scenario, run: RunSpec, G: float):
+    """The sliding PD's force loop on the scenario's compliant wall, linearised at the largest force
+    reference (core/stability.compliant_force_loop; docs/contact.md), or None for a rigid wall. The
+    Hunt-Crossley damping is chi lambda with chi = alpha(e) / v_0: v_0 is the approach_push controller's
+    contact speed, else the plant's floor for a contact that starts at rest (the most damped case)."""
+    import numpy as np
+
+    from .core.contact import V0_MIN, contact_geometry, restitution_alpha
+    from .core.stability import compliant_force_loop, hunt_crossley_linearised
+    w = scen.wall
+    if w.mode != "compliant":
+        return None
+    lam0 = max(abs(scen.reference.lam.value) + abs(scen.reference.lam.amplitude), 1.0)
+    v0 = run.gains.v_contact if run.controller == "approach_push" else V0_MIN
+    k_lin, c = hunt_crossley_linearised(w.k, w.exponent, restitution_alpha(w.restitution) / max(v0, V0_MIN), lam0)
+    _, _, a, _ = contact_geometry(w, scen.q0, (0.0,) * 6)
+    a = np.array(a)
+    m = float(1.0 / (a @ np.linalg.solve(scen.vehicle.M_v(), a)))
+    d_h = float(sum(ai * ai * abs(d) for ai, d in zip(a[:3], scen.vehicle.damping_linear[:3])))
+    return compliant_force_loop(G, m, k_lin, c, d_h), lam0
+
+
 def check_step(scen: Scenario):
-    """Refuse a step that breaks the sampled force-loop bound, unless allow_unstable_step = true."""
+    """Refuse a step that breaks the sampled force-loop bound, or a compliant wall on which the sliding
+    PD's force loop is unstable, unless allow_unstable_step = true."""
     for r in scen.runs:
         if r.controller not in SLIDING_FORCE_LOOP or scen.wall.mode == "none":
             continue
         b = force_bound(scen, r)
+        cl = compliant_loop(scen, r, b.G) if r.gains is not None else None
+        if cl is not None and not cl[0].stable and not scen.allow_unstable_step:
+            L, lam0 = cl
+            raise _blame(scen.path, scen.overrides, "wall.stiffness",
+                         f"run '{r.name}': the sliding PD's force loop on this compliant wall is unstable at "
+                         f"lambda = {lam0:.6g} N (linearised: stiffness {L.k:.4g} N/m, damping {L.c:.4g} N s/m, "
+                         f"effective mass {L.m:.5g} kg, loop gain {L.G:.6g} 1/s: Routh margin {L.margin:.3g} < 1, "
+                         f"growth {max(x.real for x in L.roots):.4g} 1/s; docs/contact.md); use wall.mode = "
+                         f"\"unilateral\" (the stabilised rigid constraint), a softer or more damped wall, or set "
+                         f"experiment.allow_unstable_step = true to study it")
         loop = realistic_force_loop(scen, r, b.G)
         if loop is not None:
             # a system with the controller at its own step and/or thrusters and sensors: the generalised
