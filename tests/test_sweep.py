@@ -64,6 +64,11 @@ BAD = [
     (_head() + "\n[grid]\n'wall.P' = [1e6]\n[frobnicate]\n", "frobnicate"),
     (_head() + "\n[grid]\n'wall.P' = [1e6]\n[[plots]]\nkind = 'ecdf'\nmetric = 'bogus'\n", "plots[0].metric"),
     ("not toml ]]", "not valid TOML"),
+    (_head() + "\n[grid]\n'wall.P' = [1e6]\n[outputs]\ntimeseries_interval = 1e-3\n", "outputs.timeseries_interval"),
+    (_head() + "\n[grid]\n'wall.P' = [1e6]\n[outputs]\ntimeseries = true\ntimeseries_interval = -1e-3\n",
+     "outputs.timeseries_interval: must be > 0"),
+    (_head() + "\n[grid]\n'wall.P' = [1e6]\n[outputs]\ntimeseries = true\ntimeseries_interval = 1.0\n",
+     "shorter than the run"),
 ]
 
 
@@ -595,7 +600,8 @@ def test_sigkill_loses_no_finished_row(tmp_path, fmus):
     journal = out / "rows.jsonl"
     t_end = time.time() + 120
     while time.time() < t_end and proc.poll() is None:      # the table after row 1, then row 2 in the journal
-        if journal.is_file() and len(journal.read_text().splitlines()) >= 1 and (out / "table.parquet").is_file():
+        # the table first: it is written (and the journal emptied) right after row 1
+        if (out / "table.parquet").is_file() and journal.is_file() and len(journal.read_text().splitlines()) >= 1:
             break
         time.sleep(0.05)
     proc.send_signal(signal.SIGKILL)
@@ -612,3 +618,81 @@ def test_sigkill_loses_no_finished_row(tmp_path, fmus):
     df = pd.read_parquet(out / "table.parquet")
     assert len(df) == 6 and df["hash"].is_unique and set(df["status"]) == {"completed"}
     assert not journal.exists()
+
+
+def test_users_fmus_travel_to_dask_workers_as_bytes(tmp_path, fmus):
+    """A system with a user's FMU: what a Dask worker gets is the bytes of our FMUs and of the user's
+    file, so a worker without the client's files (here: the user's file removed after the sweep read
+    it) runs it from its own copy, with the results of the original."""
+    import shutil
+    user = tmp_path / "user" / "MyController.fmu"
+    user.parent.mkdir()
+    shutil.copyfile(fmus / "SlidingPDController.fmu", user)
+    scen_file = tmp_path / "u.toml"
+    scen_file.write_text(Path(SETPOINT).read_text().split("[[runs]]")[0] + """
+[[runs]]
+name = "mine"
+controller = { fmu = "user/MyController.fmu" }
+""")
+    p = _write(tmp_path, f"""
+    [sweep]
+    name = "u"
+    scenario = "{scen_file.as_posix()}"
+    set = ["experiment.stop=0.02"]
+    [grid]
+    "wall.P" = [9e6]
+    """)
+    s = sw.load_sweep(p)
+    [pt] = sw.expand(s)
+    from subcontact.scenario import load_scenario
+    scen = load_scenario(s.scenario, overrides=pt.overrides)
+    task = {"point": 0, "run": "mine", "hash": "h", "values": pt.values, "scenario": scen, "reuse": False}
+    assert sw._user_fmus([task]) == [str(user.resolve())]
+    blobs = {"builtin": {f.name: f.read_bytes() for f in fmus.glob("*.fmu")},
+             "user": {str(user.resolve()): user.read_bytes()}}
+    here = sw.run_task(task, fmu_dir=fmus)
+    user.unlink()
+    there = sw.run_task(task, fmu_blobs=blobs)
+    assert here["status"] == there["status"] == "completed", there["message"]
+    assert here["lambda_final_error"] == there["lambda_final_error"] and here["steps"] == there["steps"] == 400
+    d, remap = sw._materialize(blobs)
+    assert Path(remap[str(user.resolve())]).is_file() and Path(remap[str(user.resolve())]).parent.parent == d
+
+
+def test_a_finite_run_beyond_the_bound_is_an_unstable_row_as_run_says(tmp_path, fmus):
+    """h = 2e-4 s > h_max = 1.51e-4 s, stopped at 2 ms: finite yet (the divergence comes at 11 ms), so
+    subcontact run's assessment calls it unstable; the sweep's row says the same, with its metrics."""
+    import subcontact
+    p = _write(tmp_path, _head(extra_set=("experiment.allow_unstable_step=true", "experiment.decimation=1"),
+                               stop=0.002) + '\n[grid]\n"experiment.step" = [2e-4]\n')
+    sw.run_sweep(sw.load_sweep(p), tmp_path / "o", workers=1, fmu_dir=fmus, progress=False)
+    [row] = pd.read_parquet(tmp_path / "o" / "table.parquet").to_dict("records")
+    res = subcontact.run(SETPOINT, overrides={"experiment.stop": 0.002, "experiment.step": 2e-4,
+                                              "experiment.decimation": 1, "experiment.allow_unstable_step": True},
+                         fmu_dir=fmus)
+    st = res["sliding_pd"].summary["status"]
+    assert st.startswith("unstable: step") and row["status"] == "unstable" and row["message"] == st.split(": ", 1)[1]
+    assert row["lambda_final_error"] == res["sliding_pd"].summary["final_error"]["lambda"]
+
+
+def test_progress_bar_counts_runs_and_starts_at_the_rows_already_done(tmp_path, fmus, capsys):
+    p = _write(tmp_path, _head() + '\n[grid]\n"runs.0.gains.eta" = [500.0, 1000.0]\n')
+    out = tmp_path / "o"
+    sw.run_sweep(sw.load_sweep(p), out, workers=1, fmu_dir=fmus, progress=True, plots=False)
+    err = capsys.readouterr().err
+    assert "sweep t" in err and "2/2" in err and "run" in err
+    p.write_text(p.read_text().replace("[500.0, 1000.0]", "[500.0, 1000.0, 2000.0]"))
+    sw.run_sweep(sw.load_sweep(p), out, workers=1, fmu_dir=fmus, progress=True, plots=False)
+    err = capsys.readouterr().err
+    assert "2/3" in err and "3/3" in err            # resumed: starts at the two rows in the table
+
+
+def test_python_api_runs_a_sweep_and_returns_its_table(tmp_path, fmus):
+    import subcontact
+    p = _write(tmp_path, _head() + '\n[grid]\n"runs.0.gains.eta" = [500.0, 1000.0]\n')
+    df = subcontact.run_sweep(p, tmp_path / "o", overrides={"experiment.stop": 0.01}, workers=1, fmu_dir=fmus)
+    assert len(df) == 2 and set(df["status"]) == {"completed"} and (df["steps"] == 200).all()
+    assert df.attrs["report"]["executed"] == 2
+    pd.testing.assert_frame_equal(df, pd.read_parquet(tmp_path / "o" / "table.parquet"), check_like=False)
+    with pytest.raises(sw.SweepError, match="experiment.colour"):
+        subcontact.run_sweep(p, tmp_path / "o2", overrides={"experiment.colour": 1}, workers=1, fmu_dir=fmus)

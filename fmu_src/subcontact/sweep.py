@@ -531,20 +531,40 @@ def saturation_metrics(col: dict, after: np.ndarray) -> dict:
 _FMU_CACHE: dict[str, Path] = {}
 
 
-def _materialize(blobs: dict) -> Path:
-    """Write shipped FMUs ({file name: bytes}) once per worker process into a private directory."""
+def _materialize(blobs: dict) -> tuple[Path, dict]:
+    """Write shipped FMUs once per worker process into a private directory: ``blobs["builtin"]``
+    ({file name: bytes}, our FMUs) and ``blobs["user"]`` ({the scenario's path: bytes}, users' FMUs of
+    the systems). Returns (our FMUs' directory, {the scenario's path: local copy})."""
     import tempfile
-    key = hashlib.sha256(b"".join(hashlib.sha256(b).digest() for _, b in sorted(blobs.items()))).hexdigest()
-    d = _FMU_CACHE.get(key)
-    if d is None:
+    parts = sorted(blobs.get("builtin", {}).items()) + sorted(blobs.get("user", {}).items())
+    key = hashlib.sha256(b"".join(n.encode() + hashlib.sha256(b).digest() for n, b in parts)).hexdigest()
+    got = _FMU_CACHE.get(key)
+    if got is None:
         d = Path(tempfile.mkdtemp(prefix="subcontact-fmus-"))
-        for name, b in blobs.items():
-            (d / name).write_bytes(b)
+        for name, b in blobs.get("builtin", {}).items():
+            (d / Path(name).name).write_bytes(b)
+        remap = {}
+        if blobs.get("user"):
+            (d / "user").mkdir()
+        for i, (orig, b) in enumerate(sorted(blobs.get("user", {}).items())):
+            local = d / "user" / f"{i}_{Path(orig).name}"
+            local.write_bytes(b)
+            remap[orig] = str(local)
         import atexit
         import shutil
         atexit.register(shutil.rmtree, d, True)
-        _FMU_CACHE[key] = d
-    return d
+        got = _FMU_CACHE[key] = (d, remap)
+    return got
+
+
+def _user_fmus(tasks) -> list[str]:
+    """The users' FMU files of every task's system (absolute paths, as the scenarios hold them)."""
+    out = set()
+    for t in tasks:
+        scen = t["scenario"]
+        run = next(r for r in scen.runs if r.name == t["run"])
+        out.update(c.fmu for c in scen.system_of(run).components if not c.builtin)
+    return sorted(out)
 
 
 _POOL = None
@@ -563,7 +583,7 @@ def worker_pool():
     return _POOL
 
 
-def _simulate(scen: Scenario, run_name: str, fmu_dir: Path, reuse: bool = True):
+def _simulate(scen: Scenario, run_name: str, fmu_dir: Path, reuse: bool = True, fmu_remap=None):
     """(RunOutcome or None, status, diverged_at, message) of one run, co-simulated by
     :func:`subcontact.runner.simulate_run`: the path of ``subcontact run`` and :func:`subcontact.run`
     (any ``[system]``, multi-rate components), with this worker's instance pool when ``reuse``.
@@ -575,7 +595,7 @@ def _simulate(scen: Scenario, run_name: str, fmu_dir: Path, reuse: bool = True):
     run = next(r for r in scen.runs if r.name == run_name)
     try:
         out = simulate_run(scen, run, fmu_dir, warn=lambda msg: None, pool=worker_pool() if reuse else None,
-                           keep_diverged=True)
+                           keep_diverged=True, fmu_remap=fmu_remap)
     except MasterError as exc:
         return None, "failed", math.nan, str(exc).splitlines()[0][:500]
     st = out.status
@@ -614,13 +634,15 @@ def run_task(task: dict, fmu_dir=None, fmu_blobs=None) -> dict:
     """One row: simulate ``task["scenario"]``'s run ``task["run"]`` and compute its metrics. Never
     raises for a failure of the run itself: that is the row's status."""
     t_start = time.perf_counter()
+    remap = None
     if fmu_blobs is not None:
-        fmu_dir = _materialize(fmu_blobs)
+        fmu_dir, remap = _materialize(fmu_blobs)
     scen: Scenario = task["scenario"]
     row = {"point": task["point"], "run": task["run"], "hash": task["hash"]}
     row.update(task["values"])
     try:
-        out, status, t_div, msg = _simulate(scen, task["run"], Path(fmu_dir), reuse=task.get("reuse", True))
+        out, status, t_div, msg = _simulate(scen, task["run"], Path(fmu_dir), reuse=task.get("reuse", True),
+                                            **({"fmu_remap": remap} if remap else {}))
     except Exception as exc:  # noqa: BLE001 - a row, never the end of the sweep
         out, status, t_div, msg = None, "failed", math.nan, f"{type(exc).__name__}: {exc}"[:500]
     row.update({"status": status, "diverged_at": t_div, "message": msg})
@@ -644,9 +666,9 @@ def _bounds(scen: Scenario, run) -> tuple[float, float]:
     """(h_bound, force_loop_rho): the paper loop's sampled force-loop bound h_max of a sliding-PD run,
     or, for a system with the controller at its own step, thrusters or sensors, NaN and the spectral
     radius of the generalised sampled force loop (< 1: stable; docs/force_loop_bound.md)."""
-    if run.controller != "sliding_pd" or run.gains is None or scen.wall.mode == "none":
+    from .scenario import SLIDING_FORCE_LOOP, realistic_force_loop
+    if run.controller not in SLIDING_FORCE_LOOP or run.gains is None or scen.wall.mode == "none":
         return math.nan, math.nan
-    from .scenario import realistic_force_loop
     b = force_bound(scen, run)
     loop = realistic_force_loop(scen, run, b.G)
     if loop is None:
@@ -673,14 +695,54 @@ def _write_timeseries(p: Path, res, scen: Scenario, interval):
 # ------------------------------------------------------------------------------------------------
 # executors
 
-def _local_init():
+def _local_init(extracted=None):
     import signal
     signal.signal(signal.SIGINT, signal.SIG_IGN)   # Ctrl-C is the parent's to handle
+    if extracted:                                  # the parent's extraction of the FMUs (spawned workers)
+        from .cosim import master
+        for k, v in extracted.items():
+            master._EXTRACTED.setdefault(k, v)
+
+
+_SHARED_EXTRACTION: dict[str, str] = {}
+
+
+def _pre_extract(tasks, fmu_dir: Path) -> dict:
+    """Unzip every FMU the tasks' systems use once, in this process, without loading any (and without
+    touching this process's own extraction cache, cosim.master._EXTRACTED): the local workers share
+    these directories (read only) instead of each decompressing its own copy (0.1-0.3 s per worker).
+    Returns {FMU sha256: directory}, what the workers put into their extraction cache."""
+    from fmpy import extract
+
+    from .cosim.system import InvalidSystem, model_info
+    from .runner import fmu_path
+    paths = set()
+    for t in tasks:
+        scen = t["scenario"]
+        run = next(r for r in scen.runs if r.name == t["run"])
+        paths.update(fmu_path(c, fmu_dir) for c in scen.system_of(run).components)
+    out = {}
+    for p in sorted(paths):
+        try:
+            info = model_info(p)
+        except (InvalidSystem, OSError):
+            continue                               # the run's own check reports it, as a row
+        if info.sha256 not in _SHARED_EXTRACTION:
+            try:
+                ud = extract(str(p))
+            except Exception:  # noqa: BLE001 - zipfile and OS errors: the workers extract (and report) it
+                continue
+            import atexit
+            import shutil
+            atexit.register(shutil.rmtree, ud, True)
+            _SHARED_EXTRACTION[info.sha256] = ud
+        out[info.sha256] = _SHARED_EXTRACTION[info.sha256]
+    return out
 
 
 def _run_local(tasks, fmu_dir: Path, workers: int):
     """Yield rows as they finish, from a pool of ``workers`` processes (no FMU state is inherited);
-    each worker extracts the FMUs once (cosim.master caches extraction per process)."""
+    the FMUs are extracted once here and shared by the workers (each loads and instantiates its own)."""
     if workers == 1:
         for t in tasks:
             yield run_task(t, fmu_dir=fmu_dir)
@@ -692,7 +754,9 @@ def _run_local(tasks, fmu_dir: Path, workers: int):
     # fork starts a worker in milliseconds (spawn: ~1 s of imports each); it is safe while this process
     # has loaded no FMU (an FMU's embedded state must not be duplicated), else spawn
     ctx = mp.get_context("fork" if sys.platform == "linux" and not master._EXTRACTED else "spawn")
-    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_local_init) as ex:
+    extracted = _pre_extract(tasks, fmu_dir)
+    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_local_init,
+                             initargs=(extracted,)) as ex:
         pending = set()
         it = iter(tasks)
         try:
@@ -732,7 +796,13 @@ def _run_dask(tasks, fmu_dir: Path, address: str):
         except (OSError, TimeoutError, ValueError) as exc:
             raise SweepError(f"--dask {address}: cannot connect to the Dask scheduler: {exc}") from None
     try:
-        blobs = {p.name: p.read_bytes() for p in sorted(Path(fmu_dir).glob("*.fmu"))}
+        # our FMUs and the users' FMUs of the systems go to every worker as bytes (a remote worker has
+        # neither the client's build directory nor its files)
+        try:
+            blobs = {"builtin": {p.name: p.read_bytes() for p in sorted(Path(fmu_dir).glob("*.fmu"))},
+                     "user": {f: Path(f).read_bytes() for f in _user_fmus(tasks)}}
+        except OSError as exc:
+            raise SweepError(f"cannot read an FMU to send to the Dask workers: {exc}") from None
         [fut_blobs] = client.scatter([blobs], broadcast=True)
         futures = [client.submit(run_task, t, None, fut_blobs, pure=False) for t in tasks]
         try:
@@ -966,6 +1036,10 @@ def format_report(sweep: Sweep, report: dict, df=None) -> str:
             lines.append(f"  {run}: |lambda - lambda_d| < {100 * sweep.force_tolerance:g} % after the transient "
                          f"in {ok.sum()}/{n} ({100 * ok.mean():.1f} %), posture kept in {po.sum()}/{n}, both in "
                          f"{(ok & po).sum()}/{n}")
+            if "saturation_fraction" in g and g["saturation_fraction"].notna().any():
+                sat = g["saturation_fraction"].dropna()
+                lines.append(f"  {run}: thrusters saturated {100 * sat.min():.3g}-{100 * sat.max():.3g} % of the time "
+                             f"(median {100 * sat.median():.3g} %)")
     lines.append(f"table: {report['table']} (and .csv)")
     for f in report.get("figures", []):
         lines.append(f"figure: {f}")
