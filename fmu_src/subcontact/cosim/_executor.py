@@ -83,10 +83,13 @@ def executor_library():
     if not _LIB:
         from ..fmi2c import LayerError, compile_shared
         try:
-            lib = ctypes.CDLL(str(compile_shared(SOURCE, "executor")))
-            fn = lib.subcontact_run_plan
-            fn.argtypes = [POINTER(_Plan), c_long, POINTER(_Progress)]
-            fn.restype = c_int
+            path = str(compile_shared(SOURCE, "executor"))
+            lib = ctypes.CDLL(path)
+            # the same library through PyDLL: its calls keep the GIL (see CompiledLoop, hold_gil)
+            lib.with_gil = ctypes.PyDLL(path)
+            for fn in (lib.subcontact_run_plan, lib.with_gil.subcontact_run_plan):
+                fn.argtypes = [POINTER(_Plan), c_long, POINTER(_Progress)]
+                fn.restype = c_int
             _LIB.append(lib)
         except (LayerError, OSError, AttributeError) as exc:
             _LIB.append(None)
@@ -120,10 +123,16 @@ class CompiledLoop:
     buffer)``; ``step_ops``: (unit, fmi2DoStep, component, step multiple m), called with the step
     ``h if m == 1 else m * h`` as the Python loop does; ``rec``: (source buffer, destination columns, source
     indices); ``data``: the result array (C-contiguous float64, rows of 1 + recorded columns).
+
+    ``hold_gil``: call the loop without releasing the GIL (ctypes.PyDLL). For FMUs whose FMI layer takes
+    the GIL itself on every call (ours, and pythonfmu's), this saves a release and a take of the GIL per
+    FMI call; for other FMUs the GIL is released for the whole chunk (ctypes.CDLL), as fmpy's calls do.
     """
 
-    def __init__(self, lib, phases, rec, t0: float, h: float, n_steps: int, decimation: int, data):
-        self._fn = lib.subcontact_run_plan
+    def __init__(self, lib, phases, rec, t0: float, h: float, n_steps: int, decimation: int, data,
+                 hold_gil: bool = False):
+        self._fn = (lib.with_gil if hold_gil else lib).subcontact_run_plan
+        self.hold_gil = hold_gil
         self._keep = [data]
         all_seq = [op for seq, _ in phases for op in seq]
         all_steps = [op for _, steps in phases for op in steps]

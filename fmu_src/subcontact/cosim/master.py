@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import math
 import operator
+import os
 import sys
 import time as _time
 from ctypes import byref, c_double, c_uint
@@ -542,8 +543,11 @@ class Master:
         if lib is None:
             self.executor_reason = executor_unavailable() or "the compiled step loop is not available"
             return None
+        # every FMU's FMI layer is ours (it takes the GIL on every call anyway): keep the GIL for the chunk
+        units = {op[1][0] for seq, _ in phases for op in seq} | {op[0] for _, st in phases for op in st}
+        ours = all(os.path.isfile(os.path.join(u.unzip_dir, "resources", "subcontact_fmi2c.txt")) for u in units)
         try:
-            loop = CompiledLoop(lib, phases, rec, t0, h, n_steps, decimation, data)
+            loop = CompiledLoop(lib, phases, rec, t0, h, n_steps, decimation, data, hold_gil=ours)
         except (ValueError, TypeError, AttributeError, OverflowError) as exc:
             # e.g. an importer without fmpy's function pointers: the Python loop makes the same calls
             self.executor_reason = f"the plan cannot run compiled ({exc})"

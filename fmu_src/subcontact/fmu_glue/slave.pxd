@@ -6,6 +6,12 @@ cimport cython
 
 cdef int _do_step(object self, double t, double h) except -1
 
+@cython.locals(n=double, tg=double)
+cdef double _grid_time(double t0, double t, double h)
+
+@cython.locals(s=double, x=double, i=Py_ssize_t)
+cdef bint _inputs_finite(list vals, list inputs) except -1
+
 @cython.locals(i=Py_ssize_t, vals=list)
 cdef int fmi2c_get_real(object slave, const unsigned int *vr, size_t nvr, double *value) except -1
 

@@ -20,6 +20,16 @@ from abc import abstractmethod
 from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
 from pythonfmu.enums import Fmi2Status
 
+try:
+    import cython
+except ImportError:  # pure Python without Cython installed
+    from ..core import _cython_pure as cython
+
+if cython.compiled:  # C's floor (a double holding the same integer as Python's math.floor)
+    from cython.cimports.libc.math import floor
+else:
+    from math import floor
+
 __all__ = ["SubcontactSlave", "FmuParameterError", "FmuInputError"]
 
 
@@ -41,10 +51,22 @@ _CAUSALITY = {"input": Fmi2Causality.input, "output": Fmi2Causality.output,
 
 def _grid_time(t0: float, t: float, h: float) -> float:
     """t + h, snapped to t0 + n h when it is that up to rounding, so that the FMU's clock equals a
-    master's integer-indexed t_k = t0 + k h exactly (no accumulation of t += h)."""
-    n = round((t + h - t0) / h)
+    master's integer-indexed t_k = t0 + k h exactly (no accumulation of t += h). (n is the nearest
+    integer; how a tie x.5 rounds does not matter: t0 + n h is then h/2 away and not taken. Compiled, n is
+    a C double holding that integer exactly, and n h the same product as a Python int times h.)"""
+    n = floor((t + h - t0) / h + 0.5)
     tg = t0 + n * h
     return tg if abs(tg - (t + h)) <= 1e-9 * h else t + h
+
+
+def _inputs_finite(vals, inputs) -> bool:
+    """Whether the sum of vals[i] for i in inputs is finite (then every input is; if it is not, an input
+    is not finite or the sum overflowed: the caller looks at each). Compiled, a C loop over doubles."""
+    s = 0.0
+    for i in inputs:
+        x = vals[i]
+        s += x
+    return s - s == 0.0      # finite (inf - inf and nan - nan are nan)
 
 
 class SubcontactSlave(Fmi2Slave):
@@ -149,7 +171,7 @@ class SubcontactSlave(Fmi2Slave):
     def _check_inputs(self):
         vals, specs = self._vals, self._specs
         # fast path: a sum of finite numbers is finite (unless it overflows: then the loop below decides)
-        if math.isfinite(sum(map(vals.__getitem__, self._inputs))):
+        if _inputs_finite(vals, self._inputs):
             return
         for i in self._inputs:
             x = vals[i]
