@@ -233,6 +233,32 @@ def test_thousand_instantiate_free_cycles_keep_memory_flat(host, fmus, tmp_path)
         assert growth_mb < 5.0, (name, growth_mb)
 
 
+def test_first_instances_of_four_fmus_made_at_once(host, fmus, tmp_path):  # noqa: F811
+    """Four host threads, released by one barrier, each make the FIRST instance of a different FMU in a fresh
+    process: each FMU's copy of the layer finds no interpreter at the same instant (before the process-wide
+    start-up lock, 20 of 20 such processes crashed or failed to import), and their imports with their own
+    resources on sys.path must not interleave. Ten processes, every instance initializes and steps."""
+    plan, _ = _plan(tmp_path, fmus.dir, stop=SHORT_STOP)
+    for k in range(10):
+        proc = _run_host(host, "race", plan, 20)
+        assert proc.returncode == 0 and proc.stdout.strip() == "race\t4\tok", (k, proc.returncode,
+                                                                              proc.stderr[-2000:])
+
+
+def test_exited_host_threads_leave_no_python_thread_state(host, fmus, tmp_path):  # noqa: F811
+    """3000 short-lived host threads, one after the other, each call fmi2GetReal and fmi2DoStep of the same
+    four instances once. Each gets a Python thread state from the layer; it is deleted when the thread exits
+    (without that: 4.4 kB per thread, 13 MB here)."""
+    n = 3000
+    plan, _ = _plan(tmp_path, fmus.dir, stop=SHORT_STOP)
+    proc = _run_host(host, "threads", plan, n)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    tag, count, before, after = proc.stdout.split()
+    assert tag == "threads" and int(count) == n
+    growth_mb = (int(after) - int(before)) / 1024
+    assert growth_mb < 2.0, growth_mb
+
+
 def _many_runs(host, fmu_dir: Path, tmp: Path, runs: int) -> list[int]:
     plan, _ = _plan(tmp, fmu_dir, stop=SHORT_STOP)
     expected = _master(fmu_dir, "sliding_pd", SHORT_STOP)

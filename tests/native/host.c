@@ -13,6 +13,12 @@
  *                                   resident memory before and after (kB)
  *   host bench PLAN N               time per fmi2GetReal / fmi2SetReal / fmi2DoStep call (median of 5 x N;
  *                                   this thread's CPU time, or wall time with HOST_WALL_CLOCK set)
+ *   host race PLAN N                one thread per instance of the plan, released together, each makes the
+ *                                   FIRST instance of its FMU in this process (so the FMUs' libraries start
+ *                                   Python at the same time), initializes it and does N doSteps
+ *   host threads PLAN N             N host threads one after the other, each calling fmi2GetReal and
+ *                                   fmi2DoStep of the same instances once and exiting; prints the resident
+ *                                   memory (kB) after the first 50 and at the end
  *
  * Messages the FMUs log go to stderr when HOST_VERBOSE is set; errors are counted.
  */
@@ -415,6 +421,99 @@ static int cmd_cycles(Plan *p, long n) {
     return 0;
 }
 
+typedef struct {
+    Unit *u;
+    long nsteps;
+    double t0, h;
+    pthread_barrier_t *go;
+    int rc;
+} RaceArgs;
+
+static void *race_one(void *arg) {
+    RaceArgs *a = arg;
+    Unit *u = a->u;
+    double buf[MAXV];
+    pthread_barrier_wait(a->go);
+    fmi2Component c = start(u, "_race", a->t0, a->t0 + (double)(a->nsteps + 1) * a->h, 1);
+    if (!c || u->api.exitInit(c) > fmi2Warning) {
+        fprintf(stderr, "host: %s: could not instantiate and initialize\n", u->name);
+        a->rc = 1;
+        return NULL;
+    }
+    for (long k = 0; k < a->nsteps && !a->rc; k++) {
+        if (u->nread && u->api.getReal(c, u->read_vr, (size_t)u->nread, buf) > fmi2Warning) a->rc = 1;
+        if (u->api.doStep(c, a->t0 + (double)k * a->h, a->h, 1) > fmi2Warning) a->rc = 1;
+    }
+    if (a->rc) fprintf(stderr, "host: %s: a call failed\n", u->name);
+    u->api.terminate(c);
+    u->api.freeInstance(c);
+    return NULL;
+}
+
+/* every FMU's first instance made at the same instant, one host thread each */
+static int cmd_race(Plan *p, long nsteps) {
+    pthread_t th[MAXI];
+    RaceArgs a[MAXI];
+    pthread_barrier_t go;
+    pthread_barrier_init(&go, NULL, (unsigned)p->n);
+    for (int i = 0; i < p->n; i++) {
+        a[i] = (RaceArgs){&p->u[i], nsteps, p->t0, p->h, &go, 0};
+        if (pthread_create(&th[i], NULL, race_one, &a[i])) die("pthread_create");
+    }
+    int rc = 0;
+    for (int i = 0; i < p->n; i++) {
+        pthread_join(th[i], NULL);
+        rc |= a[i].rc;
+    }
+    pthread_barrier_destroy(&go);
+    printf("race\t%d\t%s\n", p->n, rc ? "failed" : "ok");
+    return rc;
+}
+
+typedef struct {
+    Plan *p;
+    fmi2Component *c;
+    long k;
+    int rc;
+} ThreadArgs;
+
+static void *short_lived(void *arg) {
+    ThreadArgs *a = arg;
+    double buf[MAXV];
+    for (int i = 0; i < a->p->n; i++) {
+        Unit *u = &a->p->u[i];
+        if (u->nread && u->api.getReal(a->c[i], u->read_vr, (size_t)u->nread, buf) > fmi2Warning) a->rc = 1;
+        if (u->api.doStep(a->c[i], a->p->t0 + (double)a->k * a->p->h, a->p->h, 1) > fmi2Warning) a->rc = 1;
+    }
+    return NULL;
+}
+
+/* n host threads, one after the other, each calling into the same instances once: the Python thread state
+ * each gets must go when it exits */
+static int cmd_threads(Plan *p, long n) {
+    fmi2Component c[MAXI];
+    for (int i = 0; i < p->n; i++) {
+        c[i] = start(&p->u[i], "_threads", p->t0, p->t0 + (double)(n + 1) * p->h, 1);
+        if (!c[i] || p->u[i].api.exitInit(c[i]) > fmi2Warning) die("%s: could not initialize", p->u[i].name);
+    }
+    long warm = 50, before = 0;
+    int rc = 0;
+    for (long k = 0; k < n + warm; k++) {
+        if (k == warm) before = rss_kb();
+        pthread_t th;
+        ThreadArgs a = {p, c, k, 0};
+        if (pthread_create(&th, NULL, short_lived, &a)) die("pthread_create");
+        pthread_join(th, NULL);
+        rc |= a.rc;
+    }
+    printf("threads\t%ld\t%ld\t%ld\n", n, before, rss_kb());
+    for (int i = 0; i < p->n; i++) {
+        p->u[i].api.terminate(c[i]);
+        p->u[i].api.freeInstance(c[i]);
+    }
+    return rc;
+}
+
 static double now(void) {
     struct timespec ts;
     clock_gettime(getenv("HOST_WALL_CLOCK") ? CLOCK_MONOTONIC : CLOCK_THREAD_CPUTIME_ID, &ts);
@@ -480,7 +579,8 @@ static int cmd_bench(Plan *p, long n) {
 int main(int argc, char **argv) {
     g_verbose = getenv("HOST_VERBOSE") != NULL;
     if (argc < 4) {
-        fprintf(stderr, "usage: host run PLAN OUT [THREADS] | misuse PLAN N | cycles PLAN N | bench PLAN N\n");
+        fprintf(stderr, "usage: host run PLAN OUT [THREADS] | misuse PLAN N | cycles PLAN N | bench PLAN N | "
+                        "race PLAN N | threads PLAN N\n");
         return 2;
     }
     static Plan plan;
@@ -490,6 +590,8 @@ int main(int argc, char **argv) {
     else if (!strcmp(argv[1], "misuse")) rc = cmd_misuse(&plan, atol(argv[3]));
     else if (!strcmp(argv[1], "cycles")) rc = cmd_cycles(&plan, atol(argv[3]));
     else if (!strcmp(argv[1], "bench")) rc = cmd_bench(&plan, atol(argv[3]));
+    else if (!strcmp(argv[1], "race")) rc = cmd_race(&plan, atol(argv[3]));
+    else if (!strcmp(argv[1], "threads")) rc = cmd_threads(&plan, atol(argv[3]));
     else {
         fprintf(stderr, "host: unknown command %s\n", argv[1]);
         return 2;

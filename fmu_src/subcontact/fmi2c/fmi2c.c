@@ -15,8 +15,13 @@
  *   recorded interpreter, without PYTHONHOME) and never finalised: no library destructor at all, hence no
  *   use after free at exit. Python's signal handlers are not installed.
  * - Threads: each host thread gets one persistent Python thread state the first time it calls in (the
- *   PyGILState counter is left at 1), so no call creates or destroys one; a Python host's threads
- *   already have theirs. Every call holds the GIL only while Python runs.
+ *   PyGILState counter is left at 1), so no call creates or destroys one; it is deleted when that host
+ *   thread exits (a pthread key destructor). A Python host's threads already have theirs. Every call
+ *   holds the GIL only while Python runs.
+ * - Start-up: every FMU has its own copy of this library, so the interpreter start is serialised by a
+ *   process-wide lock (an abstract Unix socket name holding the pid) and slave creation (imports with
+ *   the FMU's resources on sys.path) by one Python lock shared through sys.modules: host threads may
+ *   make the first instances of different FMUs at the same time.
  * - Hot path: when the slave's class exports a C interface (subcontact's compiled glue: capsules in
  *   its module's __pyx_capi__, signatures checked), fmi2GetReal/SetReal/DoStep call those C functions
  *   with the caller's arrays: no Python call, no list. Otherwise (pure-Python glue) they call the
@@ -40,7 +45,10 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/socket.h>
 #include <sys/types.h>
+#include <sys/un.h>
+#include <time.h>
 #include <unistd.h>
 #include <wchar.h>
 
@@ -82,6 +90,7 @@ typedef struct {
 typedef struct _object PyObject;
 typedef ssize_t Py_ssize_t;
 typedef int PyGILState_STATE;
+#define PY_GILSTATE_UNLOCKED 1   /* PyGILState_UNLOCKED: stable since Python 2.3 */
 #define PY_FILE_INPUT 257   /* Py_file_input: stable since Python 2 */
 
 static struct {
@@ -90,6 +99,9 @@ static struct {
     void (*Py_SetProgramName)(const wchar_t *);          /* optional (deprecated in 3.11) */
     wchar_t *(*Py_DecodeLocale)(const char *, size_t *);
     void *(*PyEval_SaveThread)(void);
+    void (*PyEval_RestoreThread)(void *);
+    void (*PyThreadState_Clear)(void *);
+    void (*PyThreadState_DeleteCurrent)(void);
     PyGILState_STATE (*PyGILState_Ensure)(void);
     void (*PyGILState_Release)(PyGILState_STATE);
     void *(*PyGILState_GetThisThreadState)(void);
@@ -133,7 +145,9 @@ static struct {
 #define PY_OPTIONAL(name) {#name, (void **)&py.name, 0}
 static const struct { const char *name; void **slot; int required; } PY_SYMBOLS[] = {
     PY_REQUIRED(Py_IsInitialized), PY_REQUIRED(Py_InitializeEx), PY_OPTIONAL(Py_SetProgramName),
-    PY_REQUIRED(Py_DecodeLocale), PY_REQUIRED(PyEval_SaveThread), PY_REQUIRED(PyGILState_Ensure),
+    PY_REQUIRED(Py_DecodeLocale), PY_REQUIRED(PyEval_SaveThread), PY_REQUIRED(PyEval_RestoreThread),
+    PY_OPTIONAL(PyThreadState_Clear), PY_OPTIONAL(PyThreadState_DeleteCurrent),
+    PY_REQUIRED(PyGILState_Ensure),
     PY_REQUIRED(PyGILState_Release), PY_REQUIRED(PyGILState_GetThisThreadState),
     PY_REQUIRED(PyImport_ImportModule), PY_REQUIRED(PyObject_GetAttrString), PY_REQUIRED(PyObject_CallObject),
     PY_REQUIRED(PyObject_Str), PY_REQUIRED(PyObject_IsTrue), PY_REQUIRED(PyTuple_New),
@@ -201,20 +215,29 @@ static const char *HELPERS =
     "                       for m in base.__dict__.get('_fmi2c_methods', ()))\n"
     "            return capi if same else {}\n"
     "    return {}\n"
+    "def _shared_lock():\n"
+    "    # one lock for every copy of this library in the process (each FMU has its own copy and helpers):\n"
+    "    # creating a slave puts the FMU's resources on sys.path for its imports, which must not interleave\n"
+    "    import types, threading\n"
+    "    m = types.ModuleType('_subcontact_fmi2c_shared', 'shared by the subcontact FMI layers of this process')\n"
+    "    m.create_lock = threading.RLock()\n"
+    "    return _sys.modules.setdefault(m.__name__, m).create_lock\n"
+    "_CREATE_LOCK = _shared_lock()\n"
     "def create(resources, module, name, instance_name, visible):\n"
     "    res = _os.path.realpath(resources)\n"
-    "    added = res not in [_os.path.realpath(p) for p in _sys.path if p]\n"
-    "    if added:\n"
-    "        _sys.path.insert(0, res)\n"
-    "    try:\n"
-    "        cls = _find_class(_importlib.import_module(module), name)\n"
-    "        slave = cls(instance_name=instance_name, resources=res, visible=bool(visible))\n"
-    "    finally:\n"
+    "    with _CREATE_LOCK:\n"
+    "        added = res not in [_os.path.realpath(p) for p in _sys.path if p]\n"
     "        if added:\n"
-    "            try:\n"
-    "                _sys.path.remove(res)\n"
-    "            except ValueError:\n"
-    "                pass\n"
+    "            _sys.path.insert(0, res)\n"
+    "        try:\n"
+    "            cls = _find_class(_importlib.import_module(module), name)\n"
+    "            slave = cls(instance_name=instance_name, resources=res, visible=bool(visible))\n"
+    "        finally:\n"
+    "            if added:\n"
+    "                try:\n"
+    "                    _sys.path.remove(res)\n"
+    "                except ValueError:\n"
+    "                    pass\n"
     "    n = max(slave.vars, default=-1) + 1\n"
     "    kinds = bytearray(b'\\0' * n)\n"
     "    for vr, var in slave.vars.items():\n"
@@ -560,11 +583,42 @@ static int start_python(const Config *cfg) {
     return ok;
 }
 
+/* The process-wide start-up lock. Every FMU has its own copy of this library, with its own statics (g_lock,
+ * g_ready), so two host threads that make the first instances of two different FMUs at the same time would
+ * both find no interpreter and start one (a crash). This lock is shared by all copies: an abstract Unix
+ * socket name (no file) that only one socket in the network namespace can be bound to; its pid makes it
+ * this process's. Closing the socket, or the process ending, releases it. Returns the socket, or -1 when
+ * sockets cannot be made (then start-up is serialised per FMU only, as before). */
+static int startup_lock(void) {
+    struct sockaddr_un a;
+    memset(&a, 0, sizeof a);
+    a.sun_family = AF_UNIX;
+    int len = snprintf(a.sun_path + 1, sizeof a.sun_path - 1, "subcontact-fmi2c-startup-%ld", (long)getpid());
+    socklen_t size = (socklen_t)(offsetof(struct sockaddr_un, sun_path) + 1 + (size_t)len);
+    for (long waited_ms = 0; waited_ms < 600000; waited_ms++) {   /* a start-up takes well under a minute */
+        int s = socket(AF_UNIX, SOCK_STREAM | SOCK_CLOEXEC, 0);
+        if (s < 0) return -1;
+        if (bind(s, (struct sockaddr *)&a, size) == 0) return s;
+        int e = errno;
+        close(s);
+        if (e != EADDRINUSE) return -1;
+        struct timespec ms = {0, 1000000};
+        nanosleep(&ms, NULL);
+    }
+    return -1;
+}
+
 static int ensure_python(const Config *cfg) {
     pthread_mutex_lock(&g_lock);
     if (!g_ready) {
+        /* no interpreter in the process yet (a native host): start it under the process-wide lock. With one
+         * running (a Python host, or another FMU started it) nobody waits here while holding the GIL. */
+        const char *missing = NULL;
+        int running = resolve(RTLD_DEFAULT, &missing) && py.Py_IsInitialized();
+        int lock = running ? -1 : startup_lock();
         g_failure[0] = 0;
         g_ready = start_python(cfg);
+        if (lock >= 0) close(lock);
     }
     int ok = g_ready;
     pthread_mutex_unlock(&g_lock);
@@ -573,11 +627,38 @@ static int ensure_python(const Config *cfg) {
 
 /* The GIL for a call. A host thread without a Python thread state gets one that stays (PyGILState
  * counter left at 1 by this one-time Ensure + SaveThread), so later calls neither create nor delete. */
+/* Python is usable (not finalised by a Python host that is exiting) */
+static inline int python_alive(void) { return g_ready && py.Py_IsInitialized(); }
+
+static pthread_key_t g_tstate_key;
+static pthread_once_t g_tstate_once = PTHREAD_ONCE_INIT;
+static int g_tstate_key_ok = 0;
+
+/* A host thread that got its thread state here exits: delete the state (else every short-lived host thread
+ * that called an FMU would leave one behind). glibc has already cleared Python's own thread-local slot for
+ * it (keys are cleared in creation order, Python's first), so PyGILState_Release cannot find it: take the
+ * GIL with the state, clear it and delete it as the current one (which drops the GIL). Never for the thread
+ * that started the interpreter (its state is the main one). The library is never unmapped (-z nodelete),
+ * so this function outlives every dlclose. */
+static void tstate_gone(void *tstate) {
+    if (!tstate || !python_alive()) return;
+    py.PyEval_RestoreThread(tstate);
+    py.PyThreadState_Clear(tstate);
+    py.PyThreadState_DeleteCurrent();
+}
+
+static void tstate_key_init(void) {
+    g_tstate_key_ok = py.PyThreadState_Clear && py.PyThreadState_DeleteCurrent &&
+                      pthread_key_create(&g_tstate_key, tstate_gone) == 0;
+}
+
 static inline PyGILState_STATE gil(void) {
     if (__builtin_expect(!tl_pinned, 0)) {
         if (!py.PyGILState_GetThisThreadState()) {
             py.PyGILState_Ensure();
-            py.PyEval_SaveThread();
+            void *tstate = py.PyEval_SaveThread();
+            pthread_once(&g_tstate_once, tstate_key_init);
+            if (g_tstate_key_ok) pthread_setspecific(g_tstate_key, tstate);
         }
         tl_pinned = 1;
     }
@@ -585,8 +666,6 @@ static inline PyGILState_STATE gil(void) {
 }
 #define ungil(g) py.PyGILState_Release(g)
 
-/* Python is usable (not finalised by a Python host that is exiting) */
-static inline int python_alive(void) { return g_ready && py.Py_IsInitialized(); }
 
 /* ---------------------------------------------------------------------------------------------- */
 /* Calling the slave                                                                               */

@@ -195,10 +195,15 @@ class SubcontactSlave(Fmi2Slave):
         # pythonfmu puts resources/ at sys.path[0] on every fmi2Instantiate and never removes it; our
         # modules are all imported by now, so take it out again (it would shadow the host's modules)
         if self.resources:
+            import contextlib
             import os
             import sys
             res = os.path.realpath(str(self.resources))
-            sys.path[:] = [p for p in sys.path if not (p and os.path.realpath(p) == res)]
+            # under our FMI layer's lock (fmi2c.c), which other FMUs' slaves hold while importing with
+            # their resources on sys.path (absent with pythonfmu's binary)
+            lock = getattr(sys.modules.get("_subcontact_fmi2c_shared"), "create_lock", None)
+            with lock or contextlib.nullcontext():
+                sys.path[:] = [p for p in sys.path if not (p and os.path.realpath(p) == res)]
 
     def exit_initialization_mode(self):
         try:
