@@ -7,7 +7,8 @@ Measurements (benchmarks/README.md explains each one):
       pythonfmu on the same shared glue, whose steps do no work, our master
   a_lists  the floor again, stepped by a plain fmpy loop with list-building getReal/setReal calls
       (what our master's preallocated ctypes arrays buy)
-  b   the paper set-point co-simulation (reference + sliding PD + plant FMUs), our master
+  b   the paper set-point co-simulation (reference + sliding PD + plant FMUs), our master with its default
+      step loop (the compiled one: cosim/_executor.py); b_cosim_compiled / b_cosim_python force each loop
   c   the plant stepper alone and the sliding-PD law alone (core, no FMI)
   d   the FMUs and step of (b) in libcosim (libcosimpy); d_floor: the floor FMUs of (a) in libcosim
   e   the monolithic reference loop (core, no FMI)
@@ -21,6 +22,7 @@ Measurements (benchmarks/README.md explains each one):
 Per-step costs of the masters are the stepping loop only (the master's wall_time; libcosim: the timed
 ``step(n)`` after initialization), not instantiation. Prints a table with ratios and writes
 benchmarks/results.json. ``--short`` runs tiny sizes (CI proves it works; nothing is asserted on timing).
+``--only KEY[,KEY]`` runs a selection; ``--repeat N`` runs it N times and reports medians of the run medians.
 """
 
 from __future__ import annotations
@@ -378,17 +380,44 @@ def _ratio(res, a, b):
     return res[a]["median_us"] / res[b]["median_us"]
 
 
-def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--short", action="store_true", help="tiny sizes, only to prove the benchmark runs")
-    ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results.json"))
-    ap.add_argument("--no-libcosim", action="store_true", help="skip (d)")
-    ap.add_argument("--no-ecos", action="store_true", help="skip d_ecos")
-    ap.add_argument("--stock", action="store_true",
-                    help="also time the native-host calls with pythonfmu 0.7.0's binary (LD_PRELOAD)")
-    if argv and argv[0] == "--":      # `subcontact bench -- --short` passes the separator on
-        argv = argv[1:]
-    a = ap.parse_args(argv)
+#: every measurement key, in the order of the table (``--only`` takes these; ``native_ns``/``ctypes_us`` are
+#: the per-call groups)
+ALL_KEYS = ("a0_trivial_pair", "a_floor", "a_floor_fmpy_lists", "b_cosim", "b_cosim_compiled", "b_cosim_python",
+            "c_plant_step", "c_sliding_pd_law", "c_plant_step_compiled", "c_sliding_pd_law_compiled",
+            "d_libcosim", "d_floor_libcosim", "e_reference_loop", "e_reference_loop_compiled", "d_ecos",
+            "native_ns", "ctypes_us")
+
+
+class _Loop:
+    """Run the master with one step loop (SUBCONTACT_COMPILED_LOOP), restoring the environment after."""
+
+    def __init__(self, which: str | None):
+        self.which = which
+
+    def __enter__(self):
+        self.old = os.environ.get("SUBCONTACT_COMPILED_LOOP")
+        if self.which is not None:
+            os.environ["SUBCONTACT_COMPILED_LOOP"] = "1" if self.which == "compiled" else "0"
+        return self
+
+    def __exit__(self, *exc):
+        if self.old is None:
+            os.environ.pop("SUBCONTACT_COMPILED_LOOP", None)
+        else:
+            os.environ["SUBCONTACT_COMPILED_LOOP"] = self.old
+        return False
+
+
+def loop_used(inst, con, rec, h, which: str | None = None) -> str:
+    """Which step loop the master runs for this system ("compiled" or "python"; its reason if python)."""
+    with _Loop(which):
+        m = Master(inst, con, rec)
+        m.run(0.0, 2 * h, h)
+    return m.executor if m.executor_reason is None else f"{m.executor} ({m.executor_reason})"
+
+
+def measure(a, want) -> tuple[dict, dict, dict]:
+    """One run of the selected measurements: (measurements, per-call groups, notes)."""
     n, rep = (200, 2) if a.short else (20000, 5)
     n_lc, rep_lc = (50, 2) if a.short else (10000, 3)
     scen = load_scenario(SCENARIO)
@@ -404,10 +433,12 @@ def main(argv=None):
     ref = scen.reference
     u = (-170.0, 0.0, 500.0, 0.0, -50.0, 0.0)
     res: dict = {}
+    notes: dict = {}
     cores = {"": core_objects(scen, run, None)}
     compiled = compiled_core(fmu_dir / "SubmarinePlant.fmu")
     if compiled is not None:
         cores["_compiled"] = core_objects(scen, run, compiled)
+    notes["fmu_core_compiled"] = compiled is not None
 
     def plant_only(plant):
         x = x0
@@ -421,28 +452,47 @@ def main(argv=None):
             _, st = law.output(st, k * h, m, (2.0, 0.0, 1.5, 0.0, 0.0, 0.0), (0.0,) * 6, 170.0)
 
     inst, con, rec = closed_loop(scen, run, fmu_dir)
-    with tempfile.TemporaryDirectory(prefix="subcontact-bench-fmus-") as tmp:
-        floor = build_floor_fmus(Path(tmp))
-        t_inst, t_con, t_rec = trivial_pair(floor)
-        f_inst = floor_loop(inst, floor)
-        res["a0_trivial_pair"] = self_timed(lambda: master_seconds(t_inst, t_con, t_rec, n, h, decimation), n, rep)
-        res["a_floor"] = self_timed(lambda: master_seconds(f_inst, con, rec, n, h, decimation), n, rep)
-        res["a_floor_fmpy_lists"] = self_timed(lambda: fmpy_list_loop_seconds(f_inst, con, n, h), n, rep)
-        res["b_cosim"] = self_timed(lambda: master_seconds(inst, con, rec, n, h, decimation), n, rep)
-        for tag, (plant, law, measurement) in cores.items():
+    if any(want(k) for k in ("a0_trivial_pair", "a_floor", "a_floor_fmpy_lists", "d_floor_libcosim")):
+        with tempfile.TemporaryDirectory(prefix="subcontact-bench-fmus-") as tmp:
+            floor = build_floor_fmus(Path(tmp))
+            t_inst, t_con, t_rec = trivial_pair(floor)
+            f_inst = floor_loop(inst, floor)
+            if want("a0_trivial_pair"):
+                res["a0_trivial_pair"] = self_timed(lambda: master_seconds(t_inst, t_con, t_rec, n, h, decimation),
+                                                    n, rep)
+            if want("a_floor"):
+                res["a_floor"] = self_timed(lambda: master_seconds(f_inst, con, rec, n, h, decimation), n, rep)
+            if want("a_floor_fmpy_lists"):
+                res["a_floor_fmpy_lists"] = self_timed(lambda: fmpy_list_loop_seconds(f_inst, con, n, h), n, rep)
+            if want("d_floor_libcosim") and not a.no_libcosim:
+                res["d_floor_libcosim"] = _stats(
+                    [s / n_lc * 1e6 for s in libcosim_in_subprocess(f_inst, con, n_lc, h, rep_lc)], n_lc)
+    # (b): the default step loop (the compiled one unless SUBCONTACT_COMPILED_LOOP=0 or no C compiler), and
+    # each loop forced
+    for key, which in (("b_cosim", None), ("b_cosim_compiled", "compiled"), ("b_cosim_python", "python")):
+        if want(key):
+            notes[f"{key}_loop"] = loop_used(inst, con, rec, h, which)
+            with _Loop(which):
+                res[key] = self_timed(lambda: master_seconds(inst, con, rec, n, h, decimation), n, rep)
+    for tag, (plant, law, measurement) in cores.items():
+        if want("c_plant_step" + tag):
             res["c_plant_step" + tag] = timed(lambda: plant_only(plant), n, rep)
+        if want("c_sliding_pd_law" + tag):
             res["c_sliding_pd_law" + tag] = timed(lambda: law_only(law, measurement), n, rep)
-        if not a.no_libcosim:
-            res["d_libcosim"] = _stats([s / n_lc * 1e6 for s in libcosim_in_subprocess(inst, con, n_lc, h, rep_lc)],
-                                       n_lc)
-            res["d_floor_libcosim"] = _stats(
-                [s / n_lc * 1e6 for s in libcosim_in_subprocess(f_inst, con, n_lc, h, rep_lc)], n_lc)
+    if want("d_libcosim") and not a.no_libcosim:
+        res["d_libcosim"] = _stats([s / n_lc * 1e6 for s in libcosim_in_subprocess(inst, con, n_lc, h, rep_lc)],
+                                   n_lc)
     for tag, (plant, law, _) in cores.items():
-        res["e_reference_loop" + tag] = timed(lambda: run_loop(plant, law, ref, x0, 0.0, n * h, h), n, rep)
-    if not a.no_ecos:
+        if want("e_reference_loop" + tag):
+            res["e_reference_loop" + tag] = timed(lambda: run_loop(plant, law, ref, x0, 0.0, n * h, h), n, rep)
+    if want("d_ecos") and not a.no_ecos:
         res["d_ecos"] = _stats([s / n_lc * 1e6 for s in ecos_in_subprocess(n_lc, rep_lc)], n_lc)
     n_calls = 2000 if a.short else 100000
-    calls = {"native_ns": native_calls(fmu_dir, n_calls), "ctypes_us": ctypes_calls(fmu_dir, n_calls // 5, rep)}
+    calls = {}
+    if want("native_ns"):
+        calls["native_ns"] = native_calls(fmu_dir, n_calls)
+    if want("ctypes_us"):
+        calls["ctypes_us"] = ctypes_calls(fmu_dir, n_calls // 5, rep)
     if a.stock:
         from subcontact.build import build_all
         from subcontact.fmi2c import build_libpython
@@ -452,38 +502,96 @@ def main(argv=None):
             calls["native_ns_pythonfmu_binary"] = native_calls(
                 Path(tmp), n_calls, {"LD_PRELOAD": build_libpython(),
                                      "PYTHONPATH": sysconfig.get_paths()["purelib"]})
+    return res, calls, notes
 
-    ratios = {
-        "b/a": _ratio(res, "b_cosim", "a_floor"),
-        "a/a0": _ratio(res, "a_floor", "a0_trivial_pair"),
-        "a_fmpy_lists/a": _ratio(res, "a_floor_fmpy_lists", "a_floor"),
-        "b/e": _ratio(res, "b_cosim", "e_reference_loop"),
-    }
-    if "c_plant_step_compiled" in res:
-        ratios["c_plant_step pure/compiled"] = _ratio(res, "c_plant_step", "c_plant_step_compiled")
-        ratios["c_sliding_pd_law pure/compiled"] = _ratio(res, "c_sliding_pd_law", "c_sliding_pd_law_compiled")
-        ratios["b/e_compiled"] = _ratio(res, "b_cosim", "e_reference_loop_compiled")
-    if "d_ecos" in res:
-        ratios["d_ecos/b"] = _ratio(res, "d_ecos", "b_cosim")
-    if "d_libcosim" in res:
-        ratios["d/b"] = _ratio(res, "d_libcosim", "b_cosim")
-        ratios["d_floor/a"] = _ratio(res, "d_floor_libcosim", "a_floor")
-    targets = {"b/a <= 3": ratios["b/a"] <= 3.0}
+
+def _combine(runs: list[dict]) -> dict:
+    """Several runs' stats of one key: the median of the runs' medians, min and max over all, each run's
+    median (``run_medians_us``)."""
+    meds = [r["median_us"] for r in runs]
+    out = dict(runs[0])
+    out.update(median_us=statistics.median(meds), min_us=min(r["min_us"] for r in runs),
+               max_us=max(r["max_us"] for r in runs), spread_us=max(r["max_us"] for r in runs)
+               - min(r["min_us"] for r in runs), runs=len(runs), run_medians_us=meds)
+    return out
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--short", action="store_true", help="tiny sizes, only to prove the benchmark runs")
+    ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results.json"))
+    ap.add_argument("--no-libcosim", action="store_true", help="skip (d)")
+    ap.add_argument("--no-ecos", action="store_true", help="skip d_ecos")
+    ap.add_argument("--stock", action="store_true",
+                    help="also time the native-host calls with pythonfmu 0.7.0's binary (LD_PRELOAD)")
+    ap.add_argument("--only", metavar="KEY[,KEY]", default=None,
+                    help=f"run only these measurements (of: {', '.join(ALL_KEYS)})")
+    ap.add_argument("--repeat", metavar="N", type=int, default=1,
+                    help="run the selection N times and report the median of the N runs' medians (e.g. 5)")
+    if argv and argv[0] == "--":      # `subcontact bench -- --short` passes the separator on
+        argv = argv[1:]
+    a = ap.parse_args(argv)
+    only = None
+    if a.only is not None:
+        only = [k.strip() for k in a.only.split(",") if k.strip()]
+        bad = [k for k in only if k not in ALL_KEYS]
+        if bad or not only:
+            ap.error(f"--only: unknown measurement {', '.join(bad) or '(none given)'}; "
+                     f"choose from {', '.join(ALL_KEYS)}")
+    if a.repeat < 1:
+        ap.error(f"--repeat must be >= 1, got {a.repeat}")
+
+    def want(key):
+        return only is None or key in only
+
+    per_run = [measure(a, want) for _ in range(a.repeat)]
+    res = {k: _combine([r[0][k] for r in per_run]) if a.repeat > 1 else per_run[0][0][k] for k in per_run[0][0]}
+    calls = {g: {k: statistics.median(r[1][g][k] for r in per_run) for k in per_run[0][1][g]}
+             for g in per_run[0][1]}
+    notes = per_run[0][2]
+    h = load_scenario(SCENARIO).step
+
+    def ratio(name, x, y):
+        if x in res and y in res:
+            ratios[name] = _ratio(res, x, y)
+
+    ratios: dict = {}
+    ratio("b/a", "b_cosim", "a_floor")
+    ratio("a/a0", "a_floor", "a0_trivial_pair")
+    ratio("a_fmpy_lists/a", "a_floor_fmpy_lists", "a_floor")
+    ratio("b/e", "b_cosim", "e_reference_loop")
+    ratio("b_python/b_compiled", "b_cosim_python", "b_cosim_compiled")
+    ratio("c_plant_step pure/compiled", "c_plant_step", "c_plant_step_compiled")
+    ratio("c_sliding_pd_law pure/compiled", "c_sliding_pd_law", "c_sliding_pd_law_compiled")
+    ratio("b/e_compiled", "b_cosim", "e_reference_loop_compiled")
+    ratio("d_ecos/b", "d_ecos", "b_cosim")
+    ratio("d/b", "d_libcosim", "b_cosim")
+    ratio("d_floor/a", "d_floor_libcosim", "a_floor")
+    targets = {}
+    if "b/a" in ratios:
+        targets["b/a <= 3"] = ratios["b/a"] <= 3.0
     if "d/b" in ratios:
         targets["d/b >= 5"] = ratios["d/b"] >= 5.0
-    rtf = h * 1e6 / res["b_cosim"]["median_us"]
-    targets["real-time factor of (b) >= 1"] = rtf >= 1.0
-    targets["(b) <= 12 us per step (issue 12)"] = res["b_cosim"]["median_us"] <= 12.0
-    targets["real-time factor of (b) >= 4"] = rtf >= 4.0
-    nat = calls["native_ns"]
-    layer = [v for k, v in nat.items() if k.endswith(("getReal(1)", "setReal(1)"))]
-    targets["native getReal(1)/setReal(1) <= 500 ns"] = bool(layer) and max(layer) <= 500.0
-    ct = calls["ctypes_us"]
-    targets["ctypes getReal(1) within 0.3 us of the no-op call"] = (
-        ct["SubmarinePlant getReal(1)"] - ct["SubmarinePlant getReal(nvr=0), no Python"] <= 0.3)
+    rtf = h * 1e6 / res["b_cosim"]["median_us"] if "b_cosim" in res else None
+    if rtf is not None:
+        targets["real-time factor of (b) >= 1"] = rtf >= 1.0
+        targets["(b) <= 12 us per step (issue 12)"] = res["b_cosim"]["median_us"] <= 12.0
+        targets["real-time factor of (b) >= 4"] = rtf >= 4.0
+        targets["(b) <= 6 us per step, compiled loop (issue 12)"] = res["b_cosim"]["median_us"] <= 6.0
+        targets["real-time factor of (b) >= 8"] = rtf >= 8.0
+    if "native_ns" in calls:
+        layer = [v for k, v in calls["native_ns"].items() if k.endswith(("getReal(1)", "setReal(1)"))]
+        targets["native getReal(1)/setReal(1) <= 500 ns"] = bool(layer) and max(layer) <= 500.0
+    if "ctypes_us" in calls:
+        ct = calls["ctypes_us"]
+        targets["ctypes getReal(1) within 0.3 us of the no-op call"] = (
+            ct["SubmarinePlant getReal(1)"] - ct["SubmarinePlant getReal(nvr=0), no Python"] <= 0.3)
+    load = os.getloadavg() if hasattr(os, "getloadavg") else None
     out = {"measurements": res, "calls": calls, "ratios": ratios, "real_time_factor_b": rtf, "step_s": h,
-           "fmu_core_compiled": compiled is not None,
-           "targets_met": targets, "short": a.short,
+           "fmu_core_compiled": notes.get("fmu_core_compiled"),
+           "step_loops": {k[:-5]: v for k, v in notes.items() if k.endswith("_loop")},
+           "targets_met": targets, "short": a.short, "only": only, "repeat": a.repeat,
+           "load_average_at_end": load,
            "machine": {"python": platform.python_version(), "platform": platform.platform(),
                        "cpus": os.cpu_count()}}
     Path(a.out).parent.mkdir(parents=True, exist_ok=True)
@@ -491,16 +599,22 @@ def main(argv=None):
 
     print(f"{'measurement':<26} {'median us/step':>15} {'min':>9} {'max':>9} {'steps':>7} {'reps':>5}")
     for k, v in res.items():
+        loop = notes.get(f"{k}_loop")
         print(f"{k:<26} {v['median_us']:>15.1f} {v['min_us']:>9.1f} {v['max_us']:>9.1f} {v['steps']:>7d}"
-              f" {v['repeats']:>5d}")
+              f" {v['repeats']:>5d}" + (f"   [{loop} step loop]" if loop else ""))
     for group, vals in calls.items():
         for k, v in vals.items():
             print(f"{group:<10} {k:<55} {v:>10.3f}")
     for k, v in ratios.items():
         print(f"ratio {k:<30} {v:>8.2f}")
-    print(f"real-time factor of (b) at h = {h:g} s: {rtf:.2f}")
+    if rtf is not None:
+        print(f"real-time factor of (b) at h = {h:g} s: {rtf:.2f}")
     for k, ok in targets.items():
         print(f"target {k}: {'met' if ok else 'NOT met'}")
+    if a.repeat > 1:
+        print(f"(medians of {a.repeat} runs of the selection)")
+    if load is not None:
+        print(f"load average at the end: {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}")
     if a.short:
         print("(short mode: sizes too small for meaningful numbers)")
     print(f"wrote {a.out}")

@@ -9,7 +9,8 @@ from pathlib import Path
 from conftest_fmu import fmus  # noqa: F401
 
 ROOT = Path(__file__).resolve().parent.parent
-KEYS = ("a0_trivial_pair", "a_floor", "a_floor_fmpy_lists", "b_cosim", "c_plant_step", "c_sliding_pd_law",
+KEYS = ("a0_trivial_pair", "a_floor", "a_floor_fmpy_lists", "b_cosim", "b_cosim_compiled", "b_cosim_python",
+        "c_plant_step", "c_sliding_pd_law",
         "c_plant_step_compiled", "c_sliding_pd_law_compiled", "d_libcosim", "d_floor_libcosim", "e_reference_loop",
         "e_reference_loop_compiled", "d_ecos")
 
@@ -32,6 +33,7 @@ def test_benchmark_short_mode_runs(tmp_path):
         assert m[key]["min_us"] <= m[key]["median_us"] <= m[key]["max_us"], key
         assert m[key]["steps"] > 0 and m[key]["repeats"] >= 2, key
     assert set(res["ratios"]) == {"b/a", "a/a0", "a_fmpy_lists/a", "b/e", "d/b", "d_floor/a", "b/e_compiled",
+                                  "b_python/b_compiled",
                                   "c_plant_step pure/compiled", "c_sliding_pd_law pure/compiled", "d_ecos/b"}
     assert res["fmu_core_compiled"] is True
     assert all(math.isfinite(r) and r > 0.0 for r in res["ratios"].values())
@@ -42,6 +44,24 @@ def test_benchmark_short_mode_runs(tmp_path):
         assert nat[f"{name} getReal(1)"] > 0.0 and nat[f"{name} doStep"] > 0.0, nat
     assert nat["plant setReal(1)"] > 0.0 and nat["noop"] >= 0.0
     assert all(v > 0.0 for v in ct.values()) and "SubmarinePlant getReal(nvr=0), no Python" in ct
+
+
+def test_benchmark_only_and_repeat(tmp_path):
+    """``--only`` runs just the named measurements, ``--repeat`` runs them several times (medians of the run
+    medians); b_cosim says which step loop it ran (the compiled one by default)."""
+    import pytest
+    out = tmp_path / "results.json"
+    bench = _bench()
+    assert bench.main(["--short", "--only", "b_cosim,b_cosim_python", "--repeat", "2", "--out", str(out)]) == 0
+    res = json.loads(out.read_text())
+    assert set(res["measurements"]) == {"b_cosim", "b_cosim_python"} and res["calls"] == {}
+    for v in res["measurements"].values():
+        assert v["runs"] == 2 and len(v["run_medians_us"]) == 2 and v["median_us"] > 0.0
+    assert res["step_loops"]["b_cosim"] == "compiled"
+    assert res["step_loops"]["b_cosim_python"].startswith("python (SUBCONTACT_COMPILED_LOOP=0")
+    with pytest.raises(SystemExit) as exc:
+        bench.main(["--short", "--only", "b_cosmi"])
+    assert exc.value.code == 2
 
 
 def _interface(path):
