@@ -64,6 +64,11 @@ BAD = [
     (_head() + "\n[grid]\n'wall.P' = [1e6]\n[frobnicate]\n", "frobnicate"),
     (_head() + "\n[grid]\n'wall.P' = [1e6]\n[[plots]]\nkind = 'ecdf'\nmetric = 'bogus'\n", "plots[0].metric"),
     ("not toml ]]", "not valid TOML"),
+    (_head() + "\n[grid]\n'wall.P' = [1e6]\n[outputs]\ntimeseries_interval = 1e-3\n", "outputs.timeseries_interval"),
+    (_head() + "\n[grid]\n'wall.P' = [1e6]\n[outputs]\ntimeseries = true\ntimeseries_interval = -1e-3\n",
+     "outputs.timeseries_interval: must be > 0"),
+    (_head() + "\n[grid]\n'wall.P' = [1e6]\n[outputs]\ntimeseries = true\ntimeseries_interval = 1.0\n",
+     "shorter than the run"),
 ]
 
 
@@ -371,7 +376,8 @@ def test_sweep_plots_draw_what_the_table_holds(tmp_path):
     assert bars[0] == pytest.approx(1.0) and abs(bars[1]) < 0.3          # P matters (monotone), D does not
 
 
-@pytest.mark.parametrize("name, rows", [("example", 3 * 3), ("model_uncertainty", 200), ("step_size", 11)])
+@pytest.mark.parametrize("name, rows", [("example", 3 * 3), ("model_uncertainty", 200), ("step_size", 11),
+                                        ("realistic_gains", 9)])
 def test_shipped_sweeps_load_with_their_sizes(name, rows):
     s = sw.load_sweep(REPO / "sweeps" / f"{name}.toml")
     assert s.size() == rows and len(sw.expand(s)) * len(s.selected_runs()) == rows
@@ -439,3 +445,254 @@ def test_sigterm_keeps_the_finished_rows_and_resume_completes(tmp_path, fmus, wo
     r = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
     assert f"ran {6 - n} now, {n} already in the table" in r.stdout, r.stdout
+
+
+# ------------------------------------------------------------------------------------------------
+# a sweep run is a `subcontact run` of the same resolved scenario (any [system]), on a shared time grid
+
+REALISTIC = (REPO / "scenarios" / "realistic_setpoint.toml").as_posix()
+REAL_SWEEP = f"""
+[sweep]
+name = "real"
+scenario = "{REALISTIC}"
+set = ["experiment.stop=0.1", "outputs.transient=0.05"]
+runs = ["sliding_pd_retuned", "pd_retuned"]
+[grid]
+"runs.1.gains.k_d" = [5.0, 7.5]
+[outputs]
+timeseries = true
+"""
+
+
+@pytest.fixture(scope="module")
+def realistic_sweep(tmp_path_factory, fmus):
+    d = tmp_path_factory.mktemp("real")
+    p = d / "real.toml"
+    p.write_text(REAL_SWEEP)
+    rep = sw.run_sweep(sw.load_sweep(p), d / "o", workers=1, fmu_dir=fmus, progress=False)
+    return d / "o", rep
+
+
+def test_system_sweep_rows_equal_the_summaries_of_subcontact_run(realistic_sweep, fmus):
+    """Five FMUs, multi-rate (controller and reference at 1 kHz, plant at 50 us), thrusters and sensors:
+    each row (the worker's instances reused with fmi2Reset from the second run on) holds exactly the
+    numbers of a single subcontact.run of the same scenario, which instantiates its FMUs afresh."""
+    import subcontact
+    out, rep = realistic_sweep
+    assert rep["status"] == {"completed": 4}
+    df = pd.read_parquet(out / "table.parquet")
+    for k_d in (5.0, 7.5):
+        res = subcontact.run(REALISTIC, overrides={"experiment.stop": 0.1, "outputs.transient": 0.05,
+                                                   "runs.1.gains.k_d": k_d}, fmu_dir=fmus)
+        for run in ("sliding_pd_retuned", "pd_retuned"):
+            [row] = df[(df["runs.1.gains.k_d"] == k_d) & (df.run == run)].to_dict("records")
+            s = res[run].summary
+            assert s["status"] == "completed"
+            assert row["lambda_max_error"] == s["max_abs_lambda_error_after_transient"]
+            assert row["lambda_final_error"] == s["final_error"]["lambda"]
+            for n in ("x", "z", "theta"):
+                assert row[f"{n}_final_error"] == s["final_error"][f"q.{n}"]
+            assert row["settling_z"] == (s["settling_time_2pct"]["q.z"] if s["settling_time_2pct"]["q.z"] is not None
+                                         else math.inf)
+            assert row["steps"] == s["performance"]["steps"] == 2000
+            # after-transient RMS of the force error and the saturation share, from the run's CSV
+            data = res[run].data
+            t = data.index.to_numpy()
+            el = (data["lambda"] - data["lambda_d"]).to_numpy()[t >= 0.05]
+            assert row["lambda_rms_error"] == pytest.approx(np.sqrt(np.mean(el ** 2)), rel=1e-12)
+            sat = data["thrusters.saturated_fraction"].to_numpy()
+            assert row["saturation_fraction"] == pytest.approx(np.mean(sat[:-1] > 0), abs=1e-12)  # uniform samples
+            assert row["saturated_thrusters_max"] == sat.max()
+            for i in range(8):
+                assert row[f"thrust_max.{i}"] == np.abs(data[f"thrusters.f_cmd.{i}"]).max()
+    # the two k_d values change the retuned sliding PD and not the PD (whose rows hash differently only)
+    sp = df[df.run == "sliding_pd_retuned"]["lambda_rms_error"].to_numpy()
+    pdr = df[df.run == "pd_retuned"]["lambda_rms_error"].to_numpy()
+    assert sp[0] != sp[1] and pdr[0] == pdr[1]
+    # no h_max of the paper loop for this system: the generalised loop's spectral radius instead (< 1)
+    assert df[df.run == "sliding_pd_retuned"]["h_bound"].isna().all()
+    assert (df[df.run == "sliding_pd_retuned"]["force_loop_rho"] < 1).all()
+
+
+def test_saturation_columns_are_nan_without_thrusters(local_two_workers):
+    _, out, _ = local_two_workers
+    df = pd.read_parquet(out / "table.parquet")
+    assert df["saturation_fraction"].isna().all() and not any(c.startswith("thrust_max.") for c in df.columns)
+
+
+def test_time_share_holds_each_sample_until_the_next():
+    t = np.array([0.0, 0.1, 0.3, 0.6, 1.0])
+    flag = np.array([True, False, True, False, True])     # the last sample's value covers no time
+    assert sw._time_share(t, flag) == pytest.approx((0.1 + 0.3) / 1.0)
+
+
+def test_time_series_of_different_steps_share_one_grid(tmp_path, fmus):
+    """Steps 5e-5, 1e-4 and 4e-5, every step recorded: every series is on t_j = j x 1e-4 (the coarsest
+    recording interval); samples that fall on the grid are taken as they are (every other one of the
+    5e-5 run), the 4e-5 run's grid points between its samples are linear interpolation."""
+    p = _write(tmp_path, _head(extra_set=("experiment.decimation=1",)) + """
+    [grid]
+    "experiment.step" = [5e-5, 1e-4, 4e-5]
+    [outputs]
+    timeseries = true
+    """)
+    out = tmp_path / "o"
+    sw.run_sweep(sw.load_sweep(p), out, workers=1, fmu_dir=fmus, progress=False)
+    df = pd.read_parquet(out / "table.parquet")
+    import json
+    assert json.loads((out / "sweep.json").read_text())["timeseries_interval"] == 1e-4
+    series = {r["experiment.step"]: pd.read_parquet(out / "timeseries" / f"{r['hash']}.parquet")
+              for r in df.to_dict("records")}
+    grid = np.arange(201) * 1e-4
+    for h, ts in series.items():
+        assert np.array_equal(ts["time"].to_numpy(), grid), h
+    # the 5e-5 run's every other sample is on the grid: taken exactly from a full-rate run of the scenario
+    from subcontact.cosim.master import Master
+    from subcontact.runner import closed_loop
+    from subcontact.scenario import load_scenario
+    sc = load_scenario(SETPOINT, overrides=["experiment.stop=0.02", "experiment.decimation=1", "experiment.step=5e-5"])
+    inst, con, rec = closed_loop(sc, sc.runs[0], fmus)
+    full = Master(inst, con, rec).run(sc.start, sc.stop, sc.step)
+    assert np.array_equal(series[5e-5]["lambda"].to_numpy(), full["lambda"][::2])
+    # 4e-5: every other grid point (2e-4 j) is its sample 5 j, the others are halfway between two samples
+    sc4 = load_scenario(SETPOINT, overrides=["experiment.stop=0.02", "experiment.decimation=1", "experiment.step=4e-5"])
+    inst, con, rec = closed_loop(sc4, sc4.runs[0], fmus)
+    full4 = Master(inst, con, rec).run(sc4.start, sc4.stop, sc4.step)
+    lam4 = np.interp(grid, full4["time"], full4["lambda"])
+    np.testing.assert_allclose(series[4e-5]["lambda"].to_numpy(), lam4, rtol=1e-12, atol=1e-9)
+    # subcontact compare overlays the three on that grid, one line per row, labelled by the step
+    from subcontact.plots import compare_figure
+    fig, drawn = compare_figure([out], ["lambda"])
+    lines = fig.axes[0].get_lines()
+    assert len(drawn["lambda"]) == 3 and sorted(drawn["lambda"]) == sorted(
+        f"t: step={h:.4g} / sliding_pd" for h in (5e-5, 1e-4, 4e-5))
+    assert all(np.array_equal(ln.get_xdata(), grid) for ln in lines[:3])
+    assert cli.main(["compare", str(out), "--signals", "lambda,q.z", "--out", str(tmp_path / "c.png")]) == 0
+    assert (tmp_path / "c.png").stat().st_size > 0
+
+
+def test_compare_of_a_sweep_without_time_series_says_so(local_two_workers, tmp_path, capsys):
+    _, out, _ = local_two_workers
+    assert cli.main(["compare", str(out), "--out", str(tmp_path / "c.png")]) == 2
+    assert "timeseries = true" in capsys.readouterr().err
+
+
+def test_resample_interpolates_between_samples():
+    t = np.array([0.0, 0.3, 0.6, 0.9])
+    data = np.column_stack([t, 2.0 * t + 1.0])
+    out = sw.resample(["time", "y"], data, 0.0, 0.2, 0.9)
+    np.testing.assert_allclose(out[:, 0], [0.0, 0.2, 0.4, 0.6, 0.8])
+    np.testing.assert_allclose(out[:, 1], 2.0 * out[:, 0] + 1.0, rtol=1e-15)
+
+
+def test_sigkill_loses_no_finished_row(tmp_path, fmus):
+    """A sweep killed without warning (SIGKILL: no handler, no final table) keeps every finished row in
+    its journal (rows.jsonl, one line per row); the next invocation runs only the others."""
+    import signal
+    import subprocess
+    import sys
+    import time
+    p = _write(tmp_path, _head(stop=0.3) + '\n[grid]\n"runs.0.gains.eta" = [100.0, 200.0, 300.0, 400.0, 500.0, 600.0]\n')
+    out = tmp_path / "o"
+    cmd = [sys.executable, "-m", "subcontact", "sweep", str(p), "--out", str(out), "--fmus", str(fmus),
+           "--workers", "1", "--quiet", "--no-plots"]
+    proc = subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    journal = out / "rows.jsonl"
+    t_end = time.time() + 120
+    while time.time() < t_end and proc.poll() is None:      # the table after row 1, then row 2 in the journal
+        # the table first: it is written (and the journal emptied) right after row 1
+        if (out / "table.parquet").is_file() and journal.is_file() and len(journal.read_text().splitlines()) >= 1:
+            break
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGKILL)
+    proc.communicate(timeout=60)
+    if proc.returncode == 0:
+        pytest.skip("the sweep finished before the signal (machine too fast for this test)")
+    n_table = len(pd.read_parquet(out / "table.parquet"))
+    n_journal = len(journal.read_text().splitlines()) if journal.is_file() else 0
+    n = len(sw._read_table(out))
+    assert n_journal >= 1 and n == n_table + n_journal and n < 6
+    r = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert f"ran {6 - n} now, {n} already in the table" in r.stdout, r.stdout
+    df = pd.read_parquet(out / "table.parquet")
+    assert len(df) == 6 and df["hash"].is_unique and set(df["status"]) == {"completed"}
+    assert not journal.exists()
+
+
+def test_users_fmus_travel_to_dask_workers_as_bytes(tmp_path, fmus):
+    """A system with a user's FMU: what a Dask worker gets is the bytes of our FMUs and of the user's
+    file, so a worker without the client's files (here: the user's file removed after the sweep read
+    it) runs it from its own copy, with the results of the original."""
+    import shutil
+    user = tmp_path / "user" / "MyController.fmu"
+    user.parent.mkdir()
+    shutil.copyfile(fmus / "SlidingPDController.fmu", user)
+    scen_file = tmp_path / "u.toml"
+    scen_file.write_text(Path(SETPOINT).read_text().split("[[runs]]")[0] + """
+[[runs]]
+name = "mine"
+controller = { fmu = "user/MyController.fmu" }
+""")
+    p = _write(tmp_path, f"""
+    [sweep]
+    name = "u"
+    scenario = "{scen_file.as_posix()}"
+    set = ["experiment.stop=0.02"]
+    [grid]
+    "wall.P" = [9e6]
+    """)
+    s = sw.load_sweep(p)
+    [pt] = sw.expand(s)
+    from subcontact.scenario import load_scenario
+    scen = load_scenario(s.scenario, overrides=pt.overrides)
+    task = {"point": 0, "run": "mine", "hash": "h", "values": pt.values, "scenario": scen, "reuse": False}
+    assert sw._user_fmus([task]) == [str(user.resolve())]
+    blobs = {"builtin": {f.name: f.read_bytes() for f in fmus.glob("*.fmu")},
+             "user": {str(user.resolve()): user.read_bytes()}}
+    here = sw.run_task(task, fmu_dir=fmus)
+    user.unlink()
+    there = sw.run_task(task, fmu_blobs=blobs)
+    assert here["status"] == there["status"] == "completed", there["message"]
+    assert here["lambda_final_error"] == there["lambda_final_error"] and here["steps"] == there["steps"] == 400
+    d, remap = sw._materialize(blobs)
+    assert Path(remap[str(user.resolve())]).is_file() and Path(remap[str(user.resolve())]).parent.parent == d
+
+
+def test_a_finite_run_beyond_the_bound_is_an_unstable_row_as_run_says(tmp_path, fmus):
+    """h = 2e-4 s > h_max = 1.51e-4 s, stopped at 2 ms: finite yet (the divergence comes at 11 ms), so
+    subcontact run's assessment calls it unstable; the sweep's row says the same, with its metrics."""
+    import subcontact
+    p = _write(tmp_path, _head(extra_set=("experiment.allow_unstable_step=true", "experiment.decimation=1"),
+                               stop=0.002) + '\n[grid]\n"experiment.step" = [2e-4]\n')
+    sw.run_sweep(sw.load_sweep(p), tmp_path / "o", workers=1, fmu_dir=fmus, progress=False)
+    [row] = pd.read_parquet(tmp_path / "o" / "table.parquet").to_dict("records")
+    res = subcontact.run(SETPOINT, overrides={"experiment.stop": 0.002, "experiment.step": 2e-4,
+                                              "experiment.decimation": 1, "experiment.allow_unstable_step": True},
+                         fmu_dir=fmus)
+    st = res["sliding_pd"].summary["status"]
+    assert st.startswith("unstable: step") and row["status"] == "unstable" and row["message"] == st.split(": ", 1)[1]
+    assert row["lambda_final_error"] == res["sliding_pd"].summary["final_error"]["lambda"]
+
+
+def test_progress_bar_counts_runs_and_starts_at_the_rows_already_done(tmp_path, fmus, capsys):
+    p = _write(tmp_path, _head() + '\n[grid]\n"runs.0.gains.eta" = [500.0, 1000.0]\n')
+    out = tmp_path / "o"
+    sw.run_sweep(sw.load_sweep(p), out, workers=1, fmu_dir=fmus, progress=True, plots=False)
+    err = capsys.readouterr().err
+    assert "sweep t" in err and "2/2" in err and "run" in err
+    p.write_text(p.read_text().replace("[500.0, 1000.0]", "[500.0, 1000.0, 2000.0]"))
+    sw.run_sweep(sw.load_sweep(p), out, workers=1, fmu_dir=fmus, progress=True, plots=False)
+    err = capsys.readouterr().err
+    assert "2/3" in err and "3/3" in err            # resumed: starts at the two rows in the table
+
+
+def test_python_api_runs_a_sweep_and_returns_its_table(tmp_path, fmus):
+    import subcontact
+    p = _write(tmp_path, _head() + '\n[grid]\n"runs.0.gains.eta" = [500.0, 1000.0]\n')
+    df = subcontact.run_sweep(p, tmp_path / "o", overrides={"experiment.stop": 0.01}, workers=1, fmu_dir=fmus)
+    assert len(df) == 2 and set(df["status"]) == {"completed"} and (df["steps"] == 200).all()
+    assert df.attrs["report"]["executed"] == 2
+    pd.testing.assert_frame_equal(df, pd.read_parquet(tmp_path / "o" / "table.parquet"), check_like=False)
+    with pytest.raises(sw.SweepError, match="experiment.colour"):
+        subcontact.run_sweep(p, tmp_path / "o2", overrides={"experiment.colour": 1}, workers=1, fmu_dir=fmus)

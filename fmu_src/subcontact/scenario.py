@@ -18,17 +18,22 @@ from .core.control import GainError, PDGains, SlidingPDGains
 from .core.current import Current, CurrentError
 from .core.reference import PROFILE_KINDS, Profile, Reference, ReferenceError_
 from .core.stability import force_loop_bound
+from .core.supervisor import SUPERVISOR_PARAMETERS, ApproachPushGains
 from .core.textfile import InputFileError, clip, load_toml
 from .core.vehicle import VehicleError, VehicleParams, load_vehicle
 from .timegrid import grid_problem, whole_steps
 
 __all__ = ["Scenario", "RunSpec", "ScenarioError", "load_scenario", "scenario_from_data", "apply_overrides_dict",
+           "compliant_loop",
            "CONTROLLERS", "ComponentSpec",
            "ConnectionSpec", "SystemSpec", "BUILTIN_FMUS", "ROLES", "default_system"]
 
-CONTROLLERS = {"sliding_pd": "SlidingPDController", "pd": "PDController"}
+CONTROLLERS = {"sliding_pd": "SlidingPDController", "pd": "PDController", "approach_push": "ApproachPushController"}
+#: controllers whose force loop is the sliding PD's (the sampled force-loop bound applies)
+SLIDING_FORCE_LOOP = ("sliding_pd", "approach_push")
 #: our FMUs, by model name (built from the sources into the FMU directory): build.FMUS lists them
-BUILTIN_FMUS = ("SubmarinePlant", "SlidingPDController", "PDController", "ReferenceGenerator", "Thrusters", "Sensors")
+BUILTIN_FMUS = ("SubmarinePlant", "SlidingPDController", "PDController", "ReferenceGenerator", "Thrusters", "Sensors",
+                "ApproachPushController")
 #: roles of the paper loop (docs/interfaces.md): the runner sets the scenario's values on these
 ROLES = ("reference", "controller", "plant")
 #: run keys that replace the component of a role
@@ -770,25 +775,28 @@ def scenario_from_data(data: Mapping[str, Any], path: str | Path, set_values: tu
         if rname in names:
             raise rd.err(f"{where}.name", f"duplicate run name {rname!r}")
         names.add(rname)
-        label = rd.string(r, "label", where, default={"sliding_pd": "sliding PD", "pd": "PD"}.get(ctrl, rname))
+        label = rd.string(r, "label", where, default={"sliding_pd": "sliding PD", "pd": "PD",
+                                                      "approach_push": "approach + sliding PD"}.get(ctrl, rname))
         _check_text(rd, f"{where}.label", label, MAX_LABEL)
         style = {"sliding_pd": "-", "pd": ":"}.get(ctrl, "--")   # the paper's convention (plots.py), not a key
         gt = r.get("gains", {})
         if not isinstance(gt, dict):
             raise rd.err(f"{where}.gains", "must be a table")
         if ctrl in CONTROLLERS:
-            allowed = (_SLIDING_GAINS if ctrl == "sliding_pd" else _PD_GAINS) + ("M_hat",)
+            allowed = {"sliding_pd": _SLIDING_GAINS, "pd": _PD_GAINS,
+                       "approach_push": _SLIDING_GAINS + SUPERVISOR_PARAMETERS}[ctrl] + ("M_hat",)
             rd.no_unknown(gt, f"{where}.gains", allowed)
             kw = {k: rd.number(gt, k, f"{where}.gains") for k in gt if k != "M_hat"}
             # M_hat: the controller's only model knowledge (diag of M_v, scales the gains); default from the
             # scenario's vehicle. A sweep over the vehicle pins it at the nominal vehicle (docs/sweeps.md).
             m_hat = rd.vector(gt, "M_hat", f"{where}.gains", 6, default=veh.M_hat())
             try:
-                gains = (SlidingPDGains if ctrl == "sliding_pd" else PDGains)(M_hat=m_hat, **kw)
+                gains = {"sliding_pd": SlidingPDGains, "pd": PDGains,
+                         "approach_push": ApproachPushGains}[ctrl](M_hat=m_hat, **kw)
             except GainError as exc:
                 raise rd.err(f"{where}.gains", str(exc)) from None
         elif gt:
-            raise rd.err(f"{where}.gains", "gains are for our controllers (sliding_pd, pd); give a user FMU's "
+            raise rd.err(f"{where}.gains", "gains are for our controllers (sliding_pd, pd, approach_push); give a user FMU's "
                                            "values in controller.parameters")
         runs.append(RunSpec(rname, ctrl, label, gains, style, tuple(replace)))
 
@@ -874,12 +882,45 @@ def step_multiple(component_step: float | None, base_step: float) -> int | None:
     return m if m >= 1 and abs(m * base_step - component_step) <= 1e-9 * component_step else None
 
 
+def compliant_loop(scen: Scenario, run: RunSpec, G: float):
+    """The sliding PD's force loop on the scenario's compliant wall, linearised at the largest force
+    reference (core/stability.compliant_force_loop; docs/contact.md), or None for a rigid wall. The
+    Hunt-Crossley damping is chi lambda with chi = alpha(e) / v_0: v_0 is the approach_push controller's
+    contact speed, else the plant's floor for a contact that starts at rest (the most damped case)."""
+    import numpy as np
+
+    from .core.contact import V0_MIN, contact_geometry, restitution_alpha
+    from .core.stability import compliant_force_loop, hunt_crossley_linearised
+    w = scen.wall
+    if w.mode != "compliant":
+        return None
+    lam0 = max(abs(scen.reference.lam.value) + abs(scen.reference.lam.amplitude), 1.0)
+    v0 = run.gains.v_contact if run.controller == "approach_push" else V0_MIN
+    k_lin, c = hunt_crossley_linearised(w.k, w.exponent, restitution_alpha(w.restitution) / max(v0, V0_MIN), lam0)
+    _, _, a, _ = contact_geometry(w, scen.q0, (0.0,) * 6)
+    a = np.array(a)
+    m = float(1.0 / (a @ np.linalg.solve(scen.vehicle.M_v(), a)))
+    d_h = float(sum(ai * ai * abs(d) for ai, d in zip(a[:3], scen.vehicle.damping_linear[:3])))
+    return compliant_force_loop(G, m, k_lin, c, d_h), lam0
+
+
 def check_step(scen: Scenario):
-    """Refuse a step that breaks the sampled force-loop bound, unless allow_unstable_step = true."""
+    """Refuse a step that breaks the sampled force-loop bound, or a compliant wall on which the sliding
+    PD's force loop is unstable, unless allow_unstable_step = true."""
     for r in scen.runs:
-        if r.controller != "sliding_pd" or scen.wall.mode == "none":
+        if r.controller not in SLIDING_FORCE_LOOP or scen.wall.mode == "none":
             continue
         b = force_bound(scen, r)
+        cl = compliant_loop(scen, r, b.G) if r.gains is not None else None
+        if cl is not None and not cl[0].stable and not scen.allow_unstable_step:
+            L, lam0 = cl
+            raise _blame(scen.path, scen.overrides, "wall.stiffness",
+                         f"run '{r.name}': the sliding PD's force loop on this compliant wall is unstable at "
+                         f"lambda = {lam0:.6g} N (linearised: stiffness {L.k:.4g} N/m, damping {L.c:.4g} N s/m, "
+                         f"effective mass {L.m:.5g} kg, loop gain {L.G:.6g} 1/s: Routh margin {L.margin:.3g} < 1, "
+                         f"growth {max(x.real for x in L.roots):.4g} 1/s; docs/contact.md); use wall.mode = "
+                         f"\"unilateral\" (the stabilised rigid constraint), a softer or more damped wall, or set "
+                         f"experiment.allow_unstable_step = true to study it")
         loop = realistic_force_loop(scen, r, b.G)
         if loop is not None:
             # a system with the controller at its own step and/or thrusters and sensors: the generalised
