@@ -9,6 +9,9 @@ Measurements (benchmarks/README.md explains each one):
       (what our master's preallocated ctypes arrays buy)
   b   the paper set-point co-simulation (reference + sliding PD + plant FMUs), our master with its default
       step loop (the compiled one: cosim/_executor.py); b_cosim_compiled / b_cosim_python force each loop
+  b_realistic  scenarios/realistic_setpoint.toml, each run (five FMUs: reference and controller at 1 kHz,
+      thrusters and plant at the 50 us base step, sensors at 1 ms), our master: us per base step, and its
+      real-time factor; ``--only b_realistic`` runs this entry alone
   c   the plant stepper alone and the sliding-PD law alone (core, no FMI)
   d   the FMUs and step of (b) in libcosim (libcosimpy); d_floor: the floor FMUs of (a) in libcosim
   e   the monolithic reference loop (core, no FMI)
@@ -30,6 +33,7 @@ from __future__ import annotations
 import argparse
 import atexit
 import json
+import math
 import os
 import platform
 import shutil
@@ -49,6 +53,7 @@ from subcontact.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parent.parent
 SCENARIO = ROOT / "scenarios" / "paper_setpoint.toml"
+REALISTIC = ROOT / "scenarios" / "realistic_setpoint.toml"
 
 #: floor FMUs of (a) and (a0): model identifier -> shell (relative to the repository root)
 FLOOR_FMUS = {
@@ -113,6 +118,29 @@ def core_objects(scen, run, pkg):
     g = run.gains
     gains = c["control"].SlidingPDGains(**{f: getattr(g, f) for f in g.__dataclass_fields__})
     return c["plant"].Plant(veh, wall), c["control"].SlidingPD(gains, wall), c["control"].Measurement
+
+
+def realistic_entries(fmu_dir: Path, n: int, repeats: int) -> tuple[dict, dict]:
+    """(b_realistic): per run of the realistic scenario, the stepping loop's us per base step over n base
+    steps (rounded up to a whole number of the slowest component's steps), and the real-time factor."""
+    from subcontact.runner import run_system
+    scen = load_scenario(REALISTIC)
+    h = scen.step
+    res, rtf = {}, {}
+    for run in scen.runs:
+        rs = run_system(scen, run, fmu_dir)
+        period = math.lcm(*(i.step_multiple for i in rs.instances))
+        n_run = -(-n // period) * period
+
+        def once(rs=rs, n_run=n_run):
+            m = Master(rs.instances, rs.connections, rs.record, algorithm=scen.algorithm, warn=lambda _msg: None,
+                       allow_unconnected=rs.allow_unconnected)
+            return m.run(scen.start, scen.start + n_run * h, h, decimation=scen.decimation).wall_time
+
+        key = f"b_realistic.{run.name}"
+        res[key] = self_timed(once, n_run, repeats)
+        rtf[key] = h * 1e6 / res[key]["median_us"]
+    return res, rtf
 
 
 def build_floor_fmus(out_dir: Path) -> dict[str, Path]:
@@ -385,7 +413,7 @@ def _ratio(res, a, b):
 ALL_KEYS = ("a0_trivial_pair", "a_floor", "a_floor_fmpy_lists", "b_cosim", "b_cosim_compiled", "b_cosim_python",
             "c_plant_step", "c_sliding_pd_law", "c_plant_step_compiled", "c_sliding_pd_law_compiled",
             "d_libcosim", "d_floor_libcosim", "e_reference_loop", "e_reference_loop_compiled", "d_ecos",
-            "native_ns", "ctypes_us")
+            "b_realistic", "native_ns", "ctypes_us")
 
 
 class _Loop:
@@ -487,6 +515,9 @@ def measure(a, want) -> tuple[dict, dict, dict]:
             res["e_reference_loop" + tag] = timed(lambda: run_loop(plant, law, ref, x0, 0.0, n * h, h), n, rep)
     if want("d_ecos") and not a.no_ecos:
         res["d_ecos"] = _stats([s / n_lc * 1e6 for s in ecos_in_subprocess(n_lc, rep_lc)], n_lc)
+    if want("b_realistic"):
+        real, _ = realistic_entries(fmu_dir, n, rep)
+        res.update(real)
     n_calls = 2000 if a.short else 100000
     calls = {}
     if want("native_ns"):
@@ -519,13 +550,15 @@ def _combine(runs: list[dict]) -> dict:
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--short", action="store_true", help="tiny sizes, only to prove the benchmark runs")
-    ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results.json"))
+    ap.add_argument("--out", default=None, help="results file (default benchmarks/results.json, with --only "
+                                                 "benchmarks/results_only.json)")
     ap.add_argument("--no-libcosim", action="store_true", help="skip (d)")
     ap.add_argument("--no-ecos", action="store_true", help="skip d_ecos")
     ap.add_argument("--stock", action="store_true",
                     help="also time the native-host calls with pythonfmu 0.7.0's binary (LD_PRELOAD)")
-    ap.add_argument("--only", metavar="KEY[,KEY]", default=None,
-                    help=f"run only these measurements (of: {', '.join(ALL_KEYS)})")
+    ap.add_argument("--only", metavar="KEY[,KEY]", action="append", default=None,
+                    help=f"run only these measurements (repeatable, or comma-separated; of: {', '.join(ALL_KEYS)}); "
+                         f"writes benchmarks/results_only.json unless --out is given")
     ap.add_argument("--repeat", metavar="N", type=int, default=1,
                     help="run the selection N times and report the median of the N runs' medians (e.g. 5)")
     if argv and argv[0] == "--":      # `subcontact bench -- --short` passes the separator on
@@ -533,13 +566,15 @@ def main(argv=None):
     a = ap.parse_args(argv)
     only = None
     if a.only is not None:
-        only = [k.strip() for k in a.only.split(",") if k.strip()]
+        only = [k.strip() for item in a.only for k in item.split(",") if k.strip()]
         bad = [k for k in only if k not in ALL_KEYS]
         if bad or not only:
             ap.error(f"--only: unknown measurement {', '.join(bad) or '(none given)'}; "
                      f"choose from {', '.join(ALL_KEYS)}")
     if a.repeat < 1:
         ap.error(f"--repeat must be >= 1, got {a.repeat}")
+    if a.out is None:
+        a.out = str(ROOT / "benchmarks" / ("results_only.json" if only else "results.json"))
 
     def want(key):
         return only is None or key in only
@@ -586,8 +621,13 @@ def main(argv=None):
         ct = calls["ctypes_us"]
         targets["ctypes getReal(1) within 0.3 us of the no-op call"] = (
             ct["SubmarinePlant getReal(1)"] - ct["SubmarinePlant getReal(nvr=0), no Python"] <= 0.3)
+    h_real = load_scenario(REALISTIC).step
+    real_rtf = {k: h_real * 1e6 / v["median_us"] for k, v in res.items() if k.startswith("b_realistic.")}
+    for k, v in real_rtf.items():
+        targets[f"real-time factor of {k} >= 1 (issue 13)"] = v >= 1.0
     load = os.getloadavg() if hasattr(os, "getloadavg") else None
-    out = {"measurements": res, "calls": calls, "ratios": ratios, "real_time_factor_b": rtf, "step_s": h,
+    out = {"measurements": res, "calls": calls, "ratios": ratios, "real_time_factor_b": rtf,
+           "real_time_factor_b_realistic": real_rtf, "real_time_factor": real_rtf, "step_s": h,
            "fmu_core_compiled": notes.get("fmu_core_compiled"),
            "step_loops": {k[:-5]: v for k, v in notes.items() if k.endswith("_loop")},
            "targets_met": targets, "short": a.short, "only": only, "repeat": a.repeat,
@@ -597,10 +637,10 @@ def main(argv=None):
     Path(a.out).parent.mkdir(parents=True, exist_ok=True)
     Path(a.out).write_text(json.dumps(out, indent=2) + "\n")
 
-    print(f"{'measurement':<26} {'median us/step':>15} {'min':>9} {'max':>9} {'steps':>7} {'reps':>5}")
+    print(f"{'measurement':<34} {'median us/step':>15} {'min':>9} {'max':>9} {'steps':>7} {'reps':>5}")
     for k, v in res.items():
         loop = notes.get(f"{k}_loop")
-        print(f"{k:<26} {v['median_us']:>15.1f} {v['min_us']:>9.1f} {v['max_us']:>9.1f} {v['steps']:>7d}"
+        print(f"{k:<34} {v['median_us']:>15.1f} {v['min_us']:>9.1f} {v['max_us']:>9.1f} {v['steps']:>7d}"
               f" {v['repeats']:>5d}" + (f"   [{loop} step loop]" if loop else ""))
     for group, vals in calls.items():
         for k, v in vals.items():
@@ -609,6 +649,8 @@ def main(argv=None):
         print(f"ratio {k:<30} {v:>8.2f}")
     if rtf is not None:
         print(f"real-time factor of (b) at h = {h:g} s: {rtf:.2f}")
+    for k, v in real_rtf.items():
+        print(f"real-time factor of {k}: {v:.2f}")
     for k, ok in targets.items():
         print(f"target {k}: {'met' if ok else 'NOT met'}")
     if a.repeat > 1:
