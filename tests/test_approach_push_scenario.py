@@ -110,3 +110,14 @@ def test_impact_spike_in_approach_mode_is_not_flagged_unstable():
     mode2[int(5.95 / 0.01)] = 1.0
     verdict = runner.assess(scen, run, summary, cols, np.column_stack([t, lam, np.full_like(t, 170.0), mode2]))
     assert verdict is not None and verdict.startswith("unstable")
+
+
+def test_summary_counts_the_transient_from_the_switch(result):
+    """summary.json of a supervisor run: 'after the transient' starts outputs.transient = 1 s after the first
+    push sample (docs/metrics.md), so the largest force error there is the regulation's, not the approach's
+    170 N; the plant's own unstable-run check does not fire (status completed)."""
+    s = result.summary
+    assert s["status"] == "completed"
+    assert s["transient"] == 1.0
+    assert s["max_abs_lambda_error_after_transient"] < 0.02 * 170.0
+    assert abs(s["max_abs_lambda_after_transient"] - 170.0) < 0.02 * 170.0

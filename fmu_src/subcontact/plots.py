@@ -167,6 +167,11 @@ def make_figures(meta: dict, runs: list) -> list:
     transient = float(meta.get("transient_used", sc.get("outputs", {}).get("transient", 0.5)))
     ref = runs[0]["cols"]
     t0 = float(ref["time"][0])
+    after = ""
+    if "mode" in ref and np.any(np.asarray(ref["mode"]) == 1.0):
+        # the approach-and-push supervisor: the windows start at its switch to push (as the summary's)
+        t0 = float(ref["time"][int(np.argmax(np.asarray(ref["mode"]) == 1.0))])
+        after = " after the switch to push"
     t_ss = t0 + transient
     out = []
 
@@ -215,18 +220,18 @@ def make_figures(meta: dict, runs: list) -> list:
     fig, axes = plt.subplots(1, 3, figsize=(13, 3.8), gridspec_kw=dict(width_ratios=(2.2, 1, 1)))
     lam_curves = [(r["spec"]["label"], r["cols"]["time"], r["cols"]["lambda"]) for r in runs]
     for ax, (window, name) in zip(axes, ((None, "whole run, scale of the regulation"),
-                                         (0.02, "first 20 ms"), (1.0, "first second, full scale"))):
+                                         (0.02, "first 20 ms" + after), (1.0, "first second" + after + ", full scale"))):
         for r in runs:
             c = r["cols"]
-            m = slice(None) if window is None else c["time"] <= t0 + window
+            m = slice(None) if window is None else (c["time"] >= t0) & (c["time"] <= t0 + window)
             ax.plot(c["time"][m], c["lambda"][m], label=r["spec"]["label"], **_style(r["spec"]))
-        m = slice(None) if window is None else ref["time"] <= t0 + window
+        m = slice(None) if window is None else (ref["time"] >= t0) & (ref["time"] <= t0 + window)
         ax.plot(ref["time"][m], ref["lambda_d"][m], "k--", lw=1, label=r"$\lambda_d$")
         ax.set_xlabel("time [s]")
         ax.set_title(name, fontsize=9)
     axes[0].set_ylabel(r"contact force $\lambda$ [N]")
     focus_ylim(axes[0], lam_curves, refs=[ref["lambda_d"]], t_from=t_ss, include_zero=True, unit="N")
-    early = [(lab, t[t <= t0 + 0.02], y[t <= t0 + 0.02]) for lab, t, y in lam_curves]
+    early = [(lab, t[(t >= t0) & (t <= t0 + 0.02)], y[(t >= t0) & (t <= t0 + 0.02)]) for lab, t, y in lam_curves]
     lam_max = float(np.max(np.abs(ref["lambda_d"])))
     focus_ylim(axes[1], early, refs=[ref["lambda_d"], [-0.3 * lam_max, 1.3 * lam_max]], t_from=math.inf,
                include_zero=True, unit="N", pad=0.1)

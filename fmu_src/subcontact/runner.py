@@ -328,6 +328,9 @@ def summarize(columns, data, transient: float) -> dict:
                         f"{' ...' if len(missing) > 4 else ''} (components with the plant and reference roles)"}
     t = col["time"]
     after = t >= t[0] + transient
+    if "mode" in col and np.any(col["mode"] == 1.0):
+        # the approach-and-push supervisor: the transient counts from its switch to push (docs/metrics.md)
+        after = t >= t[int(np.argmax(col["mode"] == 1.0))] + transient
     out = {"final_error": {}, "settling_time_2pct": {}, "rms_error": {}}
     for n in Q_NAMES:
         e = col[f"q.{n}"] - col[f"q_d.{n}"]
