@@ -25,6 +25,8 @@ def _start(model):
         return {"q0.theta": 0.0872664626}
     if model == "ReferenceGenerator":
         return REF_START
+    if model == "ApproachPushController":   # the switch to push falls inside the repeated window
+        return {"n_on": 10}
     return {}
 
 
@@ -53,12 +55,15 @@ def stepped(fmus, request):
     s.free()
 
 
-@pytest.mark.parametrize("stepped", MODELS, indirect=True)
+@pytest.mark.parametrize("stepped", MODELS + ("ApproachPushController",), indirect=True)
 def test_get_set_fmu_state_repeats_bit_identically(stepped):
     model, s = stepped
     state = s.fmu.getFMUstate()
     first = _run(s, model, N_BEFORE, N)
     assert first[0] != first[-1], "outputs must change over the steps for the test to mean anything"
+    if model == "ApproachPushController":          # the supervisor switches to push inside the window
+        i = list(s.outputs).index("mode")
+        assert first[0][i] == 0.0 and first[-1][i] == 1.0
     # without restoring, the instance is at t = (N_BEFORE + N) h: stepping from N_BEFORE h is refused
     with pytest.raises(FMICallException) as ei:
         s.fmu.doStep(currentCommunicationPoint=N_BEFORE * H, communicationStepSize=H)
@@ -73,7 +78,7 @@ def test_get_set_fmu_state_repeats_bit_identically(stepped):
     s.fmu.freeFMUstate(state)
 
 
-@pytest.mark.parametrize("stepped", MODELS, indirect=True)
+@pytest.mark.parametrize("stepped", MODELS + ("ApproachPushController",), indirect=True)
 def test_serialized_fmu_state_repeats_bit_identically(stepped, fmus):
     model, s = stepped
     state = s.fmu.getFMUstate()
