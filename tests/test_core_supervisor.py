@@ -105,7 +105,7 @@ def test_approach_pushes_towards_the_wall_at_the_commanded_speed(rexrov):
 def test_bumpless_transfer(rexrov):
     tau = 0.2
     sup = law(rexrov, n_on=5, tau_bumpless=tau, t_blend=2.0, t_force=0.25)
-    never = law(rexrov, n_on=5, lam_on=1e9, tau_bumpless=tau)   # the approach law alone
+    never = law(rexrov, n_on=5, lam_on=100.0, tau_bumpless=tau)  # the approach law alone (lambda = 50 N)
     # a vehicle on the wall, moving slightly (the approach law's output is not trivial)
     v = (0.0, 0.001, -0.002, 0.0, 0.003, 0.0)
     lams = [50.0] * 40
@@ -205,3 +205,18 @@ def test_back_off_on_the_plant_goes_to_the_standoff_and_approaches_again(rexrov)
     assert phi[i2] == pytest.approx(0.03, abs=0.0101)          # it turned back at the standoff
     assert np.all(res["lambda"] >= 0.0)
     assert i_app is not None
+
+
+def test_contact_threshold_must_be_below_the_approach_push(bluerov):
+    """At the wall the approach law pushes with k_d_app M_hat_x v_contact (RexROV 211 N; BlueROV2 Heavy 1.6 N):
+    the default lam_on = 20 N would never see BlueROV2's contact, and is refused with the number; a scenario
+    names the key."""
+    push = 4.0 * bluerov.M_hat()[0] * 0.02
+    with pytest.raises(GainError, match=rf"lam_on' = 20 N would never detect the contact.*{push:.4g} N"):
+        ApproachPush(ApproachPushGains(M_hat=bluerov.M_hat()), WALL)
+    ApproachPush(ApproachPushGains(M_hat=bluerov.M_hat(), lam_on=0.5, lam_off=0.2), WALL)
+    from subcontact.scenario import ScenarioError, load_scenario
+    from pathlib import Path
+    scen = Path(__file__).resolve().parent.parent / "scenarios" / "approach_and_push.toml"
+    with pytest.raises(ScenarioError, match=r"runs\[0\]\.gains: 'lam_on'"):
+        load_scenario(scen).with_overrides({"vehicle.preset": "bluerov2_heavy"})

@@ -793,6 +793,9 @@ def scenario_from_data(data: Mapping[str, Any], path: str | Path, set_values: tu
             try:
                 gains = {"sliding_pd": SlidingPDGains, "pd": PDGains,
                          "approach_push": ApproachPushGains}[ctrl](M_hat=m_hat, **kw)
+                if ctrl == "approach_push":
+                    from .core.supervisor import ApproachPush
+                    ApproachPush(gains, wall)           # the contact threshold against the approach's push
             except GainError as exc:
                 raise rd.err(f"{where}.gains", str(exc)) from None
         elif gt:

@@ -176,6 +176,12 @@ class ApproachPush:
     def __init__(self, gains: ApproachPushGains, wall: Wall):
         self.gains = gains
         self.wall = wall
+        push = self.push_at_wall(gains, wall)
+        if not gains.lam_on < 0.5 * push:
+            raise GainError(f"'lam_on' = {gains.lam_on:g} N would never detect the contact: at the wall the approach "
+                            f"law pushes with about k_d_app M_hat_n v_contact = {push:.4g} N (M_hat along the wall "
+                            f"normal); choose lam_on below half of it (and lam_off below lam_on), or raise k_d_app or "
+                            f"v_contact")
         self.sliding = SlidingPD(gains.sliding, wall)
         ap = gains.approach
         self._Kp, self._Kd = ap.K_p, ap.K_d
@@ -183,6 +189,13 @@ class ApproachPush:
     @staticmethod
     def initial_state() -> SupervisorState:
         return SupervisorState()
+
+    @staticmethod
+    def push_at_wall(gains: ApproachPushGains, wall: Wall) -> float:
+        """The approach law's steady push on the wall (N), k_d_app M_hat_n v_contact, M_hat_n = sum n_i^2 M_hat_i
+        (translational; with the vehicle at rest on the wall the normal velocity error is v_contact)."""
+        m_n = sum(c * c * m for c, m in zip(wall.n, gains.M_hat[:3]))
+        return gains.k_d_app * m_n * gains.v_contact
 
     # -- the posture PD of APPROACH (A1) and BACK_OFF -------------------------------------------
     def _posture(self, q, v, q_hold, normal_rate: float, normal_err: float):
