@@ -312,12 +312,15 @@ def _do_step(self, t, h):
                     f"instance is at t = {self._time!r} (steps must follow each other; use "
                     f"setFMUstate to go back)")
         return False
+    changes = self.outputs_change_on_step
     try:
         if not self._dirty:
             pass
-        elif self.outputs_change_on_step:
+        elif changes:
             # the outputs are recomputed after the step anyway: validate the inputs, compute nothing
-            self._check_inputs()
+            # (_check_inputs's own fast path first, without the method call)
+            if not _inputs_finite(self._vals, self._inputs):
+                self._check_inputs()
         else:
             self._refresh()
         fresh = self._advance(t, h)
@@ -334,7 +337,7 @@ def _do_step(self, t, h):
                     f"{traceback.format_exc()}")
         return False
     self._time = _grid_time(self._start_time, t, h)
-    if self.outputs_change_on_step:
+    if changes:
         self._dirty = not fresh
     return True
 
@@ -349,7 +352,13 @@ def _do_step(self, t, h):
 def fmi2c_get_real(slave, vr, nvr, value):
     if slave._dirty:
         try:
-            slave._refresh()
+            # _refresh, without its and _check_inputs's method calls (the C layer uses this function only
+            # where neither is overridden: _fmi2c_methods)
+            if slave._configured and not slave._failed:
+                if not _inputs_finite(slave._vals, slave._inputs):
+                    slave._check_inputs()
+                slave._compute()
+                slave._dirty = False
         except FmuInputError as exc:
             slave._error(f"{exc}; outputs keep their last valid values")
     vals = slave._vals
@@ -380,4 +389,4 @@ def fmi2c_do_step(slave, t, h):
 #: methods they stand for (compiled: Cython's capsules of the functions above; pure Python: none)
 SubcontactSlave._fmi2c_capi = {k: v for k, v in (globals().get("__pyx_capi__") or {}).items()
                                if k.startswith("fmi2c_")}
-SubcontactSlave._fmi2c_methods = ("get_real", "set_real", "do_step")
+SubcontactSlave._fmi2c_methods = ("get_real", "set_real", "do_step", "_refresh", "_check_inputs")
