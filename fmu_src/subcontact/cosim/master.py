@@ -301,12 +301,16 @@ def _extracted(info: ModelInfo) -> str:
     file is only read."""
     import atexit
     import shutil
+    import tempfile
 
     from fmpy import extract
 
     if info.sha256 not in _EXTRACTED:
-        ud = extract(info.path)
+        # the directory's removal is registered before the (slow) extraction: a Ctrl-C or SIGTERM while
+        # it unzips (e.g. as a run's later FMUs load) must not leave it in TMPDIR
+        ud = tempfile.mkdtemp()
         atexit.register(shutil.rmtree, ud, True)
+        extract(info.path, unzipdir=ud)
         _EXTRACTED[info.sha256] = ud
     return _EXTRACTED[info.sha256]
 
