@@ -912,7 +912,8 @@ def run_sweep(sweep: Sweep, out: Path, workers: int | None = None, dask: str | N
     (points, rows, executed, skipped, by status, wall time, files).
 
     Each row is appended to a journal (rows.jsonl) as it arrives; the table is rewritten atomically
-    after the first row, then every ``checkpoint_s`` seconds, and at the end (then the journal goes),
+    after the first row, then every ``checkpoint_s`` seconds (longer for a table that takes more than
+    5 % of that to write), and at the end (then the journal goes),
     so an interrupted or killed sweep resumes with every row it finished. ``reuse``: each worker keeps its FMU instances and
     fmi2Reset's them between runs (default); False instantiates them for every run."""
     import pandas as pd
@@ -994,7 +995,7 @@ def run_sweep(sweep: Sweep, out: Path, workers: int | None = None, dask: str | N
     if old is not None and (out / _JOURNAL).stat().st_size:   # fold the previous journal into the table
         _write_table(out, rows, list(sweep.varied))
         journal.checkpointed()
-    last = None
+    last, every = None, checkpoint_s
     try:
         it = (_run_dask(tasks, fmu_dir, dask) if dask else _run_local(tasks, fmu_dir, workers)) if tasks else iter(())
         for row in it:
@@ -1003,10 +1004,13 @@ def run_sweep(sweep: Sweep, out: Path, workers: int | None = None, dask: str | N
             executed += 1
             bar.update(1)
             now = time.perf_counter()
-            if last is None or now - last > checkpoint_s:   # the first row at once, then every checkpoint_s
+            if last is None or now - last > every:   # the first row at once, then every checkpoint_s
                 _write_table(out, rows, list(sweep.varied))
                 journal.checkpointed()
                 last = time.perf_counter()
+                # a large table takes long to write: at most 5 % of the time goes to checkpoints (the
+                # journal keeps every row meanwhile)
+                every = max(checkpoint_s, 20.0 * (last - now))
     finally:
         bar.close()
         df = _write_table(out, rows, list(sweep.varied))
