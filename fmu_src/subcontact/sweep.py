@@ -454,6 +454,9 @@ def metrics(columns, data, transient: float, tol: float = 0.01, summary: dict | 
     col = {c: data[:, i] for i, c in enumerate(columns)}
     t = col["time"]
     after = t >= t[0] + transient
+    if "mode" in col and np.any(col["mode"] == 1.0):
+        # the approach-and-push supervisor: the transient counts from its switch to push, as in the summary
+        after = t >= t[int(np.argmax(col["mode"] == 1.0))] + transient
     m.update(saturation_metrics(col, after))
     if summary is None:
         with np.errstate(over="ignore", invalid="ignore"):   # the samples of a diverging run may be huge
