@@ -466,11 +466,19 @@ timeseries = true
 
 @pytest.fixture(scope="module")
 def realistic_sweep(tmp_path_factory, fmus):
+    """The sweep as a user runs it (`subcontact sweep`, one worker: its instances reused), in a process
+    of its own."""
+    import json
+    import subprocess
+    import sys
     d = tmp_path_factory.mktemp("real")
     p = d / "real.toml"
     p.write_text(REAL_SWEEP)
-    rep = sw.run_sweep(sw.load_sweep(p), d / "o", workers=1, fmu_dir=fmus, progress=False)
-    return d / "o", rep
+    r = subprocess.run([sys.executable, "-m", "subcontact", "sweep", str(p), "--out", str(d / "o"), "--workers", "1",
+                        "--quiet", "--no-plots", "--fmus", str(fmus)], cwd=REPO, capture_output=True, text=True,
+                       timeout=600)
+    assert r.returncode == 0, r.stderr
+    return d / "o", json.loads((d / "o" / "sweep.json").read_text())["last_invocation"]
 
 
 def test_system_sweep_rows_equal_the_summaries_of_subcontact_run(realistic_sweep, fmus):

@@ -747,8 +747,17 @@ def _run_local(tasks, fmu_dir: Path, workers: int):
     """Yield rows as they finish, from a pool of ``workers`` processes (no FMU state is inherited);
     the FMUs are extracted once here and shared by the workers (each loads and instantiates its own)."""
     if workers == 1:
-        for t in tasks:
-            yield run_task(t, fmu_dir=fmu_dir)
+        # in this process: a pool for this sweep only, freed at its end (a caller's process keeps no FMU
+        # instance alive after the sweep; worker processes keep theirs until they exit)
+        global _POOL
+        from .cosim.master import InstancePool
+        saved, _POOL = _POOL, InstancePool()
+        try:
+            for t in tasks:
+                yield run_task(t, fmu_dir=fmu_dir)
+        finally:
+            pool, _POOL = _POOL, saved
+            pool.close()
         return
     import multiprocessing as mp
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
