@@ -305,8 +305,10 @@ def _extracted(info: ModelInfo) -> str:
     from fmpy import extract
 
     if info.sha256 not in _EXTRACTED:
-        ud = extract(info.path)
-        atexit.register(shutil.rmtree, ud, True)
+        import tempfile
+        ud = tempfile.mkdtemp()                      # removal registered before unzipping: a Ctrl-C during
+        atexit.register(shutil.rmtree, ud, True)     # the extraction leaves nothing in TMPDIR either
+        extract(info.path, unzipdir=ud)
         _EXTRACTED[info.sha256] = ud
     return _EXTRACTED[info.sha256]
 
