@@ -207,6 +207,25 @@ def test_friction_current_scenario_exercises_friction_and_current():
     assert replace(s.wall).mu_s == 0.4 and s.current.velocity == (-0.3, 0.4, 0.0)
 
 
+def test_approach_push_through_the_impact_agrees_across_tools(fmus, tmp_path):
+    """The ApproachPushController in libcosim and ecos: a start 3 mm off the wall at 2 cm/s, 0.3 s through the
+    rigid impact (a 1.8 MN sample) and the switch to push. ecos: bit-identical. libcosim: its step-time jitter
+    (docs/crosscheck.md) meets the impact spike: lambda within 6e-12 of its scale (1e-5 N), u within 1e-5 N
+    (1.9e-8 of u_X's scale, which is hundreds of newtons)."""
+    out = tmp_path / "crosscheck.json"
+    p = _cli("crosscheck", str(ROOT / "scenarios" / "approach_and_push.toml"), "--stop", "0.3", "--set",
+             "initial.position=[2.003, 0.0, 1.0]", "--set", "initial.velocity=[-0.02, 0, 0, 0, 0, 0]",
+             "--out", str(out), "--fmus", str(fmus), "--quiet")
+    assert p.returncode == 0, p.stderr
+    rep = json.loads(out.read_text())
+    assert all(v["max_abs_error"] == 0.0 for v in rep["tools"]["ecos"].values())
+    lc = rep["tools"]["libcosim"]
+    assert all(v["band_pass"] for v in lc.values())
+    assert lc["plant.lambda"]["max_rel_error"] < 1e-10
+    assert max(lc[f"controller.u.{n}"]["max_abs_error"] for n in "XYZKMN") < 1e-4
+    assert max(lc[f"plant.q.{n}"]["max_rel_error"] for n in ("x", "y", "z", "phi", "theta", "psi")) < 1e-9
+
+
 def test_crosscheck_cli_rejects_unknown_tool():
     p = _cli("crosscheck", str(SETPOINT), "--tools", "fmpy,simulink")
     assert p.returncode == 2
