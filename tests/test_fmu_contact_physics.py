@@ -11,7 +11,11 @@ ROOT = __import__("pathlib").Path(__file__).resolve().parent.parent
 T_END = 0.1
 
 
-def test_zero_friction_and_current_reproduce_the_shipped_plant_reference_bit_for_bit(fmus):
+def test_zero_friction_and_current_reproduce_the_shipped_plant_reference(fmus):
+    """The shipped reference (made before friction and current existed) is reproduced to 1e-12 of each
+    column's own scale. Not bit for bit: numpy/OpenBLAS builds differ in the last bits of the lateral
+    channels (measured with numpy 2.4.6 against the file's build: q.y 2.6e-23 m of 2.1e-7, v.v 8.5e-22 of
+    2.0e-5, i.e. ~1e-16 relative); a real change of the physics is many orders above that."""
     from fmpy import simulate_fmu
     from fmpy.util import read_csv
     d = ROOT / "plant_fmu"
@@ -19,8 +23,10 @@ def test_zero_friction_and_current_reproduce_the_shipped_plant_reference_bit_for
     res = simulate_fmu(str(fmus.path["SubmarinePlant"]), start_time=0.0, stop_time=0.05, step_size=5e-5,
                        output_interval=5e-5, output=list(ref.dtype.names[1:]),
                        input=read_csv(str(d / "SubmarinePlant_in.csv")))
-    for name in ref.dtype.names:
-        assert np.array_equal(res[name], ref[name]), name
+    assert np.array_equal(res["time"], ref["time"])
+    for name in ref.dtype.names[1:]:
+        scale = float(np.max(np.abs(ref[name])))    # 0 for a column that is 0 throughout (varphi): exact
+        assert np.max(np.abs(res[name] - ref[name])) <= 1e-12 * scale, name
 
 
 def test_friction_and_current_in_cosimulation_equal_the_core_loop(fmus):
