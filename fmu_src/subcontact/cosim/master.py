@@ -301,15 +301,13 @@ def _extracted(info: ModelInfo) -> str:
     file is only read."""
     import atexit
     import shutil
-    import tempfile
 
     from fmpy import extract
 
     if info.sha256 not in _EXTRACTED:
-        # the directory's removal is registered before the (slow) extraction: a Ctrl-C or SIGTERM while
-        # it unzips (e.g. as a run's later FMUs load) must not leave it in TMPDIR
-        ud = tempfile.mkdtemp()
-        atexit.register(shutil.rmtree, ud, True)
+        import tempfile
+        ud = tempfile.mkdtemp()                      # removal registered before unzipping: a Ctrl-C during
+        atexit.register(shutil.rmtree, ud, True)     # the extraction leaves nothing in TMPDIR either
         extract(info.path, unzipdir=ud)
         _EXTRACTED[info.sha256] = ud
     return _EXTRACTED[info.sha256]
