@@ -5,6 +5,7 @@ failed and diverged runs as rows, resume, the local and Dask executors giving th
 
 from __future__ import annotations
 
+import json
 import itertools
 import math
 import textwrap
@@ -616,10 +617,19 @@ def test_sigkill_loses_no_finished_row(tmp_path, fmus):
     proc.communicate(timeout=60)
     if proc.returncode == 0:
         pytest.skip("the sweep finished before the signal (machine too fast for this test)")
-    n_table = len(pd.read_parquet(out / "table.parquet"))
-    n_journal = len(journal.read_text().splitlines()) if journal.is_file() else 0
+    table = pd.read_parquet(out / "table.parquet")
+    lines = journal.read_text().splitlines() if journal.is_file() else []
+    # a kill between the table's rewrite and the journal's truncation leaves rows in both: counted once
+    hashes = set()
+    for line in lines:
+        try:
+            hashes.add(json.loads(line)["hash"])
+        except ValueError:
+            pass                                  # a line cut short by the kill: that run runs again
+    n_journal = len(hashes - set(table["hash"]))
     n = len(sw._read_table(out))
-    assert n_journal >= 1 and n == n_table + n_journal and n < 6
+    assert len(lines) >= 1 and n == len(table) + n_journal and n < 6
+    assert sw._read_table(out)["hash"].is_unique
     r = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
     assert f"ran {6 - n} now, {n} already in the table" in r.stdout, r.stdout
