@@ -454,6 +454,9 @@ def metrics(columns, data, transient: float, tol: float = 0.01, summary: dict | 
     col = {c: data[:, i] for i, c in enumerate(columns)}
     t = col["time"]
     after = t >= t[0] + transient
+    if "mode" in col and np.any(col["mode"] == 1.0):
+        # the approach-and-push supervisor: the transient counts from its switch to push, as in the summary
+        after = t >= t[int(np.argmax(col["mode"] == 1.0))] + transient
     m.update(saturation_metrics(col, after))
     if summary is None:
         with np.errstate(over="ignore", invalid="ignore"):   # the samples of a diverging run may be huge
@@ -744,8 +747,17 @@ def _run_local(tasks, fmu_dir: Path, workers: int):
     """Yield rows as they finish, from a pool of ``workers`` processes (no FMU state is inherited);
     the FMUs are extracted once here and shared by the workers (each loads and instantiates its own)."""
     if workers == 1:
-        for t in tasks:
-            yield run_task(t, fmu_dir=fmu_dir)
+        # in this process: a pool for this sweep only, freed at its end (a caller's process keeps no FMU
+        # instance alive after the sweep; worker processes keep theirs until they exit)
+        global _POOL
+        from .cosim.master import InstancePool
+        saved, _POOL = _POOL, InstancePool()
+        try:
+            for t in tasks:
+                yield run_task(t, fmu_dir=fmu_dir)
+        finally:
+            pool, _POOL = _POOL, saved
+            pool.close()
         return
     import multiprocessing as mp
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
@@ -912,7 +924,8 @@ def run_sweep(sweep: Sweep, out: Path, workers: int | None = None, dask: str | N
     (points, rows, executed, skipped, by status, wall time, files).
 
     Each row is appended to a journal (rows.jsonl) as it arrives; the table is rewritten atomically
-    after the first row, then every ``checkpoint_s`` seconds, and at the end (then the journal goes),
+    after the first row, then every ``checkpoint_s`` seconds (longer for a table that takes more than
+    5 % of that to write), and at the end (then the journal goes),
     so an interrupted or killed sweep resumes with every row it finished. ``reuse``: each worker keeps its FMU instances and
     fmi2Reset's them between runs (default); False instantiates them for every run."""
     import pandas as pd
@@ -994,7 +1007,7 @@ def run_sweep(sweep: Sweep, out: Path, workers: int | None = None, dask: str | N
     if old is not None and (out / _JOURNAL).stat().st_size:   # fold the previous journal into the table
         _write_table(out, rows, list(sweep.varied))
         journal.checkpointed()
-    last = None
+    last, every = None, checkpoint_s
     try:
         it = (_run_dask(tasks, fmu_dir, dask) if dask else _run_local(tasks, fmu_dir, workers)) if tasks else iter(())
         for row in it:
@@ -1003,10 +1016,13 @@ def run_sweep(sweep: Sweep, out: Path, workers: int | None = None, dask: str | N
             executed += 1
             bar.update(1)
             now = time.perf_counter()
-            if last is None or now - last > checkpoint_s:   # the first row at once, then every checkpoint_s
+            if last is None or now - last > every:   # the first row at once, then every checkpoint_s
                 _write_table(out, rows, list(sweep.varied))
                 journal.checkpointed()
                 last = time.perf_counter()
+                # a large table takes long to write: at most 5 % of the time goes to checkpoints (the
+                # journal keeps every row meanwhile)
+                every = max(checkpoint_s, 20.0 * (last - now))
     finally:
         bar.close()
         df = _write_table(out, rows, list(sweep.varied))

@@ -20,6 +20,16 @@ from abc import abstractmethod
 from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
 from pythonfmu.enums import Fmi2Status
 
+try:
+    import cython
+except ImportError:  # pure Python without Cython installed
+    from ..core import _cython_pure as cython
+
+if cython.compiled:  # C's floor (a double holding the same integer as Python's math.floor)
+    from cython.cimports.libc.math import floor
+else:
+    from math import floor
+
 __all__ = ["SubcontactSlave", "FmuParameterError", "FmuInputError"]
 
 
@@ -41,10 +51,22 @@ _CAUSALITY = {"input": Fmi2Causality.input, "output": Fmi2Causality.output,
 
 def _grid_time(t0: float, t: float, h: float) -> float:
     """t + h, snapped to t0 + n h when it is that up to rounding, so that the FMU's clock equals a
-    master's integer-indexed t_k = t0 + k h exactly (no accumulation of t += h)."""
-    n = round((t + h - t0) / h)
+    master's integer-indexed t_k = t0 + k h exactly (no accumulation of t += h). (n is the nearest
+    integer; how a tie x.5 rounds does not matter: t0 + n h is then h/2 away and not taken. Compiled, n is
+    a C double holding that integer exactly, and n h the same product as a Python int times h.)"""
+    n = floor((t + h - t0) / h + 0.5)
     tg = t0 + n * h
     return tg if abs(tg - (t + h)) <= 1e-9 * h else t + h
+
+
+def _inputs_finite(vals, inputs) -> bool:
+    """Whether the sum of vals[i] for i in inputs is finite (then every input is; if it is not, an input
+    is not finite or the sum overflowed: the caller looks at each). Compiled, a C loop over doubles."""
+    s = 0.0
+    for i in inputs:
+        x = vals[i]
+        s += x
+    return s - s == 0.0      # finite (inf - inf and nan - nan are nan)
 
 
 class SubcontactSlave(Fmi2Slave):
@@ -149,7 +171,7 @@ class SubcontactSlave(Fmi2Slave):
     def _check_inputs(self):
         vals, specs = self._vals, self._specs
         # fast path: a sum of finite numbers is finite (unless it overflows: then the loop below decides)
-        if math.isfinite(sum(map(vals.__getitem__, self._inputs))):
+        if _inputs_finite(vals, self._inputs):
             return
         for i in self._inputs:
             x = vals[i]
@@ -173,10 +195,15 @@ class SubcontactSlave(Fmi2Slave):
         # pythonfmu puts resources/ at sys.path[0] on every fmi2Instantiate and never removes it; our
         # modules are all imported by now, so take it out again (it would shadow the host's modules)
         if self.resources:
+            import contextlib
             import os
             import sys
             res = os.path.realpath(str(self.resources))
-            sys.path[:] = [p for p in sys.path if not (p and os.path.realpath(p) == res)]
+            # under our FMI layer's lock (fmi2c.c), which other FMUs' slaves hold while importing with
+            # their resources on sys.path (absent with pythonfmu's binary)
+            lock = getattr(sys.modules.get("_subcontact_fmi2c_shared"), "create_lock", None)
+            with lock or contextlib.nullcontext():
+                sys.path[:] = [p for p in sys.path if not (p and os.path.realpath(p) == res)]
 
     def exit_initialization_mode(self):
         try:
@@ -285,12 +312,15 @@ def _do_step(self, t, h):
                     f"instance is at t = {self._time!r} (steps must follow each other; use "
                     f"setFMUstate to go back)")
         return False
+    changes = self.outputs_change_on_step
     try:
         if not self._dirty:
             pass
-        elif self.outputs_change_on_step:
+        elif changes:
             # the outputs are recomputed after the step anyway: validate the inputs, compute nothing
-            self._check_inputs()
+            # (_check_inputs's own fast path first, without the method call)
+            if not _inputs_finite(self._vals, self._inputs):
+                self._check_inputs()
         else:
             self._refresh()
         fresh = self._advance(t, h)
@@ -307,7 +337,7 @@ def _do_step(self, t, h):
                     f"{traceback.format_exc()}")
         return False
     self._time = _grid_time(self._start_time, t, h)
-    if self.outputs_change_on_step:
+    if changes:
         self._dirty = not fresh
     return True
 
@@ -322,7 +352,13 @@ def _do_step(self, t, h):
 def fmi2c_get_real(slave, vr, nvr, value):
     if slave._dirty:
         try:
-            slave._refresh()
+            # _refresh, without its and _check_inputs's method calls (the C layer uses this function only
+            # where neither is overridden: _fmi2c_methods)
+            if slave._configured and not slave._failed:
+                if not _inputs_finite(slave._vals, slave._inputs):
+                    slave._check_inputs()
+                slave._compute()
+                slave._dirty = False
         except FmuInputError as exc:
             slave._error(f"{exc}; outputs keep their last valid values")
     vals = slave._vals
@@ -353,4 +389,4 @@ def fmi2c_do_step(slave, t, h):
 #: methods they stand for (compiled: Cython's capsules of the functions above; pure Python: none)
 SubcontactSlave._fmi2c_capi = {k: v for k, v in (globals().get("__pyx_capi__") or {}).items()
                                if k.startswith("fmi2c_")}
-SubcontactSlave._fmi2c_methods = ("get_real", "set_real", "do_step")
+SubcontactSlave._fmi2c_methods = ("get_real", "set_real", "do_step", "_refresh", "_check_inputs")
