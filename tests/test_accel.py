@@ -170,6 +170,63 @@ def test_reference_compiled_equals_pure(compiled_pkg):
             assert a.evaluate(t) == b.evaluate(t), (p, t)
 
 
+def test_thrusters_compiled_equal_pure(compiled_pkg):
+    """Allocation (the three methods, saturated and not), the lag and tau = B f, bit for bit."""
+    import subcontact.core.thrusters as pt
+    ct = _mod(compiled_pkg, "core.thrusters")
+    assert ct.__file__.endswith(SUFFIX)
+    rng = random.Random(13)
+    for preset in ("rexrov", "bluerov2_heavy"):
+        tp, tc = pt.load_thrusters(preset), ct.load_thrusters(preset)
+        B = tuple(tuple(r) for r in tp.matrix().tolist())
+        assert B == tuple(tuple(r) for r in tc.matrix().tolist())
+        f_max = max(tp.f_max)
+        for method in ("pinv-clip", "pinv-scale", "lsq"):
+            ap, ac = pt.Allocator(tp, method), ct.Allocator(tc, method)
+            f = (0.0,) * tp.n
+            n_sat, peak = 0, 0.0
+            for k in range(40):
+                u = tuple(rng.uniform(-3.0, 3.0) * f_max for _ in range(6))
+                a, b = ap.allocate(u), ac.allocate(u)
+                fields = ("f", "tau", "residual", "saturated_fraction")       # (two modules' dataclasses)
+                assert [getattr(a, x) for x in fields] == [getattr(b, x) for x in fields], (preset, method, k)
+                n_sat += a.saturated_fraction > 0.0
+                factors = tuple(pt.lag_factor(h, 0.05) for h in (0.02,) * tp.n)
+                assert factors == tuple(ct.lag_factor(h, 0.05) for h in (0.02,) * tp.n)
+                f2p, f2c = pt.lag_step(f, a.f, factors), ct.lag_step(f, b.f, factors)
+                assert f2p == f2c and pt.wrench(B, f2p) == ct.wrench(B, f2c)
+                f = f2p
+                peak = max(peak, max(abs(x) for x in f))
+            assert n_sat > 10, (preset, method)         # the saturated branches ran
+            assert peak > 0.5 * f_max                   # real thrusts, not zeros
+
+
+def test_sensors_compiled_equal_pure(compiled_pkg):
+    """Sampling, hold, delay, noise, bias and quantisation (with y / q at exact halves), bit for bit."""
+    import subcontact.core.sensors as ps
+    cs = _mod(compiled_pkg, "core.sensors")
+    assert cs.__file__.endswith(SUFFIX)
+    for y, q in ((0.005, 0.002), (-0.005, 0.002), (0.003, 0.002), (2.5, 1.0), (3.5, 1.0), (-2.5, 1.0)):
+        assert ps.quantise(y, q) == cs.quantise(y, q), (y, q)      # Python's round: half to even
+    rng = random.Random(17)
+
+    def make(mod):
+        g = (mod.SensorGroup("a", ("x", "y"), period=2e-4, delay=2, noise_std=(0.1, 0.0), bias=(0.01, -0.02),
+                             quantum=(0.002, 0.0)),
+             mod.SensorGroup("b", ("z",), period=0.0, delay=0, noise_std=(0.5,), quantum=(0.25,)),
+             mod.SensorGroup("c", ("w",), period=5e-4, delay=1))
+        return mod.Sensors(g, seed=3)
+
+    sp, sc = make(ps), make(cs)
+    stp, stc = sp.initial_state(), sc.initial_state()
+    for k in range(500):
+        x = tuple(rng.uniform(-2.0, 2.0) for _ in range(4))
+        assert sp.measure(stp, x) == sc.measure(stc, x), k
+        sp.advance(stp, x, 5e-5)
+        sc.advance(stc, x, 5e-5)
+    assert stp.to_dict() == stc.to_dict()
+
+
 def _run(fmu_dir, out, env=None):
     r = subprocess.run([sys.executable, "-m", "subcontact", "run", str(ROOT / "scenarios" / "paper_setpoint.toml"),
                         "--fmus", str(fmu_dir), "--out", str(out), "--stop", "0.05", "--quiet", "--no-figures"],

@@ -1,7 +1,7 @@
 """Optional compilation of the FMUs' hot modules with Cython (docs/performance.md).
 
-The hot modules of the bundled core (kinematics, dynamics, contact, plant, control, reference) and the
-FMI glue are plain Python whose local variables carry ``float`` annotations. Cython compiles those
+The hot modules of the bundled core (kinematics, dynamics, contact, plant, control, reference, thrusters,
+sensors) and the FMI glue are plain Python whose local variables carry ``float`` annotations. Cython compiles those
 same files, unchanged, into extension modules in which the annotated numbers are C doubles: one
 source, two forms, no second implementation. The build puts the extension modules beside the ``.py``
 files in the FMU's private package; Python's import system prefers an extension module whose ABI tag
@@ -40,9 +40,13 @@ COMPILED_MODULES = (
     "core/plant.py",
     "core/control.py",
     "core/reference.py",
+    "core/thrusters.py",
+    "core/sensors.py",
     "fmu_glue/slave.py",
     "fmu_glue/controller_slave.py",
     "fmu_glue/plant_slave.py",
+    "fmu_glue/thrusters_slave.py",
+    "fmu_glue/sensors_slave.py",
 )
 #: strict IEEE: no contraction of a*b+c into an FMA, so the doubles equal Python's floats
 CFLAGS = "-O2 -ffp-contract=off -fno-fast-math"
