@@ -534,13 +534,18 @@ def saturation_metrics(col: dict, after: np.ndarray) -> dict:
 _FMU_CACHE: dict[str, Path] = {}
 
 
+def _blobs_key(blobs: dict) -> str:
+    """What identifies a set of shipped FMUs: their names and the sha256 of their bytes."""
+    parts = sorted(blobs.get("builtin", {}).items()) + sorted(blobs.get("user", {}).items())
+    return hashlib.sha256(b"".join(n.encode() + hashlib.sha256(b).digest() for n, b in parts)).hexdigest()
+
+
 def _materialize(blobs: dict) -> tuple[Path, dict]:
     """Write shipped FMUs once per worker process into a private directory: ``blobs["builtin"]``
     ({file name: bytes}, our FMUs) and ``blobs["user"]`` ({the scenario's path: bytes}, users' FMUs of
     the systems). Returns (our FMUs' directory, {the scenario's path: local copy})."""
     import tempfile
-    parts = sorted(blobs.get("builtin", {}).items()) + sorted(blobs.get("user", {}).items())
-    key = hashlib.sha256(b"".join(n.encode() + hashlib.sha256(b).digest() for n, b in parts)).hexdigest()
+    key = blobs.get("key") or _blobs_key(blobs)   # the client's key: no per-task hashing of megabytes
     got = _FMU_CACHE.get(key)
     if got is None:
         d = Path(tempfile.mkdtemp(prefix="subcontact-fmus-"))
@@ -815,6 +820,9 @@ def _run_dask(tasks, fmu_dir: Path, address: str):
                      "user": {f: Path(f).read_bytes() for f in _user_fmus(tasks)}}
         except OSError as exc:
             raise SweepError(f"cannot read an FMU to send to the Dask workers: {exc}") from None
+        # hashed once here: a worker used to hash all the bytes again for every task (~0.1 s per task
+        # for seven 6 MB FMUs, as long as a 0.5 s run at the compiled loop's speed)
+        blobs["key"] = _blobs_key(blobs)
         [fut_blobs] = client.scatter([blobs], broadcast=True)
         futures = [client.submit(run_task, t, None, fut_blobs, pure=False) for t in tasks]
         try:
