@@ -323,6 +323,29 @@ def test_dask_local_cluster_gives_the_rows_of_local_processes(local_two_workers,
     pd.testing.assert_frame_equal(_rows(out), _rows(dk))
 
 
+def test_an_existing_cluster_keeps_the_fmus_between_sweeps(local_two_workers, tmp_path, fmus):
+    """On a long-lived cluster (a scheduler address) the first sweep ships the FMUs its systems use; the
+    next one finds them on every worker (nothing re-sent) and gives the same rows as local processes."""
+    distributed = pytest.importorskip("distributed")
+    p, out, _ = local_two_workers
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster, distributed.Client(cluster) as client:
+        sw.run_sweep(sw.load_sweep(p), tmp_path / "d1", dask=cluster.scheduler_address, fmu_dir=fmus,
+                     progress=False)
+        caches = client.run(lambda: {k: sorted(f.name for f in v[0].glob("*.fmu"))
+                                     for k, v in sw._FMU_CACHE.items()})
+        assert len(caches) == 2
+        for per_worker in caches.values():         # only the paper loop's three FMUs went to the workers
+            assert list(per_worker.values()) == [["PDController.fmu", "ReferenceGenerator.fmu",
+                                                  "SlidingPDController.fmu", "SubmarinePlant.fmu"]]
+        [key] = {k for c in caches.values() for k in c}
+        assert all(client.run(sw._holds_fmus, key).values())
+        sw.run_sweep(sw.load_sweep(p), tmp_path / "d2", dask=cluster.scheduler_address, fmu_dir=fmus,
+                     progress=False)
+        assert client.run(lambda: len(sw._FMU_CACHE)) == {w: 1 for w in caches}
+    pd.testing.assert_frame_equal(_rows(out), _rows(tmp_path / "d2"))
+
+
 def test_bad_dask_address_is_exit_2(tmp_path, capsys, fmus):
     p = _write(tmp_path, _head() + '\n[grid]\n"wall.P" = [9e6]\n')
     assert cli.main(["sweep", str(p), "--dask", "local:zero", "--out", str(tmp_path / "o"), "--quiet",

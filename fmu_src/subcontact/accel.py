@@ -48,8 +48,11 @@ COMPILED_MODULES = (
     "fmu_glue/thrusters_slave.py",
     "fmu_glue/sensors_slave.py",
 )
-#: strict IEEE: no contraction of a*b+c into an FMA, so the doubles equal Python's floats
-CFLAGS = "-O2 -ffp-contract=off -fno-fast-math"
+#: strict IEEE: no contraction of a*b+c into an FMA, so the doubles equal Python's floats. -g0: no debug
+#: information (Python's own CFLAGS add -g), which GCC guarantees does not change the generated code: the
+#: modules shrink fivefold (plant 2.0 -> 0.41 MB), an FMU from 6 to ~2 MB, and unzipping the paper loop's
+#: three FMUs, a fixed cost of every run and of every sweep worker, from 0.22 s to a fraction of it
+CFLAGS = "-O2 -g0 -ffp-contract=off -fno-fast-math"
 
 
 @dataclass(frozen=True)

@@ -547,6 +547,9 @@ def _materialize(blobs: dict) -> tuple[Path, dict]:
     import tempfile
     key = blobs.get("key") or _blobs_key(blobs)   # the client's key: no per-task hashing of megabytes
     got = _FMU_CACHE.get(key)
+    if got is None and "builtin" not in blobs:
+        raise SweepError("this Dask worker has not received the sweep's FMUs (it joined the cluster after the "
+                         "sweep started?): run the sweep again")
     if got is None:
         d = Path(tempfile.mkdtemp(prefix="subcontact-fmus-"))
         for name, b in blobs.get("builtin", {}).items():
@@ -563,6 +566,22 @@ def _materialize(blobs: dict) -> tuple[Path, dict]:
         atexit.register(shutil.rmtree, d, True)
         got = _FMU_CACHE[key] = (d, remap)
     return got
+
+
+def _holds_fmus(key: str) -> bool:
+    """On a Dask worker: has it written the FMUs of ``key`` (an earlier sweep's) and do they still exist?"""
+    got = _FMU_CACHE.get(key)
+    return got is not None and got[0].is_dir()
+
+
+def _builtin_fmus(tasks) -> set[str]:
+    """Our FMUs (model names) that the tasks' systems use."""
+    out = set()
+    for t in tasks:
+        scen = t["scenario"]
+        run = next(r for r in scen.runs if r.name == t["run"])
+        out.update(c.fmu for c in scen.system_of(run).components if c.builtin)
+    return out
 
 
 def _user_fmus(tasks) -> list[str]:
@@ -815,14 +834,20 @@ def _run_dask(tasks, fmu_dir: Path, address: str):
     try:
         # our FMUs and the users' FMUs of the systems go to every worker as bytes (a remote worker has
         # neither the client's build directory nor its files)
+        # only the FMUs the swept systems use; hashed once here (a worker used to hash all the bytes again
+        # for every task: ~0.1 s per task for seven 6 MB FMUs, as long as a 0.5 s run at the compiled
+        # loop's speed); not sent at all when every worker already holds them from an earlier sweep
+        # (broadcasting 42 MB took 0.7 s per sweep on a LocalCluster of 2)
         try:
-            blobs = {"builtin": {p.name: p.read_bytes() for p in sorted(Path(fmu_dir).glob("*.fmu"))},
+            blobs = {"builtin": {p.name: p.read_bytes() for p in sorted(Path(fmu_dir).glob("*.fmu"))
+                                 if p.stem in _builtin_fmus(tasks)},
                      "user": {f: Path(f).read_bytes() for f in _user_fmus(tasks)}}
         except OSError as exc:
             raise SweepError(f"cannot read an FMU to send to the Dask workers: {exc}") from None
-        # hashed once here: a worker used to hash all the bytes again for every task (~0.1 s per task
-        # for seven 6 MB FMUs, as long as a 0.5 s run at the compiled loop's speed)
         blobs["key"] = _blobs_key(blobs)
+        held = client.run(_holds_fmus, blobs["key"])
+        if held and all(held.values()):
+            blobs = {"key": blobs["key"]}
         [fut_blobs] = client.scatter([blobs], broadcast=True)
         futures = [client.submit(run_task, t, None, fut_blobs, pure=False) for t in tasks]
         try:
