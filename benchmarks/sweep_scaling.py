@@ -161,6 +161,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--short", action="store_true", help="4 runs of 0.05 s: only proves the script works")
     ap.add_argument("--no-dask", action="store_true")
+    ap.add_argument("--reps", type=int, default=5, help="timings of each sweep (median; default 5)")
     ap.add_argument("--overhead-only", action="store_true",
                     help="only the per-run overhead and fmi2Reset parts (one process: meaningful with nice on a "
                          "shared machine, unlike the scaling parts)")
@@ -176,13 +177,19 @@ def main(argv=None) -> int:
         td = Path(td)
         sf = _sweep_file(td, n, stop)
         # (a) the sweep itself, in a fresh process that has imported subcontact (not timed) and has loaded no
-        # FMU, so its local pool forks, as `subcontact sweep` does; the best of 2
-        reps = 1 if a.short else 2
+        # FMU, so its local pool forks, as `subcontact sweep` does; 1 and 2 workers interleaved (a drift of
+        # the machine hits both), the median of --reps each (the whole sweep lasts ~1.6 s: single
+        # timings scatter by +-20 % on this VM)
+        reps = 1 if a.short else a.reps
         if not a.overhead_only:
             _sweep_in_child(sf, td / "warm", fmu_dir, workers=1)                       # page cache
-            t1 = min(_sweep_in_child(sf, td / f"a1_{i}", fmu_dir, workers=1) for i in range(reps))
-            t2 = min(_sweep_in_child(sf, td / f"a2_{i}", fmu_dir, workers=2) for i in range(reps))
-            res.update({"T1_s": t1, "T2_s": t2, "efficiency_local_2": t1 / (2 * t2)})
+            t1s, t2s = [], []
+            for i in range(reps):
+                t1s.append(_sweep_in_child(sf, td / f"a1_{i}", fmu_dir, workers=1))
+                t2s.append(_sweep_in_child(sf, td / f"a2_{i}", fmu_dir, workers=2))
+            t1, t2 = statistics.median(t1s), statistics.median(t2s)
+            res.update({"T1_s": t1, "T2_s": t2, "efficiency_local_2": t1 / (2 * t2),
+                        "T1_all_s": t1s, "T2_all_s": t2s})
             # (b) as a user sees it: `subcontact sweep FILE --workers N` in a fresh process each
             import subprocess
 
@@ -207,8 +214,10 @@ def main(argv=None) -> int:
                     try:   # an existing cluster: its workers have imported subcontact and loaded the FMUs
                         _sweep_in_child(_sweep_file(td, 4, stop / 5), td / "dask_warm", fmu_dir,
                                         dask=cluster.scheduler_address)
-                        td_ = min(_sweep_in_child(sf, td / f"dask_{i}", fmu_dir, dask=cluster.scheduler_address)
-                                  for i in range(reps))
+                        tds = [_sweep_in_child(sf, td / f"dask_{i}", fmu_dir, dask=cluster.scheduler_address)
+                               for i in range(reps)]
+                        td_ = statistics.median(tds)
+                        res["T_dask_all_s"] = tds
                     finally:
                         cluster.close()
                     res.update({"T_dask_s": td_, "efficiency_dask_2": t1 / (2 * td_)})

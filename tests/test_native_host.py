@@ -239,10 +239,13 @@ def test_first_instances_of_four_fmus_made_at_once(host, fmus, tmp_path):  # noq
     start-up lock, 20 of 20 such processes crashed or failed to import), and their imports with their own
     resources on sys.path must not interleave. Ten processes, every instance initializes and steps."""
     plan, _ = _plan(tmp_path, fmus.dir, stop=SHORT_STOP)
+    env = clean_env()
+    env["HOST_VERBOSE"] = "1"           # a failure shows the FMUs' own messages (warnings and errors)
     for k in range(10):
-        proc = _run_host(host, "race", plan, 20)
+        proc = _run_host(host, "race", plan, 20, env=env)
+        said = [ln for ln in proc.stderr.splitlines() if not ln.startswith("[0]")]
         assert proc.returncode == 0 and proc.stdout.strip() == "race\t4\tok", (k, proc.returncode,
-                                                                              proc.stderr[-2000:])
+                                                                              "\n".join(said)[-3000:])
 
 
 def test_exited_host_threads_leave_no_python_thread_state(host, fmus, tmp_path):  # noqa: F811
