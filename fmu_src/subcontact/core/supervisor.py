@@ -58,8 +58,8 @@ SUPERVISOR_PARAMETERS = ("k_p_app", "k_d_app", "v_far", "v_contact", "d_slow", "
 
 
 @dataclass(frozen=True)
-class ApproachPushGains:
-    """The sliding PD's gains (the paper's table) plus the supervisor's (module docstring).
+class ApproachPushGains(SlidingPDGains):
+    """The sliding PD's gains (inherited: the paper's table) plus the supervisor's (module docstring).
 
     k_p_app (1/s^2), k_d_app (1/s): approach/back-off PD, x diag(M_hat). v_far, v_contact (m/s): approach
     speed far from the wall and at it; d_slow (m): distance over which it slows down. lam_on (N), n_on
@@ -68,15 +68,6 @@ class ApproachPushGains:
     reference blends after the switch; tau_bumpless (s): decay of the switch offset.
     """
 
-    M_hat: tuple[float, ...]
-    alpha: float = 4.0
-    beta: float = 0.025
-    gamma1: float = 0.0025
-    gamma2: float = 1e-3
-    k_d: float = 200.0
-    sigma: float = 5.0
-    eta: float = 1000.0
-    mu: float = 1.0
     k_p_app: float = 4.0
     k_d_app: float = 4.0
     v_far: float = 0.1
@@ -93,7 +84,7 @@ class ApproachPushGains:
     tau_bumpless: float = 0.2
 
     def __post_init__(self):
-        object.__setattr__(self, "M_hat", tuple(self.M_hat))
+        super().__post_init__()                           # M_hat as a tuple; the sliding PD's gains validated
         _check_gains(self, ["v_contact", "t_blend", "t_force", "tau_bumpless", "settle_tol"],
                      ["k_p_app", "k_d_app", "v_far", "d_slow", "lam_on", "lam_off", "standoff"])
         for name in ("n_on", "n_off"):
@@ -105,7 +96,6 @@ class ApproachPushGains:
             raise GainError(f"'lam_off' ({self.lam_off} N) must not exceed 'lam_on' ({self.lam_on} N)")
         if self.v_far < self.v_contact:
             raise GainError(f"'v_far' ({self.v_far} m/s) must not be below 'v_contact' ({self.v_contact} m/s)")
-        self.sliding                                      # validates the sliding PD's gains
 
     @property
     def sliding(self) -> SlidingPDGains:
