@@ -26,3 +26,17 @@ cpdef (double, double, double, double, double, double, double, double, double, d
        double, double, double, double, double, double, double) _sliding_pd_sample(
     tuple K, vec6 q, vec6 v, vec6 q_d, vec6 qd_d, double lam_d, vec6 S_p0, bint first, double decay, vec6 I_p,
     double I_F, double S_F, double dt)
+
+cpdef (double, double) _force_integral_cs(long k, double t_prev, double S_F, double t, double lam, double lam_d)
+
+ctypedef (double, double, double, double, double, double, double, double, double, double, double, double,
+          double, double, double, double, double, double, double, double, double, double, double, double,
+          double, double, double, double, double, double, double, double, double) flat33
+
+@cython.locals(first=bint, r=(double, double, double, double, double, double, double, double, double, double,
+                               double, double, double, double, double, double, double, double, double, double,
+                               double, double, double, double, double, double, double, double, double, double,
+                               double))
+cpdef flat33 _sliding_pd_flat(tuple K, double alpha, long k, double t0, double t_prev, vec6 S_p0, double S_F0,
+                              vec6 I_p, double I_F, double t, vec6 q, vec6 v, double lam, vec6 q_d, vec6 qd_d,
+                              double lam_d)

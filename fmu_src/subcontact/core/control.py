@@ -222,10 +222,16 @@ def _errors_cs(q, v, q_d, qd_d, R, T, S_p0, first: bool, decay: float, sigma: fl
 
 def _force_integral(state: ControllerState, t: float, lam: float, lam_d: float) -> tuple[float, float]:
     """(S_F, Delta) at sample t: right-rectangle sum of lambda~ (eq. (27)); S_F(t0) = 0."""
-    if state.k == 0:
+    return _force_integral_cs(state.k, state.t_prev, state.S_F, t, lam, lam_d)
+
+
+def _force_integral_cs(k, t_prev: float, S_F: float, t: float, lam: float, lam_d: float):
+    """_force_integral on the state's fields k, t_prev, S_F."""
+    dt: float
+    if k == 0:
         return 0.0, 0.0
-    dt = t - state.t_prev
-    return state.S_F + dt * (lam - lam_d), dt
+    dt = t - t_prev
+    return S_F + dt * (lam - lam_d), dt
 
 
 class SlidingPD:
@@ -245,15 +251,34 @@ class SlidingPD:
 
     def output(self, state: ControllerState, t: float, meas: Measurement, q_d, qd_d, lam_d: float):
         """Control at sample t: returns (ControlOutput, state after committing this sample)."""
-        first = state.k == 0
-        S_F, dt = _force_integral(state, t, meas.lam, lam_d)
-        r = _sliding_pd_sample(self._K, meas.q, meas.v, q_d, qd_d, lam_d, state.S_p0, first,
-                               1.0 if first else exp(-self.gains.alpha * (t - state.t0)),
-                               state.I_p, state.I_F, S_F, dt)
-        # r = (u, u_q, S_qp, S_p(t0), I_p, I_F)
-        nxt = new_record(ControllerState,
-                         (state.k + 1, t if first else state.t0, t, r[18:24], S_F, r[24:30], r[30]))
-        return new_record(ControlOutput, (r[0:6], r[6:12], r[12:18], S_F)), nxt
+        r = self.output_flat(state, t, meas.q, meas.v, meas.lam, q_d, qd_d, lam_d)
+        return new_record(ControlOutput, (r[0:6], r[13:19], r[6:12], r[12])), self.next_state(state, t, r)
+
+    def output_flat(self, state: ControllerState, t: float, q, v, lam: float, q_d, qd_d, lam_d: float):
+        """:meth:`output` as 33 plain numbers (the FMU's hot path: no records): u (6), S_qp (6), S_qF, u_q (6),
+        then what :meth:`next_state` keeps: S_p(t0) (6), I_p (6), I_F, t0."""
+        return _sliding_pd_flat(self._K, self.gains.alpha, state.k, state.t0, state.t_prev, state.S_p0,
+                                state.S_F, state.I_p, state.I_F, t, q, v, lam, q_d, qd_d, lam_d)
+
+    @staticmethod
+    def next_state(state: ControllerState, t: float, r) -> ControllerState:
+        """The state after committing the sample at t whose :meth:`output_flat` is r."""
+        return new_record(ControllerState, (state.k + 1, r[32], t, r[19:25], r[12], r[25:31], r[31]))
+
+
+def _sliding_pd_flat(K, alpha: float, k, t0: float, t_prev: float, S_p0, S_F0: float, I_p, I_F: float,
+                     t: float, q, v, lam: float, q_d, qd_d, lam_d: float):
+    """SlidingPD.output_flat on plain numbers (the state's fields k, t0, t_prev, S_p0, S_F0 = S_F, I_p, I_F):
+    the force integral (27), the decay of (25), one sample (_sliding_pd_sample), reordered."""
+    S_F: float; dt: float; decay: float
+    first = k == 0
+    S_F, dt = _force_integral_cs(k, t_prev, S_F0, t, lam, lam_d)
+    decay = 1.0 if first else exp(-alpha * (t - t0))
+    r = _sliding_pd_sample(K, q, v, q_d, qd_d, lam_d, S_p0, first, decay, I_p, I_F, S_F, dt)
+    # r = (u, u_q, S_qp, S_p(t0), I_p, I_F)
+    return (r[0], r[1], r[2], r[3], r[4], r[5], r[12], r[13], r[14], r[15], r[16], r[17], S_F,
+            r[6], r[7], r[8], r[9], r[10], r[11], r[18], r[19], r[20], r[21], r[22], r[23],
+            r[24], r[25], r[26], r[27], r[28], r[29], r[30], t if first else t0)
 
 
 def _sliding_pd_sample(K, q, v, q_d, qd_d, lam_d: float, S_p0, first: bool, decay: float, I_p, I_F: float,

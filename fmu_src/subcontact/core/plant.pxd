@@ -58,3 +58,7 @@ cpdef vec6 _wrench_R(vec3 n, vec3 r_c, mat3 R, double lam)
 
 @cython.locals(sol=ConstraintErrorSolution, n=int, max_substeps=int)
 cpdef vec12 _step(tuple K, tuple S, env4 E, vec12 x, vec6 u, double h, bint active)
+
+@cython.locals(f=xdot14, c=(double, double, double, double, double, double, double, double))
+cpdef (double, double, double, double, double, double, double, double, double, double, double, double, double,
+       double, double, double) _outputs(tuple K, env4 E, vec12 x, vec6 u, bint active)

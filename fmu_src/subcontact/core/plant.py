@@ -316,6 +316,14 @@ def _contact_accel(Mi, MiA, fr, r_c, flags, qd, e, a, phid: float, v, rhs: float
             lam, phi)
 
 
+def _outputs(K, E, x, u, active: bool):
+    """Plant.outputs on plain numbers: q_dot (6), lambda, varphi, F_c^(0) (6), friction force magnitude, slip
+    speed (16 numbers), from one _xdot and one _contact_out at (x, u)."""
+    f = _xdot(K, E, x, u, 0.0, False, active)
+    c = _contact_out(K, x, f[12])
+    return (f[0], f[1], f[2], f[3], f[4], f[5], f[12], f[13], c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7])
+
+
 def _axpy12(x, h: float, k):
     """x + h k over the 12 state components (k: a 14-number _xdot result; its last two are ignored)."""
     x0: float; x1: float; x2: float; x3: float; x4: float; x5: float
@@ -604,10 +612,22 @@ class Plant:
         numbers as q_dot_from_v, contact_force, constraint_error and contact_wrench_inertial."""
         x = tuple(x)
         E = self._E if env is None else tuple(env)
-        f = _xdot(self._K, E, x, tuple(u), 0.0, False, self._is_active(x, u, E))
-        lam = f[12]
-        c = _contact_out(self._K, x, lam)
-        return f[:6], lam, f[13], c[:6], c[6], c[7]
+        o = _outputs(self._K, E, x, tuple(u), self._is_active(x, u, E))
+        return o[0:6], o[6], o[7], o[8:14], o[14], o[15]
+
+    def step_outputs(self, x, u, h: float) -> tuple[float, ...]:
+        """:meth:`step` and :meth:`outputs` at the new state (u held, the default environment) in one call,
+        flat: x(t + h) (12), q_dot (6), lambda, varphi, F_c^(0) (6), friction force magnitude, slip speed:
+        28 numbers, the plant FMU's output order. The outputs are NaN when x(t + h) is not finite."""
+        if not h > 0.0:
+            raise ValueError(f"step size h must be > 0, got {h!r}")
+        x = tuple(x)
+        u = tuple(u)
+        E = self._E
+        x = _step(self._K, self._S, E, x, u, h, self._is_active(x, u, E))
+        if not math.isfinite(sum(x)):   # diverged: the caller reports it
+            return x + (math.nan,) * 16
+        return x + _outputs(self._K, E, x, u, self._is_active(x, u, E))
 
     # ------------------------------------------------------------------------------------------
     def step(self, x, u, h: float, env=None) -> tuple[float, ...]:

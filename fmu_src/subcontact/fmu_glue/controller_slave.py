@@ -10,7 +10,7 @@ import numpy as np
 from pythonfmu.enums import Fmi2Status
 
 from ..core.contact import Wall, WallError
-from ..core.control import ControllerState, GainError, Measurement, new_record
+from ..core.control import ControllerState, GainError, Measurement, SlidingPD, new_record
 from ..core.stability import force_loop_bound
 from .slave import FmuParameterError, SubcontactSlave
 from .specs import ALGORITHM_CODES, Q_NAMES, U_NAMES, V_NAMES, fmu_wall_message
@@ -58,6 +58,10 @@ class ControllerSlave(SubcontactSlave):
         self._iout = self.slots([idx[f"u.{n}"] for n in U_NAMES] + [idx[f"S_qp.{n}"] for n in Q_NAMES]
                                 + [idx["S_qF"]])
         self.state = self.law.initial_state()
+        #: the law is the sliding PD itself and the outputs are one slice u, S_qp, S_qF: _compute uses
+        #: SlidingPD.output_flat (no records per sample); other laws go through output()
+        self._flat = (type(self.law) is SlidingPD and type(self._iout) is slice
+                      and self._iout.stop - self._iout.start == 13)
         self._pending = None
         self._step_checked = False
         self._bound = None
@@ -128,6 +132,14 @@ class ControllerSlave(SubcontactSlave):
 
     def _compute(self):
         v = self._vals
+        if self._flat:
+            # the sliding PD's output as plain numbers (SlidingPD.output_flat: the same function that its
+            # output() calls); u, S_qp, S_qF are its first 13, in the order of the outputs' slice
+            r = self.law.output_flat(self.state, self._time, self._get_q(v), self._get_v(v), v[self._ilam],
+                                     self._get_qd(v), self._get_qdd(v), v[self._ilamd])
+            v[self._iout] = r[:13]
+            self._pending = (self._time, r)
+            return
         meas = new_record(Measurement, (self._get_q(v), self._get_v(v), v[self._ilam]))
         out, nxt = self.law.output(self.state, self._time, meas, self._get_qd(v), self._get_qdd(v),
                                    v[self._ilamd])
@@ -142,7 +154,8 @@ class ControllerSlave(SubcontactSlave):
         if self._pending is None or self._pending[0] != self._time:
             self._check_inputs()
             self._compute()
-        self.state = self._pending[1]
+        p = self._pending
+        self.state = self.law.next_state(self.state, p[0], p[1]) if self._flat else p[1]
         self._pending = None
 
     def _hidden_state(self):

@@ -68,6 +68,8 @@ class PlantSlave(SubcontactSlave):
                                 + [idx[f"q_dot.{n}"] for n in Q_NAMES] + [idx["lambda"], idx["varphi"]]
                                 + [idx[f"F_c.{c}"] for c in ("fx", "fy", "fz", "mx", "my", "mz")]
                                 + [idx["F_t"], idx["slip"]])
+        #: the outputs are one slice of 28 in step_outputs' order (then _advance writes them in one go)
+        self._iout_all = type(self._iout) is slice and self._iout.stop - self._iout.start == 28
         if not hasattr(self, "x"):
             self.x = tuple(float(c) for c in x0)
             self.current = GaussMarkovCurrent(current)
@@ -88,13 +90,19 @@ class PlantSlave(SubcontactSlave):
     def _advance(self, t, h):
         u = self._get_u(self._vals)
         env = self.env
+        if env is None and self._iout_all:
+            # the paper's plant (no environment varying over the run): the step and the outputs at t + h
+            # in one core call, written in one slice (the same numbers as the general path below)
+            r = self.plant.step_outputs(self.x, u, h)
+            x = r[:12]
+            if not math.isfinite(sum(x)):
+                raise FmuDivergedError(_diverged(x))
+            self._vals[self._iout] = r
+            self.x = x
+            return True
         x = self.plant.step(self.x, u, h, env)
         if not math.isfinite(sum(x)):
-            raise FmuDivergedError(
-                "the state is no longer finite (q, v = " + ", ".join(f"{c:.3g}" for c in x) + "); a too large "
-                "communication step for the controller's gains, or an unbounded input, is the usual cause (with wall "
-                "friction also: a friction so large against the added-mass coupling that the rigid contact has no "
-                "solution, Painleve's paradox)")
+            raise FmuDivergedError(_diverged(x))
         # the outputs at t + h with the input still held: what the master reads next (one pass over the
         # inputs and the pose instead of a second one in getReal); then commit the state
         if env is not None:   # the current at t + h, the impact damping held while in contact
@@ -116,6 +124,13 @@ class PlantSlave(SubcontactSlave):
             self.env = None if state.get("env") is None else tuple(state["env"])
             if "current" in state:
                 self.current.set_state(state["current"])
+
+
+def _diverged(x) -> str:
+    return ("the state is no longer finite (q, v = " + ", ".join(f"{c:.3g}" for c in x) + "); a too large "
+            "communication step for the controller's gains, or an unbounded input, is the usual cause (with wall "
+            "friction also: a friction so large against the added-mass coupling that the rigid contact has no "
+            "solution, Painleve's paradox)")
 
 
 def _finite(x) -> bool:
