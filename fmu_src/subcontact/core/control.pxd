@@ -40,3 +40,5 @@ ctypedef (double, double, double, double, double, double, double, double, double
 cpdef flat33 _sliding_pd_flat(tuple K, double alpha, long k, double t0, double t_prev, vec6 S_p0, double S_F0,
                               vec6 I_p, double I_F, double t, vec6 q, vec6 v, double lam, vec6 q_d, vec6 qd_d,
                               double lam_d)
+
+cpdef object _next_state(object state, double t, flat33 r)

@@ -263,7 +263,13 @@ class SlidingPD:
     @staticmethod
     def next_state(state: ControllerState, t: float, r) -> ControllerState:
         """The state after committing the sample at t whose :meth:`output_flat` is r."""
-        return new_record(ControllerState, (state.k + 1, r[32], t, r[19:25], r[12], r[25:31], r[31]))
+        return _next_state(state, t, r)
+
+
+def _next_state(state, t: float, r):
+    """SlidingPD.next_state (r: the 33 numbers of _sliding_pd_flat)."""
+    return new_record(ControllerState, (state.k + 1, r[32], t, (r[19], r[20], r[21], r[22], r[23], r[24]), r[12],
+                                        (r[25], r[26], r[27], r[28], r[29], r[30]), r[31]))
 
 
 def _sliding_pd_flat(K, alpha: float, k, t0: float, t_prev: float, S_p0, S_F0: float, I_p, I_F: float,

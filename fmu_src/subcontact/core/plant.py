@@ -545,6 +545,9 @@ class Plant:
         opts = self.options
         self._S = (opts.kappa, opts.force_tol, opts.h_max, opts.max_substeps)
         self._mode = wall.mode
+        #: whether the constraint acts when that does not depend on the state (bilateral: always; none and
+        #: compliant: never, the compliant force is not a constraint); None: unilateral, decided per state
+        self.constant_active = {"bilateral": True, "none": False, "compliant": False}.get(wall.mode)
         self._E = self.current.velocity + (self.alpha / V0_MIN,)
 
     # ------------------------------------------------------------------------------------------
@@ -580,11 +583,8 @@ class Plant:
         return f[:12], f[12]
 
     def _is_active(self, x, u, E=None) -> bool:
-        mode = self._mode
-        if mode == "bilateral":
-            return True
-        if mode == "none" or mode == "compliant":
-            return False
+        if self.constant_active is not None:
+            return self.constant_active
         if self.constraint_error(x)[0] > 0.0:
             return False
         return _xdot(self._K, self._E if E is None else E, tuple(x), tuple(u), 0.0, False, True)[12] >= 0.0

@@ -10,9 +10,15 @@ import numpy as np
 from pythonfmu.enums import Fmi2Status
 
 from ..core.contact import Wall, WallError
-from ..core.control import ControllerState, GainError, Measurement, SlidingPD, new_record
+from ..core.control import ControllerState, GainError, Measurement, SlidingPD, _next_state, _sliding_pd_flat, \
+    new_record
 from ..core.stability import force_loop_bound
-from .slave import FmuParameterError, SubcontactSlave
+from .slave import FastPath, FmuParameterError, SubcontactSlave
+
+try:
+    import cython
+except ImportError:  # pure Python without Cython installed
+    from ..core import _cython_pure as cython
 from .specs import ALGORITHM_CODES, Q_NAMES, U_NAMES, V_NAMES, fmu_wall_message
 
 __all__ = ["ControllerSlave", "SupervisorSlave"]
@@ -58,10 +64,13 @@ class ControllerSlave(SubcontactSlave):
         self._iout = self.slots([idx[f"u.{n}"] for n in U_NAMES] + [idx[f"S_qp.{n}"] for n in Q_NAMES]
                                 + [idx["S_qF"]])
         self.state = self.law.initial_state()
-        #: the law is the sliding PD itself and the outputs are one slice u, S_qp, S_qF: _compute uses
-        #: SlidingPD.output_flat (no records per sample); other laws go through output()
-        self._flat = (type(self.law) is SlidingPD and type(self._iout) is slice
-                      and self._iout.stop - self._iout.start == 13)
+        #: the law is the sliding PD itself, the outputs one slice (u, S_qp, S_qF) and the methods ours: the
+        #: sample on plain numbers (SlidingPDSample: the function SlidingPD.output calls, no records)
+        self._fast = None
+        if (type(self.law) is SlidingPD and type(self._iout) is slice and self._iout.stop - self._iout.start == 13
+                and type(self)._compute is ControllerSlave._compute and type(self)._advance is ControllerSlave._advance):
+            self._fast = SlidingPDSample(self.law, self._iq, self._iv, self._ilam, self._iqd, self._iqdd,
+                                         self._ilamd, self._iout.start)
         self._pending = None
         self._step_checked = False
         self._bound = None
@@ -131,15 +140,10 @@ class ControllerSlave(SubcontactSlave):
                      f"see docs/force_loop_bound.md", Fmi2Status.warning)
 
     def _compute(self):
-        v = self._vals
-        if self._flat:
-            # the sliding PD's output as plain numbers (SlidingPD.output_flat: the same function that its
-            # output() calls); u, S_qp, S_qF are its first 13, in the order of the outputs' slice
-            r = self.law.output_flat(self.state, self._time, self._get_q(v), self._get_v(v), v[self._ilam],
-                                     self._get_qd(v), self._get_qdd(v), v[self._ilamd])
-            v[self._iout] = r[:13]
-            self._pending = (self._time, r)
+        if self._fast is not None:
+            self._fast.compute(self, self._vals, self._time)
             return
+        v = self._vals
         meas = new_record(Measurement, (self._get_q(v), self._get_v(v), v[self._ilam]))
         out, nxt = self.law.output(self.state, self._time, meas, self._get_qd(v), self._get_qdd(v),
                                    v[self._ilamd])
@@ -147,16 +151,22 @@ class ControllerSlave(SubcontactSlave):
         self._pending = (self._time, nxt)
 
     def _advance(self, t, h):
+        if self._fast is not None:
+            return self._fast.advance(self, self._vals, t, h)
         if not self._step_checked:
-            self._step_checked = True
-            if abs(h - self.value("expected_step")) > 1e-12 * h:
-                self._check_step(h, "the communication step")
+            self._first_step(h)
         if self._pending is None or self._pending[0] != self._time:
             self._check_inputs()
             self._compute()
-        p = self._pending
-        self.state = self.law.next_state(self.state, p[0], p[1]) if self._flat else p[1]
+        self.state = self._pending[1]
         self._pending = None
+
+    def _first_step(self, h):
+        """At the first doStep: warn if its step breaks the force-loop bound (when it is not expected_step,
+        which _configure checked)."""
+        self._step_checked = True
+        if abs(h - self.value("expected_step")) > 1e-12 * h:
+            self._check_step(h, "the communication step")
 
     def _hidden_state(self):
         if not hasattr(self, "state"):
@@ -168,6 +178,60 @@ class ControllerSlave(SubcontactSlave):
             self.state = ControllerState.from_dict(state["state"])
             self._step_checked = state["step_checked"]
             self._pending = None
+            if self._fast is not None:
+                self._fast.reset()
+
+
+@cython.cclass
+class SlidingPDSample(FastPath):
+    """ControllerSlave._compute and _advance of the sliding PD on plain numbers: the inputs read from the value
+    list, SlidingPD.output_flat's function (_sliding_pd_flat) on them and the slave's state, u, S_qp, S_qF
+    written; at doStep the sample committed (_next_state, as SlidingPD.next_state) as the slave's state."""
+
+    def __init__(self, law, iq, iv, ilam: int, iqd, iqdd, ilamd: int, i0: int):
+        self.K = law._K
+        self.alpha = law.gains.alpha
+        self.iq, self.iv, self.iqd, self.iqdd = tuple(iq), tuple(iv), tuple(iqd), tuple(iqdd)
+        self.ilam, self.ilamd, self.i0 = ilam, ilamd, i0
+        self.pending = False
+        self.t_pending = 0.0
+        self.r = (0.0,) * 33
+
+    def reset(self):
+        """Forget the computed sample (the state was restored)."""
+        self.pending = False
+
+    def compute(self, slave, vals, t: float):
+        i0: cython.Py_ssize_t = self.i0
+        st = slave.state
+        iq, iv, iqd, iqdd = self.iq, self.iv, self.iqd, self.iqdd
+        r = _sliding_pd_flat(self.K, self.alpha, st[0], st[1], st[2], st[3], st[4], st[5], st[6], t,
+                             (vals[iq[0]], vals[iq[1]], vals[iq[2]], vals[iq[3]], vals[iq[4]], vals[iq[5]]),
+                             (vals[iv[0]], vals[iv[1]], vals[iv[2]], vals[iv[3]], vals[iv[4]], vals[iv[5]]),
+                             vals[self.ilam],
+                             (vals[iqd[0]], vals[iqd[1]], vals[iqd[2]], vals[iqd[3]], vals[iqd[4]], vals[iqd[5]]),
+                             (vals[iqdd[0]], vals[iqdd[1]], vals[iqdd[2]], vals[iqdd[3]], vals[iqdd[4]],
+                              vals[iqdd[5]]),
+                             vals[self.ilamd])
+        # u, S_qp, S_qF: r[0:13]
+        vals[i0], vals[i0 + 1], vals[i0 + 2], vals[i0 + 3], vals[i0 + 4], vals[i0 + 5] = \
+            r[0], r[1], r[2], r[3], r[4], r[5]
+        vals[i0 + 6], vals[i0 + 7], vals[i0 + 8], vals[i0 + 9], vals[i0 + 10], vals[i0 + 11] = \
+            r[6], r[7], r[8], r[9], r[10], r[11]
+        vals[i0 + 12] = r[12]
+        self.r = r
+        self.t_pending = t
+        self.pending = True
+
+    def advance(self, slave, vals, t: float, h: float):
+        if not slave._step_checked:
+            slave._first_step(h)
+        if not self.pending or self.t_pending != slave._time:
+            slave._check_inputs()
+            self.compute(slave, vals, slave._time)
+        slave.state = _next_state(slave.state, self.t_pending, self.r)
+        self.pending = False
+        return None
 
 
 class SupervisorSlave(ControllerSlave):

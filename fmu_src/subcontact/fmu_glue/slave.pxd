@@ -4,6 +4,11 @@
 
 cimport cython
 
+cdef class FastPath:
+    cpdef compute(self, object slave, list vals, double t)
+    cpdef advance(self, object slave, list vals, double t, double h)
+
+@cython.locals(fast=FastPath)
 cdef int _do_step(object self, double t, double h) except -1
 
 @cython.locals(n=double, tg=double)
@@ -12,7 +17,7 @@ cdef double _grid_time(double t0, double t, double h)
 @cython.locals(s=double, x=double, i=Py_ssize_t)
 cdef bint _inputs_finite(list vals, list inputs) except -1
 
-@cython.locals(i=Py_ssize_t, vals=list)
+@cython.locals(i=Py_ssize_t, vals=list, fast=FastPath)
 cdef int fmi2c_get_real(object slave, const unsigned int *vr, size_t nvr, double *value) except -1
 
 @cython.locals(i=Py_ssize_t, j=Py_ssize_t, vals=list, first=Py_ssize_t)

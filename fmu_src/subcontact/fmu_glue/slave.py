@@ -30,7 +30,7 @@ if cython.compiled:  # C's floor (a double holding the same integer as Python's 
 else:
     from math import floor
 
-__all__ = ["SubcontactSlave", "FmuParameterError", "FmuInputError"]
+__all__ = ["SubcontactSlave", "FastPath", "FmuParameterError", "FmuInputError"]
 
 
 class FmuParameterError(ValueError):
@@ -69,6 +69,22 @@ def _inputs_finite(vals, inputs) -> bool:
     return s - s == 0.0      # finite (inf - inf and nan - nan are nan)
 
 
+class FastPath:
+    """An FMU's communication step on plain numbers, beside its ``_compute`` and ``_advance`` methods, which it
+    replaces where a slave sets one as ``_fast`` (at configuration; None otherwise). Compiled, it is a cdef
+    class (slave.pxd): the glue's functions below call its methods in C, without a Python method call or
+    attribute look-ups of the slave. It does what the methods do, number for number, with the same core
+    functions."""
+
+    def compute(self, slave, vals, t: float):
+        """slave._compute() at the slave's time t: the outputs into vals (the slave's value list)."""
+        raise NotImplementedError
+
+    def advance(self, slave, vals, t: float, h: float):
+        """slave._advance(t, h), the same return value (True: the outputs at t + h are written)."""
+        raise NotImplementedError
+
+
 class SubcontactSlave(Fmi2Slave):
     author = "subcontact developers"
     license = "MIT"
@@ -92,6 +108,7 @@ class SubcontactSlave(Fmi2Slave):
         self._dirty = True
         self._configured = False
         self._failed = False
+        self._fast = None      # a FastPath standing for _compute and _advance (set by _configure)
         self._start_time = 0.0
         self._time = 0.0
         for i, v in enumerate(specs):
@@ -323,7 +340,8 @@ def _do_step(self, t, h):
                 self._check_inputs()
         else:
             self._refresh()
-        fresh = self._advance(t, h)
+        fast = self._fast
+        fresh = self._advance(t, h) if fast is None else fast.advance(self, self._vals, t, h)
     except FmuInputError as exc:
         self._error(str(exc))
         return False
@@ -357,7 +375,11 @@ def fmi2c_get_real(slave, vr, nvr, value):
             if slave._configured and not slave._failed:
                 if not _inputs_finite(slave._vals, slave._inputs):
                     slave._check_inputs()
-                slave._compute()
+                fast = slave._fast
+                if fast is None:
+                    slave._compute()
+                else:
+                    fast.compute(slave, slave._vals, slave._time)
                 slave._dirty = False
         except FmuInputError as exc:
             slave._error(f"{exc}; outputs keep their last valid values")
