@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import math
 import sys
-from ctypes import byref
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -78,25 +77,19 @@ def fmus(tmp_path_factory) -> BuiltFmus:
 # ------------------------------------------------------------------------------------------------
 
 class FmiLog:
-    """FMI 2 callbacks whose logger records every message (FINDINGS.md section 1)."""
+    """FMI 2 callbacks whose logger records every message (FINDINGS.md section 1). Through
+    subcontact.cosim.fmilog, as the master's: fmpy's logger proxy is one pointer for the process, and a
+    per-test ctypes callback freed after its test would be called by later tests' instances."""
 
     def __init__(self):
-        from fmpy.fmi1 import calloc, free
-        from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                               fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
-        from fmpy.logging import addLoggerProxy
+        from subcontact.cosim.fmilog import LogCallbacks
 
         self.messages: list[tuple[int, str, str]] = []
-        cb = fmi2CallbackFunctions()
-        cb.logger = fmi2CallbackLoggerTYPE(self._log)
-        cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-        cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        addLoggerProxy(byref(cb))
-        self.callbacks = cb          # keep alive as long as the instances using it
+        self._cb = LogCallbacks(self._log)
+        self.callbacks = self._cb.struct          # keep alive as long as the instances using it
 
-    def _log(self, env, instance, status, category, message):
-        self.messages.append((int(status), category.decode(errors="replace") if category else "",
-                              message.decode(errors="replace") if message else ""))
+    def _log(self, instance, status, category, message):
+        self.messages.append((int(status), category, message))
 
     def with_status(self, *statuses) -> list[str]:
         return [m for s, _, m in self.messages if s in statuses]

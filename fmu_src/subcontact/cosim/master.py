@@ -29,7 +29,7 @@ import operator
 import os
 import sys
 import time as _time
-from ctypes import byref, c_double, c_uint
+from ctypes import c_double, c_uint
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Iterable, NamedTuple
@@ -338,13 +338,13 @@ class InstancePool:
     instance of the same FMU file and instance name with fmi2Reset instead of loading and
     instantiating it again (benchmarks/sweep_scaling.py measures the difference). An instance goes
     back to the pool after fmi2Terminate only when its run ended without an error; otherwise it is
-    freed. The callbacks the instances were created with stay alive here and route the FMUs' log
-    messages to the current run. ``close()`` frees every pooled instance."""
+    freed. The callbacks the instances were created with (:class:`.fmilog.LogCallbacks`) stay alive
+    here and route the FMUs' log messages to the current run. ``close()`` frees every pooled instance."""
 
     def __init__(self):
         self._free: dict[tuple, list] = {}
         self.route: dict = {}
-        self.callbacks = None
+        self.callbacks = None       # fmilog.LogCallbacks of this pool's instances
         self.resets = 0
         self.instantiations = 0
 
@@ -363,6 +363,9 @@ class InstancePool:
                 except Exception:  # noqa: BLE001
                     pass
         self._free.clear()
+        if self.callbacks is not None:
+            self.callbacks.close()
+            self.callbacks = None
 
 
 class Master:
@@ -404,10 +407,7 @@ class Master:
     # ------------------------------------------------------------------------------------------
     def run(self, t0: float, t_stop: float, h: float, decimation: int = 1, progress: bool = False,
             progress_desc: str = "co-simulation") -> CosimResult:
-        from fmpy.fmi1 import calloc, free
-        from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                               fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
-        from fmpy.logging import addLoggerProxy
+        from . import fmilog
 
         if not (h > 0 and math.isfinite(h)):
             raise MasterError(f"step must be a finite number > 0, got {h!r}")
@@ -437,9 +437,8 @@ class Master:
         route = pool.route if pool is not None else {}
         route.update(log_sink=log_sink, errors_seen=errors_seen, warn=warn)
 
-        def _logger(env, instance_name, status, category, message):
-            name = instance_name.decode(errors="replace") if instance_name else "?"
-            msg = message.decode(errors="replace") if message else ""
+        def _logger(name, status, category, msg):
+            name = name or "?"
             route["log_sink"].setdefault(name, []).append(msg)
             if status in (3, 4):
                 route["errors_seen"].setdefault(name, []).append(msg)
@@ -448,15 +447,16 @@ class Master:
                 shown = msg[len(name) + 2:] if msg.startswith(f"{name}: ") else msg
                 route["warn"](f"[{_STATUS.get(status, status)}] {name}: {shown}")
 
-        callbacks = pool.callbacks if pool is not None else None
-        if callbacks is None:
-            callbacks = fmi2CallbackFunctions()
-            callbacks.logger = fmi2CallbackLoggerTYPE(_logger)
-            callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-            callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-            addLoggerProxy(byref(callbacks))
+        # fmpy's logger proxy is one pointer for the process: point it at the dispatcher that lives as
+        # long as the process (fmilog), whoever registered a target since; never at a per-run callback
+        # that is freed after the run while pooled instances still log through the proxy (SIGSEGV/SIGILL)
+        fmilog.claim()
+        log_cb = pool.callbacks if pool is not None else None
+        if log_cb is None:
+            log_cb = fmilog.LogCallbacks(_logger)
             if pool is not None:
-                pool.callbacks = callbacks
+                pool.callbacks = log_cb
+        callbacks = log_cb.struct
 
         units: dict[str, _Unit] = {}
         clean = False
@@ -521,6 +521,8 @@ class Master:
                         u.slave.freeInstance()
                     except Exception:  # noqa: BLE001
                         pass
+            if pool is None:
+                log_cb.close()
 
     def _plan(self, units: dict[str, _Unit], order_names: list[str]) -> CallPlan:
         """The flat call plan of one step (see CallPlan)."""
