@@ -248,6 +248,31 @@ def test_first_instances_of_four_fmus_made_at_once(host, fmus, tmp_path):  # noq
                                                                               "\n".join(said)[-3000:])
 
 
+def test_first_instances_made_while_another_fmu_is_still_starting_python(host, fmus, tmp_path):  # noqa: F811
+    """Three host threads make their first instances the moment the interpreter that the first thread's FMU
+    is starting reports itself initialized (`host race ... late`: Py_IsInitialized, looked up by name). CPython
+    says so before it has run site, so those FMUs' layers used an interpreter whose sys.path did not have the
+    environment's packages yet. Here the Python's packages come through a .pth file processed after a slow
+    one (0.3 s), as in environments with editable installs or path hooks: before the fix, 3 of 3 processes
+    failed ("No module named 'numpy'"; in the plain venv only a narrow window: the one CI failure of the
+    race test above, 0 of 40 repeats here). Now a layer waits for the start-up lock, which the starting
+    copy holds until its interpreter and paths are complete."""
+    import site
+    import venv
+    env_dir = tmp_path / "env"
+    venv.EnvBuilder(with_pip=False, symlinks=True).create(env_dir)
+    sp = next(env_dir.glob("lib/python3*/site-packages"))
+    (sp / "aaa_slow.pth").write_text("import time; time.sleep(0.3)\n")
+    (sp / "zzz_packages.pth").write_text("".join(p + "\n" for p in site.getsitepackages() if Path(p).is_dir()))
+    plan, _ = _plan(tmp_path, fmus.dir, stop=SHORT_STOP)
+    env = clean_env(SUBCONTACT_PYTHON=str(env_dir / "bin" / "python"), HOST_VERBOSE="1")
+    for k in range(3):
+        proc = _run_host(host, "race", plan, 20, "late", env=env)
+        said = [ln for ln in proc.stderr.splitlines() if not ln.startswith("[0]")]
+        assert proc.returncode == 0 and proc.stdout.strip() == "race\t4\tok", (k, proc.returncode,
+                                                                              "\n".join(said)[-3000:])
+
+
 def test_exited_host_threads_leave_no_python_thread_state(host, fmus, tmp_path):  # noqa: F811
     """3000 short-lived host threads, one after the other, each call fmi2GetReal and fmi2DoStep of the same
     four instances once. Each gets a Python thread state from the layer; it is deleted when the thread exits

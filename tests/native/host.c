@@ -13,9 +13,11 @@
  *                                   resident memory before and after (kB)
  *   host bench PLAN N               time per fmi2GetReal / fmi2SetReal / fmi2DoStep call (median of 5 x N;
  *                                   this thread's CPU time, or wall time with HOST_WALL_CLOCK set)
- *   host race PLAN N                one thread per instance of the plan, released together, each makes the
+ *   host race PLAN N [late]         one thread per instance of the plan, released together, each makes the
  *                                   FIRST instance of its FMU in this process (so the FMUs' libraries start
- *                                   Python at the same time), initializes it and does N doSteps
+ *                                   Python at the same time), initializes it and does N doSteps; "late":
+ *                                   all but the first thread wait until Python reports itself initialized
+ *                                   (Py_IsInitialized, looked up by name) while the first FMU is starting it
  *   host threads PLAN N             N host threads one after the other, each calling fmi2GetReal and
  *                                   fmi2DoStep of the same instances once and exiting; prints the resident
  *                                   memory (kB) after the first 50 and at the end
@@ -427,13 +429,31 @@ typedef struct {
     double t0, h;
     pthread_barrier_t *go;
     int rc;
+    int late;
 } RaceArgs;
+
+/* until the interpreter another thread's FMU is starting says it is initialized (at most 10 s) */
+static void wait_for_python(void) {
+    int (*is_init)(void) = NULL;
+    struct timespec t0, now;
+    clock_gettime(CLOCK_MONOTONIC, &t0);
+    do {
+        if (!is_init) is_init = (int (*)(void))dlsym(RTLD_DEFAULT, "Py_IsInitialized");
+        if (is_init && is_init()) return;
+        if (!is_init) {
+            struct timespec t = {0, 50000};
+            nanosleep(&t, NULL);
+        }
+        clock_gettime(CLOCK_MONOTONIC, &now);
+    } while (now.tv_sec - t0.tv_sec < 10);
+}
 
 static void *race_one(void *arg) {
     RaceArgs *a = arg;
     Unit *u = a->u;
     double buf[MAXV];
     pthread_barrier_wait(a->go);
+    if (a->late) wait_for_python();
     fmi2Component c = start(u, "_race", a->t0, a->t0 + (double)(a->nsteps + 1) * a->h, 1);
     if (!c || u->api.exitInit(c) > fmi2Warning) {
         fprintf(stderr, "host: %s: could not instantiate and initialize\n", u->name);
@@ -451,13 +471,13 @@ static void *race_one(void *arg) {
 }
 
 /* every FMU's first instance made at the same instant, one host thread each */
-static int cmd_race(Plan *p, long nsteps) {
+static int cmd_race(Plan *p, long nsteps, int late) {
     pthread_t th[MAXI];
     RaceArgs a[MAXI];
     pthread_barrier_t go;
     pthread_barrier_init(&go, NULL, (unsigned)p->n);
     for (int i = 0; i < p->n; i++) {
-        a[i] = (RaceArgs){&p->u[i], nsteps, p->t0, p->h, &go, 0};
+        a[i] = (RaceArgs){&p->u[i], nsteps, p->t0, p->h, &go, 0, late && i > 0};
         if (pthread_create(&th[i], NULL, race_one, &a[i])) die("pthread_create");
     }
     int rc = 0;
@@ -580,7 +600,7 @@ int main(int argc, char **argv) {
     g_verbose = getenv("HOST_VERBOSE") != NULL;
     if (argc < 4) {
         fprintf(stderr, "usage: host run PLAN OUT [THREADS] | misuse PLAN N | cycles PLAN N | bench PLAN N | "
-                        "race PLAN N | threads PLAN N\n");
+                        "race PLAN N [late] | threads PLAN N\n");
         return 2;
     }
     static Plan plan;
@@ -590,7 +610,7 @@ int main(int argc, char **argv) {
     else if (!strcmp(argv[1], "misuse")) rc = cmd_misuse(&plan, atol(argv[3]));
     else if (!strcmp(argv[1], "cycles")) rc = cmd_cycles(&plan, atol(argv[3]));
     else if (!strcmp(argv[1], "bench")) rc = cmd_bench(&plan, atol(argv[3]));
-    else if (!strcmp(argv[1], "race")) rc = cmd_race(&plan, atol(argv[3]));
+    else if (!strcmp(argv[1], "race")) rc = cmd_race(&plan, atol(argv[3]), argc > 4 && !strcmp(argv[4], "late"));
     else if (!strcmp(argv[1], "threads")) rc = cmd_threads(&plan, atol(argv[3]));
     else {
         fprintf(stderr, "host: unknown command %s\n", argv[1]);

@@ -612,10 +612,18 @@ static int ensure_python(const Config *cfg) {
     pthread_mutex_lock(&g_lock);
     if (!g_ready) {
         /* no interpreter in the process yet (a native host): start it under the process-wide lock. With one
-         * running (a Python host, or another FMU started it) nobody waits here while holding the GIL. */
+         * running, still wait for the lock, then release it at once: Py_IsInitialized() turns true before the
+         * interpreter has run site (its site-packages and .pth paths not yet on sys.path) and before the copy
+         * that starts it has loaded its paths, and that copy holds the lock until then (a thread making its
+         * first instance meanwhile failed to import numpy). Only a start holds the lock while it waits for
+         * the GIL, so a Python host's thread that calls in holding the GIL never waits here for long. */
         const char *missing = NULL;
         int running = resolve(RTLD_DEFAULT, &missing) && py.Py_IsInitialized();
-        int lock = running ? -1 : startup_lock();
+        int lock = startup_lock();
+        if (running && lock >= 0) {
+            close(lock);
+            lock = -1;
+        }
         g_failure[0] = 0;
         g_ready = start_python(cfg);
         if (lock >= 0) close(lock);
