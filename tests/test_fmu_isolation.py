@@ -110,3 +110,39 @@ def test_two_builds_in_one_process(fmus, variant_plant, order):
     proc, res = run_python(RUN_SCRIPT, json.dumps(paths))
     assert proc.returncode == 0 and res, proc.stderr[-3000:]
     assert [r.get("q0.x") for r in res["runs"]] == expected, res["runs"]
+
+
+MIXED_SCRIPT = r"""
+import json, shutil, sys, tempfile
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import FMU2Slave
+from subcontact.cosim import fmilog
+msgs = {}
+out = {}
+for fmu in sys.argv[1:]:
+    md = read_model_description(fmu)
+    d = extract(fmu, unzipdir=tempfile.mkdtemp())
+    name = f"i{len(out)}"
+    cb = fmilog.LogCallbacks(lambda n, st, cat, m: msgs.setdefault(n, []).append(m))
+    s = FMU2Slave(guid=md.guid, unzipDirectory=d, modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
+    s.instantiate(callbacks=cb.struct, loggingOn=True)
+    s.freeInstance()
+    shutil.rmtree(d)          # as fmpy.simulate_fmu does: the next FMU must not need these files
+    out[fmu] = " ".join(msgs.get(name, []))
+print(json.dumps(out))
+"""
+
+
+def test_pure_and_compiled_builds_in_one_process_each_run_their_own_glue(fmus, tmp_path):  # noqa: F811
+    """A --pure build and a compiled build of the same sources, loaded one after the other in either order
+    (the first one's extraction deleted): the compiled FMU takes the compiled glue's C interface, the pure
+    one runs Python methods. Both used to share one package name, so the second ran the first's modules:
+    pure first made the compiled FMU run pure Python (slower, silently), compiled first the reverse."""
+    from subcontact.build import build_all
+    pure = build_all(tmp_path / "pure", models=["ReferenceGenerator"], pure=True)["ReferenceGenerator"]
+    compiled = fmus.path["ReferenceGenerator"]
+    for order in ((pure, compiled), (compiled, pure)):
+        proc, res = run_python(MIXED_SCRIPT, *order)
+        assert res is not None, proc.stderr[-2000:]
+        assert "compiled glue's C interface" in res[str(compiled)], res
+        assert "every call through Python methods" in res[str(pure)], res

@@ -3,9 +3,9 @@
 Steps per FMU:
 
 1. stage the shell script with its ``PACKAGE = "subcontact"`` line pointing at a private copy of the
-   package, ``_subcontact_<digest>`` (core, FMI glue, vehicle presets; relative imports only). The
-   digest is the SHA-256 of those sources, so an FMU never uses a host's ``subcontact`` (or another
-   build's copy) even when the host imported it first;
+   package, ``_subcontact_<digest>`` (``_subcontact_<digest>_pure`` for ``pure``; core, FMI glue, vehicle
+   presets; relative imports only). The digest is the SHA-256 of those sources, so an FMU never uses a
+   host's ``subcontact`` (or another build's copy) even when the host imported it first;
 2. ``pythonfmu`` builds the FMU (FMI 2.0 co-simulation);
 3. modelDescription.xml is post-processed with lxml: UnitDefinitions and a unit on every Real,
    min/max, ModelStructure Outputs with the real direct-feedthrough ``dependencies``,
@@ -146,7 +146,11 @@ except ImportError as _exc:
 
 
 def _stage(fmu: FmuDef, stage: Path, digest: str, pure: bool = False) -> tuple[Path, Path, AccelResult]:
-    pkg_name = private_package_name(digest)
+    # a pure build's package (and shell module) has its own name: in one process, a compiled FMU loaded after
+    # a pure one of the same sources (or the reverse) would otherwise run the first one's modules (the first
+    # import wins), silently the slower path, or the other build's compiled code
+    tag = f"{digest}_pure" if pure else digest
+    pkg_name = private_package_name(tag)
     pkg = stage / pkg_name
     accel = AccelResult(False, "pure Python (--pure)")
     if not pkg.exists():
@@ -170,7 +174,7 @@ def _stage(fmu: FmuDef, stage: Path, digest: str, pure: bool = False) -> tuple[P
         raise BuildError(f"{fmu.script}: expected exactly one line '{_PACKAGE_LINE}'")
     # pythonfmu imports the shell by its file name: a digest-specific name keeps two builds of the same
     # model (or a host module of that name) apart in one process (cf. PythonFMU issue #228)
-    script = stage / f"{fmu.script_path.stem}_{digest}.py"
+    script = stage / f"{fmu.script_path.stem}_{tag}.py"
     script.write_text(src.replace(_PACKAGE_LINE, f'PACKAGE = "{pkg_name}"'))
     return script, pkg, accel
 
@@ -392,7 +396,7 @@ def build_fmu(fmu: FmuDef, out_dir: Path, digest: str | None = None, pure: bool 
         # The builder imports the staged script and the private package. A loaded FMU built from the
         # same sources may already have that package in sys.modules (imported with the FMU's bundled
         # pythonfmu): set it aside during the build, forget the build's copy, then put it back.
-        prefix = private_package_name(digest)
+        prefix = pkg.name
 
         def ours(m):
             return m == prefix or m.startswith(prefix + ".") or m == script.stem
