@@ -86,9 +86,13 @@ def simulate_alone(model: str, fmu: Path):
         dtype = [("time", np.float64)] + [(n, np.float64) for n in names]
         kw["input"] = np.array([tuple(r) for r in rows], dtype=dtype)
     outs = model_outputs(model)
-    res = simulate_fmu(str(fmu), start_time=REF_OPTIONS["StartTime"], stop_time=REF_OPTIONS["StopTime"],
-                       step_size=REF_OPTIONS["StepSize"], output_interval=REF_OPTIONS["StepSize"],
-                       output=outs, fmi_type="CoSimulation", **kw)
+    from .cosim import fmilog
+    try:
+        res = simulate_fmu(str(fmu), start_time=REF_OPTIONS["StartTime"], stop_time=REF_OPTIONS["StopTime"],
+                           step_size=REF_OPTIONS["StepSize"], output_interval=REF_OPTIONS["StepSize"],
+                           output=outs, fmi_type="CoSimulation", **kw)
+    finally:
+        fmilog.claim()    # simulate_fmu pointed fmpy's process-wide logger proxy at its own, now freed, callback
     return ["time"] + outs, np.column_stack([res[c] for c in ["time"] + outs])
 
 

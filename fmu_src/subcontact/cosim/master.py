@@ -356,6 +356,8 @@ class InstancePool:
         self._free.setdefault(key, []).append(unit)
 
     def close(self):
+        from . import fmilog
+        fmilog.claim()      # an FMU may log while it is freed: never into a callback someone else freed
         for lst in self._free.values():
             for u in lst:
                 try:
