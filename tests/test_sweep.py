@@ -443,6 +443,77 @@ def test_reused_instances_give_the_results_of_fresh_ones(fmus):
     assert np.array_equal(pooled[2], fresh[0])
 
 
+def test_in_place_reset_five_fmus_and_after_a_failed_run(fmus):
+    """fmi2Reset in place (the glue's fmi2c_reset: the slave object is kept, its attributes go back to what
+    construction left) on the five-FMU loop (thrusters with their lag state, sensors with their seeded
+    noise, the controller at its own rate): runs A, B, A through one pool are bit-identical to fresh
+    instances, each FMU instantiated once; an instance reset after an invalid parameter (its run failed
+    at initialization) runs A again exactly."""
+    from subcontact.cosim.master import InstancePool
+    from subcontact.runner import simulate_run
+    from subcontact.scenario import load_scenario
+    real = (REPO / "scenarios" / "realistic_setpoint.toml").as_posix()
+    a = load_scenario(real, overrides=["experiment.stop=0.02"])
+    b = load_scenario(real, overrides=["experiment.stop=0.02", "runs.0.gains.eta=300", "wall.P=3e6"])
+
+    def run(scen, pool):
+        return simulate_run(scen, scen.runs[0], fmus, pool=pool, warn=lambda m: None).result.data
+
+    fresh = [run(a, None), run(b, None)]
+    pool = InstancePool()
+    try:
+        pooled = [run(a, pool), run(b, pool), run(a, pool)]
+        assert pool.instantiations == 5 and pool.resets == 10
+    finally:
+        pool.close()
+    assert not np.array_equal(fresh[0], fresh[1])
+    assert np.array_equal(pooled[0], fresh[0]) and np.array_equal(pooled[1], fresh[1])
+    assert np.array_equal(pooled[2], fresh[0])
+
+    # fmpy directly: a plant instance whose initialization failed (negative mass), reset, then run A's
+    # paper loop: the same outputs as a fresh plant
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+    path = str(fmus / "SubmarinePlant.fmu")
+    md = read_model_description(path)
+    ud = extract(path)
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+
+    def steps(s, n=50):
+        s.setupExperiment(startTime=0.0)
+        s.enterInitializationMode()
+        s.exitInitializationMode()
+        out = []
+        for k in range(n):
+            s.setReal([vr["u.X"]], [100.0 + k])
+            s.doStep(currentCommunicationPoint=k * 1e-4, communicationStepSize=1e-4)
+            out.append(s.getReal([vr["q.x"], vr["q.z"], vr["lambda"]]))
+        return out
+
+    def new():
+        s = FMU2Slave(guid=md.guid, unzipDirectory=ud, modelIdentifier=md.coSimulation.modelIdentifier,
+                      instanceName="plant")
+        s.instantiate()
+        return s
+
+    s0 = new()
+    ref = steps(s0)
+    s0.terminate()
+    s0.freeInstance()
+    s = new()
+    s.setupExperiment(startTime=0.0)
+    s.enterInitializationMode()
+    s.setReal([vr["vehicle.mass"]], [-1.0])
+    from fmpy.fmi1 import FMICallException
+    with pytest.raises(FMICallException):    # the invalid parameter: fmi2Error, the instance will not step
+        s.exitInitializationMode()
+    s.reset()
+    again = steps(s)
+    s.terminate()
+    s.freeInstance()
+    assert again == ref and ref[-1][1:] != ref[0][1:]     # it moved (z, lambda)
+
+
 @pytest.mark.parametrize("workers", ["1", "2"])
 def test_sigterm_keeps_the_finished_rows_and_resume_completes(tmp_path, fmus, workers):
     import signal

@@ -940,7 +940,7 @@ static char *own_resources(char *model, size_t nmodel) {
 EXPORT const char *fmi2GetTypesPlatform(void) { return "default"; }
 EXPORT const char *fmi2GetVersion(void) { return "2.0"; }
 
-static void release_python(Inst *c) {
+static void release_states(Inst *c) {
     State *s = c->states;
     while (s) {
         State *next = s->next;
@@ -951,6 +951,10 @@ static void release_python(Inst *c) {
         s = next;
     }
     c->states = NULL;
+}
+
+static void release_python(Inst *c) {
+    release_states(c);
     if (c->log_queue) py.Py_DecRef(c->log_queue);
     if (c->slave) py.Py_DecRef(c->slave);
     c->log_queue = c->slave = NULL;
@@ -1221,14 +1225,26 @@ EXPORT fmi2Status fmi2ExitInitializationMode(fmi2Component comp) {
 
 EXPORT fmi2Status fmi2Terminate(fmi2Component comp) { return simple_call(comp, "terminate", fmi2Error); }
 
-/* Reset: a new slave object, as after fmi2Instantiate */
+/* Reset: back to the state after fmi2Instantiate. In place when the slave's class has a method
+ * fmi2c_reset() that returns True (the glue's SubcontactSlave: its variable table, value references and
+ * hot-path functions stay; ~0.1 ms instead of ~0.6 ms for building a new slave); otherwise, or if that
+ * method raises, a new slave object. The FMU states of the instance are released either way. */
 EXPORT fmi2Status fmi2Reset(fmi2Component comp) {
     ENTER(fmi2Reset)
     PyGILState_STATE g = gil();
     int st = finish(c, "reset", fmi2OK);
-    release_python(c);
-    if (!create_slave(c)) st = fmi2Error;
-    else st = worst(st, drain(c));
+    PyObject *r = call(c, "fmi2c_reset", NULL);
+    int in_place = r && r != g_none && py.PyObject_IsTrue(r) > 0;
+    if (r) py.Py_DecRef(r);
+    py.PyErr_Clear();   /* no such method (another slave class), or it failed: a new slave */
+    if (in_place) {
+        release_states(c);
+        st = worst(st, drain(c));
+    } else {
+        release_python(c);
+        if (!create_slave(c)) st = fmi2Error;
+        else st = worst(st, drain(c));
+    }
     ungil(g);
     if (st >= fmi2Error) logf_(c, fmi2Error, "%s: fmi2Reset failed: the instance can only be freed", c->name);
     return (fmi2Status)st;

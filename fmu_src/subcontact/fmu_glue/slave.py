@@ -105,6 +105,21 @@ class SubcontactSlave(Fmi2Slave):
             elif v.type == "Integer":
                 kw["variability"] = Fmi2Variability.discrete
             self.register_variable(cls(v.name, **kw), nested=False)
+        # what fmi2Reset restores in place (fmi2c_reset): the attributes as construction left them
+        self._after_init = {k: x for k, x in self.__dict__.items() if k != "_vals"}
+
+    def fmi2c_reset(self):
+        """fmi2Reset in place: our FMI layer (fmi2c.c) calls this and keeps the object when it returns
+        True. Every attribute goes back to what construction left: what _configure or a run built goes,
+        the start values come back, the registered variables and the log queue stay (the same objects).
+        The instance is then what a new slave is, without registering its variables again."""
+        fresh = self._after_init
+        d = self.__dict__
+        d.clear()
+        d.update(fresh)
+        d["_after_init"] = fresh
+        self._vals = [v.start for v in self._specs]
+        return True
 
     # -- to be provided by the FMUs ---------------------------------------------------------------
     @classmethod
