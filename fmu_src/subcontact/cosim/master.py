@@ -593,10 +593,27 @@ class Master:
         return CallPlan(seq, step_ops, rec_plan, order, phases, lean, deferred)
 
     def _apply_start_values(self, u: _Unit, values: dict):
+        reals = []
         for name, val in values.items():
             v = u.var(name)
             if v.causality not in ("parameter", "input"):
                 raise MasterError(f"'{u.name}.{name}' is a {v.causality}; only parameters and inputs take values")
+            if v.type == "Real" and reals is not None:
+                try:
+                    reals.append((v.valueReference, float(val)))
+                except (TypeError, ValueError):
+                    reals = None                # not a number: the call one by one below names it
+        if reals is not None and len(reals) > 1:
+            # the Real values in one fmi2SetReal call (a run sets ~150 parameters: 0.4 ms one by one); if the
+            # FMU refuses it, one by one below, so that the error names the variable
+            try:
+                u.slave.setReal([r for r, _ in reals], [x for _, x in reals])
+            except Exception:  # noqa: BLE001 - fmpy raises FMICallException
+                pass
+            else:
+                values = {n: x for n, x in values.items() if u.var(n).type != "Real"}
+        for name, val in values.items():
+            v = u.var(name)
             try:
                 if v.type == "Real":
                     u.slave.setReal([v.valueReference], [float(val)])
