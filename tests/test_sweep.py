@@ -443,6 +443,26 @@ def test_reused_instances_give_the_results_of_fresh_ones(fmus):
     assert np.array_equal(pooled[2], fresh[0])
 
 
+def test_deduplicated_extraction_gives_every_member_of_every_fmu(fmus, monkeypatch):
+    """The sweep's shared extraction: every member of each FMU is in its directory with the archive's
+    bytes; the members two FMUs have in common (their private package) are one file (hard links)."""
+    import os
+    import zipfile
+    monkeypatch.setattr(sw, "_SHARED_MEMBERS", {})
+    names = ("SubmarinePlant", "SlidingPDController")
+    dirs = [Path(sw._extract_deduplicated(fmus / f"{n}.fmu")) for n in names]
+    for n, d in zip(names, dirs):
+        with zipfile.ZipFile(fmus / f"{n}.fmu") as z:
+            members = [i for i in z.infolist() if not i.is_dir()]
+            for i in members:
+                assert (d / i.filename).read_bytes() == z.read(i), (n, i.filename)
+        assert sorted(str(p.relative_to(d)) for p in d.rglob("*") if p.is_file()) == sorted(i.filename for i in members)
+    shared = [p.relative_to(dirs[0]) for p in dirs[0].rglob("*.so") if "resources" in p.parts]
+    assert len(shared) >= 10
+    assert all(os.path.samefile(dirs[0] / r, dirs[1] / r) for r in shared)
+    assert not os.path.samefile(dirs[0] / "modelDescription.xml", dirs[1] / "modelDescription.xml")
+
+
 def test_in_place_reset_five_fmus_and_after_a_failed_run(fmus):
     """fmi2Reset in place (the glue's fmi2c_reset: the slave object is kept, its attributes go back to what
     construction left) on the five-FMU loop (thrusters with their lag state, sensors with their seeded

@@ -732,15 +732,56 @@ def _local_init(extracted=None):
 
 
 _SHARED_EXTRACTION: dict[str, str] = {}
+_SHARED_MEMBERS: dict[tuple, str] = {}     # (name in the archive, CRC-32, size) -> a file already unzipped
+
+
+def _extract_deduplicated(path) -> str:
+    """Unzip one FMU into a new directory (removed at exit). A member that an FMU unzipped before in this
+    process holds too (same path in the archive, CRC-32 and size: our FMUs share their private package,
+    ~3 MB of compiled modules each) is hard-linked to that copy instead of decompressed again; anything
+    else, or where linking fails, is unzipped by fmpy (which checks every member's name)."""
+    import atexit
+    import shutil
+    import tempfile
+    import zipfile
+
+    from fmpy import extract
+    ud = tempfile.mkdtemp(prefix="subcontact-fmu-")
+    atexit.register(shutil.rmtree, ud, True)
+    with zipfile.ZipFile(path) as z:
+        infos = [i for i in z.infolist() if not i.is_dir()]
+
+    def plain(name):
+        parts = name.split("/")
+        return all(x and x not in (".", "..") for x in parts) and "\\" not in name and ":" not in name
+
+    links = {i.filename: _SHARED_MEMBERS[k] for i in infos
+             if plain(i.filename) and (k := (i.filename, i.CRC, i.file_size)) in _SHARED_MEMBERS}
+    extract(str(path), unzipdir=ud, include=lambda n: n not in links)
+    failed = []
+    for name, src in links.items():
+        dest = os.path.join(ud, *name.split("/"))
+        try:
+            os.makedirs(os.path.dirname(dest), exist_ok=True)
+            os.link(src, dest)
+        except OSError:
+            failed.append(name)
+    if failed:                                     # e.g. another file system: unzip those too
+        with zipfile.ZipFile(path) as z:
+            for name in failed:
+                z.extract(name, ud)
+    for i in infos:
+        if plain(i.filename) and i.filename not in links:
+            _SHARED_MEMBERS.setdefault((i.filename, i.CRC, i.file_size), os.path.join(ud, *i.filename.split("/")))
+    return ud
 
 
 def _pre_extract(tasks, fmu_dir: Path) -> dict:
     """Unzip every FMU the tasks' systems use once, in this process, without loading any (and without
     touching this process's own extraction cache, cosim.master._EXTRACTED): the local workers share
-    these directories (read only) instead of each decompressing its own copy (0.1-0.3 s per worker).
+    these directories (read only) instead of each decompressing its own copy (0.1-0.3 s per worker),
+    and members the FMUs have in common are unzipped once (:func:`_extract_deduplicated`).
     Returns {FMU sha256: directory}, what the workers put into their extraction cache."""
-    from fmpy import extract
-
     from .cosim.system import InvalidSystem, model_info
     from .runner import fmu_path
     paths = set()
@@ -756,12 +797,9 @@ def _pre_extract(tasks, fmu_dir: Path) -> dict:
             continue                               # the run's own check reports it, as a row
         if info.sha256 not in _SHARED_EXTRACTION:
             try:
-                ud = extract(str(p))
+                ud = _extract_deduplicated(p)
             except Exception:  # noqa: BLE001 - zipfile and OS errors: the workers extract (and report) it
                 continue
-            import atexit
-            import shutil
-            atexit.register(shutil.rmtree, ud, True)
             _SHARED_EXTRACTION[info.sha256] = ud
         out[info.sha256] = _SHARED_EXTRACTION[info.sha256]
     return out
@@ -774,7 +812,10 @@ def _run_local(tasks, fmu_dir: Path, workers: int):
         # in this process: a pool for this sweep only, freed at its end (a caller's process keeps no FMU
         # instance alive after the sweep; worker processes keep theirs until they exit)
         global _POOL
+        from .cosim import master
         from .cosim.master import InstancePool
+        for k, v in _pre_extract(tasks, fmu_dir).items():     # common members unzipped once
+            master._EXTRACTED.setdefault(k, v)
         saved, _POOL = _POOL, InstancePool()
         try:
             for t in tasks:
