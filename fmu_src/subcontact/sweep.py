@@ -662,6 +662,10 @@ def run_task(task: dict, fmu_dir=None, fmu_blobs=None) -> dict:
     raises for a failure of the run itself: that is the row's status."""
     t_start = time.perf_counter()
     remap = None
+    if task.get("extracted"):          # the parent's extraction of FMUs this worker was not given at its start
+        from .cosim import master
+        for k, v in task["extracted"].items():
+            master._EXTRACTED.setdefault(k, v)
     if fmu_blobs is not None:
         fmu_dir, remap = _materialize(fmu_blobs)
     scen: Scenario = task["scenario"]
@@ -722,13 +726,32 @@ def _write_timeseries(p: Path, res, scen: Scenario, interval):
 # ------------------------------------------------------------------------------------------------
 # executors
 
-def _local_init(extracted=None):
+def _local_init(extracted=None, warm=()):
     import signal
     signal.signal(signal.SIGINT, signal.SIG_IGN)   # Ctrl-C is the parent's to handle
     if extracted:                                  # the parent's extraction of the FMUs (spawned workers)
         from .cosim import master
         for k, v in extracted.items():
             master._EXTRACTED.setdefault(k, v)
+    for scen, run_name, fmu_dir in warm:
+        warm_up(scen, run_name, fmu_dir)
+
+
+def warm_up(scen: Scenario, run_name: str, fmu_dir) -> bool:
+    """Load, instantiate and initialise the FMUs of one run's system into this process's instance pool
+    and take the fewest whole steps its components allow, so that the first run of a worker is a reset
+    like every later one (a worker does this while the parent resolves the sweep's points). Best effort:
+    False if anything fails (the run itself then reports it, as a row). The rows are the same either way
+    (fmi2Reset gives what a fresh instance gives: tests/test_sweep.py)."""
+    from .runner import prepare_run
+    try:
+        run = next(r for r in scen.runs if r.name == run_name)
+        rs, m = prepare_run(scen, run, Path(fmu_dir), warn=lambda msg: None, pool=worker_pool())
+        k = math.lcm(*[i.step_multiple for i in rs.instances])
+        m.run(scen.start, scen.start + k * scen.step, scen.step)
+    except Exception:  # noqa: BLE001 - best effort, see above
+        return False
+    return True
 
 
 _SHARED_EXTRACTION: dict[str, str] = {}
@@ -805,10 +828,37 @@ def _pre_extract(tasks, fmu_dir: Path) -> dict:
     return out
 
 
-def _run_local(tasks, fmu_dir: Path, workers: int):
-    """Yield rows as they finish, from a pool of ``workers`` processes (no FMU state is inherited);
-    the FMUs are extracted once here and shared by the workers (each loads and instantiates its own)."""
-    if workers == 1:
+class _LocalWorkers:
+    """The worker processes of a local sweep (2 or more), started when the sweep starts: the FMUs of
+    the base scenario's selected runs are extracted here, the workers are forked and each warms up
+    (:func:`warm_up`) while this process resolves the sweep's points, in parallel."""
+
+    def __init__(self, workers: int, fmu_dir: Path, warm_tasks=()):
+        import multiprocessing as mp
+        from concurrent.futures import ProcessPoolExecutor
+
+        from .cosim import master
+        # fork starts a worker in milliseconds (spawn: ~1 s of imports each); it is safe while this process
+        # has loaded no FMU (an FMU's embedded state must not be duplicated), else spawn
+        ctx = mp.get_context("fork" if sys.platform == "linux" and not master._EXTRACTED else "spawn")
+        self.extracted = _pre_extract(warm_tasks, fmu_dir)
+        warm = [(t["scenario"], t["run"], str(fmu_dir)) for t in warm_tasks]
+        self.workers = workers
+        self.ex = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_local_init,
+                                      initargs=(self.extracted, warm))
+        self.ex.submit(int).add_done_callback(lambda f: None)    # start the processes now
+
+    def close(self):
+        if self.ex is not None:
+            ex, self.ex = self.ex, None
+            ex.shutdown(wait=True, cancel_futures=True)
+
+
+def _run_local(tasks, fmu_dir: Path, workers: int, started: _LocalWorkers | None = None):
+    """Yield rows as they finish, from a pool of ``workers`` processes (no FMU state is inherited;
+    ``started``: the pool, already started by run_sweep); the FMUs are extracted once here and shared
+    by the workers (each loads and instantiates its own)."""
+    if workers == 1 and started is None:
         # in this process: a pool for this sweep only, freed at its end (a caller's process keeps no FMU
         # instance alive after the sweep; worker processes keep theirs until they exit)
         global _POOL
@@ -824,33 +874,33 @@ def _run_local(tasks, fmu_dir: Path, workers: int):
             pool, _POOL = _POOL, saved
             pool.close()
         return
-    import multiprocessing as mp
-    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+    from concurrent.futures import FIRST_COMPLETED, wait
 
-    from .cosim import master
-    # fork starts a worker in milliseconds (spawn: ~1 s of imports each); it is safe while this process
-    # has loaded no FMU (an FMU's embedded state must not be duplicated), else spawn
-    ctx = mp.get_context("fork" if sys.platform == "linux" and not master._EXTRACTED else "spawn")
+    pool = started if started is not None else _LocalWorkers(min(workers, len(tasks)), fmu_dir)
+    workers = pool.workers
     extracted = _pre_extract(tasks, fmu_dir)
-    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_local_init,
-                             initargs=(extracted,)) as ex:
-        pending = set()
-        it = iter(tasks)
-        try:
-            for t in itertools.islice(it, 2 * workers):
-                pending.add(ex.submit(run_task, t, fmu_dir))
-            while pending:
-                done, pending = wait(pending, return_when=FIRST_COMPLETED)
-                for f in done:
-                    yield f.result()
-                    nxt = next(it, None)
-                    if nxt is not None:
-                        pending.add(ex.submit(run_task, nxt, fmu_dir))
-        except BaseException:
-            for f in pending:
-                f.cancel()
-            ex.shutdown(wait=True, cancel_futures=True)
-            raise
+    extra = {k: v for k, v in extracted.items() if pool.extracted.get(k) != v}
+    if extra:                 # FMUs the workers were not given at their start: with every task
+        tasks = [dict(t, extracted=extra) for t in tasks]
+    ex = pool.ex
+    pending = set()
+    it = iter(tasks)
+    try:
+        for t in itertools.islice(it, 2 * workers):
+            pending.add(ex.submit(run_task, t, fmu_dir))
+        while pending:
+            done, pending = wait(pending, return_when=FIRST_COMPLETED)
+            for f in done:
+                yield f.result()
+                nxt = next(it, None)
+                if nxt is not None:
+                    pending.add(ex.submit(run_task, nxt, fmu_dir))
+    except BaseException:
+        for f in pending:
+            f.cancel()
+        raise
+    finally:
+        pool.close()
 
 
 def _run_dask(tasks, fmu_dir: Path, address: str):
@@ -1031,48 +1081,58 @@ def run_sweep(sweep: Sweep, out: Path, workers: int | None = None, dask: str | N
     if sweep.timeseries:
         ts_dir = out / "timeseries"
         ts_dir.mkdir(exist_ok=True)
-    tasks, n_invalid, seen, valid = [], 0, set(done), []
-    for pt in points:
-        try:
-            scen = load_scenario(sweep.scenario, overrides=pt.overrides)
-        except ScenarioError as exc:
-            # a sampled value the scenario refuses (e.g. a negative mass from a normal distribution): a row
+    total = len(points) * len(sweep.selected_runs())
+    workers = workers or default_workers()
+    early = None
+    if not dask and old is None and min(workers, total) > 1:
+        # a fresh sweep: its workers start now and load the FMUs while this process resolves the points
+        early = _LocalWorkers(min(workers, total), fmu_dir,
+                              [{"scenario": sweep.base, "run": r} for r in sweep.selected_runs()])
+    try:
+        tasks, n_invalid, seen, valid = [], 0, set(done), []
+        for pt in points:
+            try:
+                scen = load_scenario(sweep.scenario, overrides=pt.overrides)
+            except ScenarioError as exc:
+                # a sampled value the scenario refuses (e.g. a negative mass from a normal distribution): a row
+                for run in sweep.selected_runs():
+                    h = hashlib.sha256(json.dumps([list(pt.overrides), run]).encode()).hexdigest()[:16]
+                    if h in seen:
+                        continue
+                    seen.add(h)
+                    rows.append({"point": pt.index, "run": run, "hash": h, **pt.values, "status": "failed",
+                                 "diverged_at": math.nan, "message": f"invalid scenario: {exc}"})
+                    n_invalid += 1
+                continue
+            valid.append(scen)
             for run in sweep.selected_runs():
-                h = hashlib.sha256(json.dumps([list(pt.overrides), run]).encode()).hexdigest()[:16]
+                h = scenario_hash(scen, run)
                 if h in seen:
                     continue
                 seen.add(h)
-                rows.append({"point": pt.index, "run": run, "hash": h, **pt.values, "status": "failed",
-                             "diverged_at": math.nan, "message": f"invalid scenario: {exc}"})
-                n_invalid += 1
-            continue
-        valid.append(scen)
-        for run in sweep.selected_runs():
-            h = scenario_hash(scen, run)
-            if h in seen:
-                continue
-            seen.add(h)
-            tasks.append({"point": pt.index, "run": run, "hash": h, "values": pt.values, "scenario": scen,
-                          "force_tolerance": sweep.force_tolerance, "reuse": reuse,
-                          "timeseries_dir": str(ts_dir) if ts_dir else None})
-    if ts_dir is not None:
-        interval = shared_interval(sweep, valid or [sweep.base])
-        prev_dt = prev.get("timeseries_interval") if isinstance(prev, dict) else None
-        if prev_dt is not None and prev_dt != interval:
-            interval = prev_dt          # resumed: keep the grid of the series already written
-        for t in tasks:
-            t["timeseries_interval"] = interval
-    total = len(points) * len(sweep.selected_runs())
-    workers = workers or default_workers()
-    executor = f"dask {dask}" if dask else f"local processes x {workers}"
-    state = {"kind": "subcontact sweep", "name": sweep.name, "description": sweep.description,
-             "sweep_file": str(sweep.path), "scenario_file": str(sweep.scenario), "fixed": list(sweep.fixed),
-             "varied": list(sweep.varied), "points": len(points), "rows_expected": total, "seed": sweep.seed,
-             "executor": executor, "base_values": sweep.base_values,
-             "transient": min(sweep.base.transient, 0.5 * (sweep.base.stop - sweep.base.start))}
-    if ts_dir is not None:
-        state["timeseries_interval"] = interval
-    write_json_atomic(state_p, state)
+                tasks.append({"point": pt.index, "run": run, "hash": h, "values": pt.values, "scenario": scen,
+                              "force_tolerance": sweep.force_tolerance, "reuse": reuse,
+                              "timeseries_dir": str(ts_dir) if ts_dir else None})
+        if ts_dir is not None:
+            interval = shared_interval(sweep, valid or [sweep.base])
+            prev_dt = prev.get("timeseries_interval") if isinstance(prev, dict) else None
+            if prev_dt is not None and prev_dt != interval:
+                interval = prev_dt          # resumed: keep the grid of the series already written
+            for t in tasks:
+                t["timeseries_interval"] = interval
+        executor = f"dask {dask}" if dask else f"local processes x {workers}"
+        state = {"kind": "subcontact sweep", "name": sweep.name, "description": sweep.description,
+                 "sweep_file": str(sweep.path), "scenario_file": str(sweep.scenario), "fixed": list(sweep.fixed),
+                 "varied": list(sweep.varied), "points": len(points), "rows_expected": total, "seed": sweep.seed,
+                 "executor": executor, "base_values": sweep.base_values,
+                 "transient": min(sweep.base.transient, 0.5 * (sweep.base.stop - sweep.base.start))}
+        if ts_dir is not None:
+            state["timeseries_interval"] = interval
+        write_json_atomic(state_p, state)
+    except BaseException:
+        if early is not None:
+            early.close()
+        raise
     t0 = time.perf_counter()
     executed = 0
     bar = tqdm(total=total, initial=total - len(tasks), desc=f"sweep {sweep.name}",
@@ -1083,7 +1143,8 @@ def run_sweep(sweep: Sweep, out: Path, workers: int | None = None, dask: str | N
         journal.checkpointed()
     last, every = None, checkpoint_s
     try:
-        it = (_run_dask(tasks, fmu_dir, dask) if dask else _run_local(tasks, fmu_dir, workers)) if tasks else iter(())
+        it = ((_run_dask(tasks, fmu_dir, dask) if dask else _run_local(tasks, fmu_dir, workers, early))
+              if tasks else iter(()))
         for row in it:
             rows.append(row)
             journal.add(row)
@@ -1098,6 +1159,8 @@ def run_sweep(sweep: Sweep, out: Path, workers: int | None = None, dask: str | N
                 # journal keeps every row meanwhile)
                 every = max(checkpoint_s, 20.0 * (last - now))
     finally:
+        if early is not None:
+            early.close()
         bar.close()
         df = _write_table(out, rows, list(sweep.varied))
         journal.close(remove=True)
