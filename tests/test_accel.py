@@ -61,6 +61,37 @@ def test_every_fmu_carries_the_compiled_modules(fmus):
         assert not [n for n in names if n.endswith(".c")], model
 
 
+def test_every_fmu_carries_checked_bytecode_for_its_python_sources(fmus):
+    """Each Python source the build's interpreter imports from an FMU (not one a compiled module shadows)
+    has a hash-checked .pyc beside it that this interpreter accepts: the header's magic and flags, the
+    source's hash, and code that names the member and runs like the source's (the same module dict)."""
+    import importlib.util
+    import marshal
+    tag = sys.implementation.cache_tag
+    for model, path in fmus.path.items():
+        with zipfile.ZipFile(path) as z:
+            names = set(z.namelist())
+            py = [n for n in names if n.startswith("resources/") and n.endswith(".py")]
+            shadowed = {n for n in py if any(m.startswith(n[:-3] + ".") and m.endswith(SUFFIX) for m in names)}
+            assert len(shadowed) == len(COMPILED_MODULES), model
+            for n in py:
+                folder, _, file = n.rpartition("/")
+                pyc = f"{folder}/__pycache__/{file[:-3]}.{tag}.pyc"
+                if n in shadowed:
+                    assert pyc not in names, (model, pyc)
+                    continue
+                data, src = z.read(pyc), z.read(n)
+                assert data[:4] == importlib.util.MAGIC_NUMBER and int.from_bytes(data[4:8], "little") == 0b11
+                assert data[8:16] == importlib.util.source_hash(src), (model, n)
+                code = marshal.loads(data[16:])
+                assert code.co_filename == n
+                if file == "enums.py":        # a module without imports: run both and compare
+                    a, b = {"__name__": "x"}, {"__name__": "x"}
+                    exec(code, a)
+                    exec(compile(src, n, "exec"), b)
+                    assert sorted(a) == sorted(b)
+
+
 def test_the_fmu_core_is_the_compiled_one(compiled_pkg):
     for m in COMPILED_MODULES:
         mod = _mod(compiled_pkg, m[:-3].replace("/", "."))

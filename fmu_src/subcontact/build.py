@@ -263,6 +263,40 @@ def postprocess_model_description(xml: bytes, variables, fmu: FmuDef, digest: st
     return etree.tostring(root, pretty_print=True, xml_declaration=True, encoding="UTF-8")
 
 
+def _bytecode(fmu_path: Path) -> dict[str, bytes]:
+    """Compiled bytecode for the FMU's Python sources under resources/ that the build's interpreter
+    imports from source (not those a compiled extension module shadows): ``__pycache__/<name>.<tag>.pyc``
+    beside each, checked against the source's hash when imported (a source edited inside the FMU is
+    recompiled; another Python version ignores them). Spares every process that loads the FMU compiling
+    ~25 modules (~20 ms). Reproducible: the code is compiled with the member's name as its file name
+    (the import puts the real path in) and written in marshal format 2, which has no back-references
+    (those depend on the building process's reference counts)."""
+    import marshal
+
+    tag = sys.implementation.cache_tag
+    if tag is None:                      # pragma: no cover - an interpreter without bytecode caching
+        return {}
+    out = {}
+    with zipfile.ZipFile(fmu_path) as z:
+        names = set(z.namelist())
+        for name in sorted(names):
+            if not (name.startswith("resources/") and name.endswith(".py")):
+                continue
+            folder, _, file = name.rpartition("/")
+            stem = file[:-3]
+            if any(n.startswith(f"{folder}/{stem}.") and n.endswith((".so", ".pyd")) for n in names):
+                continue                 # the extension module is what gets imported
+            src = z.read(name)
+            try:
+                code = compile(src, name, "exec", dont_inherit=True)
+            except SyntaxError:          # pragma: no cover - our sources compile
+                continue
+            pyc = (importlib.util.MAGIC_NUMBER + (0b11).to_bytes(4, "little") + importlib.util.source_hash(src)
+                   + marshal.dumps(code, 2))
+            out[f"{folder}/__pycache__/{stem}.{tag}.pyc"] = pyc
+    return out
+
+
 def _rewrite_zip(fmu_path: Path, md: bytes, replace: dict[str, bytes] | None = None):
     """Rewrite the FMU with this modelDescription.xml and the files in ``replace`` (replaced or added)."""
     replace = dict(replace or {})
@@ -408,7 +442,7 @@ def build_fmu(fmu: FmuDef, out_dir: Path, digest: str | None = None, pure: bool 
         with zipfile.ZipFile(built) as z:
             md = z.read("modelDescription.xml")
         md = postprocess_model_description(md, variables, fmu, digest)
-        _rewrite_zip(built, md, _layer_files(export, fmu.model, script.stem, md))
+        _rewrite_zip(built, md, {**_bytecode(built), **_layer_files(export, fmu.model, script.stem, md)})
         _check_binaries(built, fmu.model)
         target = out_dir / f"{fmu.model}.fmu"
         part = out_dir / f".{fmu.model}.fmu.{os.getpid()}.part"   # per process: concurrent builds don't collide
