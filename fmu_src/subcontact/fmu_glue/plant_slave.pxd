@@ -4,12 +4,13 @@
 cimport cython
 
 from ..core.kinematics cimport vec6, vec12
-from ..core.plant cimport _outputs, _step, env4
+from ..core.plant cimport _outputs, _step, consts, env4
 from .slave cimport FastPath
 
 cdef class PlantStep(FastPath):
     cdef object plant
-    cdef tuple K, S
+    cdef consts K
+    cdef tuple S
     cdef env4 E
     cdef int active
     cdef (Py_ssize_t, Py_ssize_t, Py_ssize_t, Py_ssize_t, Py_ssize_t, Py_ssize_t) iu
