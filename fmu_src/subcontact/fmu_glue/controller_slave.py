@@ -196,16 +196,25 @@ class SlidingPDSample(FastPath):
         self.pending = False
         self.t_pending = 0.0
         self.r = (0.0,) * 33
+        self.st = None
 
     def reset(self):
         """Forget the computed sample (the state was restored)."""
         self.pending = False
 
+    def _load(self, st):
+        """The fields of the slave's ControllerState st, kept until the slave holds another state object."""
+        self.k, self.t0, self.t_prev, self.S_p0, self.S_F, self.I_p, self.I_F = st
+        self.st = st
+
     def compute(self, slave, vals, t: float):
         i0: cython.Py_ssize_t = self.i0
         st = slave.state
+        if st is not self.st:
+            self._load(st)
         iq, iv, iqd, iqdd = self.iq, self.iv, self.iqd, self.iqdd
-        r = _sliding_pd_flat(self.K, self.alpha, st[0], st[1], st[2], st[3], st[4], st[5], st[6], t,
+        r = _sliding_pd_flat(self.K, self.alpha, self.k, self.t0, self.t_prev, self.S_p0, self.S_F, self.I_p,
+                             self.I_F, t,
                              (vals[iq[0]], vals[iq[1]], vals[iq[2]], vals[iq[3]], vals[iq[4]], vals[iq[5]]),
                              (vals[iv[0]], vals[iv[1]], vals[iv[2]], vals[iv[3]], vals[iv[4]], vals[iv[5]]),
                              vals[self.ilam],
@@ -229,7 +238,9 @@ class SlidingPDSample(FastPath):
         if not self.pending or self.t_pending != slave._time:
             slave._check_inputs()
             self.compute(slave, vals, slave._time)
-        slave.state = _next_state(slave.state, self.t_pending, self.r)
+        st = _next_state(slave.state, self.t_pending, self.r)
+        slave.state = st
+        self._load(st)
         self.pending = False
         return None
 

@@ -20,5 +20,5 @@ cdef class PlantStep(FastPath):
 
     cpdef compute(self, object slave, list vals, double t)
 
-    @cython.locals(u=vec6, x=vec12, xt=tuple, o=tuple)
+    @cython.locals(u=vec6, x=vec12, xt=tuple, o=tuple, iu=(Py_ssize_t, Py_ssize_t, Py_ssize_t, Py_ssize_t, Py_ssize_t, Py_ssize_t))
     cpdef advance(self, object slave, list vals, double t, double h)

@@ -8,7 +8,7 @@ cdef class FastPath:
     cpdef compute(self, object slave, list vals, double t)
     cpdef advance(self, object slave, list vals, double t, double h)
 
-@cython.locals(fast=FastPath)
+@cython.locals(fast=FastPath, now=double)
 cdef int _do_step(object self, double t, double h) except -1
 
 @cython.locals(n=double, tg=double)

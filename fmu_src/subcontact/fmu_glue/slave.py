@@ -25,10 +25,10 @@ try:
 except ImportError:  # pure Python without Cython installed
     from ..core import _cython_pure as cython
 
-if cython.compiled:  # C's floor (a double holding the same integer as Python's math.floor)
-    from cython.cimports.libc.math import floor
+if cython.compiled:  # C's floor (a double holding the same integer as Python's math.floor), isfinite
+    from cython.cimports.libc.math import floor, isfinite
 else:
-    from math import floor
+    from math import floor, isfinite
 
 __all__ = ["SubcontactSlave", "FastPath", "FmuParameterError", "FmuInputError"]
 
@@ -335,11 +335,12 @@ def _do_step(self, t, h):
         self._error(f"{self.instance_name}: doStep refused: the instance failed or is not initialized "
                     f"(see the earlier error)")
         return False
-    if not (h > 0.0 and math.isfinite(h)):
+    if not (h > 0.0 and isfinite(h)):
         self._error(f"{self.instance_name}: doStep with communicationStepSize = {h!r}: "
                     f"the step must be a finite number > 0")
         return False
-    if abs(t - self._time) > 1e-6 * h + 1e-9 * abs(t):
+    now = self._time
+    if abs(t - now) > 1e-6 * h + 1e-9 * abs(t):
         self._error(f"{self.instance_name}: doStep at currentCommunicationPoint = {t!r}, but the "
                     f"instance is at t = {self._time!r} (steps must follow each other; use "
                     f"setFMUstate to go back)")
