@@ -22,6 +22,7 @@ cdef class SlidingPDSample(FastPath):
     cdef double t0, t_prev, S_F, I_F
     cdef vec6 S_p0, I_p
 
+    @cython.locals(fields=tuple)
     cdef _load(self, object st)
 
     cpdef reset(self)

@@ -204,7 +204,8 @@ class SlidingPDSample(FastPath):
 
     def _load(self, st):
         """The fields of the slave's ControllerState st, kept until the slave holds another state object."""
-        self.k, self.t0, self.t_prev, self.S_p0, self.S_F, self.I_p, self.I_F = st
+        fields = cython.cast(tuple, st)     # a named tuple: its items as a tuple's, without the iterator
+        self.k, self.t0, self.t_prev, self.S_p0, self.S_F, self.I_p, self.I_F = fields
         self.st = st
 
     def compute(self, slave, vals, t: float):
