@@ -251,8 +251,9 @@ class SlidingPD:
 
     def output(self, state: ControllerState, t: float, meas: Measurement, q_d, qd_d, lam_d: float):
         """Control at sample t: returns (ControlOutput, state after committing this sample)."""
-        r = self.output_flat(state, t, meas.q, meas.v, meas.lam, q_d, qd_d, lam_d)
-        return new_record(ControlOutput, (r[0:6], r[13:19], r[6:12], r[12])), self.next_state(state, t, r)
+        r = _sliding_pd_flat(self._K, self.gains.alpha, state.k, state.t0, state.t_prev, state.S_p0, state.S_F,
+                             state.I_p, state.I_F, t, meas.q, meas.v, meas.lam, q_d, qd_d, lam_d)   # output_flat
+        return new_record(ControlOutput, (r[0:6], r[13:19], r[6:12], r[12])), _next_state(state, t, r)
 
     def output_flat(self, state: ControllerState, t: float, q, v, lam: float, q_d, qd_d, lam_d: float):
         """:meth:`output` as 33 plain numbers (the FMU's hot path: no records): u (6), S_qp (6), S_qF, u_q (6),

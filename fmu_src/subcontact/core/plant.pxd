@@ -70,3 +70,9 @@ cpdef vec12 _step(consts K, tuple S, env4 E, vec12 x, vec6 u, double h, bint act
 @cython.locals(f=xdot14, c=(double, double, double, double, double, double, double, double))
 cpdef (double, double, double, double, double, double, double, double, double, double, double, double, double,
        double, double, double) _outputs(consts K, env4 E, vec12 x, vec6 u, bint active)
+
+cdef class _Constants:
+    cdef consts K
+    cpdef vec12 step(self, tuple S, env4 E, vec12 x, vec6 u, double h, bint active)
+    cpdef (double, double, double, double, double, double, double, double, double, double, double, double, double,
+           double, double, double) outputs(self, env4 E, vec12 x, vec6 u, bint active)

@@ -495,6 +495,21 @@ def _constraint_error(K, x):
     return phi, phid, _w_ma(MiA, (a0, a1, a2, a3, a4, a5))[6]
 
 
+@cython.cclass
+class _Constants:
+    """Plant._K held for the hot functions: compiled, unboxed once into the C struct plant.pxd declares
+    (consts), so that a call from Python does not convert the tuple each time; pure Python, the tuple."""
+
+    def __init__(self, K):
+        self.K = K
+
+    def step(self, S, E, x, u, h: float, active: bool):
+        return _step(self.K, S, E, x, u, h, active)
+
+    def outputs(self, E, x, u, active: bool):
+        return _outputs(self.K, E, x, u, active)
+
+
 class Plant:
     """Constrained 6-DOF vehicle (paper Sec. 2). Pure: no FMI, no I/O, no hidden state.
 
@@ -542,6 +557,7 @@ class Plant:
                    flags, (wall.mu_s, wall.mu_d, wall.v_eps, 1.0 / (wall.v_stribeck * wall.v_stribeck)),
                    (tuple(float(x) for x in vehicle.M_RB().ravel()), tuple(float(x) for x in vehicle.M_A().ravel())),
                    (wall.k, wall.exponent, G))
+        self._C = _Constants(self._K)
         opts = self.options
         self._S = (opts.kappa, opts.force_tol, opts.h_max, opts.max_substeps)
         self._mode = wall.mode
@@ -612,7 +628,7 @@ class Plant:
         numbers as q_dot_from_v, contact_force, constraint_error and contact_wrench_inertial."""
         x = tuple(x)
         E = self._E if env is None else tuple(env)
-        o = _outputs(self._K, E, x, tuple(u), self._is_active(x, u, E))
+        o = self._C.outputs(E, x, tuple(u), self._is_active(x, u, E))
         return o[0:6], o[6], o[7], o[8:14], o[14], o[15]
 
     def step_outputs(self, x, u, h: float) -> tuple[float, ...]:
@@ -624,10 +640,10 @@ class Plant:
         x = tuple(x)
         u = tuple(u)
         E = self._E
-        x = _step(self._K, self._S, E, x, u, h, self._is_active(x, u, E))
+        x = self._C.step(self._S, E, x, u, h, self._is_active(x, u, E))
         if not math.isfinite(sum(x)):   # diverged: the caller reports it
             return x + (math.nan,) * 16
-        return x + _outputs(self._K, E, x, u, self._is_active(x, u, E))
+        return x + self._C.outputs(E, x, u, self._is_active(x, u, E))
 
     # ------------------------------------------------------------------------------------------
     def step(self, x, u, h: float, env=None) -> tuple[float, ...]:
@@ -637,7 +653,7 @@ class Plant:
         x = tuple(x)
         u = tuple(u)
         E = self._E if env is None else tuple(env)
-        return _step(self._K, self._S, E, x, u, h, self._is_active(x, u, E))
+        return self._C.step(self._S, E, x, u, h, self._is_active(x, u, E))
 
 
 def _step(K, S, E, x, u, h: float, active: bool):
