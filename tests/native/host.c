@@ -28,6 +28,7 @@
 #include <dlfcn.h>
 #include <math.h>
 #include <pthread.h>
+#include <sched.h>
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -443,6 +444,8 @@ static void wait_for_python(void) {
         if (!is_init) {
             struct timespec t = {0, 50000};
             nanosleep(&t, NULL);
+        } else {
+            sched_yield();   /* spin, but leave the CPU to the thread starting Python on a loaded machine */
         }
         clock_gettime(CLOCK_MONOTONIC, &now);
     } while (now.tv_sec - t0.tv_sec < 10);
