@@ -59,22 +59,82 @@ def _time_sweep(path: Path, out: Path, fmu_dir: Path, **kw) -> tuple[float, dict
 _CHILD = """
 import json, sys, time
 from pathlib import Path
+a = json.loads(sys.argv[1])
 from subcontact.sweep import load_sweep, run_sweep
 import pandas, pyarrow.parquet, fmpy, tqdm            # imports are not the sweep's cost
-a = json.loads(sys.argv[1])
+if a.get("dask"):
+    import distributed                                # nor is Dask's (~0.2 s): import_distributed_s, apart
 t = time.perf_counter()
-run_sweep(load_sweep(a["sweep"]), Path(a["out"]), fmu_dir=Path(a["fmus"]), progress=False, plots=False,
-          workers=a.get("workers"), dask=a.get("dask"))
-print(json.dumps({"wall": time.perf_counter() - t}))
+rep = run_sweep(load_sweep(a["sweep"]), Path(a["out"]), fmu_dir=Path(a["fmus"]), progress=False, plots=False,
+                workers=a.get("workers"), dask=a.get("dask"))
+wall = time.perf_counter() - t
+tasks = pandas.read_parquet(Path(a["out"]) / "table.parquet")["task_time_s"]
+print(json.dumps({"wall": wall, "prepare": rep["prepare_time_s"], "task_sum": float(tasks.sum())}))
 """
 
 
-def _sweep_in_child(sweep: Path, out: Path, fmu_dir: Path, **kw) -> float:
-    """Wall time of run_sweep in a fresh Python process (after its imports)."""
+def _sweep_in_child(sweep: Path, out: Path, fmu_dir: Path, **kw) -> dict:
+    """run_sweep in a fresh Python process (timed after its imports): its wall time ``wall``, the part
+    before the first run is handed to the executor ``prepare`` (the points' resolution, the extraction,
+    the pool's start), and the sum of the rows' task times ``task_sum`` (the workers' busy time)."""
     import subprocess
     arg = json.dumps({"sweep": str(sweep), "out": str(out), "fmus": str(fmu_dir), **kw})
     r = subprocess.run([sys.executable, "-c", _CHILD, arg], check=True, capture_output=True, text=True)
-    return json.loads(r.stdout.strip().splitlines()[-1])["wall"]
+    return json.loads(r.stdout.strip().splitlines()[-1])
+
+
+_IMPORT_DASK = """
+import time
+import subcontact.sweep, pandas, pyarrow.parquet, fmpy, tqdm
+t = time.perf_counter()
+import distributed
+print(time.perf_counter() - t)
+"""
+
+_WARM = """
+import json, os, sys, time
+from pathlib import Path
+a = json.loads(sys.argv[1])
+from subcontact import sweep as sw
+from subcontact.scenario import load_scenario
+import pandas, pyarrow.parquet, fmpy, tqdm
+s = sw.load_sweep(a["sweep"])
+pts = sw.expand(s)
+fmu_dir = Path(a["fmus"])
+scen = load_scenario(s.scenario, overrides=pts[1].overrides)
+task = {"point": 1, "run": "sliding_pd", "hash": "x", "values": {}, "scenario": scen}
+ext = sw._pre_extract([{"scenario": s.base, "run": "sliding_pd"}], fmu_dir)
+out = []
+for _ in range(a["repeats"]):      # each time a new forked worker, as the local pool's
+    r, w = os.pipe()
+    pid = os.fork()
+    if pid == 0:
+        sw._local_init(ext)
+        t, c = time.perf_counter(), time.process_time()
+        ok = sw.warm_up(s.base, "sliding_pd", fmu_dir)
+        wall, cpu = time.perf_counter() - t, time.process_time() - c
+        row = sw.run_task(task, fmu_dir)
+        os.write(w, json.dumps([ok, wall, cpu, row["task_time_s"] - row["sim_time_s"]]).encode())
+        os._exit(0)
+    os.close(w)
+    os.waitpid(pid, 0)
+    out.append(json.loads(os.read(r, 10000)))
+print(json.dumps(out))
+"""
+
+
+def worker_fixed_cost(sweep: Path, fmu_dir: Path, repeats: int) -> dict:
+    """What a local worker does once before its first task (sweep.warm_up: load, instantiate and
+    initialise the three FMUs, one step), in a freshly forked process, and the overhead of its first task
+    afterwards (a reset, like every later one): medians over ``repeats`` workers."""
+    import subprocess
+    arg = json.dumps({"sweep": str(sweep), "fmus": str(fmu_dir), "repeats": repeats})
+    r = subprocess.run([sys.executable, "-c", _WARM, arg], check=True, capture_output=True, text=True)
+    rows = json.loads(r.stdout.strip().splitlines()[-1])
+    return {"worker_warm_up_ok": all(x[0] for x in rows),
+            "worker_warm_up_wall_s": statistics.median(x[1] for x in rows),
+            "worker_warm_up_cpu_s": statistics.median(x[2] for x in rows),
+            "worker_first_task_overhead_s": statistics.median(x[3] for x in rows)}
 
 
 def reset_vs_instantiate(fmu_dir: Path, repeats: int) -> dict:
@@ -181,15 +241,23 @@ def main(argv=None) -> int:
         # the machine hits both), the median of --reps each (the whole sweep lasts ~1.6 s: single
         # timings scatter by +-20 % on this VM)
         reps = 1 if a.short else a.reps
+        med = statistics.median
+        res.update(worker_fixed_cost(sf, fmu_dir, 3 if a.short else 7))
         if not a.overhead_only:
             _sweep_in_child(sf, td / "warm", fmu_dir, workers=1)                       # page cache
-            t1s, t2s = [], []
+            r1s, r2s = [], []
             for i in range(reps):
-                t1s.append(_sweep_in_child(sf, td / f"a1_{i}", fmu_dir, workers=1))
-                t2s.append(_sweep_in_child(sf, td / f"a2_{i}", fmu_dir, workers=2))
-            t1, t2 = statistics.median(t1s), statistics.median(t2s)
+                r1s.append(_sweep_in_child(sf, td / f"a1_{i}", fmu_dir, workers=1))
+                r2s.append(_sweep_in_child(sf, td / f"a2_{i}", fmu_dir, workers=2))
+            t1s, t2s = [r["wall"] for r in r1s], [r["wall"] for r in r2s]
+            t1, t2 = med(t1s), med(t2s)
             res.update({"T1_s": t1, "T2_s": t2, "efficiency_local_2": t1 / (2 * t2),
-                        "T1_all_s": t1s, "T2_all_s": t2s})
+                        "T1_all_s": t1s, "T2_all_s": t2s,
+                        # where T2 goes: before the first run is handed out (resolution, extraction, the
+                        # pool's fork; the workers warm up meanwhile), and what is left beyond the workers'
+                        # busy time: warm-ups, the last run's imbalance, the parent's rows and table
+                        "T1_prepare_s": med(r["prepare"] for r in r1s), "T2_prepare_s": med(r["prepare"] for r in r2s),
+                        "T2_beyond_busy_s": med(r["wall"] - r["task_sum"] / 2 for r in r2s)})
             # (b) as a user sees it: `subcontact sweep FILE --workers N` in a fresh process each
             import subprocess
 
@@ -208,16 +276,22 @@ def main(argv=None) -> int:
                 except ImportError:
                     res["dask"] = "not installed"
                 else:
+                    import subprocess
+                    res["import_distributed_s"] = med(
+                        float(subprocess.run([sys.executable, "-c", _IMPORT_DASK], check=True, capture_output=True,
+                                             text=True).stdout.split()[-1]) for _ in range(3))
                     t = time.perf_counter()
                     cluster = LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None)
                     res["dask_cluster_start_s"] = time.perf_counter() - t
                     try:   # an existing cluster: its workers have imported subcontact and loaded the FMUs
                         _sweep_in_child(_sweep_file(td, 4, stop / 5), td / "dask_warm", fmu_dir,
                                         dask=cluster.scheduler_address)
-                        tds = [_sweep_in_child(sf, td / f"dask_{i}", fmu_dir, dask=cluster.scheduler_address)
+                        rds = [_sweep_in_child(sf, td / f"dask_{i}", fmu_dir, dask=cluster.scheduler_address)
                                for i in range(reps)]
-                        td_ = statistics.median(tds)
-                        res["T_dask_all_s"] = tds
+                        tds = [r["wall"] for r in rds]
+                        td_ = med(tds)
+                        res.update({"T_dask_all_s": tds, "T_dask_prepare_s": med(r["prepare"] for r in rds),
+                                    "T_dask_beyond_busy_s": med(r["wall"] - r["task_sum"] / 2 for r in rds)})
                     finally:
                         cluster.close()
                     res.update({"T_dask_s": td_, "efficiency_dask_2": t1 / (2 * td_)})

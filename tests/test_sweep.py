@@ -314,6 +314,36 @@ def test_two_local_workers_give_the_rows_of_one(local_two_workers, tmp_path, fmu
     assert (df[df.run == "sliding_pd"]["lambda_final_error"].abs() < 17).all()
 
 
+def test_a_warmed_worker_gives_the_rows_of_a_cold_one(tmp_path, fmus, monkeypatch):
+    """sweep.warm_up (what each local worker does before its first task) puts the base scenario's FMUs,
+    instantiated, into the worker's pool: the first task then only resets them, and its row (and the
+    next one's) equals that of fresh instances exactly."""
+    from subcontact.cosim.master import InstancePool
+    p = tmp_path / "same.toml"
+    p.write_text(textwrap.dedent(SAME))
+    s = sw.load_sweep(p)
+    from subcontact.scenario import load_scenario
+    tasks = []
+    for pt in sw.expand(s)[::2][:2]:                 # eta = 500 and 2000
+        scen = load_scenario(s.scenario, overrides=pt.overrides)
+        tasks.append({"point": pt.index, "run": "sliding_pd", "hash": sw.scenario_hash(scen, "sliding_pd"),
+                      "values": pt.values, "scenario": scen})
+    cold = [sw.run_task(dict(t, reuse=False), fmus) for t in tasks]
+    pool = InstancePool()
+    monkeypatch.setattr(sw, "_POOL", pool)
+    try:
+        assert sw.warm_up(s.base, "sliding_pd", fmus)
+        assert (pool.instantiations, pool.resets) == (3, 0)
+        warm = [sw.run_task(t, fmus) for t in tasks]
+        assert (pool.instantiations, pool.resets) == (3, 6)
+    finally:
+        pool.close()
+    strip = lambda r: {k: v for k, v in r.items() if k not in _VOLATILE}   # noqa: E731
+    assert [strip(r) for r in warm] == [strip(r) for r in cold]
+    assert warm[0]["status"] == "completed" and warm[0]["lambda_rms_error"] != warm[1]["lambda_rms_error"]
+    assert not sw.warm_up(s.base, "no_such_run", fmus)                         # best effort: False, no raise
+
+
 def test_dask_local_cluster_gives_the_rows_of_local_processes(local_two_workers, tmp_path, fmus):
     pytest.importorskip("distributed")
     p, out, _ = local_two_workers

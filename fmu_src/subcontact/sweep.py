@@ -1052,6 +1052,7 @@ def run_sweep(sweep: Sweep, out: Path, workers: int | None = None, dask: str | N
     5 % of that to write), and at the end (then the journal goes),
     so an interrupted or killed sweep resumes with every row it finished. ``reuse``: each worker keeps its FMU instances and
     fmi2Reset's them between runs (default); False instantiates them for every run."""
+    t_enter = time.perf_counter()
     import pandas as pd
     from tqdm import tqdm
 
@@ -1168,6 +1169,7 @@ def run_sweep(sweep: Sweep, out: Path, workers: int | None = None, dask: str | N
     counts = df["status"].value_counts().to_dict() if len(df) else {}
     report = {"points": len(points), "rows": len(df), "executed": executed, "skipped": total - executed - n_invalid,
               "invalid": n_invalid, "status": {k: int(v) for k, v in counts.items()}, "wall_time_s": wall,
+              "prepare_time_s": t0 - t_enter,
               "executor": executor, "table": str(out / f"{TABLE}.parquet")}
     state["last_invocation"] = report
     write_json_atomic(state_p, state)
