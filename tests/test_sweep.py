@@ -570,7 +570,9 @@ def test_sigterm_keeps_the_finished_rows_and_resume_completes(tmp_path, fmus, wo
     import subprocess
     import sys
     import time
-    p = _write(tmp_path, _head(stop=0.3) + '\n[grid]\n"runs.0.gains.eta" = [100.0, 200.0, 300.0, 400.0, 500.0, 600.0]\n')
+    # 12 runs of 1 s (~0.1-0.2 s each): the signal comes after the first checkpoint and well before the end
+    etas = ", ".join(str(100.0 * k) for k in range(1, 13))
+    p = _write(tmp_path, _head(stop=1.0) + f'\n[grid]\n"runs.0.gains.eta" = [{etas}]\n')
     out = tmp_path / "o"
     cmd = [sys.executable, "-m", "subcontact", "sweep", str(p), "--out", str(out), "--fmus", str(fmus),
            "--workers", workers, "--quiet"]
@@ -582,14 +584,14 @@ def test_sigterm_keeps_the_finished_rows_and_resume_completes(tmp_path, fmus, wo
         time.sleep(0.2)
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=120)
-    if proc.returncode in (0, -signal.SIGTERM) and len(pd.read_parquet(out / "table.parquet")) == 6:
+    if proc.returncode in (0, -signal.SIGTERM) and len(pd.read_parquet(out / "table.parquet")) == 12:
         pytest.skip("the sweep finished before the signal (machine too fast for this test)")
     assert proc.returncode == 143 and "terminated (SIGTERM)" in err and "resume" in err, err
     n = len(pd.read_parquet(out / "table.parquet"))
-    assert n < 6 and set(pd.read_parquet(out / "table.parquet")["status"]) <= {"completed"}
+    assert n < 12 and set(pd.read_parquet(out / "table.parquet")["status"]) <= {"completed"}
     r = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
-    assert f"ran {6 - n} now, {n} already in the table" in r.stdout, r.stdout
+    assert f"ran {12 - n} now, {n} already in the table" in r.stdout, r.stdout
 
 
 # ------------------------------------------------------------------------------------------------
@@ -745,7 +747,9 @@ def test_sigkill_loses_no_finished_row(tmp_path, fmus):
     import subprocess
     import sys
     import time
-    p = _write(tmp_path, _head(stop=0.3) + '\n[grid]\n"runs.0.gains.eta" = [100.0, 200.0, 300.0, 400.0, 500.0, 600.0]\n')
+    # 12 runs of 1 s (~0.1-0.2 s each): the signal comes after the first checkpoint and well before the end
+    etas = ", ".join(str(100.0 * k) for k in range(1, 13))
+    p = _write(tmp_path, _head(stop=1.0) + f'\n[grid]\n"runs.0.gains.eta" = [{etas}]\n')
     out = tmp_path / "o"
     cmd = [sys.executable, "-m", "subcontact", "sweep", str(p), "--out", str(out), "--fmus", str(fmus),
            "--workers", "1", "--quiet", "--no-plots"]

@@ -79,11 +79,33 @@ def parse_toml(text: str) -> dict:
         raise InputFileError(f"not valid TOML: {clip(exc)}") from None
 
 
+#: the parses of small files' texts (a sweep loads the same scenario and vehicle files for every point)
+_PARSED: dict[str, dict] = {}
+
+
+def _copy(x):
+    """A TOML document's containers copied (dicts and lists; the values in them are immutable)."""
+    if type(x) is dict:
+        return {k: _copy(v) for k, v in x.items()}
+    if type(x) is list:
+        return [_copy(v) for v in x]
+    return x
+
+
 def load_toml(path, limit: int = TEXT_LIMIT) -> dict:
-    """Parse a bounded, UTF-8 TOML file."""
+    """Parse a bounded, UTF-8 TOML file (the file is read every time; the parse of a text seen before,
+    up to 64 KiB, is reused: a new copy, which the caller may change)."""
     raw = read_bounded(path, limit)
     try:
         text = raw.decode("utf-8")
     except UnicodeDecodeError as exc:
         raise InputFileError(f"not a UTF-8 text file ({exc.reason} at byte {exc.start})") from None
-    return parse_toml(text)
+    if len(text) > 65536:
+        return parse_toml(text)
+    parsed = _PARSED.get(text)
+    if parsed is None:
+        parsed = parse_toml(text)
+        if len(_PARSED) >= 64:
+            _PARSED.clear()
+        _PARSED[text] = parsed
+    return _copy(parsed)
