@@ -6,19 +6,32 @@
    every row written) -- the target; (b) as a user times it, ``subcontact sweep --workers N`` in a fresh
    process each (adds the interpreter's start and imports, a fixed cost reported as ``T_start_s``).
    Target (a) >= 0.85.
-2. The same 16 runs on a Dask LocalCluster of 2 worker processes started beforehand (as an existing
-   cluster; its start time reported apart): E = T1 / (2 T_dask). Target >= 0.8.
+   Timed: everything ``run_sweep`` does (resolving the points, unzipping the FMUs, forking the pool, the
+   workers' warm-up, every run, every row and the table). Not timed: the interpreter's start and imports
+   (subcontact, pandas, pyarrow, fmpy, tqdm; (b) shows them), and, for (2), Dask's (``import
+   distributed``, ~0.2 s: ``import_distributed_s``, measured apart in a fresh process).
+2. The same 16 runs on a Dask LocalCluster of 2 worker processes started beforehand and warmed by a
+   small sweep (as a long-lived cluster is; its start ``dask_cluster_start_s`` is reported apart, not
+   timed): E = T1 / (2 T_dask), the connection to the scheduler, the FMUs' check and every task's round
+   trip timed. Target >= 0.8.
+   Where the time goes: ``*_prepare_s`` (run_sweep before the first run is handed out) and
+   ``*_beyond_busy_s`` (wall time minus half the rows' summed task time: warm-ups, the last run's
+   imbalance, round trips, the parent's rows and table); ``worker_warm_up_*`` (a forked worker's
+   one-off load and instantiation, before its first task) and ``worker_first_task_overhead_s``.
 3. Per-run overhead of 1 s runs in one process, everything but the stepping loop: in the worker, load
    (the scenario's system, FMU check), reset (or instantiate) and initialise, metrics (row columns
    ``task_time_s`` - ``sim_time_s``); in the parent, resolving the point's scenario and its hash, and
    writing the row (journal line plus the table's checkpoints, amortised over a sweep of 16 rows: after
    the first row, every 5 s and at the end). As a fraction
    of the run's task time, with the worker's instance pool (reuse, the default) and without (fresh).
-   Target <= 5 %. The first run of a worker also extracts and instantiates: ``first_run_extra_s``.
+   Target <= 5 %. The first run in one process also loads and instantiates: ``first_run_extra_s`` (the
+   unzipping is done before it).
 4. What fmi2Reset saves: fresh FMU2Slave + fmi2Instantiate + init + free of the three FMUs against
    fmi2Reset + init of the same instances (fmpy directly).
 
-Timings on a shared machine are meaningless: run it on a quiet one (it prints the load average).
+Timings on a shared machine are meaningless: run it on a quiet one (it prints the load average);
+``--overhead-only`` (parts 3, 4 and the workers' warm-up: CPU-bound, one process at a time) is usable
+under ``nice`` on a shared one.
 Writes benchmarks/sweep_scaling.json.
 """
 

@@ -214,6 +214,10 @@ class SubcontactSlave(Fmi2Slave):
             import os
             import sys
             res = os.path.realpath(str(self.resources))
+            # only entries named like it are resolved (a realpath of every entry cost 0.15 ms per FMU and run)
+            names = {os.path.basename(res), os.path.basename(str(self.resources).rstrip("/\\"))}
+            if not any(p and os.path.basename(p.rstrip("/\\")) in names for p in sys.path):
+                return
             # under our FMI layer's lock (fmi2c.c), which other FMUs' slaves hold while importing with
             # their resources on sys.path (absent with pythonfmu's binary)
             lock = getattr(sys.modules.get("_subcontact_fmi2c_shared"), "create_lock", None)
