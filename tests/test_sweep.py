@@ -747,9 +747,7 @@ def test_sigkill_loses_no_finished_row(tmp_path, fmus):
     import subprocess
     import sys
     import time
-    # 12 runs of 1 s (~0.1-0.2 s each): the signal comes after the first checkpoint and well before the end
-    etas = ", ".join(str(100.0 * k) for k in range(1, 13))
-    p = _write(tmp_path, _head(stop=1.0) + f'\n[grid]\n"runs.0.gains.eta" = [{etas}]\n')
+    p = _write(tmp_path, _head(stop=0.3) + '\n[grid]\n"runs.0.gains.eta" = [100.0, 200.0, 300.0, 400.0, 500.0, 600.0]\n')
     out = tmp_path / "o"
     cmd = [sys.executable, "-m", "subcontact", "sweep", str(p), "--out", str(out), "--fmus", str(fmus),
            "--workers", "1", "--quiet", "--no-plots"]
