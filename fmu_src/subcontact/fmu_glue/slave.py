@@ -335,7 +335,10 @@ class SubcontactSlave(Fmi2Slave):
 
 def _do_step(self, t, h):
     """doStep(t, h) of a SubcontactSlave (the method and the C layer's fmi2c_do_step); True: fmi2OK."""
-    if self._failed or not self._configured:
+    # the instance attributes through the instance dict (none of them is a descriptor): compiled, a dict
+    # look-up each instead of a type look-up and then a dict look-up
+    d = self.__dict__
+    if d["_failed"] or not d["_configured"]:
         self._error(f"{self.instance_name}: doStep refused: the instance failed or is not initialized "
                     f"(see the earlier error)")
         return False
@@ -343,7 +346,7 @@ def _do_step(self, t, h):
         self._error(f"{self.instance_name}: doStep with communicationStepSize = {h!r}: "
                     f"the step must be a finite number > 0")
         return False
-    now = self._time
+    now = d["_time"]
     if abs(t - now) > 1e-6 * h + 1e-9 * abs(t):
         self._error(f"{self.instance_name}: doStep at currentCommunicationPoint = {t!r}, but the "
                     f"instance is at t = {self._time!r} (steps must follow each other; use "
@@ -351,17 +354,17 @@ def _do_step(self, t, h):
         return False
     changes = self.outputs_change_on_step
     try:
-        if not self._dirty:
+        if not d["_dirty"]:
             pass
         elif changes:
             # the outputs are recomputed after the step anyway: validate the inputs, compute nothing
             # (_check_inputs's own fast path first, without the method call)
-            if not _inputs_finite(self._vals, self._inputs):
+            if not _inputs_finite(d["_vals"], d["_inputs"]):
                 self._check_inputs()
         else:
             self._refresh()
-        fast = self._fast
-        fresh = self._advance(t, h) if fast is None else fast.advance(self, self._vals, t, h)
+        fast = d["_fast"]
+        fresh = self._advance(t, h) if fast is None else fast.advance(self, d["_vals"], t, h)
     except FmuInputError as exc:
         self._error(str(exc))
         return False
@@ -374,9 +377,9 @@ def _do_step(self, t, h):
         self._error(f"{self.instance_name}: doStep at t = {t} failed: {exc!r}\n"
                     f"{traceback.format_exc()}")
         return False
-    self._time = _grid_time(self._start_time, t, h)
+    d["_time"] = _grid_time(d["_start_time"], t, h)
     if changes:
-        self._dirty = not fresh
+        d["_dirty"] = not fresh
     return True
 
 
@@ -388,38 +391,40 @@ def _do_step(self, t, h):
 # layer adds. They do what get_real / set_real / do_step do, number for number.
 
 def fmi2c_get_real(slave, vr, nvr, value):
-    if slave._dirty:
+    d = slave.__dict__          # the instance attributes, as in _do_step
+    if d["_dirty"]:
         try:
             # _refresh, without its and _check_inputs's method calls (the C layer uses this function only
             # where neither is overridden: _fmi2c_methods)
-            if slave._configured and not slave._failed:
-                if not _inputs_finite(slave._vals, slave._inputs):
+            if d["_configured"] and not d["_failed"]:
+                if not _inputs_finite(d["_vals"], d["_inputs"]):
                     slave._check_inputs()
-                fast = slave._fast
+                fast = d["_fast"]
                 if fast is None:
                     slave._compute()
                 else:
-                    fast.compute(slave, slave._vals, slave._time)
-                slave._dirty = False
+                    fast.compute(slave, d["_vals"], d["_time"])
+                d["_dirty"] = False
         except FmuInputError as exc:
             slave._error(f"{exc}; outputs keep their last valid values")
-    vals = slave._vals
+    vals = d["_vals"]
     for i in range(nvr):
         value[i] = vals[vr[i]]
     return 0
 
 
 def fmi2c_set_real(slave, vr, nvr, value):
-    vals = slave._vals
-    if slave._configured:
-        first = slave._first_param
+    d = slave.__dict__          # the instance attributes, as in _do_step
+    vals = d["_vals"]
+    if d["_configured"]:
+        first = d["_first_param"]
         for i in range(nvr):
             if vr[i] >= first:   # a fixed parameter among them: the method reports it
                 slave.set_real([vr[j] for j in range(nvr)], [value[j] for j in range(nvr)])
                 return 0
     for i in range(nvr):
         vals[vr[i]] = value[i]
-    slave._dirty = True
+    d["_dirty"] = True
     return 0
 
 
