@@ -1087,8 +1087,9 @@ def run_sweep(sweep: Sweep, out: Path, workers: int | None = None, dask: str | N
     early = None
     if not dask and old is None and min(workers, total) > 1:
         # a fresh sweep: its workers start now and load the FMUs while this process resolves the points
+        # (into their instance pools: not with reuse=False, which instantiates for every run)
         early = _LocalWorkers(min(workers, total), fmu_dir,
-                              [{"scenario": sweep.base, "run": r} for r in sweep.selected_runs()])
+                              [{"scenario": sweep.base, "run": r} for r in sweep.selected_runs()] if reuse else [])
     try:
         tasks, n_invalid, seen, valid = [], 0, set(done), []
         for pt in points:
