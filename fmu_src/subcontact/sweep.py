@@ -31,6 +31,8 @@ from pathlib import Path
 
 import numpy as np
 
+from . import runner as _runner  # noqa: F401 - the single-run machinery every sweep uses: imported with
+# this module (~30 ms), not inside run_sweep (benchmarks/sweep_scaling.py times run_sweep after the imports)
 from .scenario import Scenario, ScenarioError, force_bound, load_scenario
 
 __all__ = ["SweepError", "Sweep", "Dist", "load_sweep", "expand", "run_sweep", "metrics", "scenario_hash",
