@@ -570,7 +570,8 @@ def test_sigterm_keeps_the_finished_rows_and_resume_completes(tmp_path, fmus, wo
     import subprocess
     import sys
     import time
-    # 12 runs of 1 s (~0.1-0.2 s each): the signal comes after the first checkpoint and well before the end
+    # 12 runs of 1 s (~0.1-0.2 s each): the signal comes after the first row and well before the end (the
+    # table's first checkpoint is 5 s away: the table the signal leaves is the one written at termination)
     etas = ", ".join(str(100.0 * k) for k in range(1, 13))
     p = _write(tmp_path, _head(stop=1.0) + f'\n[grid]\n"runs.0.gains.eta" = [{etas}]\n')
     out = tmp_path / "o"
@@ -578,10 +579,11 @@ def test_sigterm_keeps_the_finished_rows_and_resume_completes(tmp_path, fmus, wo
            "--workers", workers, "--quiet"]
     proc = subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     t_end = time.time() + 120
-    while time.time() < t_end and proc.poll() is None:   # wait for the first checkpoint of the table
-        if (out / "table.parquet").exists():
+    journal = out / "rows.jsonl"
+    while time.time() < t_end and proc.poll() is None:   # wait for the first finished row
+        if journal.is_file() and journal.read_text().count("\n") >= 1:
             break
-        time.sleep(0.2)
+        time.sleep(0.05)
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=120)
     if proc.returncode in (0, -signal.SIGTERM) and len(pd.read_parquet(out / "table.parquet")) == 12:
@@ -750,7 +752,7 @@ def test_sigkill_loses_no_finished_row(tmp_path, fmus):
     p = _write(tmp_path, _head(stop=0.3) + '\n[grid]\n"runs.0.gains.eta" = [100.0, 200.0, 300.0, 400.0, 500.0, 600.0]\n')
     out = tmp_path / "o"
     cmd = [sys.executable, "-m", "subcontact", "sweep", str(p), "--out", str(out), "--fmus", str(fmus),
-           "--workers", "1", "--quiet", "--no-plots"]
+           "--workers", "1", "--quiet", "--no-plots", "--checkpoint", "0.01"]   # a table after the first row
     proc = subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     journal = out / "rows.jsonl"
     t_end = time.time() + 120
@@ -860,3 +862,22 @@ def test_python_api_runs_a_sweep_and_returns_its_table(tmp_path, fmus):
     pd.testing.assert_frame_equal(df, pd.read_parquet(tmp_path / "o" / "table.parquet"), check_like=False)
     with pytest.raises(sw.SweepError, match="experiment.colour"):
         subcontact.run_sweep(p, tmp_path / "o2", overrides={"experiment.colour": 1}, workers=1, fmu_dir=fmus)
+
+
+def test_the_table_is_checkpointed_every_interval_not_at_the_first_row(tmp_path, fmus, monkeypatch):
+    """The table is rewritten when checkpoint_s has passed since the sweep began (and at the end), not at
+    once after the first row: the journal holds the rows meanwhile (a first rewrite takes a core from a
+    worker as the runs begin). A checkpoint interval shorter than a run gives a rewrite after the first row."""
+    import subcontact.sweep as sw_mod
+    calls = []
+    real = sw_mod._write_table
+    monkeypatch.setattr(sw_mod, "_write_table", lambda out, rows, varied: calls.append(len(rows)) or real(out, rows, varied))
+    p = _write(tmp_path, _head(stop=0.05) + '\n[grid]\n"runs.0.gains.eta" = [100.0, 200.0, 300.0]\n')
+    sw_mod.run_sweep(sw_mod.load_sweep(p), tmp_path / "a", workers=1, fmu_dir=fmus, progress=False, plots=False,
+                     checkpoint_s=3600.0)
+    assert calls == [3]                                  # only the final table
+    calls.clear()
+    sw_mod.run_sweep(sw_mod.load_sweep(p), tmp_path / "b", workers=1, fmu_dir=fmus, progress=False, plots=False,
+                     checkpoint_s=1e-9)
+    # after the first row, then (at most 5 % of the time in rewrites) maybe more, and the final table
+    assert calls[0] == 1 and calls[-1] == 3 and calls == sorted(calls)

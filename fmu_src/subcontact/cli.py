@@ -8,6 +8,7 @@ Each branch calls a library function; nothing here computes.
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from pathlib import Path
 
@@ -309,6 +310,8 @@ def _cmd_sweep(a) -> int:
         raise _Usage(f"--workers {a.workers}: must be >= 1")
     if a.workers is not None and a.dask:
         raise _Usage("--workers and --dask: give one executor (the Dask cluster has its own workers)")
+    if not (a.checkpoint > 0.0 and math.isfinite(a.checkpoint)):
+        raise _Usage(f"--checkpoint {a.checkpoint}: must be a number of seconds > 0")
     import signal
 
     termed = []
@@ -323,7 +326,7 @@ def _cmd_sweep(a) -> int:
         sw = load_sweep(a.sweep, overrides=a.set)
         out = Path(a.out) if a.out else Path("results") / "sweeps" / sw.name
         report = run_sweep(sw, out, workers=a.workers, dask=a.dask, fmu_dir=Path(a.fmus) if a.fmus else None,
-                           progress=not a.quiet, plots=not a.no_plots)
+                           progress=not a.quiet, plots=not a.no_plots, checkpoint_s=a.checkpoint)
         import pandas as pd
         print(format_report(sw, report, pd.read_parquet(report["table"])))
         return 0
@@ -529,6 +532,9 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--fmus", help="directory of built FMUs (default: build/fmus, built when missing or stale)")
     sw.add_argument("--quiet", action="store_true", help="no progress bar")
     sw.add_argument("--no-plots", action="store_true", help="do not draw the sweep's [[plots]]")
+    sw.add_argument("--checkpoint", type=float, default=5.0, metavar="SECONDS",
+                    help="rewrite the table at most every SECONDS (default 5; rows.jsonl keeps every finished row "
+                         "meanwhile, and a table that takes long to write is rewritten less often)")
     sw.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="override a value of the base scenario for every run (like run --set), e.g. experiment.stop=1.0")
     sw.set_defaults(func=_cmd_sweep)

@@ -742,7 +742,7 @@ def _local_init(extracted=None, warm=()):
 def warm_up(scen: Scenario, run_name: str, fmu_dir) -> bool:
     """Load, instantiate and initialise the FMUs of one run's system into this process's instance pool
     and take the fewest whole steps its components allow, so that the first run of a worker is a reset
-    like every later one (a worker does this while the parent resolves the sweep's points). Best effort:
+    like every later one (a worker does this in its initializer, before its first task). Best effort:
     False if anything fails (the run itself then reports it, as a row). The rows are the same either way
     (fmi2Reset gives what a fresh instance gives: tests/test_sweep.py)."""
     from .runner import prepare_run
@@ -831,9 +831,9 @@ def _pre_extract(tasks, fmu_dir: Path) -> dict:
 
 
 class _LocalWorkers:
-    """The worker processes of a local sweep (2 or more), started when the sweep starts: the FMUs of
-    the base scenario's selected runs are extracted here, the workers are forked and each warms up
-    (:func:`warm_up`) while this process resolves the sweep's points, in parallel."""
+    """The worker processes of a local sweep (2 or more), started once the sweep's points are resolved:
+    the FMUs of the base scenario's selected runs are extracted here, the workers are forked and each warms
+    up (:func:`warm_up`) before its first run."""
 
     def __init__(self, workers: int, fmu_dir: Path, warm_tasks=()):
         import multiprocessing as mp
@@ -1050,8 +1050,8 @@ def run_sweep(sweep: Sweep, out: Path, workers: int | None = None, dask: str | N
     (points, rows, executed, skipped, by status, wall time, files).
 
     Each row is appended to a journal (rows.jsonl) as it arrives; the table is rewritten atomically
-    after the first row, then every ``checkpoint_s`` seconds (longer for a table that takes more than
-    5 % of that to write), and at the end (then the journal goes),
+    every ``checkpoint_s`` seconds (longer for a table that takes more than 5 % of that to write), and
+    at the end (then the journal goes),
     so an interrupted or killed sweep resumes with every row it finished. ``reuse``: each worker keeps its FMU instances and
     fmi2Reset's them between runs (default); False instantiates them for every run."""
     t_enter = time.perf_counter()
@@ -1087,11 +1087,6 @@ def run_sweep(sweep: Sweep, out: Path, workers: int | None = None, dask: str | N
     total = len(points) * len(sweep.selected_runs())
     workers = workers or default_workers()
     early = None
-    if not dask and old is None and min(workers, total) > 1:
-        # a fresh sweep: its workers start now and load the FMUs while this process resolves the points
-        # (into their instance pools: not with reuse=False, which instantiates for every run)
-        early = _LocalWorkers(min(workers, total), fmu_dir,
-                              [{"scenario": sweep.base, "run": r} for r in sweep.selected_runs()] if reuse else [])
     try:
         tasks, n_invalid, seen, valid = [], 0, set(done), []
         for pt in points:
@@ -1117,6 +1112,14 @@ def run_sweep(sweep: Sweep, out: Path, workers: int | None = None, dask: str | N
                 tasks.append({"point": pt.index, "run": run, "hash": h, "values": pt.values, "scenario": scen,
                               "force_tolerance": sweep.force_tolerance, "reuse": reuse,
                               "timeseries_dir": str(ts_dir) if ts_dir else None})
+        if not dask and old is None and min(workers, len(tasks)) > 1:
+            # a fresh sweep: its workers start now and each loads the FMUs into its instance pool (not with
+            # reuse=False, which instantiates for every run) while this process writes the sweep's state.
+            # After the points' resolution, not during it: on 2 cores the three processes contended and one
+            # worker started 15-20 ms behind the other (T2 of 16 runs of 0.5 s: 0.562 -> 0.550 s with the
+            # deferred first checkpoint below, medians of 15 interleaved, benchmarks/README.md)
+            early = _LocalWorkers(min(workers, len(tasks)), fmu_dir,
+                                  [{"scenario": sweep.base, "run": r} for r in sweep.selected_runs()] if reuse else [])
         if ts_dir is not None:
             interval = shared_interval(sweep, valid or [sweep.base])
             prev_dt = prev.get("timeseries_interval") if isinstance(prev, dict) else None
@@ -1145,7 +1148,10 @@ def run_sweep(sweep: Sweep, out: Path, workers: int | None = None, dask: str | N
     if old is not None and (out / _JOURNAL).stat().st_size:   # fold the previous journal into the table
         _write_table(out, rows, list(sweep.varied))
         journal.checkpointed()
-    last, every = None, checkpoint_s
+    # the first checkpoint after checkpoint_s, like every later one: until then the journal holds every
+    # finished row (a resumed sweep reads it), and a table write (13-16 ms of pandas and pyarrow) would take
+    # a core from a worker just as the runs begin
+    last, every = time.perf_counter(), checkpoint_s
     try:
         it = ((_run_dask(tasks, fmu_dir, dask) if dask else _run_local(tasks, fmu_dir, workers, early))
               if tasks else iter(()))
@@ -1155,7 +1161,7 @@ def run_sweep(sweep: Sweep, out: Path, workers: int | None = None, dask: str | N
             executed += 1
             bar.update(1)
             now = time.perf_counter()
-            if last is None or now - last > every:   # the first row at once, then every checkpoint_s
+            if now - last > every:
                 _write_table(out, rows, list(sweep.varied))
                 journal.checkpointed()
                 last = time.perf_counter()
