@@ -10,6 +10,9 @@
    workers' warm-up, every run, every row and the table). Not timed: the interpreter's start and imports
    (subcontact, pandas, pyarrow, fmpy, tqdm; (b) shows them), and, for (2), Dask's (``import
    distributed``, ~0.2 s: ``import_distributed_s``, measured apart in a fresh process).
+   (c) the same 16 points with runs of 2.5 s (``efficiency_local_2_long``, median of 3): the work 16 runs
+   of 0.5 s were when issue 15 was written (28.5 us per step then, 4.9 now), so that the sweep's fixed
+   costs weigh as they did then. No target; it separates the fixed costs from the scaling.
 2. The same 16 runs on a Dask LocalCluster of 2 worker processes started beforehand and warmed by a
    small sweep (as a long-lived cluster is; its start ``dask_cluster_start_s`` is reported apart, not
    timed): E = T1 / (2 T_dask), the connection to the scheduler, the FMUs' check and every task's round
@@ -21,8 +24,8 @@
 3. Per-run overhead of 1 s runs in one process, everything but the stepping loop: in the worker, load
    (the scenario's system, FMU check), reset (or instantiate) and initialise, metrics (row columns
    ``task_time_s`` - ``sim_time_s``); in the parent, resolving the point's scenario and its hash, and
-   writing the row (journal line plus the table's checkpoints, amortised over a sweep of 16 rows: after
-   the first row, every 5 s and at the end). As a fraction
+   writing the row (journal line plus the table's checkpoints, amortised over a sweep of 16 rows: every
+   5 s and at the end). As a fraction
    of the run's task time, with the worker's instance pool (reuse, the default) and without (fresh).
    Target <= 5 %. The first run in one process also loads and instantiates: ``first_run_extra_s`` (the
    unzipping is done before it).
@@ -283,6 +286,16 @@ def main(argv=None) -> int:
             c1, c2 = cli(1, td / "w1"), cli(2, td / "w2")
             c0 = cli(2, td / "w2")                                # resume with nothing to run: the fixed start cost
             res.update({"T1_cli_s": c1, "T2_cli_s": c2, "efficiency_local_2_cli": c1 / (2 * c2), "T_start_s": c0})
+            # (c) the same 16 points with 5x longer runs: the work 16 runs of 0.5 s were when the issue was
+            # written (28.5 us per step then, 4.9 now), so that the fixed costs weigh as they did then
+            long_stop = 0.25 if a.short else 2.5
+            sfl = _sweep_file(td, n, long_stop)
+            l1s, l2s = [], []
+            for i in range(1 if a.short else 3):
+                l1s.append(_sweep_in_child(sfl, td / f"l1_{i}", fmu_dir, workers=1)["wall"])
+                l2s.append(_sweep_in_child(sfl, td / f"l2_{i}", fmu_dir, workers=2)["wall"])
+            res.update({"long_stop_s": long_stop, "T1_long_s": med(l1s), "T2_long_s": med(l2s),
+                        "efficiency_local_2_long": med(l1s) / (2 * med(l2s))})
             if not a.no_dask:
                 try:
                     from distributed import LocalCluster
@@ -330,8 +343,8 @@ def main(argv=None) -> int:
         rows = 16          # the table's checkpoints amortised over a sweep of the issue's size
         for tag in ("reuse", "fresh"):
             task = res[f"run_1s_task_time_s_{tag}"]
-            # checkpoints: after the first row, every 5 s, and at the end
-            n_ckpt = 2 + rows * task / 5.0
+            # checkpoints: every 5 s and at the end
+            n_ckpt = 1 + rows * task / 5.0
             parent = pc["resolve_point_s"] + pc["journal_row_s"] + n_ckpt * pc["table_checkpoint_s"] / rows
             res[f"overhead_per_run_s_{tag}"] = res[f"worker_overhead_per_run_s_{tag}"] + parent
             res[f"overhead_fraction_{tag}"] = res[f"overhead_per_run_s_{tag}"] / task
