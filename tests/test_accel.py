@@ -92,6 +92,26 @@ def test_every_fmu_carries_checked_bytecode_for_its_python_sources(fmus):
                     assert sorted(a) == sorted(b)
 
 
+def test_shipped_bytecode_does_not_depend_on_the_builds_optimization_level(fmus):
+    """The .pyc a build ships (named for plain interpreters: no .opt-N) hold what a plain interpreter compiles,
+    whatever -O / PYTHONOPTIMIZE the build ran under: the same bytes (a build under PYTHONOPTIMIZE=2 used to
+    strip the asserts of the bundled pythonfmu and every docstring, and its FMU bytes differed)."""
+    script = ("import hashlib, sys; from pathlib import Path; from subcontact.build import _bytecode; "
+              "b = _bytecode(Path(sys.argv[1])); print(len(b), hashlib.sha256(b''.join(b[k] for k in sorted(b))).hexdigest())")
+    fmu = str(fmus.path["SubmarinePlant"])
+    out = {}
+    for level in ("0", "2"):
+        env = dict(os.environ, PYTHONOPTIMIZE=level) if level != "0" else {k: v for k, v in os.environ.items()
+                                                                         if k != "PYTHONOPTIMIZE"}
+        r = subprocess.run([sys.executable, "-c", script, fmu], capture_output=True, text=True, env=env, timeout=120)
+        assert r.returncode == 0, r.stderr[-2000:]
+        out[level] = r.stdout.split()
+    assert int(out["0"][0]) >= 10 and out["0"] == out["2"], out
+    with zipfile.ZipFile(fmu) as z:      # and they are the bytes the FMU carries
+        from subcontact.build import _bytecode
+        assert all(z.read(n) == b for n, b in _bytecode(Path(fmu)).items())
+
+
 def test_the_fmu_core_is_the_compiled_one(compiled_pkg):
     for m in COMPILED_MODULES:
         mod = _mod(compiled_pkg, m[:-3].replace("/", "."))

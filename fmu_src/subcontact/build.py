@@ -292,7 +292,9 @@ def _bytecode(fmu_path: Path) -> dict[str, bytes]:
                 continue                 # the extension module is what gets imported
             src = z.read(name)
             try:
-                code = compile(src, name, "exec", dont_inherit=True)
+                # optimize=0: the code a plain interpreter compiles for this file name (a build under -O or
+                # PYTHONOPTIMIZE would ship asserts and docstrings stripped in a pyc that plain hosts load)
+                code = compile(src, name, "exec", dont_inherit=True, optimize=0)
             except SyntaxError:          # pragma: no cover - our sources compile
                 continue
             pyc = (importlib.util.MAGIC_NUMBER + (0b11).to_bytes(4, "little") + importlib.util.source_hash(src)
