@@ -101,6 +101,36 @@ def test_serialized_fmu_state_repeats_bit_identically(stepped, fmus):
         other.free()
 
 
+@pytest.mark.parametrize("model", MODELS + ("ApproachPushController",))
+def test_a_state_from_before_initialization_restores_an_uninitialized_instance(fmus, model):  # noqa: F811
+    """A state taken right after fmi2Instantiate, restored after a run, is that uninitialized instance again:
+    doStep is refused as by a fresh instance (it used to step on from the run's physical state at t = 0), the
+    outputs are the fresh instance's, and initialized again it runs like a fresh one, bit for bit."""
+    fresh = Slave(fmus, model, name=f"pre_fresh_{model}").instantiate()
+    s = Slave(fmus, model, name=f"pre_{model}").instantiate()
+    try:
+        with pytest.raises(FMICallException) as refused:
+            fresh.fmu.doStep(currentCommunicationPoint=0.0, communicationStepSize=H)
+        before = fresh.get(fresh.outputs)
+        pre = s.fmu.getFMUstate()
+        s.setup(_start(model))
+        ran = _run(s, model, 0, N)
+        s.fmu.setFMUstate(pre)
+        with pytest.raises(FMICallException) as ei:
+            s.fmu.doStep(currentCommunicationPoint=0.0, communicationStepSize=H)
+        assert ei.value.status == refused.value.status
+        assert s.get(s.outputs) == before
+        s.fmu.setFMUstate(pre)
+        s.setup(_start(model))
+        assert _run(s, model, 0, N) == ran
+        fresh.setup(_start(model))
+        assert _run(fresh, model, 0, N) == ran and ran[0] != ran[-1]
+        s.fmu.freeFMUstate(pre)
+    finally:
+        s.free()
+        fresh.free()
+
+
 def test_plant_outputs_after_a_step_follow_a_later_input(fmus):  # noqa: F811
     """The plant writes its outputs at t + h during doStep (for the input it was stepped with); an input
     set afterwards must still change the direct-feedthrough outputs (lambda, F_c), and setting the same

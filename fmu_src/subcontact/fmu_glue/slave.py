@@ -320,6 +320,11 @@ class SubcontactSlave(Fmi2Slave):
 
     def _set_fmu_state(self, state):
         self._check_fmu_state(state)
+        if not state["configured"]:
+            # a state from before exitInitializationMode: nothing _configure or a run built may remain (the
+            # instance stepped on from the last run's physical state with the start values' time, where a
+            # fresh instance refuses doStep until it is initialized)
+            self.fmi2c_reset()
         self._vals = list(state["vals"])
         self._time = state["time"]
         self._start_time = state["start_time"]
