@@ -131,6 +131,23 @@ def test_a_state_from_before_initialization_restores_an_uninitialized_instance(f
         fresh.free()
 
 
+@pytest.mark.parametrize("stepped", ("SubmarinePlant", "SlidingPDController"), indirect=True)
+def test_fmu_states_stay_valid_across_fmi2reset(stepped):
+    """FMI 2.0 leaves an FMU state to the environment until fmi2FreeFMUstate, fmi2Reset included: a state taken
+    before the reset can be set after it (the same steps then repeat bit for bit) and freed without an error
+    (the reset used to free every state: both calls were fmi2Error)."""
+    model, s = stepped
+    state = s.fmu.getFMUstate()
+    first = _run(s, model, N_BEFORE, N)
+    s.fmu.reset()
+    s.fmu.setFMUstate(state)
+    assert _run(s, model, N_BEFORE, N) == first and first[0] != first[-1]
+    s.fmu.reset()
+    s.fmu.freeFMUstate(state)
+    s.setup(_start(model))          # and the instance still runs like a fresh one
+    assert _run(s, model, 0, N_BEFORE + N)[N_BEFORE:] == first
+
+
 def test_plant_outputs_after_a_step_follow_a_later_input(fmus):  # noqa: F811
     """The plant writes its outputs at t + h during doStep (for the input it was stepped with); an input
     set afterwards must still change the direct-feedthrough outputs (lambda, F_c), and setting the same

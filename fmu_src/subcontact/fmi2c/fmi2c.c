@@ -961,11 +961,15 @@ static void release_states(Inst *c) {
     c->states = NULL;
 }
 
-static void release_python(Inst *c) {
-    release_states(c);
+static void release_slave(Inst *c) {
     if (c->log_queue) py.Py_DecRef(c->log_queue);
     if (c->slave) py.Py_DecRef(c->slave);
     c->log_queue = c->slave = NULL;
+}
+
+static void release_python(Inst *c) {
+    release_states(c);
+    release_slave(c);
 }
 
 static void free_inst(Inst *c) {
@@ -1236,7 +1240,8 @@ EXPORT fmi2Status fmi2Terminate(fmi2Component comp) { return simple_call(comp, "
 /* Reset: back to the state after fmi2Instantiate. In place when the slave's class has a method
  * fmi2c_reset() that returns True (the glue's SubcontactSlave: its variable table, value references and
  * hot-path functions stay; ~0.1 ms instead of ~0.6 ms for building a new slave); otherwise, or if that
- * method raises, a new slave object. The FMU states of the instance are released either way. */
+ * method raises, a new slave object. The instance's FMU states stay valid (FMI 2.0: the environment frees them
+ * with fmi2FreeFMUstate, and may set one again after the reset; a state is plain data, not the slave's). */
 EXPORT fmi2Status fmi2Reset(fmi2Component comp) {
     ENTER(fmi2Reset)
     PyGILState_STATE g = gil();
@@ -1246,10 +1251,9 @@ EXPORT fmi2Status fmi2Reset(fmi2Component comp) {
     if (r) py.Py_DecRef(r);
     py.PyErr_Clear();   /* no such method (another slave class), or it failed: a new slave */
     if (in_place) {
-        release_states(c);
         st = worst(st, drain(c));
     } else {
-        release_python(c);
+        release_slave(c);
         if (!create_slave(c)) st = fmi2Error;
         else st = worst(st, drain(c));
     }
