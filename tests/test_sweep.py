@@ -493,6 +493,23 @@ def test_deduplicated_extraction_gives_every_member_of_every_fmu(fmus, monkeypat
     assert not os.path.samefile(dirs[0] / "modelDescription.xml", dirs[1] / "modelDescription.xml")
 
 
+def test_deduplicated_extraction_links_only_our_private_package(fmus, tmp_path, monkeypatch):
+    """Two byte-identical FMU files (a copy under another name): only the private package's and the bundled
+    pythonfmu's members are hard-linked; the binary is not (the dynamic loader would return the first
+    copy's handle for the second path: one inode), nor the model description or other resources."""
+    import os
+    import shutil
+    monkeypatch.setattr(sw, "_SHARED_MEMBERS", {})
+    copy = tmp_path / "copy.fmu"
+    shutil.copyfile(fmus / "SubmarinePlant.fmu", copy)
+    a, b = Path(sw._extract_deduplicated(fmus / "SubmarinePlant.fmu")), Path(sw._extract_deduplicated(copy))
+    files = [p.relative_to(a) for p in a.rglob("*") if p.is_file()]
+    linked = {str(r) for r in files if os.path.samefile(a / r, b / r)}
+    assert linked and all(r.startswith(("resources/_subcontact_", "resources/pythonfmu/")) for r in linked)
+    assert {str(r) for r in files if str(r).startswith(("resources/_subcontact_", "resources/pythonfmu/"))} == linked
+    assert not os.path.samefile(a / "binaries" / "linux64" / "SubmarinePlant.so", b / "binaries" / "linux64" / "SubmarinePlant.so")
+
+
 def test_in_place_reset_five_fmus_and_after_a_failed_run(fmus):
     """fmi2Reset in place (the glue's fmi2c_reset: the slave object is kept, its attributes go back to what
     construction left) on the five-FMU loop (thrusters with their lag state, sensors with their seeded

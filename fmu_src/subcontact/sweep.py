@@ -758,13 +758,19 @@ def warm_up(scen: Scenario, run_name: str, fmu_dir) -> bool:
 
 _SHARED_EXTRACTION: dict[str, str] = {}
 _SHARED_MEMBERS: dict[tuple, str] = {}     # (name in the archive, CRC-32, size) -> a file already unzipped
+#: the members that may be shared between FMUs' directories: our FMUs' private package and the pythonfmu they
+#: bundle (never written; a hard-linked file edited in place would change in every FMU holding it). Not the
+#: FMU's binary: byte-identical copies of one library at two paths are one inode, which the dynamic loader
+#: returns as the first copy's handle (with the first copy's location), nor anything of a user's FMU.
+_SHAREABLE = ("resources/_subcontact_", "resources/pythonfmu/")
 
 
 def _extract_deduplicated(path) -> str:
-    """Unzip one FMU into a new directory (removed at exit). A member that an FMU unzipped before in this
-    process holds too (same path in the archive, CRC-32 and size: our FMUs share their private package,
-    ~3 MB of compiled modules each) is hard-linked to that copy instead of decompressed again; anything
-    else, or where linking fails, is unzipped by fmpy (which checks every member's name)."""
+    """Unzip one FMU into a new directory (removed at exit). A member of our FMUs' private package (or of
+    the pythonfmu they bundle, ``_SHAREABLE``) that an FMU unzipped before in this process holds too (same
+    path in the archive, CRC-32 and size: ~3 MB of compiled modules each) is hard-linked to that copy
+    instead of decompressed again; anything else, or where linking fails, is unzipped by fmpy (which
+    checks every member's name)."""
     import atexit
     import shutil
     import tempfile
@@ -778,7 +784,8 @@ def _extract_deduplicated(path) -> str:
 
     def plain(name):
         parts = name.split("/")
-        return all(x and x not in (".", "..") for x in parts) and "\\" not in name and ":" not in name
+        return (name.startswith(_SHAREABLE) and all(x and x not in (".", "..") for x in parts)
+                and "\\" not in name and ":" not in name)
 
     links = {i.filename: _SHARED_MEMBERS[k] for i in infos
              if plain(i.filename) and (k := (i.filename, i.CRC, i.file_size)) in _SHARED_MEMBERS}
