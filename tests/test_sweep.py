@@ -451,7 +451,7 @@ def test_vehicle_parameters_with_dots_are_one_key():
 def test_reused_instances_give_the_results_of_fresh_ones(fmus):
     """fmi2Reset between runs (the sweep workers' instance pool): runs A, B, A through one pool are
     bit-identical to the same runs on freshly instantiated FMUs, and the pool instantiated each FMU once."""
-    from subcontact.cosim.master import InstancePool, Master
+    from subcontact.cosim.master import Master
     from subcontact.runner import closed_loop
     from subcontact.scenario import load_scenario
     a = load_scenario(SETPOINT, overrides=["experiment.stop=0.01"])
@@ -461,11 +461,18 @@ def test_reused_instances_give_the_results_of_fresh_ones(fmus):
         inst, con, rec = closed_loop(scen, scen.runs[0], fmus)
         return Master(inst, con, rec, algorithm=scen.algorithm, pool=pool).run(scen.start, scen.stop, scen.step).data
 
+    _assert_pooled_runs_equal_fresh(run, a, b, n_fmus=3)
+
+
+def _assert_pooled_runs_equal_fresh(run, a, b, n_fmus):
+    """run(scenario, pool) -> the recorded data: A, B, A through one InstancePool (each FMU instantiated
+    once, then reset before every run) are bit-identical to fresh instances of A and B, which differ."""
+    from subcontact.cosim.master import InstancePool
     fresh = [run(a, None), run(b, None)]
     pool = InstancePool()
     try:
         pooled = [run(a, pool), run(b, pool), run(a, pool)]
-        assert pool.instantiations == 3 and pool.resets == 6
+        assert pool.instantiations == n_fmus and pool.resets == 2 * n_fmus
     finally:
         pool.close()
     assert not np.array_equal(fresh[0], fresh[1])
@@ -516,7 +523,6 @@ def test_in_place_reset_five_fmus_and_after_a_failed_run(fmus):
     noise, the controller at its own rate): runs A, B, A through one pool are bit-identical to fresh
     instances, each FMU instantiated once; an instance reset after an invalid parameter (its run failed
     at initialization) runs A again exactly."""
-    from subcontact.cosim.master import InstancePool
     from subcontact.runner import simulate_run
     from subcontact.scenario import load_scenario
     real = (REPO / "scenarios" / "realistic_setpoint.toml").as_posix()
@@ -526,16 +532,7 @@ def test_in_place_reset_five_fmus_and_after_a_failed_run(fmus):
     def run(scen, pool):
         return simulate_run(scen, scen.runs[0], fmus, pool=pool, warn=lambda m: None).result.data
 
-    fresh = [run(a, None), run(b, None)]
-    pool = InstancePool()
-    try:
-        pooled = [run(a, pool), run(b, pool), run(a, pool)]
-        assert pool.instantiations == 5 and pool.resets == 10
-    finally:
-        pool.close()
-    assert not np.array_equal(fresh[0], fresh[1])
-    assert np.array_equal(pooled[0], fresh[0]) and np.array_equal(pooled[1], fresh[1])
-    assert np.array_equal(pooled[2], fresh[0])
+    _assert_pooled_runs_equal_fresh(run, a, b, n_fmus=5)
 
     # fmpy directly: a plant instance whose initialization failed (negative mass), reset, then run A's
     # paper loop: the same outputs as a fresh plant
