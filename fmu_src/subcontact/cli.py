@@ -115,11 +115,22 @@ def _cmd_build(a) -> int:
     return 0
 
 
+def _timeout_option(a):
+    """--timeout SECONDS as the override experiment.timeout (checked here, to name the option)."""
+    t = getattr(a, "timeout", None)
+    if t is None:
+        return
+    if not (t > 0.0 and math.isfinite(t)):
+        raise _Usage(f"--timeout {t}: must be a number of seconds > 0")
+    a.set = list(a.set) + [f"experiment.timeout={t!r}"]
+
+
 def _cmd_run(a) -> int:
     from .cosim.master import MasterError
     from .cosim.system import InvalidSystem
     from .runner import FMUError, ResultsDirError, format_summary, run_failures, run_scenario
 
+    _timeout_option(a)
     scen = _scenario(a)
     out = Path(a.out) if a.out else Path("results") / scen.name
     try:
@@ -312,6 +323,7 @@ def _cmd_sweep(a) -> int:
         raise _Usage("--workers and --dask: give one executor (the Dask cluster has its own workers)")
     if not (a.checkpoint > 0.0 and math.isfinite(a.checkpoint)):
         raise _Usage(f"--checkpoint {a.checkpoint}: must be a number of seconds > 0")
+    _timeout_option(a)
     import signal
 
     termed = []
@@ -456,6 +468,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--stop", type=float, help="stop earlier than the scenario's experiment.stop (s)")
     r.add_argument("--fmus", help="directory of built FMUs (default: build/fmus, built when missing or stale)")
     r.add_argument("--no-figures", action="store_true", help="do not draw the figures")
+    r.add_argument("--timeout", type=float, metavar="SECONDS",
+                   help="wall-clock limit of each run (experiment.timeout): a run past it fails with "
+                        "\"timeout after N s\" naming the instance it is in (docs/results.md)")
     r.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a scenario value, KEY=VALUE with a TOML value (repeatable), e.g. "
                    "--set experiment.step=1e-4 --set runs.0.gains.k_d=150 --set 'experiment.algorithm=\"jacobi\"'")
@@ -532,6 +547,9 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--fmus", help="directory of built FMUs (default: build/fmus, built when missing or stale)")
     sw.add_argument("--quiet", action="store_true", help="no progress bar")
     sw.add_argument("--no-plots", action="store_true", help="do not draw the sweep's [[plots]]")
+    sw.add_argument("--timeout", type=float, metavar="SECONDS",
+                    help="wall-clock limit of each run (experiment.timeout): a run past it is a failed row, "
+                         "its worker process is replaced (docs/sweeps.md)")
     sw.add_argument("--checkpoint", type=float, default=5.0, metavar="SECONDS",
                     help="rewrite the table at most every SECONDS (default 5; rows.jsonl keeps every finished row "
                          "meanwhile, and a table that takes long to write is rewritten less often)")

@@ -23,7 +23,7 @@ from . import __version__
 from .accel import compiled_modules_in_fmu
 from .build import FMUS, build_all, fmu_platform_problems, source_digest
 from .core.textfile import clip
-from .cosim.master import Connection, Instance, Master, MasterError
+from .cosim.master import Connection, Instance, Master, MasterError, RunTimeout
 from .cosim.system import InvalidSystem
 from .fmu_glue.specs import (ALGORITHM_CODES, CONTACT_MODE_CODES, PROFILE_CODES, Q_NAMES, REFERENCE_CHANNELS,
                              U_NAMES, V_NAMES)
@@ -430,17 +430,24 @@ def run_scenario(scen: Scenario, out_dir: Path, fmu_dir: Path | None = None, qui
         fmu_dir = Path(fmu_dir) if fmu_dir is not None else default_fmu_dir()
     t_stop = scen.stop if stop is None else stop
     transient = min(scen.transient, 0.5 * (t_stop - scen.start))
-    with target.locked():
+    from . import procs
+    procs.remove_stale()
+    # a second SIGINT/SIGTERM, or a run past experiment.timeout that never returns from an FMU's call,
+    # ends the process at once: the stage goes, nothing is published (docs/results.md)
+    watch = procs.Watchdog(kept=f"the previous results in {out_dir} are untouched")
+    with watch, target.locked():
         stage = target.new_stage()
         try:
-            summaries = _run_all(scen, stage, out_dir, fmu_dir, quiet, t_stop, transient, warn)
-            plottable = not any("note" in s for s in summaries.values())   # the figures need the roles' signals
-            if (scen.figures if figures is None else figures) and plottable:
-                from .plots import plot_results
-                plot_results(stage)
-            # a crosscheck report of ours compared the old results: stale now (never a user's file)
-            stale = ["crosscheck.json"] if _is_our_crosscheck(target.real / "crosscheck.json") else []
-            target.publish(stage, stale=stale)
+            with procs.removing(stage):
+                summaries = _run_all(scen, stage, out_dir, fmu_dir, quiet, t_stop, transient, warn, watch)
+                plottable = not any("note" in s for s in summaries.values())   # the figures need the roles' signals
+                if (scen.figures if figures is None else figures) and plottable:
+                    from .plots import plot_results
+                    plot_results(stage)
+                # a crosscheck report of ours compared the old results: stale now (never a user's file)
+                stale = ["crosscheck.json"] if _is_our_crosscheck(target.real / "crosscheck.json") else []
+                with procs.critical():
+                    target.publish(stage, stale=stale)
         finally:
             shutil.rmtree(stage, ignore_errors=True)
     return summaries
@@ -494,7 +501,7 @@ def simulate_run(scen: Scenario, run, fmu_dir: Path, *, stop: float | None = Non
                          progress_desc=f"{scen.name}/{run.name}")
     except MasterError as exc:
         part = exc.partial
-        if not (keep and part is not None):
+        if not (keep and part is not None) or isinstance(exc, RunTimeout):
             raise
         res = part
         t_div = float(exc.time) if exc.time is not None else math.nan
@@ -517,7 +524,7 @@ def simulate_run(scen: Scenario, run, fmu_dir: Path, *, stop: float | None = Non
     return RunOutcome(res, status, summary, t_div, rs)
 
 
-def _run_all(scen, stage, out_dir, fmu_dir, quiet, t_stop, transient, warn) -> dict:
+def _run_all(scen, stage, out_dir, fmu_dir, quiet, t_stop, transient, warn, watch=None) -> dict:
     summaries, files, fmus_used, units = {}, {}, {}, {}
     prepared = {run.name: prepare_run(scen, run, fmu_dir, warn=warn)   # every run's system is checked
                 for run in scen.runs}                                 # before the first one starts
@@ -525,8 +532,14 @@ def _run_all(scen, stage, out_dir, fmu_dir, quiet, t_stop, transient, warn) -> d
         rs = prepared[run.name][0]
         instances, record = rs.instances, rs.record
         est = (t_stop - scen.start) / scen.step * 1.5e-4
-        out = simulate_run(scen, run, fmu_dir, stop=t_stop, prepared=prepared[run.name],
-                           progress=(not quiet and est > 2.0), quiet=quiet)
+        if watch is not None:
+            watch.limit(scen.timeout, f"run '{run.name}' of {scen.path}")
+        try:
+            out = simulate_run(scen, run, fmu_dir, stop=t_stop, prepared=prepared[run.name],
+                               progress=(not quiet and est > 2.0), quiet=quiet)
+        finally:
+            if watch is not None:
+                watch.limit(None)
         res = out.result
         write_csv_atomic(stage / f"{run.name}.csv", res.columns, res.data)
         summaries[run.name] = out.summary

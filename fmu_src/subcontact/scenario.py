@@ -175,6 +175,7 @@ class Scenario:
     current: Current = Current()
     raw: dict = field(default_factory=dict, compare=False)
     system: SystemSpec | None = None     # None: the default system (systems/paper_loop.toml)
+    timeout: float | None = None         # wall-clock limit of each run [s] (None: none)
 
     def __post_init__(self):
         if not getattr(_BUILDING, "active", False):
@@ -202,7 +203,8 @@ class Scenario:
             "overrides": list(self.overrides),
             "experiment": {"start": self.start, "stop": self.stop, "step": self.step,
                            "algorithm": self.algorithm, "decimation": self.decimation,
-                           "allow_unstable_step": self.allow_unstable_step},
+                           "allow_unstable_step": self.allow_unstable_step,
+                           **({"timeout": self.timeout} if self.timeout is not None else {})},
             "vehicle": {"preset": self.vehicle_preset, "overrides": self.vehicle_overrides,
                         "parameters": self.vehicle.to_flat()},
             "wall": {"n": self.wall.n, "d": self.wall.d, "r_c": self.wall.r_c, "P": self.wall.P,
@@ -606,7 +608,7 @@ def scenario_from_data(data: Mapping[str, Any], path: str | Path, set_values: tu
     _check_text(rd, "scenario.description", description, MAX_DESCRIPTION)
 
     ex = rd.table(data, "experiment", {"start", "stop", "step", "algorithm", "decimation", "record_interval",
-                                       "allow_unstable_step"}, required=("stop", "step"))
+                                       "allow_unstable_step", "timeout"}, required=("stop", "step"))
     start = rd.number(ex, "start", "experiment", default=0.0)
     stop = rd.number(ex, "stop", "experiment")
     step = rd.number(ex, "step", "experiment", positive=True)
@@ -633,6 +635,7 @@ def scenario_from_data(data: Mapping[str, Any], path: str | Path, set_values: tu
     allow = ex.get("allow_unstable_step", False)
     if not isinstance(allow, bool):
         raise rd.err("experiment.allow_unstable_step", f"must be true or false, got {allow!r}")
+    timeout = rd.number(ex, "timeout", "experiment", positive=True) if "timeout" in ex else None
     rows = n // dec + 2
     if rows * 64 * 8 > MAX_RESULT_BYTES:
         raise rd.err("experiment.stop", f"{n} steps with decimation {dec} would record {rows} rows "
@@ -822,7 +825,7 @@ def scenario_from_data(data: Mapping[str, Any], path: str | Path, set_values: tu
                         algorithm=algorithm, decimation=dec, allow_unstable_step=allow, vehicle=veh,
                         vehicle_preset=preset, vehicle_overrides=dict(overrides), wall=wall, q0=q0, v0=v0,
                         reference=reference, runs=tuple(runs), transient=transient, figures=figures,
-                        overrides=set_values, current=current, raw=data, system=system)
+                        overrides=set_values, current=current, raw=data, system=system, timeout=timeout)
     finally:
         _BUILDING.active = False
     check_step(scen)

@@ -430,6 +430,7 @@ def scenario_hash(scen: Scenario, run: str, stop: float | None = None) -> str:
     r = scen.resolved()
     for k in ("file", "overrides", "name", "description"):
         r.pop(k, None)
+    r["experiment"].pop("timeout", None)      # a limit on the wall clock, not part of what the run computes
     text = json.dumps({"scenario": r, "run": run, "stop": stop}, sort_keys=True, default=_jsonable)
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
@@ -771,14 +772,12 @@ def _extract_deduplicated(path) -> str:
     path in the archive, CRC-32 and size: ~3 MB of compiled modules each) is hard-linked to that copy
     instead of decompressed again; anything else, or where linking fails, is unzipped by fmpy (which
     checks every member's name)."""
-    import atexit
-    import shutil
-    import tempfile
     import zipfile
 
     from fmpy import extract
-    ud = tempfile.mkdtemp(prefix="subcontact-fmu-")
-    atexit.register(shutil.rmtree, ud, True)
+
+    from . import procs
+    ud = procs.temp_dir("fmu")
     with zipfile.ZipFile(path) as z:
         infos = [i for i in z.infolist() if not i.is_dir()]
 
@@ -837,37 +836,182 @@ def _pre_extract(tasks, fmu_dir: Path) -> dict:
     return out
 
 
+#: seconds a worker has, past a run's limit (experiment.timeout), to report the timeout itself (naming the
+#: instance and the call it is in) before the parent kills it
+_KILL_GRACE = 2.0
+
+
+def _worker_main(conn, parent_pid: int, extracted, warm):
+    """A local sweep worker: dies with its parent (procs.die_with_parent), warms up, then runs the tasks
+    it is sent (``(task, fmu_dir)``; None ends it) and sends each row back. A run past its scenario's
+    ``timeout``: a thread asks the master to stop (the row fails with "timeout after N s", naming where
+    the run is); if the run is inside a call that never returns, the thread sends that row itself and
+    the worker leaves at once (the parent starts another)."""
+    import threading
+
+    from . import procs
+    procs.die_with_parent(parent_pid)
+    _local_init(extracted, warm)
+    lock = threading.Lock()
+    while True:
+        try:
+            msg = conn.recv()
+        except (EOFError, OSError):
+            break
+        if msg is None:
+            break
+        task, fmu_dir = msg
+        limit = getattr(task["scenario"], "timeout", None)
+        done = threading.Event()
+        timer = None
+        if limit is not None:
+            timer = threading.Timer(limit, _worker_timeout, (task, limit, conn, lock, done))
+            timer.daemon = True
+            timer.start()
+        try:
+            row = run_task(task, fmu_dir)
+        except BaseException as exc:  # noqa: BLE001 - a row, whatever happened
+            row = _failed_row(task, f"{type(exc).__name__}: {exc}")
+        if timer is not None:
+            timer.cancel()
+        with lock:
+            done.set()
+            conn.send(row)
+    conn.close()
+
+
+def _worker_timeout(task, limit, conn, lock, done):
+    """In a worker, at a run's limit: ask the run to stop (its row then says "timeout after N s", where
+    it was); if it has not returned within TIMEOUT_GRACE, send its failed row (naming where it is stuck)
+    marked as the worker's last, and leave."""
+    from . import procs
+    from .cosim.master import current_call, request_stop
+    request_stop(f"timeout after {limit:g} s")
+    time.sleep(procs.TIMEOUT_GRACE)
+    with lock:
+        if done.is_set():
+            return
+        where = current_call() or "the FMUs"
+        conn.send(("left", _failed_row(task, f"timeout after {limit:g} s: {where} did not return "
+                                             f"(worker process replaced)")))
+        os._exit(0)
+
+
+def _failed_row(task, message: str) -> dict:
+    scen = task["scenario"]
+    row = {"point": task["point"], "run": task["run"], "hash": task["hash"], **task["values"],
+           "status": "failed", "diverged_at": math.nan, "message": message[:500]}
+    try:
+        run = next(r for r in scen.runs if r.name == task["run"])
+        row["step"] = scen.step
+        row["h_bound"], row["force_loop_rho"] = _bounds(scen, run)
+    except Exception:  # noqa: BLE001 - the row's own columns are best effort here
+        pass
+    row.update(steps=0, sim_time_s=0.0, task_time_s=math.nan)
+    return row
+
+
+def _fmus_named(task) -> str:
+    """The FMU files of a task's run, the users' first (a worker that died ran one of them)."""
+    scen = task["scenario"]
+    try:
+        run = next(r for r in scen.runs if r.name == task["run"])
+        comps = sorted(scen.system_of(run).components, key=lambda c: c.builtin)
+        return ", ".join(f"{c.name}: {c.fmu if not c.builtin else c.fmu + '.fmu'}" for c in comps)
+    except Exception:  # noqa: BLE001
+        return "?"
+
+
+def _death(exitcode) -> str:
+    import signal
+    if exitcode is not None and exitcode < 0:
+        try:
+            name = signal.Signals(-exitcode).name
+        except ValueError:
+            name = f"signal {-exitcode}"
+        return f"was killed by {name}"
+    return f"exited with status {exitcode}"
+
+
+class _Slot:
+    """One worker process, its pipe, the tasks sent to it (the first is running) and when it began."""
+
+    def __init__(self, proc, conn):
+        self.proc, self.conn = proc, conn
+        self.tasks: list = []
+        self.began = time.monotonic()
+
+
 class _LocalWorkers:
-    """The worker processes of a local sweep (2 or more), started once the sweep's points are resolved:
-    the FMUs of the base scenario's selected runs are extracted here, the workers are forked and each warms
-    up (:func:`warm_up`) before its first run."""
+    """The worker processes of a local sweep, started once the sweep's points are resolved: the FMUs of
+    the base scenario's selected runs are extracted here, the workers are forked and each warms up
+    (:func:`warm_up`) before its first run. Each worker has its own pipe: the parent knows which run
+    each one is in, so a worker that dies (killed, a crash in an FMU, an FMU's ``os._exit``) or runs past
+    the run's limit makes that run a failed row and is replaced; the sweep goes on."""
 
     def __init__(self, workers: int, fmu_dir: Path, warm_tasks=()):
         import multiprocessing as mp
-        from concurrent.futures import ProcessPoolExecutor
 
         from .cosim import master
         # fork starts a worker in milliseconds (spawn: ~1 s of imports each); it is safe while this process
         # has loaded no FMU (an FMU's embedded state must not be duplicated), else spawn
-        ctx = mp.get_context("fork" if sys.platform == "linux" and not master._EXTRACTED else "spawn")
+        self.ctx = mp.get_context("fork" if sys.platform == "linux" and not master._EXTRACTED else "spawn")
         self.extracted = _pre_extract(warm_tasks, fmu_dir)
-        warm = [(t["scenario"], t["run"], str(fmu_dir)) for t in warm_tasks]
+        self.warm = [(t["scenario"], t["run"], str(fmu_dir)) for t in warm_tasks]
         self.workers = workers
-        self.ex = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_local_init,
-                                      initargs=(self.extracted, warm))
-        self.ex.submit(int).add_done_callback(lambda f: None)    # start the processes now
+        self.ended: set[int] = set()
+        self.slots = [self._start() for _ in range(workers)]
 
-    def close(self):
-        if self.ex is not None:
-            ex, self.ex = self.ex, None
-            ex.shutdown(wait=True, cancel_futures=True)
+    def _start(self) -> _Slot:
+        from . import procs
+        here, there = self.ctx.Pipe()
+        p = self.ctx.Process(target=_worker_main, args=(there, os.getpid(), self.extracted, self.warm),
+                             daemon=True, name="subcontact-sweep-worker")
+        p.start()
+        there.close()
+        procs.add_child(p.pid)
+        return _Slot(p, here)
+
+    def _end(self, slot: _Slot, kill: bool):
+        from . import procs
+        if kill and slot.proc.exitcode is None:
+            slot.proc.kill()
+        slot.proc.join(timeout=10.0)
+        slot.conn.close()
+        procs.discard_child(slot.proc.pid)
+        self.ended.add(slot.proc.pid)
+
+    def replace(self, slot: _Slot, kill: bool) -> _Slot:
+        self._end(slot, kill)
+        new = self._start()
+        self.slots[self.slots.index(slot)] = new
+        return new
+
+    def close(self, kill: bool = False):
+        from . import procs
+        if self.slots is None:
+            return
+        slots, self.slots = self.slots, None
+        for s in slots:
+            if not kill:
+                try:
+                    s.conn.send(None)
+                except OSError:
+                    pass
+        for s in slots:
+            if not kill:
+                s.proc.join(timeout=10.0)
+            self._end(s, kill=True)
+        procs.remove_stale(self.ended)          # what a killed worker left in the temporary directory
 
 
 def _run_local(tasks, fmu_dir: Path, workers: int, started: _LocalWorkers | None = None):
     """Yield rows as they finish, from a pool of ``workers`` processes (no FMU state is inherited;
     ``started``: the pool, already started by run_sweep); the FMUs are extracted once here and shared
-    by the workers (each loads and instantiates its own)."""
-    if workers == 1 and started is None:
+    by the workers (each loads and instantiates its own). With one worker and no run limit
+    (experiment.timeout), the runs are made in this process."""
+    limited = any(getattr(t["scenario"], "timeout", None) is not None for t in tasks)
+    if workers == 1 and started is None and not limited:
         # in this process: a pool for this sweep only, freed at its end (a caller's process keeps no FMU
         # instance alive after the sweep; worker processes keep theirs until they exit)
         global _POOL
@@ -883,33 +1027,69 @@ def _run_local(tasks, fmu_dir: Path, workers: int, started: _LocalWorkers | None
             pool, _POOL = _POOL, saved
             pool.close()
         return
-    from concurrent.futures import FIRST_COMPLETED, wait
+    from collections import deque
+    from multiprocessing.connection import wait
 
     pool = started if started is not None else _LocalWorkers(min(workers, len(tasks)), fmu_dir)
-    workers = pool.workers
     extracted = _pre_extract(tasks, fmu_dir)
     extra = {k: v for k, v in extracted.items() if pool.extracted.get(k) != v}
     if extra:                 # FMUs the workers were not given at their start: with every task
         tasks = [dict(t, extracted=extra) for t in tasks]
-    ex = pool.ex
-    pending = set()
-    it = iter(tasks)
+    todo = deque(tasks)
+    ok = False
     try:
-        for t in itertools.islice(it, 2 * workers):
-            pending.add(ex.submit(run_task, t, fmu_dir))
-        while pending:
-            done, pending = wait(pending, return_when=FIRST_COMPLETED)
-            for f in done:
-                yield f.result()
-                nxt = next(it, None)
-                if nxt is not None:
-                    pending.add(ex.submit(run_task, nxt, fmu_dir))
-    except BaseException:
-        for f in pending:
-            f.cancel()
-        raise
+        def feed(slot):
+            # two tasks per worker: the next is there when one ends (no round trip between two runs)
+            while len(slot.tasks) < 2 and todo:
+                t = todo.popleft()
+                if not slot.tasks:
+                    slot.began = time.monotonic()
+                slot.tasks.append(t)
+                slot.conn.send((t, fmu_dir))
+
+        def lost(slot, row):
+            # the slot's first task gets ``row``; the others go back to the queue; a new worker takes over
+            todo.extendleft(reversed(slot.tasks[1:]))
+            new = pool.replace(slot, kill=True)
+            feed(new)
+            return row
+
+        for s in pool.slots:
+            feed(s)
+        while any(s.tasks for s in pool.slots):
+            busy = [s for s in pool.slots if s.tasks]
+            limits = [s.began + s.tasks[0]["scenario"].timeout + _KILL_GRACE for s in busy
+                      if s.tasks[0]["scenario"].timeout is not None]
+            ready = wait([s.conn for s in busy] + [s.proc.sentinel for s in busy],
+                         timeout=max(0.0, min(limits) - time.monotonic()) if limits else None)
+            for s in busy:
+                task = s.tasks[0]
+                if s.conn in ready or (s.proc.sentinel in ready and s.conn.poll()):
+                    try:
+                        msg = s.conn.recv()
+                    except (EOFError, OSError):
+                        msg = None
+                    if isinstance(msg, tuple):      # the worker's own timeout report: it has left
+                        yield lost(s, msg[1])
+                        continue
+                    if msg is not None:
+                        s.tasks.pop(0)
+                        s.began = time.monotonic()
+                        feed(s)
+                        yield msg
+                        continue
+                if s.proc.sentinel in ready or s.conn in ready:      # died (or closed its pipe)
+                    s.proc.join(timeout=1.0)
+                    yield lost(s, _failed_row(task, f"the worker process {_death(s.proc.exitcode)} during this "
+                                                    f"run (FMUs {_fmus_named(task)}); worker replaced"))
+                    continue
+                lim = task["scenario"].timeout
+                if lim is not None and time.monotonic() > s.began + lim + _KILL_GRACE:
+                    yield lost(s, _failed_row(task, f"timeout after {lim:g} s: the worker did not answer (FMUs "
+                                                    f"{_fmus_named(task)}); worker killed and replaced"))
+        ok = True
     finally:
-        pool.close()
+        pool.close(kill=not ok)
 
 
 def _run_dask(tasks, fmu_dir: Path, address: str):
@@ -1022,15 +1202,17 @@ def _write_table(out: Path, rows: list[dict], varied: list[str]):
     if len(df):
         first = ["point", "run", *[k for k in varied if k in df.columns], "status", "diverged_at", "message"]
         df = df[first + [c for c in df.columns if c not in first]].sort_values(["point", "run"], kind="stable")
+    from . import procs
     for suffix, write in (("parquet", lambda f: df.to_parquet(f, index=False)),
                           ("csv", lambda f: df.to_csv(f, index=False))):
         p = out / f"{TABLE}.{suffix}"
         tmp = out / f".{TABLE}.{suffix}.{os.getpid()}.tmp"
-        try:
-            write(tmp)
-            os.replace(tmp, p)
-        finally:
-            tmp.unlink(missing_ok=True)
+        with procs.critical():          # a second Ctrl-C waits for the rename (procs.hard_exit)
+            try:
+                write(tmp)
+                os.replace(tmp, p)
+            finally:
+                tmp.unlink(missing_ok=True)
     return df
 
 
@@ -1065,7 +1247,9 @@ def run_sweep(sweep: Sweep, out: Path, workers: int | None = None, dask: str | N
     import pandas as pd
     from tqdm import tqdm
 
+    from . import procs
     from .runner import ensure_fmus, write_json_atomic
+    procs.remove_stale()               # what killed sweeps and runs left in the temporary directory
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise SweepError(f"--out {out}: exists and is not a directory")
@@ -1145,7 +1329,7 @@ def run_sweep(sweep: Sweep, out: Path, workers: int | None = None, dask: str | N
         write_json_atomic(state_p, state)
     except BaseException:
         if early is not None:
-            early.close()
+            early.close(kill=True)
         raise
     t0 = time.perf_counter()
     executed = 0
@@ -1159,7 +1343,12 @@ def run_sweep(sweep: Sweep, out: Path, workers: int | None = None, dask: str | N
     # finished row (a resumed sweep reads it), and a table write (13-16 ms of pandas and pyarrow) would take
     # a core from a worker just as the runs begin
     last, every = time.perf_counter(), checkpoint_s
+    # a second SIGINT/SIGTERM ends the sweep at once, also while a run in this process is inside an FMU
+    # that never returns: the workers are killed, the rows finished so far stay in the journal
+    watch = procs.Watchdog(kept=f"the rows finished so far are in {out / _JOURNAL} (the next sweep into "
+                                f"{out} resumes from them)")
     try:
+        watch.__enter__()
         it = ((_run_dask(tasks, fmu_dir, dask) if dask else _run_local(tasks, fmu_dir, workers, early))
               if tasks else iter(()))
         for row in it:
@@ -1177,10 +1366,11 @@ def run_sweep(sweep: Sweep, out: Path, workers: int | None = None, dask: str | N
                 every = max(checkpoint_s, 20.0 * (last - now))
     finally:
         if early is not None:
-            early.close()
+            early.close(kill=True)
         bar.close()
         df = _write_table(out, rows, list(sweep.varied))
         journal.close(remove=True)
+        watch.__exit__(None, None, None)
     wall = time.perf_counter() - t0
     counts = df["status"].value_counts().to_dict() if len(df) else {}
     report = {"points": len(points), "rows": len(df), "executed": executed, "skipped": total - executed - n_invalid,

@@ -70,7 +70,11 @@ fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean tolDef, fmi2Real tol
 fmi2Status fmi2EnterInitializationMode(fmi2Component c) { return fmi2OK; }
 fmi2Status fmi2ExitInitializationMode(fmi2Component c) { ((Ctrl *)c)->dirty = 1; return fmi2OK; }
 fmi2Status fmi2Terminate(fmi2Component c) { return fmi2OK; }
+#ifdef MISBEHAVE
+fmi2Status fmi2Reset(fmi2Component comp) { Ctrl *c = comp; c->S = 0.0; c->dirty = 1; return fmi2OK; }
+#else
 fmi2Status fmi2Reset(fmi2Component c) { return fmi2Error; }
+#endif
 
 fmi2Status fmi2GetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t n, fmi2Real value[]) {
     Ctrl *c = comp;
@@ -90,8 +94,28 @@ fmi2Status fmi2SetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t
     c->dirty = 1;
     return fmi2OK;
 }
+#ifdef MISBEHAVE
+/* tests/test_supervision.py: compiled with -DMISBEHAVE, the controller misbehaves in its first doStep at
+ * t >= 0.05 s when its gain k_i holds a code: 13 spins forever, 14 abort()s, 15 dereferences NULL,
+ * 16 calls _exit(3); any other k_i is the ordinary law. */
+#include <unistd.h>
+static void misbehave(const Ctrl *c, double t) {
+    if (t < 0.05) return;
+    int code = (int)c->x[VR_KI];
+    volatile int *null = 0;
+    if (c->x[VR_KI] != (double)code) return;
+    if (code == 13) for (;;) {}
+    if (code == 14) abort();
+    if (code == 15) *null = 1;
+    if (code == 16) _exit(3);
+}
+#endif
+
 fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real t, fmi2Real h, fmi2Boolean noSetPrior) {
     Ctrl *c = comp;
+#ifdef MISBEHAVE
+    misbehave(c, t);
+#endif
     c->S += (c->x[VR_LAMBDA_D] - c->x[VR_LAMBDA]) * h;
     c->dirty = 1;
     return fmi2OK;

@@ -59,6 +59,8 @@ typedef struct {
     long row;                      /* rows written */
     int where;                     /* failing op (0..nops-1), or nops + j for step j, -1: none */
     int status;
+    int cur;                       /* the op (or nops + step) being called now: read by a watchdog thread */
+    long cur_k;                    /* the communication point being computed now */
 } Progress;
 
 /* Run communication points k = p->k .. k_end - 1 (or up to n_steps); returns 0, or the failing status. */
@@ -76,8 +78,10 @@ __attribute__((visibility("default"))) int subcontact_run_plan(const Plan *plan,
         const double t = t0 + (double)k * h;
         const Phase *ph = &plan->phases[plan->nphases == 1 ? 0 : k % plan->nphases];
         const Op *op = plan->ops + ph->op0, *op_end = op + ph->nops;
+        p->cur_k = k;
         for (; op < op_end; op++) {
             int st;
+            p->cur = (int)(op - plan->ops);
             if (op->is_read) {
                 st = ((get_real_fn)op->fn)(op->comp, op->vr, op->n, op->buf);
             } else {
@@ -103,6 +107,7 @@ __attribute__((visibility("default"))) int subcontact_run_plan(const Plan *plan,
         }
         const StepOp *s = plan->steps + ph->step0, *s_end = s + ph->nsteps;
         for (; s < s_end; s++) {
+            p->cur = plan->nops + (int)(s - plan->steps);
             int st = ((do_step_fn)s->fn)(s->comp, t, s->h, 1);
             if (__builtin_expect(st > 1, 0)) {
                 p->k = k;

@@ -46,7 +46,8 @@ class _Plan(Structure):
 
 
 class _Progress(Structure):
-    _fields_ = [("k", c_long), ("row", c_long), ("where", c_int), ("status", c_int)]
+    _fields_ = [("k", c_long), ("row", c_long), ("where", c_int), ("status", c_int), ("cur", c_int),
+                ("cur_k", c_long)]
 
 
 _LIB: list = []          # [CDLL] once loaded, [None] if it cannot be
@@ -186,7 +187,7 @@ class CompiledLoop:
         self.plan = _Plan(ops, len(all_seq), steps, len(all_steps), table, len(phases), float(t0), float(h),
                           int(n_steps), int(decimation), data.ctypes.data_as(POINTER(c_double)), len(rd),
                           rec_dst, rec_src)
-        self.progress = _Progress(0, 0, -1, 0)
+        self.progress = _Progress(0, 0, -1, 0, -1, 0)
 
     @property
     def k(self) -> int:

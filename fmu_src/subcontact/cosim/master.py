@@ -40,7 +40,7 @@ from ..timegrid import whole_steps
 from .system import InvalidSystem, ModelInfo, check_system, gauss_seidel_order, model_info
 
 __all__ = ["Instance", "Connection", "Master", "MasterError", "CosimResult", "CallPlan", "InvalidSystem",
-           "InstancePool"]
+           "InstancePool", "RunTimeout", "request_stop", "current_call"]
 
 _STATUS = {0: "OK", 1: "Warning", 2: "Discard", 3: "Error", 4: "Fatal", 5: "Pending"}
 ALGORITHMS = ("gauss-seidel", "jacobi")
@@ -55,6 +55,10 @@ class MasterError(RuntimeError):
 
     partial = None
     time = None
+
+
+class RunTimeout(MasterError):
+    """A run stopped at its wall-clock limit (:func:`request_stop`): a failure, never a divergence."""
 
 
 @dataclass(frozen=True)
@@ -127,6 +131,7 @@ class _Unit:
 
         md = info.md
         self.name = inst.name
+        self.fmu = inst.fmu
         self.md = md
         self.vars = info.variables
         self.slave = FMU2Slave(guid=md.guid, unzipDirectory=unzip_dir,
@@ -257,7 +262,9 @@ def _split_deferred(seq, skipped, recorded_bufs):
 class _deferred_sigint:
     """Ctrl-C (SIGINT) or SIGTERM during a run sets a flag that the loop checks between steps (every
     1000), instead of raising inside an FMU's Python code (which pythonfmu would turn into an fmi2Fatal);
-    the loop then raises KeyboardInterrupt, or calls the SIGTERM handler that was installed before."""
+    the loop then raises KeyboardInterrupt, or calls the SIGTERM handler that was installed before. A
+    signal the process ignores (a sweep worker's SIGINT) stays ignored. :func:`request_stop` (a wall-clock
+    limit, from another thread) sets the flag to its reason: the loop then raises MasterError."""
 
     def __enter__(self):
         import signal
@@ -266,6 +273,8 @@ class _deferred_sigint:
         self.old = {}
         if threading.current_thread() is threading.main_thread():
             for sig in (signal.SIGINT, signal.SIGTERM):
+                if signal.getsignal(sig) == signal.SIG_IGN:
+                    continue
                 self.old[sig] = signal.signal(sig, lambda signum, frame: self.flag.__setitem__(0, signum))
         return self
 
@@ -279,6 +288,8 @@ class _deferred_sigint:
         """Raise what the deferred signal would have raised."""
         import signal
         signum = self.flag[0]
+        if isinstance(signum, str):          # request_stop: the run fails with this reason
+            raise RunTimeout(signum)
         old = self.old.get(signum)
         if signum == signal.SIGTERM:
             if old == signal.SIG_IGN:
@@ -292,6 +303,47 @@ class _deferred_sigint:
         raise KeyboardInterrupt
 
 
+#: the run in progress in this process (at most one: runs are in the main thread), for another thread
+#: (procs.Watchdog, a sweep worker's limit) to ask where it is and to stop it
+_ACTIVE: dict = {}
+
+
+def request_stop(reason: str) -> bool:
+    """Ask the run in progress to fail with ``reason`` at its next check (between chunks of steps, as
+    for Ctrl-C); True if a run is in progress."""
+    flag = _ACTIVE.get("interrupted")
+    if flag is None:
+        return False
+    where = current_call()
+    flag.flag[0] = f"{reason}" + (f", stopped in {where}" if where else "")
+    return True
+
+
+def current_time() -> float | None:
+    """The communication point the run in progress has reached (None: no run)."""
+    a = _ACTIVE
+    if "t0" not in a:
+        return None
+    c = a.get("compiled")
+    k = c.progress.cur_k if c is not None else a.get("k", 0)
+    return a["t0"] + k * a["h"]
+
+
+def current_call() -> str | None:
+    """Where the run in progress is: "instance 'x' (file) in fmi2DoStep at t = ... s" (with the compiled
+    loop; the Python loop names the instances only), or None when no run is in progress."""
+    a = _ACTIVE
+    if "t0" not in a:
+        return None
+    c = a.get("compiled")
+    t = current_time()
+    if c is not None and 0 <= c.progress.cur < len(c.units):
+        u, call = c.units[c.progress.cur]
+        return f"instance '{u.name}' ({u.fmu}) in {call} at t = {t:.9g} s"
+    names = ", ".join(f"'{n}' ({f})" for n, f in a.get("units", ()))
+    return f"one of the instances {names} at t >= {t:.9g} s"
+
+
 _EXTRACTED: dict[str, str] = {}
 
 
@@ -299,16 +351,12 @@ def _extracted(info: ModelInfo) -> str:
     """Unzip an FMU once per process and keep it: a Python FMU's modules stay imported (and refer to
     their files) after the instance is freed, so the directory must outlive every run. The user's FMU
     file is only read."""
-    import atexit
-    import shutil
-
     from fmpy import extract
 
     if info.sha256 not in _EXTRACTED:
-        import tempfile
-        ud = tempfile.mkdtemp()                      # removal registered before unzipping: a Ctrl-C during
-        atexit.register(shutil.rmtree, ud, True)     # the extraction leaves nothing in TMPDIR either
-        extract(info.path, unzipdir=ud)
+        from .. import procs
+        ud = procs.temp_dir("fmu")                   # removal registered before unzipping: a Ctrl-C during
+        extract(info.path, unzipdir=ud)              # the extraction leaves nothing in TMPDIR either
         _EXTRACTED[info.sha256] = ud
     return _EXTRACTED[info.sha256]
 
@@ -685,6 +733,9 @@ class Master:
         row = 0
         t = t0
         k = 0
+        _ACTIVE.clear()
+        _ACTIVE.update(interrupted=interrupted, compiled=compiled, t0=t0, h=h, k=0,
+                       units=[(u.name, u.fmu) for u in plan.order])
         try:
             if compiled is not None:        # the same plan, run in C (cosim/_executor.py): same numbers
                 # chunks of 1000 communication points: the signal flag and the bar are looked at after
@@ -742,6 +793,7 @@ class Master:
                     if st > 1:
                         raise _status_error(u, "fmi2DoStep", st, t)
                 if k % 1000 == 999:
+                    _ACTIVE["k"] = k + 1
                     if interrupted.flag[0]:
                         interrupted.raise_it()
                     if bar is not None:
@@ -758,6 +810,7 @@ class Master:
             exc.time = t
             raise
         finally:
+            _ACTIVE.clear()
             if bar is not None:
                 bar.close()
         wall = _time.perf_counter() - t_wall
