@@ -42,18 +42,13 @@ def bad_fmu(tmp_path_factory) -> Path:
     return fmu
 
 
-def _scenario(tmp_path: Path, fmu: Path, k_i: float, stop: float = 0.3) -> Path:
+def _scenario(tmp_path: Path, fmu: Path, k_i: float) -> Path:
     p = tmp_path / f"s_{k_i:g}.toml"
-    text = _scenario_without_runs().replace("figures = false", "figures = false")
-    p.write_text(text + f"""
+    p.write_text(_scenario_without_runs() + f"""
 [[runs]]
 name = "c"
 controller = {{ fmu = "{fmu.as_posix()}", parameters = {{ k_i = {k_i!r} }} }}
 """)
-    import re
-    txt = p.read_text()
-    txt = re.sub(r"(?m)^stop\s*=.*$", f"stop = {stop!r}", txt, count=1)
-    p.write_text(txt)
     return p
 
 
@@ -90,3 +85,156 @@ def _alive(pid: int) -> bool:
 
 def _cli(*args) -> list[str]:
     return [sys.executable, "-m", "subcontact", *args]
+
+
+def test_run_timeout_fails_the_hung_run_naming_the_instance(tmp_path, fmus, bad_fmu):  # noqa: F811
+    """A C controller spinning in doStep: `run --timeout 2` ends with exit 1 and the reason naming the
+    instance, its FMU file, the call and the time; nothing is published, no stage or temp dir is left.
+    (Before: no --timeout; the run hung until SIGKILL.)"""
+    scen = _scenario(tmp_path, bad_fmu, 13.0)
+    out = tmp_path / "o"
+    t0 = time.monotonic()
+    r = subprocess.run(_cli("run", str(scen), "--set", "experiment.stop=0.3", "--timeout", "2", "--out", str(out),
+                            "--fmus", str(fmus.dir), "--quiet"), capture_output=True, text=True, timeout=120,
+                       env=_env(tmp_path), cwd=tmp_path)
+    elapsed = time.monotonic() - t0
+    assert r.returncode == 1, r.stderr
+    assert "timeout after 2 s" in r.stderr and "instance 'controller'" in r.stderr, r.stderr
+    assert str(bad_fmu) in r.stderr and "fmi2DoStep at t = 0.05 s" in r.stderr, r.stderr
+    assert not out.exists() and not any(n.startswith(".o.partial") for n in os.listdir(tmp_path))
+    assert _ours_in_tmp(tmp_path) == []
+    print(f"run --timeout 2: exit after {elapsed:.2f} s (interpreter start included)")
+
+
+def test_run_second_sigterm_ends_a_hung_run_and_keeps_the_previous_results(tmp_path, fmus, bad_fmu):  # noqa: F811
+    """The first SIGTERM cannot be acted on inside a doStep that never returns; the second ends the run
+    at once: exit 143, the previous results byte for byte as they were, stage and temp dirs removed."""
+    out = tmp_path / "o"
+    good = _scenario(tmp_path, bad_fmu, 50.0)
+    r = subprocess.run(_cli("run", str(good), "--set", "experiment.stop=0.1", "--out", str(out), "--fmus",
+                            str(fmus.dir), "--quiet"), capture_output=True, text=True, timeout=120, env=_env(tmp_path))
+    assert r.returncode == 0, r.stderr
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    proc = subprocess.Popen(_cli("run", str(_scenario(tmp_path, bad_fmu, 13.0)), "--set", "experiment.stop=0.3",
+                                 "--out", str(out), "--fmus", str(fmus.dir), "--quiet"),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=_env(tmp_path))
+    try:
+        t_end = time.monotonic() + 60
+        while time.monotonic() < t_end and not any(n.startswith(".o.partial") for n in os.listdir(tmp_path)):
+            time.sleep(0.05)
+        time.sleep(3.0)                      # in the spinning doStep (t = 0.05 s is reached at once)
+        proc.send_signal(signal.SIGTERM)
+        time.sleep(1.0)
+        if proc.poll() is not None:
+            pytest.skip("the first signal arrived before the run reached the hung doStep (machine too slow)")
+        t0 = time.monotonic()
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=60)
+        dt = time.monotonic() - t0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 143, err
+    assert "SIGTERM again: stopped at once" in err and "previous results" in err, err
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+    assert not any(n.startswith(".o.partial") for n in os.listdir(tmp_path))
+    assert _ours_in_tmp(tmp_path) == []
+    print(f"second SIGTERM to exit: {dt:.3f} s")
+
+
+def test_sweep_worker_deaths_are_failed_rows_and_the_sweep_goes_on(tmp_path, fmus, bad_fmu):  # noqa: F811
+    """abort(), a NULL dereference and _exit(3) in a user FMU, each in one run of a sweep of 6 on 2
+    workers: every row is in the table (3 completed, 3 failed naming the signal or status and the FMU
+    file), exit 0. (Before: BrokenProcessPool traceback, no table.)"""
+    base = _scenario(tmp_path, bad_fmu, 50.0)
+    sw = tmp_path / "sw.toml"
+    sw.write_text(f"""[sweep]
+name = "bad"
+scenario = "{base.as_posix()}"
+set = ["experiment.stop=0.3"]
+[grid]
+"runs.0.controller.parameters.k_i" = [50.0, 14.0, 15.0, 16.0, 51.0, 52.0]
+""")
+    out = tmp_path / "so"
+    r = subprocess.run(_cli("sweep", str(sw), "--out", str(out), "--fmus", str(fmus.dir), "--workers", "2",
+                            "--quiet", "--no-plots"), capture_output=True, text=True, timeout=300, env=_env(tmp_path))
+    assert r.returncode == 0, r.stderr
+    df = pd.read_parquet(out / "table.parquet").set_index("runs.0.controller.parameters.k_i")
+    assert len(df) == 6 and df["hash"].is_unique
+    assert list(df.loc[[50.0, 51.0, 52.0], "status"]) == ["completed"] * 3
+    msgs = df.loc[[14.0, 15.0, 16.0], "message"].tolist()
+    assert (df.loc[[14.0, 15.0, 16.0], "status"] == "failed").all()
+    for m, how in zip(msgs, ("killed by SIGABRT", "killed by SIGSEGV", "exited with status 3")):
+        assert how in m and str(bad_fmu) in m, m
+    # the completed rows are the runs a fresh sweep of them gives (the replaced workers changed nothing)
+    assert (df.loc[[50.0, 51.0, 52.0], "steps"] == 6000).all()
+    assert _ours_in_tmp(tmp_path) == []
+
+
+def test_sweep_timeout_is_a_failed_row_and_the_worker_is_replaced(tmp_path, fmus, bad_fmu):  # noqa: F811
+    base = _scenario(tmp_path, bad_fmu, 50.0)
+    sw = tmp_path / "sw.toml"
+    sw.write_text(f"""[sweep]
+name = "hang"
+scenario = "{base.as_posix()}"
+set = ["experiment.stop=0.3"]
+[grid]
+"runs.0.controller.parameters.k_i" = [13.0, 50.0, 51.0, 52.0]
+""")
+    out = tmp_path / "so"
+    r = subprocess.run(_cli("sweep", str(sw), "--out", str(out), "--fmus", str(fmus.dir), "--workers", "2",
+                            "--timeout", "2", "--quiet", "--no-plots"), capture_output=True, text=True, timeout=300,
+                       env=_env(tmp_path))
+    assert r.returncode == 0, r.stderr
+    df = pd.read_parquet(out / "table.parquet").set_index("runs.0.controller.parameters.k_i")
+    assert len(df) == 4 and list(df.loc[[50.0, 51.0, 52.0], "status"]) == ["completed"] * 3
+    m = df.loc[13.0, "message"]
+    assert df.loc[13.0, "status"] == "failed" and "timeout after 2 s" in m and "instance 'controller'" in m, m
+    assert "fmi2DoStep at t = 0.05 s" in m and str(bad_fmu) in m, m
+    assert _ours_in_tmp(tmp_path) == []
+
+
+def test_sigkill_of_a_sweep_leaves_no_worker_and_a_later_sweep_removes_its_temp_dirs(tmp_path, fmus, bad_fmu):  # noqa: F811
+    """SIGKILL of a sweep whose workers spin in an FMU: the workers die with it (before: both lived on
+    with parent pid 1, forever), and the next sweep removes the temporary directories it left."""
+    base = _scenario(tmp_path, bad_fmu, 13.0)
+    sw = tmp_path / "sw.toml"
+    sw.write_text(f"""[sweep]
+name = "hang"
+scenario = "{base.as_posix()}"
+set = ["experiment.stop=0.3"]
+[grid]
+"runs.0.controller.parameters.k_i" = [13.0, 13.0000001]
+""".replace("13.0000001", "13.0, 50.0").replace("[13.0, 13.0, 50.0]", "[13.0, 50.0]"))
+    out = tmp_path / "so"
+    proc = subprocess.Popen(_cli("sweep", str(sw), "--out", str(out), "--fmus", str(fmus.dir), "--workers", "2",
+                                 "--quiet", "--no-plots"), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            env=_env(tmp_path))
+    try:
+        t_end = time.monotonic() + 60
+        kids = []
+        while time.monotonic() < t_end and proc.poll() is None:
+            kids = _children(proc.pid)
+            if len(kids) >= 2 and (out / "rows.jsonl").is_file() and (out / "rows.jsonl").read_text():
+                break                           # the good run finished; the other worker spins
+            time.sleep(0.1)
+        assert len(kids) >= 2, kids
+        proc.kill()
+        proc.wait(timeout=30)
+        t_end = time.monotonic() + 30
+        while time.monotonic() < t_end and any(_alive(k) for k in kids):
+            time.sleep(0.05)
+        orphans = [k for k in kids if _alive(k)]
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    for k in orphans:
+        os.kill(k, signal.SIGKILL)
+    assert orphans == []
+    left = _ours_in_tmp(tmp_path)
+    assert left and all(f"-{proc.pid}-" in n or any(f"-{k}-" in n for k in kids) for n in left), left
+    r = subprocess.run(_cli("sweep", str(sw), "--out", str(tmp_path / "other"), "--fmus", str(fmus.dir),
+                            "--workers", "2", "--timeout", "1", "--quiet", "--no-plots"),
+                       capture_output=True, text=True, timeout=300, env=_env(tmp_path))
+    assert r.returncode == 0, r.stderr
+    assert _ours_in_tmp(tmp_path) == []

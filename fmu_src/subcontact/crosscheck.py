@@ -23,8 +23,9 @@ from __future__ import annotations
 import ctypes
 import json
 import math
+import os
+import shutil
 import sys
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -70,9 +71,22 @@ def _run_isolated(tool: str, scen: Scenario, ssp: Path, n_steps: int, tmp: Path)
     out = tmp / f"{tool}.npy"
     cmd = [sys.executable, "-m", "subcontact.crosscheck", tool, str(ssp), str(n_steps), repr(scen.start),
            repr(scen.step), scen.name, str(out)]
-    proc = subprocess.run(cmd, capture_output=True, text=True, env=_worker_env(tmp, tool))
+    from . import procs
+    parent = os.getpid()
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env=_worker_env(tmp, tool), preexec_fn=lambda: procs.die_with_parent(parent))
+    procs.add_child(proc.pid)
+    try:
+        stdout, stderr = proc.communicate()
+    finally:
+        # interrupted (Ctrl-C, SIGTERM): the tool ends before its directory is removed (it wrote there
+        # until now: removing first left 5-25 MB behind when it was still unzipping)
+        if proc.poll() is None:
+            proc.kill()
+        proc.wait()
+        procs.discard_child(proc.pid)
     if proc.returncode != 0 or not out.is_file():
-        tail = (proc.stderr or proc.stdout).strip().splitlines()[-3:]
+        tail = (stderr or stdout).strip().splitlines()[-3:]
         raise RuntimeError(f"{tool} run failed (exit {proc.returncode}): {' | '.join(tail)}")
     return np.load(out)
 
@@ -226,7 +240,10 @@ def crosscheck(scen: Scenario, tools=TOOLS, run: str | None = None, stop: float 
     fmu_dir = ensure_fmus(fmu_dir)
     report = {"scenario": scen.name, "run": spec.name, "step": scen.step, "steps": n,
               "reference": "fmpy (subcontact master, Jacobi)", "tools": {}}
-    with tempfile.TemporaryDirectory(prefix="subcontact-crosscheck-") as tmp:
+    from . import procs
+    procs.remove_stale()
+    tmp = procs.temp_dir("crosscheck")
+    try:
         ref = run_fmpy(scen, spec, fmu_dir, n)[1:]   # rows k = 1..n, as the tools
         ssp = export_ssp(scen, Path(tmp) / f"{scen.name}.ssp", run=spec.name, fmu_dir=fmu_dir)
         for tool in tools:
@@ -240,6 +257,8 @@ def crosscheck(scen: Scenario, tools=TOOLS, run: str | None = None, stop: float 
             if tool == "ecos":
                 aligned, data = align_ecos(scen, ref, data)
             report["tools"][tool] = compare(aligned, data)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
     if out_json is not None:
         from .results import make_results_dir
         make_results_dir(Path(out_json).parent)
