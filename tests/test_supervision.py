@@ -238,3 +238,40 @@ set = ["experiment.stop=0.3"]
                        capture_output=True, text=True, timeout=300, env=_env(tmp_path))
     assert r.returncode == 0, r.stderr
     assert _ours_in_tmp(tmp_path) == []
+
+
+@pytest.mark.parametrize("how", ["SIGINT to the group", "SIGTERM", "SIGINT"])
+def test_crosscheck_interrupted_while_ecos_runs_leaves_no_temp_dir(tmp_path, fmus, how):  # noqa: F811
+    """Ctrl-C (SIGINT to the process group), SIGTERM or SIGINT to crosscheck while its ecos process runs:
+    the tool process is ended and waited for before the cross-check's directory is removed, so nothing
+    of ours stays in TMPDIR (before: subcontact-crosscheck-* of 5-25 MB left, 5 of 18 tries)."""
+    setpoint = REPO / "scenarios" / "paper_setpoint.toml"
+    proc = subprocess.Popen(_cli("crosscheck", str(setpoint), "--tools", "ecos", "--stop", "0.5", "--out",
+                                 str(tmp_path / "cc" / "cc.json"), "--fmus", str(fmus.dir), "--quiet"),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=_env(tmp_path),
+                            start_new_session=True)
+    try:
+        t_end = time.monotonic() + 240
+        tool = None
+        while time.monotonic() < t_end and proc.poll() is None and tool is None:
+            for k in _children(proc.pid):
+                try:
+                    if b"subcontact.crosscheck\0ecos" in Path(f"/proc/{k}/cmdline").read_bytes():
+                        tool = k
+                except OSError:
+                    pass
+            time.sleep(0.02)
+        if tool is None:
+            pytest.skip("the ecos process was not seen (finished before the test looked)")
+        time.sleep(0.3)                     # the tool is unzipping the FMUs or stepping
+        if how == "SIGINT to the group":
+            os.killpg(proc.pid, signal.SIGINT)
+        else:
+            proc.send_signal(signal.SIGTERM if how == "SIGTERM" else signal.SIGINT)
+        _, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert proc.returncode != 0, err
+    assert not _alive(tool)
+    assert _ours_in_tmp(tmp_path) == [], err

@@ -71,20 +71,35 @@ def _run_isolated(tool: str, scen: Scenario, ssp: Path, n_steps: int, tmp: Path)
     out = tmp / f"{tool}.npy"
     cmd = [sys.executable, "-m", "subcontact.crosscheck", tool, str(ssp), str(n_steps), repr(scen.start),
            repr(scen.step), scen.name, str(out)]
+    import signal
+
     from . import procs
     parent = os.getpid()
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            env=_worker_env(tmp, tool), preexec_fn=lambda: procs.die_with_parent(parent))
-    procs.add_child(proc.pid)
+    stop = {signal.SIGINT, signal.SIGTERM}
+
+    def child():                   # in the tool's process, before exec: signals back on, die with us
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, stop)
+        procs.die_with_parent(parent)
+
+    proc = None
     try:
+        # no interrupt between the fork and ``proc``: a tool started but not known would go on writing into
+        # the directory being removed (it is delivered when the mask is restored, with ``proc`` set)
+        old = signal.pthread_sigmask(signal.SIG_BLOCK, stop)
+        try:
+            proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                                    env=_worker_env(tmp, tool), preexec_fn=child)
+            procs.add_child(proc.pid)
+        finally:
+            signal.pthread_sigmask(signal.SIG_SETMASK, old)
         stdout, stderr = proc.communicate()
     finally:
-        # interrupted (Ctrl-C, SIGTERM): the tool ends before its directory is removed (it wrote there
-        # until now: removing first left 5-25 MB behind when it was still unzipping)
-        if proc.poll() is None:
-            proc.kill()
-        proc.wait()
-        procs.discard_child(proc.pid)
+        # interrupted (Ctrl-C, SIGTERM): the tool has ended before its directory is removed
+        if proc is not None:
+            if proc.poll() is None:
+                proc.kill()
+            proc.wait()
+            procs.discard_child(proc.pid)
     if proc.returncode != 0 or not out.is_file():
         tail = (stderr or stdout).strip().splitlines()[-3:]
         raise RuntimeError(f"{tool} run failed (exit {proc.returncode}): {' | '.join(tail)}")

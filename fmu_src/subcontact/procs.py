@@ -32,6 +32,8 @@ import time
 __all__ = ["temp_dir", "remove_stale", "hard_exit", "Watchdog", "die_with_parent", "add_child", "discard_child",
            "critical", "removing", "TIMEOUT_GRACE"]
 
+#: seconds after a first SIGINT/SIGTERM that the process has not ended before it says why (an FMU's call)
+HINT_AFTER = 2.0
 #: seconds the master has, past a run's wall-clock limit, to reach its next check before the process ends
 TIMEOUT_GRACE = 1.0
 
@@ -180,6 +182,8 @@ class Watchdog:
         self.kept = kept
         self._deadline = None
         self._seconds = None
+        self._label = "the run"
+        self._fired = False
         self._lock = threading.Condition()
         self._active = False
 
@@ -233,9 +237,12 @@ class Watchdog:
 
     def _watch(self):
         import select
+        hint_at = None
         while self._active:
             with self._lock:
                 dl = self._deadline
+            if hint_at is not None:
+                dl = hint_at if dl is None else min(dl, hint_at)
             wait = None if dl is None else max(0.0, dl - time.monotonic())
             ready, _, _ = select.select([self._r], [], [], wait)
             if not self._active:
@@ -248,6 +255,13 @@ class Watchdog:
                         if self._count >= 2:
                             name = "SIGTERM" if b == signal.SIGTERM else "SIGINT"
                             hard_exit(128 + b, f"{name} again: stopped at once; {self.kept}; temporary files removed")
+                        hint_at = time.monotonic() + HINT_AFTER
+                continue
+            if hint_at is not None and time.monotonic() >= hint_at:
+                hint_at = None
+                # the first signal has not ended the run: an FMU's call has not returned to the master
+                os.write(2, b"\nsubcontact: waiting for an FMU's call to return before stopping; interrupt "
+                            b"again to stop at once\n")
                 continue
             self._timeout()
 
@@ -255,7 +269,7 @@ class Watchdog:
         from .cosim.master import current_call, request_stop
         with self._lock:
             seconds, label, fired = self._seconds, self._label, self._fired
-            if seconds is None:
+            if seconds is None or self._deadline is None or time.monotonic() < self._deadline:
                 return
             if not fired:
                 self._fired = True
