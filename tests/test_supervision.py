@@ -275,3 +275,138 @@ def test_crosscheck_interrupted_while_ecos_runs_leaves_no_temp_dir(tmp_path, fmu
     assert proc.returncode != 0, err
     assert not _alive(tool)
     assert _ours_in_tmp(tmp_path) == [], err
+
+
+def _sweep_file(tmp_path: Path, fmu: Path, values: str) -> Path:
+    base = _scenario(tmp_path, fmu, 50.0)
+    sw = tmp_path / "sw.toml"
+    sw.write_text(f"""[sweep]
+name = "hang"
+scenario = "{base.as_posix()}"
+set = ["experiment.stop=0.3"]
+[grid]
+"runs.0.controller.parameters.k_i" = [{values}]
+""")
+    return sw
+
+
+def _wait_for_rows(proc, journal: Path, n: int, seconds: float = 120.0):
+    t_end = time.monotonic() + seconds
+    while time.monotonic() < t_end and proc.poll() is None:
+        if journal.is_file() and journal.read_text().count("\n") >= n:
+            return True
+        time.sleep(0.05)
+    return False
+
+
+def test_sigterm_ends_a_sweep_whose_worker_is_hung(tmp_path, fmus, bad_fmu):  # noqa: F811
+    """One SIGTERM ends a sweep with a worker spinning in an FMU (before: the pool's shutdown waited for
+    it forever): exit 143, no worker left, the finished row in the table, no temporary directory."""
+    sw = _sweep_file(tmp_path, bad_fmu, "13.0, 50.0")
+    out = tmp_path / "so"
+    proc = subprocess.Popen(_cli("sweep", str(sw), "--out", str(out), "--fmus", str(fmus.dir), "--workers", "2",
+                                 "--quiet", "--no-plots"), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env=_env(tmp_path))
+    try:
+        assert _wait_for_rows(proc, out / "rows.jsonl", 1), proc.stderr.read() if proc.poll() is not None else ""
+        kids = _children(proc.pid)
+        proc.send_signal(signal.SIGTERM)
+        t0 = time.monotonic()
+        _, err = proc.communicate(timeout=60)
+        dt = time.monotonic() - t0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 143 and "terminated (SIGTERM)" in err, err
+    assert not any(_alive(k) for k in kids)
+    df = pd.read_parquet(out / "table.parquet")
+    assert list(df["runs.0.controller.parameters.k_i"]) == [50.0] and list(df["status"]) == ["completed"]
+    assert _ours_in_tmp(tmp_path) == []
+    print(f"sweep, SIGTERM to exit: {dt:.3f} s")
+
+
+def test_second_sigint_ends_an_in_process_sweep_stuck_in_an_fmu(tmp_path, fmus, bad_fmu):  # noqa: F811
+    """--workers 1 runs in the sweep's own process: the first SIGINT waits for the FMU (and says so), the
+    second ends the sweep at once, exit 130; the finished row is in the journal and the next sweep (with
+    a timeout) resumes from it."""
+    sw = _sweep_file(tmp_path, bad_fmu, "50.0, 13.0")
+    out = tmp_path / "so"
+    cmd = _cli("sweep", str(sw), "--out", str(out), "--fmus", str(fmus.dir), "--workers", "1", "--quiet",
+               "--no-plots")
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=_env(tmp_path))
+    try:
+        assert _wait_for_rows(proc, out / "rows.jsonl", 1)
+        time.sleep(2.0)                                  # into the second run's spinning doStep
+        proc.send_signal(signal.SIGINT)
+        time.sleep(3.0)
+        if proc.poll() is not None:
+            pytest.skip("the first signal arrived before the run reached the hung doStep (machine too slow)")
+        t0 = time.monotonic()
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=60)
+        dt = time.monotonic() - t0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 130, err
+    assert "waiting for an FMU's call to return" in err and "SIGINT again: stopped at once" in err, err
+    assert _ours_in_tmp(tmp_path) == []
+    r = subprocess.run(cmd + ["--timeout", "1"], capture_output=True, text=True, timeout=300, env=_env(tmp_path))
+    assert r.returncode == 0, r.stderr
+    assert "ran 1 now, 1 already in the table" in r.stdout, r.stdout
+    df = pd.read_parquet(out / "table.parquet").set_index("runs.0.controller.parameters.k_i")
+    assert df.loc[50.0, "status"] == "completed" and df.loc[13.0, "status"] == "failed"
+    assert "timeout after 1 s" in df.loc[13.0, "message"]
+    print(f"in-process sweep, second SIGINT to exit: {dt:.3f} s")
+
+
+SLEEPER = '''
+import time
+
+from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
+
+
+class Sleeper(Fmi2Slave):
+    """A controller that outputs nothing but sleeps in its first doStep at t >= 0.05 s if nap > 0."""
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.nap = 0.0
+        self.register_variable(Real("nap", causality=Fmi2Causality.parameter, variability=Fmi2Variability.tunable))
+        self.q = {}
+        for n in ("x", "y", "z", "phi", "theta", "psi"):
+            self.q[n] = 0.0
+            self.register_variable(Real("q." + n, causality=Fmi2Causality.input,
+                                        getter=lambda n=n: self.q[n], setter=lambda v, n=n: self.q.__setitem__(n, v)))
+        for n in ("X", "Y", "Z", "K", "M", "N"):
+            self.register_variable(Real("u." + n, causality=Fmi2Causality.output, getter=lambda: 0.0))
+
+    def do_step(self, current_time, step_size):
+        if self.nap > 0 and current_time >= 0.05:
+            time.sleep(self.nap)
+        return True
+'''
+
+
+def test_run_timeout_with_a_python_fmu_sleeping_in_do_step(tmp_path, fmus):  # noqa: F811
+    """A pythonfmu controller in time.sleep(3600) inside doStep: --timeout 2 ends the run (exit 1,
+    "timeout after 2 s" naming the instance and the FMU), nothing published, no temp dir left."""
+    script = tmp_path / "sleeper.py"
+    script.write_text(SLEEPER)
+    r = subprocess.run([str(Path(sys.executable).parent / "pythonfmu"), "build", "-f", str(script), "-d", str(tmp_path)],
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    fmu = tmp_path / "Sleeper.fmu"
+    scen = tmp_path / "sleep.toml"
+    scen.write_text(_scenario_without_runs() + f"""
+[[runs]]
+name = "nap"
+controller = {{ fmu = "{fmu.as_posix()}", parameters = {{ nap = 3600.0 }} }}
+""")
+    out = tmp_path / "o"
+    r = subprocess.run(_cli("run", str(scen), "--set", "experiment.stop=0.3", "--timeout", "2", "--out", str(out),
+                            "--fmus", str(fmus.dir), "--quiet"), capture_output=True, text=True, timeout=120,
+                       env=_env(tmp_path))
+    assert r.returncode == 1, r.stderr
+    assert "timeout after 2 s" in r.stderr and "instance 'controller'" in r.stderr and str(fmu) in r.stderr, r.stderr
+    assert not out.exists() and _ours_in_tmp(tmp_path) == []

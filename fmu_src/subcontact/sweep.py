@@ -1038,9 +1038,10 @@ def _run_local(tasks, fmu_dir: Path, workers: int, started: _LocalWorkers | None
     todo = deque(tasks)
     ok = False
     try:
-        def feed(slot):
-            # two tasks per worker: the next is there when one ends (no round trip between two runs)
-            while len(slot.tasks) < 2 and todo:
+        def feed(slot, depth=2):
+            # two tasks per worker: the next is there when one ends (no round trip between two runs), while
+            # there are enough for every worker: the last ones never wait behind another worker's run
+            while todo and len(slot.tasks) < (depth if len(todo) >= len(pool.slots) else 1):
                 t = todo.popleft()
                 if not slot.tasks:
                     slot.began = time.monotonic()
@@ -1054,8 +1055,9 @@ def _run_local(tasks, fmu_dir: Path, workers: int, started: _LocalWorkers | None
             feed(new)
             return row
 
-        for s in pool.slots:
-            feed(s)
+        for depth in (1, 2):
+            for s in pool.slots:
+                feed(s, depth)
         while any(s.tasks for s in pool.slots):
             busy = [s for s in pool.slots if s.tasks]
             limits = [s.began + s.tasks[0]["scenario"].timeout + _KILL_GRACE for s in busy
