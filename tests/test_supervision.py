@@ -240,11 +240,12 @@ set = ["experiment.stop=0.3"]
     assert _ours_in_tmp(tmp_path) == []
 
 
-@pytest.mark.parametrize("how", ["SIGINT to the group", "SIGTERM", "SIGINT"])
+@pytest.mark.parametrize("how", ["SIGINT twice", "SIGINT to the group", "SIGTERM"])
 def test_crosscheck_interrupted_while_ecos_runs_leaves_no_temp_dir(tmp_path, fmus, how):  # noqa: F811
-    """Ctrl-C (SIGINT to the process group), SIGTERM or SIGINT to crosscheck while its ecos process runs:
-    the tool process is ended and waited for before the cross-check's directory is removed, so nothing
-    of ours stays in TMPDIR (before: subcontact-crosscheck-* of 5-25 MB left, 5 of 18 tries)."""
+    """Ctrl-C pressed twice (the second during the clean-up), Ctrl-C (SIGINT to the process group) or
+    SIGTERM to crosscheck while its ecos process runs: the tool process is ended and waited for before
+    the directories are removed, and a second interrupt does not cut the removal short, so nothing stays
+    in TMPDIR (before: the second SIGINT interrupted shutil.rmtree, 2-4 MB left each time)."""
     setpoint = REPO / "scenarios" / "paper_setpoint.toml"
     proc = subprocess.Popen(_cli("crosscheck", str(setpoint), "--tools", "ecos", "--stop", "0.5", "--out",
                                  str(tmp_path / "cc" / "cc.json"), "--fmus", str(fmus.dir), "--quiet"),
@@ -266,15 +267,19 @@ def test_crosscheck_interrupted_while_ecos_runs_leaves_no_temp_dir(tmp_path, fmu
         time.sleep(0.3)                     # the tool is unzipping the FMUs or stepping
         if how == "SIGINT to the group":
             os.killpg(proc.pid, signal.SIGINT)
+        elif how == "SIGTERM":
+            proc.send_signal(signal.SIGTERM)
         else:
-            proc.send_signal(signal.SIGTERM if how == "SIGTERM" else signal.SIGINT)
+            proc.send_signal(signal.SIGINT)
+            time.sleep(0.3)
+            proc.send_signal(signal.SIGINT)
         _, err = proc.communicate(timeout=120)
     finally:
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
     assert proc.returncode != 0, err
     assert not _alive(tool)
-    assert _ours_in_tmp(tmp_path) == [], err
+    assert os.listdir(tmp_path / "tmpdir") == [], err
 
 
 def _sweep_file(tmp_path: Path, fmu: Path, values: str) -> Path:

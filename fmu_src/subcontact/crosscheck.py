@@ -24,7 +24,6 @@ import ctypes
 import json
 import math
 import os
-import shutil
 import sys
 from pathlib import Path
 
@@ -273,7 +272,7 @@ def crosscheck(scen: Scenario, tools=TOOLS, run: str | None = None, stop: float 
                 aligned, data = align_ecos(scen, ref, data)
             report["tools"][tool] = compare(aligned, data)
     finally:
-        shutil.rmtree(tmp, ignore_errors=True)
+        procs.remove_tree(tmp)            # a second Ctrl-C does not cut it short
     if out_json is not None:
         from .results import make_results_dir
         make_results_dir(Path(out_json).parent)

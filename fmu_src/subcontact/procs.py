@@ -29,7 +29,7 @@ import tempfile
 import threading
 import time
 
-__all__ = ["temp_dir", "remove_stale", "hard_exit", "Watchdog", "die_with_parent", "add_child", "discard_child",
+__all__ = ["temp_dir", "remove_tree", "uninterrupted", "remove_stale", "hard_exit", "Watchdog", "die_with_parent", "add_child", "discard_child",
            "critical", "removing", "TIMEOUT_GRACE"]
 
 #: seconds after a first SIGINT/SIGTERM that the process has not ended before it says why (an FMU's call)
@@ -43,9 +43,32 @@ _CHILDREN: set[int] = set()        # worker processes, killed by hard_exit
 _CRITICAL = threading.RLock()      # held while a result file is published: hard_exit waits for it
 
 
+@contextlib.contextmanager
+def uninterrupted():
+    """SIGINT and SIGTERM held back (in this thread) while inside: a removal that a second Ctrl-C would cut
+    short (leaving part of a directory) completes; a signal that came meanwhile is delivered at the end
+    (or, in a process with a :class:`Watchdog`, seen by its thread, which removes everything and exits)."""
+    stop = {signal.SIGINT, signal.SIGTERM}
+    try:
+        old = signal.pthread_sigmask(signal.SIG_BLOCK, stop)
+    except (AttributeError, OSError, ValueError):  # pragma: no cover - no pthread_sigmask
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
+def remove_tree(path):
+    """shutil.rmtree, not cut short by an interrupt (:func:`uninterrupted`), errors ignored."""
+    with uninterrupted():
+        shutil.rmtree(path, ignore_errors=True)
+
+
 def _remove(path: str):
     _TEMP.discard(path)
-    shutil.rmtree(path, ignore_errors=True)
+    remove_tree(path)
 
 
 def temp_dir(kind: str) -> str:

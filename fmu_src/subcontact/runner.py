@@ -449,7 +449,7 @@ def run_scenario(scen: Scenario, out_dir: Path, fmu_dir: Path | None = None, qui
                 with procs.critical():
                     target.publish(stage, stale=stale)
         finally:
-            shutil.rmtree(stage, ignore_errors=True)
+            procs.remove_tree(stage)
     return summaries
 
 
