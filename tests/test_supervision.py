@@ -415,3 +415,21 @@ controller = {{ fmu = "{fmu.as_posix()}", parameters = {{ nap = 3600.0 }} }}
     assert r.returncode == 1, r.stderr
     assert "timeout after 2 s" in r.stderr and "instance 'controller'" in r.stderr and str(fmu) in r.stderr, r.stderr
     assert not out.exists() and _ours_in_tmp(tmp_path) == []
+
+
+def test_timeout_from_python_stops_a_slow_run_between_steps(tmp_path, fmus):  # noqa: F811
+    """In a caller's process the limit stops a run at its next check (a chunk of 1000 steps) with
+    RunTimeout naming the run, the instance and t < stop; the results directory is not created and the
+    process goes on."""
+    from subcontact.cosim.master import RunTimeout
+    from subcontact.runner import run_scenario
+    from subcontact.scenario import load_scenario
+    scen = load_scenario(REPO / "scenarios" / "paper_setpoint.toml",
+                         overrides=["experiment.timeout=0.05", "experiment.stop=60.0"])
+    out = tmp_path / "o"
+    with pytest.raises(RunTimeout) as ei:
+        run_scenario(scen, out, fmu_dir=fmus.dir, quiet=True, figures=False)
+    msg = str(ei.value)
+    assert msg.startswith(f"run '{scen.runs[0].name}' of ") and "timeout after 0.05 s, stopped " in msg, msg
+    t = float(msg.rsplit("at t = ", 1)[1].split()[0])
+    assert 0.0 < t < 60.0 and not out.exists()

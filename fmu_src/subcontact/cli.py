@@ -566,7 +566,9 @@ def main(argv=None) -> int:
     import signal
     import threading
     args = build_parser().parse_args(argv)
-    old_term = None
+    from . import procs
+    was_standalone, procs.standalone = procs.standalone, True   # a second Ctrl-C or a hung run past its
+    old_term = None                                             # limit may end this process
     if threading.current_thread() is threading.main_thread():
         old_term = signal.signal(signal.SIGTERM, _on_sigterm)
     try:
@@ -584,6 +586,7 @@ def main(argv=None) -> int:
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
     finally:
+        procs.standalone = was_standalone
         if old_term is not None:
             signal.signal(signal.SIGTERM, old_term)
 

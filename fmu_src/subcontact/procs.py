@@ -13,6 +13,8 @@
   to stop at its next check (the run fails with "timeout after N s ..."); if the master does not get
   there within :data:`TIMEOUT_GRACE` (an FMU that never returns from a call), the process ends as above
   with exit status 1 and the message naming the instance and the call it is in.
+* The Watchdog ends the process only in the command line's process (:data:`standalone`); in a caller's
+  process (the Python API) it asks the run to stop and never ends the caller.
 * **Worker processes** call :func:`die_with_parent`: the kernel kills them when their parent dies.
 """
 
@@ -36,6 +38,10 @@ __all__ = ["temp_dir", "remove_tree", "uninterrupted", "remove_stale", "hard_exi
 HINT_AFTER = 2.0
 #: seconds the master has, past a run's wall-clock limit, to reach its next check before the process ends
 TIMEOUT_GRACE = 1.0
+
+#: True in the command line's process (cli.main): the Watchdog may end the process. In a caller's process
+#: (the Python API, a notebook) it only asks the run to stop: ending the caller's process is not ours to do
+standalone = False
 
 _PREFIX = "subcontact-"
 _TEMP: set[str] = set()            # this process's temporary directories and stages, removed by hard_exit
@@ -247,6 +253,8 @@ class Watchdog:
 
     def limit(self, seconds: float | None, label: str = "the run"):
         """Arm (``seconds``) or disarm (None) the wall-clock limit of the run now starting."""
+        from .cosim.master import clear_stop
+        clear_stop()
         with self._lock:
             self._seconds = seconds
             self._label = label
@@ -275,13 +283,15 @@ class Watchdog:
                 for b in data:
                     if b in (signal.SIGINT, signal.SIGTERM):
                         self._count += 1
-                        if self._count >= 2:
+                        if self._count >= 2 and standalone:
                             name = "SIGTERM" if b == signal.SIGTERM else "SIGINT"
                             hard_exit(128 + b, f"{name} again: stopped at once; {self.kept}; temporary files removed")
                         hint_at = time.monotonic() + HINT_AFTER
                 continue
             if hint_at is not None and time.monotonic() >= hint_at:
                 hint_at = None
+                if not standalone:
+                    continue
                 # the first signal has not ended the run: an FMU's call has not returned to the master
                 os.write(2, b"\nsubcontact: waiting for an FMU's call to return before stopping; interrupt "
                             b"again to stop at once\n")
@@ -302,6 +312,8 @@ class Watchdog:
             return
         with self._lock:
             self._deadline = None
+        if not standalone:
+            return
         where = current_call() or "the FMUs"
         hard_exit(1, f"{label}: timeout after {seconds:g} s: {where} did not return; {self.kept}; "
                      f"temporary files removed")

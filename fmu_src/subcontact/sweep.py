@@ -850,6 +850,7 @@ def _worker_main(conn, parent_pid: int, extracted, warm):
     import threading
 
     from . import procs
+    from .cosim.master import clear_stop
     procs.die_with_parent(parent_pid)
     _local_init(extracted, warm)
     lock = threading.Lock()
@@ -868,6 +869,7 @@ def _worker_main(conn, parent_pid: int, extracted, warm):
             timer = threading.Timer(limit, _worker_timeout, (task, limit, conn, lock, done))
             timer.daemon = True
             timer.start()
+        clear_stop()
         try:
             row = run_task(task, fmu_dir)
         except BaseException as exc:  # noqa: BLE001 - a row, whatever happened
@@ -886,6 +888,8 @@ def _worker_timeout(task, limit, conn, lock, done):
     marked as the worker's last, and leave."""
     from . import procs
     from .cosim.master import current_call, request_stop
+    if done.is_set():
+        return
     request_stop(f"timeout after {limit:g} s")
     time.sleep(procs.TIMEOUT_GRACE)
     with lock:

@@ -40,7 +40,7 @@ from ..timegrid import whole_steps
 from .system import InvalidSystem, ModelInfo, check_system, gauss_seidel_order, model_info
 
 __all__ = ["Instance", "Connection", "Master", "MasterError", "CosimResult", "CallPlan", "InvalidSystem",
-           "InstancePool", "RunTimeout", "request_stop", "current_call"]
+           "InstancePool", "RunTimeout", "request_stop", "clear_stop", "current_call"]
 
 _STATUS = {0: "OK", 1: "Warning", 2: "Discard", 3: "Error", 4: "Fatal", 5: "Pending"}
 ALGORITHMS = ("gauss-seidel", "jacobi")
@@ -290,6 +290,8 @@ class _deferred_sigint:
         signum = self.flag[0]
         if isinstance(signum, str):          # request_stop: the run fails with this reason
             raise RunTimeout(signum)
+        if signum is True:                   # requested before the loop began (see request_stop)
+            raise RunTimeout(f"{self.pending}, stopped at t = {current_time():.9g} s")
         old = self.old.get(signum)
         if signum == signal.SIGTERM:
             if old == signal.SIG_IGN:
@@ -308,15 +310,24 @@ class _deferred_sigint:
 _ACTIVE: dict = {}
 
 
+_PENDING: list = [None]     # a stop requested before the step loop began (FMUs still loading)
+
+
 def request_stop(reason: str) -> bool:
     """Ask the run in progress to fail with ``reason`` at its next check (between chunks of steps, as
-    for Ctrl-C); True if a run is in progress."""
+    for Ctrl-C); before its step loop has begun, at the loop's first check. True if a loop is running."""
     flag = _ACTIVE.get("interrupted")
     if flag is None:
+        _PENDING[0] = reason
         return False
     where = current_call()
     flag.flag[0] = f"{reason}" + (f", stopped in {where}" if where else "")
     return True
+
+
+def clear_stop():
+    """Forget a stop requested for an earlier run (the next run starts with a new limit)."""
+    _PENDING[0] = None
 
 
 def current_time() -> float | None:
@@ -736,6 +747,8 @@ class Master:
         _ACTIVE.clear()
         _ACTIVE.update(interrupted=interrupted, compiled=compiled, t0=t0, h=h, k=0,
                        units=[(u.name, u.fmu) for u in plan.order])
+        if _PENDING[0] and not interrupted.flag[0]:
+            interrupted.pending, interrupted.flag[0], _PENDING[0] = _PENDING[0], True, None
         try:
             if compiled is not None:        # the same plan, run in C (cosim/_executor.py): same numbers
                 # chunks of 1000 communication points: the signal flag and the bar are looked at after
