@@ -839,6 +839,8 @@ def _pre_extract(tasks, fmu_dir: Path) -> dict:
 #: seconds a worker has, past a run's limit (experiment.timeout), to report the timeout itself (naming the
 #: instance and the call it is in) before the parent kills it
 _KILL_GRACE = 2.0
+#: and, for a worker that has not begun its first run yet, as long again as a warm-up may take when loaded
+_WARM_UP_GRACE = 30.0
 
 
 def _worker_main(conn, parent_pid: int, extracted, warm):
@@ -870,6 +872,9 @@ def _worker_main(conn, parent_pid: int, extracted, warm):
             timer.daemon = True
             timer.start()
         clear_stop()
+        if limit is not None:
+            with lock:
+                conn.send(("start",))       # the parent's clock for this run starts now (not at the warm-up)
         try:
             row = run_task(task, fmu_dir)
         except BaseException as exc:  # noqa: BLE001 - a row, whatever happened
@@ -937,6 +942,12 @@ def _death(exitcode) -> str:
     return f"exited with status {exitcode}"
 
 
+def _grace(slot) -> float:
+    """How long past a run's limit the parent waits for its worker: _KILL_GRACE once the worker has
+    begun a run, plus _WARM_UP_GRACE before (its first run is sent while it warms up)."""
+    return _KILL_GRACE + (0.0 if slot.started else _WARM_UP_GRACE)
+
+
 class _Slot:
     """One worker process, its pipe, the tasks sent to it (the first is running) and when it began."""
 
@@ -944,6 +955,7 @@ class _Slot:
         self.proc, self.conn = proc, conn
         self.tasks: list = []
         self.began = time.monotonic()
+        self.started = False         # the worker said its first task began (it has warmed up)
 
 
 class _LocalWorkers:
@@ -1064,7 +1076,7 @@ def _run_local(tasks, fmu_dir: Path, workers: int, started: _LocalWorkers | None
                 feed(s, depth)
         while any(s.tasks for s in pool.slots):
             busy = [s for s in pool.slots if s.tasks]
-            limits = [s.began + s.tasks[0]["scenario"].timeout + _KILL_GRACE for s in busy
+            limits = [s.began + s.tasks[0]["scenario"].timeout + _grace(s) for s in busy
                       if s.tasks[0]["scenario"].timeout is not None]
             ready = wait([s.conn for s in busy] + [s.proc.sentinel for s in busy],
                          timeout=max(0.0, min(limits) - time.monotonic()) if limits else None)
@@ -1075,6 +1087,9 @@ def _run_local(tasks, fmu_dir: Path, workers: int, started: _LocalWorkers | None
                         msg = s.conn.recv()
                     except (EOFError, OSError):
                         msg = None
+                    if isinstance(msg, tuple) and msg[0] == "start":   # a limited run began
+                        s.began, s.started = time.monotonic(), True
+                        continue
                     if isinstance(msg, tuple):      # the worker's own timeout report: it has left
                         yield lost(s, msg[1])
                         continue
@@ -1090,7 +1105,7 @@ def _run_local(tasks, fmu_dir: Path, workers: int, started: _LocalWorkers | None
                                                     f"run (FMUs {_fmus_named(task)}); worker replaced"))
                     continue
                 lim = task["scenario"].timeout
-                if lim is not None and time.monotonic() > s.began + lim + _KILL_GRACE:
+                if lim is not None and time.monotonic() > s.began + lim + _grace(s):
                     yield lost(s, _failed_row(task, f"timeout after {lim:g} s: the worker did not answer (FMUs "
                                                     f"{_fmus_named(task)}); worker killed and replaced"))
         ok = True
