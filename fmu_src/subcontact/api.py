@@ -112,7 +112,10 @@ def run(scenario: ScenarioLike, overrides: Mapping[str, Any] | None = None,
 
     scen = load(scenario, overrides)
     if stop is not None and not (scen.start < stop <= scen.stop):
-        raise ScenarioError(f"stop = {stop}: must be in ({scen.start}, {scen.stop}]")
+        longer = (f"; to run past the scenario's stop, set it: overrides={{'experiment.stop': {stop!r}}}"
+                  if stop > scen.stop else "")
+        raise ScenarioError(f"stop = {stop!r}: must be in ({scen.start!r}, {scen.stop!r}] (the scenario's "
+                            f"experiment.start and experiment.stop){longer}")
     tmp = None
     if out is None:
         tmp = Path(tempfile.mkdtemp(prefix="subcontact-run-"))

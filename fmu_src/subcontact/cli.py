@@ -83,7 +83,10 @@ def _scenario(a):
     stop = getattr(a, "stop", None)
     if stop is not None:
         if not (scen.start < stop <= scen.stop):
-            raise _Usage(f"--stop {stop} must be in ({scen.start}, {scen.stop}]")
+            longer = (f"; to run past the scenario's stop, set it: --set experiment.stop={stop:g}"
+                      if stop > scen.stop else "")
+            raise _Usage(f"--stop {stop:g} must be in ({scen.start:g}, {scen.stop:g}] (the scenario's "
+                         f"experiment.start and experiment.stop){longer}")
         if whole_steps(scen.start, stop, scen.step) is None:
             raise _Usage(f"--stop {stop}: {grid_problem(scen.start, stop, scen.step)}")
     return scen
@@ -121,10 +124,12 @@ def _cmd_run(a) -> int:
     from .runner import FMUError, ResultsDirError, format_summary, run_failures, run_scenario
 
     scen = _scenario(a)
+    if a.run:
+        scen = _only_run(scen, a.run)
     out = Path(a.out) if a.out else Path("results") / scen.name
     try:
         summaries = run_scenario(scen, out, fmu_dir=Path(a.fmus) if a.fmus else None, quiet=a.quiet,
-                                 stop=a.stop, figures=(False if a.no_figures else None))
+                                 stop=a.stop, figures=(False if a.no_figures else None), mat=a.mat)
     except (FMUError, ResultsDirError, InvalidSystem) as exc:
         return _fail(2, str(exc))
     except MasterError as exc:
@@ -138,13 +143,30 @@ def _cmd_run(a) -> int:
         raise
     if not a.quiet:
         print(format_summary(summaries))
-    print(f"results: {out.resolve()} (CSV per run, summary.json, metadata.json"
-          f"{', figures fig*.png' if scen.figures and not a.no_figures else ''})")
+    figs = sorted(p.name for p in out.glob("fig*.png")) if scen.figures and not a.no_figures else []
+    print(f"results: {out.resolve()} (CSV{' and .mat' if a.mat else ''} per run, summary.json, metadata.json"
+          f"{', figures fig*.png' if figs else ''})")
     bad = run_failures(summaries)
     if bad and not scen.allow_unstable_step:
         return _fail(1, f"{'; '.join(bad)} (results written; set experiment.allow_unstable_step = true to study "
                         f"an unstable run)")
     return 0
+
+
+def _only_run(scen, name: str):
+    """The scenario with only its run ``name`` (validated by _scenario), named explicitly so that its
+    CSV keeps its name."""
+    i = [r.name for r in scen.runs].index(name)
+    raw = scen.raw.get("runs")
+    if not isinstance(raw, list) or len(raw) != len(scen.runs):
+        return scen
+    from .scenario import ScenarioError, apply_overrides_dict, scenario_from_data
+    entry = dict(raw[i])
+    entry["name"] = name
+    try:   # the file's other values and the --set overrides as they were; metadata.json lists the one run
+        return scenario_from_data(apply_overrides_dict(scen.raw, {"runs": [entry]}), scen.path, scen.overrides)
+    except ScenarioError as exc:
+        raise _Usage(str(exc)) from None
 
 
 def _cmd_validate(a) -> int:
@@ -270,8 +292,7 @@ def _cmd_plot(a) -> int:
     try:
         written = plot_results(d)
         record_files(d, written)
-        for p in written:
-            print(p)
+        print(f"{d.resolve()}: wrote {len(written)} figure(s): {', '.join(Path(p).name for p in written)}")
     except ResultsReadError as exc:  # a damaged metadata.json or CSV
         return _fail(2, f"{d}: cannot read the results: {exc}")
     except OSError as exc:
@@ -437,7 +458,8 @@ def build_parser() -> argparse.ArgumentParser:
     from . import __version__
     p.add_argument("--version", action="version", version=f"subcontact {__version__}")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
-    b = sub.add_parser("build", help="build the four FMUs from the sources")
+    b = sub.add_parser("build", help="build our FMUs from the sources (the plant, the three controllers, the "
+                       "reference generator, thrusters, sensors: subcontact list names them)")
     b.add_argument("--out", default="build/fmus", help="output directory (default: build/fmus)")
     b.add_argument("--pure", action="store_true",
                    help="do not compile the hot modules with Cython (same results, about 2x slower)")
@@ -456,12 +478,15 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--stop", type=float, help="stop earlier than the scenario's experiment.stop (s)")
     r.add_argument("--fmus", help="directory of built FMUs (default: build/fmus, built when missing or stale)")
     r.add_argument("--no-figures", action="store_true", help="do not draw the figures")
+    r.add_argument("--run", metavar="NAME", help="run only this [[runs]] entry of the scenario (by its name)")
+    r.add_argument("--mat", action="store_true", help="also write each run as a MATLAB file, <run>.mat beside its "
+                   "CSV (scipy.io.savemat: one variable per column, names with '.' as '_', plus time, columns, units)")
     r.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a scenario value, KEY=VALUE with a TOML value (repeatable), e.g. "
                    "--set experiment.step=1e-4 --set runs.0.gains.k_d=150 --set 'experiment.algorithm=\"jacobi\"'")
     r.set_defaults(func=_cmd_run)
     v = sub.add_parser("validate", help="validate FMUs with fmpy (ours, or the given files) and check a role contract")
-    v.add_argument("paths", nargs="*", metavar="PATH.fmu", help="FMU files to validate (default: our four FMUs)")
+    v.add_argument("paths", nargs="*", metavar="PATH.fmu", help="FMU files to validate (default: ours, in --fmus)")
     v.add_argument("--role", choices=("plant", "controller", "reference"),
                    help="also check each FMU against this role's contract (docs/interfaces.md)")
     v.add_argument("--fmus", help="directory of built FMUs (default: build/fmus)")
@@ -485,10 +510,11 @@ def build_parser() -> argparse.ArgumentParser:
     ls = sub.add_parser("list", help="list the shipped scenarios and FMUs")
     ls.set_defaults(func=_cmd_list)
     pl = sub.add_parser("plot", help="(re)draw the figures of a results directory")
-    pl.add_argument("results_dir")
+    pl.add_argument("results_dir", metavar="DIR", help="a results directory written by subcontact run (or its "
+                    "--out); the figures fig*.png are written into it")
     pl.set_defaults(func=_cmd_plot)
     es = sub.add_parser("export-ssp", help="write an SSP 1.0 archive of a scenario's closed loop")
-    es.add_argument("scenario")
+    es.add_argument("scenario", help="scenario file or shipped scenario name (e.g. paper_setpoint)")
     es.add_argument("out", help="output file, e.g. paper_setpoint.ssp")
     es.add_argument("--run", help="which [[runs]] entry (default: the first)")
     es.add_argument("--fmus", help="directory of built FMUs (default: build/fmus)")
@@ -497,9 +523,10 @@ def build_parser() -> argparse.ArgumentParser:
                    "--set experiment.step=1e-4 --set runs.0.gains.k_d=150 --set 'experiment.algorithm=\"jacobi\"'")
     es.set_defaults(func=_cmd_export_ssp)
     cc = sub.add_parser("crosscheck", help="run the same closed loop in fmpy (our master), libcosim and ecos, compare")
-    cc.add_argument("scenario")
+    cc.add_argument("scenario", help="scenario file, shipped scenario name (e.g. paper_setpoint) or SYSTEM.ssp")
     cc.add_argument("--tools", default="fmpy,libcosim,ecos", help="comma-separated subset of fmpy,libcosim,ecos")
     cc.add_argument("--run", help="which [[runs]] entry (default: the first)")
+    cc.add_argument("--scenario", dest="with_scenario", metavar="FILE", help="with SYSTEM.ssp: see run --scenario")
     cc.add_argument("--stop", type=float, help="stop earlier than the scenario (s)")
     cc.add_argument("--out", help="JSON report (default: results/<scenario>/crosscheck.json)")
     cc.add_argument("--fmus", help="directory of built FMUs (default: build/fmus)")
@@ -509,7 +536,7 @@ def build_parser() -> argparse.ArgumentParser:
                    "--set experiment.step=1e-4 --set runs.0.gains.k_d=150 --set 'experiment.algorithm=\"jacobi\"'")
     cc.set_defaults(func=_cmd_crosscheck)
     ce = sub.add_parser("crosscheck-export", help="write the FMI cross-check layout (fmus/2.0/cs/linux64/...)")
-    ce.add_argument("dir")
+    ce.add_argument("dir", metavar="DIR", help="output directory; the tree fmus/2.0/cs/linux64/subcontact/VERSION/MODEL/ is written under it")
     ce.add_argument("--fmus", help="directory of built FMUs (default: build/fmus)")
     ce.set_defaults(func=_cmd_crosscheck_export)
     bn = sub.add_parser("bench", help="run benchmarks/run.py (arguments after -- are passed on, e.g. -- --short)")

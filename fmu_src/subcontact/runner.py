@@ -28,7 +28,8 @@ from .cosim.system import InvalidSystem
 from .fmu_glue.specs import (ALGORITHM_CODES, CONTACT_MODE_CODES, PROFILE_CODES, Q_NAMES, REFERENCE_CHANNELS,
                              U_NAMES, V_NAMES)
 from .loop import COLUMNS
-from .results import ResultsDirError, ResultsTarget, save_figure_atomic, write_csv_atomic, write_json_atomic
+from .results import (ResultsDirError, ResultsTarget, atomic_write, save_figure_atomic, write_csv_atomic,
+                      write_json_atomic)
 from .scenario import Scenario, force_loop_inputs, step_multiple
 
 __all__ = ["run_scenario", "ensure_fmus", "check_fmu", "FMUError", "closed_loop", "run_system", "RunSystem",
@@ -411,7 +412,7 @@ def run_failures(summaries: dict) -> list[str]:
 
 
 def run_scenario(scen: Scenario, out_dir: Path, fmu_dir: Path | None = None, quiet: bool = False,
-                 stop: float | None = None, figures: bool | None = None, warn=None) -> dict:
+                 stop: float | None = None, figures: bool | None = None, warn=None, mat: bool = False) -> dict:
     """Run every run of the scenario; returns {run name: summary}.
 
     The results directory is locked for the whole run and published all-or-nothing when every run has
@@ -419,7 +420,8 @@ def run_scenario(scen: Scenario, out_dir: Path, fmu_dir: Path | None = None, qui
     they were (never a mixture). A run that diverges is an error, except with ``allow_unstable_step =
     true``: then its samples up to the divergence are kept and its summary says ``"status": "diverged
     ..."``. A finite run that is unstable (:func:`assess`) says ``"status": "unstable: ..."``; the
-    caller decides the exit status (:func:`run_failures`).
+    caller decides the exit status (:func:`run_failures`). ``mat``: also write each run as ``<run>.mat``
+    (:func:`write_mat`), published with the other files.
     """
     target = ResultsTarget(Path(out_dir))
     target.check()                       # a foreign or unusable --out is refused before any work
@@ -433,7 +435,7 @@ def run_scenario(scen: Scenario, out_dir: Path, fmu_dir: Path | None = None, qui
     with target.locked():
         stage = target.new_stage()
         try:
-            summaries = _run_all(scen, stage, out_dir, fmu_dir, quiet, t_stop, transient, warn)
+            summaries = _run_all(scen, stage, out_dir, fmu_dir, quiet, t_stop, transient, warn, mat)
             plottable = not any("note" in s for s in summaries.values())   # the figures need the roles' signals
             if (scen.figures if figures is None else figures) and plottable:
                 from .plots import plot_results
@@ -499,9 +501,9 @@ def simulate_run(scen: Scenario, run, fmu_dir: Path, *, stop: float | None = Non
         res = part
         t_div = float(exc.time) if exc.time is not None else math.nan
         status = f"diverged at t = {exc.time:.9g} s: {exc}"
-        if not quiet:
-            print(f"{scen.name}/{run.name}: {status}; keeping the {len(part.data)} samples before it",
-                  file=sys.stderr)
+        if not quiet:   # the reason: the FMU's own [Error] line, printed as it came
+            print(f"{scen.name}/{run.name}: diverged at t = {exc.time:.9g} s; keeping the {len(part.data)} "
+                  f"samples before it", file=sys.stderr)
     summary = summarize(res.columns, res.data, transient)
     if status == "completed":
         status = assess(scen, run, summary, res.columns, res.data) or status
@@ -517,7 +519,29 @@ def simulate_run(scen: Scenario, run, fmu_dir: Path, *, stop: float | None = Non
     return RunOutcome(res, status, summary, t_div, rs)
 
 
-def _run_all(scen, stage, out_dir, fmu_dir, quiet, t_stop, transient, warn) -> dict:
+def mat_name(column: str) -> str:
+    """The MATLAB variable name of a result column: ``q.z`` -> ``q_z`` (letters, digits, ``_``)."""
+    import re
+    name = re.sub(r"\W", "_", column, flags=re.ASCII)
+    return name if name[:1].isalpha() else f"v_{name}"
+
+
+def write_mat(path: Path, columns, data: np.ndarray, units: dict) -> None:
+    """One run as a MATLAB file (scipy.io.savemat, format 5): a column vector per signal under
+    :func:`mat_name` of its column (``time`` first), plus ``columns`` (the CSV's column names, a cell
+    array), ``units`` (their units, in the same order) and ``variables`` (the MATLAB names)."""
+    from scipy.io import savemat
+    names = [mat_name(c) for c in columns]
+    if len(set(names)) != len(names):
+        raise ValueError(f"{path.name}: two columns map to one MATLAB name: {sorted(names)}")
+    content = {n: np.ascontiguousarray(data[:, i], dtype=float).reshape(-1, 1) for i, n in enumerate(names)}
+    content["columns"] = np.array(list(columns), dtype=object)
+    content["units"] = np.array([units.get(c, "") for c in columns], dtype=object)
+    content["variables"] = np.array(names, dtype=object)
+    atomic_write(path, lambda fh: savemat(fh, content, format="5", oned_as="column"), mode="wb")
+
+
+def _run_all(scen, stage, out_dir, fmu_dir, quiet, t_stop, transient, warn, mat=False) -> dict:
     summaries, files, fmus_used, units = {}, {}, {}, {}
     prepared = {run.name: prepare_run(scen, run, fmu_dir, warn=warn)   # every run's system is checked
                 for run in scen.runs}                                 # before the first one starts
@@ -536,6 +560,8 @@ def _run_all(scen, stage, out_dir, fmu_dir, quiet, t_stop, transient, warn) -> d
                                         "compiled_modules": len(compiled_modules_in_fmu(i.fmu))}
                                for i in instances}
         units.update(record_units(instances, record))
+        if mat:
+            write_mat(stage / f"{run.name}.mat", res.columns, res.data, units)
     write_json_atomic(stage / "summary.json", summaries)
     meta = {"units": units, "scenario": scen.resolved(), "stop_used": t_stop,
             "transient_used": transient, "versions": _versions(), "fmus": fmus_used, "files": files}
@@ -595,5 +621,7 @@ def format_summary(summaries: dict) -> str:
         ))
     widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
     table = "\n".join("  ".join(c.rjust(w) for c, w in zip(r, widths)) for r in rows)
-    bad = run_failures(summaries)
+    # a divergence's reason was printed when the FMU logged it, and summary.json keeps it: not again here
+    bad = [b.split(" s: ", 1)[0] + " s (reason: the FMU's message above; summary.json)" if ": diverged at t = " in b
+           else b for b in run_failures(summaries)]
     return table + "".join(f"\n! {b}" for b in bad)

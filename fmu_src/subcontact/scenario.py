@@ -185,7 +185,7 @@ class Scenario:
         """A new scenario with ``{"experiment.step": 1e-4, "runs.0.gains.k_d": 150.0}`` applied to this
         one's data, validated like a file (ScenarioError naming the key otherwise)."""
         data = apply_overrides_dict(self.raw, overrides)
-        items = tuple(f"{k}={v!r}" for k, v in overrides.items())
+        items = tuple(DictOverride(f"{k}={v!r}") for k, v in overrides.items())
         return scenario_from_data(data, self.path, tuple(self.overrides) + items)
 
     def system_of(self, run: "RunSpec") -> SystemSpec:
@@ -220,6 +220,22 @@ class Scenario:
         }
 
 
+class DictOverride(str):
+    """An override that came as a dict entry (``Scenario.with_overrides``, the API's ``overrides=``),
+    recorded as ``KEY=repr(value)`` like a ``--set`` and named as a dict entry in messages."""
+
+    __slots__ = ()
+
+    def shown(self) -> str:
+        key, _, value = self.partition("=")
+        return f"overrides[{key.strip()!r}] = {value}"
+
+
+def _source(item: str) -> str:
+    """How the user gave an override: ``--set KEY=VALUE`` or ``overrides['KEY'] = value``."""
+    return item.shown() if isinstance(item, DictOverride) else f"--set {item}"
+
+
 def _blame(path: Path, overrides, key: str, problem: str) -> ScenarioError:
     """The error of ``key``, attributed to the ``--set KEY=VALUE`` that gave the value when one did
     (same key, a table above it, or a key inside it), else to the scenario file."""
@@ -229,7 +245,7 @@ def _blame(path: Path, overrides, key: str, problem: str) -> ScenarioError:
             k = item.partition("=")[0].strip()
             hit = (dotted == k or dotted.startswith(k + ".")) if exact else k.startswith(dotted + ".")
             if hit:
-                return ScenarioError(f"--set {item}: {key}: {problem} (scenario {path})")
+                return ScenarioError(f"{_source(item)}: {key}: {problem} (scenario {path})")
     return ScenarioError(f"{path}: {key}: {problem}")
 
 
@@ -661,7 +677,7 @@ def scenario_from_data(data: Mapping[str, Any], path: str | Path, set_values: tu
                 raise rd.err(f"vehicle.overrides.{k}", f"must be a finite number, got {clip(repr(v))}")
         try:
             by_set = [i for i in set_values if i.partition("=")[0].strip().startswith("vehicle")]
-            src = (f"--set {', '.join(by_set)} (scenario {path}): vehicle.overrides" if by_set
+            src = (f"{', '.join(_source(i) for i in by_set)} (scenario {path}): vehicle.overrides" if by_set
                    else f"{path}: vehicle.overrides")
             veh = veh.with_flat(overrides, source=src)
         except VehicleError as exc:
