@@ -43,6 +43,11 @@ import tempfile
 import time
 from pathlib import Path
 
+try:
+    import subcontact  # noqa: F401
+except ModuleNotFoundError:  # a Python without the package: the venv is not active
+    sys.exit(f"{Path(__file__).name}: subcontact is not installed for {sys.executable}; from the checkout run "
+             f".venv/bin/python benchmarks/{Path(__file__).name} (or: make venv first)")
 from subcontact.build import FmuDef, build_fmu, private_package_name, source_digest
 from subcontact.core.control import Measurement, SlidingPD
 from subcontact.core.plant import Plant

@@ -48,6 +48,12 @@ import tempfile
 import time
 from pathlib import Path
 
+try:
+    import subcontact  # noqa: F401
+except ModuleNotFoundError:  # a Python without the package: the venv is not active
+    sys.exit(f"{Path(__file__).name}: subcontact is not installed for {sys.executable}; from the checkout run "
+             f".venv/bin/python benchmarks/{Path(__file__).name} (or: make venv first)")
+
 ROOT = Path(__file__).resolve().parent.parent
 
 

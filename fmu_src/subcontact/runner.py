@@ -98,7 +98,7 @@ def check_fmu(path: Path, digest: str | None = None, binaries: bool = True) -> N
 
 
 def ensure_fmus(fmu_dir: Path | None = None, quiet: bool = True) -> Path:
-    """The directory of the four FMUs.
+    """The directory of our FMUs (build.FMUS).
 
     Without ``fmu_dir`` (or with the default build/fmus), the FMUs are (re)built there unless they exist
     and were built from the current sources. A directory the user gives is never written to: each FMU
