@@ -156,7 +156,8 @@ def test_format_summary_marks_a_diverged_run_and_shows_no_nan():
     lines = table.splitlines()
     assert "status" in lines[0]
     assert lines[2].split()[:2] == ["b!", "DIVERGED"] and "-1.02e+58" in lines[2] and "nan" not in lines[2]
-    assert lines[-1] == "! b: diverged at t = 0.25 s: non-finite values"
+    # the reason was printed when the FMU logged it (and summary.json keeps it): the table names the time only
+    assert lines[-1] == "! b: diverged at t = 0.25 s (reason: the FMU's message above; summary.json)"
 
 
 # -- 13: other subcommands' outputs -----------------------------------------------------------------------

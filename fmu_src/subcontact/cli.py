@@ -292,7 +292,8 @@ def _cmd_plot(a) -> int:
     try:
         written = plot_results(d)
         record_files(d, written)
-        print(f"{d.resolve()}: wrote {len(written)} figure(s): {', '.join(Path(p).name for p in written)}")
+        for p in written:
+            print(p)
     except ResultsReadError as exc:  # a damaged metadata.json or CSV
         return _fail(2, f"{d}: cannot read the results: {exc}")
     except OSError as exc:
@@ -458,8 +459,9 @@ def build_parser() -> argparse.ArgumentParser:
     from . import __version__
     p.add_argument("--version", action="version", version=f"subcontact {__version__}")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
-    b = sub.add_parser("build", help="build our FMUs from the sources (the plant, the three controllers, the "
-                       "reference generator, thrusters, sensors: subcontact list names them)")
+    what = ("build our FMUs from the sources (the plant, the three controllers, the reference generator, "
+            "thrusters, sensors: subcontact list names them)")
+    b = sub.add_parser("build", help=what, description=what[0].upper() + what[1:] + ".")
     b.add_argument("--out", default="build/fmus", help="output directory (default: build/fmus)")
     b.add_argument("--pure", action="store_true",
                    help="do not compile the hot modules with Cython (same results, about 2x slower)")
@@ -540,7 +542,7 @@ def build_parser() -> argparse.ArgumentParser:
     ce.add_argument("--fmus", help="directory of built FMUs (default: build/fmus)")
     ce.set_defaults(func=_cmd_crosscheck_export)
     bn = sub.add_parser("bench", help="run benchmarks/run.py (arguments after -- are passed on, e.g. -- --short)")
-    bn.add_argument("args", nargs=argparse.REMAINDER)
+    bn.add_argument("args", nargs=argparse.REMAINDER, help="arguments for benchmarks/run.py, after --")
     bn.set_defaults(func=_cmd_bench)
     cm = sub.add_parser("compare", help="overlay signals of several results directories in one figure")
     cm.add_argument("results_dirs", nargs="+", metavar="DIR", help="results directories (of `subcontact run`) or sweep output directories with time series (one line per row)")
