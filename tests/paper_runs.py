@@ -29,7 +29,8 @@ def _isotropic(scen_overrides: dict) -> dict:
 def run(name: str, fmu_dir: str, variant: str = "") -> dict:
     """{run name: DataFrame} of a shipped scenario (tracking ones to TRACKING_STOP) or of a variant:
     ``isotropic`` (the PD with the isotropic added mass), ``no_qdot_d`` (the reference's velocity not fed
-    to the controller), ``current`` (the sliding PD in a 1 m/s current onto the wall)."""
+    to the controller), ``current`` (the sliding PD in a 1 m/s current onto the wall), ``friction`` (the
+    sliding PD on the wall with mu = 0.6)."""
     import subcontact
     ov: dict = {}
     scen = SCENARIOS / f"{name}.toml"
@@ -43,6 +44,8 @@ def run(name: str, fmu_dir: str, variant: str = "") -> dict:
         scen = no_qdot_d_scenario()
     elif variant == "current":
         ov.update({"current.velocity": [-1.0, 0.0, 0.0], "runs": [{"name": "sliding_pd", "controller": "sliding_pd"}]})
+    elif variant == "friction":
+        ov.update({"wall.mu_s": 0.6, "wall.mu_d": 0.6, "runs": [{"name": "sliding_pd", "controller": "sliding_pd"}]})
     elif variant:
         raise ValueError(variant)
     res = subcontact.run(scen, ov, fmu_dir=fmu_dir)
