@@ -15,7 +15,7 @@ def test_docs_tables_equal_the_contracts():
     for role, c in CONTRACTS.items():
         section = text.split(f"\n## {role}\n", 1)[1].split("\n## ", 1)[0]
         rows = [ln for ln in section.splitlines() if ln.startswith("| `")]
-        sig = [ln for ln in rows if ln.count("|") == 6]
+        sig = [ln for ln in rows if ln.count("|") == 7]
         expected = [(s.name, s.causality, s.unit, "yes") for s in c.required] + \
                    [(s.name, s.causality, s.unit, "no") for s in c.optional]
         got = [tuple(x.strip().strip("`") for x in ln.split("|")[1:5]) for ln in sig]

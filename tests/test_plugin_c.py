@@ -19,6 +19,7 @@ REPO = Path(__file__).resolve().parent.parent
 SRC = REPO / "tests" / "data_src" / "c_force_controller.c"
 
 _Q = ("x", "y", "z", "phi", "theta", "psi")
+_DOF = ("surge", "sway", "heave", "roll", "pitch", "yaw")
 _V = ("u", "v", "w", "p", "q", "r")
 _U = ("X", "Y", "Z", "K", "M", "N")
 _LIN = ("m", "m", "m", "rad", "rad", "rad")
@@ -32,10 +33,10 @@ def _model_description() -> str:
     v += [("lambda", "input", "N")] + [(f"q_d.{n}", "input", u) for n, u in zip(_Q, _LIN)] + [("lambda_d", "input", "N")]
     v += [(f"u.{n}", "output", u) for n, u in zip(_U, _FRC)]
     v += [("k_p", "parameter", "1/s2"), ("k_d", "parameter", "1/s"), ("k_f", "parameter", "1"), ("k_i", "parameter", "1/s")]
-    v += [(f"M_hat.{n}", "parameter", u) for n, u in zip(_Q, ("kg",) * 3 + ("kg.m2",) * 3)]
+    v += [(f"M_hat.{n}", "parameter", u) for n, u in zip(_DOF, ("kg",) * 3 + ("kg.m2",) * 3)]
     v += [(f"wall.n.{c}", "parameter", "1") for c in "xyz"]
     starts = {"k_p": 100.0, "k_d": 20.0, "k_f": 0.5, "k_i": 50.0, "wall.n.x": 1.0}
-    starts.update({f"M_hat.{n}": (1000.0 if i < 3 else 500.0) for i, n in enumerate(_Q)})
+    starts.update({f"M_hat.{n}": (1000.0 if i < 3 else 500.0) for i, n in enumerate(_DOF)})
     base = {"m": 'm="1"', "rad": 'rad="1"', "m/s": 'm="1" s="-1"', "rad/s": 'rad="1" s="-1"', "N": 'kg="1" m="1" s="-2"',
             "N.m": 'kg="1" m="2" s="-2"', "1/s2": 's="-2"', "1/s": 's="-1"', "1": "", "kg": 'kg="1"', "kg.m2": 'kg="1" m="2"'}
     units = "".join(f'<Unit name="{u}"><BaseUnit {base[u]}/></Unit>' for u in sorted({u for _, _, u in v}))

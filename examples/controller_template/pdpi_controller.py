@@ -28,6 +28,7 @@ import math
 from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
 
 Q = ("x", "y", "z", "phi", "theta", "psi")
+DOF = ("surge", "sway", "heave", "roll", "pitch", "yaw")     # M_hat.<dof>, as the runner names them
 V = ("u", "v", "w", "p", "q", "r")
 U = ("X", "Y", "Z", "K", "M", "N")
 
@@ -50,8 +51,8 @@ class PDPIController(Fmi2Slave):
         params = {"k_p": 100.0, "k_d": 20.0, "k_f": 0.5, "k_i": 50.0,
                   # the runner sets M_hat.* and wall.n.* from the scenario (they are optional in the role
                   # contract: a controller that has them receives the vehicle's and the wall's values)
-                  "M_hat.x": 1000.0, "M_hat.y": 1000.0, "M_hat.z": 1000.0,
-                  "M_hat.phi": 500.0, "M_hat.theta": 500.0, "M_hat.psi": 500.0,
+                  "M_hat.surge": 1000.0, "M_hat.sway": 1000.0, "M_hat.heave": 1000.0,
+                  "M_hat.roll": 500.0, "M_hat.pitch": 500.0, "M_hat.yaw": 500.0,
                   "wall.n.x": 1.0, "wall.n.y": 0.0, "wall.n.z": 0.0}
         for name, start in params.items():
             self._var(name, start, Fmi2Causality.parameter, Fmi2Variability.fixed)
@@ -95,7 +96,7 @@ class PDPIController(Fmi2Slave):
         p_dot = [sum(R[i][j] * vb[j] for j in range(3)) for i in range(3)]
         n = (x["wall.n.x"], x["wall.n.y"], x["wall.n.z"])
         kp, kd = x["k_p"], x["k_d"]
-        m = [x[f"M_hat.{d}"] for d in Q]
+        m = [x[f"M_hat.{d}"] for d in DOF]
         f = [m[i] * (kp * (x[f"q_d.{Q[i]}"] - x[f"q.{Q[i]}"]) + kd * (x[f"q_dot_d.{Q[i]}"] - p_dot[i]))
              for i in range(3)]
         fn = sum(f[i] * n[i] for i in range(3))

@@ -196,7 +196,7 @@ def _cmd_describe(a) -> int:
     """The system of each run: components (role, FMU, parameters set), the step order, the connection table."""
     from .cosim.master import Master
     from .cosim.system import InvalidSystem, model_info
-    from .runner import ensure_fmus, run_system
+    from .runner import ensure_fmus, role_parameters, run_system
 
     scen = _scenario(a)
     fmu_dir = ensure_fmus(Path(a.fmus) if a.fmus else None)
@@ -214,6 +214,17 @@ def _cmd_describe(a) -> int:
         print(f"run {run.name} ({scen.algorithm}; order: {' -> '.join(order)})")
         for i in rs.instances:
             print(f"  {i.name}: {roles.get(i.name, 'no role')}, {i.fmu} ({len(i.start_values)} values set)")
+            if a.values:
+                for k, v in i.start_values.items():
+                    print(f"      {k} = {v!r}")
+        if a.values:
+            # the scenario's values for each role (docs/interfaces.md) that its component has no variable for
+            missed = {role: [k for k in role_parameters(scen, run, role)
+                             if k not in next(x for x in rs.instances if x.name == name).start_values]
+                      for role, name in rs.roles.items()}
+            for role, keys in missed.items():
+                if keys:
+                    print(f"  not taken by {rs.roles[role]} ({role}; its FMU has no such variable): {', '.join(keys)}")
         rows = [("source", "destination", "unit", "delayed")]
         for c in rs.connections:
             inst = next(x for x in rs.instances if x.name == c.split("src")[0])
@@ -472,6 +483,8 @@ def build_parser() -> argparse.ArgumentParser:
     ds.add_argument("--scenario", dest="with_scenario", metavar="FILE", help="with SYSTEM.ssp: see run --scenario")
     ds.add_argument("--fmus", help="directory of built FMUs (default: build/fmus)")
     ds.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a scenario value")
+    ds.add_argument("--values", action="store_true",
+                    help="list the values set on each component and the role values no component took")
     ds.set_defaults(func=_cmd_describe)
     bf = sub.add_parser("build-fmu", help="build your own pythonfmu script into a valid FMU (units, dependencies, "
                         "InitialUnknowns) and check it against a role contract")

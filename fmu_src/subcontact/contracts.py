@@ -7,7 +7,13 @@ role in a scenario's system, and what the runner gives it.
 * ``parameters``: the scenario's values the runner sets **only when the FMU has a variable of that
   name** (so a controller without ``alpha`` or ``wall.d`` is fine).
 
-:func:`check_contract` compares an FMU's own modelDescription with a role's contract.
+An output's ``depends_on`` is the role's direct feedthrough (the inputs it may depend on within a step;
+``None``: every input, FMI 2.0's default): ``subcontact build-fmu --role R`` declares it in the FMU's
+ModelStructure unless the script's ``dependencies`` attribute says otherwise.
+
+:func:`check_contract` compares an FMU's own modelDescription with a role's contract;
+:func:`markdown` renders a role's tables for docs/interfaces.md (``python -m subcontact.contracts``
+rewrites them there).
 """
 
 from __future__ import annotations
@@ -15,9 +21,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
+from .core.vehicle import DOF_NAMES
 from .fmu_glue.specs import Q_NAMES, U_NAMES, UNITS_SI, V_NAMES
 
-__all__ = ["Signal", "Contract", "CONTRACTS", "check_contract", "ROLE_NAMES"]
+__all__ = ["Signal", "Contract", "CONTRACTS", "check_contract", "ROLE_NAMES", "markdown", "role_dependencies"]
 
 _LIN = ("m", "m", "m", "rad", "rad", "rad")
 _VEL = ("m/s", "m/s", "m/s", "rad/s", "rad/s", "rad/s")
@@ -30,10 +37,16 @@ class Signal:
     causality: str
     unit: str
     description: str = ""
+    depends_on: tuple[str, ...] | None = None    # outputs: the role's direct feedthrough (None: every input)
 
 
-def _vec(prefix, names, causality, units, desc):
-    return tuple(Signal(f"{prefix}.{n}", causality, u, f"{desc} ({n})") for n, u in zip(names, units))
+def _vec(prefix, names, causality, units, desc, depends_on=None):
+    return tuple(Signal(f"{prefix}.{n}", causality, u, f"{desc} ({n})", depends_on) for n, u in zip(names, units))
+
+
+#: the plant's thrust inputs: its contact force may depend on them within a step (the constraint force of
+#: a rigid wall is algebraic in the thrust), its motion outputs do not (they are integrated states)
+_U_IN = tuple(f"u.{n}" for n in U_NAMES)
 
 
 @dataclass(frozen=True)
@@ -49,11 +62,11 @@ CONTRACTS = {
     "plant": Contract(
         "plant", "the vehicle in contact: thrust in, motion and contact force out",
         required=(_vec("u", U_NAMES, "input", _FRC, "thrust wrench, body frame")
-                  + _vec("q", Q_NAMES, "output", _LIN, "NED position and roll-pitch-yaw")
-                  + _vec("v", V_NAMES, "output", _VEL, "body-frame velocity")
-                  + (Signal("lambda", "output", "N", "normal contact force, > 0 when the wall pushes"),)),
-        optional=(_vec("q_dot", Q_NAMES, "output", _VEL, "time derivative of q")
-                  + (Signal("varphi", "output", "m", "constraint value (> 0: off the wall)"),)),
+                  + _vec("q", Q_NAMES, "output", _LIN, "NED position and roll-pitch-yaw", ())
+                  + _vec("v", V_NAMES, "output", _VEL, "body-frame velocity", ())
+                  + (Signal("lambda", "output", "N", "normal contact force, > 0 when the wall pushes", _U_IN),)),
+        optional=(_vec("q_dot", Q_NAMES, "output", _VEL, "time derivative of q", ())
+                  + (Signal("varphi", "output", "m", "constraint value (> 0: off the wall)", ()),)),
         parameters=(("vehicle.<name>", "[vehicle] preset and overrides (VehicleParams.to_flat names)"),
                     ("wall.n.x, wall.n.y, wall.n.z, wall.d", "[wall] normal and offset"),
                     ("wall.r_c.x, wall.r_c.y, wall.r_c.z", "[wall] contact_point (body frame)"),
@@ -71,7 +84,7 @@ CONTRACTS = {
                   + _vec("S_qp", Q_NAMES, "output", _VEL, "position manifold (recorded)")
                   + (Signal("S_qF", "output", "N.s", "force manifold (recorded)"),
                      Signal("mode", "output", "1", "supervisor mode, 0 approach 1 push 2 back off (recorded)"))),
-        parameters=(("M_hat.<x..psi>", "diagonal of the vehicle's inertia M_v (gain scaling)"),
+        parameters=((f"M_hat.<{DOF_NAMES[0]}..{DOF_NAMES[-1]}>", "diagonal of the vehicle's inertia M_v (gain scaling)"),
                     ("wall.n.x, wall.n.y, wall.n.z, wall.d, wall.r_c.*", "[wall] geometry"),
                     ("expected_step", "experiment.step [s]"),
                     ("expected_algorithm", "experiment.algorithm: 0 gauss-seidel, 1 jacobi"),
@@ -92,6 +105,55 @@ CONTRACTS = {
                      "[reference] profiles, channel x..psi or lambda"),)),
 }
 ROLE_NAMES = tuple(CONTRACTS)
+
+
+def role_dependencies(role: str) -> dict[str, tuple[str, ...]]:
+    """The role's declared direct feedthrough: output name -> inputs (outputs with ``depends_on=None``,
+    every input, are left out)."""
+    c = CONTRACTS[role]
+    return {s.name: s.depends_on for s in c.required + c.optional
+            if s.causality == "output" and s.depends_on is not None}
+
+
+def _feedthrough_text(s: Signal) -> str:
+    if s.causality != "output":
+        return ""
+    if s.depends_on is None:
+        return "inputs"
+    if not s.depends_on:
+        return "none"
+    if s.depends_on == _U_IN:
+        return "u.*"
+    return ", ".join(s.depends_on)
+
+
+def markdown(role: str) -> str:
+    """docs/interfaces.md's tables of one role (signals, then parameters), from this module."""
+    c = CONTRACTS[role]
+    lines = ["| variable | causality | unit | required | depends on | meaning |",
+             "|---|---|---|---|---|---|"]
+    for s, req in [(s, "yes") for s in c.required] + [(s, "no") for s in c.optional]:
+        lines.append(f"| `{s.name}` | {s.causality} | {s.unit} | {req} | {_feedthrough_text(s)} | {s.description} |")
+    lines += ["", "Parameters set when present:", "", "| variable | from the scenario |", "|---|---|"]
+    lines += [f"| `{name}` | {what} |" for name, what in c.parameters]
+    return "\n".join(lines) + "\n"
+
+
+_BEGIN, _END = "<!-- contract {role}: generated by python -m subcontact.contracts -->", "<!-- end contract -->"
+
+
+def rewrite_docs(text: str) -> str:
+    """docs/interfaces.md's text with each role's generated block replaced by :func:`markdown`."""
+    for role in CONTRACTS:
+        begin = _BEGIN.format(role=role)
+        head, sep, rest = text.partition(begin + "\n")
+        if not sep:
+            raise ValueError(f"docs/interfaces.md: no line '{begin}'")
+        _, sep, tail = rest.partition(_END)
+        if not sep:
+            raise ValueError(f"docs/interfaces.md: no '{_END}' after '{begin}'")
+        text = head + begin + "\n" + markdown(role) + _END + tail
+    return text
 
 
 def _same_unit(ours: str, theirs: str | None, info) -> bool:
@@ -128,3 +190,10 @@ def check_contract(fmu: str | Path, role: str) -> list[str]:
         elif not _same_unit(sig.unit, info.unit_of(sig.name), info):
             out.append(f"{sig.name}: unit '{info.unit_of(sig.name)}', the {role} role expects '{sig.unit}'")
     return out
+
+
+if __name__ == "__main__":      # python -m subcontact.contracts [docs/interfaces.md]: rewrite the tables
+    import sys
+    target = Path(sys.argv[1] if len(sys.argv) > 1 else Path(__file__).resolve().parents[2] / "docs" / "interfaces.md")
+    target.write_text(rewrite_docs(target.read_text()))
+    print(f"{target}: contract tables written")

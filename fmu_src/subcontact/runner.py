@@ -507,6 +507,8 @@ def simulate_run(scen: Scenario, run, fmu_dir: Path, *, stop: float | None = Non
         status = assess(scen, run, summary, res.columns, res.data) or status
     summary["status"] = status
     summary["samples"] = int(len(res.data))
+    if res.notes:
+        summary["notes"] = list(res.notes)       # e.g. a fresh instance where an FMU refused fmi2Reset
     summary["performance"] = {
         "steps": res.steps, "wall_time_s": res.wall_time,
         "us_per_step": 1e6 * res.wall_time / res.steps if res.steps else None,

@@ -635,7 +635,7 @@ def _simulate(scen: Scenario, run_name: str, fmu_dir: Path, reuse: bool = True, 
         return None, "failed", math.nan, msg
     if st.startswith("unstable"):
         return out, "unstable", math.nan, st.split(": ", 1)[-1][:500]
-    return out, "completed", math.nan, ""
+    return out, "completed", math.nan, "; ".join(out.summary.get("notes", ()))[:500]
 
 
 def resample(columns, data, t0: float, interval: float, t_stop: float) -> np.ndarray:

@@ -3,19 +3,28 @@ a user's own pythonfmu script built into a valid FMU, and any FMU checked.
 
 pythonfmu's modelDescription has no units, no ModelStructure dependencies and no InitialUnknowns, so
 fmpy's validation reports problems for every pythonfmu FMU (docs: fmi-toolchain notes). build-fmu
-builds the script with pythonfmu, then applies our builder's post-processing
+builds the script with pythonfmu in a child process (the script is imported to build it: a script that
+exits or crashes at import ends that process, not ours), then applies our builder's post-processing
 (build.postprocess_model_description): the role contract's units on the variables it names, the
-output dependencies (the script's class attribute ``dependencies = {"u.X": ["q.x", ...]}``, else every
-output depends on every input, the FMI default made explicit), InitialUnknowns, a deterministic GUID.
-The capability flags stay as pythonfmu wrote them (a user's hidden state is theirs to serialize).
-The result must validate with zero fmpy problems and fit the role's contract.
+output dependencies, InitialUnknowns, a deterministic GUID. An output's dependencies are, first, the
+script's class attribute ``dependencies = {"u.X": ["q.x", ...]}``; else the role's direct feedthrough
+(contracts.role_dependencies: with ``--role plant`` the motion outputs depend on no input and
+``lambda`` on the thrust); else every input, the FMI default made explicit. Without them a plant reads
+as an algebraic loop with any controller. The capability flags stay as pythonfmu wrote them (a
+user's hidden state is theirs to serialize). The Linux binary is our FMI layer (subcontact.fmi2c, as
+in our own FMUs) instead of pythonfmu's, so an exception in the user's code is an fmi2Error of that
+call, never a crash of the host. The result must validate with zero fmpy problems and fit the role's
+contract.
 """
 
 from __future__ import annotations
 
 import hashlib
 import importlib.util
+import json
+import os
 import shutil
+import subprocess
 import sys
 import tempfile
 import zipfile
@@ -58,46 +67,123 @@ def _declared_dependencies(script: Path, model: str) -> dict | None:
     return deps
 
 
+#: how long the child process that imports and builds a user's script may take
+BUILD_TIMEOUT = 600.0
+
+
+def _child_build(script: str, tmp: str, files: list[str]) -> int:
+    """In the child process: build the script with pythonfmu into ``tmp``, read its class's
+    ``dependencies``; write ``tmp/result.json`` ({"fmu", "model", "dependencies"} or {"error"})."""
+    from fmpy import read_model_description
+
+    from .build import _installed_pythonfmu_builder
+    result = {}
+    try:
+        builder = _installed_pythonfmu_builder()
+        try:
+            built = Path(builder.build_FMU(Path(script), dest=tmp, project_files=[Path(p) for p in files]))
+        except Exception as exc:  # noqa: BLE001 - pythonfmu raises bare errors for a bad script
+            raise UserFmuError(f"{script}: pythonfmu could not build it: {type(exc).__name__}: {exc}") from None
+        try:
+            model = read_model_description(str(built)).coSimulation.modelIdentifier
+        except Exception as exc:  # noqa: BLE001
+            raise UserFmuError(f"{script}: the built modelDescription does not read: {exc}") from None
+        result = {"fmu": str(built), "model": model, "dependencies": _declared_dependencies(Path(script), model)}
+    except UserFmuError as exc:
+        result = {"error": str(exc)}
+    (Path(tmp) / "result.json").write_text(json.dumps(result))
+    return 0
+
+
+def _build_in_child(script: Path, tmp: Path, project_files) -> tuple[Path, str, dict | None]:
+    """(built FMU, model identifier, declared dependencies) from a child process (see _child_build)."""
+    env = dict(os.environ)
+    here = str(Path(__file__).resolve().parent.parent)       # this subcontact, whatever the child's path
+    env["PYTHONPATH"] = here + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
+    scratch = tmp / "tmp"            # pythonfmu's own temporary files: inside ours, removed whatever the child does
+    scratch.mkdir()
+    env["TMPDIR"] = str(scratch)
+    code = "import sys; from subcontact.userfmu import _child_build; sys.exit(_child_build(sys.argv[1], sys.argv[2], sys.argv[3:]))"
+    try:
+        proc = subprocess.run([sys.executable, "-c", code, str(script), str(tmp), *map(str, project_files)],
+                              capture_output=True, text=True, env=env, timeout=BUILD_TIMEOUT)
+    except subprocess.TimeoutExpired:
+        raise UserFmuError(f"{script}: building it did not finish within {BUILD_TIMEOUT:.0f} s "
+                           f"(does the script block when imported?)") from None
+    res = tmp / "result.json"
+    if not res.is_file():
+        how = (f"was killed by signal {-proc.returncode}" if proc.returncode < 0
+               else f"exited with status {proc.returncode}")
+        tail = " | ".join(ln for ln in proc.stderr.strip().splitlines()[-2:] if ln.strip())
+        raise UserFmuError(f"{script}: the build process {how} before pythonfmu wrote an FMU (the script is "
+                           f"imported to build it: does it call os._exit or sys.exit, or crash, at import?)"
+                           + (f": {tail}" if tail else ""))
+    out = json.loads(res.read_text())
+    if "error" in out:
+        raise UserFmuError(out["error"])
+    return Path(out["fmu"]), out["model"], out["dependencies"]
+
+
+def _check_out_dir(out_dir: Path):
+    """``--out`` must be a directory or a path where one can be made (no file in the way)."""
+    for p in (out_dir, *out_dir.parents):
+        if p.exists():
+            if not p.is_dir():
+                what = "--out" if p == out_dir else f"--out {out_dir}: its parent"
+                raise UserFmuError(f"{p}: {what} is a file, not a directory")
+            if not os.access(p, os.W_OK | os.X_OK):
+                raise UserFmuError(f"{p}: not writable (--out {out_dir})")
+            return
+
+
 def build_user_fmu(script: str | Path, out_dir: str | Path = ".", role: str | None = None,
                    overwrite: bool = False, project_files=()) -> tuple[Path, list[str]]:
     """Build a user's pythonfmu script into ``out_dir/<Model>.fmu``; returns (path, problems) where
     problems are fmpy's validation problems and the role contract's mismatches (empty: all good)."""
     from fmpy import read_model_description
 
-    from .build import FmuDef, _installed_pythonfmu_builder, _rewrite_zip, postprocess_model_description
+    from .build import FmuDef, _layer_files, _rewrite_zip, postprocess_model_description
+    from .contracts import role_dependencies
     from .fmu_glue.specs import Var
 
     script = Path(script).resolve()
     if not script.is_file() or script.suffix != ".py":
         raise UserFmuError(f"{script}: not a Python script (.py)")
     out_dir = Path(out_dir)
+    _check_out_dir(out_dir)
+    for f in project_files:
+        if not Path(f).exists():
+            raise UserFmuError(f"{f}: --file not found")
     digest = hashlib.sha256(script.read_bytes()).hexdigest()[:12]
-    FmuBuilder = _installed_pythonfmu_builder()
     with tempfile.TemporaryDirectory(prefix="subcontact-build-fmu-") as tmp:
-        try:
-            built = Path(FmuBuilder.build_FMU(script, dest=tmp, project_files=[Path(p) for p in project_files]))
-        except Exception as exc:  # noqa: BLE001 - pythonfmu raises bare errors for a bad script
-            raise UserFmuError(f"{script}: pythonfmu could not build it: {type(exc).__name__}: {exc}") from None
+        built, model, deps = _build_in_child(script, Path(tmp), [Path(p).resolve() for p in project_files])
         try:
             md = read_model_description(str(built))
         except Exception as exc:  # noqa: BLE001
             raise UserFmuError(f"{script}: the built modelDescription does not read: {exc}") from None
-        model = md.coSimulation.modelIdentifier
         target = out_dir / f"{model}.fmu"
         if target.exists() and not overwrite:
             raise UserFmuError(f"{target}: exists; not overwriting a file (give --overwrite to replace it)")
-        deps = _declared_dependencies(script, model)
+        if target.exists() and not target.is_file():
+            raise UserFmuError(f"{target}: exists and is not a file; not replacing it")
         units = _contract_units(role)
+        from_role = role_dependencies(role) if role else {}
         inputs = tuple(v.name for v in md.modelVariables if v.causality == "input")
         names = {v.name for v in md.modelVariables}
         variables = []
         for v in md.modelVariables:
             dep = ()
             if v.causality == "output":
-                dep = tuple(deps.get(v.name, inputs)) if deps is not None else inputs
+                if deps is not None and v.name in deps:
+                    dep, where = tuple(deps[v.name]), f"{model}.dependencies['{v.name}']"
+                elif v.name in from_role:
+                    # the role's feedthrough, restricted to the inputs this FMU has
+                    dep, where = tuple(d for d in from_role[v.name] if d in inputs), ""
+                else:
+                    dep, where = (inputs if deps is None else tuple(deps.get(v.name, inputs))), ""
                 bad = [d for d in dep if d not in inputs]
                 if bad:
-                    raise UserFmuError(f"{script}: {model}.dependencies['{v.name}'] names {', '.join(bad)}, "
+                    raise UserFmuError(f"{script}: {where} names {', '.join(bad)}, "
                                        f"which {'are' if len(bad) > 1 else 'is'} not an input")
             variables.append(Var(v.name, v.causality, units.get(v.name) if v.type == "Real" else None,
                                  v.start if v.start is not None else 0.0, v.description or "", v.type,
@@ -106,6 +192,8 @@ def build_user_fmu(script: str | Path, out_dir: str | Path = ".", role: str | No
             raise UserFmuError(f"{script}: {model}.dependencies names unknown outputs {sorted(set(deps) - names)}")
         with zipfile.ZipFile(built) as z:
             xml = z.read("modelDescription.xml")
+            module = z.read("resources/slavemodule.txt").decode().strip() \
+                if "resources/slavemodule.txt" in z.namelist() else built.stem
         orig = etree.fromstring(xml).find("CoSimulation")
         new = postprocess_model_description(xml, variables, FmuDef(model, str(script)), digest)
         root = etree.fromstring(new)
@@ -116,11 +204,17 @@ def build_user_fmu(script: str | Path, out_dir: str | Path = ".", role: str | No
             else:
                 cs.set(flag, orig.get(flag))
         root.set("version", digest)          # the model's version: its script's digest (not ours)
-        _rewrite_zip(built, etree.tostring(root, pretty_print=True, xml_declaration=True, encoding="UTF-8"))
-        out_dir.mkdir(parents=True, exist_ok=True)
-        part = out_dir / f".{model}.fmu.part"
-        shutil.copyfile(built, part)
-        part.replace(target)
+        md_bytes = etree.tostring(root, pretty_print=True, xml_declaration=True, encoding="UTF-8")
+        # our FMI layer as the Linux binary (pythonfmu's when it cannot be compiled here: a warning says so)
+        _rewrite_zip(built, md_bytes, _layer_files("subcontact", model, module, md_bytes))
+        part = out_dir / f".{model}.fmu.{os.getpid()}.part"
+        try:
+            out_dir.mkdir(parents=True, exist_ok=True)
+            shutil.copyfile(built, part)
+            part.replace(target)
+        except OSError as exc:
+            part.unlink(missing_ok=True)
+            raise UserFmuError(f"{target}: cannot write the FMU: {exc.strerror or exc}") from None
     return target, validate_fmu_file(target, role)
 
 

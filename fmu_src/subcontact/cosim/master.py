@@ -90,6 +90,9 @@ class CosimResult:
     data: np.ndarray
     wall_time: float = 0.0
     steps: int = 0
+    #: what the run did differently from the plan, one line each (a pooled instance whose fmi2Reset
+    #: failed and that a fresh instance replaced)
+    notes: list = field(default_factory=list)
 
     def __getitem__(self, name):
         return self.data[:, self.columns.index(name)]
@@ -338,7 +341,8 @@ class InstancePool:
     instance of the same FMU file and instance name with fmi2Reset instead of loading and
     instantiating it again (benchmarks/sweep_scaling.py measures the difference). An instance goes
     back to the pool after fmi2Terminate only when its run ended without an error; otherwise it is
-    freed. The callbacks the instances were created with (:class:`.fmilog.LogCallbacks`) stay alive
+    freed. An instance whose fmi2Reset fails (FMI 2.0 lets an FMU refuse it) is freed and a fresh one
+    instantiated in its place, counted in ``reset_fallbacks`` and noted in the run's result. The callbacks the instances were created with (:class:`.fmilog.LogCallbacks`) stay alive
     here and route the FMUs' log messages to the current run. ``close()`` frees every pooled instance."""
 
     def __init__(self):
@@ -347,6 +351,7 @@ class InstancePool:
         self.callbacks = None       # fmilog.LogCallbacks of this pool's instances
         self.resets = 0
         self.instantiations = 0
+        self.reset_fallbacks = 0
 
     def take(self, key):
         lst = self._free.get(key)
@@ -476,15 +481,28 @@ class Master:
                 except Exception as exc:  # noqa: BLE001 - fmpy raises a bare Exception (e.g. no binary)
                     raise MasterError(f"instance '{inst.name}': cannot load {inst.fmu}: {exc}") from None
             # instantiate and initialize (in the listed order: parameters only, no values flow yet)
+            notes = []
             for inst in self.instances:
                 u = units[inst.name]
                 if u.instantiated:  # from the pool: back to the state after instantiation
                     try:
                         u.slave.reset()
+                        pool.resets += 1
                     except Exception as exc:  # noqa: BLE001 - fmpy raises FMICallException
-                        raise _status_error(u, "fmi2Reset", getattr(exc, "status", 3)) from None
-                    pool.resets += 1
-                else:
+                        # the FMU refused the reset: free it and run on a fresh instance of the same file
+                        failed = _status_error(u, "fmi2Reset", getattr(exc, "status", 3))
+                        try:
+                            u.slave.freeInstance()
+                        except Exception:  # noqa: BLE001 - an instance in an error state
+                            pass
+                        u.instantiated = False
+                        notes.append(f"{failed}; ran on a fresh instance instead")
+                        pool.reset_fallbacks += 1
+                        try:
+                            u = units[inst.name] = _Unit(inst, u.unzip_dir, infos[inst.name], log_sink)
+                        except Exception as exc2:  # noqa: BLE001 - fmpy raises a bare Exception
+                            raise MasterError(f"instance '{inst.name}': cannot load {inst.fmu}: {exc2}") from None
+                if not u.instantiated:
                     try:
                         u.slave.instantiate(callbacks=callbacks, loggingOn=self.logging_on)
                     except Exception as exc:  # noqa: BLE001 - fmpy raises a bare Exception here
@@ -507,6 +525,7 @@ class Master:
             plan = self._plan(units, order_names)     # after instantiation: it holds the component handles
             with _deferred_sigint() as interrupted:
                 result = self._loop(plan, t0, h, n_steps, decimation, progress, progress_desc, interrupted)
+            result.notes.extend(notes)
             clean = not errors_seen
             return result
         finally:

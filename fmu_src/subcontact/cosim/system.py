@@ -53,6 +53,8 @@ class ModelInfo:
     variables: Mapping[str, Any]              # name -> fmpy ModelVariable
     feedthrough: Mapping[str, frozenset[str]]  # output name -> names of the inputs it depends on directly
     units: Mapping[str, tuple | None]         # unit name -> reduced (exponents..., factor, offset) or None
+    #: outputs whose modelDescription states no dependencies (FMI 2.0 then: every input)
+    undeclared: frozenset[str] = frozenset()
 
     def unit_of(self, name: str) -> str | None:
         v = self.variables[name]
@@ -108,17 +110,19 @@ def model_info(path: str | Path) -> ModelInfo:
     inputs = frozenset(v.name for v in md.modelVariables if v.causality == "input")
     feed: dict[str, frozenset[str]] = {}
     declared = {u.variable.name: u for u in (md.outputs or [])}
+    undeclared = set()
     for v in md.modelVariables:
         if v.causality != "output":
             continue
         u = declared.get(v.name)
         if u is None or u.dependencies is None:
             feed[v.name] = inputs          # FMI 2.0: no dependencies attribute = depends on all inputs
+            undeclared.add(v.name)
         else:
             feed[v.name] = frozenset(d.name for d in u.dependencies if d.causality == "input")
     units = {u.name: (reduce_unit(u.baseUnit) if u.baseUnit is not None else None)
              for u in (md.unitDefinitions or [])}
-    info = ModelInfo(str(p), digest, md, variables, feed, units)
+    info = ModelInfo(str(p), digest, md, variables, feed, units, frozenset(undeclared))
     _INFO[digest] = info
     return info
 
@@ -359,6 +363,17 @@ def _loop_message(left: list[str], edges, infos) -> str:
         prev = chosen[k - 1].dst.partition(".")[2]
         steps.append(f"{c.src} ({_depends_text(infos[a], a, out, prev)}) -> {c.dst}")
     comps = " -> ".join(cyc)
+    # outputs in the loop only because their FMU states no dependencies (a plain pythonfmu FMU's case)
+    silent = sorted({c.src.partition(".")[0] for c in chosen
+                     if c.src.partition(".")[2] in infos[c.src.partition(".")[0]].undeclared})
+    hint = ""
+    if silent:
+        hint = (f". {' and '.join(silent)} declare{'s' if len(silent) == 1 else ''} no output dependencies, so "
+                f"FMI 2.0 reads every output as depending on every input: declare the real ones (a pythonfmu "
+                f"script: class attribute dependencies = {{\"q.x\": [], ...}}) or build the script with "
+                f"subcontact build-fmu SCRIPT.py --role plant, which declares the role's "
+                f"(docs/interfaces.md, \"Output dependencies\")")
     return (f"algebraic loop {comps}: {'; '.join(steps)}. Under Gauss-Seidel every output with direct "
             f"feedthrough must be computed before its consumer; mark one connection of the loop "
-            f"delayed = true (read before its source's inputs are set at each step) or use the Jacobi algorithm")
+            f"delayed = true (read before its source's inputs are set at each step) or use the Jacobi algorithm"
+            + hint)
