@@ -139,8 +139,9 @@ def test_reset_refused_runs_each_row_on_a_fresh_instance(tmp_path, c_fmu, fmus, 
     rows = sorted(_rows(tmp_path / "o" / "table.csv"), key=lambda row: int(row["point"]))
     assert [row["status"] for row in rows] == ["completed"] * 4, [(x["status"], x["message"]) for x in rows]
     fresh = [row for row in rows if row["message"]]
-    # one worker reuses its instances from the second row on; two workers from their second row
-    assert len(fresh) == 4 - workers, [x["message"] for x in rows]
+    # one worker (this process) instantiates for the first row and resets from the second on; two
+    # worker processes load the FMUs when they start, so every row begins with a reset
+    assert len(fresh) == {1: 3, 2: 4}[workers], [x["message"] for x in rows]
     for row in fresh:
         assert row["message"] == ("instance 'controller': fmi2Reset returned Error; ran on a fresh instance "
                                   "instead"), row["message"]

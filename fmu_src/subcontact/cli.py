@@ -487,10 +487,19 @@ def build_parser() -> argparse.ArgumentParser:
                     help="list the values set on each component and the role values no component took")
     ds.set_defaults(func=_cmd_describe)
     bf = sub.add_parser("build-fmu", help="build your own pythonfmu script into a valid FMU (units, dependencies, "
-                        "InitialUnknowns) and check it against a role contract")
-    bf.add_argument("script", help="pythonfmu script, e.g. examples/controller_template/pdpi_controller.py")
+                        "InitialUnknowns, our FMI layer) and check it against a role contract",
+                        description="Build a pythonfmu script into an FMU that validates: the role contract's units, "
+                        "InitialUnknowns, our FMI layer as its Linux binary, and each output's dependencies (the "
+                        "inputs it depends on within a step). pythonfmu declares none, which FMI 2.0 reads as every "
+                        "output depending on every input: a plant is then an algebraic loop with any controller. "
+                        "Declare them in the script with the slave class attribute dependencies = {\"q.x\": [], "
+                        "\"lambda\": [\"u.X\", ...]}, or give --role, which declares the role's for the outputs "
+                        "the attribute does not name (plant: q, v, q_dot, varphi on no input, lambda on u.*). "
+                        "docs/interfaces.md, \"Output dependencies\".")
+    bf.add_argument("script", help="pythonfmu script, e.g. examples/controller_template/pdpi_controller.py or "
+                    "examples/plant_template/simple_plant.py")
     bf.add_argument("--role", choices=("plant", "controller", "reference"),
-                    help="the role it is made for (units from its contract; contract checked)")
+                    help="the role it is made for (units and output dependencies from its contract; contract checked)")
     bf.add_argument("--out", default=".", help="output directory (default: the current directory)")
     bf.add_argument("--file", action="append", default=[], help="extra file or folder bundled in resources/")
     bf.add_argument("--overwrite", action="store_true", help="replace an existing <Model>.fmu in --out")
