@@ -97,6 +97,7 @@ def test_built_fmu_has_our_layer_and_a_raising_do_step_is_a_failed_row(tmp_path,
     assert [row["status"] for row in rows] == ["failed"] * 3
     for row in rows:
         assert "fmi2DoStep at t = 0.01005 s returned Error" in row["message"], row["message"]
+        assert row["message"].endswith("| RuntimeError: boom in do_step"), row["message"]
     assert os.listdir(tmp_path / "tmp_sweep") == []
     assert os.listdir(tmp_path / "tmp_build") == []
 

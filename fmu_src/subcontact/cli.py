@@ -212,19 +212,21 @@ def _cmd_describe(a) -> int:
             return _fail(2, f"{scen.path}: run '{run.name}': {exc}")
         roles = {v: k for k, v in rs.roles.items()}
         print(f"run {run.name} ({scen.algorithm}; order: {' -> '.join(order)})")
+        # the scenario's values for each role (docs/interfaces.md) that its component has no variable for
+        missed = {name: [k for k in role_parameters(scen, run, role)
+                         if k not in next(x for x in rs.instances if x.name == name).start_values]
+                  for role, name in rs.roles.items()}
         for i in rs.instances:
-            print(f"  {i.name}: {roles.get(i.name, 'no role')}, {i.fmu} ({len(i.start_values)} values set)")
+            n_missed = len(missed.get(i.name, ()))
+            untaken = f", {n_missed} role values not taken (--values lists them)" if n_missed and not a.values else ""
+            print(f"  {i.name}: {roles.get(i.name, 'no role')}, {i.fmu} ({len(i.start_values)} values set{untaken})")
             if a.values:
                 for k, v in i.start_values.items():
                     print(f"      {k} = {v!r}")
         if a.values:
-            # the scenario's values for each role (docs/interfaces.md) that its component has no variable for
-            missed = {role: [k for k in role_parameters(scen, run, role)
-                             if k not in next(x for x in rs.instances if x.name == name).start_values]
-                      for role, name in rs.roles.items()}
-            for role, keys in missed.items():
+            for name, keys in missed.items():
                 if keys:
-                    print(f"  not taken by {rs.roles[role]} ({role}; its FMU has no such variable): {', '.join(keys)}")
+                    print(f"  not taken by {name} ({roles[name]}; its FMU has no such variable): {', '.join(keys)}")
         rows = [("source", "destination", "unit", "delayed")]
         for c in rs.connections:
             inst = next(x for x in rs.instances if x.name == c.split("src")[0])

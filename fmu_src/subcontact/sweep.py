@@ -612,6 +612,12 @@ def worker_pool():
     return _POOL
 
 
+def _one_line(msg: str) -> str:
+    """A row's message: one line of at most 500 characters (an FMU's log may hold a traceback, whose
+    last line names the exception)."""
+    return " | ".join(ln.strip() for ln in msg.splitlines() if ln.strip())[:500]
+
+
 def _simulate(scen: Scenario, run_name: str, fmu_dir: Path, reuse: bool = True, fmu_remap=None):
     """(RunOutcome or None, status, diverged_at, message) of one run, co-simulated by
     :func:`subcontact.runner.simulate_run`: the path of ``subcontact run`` and :func:`subcontact.run`
@@ -626,10 +632,11 @@ def _simulate(scen: Scenario, run_name: str, fmu_dir: Path, reuse: bool = True, 
         out = simulate_run(scen, run, fmu_dir, warn=lambda msg: None, pool=worker_pool() if reuse else None,
                            keep_diverged=True, fmu_remap=fmu_remap)
     except MasterError as exc:
-        return None, "failed", math.nan, str(exc).splitlines()[0][:500]
+        # one line: an FMU's log may hold a traceback, whose last line names the exception
+        return None, "failed", math.nan, _one_line(str(exc))
     st = out.status
     if st.startswith("diverged"):
-        msg = st.split(": ", 1)[1].splitlines()[0][:500] if ": " in st else st
+        msg = _one_line(st.split(": ", 1)[1]) if ": " in st else st
         if ("diverg" in msg or "non-finite" in msg) and len(out.result.data) > 1:
             return out, "diverged", out.diverged_at, msg
         return None, "failed", math.nan, msg
