@@ -253,6 +253,10 @@ def test_plain_pythonfmu_plant_refused_with_the_fix_then_runs_after_build_fmu(tm
     assert "algebraic loop" in err and "plant declares no output dependencies" in err, err
     assert "subcontact build-fmu SCRIPT.py --role plant" in err and "dependencies = {" in err, err
 
+    with pytest.raises(SystemExit):
+        cli.main(["build-fmu", "--help"])
+    helptext = " ".join(capsys.readouterr().out.split())
+    assert "dependencies = {" in helptext and "plant: q, v, q_dot, varphi on no input, lambda on u.*" in helptext
     rc = cli.main(["build-fmu", str(script), "--role", "plant", "--out", str(tmp_path)])
     text = capsys.readouterr().out
     assert rc == 0 and "valid (fmpy: 0 problems, role plant)" in text, text
