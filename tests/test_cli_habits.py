@@ -156,3 +156,14 @@ def test_api_errors_name_the_dict_entry_not_a_set_option():
     from subcontact.scenario import load_scenario
     with pytest.raises(ScenarioError, match=r"^--set experiment.stepp=1: experiment.stepp: unknown key"):
         load_scenario(SETPOINT, overrides=["experiment.stepp=1"])
+
+
+def test_plot_names_every_figure_it_wrote(tmp_path, capsys, fmus):
+    out = tmp_path / "res"
+    assert run_cli(capsys, ["run", str(SETPOINT), "--stop", "0.01", "--out", str(out), "--fmus", str(fmus),
+                            "--no-figures", "--quiet"])[0] == 0
+    assert not list(out.glob("fig*.png"))
+    rc, stdout, err = run_cli(capsys, ["plot", str(out)])
+    assert rc == 0, err
+    figs = sorted(out.glob("fig*.png"))
+    assert len(figs) == 5 and stdout.split() == [str(p) for p in figs]
