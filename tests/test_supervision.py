@@ -192,6 +192,7 @@ set = ["experiment.stop=0.3"]
     assert df.loc[13.0, "status"] == "failed" and "timeout after 2 s" in m and "instance 'controller'" in m, m
     assert "fmi2DoStep at t = 0.05 s" in m and str(bad_fmu) in m, m
     assert _ours_in_tmp(tmp_path) == []
+    print(f"sweep --timeout 2: the hung row reported after {df.loc[13.0, 'task_time_s']:.3f} s of its run")
 
 
 def test_sigkill_of_a_sweep_leaves_no_worker_and_a_later_sweep_removes_its_temp_dirs(tmp_path, fmus, bad_fmu):  # noqa: F811

@@ -26,6 +26,7 @@ import ctypes
 import os
 import shutil
 import signal
+import stat
 import sys
 import tempfile
 import threading
@@ -146,7 +147,6 @@ def remove_stale(pids=None) -> int:
             st = os.lstat(p)
         except OSError:
             continue
-        import stat
         if not stat.S_ISDIR(st.st_mode) or st.st_uid != uid or _pid_alive(pid):
             continue
         shutil.rmtree(p, ignore_errors=True)

@@ -875,7 +875,7 @@ def _worker_main(conn, parent_pid: int, extracted, warm):
         done = threading.Event()
         timer = None
         if limit is not None:
-            timer = threading.Timer(limit, _worker_timeout, (task, limit, conn, lock, done))
+            timer = threading.Timer(limit, _worker_timeout, (task, limit, conn, lock, done, time.perf_counter()))
             timer.daemon = True
             timer.start()
         clear_stop()
@@ -894,7 +894,7 @@ def _worker_main(conn, parent_pid: int, extracted, warm):
     conn.close()
 
 
-def _worker_timeout(task, limit, conn, lock, done):
+def _worker_timeout(task, limit, conn, lock, done, t_start):
     """In a worker, at a run's limit: ask the run to stop (its row then says "timeout after N s", where
     it was); if it has not returned within TIMEOUT_GRACE, send its failed row (naming where it is stuck)
     marked as the worker's last, and leave."""
@@ -908,8 +908,9 @@ def _worker_timeout(task, limit, conn, lock, done):
         if done.is_set():
             return
         where = current_call() or "the FMUs"
-        conn.send(("left", _failed_row(task, f"timeout after {limit:g} s: {where} did not return "
-                                             f"(worker process replaced)")))
+        row = _failed_row(task, f"timeout after {limit:g} s: {where} did not return (worker process replaced)")
+        row["task_time_s"] = time.perf_counter() - t_start
+        conn.send(("left", row))
         os._exit(0)
 
 
