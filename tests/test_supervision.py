@@ -88,22 +88,23 @@ def _cli(*args) -> list[str]:
 
 
 def test_run_timeout_fails_the_hung_run_naming_the_instance(tmp_path, fmus, bad_fmu):  # noqa: F811
-    """A C controller spinning in doStep: `run --timeout 2` ends with exit 1 and the reason naming the
+    """A C controller spinning in doStep: `run --timeout 8` ends with exit 1 and the reason naming the
     instance, its FMU file, the call and the time; nothing is published, no stage or temp dir is left.
     (Before: no --timeout; the run hung until SIGKILL.)"""
     scen = _scenario(tmp_path, bad_fmu, 13.0)
     out = tmp_path / "o"
     t0 = time.monotonic()
-    r = subprocess.run(_cli("run", str(scen), "--set", "experiment.stop=0.3", "--timeout", "2", "--out", str(out),
+    # 8 s: the limit counts the FMUs' loading too, which takes seconds on a loaded machine
+    r = subprocess.run(_cli("run", str(scen), "--set", "experiment.stop=0.3", "--timeout", "8", "--out", str(out),
                             "--fmus", str(fmus.dir), "--quiet"), capture_output=True, text=True, timeout=120,
                        env=_env(tmp_path), cwd=tmp_path)
     elapsed = time.monotonic() - t0
     assert r.returncode == 1, r.stderr
-    assert "timeout after 2 s" in r.stderr and "instance 'controller'" in r.stderr, r.stderr
+    assert "timeout after 8 s" in r.stderr and "instance 'controller'" in r.stderr, r.stderr
     assert str(bad_fmu) in r.stderr and "fmi2DoStep at t = 0.05 s" in r.stderr, r.stderr
     assert not out.exists() and not any(n.startswith(".o.partial") for n in os.listdir(tmp_path))
     assert _ours_in_tmp(tmp_path) == []
-    print(f"run --timeout 2: exit after {elapsed:.2f} s (interpreter start included)")
+    print(f"run --timeout 8: exit after {elapsed:.2f} s (interpreter start included)")
 
 
 def test_run_second_sigterm_ends_a_hung_run_and_keeps_the_previous_results(tmp_path, fmus, bad_fmu):  # noqa: F811
@@ -235,7 +236,7 @@ set = ["experiment.stop=0.3"]
     left = _ours_in_tmp(tmp_path)
     assert left and all(f"-{proc.pid}-" in n or any(f"-{k}-" in n for k in kids) for n in left), left
     r = subprocess.run(_cli("sweep", str(sw), "--out", str(tmp_path / "other"), "--fmus", str(fmus.dir),
-                            "--workers", "2", "--timeout", "1", "--quiet", "--no-plots"),
+                            "--workers", "2", "--timeout", "5", "--quiet", "--no-plots"),
                        capture_output=True, text=True, timeout=300, env=_env(tmp_path))
     assert r.returncode == 0, r.stderr
     assert _ours_in_tmp(tmp_path) == []
@@ -395,7 +396,7 @@ class Sleeper(Fmi2Slave):
 
 
 def test_run_timeout_with_a_python_fmu_sleeping_in_do_step(tmp_path, fmus):  # noqa: F811
-    """A pythonfmu controller in time.sleep(3600) inside doStep: --timeout 2 ends the run (exit 1,
+    """A pythonfmu controller in time.sleep(3600) inside doStep: --timeout 8 ends the run (exit 1,
     "timeout after 2 s" naming the instance and the FMU), nothing published, no temp dir left."""
     script = tmp_path / "sleeper.py"
     script.write_text(SLEEPER)
@@ -410,11 +411,12 @@ name = "nap"
 controller = {{ fmu = "{fmu.as_posix()}", parameters = {{ nap = 3600.0 }} }}
 """)
     out = tmp_path / "o"
-    r = subprocess.run(_cli("run", str(scen), "--set", "experiment.stop=0.3", "--timeout", "2", "--out", str(out),
+    r = subprocess.run(_cli("run", str(scen), "--set", "experiment.stop=0.3", "--timeout", "8", "--out", str(out),
                             "--fmus", str(fmus.dir), "--quiet"), capture_output=True, text=True, timeout=120,
                        env=_env(tmp_path))
     assert r.returncode == 1, r.stderr
-    assert "timeout after 2 s" in r.stderr and "instance 'controller'" in r.stderr and str(fmu) in r.stderr, r.stderr
+    assert "timeout after 8 s" in r.stderr and "instance 'controller'" in r.stderr and str(fmu) in r.stderr, r.stderr
+    assert r.stderr.rstrip().splitlines()[-1].startswith("subcontact: error: run 'nap'"), r.stderr
     assert not out.exists() and _ours_in_tmp(tmp_path) == []
 
 

@@ -172,14 +172,20 @@ def hard_exit(code: int, message: str | None = None):
             os.kill(pid, signal.SIGKILL)
         except OSError:
             pass
-    for d in list(_TEMP):
-        shutil.rmtree(d, ignore_errors=True)
     if message:
         try:
             sys.stderr.flush()
         except Exception:  # noqa: BLE001 - the stream may be in use by the blocked thread
             pass
         os.write(2, f"\nsubcontact: error: {message}\n".encode(errors="replace"))
+    try:                       # the message is the last line: what the main thread says while its files go is not
+        null = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(null, 1)
+        os.dup2(null, 2)
+    except OSError:
+        pass
+    for d in list(_TEMP):
+        shutil.rmtree(d, ignore_errors=True)
     os._exit(code)
 
 
@@ -314,6 +320,7 @@ class Watchdog:
             self._deadline = None
         if not standalone:
             return
-        where = current_call() or "the FMUs"
-        hard_exit(1, f"{label}: timeout after {seconds:g} s: {where} did not return; {self.kept}; "
-                     f"temporary files removed")
+        where = current_call()
+        what = (f"{where} did not return" if where else
+                "the run had not reached its first step (its FMUs were loading or initializing)")
+        hard_exit(1, f"{label}: timeout after {seconds:g} s: {what}; {self.kept}; temporary files removed")
