@@ -165,7 +165,7 @@ def run_sweep(sweep: str | os.PathLike[str], out: str | os.PathLike[str], *,
               overrides: Mapping[str, Any] | None = None, workers: int | None = None, dask: str | None = None,
               fmu_dir: str | os.PathLike[str] | None = None, progress: bool = False,
               plots: bool = True) -> "pd.DataFrame":
-    """Run a sweep file (docs/sweeps.md) into ``out`` (resumed when ``out`` holds it already) and
+    """Run a sweep file (docs/sweeps.md; or a shipped sweep's name, e.g. ``"example"``) into ``out`` (resumed when ``out`` holds it already) and
     return its table: one row per run, the varied values, the metrics (docs/metrics.md) and the
     status. ``overrides``: dotted scenario keys applied to every run (``--set``); ``workers`` local
     processes (default: one per core) or ``dask`` (a scheduler address or ``"local:N"``). The
@@ -173,10 +173,11 @@ def run_sweep(sweep: str | os.PathLike[str], out: str | os.PathLike[str], *,
     sweep file or options, a ValueError naming the file and key)."""
     import pandas as pd
 
+    from .resources import sweep_path
     from .sweep import _toml_value, load_sweep
     from .sweep import run_sweep as _run_sweep
     sets = [f"{k}={_toml_value(v)}" for k, v in (overrides or {}).items()]
-    sw = load_sweep(sweep, overrides=sets)
+    sw = load_sweep(sweep_path(sweep), overrides=sets)
     report = _run_sweep(sw, Path(out), workers=workers, dask=dask,
                         fmu_dir=Path(fmu_dir) if fmu_dir is not None else None, progress=progress, plots=plots)
     table = pd.read_parquet(report["table"])

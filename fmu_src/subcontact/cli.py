@@ -241,7 +241,7 @@ def _cmd_build_fmu(a) -> int:
 
 def _cmd_list(a) -> int:
     from .build import FMUS
-    from .resources import data_root, shipped_scenarios
+    from .resources import data_root, shipped_scenarios, shipped_sweeps
     from .scenario import ScenarioError, load_scenario
 
     print("scenarios (run one by name: subcontact run NAME):")
@@ -252,6 +252,15 @@ def _cmd_list(a) -> int:
         except ScenarioError as exc:
             print(f"  {p.stem}: INVALID: {exc}")
     print(f"  (files in {data_root() / 'scenarios'})")
+    from .sweep import SweepError, load_sweep
+    print("sweeps (run one by name: subcontact sweep NAME):")
+    for p in shipped_sweeps():
+        try:
+            s = load_sweep(p)
+            print(f"  {p.stem}: {s.description} ({s.size()} runs)")
+        except SweepError as exc:
+            print(f"  {p.stem}: INVALID: {exc}")
+    print(f"  (files in {data_root() / 'sweeps'})")
     print("FMUs:")
     for d in FMUS:
         print(f"  {d.model} ({d.script})")
@@ -305,11 +314,17 @@ def _cmd_compare(a) -> int:
 def _cmd_sweep(a) -> int:
     from .cosim.master import MasterError
     from .runner import FMUError
-    from .sweep import SweepError, format_report, load_sweep, run_sweep
+    from .resources import sweep_path
+    from .sweep import SweepError, check_dask_address, format_report, load_sweep, run_sweep
     if a.workers is not None and a.workers < 1:
         raise _Usage(f"--workers {a.workers}: must be >= 1")
-    if a.workers is not None and a.dask:
+    if a.workers is not None and a.dask is not None:
         raise _Usage("--workers and --dask: give one executor (the Dask cluster has its own workers)")
+    if a.dask is not None:
+        try:
+            check_dask_address(a.dask)
+        except SweepError as exc:
+            raise _Usage(str(exc)) from None
     if not (a.checkpoint > 0.0 and math.isfinite(a.checkpoint)):
         raise _Usage(f"--checkpoint {a.checkpoint}: must be a number of seconds > 0")
     import signal
@@ -323,7 +338,7 @@ def _cmd_sweep(a) -> int:
         raise KeyboardInterrupt
     old_term = signal.signal(signal.SIGTERM, _term)
     try:
-        sw = load_sweep(a.sweep, overrides=a.set)
+        sw = load_sweep(sweep_path(a.sweep), overrides=a.set)
         out = Path(a.out) if a.out else Path("results") / "sweeps" / sw.name
         report = run_sweep(sw, out, workers=a.workers, dask=a.dask, fmu_dir=Path(a.fmus) if a.fmus else None,
                            progress=not a.quiet, plots=not a.no_plots, checkpoint_s=a.checkpoint)
@@ -523,7 +538,8 @@ def build_parser() -> argparse.ArgumentParser:
     cm.add_argument("--out", default="compare.png", help="figure file (.png, .pdf, .svg; default: compare.png)")
     cm.set_defaults(func=_cmd_compare)
     sw = sub.add_parser("sweep", help="run a sweep file (grid and/or Monte Carlo over scenario keys) into one table")
-    sw.add_argument("sweep", help="sweep TOML file, e.g. sweeps/example.toml (schema: docs/sweeps.md)")
+    sw.add_argument("sweep", help="sweep TOML file, e.g. sweeps/example.toml, or a shipped sweep's name, e.g. "
+                    "example (`subcontact list`; schema: docs/sweeps.md)")
     sw.add_argument("--out", help="output directory (default: results/sweeps/<sweep name>); an existing one "
                     "of the same sweep is resumed")
     sw.add_argument("--workers", type=int, help="local worker processes (default: the number of cores)")

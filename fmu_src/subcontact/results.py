@@ -228,13 +228,14 @@ class ResultsTarget:
         self.inside = False
 
     # -- checks --------------------------------------------------------------------------------
-    def check(self):
-        """Refuse a target that is not a directory, or an existing non-empty directory without our marker."""
+    def check(self, marker: bool = True):
+        """Refuse a target that is not a directory, or (``marker``) an existing non-empty directory without
+        our marker."""
         req, real = self.requested, self.real
         shown = f"{req}" if req == real else f"{req} (-> {real})"
         if real.exists() and not real.is_dir():
             raise ResultsDirError(f"--out {shown}: exists and is not a directory")
-        if real.is_dir():
+        if real.is_dir() and marker:
             try:
                 entries = [n for n in os.listdir(real)
                            if n != ".subcontact-lock" and not n.startswith(".subcontact-partial-")]
@@ -267,10 +268,12 @@ class ResultsTarget:
         return self.real / ".subcontact-lock" if self.inside else self.parent / f".{self.name}.lock"
 
     @contextmanager
-    def locked(self):
-        """Check the target and hold its exclusive lock (ResultsDirError when another run holds it)."""
+    def locked(self, marker: bool = True):
+        """Check the target and hold its exclusive lock (ResultsDirError when another run holds it).
+        ``marker`` False: a directory without our marker is not refused (a sweep's output directory,
+        which the sweep checks itself)."""
         import fcntl
-        self.check()
+        self.check(marker)
         path = self.lock_path
         try:
             fd = os.open(path, os.O_RDWR | os.O_CREAT | getattr(os, "O_CLOEXEC", 0), 0o666)
@@ -290,7 +293,7 @@ class ResultsTarget:
             os.ftruncate(fd, 0)
             os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
             self._lock_fd = fd
-            self.check()                   # the directory may have changed while we waited for the lock
+            self.check(marker)             # the directory may have changed while we waited for the lock
             self._remove_leftovers()
             yield self
         finally:

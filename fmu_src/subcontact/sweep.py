@@ -208,6 +208,43 @@ class _R:
         return t
 
 
+#: at most this many rows (points x runs) per sweep: its points are resolved and held up front (each point's
+#: scenario about 1 ms and some tens of kB), so a larger one would take the memory and minutes before its first run
+MAX_ROWS = 100_000
+#: at most this many instants on the shared time grid of one run's series ([outputs] timeseries_interval)
+MAX_SERIES_SAMPLES = 10_000_000
+
+
+def _kind(v) -> str:
+    """The TOML type of a value (a grid key's values must share it: they are one column of the table)."""
+    if isinstance(v, bool):
+        return "boolean"
+    if isinstance(v, (int, float)):
+        return "number"
+    if isinstance(v, str):
+        return "string"
+    if isinstance(v, list):
+        return "array"
+    if isinstance(v, dict):
+        return "table"
+    return type(v).__name__
+
+
+def _base_scenario_path(sweep_path: Path, name: str) -> Path:
+    """``[sweep] scenario``: a file relative to the sweep file (or absolute), else a shipped scenario by
+    name (``paper_setpoint``), as ``subcontact run`` resolves them."""
+    from .resources import scenario_path
+    p = Path(name)
+    if not p.is_absolute():
+        rel = sweep_path.parent / p
+        if os.path.exists(rel) or len(p.parts) > 1:
+            return rel
+    return scenario_path(name)
+
+
+#: what the scenario's messages say for a value of the wrong type (a Monte Carlo key must take real numbers)
+_NOT_REAL = ("must be an integer", "must be a string", "must be true or false")
+
 _DIST_KEYS = {"uniform": ("low", "high"), "normal": ("mean", "std"), "loguniform": ("low", "high"),
               "relative": ("pct",)}
 _PLOT_KINDS = ("line", "heatmap", "ecdf", "histogram", "sensitivity")
@@ -227,6 +264,9 @@ def _dist(rd: _R, key: str, t) -> Dist:
     kw = {k: float(rd.num(t, k, where)) for k in need}
     if kind in ("uniform", "loguniform") and not kw["high"] > kw["low"]:
         raise rd.err(f"{where}.high", f"must be > low ({kw['low']}), got {kw['high']}")
+    if kind == "uniform" and not math.isfinite(kw["high"] - kw["low"]):
+        raise rd.err(where, f"high - low must be a finite number (numpy samples low + (high - low) u), got "
+                            f"{kw['high']} - {kw['low']}")
     if kind == "loguniform" and not kw["low"] > 0:
         raise rd.err(f"{where}.low", f"must be > 0 for a log-uniform distribution, got {kw['low']}")
     if kind == "normal" and not kw["std"] > 0:
@@ -262,9 +302,7 @@ def load_sweep(path, overrides=()) -> Sweep:
         raise rd.err("sweep.scenario", 'missing key: the base scenario file, e.g. scenario = "../scenarios/paper_setpoint.toml"')
     if not isinstance(sw["scenario"], str):
         raise rd.err("sweep.scenario", f"must be a file name, got {sw['scenario']!r}")
-    scen_path = Path(sw["scenario"])
-    if not scen_path.is_absolute():
-        scen_path = path.parent / scen_path
+    scen_path = _base_scenario_path(path, sw["scenario"])
     name = sw.get("name", path.stem)
     if not isinstance(name, str) or not name or not name.replace("_", "").replace("-", "").isalnum():
         raise rd.err("sweep.name", f"must be letters, digits, '_' or '-' (it names the output directory), got {name!r}")
@@ -297,6 +335,12 @@ def load_sweep(path, overrides=()) -> Sweep:
     for key, vals in grid_t.items():
         if not isinstance(vals, list) or not vals:
             raise rd.err(f"grid.{key}", f"must be a non-empty list of values, got {vals!r}")
+        kinds = {_kind(v) for v in vals}
+        if len(kinds) > 1:
+            first = _kind(vals[0])
+            odd = next(v for v in vals if _kind(v) != first)
+            raise rd.err(f"grid.{key}", f"mixes value types ({first} {vals[0]!r} and {_kind(odd)} {odd!r}): the values "
+                                        f"of one key are one column of the table; give one type")
         if len({_toml_value(v) for v in vals}) < len(vals):
             raise rd.err(f"grid.{key}", f"has repeated values: {vals!r}")
         grid.append((key, tuple(vals)))
@@ -311,8 +355,17 @@ def load_sweep(path, overrides=()) -> Sweep:
     if samples and not mc:
         raise rd.err("sweep.samples", "given without a [montecarlo] table")
     seed = rd.num(sw, "seed", "sweep", default=0, integer=True)
+    if seed < 0:
+        raise rd.err("sweep.seed", f"must be an integer >= 0 (numpy's default_rng takes no negative seed), got {seed}")
     if not grid and not mc:
         raise rd.err("grid", "nothing varies: give a [grid] and/or a [montecarlo] table")
+    n_runs = len(runs) or len(base.runs)
+    n_points = math.prod(len(v) for _, v in grid) * (samples if mc else 1)
+    if n_points * n_runs > MAX_ROWS:
+        where = "sweep.samples" if mc and samples * n_runs > MAX_ROWS else "grid"
+        sizes = " x ".join([str(len(v)) for _, v in grid] + ([f"{samples} samples"] if mc else []))
+        raise rd.err(where, f"{sizes} x {n_runs} run(s) = {n_points * n_runs:.4g} rows, more than a sweep may have "
+                            f"({MAX_ROWS}); split it into several sweeps")
 
     base_values = {}
     for key, d in mc:
@@ -333,6 +386,13 @@ def load_sweep(path, overrides=()) -> Sweep:
     if ts_dt is not None and not ts_dt < base.stop - base.start:
         raise rd.err("outputs.timeseries_interval", f"must be shorter than the run ({base.stop - base.start} s), "
                                                     f"got {ts_dt}")
+    if ts_dt is not None:
+        stops = [v for k, vals in grid if k == "experiment.stop" for v in vals if _kind(v) == "number"]
+        span = max([base.stop, *stops]) - base.start
+        if span / ts_dt > MAX_SERIES_SAMPLES:
+            raise rd.err("outputs.timeseries_interval", f"{ts_dt} s gives {span / ts_dt:.3g} samples per run over "
+                                                        f"{span} s, more than {MAX_SERIES_SAMPLES}; give at least "
+                                                        f"{span / MAX_SERIES_SAMPLES:.3g} s")
     tol = float(rd.num(ot, "force_tolerance", "outputs", default=0.01, positive=True))
 
     plots = []
@@ -348,6 +408,15 @@ def load_sweep(path, overrides=()) -> Sweep:
             raise rd.err(f"{where}.{bad[0]}", f"unknown key; allowed: {', '.join(Plot.__dataclass_fields__)}")
         if p.get("kind") not in _PLOT_KINDS:
             raise rd.err(f"{where}.kind", f"must be one of {', '.join(_PLOT_KINDS)}, got {p.get('kind')!r}")
+        for k, v in p.items():
+            want = {"logx": bool, "logy": bool, "bound": bool, "threshold": (int, float)}.get(k, str)
+            if not isinstance(v, want) or (want is not bool and isinstance(v, bool)):
+                raise rd.err(f"{where}.{k}", f"must be {'true or false' if want is bool else 'a number' if k == 'threshold' else 'a string'}, "
+                                             f"got {v!r}")
+        if "title" in p:
+            problem = _mathtext_problem(p["title"])
+            if problem:
+                raise rd.err(f"{where}.title", f"matplotlib cannot draw {p['title']!r}: {problem} (a literal $ is \\$)")
         try:
             plots.append(Plot(**{k: (float(v) if k == "threshold" else v) for k, v in p.items()}))
         except (TypeError, ValueError) as exc:
@@ -370,7 +439,18 @@ def load_sweep(path, overrides=()) -> Sweep:
                 raise SweepError(f"{path}: {where}.{key}: not a scenario key: {exc}") from None
             if where == "grid":
                 raise SweepError(f"{path}: grid.{key}: value {val!r}: {exc}") from None
+            if any(w in str(exc) for w in _NOT_REAL):
+                raise SweepError(f"{path}: montecarlo.{key}: a distribution draws real numbers, and this key takes "
+                                 f"none: {exc}; vary it with [grid]") from None
+    for key, _ in mc:
+        v = _lookup(base.resolved(), key)
+        if isinstance(v, (bool, str)):
+            what = "true or false" if isinstance(v, bool) else "a string"
+            raise rd.err(f"montecarlo.{key}", f"a distribution draws real numbers, and this key is {what} "
+                                              f"({v!r} in {scen_path}); vary it with [grid]")
     known = set(sweep.varied)
+    numeric = {k for k, v in grid if _kind(v[0]) == "number"} | {k for k, _ in mc}
+    thrusters = _thruster_count(sweep)
     for i, p in enumerate(plots):
         for attr in ("x", "y"):
             v = getattr(p, attr)
@@ -378,11 +458,59 @@ def load_sweep(path, overrides=()) -> Sweep:
                 raise rd.err(f"plots[{i}].x", f"must be one of the varied keys ({', '.join(sorted(known))}), got {v!r}")
         if p.kind == "heatmap" and p.y not in known:
             raise rd.err(f"plots[{i}].y", f"must be one of the varied keys ({', '.join(sorted(known))}), got {p.y!r}")
+        if p.kind == "heatmap":
+            for attr in ("x", "y"):
+                if getattr(p, attr) not in numeric:
+                    raise rd.err(f"plots[{i}].{attr}", f"a heat map's axes are numeric keys; "
+                                                       f"{getattr(p, attr)!r} varies over non-numbers")
         what = {"heatmap": "z", "line": "y"}.get(p.kind, "metric")
-        if p.column not in METRICS and p.column not in known and not p.column.startswith("thrust_max."):
-            raise rd.err(f"plots[{i}].{what}", f"must be a metric ({', '.join(METRICS)}) or a varied key, "
-                                               f"got {p.column!r}")
+        if p.column.startswith("thrust_max."):
+            idx = p.column[len("thrust_max."):]
+            if thrusters == 0:
+                raise rd.err(f"plots[{i}].{what}", f"{p.column!r}: the swept runs' systems have no thrusters")
+            if not (idx.isdigit() and (thrusters is None or int(idx) < thrusters)):
+                raise rd.err(f"plots[{i}].{what}", f"{p.column!r}: no such thruster; the system has {thrusters} "
+                                                   f"(thrust_max.0 .. thrust_max.{thrusters - 1})")
+        elif p.column not in METRICS and p.column not in numeric:
+            raise rd.err(f"plots[{i}].{what}", f"must be a metric ({', '.join(METRICS)}), thrust_max.<i> or a "
+                                               f"numeric varied key, got {p.column!r}")
+        if p.by not in ("", "run") and p.by not in known:
+            raise rd.err(f"plots[{i}].by", f"must be \"run\", \"\" or a varied key ({', '.join(sorted(known))}), "
+                                           f"got {p.by!r}")
     return sweep
+
+
+def _mathtext_problem(text: str) -> str | None:
+    """Why matplotlib cannot lay out ``text`` as a title (its $...$ mathtext), or None."""
+    if "$" not in text:
+        return None
+    from matplotlib import cbook
+    if not cbook.is_math_text(text):
+        return None
+    from matplotlib.font_manager import FontProperties
+    from matplotlib.mathtext import MathTextParser
+    try:
+        MathTextParser("path").parse(text, 72, FontProperties())
+    except ValueError as exc:
+        return " ".join(str(exc).split())[:300]
+    return None
+
+
+def _thruster_count(sweep: Sweep) -> int | None:
+    """The thruster slots (``f_cmd.<i>`` outputs) of our Thrusters FMU in the selected runs' systems of the
+    base scenario: 0 without one; None when a user's FMU is in a system (its outputs are known only when
+    it runs)."""
+    from .fmu_glue.specs import THRUSTER_SLOTS
+    n = 0
+    for run in sweep.base.runs:
+        if run.name not in sweep.selected_runs():
+            continue
+        for c in sweep.base.system_of(run).components:
+            if not c.builtin:
+                return None
+            if c.fmu == "Thrusters":
+                n = THRUSTER_SLOTS
+    return n
 
 
 def sweep_pins(sweep: Sweep) -> list[str]:
@@ -432,6 +560,65 @@ def scenario_hash(scen: Scenario, run: str, stop: float | None = None) -> str:
         r.pop(k, None)
     text = json.dumps({"scenario": r, "run": run, "stop": stop}, sort_keys=True, default=_jsonable)
     return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def sweep_identity(sweep: Sweep, fmu_dir: Path) -> dict:
+    """What determines a sweep's rows besides the varied values, as JSON (what sweep.json keeps): the
+    resolved base scenario (with the sweep's ``set`` and ``--set`` overrides, without its file name, name and
+    description), the selected runs, the varied keys, the controller model, the Monte Carlo distributions
+    and seed, the force tolerance, the time-series settings, the SHA-256 of every FMU file the selected
+    runs' systems use, and subcontact's version. A resumed sweep must have the same identity; the grid's
+    values and the number of samples may change (rows are keyed by their point, so only new points run)."""
+    from . import __version__
+    from .cosim.system import _digest
+    from .results import _no_nan
+    from .runner import fmu_path
+    r = sweep.base.resolved()
+    for k in ("file", "overrides", "name", "description"):
+        r.pop(k, None)
+    fmus = {}
+    for run in sweep.base.runs:
+        if run.name in sweep.selected_runs():
+            for c in sweep.base.system_of(run).components:
+                p = fmu_path(c, fmu_dir)
+                try:
+                    fmus[c.fmu if c.builtin else str(p)] = _digest(p)
+                except OSError:
+                    fmus[c.fmu if c.builtin else str(p)] = None     # the run reports the missing file, as a row
+    ident = {"scenario": r, "runs": list(sweep.selected_runs()), "varied": sorted(sweep.varied),
+             "controller_model": "nominal" if sweep.pin_controller_model else "actual",
+             "montecarlo": {k: {f: getattr(d, f) for f in ("kind", *_DIST_KEYS[d.kind])} for k, d in sweep.montecarlo},
+             "seed": sweep.seed if sweep.montecarlo else None, "force_tolerance": sweep.force_tolerance,
+             "timeseries": sweep.timeseries, "timeseries_interval": sweep.timeseries_interval,
+             "fmus": fmus, "subcontact": __version__}
+    return json.loads(json.dumps(_no_nan(ident), default=_jsonable, sort_keys=True))
+
+
+def _identity_difference(before, now: dict) -> str:
+    """The first difference between two identities, for a message: 'experiment.stop: 5.0 then, 2.0 now'."""
+    if not isinstance(before, dict):
+        return "its sweep.json records no identity (written by an older subcontact)"
+    names = {"scenario": "", "fmus": "FMU ", "montecarlo": "montecarlo."}
+
+    def first(a, b, path):
+        if isinstance(a, dict) and isinstance(b, dict):
+            for k in sorted(set(a) | set(b), key=str):
+                if k not in a or k not in b or a[k] != b[k]:
+                    return first(a.get(k), b.get(k), path + [str(k)])
+        if isinstance(a, list) and isinstance(b, list) and len(a) == len(b):
+            for i, (x, y) in enumerate(zip(a, b)):
+                if x != y:
+                    return first(x, y, path + [str(i)])
+        return path, a, b
+
+    for part in sorted(set(before) | set(now)):
+        if before.get(part) != now.get(part):
+            path, a, b = first(before.get(part), now.get(part), [])
+            where = names.get(part, part + ("." if path else "")) + ".".join(path)
+            if part == "fmus":
+                return f"FMU {'.'.join(path)}: sha256 {str(a)[:12]}... then, {str(b)[:12]}... now"
+            return f"{where}: {json.dumps(a)[:80]} then, {json.dumps(b)[:80]} now"
+    return "no difference"
 
 
 def _jsonable(o):
@@ -912,6 +1099,113 @@ def _run_local(tasks, fmu_dir: Path, workers: int, started: _LocalWorkers | None
         pool.close()
 
 
+#: seconds for each of: the TCP connection to a Dask scheduler, its handshake, the client's registration
+DASK_TIMEOUT_S = 10.0
+DASK_DEFAULT_PORT = 8786
+_HANDSHAKE_MAX = 1 << 20      # bytes: a scheduler's handshake is a few hundred
+
+
+def check_dask_address(address: str) -> tuple[str, int] | None:
+    """Check the form of ``--dask``: ``local:N``, ``tcp://HOST[:PORT]`` or ``HOST[:PORT]`` (port 8786 by
+    default). Returns (host, port) of a scheduler address, None for ``local:N``; SweepError otherwise."""
+    shown = repr(address) if not address.strip() else address
+    if not isinstance(address, str) or not address.strip():
+        raise SweepError(f"--dask {shown}: give a scheduler address (tcp://HOST:PORT) or local:N")
+    if address.startswith("local:"):
+        n = address.split(":", 1)[1]
+        if not n.isdigit() or int(n) < 1:
+            raise SweepError(f"--dask {address}: expected local:N with N >= 1 worker processes")
+        return None
+    rest = address
+    if "://" in address:
+        scheme, rest = address.split("://", 1)
+        if scheme != "tcp":
+            raise SweepError(f"--dask {address}: the {scheme}:// protocol is not supported (tls:// needs "
+                             f"certificates, which --dask does not take); give tcp://HOST:PORT or local:N")
+    if rest.startswith("["):                         # [IPv6]:port
+        host, _, port = rest[1:].partition("]")
+        port = port[1:] if port.startswith(":") else (None if not port else "bad")
+    else:
+        host, sep, port = rest.rpartition(":")
+        if not sep:
+            host, port = rest, None
+    if not host or "/" in host or any(c.isspace() for c in host):
+        raise SweepError(f"--dask {address}: expected tcp://HOST:PORT, local:N or HOST:PORT")
+    if port is None:
+        return host, DASK_DEFAULT_PORT
+    if not port.isdigit() or not 0 < int(port) < 65536:
+        raise SweepError(f"--dask {address}: port {port!r} is not a number in 1..65535")
+    return host, int(port)
+
+
+def _probe_scheduler(address: str, host: str, port: int) -> None:
+    """Connect to ``host:port`` and read the handshake that a Dask scheduler sends on every new
+    connection (distributed's TCP framing: an 8-byte length, then the frames), each within
+    DASK_TIMEOUT_S: a port that accepts and never answers, or answers something else (an HTTP server,
+    garbage), is a SweepError here instead of a hang or distributed's traceback."""
+    import socket
+    import struct
+
+    def fail(why):
+        return SweepError(f"--dask {address}: {why}")
+
+    deadline = time.monotonic() + DASK_TIMEOUT_S
+    try:
+        sock = socket.create_connection((host, port), timeout=DASK_TIMEOUT_S)
+    except socket.timeout:
+        raise fail(f"cannot connect to the Dask scheduler: no connection within {DASK_TIMEOUT_S:g} s") from None
+    except OSError as exc:
+        raise fail(f"cannot connect to the Dask scheduler: {exc.strerror or exc}") from None
+    try:
+        def read(n):
+            buf = b""
+            while len(buf) < n:
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    raise socket.timeout
+                sock.settimeout(left)
+                chunk = sock.recv(n - len(buf))
+                if not chunk:
+                    raise fail("not a Dask scheduler: it closed the connection without a handshake"
+                               + (f" (after {buf[:40]!r})" if buf else ""))
+                buf += chunk
+            return buf
+        try:
+            head = read(8)
+            (n,) = struct.unpack("Q", head)
+            if not 16 <= n <= _HANDSHAKE_MAX:
+                raise fail(f"not a Dask scheduler: it answered {head!r}, not a Dask handshake")
+            body = read(n)
+        except socket.timeout:
+            raise fail(f"not a Dask scheduler: it accepted the connection but sent no handshake within "
+                       f"{DASK_TIMEOUT_S:g} s") from None
+        except OSError as exc:
+            raise fail(f"cannot read from it: {exc.strerror or exc}") from None
+        try:
+            from distributed.protocol import loads
+            from distributed.protocol.utils import unpack_frames
+            frames, missing = unpack_frames(body, partial=True)
+            msg = loads(frames) if not missing else None
+        except Exception:  # noqa: BLE001 - the protocol raises many types for bytes that are not its own
+            msg = None
+        if not (isinstance(msg, dict) and "pickle-protocol" in msg):
+            raise fail(f"not a Dask scheduler: its reply {head + body[:24]!r}... is not a Dask handshake")
+    finally:
+        sock.close()
+
+
+def _connect_dask(address: str, client_class):
+    """A distributed Client of the scheduler at ``address`` (checked and probed first), or SweepError."""
+    host, port = check_dask_address(address)
+    _probe_scheduler(address, host, port)
+    url = f"tcp://[{host}]:{port}" if ":" in host else f"tcp://{host}:{port}"
+    try:
+        return client_class(url, timeout=f"{DASK_TIMEOUT_S}s")
+    except Exception as exc:  # noqa: BLE001 - distributed raises OSError, TimeoutError, AssertionError, ...
+        why = " ".join(str(exc).split())[:300] or type(exc).__name__
+        raise SweepError(f"--dask {address}: cannot connect to the Dask scheduler: {why}") from None
+
+
 def _run_dask(tasks, fmu_dir: Path, address: str):
     """Yield rows from a Dask cluster: ``local:N`` starts a LocalCluster of N worker processes (one
     thread each), anything else is a scheduler address. The FMUs are scattered to every worker as bytes."""
@@ -927,10 +1221,7 @@ def _run_dask(tasks, fmu_dir: Path, address: str):
         cluster = LocalCluster(n_workers=int(n), threads_per_worker=1, processes=True, dashboard_address=None)
         client = Client(cluster)
     else:
-        try:
-            client = Client(address, timeout="10s")
-        except (OSError, TimeoutError, ValueError) as exc:
-            raise SweepError(f"--dask {address}: cannot connect to the Dask scheduler: {exc}") from None
+        client = _connect_dask(address, Client)
     try:
         # our FMUs and the users' FMUs of the systems go to every worker as bytes (a remote worker has
         # neither the client's build directory nor its files)
@@ -965,9 +1256,45 @@ def _run_dask(tasks, fmu_dir: Path, address: str):
 # ------------------------------------------------------------------------------------------------
 # the table
 
-def _read_table(out: Path):
+def _column_kinds(sweep: Sweep) -> dict:
+    """{column: its TOML kind} for the varied keys of a sweep (what a journal line's values must be)."""
+    kinds = {k: _kind(v[0]) for k, v in sweep.grid}
+    kinds.update({k: "number" for k, _ in sweep.montecarlo})
+    return kinds
+
+
+_TEXT_COLUMNS = ("run", "hash", "status", "message")
+
+
+def _row_problem(row, kinds: dict) -> str | None:
+    """Why a journal line's value is not a row of this sweep (None: it is one)."""
+    if not isinstance(row, dict):
+        return f"a JSON {type(row).__name__}, not an object"
+    h = row.get("hash")
+    if not (isinstance(h, str) and len(h) == 16 and all(c in "0123456789abcdef" for c in h)):
+        return f"hash {h!r} is not 16 hex digits"
+    if not (isinstance(row.get("point"), int) and not isinstance(row["point"], bool) and row["point"] >= 0):
+        return f"point {row.get('point')!r} is not an integer >= 0"
+    for c in _TEXT_COLUMNS:
+        if not isinstance(row.get(c), str):
+            return f"{c} {row.get(c)!r} is not a string"
+    for c, v in row.items():
+        kind = kinds.get(c)
+        if kind is None and c not in _TEXT_COLUMNS and c != "point":
+            kind = "metric"           # a metric, or thrust_max.<i>
+        if kind in ("metric", "number"):
+            if v is not None and not isinstance(v, (int, float)):
+                return f"{c} {v!r} is not a number"
+        elif kind is not None and c in kinds and _kind(v) != kind:
+            return f"{c} {v!r} is not a {kind}"
+    return None
+
+
+def _read_table(out: Path, kinds: dict | None = None, warn=None):
     """The rows of a previous invocation: the table, plus the journal's rows recorded after its last
-    checkpoint (a sweep killed without a chance to write its table); None if there are none."""
+    checkpoint (a sweep killed without a chance to write its table); None if there are none. A journal
+    line that is not a row (cut short by a kill, or damaged: ``kinds`` are the varied keys' types) is
+    skipped, with a ``warn`` naming it: that point simply runs again."""
     import pandas as pd
     p = out / f"{TABLE}.parquet"
     df = None
@@ -980,14 +1307,27 @@ def _read_table(out: Path):
     j = out / _JOURNAL
     if j.is_file():
         have = set(df["hash"]) if df is not None and "hash" in df else set()
-        for line in j.read_text(errors="replace").splitlines():
+        bad = []
+        lines = j.read_text(errors="replace").splitlines()
+        for i, line in enumerate(lines, 1):
+            if not line.strip():
+                continue
             try:
                 row = json.loads(line)
-            except ValueError:
-                continue                    # a line cut short by a kill: that run is simply run again
-            if isinstance(row, dict) and row.get("hash") not in have:
-                have.add(row.get("hash"))
+            except (ValueError, RecursionError):
+                row, problem = None, "not JSON"
+            else:
+                problem = _row_problem(row, kinds or {})
+            if problem is not None:
+                if not (i == len(lines) and problem == "not JSON"):   # the last line cut short by a kill: silent
+                    bad.append(f"line {i}: {problem}")
+                continue
+            if row["hash"] not in have:
+                have.add(row["hash"])
                 extra.append(row)
+        if bad and warn is not None:
+            more = f" (and {len(bad) - 3} more)" if len(bad) > 3 else ""
+            warn(f"{j}: skipped {len(bad)} damaged line(s), those points run again: {'; '.join(bad[:3])}{more}")
     if extra:
         df = pd.concat([df, pd.DataFrame(extra)], ignore_index=True) if df is not None else pd.DataFrame(extra)
     return df
@@ -1052,7 +1392,7 @@ def default_workers() -> int:
 
 def run_sweep(sweep: Sweep, out: Path, workers: int | None = None, dask: str | None = None,
               fmu_dir: Path | None = None, progress: bool = True, plots: bool = True,
-              checkpoint_s: float = 5.0, reuse: bool = True) -> dict:
+              checkpoint_s: float = 5.0, reuse: bool = True, warn=None) -> dict:
     """Run every point of the sweep not already in ``out``'s table; returns a report dict
     (points, rows, executed, skipped, by status, wall time, files).
 
@@ -1060,18 +1400,44 @@ def run_sweep(sweep: Sweep, out: Path, workers: int | None = None, dask: str | N
     every ``checkpoint_s`` seconds (longer for a table that takes more than 5 % of that to write), and
     at the end (then the journal goes),
     so an interrupted or killed sweep resumes with every row it finished. ``reuse``: each worker keeps its FMU instances and
-    fmi2Reset's them between runs (default); False instantiates them for every run."""
+    fmi2Reset's them between runs (default); False instantiates them for every run.
+
+    ``out`` is locked for the whole invocation (the lock of ``subcontact run``, results.ResultsTarget: a
+    second sweep or run into it is refused, naming the first one's pid), and a resumed sweep must have
+    the identity of the one that wrote the table (:func:`sweep_identity`; SweepError naming the
+    difference otherwise). ``warn``: called with each warning (a damaged journal line; default: printed
+    to stderr)."""
+    from .results import ResultsDirError, ResultsTarget
+    out = Path(out)
+    if dask is not None:
+        check_dask_address(dask)
+    if out.exists() and not out.is_dir():
+        raise SweepError(f"--out {out}: exists and is not a directory")
+    try:
+        with ResultsTarget(out).locked(marker=False):
+            return _run_sweep_locked(sweep, out, workers=workers, dask=dask, fmu_dir=fmu_dir, progress=progress,
+                                     plots=plots, checkpoint_s=checkpoint_s, reuse=reuse,
+                                     warn=warn or _warn_stderr)
+    except ResultsDirError as exc:
+        raise SweepError(str(exc)) from None
+
+
+def _warn_stderr(msg: str) -> None:
+    print(f"subcontact: warning: {msg}", file=sys.stderr)
+
+
+def _run_sweep_locked(sweep: Sweep, out: Path, workers: int | None = None, dask: str | None = None,
+                      fmu_dir: Path | None = None, progress: bool = True, plots: bool = True,
+                      checkpoint_s: float = 5.0, reuse: bool = True, warn=_warn_stderr) -> dict:
+    """run_sweep's work, with ``out`` locked."""
     t_enter = time.perf_counter()
     import pandas as pd
     from tqdm import tqdm
 
     from .runner import ensure_fmus, write_json_atomic
-    out = Path(out)
-    if out.exists() and not out.is_dir():
-        raise SweepError(f"--out {out}: exists and is not a directory")
     state_p = out / _STATE
     prev = None
-    if out.is_dir() and any(out.iterdir()):
+    if out.is_dir() and any(n.name != ".subcontact-lock" for n in out.iterdir()):   # (the lock, when it is inside)
         try:
             prev = json.loads(state_p.read_text())
         except (OSError, ValueError):
@@ -1081,10 +1447,17 @@ def run_sweep(sweep: Sweep, out: Path, workers: int | None = None, dask: str | N
                              "choose another directory")
         if prev.get("name") != sweep.name:
             raise SweepError(f"--out {out}: holds sweep {prev.get('name')!r}, not {sweep.name!r}; choose another directory")
-    out.mkdir(parents=True, exist_ok=True)
     fmu_dir = ensure_fmus(fmu_dir)
+    identity = sweep_identity(sweep, fmu_dir)
+    old = _read_table(out, kinds=_column_kinds(sweep), warn=warn)
+    if old is not None and len(old):
+        before = prev.get("identity") if isinstance(prev, dict) else None
+        if before != identity:
+            raise SweepError(f"--out {out}: holds {len(old)} rows of sweep {sweep.name!r} with other settings "
+                             f"({_identity_difference(before, identity)}); resuming would mix them in one table: "
+                             f"give the same settings, or another --out")
+    out.mkdir(parents=True, exist_ok=True)
     points = expand(sweep)
-    old = _read_table(out)
     rows = old.to_dict("records") if old is not None else []
     done = set(old["hash"]) if old is not None and "hash" in old else set()
     ts_dir = None
@@ -1138,7 +1511,7 @@ def run_sweep(sweep: Sweep, out: Path, workers: int | None = None, dask: str | N
         state = {"kind": "subcontact sweep", "name": sweep.name, "description": sweep.description,
                  "sweep_file": str(sweep.path), "scenario_file": str(sweep.scenario), "fixed": list(sweep.fixed),
                  "varied": list(sweep.varied), "points": len(points), "rows_expected": total, "seed": sweep.seed,
-                 "executor": executor, "base_values": sweep.base_values,
+                 "executor": executor, "base_values": sweep.base_values, "identity": identity,
                  "transient": min(sweep.base.transient, 0.5 * (sweep.base.stop - sweep.base.start))}
         if ts_dir is not None:
             state["timeseries_interval"] = interval
