@@ -1148,6 +1148,11 @@ def _probe_scheduler(address: str, host: str, port: int) -> None:
 
     def fail(why):
         return SweepError(f"--dask {address}: {why}")
+    try:
+        from distributed.protocol import loads
+        from distributed.protocol.utils import unpack_frames
+    except ImportError:
+        raise SweepError("--dask needs the optional extra: pip install 'subcontact[dask]'") from None
 
     deadline = time.monotonic() + DASK_TIMEOUT_S
     try:
@@ -1182,8 +1187,6 @@ def _probe_scheduler(address: str, host: str, port: int) -> None:
         except OSError as exc:
             raise fail(f"cannot read from it: {exc.strerror or exc}") from None
         try:
-            from distributed.protocol import loads
-            from distributed.protocol.utils import unpack_frames
             frames, missing = unpack_frames(body, partial=True)
             msg = loads(frames) if not missing else None
         except Exception:  # noqa: BLE001 - the protocol raises many types for bytes that are not its own
@@ -1410,7 +1413,9 @@ def run_sweep(sweep: Sweep, out: Path, workers: int | None = None, dask: str | N
     from .results import ResultsDirError, ResultsTarget
     out = Path(out)
     if dask is not None:
-        check_dask_address(dask)
+        hp = check_dask_address(dask)
+        if hp is not None:            # a scheduler's address: is it one? (before anything is written)
+            _probe_scheduler(dask, *hp)
     if out.exists() and not out.is_dir():
         raise SweepError(f"--out {out}: exists and is not a directory")
     try:
