@@ -99,6 +99,38 @@ def test_installed_package_runs_a_shipped_scenario_by_name(installed, kind, fmus
     assert (data / "controller_fmu" / "SlidingPDController_ref.csv").is_file()
 
 
+def test_installed_wheel_sweeps_a_shipped_sweep_by_name(installed, fmus, tmp_path):  # noqa: F811
+    """The wheel ships sweeps/: `list` names them, `sweep example` runs the shipped file by name (the rows
+    equal this checkout's), and a user's sweep file may name its base scenario as `run` does."""
+    pys, env, tmp = installed
+    py = pys["wheel"]
+    work = tmp / "elsewhere_sweep"
+    work.mkdir()
+    r = _cli(py, work, env, "list")
+    assert r.returncode == 0 and "sweeps (run one by name: subcontact sweep NAME):" in r.stdout, r.stdout + r.stderr
+    for name in ("example", "model_uncertainty", "step_size", "realistic_gains"):
+        assert f"  {name}: " in r.stdout and f"  {name}: INVALID" not in r.stdout, r.stdout
+    r = _cli(py, work, env, "sweep", "example", "--set", "experiment.stop=0.02", "--out", "sw", "--quiet",
+             "--no-plots", "--workers", "1")
+    assert r.returncode == 0, r.stdout + r.stderr
+    import pandas as pd
+
+    from subcontact import sweep as sw
+    got = pd.read_parquet(work / "sw" / "table.parquet")
+    ref = tmp_path / "ref"
+    sw.run_sweep(sw.load_sweep(REPO / "sweeps" / "example.toml", overrides=["experiment.stop=0.02"]), ref,
+                 workers=1, fmu_dir=fmus.dir, progress=False, plots=False)
+    want = pd.read_parquet(ref / "table.parquet")
+    assert len(got) == 9 and (got["status"] == "completed").all()
+    timing = ["sim_time_s", "task_time_s"]
+    pd.testing.assert_frame_equal(got.drop(columns=timing), want.drop(columns=timing))
+    (work / "mine.toml").write_text('[sweep]\nscenario = "paper_setpoint"\nset = ["experiment.stop=0.02"]\n'
+                                    'runs = ["pd"]\n[grid]\n"wall.P" = [9e6]\n')
+    r = _cli(py, work, env, "sweep", "mine.toml", "--out", "mine", "--quiet", "--workers", "1")
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert len(pd.read_parquet(work / "mine" / "table.parquet")) == 1
+
+
 def test_mypy_strict_on_the_api_example_against_the_installed_package(installed):
     pys, env, tmp = installed
     r = subprocess.run([str(pys["wheel"]), "-m", "mypy", "--strict", "--no-incremental",
