@@ -188,3 +188,20 @@ def test_fuzz_sweep_files(tmp_path, capsys, fmus):
         codes.append(check(capsys, argv, case))
     print(f"sweep cases: {codes.count(0)} ran, {codes.count('loaded')} loaded only, {codes.count(2)} refused")
     assert 2 in codes and (0 in codes or "loaded" in codes), codes
+
+
+def test_a_figure_of_a_metric_no_row_has_says_so(tmp_path):
+    """A metric no row has (a tracking metric of a system without the plant role, known only once it ran) is
+    a figure saying so, not a KeyError after the whole sweep."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import pandas as pd
+
+    from subcontact.sweep_plots import figure
+    p = tmp_path / "s.toml"
+    p.write_text(HEAD + GRID + '[[plots]]\nkind = "line"\nx = "wall.P"\ny = "lambda_rms_error"\n')
+    s = sw.load_sweep(p)
+    df = pd.DataFrame({"point": [0], "run": ["sliding_pd"], "wall.P": [9e6], "status": ["completed"]})
+    fig = figure(s, df, s.plots[0])
+    fig.canvas.draw()
+    assert fig.axes[0].texts[0].get_text() == "lambda_rms_error: no row of the table has this column"

@@ -42,6 +42,13 @@ def figure(sweep, df, p):
     n_bad = int((df["status"] != "completed").sum())
     fig, ax = plt.subplots(figsize=(7, 4.2))
     metric = p.column
+    if metric not in df.columns:
+        # e.g. a tracking metric of a system without the plant and reference roles: say so, draw nothing
+        ax.text(0.5, 0.5, f"{metric}: no row of the table has this column", ha="center", va="center",
+                transform=ax.transAxes)
+        ax.set_axis_off()
+        ax.set_title(p.title or f"{sweep.name}: {p.kind} of {metric}", fontsize=9)
+        return fig
     if p.kind == "line":
         for j, (name, g) in enumerate(_groups(df, p.by)):
             g = g.sort_values(p.x)
