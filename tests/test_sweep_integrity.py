@@ -311,3 +311,25 @@ def test_a_closed_port_is_one_line(tmp_path, capsys):
     rc = cli.main(["sweep", str(p), "--out", str(tmp_path / "o"), "--quiet", "--dask", f"127.0.0.1:{port}"])
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 2 and len(err) == 1 and "cannot connect to the Dask scheduler" in err[0], err
+
+
+# ------------------------------------------------------------------------------------------------
+# names
+
+def test_a_sweep_names_its_base_scenario_and_is_named_like_a_scenario(tmp_path, capsys, monkeypatch):
+    from subcontact.resources import data_root, sweep_path
+    p = tmp_path / "s.toml"
+    p.write_text('[sweep]\nscenario = "paper_setpoint"\n[grid]\n"wall.P" = [9e6]\n')
+    s = sw.load_sweep(p)
+    assert s.scenario == data_root() / "scenarios" / "paper_setpoint.toml" and s.size() == 2
+    (tmp_path / "paper_setpoint.toml").write_text((REPO / "scenarios" / "paper_setpoint.toml").read_text())
+    p.write_text(p.read_text().replace('"paper_setpoint"', '"paper_setpoint.toml"'))
+    assert sw.load_sweep(p).scenario == tmp_path / "paper_setpoint.toml"     # a file beside the sweep first
+    p.write_text('[sweep]\nscenario = "no_such_scenario"\n[grid]\n"wall.P" = [9e6]\n')
+    with pytest.raises(sw.SweepError, match="no_such_scenario"):
+        sw.load_sweep(p)
+    monkeypatch.chdir(tmp_path)
+    assert sweep_path("example") == data_root() / "sweeps" / "example.toml"
+    assert sweep_path("example.toml") == data_root() / "sweeps" / "example.toml"
+    assert cli.main(["sweep", "no_such_sweep"]) == 2
+    assert "no_such_sweep: sweep file not found" in capsys.readouterr().err

@@ -252,12 +252,11 @@ def _cmd_list(a) -> int:
         except ScenarioError as exc:
             print(f"  {p.stem}: INVALID: {exc}")
     print(f"  (files in {data_root() / 'scenarios'})")
-    from .sweep import SweepError, load_sweep
+    from .sweep import SweepError, describe_sweep
     print("sweeps (run one by name: subcontact sweep NAME):")
     for p in shipped_sweeps():
         try:
-            s = load_sweep(p)
-            print(f"  {p.stem}: {s.description} ({s.size()} runs)")
+            print(f"  {p.stem}: {describe_sweep(p)}")
         except SweepError as exc:
             print(f"  {p.stem}: INVALID: {exc}")
     print(f"  (files in {data_root() / 'sweeps'})")

@@ -513,6 +513,20 @@ def _thruster_count(sweep: Sweep) -> int | None:
     return n
 
 
+def describe_sweep(path) -> str:
+    """One line for ``subcontact list``: the sweep file's description and its points, from the file alone
+    (without loading its base scenario: the full check is :func:`load_sweep`'s, when it runs)."""
+    try:
+        with open(path, "rb") as fh:
+            data = tomllib.load(fh)
+        sw = data.get("sweep", {})
+        grid = data.get("grid", {})
+        n = math.prod(len(v) for v in grid.values()) * (int(sw.get("samples", 1)) if data.get("montecarlo") else 1)
+        return f"{sw.get('description', '')} ({n} points)"
+    except (OSError, tomllib.TOMLDecodeError, UnicodeDecodeError, AttributeError, TypeError, ValueError) as exc:
+        raise SweepError(f"{path}: {exc}") from None
+
+
 def sweep_pins(sweep: Sweep) -> list[str]:
     """Overrides that keep each run's M_hat at the base (nominal) vehicle's, when the vehicle varies."""
     if not sweep.pin_controller_model or not any(k.startswith("vehicle") for k in sweep.varied):
@@ -1120,8 +1134,9 @@ def check_dask_address(address: str) -> tuple[str, int] | None:
     if "://" in address:
         scheme, rest = address.split("://", 1)
         if scheme != "tcp":
-            raise SweepError(f"--dask {address}: the {scheme}:// protocol is not supported (tls:// needs "
-                             f"certificates, which --dask does not take); give tcp://HOST:PORT or local:N")
+            hint = " (tls:// needs certificates, which --dask does not take)" if scheme == "tls" else ""
+            raise SweepError(f"--dask {address}: the {scheme}:// protocol is not supported{hint}; give "
+                             f"tcp://HOST:PORT or local:N")
     if rest.startswith("["):                         # [IPv6]:port
         host, _, port = rest[1:].partition("]")
         port = port[1:] if port.startswith(":") else (None if not port else "bad")
