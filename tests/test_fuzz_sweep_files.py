@@ -62,6 +62,7 @@ FOUND = [
     (HEAD + GRID + '\n[[plots]]\nkind = "line"\nx = "wall.P"\ny = "lambda_rms_error"\nby = "colour"\n',
      "plots[0].by"),
     (HEAD + '\n[grid]\n"runs.0.gains.k_d" = [150.0, "b"]\n', "grid.runs.0.gains.k_d"),
+    (HEAD + '\n[grid]\n"initial.position" = [[2.0, 0.0, 1.0], [2.0, 0.0, "b"]]\n', "grid.initial.position"),
     (_mc('"experiment.algorithm" = { dist = "uniform", low = 0.0, high = 1.0 }'), "montecarlo.experiment.algorithm"),
     (_mc('"experiment.decimation" = { dist = "uniform", low = 1.0, high = 20.0 }'),
      "montecarlo.experiment.decimation"),

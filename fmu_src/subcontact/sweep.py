@@ -224,7 +224,8 @@ def _kind(v) -> str:
     if isinstance(v, str):
         return "string"
     if isinstance(v, list):
-        return "array"
+        inner = {_kind(x) for x in v}
+        return "array" if not inner else (f"array of {inner.pop()}" if len(inner) == 1 else "mixed array")
     if isinstance(v, dict):
         return "table"
     return type(v).__name__
@@ -336,6 +337,9 @@ def load_sweep(path, overrides=()) -> Sweep:
         if not isinstance(vals, list) or not vals:
             raise rd.err(f"grid.{key}", f"must be a non-empty list of values, got {vals!r}")
         kinds = {_kind(v) for v in vals}
+        mixed = next((v for v in vals if "mixed array" in _kind(v)), None)
+        if mixed is not None:
+            raise rd.err(f"grid.{key}", f"value {mixed!r} mixes types in an array")
         if len(kinds) > 1:
             first = _kind(vals[0])
             odd = next(v for v in vals if _kind(v) != first)
