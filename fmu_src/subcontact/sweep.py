@@ -208,8 +208,9 @@ class _R:
         return t
 
 
-#: at most this many rows (points x runs) per sweep: its points are resolved and held up front (each point's
-#: scenario about 1 ms and some tens of kB), so a larger one would take the memory and minutes before its first run
+#: at most this many rows (points x runs) per sweep: its points are resolved and held before the first run
+#: (1-15 ms and ~14 kB per point: sweeps/model_uncertainty.toml's, measured on the loaded 2-core machine), so the
+#: limit already means up to ~25 min of preparation and ~1.4 GB; a larger study is several sweeps
 MAX_ROWS = 100_000
 #: at most this many instants on the shared time grid of one run's series ([outputs] timeseries_interval)
 MAX_SERIES_SAMPLES = 10_000_000
