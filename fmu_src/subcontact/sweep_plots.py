@@ -73,7 +73,8 @@ def figure(sweep, df, p):
         if math.isfinite(p.threshold):
             ax.axhline(p.threshold, color="0.4", ls="-.", lw=1, label=f"threshold {p.threshold:g}")
         ax.grid(alpha=0.3, which="both")
-        ax.legend(fontsize=7)
+        if ax.get_legend_handles_labels()[0]:     # nothing to label when no row has a finite value
+            ax.legend(fontsize=7)
     elif p.kind == "heatmap":
         pv = ok.pivot_table(index=p.y, columns=p.x, values=p.z, aggfunc="median")
         im = ax.imshow(pv.values, origin="lower", aspect="auto", cmap="viridis")
@@ -114,7 +115,8 @@ def figure(sweep, df, p):
             ax.set_xscale("log")
         ax.set_xlabel(metric)
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=7)
+        if ax.get_legend_handles_labels()[0]:     # nothing to label when no row has a finite value
+            ax.legend(fontsize=7)
     elif p.kind == "sensitivity":
         from scipy.stats import spearmanr
         keys = [k for k in sweep.varied if k in df.columns]
@@ -134,7 +136,8 @@ def figure(sweep, df, p):
         ax.set_xlim(-1, 1)
         ax.set_xlabel(f"Spearman rank correlation with {metric}")
         ax.grid(alpha=0.3, axis="x")
-        ax.legend(fontsize=7)
+        if ax.get_legend_handles_labels()[0]:     # nothing to label when no row has a finite value
+            ax.legend(fontsize=7)
     title = p.title or f"{sweep.name}: {p.kind} of {metric}"
     if n_bad:
         title += f"\n({n_bad} of {len(df)} rows did not complete"
