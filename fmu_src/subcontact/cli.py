@@ -196,7 +196,7 @@ def _cmd_describe(a) -> int:
     """The system of each run: components (role, FMU, parameters set), the step order, the connection table."""
     from .cosim.master import Master
     from .cosim.system import InvalidSystem, model_info
-    from .runner import ensure_fmus, run_system
+    from .runner import ensure_fmus, role_parameters, run_system
 
     scen = _scenario(a)
     fmu_dir = ensure_fmus(Path(a.fmus) if a.fmus else None)
@@ -212,8 +212,21 @@ def _cmd_describe(a) -> int:
             return _fail(2, f"{scen.path}: run '{run.name}': {exc}")
         roles = {v: k for k, v in rs.roles.items()}
         print(f"run {run.name} ({scen.algorithm}; order: {' -> '.join(order)})")
+        # the scenario's values for each role (docs/interfaces.md) that its component has no variable for
+        missed = {name: [k for k in role_parameters(scen, run, role)
+                         if k not in next(x for x in rs.instances if x.name == name).start_values]
+                  for role, name in rs.roles.items()}
         for i in rs.instances:
-            print(f"  {i.name}: {roles.get(i.name, 'no role')}, {i.fmu} ({len(i.start_values)} values set)")
+            n_missed = len(missed.get(i.name, ()))
+            untaken = f", {n_missed} role values not taken (--values lists them)" if n_missed and not a.values else ""
+            print(f"  {i.name}: {roles.get(i.name, 'no role')}, {i.fmu} ({len(i.start_values)} values set{untaken})")
+            if a.values:
+                for k, v in i.start_values.items():
+                    print(f"      {k} = {v!r}")
+        if a.values:
+            for name, keys in missed.items():
+                if keys:
+                    print(f"  not taken by {name} ({roles[name]}; its FMU has no such variable): {', '.join(keys)}")
         rows = [("source", "destination", "unit", "delayed")]
         for c in rs.connections:
             inst = next(x for x in rs.instances if x.name == c.split("src")[0])
@@ -486,12 +499,23 @@ def build_parser() -> argparse.ArgumentParser:
     ds.add_argument("--scenario", dest="with_scenario", metavar="FILE", help="with SYSTEM.ssp: see run --scenario")
     ds.add_argument("--fmus", help="directory of built FMUs (default: build/fmus)")
     ds.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a scenario value")
+    ds.add_argument("--values", action="store_true",
+                    help="list the values set on each component and the role values no component took")
     ds.set_defaults(func=_cmd_describe)
     bf = sub.add_parser("build-fmu", help="build your own pythonfmu script into a valid FMU (units, dependencies, "
-                        "InitialUnknowns) and check it against a role contract")
-    bf.add_argument("script", help="pythonfmu script, e.g. examples/controller_template/pdpi_controller.py")
+                        "InitialUnknowns, our FMI layer) and check it against a role contract",
+                        description="Build a pythonfmu script into an FMU that validates: the role contract's units, "
+                        "InitialUnknowns, our FMI layer as its Linux binary, and each output's dependencies (the "
+                        "inputs it depends on within a step). pythonfmu declares none, which FMI 2.0 reads as every "
+                        "output depending on every input: a plant is then an algebraic loop with any controller. "
+                        "Declare them in the script with the slave class attribute dependencies = {\"q.x\": [], "
+                        "\"lambda\": [\"u.X\", ...]}, or give --role, which declares the role's for the outputs "
+                        "the attribute does not name (plant: q, v, q_dot, varphi on no input, lambda on u.*). "
+                        "docs/interfaces.md, \"Output dependencies\".")
+    bf.add_argument("script", help="pythonfmu script, e.g. examples/controller_template/pdpi_controller.py or "
+                    "examples/plant_template/simple_plant.py")
     bf.add_argument("--role", choices=("plant", "controller", "reference"),
-                    help="the role it is made for (units from its contract; contract checked)")
+                    help="the role it is made for (units and output dependencies from its contract; contract checked)")
     bf.add_argument("--out", default=".", help="output directory (default: the current directory)")
     bf.add_argument("--file", action="append", default=[], help="extra file or folder bundled in resources/")
     bf.add_argument("--overwrite", action="store_true", help="replace an existing <Model>.fmu in --out")
