@@ -42,6 +42,13 @@ def figure(sweep, df, p):
     n_bad = int((df["status"] != "completed").sum())
     fig, ax = plt.subplots(figsize=(7, 4.2))
     metric = p.column
+    if metric not in df.columns:
+        # e.g. a tracking metric of a system without the plant and reference roles: say so, draw nothing
+        ax.text(0.5, 0.5, f"{metric}: no row of the table has this column", ha="center", va="center",
+                transform=ax.transAxes)
+        ax.set_axis_off()
+        ax.set_title(p.title or f"{sweep.name}: {p.kind} of {metric}", fontsize=9)
+        return fig
     if p.kind == "line":
         for j, (name, g) in enumerate(_groups(df, p.by)):
             g = g.sort_values(p.x)
@@ -66,7 +73,8 @@ def figure(sweep, df, p):
         if math.isfinite(p.threshold):
             ax.axhline(p.threshold, color="0.4", ls="-.", lw=1, label=f"threshold {p.threshold:g}")
         ax.grid(alpha=0.3, which="both")
-        ax.legend(fontsize=7)
+        if ax.get_legend_handles_labels()[0]:     # nothing to label when no row has a finite value
+            ax.legend(fontsize=7)
     elif p.kind == "heatmap":
         pv = ok.pivot_table(index=p.y, columns=p.x, values=p.z, aggfunc="median")
         im = ax.imshow(pv.values, origin="lower", aspect="auto", cmap="viridis")
@@ -107,7 +115,8 @@ def figure(sweep, df, p):
             ax.set_xscale("log")
         ax.set_xlabel(metric)
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=7)
+        if ax.get_legend_handles_labels()[0]:     # nothing to label when no row has a finite value
+            ax.legend(fontsize=7)
     elif p.kind == "sensitivity":
         from scipy.stats import spearmanr
         keys = [k for k in sweep.varied if k in df.columns]
@@ -127,7 +136,8 @@ def figure(sweep, df, p):
         ax.set_xlim(-1, 1)
         ax.set_xlabel(f"Spearman rank correlation with {metric}")
         ax.grid(alpha=0.3, axis="x")
-        ax.legend(fontsize=7)
+        if ax.get_legend_handles_labels()[0]:     # nothing to label when no row has a finite value
+            ax.legend(fontsize=7)
     title = p.title or f"{sweep.name}: {p.kind} of {metric}"
     if n_bad:
         title += f"\n({n_bad} of {len(df)} rows did not complete"
