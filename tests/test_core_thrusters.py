@@ -246,3 +246,64 @@ def test_bad_input_messages(tmp_path):
         load_thrusters("vortex")
     with pytest.raises(ThrusterError, match="'u' must be 6 finite numbers"):
         Allocator(load_thrusters("rexrov")).allocate([1.0, 2.0, float("nan"), 0, 0, 0])
+
+
+def _least_norm_reference(B, u, lo, hi, w, eps=1e-9):
+    """Independent tie-break: scipy's lsq_linear on min ||B f - u||^2 + eps s^2 ||W^1/2 f||^2 (s = ||B||_2), a
+    regularisation large enough for its tolerance to resolve, whose solution tends to the least-norm optimal
+    thrusts as eps -> 0 (error O(eps |f|))."""
+    sq = np.sqrt(eps) * np.linalg.norm(B, 2)
+    A = np.vstack([B, np.diag(sq * np.sqrt(w))])
+    return lsq_linear(A, np.concatenate([u, np.zeros(len(w))]), bounds=(lo, hi), method="bvls", tol=1e-15).x
+
+
+def test_lsq_issue_case_is_the_least_norm_whatever_the_history(rex):
+    """1.2 x the heave capability: fresh, the four horizontal thrusters at 0 N; after another command they were
+    at -2000 N each (a null-space pair cancelling, |f| 5657 N, 75 % saturated) although the wrench is the same."""
+    cap = saturation_capability(rex, 2, "lsq")
+    u = np.array([0.0, 0.0, 1.2 * cap, 0.0, 0.0, 0.0])
+    fresh = Allocator(rex, "lsq").allocate(u)
+    after = Allocator(rex, "lsq")
+    after.allocate([3000.0, -1000.0, 2000.0, 500.0, -800.0, 1200.0])
+    again = after.allocate(u)
+    ref = _least_norm_reference(rex.matrix(), u, np.array(rex.f_min), np.array(rex.f_max), np.ones(8))
+    for a in (fresh, again):
+        f = np.array(a.f)
+        assert np.linalg.norm(f) == pytest.approx(4000.0, abs=1e-3)      # 4 vertical thrusters at 2000 N
+        assert np.abs(f[4:]).max() < 1e-3           # the horizontal ones only trim the matrix's rounding
+        assert np.abs(f - ref).max() < 1e-4
+        assert a.saturated_fraction == 0.5
+    assert np.abs(np.array(fresh.f) - np.array(again.f)).max() < 1e-9
+
+
+@pytest.mark.parametrize("preset", PRESETS)
+@pytest.mark.parametrize("weights", (None, (1.0, 2.0, 0.5, 1.0, 3.0, 1.0, 1.0, 0.25)))
+def test_lsq_tie_break_is_history_independent(preset, weights):
+    """The same demand gives the same thrusts whatever came before (fresh, or after varied commands), and they
+    are the least weighted norm among the optimal ones (scipy lsq_linear + SLSQP, independent)."""
+    t = load_thrusters(preset)
+    lo, hi, B = np.array(t.f_min), np.array(t.f_max), t.matrix()
+    w = np.ones(t.n) if weights is None else np.array(weights)
+    rng = np.random.default_rng(7)
+    big = np.abs(hi).max()
+    cap_z = saturation_capability(t, 2, "lsq")
+    demands = [np.array([0.0, 0.0, 1.2 * cap_z, 0.0, 0.0, 0.0])] + _saturating_commands(t, 15, rng)
+    histories = [[], [rng.normal(size=6) * big * 3.0], [rng.normal(size=6) * big * 6.0 for _ in range(3)],
+                 [np.zeros(6), -demands[0]]]
+    worst_hist = worst_ref = 0.0
+    for u in demands:
+        got = []
+        for hist in histories:
+            alloc = Allocator(t, "lsq", thruster_weights=weights)
+            for v in hist:
+                alloc.allocate(v)
+            got.append(np.array(alloc.allocate(u).f))
+        ref = _least_norm_reference(B, u, lo, hi, w)
+        tau = B @ lsq_linear(B, u, bounds=(lo, hi), method="bvls", tol=1e-15).x
+        worst_hist = max(worst_hist, max(np.abs(g - got[0]).max() for g in got))
+        worst_ref = max(worst_ref, np.abs(got[0] - ref).max())
+        assert np.abs(B @ got[0] - tau).max() < 1e-6                # the optimal wrench
+    print(f"\n[thrusters] {preset} W = {weights}: max |f - f(fresh)| over histories {worst_hist:.3g} N, "
+          f"max |f - scipy's regularised| {worst_ref:.3g} N")
+    assert worst_hist < 1e-6
+    assert worst_ref < 1e-3

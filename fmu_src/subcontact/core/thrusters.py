@@ -20,11 +20,14 @@ f_min,i <= f_i <= f_max,i (asymmetric: a propeller pushes less in reverse). Meth
       min || Q^(1/2) (B f - u) ||^2   subject to  f_min <= f <= f_max,
   the best wrench within the limits (Q = diag(dof_weights)). With more thrusters than degrees of
   freedom the minimiser f is not unique (its wrench B f is); ties are broken by the smallest
-  ||W^(1/2) f|| through a Tikhonov term eps ||W^(1/2) f||^2 with eps = 1e-14 ||Q^(1/2) B||_2^2 (the
-  wrench moves by ~1e-10 N on RexROV; measured against scipy.optimize.lsq_linear in the tests).
-  Solved by a bounded-variable least-squares active-set method (Stark and Parker 1995, the
-  method of scipy's ``lsq_linear(method="bvls")``), warm-started from the previous solution's active
-  set; hand-written because it runs at every change of u inside the FMU (RexROV, a saturated
+  ||W^(1/2) f|| in a second stage (:func:`least_norm_tie_break`: among the thrusts within the limits
+  that make the first stage's wrench, the least-norm one, a least-distance problem solved exactly), so
+  the thrusts do not depend on the history of u. The first stage is a bounded-variable least-squares
+  active-set method (Stark and Parker 1995, the method of scipy's ``lsq_linear(method="bvls")``) with
+  a Tikhonov term eps ||W^(1/2) f||^2, eps = 1e-14 ||Q^(1/2) B||_2^2, that keeps its subproblems of full
+  rank (the wrench moves by ~1e-10 N on RexROV; measured against scipy.optimize.lsq_linear in the
+  tests), warm-started from the previous solution's active set (it may stop anywhere on the optimal
+  face: the tolerance of its optimality test exceeds the Tikhonov term's gradient); hand-written because it runs at every change of u inside the FMU (RexROV, a saturated
   trajectory: ~50-100 us per allocation against ~120-430 us for scipy's lsq_linear, noisy shared
   machine). Beyond capability the least-squares wrench is not pure either: it may trade one axis for
   another (RexROV at 1.5 x the surge limit: X 5610 N with M -455 N m, residual 2728 against 2852 for
@@ -224,6 +227,11 @@ class Allocator:
         eps = LSQ_EPS * np.linalg.norm(QB, 2) ** 2
         self._A = np.vstack([QB, np.diag(math.sqrt(eps) * np.sqrt(w))])    # [Q^1/2 B; sqrt(eps) W^1/2]
         self._last = None   # the last lsq solution: the next one starts from its active set
+        self._sw = np.sqrt(w)
+        #: the tie-break's null space: orthonormal columns spanning {g : B W^-1/2 g = 0} over the thrusters
+        #: that can move (g = W^1/2 f); None when the least-squares thrusts are unique
+        self._B_w = B * w_is[None, :]
+        self._null = _null_space(self._B_w, self.hi > self.lo)
 
     def allocate(self, u) -> Allocation:
         u = _vector(u, 6, "u")
@@ -239,6 +247,8 @@ class Allocator:
             b = np.concatenate([self._sq * u, np.zeros(self.thrusters.n)])
             f = bounded_lsq(self._A, b, self.lo, self.hi, x0=self._last)
             self._last = f
+            if self._null is not None:
+                f = least_norm_tie_break(f, self._null, self._B_w, self._sw, self.lo, self.hi)
         tau = self.B @ f
         at = (np.abs(f - self.hi) <= 1e-9 * np.abs(self.hi)) | (np.abs(f - self.lo) <= 1e-9 * np.abs(self.lo))
         at &= self.active
@@ -322,6 +332,111 @@ def bounded_lsq(A: np.ndarray, b: np.ndarray, lo: np.ndarray, hi: np.ndarray, ma
         else:
             blocked[:] = False
     raise ThrusterError(f"bounded least squares did not converge in {max_iter} iterations")
+
+
+def _null_space(BW: np.ndarray, movable: np.ndarray) -> np.ndarray | None:
+    """Orthonormal basis (n x k) of the null space of ``BW`` restricted to the ``movable`` columns (rows of
+    the other thrusters are zero), or None when it is {0}. Rank by the SVD with numpy's default tolerance."""
+    cols = np.flatnonzero(movable)
+    if cols.size == 0:
+        return None
+    _, s, Vt = np.linalg.svd(BW[:, cols])
+    tol = max(BW.shape) * np.finfo(float).eps * (s[0] if s.size else 0.0)
+    rank = int(np.count_nonzero(s > tol))
+    if rank >= cols.size:
+        return None
+    N = np.zeros((BW.shape[1], cols.size - rank))
+    N[cols] = Vt[rank:].T
+    return N
+
+
+def least_norm_tie_break(f1: np.ndarray, N: np.ndarray, B_w: np.ndarray, sw: np.ndarray, lo: np.ndarray,
+                         hi: np.ndarray) -> np.ndarray:
+    """Among the thrusts within the limits that make the same wrench as ``f1``, the one with the least
+    ||W^(1/2) f|| (the lsq tie-break, exact whatever f1 is).
+
+    In g = W^(1/2) f the thrusts with B f = B f1 are g1 + N z (``N``: orthonormal null space of
+    ``B_w`` = B W^(-1/2), ``sw`` = diag(W)^(1/2)), so this is the least-distance problem min ||g1 + N z|| subject to
+    lo <= (g1 + N z) / sw <= hi in k = n - rank(B) variables (2 for RexROV): with x = z - z_u, z_u = -N^T g1,
+    min ||x|| subject to G x >= h, solved as Lawson and Hanson's LDP (Solving Least Squares Problems, 1974,
+    ch. 23) through their non-negative least squares (ch. 23, algorithm NNLS), which is robust to the
+    nearly parallel limits of thruster pairs. Its solution is unique, so the result depends on f1 only
+    through its wrench. Thrusters whose row of N is zero keep f1's value."""
+    g1 = sw * f1
+    j = np.flatnonzero(np.linalg.norm(N, axis=1) > 1e-12)
+    Nj = N[j]
+    z_u = -(N.T @ g1)                 # the unconstrained minimiser (the weighted pseudo-inverse's thrusts)
+    # limits as G x >= h: upper  -N_j x >= N_j z_u + g1_j - sw_j hi_j,  lower  N_j x >= sw_j lo_j - g1_j - N_j z_u
+    base = Nj @ z_u + g1[j]
+    G = np.vstack([-Nj, Nj])
+    h = np.concatenate([base - sw[j] * hi[j], sw[j] * lo[j] - base])
+    if np.all(h <= 0.0):
+        x = np.zeros(N.shape[1])      # z_u is within the limits
+    else:
+        scale = float(np.abs(h).max())
+        E = np.vstack([G.T, (h / scale)[None, :]])
+        e = np.zeros(E.shape[0])
+        e[-1] = 1.0
+        u = nnls(E, e)
+        r = E @ u - e
+        if not r[-1] < 0.0:
+            raise ThrusterError("the lsq tie-break found no thrusts within the limits (rounding)")
+        # the limits that hold at the solution are those with a positive dual; x is the least-norm point of
+        # their intersection (to rounding, where -r[:-1] / r[-1] loses digits when r[-1] is small)
+        act = u > 0.0
+        x = np.linalg.lstsq(G[act], h[act], rcond=None)[0]
+    f = f1.copy()
+    f[j] = (g1[j] + Nj @ (z_u + x)) / sw[j]
+    f = np.minimum(np.maximum(f, lo), hi)
+    # where nearly parallel limits meet (thruster pairs), x carries ~1e-6 N of rounding: with the limits
+    # it found held, the others are the least-norm thrusts that make f1's wrench exactly (weighted
+    # pseudo-inverse of their columns), kept when they are within their limits
+    tol = 1e-9 * np.maximum(np.abs(lo), np.abs(hi))
+    held = (f - lo <= tol) | (hi - f <= tol)
+    F = np.flatnonzero(~held)
+    if F.size:
+        BW = B_w[:, F]
+        g = np.linalg.pinv(BW) @ (B_w @ g1 - B_w[:, held] @ (sw[held] * f[held]))
+        fF = g / sw[F]
+        if np.all(fF >= lo[F] - tol[F]) and np.all(fF <= hi[F] + tol[F]):
+            f[F] = fF
+    return np.minimum(np.maximum(f, lo), hi)
+
+
+def nnls(E: np.ndarray, e: np.ndarray, max_iter: int | None = None) -> np.ndarray:
+    """min ||E u - e|| subject to u >= 0 (Lawson and Hanson 1974, ch. 23, algorithm NNLS)."""
+    m = E.shape[1]
+    max_iter = max_iter or 10 * m + 10
+    u = np.zeros(m)
+    P = np.zeros(m, dtype=bool)
+    tol = 10.0 * np.finfo(float).eps * float(np.abs(E).sum(axis=0).max()) * max(E.shape)
+    skip = np.zeros(m, dtype=bool)   # columns whose entry would not be positive (rounding): not tried again
+    for _ in range(max_iter):
+        w = E.T @ (e - E @ u)
+        cand = ~P & ~skip & (w > tol)
+        if not cand.any():
+            return u
+        j = int(np.argmax(np.where(cand, w, -np.inf)))
+        P[j] = True
+        s = np.zeros(m)
+        s[P] = np.linalg.lstsq(E[:, P], e, rcond=None)[0]
+        if not s[j] > 0.0:
+            P[j] = False
+            skip[j] = True
+            continue
+        skip[:] = False
+        for _ in range(m + 1):
+            s = np.zeros(m)
+            s[P] = np.linalg.lstsq(E[:, P], e, rcond=None)[0]
+            if np.all(s[P] > 0.0):
+                u = s
+                break
+            neg = P & (s <= 0.0)
+            alpha = float(np.min(u[neg] / (u[neg] - s[neg])))
+            u = u + alpha * (s - u)
+            P &= u > tol
+            u[~P] = 0.0
+    raise ThrusterError(f"the lsq tie-break (NNLS) did not converge in {max_iter} iterations")
 
 
 def saturation_capability(thrusters: ThrusterSet, axis: int, method: str, sign: float = 1.0) -> float:

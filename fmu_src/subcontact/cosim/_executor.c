@@ -59,9 +59,17 @@ typedef struct {
     long row;                      /* rows written */
     int where;                     /* failing op (0..nops-1), or nops + j for step j, -1: none */
     int status;
+    int pending;                   /* 1: data[row] holds the last sample, finite, of a step not recorded */
 } Progress;
 
-/* Run communication points k = p->k .. k_end - 1 (or up to n_steps); returns 0, or the failing status. */
+/* status of a communication point whose recorded values are not all finite (p->where = -1) */
+#define NON_FINITE (-1)
+
+/* Run communication points k = p->k .. k_end - 1 (or up to n_steps); returns 0, or the failing status.
+ * Every communication point's recorded values are copied into the next row; the row is kept (p->row
+ * advanced) every decimation-th point and at the last, otherwise it stays pending (p->pending = 1), so
+ * that a run that fails keeps its last finite sample. A point with a value that is not finite stops the
+ * loop with NON_FINITE before it is copied (the pending row keeps the point before it). */
 __attribute__((visibility("default"))) int subcontact_run_plan(const Plan *plan, long k_end, Progress *p) {
     const int ncols = 1 + plan->nrec;
     const long n_steps = plan->n_steps, decimation = plan->decimation;
@@ -91,11 +99,23 @@ __attribute__((visibility("default"))) int subcontact_run_plan(const Plan *plan,
                 return st;
             }
         }
+        for (int j = 0; j < nrec; j++) {
+            const double x = *rec_src[j];
+            if (__builtin_expect(!__builtin_isfinite(x), 0)) {    /* NaN or +-inf */
+                p->k = k;
+                p->where = -1;
+                p->status = NON_FINITE;
+                return NON_FINITE;
+            }
+        }
+        r[0] = t;
+        for (int j = 0; j < nrec; j++) r[rec_dst[j]] = *rec_src[j];
         if (k % decimation == 0 || k == n_steps) {   /* the last sample is always recorded */
-            r[0] = t;
-            for (int j = 0; j < nrec; j++) r[rec_dst[j]] = *rec_src[j];
             r += ncols;
             p->row++;
+            p->pending = 0;
+        } else {
+            p->pending = 1;
         }
         if (k == n_steps) {
             p->k = k + 1;

@@ -18,7 +18,7 @@ import os
 from ctypes import POINTER, Structure, c_double, c_int, c_long, c_size_t, c_uint, c_void_p
 from pathlib import Path
 
-__all__ = ["CompiledLoop", "executor_library", "executor_unavailable"]
+__all__ = ["CompiledLoop", "executor_library", "executor_unavailable", "NON_FINITE"]
 
 SOURCE = Path(__file__).resolve().parent / "_executor.c"
 
@@ -46,8 +46,11 @@ class _Plan(Structure):
 
 
 class _Progress(Structure):
-    _fields_ = [("k", c_long), ("row", c_long), ("where", c_int), ("status", c_int)]
+    _fields_ = [("k", c_long), ("row", c_long), ("where", c_int), ("status", c_int), ("pending", c_int)]
 
+
+#: what ``run`` returns when a recorded value is NaN or infinite (the C loop's NON_FINITE)
+NON_FINITE = -1
 
 _LIB: list = []          # [CDLL] once loaded, [None] if it cannot be
 _WHY: list = []          # why it cannot be loaded (the compiler's message)
@@ -186,7 +189,7 @@ class CompiledLoop:
         self.plan = _Plan(ops, len(all_seq), steps, len(all_steps), table, len(phases), float(t0), float(h),
                           int(n_steps), int(decimation), data.ctypes.data_as(POINTER(c_double)), len(rd),
                           rec_dst, rec_src)
-        self.progress = _Progress(0, 0, -1, 0)
+        self.progress = _Progress(0, 0, -1, 0, 0)
 
     @property
     def k(self) -> int:
@@ -197,9 +200,15 @@ class CompiledLoop:
     def row(self) -> int:
         return self.progress.row
 
+    @property
+    def pending(self) -> bool:
+        """True when the row after the last kept one holds the last finite sample of a step that the
+        decimation does not record (kept when the run fails)."""
+        return bool(self.progress.pending)
+
     def run(self, k_end: int) -> int:
         """Run communication points up to k_end - 1; 0, or the status of the call that failed
-        (``failed()`` says which)."""
+        (``failed()`` says which), or NON_FINITE when a recorded value at point ``k`` is not finite."""
         return self._fn(ctypes.byref(self.plan), int(k_end), ctypes.byref(self.progress))
 
     def failed(self):

@@ -661,7 +661,10 @@ class Master:
 
     def _loop(self, plan: CallPlan, t0, h, n_steps, decimation, progress, desc, interrupted):
         # every decimation-th sample, and always the last one (t_stop), also when decimation does not
-        # divide the number of steps
+        # divide the number of steps. Every communication point's sample is taken into the next row and
+        # kept there (``pending``) until the next point's: a run that fails or diverges keeps its last
+        # finite sample whatever the decimation; the first point with a recorded value that is not finite
+        # ends the run (the simulation diverged)
         n_rows = n_steps // decimation + 1 + (1 if n_steps % decimation else 0)
         cols = [c for c, _ in self.record]
         data = np.empty((n_rows, 1 + len(cols)))
@@ -676,6 +679,17 @@ class Master:
             seq, step_ops = phases[0]
         early, late = deferred[0]
 
+        def sample(t):
+            s = np.empty(1 + len(cols))
+            s[0] = t
+            for view, dst, src in rec_plan:
+                s[dst] = view[src]
+            return s
+
+        def diverged(s, t):
+            bad = [c for j, c in enumerate(["time"] + cols) if not np.isfinite(s[j])]
+            return MasterError(f"non-finite values in {', '.join(bad[:5])} at t = {t:.9g} s: the simulation diverged")
+
         bar = None
         if progress:
             from tqdm import tqdm
@@ -683,16 +697,20 @@ class Master:
                        dynamic_ncols=True)
         t_wall = _time.perf_counter()
         row = 0
+        pending = False
         t = t0
         k = 0
         try:
             if compiled is not None:        # the same plan, run in C (cosim/_executor.py): same numbers
+                from ._executor import NON_FINITE
                 # chunks of 1000 communication points: the signal flag and the bar are looked at after
                 # the doStep of k = 999, 1999, ... as in the Python loop below, never after the last sample
                 while compiled.k <= n_steps:
                     st = compiled.run(compiled.k + 1000)
-                    row, k = compiled.row, min(compiled.k, n_steps)
+                    row, pending, k = compiled.row, compiled.pending, min(compiled.k, n_steps)
                     t = t0 + k * h
+                    if st == NON_FINITE:
+                        raise diverged(sample(t), t)
                     if st:
                         u, call = compiled.failed()
                         raise _status_error(u, call, st, t)
@@ -707,8 +725,7 @@ class Master:
                 if n_phases > 1:
                     seq, step_ops = phases[k % n_phases]
                     early, late = deferred[k % n_phases]
-                recorded = k % decimation == 0 or k == n_steps
-                for u, fn, comp, vr, n, buf in early if recorded else ():   # reads only the record needs
+                for u, fn, comp, vr, n, buf in early:      # reads only the record needs
                     st = fn(comp, vr, n, buf)
                     if st > 1:
                         raise _status_error(u, "fmi2GetReal", st, t)
@@ -725,16 +742,19 @@ class Master:
                         st = fn(comp, vr, n, buf)
                         if st > 1:
                             raise _status_error(u, "fmi2SetReal", st, t)
-                if recorded:
-                    for u, fn, comp, vr, n, buf in late:      # reads only the record needs
-                        st = fn(comp, vr, n, buf)
-                        if st > 1:
-                            raise _status_error(u, "fmi2GetReal", st, t)
-                    r = data[row]
-                    r[0] = t
-                    for view, dst, src in rec_plan:
-                        r[dst] = view[src]
+                for u, fn, comp, vr, n, buf in late:      # reads only the record needs
+                    st = fn(comp, vr, n, buf)
+                    if st > 1:
+                        raise _status_error(u, "fmi2GetReal", st, t)
+                s = sample(t)
+                if not np.isfinite(s).all():
+                    raise diverged(s, t)
+                data[row] = s
+                if k % decimation == 0 or k == n_steps:
                     row += 1
+                    pending = False
+                else:
+                    pending = True
                 if k == n_steps:
                     break
                 for u, fn, comp, m in step_ops:
@@ -749,11 +769,7 @@ class Master:
             if bar is not None:
                 bar.update(n_steps - bar.n)
         except MasterError as exc:
-            good = row
-            finite = np.all(np.isfinite(data[:row]), axis=1)
-            if not finite.all():
-                good = int(np.argmin(finite))
-            exc.partial = CosimResult(columns=["time"] + cols, data=data[:good].copy(),
+            exc.partial = CosimResult(columns=["time"] + cols, data=data[:row + pending].copy(),
                                       wall_time=_time.perf_counter() - t_wall, steps=k)
             exc.time = t
             raise
@@ -761,14 +777,4 @@ class Master:
             if bar is not None:
                 bar.close()
         wall = _time.perf_counter() - t_wall
-        finite = np.all(np.isfinite(data[:row]), axis=1)
-        if not finite.all():
-            first = int(np.argmin(finite))
-            bad = [c for j, c in enumerate(["time"] + cols) if not np.isfinite(data[first, j])]
-            exc = MasterError(f"non-finite values in {', '.join(bad[:5])} at t = {data[first, 0]:.9g} s: "
-                              f"the simulation diverged")
-            exc.partial = CosimResult(columns=["time"] + cols, data=data[:first].copy(), wall_time=wall,
-                                      steps=n_steps)
-            exc.time = float(data[first, 0])
-            raise exc
         return CosimResult(columns=["time"] + cols, data=data[:row], wall_time=wall, steps=n_steps)
