@@ -79,6 +79,21 @@ def test_compiled_loop_fails_like_the_python_loop(fmus, tmp_path):  # noqa: F811
     assert np.array_equal(a, b) and len(a) >= 1
 
 
+def test_a_diverged_run_keeps_its_last_finite_sample_whatever_the_decimation(fmus, tmp_path):  # noqa: F811
+    """h = 1 ms, decimation 20: the plant's doStep fails at t = 0.012 s. Both loops keep the samples a
+    decimation-1 run records at k = 0, 20, ... and its last finite one (t = 0.012 s), bit for bit (before:
+    only t = 0)."""
+    ref_info, ref = _run(fmus.dir, "sliding_pd", 1e-3, 0.5, "gauss-seidel", 1, tmp_path / "r.npy", False)
+    k = np.arange(len(ref))
+    expected = ref[(k % 20 == 0) | (k == len(ref) - 1)]
+    assert ref_info["time"] == pytest.approx(ref[-1, 0]) and len(expected) >= 2
+    for python_loop in (False, True):
+        info, d = _run(fmus.dir, "sliding_pd", 1e-3, 0.5, "gauss-seidel", 20, tmp_path / "d.npy", python_loop)
+        assert (info["error"], info["time"], info["steps"]) == (ref_info["error"], ref_info["time"], ref_info["steps"])
+        assert np.array_equal(d, expected), (python_loop, d[:, 0], expected[:, 0])
+        assert np.isfinite(d).all()
+
+
 def test_the_python_loop_says_why_it_ran(fmus, tmp_path):  # noqa: F811
     info, _ = _run(fmus.dir, "pd", 5e-5, 0.001, "gauss-seidel", 1, tmp_path / "p.npy", True)
     assert info["executor"] == "python" and info["reason"] == "SUBCONTACT_COMPILED_LOOP=0"

@@ -176,7 +176,7 @@ class CallPlan(NamedTuple):
     phases: tuple = ()
     #: the same phases without the calls that cannot change what the run computes or records (see
     #: :func:`lean_phases`), and per phase the reads skipped there that feed the record, as (early, late):
-    #: done only at a recorded step, before the phase's calls (a read that precedes every write of the step)
+    #: done before the phase's calls (a read that precedes every write of the step)
     #: or after them, just before the row is taken; the Python loop runs these
     lean: tuple = ()
     deferred: tuple = ()
@@ -190,7 +190,7 @@ def lean_phases(phases, recorded_bufs):
 
     * A read at phase k is needed iff a write that takes its buffer is due in the phases k, k+1, ... before
       the read is due again (cyclically): otherwise its values are overwritten unused. Skipped reads whose
-      buffer is recorded are returned per phase, to be done at a recorded step only: those that precede
+      buffer is recorded are returned per phase, to be done for the step's sample: those that precede
       every write of the step (pre reads, Jacobi's reads, units without inputs) before the step's calls,
       the others after them (a unit's outputs do not change between its place in the step and the row:
       its inputs were set before, and no later call of the step sets them).
