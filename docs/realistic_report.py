@@ -72,15 +72,15 @@ def metrics(df) -> dict:
          "theta_rms_2_5_deg": float(np.degrees(np.sqrt(np.mean(th[late] ** 2)))),
          "u_peak_Z": float(np.abs(df["u.Z"].to_numpy()).max())}
     if "thrusters.saturated_fraction" in df:
+        from subcontact.sweep import chattering_metrics
         sat = df["thrusters.saturated_fraction"].to_numpy()
         m["saturated_time"] = float(np.mean(sat > 0.0))
-        f = np.column_stack([df[f"thrusters.f.{i}"].to_numpy() for i in range(8)])
-        df_ = np.diff(f, axis=0)
-        T = t[-1] - t[0]
         # chattering: total variation of each thruster's thrust per second (N/s) and sign reversals of its
-        # change per second, both from the 1 ms samples, averaged over the eight thrusters
-        m["thrust_tv"] = float(np.abs(df_).sum(axis=0).mean() / T)
-        m["thrust_reversals_per_s"] = float((np.sign(df_[1:]) * np.sign(df_[:-1]) < 0).sum(axis=0).mean() / T)
+        # change per second, both from the 1 ms samples, averaged over the eight thrusters (the metric
+        # function of `subcontact run` and the sweeps)
+        col = {c: df[c].to_numpy() for c in df.columns if c.startswith("thrusters.")}
+        col["time"] = t
+        m.update(chattering_metrics(col))
     return m
 
 

@@ -142,16 +142,21 @@ def test_hand_written_ssp_runs_and_matches_the_scenario(tmp_path, fmus, capsys):
     a = np.genfromtxt(tmp_path / "a" / "handmade.csv", delimiter=",", names=True)
     b = np.genfromtxt(tmp_path / "b" / "pd.csv", delimiter=",", names=True)
     assert len(a) == len(b) == 101
-    for ours, theirs in (("plantlambda", "lambda"), ("plantqz", "qz"), ("plantqtheta", "qtheta"),
-                         ("controlleruX", "uX")):
-        assert np.array_equal(a[ours], b[theirs]), ours
-    assert abs(a["plantqtheta"][0] - math.radians(5.0)) < 1e-15 and np.ptp(a["plantlambda"]) > 10
+    # our FMUs have their roles by identity: the paper loop's columns
+    for name in ("lambda", "qz", "qtheta", "uX"):
+        assert np.array_equal(a[name], b[name]), name
+    assert abs(a["qtheta"][0] - math.radians(5.0)) < 1e-15 and np.ptp(a["lambda"]) > 10
 
 
-def test_unbroken_loop_in_an_ssp_is_named(tmp_path, fmus, capsys):  # noqa: F811
+def test_hand_written_ssp_loop_is_torn_by_role(tmp_path, fmus, capsys):  # noqa: F811
+    """No annotation: our FMUs' roles come from their identity, and plant.lambda -> controller.lambda is torn
+    as the default system tears it, so Gauss-Seidel runs it (before: refused as an algebraic loop)."""
     ssp = _archive(tmp_path / "hand.ssp", fmus, _ssd())
     rc, _, err = _run(capsys, "run", str(ssp), "--out", str(tmp_path / "o"), "--quiet", "--fmus", str(fmus.dir))
-    assert rc == 2 and "algebraic loop controller -> plant -> controller" in err, err
+    assert rc == 0, err
+    import json
+    s = json.loads((tmp_path / "o" / "summary.json").read_text())["handmade"]
+    assert "note" not in s and s["status"] == "completed" and np.isfinite(s["final_error"]["lambda"])
 
 
 @pytest.mark.parametrize("feature, kw", [

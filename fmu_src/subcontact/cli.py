@@ -64,10 +64,14 @@ def _scenario(a):
             from .ssp import ssp_scenario
             work = tempfile.mkdtemp(prefix="subcontact-ssp-")
             atexit.register(shutil.rmtree, work, True)
-            scen = ssp_scenario(a.scenario, work, scenario=getattr(a, "with_scenario", None), overrides=a.set)
+            scen = ssp_scenario(a.scenario, work, scenario=getattr(a, "with_scenario", None), overrides=a.set,
+                                tear=getattr(a, "tear", None) or ())
         else:
             if getattr(a, "with_scenario", None):
                 raise _Usage("--scenario is for running an SSP archive: subcontact run SYSTEM.ssp --scenario FILE")
+            if getattr(a, "tear", None):
+                raise _Usage("--tear is for running an SSP archive (a scenario tears a loop with delayed = true "
+                             "on the connection): subcontact run SYSTEM.ssp --tear FROM->TO")
             p = scenario_path(a.scenario)
             import os
             if not os.path.exists(p) and len(p.parts) == 1 and p.suffix == "":
@@ -138,8 +142,9 @@ def _cmd_run(a) -> int:
         raise
     if not a.quiet:
         print(format_summary(summaries))
+    figs = sorted(p.name for p in out.glob("fig*.png")) if scen.figures and not a.no_figures else []
     print(f"results: {out.resolve()} (CSV per run, summary.json, metadata.json"
-          f"{', figures fig*.png' if scen.figures and not a.no_figures else ''})")
+          f"{', figures ' + ' '.join(figs) if figs else ''})")
     bad = run_failures(summaries)
     if bad and not scen.allow_unstable_step:
         return _fail(1, f"{'; '.join(bad)} (results written; set experiment.allow_unstable_step = true to study "
@@ -451,6 +456,10 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--scenario", dest="with_scenario", metavar="FILE",
                    help="with SYSTEM.ssp: a scenario adding what SSP does not carry (algorithm, decimation, "
                    "vehicle, wall, initial values, references, outputs)")
+    r.add_argument("--tear", action="append", default=[], metavar="FROM->TO",
+                   help="with SYSTEM.ssp: tear an algebraic loop at this connection (instance.variable ends, e.g. "
+                   "plant.lambda->controller.lambda): read before its source's inputs are set at each step "
+                   "(repeatable; the scenario's system's delayed connections are torn by role anyway)")
     r.add_argument("--out", help="results directory (default: results/<scenario name>)")
     r.add_argument("--quiet", action="store_true", help="no progress bar and no summary table")
     r.add_argument("--stop", type=float, help="stop earlier than the scenario's experiment.stop (s)")
@@ -470,6 +479,7 @@ def build_parser() -> argparse.ArgumentParser:
     ds.add_argument("scenario", help="scenario file, shipped scenario name or SYSTEM.ssp")
     ds.add_argument("--run", help="only this [[runs]] entry")
     ds.add_argument("--scenario", dest="with_scenario", metavar="FILE", help="with SYSTEM.ssp: see run --scenario")
+    ds.add_argument("--tear", action="append", default=[], metavar="FROM->TO", help="with SYSTEM.ssp: see run --tear")
     ds.add_argument("--fmus", help="directory of built FMUs (default: build/fmus)")
     ds.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a scenario value")
     ds.set_defaults(func=_cmd_describe)

@@ -88,6 +88,26 @@ def _style(spec):
     return ours.get(spec["controller"]) or dict(ls=spec.get("style") or "--")   # a user's controller
 
 
+#: the style of a second, third ... run of the same controller (the first keeps the paper's convention)
+_MORE = {"sliding_pd": (dict(ls="-.", color="C2"), dict(ls=(0, (5, 1, 1, 1, 1, 1)), color="C4")),
+         "pd": (dict(ls=(0, (1, 1)), color="C1", lw=2.2), dict(ls=(0, (3, 1, 1, 1)), color="C5", lw=1.8))}
+
+
+def _styles(specs) -> list[dict]:
+    """One style per run, all different: the paper's convention for the first run of each controller
+    (continuous sliding PD, dotted PD), another colour and dash pattern for each further one."""
+    out, seen = [], {}
+    for spec in specs:
+        base = _style(spec)
+        n = seen.get(spec["controller"], 0)
+        seen[spec["controller"]] = n + 1
+        if n:
+            more = _MORE.get(spec["controller"], ())
+            base = dict(more[n - 1]) if n - 1 < len(more) else dict(base, color=f"C{(n + 5) % 10}")
+        out.append(base)
+    return out
+
+
 def _eng(x: float, unit: str) -> str:
     a = abs(x)
     for k, p in ((1e6, "M"), (1e3, "k")):
@@ -97,7 +117,7 @@ def _eng(x: float, unit: str) -> str:
 
 
 def focus_ylim(ax, curves, refs=(), t_from: float = -math.inf, include_zero: bool = False, unit: str = "",
-               pad: float = 0.25, min_ratio: float = 4.0, max_notes: int = 6):
+               pad: float = 0.25, min_ratio: float = 4.0, max_notes: int = 6, focus=None):
     """Scale ``ax`` to what is regulated, not to the largest spike.
 
     The y-limits cover every reference value (``refs``: arrays) and every curve's values at t >= t_from
@@ -105,10 +125,13 @@ def focus_ylim(ax, curves, refs=(), t_from: float = -math.inf, include_zero: boo
     whose values anywhere leave these limits gets a note on the panel: its peak, the time of the peak,
     "off scale" (more than ``max_notes`` such notes: one line saying how many curves and how far).
     When the whole curves span less than ``min_ratio`` times these limits, nothing is hidden: the limits
-    cover everything. Returns the limits.
+    cover everything. ``focus``: the labels of the curves that set the scale (None: all); the others
+    (e.g. unstable runs beside stable ones) get their notes whatever their span. Returns the limits.
     """
     vals = [np.asarray(r, float) for r in refs]
-    for _, t, y in curves:
+    for label, t, y in curves:
+        if focus is not None and label not in focus:
+            continue
         y = np.asarray(y, float)
         vals.append(y[np.asarray(t) >= t_from])
     vals = [v[np.isfinite(v)] for v in vals if v.size]
@@ -174,6 +197,12 @@ def make_figures(meta: dict, runs: list) -> list:
         after = " after the switch to push"
     t_ss = t0 + transient
     out = []
+    for r, st in zip(runs, _styles([r["spec"] for r in runs])):
+        r["style_kw"] = st
+    # the runs that did not complete (unstable, diverged) do not set the scale of a panel when others did:
+    # their extent is written on the panel (focus_ylim's notes)
+    done_ok = [r["spec"]["label"] for r in runs if r.get("status", "completed") == "completed"]
+    focus = set(done_ok) if 0 < len(done_ok) < len(runs) else None
 
     def done(fig, k, stem, caption):
         head = f"Figure {first + k} ({sc['name']})" if first else sc["name"]
@@ -185,10 +214,15 @@ def make_figures(meta: dict, runs: list) -> list:
         for r in runs:
             c = r["cols"]
             m = slice(None) if t_from is None else c["time"] >= t_from
-            ax.plot(c["time"][m], k * c[col][m], label=r["spec"]["label"], **_style(r["spec"]))
+            ax.plot(c["time"][m], k * c[col][m], label=r["spec"]["label"], **r["style_kw"])
         if ref_col:
             m = slice(None) if t_from is None else ref["time"] >= t_from
             ax.plot(ref["time"][m], k * ref[ref_col][m], "k--", lw=1, label="reference")
+        if focus is not None:
+            m = [slice(None) if t_from is None else r["cols"]["time"] >= t_from for r in runs]
+            refs = [k * ref[ref_col]] if ref_col else []
+            focus_ylim(ax, [(r["spec"]["label"], r["cols"]["time"][mm], k * r["cols"][col][mm]) for r, mm in zip(runs, m)],
+                       refs=refs, focus=focus)
 
     # Fig 1/6: q and v over the whole run
     fig, axes = plt.subplots(2, 3, figsize=(11, 5.5), sharex=True)
@@ -224,13 +258,13 @@ def make_figures(meta: dict, runs: list) -> list:
         for r in runs:
             c = r["cols"]
             m = slice(None) if window is None else (c["time"] >= t0) & (c["time"] <= t0 + window)
-            ax.plot(c["time"][m], c["lambda"][m], label=r["spec"]["label"], **_style(r["spec"]))
+            ax.plot(c["time"][m], c["lambda"][m], label=r["spec"]["label"], **r["style_kw"])
         m = slice(None) if window is None else (ref["time"] >= t0) & (ref["time"] <= t0 + window)
         ax.plot(ref["time"][m], ref["lambda_d"][m], "k--", lw=1, label=r"$\lambda_d$")
         ax.set_xlabel("time [s]")
         ax.set_title(name, fontsize=9)
     axes[0].set_ylabel(r"contact force $\lambda$ [N]")
-    focus_ylim(axes[0], lam_curves, refs=[ref["lambda_d"]], t_from=t_ss, include_zero=True, unit="N")
+    focus_ylim(axes[0], lam_curves, refs=[ref["lambda_d"]], t_from=t_ss, include_zero=True, unit="N", focus=focus)
     early = [(lab, t[(t >= t0) & (t <= t0 + 0.02)], y[(t >= t0) & (t <= t0 + 0.02)]) for lab, t, y in lam_curves]
     lam_max = float(np.max(np.abs(ref["lambda_d"])))
     focus_ylim(axes[1], early, refs=[ref["lambda_d"], [-0.3 * lam_max, 1.3 * lam_max]], t_from=math.inf,
@@ -246,20 +280,26 @@ def make_figures(meta: dict, runs: list) -> list:
                 cc = r["cols"]
                 m = slice(None) if t_from is None else cc["time"] >= t_from
                 ax.plot(cc["time"][m], k * (cc[c] - cc[c.replace("q.", "q_d.")])[m], label=r["spec"]["label"],
-                        **_style(r["spec"]))
+                        **r["style_kw"])
             ax.set_ylabel("error " + lab)
+            if focus is not None:
+                focus_ylim(ax, [(r["spec"]["label"], r["cols"]["time"], k * (r["cols"][c] - r["cols"][c.replace("q.", "q_d.")]))
+                                for r in runs], t_from=-math.inf if t_from is None else t_from, include_zero=True,
+                           focus=focus)
         ax = axes[row][3]
         for r in runs:
             cc = r["cols"]
             m = slice(None) if t_from is None else cc["time"] >= t_from
-            ax.plot(cc["time"][m], (cc["lambda"] - cc["lambda_d"])[m], label=r["spec"]["label"], **_style(r["spec"]))
+            ax.plot(cc["time"][m], (cc["lambda"] - cc["lambda_d"])[m], label=r["spec"]["label"], **r["style_kw"])
         ax.set_ylabel(r"error $\tilde\lambda$ [N]")
         for ax in axes[row]:
             ax.set_title("whole run" if t_from is None else f"after the transient (t >= {t_ss:.3g} s)", fontsize=8)
             if row:
                 ax.set_xlabel("time [s]")
     err_curves = [(r["spec"]["label"], r["cols"]["time"], r["cols"]["lambda"] - r["cols"]["lambda_d"]) for r in runs]
-    focus_ylim(axes[0][3], err_curves, refs=[-ref["lambda_d"]], t_from=t_ss, include_zero=True, unit="N")
+    focus_ylim(axes[0][3], err_curves, refs=[-ref["lambda_d"]], t_from=t_ss, include_zero=True, unit="N", focus=focus)
+    if focus is not None:
+        focus_ylim(axes[1][3], err_curves, t_from=t_ss, include_zero=True, unit="N", focus=focus)
     axes[0][0].legend(fontsize=8)
     done(fig, 3, "errors", r"errors $\tilde q = q - q_d$, $\tilde\lambda = \lambda - \lambda_d$")
 
@@ -267,12 +307,12 @@ def make_figures(meta: dict, runs: list) -> list:
     with_s = [r for r in runs if "S_qF" in r["cols"] and "S_qp.x" in r["cols"]]   # optional outputs
     sl = [r for r in with_s if r["spec"]["controller"] == "sliding_pd"] or with_s
     if not sl:
-        return written
+        return out
     fig, axes = plt.subplots(1, 2, figsize=(11, 3.6))
     for r in sl:
         for c, lab in (("S_qp.x", "x"), ("S_qp.z", "z"), ("S_qp.theta", "theta")):
             axes[0].plot(r["cols"]["time"], r["cols"][c], label=f"S_qp.{lab} ({r['spec']['label']})")
-        axes[1].plot(r["cols"]["time"], r["cols"]["S_qF"], label=f"S_qF ({r['spec']['label']})", **_style(r["spec"]))
+        axes[1].plot(r["cols"]["time"], r["cols"]["S_qF"], label=f"S_qF ({r['spec']['label']})", **r["style_kw"])
     axes[0].set_ylabel("S_qp [m/s, rad/s]")
     axes[1].set_ylabel("S_qF [N s]")
     for ax in axes:
@@ -290,6 +330,14 @@ def plot_results(results_dir: Path) -> list[Path]:
     from .results import save_figure_atomic
     results_dir = Path(results_dir)
     meta, runs = load_results(results_dir)
+    try:        # each run's status (summary.json), so that unstable runs do not set the panels' scale
+        statuses = json.loads((results_dir / "summary.json").read_text())
+        for r in runs:
+            st = statuses.get(r["spec"]["name"], {}).get("status")
+            if isinstance(st, str):
+                r["status"] = st
+    except (OSError, ValueError, AttributeError):
+        pass
     written = []
     try:
         for stem, fig in make_figures(meta, runs):

@@ -359,6 +359,19 @@ def summarize(columns, data, transient: float) -> dict:
     return out
 
 
+def thruster_summary(columns, data, transient: float) -> dict:
+    """Saturation and chattering of the thrusters when the system has a Thrusters component (the sweep's
+    metric functions, docs/metrics.md): {} otherwise."""
+    from .sweep import chattering_metrics, saturation_metrics
+    if len(data) < 2 or not any(c.endswith(".saturated_fraction") for c in columns):
+        return {}
+    col = {c: data[:, i] for i, c in enumerate(columns)}
+    after = col["time"] >= col["time"][0] + transient
+    if "mode" in col and np.any(col["mode"] == 1.0):
+        after = col["time"] >= col["time"][int(np.argmax(col["mode"] == 1.0))] + transient
+    return {**saturation_metrics(col, after), **chattering_metrics(col)}
+
+
 def _sha256(p: Path) -> str:
     return hashlib.sha256(Path(p).read_bytes()).hexdigest()
 
@@ -385,8 +398,8 @@ def assess(scen: Scenario, run, summary: dict, columns, data) -> str | None:
     """Why a finite run is unstable (None if it is not): the step breaks the sampled force-loop bound
     of a sliding-PD run, or the contact force blows up after the transient."""
     from .scenario import force_bound
-    if run.controller in ("sliding_pd", "approach_push") and run.gains is not None and scen.wall.mode != "none":
-        b = force_bound(scen, run)
+    b = force_bound(scen, run) if scen.wall.mode != "none" else None
+    if b is not None:
         if scen.step >= b.h_max:
             return f"unstable: step {scen.step:.6g} s >= the force-loop bound {b.h_max:.6g} s"
     if len(data) and "lambda" in columns and "lambda_d" in columns:
@@ -503,6 +516,9 @@ def simulate_run(scen: Scenario, run, fmu_dir: Path, *, stop: float | None = Non
             print(f"{scen.name}/{run.name}: {status}; keeping the {len(part.data)} samples before it",
                   file=sys.stderr)
     summary = summarize(res.columns, res.data, transient)
+    thr = thruster_summary(res.columns, res.data, transient)
+    if thr:
+        summary["thrusters"] = thr
     if status == "completed":
         status = assess(scen, run, summary, res.columns, res.data) or status
     summary["status"] = status
@@ -574,9 +590,20 @@ def format_summary(summaries: dict) -> str:
     '!' after its name) and its values are the last finite ones."""
     rows = [("run", "status", "lambda err end [N]", "max|lambda err| after transient [N]", "t_s lambda 2% [s]",
              "z err end [m]", "theta err end [deg]", "t_s z 2% [s]", "RMS z err [m]", "us/step")]
+    thr = any("thrusters" in s for s in summaries.values())
+    if thr:      # saturation and chattering of the thrusters (the sweep's metrics)
+        rows[0] = rows[0][:-1] + ("saturated [% time]", "thrust TV [kN/s]", rows[0][-1])
+
+    def thr_cells(s):
+        if not thr:
+            return ()
+        m = s.get("thrusters", {})
+        sat = m.get("saturation_fraction")
+        tv = m.get("thrust_tv")
+        return (_n(None if sat is None else 100.0 * sat, ".3g"), _n(None if tv is None else tv / 1e3, ".3g"))
     for name, s in summaries.items():
         if "note" in s:
-            rows.append((name,) + ("-",) * (len(rows[0]) - 2)
+            rows.append((name,) + ("-",) * (len(rows[0]) - 2 - 2 * thr) + thr_cells(s)
                         + (_n(s.get('performance', {}).get('us_per_step'), ".1f"),))
             continue
         st = s.get("status", "completed")
@@ -591,6 +618,7 @@ def format_summary(summaries: dict) -> str:
             _n(math.degrees(s['final_error']['q.theta']) if s['final_error']['q.theta'] is not None else None, ".3g"),
             _g(s['settling_time_2pct'].get('q.z')),
             _n(s['rms_error']['q.z'], ".3g"),
+            *thr_cells(s),
             _n(s.get('performance', {}).get('us_per_step'), ".1f"),
         ))
     widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]

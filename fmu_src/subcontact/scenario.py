@@ -873,8 +873,48 @@ def _role_component(rd: _Reader, d, where: str, base: Path, role: str) -> Compon
     return ComponentSpec(role, _fmu_ref(rd, d, where, base), role, dict(params))
 
 
+def sliding_loop(scen: Scenario, run: RunSpec):
+    """(gains, vehicle or inertia, wall) of a run whose force loop is the sliding PD's, else None: a run of our
+    sliding-PD controllers (its gains, the scenario's vehicle and wall), or a system whose controller is our
+    SlidingPDController or ApproachPushController FMU by identity (e.g. an SSP's): the gains, M_hat and wall
+    geometry it is given (its parameter values over its defaults), as the FMU's own check takes them. The
+    one source of the sampled force-loop bound for every path (check_step, runner.assess, sweeps)."""
+    if run.controller in SLIDING_FORCE_LOOP and run.gains is not None:
+        return run.gains, scen.vehicle, scen.wall
+    if run.controller != "fmu":
+        return None
+    comp = scen.system_of(run).component("controller")
+    if comp is None or comp.builtin:
+        return None
+    from .contracts import builtin_model
+    model = builtin_model(comp.fmu)
+    if model not in ("SlidingPDController", "ApproachPushController"):
+        return None
+    import numpy as np
+
+    from .core.contact import Wall
+    from .core.vehicle import DOF_NAMES
+    from .cosim.system import model_info
+    info = model_info(comp.fmu)
+
+    def value(name):
+        if name in comp.parameters:
+            return float(comp.parameters[name])
+        return float(info.variables[name].start)
+    gains = SlidingPDGains(M_hat=tuple(value(f"M_hat.{d}") for d in DOF_NAMES),
+                           **{k: value(k) for k in _SLIDING_GAINS})
+    wall = Wall(n=tuple(value(f"wall.n.{c}") for c in "xyz"), d=value("wall.d"),
+                r_c=tuple(value(f"wall.r_c.{c}") for c in "xyz"), mode=scen.wall.mode)
+    return gains, np.diag(gains.M_hat), wall
+
+
 def force_bound(scen: Scenario, run: RunSpec):
-    return force_loop_bound(run.gains, scen.vehicle, scen.wall, scen.q0, scen.algorithm)
+    """The sampled force-loop bound of a sliding-PD run (see :func:`sliding_loop`; None if it has none)."""
+    loop = sliding_loop(scen, run)
+    if loop is None:
+        return None
+    gains, vehicle, wall = loop
+    return force_loop_bound(gains, vehicle, wall, scen.q0, scen.algorithm)
 
 
 def step_multiple(component_step: float | None, base_step: float) -> int | None:
@@ -911,9 +951,9 @@ def check_step(scen: Scenario):
     """Refuse a step that breaks the sampled force-loop bound, or a compliant wall on which the sliding
     PD's force loop is unstable, unless allow_unstable_step = true."""
     for r in scen.runs:
-        if r.controller not in SLIDING_FORCE_LOOP or scen.wall.mode == "none":
+        b = force_bound(scen, r) if scen.wall.mode != "none" else None
+        if b is None:
             continue
-        b = force_bound(scen, r)
         cl = compliant_loop(scen, r, b.G) if r.gains is not None else None
         if cl is not None and not cl[0].stable and not scen.allow_unstable_step:
             L, lam0 = cl

@@ -393,18 +393,107 @@ def _validate_xsd(tree, schema: str, where: str, fail):
         raise fail(f"{where}: not valid SSP 1.0 ({schema}), line {e.line}: {e.message}")
 
 
+def _assign_roles(components) -> dict:
+    """Give the components without a role annotation their role: ours by identity, then a user's by the
+    role contracts (only a role no other component has). Returns {component: how its role was found or
+    why it has none}."""
+    from .contracts import builtin_model, role_by_identity
+    taken = {c["role"] for c in components if c["role"]}
+    how = {c["name"]: "role annotation" for c in components if c["role"]}
+    for ours_first in (True, False):
+        for c in components:
+            if c["role"] or c["name"] in how and not ours_first:
+                continue
+            if (builtin_model(c["fmu"]) is not None) != ours_first:
+                continue
+            role, why = role_by_identity(c["fmu"])
+            if role is not None and role not in taken:
+                c["role"] = role
+                taken.add(role)
+                how[c["name"]] = why
+            else:
+                how[c["name"]] = why if role is None else f"{why}, but another component has that role"
+    return how
+
+
+def _matches(spec_var: str, var: str) -> bool:
+    """A system's connection end (a base name such as "q" covers q.x .. q.psi) matches this variable."""
+    return var == spec_var or var.startswith(spec_var + ".")
+
+
+def _tear(ssp, conns, components, system, tear) -> list[str]:
+    """Mark delayed (i) the connections that ``system`` (the scenario's) tears, by role and variable, and
+    (ii) those named by ``--tear FROM->TO``. Returns the connections torn, as "from -> to (why)"."""
+    role = {c["name"]: c["role"] for c in components}
+    sys_role = {c.name: c.role for c in system.components}
+    rules = []
+    for spec in system.connections:
+        if spec.delayed:
+            si, _, sv = spec.src.partition(".")
+            di, _, dv = spec.dst.partition(".")
+            if sys_role.get(si) and sys_role.get(di):
+                rules.append((sys_role[si], sv, sys_role[di], dv, f"{spec.src} -> {spec.dst}"))
+    torn = []
+    for c in conns:
+        if c["delayed"]:
+            continue
+        si, _, sv = c["from"].partition(".")
+        di, _, dv = c["to"].partition(".")
+        for rs, rv, rd, rdv, text in rules:
+            if role.get(si) == rs and role.get(di) == rd and _matches(rv, sv) and _matches(rdv, dv):
+                c["delayed"] = True
+                torn.append(f"{c['from']} -> {c['to']} (as the scenario's system tears {text}, by role)")
+                break
+    for item in tear:
+        a, sep, b = str(item).partition("->")
+        a, b = a.strip(), b.strip()
+        hit = [c for c in conns if sep and _matches(a, c["from"]) and _matches(b, c["to"])
+               and c["from"][len(a):] == c["to"][len(b):]]
+        if not hit:
+            raise SspError(f"--tear {item!r}: no connection FROM->TO of {ssp} (give instance.variable ends, e.g. "
+                           f"--tear plant.lambda->controller.lambda; connections: "
+                           f"{', '.join(c['from'] + '->' + c['to'] for c in conns[:8])}{' ...' if len(conns) > 8 else ''})")
+        for c in hit:
+            if not c["delayed"]:
+                c["delayed"] = True
+                torn.append(f"{c['from']} -> {c['to']} (--tear)")
+    return torn
+
+
+def _loop_message(ssp, problem: str, how: dict, system) -> str:
+    import re
+    pairs = re.findall(r"(\S+) \(depends on [^)]*\) -> ([^;\s]+?)[;.]?(?:\s|$)", problem)
+    example = f"--tear {pairs[-1][0]}->{pairs[-1][1]}" if pairs else "--tear FROM->TO"
+    rules = [f"{c.src} -> {c.dst}" for c in system.connections if c.delayed]
+    roles = "; ".join(f"{n}: {w}" for n, w in how.items())
+    return (f"{ssp}: {problem.rstrip('.')}. Tear the loop with {example} (one of its connections, read before its "
+            f"source's inputs are set at each step), or let it be torn as the scenario's system tears it "
+            f"({', '.join(rules) or 'no delayed connection'}, by role and variable: the components need those "
+            f"roles; ours get them from their identity, a user's from the role contracts, docs/interfaces.md). "
+            f"Roles found: {roles or 'none'}")
+
+
 def ssp_scenario(ssp: str | Path, workdir: str | Path, scenario: str | Path | None = None,
-                 overrides=()) -> Scenario:
+                 overrides=(), tear=()) -> Scenario:
     """The scenario that runs an SSP archive: its system, parameter values and DefaultExperiment; the
     optional scenario file adds what SSP does not carry (algorithm, decimation, vehicle, wall, initial
-    values and references for components with a role, outputs, the run's label)."""
+    values and references for components with a role, outputs, the run's label).
+
+    Components without a role annotation (an SSP written by another tool) get their role from their
+    identity (ours) or the role contracts (a user's); a connection the scenario's system tears (the
+    paper loop's plant.lambda -> controller.lambda) is torn in the SSP too, by role and variable, and
+    ``tear`` ("FROM->TO" items, ``--tear``) tears the connections named. An algebraic loop left is an
+    SspError that names the SSP and both ways to tear it."""
     import tomllib
 
     from .fmu_glue.specs import Q_NAMES
-    from .scenario import apply_overrides, load_scenario, scenario_from_data
+    from .scenario import apply_overrides, default_system, load_scenario, scenario_from_data
 
     got = read_ssp(ssp, workdir)
     base = load_scenario(scenario) if scenario is not None else None
+    how = _assign_roles(got["components"])
+    system = base.system if base is not None and base.system is not None else default_system()
+    _tear(ssp, got["connections"], got["components"], system, tear)
     data = dict(base.raw) if base is not None else {}
     path = base.path if base is not None else Path(ssp).resolve()
     ex = dict(data.get("experiment", {}))
@@ -450,4 +539,13 @@ def ssp_scenario(ssp: str | Path, workdir: str | Path, scenario: str | Path | No
     if overrides:
         data = apply_overrides(data, overrides)
     _ = tomllib
-    return scenario_from_data(data, path, tuple(overrides))
+    scen = scenario_from_data(data, path, tuple(overrides))
+    from .cosim.system import InvalidSystem
+    from .runner import prepare_run
+    try:
+        prepare_run(scen, scen.runs[0], Path(workdir))
+    except InvalidSystem as exc:
+        loops = [p for p in exc.problems if p.startswith("algebraic loop")]
+        if loops:
+            raise SspError(_loop_message(ssp, loops[0], how, system)) from None
+    return scen

@@ -530,6 +530,27 @@ def saturation_metrics(col: dict, after: np.ndarray) -> dict:
     return m
 
 
+def chattering_metrics(col: dict) -> dict:
+    """Chattering of the thrusters (docs/realistic.md) when the system has a Thrusters component (its
+    recorded outputs ``<name>.f.<i>``, the delivered thrusts): ``thrust_tv``, the total variation
+    sum |f_i(t_k+1) - f_i(t_k)| per second of run (N/s), and ``thrust_reversals_per_s``, the sign reversals
+    of each thrust's change per second, both from the recorded samples (so at the recording interval) and
+    averaged over the thrusters; {} without thrusters."""
+    sat = [c for c in col if c.endswith(".saturated_fraction")]
+    if not sat:
+        return {}
+    prefix = sat[0][: -len("saturated_fraction")]
+    names = sorted((c for c in col if c.startswith(prefix + "f.") and c[len(prefix) + 2:].isdigit()),
+                   key=lambda c: int(c[len(prefix) + 2:]))
+    t = col["time"]
+    if not names or len(t) < 3 or not t[-1] > t[0]:
+        return {"thrust_tv": math.nan, "thrust_reversals_per_s": math.nan}
+    d = np.diff(np.column_stack([col[c] for c in names]), axis=0)
+    T = float(t[-1] - t[0])
+    return {"thrust_tv": float(np.abs(d).sum(axis=0).mean() / T),
+            "thrust_reversals_per_s": float((np.sign(d[1:]) * np.sign(d[:-1]) < 0).sum(axis=0).mean() / T)}
+
+
 # ------------------------------------------------------------------------------------------------
 # one run (the adapter onto the single-run machinery; switch to subcontact.run when it lands)
 
@@ -699,10 +720,10 @@ def _bounds(scen: Scenario, run) -> tuple[float, float]:
     """(h_bound, force_loop_rho): the paper loop's sampled force-loop bound h_max of a sliding-PD run,
     or, for a system with the controller at its own step, thrusters or sensors, NaN and the spectral
     radius of the generalised sampled force loop (< 1: stable; docs/force_loop_bound.md)."""
-    from .scenario import SLIDING_FORCE_LOOP, realistic_force_loop
-    if run.controller not in SLIDING_FORCE_LOOP or run.gains is None or scen.wall.mode == "none":
+    from .scenario import realistic_force_loop
+    b = force_bound(scen, run) if scen.wall.mode != "none" else None
+    if b is None:
         return math.nan, math.nan
-    b = force_bound(scen, run)
     loop = realistic_force_loop(scen, run, b.G)
     if loop is None:
         return b.h_max, math.nan
