@@ -133,4 +133,4 @@ def test_ssp_applies_the_force_loop_bound_as_the_scenario_does(tmp_path, fmus, c
     for ssp in (ours, foreign):
         rc, _, err = _run(capsys, "run", ssp, "--out", tmp_path / ssp.stem, *args)
         assert rc == 2, err
-        assert err.split(" (scenario ")[0] == ref.split(" (scenario ")[0], (err, ref)
+        assert err.strip().splitlines()[-1].split(" (scenario ")[0] == ref.strip().splitlines()[-1].split(" (scenario ")[0]

@@ -199,10 +199,23 @@ def make_figures(meta: dict, runs: list) -> list:
     out = []
     for r, st in zip(runs, _styles([r["spec"] for r in runs])):
         r["style_kw"] = st
-    # the runs that did not complete (unstable, diverged) do not set the scale of a panel when others did:
-    # their extent is written on the panel (focus_ylim's notes)
-    done_ok = [r["spec"]["label"] for r in runs if r.get("status", "completed") == "completed"]
-    focus = set(done_ok) if 0 < len(done_ok) < len(runs) else None
+    # runs that did not complete (unstable, diverged) or whose contact force swings after the transient
+    # (standard deviation) by more than the force reference and 10 x the calmest run's do not set the scale
+    # of a panel when others regulate: their extent is written on the panel (focus_ylim's notes)
+    swing = {}
+    for r in runs:
+        c = r["cols"]
+        y = np.asarray(c["lambda"], float)[np.asarray(c["time"]) >= t_ss]
+        y = y[np.isfinite(y)]
+        swing[r["spec"]["label"]] = float(np.std(y)) if y.size else math.inf
+    calmest = min(swing.values()) if swing else math.inf
+    lam_ref = max(float(np.max(np.abs(ref["lambda_d"]))), 1.0)
+    calm = [r["spec"]["label"] for r in runs if r.get("status", "completed") == "completed"
+            and not (swing[r["spec"]["label"]] > 10.0 * calmest and swing[r["spec"]["label"]] > lam_ref)]
+    focus = set(calm) if 0 < len(calm) < len(runs) else None
+    for r in runs:
+        if focus is not None and r["spec"]["label"] not in focus:
+            r["style_kw"] = dict(r["style_kw"], alpha=0.4, lw=0.8)     # drawn, but behind the regulated runs
 
     def done(fig, k, stem, caption):
         head = f"Figure {first + k} ({sc['name']})" if first else sc["name"]
@@ -210,7 +223,7 @@ def make_figures(meta: dict, runs: list) -> list:
         fig.tight_layout()
         out.append((f"fig{first + k}_{stem}" if first else f"fig_{stem}", fig))
 
-    def lines(ax, col, k=1.0, t_from=None, ref_col=None):
+    def lines(ax, col, k=1.0, t_from=None, ref_col=None, full_scale=False):
         for r in runs:
             c = r["cols"]
             m = slice(None) if t_from is None else c["time"] >= t_from
@@ -218,7 +231,7 @@ def make_figures(meta: dict, runs: list) -> list:
         if ref_col:
             m = slice(None) if t_from is None else ref["time"] >= t_from
             ax.plot(ref["time"][m], k * ref[ref_col][m], "k--", lw=1, label="reference")
-        if focus is not None:
+        if focus is not None and not full_scale:
             m = [slice(None) if t_from is None else r["cols"]["time"] >= t_from for r in runs]
             refs = [k * ref[ref_col]] if ref_col else []
             focus_ylim(ax, [(r["spec"]["label"], r["cols"]["time"][mm], k * r["cols"][col][mm]) for r, mm in zip(runs, m)],
@@ -239,7 +252,7 @@ def make_figures(meta: dict, runs: list) -> list:
     # Fig 2/7: inputs; top row full scale, bottom row after the transient (the steady state)
     fig, axes = plt.subplots(2, 3, figsize=(11, 5.5))
     for j, (c, lab, k) in enumerate(_PLANAR_U):
-        lines(axes[0][j], c, k)
+        lines(axes[0][j], c, k, full_scale=True)
         axes[0][j].set_ylabel(lab)
         axes[0][j].set_title("whole run, full scale", fontsize=8)
         lines(axes[1][j], c, k, t_from=t_ss)
@@ -283,9 +296,10 @@ def make_figures(meta: dict, runs: list) -> list:
                         **r["style_kw"])
             ax.set_ylabel("error " + lab)
             if focus is not None:
-                focus_ylim(ax, [(r["spec"]["label"], r["cols"]["time"], k * (r["cols"][c] - r["cols"][c.replace("q.", "q_d.")]))
-                                for r in runs], t_from=-math.inf if t_from is None else t_from, include_zero=True,
-                           focus=focus)
+                shown = [(r, slice(None) if t_from is None else r["cols"]["time"] >= t_from) for r in runs]
+                focus_ylim(ax, [(r["spec"]["label"], r["cols"]["time"][m],
+                                 k * (r["cols"][c] - r["cols"][c.replace("q.", "q_d.")])[m]) for r, m in shown],
+                           include_zero=True, focus=focus)
         ax = axes[row][3]
         for r in runs:
             cc = r["cols"]
@@ -299,7 +313,8 @@ def make_figures(meta: dict, runs: list) -> list:
     err_curves = [(r["spec"]["label"], r["cols"]["time"], r["cols"]["lambda"] - r["cols"]["lambda_d"]) for r in runs]
     focus_ylim(axes[0][3], err_curves, refs=[-ref["lambda_d"]], t_from=t_ss, include_zero=True, unit="N", focus=focus)
     if focus is not None:
-        focus_ylim(axes[1][3], err_curves, t_from=t_ss, include_zero=True, unit="N", focus=focus)
+        focus_ylim(axes[1][3], [(lab, t[t >= t_ss], y[t >= t_ss]) for lab, t, y in err_curves], include_zero=True,
+                   unit="N", focus=focus)
     axes[0][0].legend(fontsize=8)
     done(fig, 3, "errors", r"errors $\tilde q = q - q_d$, $\tilde\lambda = \lambda - \lambda_d$")
 
