@@ -133,4 +133,5 @@ def test_ssp_applies_the_force_loop_bound_as_the_scenario_does(tmp_path, fmus, c
     for ssp in (ours, foreign):
         rc, _, err = _run(capsys, "run", ssp, "--out", tmp_path / ssp.stem, *args)
         assert rc == 2, err
-        assert err.strip().splitlines()[-1].split(" (scenario ")[0] == ref.strip().splitlines()[-1].split(" (scenario ")[0]
+        # the same rule and numbers (the foreign SSP's run is named after its system)
+        assert err.strip().splitlines()[-1].split(" for run ")[0] == ref.strip().splitlines()[-1].split(" for run ")[0]
