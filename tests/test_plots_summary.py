@@ -205,17 +205,20 @@ def test_export_ssp_says_it_exported_only_the_first_run(tmp_path, capsys, fmus):
     assert capsys.readouterr().err == ""
 
 
-def test_a_rerun_removes_the_stale_crosscheck_report_but_not_a_users_file(tmp_path, fmus):
+def test_a_rerun_keeps_the_crosscheck_report_and_a_users_file(tmp_path, fmus):
+    """The report `subcontact crosscheck` writes into the scenario's results directory compares the tools
+    with each other (its own runs), not these CSVs: a later run keeps it (docs/results.md)."""
     out = tmp_path / "r"
     cmd = [sys.executable, "-m", "subcontact", "run", str(SETPOINT), "--stop", "0.01", "--out", str(out),
            "--quiet", "--no-figures", "--fmus", str(fmus)]
     # a results directory of ours (issue 10: a foreign directory is refused), then a report and a user's file
     assert cli.main(cmd[3:]) == 0
-    (out / "crosscheck.json").write_text(json.dumps({"scenario": "paper_setpoint", "tools": {}}))
+    report = json.dumps({"scenario": "paper_setpoint", "tools": {}})
+    (out / "crosscheck.json").write_text(report)
     (out / "notes.json").write_text("{}")
     p = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=120)
     assert p.returncode == 0, p.stderr
-    assert not (out / "crosscheck.json").exists()
+    assert (out / "crosscheck.json").read_text() == report
     assert (out / "notes.json").exists() and (out / "summary.json").exists()
 
 

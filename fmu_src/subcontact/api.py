@@ -14,7 +14,6 @@ of the dotted keys ``--set`` takes. Every change is validated like a file (Scena
 
 from __future__ import annotations
 
-import json
 import os
 import shutil
 import tempfile
@@ -22,6 +21,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Mapping, Union
 
+from .core.textfile import clip
 from .scenario import Scenario, ScenarioError, load_scenario, scenario_from_data
 
 if TYPE_CHECKING:
@@ -105,14 +105,28 @@ def run(scenario: ScenarioLike, overrides: Mapping[str, Any] | None = None,
 
     ``out``: a results directory to write (CSV per run, summary.json, metadata.json, published
     all-or-nothing as by ``subcontact run``); None: a temporary directory, removed after reading.
-    ``stop`` ends the runs earlier than the scenario. Raises ScenarioError (bad scenario or override),
-    InvalidSystem (a system that cannot run: names component and variable) or MasterError (a run failed).
+    ``stop`` ends the runs earlier than the scenario (a number on the step grid). Raises ScenarioError
+    (bad scenario, override or argument), InvalidSystem (a system that cannot run: names component and
+    variable) or MasterError (a run failed: when others completed, their results are written to ``out``
+    as by ``subcontact run`` and the exception's ``results`` holds them all, the failed run marked in
+    its summary's status). All of them are :class:`~subcontact.SubcontactError`.
     """
-    from .runner import run_scenario
+    from .cosim.master import MasterError
+    from .runner import failed_runs, run_scenario
 
     scen = load(scenario, overrides)
-    if stop is not None and not (scen.start < stop <= scen.stop):
-        raise ScenarioError(f"stop = {stop}: must be in ({scen.start}, {scen.stop}]")
+    if stop is not None:
+        import numbers
+
+        from .timegrid import grid_problem, whole_steps
+        if isinstance(stop, bool) or not isinstance(stop, numbers.Real):
+            raise ScenarioError(f"stop = {clip(repr(stop), 60)}: must be a number of seconds (a float), got "
+                                f"{type(stop).__name__}")
+        stop = float(stop)
+        if not (scen.start < stop <= scen.stop):
+            raise ScenarioError(f"stop = {stop!r}: must be in ({scen.start}, {scen.stop}]")
+        if whole_steps(scen.start, stop, scen.step) is None:
+            raise ScenarioError(f"stop = {stop!r}: {grid_problem(scen.start, stop, scen.step)}")
     tmp = None
     if out is None:
         tmp = Path(tempfile.mkdtemp(prefix="subcontact-run-"))
@@ -120,44 +134,47 @@ def run(scenario: ScenarioLike, overrides: Mapping[str, Any] | None = None,
     else:
         target = Path(out)
     try:
-        run_scenario(scen, target, fmu_dir=Path(fmu_dir) if fmu_dir is not None else None, quiet=quiet,
-                     stop=stop, figures=figures)
+        summaries = run_scenario(scen, target, fmu_dir=Path(fmu_dir) if fmu_dir is not None else None,
+                                 quiet=quiet, stop=stop, figures=figures)
         res = load_results(target)
     finally:
         if tmp is not None:
             shutil.rmtree(tmp, ignore_errors=True)
     if tmp is not None:
         res = Results(res.runs, res.metadata, None, res.summary)
+    failed = failed_runs(summaries)
+    if failed:
+        exc = MasterError("; ".join(failed) + (f" (all runs' results written to {target})" if tmp is None else ""))
+        exc.results = res
+        raise exc
     return res
 
 
 def load_results(directory: str | os.PathLike[str]) -> Results:
-    """Read a results directory (written by ``subcontact run`` or :func:`run`) back as data."""
+    """Read a results directory (written by ``subcontact run`` or :func:`run`) back as data.
+
+    Each run's CSV is checked against metadata.json and summary.json (its rows against the recorded
+    samples, a completed run's last time against the stop time; run names that are not file names of
+    this directory are refused): ResultsReadError (a SubcontactError and a ValueError) names the file and
+    what is wrong, e.g. a truncated CSV."""
     import pandas as pd
 
+    from .results import read_results
+
     d = Path(directory)
-    try:
-        meta = json.loads((d / "metadata.json").read_text())
-        summary = json.loads((d / "summary.json").read_text())
-    except FileNotFoundError as exc:
-        raise FileNotFoundError(f"{d}: not a results directory ({Path(exc.filename).name} missing)") from None
-    except ValueError as exc:
-        raise ValueError(f"{d}: damaged results: {exc}") from None
+    meta, summary, tables = read_results(d)
     units = dict(meta.get("units", {}))
     runs = {}
-    for spec in meta["scenario"]["runs"]:
-        name = spec["name"]
-        path = d / f"{name}.csv"
-        # the CSV's 17 significant digits must read back to the same doubles: pandas >= 3 parses exactly by
-        # default (and deprecates the option); pandas 2 needs float_precision="round_trip"
-        kw = {} if int(pd.__version__.split(".")[0]) >= 3 else {"float_precision": "round_trip"}
-        df = pd.read_csv(path, **kw).set_index("time")
+    for t in tables:
+        # the doubles as read by numpy (each number to the nearest double: bit-identical to what was written)
+        df = pd.DataFrame(t.data[:, 1:], columns=t.columns[1:], index=pd.Index(t.data[:, 0], name="time"))
         run_units = {c: units.get(c, "") for c in df.columns}
         df.attrs["units"] = dict(run_units)
         df.attrs["time_unit"] = "s"
-        df.attrs["run"] = name
+        df.attrs["run"] = t.name
         df.attrs["scenario"] = meta["scenario"]["name"]
-        runs[name] = RunResult(name, df, summary.get(name, {}), run_units, spec.get("label", name))
+        label = t.spec.get("label")
+        runs[t.name] = RunResult(t.name, df, t.summary, run_units, label if isinstance(label, str) else t.name)
     return Results(runs, meta, d, summary)
 
 

@@ -37,13 +37,14 @@ from lxml import etree
 from . import __version__
 from .accel import AccelResult, compile_bundle
 from .fmu_glue.specs import UNITS_SI
+from .core.errors import SubcontactError
 
 __all__ = ["FmuDef", "FMUS", "build_all", "build_fmu", "source_digest", "repo_root", "BuildError"]
 
 PKG_DIR = Path(__file__).resolve().parent
 
 
-class BuildError(RuntimeError):
+class BuildError(SubcontactError, RuntimeError):
     pass
 
 

@@ -89,6 +89,16 @@ def _scenario(a):
     return scen
 
 
+def _default_out(a, scen) -> Path:
+    """The results directory when --out is not given, named after what the user ran: results/<scenario
+    name> for a scenario, results/ssp/<file name without .ssp> for an SSP archive (never the name of the
+    scenario the archive was exported from: that is the scenario's own directory)."""
+    if str(a.scenario).endswith(".ssp"):
+        stem = "".join(ch if ch.isalnum() or ch in "_-." else "_" for ch in Path(a.scenario).name[:-4])
+        return Path("results") / "ssp" / (stem.lstrip(".") or "_")
+    return Path("results") / scen.name
+
+
 def _not_a_directory(path: Path, what: str):
     """_Usage unless path is a directory or does not exist yet."""
     if path.exists() and not path.is_dir():
@@ -118,10 +128,10 @@ def _cmd_build(a) -> int:
 def _cmd_run(a) -> int:
     from .cosim.master import MasterError
     from .cosim.system import InvalidSystem
-    from .runner import FMUError, ResultsDirError, format_summary, run_failures, run_scenario
+    from .runner import FMUError, ResultsDirError, failed_runs, format_summary, run_failures, run_scenario
 
     scen = _scenario(a)
-    out = Path(a.out) if a.out else Path("results") / scen.name
+    out = Path(a.out) if a.out else _default_out(a, scen)
     try:
         summaries = run_scenario(scen, out, fmu_dir=Path(a.fmus) if a.fmus else None, quiet=a.quiet,
                                  stop=a.stop, figures=(False if a.no_figures else None))
@@ -140,10 +150,11 @@ def _cmd_run(a) -> int:
         print(format_summary(summaries))
     print(f"results: {out.resolve()} (CSV per run, summary.json, metadata.json"
           f"{', figures fig*.png' if scen.figures and not a.no_figures else ''})")
-    bad = run_failures(summaries)
-    if bad and not scen.allow_unstable_step:
-        return _fail(1, f"{'; '.join(bad)} (results written; set experiment.allow_unstable_step = true to study "
-                        f"an unstable run)")
+    bad, failed = run_failures(summaries), failed_runs(summaries)
+    if failed or (bad and not scen.allow_unstable_step):
+        hint = ("" if not set(bad) - set(failed) else
+                "; set experiment.allow_unstable_step = true to study an unstable run")
+        return _fail(1, f"{'; '.join(bad)} (results written{', with the other runs' if failed else ''}{hint})")
     return 0
 
 
@@ -259,13 +270,13 @@ def _cmd_list(a) -> int:
 
 
 def _cmd_plot(a) -> int:
-    from .plots import ResultsReadError, plot_results
-    from .results import MARKER, read_marker, record_files
+    from .plots import plot_results
+    from .results import ResultsReadError, marker_problem, read_marker, record_files
     d = Path(a.results_dir)
     if not (d / "metadata.json").is_file():
         return _fail(2, f"{d}: not a results directory (no metadata.json)")
     if read_marker(d) is None:
-        return _fail(2, f"{d}: not a results directory that subcontact wrote (no {MARKER} marker); "
+        return _fail(2, f"{d}: not a results directory that subcontact wrote ({marker_problem(d)}); "
                         f"refusing to write figures there")
     try:
         written = plot_results(d)
@@ -387,7 +398,7 @@ def _cmd_crosscheck(a) -> int:
         print(f"note: {scen.path} uses {scen.algorithm}; the cross-check runs every tool with Jacobi "
               "(libcosim's and ecos's only scheme)", file=sys.stderr)
     from .runner import FMUError
-    out = Path(a.out) if a.out else Path("results") / scen.name / "crosscheck.json"
+    out = Path(a.out) if a.out else _default_out(a, scen) / "crosscheck.json"
     _new_file(out, "--out")
     try:
         report = crosscheck(scen, tools=tools, run=a.run, stop=a.stop,
@@ -451,7 +462,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--scenario", dest="with_scenario", metavar="FILE",
                    help="with SYSTEM.ssp: a scenario adding what SSP does not carry (algorithm, decimation, "
                    "vehicle, wall, initial values, references, outputs)")
-    r.add_argument("--out", help="results directory (default: results/<scenario name>)")
+    r.add_argument("--out", help="results directory (default: results/<scenario name>, for SYSTEM.ssp "
+                   "results/ssp/SYSTEM)")
     r.add_argument("--quiet", action="store_true", help="no progress bar and no summary table")
     r.add_argument("--stop", type=float, help="stop earlier than the scenario's experiment.stop (s)")
     r.add_argument("--fmus", help="directory of built FMUs (default: build/fmus, built when missing or stale)")
@@ -501,7 +513,8 @@ def build_parser() -> argparse.ArgumentParser:
     cc.add_argument("--tools", default="fmpy,libcosim,ecos", help="comma-separated subset of fmpy,libcosim,ecos")
     cc.add_argument("--run", help="which [[runs]] entry (default: the first)")
     cc.add_argument("--stop", type=float, help="stop earlier than the scenario (s)")
-    cc.add_argument("--out", help="JSON report (default: results/<scenario>/crosscheck.json)")
+    cc.add_argument("--out", help="JSON report (default: crosscheck.json in the directory `run` writes by "
+                    "default: results/<scenario name>/, results/ssp/SYSTEM/)")
     cc.add_argument("--fmus", help="directory of built FMUs (default: build/fmus)")
     cc.add_argument("--quiet", action="store_true")
     cc.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
@@ -547,6 +560,8 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv=None) -> int:
     import signal
     import threading
+
+    from .core.errors import SubcontactError
     args = build_parser().parse_args(argv)
     old_term = None
     if threading.current_thread() is threading.main_thread():
@@ -555,6 +570,9 @@ def main(argv=None) -> int:
         return args.func(args)
     except _Usage as exc:
         return _fail(2, str(exc))
+    except SubcontactError as exc:      # what a command did not map itself: a failed run 1, bad input 2
+        from .cosim.master import MasterError
+        return _fail(1 if isinstance(exc, MasterError) else 2, str(exc))
     except KeyboardInterrupt:
         return _fail(1, "interrupted")
     except _Terminated:

@@ -22,16 +22,11 @@ from pathlib import Path
 
 import numpy as np
 
+from .results import ResultsReadError, read_results
+
 __all__ = ["plot_results", "load_results", "make_figures", "PAPER_FIGURES", "compare_figure", "focus_ylim",
            "ResultsReadError"]
 
-
-class ResultsReadError(ValueError):
-    """A results directory's metadata.json or CSV cannot be read as ours: the message says which and why."""
-
-
-#: metadata.json is a few tens of kB; a CSV of 4 GiB is the scenario limit but plotting reads it whole
-_META_LIMIT = 64 << 20
 
 #: scenario name -> number of its first figure in the paper
 PAPER_FIGURES = {"paper_setpoint": 1, "paper_tracking": 6}
@@ -45,41 +40,20 @@ _PLANAR_U = (("u.X", "thrust X [N]", 1.0), ("u.Z", "thrust Z [N]", 1.0), ("u.M",
 
 def load_results(results_dir: Path):
     """(metadata, runs) of a results directory; runs: [{"spec": run table, "cols": {column: array}}];
-    ResultsReadError when a file is damaged."""
-    from .core.textfile import InputFileError, clip, read_bounded
+    ResultsReadError when a file is damaged, truncated or names a file outside the directory
+    (:func:`subcontact.results.read_results`), or lacks what the figures need."""
+    from .core.textfile import clip
     results_dir = Path(results_dir)
-    try:
-        meta = json.loads(read_bounded(results_dir / "metadata.json", _META_LIMIT))
-        specs = meta["scenario"]["runs"]
-        if not isinstance(specs, list) or not specs:
-            raise TypeError("scenario.runs is not a list of runs")
-        sc = meta["scenario"]
-        if not isinstance(sc.get("reference"), dict) or not isinstance(sc.get("name"), str):
-            raise TypeError("scenario.reference or scenario.name is missing")
-    except InputFileError as exc:
-        raise ResultsReadError(f"metadata.json {exc}") from None
-    except (ValueError, KeyError, TypeError, AttributeError, RecursionError) as exc:
-        raise ResultsReadError(f"metadata.json is damaged: {clip(type(exc).__name__ + ': ' + str(exc))}") from None
+    meta, _, tables = read_results(results_dir)
+    if not isinstance(meta["scenario"].get("reference"), dict):
+        raise ResultsReadError(f"{results_dir / 'metadata.json'}: scenario.reference is missing")
     runs = []
-    for r in specs:
-        try:
-            name = r["name"]
-            if not isinstance(name, str) or "/" in name or name.startswith("."):
-                raise TypeError(f"bad run name {clip(repr(name), 60)}")
-            for k in ("controller", "label"):
-                if not isinstance(r.get(k), str):
-                    raise TypeError(f"run {name}: '{k}' is not a string")
-            path = results_dir / f"{name}.csv"
-            with open(path) as fh:
-                header = fh.readline(1 << 16).strip().split(",")
-            data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
-            if data.shape[1] != len(header):
-                raise ValueError(f"{path.name}: {data.shape[1]} columns but {len(header)} names in the header")
-        except (ValueError, KeyError, TypeError, IndexError, UnicodeDecodeError) as exc:
-            raise ResultsReadError(f"{clip(type(exc).__name__ + ': ' + str(exc))}") from None
-        except OSError as exc:
-            raise ResultsReadError(f"{exc.filename or ''}: {exc.strerror or exc}") from None
-        runs.append({"spec": r, "cols": {c: data[:, i] for i, c in enumerate(header)}})
+    for t in tables:
+        for k in ("controller", "label"):
+            if not isinstance(t.spec.get(k), str):
+                raise ResultsReadError(f"{results_dir / 'metadata.json'}: run {t.name}: '{k}' is not a string "
+                                       f"({clip(repr(t.spec.get(k)), 60)})")
+        runs.append({"spec": t.spec, "cols": {c: t.data[:, i] for i, c in enumerate(t.columns)}})
     return meta, runs
 
 

@@ -38,19 +38,33 @@ import os
 import shutil
 import tempfile
 from contextlib import contextmanager
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-__all__ = ["MARKER", "ResultsDirError", "ResultsTarget", "write_csv_atomic", "write_json_atomic",
-           "atomic_write", "save_figure_atomic", "exchange", "read_marker", "make_results_dir", "record_files"]
+from .core.errors import SubcontactError
+from .core.textfile import InputFileError, clip, open_regular, read_bounded
+
+__all__ = ["MARKER", "ResultsDirError", "ResultsReadError", "ResultsNotFoundError", "RunTable", "read_results",
+           "ResultsTarget", "write_csv_atomic", "write_json_atomic", "atomic_write", "save_figure_atomic", "exchange",
+           "read_marker", "marker_problem", "make_results_dir", "record_files"]
 
 MARKER = ".subcontact-results"
 _MARKER_MAX = 1 << 20
 
 
-class ResultsDirError(Exception):
+class ResultsDirError(SubcontactError):
     """The results directory cannot be used (foreign, in use, not a directory): the message says why."""
+
+
+class ResultsReadError(SubcontactError, ValueError):
+    """A results directory's files cannot be read back as ours (missing, damaged, truncated, or naming
+    files outside the directory): the message names the file and what is wrong."""
+
+
+class ResultsNotFoundError(ResultsReadError, FileNotFoundError):
+    """The directory, or a file a results directory must hold, does not exist."""
 
 
 # ------------------------------------------------------------------------------------------------
@@ -170,19 +184,34 @@ _NO_EXCHANGE = {errno.EINVAL, errno.ENOSYS, getattr(errno, "ENOTSUP", 95), getat
 # ------------------------------------------------------------------------------------------------
 # the marker
 
-def read_marker(d: Path) -> list[str] | None:
-    """The file names listed in d's marker, or None when d has no (valid) marker."""
+def _parse_marker(d: Path) -> tuple[list[str] | None, str | None]:
+    """(the file names in d's marker, None) or (None, why it is not a marker of ours)."""
     p = Path(d) / MARKER
+    if not os.path.lexists(p):
+        return None, f"no {MARKER} marker"
     try:
-        if not p.is_file() or p.stat().st_size > _MARKER_MAX:
-            return None
-        obj = json.loads(p.read_bytes())
-    except (OSError, ValueError, RecursionError):
-        return None
-    files = obj.get("files") if isinstance(obj, dict) else None
+        obj = json.loads(read_bounded(p, _MARKER_MAX))
+    except InputFileError as exc:
+        return None, f"its {MARKER} marker {exc}"
+    except (ValueError, RecursionError):
+        return None, f"its {MARKER} marker is not valid JSON"
+    if not isinstance(obj, dict):
+        return None, f"its {MARKER} marker is a JSON {type(obj).__name__}, not an object"
+    files = obj.get("files")
     if obj.get("format") != 1 or not isinstance(files, list) or not all(isinstance(f, str) for f in files):
-        return None
-    return [f for f in files if f and "/" not in f and f not in (".", "..")]
+        return None, f"its {MARKER} marker is not of format 1 with a list of file names"
+    return [f for f in files if f and "/" not in f and f not in (".", "..")], None
+
+
+def marker_problem(d: Path) -> str | None:
+    """Why d holds no valid marker of ours (missing, unreadable, not JSON, not a JSON object of format
+    1 with a list of file names), or None when it does."""
+    return _parse_marker(d)[1]
+
+
+def read_marker(d: Path) -> list[str] | None:
+    """The file names listed in d's marker, or None when d has no valid marker (:func:`marker_problem`)."""
+    return _parse_marker(d)[0]
 
 
 def _write_marker(d: Path, files):
@@ -240,9 +269,10 @@ class ResultsTarget:
                            if n != ".subcontact-lock" and not n.startswith(".subcontact-partial-")]
             except OSError as exc:
                 raise ResultsDirError(f"--out {shown}: cannot list it: {exc.strerror}") from None
-            if entries and read_marker(real) is None:
+            problem = marker_problem(real) if entries else None
+            if problem is not None:
                 raise ResultsDirError(
-                    f"--out {shown}: an existing directory that subcontact did not create (no {MARKER} marker; "
+                    f"--out {shown}: an existing directory that subcontact did not create ({problem}; "
                     f"it holds {len(entries)} entr{'y' if len(entries) == 1 else 'ies'}, e.g. "
                     f"{sorted(entries)[0][:80]!r}); refusing to replace files there: choose a new or empty "
                     f"directory")
@@ -386,3 +416,132 @@ class ResultsTarget:
                 pass
         _write_marker(real, new)
         shutil.rmtree(stage, ignore_errors=True)
+
+
+# ------------------------------------------------------------------------------------------------
+# reading a results directory back (the Python API, `plot`, `compare`)
+
+#: metadata.json and summary.json are tens of kB
+JSON_LIMIT = 64 << 20
+#: a CSV is read whole: 4 GiB (a long run at a fine step)
+CSV_LIMIT = 4 << 30
+
+
+@dataclass(frozen=True)
+class RunTable:
+    """One run read back: its entry in metadata's ``scenario.runs``, its summary.json entry, the CSV's
+    column names (``time`` first) and its rows (float64, exactly the doubles written)."""
+
+    name: str
+    spec: dict
+    summary: dict
+    columns: list
+    data: np.ndarray
+
+
+def _read_json(d: Path, name: str) -> dict:
+    try:
+        obj = json.loads(read_bounded(d / name, JSON_LIMIT))
+    except InputFileError as exc:
+        raise ResultsReadError(f"{d / name}: {exc}") from None
+    except UnicodeDecodeError:
+        raise ResultsReadError(f"{d / name}: not UTF-8 text") from None
+    except (ValueError, RecursionError) as exc:
+        raise ResultsReadError(f"{d / name}: not valid JSON ({clip(exc)})") from None
+    if not isinstance(obj, dict):
+        raise ResultsReadError(f"{d / name}: a JSON {type(obj).__name__}, not an object")
+    return obj
+
+
+def _read_csv(path: Path) -> tuple[list, np.ndarray]:
+    """(header, rows) of one of our CSVs: a header of distinct names starting with ``time``, then rows
+    of numbers, as many as the header has names."""
+    if not os.path.lexists(path):
+        raise ResultsNotFoundError(f"{path}: not found (the results directory lists this run)")
+    try:
+        fh = open_regular(path, CSV_LIMIT)
+    except InputFileError as exc:
+        raise ResultsReadError(f"{path}: {exc}") from None
+    with fh:
+        try:
+            header = fh.readline(1 << 20).decode("utf-8").rstrip("\r\n").split(",")
+        except UnicodeDecodeError:
+            raise ResultsReadError(f"{path}: not UTF-8 text") from None
+        if header[0] != "time" or not all(header) or len(set(header)) != len(header):
+            raise ResultsReadError(f"{path}: the header is not a list of distinct column names starting with "
+                                   f"'time' ({clip(','.join(header), 120)!r})")
+        try:
+            # numpy parses each number to the nearest double: the 17 significant digits read back exactly
+            data = np.loadtxt(fh, delimiter=",", ndmin=2, dtype=np.float64, encoding="utf-8")
+        except (ValueError, UnicodeDecodeError) as exc:
+            raise ResultsReadError(f"{path}: not a table of numbers ({clip(exc, 200)})") from None
+    if data.size == 0:
+        data = np.empty((0, len(header)))
+    if data.shape[1] != len(header):
+        raise ResultsReadError(f"{path}: {data.shape[1]} columns in the rows but {len(header)} names in the header")
+    return header, data
+
+
+def read_results(directory) -> tuple[dict, dict, list[RunTable]]:
+    """(metadata, summary, the runs) of a results directory written by ``subcontact run``, checked
+    against each other: every run of metadata.json has a summary and a CSV inside the directory, with
+    the number of rows the summary records (``samples``) and, for a run that completed, the last row at
+    the stop time. ResultsReadError (naming the file and what is wrong) otherwise: a truncated, empty or
+    damaged file is never read as results."""
+    from .scenario import MAX_NAME
+    d = Path(directory)
+    if not d.is_dir():
+        if d.exists():
+            raise ResultsReadError(f"{d}: not a results directory (not a directory)")
+        raise ResultsNotFoundError(f"{d}: not a results directory (not found)")
+    for n in ("metadata.json", "summary.json"):
+        if not os.path.lexists(d / n):
+            raise ResultsNotFoundError(f"{d}: not a results directory ({n} missing)")
+    meta = _read_json(d, "metadata.json")
+    summary = _read_json(d, "summary.json")
+    where = d / "metadata.json"
+    scen = meta.get("scenario")
+    specs = scen.get("runs") if isinstance(scen, dict) else None
+    if not isinstance(specs, list) or not specs or not all(isinstance(r, dict) for r in specs):
+        raise ResultsReadError(f"{where}: no scenario.runs (a list of run tables)")
+    if not isinstance(scen.get("name"), str):
+        raise ResultsReadError(f"{where}: scenario.name is not a string")
+    units = meta.get("units", {})
+    if not isinstance(units, dict) or not all(isinstance(u, str) for u in units.values()):
+        raise ResultsReadError(f"{where}: units is not a table of column -> unit")
+    stop = meta.get("stop_used")
+    if stop is not None and (isinstance(stop, bool) or not isinstance(stop, (int, float)) or not math.isfinite(stop)):
+        raise ResultsReadError(f"{where}: stop_used is not a number")
+    runs, seen = [], set()
+    for i, spec in enumerate(specs):
+        name = spec.get("name")
+        if (not isinstance(name, str) or not name or len(name) > MAX_NAME or not name.isascii()
+                or not all(c.isalnum() or c in "_-" for c in name)):
+            # a run name is a file name in this directory: never a path ("../x") or a hidden file
+            raise ResultsReadError(f"{where}: scenario.runs[{i}].name {clip(repr(name), 80)} is not a run "
+                                   f"name (at most {MAX_NAME} ASCII letters, digits, '_' or '-')")
+        if name in seen:
+            raise ResultsReadError(f"{where}: run {name!r} is listed twice")
+        seen.add(name)
+        s = summary.get(name)
+        if not isinstance(s, dict):
+            raise ResultsReadError(f"{d / 'summary.json'}: no entry (an object) for run {name!r}")
+        status, samples = s.get("status", "completed"), s.get("samples")
+        if not isinstance(status, str) or (samples is not None and (isinstance(samples, bool)
+                                                                    or not isinstance(samples, int) or samples < 0)):
+            raise ResultsReadError(f"{d / 'summary.json'}: run {name!r}: status is not a string or samples not "
+                                   f"a count")
+        path = d / f"{name}.csv"
+        columns, data = _read_csv(path)
+        if samples is not None and len(data) != samples:
+            raise ResultsReadError(f"{path}: {len(data)} rows, but summary.json records {samples} samples "
+                                   f"(truncated or replaced)")
+        if len(data) and not np.all(np.diff(data[:, 0]) > 0):
+            raise ResultsReadError(f"{path}: the times are not increasing")
+        if status == "completed" and stop is not None:
+            last = float(data[-1, 0]) if len(data) else math.nan
+            if not abs(last - stop) <= 1e-9 * max(1.0, abs(stop)):
+                raise ResultsReadError(f"{path}: ends at t = {last!r} s, but the run completed at stop_used = "
+                                       f"{stop!r} s (truncated)")
+        runs.append(RunTable(name, spec, s, columns, data))
+    return meta, summary, runs

@@ -6,7 +6,6 @@ Results under ``out_dir``: ``<run>.csv`` per run, ``summary.json``, ``metadata.j
 from __future__ import annotations
 
 import hashlib
-import json
 import math
 import os
 import platform
@@ -22,7 +21,7 @@ import numpy as np
 from . import __version__
 from .accel import compiled_modules_in_fmu
 from .build import FMUS, build_all, fmu_platform_problems, source_digest
-from .core.textfile import clip
+from .core.textfile import FMU_LIMIT, clip
 from .cosim.master import Connection, Instance, Master, MasterError
 from .cosim.system import InvalidSystem
 from .fmu_glue.specs import (ALGORITHM_CODES, CONTACT_MODE_CODES, PROFILE_CODES, Q_NAMES, REFERENCE_CHANNELS,
@@ -30,19 +29,20 @@ from .fmu_glue.specs import (ALGORITHM_CODES, CONTACT_MODE_CODES, PROFILE_CODES,
 from .loop import COLUMNS
 from .results import ResultsDirError, ResultsTarget, save_figure_atomic, write_csv_atomic, write_json_atomic
 from .scenario import Scenario, force_loop_inputs, step_multiple
+from .core.errors import SubcontactError
 
 __all__ = ["run_scenario", "ensure_fmus", "check_fmu", "FMUError", "closed_loop", "run_system", "RunSystem",
            "role_parameters", "simulate_run", "prepare_run", "RunOutcome", "write_csv_atomic", "write_json_atomic", "save_figure_atomic", "column_units",
-           "summarize", "ResultsDirError", "run_failures"]
+           "summarize", "ResultsDirError", "run_failures", "failed_runs"]
 
 
-class FMUError(ValueError):
+class FMUError(SubcontactError, ValueError):
     """An FMU file that cannot be used (missing, not a regular file, damaged, or not built from these
     sources): the message names the file."""
 
 
 #: an FMU of ours is a few MB; a zip's central directory is read from its end, so this only bounds hashing
-FMU_SIZE_LIMIT = 1 << 30
+FMU_SIZE_LIMIT = FMU_LIMIT
 
 
 def default_fmu_dir() -> Path:
@@ -410,16 +410,41 @@ def run_failures(summaries: dict) -> list[str]:
     return [f"{n}: {s['status']}" for n, s in summaries.items() if s.get("status", "completed") != "completed"]
 
 
+def failed_runs(summaries: dict) -> list[str]:
+    """'name: status' of every run that failed (an FMU error; exit 1 whatever allow_unstable_step says)."""
+    return [f"{n}: {s['status']}" for n, s in summaries.items() if str(s.get("status", "")).startswith("failed")]
+
+
+def _failed_run(exc, rs: RunSystem, transient: float):
+    """(samples before the failure, summary) of a run that ended with MasterError ``exc``."""
+    from .cosim.master import CosimResult
+    part = exc.partial
+    if part is None:                       # it failed before its first step (instantiation, initialization)
+        part = CosimResult(columns=["time"] + [c for c, _ in rs.record],
+                           data=np.empty((0, 1 + len(rs.record))), wall_time=0.0, steps=0)
+    summary = summarize(part.columns, part.data, transient)
+    at = f" at t = {exc.time:.9g} s" if exc.time is not None else ""
+    summary["status"] = f"failed{at}: {exc}"
+    summary["samples"] = int(len(part.data))
+    summary["performance"] = {"steps": part.steps, "wall_time_s": part.wall_time, "us_per_step": None,
+                              "real_time_factor": None}
+    return part, summary
+
+
 def run_scenario(scen: Scenario, out_dir: Path, fmu_dir: Path | None = None, quiet: bool = False,
                  stop: float | None = None, figures: bool | None = None, warn=None) -> dict:
     """Run every run of the scenario; returns {run name: summary}.
 
     The results directory is locked for the whole run and published all-or-nothing when every run has
-    finished (:mod:`subcontact.results`), so a failed or interrupted run leaves the previous results as
-    they were (never a mixture). A run that diverges is an error, except with ``allow_unstable_step =
-    true``: then its samples up to the divergence are kept and its summary says ``"status": "diverged
-    ..."``. A finite run that is unstable (:func:`assess`) says ``"status": "unstable: ..."``; the
-    caller decides the exit status (:func:`run_failures`).
+    finished (:mod:`subcontact.results`), so an interrupted run leaves the previous results as they were
+    (never a mixture). A run that diverges keeps its samples up to the divergence with
+    ``allow_unstable_step = true`` and its summary says ``"status": "diverged ..."``. A run that fails
+    otherwise (an FMU error, or a divergence without ``allow_unstable_step``) does not take the other
+    runs with it: its summary says ``"status": "failed ...: <reason>"``, its CSV holds the samples
+    before the failure, and the set is published with the other runs' results; only when every run
+    failed is nothing published (MasterError, naming each run). A finite run that is unstable
+    (:func:`assess`) says ``"status": "unstable: ..."``; the caller decides the exit status
+    (:func:`run_failures`, :func:`failed_runs`).
     """
     target = ResultsTarget(Path(out_dir))
     target.check()                       # a foreign or unusable --out is refused before any work
@@ -438,9 +463,7 @@ def run_scenario(scen: Scenario, out_dir: Path, fmu_dir: Path | None = None, qui
             if (scen.figures if figures is None else figures) and plottable:
                 from .plots import plot_results
                 plot_results(stage)
-            # a crosscheck report of ours compared the old results: stale now (never a user's file)
-            stale = ["crosscheck.json"] if _is_our_crosscheck(target.real / "crosscheck.json") else []
-            target.publish(stage, stale=stale)
+            target.publish(stage)
         finally:
             shutil.rmtree(stage, ignore_errors=True)
     return summaries
@@ -518,41 +541,40 @@ def simulate_run(scen: Scenario, run, fmu_dir: Path, *, stop: float | None = Non
 
 
 def _run_all(scen, stage, out_dir, fmu_dir, quiet, t_stop, transient, warn) -> dict:
-    summaries, files, fmus_used, units = {}, {}, {}, {}
+    summaries, files, fmus_used, units, failed = {}, {}, {}, {}, {}
     prepared = {run.name: prepare_run(scen, run, fmu_dir, warn=warn)   # every run's system is checked
                 for run in scen.runs}                                 # before the first one starts
     for run in scen.runs:
         rs = prepared[run.name][0]
         instances, record = rs.instances, rs.record
         est = (t_stop - scen.start) / scen.step * 1.5e-4
-        out = simulate_run(scen, run, fmu_dir, stop=t_stop, prepared=prepared[run.name],
-                           progress=(not quiet and est > 2.0), quiet=quiet)
-        res = out.result
+        try:
+            out = simulate_run(scen, run, fmu_dir, stop=t_stop, prepared=prepared[run.name],
+                               progress=(not quiet and est > 2.0), quiet=quiet)
+            res, summary = out.result, out.summary
+        except MasterError as exc:
+            # this run's FMU failed (or it diverged without allow_unstable_step): the other runs go on
+            failed[run.name] = exc
+            res, summary = _failed_run(exc, rs, transient)
+            if not quiet:
+                print(f"{scen.name}/{run.name}: {summary['status']}; going on with the other runs", file=sys.stderr)
         write_csv_atomic(stage / f"{run.name}.csv", res.columns, res.data)
-        summaries[run.name] = out.summary
+        summaries[run.name] = summary
         files[run.name] = str(Path(out_dir) / f"{run.name}.csv")
         fmus_used[run.name] = {i.name: {"file": str(i.fmu), "sha256": _sha256(i.fmu),
                                         "user_fmu": i.name in rs.user_fmus,
                                         "compiled_modules": len(compiled_modules_in_fmu(i.fmu))}
                                for i in instances}
         units.update(record_units(instances, record))
+    if failed and len(failed) == len(scen.runs):     # nothing to keep: the previous results stay
+        if len(failed) == 1:
+            raise next(iter(failed.values()))
+        raise MasterError("; ".join(f"run '{n}': {e}" for n, e in failed.items()))
     write_json_atomic(stage / "summary.json", summaries)
     meta = {"units": units, "scenario": scen.resolved(), "stop_used": t_stop,
             "transient_used": transient, "versions": _versions(), "fmus": fmus_used, "files": files}
     write_json_atomic(stage / "metadata.json", meta)
     return summaries
-
-
-def _is_our_crosscheck(p: Path) -> bool:
-    """True if p is a cross-check report written by `subcontact crosscheck` (never remove a user's file)."""
-    from .core.textfile import InputFileError, read_bounded
-    if not p.is_file():
-        return False
-    try:
-        d = json.loads(read_bounded(p, 16 << 20))
-    except (InputFileError, ValueError, RecursionError):
-        return False
-    return isinstance(d, dict) and "tools" in d and "scenario" in d
 
 
 def _g(x) -> str:

@@ -19,9 +19,10 @@ from .core.current import Current, CurrentError
 from .core.reference import PROFILE_KINDS, Profile, Reference, ReferenceError_
 from .core.stability import force_loop_bound
 from .core.supervisor import SUPERVISOR_PARAMETERS, ApproachPushGains
-from .core.textfile import InputFileError, clip, load_toml
+from .core.textfile import MAX_DEPTH, InputFileError, clip, load_toml
 from .core.vehicle import VehicleError, VehicleParams, load_vehicle
 from .timegrid import grid_problem, whole_steps
+from .core.errors import SubcontactError
 
 __all__ = ["Scenario", "RunSpec", "ScenarioError", "load_scenario", "scenario_from_data", "apply_overrides_dict",
            "compliant_loop",
@@ -45,7 +46,7 @@ _ANGLES = ("phi", "theta", "psi")
 _ALGORITHMS = ("gauss-seidel", "jacobi")
 
 
-class ScenarioError(ValueError):
+class ScenarioError(SubcontactError, ValueError):
     """Invalid scenario: the message names the file, key and problem (one line, at most ~2000 characters:
     echoed values are shortened)."""
 
@@ -459,12 +460,11 @@ def _scenario_system(rd: "_Reader", data: dict, base: Path) -> SystemSpec | None
         if f == "paper_loop":
             return default_system()
         try:
-            with open(p, "rb") as fh:
-                sd = tomllib.load(fh)
-        except FileNotFoundError:
-            raise rd.err("system.file", f"system file not found: {p}") from None
-        except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-            raise rd.err("system.file", f"{p}: not valid TOML: {exc}") from None
+            sd = load_toml(p)
+        except InputFileError as exc:
+            if "not found" in str(exc):
+                raise rd.err("system.file", f"system file not found: {p}") from None
+            raise rd.err("system.file", f"{p}: {exc}") from None
         srd = _Reader(p)
         return _system(srd, sd, "", p.parent, str(p))
     return _system(rd, st, "system", base, "inline")
@@ -531,6 +531,8 @@ def apply_overrides(data: dict, overrides, source: str = "--set") -> dict:
             raise ScenarioError(f"{source} {shown}: expected KEY=VALUE, e.g. experiment.step=1e-4")
         if len(item) > _MAX_SET:
             raise ScenarioError(f"{source} {shown}: longer than {_MAX_SET} characters")
+        if key.count(".") >= MAX_DEPTH:
+            raise ScenarioError(f"{source} {shown}: KEY has more than {MAX_DEPTH} parts; a scenario key has a few")
         parts = _key_parts(key) if not any(c in key for c in "\n\r\x00") else []
         if not parts or not all(p.strip() for p in parts):
             raise ScenarioError(f"{source} {shown}: KEY must be a dotted path like runs.0.gains.k_d")

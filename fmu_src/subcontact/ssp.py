@@ -26,7 +26,8 @@ from pathlib import Path
 from lxml import etree
 
 from .fmu_glue.specs import UNITS_SI
-from .runner import ensure_fmus, run_system
+from .core.textfile import extract_member
+from .runner import FMU_SIZE_LIMIT, FMUError, check_fmu, ensure_fmus, run_system
 from .scenario import Scenario, ScenarioError
 
 __all__ = ["export_ssp", "NS", "ssd_tree", "ssv_tree", "read_ssp", "SspError", "ssp_scenario"]
@@ -218,7 +219,8 @@ def _sc_annotations(el):
         for ann in anns.findall(_q("ssc", "Annotation")):
             if ann.get("type") == ANNOTATION:
                 for child in ann:
-                    out[_local(child)] = dict(child.attrib)
+                    if isinstance(child.tag, str):        # not a comment or processing instruction
+                        out[_local(child)] = dict(child.attrib)
     return out
 
 
@@ -260,26 +262,27 @@ def _ssv_values(root, where: str, fail) -> dict:
 def read_ssp(ssp: str | Path, workdir: str | Path, validate: bool = True) -> dict:
     """Parse an SSP 1.0 archive into scenario data: {"name", "run", "system" (a [system] table, FMUs
     extracted under ``workdir``), "experiment" (start, stop, step when given)}. Raises SspError."""
+    from .core.textfile import InputFileError, clip, open_zip
     ssp = Path(ssp)
     workdir = Path(workdir)
 
     def fail(msg):
-        return SspError(f"{ssp}: {msg}")
+        return SspError(f"{clip(ssp, 300)}: {msg}")
 
     try:
-        z = zipfile.ZipFile(ssp)
-    except FileNotFoundError:
-        raise fail("file not found") from None
-    except zipfile.BadZipFile:
-        raise fail("not an SSP archive (not a zip file)") from None
+        z = open_zip(ssp, SSP_LIMIT)
+    except InputFileError as exc:
+        raise fail(f"{exc}{' (an SSP archive is a zip file)' if 'zip' in str(exc) else ''}") from None
     with z:
         names = set(z.namelist())
+        for n in sorted(names):
+            if n.startswith(("/", "\\")) or ".." in n.replace("\\", "/").split("/") or "\x00" in n or (
+                    len(n) > 1 and n[1] == ":"):
+                raise fail(f"member {clip(n, 200)!r}: an absolute path or one with '..' (members must be relative "
+                           f"paths inside the archive)")
         if "SystemStructure.ssd" not in names:
             raise fail("no SystemStructure.ssd at the archive's root")
-        try:
-            root = etree.fromstring(z.read("SystemStructure.ssd"))
-        except etree.XMLSyntaxError as exc:
-            raise fail(f"SystemStructure.ssd: not well-formed XML: {exc}") from None
+        root = _xml(z, "SystemStructure.ssd", fail)
         if validate:
             _validate_xsd(root, "SystemStructureDescription.xsd", "SystemStructure.ssd", fail)
         if root.tag != _q("ssd", "SystemStructureDescription") or root.get("version") != "1.0":
@@ -291,7 +294,7 @@ def read_ssp(ssp: str | Path, workdir: str | Path, validate: bool = True) -> dic
         for tag in ("SignalDictionaries", "ParameterBindings"):
             if system.find(_q("ssd", tag)) is not None:
                 raise fail(f"System '{system.get('name')}': {tag} (at system level) are not supported")
-        comps = []
+        comps, extracted = [], {}
         elements = system.find(_q("ssd", "Elements"))
         for el in (list(elements) if elements is not None else []):
             if not isinstance(el.tag, str):
@@ -313,10 +316,21 @@ def read_ssp(ssp: str | Path, workdir: str | Path, validate: bool = True) -> dic
                            f"(co-simulation only)")
             if src not in names:
                 raise fail(f"Component '{name}': source {src!r} is not in the archive")
-            target = workdir / "fmus" / src
-            target.parent.mkdir(parents=True, exist_ok=True)
-            if not target.exists():
-                target.write_bytes(z.read(src))
+            target = extracted.get(src)
+            if target is None:
+                # one directory per source (sources "a.fmu" and "a.fmu/b.fmu" may both exist): never a
+                # path built from the archive's names
+                target = workdir / "fmus" / str(len(extracted)) / (Path(src).name or "component.fmu")
+                target.parent.mkdir(parents=True)
+                try:
+                    extract_member(z, src, target, FMU_SIZE_LIMIT)
+                    check_fmu(target, binaries=False)
+                except InputFileError as exc:
+                    raise fail(f"Component '{name}': source {src!r}: {exc}") from None
+                except FMUError as exc:
+                    reason = str(exc).removeprefix(f"{target}: ")
+                    raise fail(f"Component '{name}': source {src!r}: {reason}") from None
+                extracted[src] = target
             params = {}
             for pbs in _children(el, "ParameterBindings"):
                 for pb in _children(pbs, "ParameterBinding"):
@@ -333,10 +347,7 @@ def read_ssp(ssp: str | Path, workdir: str | Path, validate: bool = True) -> dic
                         psrc = pb.get("source")
                         if psrc not in names:
                             raise fail(f"{where}: source {psrc!r} is not in the archive")
-                        try:
-                            ps = etree.fromstring(z.read(psrc))
-                        except etree.XMLSyntaxError as exc:
-                            raise fail(f"{psrc}: not well-formed XML: {exc}") from None
+                        ps = _xml(z, psrc, fail)
                         if validate:
                             _validate_xsd(ps, "SystemStructureParameterValues.xsd", psrc, fail)
                         params.update(_ssv_values(ps, psrc, fail))
@@ -370,12 +381,46 @@ def read_ssp(ssp: str | Path, workdir: str | Path, validate: bool = True) -> dic
         if de is not None:
             for key, attr in (("start", "startTime"), ("stop", "stopTime")):
                 if de.get(attr) is not None:
-                    exp[key] = float(de.get(attr))
+                    exp[key] = _number(de.get(attr), f"DefaultExperiment {attr}", fail)
             for fs in de.iter(_q("osp", "FixedStepAlgorithm")):
-                exp["step"] = float(fs.get("baseStepSize"))
+                if fs.get("baseStepSize") is None:
+                    raise fail("DefaultExperiment: osp:FixedStepAlgorithm has no baseStepSize (the step in seconds)")
+                exp["step"] = _number(fs.get("baseStepSize"), "DefaultExperiment: osp:FixedStepAlgorithm baseStepSize",
+                                      fail)
         run = _sc_annotations(system).get("Run", {}).get("name") or system.get("name") or ssp.stem
     return {"name": root.get("name") or ssp.stem, "run": run, "components": comps, "connections": conns,
             "experiment": exp}
+
+
+#: an SSP archive holds FMUs (a few MB each): its size is only bounded, never read whole
+SSP_LIMIT = 16 << 30
+#: SystemStructure.ssd and .ssv files
+XML_LIMIT = 16 << 20
+
+
+def _xml(z, member: str, fail):
+    """The root element of an XML member of the archive (bounded; no entities, no network)."""
+    from .core.textfile import InputFileError, read_member
+    try:
+        data = read_member(z, member, XML_LIMIT)
+    except InputFileError as exc:
+        raise fail(str(exc)) from None
+    try:
+        return etree.fromstring(data, parser=etree.XMLParser(resolve_entities=False, no_network=True))
+    except etree.XMLSyntaxError as exc:
+        raise fail(f"{member}: not well-formed XML: {exc}") from None
+
+
+def _number(text: str, where: str, fail) -> float:
+    """A finite xs:double attribute (seconds)."""
+    from .core.textfile import clip
+    try:
+        x = float(text)
+    except ValueError:
+        raise fail(f"{where} = {clip(repr(text), 60)}: not a number") from None
+    if x != x or x in (float("inf"), float("-inf")):
+        raise fail(f"{where} = {clip(repr(text), 60)}: not a finite number")
+    return x
 
 
 def _validate_xsd(tree, schema: str, where: str, fail):
@@ -437,8 +482,11 @@ def ssp_scenario(ssp: str | Path, workdir: str | Path, scenario: str | Path | No
         for k, (v, unit) in c["parameters"].items():
             params[k] = v
             if unit is not None:
-                from .cosim.system import model_info
-                info = model_info(c["fmu"])
+                from .cosim.system import InvalidSystem, model_info
+                try:
+                    info = model_info(c["fmu"])
+                except InvalidSystem as exc:
+                    raise SspError(f"{ssp}: Component '{c['name']}': {exc}") from None
                 if k in info.variables and info.unit_of(k) not in (None, unit):
                     raise SspError(f"{ssp}: Component '{c['name']}': parameter '{k}' is given in '{unit}', the FMU "
                                    f"declares '{info.unit_of(k)}' (unit conversion is not supported)")

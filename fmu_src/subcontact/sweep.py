@@ -34,6 +34,7 @@ import numpy as np
 from . import runner as _runner  # noqa: F401 - the single-run machinery every sweep uses: imported with
 # this module (~30 ms), not inside run_sweep (benchmarks/sweep_scaling.py times run_sweep after the imports)
 from .scenario import Scenario, ScenarioError, force_bound, load_scenario
+from .core.errors import SubcontactError
 
 __all__ = ["SweepError", "Sweep", "Dist", "load_sweep", "expand", "run_sweep", "metrics", "scenario_hash",
            "DISTRIBUTIONS", "TABLE"]
@@ -51,7 +52,7 @@ _STATE = "sweep.json"
 _JOURNAL = "rows.jsonl"  # the rows since the last checkpoint of the table, one JSON line each
 
 
-class SweepError(ValueError):
+class SweepError(SubcontactError, ValueError):
     """Invalid sweep file or options: the message names the file, key and problem."""
 
 

@@ -23,10 +23,12 @@ from pathlib import Path
 
 from lxml import etree
 
+from .core.errors import SubcontactError
+
 __all__ = ["build_user_fmu", "validate_fmu_file", "UserFmuError"]
 
 
-class UserFmuError(ValueError):
+class UserFmuError(SubcontactError, ValueError):
     """A user's script or FMU that cannot be built or read: the message names the file."""
 
 

@@ -92,6 +92,10 @@ fmi2Status fmi2SetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t
 }
 fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real t, fmi2Real h, fmi2Boolean noSetPrior) {
     Ctrl *c = comp;
+#ifdef FAIL_AT_TIME
+    /* a test build (-DFAIL_AT_TIME=...): doStep fails from this time on, as a user's FMU may */
+    if (t >= FAIL_AT_TIME) return fmi2Error;
+#endif
     c->S += (c->x[VR_LAMBDA_D] - c->x[VR_LAMBDA]) * h;
     c->dirty = 1;
     return fmi2OK;

@@ -49,6 +49,7 @@ import math
 from dataclasses import dataclass
 
 from .kinematics import pose_maps, rotation
+from .errors import SubcontactError
 
 try:
     import cython
@@ -75,7 +76,7 @@ CONTACT_MODES = ("bilateral", "unilateral", "none", "compliant")
 V0_MIN = 1e-3
 
 
-class WallError(ValueError):
+class WallError(SubcontactError, ValueError):
     """Invalid wall or constraint-stabilization parameters (the message names the parameter)."""
 
 

@@ -38,6 +38,7 @@ from typing import NamedTuple
 
 from .contact import J_varphi_normalized_cs, Wall
 from .kinematics import euler_rate_matrix_cs, map_u_q_rt, map_u_q_to_u, pose_maps, q_dot_rt, rotation_cs, trig_cs
+from .errors import SubcontactError
 
 try:
     import cython
@@ -61,7 +62,7 @@ __all__ = [
 ]
 
 
-class GainError(ValueError):
+class GainError(SubcontactError, ValueError):
     """Invalid controller gain (the message names it)."""
 
 

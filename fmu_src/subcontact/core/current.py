@@ -29,10 +29,12 @@ import math
 import random
 from dataclasses import dataclass
 
+from .errors import SubcontactError
+
 __all__ = ["Current", "CurrentError", "GaussMarkovCurrent"]
 
 
-class CurrentError(ValueError):
+class CurrentError(SubcontactError, ValueError):
     """Invalid current parameter (the message names it)."""
 
 

@@ -18,12 +18,14 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+from .errors import SubcontactError
+
 __all__ = ["Profile", "Reference", "ReferenceError_", "PROFILE_KINDS"]
 
 PROFILE_KINDS = ("constant", "step", "smooth_step", "sinusoid", "ramp")
 
 
-class ReferenceError_(ValueError):
+class ReferenceError_(SubcontactError, ValueError):
     """Invalid reference profile (the message names the field)."""
 
 

@@ -24,10 +24,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .errors import SubcontactError
+
 __all__ = ["SensorError", "SensorGroup", "Sensors", "SensorState", "quantise"]
 
 
-class SensorError(ValueError):
+class SensorError(SubcontactError, ValueError):
     """A sensor parameter is invalid; the message names it."""
 
 

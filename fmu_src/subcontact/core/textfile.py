@@ -21,10 +21,15 @@ import zlib
 from .errors import SubcontactError
 
 __all__ = ["InputFileError", "open_regular", "read_bounded", "parse_toml", "load_toml", "clip", "TEXT_LIMIT",
-           "MAX_DEPTH", "check_depth", "key_depth", "open_zip", "read_member", "extract_member"]
+           "MAX_DEPTH", "check_depth", "key_depth", "open_zip", "member_info", "read_member", "extract_member",
+           "FMU_LIMIT", "MODEL_DESCRIPTION_LIMIT"]
 
 #: scenario and vehicle files are a few kB; 1 MiB leaves room and bounds memory and parse time
 TEXT_LIMIT = 1 << 20
+#: an FMU file (ours are a few MB; a user's with its Python or binaries bundled can be large)
+FMU_LIMIT = 1 << 30
+#: an FMU's modelDescription.xml
+MODEL_DESCRIPTION_LIMIT = 64 << 20
 #: tables nested deeper than this (dotted keys or [a.b.c] headers) are refused; a scenario needs 4
 MAX_DEPTH = 64
 
@@ -118,7 +123,9 @@ def open_zip(path, limit: int) -> zipfile.ZipFile:
         raise InputFileError(f"not a readable zip archive: {_zip_reason(exc)}") from None
 
 
-def _member(z: zipfile.ZipFile, name: str, limit: int) -> zipfile.ZipInfo:
+def member_info(z: zipfile.ZipFile, name: str, limit: int) -> zipfile.ZipInfo:
+    """The entry of a member that can be read: a file (not a directory), not encrypted, declaring at
+    most ``limit`` bytes (InputFileError naming it otherwise)."""
     try:
         info = z.getinfo(name)
     except KeyError:
@@ -159,14 +166,14 @@ def _copy_member(z: zipfile.ZipFile, info: zipfile.ZipInfo, limit: int, write) -
 def read_member(z: zipfile.ZipFile, name: str, limit: int) -> bytes:
     """The bytes of one member of an open archive, bounded by ``limit`` (InputFileError naming it)."""
     chunks: list[bytes] = []
-    _copy_member(z, _member(z, name, limit), limit, chunks.append)
+    _copy_member(z, member_info(z, name, limit), limit, chunks.append)
     return b"".join(chunks)
 
 
 def extract_member(z: zipfile.ZipFile, name: str, dest, limit: int) -> None:
     """One member of an open archive written to the file ``dest`` (streamed, bounded by ``limit``; a
     partial file is removed on failure)."""
-    info = _member(z, name, limit)
+    info = member_info(z, name, limit)
     tmp = f"{os.fspath(dest)}.part-{os.getpid()}"
     try:
         with open(tmp, "wb") as out:

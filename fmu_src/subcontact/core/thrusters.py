@@ -43,12 +43,13 @@ f_cmd held over a step h its exact discretisation is
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Mapping
 
 import numpy as np
+
+from .errors import SubcontactError
 
 try:
     import cython
@@ -69,7 +70,7 @@ _FRAMES = ("ros_flu", "ned_frd")
 LSQ_EPS = 1e-14
 
 
-class ThrusterError(ValueError):
+class ThrusterError(SubcontactError, ValueError):
     """A thruster file, parameter or allocation setting is invalid; the message names it."""
 
 
@@ -397,13 +398,11 @@ def load_thrusters(name_or_path: str | Path = "rexrov") -> ThrusterSet:
         if not path.is_file():
             raise ThrusterError(f"unknown thruster preset '{name_or_path}'; available: "
                                 f"{', '.join(thruster_preset_names())}")
+    from .textfile import InputFileError, load_toml
     try:
-        with open(path, "rb") as fh:
-            data = tomllib.load(fh)
-    except FileNotFoundError:
-        raise ThrusterError(f"{path}: thruster file not found") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ThrusterError(f"{path}: not valid TOML: {exc}") from None
+        data = load_toml(path)
+    except InputFileError as exc:
+        raise ThrusterError(f"{path}: {'thruster file not found' if 'not found' in str(exc) else exc}") from None
     return thrusters_from_mapping(data, source=str(path))
 
 

@@ -26,6 +26,7 @@ from typing import Mapping
 import numpy as np
 
 from .textfile import InputFileError, clip, load_toml
+from .errors import SubcontactError
 
 __all__ = [
     "VehicleError",
@@ -46,7 +47,7 @@ _T3 = np.diag([1.0, -1.0, -1.0])
 _FRAMES = ("ros_flu", "ned_frd")
 
 
-class VehicleError(ValueError):
+class VehicleError(SubcontactError, ValueError):
     """A vehicle file or parameter set is invalid. The message names the source, key and problem."""
 
 

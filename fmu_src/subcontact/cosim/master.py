@@ -38,6 +38,7 @@ import numpy as np
 
 from ..timegrid import whole_steps
 from .system import InvalidSystem, ModelInfo, check_system, gauss_seidel_order, model_info
+from ..core.errors import SubcontactError
 
 __all__ = ["Instance", "Connection", "Master", "MasterError", "CosimResult", "CallPlan", "InvalidSystem",
            "InstancePool"]
@@ -46,7 +47,7 @@ _STATUS = {0: "OK", 1: "Warning", 2: "Discard", 3: "Error", 4: "Fatal", 5: "Pend
 ALGORITHMS = ("gauss-seidel", "jacobi")
 
 
-class MasterError(RuntimeError):
+class MasterError(SubcontactError, RuntimeError):
     """A co-simulation failed: the message names the instance, the call, the time and the FMU's log.
 
     ``partial``: the samples recorded before the failure (a CosimResult), when stepping had begun;

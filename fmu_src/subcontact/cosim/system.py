@@ -21,15 +21,19 @@ from __future__ import annotations
 
 import hashlib
 import math
+import os
+import stat
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Iterable, Mapping, Sequence
 
+from ..core.errors import SubcontactError
+
 __all__ = ["InvalidSystem", "ModelInfo", "model_info", "check_system", "gauss_seidel_order", "reduce_unit"]
 
 
-class InvalidSystem(ValueError):
+class InvalidSystem(SubcontactError, ValueError):
     """A system that cannot run as given; ``problems`` lists every problem found (one line each)."""
 
     def __init__(self, problems: Sequence[str], where: str = ""):
@@ -88,12 +92,26 @@ def model_info(path: str | Path) -> ModelInfo:
     the file is not a readable FMI 2.0 co-simulation FMU."""
     from fmpy import read_model_description
 
+    from ..core.textfile import FMU_LIMIT, MODEL_DESCRIPTION_LIMIT, InputFileError, member_info, open_zip
+
     p = Path(path)
-    if not p.is_file():
-        raise InvalidSystem([f"{p}: FMU file not found"])
+    try:
+        st = os.stat(p)
+    except (OSError, ValueError):
+        st = None
+    if st is None or not stat.S_ISREG(st.st_mode) or st.st_size > FMU_LIMIT:
+        try:                     # the reason, in the words of every other reader
+            open_zip(p, FMU_LIMIT).close()
+        except InputFileError as exc:
+            raise InvalidSystem([f"{p}: {'FMU file not found' if 'not found' in str(exc) else exc}"]) from None
     digest = _digest(p)
     if digest in _INFO:
         return _INFO[digest]
+    try:
+        with open_zip(p, FMU_LIMIT) as z:
+            member_info(z, "modelDescription.xml", MODEL_DESCRIPTION_LIMIT)
+    except InputFileError as exc:
+        raise InvalidSystem([f"{p}: not an FMU ({exc})"]) from None
     try:
         md = read_model_description(str(p))
     except zipfile.BadZipFile:
