@@ -7,8 +7,8 @@ Two kinds of cases, from our own export of the paper set-point loop:
 * named damages (:data:`NAMED`), each with the words its message must contain: zip members with a bad
   CRC, the encryption flag, an unknown compression method, a declared size of 3 GB; a component
   source that is not an FMU; ``baseStepSize`` missing or "abc"; the archive path a directory, a FIFO,
-  /dev/zero; two sources where one is a file and the other a path under it; absolute member names and
-  '..'; a truncated archive;
+  /dev/zero; absolute member names and '..'; a truncated archive; and two sources where one is a file
+  and the other a path under it, which runs;
 * seeded random mutations (:func:`random_case`): attributes of the SSD replaced by hostile values,
   elements removed or duplicated, bytes of the archive flipped. The case number and the seed are in
   every failure message (SUBCONTACT_FUZZ_SEED, SUBCONTACT_FUZZ_CASES reproduce or extend the search).
@@ -37,20 +37,18 @@ FMU = "resources/SubmarinePlant.fmu"
 
 
 @pytest.fixture(scope="module")
-def exported(tmp_path_factory, fmus):  # noqa: F811
+def exported(tmp_path_factory, fmus):
     """Our export of paper_setpoint's sliding-PD loop, rewritten with stored (uncompressed) members so
     that the damages below can address their bytes."""
     d = tmp_path_factory.mktemp("ssp-fuzz")
     deflated = d / "deflated.ssp"
-    assert cli.main(["export-ssp", str(SETPOINT), str(deflated), "--fmus", str(fmus.dir)]) == 0
+    assert cli.main(["export-ssp", str(SETPOINT), str(deflated), "--fmus", str(fmus)]) == 0
     stored = d / "loop.ssp"
     with zipfile.ZipFile(deflated) as zin, zipfile.ZipFile(stored, "w", zipfile.ZIP_STORED) as zout:
         for info in zin.infolist():
             zout.writestr(info.filename, zin.read(info))
     return stored
 
-
-from conftest_fmu import fmus  # noqa: E402,F401
 
 
 # ------------------------------------------------------------------------------------------------
@@ -133,11 +131,15 @@ def _zip_without_md(src, dst):
     return write(dst, c)
 
 
+UNDER = FMU + "/SlidingPDController.fmu"
+
+
 def _file_and_path_under_it(src, dst):
+    """The controller's FMU at a path under the plant's FMU file (both members exist in a zip)."""
     c = members(src)
-    c[FMU + "/SubmarinePlant.fmu"] = c[FMU]
+    c[UNDER] = c.pop("resources/SlidingPDController.fmu")
     out = write(dst, c)
-    return edit_ssd(out, dst, lambda r: _component(r, "controller").set("source", FMU + "/SubmarinePlant.fmu"))
+    return edit_ssd(out, dst, lambda r: _component(r, "controller").set("source", UNDER))
 
 
 def _absolute_member(src, dst):
@@ -184,12 +186,11 @@ NAMED = [
      ["baseStepSize"]),
     ("baseStepSize abc", lambda s, d: edit_ssd(s, d, lambda r: _fixed_step(r).set("baseStepSize", "abc")),
      ["baseStepSize", "'abc'", "not a number"]),
-    ("stopTime inf", lambda s, d: edit_ssd(
+    ("stopTime INF", lambda s, d: edit_ssd(            # a valid xs:double, not a usable time
         s, d, lambda r: r.find("{http://ssp-standard.org/SSP1/SystemStructureDescription}DefaultExperiment")
-        .set("stopTime", "inf")), ["stopTime", "finite"]),
+        .set("stopTime", "INF")), ["stopTime", "finite"]),
     ("the archive path is a directory", _directory, ["is a directory"]),
     ("the archive path is a FIFO", _fifo, ["FIFO"]),
-    ("a file and a path under it", _file_and_path_under_it, ["Component 'controller'", "not an FMU"]),
     ("an absolute member name", _absolute_member, ["'/resources/SubmarinePlant.fmu'", "absolute"]),
     ("a member name with ..", _dotdot_member, ["outside.fmu", ".."]),
     ("a truncated archive", _truncated, ["zip"]),
@@ -228,9 +229,9 @@ def run_case(capsys, path, out, fmus_dir, case: str, timeout: float = 120.0):
 
 
 @pytest.mark.parametrize("case,build,words", NAMED, ids=[c for c, _, _ in NAMED])
-def test_damaged_archives_are_refused_in_one_line(tmp_path, capsys, exported, fmus, case, build, words):  # noqa: F811
+def test_damaged_archives_are_refused_in_one_line(tmp_path, capsys, exported, fmus, case, build, words):
     path = build(exported, tmp_path / "case.ssp")
-    rc, line = run_case(capsys, path, tmp_path / "out", fmus.dir, case)
+    rc, line = run_case(capsys, path, tmp_path / "out", fmus, case)
     assert rc == 2, (case, line)
     for w in words:
         assert w in line, (case, w, line)
@@ -238,10 +239,22 @@ def test_damaged_archives_are_refused_in_one_line(tmp_path, capsys, exported, fm
     assert sorted(p.name for p in tmp_path.iterdir()) in (["case.ssp"], ["case.inner.zip", "case.ssp"]), case
 
 
-def test_dev_zero_is_refused(tmp_path, capsys, fmus):  # noqa: F811
+def test_a_source_under_another_sources_path_runs(tmp_path, capsys, exported, fmus):
+    """Sources "resources/SubmarinePlant.fmu" and "resources/SubmarinePlant.fmu/SlidingPDController.fmu":
+    extracting by the archive's paths made a directory where the file was (FileExistsError); now each
+    source has its own directory, and the run gives the unmodified archive's numbers."""
+    path = _file_and_path_under_it(exported, tmp_path / "case.ssp")
+    rc, err = run_case(capsys, path, tmp_path / "a", fmus, "a file and a path under it")
+    assert rc == 0, err
+    rc, err = run_case(capsys, exported, tmp_path / "b", fmus, "the unmodified archive")
+    assert rc == 0, err
+    assert (tmp_path / "a" / "sliding_pd.csv").read_bytes() == (tmp_path / "b" / "sliding_pd.csv").read_bytes()
+
+
+def test_dev_zero_is_refused(tmp_path, capsys, fmus):
     link = tmp_path / "zero.ssp"
     link.symlink_to("/dev/zero")
-    rc, line = run_case(capsys, link, tmp_path / "out", fmus.dir, "/dev/zero")
+    rc, line = run_case(capsys, link, tmp_path / "out", fmus, "/dev/zero")
     assert rc == 2 and "a device" in line, line
 
 
@@ -281,15 +294,15 @@ def random_case(rng: random.Random, src: Path, dst: Path) -> Path:
     return edit_ssd(src, dst, edit)
 
 
-def test_random_mutations(tmp_path, capsys, exported, fmus):  # noqa: F811
+def test_random_mutations(tmp_path, capsys, exported, fmus):
     rng = random.Random(SEED)
     codes = []
     for i in range(N_RANDOM):
         case = f"random case {i} (seed {SEED})"
         path = random_case(rng, exported, tmp_path / f"case{i}.ssp")
-        rc, _ = run_case(capsys, path, tmp_path / f"out{i}", fmus.dir, case)
+        rc, _ = run_case(capsys, path, tmp_path / f"out{i}", fmus, case)
         codes.append(rc)
     print(f"SSP random cases: {codes.count(0)} ran, {codes.count(1)} failed runs, {codes.count(2)} refused")
     assert 2 in codes, codes
     # nothing was extracted or written outside the cases' own files
-    assert not [p for p in tmp_path.iterdir() if not p.name.startswith(("case", "out"))]
+    assert not [p for p in tmp_path.iterdir() if not p.name.startswith(("case", "out", ".out"))]   # locks stay

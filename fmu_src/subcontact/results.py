@@ -5,8 +5,8 @@ A results directory (``subcontact run --out DIR``) is written only by this modul
 * **Marker.** Every results directory this project writes holds ``.subcontact-results`` (JSON: the names
   of the files we wrote). ``--out`` may name a new directory, an empty one, or one with this marker;
   any other existing directory is refused (:class:`ResultsDirError`, exit 2): we never delete or
-  overwrite files that we did not write. Files a user added to a marked directory (e.g. a
-  ``crosscheck.json``, notes) are carried over to the new set.
+  overwrite files that we did not write. Files a user or another subcontact command added to a marked
+  directory (notes, the ``crosscheck.json`` of ``subcontact crosscheck``) are carried over to the new set.
 * **Lock.** A run holds an exclusive ``fcntl.flock`` on ``.<name>.lock`` beside the (symlink-resolved)
   directory for its whole duration; a second run into the same directory fails at once with a message
   naming the first run's pid (it does not wait: a simulation can take hours). The lock file stays
@@ -351,19 +351,19 @@ class ResultsTarget:
         stage.mkdir()
         return stage
 
-    def publish(self, stage: Path, stale=()) -> None:
-        """Make the staged files the content of the target (see the module docstring). ``stale``: names in
-        the target that subcontact wrote outside a run (a crosscheck report of the old results) and
-        that must go with the old set."""
+    def publish(self, stage: Path) -> None:
+        """Make the staged files the content of the target (see the module docstring). Only the files of
+        the previous set (the marker's list) are removed: what another command or the user put there
+        (a crosscheck.json, notes) is carried over."""
         new = sorted(p.name for p in Path(stage).iterdir() if p.name != MARKER)
         if self.inside:
-            return self._publish_inside(stage, new, stale)
+            return self._publish_inside(stage, new)
         real = self.real
         _write_marker(stage, new)
         if not real.exists():
             os.rename(stage, real)
             return
-        old_ours = set(read_marker(real) or ()) | set(stale)
+        old_ours = set(read_marker(real) or ())
         foreign_dirs = []
         for n in os.listdir(real):
             if n in old_ours or n == MARKER:
@@ -399,9 +399,9 @@ class ResultsTarget:
             os.rename(old / n, real / n)
         shutil.rmtree(old, ignore_errors=True)
 
-    def _publish_inside(self, stage: Path, new: list[str], stale=()):
+    def _publish_inside(self, stage: Path, new: list[str]):
         real = self.real
-        old_ours = set(read_marker(real) or ()) | set(stale)
+        old_ours = set(read_marker(real) or ())
         for n in new:
             if n not in old_ours and (real / n).exists():
                 raise ResultsDirError(f"--out {self.requested}: holds {n!r}, which subcontact did not write; "
@@ -470,6 +470,10 @@ def _read_csv(path: Path) -> tuple[list, np.ndarray]:
         if header[0] != "time" or not all(header) or len(set(header)) != len(header):
             raise ResultsReadError(f"{path}: the header is not a list of distinct column names starting with "
                                    f"'time' ({clip(','.join(header), 120)!r})")
+        rows_at = fh.tell()
+        if not fh.read(1).strip():                   # the header only (a run that failed before its first sample)
+            return header, np.empty((0, len(header)))
+        fh.seek(rows_at)
         try:
             # numpy parses each number to the nearest double: the 17 significant digits read back exactly
             data = np.loadtxt(fh, delimiter=",", ndmin=2, dtype=np.float64, encoding="utf-8")

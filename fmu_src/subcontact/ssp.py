@@ -325,8 +325,8 @@ def read_ssp(ssp: str | Path, workdir: str | Path, validate: bool = True) -> dic
                 try:
                     extract_member(z, src, target, FMU_SIZE_LIMIT)
                     check_fmu(target, binaries=False)
-                except InputFileError as exc:
-                    raise fail(f"Component '{name}': source {src!r}: {exc}") from None
+                except InputFileError as exc:          # it names the member
+                    raise fail(f"Component '{name}': {exc}") from None
                 except FMUError as exc:
                     reason = str(exc).removeprefix(f"{target}: ")
                     raise fail(f"Component '{name}': source {src!r}: {reason}") from None
