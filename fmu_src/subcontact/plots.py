@@ -44,7 +44,7 @@ def load_results(results_dir: Path):
     (:func:`subcontact.results.read_results`), or lacks what the figures need."""
     from .core.textfile import clip
     results_dir = Path(results_dir)
-    meta, _, tables = read_results(results_dir)
+    meta, _, tables = read_results(results_dir, require_summary=False)
     if not isinstance(meta["scenario"].get("reference"), dict):
         raise ResultsReadError(f"{results_dir / 'metadata.json'}: scenario.reference is missing")
     runs = []

@@ -486,23 +486,25 @@ def _read_csv(path: Path) -> tuple[list, np.ndarray]:
     return header, data
 
 
-def read_results(directory) -> tuple[dict, dict, list[RunTable]]:
+def read_results(directory, require_summary: bool = True) -> tuple[dict, dict, list[RunTable]]:
     """(metadata, summary, the runs) of a results directory written by ``subcontact run``, checked
     against each other: every run of metadata.json has a summary and a CSV inside the directory, with
     the number of rows the summary records (``samples``) and, for a run that completed, the last row at
     the stop time. ResultsReadError (naming the file and what is wrong) otherwise: a truncated, empty or
-    damaged file is never read as results."""
+    damaged file is never read as results. ``require_summary=False`` (the figures, which need only the
+    metadata and the CSVs): a directory without summary.json is read without the checks it allows."""
     from .scenario import MAX_NAME
     d = Path(directory)
     if not d.is_dir():
         if d.exists():
             raise ResultsReadError(f"{d}: not a results directory (not a directory)")
         raise ResultsNotFoundError(f"{d}: not a results directory (not found)")
-    for n in ("metadata.json", "summary.json"):
+    for n in ("metadata.json", "summary.json") if require_summary else ("metadata.json",):
         if not os.path.lexists(d / n):
             raise ResultsNotFoundError(f"{d}: not a results directory ({n} missing)")
     meta = _read_json(d, "metadata.json")
-    summary = _read_json(d, "summary.json")
+    has_summary = os.path.lexists(d / "summary.json")
+    summary = _read_json(d, "summary.json") if has_summary else {}
     where = d / "metadata.json"
     scen = meta.get("scenario")
     specs = scen.get("runs") if isinstance(scen, dict) else None
@@ -527,7 +529,7 @@ def read_results(directory) -> tuple[dict, dict, list[RunTable]]:
         if name in seen:
             raise ResultsReadError(f"{where}: run {name!r} is listed twice")
         seen.add(name)
-        s = summary.get(name)
+        s = summary.get(name) if has_summary else {}
         if not isinstance(s, dict):
             raise ResultsReadError(f"{d / 'summary.json'}: no entry (an object) for run {name!r}")
         status, samples = s.get("status", "completed"), s.get("samples")
@@ -542,7 +544,7 @@ def read_results(directory) -> tuple[dict, dict, list[RunTable]]:
                                    f"(truncated or replaced)")
         if len(data) and not np.all(np.diff(data[:, 0]) > 0):
             raise ResultsReadError(f"{path}: the times are not increasing")
-        if status == "completed" and stop is not None:
+        if has_summary and status == "completed" and stop is not None:
             last = float(data[-1, 0]) if len(data) else math.nan
             if not abs(last - stop) <= 1e-9 * max(1.0, abs(stop)):
                 raise ResultsReadError(f"{path}: ends at t = {last!r} s, but the run completed at stop_used = "

@@ -109,12 +109,26 @@ def _zip_reason(exc: BaseException) -> str:
     return f"is damaged ({clip(exc, 200) or type(exc).__name__})"
 
 
+class _OwnedZip(zipfile.ZipFile):
+    """A ZipFile that closes the file object it was opened on (ZipFile leaves a passed file open)."""
+
+    def __init__(self, fh):
+        self._owned = fh
+        super().__init__(fh)
+
+    def close(self):
+        try:
+            super().close()
+        finally:
+            self._owned.close()
+
+
 def open_zip(path, limit: int) -> zipfile.ZipFile:
     """A zip archive in a regular file of at most ``limit`` bytes (InputFileError: not regular, too
     large, not a zip archive or its directory damaged)."""
     fh = open_regular(path, limit)
     try:
-        return zipfile.ZipFile(fh)
+        return _OwnedZip(fh)
     except zipfile.BadZipFile:
         fh.close()
         raise InputFileError("not a zip archive") from None
