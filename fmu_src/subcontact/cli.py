@@ -83,7 +83,10 @@ def _scenario(a):
     stop = getattr(a, "stop", None)
     if stop is not None:
         if not (scen.start < stop <= scen.stop):
-            raise _Usage(f"--stop {stop} must be in ({scen.start}, {scen.stop}]")
+            longer = (f"; to run past the scenario's stop, set it: --set experiment.stop={stop:g}"
+                      if stop > scen.stop else "")
+            raise _Usage(f"--stop {stop:g} must be in ({scen.start:g}, {scen.stop:g}] (the scenario's "
+                         f"experiment.start and experiment.stop){longer}")
         if whole_steps(scen.start, stop, scen.step) is None:
             raise _Usage(f"--stop {stop}: {grid_problem(scen.start, stop, scen.step)}")
     return scen
@@ -131,10 +134,12 @@ def _cmd_run(a) -> int:
     from .runner import FMUError, ResultsDirError, failed_runs, format_summary, run_failures, run_scenario
 
     scen = _scenario(a)
+    if a.run:
+        scen = _only_run(scen, a.run)
     out = Path(a.out) if a.out else _default_out(a, scen)
     try:
         summaries = run_scenario(scen, out, fmu_dir=Path(a.fmus) if a.fmus else None, quiet=a.quiet,
-                                 stop=a.stop, figures=(False if a.no_figures else None))
+                                 stop=a.stop, figures=(False if a.no_figures else None), mat=a.mat)
     except (FMUError, ResultsDirError, InvalidSystem) as exc:
         return _fail(2, str(exc))
     except MasterError as exc:
@@ -148,14 +153,31 @@ def _cmd_run(a) -> int:
         raise
     if not a.quiet:
         print(format_summary(summaries))
-    print(f"results: {out.resolve()} (CSV per run, summary.json, metadata.json"
-          f"{', figures fig*.png' if scen.figures and not a.no_figures else ''})")
+    figs = sorted(p.name for p in out.glob("fig*.png")) if scen.figures and not a.no_figures else []
+    print(f"results: {out.resolve()} (CSV{' and .mat' if a.mat else ''} per run, summary.json, metadata.json"
+          f"{', figures fig*.png' if figs else ''})")
     bad, failed = run_failures(summaries), failed_runs(summaries)
     if failed or (bad and not scen.allow_unstable_step):
         hint = ("" if not set(bad) - set(failed) else
                 "; set experiment.allow_unstable_step = true to study an unstable run")
         return _fail(1, f"{'; '.join(bad)} (results written{', with the other runs' if failed else ''}{hint})")
     return 0
+
+
+def _only_run(scen, name: str):
+    """The scenario with only its run ``name`` (validated by _scenario), named explicitly so that its
+    CSV keeps its name."""
+    i = [r.name for r in scen.runs].index(name)
+    raw = scen.raw.get("runs")
+    if not isinstance(raw, list) or len(raw) != len(scen.runs):
+        return scen
+    from .scenario import ScenarioError, apply_overrides_dict, scenario_from_data
+    entry = dict(raw[i])
+    entry["name"] = name
+    try:   # the file's other values and the --set overrides as they were; metadata.json lists the one run
+        return scenario_from_data(apply_overrides_dict(scen.raw, {"runs": [entry]}), scen.path, scen.overrides)
+    except ScenarioError as exc:
+        raise _Usage(str(exc)) from None
 
 
 def _cmd_validate(a) -> int:
@@ -207,7 +229,7 @@ def _cmd_describe(a) -> int:
     """The system of each run: components (role, FMU, parameters set), the step order, the connection table."""
     from .cosim.master import Master
     from .cosim.system import InvalidSystem, model_info
-    from .runner import ensure_fmus, run_system
+    from .runner import ensure_fmus, role_parameters, run_system
 
     scen = _scenario(a)
     fmu_dir = ensure_fmus(Path(a.fmus) if a.fmus else None)
@@ -223,8 +245,21 @@ def _cmd_describe(a) -> int:
             return _fail(2, f"{scen.path}: run '{run.name}': {exc}")
         roles = {v: k for k, v in rs.roles.items()}
         print(f"run {run.name} ({scen.algorithm}; order: {' -> '.join(order)})")
+        # the scenario's values for each role (docs/interfaces.md) that its component has no variable for
+        missed = {name: [k for k in role_parameters(scen, run, role)
+                         if k not in next(x for x in rs.instances if x.name == name).start_values]
+                  for role, name in rs.roles.items()}
         for i in rs.instances:
-            print(f"  {i.name}: {roles.get(i.name, 'no role')}, {i.fmu} ({len(i.start_values)} values set)")
+            n_missed = len(missed.get(i.name, ()))
+            untaken = f", {n_missed} role values not taken (--values lists them)" if n_missed and not a.values else ""
+            print(f"  {i.name}: {roles.get(i.name, 'no role')}, {i.fmu} ({len(i.start_values)} values set{untaken})")
+            if a.values:
+                for k, v in i.start_values.items():
+                    print(f"      {k} = {v!r}")
+        if a.values:
+            for name, keys in missed.items():
+                if keys:
+                    print(f"  not taken by {name} ({roles[name]}; its FMU has no such variable): {', '.join(keys)}")
         rows = [("source", "destination", "unit", "delayed")]
         for c in rs.connections:
             inst = next(x for x in rs.instances if x.name == c.split("src")[0])
@@ -252,7 +287,7 @@ def _cmd_build_fmu(a) -> int:
 
 def _cmd_list(a) -> int:
     from .build import FMUS
-    from .resources import data_root, shipped_scenarios
+    from .resources import data_root, shipped_scenarios, shipped_sweeps
     from .scenario import ScenarioError, load_scenario
 
     print("scenarios (run one by name: subcontact run NAME):")
@@ -263,6 +298,14 @@ def _cmd_list(a) -> int:
         except ScenarioError as exc:
             print(f"  {p.stem}: INVALID: {exc}")
     print(f"  (files in {data_root() / 'scenarios'})")
+    from .sweep import SweepError, describe_sweep
+    print("sweeps (run one by name: subcontact sweep NAME):")
+    for p in shipped_sweeps():
+        try:
+            print(f"  {p.stem}: {describe_sweep(p)}")
+        except SweepError as exc:
+            print(f"  {p.stem}: INVALID: {exc}")
+    print(f"  (files in {data_root() / 'sweeps'})")
     print("FMUs:")
     for d in FMUS:
         print(f"  {d.model} ({d.script})")
@@ -316,11 +359,17 @@ def _cmd_compare(a) -> int:
 def _cmd_sweep(a) -> int:
     from .cosim.master import MasterError
     from .runner import FMUError
-    from .sweep import SweepError, format_report, load_sweep, run_sweep
+    from .resources import sweep_path
+    from .sweep import SweepError, check_dask_address, format_report, load_sweep, run_sweep
     if a.workers is not None and a.workers < 1:
         raise _Usage(f"--workers {a.workers}: must be >= 1")
-    if a.workers is not None and a.dask:
+    if a.workers is not None and a.dask is not None:
         raise _Usage("--workers and --dask: give one executor (the Dask cluster has its own workers)")
+    if a.dask is not None:
+        try:
+            check_dask_address(a.dask)
+        except SweepError as exc:
+            raise _Usage(str(exc)) from None
     if not (a.checkpoint > 0.0 and math.isfinite(a.checkpoint)):
         raise _Usage(f"--checkpoint {a.checkpoint}: must be a number of seconds > 0")
     import signal
@@ -334,7 +383,7 @@ def _cmd_sweep(a) -> int:
         raise KeyboardInterrupt
     old_term = signal.signal(signal.SIGTERM, _term)
     try:
-        sw = load_sweep(a.sweep, overrides=a.set)
+        sw = load_sweep(sweep_path(a.sweep), overrides=a.set)
         out = Path(a.out) if a.out else Path("results") / "sweeps" / sw.name
         report = run_sweep(sw, out, workers=a.workers, dask=a.dask, fmu_dir=Path(a.fmus) if a.fmus else None,
                            progress=not a.quiet, plots=not a.no_plots, checkpoint_s=a.checkpoint)
@@ -448,7 +497,9 @@ def build_parser() -> argparse.ArgumentParser:
     from . import __version__
     p.add_argument("--version", action="version", version=f"subcontact {__version__}")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
-    b = sub.add_parser("build", help="build the four FMUs from the sources")
+    what = ("build our FMUs from the sources (the plant, the three controllers, the reference generator, "
+            "thrusters, sensors: subcontact list names them)")
+    b = sub.add_parser("build", help=what, description=what[0].upper() + what[1:] + ".")
     b.add_argument("--out", default="build/fmus", help="output directory (default: build/fmus)")
     b.add_argument("--pure", action="store_true",
                    help="do not compile the hot modules with Cython (same results, about 2x slower)")
@@ -468,12 +519,15 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--stop", type=float, help="stop earlier than the scenario's experiment.stop (s)")
     r.add_argument("--fmus", help="directory of built FMUs (default: build/fmus, built when missing or stale)")
     r.add_argument("--no-figures", action="store_true", help="do not draw the figures")
+    r.add_argument("--run", metavar="NAME", help="run only this [[runs]] entry of the scenario (by its name)")
+    r.add_argument("--mat", action="store_true", help="also write each run as a MATLAB file, <run>.mat beside its "
+                   "CSV (scipy.io.savemat: one variable per column, names with '.' as '_', plus time, columns, units)")
     r.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a scenario value, KEY=VALUE with a TOML value (repeatable), e.g. "
                    "--set experiment.step=1e-4 --set runs.0.gains.k_d=150 --set 'experiment.algorithm=\"jacobi\"'")
     r.set_defaults(func=_cmd_run)
     v = sub.add_parser("validate", help="validate FMUs with fmpy (ours, or the given files) and check a role contract")
-    v.add_argument("paths", nargs="*", metavar="PATH.fmu", help="FMU files to validate (default: our four FMUs)")
+    v.add_argument("paths", nargs="*", metavar="PATH.fmu", help="FMU files to validate (default: ours, in --fmus)")
     v.add_argument("--role", choices=("plant", "controller", "reference"),
                    help="also check each FMU against this role's contract (docs/interfaces.md)")
     v.add_argument("--fmus", help="directory of built FMUs (default: build/fmus)")
@@ -484,12 +538,23 @@ def build_parser() -> argparse.ArgumentParser:
     ds.add_argument("--scenario", dest="with_scenario", metavar="FILE", help="with SYSTEM.ssp: see run --scenario")
     ds.add_argument("--fmus", help="directory of built FMUs (default: build/fmus)")
     ds.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a scenario value")
+    ds.add_argument("--values", action="store_true",
+                    help="list the values set on each component and the role values no component took")
     ds.set_defaults(func=_cmd_describe)
     bf = sub.add_parser("build-fmu", help="build your own pythonfmu script into a valid FMU (units, dependencies, "
-                        "InitialUnknowns) and check it against a role contract")
-    bf.add_argument("script", help="pythonfmu script, e.g. examples/controller_template/pdpi_controller.py")
+                        "InitialUnknowns, our FMI layer) and check it against a role contract",
+                        description="Build a pythonfmu script into an FMU that validates: the role contract's units, "
+                        "InitialUnknowns, our FMI layer as its Linux binary, and each output's dependencies (the "
+                        "inputs it depends on within a step). pythonfmu declares none, which FMI 2.0 reads as every "
+                        "output depending on every input: a plant is then an algebraic loop with any controller. "
+                        "Declare them in the script with the slave class attribute dependencies = {\"q.x\": [], "
+                        "\"lambda\": [\"u.X\", ...]}, or give --role, which declares the role's for the outputs "
+                        "the attribute does not name (plant: q, v, q_dot, varphi on no input, lambda on u.*). "
+                        "docs/interfaces.md, \"Output dependencies\".")
+    bf.add_argument("script", help="pythonfmu script, e.g. examples/controller_template/pdpi_controller.py or "
+                    "examples/plant_template/simple_plant.py")
     bf.add_argument("--role", choices=("plant", "controller", "reference"),
-                    help="the role it is made for (units from its contract; contract checked)")
+                    help="the role it is made for (units and output dependencies from its contract; contract checked)")
     bf.add_argument("--out", default=".", help="output directory (default: the current directory)")
     bf.add_argument("--file", action="append", default=[], help="extra file or folder bundled in resources/")
     bf.add_argument("--overwrite", action="store_true", help="replace an existing <Model>.fmu in --out")
@@ -497,10 +562,11 @@ def build_parser() -> argparse.ArgumentParser:
     ls = sub.add_parser("list", help="list the shipped scenarios and FMUs")
     ls.set_defaults(func=_cmd_list)
     pl = sub.add_parser("plot", help="(re)draw the figures of a results directory")
-    pl.add_argument("results_dir")
+    pl.add_argument("results_dir", metavar="DIR", help="a results directory written by subcontact run (or its "
+                    "--out); the figures fig*.png are written into it")
     pl.set_defaults(func=_cmd_plot)
     es = sub.add_parser("export-ssp", help="write an SSP 1.0 archive of a scenario's closed loop")
-    es.add_argument("scenario")
+    es.add_argument("scenario", help="scenario file or shipped scenario name (e.g. paper_setpoint)")
     es.add_argument("out", help="output file, e.g. paper_setpoint.ssp")
     es.add_argument("--run", help="which [[runs]] entry (default: the first)")
     es.add_argument("--fmus", help="directory of built FMUs (default: build/fmus)")
@@ -509,9 +575,10 @@ def build_parser() -> argparse.ArgumentParser:
                    "--set experiment.step=1e-4 --set runs.0.gains.k_d=150 --set 'experiment.algorithm=\"jacobi\"'")
     es.set_defaults(func=_cmd_export_ssp)
     cc = sub.add_parser("crosscheck", help="run the same closed loop in fmpy (our master), libcosim and ecos, compare")
-    cc.add_argument("scenario")
+    cc.add_argument("scenario", help="scenario file, shipped scenario name (e.g. paper_setpoint) or SYSTEM.ssp")
     cc.add_argument("--tools", default="fmpy,libcosim,ecos", help="comma-separated subset of fmpy,libcosim,ecos")
     cc.add_argument("--run", help="which [[runs]] entry (default: the first)")
+    cc.add_argument("--scenario", dest="with_scenario", metavar="FILE", help="with SYSTEM.ssp: see run --scenario")
     cc.add_argument("--stop", type=float, help="stop earlier than the scenario (s)")
     cc.add_argument("--out", help="JSON report (default: crosscheck.json in the directory `run` writes by "
                     "default: results/<scenario name>/, results/ssp/SYSTEM/)")
@@ -522,11 +589,11 @@ def build_parser() -> argparse.ArgumentParser:
                    "--set experiment.step=1e-4 --set runs.0.gains.k_d=150 --set 'experiment.algorithm=\"jacobi\"'")
     cc.set_defaults(func=_cmd_crosscheck)
     ce = sub.add_parser("crosscheck-export", help="write the FMI cross-check layout (fmus/2.0/cs/linux64/...)")
-    ce.add_argument("dir")
+    ce.add_argument("dir", metavar="DIR", help="output directory; the tree fmus/2.0/cs/linux64/subcontact/VERSION/MODEL/ is written under it")
     ce.add_argument("--fmus", help="directory of built FMUs (default: build/fmus)")
     ce.set_defaults(func=_cmd_crosscheck_export)
     bn = sub.add_parser("bench", help="run benchmarks/run.py (arguments after -- are passed on, e.g. -- --short)")
-    bn.add_argument("args", nargs=argparse.REMAINDER)
+    bn.add_argument("args", nargs=argparse.REMAINDER, help="arguments for benchmarks/run.py, after --")
     bn.set_defaults(func=_cmd_bench)
     cm = sub.add_parser("compare", help="overlay signals of several results directories in one figure")
     cm.add_argument("results_dirs", nargs="+", metavar="DIR", help="results directories (of `subcontact run`) or sweep output directories with time series (one line per row)")
@@ -536,7 +603,8 @@ def build_parser() -> argparse.ArgumentParser:
     cm.add_argument("--out", default="compare.png", help="figure file (.png, .pdf, .svg; default: compare.png)")
     cm.set_defaults(func=_cmd_compare)
     sw = sub.add_parser("sweep", help="run a sweep file (grid and/or Monte Carlo over scenario keys) into one table")
-    sw.add_argument("sweep", help="sweep TOML file, e.g. sweeps/example.toml (schema: docs/sweeps.md)")
+    sw.add_argument("sweep", help="sweep TOML file, e.g. sweeps/example.toml, or a shipped sweep's name, e.g. "
+                    "example (`subcontact list`; schema: docs/sweeps.md)")
     sw.add_argument("--out", help="output directory (default: results/sweeps/<sweep name>); an existing one "
                     "of the same sweep is resumed")
     sw.add_argument("--workers", type=int, help="local worker processes (default: the number of cores)")
