@@ -122,14 +122,14 @@ def run(scenario: ScenarioLike, overrides: Mapping[str, Any] | None = None,
         if isinstance(stop, bool) or not isinstance(stop, numbers.Real):
             raise ScenarioError(f"stop = {clip(repr(stop), 60)}: must be a number of seconds (a float), got "
                                 f"{type(stop).__name__}")
-        stop = float(stop)
+        given, stop = stop, float(stop)          # the message echoes what was given
         if not (scen.start < stop <= scen.stop):
-            longer = (f"; to run past the scenario's stop, set it: overrides={{'experiment.stop': {stop!r}}}"
+            longer = (f"; to run past the scenario's stop, set it: overrides={{'experiment.stop': {given!r}}}"
                       if stop > scen.stop else "")
-            raise ScenarioError(f"stop = {stop!r}: must be in ({scen.start!r}, {scen.stop!r}] (the scenario's "
+            raise ScenarioError(f"stop = {given!r}: must be in ({scen.start!r}, {scen.stop!r}] (the scenario's "
                                 f"experiment.start and experiment.stop){longer}")
         if whole_steps(scen.start, stop, scen.step) is None:
-            raise ScenarioError(f"stop = {stop!r}: {grid_problem(scen.start, stop, scen.step)}")
+            raise ScenarioError(f"stop = {given!r}: {grid_problem(scen.start, stop, scen.step)}")
     tmp = None
     if out is None:
         tmp = Path(tempfile.mkdtemp(prefix="subcontact-run-"))
