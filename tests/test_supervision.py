@@ -424,15 +424,18 @@ def test_timeout_from_python_stops_a_slow_run_between_steps(tmp_path, fmus):  # 
     """In a caller's process the limit stops a run at its next check (a chunk of 1000 steps) with
     RunTimeout naming the run, the instance and t < stop; the results directory is not created and the
     process goes on."""
-    from subcontact.cosim.master import RunTimeout
+    from subcontact.cosim.master import MasterError
     from subcontact.runner import run_scenario
     from subcontact.scenario import load_scenario
     scen = load_scenario(REPO / "scenarios" / "paper_setpoint.toml",
                          overrides=["experiment.timeout=0.05", "experiment.stop=60.0"])
     out = tmp_path / "o"
-    with pytest.raises(RunTimeout) as ei:
+    with pytest.raises(MasterError) as ei:          # every run failed: nothing is published
         run_scenario(scen, out, fmu_dir=fmus.dir, quiet=True, figures=False)
     msg = str(ei.value)
-    assert msg.startswith(f"run '{scen.runs[0].name}' of ") and "timeout after 0.05 s, stopped " in msg, msg
-    t = float(msg.rsplit("at t = ", 1)[1].split()[0])
-    assert 0.0 < t < 60.0 and not out.exists()
+    assert msg.count("timeout after 0.05 s, stopped ") == len(scen.runs) == 2, msg
+    assert f"run '{scen.runs[0].name}' of " in msg and f"run '{scen.runs[1].name}' of " in msg, msg
+    for part in msg.split("timeout after 0.05 s, stopped ")[1:]:
+        t = float(part.split("at t = ", 1)[1].split()[0])
+        assert 0.0 < t < 60.0
+    assert not out.exists()
