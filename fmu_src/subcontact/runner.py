@@ -14,14 +14,14 @@ import shutil
 import stat
 import sys
 import zipfile
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from . import __version__
 from .accel import compiled_modules_in_fmu
-from .build import FMUS, build_all, fmu_platform_problems, source_digest
+from .build import FMUS, build_all, source_digest
 from .core.textfile import clip
 from .cosim.master import Connection, Instance, Master, MasterError
 from .cosim.system import InvalidSystem
@@ -50,10 +50,16 @@ def default_fmu_dir() -> Path:
     return _default()
 
 
-def check_fmu(path: Path, digest: str | None = None, binaries: bool = True) -> None:
+#: check_fmu results by file version and check: a sweep's runs, or a scenario's, check each file once
+_CHECKED: dict[tuple, str | None] = {}
+
+
+def check_fmu(path: Path, digest: str | None = None, binaries: bool = True, model: str | None = None) -> None:
     """Raise FMUError (naming the file) unless ``path`` is a regular file holding a readable FMU 2.0
-    archive (with its Linux binary if ``binaries``), built from the current sources (``digest``; None:
-    any build)."""
+    archive (with a complete Linux binary exporting the FMI 2.0 functions, read but never loaded, if
+    ``binaries``), built from the current sources (``digest``; None: any build) and, with ``model``,
+    our FMU of that model: its modelDescription as our builder writes it (model name, GUID, variables
+    with value references, causality, variability, types, units; :func:`.fmucheck.identity_problems`)."""
     path = Path(path)
     try:
         st = os.stat(path)
@@ -67,12 +73,40 @@ def check_fmu(path: Path, digest: str | None = None, binaries: bool = True) -> N
         raise FMUError(f"{path}: is not a regular file (a FIFO or device?), not an FMU")
     if st.st_size > FMU_SIZE_LIMIT:
         raise FMUError(f"{path}: {st.st_size} bytes, larger than any FMU of ours (limit {FMU_SIZE_LIMIT})")
+    key = (os.path.realpath(path), st.st_size, st.st_mtime_ns, st.st_ino, digest, binaries, model)
+    if key in _CHECKED:
+        if _CHECKED[key] is not None:
+            raise FMUError(_CHECKED[key])
+        return
+    try:
+        _check_fmu_file(path, digest, binaries, model)
+    except FMUError as exc:
+        _CHECKED[key] = str(exc)
+        raise
+    _CHECKED[key] = None
+
+
+def _identity(z, md: bytes, path: Path, model: str, digest: str | None) -> list[str]:
+    from lxml import etree
+
+    from .fmucheck import identity_problems
+    try:
+        root = etree.fromstring(md, parser=etree.XMLParser(resolve_entities=False, no_network=True))
+    except etree.XMLSyntaxError:
+        return []                       # reported as such below
+    return identity_problems(root, model, digest or source_digest(), z)
+
+
+def _check_fmu_file(path: Path, digest, binaries, model) -> None:
+    from .fmucheck import binary_problems
     try:
         with zipfile.ZipFile(path) as z:
             info = z.getinfo("modelDescription.xml")
             if info.file_size > 64 << 20:
                 raise FMUError(f"{path}: modelDescription.xml is {info.file_size} bytes; not an FMU of ours")
             md = z.read(info)
+            linux = binary_problems(path, z) if binaries else []
+            identity = _identity(z, md, path, model, digest) if model is not None else []
     except KeyError:
         raise FMUError(f"{path}: not an FMU (no modelDescription.xml in the archive)") from None
     except (zipfile.BadZipFile, zipfile.LargeZipFile, EOFError, NotImplementedError, ValueError) as exc:
@@ -90,8 +124,10 @@ def check_fmu(path: Path, digest: str | None = None, binaries: bool = True) -> N
         raise FMUError(f"{path}: not an FMU built from these sources (its version is "
                        f"{clip(root.get('version'), 60)!r}, these sources are {__version__}+{digest}; "
                        f"model {clip(root.get('modelName'), 60)!r}); rebuild with `subcontact build --out DIR`")
-    problems = fmu_platform_problems(path) if binaries else []
-    linux = [p for p in problems if "linux64" in p or "not a readable" in p]
+    if identity:
+        raise FMUError(f"{path}: not the {model} FMU these sources build (modelDescription.xml or resources "
+                       f"edited, or another FMU under this name): {'; '.join(clip(p, 200) for p in identity)}; "
+                       f"rebuild with `subcontact build --out DIR`")
     if linux:
         raise FMUError(f"{path}: {linux[0]}")
 
@@ -109,14 +145,14 @@ def ensure_fmus(fmu_dir: Path | None = None, quiet: bool = True) -> Path:
             raise FMUError(f"--fmus {fmu_dir}: not a directory of FMUs")
         digest = source_digest()
         for d in FMUS:
-            check_fmu(fmu_dir / f"{d.model}.fmu", digest)
+            check_fmu(fmu_dir / f"{d.model}.fmu", digest, model=d.model)
         return fmu_dir
     fmu_dir = default
     digest = source_digest()
     stale = []
     for d in FMUS:
         try:
-            check_fmu(fmu_dir / f"{d.model}.fmu", digest)
+            check_fmu(fmu_dir / f"{d.model}.fmu", digest, model=d.model)
         except FMUError:
             stale.append(d.model)
     if stale:
@@ -160,6 +196,8 @@ class RunSystem:
     allow_unconnected: tuple
     roles: dict                     # role -> instance name
     user_fmus: frozenset            # instance names whose FMU the user named
+    #: instance name -> the role's values (role_parameters) its FMU has no parameter or input for
+    not_taken: dict = field(default_factory=dict)
 
 
 def role_parameters(scen: Scenario, run, role: str) -> dict:
@@ -201,6 +239,48 @@ def role_parameters(scen: Scenario, run, role: str) -> dict:
         out.update({f"v0.{n}": x for n, x in zip(V_NAMES, scen.v0)})
         return out
     return {}
+
+
+_WALL_KEYS = {"normal": ("wall.n.x", "wall.n.y", "wall.n.z"), "offset": ("wall.d",),
+              "contact_point": ("wall.r_c.x", "wall.r_c.y", "wall.r_c.z"), "stiffness": ("wall.k",)}
+_INITIAL_KEYS = {"position": tuple(f"q0.{n}" for n in Q_NAMES[:3]),
+                 "attitude": tuple(f"q0.{n}" for n in Q_NAMES[3:]), "attitude_deg": tuple(f"q0.{n}" for n in Q_NAMES[3:]),
+                 "velocity": tuple(f"v0.{n}" for n in V_NAMES)}
+
+
+def given_values(scen: Scenario, run) -> dict[str, tuple[str, ...]]:
+    """The values the scenario file or its overrides give explicitly for one run, as {scenario key: the
+    component variables that take it} (defaults and a preset's values are not listed)."""
+    raw = scen.raw if isinstance(scen.raw, dict) else {}
+
+    def table(*keys):
+        t = raw
+        for k in keys:
+            t = t.get(k) if isinstance(t, dict) else None
+        return t if isinstance(t, dict) else {}
+
+    out = {}
+    for k in table("vehicle", "overrides"):
+        out[f"vehicle.overrides.{k}"] = (f"vehicle.{k}",)
+    for k in table("wall"):
+        out[f"wall.{k}"] = _WALL_KEYS.get(k, (f"wall.{k}",))
+    for k in table("current"):
+        out[f"current.{k}"] = ("current.n", "current.e", "current.d") if k == "velocity" else (f"current.{k}",)
+    for k in table("initial"):
+        if k in _INITIAL_KEYS:
+            out[f"initial.{k}"] = _INITIAL_KEYS[k]
+    for ch, prof in table("reference").items():
+        if isinstance(prof, dict):
+            out[f"reference.{ch}"] = tuple(f"ref.{ch}.{f}" for f in
+                                           ("kind", "value", "amplitude", "t0", "duration", "period", "phase"))
+    runs = raw.get("runs")
+    index = next((i for i, r in enumerate(scen.runs) if r.name == run.name), None)
+    if run.gains is not None and isinstance(runs, list) and index is not None and index < len(runs) \
+            and isinstance(runs[index], dict) and isinstance(runs[index].get("gains"), dict):
+        from .core.vehicle import DOF_NAMES
+        for k in runs[index]["gains"]:
+            out[f"runs.{index}.gains.{k}"] = tuple(f"M_hat.{d}" for d in DOF_NAMES) if k == "M_hat" else (k,)
+    return out
 
 
 def _expand(spec, src_info, dst_info) -> list[Connection]:
@@ -250,14 +330,18 @@ def run_system(scen: Scenario, run, fmu_dir: Path, fmu_remap=None) -> RunSystem:
             infos[c.name] = None            # the master's check reports it with the component's name
     instances = []
     roles = {}
+    not_taken = {}
     for c in system.components:
         info = infos[c.name]
         start = {}
         if c.role:
             roles[c.role] = c.name
             if info is not None:
-                start = {k: v for k, v in role_parameters(scen, run, c.role).items()
+                offered = role_parameters(scen, run, c.role)
+                start = {k: v for k, v in offered.items()
                          if k in info.variables and info.variables[k].causality in ("parameter", "input")}
+                if len(start) < len(offered):
+                    not_taken[c.name] = tuple(k for k in offered if k not in start)
         if c.step is not None and info is not None and "expected_step" in info.variables:
             start["expected_step"] = c.step          # the controller's own step (bound check at initialization)
         if c.role == "controller" and info is not None:
@@ -289,7 +373,7 @@ def run_system(scen: Scenario, run, fmu_dir: Path, fmu_remap=None) -> RunSystem:
             record += [(f"{c.name}.{v.name}", f"{c.name}.{v.name}") for v in infos[c.name].md.modelVariables
                        if v.causality == "output" and v.type == "Real"]
     return RunSystem(instances, connections, record, system.unconnected, roles,
-                     frozenset(c.name for c in system.components if not c.builtin))
+                     frozenset(c.name for c in system.components if not c.builtin), not_taken)
 
 
 def closed_loop(scen: Scenario, run, fmu_dir: Path):
@@ -461,14 +545,46 @@ class RunOutcome:
 
 
 def prepare_run(scen: Scenario, run, fmu_dir: Path, warn=None, pool=None, fmu_remap=None):
-    """(RunSystem, Master) of one run, its system checked (InvalidSystem names the scenario and run)."""
+    """(RunSystem, Master) of one run, its system checked (InvalidSystem names the scenario and run).
+
+    Users' FMU files are checked as ours are (a damaged binary is refused before anything loads it). A
+    value the scenario gives explicitly (file or override) that no component takes is an error; the
+    scenario's other values that a user's FMU has no variable for are listed through ``warn`` (its
+    model may not need them; our FMUs take every value of their role)."""
     rs = run_system(scen, run, fmu_dir, fmu_remap)
+    where = f"{scen.path}: run '{run.name}'"
+    problems = []
+    for inst in rs.instances:
+        if inst.name in rs.user_fmus:
+            try:
+                check_fmu(inst.fmu, binaries=True)
+            except FMUError as exc:
+                problems.append(f"component '{inst.name}': {exc}")
+    taken = {k for inst in rs.instances for k in inst.start_values}
+    names = {i.name: i for i in rs.instances}
+    for key, targets in given_values(scen, run).items():
+        if targets and not any(t in taken for t in targets):
+            owners = [f"'{n}' ({Path(names[n].fmu).name})" for n in rs.not_taken
+                      if any(t in rs.not_taken[n] for t in targets)]
+            if owners:
+                problems.append(f"{key} is taken by no component: {', '.join(owners)} "
+                                f"{'has' if len(owners) == 1 else 'have'} no parameter {targets[0]}"
+                                f"{' ...' if len(targets) > 1 else ''}; remove the value or use an FMU that takes it")
+    if problems:
+        raise InvalidSystem(problems, where=where)
+    say = warn or (lambda msg: print(msg, file=sys.stderr))
+    roles = {v: k for k, v in rs.roles.items()}
+    for n, keys in rs.not_taken.items():
+        if n in rs.user_fmus:
+            say(f"{where}: component '{n}' ({names[n].fmu}) does not take {len(keys)} of the scenario's values "
+                f"for the {roles.get(n)} role (it has no variable of that name; they have no effect): "
+                f"{', '.join(keys[:12])}{' ...' if len(keys) > 12 else ''}")
     m = Master(rs.instances, rs.connections, rs.record, algorithm=scen.algorithm, warn=warn,
                allow_unconnected=rs.allow_unconnected, pool=pool)
     try:
         m.check()
     except InvalidSystem as exc:
-        raise InvalidSystem(exc.problems, where=f"{scen.path}: run '{run.name}'") from None
+        raise InvalidSystem(exc.problems, where=where) from None
     return rs, m
 
 
