@@ -24,13 +24,14 @@ REPO = Path(__file__).resolve().parent.parent
 SETPOINT = REPO / "scenarios" / "paper_setpoint.toml"
 
 
-def _rewrite(fmu: Path, member: str, edit):
-    """Rewrite one member of an FMU archive through ``edit(bytes) -> bytes`` (None: remove it)."""
+def _rewrite(fmu: Path, member: str, edit, prefix: bool = False):
+    """Rewrite one member of an FMU archive (every member under a name ``prefix``) through
+    ``edit(bytes) -> bytes`` (None: remove it)."""
     tmp = fmu.with_suffix(".tmp")
     with zipfile.ZipFile(fmu) as zin, zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zout:
         for it in zin.infolist():
             data = zin.read(it.filename)
-            if it.filename == member or (member.endswith("/") and it.filename.startswith(member)):
+            if it.filename == member or (prefix and it.filename.startswith(member)):
                 data = edit(data)
                 if data is None:
                     continue
@@ -148,3 +149,92 @@ def test_values_a_user_fmu_does_not_take_are_listed(tmp_path, capsys, mine):
     said = [ln for ln in err.splitlines() if "does not take" in ln]
     assert len(said) == 2 and all("vehicle.mass" in ln and "'plant'" in ln and "MyPlant.fmu" in ln for ln in said), err
     assert "run 'pd'" in said[1] and "run 'sliding_pd'" in said[0]
+
+
+# -- damaged FMUs: validate loads the binary in a child, run refuses before loading ---------------------
+
+def _binary(fmu: Path, edit, model: str | None = None):
+    _rewrite(fmu, f"binaries/linux64/{model or fmu.stem}.so", edit)
+
+
+def _other_shared_object(_data: bytes) -> bytes:
+    import _ctypes
+    return Path(_ctypes.__file__).read_bytes()      # a complete x86-64 shared object without FMI functions
+
+
+def _machine_aarch64(data: bytes) -> bytes:
+    return data[:18] + (183).to_bytes(2, "little") + data[20:]
+
+
+def _edit_guid(md: str) -> str:
+    return re.sub(r'guid="\{[^}]*\}"', 'guid="{00000000-1111-2222-3333-444444444444}"', md, count=1)
+
+
+def _edit_config_guid(text: bytes) -> bytes:
+    return re.sub(rb"guid=\{[^}]*\}", b"guid={00000000-1111-2222-3333-444444444444}", text)
+
+
+# case: (damage, what validate says, what run says); every one was "PDController: OK" in validate before
+DAMAGES = {
+    "binary_truncated_to_1000_bytes": (lambda f: _binary(f, lambda b: b[:1000]), "truncated", "truncated"),
+    "binary_truncated_to_half": (lambda f: _binary(f, lambda b: b[: len(b) // 2]), "truncated", "truncated"),
+    "binary_empty": (lambda f: _binary(f, lambda b: b""), "not an ELF shared object", "not an ELF"),
+    "binary_text": (lambda f: _binary(f, lambda b: b"#!/bin/sh\necho not a library\n" * 40), "not an ELF", "not an ELF"),
+    "binary_without_fmi_functions": (lambda f: _binary(f, _other_shared_object), "does not export 34 of the 34",
+                                     "does not export"),
+    "binary_for_aarch64": (lambda f: _binary(f, _machine_aarch64), "not x86-64", "not x86-64"),
+    "guid_edited": (lambda f: _md_edit(f, _edit_guid), "fmi2Instantiate with the modelDescription's GUID", "GUID"),
+    "layer_config_guid_edited": (lambda f: _rewrite(f, "resources/subcontact_fmi2c.txt", _edit_config_guid),
+                                 "fmi2Instantiate", "subcontact_fmi2c.txt names"),
+    "private_package_removed": (lambda f: _rewrite(f, "resources/_subcontact_", lambda b: None, prefix=True),
+                                "lacks the private package", "lacks the private package"),
+    "value_references_swapped": (lambda f: _md_edit(f, lambda md: _swap_value_references(md, "q.x", "q.z")),
+                                 "valueReference", "valueReference"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(DAMAGES))
+def test_damaged_fmu_validate_and_run(tmp_path, capsys, mine, case):
+    from subcontact.fmucheck import validate_report
+    damage, says_validate, says_run = DAMAGES[case]
+    fmu = mine / "PDController.fmu"
+    damage(fmu)
+    problems, _ = validate_report(fmu, model="PDController")
+    assert problems and any(says_validate in p for p in problems), problems
+    rc, _, err = _run(capsys, mine, tmp_path / "out")
+    line = one_line(err)
+    assert rc == 2 and "PDController.fmu" in line and says_run in line, (rc, line)
+    assert not (tmp_path / "out").exists()
+
+
+def test_truncated_binary_is_exit_2_not_sigbus(tmp_path, mine):
+    """The binary truncated to 1000 bytes killed `run --fmus` with SIGBUS (rc -7); validate said OK."""
+    _binary(mine / "PDController.fmu", lambda b: b[:1000])
+    r = subprocess.run([sys.executable, "-m", "subcontact", "run", str(SETPOINT), "--stop", "0.01", "--out",
+                        str(tmp_path / "out"), "--fmus", str(mine), "--quiet", "--no-figures"],
+                       capture_output=True, text=True, timeout=300, cwd=REPO)
+    assert r.returncode == 2, (r.returncode, r.stderr[-2000:])
+    line = one_line(r.stderr)
+    assert "binaries/linux64/PDController.so" in line and "truncated" in line, line
+    r = subprocess.run([sys.executable, "-m", "subcontact", "validate", "--fmus", str(mine)],
+                       capture_output=True, text=True, timeout=600, cwd=REPO)
+    status = dict(ln.split(": ", 1) for ln in r.stdout.splitlines() if ": " in ln and not ln.startswith(" "))
+    assert r.returncode == 1 and status["PDController"].startswith("1 problem"), r.stdout + r.stderr
+    assert all(status[m] == "OK" for m in status if m != "PDController"), r.stdout
+
+
+def test_a_user_fmu_with_a_crashing_binary_is_a_message(tmp_path, mine):
+    """A user's FMU whose binary passes the static check but crashes when loaded (a library whose
+    constructor raises SIGBUS): validate reports the signal from its child process and lives."""
+    from subcontact.fmi2c import compile_shared
+    from subcontact.fmucheck import FMI2_CS_FUNCTIONS, validate_report
+    src = tmp_path / "crash.c"
+    src.write_text("#include <signal.h>\n__attribute__((constructor)) static void boom(void) { raise(SIGBUS); }\n"
+                   + "".join(f"__attribute__((visibility(\"default\"))) int {f}(void) {{ return 0; }}\n"
+                           for f in FMI2_CS_FUNCTIONS))
+    lib = compile_shared(src, "crash")
+    fmu = tmp_path / "Crash.fmu"
+    shutil.copyfile(mine / "ReferenceGenerator.fmu", fmu)
+    _binary(fmu, lambda b: lib.read_bytes(), "ReferenceGenerator")
+    problems, _ = validate_report(fmu)
+    assert any("crashed the probe process (SIGBUS) while loading the binary" in p for p in problems), problems

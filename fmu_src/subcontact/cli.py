@@ -147,31 +147,36 @@ def _cmd_run(a) -> int:
     return 0
 
 
-def _cmd_validate(a) -> int:
-    from fmpy.validation import validate_fmu
+def _print_validation(label: str, problems: list[str], warnings: list[str]) -> None:
+    head = "OK" if not problems else f"{len(problems)} problem(s)"
+    print(f"{label}: {head}{f', {len(warnings)} warning(s)' if warnings else ''}")
+    for pr in problems:
+        print(f"  {pr}")
+    for w in warnings:
+        print(f"  warning: {w}")
 
-    from .build import FMUS, fmu_platform_problems
-    from .runner import ensure_fmus
+
+def _cmd_validate(a) -> int:
+    """The checks `run` makes of each FMU, a child process loading its binary, and fmpy's validation;
+    exit 1 when an FMU has a problem (warnings: what `run` accepts)."""
+    from .build import FMUS
+    from .fmucheck import validate_report
+    from .runner import FMUError, ensure_fmus
 
     if a.paths:                     # any FMU, optionally against a role's contract (docs/interfaces.md)
-        from .userfmu import validate_fmu_file
         bad = 0
         for path in a.paths:
-            from .runner import FMUError, check_fmu
             try:
-                check_fmu(Path(path), binaries=False)
+                problems, warnings = validate_report(Path(path), role=a.role,
+                                                     fmu_dir=Path(a.fmus) if a.fmus else None)
             except FMUError as exc:
                 return _fail(2, str(exc))
-            problems = validate_fmu_file(path, a.role)
-            role = f" (role {a.role})" if a.role else ""
-            print(f"{path}{role}: {'OK' if not problems else str(len(problems)) + ' problem(s)'}")
-            for pr in problems:
-                print(f"  {pr}")
-            bad += len(problems)
+            _print_validation(f"{path}{f' (role {a.role})' if a.role else ''}", problems,
+                              warnings + (["--strict: warnings count as problems"] if a.strict and warnings else []))
+            bad += len(problems) + (len(warnings) if a.strict else 0)
         return 1 if bad else 0
     if a.role:
         return _fail(2, "--role needs an FMU to check: subcontact validate PATH.fmu --role controller")
-    from .runner import FMUError, check_fmu
 
     # validate what the user points at as it is; build the default directory when needed
     fmu_dir = Path(a.fmus) if a.fmus else ensure_fmus(None)
@@ -179,16 +184,12 @@ def _cmd_validate(a) -> int:
         raise _Usage(f"--fmus {fmu_dir}: not a directory of FMUs")
     bad = 0
     for d in FMUS:
-        p = fmu_dir / f"{d.model}.fmu"
         try:
-            check_fmu(p, binaries=False)
+            problems, warnings = validate_report(fmu_dir / f"{d.model}.fmu", model=d.model)
         except FMUError as exc:
             raise _Usage(str(exc)) from None
-        problems = list(validate_fmu(str(p))) + fmu_platform_problems(p)
-        print(f"{d.model}: {'OK' if not problems else str(len(problems)) + ' problem(s)'}")
-        for pr in problems:
-            print(f"  {pr}")
-        bad += len(problems)
+        _print_validation(d.model, problems, warnings)
+        bad += len(problems) + (len(warnings) if a.strict else 0)
     return 1 if bad else 0
 
 
@@ -460,11 +461,16 @@ def build_parser() -> argparse.ArgumentParser:
                    help="override a scenario value, KEY=VALUE with a TOML value (repeatable), e.g. "
                    "--set experiment.step=1e-4 --set runs.0.gains.k_d=150 --set 'experiment.algorithm=\"jacobi\"'")
     r.set_defaults(func=_cmd_run)
-    v = sub.add_parser("validate", help="validate FMUs with fmpy (ours, or the given files) and check a role contract")
-    v.add_argument("paths", nargs="*", metavar="PATH.fmu", help="FMU files to validate (default: our four FMUs)")
+    v = sub.add_parser("validate", help="check FMUs (ours, or the given files) as `run` does, load each binary in a "
+                                        "child process, validate with fmpy, and check a role contract")
+    v.add_argument("paths", nargs="*", metavar="PATH.fmu", help="FMU files to validate (default: our FMUs)")
     v.add_argument("--role", choices=("plant", "controller", "reference"),
-                   help="also check each FMU against this role's contract (docs/interfaces.md)")
-    v.add_argument("--fmus", help="directory of built FMUs (default: build/fmus)")
+                   help="also check each FMU in this role of the default system, as `run` would, and against "
+                        "the role's contract (docs/interfaces.md)")
+    v.add_argument("--fmus", help="directory of built FMUs (default: build/fmus); with PATH.fmu: our FMUs for "
+                                  "the other roles")
+    v.add_argument("--strict", action="store_true",
+                   help="count warnings (fmpy's findings that `run` accepts) as problems (exit 1)")
     v.set_defaults(func=_cmd_validate)
     ds = sub.add_parser("describe", help="show each run's system: components, step order, connection table")
     ds.add_argument("scenario", help="scenario file, shipped scenario name or SYSTEM.ssp")

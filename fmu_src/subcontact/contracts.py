@@ -127,4 +127,11 @@ def check_contract(fmu: str | Path, role: str) -> list[str]:
             out.append(f"{sig.name}: is {v.type}, the {role} role expects Real")
         elif not _same_unit(sig.unit, info.unit_of(sig.name), info):
             out.append(f"{sig.name}: unit '{info.unit_of(sig.name)}', the {role} role expects '{sig.unit}'")
+    from .cosim.system import did_you_mean
+    known = {s.name for s in contract.required + contract.optional}
+    for v in info.md.modelVariables:
+        if v.causality == "input" and v.name not in known:
+            hint = did_you_mean(v.name, known - info.variables.keys())
+            if hint:
+                out.append(f"{v.name}: an input the {role} role does not know (nothing connects it){hint}")
     return out

@@ -26,7 +26,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Iterable, Mapping, Sequence
 
-__all__ = ["InvalidSystem", "ModelInfo", "model_info", "check_system", "gauss_seidel_order", "reduce_unit"]
+__all__ = ["InvalidSystem", "ModelInfo", "model_info", "check_system", "gauss_seidel_order", "reduce_unit", "did_you_mean"]
 
 
 class InvalidSystem(ValueError):
@@ -171,6 +171,13 @@ def _start_text(var) -> str:
     return "no start value" if var.start is None else f"start value {var.start}"
 
 
+def did_you_mean(name: str, candidates: Iterable[str]) -> str:
+    """'; did you mean X?' for the candidates closest to a misspelled name ('' when none is close)."""
+    import difflib
+    near = difflib.get_close_matches(name, sorted(set(candidates)), n=2, cutoff=0.75)
+    return f"; did you mean {' or '.join(near)}?" if near else ""
+
+
 def check_system(instances, connections, record=(), allow_unconnected: Iterable[str] = (),
                  infos: Mapping[str, ModelInfo] | None = None) -> dict[str, ModelInfo]:
     """Check a system; returns {instance name: ModelInfo}. Raises InvalidSystem listing every problem.
@@ -209,7 +216,7 @@ def check_system(instances, connections, record=(), allow_unconnected: Iterable[
             v = info.variables.get(var)
             if v is None:
                 near = sorted(n for n in info.variables if n.split(".")[0] == var.split(".")[0])[:6]
-                hint = f"; similar: {', '.join(near)}" if near else ""
+                hint = did_you_mean(var, info.variables) or (f"; similar: {', '.join(near)}" if near else "")
                 problems.append(f"connection {c.src} -> {c.dst}: component '{inst}' ({info.md.modelName}) has "
                                 f"no variable '{var}'{hint}")
                 ends.append(None)
@@ -242,7 +249,8 @@ def check_system(instances, connections, record=(), allow_unconnected: Iterable[
             where = f"component '{inst.name}': parameter '{key}'"
             v = info.variables.get(key)
             if v is None:
-                problems.append(f"{where}: {info.md.modelName} has no such variable")
+                problems.append(f"{where}: {info.md.modelName} has no such variable"
+                                f"{did_you_mean(key, (n for n, x in info.variables.items() if x.causality in ('parameter', 'input')))}")
                 continue
             if v.causality not in ("parameter", "input"):
                 problems.append(f"{where}: is {v.causality}; only parameters and inputs take values")
@@ -260,11 +268,14 @@ def check_system(instances, connections, record=(), allow_unconnected: Iterable[
         if info is None:
             continue
         given = set(dict(inst.start_values))
+        # a misspelled input: the other components' outputs are the names it was meant to match
+        outputs = {v.name for other in instances if other.name != inst.name and other.name in infos
+                   for v in infos[other.name].md.modelVariables if v.causality == "output"}
         for v in info.md.modelVariables:
             ref = f"{inst.name}.{v.name}"
             if v.causality == "input" and ref not in sources and v.name not in given and ref not in allowed \
                     and f"{inst.name}.*" not in allowed:
-                loose.append(f"{ref} ({_start_text(v)})")
+                loose.append(f"{ref} ({_start_text(v)}{did_you_mean(v.name, outputs - info.variables.keys())})")
     if loose:
         problems.append(f"unconnected input(s), which would keep their start values: {', '.join(loose)}; "
                         f"connect them, give them a value in the component's parameters, or allow them "
