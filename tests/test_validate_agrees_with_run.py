@@ -1,6 +1,8 @@
-"""``validate`` runs the checks ``run`` makes, plus more: a plain pythonfmu FMU that ``run`` accepts is
-not failed by ``validate`` (fmpy's missing-InitialUnknowns finding is a warning with the build-fmu fix),
-and a misspelled optional input fails both, each suggesting the name it was meant to be."""
+"""What a user's plain pythonfmu controller meets. ``validate`` runs the checks ``run`` makes, plus more:
+a plain pythonfmu FMU that ``run`` accepts is not failed by ``validate`` (fmpy's missing-InitialUnknowns
+finding is a warning with the build-fmu fix), and a misspelled optional input fails both, each
+suggesting the name it was meant to be. A controller whose outputs turn NaN is named as the cause
+(with the run and both FMU files), not the plant that refuses them."""
 
 from __future__ import annotations
 
@@ -104,3 +106,34 @@ def test_did_you_mean_for_a_misspelled_parameter(plain, capsys, tmp_path, fmus):
                                   "--out", str(tmp_path / "out"), "--quiet"])
     line = one_line(err)
     assert rc == 2 and "'k_ff'" in line and "did you mean k_f?" in line, line
+
+
+def _nan_after_10_ms(src: str) -> str:
+    """The template with every output NaN from t = 10 ms on."""
+    old = '            x[f"u.{name}"] = val'
+    step = '        self.S += (self.x["lambda_d"] - self.x["lambda"]) * step_size\n'
+    assert src.count(old) == 1 and src.count(step) == 1
+    src = src.replace(old, '            x[f"u.{name}"] = float("nan") if getattr(self, "t_now", 0.0) > 0.01 else val')
+    return src.replace(step, step + "        self.t_now = current_time + step_size\n")
+
+
+@pytest.fixture(scope="module")
+def nan_controller(tmp_path_factory):
+    return _plain_pythonfmu(tmp_path_factory, _nan_after_10_ms)
+
+
+def test_nan_outputs_name_the_controller_the_run_and_both_files(nan_controller, capsys, tmp_path, fmus):  # noqa: F811
+    """Before: "run failed: instance 'plant': fmi2DoStep at t = 0.01005 s returned Error" (the plant blamed,
+    no run, no file). Now the controller is named first, with its file, the run, the plant and its file."""
+    out = tmp_path / "out"
+    rc, _, err = run_cli(capsys, ["run", str(nan_controller.parent / "s.toml"), "--stop", "0.05", "--fmus",
+                                  str(fmus.dir), "--out", str(out), "--quiet"])
+    line = one_line(err)
+    assert rc == 1, line
+    ctrl = f"instance 'controller' ({nan_controller.resolve()}) output non-finite values: controller.u.X = nan"
+    assert "run 'mine'" in line and ctrl in line, line
+    assert f"instance 'plant' ({fmus.dir / 'SubmarinePlant.fmu'}) refused them" in line, line
+    assert line.index("instance 'controller'") < line.index("instance 'plant'"), line
+    t = float(line.split(" at t = ")[1].split(" s")[0])
+    assert 0.01 < t <= 0.01 + 2 * 5e-5, t           # the first step after the controller's switch to NaN
+    assert not out.exists()

@@ -267,7 +267,7 @@ def make_figures(meta: dict, runs: list) -> list:
     with_s = [r for r in runs if "S_qF" in r["cols"] and "S_qp.x" in r["cols"]]   # optional outputs
     sl = [r for r in with_s if r["spec"]["controller"] == "sliding_pd"] or with_s
     if not sl:
-        return written
+        return out
     fig, axes = plt.subplots(1, 2, figsize=(11, 3.6))
     for r in sl:
         for c, lab in (("S_qp.x", "x"), ("S_qp.z", "z"), ("S_qp.theta", "theta")):

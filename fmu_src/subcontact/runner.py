@@ -580,7 +580,7 @@ def prepare_run(scen: Scenario, run, fmu_dir: Path, warn=None, pool=None, fmu_re
                 f"for the {roles.get(n)} role (it has no variable of that name; they have no effect): "
                 f"{', '.join(keys[:12])}{' ...' if len(keys) > 12 else ''}")
     m = Master(rs.instances, rs.connections, rs.record, algorithm=scen.algorithm, warn=warn,
-               allow_unconnected=rs.allow_unconnected, pool=pool)
+               allow_unconnected=rs.allow_unconnected, pool=pool, where=where)
     try:
         m.check()
     except InvalidSystem as exc:

@@ -133,6 +133,9 @@ class _Unit:
                                modelIdentifier=md.coSimulation.modelIdentifier, instanceName=inst.name)
         self.unzip_dir = unzip_dir
         self.log_sink = log_sink
+        self.fmu = inst.fmu
+        self.where = ""                   # the run, for messages ("scenario.toml: run 'pd'")
+        self.sources: list = []           # (set buffer, [(input, "source.output", source unit)]) per fmi2SetReal
         self.instantiated = False
         self.pre = _Read(self, "pre")     # read before this unit's inputs are set at t_k
         self.post = _Read(self, "post")   # read after
@@ -145,7 +148,7 @@ class _Unit:
 
     def var(self, name: str):
         if name not in self.vars:
-            raise MasterError(f"instance '{self.name}' ({self.md.modelName}) has no variable '{name}'")
+            raise MasterError(f"{_who(self)} ({self.md.modelName}) has no variable '{name}'")
         return self.vars[name]
 
     def bind(self):
@@ -326,11 +329,50 @@ def _log_tail(log_sink, name) -> str:
     return ("; FMU log: " + " | ".join(logs[-5:])) if logs else ""
 
 
+def _who(unit) -> str:
+    """'<run>: instance 'name' (FMU file)': who a message is about (the run, when the master knows it)."""
+    head = f"{unit.where}: " if getattr(unit, "where", "") else ""
+    return f"{head}instance '{unit.name}' ({unit.fmu})"
+
+
+def _upstream(unit: _Unit) -> list:
+    """[(source unit, ["controller.u.X = nan", ...])]: the components whose outputs put the non-finite
+    values into the inputs that were just set on ``unit`` (the unit that refuses them is not the cause)."""
+    by: dict = {}
+    for buf, names in unit.sources:
+        for j, (_, src, src_unit) in enumerate(names):
+            if not math.isfinite(buf[j]):
+                by.setdefault(src_unit.name, (src_unit, []))[1].append(f"{src} = {buf[j]}")
+    return list(by.values())
+
+
 def _status_error(unit: _Unit, call: str, status: int, t: float | None = None) -> MasterError:
     when = f" at t = {t:.9g} s" if t is not None else ""
     logs = unit.log_sink.pop(unit.name, [])
     detail = ("; FMU log: " + " | ".join(logs[-5:])) if logs else ""
-    return MasterError(f"instance '{unit.name}': {call}{when} returned {_STATUS.get(status, status)}{detail}")
+    causes = _upstream(unit) if call in ("fmi2SetReal", "fmi2DoStep") else []
+    if causes:
+        head = f"{unit.where}: " if unit.where else ""
+        culprits = "; ".join(f"instance '{su.name}' ({su.fmu}) output non-finite values: {', '.join(v[:4])}"
+                             f"{' ...' if len(v) > 4 else ''}" for su, v in causes)
+        return MasterError(f"{head}{culprits}{when}; instance '{unit.name}' ({unit.fmu}) refused them as inputs: "
+                           f"{call} returned {_STATUS.get(status, status)}{detail}")
+    return MasterError(f"{_who(unit)}: {call}{when} returned {_STATUS.get(status, status)}{detail}")
+
+
+class _InstRef(NamedTuple):
+    """An instance as messages name it (see _who) before it is loaded."""
+
+    inst: Instance
+    where: str
+
+    @property
+    def name(self):
+        return self.inst.name
+
+    @property
+    def fmu(self):
+        return self.inst.fmu
 
 
 class InstancePool:
@@ -373,6 +415,8 @@ class InstancePool:
 class Master:
     """Fixed-step master. ``record``: list of (column name, "instance.variable"). ``pool``: an
     :class:`InstancePool` to reuse instances across runs (default: load and free them every run).
+    ``where``: the run (e.g. "scenario.toml: run 'pd'"); every MasterError names it, the instance and
+    the instance's FMU file, and a non-finite input refused by a component names the output it came from.
 
     ``allow_unconnected``: "instance.variable" inputs (or "instance.*") that may stay unconnected and
     keep their start values; any other unconnected input without a start value is an error.
@@ -381,8 +425,9 @@ class Master:
     def __init__(self, instances: list[Instance], connections: list[Connection],
                  record: list[tuple[str, str]], algorithm: str = "gauss-seidel",
                  logging_on: bool = True, warn=None, allow_unconnected: Iterable[str] = (),
-                 pool: InstancePool | None = None):
+                 pool: InstancePool | None = None, where: str = ""):
         self.pool = pool
+        self.where = where              # the run, at the head of every error ("scenario.toml: run 'pd'")
         if algorithm not in ALGORITHMS:
             raise MasterError(f"algorithm must be 'gauss-seidel' or 'jacobi', got {algorithm!r}")
         self.instances = list(instances)
@@ -421,10 +466,10 @@ class Master:
         for inst in self.instances:
             m = inst.step_multiple
             if isinstance(m, bool) or not isinstance(m, int) or m < 1:
-                raise MasterError(f"instance '{inst.name}': step_multiple must be an integer >= 1 (its communication "
+                raise MasterError(f"{_who(_InstRef(inst, self.where))}: step_multiple must be an integer >= 1 (its communication "
                                   f"step in base steps of {h} s), got {m!r}")
             if n_steps % m:
-                raise MasterError(f"instance '{inst.name}': its communication step {m} x {h} s does not divide "
+                raise MasterError(f"{_who(_InstRef(inst, self.where))}: its communication step {m} x {h} s does not divide "
                                   f"stop - start = {t_stop - t0} s into whole steps")
         order_names = self.check()
         infos = self._infos
@@ -469,12 +514,14 @@ class Master:
                 pooled = pool.take((ud, inst.name)) if pool is not None else None
                 if pooled is not None:
                     pooled.rebind(log_sink)
+                    pooled.fmu, pooled.where = inst.fmu, self.where
                     units[inst.name] = pooled
                     continue
                 try:
                     units[inst.name] = _Unit(inst, ud, info, log_sink)
+                    units[inst.name].where = self.where
                 except Exception as exc:  # noqa: BLE001 - fmpy raises a bare Exception (e.g. no binary)
-                    raise MasterError(f"instance '{inst.name}': cannot load {inst.fmu}: {exc}") from None
+                    raise MasterError(f"{_who(_InstRef(inst, self.where))}: cannot load the FMU: {exc}") from None
             # instantiate and initialize (in the listed order: parameters only, no values flow yet)
             for inst in self.instances:
                 u = units[inst.name]
@@ -488,7 +535,7 @@ class Master:
                     try:
                         u.slave.instantiate(callbacks=callbacks, loggingOn=self.logging_on)
                     except Exception as exc:  # noqa: BLE001 - fmpy raises a bare Exception here
-                        raise MasterError(f"instance '{u.name}': could not instantiate {inst.fmu}: {exc}"
+                        raise MasterError(f"{_who(u)}: could not instantiate: {exc}"
                                           + _log_tail(log_sink, u.name)) from None
                     u.instantiated = True
                     if pool is not None:
@@ -502,7 +549,7 @@ class Master:
                     raise _status_error(u, "fmi2ExitInitializationMode", getattr(exc, "status", 3)) from None
                 if u.name in errors_seen:
                     # an FMU that can only log (pythonfmu cannot return fmi2Error here) reported an error
-                    raise MasterError(f"instance '{u.name}': fmi2ExitInitializationMode reported an error: "
+                    raise MasterError(f"{_who(u)}: fmi2ExitInitializationMode reported an error: "
                                       + " | ".join(errors_seen[u.name][-3:]))
             plan = self._plan(units, order_names)     # after instantiation: it holds the component handles
             with _deferred_sigint() as interrupted:
@@ -538,7 +585,8 @@ class Master:
             su, du = units[si], units[di]
             early = jacobi or c.delayed or position[si] >= position[di]
             rd = su.pre if early else su.post
-            inputs[di].append((rd, rd.want(sv, su.var(sv).valueReference), du.var(dv).valueReference))
+            inputs[di].append((rd, rd.want(sv, su.var(sv).valueReference), du.var(dv).valueReference,
+                               (dv, c.src, su)))
         rec = []
         for col, ref in self.record:
             inst, _, var = ref.partition(".")
@@ -548,6 +596,7 @@ class Master:
             rec.append((rd, rd.want(var, u.var(var).valueReference)))
         for u in order:
             u.bind()
+            u.sources = []
 
         def read_op(rd: _Read):
             u = rd.unit
@@ -559,14 +608,15 @@ class Master:
             p = sorted(inputs[u.name], key=lambda e: (position[e[0].unit.name], e[0].phase == "post"))
             n = len(p)
             groups: list[list] = []
-            for j, (rd, i, _) in enumerate(p):
+            for j, (rd, i, _, _) in enumerate(p):
                 if groups and groups[-1][3] is rd:
                     groups[-1][1] = j + 1
                     groups[-1][2].append(i)
                 else:
                     groups.append([j, j + 1, [i], rd])
-            vr = (c_uint * max(n, 1))(*[v for _, _, v in p])
+            vr = (c_uint * max(n, 1))(*[v for _, _, v, _ in p])
             buf = (c_double * max(n, 1))()
+            u.sources.append((buf, [names for *_, names in p]))
             return (u, u._set, u.slave.component, vr, n, buf,
                     [(lo, hi, _slice_getter(idx), rd.buf) for lo, hi, idx, rd in groups])
 
@@ -601,7 +651,7 @@ class Master:
         for name, val in values.items():
             v = u.var(name)
             if v.causality not in ("parameter", "input"):
-                raise MasterError(f"'{u.name}.{name}' is a {v.causality}; only parameters and inputs take values")
+                raise MasterError(f"{_who(u)}: '{name}' is a {v.causality}; only parameters and inputs take values")
             if v.type == "Real" and reals is not None:
                 try:
                     reals.append((v.valueReference, float(val)))
@@ -765,7 +815,13 @@ class Master:
         if not finite.all():
             first = int(np.argmin(finite))
             bad = [c for j, c in enumerate(["time"] + cols) if not np.isfinite(data[first, j])]
-            exc = MasterError(f"non-finite values in {', '.join(bad[:5])} at t = {data[first, 0]:.9g} s: "
+            owner = dict(self.record)
+            by = {i.name: i for i in self.instances}
+            insts = list(dict.fromkeys(owner[c].partition(".")[0] for c in bad if c in owner))
+            whose = "; ".join(f"{', '.join(c for c in bad if owner.get(c, '').partition('.')[0] == n)} from "
+                              f"{_who(_InstRef(by[n], ''))}" for n in insts[:3])
+            exc = MasterError(f"{self.where + ': ' if self.where else ''}non-finite values in {', '.join(bad[:5])} "
+                              f"at t = {data[first, 0]:.9g} s ({whose}): "
                               f"the simulation diverged")
             exc.partial = CosimResult(columns=["time"] + cols, data=data[:first].copy(), wall_time=wall,
                                       steps=n_steps)
