@@ -134,5 +134,5 @@ def test_master_refuses_a_stop_that_is_not_a_whole_number_of_component_steps(fmu
     import pytest
     from subcontact.cosim.master import Instance, Master, MasterError
     inst = [Instance("ref", fmus.path["ReferenceGenerator"], step_multiple=20)]
-    with pytest.raises(MasterError, match=r"instance 'ref': its communication step 20 x 5e-05 s does not divide"):
+    with pytest.raises(MasterError, match=r"instance 'ref' \(.*\): its communication step 20 x 5e-05 s does not divide"):
         Master(inst, [], [("q_d.x", "ref.q_d.x")]).run(0.0, 0.0011, H)

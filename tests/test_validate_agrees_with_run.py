@@ -40,9 +40,11 @@ controller = { fmu = "PDPIController.fmu", parameters = { k_f = 0.5 } }
 """
 
 
-def _plain_pythonfmu(tmp_path_factory, edit=None) -> Path:
+def _plain_pythonfmu(tmp_path_factory, edit=None, stem="pdpi_controller") -> Path:
+    """The template built by pythonfmu alone, from a script named ``stem`` (one name per variant: pythonfmu
+    imports an FMU's script by its file name, once per process)."""
     out = tmp_path_factory.mktemp("plain")
-    script = out / "pdpi_controller.py"
+    script = out / f"{stem}.py"
     src = TEMPLATE.read_text()
     script.write_text(edit(src) if edit else src)
     r = subprocess.run([str(PYTHONFMU), "build", "-f", str(script), "-d", str(out)], capture_output=True,
@@ -65,7 +67,7 @@ def plain(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def lamda(tmp_path_factory):
-    return _plain_pythonfmu(tmp_path_factory, _misspell)
+    return _plain_pythonfmu(tmp_path_factory, _misspell, "pdpi_lamda_controller")
 
 
 def test_plain_pythonfmu_fmu_run_and_validate_agree(plain, capsys, tmp_path, fmus):  # noqa: F811
@@ -119,7 +121,7 @@ def _nan_after_10_ms(src: str) -> str:
 
 @pytest.fixture(scope="module")
 def nan_controller(tmp_path_factory):
-    return _plain_pythonfmu(tmp_path_factory, _nan_after_10_ms)
+    return _plain_pythonfmu(tmp_path_factory, _nan_after_10_ms, "pdpi_nan_controller")
 
 
 def test_nan_outputs_name_the_controller_the_run_and_both_files(nan_controller, capsys, tmp_path, fmus):  # noqa: F811

@@ -26,7 +26,8 @@ import uuid
 import zipfile
 from pathlib import Path
 
-__all__ = ["FMI2_CS_FUNCTIONS", "binary_problems", "identity_problems", "probe_fmu", "expected_guid"]
+__all__ = ["FMI2_CS_FUNCTIONS", "binary_problems", "identity_problems", "probe_fmu", "expected_guid",
+           "expected_variables", "validate_report", "role_system_problems"]
 
 #: every function an FMI 2.0 co-simulation binary exports (FMI 2.0.x sec. 2.1 and 4.2; fmpy binds them all)
 FMI2_CS_FUNCTIONS = (
@@ -130,10 +131,45 @@ def expected_guid(model: str, digest: str) -> str:
     return "{" + str(uuid.uuid5(uuid.NAMESPACE_URL, f"subcontact/{model}/{digest}")) + "}"
 
 
-def _variability(v) -> str:
-    if v.causality == "parameter":
+def _variability(causality: str, typ: str) -> str:
+    if causality == "parameter":
         return "fixed"
-    return "discrete" if v.type == "Integer" else "continuous"
+    return "discrete" if typ == "Integer" else "continuous"
+
+
+#: (model, digest) -> [(name, causality, variability, type, unit or None, depends_on)]
+_TABLES: dict[tuple[str, str], list] = {}
+
+
+def expected_variables(model: str, digest: str) -> list[tuple]:
+    """The variables our builder writes for ``model`` from the current sources (whose digest is
+    ``digest``): (name, causality, variability, type, unit or None, outputs' dependencies) in value
+    reference order. Importing the seven shells costs ~0.5 s, so the tables are kept per source digest
+    (the digest covers the shells and every module they import) in the cache directory."""
+    if (model, digest) in _TABLES:
+        return _TABLES[(model, digest)]
+    from .accel import cache_dir
+    path = cache_dir() / "identity" / f"{digest}.json"
+    try:
+        stored = json.loads(path.read_text())
+        tables = {m: [tuple(v[:5]) + (tuple(v[5]),) for v in rows] for m, rows in stored.items()}
+    except (OSError, ValueError, TypeError, IndexError, AttributeError):
+        from .build import FMUS, variables_of
+        tables = {d.model: [(v.name, v.causality, _variability(v.causality, v.type), v.type,
+                             (v.unit or None) if v.type == "Real" else None, tuple(v.depends_on))
+                            for v in variables_of(d.model)] for d in FMUS}
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            part = path.with_name(f".{path.name}.{os.getpid()}.part")
+            part.write_text(json.dumps(tables))
+            part.replace(path)
+        except OSError:
+            pass                          # no writable cache: computed again in the next process
+    for m, rows in tables.items():
+        _TABLES[(m, digest)] = rows
+    if (model, digest) not in _TABLES:
+        raise KeyError(model)
+    return _TABLES[(model, digest)]
 
 
 def identity_problems(root, model: str, digest: str, z: zipfile.ZipFile | None = None) -> list[str]:
@@ -141,7 +177,6 @@ def identity_problems(root, model: str, digest: str, z: zipfile.ZipFile | None =
     from sources ``digest`` (the shell's variable table: build.variables_of). With the archive ``z``:
     the shell module and the private package are in resources/, and our FMI layer's
     resources/subcontact_fmi2c.txt (when present) names this class and GUID."""
-    from .build import variables_of
     out = []
     config = None
     if z is not None:
@@ -167,29 +202,29 @@ def identity_problems(root, model: str, digest: str, z: zipfile.ZipFile | None =
         if cfg.get("class") != model or cfg.get("guid") != guid:
             out.append(f"resources/subcontact_fmi2c.txt names class {cfg.get('class')!r} and GUID {cfg.get('guid')!r}, "
                        f"not {model} {guid}")
-    want = variables_of(model)
+    want = expected_variables(model, digest)
     mv = root.find("ModelVariables")
     svs = mv.findall("ScalarVariable") if mv is not None else []
     if len(svs) != len(want):
         out.append(f"{len(svs)} variables, {model} has {len(want)}")
     vr_of = {}
-    for i, (sv, v) in enumerate(zip(svs, want)):
+    for i, (sv, (name_, causality, variability, typ_, unit, _)) in enumerate(zip(svs, want)):
         typ = next((c for c in sv if isinstance(c.tag, str)), None)
         got = (sv.get("name"), sv.get("valueReference"), sv.get("causality"), sv.get("variability", "continuous"),
                typ.tag if typ is not None else None, (typ.get("unit") if typ is not None else None) or None)
-        exp = (v.name, str(i), v.causality, _variability(v), v.type, (v.unit or None) if v.type == "Real" else None)
+        exp = (name_, str(i), causality, variability, typ_, unit)
         if got != exp:
             fields = ("name", "valueReference", "causality", "variability", "type", "unit")
             diff = [f"{f} {g!r} (expected {e!r})" for f, g, e in zip(fields, got, exp) if g != e]
-            out.append(f"variable {i + 1} ({v.name}): {', '.join(diff)}")
+            out.append(f"variable {i + 1} ({name_}): {', '.join(diff)}")
             if len(out) >= 3:
                 break
-        vr_of[str(i + 1)] = v.name
+        vr_of[str(i + 1)] = name_
     if not out:
         outputs = root.find("ModelStructure/Outputs")
         got = {vr_of.get(u.get("index")): tuple(vr_of.get(d) for d in (u.get("dependencies") or "").split())
                for u in (outputs if outputs is not None else [])}
-        exp = {v.name: tuple(v.depends_on) for v in want if v.causality == "output"}
+        exp = {v[0]: tuple(v[5]) for v in want if v[1] == "output"}
         if got != exp:
             bad = sorted(k for k in set(got) | set(exp) if got.get(k) != exp.get(k))
             out.append(f"ModelStructure/Outputs differ from {model}'s dependencies (at {', '.join(map(str, bad[:3]))})")

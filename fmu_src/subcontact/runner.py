@@ -553,9 +553,15 @@ def prepare_run(scen: Scenario, run, fmu_dir: Path, warn=None, pool=None, fmu_re
     model may not need them; our FMUs take every value of their role)."""
     rs = run_system(scen, run, fmu_dir, fmu_remap)
     where = f"{scen.path}: run '{run.name}'"
+    m = Master(rs.instances, rs.connections, rs.record, algorithm=scen.algorithm, warn=warn,
+               allow_unconnected=rs.allow_unconnected, pool=pool, where=where)
     problems = []
+    try:
+        m.check()
+    except InvalidSystem as exc:
+        problems += exc.problems
     for inst in rs.instances:
-        if inst.name in rs.user_fmus:
+        if inst.name in rs.user_fmus and not any(p.startswith(f"component '{inst.name}': ") for p in problems):
             try:
                 check_fmu(inst.fmu, binaries=True)
             except FMUError as exc:
@@ -579,12 +585,6 @@ def prepare_run(scen: Scenario, run, fmu_dir: Path, warn=None, pool=None, fmu_re
             say(f"{where}: component '{n}' ({names[n].fmu}) does not take {len(keys)} of the scenario's values "
                 f"for the {roles.get(n)} role (it has no variable of that name; they have no effect): "
                 f"{', '.join(keys[:12])}{' ...' if len(keys) > 12 else ''}")
-    m = Master(rs.instances, rs.connections, rs.record, algorithm=scen.algorithm, warn=warn,
-               allow_unconnected=rs.allow_unconnected, pool=pool, where=where)
-    try:
-        m.check()
-    except InvalidSystem as exc:
-        raise InvalidSystem(exc.problems, where=where) from None
     return rs, m
 
 
