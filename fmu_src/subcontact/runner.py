@@ -244,7 +244,8 @@ def role_parameters(scen: Scenario, run, role: str) -> dict:
 _WALL_KEYS = {"normal": ("wall.n.x", "wall.n.y", "wall.n.z"), "offset": ("wall.d",),
               "contact_point": ("wall.r_c.x", "wall.r_c.y", "wall.r_c.z"), "stiffness": ("wall.k",)}
 _INITIAL_KEYS = {"position": tuple(f"q0.{n}" for n in Q_NAMES[:3]),
-                 "attitude": tuple(f"q0.{n}" for n in Q_NAMES[3:]), "attitude_deg": tuple(f"q0.{n}" for n in Q_NAMES[3:]),
+                 "attitude": tuple(f"q0.{n}" for n in Q_NAMES[3:]),
+                 "attitude_deg": tuple(f"q0.{n}" for n in Q_NAMES[3:]),
                  "velocity": tuple(f"v0.{n}" for n in V_NAMES)}
 
 

@@ -466,11 +466,11 @@ class Master:
         for inst in self.instances:
             m = inst.step_multiple
             if isinstance(m, bool) or not isinstance(m, int) or m < 1:
-                raise MasterError(f"{_who(_InstRef(inst, self.where))}: step_multiple must be an integer >= 1 (its communication "
-                                  f"step in base steps of {h} s), got {m!r}")
+                raise MasterError(f"{_who(_InstRef(inst, self.where))}: step_multiple must be an integer >= 1 (its "
+                                  f"communication step in base steps of {h} s), got {m!r}")
             if n_steps % m:
-                raise MasterError(f"{_who(_InstRef(inst, self.where))}: its communication step {m} x {h} s does not divide "
-                                  f"stop - start = {t_stop - t0} s into whole steps")
+                raise MasterError(f"{_who(_InstRef(inst, self.where))}: its communication step {m} x {h} s does not "
+                                  f"divide stop - start = {t_stop - t0} s into whole steps")
         order_names = self.check()
         infos = self._infos
 

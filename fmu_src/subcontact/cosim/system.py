@@ -26,7 +26,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Iterable, Mapping, Sequence
 
-__all__ = ["InvalidSystem", "ModelInfo", "model_info", "check_system", "gauss_seidel_order", "reduce_unit", "did_you_mean"]
+__all__ = ["InvalidSystem", "ModelInfo", "model_info", "check_system", "gauss_seidel_order", "reduce_unit",
+           "did_you_mean"]
 
 
 class InvalidSystem(ValueError):
@@ -249,8 +250,8 @@ def check_system(instances, connections, record=(), allow_unconnected: Iterable[
             where = f"component '{inst.name}': parameter '{key}'"
             v = info.variables.get(key)
             if v is None:
-                problems.append(f"{where}: {info.md.modelName} has no such variable"
-                                f"{did_you_mean(key, (n for n, x in info.variables.items() if x.causality in ('parameter', 'input')))}")
+                settable = (n for n, x in info.variables.items() if x.causality in ("parameter", "input"))
+                problems.append(f"{where}: {info.md.modelName} has no such variable{did_you_mean(key, settable)}")
                 continue
             if v.causality not in ("parameter", "input"):
                 problems.append(f"{where}: is {v.causality}; only parameters and inputs take values")
