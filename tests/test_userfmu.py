@@ -148,8 +148,10 @@ def test_reset_refused_runs_each_row_on_a_fresh_instance(tmp_path, c_fmu, fmus, 
     else:
         assert len(fresh) >= 2, [x["message"] for x in rows]
     for row in fresh:
-        assert row["message"] == ("instance 'controller': fmi2Reset returned Error; ran on a fresh instance "
-                                  "instead"), row["message"]
+        # the run, the instance and its FMU file (the master names all three)
+        assert row["message"].endswith(": run 'r': instance 'controller' "
+                                       f"({tmp_path / 'CForceController.fmu'}): fmi2Reset returned Error; "
+                                       "ran on a fresh instance instead"), row["message"]
     metric = next(k for k in rows[0] if k.startswith("lambda") and rows[0][k] not in ("", "nan"))
     got = [float(row[metric]) for row in rows]
     assert len(set(got)) == 4, got          # the sweep's k_f reached the controller: the rows differ

@@ -249,6 +249,16 @@ _INITIAL_KEYS = {"position": tuple(f"q0.{n}" for n in Q_NAMES[:3]),
                  "velocity": tuple(f"v0.{n}" for n in V_NAMES)}
 
 
+def _overridden(scen: Scenario, key: str) -> bool:
+    """True if an override (``--set KEY=VALUE``, :meth:`Scenario.with_overrides`) gave scenario key ``key``
+    (the key itself, a table above it or a key inside it)."""
+    for item in scen.overrides:
+        k = str(item).partition("=")[0].strip()
+        if k == key or key.startswith(k + ".") or k.startswith(key + "."):
+            return True
+    return False
+
+
 def given_values(scen: Scenario, run) -> dict[str, tuple[str, ...]]:
     """The values the scenario file or its overrides give explicitly for one run, as {scenario key: the
     component variables that take it} (defaults and a preset's values are not listed)."""
@@ -548,10 +558,11 @@ class RunOutcome:
 def prepare_run(scen: Scenario, run, fmu_dir: Path, warn=None, pool=None, fmu_remap=None):
     """(RunSystem, Master) of one run, its system checked (InvalidSystem names the scenario and run).
 
-    Users' FMU files are checked as ours are (a damaged binary is refused before anything loads it). A
-    value the scenario gives explicitly (file or override) that no component takes is an error; the
-    scenario's other values that a user's FMU has no variable for are listed through ``warn`` (its
-    model may not need them; our FMUs take every value of their role)."""
+    Users' FMU files are checked as ours are (a damaged binary is refused before anything loads it). An
+    override (``--set``, :meth:`Scenario.with_overrides`) of a value that no component takes is an error;
+    the scenario's values that a user's FMU has no variable for (its model may not need them: a simple
+    plant without the paper's wall.P) are listed through ``warn``; our FMUs take every value of their
+    role (their identity is checked)."""
     rs = run_system(scen, run, fmu_dir, fmu_remap)
     where = f"{scen.path}: run '{run.name}'"
     m = Master(rs.instances, rs.connections, rs.record, algorithm=scen.algorithm, warn=warn,
@@ -570,7 +581,7 @@ def prepare_run(scen: Scenario, run, fmu_dir: Path, warn=None, pool=None, fmu_re
     taken = {k for inst in rs.instances for k in inst.start_values}
     names = {i.name: i for i in rs.instances}
     for key, targets in given_values(scen, run).items():
-        if targets and not any(t in taken for t in targets):
+        if targets and _overridden(scen, key) and not any(t in taken for t in targets):
             owners = [f"'{n}' ({Path(names[n].fmu).name})" for n in rs.not_taken
                       if any(t in rs.not_taken[n] for t in targets)]
             if owners:

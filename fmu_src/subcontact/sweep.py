@@ -612,10 +612,14 @@ def worker_pool():
     return _POOL
 
 
-def _one_line(msg: str) -> str:
-    """A row's message: one line of at most 500 characters (an FMU's log may hold a traceback, whose
-    last line names the exception)."""
-    return " | ".join(ln.strip() for ln in msg.splitlines() if ln.strip())[:500]
+def _one_line(msg: str, limit: int = 1000) -> str:
+    """A row's message: one line of at most ``limit`` characters, its head (who failed, where) and its
+    tail kept (an FMU's log may hold a traceback, whose last line names the exception)."""
+    line = " | ".join(ln.strip() for ln in msg.splitlines() if ln.strip())
+    if len(line) <= limit:
+        return line
+    head = limit * 2 // 5
+    return line[:head] + " ... " + line[len(line) - (limit - head - 5):]
 
 
 def _simulate(scen: Scenario, run_name: str, fmu_dir: Path, reuse: bool = True, fmu_remap=None):
