@@ -26,7 +26,8 @@ from pathlib import Path
 from lxml import etree
 
 from .fmu_glue.specs import UNITS_SI
-from .runner import ensure_fmus, run_system
+from .core.textfile import extract_member
+from .runner import FMU_SIZE_LIMIT, FMUError, check_fmu, ensure_fmus, run_system
 from .scenario import Scenario, ScenarioError
 
 __all__ = ["export_ssp", "NS", "ssd_tree", "ssv_tree", "read_ssp", "SspError", "ssp_scenario"]
@@ -218,7 +219,8 @@ def _sc_annotations(el):
         for ann in anns.findall(_q("ssc", "Annotation")):
             if ann.get("type") == ANNOTATION:
                 for child in ann:
-                    out[_local(child)] = dict(child.attrib)
+                    if isinstance(child.tag, str):        # not a comment or processing instruction
+                        out[_local(child)] = dict(child.attrib)
     return out
 
 
@@ -260,26 +262,27 @@ def _ssv_values(root, where: str, fail) -> dict:
 def read_ssp(ssp: str | Path, workdir: str | Path, validate: bool = True) -> dict:
     """Parse an SSP 1.0 archive into scenario data: {"name", "run", "system" (a [system] table, FMUs
     extracted under ``workdir``), "experiment" (start, stop, step when given)}. Raises SspError."""
+    from .core.textfile import InputFileError, clip, open_zip
     ssp = Path(ssp)
     workdir = Path(workdir)
 
     def fail(msg):
-        return SspError(f"{ssp}: {msg}")
+        return SspError(f"{clip(ssp, 300)}: {msg}")
 
     try:
-        z = zipfile.ZipFile(ssp)
-    except FileNotFoundError:
-        raise fail("file not found") from None
-    except zipfile.BadZipFile:
-        raise fail("not an SSP archive (not a zip file)") from None
+        z = open_zip(ssp, SSP_LIMIT)
+    except InputFileError as exc:
+        raise fail(f"{exc}{' (an SSP archive is a zip file)' if 'zip' in str(exc) else ''}") from None
     with z:
         names = set(z.namelist())
+        for n in sorted(names):
+            if n.startswith(("/", "\\")) or ".." in n.replace("\\", "/").split("/") or "\x00" in n or (
+                    len(n) > 1 and n[1] == ":"):
+                raise fail(f"member {clip(n, 200)!r}: an absolute path or one with '..' (members must be relative "
+                           f"paths inside the archive)")
         if "SystemStructure.ssd" not in names:
             raise fail("no SystemStructure.ssd at the archive's root")
-        try:
-            root = etree.fromstring(z.read("SystemStructure.ssd"))
-        except etree.XMLSyntaxError as exc:
-            raise fail(f"SystemStructure.ssd: not well-formed XML: {exc}") from None
+        root = _xml(z, "SystemStructure.ssd", fail)
         if validate:
             _validate_xsd(root, "SystemStructureDescription.xsd", "SystemStructure.ssd", fail)
         if root.tag != _q("ssd", "SystemStructureDescription") or root.get("version") != "1.0":
@@ -291,7 +294,7 @@ def read_ssp(ssp: str | Path, workdir: str | Path, validate: bool = True) -> dic
         for tag in ("SignalDictionaries", "ParameterBindings"):
             if system.find(_q("ssd", tag)) is not None:
                 raise fail(f"System '{system.get('name')}': {tag} (at system level) are not supported")
-        comps = []
+        comps, extracted = [], {}
         elements = system.find(_q("ssd", "Elements"))
         for el in (list(elements) if elements is not None else []):
             if not isinstance(el.tag, str):
@@ -313,10 +316,21 @@ def read_ssp(ssp: str | Path, workdir: str | Path, validate: bool = True) -> dic
                            f"(co-simulation only)")
             if src not in names:
                 raise fail(f"Component '{name}': source {src!r} is not in the archive")
-            target = workdir / "fmus" / src
-            target.parent.mkdir(parents=True, exist_ok=True)
-            if not target.exists():
-                target.write_bytes(z.read(src))
+            target = extracted.get(src)
+            if target is None:
+                # one directory per source (sources "a.fmu" and "a.fmu/b.fmu" may both exist): never a
+                # path built from the archive's names
+                target = workdir / "fmus" / str(len(extracted)) / (Path(src).name or "component.fmu")
+                target.parent.mkdir(parents=True)
+                try:
+                    extract_member(z, src, target, FMU_SIZE_LIMIT)
+                    check_fmu(target, binaries=False)
+                except InputFileError as exc:          # it names the member
+                    raise fail(f"Component '{name}': {exc}") from None
+                except FMUError as exc:
+                    reason = str(exc).removeprefix(f"{target}: ")
+                    raise fail(f"Component '{name}': source {src!r}: {reason}") from None
+                extracted[src] = target
             params = {}
             for pbs in _children(el, "ParameterBindings"):
                 for pb in _children(pbs, "ParameterBinding"):
@@ -333,10 +347,7 @@ def read_ssp(ssp: str | Path, workdir: str | Path, validate: bool = True) -> dic
                         psrc = pb.get("source")
                         if psrc not in names:
                             raise fail(f"{where}: source {psrc!r} is not in the archive")
-                        try:
-                            ps = etree.fromstring(z.read(psrc))
-                        except etree.XMLSyntaxError as exc:
-                            raise fail(f"{psrc}: not well-formed XML: {exc}") from None
+                        ps = _xml(z, psrc, fail)
                         if validate:
                             _validate_xsd(ps, "SystemStructureParameterValues.xsd", psrc, fail)
                         params.update(_ssv_values(ps, psrc, fail))
@@ -370,12 +381,46 @@ def read_ssp(ssp: str | Path, workdir: str | Path, validate: bool = True) -> dic
         if de is not None:
             for key, attr in (("start", "startTime"), ("stop", "stopTime")):
                 if de.get(attr) is not None:
-                    exp[key] = float(de.get(attr))
+                    exp[key] = _number(de.get(attr), f"DefaultExperiment {attr}", fail)
             for fs in de.iter(_q("osp", "FixedStepAlgorithm")):
-                exp["step"] = float(fs.get("baseStepSize"))
+                if fs.get("baseStepSize") is None:
+                    raise fail("DefaultExperiment: osp:FixedStepAlgorithm has no baseStepSize (the step in seconds)")
+                exp["step"] = _number(fs.get("baseStepSize"), "DefaultExperiment: osp:FixedStepAlgorithm baseStepSize",
+                                      fail)
         run = _sc_annotations(system).get("Run", {}).get("name") or system.get("name") or ssp.stem
     return {"name": root.get("name") or ssp.stem, "run": run, "components": comps, "connections": conns,
             "experiment": exp}
+
+
+#: an SSP archive holds FMUs (a few MB each): its size is only bounded, never read whole
+SSP_LIMIT = 16 << 30
+#: SystemStructure.ssd and .ssv files
+XML_LIMIT = 16 << 20
+
+
+def _xml(z, member: str, fail):
+    """The root element of an XML member of the archive (bounded; no entities, no network)."""
+    from .core.textfile import InputFileError, read_member
+    try:
+        data = read_member(z, member, XML_LIMIT)
+    except InputFileError as exc:
+        raise fail(str(exc)) from None
+    try:
+        return etree.fromstring(data, parser=etree.XMLParser(resolve_entities=False, no_network=True))
+    except etree.XMLSyntaxError as exc:
+        raise fail(f"{member}: not well-formed XML: {exc}") from None
+
+
+def _number(text: str, where: str, fail) -> float:
+    """A finite xs:double attribute (seconds)."""
+    from .core.textfile import clip
+    try:
+        x = float(text)
+    except ValueError:
+        raise fail(f"{where} = {clip(repr(text), 60)}: not a number") from None
+    if x != x or x in (float("inf"), float("-inf")):
+        raise fail(f"{where} = {clip(repr(text), 60)}: not a finite number")
+    return x
 
 
 def _validate_xsd(tree, schema: str, where: str, fail):
@@ -393,18 +438,107 @@ def _validate_xsd(tree, schema: str, where: str, fail):
         raise fail(f"{where}: not valid SSP 1.0 ({schema}), line {e.line}: {e.message}")
 
 
+def _assign_roles(components) -> dict:
+    """Give the components without a role annotation their role: ours by identity, then a user's by the
+    role contracts (only a role no other component has). Returns {component: how its role was found or
+    why it has none}."""
+    from .contracts import builtin_model, role_by_identity
+    taken = {c["role"] for c in components if c["role"]}
+    how = {c["name"]: "role annotation" for c in components if c["role"]}
+    for ours_first in (True, False):
+        for c in components:
+            if c["role"] or c["name"] in how and not ours_first:
+                continue
+            if (builtin_model(c["fmu"]) is not None) != ours_first:
+                continue
+            role, why = role_by_identity(c["fmu"])
+            if role is not None and role not in taken:
+                c["role"] = role
+                taken.add(role)
+                how[c["name"]] = why
+            else:
+                how[c["name"]] = why if role is None else f"{why}, but another component has that role"
+    return how
+
+
+def _matches(spec_var: str, var: str) -> bool:
+    """A system's connection end (a base name such as "q" covers q.x .. q.psi) matches this variable."""
+    return var == spec_var or var.startswith(spec_var + ".")
+
+
+def _tear(ssp, conns, components, system, tear) -> list[str]:
+    """Mark delayed (i) the connections that ``system`` (the scenario's) tears, by role and variable, and
+    (ii) those named by ``--tear FROM->TO``. Returns the connections torn, as "from -> to (why)"."""
+    role = {c["name"]: c["role"] for c in components}
+    sys_role = {c.name: c.role for c in system.components}
+    rules = []
+    for spec in system.connections:
+        if spec.delayed:
+            si, _, sv = spec.src.partition(".")
+            di, _, dv = spec.dst.partition(".")
+            if sys_role.get(si) and sys_role.get(di):
+                rules.append((sys_role[si], sv, sys_role[di], dv, f"{spec.src} -> {spec.dst}"))
+    torn = []
+    for c in conns:
+        if c["delayed"]:
+            continue
+        si, _, sv = c["from"].partition(".")
+        di, _, dv = c["to"].partition(".")
+        for rs, rv, rd, rdv, text in rules:
+            if role.get(si) == rs and role.get(di) == rd and _matches(rv, sv) and _matches(rdv, dv):
+                c["delayed"] = True
+                torn.append(f"{c['from']} -> {c['to']} (as the scenario's system tears {text}, by role)")
+                break
+    for item in tear:
+        a, sep, b = str(item).partition("->")
+        a, b = a.strip(), b.strip()
+        hit = [c for c in conns if sep and _matches(a, c["from"]) and _matches(b, c["to"])
+               and c["from"][len(a):] == c["to"][len(b):]]
+        if not hit:
+            raise SspError(f"--tear {item!r}: no connection FROM->TO of {ssp} (give instance.variable ends, e.g. "
+                           f"--tear plant.lambda->controller.lambda; connections: "
+                           f"{', '.join(c['from'] + '->' + c['to'] for c in conns[:8])}{' ...' if len(conns) > 8 else ''})")
+        for c in hit:
+            if not c["delayed"]:
+                c["delayed"] = True
+                torn.append(f"{c['from']} -> {c['to']} (--tear)")
+    return torn
+
+
+def _loop_message(ssp, problem: str, how: dict, system) -> str:
+    import re
+    pairs = re.findall(r"(\S+) \(depends on [^)]*\) -> ([^;\s]+?)[;.]?(?:\s|$)", problem)
+    example = f"--tear {pairs[-1][0]}->{pairs[-1][1]}" if pairs else "--tear FROM->TO"
+    rules = [f"{c.src} -> {c.dst}" for c in system.connections if c.delayed]
+    roles = "; ".join(f"{n}: {w}" for n, w in how.items())
+    return (f"{ssp}: {problem.rstrip('.')}. Tear the loop with {example} (one of its connections, read before its "
+            f"source's inputs are set at each step), or let it be torn as the scenario's system tears it "
+            f"({', '.join(rules) or 'no delayed connection'}, by role and variable: the components need those "
+            f"roles; ours get them from their identity, a user's from the role contracts, docs/interfaces.md). "
+            f"Roles found: {roles or 'none'}")
+
+
 def ssp_scenario(ssp: str | Path, workdir: str | Path, scenario: str | Path | None = None,
-                 overrides=()) -> Scenario:
+                 overrides=(), tear=()) -> Scenario:
     """The scenario that runs an SSP archive: its system, parameter values and DefaultExperiment; the
     optional scenario file adds what SSP does not carry (algorithm, decimation, vehicle, wall, initial
-    values and references for components with a role, outputs, the run's label)."""
+    values and references for components with a role, outputs, the run's label).
+
+    Components without a role annotation (an SSP written by another tool) get their role from their
+    identity (ours) or the role contracts (a user's); a connection the scenario's system tears (the
+    paper loop's plant.lambda -> controller.lambda) is torn in the SSP too, by role and variable, and
+    ``tear`` ("FROM->TO" items, ``--tear``) tears the connections named. An algebraic loop left is an
+    SspError that names the SSP and both ways to tear it."""
     import tomllib
 
     from .fmu_glue.specs import Q_NAMES
-    from .scenario import apply_overrides, load_scenario, scenario_from_data
+    from .scenario import apply_overrides, default_system, load_scenario, scenario_from_data
 
     got = read_ssp(ssp, workdir)
     base = load_scenario(scenario) if scenario is not None else None
+    how = _assign_roles(got["components"])
+    system = base.system if base is not None and base.system is not None else default_system()
+    _tear(ssp, got["connections"], got["components"], system, tear)
     data = dict(base.raw) if base is not None else {}
     path = base.path if base is not None else Path(ssp).resolve()
     ex = dict(data.get("experiment", {}))
@@ -437,8 +571,11 @@ def ssp_scenario(ssp: str | Path, workdir: str | Path, scenario: str | Path | No
         for k, (v, unit) in c["parameters"].items():
             params[k] = v
             if unit is not None:
-                from .cosim.system import model_info
-                info = model_info(c["fmu"])
+                from .cosim.system import InvalidSystem, model_info
+                try:
+                    info = model_info(c["fmu"])
+                except InvalidSystem as exc:
+                    raise SspError(f"{ssp}: Component '{c['name']}': {exc}") from None
                 if k in info.variables and info.unit_of(k) not in (None, unit):
                     raise SspError(f"{ssp}: Component '{c['name']}': parameter '{k}' is given in '{unit}', the FMU "
                                    f"declares '{info.unit_of(k)}' (unit conversion is not supported)")
@@ -450,4 +587,13 @@ def ssp_scenario(ssp: str | Path, workdir: str | Path, scenario: str | Path | No
     if overrides:
         data = apply_overrides(data, overrides)
     _ = tomllib
-    return scenario_from_data(data, path, tuple(overrides))
+    scen = scenario_from_data(data, path, tuple(overrides))
+    from .cosim.system import InvalidSystem
+    from .runner import prepare_run
+    try:
+        prepare_run(scen, scen.runs[0], Path(workdir))
+    except InvalidSystem as exc:
+        loops = [p for p in exc.problems if p.startswith("algebraic loop")]
+        if loops:
+            raise SspError(_loop_message(ssp, loops[0], how, system)) from None
+    return scen
