@@ -71,7 +71,9 @@ def test_a_failing_users_fmu_keeps_the_other_runs_results(tmp_path, capsys, fmus
     assert rc == 1 and "bad: failed at t = 0.004 s" in line and "fmi2DoStep" in line, line
     summary = json.loads((out / "summary.json").read_text())
     assert summary["pd"]["status"] == "completed"
-    assert summary["bad"]["status"].startswith("failed at t = 0.004 s: instance 'controller'")
+    # the master names the run, the instance and its FMU file
+    assert summary["bad"]["status"].startswith(f"failed at t = 0.004 s: {tmp_path / 's.toml'}: run 'bad': "
+                                               f"instance 'controller' ("), summary["bad"]["status"]
     # the completed run is exactly the run of the scenario without the failing one
     alone = tmp_path / "alone"
     rc2, _, err2 = run_cli(capsys, ["run", str(_scenario(tmp_path, failing_fmu, runs=("pd",))), "--stop", "0.01",
