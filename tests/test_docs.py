@@ -5,6 +5,7 @@ docs/interfaces.md say how to run what they describe."""
 import re
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from subcontact.build import variables_of
@@ -167,5 +168,8 @@ def test_readmes_plug_in_example_leaves_the_checkout_as_it_was(tmp_path, fmus):
     r = subprocess.run(["bash", "-euo", "pipefail", "-c", script], cwd=ROOT, capture_output=True, text=True,
                        timeout=600, env={**os.environ, "MPLBACKEND": "Agg"})
     assert r.returncode == 0, r.stdout + r.stderr
-    assert (tmp_path / "results" / "pdpi.csv").is_file() and (tmp_path / "build" / "PDPIController.fmu").is_file()
+    assert (tmp_path / "build" / "PDPIController.fmu").is_file()
+    # the user's controller regulates the paper's set-point: 0.05 s at h = 1 ms, the wall held at x = 2 m
+    data = np.genfromtxt(tmp_path / "results" / "pdpi.csv", delimiter=",", names=True)
+    assert len(data) == 51 and np.max(np.abs(data["qx"] - 2.0)) < 1e-6
     assert status() == before

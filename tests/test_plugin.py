@@ -165,27 +165,6 @@ def test_build_fmu_makes_the_template_valid_and_checks_the_role(tmp_path, pdpi_f
     assert rc == 2 and "FMU file not found" in capsys.readouterr().err
 
 
-def test_readme_plug_in_walkthrough(tmp_path, fmus):  # noqa: F811
-    """The README's plug-in commands, as a user types them in an empty directory."""
-    readme = (REPO / "README.md").read_text()
-    block = readme.split("**Plug in your own FMU**", 1)[1].split("```sh", 1)[1].split("```", 1)[0]
-    cmds = [ln.split("#")[0].strip() for ln in block.strip().splitlines()]
-    assert cmds[0].startswith("cp examples/controller_template/pdpi_controller.py")
-    shutil.copyfile(TEMPLATE, tmp_path / "pdpi_controller.py")
-    shutil.copyfile(REPO / "examples" / "pdpi_scenario.toml", tmp_path / "pdpi_scenario.toml")
-    exe = Path(sys.executable).parent / "subcontact"
-    for cmd in cmds:
-        if cmd.startswith("cp "):
-            continue
-        args = cmd.split()[1:]
-        if args[0] == "run":
-            args = args[:2] + ["--stop", "0.05", "--quiet", "--no-figures", "--fmus", str(fmus.dir)]
-        r = subprocess.run([str(exe), *args], cwd=tmp_path, capture_output=True, text=True, timeout=600)
-        assert r.returncode == 0, (cmd, r.stdout, r.stderr)
-    data = np.genfromtxt(tmp_path / "results" / "pdpi_setpoint" / "pdpi.csv", delimiter=",", names=True)
-    assert len(data) == 51 and np.max(np.abs(data["qx"] - 2.0)) < 1e-6
-
-
 def test_plant_replaced_from_a_scenario_and_describe(tmp_path, fmus, capsys):  # noqa: F811
     """`plant = { fmu = ... }` puts a plant FMU at a user's path in the loop (here a copy of ours, so the
     numbers must equal the built-in run bit for bit: the runner sets the plant role's values on it from
