@@ -62,7 +62,8 @@ else:
 
 __all__ = ["Wall", "WallError", "CONTACT_MODES", "contact_geometry", "contact_geometry_cs", "J_varphi",
            "J_varphi_cs", "J_varphi_normalized", "J_varphi_normalized_cs", "friction_unit_cs",
-           "friction_coefficient", "hunt_crossley_cs", "restitution_alpha", "V0_MIN"]
+           "friction_coefficient", "hunt_crossley_cs", "restitution_alpha", "varphi_tolerance", "V0_MIN",
+           "VARPHI_ROUNDINGS"]
 
 #: "bilateral": the paper's holonomic constraint, always active (lambda of either sign);
 #: "unilateral": active only while touching (varphi <= 0) and compressive (lambda >= 0);
@@ -73,6 +74,11 @@ CONTACT_MODES = ("bilateral", "unilateral", "none", "compliant")
 #: smallest impact velocity used in chi = alpha(e) / v_0 (m/s): a contact that starts at rest is damped
 #: as one at 1 mm/s
 V0_MIN = 1e-3
+
+#: roundings in the longest chain of the computed varphi (contact_geometry_cs): R's entries from the trig
+#: values (up to 5), n_b = R^T n (3 more), n_b r_c (1), the sum of the 7 terms of varphi (6), and the
+#: stored position's own half ulp (1)
+VARPHI_ROUNDINGS = 16
 
 
 class WallError(ValueError):
@@ -194,6 +200,27 @@ def contact_geometry_cs(n, d: float, r_c, x: float, y: float, z: float, v, R):
     s2 = v2 + (w0 * cy - w1 * cx)
     adot_v = -(o0 * s0 + o1 * s1 + o2 * s2)
     return varphi, varphi_dot, nb0, nb1, nb2, m0, m1, m2, adot_v
+
+
+def varphi_tolerance(wall: Wall, q, h: float | None = None) -> float:
+    """The largest varphi (m) that is still contact in the unilateral mode: active iff varphi <= this
+    and lambda >= 0 (docs/physics.md, "Unilateral contact: when is the body on the wall").
+
+    delta = VARPHI_ROUNDINGS u S bounds the rounding of the computed varphi, u = 2^-53 and S the sum of
+    the magnitudes entering it, |n_x x| + |n_y y| + |n_z z| + |r_c| + |d| (|n_b . r_c| <= |r_c|). Held on
+    the wall, each communication step injects up to delta while the stabilisation (17) restores only
+    1 - rho of what is there, rho = exp(sigma h), sigma the slowest root's real part (-252 1/s for the
+    paper's P, D): the error of a contact kept stays within delta / (1 - rho). h = None (no step taken
+    yet): delta. Without position stabilisation (P = 0, sigma = 0) nothing restores varphi: delta.
+    """
+    S: float = (abs(wall.n[0] * q[0]) + abs(wall.n[1] * q[1]) + abs(wall.n[2] * q[2])
+                + math.sqrt(wall.r_c[0] ** 2 + wall.r_c[1] ** 2 + wall.r_c[2] ** 2) + abs(wall.d))
+    delta: float = VARPHI_ROUNDINGS * 2.0 ** -53 * S
+    if h is None:
+        return delta
+    sigma: float = max(s.real for s in wall.eigenvalues())
+    restored: float = -math.expm1(sigma * h)        # 1 - rho, the part of an error restored in one step
+    return delta / restored if restored > 0.0 else delta
 
 
 def J_varphi(wall: Wall, q, RT=None) -> tuple[float, ...]:

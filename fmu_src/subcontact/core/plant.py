@@ -30,7 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .contact import V0_MIN, Wall, contact_geometry, contact_geometry_cs, friction_unit_cs, hunt_crossley_cs, \
-    restitution_alpha
+    restitution_alpha, varphi_tolerance
 from .current import Current
 from .dynamics import coriolis_vector, damping_vector, restoring_coefficients, restoring_from_down
 from .kinematics import euler_rate_matrix_cs, q_dot_rt, rotation, rotation_cs, trig_cs
@@ -584,30 +584,36 @@ class Plant:
                 chi = self.alpha / max(-phid, V0_MIN)
         return V + (float(chi),)
 
-    def rhs(self, x, u, forcing: float | None = None, active: bool | None = None, env=None):
+    def rhs(self, x, u, forcing: float | None = None, active: bool | None = None, env=None,
+            h: float | None = None):
         """f(x, u): returns (x_dot as a 12-tuple, lambda).
 
         forcing: if given, the value g of the stabilisation term -D varphi_dot - P varphi in (18)
         (the constraint-split stepper passes the closed-form value); otherwise it is computed from x.
-        active: whether the constraint acts; default: by the contact mode at x (bilateral: always).
+        active: whether the constraint acts; default: by the contact mode at x (bilateral: always;
+        unilateral: with the tolerance of contact.varphi_tolerance for the communication step h, None
+        before any step).
         """
         E = self._E if env is None else tuple(env)
         if active is None:
-            active = self._is_active(x, u, E)
+            active = self._is_active(x, u, E, h)
         f = _xdot(self._K, E, tuple(x), tuple(u), 0.0 if forcing is None else forcing, forcing is not None,
                   active)
         return f[:12], f[12]
 
-    def _is_active(self, x, u, E=None) -> bool:
+    def _is_active(self, x, u, E=None, h: float | None = None) -> bool:
+        """Whether the constraint acts at (x, u): bilateral always; unilateral while the contact point is on
+        the wall within the rounding that a kept contact can accumulate (contact.varphi_tolerance, for the
+        communication step h) and the contact force is compressive."""
         if self.constant_active is not None:
             return self.constant_active
-        if self.constraint_error(x)[0] > 0.0:
+        if self.constraint_error(x)[0] > varphi_tolerance(self.wall, x, h):
             return False
         return _xdot(self._K, self._E if E is None else E, tuple(x), tuple(u), 0.0, False, True)[12] >= 0.0
 
-    def contact_force(self, x, u, env=None) -> float:
-        """lambda at (x, u), eq. (18) or (HC) (0 when the contact is inactive)."""
-        return self.rhs(x, u, env=env)[1]
+    def contact_force(self, x, u, env=None, h: float | None = None) -> float:
+        """lambda at (x, u), eq. (18) or (HC) (0 when the contact is inactive; h as in :meth:`rhs`)."""
+        return self.rhs(x, u, env=env, h=h)[1]
 
     def constraint_error(self, x) -> tuple[float, float]:
         """(varphi, varphi_dot) at x."""
@@ -623,12 +629,13 @@ class Plant:
             return _wrench_R(self.wall.n, self.wall.r_c, R, lam)
         return _contact_out(self._K, tuple(x), lam)[:6]
 
-    def outputs(self, x, u, env=None):
+    def outputs(self, x, u, env=None, h: float | None = None):
         """(q_dot, lambda, varphi, F_c^(0), friction force magnitude, slip speed) at (x, u): the same
-        numbers as q_dot_from_v, contact_force, constraint_error and contact_wrench_inertial."""
+        numbers as q_dot_from_v, contact_force, constraint_error and contact_wrench_inertial (h: the
+        communication step just taken, for the unilateral contact's tolerance; None before any)."""
         x = tuple(x)
         E = self._E if env is None else tuple(env)
-        o = self._C.outputs(E, x, tuple(u), self._is_active(x, u, E))
+        o = self._C.outputs(E, x, tuple(u), self._is_active(x, u, E, h))
         return o[0:6], o[6], o[7], o[8:14], o[14], o[15]
 
     def step_outputs(self, x, u, h: float) -> tuple[float, ...]:
@@ -640,10 +647,10 @@ class Plant:
         x = tuple(x)
         u = tuple(u)
         E = self._E
-        x = self._C.step(self._S, E, x, u, h, self._is_active(x, u, E))
+        x = self._C.step(self._S, E, x, u, h, self._is_active(x, u, E, h))
         if not math.isfinite(sum(x)):   # diverged: the caller reports it
             return x + (math.nan,) * 16
-        return x + self._C.outputs(E, x, u, self._is_active(x, u, E))
+        return x + self._C.outputs(E, x, u, self._is_active(x, u, E, h))
 
     # ------------------------------------------------------------------------------------------
     def step(self, x, u, h: float, env=None) -> tuple[float, ...]:
@@ -653,7 +660,7 @@ class Plant:
         x = tuple(x)
         u = tuple(u)
         E = self._E if env is None else tuple(env)
-        return self._C.step(self._S, E, x, u, h, self._is_active(x, u, E))
+        return self._C.step(self._S, E, x, u, h, self._is_active(x, u, E, h))
 
 
 def _step(K, S, E, x, u, h: float, active: bool):

@@ -85,6 +85,8 @@ class PlantSlave(SubcontactSlave):
             self._fast = PlantStep(self.plant, [idx[f"u.{n}"] for n in U_NAMES], self._iout.start)
         if not hasattr(self, "x"):
             self.x = tuple(float(c) for c in x0)
+            #: the last communication step (s): the unilateral contact's tolerance (contact.varphi_tolerance)
+            self._h_last = None
             self.current = GaussMarkovCurrent(current)
             self.env = self.plant.environment(self.x, self.current.value) if self._varying else None
 
@@ -94,10 +96,10 @@ class PlantSlave(SubcontactSlave):
         return super().exit_initialization_mode()
 
     def _compute(self):
-        self._write_outputs(self.x, self._get_u(self._vals), self.env)
+        self._write_outputs(self.x, self._get_u(self._vals), self.env, self._h_last)
 
-    def _write_outputs(self, x, u, env):
-        q_dot, lam, varphi, F_c, F_t, slip = self.plant.outputs(x, u, env)
+    def _write_outputs(self, x, u, env, h):
+        q_dot, lam, varphi, F_c, F_t, slip = self.plant.outputs(x, u, env, h)
         self.write(self._iout, x + q_dot + (lam, varphi) + F_c + (F_t, slip))
 
     def _advance(self, t, h):
@@ -112,6 +114,7 @@ class PlantSlave(SubcontactSlave):
                 raise FmuDivergedError(_diverged(x))
             self._vals[self._iout] = r
             self.x = x
+            self._h_last = h
             return True
         x = self.plant.step(self.x, u, h, env)
         if not math.isfinite(sum(x)):
@@ -120,21 +123,23 @@ class PlantSlave(SubcontactSlave):
         # inputs and the pose instead of a second one in getReal); then commit the state
         if env is not None:   # the current at t + h, the impact damping held while in contact
             env = self.plant.environment(x, self.current.advance(h), env[3])
-        self._write_outputs(x, u, env)
+        self._write_outputs(x, u, env, h)
         self.x = x
         self.env = env
+        self._h_last = h
         return True
 
     def _hidden_state(self):
         if not hasattr(self, "x"):
             return {}
         return {"x": list(self.x), "env": None if self.env is None else list(self.env),
-                "current": self.current.state()}
+                "current": self.current.state(), "h": self._h_last}
 
     def _restore_hidden_state(self, state):
         if "x" in state:
             self.x = tuple(state["x"])
             self.env = None if state.get("env") is None else tuple(state["env"])
+            self._h_last = state.get("h")
             if "current" in state:
                 self.current.set_state(state["current"])
 
@@ -156,10 +161,10 @@ class PlantStep(FastPath):
     def compute(self, slave, vals, t: float):
         slave._compute()
 
-    def _is_active(self, x, u) -> bool:
+    def _is_active(self, x, u, h) -> bool:
         if self.active >= 0:
             return self.active == 1
-        return self.plant._is_active(tuple(x), tuple(u), self.E)
+        return self.plant._is_active(tuple(x), tuple(u), self.E, h)
 
     def advance(self, slave, vals, t: float, h: float):
         i0: cython.Py_ssize_t = self.i0
@@ -170,19 +175,20 @@ class PlantStep(FastPath):
         if not h > 0.0:
             raise ValueError(f"step size h must be > 0, got {h!r}")
         x = slave.x
-        x = _step(self.K, self.S, self.E, x, u, h, self._is_active(x, u))
+        x = _step(self.K, self.S, self.E, x, u, h, self._is_active(x, u, h))
         xt = tuple(x)
         s = 0.0
         for j in range(12):
             s += xt[j]
         if not isfinite(s):
             raise FmuDivergedError(_diverged(xt))
-        o = tuple(_outputs(self.K, self.E, x, u, self._is_active(x, u)))
+        o = tuple(_outputs(self.K, self.E, x, u, self._is_active(x, u, h)))
         for j in range(12):
             vals[i0 + j] = xt[j]
         for j in range(16):
             vals[i0 + 12 + j] = o[j]
         slave.x = xt
+        slave._h_last = h
         return True
 
 
