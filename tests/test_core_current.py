@@ -15,7 +15,7 @@ from scipy.optimize import brentq
 
 from subcontact.core.contact import Wall, friction_coefficient
 from subcontact.core.current import Current, CurrentError, GaussMarkovCurrent
-from subcontact.core.kinematics import q_dot_from_v
+from subcontact.core.kinematics import q_dot_from_v, rotation
 from subcontact.core.plant import Plant
 from subcontact.core.vehicle import load_vehicle
 
@@ -133,3 +133,71 @@ def test_current_parameters_are_validated():
         Current(sigma=-0.1)
     with pytest.raises(CurrentError, match="velocity.e"):
         Current(velocity=(0.0, float("inf"), 0.0))
+
+
+def test_gauss_markov_starts_from_its_stationary_distribution():
+    """The first sample over 4000 seeds has the stationary mean and deviation (before: every seed started at
+    the mean, deviation 0), and its lag-one correlation with the next sample is exp(-h / tau)."""
+    h, tau, sigma = 0.5, 2.0, 0.1
+    first, second = [], []
+    for seed in range(4000):
+        gm = GaussMarkovCurrent(Current(velocity=(0.3, -0.2, 0.0), tau=tau, sigma=sigma, seed=seed))
+        first.append(gm.value)
+        second.append(gm.advance(h))
+    first, second = np.array(first), np.array(second)
+    se = sigma / math.sqrt(len(first))
+    assert np.all(np.abs(first.mean(axis=0) - (0.3, -0.2, 0.0)) < 4.0 * se)
+    np.testing.assert_allclose(first.std(axis=0), sigma, rtol=0.05)
+    np.testing.assert_allclose(second.std(axis=0), sigma, rtol=0.05)
+    corr = np.corrcoef(first[:, 0], second[:, 0])[0, 1]
+    assert corr == pytest.approx(math.exp(-h / tau), abs=0.03)
+
+
+def test_a_body_held_in_accelerating_water_feels_displaced_plus_added_mass():
+    """Water accelerating uniformly at A_c past a body at rest: the force on it is (m_d + M_A) A_c with the
+    Froude-Krylov part m_d A_c at the centre of buoyancy (Morison's inertia term C_M = 1 + C_a), for the full
+    RexROV added mass and a pitched, rolled body."""
+    veh = load_vehicle("rexrov")
+    plant = Plant(veh, Wall(mode="none"), current=Current(velocity=(0.0, 0.0, 0.0), sigma=0.01, seed=1))
+    q = (0.0, 0.0, 5.0, 0.2, -0.1, 0.7)
+    x = q + (0.0,) * 6
+    A = np.array([0.3, -0.2, 0.1])
+    still = np.array(plant.rhs(x, (0.0,) * 6, env=plant.environment(None, (0.0, 0.0, 0.0)))[0][6:])
+    acc = np.array(plant.rhs(x, (0.0,) * 6, env=plant.environment(None, (0.0, 0.0, 0.0), accel=A))[0][6:])
+    F = plant.M @ (acc - still)                    # the water's extra force on the body (body frame)
+    Rm = np.array(rotation(*q[3:])).reshape(3, 3)
+    a_b = Rm.T @ A
+    m_d = veh.rho * veh.volume
+    expected = veh.M_A() @ np.concatenate([a_b, np.zeros(3)]) + m_d * np.concatenate([a_b, np.cross(veh.r_b, a_b)])
+    np.testing.assert_allclose(F, expected, rtol=1e-9, atol=1e-9 * np.abs(expected).max())
+    # along a principal direction of a body without added-mass couplings it is the textbook (m_d + m_a) a
+    dec = decoupled()
+    p2 = Plant(dec, Wall(mode="none"), current=Current(velocity=(0.0, 0.0, 0.0), sigma=0.01, seed=1))
+    x0 = (0.0, 0.0, 5.0, 0.0, 0.0, 0.0) + (0.0,) * 6
+    a0 = np.array(p2.rhs(x0, (0.0,) * 6, env=p2.environment(None, (0.0, 0.0, 0.0), accel=(0.5, 0.0, 0.0)))[0][6:])
+    s0 = np.array(p2.rhs(x0, (0.0,) * 6, env=p2.environment(None, (0.0, 0.0, 0.0)))[0][6:])
+    assert (p2.M @ (a0 - s0))[0] == pytest.approx((dec.rho * dec.volume + dec.M_A()[0, 0]) * 0.5, rel=1e-12)
+
+
+def test_a_neutral_body_moves_with_a_gauss_markov_current():
+    """A neutrally buoyant body with r_b = r_g in water accelerating uniformly moves with the water (its
+    inertia m equals the displaced mass m_d: M_RB nu_dot = (m_d + M_A) A - M_A nu_dot). Driven by a
+    Gauss-Markov current, linear between the samples as the plant FMU feeds it, it has the water's velocity
+    at every communication point (before: the current jumped and the body lagged behind by the drag's
+    time constant), so the current it sees is continuous."""
+    rex = load_vehicle("rexrov")                     # the full added mass, couplings included
+    veh = rex.with_flat({"volume": rex.mass / rex.rho, "r_b.x": rex.r_g[0], "r_b.y": rex.r_g[1],
+                         "r_b.z": rex.r_g[2]})
+    cur = Current(velocity=(0.2, 0.1, 0.0), tau=1.0, sigma=0.2, seed=5)
+    plant = Plant(veh, Wall(mode="none"), current=cur)
+    gm = GaussMarkovCurrent(cur)
+    V = gm.value
+    x = (0.0, 0.0, 5.0, 0.0, 0.0, 0.0) + tuple(V) + (0.0,) * 3     # moving with the water at t = 0
+    h, worst = 0.01, 0.0
+    for _ in range(300):
+        V1 = gm.advance(h)
+        env = plant.environment(None, V, accel=[(b - a) / h for a, b in zip(V, V1)])
+        x = plant.step(x, (0.0,) * 6, h, env)
+        V = V1
+        worst = max(worst, float(np.abs(np.array(q_dot_from_v(x[:6], x[6:])[:3]) - V).max()))
+    assert worst < 1e-9

@@ -162,8 +162,7 @@ def test_energy_lost_equals_the_friction_work(mode, rel):
         P_f.append(abs(lam) * beta @ v)
         E.append(_kinetic(plant.M, x))
         if k < n:
-            x = plant.step(x, u, h, env)
-            env = plant.environment(x, chi=env[3])
+            x, env = plant.step_env(x, u, h, env)
     t = h * np.arange(n + 1)
     W_f = simpson(P_f, x=t)
     W = simpson(P_u, x=t) + simpson(P_c, x=t) + W_f

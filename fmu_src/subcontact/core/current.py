@@ -16,11 +16,21 @@ discretisation so that its statistics do not depend on the step h):
 
     V_{k+1} = V_mean + a (V_k - V_mean) + sigma sqrt(1 - a^2) xi_k,   a = exp(-h / tau),  xi_k ~ N(0, 1)
 
-sigma is the stationary standard deviation (m/s), tau the correlation time (s). The noise comes from
-Python's seeded Mersenne Twister (``random.Random(seed)``): the same seed and steps give the same current
-on every platform. The current is held over a communication step; the force of the water's own
-acceleration (the Froude-Krylov term of a time-varying current) is neglected, as in Fossen's
-relative-velocity model.
+sigma is the stationary standard deviation (m/s), tau the correlation time (s). The process starts from
+its stationary distribution, V_0 = V_mean + sigma xi_0 (not at its mean), so its statistics do not depend
+on t either. The noise comes from Python's seeded Mersenne Twister (``random.Random(seed)``): the same seed
+and steps give the same current on every platform.
+
+Between communication points the current is linear in time, from V_k to V_{k+1} (drawn at the start of
+the step), so it is continuous, with the acceleration A_c = (V_{k+1} - V_k) / h over the step. A current
+that varies in NED adds two forces to the relative-velocity form (core/plant.py, _relative_terms):
+M_A nu_c_dot with nu_c_dot = (R^T A_c - omega x nu_c, 0) (the added mass of the relative motion), and
+the Froude-Krylov force of the pressure gradient that accelerates the water, m_d (R^T A_c, r_b x R^T A_c),
+m_d = rho V the displaced mass, at the centre of buoyancy. A body held still in water accelerating at
+A_c therefore feels (m_d + M_A) A_c (Morison's inertia term, C_M = 1 + C_a). The Gauss-Markov process is
+not differentiable: A_c has the RMS sigma sqrt(1 - a^2) / h ~ sigma sqrt(2 / (tau h)) per component,
+growing as h shrinks, while its impulse over a step, (m_d + M_A) (V_{k+1} - V_k), and so the motion, do
+not depend on h (docs/physics.md gives the sizes).
 """
 
 from __future__ import annotations
@@ -74,8 +84,11 @@ class GaussMarkovCurrent:
 
     def __init__(self, current: Current):
         self.current = current
-        self.value = current.velocity
         self._rng = random.Random(current.seed)
+        self.value = current.velocity
+        if current.sigma > 0.0:   # a sample of the stationary distribution N(V_mean, sigma^2) per component
+            g = self._rng.gauss
+            self.value = tuple(m + current.sigma * g(0.0, 1.0) for m in current.velocity)
 
     def advance(self, h: float) -> tuple[float, float, float]:
         c = self.current

@@ -149,11 +149,13 @@ class ConstraintErrorSolution:
 # K is the plant's constant tuple (M_v, M_v^-1, D_lin, D_quad, restoring constants, M_v^-1 A, n, d, r_c,
 # P, D, flags, fr, cu, co), built once by Plant.__init__; x is the 12-state, u the held 6-input.
 # flags: FRICTION | CURRENT | COMPLIANT; fr = (mu_s, mu_d, v_eps, 1/v_s^2) of the friction (F1), (F2);
-# cu = (M_RB, M_A) for the relative-velocity form; co = (k, n, G) of the Hunt-Crossley law (HC), G a bound
-# of the mobility of any unit wrench at r_c (for the substep length). With flags = 0 the code is the
+# cu = (M_RB, M_A, (m_d, r_b)) for the relative-velocity form, m_d = rho V the displaced water's mass and r_b
+# the centre of buoyancy (the Froude-Krylov force of an accelerating current); co = (k, n, G, alpha) of the Hunt-Crossley law (HC), G a
+# bound of the mobility of any unit wrench at r_c (for the substep length), alpha = alpha(e). With flags = 0 the code is the
 # paper's model, operation for operation (bit-identical to the version without these terms).
-# E = (V_c,N, V_c,E, V_c,D, chi): the held environment of a step, the current (NED, m/s) and the
-# Hunt-Crossley damping chi = alpha(e) / v_0 of the current impact (s/m).
+# E = (V_c,N, V_c,E, V_c,D, chi, A_c,N, A_c,E, A_c,D): the environment of a step, the current at the step's
+# start (NED, m/s), the Hunt-Crossley damping chi = alpha(e) / v_0 of the current impact (s/m) and the
+# current's acceleration over the step (NED, m/s^2): V_c(t_k + tau) = V_c + A_c tau (_env_at).
 # ----------------------------------------------------------------------------------------------
 
 FRICTION, CURRENT, COMPLIANT = 1, 2, 4
@@ -261,14 +263,17 @@ def _xdot(K, E, x, u, g: float, use_g: bool, active: bool):
 
 def _relative_terms(cu, lin, quad, R, v, E):
     """(C v-terms, D v-terms) of the relative-velocity form (core/current.py; Fossen 2011 eq. (8.1)):
-    C_RB(nu) nu + C_A(nu_r) nu_r + M_A (omega x nu_c, 0) and D(nu_r) nu_r, nu_c = (R^T V_c, 0)."""
+    C_RB(nu) nu + C_A(nu_r) nu_r - M_A nu_c_dot - tau_FK and D(nu_r) nu_r, nu_c = (R^T V_c, 0),
+    nu_c_dot = (R^T A_c - omega x nu_c, 0), tau_FK = m_d (R^T A_c, r_b x R^T A_c) (the Froude-Krylov force
+    of the accelerating water at the centre of buoyancy; 0 for a current constant in NED)."""
     r0: float; r1: float; r2: float; r3: float; r4: float; r5: float; r6: float; r7: float; r8: float
-    cn: float; ce: float; cd: float; b0: float; b1: float; b2: float
+    cn: float; ce: float; cd: float; b0: float; b1: float; b2: float; f0: float; f1: float; f2: float
+    an: float; ae: float; ad: float; md: float; rx: float; ry: float; rz: float
     v0: float; v1: float; v2: float; p: float; q: float; r: float
     c0: float; c1: float; c2: float; c3: float; c4: float; c5: float
     k0: float; k1: float; k2: float; k3: float; k4: float; k5: float
     m0: float; m1: float; m2: float; m3: float; m4: float; m5: float
-    MRB, MA = cu
+    MRB, MA, fk = cu
     r0, r1, r2, r3, r4, r5, r6, r7, r8 = R
     cn, ce, cd = E[0], E[1], E[2]
     v0, v1, v2, p, q, r = v
@@ -278,7 +283,18 @@ def _relative_terms(cu, lin, quad, R, v, E):
     vr = (v0 - b0, v1 - b1, v2 - b2, p, q, r)
     c0, c1, c2, c3, c4, c5 = coriolis_vector(_mat6_vec(MRB, v), v)
     k0, k1, k2, k3, k4, k5 = coriolis_vector(_mat6_vec(MA, vr), vr)
-    m0, m1, m2, m3, m4, m5 = _mat6_vec(MA, (q * b2 - r * b1, r * b0 - p * b2, p * b1 - q * b0, 0.0, 0.0, 0.0))
+    an, ae, ad = E[4], E[5], E[6]
+    if an == 0.0 and ae == 0.0 and ad == 0.0:      # a current constant in NED: nu_c_dot = -omega x nu_c
+        m0, m1, m2, m3, m4, m5 = _mat6_vec(MA, (q * b2 - r * b1, r * b0 - p * b2, p * b1 - q * b0, 0.0, 0.0, 0.0))
+    else:
+        f0 = r0 * an + r3 * ae + r6 * ad      # R^T A_c
+        f1 = r1 * an + r4 * ae + r7 * ad
+        f2 = r2 * an + r5 * ae + r8 * ad
+        m0, m1, m2, m3, m4, m5 = _mat6_vec(MA, (q * b2 - r * b1 - f0, r * b0 - p * b2 - f1, p * b1 - q * b0 - f2,
+                                                0.0, 0.0, 0.0))
+        md, rx, ry, rz = fk
+        m0, m1, m2 = m0 - md * f0, m1 - md * f1, m2 - md * f2
+        m3, m4, m5 = m3 - md * (ry * f2 - rz * f1), m4 - md * (rz * f0 - rx * f2), m5 - md * (rx * f1 - ry * f0)
     d = damping_vector(lin, quad, vr)
     return (c0 + k0 + m0, c1 + k1 + m1, c2 + k2 + m2, c3 + k3 + m3, c4 + k4 + m4, c5 + k5 + m5,
             d[0], d[1], d[2], d[3], d[4], d[5])
@@ -336,9 +352,26 @@ def _axpy12(x, h: float, k):
             x6 + h * k6, x7 + h * k7, x8 + h * k8, x9 + h * k9, x10 + h * k10, x11 + h * k11)
 
 
-def _rk4(K, E, x, u, hs: float, g1: float, g2: float, g4: float, use_g: bool, active: bool):
+def _env_at(E, tau: float):
+    """E with the current moved on to tau into the step: V_c + A_c tau (the current linear between the
+    communication points, so continuous in time)."""
+    return (E[0] + E[4] * tau, E[1] + E[5] * tau, E[2] + E[6] * tau, E[3], E[4], E[5], E[6])
+
+
+def _rk4_at(K, E, tau: float, x, u, hs: float, g1: float, g2: float, g4: float, use_g: bool, active: bool):
+    """_rk4 for the substep [tau, tau + hs] of a step whose environment is E (the current at each stage's
+    time when there is one)."""
+    flags: int = K[11]
+    if flags & CURRENT:
+        return _rk4(K, _env_at(E, tau), _env_at(E, tau + 0.5 * hs), _env_at(E, tau + hs), x, u, hs, g1, g2, g4,
+                    use_g, active)
+    return _rk4(K, E, E, E, x, u, hs, g1, g2, g4, use_g, active)
+
+
+def _rk4(K, E1, E2, E4, x, u, hs: float, g1: float, g2: float, g4: float, use_g: bool, active: bool):
     """One classical RK4 substep of length hs of the split system: x + hs/6 (k1 + 2 k2 + 2 k3 + k4), with
-    the closed-form forcing g1, g2, g4 at the substep's start, middle and end (docs/stepper.md)."""
+    the closed-form forcing g1, g2, g4 and the environment E1, E2, E4 at the substep's start, middle and
+    end (docs/stepper.md)."""
     hh: float = 0.5 * hs
     h6: float = hs / 6.0
     x0: float; x1: float; x2: float; x3: float; x4: float; x5: float
@@ -351,10 +384,10 @@ def _rk4(K, E, x, u, hs: float, g1: float, g2: float, g4: float, use_g: bool, ac
     c6: float; c7: float; c8: float; c9: float; c10: float; c11: float; c12: float; c13: float
     d0: float; d1: float; d2: float; d3: float; d4: float; d5: float
     d6: float; d7: float; d8: float; d9: float; d10: float; d11: float; d12: float; d13: float
-    k1 = _xdot(K, E, x, u, g1, use_g, active)
-    k2 = _xdot(K, E, _axpy12(x, hh, k1), u, g2, use_g, active)
-    k3 = _xdot(K, E, _axpy12(x, hh, k2), u, g2, use_g, active)
-    k4 = _xdot(K, E, _axpy12(x, hs, k3), u, g4, use_g, active)
+    k1 = _xdot(K, E1, x, u, g1, use_g, active)
+    k2 = _xdot(K, E2, _axpy12(x, hh, k1), u, g2, use_g, active)
+    k3 = _xdot(K, E2, _axpy12(x, hh, k2), u, g2, use_g, active)
+    k4 = _xdot(K, E4, _axpy12(x, hs, k3), u, g4, use_g, active)
     x0, x1, x2, x3, x4, x5, x6, x7, x8, x9, x10, x11 = x
     a0, a1, a2, a3, a4, a5, a6, a7, a8, a9, a10, a11, a12, a13 = k1
     b0, b1, b2, b3, b4, b5, b6, b7, b8, b9, b10, b11, b12, b13 = k2
@@ -506,6 +539,9 @@ class _Constants:
     def step(self, S, E, x, u, h: float, active: bool):
         return _step(self.K, S, E, x, u, h, active)
 
+    def step_chi(self, S, E, x, u, h: float, active: bool):
+        return _step_chi(self.K, S, E, x, u, h, active)
+
     def outputs(self, E, x, u, active: bool):
         return _outputs(self.K, E, x, u, active)
 
@@ -555,8 +591,9 @@ class Plant:
                    restoring_coefficients(vehicle.weight, vehicle.buoyancy, vehicle.r_g, vehicle.r_b),
                    tuple(float(x) for x in (self.M_inv @ A).ravel()), wall.n, wall.d, wall.r_c, wall.P, wall.D,
                    flags, (wall.mu_s, wall.mu_d, wall.v_eps, 1.0 / (wall.v_stribeck * wall.v_stribeck)),
-                   (tuple(float(x) for x in vehicle.M_RB().ravel()), tuple(float(x) for x in vehicle.M_A().ravel())),
-                   (wall.k, wall.exponent, G))
+                   (tuple(float(x) for x in vehicle.M_RB().ravel()), tuple(float(x) for x in vehicle.M_A().ravel()),
+                    (vehicle.rho * vehicle.volume,) + tuple(float(c) for c in vehicle.r_b)),
+                   (wall.k, wall.exponent, G, self.alpha))
         self._C = _Constants(self._K)
         opts = self.options
         self._S = (opts.kappa, opts.force_tol, opts.h_max, opts.max_substeps)
@@ -564,25 +601,30 @@ class Plant:
         #: whether the constraint acts when that does not depend on the state (bilateral: always; none and
         #: compliant: never, the compliant force is not a constraint); None: unilateral, decided per state
         self.constant_active = {"bilateral": True, "none": False, "compliant": False}.get(wall.mode)
-        self._E = self.current.velocity + (self.alpha / V0_MIN,)
+        self._E = self.current.velocity + (self.alpha / V0_MIN, 0.0, 0.0, 0.0)
 
     # ------------------------------------------------------------------------------------------
-    def environment(self, x=None, current=None, chi: float | None = None) -> tuple[float, float, float, float]:
-        """env for a step from x: (V_c (NED, m/s), chi).
+    def environment(self, x=None, current=None, chi: float | None = None, accel=None) -> tuple[float, ...]:
+        """env for a step from x: (V_c (NED, m/s), chi, A_c (NED, m/s^2)), 7 numbers.
 
         current: the current's value now (default: the constant one). chi: the Hunt-Crossley damping
-        held from the previous step. In the compliant mode, while the contact point is off the wall at
-        x (varphi > 0) chi is set for the coming impact, alpha(e) / max(v_0, V0_MIN) with v_0 = -varphi_dot
-        the approach speed; in contact it is kept (given chi, else the default).
+        held from the previous step (:meth:`step_env` sets it at each impact, from the speed at the
+        contact instant), else the default, that of a contact starting at rest (V0_MIN). accel: the current's
+        acceleration over the step, (V_c(t + h) - V_c(t)) / h for a current linear between the
+        communication points (default 0: constant). x is not used (kept for callers that pass it).
         """
         V = self.current.velocity if current is None else tuple(float(c) for c in current)
         if chi is None:
             chi = self._E[3]
-        if self._mode == "compliant" and x is not None:
-            phi, phid = self.constraint_error(x)
-            if phi > 0.0:
-                chi = self.alpha / max(-phid, V0_MIN)
-        return V + (float(chi),)
+        A = (0.0, 0.0, 0.0) if accel is None else tuple(float(c) for c in accel)
+        return V + (float(chi),) + A
+
+    def _env(self, env):
+        """The 7-number environment from env (None: the default; a 4-tuple (V_c, chi): no acceleration)."""
+        if env is None:
+            return self._E
+        env = tuple(env)
+        return env + (0.0, 0.0, 0.0) if len(env) == 4 else env
 
     def rhs(self, x, u, forcing: float | None = None, active: bool | None = None, env=None,
             h: float | None = None):
@@ -594,7 +636,7 @@ class Plant:
         unilateral: with the tolerance of contact.varphi_tolerance for the communication step h, None
         before any step).
         """
-        E = self._E if env is None else tuple(env)
+        E = self._env(env)
         if active is None:
             active = self._is_active(x, u, E, h)
         f = _xdot(self._K, E, tuple(x), tuple(u), 0.0 if forcing is None else forcing, forcing is not None,
@@ -634,7 +676,7 @@ class Plant:
         numbers as q_dot_from_v, contact_force, constraint_error and contact_wrench_inertial (h: the
         communication step just taken, for the unilateral contact's tolerance; None before any)."""
         x = tuple(x)
-        E = self._E if env is None else tuple(env)
+        E = self._env(env)
         o = self._C.outputs(E, x, tuple(u), self._is_active(x, u, E, h))
         return o[0:6], o[6], o[7], o[8:14], o[14], o[15]
 
@@ -653,27 +695,52 @@ class Plant:
         return x + self._C.outputs(E, x, u, self._is_active(x, u, E, h))
 
     # ------------------------------------------------------------------------------------------
+    def step_env(self, x, u, h: float, env=None):
+        """(x(t + h), env'): :meth:`step`, and the environment to hold after it. In the compliant mode an
+        impact within the step (varphi from > 0 to <= 0) is located in time, and env' carries its
+        Hunt-Crossley damping chi = alpha(e) / max(v_0, V0_MIN), v_0 the normal approach speed of the
+        contact point at the contact instant (so the restitution does not depend on h); otherwise
+        env' = env."""
+        if not h > 0.0:
+            raise ValueError(f"step size h must be > 0, got {h!r}")
+        x = tuple(x)
+        u = tuple(u)
+        E = self._env(env)
+        r = self._C.step_chi(self._S, E, x, u, h, self._is_active(x, u, E, h))
+        return tuple(r[:12]), E[:3] + (r[12],) + E[4:]
+
     def step(self, x, u, h: float, env=None) -> tuple[float, ...]:
         """Advance x over one communication step of length h with u (and env) held (constraint-split RK4)."""
         if not h > 0.0:
             raise ValueError(f"step size h must be > 0, got {h!r}")
         x = tuple(x)
         u = tuple(u)
-        E = self._E if env is None else tuple(env)
+        E = self._env(env)
         return self._C.step(self._S, E, x, u, h, self._is_active(x, u, E, h))
 
 
 def _step(K, S, E, x, u, h: float, active: bool):
+    """Plant.step on plain numbers: x(t + h), the first 12 numbers of :func:`_step_chi`."""
+    r = _step_chi(K, S, E, x, u, h, active)
+    return r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7], r[8], r[9], r[10], r[11]
+
+
+def _step_chi(K, S, E, x, u, h: float, active: bool):
     """Plant.step on plain numbers (docs/stepper.md): RK4 substeps of the split system, shortened to
     kappa / |s| while a constraint mode is significant (and to the friction's and the compliant
-    contact's own rates, _stiff_substep), then the projection on e(h).
+    contact's own rates, _stiff_substep), then the projection on e(h). Returns x(t + h) and chi (13).
+
+    Compliant contact: a substep in which the contact point reaches the wall (varphi from > 0 to <= 0) is
+    cut at the contact instant (:func:`_contact_instant`), and the Hunt-Crossley damping of the rest of the
+    impact is chi = alpha(e) / max(v_0, V0_MIN) with v_0 = -varphi_dot there; otherwise chi = E[3].
     S = (kappa, force_tol, h_max, max_substeps) from StepperOptions."""
     kappa: float; force_tol: float; h_max: float
     tau: float = 0.0
     hs: float
     tol: float = 0.0
-    e1: float; e2: float; m_a: float
+    e1: float; e2: float; m_a: float; pa: float; pb: float; v0: float
     flags: int = K[11]
+    just_touched: bool = False
     kappa, force_tol, h_max, max_substeps = S
     sol = None
     if active:
@@ -686,16 +753,29 @@ def _step(K, S, E, x, u, h: float, active: bool):
         if sol is not None:
             hs = min(hs, sol.max_substep(tau, tol, kappa))
         if flags & (FRICTION | COMPLIANT):
-            hs = min(hs, _stiff_substep(K, E, x, u, 0.0 if sol is None else sol.forcing(tau), sol is not None,
-                                        active, h - tau, kappa))
+            hs = min(hs, _stiff_substep(K, _env_at(E, tau), x, u, 0.0 if sol is None else sol.forcing(tau),
+                                        sol is not None, active, h - tau, kappa))
         hs = min(hs, h_max)
         if h - tau - hs < 1e-12 * h:  # avoid a sliver of a last substep
             hs = h - tau
         if sol is None:
-            x = _rk4(K, E, x, u, hs, 0.0, 0.0, 0.0, False, False)
+            if flags & COMPLIANT and not just_touched:
+                pa = _constraint_error(K, x)[0]
+                x1 = _rk4_at(K, E, tau, x, u, hs, 0.0, 0.0, 0.0, False, False)
+                pb = _constraint_error(K, x1)[0]
+                if pa > 0.0 and pb <= 0.0:   # the impact: cut the substep at the contact instant
+                    hs = _contact_instant(K, E, tau, x, u, hs, pa, pb)
+                    x1 = _rk4_at(K, E, tau, x, u, hs, 0.0, 0.0, 0.0, False, False)
+                    v0 = -_constraint_error(K, x1)[1]
+                    E = (E[0], E[1], E[2], K[14][3] / (v0 if v0 > V0_MIN else V0_MIN), E[4], E[5], E[6])
+                    just_touched = True
+                x = x1
+            else:
+                x = _rk4_at(K, E, tau, x, u, hs, 0.0, 0.0, 0.0, False, False)
+                just_touched = False
         else:
-            x = _rk4(K, E, x, u, hs, sol.forcing(tau), sol.forcing(tau + 0.5 * hs), sol.forcing(tau + hs),
-                     True, True)
+            x = _rk4_at(K, E, tau, x, u, hs, sol.forcing(tau), sol.forcing(tau + 0.5 * hs), sol.forcing(tau + hs),
+                        True, True)
         tau = h if hs == h - tau else tau + hs
         n += 1
         if n > max_substeps:
@@ -703,4 +783,22 @@ def _step(K, S, E, x, u, h: float, active: bool):
     if sol is not None:
         e1, e2 = sol.at(h)
         x = _project(K, x, e1, e2)
-    return x
+    return (x[0], x[1], x[2], x[3], x[4], x[5], x[6], x[7], x[8], x[9], x[10], x[11], E[3])
+
+
+def _contact_instant(K, E, tau: float, x, u, hs: float, pa: float, pb: float) -> float:
+    """The substep length ts in (0, hs] at which varphi = 0 along the RK4 substep from x (varphi(x) = pa > 0,
+    varphi after hs = pb <= 0): Newton's method on ts from the secant, each iterate a substep from x (free
+    flight: the force is zero while varphi > 0), to the rounding of the substep's length."""
+    ts: float = hs * pa / (pa - pb)
+    nxt: float; phi: float; phid: float; m_a: float
+    for _ in range(50):
+        phi, phid, m_a = _constraint_error(K, _rk4_at(K, E, tau, x, u, ts, 0.0, 0.0, 0.0, False, False))
+        if not phid < 0.0:
+            break
+        nxt = ts - phi / phid
+        nxt = hs if nxt > hs else (0.5 * ts if nxt <= 0.0 else nxt)
+        if abs(nxt - ts) <= 1e-15 * hs:
+            return nxt
+        ts = nxt
+    return ts

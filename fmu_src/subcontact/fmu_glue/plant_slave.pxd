@@ -4,19 +4,19 @@
 cimport cython
 
 from ..core.kinematics cimport vec6, vec12
-from ..core.plant cimport _outputs, _step, consts, env4
+from ..core.plant cimport _outputs, _step, consts, env7
 from .slave cimport FastPath
 
 cdef class PlantStep(FastPath):
     cdef object plant
     cdef consts K
     cdef tuple S
-    cdef env4 E
+    cdef env7 E
     cdef int active
     cdef (Py_ssize_t, Py_ssize_t, Py_ssize_t, Py_ssize_t, Py_ssize_t, Py_ssize_t) iu
     cdef Py_ssize_t i0
 
-    cdef bint _is_active(self, vec12 x, vec6 u) except -1
+    cdef bint _is_active(self, vec12 x, vec6 u, double h) except -1
 
     cpdef compute(self, object slave, list vals, double t)
 

@@ -116,13 +116,17 @@ class PlantSlave(SubcontactSlave):
             self.x = x
             self._h_last = h
             return True
-        x = self.plant.step(self.x, u, h, env)
+        if env is not None:   # the current linear from its value now to its next sample, at t + h
+            V1 = self.current.advance(h)
+            A = ((V1[0] - env[0]) / h, (V1[1] - env[1]) / h, (V1[2] - env[2]) / h)
+            env = self.plant.environment(None, env[:3], env[3], A)
+        x, held = self.plant.step_env(self.x, u, h, env)
         if not math.isfinite(sum(x)):
             raise FmuDivergedError(_diverged(x))
         # the outputs at t + h with the input still held: what the master reads next (one pass over the
         # inputs and the pose instead of a second one in getReal); then commit the state
-        if env is not None:   # the current at t + h, the impact damping held while in contact
-            env = self.plant.environment(x, self.current.advance(h), env[3])
+        if env is not None:   # the current at t + h (the step's acceleration: the left limit), the last impact's chi
+            env = self.plant.environment(None, V1, held[3], A)
         self._write_outputs(x, u, env, h)
         self.x = x
         self.env = env
