@@ -177,6 +177,33 @@ def test_plant_compiled_equals_pure_bit_for_bit(compiled_pkg, preset, mode):
     assert n_checked == 240
 
 
+def test_plant_impact_and_accelerating_current_compiled_equal_pure(compiled_pkg):
+    """The paths the paper's plant does not take: a compliant impact located within the step (its chi), a
+    current accelerating over the step (added-mass and Froude-Krylov terms), and the unilateral contact's
+    tolerance for the step: compiled and pure bit for bit."""
+    import subcontact.core.contact as pc
+    import subcontact.core.current as pcur
+    import subcontact.core.plant as pp
+    import subcontact.core.vehicle as pv
+    cc, cp, cv, ccur = (_mod(compiled_pkg, f"core.{m}") for m in ("contact", "plant", "vehicle", "current"))
+    rng = random.Random(11)
+    for mode in ("compliant", "unilateral"):
+        wall = dict(n=(1.0, 0.0, 0.0), d=2.0, r_c=(0.4, 0.15, -0.2), mode=mode, k=1e6, mu_s=0.3, mu_d=0.2)
+        cur = dict(velocity=(0.2, 0.1, 0.0), sigma=0.05, seed=3)
+        pure = pp.Plant(pv.load_vehicle("rexrov"), pc.Wall(**wall), current=pcur.Current(**cur))
+        comp = cp.Plant(cv.load_vehicle("rexrov"), cc.Wall(**wall), current=ccur.Current(**cur))
+        for _ in range(10):
+            q = (2.0 - 0.4 + rng.uniform(0.0, 3e-4), 0.0, 1.0, 0.0, 0.0, 0.0)
+            x = q + (-0.1, rng.uniform(-0.1, 0.1), 0.0, 0.0, 0.0, 0.0)
+            u = tuple(rng.uniform(-500, 500) for _ in range(6))
+            A = tuple(rng.uniform(-0.5, 0.5) for _ in range(3))
+            for h in (1e-4, 1e-3, 1e-2):
+                a = pure.step_env(x, u, h, pure.environment(None, (0.1, 0.0, 0.0), accel=A))
+                b = comp.step_env(x, u, h, comp.environment(None, (0.1, 0.0, 0.0), accel=A))
+                assert a == b, (mode, x, u, h)
+                assert pure.outputs(a[0], u, a[1], h) == comp.outputs(b[0], u, b[1], h)
+
+
 def _law_trace(mod_l, mod_c):
     """600 samples of both laws (sliding PD with the paper's gains, PD) on random measurements."""
     wall = mod_c.Wall(n=(1.0, 0.0, 0.0), d=2.0)
