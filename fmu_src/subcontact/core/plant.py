@@ -213,7 +213,8 @@ def _xdot(K, E, x, u, g: float, use_g: bool, active: bool):
     lambda = 0. With friction, (18) becomes lambda (m_a + sgn(lambda) w^T beta) = rhs of (18), solved in
     closed form (sgn(lambda) = sgn(rhs) while m_a - |w^T beta| > 0; beyond, the rigid contact with this
     friction has no solution, Painleve's paradox, and lambda is NaN). With a current (flags & CURRENT),
-    h_v = C_RB(nu) nu + C_A(nu_r) nu_r + D(nu_r) nu_r + g + M_A (omega x nu_c, 0) (core/current.py).
+    h_v = C_RB(nu) nu + C_A(nu_r) nu_r + D(nu_r) nu_r + g - M_A nu_c_dot - tau_FK (_relative_terms,
+    core/current.py).
     Compliant contact (flags & COMPLIANT): lambda from (HC), no constraint.
     """
     cph: float; sph: float; cth: float; sth: float; cps: float; sps: float; tth: float
