@@ -83,7 +83,7 @@ def run_loop(plant: Plant, controller, reference: Reference, x0, t0: float, t_st
         t = t0 + k * h
         q_d, qd_d, lam_d = reference.evaluate(t)
         q, v = x[:6], x[6:12]
-        lam = plant.contact_force(x, u_held)
+        lam = plant.contact_force(x, u_held, h=None if k == 0 else h)   # as the plant FMU: the step just taken
         out, cstate = controller.output(cstate, t, Measurement(q, v, lam), q_d, qd_d, lam_d)
         varphi = plant.constraint_error(x)[0]
         # the controller's output as read at t_k: under Jacobi the held output of the previous sample
