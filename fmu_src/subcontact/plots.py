@@ -22,16 +22,11 @@ from pathlib import Path
 
 import numpy as np
 
+from .results import ResultsReadError, read_results
+
 __all__ = ["plot_results", "load_results", "make_figures", "PAPER_FIGURES", "compare_figure", "focus_ylim",
            "ResultsReadError"]
 
-
-class ResultsReadError(ValueError):
-    """A results directory's metadata.json or CSV cannot be read as ours: the message says which and why."""
-
-
-#: metadata.json is a few tens of kB; a CSV of 4 GiB is the scenario limit but plotting reads it whole
-_META_LIMIT = 64 << 20
 
 #: scenario name -> number of its first figure in the paper
 PAPER_FIGURES = {"paper_setpoint": 1, "paper_tracking": 6}
@@ -45,47 +40,46 @@ _PLANAR_U = (("u.X", "thrust X [N]", 1.0), ("u.Z", "thrust Z [N]", 1.0), ("u.M",
 
 def load_results(results_dir: Path):
     """(metadata, runs) of a results directory; runs: [{"spec": run table, "cols": {column: array}}];
-    ResultsReadError when a file is damaged."""
-    from .core.textfile import InputFileError, clip, read_bounded
+    ResultsReadError when a file is damaged, truncated or names a file outside the directory
+    (:func:`subcontact.results.read_results`), or lacks what the figures need."""
+    from .core.textfile import clip
     results_dir = Path(results_dir)
-    try:
-        meta = json.loads(read_bounded(results_dir / "metadata.json", _META_LIMIT))
-        specs = meta["scenario"]["runs"]
-        if not isinstance(specs, list) or not specs:
-            raise TypeError("scenario.runs is not a list of runs")
-        sc = meta["scenario"]
-        if not isinstance(sc.get("reference"), dict) or not isinstance(sc.get("name"), str):
-            raise TypeError("scenario.reference or scenario.name is missing")
-    except InputFileError as exc:
-        raise ResultsReadError(f"metadata.json {exc}") from None
-    except (ValueError, KeyError, TypeError, AttributeError, RecursionError) as exc:
-        raise ResultsReadError(f"metadata.json is damaged: {clip(type(exc).__name__ + ': ' + str(exc))}") from None
+    meta, _, tables = read_results(results_dir, require_summary=False)
+    if not isinstance(meta["scenario"].get("reference"), dict):
+        raise ResultsReadError(f"{results_dir / 'metadata.json'}: scenario.reference is missing")
     runs = []
-    for r in specs:
-        try:
-            name = r["name"]
-            if not isinstance(name, str) or "/" in name or name.startswith("."):
-                raise TypeError(f"bad run name {clip(repr(name), 60)}")
-            for k in ("controller", "label"):
-                if not isinstance(r.get(k), str):
-                    raise TypeError(f"run {name}: '{k}' is not a string")
-            path = results_dir / f"{name}.csv"
-            with open(path) as fh:
-                header = fh.readline(1 << 16).strip().split(",")
-            data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
-            if data.shape[1] != len(header):
-                raise ValueError(f"{path.name}: {data.shape[1]} columns but {len(header)} names in the header")
-        except (ValueError, KeyError, TypeError, IndexError, UnicodeDecodeError) as exc:
-            raise ResultsReadError(f"{clip(type(exc).__name__ + ': ' + str(exc))}") from None
-        except OSError as exc:
-            raise ResultsReadError(f"{exc.filename or ''}: {exc.strerror or exc}") from None
-        runs.append({"spec": r, "cols": {c: data[:, i] for i, c in enumerate(header)}})
+    for t in tables:
+        for k in ("controller", "label"):
+            if not isinstance(t.spec.get(k), str):
+                raise ResultsReadError(f"{results_dir / 'metadata.json'}: run {t.name}: '{k}' is not a string "
+                                       f"({clip(repr(t.spec.get(k)), 60)})")
+        runs.append({"spec": t.spec, "cols": {c: t.data[:, i] for i, c in enumerate(t.columns)}})
     return meta, runs
 
 
 def _style(spec):
     ours = {"sliding_pd": dict(ls="-", color="C0"), "pd": dict(ls=":", color="C3", lw=1.8)}
     return ours.get(spec["controller"]) or dict(ls=spec.get("style") or "--")   # a user's controller
+
+
+#: the style of a second, third ... run of the same controller (the first keeps the paper's convention)
+_MORE = {"sliding_pd": (dict(ls="-.", color="C2"), dict(ls=(0, (5, 1, 1, 1, 1, 1)), color="C4")),
+         "pd": (dict(ls=(0, (1, 1)), color="C1", lw=2.2), dict(ls=(0, (3, 1, 1, 1)), color="C5", lw=1.8))}
+
+
+def _styles(specs) -> list[dict]:
+    """One style per run, all different: the paper's convention for the first run of each controller
+    (continuous sliding PD, dotted PD), another colour and dash pattern for each further one."""
+    out, seen = [], {}
+    for spec in specs:
+        base = _style(spec)
+        n = seen.get(spec["controller"], 0)
+        seen[spec["controller"]] = n + 1
+        if n:
+            more = _MORE.get(spec["controller"], ())
+            base = dict(more[n - 1]) if n - 1 < len(more) else dict(base, color=f"C{(n + 5) % 10}")
+        out.append(base)
+    return out
 
 
 def _eng(x: float, unit: str) -> str:
@@ -97,7 +91,7 @@ def _eng(x: float, unit: str) -> str:
 
 
 def focus_ylim(ax, curves, refs=(), t_from: float = -math.inf, include_zero: bool = False, unit: str = "",
-               pad: float = 0.25, min_ratio: float = 4.0, max_notes: int = 6):
+               pad: float = 0.25, min_ratio: float = 4.0, max_notes: int = 6, focus=None):
     """Scale ``ax`` to what is regulated, not to the largest spike.
 
     The y-limits cover every reference value (``refs``: arrays) and every curve's values at t >= t_from
@@ -105,10 +99,13 @@ def focus_ylim(ax, curves, refs=(), t_from: float = -math.inf, include_zero: boo
     whose values anywhere leave these limits gets a note on the panel: its peak, the time of the peak,
     "off scale" (more than ``max_notes`` such notes: one line saying how many curves and how far).
     When the whole curves span less than ``min_ratio`` times these limits, nothing is hidden: the limits
-    cover everything. Returns the limits.
+    cover everything. ``focus``: the labels of the curves that set the scale (None: all); the others
+    (e.g. unstable runs beside stable ones) get their notes whatever their span. Returns the limits.
     """
     vals = [np.asarray(r, float) for r in refs]
-    for _, t, y in curves:
+    for label, t, y in curves:
+        if focus is not None and label not in focus:
+            continue
         y = np.asarray(y, float)
         vals.append(y[np.asarray(t) >= t_from])
     vals = [v[np.isfinite(v)] for v in vals if v.size]
@@ -174,6 +171,25 @@ def make_figures(meta: dict, runs: list) -> list:
         after = " after the switch to push"
     t_ss = t0 + transient
     out = []
+    for r, st in zip(runs, _styles([r["spec"] for r in runs])):
+        r["style_kw"] = st
+    # runs that did not complete (unstable, diverged) or whose contact force swings after the transient
+    # (standard deviation) by more than the force reference and 10 x the calmest run's do not set the scale
+    # of a panel when others regulate: their extent is written on the panel (focus_ylim's notes)
+    swing = {}
+    for r in runs:
+        c = r["cols"]
+        y = np.asarray(c["lambda"], float)[np.asarray(c["time"]) >= t_ss]
+        y = y[np.isfinite(y)]
+        swing[r["spec"]["label"]] = float(np.std(y)) if y.size else math.inf
+    calmest = min(swing.values()) if swing else math.inf
+    lam_ref = max(float(np.max(np.abs(ref["lambda_d"]))), 1.0)
+    calm = [r["spec"]["label"] for r in runs if r.get("status", "completed") == "completed"
+            and not (swing[r["spec"]["label"]] > 10.0 * calmest and swing[r["spec"]["label"]] > lam_ref)]
+    focus = set(calm) if 0 < len(calm) < len(runs) else None
+    for r in runs:
+        if focus is not None and r["spec"]["label"] not in focus:
+            r["style_kw"] = dict(r["style_kw"], alpha=0.4, lw=0.8)     # drawn, but behind the regulated runs
 
     def done(fig, k, stem, caption):
         head = f"Figure {first + k} ({sc['name']})" if first else sc["name"]
@@ -181,14 +197,19 @@ def make_figures(meta: dict, runs: list) -> list:
         fig.tight_layout()
         out.append((f"fig{first + k}_{stem}" if first else f"fig_{stem}", fig))
 
-    def lines(ax, col, k=1.0, t_from=None, ref_col=None):
+    def lines(ax, col, k=1.0, t_from=None, ref_col=None, full_scale=False):
         for r in runs:
             c = r["cols"]
             m = slice(None) if t_from is None else c["time"] >= t_from
-            ax.plot(c["time"][m], k * c[col][m], label=r["spec"]["label"], **_style(r["spec"]))
+            ax.plot(c["time"][m], k * c[col][m], label=r["spec"]["label"], **r["style_kw"])
         if ref_col:
             m = slice(None) if t_from is None else ref["time"] >= t_from
             ax.plot(ref["time"][m], k * ref[ref_col][m], "k--", lw=1, label="reference")
+        if focus is not None and not full_scale:
+            m = [slice(None) if t_from is None else r["cols"]["time"] >= t_from for r in runs]
+            refs = [k * ref[ref_col]] if ref_col else []
+            focus_ylim(ax, [(r["spec"]["label"], r["cols"]["time"][mm], k * r["cols"][col][mm]) for r, mm in zip(runs, m)],
+                       refs=refs, focus=focus)
 
     # Fig 1/6: q and v over the whole run
     fig, axes = plt.subplots(2, 3, figsize=(11, 5.5), sharex=True)
@@ -205,7 +226,7 @@ def make_figures(meta: dict, runs: list) -> list:
     # Fig 2/7: inputs; top row full scale, bottom row after the transient (the steady state)
     fig, axes = plt.subplots(2, 3, figsize=(11, 5.5))
     for j, (c, lab, k) in enumerate(_PLANAR_U):
-        lines(axes[0][j], c, k)
+        lines(axes[0][j], c, k, full_scale=True)
         axes[0][j].set_ylabel(lab)
         axes[0][j].set_title("whole run, full scale", fontsize=8)
         lines(axes[1][j], c, k, t_from=t_ss)
@@ -224,13 +245,13 @@ def make_figures(meta: dict, runs: list) -> list:
         for r in runs:
             c = r["cols"]
             m = slice(None) if window is None else (c["time"] >= t0) & (c["time"] <= t0 + window)
-            ax.plot(c["time"][m], c["lambda"][m], label=r["spec"]["label"], **_style(r["spec"]))
+            ax.plot(c["time"][m], c["lambda"][m], label=r["spec"]["label"], **r["style_kw"])
         m = slice(None) if window is None else (ref["time"] >= t0) & (ref["time"] <= t0 + window)
         ax.plot(ref["time"][m], ref["lambda_d"][m], "k--", lw=1, label=r"$\lambda_d$")
         ax.set_xlabel("time [s]")
         ax.set_title(name, fontsize=9)
     axes[0].set_ylabel(r"contact force $\lambda$ [N]")
-    focus_ylim(axes[0], lam_curves, refs=[ref["lambda_d"]], t_from=t_ss, include_zero=True, unit="N")
+    focus_ylim(axes[0], lam_curves, refs=[ref["lambda_d"]], t_from=t_ss, include_zero=True, unit="N", focus=focus)
     early = [(lab, t[(t >= t0) & (t <= t0 + 0.02)], y[(t >= t0) & (t <= t0 + 0.02)]) for lab, t, y in lam_curves]
     lam_max = float(np.max(np.abs(ref["lambda_d"])))
     focus_ylim(axes[1], early, refs=[ref["lambda_d"], [-0.3 * lam_max, 1.3 * lam_max]], t_from=math.inf,
@@ -246,20 +267,28 @@ def make_figures(meta: dict, runs: list) -> list:
                 cc = r["cols"]
                 m = slice(None) if t_from is None else cc["time"] >= t_from
                 ax.plot(cc["time"][m], k * (cc[c] - cc[c.replace("q.", "q_d.")])[m], label=r["spec"]["label"],
-                        **_style(r["spec"]))
+                        **r["style_kw"])
             ax.set_ylabel("error " + lab)
+            if focus is not None:
+                shown = [(r, slice(None) if t_from is None else r["cols"]["time"] >= t_from) for r in runs]
+                focus_ylim(ax, [(r["spec"]["label"], r["cols"]["time"][m],
+                                 k * (r["cols"][c] - r["cols"][c.replace("q.", "q_d.")])[m]) for r, m in shown],
+                           include_zero=True, focus=focus)
         ax = axes[row][3]
         for r in runs:
             cc = r["cols"]
             m = slice(None) if t_from is None else cc["time"] >= t_from
-            ax.plot(cc["time"][m], (cc["lambda"] - cc["lambda_d"])[m], label=r["spec"]["label"], **_style(r["spec"]))
+            ax.plot(cc["time"][m], (cc["lambda"] - cc["lambda_d"])[m], label=r["spec"]["label"], **r["style_kw"])
         ax.set_ylabel(r"error $\tilde\lambda$ [N]")
         for ax in axes[row]:
             ax.set_title("whole run" if t_from is None else f"after the transient (t >= {t_ss:.3g} s)", fontsize=8)
             if row:
                 ax.set_xlabel("time [s]")
     err_curves = [(r["spec"]["label"], r["cols"]["time"], r["cols"]["lambda"] - r["cols"]["lambda_d"]) for r in runs]
-    focus_ylim(axes[0][3], err_curves, refs=[-ref["lambda_d"]], t_from=t_ss, include_zero=True, unit="N")
+    focus_ylim(axes[0][3], err_curves, refs=[-ref["lambda_d"]], t_from=t_ss, include_zero=True, unit="N", focus=focus)
+    if focus is not None:
+        focus_ylim(axes[1][3], [(lab, t[t >= t_ss], y[t >= t_ss]) for lab, t, y in err_curves], include_zero=True,
+                   unit="N", focus=focus)
     axes[0][0].legend(fontsize=8)
     done(fig, 3, "errors", r"errors $\tilde q = q - q_d$, $\tilde\lambda = \lambda - \lambda_d$")
 
@@ -267,12 +296,12 @@ def make_figures(meta: dict, runs: list) -> list:
     with_s = [r for r in runs if "S_qF" in r["cols"] and "S_qp.x" in r["cols"]]   # optional outputs
     sl = [r for r in with_s if r["spec"]["controller"] == "sliding_pd"] or with_s
     if not sl:
-        return written
+        return out
     fig, axes = plt.subplots(1, 2, figsize=(11, 3.6))
     for r in sl:
         for c, lab in (("S_qp.x", "x"), ("S_qp.z", "z"), ("S_qp.theta", "theta")):
             axes[0].plot(r["cols"]["time"], r["cols"][c], label=f"S_qp.{lab} ({r['spec']['label']})")
-        axes[1].plot(r["cols"]["time"], r["cols"]["S_qF"], label=f"S_qF ({r['spec']['label']})", **_style(r["spec"]))
+        axes[1].plot(r["cols"]["time"], r["cols"]["S_qF"], label=f"S_qF ({r['spec']['label']})", **r["style_kw"])
     axes[0].set_ylabel("S_qp [m/s, rad/s]")
     axes[1].set_ylabel("S_qF [N s]")
     for ax in axes:
@@ -290,6 +319,14 @@ def plot_results(results_dir: Path) -> list[Path]:
     from .results import save_figure_atomic
     results_dir = Path(results_dir)
     meta, runs = load_results(results_dir)
+    try:        # each run's status (summary.json), so that unstable runs do not set the panels' scale
+        statuses = json.loads((results_dir / "summary.json").read_text())
+        for r in runs:
+            st = statuses.get(r["spec"]["name"], {}).get("status")
+            if isinstance(st, str):
+                r["status"] = st
+    except (OSError, ValueError, AttributeError):
+        pass
     written = []
     try:
         for stem, fig in make_figures(meta, runs):

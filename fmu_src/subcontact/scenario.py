@@ -19,9 +19,10 @@ from .core.current import Current, CurrentError
 from .core.reference import PROFILE_KINDS, Profile, Reference, ReferenceError_
 from .core.stability import force_loop_bound
 from .core.supervisor import SUPERVISOR_PARAMETERS, ApproachPushGains
-from .core.textfile import InputFileError, clip, load_toml
+from .core.textfile import MAX_DEPTH, InputFileError, clip, load_toml
 from .core.vehicle import VehicleError, VehicleParams, load_vehicle
 from .timegrid import grid_problem, whole_steps
+from .core.errors import SubcontactError
 
 __all__ = ["Scenario", "RunSpec", "ScenarioError", "load_scenario", "scenario_from_data", "apply_overrides_dict",
            "compliant_loop",
@@ -45,7 +46,7 @@ _ANGLES = ("phi", "theta", "psi")
 _ALGORITHMS = ("gauss-seidel", "jacobi")
 
 
-class ScenarioError(ValueError):
+class ScenarioError(SubcontactError, ValueError):
     """Invalid scenario: the message names the file, key and problem (one line, at most ~2000 characters:
     echoed values are shortened)."""
 
@@ -185,7 +186,7 @@ class Scenario:
         """A new scenario with ``{"experiment.step": 1e-4, "runs.0.gains.k_d": 150.0}`` applied to this
         one's data, validated like a file (ScenarioError naming the key otherwise)."""
         data = apply_overrides_dict(self.raw, overrides)
-        items = tuple(f"{k}={v!r}" for k, v in overrides.items())
+        items = tuple(DictOverride(f"{k}={v!r}") for k, v in overrides.items())
         return scenario_from_data(data, self.path, tuple(self.overrides) + items)
 
     def system_of(self, run: "RunSpec") -> SystemSpec:
@@ -220,6 +221,22 @@ class Scenario:
         }
 
 
+class DictOverride(str):
+    """An override that came as a dict entry (``Scenario.with_overrides``, the API's ``overrides=``),
+    recorded as ``KEY=repr(value)`` like a ``--set`` and named as a dict entry in messages."""
+
+    __slots__ = ()
+
+    def shown(self) -> str:
+        key, _, value = self.partition("=")
+        return f"overrides[{key.strip()!r}] = {value}"
+
+
+def _source(item: str) -> str:
+    """How the user gave an override: ``--set KEY=VALUE`` or ``overrides['KEY'] = value``."""
+    return item.shown() if isinstance(item, DictOverride) else f"--set {item}"
+
+
 def _blame(path: Path, overrides, key: str, problem: str) -> ScenarioError:
     """The error of ``key``, attributed to the ``--set KEY=VALUE`` that gave the value when one did
     (same key, a table above it, or a key inside it), else to the scenario file."""
@@ -229,7 +246,7 @@ def _blame(path: Path, overrides, key: str, problem: str) -> ScenarioError:
             k = item.partition("=")[0].strip()
             hit = (dotted == k or dotted.startswith(k + ".")) if exact else k.startswith(dotted + ".")
             if hit:
-                return ScenarioError(f"--set {item}: {key}: {problem} (scenario {path})")
+                return ScenarioError(f"{_source(item)}: {key}: {problem} (scenario {path})")
     return ScenarioError(f"{path}: {key}: {problem}")
 
 
@@ -459,12 +476,11 @@ def _scenario_system(rd: "_Reader", data: dict, base: Path) -> SystemSpec | None
         if f == "paper_loop":
             return default_system()
         try:
-            with open(p, "rb") as fh:
-                sd = tomllib.load(fh)
-        except FileNotFoundError:
-            raise rd.err("system.file", f"system file not found: {p}") from None
-        except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-            raise rd.err("system.file", f"{p}: not valid TOML: {exc}") from None
+            sd = load_toml(p)
+        except InputFileError as exc:
+            if "not found" in str(exc):
+                raise rd.err("system.file", f"system file not found: {p}") from None
+            raise rd.err("system.file", f"{p}: {exc}") from None
         srd = _Reader(p)
         return _system(srd, sd, "", p.parent, str(p))
     return _system(rd, st, "system", base, "inline")
@@ -531,6 +547,8 @@ def apply_overrides(data: dict, overrides, source: str = "--set") -> dict:
             raise ScenarioError(f"{source} {shown}: expected KEY=VALUE, e.g. experiment.step=1e-4")
         if len(item) > _MAX_SET:
             raise ScenarioError(f"{source} {shown}: longer than {_MAX_SET} characters")
+        if key.count(".") >= MAX_DEPTH:
+            raise ScenarioError(f"{source} {shown}: KEY has more than {MAX_DEPTH} parts; a scenario key has a few")
         parts = _key_parts(key) if not any(c in key for c in "\n\r\x00") else []
         if not parts or not all(p.strip() for p in parts):
             raise ScenarioError(f"{source} {shown}: KEY must be a dotted path like runs.0.gains.k_d")
@@ -661,7 +679,7 @@ def scenario_from_data(data: Mapping[str, Any], path: str | Path, set_values: tu
                 raise rd.err(f"vehicle.overrides.{k}", f"must be a finite number, got {clip(repr(v))}")
         try:
             by_set = [i for i in set_values if i.partition("=")[0].strip().startswith("vehicle")]
-            src = (f"--set {', '.join(by_set)} (scenario {path}): vehicle.overrides" if by_set
+            src = (f"{', '.join(_source(i) for i in by_set)} (scenario {path}): vehicle.overrides" if by_set
                    else f"{path}: vehicle.overrides")
             veh = veh.with_flat(overrides, source=src)
         except VehicleError as exc:
@@ -873,8 +891,48 @@ def _role_component(rd: _Reader, d, where: str, base: Path, role: str) -> Compon
     return ComponentSpec(role, _fmu_ref(rd, d, where, base), role, dict(params))
 
 
+def sliding_loop(scen: Scenario, run: RunSpec):
+    """(gains, vehicle or inertia, wall) of a run whose force loop is the sliding PD's, else None: a run of our
+    sliding-PD controllers (its gains, the scenario's vehicle and wall), or a system whose controller is our
+    SlidingPDController or ApproachPushController FMU by identity (e.g. an SSP's): the gains, M_hat and wall
+    geometry it is given (its parameter values over its defaults), as the FMU's own check takes them. The
+    one source of the sampled force-loop bound for every path (check_step, runner.assess, sweeps)."""
+    if run.controller in SLIDING_FORCE_LOOP and run.gains is not None:
+        return run.gains, scen.vehicle, scen.wall
+    if run.controller != "fmu":
+        return None
+    comp = scen.system_of(run).component("controller")
+    if comp is None or comp.builtin:
+        return None
+    from .contracts import builtin_model
+    model = builtin_model(comp.fmu)
+    if model not in ("SlidingPDController", "ApproachPushController"):
+        return None
+    import numpy as np
+
+    from .core.contact import Wall
+    from .core.vehicle import DOF_NAMES
+    from .cosim.system import model_info
+    info = model_info(comp.fmu)
+
+    def value(name):
+        if name in comp.parameters:
+            return float(comp.parameters[name])
+        return float(info.variables[name].start)
+    gains = SlidingPDGains(M_hat=tuple(value(f"M_hat.{d}") for d in DOF_NAMES),
+                           **{k: value(k) for k in _SLIDING_GAINS})
+    wall = Wall(n=tuple(value(f"wall.n.{c}") for c in "xyz"), d=value("wall.d"),
+                r_c=tuple(value(f"wall.r_c.{c}") for c in "xyz"), mode=scen.wall.mode)
+    return gains, np.diag(gains.M_hat), wall
+
+
 def force_bound(scen: Scenario, run: RunSpec):
-    return force_loop_bound(run.gains, scen.vehicle, scen.wall, scen.q0, scen.algorithm)
+    """The sampled force-loop bound of a sliding-PD run (see :func:`sliding_loop`; None if it has none)."""
+    loop = sliding_loop(scen, run)
+    if loop is None:
+        return None
+    gains, vehicle, wall = loop
+    return force_loop_bound(gains, vehicle, wall, scen.q0, scen.algorithm)
 
 
 def step_multiple(component_step: float | None, base_step: float) -> int | None:
@@ -911,9 +969,9 @@ def check_step(scen: Scenario):
     """Refuse a step that breaks the sampled force-loop bound, or a compliant wall on which the sliding
     PD's force loop is unstable, unless allow_unstable_step = true."""
     for r in scen.runs:
-        if r.controller not in SLIDING_FORCE_LOOP or scen.wall.mode == "none":
+        b = force_bound(scen, r) if scen.wall.mode != "none" else None
+        if b is None:
             continue
-        b = force_bound(scen, r)
         cl = compliant_loop(scen, r, b.G) if r.gains is not None else None
         if cl is not None and not cl[0].stable and not scen.allow_unstable_step:
             L, lam0 = cl

@@ -49,6 +49,7 @@ import math
 from dataclasses import dataclass
 
 from .kinematics import pose_maps, rotation
+from .errors import SubcontactError
 
 try:
     import cython
@@ -81,7 +82,7 @@ V0_MIN = 1e-3
 VARPHI_ROUNDINGS = 16
 
 
-class WallError(ValueError):
+class WallError(SubcontactError, ValueError):
     """Invalid wall or constraint-stabilization parameters (the message names the parameter)."""
 
 
