@@ -67,7 +67,7 @@ __all__ = ["Wall", "WallError", "CONTACT_MODES", "contact_geometry", "contact_ge
            "VARPHI_ROUNDINGS"]
 
 #: "bilateral": the paper's holonomic constraint, always active (lambda of either sign);
-#: "unilateral": active only while touching (varphi <= 0) and compressive (lambda >= 0);
+#: "unilateral": active only while touching (varphi <= varphi_tolerance) and compressive (lambda >= 0);
 #: "none": no wall;
 #: "compliant": unilateral, the normal force from the Hunt-Crossley law (HC) instead of the constraint.
 CONTACT_MODES = ("bilateral", "unilateral", "none", "compliant")
