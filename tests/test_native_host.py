@@ -330,3 +330,182 @@ def test_stock_pythonfmu_export_keeps_its_binary(tmp_path):
         assert za.read(dll) == zb.read(dll) == (stock / "win64" / "pythonfmu-export.dll").read_bytes()
         assert b"fmi2Instantiate" in za.read(so)
     shutil.rmtree(tmp_path / "ours")
+
+
+# -- the host's environment, long messages, the FMI state machine, resource locations -----------------------
+
+def _venv(path: Path) -> Path:
+    import venv
+    venv.EnvBuilder(with_pip=False, symlinks=True).create(path)
+    return path
+
+
+def _garbage_env(tmp: Path, var: str) -> dict:
+    """One PYTHON* variable of another Python (or of nobody) in the host's environment. PYTHONPATH names a
+    directory whose numpy raises at import (honoured, no FMU could start)."""
+    if var == "PYTHONHOME":
+        return {var: str(_venv(tmp / "other_venv"))}
+    if var == "PYTHONPATH":
+        fake = tmp / "shadow" / "numpy"
+        fake.mkdir(parents=True)
+        (fake / "__init__.py").write_text("raise ImportError('the host environment numpy shadowed ours')\n")
+        return {var: str(fake.parent)}
+    return {var: {"PYTHONIOENCODING": "no-such-codec", "PYTHONHASHSEED": "not-a-number",
+                  "PYTHONMALLOC": "no-such-allocator", "PYTHONPLATLIBDIR": "no/such/libdir"}[var]}
+
+
+GARBAGE = ["PYTHONHOME", "PYTHONPATH", "PYTHONIOENCODING", "PYTHONHASHSEED", "PYTHONMALLOC", "PYTHONPLATLIBDIR"]
+
+
+@pytest.mark.parametrize("var", GARBAGE + ["all six"])
+def test_python_variables_of_the_host_environment_do_not_reach_the_fmus(host, fmus, tmp_path, var):  # noqa: F811
+    """Each variable made Py_InitializeEx call exit(1) inside fmi2Instantiate (host exit status 1, no log
+    line; PYTHONPATH: numpy shadowed, a NULL instance). The layer starts Python isolated: the paper loop runs
+    bit-identical to the master's."""
+    extra = {}
+    for v in (GARBAGE if var == "all six" else [var]):
+        extra.update(_garbage_env(tmp_path, v))
+    plan, _ = _plan(tmp_path, fmus.dir, stop=SHORT_STOP, with_pd=False)
+    proc = _run_host(host, "run", plan, tmp_path / "out.csv", env=clean_env(HOST_VERBOSE="1", **extra))
+    assert proc.returncode == 0, (proc.returncode, proc.stderr[-3000:])
+    assert np.array_equal(_read(tmp_path / "out.csv"), _master(fmus.dir, "sliding_pd", SHORT_STOP))
+
+
+def test_python_that_cannot_start_is_a_logged_null_instance(host, fmus, tmp_path):  # noqa: F811
+    """The recorded home and standard library gone (a moved installation): Python's start-up fails with a
+    status, which the layer logs; fmi2Instantiate returns NULL and the host lives (its own exit status 3)."""
+    plan, _ = _plan(tmp_path, fmus.dir, stop=SHORT_STOP, with_pd=False)
+    for d in _unzipped_dirs(plan):
+        _edit_config(d, home="/nonexistent/home", paths="/nonexistent/lib/python3.11")
+    proc = _run_host(host, "run", plan, tmp_path / "out.csv", env=clean_env(HOST_VERBOSE="1"))
+    assert proc.returncode == 3, (proc.returncode, proc.stderr[-3000:])
+    assert "fmi2Instantiate returned NULL" in proc.stderr
+    line = next(ln for ln in proc.stderr.splitlines() if "cannot start Python" in ln)
+    assert "did not start (Py_InitializeFromConfig:" in line, line
+
+
+def test_a_long_traceback_reaches_the_host_whole(host, fmus, tmp_path):  # noqa: F811
+    """A slave module that fails at import 80 frames deep: the message (here ~9000 characters) was cut at 2048,
+    so "No module named 'numpy'" at its end never reached the host. Now: the exception first, then the whole
+    traceback, in one log line."""
+    plan, _ = _plan(tmp_path, fmus.dir, stop=SHORT_STOP, with_pd=False)
+    d = _unzipped_dirs(plan)[0]
+    (d / "resources" / "deep_failure.py").write_text(
+        "def deep(n):\n"
+        "    if n == 0:\n"
+        "        raise ModuleNotFoundError(\"No module named 'numpy'\")\n"
+        "    deep(n - 1)\n"
+        "deep(80)\n")
+    _edit_config(d, module="deep_failure")
+    proc = _run_host(host, "run", plan, tmp_path / "out.csv", env=clean_env(HOST_VERBOSE="1"))
+    assert proc.returncode == 3 and "fmi2Instantiate returned NULL" in proc.stderr, proc.stderr[-3000:]
+    start = proc.stderr.index("creating the slave raised:")
+    line = proc.stderr[start:proc.stderr.index("\n[", start) if "\n[" in proc.stderr[start:] else None]
+    assert len(line) > 2048 * 3, len(line)
+    assert line.startswith("creating the slave raised: ModuleNotFoundError: No module named 'numpy'\n"), line[:200]
+    assert line.count('deep_failure.py", line 4, in deep') == 80
+    assert line.rstrip().endswith("ModuleNotFoundError: No module named 'numpy'"), line[-200:]
+
+
+WRONG_STATE = {   # case -> the state the standard's table does not allow it in
+    "exitInitializationMode without enterInitializationMode": "instantiated",
+    "enterInitializationMode twice": "initializationMode",
+    "exitInitializationMode twice": "stepComplete",
+    "enterInitializationMode after initialization": "stepComplete",
+    "setupExperiment after initialization": "stepComplete",
+    "setupExperiment in initialization mode": "initializationMode",
+    "doStep in initialization mode": "initializationMode",
+    "terminate in initialization mode": "initializationMode",
+    "doStep before initialization": "instantiated",
+    "getReal before initialization": "instantiated",
+    "terminate before initialization": "instantiated",
+    "doStep after terminate": "terminated",
+    "doStep after terminate, again": "terminated",
+    "terminate twice": "terminated",
+    "setReal after terminate": "terminated",
+    "enterInitializationMode after terminate": "terminated",
+    "doStep after reset": "instantiated",
+}
+
+
+def _states(host, plan: Path, env=None) -> dict:
+    proc = _run_host(host, "states", plan, env=env)
+    assert proc.returncode == 0, (proc.returncode, proc.stderr[-3000:])
+    rows = {}
+    for ln in proc.stdout.splitlines():
+        fmu, case, status, errors, last = (ln.split("\t") + [""])[:5]
+        rows[(fmu, case)] = (int(status), int(errors), last)
+    return rows
+
+
+def _check_states(rows: dict, names):
+    for name in names:
+        cases = {case: v for (fmu, case), v in rows.items() if fmu == name}
+        for case, state in WRONG_STATE.items():
+            if case not in cases and case == "setReal after terminate":
+                continue   # an FMU without inputs
+            status, errors, last = cases[case]
+            assert (status, errors) == (3, 1), (name, case, status, errors, last)
+            assert f"is not allowed in the state {state}; FMI 2.0 allows it in: " in last, (name, case, last)
+        ok = {case: v for case, v in cases.items() if case.startswith("ok: ")}
+        assert len(ok) >= 15, (name, sorted(ok))
+        assert all(v[:2] == (0, 0) for v in ok.values()), (name, {c: v for c, v in ok.items() if v[:2] != (0, 0)})
+
+
+def test_calls_in_the_wrong_state_are_refused_with_a_log_line(host, fmus, tmp_path):  # noqa: F811
+    """The FMI 2.0 co-simulation state machine (section 4.2.4) for each of the four FMUs, each call from the
+    native host: every call the table does not allow in the instance's state returns fmi2Error with one log
+    line naming the call, the state and where it is allowed (before: fmi2OK and no log line for the first
+    six, and doStep after fmi2Terminate stepped on); the allowed sequences, reset and re-initialization
+    included, return fmi2OK with no error."""
+    plan, _ = _plan(tmp_path, fmus.dir, stop=SHORT_STOP)
+    _check_states(_states(host, plan), ["reference", "controller", "plant", "pd_alone"])
+
+
+def test_user_fmu_under_a_garbage_python_home(host, tmp_path):
+    """A `build-fmu` FMU (the controller template) in the native host with PYTHONHOME set to another venv and
+    every other PYTHON* variable garbage: it instantiates, and the state machine holds for it too."""
+    from subcontact.cosim.master import Instance
+    from subcontact.userfmu import build_user_fmu
+    script = tmp_path / "pdpi_controller.py"
+    shutil.copyfile(ROOT / "examples" / "controller_template" / "pdpi_controller.py", script)
+    fmu = Path(build_user_fmu(script, tmp_path / "out", role="controller"))
+    plan = tmp_path / "plan.txt"
+    from fmpy import read_model_description
+    md = read_model_description(str(fmu))
+    out = next(v.name for v in md.modelVariables if v.causality == "output")
+    write_plan(plan, [Instance("user", fmu, {})], [], [("u", f"user.{out}")], 0.0, 1e-3, 10, tmp_path / "unzipped")
+    extra = {}
+    for v in GARBAGE:
+        extra.update(_garbage_env(tmp_path, v))
+    rows = _states(host, plan, env=clean_env(**extra))
+    _check_states(rows, ["user"])
+
+
+@pytest.mark.parametrize("uri", ["http://example.com/resources", "file://otherhost/tmp/resources",
+                                 "ftp:///tmp/resources"])
+def test_a_resource_location_that_is_not_a_local_file_is_refused(host, fmus, tmp_path, uri):  # noqa: F811
+    """Before: silently replaced by the FMU's own resources (the run went on). Now: a NULL instance and a log
+    line that quotes the URI and says why."""
+    plan, _ = _plan(tmp_path, fmus.dir, stop=SHORT_STOP, with_pd=False, uri=lambda resources: uri)
+    proc = _run_host(host, "run", plan, tmp_path / "out.csv", env=clean_env(HOST_VERBOSE="1"))
+    assert proc.returncode == 3 and "fmi2Instantiate returned NULL" in proc.stderr, proc.stderr[-2000:]
+    assert f"fmuResourceLocation '{uri}' is refused: " in proc.stderr, proc.stderr[-2000:]
+
+
+def test_a_resource_path_with_a_byte_that_is_not_utf8_works(host, fmus, tmp_path):  # noqa: F811
+    """A directory named with the byte 0xFF (a Latin-1 file name): percent-encoded in the URI as RFC 8089 says;
+    the FMU reads its resources from there (Python decodes the name as it does every file name). Before: the
+    path became False in Python, and the instance was NULL with an unrelated TypeError."""
+    def uri(resources: Path) -> str:
+        base = os.fsencode(tmp_path) + b"/caf\xff"
+        os.makedirs(base, exist_ok=True)
+        link = base + b"/" + os.fsencode(resources.parent.name)
+        if not os.path.lexists(link):
+            os.symlink(os.fsencode(resources.parent), link)
+        return "file://" + quote(link + b"/resources")
+    plan, _ = _plan(tmp_path, fmus.dir, stop=SHORT_STOP, with_pd=False, uri=uri)
+    assert "%FF" in plan.read_text()
+    proc = _run_host(host, "run", plan, tmp_path / "out.csv", env=clean_env(HOST_VERBOSE="1"))
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert np.array_equal(_read(tmp_path / "out.csv"), _master(fmus.dir, "sliding_pd", SHORT_STOP))

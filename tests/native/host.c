@@ -21,6 +21,10 @@
  *   host threads PLAN N             N host threads one after the other, each calling fmi2GetReal and
  *                                   fmi2DoStep of the same instances once and exiting; prints the resident
  *                                   memory (kB) after the first 50 and at the end
+ *   host states PLAN                for each FMU of the plan, calls in the wrong state of the FMI 2.0
+ *                                   co-simulation state machine, each on a fresh instance, and the right
+ *                                   sequences (reset and re-initialization included); one line per call:
+ *                                   FMU, case, returned status, error lines logged by that call, the last one
  *
  * Messages the FMUs log go to stderr when HOST_VERBOSE is set; errors are counted.
  */
@@ -56,6 +60,7 @@ typedef struct {
     fmi2Status (*enterInit)(fmi2Component);
     fmi2Status (*exitInit)(fmi2Component);
     fmi2Status (*terminate)(fmi2Component);
+    fmi2Status (*reset)(fmi2Component);
     fmi2Status (*getReal)(fmi2Component, const fmi2ValueReference *, size_t, double *);
     fmi2Status (*setReal)(fmi2Component, const fmi2ValueReference *, size_t, const double *);
     fmi2Status (*setInteger)(fmi2Component, const fmi2ValueReference *, size_t, const int *);
@@ -101,12 +106,19 @@ typedef struct {
 
 static int g_verbose = 0;
 static long g_errors = 0;
+static char g_last_error[4096];   /* the last error message (its first 4095 bytes) */
 static pthread_mutex_t g_log_lock = PTHREAD_MUTEX_INITIALIZER;
 
 static void logger(void *env, const char *name, fmi2Status st, const char *cat, const char *msg, ...) {
     (void)env;
     pthread_mutex_lock(&g_log_lock);
-    if (st >= fmi2Error) g_errors++;
+    if (st >= fmi2Error) {
+        g_errors++;
+        va_list ap;
+        va_start(ap, msg);
+        vsnprintf(g_last_error, sizeof g_last_error, msg, ap);
+        va_end(ap);
+    }
     if (g_verbose) {
         va_list ap;
         va_start(ap, msg);
@@ -145,6 +157,7 @@ static void load(Unit *u) {
     u->api.enterInit = sym(h, "fmi2EnterInitializationMode");
     u->api.exitInit = sym(h, "fmi2ExitInitializationMode");
     u->api.terminate = sym(h, "fmi2Terminate");
+    u->api.reset = sym(h, "fmi2Reset");
     u->api.getReal = sym(h, "fmi2GetReal");
     u->api.setReal = sym(h, "fmi2SetReal");
     u->api.setInteger = sym(h, "fmi2SetInteger");
@@ -537,6 +550,107 @@ static int cmd_threads(Plan *p, long n) {
     return rc;
 }
 
+/* One call in a given state: its status and the error lines it logged */
+static void report(const char *fmu, const char *what, fmi2Status st, long errors_before) {
+    long n = g_errors - errors_before;
+    char last[4096];
+    snprintf(last, sizeof last, "%s", n ? g_last_error : "");
+    for (char *q = last; *q; q++)
+        if (*q == '\t' || *q == '\n') *q = ' ';
+    printf("%s\t%s\t%d\t%ld\t%s\n", fmu, what, (int)st, n, last);
+}
+
+#define CALL(what, expr)                                                                             \
+    do {                                                                                             \
+        long e_ = g_errors;                                                                          \
+        fmi2Status st_ = (expr);                                                                     \
+        report(u->name, what, st_, e_);                                                              \
+    } while (0)
+
+static fmi2Component fresh(Unit *u) {
+    fmi2Component c = u->api.instantiate(u->name, 1, u->guid, u->uri, &CALLBACKS, 0, 1);
+    if (!c) die("%s: fmi2Instantiate returned NULL", u->name);
+    return c;
+}
+
+/* the FMI 2.0 co-simulation state machine: wrong-state calls, then the right sequences */
+static int cmd_states(Plan *p) {
+    for (int i = 0; i < p->n; i++) {
+        Unit *u = &p->u[i];
+        Api *a = &u->api;
+        double t0 = p->t0, h = p->h, buf[MAXV];
+        unsigned vr0 = u->nread ? u->read_vr[0] : 0;
+        fmi2Component c;
+        /* wrong state: each on a fresh instance, after the calls that lead to that state */
+        c = fresh(u);
+        CALL("exitInitializationMode without enterInitializationMode", a->exitInit(c));
+        a->freeInstance(c);
+        c = fresh(u);
+        a->setupExperiment(c, 0, 0.0, t0, 0, 0.0);
+        a->enterInit(c);
+        CALL("enterInitializationMode twice", a->enterInit(c));
+        a->freeInstance(c);
+        c = fresh(u);
+        a->setupExperiment(c, 0, 0.0, t0, 0, 0.0);
+        a->enterInit(c);
+        a->exitInit(c);
+        CALL("exitInitializationMode twice", a->exitInit(c));
+        CALL("enterInitializationMode after initialization", a->enterInit(c));
+        CALL("setupExperiment after initialization", a->setupExperiment(c, 0, 0.0, t0, 0, 0.0));
+        a->freeInstance(c);
+        c = fresh(u);
+        a->setupExperiment(c, 0, 0.0, t0, 0, 0.0);
+        a->enterInit(c);
+        CALL("setupExperiment in initialization mode", a->setupExperiment(c, 0, 0.0, t0, 0, 0.0));
+        CALL("doStep in initialization mode", a->doStep(c, t0, h, 1));
+        CALL("terminate in initialization mode", a->terminate(c));
+        a->freeInstance(c);
+        c = fresh(u);
+        CALL("doStep before initialization", a->doStep(c, t0, h, 1));
+        CALL("getReal before initialization", a->getReal(c, &vr0, 1, buf));
+        CALL("terminate before initialization", a->terminate(c));
+        a->freeInstance(c);
+        c = fresh(u);
+        a->setupExperiment(c, 0, 0.0, t0, 0, 0.0);
+        a->enterInit(c);
+        a->exitInit(c);
+        a->doStep(c, t0, h, 1);
+        a->terminate(c);
+        CALL("doStep after terminate", a->doStep(c, t0 + h, h, 1));
+        CALL("doStep after terminate, again", a->doStep(c, t0 + 2 * h, h, 1));
+        CALL("terminate twice", a->terminate(c));
+        if (u->nwrite) CALL("setReal after terminate", a->setReal(c, u->write_vr, 1, buf));
+        CALL("enterInitializationMode after terminate", a->enterInit(c));
+        a->freeInstance(c);
+        /* right sequences: initialize (start values set in initialization mode), step, terminate, read
+         * the final values, reset, initialize again and step */
+        c = fresh(u);
+        CALL("ok: setupExperiment", a->setupExperiment(c, 0, 0.0, t0, 1, t0 + 1.0));
+        CALL("ok: enterInitializationMode", a->enterInit(c));
+        if (u->nwrite) {
+            a->getReal(c, u->write_vr, 1, buf);
+            CALL("ok: setReal in initialization mode", a->setReal(c, u->write_vr, 1, buf));
+        }
+        CALL("ok: getReal in initialization mode", a->getReal(c, &vr0, 1, buf));
+        CALL("ok: exitInitializationMode", a->exitInit(c));
+        CALL("ok: doStep", a->doStep(c, t0, h, 1));
+        CALL("ok: doStep again", a->doStep(c, t0 + h, h, 1));
+        if (u->nwrite) CALL("ok: setReal after a step", a->setReal(c, u->write_vr, 1, buf));
+        CALL("ok: terminate", a->terminate(c));
+        CALL("ok: getReal after terminate", a->getReal(c, &vr0, 1, buf));
+        CALL("ok: reset after terminate", a->reset(c));
+        CALL("doStep after reset", a->doStep(c, t0, h, 1));
+        CALL("ok: setupExperiment after reset", a->setupExperiment(c, 0, 0.0, t0, 1, t0 + 1.0));
+        CALL("ok: enterInitializationMode after reset", a->enterInit(c));
+        CALL("ok: exitInitializationMode after reset", a->exitInit(c));
+        CALL("ok: doStep after reset and initialization", a->doStep(c, t0, h, 1));
+        CALL("ok: reset while stepping", a->reset(c));
+        CALL("ok: setupExperiment after the second reset", a->setupExperiment(c, 0, 0.0, t0, 0, 0.0));
+        a->freeInstance(c);
+    }
+    return 0;
+}
+
 static double now(void) {
     struct timespec ts;
     clock_gettime(getenv("HOST_WALL_CLOCK") ? CLOCK_MONOTONIC : CLOCK_THREAD_CPUTIME_ID, &ts);
@@ -601,9 +715,9 @@ static int cmd_bench(Plan *p, long n) {
 
 int main(int argc, char **argv) {
     g_verbose = getenv("HOST_VERBOSE") != NULL;
-    if (argc < 4) {
+    if (argc < 4 && !(argc == 3 && !strcmp(argv[1], "states"))) {
         fprintf(stderr, "usage: host run PLAN OUT [THREADS] | misuse PLAN N | cycles PLAN N | bench PLAN N | "
-                        "race PLAN N [late] | threads PLAN N\n");
+                        "race PLAN N [late] | threads PLAN N | states PLAN\n");
         return 2;
     }
     static Plan plan;
@@ -615,6 +729,7 @@ int main(int argc, char **argv) {
     else if (!strcmp(argv[1], "bench")) rc = cmd_bench(&plan, atol(argv[3]));
     else if (!strcmp(argv[1], "race")) rc = cmd_race(&plan, atol(argv[3]), argc > 4 && !strcmp(argv[4], "late"));
     else if (!strcmp(argv[1], "threads")) rc = cmd_threads(&plan, atol(argv[3]));
+    else if (!strcmp(argv[1], "states")) rc = cmd_states(&plan);
     else {
         fprintf(stderr, "host: unknown command %s\n", argv[1]);
         return 2;

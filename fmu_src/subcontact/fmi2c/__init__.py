@@ -99,11 +99,68 @@ def build_libpython() -> str:
     return ""
 
 
+_PROBE = r"""
+#include <Python.h>
+#include <stddef.h>
+#include <stdio.h>
+int main(void) {
+    printf("%d.%d %zu %zu %zu %zu %zu %zu %zu %zu %zu\n", PY_MAJOR_VERSION, PY_MINOR_VERSION, sizeof(PyPreConfig),
+           offsetof(PyPreConfig, utf8_mode), sizeof(PyConfig), offsetof(PyConfig, program_name),
+           offsetof(PyConfig, home), offsetof(PyConfig, executable), offsetof(PyConfig, module_search_paths_set),
+           offsetof(PyConfig, module_search_paths), offsetof(PyConfig, install_signal_handlers));
+    return 0;
+}
+"""
+
+
+def pyconfig_layout() -> str:
+    """This Python's PyPreConfig/PyConfig sizes and the offsets of the fields the C layer sets, from its own
+    headers (a probe compiled once, cached per Python and compiler; nothing linked): "3.11 <sizes, offsets>".
+    Empty when the headers or a compiler are missing (the layer then starts Python with the legacy flags)."""
+    include = sysconfig.get_paths().get("include") or ""
+    if not (Path(include) / "Python.h").is_file():
+        return ""
+    from ..accel import _writable_cache_root
+    h = hashlib.sha256(_PROBE.encode() + include.encode() + sys.version.encode() + " ".join(compiler()).encode())
+    root = _writable_cache_root() or Path(tempfile.gettempdir())
+    cached = root / "fmi2c" / f"pyconfig-{h.hexdigest()[:16]}.txt"
+    if cached.is_file():
+        return cached.read_text().strip()
+    with tempfile.TemporaryDirectory(prefix="fmi2c-probe-") as tmp:
+        src, exe = Path(tmp) / "probe.c", Path(tmp) / "probe"
+        src.write_text(_PROBE)
+        try:
+            subprocess.run(compiler() + ["-I", include, str(src), "-o", str(exe)], capture_output=True, check=True,
+                           timeout=120)
+            out = subprocess.run([str(exe)], capture_output=True, text=True, check=True, timeout=30).stdout.strip()
+        except (OSError, subprocess.SubprocessError):
+            return ""
+    if len(out.split()) != 10 or out.split()[0] != f"{sys.version_info[0]}.{sys.version_info[1]}":
+        return ""
+    cached.parent.mkdir(parents=True, exist_ok=True)
+    part = cached.with_name(f".{cached.name}.{os.getpid()}.part")
+    part.write_text(out + "\n")
+    part.replace(cached)
+    return out
+
+
+def stdlib_paths() -> list[str]:
+    """The build Python's standard-library entries of sys.path (its zip, stdlib, lib-dynload), in order."""
+    keep = {os.path.realpath(p) for p in (sysconfig.get_paths()["stdlib"], sysconfig.get_paths()["platstdlib"],
+                                          sysconfig.get_config_var("DESTSHARED") or "")}
+    zipped = os.path.join(sys.base_prefix, "lib", f"python{sys.version_info[0]}{sys.version_info[1]}.zip")
+    out = [zipped]
+    out += [p for p in sys.path if p and os.path.realpath(p) in keep and p not in out]
+    return out
+
+
 def config_text(module: str, cls: str, guid: str) -> str:
-    """resources/subcontact_fmi2c.txt: what the C layer loads, and the build's Python for native hosts."""
+    """resources/subcontact_fmi2c.txt: what the C layer loads, and the build's Python for native hosts (its
+    home, standard-library paths and PyConfig layout: the layer starts it ignoring the host's environment)."""
     sites = [p for p in site.getsitepackages() if os.path.isdir(p)]
     lines = {"module": module, "class": cls, "guid": guid, "python": sys.executable,
-             "libpython": build_libpython(), "site": os.pathsep.join(sites)}
+             "libpython": build_libpython(), "site": os.pathsep.join(sites), "home": sys.base_prefix,
+             "paths": os.pathsep.join(stdlib_paths()), "pyconfig": pyconfig_layout()}
     for k, v in lines.items():
         if "\n" in v or "\r" in v:
             raise LayerError(f"{k} {v!r} contains a line break")

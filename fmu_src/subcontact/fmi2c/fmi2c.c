@@ -9,11 +9,15 @@
  * - No link against libpython: the few functions of Python's C API used here are looked up with dlsym,
  *   first in the process (a Python host has them), else from a libpython loaded with RTLD_GLOBAL:
  *   $SUBCONTACT_LIBPYTHON, then the one recorded at build time, then the one of `python3` on PATH.
- *   Only functions of the limited API are used and no Python struct is touched (no Python.h), so any
- *   CPython 3.8+ works. If none loads, fmi2Instantiate logs what it tried and returns NULL.
- * - A native host gets one interpreter for the process, started by the first instance (the venv of the
- *   recorded interpreter, without PYTHONHOME) and never finalised: no library destructor at all, hence no
- *   use after free at exit. Python's signal handlers are not installed.
+ *   No Python.h: the functions used are declared here, and the one version-specific layout, PyConfig's,
+ *   comes from the build's headers through resources/subcontact_fmi2c.txt (legacy flags for another
+ *   version), so any CPython 3.8+ works. If none loads, fmi2Instantiate logs what it tried and returns NULL.
+ * - A native host gets one interpreter for the process, started by the first instance and never finalised:
+ *   no library destructor at all, hence no use after free at exit. It starts isolated (PyConfig, see
+ *   init_isolated): no PYTHON* variable of the host's environment reaches it, and a failed start is a
+ *   status that fmi2Instantiate logs before returning NULL. Python's signal handlers are not installed.
+ * - FMI 2.0 state machine: each instance's state (instantiated, initializationMode, stepComplete, ...);
+ *   a call the standard's table does not allow in that state is fmi2Error with a log line, nothing done.
  * - Threads: each host thread gets one persistent Python thread state the first time it calls in (the
  *   PyGILState counter is left at 1), so no call creates or destroys one; it is deleted when that host
  *   thread exits (a pthread key destructor). A Python host's threads already have theirs. Every call
@@ -92,6 +96,11 @@ typedef ssize_t Py_ssize_t;
 typedef int PyGILState_STATE;
 #define PY_GILSTATE_UNLOCKED 1   /* PyGILState_UNLOCKED: stable since Python 2.3 */
 #define PY_FILE_INPUT 257   /* Py_file_input: stable since Python 2 */
+/* PyStatus and PyWideStringList: the same layout in every CPython since 3.8. PyPreConfig and PyConfig are
+ * not: their sizes and the offsets of the few fields set here are recorded at build time from the build
+ * Python's headers (resources/subcontact_fmi2c.txt, "pyconfig") and used only with that Python's version. */
+typedef struct { int type; const char *func; const char *err_msg; int exitcode; } PyStatus;
+typedef struct { Py_ssize_t length; wchar_t **items; } PyWideStringList;
 
 static struct {
     int (*Py_IsInitialized)(void);
@@ -115,6 +124,7 @@ static struct {
     PyObject *(*PyDict_New)(void);
     PyObject *(*PyDict_GetItemString)(PyObject *, const char *);
     PyObject *(*PyUnicode_FromString)(const char *);
+    PyObject *(*PyUnicode_DecodeFSDefault)(const char *);
     const char *(*PyUnicode_AsUTF8AndSize)(PyObject *, Py_ssize_t *);
     PyObject *(*PyLong_FromUnsignedLong)(unsigned long);
     PyObject *(*PyLong_FromLong)(long);
@@ -139,6 +149,18 @@ static struct {
     int (*PyDict_SetItemString)(PyObject *, const char *, PyObject *);
     void (*Py_IncRef)(PyObject *);
     void (*Py_DecRef)(PyObject *);
+    /* isolated start-up (3.8+): the PyConfig API, or the legacy flags where its layout is not known */
+    const char *(*Py_GetVersion)(void);
+    void (*PyPreConfig_InitIsolatedConfig)(void *);
+    PyStatus (*Py_PreInitialize)(const void *);
+    void (*PyConfig_InitIsolatedConfig)(void *);
+    PyStatus (*PyConfig_SetBytesString)(void *, wchar_t **, const char *);
+    PyStatus (*PyWideStringList_Append)(PyWideStringList *, const wchar_t *);
+    PyStatus (*Py_InitializeFromConfig)(const void *);
+    void (*PyConfig_Clear)(void *);
+    int (*PyStatus_Exception)(PyStatus);
+    int *Py_IgnoreEnvironmentFlag;
+    int *Py_NoUserSiteDirectory;
 } py;
 
 #define PY_REQUIRED(name) {#name, (void **)&py.name, 1}
@@ -152,7 +174,7 @@ static const struct { const char *name; void **slot; int required; } PY_SYMBOLS[
     PY_REQUIRED(PyImport_ImportModule), PY_REQUIRED(PyObject_GetAttrString), PY_REQUIRED(PyObject_CallObject),
     PY_REQUIRED(PyObject_Str), PY_REQUIRED(PyObject_IsTrue), PY_REQUIRED(PyTuple_New),
     PY_REQUIRED(PyTuple_SetItem), PY_REQUIRED(PyDict_New), PY_REQUIRED(PyDict_GetItemString),
-    PY_REQUIRED(PyUnicode_FromString), PY_REQUIRED(PyUnicode_AsUTF8AndSize), PY_REQUIRED(PyLong_FromUnsignedLong),
+    PY_REQUIRED(PyUnicode_FromString), PY_REQUIRED(PyUnicode_DecodeFSDefault), PY_REQUIRED(PyUnicode_AsUTF8AndSize), PY_REQUIRED(PyLong_FromUnsignedLong),
     PY_REQUIRED(PyLong_FromLong), PY_REQUIRED(PyLong_AsLong), PY_REQUIRED(PyFloat_FromDouble),
     PY_REQUIRED(PyFloat_AsDouble), PY_REQUIRED(PyBool_FromLong), PY_REQUIRED(PyList_New),
     PY_REQUIRED(PyList_SetItem), PY_REQUIRED(PySequence_Size), PY_REQUIRED(PySequence_GetItem),
@@ -160,7 +182,10 @@ static const struct { const char *name; void **slot; int required; } PY_SYMBOLS[
     PY_REQUIRED(PyErr_Fetch), PY_REQUIRED(PyErr_NormalizeException), PY_REQUIRED(PyErr_Clear),
     PY_REQUIRED(PyCapsule_GetName), PY_REQUIRED(PyCapsule_GetPointer), PY_REQUIRED(PyRun_String),
     PY_REQUIRED(PyEval_GetBuiltins), PY_REQUIRED(PyDict_SetItemString), PY_REQUIRED(Py_IncRef),
-    PY_REQUIRED(Py_DecRef),
+    PY_REQUIRED(Py_DecRef), PY_OPTIONAL(Py_GetVersion), PY_OPTIONAL(PyPreConfig_InitIsolatedConfig),
+    PY_OPTIONAL(Py_PreInitialize), PY_OPTIONAL(PyConfig_InitIsolatedConfig), PY_OPTIONAL(PyConfig_SetBytesString),
+    PY_OPTIONAL(PyWideStringList_Append), PY_OPTIONAL(Py_InitializeFromConfig), PY_OPTIONAL(PyConfig_Clear),
+    PY_OPTIONAL(PyStatus_Exception), PY_OPTIONAL(Py_IgnoreEnvironmentFlag), PY_OPTIONAL(Py_NoUserSiteDirectory),
 };
 #define NSYM (sizeof(PY_SYMBOLS) / sizeof(PY_SYMBOLS[0]))
 
@@ -179,8 +204,10 @@ static const struct { const char *name; const char *signature; } CAPI[3] = {
 static const char *HELPERS =
     "import sys as _sys, os as _os, importlib as _importlib, traceback as _traceback\n"
     "def describe(t, v, tb):\n"
+    "    # the exception itself first (a host that shows one line shows it), then the whole traceback\n"
     "    try:\n"
-    "        return ''.join(_traceback.format_exception(t, v, tb)).rstrip()\n"
+    "        last = ''.join(_traceback.format_exception_only(t, v)).strip()\n"
+    "        return last + '\\n' + ''.join(_traceback.format_exception(t, v, tb)).rstrip()\n"
     "    except BaseException:\n"
     "        return repr(v)\n"
     "def setup_paths(exe, site_dirs):\n"
@@ -280,8 +307,32 @@ typedef struct State {
     PyObject *bytes;                    /* its serialization (cached by SerializedFMUstateSize) */
 } State;
 
+/* The FMI 2.0 co-simulation states (the standard's section 4.2.4), one bit each; stepInProgress and
+ * stepCanceled never occur (doStep always completes) */
+enum {
+    ST_INSTANTIATED = 1u << 0,
+    ST_INIT = 1u << 1,                  /* initializationMode */
+    ST_STEP_COMPLETE = 1u << 2,
+    ST_STEP_FAILED = 1u << 3,           /* the last doStep returned fmi2Discard */
+    ST_TERMINATED = 1u << 4,
+    ST_ERROR = 1u << 5,                 /* initialization or fmi2Reset failed */
+};
+/* where each call is allowed (the standard's table; fmi2Reset, fmi2FreeInstance, fmi2SetDebugLogging and
+ * the FMU state functions: in every state) */
+#define IN_SETUP ST_INSTANTIATED
+#define IN_ENTER_INIT ST_INSTANTIATED
+#define IN_EXIT_INIT ST_INIT
+#define IN_TERMINATE (ST_STEP_COMPLETE | ST_STEP_FAILED)
+#define IN_DO_STEP ST_STEP_COMPLETE
+#define IN_GET (ST_INIT | ST_STEP_COMPLETE | ST_STEP_FAILED | ST_TERMINATED | ST_ERROR)
+#define IN_SET (ST_INSTANTIATED | ST_INIT | ST_STEP_COMPLETE)
+#define IN_ANY (ST_INSTANTIATED | ST_INIT | ST_STEP_COMPLETE | ST_STEP_FAILED | ST_TERMINATED | ST_ERROR)
+static const char *const STATE_NAME[] = {"instantiated", "initializationMode", "stepComplete", "stepFailed",
+                                         "terminated", "error"};
+
 typedef struct {
     unsigned int magic;
+    unsigned int state;                 /* one of ST_* */
     char *name;
     fmi2CallbackLogger logger;
     fmi2ComponentEnvironment env;
@@ -341,13 +392,32 @@ static void deliver(const Inst *c, int status, const char *category, const char 
 }
 
 static void logf_(const Inst *c, int status, const char *fmt, ...) __attribute__((format(printf, 3, 4)));
+/* The whole message, however long (a traceback with the exception last): formatted into a stack buffer, or
+ * into an allocated one when it does not fit */
+static void vlog(const Inst *c, int status, const char *fmt, va_list ap) {
+    char small[2048];
+    va_list again;
+    va_copy(again, ap);
+    int n = vsnprintf(small, sizeof small, fmt, ap);
+    if (n >= (int)sizeof small) {
+        char *big = malloc((size_t)n + 1);
+        if (big) {
+            vsnprintf(big, (size_t)n + 1, fmt, again);
+            deliver(c, status, NULL, big);
+            free(big);
+            va_end(again);
+            return;
+        }
+    }
+    va_end(again);
+    if (n >= 0) deliver(c, status, NULL, small);
+}
+
 static void logf_(const Inst *c, int status, const char *fmt, ...) {
-    char buf[2048];
     va_list ap;
     va_start(ap, fmt);
-    vsnprintf(buf, sizeof buf, fmt, ap);
+    vlog(c, status, fmt, ap);
     va_end(ap);
-    deliver(c, status, NULL, buf);
 }
 
 /* Logging before an instance exists (fmi2Instantiate's failures): when logging is on, and always when
@@ -363,12 +433,10 @@ static void log_early(const fmi2CallbackFunctions *f, fmi2String name, int on, c
     tmp.name = (char *)(name ? name : "");
     tmp.logging_on = on;
     tmp.all_categories = 1;
-    char buf[12288];
     va_list ap;
     va_start(ap, fmt);
-    vsnprintf(buf, sizeof buf, fmt, ap);
+    vlog(&tmp, fmi2Error, fmt, ap);
     va_end(ap);
-    deliver(&tmp, fmi2Error, NULL, buf);
 }
 
 /* ---------------------------------------------------------------------------------------------- */
@@ -400,9 +468,17 @@ static int resolve(void *handle, const char **missing) {
     return 1;
 }
 
+static char *dupstr_(const char *s) {
+    size_t n = strlen(s) + 1;
+    char *d = malloc(n);
+    if (d) memcpy(d, s, n);
+    return d;
+}
+
 /* key=value lines of resources/subcontact_fmi2c.txt (written by `subcontact build`) */
 typedef struct {
     char module[512], cls[256], guid[128], python[4096], libpython[4096], site[16384];
+    char pyconfig[512], home[4096], paths[16384];   /* the build Python's PyConfig layout, home, stdlib paths */
 } Config;
 
 static void read_config(const char *resources, Config *cfg, int *found) {
@@ -426,6 +502,9 @@ static void read_config(const char *resources, Config *cfg, int *found) {
             else if (!strcmp(k, "python")) snprintf(cfg->python, sizeof cfg->python, "%s", v);
             else if (!strcmp(k, "libpython")) snprintf(cfg->libpython, sizeof cfg->libpython, "%s", v);
             else if (!strcmp(k, "site")) snprintf(cfg->site, sizeof cfg->site, "%s", v);
+            else if (!strcmp(k, "pyconfig")) snprintf(cfg->pyconfig, sizeof cfg->pyconfig, "%s", v);
+            else if (!strcmp(k, "home")) snprintf(cfg->home, sizeof cfg->home, "%s", v);
+            else if (!strcmp(k, "paths")) snprintf(cfg->paths, sizeof cfg->paths, "%s", v);
         }
         fclose(f);
     }
@@ -445,7 +524,7 @@ static int ask_python(const char *exe, char *lib, size_t nlib, char *real_exe, s
     char cmd[4608];
     /* the interpreter's own answer: LIBDIR/INSTSONAME when Python was built shared */
     snprintf(cmd, sizeof cmd,
-             "'%s' -c \"import os,sys,site,sysconfig as s;v=s.get_config_var;"
+             "'%s' -I -c \"import os,sys,site,sysconfig as s;v=s.get_config_var;"
              "print(os.path.join(v('LIBDIR') or '', v('INSTSONAME') or v('LDLIBRARY') or '') "
              "if v('Py_ENABLE_SHARED') else '');print(sys.executable);"
              "print(os.pathsep.join(site.getsitepackages()))\" 2>/dev/null",
@@ -477,9 +556,130 @@ static int try_lib(const char *what, const char *lib) {
     return 1;
 }
 
+static int status_failed(PyStatus st) {
+    return py.PyStatus_Exception ? py.PyStatus_Exception(st) : st.type != 0;
+}
+
+/* "3.11 <sizeof PyPreConfig> <utf8_mode> <sizeof PyConfig> <program_name> <home> <executable>
+ * <module_search_paths_set> <module_search_paths> <install_signal_handlers>" (offsets in bytes) */
+typedef struct {
+    int major, minor;
+    size_t pre_size, pre_utf8_mode, size, program_name, home, executable, paths_set, paths, signals;
+} Layout;
+
+static int layout_for_running_python(const Config *cfg, Layout *l) {
+    if (!cfg->pyconfig[0] || !py.Py_GetVersion || !py.PyPreConfig_InitIsolatedConfig || !py.Py_PreInitialize ||
+        !py.PyConfig_InitIsolatedConfig || !py.PyConfig_SetBytesString || !py.PyWideStringList_Append ||
+        !py.Py_InitializeFromConfig || !py.PyConfig_Clear)
+        return 0;
+    if (sscanf(cfg->pyconfig, "%d.%d %zu %zu %zu %zu %zu %zu %zu %zu %zu", &l->major, &l->minor, &l->pre_size,
+               &l->pre_utf8_mode, &l->size, &l->program_name, &l->home, &l->executable, &l->paths_set, &l->paths,
+               &l->signals) != 11)
+        return 0;
+    int major = 0, minor = 0;
+    if (sscanf(py.Py_GetVersion(), "%d.%d", &major, &minor) != 2 || major != l->major || minor != l->minor) return 0;
+    size_t fields[] = {l->program_name, l->home, l->executable, l->paths, l->signals, l->paths_set};
+    for (size_t i = 0; i < sizeof fields / sizeof fields[0]; i++)
+        if (fields[i] + sizeof(PyWideStringList) > l->size) return 0;
+    return l->pre_utf8_mode + sizeof(int) <= l->pre_size;
+}
+
+/* Start the interpreter of a native host, ignoring the host's environment (PYTHONHOME, PYTHONPATH,
+ * PYTHONIOENCODING, PYTHONHASHSEED, PYTHONMALLOC, ... of another Python or of nobody: any of them could make
+ * Python's start-up call exit() inside fmi2Instantiate). With the PyConfig layout of this Python's version
+ * (recorded at build time): an isolated PyPreConfig (UTF-8 mode) and PyConfig, the program name and executable
+ * the interpreter found, and with the build's own libpython its home and standard-library paths; a failure
+ * is a status, logged. Another version: the legacy flags (environment ignored, no user site) and the program
+ * name. Python's signal handlers are not installed: the host keeps its own. */
+static int init_isolated(const Config *cfg, const char *exe, int recorded) {
+    static int failed = 0;   /* a failed start leaves a half-initialized runtime: never a second attempt */
+    if (failed) {
+        note("Python failed to start earlier in this process");
+        return 0;
+    }
+    failed = 1;
+    Layout l;
+    if (!layout_for_running_python(cfg, &l)) {
+        if (py.Py_IgnoreEnvironmentFlag) *py.Py_IgnoreEnvironmentFlag = 1;
+        if (py.Py_NoUserSiteDirectory) *py.Py_NoUserSiteDirectory = 1;
+        if (exe[0] && py.Py_SetProgramName) {
+            wchar_t *w = py.Py_DecodeLocale(exe, NULL);
+            if (w) py.Py_SetProgramName(w);   /* must outlive the interpreter: never freed */
+        }
+        py.Py_InitializeEx(0);
+        if (!py.Py_IsInitialized()) {
+            note("Py_InitializeEx failed");
+            return 0;
+        }
+        failed = 0;
+        return 1;
+    }
+    /* generous buffers: the layout's sizes are the build's, the same version's */
+    char *pre = calloc(1, l.pre_size + 256), *conf = calloc(1, l.size + 1024);
+    if (!pre || !conf) {
+        free(pre);
+        free(conf);
+        note("out of memory");
+        return 0;
+    }
+    const char *step = "Py_PreInitialize";
+    py.PyPreConfig_InitIsolatedConfig(pre);
+    *(int *)(pre + l.pre_utf8_mode) = 1;
+    PyStatus st = py.Py_PreInitialize(pre);
+    free(pre);
+    int ok = !status_failed(st);
+    if (ok) {
+        py.PyConfig_InitIsolatedConfig(conf);
+        *(int *)(conf + l.signals) = 0;
+        step = "PyConfig_SetBytesString";
+        if (exe[0]) {
+            st = py.PyConfig_SetBytesString(conf, (wchar_t **)(conf + l.program_name), exe);
+            if ((ok = !status_failed(st))) st = py.PyConfig_SetBytesString(conf, (wchar_t **)(conf + l.executable), exe);
+            ok = ok && !status_failed(st);
+        }
+        if (ok && recorded && cfg->home[0]) {
+            st = py.PyConfig_SetBytesString(conf, (wchar_t **)(conf + l.home), cfg->home);
+            ok = !status_failed(st);
+        }
+        if (ok && recorded && cfg->paths[0]) {
+            step = "PyWideStringList_Append";
+            *(int *)(conf + l.paths_set) = 1;
+            char *paths = dupstr_(cfg->paths);
+            for (char *save = NULL, *p = paths ? strtok_r(paths, ":", &save) : NULL; ok && p;
+                 p = strtok_r(NULL, ":", &save)) {
+                wchar_t *w = py.Py_DecodeLocale(p, NULL);
+                if (!w) {
+                    ok = 0;
+                    st.err_msg = "a path that cannot be decoded";
+                    st.func = p;
+                    break;
+                }
+                st = py.PyWideStringList_Append((PyWideStringList *)(conf + l.paths), w);   /* copies w */
+                ok = !status_failed(st);
+            }
+            free(paths);
+        }
+        if (ok) {
+            step = "Py_InitializeFromConfig";
+            st = py.Py_InitializeFromConfig(conf);
+            ok = !status_failed(st);
+        }
+        py.PyConfig_Clear(conf);
+    }
+    free(conf);
+    if (!ok || !py.Py_IsInitialized()) {
+        note("Python %d.%d did not start (%s: %s%s%s)", l.major, l.minor, step,
+             st.func ? st.func : "", st.func ? ": " : "", st.err_msg ? st.err_msg : "failed");
+        return 0;
+    }
+    failed = 0;
+    return 1;
+}
+
 static int start_python(const Config *cfg) {
     const char *missing = NULL;
     char exe[4096] = "", site[16384] = "";
+    int recorded = 0;   /* the build's own libpython: its home and standard-library paths apply */
     if (resolve(RTLD_DEFAULT, &missing)) {
         /* the host already has Python (a Python host, or another FMU loaded it) */
     } else {
@@ -493,6 +693,7 @@ static int start_python(const Config *cfg) {
                          strrchr(cfg->libpython, '/') ? strrchr(cfg->libpython, '/') : cfg->libpython)) {
                 snprintf(exe, sizeof exe, "%s", cfg->python);   /* same Python version as the build */
                 snprintf(site, sizeof site, "%s", cfg->site);
+                recorded = !strcmp(env, cfg->libpython);
             }
         } else {
             note("$SUBCONTACT_LIBPYTHON is not set");
@@ -515,6 +716,7 @@ static int start_python(const Config *cfg) {
                 if (ok) {
                     snprintf(exe, sizeof exe, "%s", cfg->python);
                     snprintf(site, sizeof site, "%s", cfg->site);
+                    recorded = 1;
                 }
             } else {
                 note("no libpython recorded at build time");
@@ -540,15 +742,7 @@ static int start_python(const Config *cfg) {
         /* a native host: one interpreter for the process, never finalised. The program name makes
          * Python find the venv (pyvenv.cfg beside the executable) and its standard library without
          * PYTHONHOME. Py_InitializeEx(0): the host keeps its signal handlers. */
-        if (exe[0] && py.Py_SetProgramName) {
-            wchar_t *w = py.Py_DecodeLocale(exe, NULL);
-            if (w) py.Py_SetProgramName(w);   /* must outlive the interpreter: never freed */
-        }
-        py.Py_InitializeEx(0);
-        if (!py.Py_IsInitialized()) {
-            note("Py_InitializeEx failed");
-            return 0;
-        }
+        if (!init_isolated(cfg, exe, recorded)) return 0;
         /* this thread now holds the GIL with its thread state (PyGILState counter 1): release it */
         py.PyEval_SaveThread();
         tl_pinned = 1;
@@ -838,16 +1032,43 @@ static int check_vrs(Inst *c, const char *fn, const fmi2ValueReference *vr, size
     return 1;
 }
 
-/* a live instance whose slave exists (a failed fmi2Reset leaves none), in a live interpreter */
-#define ENTER(fn)                                                                                      \
+static const char *state_name(unsigned int st) {
+    for (int i = 0; i < 6; i++)
+        if (st == 1u << i) return STATE_NAME[i];
+    return "unknown";
+}
+
+/* a call in a state where the FMI 2.0 state machine does not allow it: fmi2Error, nothing done */
+static __attribute__((noinline, cold)) int wrong_state(Inst *c, const char *fn, unsigned int allowed) {
+    char where[256] = "";
+    for (int i = 0; i < 6; i++)
+        if (allowed & (1u << i)) {
+            if (where[0]) strcat(where, ", ");
+            strcat(where, STATE_NAME[i]);
+        }
+    const char *hint = "";
+    if (c->state == ST_TERMINATED) hint = " (after fmi2Terminate: fmi2Reset, then initialize again, or free it)";
+    else if (c->state == ST_ERROR) hint = " (an earlier call failed: fmi2Reset or free the instance)";
+    else if (c->state == ST_STEP_FAILED) hint = " (the last doStep returned fmi2Discard: terminate, reset or free)";
+    logf_(c, fmi2Error, "%s: %s is not allowed in the state %s; FMI 2.0 allows it in: %s%s", c->name, fn,
+          state_name(c->state), where, hint);
+    return 0;
+}
+
+/* a live instance whose slave exists (a failed fmi2Reset leaves none), in a live interpreter, in one of the
+ * states `allowed` */
+#define ENTER_IN(fn, allowed)                                                                          \
     Inst *c = inst(comp);                                                                              \
     if (!c) return fmi2Error;                                                                          \
+    if (__builtin_expect(!(c->state & (allowed)), 0) && !wrong_state(c, #fn, (allowed)))               \
+        return fmi2Error;                                                                              \
     if (!python_alive()) return fmi2Error;                                                             \
     if (!c->slave) {                                                                                   \
         logf_(c, fmi2Error, "%s: %s: the instance has no slave (a failed fmi2Reset): free it", c->name, \
               #fn);                                                                                    \
         return fmi2Error;                                                                              \
     }
+#define ENTER(fn) ENTER_IN(fn, IN_ANY)
 
 /* ---------------------------------------------------------------------------------------------- */
 /* Resource location (RFC 8089 file URIs as FMI 2.0 allows them)                                   */
@@ -869,7 +1090,7 @@ static char *uri_to_path(const char *uri, const char **why) {
     if (strncasecmp(p, "file:", 5) != 0) {
         if (uri[0] == '/') p = uri;   /* a plain path: accepted, not an URI */
         else {
-            *why = "not a file: URI";
+            *why = "not a file: URI (this FMU reads its resources from a local directory only)";
             return NULL;
         }
     } else {
@@ -879,7 +1100,7 @@ static char *uri_to_path(const char *uri, const char **why) {
             const char *slash = strchr(p, '/');
             size_t alen = slash ? (size_t)(slash - p) : strlen(p);
             if (alen != 0 && !(alen == 9 && strncasecmp(p, "localhost", 9) == 0)) {
-                *why = "the URI names another host";
+                *why = "the URI names another host (only file:///path or file://localhost/path is local)";
                 return NULL;
             }
             p += alen;
@@ -988,9 +1209,22 @@ static void free_inst(Inst *c) {
 /* Create the slave object (GIL held); 1 on success */
 static int create_slave(Inst *c) {
     PyObject *f = py.PyDict_GetItemString(g_helpers, "create");
-    PyObject *args = tuple_of(5, py.PyUnicode_FromString(c->resources), py.PyUnicode_FromString(c->module),
-                              py.PyUnicode_FromString(c->cls), py.PyUnicode_FromString(c->name),
-                              py.PyBool_FromLong(c->visible));
+    /* the resources path is a file name: any bytes (surrogateescape, as Python decodes every file name) */
+    PyObject *items[5] = {py.PyUnicode_DecodeFSDefault(c->resources), py.PyUnicode_FromString(c->module),
+                          py.PyUnicode_FromString(c->cls), py.PyUnicode_FromString(c->name),
+                          py.PyBool_FromLong(c->visible)};
+    static const char *const WHAT[5] = {"the resources path", "the module name", "the class name",
+                                        "the instance name", "visible"};
+    for (int i = 0; i < 5; i++)
+        if (!items[i]) {
+            py.PyErr_Clear();
+            logf_(c, fmi2Error, "%s: %s is not valid UTF-8 text: %s", c->name, WHAT[i],
+                  i == 0 ? c->resources : i == 1 ? c->module : i == 2 ? c->cls : c->name);
+            for (int k = 0; k < 5; k++)
+                if (items[k]) py.Py_DecRef(items[k]);
+            return 0;
+        }
+    PyObject *args = tuple_of(5, items[0], items[1], items[2], items[3], items[4]);
     PyObject *r = py.PyObject_CallObject(f, args);
     py.Py_DecRef(args);
     if (!r) {
@@ -1070,17 +1304,25 @@ EXPORT fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, 
     char model[256] = "";
     char *own = own_resources(model, sizeof model);
     const char *why = NULL;
-    char *resources = uri_to_path(fmuResourceLocation, &why);
-    if (!resources) {
-        if (!own) {
-            log_early(functions, name, loggingOn, "%s: fmuResourceLocation '%s': %s", name,
-                      fmuResourceLocation ? fmuResourceLocation : "(null)", why);
+    char *resources = NULL;
+    if (fmuResourceLocation && *fmuResourceLocation) {
+        /* a location that is given must be a local directory: never silently another one */
+        resources = uri_to_path(fmuResourceLocation, &why);
+        if (!resources) {
+            log_early(functions, name, 1, "%s: fmuResourceLocation '%s' is refused: %s (FMI 2.0: a file URI of "
+                      "this FMU's resources directory on this machine, file:///path)", name, fmuResourceLocation,
+                      why);
+            free(own);
             return NULL;
         }
-        resources = own;   /* the FMU's own resources/ beside binaries/ */
-        own = NULL;
+        free(own);
+    } else if (own) {
+        resources = own;   /* none given: the FMU's own resources/ beside binaries/ */
+    } else {
+        log_early(functions, name, 1, "%s: no fmuResourceLocation given, and this library's own resources "
+                  "directory was not found", name);
+        return NULL;
     }
-    free(own);
     Config *cfg = calloc(1, sizeof(Config));
     if (!cfg) {
         free(resources);
@@ -1089,7 +1331,7 @@ EXPORT fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, 
     int found = 0;
     read_config(resources, cfg, &found);
     if (!cfg->module[0]) {
-        log_early(functions, name, loggingOn, "%s: no slave module named in %s (subcontact_fmi2c.txt or slavemodule.txt): "
+        log_early(functions, name, 1, "%s: no slave module named in %s (subcontact_fmi2c.txt or slavemodule.txt): "
                   "is fmuResourceLocation (%s) this FMU's resources directory?", name, resources,
                   fmuResourceLocation ? fmuResourceLocation : "(null)");
         free(resources);
@@ -1118,6 +1360,7 @@ EXPORT fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, 
         return NULL;
     }
     c->magic = MAGIC;
+    c->state = ST_INSTANTIATED;
     c->name = dupstr(name);
     c->logger = functions->logger;
     c->env = functions->componentEnvironment;
@@ -1200,7 +1443,7 @@ static int finite_or_log(Inst *c, const char *fn, const char *what, double x) {
 
 EXPORT fmi2Status fmi2SetupExperiment(fmi2Component comp, fmi2Boolean toleranceDefined, fmi2Real tolerance,
                                       fmi2Real startTime, fmi2Boolean stopTimeDefined, fmi2Real stopTime) {
-    ENTER(fmi2SetupExperiment)
+    ENTER_IN(fmi2SetupExperiment, IN_SETUP)
     if (!finite_or_log(c, "fmi2SetupExperiment", "startTime", startTime)) return fmi2Error;
     if (stopTimeDefined && (isnan(stopTime) || stopTime < startTime)) {
         logf_(c, fmi2Error, "%s: fmi2SetupExperiment with stopTime = %g before startTime = %g", c->name,
@@ -1217,25 +1460,38 @@ EXPORT fmi2Status fmi2SetupExperiment(fmi2Component comp, fmi2Boolean toleranceD
     return (fmi2Status)st;
 }
 
-static fmi2Status simple_call(fmi2Component comp, const char *method, int false_status) {
-    ENTER(method)
+/* A state change: the slave's method, then the new state (ok) or the error state (the call failed) */
+static fmi2Status transition(fmi2Component comp, const char *fn, unsigned int allowed, const char *method,
+                             unsigned int ok) {
+    Inst *c = inst(comp);
+    if (!c) return fmi2Error;
+    if (!(c->state & allowed) && !wrong_state(c, fn, allowed)) return fmi2Error;
+    if (!python_alive()) return fmi2Error;
+    if (!c->slave) {
+        logf_(c, fmi2Error, "%s: %s: the instance has no slave (a failed fmi2Reset): free it", c->name, fn);
+        return fmi2Error;
+    }
     PyGILState_STATE g = gil();
-    int st = status_of(call(c, method, NULL), false_status);
+    int st = status_of(call(c, method, NULL), fmi2Error);
     st = finish(c, method, st);
     ungil(g);
+    c->state = st >= fmi2Error ? ST_ERROR : ok;
     return (fmi2Status)st;
 }
 
 EXPORT fmi2Status fmi2EnterInitializationMode(fmi2Component comp) {
-    return simple_call(comp, "enter_initialization_mode", fmi2Error);
+    return transition(comp, "fmi2EnterInitializationMode", IN_ENTER_INIT, "enter_initialization_mode", ST_INIT);
 }
 
 /* An invalid parameter is logged by the slave (or raised): fmi2Error, as FMI 2.0 says */
 EXPORT fmi2Status fmi2ExitInitializationMode(fmi2Component comp) {
-    return simple_call(comp, "exit_initialization_mode", fmi2Error);
+    return transition(comp, "fmi2ExitInitializationMode", IN_EXIT_INIT, "exit_initialization_mode",
+                      ST_STEP_COMPLETE);
 }
 
-EXPORT fmi2Status fmi2Terminate(fmi2Component comp) { return simple_call(comp, "terminate", fmi2Error); }
+EXPORT fmi2Status fmi2Terminate(fmi2Component comp) {
+    return transition(comp, "fmi2Terminate", IN_TERMINATE, "terminate", ST_TERMINATED);
+}
 
 /* Reset: back to the state after fmi2Instantiate. In place when the slave's class has a method
  * fmi2c_reset() that returns True (the glue's SubcontactSlave: its variable table, value references and
@@ -1258,6 +1514,7 @@ EXPORT fmi2Status fmi2Reset(fmi2Component comp) {
         else st = worst(st, drain(c));
     }
     ungil(g);
+    c->state = c->slave ? ST_INSTANTIATED : ST_ERROR;
     if (st >= fmi2Error) logf_(c, fmi2Error, "%s: fmi2Reset failed: the instance can only be freed", c->name);
     return (fmi2Status)st;
 }
@@ -1336,7 +1593,7 @@ static int set_values(Inst *c, const char *setter, const fmi2ValueReference *vr,
 }
 
 EXPORT fmi2Status fmi2GetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr, fmi2Real value[]) {
-    ENTER(fmi2GetReal)
+    ENTER_IN(fmi2GetReal, IN_GET)
     if (!check_vrs(c, "fmi2GetReal", vr, nvr, value, 'R')) return fmi2Error;
     if (nvr == 0) return fmi2OK;
     PyGILState_STATE g = gil();
@@ -1350,7 +1607,7 @@ EXPORT fmi2Status fmi2GetReal(fmi2Component comp, const fmi2ValueReference vr[],
 
 EXPORT fmi2Status fmi2SetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr,
                               const fmi2Real value[]) {
-    ENTER(fmi2SetReal)
+    ENTER_IN(fmi2SetReal, IN_SET)
     if (!check_vrs(c, "fmi2SetReal", vr, nvr, value, 'R')) return fmi2Error;
     if (nvr == 0) return fmi2OK;
     PyGILState_STATE g = gil();
@@ -1365,7 +1622,7 @@ EXPORT fmi2Status fmi2SetReal(fmi2Component comp, const fmi2ValueReference vr[],
 #define GET_SET(Type, ctype, kind, getter, setter)                                                    \
     EXPORT fmi2Status fmi2Get##Type(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr,    \
                                     ctype value[]) {                                                  \
-        ENTER(fmi2Get##Type)                                                                          \
+        ENTER_IN(fmi2Get##Type, IN_GET)                                                                        \
         if (!check_vrs(c, "fmi2Get" #Type, vr, nvr, value, kind)) return fmi2Error;                  \
         if (nvr == 0) return fmi2OK;                                                                  \
         PyGILState_STATE g = gil();                                                                   \
@@ -1376,7 +1633,7 @@ EXPORT fmi2Status fmi2SetReal(fmi2Component comp, const fmi2ValueReference vr[],
     }                                                                                                 \
     EXPORT fmi2Status fmi2Set##Type(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr,    \
                                     const ctype value[]) {                                            \
-        ENTER(fmi2Set##Type)                                                                          \
+        ENTER_IN(fmi2Set##Type, IN_SET)                                                                        \
         if (!check_vrs(c, "fmi2Set" #Type, vr, nvr, value, kind)) return fmi2Error;                  \
         if (nvr == 0) return fmi2OK;                                                                  \
         PyGILState_STATE g = gil();                                                                   \
@@ -1394,7 +1651,7 @@ GET_SET(String, fmi2String, 'S', "get_string", "set_string")
 /* ---------------------------------------------------------------------------------------------- */
 EXPORT fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real t, fmi2Real h, fmi2Boolean noSetPrior) {
     (void)noSetPrior;
-    ENTER(fmi2DoStep)
+    ENTER_IN(fmi2DoStep, IN_DO_STEP)
     if (!finite_or_log(c, "fmi2DoStep", "currentCommunicationPoint", t)) return fmi2Error;
     if (!(h > 0.0) || !isfinite(h)) {
         logf_(c, fmi2Error, "%s: fmi2DoStep with communicationStepSize = %g: it must be a finite number > 0",
@@ -1408,6 +1665,10 @@ EXPORT fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real t, fmi2Real h, fmi2Boo
                         fmi2Discard);
     st = finish(c, "fmi2DoStep", st < 0 ? fmi2Error : st);
     ungil(g);
+    /* fmi2Discard: stepFailed. fmi2Error (an argument the slave refused: a step at the wrong time, a
+     * non-finite input) leaves the instance in stepComplete: the slave has not stepped, and the next valid
+     * doStep proceeds (a diverged model refuses every later step itself) */
+    if (__builtin_expect(st == fmi2Discard, 0)) c->state = ST_STEP_FAILED;
     return (fmi2Status)st;
 }
 
