@@ -390,12 +390,11 @@ def test_a_long_traceback_reaches_the_host_whole(host, fmus, tmp_path):  # noqa:
     traceback, in one log line."""
     plan, _ = _plan(tmp_path, fmus.dir, stop=SHORT_STOP, with_pd=False)
     d = _unzipped_dirs(plan)[0]
+    # 80 different functions (Python folds repeated frames of one function into one line)
     (d / "resources" / "deep_failure.py").write_text(
-        "def deep(n):\n"
-        "    if n == 0:\n"
-        "        raise ModuleNotFoundError(\"No module named 'numpy'\")\n"
-        "    deep(n - 1)\n"
-        "deep(80)\n")
+        "".join(f"def level_{k}():\n    level_{k + 1}()\n" for k in range(80))
+        + "def level_80():\n    raise ModuleNotFoundError(\"No module named 'numpy'\")\n"
+        + "level_0()\n")
     _edit_config(d, module="deep_failure")
     proc = _run_host(host, "run", plan, tmp_path / "out.csv", env=clean_env(HOST_VERBOSE="1"))
     assert proc.returncode == 3 and "fmi2Instantiate returned NULL" in proc.stderr, proc.stderr[-3000:]
@@ -403,7 +402,7 @@ def test_a_long_traceback_reaches_the_host_whole(host, fmus, tmp_path):  # noqa:
     line = proc.stderr[start:proc.stderr.index("\n[", start) if "\n[" in proc.stderr[start:] else None]
     assert len(line) > 2048 * 3, len(line)
     assert line.startswith("creating the slave raised: ModuleNotFoundError: No module named 'numpy'\n"), line[:200]
-    assert line.count('deep_failure.py", line 4, in deep') == 80
+    assert all(f'deep_failure.py", line {2 * k + 2}, in level_{k}\n' in line for k in range(80))
     assert line.rstrip().endswith("ModuleNotFoundError: No module named 'numpy'"), line[-200:]
 
 
