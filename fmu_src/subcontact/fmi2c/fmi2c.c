@@ -158,6 +158,7 @@ static struct {
     PyStatus (*PyWideStringList_Append)(PyWideStringList *, const wchar_t *);
     PyStatus (*Py_InitializeFromConfig)(const void *);
     void (*PyConfig_Clear)(void *);
+    void (*PyMem_RawFree)(void *);
     int (*PyStatus_Exception)(PyStatus);
     int *Py_IgnoreEnvironmentFlag;
     int *Py_NoUserSiteDirectory;
@@ -184,7 +185,7 @@ static const struct { const char *name; void **slot; int required; } PY_SYMBOLS[
     PY_REQUIRED(PyEval_GetBuiltins), PY_REQUIRED(PyDict_SetItemString), PY_REQUIRED(Py_IncRef),
     PY_REQUIRED(Py_DecRef), PY_OPTIONAL(Py_GetVersion), PY_OPTIONAL(PyPreConfig_InitIsolatedConfig),
     PY_OPTIONAL(Py_PreInitialize), PY_OPTIONAL(PyConfig_InitIsolatedConfig), PY_OPTIONAL(PyConfig_SetBytesString),
-    PY_OPTIONAL(PyWideStringList_Append), PY_OPTIONAL(Py_InitializeFromConfig), PY_OPTIONAL(PyConfig_Clear),
+    PY_OPTIONAL(PyWideStringList_Append), PY_OPTIONAL(Py_InitializeFromConfig), PY_OPTIONAL(PyConfig_Clear), PY_OPTIONAL(PyMem_RawFree),
     PY_OPTIONAL(PyStatus_Exception), PY_OPTIONAL(Py_IgnoreEnvironmentFlag), PY_OPTIONAL(Py_NoUserSiteDirectory),
 };
 #define NSYM (sizeof(PY_SYMBOLS) / sizeof(PY_SYMBOLS[0]))
@@ -655,6 +656,7 @@ static int init_isolated(const Config *cfg, const char *exe, int recorded) {
                     break;
                 }
                 st = py.PyWideStringList_Append((PyWideStringList *)(conf + l.paths), w);   /* copies w */
+                if (py.PyMem_RawFree) py.PyMem_RawFree(w);
                 ok = !status_failed(st);
             }
             free(paths);
