@@ -399,7 +399,7 @@ def test_a_long_traceback_reaches_the_host_whole(host, fmus, tmp_path):  # noqa:
     proc = _run_host(host, "run", plan, tmp_path / "out.csv", env=clean_env(HOST_VERBOSE="1"))
     assert proc.returncode == 3 and "fmi2Instantiate returned NULL" in proc.stderr, proc.stderr[-3000:]
     start = proc.stderr.index("creating the slave raised:")
-    line = proc.stderr[start:proc.stderr.index("\n[", start) if "\n[" in proc.stderr[start:] else None]
+    line = proc.stderr[start:proc.stderr.index("\nhost: reference: fmi2Instantiate returned NULL", start)]
     assert len(line) > 2048 * 3, len(line)
     assert line.startswith("creating the slave raised: ModuleNotFoundError: No module named 'numpy'\n"), line[:200]
     assert all(f'deep_failure.py", line {2 * k + 2}, in level_{k}\n' in line for k in range(80))
@@ -416,7 +416,6 @@ WRONG_STATE = {   # case -> the state the standard's table does not allow it in
     "doStep in initialization mode": "initializationMode",
     "terminate in initialization mode": "initializationMode",
     "doStep before initialization": "instantiated",
-    "getReal before initialization": "instantiated",
     "terminate before initialization": "instantiated",
     "doStep after terminate": "terminated",
     "doStep after terminate, again": "terminated",
@@ -468,7 +467,8 @@ def test_user_fmu_under_a_garbage_python_home(host, tmp_path):
     from subcontact.userfmu import build_user_fmu
     script = tmp_path / "pdpi_controller.py"
     shutil.copyfile(ROOT / "examples" / "controller_template" / "pdpi_controller.py", script)
-    fmu = Path(build_user_fmu(script, tmp_path / "out", role="controller"))
+    fmu, problems = build_user_fmu(script, tmp_path / "out", role="controller")
+    assert problems == [], problems
     plan = tmp_path / "plan.txt"
     from fmpy import read_model_description
     md = read_model_description(str(fmu))

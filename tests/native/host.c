@@ -607,7 +607,7 @@ static int cmd_states(Plan *p) {
         a->freeInstance(c);
         c = fresh(u);
         CALL("doStep before initialization", a->doStep(c, t0, h, 1));
-        CALL("getReal before initialization", a->getReal(c, &vr0, 1, buf));
+        CALL("ok: getReal before initialization (the start values)", a->getReal(c, &vr0, 1, buf));
         CALL("terminate before initialization", a->terminate(c));
         a->freeInstance(c);
         c = fresh(u);

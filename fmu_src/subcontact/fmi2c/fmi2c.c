@@ -306,6 +306,7 @@ typedef struct State {
     struct State *next;
     PyObject *obj;                      /* the slave's state object */
     PyObject *bytes;                    /* its serialization (cached by SerializedFMUstateSize) */
+    unsigned int fmi_state;             /* the instance's FMI state when it was taken; 0: deserialized */
 } State;
 
 /* The FMI 2.0 co-simulation states (the standard's section 4.2.4), one bit each; stepInProgress and
@@ -325,7 +326,9 @@ enum {
 #define IN_EXIT_INIT ST_INIT
 #define IN_TERMINATE (ST_STEP_COMPLETE | ST_STEP_FAILED)
 #define IN_DO_STEP ST_STEP_COMPLETE
-#define IN_GET (ST_INIT | ST_STEP_COMPLETE | ST_STEP_FAILED | ST_TERMINATED | ST_ERROR)
+/* fmi2Get*: the table has them from initializationMode on; here also in instantiated (the start values,
+ * read-only: tools and the project's tests read them before initialization) */
+#define IN_GET (ST_INSTANTIATED | ST_INIT | ST_STEP_COMPLETE | ST_STEP_FAILED | ST_TERMINATED | ST_ERROR)
 #define IN_SET (ST_INSTANTIATED | ST_INIT | ST_STEP_COMPLETE)
 #define IN_ANY (ST_INSTANTIATED | ST_INIT | ST_STEP_COMPLETE | ST_STEP_FAILED | ST_TERMINATED | ST_ERROR)
 static const char *const STATE_NAME[] = {"instantiated", "initializationMode", "stepComplete", "stepFailed",
@@ -1786,6 +1789,7 @@ EXPORT fmi2Status fmi2GetFMUstate(fmi2Component comp, fmi2FMUstate *FMUstate) {
             if (s->bytes) py.Py_DecRef(s->bytes);
             s->obj = obj;
             s->bytes = NULL;
+            s->fmi_state = c->state;
             *FMUstate = s;
         } else {
             py.Py_DecRef(obj);
@@ -1797,6 +1801,20 @@ EXPORT fmi2Status fmi2GetFMUstate(fmi2Component comp, fmi2FMUstate *FMUstate) {
     st = finish(c, "fmi2GetFMUstate", st);
     ungil(g);
     return (fmi2Status)st;
+}
+
+/* the glue's slave: 1 initialized, 0 not; -1 another slave class (no such attribute) */
+static int slave_configured(Inst *c) {
+    PyGILState_STATE g = gil();
+    PyObject *v = py.PyObject_GetAttrString(c->slave, "_configured");
+    int r = -1;
+    if (v) {
+        r = py.PyObject_IsTrue(v) > 0;
+        py.Py_DecRef(v);
+    }
+    py.PyErr_Clear();
+    ungil(g);
+    return r;
 }
 
 EXPORT fmi2Status fmi2SetFMUstate(fmi2Component comp, fmi2FMUstate FMUstate) {
@@ -1812,6 +1830,14 @@ EXPORT fmi2Status fmi2SetFMUstate(fmi2Component comp, fmi2FMUstate FMUstate) {
     int st = status_of(call(c, "_set_fmu_state", tuple_of(1, s->obj)), fmi2OK);
     st = finish(c, "fmi2SetFMUstate", st);
     ungil(g);
+    /* the instance is again what it was when the state was taken, its FMI state included (a state from
+     * before initialization: instantiated, to be initialized again). A deserialized state carries none:
+     * initialized if the slave says so, else the current state stays */
+    if (st <= fmi2Warning) {
+        int configured = s->fmi_state || !c->slave ? -1 : slave_configured(c);
+        if (s->fmi_state) c->state = s->fmi_state;
+        else if (configured >= 0) c->state = configured ? ST_STEP_COMPLETE : ST_INSTANTIATED;
+    }
     return (fmi2Status)st;
 }
 
