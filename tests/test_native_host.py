@@ -386,8 +386,8 @@ def test_python_that_cannot_start_is_a_logged_null_instance(host, fmus, tmp_path
 
 def test_a_long_traceback_reaches_the_host_whole(host, fmus, tmp_path):  # noqa: F811
     """A slave module that fails at import 80 frames deep: the message (here ~9000 characters) was cut at 2048,
-    so "No module named 'numpy'" at its end never reached the host. Now: the exception first, then the whole
-    traceback, in one log line."""
+    so "No module named 'numpy'" at its end never reached the host. Now the whole traceback, in one log
+    line."""
     plan, _ = _plan(tmp_path, fmus.dir, stop=SHORT_STOP, with_pd=False)
     d = _unzipped_dirs(plan)[0]
     # 80 different functions (Python folds repeated frames of one function into one line)
@@ -401,7 +401,7 @@ def test_a_long_traceback_reaches_the_host_whole(host, fmus, tmp_path):  # noqa:
     start = proc.stderr.index("creating the slave raised:")
     line = proc.stderr[start:proc.stderr.index("\nhost: reference: fmi2Instantiate returned NULL", start)]
     assert len(line) > 2048 * 3, len(line)
-    assert line.startswith("creating the slave raised: ModuleNotFoundError: No module named 'numpy'\n"), line[:200]
+    assert line.startswith("creating the slave raised: Traceback (most recent call last):\n"), line[:200]
     assert all(f'deep_failure.py", line {2 * k + 2}, in level_{k}\n' in line for k in range(80))
     assert line.rstrip().endswith("ModuleNotFoundError: No module named 'numpy'"), line[-200:]
 

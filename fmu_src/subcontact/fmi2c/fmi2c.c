@@ -205,10 +205,8 @@ static const struct { const char *name; const char *signature; } CAPI[3] = {
 static const char *HELPERS =
     "import sys as _sys, os as _os, importlib as _importlib, traceback as _traceback\n"
     "def describe(t, v, tb):\n"
-    "    # the exception itself first (a host that shows one line shows it), then the whole traceback\n"
     "    try:\n"
-    "        last = ''.join(_traceback.format_exception_only(t, v)).strip()\n"
-    "        return last + '\\n' + ''.join(_traceback.format_exception(t, v, tb)).rstrip()\n"
+    "        return ''.join(_traceback.format_exception(t, v, tb)).rstrip()\n"
     "    except BaseException:\n"
     "        return repr(v)\n"
     "def setup_paths(exe, site_dirs):\n"
