@@ -96,6 +96,16 @@ def _scenario(a):
     return scen
 
 
+def _default_out(a, scen) -> Path:
+    """The results directory when --out is not given, named after what the user ran: results/<scenario
+    name> for a scenario, results/ssp/<file name without .ssp> for an SSP archive (never the name of the
+    scenario the archive was exported from: that is the scenario's own directory)."""
+    if str(a.scenario).endswith(".ssp"):
+        stem = "".join(ch if ch.isalnum() or ch in "_-." else "_" for ch in Path(a.scenario).name[:-4])
+        return Path("results") / "ssp" / (stem.lstrip(".") or "_")
+    return Path("results") / scen.name
+
+
 def _not_a_directory(path: Path, what: str):
     """_Usage unless path is a directory or does not exist yet."""
     if path.exists() and not path.is_dir():
@@ -125,12 +135,12 @@ def _cmd_build(a) -> int:
 def _cmd_run(a) -> int:
     from .cosim.master import MasterError
     from .cosim.system import InvalidSystem
-    from .runner import FMUError, ResultsDirError, format_summary, run_failures, run_scenario
+    from .runner import FMUError, ResultsDirError, failed_runs, format_summary, run_failures, run_scenario
 
     scen = _scenario(a)
     if a.run:
         scen = _only_run(scen, a.run)
-    out = Path(a.out) if a.out else Path("results") / scen.name
+    out = Path(a.out) if a.out else _default_out(a, scen)
     try:
         summaries = run_scenario(scen, out, fmu_dir=Path(a.fmus) if a.fmus else None, quiet=a.quiet,
                                  stop=a.stop, figures=(False if a.no_figures else None), mat=a.mat)
@@ -150,10 +160,11 @@ def _cmd_run(a) -> int:
     figs = sorted(p.name for p in out.glob("fig*.png")) if scen.figures and not a.no_figures else []
     print(f"results: {out.resolve()} (CSV{' and .mat' if a.mat else ''} per run, summary.json, metadata.json"
           f"{', figures ' + ' '.join(figs) if figs else ''})")
-    bad = run_failures(summaries)
-    if bad and not scen.allow_unstable_step:
-        return _fail(1, f"{'; '.join(bad)} (results written; set experiment.allow_unstable_step = true to study "
-                        f"an unstable run)")
+    bad, failed = run_failures(summaries), failed_runs(summaries)
+    if failed or (bad and not scen.allow_unstable_step):
+        hint = ("" if not set(bad) - set(failed) else
+                "; set experiment.allow_unstable_step = true to study an unstable run")
+        return _fail(1, f"{'; '.join(bad)} (results written{', with the other runs' if failed else ''}{hint})")
     return 0
 
 
@@ -173,31 +184,36 @@ def _only_run(scen, name: str):
         raise _Usage(str(exc)) from None
 
 
-def _cmd_validate(a) -> int:
-    from fmpy.validation import validate_fmu
+def _print_validation(label: str, problems: list[str], warnings: list[str]) -> None:
+    head = "OK" if not problems else f"{len(problems)} problem(s)"
+    print(f"{label}: {head}{f', {len(warnings)} warning(s)' if warnings else ''}")
+    for pr in problems:
+        print(f"  {pr}")
+    for w in warnings:
+        print(f"  warning: {w}")
 
-    from .build import FMUS, fmu_platform_problems
-    from .runner import ensure_fmus
+
+def _cmd_validate(a) -> int:
+    """The checks `run` makes of each FMU, a child process loading its binary, and fmpy's validation;
+    exit 1 when an FMU has a problem (warnings: what `run` accepts)."""
+    from .build import FMUS
+    from .fmucheck import validate_report
+    from .runner import FMUError, ensure_fmus
 
     if a.paths:                     # any FMU, optionally against a role's contract (docs/interfaces.md)
-        from .userfmu import validate_fmu_file
         bad = 0
         for path in a.paths:
-            from .runner import FMUError, check_fmu
             try:
-                check_fmu(Path(path), binaries=False)
+                problems, warnings = validate_report(Path(path), role=a.role,
+                                                     fmu_dir=Path(a.fmus) if a.fmus else None)
             except FMUError as exc:
                 return _fail(2, str(exc))
-            problems = validate_fmu_file(path, a.role)
-            role = f" (role {a.role})" if a.role else ""
-            print(f"{path}{role}: {'OK' if not problems else str(len(problems)) + ' problem(s)'}")
-            for pr in problems:
-                print(f"  {pr}")
-            bad += len(problems)
+            _print_validation(f"{path}{f' (role {a.role})' if a.role else ''}", problems,
+                              warnings + (["--strict: warnings count as problems"] if a.strict and warnings else []))
+            bad += len(problems) + (len(warnings) if a.strict else 0)
         return 1 if bad else 0
     if a.role:
         return _fail(2, "--role needs an FMU to check: subcontact validate PATH.fmu --role controller")
-    from .runner import FMUError, check_fmu
 
     # validate what the user points at as it is; build the default directory when needed
     fmu_dir = Path(a.fmus) if a.fmus else ensure_fmus(None)
@@ -205,16 +221,12 @@ def _cmd_validate(a) -> int:
         raise _Usage(f"--fmus {fmu_dir}: not a directory of FMUs")
     bad = 0
     for d in FMUS:
-        p = fmu_dir / f"{d.model}.fmu"
         try:
-            check_fmu(p, binaries=False)
+            problems, warnings = validate_report(fmu_dir / f"{d.model}.fmu", model=d.model)
         except FMUError as exc:
             raise _Usage(str(exc)) from None
-        problems = list(validate_fmu(str(p))) + fmu_platform_problems(p)
-        print(f"{d.model}: {'OK' if not problems else str(len(problems)) + ' problem(s)'}")
-        for pr in problems:
-            print(f"  {pr}")
-        bad += len(problems)
+        _print_validation(d.model, problems, warnings)
+        bad += len(problems) + (len(warnings) if a.strict else 0)
     return 1 if bad else 0
 
 
@@ -222,7 +234,7 @@ def _cmd_describe(a) -> int:
     """The system of each run: components (role, FMU, parameters set), the step order, the connection table."""
     from .cosim.master import Master
     from .cosim.system import InvalidSystem, model_info
-    from .runner import ensure_fmus, role_parameters, run_system
+    from .runner import ensure_fmus, run_system
 
     scen = _scenario(a)
     fmu_dir = ensure_fmus(Path(a.fmus) if a.fmus else None)
@@ -239,9 +251,7 @@ def _cmd_describe(a) -> int:
         roles = {v: k for k, v in rs.roles.items()}
         print(f"run {run.name} ({scen.algorithm}; order: {' -> '.join(order)})")
         # the scenario's values for each role (docs/interfaces.md) that its component has no variable for
-        missed = {name: [k for k in role_parameters(scen, run, role)
-                         if k not in next(x for x in rs.instances if x.name == name).start_values]
-                  for role, name in rs.roles.items()}
+        missed = {name: list(rs.not_taken.get(name, ())) for name in rs.roles.values()}
         for i in rs.instances:
             n_missed = len(missed.get(i.name, ()))
             untaken = f", {n_missed} role values not taken (--values lists them)" if n_missed and not a.values else ""
@@ -306,13 +316,13 @@ def _cmd_list(a) -> int:
 
 
 def _cmd_plot(a) -> int:
-    from .plots import ResultsReadError, plot_results
-    from .results import MARKER, read_marker, record_files
+    from .plots import plot_results
+    from .results import ResultsReadError, marker_problem, read_marker, record_files
     d = Path(a.results_dir)
     if not (d / "metadata.json").is_file():
         return _fail(2, f"{d}: not a results directory (no metadata.json)")
     if read_marker(d) is None:
-        return _fail(2, f"{d}: not a results directory that subcontact wrote (no {MARKER} marker); "
+        return _fail(2, f"{d}: not a results directory that subcontact wrote ({marker_problem(d)}); "
                         f"refusing to write figures there")
     try:
         written = plot_results(d)
@@ -440,7 +450,7 @@ def _cmd_crosscheck(a) -> int:
         print(f"note: {scen.path} uses {scen.algorithm}; the cross-check runs every tool with Jacobi "
               "(libcosim's and ecos's only scheme)", file=sys.stderr)
     from .runner import FMUError
-    out = Path(a.out) if a.out else Path("results") / scen.name / "crosscheck.json"
+    out = Path(a.out) if a.out else _default_out(a, scen) / "crosscheck.json"
     _new_file(out, "--out")
     try:
         report = crosscheck(scen, tools=tools, run=a.run, stop=a.stop,
@@ -510,7 +520,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="with SYSTEM.ssp: tear an algebraic loop at this connection (instance.variable ends, e.g. "
                    "plant.lambda->controller.lambda): read before its source's inputs are set at each step "
                    "(repeatable; the scenario's system's delayed connections are torn by role anyway)")
-    r.add_argument("--out", help="results directory (default: results/<scenario name>)")
+    r.add_argument("--out", help="results directory (default: results/<scenario name>, for SYSTEM.ssp "
+                   "results/ssp/SYSTEM)")
     r.add_argument("--quiet", action="store_true", help="no progress bar and no summary table")
     r.add_argument("--stop", type=float, help="stop earlier than the scenario's experiment.stop (s)")
     r.add_argument("--fmus", help="directory of built FMUs (default: build/fmus, built when missing or stale)")
@@ -522,11 +533,16 @@ def build_parser() -> argparse.ArgumentParser:
                    help="override a scenario value, KEY=VALUE with a TOML value (repeatable), e.g. "
                    "--set experiment.step=1e-4 --set runs.0.gains.k_d=150 --set 'experiment.algorithm=\"jacobi\"'")
     r.set_defaults(func=_cmd_run)
-    v = sub.add_parser("validate", help="validate FMUs with fmpy (ours, or the given files) and check a role contract")
+    v = sub.add_parser("validate", help="check FMUs (ours, or the given files) as `run` does, load each binary in a "
+                                        "child process, validate with fmpy, and check a role contract")
     v.add_argument("paths", nargs="*", metavar="PATH.fmu", help="FMU files to validate (default: ours, in --fmus)")
     v.add_argument("--role", choices=("plant", "controller", "reference"),
-                   help="also check each FMU against this role's contract (docs/interfaces.md)")
-    v.add_argument("--fmus", help="directory of built FMUs (default: build/fmus)")
+                   help="also check each FMU in this role of the default system, as `run` would, and against "
+                        "the role's contract (docs/interfaces.md)")
+    v.add_argument("--fmus", help="directory of built FMUs (default: build/fmus); with PATH.fmu: our FMUs for "
+                                  "the other roles")
+    v.add_argument("--strict", action="store_true",
+                   help="count warnings (fmpy's findings that `run` accepts) as problems (exit 1)")
     v.set_defaults(func=_cmd_validate)
     ds = sub.add_parser("describe", help="show each run's system: components, step order, connection table")
     ds.add_argument("scenario", help="scenario file, shipped scenario name or SYSTEM.ssp")
@@ -577,7 +593,8 @@ def build_parser() -> argparse.ArgumentParser:
     cc.add_argument("--run", help="which [[runs]] entry (default: the first)")
     cc.add_argument("--scenario", dest="with_scenario", metavar="FILE", help="with SYSTEM.ssp: see run --scenario")
     cc.add_argument("--stop", type=float, help="stop earlier than the scenario (s)")
-    cc.add_argument("--out", help="JSON report (default: results/<scenario>/crosscheck.json)")
+    cc.add_argument("--out", help="JSON report (default: crosscheck.json in the directory `run` writes by "
+                    "default: results/<scenario name>/, results/ssp/SYSTEM/)")
     cc.add_argument("--fmus", help="directory of built FMUs (default: build/fmus)")
     cc.add_argument("--quiet", action="store_true")
     cc.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
@@ -624,6 +641,8 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv=None) -> int:
     import signal
     import threading
+
+    from .core.errors import SubcontactError
     args = build_parser().parse_args(argv)
     old_term = None
     if threading.current_thread() is threading.main_thread():
@@ -632,6 +651,9 @@ def main(argv=None) -> int:
         return args.func(args)
     except _Usage as exc:
         return _fail(2, str(exc))
+    except SubcontactError as exc:      # what a command did not map itself: a failed run 1, bad input 2
+        from .cosim.master import MasterError
+        return _fail(1 if isinstance(exc, MasterError) else 2, str(exc))
     except KeyboardInterrupt:
         return _fail(1, "interrupted")
     except _Terminated:

@@ -34,6 +34,7 @@ import numpy as np
 from . import runner as _runner  # noqa: F401 - the single-run machinery every sweep uses: imported with
 # this module (~30 ms), not inside run_sweep (benchmarks/sweep_scaling.py times run_sweep after the imports)
 from .scenario import Scenario, ScenarioError, force_bound, load_scenario
+from .core.errors import SubcontactError
 
 __all__ = ["SweepError", "Sweep", "Dist", "load_sweep", "expand", "run_sweep", "metrics", "scenario_hash",
            "DISTRIBUTIONS", "TABLE"]
@@ -51,7 +52,7 @@ _STATE = "sweep.json"
 _JOURNAL = "rows.jsonl"  # the rows since the last checkpoint of the table, one JSON line each
 
 
-class SweepError(ValueError):
+class SweepError(SubcontactError, ValueError):
     """Invalid sweep file or options: the message names the file, key and problem."""
 
 
@@ -839,10 +840,14 @@ def worker_pool():
     return _POOL
 
 
-def _one_line(msg: str) -> str:
-    """A row's message: one line of at most 500 characters (an FMU's log may hold a traceback, whose
-    last line names the exception)."""
-    return " | ".join(ln.strip() for ln in msg.splitlines() if ln.strip())[:500]
+def _one_line(msg: str, limit: int = 1000) -> str:
+    """A row's message: one line of at most ``limit`` characters, its head (who failed, where) and its
+    tail kept (an FMU's log may hold a traceback, whose last line names the exception)."""
+    line = " | ".join(ln.strip() for ln in msg.splitlines() if ln.strip())
+    if len(line) <= limit:
+        return line
+    head = limit * 2 // 5
+    return line[:head] + " ... " + line[len(line) - (limit - head - 5):]
 
 
 def _simulate(scen: Scenario, run_name: str, fmu_dir: Path, reuse: bool = True, fmu_remap=None):

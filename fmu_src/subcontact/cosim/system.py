@@ -21,15 +21,20 @@ from __future__ import annotations
 
 import hashlib
 import math
+import os
+import stat
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Iterable, Mapping, Sequence
 
-__all__ = ["InvalidSystem", "ModelInfo", "model_info", "check_system", "gauss_seidel_order", "reduce_unit"]
+from ..core.errors import SubcontactError
+
+__all__ = ["InvalidSystem", "ModelInfo", "model_info", "check_system", "gauss_seidel_order", "reduce_unit",
+           "did_you_mean"]
 
 
-class InvalidSystem(ValueError):
+class InvalidSystem(SubcontactError, ValueError):
     """A system that cannot run as given; ``problems`` lists every problem found (one line each)."""
 
     def __init__(self, problems: Sequence[str], where: str = ""):
@@ -90,12 +95,26 @@ def model_info(path: str | Path) -> ModelInfo:
     the file is not a readable FMI 2.0 co-simulation FMU."""
     from fmpy import read_model_description
 
+    from ..core.textfile import FMU_LIMIT, MODEL_DESCRIPTION_LIMIT, InputFileError, member_info, open_zip
+
     p = Path(path)
-    if not p.is_file():
-        raise InvalidSystem([f"{p}: FMU file not found"])
+    try:
+        st = os.stat(p)
+    except (OSError, ValueError):
+        st = None
+    if st is None or not stat.S_ISREG(st.st_mode) or st.st_size > FMU_LIMIT:
+        try:                     # the reason, in the words of every other reader
+            open_zip(p, FMU_LIMIT).close()
+        except InputFileError as exc:
+            raise InvalidSystem([f"{p}: {'FMU file not found' if 'not found' in str(exc) else exc}"]) from None
     digest = _digest(p)
     if digest in _INFO:
         return _INFO[digest]
+    try:
+        with open_zip(p, FMU_LIMIT) as z:
+            member_info(z, "modelDescription.xml", MODEL_DESCRIPTION_LIMIT)
+    except InputFileError as exc:
+        raise InvalidSystem([f"{p}: not an FMU ({exc})"]) from None
     try:
         md = read_model_description(str(p))
     except zipfile.BadZipFile:
@@ -175,6 +194,13 @@ def _start_text(var) -> str:
     return "no start value" if var.start is None else f"start value {var.start}"
 
 
+def did_you_mean(name: str, candidates: Iterable[str]) -> str:
+    """'; did you mean X?' for the candidates closest to a misspelled name ('' when none is close)."""
+    import difflib
+    near = difflib.get_close_matches(name, sorted(set(candidates)), n=2, cutoff=0.75)
+    return f"; did you mean {' or '.join(near)}?" if near else ""
+
+
 def check_system(instances, connections, record=(), allow_unconnected: Iterable[str] = (),
                  infos: Mapping[str, ModelInfo] | None = None) -> dict[str, ModelInfo]:
     """Check a system; returns {instance name: ModelInfo}. Raises InvalidSystem listing every problem.
@@ -213,7 +239,7 @@ def check_system(instances, connections, record=(), allow_unconnected: Iterable[
             v = info.variables.get(var)
             if v is None:
                 near = sorted(n for n in info.variables if n.split(".")[0] == var.split(".")[0])[:6]
-                hint = f"; similar: {', '.join(near)}" if near else ""
+                hint = did_you_mean(var, info.variables) or (f"; similar: {', '.join(near)}" if near else "")
                 problems.append(f"connection {c.src} -> {c.dst}: component '{inst}' ({info.md.modelName}) has "
                                 f"no variable '{var}'{hint}")
                 ends.append(None)
@@ -246,7 +272,8 @@ def check_system(instances, connections, record=(), allow_unconnected: Iterable[
             where = f"component '{inst.name}': parameter '{key}'"
             v = info.variables.get(key)
             if v is None:
-                problems.append(f"{where}: {info.md.modelName} has no such variable")
+                settable = (n for n, x in info.variables.items() if x.causality in ("parameter", "input"))
+                problems.append(f"{where}: {info.md.modelName} has no such variable{did_you_mean(key, settable)}")
                 continue
             if v.causality not in ("parameter", "input"):
                 problems.append(f"{where}: is {v.causality}; only parameters and inputs take values")
@@ -264,11 +291,14 @@ def check_system(instances, connections, record=(), allow_unconnected: Iterable[
         if info is None:
             continue
         given = set(dict(inst.start_values))
+        # a misspelled input: the other components' outputs are the names it was meant to match
+        outputs = {v.name for other in instances if other.name != inst.name and other.name in infos
+                   for v in infos[other.name].md.modelVariables if v.causality == "output"}
         for v in info.md.modelVariables:
             ref = f"{inst.name}.{v.name}"
             if v.causality == "input" and ref not in sources and v.name not in given and ref not in allowed \
                     and f"{inst.name}.*" not in allowed:
-                loose.append(f"{ref} ({_start_text(v)})")
+                loose.append(f"{ref} ({_start_text(v)}{did_you_mean(v.name, outputs - info.variables.keys())})")
     if loose:
         problems.append(f"unconnected input(s), which would keep their start values: {', '.join(loose)}; "
                         f"connect them, give them a value in the component's parameters, or allow them "
