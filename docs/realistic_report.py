@@ -142,34 +142,54 @@ def report():
     figures(res, plt)
 
 
+#: the regulated-scale panel shows lambda from this time on (after the retuned runs' transient)
+T_REGULATED = 2.0
+
+
 def figures(res, plt):
+    """realistic_sliding_pd.png, realistic_pd.png: per controller, the paper's gains (left) and the retuned
+    ones (right); each loop its own style. Row 1: lambda over the whole run (-500..1000 N, the off-scale
+    extent written on the panel); row 2: lambda after T_REGULATED at the scale of the retuned runs'
+    regulation, the same on both sides, so the few-newton result is visible and the paper gains' swings are
+    seen to leave it; rows 3-4: depth and pitch."""
     img = ROOT / "docs" / "img"
     img.mkdir(parents=True, exist_ok=True)
+    styles = {"ideal": dict(color="k", ls="-"), "realistic_1k": dict(color="C0", ls="-"),
+              "realistic_100": dict(color="C3", ls="--")}
+    labels = {"ideal": "ideal loop (FMUs at 20 kHz, paper gains)",
+              "realistic_1k": "1 kHz + thrusters + sensors (FMUs)",
+              "realistic_100": "100 Hz + thrusters + sensors (FMUs)"}
     for kind, runs in (("sliding_pd", ("sliding_pd", "sliding_pd_retuned")), ("pd", ("pd", "pd_retuned"))):
-        fig, ax = plt.subplots(3, 2, figsize=(11, 8), sharex=True)
+        # the regulated scale: the retuned runs' lambda after T_REGULATED, with a 20 % margin
+        late = np.concatenate([res[c].runs[runs[1]].data["lambda"].to_numpy()[
+            res[c].runs[runs[1]].data.index.to_numpy() >= T_REGULATED] for c in ("realistic_1k", "realistic_100")])
+        lo, hi = min(late.min(), LAMBDA_D), max(late.max(), LAMBDA_D)
+        pad = max(0.2 * (hi - lo), 1.0)
+        fig, ax = plt.subplots(4, 2, figsize=(11, 10), sharex=True)
         for j, run in enumerate(runs):
-            series = [("ideal", "k-", "ideal loop (FMUs at 20 kHz, paper gains)")] if j == 0 else []
-            series += [("realistic_1k", "C0-", "1 kHz + thrusters + sensors (FMUs)"),
-                       ("realistic_100", "C3-", "100 Hz + thrusters + sensors (FMUs)")]
-            for case, style, lbl in series:
+            for case in ("ideal", "realistic_1k", "realistic_100"):
                 d = res[case].runs[kind if case == "ideal" else run].data
                 t = d.index.to_numpy()
-                ax[0, j].plot(t, d["lambda"], style, lw=0.8, label=lbl)
-                ax[1, j].plot(t, d["q.z"], style, lw=0.8)
-                ax[2, j].plot(t, np.degrees(d["q.theta"]), style, lw=0.8)
-            if j == 1:     # the ideal loop with the paper's gains, for comparison on the retuned side too
-                d = res["ideal"].runs[kind].data
-                t = d.index.to_numpy()
-                ax[0, j].plot(t, d["lambda"], "k-", lw=0.8, label="ideal loop (FMUs at 20 kHz, paper gains)")
-                ax[1, j].plot(t, d["q.z"], "k-", lw=0.8)
-                ax[2, j].plot(t, np.degrees(d["q.theta"]), "k-", lw=0.8)
-            ax[0, j].axhline(LAMBDA_D, color="gray", ls=":")
+                st = dict(styles[case], lw=0.8)
+                ax[0, j].plot(t, d["lambda"], label=labels[case], **st)
+                ax[1, j].plot(t[t >= T_REGULATED], d["lambda"].to_numpy()[t >= T_REGULATED], **st)
+                ax[2, j].plot(t, d["q.z"], **st)
+                ax[3, j].plot(t, np.degrees(d["q.theta"]), **st)
+            for r in (0, 1):
+                ax[r, j].axhline(LAMBDA_D, color="gray", ls=":")
             ax[0, j].set_ylim(-500, 1000)
+            ax[1, j].set_ylim(lo - pad, hi + pad)
+            swing = [res[c].runs[run].data["lambda"] for c in ("realistic_1k", "realistic_100")]
+            ext = (min(float(x.min()) for x in swing), max(float(x.max()) for x in swing))
+            if ext[0] < -500 or ext[1] > 1000:
+                ax[0, j].text(0.02, 0.04, f"realistic loops off scale: {ext[0] / 1e3:.1f} .. {ext[1] / 1e3:.1f} kN",
+                              transform=ax[0, j].transAxes, fontsize=8)
             ax[0, j].set_title(f"{kind.replace('_', ' ')}, {'retuned' if 'retuned' in run else 'paper'} gains")
             ax[0, j].set_ylabel("lambda (N)")
-            ax[1, j].set_ylabel("z (m)")
-            ax[2, j].set_ylabel("theta (deg)")
-            ax[2, j].set_xlabel("time (s)")
+            ax[1, j].set_ylabel(f"lambda (N), t >= {T_REGULATED:g} s")
+            ax[2, j].set_ylabel("z (m)")
+            ax[3, j].set_ylabel("theta (deg)")
+            ax[3, j].set_xlabel("time (s)")
             ax[0, j].legend(fontsize=7)
         fig.tight_layout()
         fig.savefig(img / f"realistic_{kind}.png", dpi=110)
