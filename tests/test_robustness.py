@@ -135,15 +135,16 @@ def _unstable(tmp_path, allow: bool) -> Path:
     return scenario(tmp_path, text, "unstable.toml")
 
 
-def test_a_failed_run_leaves_the_previous_results_untouched(tmp_path, capsys, fmus, monkeypatch):
-    """Two runs; the second fails after the first has finished: the directory keeps the old results."""
+def test_a_failed_run_is_published_with_the_completed_one_as_one_new_set(tmp_path, capsys, fmus, monkeypatch):
+    """Two runs; the second fails after the first has finished: the directory holds the new set whole (the
+    completed run's new CSV, the failed run marked with its reason), never a mixture with the old set."""
     from subcontact import runner
     from subcontact.cosim.master import MasterError
     out = tmp_path / "res"
     rc, _, err = run_cli(capsys, ["run", str(SETPOINT), "--stop", "0.01", "--out", str(out), "--quiet",
                                   "--no-figures", "--fmus", str(fmus)])
     assert rc == 0, err
-    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    old_first = np.genfromtxt(out / "sliding_pd.csv", delimiter=",", names=True)
     calls = []
     real_run = runner.Master.run
 
@@ -157,8 +158,14 @@ def test_a_failed_run_leaves_the_previous_results_untouched(tmp_path, capsys, fm
     rc, _, err = run_cli(capsys, ["run", str(SETPOINT), "--stop", "0.02", "--out", str(out), "--quiet",
                                   "--no-figures", "--fmus", str(fmus)])
     assert rc == 1 and "injected" in one_line(err)
-    after = {p.name: p.read_bytes() for p in out.iterdir()}
-    assert after == before                       # not a mixture: the first run's new CSV is not there
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["sliding_pd"]["status"] == "completed"
+    assert summary["pd"]["status"].startswith("failed") and "injected" in summary["pd"]["status"]
+    first = np.genfromtxt(out / "sliding_pd.csv", delimiter=",", names=True)
+    # the completed run is the new 0.02 s one, not the old 0.01 s CSV left beside a new summary
+    assert first["time"][-1] == pytest.approx(0.02) and old_first["time"][-1] == pytest.approx(0.01)
+    assert len(first) == summary["sliding_pd"]["samples"]
+    assert len(np.genfromtxt(out / "pd.csv", delimiter=",", names=True, ndmin=1)) == summary["pd"]["samples"]
     assert not list(tmp_path.glob(".res.partial-*"))
 
 
