@@ -8,6 +8,7 @@ seed fixes it.
 """
 
 import math
+import random
 
 import numpy as np
 import pytest
@@ -92,26 +93,26 @@ def test_current_along_a_wall_with_friction_drifts_where_drag_equals_friction():
 
 
 def test_gauss_markov_statistics_and_seed():
-    c = Current(velocity=(0.3, 0.0, 0.0), tau=2.0, sigma=0.1, seed=42)
+    c = Current(velocity=(0.3, 0.0, 0.0), tau=2.0, sigma=0.1, seed=42, interval=0.05)
     gm = GaussMarkovCurrent(c)
-    h = 0.05
-    vals = np.array([gm.advance(h) for _ in range(40000)])
+    T = c.interval
+    vals = np.array([gm.value_at(k * T) for k in range(40000)])
     n = vals[:, 0] - 0.3
     assert np.mean(vals, axis=0) == pytest.approx((0.3, 0.0, 0.0), abs=0.01)
     assert np.std(vals, axis=0) == pytest.approx((0.1, 0.1, 0.1), rel=0.05)
     corr = np.corrcoef(n[:-1], n[1:])[0, 1]
-    assert corr == pytest.approx(math.exp(-h / 2.0), abs=0.01)
+    assert corr == pytest.approx(math.exp(-T / 2.0), abs=0.01)
     again = GaussMarkovCurrent(c)
-    assert [again.advance(h) for _ in range(5)] == [tuple(v) for v in vals[:5]]
+    assert [again.value_at(k * T) for k in range(5)] == [tuple(v) for v in vals[:5]]
     # the state round-trips (FMU get/set state)
     st = gm.state()
-    nxt = gm.advance(h)
+    nxt = gm.value_at(40000.5 * T)
     gm2 = GaussMarkovCurrent(c)
     gm2.set_state(st)
-    assert gm2.advance(h) == nxt
+    assert gm2.value_at(40000.5 * T) == nxt
     # sigma = 0: constant
     const = GaussMarkovCurrent(Current(velocity=(0.1, 0.2, 0.3)))
-    assert const.advance(0.1) == (0.1, 0.2, 0.3)
+    assert const.value_at(0.1) == (0.1, 0.2, 0.3)
 
 
 def test_zero_current_is_the_still_water_plant_bit_for_bit():
@@ -136,14 +137,14 @@ def test_current_parameters_are_validated():
 
 
 def test_gauss_markov_starts_from_its_stationary_distribution():
-    """The first sample over 4000 seeds has the stationary mean and deviation (before: every seed started at
-    the mean, deviation 0), and its lag-one correlation with the next sample is exp(-h / tau)."""
+    """The first knot over 4000 seeds has the stationary mean and deviation (before: every seed started at
+    the mean, deviation 0), and its lag-one correlation with the next knot is exp(-T / tau)."""
     h, tau, sigma = 0.5, 2.0, 0.1
     first, second = [], []
     for seed in range(4000):
-        gm = GaussMarkovCurrent(Current(velocity=(0.3, -0.2, 0.0), tau=tau, sigma=sigma, seed=seed))
+        gm = GaussMarkovCurrent(Current(velocity=(0.3, -0.2, 0.0), tau=tau, sigma=sigma, seed=seed, interval=h))
         first.append(gm.value)
-        second.append(gm.advance(h))
+        second.append(gm.value_at(h))
     first, second = np.array(first), np.array(second)
     se = sigma / math.sqrt(len(first))
     assert np.all(np.abs(first.mean(axis=0) - (0.3, -0.2, 0.0)) < 4.0 * se)
@@ -182,22 +183,119 @@ def test_a_body_held_in_accelerating_water_feels_displaced_plus_added_mass():
 def test_a_neutral_body_moves_with_a_gauss_markov_current():
     """A neutrally buoyant body with r_b = r_g in water accelerating uniformly moves with the water (its
     inertia m equals the displaced mass m_d: M_RB nu_dot = (m_d + M_A) A - M_A nu_dot). Driven by a
-    Gauss-Markov current, linear between the samples as the plant FMU feeds it, it has the water's velocity
+    Gauss-Markov current, linear over each step as the plant FMU feeds it, it has the water's velocity
     at every communication point (before: the current jumped and the body lagged behind by the drag's
     time constant), so the current it sees is continuous."""
     rex = load_vehicle("rexrov")                     # the full added mass, couplings included
     veh = rex.with_flat({"volume": rex.mass / rex.rho, "r_b.x": rex.r_g[0], "r_b.y": rex.r_g[1],
                          "r_b.z": rex.r_g[2]})
-    cur = Current(velocity=(0.2, 0.1, 0.0), tau=1.0, sigma=0.2, seed=5)
+    cur = Current(velocity=(0.2, 0.1, 0.0), tau=1.0, sigma=0.2, seed=5, interval=0.037)
     plant = Plant(veh, Wall(mode="none"), current=cur)
     gm = GaussMarkovCurrent(cur)
     V = gm.value
     x = (0.0, 0.0, 5.0, 0.0, 0.0, 0.0) + tuple(V) + (0.0,) * 3     # moving with the water at t = 0
     h, worst = 0.01, 0.0
-    for _ in range(300):
-        V1 = gm.advance(h)
+    for k in range(300):
+        V1 = gm.value_at((k + 1) * h)
         env = plant.environment(None, V, accel=[(b - a) / h for a, b in zip(V, V1)])
         x = plant.step(x, (0.0,) * 6, h, env)
         V = V1
         worst = max(worst, float(np.abs(np.array(q_dot_from_v(x[:6], x[6:])[:3]) - V).max()))
     assert worst < 1e-9
+
+
+# -- the current as the interpolation of Gauss-Markov knots, independent of the communication step ---------
+
+#: the size case of docs/physics.md: sigma 0.1 m/s, tau 60 s, knots every T = 1 s
+KNOT_CASE = Current(velocity=(0.3, -0.1, 0.05), tau=60.0, sigma=0.1, seed=11, interval=1.0)
+STEPS = (5e-5, 1e-3, 1e-2)
+
+
+def independent_knots(cur, n):
+    """The knots V_0..V_n written out from the definition (stationary V_0, exact AR(1) between knots),
+    with the same seeded generator and draw order (N, E, D per knot)."""
+    rng = random.Random(cur.seed)
+    a = math.exp(-cur.interval / cur.tau)
+    knots = [[m + cur.sigma * rng.gauss(0.0, 1.0) for m in cur.velocity]]
+    for _ in range(n):
+        knots.append([m + a * (v - m) + cur.sigma * math.sqrt(1.0 - a * a) * rng.gauss(0.0, 1.0)
+                      for m, v in zip(cur.velocity, knots[-1])])
+    return np.array(knots)
+
+
+def test_the_current_at_the_same_times_does_not_depend_on_the_step():
+    """Walked with the communication steps h = 5e-5, 1e-3, 1e-2 s (as the plant FMU asks for it, at t_k and
+    t_k + h), the current at the same absolute times is bit-identical for every h and to a fresh
+    instance's, and it is np.interp of the knots written out from the definition (before: one sample per
+    step h, so the same seed gave a different path for each h)."""
+    t_end = 3.0
+    checks = [0.0, 0.25, 0.5, 0.999, 1.0, 1.3, 2.0, 2.75, 3.0]
+    seen = {}
+    for h in STEPS:
+        gm = GaussMarkovCurrent(KNOT_CASE)
+        at, pending = {}, list(checks)
+        for k in range(round(t_end / h)):
+            t = k * h
+            gm.value_at(t)
+            gm.value_at(t + h)
+            while pending and pending[0] <= t + h:
+                c = pending.pop(0)
+                at[c] = gm.value_at(c)
+        seen[h] = at
+    assert seen[STEPS[0]] == seen[STEPS[1]] == seen[STEPS[2]]
+    fresh = GaussMarkovCurrent(KNOT_CASE)
+    assert {c: fresh.value_at(c) for c in checks} == seen[STEPS[0]]
+    knots = independent_knots(KNOT_CASE, 4)
+    tk = np.arange(len(knots)) * KNOT_CASE.interval
+    for c in checks:
+        expected = [np.interp(c, tk, knots[:, i]) for i in range(3)]
+        np.testing.assert_allclose(seen[STEPS[0]][c], expected, rtol=0, atol=1e-15)
+    # not a constant: the variation is there (0.1 m/s deviation)
+    assert np.ptp([seen[STEPS[0]][c][0] for c in checks]) > 1e-3
+
+
+def test_the_knots_have_the_gauss_markov_statistics():
+    """Over 400 seeds and 50 knots each (T = 1 s, tau = 5 s): mean, stationary variance and lag-one
+    autocorrelation a = exp(-T / tau) of the knots are those of the process (tolerances ~4 standard errors)."""
+    cur = dict(velocity=(0.3, -0.2, 0.0), tau=5.0, sigma=0.1, interval=1.0)
+    n_seeds, n_knots = 400, 50
+    K = np.array([[GaussMarkovCurrent(Current(seed=s, **cur)).value_at(j * 1.0) for j in range(n_knots)]
+                  for s in range(n_seeds)])                       # seeds x knots x NED
+    dev = K - np.array(cur["velocity"])
+    a = math.exp(-1.0 / 5.0)
+    n_eff = n_seeds * 3 * n_knots * (1 - a) / (1 + a)             # independent samples of a correlated series
+    assert abs(dev.mean()) < 4.0 * 0.1 / math.sqrt(n_eff)
+    assert dev.var() == pytest.approx(0.01, rel=4.0 * math.sqrt(2.0 / n_eff))
+    lag1 = float((dev[:, 1:, :] * dev[:, :-1, :]).mean() / dev.var())
+    assert lag1 == pytest.approx(a, abs=0.02)
+    # the first knot of every seed is already stationary
+    assert dev[:, 0, :].std() == pytest.approx(0.1, rel=0.05)
+
+
+def test_the_step_acceleration_is_the_knot_slope_whatever_the_step():
+    """A_c = (V(t + h) - V(t)) / h at random communication points of 400 seeds has the RMS of the knot slope,
+    sigma sqrt(2 (1 - a)) / T = 18.2 mm/s^2 (T = 1 s, tau = 60 s, sigma = 0.1 m/s), at h = 5e-5, 1e-3 and
+    1e-2 s (before: sigma sqrt(1 - exp(-2 h / tau)) / h, 2.58 m/s^2 at 50 us, 0.41 at 1e-2 s)."""
+    T, tau, sigma = 1.0, 60.0, 0.1
+    expected = sigma * math.sqrt(2.0 * (1.0 - math.exp(-T / tau))) / T
+    assert expected == pytest.approx(0.01818, rel=1e-3)
+    rng = np.random.default_rng(3)
+    for h in STEPS:
+        A = []
+        for seed in range(400):
+            gm = GaussMarkovCurrent(Current(velocity=(0.0, 0.0, 0.0), tau=tau, sigma=sigma, seed=seed, interval=T))
+            t = int(rng.integers(0, round(40.0 / h))) * h
+            A.extend((b - a) / h for a, b in zip(gm.value_at(t), gm.value_at(t + h)))
+        rms = math.sqrt(np.mean(np.square(A)))
+        assert rms == pytest.approx(expected, rel=0.08), h
+
+
+@pytest.mark.parametrize("bad", [0.0, -1.0, math.nan, math.inf])
+def test_the_knot_interval_is_validated(bad):
+    with pytest.raises(CurrentError, match="'interval'"):
+        Current(sigma=0.1, interval=bad)
+
+
+def test_the_current_before_t_0_is_refused():
+    with pytest.raises(CurrentError, match="t >= 0"):
+        GaussMarkovCurrent(KNOT_CASE).value_at(-1e-3)

@@ -120,6 +120,8 @@ BAD_PARAMETERS = [
     ("SubmarinePlant", WALL_N_ZERO, "wall.n"),
     ("SubmarinePlant", {"wall.mu_s": 0.1, "wall.mu_d": 0.3}, "wall.mu_s"),
     ("SubmarinePlant", {"current.tau": 0.0}, "current.tau"),
+    ("SubmarinePlant", {"current.interval": 0.0}, "current.interval"),
+    ("SubmarinePlant", {"current.interval": -1.0}, "current.interval"),
     ("SubmarinePlant", {"wall.restitution": 0.0}, "wall.restitution"),
     ("SlidingPDController", {"beta": -1.0}, "beta"),
     ("SlidingPDController", WALL_N_ZERO, "wall.n"),

@@ -12,6 +12,10 @@ compared with it number for number:
   u_{k-1}, and over the first step the controller's initial output ``u_init`` (for our controller FMUs,
   whose inputs start at zero, that output is exactly 0).
 
+A plant with a varying environment (a current, a compliant contact) is stepped as the plant FMU steps it:
+the environment held over a step carries the current's knot interpolation at t_k and its acceleration up
+to t_k + h (core/current.py) and the impact damping of the last impact.
+
 Recorded at each t_k: the plant outputs as the controller saw them, the controller output u_k and
 its diagnostics, and the references.
 """
@@ -24,7 +28,8 @@ import numpy as np
 
 from .core.control import ControlOutput, ControllerState, Measurement
 from .core.kinematics import q_dot_from_v
-from .core.plant import Plant
+from .core.current import GaussMarkovCurrent
+from .core.plant import COMPLIANT, CURRENT, Plant
 from .core.reference import Reference
 from .timegrid import whole_steps
 
@@ -79,11 +84,13 @@ def run_loop(plant: Plant, controller, reference: Reference, x0, t0: float, t_st
     u_held = tuple(float(c) for c in u_init)
     rows = np.empty((n_steps + 1, len(COLUMNS)))
     jacobi = algorithm == "jacobi"
+    current = GaussMarkovCurrent(plant.current) if plant.flags & (CURRENT | COMPLIANT) else None
+    env = None if current is None else plant.environment(None, current.value_at(t0))
     for k in range(n_steps + 1):
         t = t0 + k * h
         q_d, qd_d, lam_d = reference.evaluate(t)
         q, v = x[:6], x[6:12]
-        lam = plant.contact_force(x, u_held, h=None if k == 0 else h)   # as the plant FMU: the step just taken
+        lam = plant.contact_force(x, u_held, env=env, h=None if k == 0 else h)   # as the plant FMU: the step just taken
         out, cstate = controller.output(cstate, t, Measurement(q, v, lam), q_d, qd_d, lam_d)
         varphi = plant.constraint_error(x)[0]
         # the controller's output as read at t_k: under Jacobi the held output of the previous sample
@@ -100,6 +107,12 @@ def run_loop(plant: Plant, controller, reference: Reference, x0, t0: float, t_st
         if k == n_steps:
             break
         u_apply = shown.u if jacobi else out.u
-        x = plant.step(x, u_apply, h)
+        if current is None:
+            x = plant.step(x, u_apply, h)
+        else:   # as the plant FMU: the current linear over the step, from its value at t to that at t + h
+            V0, V1 = current.value_at(t), current.value_at(t + h)
+            A = tuple((b - a) / h for a, b in zip(V0, V1))
+            x, held = plant.step_env(x, u_apply, h, plant.environment(None, V0, env[3], A))
+            env = plant.environment(None, V1, held[3], A)
         u_held = u_apply
     return LoopResult(rows)

@@ -197,7 +197,8 @@ def role_parameters(scen: Scenario, run, role: str) -> dict:
                     "wall.k": w.k, "wall.exponent": w.exponent, "wall.restitution": w.restitution})
         c = scen.current
         out.update({"current.n": c.velocity[0], "current.e": c.velocity[1], "current.d": c.velocity[2],
-                    "current.tau": c.tau, "current.sigma": c.sigma, "current.seed": c.seed})
+                    "current.tau": c.tau, "current.sigma": c.sigma, "current.seed": c.seed,
+                    "current.interval": c.interval})
         out.update({f"q0.{n}": x for n, x in zip(Q_NAMES, scen.q0)})
         out.update({f"v0.{n}": x for n, x in zip(V_NAMES, scen.v0)})
         return out

@@ -211,7 +211,7 @@ class Scenario:
                      "v_eps": self.wall.v_eps, "v_stribeck": self.wall.v_stribeck, "stiffness": self.wall.k,
                      "exponent": self.wall.exponent, "restitution": self.wall.restitution},
             "current": {"velocity": self.current.velocity, "tau": self.current.tau, "sigma": self.current.sigma,
-                        "seed": self.current.seed},
+                        "seed": self.current.seed, "interval": self.current.interval},
             "initial": {"q": self.q0, "v": self.v0},
             "reference": {ch: prof(p) for ch, p in zip(CHANNELS, tuple(self.reference.q) + (self.reference.lam,))},
             "runs": [{"name": r.name, "controller": r.controller, "label": r.label, "style": r.style,
@@ -705,14 +705,15 @@ def scenario_from_data(data: Mapping[str, Any], path: str | Path, set_values: tu
     except WallError as exc:
         raise rd.err("wall", str(exc)) from None
 
-    ct = rd.table(data, "current", {"velocity", "tau", "sigma", "seed"})
+    ct = rd.table(data, "current", {"velocity", "tau", "sigma", "seed", "interval"})
     seed = ct.get("seed", 0)
     if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2**31:
         raise rd.err("current.seed", f"must be an integer within 0..2147483647, got {seed!r}")
     try:
         current = Current(velocity=rd.vector(ct, "velocity", "current", 3, default=(0.0, 0.0, 0.0)),
                           tau=rd.number(ct, "tau", "current", default=60.0, positive=True),
-                          sigma=rd.number(ct, "sigma", "current", default=0.0, nonneg=True), seed=seed)
+                          sigma=rd.number(ct, "sigma", "current", default=0.0, nonneg=True), seed=seed,
+                          interval=rd.number(ct, "interval", "current", default=1.0, positive=True))
     except CurrentError as exc:
         raise rd.err("current", str(exc)) from None
 

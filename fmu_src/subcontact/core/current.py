@@ -11,26 +11,30 @@ and, for a current constant in NED, nu_c_dot = (-omega x nu_c,1..3, 0) (the body
 nu_r_dot = nu_dot + (omega x nu_c,1..3, 0). The kinematics use the absolute nu. The formula is in
 ``core/plant.py`` (_xdot); this module holds the current's parameters and its random variation.
 
-Gauss-Markov variation (per NED component, as uuv_simulator's GaussMarkovProcess, here in its exact
-discretisation so that its statistics do not depend on the step h):
+Gauss-Markov variation (per NED component, as uuv_simulator's GaussMarkovProcess), sampled at knots
+t_j = j T of its own interval T (``interval``, s), in its exact discretisation:
 
-    V_{k+1} = V_mean + a (V_k - V_mean) + sigma sqrt(1 - a^2) xi_k,   a = exp(-h / tau),  xi_k ~ N(0, 1)
+    V_{j+1} = V_mean + a (V_j - V_mean) + sigma sqrt(1 - a^2) xi_j,   a = exp(-T / tau),  xi_j ~ N(0, 1)
 
 sigma is the stationary standard deviation (m/s), tau the correlation time (s). The process starts from
 its stationary distribution, V_0 = V_mean + sigma xi_0 (not at its mean), so its statistics do not depend
-on t either. The noise comes from Python's seeded Mersenne Twister (``random.Random(seed)``): the same seed
-and steps give the same current on every platform.
+on t either. The noise comes from Python's seeded Mersenne Twister (``random.Random(seed)``, three draws per
+knot in the order N, E, D): the same seed gives the same knots on every platform.
 
-Between communication points the current is linear in time, from V_k to V_{k+1} (drawn at the start of
-the step), so it is continuous, with the acceleration A_c = (V_{k+1} - V_k) / h over the step. A current
+The current is the piecewise-linear interpolation of the knots, a function of absolute time t >= 0 only
+(:meth:`GaussMarkovCurrent.value_at`): V(t) = V_j + (t / T - j) (V_{j+1} - V_j), j = floor(t / T). It does
+not depend on the communication step h: the plant evaluates it at its communication points t and t + h
+and holds the step's acceleration A_c = (V(t + h) - V(t)) / h, so the current is the knot interpolation at
+every communication point, continuous, and its acceleration is bounded by the knot slopes. A current
 that varies in NED adds two forces to the relative-velocity form (core/plant.py, _relative_terms):
 M_A nu_c_dot with nu_c_dot = (R^T A_c - omega x nu_c, 0) (the added mass of the relative motion), and
 the Froude-Krylov force of the pressure gradient that accelerates the water, m_d (R^T A_c, r_b x R^T A_c),
 m_d = rho V the displaced mass, at the centre of buoyancy. A body held still in water accelerating at
-A_c therefore feels (m_d + M_A) A_c (Morison's inertia term, C_M = 1 + C_a). The Gauss-Markov process is
-not differentiable: A_c has the RMS sigma sqrt(1 - a^2) / h ~ sigma sqrt(2 / (tau h)) per component,
-growing as h shrinks, while its impulse over a step, (m_d + M_A) (V_{k+1} - V_k), and so the motion, do
-not depend on h (docs/physics.md gives the sizes).
+A_c therefore feels (m_d + M_A) A_c (Morison's inertia term, C_M = 1 + C_a). Within a knot interval A_c is
+the knot slope (V_{j+1} - V_j) / T, of RMS sigma sqrt(2 (1 - a)) / T ~ sigma sqrt(2 / (tau T)) per component
+for T << tau, whatever h (docs/physics.md gives the sizes); the first-order Gauss-Markov path itself is not
+differentiable, so sampling it at every step h instead would give an acceleration of RMS
+sigma sqrt(2 / (tau h)), growing without bound as h shrinks.
 """
 
 from __future__ import annotations
@@ -50,22 +54,28 @@ class CurrentError(SubcontactError, ValueError):
 
 @dataclass(frozen=True)
 class Current:
-    """V_c = velocity (NED, m/s) plus, if sigma > 0, a Gauss-Markov variation (tau s, sigma m/s, seed)."""
+    """V_c = velocity (NED, m/s) plus, if sigma > 0, a Gauss-Markov variation (tau s, sigma m/s, seed)
+    sampled at knots every ``interval`` s and interpolated linearly between them."""
 
     velocity: tuple[float, float, float] = (0.0, 0.0, 0.0)
     tau: float = 60.0
     sigma: float = 0.0
     seed: int = 0
+    interval: float = 1.0
 
     def __post_init__(self):
         if len(self.velocity) != 3:
             raise CurrentError(f"current 'velocity' must have 3 components (NED), got {self.velocity!r}")
         for name, val in (("velocity.n", self.velocity[0]), ("velocity.e", self.velocity[1]),
-                          ("velocity.d", self.velocity[2]), ("tau", self.tau), ("sigma", self.sigma)):
+                          ("velocity.d", self.velocity[2]), ("tau", self.tau), ("sigma", self.sigma),
+                          ("interval", self.interval)):
             if isinstance(val, bool) or not isinstance(val, (int, float)) or not math.isfinite(val):
                 raise CurrentError(f"current '{name}' must be a finite number, got {val!r}")
         if not self.tau > 0.0:
             raise CurrentError(f"current 'tau' (correlation time) must be > 0 s, got {self.tau}")
+        if not self.interval > 0.0:
+            raise CurrentError(f"current 'interval' (between the Gauss-Markov knots) must be > 0 s, "
+                               f"got {self.interval}")
         if self.sigma < 0.0:
             raise CurrentError(f"current 'sigma' must be >= 0 m/s, got {self.sigma}")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int):
@@ -79,33 +89,64 @@ class Current:
 
 
 class GaussMarkovCurrent:
-    """The current's value over time: ``value`` (NED) now, ``advance(h)`` to the next communication point.
+    """The current's value over time: ``value_at(t)`` (NED, m/s) at absolute time t >= 0 s.
 
-    Its whole state is (value, the generator's state): ``state()`` / ``from_state()`` for FMU get/set state.
+    Holds the two knots around the last time asked for and the generator's state, and draws the knots
+    forward as time passes (an earlier time restarts from the seed: the value is a function of t alone).
+    ``state()`` / ``set_state()`` for FMU get/set state.
     """
 
     def __init__(self, current: Current):
         self.current = current
-        self._rng = random.Random(current.seed)
-        self.value = current.velocity
-        if current.sigma > 0.0:   # a sample of the stationary distribution N(V_mean, sigma^2) per component
-            g = self._rng.gauss
-            self.value = tuple(m + current.sigma * g(0.0, 1.0) for m in current.velocity)
+        a = math.exp(-current.interval / current.tau)
+        self._a = a
+        self._b = current.sigma * math.sqrt(1.0 - a * a)
+        self._restart()
 
-    def advance(self, h: float) -> tuple[float, float, float]:
+    def _restart(self):
         c = self.current
-        if c.sigma > 0.0:
-            a = math.exp(-h / c.tau)
-            b = c.sigma * math.sqrt(1.0 - a * a)
+        self._rng = random.Random(c.seed)
+        #: index j of the left knot, and the knots V_j, V_{j+1}
+        self._j = 0
+        self._left = self._right = c.velocity
+        if c.sigma > 0.0:   # V_0: a sample of the stationary distribution N(V_mean, sigma^2) per component
             g = self._rng.gauss
-            self.value = tuple(m + a * (x - m) + b * g(0.0, 1.0) for m, x in zip(c.velocity, self.value))
-        return self.value
+            self._left = tuple(m + c.sigma * g(0.0, 1.0) for m in c.velocity)
+            self._right = self._next(self._left)
+
+    def _next(self, v):
+        a, b, g = self._a, self._b, self._rng.gauss
+        return tuple(m + a * (x - m) + b * g(0.0, 1.0) for m, x in zip(self.current.velocity, v))
+
+    @property
+    def value(self) -> tuple[float, float, float]:
+        """V(0), the value at the first knot."""
+        return self.value_at(0.0)
+
+    def value_at(self, t: float) -> tuple[float, float, float]:
+        """V(t): the linear interpolation of the knots at t (s); the constant velocity when sigma = 0."""
+        c = self.current
+        if not c.sigma > 0.0:
+            return c.velocity
+        if not (math.isfinite(t) and t >= 0.0):
+            raise CurrentError(f"the current's Gauss-Markov variation is defined for times t >= 0 s, got {t!r}")
+        T = c.interval
+        j = int(math.floor(t / T))
+        if j < self._j:
+            self._restart()
+        while self._j < j:
+            self._left = self._right
+            self._right = self._next(self._right)
+            self._j += 1
+        s = t / T - j
+        return tuple(v0 + s * (v1 - v0) for v0, v1 in zip(self._left, self._right))
 
     def state(self) -> dict:
         st = self._rng.getstate()
-        return {"value": list(self.value), "rng": [st[0], list(st[1]), st[2]]}
+        return {"j": self._j, "knots": [list(self._left), list(self._right)], "rng": [st[0], list(st[1]), st[2]]}
 
     def set_state(self, state: dict):
-        self.value = tuple(state["value"])
+        self._j = int(state["j"])
+        self._left, self._right = (tuple(float(c) for c in k) for k in state["knots"])
         v, internal, gauss_next = state["rng"]
         self._rng.setstate((v, tuple(internal), gauss_next))

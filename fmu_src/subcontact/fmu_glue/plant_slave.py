@@ -58,7 +58,7 @@ class PlantSlave(SubcontactSlave):
         try:
             current = Current(velocity=self.values(("current.n", "current.e", "current.d")),
                               tau=self.value("current.tau"), sigma=self.value("current.sigma"),
-                              seed=self.value("current.seed"))
+                              seed=self.value("current.seed"), interval=self.value("current.interval"))
         except CurrentError as exc:
             raise FmuParameterError(str(exc).replace("current '", "'current.").replace("velocity.", "")) from None
         x_names = [s.name for s in self._specs if s.name.startswith(("q0.", "v0."))]
@@ -83,12 +83,19 @@ class PlantSlave(SubcontactSlave):
         self._fast = None
         if not self._varying and self._iout_all and type(self)._advance is PlantSlave._advance:
             self._fast = PlantStep(self.plant, [idx[f"u.{n}"] for n in U_NAMES], self._iout.start)
+        if getattr(self, "current", None) is None or self.current.current != current:
+            # (also when an FMU state restores other parameters: its generator state is then set on this one)
+            self.current = GaussMarkovCurrent(current)
         if not hasattr(self, "x"):
             self.x = tuple(float(c) for c in x0)
             #: the last communication step (s): the unilateral contact's tolerance (contact.varphi_tolerance)
             self._h_last = None
-            self.current = GaussMarkovCurrent(current)
-            self.env = self.plant.environment(self.x, self.current.value) if self._varying else None
+            try:
+                V = self.current.value_at(self._start_time)
+            except CurrentError as exc:
+                raise FmuParameterError(f"'current.sigma' > 0 with the start time {self._start_time!r} s: "
+                                        f"{exc}") from None
+            self.env = self.plant.environment(self.x, V) if self._varying else None
 
     def exit_initialization_mode(self):
         if hasattr(self, "x"):
@@ -116,10 +123,11 @@ class PlantSlave(SubcontactSlave):
             self.x = x
             self._h_last = h
             return True
-        if env is not None:   # the current linear from its value now to its next sample, at t + h
-            V1 = self.current.advance(h)
-            A = ((V1[0] - env[0]) / h, (V1[1] - env[1]) / h, (V1[2] - env[2]) / h)
-            env = self.plant.environment(None, env[:3], env[3], A)
+        if env is not None:   # the current linear over the step, from its knot interpolation at t to that at t + h
+            V0 = self.current.value_at(t)
+            V1 = self.current.value_at(t + h)
+            A = ((V1[0] - V0[0]) / h, (V1[1] - V0[1]) / h, (V1[2] - V0[2]) / h)
+            env = self.plant.environment(None, V0, env[3], A)
         x, held = self.plant.step_env(self.x, u, h, env)
         if not math.isfinite(sum(x)):
             raise FmuDivergedError(_diverged(x))

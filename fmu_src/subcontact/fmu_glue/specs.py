@@ -180,6 +180,8 @@ def plant_variables(vehicle, wall) -> list[Var]:
         Var("current.sigma", "parameter", "m/s", 0.0, "Stationary standard deviation of the current's "
             "Gauss-Markov variation per NED component (0: constant current)", min=0.0),
         Var("current.seed", "parameter", "1", 0, "Seed of the Gauss-Markov variation", type="Integer"),
+        Var("current.interval", "parameter", "s", 1.0, "Interval T between the knots of the current's "
+            "Gauss-Markov variation (linear between them; > 0)", min=0.0),
     ]
     return out
 
