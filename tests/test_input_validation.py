@@ -281,3 +281,28 @@ def test_scenario_error_is_one_line():
     with pytest.raises(ScenarioError) as ei:
         load_scenario(SETPOINT, overrides=['scenario.name="a\\nb"'])
     assert "\n" not in str(ei.value)
+
+
+# -- the current's knot interval ----------------------------------------------------------------------
+
+CURRENT_SCENARIO = REPO / "scenarios" / "friction_current.toml"
+
+
+@pytest.mark.parametrize("bad", ["0.0", "-1.0", "nan", "inf"])
+def test_the_current_knot_interval_is_validated(tmp_path, capsys, bad):
+    p = variant(tmp_path, r"^velocity = \[-0.3, 0.4, 0.0\].*$", f"velocity = [-0.3, 0.4, 0.0]\ninterval = {bad}",
+                text=CURRENT_SCENARIO.read_text())
+    refused(capsys, validate(p), "current.interval")
+
+
+def test_the_current_knot_interval_reaches_the_scenario(tmp_path):
+    p = variant(tmp_path, r"^velocity = \[-0.3, 0.4, 0.0\].*$", "velocity = [-0.3, 0.4, 0.0]\ninterval = 0.25",
+                text=CURRENT_SCENARIO.read_text())
+    assert load_scenario(p).current.interval == 0.25
+    assert load_scenario(CURRENT_SCENARIO).current.interval == 1.0
+
+
+def test_a_gauss_markov_current_before_t_0_is_refused(tmp_path, capsys):
+    text = CURRENT_SCENARIO.read_text().replace("start = 0.0\n", "start = -1.0\n", 1)
+    p = variant(tmp_path, r"^velocity = \[-0.3, 0.4, 0.0\].*$", "velocity = [-0.3, 0.4, 0.0]\nsigma = 0.1", text=text)
+    refused(capsys, validate(p), "experiment.start", ">= 0")

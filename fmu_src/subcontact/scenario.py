@@ -716,6 +716,9 @@ def scenario_from_data(data: Mapping[str, Any], path: str | Path, set_values: tu
                           interval=rd.number(ct, "interval", "current", default=1.0, positive=True))
     except CurrentError as exc:
         raise rd.err("current", str(exc)) from None
+    if current.sigma > 0.0 and start < 0.0:
+        raise rd.err("experiment.start", f"must be >= 0 with a Gauss-Markov current (current.sigma > 0: its "
+                                         f"knots start at t = 0), got {start!r}")
 
     it = rd.table(data, "initial", {"position", "attitude_deg", "attitude", "velocity"})
     pos = rd.vector(it, "position", "initial", 3, default=(2.0, 0.0, 1.0))
