@@ -110,8 +110,7 @@ def run_loop(plant: Plant, controller, reference: Reference, x0, t0: float, t_st
         if current is None:
             x = plant.step(x, u_apply, h)
         else:   # as the plant FMU: the current linear over the step, from its value at t to that at t + h
-            V0, V1 = current.value_at(t), current.value_at(t + h)
-            A = tuple((b - a) / h for a, b in zip(V0, V1))
+            V0, A, V1 = current.over(t, h)
             x, held = plant.step_env(x, u_apply, h, plant.environment(None, V0, env[3], A))
             env = plant.environment(None, V1, held[3], A)
         u_held = u_apply

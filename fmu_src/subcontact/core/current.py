@@ -141,6 +141,11 @@ class GaussMarkovCurrent:
         s = t / T - j
         return tuple(v0 + s * (v1 - v0) for v0, v1 in zip(self._left, self._right))
 
+    def over(self, t: float, h: float):
+        """(V(t), A_c, V(t + h)) of the step [t, t + h]: the current linear over it, A_c = (V(t + h) - V(t)) / h."""
+        V0, V1 = self.value_at(t), self.value_at(t + h)
+        return V0, ((V1[0] - V0[0]) / h, (V1[1] - V0[1]) / h, (V1[2] - V0[2]) / h), V1
+
     def state(self) -> dict:
         st = self._rng.getstate()
         return {"j": self._j, "knots": [list(self._left), list(self._right)], "rng": [st[0], list(st[1]), st[2]]}

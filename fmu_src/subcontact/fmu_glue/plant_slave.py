@@ -124,9 +124,7 @@ class PlantSlave(SubcontactSlave):
             self._h_last = h
             return True
         if env is not None:   # the current linear over the step, from its knot interpolation at t to that at t + h
-            V0 = self.current.value_at(t)
-            V1 = self.current.value_at(t + h)
-            A = ((V1[0] - V0[0]) / h, (V1[1] - V0[1]) / h, (V1[2] - V0[2]) / h)
+            V0, A, V1 = self.current.over(t, h)
             env = self.plant.environment(None, V0, env[3], A)
         x, held = self.plant.step_env(self.x, u, h, env)
         if not math.isfinite(sum(x)):
