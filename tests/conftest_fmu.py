@@ -114,6 +114,7 @@ class Slave:
                              instanceName=name)
         self.outputs = [v.name for v in md.modelVariables if v.causality == "output"]
         self.inputs = [v.name for v in md.modelVariables if v.causality == "input"]
+        self.initialized = False
 
     def instantiate(self):
         if self.log is not None:
@@ -129,6 +130,7 @@ class Slave:
             self.set(start_values)
         if exit_init:
             self.fmu.exitInitializationMode()
+            self.initialized = True
         return self
 
     def set(self, values: dict):
@@ -143,7 +145,9 @@ class Slave:
         return self.fmu.getReal([self.vars[n].valueReference for n in names])
 
     def free(self, terminate: bool = True):
-        if terminate:
+        """fmi2Terminate (when asked and the instance was initialized: FMI 2.0 allows it only after
+        initialization) and fmi2FreeInstance."""
+        if terminate and self.initialized:
             self.fmu.terminate()
         self.fmu.freeInstance()
 

@@ -146,6 +146,8 @@ class _Unit:
         self.where = ""                   # the run, for messages ("scenario.toml: run 'pd'")
         self.sources: list = []           # (set buffer, [(input, "source.output", source unit)]) per fmi2SetReal
         self.instantiated = False
+        #: exitInitializationMode returned OK in this run: fmi2Terminate is allowed (FMI 2.0, 4.2.4)
+        self.initialized = False
         self.pre = _Read(self, "pre")     # read before this unit's inputs are set at t_k
         self.post = _Read(self, "post")   # read after
 
@@ -621,6 +623,7 @@ class Master:
                     u.instantiated = True
                     if pool is not None:
                         pool.instantiations += 1
+                u.initialized = False
                 u.slave.setupExperiment(startTime=t0, stopTime=t_stop)
                 u.slave.enterInitializationMode()
                 self._apply_start_values(u, inst.start_values)
@@ -628,6 +631,7 @@ class Master:
                     u.slave.exitInitializationMode()
                 except Exception as exc:  # fmpy raises FMICallException
                     raise _status_error(u, "fmi2ExitInitializationMode", getattr(exc, "status", 3)) from None
+                u.initialized = True
                 if u.name in errors_seen:
                     # an FMU that can only log (pythonfmu cannot return fmi2Error here) reported an error
                     raise MasterError(f"{_who(u)}: fmi2ExitInitializationMode reported an error: "
@@ -641,11 +645,15 @@ class Master:
         finally:
             for u in units.values():
                 if u.instantiated:
-                    try:
-                        u.slave.terminate()
-                    except Exception:  # noqa: BLE001 - the instance may already be in an error state
-                        clean = False
-                    if pool is not None and clean:
+                    # an instance that never finished initializing is freed, not terminated (fmi2Terminate is
+                    # not allowed before initialization) nor pooled
+                    keep = u.initialized
+                    if keep:
+                        try:
+                            u.slave.terminate()
+                        except Exception:  # noqa: BLE001 - the instance may already be in an error state
+                            clean = False
+                    if pool is not None and clean and keep:
                         pool.give((u.unzip_dir, u.name), u)
                         continue
                     try:
