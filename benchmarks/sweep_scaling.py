@@ -118,6 +118,7 @@ import json, os, sys, time
 from pathlib import Path
 a = json.loads(sys.argv[1])
 from subcontact import sweep as sw
+from subcontact.sweep import local as sw_local
 from subcontact.scenario import load_scenario
 import pandas, pyarrow.parquet, fmpy, tqdm
 s = sw.load_sweep(a["sweep"])
@@ -125,13 +126,13 @@ pts = sw.expand(s)
 fmu_dir = Path(a["fmus"])
 scen = load_scenario(s.scenario, overrides=pts[1].overrides)
 task = {"point": 1, "run": "sliding_pd", "hash": "x", "values": {}, "scenario": scen}
-ext = sw._pre_extract([{"scenario": s.base, "run": "sliding_pd"}], fmu_dir)
+ext = sw_local.pre_extract([{"scenario": s.base, "run": "sliding_pd"}], fmu_dir)
 out = []
 for _ in range(a["repeats"]):      # each time a new forked worker, as the local pool's
     r, w = os.pipe()
     pid = os.fork()
     if pid == 0:
-        sw._local_init(ext)
+        sw_local.local_init(ext)
         t, c = time.perf_counter(), time.process_time()
         ok = sw.warm_up(s.base, "sliding_pd", fmu_dir)
         wall, cpu = time.perf_counter() - t, time.process_time() - c
@@ -215,6 +216,7 @@ def parent_costs(sweep_path: Path, out: Path, repeats: int) -> dict:
     checkpoint of a table of that many rows (written every checkpoint_s, 5 s, so amortised)."""
     from subcontact import sweep as sw
     from subcontact.scenario import load_scenario
+    from subcontact.sweep import table as sw_table
     s = sw.load_sweep(sweep_path)
     pts = sw.expand(s)
     t = time.perf_counter()
@@ -225,7 +227,7 @@ def parent_costs(sweep_path: Path, out: Path, repeats: int) -> dict:
     import pandas as pd
     rows = pd.read_parquet(out / "table.parquet").to_dict("records")
     out.mkdir(exist_ok=True)
-    j = sw._Journal(out)
+    j = sw_table.Journal(out)
     t = time.perf_counter()
     for _ in range(repeats):
         for r in rows:
@@ -234,7 +236,7 @@ def parent_costs(sweep_path: Path, out: Path, repeats: int) -> dict:
     j.close(remove=True)
     t = time.perf_counter()
     for _ in range(repeats):
-        sw._write_table(out, rows, list(s.varied))
+        sw_table.write_table(out, rows, list(s.varied))
     table = (time.perf_counter() - t) / repeats
     return {"resolve_point_s": resolve, "journal_row_s": journal, "table_checkpoint_s": table}
 

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from subcontact.core.reference import PROFILE_KINDS, Profile, Reference, ReferenceError_
+from subcontact.core.reference import PROFILE_KINDS, Profile, Reference, ProfileError
 
 PROFILES = {
     "constant": Profile(kind="constant", value=1.3),
@@ -106,11 +106,11 @@ def test_reference_evaluate():
     ],
 )
 def test_invalid_profile(kwargs, field):
-    with pytest.raises(ReferenceError_) as exc:
+    with pytest.raises(ProfileError) as exc:
         Profile(**kwargs)
     assert field in str(exc.value)
 
 
 def test_reference_needs_six_profiles():
-    with pytest.raises(ReferenceError_, match="6"):
+    with pytest.raises(ProfileError, match="6"):
         Reference(q=(Profile(),) * 5)

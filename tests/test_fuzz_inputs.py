@@ -201,9 +201,11 @@ def check(capsys, argv, case):
     # exit 1 is what item 10 asks for a run that a valid scenario makes unstable or diverge (e.g. a depth
     # set-point of 200 km): still one line, and it says so
     assert rc == 2 or (rc == 1 and ("results written" in err or "diverged" in err)), (case, rc, err[-2000:])
-    assert len(lines) in (1, 2) and lines[-1].startswith("subcontact: error:"), (case, err[-2000:])
-    if len(lines) == 2:                      # argparse: a usage line, then the reason
-        assert lines[0].startswith("usage:"), (case, err[-2000:])
+    if lines and lines[0].startswith("usage:"):          # argparse: a usage line, then the reason
+        assert len(lines) == 2, (case, err[-2000:])
+        lines = lines[1:]
+    # one line per problem of the input (the reader reports every problem it finds), each a reason
+    assert 1 <= len(lines) <= 51 and all(ln.startswith("subcontact: error:") for ln in lines), (case, err[-2000:])
     return rc
 
 

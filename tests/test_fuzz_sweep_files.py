@@ -198,7 +198,7 @@ def test_a_figure_of_a_metric_no_row_has_says_so(tmp_path):
     matplotlib.use("Agg")
     import pandas as pd
 
-    from subcontact.sweep_plots import figure
+    from subcontact.sweep.plots import figure
     p = tmp_path / "s.toml"
     p.write_text(HEAD + GRID + '[[plots]]\nkind = "line"\nx = "wall.P"\ny = "lambda_rms_error"\n')
     s = sw.load_sweep(p)

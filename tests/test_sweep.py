@@ -16,6 +16,8 @@ import pandas as pd
 import pytest
 
 from subcontact import cli, sweep as sw
+from subcontact.sweep import local as sw_local, metrics as sw_metrics, rows as sw_rows, run as sw_run
+from subcontact.sweep import shipping as sw_shipping, table as sw_table
 from subcontact.core.vehicle import load_vehicle
 
 REPO = Path(__file__).resolve().parents[1]
@@ -210,12 +212,12 @@ def test_hash_depends_on_the_resolved_scenario_only(tmp_path):
 def counting(monkeypatch):
     """Count the simulations actually executed in this process (workers = 1)."""
     calls = []
-    real = sw._simulate
+    real = sw_rows._simulate
 
     def counted(scen, run, fmu_dir, **kw):
         calls.append((scen.step, scen.wall.P, run))
         return real(scen, run, fmu_dir, **kw)
-    monkeypatch.setattr(sw, "_simulate", counted)
+    monkeypatch.setattr(sw_rows, "_simulate", counted)
     return calls
 
 
@@ -330,7 +332,7 @@ def test_a_warmed_worker_gives_the_rows_of_a_cold_one(tmp_path, fmus, monkeypatc
                       "values": pt.values, "scenario": scen})
     cold = [sw.run_task(dict(t, reuse=False), fmus) for t in tasks]
     pool = InstancePool()
-    monkeypatch.setattr(sw, "_POOL", pool)
+    monkeypatch.setattr(sw_rows, "_POOL", pool)
     try:
         assert sw.warm_up(s.base, "sliding_pd", fmus)
         assert (pool.instantiations, pool.resets) == (3, 0)
@@ -363,16 +365,16 @@ def test_an_existing_cluster_keeps_the_fmus_between_sweeps(local_two_workers, tm
         sw.run_sweep(sw.load_sweep(p), tmp_path / "d1", dask=cluster.scheduler_address, fmu_dir=fmus,
                      progress=False)
         caches = client.run(lambda: {k: sorted(f.name for f in v[0].glob("*.fmu"))
-                                     for k, v in sw._FMU_CACHE.items()})
+                                     for k, v in sw_shipping._FMU_CACHE.items()})
         assert len(caches) == 2
         for per_worker in caches.values():         # only the paper loop's three FMUs went to the workers
             assert list(per_worker.values()) == [["PDController.fmu", "ReferenceGenerator.fmu",
                                                   "SlidingPDController.fmu", "SubmarinePlant.fmu"]]
         [key] = {k for c in caches.values() for k in c}
-        assert all(client.run(sw._holds_fmus, key).values())
+        assert all(client.run(sw_shipping.holds_fmus, key).values())
         sw.run_sweep(sw.load_sweep(p), tmp_path / "d2", dask=cluster.scheduler_address, fmu_dir=fmus,
                      progress=False)
-        assert client.run(lambda: len(sw._FMU_CACHE)) == {w: 1 for w in caches}
+        assert client.run(lambda: len(sw_shipping._FMU_CACHE)) == {w: 1 for w in caches}
     pd.testing.assert_frame_equal(_rows(out), _rows(tmp_path / "d2"))
 
 
@@ -414,7 +416,7 @@ def test_sweep_plots_draw_what_the_table_holds(tmp_path):
     """ECDF and sensitivity from a synthetic table with a known dependence."""
     import matplotlib
     matplotlib.use("Agg")
-    from subcontact import sweep_plots
+    from subcontact.sweep import plots as sweep_plots
     s = _mc(tmp_path, '"wall.P" = { dist = "uniform", low = 1e6, high = 3e6 }\n'
                       '"wall.D" = { dist = "uniform", low = 1e4, high = 5e4 }', 200)
     pts = sw.expand(s)
@@ -485,9 +487,9 @@ def test_deduplicated_extraction_gives_every_member_of_every_fmu(fmus, monkeypat
     bytes; the members two FMUs have in common (their private package) are one file (hard links)."""
     import os
     import zipfile
-    monkeypatch.setattr(sw, "_SHARED_MEMBERS", {})
+    monkeypatch.setattr(sw_local, "_SHARED_MEMBERS", {})
     names = ("SubmarinePlant", "SlidingPDController")
-    dirs = [Path(sw._extract_deduplicated(fmus / f"{n}.fmu")) for n in names]
+    dirs = [Path(sw_local.extract_deduplicated(fmus / f"{n}.fmu")) for n in names]
     for n, d in zip(names, dirs):
         with zipfile.ZipFile(fmus / f"{n}.fmu") as z:
             members = [i for i in z.infolist() if not i.is_dir()]
@@ -506,10 +508,10 @@ def test_deduplicated_extraction_links_only_our_private_package(fmus, tmp_path, 
     copy's handle for the second path: one inode), nor the model description or other resources."""
     import os
     import shutil
-    monkeypatch.setattr(sw, "_SHARED_MEMBERS", {})
+    monkeypatch.setattr(sw_local, "_SHARED_MEMBERS", {})
     copy = tmp_path / "copy.fmu"
     shutil.copyfile(fmus / "SubmarinePlant.fmu", copy)
-    a, b = Path(sw._extract_deduplicated(fmus / "SubmarinePlant.fmu")), Path(sw._extract_deduplicated(copy))
+    a, b = Path(sw_local.extract_deduplicated(fmus / "SubmarinePlant.fmu")), Path(sw_local.extract_deduplicated(copy))
     files = [p.relative_to(a) for p in a.rglob("*") if p.is_file()]
     linked = {str(r) for r in files if os.path.samefile(a / r, b / r)}
     assert linked and all(r.startswith(("resources/_subcontact_", "resources/pythonfmu/")) for r in linked)
@@ -694,7 +696,7 @@ def test_saturation_columns_are_nan_without_thrusters(local_two_workers):
 def test_time_share_holds_each_sample_until_the_next():
     t = np.array([0.0, 0.1, 0.3, 0.6, 1.0])
     flag = np.array([True, False, True, False, True])     # the last sample's value covers no time
-    assert sw._time_share(t, flag) == pytest.approx((0.1 + 0.3) / 1.0)
+    assert sw_metrics.time_share(t, flag) == pytest.approx((0.1 + 0.3) / 1.0)
 
 
 def test_time_series_of_different_steps_share_one_grid(tmp_path, fmus):
@@ -789,9 +791,9 @@ def test_sigkill_loses_no_finished_row(tmp_path, fmus):
         except ValueError:
             pass                                  # a line cut short by the kill: that run runs again
     n_journal = len(hashes - set(table["hash"]))
-    n = len(sw._read_table(out))
+    n = len(sw_table.read_table(out))
     assert len(lines) >= 1 and n == len(table) + n_journal and n < 6
-    assert sw._read_table(out)["hash"].is_unique
+    assert sw_table.read_table(out)["hash"].is_unique
     r = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
     assert f"ran {6 - n} now, {n} already in the table" in r.stdout, r.stdout
@@ -827,7 +829,7 @@ controller = { fmu = "user/MyController.fmu" }
     from subcontact.scenario import load_scenario
     scen = load_scenario(s.scenario, overrides=pt.overrides)
     task = {"point": 0, "run": "mine", "hash": "h", "values": pt.values, "scenario": scen, "reuse": False}
-    assert sw._user_fmus([task]) == [str(user.resolve())]
+    assert sw_shipping.user_fmus([task]) == [str(user.resolve())]
     blobs = {"builtin": {f.name: f.read_bytes() for f in fmus.glob("*.fmu")},
              "user": {str(user.resolve()): user.read_bytes()}}
     here = sw.run_task(task, fmu_dir=fmus)
@@ -835,7 +837,7 @@ controller = { fmu = "user/MyController.fmu" }
     there = sw.run_task(task, fmu_blobs=blobs)
     assert here["status"] == there["status"] == "completed", there["message"]
     assert here["lambda_final_error"] == there["lambda_final_error"] and here["steps"] == there["steps"] == 400
-    d, remap = sw._materialize(blobs)
+    d, remap = sw_shipping.materialize(blobs)
     assert Path(remap[str(user.resolve())]).is_file() and Path(remap[str(user.resolve())]).parent.parent == d
 
 
@@ -884,8 +886,8 @@ def test_the_table_is_checkpointed_every_interval_not_at_the_first_row(tmp_path,
     worker as the runs begin). A checkpoint interval shorter than a run gives a rewrite after the first row."""
     import subcontact.sweep as sw_mod
     calls = []
-    real = sw_mod._write_table
-    monkeypatch.setattr(sw_mod, "_write_table", lambda out, rows, varied: calls.append(len(rows)) or real(out, rows, varied))
+    real = sw_run.write_table
+    monkeypatch.setattr(sw_run, "write_table", lambda out, rows, varied: calls.append(len(rows)) or real(out, rows, varied))
     p = _write(tmp_path, _head(stop=0.05) + '\n[grid]\n"runs.0.gains.eta" = [100.0, 200.0, 300.0]\n')
     sw_mod.run_sweep(sw_mod.load_sweep(p), tmp_path / "a", workers=1, fmu_dir=fmus, progress=False, plots=False,
                      checkpoint_s=3600.0)

@@ -22,6 +22,7 @@ import pytest
 
 from subcontact import cli
 from subcontact import sweep as sw
+from subcontact.sweep import dask_executor as sw_dask, rows as sw_rows, table as sw_table
 from subcontact.results import ResultsDirError, ResultsTarget
 
 REPO = Path(__file__).resolve().parents[1]
@@ -129,7 +130,7 @@ def test_a_sweep_holds_the_lock_of_its_output_directory(tmp_path, fmus, monkeypa
     refused with this process's pid."""
     p, out = _sweep_file(tmp_path, (500.0,)), tmp_path / "o"
     seen = []
-    real = sw._simulate
+    real = sw_rows._simulate
 
     def during(scen, run, fmu_dir, **kw):
         try:
@@ -138,7 +139,7 @@ def test_a_sweep_holds_the_lock_of_its_output_directory(tmp_path, fmus, monkeypa
         except ResultsDirError as exc:
             seen.append(str(exc))
         return real(scen, run, fmu_dir, **kw)
-    monkeypatch.setattr(sw, "_simulate", during)
+    monkeypatch.setattr(sw_rows, "_simulate", during)
     sw.run_sweep(sw.load_sweep(p), out, workers=1, fmu_dir=fmus, progress=False)
     assert len(seen) == 1 and f"pid {os.getpid()}" in seen[0], seen
     with ResultsTarget(out).locked(marker=False):      # released at the end
@@ -189,15 +190,15 @@ def test_damaged_journal_lines_are_skipped_with_a_warning_and_rerun(tmp_path, ca
     keep, journal_ok, damaged = rows[0], rows[1], dict(rows[2])
     # the table keeps one row; the journal holds one good row and damaged lines (one of them the third row
     # with a list as its hash)
-    sw._write_table(out, [keep], list(s.varied))
+    sw_table.write_table(out, [keep], list(s.varied))
     damaged["hash"] = [1, 2]
     lines = [json.dumps({"point": 7}), json.dumps(damaged), json.dumps([1, 2, 3]), "{not json",
              json.dumps(dict(journal_ok, status=["x"])), json.dumps(journal_ok),
              json.dumps(dict(journal_ok, hash="0" * 16, **{"runs.0.gains.eta": "b"}))]
     (out / "rows.jsonl").write_text("\n".join(lines) + "\n")
     ran = []
-    real = sw._simulate
-    monkeypatch.setattr(sw, "_simulate", lambda scen, run, fmu_dir, **kw: ran.append(scen.runs[0].gains.eta)
+    real = sw_rows._simulate
+    monkeypatch.setattr(sw_rows, "_simulate", lambda scen, run, fmu_dir, **kw: ran.append(scen.runs[0].gains.eta)
                         or real(scen, run, fmu_dir, **kw))
     warnings = []
     rep = sw.run_sweep(sw.load_sweep(p), out, workers=1, fmu_dir=fmus, progress=False, warn=warnings.append)
@@ -272,7 +273,7 @@ HTTP = b"HTTP/1.1 400 Bad Request\r\nContent-Type: text/plain\r\nContent-Length:
     (b"", "closed the connection without a handshake"),
 ], ids=["silent", "http", "garbage", "framed-garbage", "closes"])
 def test_a_port_that_is_not_a_dask_scheduler_is_one_line(tmp_path, capsys, fmus, monkeypatch, reply, words):
-    monkeypatch.setattr(sw, "DASK_TIMEOUT_S", 1.0)
+    monkeypatch.setattr(sw_dask, "DASK_TIMEOUT_S", 1.0)
     srv = _Server(reply)
     try:
         p = _sweep_file(tmp_path, (500.0,))

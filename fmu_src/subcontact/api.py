@@ -22,7 +22,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, Mapping, Union
 
 from .core.textfile import clip
-from .scenario import Scenario, ScenarioError, load_scenario, scenario_from_data
+from .scenario import Scenario, ScenarioError, check_figure_texts, load_scenario, scenario_from_data
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -115,6 +115,8 @@ def run(scenario: ScenarioLike, overrides: Mapping[str, Any] | None = None,
     from .runner import failed_runs, run_scenario
 
     scen = load(scenario, overrides)
+    if figures:
+        check_figure_texts(scen)
     if stop is not None:
         import numbers
 
@@ -194,9 +196,10 @@ def run_sweep(sweep: str | os.PathLike[str], out: str | os.PathLike[str], *,
     import pandas as pd
 
     from .resources import sweep_path
-    from .sweep import _toml_value, load_sweep
+    from .reader import toml_value
+    from .sweep import load_sweep
     from .sweep import run_sweep as _run_sweep
-    sets = [f"{k}={_toml_value(v)}" for k, v in (overrides or {}).items()]
+    sets = [f"{k}={toml_value(v)}" for k, v in (overrides or {}).items()]
     sw = load_sweep(sweep_path(sweep), overrides=sets)
     report = _run_sweep(sw, Path(out), workers=workers, dask=dask,
                         fmu_dir=Path(fmu_dir) if fmu_dir is not None else None, progress=progress, plots=plots)

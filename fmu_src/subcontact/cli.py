@@ -24,11 +24,13 @@ class _Parser(argparse.ArgumentParser):
         raise SystemExit(2)
 
 
-def _fail(code: int, msg: str) -> int:
-    """Print the one-line reason (newlines folded, echoed values shortened) and return the exit status."""
+def _fail(code: int, msg) -> int:
+    """Print the one-line reason (newlines folded, echoed values shortened), or one line per problem of
+    an input's error (``problems``, subcontact.reader.InputError), and return the exit status."""
     from .core.textfile import clip
-    line = " | ".join(ln.strip() for ln in str(msg).splitlines() if ln.strip())
-    print(f"subcontact: error: {clip(line, 2000)}", file=sys.stderr)
+    for problem in getattr(msg, "problems", None) or [msg]:
+        line = " | ".join(ln.strip() for ln in str(problem).splitlines() if ln.strip())
+        print(f"subcontact: error: {clip(line, 2000)}", file=sys.stderr)
     return code
 
 
@@ -54,7 +56,7 @@ def _scenario(a):
     """The scenario of a command (``a.scenario`` with ``a.set`` overrides), with its --run and --stop
     options checked against it; raises _Usage."""
     from .resources import scenario_path
-    from .scenario import ScenarioError, load_scenario
+    from .scenario import ScenarioError, check_figure_texts, load_scenario
     try:
         if str(a.scenario).endswith(".ssp"):          # an SSP archive: its system, in our master
             import atexit
@@ -79,8 +81,9 @@ def _scenario(a):
                 raise _Usage(f"{a.scenario}: no such scenario file, and no shipped scenario of that name "
                              f"(shipped: {', '.join(q.stem for q in shipped_scenarios())})")
             scen = load_scenario(p, overrides=a.set)
+        check_figure_texts(scen)
     except ScenarioError as exc:
-        raise _Usage(str(exc)) from None
+        raise _Usage(exc) from None
     run = getattr(a, "run", None)
     if run and run not in {r.name for r in scen.runs}:
         raise _Usage(f"--run {run!r}: no such run in {a.scenario}; runs: {', '.join(r.name for r in scen.runs)}")
@@ -406,7 +409,7 @@ def _cmd_sweep(a) -> int:
         print(format_report(sw, report, pd.read_parquet(report["table"])))
         return 0
     except SweepError as exc:
-        raise _Usage(str(exc)) from None
+        raise _Usage(exc) from None
     except FMUError as exc:
         return _fail(2, str(exc))
     except MasterError as exc:
@@ -670,10 +673,10 @@ def main(argv=None) -> int:
     try:
         return args.func(args)
     except _Usage as exc:
-        return _fail(2, str(exc))
+        return _fail(2, exc.args[0] if exc.args else "")
     except SubcontactError as exc:      # what a command did not map itself: a failed run 1, bad input 2
         from .cosim.master import MasterError
-        return _fail(1 if isinstance(exc, MasterError) else 2, str(exc))
+        return _fail(1 if isinstance(exc, MasterError) else 2, exc)
     except KeyboardInterrupt:
         return _fail(1, "interrupted")
     except _Terminated:

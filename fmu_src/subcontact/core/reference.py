@@ -20,12 +20,12 @@ from dataclasses import dataclass, field
 
 from .errors import SubcontactError
 
-__all__ = ["Profile", "Reference", "ReferenceError_", "PROFILE_KINDS"]
+__all__ = ["Profile", "Reference", "ProfileError", "PROFILE_KINDS"]
 
 PROFILE_KINDS = ("constant", "step", "smooth_step", "sinusoid", "ramp")
 
 
-class ReferenceError_(SubcontactError, ValueError):
+class ProfileError(SubcontactError, ValueError):
     """Invalid reference profile (the message names the field)."""
 
 
@@ -41,15 +41,15 @@ class Profile:
 
     def __post_init__(self):
         if self.kind not in PROFILE_KINDS:
-            raise ReferenceError_(f"profile 'kind' must be one of {', '.join(PROFILE_KINDS)}, got {self.kind!r}")
+            raise ProfileError(f"profile 'kind' must be one of {', '.join(PROFILE_KINDS)}, got {self.kind!r}")
         for name in ("value", "amplitude", "t0", "duration", "period", "phase"):
             val = getattr(self, name)
             if isinstance(val, bool) or not isinstance(val, (int, float)) or not math.isfinite(val):
-                raise ReferenceError_(f"profile '{name}' must be a finite number, got {val!r}")
+                raise ProfileError(f"profile '{name}' must be a finite number, got {val!r}")
         if self.kind in ("smooth_step", "ramp") and not self.duration > 0.0:
-            raise ReferenceError_(f"profile 'duration' must be > 0 for {self.kind}, got {self.duration}")
+            raise ProfileError(f"profile 'duration' must be > 0 for {self.kind}, got {self.duration}")
         if self.kind == "sinusoid" and not self.period > 0.0:
-            raise ReferenceError_(f"profile 'period' must be > 0 for a sinusoid, got {self.period}")
+            raise ProfileError(f"profile 'period' must be > 0 for a sinusoid, got {self.period}")
 
     def evaluate(self, t: float) -> tuple[float, float]:
         """(value, rate) at time t."""
@@ -87,7 +87,7 @@ class Reference:
 
     def __post_init__(self):
         if len(self.q) != 6:
-            raise ReferenceError_(f"reference needs 6 position profiles, got {len(self.q)}")
+            raise ProfileError(f"reference needs 6 position profiles, got {len(self.q)}")
 
     def evaluate(self, t: float):
         """(q_d, q_dot_d, lambda_d) at t."""
