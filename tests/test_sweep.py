@@ -45,7 +45,7 @@ def _head(extra_set=(), runs='["sliding_pd"]', stop=0.02):
 # schema errors: clear messages naming the key, exit 2
 
 BAD = [
-    ("[sweep]\nname = 't'\n", "sweep.scenario"),
+    ("[sweep]\nname = 't'\n[grid]\n'wall.P' = [1e6]\n", "sweep.scenario"),
     (_head() + "\n[grid]\n'wall.colour' = [1, 2]\n", "grid.wall.colour"),
     (_head() + "\n[grid]\n'wall.P' = []\n", "grid.wall.P"),
     (_head() + "\n[grid]\n'wall.P' = 5\n", "grid.wall.P"),

@@ -66,7 +66,7 @@ def scenario_from_data(data: Mapping[str, Any], path: str | Path, set_values: tu
     initial = rd.section(_initial, rd, data)
     reference = _reference(rd, data, initial[0]) if initial else None
     system = rd.section(_system, rd, data, path, ex)
-    runs = _runs(rd, data, path, system[0], veh[0], wall) if system and veh and wall else None
+    runs = _runs(rd, data, path, system[0], veh[0] if veh else None, wall) if system else None
     outputs = rd.section(_outputs, rd, data, ex)
     if wall is not None and initial is not None:
         rd.section(_on_the_wall, rd, wall, *initial)
@@ -297,7 +297,8 @@ def _system(rd: Reader, data: dict, path: Path, ex: dict | None) -> tuple:
 
 
 def _runs(rd: Reader, data: dict, path: Path, system, veh, wall) -> list[RunSpec] | None:
-    """The [[runs]]: each run is a section of its own; None when one of them has a problem."""
+    """The [[runs]]: each run is a section of its own; None when one of them has a problem. ``veh`` and
+    ``wall`` are None when they have a problem: what depends on them is then not checked."""
     runs_raw = data.get("runs")
     if not isinstance(runs_raw, list) or not runs_raw:
         rd.add(rd.err("runs", "missing: give at least one [[runs]] table (controller = \"sliding_pd\" or \"pd\")"))
@@ -371,13 +372,15 @@ def _gains(rd: Reader, r: dict, where: str, ctrl: str, veh, wall):
                "approach_push": SLIDING_GAINS + SUPERVISOR_PARAMETERS}[ctrl] + ("M_hat",)
     rd.no_unknown(gt, f"{where}.gains", allowed)
     kw = {k: rd.number(gt, k, f"{where}.gains") for k in gt if k != "M_hat"}
+    if veh is None and "M_hat" not in gt:
+        return None             # the default M_hat is the vehicle's, which has a problem (reported)
     # M_hat: the controller's only model knowledge (diag of M_v, scales the gains); default from the
     # scenario's vehicle. A sweep over the vehicle pins it at the nominal vehicle (docs/sweeps.md).
-    m_hat = rd.vector(gt, "M_hat", f"{where}.gains", 6, default=veh.M_hat())
+    m_hat = rd.vector(gt, "M_hat", f"{where}.gains", 6, default=veh.M_hat() if veh is not None else None)
     try:
         gains = {"sliding_pd": SlidingPDGains, "pd": PDGains,
                  "approach_push": ApproachPushGains}[ctrl](M_hat=m_hat, **kw)
-        if ctrl == "approach_push":
+        if ctrl == "approach_push" and wall is not None:     # (a wall with a problem is reported)
             from ..core.supervisor import ApproachPush
             ApproachPush(gains, wall)           # the contact threshold against the approach's push
     except GainError as exc:
