@@ -7,6 +7,7 @@ map written out by hand) live here so that no test checks the core against the c
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -64,20 +65,25 @@ def indep():
 
 @pytest.fixture(scope="session")
 def fmus(tmp_path_factory):
-    """The four FMUs built once per session by ``subcontact build`` in a fresh process, checked to contain
-    their Linux binaries. (A build in a process that has already loaded a pythonfmu FMU must take care to
-    use the installed pythonfmu, which subcontact.build does; a separate process keeps the tests honest.)"""
+    """Our FMUs (subcontact.registry), built once per session by ``subcontact build`` in a fresh process
+    and checked to contain their Linux binaries: a conftest_fmu.BuiltFmus (a Path to their directory).
+
+    The one build of the session: every test module that needs FMUs asks for this fixture. (A build in a
+    process that has already loaded a pythonfmu FMU must take care to use the installed pythonfmu, which
+    subcontact.build does; a separate process keeps the tests honest.)"""
     import subprocess
     import sys
     import zipfile
-    from pathlib import Path
+
+    from conftest_fmu import BuiltFmus
+    from subcontact.registry import MODELS
 
     out = tmp_path_factory.mktemp("fmus")
     root = Path(__file__).resolve().parent.parent
     r = subprocess.run([sys.executable, "-m", "subcontact", "build", "--out", str(out)], cwd=root,
-                       capture_output=True, text=True, timeout=300)
+                       capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, f"subcontact build failed:\n{r.stderr}"
-    for m in ("SubmarinePlant", "SlidingPDController", "PDController", "ReferenceGenerator"):
+    for m in MODELS:
         with zipfile.ZipFile(out / f"{m}.fmu") as z:
             assert f"binaries/linux64/{m}.so" in z.namelist(), f"{m}.fmu built without its Linux binary"
-    return out
+    return BuiltFmus(out)

@@ -1,7 +1,8 @@
 """Helpers for the FMU test suite (tests/test_fmu_*.py). Not a conftest: the test modules import it.
 
-* ``fmus`` (session fixture): the four FMUs built once per test session from the current sources into a
-  temporary directory, with one extraction per FMU kept for the whole session (for fmpy ``FMU2Slave``).
+* ``BuiltFmus``: what the ``fmus`` session fixture of tests/conftest.py returns: the directory of our FMUs
+  (registry.py), built once per test session from the current sources, with one extraction per FMU kept
+  for the whole session (for fmpy ``FMU2Slave``).
 * ``FmiLog``: an FMI logger callback that records (status, category, message).
 * ``Slave``: a thin wrapper over fmpy's ``FMU2Slave`` addressing variables by name.
 * the closed-loop wiring and the paper set-point objects of the core, used as independent references.
@@ -11,13 +12,15 @@ from __future__ import annotations
 
 import math
 import sys
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-import pytest
 
-MODELS = ("SubmarinePlant", "SlidingPDController", "PDController", "ReferenceGenerator")
+from subcontact.registry import MODELS, ROLES
+
+#: the FMUs of the paper loop (those with a role: plant, controllers, reference), in build order
+LOOP_MODELS = tuple(ROLES)
+
 CONTROLLERS = ("SlidingPDController", "PDController")
 H = 5e-5                                    # the paper's communication step
 Q = ("x", "y", "z", "phi", "theta", "psi")
@@ -33,43 +36,42 @@ VENV_PYTHON = sys.executable
 
 
 # ------------------------------------------------------------------------------------------------
-# Build once per session
+# The session's FMUs (built once by the ``fmus`` fixture of tests/conftest.py)
 # ------------------------------------------------------------------------------------------------
 
-@dataclass
-class BuiltFmus:
-    dir: Path
-    path: dict[str, Path]
-    _unzip: dict = field(default_factory=dict)
+#: (directory, model) -> (unzip directory, fmpy ModelDescription), one extraction per FMU per session
+_UNZIPPED: dict[tuple[str, str], tuple[str, object]] = {}
+
+
+class BuiltFmus(type(Path())):
+    """The directory of the session's FMUs: a Path (``fmus / "Sensors.fmu"``, ``--fmus str(fmus)``) that
+    also names each model's FMU (``path``) and extracts each FMU once per session (``unzip``).
+
+    It keeps no state of its own (paths derived from it are of this class too), and pickles as a plain
+    Path so that worker processes never need this module."""
+
+    __slots__ = ()
+
+    @property
+    def dir(self) -> Path:
+        return Path(self)
+
+    @property
+    def path(self) -> dict[str, Path]:
+        return {m: Path(self) / f"{m}.fmu" for m in MODELS}
 
     def unzip(self, model: str) -> tuple[str, object]:
         """(unzip directory, fmpy ModelDescription), extracted once and kept for the session."""
-        if model not in self._unzip:
+        key = (str(self), model)
+        if key not in _UNZIPPED:
             from fmpy import extract, read_model_description
-            target = self.dir / "_unzipped" / model
-            self._unzip[model] = (str(extract(str(self.path[model]), unzipdir=target)),
-                                  read_model_description(str(self.path[model])))
-        return self._unzip[model]
+            fmu = str(self.path[model])
+            _UNZIPPED[key] = (str(extract(fmu, unzipdir=Path(self) / "_unzipped" / model)),
+                              read_model_description(fmu))
+        return _UNZIPPED[key]
 
-
-_SESSION: dict[str, BuiltFmus] = {}
-
-
-def build_once(tmp_path_factory) -> BuiltFmus:
-    # a module-level cache: the fixture below is imported into several test modules, and pytest would
-    # otherwise run a session fixture once per module that defines it
-    if "fmus" not in _SESSION:
-        from subcontact.build import build_all
-        out = tmp_path_factory.mktemp("fmus")
-        paths = build_all(out)
-        assert set(MODELS) <= set(paths), paths   # (issue 13 adds Thrusters and Sensors)
-        _SESSION["fmus"] = BuiltFmus(dir=out, path={k: Path(v) for k, v in paths.items()})
-    return _SESSION["fmus"]
-
-
-@pytest.fixture(scope="session")
-def fmus(tmp_path_factory) -> BuiltFmus:
-    return build_once(tmp_path_factory)
+    def __reduce__(self):
+        return (Path, (str(self),))
 
 
 # ------------------------------------------------------------------------------------------------

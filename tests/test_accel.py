@@ -22,7 +22,6 @@ from pathlib import Path
 
 import pytest
 
-from conftest_fmu import fmus  # noqa: F401
 from subcontact.accel import COMPILED_MODULES, compiled_modules_in_fmu
 from subcontact.build import private_package_name, source_digest
 

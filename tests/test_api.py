@@ -7,7 +7,6 @@ import math
 
 import numpy as np
 import pytest
-from conftest_fmu import fmus  # noqa: F401
 
 import subcontact
 from subcontact.scenario import ScenarioError

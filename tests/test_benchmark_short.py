@@ -6,7 +6,6 @@ import json
 import math
 from pathlib import Path
 
-from conftest_fmu import fmus  # noqa: F401
 
 ROOT = Path(__file__).resolve().parent.parent
 KEYS = ("a0_trivial_pair", "a_floor", "a_floor_fmpy_lists", "b_cosim", "b_cosim_compiled", "b_cosim_python",

@@ -41,7 +41,6 @@ EXPECTED_COLUMNS = (
     + ["lambda", "varphi"] + [f"u.{n}" for n in U] + [f"S_qp.{n}" for n in Q] + ["S_qF"]
     + [f"q_d.{n}" for n in Q] + [f"q_dot_d.{n}" for n in Q] + ["lambda_d"]
 )
-FMU_MODELS = ("SubmarinePlant", "SlidingPDController", "PDController", "ReferenceGenerator")
 
 LAMBDA_D = 170.0          # N, both paper scenarios
 STEP = 5e-5               # s, experiment.step of the shipped scenarios

@@ -20,6 +20,7 @@ from subcontact.core.vehicle import load_vehicle
 from subcontact.cosim.master import Connection, Master, MasterError
 from subcontact.cosim.system import InvalidSystem
 from subcontact.runner import closed_loop
+from subcontact import registry
 from subcontact.scenario import ScenarioError, load_scenario
 
 REPO = Path(__file__).resolve().parents[1]
@@ -27,8 +28,7 @@ PY = sys.executable
 SETPOINT = REPO / "scenarios" / "paper_setpoint.toml"
 SHIPPED = ("paper_setpoint.toml", "paper_tracking.toml", "force_tracking.toml", "approach_and_push.toml",
            "friction_current.toml")
-FMU_MODELS = ("SubmarinePlant", "SlidingPDController", "PDController", "ReferenceGenerator", "Thrusters", "Sensors",
-              "ApproachPushController")
+FMU_MODELS = registry.MODELS
 
 
 # the session fixture `fmus` (tests/conftest.py) builds the FMUs once, in a fresh process

@@ -13,6 +13,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
+from subcontact.registry import MODELS
 from lxml import etree
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -247,7 +249,7 @@ def test_crosscheck_export_layout_and_reference_results(fmus, tmp_path):
     p = _cli("crosscheck-export", str(tmp_path), "--fmus", str(fmus))
     assert p.returncode == 0, p.stderr
     base = tmp_path / "fmus" / "2.0" / "cs" / "linux64" / "subcontact" / __version__
-    for model in ("SubmarinePlant", "SlidingPDController", "PDController", "ReferenceGenerator"):
+    for model in MODELS:
         d = base / model
         for f in (f"{model}.fmu", f"{model}_ref.csv", f"{model}_ref.opt", "ReadMe.md"):
             assert (d / f).is_file(), d / f

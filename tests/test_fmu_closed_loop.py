@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest_fmu import (CONTROLLERS, H, Q, THETA0, U, V, core_law, fmus, loop_connections,  # noqa: F401
+from conftest_fmu import (CONTROLLERS, H, Q, THETA0, U, V, core_law, loop_connections,  # noqa: F401
                           paper_core, rel_err)
 
 T_END = 0.1

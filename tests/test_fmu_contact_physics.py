@@ -5,7 +5,7 @@ shipped reference (made before these terms existed) bit for bit. (Bad parameters
 from __future__ import annotations
 
 import numpy as np
-from conftest_fmu import CONTROLLERS, H, Q, THETA0, U, V, core_law, fmus, loop_connections, paper_core, rel_err  # noqa: F401
+from conftest_fmu import CONTROLLERS, H, Q, THETA0, U, V, core_law, loop_connections, paper_core, rel_err  # noqa: F401
 
 ROOT = __import__("pathlib").Path(__file__).resolve().parent.parent
 T_END = 0.1

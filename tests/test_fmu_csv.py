@@ -13,7 +13,7 @@ import math
 
 import numpy as np
 import pytest
-from conftest_fmu import (CONTROLLERS, FC, H, PLANT_U, Q, U, V, controller_inputs, core_law, fmus,  # noqa: F401
+from conftest_fmu import (CONTROLLERS, FC, H, PLANT_U, Q, U, V, controller_inputs, core_law,  # noqa: F401
                           rel_err)
 
 N_STEPS = 400

@@ -6,7 +6,7 @@ loop (subcontact.loop.run_loop) with the varying current."""
 from __future__ import annotations
 
 import numpy as np
-from conftest_fmu import H, Q, THETA0, U, V, Slave, core_law, fmus, loop_connections, paper_core, rel_err  # noqa: F401
+from conftest_fmu import H, Q, THETA0, U, V, Slave, core_law, loop_connections, paper_core, rel_err  # noqa: F401
 
 #: a free vehicle in a Gauss-Markov current with knots every 13 ms (the run crosses several)
 CURRENT = {"current.n": 0.2, "current.e": -0.1, "current.d": 0.0, "current.tau": 0.5, "current.sigma": 0.3,

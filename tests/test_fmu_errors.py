@@ -9,7 +9,7 @@ import re
 
 import pytest
 from conftest_fmu import (H, PLANT_U, STATUS_DISCARD, STATUS_ERROR, STATUS_FATAL, STATUS_WARNING,  # noqa: F401
-                          FmiLog, Slave, controller_inputs, fmus, run_python)
+                          FmiLog, Slave, controller_inputs, run_python)
 
 
 def _fresh_instance_works(fmus, model):

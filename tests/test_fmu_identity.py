@@ -18,7 +18,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 from cli_helpers import one_line, run_cli
-from conftest_fmu import fmus  # noqa: F401
 
 REPO = Path(__file__).resolve().parent.parent
 SETPOINT = REPO / "scenarios" / "paper_setpoint.toml"

@@ -1,4 +1,4 @@
-"""The four FMUs in two independent importers: libcosim (libcosimpy) and ecos (ecospy).
+"""The paper loop's four FMUs (reference, two controllers, plant) in two independent importers: libcosim (libcosimpy) and ecos (ecospy).
 
 Closed loop reference -> sliding PD -> plant, plus the PD controller fed the same measurements and
 references (its outputs unconnected), 200 steps of 5e-5 s with the paper set-point (q0.theta = 5 deg).
@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest_fmu import H, Q, THETA0, V, core_law, fmus, loop_connections, paper_core  # noqa: F401
+from conftest_fmu import H, Q, THETA0, V, core_law, loop_connections, paper_core  # noqa: F401
 
 N_STEPS = 200
 INSTANCES = (("ref", "ReferenceGenerator"), ("ctrl", "SlidingPDController"), ("plant", "SubmarinePlant"),

@@ -14,7 +14,7 @@ import zipfile
 import xml.etree.ElementTree as ET
 
 import pytest
-from conftest_fmu import fmus, run_python, site_packages  # noqa: F401
+from conftest_fmu import run_python, site_packages  # noqa: F401
 
 VARIANT_PATCH = '''
 

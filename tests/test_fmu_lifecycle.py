@@ -1,6 +1,6 @@
 """200 instantiate/free cycles of each FMU in one process: no error, no memory growth.
 
-Runs in a fresh interpreter (one process for all four FMUs), so that the measurement is not disturbed
+Runs in a fresh interpreter (one process for all our FMUs), so that the measurement is not disturbed
 by the rest of the test session and the session is not disturbed by 800 instances.
 """
 
@@ -9,7 +9,7 @@ from __future__ import annotations
 import json
 
 import pytest
-from conftest_fmu import MODELS, fmus, run_python  # noqa: F401
+from conftest_fmu import MODELS, run_python  # noqa: F401
 
 CYCLES, EARLY = 200, 20
 MAX_GROWTH_MB = 20.0
@@ -90,7 +90,7 @@ def test_no_memory_growth(lifecycle, model):
 def test_cycles_take_reasonable_time(lifecycle):
     total = sum(r["seconds"] for r in lifecycle["models"].values())
     per = {m: round(r["seconds"], 2) for m, r in lifecycle["models"].items()}
-    assert total < 60.0, f"{CYCLES} cycles of the four FMUs took {total:.1f} s: {per}"
+    assert total < 60.0, f"{CYCLES} cycles of our FMUs took {total:.1f} s: {per}"
 
 
 def test_instantiation_does_not_grow_sys_path(lifecycle):

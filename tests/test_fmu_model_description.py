@@ -1,4 +1,4 @@
-"""modelDescription.xml of the four FMUs: fmpy validation, units, ModelStructure dependencies,
+"""modelDescription.xml of our FMUs (subcontact.registry): fmpy validation, units, ModelStructure dependencies,
 state capabilities, and a reproducible build."""
 
 from __future__ import annotations
@@ -7,7 +7,7 @@ import xml.etree.ElementTree as ET
 import zipfile
 
 import pytest
-from conftest_fmu import FC, MODELS, Q, U, V, fmus  # noqa: F401  (fmus: session fixture)
+from conftest_fmu import FC, MODELS, Q, U, V
 
 
 def _md_bytes(path) -> bytes:
@@ -124,7 +124,7 @@ def test_state_capability_flags(fmus, model):
 
 @pytest.fixture(scope="module")
 def rebuilt(fmus, tmp_path_factory):
-    """The four FMUs built a second time, into another directory."""
+    """Our FMUs built a second time, into another directory."""
     from subcontact.build import build_all
     return build_all(tmp_path_factory.mktemp("fmus_again"))
 

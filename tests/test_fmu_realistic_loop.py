@@ -6,7 +6,7 @@ are the core's."""
 from __future__ import annotations
 
 import numpy as np
-from conftest_fmu import Q, THETA0, U, V, Slave, fmus, paper_core  # noqa: F401
+from conftest_fmu import Q, THETA0, U, V, Slave, paper_core  # noqa: F401
 
 H = 5e-5
 N_C = 20            # controller every 20 base steps: 1 kHz

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from fmpy.fmi1 import FMICallException
 
-from conftest_fmu import STATUS_ERROR, FmiLog, Slave, fmus  # noqa: F401
+from conftest_fmu import STATUS_ERROR, FmiLog, Slave  # noqa: F401
 from subcontact.fmu_glue.specs import SENSOR_GROUPS, _measured
 
 CHANNELS = [c for _g, cs, *_ in SENSOR_GROUPS for c in cs]

@@ -10,7 +10,7 @@ from __future__ import annotations
 import json
 import math
 
-from conftest_fmu import H, PLANT_U, fmus, run_python, site_packages  # noqa: F401
+from conftest_fmu import H, PLANT_U, run_python, site_packages  # noqa: F401
 
 N_STEPS = 20
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import pytest
 from fmpy.fmi1 import FMICallException
-from conftest_fmu import H, MODELS, PLANT_U, Slave, controller_inputs, fmus  # noqa: F401
+from conftest_fmu import H, LOOP_MODELS, PLANT_U, Slave, controller_inputs  # noqa: F401
 
 # start values making the ReferenceGenerator's outputs change with time
 REF_START = {"ref.z.kind": 3, "ref.z.value": 1.5, "ref.z.amplitude": 0.2, "ref.z.period": 0.002,
@@ -55,7 +55,7 @@ def stepped(fmus, request):
     s.free()
 
 
-@pytest.mark.parametrize("stepped", MODELS + ("ApproachPushController",), indirect=True)
+@pytest.mark.parametrize("stepped", LOOP_MODELS, indirect=True)
 def test_get_set_fmu_state_repeats_bit_identically(stepped):
     model, s = stepped
     state = s.fmu.getFMUstate()
@@ -78,7 +78,7 @@ def test_get_set_fmu_state_repeats_bit_identically(stepped):
     s.fmu.freeFMUstate(state)
 
 
-@pytest.mark.parametrize("stepped", MODELS + ("ApproachPushController",), indirect=True)
+@pytest.mark.parametrize("stepped", LOOP_MODELS, indirect=True)
 def test_serialized_fmu_state_repeats_bit_identically(stepped, fmus):
     model, s = stepped
     state = s.fmu.getFMUstate()
@@ -101,7 +101,7 @@ def test_serialized_fmu_state_repeats_bit_identically(stepped, fmus):
         other.free()
 
 
-@pytest.mark.parametrize("model", MODELS + ("ApproachPushController",))
+@pytest.mark.parametrize("model", LOOP_MODELS)
 def test_a_state_from_before_initialization_restores_an_uninitialized_instance(fmus, model):  # noqa: F811
     """A state taken right after fmi2Instantiate, restored after a run, is that uninitialized instance again:
     doStep is refused as by a fresh instance (it used to step on from the run's physical state at t = 0), the

@@ -9,7 +9,7 @@ import pytest
 from fmpy.fmi1 import FMICallException
 from scipy.optimize import lsq_linear
 
-from conftest_fmu import STATUS_ERROR, FmiLog, Slave, fmus  # noqa: F401
+from conftest_fmu import STATUS_ERROR, FmiLog, Slave  # noqa: F401
 from subcontact.core.thrusters import load_thrusters
 
 U = ("X", "Y", "Z", "K", "M", "N")

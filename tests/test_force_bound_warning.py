@@ -11,7 +11,7 @@ import re
 
 import pytest
 
-from conftest_fmu import STATUS_ERROR, STATUS_FATAL, STATUS_WARNING, FmiLog, Slave, fmus  # noqa: F401
+from conftest_fmu import STATUS_ERROR, STATUS_FATAL, STATUS_WARNING, FmiLog, Slave  # noqa: F401
 from subcontact.scenario import ScenarioError, force_bound, load_scenario, realistic_force_loop
 from subcontact.runner import run_system
 from pathlib import Path

@@ -3,7 +3,6 @@
 from pathlib import Path
 
 import pytest
-from conftest_fmu import fmus  # noqa: F401
 
 from subcontact.contracts import CONTRACTS, check_contract
 

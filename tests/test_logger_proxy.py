@@ -17,7 +17,6 @@ import subprocess
 import sys
 from pathlib import Path
 
-from conftest_fmu import fmus  # noqa: F401  (session fixture)
 
 ROOT = Path(__file__).resolve().parent.parent
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 import json
 
 import numpy as np
-from conftest_fmu import THETA0, Slave, fmus, loop_connections, run_python  # noqa: F401
+from conftest_fmu import THETA0, Slave, loop_connections, run_python  # noqa: F401
 
 H = 5e-5
 M = {"plant": 1, "ctrl": 20, "ref": 20}

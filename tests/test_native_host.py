@@ -19,7 +19,6 @@ from urllib.parse import quote
 
 import numpy as np
 import pytest
-from conftest_fmu import fmus  # noqa: F401  (session fixture)
 
 sys.path.insert(0, str(Path(__file__).resolve().parent / "native"))
 from plan import compile_host, write_plan  # noqa: E402
@@ -67,7 +66,7 @@ def _loop(fmu_dir: Path, run_name: str, stop: float):
 def _plan(tmp: Path, fmu_dir: Path, stop: float = STOP, run_name: str = "sliding_pd", with_pd: bool = True,
           uri=None) -> tuple[Path, object]:
     """The paper loop's plan (reference -> sliding PD -> plant), plus an unconnected PDController instance
-    so that all four FMUs are loaded by one host process."""
+    so that the paper loop's four FMUs are all loaded by one host process."""
     from subcontact.cosim.master import Instance
     scen, instances, con, record, n = _loop(fmu_dir, run_name, stop)
     if with_pd:
@@ -123,7 +122,7 @@ def test_pd_run_bit_identical(host, fmus, tmp_path):  # noqa: F811
 
 
 def test_two_host_threads_drive_two_loops_at_once(host, fmus, master_paper, tmp_path):  # noqa: F811
-    """Two threads of the host, each with its own instances of the four FMUs, step at the same time (each
+    """Two threads of the host, each with its own instances of the paper loop's four FMUs, step at the same time (each
     thread gets a persistent Python thread state); both give the single-threaded result."""
     plan, _ = _plan(tmp_path, fmus.dir)
     proc = _run_host(host, "run", plan, tmp_path / "out.csv", 2)
@@ -451,8 +450,8 @@ def _check_states(rows: dict, names):
 
 
 def test_calls_in_the_wrong_state_are_refused_with_a_log_line(host, fmus, tmp_path):  # noqa: F811
-    """The FMI 2.0 co-simulation state machine (section 4.2.4) for each of the four FMUs, each call from the
-    native host: every call the table does not allow in the instance's state returns fmi2Error with one log
+    """The FMI 2.0 co-simulation state machine (section 4.2.4) for each of the paper loop's four FMUs, each
+    call from the native host: every call the table does not allow in the instance's state returns fmi2Error with one log
     line naming the call, the state and where it is allowed (before: fmi2OK and no log line for the first
     six, and doStep after fmi2Terminate stepped on); the allowed sequences, reset and re-initialization
     included, return fmi2OK with no error."""

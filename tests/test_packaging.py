@@ -21,7 +21,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest_fmu import fmus  # noqa: F401
 
 import subcontact
 

@@ -12,7 +12,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest_fmu import fmus  # noqa: F401
 from test_plugin import _scenario_without_runs, pdpi_fmu  # noqa: F401
 
 REPO = Path(__file__).resolve().parent.parent

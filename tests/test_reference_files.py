@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
-MODELS = {"SubmarinePlant": "plant_fmu", "SlidingPDController": "controller_fmu",
-          "PDController": "controller_fmu", "ReferenceGenerator": "controller_fmu",
-          "Thrusters": "thrusters_fmu", "Sensors": "sensors_fmu", "ApproachPushController": "controller_fmu"}
+from subcontact.registry import FMUS
+
+MODELS = {e.model: e.folder for e in FMUS}
 
 
 

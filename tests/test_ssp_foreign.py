@@ -10,7 +10,6 @@ import zipfile
 from pathlib import Path
 
 import numpy as np
-from conftest_fmu import fmus  # noqa: F401
 from lxml import etree
 
 from subcontact import cli

@@ -16,7 +16,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest_fmu import fmus  # noqa: F401
 
 from subcontact import cli
 

@@ -17,7 +17,6 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
-from conftest_fmu import fmus  # noqa: F401
 from test_plugin import _scenario_without_runs
 from test_plugin_c import SRC, _model_description
 

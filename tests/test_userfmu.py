@@ -22,7 +22,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest_fmu import fmus  # noqa: F401
 from test_plugin import _scenario_without_runs, pdpi_fmu  # noqa: F401
 from test_plugin_c import c_fmu  # noqa: F401
 

@@ -13,7 +13,6 @@ from pathlib import Path
 
 import pytest
 from cli_helpers import one_line, run_cli
-from conftest_fmu import fmus  # noqa: F401
 
 REPO = Path(__file__).resolve().parent.parent
 TEMPLATE = REPO / "examples" / "controller_template" / "pdpi_controller.py"

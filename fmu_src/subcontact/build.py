@@ -34,7 +34,7 @@ from pathlib import Path
 
 from lxml import etree
 
-from . import __version__
+from . import __version__, registry
 from .accel import AccelResult, compile_bundle
 from .fmu_glue.specs import UNITS_SI
 from .core.errors import SubcontactError
@@ -66,15 +66,8 @@ class FmuDef:
         return repo_root() / self.script
 
 
-FMUS = (
-    FmuDef("SubmarinePlant", "plant_fmu/submarine_plant.py"),
-    FmuDef("SlidingPDController", "controller_fmu/sliding_pd_controller.py"),
-    FmuDef("PDController", "controller_fmu/pd_controller.py"),
-    FmuDef("ApproachPushController", "controller_fmu/approach_push_controller.py"),
-    FmuDef("ReferenceGenerator", "controller_fmu/reference_generator.py"),
-    FmuDef("Thrusters", "thrusters_fmu/thrusters.py"),
-    FmuDef("Sensors", "sensors_fmu/sensors.py"),
-)
+#: our FMUs in build order, from the one registry (registry.py)
+FMUS = tuple(FmuDef(e.model, e.script) for e in registry.FMUS)
 
 _BUNDLED = ("core", "fmu_glue", "vehicles")
 _PACKAGE_LINE = 'PACKAGE = "subcontact"'

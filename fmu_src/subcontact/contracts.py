@@ -21,6 +21,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
+from . import registry
 from .core.vehicle import DOF_NAMES
 from .fmu_glue.specs import Q_NAMES, U_NAMES, UNITS_SI, V_NAMES
 
@@ -200,8 +201,7 @@ def check_contract(fmu: str | Path, role: str) -> list[str]:
 
 
 #: the role each of our FMUs takes in the paper loop (by model name)
-BUILTIN_ROLES = {"SubmarinePlant": "plant", "SlidingPDController": "controller", "PDController": "controller",
-                 "ApproachPushController": "controller", "ReferenceGenerator": "reference"}
+BUILTIN_ROLES = registry.ROLES
 
 
 def builtin_model(fmu: str | Path) -> str | None:
@@ -211,13 +211,12 @@ def builtin_model(fmu: str | Path) -> str | None:
     import uuid
 
     from .cosim.system import InvalidSystem, model_info
-    from .scenario import BUILTIN_FMUS
     try:
         md = model_info(fmu).md
     except InvalidSystem:
         return None
     model, version = md.modelName, md.version or ""
-    if model not in BUILTIN_FMUS or not (md.generationTool or "").startswith("subcontact") or "+" not in version:
+    if model not in registry.MODELS or not (md.generationTool or "").startswith("subcontact") or "+" not in version:
         return None
     digest = version.rsplit("+", 1)[1]
     guid = "{" + str(uuid.uuid5(uuid.NAMESPACE_URL, f"subcontact/{model}/{digest}")) + "}"

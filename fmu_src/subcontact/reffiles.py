@@ -13,15 +13,14 @@ from pathlib import Path
 
 import numpy as np
 
+from . import registry
 from .build import repo_root
 from .fmu_glue.specs import Q_NAMES, U_NAMES, V_NAMES
 
 __all__ = ["make_reference_files", "REF_OPTIONS", "model_inputs"]
 
 REF_OPTIONS = {"StartTime": 0.0, "StopTime": 0.05, "StepSize": 5e-5, "RelTol": 1e-6}
-FOLDERS = {"SubmarinePlant": "plant_fmu", "SlidingPDController": "controller_fmu",
-           "PDController": "controller_fmu", "ReferenceGenerator": "controller_fmu",
-           "Thrusters": "thrusters_fmu", "Sensors": "sensors_fmu", "ApproachPushController": "controller_fmu"}
+FOLDERS = registry.FOLDERS
 
 
 def _times():
@@ -38,7 +37,7 @@ def model_inputs(model: str):
         rows[:, 0] = -170.0          # push into the wall (X < 0 along n = +x)
         rows[:, 2] = 500.0 * (t > 0.01)
         return names, np.column_stack([t, rows])
-    if model in ("SlidingPDController", "PDController", "Thrusters", "Sensors", "ApproachPushController"):
+    if registry.entry(model).has_inputs:     # the others: recorded from the paper loop
         from .core.contact import Wall
         from .core.control import SlidingPD, SlidingPDGains
         from .core.plant import Plant

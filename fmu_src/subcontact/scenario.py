@@ -23,18 +23,19 @@ from .core.textfile import MAX_DEPTH, InputFileError, clip, load_toml
 from .core.vehicle import VehicleError, VehicleParams, load_vehicle
 from .timegrid import grid_problem, whole_steps
 from .core.errors import SubcontactError
+from . import registry
 
 __all__ = ["Scenario", "RunSpec", "ScenarioError", "load_scenario", "scenario_from_data", "apply_overrides_dict",
            "compliant_loop",
            "CONTROLLERS", "ComponentSpec",
            "ConnectionSpec", "SystemSpec", "BUILTIN_FMUS", "ROLES", "default_system"]
 
-CONTROLLERS = {"sliding_pd": "SlidingPDController", "pd": "PDController", "approach_push": "ApproachPushController"}
+#: run.controller value -> controller model (registry.py)
+CONTROLLERS = dict(registry.CONTROLLERS)
 #: controllers whose force loop is the sliding PD's (the sampled force-loop bound applies)
 SLIDING_FORCE_LOOP = ("sliding_pd", "approach_push")
-#: our FMUs, by model name (built from the sources into the FMU directory): build.FMUS lists them
-BUILTIN_FMUS = ("SubmarinePlant", "SlidingPDController", "PDController", "ReferenceGenerator", "Thrusters", "Sensors",
-                "ApproachPushController")
+#: our FMUs, by model name (built from the sources into the FMU directory; registry.py lists them)
+BUILTIN_FMUS = registry.MODELS
 #: roles of the paper loop (docs/interfaces.md): the runner sets the scenario's values on these
 ROLES = ("reference", "controller", "plant")
 #: run keys that replace the component of a role

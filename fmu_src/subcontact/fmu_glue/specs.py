@@ -1,4 +1,4 @@
-"""Variable tables of the four FMUs: the public interface (names are stable; see each FMU README).
+"""Variable tables of our FMUs (registry.py): the public interface (names are stable; see each FMU README).
 
 Pure data (no pythonfmu import): the FMU shells register these variables, the builder writes units,
 ranges and dependencies into modelDescription.xml from them, and the master and docs read them.
