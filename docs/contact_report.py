@@ -64,34 +64,17 @@ def run(which):
 
 
 def _approach_samples():
-    """The same scenario in the monolithic core loop (subcontact.loop: every sample, where the CSV keeps one in
-    20; equal to the FMUs to 1e-9, tests/test_approach_push_scenario.py), kept from 0.1 s before the contact to
-    0.5 s after it, plus the modes of every sample (pure Python: about a minute)."""
+    """The same scenario with every communication point recorded (the CSV keeps one in 20), kept from 0.1 s
+    before the contact to 0.5 s after it, with the supervisor's mode of every sample."""
     import subcontact
-    from subcontact.core.plant import Plant
-    from subcontact.core.supervisor import ApproachPush
-    from subcontact.loop import run_loop
-    scen = subcontact.load(ROOT / "scenarios" / "approach_and_push.toml")
-    law = ApproachPush(scen.runs[0].gains, scen.wall)
-    modes = []
-
-    class Recording:
-        initial_state = staticmethod(law.initial_state)
-
-        @staticmethod
-        def output(state, t, meas, q_d, qd_d, lam_d):
-            out, st = law.output(state, t, meas, q_d, qd_d, lam_d)
-            modes.append(float(st.mode))
-            return out, st
-
-    res = run_loop(Plant(scen.vehicle, scen.wall), Recording, scen.reference, tuple(scen.q0) + tuple(scen.v0),
-                   scen.start, scen.stop, scen.step)
-    ic = int(np.argmax(res["varphi"] <= 0.0))
-    sel = slice(max(ic - int(0.1 / scen.step), 0), ic + int(0.5 / scen.step))
-    cols = {c: res[c][sel] for c in res.columns}
-    cols["mode"] = np.array(modes)[sel]
+    res = subcontact.run(ROOT / "scenarios" / "approach_and_push.toml", overrides={"experiment.decimation": 1})
+    df = next(iter(res)).data
+    cols = {"time": df.index.to_numpy(), **{c: df[c].to_numpy() for c in df.columns}}
+    step = res.metadata["scenario"]["experiment"]["step"]
+    ic = int(np.argmax(cols["varphi"] <= 0.0))
+    sel = slice(max(ic - int(0.1 / step), 0), ic + int(0.5 / step))
     OUT.mkdir(parents=True, exist_ok=True)
-    np.savez_compressed(OUT / "approach_samples.npz", **cols)
+    np.savez_compressed(OUT / "approach_samples.npz", **{c: v[sel] for c, v in cols.items()})
 
 
 def _m_eff(q) -> float:
@@ -108,7 +91,7 @@ def report():
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from subcontact.contact_metrics import approach_metrics, setpoint_errors
+    from subcontact.metrics import approach_metrics, setpoint_errors
     IMG.mkdir(parents=True, exist_ok=True)
     lines = []
     if (OUT / "approach__approach_push.npz").exists():

@@ -72,7 +72,7 @@ def metrics(df) -> dict:
          "theta_rms_2_5_deg": float(np.degrees(np.sqrt(np.mean(th[late] ** 2)))),
          "u_peak_Z": float(np.abs(df["u.Z"].to_numpy()).max())}
     if "thrusters.saturated_fraction" in df:
-        from subcontact.sweep import chattering_metrics
+        from subcontact.metrics import chattering_metrics
         sat = df["thrusters.saturated_fraction"].to_numpy()
         m["saturated_time"] = float(np.mean(sat > 0.0))
         # chattering: total variation of each thruster's thrust per second (N/s) and sign reversals of its

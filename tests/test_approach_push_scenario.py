@@ -34,7 +34,7 @@ def result(fmus):
 
 
 def test_scenario_reaches_170_N_within_2_percent_and_holds(result):
-    from subcontact.contact_metrics import approach_metrics
+    from subcontact.metrics import approach_metrics
     c = _cols(result)
     m = approach_metrics(c)
     assert m["contact"]
@@ -80,7 +80,7 @@ def test_fmu_equals_the_core_loop(fmus):
     assert np.any(c["mode"] == 1.0)                      # it switched within the horizon
     # bumpless, sample by sample: the output step at the switch is below 1 N (N m) and far below the
     # approach's own largest step (the impact stops the vehicle: its damping term jumps)
-    from subcontact.contact_metrics import approach_metrics
+    from subcontact.metrics import approach_metrics
     m = approach_metrics(c)
     assert m["du_switch"] < 1.0
     assert m["du_switch"] < 0.01 * m["du_approach_max"]

@@ -358,7 +358,7 @@ def test_write_csv_atomic_interrupted_keeps_existing_file(tmp_path, monkeypatch)
         fh.flush()
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(runner.np, "savetxt", savetxt_then_interrupt)
+    monkeypatch.setattr(np, "savetxt", savetxt_then_interrupt)
     with pytest.raises(KeyboardInterrupt):
         write_csv_atomic(path, ["time", "a", "b"], np.ones((1000, 3)))
     assert calls, "write_csv_atomic does not write through numpy.savetxt any more; test is void"
@@ -371,7 +371,7 @@ def test_write_csv_atomic_failure_leaves_no_file(tmp_path, monkeypatch):
         fh.write("0,1")
         raise OSError("disk full")
 
-    monkeypatch.setattr(runner.np, "savetxt", savetxt_fail)
+    monkeypatch.setattr(np, "savetxt", savetxt_fail)
     with pytest.raises(OSError):
         write_csv_atomic(tmp_path / "new.csv", ["time"], np.ones((3, 1)))
     assert list(tmp_path.iterdir()) == []

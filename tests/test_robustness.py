@@ -138,15 +138,14 @@ def _unstable(tmp_path, allow: bool) -> Path:
 def test_a_failed_run_is_published_with_the_completed_one_as_one_new_set(tmp_path, capsys, fmus, monkeypatch):
     """Two runs; the second fails after the first has finished: the directory holds the new set whole (the
     completed run's new CSV, the failed run marked with its reason), never a mixture with the old set."""
-    from subcontact import runner
-    from subcontact.cosim.master import MasterError
+    from subcontact.cosim.master import Master, MasterError
     out = tmp_path / "res"
     rc, _, err = run_cli(capsys, ["run", str(SETPOINT), "--stop", "0.01", "--out", str(out), "--quiet",
                                   "--no-figures", "--fmus", str(fmus)])
     assert rc == 0, err
     old_first = np.genfromtxt(out / "sliding_pd.csv", delimiter=",", names=True)
     calls = []
-    real_run = runner.Master.run
+    real_run = Master.run
 
     def failing_second(self, *a, **kw):
         calls.append(1)
@@ -154,7 +153,7 @@ def test_a_failed_run_is_published_with_the_completed_one_as_one_new_set(tmp_pat
             raise MasterError("instance 'plant': fmi2DoStep at t = 0.005 s returned Error (injected)")
         return real_run(self, *a, **kw)
 
-    monkeypatch.setattr(runner.Master, "run", failing_second)
+    monkeypatch.setattr(Master, "run", failing_second)
     rc, _, err = run_cli(capsys, ["run", str(SETPOINT), "--stop", "0.02", "--out", str(out), "--quiet",
                                   "--no-figures", "--fmus", str(fmus)])
     assert rc == 1 and "injected" in one_line(err)

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from subcontact import cli, runner
+from subcontact import cli, pipeline, provenance, runner
 from subcontact.scenario import load_scenario
 from cli_helpers import one_line, run_cli
 
@@ -137,7 +137,7 @@ def test_a_blown_up_force_is_unstable_whatever_the_bound_says(tmp_path):
 
 
 def test_an_unstable_run_that_was_not_asked_for_exits_1_with_its_results(tmp_path, capsys, fmus, monkeypatch):
-    monkeypatch.setattr(runner, "assess", lambda scen, run, *a: "unstable: injected" if run.name == "pd" else None)
+    monkeypatch.setattr(pipeline, "instability", lambda scen, run, *a: "injected" if run.name == "pd" else None)
     out = tmp_path / "res"
     rc, stdout, err = run_cli(capsys, ["run", str(SETPOINT), "--stop", "0.01", "--out", str(out), "--fmus", str(fmus),
                                        "--no-figures"])
@@ -288,7 +288,7 @@ def test_an_oserror_during_a_run_names_its_file(tmp_path, capsys, fmus, monkeypa
     def broken(path):
         raise OSError(errno.EIO, "Input/output error", str(path))
 
-    monkeypatch.setattr(runner, "_sha256", broken)
+    monkeypatch.setattr(provenance, "sha256_of", broken)
     rc, _, err = run_cli(capsys, ["run", str(SETPOINT), "--stop", "0.001", "--out", str(tmp_path / "o"), "--quiet",
                                   "--no-figures", "--fmus", str(fmus)])
     line = one_line(err)

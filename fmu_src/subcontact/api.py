@@ -15,11 +15,11 @@ of the dotted keys ``--set`` takes. Every change is validated like a file (Scena
 from __future__ import annotations
 
 import os
-import shutil
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Mapping, Union
+
+import numpy as np
 
 from .core.textfile import clip
 from .scenario import Scenario, ScenarioError, load_scenario, scenario_from_data
@@ -51,7 +51,7 @@ class RunResult:
 @dataclass(frozen=True)
 class Results:
     """The results of one scenario: ``runs`` by name, the whole ``metadata`` (metadata.json) and the
-    directory they were read from (None when ``run`` wrote them to a temporary directory)."""
+    directory they were read from (None when ``run`` kept them in memory)."""
 
     runs: dict[str, RunResult]
     metadata: dict[str, Any]
@@ -104,7 +104,8 @@ def run(scenario: ScenarioLike, overrides: Mapping[str, Any] | None = None,
     """Co-simulate every run of a scenario and return the results.
 
     ``out``: a results directory to write (CSV per run, summary.json, metadata.json, published
-    all-or-nothing as by ``subcontact run``); None: a temporary directory, removed after reading.
+    all-or-nothing as by ``subcontact run``); None: nothing is written, the results stay in memory
+    (our FMUs are built into the default directory if they are missing or stale there).
     ``stop`` ends the runs earlier than the scenario (a number on the step grid). Raises ScenarioError
     (bad scenario, override or argument), InvalidSystem (a system that cannot run: names component and
     variable) or MasterError (a run failed: when others completed, their results are written to ``out``
@@ -112,7 +113,9 @@ def run(scenario: ScenarioLike, overrides: Mapping[str, Any] | None = None,
     its summary's status). All of them are :class:`~subcontact.SubcontactError`.
     """
     from .cosim.master import MasterError
-    from .runner import failed_runs, run_scenario
+    from .cosim.outcome import Status
+    from .pipeline import run_scenario
+    from .report import failed_runs
 
     scen = load(scenario, overrides)
     if stop is not None:
@@ -130,27 +133,56 @@ def run(scenario: ScenarioLike, overrides: Mapping[str, Any] | None = None,
                                 f"experiment.start and experiment.stop){longer}")
         if whole_steps(scen.start, stop, scen.step) is None:
             raise ScenarioError(f"stop = {given!r}: {grid_problem(scen.start, stop, scen.step)}")
-    tmp = None
-    if out is None:
-        tmp = Path(tempfile.mkdtemp(prefix="subcontact-run-"))
-        target = tmp / scen.name
+    fmus = Path(fmu_dir) if fmu_dir is not None else None
+    if out is not None:
+        summaries = run_scenario(scen, Path(out), fmu_dir=fmus, quiet=quiet, stop=stop, figures=figures)
+        res = load_results(Path(out))
+        failed = failed_runs(summaries)
     else:
-        target = Path(out)
-    try:
-        summaries = run_scenario(scen, target, fmu_dir=Path(fmu_dir) if fmu_dir is not None else None,
-                                 quiet=quiet, stop=stop, figures=figures)
-        res = load_results(target)
-    finally:
-        if tmp is not None:
-            shutil.rmtree(tmp, ignore_errors=True)
-    if tmp is not None:
-        res = Results(res.runs, res.metadata, None, res.summary)
-    failed = failed_runs(summaries)
+        sr = _simulate_in_memory(scen, fmus, stop, quiet)
+        res = results_in_memory(sr)
+        failed = [f"{n}: {o.summary['status']}" for n, o in sr.runs.items() if o.status is Status.FAILED]
     if failed:
-        exc = MasterError("; ".join(failed) + (f" (all runs' results written to {target})" if tmp is None else ""))
+        exc = MasterError("; ".join(failed) + (f" (all runs' results written to {out})" if out is not None else ""))
         exc.results = res
         raise exc
     return res
+
+
+def _simulate_in_memory(scen: Scenario, fmu_dir: Path | None, stop: float | None, quiet: bool):
+    from . import procs
+    from .pipeline import simulate_scenario
+    procs.remove_stale()
+    with procs.Watchdog(kept="no file was written") as watch:
+        return simulate_scenario(scen, fmu_dir, stop=stop, quiet=quiet, watch=watch)
+
+
+def _frame(name: str, columns, data, units: dict, scenario_name: str):
+    import pandas as pd
+    df = pd.DataFrame(data[:, 1:], columns=list(columns[1:]), index=pd.Index(data[:, 0], name="time"))
+    run_units = {c: units.get(c, "") for c in df.columns}
+    df.attrs["units"] = dict(run_units)
+    df.attrs["time_unit"] = "s"
+    df.attrs["run"] = name
+    df.attrs["scenario"] = scenario_name
+    return df, run_units
+
+
+def results_in_memory(sr) -> Results:
+    """:class:`Results` of a :class:`~subcontact.resultset.ScenarioResults` (``directory`` None): the same
+    frames, summaries and metadata as :func:`load_results` reads once it is saved (minus the files)."""
+    from .results import json_ready
+    meta = json_ready(sr.metadata(None))
+    summary = json_ready(sr.summaries())
+    units = dict(meta.get("units", {}))
+    runs = {}
+    specs = {r.get("name"): r for r in meta["scenario"].get("runs", []) if isinstance(r, dict)}
+    for name, o in sr.runs.items():
+        df, run_units = _frame(name, o.result.columns, np.asarray(o.result.data, dtype=np.float64), units,
+                               meta["scenario"]["name"])
+        label = specs.get(name, {}).get("label")
+        runs[name] = RunResult(name, df, summary[name], run_units, label if isinstance(label, str) else name)
+    return Results(runs, meta, None, summary)
 
 
 def load_results(directory: str | os.PathLike[str]) -> Results:
@@ -160,8 +192,6 @@ def load_results(directory: str | os.PathLike[str]) -> Results:
     samples, a completed run's last time against the stop time; run names that are not file names of
     this directory are refused): ResultsReadError (a SubcontactError and a ValueError) names the file and
     what is wrong, e.g. a truncated CSV."""
-    import pandas as pd
-
     from .results import read_results
 
     d = Path(directory)
@@ -170,12 +200,7 @@ def load_results(directory: str | os.PathLike[str]) -> Results:
     runs = {}
     for t in tables:
         # the doubles as read by numpy (each number to the nearest double: bit-identical to what was written)
-        df = pd.DataFrame(t.data[:, 1:], columns=t.columns[1:], index=pd.Index(t.data[:, 0], name="time"))
-        run_units = {c: units.get(c, "") for c in df.columns}
-        df.attrs["units"] = dict(run_units)
-        df.attrs["time_unit"] = "s"
-        df.attrs["run"] = t.name
-        df.attrs["scenario"] = meta["scenario"]["name"]
+        df, run_units = _frame(t.name, t.columns, t.data, units, meta["scenario"]["name"])
         label = t.spec.get("label")
         runs[t.name] = RunResult(t.name, df, t.summary, run_units, label if isinstance(label, str) else t.name)
     return Results(runs, meta, d, summary)

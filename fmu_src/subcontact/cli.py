@@ -145,7 +145,10 @@ def _timeout_option(a):
 def _cmd_run(a) -> int:
     from .cosim.master import MasterError
     from .cosim.system import InvalidSystem
-    from .runner import FMUError, ResultsDirError, failed_runs, format_summary, run_failures, run_scenario
+    from .fmustore import FMUError
+    from .pipeline import run_scenario
+    from .report import failed_runs, format_summary, run_failures
+    from .results import ResultsDirError
 
     _timeout_option(a)
     scen = _scenario(a)
@@ -209,7 +212,7 @@ def _cmd_validate(a) -> int:
     exit 1 when an FMU has a problem (warnings: what `run` accepts)."""
     from .build import FMUS
     from .fmucheck import validate_report
-    from .runner import FMUError, ensure_fmus
+    from .fmustore import FMUError, ensure_fmus
 
     if a.paths:                     # any FMU, optionally against a role's contract (docs/interfaces.md)
         bad = 0
@@ -245,7 +248,8 @@ def _cmd_describe(a) -> int:
     """The system of each run: components (role, FMU, parameters set), the step order, the connection table."""
     from .cosim.master import Master
     from .cosim.system import InvalidSystem, model_info
-    from .runner import ensure_fmus, run_system
+    from .assembly import run_system
+    from .fmustore import ensure_fmus
 
     scen = _scenario(a)
     fmu_dir = ensure_fmus(Path(a.fmus) if a.fmus else None)
@@ -362,7 +366,7 @@ def _cmd_compare(a) -> int:
         return _fail(2, str(exc))
     try:
         out.parent.mkdir(parents=True, exist_ok=True)
-        from .runner import save_figure_atomic
+        from .results import save_figure_atomic
         save_figure_atomic(fig, out)
     except OSError as exc:
         return _fail(2, f"cannot write {out}: {exc.strerror or exc}")
@@ -372,7 +376,7 @@ def _cmd_compare(a) -> int:
 
 def _cmd_sweep(a) -> int:
     from .cosim.master import MasterError
-    from .runner import FMUError
+    from .fmustore import FMUError
     from .resources import sweep_path
     from .sweep import SweepError, check_dask_address, format_report, load_sweep, run_sweep
     if a.workers is not None and a.workers < 1:
@@ -423,7 +427,7 @@ def _cmd_sweep(a) -> int:
 
 def _cmd_reffiles(a) -> int:
     from .reffiles import make_reference_files
-    from .runner import FMUError, ensure_fmus
+    from .fmustore import FMUError, ensure_fmus
     try:
         for p in make_reference_files(ensure_fmus(Path(a.fmus) if a.fmus else None)):
             print(p)
@@ -434,7 +438,7 @@ def _cmd_reffiles(a) -> int:
 
 def _cmd_export_ssp(a) -> int:
     from .ssp import export_ssp
-    from .runner import FMUError
+    from .fmustore import FMUError
     scen = _scenario(a)
     if not str(a.out).endswith(".ssp"):
         return _fail(2, f"{a.out}: the output file must end in .ssp")
@@ -461,7 +465,7 @@ def _cmd_crosscheck(a) -> int:
     if "jacobi" != scen.algorithm and not a.quiet:
         print(f"note: {scen.path} uses {scen.algorithm}; the cross-check runs every tool with Jacobi "
               "(libcosim's and ecos's only scheme)", file=sys.stderr)
-    from .runner import FMUError
+    from .fmustore import FMUError
     out = Path(a.out) if a.out else _default_out(a, scen) / "crosscheck.json"
     _new_file(out, "--out")
     try:
@@ -481,7 +485,7 @@ def _cmd_crosscheck(a) -> int:
 
 def _cmd_crosscheck_export(a) -> int:
     from .reffiles import crosscheck_export
-    from .runner import FMUError, ensure_fmus
+    from .fmustore import FMUError, ensure_fmus
     _not_a_directory(Path(a.dir), "crosscheck-export:")
     try:
         for p in crosscheck_export(Path(a.dir), ensure_fmus(Path(a.fmus) if a.fmus else None)):

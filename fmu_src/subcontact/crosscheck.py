@@ -30,9 +30,12 @@ from pathlib import Path
 import numpy as np
 
 from .core.plant import Plant
-from .cosim.master import Master
+from .assembly import assemble
+from .cosim.outcome import Status
 from .fmu_glue.specs import Q_NAMES, U_NAMES, V_NAMES
-from .runner import closed_loop, ensure_fmus, write_json_atomic
+from .fmustore import ensure_fmus
+from .pipeline import simulate_run
+from .results import write_json_atomic
 from .scenario import Scenario
 from .ssp import export_ssp
 from .timegrid import whole_steps
@@ -49,11 +52,17 @@ def _columns():
 
 
 def run_fmpy(scen: Scenario, run, fmu_dir: Path, n_steps: int) -> np.ndarray:
-    instances, connections, _ = closed_loop(scen, run, fmu_dir)
-    rec = [(f"{i}.{v}", f"{i}.{v}") for i, v in SIGNALS]
-    res = Master(instances, connections, rec, algorithm="jacobi").run(scen.start, scen.start + n_steps * scen.step,
-                                                                       scen.step)
-    return res.data  # rows k = 0..n, time first
+    """Our master's run of ``run`` over ``n_steps`` in the tools' Jacobi scheme, every communication
+    point recorded (the one run path, :func:`subcontact.pipeline.simulate_run`): rows k = 0..n of time
+    and the SIGNALS. A run that does not complete raises its MasterError."""
+    system = assemble(scen, run, fmu_dir, algorithm="jacobi")
+    out = simulate_run(scen, run, fmu_dir, stop=scen.start + n_steps * scen.step, system=system, decimation=1,
+                       keep_diverged=False)
+    if out.status is Status.FAILED:
+        raise out.error
+    by_ref = {ref: col for col, ref in system.record}
+    cols = ["time"] + [by_ref[f"{i}.{v}"] for i, v in SIGNALS]
+    return np.column_stack([out.result[c] for c in cols])
 
 
 class _Timing:

@@ -26,6 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .columns import COLUMNS
 from .core.control import ControlOutput, ControllerState, Measurement
 from .core.kinematics import q_dot_from_v
 from .core.current import GaussMarkovCurrent
@@ -35,24 +36,7 @@ from .timegrid import whole_steps
 
 __all__ = ["LoopResult", "run_loop", "COLUMNS"]
 
-_Q = ("x", "y", "z", "phi", "theta", "psi")
-_V = ("u", "v", "w", "p", "q", "r")
-_U = ("X", "Y", "Z", "K", "M", "N")
 
-#: Column names of a result (also the CSV header of the master's results).
-COLUMNS = (
-    ["time"]
-    + [f"q.{c}" for c in _Q]
-    + [f"v.{c}" for c in _V]
-    + [f"q_dot.{c}" for c in _Q]
-    + ["lambda", "varphi"]
-    + [f"u.{c}" for c in _U]
-    + [f"S_qp.{c}" for c in _Q]
-    + ["S_qF"]
-    + [f"q_d.{c}" for c in _Q]
-    + [f"q_dot_d.{c}" for c in _Q]
-    + ["lambda_d"]
-)
 
 
 @dataclass

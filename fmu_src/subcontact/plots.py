@@ -152,52 +152,55 @@ def focus_ylim(ax, curves, refs=(), t_from: float = -math.inf, include_zero: boo
     return lim
 
 
-def make_figures(meta: dict, runs: list) -> list:
-    """The five figures of one results directory: [(file stem, figure)], not yet saved."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+class _Figures:
+    """The figures of one results directory, drawn one by one (:func:`make_figures`): the runs, their
+    styles, the reference run's columns, the transient window and which runs set the panels' scale."""
 
-    sc = meta["scenario"]
-    first = PAPER_FIGURES.get(sc["name"])
-    title = str(sc.get("description") or sc["name"])[:500]
-    transient = float(meta.get("transient_used", sc.get("outputs", {}).get("transient", 0.5)))
-    ref = runs[0]["cols"]
-    t0 = float(ref["time"][0])
-    after = ""
-    if "mode" in ref and np.any(np.asarray(ref["mode"]) == 1.0):
-        # the approach-and-push supervisor: the windows start at its switch to push (as the summary's)
-        t0 = float(ref["time"][int(np.argmax(np.asarray(ref["mode"]) == 1.0))])
-        after = " after the switch to push"
-    t_ss = t0 + transient
-    out = []
-    for r, st in zip(runs, _styles([r["spec"] for r in runs])):
-        r["style_kw"] = st
-    # runs that did not complete (unstable, diverged) or whose contact force swings after the transient
-    # (standard deviation) by more than the force reference and 10 x the calmest run's do not set the scale
-    # of a panel when others regulate: their extent is written on the panel (focus_ylim's notes)
-    swing = {}
-    for r in runs:
-        c = r["cols"]
-        y = np.asarray(c["lambda"], float)[np.asarray(c["time"]) >= t_ss]
-        y = y[np.isfinite(y)]
-        swing[r["spec"]["label"]] = float(np.std(y)) if y.size else math.inf
-    calmest = min(swing.values()) if swing else math.inf
-    lam_ref = max(float(np.max(np.abs(ref["lambda_d"]))), 1.0)
-    calm = [r["spec"]["label"] for r in runs if r.get("status", "completed") == "completed"
-            and not (swing[r["spec"]["label"]] > 10.0 * calmest and swing[r["spec"]["label"]] > lam_ref)]
-    focus = set(calm) if 0 < len(calm) < len(runs) else None
-    for r in runs:
-        if focus is not None and r["spec"]["label"] not in focus:
-            r["style_kw"] = dict(r["style_kw"], alpha=0.4, lw=0.8)     # drawn, but behind the regulated runs
+    def __init__(self, meta: dict, runs: list):
+        sc = meta["scenario"]
+        first = PAPER_FIGURES.get(sc["name"])
+        title = str(sc.get("description") or sc["name"])[:500]
+        transient = float(meta.get("transient_used", sc.get("outputs", {}).get("transient", 0.5)))
+        ref = runs[0]["cols"]
+        t0 = float(ref["time"][0])
+        after = ""
+        if "mode" in ref and np.any(np.asarray(ref["mode"]) == 1.0):
+            # the approach-and-push supervisor: the windows start at its switch to push (as the summary's)
+            t0 = float(ref["time"][int(np.argmax(np.asarray(ref["mode"]) == 1.0))])
+            after = " after the switch to push"
+        t_ss = t0 + transient
+        out = []
+        for r, st in zip(runs, _styles([r["spec"] for r in runs])):
+            r["style_kw"] = st
+        # runs that did not complete (unstable, diverged) or whose contact force swings after the transient
+        # (standard deviation) by more than the force reference and 10 x the calmest run's do not set the scale
+        # of a panel when others regulate: their extent is written on the panel (focus_ylim's notes)
+        swing = {}
+        for r in runs:
+            c = r["cols"]
+            y = np.asarray(c["lambda"], float)[np.asarray(c["time"]) >= t_ss]
+            y = y[np.isfinite(y)]
+            swing[r["spec"]["label"]] = float(np.std(y)) if y.size else math.inf
+        calmest = min(swing.values()) if swing else math.inf
+        lam_ref = max(float(np.max(np.abs(ref["lambda_d"]))), 1.0)
+        calm = [r["spec"]["label"] for r in runs if r.get("status", "completed") == "completed"
+                and not (swing[r["spec"]["label"]] > 10.0 * calmest and swing[r["spec"]["label"]] > lam_ref)]
+        focus = set(calm) if 0 < len(calm) < len(runs) else None
+        for r in runs:
+            if focus is not None and r["spec"]["label"] not in focus:
+                r["style_kw"] = dict(r["style_kw"], alpha=0.4, lw=0.8)     # drawn, but behind the regulated runs
+        self.runs, self.ref, self.focus, self.t0, self.t_ss, self.after = runs, ref, focus, t0, t_ss, after
+        self.sc, self.first, self.title, self.out = sc, first, title, out
 
-    def done(fig, k, stem, caption):
+    def done(self, fig, k, stem, caption):
+        sc, first, title, out = self.sc, self.first, self.title, self.out
         head = f"Figure {first + k} ({sc['name']})" if first else sc["name"]
         fig.suptitle(f"{head}: {caption}\n{title}", fontsize=9)
         fig.tight_layout()
         out.append((f"fig{first + k}_{stem}" if first else f"fig_{stem}", fig))
 
-    def lines(ax, col, k=1.0, t_from=None, ref_col=None, full_scale=False):
+    def lines(self, ax, col, k=1.0, t_from=None, ref_col=None, full_scale=False):
+        runs, ref, focus = self.runs, self.ref, self.focus
         for r in runs:
             c = r["cols"]
             m = slice(None) if t_from is None else c["time"] >= t_from
@@ -211,104 +214,139 @@ def make_figures(meta: dict, runs: list) -> list:
             focus_ylim(ax, [(r["spec"]["label"], r["cols"]["time"][mm], k * r["cols"][col][mm]) for r, mm in zip(runs, m)],
                        refs=refs, focus=focus)
 
-    # Fig 1/6: q and v over the whole run
-    fig, axes = plt.subplots(2, 3, figsize=(11, 5.5), sharex=True)
-    for ax, (c, lab, k) in zip(axes[0], _PLANAR_Q):
-        lines(ax, c, k, ref_col=c.replace("q.", "q_d."))
-        ax.set_ylabel(lab)
-    for ax, (c, lab, k) in zip(axes[1], _PLANAR_V):
-        lines(ax, c, k)
-        ax.set_ylabel(lab)
-        ax.set_xlabel("time [s]")
-    axes[0][0].legend(fontsize=8)
-    done(fig, 0, "q_v", "generalized coordinates q and body velocities v")
+    def q_v(self, plt) -> None:
+        """Fig 1/6: q and v over the whole run."""
+        runs, ref, focus, t0, t_ss, after = self.runs, self.ref, self.focus, self.t0, self.t_ss, self.after
+        lines, done = self.lines, self.done
+        # Fig 1/6: q and v over the whole run
+        fig, axes = plt.subplots(2, 3, figsize=(11, 5.5), sharex=True)
+        for ax, (c, lab, k) in zip(axes[0], _PLANAR_Q):
+            lines(ax, c, k, ref_col=c.replace("q.", "q_d."))
+            ax.set_ylabel(lab)
+        for ax, (c, lab, k) in zip(axes[1], _PLANAR_V):
+            lines(ax, c, k)
+            ax.set_ylabel(lab)
+            ax.set_xlabel("time [s]")
+        axes[0][0].legend(fontsize=8)
+        done(fig, 0, "q_v", "generalized coordinates q and body velocities v")
 
-    # Fig 2/7: inputs; top row full scale, bottom row after the transient (the steady state)
-    fig, axes = plt.subplots(2, 3, figsize=(11, 5.5))
-    for j, (c, lab, k) in enumerate(_PLANAR_U):
-        lines(axes[0][j], c, k, full_scale=True)
-        axes[0][j].set_ylabel(lab)
-        axes[0][j].set_title("whole run, full scale", fontsize=8)
-        lines(axes[1][j], c, k, t_from=t_ss)
-        axes[1][j].set_ylabel(lab)
-        axes[1][j].set_title(f"after the transient (t >= {t_ss:.3g} s)", fontsize=8)
-        axes[1][j].set_xlabel("time [s]")
-    axes[0][0].legend(fontsize=8)
-    done(fig, 1, "u", "control inputs u")
 
-    # Fig 3/8: contact force. (a) whole run at the scale of the regulation, (b) first 20 ms: the impact
-    # transient of the sliding PD, (c) first second at full scale (the paper's window, with the PD spike)
-    fig, axes = plt.subplots(1, 3, figsize=(13, 3.8), gridspec_kw=dict(width_ratios=(2.2, 1, 1)))
-    lam_curves = [(r["spec"]["label"], r["cols"]["time"], r["cols"]["lambda"]) for r in runs]
-    for ax, (window, name) in zip(axes, ((None, "whole run, scale of the regulation"),
-                                         (0.02, "first 20 ms" + after), (1.0, "first second" + after + ", full scale"))):
-        for r in runs:
-            c = r["cols"]
-            m = slice(None) if window is None else (c["time"] >= t0) & (c["time"] <= t0 + window)
-            ax.plot(c["time"][m], c["lambda"][m], label=r["spec"]["label"], **r["style_kw"])
-        m = slice(None) if window is None else (ref["time"] >= t0) & (ref["time"] <= t0 + window)
-        ax.plot(ref["time"][m], ref["lambda_d"][m], "k--", lw=1, label=r"$\lambda_d$")
-        ax.set_xlabel("time [s]")
-        ax.set_title(name, fontsize=9)
-    axes[0].set_ylabel(r"contact force $\lambda$ [N]")
-    focus_ylim(axes[0], lam_curves, refs=[ref["lambda_d"]], t_from=t_ss, include_zero=True, unit="N", focus=focus)
-    early = [(lab, t[(t >= t0) & (t <= t0 + 0.02)], y[(t >= t0) & (t <= t0 + 0.02)]) for lab, t, y in lam_curves]
-    lam_max = float(np.max(np.abs(ref["lambda_d"])))
-    focus_ylim(axes[1], early, refs=[ref["lambda_d"], [-0.3 * lam_max, 1.3 * lam_max]], t_from=math.inf,
-               include_zero=True, unit="N", pad=0.1)
-    axes[0].legend(fontsize=8, loc="lower right")
-    done(fig, 2, "lambda", r"contact force magnitude $\lambda$")
+    def u(self, plt) -> None:
+        """Fig 2/7: the inputs, whole run and after the transient."""
+        runs, ref, focus, t0, t_ss, after = self.runs, self.ref, self.focus, self.t0, self.t_ss, self.after
+        lines, done = self.lines, self.done
+        # Fig 2/7: inputs; top row full scale, bottom row after the transient (the steady state)
+        fig, axes = plt.subplots(2, 3, figsize=(11, 5.5))
+        for j, (c, lab, k) in enumerate(_PLANAR_U):
+            lines(axes[0][j], c, k, full_scale=True)
+            axes[0][j].set_ylabel(lab)
+            axes[0][j].set_title("whole run, full scale", fontsize=8)
+            lines(axes[1][j], c, k, t_from=t_ss)
+            axes[1][j].set_ylabel(lab)
+            axes[1][j].set_title(f"after the transient (t >= {t_ss:.3g} s)", fontsize=8)
+            axes[1][j].set_xlabel("time [s]")
+        axes[0][0].legend(fontsize=8)
+        done(fig, 1, "u", "control inputs u")
 
-    # Fig 4/9: errors; top row whole run (force error at the scale of lambda_d), bottom row after the transient
-    fig, axes = plt.subplots(2, 4, figsize=(13, 5.5))
-    for row, t_from in ((0, None), (1, t_ss)):
-        for ax, (c, lab, k) in zip(axes[row], _PLANAR_Q):
+
+    def lam(self, plt) -> None:
+        """Fig 3/8: the contact force."""
+        runs, ref, focus, t0, t_ss, after = self.runs, self.ref, self.focus, self.t0, self.t_ss, self.after
+        lines, done = self.lines, self.done
+        # Fig 3/8: contact force. (a) whole run at the scale of the regulation, (b) first 20 ms: the impact
+        # transient of the sliding PD, (c) first second at full scale (the paper's window, with the PD spike)
+        fig, axes = plt.subplots(1, 3, figsize=(13, 3.8), gridspec_kw=dict(width_ratios=(2.2, 1, 1)))
+        lam_curves = [(r["spec"]["label"], r["cols"]["time"], r["cols"]["lambda"]) for r in runs]
+        for ax, (window, name) in zip(axes, ((None, "whole run, scale of the regulation"),
+                                             (0.02, "first 20 ms" + after), (1.0, "first second" + after + ", full scale"))):
+            for r in runs:
+                c = r["cols"]
+                m = slice(None) if window is None else (c["time"] >= t0) & (c["time"] <= t0 + window)
+                ax.plot(c["time"][m], c["lambda"][m], label=r["spec"]["label"], **r["style_kw"])
+            m = slice(None) if window is None else (ref["time"] >= t0) & (ref["time"] <= t0 + window)
+            ax.plot(ref["time"][m], ref["lambda_d"][m], "k--", lw=1, label=r"$\lambda_d$")
+            ax.set_xlabel("time [s]")
+            ax.set_title(name, fontsize=9)
+        axes[0].set_ylabel(r"contact force $\lambda$ [N]")
+        focus_ylim(axes[0], lam_curves, refs=[ref["lambda_d"]], t_from=t_ss, include_zero=True, unit="N", focus=focus)
+        early = [(lab, t[(t >= t0) & (t <= t0 + 0.02)], y[(t >= t0) & (t <= t0 + 0.02)]) for lab, t, y in lam_curves]
+        lam_max = float(np.max(np.abs(ref["lambda_d"])))
+        focus_ylim(axes[1], early, refs=[ref["lambda_d"], [-0.3 * lam_max, 1.3 * lam_max]], t_from=math.inf,
+                   include_zero=True, unit="N", pad=0.1)
+        axes[0].legend(fontsize=8, loc="lower right")
+        done(fig, 2, "lambda", r"contact force magnitude $\lambda$")
+
+
+    def errors(self, plt) -> None:
+        """Fig 4/9: the errors."""
+        runs, ref, focus, t0, t_ss, after = self.runs, self.ref, self.focus, self.t0, self.t_ss, self.after
+        lines, done = self.lines, self.done
+        # Fig 4/9: errors; top row whole run (force error at the scale of lambda_d), bottom row after the transient
+        fig, axes = plt.subplots(2, 4, figsize=(13, 5.5))
+        for row, t_from in ((0, None), (1, t_ss)):
+            for ax, (c, lab, k) in zip(axes[row], _PLANAR_Q):
+                for r in runs:
+                    cc = r["cols"]
+                    m = slice(None) if t_from is None else cc["time"] >= t_from
+                    ax.plot(cc["time"][m], k * (cc[c] - cc[c.replace("q.", "q_d.")])[m], label=r["spec"]["label"],
+                            **r["style_kw"])
+                ax.set_ylabel("error " + lab)
+                if focus is not None:
+                    shown = [(r, slice(None) if t_from is None else r["cols"]["time"] >= t_from) for r in runs]
+                    focus_ylim(ax, [(r["spec"]["label"], r["cols"]["time"][m],
+                                     k * (r["cols"][c] - r["cols"][c.replace("q.", "q_d.")])[m]) for r, m in shown],
+                               include_zero=True, focus=focus)
+            ax = axes[row][3]
             for r in runs:
                 cc = r["cols"]
                 m = slice(None) if t_from is None else cc["time"] >= t_from
-                ax.plot(cc["time"][m], k * (cc[c] - cc[c.replace("q.", "q_d.")])[m], label=r["spec"]["label"],
-                        **r["style_kw"])
-            ax.set_ylabel("error " + lab)
-            if focus is not None:
-                shown = [(r, slice(None) if t_from is None else r["cols"]["time"] >= t_from) for r in runs]
-                focus_ylim(ax, [(r["spec"]["label"], r["cols"]["time"][m],
-                                 k * (r["cols"][c] - r["cols"][c.replace("q.", "q_d.")])[m]) for r, m in shown],
-                           include_zero=True, focus=focus)
-        ax = axes[row][3]
-        for r in runs:
-            cc = r["cols"]
-            m = slice(None) if t_from is None else cc["time"] >= t_from
-            ax.plot(cc["time"][m], (cc["lambda"] - cc["lambda_d"])[m], label=r["spec"]["label"], **r["style_kw"])
-        ax.set_ylabel(r"error $\tilde\lambda$ [N]")
-        for ax in axes[row]:
-            ax.set_title("whole run" if t_from is None else f"after the transient (t >= {t_ss:.3g} s)", fontsize=8)
-            if row:
-                ax.set_xlabel("time [s]")
-    err_curves = [(r["spec"]["label"], r["cols"]["time"], r["cols"]["lambda"] - r["cols"]["lambda_d"]) for r in runs]
-    focus_ylim(axes[0][3], err_curves, refs=[-ref["lambda_d"]], t_from=t_ss, include_zero=True, unit="N", focus=focus)
-    if focus is not None:
-        focus_ylim(axes[1][3], [(lab, t[t >= t_ss], y[t >= t_ss]) for lab, t, y in err_curves], include_zero=True,
-                   unit="N", focus=focus)
-    axes[0][0].legend(fontsize=8)
-    done(fig, 3, "errors", r"errors $\tilde q = q - q_d$, $\tilde\lambda = \lambda - \lambda_d$")
+                ax.plot(cc["time"][m], (cc["lambda"] - cc["lambda_d"])[m], label=r["spec"]["label"], **r["style_kw"])
+            ax.set_ylabel(r"error $\tilde\lambda$ [N]")
+            for ax in axes[row]:
+                ax.set_title("whole run" if t_from is None else f"after the transient (t >= {t_ss:.3g} s)", fontsize=8)
+                if row:
+                    ax.set_xlabel("time [s]")
+        err_curves = [(r["spec"]["label"], r["cols"]["time"], r["cols"]["lambda"] - r["cols"]["lambda_d"]) for r in runs]
+        focus_ylim(axes[0][3], err_curves, refs=[-ref["lambda_d"]], t_from=t_ss, include_zero=True, unit="N", focus=focus)
+        if focus is not None:
+            focus_ylim(axes[1][3], [(lab, t[t >= t_ss], y[t >= t_ss]) for lab, t, y in err_curves], include_zero=True,
+                       unit="N", focus=focus)
+        axes[0][0].legend(fontsize=8)
+        done(fig, 3, "errors", r"errors $\tilde q = q - q_d$, $\tilde\lambda = \lambda - \lambda_d$")
 
-    # Fig 5/10: S_qp and S_qF of the sliding PD
-    with_s = [r for r in runs if "S_qF" in r["cols"] and "S_qp.x" in r["cols"]]   # optional outputs
-    sl = [r for r in with_s if r["spec"]["controller"] == "sliding_pd"] or with_s
-    if not sl:
-        return out
-    fig, axes = plt.subplots(1, 2, figsize=(11, 3.6))
-    for r in sl:
-        for c, lab in (("S_qp.x", "x"), ("S_qp.z", "z"), ("S_qp.theta", "theta")):
-            axes[0].plot(r["cols"]["time"], r["cols"][c], label=f"S_qp.{lab} ({r['spec']['label']})")
-        axes[1].plot(r["cols"]["time"], r["cols"]["S_qF"], label=f"S_qF ({r['spec']['label']})", **r["style_kw"])
-    axes[0].set_ylabel("S_qp [m/s, rad/s]")
-    axes[1].set_ylabel("S_qF [N s]")
-    for ax in axes:
-        ax.set_xlabel("time [s]")
-        ax.legend(fontsize=8)
-    done(fig, 4, "S", "extended position and force manifolds S_qp, S_qF")
-    return out
+
+    def manifolds(self, plt) -> None:
+        """Fig 5/10: S_qp and S_qF of the sliding PD."""
+        runs, ref, focus, t0, t_ss, after = self.runs, self.ref, self.focus, self.t0, self.t_ss, self.after
+        lines, done = self.lines, self.done
+        # Fig 5/10: S_qp and S_qF of the sliding PD
+        with_s = [r for r in runs if "S_qF" in r["cols"] and "S_qp.x" in r["cols"]]   # optional outputs
+        sl = [r for r in with_s if r["spec"]["controller"] == "sliding_pd"] or with_s
+        if not sl:
+            return
+        fig, axes = plt.subplots(1, 2, figsize=(11, 3.6))
+        for r in sl:
+            for c, lab in (("S_qp.x", "x"), ("S_qp.z", "z"), ("S_qp.theta", "theta")):
+                axes[0].plot(r["cols"]["time"], r["cols"][c], label=f"S_qp.{lab} ({r['spec']['label']})")
+            axes[1].plot(r["cols"]["time"], r["cols"]["S_qF"], label=f"S_qF ({r['spec']['label']})", **r["style_kw"])
+        axes[0].set_ylabel("S_qp [m/s, rad/s]")
+        axes[1].set_ylabel("S_qF [N s]")
+        for ax in axes:
+            ax.set_xlabel("time [s]")
+            ax.legend(fontsize=8)
+        done(fig, 4, "S", "extended position and force manifolds S_qp, S_qF")
+
+
+def make_figures(meta: dict, runs: list) -> list:
+    """The five figures of one results directory: [(file stem, figure)], not yet saved."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    f = _Figures(meta, runs)
+    for draw in (f.q_v, f.u, f.lam, f.errors, f.manifolds):
+        draw(plt)
+    return f.out
 
 
 def plot_results(results_dir: Path) -> list[Path]:
@@ -365,6 +403,30 @@ def _short_key(key: str) -> str:
     return key
 
 
+def _sweep_units(state: dict) -> dict:
+    """The units of a sweep's recorded columns: sweep.json's ``units``, or (a sweep.json without them)
+    the units our built FMUs declare for their outputs in their modelDescriptions."""
+    units = state.get("units")
+    if isinstance(units, dict):
+        return {str(k): str(v) for k, v in units.items()}
+    from .build import FMUS
+    from .cosim.system import InvalidSystem, model_info
+    from .fmustore import default_fmu_dir
+    out: dict = {"time": "s"}
+    for d in FMUS:
+        path = default_fmu_dir() / f"{d.model}.fmu"
+        if not path.is_file():
+            continue
+        try:
+            info = model_info(path)
+        except InvalidSystem:
+            continue
+        for v in info.md.modelVariables:
+            if v.causality == "output":
+                out.setdefault(v.name, info.unit_of(v.name) or "")
+    return out
+
+
 def load_sweep_series(d: Path):
     """The runs of a sweep's output directory (``subcontact sweep`` with ``[outputs] timeseries = true``)
     as compare entries: [(metadata-like dict, [{"spec", "cols"}])], one per row with a time series,
@@ -401,7 +463,7 @@ def load_sweep_series(d: Path):
             rs.append({"spec": spec, "cols": {c: df[c].to_numpy() for c in df.columns}})
         if rs:
             meta = {"scenario": {"name": f"{state.get('name', d.name)}: {vals}", "overrides": []},
-                    "transient_used": float(state.get("transient", 0.0))}
+                    "transient_used": float(state.get("transient", 0.0)), "units": _sweep_units(state)}
             entries.append((meta, rs))
     if not entries:
         raise ValueError(f"{d}: no time series in {ts}")
@@ -421,7 +483,6 @@ def compare_figure(dirs, signals=("lambda", "q.z"), runs=None):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from .runner import column_units
     dirs = [Path(d) for d in dirs]
     loaded, where = [], []
     for d in dirs:
@@ -437,7 +498,9 @@ def compare_figure(dirs, signals=("lambda", "q.z"), runs=None):
         except (OSError, ValueError, KeyError) as exc:
             raise ValueError(f"{d}: cannot read the results: {exc}") from None
         where.append(d)
-    units = column_units()
+    units: dict = {}                     # each column's unit, as the FMUs that recorded it declare it
+    for m, _ in loaded:
+        units.update({k: v for k, v in m.get("units", {}).items() if v})
     for s in signals:
         for d, (_, rs) in zip(where, loaded):
             for r in rs:

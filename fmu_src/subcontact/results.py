@@ -118,6 +118,17 @@ def save_figure_atomic(fig, path: Path, dpi: int = 150):
         plt.close(fig)
 
 
+def json_ready(obj):
+    """``obj`` exactly as a results file holds it once read back: strict JSON (NaN/inf -> None, tuples ->
+    lists, numpy numbers -> Python numbers), so that results in memory equal the files' contents."""
+    return json.loads(json.dumps(_no_nan(obj), default=_jsonable, allow_nan=False))
+
+
+def no_nan(o):
+    """Strict JSON: NaN/inf (e.g. a settling time never reached) become null, in dicts, lists and tuples."""
+    return _no_nan(o)
+
+
 def _no_nan(o):
     """Strict JSON: NaN/inf (e.g. a settling time never reached) become null."""
     if isinstance(o, dict):

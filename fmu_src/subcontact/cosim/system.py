@@ -222,32 +222,44 @@ def check_system(instances, connections, record=(), allow_unconnected: Iterable[
                 infos[inst.name] = model_info(inst.fmu)
             except InvalidSystem as exc:
                 problems.append(f"component '{inst.name}': {exc.problems[0]}")
+    sources = _check_connections(connections, names, infos, problems)
+    _check_start_values(instances, infos, problems)
+    _check_unconnected(instances, infos, sources, set(allow_unconnected), problems)
+    _check_record(record, names, infos, problems)
+    if problems:
+        raise InvalidSystem(problems)
+    return infos
+
+
+def _connection_end(c, role: str, ref: str, want: str, names, infos, problems):
+    """(ref, variable, info) of one end of a connection, or None (the problem noted)."""
+    inst, _, var = ref.partition(".")
+    if inst not in names:
+        problems.append(f"connection {c.src} -> {c.dst}: no component named '{inst}' "
+                        f"(components: {', '.join(sorted(names))})")
+        return None
+    if inst not in infos:
+        return None       # its FMU could not be read: reported already
+    info = infos[inst]
+    v = info.variables.get(var)
+    if v is None:
+        near = sorted(n for n in info.variables if n.split(".")[0] == var.split(".")[0])[:6]
+        hint = did_you_mean(var, info.variables) or (f"; similar: {', '.join(near)}" if near else "")
+        problems.append(f"connection {c.src} -> {c.dst}: component '{inst}' ({info.md.modelName}) has "
+                        f"no variable '{var}'{hint}")
+        return None
+    if v.causality != want:
+        problems.append(f"connection {c.src} -> {c.dst}: {ref} is {v.causality}, expected an {want} "
+                        f"as the connection's {role}")
+    return ref, v, info
+
+
+def _check_connections(connections, names, infos, problems) -> dict[str, str]:
+    """Note every connection's problems; returns {input: its source}."""
     sources: dict[str, str] = {}
     for c in connections:
-        ends = []
-        for role, ref, want in (("source", c.src, "output"), ("target", c.dst, "input")):
-            inst, _, var = ref.partition(".")
-            if inst not in names:
-                problems.append(f"connection {c.src} -> {c.dst}: no component named '{inst}' "
-                                f"(components: {', '.join(sorted(names))})")
-                ends.append(None)
-                continue
-            if inst not in infos:
-                ends.append(None)       # its FMU could not be read: reported above
-                continue
-            info = infos[inst]
-            v = info.variables.get(var)
-            if v is None:
-                near = sorted(n for n in info.variables if n.split(".")[0] == var.split(".")[0])[:6]
-                hint = did_you_mean(var, info.variables) or (f"; similar: {', '.join(near)}" if near else "")
-                problems.append(f"connection {c.src} -> {c.dst}: component '{inst}' ({info.md.modelName}) has "
-                                f"no variable '{var}'{hint}")
-                ends.append(None)
-                continue
-            if v.causality != want:
-                problems.append(f"connection {c.src} -> {c.dst}: {ref} is {v.causality}, expected an {want} "
-                                f"as the connection's {role}")
-            ends.append((ref, v, info))
+        ends = [_connection_end(c, role, ref, want, names, infos, problems)
+                for role, ref, want in (("source", c.src, "output"), ("target", c.dst, "input"))]
         if c.dst in sources:
             problems.append(f"connection {c.src} -> {c.dst}: {c.dst} already has the source {sources[c.dst]} "
                             f"(an input takes one source)")
@@ -264,6 +276,10 @@ def check_system(instances, connections, record=(), allow_unconnected: Iterable[
         up = _units_problem(sref, si.unit_of(sv.name), si, dref, di.unit_of(dv.name), di)
         if up:
             problems.append(f"connection {c.src} -> {c.dst}: {up}")
+    return sources
+
+
+def _check_start_values(instances, infos, problems) -> None:
     for inst in instances:
         info = infos.get(inst.name)
         if info is None:
@@ -284,7 +300,9 @@ def check_system(instances, connections, record=(), allow_unconnected: Iterable[
             p = _value_problem(where, v, val)
             if p:
                 problems.append(p)
-    allowed = set(allow_unconnected)
+
+
+def _check_unconnected(instances, infos, sources, allowed: set, problems) -> None:
     loose = []
     for inst in instances:
         info = infos.get(inst.name)
@@ -303,6 +321,9 @@ def check_system(instances, connections, record=(), allow_unconnected: Iterable[
         problems.append(f"unconnected input(s), which would keep their start values: {', '.join(loose)}; "
                         f"connect them, give them a value in the component's parameters, or allow them "
                         f"(system.unconnected)")
+
+
+def _check_record(record, names, infos, problems) -> None:
     for col, ref in record:
         inst, _, var = ref.partition(".")
         if inst not in names:
@@ -313,9 +334,6 @@ def check_system(instances, connections, record=(), allow_unconnected: Iterable[
                 problems.append(f"record '{col}': component '{inst}' has no variable '{var}'")
             elif v.type != "Real":
                 problems.append(f"record '{col}': {ref} is {v.type}; only Real variables are recorded")
-    if problems:
-        raise InvalidSystem(problems)
-    return infos
 
 
 def _depends_text(info: ModelInfo, comp: str, out: str, inp: str | None) -> str:

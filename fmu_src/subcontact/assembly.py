@@ -1,0 +1,362 @@
+"""From a scenario's run to one checked, immutable system the master runs.
+
+:func:`run_system` lays the system out (components with their role's values as start values, base-name
+connections expanded over the FMUs' variables, the recorded columns); :func:`assemble` checks it whole
+(the master's system check, users' FMU files, overrides that no component takes) and returns a
+:class:`CheckedSystem`, the only thing :func:`subcontact.pipeline.simulate_run` hands to the master.
+"""
+
+from __future__ import annotations
+
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from .cosim.master import Connection, Instance, Master
+from .cosim.system import InvalidSystem, ModelInfo
+from .fmu_glue.specs import (ALGORITHM_CODES, CONTACT_MODE_CODES, PROFILE_CODES, Q_NAMES, REFERENCE_CHANNELS,
+                             V_NAMES)
+from .fmustore import FMUError, check_fmu
+from .columns import COLUMNS, OWNER
+from .scenario import Scenario, force_loop_inputs, step_multiple
+
+__all__ = ["CheckedSystem", "RunSystem", "FrozenDict", "assemble", "run_system", "role_parameters", "given_values",
+           "expand_connection", "fmu_path", "closed_loop", "record_units"]
+
+
+class FrozenDict(dict):
+    """A dict that refuses changes (and still pickles and prints as a dict)."""
+
+    def _refuse(self, *args, **kwargs):
+        raise TypeError("a checked system is immutable")
+
+    __setitem__ = __delitem__ = update = pop = popitem = clear = setdefault = _refuse  # type: ignore[assignment]
+
+    def __reduce__(self):
+        return (FrozenDict, (dict(self),))
+
+
+@dataclass(frozen=True)
+class RunSystem:
+    """One run's system laid out for the master (not yet checked): instances with start values,
+    connections, record."""
+
+    instances: list
+    connections: list
+    record: list
+    allow_unconnected: tuple
+    roles: dict                     # role -> instance name
+    user_fmus: frozenset            # instance names whose FMU the user named
+    #: instance name -> the role's values (role_parameters) its FMU has no parameter or input for
+    not_taken: dict = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class CheckedSystem:
+    """One run's system, checked whole (:func:`assemble`): what the master runs, nothing else to look up.
+
+    ``instances``, ``connections``, ``record`` as the master takes them; ``algorithm``; ``order``: the
+    step order the check found; ``infos``: each instance's modelDescription as read by the check;
+    ``roles`` (role -> instance), ``user_fmus`` (instances whose FMU the user named), ``not_taken``
+    (instance -> the role's values its FMU has no variable for); ``where``: the scenario and run, for
+    messages."""
+
+    instances: tuple
+    connections: tuple
+    record: tuple
+    allow_unconnected: tuple
+    algorithm: str
+    order: tuple
+    infos: FrozenDict
+    roles: FrozenDict
+    user_fmus: frozenset
+    not_taken: FrozenDict
+    where: str
+
+    def master(self, warn=None, pool=None) -> Master:
+        """A master for this system (its check already done: it is not repeated)."""
+        m = Master(list(self.instances), list(self.connections), list(self.record), algorithm=self.algorithm,
+                   warn=warn, allow_unconnected=self.allow_unconnected, pool=pool, where=self.where)
+        m.adopt_check(dict(self.infos), list(self.order))
+        return m
+
+    def units(self) -> dict[str, str]:
+        """The unit of every recorded column from the FMUs' own modelDescriptions ("" when none declared)."""
+        return record_units(self.instances, self.record)
+
+
+@dataclass(frozen=True)
+class RunSystem:
+    """One run's system, ready for the master: instances with start values, connections, record."""
+
+    instances: list
+    connections: list
+    record: list
+    allow_unconnected: tuple
+    roles: dict                     # role -> instance name
+    user_fmus: frozenset            # instance names whose FMU the user named
+    #: instance name -> the role's values (role_parameters) its FMU has no parameter or input for
+    not_taken: dict = field(default_factory=dict)
+
+
+def role_parameters(scen: Scenario, run, role: str) -> dict:
+    """The scenario's values for a component of ``role`` (docs/interfaces.md); the runner sets each one
+    only when the FMU has a variable of that name."""
+    w = scen.wall
+    geometry = {"wall.n.x": w.n[0], "wall.n.y": w.n[1], "wall.n.z": w.n[2], "wall.d": w.d,
+                "wall.r_c.x": w.r_c[0], "wall.r_c.y": w.r_c[1], "wall.r_c.z": w.r_c[2]}
+    if role == "reference":
+        out = {}
+        for ch, p in zip(REFERENCE_CHANNELS, tuple(scen.reference.q) + (scen.reference.lam,)):
+            out[f"ref.{ch}.kind"] = PROFILE_CODES[p.kind]
+            for f in ("value", "amplitude", "t0", "duration", "period", "phase"):
+                out[f"ref.{ch}.{f}"] = getattr(p, f)
+        return out
+    if role == "controller":
+        from .core.vehicle import DOF_NAMES
+        out = {}
+        if run.gains is not None:
+            out.update({k: v for k, v in run.gains.__dict__.items() if k != "M_hat"})
+            out.update({f"M_hat.{d}": m for d, m in zip(DOF_NAMES, run.gains.M_hat)})
+        else:
+            out.update({f"M_hat.{d}": m for d, m in zip(DOF_NAMES, scen.vehicle.M_hat())})
+        out.update(geometry)
+        out["expected_step"] = scen.step
+        out["expected_algorithm"] = ALGORITHM_CODES[scen.algorithm]
+        return out
+    if role == "plant":
+        out = {f"vehicle.{k}": v for k, v in scen.vehicle.to_flat().items()}
+        out.update(geometry)
+        out.update({"wall.P": w.P, "wall.D": w.D, "wall.mode": CONTACT_MODE_CODES[w.mode]})
+        # friction, compliant contact and current
+        out.update({"wall.mu_s": w.mu_s, "wall.mu_d": w.mu_d, "wall.v_eps": w.v_eps, "wall.v_stribeck": w.v_stribeck,
+                    "wall.k": w.k, "wall.exponent": w.exponent, "wall.restitution": w.restitution})
+        c = scen.current
+        out.update({"current.n": c.velocity[0], "current.e": c.velocity[1], "current.d": c.velocity[2],
+                    "current.tau": c.tau, "current.sigma": c.sigma, "current.seed": c.seed,
+                    "current.interval": c.interval})
+        out.update({f"q0.{n}": x for n, x in zip(Q_NAMES, scen.q0)})
+        out.update({f"v0.{n}": x for n, x in zip(V_NAMES, scen.v0)})
+        return out
+    return {}
+
+
+_WALL_KEYS = {"normal": ("wall.n.x", "wall.n.y", "wall.n.z"), "offset": ("wall.d",),
+              "contact_point": ("wall.r_c.x", "wall.r_c.y", "wall.r_c.z"), "stiffness": ("wall.k",)}
+_INITIAL_KEYS = {"position": tuple(f"q0.{n}" for n in Q_NAMES[:3]),
+                 "attitude": tuple(f"q0.{n}" for n in Q_NAMES[3:]),
+                 "attitude_deg": tuple(f"q0.{n}" for n in Q_NAMES[3:]),
+                 "velocity": tuple(f"v0.{n}" for n in V_NAMES)}
+
+
+def _overridden(scen: Scenario, key: str) -> bool:
+    """True if an override (``--set KEY=VALUE``, :meth:`Scenario.with_overrides`) gave scenario key ``key``
+    (the key itself, a table above it or a key inside it)."""
+    for item in scen.overrides:
+        k = str(item).partition("=")[0].strip()
+        if k == key or key.startswith(k + ".") or k.startswith(key + "."):
+            return True
+    return False
+
+
+def given_values(scen: Scenario, run) -> dict[str, tuple[str, ...]]:
+    """The values the scenario file or its overrides give explicitly for one run, as {scenario key: the
+    component variables that take it} (defaults and a preset's values are not listed)."""
+    raw = scen.raw if isinstance(scen.raw, dict) else {}
+
+    def table(*keys):
+        t = raw
+        for k in keys:
+            t = t.get(k) if isinstance(t, dict) else None
+        return t if isinstance(t, dict) else {}
+
+    out = {}
+    for k in table("vehicle", "overrides"):
+        out[f"vehicle.overrides.{k}"] = (f"vehicle.{k}",)
+    for k in table("wall"):
+        out[f"wall.{k}"] = _WALL_KEYS.get(k, (f"wall.{k}",))
+    for k in table("current"):
+        out[f"current.{k}"] = ("current.n", "current.e", "current.d") if k == "velocity" else (f"current.{k}",)
+    for k in table("initial"):
+        if k in _INITIAL_KEYS:
+            out[f"initial.{k}"] = _INITIAL_KEYS[k]
+    for ch, prof in table("reference").items():
+        if isinstance(prof, dict):
+            out[f"reference.{ch}"] = tuple(f"ref.{ch}.{f}" for f in
+                                           ("kind", "value", "amplitude", "t0", "duration", "period", "phase"))
+    runs = raw.get("runs")
+    index = next((i for i, r in enumerate(scen.runs) if r.name == run.name), None)
+    if run.gains is not None and isinstance(runs, list) and index is not None and index < len(runs) \
+            and isinstance(runs[index], dict) and isinstance(runs[index].get("gains"), dict):
+        from .core.vehicle import DOF_NAMES
+        for k in runs[index]["gains"]:
+            out[f"runs.{index}.gains.{k}"] = tuple(f"M_hat.{d}" for d in DOF_NAMES) if k == "M_hat" else (k,)
+    return out
+
+
+def expand_connection(spec, src_info, dst_info) -> list[Connection]:
+    """A connection spec as master connections: a base name ("plant.q") expands over the source's
+    variables "q.<suffix>"; optional connections whose ends are missing are dropped."""
+    si, _, sv = spec.src.partition(".")
+    di, _, dv = spec.dst.partition(".")
+    src_vars = src_info.variables if src_info is not None else {}
+    dst_vars = dst_info.variables if dst_info is not None else {}
+    if sv in src_vars or src_info is None:
+        pairs = [(sv, dv)]
+    else:
+        pairs = [(n, dv + n[len(sv):]) for n in src_vars if n.startswith(sv + ".")]
+        if not pairs:
+            pairs = [(sv, dv)]
+    out = []
+    for a, b in pairs:
+        if spec.optional and (a not in src_vars or b not in dst_vars):
+            continue
+        out.append(Connection(f"{si}.{a}", f"{di}.{b}", delayed=spec.delayed))
+    return out
+
+
+def fmu_path(comp, fmu_dir: Path, remap=None) -> Path:
+    """The FMU file of a component: ours from ``fmu_dir``, a user's from its path, or from ``remap``
+    ({the scenario's path: a local copy}, e.g. a Dask worker's copy of the client's file)."""
+    if comp.builtin:
+        return Path(fmu_dir) / f"{comp.fmu}.fmu"
+    return Path(remap[comp.fmu]) if remap and comp.fmu in remap else Path(comp.fmu)
+
+
+def run_system(scen: Scenario, run, fmu_dir: Path, fmu_remap=None) -> RunSystem:
+    """The system of one run as master data (instances with start values, connections, record).
+
+    Role components get the scenario's values that their FMU has (role_parameters), then the
+    component's own ``parameters`` (which must exist: the master's check says so otherwise).
+    ``fmu_remap``: local copies of users' FMU files (see fmu_path).
+    """
+    from .cosim.system import InvalidSystem, model_info
+
+    system = scen.system_of(run)
+    infos = {}
+    for c in system.components:
+        try:
+            infos[c.name] = model_info(fmu_path(c, fmu_dir, fmu_remap))
+        except InvalidSystem:
+            infos[c.name] = None            # the master's check reports it with the component's name
+    instances = []
+    roles = {}
+    not_taken = {}
+    for c in system.components:
+        info = infos[c.name]
+        start = {}
+        if c.role:
+            roles[c.role] = c.name
+            if info is not None:
+                offered = role_parameters(scen, run, c.role)
+                start = {k: v for k, v in offered.items()
+                         if k in info.variables and info.variables[k].causality in ("parameter", "input")}
+                if len(start) < len(offered):
+                    not_taken[c.name] = tuple(k for k in offered if k not in start)
+        if c.step is not None and info is not None and "expected_step" in info.variables:
+            start["expected_step"] = c.step          # the controller's own step (bound check at initialization)
+        if c.role == "controller" and info is not None:
+            # the rest of the loop, for the controller FMU's generalised bound check (the scenario's check
+            # uses the same numbers: scenario.force_loop_inputs)
+            loop = force_loop_inputs(scen, run)
+            if loop is not None:
+                extra = {"expected_plant_step": scen.step, "expected_thruster_lag": loop["lag"],
+                         "expected_sensor_period": loop["n_s"] * scen.step, "expected_sensor_delay": loop["delay"]}
+                start.update({k: v for k, v in extra.items() if k in info.variables})
+        start.update(c.parameters)
+        instances.append(Instance(c.name, fmu_path(c, fmu_dir, fmu_remap), start,
+                                  step_multiple=step_multiple(c.step, scen.step) or 1))
+    connections = []
+    for spec in system.connections:
+        connections += expand_connection(spec, infos[spec.src.partition(".")[0]], infos[spec.dst.partition(".")[0]])
+    record = []
+    for col in COLUMNS[1:]:
+        role = OWNER[col.split(".")[0]]
+        name = roles.get(role)
+        if name is not None and infos[name] is not None and col in infos[name].variables:
+            record.append((col, f"{name}.{col}"))
+    ctrl = roles.get("controller")
+    if ctrl is not None and infos[ctrl] is not None and "mode" in infos[ctrl].variables \
+            and infos[ctrl].variables["mode"].causality == "output":
+        record.append(("mode", f"{ctrl}.mode"))      # the approach-and-push supervisor's mode
+    for c in system.components:
+        if not c.role and infos[c.name] is not None:
+            record += [(f"{c.name}.{v.name}", f"{c.name}.{v.name}") for v in infos[c.name].md.modelVariables
+                       if v.causality == "output" and v.type == "Real"]
+    return RunSystem(instances, connections, record, system.unconnected, roles,
+                     frozenset(c.name for c in system.components if not c.builtin), not_taken)
+
+
+def closed_loop(scen: Scenario, run, fmu_dir: Path):
+    """(instances, connections, record) of one run's system (see run_system)."""
+    rs = run_system(scen, run, fmu_dir)
+    return list(rs.instances), list(rs.connections), list(rs.record)
+
+
+def record_units(instances, record) -> dict[str, str]:
+    """Unit of every recorded column from the FMUs' modelDescriptions ("" when an FMU declares none)."""
+    from .cosim.system import model_info
+    by_name = {i.name: i for i in instances}
+    out = {"time": "s"}
+    for col, ref in record:
+        inst, _, var = ref.partition(".")
+        out[col] = model_info(by_name[inst].fmu).unit_of(var) or ""
+    return out
+
+
+def _checked(problems: list, rs: RunSystem, scen: Scenario, run) -> None:
+    """Add to ``problems`` users' FMU files that fail our checks and overrides that no component takes."""
+    for inst in rs.instances:
+        if inst.name in rs.user_fmus and not any(p.startswith(f"component '{inst.name}': ") for p in problems):
+            try:
+                check_fmu(inst.fmu, binaries=True)
+            except FMUError as exc:
+                problems.append(f"component '{inst.name}': {exc}")
+    taken = {k for inst in rs.instances for k in inst.start_values}
+    names = {i.name: i for i in rs.instances}
+    for key, targets in given_values(scen, run).items():
+        if targets and _overridden(scen, key) and not any(t in taken for t in targets):
+            owners = [f"'{n}' ({Path(names[n].fmu).name})" for n in rs.not_taken
+                      if any(t in rs.not_taken[n] for t in targets)]
+            if owners:
+                problems.append(f"{key} is taken by no component: {', '.join(owners)} "
+                                f"{'has' if len(owners) == 1 else 'have'} no parameter {targets[0]}"
+                                f"{' ...' if len(targets) > 1 else ''}; remove the value or use an FMU that takes it")
+
+
+def assemble(scen: Scenario, run, fmu_dir: Path, *, warn=None, fmu_remap=None,
+             algorithm: str | None = None) -> CheckedSystem:
+    """The checked system of one run (InvalidSystem names the scenario, the run and every problem).
+
+    Users' FMU files are checked as ours are (a damaged binary is refused before anything loads it). An
+    override (``--set``, :meth:`Scenario.with_overrides`) of a value that no component takes is an error;
+    the scenario's values that a user's FMU has no variable for (its model may not need them: a simple
+    plant without the paper's wall.P) are listed through ``warn``; our FMUs take every value of their
+    role (their identity is checked). ``fmu_remap``: see :func:`fmu_path`; ``algorithm``: instead of the
+    scenario's (the cross-check runs the Jacobi scheme of the tools it compares with)."""
+    rs = run_system(scen, run, fmu_dir, fmu_remap)
+    where = f"{scen.path}: run '{run.name}'"
+    algorithm = scen.algorithm if algorithm is None else algorithm
+    m = Master(list(rs.instances), list(rs.connections), list(rs.record), algorithm=algorithm,
+               allow_unconnected=rs.allow_unconnected, where=where)
+    problems: list = []
+    order: list = []
+    try:
+        order = m.check()
+    except InvalidSystem as exc:
+        problems += exc.problems
+    _checked(problems, rs, scen, run)
+    if problems:
+        raise InvalidSystem(problems, where=where)
+    say = warn or (lambda msg: print(msg, file=sys.stderr))
+    roles = {v: k for k, v in rs.roles.items()}
+    names = {i.name: i for i in rs.instances}
+    for n, keys in rs.not_taken.items():
+        if n in rs.user_fmus:
+            say(f"{where}: component '{n}' ({names[n].fmu}) does not take {len(keys)} of the scenario's values "
+                f"for the {roles.get(n)} role (it has no variable of that name; they have no effect): "
+                f"{', '.join(keys[:12])}{' ...' if len(keys) > 12 else ''}")
+    return CheckedSystem(tuple(rs.instances), tuple(rs.connections), tuple(rs.record), tuple(rs.allow_unconnected),
+                         algorithm,
+                         tuple(order), FrozenDict(m.infos()), FrozenDict(rs.roles), rs.user_fmus,
+                         FrozenDict(rs.not_taken), where)
