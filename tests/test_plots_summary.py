@@ -132,7 +132,8 @@ def test_summary_prints_na_for_an_undefined_settling_time():
     assert "never" not in table
     assert cells[1] == "completed"                             # the status column (issue 10, item 10)
     assert cells[4] == "0.2" and cells[7] == "n/a", table      # t_s lambda, t_s z
-    assert runner._g(float("nan")) == "not settled"
+    from subcontact.report import settling_text
+    assert settling_text(float("nan")) == "not settled"
 
 
 def test_compare_draws_one_line_per_directory_and_run(tmp_path, capsys):

@@ -166,6 +166,11 @@ def run_scenario(scen, out_dir: Path, fmu_dir: Path | None = None, quiet: bool =
     # ends the process at once: the stage goes, nothing is published (docs/results.md)
     watch = procs.Watchdog(kept=f"the previous results in {target.requested} are untouched")
     with watch, target.locked():
-        res = simulate_scenario(scen, fmu_dir, stop=stop, quiet=quiet, warn=warn, watch=watch)
-        res.publish(target, figures=figures, mat=mat)
+        stage = target.new_stage()
+        try:
+            with procs.removing(stage):
+                res = simulate_scenario(scen, fmu_dir, stop=stop, quiet=quiet, warn=warn, watch=watch)
+                res.publish(target, figures=figures, mat=mat, stage=stage)
+        finally:
+            procs.remove_tree(stage)
     return res.summaries()

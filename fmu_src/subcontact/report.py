@@ -7,7 +7,7 @@ import math
 
 from .cosim.outcome import Status
 
-__all__ = ["format_summary", "run_failures", "failed_runs", "stored_status"]
+__all__ = ["format_summary", "run_failures", "failed_runs", "stored_status", "settling_text"]
 
 
 def stored_status(summary: dict) -> Status:
@@ -31,7 +31,7 @@ def failed_runs(summaries: dict) -> list[str]:
     return [f"{n}: {s['status']}" for n, s in summaries.items() if stored_status(s) is Status.FAILED]
 
 
-def _g(x) -> str:
+def settling_text(x) -> str:
     """A settling time for the table: "n/a" where it is undefined (no initial error to settle from, key
     absent), "not settled" where the error was still outside the band at the end (nan), docs/metrics.md."""
     if x is None:
@@ -73,10 +73,10 @@ def format_summary(summaries: dict) -> str:
             st.value if ok else st.value.upper(),
             _n(s['final_error']['lambda'], ".4g"),
             _n(s['max_abs_lambda_error_after_transient'], ".4g"),
-            _g(s['settling_time_2pct'].get('lambda')),
+            settling_text(s['settling_time_2pct'].get('lambda')),
             _n(s['final_error']['q.z'], ".3g"),
             _n(math.degrees(s['final_error']['q.theta']) if s['final_error']['q.theta'] is not None else None, ".3g"),
-            _g(s['settling_time_2pct'].get('q.z')),
+            settling_text(s['settling_time_2pct'].get('q.z')),
             _n(s['rms_error']['q.z'], ".3g"),
             *thr_cells(s),
             _n(s.get('performance', {}).get('us_per_step'), ".1f"),

@@ -120,22 +120,26 @@ class ScenarioResults:
             self.publish(target, figures=figures, mat=mat)
         return target.requested
 
-    def publish(self, target: ResultsTarget, *, figures: bool | None = None, mat: bool = False) -> None:
-        """:meth:`save` into a target the caller has checked and locked."""
+    def publish(self, target: ResultsTarget, *, figures: bool | None = None, mat: bool = False,
+                stage: Path | None = None) -> None:
+        """:meth:`save` into a target the caller has checked and locked (``stage``: one the caller made
+        with ``target.new_stage()`` and removes)."""
         from . import procs
-        out_dir = target.requested
-        stage = target.new_stage()
-        try:
-            with procs.removing(stage):
-                self._write(stage, out_dir, mat)
-                plottable = not any("note" in o.summary for o in self.runs.values())   # figures need the roles
-                if (self.scenario.figures if figures is None else figures) and plottable:
-                    from .plots import plot_results
-                    plot_results(stage)
-                with procs.critical():
-                    target.publish(stage)
-        finally:
-            procs.remove_tree(stage)
+        if stage is None:
+            stage = target.new_stage()
+            try:
+                with procs.removing(stage):
+                    self.publish(target, figures=figures, mat=mat, stage=stage)
+            finally:
+                procs.remove_tree(stage)
+            return
+        self._write(stage, target.requested, mat)
+        plottable = not any("note" in o.summary for o in self.runs.values())   # the figures need the roles' signals
+        if (self.scenario.figures if figures is None else figures) and plottable:
+            from .plots import plot_results
+            plot_results(stage)
+        with procs.critical():
+            target.publish(stage)
 
     def _write(self, stage: Path, out_dir: Path, mat: bool) -> None:
         units: dict[str, str] = {}
