@@ -13,6 +13,7 @@ from ..core.contact import Wall
 from ..core.current import Current
 from ..core.reference import Reference
 from ..core.vehicle import VehicleParams
+from .. import registry
 from ..reader import InputError
 
 __all__ = ["ScenarioError", "ComponentSpec", "ConnectionSpec", "SystemSpec", "RunSpec", "Scenario", "DictOverride",
@@ -20,12 +21,12 @@ __all__ = ["ScenarioError", "ComponentSpec", "ConnectionSpec", "SystemSpec", "Ru
            "ANGLES", "ALGORITHMS", "MAX_DESCRIPTION", "MAX_LABEL", "MAX_NAME", "MAX_RESULT_BYTES", "PITCH_LIMIT",
            "BUILDING"]
 
-CONTROLLERS = {"sliding_pd": "SlidingPDController", "pd": "PDController", "approach_push": "ApproachPushController"}
+#: run.controller value -> controller model (registry.py)
+CONTROLLERS = dict(registry.CONTROLLERS)
 #: controllers whose force loop is the sliding PD's (the sampled force-loop bound applies)
 SLIDING_FORCE_LOOP = ("sliding_pd", "approach_push")
-#: our FMUs, by model name (built from the sources into the FMU directory): build.FMUS lists them
-BUILTIN_FMUS = ("SubmarinePlant", "SlidingPDController", "PDController", "ReferenceGenerator", "Thrusters", "Sensors",
-                "ApproachPushController")
+#: our FMUs, by model name (built from the sources into the FMU directory; registry.py lists them)
+BUILTIN_FMUS = registry.MODELS
 #: roles of the paper loop (docs/interfaces.md): the runner sets the scenario's values on these
 ROLES = ("reference", "controller", "plant")
 SLIDING_GAINS = ("alpha", "beta", "gamma1", "gamma2", "k_d", "sigma", "eta", "mu")
