@@ -16,7 +16,8 @@ import pandas as pd
 import pytest
 
 from subcontact import cli, sweep as sw
-from subcontact.sweep import local as sw_local, metrics as sw_metrics, rows as sw_rows, run as sw_run
+from subcontact import metrics as sw_metrics
+from subcontact.sweep import local as sw_local, rows as sw_rows, run as sw_run
 from subcontact.sweep import shipping as sw_shipping, table as sw_table
 from subcontact.core.vehicle import load_vehicle
 

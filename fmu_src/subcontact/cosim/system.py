@@ -73,6 +73,11 @@ _INFO: dict[str, ModelInfo] = {}
 _DIGESTS: dict[tuple, str] = {}
 
 
+def file_sha256(path: Path) -> str:
+    """SHA-256 (hex) of a file, computed once per file version (what identifies an FMU file)."""
+    return _digest(path)
+
+
 def _digest(path: Path) -> str:
     """SHA-256 of a file, computed once per file version (path, size, mtime, inode): hashing the four
     3.6 MB FMUs was ~2/3 of a run's fixed cost (measured for sweeps of many short runs, issue 15)."""

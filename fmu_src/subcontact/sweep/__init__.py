@@ -16,19 +16,21 @@ Executors: local processes (default, one per core) or Dask distributed (``--dask
 resolved scenario; the FMUs travel to the Dask workers as bytes, extracted once per worker process.
 
 The package: ``spec`` (the dataclasses, expansion, hashes), ``load`` (reading a sweep file with the one
-input reader), ``rows`` (one run -> one row) and ``metrics``, ``local`` and ``dask_executor`` (the
+input reader), ``rows`` (one run -> one row, by the one run path :func:`subcontact.pipeline.simulate_run`,
+its metrics from :mod:`subcontact.metrics`), ``local`` and ``dask_executor`` (the
 executors) with ``shipping`` (FMUs as bytes), ``table`` (table and journal), ``run`` (an invocation),
 ``plots`` (the figures of a table).
 """
 
 from __future__ import annotations
 
-from .. import runner as _runner  # noqa: F401 - the single-run machinery every sweep uses: imported with
-# this package (~30 ms), not inside run_sweep (benchmarks/sweep_scaling.py times run_sweep after the imports)
+from .. import pipeline as _pipeline  # noqa: F401 - the one run path every row takes: imported with this
+# package (~30 ms), not inside run_sweep (benchmarks/sweep_scaling.py times run_sweep after the imports)
 from ..reader import toml_value
 from .dask_executor import DASK_DEFAULT_PORT, DASK_TIMEOUT_S, check_dask_address
 from .load import describe_sweep, load_sweep
-from .metrics import chattering_metrics, metrics, saturation_metrics
+from ..metrics import chattering_metrics, saturation_metrics
+from ..metrics import sweep_metrics as metrics
 from .rows import resample, run_task, warm_up, worker_pool
 from .run import default_workers, format_report, run_sweep, shared_interval
 from .spec import (DISTRIBUTIONS, MAX_ROWS, MAX_SERIES_SAMPLES, METRICS, TABLE, Dist, Plot, Point, Sweep, SweepError,

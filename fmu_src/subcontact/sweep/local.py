@@ -10,7 +10,8 @@ import sys
 import time
 from pathlib import Path
 
-from .rows import adopt_extracted, extracted_any, failed_row, own_pool, run_task, warm_up
+from ..cosim.units import adopt_extracted, extracted_dirs
+from .rows import failed_row, own_pool, run_task, warm_up
 
 __all__ = ["LocalWorkers", "run_local", "pre_extract", "extract_deduplicated", "local_init"]
 
@@ -76,7 +77,7 @@ def extract_deduplicated(path) -> str:
 
 def pre_extract(tasks, fmu_dir: Path) -> dict:
     """Unzip every FMU the tasks' systems use once, in this process, without loading any (and without
-    touching this process's own extraction cache, cosim.master._EXTRACTED): the local workers share
+    touching this process's own extraction cache, cosim.units.extracted_dirs): the local workers share
     these directories (read only) instead of each decompressing its own copy (0.1-0.3 s per worker),
     and members the FMUs have in common are unzipped once (:func:`extract_deduplicated`).
     Returns {FMU sha256: directory}, what the workers put into their extraction cache."""
@@ -224,7 +225,7 @@ class LocalWorkers:
 
         # fork starts a worker in milliseconds (spawn: ~1 s of imports each); it is safe while this process
         # has loaded no FMU (an FMU's embedded state must not be duplicated), else spawn
-        self.ctx = mp.get_context("fork" if sys.platform == "linux" and not extracted_any() else "spawn")
+        self.ctx = mp.get_context("fork" if sys.platform == "linux" and not extracted_dirs() else "spawn")
         self.extracted = pre_extract(warm_tasks, fmu_dir)
         self.warm = [(t["scenario"], t["run"], str(fmu_dir)) for t in warm_tasks]
         self.workers = workers

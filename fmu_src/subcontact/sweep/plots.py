@@ -179,7 +179,7 @@ def mathtext_problem(text: str) -> str | None:
 
 def draw_plots(sweep, df, out: Path) -> list[Path]:
     """Draw the sweep's [[plots]] of its table into ``out`` (plot<i>_<kind>_<metric>.png)."""
-    from ..runner import save_figure_atomic
+    from ..results import save_figure_atomic
     written = []
     for i, p in enumerate(sweep.plots):
         metric = p.column.replace(".", "_")

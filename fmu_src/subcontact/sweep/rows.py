@@ -11,12 +11,13 @@ from pathlib import Path
 
 import numpy as np
 
+from ..cosim.outcome import Status
+from ..cosim.units import adopt_extracted
+from ..metrics import sweep_metrics
 from ..scenario import Scenario, force_bound
-from .metrics import metrics
 from .shipping import materialize
 
-__all__ = ["worker_pool", "own_pool", "one_line", "resample", "run_task", "bounds", "failed_row", "warm_up",
-           "adopt_extracted", "extracted_any"]
+__all__ = ["worker_pool", "own_pool", "one_line", "resample", "run_task", "bounds", "failed_row", "warm_up"]
 
 
 _POOL = None
@@ -49,20 +50,6 @@ def own_pool():
         pool.close()
 
 
-def adopt_extracted(extracted: dict) -> None:
-    """Put another process's extraction of FMUs ({FMU sha256: unzipped directory}) into this process's
-    extraction cache (cosim.master), so its FMUs are not unzipped again."""
-    from ..cosim import master
-    for k, v in extracted.items():
-        master._EXTRACTED.setdefault(k, v)
-
-
-def extracted_any() -> bool:
-    """Has this process unzipped (and so maybe loaded) an FMU? (A fork would duplicate its state.)"""
-    from ..cosim import master
-    return bool(master._EXTRACTED)
-
-
 def one_line(msg: str, limit: int = 1000) -> str:
     """A row's message: one line of at most ``limit`` characters, its head (who failed, where) and its
     tail kept (an FMU's log may hold a traceback, whose last line names the exception)."""
@@ -74,30 +61,25 @@ def one_line(msg: str, limit: int = 1000) -> str:
 
 
 def _simulate(scen: Scenario, run_name: str, fmu_dir: Path, reuse: bool = True, fmu_remap=None):
-    """(RunOutcome or None, status, diverged_at, message) of one run, co-simulated by
-    :func:`subcontact.runner.simulate_run`: the path of ``subcontact run`` and :func:`subcontact.run`
-    (any ``[system]``, multi-rate components), with this worker's instance pool when ``reuse``.
-    Status: ``completed``, ``unstable`` (finite but flagged by the runner's assessment: the step breaks
-    the force-loop bound or the force blows up; the reason is the message), ``diverged`` (the samples
-    before it are kept) or ``failed`` (no samples)."""
-    from ..cosim.master import MasterError
-    from ..runner import simulate_run
+    """(RunOutcome or None, Status, diverged_at, message) of one run, co-simulated by
+    :func:`subcontact.pipeline.simulate_run`, the one run path (``subcontact run``, :func:`subcontact.run`),
+    with this worker's instance pool when ``reuse``. The row's status is the outcome's: ``completed``,
+    ``unstable`` (finite but flagged by the assessment; the reason is the message), ``diverged`` (the
+    samples before it are kept; a divergence before the second sample is ``failed``) or ``failed`` (no
+    metrics)."""
+    from ..cosim.outcome import Status
+    from ..pipeline import simulate_run
     run = next(r for r in scen.runs if r.name == run_name)
-    try:
-        out = simulate_run(scen, run, fmu_dir, warn=lambda msg: None, pool=worker_pool() if reuse else None,
-                           keep_diverged=True, fmu_remap=fmu_remap)
-    except MasterError as exc:
+    out = simulate_run(scen, run, fmu_dir, warn=lambda msg: None, pool=worker_pool() if reuse else None,
+                       keep_diverged=True, fmu_remap=fmu_remap)
+    if out.status is Status.DIVERGED and len(out.result.data) > 1:
+        return out, Status.DIVERGED, out.diverged_at, one_line(out.reason)
+    if out.status in (Status.FAILED, Status.DIVERGED, Status.INTERRUPTED):
         # one line: an FMU's log may hold a traceback, whose last line names the exception
-        return None, "failed", math.nan, one_line(str(exc))
-    st = out.status
-    if st.startswith("diverged"):
-        msg = one_line(st.split(": ", 1)[1]) if ": " in st else st
-        if ("diverg" in msg or "non-finite" in msg) and len(out.result.data) > 1:
-            return out, "diverged", out.diverged_at, msg
-        return None, "failed", math.nan, msg
-    if st.startswith("unstable"):
-        return out, "unstable", math.nan, st.split(": ", 1)[-1][:500]
-    return out, "completed", math.nan, "; ".join(out.summary.get("notes", ()))[:500]
+        return None, Status.FAILED, math.nan, one_line(out.reason)
+    if out.status is Status.UNSTABLE:
+        return out, Status.UNSTABLE, math.nan, out.reason[:500]
+    return out, Status.COMPLETED, math.nan, "; ".join(out.summary.get("notes", ()))[:500]
 
 
 def resample(columns, data, t0: float, interval: float, t_stop: float) -> np.ndarray:
@@ -137,12 +119,11 @@ def run_task(task: dict, fmu_dir=None, fmu_blobs=None) -> dict:
         out, status, t_div, msg = _simulate(scen, task["run"], Path(fmu_dir), reuse=task.get("reuse", True),
                                             **({"fmu_remap": remap} if remap else {}))
     except Exception as exc:  # noqa: BLE001 - a row, never the end of the sweep
-        out, status, t_div, msg = None, "failed", math.nan, f"{type(exc).__name__}: {exc}"[:500]
-    row.update({"status": status, "diverged_at": t_div, "message": msg})
-    transient = min(scen.transient, 0.5 * (scen.stop - scen.start))
+        out, status, t_div, msg = None, Status.FAILED, math.nan, f"{type(exc).__name__}: {exc}"[:500]
+    row.update({"status": status.value, "diverged_at": t_div, "message": msg})
     if out is not None:
-        row.update(metrics(out.result.columns, out.result.data, transient, task.get("force_tolerance", 0.01),
-                           summary=out.summary))
+        row.update(sweep_metrics(out.result.columns, out.result.data, out.summary["transient"],
+                                 task.get("force_tolerance", 0.01), summary=out.summary))
     run = next(r for r in scen.runs if r.name == task["run"])
     row["step"] = scen.step
     row["h_bound"], row["force_loop_rho"] = bounds(scen, run)
@@ -191,10 +172,11 @@ def warm_up(scen: Scenario, run_name: str, fmu_dir) -> bool:
     like every later one (a worker does this in its initializer, before its first task). Best effort:
     False if anything fails (the run itself then reports it, as a row). The rows are the same either way
     (fmi2Reset gives what a fresh instance gives: tests/test_sweep.py)."""
-    from ..runner import prepare_run
+    from ..assembly import assemble
     try:
         run = next(r for r in scen.runs if r.name == run_name)
-        rs, m = prepare_run(scen, run, Path(fmu_dir), warn=lambda msg: None, pool=worker_pool())
+        rs = assemble(scen, run, Path(fmu_dir), warn=lambda msg: None)
+        m = rs.master(warn=lambda msg: None, pool=worker_pool())
         k = math.lcm(*[i.step_multiple for i in rs.instances])
         m.run(scen.start, scen.start + k * scen.step, scen.step)
     except Exception:  # noqa: BLE001 - best effort, see above
@@ -205,7 +187,7 @@ def warm_up(scen: Scenario, run_name: str, fmu_dir) -> bool:
 def failed_row(task, message: str) -> dict:
     scen = task["scenario"]
     row = {"point": task["point"], "run": task["run"], "hash": task["hash"], **task["values"],
-           "status": "failed", "diverged_at": math.nan, "message": message[:500]}
+           "status": Status.FAILED.value, "diverged_at": math.nan, "message": message[:500]}
     try:
         run = next(r for r in scen.runs if r.name == task["run"])
         row["step"] = scen.step

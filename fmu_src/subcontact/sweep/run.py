@@ -12,6 +12,8 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from ..cosim.outcome import Status
+from ..metrics import transient_used
 from ..scenario import ScenarioError, load_scenario
 from .dask_executor import check_dask_address, probe_scheduler, run_dask
 from .local import LocalWorkers, run_local
@@ -105,10 +107,26 @@ class _Plan:
     early: LocalWorkers | None = None
 
 
+def _units(sweep: Sweep, fmu_dir: Path) -> dict:
+    """The unit of every column the selected runs of the base scenario record, from the FMUs' own
+    modelDescriptions (what ``subcontact compare`` labels a sweep's series with); a run whose system
+    cannot run contributes none (its rows say why)."""
+    from ..assembly import assemble
+    from ..core.errors import SubcontactError
+    units: dict = {}
+    for run in sweep.base.runs:
+        if run.name in sweep.selected_runs():
+            try:
+                units.update(assemble(sweep.base, run, fmu_dir).units())
+            except (SubcontactError, OSError):
+                continue
+    return units
+
+
 def _invalid_row(pt, run: str, h: str, exc: ScenarioError) -> dict:
     """The row of a point whose sampled value the scenario refuses (e.g. a negative mass from a normal
     distribution)."""
-    return {"point": pt.index, "run": run, "hash": h, **pt.values, "status": "failed",
+    return {"point": pt.index, "run": run, "hash": h, **pt.values, "status": Status.FAILED.value,
             "diverged_at": math.nan, "message": f"invalid scenario: {exc}"}
 
 
@@ -142,7 +160,7 @@ def _plan(sweep: Sweep, out: Path, prev, old, identity: dict, *, fmu_dir: Path, 
           ts_dir: Path | None) -> _Plan:
     """The tasks and the state of this invocation (sweep.json written); a fresh local sweep's workers
     started (they warm up while the state is written)."""
-    from ..runner import write_json_atomic
+    from ..results import write_json_atomic
     plan = _Plan(points=expand(sweep), rows=old.to_dict("records") if old is not None else [])
     done = set(old["hash"]) if old is not None and "hash" in old else set()
     try:
@@ -170,9 +188,10 @@ def _plan(sweep: Sweep, out: Path, prev, old, identity: dict, *, fmu_dir: Path, 
                       "fixed": list(sweep.fixed), "varied": list(sweep.varied), "points": len(plan.points),
                       "rows_expected": len(plan.points) * len(sweep.selected_runs()), "seed": sweep.seed,
                       "executor": executor, "base_values": sweep.base_values, "identity": identity,
-                      "transient": min(sweep.base.transient, 0.5 * (sweep.base.stop - sweep.base.start))}
+                      "transient": transient_used(sweep.base)}
         if ts_dir is not None:
             plan.state["timeseries_interval"] = interval
+        plan.state["units"] = _units(sweep, fmu_dir)
         write_json_atomic(out / STATE, plan.state)
     except BaseException:
         if plan.early is not None:
@@ -238,7 +257,8 @@ def _run_sweep_locked(sweep: Sweep, out: Path, workers: int | None = None, dask:
     """run_sweep's work, with ``out`` locked."""
     t_enter = time.perf_counter()
     from .. import procs
-    from ..runner import ensure_fmus, write_json_atomic
+    from ..fmustore import ensure_fmus
+    from ..results import write_json_atomic
     procs.remove_stale()               # what killed sweeps and runs left in the temporary directory
     prev = _previous_state(out, sweep)
     fmu_dir = ensure_fmus(fmu_dir)

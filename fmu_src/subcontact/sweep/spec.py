@@ -205,9 +205,9 @@ def sweep_identity(sweep: Sweep, fmu_dir: Path) -> dict:
     runs' systems use, and subcontact's version. A resumed sweep must have the same identity; the grid's
     values and the number of samples may change (rows are keyed by their point, so only new points run)."""
     from .. import __version__
-    from ..cosim.system import _digest
-    from ..results import _no_nan
-    from ..runner import fmu_path
+    from ..assembly import fmu_path
+    from ..cosim.system import file_sha256
+    from ..results import no_nan
     r = sweep.base.resolved()
     for k in ("file", "overrides", "name", "description"):
         r.pop(k, None)
@@ -218,7 +218,7 @@ def sweep_identity(sweep: Sweep, fmu_dir: Path) -> dict:
             for c in sweep.base.system_of(run).components:
                 p = fmu_path(c, fmu_dir)
                 try:
-                    fmus[c.fmu if c.builtin else str(p)] = _digest(p)
+                    fmus[c.fmu if c.builtin else str(p)] = file_sha256(p)
                 except OSError:
                     fmus[c.fmu if c.builtin else str(p)] = None     # the run reports the missing file, as a row
     ident = {"scenario": r, "runs": list(sweep.selected_runs()), "varied": sorted(sweep.varied),
@@ -227,7 +227,7 @@ def sweep_identity(sweep: Sweep, fmu_dir: Path) -> dict:
              "seed": sweep.seed if sweep.montecarlo else None, "force_tolerance": sweep.force_tolerance,
              "timeseries": sweep.timeseries, "timeseries_interval": sweep.timeseries_interval,
              "fmus": fmus, "subcontact": __version__}
-    return json.loads(json.dumps(_no_nan(ident), default=jsonable, sort_keys=True))
+    return json.loads(json.dumps(no_nan(ident), default=jsonable, sort_keys=True))
 
 
 def identity_difference(before, now: dict) -> str:
