@@ -24,7 +24,7 @@ BIG = "1" + "0" * 400           # a TOML integer too large for a float
 def _variant(tmp_path, *subs, name="s.toml") -> Path:
     text = SETPOINT.read_text()
     for pattern, repl in subs:
-        text, n = re.subn(pattern, lambda m: repl, text, count=1, flags=re.M)
+        text, n = re.subn(pattern, lambda m, r=repl: r, text, count=1, flags=re.M)
         assert n == 1, pattern
     p = tmp_path / name
     p.write_text(text)
@@ -192,3 +192,28 @@ def test_ssp_parameter_values_are_read_with_the_same_guards_every_problem_named(
     assert ssv_values(good, "resources/plant.ssv", Path("loop.ssp")) == {
         "q0.theta": (0.087, "rad"), "wall.P": (1.5, None), "wall.D": (2.0, None), "current.seed": (7, None),
         "force.enabled": (True, None)}
+
+
+def test_the_errors_of_the_input_packages_derive_from_subcontact_error():
+    """Every exception class of the reader, scenario, sweep and SSP packages (and of core.reference, whose
+    error had the name ReferenceError_) derives from SubcontactError, which the CLI maps to exit 2."""
+    import importlib
+    import inspect
+    import pkgutil
+
+    import subcontact.core.reference as reference
+    import subcontact.scenario
+    import subcontact.ssp
+    import subcontact.sweep
+    from subcontact.core.errors import SubcontactError
+    names = ["subcontact.reader", "subcontact.core.reference"]
+    for pkg in (subcontact.scenario, subcontact.sweep, subcontact.ssp):
+        names += [f"{pkg.__name__}.{m.name}" for m in pkgutil.iter_modules(pkg.__path__)]
+    found = []
+    for name in names:
+        for _, cls in inspect.getmembers(importlib.import_module(name), inspect.isclass):
+            if issubclass(cls, Exception) and cls.__module__ == name:
+                found.append(cls.__name__)
+                assert issubclass(cls, SubcontactError), (name, cls)
+    assert {"InputError", "ScenarioError", "SweepError", "SspError", "ProfileError"} <= set(found), found
+    assert not hasattr(reference, "ReferenceError_")

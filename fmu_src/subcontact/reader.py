@@ -17,12 +17,14 @@ from __future__ import annotations
 
 import json
 import math
-from typing import Any, Callable, Iterable, TypeVar
+from collections.abc import Callable, Iterable
+from typing import Any, TypeVar
 
 from .core.errors import SubcontactError
 from .core.textfile import clip
 
-__all__ = ["InputError", "Reader", "finite", "override_source", "toml_value", "toml_kind", "MAX_RADIANS", "MAX_PROBLEMS"]
+__all__ = ["InputError", "Reader", "finite", "override_source", "toml_value", "toml_kind", "MAX_RADIANS",
+           "MAX_PROBLEMS"]
 
 #: an angle given under a radian key beyond this is almost surely degrees
 MAX_RADIANS = 2 * math.pi

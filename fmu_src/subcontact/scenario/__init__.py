@@ -14,12 +14,35 @@ check), ``texts`` (figure texts checked as matplotlib lays them out).
 from __future__ import annotations
 
 from .load import check_text, load_scenario, scenario_from_data
-from .model import (BUILTIN_FMUS, CHANNELS, CONTROLLERS, MAX_DESCRIPTION, MAX_LABEL, MAX_NAME, MAX_RESULT_BYTES,
-                    PITCH_LIMIT, ROLES, SLIDING_FORCE_LOOP, ComponentSpec, ConnectionSpec, DictOverride, RunSpec,
-                    Scenario, ScenarioError, SystemSpec)
+from .model import (
+                    BUILTIN_FMUS,
+                    CHANNELS,
+                    CONTROLLERS,
+                    MAX_DESCRIPTION,
+                    MAX_LABEL,
+                    MAX_NAME,
+                    MAX_RESULT_BYTES,
+                    PITCH_LIMIT,
+                    ROLES,
+                    SLIDING_FORCE_LOOP,
+                    ComponentSpec,
+                    ConnectionSpec,
+                    DictOverride,
+                    RunSpec,
+                    Scenario,
+                    ScenarioError,
+                    SystemSpec,
+)
 from .overrides import apply_overrides, apply_overrides_dict
-from .stability import (check_step, compliant_loop, force_bound, force_loop_inputs, realistic_force_loop,
-                        sliding_loop, step_multiple)
+from .stability import (
+                    check_step,
+                    compliant_loop,
+                    force_bound,
+                    force_loop_inputs,
+                    realistic_force_loop,
+                    sliding_loop,
+                    step_multiple,
+)
 from .systems import default_system
 from .texts import check_figure_texts
 

@@ -9,8 +9,9 @@ when those were read without a problem, so one mistake is reported once.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
 from ..core.contact import CONTACT_MODES, Wall, WallError
 from ..core.control import GainError, PDGains, SlidingPDGains
@@ -21,9 +22,24 @@ from ..core.textfile import InputFileError, clip, load_toml
 from ..core.vehicle import VehicleError, load_vehicle
 from ..reader import Reader, finite, override_source
 from ..timegrid import grid_problem, whole_steps
-from .model import (ALGORITHMS, ANGLES, BUILDING, CHANNELS, CONTROLLERS, MAX_DESCRIPTION, MAX_LABEL, MAX_NAME,
-                    MAX_RESULT_BYTES, PD_GAINS, PITCH_LIMIT, SLIDING_GAINS, ComponentSpec, RunSpec, Scenario,
-                    ScenarioError)
+from .model import (
+    ALGORITHMS,
+    ANGLES,
+    BUILDING,
+    CHANNELS,
+    CONTROLLERS,
+    MAX_DESCRIPTION,
+    MAX_LABEL,
+    MAX_NAME,
+    MAX_RESULT_BYTES,
+    PD_GAINS,
+    PITCH_LIMIT,
+    SLIDING_GAINS,
+    ComponentSpec,
+    RunSpec,
+    Scenario,
+    ScenarioError,
+)
 from .overrides import apply_overrides
 from .stability import check_step
 from .systems import default_system, role_component, scenario_system

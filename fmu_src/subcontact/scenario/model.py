@@ -5,15 +5,16 @@ from __future__ import annotations
 
 import math
 import threading
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
+from .. import registry
 from ..core.contact import Wall
 from ..core.current import Current
 from ..core.reference import Reference
 from ..core.vehicle import VehicleParams
-from .. import registry
 from ..reader import InputError
 
 __all__ = ["ScenarioError", "ComponentSpec", "ConnectionSpec", "SystemSpec", "RunSpec", "Scenario", "DictOverride",
@@ -95,7 +96,7 @@ class SystemSpec:
                 return c
         return None
 
-    def with_components(self, replacements) -> "SystemSpec":
+    def with_components(self, replacements) -> SystemSpec:
         """The system with each replacement put in place of the component of the same role."""
         comps = list(self.components)
         for rep in replacements:
@@ -157,7 +158,7 @@ class Scenario:
             raise TypeError("a Scenario is made by load_scenario, scenario_from_data or Scenario.with_overrides "
                             "(which validate it); dataclasses.replace or Scenario(...) would bypass the checks")
 
-    def with_overrides(self, overrides: Mapping[str, Any]) -> "Scenario":
+    def with_overrides(self, overrides: Mapping[str, Any]) -> Scenario:
         """A new scenario with ``{"experiment.step": 1e-4, "runs.0.gains.k_d": 150.0}`` applied to this
         one's data, validated like a file (ScenarioError naming the key otherwise)."""
         from .load import scenario_from_data
@@ -166,7 +167,7 @@ class Scenario:
         items = tuple(DictOverride(f"{k}={v!r}") for k, v in overrides.items())
         return scenario_from_data(data, self.path, tuple(self.overrides) + items)
 
-    def system_of(self, run: "RunSpec") -> SystemSpec:
+    def system_of(self, run: RunSpec) -> SystemSpec:
         """The system one run co-simulates: the scenario's (or the default) with the run's replacements."""
         from .systems import default_system
         return (self.system or default_system()).with_components(run.components)

@@ -5,7 +5,8 @@ from __future__ import annotations
 
 import copy
 import tomllib
-from typing import Any, Mapping
+from collections.abc import Mapping
+from typing import Any
 
 from ..core.textfile import MAX_DEPTH, clip
 from .model import ScenarioError

@@ -131,7 +131,8 @@ def default_system() -> SystemSpec:
     if not _DEFAULT_SYSTEM:
         p = SYSTEMS_DIR / "paper_loop.toml"
         with open(p, "rb") as fh:
-            _DEFAULT_SYSTEM.append(parse_system(Reader(p, error=ScenarioError), tomllib.load(fh), "", p.parent, "paper_loop"))
+            rd = Reader(p, error=ScenarioError)
+            _DEFAULT_SYSTEM.append(parse_system(rd, tomllib.load(fh), "", p.parent, "paper_loop"))
     return _DEFAULT_SYSTEM[0]
 
 

@@ -6,9 +6,9 @@ cannot do is refused by name, never skipped."""
 from __future__ import annotations
 
 import zipfile
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
 
 from lxml import etree
 
@@ -338,7 +338,8 @@ def _tear(ssp, conns, components, system, tear) -> list[str]:
         if not hit:
             raise SspError(f"--tear {item!r}: no connection FROM->TO of {ssp} (give instance.variable ends, e.g. "
                            f"--tear plant.lambda->controller.lambda; connections: "
-                           f"{', '.join(c['from'] + '->' + c['to'] for c in conns[:8])}{' ...' if len(conns) > 8 else ''})")
+                           f"{', '.join(c['from'] + '->' + c['to'] for c in conns[:8])}"
+                           f"{' ...' if len(conns) > 8 else ''})")
         for c in hit:
             if not c["delayed"]:
                 c["delayed"] = True

@@ -25,16 +25,32 @@ executors) with ``shipping`` (FMUs as bytes), ``table`` (table and journal), ``r
 from __future__ import annotations
 
 from .. import pipeline as _pipeline  # noqa: F401 - the one run path every row takes: imported with this
+from ..metrics import chattering_metrics, saturation_metrics
+from ..metrics import sweep_metrics as metrics
+
 # package (~30 ms), not inside run_sweep (benchmarks/sweep_scaling.py times run_sweep after the imports)
 from ..reader import toml_value
 from .dask_executor import DASK_DEFAULT_PORT, DASK_TIMEOUT_S, check_dask_address
 from .load import describe_sweep, load_sweep
-from ..metrics import chattering_metrics, saturation_metrics
-from ..metrics import sweep_metrics as metrics
 from .rows import resample, run_task, warm_up, worker_pool
 from .run import default_workers, format_report, run_sweep, shared_interval
-from .spec import (DISTRIBUTIONS, MAX_ROWS, MAX_SERIES_SAMPLES, METRICS, TABLE, Dist, Plot, Point, Sweep, SweepError,
-                   base_value, expand, scenario_hash, sweep_identity, sweep_pins)
+from .spec import (
+                   DISTRIBUTIONS,
+                   MAX_ROWS,
+                   MAX_SERIES_SAMPLES,
+                   METRICS,
+                   TABLE,
+                   Dist,
+                   Plot,
+                   Point,
+                   Sweep,
+                   SweepError,
+                   base_value,
+                   expand,
+                   scenario_hash,
+                   sweep_identity,
+                   sweep_pins,
+)
 
 __all__ = ["SweepError", "Sweep", "Dist", "Plot", "Point", "load_sweep", "expand", "run_sweep", "metrics",
            "scenario_hash", "DISTRIBUTIONS", "TABLE", "METRICS", "MAX_ROWS", "MAX_SERIES_SAMPLES", "base_value",

@@ -73,7 +73,7 @@ def probe_scheduler(address: str, host: str, port: int) -> None:
     deadline = time.monotonic() + DASK_TIMEOUT_S
     try:
         sock = socket.create_connection((host, port), timeout=DASK_TIMEOUT_S)
-    except socket.timeout:
+    except TimeoutError:
         raise fail(f"cannot connect to the Dask scheduler: no connection within {DASK_TIMEOUT_S:g} s") from None
     except OSError as exc:
         raise fail(f"cannot connect to the Dask scheduler: {exc.strerror or exc}") from None
@@ -83,7 +83,7 @@ def probe_scheduler(address: str, host: str, port: int) -> None:
             while len(buf) < n:
                 left = deadline - time.monotonic()
                 if left <= 0:
-                    raise socket.timeout
+                    raise TimeoutError
                 sock.settimeout(left)
                 chunk = sock.recv(n - len(buf))
                 if not chunk:
@@ -97,7 +97,7 @@ def probe_scheduler(address: str, host: str, port: int) -> None:
             if not 16 <= n <= HANDSHAKE_MAX:
                 raise fail(f"not a Dask scheduler: it answered {head!r}, not a Dask handshake")
             body = read(n)
-        except socket.timeout:
+        except TimeoutError:
             raise fail(f"not a Dask scheduler: it accepted the connection but sent no handshake within "
                        f"{DASK_TIMEOUT_S:g} s") from None
         except OSError as exc:

@@ -17,8 +17,20 @@ import numpy as np
 from ..core.textfile import InputFileError, clip, load_toml
 from ..reader import Reader, toml_kind, toml_value
 from ..scenario import ScenarioError, load_scenario
-from .spec import (DIST_KEYS, DISTRIBUTIONS, MAX_ROWS, MAX_SERIES_SAMPLES, METRICS, Dist, Plot, Sweep, SweepError,
-                   lookup, base_value, sweep_pins)
+from .spec import (
+    DIST_KEYS,
+    DISTRIBUTIONS,
+    MAX_ROWS,
+    MAX_SERIES_SAMPLES,
+    METRICS,
+    Dist,
+    Plot,
+    Sweep,
+    SweepError,
+    base_value,
+    lookup,
+    sweep_pins,
+)
 
 __all__ = ["load_sweep", "describe_sweep", "base_scenario_path", "PLOT_KINDS"]
 

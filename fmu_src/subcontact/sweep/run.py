@@ -17,8 +17,7 @@ from ..metrics import transient_used
 from ..scenario import ScenarioError, load_scenario
 from .dask_executor import check_dask_address, probe_scheduler, run_dask
 from .local import LocalWorkers, run_local
-from .spec import (JOURNAL, STATE, TABLE, Sweep, SweepError, expand, identity_difference, scenario_hash,
-                   sweep_identity)
+from .spec import JOURNAL, STATE, TABLE, Sweep, SweepError, expand, identity_difference, scenario_hash, sweep_identity
 from .table import Journal, column_kinds, read_table, write_table
 
 __all__ = ["run_sweep", "format_report", "shared_interval", "default_workers", "warn_stderr"]
@@ -48,9 +47,9 @@ def run_sweep(sweep: Sweep, out: Path, workers: int | None = None, dask: str | N
 
     Each row is appended to a journal (rows.jsonl) as it arrives; the table is rewritten atomically
     every ``checkpoint_s`` seconds (longer for a table that takes more than 5 % of that to write), and
-    at the end (then the journal goes),
-    so an interrupted or killed sweep resumes with every row it finished. ``reuse``: each worker keeps its FMU instances and
-    fmi2Reset's them between runs (default); False instantiates them for every run.
+    at the end (then the journal goes), so an interrupted or killed sweep resumes with every row it
+    finished. ``reuse``: each worker keeps its FMU instances and fmi2Reset's them between runs (default);
+    False instantiates them for every run.
 
     ``out`` is locked for the whole invocation (the lock of ``subcontact run``, results.ResultsTarget: a
     second sweep or run into it is refused, naming the first one's pid), and a resumed sweep must have

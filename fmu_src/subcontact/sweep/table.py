@@ -61,7 +61,8 @@ def read_table(out: Path, kinds: dict | None = None, warn=None):
         try:
             df = pd.read_parquet(p)
         except Exception as exc:  # noqa: BLE001 - pyarrow raises several types for a damaged file
-            raise SweepError(f"{p}: cannot read the existing table to resume ({exc}); move it away to start over") from None
+            raise SweepError(f"{p}: cannot read the existing table to resume ({exc}); move it away to start "
+                             f"over") from None
     extra = []
     j = out / JOURNAL
     if j.is_file():
