@@ -435,3 +435,4 @@ def ssp_scenario(ssp: str | Path, workdir: str | Path, scenario: str | Path | No
         loops = [p for p in exc.problems if p.startswith("algebraic loop")]
         if loops:
             raise SspError(_loop_message(ssp, loops[0], how, system)) from None
+    return scen
