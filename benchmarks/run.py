@@ -52,7 +52,7 @@ from subcontact.build import FmuDef, build_fmu, private_package_name, source_dig
 from subcontact.core.control import Measurement, SlidingPD
 from subcontact.core.plant import Plant
 from subcontact.cosim.master import Connection, Instance, Master
-from subcontact.loop import run_loop
+from subcontact.oracle import run_loop
 from subcontact.runner import closed_loop, ensure_fmus
 from subcontact.scenario import load_scenario
 

@@ -64,11 +64,11 @@ def test_scenario_reaches_170_N_within_2_percent_and_holds(result):
 
 def test_fmu_equals_the_core_loop(fmus):
     """A start 3 mm off the wall moving at 2 cm/s (the contact within 0.2 s): the co-simulation, every sample,
-    against subcontact.loop with core.supervisor.ApproachPush."""
+    against subcontact.oracle with core.supervisor.ApproachPush."""
     import subcontact
     from subcontact.core.plant import Plant
     from subcontact.core.supervisor import ApproachPush
-    from subcontact.loop import run_loop
+    from subcontact.oracle import run_loop
     over = {"initial.position": [2.003, 0.0, 1.0], "initial.velocity": [-0.02, 0.0, 0.0, 0.0, 0.0, 0.0],
             "experiment.stop": 0.3, "experiment.decimation": 1}
     scen = subcontact.load(SCENARIO, over)

@@ -18,7 +18,7 @@ from subcontact.core.plant import Plant
 from subcontact.core.reference import Profile, Reference
 from subcontact.core.stability import compliant_force_loop, force_loop_gain, hunt_crossley_linearised
 from subcontact.core.vehicle import load_vehicle
-from subcontact.loop import run_loop
+from subcontact.oracle import run_loop
 
 H = 5e-5
 LAM = 170.0

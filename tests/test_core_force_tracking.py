@@ -11,7 +11,7 @@ from subcontact.core.control import PD, PDGains, SlidingPD, SlidingPDGains
 from subcontact.core.plant import Plant
 from subcontact.core.reference import Profile, Reference
 from subcontact.core.vehicle import load_vehicle
-from subcontact.loop import run_loop
+from subcontact.oracle import run_loop
 
 H = 5e-5
 

@@ -25,7 +25,7 @@ from subcontact.core.control import PD, PDGains, SlidingPD, SlidingPDGains
 from subcontact.core.plant import Plant
 from subcontact.core.reference import Profile, Reference
 from subcontact.core.stability import force_loop_bound
-from subcontact.loop import run_loop
+from subcontact.oracle import run_loop
 
 H = 50e-6
 LAM_D = 170.0

@@ -12,7 +12,7 @@ from subcontact.core.control import ControllerState, Measurement, SlidingPD, Sli
 from subcontact.core.plant import Plant
 from subcontact.core.reference import Profile, Reference
 from subcontact.core.stability import force_loop_bound, force_loop_gain
-from subcontact.loop import run_loop
+from subcontact.oracle import run_loop
 
 Q0 = (2.0, 0.0, 1.0, 0.0, math.radians(5.0), 0.0)
 TILTED = dict(n=(1.0, 0.3, -0.2), d=1.5, r_c=(0.4, -0.2, 0.3))

@@ -17,7 +17,7 @@ from subcontact.core.reference import Profile, Reference
 from subcontact.core.sensors import SensorGroup, Sensors
 from subcontact.core.stability import force_loop_gain, sampled_force_loop
 from subcontact.core.thrusters import Allocator, load_thrusters
-from subcontact.realistic_loop import run_realistic_loop
+from subcontact.oracle import run_realistic_loop
 
 H = 5e-5
 G = 13214.0

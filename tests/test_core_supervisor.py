@@ -20,7 +20,7 @@ from subcontact.core.control import GainError, Measurement, SlidingPD, SlidingPD
 from subcontact.core.plant import Plant
 from subcontact.core.reference import Profile, Reference
 from subcontact.core.supervisor import APPROACH, BACK_OFF, PUSH, ApproachPush, ApproachPushGains, blend
-from subcontact.loop import run_loop
+from subcontact.oracle import run_loop
 
 H = 5e-5
 WALL = Wall(n=(1.0, 0.0, 0.0), d=2.0)

@@ -150,7 +150,7 @@ def test_the_compared_run_is_not_trivial(report, fmus):
     from subcontact.core.plant import Plant
     from subcontact.core.reference import Profile, Reference
     from subcontact.core.vehicle import load_vehicle
-    from subcontact.loop import run_loop
+    from subcontact.oracle import run_loop
     veh = load_vehicle("rexrov")
     wall = Wall()
     ref = Reference(q=(Profile(value=2.0), Profile(), Profile(value=1.5), Profile(), Profile(), Profile()),
@@ -191,7 +191,7 @@ def test_friction_current_scenario_exercises_friction_and_current():
     from subcontact.core.control import SlidingPD
     from subcontact.core.current import Current
     from subcontact.core.plant import Plant
-    from subcontact.loop import run_loop
+    from subcontact.oracle import run_loop
     from subcontact.scenario import load_scenario
     s = load_scenario(FRICTION_CURRENT)
     x0 = tuple(s.q0) + tuple(s.v0)

@@ -1,5 +1,5 @@
 """Closed loop reference -> controller -> plant with the fmpy master (subcontact.cosim.master) equals the
-monolithic reference loop (subcontact.loop.run_loop) built from the core objects, number for number."""
+monolithic reference loop (subcontact.oracle.run_loop) built from the core objects, number for number."""
 
 from __future__ import annotations
 
@@ -30,7 +30,7 @@ def _master_run(fmus, controller, algorithm):
 @pytest.mark.parametrize("controller", CONTROLLERS)
 def test_master_equals_reference_loop(fmus, controller, algorithm):
     from subcontact.core.plant import Plant
-    from subcontact.loop import run_loop
+    from subcontact.oracle import run_loop
 
     res, warnings = _master_run(fmus, controller, algorithm)
     assert warnings == [], warnings

@@ -34,7 +34,7 @@ def test_friction_and_current_in_cosimulation_equal_the_core_loop(fmus):
     from subcontact.core.current import Current
     from subcontact.core.plant import Plant
     from subcontact.cosim.master import Connection, Instance, Master
-    from subcontact.loop import run_loop
+    from subcontact.oracle import run_loop
 
     fr = dict(mu_s=0.5, mu_d=0.3, v_eps=2e-3, v_stribeck=0.05)
     V_c = (0.3, -0.2, 0.1)

@@ -1,7 +1,7 @@
 """The plant FMU's Gauss-Markov current: the knot interpolation of core/current.py at absolute time. A state
 taken between two knots and restored (get/set and serialized, into another instance) continues as the
 uninterrupted run, which is the core's plant fed the same current; the co-simulation equals the monolithic
-loop (subcontact.loop.run_loop) with the varying current."""
+loop (subcontact.oracle.run_loop) with the varying current."""
 
 from __future__ import annotations
 
@@ -74,7 +74,7 @@ def test_a_gauss_markov_current_in_cosimulation_equals_the_core_loop(fmus):
     from subcontact.core.current import Current
     from subcontact.core.plant import Plant
     from subcontact.cosim.master import Connection, Instance, Master
-    from subcontact.loop import run_loop
+    from subcontact.oracle import run_loop
 
     t_end = 0.1
     cur = Current(velocity=(0.1, 0.0, 0.0), tau=2.0, sigma=0.1, seed=3, interval=0.01)

@@ -27,7 +27,7 @@ PLANT_OUT = [f"q.{n}" for n in Q] + [f"v.{n}" for n in V] + ["lambda"]
 @pytest.fixture(scope="module")
 def jacobi_reference():
     from subcontact.core.plant import Plant
-    from subcontact.loop import run_loop
+    from subcontact.oracle import run_loop
     veh, wall, ref, x0 = paper_core()
     res = run_loop(Plant(veh, wall), core_law("SlidingPDController", veh, wall), ref, x0, 0.0, N_STEPS * H, H,
                    algorithm="jacobi")

@@ -1,5 +1,5 @@
 """The five FMUs (plant, sensors, sliding PD at 1 kHz, thrusters, reference) stepped at their own rates by a
-minimal hand-written multi-rate loop over fmpy equal the monolithic core loop subcontact.realistic_loop
+minimal hand-written multi-rate loop over fmpy equal the monolithic core loop subcontact.oracle
 (the semantics its docstring states) number for number: the FMUs' sampling, hold, noise, allocation and lag
 are the core's."""
 
@@ -60,7 +60,7 @@ def test_five_fmus_at_their_rates_equal_the_core_loop(fmus):
     from subcontact.core.sensors import SensorGroup, Sensors
     from subcontact.core.thrusters import Allocator, load_thrusters
     from subcontact.fmu_glue.specs import SENSOR_DEFAULTS, SENSOR_GROUPS
-    from subcontact.realistic_loop import run_realistic_loop
+    from subcontact.oracle import run_realistic_loop
 
     veh, wall, reference, x0 = paper_core()
     groups = []

@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 
 from subcontact import cli, plots, runner
-from subcontact.loop import COLUMNS
+from subcontact.oracle import COLUMNS
 
 REPO = Path(__file__).resolve().parents[1]
 SETPOINT = REPO / "scenarios" / "paper_setpoint.toml"

@@ -1,4 +1,4 @@
-"""The monolithic multi-rate reference loop with thrusters and sensors (subcontact.realistic_loop)."""
+"""The monolithic multi-rate reference loop with thrusters and sensors (subcontact.oracle)."""
 
 from __future__ import annotations
 
@@ -13,8 +13,8 @@ from subcontact.core.reference import Profile, Reference
 from subcontact.core.sensors import SensorGroup, Sensors
 from subcontact.core.thrusters import Allocator, load_thrusters
 from subcontact.core.vehicle import load_vehicle
-from subcontact.loop import run_loop
-from subcontact.realistic_loop import run_realistic_loop
+from subcontact.oracle import run_loop
+from subcontact.oracle import run_realistic_loop
 
 X0 = (2.0, 0.0, 1.0, 0.0, math.radians(5.0), 0.0) + (0.0,) * 6
 REF = Reference(q=(Profile(value=2.0), Profile(), Profile(value=1.5), Profile(), Profile(), Profile()),

@@ -1,5 +1,5 @@
 """scenarios/realistic_setpoint.toml (issue 13): five FMUs at their own rates under our master (Gauss-Seidel)
-equal the monolithic core loop subcontact.realistic_loop; component steps are validated."""
+equal the monolithic core loop subcontact.oracle; component steps are validated."""
 
 from __future__ import annotations
 
@@ -42,7 +42,7 @@ def test_realistic_scenario_on_the_master_equals_the_core_loop(fmus, run_name, c
     from subcontact.core.thrusters import Allocator, load_thrusters
     from subcontact.core.vehicle import load_vehicle
     from subcontact.cosim.master import Master
-    from subcontact.realistic_loop import run_realistic_loop
+    from subcontact.oracle import run_realistic_loop
     from subcontact.runner import run_system
     from subcontact.scenario import load_scenario
     s = load_scenario(ROOT / "scenarios" / "realistic_setpoint.toml",

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from .cosim.master import Connection, Instance, Master
-from .cosim.system import InvalidSystem, ModelInfo
+from .cosim.system import InvalidSystem
 from .fmu_glue.specs import (ALGORITHM_CODES, CONTACT_MODE_CODES, PROFILE_CODES, Q_NAMES, REFERENCE_CHANNELS,
                              V_NAMES)
 from .fmustore import FMUError, check_fmu

@@ -319,7 +319,8 @@ def role_system_problems(fmu_path: Path, role: str, fmu_dir: Path | None = None,
     receives what ``run`` would print (the role's values the FMU does not take)."""
     from .cosim.system import InvalidSystem
     from .resources import scenario_path
-    from .runner import FMUError, ensure_fmus, prepare_run
+    from .assembly import assemble
+    from .fmustore import FMUError, ensure_fmus
     from .scenario import ScenarioError, load_scenario
 
     scen = load_scenario(scenario_path("paper_setpoint"))
@@ -328,8 +329,7 @@ def role_system_problems(fmu_path: Path, role: str, fmu_dir: Path | None = None,
         {"name": "check", "controller": "sliding_pd", role: {"fmu": fmu}}
     try:
         scen = scen.with_overrides({"runs": [run]})
-        rs, m = prepare_run(scen, scen.runs[0], ensure_fmus(fmu_dir),
-                            warn=(notes.append if notes is not None else lambda msg: None))
+        assemble(scen, scen.runs[0], ensure_fmus(fmu_dir), warn=(notes.append if notes is not None else lambda msg: None))
     except InvalidSystem as exc:
         return list(exc.problems)
     except (ScenarioError, FMUError) as exc:
@@ -348,14 +348,14 @@ def validate_report(fmu_path: Path, role: str | None = None, model: str | None =
     that role of the default system and the role's contract), a child process loading and instantiating
     the binary (``probe``), and fmpy's validation. Problems are what ``run`` refuses or what breaks the
     FMU; warnings are fmpy's findings that ``run`` accepts (e.g. a plain pythonfmu FMU's missing
-    InitialUnknowns), with the fix. Raises runner.FMUError for a file that is no FMU at all."""
+    InitialUnknowns), with the fix. Raises fmustore.FMUError for a file that is no FMU at all."""
     from fmpy.validation import validate_fmu
     from lxml import etree
 
     from .build import source_digest
     from .contracts import check_contract
     from .cosim.system import InvalidSystem, model_info
-    from .runner import check_fmu
+    from .fmustore import check_fmu
 
     p = Path(fmu_path)
     check_fmu(p, binaries=False)

@@ -2,13 +2,13 @@
 
 Made by ``subcontact reference-files``: each FMU is simulated alone with ``fmpy.simulate_fmu`` over
 0.05 s at a 5e-5 s step from the inputs in ``_in.csv`` (the plant: a constant push into the wall plus a
-heave command; the controllers: plant measurements and references recorded from the monolithic reference
-loop of the paper set-point case; the reference generator has no inputs).
+heave command; the controllers, thrusters and sensors: plant measurements, references and commands recorded
+from the paper set-point's sliding-PD run, co-simulated by :func:`subcontact.pipeline.simulate_run`; the
+reference generator has no inputs).
 """
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import numpy as np
@@ -29,7 +29,29 @@ def _times():
     return REF_OPTIONS["StartTime"] + REF_OPTIONS["StepSize"] * np.arange(n + 1)
 
 
-def model_inputs(model: str):
+_LOOP: dict = {}
+
+
+def _closed_loop_samples(fmu_dir: Path):
+    """Every communication point of the paper set-point's sliding-PD run over the reference files'
+    interval, co-simulated by the one run path (our FMUs under our master), once per FMU directory."""
+    key = str(Path(fmu_dir).resolve())
+    if key not in _LOOP:
+        from .api import load
+        from .cosim.outcome import Status
+        from .pipeline import simulate_run
+        scen = load("paper_setpoint", overrides={"experiment.stop": REF_OPTIONS["StopTime"],
+                                                 "experiment.step": REF_OPTIONS["StepSize"],
+                                                 "experiment.decimation": 1})
+        run = next(r for r in scen.runs if r.name == "sliding_pd")
+        out = simulate_run(scen, run, Path(fmu_dir))
+        if out.status is not Status.COMPLETED:
+            raise RuntimeError(f"the reference files' closed loop did not complete: {out.summary['status']}")
+        _LOOP[key] = out.result
+    return _LOOP[key]
+
+
+def model_inputs(model: str, fmu_dir: Path):
     """(names, rows) of the input signals of one FMU's reference simulation, or None."""
     t = _times()
     if model == "SubmarinePlant":
@@ -39,19 +61,9 @@ def model_inputs(model: str):
         rows[:, 2] = 500.0 * (t > 0.01)
         return names, np.column_stack([t, rows])
     if model in ("SlidingPDController", "PDController", "Thrusters", "Sensors", "ApproachPushController"):
-        from .core.contact import Wall
-        from .core.control import SlidingPD, SlidingPDGains
-        from .core.plant import Plant
-        from .core.reference import Profile, Reference
-        from .core.vehicle import load_vehicle
-        from .loop import run_loop
-        veh = load_vehicle("rexrov")
-        wall = Wall()
-        ref = Reference(q=(Profile(value=2.0), Profile(), Profile(value=1.5), Profile(), Profile(), Profile()),
-                        lam=Profile(value=170.0))
-        res = run_loop(Plant(veh, wall), SlidingPD(SlidingPDGains(M_hat=veh.M_hat()), wall), ref,
-                       (2.0, 0.0, 1.0, 0.0, math.radians(5.0), 0.0) + (0.0,) * 6, t[0], t[-1],
-                       REF_OPTIONS["StepSize"])
+        # the paper set-point (RexROV on the wall, z 1 -> 1.5 m, theta 5 -> 0 deg, lambda_d = 170 N) in closed
+        # loop with the sliding PD
+        res = _closed_loop_samples(fmu_dir)
         if model == "Thrusters":     # the sliding PD's commanded wrench (saturates RexROV's thrusters)
             names = [f"u.{n}" for n in U_NAMES]
         elif model == "Sensors":     # the plant's outputs
@@ -79,7 +91,7 @@ def model_outputs(model: str) -> list[str]:
 def simulate_alone(model: str, fmu: Path):
     """Simulate one FMU with fmpy.simulate_fmu from its _in signals; returns (names, rows)."""
     from fmpy import simulate_fmu
-    inp = model_inputs(model)
+    inp = model_inputs(model, Path(fmu).parent)
     kw = {}
     if inp is not None:
         names, rows = inp
@@ -97,12 +109,12 @@ def simulate_alone(model: str, fmu: Path):
 
 
 def make_reference_files(fmu_dir: Path, out_dirs: dict[str, Path] | None = None) -> list[Path]:
-    from .runner import write_csv_atomic
+    from .results import write_csv_atomic
     written = []
     for model, folder in FOLDERS.items():
         out = Path(out_dirs[model]) if out_dirs else repo_root() / folder
         out.mkdir(parents=True, exist_ok=True)
-        inp = model_inputs(model)
+        inp = model_inputs(model, fmu_dir)
         if inp is not None:
             names, rows = inp
             write_csv_atomic(out / f"{model}_in.csv", ["time"] + names, rows)
@@ -127,7 +139,7 @@ def crosscheck_export(out_root: Path, fmu_dir: Path) -> list[Path]:
     for model, d in dirs.items():
         shutil.copyfile(Path(fmu_dir) / f"{model}.fmu", d / f"{model}.fmu")
         readme = d / "ReadMe.md"
-        inputs = model_inputs(model)
+        inputs = model_inputs(model, fmu_dir)
         readme.write_text(
             f"# {model}\n\n"
             f"Exported by subcontact {__version__} (pythonfmu 0.7.0; needs a Python 3.11+ with numpy at run time).\n\n"

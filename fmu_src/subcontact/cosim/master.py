@@ -36,7 +36,6 @@ from typing import Iterable
 import numpy as np
 
 from ..timegrid import whole_steps
-from . import runstate
 from .outcome import CosimResult, Status
 from .plan import CallPlan, lean_phases, slice_getter
 from .runstate import ACTIVE, PENDING, DeferredSignals, clear_stop, current_call, current_time, request_stop

@@ -73,15 +73,18 @@ _INFO: dict[str, ModelInfo] = {}
 _DIGESTS: dict[tuple, str] = {}
 
 
-def _digest(path: Path) -> str:
+def file_digest(path: Path) -> str:
     """SHA-256 of a file, computed once per file version (path, size, mtime, inode): hashing the four
-    3.6 MB FMUs was ~2/3 of a run's fixed cost (measured for sweeps of many short runs, issue 15)."""
+    3.6 MB FMUs was ~2/3 of a run's fixed cost (measured for sweeps of many short runs)."""
     st = Path(path).stat()
     key = (str(path), st.st_size, st.st_mtime_ns, st.st_ino)
     digest = _DIGESTS.get(key)
     if digest is None:
         digest = _DIGESTS[key] = hashlib.sha256(Path(path).read_bytes()).hexdigest()
     return digest
+
+
+_digest = file_digest      # the name the sweep imported before file_digest was public
 
 
 def reduce_unit(base) -> tuple:
@@ -107,7 +110,7 @@ def model_info(path: str | Path) -> ModelInfo:
             open_zip(p, FMU_LIMIT).close()
         except InputFileError as exc:
             raise InvalidSystem([f"{p}: {'FMU file not found' if 'not found' in str(exc) else exc}"]) from None
-    digest = _digest(p)
+    digest = file_digest(p)
     if digest in _INFO:
         return _INFO[digest]
     try:

@@ -11,8 +11,8 @@ from typing import NamedTuple
 import numpy as np
 
 from . import fmpy_adapter
-from .system import ModelInfo
 from .outcome import Status
+from .system import ModelInfo
 from .types import FMI_STATUS, Instance, MasterError
 
 __all__ = ["ReadBuffer", "Unit", "InstRef", "InstancePool", "EXTRACTED", "extracted_dir", "extracted_dirs",
