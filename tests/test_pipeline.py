@@ -126,3 +126,32 @@ def test_a_completed_run_is_completed_and_the_system_immutable(fmus):  # noqa: F
     assert out.status is Status.COMPLETED and out.reason == "" and out.diverged_at is None
     assert out.result.data[-1, 0] == pytest.approx(0.01, abs=1e-12)
     assert out.units["lambda"] == "N" and out.units["time"] == "s"
+
+
+def test_ctrl_c_during_the_steps_is_an_interrupted_outcome(fmus):  # noqa: F811
+    """SIGINT during the step loop: the run function raises a KeyboardInterrupt (as before, so the CLI
+    publishes nothing) that carries the INTERRUPTED outcome with the samples before the signal: finite,
+    on the step grid, ending before the scenario's stop."""
+    import signal
+    import threading
+
+    import subcontact
+    from subcontact.cosim.outcome import Status
+    from subcontact.pipeline import RunInterrupted, simulate_run
+
+    scen = subcontact.load("paper_setpoint", overrides={"experiment.stop": 60.0})
+    run = scen.runs[0]
+    timer = threading.Timer(3.0, os.kill, (os.getpid(), signal.SIGINT))
+    timer.start()
+    try:
+        with pytest.raises(KeyboardInterrupt) as info:
+            simulate_run(scen, run, fmus.dir)
+    finally:
+        timer.cancel()
+    assert isinstance(info.value, RunInterrupted)
+    out = info.value.outcome
+    assert out.status is Status.INTERRUPTED and out.summary["status"].startswith("interrupted at t = ")
+    t = out.result.data[:, 0]
+    assert 1 <= len(t) and t[-1] < 60.0 and np.isfinite(out.result.data).all()
+    k = np.round(t / (scen.step * scen.decimation))
+    assert np.allclose(t[:-1], k[:-1] * scen.step * scen.decimation, rtol=0, atol=1e-12)

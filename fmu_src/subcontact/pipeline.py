@@ -24,7 +24,16 @@ from .resultset import RunOutcome, ScenarioResults, status_text
 from .results import ResultsTarget
 
 __all__ = ["simulate_run", "simulate_scenario", "run_scenario", "RunOutcome", "ScenarioResults", "Status",
-           "CheckedSystem", "assemble"]
+           "CheckedSystem", "assemble", "RunInterrupted"]
+
+
+class RunInterrupted(KeyboardInterrupt):
+    """Ctrl-C (SIGINT) stopped a run: still a KeyboardInterrupt (whoever catches that sees it), with the
+    run's ``outcome`` (status INTERRUPTED, the samples before it) for a caller that wants them."""
+
+    def __init__(self, outcome: RunOutcome):
+        super().__init__(outcome.reason)
+        self.outcome = outcome
 
 
 def _performance(res: CosimResult, step: float, master=None) -> dict:
@@ -63,7 +72,8 @@ def simulate_run(scen, run, fmu_dir: Path, *, stop: float | None = None, warn=No
     ``status`` (FAILED, DIVERGED) and ``reason``. A divergence keeps the samples before it as DIVERGED
     with ``keep_diverged`` (default: the scenario's ``allow_unstable_step``), otherwise it is FAILED.
     A run that completes but is flagged by :func:`~subcontact.metrics.instability` is UNSTABLE.
-    Raises InvalidSystem (a system that cannot run) and lets KeyboardInterrupt through.
+    Raises InvalidSystem (a system that cannot run); Ctrl-C during the steps raises :class:`RunInterrupted`
+    (a KeyboardInterrupt) holding the INTERRUPTED outcome.
 
     ``pool``: a :class:`~subcontact.cosim.master.InstancePool` (a sweep worker's: instances reused with
     fmi2Reset); ``system``: the run's :func:`~subcontact.assembly.assemble` result when the caller has
@@ -79,6 +89,17 @@ def simulate_run(scen, run, fmu_dir: Path, *, stop: float | None = None, warn=No
         res = master.run(scen.start, t_stop, scen.step, progress=progress,
                          decimation=scen.decimation if decimation is None else decimation,
                          progress_desc=f"{scen.name}/{run.name}")
+    except RunInterrupted:
+        raise
+    except KeyboardInterrupt as exc:
+        part = getattr(exc, "partial", None)
+        if part is None:                   # before the step loop began
+            raise
+        summary = summarize(part.columns, part.data, transient)
+        summary.update(status=status_text(Status.INTERRUPTED, part.reason, part.time), samples=int(len(part.data)),
+                       performance=_performance(part, 0.0))
+        raise RunInterrupted(RunOutcome(run.name, part, Status.INTERRUPTED, part.reason, summary, system,
+                                        diverged_at=part.time)) from None
     except MasterError as exc:
         if not (keep and exc.partial is not None and exc.status is Status.DIVERGED):
             return _failed(run.name, exc, system, transient)

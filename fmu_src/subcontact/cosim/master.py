@@ -446,6 +446,11 @@ class Master:
                                       status=exc.status, reason=str(exc), time=state.t)
             exc.time = state.t
             raise
+        except KeyboardInterrupt as exc:      # Ctrl-C (or SIGINT) between steps: the samples so far go with it
+            exc.partial = CosimResult(columns=["time"] + cols, data=data[:state.row + state.pending].copy(),
+                                      wall_time=_time.perf_counter() - t_wall, steps=state.k,
+                                      status=Status.INTERRUPTED, reason="interrupted (SIGINT)", time=state.t)
+            raise
         finally:
             ACTIVE.clear()
             if bar is not None:
