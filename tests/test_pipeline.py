@@ -11,7 +11,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest_fmu import fmus  # noqa: F401
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -50,7 +49,7 @@ def _child(code: str, fmu_dir: Path, tmp: Path, cwd: Path):
                           text=True, timeout=600)
 
 
-def test_run_writes_no_file_and_equals_the_cli_csv(fmus, tmp_path):  # noqa: F811
+def test_run_writes_no_file_and_equals_the_cli_csv(fmus, tmp_path):
     """subcontact.run with TMPDIR and the working directory at empty directories: both stay empty (the
     unzipped FMUs, a per-process cache, are the only thing in TMPDIR while the process lives, and go
     with it), and the process creates, writes, renames or removes no other file anywhere but the per-user build
@@ -85,7 +84,7 @@ def test_run_writes_no_file_and_equals_the_cli_csv(fmus, tmp_path):  # noqa: F81
     assert got["units"]["lambda"] == "N" and got["units"]["q.theta"] == "rad" and got["units"]["u.M"] == "N.m"
 
 
-def test_status_is_data_and_a_divergence_keeps_its_samples(fmus):  # noqa: F811
+def test_status_is_data_and_a_divergence_keeps_its_samples(fmus):
     """A step past the sliding PD's sampled force-loop bound diverges (as test_cli_habits' run): the run function does not raise, its
     outcome says DIVERGED (kept with allow_unstable_step) or FAILED (without), the reason names the
     non-finite values, and the samples before the divergence are finite and end before the stop."""
@@ -108,7 +107,7 @@ def test_status_is_data_and_a_divergence_keeps_its_samples(fmus):  # noqa: F811
     assert failed.summary["status"].startswith("failed at t = ")
 
 
-def test_a_completed_run_is_completed_and_the_system_immutable(fmus):  # noqa: F811
+def test_a_completed_run_is_completed_and_the_system_immutable(fmus):
     import dataclasses
 
     import subcontact
@@ -128,7 +127,7 @@ def test_a_completed_run_is_completed_and_the_system_immutable(fmus):  # noqa: F
     assert out.units["lambda"] == "N" and out.units["time"] == "s"
 
 
-def test_ctrl_c_during_the_steps_is_an_interrupted_outcome(fmus):  # noqa: F811
+def test_ctrl_c_during_the_steps_is_an_interrupted_outcome(fmus):
     """SIGINT during the step loop: the run function raises a KeyboardInterrupt (as before, so the CLI
     publishes nothing) that carries the INTERRUPTED outcome with the samples before the signal: finite,
     on the step grid, ending before the scenario's stop."""

@@ -13,15 +13,14 @@ from pathlib import Path
 
 import numpy as np
 
+from . import registry
 from .build import repo_root
 from .fmu_glue.specs import Q_NAMES, U_NAMES, V_NAMES
 
 __all__ = ["make_reference_files", "REF_OPTIONS", "model_inputs"]
 
 REF_OPTIONS = {"StartTime": 0.0, "StopTime": 0.05, "StepSize": 5e-5, "RelTol": 1e-6}
-FOLDERS = {"SubmarinePlant": "plant_fmu", "SlidingPDController": "controller_fmu",
-           "PDController": "controller_fmu", "ReferenceGenerator": "controller_fmu",
-           "Thrusters": "thrusters_fmu", "Sensors": "sensors_fmu", "ApproachPushController": "controller_fmu"}
+FOLDERS = registry.FOLDERS
 
 
 def _times():
@@ -60,9 +59,9 @@ def model_inputs(model: str, fmu_dir: Path):
         rows[:, 0] = -170.0          # push into the wall (X < 0 along n = +x)
         rows[:, 2] = 500.0 * (t > 0.01)
         return names, np.column_stack([t, rows])
-    if model in ("SlidingPDController", "PDController", "Thrusters", "Sensors", "ApproachPushController"):
-        # the paper set-point (RexROV on the wall, z 1 -> 1.5 m, theta 5 -> 0 deg, lambda_d = 170 N) in closed
-        # loop with the sliding PD
+    if registry.entry(model).has_inputs:
+        # the others: recorded from the paper set-point (RexROV on the wall, z 1 -> 1.5 m, theta 5 -> 0 deg,
+        # lambda_d = 170 N) in closed loop with the sliding PD
         res = _closed_loop_samples(fmu_dir)
         if model == "Thrusters":     # the sliding PD's commanded wrench (saturates RexROV's thrusters)
             names = [f"u.{n}" for n in U_NAMES]
