@@ -113,9 +113,7 @@ def run(scenario: ScenarioLike, overrides: Mapping[str, Any] | None = None,
     its summary's status). All of them are :class:`~subcontact.SubcontactError`.
     """
     from .cosim.master import MasterError
-    from .cosim.outcome import Status
-    from .pipeline import run_scenario
-    from .report import failed_runs
+    from .pipeline import run_and_publish
 
     scen = load(scenario, overrides)
     if stop is not None:
@@ -135,13 +133,12 @@ def run(scenario: ScenarioLike, overrides: Mapping[str, Any] | None = None,
             raise ScenarioError(f"stop = {given!r}: {grid_problem(scen.start, stop, scen.step)}")
     fmus = Path(fmu_dir) if fmu_dir is not None else None
     if out is not None:
-        summaries = run_scenario(scen, Path(out), fmu_dir=fmus, quiet=quiet, stop=stop, figures=figures)
+        failed = run_and_publish(scen, Path(out), fmus, quiet=quiet, stop=stop, figures=figures).failed()
         res = load_results(Path(out))
-        failed = failed_runs(summaries)
     else:
         sr = _simulate_in_memory(scen, fmus, stop, quiet)
         res = results_in_memory(sr)
-        failed = [f"{n}: {o.summary['status']}" for n, o in sr.runs.items() if o.status is Status.FAILED]
+        failed = sr.failed()
     if failed:
         exc = MasterError("; ".join(failed) + (f" (all runs' results written to {out})" if out is not None else ""))
         exc.results = res

@@ -139,8 +139,8 @@ def _cmd_run(a) -> int:
     from .cosim.master import MasterError
     from .cosim.system import InvalidSystem
     from .fmustore import FMUError
-    from .pipeline import run_scenario
-    from .report import failed_runs, format_summary, run_failures
+    from .pipeline import run_and_publish
+    from .report import format_summary
     from .results import ResultsDirError
 
     _timeout_option(a)
@@ -149,8 +149,8 @@ def _cmd_run(a) -> int:
         scen = _only_run(scen, a.run)
     out = Path(a.out) if a.out else _default_out(a, scen)
     try:
-        summaries = run_scenario(scen, out, fmu_dir=Path(a.fmus) if a.fmus else None, quiet=a.quiet,
-                                 stop=a.stop, figures=(False if a.no_figures else None), mat=a.mat)
+        res = run_and_publish(scen, out, Path(a.fmus) if a.fmus else None, quiet=a.quiet, stop=a.stop,
+                              figures=(False if a.no_figures else None), mat=a.mat)
     except (FMUError, ResultsDirError, InvalidSystem) as exc:
         return _fail(2, str(exc))
     except MasterError as exc:
@@ -163,11 +163,11 @@ def _cmd_run(a) -> int:
         _fail(143, "terminated (SIGTERM); no partial result file was written")
         raise
     if not a.quiet:
-        print(format_summary(summaries))
+        print(format_summary(res.summaries(), res.statuses()))
     figs = sorted(p.name for p in out.glob("fig*.png")) if scen.figures and not a.no_figures else []
     print(f"results: {out.resolve()} (CSV{' and .mat' if a.mat else ''} per run, summary.json, metadata.json"
           f"{', figures ' + ' '.join(figs) if figs else ''})")
-    bad, failed = run_failures(summaries), failed_runs(summaries)
+    bad, failed = res.failures(), res.failed()
     if failed or (bad and not scen.allow_unstable_step):
         hint = ("" if not set(bad) - set(failed) else
                 "; set experiment.allow_unstable_step = true to study an unstable run")

@@ -23,7 +23,7 @@ from .metrics import instability, summarize, thruster_summary, transient_used
 from .resultset import RunOutcome, ScenarioResults, status_text
 from .results import ResultsTarget
 
-__all__ = ["simulate_run", "simulate_scenario", "run_scenario", "RunOutcome", "ScenarioResults", "Status",
+__all__ = ["simulate_run", "simulate_scenario", "run_scenario", "run_and_publish", "RunOutcome", "ScenarioResults", "Status",
            "CheckedSystem", "assemble", "RunInterrupted"]
 
 
@@ -168,17 +168,17 @@ def simulate_scenario(scen, fmu_dir: Path | None = None, *, stop: float | None =
     return ScenarioResults(scen, outcomes, t_stop, transient_used(scen, t_stop), fmus, versions())
 
 
-def run_scenario(scen, out_dir: Path, fmu_dir: Path | None = None, quiet: bool = False,
-                 stop: float | None = None, figures: bool | None = None, warn=None, mat: bool = False) -> dict:
-    """Run every run of the scenario and publish the results directory ``out_dir``; returns
-    {run name: summary}.
+def run_and_publish(scen, out_dir: Path, fmu_dir: Path | None = None, *, quiet: bool = False,
+                    stop: float | None = None, figures: bool | None = None, warn=None,
+                    mat: bool = False) -> ScenarioResults:
+    """Run every run of the scenario and publish the results directory ``out_dir`` (``subcontact run``);
+    returns the results, statuses included.
 
     The results directory is checked before any work, locked for the whole run and published
-    all-or-nothing when every run has finished (:meth:`ScenarioResults.save`), so an interrupted run
+    all-or-nothing when every run has finished (:meth:`ScenarioResults.publish`), so an interrupted run
     leaves the previous results as they were (never a mixture). A run that fails does not take the
     other runs with it: its summary's status says so, its CSV holds the samples before the failure;
-    only when every run failed is nothing published (MasterError). The caller decides the exit status
-    from the statuses (:func:`subcontact.report.run_failures`)."""
+    only when every run failed is nothing published (MasterError)."""
     from . import procs
     target = ResultsTarget(Path(out_dir))
     target.check()                       # a foreign or unusable --out is refused before any work
@@ -194,4 +194,11 @@ def run_scenario(scen, out_dir: Path, fmu_dir: Path | None = None, quiet: bool =
                 res.publish(target, figures=figures, mat=mat, stage=stage)
         finally:
             procs.remove_tree(stage)
-    return res.summaries()
+    return res
+
+
+def run_scenario(scen, out_dir: Path, fmu_dir: Path | None = None, quiet: bool = False,
+                 stop: float | None = None, figures: bool | None = None, warn=None, mat: bool = False) -> dict:
+    """:func:`run_and_publish`, returning {run name: summary}."""
+    return run_and_publish(scen, out_dir, fmu_dir, quiet=quiet, stop=stop, figures=figures, warn=warn,
+                           mat=mat).summaries()

@@ -45,9 +45,12 @@ def _n(x, fmt) -> str:
     return "n/a" if x is None or (isinstance(x, float) and not math.isfinite(x)) else format(x, fmt)
 
 
-def format_summary(summaries: dict) -> str:
+def format_summary(summaries: dict, statuses: dict | None = None) -> str:
     """The summary table; a run that did not complete normally is marked (status column, and a
-    '!' after its name) and its values are the last finite ones."""
+    '!' after its name) and its values are the last finite ones. ``statuses``: {run: Status} when the
+    caller has them (otherwise read from the summaries' text, as summary.json holds it)."""
+    def status_of(name, s):
+        return statuses[name] if statuses is not None and name in statuses else stored_status(s)
     rows = [("run", "status", "lambda err end [N]", "max|lambda err| after transient [N]", "t_s lambda 2% [s]",
              "z err end [m]", "theta err end [deg]", "t_s z 2% [s]", "RMS z err [m]", "us/step")]
     thr = any("thrusters" in s for s in summaries.values())
@@ -66,7 +69,7 @@ def format_summary(summaries: dict) -> str:
             rows.append((name,) + ("-",) * (len(rows[0]) - 2 - 2 * thr) + thr_cells(s)
                         + (_n(s.get('performance', {}).get('us_per_step'), ".1f"),))
             continue
-        st = stored_status(s)
+        st = status_of(name, s)
         ok = st is Status.COMPLETED
         rows.append((
             name if ok else f"{name}!",
@@ -85,6 +88,6 @@ def format_summary(summaries: dict) -> str:
     table = "\n".join("  ".join(c.rjust(w) for c, w in zip(r, widths)) for r in rows)
     # a divergence's reason was printed when the FMU logged it, and summary.json keeps it: not again here
     bad = [f"{n}: {s['status'].split(' s: ', 1)[0]} s (reason: the FMU's message above; summary.json)"
-           if stored_status(s) is Status.DIVERGED else f"{n}: {s['status']}"
-           for n, s in summaries.items() if stored_status(s) is not Status.COMPLETED]
+           if status_of(n, s) is Status.DIVERGED else f"{n}: {s['status']}"
+           for n, s in summaries.items() if status_of(n, s) is not Status.COMPLETED]
     return table + "".join(f"\n! {b}" for b in bad)

@@ -96,6 +96,14 @@ class ScenarioResults:
         """{run: Status}."""
         return {n: o.status for n, o in self.runs.items()}
 
+    def failures(self) -> list[str]:
+        """'name: status' of every run that did not complete normally."""
+        return [f"{n}: {o.summary['status']}" for n, o in self.runs.items() if o.status is not Status.COMPLETED]
+
+    def failed(self) -> list[str]:
+        """'name: status' of every failed run (an FMU error; exit 1 whatever allow_unstable_step says)."""
+        return [f"{n}: {o.summary['status']}" for n, o in self.runs.items() if o.status is Status.FAILED]
+
     def units(self) -> dict[str, str]:
         """metadata.json's ``units``: every run's recorded columns (the later run's unit for a shared name)."""
         out: dict[str, str] = {}
