@@ -154,3 +154,29 @@ def test_ctrl_c_during_the_steps_is_an_interrupted_outcome(fmus):
     assert 1 <= len(t) and t[-1] < 60.0 and np.isfinite(out.result.data).all()
     k = np.round(t / (scen.step * scen.decimation))
     assert np.allclose(t[:-1], k[:-1] * scen.step * scen.decimation, rtol=0, atol=1e-12)
+
+
+def test_one_transient_rule_and_one_settling_time():
+    """The transient is half the simulated interval at most, measured on the stop actually used; the one
+    settling time gives the summary's absolute time and the contact report's time after a start, against
+    the analytic first passage of an exponential: |e| = 170 exp(-t / 0.05) <= 3.4 N from t = 0.05 ln 50."""
+    import math
+
+    import subcontact
+    from subcontact.metrics import after_transient, settling_time, transient_used
+
+    scen = subcontact.load("paper_setpoint")              # outputs.transient = 0.5, stop 5 s
+    assert transient_used(scen) == 0.5
+    assert transient_used(scen, 0.4) == pytest.approx(0.2, abs=1e-15)   # a run cut at 0.4 s
+    t = np.arange(0, 1.0 + 1e-12, 1e-3)
+    e = 170.0 * np.exp(-t / 0.05)
+    t_pass = 0.05 * math.log(50.0)                          # 0.19560 s
+    first = t[t > t_pass][0]                               # the first sample inside the band for good
+    assert settling_time(t, e, 3.4) == pytest.approx(first, abs=1e-12)
+    assert settling_time(t, e, 3.4, t_from=0.1) - 0.1 == pytest.approx(first - 0.1, abs=1e-12)
+    assert settling_time(t, e, 3.4, t_from=0.5) == 0.5     # inside the band already at its start
+    assert math.isnan(settling_time(t, np.cos(40 * t), 0.5))
+    mode = (t >= 0.3).astype(float)                        # the supervisor switches to push at 0.3 s
+    after = after_transient({"time": t, "mode": mode}, 0.2)
+    assert t[after][0] == pytest.approx(0.5, abs=1e-12)
+    assert t[after_transient({"time": t}, 0.2)][0] == pytest.approx(0.2, abs=1e-12)
