@@ -36,7 +36,6 @@ from typing import Iterable
 import numpy as np
 
 from ..timegrid import whole_steps
-from . import runstate
 from .outcome import CosimResult, Status
 from .plan import CallPlan, lean_phases, slice_getter
 from .runstate import ACTIVE, PENDING, DeferredSignals, clear_stop, current_call, current_time, request_stop
@@ -446,6 +445,11 @@ class Master:
                                       wall_time=_time.perf_counter() - t_wall, steps=state.k,
                                       status=exc.status, reason=str(exc), time=state.t)
             exc.time = state.t
+            raise
+        except KeyboardInterrupt as exc:      # Ctrl-C (or SIGINT) between steps: the samples so far go with it
+            exc.partial = CosimResult(columns=["time"] + cols, data=data[:state.row + state.pending].copy(),
+                                      wall_time=_time.perf_counter() - t_wall, steps=state.k,
+                                      status=Status.INTERRUPTED, reason="interrupted (SIGINT)", time=state.t)
             raise
         finally:
             ACTIVE.clear()

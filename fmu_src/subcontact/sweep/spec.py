@@ -206,7 +206,7 @@ def sweep_identity(sweep: Sweep, fmu_dir: Path) -> dict:
     values and the number of samples may change (rows are keyed by their point, so only new points run)."""
     from .. import __version__
     from ..assembly import fmu_path
-    from ..cosim.system import file_sha256
+    from ..cosim.system import file_digest
     from ..results import no_nan
     r = sweep.base.resolved()
     for k in ("file", "overrides", "name", "description"):
@@ -218,7 +218,7 @@ def sweep_identity(sweep: Sweep, fmu_dir: Path) -> dict:
             for c in sweep.base.system_of(run).components:
                 p = fmu_path(c, fmu_dir)
                 try:
-                    fmus[c.fmu if c.builtin else str(p)] = file_sha256(p)
+                    fmus[c.fmu if c.builtin else str(p)] = file_digest(p)
                 except OSError:
                     fmus[c.fmu if c.builtin else str(p)] = None     # the run reports the missing file, as a row
     ident = {"scenario": r, "runs": list(sweep.selected_runs()), "varied": sorted(sweep.varied),
