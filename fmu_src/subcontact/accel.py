@@ -1,8 +1,11 @@
-"""Optional compilation of the FMUs' hot modules with Cython (docs/performance.md).
+"""The compiled parts of the Python FMUs' private package (docs/performance.md).
 
-The hot modules of the bundled core (kinematics, dynamics, contact, plant, control, reference, thrusters,
-sensors) and the FMI glue are plain Python whose local variables carry ``float`` annotations. Cython compiles those
-same files, unchanged, into extension modules in which the annotated numbers are C doubles: one
+Two kinds. The C kernels (``subcontact.core._plant_c``: the plant's physics in core/c/sc_*.c, with a Cython
+binding) are built when subcontact is installed (setup.py) and are the only implementation of their
+equations: :func:`bundle_kernels` copies this installation's extension modules into every Python FMU
+(there is no pure-Python form of them). The FMI glue and the core modules not yet ported to C (reference,
+thrusters, sensors) are plain Python whose local variables carry ``float`` annotations; Cython compiles
+those same files, unchanged, into extension modules in which the annotated numbers are C doubles: one
 source, two forms, no second implementation. The build puts the extension modules beside the ``.py``
 files in the FMU's private package; Python's import system prefers an extension module whose ABI tag
 matches the running interpreter and falls back to the ``.py`` file otherwise (another Python version or
@@ -15,7 +18,8 @@ calls, and the test suite compares the two forms bit for bit (tests/test_accel.p
 Compiled modules are cached per source digest, interpreter ABI and Cython version under
 ``$SUBCONTACT_CACHE_DIR`` (default ``~/.cache/subcontact``; a per-user directory under the system's
 temporary directory if that cannot be created), so the four FMUs, and later builds of the same sources,
-compile once. ``SUBCONTACT_PURE=1`` (or ``subcontact build --pure``) skips compilation.
+compile once. ``SUBCONTACT_PURE=1`` (or ``subcontact build --pure``) skips that compilation of the glue
+(and of the pure-mode core modules); the C kernels are always bundled.
 """
 
 from __future__ import annotations
@@ -30,20 +34,18 @@ import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
-__all__ = ["COMPILED_MODULES", "AccelResult", "compile_bundle", "cache_dir", "compiled_modules_in_fmu"]
+__all__ = ["COMPILED_MODULES", "AccelResult", "KernelError", "bundle_kernels", "compile_bundle", "cache_dir",
+           "compiled_modules_in_fmu", "kernel_modules"]
 
-#: bundle-relative paths of the modules compiled (the per-step hot path)
+#: bundle-relative paths of the modules compiled in Cython's pure-Python mode (the per-step hot path that is
+#: not in C yet). core/control.py and fmu_glue/controller_slave.py are not among them: they cimported the
+#: kinematics and contact modules, whose formulas are now the C kernels' (they run as Python until the
+#: control laws move to C as well)
 COMPILED_MODULES = (
-    "core/kinematics.py",
-    "core/dynamics.py",
-    "core/contact.py",
-    "core/plant.py",
-    "core/control.py",
     "core/reference.py",
     "core/thrusters.py",
     "core/sensors.py",
     "fmu_glue/slave.py",
-    "fmu_glue/controller_slave.py",
     "fmu_glue/plant_slave.py",
     "fmu_glue/thrusters_slave.py",
     "fmu_glue/sensors_slave.py",
@@ -219,10 +221,55 @@ def _publish(out: Path, cached: Path):
         pass   # another build published the same entry first, or the cache is not writable
 
 
+class KernelError(RuntimeError):
+    """The C kernels' extension modules of this installation are missing or older than their sources."""
+
+
+def kernel_modules() -> list[Path]:
+    """This installation's C-kernel extension modules (subcontact.core._plant_c, ...), checked against their
+    sources: each module's SOURCES_DIGEST, computed by setup.py when it was built, must equal the digest of
+    the sources beside it (an editable install whose C files changed since `pip install` is stale)."""
+    from .core import _kernel_sources as ks
+
+    found = []
+    want = ks.sources_digest()
+    for name in ks.KERNEL_EXTENSIONS:
+        full = f"{__package__}.core.{name}"
+        try:
+            mod = importlib.import_module(full)
+        except ImportError as exc:
+            raise KernelError(f"the C kernel module {full} cannot be imported ({exc}); build it with "
+                              f"`pip install .` (or `make venv` in a checkout)") from None
+        if getattr(mod, "SOURCES_DIGEST", None) != want:
+            raise KernelError(f"the C kernel module {mod.__file__} was built from other sources (digest "
+                              f"{getattr(mod, 'SOURCES_DIGEST', None)}, the sources' is {want}); rebuild it: "
+                              f"`pip install -e .` or `python setup.py build_ext --inplace` in a checkout")
+        found.append(Path(mod.__file__))
+    return found
+
+
+def bundle_kernels(pkg_dir: Path) -> tuple[Path, ...]:
+    """Copy the C kernels' extension modules into the staged private package ``pkg_dir`` (beside their
+    .pyx in core/), so the FMU runs the very binary the Python core runs. Raises KernelError."""
+    out = []
+    for so in kernel_modules():
+        dst = Path(pkg_dir) / "core" / so.name
+        shutil.copyfile(so, dst)
+        out.append(dst)
+    return tuple(out)
+
+
 def compiled_modules_in_fmu(fmu_path: Path) -> list[str]:
-    """The compiled extension modules inside an FMU (empty: a pure-Python FMU)."""
+    """The compiled extension modules inside an FMU: the Cython-compiled glue and pure-mode core modules (empty:
+    a pure-Python FMU), not the C kernels (which every Python FMU carries)."""
     import zipfile
 
     with zipfile.ZipFile(fmu_path) as z:
         return sorted(n for n in z.namelist()
-                      if n.startswith("resources/_subcontact_") and n.endswith((".so", ".pyd")))
+                      if n.startswith("resources/_subcontact_") and n.endswith((".so", ".pyd"))
+                      and not n.rpartition("/")[2].split(".")[0] in _kernel_names())
+
+
+def _kernel_names() -> frozenset[str]:
+    from .core._kernel_sources import KERNEL_EXTENSIONS
+    return frozenset(KERNEL_EXTENSIONS)

@@ -35,7 +35,7 @@ from pathlib import Path
 from lxml import etree
 
 from . import __version__
-from .accel import AccelResult, compile_bundle
+from .accel import AccelResult, KernelError, bundle_kernels, compile_bundle
 from .fmu_glue.specs import UNITS_SI
 from .core.errors import SubcontactError
 
@@ -83,7 +83,9 @@ _PACKAGE_LINE = 'PACKAGE = "subcontact"'
 def _bundle_files():
     for sub in _BUNDLED:
         for p in sorted((PKG_DIR / sub).rglob("*")):
-            if p.is_file() and p.suffix in (".py", ".pxd", ".toml") and "__pycache__" not in p.parts:
+            if p.is_file() and "__pycache__" not in p.parts and (
+                    p.suffix in (".py", ".pxd", ".toml", ".pyx")
+                    or (p.suffix in (".c", ".h") and p.parent.name == "c")):   # the C kernels' sources
                 yield p
 
 
@@ -168,6 +170,10 @@ def _stage(fmu: FmuDef, stage: Path, digest: str, pure: bool = False) -> tuple[P
             dst = pkg / p.relative_to(PKG_DIR)
             dst.parent.mkdir(parents=True, exist_ok=True)
             shutil.copyfile(p, dst)
+        try:
+            bundle_kernels(pkg)
+        except KernelError as exc:
+            raise BuildError(str(exc)) from None
         if not pure:
             accel = compile_bundle(pkg, digest)
     src = fmu.script_path.read_text()

@@ -41,6 +41,9 @@ with chi = alpha(e) / v_0 for the impact velocity v_0; alpha(e) solves
 of freedom (integrate m delta_dot d delta_dot = -k delta^n (1 + chi delta_dot) d delta from v_0 to -e v_0:
 the result does not depend on m, k or n). The classic approximation chi = 3 (1 - e) / (2 v_0) is its
 limit for e -> 1.
+
+The formulas are in C, ``core/c/sc_contact.c`` (called through ``subcontact.core._plant_c``); this module
+holds the wall's parameters, their validation, and the Python API on plain floats.
 """
 
 from __future__ import annotations
@@ -48,18 +51,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from . import _plant_c as _c
 from .kinematics import pose_maps, rotation
 from .errors import SubcontactError
-
-try:
-    import cython
-except ImportError:  # pure Python without Cython installed
-    from . import _cython_pure as cython
-
-if cython.compiled:  # the C library's pow: the same libm call as Python's math.pow
-    from cython.cimports.libc.math import pow
-else:
-    from math import pow
 
 __all__ = ["Wall", "WallError", "CONTACT_MODES", "contact_geometry", "contact_geometry_cs", "J_varphi",
            "J_varphi_cs", "J_varphi_normalized", "J_varphi_normalized_cs", "friction_unit_cs",
@@ -73,13 +67,13 @@ __all__ = ["Wall", "WallError", "CONTACT_MODES", "contact_geometry", "contact_ge
 CONTACT_MODES = ("bilateral", "unilateral", "none", "compliant")
 
 #: smallest impact velocity used in chi = alpha(e) / v_0 (m/s): a contact that starts at rest is damped
-#: as one at 1 mm/s
-V0_MIN = 1e-3
+#: as one at 1 mm/s (SC_V0_MIN)
+V0_MIN = _c.V0_MIN
 
 #: roundings in the longest chain of the computed varphi (contact_geometry_cs): R's entries from the trig
 #: values (up to 5), n_b = R^T n (3 more), n_b r_c (1), the sum of the 7 terms of varphi (6), and the
-#: stored position's own half ulp (1)
-VARPHI_ROUNDINGS = 16
+#: stored position's own half ulp (1) (SC_VARPHI_ROUNDINGS)
+VARPHI_ROUNDINGS = _c.VARPHI_ROUNDINGS
 
 
 class WallError(SubcontactError, ValueError):
@@ -123,9 +117,8 @@ class Wall:
         for name, val in zip(names, vals):
             if not isinstance(val, (int, float)) or isinstance(val, bool) or not math.isfinite(val):
                 raise WallError(f"wall parameter '{name}' must be a finite number, got {val!r}")
-        scale = max(abs(float(c)) for c in self.n)   # scaled first: |n|^2 of [1e200, 0, 0] overflows
-        norm = scale * math.sqrt(sum((float(c) / scale) ** 2 for c in self.n)) if scale > 0.0 else 0.0
-        if norm < 1e-12:
+        unit = _c.wall_normalize(tuple(float(c) for c in self.n), float(self.d)) if len(self.n) == 3 else None
+        if unit is None:
             raise WallError(f"wall normal 'n' must be non-zero, got {tuple(self.n)}")
         if self.P < 0.0:
             raise WallError(f"constraint stabilization 'P' must be >= 0 (1/s^2), got {self.P}")
@@ -143,8 +136,8 @@ class Wall:
             raise WallError(f"Hunt-Crossley 'exponent' must be >= 1, got {self.exponent}")
         if not 0.05 <= self.restitution <= 1.0:
             raise WallError(f"coefficient of 'restitution' must be within [0.05, 1], got {self.restitution}")
-        object.__setattr__(self, "n", tuple(float(c) / norm for c in self.n))
-        object.__setattr__(self, "d", float(self.d) / norm)
+        object.__setattr__(self, "n", unit[0])
+        object.__setattr__(self, "d", unit[1])
         object.__setattr__(self, "r_c", tuple(float(c) for c in self.r_c))
         object.__setattr__(self, "P", float(self.P))
         object.__setattr__(self, "D", float(self.D))
@@ -153,8 +146,7 @@ class Wall:
 
     def eigenvalues(self):
         """Roots of s^2 + D s + P = 0, the constraint-error dynamics (17): a pair of complex numbers."""
-        disc = complex(self.D * self.D - 4.0 * self.P) ** 0.5
-        return ((-self.D + disc) / 2.0, (-self.D - disc) / 2.0)
+        return _c.constraint_roots(self.P, self.D)
 
 
 def contact_geometry(wall: Wall, q, v, R=None):
@@ -170,37 +162,9 @@ def contact_geometry(wall: Wall, q, v, R=None):
     return phi, phid, (a0, a1, a2, a3, a4, a5), adv
 
 
-def contact_geometry_cs(n, d: float, r_c, x: float, y: float, z: float, v, R):
-    """contact_geometry on plain numbers: (varphi, varphi_dot, a_1..a_6, adot_v) from the wall's n, d,
-    r_c, the position (x, y, z), v and R (row-major 9-tuple) - the plant's per-stage hot path."""
-    # typed locals: C doubles when the module is compiled (docs/performance.md), plain floats otherwise
-    r0: float; r1: float; r2: float; r3: float; r4: float; r5: float; r6: float; r7: float; r8: float
-    nx: float; ny: float; nz: float; cx: float; cy: float; cz: float
-    v0: float; v1: float; v2: float; w0: float; w1: float; w2: float
-    r0, r1, r2, r3, r4, r5, r6, r7, r8 = R
-    nx, ny, nz = n
-    cx, cy, cz = r_c
-    # n_b = R^T n
-    nb0 = r0 * nx + r3 * ny + r6 * nz
-    nb1 = r1 * nx + r4 * ny + r7 * nz
-    nb2 = r2 * nx + r5 * ny + r8 * nz
-    # r_c x n_b
-    m0 = cy * nb2 - cz * nb1
-    m1 = cz * nb0 - cx * nb2
-    m2 = cx * nb1 - cy * nb0
-    # n.(R r_c) = n_b . r_c
-    varphi = nx * x + ny * y + nz * z + nb0 * cx + nb1 * cy + nb2 * cz - d
-    v0, v1, v2, w0, w1, w2 = v
-    varphi_dot = nb0 * v0 + nb1 * v1 + nb2 * v2 + m0 * w0 + m1 * w1 + m2 * w2
-    # omega x n_b and v_1 + omega x r_c
-    o0 = w1 * nb2 - w2 * nb1
-    o1 = w2 * nb0 - w0 * nb2
-    o2 = w0 * nb1 - w1 * nb0
-    s0 = v0 + (w1 * cz - w2 * cy)
-    s1 = v1 + (w2 * cx - w0 * cz)
-    s2 = v2 + (w0 * cy - w1 * cx)
-    adot_v = -(o0 * s0 + o1 * s1 + o2 * s2)
-    return varphi, varphi_dot, nb0, nb1, nb2, m0, m1, m2, adot_v
+#: contact_geometry on plain numbers: (varphi, varphi_dot, a_1..a_6, adot_v) from the wall's n, d, r_c, the
+#: position (x, y, z), v and R (row-major 9-tuple)
+contact_geometry_cs = _c.contact_geometry_cs
 
 
 def varphi_tolerance(wall: Wall, q, h: float | None = None) -> float:
@@ -214,14 +178,7 @@ def varphi_tolerance(wall: Wall, q, h: float | None = None) -> float:
     paper's P, D): the error of a contact kept stays within delta / (1 - rho). h = None (no step taken
     yet): delta. Without position stabilisation (P = 0, sigma = 0) nothing restores varphi: delta.
     """
-    S: float = (abs(wall.n[0] * q[0]) + abs(wall.n[1] * q[1]) + abs(wall.n[2] * q[2])
-                + math.sqrt(wall.r_c[0] ** 2 + wall.r_c[1] ** 2 + wall.r_c[2] ** 2) + abs(wall.d))
-    delta: float = VARPHI_ROUNDINGS * 2.0 ** -53 * S
-    if h is None:
-        return delta
-    sigma: float = max(s.real for s in wall.eigenvalues())
-    restored: float = -math.expm1(sigma * h)        # 1 - rho, the part of an error restored in one step
-    return delta / restored if restored > 0.0 else delta
+    return _c.varphi_tolerance(wall.n, wall.d, wall.r_c, wall.P, wall.D, q, h)
 
 
 def J_varphi(wall: Wall, q, RT=None) -> tuple[float, ...]:
@@ -235,22 +192,9 @@ def J_varphi(wall: Wall, q, RT=None) -> tuple[float, ...]:
     return J_varphi_cs(wall.n, wall.d, wall.r_c, RT[0], RT[1])
 
 
-def J_varphi_cs(n, d: float, r_c, R, T):
-    """J_varphi on plain numbers, from the wall's n, d, r_c and R, T (row-major 9-tuples)."""
-    a0: float; a1: float; a2: float; m0: float; m1: float; m2: float; adv: float; phi: float; phid: float
-    cph: float; sph: float; sth: float; cth_sph: float; cth_cph: float
-    phi, phid, a0, a1, a2, m0, m1, m2, adv = contact_geometry_cs(n, d, r_c, 0.0, 0.0, 0.0,
-                                                                 (0.0, 0.0, 0.0, 0.0, 0.0, 0.0), R)
-    # cos(phi) = T[4], sin(phi) = -T[5]; third row of R: (-sin(theta), cos(theta) sin(phi), cos(theta) cos(phi))
-    cph, sph = T[4], -T[5]
-    sth, cth_sph, cth_cph = -R[6], R[7], R[8]
-    # row vector (m0, m1, m2) times T^{-1} = [[1, 0, -sth], [0, cph, cth sph], [0, -sph, cth cph]]
-    return (
-        n[0], n[1], n[2],
-        m0,
-        m1 * cph - m2 * sph,
-        -m0 * sth + m1 * cth_sph + m2 * cth_cph,
-    )
+#: J_varphi on plain numbers, from the wall's n, d, r_c and R, T (row-major 9-tuples): position part n,
+#: angle part (r_c x n_b)^T T^{-1}
+J_varphi_cs = _c.J_varphi_cs
 
 
 def J_varphi_normalized(wall: Wall, q, RT=None) -> tuple[float, ...]:
@@ -260,67 +204,20 @@ def J_varphi_normalized(wall: Wall, q, RT=None) -> tuple[float, ...]:
     return J_varphi_normalized_cs(wall.n, wall.d, wall.r_c, RT[0], RT[1])
 
 
-def J_varphi_normalized_cs(n, d: float, r_c, R, T):
-    """J_varphi_normalized on plain numbers (see J_varphi_cs)."""
-    j0: float; j1: float; j2: float; j3: float; j4: float; j5: float; norm: float
-    j0, j1, j2, j3, j4, j5 = J_varphi_cs(n, d, r_c, R, T)
-    norm = math.sqrt(j0 * j0 + j1 * j1 + j2 * j2 + j3 * j3 + j4 * j4 + j5 * j5)
-    return j0 / norm, j1 / norm, j2 / norm, j3 / norm, j4 / norm, j5 / norm
-
-
-def friction_coefficient(mu_s: float, mu_d: float, inv_vs2: float, s: float) -> float:
-    """mu(s) of (F2): mu_d + (mu_s - mu_d) / (1 + s^2 / v_s^2); inv_vs2 = 1 / v_s^2."""
-    return mu_d + (mu_s - mu_d) / (1.0 + inv_vs2 * s * s)
-
-
-def friction_unit_cs(fr, r_c, nb0: float, nb1: float, nb2: float, phid: float, v):
-    """The friction wrench per unit normal force, body frame, and the slip speed: (beta_1..6, s).
-
-    beta = (t, r_c x t), t = -mu(s) v_t / sqrt(s^2 + v_eps^2) (F1), (F2); the force is |lambda| beta.
-    fr = (mu_s, mu_d, v_eps, 1 / v_s^2); n_b the body-frame normal, phid = varphi_dot = n_b . v_c.
-    """
-    mu_s: float; mu_d: float; v_eps: float; inv_vs2: float; cx: float; cy: float; cz: float
-    v0: float; v1: float; v2: float; w0: float; w1: float; w2: float
-    s: float; f: float; t0: float; t1: float; t2: float
-    mu_s, mu_d, v_eps, inv_vs2 = fr
-    cx, cy, cz = r_c
-    v0, v1, v2, w0, w1, w2 = v
-    # slip v_t = v_c - varphi_dot n_b, v_c = v_1 + omega x r_c
-    st0 = v0 + (w1 * cz - w2 * cy) - phid * nb0
-    st1 = v1 + (w2 * cx - w0 * cz) - phid * nb1
-    st2 = v2 + (w0 * cy - w1 * cx) - phid * nb2
-    s = math.sqrt(st0 * st0 + st1 * st1 + st2 * st2)
-    f = -friction_coefficient(mu_s, mu_d, inv_vs2, s) / math.sqrt(s * s + v_eps * v_eps)
-    t0, t1, t2 = f * st0, f * st1, f * st2
-    return t0, t1, t2, cy * t2 - cz * t1, cz * t0 - cx * t2, cx * t1 - cy * t0, s
-
-
-def hunt_crossley_cs(k: float, n: float, phi: float, phid: float, chi: float) -> float:
-    """lambda of (HC): max(0, k delta^n (1 + chi delta_dot)), delta = -varphi; 0 off the wall."""
-    delta: float; lam: float
-    if phi >= 0.0:
-        return 0.0
-    delta = -phi
-    lam = k * pow(delta, n) * (1.0 - chi * phid)
-    return lam if lam > 0.0 else 0.0
+#: J_varphi_normalized on plain numbers (see J_varphi_cs)
+J_varphi_normalized_cs = _c.J_varphi_normalized_cs
+#: mu(s) of (F2): mu_d + (mu_s - mu_d) / (1 + s^2 / v_s^2), arguments (mu_s, mu_d, 1 / v_s^2, s)
+friction_coefficient = _c.friction_coefficient
+#: the friction wrench per unit normal force, body frame, and the slip speed: (beta_1..6, s), beta = (t, r_c x t),
+#: t = -mu(s) v_t / sqrt(s^2 + v_eps^2) (F1), (F2); arguments (fr, r_c, n_b (3), varphi_dot, v),
+#: fr = (mu_s, mu_d, v_eps, 1 / v_s^2); the force is |lambda| beta
+friction_unit_cs = _c.friction_unit_cs
+#: lambda of (HC): max(0, k delta^n (1 + chi delta_dot)), delta = -varphi; 0 off the wall; arguments
+#: (k, n, varphi, varphi_dot, chi)
+hunt_crossley_cs = _c.hunt_crossley_cs
 
 
 def restitution_alpha(e: float) -> float:
     """alpha(e) > 0 with (1 - e alpha) = (1 + alpha) exp(-(1 + e) alpha): chi = alpha / v_0 in (HC) gives
     the coefficient of restitution e exactly for one degree of freedom (module docstring). 0 for e = 1."""
-    if e >= 1.0:
-        return 0.0
-
-    def f(a):   # > 0 on (0, root), < 0 on (root, 1/e)
-        return math.log1p(-e * a) - math.log1p(a) + (1.0 + e) * a
-
-    lo, hi = 1e-12, (1.0 - 1e-15) / e
-    for _ in range(200):
-        mid = 0.5 * (lo + hi)
-        if f(mid) > 0.0:
-            lo = mid
-        else:
-            hi = mid
-        if hi - lo <= 1e-15 * hi:
-            break
-    return 0.5 * (lo + hi)
+    return _c.restitution_alpha(e)

@@ -18,8 +18,10 @@ t_j = j T of its own interval T (``interval``, s), in its exact discretisation:
 
 sigma is the stationary standard deviation (m/s), tau the correlation time (s). The process starts from
 its stationary distribution, V_0 = V_mean + sigma xi_0 (not at its mean), so its statistics do not depend
-on t either. The noise comes from Python's seeded Mersenne Twister (``random.Random(seed)``, three draws per
-knot in the order N, E, D): the same seed gives the same knots on every platform.
+on t either. The noise comes from the project's seeded generator (core/c/sc_rng.h: xoshiro256** seeded by
+splitmix64, Marsaglia's polar normals; three draws per knot in the order N, E, D): the same seed gives the
+same knots on every platform, in Python and in the standalone FMUs, which run the same C code
+(core/c/sc_current.c: the knots and their interpolation).
 
 The current is the piecewise-linear interpolation of the knots, a function of absolute time t >= 0 only
 (:meth:`GaussMarkovCurrent.value_at`): V(t) = V_j + (t / T - j) (V_{j+1} - V_j), j = floor(t / T). It does
@@ -40,9 +42,9 @@ sigma sqrt(2 / (tau h)), growing without bound as h shrinks.
 from __future__ import annotations
 
 import math
-import random
 from dataclasses import dataclass
 
+from . import _plant_c as _c
 from .errors import SubcontactError
 
 __all__ = ["Current", "CurrentError", "GaussMarkovCurrent"]
@@ -91,32 +93,14 @@ class Current:
 class GaussMarkovCurrent:
     """The current's value over time: ``value_at(t)`` (NED, m/s) at absolute time t >= 0 s.
 
-    Holds the two knots around the last time asked for and the generator's state, and draws the knots
-    forward as time passes (an earlier time restarts from the seed: the value is a function of t alone).
-    ``state()`` / ``set_state()`` for FMU get/set state.
+    Holds (in C, sc_current_state) the two knots around the last time asked for and the generator's state,
+    and draws the knots forward as time passes (an earlier time restarts from the seed: the value is a
+    function of t alone). ``state()`` / ``set_state()`` for FMU get/set state (JSON-safe).
     """
 
     def __init__(self, current: Current):
         self.current = current
-        a = math.exp(-current.interval / current.tau)
-        self._a = a
-        self._b = current.sigma * math.sqrt(1.0 - a * a)
-        self._restart()
-
-    def _restart(self):
-        c = self.current
-        self._rng = random.Random(c.seed)
-        #: index j of the left knot, and the knots V_j, V_{j+1}
-        self._j = 0
-        self._left = self._right = c.velocity
-        if c.sigma > 0.0:   # V_0: a sample of the stationary distribution N(V_mean, sigma^2) per component
-            g = self._rng.gauss
-            self._left = tuple(m + c.sigma * g(0.0, 1.0) for m in c.velocity)
-            self._right = self._next(self._left)
-
-    def _next(self, v):
-        a, b, g = self._a, self._b, self._rng.gauss
-        return tuple(m + a * (x - m) + b * g(0.0, 1.0) for m, x in zip(self.current.velocity, v))
+        self._k = _c.CurrentKernel(current.velocity, current.tau, current.sigma, current.interval, current.seed)
 
     @property
     def value(self) -> tuple[float, float, float]:
@@ -125,33 +109,21 @@ class GaussMarkovCurrent:
 
     def value_at(self, t: float) -> tuple[float, float, float]:
         """V(t): the linear interpolation of the knots at t (s); the constant velocity when sigma = 0."""
-        c = self.current
-        if not c.sigma > 0.0:
-            return c.velocity
-        if not (math.isfinite(t) and t >= 0.0):
+        V = self._k.value_at(t)
+        if V is None:
             raise CurrentError(f"the current's Gauss-Markov variation is defined for times t >= 0 s, got {t!r}")
-        T = c.interval
-        j = int(math.floor(t / T))
-        if j < self._j:
-            self._restart()
-        while self._j < j:
-            self._left = self._right
-            self._right = self._next(self._right)
-            self._j += 1
-        s = t / T - j
-        return tuple(v0 + s * (v1 - v0) for v0, v1 in zip(self._left, self._right))
+        return V
 
     def over(self, t: float, h: float):
         """(V(t), A_c, V(t + h)) of the step [t, t + h]: the current linear over it, A_c = (V(t + h) - V(t)) / h."""
-        V0, V1 = self.value_at(t), self.value_at(t + h)
-        return V0, ((V1[0] - V0[0]) / h, (V1[1] - V0[1]) / h, (V1[2] - V0[2]) / h), V1
+        r = self._k.over(t, h)
+        if r is None:
+            raise CurrentError(f"the current's Gauss-Markov variation is defined for times t >= 0 s, got the "
+                               f"step [{t!r}, {t!r} + {h!r}]")
+        return r
 
     def state(self) -> dict:
-        st = self._rng.getstate()
-        return {"j": self._j, "knots": [list(self._left), list(self._right)], "rng": [st[0], list(st[1]), st[2]]}
+        return {"sc_current_state": self._k.state().hex()}
 
     def set_state(self, state: dict):
-        self._j = int(state["j"])
-        self._left, self._right = (tuple(float(c) for c in k) for k in state["knots"])
-        v, internal, gauss_next = state["rng"]
-        self._rng.setstate((v, tuple(internal), gauss_next))
+        self._k.set_state(bytes.fromhex(state["sc_current_state"]))

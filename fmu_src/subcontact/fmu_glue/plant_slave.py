@@ -11,7 +11,7 @@ import operator
 
 from ..core.contact import Wall, WallError
 from ..core.current import Current, CurrentError, GaussMarkovCurrent
-from ..core.plant import COMPLIANT, CURRENT, Plant, _outputs, _step
+from ..core.plant import COMPLIANT, CURRENT, Plant
 from ..core.vehicle import VehicleError, vehicle_from_flat
 from .slave import FastPath, FmuDivergedError, FmuParameterError, SubcontactSlave
 
@@ -20,10 +20,6 @@ try:
 except ImportError:  # pure Python without Cython installed
     from ..core import _cython_pure as cython
 
-if cython.compiled:
-    from cython.cimports.libc.math import isfinite
-else:
-    from math import isfinite
 from .specs import CONTACT_MODE_CODES, Q_NAMES, U_NAMES, V_NAMES, fmu_wall_message
 
 __all__ = ["PlantSlave"]
@@ -156,47 +152,33 @@ class PlantSlave(SubcontactSlave):
 
 @cython.cclass
 class PlantStep(FastPath):
-    """PlantSlave._advance of the plant without a varying environment (no current, no compliant contact),
-    on plain numbers: Plant.step_outputs's calls (_step, then _outputs at the new state, the default
+    """PlantSlave._advance of the plant without a varying environment (no current, no compliant contact):
+    one kernel call (Plant.step_outputs: the step, then the outputs at the new state, the default
     environment), u read from and x(t + h) and the outputs written into the value list; x(t + h) also as
     the slave's x."""
 
     def __init__(self, plant, iu, i0: int):
-        self.plant = plant
-        self.K, self.S, self.E = plant._K, plant._S, plant._E
-        self.active = -1 if plant.constant_active is None else int(plant.constant_active)
+        self.kernel = plant.kernel
+        self.E = plant.default_env
         self.iu = tuple(iu)
         self.i0 = i0
 
     def compute(self, slave, vals, t: float):
         slave._compute()
 
-    def _is_active(self, x, u, h) -> bool:
-        if self.active >= 0:
-            return self.active == 1
-        return self.plant._is_active(tuple(x), tuple(u), self.E, h)
-
     def advance(self, slave, vals, t: float, h: float):
         i0: cython.Py_ssize_t = self.i0
         j: cython.Py_ssize_t
-        s: float
         iu = self.iu
         u = (vals[iu[0]], vals[iu[1]], vals[iu[2]], vals[iu[3]], vals[iu[4]], vals[iu[5]])
         if not h > 0.0:
             raise ValueError(f"step size h must be > 0, got {h!r}")
-        x = slave.x
-        x = _step(self.K, self.S, self.E, x, u, h, self._is_active(x, u, h))
-        xt = tuple(x)
-        s = 0.0
-        for j in range(12):
-            s += xt[j]
-        if not isfinite(s):
+        r = self.kernel.step_outputs(self.E, slave.x, u, h)
+        xt = r[:12]
+        if not math.isfinite(sum(xt)):
             raise FmuDivergedError(_diverged(xt))
-        o = tuple(_outputs(self.K, self.E, x, u, self._is_active(x, u, h)))
-        for j in range(12):
-            vals[i0 + j] = xt[j]
-        for j in range(16):
-            vals[i0 + 12 + j] = o[j]
+        for j in range(28):
+            vals[i0 + j] = r[j]
         slave.x = xt
         slave._h_last = h
         return True

@@ -1,0 +1,666 @@
+# cython: language_level=3, boundscheck=False, wraparound=False, initializedcheck=False, cdivision=True
+"""The plant's C kernels (core/c/sc_*.c) for Python: thin conversions between Python numbers and the C
+functions, no arithmetic of its own. core/{kinematics,dynamics,contact,plant,current}.py wrap these in
+their public API; the standalone FMUs compile the same C files."""
+
+from cpython.tuple cimport PyTuple_New, PyTuple_SET_ITEM
+from cpython.float cimport PyFloat_FromDouble
+from cpython.ref cimport Py_INCREF
+from libc.stdint cimport int32_t, int64_t, uint64_t
+from libc.string cimport memcpy
+
+
+cdef extern from *:
+    """
+    #ifndef SC_SOURCES_DIGEST
+    #define SC_SOURCES_DIGEST "unknown"
+    #endif
+    """
+    const char *SC_SOURCES_DIGEST
+
+#: digest of the C sources and this file when the module was built (core/_kernel_sources.py)
+SOURCES_DIGEST = SC_SOURCES_DIGEST.decode()
+
+
+cdef extern from "sc_rng.h":
+    ctypedef struct sc_rng_state:
+        uint64_t s[4]
+        double spare
+        int32_t has_spare
+        int32_t pad_
+    void sc_rng_seed(sc_rng_state *r, uint64_t seed)
+    uint64_t sc_rng_next(sc_rng_state *r)
+    double sc_rng_uniform(sc_rng_state *r)
+    double sc_rng_normal(sc_rng_state *r)
+
+cdef extern from "sc_kinematics.h":
+    ctypedef struct sc_trig:
+        double cph, sph, cth, sth, cps, sps, tth
+    void sc_trig_cs(double phi, double theta, double psi, sc_trig *t)
+    void sc_rotation_cs(double cph, double sph, double cth, double sth, double cps, double sps, double *R)
+    void sc_euler_rate_cs(double cph, double sph, double cth, double tth, double *T)
+    void sc_q_dot_rt(const double *R, const double *T, const double *v, double *qd)
+    void sc_v_from_q_dot(const double *q, const double *qd, double *v)
+    void sc_map_u_q_rt(const double *R, const double *T, const double *u_q, double *u)
+
+cdef extern from "sc_dynamics.h":
+    void sc_mat6_vec(const double *M, const double *v, double *out)
+    void sc_coriolis_vector(const double *ab, const double *x, double *out)
+    void sc_damping_diagonal(const double *lin, const double *quad, const double *v, double *out)
+    void sc_damping_vector(const double *lin, const double *quad, const double *v, double *out)
+    void sc_restoring_coefficients(double W, double B, const double *r_g, const double *r_b, double *coef)
+    void sc_restoring_from_down(const double *coef, double d0, double d1, double d2, double *out)
+    double sc_potential_energy(double W, double B, const double *r_g, const double *r_b, const double *q)
+
+cdef extern from "sc_contact.h":
+    int SC_VARPHI_ROUNDINGS_ "SC_VARPHI_ROUNDINGS"
+    double SC_V0_MIN_ "SC_V0_MIN"
+    ctypedef struct sc_contact_geom:
+        double varphi, varphi_dot
+        double a[6]
+        double adot_v
+    ctypedef struct sc_cerr:
+        int kind
+        double P, D, s1, s2, c1, c2, rate
+    int sc_wall_normalize(const double *n, double d, double *n_out, double *d_out)
+    void sc_contact_geometry(const double *n, double d, const double *r_c, double x, double y, double z,
+                             const double *v, const double *R, sc_contact_geom *g)
+    void sc_J_varphi(const double *n, double d, const double *r_c, const double *R, const double *T, double *J)
+    void sc_J_varphi_normalized(const double *n, double d, const double *r_c, const double *R,
+                                const double *T, double *J)
+    double sc_friction_coefficient(double mu_s, double mu_d, double inv_vs2, double s)
+    void sc_friction_unit(const double *fr, const double *r_c, double nb0, double nb1, double nb2,
+                          double phid, const double *v, double *beta, double *s)
+    double sc_hunt_crossley(double k, double n, double phi, double phid, double chi)
+    double sc_restitution_alpha(double e)
+    void sc_constraint_roots(double P, double D, double *re, double *im)
+    double sc_varphi_tolerance(const double *n, double d, const double *r_c, double P, double D,
+                               const double *pos, double h)
+    void sc_cerr_init(sc_cerr *s, double P, double D, double e1, double e2)
+    void sc_cerr_at(const sc_cerr *s, double tau, double *e1, double *e2)
+    double sc_cerr_forcing(const sc_cerr *s, double tau)
+    double sc_cerr_max_substep(const sc_cerr *s, double tau, double tol, double kappa)
+
+cdef extern from "sc_plant.h":
+    int SC_ERR_SUBSTEPS_ "SC_ERR_SUBSTEPS"
+    ctypedef struct sc_plant_params:
+        double M[36]
+        double Mi[36]
+        double lin[6]
+        double quad[6]
+        double gcoef[4]
+        double MiA[18]
+        double n[3]
+        double d
+        double r_c[3]
+        double P, D
+        double fr[4]
+        double MRB[36]
+        double MA[36]
+        double fk[4]
+        double co[4]
+        double kappa, force_tol, h_max
+        int32_t max_substeps, flags, mode, pad_
+    void sc_plant_xdot(const sc_plant_params *p, const double *E, const double *x, const double *u,
+                       double g, int use_g, int active, double *out)
+    int sc_plant_is_active(const sc_plant_params *p, const double *E, const double *x, const double *u,
+                           double h)
+    int sc_plant_step(const sc_plant_params *p, const double *E, const double *x, const double *u, double h,
+                      int active, double *x_out, double *chi_out)
+    void sc_plant_outputs(const sc_plant_params *p, const double *E, const double *x, const double *u,
+                          int active, double *out)
+    void sc_plant_constraint_error(const sc_plant_params *p, const double *x, double *out)
+    void sc_plant_contact_out(const sc_plant_params *p, const double *x, double lam, double *out)
+    void sc_plant_wrench_R(const double *n, const double *r_c, const double *R, double lam, double *out)
+
+cdef extern from "sc_current.h":
+    ctypedef struct sc_current_params:
+        double velocity[3]
+        double tau, sigma, interval, a, b
+        uint64_t seed
+    ctypedef struct sc_current_state:
+        int64_t j
+        double left[3]
+        double right[3]
+        sc_rng_state rng
+    void sc_current_init(sc_current_params *p, const double *velocity, double tau, double sigma,
+                         double interval, uint64_t seed)
+    void sc_current_restart(const sc_current_params *p, sc_current_state *s)
+    int sc_current_value_at(const sc_current_params *p, sc_current_state *s, double t, double *V)
+    int sc_current_over(const sc_current_params *p, sc_current_state *s, double t, double h, double *V0,
+                        double *A, double *V1)
+
+
+VARPHI_ROUNDINGS = SC_VARPHI_ROUNDINGS_
+V0_MIN = SC_V0_MIN_
+
+
+# ---------------------------------------------------------------------------------------------------------
+# conversions
+cdef inline int _load(object seq, double *out, Py_ssize_t n, str what) except -1:
+    cdef Py_ssize_t i
+    if len(seq) != n:
+        raise ValueError(f"{what} must have {n} components, got {len(seq)}")
+    for i in range(n):
+        out[i] = seq[i]
+    return 0
+
+
+cdef inline tuple _tup(const double *a, Py_ssize_t n):
+    cdef tuple t = PyTuple_New(n)
+    cdef Py_ssize_t i
+    cdef object f
+    for i in range(n):
+        f = PyFloat_FromDouble(a[i])
+        Py_INCREF(f)
+        PyTuple_SET_ITEM(t, i, f)
+    return t
+
+
+# ---------------------------------------------------------------------------------------------------------
+# kinematics (sc_kinematics.h)
+def trig_cs(double phi, double theta, double psi):
+    cdef sc_trig t
+    sc_trig_cs(phi, theta, psi, &t)
+    return (t.cph, t.sph, t.cth, t.sth, t.cps, t.sps, t.tth)
+
+
+def rotation_cs(double cph, double sph, double cth, double sth, double cps, double sps):
+    cdef double R[9]
+    sc_rotation_cs(cph, sph, cth, sth, cps, sps, R)
+    return _tup(R, 9)
+
+
+def euler_rate_matrix_cs(double cph, double sph, double cth, double tth):
+    cdef double T[9]
+    sc_euler_rate_cs(cph, sph, cth, tth, T)
+    return _tup(T, 9)
+
+
+def q_dot_rt(R, T, v):
+    cdef double r[9]
+    cdef double t[9]
+    cdef double w[6]
+    cdef double o[6]
+    _load(R, r, 9, "R")
+    _load(T, t, 9, "T")
+    _load(v, w, 6, "v")
+    sc_q_dot_rt(r, t, w, o)
+    return _tup(o, 6)
+
+
+def v_from_q_dot(q, qd):
+    cdef double a[6]
+    cdef double b[6]
+    cdef double o[6]
+    _load(q, a, 6, "q")
+    _load(qd, b, 6, "q_dot")
+    sc_v_from_q_dot(a, b, o)
+    return _tup(o, 6)
+
+
+def map_u_q_rt(R, T, u_q):
+    cdef double r[9]
+    cdef double t[9]
+    cdef double w[6]
+    cdef double o[6]
+    _load(R, r, 9, "R")
+    _load(T, t, 9, "T")
+    _load(u_q, w, 6, "u_q")
+    sc_map_u_q_rt(r, t, w, o)
+    return _tup(o, 6)
+
+
+# ---------------------------------------------------------------------------------------------------------
+# dynamics (sc_dynamics.h)
+def mat6_vec(M, v):
+    cdef double m[36]
+    cdef double w[6]
+    cdef double o[6]
+    _load(M, m, 36, "M")
+    _load(v, w, 6, "v")
+    sc_mat6_vec(m, w, o)
+    return _tup(o, 6)
+
+
+def coriolis_vector(ab, v):
+    cdef double a[6]
+    cdef double w[6]
+    cdef double o[6]
+    _load(ab, a, 6, "M_v v")
+    _load(v, w, 6, "v")
+    sc_coriolis_vector(a, w, o)
+    return _tup(o, 6)
+
+
+def damping_diagonal(lin, quad, v):
+    cdef double l[6]
+    cdef double c[6]
+    cdef double w[6]
+    cdef double o[6]
+    _load(lin, l, 6, "damping_linear")
+    _load(quad, c, 6, "damping_quadratic")
+    _load(v, w, 6, "v")
+    sc_damping_diagonal(l, c, w, o)
+    return _tup(o, 6)
+
+
+def damping_vector(lin, quad, v):
+    cdef double l[6]
+    cdef double c[6]
+    cdef double w[6]
+    cdef double o[6]
+    _load(lin, l, 6, "damping_linear")
+    _load(quad, c, 6, "damping_quadratic")
+    _load(v, w, 6, "v")
+    sc_damping_vector(l, c, w, o)
+    return _tup(o, 6)
+
+
+def restoring_coefficients(double W, double B, r_g, r_b):
+    cdef double g[3]
+    cdef double b[3]
+    cdef double o[4]
+    _load(r_g, g, 3, "r_g")
+    _load(r_b, b, 3, "r_b")
+    sc_restoring_coefficients(W, B, g, b, o)
+    return _tup(o, 4)
+
+
+def restoring_from_down(coef, double d0, double d1, double d2):
+    cdef double c[4]
+    cdef double o[6]
+    _load(coef, c, 4, "coef")
+    sc_restoring_from_down(c, d0, d1, d2, o)
+    return _tup(o, 6)
+
+
+def potential_energy(double W, double B, r_g, r_b, q):
+    cdef double g[3]
+    cdef double b[3]
+    cdef double qq[6]
+    _load(r_g, g, 3, "r_g")
+    _load(r_b, b, 3, "r_b")
+    _load(q, qq, 6, "q")
+    return sc_potential_energy(W, B, g, b, qq)
+
+
+# ---------------------------------------------------------------------------------------------------------
+# contact (sc_contact.h)
+def wall_normalize(n, double d):
+    """(n / |n|, d / |n|), or None if |n| < 1e-12."""
+    cdef double a[3]
+    cdef double o[3]
+    cdef double do
+    _load(n, a, 3, "n")
+    if sc_wall_normalize(a, d, o, &do) != 0:
+        return None
+    return _tup(o, 3), do
+
+
+def contact_geometry_cs(n, double d, r_c, double x, double y, double z, v, R):
+    cdef double nn[3]
+    cdef double c[3]
+    cdef double w[6]
+    cdef double r[9]
+    cdef sc_contact_geom g
+    _load(n, nn, 3, "n")
+    _load(r_c, c, 3, "r_c")
+    _load(v, w, 6, "v")
+    _load(R, r, 9, "R")
+    sc_contact_geometry(nn, d, c, x, y, z, w, r, &g)
+    return (g.varphi, g.varphi_dot, g.a[0], g.a[1], g.a[2], g.a[3], g.a[4], g.a[5], g.adot_v)
+
+
+def J_varphi_cs(n, double d, r_c, R, T):
+    cdef double nn[3]
+    cdef double c[3]
+    cdef double r[9]
+    cdef double t[9]
+    cdef double o[6]
+    _load(n, nn, 3, "n")
+    _load(r_c, c, 3, "r_c")
+    _load(R, r, 9, "R")
+    _load(T, t, 9, "T")
+    sc_J_varphi(nn, d, c, r, t, o)
+    return _tup(o, 6)
+
+
+def J_varphi_normalized_cs(n, double d, r_c, R, T):
+    cdef double nn[3]
+    cdef double c[3]
+    cdef double r[9]
+    cdef double t[9]
+    cdef double o[6]
+    _load(n, nn, 3, "n")
+    _load(r_c, c, 3, "r_c")
+    _load(R, r, 9, "R")
+    _load(T, t, 9, "T")
+    sc_J_varphi_normalized(nn, d, c, r, t, o)
+    return _tup(o, 6)
+
+
+def friction_coefficient(double mu_s, double mu_d, double inv_vs2, double s):
+    return sc_friction_coefficient(mu_s, mu_d, inv_vs2, s)
+
+
+def friction_unit_cs(fr, r_c, double nb0, double nb1, double nb2, double phid, v):
+    cdef double f[4]
+    cdef double c[3]
+    cdef double w[6]
+    cdef double o[7]
+    _load(fr, f, 4, "fr")
+    _load(r_c, c, 3, "r_c")
+    _load(v, w, 6, "v")
+    sc_friction_unit(f, c, nb0, nb1, nb2, phid, w, o, &o[6])
+    return _tup(o, 7)
+
+
+def hunt_crossley_cs(double k, double n, double phi, double phid, double chi):
+    return sc_hunt_crossley(k, n, phi, phid, chi)
+
+
+def restitution_alpha(double e):
+    return sc_restitution_alpha(e)
+
+
+def constraint_roots(double P, double D):
+    cdef double re[2]
+    cdef double im[2]
+    sc_constraint_roots(P, D, re, im)
+    return (complex(re[0], im[0]), complex(re[1], im[1]))
+
+
+def varphi_tolerance(n, double d, r_c, double P, double D, pos, h):
+    cdef double nn[3]
+    cdef double c[3]
+    cdef double q[3]
+    _load(n, nn, 3, "n")
+    _load(r_c, c, 3, "r_c")
+    q[0] = pos[0]
+    q[1] = pos[1]
+    q[2] = pos[2]
+    return sc_varphi_tolerance(nn, d, c, P, D, q, 0.0 if h is None else <double>h)
+
+
+cdef class ConstraintErrorSolution:
+    """Closed-form solution e(tau) of e1'' + D e1' + P e1 = 0 from e(0) = (e1, e2) (eq. (17)).
+
+    kind REAL (1): e1 = c1 exp(s1 tau) + c2 exp(s2 tau); COMPLEX (2): e1 = exp(s1 tau) (c1 cos(s2 tau)
+    + c2 sin(s2 tau)) with (s1, s2) = (sigma, omega); REPEATED (3): e1 = (c1 + c2 tau) exp(s1 tau);
+    FREE (0, P = D = 0): e1 = c1 + c2 tau. ``rate`` is the mode's |s| (REAL: that of s2).
+    """
+    cdef sc_cerr s
+
+    def __init__(self, double P, double D, double e1, double e2):
+        sc_cerr_init(&self.s, P, D, e1, e2)
+
+    @property
+    def kind(self):
+        return self.s.kind
+
+    @property
+    def P(self):
+        return self.s.P
+
+    @property
+    def D(self):
+        return self.s.D
+
+    @property
+    def s1(self):
+        return self.s.s1
+
+    @property
+    def s2(self):
+        return self.s.s2
+
+    @property
+    def c1(self):
+        return self.s.c1
+
+    @property
+    def c2(self):
+        return self.s.c2
+
+    @property
+    def rate(self):
+        return self.s.rate
+
+    def at(self, double tau):
+        """(e1, e2) = (varphi, varphi_dot) at tau."""
+        cdef double e1, e2
+        sc_cerr_at(&self.s, tau, &e1, &e2)
+        return e1, e2
+
+    def forcing(self, double tau):
+        """g(tau) = e1''(tau) = -D e2 - P e1: the stabilisation term of (18) along the solution."""
+        return sc_cerr_forcing(&self.s, tau)
+
+    def max_substep(self, double tau, double tol, double kappa):
+        """The longest substep that resolves every mode still significant at tau (inf when none is)."""
+        return sc_cerr_max_substep(&self.s, tau, tol, kappa)
+
+
+# ---------------------------------------------------------------------------------------------------------
+# the plant (sc_plant.h)
+cdef class PlantKernel:
+    """sc_plant_params of one plant and the calls on it. Built by core/plant.py (Plant.__init__) from
+    the derived constants; E (7), x (12), u (6) are sequences of numbers."""
+    cdef sc_plant_params p
+
+    def __init__(self, *, M, Mi, lin, quad, gcoef, MiA, n, double d, r_c, double P, double D, fr, MRB, MA,
+                 fk, co, double kappa, double force_tol, double h_max, int max_substeps, int flags, int mode):
+        _load(M, self.p.M, 36, "M")
+        _load(Mi, self.p.Mi, 36, "Mi")
+        _load(lin, self.p.lin, 6, "lin")
+        _load(quad, self.p.quad, 6, "quad")
+        _load(gcoef, self.p.gcoef, 4, "gcoef")
+        _load(MiA, self.p.MiA, 18, "MiA")
+        _load(n, self.p.n, 3, "n")
+        self.p.d = d
+        _load(r_c, self.p.r_c, 3, "r_c")
+        self.p.P = P
+        self.p.D = D
+        _load(fr, self.p.fr, 4, "fr")
+        _load(MRB, self.p.MRB, 36, "MRB")
+        _load(MA, self.p.MA, 36, "MA")
+        _load(fk, self.p.fk, 4, "fk")
+        _load(co, self.p.co, 4, "co")
+        self.p.kappa = kappa
+        self.p.force_tol = force_tol
+        self.p.h_max = h_max
+        self.p.max_substeps = max_substeps
+        self.p.flags = flags
+        self.p.mode = mode
+        self.p.pad_ = 0
+
+    def params_bytes(self):
+        """The sc_plant_params struct as bytes (what a C caller would hold)."""
+        return (<char *>&self.p)[:sizeof(sc_plant_params)]
+
+    def xdot(self, E, x, u, double g, bint use_g, bint active):
+        """(x_dot (12), lambda, varphi)."""
+        cdef double e[7]
+        cdef double xx[12]
+        cdef double uu[6]
+        cdef double o[14]
+        _load(E, e, 7, "env")
+        _load(x, xx, 12, "x")
+        _load(u, uu, 6, "u")
+        sc_plant_xdot(&self.p, e, xx, uu, g, use_g, active, o)
+        return _tup(o, 14)
+
+    def is_active(self, E, x, u, h):
+        cdef double e[7]
+        cdef double xx[12]
+        cdef double uu[6]
+        _load(E, e, 7, "env")
+        _load(x, xx, 12, "x")
+        _load(u, uu, 6, "u")
+        return bool(sc_plant_is_active(&self.p, e, xx, uu, 0.0 if h is None else <double>h))
+
+    cdef int _step(self, const double *e, const double *xx, const double *uu, double h, bint active,
+                   double *o, double *chi) except -1:
+        if sc_plant_step(&self.p, e, xx, uu, h, active, o, chi) == SC_ERR_SUBSTEPS_:
+            raise RuntimeError(f"plant stepper exceeded {self.p.max_substeps} substeps in a step of {h} s")
+        return 0
+
+    def step(self, E, x, u, double h, active=None):
+        """x(t + h) (12); active None: decided at x (sc_plant_is_active, tolerance for this h)."""
+        cdef double e[7]
+        cdef double xx[12]
+        cdef double uu[6]
+        cdef double o[12]
+        cdef double chi
+        cdef bint act
+        _load(E, e, 7, "env")
+        _load(x, xx, 12, "x")
+        _load(u, uu, 6, "u")
+        act = sc_plant_is_active(&self.p, e, xx, uu, h) if active is None else active
+        self._step(e, xx, uu, h, act, o, &chi)
+        return _tup(o, 12)
+
+    def step_chi(self, E, x, u, double h, active=None):
+        """x(t + h) and the Hunt-Crossley damping chi to hold after the step (13)."""
+        cdef double e[7]
+        cdef double xx[12]
+        cdef double uu[6]
+        cdef double o[13]
+        cdef bint act
+        _load(E, e, 7, "env")
+        _load(x, xx, 12, "x")
+        _load(u, uu, 6, "u")
+        act = sc_plant_is_active(&self.p, e, xx, uu, h) if active is None else active
+        self._step(e, xx, uu, h, act, o, &o[12])
+        return _tup(o, 13)
+
+    def outputs(self, E, x, u, active=None, h=None):
+        """q_dot (6), lambda, varphi, F_c^(0) (6), friction force magnitude, slip speed (16)."""
+        cdef double e[7]
+        cdef double xx[12]
+        cdef double uu[6]
+        cdef double o[16]
+        cdef bint act
+        _load(E, e, 7, "env")
+        _load(x, xx, 12, "x")
+        _load(u, uu, 6, "u")
+        act = sc_plant_is_active(&self.p, e, xx, uu, 0.0 if h is None else <double>h) if active is None \
+            else active
+        sc_plant_outputs(&self.p, e, xx, uu, act, o)
+        return _tup(o, 16)
+
+    def step_outputs(self, E, x, u, double h):
+        """x(t + h) (12) and the outputs there (16), the activity decided at x and at x(t + h) for this h;
+        the outputs NaN when x(t + h) is not finite."""
+        cdef double e[7]
+        cdef double xx[12]
+        cdef double uu[6]
+        cdef double o[28]
+        cdef double chi
+        cdef double s
+        cdef int i
+        _load(E, e, 7, "env")
+        _load(x, xx, 12, "x")
+        _load(u, uu, 6, "u")
+        self._step(e, xx, uu, h, sc_plant_is_active(&self.p, e, xx, uu, h), o, &chi)
+        s = 0.0
+        for i in range(12):
+            s += o[i]
+        if s - s != 0.0:     # not finite: the caller reports it
+            for i in range(16):
+                o[12 + i] = float("nan")
+        else:
+            sc_plant_outputs(&self.p, e, o, uu, sc_plant_is_active(&self.p, e, o, uu, h), o + 12)
+        return _tup(o, 28)
+
+    def constraint_error(self, x):
+        """(varphi, varphi_dot, m_a)."""
+        cdef double xx[12]
+        cdef double o[3]
+        _load(x, xx, 12, "x")
+        sc_plant_constraint_error(&self.p, xx, o)
+        return _tup(o, 3)
+
+    def contact_out(self, x, double lam):
+        """(F_c^(0) (6), friction force magnitude, slip speed)."""
+        cdef double xx[12]
+        cdef double o[8]
+        _load(x, xx, 12, "x")
+        sc_plant_contact_out(&self.p, xx, lam, o)
+        return _tup(o, 8)
+
+
+def wrench_R(n, r_c, R, double lam):
+    cdef double nn[3]
+    cdef double c[3]
+    cdef double r[9]
+    cdef double o[6]
+    _load(n, nn, 3, "n")
+    _load(r_c, c, 3, "r_c")
+    _load(R, r, 9, "R")
+    sc_plant_wrench_R(nn, c, r, lam, o)
+    return _tup(o, 6)
+
+
+# ---------------------------------------------------------------------------------------------------------
+# the generator and the current (sc_rng.h, sc_current.h)
+cdef class Rng:
+    """The project's seeded generator (sc_rng.h): xoshiro256** seeded by splitmix64, polar normals."""
+    cdef sc_rng_state r
+
+    def __init__(self, seed):
+        sc_rng_seed(&self.r, <uint64_t>(int(seed) & 0xFFFFFFFFFFFFFFFF))
+
+    def next_u64(self):
+        return sc_rng_next(&self.r)
+
+    def uniform(self):
+        return sc_rng_uniform(&self.r)
+
+    def normal(self):
+        return sc_rng_normal(&self.r)
+
+    def state(self):
+        return (<char *>&self.r)[:sizeof(sc_rng_state)]
+
+    def set_state(self, bytes b):
+        if len(b) != sizeof(sc_rng_state):
+            raise ValueError(f"an sc_rng state is {sizeof(sc_rng_state)} bytes, got {len(b)}")
+        memcpy(&self.r, <const char *>b, sizeof(sc_rng_state))
+
+
+cdef class CurrentKernel:
+    """The Gauss-Markov current's knots and their interpolation (sc_current.h)."""
+    cdef sc_current_params p
+    cdef sc_current_state s
+
+    def __init__(self, velocity, double tau, double sigma, double interval, seed):
+        cdef double v[3]
+        _load(velocity, v, 3, "velocity")
+        sc_current_init(&self.p, v, tau, sigma, interval, <uint64_t>(int(seed) & 0xFFFFFFFFFFFFFFFF))
+        sc_current_restart(&self.p, &self.s)
+
+    def value_at(self, double t):
+        """V(t) (NED, m/s), or None if t is not a finite time >= 0."""
+        cdef double V[3]
+        if sc_current_value_at(&self.p, &self.s, t, V) != 0:
+            return None
+        return _tup(V, 3)
+
+    def over(self, double t, double h):
+        """(V(t), A_c, V(t + h)) of the step [t, t + h], A_c = (V(t + h) - V(t)) / h; None if not defined."""
+        cdef double V0[3]
+        cdef double A[3]
+        cdef double V1[3]
+        if sc_current_over(&self.p, &self.s, t, h, V0, A, V1) != 0:
+            return None
+        return _tup(V0, 3), _tup(A, 3), _tup(V1, 3)
+
+    def state(self):
+        return (<char *>&self.s)[:sizeof(sc_current_state)]
+
+    def set_state(self, bytes b):
+        if len(b) != sizeof(sc_current_state):
+            raise ValueError(f"a current state is {sizeof(sc_current_state)} bytes, got {len(b)}")
+        memcpy(&self.s, <const char *>b, sizeof(sc_current_state))
