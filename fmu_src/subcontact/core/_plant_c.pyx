@@ -112,6 +112,33 @@ cdef extern from "sc_plant.h":
     void sc_plant_constraint_error(const sc_plant_params *p, const double *x, double *out)
     void sc_plant_contact_out(const sc_plant_params *p, const double *x, double lam, double *out)
     void sc_plant_wrench_R(const double *n, const double *r_c, const double *R, double lam, double *out)
+    int SC_ERR_DIVERGED_ "SC_ERR_DIVERGED"
+    int SC_ERR_CURRENT_ "SC_ERR_CURRENT"
+    ctypedef struct sc_plant_config:
+        double mass, volume, rho, g
+        double r_g[3]
+        double r_b[3]
+        double inertia[9]
+        double added_mass[36]
+        double damping_linear[6]
+        double damping_quadratic[6]
+        double n[3]
+        double d
+        double r_c[3]
+        double P, D, mu_s, mu_d, v_eps, v_stribeck, k, exponent, restitution
+        int32_t mode
+        double current_velocity[3]
+        double current_tau, current_sigma, current_interval
+        int64_t current_seed
+        double q0[6]
+        double v0[6]
+        double kappa, force_tol, h_max
+        int32_t max_substeps
+    ctypedef struct sc_plant_state:
+        double x[12]
+        double env[7]
+        double h_last
+        int32_t varying
 
 cdef extern from "sc_current.h":
     ctypedef struct sc_current_params:
@@ -129,6 +156,17 @@ cdef extern from "sc_current.h":
     int sc_current_value_at(const sc_current_params *p, sc_current_state *s, double t, double *V)
     int sc_current_over(const sc_current_params *p, sc_current_state *s, double t, double h, double *V0,
                         double *A, double *V1)
+
+
+cdef extern from "sc_plant.h":
+    void sc_plant_config_defaults(sc_plant_config *c)
+    int sc_plant_init(const sc_plant_config *c, sc_plant_params *p, sc_current_params *cp, char *msg,
+                      unsigned long len)
+    int sc_plant_start(const sc_plant_params *p, const sc_current_params *cp, const sc_plant_config *c, double t0,
+                       sc_plant_state *s, char *msg, unsigned long len)
+    void sc_plant_fmu_outputs(const sc_plant_params *p, const sc_plant_state *s, const double *u, double *out)
+    int sc_plant_fmu_step(const sc_plant_params *p, const sc_current_params *cp, sc_plant_state *s,
+                          const double *u, double t, double h, double *out)
 
 
 VARPHI_ROUNDINGS = SC_VARPHI_ROUNDINGS_
@@ -664,3 +702,127 @@ cdef class CurrentKernel:
         if len(b) != sizeof(sc_current_state):
             raise ValueError(f"a current state is {sizeof(sc_current_state)} bytes, got {len(b)}")
         memcpy(&self.s, <const char *>b, sizeof(sc_current_state))
+
+
+# ---------------------------------------------------------------------------------------------------------
+# the SubmarinePlant FMU's model in C (sc_plant.h: what a standalone FMU shell calls)
+cdef class PlantModel:
+    """sc_plant_config -> sc_plant_init -> sc_plant_start -> sc_plant_fmu_step / sc_plant_fmu_outputs.
+
+    Keyword arguments: the sc_plant_config fields (vectors and matrices as flat sequences), defaults from
+    sc_plant_config_defaults. Raises ValueError with sc_plant_init's message."""
+    cdef sc_plant_config c
+    cdef sc_plant_params p
+    cdef sc_current_params cp
+    cdef sc_plant_state s
+
+    def __init__(self, **cfg):
+        cdef char msg[512]
+        sc_plant_config_defaults(&self.c)
+        vec = {"r_g": (self.c.r_g, 3), "r_b": (self.c.r_b, 3), "n": (self.c.n, 3), "r_c": (self.c.r_c, 3),
+               "current_velocity": (self.c.current_velocity, 3), "q0": (self.c.q0, 6), "v0": (self.c.v0, 6),
+               "damping_linear": (self.c.damping_linear, 6), "damping_quadratic": (self.c.damping_quadratic, 6)}
+        for key, val in cfg.items():
+            if key == "inertia":
+                _load(val, self.c.inertia, 9, key)
+            elif key == "added_mass":
+                _load(val, self.c.added_mass, 36, key)
+            elif key in vec:
+                _fill(self, key, val)
+            elif key in ("mode", "max_substeps", "current_seed"):
+                setattr_int(self, key, val)
+            else:
+                setattr_double(self, key, val)
+        msg[0] = 0
+        if sc_plant_init(&self.c, &self.p, &self.cp, msg, sizeof(msg)) != 0:
+            raise ValueError(msg.decode())
+
+    def params_bytes(self):
+        return (<char *>&self.p)[:sizeof(sc_plant_params)]
+
+    def start(self, double t0):
+        cdef char msg[512]
+        if sc_plant_start(&self.p, &self.cp, &self.c, t0, &self.s, msg, sizeof(msg)) != 0:
+            raise ValueError(msg.decode())
+
+    def outputs(self, u):
+        cdef double uu[6]
+        cdef double o[28]
+        _load(u, uu, 6, "u")
+        sc_plant_fmu_outputs(&self.p, &self.s, uu, o)
+        return _tup(o, 28)
+
+    def do_step(self, u, double t, double h):
+        """The 28 outputs at t + h; raises RuntimeError naming sc_plant_fmu_step's code."""
+        cdef double uu[6]
+        cdef double o[28]
+        cdef int rc
+        _load(u, uu, 6, "u")
+        rc = sc_plant_fmu_step(&self.p, &self.cp, &self.s, uu, t, h, o)
+        if rc != 0:
+            raise RuntimeError({SC_ERR_SUBSTEPS_: "SC_ERR_SUBSTEPS", SC_ERR_DIVERGED_: "SC_ERR_DIVERGED",
+                                SC_ERR_CURRENT_: "SC_ERR_CURRENT"}.get(rc, str(rc)))
+        return _tup(o, 28)
+
+    def state_bytes(self):
+        return (<char *>&self.s)[:sizeof(sc_plant_state)]
+
+
+cdef _fill(PlantModel m, str key, val):
+    cdef double *dst
+    cdef int n
+    if key == "r_g":
+        dst, n = m.c.r_g, 3
+    elif key == "r_b":
+        dst, n = m.c.r_b, 3
+    elif key == "n":
+        dst, n = m.c.n, 3
+    elif key == "r_c":
+        dst, n = m.c.r_c, 3
+    elif key == "current_velocity":
+        dst, n = m.c.current_velocity, 3
+    elif key == "q0":
+        dst, n = m.c.q0, 6
+    elif key == "v0":
+        dst, n = m.c.v0, 6
+    elif key == "damping_linear":
+        dst, n = m.c.damping_linear, 6
+    else:
+        dst, n = m.c.damping_quadratic, 6
+    _load(val, dst, n, key)
+
+
+cdef setattr_int(PlantModel m, str key, val):
+    if key == "mode":
+        m.c.mode = val
+    elif key == "max_substeps":
+        m.c.max_substeps = val
+    else:
+        m.c.current_seed = <int64_t>val
+
+
+cdef setattr_double(PlantModel m, str key, double val):
+    names = ("mass", "volume", "rho", "g", "d", "P", "D", "mu_s", "mu_d", "v_eps", "v_stribeck", "k", "exponent",
+             "restitution", "current_tau", "current_sigma", "current_interval", "kappa", "force_tol", "h_max")
+    if key not in names:
+        raise TypeError(f"unknown sc_plant_config field {key!r}")
+    if key == "mass": m.c.mass = val
+    elif key == "volume": m.c.volume = val
+    elif key == "rho": m.c.rho = val
+    elif key == "g": m.c.g = val
+    elif key == "d": m.c.d = val
+    elif key == "P": m.c.P = val
+    elif key == "D": m.c.D = val
+    elif key == "mu_s": m.c.mu_s = val
+    elif key == "mu_d": m.c.mu_d = val
+    elif key == "v_eps": m.c.v_eps = val
+    elif key == "v_stribeck": m.c.v_stribeck = val
+    elif key == "k": m.c.k = val
+    elif key == "exponent": m.c.exponent = val
+    elif key == "restitution": m.c.restitution = val
+    elif key == "current_tau": m.c.current_tau = val
+    elif key == "current_sigma": m.c.current_sigma = val
+    elif key == "current_interval": m.c.current_interval = val
+    elif key == "kappa": m.c.kappa = val
+    elif key == "force_tol": m.c.force_tol = val
+    else: m.c.h_max = val

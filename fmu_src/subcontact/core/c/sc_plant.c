@@ -473,3 +473,438 @@ int sc_plant_step(const sc_plant_params *p, const double E_in[7], const double x
     *chi_out = E[3];
     return SC_OK;
 }
+
+/* ---------------------------------------------------------------------------------------------------------
+ * The FMU's model: parameters -> constants, state, step (what fmu_glue/plant_slave.py does per FMI call)
+ * ------------------------------------------------------------------------------------------------------- */
+#include <stdio.h>
+#include <string.h>
+
+#define SC_PI 3.14159265358979323846
+
+void sc_plant_config_defaults(sc_plant_config *c)
+{
+    memset(c, 0, sizeof *c);
+    c->n[0] = 1.0;
+    c->d = 2.0;
+    c->P = 9.0e6;
+    c->D = 36.0e3;
+    c->mode = SC_MODE_BILATERAL;
+    c->v_eps = 1.0e-3;
+    c->v_stribeck = 0.0316;
+    c->k = 1.0e6;
+    c->exponent = 1.5;
+    c->restitution = 0.5;
+    c->current_tau = 60.0;
+    c->current_interval = 1.0;
+    c->q0[0] = 2.0;
+    c->q0[2] = 1.0;
+    c->kappa = 0.2;
+    c->force_tol = 1e-9;
+    c->h_max = 1e-2;
+    c->max_substeps = 100000;
+}
+
+static int fail(char *msg, unsigned long len, const char *text, double value)
+{
+    if (msg != NULL && len > 0)
+        snprintf(msg, (size_t)len, text, value);
+    return SC_ERR_INVALID;
+}
+
+/* the eigenvalues of the symmetric n x n matrix A (lower triangle used), n <= 6, by cyclic Jacobi rotations */
+static void sym_eigenvalues(const double *A, int n, double *ev)
+{
+    double a[36], off, t, c, s, tau, theta, apq, app, aqq, akp, akq;
+    int i, j, p, q, k, sweep;
+    for (i = 0; i < n; ++i)
+        for (j = 0; j < n; ++j)
+            a[i * n + j] = i >= j ? A[i * n + j] : A[j * n + i];
+    for (sweep = 0; sweep < 100; ++sweep) {
+        off = 0.0;
+        for (p = 0; p < n; ++p)
+            for (q = p + 1; q < n; ++q)
+                off += a[p * n + q] * a[p * n + q];
+        if (off == 0.0)
+            break;
+        for (p = 0; p < n; ++p) {
+            for (q = p + 1; q < n; ++q) {
+                apq = a[p * n + q];
+                if (apq == 0.0)
+                    continue;
+                app = a[p * n + p];
+                aqq = a[q * n + q];
+                theta = (aqq - app) / (2.0 * apq);
+                t = (theta >= 0.0 ? 1.0 : -1.0) / (fabs(theta) + sqrt(theta * theta + 1.0));
+                c = 1.0 / sqrt(t * t + 1.0);
+                s = t * c;
+                tau = s / (1.0 + c);
+                a[p * n + p] = app - t * apq;
+                a[q * n + q] = aqq + t * apq;
+                a[p * n + q] = a[q * n + p] = 0.0;
+                for (k = 0; k < n; ++k) {
+                    if (k == p || k == q)
+                        continue;
+                    akp = a[k * n + p];
+                    akq = a[k * n + q];
+                    a[k * n + p] = a[p * n + k] = akp - s * (akq + tau * akp);
+                    a[k * n + q] = a[q * n + k] = akq + s * (akp - tau * akq);
+                }
+            }
+        }
+    }
+    for (i = 0; i < n; ++i)
+        ev[i] = a[i * n + i];
+}
+
+static double min_of(const double *v, int n)
+{
+    double m = v[0];
+    int i;
+    for (i = 1; i < n; ++i)
+        if (v[i] < m)
+            m = v[i];
+    return m;
+}
+
+/* M^{-1} of the 6 x 6 matrix M by Gauss-Jordan elimination with partial pivoting; -1 if singular */
+static int inverse6(const double M[36], double Mi[36])
+{
+    double a[6][12], f, t;
+    int i, j, k, piv;
+    for (i = 0; i < 6; ++i)
+        for (j = 0; j < 12; ++j)
+            a[i][j] = j < 6 ? M[6 * i + j] : (j - 6 == i ? 1.0 : 0.0);
+    for (k = 0; k < 6; ++k) {
+        piv = k;
+        for (i = k + 1; i < 6; ++i)
+            if (fabs(a[i][k]) > fabs(a[piv][k]))
+                piv = i;
+        if (a[piv][k] == 0.0)
+            return -1;
+        if (piv != k)
+            for (j = 0; j < 12; ++j) {
+                t = a[k][j];
+                a[k][j] = a[piv][j];
+                a[piv][j] = t;
+            }
+        f = a[k][k];
+        for (j = 0; j < 12; ++j)
+            a[k][j] /= f;
+        for (i = 0; i < 6; ++i) {
+            if (i == k || a[i][k] == 0.0)
+                continue;
+            f = a[i][k];
+            for (j = 0; j < 12; ++j)
+                a[i][j] -= f * a[k][j];
+        }
+    }
+    for (i = 0; i < 6; ++i)
+        for (j = 0; j < 6; ++j)
+            Mi[6 * i + j] = a[i][j + 6];
+    return 0;
+}
+
+/* the first pair i < j with |A_ij - A_ji| > max(1e-3 max(|A_ij|, |A_ji|), 1e-9 max|A|) (vehicle.py) */
+static int asymmetric(const double *A, int n, int *pi, int *pj)
+{
+    double big = 1e-300, x, y, m;
+    int i, j;
+    for (i = 0; i < n * n; ++i)
+        if (fabs(A[i]) > big)
+            big = fabs(A[i]);
+    for (i = 0; i < n; ++i)
+        for (j = i + 1; j < n; ++j) {
+            x = A[i * n + j];
+            y = A[j * n + i];
+            m = fabs(x) > fabs(y) ? fabs(x) : fabs(y);
+            m = 1e-3 * m > 1e-9 * big ? 1e-3 * m : 1e-9 * big;
+            if (fabs(x - y) > m) {
+                *pi = i;
+                *pj = j;
+                return 1;
+            }
+        }
+    return 0;
+}
+
+int sc_plant_init(const sc_plant_config *c, sc_plant_params *p, sc_current_params *cp, char *msg,
+                  unsigned long len)
+{
+    static const char *const dof[6] = {"surge", "sway", "heave", "roll", "pitch", "yaw"};
+    double ev[6], A[18], W, B, m, S[9], G, rc2, nn[3], dd;
+    int i, j, k;
+    const double pos[4] = {c->mass, c->volume, c->rho, c->g};
+    static const char *const posname[4] = {"mass", "volume", "rho", "g"};
+    char buf[160];
+    memset(p, 0, sizeof *p);
+    /* the vehicle (vehicle.py, validate_vehicle) */
+    for (i = 0; i < 4; ++i)
+        if (!(isfinite(pos[i]) && pos[i] > 0.0)) {
+            snprintf(buf, sizeof buf, "'vehicle.%s' must be a finite number > 0, got %%.17g", posname[i]);
+            return fail(msg, len, buf, pos[i]);
+        }
+    for (i = 0; i < 3; ++i)
+        if (!isfinite(c->r_g[i]) || !isfinite(c->r_b[i]))
+            return fail(msg, len, "'vehicle.r_g' and 'vehicle.r_b' must be finite numbers (m)%.0s", 0.0);
+    for (i = 0; i < 9; ++i)
+        if (!isfinite(c->inertia[i]))
+            return fail(msg, len, "'vehicle.I_o_ij' must be finite numbers, got %.17g", c->inertia[i]);
+    for (i = 0; i < 36; ++i)
+        if (!isfinite(c->added_mass[i]))
+            return fail(msg, len, "'vehicle.M_A_ij' must be finite numbers, got %.17g", c->added_mass[i]);
+    if (asymmetric(c->inertia, 3, &i, &j)) {
+        snprintf(buf, sizeof buf, "'vehicle.I_o_%d%d' = %%.6g differs from I_o_%d%d: the inertia must be "
+                 "symmetric (to a relative 0.001)", i + 1, j + 1, j + 1, i + 1);
+        return fail(msg, len, buf, c->inertia[3 * i + j]);
+    }
+    sym_eigenvalues(c->inertia, 3, ev);
+    if (min_of(ev, 3) <= 0.0)
+        return fail(msg, len, "'vehicle.inertia' (I_o_ij) must be positive definite (smallest eigenvalue %.6g)",
+                    min_of(ev, 3));
+    if (asymmetric(c->added_mass, 6, &i, &j)) {
+        snprintf(buf, sizeof buf, "'vehicle.M_A_%d%d' = %%.6g differs from M_A_%d%d: the added mass must be "
+                 "symmetric (to a relative 0.001)", i + 1, j + 1, j + 1, i + 1);
+        return fail(msg, len, buf, c->added_mass[6 * i + j]);
+    }
+    for (i = 0; i < 6; ++i) {
+        if (!isfinite(c->damping_linear[i]) || !(c->damping_linear[i] <= 0.0)) {
+            snprintf(buf, sizeof buf, "'vehicle.D_lin.%s' must be a finite number <= 0 (SNAME sign: dissipative), "
+                     "got %%.17g", dof[i]);
+            return fail(msg, len, buf, c->damping_linear[i]);
+        }
+        if (!isfinite(c->damping_quadratic[i]) || !(c->damping_quadratic[i] <= 0.0)) {
+            snprintf(buf, sizeof buf, "'vehicle.D_quad.%s' must be a finite number <= 0 (SNAME sign: "
+                     "dissipative), got %%.17g", dof[i]);
+            return fail(msg, len, buf, c->damping_quadratic[i]);
+        }
+    }
+    /* M_RB (Fossen 2011 eq. (3.44)) = [[m I, -m S(r_g)], [m S(r_g), I_o]], M_v = M_RB + M_A (paper eq. (1)) */
+    m = c->mass;
+    S[0] = 0.0;        S[1] = -c->r_g[2]; S[2] = c->r_g[1];
+    S[3] = c->r_g[2];  S[4] = 0.0;        S[5] = -c->r_g[0];
+    S[6] = -c->r_g[1]; S[7] = c->r_g[0];  S[8] = 0.0;
+    for (i = 0; i < 3; ++i)
+        for (j = 0; j < 3; ++j) {
+            p->MRB[6 * i + j] = i == j ? m : 0.0;
+            p->MRB[6 * i + j + 3] = -m * S[3 * i + j];
+            p->MRB[6 * (i + 3) + j] = m * S[3 * i + j];
+            p->MRB[6 * (i + 3) + j + 3] = c->inertia[3 * i + j];
+        }
+    for (i = 0; i < 36; ++i) {
+        p->MA[i] = c->added_mass[i];
+        p->M[i] = p->MRB[i] + p->MA[i];
+    }
+    sym_eigenvalues(p->M, 6, ev);
+    if (min_of(ev, 6) <= 0.0)
+        return fail(msg, len, "M_v = M_RB + M_A must be positive definite; smallest eigenvalue %.6g", min_of(ev, 6));
+    if (inverse6(p->M, p->Mi) != 0)
+        return fail(msg, len, "M_v = M_RB + M_A is singular%.0s", 0.0);
+    for (i = 0; i < 6; ++i) {
+        p->lin[i] = c->damping_linear[i];
+        p->quad[i] = c->damping_quadratic[i];
+    }
+    W = c->mass * c->g;                    /* W = m g */
+    B = c->rho * c->g * c->volume;         /* B = rho g V */
+    sc_restoring_coefficients(W, B, c->r_g, c->r_b, p->gcoef);
+    p->fk[0] = c->rho * c->volume;
+    for (i = 0; i < 3; ++i)
+        p->fk[1 + i] = c->r_b[i];
+    /* the wall (contact.py, Wall) */
+    {
+        const double wv[16] = {c->n[0], c->n[1], c->n[2], c->d, c->r_c[0], c->r_c[1], c->r_c[2], c->P, c->D,
+                               c->mu_s, c->mu_d, c->v_eps, c->v_stribeck, c->k, c->exponent, c->restitution};
+        static const char *const wn[16] = {"n.x", "n.y", "n.z", "d", "r_c.x", "r_c.y", "r_c.z", "P", "D", "mu_s",
+                                           "mu_d", "v_eps", "v_stribeck", "k", "exponent", "restitution"};
+        for (i = 0; i < 16; ++i)
+            if (!isfinite(wv[i])) {
+                snprintf(buf, sizeof buf, "wall parameter 'wall.%s' must be a finite number, got %%.17g", wn[i]);
+                return fail(msg, len, buf, wv[i]);
+            }
+    }
+    if (sc_wall_normalize(c->n, c->d, nn, &dd) != 0)
+        return fail(msg, len, "wall normal 'wall.n.x', 'wall.n.y', 'wall.n.z' must be non-zero%.0s", 0.0);
+    if (c->P < 0.0)
+        return fail(msg, len, "constraint stabilization 'wall.P' must be >= 0 (1/s^2), got %.17g", c->P);
+    if (c->D < 0.0)
+        return fail(msg, len, "constraint stabilization 'wall.D' must be >= 0 (1/s), got %.17g", c->D);
+    if (c->mode < 0 || c->mode > 3)
+        return fail(msg, len, "'wall.mode' must be 0, 1, 2 or 3, got %.0f", (double)c->mode);
+    if (c->mu_d < 0.0 || c->mu_s < c->mu_d)
+        return fail(msg, len, "friction coefficients must satisfy 'wall.mu_s' >= 'wall.mu_d' >= 0 (mu_d = %.17g)",
+                    c->mu_d);
+    if (!(c->v_eps > 0.0))
+        return fail(msg, len, "'wall.v_eps' must be > 0, got %.17g", c->v_eps);
+    if (!(c->v_stribeck > 0.0))
+        return fail(msg, len, "'wall.v_stribeck' must be > 0, got %.17g", c->v_stribeck);
+    if (!(c->k > 0.0))
+        return fail(msg, len, "'wall.k' must be > 0, got %.17g", c->k);
+    if (c->exponent < 1.0)
+        return fail(msg, len, "Hunt-Crossley 'wall.exponent' must be >= 1, got %.17g", c->exponent);
+    if (!(c->restitution >= 0.05 && c->restitution <= 1.0))
+        return fail(msg, len, "coefficient of restitution 'wall.restitution' must be within [0.05, 1], got %.17g",
+                    c->restitution);
+    for (i = 0; i < 3; ++i) {
+        p->n[i] = nn[i];
+        p->r_c[i] = c->r_c[i];
+    }
+    p->d = dd;
+    p->P = c->P;
+    p->D = c->D;
+    p->mode = c->mode;
+    p->fr[0] = c->mu_s;
+    p->fr[1] = c->mu_d;
+    p->fr[2] = c->v_eps;
+    p->fr[3] = 1.0 / (c->v_stribeck * c->v_stribeck);
+    /* M_v^{-1} A, A = [I; S(r_c)] */
+    for (i = 0; i < 3; ++i)
+        for (j = 0; j < 3; ++j)
+            A[3 * i + j] = i == j ? 1.0 : 0.0;
+    A[9] = 0.0;          A[10] = -c->r_c[2]; A[11] = c->r_c[1];
+    A[12] = c->r_c[2];   A[13] = 0.0;        A[14] = -c->r_c[0];
+    A[15] = -c->r_c[1];  A[16] = c->r_c[0];  A[17] = 0.0;
+    for (i = 0; i < 6; ++i)
+        for (j = 0; j < 3; ++j) {
+            double s = 0.0;
+            for (k = 0; k < 6; ++k)
+                s += p->Mi[6 * i + k] * A[3 * k + j];
+            p->MiA[3 * i + j] = s;
+        }
+    /* G: |M_v^{-1}| (1 + |r_c|^2), the mobility bound of a unit wrench at r_c */
+    sym_eigenvalues(p->Mi, 6, ev);
+    G = ev[0];
+    for (i = 1; i < 6; ++i)
+        if (ev[i] > G)
+            G = ev[i];
+    rc2 = 0.0;
+    for (i = 0; i < 3; ++i)
+        rc2 = rc2 + c->r_c[i] * c->r_c[i];
+    p->co[0] = c->k;
+    p->co[1] = c->exponent;
+    p->co[2] = G * (1.0 + rc2);
+    p->co[3] = sc_restitution_alpha(c->restitution);
+    /* the current (current.py, Current) */
+    for (i = 0; i < 3; ++i)
+        if (!isfinite(c->current_velocity[i]))
+            return fail(msg, len, "'current.n', 'current.e', 'current.d' must be finite numbers, got %.17g",
+                        c->current_velocity[i]);
+    if (!isfinite(c->current_tau) || !(c->current_tau > 0.0))
+        return fail(msg, len, "'current.tau' (correlation time) must be > 0 s, got %.17g", c->current_tau);
+    if (!isfinite(c->current_interval) || !(c->current_interval > 0.0))
+        return fail(msg, len, "'current.interval' (between the Gauss-Markov knots) must be > 0 s, got %.17g",
+                    c->current_interval);
+    if (!isfinite(c->current_sigma) || c->current_sigma < 0.0)
+        return fail(msg, len, "'current.sigma' must be >= 0 m/s, got %.17g", c->current_sigma);
+    sc_current_init(cp, c->current_velocity, c->current_tau, c->current_sigma, c->current_interval,
+                    (uint64_t)c->current_seed);
+    /* the flags (plant.py, Plant) */
+    p->flags = 0;
+    if ((c->mu_s > 0.0 || c->mu_d > 0.0) && c->mode != SC_MODE_NONE)
+        p->flags |= SC_FRICTION;
+    if (c->current_sigma > 0.0 || c->current_velocity[0] != 0.0 || c->current_velocity[1] != 0.0
+        || c->current_velocity[2] != 0.0)
+        p->flags |= SC_CURRENT;
+    if (c->mode == SC_MODE_COMPLIANT)
+        p->flags |= SC_COMPLIANT;
+    p->kappa = c->kappa;
+    p->force_tol = c->force_tol;
+    p->h_max = c->h_max;
+    p->max_substeps = c->max_substeps;
+    /* the initial state (plant_slave.py) */
+    for (i = 0; i < 6; ++i) {
+        static const char *const qn[6] = {"q0.x", "q0.y", "q0.z", "q0.phi", "q0.theta", "q0.psi"};
+        static const char *const vn[6] = {"v0.u", "v0.v", "v0.w", "v0.p", "v0.q", "v0.r"};
+        if (!isfinite(c->q0[i])) {
+            snprintf(buf, sizeof buf, "initial state '%s' must be finite, got %%.17g", qn[i]);
+            return fail(msg, len, buf, c->q0[i]);
+        }
+        if (!isfinite(c->v0[i])) {
+            snprintf(buf, sizeof buf, "initial state '%s' must be finite, got %%.17g", vn[i]);
+            return fail(msg, len, buf, c->v0[i]);
+        }
+    }
+    if (fabs(c->q0[4]) >= 89.0 * (SC_PI / 180.0))
+        return fail(msg, len, "'q0.theta' = %.17g rad: the pitch must be within +-89 deg (the roll-pitch-yaw "
+                    "singularity is at 90 deg)", c->q0[4]);
+    return SC_OK;
+}
+
+static void default_env(const sc_plant_params *p, const sc_current_params *cp, const double V[3], double E[7])
+{
+    E[0] = V[0];
+    E[1] = V[1];
+    E[2] = V[2];
+    E[3] = p->co[3] / SC_V0_MIN;
+    E[4] = E[5] = E[6] = 0.0;
+    (void)cp;
+}
+
+int sc_plant_start(const sc_plant_params *p, const sc_current_params *cp, const sc_plant_config *c, double t0,
+                   sc_plant_state *s, char *msg, unsigned long len)
+{
+    double V[3];
+    int i;
+    memset(s, 0, sizeof *s);
+    for (i = 0; i < 6; ++i) {
+        s->x[i] = c->q0[i];
+        s->x[6 + i] = c->v0[i];
+    }
+    s->h_last = 0.0;
+    s->varying = (p->flags & (SC_CURRENT | SC_COMPLIANT)) != 0;
+    sc_current_restart(cp, &s->current);
+    if (sc_current_value_at(cp, &s->current, t0, V) != 0)
+        return fail(msg, len, "'current.sigma' > 0 with the start time %.17g s: the current's Gauss-Markov "
+                    "variation is defined for times t >= 0 s", t0);
+    default_env(p, cp, s->varying ? V : cp->velocity, s->env);
+    return SC_OK;
+}
+
+void sc_plant_fmu_outputs(const sc_plant_params *p, const sc_plant_state *s, const double u[6], double out[28])
+{
+    int i;
+    for (i = 0; i < 12; ++i)
+        out[i] = s->x[i];
+    sc_plant_outputs(p, s->env, s->x, u, sc_plant_is_active(p, s->env, s->x, u, s->h_last), out + 12);
+}
+
+int sc_plant_fmu_step(const sc_plant_params *p, const sc_current_params *cp, sc_plant_state *s,
+                      const double u[6], double t, double h, double out[28])
+{
+    double E[7], V0[3], A[3], V1[3], x[12], chi, sum;
+    sc_current_state cs = s->current;
+    int i, rc;
+    for (i = 0; i < 7; ++i)
+        E[i] = s->env[i];
+    if (s->varying) {   /* the current linear over the step, from its knot interpolation at t to that at t + h */
+        if (sc_current_over(cp, &cs, t, h, V0, A, V1) != 0)
+            return SC_ERR_CURRENT;
+        for (i = 0; i < 3; ++i) {
+            E[i] = V0[i];
+            E[4 + i] = A[i];
+        }
+    }
+    rc = sc_plant_step(p, E, s->x, u, h, sc_plant_is_active(p, E, s->x, u, h), x, &chi);
+    if (rc != SC_OK)
+        return rc;
+    sum = 0.0;
+    for (i = 0; i < 12; ++i)
+        sum += x[i];
+    if (!isfinite(sum)) {
+        for (i = 0; i < 12; ++i)
+            out[i] = x[i];
+        return SC_ERR_DIVERGED;
+    }
+    if (s->varying) {   /* the current at t + h (the step's acceleration: the left limit), the last impact's chi */
+        for (i = 0; i < 3; ++i)
+            E[i] = V1[i];
+        E[3] = chi;
+    }
+    for (i = 0; i < 12; ++i)
+        s->x[i] = x[i];
+    for (i = 0; i < 7; ++i)
+        s->env[i] = E[i];
+    s->current = cs;
+    s->h_last = h;
+    sc_plant_fmu_outputs(p, s, u, out);
+    return SC_OK;
+}
