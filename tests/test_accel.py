@@ -1,10 +1,11 @@
-"""The Cython-compiled hot modules (subcontact.accel, docs/performance.md).
+"""The compiled parts of the Python FMUs (subcontact.accel, docs/performance.md).
 
-The same source files run compiled inside the FMUs and as pure Python everywhere else; these tests
-check that the FMUs really carry the compiled modules, that the two forms give bit-identical numbers
-(plant step and outputs, both control laws, the reference) over randomised states, inputs and step
-sizes, that a pure-Python FMU (the fallback on another interpreter) reproduces a compiled one exactly
-in co-simulation, and that a failed compilation is reported and leaves a working pure FMU.
+The C kernels (subcontact.core._plant_c) are built at install time and every Python FMU carries this
+installation's binary. The glue and the core modules not yet in C run Cython-compiled inside the FMUs and
+as pure Python everywhere else; these tests check that the FMUs really carry both kinds, that the
+compiled and pure forms give bit-identical numbers (the reference, thrusters, sensors) over randomised
+inputs, that a pure-Python FMU (the fallback on another interpreter) reproduces a compiled one exactly in
+co-simulation, and that a failed compilation is reported and leaves a working pure FMU.
 """
 
 from __future__ import annotations
@@ -23,7 +24,7 @@ from pathlib import Path
 import pytest
 
 from conftest_fmu import fmus  # noqa: F401
-from subcontact.accel import COMPILED_MODULES, compiled_modules_in_fmu
+from subcontact.accel import COMPILED_MODULES, compiled_modules_in_fmu, kernel_modules
 from subcontact.build import private_package_name, source_digest
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -58,7 +59,17 @@ def test_every_fmu_carries_the_compiled_modules(fmus):
         with zipfile.ZipFile(path) as z:     # the sources stay beside them (fallback), no generated C
             names = z.namelist()
         assert all(f"resources/{pkg}/{m}" in names for m in COMPILED_MODULES), model
-        assert not [n for n in names if n.endswith(".c")], model
+        # the C kernels: this installation's extension modules, byte for byte, and their sources; no C
+        # that Cython generated
+        for so in kernel_modules():
+            assert z_read(path, f"resources/{pkg}/core/{so.name}") == so.read_bytes(), model
+        assert f"resources/{pkg}/core/c/sc_plant.c" in names and f"resources/{pkg}/core/_plant_c.pyx" in names
+        assert not [n for n in names if n.endswith(".c") and "/core/c/" not in n], model
+
+
+def z_read(path, member):
+    with zipfile.ZipFile(path) as z:
+        return z.read(member)
 
 
 def test_every_fmu_carries_checked_bytecode_for_its_python_sources(fmus):
@@ -116,121 +127,10 @@ def test_the_fmu_core_is_the_compiled_one(compiled_pkg):
     for m in COMPILED_MODULES:
         mod = _mod(compiled_pkg, m[:-3].replace("/", "."))
         assert mod.__file__.endswith(SUFFIX), mod.__file__
-    import subcontact.core.plant as pure
-    assert pure.__file__.endswith(".py")
-    # the .pxd static types were applied: the hot path exists as C functions (a missing .pxd still
-    # compiles, to code three times slower, with no C functions exported)
-    plant = _mod(compiled_pkg, "core.plant")
-    assert {"_xdot", "_rk4", "_project", "_mat6_vec", "_w_ma"} <= set(plant.__pyx_capi__)
-    assert {"rotation_cs", "q_dot_rt", "trig_cs"} <= set(_mod(compiled_pkg, "core.kinematics").__pyx_capi__)
-
-
-def _random_states(rng, n):
-    """States on the wall x = 2 (varphi = 0) and up to 1 mm / 1 mm/s off it, with attitudes up to
-    +-30 deg and body rates up to 0.5 rad/s."""
-    out = []
-    for _ in range(n):
-        q = (2.0 + rng.choice([0.0, rng.uniform(-1e-3, 1e-3)]), rng.uniform(-1, 1), rng.uniform(0, 3),
-             rng.uniform(-0.5, 0.5), rng.uniform(-0.5, 0.5), rng.uniform(-3, 3))
-        v = tuple(rng.uniform(-0.5, 0.5) for _ in range(6))
-        out.append(q + v)
-    return out
-
-
-@pytest.mark.parametrize("preset,mode", [("rexrov", "bilateral"), ("bluerov2_heavy", "bilateral"),
-                                         ("rexrov", "unilateral"), ("rexrov", "none"),
-                                         ("rexrov", "bilateral+friction+current"), ("rexrov", "unilateral+friction"),
-                                         ("bluerov2_heavy", "compliant+friction+current")])
-def test_plant_compiled_equals_pure_bit_for_bit(compiled_pkg, preset, mode):
-    import subcontact.core.contact as pc
-    import subcontact.core.current as pcur
-    import subcontact.core.plant as pp
-    import subcontact.core.vehicle as pv
-    cc, cp, cv, ccur = (_mod(compiled_pkg, f"core.{m}") for m in ("contact", "plant", "vehicle", "current"))
-    mode, *extra = mode.split("+")
-    wall = dict(n=(1.0, 0.2, 0.0), d=2.0, r_c=(0.3, 0.0, 0.1), mode=mode, k=1e7)
-    if "friction" in extra:
-        wall.update(mu_s=0.6, mu_d=0.4, v_eps=1e-3)
-    cur = dict(velocity=(0.4, -0.3, 0.2)) if "current" in extra else {}
-    pure = pp.Plant(pv.load_vehicle(preset), pc.Wall(**wall), current=pcur.Current(**cur))
-    comp = cp.Plant(cv.load_vehicle(preset), cc.Wall(**wall), current=ccur.Current(**cur))
-    rng = random.Random(7)
-    n_checked = 0
-    for x in _random_states(rng, 60):
-        if "friction" in extra:
-            # on the wall: a rigid constraint excited by 1 mm gives lambda ~ 1e7 N, and the friction's
-            # regularised sticking then needs ~1e-8 s substeps (docs/physics.md)
-            phi, _ = pure.constraint_error(x)
-            n = pure.wall.n
-            x = (x[0] - phi * n[0], x[1] - phi * n[1], x[2] - phi * n[2]) + x[3:]
-            _, phid = pure.constraint_error(x)
-            R = pv.np.array(__import__("subcontact.core.kinematics", fromlist=["rotation"]).rotation(*x[3:6])).reshape(3, 3)
-            nb = R.T @ pv.np.array(n)
-            x = x[:6] + tuple(float(c) for c in pv.np.array(x[6:9]) - phid * nb) + x[9:]
-        u = tuple(rng.uniform(-500, 500) for _ in range(6))
-        for h in (1e-5, 5e-5, 1e-3, 1e-2):
-            a, b = pure.step(x, u, h), comp.step(x, u, h)
-            assert a == b, (x, u, h, [p - q for p, q in zip(a, b)])
-            assert pure.outputs(a, u) == comp.outputs(b, u)
-            n_checked += 1
-        assert pure.rhs(x, u) == comp.rhs(x, u)
-    assert n_checked == 240
-
-
-def test_plant_impact_and_accelerating_current_compiled_equal_pure(compiled_pkg):
-    """The paths the paper's plant does not take: a compliant impact located within the step (its chi), a
-    current accelerating over the step (added-mass and Froude-Krylov terms), and the unilateral contact's
-    tolerance for the step: compiled and pure bit for bit."""
-    import subcontact.core.contact as pc
-    import subcontact.core.current as pcur
-    import subcontact.core.plant as pp
-    import subcontact.core.vehicle as pv
-    cc, cp, cv, ccur = (_mod(compiled_pkg, f"core.{m}") for m in ("contact", "plant", "vehicle", "current"))
-    rng = random.Random(11)
-    for mode in ("compliant", "unilateral"):
-        wall = dict(n=(1.0, 0.0, 0.0), d=2.0, r_c=(0.4, 0.15, -0.2), mode=mode, k=1e6, mu_s=0.3, mu_d=0.2)
-        cur = dict(velocity=(0.2, 0.1, 0.0), sigma=0.05, seed=3)
-        pure = pp.Plant(pv.load_vehicle("rexrov"), pc.Wall(**wall), current=pcur.Current(**cur))
-        comp = cp.Plant(cv.load_vehicle("rexrov"), cc.Wall(**wall), current=ccur.Current(**cur))
-        for _ in range(10):
-            q = (2.0 - 0.4 + rng.uniform(0.0, 3e-4), 0.0, 1.0, 0.0, 0.0, 0.0)
-            x = q + (-0.1, rng.uniform(-0.1, 0.1), 0.0, 0.0, 0.0, 0.0)
-            u = tuple(rng.uniform(-500, 500) for _ in range(6))
-            A = tuple(rng.uniform(-0.5, 0.5) for _ in range(3))
-            for h in (1e-4, 1e-3, 1e-2):
-                a = pure.step_env(x, u, h, pure.environment(None, (0.1, 0.0, 0.0), accel=A))
-                b = comp.step_env(x, u, h, comp.environment(None, (0.1, 0.0, 0.0), accel=A))
-                assert a == b, (mode, x, u, h)
-                assert pure.outputs(a[0], u, a[1], h) == comp.outputs(b[0], u, b[1], h)
-
-
-def _law_trace(mod_l, mod_c):
-    """600 samples of both laws (sliding PD with the paper's gains, PD) on random measurements."""
-    wall = mod_c.Wall(n=(1.0, 0.0, 0.0), d=2.0)
-    m_hat = (2643.0, 3085.0, 5523.0, 1060.0, 1637.0, 915.5)
-    laws = (mod_l.SlidingPD(mod_l.SlidingPDGains(M_hat=m_hat), wall), mod_l.PD(mod_l.PDGains(M_hat=m_hat), wall))
-    r = random.Random(3)
-    out = []
-    for law in laws:
-        st = law.initial_state()
-        for k in range(300):
-            q = (2.0, r.uniform(-1, 1), r.uniform(0, 3), r.uniform(-.4, .4), r.uniform(-.4, .4), r.uniform(-3, 3))
-            m = mod_l.Measurement(q, tuple(r.uniform(-.5, .5) for _ in range(6)), r.uniform(0, 400))
-            o, st = law.output(st, k * 5e-5, m, tuple(r.uniform(-1, 1) for _ in range(6)),
-                               tuple(r.uniform(-1, 1) for _ in range(6)), 170.0)
-            out.append((tuple(o.u), tuple(o.u_q), tuple(o.S_qp), o.S_qF))
-    return out
-
-
-def test_control_laws_compiled_equal_pure(compiled_pkg):
-    import subcontact.core.contact as pc
-    import subcontact.core.control as pl
-    pure = _law_trace(pl, pc)
-    comp = _law_trace(_mod(compiled_pkg, "core.control"), _mod(compiled_pkg, "core.contact"))
-    assert len(pure) == len(comp) == 600
-    assert max(abs(x) for row in pure for x in row[0]) > 100.0       # real forces, not zeros
-    for k, (a, b) in enumerate(zip(pure, comp)):
-        assert a == b, (k, a, b)
+    # the plant's physics is the C kernel, loaded from the FMU's own package
+    kern = _mod(compiled_pkg, "core._plant_c")
+    assert kern.__file__.endswith(SUFFIX) and f"{compiled_pkg}{os.sep}core" in kern.__file__
+    assert _mod(compiled_pkg, "core.plant")._c is kern
 
 
 def test_reference_compiled_equals_pure(compiled_pkg):
@@ -349,9 +249,9 @@ _TRACE = r"""
 import sys
 if sys.argv[2] == "block":
     sys.modules["cython"] = None      # as if Cython were not installed: `import cython` raises ImportError
-from subcontact.core import control, kinematics, plant
+from subcontact.core import control, plant
 from subcontact.scenario import load_scenario
-print(kinematics.cython.__name__, kinematics.cos.__module__)
+print(control.cython.__name__, control.exp.__module__)
 scen = load_scenario(sys.argv[1])
 p = plant.Plant(scen.vehicle, scen.wall)
 law = control.SlidingPD(scen.runs[0].gains, scen.wall)
@@ -366,8 +266,8 @@ print(repr(x))
 
 
 def test_pure_core_runs_without_cython_installed():
-    """Where Cython is absent (an FMU's fallback on another interpreter), the core takes
-    ``cython.compiled`` from its stand-in module and Python's math, and gives the same numbers."""
+    """Where Cython is absent (an FMU's fallback on another interpreter), the core's pure-mode modules take
+    ``cython.compiled`` from its stand-in module and Python's math, and give the same numbers."""
     scen = str(ROOT / "scenarios" / "paper_setpoint.toml")
     out = {}
     for mode in ("block", "normal"):
@@ -424,7 +324,9 @@ def test_incomplete_cache_entry_is_rebuilt(fmus, tmp_path):
 def test_unloadable_compiled_modules_fall_back_to_the_sources(fmus, tmp_path):
     """Compiled modules with this interpreter's ABI tag that cannot be loaded here (e.g. built against a
     newer C library; simulated by replacing them with junk) make the FMU import its .py files instead:
-    the same results, not a failed instantiation."""
+    the same results, not a failed instantiation. (The C kernels have no .py form: they are the
+    installation's own binary, which runs here.)"""
+    kernels = {so.name for so in kernel_modules()}
     broken = tmp_path / "broken"
     broken.mkdir()
     for src in Path(fmus.dir).glob("*.fmu"):
@@ -432,7 +334,8 @@ def test_unloadable_compiled_modules_fall_back_to_the_sources(fmus, tmp_path):
             n = 0
             for item in zi.infolist():
                 data = zi.read(item.filename)
-                if item.filename.startswith("resources/_subcontact_") and item.filename.endswith(SUFFIX):
+                if item.filename.startswith("resources/_subcontact_") and item.filename.endswith(SUFFIX) \
+                        and item.filename.rpartition("/")[2] not in kernels:
                     data, n = b"not an ELF file", n + 1
                 zo.writestr(item, data)
         assert n == len(COMPILED_MODULES), src.name

@@ -8,7 +8,7 @@ seed fixes it.
 """
 
 import math
-import random
+from rng_reference import Xoshiro256ss
 
 import numpy as np
 import pytest
@@ -213,12 +213,13 @@ STEPS = (5e-5, 1e-3, 1e-2)
 
 def independent_knots(cur, n):
     """The knots V_0..V_n written out from the definition (stationary V_0, exact AR(1) between knots),
-    with the same seeded generator and draw order (N, E, D per knot)."""
-    rng = random.Random(cur.seed)
+    with the same seeded generator (sc_rng, written out independently in tests/rng_reference.py) and draw
+    order (N, E, D per knot)."""
+    rng = Xoshiro256ss(cur.seed)
     a = math.exp(-cur.interval / cur.tau)
-    knots = [[m + cur.sigma * rng.gauss(0.0, 1.0) for m in cur.velocity]]
+    knots = [[m + cur.sigma * rng.normal() for m in cur.velocity]]
     for _ in range(n):
-        knots.append([m + a * (v - m) + cur.sigma * math.sqrt(1.0 - a * a) * rng.gauss(0.0, 1.0)
+        knots.append([m + a * (v - m) + cur.sigma * math.sqrt(1.0 - a * a) * rng.normal()
                       for m, v in zip(cur.velocity, knots[-1])])
     return np.array(knots)
 

@@ -140,6 +140,30 @@ def test_mypy_strict_on_the_api_example_against_the_installed_package(installed)
     assert "Success: no issues found" in r.stdout
 
 
+def test_wheel_and_install_carry_the_c_kernels(installed):
+    """The wheel holds the built C-kernel module and its C sources; both installs import it, built from
+    exactly the installed sources (its recorded digest), and step the plant with it."""
+    import zipfile
+    pys, env, tmp = installed
+    (whl,) = (tmp / "wheels").glob("subcontact-*.whl")
+    names = zipfile.ZipFile(whl).namelist()
+    assert [n for n in names if n.startswith("subcontact/core/_plant_c.") and n.endswith((".so", ".pyd"))]
+    for f in ("sc_rng", "sc_kinematics", "sc_dynamics", "sc_contact", "sc_current", "sc_plant"):
+        assert f"subcontact/core/c/{f}.c" in names and f"subcontact/core/c/{f}.h" in names, f
+    assert "subcontact/core/_plant_c.pyx" in names
+    code = ("from subcontact.core import _plant_c, _kernel_sources as ks; "
+            "assert _plant_c.SOURCES_DIGEST == ks.sources_digest(), (_plant_c.SOURCES_DIGEST, ks.sources_digest()); "
+            "from subcontact.core.plant import Plant; from subcontact.core.vehicle import load_vehicle; "
+            "print(Plant(load_vehicle('rexrov')).step((2.0, 0, 1, 0, 0, 0) + (0.0,) * 6, (0.0,) * 6, 1e-3)[2])")
+    outs = set()
+    for kind in ("wheel", "dir"):
+        r = subprocess.run([str(pys[kind]), "-c", code], capture_output=True, text=True, env=env, cwd=tmp,
+                           timeout=120)
+        assert r.returncode == 0, (kind, r.stderr[-2000:])
+        outs.add(r.stdout.strip())
+    assert len(outs) == 1 and 0.99 < float(outs.pop()) < 1.0     # rising from z = 1 m (RexROV is buoyant)
+
+
 def test_license_changelog_py_typed_and_every_subpackage_shipped():
     meta = tomllib.loads((REPO / "pyproject.toml").read_text())
     assert meta["project"]["license"] == "MIT"
