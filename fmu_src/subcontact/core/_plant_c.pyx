@@ -177,6 +177,14 @@ V0_MIN = SC_V0_MIN_
 # conversions
 cdef inline int _load(object seq, double *out, Py_ssize_t n, str what) except -1:
     cdef Py_ssize_t i
+    cdef tuple t
+    if type(seq) is tuple:          # the common case: no generic indexing
+        t = <tuple>seq
+        if len(t) != n:
+            raise ValueError(f"{what} must have {n} components, got {len(t)}")
+        for i in range(n):
+            out[i] = t[i]
+        return 0
     if len(seq) != n:
         raise ValueError(f"{what} must have {n} components, got {len(seq)}")
     for i in range(n):
