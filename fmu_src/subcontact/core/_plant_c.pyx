@@ -44,6 +44,7 @@ cdef extern from "sc_kinematics.h":
     void sc_map_u_q_rt(const double *R, const double *T, const double *u_q, double *u)
 
 cdef extern from "sc_dynamics.h":
+    void sc_rigid_body_inertia(double m, const double *r_g, const double *I_o, double *M_RB)
     void sc_mat6_vec(const double *M, const double *v, double *out)
     void sc_coriolis_vector(const double *ab, const double *x, double *out)
     void sc_damping_diagonal(const double *lin, const double *quad, const double *v, double *out)
@@ -66,8 +67,8 @@ cdef extern from "sc_contact.h":
     void sc_contact_geometry(const double *n, double d, const double *r_c, double x, double y, double z,
                              const double *v, const double *R, sc_contact_geom *g)
     void sc_J_varphi(const double *n, double d, const double *r_c, const double *R, const double *T, double *J)
-    void sc_J_varphi_normalized(const double *n, double d, const double *r_c, const double *R,
-                                const double *T, double *J)
+    double sc_J_varphi_normalized(const double *n, double d, const double *r_c, const double *R,
+                                  const double *T, double *J)
     double sc_friction_coefficient(double mu_s, double mu_d, double inv_vs2, double s)
     void sc_friction_unit(const double *fr, const double *r_c, double nb0, double nb1, double nb2,
                           double phid, const double *v, double *beta, double *s)
@@ -160,6 +161,8 @@ cdef extern from "sc_current.h":
 
 cdef extern from "sc_plant.h":
     void sc_plant_config_defaults(sc_plant_config *c)
+    void sc_plant_derive(const sc_plant_config *c, sc_plant_params *p, sc_current_params *cp)
+    void sc_plant_set_linear_algebra(sc_plant_params *p, const double *Mi, const double *MiA, double mi_max)
     int sc_plant_init(const sc_plant_config *c, sc_plant_params *p, sc_current_params *cp, char *msg,
                       unsigned long len)
     int sc_plant_start(const sc_plant_params *p, const sc_current_params *cp, const sc_plant_config *c, double t0,
@@ -259,6 +262,17 @@ def map_u_q_rt(R, T, u_q):
 
 # ---------------------------------------------------------------------------------------------------------
 # dynamics (sc_dynamics.h)
+def rigid_body_inertia(double m, r_g, I_o):
+    """M_RB (Fossen 2011 eq. (3.44)) as a row-major 36-tuple; I_o row-major 9 numbers."""
+    cdef double g[3]
+    cdef double I[9]
+    cdef double o[36]
+    _load(r_g, g, 3, "r_g")
+    _load(I_o, I, 9, "inertia")
+    sc_rigid_body_inertia(m, g, I, o)
+    return _tup(o, 36)
+
+
 def mat6_vec(M, v):
     cdef double m[36]
     cdef double w[6]
@@ -495,31 +509,35 @@ cdef class PlantKernel:
     the derived constants; E (7), x (12), u (6) are sequences of numbers."""
     cdef sc_plant_params p
 
-    def __init__(self, *, M, Mi, lin, quad, gcoef, MiA, n, double d, r_c, double P, double D, fr, MRB, MA,
-                 fk, co, double kappa, double force_tol, double h_max, int max_substeps, int flags, int mode):
-        _load(M, self.p.M, 36, "M")
-        _load(Mi, self.p.Mi, 36, "Mi")
-        _load(lin, self.p.lin, 6, "lin")
-        _load(quad, self.p.quad, 6, "quad")
-        _load(gcoef, self.p.gcoef, 4, "gcoef")
-        _load(MiA, self.p.MiA, 18, "MiA")
-        _load(n, self.p.n, 3, "n")
-        self.p.d = d
-        _load(r_c, self.p.r_c, 3, "r_c")
-        self.p.P = P
-        self.p.D = D
-        _load(fr, self.p.fr, 4, "fr")
-        _load(MRB, self.p.MRB, 36, "MRB")
-        _load(MA, self.p.MA, 36, "MA")
-        _load(fk, self.p.fk, 4, "fk")
-        _load(co, self.p.co, 4, "co")
-        self.p.kappa = kappa
-        self.p.force_tol = force_tol
-        self.p.h_max = h_max
-        self.p.max_substeps = max_substeps
-        self.p.flags = flags
-        self.p.mode = mode
-        self.p.pad_ = 0
+    @staticmethod
+    def from_config(**cfg):
+        """sc_plant_derive of the sc_plant_config with these fields (the rest at sc_plant_config_defaults);
+        the caller has validated them and gives the wall's unit normal."""
+        cdef PlantKernel k = PlantKernel.__new__(PlantKernel)
+        cdef sc_plant_config c
+        cdef sc_current_params cp
+        sc_plant_config_defaults(&c)
+        _configure(&c, cfg)
+        sc_plant_derive(&c, &k.p, &cp)
+        return k
+
+    @property
+    def flags(self):
+        """SC_FRICTION | SC_CURRENT | SC_COMPLIANT."""
+        return self.p.flags
+
+    @property
+    def M(self):
+        """M_v (row-major 36-tuple)."""
+        return _tup(self.p.M, 36)
+
+    def set_linear_algebra(self, Mi, MiA, double mi_max):
+        """sc_plant_set_linear_algebra: M_v^{-1} (36), M_v^{-1} A (18), the largest eigenvalue of M_v^{-1}."""
+        cdef double a[36]
+        cdef double b[18]
+        _load(Mi, a, 36, "Mi")
+        _load(MiA, b, 18, "MiA")
+        sc_plant_set_linear_algebra(&self.p, a, b, mi_max)
 
     def params_bytes(self):
         """The sc_plant_params struct as bytes (what a C caller would hold)."""
@@ -727,20 +745,7 @@ cdef class PlantModel:
     def __init__(self, **cfg):
         cdef char msg[512]
         sc_plant_config_defaults(&self.c)
-        vec = {"r_g": (self.c.r_g, 3), "r_b": (self.c.r_b, 3), "n": (self.c.n, 3), "r_c": (self.c.r_c, 3),
-               "current_velocity": (self.c.current_velocity, 3), "q0": (self.c.q0, 6), "v0": (self.c.v0, 6),
-               "damping_linear": (self.c.damping_linear, 6), "damping_quadratic": (self.c.damping_quadratic, 6)}
-        for key, val in cfg.items():
-            if key == "inertia":
-                _load(val, self.c.inertia, 9, key)
-            elif key == "added_mass":
-                _load(val, self.c.added_mass, 36, key)
-            elif key in vec:
-                _fill(self, key, val)
-            elif key in ("mode", "max_substeps", "current_seed"):
-                setattr_int(self, key, val)
-            else:
-                setattr_double(self, key, val)
+        _configure(&self.c, cfg)
         msg[0] = 0
         if sc_plant_init(&self.c, &self.p, &self.cp, msg, sizeof(msg)) != 0:
             raise ValueError(msg.decode())
@@ -776,61 +781,66 @@ cdef class PlantModel:
         return (<char *>&self.s)[:sizeof(sc_plant_state)]
 
 
-cdef _fill(PlantModel m, str key, val):
-    cdef double *dst
-    cdef int n
-    if key == "r_g":
-        dst, n = m.c.r_g, 3
-    elif key == "r_b":
-        dst, n = m.c.r_b, 3
-    elif key == "n":
-        dst, n = m.c.n, 3
-    elif key == "r_c":
-        dst, n = m.c.r_c, 3
-    elif key == "current_velocity":
-        dst, n = m.c.current_velocity, 3
-    elif key == "q0":
-        dst, n = m.c.q0, 6
-    elif key == "v0":
-        dst, n = m.c.v0, 6
-    elif key == "damping_linear":
-        dst, n = m.c.damping_linear, 6
-    else:
-        dst, n = m.c.damping_quadratic, 6
-    _load(val, dst, n, key)
+_VEC_FIELDS = {"r_g": 3, "r_b": 3, "n": 3, "r_c": 3, "current_velocity": 3, "q0": 6, "v0": 6,
+               "damping_linear": 6, "damping_quadratic": 6, "inertia": 9, "added_mass": 36}
+_INT_FIELDS = ("mode", "max_substeps", "current_seed")
+_DOUBLE_FIELDS = ("mass", "volume", "rho", "g", "d", "P", "D", "mu_s", "mu_d", "v_eps", "v_stribeck", "k",
+                  "exponent", "restitution", "current_tau", "current_sigma", "current_interval", "kappa",
+                  "force_tol", "h_max")
 
 
-cdef setattr_int(PlantModel m, str key, val):
-    if key == "mode":
-        m.c.mode = val
-    elif key == "max_substeps":
-        m.c.max_substeps = val
-    else:
-        m.c.current_seed = <int64_t>val
+cdef int _configure(sc_plant_config *c, dict cfg) except -1:
+    """Set the sc_plant_config fields named in cfg (vectors and matrices as flat sequences)."""
+    cdef double x
+    for key, val in cfg.items():
+        if key in _VEC_FIELDS:
+            _load(val, _vec_field(c, key), _VEC_FIELDS[key], key)
+        elif key == "mode":
+            c.mode = val
+        elif key == "max_substeps":
+            c.max_substeps = val
+        elif key == "current_seed":       # an integer seed modulo 2^64, as two's complement
+            c.current_seed = <int64_t>(((int(val) + 2 ** 63) % 2 ** 64) - 2 ** 63)
+        elif key in _DOUBLE_FIELDS:
+            x = val
+            _double_field(c, key)[0] = x
+        else:
+            raise TypeError(f"unknown sc_plant_config field {key!r}")
+    return 0
 
 
-cdef setattr_double(PlantModel m, str key, double val):
-    names = ("mass", "volume", "rho", "g", "d", "P", "D", "mu_s", "mu_d", "v_eps", "v_stribeck", "k", "exponent",
-             "restitution", "current_tau", "current_sigma", "current_interval", "kappa", "force_tol", "h_max")
-    if key not in names:
-        raise TypeError(f"unknown sc_plant_config field {key!r}")
-    if key == "mass": m.c.mass = val
-    elif key == "volume": m.c.volume = val
-    elif key == "rho": m.c.rho = val
-    elif key == "g": m.c.g = val
-    elif key == "d": m.c.d = val
-    elif key == "P": m.c.P = val
-    elif key == "D": m.c.D = val
-    elif key == "mu_s": m.c.mu_s = val
-    elif key == "mu_d": m.c.mu_d = val
-    elif key == "v_eps": m.c.v_eps = val
-    elif key == "v_stribeck": m.c.v_stribeck = val
-    elif key == "k": m.c.k = val
-    elif key == "exponent": m.c.exponent = val
-    elif key == "restitution": m.c.restitution = val
-    elif key == "current_tau": m.c.current_tau = val
-    elif key == "current_sigma": m.c.current_sigma = val
-    elif key == "current_interval": m.c.current_interval = val
-    elif key == "kappa": m.c.kappa = val
-    elif key == "force_tol": m.c.force_tol = val
-    else: m.c.h_max = val
+cdef double *_vec_field(sc_plant_config *c, str key):
+    if key == "r_g": return c.r_g
+    if key == "r_b": return c.r_b
+    if key == "n": return c.n
+    if key == "r_c": return c.r_c
+    if key == "current_velocity": return c.current_velocity
+    if key == "q0": return c.q0
+    if key == "v0": return c.v0
+    if key == "damping_linear": return c.damping_linear
+    if key == "damping_quadratic": return c.damping_quadratic
+    if key == "inertia": return c.inertia
+    return c.added_mass
+
+
+cdef double *_double_field(sc_plant_config *c, str key):
+    if key == "mass": return &c.mass
+    if key == "volume": return &c.volume
+    if key == "rho": return &c.rho
+    if key == "g": return &c.g
+    if key == "d": return &c.d
+    if key == "P": return &c.P
+    if key == "D": return &c.D
+    if key == "mu_s": return &c.mu_s
+    if key == "mu_d": return &c.mu_d
+    if key == "v_eps": return &c.v_eps
+    if key == "v_stribeck": return &c.v_stribeck
+    if key == "k": return &c.k
+    if key == "exponent": return &c.exponent
+    if key == "restitution": return &c.restitution
+    if key == "current_tau": return &c.current_tau
+    if key == "current_sigma": return &c.current_sigma
+    if key == "current_interval": return &c.current_interval
+    if key == "kappa": return &c.kappa
+    if key == "force_tol": return &c.force_tol
+    return &c.h_max

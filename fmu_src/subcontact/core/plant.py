@@ -36,7 +36,6 @@ import numpy as np
 from . import _plant_c as _c
 from .contact import V0_MIN, Wall, restitution_alpha
 from .current import Current
-from .dynamics import restoring_coefficients
 from .vehicle import VehicleParams, skew
 
 __all__ = ["Plant", "StepperOptions", "ConstraintErrorSolution"]
@@ -100,33 +99,30 @@ class Plant:
         self.wall = wall if wall is not None else Wall()
         self.options = options if options is not None else StepperOptions()
         self.current = current if current is not None else Current()
-        M = vehicle.M_v()
-        self.M = M
-        self.M_inv = np.linalg.inv(M)
         wall = self.wall
-        A = np.vstack([np.eye(3), skew(wall.r_c)])
-        flags = 0
-        if wall.friction and wall.mode != "none":
-            flags |= FRICTION
-        if self.current.active:
-            flags |= CURRENT
-        if wall.mode == "compliant":
-            flags |= COMPLIANT
-        self.flags = flags
-        #: bound of the mobility of a unit wrench (t, r_c x t) at the contact point: |M_v^-1| (1 + |r_c|^2)
-        G = float(np.linalg.eigvalsh(self.M_inv)[-1]) * (1.0 + sum(c * c for c in wall.r_c))
-        self.alpha = restitution_alpha(wall.restitution)
+        cur = self.current
         opts = self.options
-        self.kernel = _c.PlantKernel(
-            M=_floats(M), Mi=_floats(self.M_inv), lin=tuple(vehicle.damping_linear),
-            quad=tuple(vehicle.damping_quadratic),
-            gcoef=restoring_coefficients(vehicle.weight, vehicle.buoyancy, vehicle.r_g, vehicle.r_b),
-            MiA=_floats(self.M_inv @ A), n=wall.n, d=wall.d, r_c=wall.r_c, P=wall.P, D=wall.D,
-            fr=(wall.mu_s, wall.mu_d, wall.v_eps, 1.0 / (wall.v_stribeck * wall.v_stribeck)),
-            MRB=_floats(vehicle.M_RB()), MA=_floats(vehicle.M_A()),
-            fk=(vehicle.rho * vehicle.volume,) + tuple(float(c) for c in vehicle.r_b),
-            co=(wall.k, wall.exponent, G, self.alpha), kappa=opts.kappa, force_tol=opts.force_tol,
-            h_max=opts.h_max, max_substeps=opts.max_substeps, flags=flags, mode=_MODE_CODES[wall.mode])
+        #: the plant's constants in C (sc_plant_derive: M_RB, M_v, restoring constants, flags, alpha(e), ...)
+        self.kernel = _c.PlantKernel.from_config(
+            mass=vehicle.mass, volume=vehicle.volume, rho=vehicle.rho, g=vehicle.g, r_g=vehicle.r_g,
+            r_b=vehicle.r_b, inertia=[c for row in vehicle.inertia for c in row],
+            added_mass=[c for row in vehicle.added_mass for c in row], damping_linear=vehicle.damping_linear,
+            damping_quadratic=vehicle.damping_quadratic, n=wall.n, d=wall.d, r_c=wall.r_c, P=wall.P, D=wall.D,
+            mode=_MODE_CODES[wall.mode], mu_s=wall.mu_s, mu_d=wall.mu_d, v_eps=wall.v_eps,
+            v_stribeck=wall.v_stribeck, k=wall.k, exponent=wall.exponent, restitution=wall.restitution,
+            current_velocity=cur.velocity, current_tau=cur.tau, current_sigma=cur.sigma,
+            current_interval=cur.interval, current_seed=cur.seed, kappa=opts.kappa, force_tol=opts.force_tol,
+            h_max=opts.h_max, max_substeps=opts.max_substeps)
+        M = np.array(self.kernel.M).reshape(6, 6)
+        self.M = M
+        # the linear algebra with LAPACK (numpy), as the Python core always did; a standalone FMU keeps
+        # sc_plant_init's Gauss-Jordan inverse and Jacobi eigenvalue (docs/architecture.md, "C kernels")
+        self.M_inv = np.linalg.inv(M)
+        A = np.vstack([np.eye(3), skew(wall.r_c)])
+        self.kernel.set_linear_algebra(_floats(self.M_inv), _floats(self.M_inv @ A),
+                                       float(np.linalg.eigvalsh(self.M_inv)[-1]))
+        self.flags = self.kernel.flags
+        self.alpha = restitution_alpha(wall.restitution)
         self._mode = wall.mode
         #: whether the constraint acts when that does not depend on the state (bilateral: always; none and
         #: compliant: never, the compliant force is not a constraint); None: unilateral, decided per state

@@ -111,15 +111,11 @@ class VehicleParams:
         return self.rho * self.g * self.volume
 
     def M_RB(self) -> np.ndarray:
-        """Rigid-body inertia matrix about the body origin, including the CG offset."""
-        m = self.mass
-        S = skew(self.r_g)
-        M = np.zeros((6, 6))
-        M[0:3, 0:3] = m * np.eye(3)
-        M[0:3, 3:6] = -m * S
-        M[3:6, 0:3] = m * S
-        M[3:6, 3:6] = np.array(self.inertia)
-        return M
+        """Rigid-body inertia matrix about the body origin, including the CG offset (Fossen 2011 eq. (3.44),
+        core/c/sc_dynamics.c)."""
+        from . import _plant_c
+        return np.array(_plant_c.rigid_body_inertia(self.mass, self.r_g, [c for row in self.inertia for c in row]),
+                        dtype=float).reshape(6, 6)
 
     def M_A(self) -> np.ndarray:
         """Hydrodynamic added-mass matrix at the body origin."""

@@ -88,7 +88,7 @@ void sc_J_varphi(const double n[3], double d, const double r_c[3], const double 
 }
 
 /* (9) */
-void sc_J_varphi_normalized(const double n[3], double d, const double r_c[3], const double R[9],
+double sc_J_varphi_normalized(const double n[3], double d, const double r_c[3], const double R[9],
                             const double T[9], double J[6])
 {
     double j[6], norm;
@@ -97,6 +97,7 @@ void sc_J_varphi_normalized(const double n[3], double d, const double r_c[3], co
     norm = sqrt(j[0] * j[0] + j[1] * j[1] + j[2] * j[2] + j[3] * j[3] + j[4] * j[4] + j[5] * j[5]);
     for (i = 0; i < 6; ++i)
         J[i] = j[i] / norm;
+    return norm;
 }
 
 /* (F2) */

@@ -54,8 +54,8 @@ void sc_contact_geometry(const double n[3], double d, const double r_c[3], doubl
 void sc_J_varphi(const double n[3], double d, const double r_c[3], const double R[9], const double T[9],
                  double J[6]);
 
-/* J_varphi / ||J_varphi|| (eq. (9), used in Q = I - J^T J, eq. (20)). */
-void sc_J_varphi_normalized(const double n[3], double d, const double r_c[3], const double R[9],
+/* J_varphi / ||J_varphi|| (eq. (9), used in Q = I - J^T J, eq. (20)); returns ||J_varphi||. */
+double sc_J_varphi_normalized(const double n[3], double d, const double r_c[3], const double R[9],
                             const double T[9], double J[6]);
 
 /* mu(s) of (F2); inv_vs2 = 1 / v_s^2. */

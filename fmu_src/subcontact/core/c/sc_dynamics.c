@@ -3,6 +3,23 @@
 
 #include <math.h>
 
+/* Fossen 2011 eq. (3.44) */
+void sc_rigid_body_inertia(double m, const double r_g[3], const double I_o[9], double M_RB[36])
+{
+    double S[9];
+    int i, j;
+    S[0] = 0.0;     S[1] = -r_g[2]; S[2] = r_g[1];     /* S(r_g), Fossen 2011 eq. (2.9) */
+    S[3] = r_g[2];  S[4] = 0.0;     S[5] = -r_g[0];
+    S[6] = -r_g[1]; S[7] = r_g[0];  S[8] = 0.0;
+    for (i = 0; i < 3; ++i)
+        for (j = 0; j < 3; ++j) {
+            M_RB[6 * i + j] = i == j ? m : 0.0;
+            M_RB[6 * i + j + 3] = -m * S[3 * i + j];
+            M_RB[6 * (i + 3) + j] = m * S[3 * i + j];
+            M_RB[6 * (i + 3) + j + 3] = I_o[3 * i + j];
+        }
+}
+
 void sc_mat6_vec(const double M[36], const double v[6], double out[6])
 {
     const double v0 = v[0], v1 = v[1], v2 = v[2], v3 = v[3], v4 = v[4], v5 = v[5];

@@ -12,6 +12,10 @@
 extern "C" {
 #endif
 
+/* M_RB = [[m I, -m S(r_g)], [m S(r_g), I_o]] (Fossen 2011 eq. (3.44)): the rigid-body inertia about the
+ * body origin, I_o the rotational inertia about it (row-major 3x3), row-major 6x6 out. */
+void sc_rigid_body_inertia(double m, const double r_g[3], const double I_o[9], double M_RB[36]);
+
 /* out = M v, M row-major 6x6. */
 void sc_mat6_vec(const double M[36], const double v[6], double out[6]);
 

@@ -628,16 +628,105 @@ static int asymmetric(const double *A, int n, int *pi, int *pj)
     return 0;
 }
 
+void sc_plant_set_linear_algebra(sc_plant_params *p, const double Mi[36], const double MiA[18], double mi_max)
+{
+    double rc2 = 0.0;
+    int i;
+    for (i = 0; i < 36; ++i)
+        p->Mi[i] = Mi[i];
+    for (i = 0; i < 18; ++i)
+        p->MiA[i] = MiA[i];
+    for (i = 0; i < 3; ++i)
+        rc2 = rc2 + p->r_c[i] * p->r_c[i];
+    /* G = |M_v^{-1}| (1 + |r_c|^2): a bound of the mobility of a unit wrench (t, r_c x t) at the contact point */
+    p->co[2] = mi_max * (1.0 + rc2);
+}
+
+void sc_plant_derive(const sc_plant_config *c, sc_plant_params *p, sc_current_params *cp)
+{
+    double ev[6], A[18], W, B, G;
+    int i, j, k;
+    memset(p, 0, sizeof *p);
+    /* M_RB (Fossen 2011 eq. (3.44)), M_v = M_RB + M_A (paper eq. (1)) */
+    sc_rigid_body_inertia(c->mass, c->r_g, c->inertia, p->MRB);
+    for (i = 0; i < 36; ++i) {
+        p->MA[i] = c->added_mass[i];
+        p->M[i] = p->MRB[i] + p->MA[i];
+    }
+    for (i = 0; i < 6; ++i) {
+        p->lin[i] = c->damping_linear[i];
+        p->quad[i] = c->damping_quadratic[i];
+    }
+    W = c->mass * c->g;                    /* W = m g */
+    B = c->rho * c->g * c->volume;         /* B = rho g V */
+    sc_restoring_coefficients(W, B, c->r_g, c->r_b, p->gcoef);
+    p->fk[0] = c->rho * c->volume;         /* m_d = rho V, the displaced water's mass */
+    for (i = 0; i < 3; ++i) {
+        p->fk[1 + i] = c->r_b[i];
+        p->n[i] = c->n[i];
+        p->r_c[i] = c->r_c[i];
+    }
+    p->d = c->d;
+    p->P = c->P;
+    p->D = c->D;
+    p->mode = c->mode;
+    p->fr[0] = c->mu_s;
+    p->fr[1] = c->mu_d;
+    p->fr[2] = c->v_eps;
+    p->fr[3] = 1.0 / (c->v_stribeck * c->v_stribeck);
+    p->co[0] = c->k;
+    p->co[1] = c->exponent;
+    p->co[3] = sc_restitution_alpha(c->restitution);
+    p->flags = 0;
+    if ((c->mu_s > 0.0 || c->mu_d > 0.0) && c->mode != SC_MODE_NONE)
+        p->flags |= SC_FRICTION;
+    if (c->current_sigma > 0.0 || c->current_velocity[0] != 0.0 || c->current_velocity[1] != 0.0
+        || c->current_velocity[2] != 0.0)
+        p->flags |= SC_CURRENT;
+    if (c->mode == SC_MODE_COMPLIANT)
+        p->flags |= SC_COMPLIANT;
+    p->kappa = c->kappa;
+    p->force_tol = c->force_tol;
+    p->h_max = c->h_max;
+    p->max_substeps = c->max_substeps;
+    sc_current_init(cp, c->current_velocity, c->current_tau, c->current_sigma, c->current_interval,
+                    (uint64_t)c->current_seed);
+    /* the linear algebra: M_v^{-1} (Gauss-Jordan), M_v^{-1} A with A = [I; S(r_c)], the largest eigenvalue of
+       M_v^{-1} (Jacobi) */
+    if (inverse6(p->M, p->Mi) != 0)
+        for (i = 0; i < 36; ++i)
+            p->Mi[i] = NAN;
+    for (i = 0; i < 3; ++i)
+        for (j = 0; j < 3; ++j)
+            A[3 * i + j] = i == j ? 1.0 : 0.0;
+    A[9] = 0.0;          A[10] = -c->r_c[2]; A[11] = c->r_c[1];
+    A[12] = c->r_c[2];   A[13] = 0.0;        A[14] = -c->r_c[0];
+    A[15] = -c->r_c[1];  A[16] = c->r_c[0];  A[17] = 0.0;
+    for (i = 0; i < 6; ++i)
+        for (j = 0; j < 3; ++j) {
+            double s = 0.0;
+            for (k = 0; k < 6; ++k)
+                s += p->Mi[6 * i + k] * A[3 * k + j];
+            p->MiA[3 * i + j] = s;
+        }
+    sym_eigenvalues(p->Mi, 6, ev);
+    G = ev[0];
+    for (i = 1; i < 6; ++i)
+        if (ev[i] > G)
+            G = ev[i];
+    sc_plant_set_linear_algebra(p, p->Mi, p->MiA, G);
+}
+
 int sc_plant_init(const sc_plant_config *c, sc_plant_params *p, sc_current_params *cp, char *msg,
                   unsigned long len)
 {
     static const char *const dof[6] = {"surge", "sway", "heave", "roll", "pitch", "yaw"};
-    double ev[6], A[18], W, B, m, S[9], G, rc2, nn[3], dd;
-    int i, j, k;
+    double ev[6], nn[3], dd;
+    sc_plant_config cc;
+    int i, j;
     const double pos[4] = {c->mass, c->volume, c->rho, c->g};
     static const char *const posname[4] = {"mass", "volume", "rho", "g"};
     char buf[160];
-    memset(p, 0, sizeof *p);
     /* the vehicle (vehicle.py, validate_vehicle) */
     for (i = 0; i < 4; ++i)
         if (!(isfinite(pos[i]) && pos[i] > 0.0)) {
@@ -679,37 +768,16 @@ int sc_plant_init(const sc_plant_config *c, sc_plant_params *p, sc_current_param
             return fail(msg, len, buf, c->damping_quadratic[i]);
         }
     }
-    /* M_RB (Fossen 2011 eq. (3.44)) = [[m I, -m S(r_g)], [m S(r_g), I_o]], M_v = M_RB + M_A (paper eq. (1)) */
-    m = c->mass;
-    S[0] = 0.0;        S[1] = -c->r_g[2]; S[2] = c->r_g[1];
-    S[3] = c->r_g[2];  S[4] = 0.0;        S[5] = -c->r_g[0];
-    S[6] = -c->r_g[1]; S[7] = c->r_g[0];  S[8] = 0.0;
-    for (i = 0; i < 3; ++i)
-        for (j = 0; j < 3; ++j) {
-            p->MRB[6 * i + j] = i == j ? m : 0.0;
-            p->MRB[6 * i + j + 3] = -m * S[3 * i + j];
-            p->MRB[6 * (i + 3) + j] = m * S[3 * i + j];
-            p->MRB[6 * (i + 3) + j + 3] = c->inertia[3 * i + j];
-        }
-    for (i = 0; i < 36; ++i) {
-        p->MA[i] = c->added_mass[i];
-        p->M[i] = p->MRB[i] + p->MA[i];
+    {   /* M_v = M_RB + M_A positive definite */
+        double MRB[36], M[36];
+        sc_rigid_body_inertia(c->mass, c->r_g, c->inertia, MRB);
+        for (i = 0; i < 36; ++i)
+            M[i] = MRB[i] + c->added_mass[i];
+        sym_eigenvalues(M, 6, ev);
+        if (min_of(ev, 6) <= 0.0)
+            return fail(msg, len, "M_v = M_RB + M_A must be positive definite; smallest eigenvalue %.6g",
+                        min_of(ev, 6));
     }
-    sym_eigenvalues(p->M, 6, ev);
-    if (min_of(ev, 6) <= 0.0)
-        return fail(msg, len, "M_v = M_RB + M_A must be positive definite; smallest eigenvalue %.6g", min_of(ev, 6));
-    if (inverse6(p->M, p->Mi) != 0)
-        return fail(msg, len, "M_v = M_RB + M_A is singular%.0s", 0.0);
-    for (i = 0; i < 6; ++i) {
-        p->lin[i] = c->damping_linear[i];
-        p->quad[i] = c->damping_quadratic[i];
-    }
-    W = c->mass * c->g;                    /* W = m g */
-    B = c->rho * c->g * c->volume;         /* B = rho g V */
-    sc_restoring_coefficients(W, B, c->r_g, c->r_b, p->gcoef);
-    p->fk[0] = c->rho * c->volume;
-    for (i = 0; i < 3; ++i)
-        p->fk[1 + i] = c->r_b[i];
     /* the wall (contact.py, Wall) */
     {
         const double wv[16] = {c->n[0], c->n[1], c->n[2], c->d, c->r_c[0], c->r_c[1], c->r_c[2], c->P, c->D,
@@ -744,45 +812,6 @@ int sc_plant_init(const sc_plant_config *c, sc_plant_params *p, sc_current_param
     if (!(c->restitution >= 0.05 && c->restitution <= 1.0))
         return fail(msg, len, "coefficient of restitution 'wall.restitution' must be within [0.05, 1], got %.17g",
                     c->restitution);
-    for (i = 0; i < 3; ++i) {
-        p->n[i] = nn[i];
-        p->r_c[i] = c->r_c[i];
-    }
-    p->d = dd;
-    p->P = c->P;
-    p->D = c->D;
-    p->mode = c->mode;
-    p->fr[0] = c->mu_s;
-    p->fr[1] = c->mu_d;
-    p->fr[2] = c->v_eps;
-    p->fr[3] = 1.0 / (c->v_stribeck * c->v_stribeck);
-    /* M_v^{-1} A, A = [I; S(r_c)] */
-    for (i = 0; i < 3; ++i)
-        for (j = 0; j < 3; ++j)
-            A[3 * i + j] = i == j ? 1.0 : 0.0;
-    A[9] = 0.0;          A[10] = -c->r_c[2]; A[11] = c->r_c[1];
-    A[12] = c->r_c[2];   A[13] = 0.0;        A[14] = -c->r_c[0];
-    A[15] = -c->r_c[1];  A[16] = c->r_c[0];  A[17] = 0.0;
-    for (i = 0; i < 6; ++i)
-        for (j = 0; j < 3; ++j) {
-            double s = 0.0;
-            for (k = 0; k < 6; ++k)
-                s += p->Mi[6 * i + k] * A[3 * k + j];
-            p->MiA[3 * i + j] = s;
-        }
-    /* G: |M_v^{-1}| (1 + |r_c|^2), the mobility bound of a unit wrench at r_c */
-    sym_eigenvalues(p->Mi, 6, ev);
-    G = ev[0];
-    for (i = 1; i < 6; ++i)
-        if (ev[i] > G)
-            G = ev[i];
-    rc2 = 0.0;
-    for (i = 0; i < 3; ++i)
-        rc2 = rc2 + c->r_c[i] * c->r_c[i];
-    p->co[0] = c->k;
-    p->co[1] = c->exponent;
-    p->co[2] = G * (1.0 + rc2);
-    p->co[3] = sc_restitution_alpha(c->restitution);
     /* the current (current.py, Current) */
     for (i = 0; i < 3; ++i)
         if (!isfinite(c->current_velocity[i]))
@@ -795,21 +824,6 @@ int sc_plant_init(const sc_plant_config *c, sc_plant_params *p, sc_current_param
                     c->current_interval);
     if (!isfinite(c->current_sigma) || c->current_sigma < 0.0)
         return fail(msg, len, "'current.sigma' must be >= 0 m/s, got %.17g", c->current_sigma);
-    sc_current_init(cp, c->current_velocity, c->current_tau, c->current_sigma, c->current_interval,
-                    (uint64_t)c->current_seed);
-    /* the flags (plant.py, Plant) */
-    p->flags = 0;
-    if ((c->mu_s > 0.0 || c->mu_d > 0.0) && c->mode != SC_MODE_NONE)
-        p->flags |= SC_FRICTION;
-    if (c->current_sigma > 0.0 || c->current_velocity[0] != 0.0 || c->current_velocity[1] != 0.0
-        || c->current_velocity[2] != 0.0)
-        p->flags |= SC_CURRENT;
-    if (c->mode == SC_MODE_COMPLIANT)
-        p->flags |= SC_COMPLIANT;
-    p->kappa = c->kappa;
-    p->force_tol = c->force_tol;
-    p->h_max = c->h_max;
-    p->max_substeps = c->max_substeps;
     /* the initial state (plant_slave.py) */
     for (i = 0; i < 6; ++i) {
         static const char *const qn[6] = {"q0.x", "q0.y", "q0.z", "q0.phi", "q0.theta", "q0.psi"};
@@ -826,6 +840,11 @@ int sc_plant_init(const sc_plant_config *c, sc_plant_params *p, sc_current_param
     if (fabs(c->q0[4]) >= 89.0 * (SC_PI / 180.0))
         return fail(msg, len, "'q0.theta' = %.17g rad: the pitch must be within +-89 deg (the roll-pitch-yaw "
                     "singularity is at 90 deg)", c->q0[4]);
+    cc = *c;
+    for (i = 0; i < 3; ++i)
+        cc.n[i] = nn[i];
+    cc.d = dd;
+    sc_plant_derive(&cc, p, cp);
     return SC_OK;
 }
 

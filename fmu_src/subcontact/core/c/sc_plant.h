@@ -142,11 +142,20 @@ void sc_plant_wrench_R(const double n[3], const double r_c[3], const double R[9]
  * (wall: the paper's, no current); the caller fills the vehicle. */
 void sc_plant_config_defaults(sc_plant_config *c);
 
+/* Derive p and cp from c, no checks, n taken as the unit normal (what sc_plant_init does after its checks and
+ * the normalisation of n, d; the Python core calls this with its validated parameters). */
+void sc_plant_derive(const sc_plant_config *c, sc_plant_params *p, sc_current_params *cp);
+
 /* Check c and derive p (M_v, M_v^{-1} by Gauss-Jordan elimination with partial pivoting, G from the largest
  * eigenvalue of M_v^{-1} by the Jacobi method, the restoring constants, the wall's unit normal, alpha(e))
  * and cp. Returns 0, or -1 with a one-line message naming the parameter in msg (at most len bytes). */
 int sc_plant_init(const sc_plant_config *c, sc_plant_params *p, sc_current_params *cp, char *msg,
                   unsigned long len);
+
+/* Replace the linear algebra sc_plant_init derived: M_v^{-1} (Mi), M_v^{-1} A (MiA) and the largest eigenvalue
+ * mi_max of M_v^{-1} (G = mi_max (1 + |r_c|^2)). The Python core passes numpy's (LAPACK) values here, so that
+ * its numbers stay those of its history; a standalone FMU keeps sc_plant_init's. Mi and MiA may alias p's. */
+void sc_plant_set_linear_algebra(sc_plant_params *p, const double Mi[36], const double MiA[18], double mi_max);
 
 /* The state at the start time t0 (exitInitializationMode): x = (q0, v0), the current at t0, no step yet.
  * Returns 0, or -1 (message in msg) if the current cannot be evaluated at t0 (t0 < 0). */
