@@ -136,7 +136,7 @@ class _SourcesFirst:
 
 
 try:
-    from .core import kinematics as _probe  # noqa: F401  (a compiled module, if any, that the others import)
+    from .fmu_glue import slave as _probe  # noqa: F401  (a compiled module, if any, that the others import)
 except ImportError as _exc:
     if not str(getattr(_exc, "path", "") or "").endswith(tuple(_machinery.EXTENSION_SUFFIXES)):
         raise
