@@ -13,6 +13,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
+from subcontact.registry import MODELS
 from lxml import etree
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -150,7 +152,7 @@ def test_the_compared_run_is_not_trivial(report, fmus):
     from subcontact.core.plant import Plant
     from subcontact.core.reference import Profile, Reference
     from subcontact.core.vehicle import load_vehicle
-    from subcontact.loop import run_loop
+    from subcontact.oracle import run_loop
     veh = load_vehicle("rexrov")
     wall = Wall()
     ref = Reference(q=(Profile(value=2.0), Profile(), Profile(value=1.5), Profile(), Profile(), Profile()),
@@ -191,7 +193,7 @@ def test_friction_current_scenario_exercises_friction_and_current():
     from subcontact.core.control import SlidingPD
     from subcontact.core.current import Current
     from subcontact.core.plant import Plant
-    from subcontact.loop import run_loop
+    from subcontact.oracle import run_loop
     from subcontact.scenario import load_scenario
     s = load_scenario(FRICTION_CURRENT)
     x0 = tuple(s.q0) + tuple(s.v0)
@@ -247,7 +249,7 @@ def test_crosscheck_export_layout_and_reference_results(fmus, tmp_path):
     p = _cli("crosscheck-export", str(tmp_path), "--fmus", str(fmus))
     assert p.returncode == 0, p.stderr
     base = tmp_path / "fmus" / "2.0" / "cs" / "linux64" / "subcontact" / __version__
-    for model in ("SubmarinePlant", "SlidingPDController", "PDController", "ReferenceGenerator"):
+    for model in MODELS:
         d = base / model
         for f in (f"{model}.fmu", f"{model}_ref.csv", f"{model}_ref.opt", "ReadMe.md"):
             assert (d / f).is_file(), d / f

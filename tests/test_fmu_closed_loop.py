@@ -1,11 +1,11 @@
 """Closed loop reference -> controller -> plant with the fmpy master (subcontact.cosim.master) equals the
-monolithic reference loop (subcontact.loop.run_loop) built from the core objects, number for number."""
+monolithic reference loop (subcontact.oracle.run_loop) built from the core objects, number for number."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest_fmu import (CONTROLLERS, H, Q, THETA0, U, V, core_law, fmus, loop_connections,  # noqa: F401
+from conftest_fmu import (CONTROLLERS, H, Q, THETA0, U, V, core_law, loop_connections,  # noqa: F401
                           paper_core, rel_err)
 
 T_END = 0.1
@@ -30,7 +30,7 @@ def _master_run(fmus, controller, algorithm):
 @pytest.mark.parametrize("controller", CONTROLLERS)
 def test_master_equals_reference_loop(fmus, controller, algorithm):
     from subcontact.core.plant import Plant
-    from subcontact.loop import run_loop
+    from subcontact.oracle import run_loop
 
     res, warnings = _master_run(fmus, controller, algorithm)
     assert warnings == [], warnings

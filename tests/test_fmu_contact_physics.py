@@ -5,7 +5,7 @@ shipped reference (made before these terms existed) bit for bit. (Bad parameters
 from __future__ import annotations
 
 import numpy as np
-from conftest_fmu import CONTROLLERS, H, Q, THETA0, U, V, core_law, fmus, loop_connections, paper_core, rel_err  # noqa: F401
+from conftest_fmu import CONTROLLERS, H, Q, THETA0, U, V, core_law, loop_connections, paper_core, rel_err  # noqa: F401
 
 ROOT = __import__("pathlib").Path(__file__).resolve().parent.parent
 T_END = 0.1
@@ -34,7 +34,7 @@ def test_friction_and_current_in_cosimulation_equal_the_core_loop(fmus):
     from subcontact.core.current import Current
     from subcontact.core.plant import Plant
     from subcontact.cosim.master import Connection, Instance, Master
-    from subcontact.loop import run_loop
+    from subcontact.oracle import run_loop
 
     fr = dict(mu_s=0.5, mu_d=0.3, v_eps=2e-3, v_stribeck=0.05)
     V_c = (0.3, -0.2, 0.1)

@@ -1,12 +1,12 @@
 """The plant FMU's Gauss-Markov current: the knot interpolation of core/current.py at absolute time. A state
 taken between two knots and restored (get/set and serialized, into another instance) continues as the
 uninterrupted run, which is the core's plant fed the same current; the co-simulation equals the monolithic
-loop (subcontact.loop.run_loop) with the varying current."""
+loop (subcontact.oracle.run_loop) with the varying current."""
 
 from __future__ import annotations
 
 import numpy as np
-from conftest_fmu import H, Q, THETA0, U, V, Slave, core_law, fmus, loop_connections, paper_core, rel_err  # noqa: F401
+from conftest_fmu import H, Q, THETA0, U, V, Slave, core_law, loop_connections, paper_core, rel_err  # noqa: F401
 
 #: a free vehicle in a Gauss-Markov current with knots every 13 ms (the run crosses several)
 CURRENT = {"current.n": 0.2, "current.e": -0.1, "current.d": 0.0, "current.tau": 0.5, "current.sigma": 0.3,
@@ -74,7 +74,7 @@ def test_a_gauss_markov_current_in_cosimulation_equals_the_core_loop(fmus):
     from subcontact.core.current import Current
     from subcontact.core.plant import Plant
     from subcontact.cosim.master import Connection, Instance, Master
-    from subcontact.loop import run_loop
+    from subcontact.oracle import run_loop
 
     t_end = 0.1
     cur = Current(velocity=(0.1, 0.0, 0.0), tau=2.0, sigma=0.1, seed=3, interval=0.01)
