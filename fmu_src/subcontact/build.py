@@ -1,6 +1,14 @@
-"""Build the four FMUs from their shells (``plant_fmu/``, ``controller_fmu/``) with pythonfmu.
+"""Build our FMUs: standalone (C, no Python on the host; the default of ``subcontact build``) or Python
+(pythonfmu + our C FMI layer; ``subcontact build --python``).
 
-Steps per FMU:
+Standalone FMUs (:func:`build_standalone`): the model's C shell beside its Python shell
+(``plant_fmu/submarine_plant.c`` ...), the kernels of ``subcontact/core/c/`` it includes and our C FMI layer
+(``subcontact/native/``), compiled for linux64 (the system C compiler) and, with zig (the ``build`` extra), for
+win64, aarch64-linux and darwin64 (a universal x86_64 + arm64 binary); the modelDescription is the Python
+FMU's (the same variable table, value references, units, defaults, dependencies), with ``<SourceFiles>``, and
+``sources/`` carries every file the binary was compiled from. A model without a C shell is built as a Python FMU.
+
+Steps per Python FMU:
 
 1. stage the shell script with its ``PACKAGE = "subcontact"`` line pointing at a private copy of the
    package, ``_subcontact_<digest>`` (``_subcontact_<digest>_pure`` for ``pure``; core, FMI glue, vehicle
@@ -39,7 +47,8 @@ from .accel import AccelResult, compile_bundle
 from .fmu_glue.specs import UNITS_SI
 from .core.errors import SubcontactError
 
-__all__ = ["FmuDef", "FMUS", "build_all", "build_fmu", "source_digest", "repo_root", "BuildError"]
+__all__ = ["FmuDef", "FMUS", "build_all", "build_fmu", "build_standalone", "source_digest", "repo_root",
+           "BuildError", "KINDS", "standalone_models"]
 
 PKG_DIR = Path(__file__).resolve().parent
 
@@ -64,6 +73,11 @@ class FmuDef:
     @property
     def script_path(self) -> Path:
         return repo_root() / self.script
+
+    @property
+    def c_shell(self) -> Path:
+        """The standalone FMU's C shell, beside the Python shell (may not exist: no standalone build yet)."""
+        return self.script_path.with_suffix(".c")
 
 
 FMUS = (
@@ -91,13 +105,30 @@ def _layer_source() -> Path:
     return PKG_DIR / "fmi2c" / "fmi2c.c"
 
 
+def _native_files():
+    """The C sources of the standalone FMUs: the layer (subcontact/native/) and the kernels (core/c/)."""
+    for folder in (PKG_DIR / "native", kernel_dir()):
+        if folder.is_dir():
+            for p in sorted(folder.iterdir()):
+                if p.is_file() and p.suffix in (".c", ".h"):
+                    yield p
+
+
+def kernel_dir() -> Path:
+    """The C kernels compiled into the standalone FMUs (``subcontact/core/c/``)."""
+    return PKG_DIR / "core" / "c"
+
+
 def source_digest() -> str:
-    """SHA-256 (hex, 12 chars) of the bundled sources, the four shells and the C FMI layer."""
+    """SHA-256 (hex, 12 chars) of the bundled sources, the shells (Python and C), the C FMI layers and the C
+    kernels: one digest for both kinds of FMU."""
     h = hashlib.sha256()
     # paths relative to the package and to the shells' root: the same digest from a source checkout and
     # from an installed wheel (whose shells live under subcontact/_data/)
     for rel, p in ([(f"fmu_src/subcontact/{q.relative_to(PKG_DIR).as_posix()}", q) for q in _bundle_files()]
                    + [(d.script, d.script_path) for d in FMUS]
+                   + [(str(Path(d.script).with_suffix(".c")), d.c_shell) for d in FMUS if d.c_shell.is_file()]
+                   + [(f"fmu_src/subcontact/{q.relative_to(PKG_DIR).as_posix()}", q) for q in _native_files()]
                    + [("fmu_src/subcontact/fmi2c/fmi2c.c", _layer_source())]):
         h.update(rel.encode())
         h.update(p.read_bytes())
@@ -458,11 +489,151 @@ def build_fmu(fmu: FmuDef, out_dir: Path, digest: str | None = None, pure: bool 
     return target
 
 
+#: the kinds of FMU ``build_all`` makes
+KINDS = ("standalone", "python")
+
+
+def standalone_models() -> tuple[str, ...]:
+    """The models with a C shell (a standalone build); the others are built as Python FMUs."""
+    return tuple(d.model for d in FMUS if d.c_shell.is_file())
+
+
+def standalone_guid(model: str, digest: str) -> str:
+    """The GUID of the standalone FMU ``model`` from sources ``digest`` (not the Python FMU's: another binary)."""
+    return "{" + str(uuid.uuid5(uuid.NAMESPACE_URL, f"subcontact/{model}/{digest}/standalone")) + "}"
+
+
+def _python_skeleton(fmu: FmuDef) -> bytes:
+    """The modelDescription pythonfmu writes for the shell (what a Python build post-processes): the same
+    variables, in the same order, with the same attributes."""
+    from xml.etree import ElementTree
+    cls = _shell_class(fmu)
+    return ElementTree.tostring(cls(instance_name="dummyInstance", resources=None).to_xml())
+
+
+def standalone_model_description(fmu: FmuDef, variables, digest: str, source_files, platforms) -> bytes:
+    """The Python FMU's modelDescription (postprocess_model_description of pythonfmu's), as a standalone FMU:
+    its own GUID, generationTool, no execution tool, the memory callbacks used, and <SourceFiles>."""
+    md = postprocess_model_description(_python_skeleton(fmu), variables, fmu, digest)
+    root = etree.fromstring(md, etree.XMLParser(remove_blank_text=True))
+    root.set("guid", standalone_guid(fmu.model, digest))
+    root.set("generationTool", f"subcontact {__version__} (standalone C FMI layer; binaries: {', '.join(platforms)})")
+    cs = root.find("CoSimulation")
+    cs.set("needsExecutionTool", "false")
+    cs.set("canNotUseMemoryManagementFunctions", "false")
+    sf = etree.SubElement(cs, "SourceFiles")
+    for name in source_files:
+        etree.SubElement(sf, "File", name=name)
+    cats = root.find("LogCategories")
+    if cats is not None and not any(c.get("name") == "logStatusOK" for c in cats):
+        cats.insert(0, etree.Element("Category", name="logStatusOK", description="Log messages with fmi2OK status."))
+    return etree.tostring(root, pretty_print=True, xml_declaration=True, encoding="UTF-8")
+
+
+def _zip_fmu(path: Path, files: dict[str, bytes]):
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as z:
+        for name in sorted(files, key=lambda n: (n != "modelDescription.xml", n)):
+            info = zipfile.ZipInfo(name, date_time=(2020, 1, 1, 0, 0, 0))
+            info.compress_type = zipfile.ZIP_DEFLATED
+            info.external_attr = (0o100755 if name.startswith("binaries/") else 0o100644) << 16
+            z.writestr(info, files[name])
+    path.write_bytes(buf.getvalue())
+
+
+def default_platforms() -> tuple[str, ...]:
+    """linux64, and the cross-compiled platforms when zig is installed (a warning says when it is not)."""
+    from .native import PLATFORMS, zig_available
+    why = zig_available()
+    if why:
+        reason = f"standalone FMUs get only the linux64 binary: {why}"
+        if reason not in _WARNED:
+            _WARNED.add(reason)
+            warnings.warn(reason, stacklevel=3)
+        return ("linux64",)
+    return tuple(PLATFORMS)
+
+
+def build_standalone(fmu: FmuDef, out_dir: Path, digest: str | None = None, platforms=None,
+                     kernels: Path | None = None) -> Path:
+    """Build the standalone FMU of ``fmu`` (its C shell must exist) into out_dir, for ``platforms`` (keys of
+    native.PLATFORMS; default: default_platforms()). ``kernels``: the folder of the C kernels (default:
+    subcontact/core/c/)."""
+    if not fmu.c_shell.is_file():
+        raise BuildError(f"{fmu.model}: no C shell {fmu.c_shell} (no standalone build of this model yet)")
+    digest = digest or source_digest()
+    platforms = tuple(platforms or default_platforms())
+    variables = _shell_class(fmu).variables()
+
+    def md(c_files):
+        return standalone_model_description(fmu, variables, digest, c_files, platforms)
+    readme = fmu.script_path.parent / "README.md"
+    return write_standalone_fmu(fmu.model, standalone_guid(fmu.model, digest), variables, fmu.c_shell, md,
+                                out_dir, platforms, kernels, readme if readme.is_file() else None)
+
+
+def write_standalone_fmu(model: str, guid: str, variables, c_shell: Path, model_description, out_dir: Path,
+                         platforms, kernels: Path | None = None, readme: Path | None = None) -> Path:
+    """Compile a C shell with the layer and its kernels into ``out_dir/<model>.fmu``: ``model_description``
+    (a function of the list of .c files of sources/) gives the modelDescription.xml, whose GUID is ``guid``."""
+    from .native import LAYER_FILES, PLATFORMS, compile_binary, generated_vars_c, shell_sources
+    from .native import HERE as NATIVE_DIR
+    for p in platforms:
+        if p not in PLATFORMS:
+            raise BuildError(f"unknown platform {p!r} (one of {', '.join(PLATFORMS)})")
+    files = [NATIVE_DIR / f for f in LAYER_FILES] + shell_sources(c_shell, kernels or kernel_dir())
+    names = [f.name for f in files]
+    if len(set(names)) != len(names):
+        raise BuildError(f"{model}: two source files of the same name: {sorted(names)}")
+    vars_name = f"{model}_vars.c"
+    c_files = [n for n in names if n.endswith(".c")] + [vars_name]
+    out: dict[str, bytes] = {"modelDescription.xml": model_description(c_files)}
+    for f in files:
+        out[f"sources/{f.name}"] = f.read_bytes()
+    out[f"sources/{vars_name}"] = generated_vars_c(model, guid, variables).encode()
+    if readme is not None:
+        out["documentation/README.md"] = Path(readme).read_bytes()
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(prefix=f"subcontact-native-{model}-") as tmp:
+        src = Path(tmp) / "sources"
+        src.mkdir()
+        for name, data in out.items():
+            if name.startswith("sources/"):
+                (src / name[len("sources/"):]).write_bytes(data)
+        # compiled from the FMU's sources/ as shipped: an importer compiling them gets this binary
+        sources = [src / n for n in c_files]
+        for plat in platforms:
+            ext = PLATFORMS[plat].ext
+            lib = compile_binary(plat, sources, [src], Path(tmp) / "bin" / plat / f"{model}.{ext}", model)
+            out[f"binaries/{plat}/{model}.{ext}"] = lib.read_bytes()
+        target = out_dir / f"{model}.fmu"
+        part = out_dir / f".{model}.fmu.{os.getpid()}.part"
+        _zip_fmu(part, out)
+        part.replace(target)
+    return target
+
+
+def fmu_kind(fmu_path: Path) -> str:
+    """"standalone" (C, sources inside) or "python"."""
+    with zipfile.ZipFile(fmu_path) as z:
+        root = etree.fromstring(z.read("modelDescription.xml"))
+    return "standalone" if root.find("CoSimulation/SourceFiles") is not None else "python"
+
+
 def build_all(out_dir: Path | str = "build/fmus", models=None, pure: bool = False,
-              export: str = "subcontact") -> dict[str, Path]:
+              export: str = "subcontact", kind: str = "python", platforms=None) -> dict[str, Path]:
+    """Build our FMUs into out_dir. ``kind="standalone"``: a standalone FMU of each model with a C shell
+    (standalone_models()), a Python FMU of the others; ``kind="python"``: Python FMUs (``pure``, ``export``)."""
+    if kind not in KINDS:
+        raise BuildError(f"kind must be one of {', '.join(KINDS)}, got {kind!r}")
     digest = source_digest()
+    native = standalone_models() if kind == "standalone" else ()
     out = {}
     for fmu in FMUS:
         if models is None or fmu.model in models:
-            out[fmu.model] = build_fmu(fmu, Path(out_dir), digest, pure, export)
+            if fmu.model in native:
+                out[fmu.model] = build_standalone(fmu, Path(out_dir), digest, platforms)
+            else:
+                out[fmu.model] = build_fmu(fmu, Path(out_dir), digest, pure, export)
     return out

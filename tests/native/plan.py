@@ -116,3 +116,45 @@ def paper_plan(scenario: Path, run_name: str | None, fmu_dir: Path, path: Path, 
     n = whole_steps(scen.start, stop, scen.step)
     write_plan(path, instances, con, record, scen.start, scen.step, n, unzip_root, scen.algorithm)
     return scen, run, instances, con, record, n
+
+
+# -- the standalone layer's own test model (tests/native/dahlquist.c) ------------------------------------
+
+def dahlquist_variables():
+    from subcontact.fmu_glue.specs import Var
+    return [Var("u", "input", "1", 0.0, "input"), Var("x", "output", "1", 1.0, "state"),
+            Var("y", "output", "1/s", 0.0, "x' = u - k x", depends_on=("u",)),
+            Var("k", "parameter", "1/s", 1.0, "decay rate", min=0.0), Var("x0", "parameter", "1", 1.0, "initial x")]
+
+
+def dahlquist_fmu(out_dir: Path, platforms=("linux64",)) -> Path:
+    """The Dahlquist test model as a standalone FMU (the builder's code path, with a minimal skeleton XML
+    in pythonfmu's form for the builder's post-processing)."""
+    import uuid
+    from xml.etree import ElementTree as ET
+
+    from subcontact.build import FmuDef, postprocess_model_description, write_standalone_fmu
+    from lxml import etree
+    variables = dahlquist_variables()
+    guid = "{" + str(uuid.uuid5(uuid.NAMESPACE_URL, "subcontact/tests/Dahlquist")) + "}"
+    root = ET.Element("fmiModelDescription", fmiVersion="2.0", modelName="Dahlquist", guid=guid)
+    ET.SubElement(root, "CoSimulation", modelIdentifier="Dahlquist")
+    mv = ET.SubElement(root, "ModelVariables")
+    for i, v in enumerate(variables):
+        sv = ET.SubElement(mv, "ScalarVariable", name=v.name, valueReference=str(i), description=v.description,
+                           causality=v.causality, variability="fixed" if v.causality == "parameter" else "continuous")
+        ET.SubElement(sv, "Real", **({} if v.causality == "output" else {"start": repr(v.start)}))
+    ET.SubElement(root, "ModelStructure")
+    fmu = FmuDef("Dahlquist", "tests/native/dahlquist.py", stop_time=1.0, step_size=1e-3)
+
+    def md(c_files):
+        x = etree.fromstring(postprocess_model_description(ET.tostring(root), variables, fmu, "tests"),
+                             etree.XMLParser(remove_blank_text=True))
+        x.set("guid", guid)
+        cs = x.find("CoSimulation")
+        cs.set("needsExecutionTool", "false")
+        sf = etree.SubElement(cs, "SourceFiles")
+        for n in c_files:
+            etree.SubElement(sf, "File", name=n)
+        return etree.tostring(x, pretty_print=True, xml_declaration=True, encoding="UTF-8")
+    return write_standalone_fmu("Dahlquist", guid, variables, HERE / "dahlquist.c", md, Path(out_dir), platforms)
