@@ -115,8 +115,10 @@ def _native_files():
 
 
 def kernel_dir() -> Path:
-    """The C kernels compiled into the standalone FMUs (``subcontact/core/c/``)."""
-    return PKG_DIR / "core" / "c"
+    """The C kernels compiled into the standalone FMUs: ``subcontact/core/c/``, or the folder that
+    ``SUBCONTACT_KERNELS`` names (a kernel tree under development)."""
+    env = os.environ.get("SUBCONTACT_KERNELS")
+    return Path(env) if env else PKG_DIR / "core" / "c"
 
 
 def source_digest() -> str:
@@ -128,7 +130,7 @@ def source_digest() -> str:
     for rel, p in ([(f"fmu_src/subcontact/{q.relative_to(PKG_DIR).as_posix()}", q) for q in _bundle_files()]
                    + [(d.script, d.script_path) for d in FMUS]
                    + [(str(Path(d.script).with_suffix(".c")), d.c_shell) for d in FMUS if d.c_shell.is_file()]
-                   + [(f"fmu_src/subcontact/{q.relative_to(PKG_DIR).as_posix()}", q) for q in _native_files()]
+                   + [(f"fmu_src/subcontact/{q.parent.name}/{q.name}", q) for q in _native_files()]
                    + [("fmu_src/subcontact/fmi2c/fmi2c.c", _layer_source())]):
         h.update(rel.encode())
         h.update(p.read_bytes())
@@ -493,14 +495,33 @@ def build_fmu(fmu: FmuDef, out_dir: Path, digest: str | None = None, pure: bool 
 KINDS = ("standalone", "python")
 
 
+def standalone_status() -> dict[str, str | None]:
+    """Per model: None if it has a standalone build (a C shell whose kernels are all in kernel_dir()), else
+    why not (such a model is built as a Python FMU)."""
+    from .native import NativeError, shell_sources
+    out: dict[str, str | None] = {}
+    for d in FMUS:
+        if not d.c_shell.is_file():
+            out[d.model] = f"no C shell {Path(d.script).with_suffix('.c')} yet"
+            continue
+        try:
+            shell_sources(d.c_shell, kernel_dir())
+            out[d.model] = None
+        except NativeError as exc:
+            missing = str(exc).partition('#include "')[2].partition('"')[0] or str(exc)
+            out[d.model] = f"its C kernels are not in {kernel_dir()} yet ({missing} missing)"
+    return out
+
+
 def standalone_models() -> tuple[str, ...]:
-    """The models with a C shell (a standalone build); the others are built as Python FMUs."""
-    return tuple(d.model for d in FMUS if d.c_shell.is_file())
+    """The models with a standalone build (standalone_status); the others are built as Python FMUs."""
+    return tuple(m for m, why in standalone_status().items() if why is None)
 
 
 def standalone_guid(model: str, digest: str) -> str:
     """The GUID of the standalone FMU ``model`` from sources ``digest`` (not the Python FMU's: another binary)."""
-    return "{" + str(uuid.uuid5(uuid.NAMESPACE_URL, f"subcontact/{model}/{digest}/standalone")) + "}"
+    from .fmucheck import expected_guid
+    return expected_guid(model, digest, standalone=True)
 
 
 def _python_skeleton(fmu: FmuDef) -> bytes:

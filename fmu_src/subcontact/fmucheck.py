@@ -126,9 +126,11 @@ def binary_problems(fmu_path: Path, z: zipfile.ZipFile | None = None) -> list[st
     return [f"{name}: {p}" for p in elf_problems(data)]
 
 
-def expected_guid(model: str, digest: str) -> str:
-    """The GUID our builder gives the FMU ``model`` built from sources ``digest``."""
-    return "{" + str(uuid.uuid5(uuid.NAMESPACE_URL, f"subcontact/{model}/{digest}")) + "}"
+def expected_guid(model: str, digest: str, standalone: bool = False) -> str:
+    """The GUID our builder gives the FMU ``model`` built from sources ``digest`` (the Python FMU, or the
+    standalone one: build.standalone_guid)."""
+    return "{" + str(uuid.uuid5(uuid.NAMESPACE_URL, f"subcontact/{model}/{digest}"
+                                + ("/standalone" if standalone else ""))) + "}"
 
 
 def _variability(causality: str, typ: str) -> str:
@@ -179,7 +181,16 @@ def identity_problems(root, model: str, digest: str, z: zipfile.ZipFile | None =
     resources/subcontact_fmi2c.txt (when present) names this class and GUID."""
     out = []
     config = None
-    if z is not None:
+    cs_ = root.find("CoSimulation")
+    standalone = cs_ is not None and cs_.find("SourceFiles") is not None
+    if z is not None and standalone:
+        # a standalone FMU (C, no Python): its sources inside, the generated variable table among them
+        names = set(z.namelist())
+        listed = [f.get("name") for f in cs_.find("SourceFiles")]
+        missing = [n for n in listed if f"sources/{n}" not in names]
+        if missing or f"{model}_vars.c" not in listed:
+            out.append(f"sources/ lacks {', '.join(missing) or model + '_vars.c'} (a standalone FMU carries its sources)")
+    elif z is not None:
         names = set(z.namelist())
         if "resources/subcontact_fmi2c.txt" in names:
             config = z.read("resources/subcontact_fmi2c.txt").decode("utf-8", "replace")
@@ -194,7 +205,7 @@ def identity_problems(root, model: str, digest: str, z: zipfile.ZipFile | None =
     ident = cs.get("modelIdentifier") if cs is not None else None
     if name != model or ident != model:
         return out + [f"it is the model {name!r} (identifier {ident!r}), not {model}: another FMU under this file name"]
-    guid = expected_guid(model, digest)
+    guid = expected_guid(model, digest, standalone)
     if root.get("guid") != guid:
         out.append(f"GUID {root.get('guid')!r}, the build of these sources gives {guid}")
     if config is not None:

@@ -126,7 +126,7 @@ def _system_cc() -> str:
 
 def _run(cmd: list[str], what: str):
     try:
-        r = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+        r = subprocess.run(cmd, capture_output=True, text=True, timeout=3600)
     except (OSError, subprocess.TimeoutExpired) as exc:
         raise NativeError(f"{what}: {exc}") from None
     if r.returncode != 0:
