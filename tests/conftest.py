@@ -74,7 +74,7 @@ def fmus(tmp_path_factory):
 
     out = tmp_path_factory.mktemp("fmus")
     root = Path(__file__).resolve().parent.parent
-    r = subprocess.run([sys.executable, "-m", "subcontact", "build", "--out", str(out)], cwd=root,
+    r = subprocess.run([sys.executable, "-m", "subcontact", "build", "--python", "--out", str(out)], cwd=root,
                        capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, f"subcontact build failed:\n{r.stderr}"
     for m in ("SubmarinePlant", "SlidingPDController", "PDController", "ReferenceGenerator"):

@@ -319,7 +319,7 @@ def test_pure_fmu_reproduces_the_compiled_one_in_cosimulation(fmus, tmp_path):
     the same sources share their private package within a process."""
     pure_dir = tmp_path / "pure"
     env = dict(os.environ, SUBCONTACT_PURE="1")
-    subprocess.run([sys.executable, "-m", "subcontact", "build", "--out", str(pure_dir)], check=True,
+    subprocess.run([sys.executable, "-m", "subcontact", "build", "--python", "--out", str(pure_dir)], check=True,
                    env=env, capture_output=True, text=True)
     for p in pure_dir.glob("*.fmu"):
         assert compiled_modules_in_fmu(p) == [], p
@@ -332,7 +332,7 @@ def test_pure_fmu_reproduces_the_compiled_one_in_cosimulation(fmus, tmp_path):
 def test_failed_compilation_warns_and_builds_a_working_pure_fmu(tmp_path):
     env = dict(os.environ, CC="/bin/false", SUBCONTACT_CACHE_DIR=str(tmp_path / "cache"))
     env.pop("SUBCONTACT_PURE", None)
-    proc = subprocess.run([sys.executable, "-m", "subcontact", "build", "--out", str(tmp_path / "fmus")],
+    proc = subprocess.run([sys.executable, "-m", "subcontact", "build", "--python", "--out", str(tmp_path / "fmus")],
                           env=env, capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr
     assert "compilation failed" in proc.stderr and "pure Python" in proc.stderr, proc.stderr
@@ -390,7 +390,7 @@ def test_unwritable_cache_directory_falls_back_to_a_temporary_one(tmp_path):
     blocker.write_text("")
     env = dict(os.environ, SUBCONTACT_CACHE_DIR=str(blocker / "cache"))
     env.pop("SUBCONTACT_PURE", None)
-    r = subprocess.run([sys.executable, "-m", "subcontact", "build", "--out", str(tmp_path / "fmus")],
+    r = subprocess.run([sys.executable, "-m", "subcontact", "build", "--python", "--out", str(tmp_path / "fmus")],
                        env=env, capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     assert "warning" not in r.stderr.lower(), r.stderr
@@ -412,7 +412,7 @@ def test_incomplete_cache_entry_is_rebuilt(fmus, tmp_path):
     missing.unlink()
     env = dict(os.environ, SUBCONTACT_CACHE_DIR=str(cache))
     env.pop("SUBCONTACT_PURE", None)
-    r = subprocess.run([sys.executable, "-m", "subcontact", "build", "--out", str(tmp_path / "fmus")],
+    r = subprocess.run([sys.executable, "-m", "subcontact", "build", "--python", "--out", str(tmp_path / "fmus")],
                        env=env, capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     assert "warning" not in r.stderr.lower(), r.stderr

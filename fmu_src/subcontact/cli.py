@@ -122,10 +122,20 @@ def _new_file(path: Path, what: str):
 
 def _cmd_build(a) -> int:
     from .accel import compiled_modules_in_fmu
-    from .build import build_all
-    from .build import fmi_layer
+    from .build import build_all, fmi_layer, fmu_kind, standalone_status
     _not_a_directory(Path(a.out), "--out")
-    for model, path in build_all(Path(a.out), pure=a.pure, export=a.export).items():
+    kind = "python" if a.python else "standalone"
+    if kind == "standalone":
+        for model, why in standalone_status().items():
+            if why:
+                print(f"{model}: no standalone build yet ({why}): building its Python FMU", file=sys.stderr)
+    for model, path in build_all(Path(a.out), pure=a.pure, export=a.export, kind=kind).items():
+        if fmu_kind(path) == "standalone":
+            import zipfile
+            with zipfile.ZipFile(path) as z:
+                plats = sorted({n.split("/")[1] for n in z.namelist() if n.startswith("binaries/")})
+            print(f"{model}: {path} (standalone C, no Python needed; binaries: {', '.join(plats)})")
+            continue
         n = len(compiled_modules_in_fmu(path))
         layer = "our FMI layer" if fmi_layer(path) == "subcontact" else "pythonfmu 0.7.0's FMI binary"
         print(f"{model}: {path} ({f'{n} modules compiled with Cython' if n else 'pure Python'}) [{layer}]")
@@ -516,10 +526,13 @@ def build_parser() -> argparse.ArgumentParser:
             "thrusters, sensors: subcontact list names them)")
     b = sub.add_parser("build", help=what, description=what[0].upper() + what[1:] + ".")
     b.add_argument("--out", default="build/fmus", help="output directory (default: build/fmus)")
+    b.add_argument("--python", action="store_true",
+                   help="build Python FMUs (pythonfmu + our FMI layer; they need Python with numpy on the host) "
+                        "instead of the default standalone ones (C, no Python on the host)")
     b.add_argument("--pure", action="store_true",
-                   help="do not compile the hot modules with Cython (same results, about 2x slower)")
+                   help="Python FMUs: do not compile the hot modules with Cython (same results, about 2x slower)")
     b.add_argument("--export", choices=("subcontact", "pythonfmu"), default="subcontact",
-                   help="FMI layer of the Linux binary: ours (default) or pythonfmu 0.7.0's stock binary, for "
+                   help="Python FMUs: FMI layer of the Linux binary: ours (default) or pythonfmu 0.7.0's stock binary, for "
                         "comparison (it needs LD_PRELOAD in native hosts and can abort at exit)")
     b.set_defaults(func=_cmd_build)
     r = sub.add_parser("run", help="co-simulate a scenario file and write results and figures")
