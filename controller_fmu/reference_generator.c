@@ -38,7 +38,7 @@ static int configure(sc_ctx *ctx) {
         p->phase = param(ctx, CHANNELS[c], "phase");
         char msg[512];
         if (sc_profile_check(p, msg, sizeof msg) != SC_REFERENCE_OK)
-            return sc_fail(ctx, SC_ERR_PARAMETER, "channel 'ref.%s': %s", CHANNELS[c], msg);
+            return sc_fail(ctx, SCM_ERR_PARAMETER, "channel 'ref.%s': %s", CHANNELS[c], msg);
         varying |= p->kind != SC_PROFILE_CONSTANT;
     }
     ctx->outputs_change_on_step = varying;
@@ -48,10 +48,10 @@ static int configure(sc_ctx *ctx) {
         snprintf(b, sizeof b, "q_dot_d.%s", Q[i]);
         d->q_d[i] = sc_vr(a);
         d->q_dot_d[i] = sc_vr(b);
-        if (d->q_d[i] < 0 || d->q_dot_d[i] < 0) return sc_fail(ctx, SC_ERR_FAILED, "the variable table lacks %s", a);
+        if (d->q_d[i] < 0 || d->q_dot_d[i] < 0) return sc_fail(ctx, SCM_ERR_FAILED, "the variable table lacks %s", a);
     }
     d->lam_d = sc_vr("lambda_d");
-    return d->lam_d < 0 ? sc_fail(ctx, SC_ERR_FAILED, "the variable table lacks lambda_d") : SC_OK;
+    return d->lam_d < 0 ? sc_fail(ctx, SCM_ERR_FAILED, "the variable table lacks lambda_d") : SCM_OK;
 }
 
 static int compute(sc_ctx *ctx) {
@@ -63,14 +63,14 @@ static int compute(sc_ctx *ctx) {
         ctx->vals[d->q_dot_d[i]] = q_dot_d[i];
     }
     ctx->vals[d->lam_d] = lam_d;
-    return SC_OK;
+    return SCM_OK;
 }
 
 static int advance(sc_ctx *ctx, double t, double h) {
     (void)ctx;
     (void)t;
     (void)h;
-    return SC_OK;
+    return SCM_OK;
 }
 
 const sc_model_impl SC_IMPL = {sizeof(Data), 1, configure, compute, advance};

@@ -29,7 +29,7 @@ static int sc_vr_of(sc_ctx *ctx, const char *prefix, const char *name, int *vr) 
     char full[64];
     snprintf(full, sizeof full, "%s%s", prefix, name);
     *vr = sc_vr(full);
-    return *vr < 0 ? sc_fail(ctx, SC_ERR_FAILED, "the variable table has no '%s'", full) : SC_OK;
+    return *vr < 0 ? sc_fail(ctx, SCM_ERR_FAILED, "the variable table has no '%s'", full) : SCM_OK;
 }
 
 #define SC_TRY(expr)                                                                                   \
@@ -50,7 +50,7 @@ static int sc_controller_io_init(sc_ctx *ctx, sc_controller_io *io) {
     SC_TRY(sc_vr_of(ctx, "", "lambda", &io->lam));
     SC_TRY(sc_vr_of(ctx, "", "lambda_d", &io->lam_d));
     SC_TRY(sc_vr_of(ctx, "", "S_qF", &io->S_qF));
-    return SC_OK;
+    return SCM_OK;
 }
 
 static double sc_param(sc_ctx *ctx, const char *name) {
@@ -70,10 +70,10 @@ static int sc_controller_wall(sc_ctx *ctx, sc_control_wall *w) {
         r_c[i] = sc_param(ctx, b);
     }
     if (sc_wall_normalize(n, sc_param(ctx, "wall.d"), w->n, &w->d) != 0)
-        return sc_fail(ctx, SC_ERR_PARAMETER, "wall normal 'wall.n.x', 'wall.n.y', 'wall.n.z' must be non-zero, "
+        return sc_fail(ctx, SCM_ERR_PARAMETER, "wall normal 'wall.n.x', 'wall.n.y', 'wall.n.z' must be non-zero, "
                        "got (%g, %g, %g)", n[0], n[1], n[2]);
     for (int i = 0; i < 3; i++) w->r_c[i] = r_c[i];
-    return SC_OK;
+    return SCM_OK;
 }
 
 static void sc_controller_m_hat(sc_ctx *ctx, double M_hat[6]) {

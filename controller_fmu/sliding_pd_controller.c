@@ -29,10 +29,10 @@ static int configure(sc_ctx *ctx) {
     g.sigma = sc_param(ctx, "sigma");
     g.eta = sc_param(ctx, "eta");
     g.mu = sc_param(ctx, "mu");
-    if (sc_sliding_pd_setup(&d->law, &g, &w, ctx->msg, sizeof ctx->msg) != SC_CONTROL_OK) return SC_ERR_PARAMETER;
+    if (sc_sliding_pd_setup(&d->law, &g, &w, ctx->msg, sizeof ctx->msg) != SC_CONTROL_OK) return SCM_ERR_PARAMETER;
     sc_control_state_init(&d->state);
     d->pending = 0;
-    return SC_OK;
+    return SCM_OK;
 }
 
 static int compute(sc_ctx *ctx) {
@@ -44,7 +44,7 @@ static int compute(sc_ctx *ctx) {
     sc_controller_write(ctx, &d->io, &out);
     d->pending = 1;
     d->t_pending = ctx->time;
-    return SC_OK;
+    return SCM_OK;
 }
 
 static int advance(sc_ctx *ctx, double t, double h) {
@@ -54,7 +54,7 @@ static int advance(sc_ctx *ctx, double t, double h) {
     if (!d->pending || d->t_pending != ctx->time) compute(ctx);
     d->state = d->next;
     d->pending = 0;
-    return SC_OK;
+    return SCM_OK;
 }
 
 const sc_model_impl SC_IMPL = {sizeof(Data), 0, configure, compute, advance};

@@ -22,9 +22,9 @@ static int configure(sc_ctx *ctx) {
     d->ik = sc_vr("k");
     d->ix0 = sc_vr("x0");
     d->k = ctx->vals[d->ik];
-    if (d->k > 1e6) return sc_fail(ctx, SC_ERR_PARAMETER, "'k' = %g is too stiff for explicit Euler (at most 1e6)", d->k);
+    if (d->k > 1e6) return sc_fail(ctx, SCM_ERR_PARAMETER, "'k' = %g is too stiff for explicit Euler (at most 1e6)", d->k);
     d->x = ctx->vals[d->ix0];
-    return SC_OK;
+    return SCM_OK;
 }
 
 static int compute(sc_ctx *ctx) {
@@ -32,16 +32,16 @@ static int compute(sc_ctx *ctx) {
     double *v = ctx->vals;
     v[d->ix] = d->x;
     v[d->iy] = v[d->iu] - d->k * d->x;
-    return SC_OK;
+    return SCM_OK;
 }
 
 static int advance(sc_ctx *ctx, double t, double h) {
     (void)t;
     Data *d = (Data *)ctx->data;
     double x = d->x + h * (ctx->vals[d->iu] - d->k * d->x);
-    if (!isfinite(x)) return sc_fail(ctx, SC_ERR_DIVERGED, "x = %g", x);
+    if (!isfinite(x)) return sc_fail(ctx, SCM_ERR_DIVERGED, "x = %g", x);
     d->x = x;
-    return compute(ctx) == SC_OK ? SC_OUTPUTS_WRITTEN : SC_ERR_FAILED;
+    return compute(ctx) == SCM_OK ? SCM_OUTPUTS_WRITTEN : SCM_ERR_FAILED;
 }
 
 const sc_model_impl SC_IMPL = {sizeof(Data), 1, configure, compute, advance};

@@ -272,7 +272,7 @@ static void log_bad_input(Inst *c, int i, int status, const char *tail) {
 
 static void model_error(Inst *c, int code, const char *what) {
     const char *m = c->ctx.msg[0] ? c->ctx.msg : "(no message)";
-    if (code == SC_ERR_DIVERGED)
+    if (code == SCM_ERR_DIVERGED)
         logf_(c, fmi2Error, "%s: the simulation diverged in the step from t = %.17g: %s", c->name, c->ctx.time, m);
     else
         logf_(c, fmi2Error, "%s: %s failed: %s", c->name, what, m);
@@ -289,7 +289,7 @@ static int refresh(Inst *c, const char *tail) {
     c->ctx.msg[0] = 0;
     int r = SC_MODEL.impl->compute(&c->ctx);
     if (r < 0) {
-        if (r != SC_ERR_INPUT) c->failed = 1;
+        if (r != SCM_ERR_INPUT) c->failed = 1;
         model_error(c, r, "computing the outputs");
         return 0;
     }
@@ -500,7 +500,7 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component comp) {
     c->ctx.msg[0] = 0;
     memset(c->ctx.data, 0, SC_MODEL.impl->data_size ? SC_MODEL.impl->data_size : 1);
     c->ctx.outputs_change_on_step = SC_MODEL.impl->outputs_change_on_step;
-    int r = check_parameters(c) ? SC_MODEL.impl->configure(&c->ctx) : SC_ERR_PARAMETER;
+    int r = check_parameters(c) ? SC_MODEL.impl->configure(&c->ctx) : SCM_ERR_PARAMETER;
     if (r < 0) {
         c->failed = 1;
         logf_(c, fmi2Error, "%s: invalid parameter: %s; the instance will not step", c->name,
@@ -667,12 +667,12 @@ fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real t, fmi2Real h, fmi2Boolean no
     c->ctx.msg[0] = 0;
     int r = SC_MODEL.impl->advance(&c->ctx, t, h);
     if (r < 0) {
-        if (r != SC_ERR_INPUT) c->failed = 1;
+        if (r != SCM_ERR_INPUT) c->failed = 1;
         model_error(c, r, "doStep");
         return fmi2Error;
     }
     c->ctx.time = grid_time(c->ctx.start_time, t, h);
-    if (changes) c->dirty = r != SC_OUTPUTS_WRITTEN;
+    if (changes) c->dirty = r != SCM_OUTPUTS_WRITTEN;
     return (fmi2Status)c->worst;
 }
 

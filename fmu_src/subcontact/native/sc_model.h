@@ -12,7 +12,7 @@
  * The framework checks before calling the model: value references, types, causality (an output cannot be
  * set, a parameter only before exitInitializationMode), the parameters' min/max of the table (and that each
  * is a finite number), every input finite (before compute and advance), the step and the times finite. A model
- * function returns SC_OK (advance: SC_OK or SC_OUTPUTS_WRITTEN), or an error code with a message in
+ * function returns SCM_OK (advance: SCM_OK or SCM_OUTPUTS_WRITTEN), or an error code with a message in
  * ctx->msg (one line, naming the parameter or input; the framework prefixes the instance name).
  */
 #ifndef SC_MODEL_H
@@ -27,12 +27,12 @@
 #define SC_PARAMETER 'p'
 
 /* return codes of the model functions */
-#define SC_OK 0
-#define SC_OUTPUTS_WRITTEN 1     /* advance: the outputs at t + h (inputs held) are written */
-#define SC_ERR_PARAMETER (-1)    /* configure: an invalid parameter (message names it) */
-#define SC_ERR_INPUT (-2)        /* an invalid input: the call fails, the instance stays usable */
-#define SC_ERR_DIVERGED (-3)     /* the state left the finite numbers: the instance refuses every later step */
-#define SC_ERR_FAILED (-4)       /* any other failure: the instance refuses every later step */
+#define SCM_OK 0
+#define SCM_OUTPUTS_WRITTEN 1     /* advance: the outputs at t + h (inputs held) are written */
+#define SCM_ERR_PARAMETER (-1)    /* configure: an invalid parameter (message names it) */
+#define SCM_ERR_INPUT (-2)        /* an invalid input: the call fails, the instance stays usable */
+#define SCM_ERR_DIVERGED (-3)     /* the state left the finite numbers: the instance refuses every later step */
+#define SCM_ERR_FAILED (-4)       /* any other failure: the instance refuses every later step */
 
 #define SC_MSG_SIZE 1024
 
@@ -60,12 +60,12 @@ typedef struct {
     size_t data_size;            /* sizeof the model's data */
     int outputs_change_on_step;  /* the default of ctx->outputs_change_on_step */
     /* exitInitializationMode: the parameters (ctx->vals, already checked against the table) into the model's
-     * data (zeroed before); SC_OK, or SC_ERR_PARAMETER with a message naming the parameter */
+     * data (zeroed before); SCM_OK, or SCM_ERR_PARAMETER with a message naming the parameter */
     int (*configure)(sc_ctx *ctx);
     /* the outputs for the current inputs (finite), the data and ctx->time into ctx->vals */
     int (*compute)(sc_ctx *ctx);
-    /* commit the communication step [t, t + h] (t is ctx->time); SC_OUTPUTS_WRITTEN when it also wrote the
-     * outputs at t + h, SC_OK when not, or an error code */
+    /* commit the communication step [t, t + h] (t is ctx->time); SCM_OUTPUTS_WRITTEN when it also wrote the
+     * outputs at t + h, SCM_OK when not, or an error code */
     int (*advance)(sc_ctx *ctx, double t, double h);
 } sc_model_impl;
 
@@ -97,7 +97,7 @@ void sc_log(const sc_ctx *ctx, int status, const char *fmt, ...)
 /* the value reference of a variable by name in the table, or -1 (models resolve names once, at configure) */
 int sc_vr(const char *name);
 
-/* snprintf into ctx->msg; returns code (for `return sc_fail(ctx, SC_ERR_PARAMETER, "...", ...)`) */
+/* snprintf into ctx->msg; returns code (for `return sc_fail(ctx, SCM_ERR_PARAMETER, "...", ...)`) */
 int sc_fail(sc_ctx *ctx, int code, const char *fmt, ...)
 #if defined(__GNUC__)
     __attribute__((format(printf, 3, 4)))
