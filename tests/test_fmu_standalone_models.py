@@ -31,8 +31,13 @@ FOLDER = {"SubmarinePlant": "plant_fmu", "SlidingPDController": "controller_fmu"
           "Thrusters": "thrusters_fmu", "Sensors": "sensors_fmu"}
 
 
+_FAILED: dict[str, str] = {}
+
+
 def _ready(model: str):
     from subcontact.build import standalone_status
+    if model in _FAILED:
+        pytest.fail(f"{model}: the standalone build failed: {_FAILED[model]}")
     why = standalone_status()[model]
     if why:
         pytest.skip(f"{model}: no standalone build: {why}")
@@ -41,10 +46,14 @@ def _ready(model: str):
 @pytest.fixture(scope="module")
 def standalone(tmp_path_factory) -> Path:
     from subcontact.build import FMUS, build_standalone, standalone_models
+    from subcontact.native import NativeError
     out = tmp_path_factory.mktemp("standalone")
     for d in FMUS:
         if d.model in standalone_models():
-            build_standalone(d, out, platforms=["linux64"])
+            try:
+                build_standalone(d, out, platforms=["linux64"])
+            except NativeError as exc:      # reported by the tests of that model (_ready)
+                _FAILED[d.model] = str(exc)
     return out
 
 
@@ -73,7 +82,13 @@ def test_same_numbers_as_the_python_fmu(standalone, fmus, model):  # noqa: F811
     want, _ = _simulate(fmus.path[model], model, outs)
     assert got.dtype.names == want.dtype.names
     for name in got.dtype.names:
-        assert np.array_equal(got[name], want[name]), (model, name, np.max(np.abs(got[name] - want[name])))
+        if model == "SubmarinePlant":
+            # M_v^{-1} (and G) are computed in C here, with LAPACK in the Python core: the plant's numbers
+            # may differ in the last bits (measured: at most 2e-16 of a column's scale)
+            scale = max(1.0, float(np.max(np.abs(want[name]))))
+            assert np.max(np.abs(got[name] - want[name])) <= 1e-12 * scale, (model, name)
+        else:
+            assert np.array_equal(got[name], want[name]), (model, name, np.max(np.abs(got[name] - want[name])))
 
 
 @pytest.mark.parametrize("model", sorted(FOLDER))
@@ -138,3 +153,43 @@ def test_state_machine_and_misuse_in_the_native_host(standalone, host, tmp_path)
     _check_states(_states(host, plan), ["reference", "controller", "plant", "pd_alone"])
     proc = _run_host(host, "misuse", plan, 200)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+
+
+# -- the paper loop without Python ---------------------------------------------------------------------------
+
+PAPER = ("SubmarinePlant", "SlidingPDController", "PDController", "ReferenceGenerator")
+
+
+def test_paper_loop_in_a_host_without_python_is_the_masters_run(standalone, host, tmp_path):
+    """The native host runs the paper loop (reference -> sliding PD -> plant, 2000 steps of 50 us) with the
+    standalone FMUs under `env -i`, in a mount namespace where every Python installation, libpython and the
+    venv are hidden: every sample bit-identical to our master's run (fmpy, in this Python) with the same FMUs."""
+    for m in PAPER:
+        _ready(m)
+    from test_fmu_native import hidden_python
+    from test_native_host import STOP, _master, _plan
+    plan, _ = _plan(tmp_path, standalone)
+    want = _master(standalone, "sliding_pd", STOP)
+    proc = hidden_python([str(host), "run", str(plan), str(tmp_path / "out.csv")], tmp_path)
+    if proc is None:
+        pytest.skip("this machine does not allow `unshare -m` (needs root or user namespaces)")
+    assert proc.returncode == 0 and "VISIBLE" not in proc.stdout, (proc.stdout, proc.stderr[-2000:])
+    got = np.loadtxt(tmp_path / "out.csv", delimiter=",", ndmin=2)
+    assert got.shape == want.shape == (2001, want.shape[1])
+    assert np.array_equal(got, want)
+    # the loop regulates as the paper's: on the wall, pushing
+    col = 1 + [c for c, _ in _plan(tmp_path / "again", standalone)[1][3]].index("lambda")
+    assert 100.0 < got[-1, col] < 400.0, got[-1, col]
+
+
+@pytest.mark.parametrize("var", ["PYTHONHOME", "PYTHONPATH", "PYTHONIOENCODING", "PYTHONHASHSEED", "PYTHONMALLOC",
+                                 "PYTHONPLATLIBDIR"])
+def test_python_variables_do_not_reach_the_standalone_loop(standalone, host, tmp_path, var):
+    for m in PAPER:
+        _ready(m)
+    from test_native_host import SHORT_STOP, _garbage_env, _master, _plan, _run_host, clean_env
+    plan, _ = _plan(tmp_path, standalone, stop=SHORT_STOP, with_pd=False)
+    proc = _run_host(host, "run", plan, tmp_path / "out.csv", env=clean_env(**_garbage_env(tmp_path, var)))
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert np.array_equal(np.loadtxt(tmp_path / "out.csv", delimiter=",", ndmin=2),
+                          _master(standalone, "sliding_pd", SHORT_STOP))

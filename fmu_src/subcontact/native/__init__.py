@@ -162,7 +162,7 @@ def compile_binary(platform: str, sources: list[Path], include_dirs: list[Path],
     out.parent.mkdir(parents=True, exist_ok=True)
     if not plat.zig_targets:
         _run([_system_cc(), *CFLAGS, "-fPIC", "-shared", "-o", str(out), *inc, *srcs,
-              "-Wl,--gc-sections", "-ffunction-sections", "-fdata-sections", "-s", "-lm"],
+              "-Wl,--gc-sections", "-Wl,--no-undefined", "-ffunction-sections", "-fdata-sections", "-s", "-lm"],
              f"{model}: compiling the {platform} binary")
         return out
     why = zig_available()
