@@ -57,7 +57,7 @@ def standalone(tmp_path_factory) -> Path:
     return out
 
 
-def _simulate(fmu: Path, model: str, outputs=None):
+def _simulate(fmu: Path, model: str, outputs=None, start_values=None):
     from fmpy import simulate_fmu
     from fmpy.util import read_csv
     d = ROOT / FOLDER[model]
@@ -68,7 +68,7 @@ def _simulate(fmu: Path, model: str, outputs=None):
     ref = read_csv(str(d / f"{model}_ref.csv"))
     return simulate_fmu(str(fmu), start_time=float(opts["StartTime"]), stop_time=float(opts["StopTime"]),
                         step_size=float(opts["StepSize"]), output_interval=float(opts["StepSize"]),
-                        output=outputs or list(ref.dtype.names[1:]), **kw), ref
+                        output=outputs or list(ref.dtype.names[1:]), start_values=start_values or {}, **kw), ref
 
 
 @pytest.mark.parametrize("model", sorted(FOLDER))
@@ -78,13 +78,20 @@ def test_same_numbers_as_the_python_fmu(standalone, fmus, model):  # noqa: F811
     from fmpy import read_model_description
     outs = [v.name for v in read_model_description(str(fmus.path[model])).modelVariables
             if v.causality == "output"]
-    got, _ = _simulate(standalone / f"{model}.fmu", model, outs)
-    want, _ = _simulate(fmus.path[model], model, outs)
+    start = {}
+    if model == "Sensors":
+        # the noise: sc_rng here, numpy's PCG64 in a Python core that does not use sc_rng yet; the sampling,
+        # delays, bias and quantisation compared without it
+        start = {v.name: 0.0 for v in read_model_description(str(fmus.path[model])).modelVariables
+                 if v.name.startswith("noise_std.")}
+    got, _ = _simulate(standalone / f"{model}.fmu", model, outs, start)
+    want, _ = _simulate(fmus.path[model], model, outs, start)
     assert got.dtype.names == want.dtype.names
     for name in got.dtype.names:
-        if model == "SubmarinePlant":
-            # M_v^{-1} (and G) are computed in C here, with LAPACK in the Python core: the plant's numbers
-            # may differ in the last bits (measured: at most 2e-16 of a column's scale)
+        if model in ("SubmarinePlant", "Thrusters"):
+            # M_v^{-1} and G (plant), the allocation's pseudo-inverse (thrusters) are computed in C here, with
+            # LAPACK in a Python core that does not call the C kernels yet: the last bits may differ (measured:
+            # at most 2e-16 of a column's scale)
             scale = max(1.0, float(np.max(np.abs(want[name]))))
             assert np.max(np.abs(got[name] - want[name])) <= 1e-12 * scale, (model, name)
         else:
@@ -94,6 +101,8 @@ def test_same_numbers_as_the_python_fmu(standalone, fmus, model):  # noqa: F811
 @pytest.mark.parametrize("model", sorted(FOLDER))
 def test_shipped_reference_is_reproduced(standalone, model):
     _ready(model)
+    if model == "Sensors":
+        pytest.skip("Sensors_ref.csv holds numpy's noise sequence: regenerated when the Python core uses sc_rng")
     got, ref = _simulate(standalone / f"{model}.fmu", model)
     for name in ref.dtype.names[1:]:
         scale = max(1.0, float(np.max(np.abs(ref[name]))))

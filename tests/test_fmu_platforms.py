@@ -1,0 +1,180 @@
+"""The standalone FMUs' other platforms: the win64 DLLs (zig) run by a win64 build of the native host
+(tests/native/host.c, mingw-w64) under wine, the aarch64-linux libraries (zig) run by an aarch64 build of the
+host under qemu-user: the paper loop's CSV (and the Dahlquist test model's) equals the linux64 run's, every
+sample; darwin64 (a universal x86_64 + arm64 binary, zig) is checked for the FMI exports in each slice's
+Mach-O symbol table. Skipped with the reason where a tool is missing (`make test-setup` installs wine64,
+mingw-w64, qemu-user-static and the aarch64 C library with apt-get; zig is the ziglang package).
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import struct
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parent / "native"))
+from plan import HERE, compile_host, dahlquist_fmu  # noqa: E402
+
+WINE = "/usr/lib/wine/wine64"
+QEMU = shutil.which("qemu-aarch64-static") or shutil.which("qemu-aarch64")
+AARCH64_SYSROOT = "/usr/aarch64-linux-gnu"
+MINGW = shutil.which("x86_64-w64-mingw32-gcc")
+PLATFORMS = ["linux64", "win64", "aarch64-linux", "darwin64"]
+PAPER = ("SubmarinePlant", "SlidingPDController", "PDController", "ReferenceGenerator")
+
+
+def _zig():
+    from subcontact.native import zig_available
+    why = zig_available()
+    if why:
+        pytest.skip(f"no zig for the cross-compiled binaries: {why}")
+
+
+@pytest.fixture(scope="module")
+def host(tmp_path_factory):
+    return compile_host(tmp_path_factory.mktemp("host"))
+
+
+@pytest.fixture(scope="module")
+def fmus(tmp_path_factory) -> dict[str, Path]:
+    """Dahlquist and, where the kernels are in this tree, the paper loop's FMUs, for every platform."""
+    _zig()
+    from subcontact.build import FMUS, build_standalone, standalone_status
+    out = tmp_path_factory.mktemp("cross")
+    paths = {"Dahlquist": dahlquist_fmu(out / "dahlquist", platforms=PLATFORMS)}
+    status = standalone_status()
+    for d in FMUS:
+        if d.model in PAPER and status[d.model] is None:
+            paths[d.model] = build_standalone(d, out / "paper", platforms=PLATFORMS)
+    return paths
+
+
+def _plans(tmp: Path, fmus: dict, which: str):
+    """(linux64 plan, the plan's lines) for the Dahlquist run or the paper loop."""
+    if which == "dahlquist":
+        from test_fmu_native import _plan
+        return _plan(tmp, fmus["Dahlquist"])
+    missing = [m for m in PAPER if m not in fmus]
+    if missing:
+        from subcontact.build import standalone_status
+        pytest.skip(f"no standalone build of {', '.join(missing)}: {standalone_status()[missing[0]]}")
+    from test_native_host import _plan
+    return _plan(tmp, fmus["SubmarinePlant"].parent, stop=0.02, with_pd=False)[0]
+
+
+def _retarget(plan: Path, platform: str, ext: str, prefix: str = "") -> Path:
+    """The plan with each instance's library the one of ``platform``."""
+    lines = []
+    for ln in plan.read_text().splitlines():
+        if ln.startswith("instance "):
+            parts = ln.split(" ")
+            so = Path(parts[1])
+            lib = so.parent.parent / platform / (so.stem + "." + ext)
+            assert lib.is_file(), lib
+            parts[1] = prefix + str(lib)
+            ln = " ".join(parts)
+        lines.append(ln)
+    out = plan.with_name(f"plan_{platform}.txt")
+    out.write_text("\n".join(lines) + "\n")
+    return out
+
+
+def _linux_run(host, plan: Path, tmp: Path) -> np.ndarray:
+    r = subprocess.run([str(host), "run", str(plan), str(tmp / "linux64.csv")], capture_output=True, text=True,
+                       timeout=600)
+    assert r.returncode == 0, r.stderr[-2000:]
+    return np.loadtxt(tmp / "linux64.csv", delimiter=",", ndmin=2)
+
+
+@pytest.mark.parametrize("which", ["dahlquist", "paper loop"])
+def test_win64_under_wine_equals_linux64(fmus, host, tmp_path, which):
+    if not os.path.exists(WINE):
+        pytest.skip(f"wine64 is not installed ({WINE}; make test-setup)")
+    if not MINGW:
+        pytest.skip("mingw-w64 (x86_64-w64-mingw32-gcc) is not installed (make test-setup)")
+    plan = _plans(tmp_path, fmus, which)
+    want = _linux_run(host, plan, tmp_path)
+    exe = tmp_path / "host.exe"
+    subprocess.run([MINGW, "-O2", "-std=gnu11", "-D__USE_MINGW_ANSI_STDIO=1", "-o", str(exe), str(HERE / "host.c"),
+                    "-static", "-lpthread"], check=True, capture_output=True, text=True)
+    env = dict(os.environ, WINEDEBUG="-all", WINEPREFIX=str(tmp_path.parent / "wineprefix"))
+    r = subprocess.run([WINE, str(exe), "run", "Z:" + str(_retarget(plan, "win64", "dll", "Z:")),
+                        "Z:" + str(tmp_path / "win64.csv")], capture_output=True, text=True, timeout=1200, env=env)
+    assert r.returncode == 0, r.stderr[-2000:]
+    got = np.loadtxt(tmp_path / "win64.csv", delimiter=",", ndmin=2)
+    assert got.shape == want.shape and np.array_equal(got, want)
+
+
+@pytest.mark.parametrize("which", ["dahlquist", "paper loop"])
+def test_aarch64_under_qemu_equals_linux64(fmus, host, tmp_path, which):
+    if not QEMU:
+        pytest.skip("qemu-user-static is not installed (make test-setup)")
+    if not os.path.exists(f"{AARCH64_SYSROOT}/lib/ld-linux-aarch64.so.1"):
+        pytest.skip(f"the aarch64 C library is not installed ({AARCH64_SYSROOT}: libc6-arm64-cross; make test-setup)")
+    plan = _plans(tmp_path, fmus, which)
+    want = _linux_run(host, plan, tmp_path)
+    exe = tmp_path / "host_aarch64"
+    subprocess.run([sys.executable, "-m", "ziglang", "cc", "-target", "aarch64-linux-gnu.2.17", "-O2", "-std=gnu11",
+                    "-o", str(exe), str(HERE / "host.c"), "-ldl", "-lpthread", "-lm"], check=True, capture_output=True,
+                   text=True)
+    r = subprocess.run([QEMU, "-L", AARCH64_SYSROOT, str(exe), "run", str(_retarget(plan, "aarch64-linux", "so")),
+                        str(tmp_path / "aarch64.csv")], capture_output=True, text=True, timeout=1200)
+    assert r.returncode == 0, r.stderr[-2000:]
+    got = np.loadtxt(tmp_path / "aarch64.csv", delimiter=",", ndmin=2)
+    assert got.shape == want.shape and np.array_equal(got, want)
+
+
+def macho_exports(data: bytes) -> dict[str, set[str]]:
+    """{architecture: external defined symbols} of a (fat or thin) 64-bit Mach-O file, from LC_SYMTAB."""
+    archs = {0x01000007: "x86_64", 0x0100000C: "arm64"}
+    slices = []
+    if struct.unpack_from(">I", data, 0)[0] == 0xCAFEBABE:
+        (n,) = struct.unpack_from(">I", data, 4)
+        for k in range(n):
+            cpu, _sub, off, size, _al = struct.unpack_from(">IIIII", data, 8 + 20 * k)
+            slices.append((archs.get(cpu, hex(cpu)), data[off:off + size]))
+    else:
+        slices.append((archs.get(struct.unpack_from("<I", data, 4)[0], "?"), data))
+    out = {}
+    for arch, b in slices:
+        magic, _cpu, _sub, _ft, ncmds, _size, _flags, _res = struct.unpack_from("<IIIIIIII", b, 0)
+        assert magic == 0xFEEDFACF, hex(magic)
+        off, syms = 32, set()
+        for _ in range(ncmds):
+            cmd, cmdsize = struct.unpack_from("<II", b, off)
+            if cmd == 0x2:                                   # LC_SYMTAB
+                symoff, nsyms, stroff, _strsize = struct.unpack_from("<IIII", b, off + 8)
+                for i in range(nsyms):
+                    strx, ntype, _sect, _desc, _value = struct.unpack_from("<IBBHQ", b, symoff + 16 * i)
+                    if ntype & 0x01 and (ntype & 0x0E) == 0x0E:   # N_EXT, N_SECT: defined and exported
+                        end = b.index(b"\0", stroff + strx)
+                        syms.add(b[stroff + strx:end].decode())
+            off += cmdsize
+        out[arch] = syms
+    return out
+
+
+def test_darwin64_exports_every_fmi_function_in_both_architectures(fmus):
+    from subcontact.fmucheck import FMI2_CS_FUNCTIONS
+    for model, path in fmus.items():
+        with zipfile.ZipFile(path) as z:
+            exports = macho_exports(z.read(f"binaries/darwin64/{model}.dylib"))
+        assert set(exports) == {"x86_64", "arm64"}, (model, set(exports))
+        for arch, syms in exports.items():
+            missing = [f for f in FMI2_CS_FUNCTIONS if "_" + f not in syms]
+            assert not missing, (model, arch, missing)
+
+
+def test_every_standalone_fmu_is_at_most_300_kb_with_all_platforms(fmus):
+    for model, path in fmus.items():
+        assert path.stat().st_size <= 300 * 1024, (model, path.stat().st_size)
+        with zipfile.ZipFile(path) as z:
+            plats = {n.split("/")[1] for n in z.namelist() if n.startswith("binaries/")}
+        assert plats == set(PLATFORMS), (model, plats)
