@@ -354,3 +354,17 @@ def test_the_binary_needs_only_the_c_runtime(dahlquist, tmp_path):
     lib = ctypes.CDLL(str(tmp_path / "d.so"))
     lib.fmi2GetVersion.restype = ctypes.c_char_p
     assert lib.fmi2GetVersion() == b"2.0"
+
+
+def test_fmpy_source_fmu_build_of_the_sources_gives_the_same_numbers(host, dahlquist, tmp_path):
+    """FMPy compiles the FMU's sources/ (CMake, its <SourceFiles>) into a binary: the same run, bit for bit."""
+    if not shutil.which("cmake"):
+        pytest.skip("cmake is not installed (FMPy's source-FMU build needs it)")
+    from fmpy.build import build_platform_binary
+    plan = _plan(tmp_path, dahlquist)
+    ud = next(Path(ln.split()[1]).parents[2] for ln in plan.read_text().splitlines() if ln.startswith("instance "))
+    (ud / "binaries" / "linux64" / "Dahlquist.so").unlink()
+    build_platform_binary(str(ud))
+    proc = _host(host, "run", plan, tmp_path / "out.csv")
+    assert proc.returncode == 0, proc.stderr
+    assert np.array_equal(np.loadtxt(tmp_path / "out.csv", delimiter=",", ndmin=2), euler())

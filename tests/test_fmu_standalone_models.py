@@ -202,3 +202,52 @@ def test_python_variables_do_not_reach_the_standalone_loop(standalone, host, tmp
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert np.array_equal(np.loadtxt(tmp_path / "out.csv", delimiter=",", ndmin=2),
                           _master(standalone, "sliding_pd", SHORT_STOP))
+
+
+def _rebuild_from_sources(unzipped: Path, model: str, how: str):
+    """Replace the unzipped FMU's linux64 binary by one compiled from its sources/ as an importer would: FMPy's
+    source-FMU build (CMake, Release), or the C compiler with its defaults plus -O2."""
+    lib = unzipped / "binaries" / "linux64" / f"{model}.so"
+    lib.unlink()
+    if how == "fmpy":
+        if not shutil.which("cmake"):
+            pytest.skip("cmake is not installed (FMPy's source-FMU build needs it)")
+        from fmpy.build import build_platform_binary
+        build_platform_binary(str(unzipped.resolve()))
+    else:
+        from fmpy import read_model_description
+        files = read_model_description(str(unzipped)).buildConfigurations[0].sourceFileSets[0].sourceFiles
+        subprocess.run(["cc", "-shared", "-fPIC", "-O2", "-o", str(lib), *[str(unzipped / "sources" / f) for f in files],
+                        "-lm"], check=True, capture_output=True, text=True)
+    assert lib.is_file()
+
+
+@pytest.mark.parametrize("how", ["fmpy", "cc"])
+def test_the_sources_inside_compile_to_the_same_numbers(standalone, host, tmp_path, how):
+    """An importer compiles each FMU's sources/ for its platform: FMPy's source-FMU support (then FMPy runs
+    them: our master), or cc as a C importer would (then the native host runs them): the paper loop gives the
+    same samples as with the shipped binaries. (FMPy's CMake build does not link libm: the binary then needs
+    a host that has it loaded, as every Python host has.)"""
+    for m in PAPER:
+        _ready(m)
+    from test_native_host import _master, _plan, _run_host, _unzipped_dirs
+    plan, _ = _plan(tmp_path, standalone, stop=0.02, with_pd=False)
+    assert _run_host(host, "run", plan, tmp_path / "shipped.csv").returncode == 0
+    a = np.loadtxt(tmp_path / "shipped.csv", delimiter=",", ndmin=2)
+    rebuilt = tmp_path / "rebuilt"
+    rebuilt.mkdir()
+    for d in _unzipped_dirs(plan):
+        model = next((d / "binaries" / "linux64").glob("*.so")).stem
+        _rebuild_from_sources(d, model, how)
+        with zipfile.ZipFile(rebuilt / f"{model}.fmu", "w", zipfile.ZIP_DEFLATED) as z:
+            for f in sorted(d.rglob("*")):
+                if f.is_file():
+                    z.write(f, f.relative_to(d).as_posix())
+    shutil.copyfile(standalone / "PDController.fmu", rebuilt / "PDController.fmu")
+    if how == "fmpy":
+        b = _master(rebuilt, "sliding_pd", 0.02)
+    else:
+        proc = _run_host(host, "run", plan, tmp_path / "rebuilt.csv")
+        assert proc.returncode == 0, proc.stderr[-2000:]
+        b = np.loadtxt(tmp_path / "rebuilt.csv", delimiter=",", ndmin=2)
+    assert a.shape == b.shape == (401, a.shape[1]) and np.array_equal(a, b)
