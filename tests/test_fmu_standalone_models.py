@@ -19,16 +19,11 @@ import numpy as np
 import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent / "native"))
-try:                                     # before the tooling merge the fixture lives in conftest_fmu
-    from conftest_fmu import fmus  # noqa: F401
-except ImportError:                      # pragma: no cover - after it, in conftest.py
-    pass
 from plan import compile_host  # noqa: E402
 
+from subcontact.registry import FOLDERS as FOLDER  # noqa: E402
+
 ROOT = Path(__file__).resolve().parent.parent
-FOLDER = {"SubmarinePlant": "plant_fmu", "SlidingPDController": "controller_fmu", "PDController": "controller_fmu",
-          "ReferenceGenerator": "controller_fmu", "ApproachPushController": "controller_fmu",
-          "Thrusters": "thrusters_fmu", "Sensors": "sensors_fmu"}
 
 
 _FAILED: dict[str, str] = {}
