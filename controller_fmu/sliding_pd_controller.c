@@ -57,4 +57,4 @@ static int advance(sc_ctx *ctx, double t, double h) {
     return SCM_OK;
 }
 
-const sc_model_impl SC_IMPL = {sizeof(Data), 0, configure, compute, advance};
+const sc_model_impl SC_IMPL = {sizeof(Data), 0, configure, compute, advance, NULL};

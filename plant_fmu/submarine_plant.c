@@ -156,4 +156,4 @@ static int advance(sc_ctx *ctx, double t, double h) {
     return sc_fail(ctx, SCM_ERR_FAILED, "the plant step failed (code %d)", rc);
 }
 
-const sc_model_impl SC_IMPL = {sizeof(Data), 1, configure, compute, advance};
+const sc_model_impl SC_IMPL = {sizeof(Data), 1, configure, compute, advance, NULL};

@@ -83,4 +83,10 @@ static int advance(sc_ctx *ctx, double t, double h) {
     return SCM_OK;
 }
 
-const sc_model_impl SC_IMPL = {sizeof(Data), 1, configure, compute, advance};
+static int check_state(sc_ctx *ctx, const void *data) {
+    const Data *d = (const Data *)data;
+    if (sc_sensors_check(&d->p, ctx->msg, sizeof ctx->msg) != 0) return SCM_ERR_FAILED;
+    return sc_sensors_state_check(&d->p, &d->s, ctx->msg, sizeof ctx->msg) == 0 ? SCM_OK : SCM_ERR_FAILED;
+}
+
+const sc_model_impl SC_IMPL = {sizeof(Data), 1, configure, compute, advance, check_state};

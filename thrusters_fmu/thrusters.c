@@ -112,4 +112,9 @@ static int advance(sc_ctx *ctx, double t, double h) {
     return SCM_OUTPUTS_WRITTEN;
 }
 
-const sc_model_impl SC_IMPL = {sizeof(Data), 1, configure, compute, advance};
+static int check_state(sc_ctx *ctx, const void *data) {
+    const Data *d = (const Data *)data;
+    return sc_thr_state_check(&d->m, &d->s, ctx->msg, sizeof ctx->msg) == 0 ? SCM_OK : SCM_ERR_FAILED;
+}
+
+const sc_model_impl SC_IMPL = {sizeof(Data), 1, configure, compute, advance, check_state};

@@ -44,4 +44,4 @@ static int advance(sc_ctx *ctx, double t, double h) {
     return compute(ctx) == SCM_OK ? SCM_OUTPUTS_WRITTEN : SCM_ERR_FAILED;
 }
 
-const sc_model_impl SC_IMPL = {sizeof(Data), 1, configure, compute, advance};
+const sc_model_impl SC_IMPL = {sizeof(Data), 1, configure, compute, advance, NULL};

@@ -865,6 +865,14 @@ fmi2Status fmi2SetFMUstate(fmi2Component comp, fmi2FMUstate FMUstate) {
     StateHeader hd;
     memcpy(&hd, s->bytes, sizeof hd);
     const unsigned char *p = s->bytes + sizeof hd;
+    if (hd.configured && SC_MODEL.impl->check_state) {
+        c->ctx.msg[0] = 0;
+        if (SC_MODEL.impl->check_state(&c->ctx, p + SC_MODEL.nvars * sizeof(double)) != SCM_OK) {
+            logf_(c, fmi2Error, "%s: fmi2SetFMUstate: the state's model data is not consistent: %s", c->name,
+                  c->ctx.msg[0] ? c->ctx.msg : "(no message)");
+            return fmi2Error;
+        }
+    }
     memcpy(c->ctx.vals, p, SC_MODEL.nvars * sizeof(double));
     memcpy(c->ctx.data, p + SC_MODEL.nvars * sizeof(double), SC_MODEL.impl->data_size);
     c->ctx.time = hd.time;

@@ -67,6 +67,9 @@ typedef struct {
     /* commit the communication step [t, t + h] (t is ctx->time); SCM_OUTPUTS_WRITTEN when it also wrote the
      * outputs at t + h, SCM_OK when not, or an error code */
     int (*advance)(sc_ctx *ctx, double t, double h);
+    /* optional (NULL: none): whether the data of a deserialized FMU state is consistent (indices in range
+     * ...); SCM_OK or an error code with a message. Called by fmi2SetFMUstate before the state is used. */
+    int (*check_state)(sc_ctx *ctx, const void *data);
 } sc_model_impl;
 
 extern const sc_model_impl SC_IMPL;
