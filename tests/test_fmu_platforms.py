@@ -109,7 +109,16 @@ def test_win64_under_wine_equals_linux64(fmus, host, tmp_path, which):
                         "Z:" + str(tmp_path / "win64.csv")], capture_output=True, text=True, timeout=1200, env=env)
     assert r.returncode == 0, r.stderr[-2000:]
     got = np.loadtxt(tmp_path / "win64.csv", delimiter=",", ndmin=2)
-    assert got.shape == want.shape and np.array_equal(got, want)
+    assert got.shape == want.shape
+    if which == "dahlquist":
+        assert np.array_equal(got, want)          # +, -, * only: the same on every IEEE 754 machine
+    else:
+        # sin, cos, exp, tanh, atan2 ... come from the Windows C runtime there: its last bits may differ from
+        # glibc's (the toolchain notes saw one product agree; the loop's libm calls do not all agree)
+        scale = np.maximum(1.0, np.max(np.abs(want), axis=0))
+        rel = float(np.max(np.abs(got - want) / scale))
+        print(f"win64 vs linux64: max |diff| / column scale = {rel:.3g}")
+        assert rel <= 1e-12, rel
 
 
 @pytest.mark.parametrize("which", ["dahlquist", "paper loop"])
