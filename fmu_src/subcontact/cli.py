@@ -118,10 +118,20 @@ def _new_file(path: Path, what: str):
 
 def _cmd_build(a) -> int:
     from .accel import compiled_modules_in_fmu
-    from .build import build_all
-    from .build import fmi_layer
+    from .build import build_all, fmi_layer, fmu_kind, standalone_status
     _not_a_directory(Path(a.out), "--out")
-    for model, path in build_all(Path(a.out), pure=a.pure, export=a.export).items():
+    kind = "python" if a.python else "standalone"
+    if kind == "standalone":
+        for model, why in standalone_status().items():
+            if why:
+                print(f"{model}: no standalone build yet ({why}): building its Python FMU", file=sys.stderr)
+    for model, path in build_all(Path(a.out), pure=a.pure, export=a.export, kind=kind).items():
+        if fmu_kind(path) == "standalone":
+            import zipfile
+            with zipfile.ZipFile(path) as z:
+                plats = sorted({n.split("/")[1] for n in z.namelist() if n.startswith("binaries/")})
+            print(f"{model}: {path} (standalone C, no Python needed; binaries: {', '.join(plats)})")
+            continue
         n = len(compiled_modules_in_fmu(path))
         layer = "our FMI layer" if fmi_layer(path) == "subcontact" else "pythonfmu 0.7.0's FMI binary"
         print(f"{model}: {path} ({f'{n} modules compiled with Cython' if n else 'pure Python'}) [{layer}]")

@@ -24,11 +24,14 @@ def _add_run_commands(sub, handlers) -> None:
             "thrusters, sensors: subcontact list names them)")
     b = sub.add_parser("build", help=what, description=what[0].upper() + what[1:] + ".")
     b.add_argument("--out", default="build/fmus", help="output directory (default: build/fmus)")
+    b.add_argument("--python", action="store_true",
+                   help="build Python FMUs (pythonfmu + our FMI layer; they need Python with numpy on the host) "
+                        "instead of the default standalone ones (C, no Python on the host)")
     b.add_argument("--pure", action="store_true",
-                   help="do not compile the hot modules with Cython (same results, about 2x slower)")
+                   help="Python FMUs: do not compile the hot modules with Cython (same results, about 2x slower)")
     b.add_argument("--export", choices=("subcontact", "pythonfmu"), default="subcontact",
-                   help="FMI layer of the Linux binary: ours (default) or pythonfmu 0.7.0's stock binary, for "
-                        "comparison (it needs LD_PRELOAD in native hosts and can abort at exit)")
+                   help="Python FMUs: FMI layer of the Linux binary: ours (default) or pythonfmu 0.7.0's stock "
+                        "binary, for comparison (it needs LD_PRELOAD in native hosts and can abort at exit)")
     b.set_defaults(func=handlers["build"])
     r = sub.add_parser("run", help="co-simulate a scenario file and write results and figures")
     r.add_argument("scenario", help="scenario TOML file (e.g. my_study.toml), the name of a shipped scenario "
