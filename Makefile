@@ -1,31 +1,50 @@
 # subcontact: two commands on a fresh machine: `make run` and `make test`.
+#   make run        the core install (what running a scenario needs) and the paper set-point scenario
+#   make test       the whole suite, lint and type checks (CI's command, .ci/run): the [dev] install
+#   make test-fast  the suite without the tests marked slow (pytest -m "not slow"), for the edit loop
+#   make lint       ruff and mypy over fmu_src (configured in pyproject.toml)
 PYTHON ?= python3
 VENV   := .venv
 PY     := $(VENV)/bin/python
-STAMP  := $(VENV)/.installed
+CORE   := $(VENV)/.installed-core
+DEV    := $(VENV)/.installed
 
-.PHONY: venv run test build bench clean
+.PHONY: venv run test test-fast lint build bench clean
 
-venv: $(STAMP)
+# the development install (every extra): what the tests, lint and benchmarks need
+venv: $(DEV)
 
-$(STAMP): pyproject.toml
+$(VENV)/bin/python:
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --upgrade pip setuptools wheel
-	$(PY) -m pip install -e '.[dev]'
-	touch $(STAMP)
 
-build: venv
+$(CORE): pyproject.toml | $(VENV)/bin/python
+	$(PY) -m pip install -e .
+	touch $(CORE)
+
+$(DEV): pyproject.toml | $(VENV)/bin/python
+	$(PY) -m pip install -e '.[dev]'
+	touch $(CORE) $(DEV)
+
+build: $(CORE)
 	$(PY) -m subcontact build --out build/fmus
 
 # `subcontact run` builds build/fmus only when an FMU is missing or was built from other sources
-run: venv
+run: $(CORE)
 	$(PY) -m subcontact run scenarios/paper_setpoint.toml --out results/paper_setpoint
 
-test: venv
+lint: $(DEV)
+	$(PY) -m ruff check fmu_src
+	$(PY) -m mypy fmu_src/subcontact
+
+test: lint
 	$(PY) -m pytest -q
 
-bench: venv
+test-fast: $(DEV)
+	$(PY) -m pytest -q -m "not slow"
+
+bench: $(DEV)
 	$(PY) benchmarks/run.py
 
 clean:
-	rm -rf build results .pytest_cache
+	rm -rf build results .pytest_cache .mypy_cache .ruff_cache

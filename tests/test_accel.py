@@ -17,6 +17,7 @@ import shutil
 import subprocess
 import sys
 import sysconfig
+import tempfile
 import zipfile
 from pathlib import Path
 
@@ -381,43 +382,102 @@ def test_pure_core_runs_without_cython_installed():
     assert out["block"][1] == out["normal"][1]
 
 
-def test_unwritable_cache_directory_falls_back_to_a_temporary_one(tmp_path):
-    """A read-only home (SUBCONTACT_CACHE_DIR under a file) still gives compiled FMUs, cached under the
-    system's temporary directory."""
+#: a tiny package for the cache tests: compile_bundle's cache logic is independent of what it compiles, and
+#: two small modules compile in seconds where the FMUs' thirteen take a minute and a half
+_TINY = {"tiny/a.py": "def twice(x: float) -> float:\n    return 2.0 * x\n",
+         "tiny/b.py": "def thrice(x: float) -> float:\n    return 3.0 * x\n"}
+
+
+def _tiny_package(base: Path, digest: str) -> Path:
+    pkg = base / f"_subcontact_{digest}"
+    for rel, text in _TINY.items():
+        (pkg / rel).parent.mkdir(parents=True, exist_ok=True)
+        (pkg / rel).write_text(text)
+        (pkg / rel).parent.joinpath("__init__.py").write_text("")
+    (pkg / "__init__.py").write_text("")
+    return pkg
+
+
+@pytest.fixture
+def tiny_accel(monkeypatch, tmp_path):
+    """compile_bundle set up for the tiny package: its module list, a fresh system temporary directory and
+    a digest no other test uses (the per-process record of failed keys stays clean)."""
     from subcontact import accel
+    monkeypatch.setattr(accel, "COMPILED_MODULES", tuple(_TINY))
+    systmp = tmp_path / "systmp"
+    systmp.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(systmp))
+    monkeypatch.delenv("SUBCONTACT_PURE", raising=False)
+    digest = "tiny" + os.urandom(4).hex()
+    return accel, digest
+
+
+def _imported_compiled(pkg: Path):
+    """Import the package's modules from ``pkg``'s parent in a fresh interpreter; their files and results."""
+    code = ("import json, sys; sys.path.insert(0, sys.argv[1]); import importlib; "
+            "a = importlib.import_module(sys.argv[2] + '.tiny.a'); b = importlib.import_module(sys.argv[2] + '.tiny.b'); "
+            "print(json.dumps([a.__file__, b.__file__, a.twice(1.5), b.thrice(1.5)]))")
+    r = subprocess.run([sys.executable, "-c", code, str(pkg.parent), pkg.name], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    import json
+    return json.loads(r.stdout)
+
+
+def test_unwritable_cache_directory_falls_back_to_a_temporary_one(tiny_accel, tmp_path, monkeypatch):
+    """A read-only home (SUBCONTACT_CACHE_DIR under a file) still gives compiled modules, cached under the
+    system's temporary directory."""
+    accel, digest = tiny_accel
     blocker = tmp_path / "not_a_dir"
     blocker.write_text("")
-    env = dict(os.environ, SUBCONTACT_CACHE_DIR=str(blocker / "cache"))
-    env.pop("SUBCONTACT_PURE", None)
-    r = subprocess.run([sys.executable, "-m", "subcontact", "build", "--out", str(tmp_path / "fmus")],
-                       env=env, capture_output=True, text=True)
-    assert r.returncode == 0, r.stderr
-    assert "warning" not in r.stderr.lower(), r.stderr
-    assert compiled_modules_in_fmu(tmp_path / "fmus" / "SubmarinePlant.fmu")
-    assert (accel._tmp_cache_root() / "accel").is_dir()
+    monkeypatch.setenv("SUBCONTACT_CACHE_DIR", str(blocker / "cache"))
+    pkg = _tiny_package(tmp_path / "stage", digest)
+    res = accel.compile_bundle(pkg, digest)
+    assert res.compiled, res.reason
+    assert "warning" not in res.reason.lower(), res.reason
+    entry = tmp_path / "systmp" / f"subcontact-cache-{os.getuid()}" / "accel" / accel.entry_key(digest)
+    assert accel._tmp_cache_root() == entry.parents[1]
+    assert sorted(p.relative_to(entry).as_posix() for p in entry.rglob("*" + SUFFIX)) == \
+        sorted(m[:-3] + SUFFIX for m in _TINY)
+    assert not (blocker / "cache").exists()
+    a_file, b_file, two, three = _imported_compiled(pkg)
+    assert a_file.endswith(SUFFIX) and b_file.endswith(SUFFIX), (a_file, b_file)
+    assert (two, three) == (3.0, 4.5)
 
 
-def test_incomplete_cache_entry_is_rebuilt(fmus, tmp_path):
-    """An entry with a module missing (an interrupted build) is compiled again and replaced whole."""
-    from subcontact import accel
-    key = accel.entry_key(source_digest())
-    entries = [root / "accel" / key for root in (accel.cache_dir(), accel._tmp_cache_root())
-               if (root / "accel" / key).is_dir()]
-    assert entries, "the session's build left no cache entry"
+def test_incomplete_cache_entry_is_rebuilt(tiny_accel, tmp_path, monkeypatch):
+    """An entry with a module missing (an interrupted build) is compiled again and replaced whole; a
+    complete entry is reused as it is."""
+    accel, digest = tiny_accel
     cache = tmp_path / "cache"
-    entry = cache / "accel" / key
-    shutil.copytree(entries[0], entry)
-    missing = entry / ("core/reference" + SUFFIX)
+    monkeypatch.setenv("SUBCONTACT_CACHE_DIR", str(cache))
+    first = accel.compile_bundle(_tiny_package(tmp_path / "one", digest), digest)
+    assert first.compiled, first.reason
+    entry = cache / "accel" / accel.entry_key(digest)
+    missing = entry / ("tiny/b" + SUFFIX)
+    kept = entry / ("tiny/a" + SUFFIX)
+    assert missing.is_file() and kept.is_file()
+    # a complete entry is reused: nothing is compiled (the compiler is not even looked for)
+    (entry / "marker").write_text("")
+    monkeypatch.setattr(accel, "_compile", lambda *a: pytest.fail("a complete entry was compiled again"))
+    again = accel.compile_bundle(_tiny_package(tmp_path / "two", digest), digest)
+    assert again.compiled and (entry / "marker").is_file()
+    monkeypatch.undo()
+    monkeypatch.setattr(accel, "COMPILED_MODULES", tuple(_TINY))
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path / "systmp"))
+    monkeypatch.setenv("SUBCONTACT_CACHE_DIR", str(cache))
+    monkeypatch.delenv("SUBCONTACT_PURE", raising=False)
+    # an incomplete one is compiled again and replaced whole (the marker goes with the old entry)
     missing.unlink()
-    env = dict(os.environ, SUBCONTACT_CACHE_DIR=str(cache))
-    env.pop("SUBCONTACT_PURE", None)
-    r = subprocess.run([sys.executable, "-m", "subcontact", "build", "--out", str(tmp_path / "fmus")],
-                       env=env, capture_output=True, text=True)
-    assert r.returncode == 0, r.stderr
-    assert "warning" not in r.stderr.lower(), r.stderr
-    assert len(compiled_modules_in_fmu(tmp_path / "fmus" / "SubmarinePlant.fmu")) == len(COMPILED_MODULES)
-    assert missing.is_file()
-    assert sorted(p.name for p in entry.rglob("*.so")) == sorted(Path(m).stem + SUFFIX for m in COMPILED_MODULES)
+    pkg = _tiny_package(tmp_path / "three", digest)
+    res = accel.compile_bundle(pkg, digest)
+    assert res.compiled, res.reason
+    assert "warning" not in res.reason.lower(), res.reason
+    assert missing.is_file() and not (entry / "marker").exists()
+    assert sorted(p.name for p in entry.rglob("*" + SUFFIX)) == sorted(Path(m).stem + SUFFIX for m in _TINY)
+    assert len(res.files) == len(_TINY) and all(f.is_file() for f in res.files)
+    a_file, b_file, two, three = _imported_compiled(pkg)
+    assert a_file.endswith(SUFFIX) and b_file.endswith(SUFFIX), (a_file, b_file)
+    assert (two, three) == (3.0, 4.5)
 
 
 def test_unloadable_compiled_modules_fall_back_to_the_sources(fmus, tmp_path):

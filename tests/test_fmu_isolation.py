@@ -16,6 +16,8 @@ import xml.etree.ElementTree as ET
 import pytest
 from conftest_fmu import run_python, site_packages  # noqa: F401
 
+pytestmark = pytest.mark.slow   # a variant of the sources built and Cython-compiled (a new digest: ~80 s)
+
 VARIANT_PATCH = '''
 
 # --- test variant (tests/test_fmu_isolation.py): default q0.x = 3 ---

@@ -11,6 +11,8 @@ import json
 import pytest
 from conftest_fmu import MODELS, run_python  # noqa: F401
 
+pytestmark = pytest.mark.slow   # hundreds of instantiate/free cycles of every FMU
+
 CYCLES, EARLY = 200, 20
 MAX_GROWTH_MB = 20.0
 

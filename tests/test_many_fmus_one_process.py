@@ -17,6 +17,10 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
+pytestmark = pytest.mark.slow   # many builds and runs in one fresh interpreter
+
 
 ROOT = Path(__file__).resolve().parent.parent
 PURE = ("ReferenceGenerator", "SubmarinePlant", "SlidingPDController", "Sensors")

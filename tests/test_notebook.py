@@ -13,6 +13,8 @@ from pathlib import Path
 
 import pytest
 
+pytestmark = pytest.mark.slow   # executes the example notebook and its script (a Jupyter kernel, whole runs)
+
 ROOT = Path(__file__).resolve().parents[1]
 NOTEBOOK = ROOT / "examples" / "paper_api.ipynb"
 STOP = "0.2"

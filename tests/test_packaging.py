@@ -64,6 +64,7 @@ def installed(tmp_path_factory):
     return out, env, tmp
 
 
+@pytest.mark.slow   # a wheel built and installed into two fresh venvs
 @pytest.mark.parametrize("kind", ["wheel", "dir"])
 def test_installed_package_runs_a_shipped_scenario_by_name(installed, kind, fmus):  # noqa: F811
     pys, env, tmp = installed
@@ -98,6 +99,7 @@ def test_installed_package_runs_a_shipped_scenario_by_name(installed, kind, fmus
     assert (data / "controller_fmu" / "SlidingPDController_ref.csv").is_file()
 
 
+@pytest.mark.slow   # a wheel built and installed into two fresh venvs
 def test_installed_wheel_sweeps_a_shipped_sweep_by_name(installed, fmus, tmp_path):  # noqa: F811
     """The wheel ships sweeps/: `list` names them, `sweep example` runs the shipped file by name (the rows
     equal this checkout's), and a user's sweep file may name its base scenario as `run` does."""
@@ -130,6 +132,7 @@ def test_installed_wheel_sweeps_a_shipped_sweep_by_name(installed, fmus, tmp_pat
     assert len(pd.read_parquet(work / "mine" / "table.parquet")) == 1
 
 
+@pytest.mark.slow   # a wheel built and installed into two fresh venvs
 def test_mypy_strict_on_the_api_example_against_the_installed_package(installed):
     pys, env, tmp = installed
     r = subprocess.run([str(pys["wheel"]), "-m", "mypy", "--strict", "--no-incremental",

@@ -14,6 +14,8 @@ import pytest
 
 import paper_runs as pr
 
+pytestmark = pytest.mark.slow   # the paper's runs at full length
+
 ROOT = Path(__file__).resolve().parents[1]
 DOC = (ROOT / "docs" / "paper.md").read_text()
 

@@ -20,6 +20,8 @@ import pytest
 from test_plugin import _scenario_without_runs
 from test_plugin_c import SRC, _model_description
 
+pytestmark = pytest.mark.slow   # hung FMUs, timeouts and signals: every test waits out a deadline
+
 REPO = Path(__file__).resolve().parent.parent
 
 

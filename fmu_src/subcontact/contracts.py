@@ -85,7 +85,8 @@ CONTRACTS = {
                   + _vec("S_qp", Q_NAMES, "output", _VEL, "position manifold (recorded)")
                   + (Signal("S_qF", "output", "N.s", "force manifold (recorded)"),
                      Signal("mode", "output", "1", "supervisor mode, 0 approach 1 push 2 back off (recorded)"))),
-        parameters=((f"M_hat.<{DOF_NAMES[0]}..{DOF_NAMES[-1]}>", "diagonal of the vehicle's inertia M_v (gain scaling)"),
+        parameters=((f"M_hat.<{DOF_NAMES[0]}..{DOF_NAMES[-1]}>",
+                     "diagonal of the vehicle's inertia M_v (gain scaling)"),
                     ("wall.n.x, wall.n.y, wall.n.z, wall.d, wall.r_c.*", "[wall] geometry"),
                     ("expected_step", "experiment.step [s]"),
                     ("expected_algorithm", "experiment.algorithm: 0 gauss-seidel, 1 jacobi"),

@@ -100,7 +100,7 @@ def binary_problems(fmu_path: Path, z: zipfile.ZipFile | None = None) -> list[st
     from lxml import etree
     own = z is None
     try:
-        if own:
+        if z is None:
             z = zipfile.ZipFile(fmu_path)
         try:
             root = etree.fromstring(z.read("modelDescription.xml"),
@@ -222,11 +222,11 @@ def identity_problems(root, model: str, digest: str, z: zipfile.ZipFile | None =
         vr_of[str(i + 1)] = name_
     if not out:
         outputs = root.find("ModelStructure/Outputs")
-        got = {vr_of.get(u.get("index")): tuple(vr_of.get(d) for d in (u.get("dependencies") or "").split())
-               for u in (outputs if outputs is not None else [])}
-        exp = {v[0]: tuple(v[5]) for v in want if v[1] == "output"}
-        if got != exp:
-            bad = sorted(k for k in set(got) | set(exp) if got.get(k) != exp.get(k))
+        got_deps = {vr_of.get(u.get("index")): tuple(vr_of.get(d) for d in (u.get("dependencies") or "").split())
+                    for u in (outputs if outputs is not None else [])}
+        exp_deps = {v[0]: tuple(v[5]) for v in want if v[1] == "output"}
+        if got_deps != exp_deps:
+            bad = sorted(str(k) for k in set(got_deps) | set(exp_deps) if got_deps.get(k) != exp_deps.get(k))
             out.append(f"ModelStructure/Outputs differ from {model}'s dependencies (at {', '.join(map(str, bad[:3]))})")
     return out
 
@@ -288,8 +288,9 @@ def probe_fmu(fmu_path: Path, timeout: float = 120.0) -> list[str]:
         last = json.loads(lines[-1]) if lines else {"stage": "start"}
     except ValueError:
         last = {"stage": "start"}
-    stage = {"extract": "extracting the archive", "load": "loading the binary", "instantiate": "fmi2Instantiate",
-             "free": "fmi2FreeInstance", "start": "starting"}.get(last.get("stage"), last.get("stage"))
+    stages: dict[object, object] = {"extract": "extracting the archive", "load": "loading the binary",
+                                    "instantiate": "fmi2Instantiate", "free": "fmi2FreeInstance", "start": "starting"}
+    stage = stages.get(last.get("stage"), last.get("stage"))
     if r.returncode < 0:
         try:
             sig = signal.Signals(-r.returncode).name

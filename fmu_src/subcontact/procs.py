@@ -32,8 +32,8 @@ import tempfile
 import threading
 import time
 
-__all__ = ["temp_dir", "remove_tree", "uninterrupted", "remove_stale", "hard_exit", "Watchdog", "die_with_parent", "add_child", "discard_child",
-           "critical", "removing", "TIMEOUT_GRACE"]
+__all__ = ["temp_dir", "remove_tree", "uninterrupted", "remove_stale", "hard_exit", "Watchdog", "die_with_parent",
+           "add_child", "discard_child", "critical", "removing", "TIMEOUT_GRACE"]
 
 #: seconds after a first SIGINT/SIGTERM that the process has not ended before it says why (an FMU's call)
 HINT_AFTER = 2.0
@@ -215,8 +215,8 @@ class Watchdog:
 
     def __init__(self, kept: str = "nothing was published"):
         self.kept = kept
-        self._deadline = None
-        self._seconds = None
+        self._deadline: float | None = None
+        self._seconds: float | None = None
         self._label = "the run"
         self._fired = False
         self._lock = threading.Condition()

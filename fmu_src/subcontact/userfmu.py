@@ -55,6 +55,8 @@ def _declared_dependencies(script: Path, model: str) -> dict | None:
     """The script class's optional ``dependencies`` attribute (imported in isolation)."""
     name = f"_subcontact_user_{hashlib.sha256(str(script).encode()).hexdigest()[:10]}"
     spec = importlib.util.spec_from_file_location(name, script)
+    if spec is None or spec.loader is None:
+        raise UserFmuError(f"{script}: cannot import the script (not a Python source file)")
     mod = importlib.util.module_from_spec(spec)
     try:
         spec.loader.exec_module(mod)
@@ -105,7 +107,8 @@ def _build_in_child(script: Path, tmp: Path, project_files) -> tuple[Path, str, 
     scratch = tmp / "tmp"            # pythonfmu's own temporary files: inside ours, removed whatever the child does
     scratch.mkdir()
     env["TMPDIR"] = str(scratch)
-    code = "import sys; from subcontact.userfmu import _child_build; sys.exit(_child_build(sys.argv[1], sys.argv[2], sys.argv[3:]))"
+    code = ("import sys; from subcontact.userfmu import _child_build; "
+            "sys.exit(_child_build(sys.argv[1], sys.argv[2], sys.argv[3:]))")
     try:
         proc = subprocess.run([sys.executable, "-c", code, str(script), str(tmp), *map(str, project_files)],
                               capture_output=True, text=True, env=env, timeout=BUILD_TIMEOUT)
@@ -174,7 +177,7 @@ def build_user_fmu(script: str | Path, out_dir: str | Path = ".", role: str | No
         names = {v.name for v in md.modelVariables}
         variables = []
         for v in md.modelVariables:
-            dep = ()
+            dep: tuple[str, ...] = ()
             if v.causality == "output":
                 if deps is not None and v.name in deps:
                     dep, where = tuple(deps[v.name]), f"{model}.dependencies['{v.name}']"

@@ -26,7 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .contact import Wall, J_varphi_normalized, contact_geometry
+from .contact import J_varphi_normalized, Wall, contact_geometry
 from .control import SlidingPDGains
 from .kinematics import J_v_matrix
 from .vehicle import VehicleParams

@@ -17,7 +17,6 @@ import tomllib
 import zipfile
 import zlib
 
-
 from .errors import SubcontactError
 
 __all__ = ["InputFileError", "open_regular", "read_bounded", "parse_toml", "load_toml", "clip", "TEXT_LIMIT",
@@ -281,11 +280,11 @@ def load_toml(path, limit: int = TEXT_LIMIT) -> dict:
         parsed = parse_toml(text)
         check_depth(parsed)
         return parsed
-    parsed = _PARSED.get(text)
-    if parsed is None:
-        parsed = parse_toml(text)
-        check_depth(parsed)
+    cached = _PARSED.get(text)
+    if cached is None:
+        cached = parse_toml(text)
+        check_depth(cached)
         if len(_PARSED) >= 64:
             _PARSED.clear()
-        _PARSED[text] = parsed
-    return _copy(parsed)
+        _PARSED[text] = cached
+    return _copy(cached)

@@ -19,14 +19,14 @@ Restoring forces use W = m g and B = rho g V.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Mapping
 
 import numpy as np
 
-from .textfile import InputFileError, clip, load_toml
 from .errors import SubcontactError
+from .textfile import InputFileError, clip, load_toml
 
 __all__ = [
     "VehicleError",
@@ -156,7 +156,7 @@ class VehicleParams:
             flat[f"D_quad.{dof}"] = self.damping_quadratic[i]
         return flat
 
-    def with_flat(self, values: Mapping[str, float], source: str = "<parameters>") -> "VehicleParams":
+    def with_flat(self, values: Mapping[str, float], source: str = "<parameters>") -> VehicleParams:
         """A copy with some flat parameters replaced (names as in :meth:`to_flat`)."""
         flat = self.to_flat()
         unknown = sorted(set(values) - set(flat))
@@ -318,6 +318,12 @@ def _num(data: Mapping, key: str, where: str, src: str) -> float:
     return float(val)
 
 
+def _xyz(v) -> tuple[float, float, float]:
+    """A checked 3-vector (from :func:`_vec` with n = 3) as a tuple of floats."""
+    x, y, z = (float(c) for c in v)
+    return (x, y, z)
+
+
 def _vec(data: Mapping, key: str, n: int, where: str, src: str) -> list[float]:
     if key not in data:
         raise VehicleError(f"{src}: missing key '{where}.{key}'")
@@ -400,8 +406,8 @@ def vehicle_from_mapping(data: Mapping, source: str = "<mapping>") -> VehiclePar
         volume=_num(phys, "volume", "physical", src),
         rho=_num(phys, "rho", "physical", src),
         g=_num(phys, "g", "physical", src),
-        r_g=tuple(float(x) for x in r_g),
-        r_b=tuple(float(x) for x in r_b),
+        r_g=_xyz(r_g),
+        r_b=_xyz(r_b),
         inertia=tuple(tuple(float(x) for x in row) for row in I),
         added_mass=tuple(tuple(float(x) for x in row) for row in MA),
         damping_linear=tuple(float(x) for x in lin),

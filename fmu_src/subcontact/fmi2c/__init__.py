@@ -25,7 +25,8 @@ __all__ = ["SOURCE", "LayerError", "compile_layer", "compile_shared", "compiler"
 
 SOURCE = Path(__file__).resolve().parent / "fmi2c.c"
 #: -z nodelete: the library stays mapped after dlclose (the per-thread state it keeps refers to it)
-CFLAGS = ["-O2", "-std=gnu11", "-ffp-contract=off", "-fno-fast-math", "-fPIC", "-fvisibility=hidden", "-Wall", "-Wextra", "-Wno-unused-parameter"]
+CFLAGS = ["-O2", "-std=gnu11", "-ffp-contract=off", "-fno-fast-math", "-fPIC", "-fvisibility=hidden", "-Wall",
+          "-Wextra", "-Wno-unused-parameter"]
 LDFLAGS = ["-shared", "-Wl,-z,nodelete", "-ldl", "-lpthread", "-lm"]
 
 

@@ -11,8 +11,8 @@ from dataclasses import dataclass
 from ..core.vehicle import DOF_NAMES
 
 __all__ = ["Var", "Q_NAMES", "V_NAMES", "U_NAMES", "UNITS_SI", "plant_variables",
-           "sliding_pd_variables", "pd_variables", "approach_push_variables", "reference_variables", "CONTACT_MODE_CODES",
-           "PROFILE_CODES", "ALGORITHM_CODES"]
+           "sliding_pd_variables", "pd_variables", "approach_push_variables", "reference_variables",
+           "CONTACT_MODE_CODES", "PROFILE_CODES", "ALGORITHM_CODES"]
 
 Q_NAMES = ("x", "y", "z", "phi", "theta", "psi")
 V_NAMES = ("u", "v", "w", "p", "q", "r")
@@ -44,7 +44,7 @@ class Var:
 
     name: str
     causality: str
-    unit: str = "1"
+    unit: str | None = "1"          # None: not a Real (no unit)
     start: float = 0.0
     description: str = ""
     type: str = "Real"
