@@ -416,7 +416,7 @@ INTERRUPTED_TMPDIR = []
 
 
 def test_interrupted_run_leaves_nothing_in_tmpdir(interrupted):
-    """The FMUs the run extracted into TMPDIR are removed on Ctrl-C too (issue 10, item 14)."""
+    """The FMUs the run extracted into TMPDIR are removed on Ctrl-C too."""
     left = sorted(p.name for p in INTERRUPTED_TMPDIR[-1].iterdir())
     assert not left, left
 

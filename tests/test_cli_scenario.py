@@ -335,7 +335,7 @@ def test_unknown_variable_via_cli_exit_2(tmp_path, capsys, fmus):
 
 def test_fmu_without_binary_is_refused_by_run_and_left_alone(tmp_path, capsys, fmus):
     """`run` does not accept an incomplete FMU (no Linux binary) in a directory the user gave, and does
-    not rebuild over it (issue 10, item 3): exit 2 naming the file, the file unchanged."""
+    not rebuild over it: exit 2 naming the file, the file unchanged."""
     import shutil
 
     d = shutil.copytree(fmus, tmp_path / "fmus")

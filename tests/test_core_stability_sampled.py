@@ -1,4 +1,4 @@
-"""Generalised sampled force-loop bound (issue 13 item 3): the controller's own period, thruster lag, sensor
+"""Generalised sampled force-loop bound: the controller's own period, thruster lag, sensor
 rate and delay. Checked against closed forms (characteristic polynomials written out here) and against the
 nonlinear closed loop (core plant, sliding PD, thrusters, sensors) either side of the predicted limit."""
 

@@ -1,4 +1,4 @@
-"""Cross-tool validation (issue 5): SSP export valid against the SSP 1.0 schemas, the same closed loop in
+"""Cross-tool validation: SSP export valid against the SSP 1.0 schemas, the same closed loop in
 libcosim and ecos agreeing with our Jacobi master to 1e-9, and the FMI cross-check layout."""
 
 from __future__ import annotations
@@ -124,8 +124,8 @@ def report(crosscheck_run):
 
 
 def test_crosscheck_leaves_nothing_in_tmpdir(crosscheck_run):
-    """Its workers leave with os._exit: what they extracted (26-63 MB per cross-check) stayed in TMPDIR
-    (issue 10, item 14). Now each worker's TMPDIR is inside the cross-check's own temporary directory."""
+    """Its workers leave with os._exit, so what they extract (26-63 MB per cross-check) would stay in
+    TMPDIR: each worker's TMPDIR is inside the cross-check's own temporary directory, removed with it."""
     left = sorted(str(p) for p in crosscheck_run[1].rglob("*"))
     assert not left, left[:10]
 
@@ -175,7 +175,7 @@ def friction_current_report(fmus, tmp_path_factory):
 
 @pytest.mark.parametrize("tool", ["libcosim", "ecos"])
 def test_friction_and_current_agree_across_tools_to_1e9(friction_current_report, tool):
-    """Issue 14's terms (friction with a Stribeck transition, a constant current in relative-velocity form)
+    """The contact terms (friction with a Stribeck transition, a constant current in relative-velocity form)
     through libcosim and ecos: every compared signal within 1e-9 of our Jacobi master."""
     sigs = friction_current_report["tools"][tool]
     names = [n for n in sigs if n.startswith(("plant.", "controller."))]

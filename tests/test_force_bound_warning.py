@@ -1,4 +1,4 @@
-"""The controller FMU's force-loop warning and the scenario's check agree (issue 13, item 4).
+"""The controller FMU's force-loop warning and the scenario's check agree.
 
 The FMU knows only its own parameters: with the expected_* parameters (base step, thruster lag, force
 sensor period and delay; the runner sets them from the scenario's system) it evaluates the generalised

@@ -1,4 +1,4 @@
-"""Fuzz suite over scenario files and --set (issue 10): for every generated input, ``subcontact run``
+"""Fuzz suite over scenario files and --set: for every generated input, ``subcontact run``
 exits 0, or exits 2 with one line on stderr and no traceback (or 1, with one line, for a valid scenario
 whose run is unstable or diverges: the status item 10 asks for).
 

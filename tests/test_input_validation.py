@@ -1,4 +1,4 @@
-"""Bad input gets exit 2 and one line naming the file, key or argument (issue 10, items 9, 11, 12, 13):
+"""Bad input gets exit 2 and one line naming the file, key or argument:
 vehicle asymmetry, time grids double precision cannot represent, wall normals that overflow, degrees in
 radian keys, undocumented keys, multi-line --set values, huge integers, deep nesting, special files,
 long path components, invalid mathtext, huge texts and echoed values.

@@ -1,4 +1,4 @@
-"""Single-run figures and summaries (issue 15 §3-4): the figures show the 170 N regulation at a scale
+"""Single-run figures and summaries: the figures show the 170 N regulation at a scale
 where it differs from 0 N (asserted on the axes), non-paper scenarios get no paper figure numbers, the
 summary prints n/a for an undefined settling time, `subcontact compare` draws the expected lines, and
 the small things a new user met (--set blamed, export-ssp's run, crosscheck.json, doubled names).
@@ -130,7 +130,7 @@ def test_summary_prints_na_for_an_undefined_settling_time():
     header, row = table.splitlines()
     cells = row.split()
     assert "never" not in table
-    assert cells[1] == "completed"                             # the status column (issue 10, item 10)
+    assert cells[1] == "completed"                             # the status column
     assert cells[4] == "0.2" and cells[7] == "n/a", table      # t_s lambda, t_s z
     assert runner._g(float("nan")) == "not settled"
 
@@ -211,7 +211,7 @@ def test_a_rerun_keeps_the_crosscheck_report_and_a_users_file(tmp_path, fmus):
     out = tmp_path / "r"
     cmd = [sys.executable, "-m", "subcontact", "run", str(SETPOINT), "--stop", "0.01", "--out", str(out),
            "--quiet", "--no-figures", "--fmus", str(fmus)]
-    # a results directory of ours (issue 10: a foreign directory is refused), then a report and a user's file
+    # a results directory of ours (a foreign directory is refused), then a report and a user's file
     assert cli.main(cmd[3:]) == 0
     report = json.dumps({"scenario": "paper_setpoint", "tools": {}})
     (out / "crosscheck.json").write_text(report)

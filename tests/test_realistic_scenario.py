@@ -1,4 +1,4 @@
-"""scenarios/realistic_setpoint.toml (issue 13): five FMUs at their own rates under our master (Gauss-Seidel)
+"""scenarios/realistic_setpoint.toml: five FMUs at their own rates under our master (Gauss-Seidel)
 equal the monolithic core loop subcontact.realistic_loop; component steps are validated."""
 
 from __future__ import annotations

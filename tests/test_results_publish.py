@@ -1,4 +1,4 @@
-"""A user's files are sacred (issue 10, items 1-5): all-or-nothing publishing on every file system, the
+"""A user's files are sacred: all-or-nothing publishing on every file system, the
 results-directory marker, a user's FMU directory never written to, the lock between concurrent runs,
 and partial results of a diverged run kept with ``allow_unstable_step``.
 

@@ -1,4 +1,4 @@
-"""Honest results and clean exits (issue 10, items 8, 10, 13-15): the last sample always recorded,
+"""Honest results and clean exits: the last sample always recorded,
 unstable and diverged runs flagged in the table, summary.json and the exit status, the other
 subcommands' bad outputs, temporary files removed on SIGTERM, and the real cause of an OSError.
 """

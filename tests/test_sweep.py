@@ -1,4 +1,4 @@
-"""Sweeps (issue 15 §1): schema errors, grid and Monte Carlo expansion against independent computation,
+"""Sweeps: schema errors, grid and Monte Carlo expansion against independent computation,
 failed and diverged runs as rows, resume, the local and Dask executors giving the same rows, and the
 `subcontact sweep` command. Runs are short (20-40 ms of simulated time) to keep the suite fast.
 """
