@@ -108,10 +108,10 @@ def test_a_benchmark_run_without_the_package_says_how_to_run_it(script):
 
 
 def test_interfaces_md_says_what_the_c_fmi_layer_needs():
-    """docs/interfaces.md's "Running FMUs outside Python" against fmi2c.c: every environment variable the
+    """docs/interfaces.md's "Running FMUs outside Python" against the C layer's sources: every environment variable the
     layer reads is named, every resource-location form it accepts is listed, and nothing to preload or put on
     PYTHONPATH is asked for our layer (only for pythonfmu's stock binary, --export pythonfmu)."""
-    c = (ROOT / "fmu_src" / "subcontact" / "fmi2c" / "fmi2c.c").read_text()
+    c = "\n".join(p.read_text() for p in sorted((ROOT / "fmu_src" / "subcontact" / "fmi2c").glob("*.[ch]")))
     text = (ROOT / "docs" / "interfaces.md").read_text()
     sec = " ".join(text[text.index("## Running FMUs outside Python"):].split())
     env = sorted(set(re.findall(r'getenv\("(\w+)"\)', c)))

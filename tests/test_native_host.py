@@ -1,6 +1,6 @@
 """The FMUs in a native FMI host: tests/native/host.c, a C program that loads the FMUs' shared libraries
 with dlopen as Simulink, Dymola or OMSimulator do, with no Python of its own, NO LD_PRELOAD, no
-PYTHONPATH and no PYTHONHOME (our FMI layer, subcontact/fmi2c/fmi2c.c, finds and starts Python itself).
+PYTHONPATH and no PYTHONHOME (our FMI layer, subcontact/fmi2c/, finds and starts Python itself).
 
 Checked against independent expectations: the master's results for the same scenario (bit for bit),
 the FMI 2.0 status rules (every bad call fmi2Error, the host alive), resident memory, exit statuses.

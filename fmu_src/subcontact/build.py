@@ -80,8 +80,9 @@ def _bundle_files():
                 yield p
 
 
-def _layer_source() -> Path:
-    return PKG_DIR / "fmi2c" / "fmi2c.c"
+def _layer_sources() -> tuple[Path, ...]:
+    from .fmi2c import LAYER_FILES
+    return LAYER_FILES
 
 
 def source_digest() -> str:
@@ -91,7 +92,7 @@ def source_digest() -> str:
     # from an installed wheel (whose shells live under subcontact/_data/)
     for rel, p in ([(f"fmu_src/subcontact/{q.relative_to(PKG_DIR).as_posix()}", q) for q in _bundle_files()]
                    + [(d.script, d.script_path) for d in FMUS]
-                   + [("fmu_src/subcontact/fmi2c/fmi2c.c", _layer_source())]):
+                   + [(f"fmu_src/subcontact/fmi2c/{p.name}", p) for p in _layer_sources()]):
         h.update(rel.encode())
         h.update(p.read_bytes())
     return h.hexdigest()[:12]

@@ -1,7 +1,12 @@
-"""subcontact's own FMI 2.0 co-simulation layer in C (fmi2c.c), which replaces pythonfmu 0.7.0's binary.
+"""subcontact's own FMI 2.0 co-simulation layer in C, which replaces pythonfmu 0.7.0's binary.
 
-``subcontact build`` compiles ``fmi2c.c`` once (cached like the Cython modules, per source, compiler and
-flags) with the C compiler that compiles the FMUs' hot modules, and puts the library into each FMU as
+Its sources, by concern: ``fmi2c.h`` (design and internal interface), ``fmi2c_python.c`` (finding and
+starting Python), ``fmi2c_calls.c`` (logging, calls into the slave, instance checks), ``fmi2c_entry.c``
+(the FMI entry points), ``fmi2c_state.c`` (FMU states), and ``fmi2c_helpers.py``, the Python helper
+program the library runs in each process, compiled in as a C string (``fmi2c_helpers.h``, generated).
+
+``subcontact build`` compiles them once into one library (cached like the Cython modules, per sources,
+compiler and flags) with the C compiler that compiles the FMUs' hot modules, and puts the library into each FMU as
 ``binaries/linux64/<modelIdentifier>.so`` together with ``resources/subcontact_fmi2c.txt``: the slave's
 module and class, the FMU's GUID, and the build interpreter (its executable, shared libpython and
 site-packages), which a native host without Python in the process uses to start one (docs/performance.md,
@@ -21,9 +26,16 @@ import sysconfig
 import tempfile
 from pathlib import Path
 
-__all__ = ["SOURCE", "LayerError", "compile_layer", "compile_shared", "compiler", "config_text", "build_libpython"]
+__all__ = ["LAYER_FILES", "LayerError", "compile_layer", "compile_shared", "compiler", "config_text",
+           "build_libpython", "helpers_header"]
 
-SOURCE = Path(__file__).resolve().parent / "fmi2c.c"
+_HERE = Path(__file__).resolve().parent
+#: the layer's C sources, compiled together into one library
+SOURCES = tuple(_HERE / n for n in ("fmi2c_python.c", "fmi2c_calls.c", "fmi2c_entry.c", "fmi2c_state.c"))
+#: the Python helper program compiled into the library (fmi2c_helpers.h)
+HELPERS = _HERE / "fmi2c_helpers.py"
+#: every file the library is made from (the build's source digest covers them)
+LAYER_FILES = (_HERE / "fmi2c.h", *SOURCES, HELPERS)
 #: -z nodelete: the library stays mapped after dlclose (the per-thread state it keeps refers to it)
 CFLAGS = ["-O2", "-std=gnu11", "-ffp-contract=off", "-fno-fast-math", "-fPIC", "-fvisibility=hidden", "-Wall",
           "-Wextra", "-Wno-unused-parameter"]
@@ -40,30 +52,46 @@ def compiler() -> list[str]:
     return shlex.split(cc)
 
 
-def _key(source: Path) -> str:
+def _key(files) -> str:
     cc = compiler()
     try:
         version = subprocess.run(cc + ["--version"], capture_output=True, text=True, timeout=30).stdout
     except (OSError, subprocess.SubprocessError):
         version = "unknown"
     h = hashlib.sha256()
-    for part in (source.read_bytes(), Path(__file__).read_bytes(), " ".join(cc).encode(),
+    for part in (*(Path(f).read_bytes() for f in files), Path(__file__).read_bytes(), " ".join(cc).encode(),
                  version.splitlines()[0].encode() if version else b"",
                  os.environ.get("CFLAGS", "").encode(), os.environ.get("LDFLAGS", "").encode()):
         h.update(part + b"\0")
     return h.hexdigest()[:16]
 
 
+def helpers_header(program: str) -> str:
+    """fmi2c_helpers.h: the helper program as the C string HELPERS, line by line."""
+    lines = []
+    for line in program.splitlines(keepends=True):
+        lines.append('    "' + line.replace("\\", "\\\\").replace('"', '\\"').replace("\n", "\\n") + '"')
+    return ("/* generated from fmi2c_helpers.py by subcontact.fmi2c: do not edit */\n"
+            "static const char *HELPERS =\n" + "\n".join(lines) + ";\n")
+
+
 def compile_layer() -> Path:
     """The compiled FMI layer (cached); raises LayerError with the compiler's message if it cannot be built."""
-    return compile_shared(SOURCE, "fmi2c")
+    return _compile(SOURCES, "fmi2c", LAYER_FILES,
+                    {"fmi2c_helpers.h": helpers_header(HELPERS.read_text(encoding="utf-8"))})
 
 
 def compile_shared(source: Path, stem: str) -> Path:
     """A shared library from one C source, compiled with compiler() and cached per source, compiler and
     flags under the accel cache directory; raises LayerError with the compiler's message."""
+    return _compile((Path(source),), stem, (Path(source),), {})
+
+
+def _compile(sources, stem: str, inputs, generated: dict[str, str]) -> Path:
+    """A shared library from ``sources`` (plus headers ``generated`` in the build directory), cached per
+    ``inputs``, compiler and flags."""
     from ..accel import _writable_cache_root
-    key = _key(Path(source))
+    key = _key(inputs)
     root = _writable_cache_root()
     if root is None:
         root = Path(tempfile.mkdtemp(prefix=f"subcontact-{stem}-"))
@@ -73,8 +101,10 @@ def compile_shared(source: Path, stem: str) -> Path:
     cached.parent.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix=f"{stem}-", dir=cached.parent) as tmp:
         out = Path(tmp) / f"{stem}.so"
-        cmd = (compiler() + CFLAGS + shlex.split(os.environ.get("CFLAGS", "")) + [str(source), "-o", str(out)]
-               + LDFLAGS + shlex.split(os.environ.get("LDFLAGS", "")))
+        for name, text in generated.items():
+            (Path(tmp) / name).write_text(text, encoding="utf-8")
+        cmd = (compiler() + CFLAGS + shlex.split(os.environ.get("CFLAGS", "")) + ["-I", tmp]
+               + [str(s) for s in sources] + ["-o", str(out)] + LDFLAGS + shlex.split(os.environ.get("LDFLAGS", "")))
         try:
             proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
         except (OSError, subprocess.SubprocessError) as exc:

@@ -126,7 +126,7 @@ class SubcontactSlave(Fmi2Slave):
         self._after_init = {k: x for k, x in self.__dict__.items() if k != "_vals"}
 
     def fmi2c_reset(self):
-        """fmi2Reset in place: our FMI layer (fmi2c.c) calls this and keeps the object when it returns
+        """fmi2Reset in place: our FMI layer (fmi2c/fmi2c_entry.c) calls this and keeps the object when it returns
         True. Every attribute goes back to what construction left: what _configure or a run built goes,
         the start values come back, the registered variables and the log queue stay (the same objects).
         The instance is then what a new slave is, without registering its variables again."""
@@ -235,7 +235,7 @@ class SubcontactSlave(Fmi2Slave):
             names = {os.path.basename(res), os.path.basename(str(self.resources).rstrip("/\\"))}
             if not any(p and os.path.basename(p.rstrip("/\\")) in names for p in sys.path):
                 return
-            # under our FMI layer's lock (fmi2c.c), which other FMUs' slaves hold while importing with
+            # under our FMI layer's lock (fmi2c/fmi2c_helpers.py), which other FMUs' slaves hold while importing with
             # their resources on sys.path (absent with pythonfmu's binary)
             lock = getattr(sys.modules.get("_subcontact_fmi2c_shared"), "create_lock", None)
             with lock or contextlib.nullcontext():
@@ -388,7 +388,7 @@ def _do_step(self, t, h):
     return True
 
 
-# -- the C interface of the FMI layer (subcontact/fmi2c/fmi2c.c) ------------------------------------
+# -- the C interface of the FMI layer (subcontact/fmi2c/fmi2c_entry.c) ------------------------------
 # Compiled, these are C functions (types in slave.pxd) that fmi2GetReal / fmi2SetReal / fmi2DoStep call
 # with the host's arrays: no Python call and no list between the host and the value list. The C layer has
 # checked that every value reference names a Real variable and that t and h are finite. Each returns an
