@@ -194,7 +194,7 @@ DAMAGES = {
 
 @pytest.mark.parametrize("case", sorted(DAMAGES))
 def test_damaged_fmu_validate_and_run(tmp_path, capsys, mine, case):
-    from subcontact.fmucheck import validate_report
+    from subcontact.validate import validate_report
     damage, says_validate, says_run = DAMAGES[case]
     fmu = mine / "PDController.fmu"
     damage(fmu)
@@ -226,7 +226,8 @@ def test_a_user_fmu_with_a_crashing_binary_is_a_message(tmp_path, mine):
     """A user's FMU whose binary passes the static check but crashes when loaded (a library whose
     constructor raises SIGBUS): validate reports the signal from its child process and lives."""
     from subcontact.fmi2c import compile_shared
-    from subcontact.fmucheck import FMI2_CS_FUNCTIONS, validate_report
+    from subcontact.fmucheck import FMI2_CS_FUNCTIONS
+    from subcontact.validate import validate_report
     src = tmp_path / "crash.c"
     src.write_text("#include <signal.h>\n__attribute__((constructor)) static void boom(void) { raise(SIGBUS); }\n"
                    + "".join(f"__attribute__((visibility(\"default\"))) int {f}(void) {{ return 0; }}\n"

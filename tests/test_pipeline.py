@@ -11,7 +11,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest_fmu import fmus  # noqa: F401
 
 ROOT = Path(__file__).resolve().parent.parent
 

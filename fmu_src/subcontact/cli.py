@@ -211,7 +211,7 @@ def _cmd_validate(a) -> int:
     """The checks `run` makes of each FMU, a child process loading its binary, and fmpy's validation;
     exit 1 when an FMU has a problem (warnings: what `run` accepts)."""
     from .build import FMUS
-    from .fmucheck import validate_report
+    from .validate import validate_report
     from .fmustore import FMUError, ensure_fmus
 
     if a.paths:                     # any FMU, optionally against a role's contract (docs/interfaces.md)
