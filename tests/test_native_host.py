@@ -200,6 +200,7 @@ def test_python_found_without_the_recorded_one(host, fmus, tmp_path, how):  # no
     assert np.array_equal(_read(tmp_path / "out.csv"), _master(fmus.dir, "sliding_pd", SHORT_STOP))
 
 
+@pytest.mark.slow   # a thousand calls of each class
 def test_thousand_bad_calls_of_each_class_in_one_process(host, fmus, tmp_path):  # noqa: F811
     """Bad value references (0xFFFFFFFF, one past the last), NaN times and steps, garbage and foreign-JSON
     serialized states, foreign state pointers, and invalid parameters (exitInitializationMode): every call
@@ -219,6 +220,7 @@ def test_thousand_bad_calls_of_each_class_in_one_process(host, fmus, tmp_path): 
     assert errors >= 4 * 8 * n          # every refused call also logged an error message
 
 
+@pytest.mark.slow   # a thousand instantiate/free cycles
 def test_thousand_instantiate_free_cycles_keep_memory_flat(host, fmus, tmp_path):  # noqa: F811
     n = 1000
     plan, _ = _plan(tmp_path, fmus.dir, stop=SHORT_STOP)
@@ -300,6 +302,7 @@ def _many_runs(host, fmu_dir: Path, tmp: Path, runs: int) -> list[int]:
         return list(pool.map(one, range(runs)))
 
 
+@pytest.mark.slow   # RUNS native-host runs per FMU kind, a pure build included
 @pytest.mark.parametrize("kind", ["compiled", "pure"])
 def test_many_native_runs_without_an_abort_at_exit(host, fmus, pure_fmus, tmp_path, kind):  # noqa: F811
     """pythonfmu 0.7.0's binary aborted at exit (use after free in its library destructor) in 20 of 20 such
@@ -311,6 +314,7 @@ def test_many_native_runs_without_an_abort_at_exit(host, fmus, pure_fmus, tmp_pa
     assert codes == [0] * RUNS, {c: codes.count(c) for c in set(codes)}
 
 
+@pytest.mark.slow   # builds an FMU with pythonfmu's binary
 def test_stock_pythonfmu_export_keeps_its_binary(tmp_path):
     """`subcontact build --export pythonfmu` ships pythonfmu 0.7.0's own binary (for comparison); the
     default ships ours; both keep pythonfmu's win64 binary."""
