@@ -209,7 +209,7 @@ class Watchdog:
     even while the main thread is blocked in an FMU, and ends the process at once on the second one
     (the first is left to the main thread: the master stops at its next check). ``what`` completes the
     message (what is kept). ``w.limit(seconds, describe)`` / ``w.limit(None)`` arms / disarms the wall-
-    clock limit of one run: at the deadline :func:`subcontact.cosim.master.request_stop` asks the run to
+    clock limit of one run: at the deadline :func:`subcontact.cosim.runstate.request_stop` asks the run to
     stop with "timeout after N s"; TIMEOUT_GRACE later, if it has not returned, :func:`hard_exit(1)`
     with the message naming where the run is (``describe()``)."""
 
@@ -259,7 +259,7 @@ class Watchdog:
 
     def limit(self, seconds: float | None, label: str = "the run"):
         """Arm (``seconds``) or disarm (None) the wall-clock limit of the run now starting."""
-        from .cosim.master import clear_stop
+        from .cosim.runstate import clear_stop
         clear_stop()
         with self._lock:
             self._seconds = seconds
@@ -305,7 +305,7 @@ class Watchdog:
             self._timeout()
 
     def _timeout(self):
-        from .cosim.master import current_call, request_stop
+        from .cosim.runstate import current_call, request_stop
         with self._lock:
             seconds, label, fired = self._seconds, self._label, self._fired
             if seconds is None or self._deadline is None or time.monotonic() < self._deadline:
