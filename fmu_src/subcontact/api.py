@@ -22,7 +22,7 @@ from typing import TYPE_CHECKING, Any, Mapping, Union
 import numpy as np
 
 from .core.textfile import clip
-from .scenario import Scenario, ScenarioError, load_scenario, scenario_from_data
+from .scenario import Scenario, ScenarioError, check_figure_texts, load_scenario, scenario_from_data
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -113,11 +113,11 @@ def run(scenario: ScenarioLike, overrides: Mapping[str, Any] | None = None,
     its summary's status). All of them are :class:`~subcontact.SubcontactError`.
     """
     from .cosim.master import MasterError
-    from .cosim.outcome import Status
-    from .pipeline import run_scenario
-    from .report import failed_runs
+    from .pipeline import run_and_publish
 
     scen = load(scenario, overrides)
+    if figures:
+        check_figure_texts(scen)
     if stop is not None:
         import numbers
 
@@ -135,13 +135,12 @@ def run(scenario: ScenarioLike, overrides: Mapping[str, Any] | None = None,
             raise ScenarioError(f"stop = {given!r}: {grid_problem(scen.start, stop, scen.step)}")
     fmus = Path(fmu_dir) if fmu_dir is not None else None
     if out is not None:
-        summaries = run_scenario(scen, Path(out), fmu_dir=fmus, quiet=quiet, stop=stop, figures=figures)
+        failed = run_and_publish(scen, Path(out), fmus, quiet=quiet, stop=stop, figures=figures).failed()
         res = load_results(Path(out))
-        failed = failed_runs(summaries)
     else:
         sr = _simulate_in_memory(scen, fmus, stop, quiet)
         res = results_in_memory(sr)
-        failed = [f"{n}: {o.summary['status']}" for n, o in sr.runs.items() if o.status is Status.FAILED]
+        failed = sr.failed()
     if failed:
         exc = MasterError("; ".join(failed) + (f" (all runs' results written to {out})" if out is not None else ""))
         exc.results = res
@@ -219,9 +218,10 @@ def run_sweep(sweep: str | os.PathLike[str], out: str | os.PathLike[str], *,
     import pandas as pd
 
     from .resources import sweep_path
-    from .sweep import _toml_value, load_sweep
+    from .reader import toml_value
+    from .sweep import load_sweep
     from .sweep import run_sweep as _run_sweep
-    sets = [f"{k}={_toml_value(v)}" for k, v in (overrides or {}).items()]
+    sets = [f"{k}={toml_value(v)}" for k, v in (overrides or {}).items()]
     sw = load_sweep(sweep_path(sweep), overrides=sets)
     report = _run_sweep(sw, Path(out), workers=workers, dask=dask,
                         fmu_dir=Path(fmu_dir) if fmu_dir is not None else None, progress=progress, plots=plots)

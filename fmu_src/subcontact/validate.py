@@ -21,10 +21,10 @@ def role_system_problems(fmu_path: Path, role: str, fmu_dir: Path | None = None,
     scenarios/paper_setpoint.toml with this FMU in the role, our FMUs in the others): the values it takes,
     its binary, connections, causality, types, units, unconnected inputs and algebraic loops. ``notes``
     receives what ``run`` would print (the role's values the FMU does not take)."""
+    from .assembly import assemble
     from .cosim.system import InvalidSystem
     from .fmustore import FMUError, ensure_fmus
     from .resources import scenario_path
-    from .runner import prepare_run
     from .scenario import ScenarioError, load_scenario
 
     scen = load_scenario(scenario_path("paper_setpoint"))
@@ -33,8 +33,8 @@ def role_system_problems(fmu_path: Path, role: str, fmu_dir: Path | None = None,
         {"name": "check", "controller": "sliding_pd", role: {"fmu": fmu}}
     try:
         scen = scen.with_overrides({"runs": [run]})
-        rs, m = prepare_run(scen, scen.runs[0], ensure_fmus(fmu_dir),
-                            warn=(notes.append if notes is not None else lambda msg: None))
+        assemble(scen, scen.runs[0], ensure_fmus(fmu_dir),
+                 warn=(notes.append if notes is not None else lambda msg: None))
     except InvalidSystem as exc:
         return list(exc.problems)
     except (ScenarioError, FMUError) as exc:
