@@ -96,8 +96,9 @@ def _bundle_files():
                 yield p
 
 
-def _layer_source() -> Path:
-    return PKG_DIR / "fmi2c" / "fmi2c.c"
+def _layer_sources() -> tuple[Path, ...]:
+    from .fmi2c import LAYER_FILES
+    return LAYER_FILES
 
 
 def _native_files():
@@ -126,7 +127,7 @@ def source_digest() -> str:
                    + [(d.script, d.script_path) for d in FMUS]
                    + [(str(Path(d.script).with_suffix(".c")), d.c_shell) for d in FMUS if d.c_shell.is_file()]
                    + [(f"fmu_src/subcontact/{q.parent.name}/{q.name}", q) for q in _native_files()]
-                   + [("fmu_src/subcontact/fmi2c/fmi2c.c", _layer_source())]):
+                   + [(f"fmu_src/subcontact/fmi2c/{p.name}", p) for p in _layer_sources()]):
         h.update(rel.encode())
         h.update(p.read_bytes())
     return h.hexdigest()[:12]
