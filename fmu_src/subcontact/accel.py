@@ -244,7 +244,7 @@ def kernel_modules() -> list[Path]:
             raise KernelError(f"the C kernel module {mod.__file__} was built from other sources (digest "
                               f"{getattr(mod, 'SOURCES_DIGEST', None)}, the sources' is {want}); rebuild it: "
                               f"`pip install -e .` or `python setup.py build_ext --inplace` in a checkout")
-        found.append(Path(mod.__file__))
+        found.append(Path(str(mod.__file__)))
     return found
 
 
@@ -267,7 +267,7 @@ def compiled_modules_in_fmu(fmu_path: Path) -> list[str]:
     with zipfile.ZipFile(fmu_path) as z:
         return sorted(n for n in z.namelist()
                       if n.startswith("resources/_subcontact_") and n.endswith((".so", ".pyd"))
-                      and not n.rpartition("/")[2].split(".")[0] in _kernel_names())
+                      and n.rpartition("/")[2].split(".")[0] not in _kernel_names())
 
 
 def _kernel_names() -> frozenset[str]:

@@ -192,7 +192,8 @@ def identity_problems(root, model: str, digest: str, z: zipfile.ZipFile | None =
         listed = [f.get("name") for f in cs_.find("SourceFiles")]
         missing = [n for n in listed if f"sources/{n}" not in names]
         if missing or f"{model}_vars.c" not in listed:
-            out.append(f"sources/ lacks {', '.join(missing) or model + '_vars.c'} (a standalone FMU carries its sources)")
+            lacking = ", ".join(missing) or model + "_vars.c"
+            out.append(f"sources/ lacks {lacking} (a standalone FMU carries its sources)")
     elif z is not None:
         names = set(z.namelist())
         if "resources/subcontact_fmi2c.txt" in names:

@@ -130,7 +130,8 @@ def _run(cmd: list[str], what: str):
     except (OSError, subprocess.TimeoutExpired) as exc:
         raise NativeError(f"{what}: {exc}") from None
     if r.returncode != 0:
-        raise NativeError(f"{what}: the compiler failed (exit {r.returncode}): {(r.stderr or r.stdout).strip()[-2000:]}")
+        said = (r.stderr or r.stdout).strip()[-2000:]
+        raise NativeError(f"{what}: the compiler failed (exit {r.returncode}): {said}")
 
 
 def _fat_macho(slices: list[tuple[int, int, bytes]]) -> bytes:

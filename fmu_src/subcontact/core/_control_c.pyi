@@ -1,0 +1,7 @@
+"""Type stub of the Cython extension module _control_c, built by setup.py from _control_c.pyx.
+
+Its functions take and return Python floats and tuples of them, documented in the .pyx."""
+
+from typing import Any
+
+def __getattr__(name: str) -> Any: ...
