@@ -83,8 +83,18 @@ _PACKAGE_LINE = 'PACKAGE = "subcontact"'
 def _bundle_files():
     for sub in _BUNDLED:
         for p in sorted((PKG_DIR / sub).rglob("*")):
-            if p.is_file() and p.suffix in (".py", ".pxd", ".toml") and "__pycache__" not in p.parts:
+            if p.is_file() and "__pycache__" not in p.parts and (
+                    p.suffix in (".py", ".pxd", ".pyx", ".toml")
+                    or (p.suffix in (".c", ".h") and p.parent.name == "c")):      # the C kernels' sources
                 yield p
+
+
+def _kernel_modules():
+    """The C kernels' extension modules (core/_*_c, built at install time) for this interpreter."""
+    import importlib.machinery
+    for p in sorted((PKG_DIR / "core").glob("_*_c.*")):
+        if p.name.endswith(tuple(importlib.machinery.EXTENSION_SUFFIXES)):
+            yield p
 
 
 def _layer_source() -> Path:
@@ -168,6 +178,8 @@ def _stage(fmu: FmuDef, stage: Path, digest: str, pure: bool = False) -> tuple[P
             dst = pkg / p.relative_to(PKG_DIR)
             dst.parent.mkdir(parents=True, exist_ok=True)
             shutil.copyfile(p, dst)
+        for p in _kernel_modules():     # the C kernels: the core's arithmetic, in pure builds too
+            shutil.copyfile(p, pkg / p.relative_to(PKG_DIR))
         if not pure:
             accel = compile_bundle(pkg, digest)
     src = fmu.script_path.read_text()

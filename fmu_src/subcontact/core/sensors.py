@@ -11,10 +11,15 @@ t_j = t_0 + j N_g h (h the communication step, N_g = period_g / h an integer, N_
 With sigma = b = q = 0, period = h and d = 0 the output is x(t_k) itself, bit for bit (no arithmetic is
 done on a channel without noise, bias or quantum).
 
+The arithmetic is the C kernel ``core/c/sc_sensors.c`` (through ``subcontact.core._io_c``), the one
+implementation that the standalone Sensors FMU compiles in too; this module keeps the Python API and the
+validation with its messages.
+
 Determinism: the noise of the next sample is drawn when the current one is committed (at doStep), from one
-numpy PCG64 generator per sensor set; its state (``bit_generator.state``, plain integers) is part of the
-state, so restoring a saved state replays the same noise. Setting the inputs several times at one
-instant re-evaluates m_j with the same n_j.
+sc_rng generator per sensor set (``core/c/sc_rng.h``: xoshiro256** seeded by splitmix64, polar-method
+normals; the same seed gives the same sequence in Python and in the FMUs), group by group in channel
+order, only for groups with noise. The generator is part of the state, so restoring a saved state replays
+the same noise. Setting the inputs several times at one instant re-evaluates m_j with the same n_j.
 """
 
 from __future__ import annotations
@@ -22,11 +27,14 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import numpy as np
-
+from . import _io_c
 from .errors import SubcontactError
 
-__all__ = ["SensorError", "SensorGroup", "Sensors", "SensorState", "quantise"]
+__all__ = ["SensorError", "SensorGroup", "Sensors", "SensorState", "quantise", "MAX_DELAY"]
+
+#: the longest delay line (samples) and the most channels of a sensor set (the C kernel's fixed sizes)
+MAX_DELAY = _io_c.SENSOR_DELAY_MAX
+MAX_CHANNELS = _io_c.SENSOR_CHANNELS_MAX
 
 
 class SensorError(SubcontactError, ValueError):
@@ -34,8 +42,8 @@ class SensorError(SubcontactError, ValueError):
 
 
 def quantise(y: float, q: float) -> float:
-    """Mid-tread quantiser q round(y / q) (q = 0: y unchanged)."""
-    return q * round(y / q) if q > 0.0 else y
+    """Mid-tread quantiser q round(y / q), half to even (q = 0: y unchanged)."""
+    return _io_c.quantise(y, q)
 
 
 @dataclass(frozen=True)
@@ -71,36 +79,42 @@ class SensorGroup:
 
     def steps_per_sample(self, h: float) -> int:
         """N_g = period / h, which must be an integer (to 1e-9); 1 for period 0."""
-        if self.period == 0.0:
-            return 1
-        n = round(self.period / h)
-        if n < 1 or abs(n * h - self.period) > 1e-9 * self.period:
+        n = _io_c.steps_per_sample(self.period, h)
+        if n is None:
             raise SensorError(f"sensor group '{self.name}': 'period' = {self.period!r} s is not an integer multiple "
                               f"of the communication step {h!r} s")
         return n
 
 
 class SensorState:
-    """Mutable state of a sensor set: step index, per group the committed samples (newest last, at most
-    delay + 1), the held output, the next sample's noise; the generator; the last step h. ``to_dict`` / ``from_dict``
+    """Mutable state of a sensor set (the C kernel's plain data: step index, per group the committed samples,
+    the held output, the next sample's noise; the generator; the last step h). ``to_dict`` / ``from_dict``
     give a JSON-safe copy."""
 
-    __slots__ = ("k", "fifo", "held", "noise", "rng", "h")
+    __slots__ = ("_s",)
 
-    def __init__(self, k, fifo, held, noise, rng, h=None):
-        self.k, self.fifo, self.held, self.noise, self.rng, self.h = k, fifo, held, noise, rng, h
+    def __init__(self, kernel_state):
+        self._s = kernel_state
+
+    @property
+    def k(self) -> int:
+        return self._s.k
+
+    @property
+    def h(self) -> float | None:
+        return self._s.h
 
     def to_dict(self) -> dict:
-        return {"k": self.k, "h": self.h, "fifo": [[list(m) for m in f] for f in self.fifo],
-                "held": [None if h is None else list(h) for h in self.held],
-                "noise": [list(n) for n in self.noise], "rng": self.rng.bit_generator.state}
+        return {"kernel": self._s.to_bytes().hex()}
 
     @classmethod
     def from_dict(cls, d: dict) -> "SensorState":
-        rng = np.random.Generator(np.random.PCG64())
-        rng.bit_generator.state = d["rng"]
-        return cls(d["k"], [[tuple(m) for m in f] for f in d["fifo"]],
-                   [None if h is None else tuple(h) for h in d["held"]], [tuple(n) for n in d["noise"]], rng, d["h"])
+        if not isinstance(d, dict) or set(d) != {"kernel"} or not isinstance(d["kernel"], str):
+            raise SensorError("a sensor state must be an object with the one key 'kernel' (hex string)")
+        try:
+            return cls(_io_c.SensorKernelState.from_bytes(bytes.fromhex(d["kernel"])))
+        except (ValueError, _io_c.KernelError) as exc:
+            raise SensorError(f"sensor state: {exc}") from None
 
 
 class Sensors:
@@ -108,8 +122,8 @@ class Sensors:
 
     def __init__(self, groups: tuple[SensorGroup, ...], seed: int = 0):
         self.groups = tuple(groups)
-        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-            raise SensorError(f"'seed' must be an integer >= 0, got {seed!r}")
+        if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2 ** 64:
+            raise SensorError(f"'seed' must be an integer from 0 to 2**64 - 1, got {seed!r}")
         self.seed = seed
         self.slices = []
         i = 0
@@ -117,75 +131,44 @@ class Sensors:
             self.slices.append(slice(i, i + len(g.channels)))
             i += len(g.channels)
         self.n = i
-        self._N = None
+        if not self.groups or len(self.groups) > _io_c.SENSOR_GROUPS_MAX or i > MAX_CHANNELS:
+            raise SensorError(f"a sensor set needs 1 to {_io_c.SENSOR_GROUPS_MAX} groups of at most {MAX_CHANNELS} "
+                              f"channels in all, got {len(self.groups)} groups of {i} channels")
+        for g in self.groups:
+            if g.delay > MAX_DELAY:
+                raise SensorError(f"sensor group '{g.name}': 'delay' must be at most {MAX_DELAY} samples, "
+                                  f"got {g.delay!r}")
+        try:
+            self._kernel = _io_c.SensorModel([(g.name, g.channels, g.period, g.delay, g.noise_std, g.bias, g.quantum)
+                                              for g in self.groups], seed)
+        except _io_c.KernelError as exc:
+            raise SensorError(str(exc)) from None
         self._h = None
 
     def initial_state(self) -> SensorState:
-        rng = np.random.Generator(np.random.PCG64(self.seed))
-        return SensorState(0, [[] for _ in self.groups], [None] * len(self.groups),
-                           [self._draw(rng, g) for g in self.groups], rng)
-
-    @staticmethod
-    def _draw(rng, g: SensorGroup) -> tuple:
-        return tuple(rng.standard_normal(len(g.channels)).tolist()) if any(g.noise_std) else (0.0,) * len(g.channels)
+        return SensorState(self._kernel.initial_state())
 
     def set_step(self, h: float):
-        """The communication step (the sample periods must be multiples of it)."""
+        """The communication step (the sample periods must be multiples of it; SensorError names the group)."""
         if h != self._h:
-            self._N = tuple(g.steps_per_sample(h) for g in self.groups)
+            for g in self.groups:
+                g.steps_per_sample(h)
             self._h = h
 
-    @staticmethod
-    def _sample(g: SensorGroup, x, noise) -> tuple:
-        out = []
-        for xc, s, b, q, n in zip(x, g.noise_std, g.bias, g.quantum, noise):
-            y: float = xc
-            if b != 0.0:
-                y = y + b
-            if s != 0.0:
-                y = y + s * n
-            if q != 0.0:
-                y = quantise(y, q)
-            out.append(y)
-        return tuple(out)
-
-    def _group_output(self, gi: int, state: SensorState, x) -> tuple:
-        """The output of group gi at step k: at a sample instant from the current sample, else held."""
-        g = self.groups[gi]
-        if state.h is not None:
-            self.set_step(state.h)       # the step of the last doStep (a restored state brings its own)
-        N = self._N[gi] if self._N is not None else 1
-        if state.k % N == 0 or state.held[gi] is None:
-            m = self._sample(g, x[self.slices[gi]], state.noise[gi])
-            fifo = state.fifo[gi]
-            if g.delay == 0:
-                return m
-            if len(fifo) >= g.delay:
-                return fifo[-g.delay]
-            return fifo[0] if fifo else m
-        return state.held[gi]
+    def check_state(self, state: SensorState):
+        """SensorError unless ``state`` (e.g. deserialized) is one these sensors can have."""
+        try:
+            self._kernel.check_state(state._s)
+        except _io_c.KernelError as exc:
+            raise SensorError(str(exc)) from None
 
     def measure(self, state: SensorState, x) -> tuple:
         """y(t_k) for the inputs x(t_k) (all channels, group order)."""
-        out = []
-        for gi in range(len(self.groups)):
-            out.extend(self._group_output(gi, state, x))
-        return tuple(out)
+        return self._kernel.measure(state._s, x)
 
     def advance(self, state: SensorState, x, h: float) -> SensorState:
         """Commit step k (inputs x(t_k)) and move to k + 1: at a group's sample instant its sample joins
         the delay line, its output is held and the next sample's noise is drawn. Mutates and returns state."""
         self.set_step(h)
-        state.h = h
-        for gi, g in enumerate(self.groups):
-            if state.k % self._N[gi] == 0 or state.held[gi] is None:
-                y = self._group_output(gi, state, x)
-                m = self._sample(g, x[self.slices[gi]], state.noise[gi])
-                fifo = state.fifo[gi]
-                fifo.append(m)
-                if len(fifo) > g.delay + 1:
-                    del fifo[0]
-                state.held[gi] = y
-                state.noise[gi] = self._draw(state.rng, g)
-        state.k += 1
+        self._kernel.advance(state._s, x, h)
         return state

@@ -70,4 +70,9 @@ class SensorsSlave(SubcontactSlave):
 
     def _restore_hidden_state(self, state):
         if "sensors" in state:
-            self.state = SensorState.from_dict(state["sensors"])
+            try:
+                st = SensorState.from_dict(state["sensors"])
+                self.sensors.check_state(st)
+            except SensorError as exc:
+                raise ValueError(f"'hidden.sensors': {exc}") from None
+            self.state = st

@@ -374,6 +374,8 @@ def thrusters_variables(thrusters, method: str = "lsq", n_slots: int = THRUSTER_
 # Sensors FMU (issue 13): plant outputs -> sampled, delayed, noisy, quantised measurements
 # ------------------------------------------------------------------------------------------------
 
+#: the longest delay of a sensor group, samples (the sensors kernel's delay line, core/c/sc_sensors.h)
+SENSOR_MAX_DELAY = 255
 #: (group, channels, units, default period s, source of the rate) of the Sensors FMU
 SENSOR_GROUPS = (
     ("position", tuple(f"q.{n}" for n in Q_NAMES[:3]), _LIN[:3], 0.05, "pose 20 Hz (uuv_simulator default)"),
@@ -429,7 +431,7 @@ def sensors_variables() -> list[Var]:
                           f"Sample period of the {group} group (an integer multiple of the communication step; "
                           f"0: every step); default {source}", min=0.0))
         params.append(Var(f"{group}.delay", "parameter", "1", 0, f"Delay of the {group} group in samples",
-                          type="Integer", min=0))
+                          type="Integer", min=0, max=SENSOR_MAX_DELAY))
         for ch, unit in zip(chans, units):
             d = SENSOR_DEFAULTS.get(ch, {})
             for key, what in (("noise_std", "Standard deviation of the Gaussian noise"), ("bias", "Constant bias"),
@@ -438,6 +440,6 @@ def sensors_variables() -> list[Var]:
                 chan_params.append(Var(f"{key}.{ch}", "parameter", unit, val,
                                        f"{what} of {ch}" + (f" (default: {src})" if src else ""),
                                        min=None if key == "bias" else 0.0))
-    params.append(Var("seed", "parameter", "1", 1, "Seed of the noise generator (numpy PCG64)", type="Integer",
+    params.append(Var("seed", "parameter", "1", 1, "Seed of the noise generator (sc_rng: xoshiro256** seeded by splitmix64)", type="Integer",
                       min=0))
     return ins + outs + params + chan_params

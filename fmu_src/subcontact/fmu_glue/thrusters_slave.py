@@ -11,8 +11,8 @@ from __future__ import annotations
 
 import operator
 
-from ..core.thrusters import Allocator, ThrusterError, lag_factor, lag_step, thrusters_from_flat, wrench
-from .slave import FmuParameterError, SubcontactSlave
+from ..core.thrusters import Allocator, ThrusterError, thrusters_from_flat
+from .slave import FmuInputError, FmuParameterError, SubcontactSlave
 from .specs import ALLOCATION_CODES, U_NAMES
 
 __all__ = ["ThrustersSlave"]
@@ -45,69 +45,51 @@ class ThrustersSlave(SubcontactSlave):
             raise FmuParameterError(str(exc)) from None
         self.thrusters = ts
         self._n = n
-        self._B = tuple(tuple(r) for r in ts.matrix().tolist())
-        self._T = ts.time_constant
-        self._factors_h = None
-        self._factors = None
         self._get_u = operator.itemgetter(*[idx[f"u.{c}"] for c in U_NAMES])
         self._i_state = self.slots([idx[f"tau.{c}"] for c in U_NAMES] + [idx[f"f.{i}"] for i in range(n)])
         self._i_diag = self.slots([idx[f"f_cmd.{i}"] for i in range(n)] + [idx[f"residual.{c}"] for c in U_NAMES]
                                   + [idx["saturated_fraction"]])
-        self._steady = self.value("steady_start") == 1
-        self._cache = None
-        self._diag_of = None    # the allocation whose diagnostics the value list holds
-        if not hasattr(self, "f"):
-            self.f = (0.0,) * n
-            self._stepped = False
+        steady = self.value("steady_start") == 1
+        kept = getattr(self, "unit", None)
+        self.unit = self.alloc.unit()
+        self.unit.steady_start = steady
+        if kept is not None:     # parameters set again before initialization ends: the thrusts stay
+            self.unit.set_state(kept.get_state(), same_model=False)
 
     def exit_initialization_mode(self):
-        for a in ("f", "_stepped"):
-            if hasattr(self, a):
-                delattr(self, a)
+        if hasattr(self, "unit"):
+            del self.unit            # the thrusters start again from the parameters' model
         return super().exit_initialization_mode()
 
-    def _allocation(self, u):
-        if self._cache is None or self._cache[0] != u:
-            self._cache = (u, self.alloc.allocate(u))
-        return self._cache[1]
+    def _write(self, tau, f, a):
+        self.write(self._i_state, tau + f)
+        self.write(self._i_diag, a.f + a.residual + (a.saturated_fraction,))
 
-    def _write(self, a):
-        f = self.f
-        self.write(self._i_state, wrench(self._B, f) + f)
-        if a is not self._diag_of:      # the diagnostics change only with the allocation (u)
-            self.write(self._i_diag, a.f + a.residual + (a.saturated_fraction,))
-            self._diag_of = a
+    def _thrust_outputs(self):
+        try:
+            return self.unit.outputs(self._get_u(self._vals))
+        except ThrusterError as exc:
+            self._failed = True
+            raise FmuInputError(f"{self.instance_name}: {exc}; the instance will not step") from None
 
     def _compute(self):
-        a = self._allocation(self._get_u(self._vals))
-        if self._steady and not self._stepped:
-            self.f = a.f
-        self._write(a)
+        self._write(*self._thrust_outputs())
 
     def _advance(self, t, h):
-        a = self._allocation(self._get_u(self._vals))
-        if self._steady and not self._stepped:
-            self.f = a.f
-        if self._factors_h != h:
-            self._factors = tuple(lag_factor(h, T) for T in self._T)
-            self._factors_h = h
-        self.f = lag_step(self.f, a.f, self._factors)
-        self._stepped = True
-        self._write(a)
+        try:
+            self.unit.step(self._get_u(self._vals), h)
+        except ThrusterError as exc:
+            self._failed = True
+            raise FmuInputError(f"{self.instance_name}: {exc}; the instance will not step") from None
+        self._write(*self._thrust_outputs())
         return True
 
     def _hidden_state(self):
-        if not hasattr(self, "f"):
-            return {}
-        last = self.alloc._last
-        return {"f": list(self.f), "stepped": self._stepped,
-                "lsq_last": None if last is None else [float(x) for x in last]}
+        return {"thrusters": self.unit.get_state().hex()} if hasattr(self, "unit") else {}
 
     def _restore_hidden_state(self, state):
-        if "f" in state:
-            import numpy as np
-            self.f = tuple(state["f"])
-            self._stepped = state["stepped"]
-            self.alloc._last = None if state["lsq_last"] is None else np.array(state["lsq_last"])
-            self._cache = None
-            self._diag_of = None
+        if "thrusters" in state:
+            try:
+                self.unit.set_state(bytes.fromhex(state["thrusters"]))
+            except (ThrusterError, ValueError, TypeError) as exc:
+                raise ValueError(f"'hidden.thrusters': {exc}") from None
