@@ -96,7 +96,7 @@ def test_doc_commands_run_python_scripts_with_the_venvs_python():
     assert bad == []
 
 
-@pytest.mark.parametrize("script", ["run.py", "sweep_scaling.py"])
+@pytest.mark.parametrize("script", ["run.py", "sweep_scaling.py", "allocation.py"])
 def test_a_benchmark_run_without_the_package_says_how_to_run_it(script):
     import subprocess
     import sys

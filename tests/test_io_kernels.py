@@ -98,6 +98,32 @@ def test_lsq_allocation_is_scipy_optimum_and_least_weighted_norm(preset, weighte
           f"{worst['tau']:.1e} N; stage-2 KKT {worst['kkt']:.1e}")
 
 
+#: RexROV, the realistic loop's PD at t = 3.72 s: thrusters 4 and 7 end at opposite limits whose null-space rows
+#: agree to 6 digits (nearly parallel limits in the tie-break's least-distance problem)
+U_PARALLEL = (-1137.6416428350078, 5658.660625549629, -1197.5196610350342, -381.09569632482413,
+              -1468.7932640218928, 216.03566104243535)
+
+
+def test_lsq_at_nearly_parallel_limits_allocates_the_least_norm_thrusts():
+    """Around U_PARALLEL (400 commands within 1e-9 relative of it, where the LDP's duals were ill conditioned
+    and the allocation failed): every one allocates, within the limits, with scipy's wrench and stage-2 KKT."""
+    t = load_thrusters("rexrov")
+    B = t.matrix()
+    lo, hi = np.array(t.f_min), np.array(t.f_max)
+    alloc = Allocator(t, "lsq")
+    rng = np.random.default_rng(2)
+    worst_tau = worst_kkt = 0.0
+    for k in range(400):
+        u = np.array(U_PARALLEL) * (1.0 + (1e-9 * rng.normal(size=6) if k else 0.0))
+        f = np.array(alloc.allocate(u).f)
+        assert np.all(f >= lo) and np.all(f <= hi)
+        ref = lsq_linear(B, u, bounds=(lo, hi), method="bvls", tol=1e-14)
+        worst_tau = max(worst_tau, float(np.abs(B @ f - B @ ref.x).max()))
+        if k < 40:
+            worst_kkt = max(worst_kkt, _stage_two_kkt(f, B, np.ones(t.n), lo, hi))
+    assert worst_tau < 5e-5 and worst_kkt < 1e-6, (worst_tau, worst_kkt)
+
+
 def test_weighted_pseudo_inverse_and_rank_deficient_set():
     """B_W^+ = W^-1/2 (B W^-1/2)^+ from numpy; a set of rank 3 (three thrusters in one plane): the
     pseudo-inverse still gives the least-squares wrench, and lsq matches scipy."""

@@ -220,9 +220,11 @@ def _publish(out: Path, cached: Path):
 
 
 def compiled_modules_in_fmu(fmu_path: Path) -> list[str]:
-    """The compiled extension modules inside an FMU (empty: a pure-Python FMU)."""
+    """The Cython-compiled modules of the Python core and glue inside an FMU (empty: a pure-Python FMU). The C
+    kernels' binding modules (``core/_*_c``), which every FMU carries, are not counted."""
     import zipfile
 
     with zipfile.ZipFile(fmu_path) as z:
         return sorted(n for n in z.namelist()
-                      if n.startswith("resources/_subcontact_") and n.endswith((".so", ".pyd")))
+                      if n.startswith("resources/_subcontact_") and n.endswith((".so", ".pyd"))
+                      and not (n.split("/")[-1].startswith("_") and "_c." in n.split("/")[-1]))

@@ -19,6 +19,7 @@ cdef extern from "c/sc_rng.h":
 
 cdef extern from "c/sc_thrusters.h":
     enum: SC_THR_MAX
+    enum: SC_THR_EINPUT
     ctypedef struct sc_thr_params:
         int32_t n
         int32_t method
@@ -115,6 +116,10 @@ class KernelError(ValueError):
     """A C kernel refused its parameters or inputs, or did not converge; the message says which."""
 
 
+class KernelInputError(KernelError):
+    """An input is not finite or has the wrong length."""
+
+
 cdef str _msg(char *buf):
     return buf.decode("utf-8", "replace")
 
@@ -126,7 +131,7 @@ cdef tuple _tup(const double *x, int n):
 cdef void _fill(double *dst, object src, int n, str what) except *:
     cdef Py_ssize_t i
     if len(src) != n:
-        raise KernelError(f"'{what}' must be {n} numbers, got {len(src)}")
+        raise KernelInputError(f"'{what}' must be {n} numbers, got {len(src)}")
     for i in range(n):
         dst[i] = float(src[i])
 
@@ -191,9 +196,13 @@ cdef class ThrusterModel:
         cdef double uu[6]
         cdef sc_thr_allocation a
         cdef char buf[MSG]
+        cdef int rc
         _fill(uu, u, 6, "u")
         buf[0] = 0
-        if sc_thr_allocate(&self.m, &self.warm, uu, &a, buf, MSG) != 0:
+        rc = sc_thr_allocate(&self.m, &self.warm, uu, &a, buf, MSG)
+        if rc == SC_THR_EINPUT:
+            raise KernelInputError(_msg(buf))
+        if rc != 0:
             raise KernelError(_msg(buf))
         n = self.m.p.n
         return _tup(a.f, n), _tup(a.tau, 6), _tup(a.residual, 6), a.saturated_fraction

@@ -224,11 +224,15 @@ class Allocator:
         self.full_rank = self._model.full_rank
 
     def allocate(self, u) -> Allocation:
-        u = _vector(u, 6, "u")
         try:
-            f, tau, residual, frac = self._model.allocate(u.tolist())
+            f, tau, residual, frac = self._model.allocate(u if type(u) in (tuple, list) else
+                                                          np.asarray(u, dtype=float).ravel().tolist())
+        except _io_c.KernelInputError:
+            raise ThrusterError(f"'u' must be 6 finite numbers, got {u!r}") from None
         except _io_c.KernelError as exc:
             raise ThrusterError(str(exc)) from None
+        except (TypeError, ValueError):     # not numbers
+            raise ThrusterError(f"'u' must be 6 finite numbers, got {u!r}") from None
         return Allocation(f=f, tau=tau, residual=residual, saturated_fraction=frac)
 
     def unit(self) -> "ThrusterUnit":

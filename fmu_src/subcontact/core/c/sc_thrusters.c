@@ -361,7 +361,8 @@ static int nnls_solve(int m, int n, const double *E, int lde, const double *e, c
     for (i = 0; i < m; ++i)
         for (j = 0; j < c; ++j)
             Ep[i * MAXC + j] = E[i * lde + idx[j]];
-    rc = sc_thr_lstsq(m, c, Ep, MAXC, e, z);
+    /* the minimum-norm solution by the SVD: columns of nearly parallel limits make E[:, P] ill conditioned */
+    rc = lstsq_svd(m, c, Ep, MAXC, e, z, (double)(m > c ? m : c) * DBL_EPSILON);
     for (j = 0; j < c; ++j)
         s[idx[j]] = z[j];
     return rc;
@@ -462,13 +463,13 @@ noconv:
  * x = z - z_u, z_u = -N^T g1, min ||x|| subject to G x >= h (Lawson and Hanson 1974, ch. 23, LDP, solved
  * through NNLS: robust to the nearly parallel limits of thruster pairs). Unique, so the result depends on
  * f1 only through its wrench. Thrusters whose row of N is zero keep f1's value. */
-static int tie_break(const sc_thr_model *m, double *f, char *msg, size_t msg_len)
+static int tie_break(const sc_thr_model *m, double *f)
 {
     const int n = m->p.n, k = m->k;
     const double *lo = m->p.f_min, *hi = m->p.f_max, *sw = m->sw;
     double g1[SC_THR_MAX], zu[SC_THR_MAX], x[SC_THR_MAX], base[SC_THR_MAX];
     double G[2 * SC_THR_MAX][SC_THR_MAX], h[2 * SC_THR_MAX];
-    int J[SC_THR_MAX], nj = 0, i, a, c, rows, allneg = 1, held[SC_THR_MAX], rc;
+    int J[SC_THR_MAX], nj = 0, i, a, c, rows, allneg = 1, held[SC_THR_MAX], rc = 0;
     double tol[SC_THR_MAX];
     for (i = 0; i < n; ++i) {
         double nn = 0.0;
@@ -519,27 +520,29 @@ static int tie_break(const sc_thr_model *m, double *f, char *msg, size_t msg_len
         for (a = 0; a < k; ++a)
             e[a] = 0.0;
         e[k] = 1.0;
-        rc = sc_thr_nnls(k + 1, rows, &E[0][0], 2 * SC_THR_MAX, e, u, msg, msg_len);
-        if (rc != 0)
-            return rc;
+        rc = sc_thr_nnls(k + 1, rows, &E[0][0], 2 * SC_THR_MAX, e, u, NULL, 0);
         rlast = -1.0;
-        for (c = 0; c < rows; ++c)
+        for (c = 0; rc == 0 && c < rows; ++c)
             rlast += E[k][c] * u[c];
-        if (!(rlast < 0.0)) {
-            set_msg(msg, msg_len, "the lsq tie-break found no thrusts within the limits (rounding)");
-            return SC_THR_ENOCONV;
+        if (rc == 0 && rlast < 0.0) {
+            /* the limits that hold at the solution are those with a positive dual; x is the least-norm
+             * point of their intersection */
+            for (c = 0; c < rows; ++c)
+                if (u[c] > 0.0) {
+                    for (a = 0; a < k; ++a)
+                        Ga[na][a] = G[c][a];
+                    ha[na++] = h[c];
+                }
+            if (na > 0 && sc_thr_lstsq(na, k, &Ga[0][0], SC_THR_MAX, ha, x) != 0)
+                rc = SC_THR_ENOCONV;
+        } else {
+            rc = SC_THR_ENOCONV;
         }
-        /* the limits that hold at the solution are those with a positive dual; x is the least-norm point
-         * of their intersection */
-        for (c = 0; c < rows; ++c)
-            if (u[c] > 0.0) {
-                for (a = 0; a < k; ++a)
-                    Ga[na][a] = G[c][a];
-                ha[na++] = h[c];
-            }
-        if (na > 0 && sc_thr_lstsq(na, k, &Ga[0][0], SC_THR_MAX, ha, x) != 0) {
-            set_msg(msg, msg_len, "the lsq tie-break: the SVD did not converge");
-            return SC_THR_ENOCONV;
+        if (rc != 0) {
+            /* rounding defeated the LDP (it is feasible: f1 is within the limits): keep f1's point, x = -z_u,
+             * which the least-norm step below still improves over the thrusters off their limits */
+            for (a = 0; a < k; ++a)
+                x[a] = -zu[a];
         }
     }
     for (c = 0; c < nj; ++c) {
@@ -828,8 +831,8 @@ int sc_thr_allocate(const sc_thr_model *m, sc_thr_warm *warm, const double u[6],
             memcpy(warm->last, f, sizeof warm->last);
             warm->has_last = 1;
         }
-        if (m->k > 0 && (rc = tie_break(m, f, msg, msg_len)) != 0)
-            return rc;
+        if (m->k > 0)
+            tie_break(m, f);
     }
     for (i = 0; i < n; ++i)
         out->f[i] = f[i];
