@@ -41,7 +41,6 @@ EXPECTED_COLUMNS = (
     + ["lambda", "varphi"] + [f"u.{n}" for n in U] + [f"S_qp.{n}" for n in Q] + ["S_qF"]
     + [f"q_d.{n}" for n in Q] + [f"q_dot_d.{n}" for n in Q] + ["lambda_d"]
 )
-FMU_MODELS = ("SubmarinePlant", "SlidingPDController", "PDController", "ReferenceGenerator")
 
 LAMBDA_D = 170.0          # N, both paper scenarios
 STEP = 5e-5               # s, experiment.step of the shipped scenarios
@@ -358,7 +357,7 @@ def test_write_csv_atomic_interrupted_keeps_existing_file(tmp_path, monkeypatch)
         fh.flush()
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(runner.np, "savetxt", savetxt_then_interrupt)
+    monkeypatch.setattr(np, "savetxt", savetxt_then_interrupt)
     with pytest.raises(KeyboardInterrupt):
         write_csv_atomic(path, ["time", "a", "b"], np.ones((1000, 3)))
     assert calls, "write_csv_atomic does not write through numpy.savetxt any more; test is void"
@@ -371,7 +370,7 @@ def test_write_csv_atomic_failure_leaves_no_file(tmp_path, monkeypatch):
         fh.write("0,1")
         raise OSError("disk full")
 
-    monkeypatch.setattr(runner.np, "savetxt", savetxt_fail)
+    monkeypatch.setattr(np, "savetxt", savetxt_fail)
     with pytest.raises(OSError):
         write_csv_atomic(tmp_path / "new.csv", ["time"], np.ones((3, 1)))
     assert list(tmp_path.iterdir()) == []
