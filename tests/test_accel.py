@@ -55,9 +55,9 @@ def test_every_fmu_carries_the_compiled_modules(fmus):
     for model, path in fmus.path.items():
         assert compiled_modules_in_fmu(path) == want, model
         with zipfile.ZipFile(path) as z:     # the sources stay beside them (fallback), no generated C
-            names = z.namelist()
+            names = z.namelist()             # (the C kernels' own sources, core/c/, are shipped on purpose)
         assert all(f"resources/{pkg}/{m}" in names for m in COMPILED_MODULES), model
-        assert not [n for n in names if n.endswith(".c")], model
+        assert not [n for n in names if n.endswith(".c") and f"resources/{pkg}/core/c/" not in n], model
 
 
 def test_every_fmu_carries_checked_bytecode_for_its_python_sources(fmus):
