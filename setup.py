@@ -1,20 +1,33 @@
-"""Build of the C kernels' Python bindings (the rest of the configuration is pyproject.toml).
+"""Builds the C kernels' extension modules (subcontact.core._plant_c, ...) from their Cython .pyx files and
+the plain C sources in fmu_src/subcontact/core/c/ (docs/architecture.md, "C kernels"). Everything else is
+in pyproject.toml."""
 
-Each kernel module is a Cython .pyx beside the plain C sources it binds (fmu_src/subcontact/core/c/), compiled
-with the flags the standalone FMUs use: strict IEEE (no FMA contraction, no fast-math), so the Python core and
-the FMUs compute the same doubles."""
+import runpy
+import sys
+from pathlib import Path
 
 from Cython.Build import cythonize
 from setuptools import Extension, setup
 
-CFLAGS = ["-O2", "-ffp-contract=off", "-fno-fast-math"]
-CORE = "fmu_src/subcontact/core"
+ROOT = Path(__file__).resolve().parent
+CORE = ROOT / "fmu_src" / "subcontact" / "core"
+_ks = runpy.run_path(str(CORE / "_kernel_sources.py"))
+DIGEST = _ks["sources_digest"](CORE)
 
 
-def kernel(name, c_sources):
-    return Extension(f"subcontact.core.{name}", [f"{CORE}/{name}.pyx"] + [f"{CORE}/c/{s}.c" for s in c_sources],
-                     include_dirs=[f"{CORE}/c"], extra_compile_args=CFLAGS)
+def _flags():
+    if sys.platform == "win32" and "gcc" not in sys.version.lower():
+        return ["/O2", "/fp:precise"]       # MSVC: no contraction under /fp:precise
+    return list(_ks["KERNEL_CFLAGS"])
 
 
-setup(ext_modules=cythonize([kernel("_io_c", ["sc_thrusters", "sc_sensors", "sc_rng"])],
-                            compiler_directives={"language_level": 3}, quiet=True))
+extensions = [
+    Extension(f"subcontact.core.{name}",
+              [f"fmu_src/subcontact/core/{pyx}"] + [f"fmu_src/subcontact/core/{c}" for c in csrc],
+              include_dirs=["fmu_src/subcontact/core/c"],
+              define_macros=[("SC_SOURCES_DIGEST", f'"{DIGEST}"')],
+              extra_compile_args=_flags())
+    for name, (pyx, csrc) in _ks["KERNEL_EXTENSIONS"].items()
+]
+
+setup(ext_modules=cythonize(extensions, compiler_directives={"language_level": 3}, quiet=True))

@@ -11,7 +11,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest_fmu import fmus  # noqa: F401
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -50,7 +49,7 @@ def _child(code: str, fmu_dir: Path, tmp: Path, cwd: Path):
                           text=True, timeout=600)
 
 
-def test_run_writes_no_file_and_equals_the_cli_csv(fmus, tmp_path):  # noqa: F811
+def test_run_writes_no_file_and_equals_the_cli_csv(fmus, tmp_path):
     """subcontact.run with TMPDIR and the working directory at empty directories: both stay empty (the
     unzipped FMUs, a per-process cache, are the only thing in TMPDIR while the process lives, and go
     with it), and the process creates, writes, renames or removes no other file anywhere but the per-user build
@@ -85,7 +84,7 @@ def test_run_writes_no_file_and_equals_the_cli_csv(fmus, tmp_path):  # noqa: F81
     assert got["units"]["lambda"] == "N" and got["units"]["q.theta"] == "rad" and got["units"]["u.M"] == "N.m"
 
 
-def test_status_is_data_and_a_divergence_keeps_its_samples(fmus):  # noqa: F811
+def test_status_is_data_and_a_divergence_keeps_its_samples(fmus):
     """A step past the sliding PD's sampled force-loop bound diverges (as test_cli_habits' run): the run function does not raise, its
     outcome says DIVERGED (kept with allow_unstable_step) or FAILED (without), the reason names the
     non-finite values, and the samples before the divergence are finite and end before the stop."""
@@ -108,7 +107,7 @@ def test_status_is_data_and_a_divergence_keeps_its_samples(fmus):  # noqa: F811
     assert failed.summary["status"].startswith("failed at t = ")
 
 
-def test_a_completed_run_is_completed_and_the_system_immutable(fmus):  # noqa: F811
+def test_a_completed_run_is_completed_and_the_system_immutable(fmus):
     import dataclasses
 
     import subcontact
@@ -126,3 +125,58 @@ def test_a_completed_run_is_completed_and_the_system_immutable(fmus):  # noqa: F
     assert out.status is Status.COMPLETED and out.reason == "" and out.diverged_at is None
     assert out.result.data[-1, 0] == pytest.approx(0.01, abs=1e-12)
     assert out.units["lambda"] == "N" and out.units["time"] == "s"
+
+
+def test_ctrl_c_during_the_steps_is_an_interrupted_outcome(fmus):
+    """SIGINT during the step loop: the run function raises a KeyboardInterrupt (as before, so the CLI
+    publishes nothing) that carries the INTERRUPTED outcome with the samples before the signal: finite,
+    on the step grid, ending before the scenario's stop."""
+    import signal
+    import threading
+
+    import subcontact
+    from subcontact.cosim.outcome import Status
+    from subcontact.pipeline import RunInterrupted, simulate_run
+
+    scen = subcontact.load("paper_setpoint", overrides={"experiment.stop": 60.0})
+    run = scen.runs[0]
+    timer = threading.Timer(3.0, os.kill, (os.getpid(), signal.SIGINT))
+    timer.start()
+    try:
+        with pytest.raises(KeyboardInterrupt) as info:
+            simulate_run(scen, run, fmus.dir)
+    finally:
+        timer.cancel()
+    assert isinstance(info.value, RunInterrupted)
+    out = info.value.outcome
+    assert out.status is Status.INTERRUPTED and out.summary["status"].startswith("interrupted at t = ")
+    t = out.result.data[:, 0]
+    assert 1 <= len(t) and t[-1] < 60.0 and np.isfinite(out.result.data).all()
+    k = np.round(t / (scen.step * scen.decimation))
+    assert np.allclose(t[:-1], k[:-1] * scen.step * scen.decimation, rtol=0, atol=1e-12)
+
+
+def test_one_transient_rule_and_one_settling_time():
+    """The transient is half the simulated interval at most, measured on the stop actually used; the one
+    settling time gives the summary's absolute time and the contact report's time after a start, against
+    the analytic first passage of an exponential: |e| = 170 exp(-t / 0.05) <= 3.4 N from t = 0.05 ln 50."""
+    import math
+
+    import subcontact
+    from subcontact.metrics import after_transient, settling_time, transient_used
+
+    scen = subcontact.load("paper_setpoint")              # outputs.transient = 0.5, stop 5 s
+    assert transient_used(scen) == 0.5
+    assert transient_used(scen, 0.4) == pytest.approx(0.2, abs=1e-15)   # a run cut at 0.4 s
+    t = np.arange(0, 1.0 + 1e-12, 1e-3)
+    e = 170.0 * np.exp(-t / 0.05)
+    t_pass = 0.05 * math.log(50.0)                          # 0.19560 s
+    first = t[t > t_pass][0]                               # the first sample inside the band for good
+    assert settling_time(t, e, 3.4) == pytest.approx(first, abs=1e-12)
+    assert settling_time(t, e, 3.4, t_from=0.1) - 0.1 == pytest.approx(first - 0.1, abs=1e-12)
+    assert settling_time(t, e, 3.4, t_from=0.5) == 0.5     # inside the band already at its start
+    assert math.isnan(settling_time(t, np.cos(40 * t), 0.5))
+    mode = (t >= 0.3).astype(float)                        # the supervisor switches to push at 0.3 s
+    after = after_transient({"time": t, "mode": mode}, 0.2)
+    assert t[after][0] == pytest.approx(0.5, abs=1e-12)
+    assert t[after_transient({"time": t}, 0.2)][0] == pytest.approx(0.2, abs=1e-12)

@@ -35,7 +35,7 @@ from pathlib import Path
 from lxml import etree
 
 from . import __version__, registry
-from .accel import AccelResult, compile_bundle
+from .accel import AccelResult, KernelError, bundle_kernels, compile_bundle
 from .fmu_glue.specs import UNITS_SI
 from .core.errors import SubcontactError
 
@@ -77,17 +77,9 @@ def _bundle_files():
     for sub in _BUNDLED:
         for p in sorted((PKG_DIR / sub).rglob("*")):
             if p.is_file() and "__pycache__" not in p.parts and (
-                    p.suffix in (".py", ".pxd", ".pyx", ".toml")
-                    or (p.suffix in (".c", ".h") and p.parent.name == "c")):      # the C kernels' sources
+                    p.suffix in (".py", ".pxd", ".toml", ".pyx")
+                    or (p.suffix in (".c", ".h") and p.parent.name == "c")):   # the C kernels' sources
                 yield p
-
-
-def _kernel_modules():
-    """The C kernels' extension modules (core/_*_c, built at install time) for this interpreter."""
-    import importlib.machinery
-    for p in sorted((PKG_DIR / "core").glob("_*_c.*")):
-        if p.name.endswith(tuple(importlib.machinery.EXTENSION_SUFFIXES)):
-            yield p
 
 
 def _layer_source() -> Path:
@@ -137,7 +129,7 @@ class _SourcesFirst:
 
 
 try:
-    from .core import kinematics as _probe  # noqa: F401  (a compiled module, if any, that the others import)
+    from .fmu_glue import slave as _probe  # noqa: F401  (a compiled module, if any, that the others import)
 except ImportError as _exc:
     if not str(getattr(_exc, "path", "") or "").endswith(tuple(_machinery.EXTENSION_SUFFIXES)):
         raise
@@ -171,8 +163,10 @@ def _stage(fmu: FmuDef, stage: Path, digest: str, pure: bool = False) -> tuple[P
             dst = pkg / p.relative_to(PKG_DIR)
             dst.parent.mkdir(parents=True, exist_ok=True)
             shutil.copyfile(p, dst)
-        for p in _kernel_modules():     # the C kernels: the core's arithmetic, in pure builds too
-            shutil.copyfile(p, pkg / p.relative_to(PKG_DIR))
+        try:
+            bundle_kernels(pkg)
+        except KernelError as exc:
+            raise BuildError(str(exc)) from None
         if not pure:
             accel = compile_bundle(pkg, digest)
     src = fmu.script_path.read_text()

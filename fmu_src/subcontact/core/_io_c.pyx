@@ -10,6 +10,18 @@ from libc.stdint cimport int32_t, int64_t, uint64_t
 from libc.string cimport memcpy, memset, strncpy
 
 
+cdef extern from *:
+    """
+    #ifndef SC_SOURCES_DIGEST
+    #define SC_SOURCES_DIGEST "unknown"
+    #endif
+    """
+    const char *SC_SOURCES_DIGEST
+
+#: digest of the C sources and this file when the module was built (core/_kernel_sources.py)
+SOURCES_DIGEST = SC_SOURCES_DIGEST.decode()
+
+
 cdef extern from "c/sc_rng.h":
     ctypedef struct sc_rng_state:
         uint64_t s[4]
