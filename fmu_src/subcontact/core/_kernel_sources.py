@@ -14,6 +14,7 @@ CORE_DIR = Path(__file__).resolve().parent
 KERNEL_EXTENSIONS = {
     "_plant_c": ("_plant_c.pyx", ("c/sc_rng.c", "c/sc_kinematics.c", "c/sc_dynamics.c", "c/sc_contact.c",
                                   "c/sc_current.c", "c/sc_plant.c")),
+    "_io_c": ("_io_c.pyx", ("c/sc_rng.c", "c/sc_thrusters.c", "c/sc_sensors.c")),
 }
 
 #: compile flags of every C kernel (the Python extensions and the standalone FMUs): IEEE operations in the
