@@ -83,8 +83,18 @@ _PACKAGE_LINE = 'PACKAGE = "subcontact"'
 def _bundle_files():
     for sub in _BUNDLED:
         for p in sorted((PKG_DIR / sub).rglob("*")):
-            if p.is_file() and p.suffix in (".py", ".pxd", ".toml") and "__pycache__" not in p.parts:
+            if p.is_file() and "__pycache__" not in p.parts and (
+                    p.suffix in (".py", ".pxd", ".toml", ".pyx")
+                    or (p.suffix in (".c", ".h") and p.parent.name == "c")):   # the C kernels' sources
                 yield p
+
+
+def _kernel_modules():
+    """The C kernels' extension modules of this installation (core/_*_c<EXT_SUFFIX>, built by setup.py from
+    the bundled .pyx and C sources): the Python FMUs' core imports them."""
+    from .core._kernel_sources import KERNEL_EXTENSIONS
+    for name in KERNEL_EXTENSIONS:
+        yield Path(importlib.import_module(f"{__package__}.core.{name}").__file__)
 
 
 def _layer_source() -> Path:
@@ -168,6 +178,8 @@ def _stage(fmu: FmuDef, stage: Path, digest: str, pure: bool = False) -> tuple[P
             dst = pkg / p.relative_to(PKG_DIR)
             dst.parent.mkdir(parents=True, exist_ok=True)
             shutil.copyfile(p, dst)
+        for so in _kernel_modules():
+            shutil.copyfile(so, pkg / "core" / so.name)
         if not pure:
             accel = compile_bundle(pkg, digest)
     src = fmu.script_path.read_text()

@@ -9,19 +9,24 @@ Every channel is ``value + amplitude * shape(t)`` with an analytic time derivati
 * ``sinusoid``:    value + amplitude * sin(2 pi (t - t0)/period + phase)
 * ``ramp``:        value + amplitude * clip((t - t0)/duration, 0, 1)   (rate amplitude/duration inside)
 
+The profiles are evaluated in C (core/c/sc_reference.c, the one implementation, which the standalone
+ReferenceGenerator FMU compiles in too) through ``subcontact.core._control_c``; this module keeps the
+parameters, their validation and the documentation.
+
 The paper's cases: Sec. 4.1 z_d = 1.5 m, theta_d = 0 (constant), lambda_d = 170 N; Sec. 4.2
 z_d = 1 + 0.5 sin(2 pi t / 5) m (1 m peak to peak, 5 s period), lambda_d = 170 N.
 """
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 
+from . import _control_c
 from .errors import SubcontactError
 
 __all__ = ["Profile", "Reference", "ReferenceError_", "PROFILE_KINDS"]
 
+#: in the order of their integer codes (sc_reference.h's SC_PROFILE_*, the FMU's ref.<channel>.kind)
 PROFILE_KINDS = ("constant", "step", "smooth_step", "sinusoid", "ramp")
 
 
@@ -44,34 +49,21 @@ class Profile:
             raise ReferenceError_(f"profile 'kind' must be one of {', '.join(PROFILE_KINDS)}, got {self.kind!r}")
         for name in ("value", "amplitude", "t0", "duration", "period", "phase"):
             val = getattr(self, name)
-            if isinstance(val, bool) or not isinstance(val, (int, float)) or not math.isfinite(val):
+            if isinstance(val, bool) or not isinstance(val, (int, float)):
                 raise ReferenceError_(f"profile '{name}' must be a finite number, got {val!r}")
-        if self.kind in ("smooth_step", "ramp") and not self.duration > 0.0:
-            raise ReferenceError_(f"profile 'duration' must be > 0 for {self.kind}, got {self.duration}")
-        if self.kind == "sinusoid" and not self.period > 0.0:
-            raise ReferenceError_(f"profile 'period' must be > 0 for a sinusoid, got {self.period}")
+        msg = _control_c.check_profile(self.code, self)      # finite numbers, duration, period (C)
+        if msg is not None:
+            raise ReferenceError_(msg)
+        object.__setattr__(self, "_kernel", _control_c.ProfileKernel(self.code, self))
+
+    @property
+    def code(self) -> int:
+        """The kind's integer code (sc_reference.h, the FMU's ref.<channel>.kind)."""
+        return PROFILE_KINDS.index(self.kind)
 
     def evaluate(self, t: float) -> tuple[float, float]:
         """(value, rate) at time t."""
-        k = self.kind
-        if k == "constant":
-            return self.value, 0.0
-        if k == "step":
-            return (self.value + self.amplitude if t >= self.t0 else self.value), 0.0
-        if k == "sinusoid":
-            w = 2.0 * math.pi / self.period
-            arg = w * (t - self.t0) + self.phase
-            return self.value + self.amplitude * math.sin(arg), self.amplitude * w * math.cos(arg)
-        x = (t - self.t0) / self.duration
-        if x <= 0.0:
-            return self.value, 0.0
-        if x >= 1.0:
-            return self.value + self.amplitude, 0.0
-        if k == "ramp":
-            return self.value + self.amplitude * x, self.amplitude / self.duration
-        s = x * x * x * (10.0 + x * (-15.0 + 6.0 * x))
-        ds = 30.0 * x * x * (1.0 - x) * (1.0 - x)
-        return self.value + self.amplitude * s, self.amplitude * ds / self.duration
+        return self._kernel.evaluate(t)
 
 
 def _zero6():
@@ -88,8 +80,9 @@ class Reference:
     def __post_init__(self):
         if len(self.q) != 6:
             raise ReferenceError_(f"reference needs 6 position profiles, got {len(self.q)}")
+        profiles = tuple(self.q) + (self.lam,)
+        object.__setattr__(self, "_kernel", _control_c.ReferenceKernel([p.code for p in profiles], profiles))
 
     def evaluate(self, t: float):
         """(q_d, q_dot_d, lambda_d) at t."""
-        vals = [p.evaluate(t) for p in self.q]
-        return tuple(v for v, _ in vals), tuple(r for _, r in vals), self.lam.evaluate(t)[0]
+        return self._kernel.evaluate(t)

@@ -33,22 +33,26 @@ lam_d) -> (ControlOutput, next state)``, and three modes (``SupervisorState.mode
   wall:  u_q = -K_p (Q (q - q_hold) + J^T (varphi - standoff) / ||J_varphi||) - K_d q_dot.  Once there
   (|varphi - standoff| < ``settle_tol``, |varphi_dot| < ``settle_tol`` / s) the supervisor approaches again.
 
+The supervisor's arithmetic is C (core/c/sc_supervisor.c, the one implementation, which the standalone
+ApproachPushController FMU compiles in too) through ``subcontact.core._control_c``; this module keeps the
+parameters, their validation, the state record and the documentation.
+
 The wall geometry (n, d, r_c) is known to the controller, as the paper's controller knows varphi(q).
 Everything the supervisor remembers is in :class:`SupervisorState` (immutable, JSON-safe).
 """
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, fields
 from typing import NamedTuple
 
-from .contact import J_varphi, J_varphi_normalized, Wall, contact_geometry
-from .control import ControllerState, ControlOutput, GainError, PDGains, SlidingPD, SlidingPDGains, _check_gains
-from .kinematics import map_u_q_to_u, pose_maps, q_dot_rt
+from . import _control_c
+from .contact import Wall
+from .control import ControllerState, GainError, PDGains, SlidingPD, SlidingPDGains, _check_types, _refuse
 
 __all__ = ["ApproachPushGains", "ApproachPush", "SupervisorState", "APPROACH", "PUSH", "BACK_OFF", "MODES"]
 
+#: sc_supervisor.h's SC_MODE_* (the FMU's output ``mode``)
 APPROACH, PUSH, BACK_OFF = 0, 1, 2
 MODES = {APPROACH: "approach", PUSH: "push", BACK_OFF: "back_off"}
 
@@ -85,17 +89,13 @@ class ApproachPushGains(SlidingPDGains):
 
     def __post_init__(self):
         super().__post_init__()                           # M_hat as a tuple; the sliding PD's gains validated
-        _check_gains(self, ["v_contact", "t_blend", "t_force", "tau_bumpless", "settle_tol"],
-                     ["k_p_app", "k_d_app", "v_far", "d_slow", "lam_on", "lam_off", "standoff"])
+        _check_types(self, [n for n in SUPERVISOR_PARAMETERS if n not in ("n_on", "n_off")])
         for name in ("n_on", "n_off"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or v != int(v) or v < 1:
                 raise GainError(f"'{name}' must be an integer >= 1 (samples), got {v!r}")
             object.__setattr__(self, name, int(v))
-        if self.lam_off > self.lam_on:
-            raise GainError(f"'lam_off' ({self.lam_off} N) must not exceed 'lam_on' ({self.lam_on} N)")
-        if self.v_far < self.v_contact:
-            raise GainError(f"'v_far' ({self.v_far} m/s) must not be below 'v_contact' ({self.v_contact} m/s)")
+        _refuse(_control_c.check_supervisor(self))        # the ranges (sc_supervisor_check)
 
     @property
     def sliding(self) -> SlidingPDGains:
@@ -113,13 +113,12 @@ class ApproachPushGains(SlidingPDGains):
 
     def approach_speed(self, phi: float) -> float:
         """v_cmd(varphi) (m/s): v_far beyond d_slow, linear down to v_contact at the wall (and inside it)."""
-        if self.d_slow <= 0.0 or phi >= self.d_slow:
-            return self.v_far
-        s = max(phi, 0.0) / self.d_slow
-        return self.v_contact + s * (self.v_far - self.v_contact)
+        return _control_c.approach_speed(self, phi)
 
 
 class SupervisorState(NamedTuple):
+    """The fields of sc_supervisor_state."""
+
     mode: int = APPROACH
     k: int = 0                                   # committed samples
     count: int = 0                               # consecutive samples beyond the active threshold
@@ -144,18 +143,14 @@ class SupervisorState(NamedTuple):
                    inner=ControllerState.from_dict(d["inner"]))
 
 
+_control_c.register_records(supervisor_state=SupervisorState)
+
+
 def blend(s: float) -> tuple[float, float]:
     """(b, db/ds) of the quintic smooth step 10 s^3 - 15 s^4 + 6 s^5 on [0, 1] (0 before, 1 after): its
     first and second derivatives vanish at both ends, so the reference's acceleration starts at zero and
-    the command leaves the switch without a ramp of its own."""
-    if s >= 1.0:
-        return 1.0, 0.0
-    if s <= 0.0:
-        return 0.0, 0.0
-    return s * s * s * (10.0 + s * (-15.0 + 6.0 * s)), 30.0 * s * s * (1.0 - s) * (1.0 - s)
-
-
-_ZERO6 = (0.0,) * 6
+    the command leaves the switch without a ramp of its own (sc_quintic_step)."""
+    return _control_c.quintic_step(s)
 
 
 class ApproachPush:
@@ -166,15 +161,13 @@ class ApproachPush:
     def __init__(self, gains: ApproachPushGains, wall: Wall):
         self.gains = gains
         self.wall = wall
-        push = self.push_at_wall(gains, wall)
-        if not gains.lam_on < 0.5 * push:
-            raise GainError(f"'lam_on' = {gains.lam_on:g} N would never detect the contact: at the wall the approach "
-                            f"law pushes with about k_d_app M_hat_n v_contact = {push:.4g} N (M_hat along the wall "
-                            f"normal); choose lam_on below half of it (and lam_off below lam_on), or raise k_d_app or "
-                            f"v_contact")
+        try:
+            #: the C parameters (sc_supervisor_params); the ApproachPushController FMU samples the same object
+            self.kernel = _control_c.approach_push(gains, wall)
+        except _control_c.LawError as exc:                # lam_on against the push at the wall
+            raise GainError(str(exc)) from None
         self.sliding = SlidingPD(gains.sliding, wall)
-        ap = gains.approach
-        self._Kp, self._Kd = ap.K_p, ap.K_d
+        self.output = self.kernel.output                  # the C sample itself, without a Python frame
 
     @staticmethod
     def initial_state() -> SupervisorState:
@@ -184,83 +177,15 @@ class ApproachPush:
     def push_at_wall(gains: ApproachPushGains, wall: Wall) -> float:
         """The approach law's steady push on the wall (N), k_d_app M_hat_n v_contact, M_hat_n = sum n_i^2 M_hat_i
         (translational; with the vehicle at rest on the wall the normal velocity error is v_contact)."""
-        m_n = sum(c * c * m for c, m in zip(wall.n, gains.M_hat[:3]))
-        return gains.k_d_app * m_n * gains.v_contact
+        return _control_c.push_at_wall(gains, wall)
 
-    # -- the posture PD of APPROACH (A1) and BACK_OFF -------------------------------------------
-    def _posture(self, q, v, q_hold, normal_rate: float, normal_err: float):
-        """u_q = -K_p (Q (q - q_hold) + J^T normal_err) - K_d (q_dot - J^T normal_rate); (u, u_q)."""
-        RT = pose_maps(q[3], q[4], q[5])
-        J = J_varphi_normalized(self.wall, q, RT)
-        qd = q_dot_rt(RT[0], RT[1], v)
-        e = [a - b for a, b in zip(q, q_hold)]
-        Je = sum(j * x for j, x in zip(J, e))
-        u_q = tuple(-kp * (x - j * Je + j * normal_err) - kd * (w - j * normal_rate)
-                    for kp, kd, x, j, w in zip(self._Kp, self._Kd, e, J, qd))
-        return map_u_q_to_u(q, u_q, RT), u_q
-
-    def _approach(self, meas, q_hold):
-        phi, _, _, _ = contact_geometry(self.wall, meas.q, meas.v)
-        scale = math.sqrt(sum(c * c for c in J_varphi(self.wall, meas.q)))
-        return self._posture(meas.q, meas.v, q_hold, -self.gains.approach_speed(phi) / scale, 0.0)
-
-    def _back_off(self, meas, q_hold):
-        phi, _, _, _ = contact_geometry(self.wall, meas.q, meas.v)
-        scale = math.sqrt(sum(c * c for c in J_varphi(self.wall, meas.q)))
-        return self._posture(meas.q, meas.v, q_hold, 0.0, (phi - self.gains.standoff) / scale)
-
-    # -- one sample -----------------------------------------------------------------------------
     def output(self, state: SupervisorState, t: float, meas, q_d, qd_d, lam_d: float):
-        g = self.gains
-        if state.k == 0:
-            state = state._replace(q_hold=tuple(meas.q))
-        mode, count = state.mode, state.count
-        lam = meas.lam
-        if mode == APPROACH:
-            count = count + 1 if lam > g.lam_on else 0
-            if count >= g.n_on:
-                return self._start_push(state, t, meas, q_d, qd_d, lam_d)
-        elif mode == PUSH:
-            count = count + 1 if lam < g.lam_off else 0
-            if count >= g.n_off:
-                mode, count = BACK_OFF, 0
-                state = state._replace(q_hold=tuple(meas.q))
-        else:
-            phi, phid, _, _ = contact_geometry(self.wall, meas.q, meas.v)
-            if abs(phi - g.standoff) < g.settle_tol and abs(phid) < g.settle_tol:
-                mode, count = APPROACH, 0
-                state = state._replace(q_hold=tuple(meas.q))
-        state = state._replace(mode=mode, count=count, k=state.k + 1)
-        if mode == PUSH:
-            return self._push(state, t, meas, q_d, qd_d, lam_d)
-        u, u_q = self._approach(meas, state.q_hold) if mode == APPROACH else self._back_off(meas, state.q_hold)
-        return ControlOutput(u=u, u_q=u_q, S_qp=_ZERO6, S_qF=0.0), state
-
-    def _start_push(self, state, t, meas, q_d, qd_d, lam_d):
-        u_app, _ = self._approach(meas, state.q_hold)
-        inner0 = self.sliding.initial_state()
-        # the sliding PD's first output from the references (B1) at b = 0: q_ref = q_s, q_dot_ref = 0
-        first, _ = self.sliding.output(inner0, t, meas, tuple(meas.q), _ZERO6, meas.lam)
-        off = tuple(a - b for a, b in zip(u_app, first.u))
-        st = state._replace(mode=PUSH, count=0, k=state.k + 1, t_s=t, q_s=tuple(meas.q), lam_s=meas.lam,
-                            u_off=off, inner=inner0, switches=state.switches + 1)
-        return self._push(st, t, meas, q_d, qd_d, lam_d)
+        """Control at sample t: returns (ControlOutput, state after committing this sample)."""
+        return self.kernel.output(state, t, meas, q_d, qd_d, lam_d)
 
     def references(self, state: SupervisorState, t: float, q_d, qd_d, lam_d: float):
         """(q_ref, q_dot_ref, lambda_ref) of (B1) in PUSH."""
-        g = self.gains
-        b, db = blend((t - state.t_s) / g.t_blend)
-        q_ref = tuple(a + b * (c - a) for a, c in zip(state.q_s, q_d))
-        qd_ref = tuple(b * r + db / g.t_blend * (c - a) for r, a, c in zip(qd_d, state.q_s, q_d))
-        bF, _ = blend((t - state.t_s) / g.t_force)
-        return q_ref, qd_ref, state.lam_s + bF * (lam_d - state.lam_s)
-
-    def _push(self, state, t, meas, q_d, qd_d, lam_d):
-        q_ref, qd_ref, lam_ref = self.references(state, t, q_d, qd_d, lam_d)
-        out, inner = self.sliding.output(state.inner, t, meas, q_ref, qd_ref, lam_ref)
-        decay = math.exp(-(t - state.t_s) / self.gains.tau_bumpless)
-        u = tuple(a + decay * o for a, o in zip(out.u, state.u_off))
-        return out._replace(u=u), state._replace(inner=inner)
+        return self.kernel.references(state, t, q_d, qd_d, lam_d)
 
     @staticmethod
     def mode_of(state: SupervisorState) -> int:

@@ -1,17 +1,15 @@
-"""Shared FMI glue of the two controller FMUs (identical interface; only the law differs)."""
+"""Shared FMI glue of the controller FMUs (identical interface; only the law differs)."""
 
 from __future__ import annotations
 
 from abc import abstractmethod
 
-import operator
-
 import numpy as np
 from pythonfmu.enums import Fmi2Status
 
+from ..core import _control_c
 from ..core.contact import Wall, WallError
-from ..core.control import ControllerState, GainError, Measurement, SlidingPD, _next_state, _sliding_pd_flat, \
-    new_record
+from ..core.control import ControllerState, GainError
 from ..core.stability import force_loop_bound
 from .slave import FastPath, FmuParameterError, SubcontactSlave
 
@@ -28,16 +26,21 @@ class ControllerSlave(SubcontactSlave):
     """Sampled controller: at each communication point t_k it reads its inputs and outputs u_k,
     which it holds until its inputs change; doStep(t_k, h) commits the sample's integrals.
 
-    Subclasses provide ``_make_law(wall, M_hat)`` returning a core control law, and set
-    ``checks_force_bound``.
+    Subclasses provide ``_make_law(wall, M_hat)`` returning a core control law (SlidingPD, PD or
+    ApproachPush: its ``kernel``, the C law, runs the samples on the value list, core/_control_c.Sampler,
+    which keeps the law's state in C), and set ``checks_force_bound``.
     """
 
     outputs_change_on_step = False
     checks_force_bound = False
+    #: the record of the law's state in the FMU state (fmi2GetFMUstate / SetFMUstate)
+    state_record = ControllerState
+    #: value-list position of the output ``mode`` (the supervisor's), -1: none
+    _imode = -1
 
     @abstractmethod
     def _make_law(self, wall, M_hat):
-        """The core control law (SlidingPD or PD) from this FMU's gain parameters."""
+        """The core control law (SlidingPD, PD or ApproachPush) from this FMU's gain parameters."""
 
     def _configure(self):
         M_hat = self.values([s.name for s in self._specs if s.name.startswith("M_hat.")])
@@ -52,26 +55,16 @@ class ControllerSlave(SubcontactSlave):
             raise FmuParameterError(str(exc)) from None
         self.wall = wall
         idx = self._index
-        self._iq = [idx[f"q.{n}"] for n in Q_NAMES]
-        self._iv = [idx[f"v.{n}"] for n in V_NAMES]
-        self._ilam = idx["lambda"]
-        self._iqd = [idx[f"q_d.{n}"] for n in Q_NAMES]
-        self._iqdd = [idx[f"q_dot_d.{n}"] for n in Q_NAMES]
-        self._ilamd = idx["lambda_d"]
-        # vals -> the input tuples (itemgetter: one C call each)
-        self._get_q, self._get_v, self._get_qd, self._get_qdd = (
-            operator.itemgetter(*ix) for ix in (self._iq, self._iv, self._iqd, self._iqdd))
-        self._iout = self.slots([idx[f"u.{n}"] for n in U_NAMES] + [idx[f"S_qp.{n}"] for n in Q_NAMES]
-                                + [idx["S_qF"]])
-        self.state = self.law.initial_state()
-        #: the law is the sliding PD itself, the outputs one slice (u, S_qp, S_qF) and the methods ours: the
-        #: sample on plain numbers (SlidingPDSample: the function SlidingPD.output calls, no records)
-        self._fast = None
-        if (type(self.law) is SlidingPD and type(self._iout) is slice and self._iout.stop - self._iout.start == 13
-                and type(self)._compute is ControllerSlave._compute and type(self)._advance is ControllerSlave._advance):
-            self._fast = SlidingPDSample(self.law, self._iq, self._iv, self._ilam, self._iqd, self._iqdd,
-                                         self._ilamd, self._iout.start)
-        self._pending = None
+        iq = [idx[f"q.{n}"] for n in Q_NAMES]
+        self._iq = iq
+        iout = [idx[f"u.{n}"] for n in U_NAMES] + [idx[f"S_qp.{n}"] for n in Q_NAMES] + [idx["S_qF"]]
+        if iout != list(range(iout[0], iout[0] + 13)):
+            raise ValueError("the outputs u, S_qp, S_qF must be consecutive variables")
+        #: the sample on the value list (_compute and _advance): the inputs read into C, the law run, u, S_qp,
+        #: S_qF (and mode) written; at doStep the sample committed
+        self._fast = ControllerSample(_control_c.Sampler(
+            self.law.kernel, iq, [idx[f"v.{n}"] for n in V_NAMES], idx["lambda"], [idx[f"q_d.{n}"] for n in Q_NAMES],
+            [idx[f"q_dot_d.{n}"] for n in Q_NAMES], idx["lambda_d"], iout[0], self._imode))
         self._step_checked = False
         self._bound = None
         self._loop_params = None
@@ -140,26 +133,10 @@ class ControllerSlave(SubcontactSlave):
                      f"see docs/force_loop_bound.md", Fmi2Status.warning)
 
     def _compute(self):
-        if self._fast is not None:
-            self._fast.compute(self, self._vals, self._time)
-            return
-        v = self._vals
-        meas = new_record(Measurement, (self._get_q(v), self._get_v(v), v[self._ilam]))
-        out, nxt = self.law.output(self.state, self._time, meas, self._get_qd(v), self._get_qdd(v),
-                                   v[self._ilamd])
-        self.write(self._iout, out.u + out.S_qp + (out.S_qF,))
-        self._pending = (self._time, nxt)
+        self._fast.compute(self, self._vals, self._time)
 
     def _advance(self, t, h):
-        if self._fast is not None:
-            return self._fast.advance(self, self._vals, t, h)
-        if not self._step_checked:
-            self._first_step(h)
-        if self._pending is None or self._pending[0] != self._time:
-            self._check_inputs()
-            self._compute()
-        self.state = self._pending[1]
-        self._pending = None
+        return self._fast.advance(self, self._vals, t, h)
 
     def _first_step(self, h):
         """At the first doStep: warn if its step breaks the force-loop bound (when it is not expected_step,
@@ -169,80 +146,36 @@ class ControllerSlave(SubcontactSlave):
             self._check_step(h, "the communication step")
 
     def _hidden_state(self):
-        if not hasattr(self, "state"):
+        if self._fast is None:
             return {}
-        return {"state": self.state.to_dict(), "step_checked": self._step_checked}
+        return {"state": self._fast.sampler.state().to_dict(), "step_checked": self._step_checked}
 
     def _restore_hidden_state(self, state):
         if "state" in state:
-            self.state = ControllerState.from_dict(state["state"])
+            self._fast.sampler.set_state(self.state_record.from_dict(state["state"]))
             self._step_checked = state["step_checked"]
-            self._pending = None
-            if self._fast is not None:
-                self._fast.reset()
 
 
 @cython.cclass
-class SlidingPDSample(FastPath):
-    """ControllerSlave._compute and _advance of the sliding PD on plain numbers: the inputs read from the value
-    list, SlidingPD.output_flat's function (_sliding_pd_flat) on them and the slave's state, u, S_qp, S_qF
-    written; at doStep the sample committed (_next_state, as SlidingPD.next_state) as the slave's state."""
+class ControllerSample(FastPath):
+    """ControllerSlave._compute and _advance: the law's sample on the value list (core/_control_c.Sampler, the
+    C law and its state); at doStep the sample at the slave's time committed, computed first if the inputs
+    changed since (or it was never computed)."""
 
-    def __init__(self, law, iq, iv, ilam: int, iqd, iqdd, ilamd: int, i0: int):
-        self.K = law._K
-        self.alpha = law.gains.alpha
-        self.iq, self.iv, self.iqd, self.iqdd = tuple(iq), tuple(iv), tuple(iqd), tuple(iqdd)
-        self.ilam, self.ilamd, self.i0 = ilam, ilamd, i0
-        self.pending = False
-        self.t_pending = 0.0
-        self.r = (0.0,) * 33
-        self.st = None
-
-    def reset(self):
-        """Forget the computed sample (the state was restored)."""
-        self.pending = False
-
-    def _load(self, st):
-        """The fields of the slave's ControllerState st, kept until the slave holds another state object."""
-        fields = cython.cast(tuple, st)     # a named tuple: its items as a tuple's, without the iterator
-        self.k, self.t0, self.t_prev, self.S_p0, self.S_F, self.I_p, self.I_F = fields
-        self.st = st
+    def __init__(self, sampler):
+        self.sampler = sampler
 
     def compute(self, slave, vals, t: float):
-        i0: cython.Py_ssize_t = self.i0
-        st = slave.state
-        if st is not self.st:
-            self._load(st)
-        iq, iv, iqd, iqdd = self.iq, self.iv, self.iqd, self.iqdd
-        r = _sliding_pd_flat(self.K, self.alpha, self.k, self.t0, self.t_prev, self.S_p0, self.S_F, self.I_p,
-                             self.I_F, t,
-                             (vals[iq[0]], vals[iq[1]], vals[iq[2]], vals[iq[3]], vals[iq[4]], vals[iq[5]]),
-                             (vals[iv[0]], vals[iv[1]], vals[iv[2]], vals[iv[3]], vals[iv[4]], vals[iv[5]]),
-                             vals[self.ilam],
-                             (vals[iqd[0]], vals[iqd[1]], vals[iqd[2]], vals[iqd[3]], vals[iqd[4]], vals[iqd[5]]),
-                             (vals[iqdd[0]], vals[iqdd[1]], vals[iqdd[2]], vals[iqdd[3]], vals[iqdd[4]],
-                              vals[iqdd[5]]),
-                             vals[self.ilamd])
-        # u, S_qp, S_qF: r[0:13]
-        vals[i0], vals[i0 + 1], vals[i0 + 2], vals[i0 + 3], vals[i0 + 4], vals[i0 + 5] = \
-            r[0], r[1], r[2], r[3], r[4], r[5]
-        vals[i0 + 6], vals[i0 + 7], vals[i0 + 8], vals[i0 + 9], vals[i0 + 10], vals[i0 + 11] = \
-            r[6], r[7], r[8], r[9], r[10], r[11]
-        vals[i0 + 12] = r[12]
-        self.r = r
-        self.t_pending = t
-        self.pending = True
+        self.sampler.compute(vals, t)
 
     def advance(self, slave, vals, t: float, h: float):
+        s = self.sampler
         if not slave._step_checked:
             slave._first_step(h)
-        if not self.pending or self.t_pending != slave._time:
+        if not s.pending or s.t_pending != slave._time:
             slave._check_inputs()
-            self.compute(slave, vals, slave._time)
-        st = _next_state(slave.state, self.t_pending, self.r)
-        slave.state = st
-        self._load(st)
-        self.pending = False
+            s.compute(vals, slave._time)
+        s.commit()
         return None
 
 
@@ -250,17 +183,11 @@ class SupervisorSlave(ControllerSlave):
     """A controller whose law is the approach-and-push supervisor (core/supervisor.py): the same inputs
     and outputs, plus the output ``mode``, and the supervisor's state as hidden state."""
 
+    @property
+    def state_record(self):
+        from ..core.supervisor import SupervisorState
+        return SupervisorState
+
     def _configure(self):
-        super()._configure()
         self._imode = self._index["mode"]
-
-    def _compute(self):
-        super()._compute()
-        self._vals[self._imode] = float(self._pending[1].mode)
-
-    def _restore_hidden_state(self, state):
-        if "state" in state:
-            from ..core.supervisor import SupervisorState
-            self.state = SupervisorState.from_dict(state["state"])
-            self._step_checked = state["step_checked"]
-            self._pending = None
+        super()._configure()
