@@ -16,7 +16,13 @@ are thin wrappers over the objects here: parameter handling, validation of Pytho
 
 from libc.stdint cimport int64_t
 from libc.string cimport memset
-from cpython.tuple cimport PyTuple_GET_ITEM, PyTuple_GET_SIZE
+from cpython.ref cimport Py_INCREF
+from cpython.tuple cimport PyTuple_GET_ITEM, PyTuple_GET_SIZE, PyTuple_SET_ITEM
+
+cdef extern from "Python.h":
+    # a tuple subclass's instance of n items, all NULL (what tuple.__new__(cls, items) allocates before it
+    # copies the items in): the records are named tuples
+    object PyType_GenericAlloc(type cls, Py_ssize_t n)
 
 cdef extern from *:
     """
@@ -130,6 +136,10 @@ cdef object _new = tuple.__new__
 def register_records(state=None, output=None, supervisor_state=None):
     """The named tuples ``output`` returns (core/control.py and core/supervisor.py register theirs)."""
     global _State, _Output, _SupState
+    for cls, n in ((state, 7), (output, 4), (supervisor_state, 10)):
+        if cls is not None and not (isinstance(cls, type) and issubclass(cls, tuple)
+                                    and len(getattr(cls, "_fields", ())) == n and "__dict__" not in dir(cls)):
+            raise TypeError(f"a record must be a named tuple of {n} fields, got {cls!r}")
     if state is not None:
         _State = state
     if output is not None:
@@ -178,8 +188,21 @@ cdef int _load_state(object st, sc_control_state *s) except -1:
     return 0
 
 
+cdef inline void _put(object rec, Py_ssize_t i, object x):
+    Py_INCREF(x)                        # PyTuple_SET_ITEM steals the reference
+    PyTuple_SET_ITEM(rec, i, x)
+
+
 cdef object _state_record(const sc_control_state *s):
-    return _new(_State, (s.k, s.t0, s.t_prev, _tup6(s.S_p0), s.S_F, _tup6(s.I_p), s.I_F))
+    cdef object r = PyType_GenericAlloc(<type>_State, 7)
+    _put(r, 0, s.k)
+    _put(r, 1, s.t0)
+    _put(r, 2, s.t_prev)
+    _put(r, 3, _tup6(s.S_p0))
+    _put(r, 4, s.S_F)
+    _put(r, 5, _tup6(s.I_p))
+    _put(r, 6, s.I_F)
+    return r
 
 
 cdef int _load_sup_state(object st, sc_supervisor_state *s) except -1:
@@ -204,7 +227,12 @@ cdef object _sup_state_record(const sc_supervisor_state *s):
 
 
 cdef object _output_record(const sc_control_output *o):
-    return _new(_Output, (_tup6(o.u), _tup6(o.u_q), _tup6(o.S_qp), o.S_qF))
+    cdef object r = PyType_GenericAlloc(<type>_Output, 4)
+    _put(r, 0, _tup6(o.u))
+    _put(r, 1, _tup6(o.u_q))
+    _put(r, 2, _tup6(o.S_qp))
+    _put(r, 3, o.S_qF)
+    return r
 
 
 cdef int _wall(object wall, sc_control_wall *w) except -1:
