@@ -220,9 +220,16 @@ def _publish(out: Path, cached: Path):
 
 
 def compiled_modules_in_fmu(fmu_path: Path) -> list[str]:
-    """The compiled extension modules inside an FMU (empty: a pure-Python FMU)."""
+    """The compiled extension modules inside an FMU: the Cython-compiled glue and pure-mode core modules (empty:
+    a pure-Python FMU), not the C kernels (which every Python FMU carries)."""
     import zipfile
 
     with zipfile.ZipFile(fmu_path) as z:
         return sorted(n for n in z.namelist()
-                      if n.startswith("resources/_subcontact_") and n.endswith((".so", ".pyd")))
+                      if n.startswith("resources/_subcontact_") and n.endswith((".so", ".pyd"))
+                      and not n.rpartition("/")[2].split(".")[0] in _kernel_names())
+
+
+def _kernel_names() -> frozenset[str]:
+    from .core._kernel_sources import KERNEL_EXTENSIONS
+    return frozenset(KERNEL_EXTENSIONS)

@@ -30,8 +30,8 @@ int_{t0}^{t_k} f dt ~ sum_{j=1..k} Delta_j f_j, so it is zero at t0 as the paper
     u    = J_v(q)^{-T} u_q                                     (35)
 
 (the equation numbers stand beside the code in sc_control.c). The output u_k is held by the plant over
-[t_k, t_k+1). The PD (Sec. 4) is u_q = -K_p q~ - K_d q~dot, u = J_v^{-T} u_q; it reports the same S_qp and S_qF as diagnostics
-(computed with the same sigma, alpha), which shows that it never drives S_qF to zero.
+[t_k, t_k+1). The PD (Sec. 4) is u_q = -K_p q~ - K_d q~dot, u = J_v^{-T} u_q; it reports the same S_qp and
+S_qF as diagnostics (computed with the same sigma, alpha), which shows that it never drives S_qF to zero.
 """
 
 from __future__ import annotations

@@ -32,8 +32,8 @@ int sc_check_gains(const sc_gain_rule *rules, size_t n, char *msg, size_t msg_le
     for (i = 0; i < n; i++)
         if (rules[i].positive ? !(rules[i].value > 0.0) : rules[i].value < 0.0) {
             if (msg != NULL && msg_len > 0)
-                snprintf(msg, msg_len, "gain '%s' must be %s, got %g", rules[i].name, rules[i].positive ? "> 0" : ">= 0",
-                         rules[i].value);
+                snprintf(msg, msg_len, "gain '%s' must be %s, got %g", rules[i].name,
+                         rules[i].positive ? "> 0" : ">= 0", rules[i].value);
             return SC_CONTROL_EINVAL;
         }
     return SC_CONTROL_OK;

@@ -29,8 +29,8 @@ int sc_profile_check(const sc_profile *p, char *msg, size_t msg_len)
         if (!isfinite(vals[i]))
             return fail(msg, msg_len, "must be a finite number", names[i], vals[i]);
     if ((p->kind == SC_PROFILE_SMOOTH_STEP || p->kind == SC_PROFILE_RAMP) && !(p->duration > 0.0))
-        return fail(msg, msg_len, p->kind == SC_PROFILE_RAMP ? "must be > 0 for ramp" : "must be > 0 for smooth_step",
-                    "duration", p->duration);
+        return fail(msg, msg_len, p->kind == SC_PROFILE_RAMP ? "must be > 0 for ramp"
+                                                             : "must be > 0 for smooth_step", "duration", p->duration);
     if (p->kind == SC_PROFILE_SINUSOID && !(p->period > 0.0))
         return fail(msg, msg_len, "must be > 0 for a sinusoid", "period", p->period);
     return SC_REFERENCE_OK;
@@ -62,7 +62,7 @@ void sc_profile_eval(const sc_profile *p, double t, double *value, double *rate)
         *value = t >= p->t0 ? p->value + p->amplitude : p->value;
         *rate = 0.0;
         return;
-    case SC_PROFILE_SINUSOID:                                   /* value + amplitude sin(2 pi (t - t0)/period + phase) */
+    case SC_PROFILE_SINUSOID:                   /* value + amplitude sin(2 pi (t - t0) / period + phase) */
         w = 2.0 * SC_PI / p->period;
         arg = w * (t - p->t0) + p->phase;
         *value = p->value + p->amplitude * sin(arg);

@@ -127,7 +127,8 @@ static void posture(const sc_supervisor_params *p, const sc_control_input *in, c
         Je += J[i] * e[i];                                                  /* J (q - q_hold) */
     }
     for (i = 0; i < 6; i++)
-        out->u_q[i] = -p->K_p[i] * (e[i] - J[i] * Je + J[i] * normal_err) - p->K_d[i] * (qd[i] - J[i] * normal_rate);
+        out->u_q[i] = -p->K_p[i] * (e[i] - J[i] * Je + J[i] * normal_err)
+                      - p->K_d[i] * (qd[i] - J[i] * normal_rate);
     sc_map_u_q_rt(ps->R, ps->T, out->u_q, out->u);
     memset(out->S_qp, 0, sizeof out->S_qp);
     out->S_qF = 0.0;
@@ -219,7 +220,8 @@ void sc_supervisor_output(const sc_supervisor_params *p, const sc_supervisor_sta
             next->count = 0;
             memcpy(next->q_hold, in->q, sizeof next->q_hold);
         }
-    } else if (fabs(ps.geom.varphi - p->gains.standoff) < p->gains.settle_tol && fabs(ps.geom.varphi_dot) < p->gains.settle_tol) {
+    } else if (fabs(ps.geom.varphi - p->gains.standoff) < p->gains.settle_tol
+               && fabs(ps.geom.varphi_dot) < p->gains.settle_tol) {
         next->mode = SC_MODE_APPROACH;                                      /* at the standoff: approach again */
         next->count = 0;
         memcpy(next->q_hold, in->q, sizeof next->q_hold);
