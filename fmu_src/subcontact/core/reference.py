@@ -24,13 +24,13 @@ from dataclasses import dataclass, field
 from . import _control_c
 from .errors import SubcontactError
 
-__all__ = ["Profile", "Reference", "ReferenceError_", "PROFILE_KINDS"]
+__all__ = ["Profile", "Reference", "ProfileError", "PROFILE_KINDS"]
 
 #: in the order of their integer codes (sc_reference.h's SC_PROFILE_*, the FMU's ref.<channel>.kind)
 PROFILE_KINDS = ("constant", "step", "smooth_step", "sinusoid", "ramp")
 
 
-class ReferenceError_(SubcontactError, ValueError):
+class ProfileError(SubcontactError, ValueError):
     """Invalid reference profile (the message names the field)."""
 
 
@@ -46,14 +46,14 @@ class Profile:
 
     def __post_init__(self):
         if self.kind not in PROFILE_KINDS:
-            raise ReferenceError_(f"profile 'kind' must be one of {', '.join(PROFILE_KINDS)}, got {self.kind!r}")
+            raise ProfileError(f"profile 'kind' must be one of {', '.join(PROFILE_KINDS)}, got {self.kind!r}")
         for name in ("value", "amplitude", "t0", "duration", "period", "phase"):
             val = getattr(self, name)
             if isinstance(val, bool) or not isinstance(val, (int, float)):
-                raise ReferenceError_(f"profile '{name}' must be a finite number, got {val!r}")
+                raise ProfileError(f"profile '{name}' must be a finite number, got {val!r}")
         msg = _control_c.check_profile(self.code, self)      # finite numbers, duration, period (C)
         if msg is not None:
-            raise ReferenceError_(msg)
+            raise ProfileError(msg)
         object.__setattr__(self, "_kernel", _control_c.ProfileKernel(self.code, self))
 
     @property
@@ -79,7 +79,7 @@ class Reference:
 
     def __post_init__(self):
         if len(self.q) != 6:
-            raise ReferenceError_(f"reference needs 6 position profiles, got {len(self.q)}")
+            raise ProfileError(f"reference needs 6 position profiles, got {len(self.q)}")
         profiles = tuple(self.q) + (self.lam,)
         object.__setattr__(self, "_kernel", _control_c.ReferenceKernel([p.code for p in profiles], profiles))
 
