@@ -46,6 +46,7 @@ COMPILED_MODULES = (
     "core/thrusters.py",
     "core/sensors.py",
     "fmu_glue/slave.py",
+    "fmu_glue/controller_slave.py",
     "fmu_glue/plant_slave.py",
     "fmu_glue/thrusters_slave.py",
     "fmu_glue/sensors_slave.py",

@@ -15,6 +15,8 @@ KERNEL_EXTENSIONS = {
     "_plant_c": ("_plant_c.pyx", ("c/sc_rng.c", "c/sc_kinematics.c", "c/sc_dynamics.c", "c/sc_contact.c",
                                   "c/sc_current.c", "c/sc_plant.c")),
     "_io_c": ("_io_c.pyx", ("c/sc_rng.c", "c/sc_thrusters.c", "c/sc_sensors.c")),
+    "_control_c": ("_control_c.pyx", ("c/sc_kinematics.c", "c/sc_contact.c", "c/sc_control.c", "c/sc_reference.c",
+                                      "c/sc_supervisor.c")),
 }
 
 #: compile flags of every C kernel (the Python extensions and the standalone FMUs): IEEE operations in the
