@@ -11,7 +11,7 @@ from setuptools import Extension, setup
 
 ROOT = Path(__file__).resolve().parent
 CORE = ROOT / "fmu_src" / "subcontact" / "core"
-_ks = runpy.run_path(str(CORE / "_kernel_sources.py"))
+_ks = runpy.run_path(str(CORE / "kernel_files.py"))
 DIGEST = _ks["sources_digest"](CORE)
 
 

@@ -56,7 +56,7 @@ def _old_module(rev: str):
     src = subprocess.run(["git", "show", f"{rev}:fmu_src/subcontact/core/thrusters.py"], cwd=ROOT, check=True,
                          capture_output=True, text=True).stdout
     src = src.replace("from .errors import", "from subcontact.core.errors import")
-    src = src.replace("from . import _cython_pure", "from subcontact.core import _cython_pure")
+    src = src.replace("from . import cython_shim", "from subcontact.core import cython_shim")
     src = src.replace("from .textfile import", "from subcontact.core.textfile import")
     path = Path(tempfile.mkdtemp(prefix="alloc-bench-")) / f"thrusters_{rev}.py"
     path.write_text(src)

@@ -107,7 +107,7 @@ def test_shipped_bytecode_does_not_depend_on_the_builds_optimization_level(fmus)
     """The .pyc a build ships (named for plain interpreters: no .opt-N) hold what a plain interpreter compiles,
     whatever -O / PYTHONOPTIMIZE the build ran under: the same bytes (a build under PYTHONOPTIMIZE=2 used to
     strip the asserts of the bundled pythonfmu and every docstring, and its FMU bytes differed)."""
-    script = ("import hashlib, sys; from pathlib import Path; from subcontact.build import _bytecode; "
+    script = ("import hashlib, sys; from pathlib import Path; from subcontact.fmuzip import bytecode_files as _bytecode; "
               "b = _bytecode(Path(sys.argv[1])); print(len(b), hashlib.sha256(b''.join(b[k] for k in sorted(b))).hexdigest())")
     fmu = str(fmus.path["SubmarinePlant"])
     out = {}
@@ -119,7 +119,7 @@ def test_shipped_bytecode_does_not_depend_on_the_builds_optimization_level(fmus)
         out[level] = r.stdout.split()
     assert int(out["0"][0]) >= 10 and out["0"] == out["2"], out
     with zipfile.ZipFile(fmu) as z:      # and they are the bytes the FMU carries
-        from subcontact.build import _bytecode
+        from subcontact.fmuzip import bytecode_files as _bytecode
         assert all(z.read(n) == b for n, b in _bytecode(Path(fmu)).items())
 
 
@@ -274,7 +274,7 @@ def test_pure_core_runs_without_cython_installed():
         r = subprocess.run([sys.executable, "-c", _TRACE, scen, mode], capture_output=True, text=True)
         assert r.returncode == 0, r.stderr
         out[mode] = r.stdout.splitlines()
-    assert out["block"][0] == "subcontact.core._cython_pure math"
+    assert out["block"][0] == "subcontact.core.cython_shim math"
     assert out["normal"][0] == "cython math"          # Cython's own pure-Python shadow module
     x = ast.literal_eval(out["block"][1])
     assert x[0] == pytest.approx(2.0, abs=1e-6)        # still on the wall after 50 samples ...

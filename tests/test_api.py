@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import subcontact
-from subcontact.scenario import ScenarioError
+from subcontact.scenario import ScenarioError, with_overrides
 
 STOP = 0.2
 
@@ -52,7 +52,7 @@ def test_scenario_from_dict_and_every_change_validated(fmus):  # noqa: F811
     assert list(res.runs) == ["only"] and res.directory is None
     assert len(res["only"].data) == round(0.05 / 5e-5) // 20 + 1
     with pytest.raises(ScenarioError, match=r"experiment\.step: must be > 0"):
-        s.with_overrides({"experiment.step": -1e-4})
+        with_overrides(s, {"experiment.step": -1e-4})
     with pytest.raises(ScenarioError, match=r"runs\[0\]\.gains\.k_q: unknown key"):
         subcontact.run(s, overrides={"runs.0.gains.k_q": 1.0})
     with pytest.raises(TypeError, match="bypass"):

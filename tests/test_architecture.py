@@ -61,6 +61,11 @@ def _type_checking_nodes(tree: ast.AST) -> set[int]:
     return skip
 
 
+#: the package's compiled extension modules (Cython .pyx: the C kernels' bindings): modules too, though
+#: there is no Python source to scan
+_COMPILED = frozenset(_module_name(p) for p in PKG.rglob("*.pyx"))
+
+
 def _load() -> dict[str, Module]:
     mods: dict[str, Module] = {}
     for path in sorted(PKG.rglob("*.py")):
@@ -113,8 +118,9 @@ def _scan_imports(mod: Module, mods: dict[str, Module]) -> None:
                 continue
             for a in node.names:
                 sub = f"{src}.{a.name}"
-                if sub in mods:                       # a module: from . import registry
-                    mod.imports.append((node.lineno, sub))
+                if sub in mods or sub in _COMPILED:   # a module: from . import registry
+                    if sub in mods:
+                        mod.imports.append((node.lineno, sub))
                     bound[a.asname or a.name] = sub
                     if _private_module_outside_its_package(mod.name, sub):
                         mod.private_uses.append((node.lineno, f"imports private module {sub}"))

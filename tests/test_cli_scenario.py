@@ -21,7 +21,7 @@ from subcontact.cosim.master import Connection, Master, MasterError
 from subcontact.cosim.system import InvalidSystem
 from subcontact.runner import closed_loop
 from subcontact import registry
-from subcontact.scenario import ScenarioError, load_scenario
+from subcontact.scenario import ScenarioError, load_scenario, with_overrides
 
 REPO = Path(__file__).resolve().parents[1]
 PY = sys.executable
@@ -86,7 +86,7 @@ def test_approach_and_push_loads_with_its_supervisor_gains():
     assert (g.v_contact, g.n_on, g.k_d) == (0.02, 20, 200.0)
     # a supervisor gain from --set is validated like the file (named key)
     with pytest.raises(ScenarioError, match="n_on"):
-        s.with_overrides({"runs.0.gains.n_on": 0})
+        with_overrides(s, {"runs.0.gains.n_on": 0})
 
 
 def test_setpoint_scenario_resolves_degrees():

@@ -215,8 +215,8 @@ def test_contact_threshold_must_be_below_the_approach_push(bluerov):
     with pytest.raises(GainError, match=rf"lam_on' = 20 N would never detect the contact.*{push:.4g} N"):
         ApproachPush(ApproachPushGains(M_hat=bluerov.M_hat()), WALL)
     ApproachPush(ApproachPushGains(M_hat=bluerov.M_hat(), lam_on=0.5, lam_off=0.2), WALL)
-    from subcontact.scenario import ScenarioError, load_scenario
+    from subcontact.scenario import ScenarioError, load_scenario, with_overrides
     from pathlib import Path
     scen = Path(__file__).resolve().parent.parent / "scenarios" / "approach_and_push.toml"
     with pytest.raises(ScenarioError, match=r"runs\[0\]\.gains: 'lam_on'"):
-        load_scenario(scen).with_overrides({"vehicle.preset": "bluerov2_heavy"})
+        with_overrides(load_scenario(scen), {"vehicle.preset": "bluerov2_heavy"})

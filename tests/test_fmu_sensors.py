@@ -7,10 +7,10 @@ import pytest
 from fmpy.fmi1 import FMICallException
 
 from conftest_fmu import STATUS_ERROR, FmiLog, Slave  # noqa: F401
-from subcontact.fmu_glue.specs import SENSOR_GROUPS, _measured
+from subcontact.fmu_glue.specs import SENSOR_GROUPS, measured_name
 
 CHANNELS = [c for _g, cs, *_ in SENSOR_GROUPS for c in cs]
-OUTS = [_measured(c) for c in CHANNELS]
+OUTS = [measured_name(c) for c in CHANNELS]
 IDEAL = {**{f"{g}.period": 0.0 for g, *_ in SENSOR_GROUPS}, **{f"{g}.delay": 0 for g, *_ in SENSOR_GROUPS},
          **{f"{k}.{c}": 0.0 for c in CHANNELS for k in ("noise_std", "bias", "quantum")}}
 H = 5e-5
@@ -109,7 +109,7 @@ def test_bad_parameter_is_named(fmus):
         s.free()
 
 
-def test_measured_noise_std_and_delay_match_the_parameters_on_every_group(sen):
+def testmeasured_name_noise_std_and_delay_match_the_parameters_on_every_group(sen):
     """Every channel group (position/depth, attitude, velocity, rate, force) with its default noise (the
     cited SENSOR_DEFAULTS) and a delay of its own: at the sample instants, y_j - x_{j-d} has mean ~0 and the
     std of the parameter (sqrt(sigma^2 + q^2/12) with a quantum q, Sheppard); the wrong delay would give a

@@ -153,7 +153,7 @@ def test_wheel_and_install_carry_the_c_kernels(installed):
     for f in ("sc_rng", "sc_kinematics", "sc_dynamics", "sc_contact", "sc_current", "sc_plant"):
         assert f"subcontact/core/c/{f}.c" in names and f"subcontact/core/c/{f}.h" in names, f
     assert "subcontact/core/_plant_c.pyx" in names
-    code = ("from subcontact.core import _plant_c, _kernel_sources as ks; "
+    code = ("from subcontact.core import _plant_c, kernel_files as ks; "
             "assert _plant_c.SOURCES_DIGEST == ks.sources_digest(), (_plant_c.SOURCES_DIGEST, ks.sources_digest()); "
             "from subcontact.core.plant import Plant; from subcontact.core.vehicle import load_vehicle; "
             "print(Plant(load_vehicle('rexrov')).step((2.0, 0, 1, 0, 0, 0) + (0.0,) * 6, (0.0,) * 6, 1e-3)[2])")

@@ -14,12 +14,12 @@ import pytest
 from scipy.linalg import expm
 from scipy.spatial.transform import Rotation
 
-from subcontact.core import _kernel_sources, _plant_c
+from subcontact.core import kernel_files, _plant_c
 from subcontact.core.contact import Wall
 from subcontact.core.plant import Plant
 from subcontact.core.vehicle import load_vehicle
 
-C_DIR = Path(_kernel_sources.CORE_DIR) / "c"
+C_DIR = Path(kernel_files.CORE_DIR) / "c"
 CFLAGS = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-ffp-contract=off", "-fno-fast-math", "-O2"]
 
 

@@ -73,7 +73,7 @@ def _tmp_cache_root() -> Path:
     return Path(tempfile.gettempdir()) / f"subcontact-cache-{os.getuid() if hasattr(os, 'getuid') else 'user'}"
 
 
-def _writable_cache_root() -> Path | None:
+def writable_cache_root() -> Path | None:
     """cache_dir(), or a per-user directory under the system's temporary directory when that cannot be
     created or written (a read-only home); None when neither can."""
     for root in (cache_dir(), _tmp_cache_root()):
@@ -151,7 +151,7 @@ def compile_bundle(pkg_dir: Path, digest: str) -> AccelResult:
     if key in _FAILED:
         return AccelResult(False, _FAILED[key])
     names = [(m, m[:-3] + suffix) for m in COMPILED_MODULES]
-    root = _writable_cache_root()
+    root = writable_cache_root()
     if root is None:
         return AccelResult(False, f"pure Python (no writable cache directory: neither {cache_dir()} nor "
                                   f"{_tmp_cache_root()})")
@@ -230,7 +230,7 @@ def kernel_modules() -> list[Path]:
     """This installation's C-kernel extension modules (subcontact.core._plant_c, ...), checked against their
     sources: each module's SOURCES_DIGEST, computed by setup.py when it was built, must equal the digest of
     the sources beside it (an editable install whose C files changed since `pip install` is stale)."""
-    from .core import _kernel_sources as ks
+    from .core import kernel_files as ks
 
     found = []
     want = ks.sources_digest()
@@ -272,5 +272,5 @@ def compiled_modules_in_fmu(fmu_path: Path) -> list[str]:
 
 
 def _kernel_names() -> frozenset[str]:
-    from .core._kernel_sources import KERNEL_EXTENSIONS
+    from .core.kernel_files import KERNEL_EXTENSIONS
     return frozenset(KERNEL_EXTENSIONS)

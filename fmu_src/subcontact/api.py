@@ -22,7 +22,7 @@ from typing import TYPE_CHECKING, Any, Mapping, Union
 import numpy as np
 
 from .core.textfile import clip
-from .scenario import Scenario, ScenarioError, check_figure_texts, load_scenario, scenario_from_data
+from .scenario import Scenario, ScenarioError, check_figure_texts, load_scenario, scenario_from_data, with_overrides
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -94,7 +94,7 @@ def load(scenario: ScenarioLike, overrides: Mapping[str, Any] | None = None) -> 
         raise ScenarioError(f"scenario must be a path, a shipped scenario's name, a dict or a Scenario, "
                             f"got {type(scenario).__name__}")
     if overrides:
-        scen = scen.with_overrides(overrides)
+        scen = with_overrides(scen, overrides)
     return scen
 
 

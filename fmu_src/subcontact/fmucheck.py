@@ -25,11 +25,10 @@ import signal
 import struct
 import subprocess
 import sys
-import uuid
 import zipfile
 from pathlib import Path
 
-__all__ = ["FMI2_CS_FUNCTIONS", "binary_problems", "identity_problems", "probe_fmu", "expected_guid",
+__all__ = ["FMI2_CS_FUNCTIONS", "binary_problems", "identity_problems", "probe_fmu",
            "expected_variables"]
 
 #: every function an FMI 2.0 co-simulation binary exports (FMI 2.0.x sec. 2.1 and 4.2; fmpy binds them all)
@@ -129,13 +128,6 @@ def binary_problems(fmu_path: Path, z: zipfile.ZipFile | None = None) -> list[st
     return [f"{name}: {p}" for p in elf_problems(data)]
 
 
-def expected_guid(model: str, digest: str, standalone: bool = False) -> str:
-    """The GUID our builder gives the FMU ``model`` built from sources ``digest`` (the Python FMU, or the
-    standalone one: build.standalone_guid)."""
-    return "{" + str(uuid.uuid5(uuid.NAMESPACE_URL, f"subcontact/{model}/{digest}"
-                                + ("/standalone" if standalone else ""))) + "}"
-
-
 def _variability(causality: str, typ: str) -> str:
     if causality == "parameter":
         return "fixed"
@@ -209,6 +201,7 @@ def identity_problems(root, model: str, digest: str, z: zipfile.ZipFile | None =
     ident = cs.get("modelIdentifier") if cs is not None else None
     if name != model or ident != model:
         return out + [f"it is the model {name!r} (identifier {ident!r}), not {model}: another FMU under this file name"]
+    from .build import expected_guid
     guid = expected_guid(model, digest, standalone)
     if root.get("guid") != guid:
         out.append(f"GUID {root.get('guid')!r}, the build of these sources gives {guid}")

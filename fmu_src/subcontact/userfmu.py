@@ -80,10 +80,10 @@ def _child_build(script: str, tmp: str, files: list[str]) -> int:
     ``dependencies``; write ``tmp/result.json`` ({"fmu", "model", "dependencies"} or {"error"})."""
     from fmpy import read_model_description
 
-    from .build import _installed_pythonfmu_builder
+    from .fmuzip import installed_pythonfmu_builder
     result = {}
     try:
-        builder = _installed_pythonfmu_builder()
+        builder = installed_pythonfmu_builder()
         try:
             built = Path(builder.build_FMU(Path(script), dest=tmp, project_files=[Path(p) for p in files]))
         except Exception as exc:  # noqa: BLE001 - pythonfmu raises bare errors for a bad script
@@ -147,9 +147,10 @@ def build_user_fmu(script: str | Path, out_dir: str | Path = ".", role: str | No
     problems are fmpy's validation problems and the role contract's mismatches (empty: all good)."""
     from fmpy import read_model_description
 
-    from .build import FmuDef, _layer_files, _rewrite_zip, postprocess_model_description
+    from .build import FmuDef, postprocess_model_description
     from .contracts import role_dependencies
     from .fmu_glue.specs import Var
+    from .fmuzip import layer_files, rewrite_zip
 
     script = Path(script).resolve()
     if not script.is_file() or script.suffix != ".py":
@@ -211,7 +212,7 @@ def build_user_fmu(script: str | Path, out_dir: str | Path = ".", role: str | No
         root.set("version", digest)          # the model's version: its script's digest (not ours)
         md_bytes = etree.tostring(root, pretty_print=True, xml_declaration=True, encoding="UTF-8")
         # our FMI layer as the Linux binary (pythonfmu's when it cannot be compiled here: a warning says so)
-        _rewrite_zip(built, md_bytes, _layer_files("subcontact", model, module, md_bytes))
+        rewrite_zip(built, md_bytes, layer_files("subcontact", model, module, md_bytes))
         part = out_dir / f".{model}.fmu.{os.getpid()}.part"
         try:
             out_dir.mkdir(parents=True, exist_ok=True)

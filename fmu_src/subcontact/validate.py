@@ -25,14 +25,14 @@ def role_system_problems(fmu_path: Path, role: str, fmu_dir: Path | None = None,
     from .cosim.system import InvalidSystem
     from .fmustore import FMUError, ensure_fmus
     from .resources import scenario_path
-    from .scenario import ScenarioError, load_scenario
+    from .scenario import ScenarioError, load_scenario, with_overrides
 
     scen = load_scenario(scenario_path("paper_setpoint"))
     fmu = str(Path(fmu_path).resolve())
     run = {"name": "check", "controller": {"fmu": fmu}} if role == "controller" else \
         {"name": "check", "controller": "sliding_pd", role: {"fmu": fmu}}
     try:
-        scen = scen.with_overrides({"runs": [run]})
+        scen = with_overrides(scen, {"runs": [run]})
         assemble(scen, scen.runs[0], ensure_fmus(fmu_dir),
                  warn=(notes.append if notes is not None else lambda msg: None))
     except InvalidSystem as exc:

@@ -18,7 +18,7 @@ cdef extern from *:
     """
     const char *SC_SOURCES_DIGEST
 
-#: digest of the C sources and this file when the module was built (core/_kernel_sources.py)
+#: digest of the C sources and this file when the module was built (core/kernel_files.py)
 SOURCES_DIGEST = SC_SOURCES_DIGEST.decode()
 
 

@@ -44,6 +44,7 @@ from .contact import Wall
 from .errors import SubcontactError
 
 __all__ = [
+    "Sampler", "check_gain_types", "refuse_gains",
     "SlidingPDGains",
     "PDGains",
     "ControllerState",
@@ -63,7 +64,7 @@ def _is_number(val) -> bool:
     return not isinstance(val, bool) and isinstance(val, (int, float))
 
 
-def _check_types(obj, names):
+def check_gain_types(obj, names):
     """The Python side of the gain checks: every gain, and each of the 6 M_hat entries, a real number (the
     ranges, finiteness included, are checked in C: sc_control's sc_*_check)."""
     for name in names:
@@ -77,7 +78,11 @@ def _check_types(obj, names):
             raise GainError(f"'M_hat[{i + 1}]' must be a finite number > 0 (kg or kg m^2), got {m!r}")
 
 
-def _refuse(msg):
+#: the controller FMUs' sampler of a law on their value list (its state kept in C): core/_control_c.pyx
+Sampler = _control_c.Sampler
+
+
+def refuse_gains(msg):
     """Raise the C check's message (None: accepted)."""
     if msg is not None:
         raise GainError(msg)
@@ -107,8 +112,8 @@ class SlidingPDGains:
 
     def __post_init__(self):
         object.__setattr__(self, "M_hat", tuple(self.M_hat))
-        _check_types(self, SLIDING_PD_GAINS)
-        _refuse(_control_c.check_sliding_pd(self))
+        check_gain_types(self, SLIDING_PD_GAINS)
+        refuse_gains(_control_c.check_sliding_pd(self))
 
     @property
     def K_d(self) -> tuple[float, ...]:
@@ -127,8 +132,8 @@ class PDGains:
 
     def __post_init__(self):
         object.__setattr__(self, "M_hat", tuple(self.M_hat))
-        _check_types(self, ("k_p", "k_d", "sigma", "alpha"))
-        _refuse(_control_c.check_pd(self))
+        check_gain_types(self, ("k_p", "k_d", "sigma", "alpha"))
+        refuse_gains(_control_c.check_pd(self))
 
     @property
     def K_p(self) -> tuple[float, ...]:

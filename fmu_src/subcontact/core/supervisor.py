@@ -48,7 +48,7 @@ from typing import NamedTuple
 
 from . import _control_c
 from .contact import Wall
-from .control import ControllerState, GainError, PDGains, SlidingPD, SlidingPDGains, _check_types, _refuse
+from .control import ControllerState, GainError, PDGains, SlidingPD, SlidingPDGains, check_gain_types, refuse_gains
 
 __all__ = ["ApproachPushGains", "ApproachPush", "SupervisorState", "APPROACH", "PUSH", "BACK_OFF", "MODES"]
 
@@ -89,13 +89,13 @@ class ApproachPushGains(SlidingPDGains):
 
     def __post_init__(self):
         super().__post_init__()                           # M_hat as a tuple; the sliding PD's gains validated
-        _check_types(self, [n for n in SUPERVISOR_PARAMETERS if n not in ("n_on", "n_off")])
+        check_gain_types(self, [n for n in SUPERVISOR_PARAMETERS if n not in ("n_on", "n_off")])
         for name in ("n_on", "n_off"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or v != int(v) or v < 1:
                 raise GainError(f"'{name}' must be an integer >= 1 (samples), got {v!r}")
             object.__setattr__(self, name, int(v))
-        _refuse(_control_c.check_supervisor(self))        # the ranges (sc_supervisor_check)
+        refuse_gains(_control_c.check_supervisor(self))        # the ranges (sc_supervisor_check)
 
     @property
     def sliding(self) -> SlidingPDGains:

@@ -235,7 +235,7 @@ class Allocator:
             raise ThrusterError(f"'u' must be 6 finite numbers, got {u!r}") from None
         return Allocation(f=f, tau=tau, residual=residual, saturated_fraction=frac)
 
-    def unit(self) -> "ThrusterUnit":
+    def unit(self) -> ThrusterUnit:
         """A thruster set's state with this allocation (the Thrusters FMU's behaviour)."""
         return ThrusterUnit(self)
 

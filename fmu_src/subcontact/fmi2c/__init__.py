@@ -90,9 +90,9 @@ def compile_shared(source: Path, stem: str) -> Path:
 def _compile(sources, stem: str, inputs, generated: dict[str, str]) -> Path:
     """A shared library from ``sources`` (plus headers ``generated`` in the build directory), cached per
     ``inputs``, compiler and flags."""
-    from ..accel import _writable_cache_root
+    from ..accel import writable_cache_root
     key = _key(inputs)
-    root = _writable_cache_root()
+    root = writable_cache_root()
     if root is None:
         root = Path(tempfile.mkdtemp(prefix=f"subcontact-{stem}-"))
     cached = root / "fmi2c" / f"{stem}-{key}.so"
@@ -151,9 +151,9 @@ def pyconfig_layout() -> str:
     include = sysconfig.get_paths().get("include") or ""
     if not (Path(include) / "Python.h").is_file():
         return ""
-    from ..accel import _writable_cache_root
+    from ..accel import writable_cache_root
     h = hashlib.sha256(_PROBE.encode() + include.encode() + sys.version.encode() + " ".join(compiler()).encode())
-    root = _writable_cache_root() or Path(tempfile.gettempdir())
+    root = writable_cache_root() or Path(tempfile.gettempdir())
     cached = root / "fmi2c" / f"pyconfig-{h.hexdigest()[:16]}.txt"
     if cached.is_file():
         return cached.read_text().strip()

@@ -7,16 +7,15 @@ from abc import abstractmethod
 import numpy as np
 from pythonfmu.enums import Fmi2Status
 
-from ..core import _control_c
 from ..core.contact import Wall, WallError
-from ..core.control import ControllerState, GainError
+from ..core.control import ControllerState, GainError, Sampler
 from ..core.stability import force_loop_bound
 from .slave import FastPath, FmuParameterError, SubcontactSlave
 
 try:
     import cython
 except ImportError:  # pure Python without Cython installed
-    from ..core import _cython_pure as cython
+    from ..core import cython_shim as cython
 from .specs import ALGORITHM_CODES, Q_NAMES, U_NAMES, V_NAMES, fmu_wall_message
 
 __all__ = ["ControllerSlave", "SupervisorSlave"]
@@ -62,7 +61,7 @@ class ControllerSlave(SubcontactSlave):
             raise ValueError("the outputs u, S_qp, S_qF must be consecutive variables")
         #: the sample on the value list (_compute and _advance): the inputs read into C, the law run, u, S_qp,
         #: S_qF (and mode) written; at doStep the sample committed
-        self._fast = ControllerSample(_control_c.Sampler(
+        self._fast = ControllerSample(Sampler(
             self.law.kernel, iq, [idx[f"v.{n}"] for n in V_NAMES], idx["lambda"], [idx[f"q_d.{n}"] for n in Q_NAMES],
             [idx[f"q_dot_d.{n}"] for n in Q_NAMES], idx["lambda_d"], iout[0], self._imode))
         self._step_checked = False

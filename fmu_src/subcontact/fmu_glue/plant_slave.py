@@ -18,7 +18,7 @@ from .slave import FastPath, FmuDivergedError, FmuParameterError, SubcontactSlav
 try:
     import cython
 except ImportError:  # pure Python without Cython installed
-    from ..core import _cython_pure as cython
+    from ..core import cython_shim as cython
 
 from .specs import CONTACT_MODE_CODES, Q_NAMES, U_NAMES, V_NAMES, fmu_wall_message
 

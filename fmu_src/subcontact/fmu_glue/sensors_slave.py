@@ -12,7 +12,7 @@ import operator
 
 from ..core.sensors import SensorError, SensorGroup, Sensors, SensorState
 from .slave import FmuInputError, FmuParameterError, SubcontactSlave
-from .specs import SENSOR_GROUPS, _measured
+from .specs import SENSOR_GROUPS, measured_name
 
 __all__ = ["SensorsSlave"]
 
@@ -39,7 +39,7 @@ class SensorsSlave(SubcontactSlave):
         chans = [c for _g, cs, *_ in SENSOR_GROUPS for c in cs]
         self._iin = [idx[c] for c in chans]
         self._get_x = operator.itemgetter(*self._iin)      # vals -> the inputs (one C call)
-        self._iout = self.slots([idx[_measured(c)] for c in chans])
+        self._iout = self.slots([idx[measured_name(c)] for c in chans])
         if not hasattr(self, "state"):
             self.state = self.sensors.initial_state()
 

@@ -23,7 +23,7 @@ from pythonfmu.enums import Fmi2Status
 try:
     import cython
 except ImportError:  # pure Python without Cython installed
-    from ..core import _cython_pure as cython
+    from ..core import cython_shim as cython
 
 if cython.compiled:  # C's floor (a double holding the same integer as Python's math.floor), isfinite
     from cython.cimports.libc.math import floor, isfinite

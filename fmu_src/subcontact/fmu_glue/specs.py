@@ -411,7 +411,7 @@ SENSOR_DEFAULTS = {
 }
 
 
-def _measured(ch: str) -> str:
+def measured_name(ch: str) -> str:
     """Output name of a measured channel: q.x -> q_m.x, lambda -> lambda_m."""
     head, _, tail = ch.partition(".")
     return f"{head}_m.{tail}" if tail else f"{head}_m"
@@ -425,7 +425,7 @@ def sensors_variables() -> list[Var]:
         for ch, unit in zip(chans, units):
             ins.append(Var(ch, "input", unit, 0.0, f"True value of {ch} (from the plant)"))
         for ch, unit in zip(chans, units):
-            outs.append(Var(_measured(ch), "output", unit, 0.0, f"Measured {ch} ({group} group)",
+            outs.append(Var(measured_name(ch), "output", unit, 0.0, f"Measured {ch} ({group} group)",
                             depends_on=(ch,)))
         params.append(Var(f"{group}.period", "parameter", "s", period,
                           f"Sample period of the {group} group (an integer multiple of the communication step; "
@@ -440,6 +440,7 @@ def sensors_variables() -> list[Var]:
                 chan_params.append(Var(f"{key}.{ch}", "parameter", unit, val,
                                        f"{what} of {ch}" + (f" (default: {src})" if src else ""),
                                        min=None if key == "bias" else 0.0))
-    params.append(Var("seed", "parameter", "1", 1, "Seed of the noise generator (sc_rng: xoshiro256** seeded by splitmix64)", type="Integer",
+    params.append(Var("seed", "parameter", "1", 1,
+                      "Seed of the noise generator (sc_rng: xoshiro256** seeded by splitmix64)", type="Integer",
                       min=0))
     return ins + outs + params + chan_params

@@ -13,7 +13,7 @@ check), ``texts`` (figure texts checked as matplotlib lays them out).
 
 from __future__ import annotations
 
-from .load import check_text, load_scenario, scenario_from_data
+from .load import check_text, load_scenario, scenario_from_data, with_overrides
 from .model import (
                     BUILTIN_FMUS,
                     CHANNELS,
@@ -46,7 +46,8 @@ from .stability import (
 from .systems import default_system
 from .texts import check_figure_texts
 
-__all__ = ["Scenario", "RunSpec", "ScenarioError", "load_scenario", "scenario_from_data", "apply_overrides_dict",
+__all__ = ["Scenario", "RunSpec", "ScenarioError", "load_scenario", "scenario_from_data",
+           "with_overrides", "apply_overrides_dict",
            "apply_overrides", "compliant_loop", "CONTROLLERS", "ComponentSpec", "ConnectionSpec", "SystemSpec",
            "BUILTIN_FMUS", "ROLES", "default_system", "DictOverride", "check_step", "force_bound", "force_loop_inputs",
            "realistic_force_loop", "sliding_loop", "step_multiple", "check_figure_texts", "check_text", "CHANNELS",

@@ -36,6 +36,7 @@ from .model import (
     PITCH_LIMIT,
     SLIDING_GAINS,
     ComponentSpec,
+    DictOverride,
     RunSpec,
     Scenario,
     ScenarioError,
@@ -422,3 +423,12 @@ def _on_the_wall(rd: Reader, wall: Wall, q0, v0) -> None:
             raise rd.err("initial.position", f"the bilateral wall (the paper's constraint, always active) needs "
                                              f"the vehicle on it: varphi(q0) = {phi:.6g} m, varphi_dot = "
                                              f"{phid:.6g} m/s; start on the wall or use wall.mode = \"unilateral\"")
+
+
+def with_overrides(scen: Scenario, overrides: Mapping[str, Any]) -> Scenario:
+    """A new scenario with ``{"experiment.step": 1e-4, "runs.0.gains.k_d": 150.0}`` applied to ``scen``'s
+    data, validated like a file (ScenarioError naming the key otherwise)."""
+    from .overrides import apply_overrides_dict
+    data = apply_overrides_dict(scen.raw, overrides)
+    items = tuple(DictOverride(f"{k}={v!r}") for k, v in overrides.items())
+    return scenario_from_data(data, scen.path, tuple(scen.overrides) + items)

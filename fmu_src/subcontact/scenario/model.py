@@ -155,22 +155,12 @@ class Scenario:
 
     def __post_init__(self):
         if not getattr(BUILDING, "active", False):
-            raise TypeError("a Scenario is made by load_scenario, scenario_from_data or Scenario.with_overrides "
+            raise TypeError("a Scenario is made by load_scenario, scenario_from_data or with_overrides "
                             "(which validate it); dataclasses.replace or Scenario(...) would bypass the checks")
-
-    def with_overrides(self, overrides: Mapping[str, Any]) -> Scenario:
-        """A new scenario with ``{"experiment.step": 1e-4, "runs.0.gains.k_d": 150.0}`` applied to this
-        one's data, validated like a file (ScenarioError naming the key otherwise)."""
-        from .load import scenario_from_data
-        from .overrides import apply_overrides_dict
-        data = apply_overrides_dict(self.raw, overrides)
-        items = tuple(DictOverride(f"{k}={v!r}") for k, v in overrides.items())
-        return scenario_from_data(data, self.path, tuple(self.overrides) + items)
 
     def system_of(self, run: RunSpec) -> SystemSpec:
         """The system one run co-simulates: the scenario's (or the default) with the run's replacements."""
-        from .systems import default_system
-        return (self.system or default_system()).with_components(run.components)
+        return (self.system or DEFAULT_SYSTEM[0]()).with_components(run.components)
 
     def resolved(self) -> dict:
         """The scenario as resolved (SI units), for metadata.json."""
@@ -199,6 +189,11 @@ class Scenario:
                       "system": self.system_of(r).to_dict()} for r in self.runs],
             "outputs": {"transient": self.transient, "figures": self.figures},
         }
+
+
+#: the function that gives the default system (systems/paper_loop.toml): scenario/systems.py registers it
+#: when the package is imported (it reads system files, which need this module's dataclasses)
+DEFAULT_SYSTEM: list = []
 
 
 class DictOverride(str):

@@ -9,7 +9,7 @@ from pathlib import Path
 
 from ..core.textfile import InputFileError, clip, load_toml
 from ..reader import Reader, finite
-from .model import BUILTIN_FMUS, ROLES, ComponentSpec, ConnectionSpec, ScenarioError, SystemSpec
+from .model import BUILTIN_FMUS, DEFAULT_SYSTEM, ROLES, ComponentSpec, ConnectionSpec, ScenarioError, SystemSpec
 
 __all__ = ["flat_parameters", "fmu_ref", "component", "parse_system", "default_system", "scenario_system",
            "role_component", "SYSTEMS_DIR"]
@@ -134,6 +134,9 @@ def default_system() -> SystemSpec:
             rd = Reader(p, error=ScenarioError)
             _DEFAULT_SYSTEM.append(parse_system(rd, tomllib.load(fh), "", p.parent, "paper_loop"))
     return _DEFAULT_SYSTEM[0]
+
+
+DEFAULT_SYSTEM.append(default_system)
 
 
 def scenario_system(rd: Reader, data: dict, base: Path) -> SystemSpec | None:
