@@ -15,9 +15,10 @@ of the dotted keys ``--set`` takes. Every change is validated like a file (Scena
 from __future__ import annotations
 
 import os
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Mapping, Union
+from typing import TYPE_CHECKING, Any, Union
 
 import numpy as np
 
@@ -39,7 +40,7 @@ class RunResult:
     ``data.attrs["units"]``), its ``summary`` (summary.json's entry) and ``units`` (column -> unit)."""
 
     name: str
-    data: "pd.DataFrame"
+    data: pd.DataFrame
     summary: dict[str, Any]
     units: dict[str, str]
     label: str = ""
@@ -208,7 +209,7 @@ def load_results(directory: str | os.PathLike[str]) -> Results:
 def run_sweep(sweep: str | os.PathLike[str], out: str | os.PathLike[str], *,
               overrides: Mapping[str, Any] | None = None, workers: int | None = None, dask: str | None = None,
               fmu_dir: str | os.PathLike[str] | None = None, progress: bool = False,
-              plots: bool = True) -> "pd.DataFrame":
+              plots: bool = True) -> pd.DataFrame:
     """Run a sweep file (docs/sweeps.md; or a shipped sweep's name, e.g. ``"example"``) into ``out`` (resumed when ``out`` holds it already) and
     return its table: one row per run, the varied values, the metrics (docs/metrics.md) and the
     status. ``overrides``: dotted scenario keys applied to every run (``--set``); ``workers`` local
@@ -217,8 +218,8 @@ def run_sweep(sweep: str | os.PathLike[str], out: str | os.PathLike[str], *,
     sweep file or options, a ValueError naming the file and key)."""
     import pandas as pd
 
-    from .resources import sweep_path
     from .reader import toml_value
+    from .resources import sweep_path
     from .sweep import load_sweep
     from .sweep import run_sweep as _run_sweep
     sets = [f"{k}={toml_value(v)}" for k, v in (overrides or {}).items()]

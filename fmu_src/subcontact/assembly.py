@@ -12,12 +12,11 @@ import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from .columns import COLUMNS, OWNER
 from .cosim.master import Connection, Instance, Master
 from .cosim.system import InvalidSystem
-from .fmu_glue.specs import (ALGORITHM_CODES, CONTACT_MODE_CODES, PROFILE_CODES, Q_NAMES, REFERENCE_CHANNELS,
-                             V_NAMES)
+from .fmu_glue.specs import ALGORITHM_CODES, CONTACT_MODE_CODES, PROFILE_CODES, Q_NAMES, REFERENCE_CHANNELS, V_NAMES
 from .fmustore import FMUError, check_fmu
-from .columns import COLUMNS, OWNER
 from .scenario import Scenario, force_loop_inputs, step_multiple
 
 __all__ = ["CheckedSystem", "RunSystem", "FrozenDict", "assemble", "run_system", "role_parameters", "given_values",
@@ -83,20 +82,6 @@ class CheckedSystem:
     def units(self) -> dict[str, str]:
         """The unit of every recorded column from the FMUs' own modelDescriptions ("" when none declared)."""
         return record_units(self.instances, self.record)
-
-
-@dataclass(frozen=True)
-class RunSystem:
-    """One run's system, ready for the master: instances with start values, connections, record."""
-
-    instances: list
-    connections: list
-    record: list
-    allow_unconnected: tuple
-    roles: dict                     # role -> instance name
-    user_fmus: frozenset            # instance names whose FMU the user named
-    #: instance name -> the role's values (role_parameters) its FMU has no parameter or input for
-    not_taken: dict = field(default_factory=dict)
 
 
 def role_parameters(scen: Scenario, run, role: str) -> dict:

@@ -472,8 +472,8 @@ def write_standalone_fmu(model: str, guid: str, variables, c_shell: Path, model_
                          platforms, kernels: Path | None = None, readme: Path | None = None) -> Path:
     """Compile a C shell with the layer and its kernels into ``out_dir/<model>.fmu``: ``model_description``
     (a function of the list of .c files of sources/) gives the modelDescription.xml, whose GUID is ``guid``."""
-    from .native import LAYER_FILES, PLATFORMS, compile_binary, generated_vars_c, shell_sources
     from .native import HERE as NATIVE_DIR
+    from .native import LAYER_FILES, PLATFORMS, compile_binary, generated_vars_c, shell_sources
     for p in platforms:
         if p not in PLATFORMS:
             raise BuildError(f"unknown platform {p!r} (one of {', '.join(PLATFORMS)})")

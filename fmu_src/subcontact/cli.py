@@ -217,8 +217,8 @@ def _cmd_validate(a) -> int:
     """The checks `run` makes of each FMU, a child process loading its binary, and fmpy's validation;
     exit 1 when an FMU has a problem (warnings: what `run` accepts)."""
     from .build import FMUS
-    from .validate import validate_report
     from .fmustore import FMUError, ensure_fmus
+    from .validate import validate_report
 
     if a.paths:                     # any FMU, optionally against a role's contract (docs/interfaces.md)
         bad = 0
@@ -252,9 +252,9 @@ def _cmd_validate(a) -> int:
 
 def _cmd_describe(a) -> int:
     """The system of each run: components (role, FMU, parameters set), the step order, the connection table."""
+    from .assembly import run_system
     from .cosim.master import Master
     from .cosim.system import InvalidSystem, model_info
-    from .assembly import run_system
     from .fmustore import ensure_fmus
 
     scen = _scenario(a)
@@ -432,8 +432,8 @@ def _cmd_sweep(a) -> int:
 
 
 def _cmd_reffiles(a) -> int:
-    from .reffiles import make_reference_files
     from .fmustore import FMUError, ensure_fmus
+    from .reffiles import make_reference_files
     try:
         for p in make_reference_files(ensure_fmus(Path(a.fmus) if a.fmus else None)):
             print(p)
@@ -443,8 +443,8 @@ def _cmd_reffiles(a) -> int:
 
 
 def _cmd_export_ssp(a) -> int:
-    from .ssp import export_ssp
     from .fmustore import FMUError
+    from .ssp import export_ssp
     scen = _scenario(a)
     if not str(a.out).endswith(".ssp"):
         return _fail(2, f"{a.out}: the output file must end in .ssp")
@@ -490,8 +490,8 @@ def _cmd_crosscheck(a) -> int:
 
 
 def _cmd_crosscheck_export(a) -> int:
-    from .reffiles import crosscheck_export
     from .fmustore import FMUError, ensure_fmus
+    from .reffiles import crosscheck_export
     _not_a_directory(Path(a.dir), "crosscheck-export:")
     try:
         for p in crosscheck_export(Path(a.dir), ensure_fmus(Path(a.fmus) if a.fmus else None)):

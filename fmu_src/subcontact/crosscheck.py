@@ -21,7 +21,6 @@ value is observed, and compares q, v, lambda and u sample by sample (docs/crossc
 from __future__ import annotations
 
 import ctypes
-import json
 import math
 import os
 import sys
@@ -29,8 +28,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .core.plant import Plant
 from .assembly import assemble
+from .core.plant import Plant
 from .cosim.outcome import Status
 from .fmu_glue.specs import Q_NAMES, U_NAMES, V_NAMES
 from .fmustore import ensure_fmus
@@ -40,7 +39,7 @@ from .scenario import Scenario
 from .ssp import export_ssp
 from .timegrid import whole_steps
 
-__all__ = ["SIGNALS", "run_tools", "compare", "crosscheck", "format_table", "TOOLS"]
+__all__ = ["SIGNALS", "compare", "crosscheck", "format_table", "TOOLS"]
 
 TOOLS = ("fmpy", "libcosim", "ecos")
 SIGNALS = ([("plant", f"q.{n}") for n in Q_NAMES] + [("plant", f"v.{n}") for n in V_NAMES]

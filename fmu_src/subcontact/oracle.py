@@ -47,7 +47,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .columns import COLUMNS
-from .core.control import ControlOutput, ControllerState, Measurement
+from .core.control import ControllerState, ControlOutput, Measurement
 from .core.current import GaussMarkovCurrent
 from .core.kinematics import q_dot_from_v
 from .core.plant import COMPLIANT, CURRENT, Plant
@@ -94,6 +94,7 @@ def run_loop(plant: Plant, controller, reference: Reference, x0, t0: float, t_st
     jacobi = algorithm == "jacobi"
     current = GaussMarkovCurrent(plant.current) if plant.flags & (CURRENT | COMPLIANT) else None
     env = None if current is None else plant.environment(None, current.value_at(t0))
+    shown_prev = None               # the controller's output of the previous sample (Jacobi)
     for k in range(n_steps + 1):
         t = t0 + k * h
         q_d, qd_d, lam_d = reference.evaluate(t)

@@ -20,8 +20,8 @@ from .cosim.master import MasterError
 from .cosim.outcome import CosimResult, Status
 from .fmustore import default_fmu_dir, ensure_fmus
 from .metrics import instability, summarize, thruster_summary, transient_used
-from .resultset import RunOutcome, ScenarioResults, status_text
 from .results import ResultsTarget
+from .resultset import RunOutcome, ScenarioResults, status_text
 
 __all__ = ["simulate_run", "simulate_scenario", "run_scenario", "run_and_publish", "RunOutcome", "ScenarioResults", "Status",
            "CheckedSystem", "assemble", "RunInterrupted"]

@@ -10,8 +10,17 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from .assembly import CheckedSystem, RunSystem, assemble, closed_loop, fmu_path, given_values, record_units, \
-    role_parameters, run_system
+from .assembly import (
+    CheckedSystem,
+    RunSystem,
+    assemble,
+    closed_loop,
+    fmu_path,
+    given_values,
+    record_units,
+    role_parameters,
+    run_system,
+)
 from .cosim.master import MasterError
 from .cosim.outcome import Status
 from .fmustore import FMU_SIZE_LIMIT, FMUError, check_fmu, default_fmu_dir, ensure_fmus

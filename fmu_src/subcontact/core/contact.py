@@ -52,8 +52,8 @@ import math
 from dataclasses import dataclass
 
 from . import _plant_c as _c
-from .kinematics import pose_maps, rotation
 from .errors import SubcontactError
+from .kinematics import pose_maps, rotation
 
 __all__ = ["Wall", "WallError", "CONTACT_MODES", "contact_geometry", "contact_geometry_cs", "J_varphi",
            "J_varphi_cs", "J_varphi_normalized", "J_varphi_normalized_cs", "friction_unit_cs",

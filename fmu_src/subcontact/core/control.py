@@ -165,7 +165,7 @@ class ControllerState(NamedTuple):
                 "S_F": self.S_F, "I_p": list(self.I_p), "I_F": self.I_F}
 
     @classmethod
-    def from_dict(cls, d: dict) -> "ControllerState":
+    def from_dict(cls, d: dict) -> ControllerState:
         return cls(k=int(d["k"]), t0=float(d["t0"]), t_prev=float(d["t_prev"]),
                    S_p0=tuple(float(x) for x in d["S_p0"]), S_F=float(d["S_F"]),
                    I_p=tuple(float(x) for x in d["I_p"]), I_F=float(d["I_F"]))

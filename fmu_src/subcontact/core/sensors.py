@@ -108,7 +108,7 @@ class SensorState:
         return {"kernel": self._s.to_bytes().hex()}
 
     @classmethod
-    def from_dict(cls, d: dict) -> "SensorState":
+    def from_dict(cls, d: dict) -> SensorState:
         if not isinstance(d, dict) or set(d) != {"kernel"} or not isinstance(d["kernel"], str):
             raise SensorError("a sensor state must be an object with the one key 'kernel' (hex string)")
         try:

@@ -136,7 +136,7 @@ class SupervisorState(NamedTuple):
                 "switches": self.switches, "inner": self.inner.to_dict()}
 
     @classmethod
-    def from_dict(cls, d: dict) -> "SupervisorState":
+    def from_dict(cls, d: dict) -> SupervisorState:
         return cls(mode=int(d["mode"]), k=int(d["k"]), count=int(d["count"]), t_s=float(d["t_s"]),
                    q_s=tuple(map(float, d["q_s"])), lam_s=float(d["lam_s"]), u_off=tuple(map(float, d["u_off"])),
                    q_hold=tuple(map(float, d["q_hold"])), switches=int(d["switches"]),

@@ -47,9 +47,9 @@ f_cmd held over a step h its exact discretisation is
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Mapping
 
 import numpy as np
 

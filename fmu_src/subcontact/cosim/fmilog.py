@@ -22,8 +22,8 @@ from __future__ import annotations
 import itertools
 import sys
 import threading
+from collections.abc import Callable
 from ctypes import byref
-from typing import Callable
 
 __all__ = ["LogCallbacks", "claim"]
 
@@ -57,8 +57,7 @@ def _callbacks():
     with _lock:
         if _shared is None:
             from fmpy.fmi1 import calloc, free
-            from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                                   fmi2CallbackLoggerTYPE)
+            from fmpy.fmi2 import fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE, fmi2CallbackLoggerTYPE
             _shared = (fmi2CallbackLoggerTYPE(_dispatch), fmi2CallbackAllocateMemoryTYPE(calloc),
                        fmi2CallbackFreeMemoryTYPE(free))
         return _shared

@@ -29,9 +29,9 @@ import math
 import os
 import sys
 import time as _time
+from collections.abc import Iterable
 from ctypes import c_double, c_uint
 from dataclasses import dataclass
-from typing import Iterable
 
 import numpy as np
 
@@ -472,7 +472,7 @@ class Master:
         exc.status = Status.DIVERGED
         return exc
 
-    def _run_compiled(self, compiled, st: "_LoopState") -> None:
+    def _run_compiled(self, compiled, st: _LoopState) -> None:
         from ._executor import NON_FINITE
         # chunks of 1000 communication points: the signal flag and the bar are looked at after
         # the doStep of k = 999, 1999, ... as in the Python loop, never after the last sample
@@ -492,7 +492,7 @@ class Master:
             if st.bar is not None:
                 st.bar.update(st.k - st.bar.n)
 
-    def _run_python(self, phases, deferred, st: "_LoopState") -> None:
+    def _run_python(self, phases, deferred, st: _LoopState) -> None:
         n_phases = len(phases)
         seq, step_ops = phases[0]
         early, late = deferred[0]

@@ -22,7 +22,7 @@ __all__ = ["ReadBuffer", "Unit", "InstRef", "InstancePool", "EXTRACTED", "extrac
 class ReadBuffer:
     """One fmi2GetReal call of a step: value references and the buffer the values land in."""
 
-    def __init__(self, unit: "Unit", phase: str):
+    def __init__(self, unit: Unit, phase: str):
         self.unit = unit
         self.phase = phase
         self.names: list[str] = []
