@@ -117,7 +117,7 @@ def test_c_sources_compile_standalone_without_python(tmp_path):
         foreign = undefined - own
         assert not [s for s in foreign if s.startswith(("Py", "_Py"))], foreign
         libm_libc = {"cos", "sin", "tan", "exp", "expm1", "log", "log1p", "pow", "sqrt", "hypot", "atan2",
-                     "floor", "memset", "memcpy", "snprintf", "__stack_chk_fail",
+                     "floor", "memset", "memcpy", "snprintf", "__stack_chk_fail", "tanh", "nearbyint", "vsnprintf",
                      "sincos"}   # GCC fuses cos(x), sin(x) of one x into glibc's sincos (the same values)
         assert foreign <= libm_libc, foreign - libm_libc
 
