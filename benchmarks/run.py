@@ -92,25 +92,6 @@ def self_timed(fn, n_steps, repeats):
     return _stats([fn() / n_steps * 1e6 for _ in range(repeats)], n_steps)
 
 
-def compiled_core(plant_fmu: Path):
-    """The FMU's private package (its core compiled with Cython), imported from the FMU; None for a
-    pure-Python build. Unzipped into a temporary directory that lives as long as the process."""
-    import importlib
-    import zipfile
-    pkg = private_package_name(source_digest())
-    with zipfile.ZipFile(plant_fmu) as z:
-        if not any(nm.startswith(f"resources/{pkg}/core/plant.") and nm.endswith(".so") for nm in z.namelist()):
-            return None
-        tmp = tempfile.mkdtemp(prefix="subcontact-bench-core-")
-        atexit.register(shutil.rmtree, tmp, ignore_errors=True)
-        z.extractall(tmp)
-    sys.path.insert(0, str(Path(tmp) / "resources"))
-    try:
-        return importlib.import_module(pkg)
-    finally:
-        sys.path.pop(0)
-
-
 def core_objects(scen, run, pkg):
     """(Plant, SlidingPD, Measurement) of the scenario, from the pure package (pkg None) or a compiled one."""
     if pkg is None:
@@ -416,8 +397,8 @@ def _ratio(res, a, b):
 #: every measurement key, in the order of the table (``--only`` takes these; ``native_ns``/``ctypes_us`` are
 #: the per-call groups)
 ALL_KEYS = ("a0_trivial_pair", "a_floor", "a_floor_fmpy_lists", "b_cosim", "b_cosim_compiled", "b_cosim_python",
-            "c_plant_step", "c_sliding_pd_law", "c_plant_step_compiled", "c_sliding_pd_law_compiled",
-            "d_libcosim", "d_floor_libcosim", "e_reference_loop", "e_reference_loop_compiled", "d_ecos",
+            "c_plant_step", "c_sliding_pd_law",
+            "d_libcosim", "d_floor_libcosim", "e_reference_loop", "d_ecos",
             "b_realistic", "native_ns", "ctypes_us")
 
 
@@ -467,11 +448,8 @@ def measure(a, want) -> tuple[dict, dict, dict]:
     u = (-170.0, 0.0, 500.0, 0.0, -50.0, 0.0)
     res: dict = {}
     notes: dict = {}
+    # the core is the C kernels in Python and in the FMUs alike (core/c/): one variant
     cores = {"": core_objects(scen, run, None)}
-    compiled = compiled_core(fmu_dir / "SubmarinePlant.fmu")
-    if compiled is not None:
-        cores["_compiled"] = core_objects(scen, run, compiled)
-    notes["fmu_core_compiled"] = compiled is not None
 
     def plant_only(plant):
         x = x0
@@ -601,9 +579,6 @@ def main(argv=None):
     ratio("a_fmpy_lists/a", "a_floor_fmpy_lists", "a_floor")
     ratio("b/e", "b_cosim", "e_reference_loop")
     ratio("b_python/b_compiled", "b_cosim_python", "b_cosim_compiled")
-    ratio("c_plant_step pure/compiled", "c_plant_step", "c_plant_step_compiled")
-    ratio("c_sliding_pd_law pure/compiled", "c_sliding_pd_law", "c_sliding_pd_law_compiled")
-    ratio("b/e_compiled", "b_cosim", "e_reference_loop_compiled")
     ratio("d_ecos/b", "d_ecos", "b_cosim")
     ratio("d/b", "d_libcosim", "b_cosim")
     ratio("d_floor/a", "d_floor_libcosim", "a_floor")
@@ -633,7 +608,6 @@ def main(argv=None):
     load = os.getloadavg() if hasattr(os, "getloadavg") else None
     out = {"measurements": res, "calls": calls, "ratios": ratios, "real_time_factor_b": rtf,
            "real_time_factor_b_realistic": real_rtf, "real_time_factor": real_rtf, "step_s": h,
-           "fmu_core_compiled": notes.get("fmu_core_compiled"),
            "step_loops": {k[:-5]: v for k, v in notes.items() if k.endswith("_loop")},
            "targets_met": targets, "short": a.short, "only": only, "repeat": a.repeat,
            "load_average_at_end": load,

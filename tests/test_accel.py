@@ -250,8 +250,9 @@ import sys
 if sys.argv[2] == "block":
     sys.modules["cython"] = None      # as if Cython were not installed: `import cython` raises ImportError
 from subcontact.core import control, plant
+from subcontact.fmu_glue import slave
 from subcontact.scenario import load_scenario
-print(control.cython.__name__, control.exp.__module__)
+print(slave.cython.__name__)
 scen = load_scenario(sys.argv[1])
 p = plant.Plant(scen.vehicle, scen.wall)
 law = control.SlidingPD(scen.runs[0].gains, scen.wall)
@@ -266,16 +267,16 @@ print(repr(x))
 
 
 def test_pure_core_runs_without_cython_installed():
-    """Where Cython is absent (an FMU's fallback on another interpreter), the core's pure-mode modules take
-    ``cython.compiled`` from its stand-in module and Python's math, and give the same numbers."""
+    """Where Cython is absent (an FMU's fallback on another interpreter), the glue's pure-mode modules take
+    ``cython.compiled`` from the stand-in module, and the core (the C kernels) gives the same numbers."""
     scen = str(ROOT / "scenarios" / "paper_setpoint.toml")
     out = {}
     for mode in ("block", "normal"):
         r = subprocess.run([sys.executable, "-c", _TRACE, scen, mode], capture_output=True, text=True)
         assert r.returncode == 0, r.stderr
         out[mode] = r.stdout.splitlines()
-    assert out["block"][0] == "subcontact.core.cython_shim math"
-    assert out["normal"][0] == "cython math"          # Cython's own pure-Python shadow module
+    assert out["block"][0] == "subcontact.core.cython_shim"
+    assert out["normal"][0] == "cython"               # Cython's own pure-Python shadow module
     x = ast.literal_eval(out["block"][1])
     assert x[0] == pytest.approx(2.0, abs=1e-6)        # still on the wall after 50 samples ...
     assert max(abs(c) for c in x[6:]) > 1e-6           # ... and moving

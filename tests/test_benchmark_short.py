@@ -10,8 +10,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 KEYS = ("a0_trivial_pair", "a_floor", "a_floor_fmpy_lists", "b_cosim", "b_cosim_compiled", "b_cosim_python",
         "c_plant_step", "c_sliding_pd_law",
-        "c_plant_step_compiled", "c_sliding_pd_law_compiled", "d_libcosim", "d_floor_libcosim", "e_reference_loop",
-        "e_reference_loop_compiled", "d_ecos") + tuple(
+        "d_libcosim", "d_floor_libcosim", "e_reference_loop", "d_ecos") + tuple(
             f"b_realistic.{r}" for r in ("sliding_pd", "sliding_pd_retuned", "pd", "pd_retuned"))
 
 
@@ -32,10 +31,8 @@ def test_benchmark_short_mode_runs(tmp_path):
         assert m[key]["median_us"] > 0.0, key
         assert m[key]["min_us"] <= m[key]["median_us"] <= m[key]["max_us"], key
         assert m[key]["steps"] > 0 and m[key]["repeats"] >= 2, key
-    assert set(res["ratios"]) == {"b/a", "a/a0", "a_fmpy_lists/a", "b/e", "d/b", "d_floor/a", "b/e_compiled",
-                                  "b_python/b_compiled",
-                                  "c_plant_step pure/compiled", "c_sliding_pd_law pure/compiled", "d_ecos/b"}
-    assert res["fmu_core_compiled"] is True
+    assert set(res["ratios"]) == {"b/a", "a/a0", "a_fmpy_lists/a", "b/e", "d/b", "d_floor/a",
+                                  "b_python/b_compiled", "d_ecos/b"}
     assert all(math.isfinite(r) and r > 0.0 for r in res["ratios"].values())
     assert res["real_time_factor_b"] > 0.0 and res["short"] is True
     # per-call costs: the native host timed every FMU's calls, ctypes the master's calls
