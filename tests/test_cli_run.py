@@ -28,6 +28,7 @@ import pytest
 import subcontact
 from subcontact import cli, runner
 from subcontact.accel import COMPILED_MODULES
+from subcontact.core.kernel_files import KERNEL_EXTENSIONS
 from subcontact.runner import write_csv_atomic
 
 REPO = Path(__file__).resolve().parents[1]
@@ -263,8 +264,10 @@ def test_metadata_json(e2e, name, stop):
             f = Path(d["file"])
             if f.is_file():
                 assert d["sha256"] == hashlib.sha256(f.read_bytes()).hexdigest(), f"{run}.{iname}: digest"
-                with zipfile.ZipFile(f) as z:     # how the FMU ran: its compiled core modules (default build)
-                    n_so = sum(1 for nm in z.namelist() if nm.startswith("resources/") and nm.endswith(".so"))
+                with zipfile.ZipFile(f) as z:     # how the FMU ran: its Cython-compiled modules (default build),
+                    # not the C kernels' extension modules every Python FMU carries
+                    n_so = sum(1 for nm in z.namelist() if nm.startswith("resources/") and nm.endswith(".so")
+                               and nm.rpartition("/")[2].split(".")[0] not in KERNEL_EXTENSIONS)
                 assert d["compiled_modules"] == n_so == len(COMPILED_MODULES), f"{run}.{iname}: compiled"
 
 
