@@ -44,6 +44,7 @@ from lxml import etree
 
 from . import __version__, registry
 from .accel import AccelResult, KernelError, bundle_kernels, compile_bundle
+from .core.kernel_files import KERNEL_EXTENSIONS
 from .fmu_glue.specs import UNITS_SI
 from .fmuzip import (
     EXPORTS,
@@ -144,6 +145,17 @@ def private_package_name(digest: str | None = None) -> str:
     return f"_subcontact_{digest or source_digest()}"
 
 
+#: tail of the private package's __init__: the C kernels' extension modules (Cython) also enter sys.modules
+#: under the names they were compiled with (subcontact.core._plant_c, ...) when those are free; take such
+#: aliases out again, so that an FMU's copy never stands in for the host's own subcontact (another version)
+#: nor makes it look importable
+_KERNEL_ALIASES = """
+for _n in {names!r}:
+    _own = _sys.modules.get(__name__ + ".core." + _n)
+    if _own is not None and _sys.modules.get("subcontact.core." + _n) is _own:
+        del _sys.modules["subcontact.core." + _n]
+"""
+
 #: head of the private package's __init__: if its compiled modules carry this interpreter's ABI tag but
 #: cannot be loaded here (e.g. built against a newer C library), import every module of the package from
 #: its .py file instead (the same numbers, slower) rather than failing to instantiate
@@ -199,7 +211,8 @@ def _stage(fmu: FmuDef, stage: Path, digest: str, pure: bool = False) -> tuple[P
             "# deleted (fmpy.simulate_fmu removes its unzip directory), and another FMU built from the\n"
             "# same sources then reuses it without reading files.\n"
             + "".join(f"from .{m.parent.name} import {m.stem}  # noqa: F401\n"
-                      for m in _bundle_files() if m.suffix == ".py" and m.stem != "__init__"))
+                      for m in _bundle_files() if m.suffix == ".py" and m.stem != "__init__")
+            + _KERNEL_ALIASES.format(names=tuple(KERNEL_EXTENSIONS)))
         for p in _bundle_files():
             dst = pkg / p.relative_to(PKG_DIR)
             dst.parent.mkdir(parents=True, exist_ok=True)
