@@ -172,11 +172,12 @@ def test_export_ssp_to_an_existing_directory(tmp_path, capsys, fmus):
 
 def test_export_ssp_failure_leaves_no_part_file(tmp_path, capsys, fmus, monkeypatch):
     from subcontact import ssp
+    import subcontact.ssp.export  # noqa: F401  (the module that writes the archive)
 
     def fail(*a, **kw):
         raise OSError(errno.ENOSPC, "No space left on device (injected)")
 
-    monkeypatch.setattr(ssp, "_write_archive", fail)
+    monkeypatch.setattr(ssp.export, "_write_archive", fail)
     rc, _, err = run_cli(capsys, ["export-ssp", str(SETPOINT), str(tmp_path / "a.ssp"), "--fmus", str(fmus)])
     assert rc == 2 and "injected" in one_line(err)
     assert list(tmp_path.iterdir()) == []
