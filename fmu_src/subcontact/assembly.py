@@ -179,13 +179,47 @@ def given_values(scen: Scenario, run) -> dict[str, tuple[str, ...]]:
     return out
 
 
+def _scalars(info, base: str) -> list[str]:
+    """The FMI 2.0 scalars "base.<suffix>" of an FMU, in value-reference order (an FMI 3.0 array's order)."""
+    names = [n for n in info.variables if n.startswith(base + ".")]
+    return sorted(names, key=lambda n: info.variables[n].valueReference)
+
+
+def _array_size(info, name: str) -> int | None:
+    """The number of elements of an FMI 3.0 array variable, None if ``name`` is no array."""
+    if info is None or getattr(info, "fmi", 2) != 3 or name not in info.variables:
+        return None
+    return info.size(name) if getattr(info.variables[name], "shape", None) else None
+
+
 def expand_connection(spec, src_info, dst_info) -> list[Connection]:
     """A connection spec as master connections: a base name ("plant.q") expands over the source's
-    variables "q.<suffix>"; optional connections whose ends are missing are dropped."""
+    variables "q.<suffix>"; optional connections whose ends are missing are dropped. An FMI 3.0 array
+    connects whole to an array ("plant.q" -> "controller.q"), and element by element to the FMI 2.0
+    scalars of the same base name (in value-reference order: "q.x" is "q[1]", ..., "q.psi" is "q[6]");
+    InvalidSystem when the two sides do not hold the same number of values."""
     si, _, sv = spec.src.partition(".")
     di, _, dv = spec.dst.partition(".")
     src_vars = src_info.variables if src_info is not None else {}
     dst_vars = dst_info.variables if dst_info is not None else {}
+    n_src, n_dst = _array_size(src_info, sv), _array_size(dst_info, dv)
+    if (n_src is None) != (n_dst is None) and src_info is not None and dst_info is not None:
+        # an FMI 3.0 array on one side, FMI 2.0 scalars "base.<suffix>" on the other
+        if n_dst is not None:
+            scalars = [sv] if sv in src_vars else _scalars(src_info, sv)
+            pairs = [(a, f"{dv}[{i}]") for i, a in enumerate(scalars, 1)]
+            n_other, where = len(scalars), spec.src
+        else:
+            scalars = [dv] if dv in dst_vars else _scalars(dst_info, dv)
+            pairs = [(f"{sv}[{i}]", b) for i, b in enumerate(scalars, 1)]
+            n_other, where = len(scalars), spec.dst
+        n_arr = n_dst if n_dst is not None else n_src
+        if n_other != n_arr and not (spec.optional and n_other == 0):
+            arr = spec.dst if n_dst is not None else spec.src
+            raise InvalidSystem([f"connection {spec.src} -> {spec.dst}: size mismatch, {arr} is an FMI 3.0 array "
+                                 f"of {n_arr} values and {where} {n_other} FMI 2.0 scalar"
+                                 f"{'s' if n_other != 1 else ''} ({', '.join(scalars[:8]) or 'none'})"])
+        return [Connection(f"{si}.{a}", f"{di}.{b}", delayed=spec.delayed) for a, b in pairs]
     if sv in src_vars or src_info is None:
         pairs = [(sv, dv)]
     else:

@@ -24,13 +24,18 @@ SOURCE = Path(__file__).resolve().parent / "_executor.c"
 
 
 class _Op(Structure):
-    _fields_ = [("is_read", c_int), ("fn", c_void_p), ("comp", c_void_p), ("vr", POINTER(c_uint)),
+    _fields_ = [("kind", c_int), ("fn", c_void_p), ("comp", c_void_p), ("vr", POINTER(c_uint)),
                 ("n", c_size_t), ("buf", POINTER(c_double)), ("ncopy", c_int), ("copy_dst", POINTER(c_int)),
-                ("copy_src", POINTER(c_void_p))]
+                ("copy_src", POINTER(c_void_p)), ("nvalues", c_size_t), ("fn2", c_void_p), ("clocks", c_void_p)]
+
+
+#: the C loop's op kinds (K_SET2 ... K_LEAVE3); the master's event kinds ENTER, UPDATE, LEAVE map on the last three
+K_SET2, K_GET2, K_SET3, K_GET3, K_ENTER3, K_UPDATE3, K_LEAVE3 = range(7)
 
 
 class _StepOp(Structure):
-    _fields_ = [("fn", c_void_p), ("comp", c_void_p), ("h", c_double)]
+    _fields_ = [("fn", c_void_p), ("comp", c_void_p), ("h", c_double), ("fmi3", c_int),
+                ("enter_event", c_void_p), ("update", c_void_p), ("enter_step", c_void_p)]
 
 
 class _Phase(Structure):
@@ -142,11 +147,35 @@ class CompiledLoop:
         all_steps = [op for _, steps in phases for op in steps]
         self.units = []                        # (unit, call name) per op, then per doStep
         ops = (_Op * max(len(all_seq), 1))()
+        from .master import ENTER, LEAVE, UPDATE, call_name
         for j, (is_read, op) in enumerate(all_seq):
             o = ops[j]
-            u, fn, comp, vr, n, buf = op[:6]
-            o.is_read = 1 if is_read else 0
-            o.fn, o.comp = _address(fn), _address(comp)
+            u, fn, comp = op[:3]
+            o.comp = _address(comp)
+            if is_read not in (True, False):         # an FMI 3.0 event-mode op of a tick
+                c3 = u.calls3
+                if is_read == ENTER:
+                    _, _, _, vr, n, clocks = op
+                    o.kind, o.fn, o.fn2 = K_ENTER3, _address(c3.enter_event), _address(c3.set_clock)
+                    o.vr, o.n, o.clocks = ctypes.cast(vr, POINTER(c_uint)), n, ctypes.addressof(clocks)
+                    self._keep += [vr, clocks]
+                elif is_read == UPDATE:
+                    o.kind, o.fn = K_UPDATE3, _address(c3.update_fn)
+                elif is_read == LEAVE:
+                    o.kind, o.fn = K_LEAVE3, _address(c3.enter_step)
+                else:
+                    raise ValueError(f"unknown op kind {is_read!r}")
+                self._keep.append(c3)
+                self.units.append((u, call_name(u, is_read)))
+                continue
+            vr, n, buf = op[3:6]
+            fmi3 = getattr(fn, "raw", None) is not None
+            if fmi3:
+                o.kind = K_GET3 if is_read else K_SET3
+                o.fn, o.nvalues = _address(fn.raw), fn.nvalues
+            else:
+                o.kind = K_GET2 if is_read else K_SET2
+                o.fn = _address(fn)
             o.vr = ctypes.cast(vr, POINTER(c_uint))
             o.n = n
             o.buf = ctypes.cast(buf, POINTER(c_double))
@@ -164,13 +193,21 @@ class CompiledLoop:
                 self._keep += [cd, cs]
                 o.ncopy, o.copy_dst, o.copy_src = len(dst), cd, cs
             self._keep += [vr, buf, fn]
-            self.units.append((u, "fmi2GetReal" if is_read else "fmi2SetReal"))
+            self.units.append((u, call_name(u, "get" if is_read else "set")))
         steps = (_StepOp * max(len(all_steps), 1))()
         for j, (u, fn, comp, m) in enumerate(all_steps):
-            steps[j].fn, steps[j].comp = _address(fn), _address(comp)
+            c3 = getattr(u, "calls3", None) if getattr(u, "fmi", 2) == 3 else None
+            if c3 is not None:
+                steps[j].fn, steps[j].fmi3 = _address(c3.step), 1
+                steps[j].enter_event, steps[j].update = _address(c3.enter_event), _address(c3.update_fn)
+                steps[j].enter_step = _address(c3.enter_step)
+                self._keep.append(c3)
+            else:
+                steps[j].fn = _address(fn)
+            steps[j].comp = _address(comp)
             steps[j].h = h if m == 1 else m * h           # exactly the Python loop's step argument
             self._keep.append(fn)
-            self.units.append((u, "fmi2DoStep"))
+            self.units.append((u, call_name(u, "step")))
         table = (_Phase * max(len(phases), 1))()
         o0 = s0 = 0
         for j, (seq, st) in enumerate(phases):

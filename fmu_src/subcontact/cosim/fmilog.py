@@ -25,7 +25,7 @@ import threading
 from collections.abc import Callable
 from ctypes import byref
 
-__all__ = ["LogCallbacks", "claim"]
+__all__ = ["LogCallbacks", "claim", "fmi3_logger"]
 
 #: (instance name, status, category, message) -> None
 Target = Callable[[str, int, str, str], None]
@@ -94,3 +94,32 @@ class LogCallbacks:
     def close(self) -> None:
         """Stop routing (the instances made with these callbacks are freed)."""
         _targets.pop(self.key, None)
+
+
+_shared3: list = []      # [the fmi3LogMessageCallback]: never freed
+_names3: dict[int, tuple[int, str]] = {}     # instance environment -> (LogCallbacks key, instance name)
+
+
+def _dispatch3(env, status, category, message):
+    try:
+        key, name = _names3.get(env or 0, (0, "?"))
+        target = _targets.get(key)
+        if target is not None:
+            target(name, int(status), _text(category), _text(message))
+        elif status in (1, 3, 4):
+            print(f"[{_STATUS.get(status, status)}] {name}: {_text(message)}", file=sys.stderr)
+    except Exception:  # noqa: BLE001 - nothing may propagate into the FMU's C frame
+        pass
+
+
+def fmi3_logger(callbacks: LogCallbacks, instance_name: str):
+    """(fmi3LogMessageCallback, instance environment) for an FMI 3.0 instance whose messages go to
+    ``callbacks``' target under ``instance_name`` (FMI 3.0 passes the environment, not the name). The
+    callback lives as long as the process: an instance may log until it is freed."""
+    with _lock:
+        if not _shared3:
+            from fmpy.fmi3 import fmi3LogMessageCallback
+            _shared3.append(fmi3LogMessageCallback(_dispatch3))
+        env = next(_keys)
+        _names3[env] = (callbacks.key, instance_name)
+    return _shared3[0], env

@@ -1,4 +1,4 @@
-"""Load-time checks and the Gauss-Seidel order of a system of FMI 2.0 co-simulation FMUs.
+"""Load-time checks and the Gauss-Seidel order of a system of FMI 2.0 and FMI 3.0 co-simulation FMUs.
 
 Everything here reads each FMU's own ``modelDescription.xml`` (with fmpy), so third-party FMUs are
 checked and ordered by what they declare, not by our variable tables:
@@ -15,6 +15,11 @@ checked and ordered by what they declare, not by our variable tables:
   are set at t_k (the source's output with the input it held over the previous step), so it does not
   constrain the order. A cycle left is an algebraic loop: an error naming it as a path of components
   and variables. Ties are broken by the listed order (a deterministic Kahn sort).
+
+FMI 3.0 FMUs sit in the same systems: a Float64 variable connects with a Real one, an array variable is
+referred to whole by its name (``plant.q``: all its elements, in order) or by one element (``plant.q[2]``,
+counted from 1), and both ends of a connection must hold the same number of values. Input clocks are not
+connected: the master drives them from their intervals (:attr:`ModelInfo.clocks`).
 """
 
 from __future__ import annotations
@@ -25,14 +30,39 @@ import os
 import stat
 import zipfile
 from collections.abc import Iterable, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from ..core.errors import SubcontactError
 
-__all__ = ["InvalidSystem", "ModelInfo", "model_info", "check_system", "gauss_seidel_order", "reduce_unit",
-           "did_you_mean"]
+__all__ = ["InvalidSystem", "ModelInfo", "ClockInfo", "model_info", "check_system", "gauss_seidel_order",
+           "reduce_unit", "did_you_mean", "split_ref", "FLOAT_TYPES"]
+
+#: the floating-point types a connection carries (FMI 2.0 Real, FMI 3.0 Float64)
+FLOAT_TYPES = ("Real", "Float64")
+
+
+def split_ref(var: str) -> tuple[str, int | None]:
+    """("q", 2) of "q[2]" (an element of an array, counted from 1), ("q", None) of "q"."""
+    if var.endswith("]") and "[" in var:
+        base, _, idx = var[:-1].rpartition("[")
+        if idx.isdigit() and base:
+            return base, int(idx)
+    return var, None
+
+
+@dataclass(frozen=True)
+class ClockInfo:
+    """An input clock of an FMI 3.0 FMU: value reference, intervalVariability, and the modelDescription's
+    intervalDecimal and shiftDecimal (None when it gives none: a 'fixed' clock's interval is read from the
+    FMU after initialization)."""
+
+    name: str
+    vr: int
+    variability: str
+    interval: float | None
+    shift: float | None
 
 
 class InvalidSystem(SubcontactError, ValueError):
@@ -61,6 +91,27 @@ class ModelInfo:
     units: Mapping[str, tuple | None]         # unit name -> reduced (exponents..., factor, offset) or None
     #: outputs whose modelDescription states no dependencies (FMI 2.0 then: every input)
     undeclared: frozenset[str] = frozenset()
+    #: 2 or 3: the FMI version
+    fmi: int = 2
+    #: FMI 3.0: the input clocks by name
+    clocks: Mapping[str, ClockInfo] = field(default_factory=dict)
+
+    def size(self, name: str) -> int:
+        """How many values a variable holds (1 for a scalar; the product of an FMI 3.0 array's dimensions)."""
+        shape = getattr(self.variables[name], "shape", None) or ()
+        n = 1
+        for d in shape:
+            n *= int(d)
+        return n
+
+    def clock_of(self, name: str) -> str | None:
+        """The input clock a variable belongs to (FMI 3.0 ``clocks``), or None."""
+        cl = getattr(self.variables[name], "clocks", None) or ()
+        for c in cl:
+            cname = getattr(c, "name", None)
+            if cname in self.clocks:
+                return cname
+        return None
 
     def unit_of(self, name: str) -> str | None:
         v = self.variables[name]
@@ -126,11 +177,13 @@ def model_info(path: str | Path) -> ModelInfo:
     except Exception as exc:  # noqa: BLE001 - fmpy raises bare Exception / ValidationError / KeyError
         detail = "; ".join(str(x) for x in getattr(exc, "problems", [])[:3]) or str(exc).strip()
         raise InvalidSystem([f"{p}: cannot read modelDescription.xml: {' '.join(detail.split())}"]) from None
-    if md.fmiVersion != "2.0" or md.coSimulation is None:
-        kind = "co-simulation" if md.coSimulation is not None else "model exchange only"
-        raise InvalidSystem([f"{p}: FMI {md.fmiVersion} {kind}; the master runs FMI 2.0 co-simulation FMUs"])
+    if md.fmiVersion not in ("2.0", "3.0") or md.coSimulation is None:
+        kind = "co-simulation" if md.coSimulation is not None else "without co-simulation"
+        raise InvalidSystem([f"{p}: FMI {md.fmiVersion} {kind}; the master runs FMI 2.0 and 3.0 co-simulation FMUs"])
+    fmi = 3 if md.fmiVersion == "3.0" else 2
     variables = {v.name: v for v in md.modelVariables}
-    inputs = frozenset(v.name for v in md.modelVariables if v.causality == "input")
+    inputs = frozenset(v.name for v in md.modelVariables if v.causality == "input" and v.type != "Clock")
+    clocks = _input_clocks(p, md) if fmi == 3 else {}
     feed: dict[str, frozenset[str]] = {}
     declared = {u.variable.name: u for u in (md.outputs or [])}
     undeclared = set()
@@ -142,12 +195,31 @@ def model_info(path: str | Path) -> ModelInfo:
             feed[v.name] = inputs          # FMI 2.0: no dependencies attribute = depends on all inputs
             undeclared.add(v.name)
         else:
-            feed[v.name] = frozenset(d.name for d in u.dependencies if d.causality == "input")
+            feed[v.name] = frozenset(d.name for d in u.dependencies if d.causality == "input" and d.type != "Clock")
     units = {u.name: (reduce_unit(u.baseUnit) if u.baseUnit is not None else None)
              for u in (md.unitDefinitions or [])}
-    info = ModelInfo(str(p), digest, md, variables, feed, units, frozenset(undeclared))
+    info = ModelInfo(str(p), digest, md, variables, feed, units, frozenset(undeclared), fmi, clocks)
     _INFO[digest] = info
     return info
+
+
+def _input_clocks(path: Path, md) -> dict[str, ClockInfo]:
+    """The input clocks of an FMI 3.0 modelDescription, with intervalDecimal and shiftDecimal (which fmpy
+    does not read) from the XML itself."""
+    found = [v for v in md.modelVariables if v.type == "Clock" and v.causality == "input"]
+    if not found:
+        return {}
+    from lxml import etree
+    with zipfile.ZipFile(path) as z:
+        root = etree.fromstring(z.read("modelDescription.xml"))
+    attrs = {int(e.get("valueReference")): e for e in root.iter("Clock")}
+
+    def num(e, key):
+        x = e.get(key) if e is not None else None
+        return float(x) if x is not None else None
+    return {v.name: ClockInfo(v.name, v.valueReference, v.intervalVariability or "",
+                              num(attrs.get(v.valueReference), "intervalDecimal"),
+                              num(attrs.get(v.valueReference), "shiftDecimal")) for v in found}
 
 
 def _units_problem(src: str, su: str | None, si: ModelInfo, dst: str, du: str | None, di: ModelInfo) -> str | None:
@@ -175,16 +247,29 @@ def _type_of_value(val) -> str:
     return type(val).__name__
 
 
-def _value_problem(where: str, var, val) -> str | None:
+_INT_TYPES = ("Integer", "Int8", "UInt8", "Int16", "UInt16", "Int32", "UInt32", "Int64", "UInt64")
+
+
+def _value_problem(where: str, var, val, size: int = 1) -> str | None:
+    if size > 1 or isinstance(val, (list, tuple)):
+        if not isinstance(val, (list, tuple)):
+            return f"{where}: is an array of {size} values, got {val!r} (give a list, or one element as {where.rsplit(chr(39), 2)[-2]}[i])"
+        if len(val) != size:
+            return f"{where}: is an array of {size} values, got {len(val)}"
+        for x in val:
+            p = _value_problem(where, var, x)
+            if p:
+                return p
+        return None
     t = _type_of_value(val)
-    if var.type == "Real":
+    if var.type in FLOAT_TYPES:
         if t not in ("Real", "Integer"):
             return f"{where}: is Real, got {val!r} ({t})"
         if not math.isfinite(float(val)):
             return f"{where}: must be a finite number, got {val!r}"
-    elif var.type == "Integer" and t != "Integer":
+    elif var.type in _INT_TYPES and t != "Integer":
         if not (t == "Real" and float(val).is_integer()):
-            return f"{where}: is Integer, got {val!r}"
+            return f"{where}: is {var.type}, got {val!r}"
     elif var.type == "Boolean" and t != "Boolean":
         return f"{where}: is Boolean, got {val!r}"
     elif var.type == "String" and t != "String":
@@ -235,8 +320,22 @@ def check_system(instances, connections, record=(), allow_unconnected: Iterable[
     return infos
 
 
+def resolve(info: ModelInfo, var: str):
+    """(variable, element index from 1 or None, its name) of "q", "q[2]" or an FMI 2.0 name; None if
+    there is no such variable."""
+    v = info.variables.get(var)
+    if v is not None:
+        return v, None, var
+    base, idx = split_ref(var)
+    v = info.variables.get(base) if idx is not None else None
+    if v is None:
+        return None
+    return v, idx, base
+
+
 def _connection_end(c, role: str, ref: str, want: str, names, infos, problems):
-    """(ref, variable, info) of one end of a connection, or None (the problem noted)."""
+    """(ref, variable, info, number of values, [element keys]) of one end of a connection, or None (the
+    problem noted)."""
     inst, _, var = ref.partition(".")
     if inst not in names:
         problems.append(f"connection {c.src} -> {c.dst}: no component named '{inst}' "
@@ -245,38 +344,62 @@ def _connection_end(c, role: str, ref: str, want: str, names, infos, problems):
     if inst not in infos:
         return None       # its FMU could not be read: reported already
     info = infos[inst]
-    v = info.variables.get(var)
-    if v is None:
+    found = resolve(info, var)
+    if found is None:
         near = sorted(n for n in info.variables if n.split(".")[0] == var.split(".")[0])[:6]
         hint = did_you_mean(var, info.variables) or (f"; similar: {', '.join(near)}" if near else "")
         problems.append(f"connection {c.src} -> {c.dst}: component '{inst}' ({info.md.modelName}) has "
                         f"no variable '{var}'{hint}")
         return None
+    v, idx, base = found
+    size = info.size(base)
+    if v.type == "Clock":
+        problems.append(f"connection {c.src} -> {c.dst}: {ref} is a clock; the master drives input clocks "
+                        f"from their intervals (clocks are not connected)")
+        return None
+    if idx is not None and not 1 <= idx <= size:
+        problems.append(f"connection {c.src} -> {c.dst}: {ref}: element {idx} of {inst}.{base}, which has "
+                        f"{size} element{'s' if size != 1 else ''} (counted from 1)")
+        return None
     if v.causality != want:
         problems.append(f"connection {c.src} -> {c.dst}: {ref} is {v.causality}, expected an {want} "
                         f"as the connection's {role}")
-    return ref, v, info
+    if idx is not None:
+        keys = [f"{inst}.{base}[{idx}]"]
+    elif size > 1 or info.fmi == 3 and getattr(v, "shape", None):
+        keys = [f"{inst}.{base}[{i}]" for i in range(1, size + 1)]
+    else:
+        keys = [ref]
+    return ref, v, info, len(keys), keys
 
 
 def _check_connections(connections, names, infos, problems) -> dict[str, str]:
-    """Note every connection's problems; returns {input: its source}."""
+    """Note every connection's problems; returns {input (an array's element as "c.u[i]"): its source}."""
     sources: dict[str, str] = {}
     for c in connections:
         ends = [_connection_end(c, role, ref, want, names, infos, problems)
                 for role, ref, want in (("source", c.src, "output"), ("target", c.dst, "input"))]
-        if c.dst in sources:
-            problems.append(f"connection {c.src} -> {c.dst}: {c.dst} already has the source {sources[c.dst]} "
-                            f"(an input takes one source)")
-        sources.setdefault(c.dst, c.src)
+        keys = ends[1][4] if ends[1] is not None else [c.dst]
+        for key in keys:
+            if key in sources:
+                problems.append(f"connection {c.src} -> {c.dst}: {key} already has the source {sources[key]} "
+                                f"(an input takes one source)")
+                break
+        for key in keys:
+            sources.setdefault(key, c.src)
         if None in ends:
             continue
-        (sref, sv, si), (dref, dv, di) = ends
-        if sv.type != dv.type:
+        (sref, sv, si, sn, _), (dref, dv, di, dn, _) = ends
+        if sv.type != dv.type and not (sv.type in FLOAT_TYPES and dv.type in FLOAT_TYPES):
             problems.append(f"connection {c.src} -> {c.dst}: type mismatch, {sref} is {sv.type} and {dref} "
                             f"is {dv.type}")
-        elif sv.type != "Real":
+        elif sv.type not in FLOAT_TYPES:
             problems.append(f"connection {c.src} -> {c.dst}: {sv.type} connections are not supported "
-                            f"(only Real)")
+                            f"(only Real and Float64)")
+        if sn != dn:
+            problems.append(f"connection {c.src} -> {c.dst}: size mismatch, {sref} holds {sn} value"
+                            f"{'s' if sn != 1 else ''} and {dref} {dn} (an array connects whole to an array "
+                            f"of its size, or one element as name[i])")
         up = _units_problem(sref, si.unit_of(sv.name), si, dref, di.unit_of(dv.name), di)
         if up:
             problems.append(f"connection {c.src} -> {c.dst}: {up}")
@@ -290,7 +413,8 @@ def _check_start_values(instances, infos, problems) -> None:
             continue
         for key, val in dict(inst.start_values).items():
             where = f"component '{inst.name}': parameter '{key}'"
-            v = info.variables.get(key)
+            found = resolve(info, key)
+            v = found[0] if found is not None else None
             if v is None:
                 settable = (n for n, x in info.variables.items() if x.causality in ("parameter", "input"))
                 problems.append(f"{where}: {info.md.modelName} has no such variable{did_you_mean(key, settable)}")
@@ -301,7 +425,11 @@ def _check_start_values(instances, infos, problems) -> None:
             if v.variability == "constant":
                 problems.append(f"{where}: is a constant")
                 continue
-            p = _value_problem(where, v, val)
+            size = info.size(found[2])
+            if found[1] is not None and not 1 <= found[1] <= size:
+                problems.append(f"{where}: {found[2]} has {size} elements (counted from 1)")
+                continue
+            p = _value_problem(where, v, val, 1 if found[1] is not None else size)
             if p:
                 problems.append(p)
 
@@ -318,8 +446,19 @@ def _check_unconnected(instances, infos, sources, allowed: set, problems) -> Non
                    for v in infos[other.name].md.modelVariables if v.causality == "output"}
         for v in info.md.modelVariables:
             ref = f"{inst.name}.{v.name}"
-            if v.causality == "input" and ref not in sources and v.name not in given and ref not in allowed \
-                    and f"{inst.name}.*" not in allowed:
+            if v.causality != "input" or v.type == "Clock" or v.name in given or ref in allowed \
+                    or f"{inst.name}.*" in allowed:
+                continue
+            if info.fmi == 3 and getattr(v, "shape", None):
+                elems = [f"{ref}[{i}]" for i in range(1, info.size(v.name) + 1)]
+                missing = [e for e in elems if e not in sources and e not in allowed
+                           and e.partition(".")[2] not in given]
+                if len(missing) == len(elems):
+                    loose.append(f"{ref} ({_start_text(v)}{did_you_mean(v.name, outputs - info.variables.keys())})")
+                elif missing:
+                    loose.append(f"{', '.join(missing)} (elements of an array whose others are connected; "
+                                 f"{_start_text(v)})")
+            elif ref not in sources:
                 loose.append(f"{ref} ({_start_text(v)}{did_you_mean(v.name, outputs - info.variables.keys())})")
     if loose:
         problems.append(f"unconnected input(s), which would keep their start values: {', '.join(loose)}; "
@@ -333,11 +472,20 @@ def _check_record(record, names, infos, problems) -> None:
         if inst not in names:
             problems.append(f"record '{col}': no component named '{inst}'")
         elif inst in infos:
-            v = infos[inst].variables.get(var)
-            if v is None:
+            found = resolve(infos[inst], var)
+            if found is None:
                 problems.append(f"record '{col}': component '{inst}' has no variable '{var}'")
-            elif v.type != "Real":
-                problems.append(f"record '{col}': {ref} is {v.type}; only Real variables are recorded")
+            elif found[0].type not in FLOAT_TYPES:
+                problems.append(f"record '{col}': {ref} is {found[0].type}; only Real and Float64 variables are "
+                                f"recorded")
+            else:
+                size = infos[inst].size(found[2])
+                if found[1] is None and infos[inst].fmi == 3 and getattr(found[0], "shape", None):
+                    problems.append(f"record '{col}': {ref} is an array of {size} values; record its elements "
+                                    f"one per column ({ref}[1] ... {ref}[{size}])")
+                elif found[1] is not None and not 1 <= found[1] <= size:
+                    problems.append(f"record '{col}': {ref}: {inst}.{found[2]} has {size} elements (counted "
+                                    f"from 1)")
 
 
 def _depends_text(info: ModelInfo, comp: str, out: str, inp: str | None) -> str:
@@ -354,7 +502,7 @@ def gauss_seidel_order(instances, connections, infos: Mapping[str, ModelInfo]) -
     connected_inputs: dict[str, set[str]] = {n: set() for n in names}
     for c in connections:
         di, _, dv = c.dst.partition(".")
-        connected_inputs[di].add(dv)
+        connected_inputs[di].add(dv if dv in infos[di].variables else split_ref(dv)[0])
     # edge a -> b: a non-delayed connection a.y -> b.u whose y depends directly on a connected input of a
     edges: dict[str, dict[str, list]] = {n: {} for n in names}
     for c in connections:
@@ -362,6 +510,7 @@ def gauss_seidel_order(instances, connections, infos: Mapping[str, ModelInfo]) -
             continue
         si, _, sv = c.src.partition(".")
         di, _, dv = c.dst.partition(".")
+        sv = sv if sv in infos[si].variables else split_ref(sv)[0]
         if infos[si].feedthrough.get(sv, frozenset()) & connected_inputs[si]:
             edges[si].setdefault(di, []).append(c)
     indeg = {n: 0 for n in names}

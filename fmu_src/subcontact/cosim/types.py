@@ -11,7 +11,8 @@ from .outcome import Status
 
 __all__ = ["Instance", "Connection", "MasterError", "RunTimeout", "FMI_STATUS", "ALGORITHMS"]
 
-FMI_STATUS = {0: "OK", 1: "Warning", 2: "Discard", 3: "Error", 4: "Fatal", 5: "Pending"}
+FMI_STATUS = {0: "OK", 1: "Warning", 2: "Discard", 3: "Error", 4: "Fatal", 5: "Pending",
+              99: "terminateSimulation (the FMU asked to end the simulation)"}
 ALGORITHMS = ("gauss-seidel", "jacobi")
 
 

@@ -15,32 +15,115 @@ from .outcome import Status
 from .system import ModelInfo
 from .types import FMI_STATUS, Instance, MasterError
 
-__all__ = ["ReadBuffer", "Unit", "InstRef", "InstancePool", "EXTRACTED", "extracted_dir", "extracted_dirs",
+__all__ = ["ReadBuffer", "Fmi3Calls", "Unit", "InstRef", "InstancePool", "EXTRACTED", "extracted_dir", "extracted_dirs",
            "adopt_extracted", "who", "status_error", "log_tail", "upstream_causes", "reports_divergence"]
 
 
 class ReadBuffer:
-    """One fmi2GetReal call of a step: value references and the buffer the values land in."""
+    """One fmi2GetReal (fmi3GetFloat64) call of a step: value references and the buffer the values land
+    in. ``clock``: the FMI 3.0 input clock whose variables it reads (read at its ticks only), or None."""
 
-    def __init__(self, unit: Unit, phase: str):
+    def __init__(self, unit: Unit, phase: str, clock: str | None = None):
         self.unit = unit
         self.phase = phase
+        self.clock = clock
         self.names: list[str] = []
         self.vrs: list[int] = []
+        self.offsets: list[int] = []
+        self.nvalues = 0
 
-    def want(self, name: str, vr: int) -> int:
+    def want(self, name: str, vr: int, size: int = 1) -> int:
+        """The offset in the buffer of variable ``name``'s first value (an array holds ``size``)."""
         if name in self.names:
-            return self.names.index(name)
+            return self.offsets[self.names.index(name)]
         self.names.append(name)
         self.vrs.append(vr)
-        return len(self.names) - 1
+        self.offsets.append(self.nvalues)
+        self.nvalues += size
+        return self.offsets[-1]
 
     def finalize(self):
         n = len(self.vrs)
         self.n = n
         self.vr = (c_uint * max(n, 1))(*self.vrs)
-        self.buf = (c_double * max(n, 1))()
-        self.view = np.frombuffer(self.buf, dtype=np.float64, count=max(n, 1))
+        self.buf = (c_double * max(self.nvalues, 1))()
+        self.view = np.frombuffer(self.buf, dtype=np.float64, count=max(self.nvalues, 1))
+
+
+class Fmi3Calls:
+    """The FMI 3.0 calls of one unit's step loop on the ctypes functions of its binary, with the flags
+    they return preallocated: fmi3GetFloat64/fmi3SetFloat64 as (component, vr, nvr, values) calls of a
+    known number of values (:meth:`getter`, :meth:`setter`), fmi3DoStep with the event iteration it may
+    ask for (:meth:`do_step`), and a tick's event mode (:meth:`enter`, :meth:`update`, :meth:`leave`).
+    Each returns an FMI status; :data:`TERMINATED` when the FMU asks to end the simulation."""
+
+    #: what a call returns when the FMU set terminateSimulation (above every FMI status: the loops stop on it)
+    TERMINATED = 99
+    #: fmi3UpdateDiscreteStates calls of one event iteration at most (discreteStatesNeedUpdate)
+    MAX_ITERATIONS = 100
+
+    def __init__(self, fns):
+        from ctypes import byref, c_bool
+        (self.get, self.set, self.step, self.enter_event, self.set_clock, self.update_fn,
+         self.enter_step) = fns
+        self.flag_values = [c_bool() for _ in range(5)]
+        self.last = c_double()
+        self.refs = [byref(f) for f in self.flag_values]
+        self.last_ref = byref(self.last)
+
+    def getter(self, nvalues: int):
+        raw = self.get
+
+        def get(comp, vr, n, buf):
+            return raw(comp, vr, n, buf, nvalues)
+        get.raw, get.nvalues = raw, nvalues
+        return get
+
+    def setter(self, nvalues: int):
+        raw = self.set
+
+        def put(comp, vr, n, buf):
+            return raw(comp, vr, n, buf, nvalues)
+        put.raw, put.nvalues = raw, nvalues
+        return put
+
+    def update(self, comp) -> int:
+        r, f = self.refs, self.flag_values
+        for _ in range(self.MAX_ITERATIONS):
+            code = self.update_fn(comp, r[0], r[1], r[2], r[3], r[4], self.last_ref)
+            if code > 1:
+                return code
+            if f[1].value:
+                return self.TERMINATED
+            if not f[0].value:
+                return code
+        return 3
+
+    def enter(self, comp, vr, n, values) -> int:
+        code = self.enter_event(comp)
+        if code > 1:
+            return code
+        return self.set_clock(comp, vr, n, values)
+
+    def leave(self, comp) -> int:
+        return self.enter_step(comp)
+
+    def do_step(self, comp, t, h, no_set_prior) -> int:
+        r, f = self.refs, self.flag_values
+        code = self.step(comp, t, h, no_set_prior, r[0], r[1], r[2], self.last_ref)
+        if code > 1:
+            return code
+        if f[1].value:
+            return self.TERMINATED
+        if f[0].value:                 # eventHandlingNeeded: the event iteration at the end of the step
+            code = self.enter_event(comp)
+            if code > 1:
+                return code
+            code = self.update(comp)
+            if code > 1:
+                return code
+            return self.enter_step(comp)
+        return code
 
 
 class Unit:
@@ -51,8 +134,13 @@ class Unit:
         self.name = inst.name
         self.fmu = inst.fmu
         self.md = md
+        self.info = info
+        self.fmi = info.fmi
         self.vars = info.variables
-        self.slave = fmpy_adapter.new_slave(md, unzip_dir, inst.name)
+        if self.fmi == 3:
+            self.slave = fmpy_adapter.new_slave3(md, unzip_dir, inst.name)
+        else:
+            self.slave = fmpy_adapter.new_slave(md, unzip_dir, inst.name)
         self.unzip_dir = unzip_dir
         self.log_sink = log_sink
         self.fmu = inst.fmu
@@ -63,23 +151,57 @@ class Unit:
         self.initialized = False
         self.pre = ReadBuffer(self, "pre")     # read before this unit's inputs are set at t_k
         self.post = ReadBuffer(self, "post")   # read after
+        self.clocked_reads: dict = {}          # (phase, clock) -> ReadBuffer of an FMI 3.0 clock's outputs
+        #: FMI 3.0: {input clock name: (ticks every m base steps, first tick at base step s)} of this run
+        self.ticks: dict[str, tuple[int, int]] = {}
+        self.calls3: Fmi3Calls | None = None
+        self.log3 = None                  # FMI 3.0: (log callback, instance environment)
 
     def rebind(self, log_sink):
         """Ready a pooled unit for a new run: no outputs registered yet, the run's log sink."""
         self.log_sink = log_sink
         self.pre = ReadBuffer(self, "pre")
         self.post = ReadBuffer(self, "post")
+        self.clocked_reads = {}
 
     def var(self, name: str):
         if name not in self.vars:
             raise MasterError(f"{who(self)} ({self.md.modelName}) has no variable '{name}'")
         return self.vars[name]
 
+    def read_buffer(self, phase: str, clock: str | None) -> ReadBuffer:
+        """The read of this unit's outputs before (``pre``) or after (``post``) its inputs are set, of the
+        outputs of ``clock`` (FMI 3.0: read at its ticks) or of the unclocked ones (None)."""
+        if clock is None:
+            return self.pre if phase == "pre" else self.post
+        key = (phase, clock)
+        if key not in self.clocked_reads:
+            self.clocked_reads[key] = ReadBuffer(self, phase, clock)
+        return self.clocked_reads[key]
+
+    def read_buffers(self) -> list[ReadBuffer]:
+        return [self.pre, self.post, *self.clocked_reads.values()]
+
     def bind(self):
         """Take the FMU's C functions for the step loop and allocate the read buffers."""
-        self.get_real, self.set_real, self.do_step = fmpy_adapter.step_functions(self.slave) or (None, None, None)
-        for r in (self.pre, self.post):
+        if self.fmi == 3:
+            fns = fmpy_adapter.step_functions3(self.slave)
+            self.calls3 = Fmi3Calls(fns) if fns else None
+            self.get_real = self.set_real = self.do_step = None
+            if self.calls3 is not None:
+                self.do_step = self.calls3.do_step
+        else:
+            self.get_real, self.set_real, self.do_step = fmpy_adapter.step_functions(self.slave) or (None, None, None)
+        for r in self.read_buffers():
             r.finalize()
+
+    def reader(self, rd: ReadBuffer):
+        """The read call of ``rd``: (component, vr, nvr, values) -> status."""
+        return self.calls3.getter(rd.nvalues) if self.fmi == 3 else self.get_real
+
+    def writer(self, nvalues: int):
+        """The write call of ``nvalues`` values: (component, vr, nvr, values) -> status."""
+        return self.calls3.setter(nvalues) if self.fmi == 3 else self.set_real
 
 
 EXTRACTED: dict[str, str] = {}
@@ -124,7 +246,10 @@ def upstream_causes(unit: Unit) -> list:
     values into the inputs that were just set on ``unit`` (the unit that refuses them is not the cause)."""
     by: dict = {}
     for buf, names in unit.sources:
-        for j, (_, src, src_unit) in enumerate(names):
+        for j, entry in enumerate(names):
+            if entry is None:
+                continue
+            _, src, src_unit = entry
             if not math.isfinite(buf[j]):
                 by.setdefault(src_unit.name, (src_unit, []))[1].append(f"{src} = {buf[j]}")
     return list(by.values())
@@ -134,7 +259,7 @@ def status_error(unit: Unit, call: str, status: int, t: float | None = None) -> 
     when = f" at t = {t:.9g} s" if t is not None else ""
     logs = unit.log_sink.pop(unit.name, [])
     detail = ("; FMU log: " + " | ".join(logs[-5:])) if logs else ""
-    causes = upstream_causes(unit) if call in ("fmi2SetReal", "fmi2DoStep") else []
+    causes = upstream_causes(unit) if call in ("fmi2SetReal", "fmi2DoStep", "fmi3SetFloat64", "fmi3DoStep") else []
     if causes:
         head = f"{unit.where}: " if unit.where else ""
         culprits = "; ".join(f"instance '{su.name}' ({su.fmu}) output non-finite values: {', '.join(v[:4])}"
