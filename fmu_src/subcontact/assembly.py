@@ -14,13 +14,13 @@ from pathlib import Path
 
 from .columns import COLUMNS, OWNER
 from .cosim.master import Connection, Instance, Master
-from .cosim.system import InvalidSystem
+from .cosim.system import FLOAT_TYPES, InvalidSystem, resolve
 from .fmu_glue.specs import ALGORITHM_CODES, CONTACT_MODE_CODES, PROFILE_CODES, Q_NAMES, REFERENCE_CHANNELS, V_NAMES
 from .fmustore import FMUError, check_fmu
 from .scenario import Scenario, force_loop_inputs, step_multiple
 
 __all__ = ["CheckedSystem", "RunSystem", "FrozenDict", "assemble", "run_system", "role_parameters", "given_values",
-           "expand_connection", "fmu_path", "closed_loop", "record_units"]
+           "expand_connection", "fmu_path", "closed_loop", "record_units", "fmi3_dir", "fmi3_name"]
 
 
 class FrozenDict(dict):
@@ -192,6 +192,31 @@ def _array_size(info, name: str) -> int | None:
     return info.size(name) if getattr(info.variables[name], "shape", None) else None
 
 
+def _element_sets():
+    from .core.vehicle import DOF_NAMES
+    from .fmu_glue.specs import U_NAMES
+    return (tuple(Q_NAMES), tuple(V_NAMES), tuple(U_NAMES), ("x", "y", "z"), tuple(DOF_NAMES),
+            ("fx", "fy", "fz", "mx", "my", "mz"))
+
+
+def fmi3_name(info, name: str) -> str:
+    """An FMI 2.0 scalar name of our variable tables ("q.x", "M_hat.y", "f.3") as the FMU ``info`` names
+    it: itself, or for an FMI 3.0 FMU that holds ``base`` as one array (FMI3.md: the group of scalars
+    ``base.<elem>`` is the array ``base``, the elements in the table's order), "base[i]"."""
+    if info is None or name in info.variables or getattr(info, "fmi", 2) != 3:
+        return name
+    base, _, elem = name.rpartition(".")
+    size = _array_size(info, base)
+    if not base or size is None:
+        return name
+    if elem.isdigit() and int(elem) < size:
+        return f"{base}[{int(elem) + 1}]"
+    for names in _element_sets():
+        if len(names) == size and elem in names:
+            return f"{base}[{names.index(elem) + 1}]"
+    return name
+
+
 def expand_connection(spec, src_info, dst_info) -> list[Connection]:
     """A connection spec as master connections: a base name ("plant.q") expands over the source's
     variables "q.<suffix>"; optional connections whose ends are missing are dropped. An FMI 3.0 array
@@ -234,10 +259,20 @@ def expand_connection(spec, src_info, dst_info) -> list[Connection]:
     return out
 
 
+def fmi3_dir(fmu_dir: Path) -> Path:
+    """Where our FMI 3.0 FMUs are beside the FMI 2.0 ones: ``build/fmus`` -> ``build/fmus3`` (the directory
+    ``subcontact build --fmi 3`` writes by default)."""
+    p = Path(fmu_dir)
+    return p.parent / f"{p.name}3"
+
+
 def fmu_path(comp, fmu_dir: Path, remap=None) -> Path:
-    """The FMU file of a component: ours from ``fmu_dir``, a user's from its path, or from ``remap``
-    ({the scenario's path: a local copy}, e.g. a Dask worker's copy of the client's file)."""
+    """The FMU file of a component: ours from ``fmu_dir`` (``fmi = 3``: from :func:`fmi3_dir`), a user's
+    from its path, or from ``remap`` ({the scenario's path: a local copy}, e.g. a Dask worker's copy of the
+    client's file)."""
     if comp.builtin:
+        if getattr(comp, "fmi", 2) == 3:
+            return fmi3_dir(fmu_dir) / f"{comp.fmu}.fmu"
         return Path(fmu_dir) / f"{comp.fmu}.fmu"
     return Path(remap[comp.fmu]) if remap and comp.fmu in remap else Path(comp.fmu)
 
@@ -268,8 +303,15 @@ def run_system(scen: Scenario, run, fmu_dir: Path, fmu_remap=None) -> RunSystem:
             roles[c.role] = c.name
             if info is not None:
                 offered = role_parameters(scen, run, c.role)
-                start = {k: v for k, v in offered.items()
-                         if k in info.variables and info.variables[k].causality in ("parameter", "input")}
+                if info.fmi == 3:         # our FMI 3.0 FMUs hold the groups of scalars as arrays
+                    named = {k: fmi3_name(info, k) for k in offered}
+                    start = {named[k]: v for k, v in offered.items()
+                             if (resolve(info, named[k]) or (None,))[0] is not None
+                             and resolve(info, named[k])[0].causality in ("parameter", "input")}
+                    offered = {named[k]: v for k, v in offered.items()}
+                else:
+                    start = {k: v for k, v in offered.items()
+                             if k in info.variables and info.variables[k].causality in ("parameter", "input")}
                 if len(start) < len(offered):
                     not_taken[c.name] = tuple(k for k in offered if k not in start)
         if c.step is not None and info is not None and "expected_step" in info.variables:
@@ -283,8 +325,11 @@ def run_system(scen: Scenario, run, fmu_dir: Path, fmu_remap=None) -> RunSystem:
                          "expected_sensor_period": loop["n_s"] * scen.step, "expected_sensor_delay": loop["delay"]}
                 start.update({k: v for k, v in extra.items() if k in info.variables})
         start.update(c.parameters)
+        # a component with input clocks is scheduled by them (its step, if given, is its clock's interval:
+        # our controllers take it as expected_step above), not by a step multiple
+        clocked = info is not None and bool(info.clocks)
         instances.append(Instance(c.name, fmu_path(c, fmu_dir, fmu_remap), start,
-                                  step_multiple=step_multiple(c.step, scen.step) or 1))
+                                  step_multiple=1 if clocked else step_multiple(c.step, scen.step) or 1))
     connections = []
     for spec in system.connections:
         connections += expand_connection(spec, infos[spec.src.partition(".")[0]], infos[spec.dst.partition(".")[0]])
@@ -292,16 +337,25 @@ def run_system(scen: Scenario, run, fmu_dir: Path, fmu_remap=None) -> RunSystem:
     for col in COLUMNS[1:]:
         role = OWNER[col.split(".")[0]]
         name = roles.get(role)
-        if name is not None and infos[name] is not None and col in infos[name].variables:
-            record.append((col, f"{name}.{col}"))
+        if name is not None and infos[name] is not None:
+            var = fmi3_name(infos[name], col)
+            if resolve(infos[name], var) is not None:
+                record.append((col, f"{name}.{var}"))
     ctrl = roles.get("controller")
     if ctrl is not None and infos[ctrl] is not None and "mode" in infos[ctrl].variables \
             and infos[ctrl].variables["mode"].causality == "output":
         record.append(("mode", f"{ctrl}.mode"))      # the approach-and-push supervisor's mode
     for c in system.components:
         if not c.role and infos[c.name] is not None:
-            record += [(f"{c.name}.{v.name}", f"{c.name}.{v.name}") for v in infos[c.name].md.modelVariables
-                       if v.causality == "output" and v.type == "Real"]
+            info = infos[c.name]
+            for v in info.md.modelVariables:
+                if v.causality != "output" or v.type not in FLOAT_TYPES:
+                    continue
+                if info.fmi == 3 and getattr(v, "shape", None):
+                    record += [(f"{c.name}.{v.name}[{i}]", f"{c.name}.{v.name}[{i}]")
+                               for i in range(1, info.size(v.name) + 1)]
+                else:
+                    record.append((f"{c.name}.{v.name}", f"{c.name}.{v.name}"))
     return RunSystem(instances, connections, record, system.unconnected, roles,
                      frozenset(c.name for c in system.components if not c.builtin), not_taken)
 
@@ -319,7 +373,9 @@ def record_units(instances, record) -> dict[str, str]:
     out = {"time": "s"}
     for col, ref in record:
         inst, _, var = ref.partition(".")
-        out[col] = model_info(by_name[inst].fmu).unit_of(var) or ""
+        info = model_info(by_name[inst].fmu)
+        found = resolve(info, var)
+        out[col] = (info.unit_of(found[2]) if found is not None else None) or ""
     return out
 
 

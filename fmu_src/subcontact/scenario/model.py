@@ -65,6 +65,8 @@ class ComponentSpec:
     #: communication step of this component, s (an integer multiple of experiment.step; None: that step).
     #: docs/multirate.md
     step: float | None = None
+    #: the FMI version of our FMU (2 or 3: build/fmus or build/fmus3); a user's .fmu file has its own
+    fmi: int = 2
 
     @property
     def builtin(self) -> bool:
@@ -102,14 +104,15 @@ class SystemSpec:
         for rep in replacements:
             for i, c in enumerate(comps):
                 if c.role == rep.role:
-                    comps[i] = ComponentSpec(c.name, rep.fmu, c.role, rep.parameters, c.step)
+                    comps[i] = ComponentSpec(c.name, rep.fmu, c.role, rep.parameters, c.step, rep.fmi)
                     break
         return SystemSpec(tuple(comps), self.connections, self.unconnected, self.source)
 
     def to_dict(self) -> dict:
         return {"source": self.source,
                 "components": [{"name": c.name, "fmu": c.fmu, "role": c.role, "parameters": dict(c.parameters),
-                                **({"step": c.step} if c.step is not None else {})}
+                                **({"step": c.step} if c.step is not None else {}),
+                                **({"fmi": c.fmi} if c.fmi != 2 else {})}
                                for c in self.components],
                 "connections": [{"from": c.src, "to": c.dst, "delayed": c.delayed, "optional": c.optional}
                                 for c in self.connections],

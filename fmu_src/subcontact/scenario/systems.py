@@ -55,7 +55,7 @@ def fmu_ref(rd: Reader, d, where: str, base: Path) -> str:
 def component(rd: Reader, d, where: str, base: Path) -> ComponentSpec:
     if not isinstance(d, dict):
         raise rd.err(where, "must be a table like { name = \"plant\", fmu = \"my/Plant.fmu\" }")
-    rd.no_unknown(d, where, {"name", "fmu", "role", "parameters", "step"})
+    rd.no_unknown(d, where, {"name", "fmu", "role", "parameters", "step", "fmi"})
     name = rd.string(d, "name", where)
     if not name or "." in name or not name.replace("_", "").replace("-", "").isalnum():
         raise rd.err(f"{where}.name", f"must be letters, digits, '_' or '-' (no '.'), got {name!r}")
@@ -68,7 +68,21 @@ def component(rd: Reader, d, where: str, base: Path) -> ComponentSpec:
         step = rd.number(d, "step", where)
         if not step > 0.0:
             raise rd.err(f"{where}.step", f"must be > 0 s (the component's communication step), got {step!r}")
-    return ComponentSpec(name, fmu_ref(rd, d, where, base), role, dict(params), step)
+    fmu = fmu_ref(rd, d, where, base)
+    return ComponentSpec(name, fmu, role, dict(params), step, fmi_version(rd, d, where, fmu))
+
+
+def fmi_version(rd: Reader, d, where: str, fmu: str) -> int:
+    """The ``fmi`` key of a component: 2 (default) or 3, the FMI version of our FMU."""
+    if "fmi" not in d:
+        return 2
+    v = d["fmi"]
+    if isinstance(v, bool) or v not in (2, 3):
+        raise rd.err(f"{where}.fmi", f"must be 2 or 3 (the FMI version of our FMU), got {clip(repr(v))}")
+    if fmu.endswith(".fmu"):
+        raise rd.err(f"{where}.fmi", "applies to our FMUs only: a .fmu file is the FMI version its "
+                                     "modelDescription says")
+    return int(v)
 
 
 def parse_system(rd: Reader, d: dict, where: str, base: Path, source: str) -> SystemSpec:
@@ -168,7 +182,8 @@ def role_component(rd: Reader, d, where: str, base: Path, role: str) -> Componen
     """A run's replacement of the component of ``role``: { fmu = "...", parameters = { ... } }."""
     if not isinstance(d, dict):
         raise rd.err(where, f"must be a table like {{ fmu = \"my/{role.title()}.fmu\", parameters = {{ ... }} }}")
-    rd.no_unknown(d, where, {"fmu", "parameters"})
+    rd.no_unknown(d, where, {"fmu", "parameters", "fmi"})
     params = flat_parameters(rd, d.get("parameters", {}), f"{where}.parameters")
-    return ComponentSpec(role, fmu_ref(rd, d, where, base), role, dict(params))
+    fmu = fmu_ref(rd, d, where, base)
+    return ComponentSpec(role, fmu, role, dict(params), fmi=fmi_version(rd, d, where, fmu))
 
