@@ -65,8 +65,9 @@ class ComponentSpec:
     #: communication step of this component, s (an integer multiple of experiment.step; None: that step).
     #: docs/multirate.md
     step: float | None = None
-    #: the FMI version of our FMU (2 or 3: build/fmus or build/fmus3); a user's .fmu file has its own
-    fmi: int = 2
+    #: the FMI version of our FMU (2 or 3: build/fmus or build/fmus3; None: not given, 2, or in a run's
+    #: replacement the replaced component's); a user's .fmu file has its own
+    fmi: int | None = None
 
     @property
     def builtin(self) -> bool:
@@ -104,7 +105,8 @@ class SystemSpec:
         for rep in replacements:
             for i, c in enumerate(comps):
                 if c.role == rep.role:
-                    comps[i] = ComponentSpec(c.name, rep.fmu, c.role, rep.parameters, c.step, rep.fmi)
+                    fmi = rep.fmi if rep.fmi is not None else (c.fmi if not rep.fmu.endswith(".fmu") else None)
+                    comps[i] = ComponentSpec(c.name, rep.fmu, c.role, rep.parameters, c.step, fmi)
                     break
         return SystemSpec(tuple(comps), self.connections, self.unconnected, self.source)
 
@@ -112,7 +114,7 @@ class SystemSpec:
         return {"source": self.source,
                 "components": [{"name": c.name, "fmu": c.fmu, "role": c.role, "parameters": dict(c.parameters),
                                 **({"step": c.step} if c.step is not None else {}),
-                                **({"fmi": c.fmi} if c.fmi != 2 else {})}
+                                **({"fmi": c.fmi} if c.fmi is not None else {})}
                                for c in self.components],
                 "connections": [{"from": c.src, "to": c.dst, "delayed": c.delayed, "optional": c.optional}
                                 for c in self.connections],

@@ -72,10 +72,10 @@ def component(rd: Reader, d, where: str, base: Path) -> ComponentSpec:
     return ComponentSpec(name, fmu, role, dict(params), step, fmi_version(rd, d, where, fmu))
 
 
-def fmi_version(rd: Reader, d, where: str, fmu: str) -> int:
-    """The ``fmi`` key of a component: 2 (default) or 3, the FMI version of our FMU."""
+def fmi_version(rd: Reader, d, where: str, fmu: str) -> int | None:
+    """The ``fmi`` key of a component: 2 or 3, the FMI version of our FMU (None: not given)."""
     if "fmi" not in d:
-        return 2
+        return None
     v = d["fmi"]
     if isinstance(v, bool) or v not in (2, 3):
         raise rd.err(f"{where}.fmi", f"must be 2 or 3 (the FMI version of our FMU), got {clip(repr(v))}")

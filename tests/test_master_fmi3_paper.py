@@ -1,0 +1,133 @@
+"""The paper loop with our FMI 3.0 FMUs (the plant, the sliding-PD controller on its input clock, the reference)
+equals the FMI 2.0 multi-rate run bit for bit, and so does the mixed system (FMI 2.0 plant, FMI 3.0 clocked
+controller); the scenario key ``fmi`` that chooses them, validated.
+
+    reference (100 us) --q_d, q_dot_d, lambda_d--> controller (FMI 2.0: step 100 us | FMI 3.0: clock 'sample')
+    plant (50 us) --q, v, lambda (delayed)--> controller --u--> plant
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from subcontact.scenario import ScenarioError, load_scenario
+
+ROOT = Path(__file__).resolve().parent.parent
+PAPER = ("SubmarinePlant", "SlidingPDController", "ReferenceGenerator")
+
+SYSTEM = """
+[[system.components]]
+name = "reference"
+role = "reference"
+fmu = "ReferenceGenerator"
+step = 1e-4
+{fmi_ref}
+[[system.components]]
+name = "controller"
+role = "controller"
+fmu = "SlidingPDController"
+step = 1e-4
+{fmi_ctrl}
+[[system.components]]
+name = "plant"
+role = "plant"
+fmu = "SubmarinePlant"
+{fmi_plant}
+[[system.connections]]
+from = "reference.q_d"
+to = "controller.q_d"
+[[system.connections]]
+from = "reference.q_dot_d"
+to = "controller.q_dot_d"
+[[system.connections]]
+from = "reference.lambda_d"
+to = "controller.lambda_d"
+[[system.connections]]
+from = "plant.q"
+to = "controller.q"
+[[system.connections]]
+from = "plant.v"
+to = "controller.v"
+[[system.connections]]
+from = "plant.lambda"
+to = "controller.lambda"
+delayed = true
+[[system.connections]]
+from = "controller.u"
+to = "plant.u"
+"""
+
+
+def _scenario(tmp: Path, name: str, ref: int, ctrl: int, plant: int, stop: float = 0.1) -> Path:
+    base = (ROOT / "scenarios" / "paper_setpoint.toml").read_text()
+    base = base.replace("stop = 5.0", f"stop = {stop}")
+    fmi = {k: (f"fmi = {v}" if v == 3 else "") for k, v in (("fmi_ref", ref), ("fmi_ctrl", ctrl), ("fmi_plant", plant))}
+    p = tmp / f"{name}.toml"
+    p.write_text(base.replace("[outputs]", SYSTEM.format(**fmi) + "\n[outputs]"))
+    return p
+
+
+@pytest.fixture(scope="module")
+def fmu_dirs(tmp_path_factory):
+    """Our FMI 2.0 standalone FMUs in DIR and the FMI 3.0 builds in DIR3 (assembly's fmi3_dir)."""
+    build_fmi3 = pytest.importorskip("subcontact.build_fmi3", reason="the FMI 3.0 builds (fmi3's build_fmi3) are "
+                                                                     "not in this tree")
+    from subcontact.assembly import fmi3_dir
+    from subcontact.build import build_all
+    d = tmp_path_factory.mktemp("paper") / "fmus"
+    build_all(d, models=list(PAPER), kind="standalone", platforms=["linux64"])
+    build_fmi3.build_all3(fmi3_dir(d), models=list(PAPER), platforms=("x86_64-linux",))
+    return d
+
+
+def _run(path: Path, fmu_dir: Path):
+    from subcontact.assembly import assemble
+    scen = load_scenario(path)
+    run = next(r for r in scen.runs if r.name == "sliding_pd")
+    cs = assemble(scen, run, fmu_dir, warn=lambda msg: None)
+    m = cs.master(warn=lambda msg: None)
+    return cs, m, m.run(scen.start, scen.stop, scen.step)
+
+
+@pytest.mark.parametrize("loop", ["compiled", "python"])
+def test_fmi3_paper_loop_equals_the_fmi2_multirate_run_bit_for_bit(fmu_dirs, tmp_path, loop, monkeypatch):
+    if loop == "python":
+        monkeypatch.setenv("SUBCONTACT_COMPILED_LOOP", "0")
+    _, _, two = _run(_scenario(tmp_path, "fmi2", 2, 2, 2), fmu_dirs)
+    cs3, m3, three = _run(_scenario(tmp_path, "fmi3", 3, 3, 3), fmu_dirs)
+    csm, _, mixed = _run(_scenario(tmp_path, "mixed", 3, 3, 2), fmu_dirs)
+    assert m3.executor == loop
+    ctrl = cs3.infos["controller"]
+    assert ctrl.fmi == 3 and ctrl.clocks and cs3.infos["plant"].fmi == 3 and csm.infos["plant"].fmi == 2
+    assert [i.step_multiple for i in cs3.instances if i.name == "controller"] == [1]     # the clock schedules it
+    assert two.columns == three.columns == mixed.columns and len(two.data) == 2001
+    assert np.isfinite(two.data).all()
+    assert np.array_equal(three.data, two.data)
+    assert np.array_equal(mixed.data, two.data)
+    u = two.data[:, two.columns.index("u.X")]
+    assert np.all(u[0:-1:2] == u[1::2]) and not np.all(u[1:-1:2] == u[2::2])      # held over the 100 us sample
+
+
+def test_the_fmi_key_is_validated(tmp_path):
+    base = _scenario(tmp_path, "k", 2, 2, 2).read_text()
+    for bad, msg in [("fmi = 4", r"system\.components\[1\]\.fmi: must be 2 or 3 \(the FMI version of our FMU\), "
+                                 r"got 4"),
+                     ('fmi = "3"', r"system\.components\[1\]\.fmi: must be 2 or 3"),
+                     ("fmi = true", r"system\.components\[1\]\.fmi: must be 2 or 3")]:
+        p = tmp_path / "bad.toml"
+        p.write_text(base.replace('fmu = "SlidingPDController"\nstep = 1e-4\n',
+                                  f'fmu = "SlidingPDController"\nstep = 1e-4\n{bad}\n'))
+        with pytest.raises(ScenarioError, match=msg):
+            load_scenario(p)
+    fmu = tmp_path / "My.fmu"
+    fmu.write_bytes(b"")
+    p = tmp_path / "user.toml"
+    p.write_text(base.replace('fmu = "SlidingPDController"\nstep = 1e-4\n', f'fmu = "{fmu}"\nstep = 1e-4\nfmi = 3\n'))
+    with pytest.raises(ScenarioError, match=r"components\[1\]\.fmi: applies to our FMUs only"):
+        load_scenario(p)
+    p.write_text(base.replace('fmu = "SlidingPDController"\nstep = 1e-4\n', 'fmu = "SlidingPDController"\nfmi = 3\n'))
+    scen = load_scenario(p)
+    assert scen.system.component("controller").fmi == 3 and scen.system.component("plant").fmi is None
