@@ -89,6 +89,19 @@ def test_clocked_counter_counts_each_tick(models, loop):
     np.testing.assert_allclose(r.data[:, 3], (k // 4) * 4 * 1e-3, rtol=0, atol=1e-15)
 
 
+def test_ticks_at_one_instant_follow_the_connections(models, loop):
+    """a.count -> b.increment, both clocks ticking together (b listed first): the Gauss-Seidel order puts a's
+    tick first (a clocked output changes at its tick), so b adds a's count of the same instant:
+    a.count_j = j + 1, b.count_j = sum of (i + 1) for i <= j; the listed order would lag b by one tick."""
+    insts = [Instance("b", models["counter"], {"period": 0.002}), Instance("a", models["counter"], {"period": 0.002})]
+    m, r = _run(insts, [Connection("a.count", "b.increment")], [("a", "a.count"), ("b", "b.count")], 0.02, 1e-3,
+                allow=["a.increment"])
+    assert m.check() == ["a", "b"]
+    j = np.arange(21) // 2
+    np.testing.assert_array_equal(r.data[:, 1], j + 1)
+    np.testing.assert_array_equal(r.data[:, 2], (j + 1) * (j + 2) / 2)
+
+
 def test_constant_clock_interval_comes_from_the_model_description(models, loop):
     m, r = _run([Instance("c", models["counter_const"], {"period": 0.5})], [],
                 [("ticks", "c.ticks")], 0.03, 1e-3, allow=["c.increment"])

@@ -81,7 +81,8 @@ def model_description(model: str, nx: int = 2, nu: int = 6, constant_interval: f
     else:
         raise ValueError(f"no test model {model!r}")
     ud = "".join(f'<Unit name="{u}"><BaseUnit {UNITS[u]}/></Unit>' for u in units)
-    structure = "".join(f'<Output valueReference="{vr}" dependencies=""/>' for vr in outputs)
+    deps = {4: "3"} if model == "ClockedCounter" else {}    # count takes the increment of its tick
+    structure = "".join(f'<Output valueReference="{vr}" dependencies="{deps.get(vr, "")}"/>' for vr in outputs)
     structure += "".join(f'<InitialUnknown valueReference="{vr}"/>' for vr in outputs
                          if model != "ClockedCounter")
     return f"""<?xml version="1.0" encoding="UTF-8"?>

@@ -11,7 +11,8 @@ checked and ordered by what they declare, not by our variable tables:
   they would keep; allowed only when named in ``allow_unconnected`` or given a start value).
 * :func:`gauss_seidel_order` sorts the components from the connection graph and each output's declared
   direct feedthrough (ModelStructure/Outputs ``dependencies``; a missing attribute means "depends on
-  every input", FMI 2.0 sec. 2.2.8). A connection marked ``delayed`` is read before its source's inputs
+  every input", FMI 2.0 sec. 2.2.8); an FMI 3.0 clocked output orders its consumers after its source too
+  (it changes at the source's tick, at the communication point). A connection marked ``delayed`` is read before its source's inputs
   are set at t_k (the source's output with the input it held over the previous step), so it does not
   constrain the order. A cycle left is an algebraic loop: an error naming it as a path of components
   and variables. Ties are broken by the listed order (a deterministic Kahn sort).
@@ -511,7 +512,10 @@ def gauss_seidel_order(instances, connections, infos: Mapping[str, ModelInfo]) -
         si, _, sv = c.src.partition(".")
         di, _, dv = c.dst.partition(".")
         sv = sv if sv in infos[si].variables else split_ref(sv)[0]
-        if infos[si].feedthrough.get(sv, frozenset()) & connected_inputs[si]:
+        # an FMI 3.0 clocked output changes at its clock's tick at t_k (in event mode): its consumers come
+        # after the source's tick, as after a direct feedthrough
+        clocked = infos[si].fmi == 3 and sv in infos[si].variables and infos[si].clock_of(sv) is not None
+        if clocked or infos[si].feedthrough.get(sv, frozenset()) & connected_inputs[si]:
             edges[si].setdefault(di, []).append(c)
     indeg = {n: 0 for n in names}
     for a in names:
