@@ -32,6 +32,7 @@ def models(tmp_path_factory):
     out = tmp_path_factory.mktemp("fmi3_models")
     return {"ball": build("BouncingBall", out), "counter": build("ClockedCounter", out),
             "counter_const": build("ClockedCounter", out, constant_interval=0.003, name="ClockedCounter3ms"),
+            "counter_stop": build("ClockedCounter", out, stop_after=3, name="ClockedCounterStop"),
             "ss": build("StateSpace", out), "ss22": build("StateSpace", out, nx=2, nu=2, name="StateSpace22"),
             "ss_m": build("StateSpace", out, u_unit="m", name="StateSpaceMetres")}
 
@@ -113,6 +114,18 @@ def test_clock_off_the_grid_is_an_error_naming_clock_and_interval(models):
                                           r"a whole number of base steps of 0\.001 s"):
         _run([Instance("c", models["counter"], {"period": 0.0025})], [], [("n", "c.ticks")], 0.01, 1e-3,
              allow=["c.increment"])
+
+
+def test_terminate_simulation_ends_the_run_with_its_samples(models, loop):
+    """The counter asks to end the simulation at its 3rd tick (t = 8 ms): MasterError naming the call and the
+    time, the samples before it kept."""
+    m = Master([Instance("c", models["counter_stop"], {"period": 0.004})], [], [("n", "c.ticks")],
+               allow_unconnected=["c.increment"], warn=lambda msg: None)
+    with pytest.raises(MasterError, match=r"instance 'c'.*fmi3UpdateDiscreteStates at t = 0\.008 s returned "
+                                          r"terminateSimulation") as exc:
+        m.run(0.0, 0.05, 1e-3)
+    assert exc.value.time == pytest.approx(0.008)
+    np.testing.assert_array_equal(exc.value.partial.data[:, 1], np.arange(8) // 4 + 1)
 
 
 def test_clocked_component_refuses_a_step_multiple(models):

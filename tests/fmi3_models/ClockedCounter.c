@@ -4,7 +4,8 @@
  * 'increment' is an input of the clock, 'count', 'ticks' and 't_tick' its outputs: they change only at a
  * tick (fmi3DoStep leaves them alone). The clock's interval: 'fixed' from the parameter 'period' (read with
  * fmi3GetIntervalDecimal), or, compiled with -DTM_CONSTANT_INTERVAL=T, 'constant' T (the modelDescription's
- * intervalDecimal).
+ * intervalDecimal). Compiled with -DTM_STOP_AFTER=N it asks the importer to end the simulation
+ * (terminateSimulation of fmi3UpdateDiscreteStates) at its N-th tick.
  *
  * Variables: 0 time, 1 tick (Clock), 2 period [s], 3 increment, 4 count, 5 ticks, 6 t_tick [s].
  */
@@ -45,4 +46,7 @@ static void tm_tick(Inst *c) {
     c->v[COUNT] += c->v[INCREMENT];
     c->v[TICKS] += 1.0;
     c->v[T_TICK] = c->time;
+#ifdef TM_STOP_AFTER
+    if (c->v[TICKS] >= TM_STOP_AFTER) c->terminate = 1;
+#endif
 }

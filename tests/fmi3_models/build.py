@@ -99,7 +99,7 @@ def model_description(model: str, nx: int = 2, nu: int = 6, constant_interval: f
 
 
 def build(model: str, out_dir: Path, *, nx: int = 2, nu: int = 6, constant_interval: float | None = None,
-          name: str | None = None, u_unit: str | None = None) -> Path:
+          name: str | None = None, u_unit: str | None = None, stop_after: int | None = None) -> Path:
     """Compile ``model`` into ``out_dir/<name or model>.fmu`` (FMI 3.0 Co-Simulation, x86_64-linux)."""
     cc = os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc")
     if not cc:
@@ -111,6 +111,8 @@ def build(model: str, out_dir: Path, *, nx: int = 2, nu: int = 6, constant_inter
     defines = [f"-DNX={nx}", f"-DNU={nu}"]
     if constant_interval is not None:
         defines.append(f"-DTM_CONSTANT_INTERVAL={constant_interval!r}")
+    if stop_after is not None:
+        defines.append(f"-DTM_STOP_AFTER={int(stop_after)}")
     cmd = [cc, "-std=c99", "-O2", "-Wall", "-fPIC", "-shared", "-I", str(fmi3_headers()), "-I", str(HERE),
            *defines, str(HERE / f"{model}.c"), "-o", str(lib), "-lm"]
     r = subprocess.run(cmd, capture_output=True, text=True)

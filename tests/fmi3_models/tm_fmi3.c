@@ -36,6 +36,7 @@ typedef struct Inst {
     double v[TM_NVAL];
     unsigned int active;        /* bit k: clock k active in this event mode */
     long nsteps;
+    int terminate;              /* the model asks the importer to end the simulation */
     TmModel m;
 } Inst;
 
@@ -227,6 +228,7 @@ fmi3Status fmi3Reset(fmi3Instance instance) {
     c->time = 0.0;
     c->active = 0;
     c->nsteps = 0;
+    c->terminate = 0;
     memset(&c->m, 0, sizeof c->m);
     memcpy(c->v, TM_START, sizeof c->v);
     return fmi3OK;
@@ -341,6 +343,7 @@ fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance, fmi3Boolean *needUpda
         tm_tick(c);
         c->active = 0;
     }
+    if (terminate) *terminate = c->terminate ? fmi3True : fmi3False;
     return fmi3OK;
 }
 
