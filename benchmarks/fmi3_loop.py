@@ -1,6 +1,6 @@
 """The master's step loop with FMI 3.0 support against the FMI 2.0 path, in one run on one machine.
 
-    .venv/bin/python benchmarks/fmi3_loop.py --fmus DIR [--fmus3 DIR] [--n N] [--repeat R] [--json OUT]
+    .venv/bin/python benchmarks/fmi3_loop.py --fmus DIR [--fmi3] [--n N] [--repeat R] [--only KEYS]
 
 * ``b``: the paper set-point co-simulation (scenarios/paper_setpoint.toml, sliding PD, h = 50 us) on the FMI 2.0
   FMUs in DIR (standalone ones: ``subcontact build``), our master's compiled loop, us per step (the stepping
@@ -11,8 +11,10 @@
   sampled force-loop bound of 151 us), FMI 2.0.
 * ``fmi3_arrays``: our FMI 2.0 plant driving the FMI 3.0 test state space (tests/fmi3_models: x' = A x + B u,
   u = q[6], x[2]) and the clocked test counter (1 ms), us per step; needs a C compiler.
-* ``b3`` / ``b3_mixed`` (with ``--fmus3``, our FMI 3.0 builds): the paper loop with the FMI 3.0 plant and the
-  clocked FMI 3.0 controller (1 ms), and the FMI 2.0 plant with that controller.
+* ``b2_100us`` / ``b3`` / ``b3_mixed`` (with ``--fmi3``: our FMI 3.0 builds in DIR3 beside DIR, as scenarios
+  take them): the paper loop of tests/test_master_fmi3_paper.py, FMI 2.0 with the controller and reference
+  at step multiple 2, the same with the FMI 3.0 plant, reference and clocked controller (100 us clock), and
+  the FMI 2.0 plant with the FMI 3.0 reference and controller.
 
 Prints one JSON object. Nothing is asserted; figures vary with the machine's load: compare ratios of one run.
 """
@@ -59,7 +61,7 @@ def per_step(inst, con, rec, h: float, n: int, repeat: int, algorithm: str = "ga
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--fmus", type=Path, required=True, help="our FMI 2.0 FMUs (subcontact build --out DIR)")
-    ap.add_argument("--fmus3", type=Path, help="our FMI 3.0 FMUs (subcontact build --fmi 3 --out DIR)")
+    ap.add_argument("--fmi3", action="store_true", help="also the FMI 3.0 paper loops (FMUs in DIR3 beside DIR)")
     ap.add_argument("--n", type=int, default=20000)
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--only", default="", help="comma-separated keys")
@@ -91,12 +93,21 @@ def main(argv=None) -> int:
                         Instance("c", cnt, {"period": 1e-3})]
                 rec = [("x1", "ss.x[1]"), ("count", "c.count"), ("q.x", "plant.q.x")]
                 res["fmi3_arrays"] = per_step(inst, cons, rec, 5e-5, args.n, args.repeat, allow=["plant.*"])
-    if args.fmus3 is not None:
-        from fmi3_loop_paper import paper3   # beside this file: the FMI 3.0 paper loops
-        for key, mixed in (("b3", False), ("b3_mixed", True)):
-            if not only or key in only:
-                inst, con, rec, h = paper3(args.fmus, args.fmus3, mixed=mixed)
-                res[key] = per_step(inst, con, rec, h, args.n, args.repeat)
+    if args.fmi3:
+        sys.path.insert(0, str(ROOT / "tests"))
+        from test_master_fmi3_paper import _scenario
+
+        from subcontact.assembly import assemble
+        from subcontact.scenario import load_scenario
+        with tempfile.TemporaryDirectory() as d:
+            for key, fmi in (("b2_100us", (2, 2, 2)), ("b3", (3, 3, 3)), ("b3_mixed", (3, 3, 2))):
+                if only and key not in only:
+                    continue
+                scen = load_scenario(_scenario(Path(d), key, *fmi))
+                run = next(r for r in scen.runs if r.name == "sliding_pd")
+                cs = assemble(scen, run, args.fmus, warn=lambda msg: None)
+                res[key] = per_step(list(cs.instances), list(cs.connections), list(cs.record), scen.step, args.n,
+                                    args.repeat)
     print(json.dumps(res, indent=1))
     return 0
 

@@ -51,6 +51,9 @@ __all__ = ["Instance", "Connection", "Master", "MasterError", "CosimResult", "St
 #: fmi3SetClock of the ticking clocks, the event iteration (fmi3UpdateDiscreteStates), fmi3EnterStepMode
 ENTER, UPDATE, LEAVE = 2, 3, 4
 
+#: the FMI 3.0 log categories the master asks for (where an FMU declares them): warnings and errors
+_STATUS_CATEGORIES = ("logStatusWarning", "logStatusDiscard", "logStatusError", "logStatusFatal")
+
 #: the unzipped FMUs of this process (units.extracted_dirs / adopt_extracted are the interface)
 _EXTRACTED = EXTRACTED
 
@@ -278,6 +281,13 @@ class Master:
             u.instantiated = True
             if self.pool is not None:
                 self.pool.instantiations += 1
+            if self.logging_on:
+                # the standard's status categories only, where the FMU declares them: a clocked FMU's
+                # debug messages of every tick (logEvents) would cost a Python callback per tick
+                declared = {c.name for c in (u.md.logCategories or ())}
+                wanted = [c for c in _STATUS_CATEGORIES if c in declared]
+                if wanted:
+                    self._call3(u, "fmi3SetDebugLogging", lambda: u.slave.setDebugLogging(True, wanted))
         u.initialized = False
         structural = {k: v for k, v in inst.start_values.items()
                       if (resolve(u.info, k) or (None,))[0] is not None
