@@ -78,7 +78,6 @@ def main(argv=None) -> int:
         sys.path.insert(0, str(ROOT / "tests"))
         try:
             from fmi3_models.build import build
-
             from subcontact.cosim.master import Connection, Instance
         except ImportError as exc:        # a checkout without FMI 3.0 support
             res["fmi3_arrays"] = {"skipped": str(exc)}
@@ -95,10 +94,9 @@ def main(argv=None) -> int:
                 res["fmi3_arrays"] = per_step(inst, cons, rec, 5e-5, args.n, args.repeat, allow=["plant.*"])
     if args.fmi3:
         sys.path.insert(0, str(ROOT / "tests"))
-        from test_master_fmi3_paper import _scenario
-
         from subcontact.assembly import assemble
         from subcontact.scenario import load_scenario
+        from test_master_fmi3_paper import _scenario
         with tempfile.TemporaryDirectory() as d:
             for key, fmi in (("b2_100us", (2, 2, 2)), ("b3", (3, 3, 3)), ("b3_mixed", (3, 3, 2))):
                 if only and key not in only:

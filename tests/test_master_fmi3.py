@@ -10,7 +10,6 @@ base grid, mixed FMI 2.0 + FMI 3.0 systems, and the errors of misuse. Compiled a
 from __future__ import annotations
 
 import math
-import os
 import sys
 from pathlib import Path
 
@@ -20,7 +19,6 @@ import pytest
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from fmi3_models.build import build  # noqa: E402
-
 from subcontact.cosim.master import Connection, Instance, Master, MasterError  # noqa: E402
 from subcontact.cosim.system import InvalidSystem  # noqa: E402
 
@@ -292,8 +290,8 @@ def test_the_test_counter_refuses_clock_misuse(models, tmp_path):
     from ctypes import c_bool, c_double, c_uint
 
     from fmpy import extract, read_model_description
-    from fmpy.fmi3 import FMU3Slave
     from fmpy.fmi1 import FMICallException
+    from fmpy.fmi3 import FMU3Slave
     d = extract(str(models["counter"]), str(tmp_path / "c"))
     md = read_model_description(d)
     log = []

@@ -35,8 +35,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import fmpy_adapter
 from ..timegrid import whole_steps
+from . import fmpy_adapter
 from .outcome import CosimResult, Status
 from .plan import CallPlan, lean_phases, slice_getter
 from .runstate import ACTIVE, PENDING, DeferredSignals, clear_stop, current_call, current_time, request_stop
@@ -327,7 +327,9 @@ class Master:
         """{clock: (m, s)}: each input clock ticks at t_k with k = s, s + m, s + 2m, ... The interval is
         the FMU's (fmi3GetIntervalDecimal) for a 'fixed' clock and the modelDescription's intervalDecimal for
         a 'constant' one; both it and the shift must be whole numbers of base steps."""
-        from ctypes import c_double as d, c_int, c_uint as vr_t
+        from ctypes import c_double as d
+        from ctypes import c_int
+        from ctypes import c_uint as vr_t
         out = {}
         for name, ck in u.info.clocks.items():
             if ck.variability == "constant":
@@ -337,7 +339,8 @@ class Master:
                                       f"intervalDecimal")
             elif ck.variability == "fixed":
                 vrs, vals, quals = (vr_t * 1)(ck.vr), (d * 1)(), (c_int * 1)()
-                self._call3(u, "fmi3GetIntervalDecimal", lambda: u.slave.getIntervalDecimal(vrs, vals, quals))
+                self._call3(u, "fmi3GetIntervalDecimal",
+                            lambda vrs=vrs, vals=vals, quals=quals: u.slave.getIntervalDecimal(vrs, vals, quals))
                 interval = vals[0]
                 shift = ck.shift or 0.0
                 try:

@@ -12,10 +12,10 @@ checked and ordered by what they declare, not by our variable tables:
 * :func:`gauss_seidel_order` sorts the components from the connection graph and each output's declared
   direct feedthrough (ModelStructure/Outputs ``dependencies``; a missing attribute means "depends on
   every input", FMI 2.0 sec. 2.2.8); an FMI 3.0 clocked output orders its consumers after its source too
-  (it changes at the source's tick, at the communication point). A connection marked ``delayed`` is read before its source's inputs
-  are set at t_k (the source's output with the input it held over the previous step), so it does not
-  constrain the order. A cycle left is an algebraic loop: an error naming it as a path of components
-  and variables. Ties are broken by the listed order (a deterministic Kahn sort).
+  (it changes at the source's tick, at the communication point). A connection marked ``delayed`` is read
+  before its source's inputs are set at t_k (the source's output with the input it held over the previous
+  step), so it does not constrain the order. A cycle left is an algebraic loop: an error naming it as a
+  path of components and variables. Ties are broken by the listed order (a deterministic Kahn sort).
 
 FMI 3.0 FMUs sit in the same systems: a Float64 variable connects with a Real one, an array variable is
 referred to whole by its name (``plant.q``: all its elements, in order) or by one element (``plant.q[2]``,
@@ -254,7 +254,7 @@ _INT_TYPES = ("Integer", "Int8", "UInt8", "Int16", "UInt16", "Int32", "UInt32", 
 def _value_problem(where: str, var, val, size: int = 1) -> str | None:
     if size > 1 or isinstance(val, (list, tuple)):
         if not isinstance(val, (list, tuple)):
-            return f"{where}: is an array of {size} values, got {val!r} (give a list, or one element as {where.rsplit(chr(39), 2)[-2]}[i])"
+            return f"{where}: is an array of {size} values, got {val!r} (give a list of {size}, or elements as name[i])"
         if len(val) != size:
             return f"{where}: is an array of {size} values, got {len(val)}"
         for x in val:

@@ -50,6 +50,19 @@ class ReadBuffer:
         self.view = np.frombuffer(self.buf, dtype=np.float64, count=max(self.nvalues, 1))
 
 
+class _Values3:
+    """fmi3GetFloat64 or fmi3SetFloat64 of a known number of values as a (component, vr, nvr, values) call,
+    the signature of the FMI 2.0 calls (the compiled loop takes ``raw`` and ``nvalues``)."""
+
+    __slots__ = ("raw", "nvalues")
+
+    def __init__(self, raw, nvalues: int):
+        self.raw, self.nvalues = raw, nvalues
+
+    def __call__(self, comp, vr, n, buf):
+        return self.raw(comp, vr, n, buf, self.nvalues)
+
+
 class Fmi3Calls:
     """The FMI 3.0 calls of one unit's step loop on the ctypes functions of its binary, with the flags
     they return preallocated: fmi3GetFloat64/fmi3SetFloat64 as (component, vr, nvr, values) calls of a
@@ -71,21 +84,11 @@ class Fmi3Calls:
         self.refs = [byref(f) for f in self.flag_values]
         self.last_ref = byref(self.last)
 
-    def getter(self, nvalues: int):
-        raw = self.get
+    def getter(self, nvalues: int) -> _Values3:
+        return _Values3(self.get, nvalues)
 
-        def get(comp, vr, n, buf):
-            return raw(comp, vr, n, buf, nvalues)
-        get.raw, get.nvalues = raw, nvalues
-        return get
-
-    def setter(self, nvalues: int):
-        raw = self.set
-
-        def put(comp, vr, n, buf):
-            return raw(comp, vr, n, buf, nvalues)
-        put.raw, put.nvalues = raw, nvalues
-        return put
+    def setter(self, nvalues: int) -> _Values3:
+        return _Values3(self.set, nvalues)
 
     def update(self, comp) -> int:
         r, f = self.refs, self.flag_values
@@ -197,11 +200,15 @@ class Unit:
 
     def reader(self, rd: ReadBuffer):
         """The read call of ``rd``: (component, vr, nvr, values) -> status."""
-        return self.calls3.getter(rd.nvalues) if self.fmi == 3 else self.get_real
+        if self.calls3 is not None:
+            return self.calls3.getter(rd.nvalues)
+        return self.get_real
 
     def writer(self, nvalues: int):
         """The write call of ``nvalues`` values: (component, vr, nvr, values) -> status."""
-        return self.calls3.setter(nvalues) if self.fmi == 3 else self.set_real
+        if self.calls3 is not None:
+            return self.calls3.setter(nvalues)
+        return self.set_real
 
 
 EXTRACTED: dict[str, str] = {}
