@@ -395,7 +395,7 @@ inst, con, rec = closed_loop(s, s.runs[0], fmus)
 Master(inst, con, rec).run(0.0, 1e-3, 5e-5)          # loads the FMUs' Python code in this process
 pf = sys.modules["pythonfmu"].__file__
 out = Path(sys.argv[2])
-build_all(out)
+build_all(out, kind="python")
 print(json.dumps({"pythonfmu": pf, "binaries": {p.stem: [n for n in zipfile.ZipFile(p).namelist()
                   if n.startswith("binaries/")] for p in sorted(out.glob("*.fmu"))}}))
 """

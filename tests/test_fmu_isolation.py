@@ -35,7 +35,7 @@ sys.path[:0] = [sys.argv[1]]
 sys.path.extend(json.loads(sys.argv[2]))
 import subcontact.build as b
 assert b.PKG_DIR.is_relative_to(sys.argv[1]), b.PKG_DIR
-out = b.build_all(sys.argv[3], models=["SubmarinePlant"])
+out = b.build_all(sys.argv[3], models=["SubmarinePlant"], kind="python")
 print(json.dumps({k: str(v) for k, v in out.items()}))
 """
 

@@ -126,7 +126,7 @@ def test_state_capability_flags(fmus, model):
 def rebuilt(fmus, tmp_path_factory):
     """Our FMUs built a second time, into another directory."""
     from subcontact.build import build_all
-    return build_all(tmp_path_factory.mktemp("fmus_again"))
+    return build_all(tmp_path_factory.mktemp("fmus_again"), kind="python")
 
 
 def test_build_twice_gives_identical_model_description(fmus, rebuilt):

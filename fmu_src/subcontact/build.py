@@ -60,7 +60,8 @@ from .fmuzip import (
 )
 
 __all__ = ["FmuDef", "FMUS", "build_all", "build_fmu", "build_standalone", "source_digest", "repo_root",
-           "BuildError", "KINDS", "standalone_models", "fmi_layer", "fmu_platform_problems", "expected_guid"]
+           "BuildError", "KINDS", "standalone_models", "host_platform", "fmu_kind", "fmi_layer",
+           "fmu_platform_problems", "expected_guid"]
 
 PKG_DIR = Path(__file__).resolve().parent
 
@@ -530,12 +531,42 @@ def fmu_kind(fmu_path: Path) -> str:
     return "standalone" if root.find("CoSimulation/SourceFiles") is not None else "python"
 
 
-def build_all(out_dir: Path | str = "build/fmus", models=None, pure: bool = False,
-              export: str = "subcontact", kind: str = "python", platforms=None) -> dict[str, Path]:
-    """Build our FMUs into out_dir. ``kind="standalone"``: a standalone FMU of each model with a C shell
-    (standalone_models()), a Python FMU of the others; ``kind="python"``: Python FMUs (``pure``, ``export``)."""
+def host_platform() -> str:
+    """The ``native.PLATFORMS`` key of this machine: the one binary the automatic build of a run compiles
+    (fmpy loads ``binaries/<platform>/`` of the machine it runs on). BuildError on a machine we build no
+    standalone binary for (then ``kind="python"``, ``--python``)."""
+    import platform
+    system, machine = platform.system(), platform.machine().lower()
+    key = {("Linux", "x86_64"): "linux64", ("Linux", "amd64"): "linux64",
+           ("Linux", "aarch64"): "aarch64-linux", ("Linux", "arm64"): "aarch64-linux",
+           ("Windows", "amd64"): "win64", ("Windows", "x86_64"): "win64",
+           ("Darwin", "x86_64"): "darwin64", ("Darwin", "arm64"): "darwin64"}.get((system, machine))
+    if key is None:
+        raise BuildError(f"no standalone FMU binary for this machine ({system} {machine}): build Python FMUs "
+                         f"(subcontact build --python, subcontact run --python)")
+    return key
+
+
+def _kind_of(kind: str | None, pure: bool, export: str) -> str:
+    """The kind of FMU a build makes: ``kind``, or with None standalone unless a Python FMU's option is asked for
+    (``pure``, ``export="pythonfmu"``)."""
+    if kind is None:
+        return "python" if (pure or export != "subcontact") else "standalone"
     if kind not in KINDS:
         raise BuildError(f"kind must be one of {', '.join(KINDS)}, got {kind!r}")
+    if kind == "standalone" and (pure or export != "subcontact"):
+        what = "pure=True" if pure else f"export={export!r}"
+        raise BuildError(f"{what} is an option of Python FMUs, not of standalone ones: pass kind='python'")
+    return kind
+
+
+def build_all(out_dir: Path | str = "build/fmus", models=None, pure: bool = False,
+              export: str = "subcontact", kind: str | None = None, platforms=None) -> dict[str, Path]:
+    """Build our FMUs into out_dir. ``kind="standalone"`` (the default): a standalone FMU of each model with a C
+    shell (standalone_models()), a Python FMU of the others, with binaries for ``platforms`` (default:
+    default_platforms(), every platform zig can build); ``kind="python"``: Python FMUs (``pure``, ``export``;
+    asking for either without a ``kind`` means Python FMUs)."""
+    kind = _kind_of(kind, pure, export)
     digest = source_digest()
     native = standalone_models() if kind == "standalone" else ()
     out = {}

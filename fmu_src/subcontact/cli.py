@@ -119,8 +119,11 @@ def _new_file(path: Path, what: str):
 def _cmd_build(a) -> int:
     from .accel import compiled_modules_in_fmu
     from .build import build_all, fmi_layer, fmu_kind, standalone_status
-    _not_a_directory(Path(a.out), "--out")
     kind = "python" if a.python else "standalone"
+    if not a.python and (a.pure or a.export != "subcontact"):
+        raise _Usage(f"{'--pure' if a.pure else '--export ' + a.export} is an option of Python FMUs: add --python")
+    a.out = a.out or ("build/fmus-python" if a.python else "build/fmus")
+    _not_a_directory(Path(a.out), "--out")
     if kind == "standalone":
         for model, why in standalone_status().items():
             if why:
@@ -163,7 +166,8 @@ def _cmd_run(a) -> int:
     out = Path(a.out) if a.out else _default_out(a, scen)
     try:
         res = run_and_publish(scen, out, Path(a.fmus) if a.fmus else None, quiet=a.quiet, stop=a.stop,
-                              figures=(False if a.no_figures else None), mat=a.mat)
+                              figures=(False if a.no_figures else None), mat=a.mat,
+                              kind="python" if a.python else "standalone")
     except (FMUError, ResultsDirError, InvalidSystem) as exc:
         return _fail(2, str(exc))
     except MasterError as exc:
@@ -411,7 +415,8 @@ def _cmd_sweep(a) -> int:
         sw = load_sweep(sweep_path(a.sweep), overrides=a.set)
         out = Path(a.out) if a.out else Path("results") / "sweeps" / sw.name
         report = run_sweep(sw, out, workers=a.workers, dask=a.dask, fmu_dir=Path(a.fmus) if a.fmus else None,
-                           progress=not a.quiet, plots=not a.no_plots, checkpoint_s=a.checkpoint)
+                           progress=not a.quiet, plots=not a.no_plots, checkpoint_s=a.checkpoint,
+                           kind="python" if a.python else "standalone")
         import pandas as pd
         print(format_report(sw, report, pd.read_parquet(report["table"])))
         return 0
@@ -476,7 +481,8 @@ def _cmd_crosscheck(a) -> int:
     _new_file(out, "--out")
     try:
         report = crosscheck(scen, tools=tools, run=a.run, stop=a.stop,
-                            fmu_dir=Path(a.fmus) if a.fmus else None, out_json=out)
+                            fmu_dir=Path(a.fmus) if a.fmus else None, out_json=out,
+                            kind="python" if a.python else "standalone")
     except FMUError as exc:
         return _fail(2, str(exc))
     except (RuntimeError, ValueError) as exc:

@@ -23,10 +23,11 @@ def _add_run_commands(sub, handlers) -> None:
     what = ("build our FMUs from the sources (the plant, the three controllers, the reference generator, "
             "thrusters, sensors: subcontact list names them)")
     b = sub.add_parser("build", help=what, description=what[0].upper() + what[1:] + ".")
-    b.add_argument("--out", default="build/fmus", help="output directory (default: build/fmus)")
+    b.add_argument("--out", help="output directory (default: build/fmus, with --python build/fmus-python)")
     b.add_argument("--python", action="store_true",
                    help="build Python FMUs (pythonfmu + our FMI layer; they need Python with numpy on the host) "
-                        "instead of the default standalone ones (C, no Python on the host)")
+                        "instead of the default standalone ones (C, no Python on the host; every platform zig "
+                        "builds, linux64 only without zig)")
     b.add_argument("--pure", action="store_true",
                    help="Python FMUs: do not compile the hot modules with Cython (same results, about 2x slower)")
     b.add_argument("--export", choices=("subcontact", "pythonfmu"), default="subcontact",
@@ -47,7 +48,10 @@ def _add_run_commands(sub, handlers) -> None:
                    "results/ssp/SYSTEM)")
     r.add_argument("--quiet", action="store_true", help="no progress bar and no summary table")
     r.add_argument("--stop", type=float, help="stop earlier than the scenario's experiment.stop (s)")
-    r.add_argument("--fmus", help="directory of built FMUs (default: build/fmus, built when missing or stale)")
+    r.add_argument("--fmus", help="directory of built FMUs (default: build/fmus, built when missing or stale: "
+                   "standalone FMUs for this machine's platform)")
+    r.add_argument("--python", action="store_true", help="use Python FMUs (pythonfmu + our FMI layer, default directory build/fmus-python) instead of the "
+                   "default standalone ones (C, no Python on the host; build/fmus)")
     r.add_argument("--no-figures", action="store_true", help="do not draw the figures")
     r.add_argument("--timeout", type=float, metavar="SECONDS",
                    help="wall-clock limit of each run (experiment.timeout): a run past it fails with "
@@ -134,6 +138,8 @@ def _add_tool_commands(sub, handlers) -> None:
     cc.add_argument("--out", help="JSON report (default: crosscheck.json in the directory `run` writes by "
                     "default: results/<scenario name>/, results/ssp/SYSTEM/)")
     cc.add_argument("--fmus", help="directory of built FMUs (default: build/fmus)")
+    cc.add_argument("--python", action="store_true", help="use Python FMUs (pythonfmu + our FMI layer, default directory build/fmus-python) instead of the "
+                   "default standalone ones (C, no Python on the host; build/fmus)")
     cc.add_argument("--quiet", action="store_true")
     cc.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a scenario value, KEY=VALUE with a TOML value (repeatable), e.g. "
@@ -166,6 +172,8 @@ def _add_sweep_command(sub, handlers) -> None:
     sw.add_argument("--dask", metavar="ADDRESS", help="run on a Dask cluster: a scheduler address "
                     "(tcp://host:8786) or local:N for a LocalCluster of N processes (pip install 'subcontact[dask]')")
     sw.add_argument("--fmus", help="directory of built FMUs (default: build/fmus, built when missing or stale)")
+    sw.add_argument("--python", action="store_true", help="use Python FMUs (pythonfmu + our FMI layer, default directory build/fmus-python) instead of the "
+                    "default standalone ones (C, no Python on the host; build/fmus)")
     sw.add_argument("--quiet", action="store_true", help="no progress bar")
     sw.add_argument("--no-plots", action="store_true", help="do not draw the sweep's [[plots]]")
     sw.add_argument("--timeout", type=float, metavar="SECONDS",

@@ -243,8 +243,9 @@ def compare(ref: np.ndarray, other: np.ndarray) -> dict:
 
 
 def crosscheck(scen: Scenario, tools=TOOLS, run: str | None = None, stop: float | None = None,
-               fmu_dir: Path | None = None, out_json: Path | None = None) -> dict:
-    """Run the tools, align, compare each against our Jacobi run. Returns the report dict."""
+               fmu_dir: Path | None = None, out_json: Path | None = None, kind: str = "standalone") -> dict:
+    """Run the tools, align, compare each against our Jacobi run. Returns the report dict. ``kind``: our FMUs
+    of the default directory, "standalone" (default) or "python" (fmustore.ensure_fmus)."""
     bad = [t for t in tools if t not in TOOLS]
     if bad:
         raise ValueError(f"unknown tool(s) {', '.join(bad)}; known: {', '.join(TOOLS)}")
@@ -259,7 +260,7 @@ def crosscheck(scen: Scenario, tools=TOOLS, run: str | None = None, stop: float 
     n = whole_steps(scen.start, t_stop, scen.step)
     if n is None:
         raise ValueError(f"stop {t_stop} s: (stop - start) is not a whole number of steps of {scen.step} s")
-    fmu_dir = ensure_fmus(fmu_dir)
+    fmu_dir = ensure_fmus(fmu_dir, kind=kind)
     report = {"scenario": scen.name, "run": spec.name, "step": scen.step, "steps": n,
               "reference": "fmpy (subcontact master, Jacobi)", "tools": {}}
     from . import procs

@@ -26,10 +26,11 @@ class FMUError(SubcontactError, ValueError):
 FMU_SIZE_LIMIT = FMU_LIMIT
 
 
-def default_fmu_dir() -> Path:
-    """Where ``subcontact build`` puts our FMUs and every command looks for them by default."""
+def default_fmu_dir(kind: str = "standalone") -> Path:
+    """Where every command looks for our FMUs of ``kind`` by default (standalone: build/fmus, Python FMUs:
+    build/fmus-python; resources.default_fmu_dir)."""
     from . import resources
-    return resources.default_fmu_dir()
+    return resources.default_fmu_dir(kind)
 
 
 #: check_fmu results by file version and check: a sweep's runs, or a scenario's, check each file once
@@ -114,13 +115,26 @@ def _check_fmu_file(path: Path, digest, binaries, model) -> None:
         raise FMUError(f"{path}: {linux[0]}")
 
 
-def ensure_fmus(fmu_dir: Path | None = None, quiet: bool = True) -> Path:
+def _kind_problem(path: Path, want: str) -> str | None:
+    """Why the FMU at ``path`` (checked by check_fmu) is not of the kind ``want``, or None."""
+    from .build import fmu_kind
+    got = fmu_kind(path)
+    return None if got == want else f"{path}: a {got} FMU, not a {want} one"
+
+
+def ensure_fmus(fmu_dir: Path | None = None, quiet: bool = True, kind: str = "standalone") -> Path:
     """The directory of our FMUs (build.FMUS).
 
-    Without ``fmu_dir`` (or with the default build/fmus), the FMUs are (re)built there unless they exist
-    and were built from the current sources. A directory the user gives is never written to: each FMU
-    must be present and built from the current sources, otherwise FMUError names the file."""
-    default = default_fmu_dir()
+    Without ``fmu_dir`` (or with the default directory of ``kind``, default_fmu_dir), the FMUs are (re)built
+    there unless they exist, were built from the current sources and are of ``kind``: "standalone" (the
+    default: C, no Python; for this machine's platform only, build.host_platform, which is fast; `subcontact
+    build` makes every platform's binaries) or "python" (pythonfmu + our FMI layer). A model without a
+    standalone build is a Python FMU in either. A directory the user gives is never written to: each FMU
+    must be present and built from the current sources (of either kind), otherwise FMUError names the file."""
+    from .build import KINDS, BuildError, host_platform, standalone_models
+    if kind not in KINDS:
+        raise BuildError(f"FMU kind must be one of {', '.join(KINDS)}, got {kind!r}")
+    default = default_fmu_dir(kind)
     if fmu_dir is not None and os.path.realpath(fmu_dir) != os.path.realpath(default):
         fmu_dir = Path(fmu_dir)
         if not fmu_dir.is_dir():
@@ -131,14 +145,19 @@ def ensure_fmus(fmu_dir: Path | None = None, quiet: bool = True) -> Path:
         return fmu_dir
     fmu_dir = default
     digest = source_digest()
+    native = standalone_models() if kind == "standalone" else ()
     stale = []
     for d in FMUS:
+        path = fmu_dir / f"{d.model}.fmu"
         try:
-            check_fmu(fmu_dir / f"{d.model}.fmu", digest, model=d.model)
+            check_fmu(path, digest, model=d.model)
+            if _kind_problem(path, "standalone" if d.model in native else "python"):
+                stale.append(d.model)
         except FMUError:
             stale.append(d.model)
     if stale:
         if not quiet:
-            print(f"building FMUs into {fmu_dir} ({', '.join(stale)})", file=sys.stderr)
-        build_all(fmu_dir, models=stale)
+            print(f"building {kind} FMUs into {fmu_dir} ({', '.join(stale)})", file=sys.stderr)
+        platforms = (host_platform(),) if kind == "standalone" else None
+        build_all(fmu_dir, models=stale, kind=kind, platforms=platforms)
     return fmu_dir

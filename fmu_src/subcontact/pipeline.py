@@ -127,22 +127,24 @@ def simulate_run(scen, run, fmu_dir: Path, *, stop: float | None = None, warn=No
     return RunOutcome(run.name, res, status, reason, summary, system, diverged_at=t_div)
 
 
-def _fmu_dir(scen, fmu_dir, quiet: bool) -> Path:
+def _fmu_dir(scen, fmu_dir, quiet: bool, kind: str = "standalone") -> Path:
     if any(c.builtin for r in scen.runs for c in scen.system_of(r).components):
-        return ensure_fmus(fmu_dir, quiet=quiet)
-    return Path(fmu_dir) if fmu_dir is not None else default_fmu_dir()    # only the user's FMUs: build nothing
+        return ensure_fmus(fmu_dir, quiet=quiet, kind=kind)
+    return Path(fmu_dir) if fmu_dir is not None else default_fmu_dir(kind)    # only the user's FMUs: build nothing
 
 
 def simulate_scenario(scen, fmu_dir: Path | None = None, *, stop: float | None = None, quiet: bool = True,
-                      warn=None, watch=None) -> ScenarioResults:
+                      warn=None, watch=None, kind: str = "standalone") -> ScenarioResults:
     """Every run of a scenario, in memory (no file is written; our FMUs are built into the default
     directory only when it is used and they are missing or stale).
 
     Every run's system is checked before the first one starts (InvalidSystem). A failed run does not
     take the others with it (its outcome says FAILED); when every run failed, MasterError (naming each
-    run) is raised. ``watch``: a :class:`~subcontact.procs.Watchdog` enforcing ``experiment.timeout``."""
+    run) is raised. ``watch``: a :class:`~subcontact.procs.Watchdog` enforcing ``experiment.timeout``.
+    ``kind``: which of our FMUs the default directory holds and builds, "standalone" (C, no Python; the
+    default) or "python" (fmustore.ensure_fmus); an ``fmu_dir`` given is used as it is."""
     from .provenance import fmus_used, versions
-    fmu_dir = _fmu_dir(scen, fmu_dir, quiet)
+    fmu_dir = _fmu_dir(scen, fmu_dir, quiet, kind)
     t_stop = scen.stop if stop is None else stop
     systems = {run.name: assemble(scen, run, fmu_dir, warn=warn) for run in scen.runs}
     outcomes, fmus = {}, {}
@@ -170,7 +172,7 @@ def simulate_scenario(scen, fmu_dir: Path | None = None, *, stop: float | None =
 
 def run_and_publish(scen, out_dir: Path, fmu_dir: Path | None = None, *, quiet: bool = False,
                     stop: float | None = None, figures: bool | None = None, warn=None,
-                    mat: bool = False) -> ScenarioResults:
+                    mat: bool = False, kind: str = "standalone") -> ScenarioResults:
     """Run every run of the scenario and publish the results directory ``out_dir`` (``subcontact run``);
     returns the results, statuses included.
 
@@ -190,7 +192,7 @@ def run_and_publish(scen, out_dir: Path, fmu_dir: Path | None = None, *, quiet: 
         stage = target.new_stage()
         try:
             with procs.removing(stage):
-                res = simulate_scenario(scen, fmu_dir, stop=stop, quiet=quiet, warn=warn, watch=watch)
+                res = simulate_scenario(scen, fmu_dir, stop=stop, quiet=quiet, warn=warn, watch=watch, kind=kind)
                 res.publish(target, figures=figures, mat=mat, stage=stage)
         finally:
             procs.remove_tree(stage)
@@ -198,7 +200,8 @@ def run_and_publish(scen, out_dir: Path, fmu_dir: Path | None = None, *, quiet: 
 
 
 def run_scenario(scen, out_dir: Path, fmu_dir: Path | None = None, quiet: bool = False,
-                 stop: float | None = None, figures: bool | None = None, warn=None, mat: bool = False) -> dict:
+                 stop: float | None = None, figures: bool | None = None, warn=None, mat: bool = False,
+                 kind: str = "standalone") -> dict:
     """:func:`run_and_publish`, returning {run name: summary}."""
     return run_and_publish(scen, out_dir, fmu_dir, quiet=quiet, stop=stop, figures=figures, warn=warn,
-                           mat=mat).summaries()
+                           mat=mat, kind=kind).summaries()

@@ -64,12 +64,13 @@ def sweep_path(name_or_path: str | os.PathLike) -> Path:
     return _shipped_path("sweeps", name_or_path)
 
 
-def default_fmu_dir() -> Path:
+def default_fmu_dir(kind: str = "standalone") -> Path:
     """Where our FMUs are built when no --fmus is given: build/fmus in a source checkout; for an
     installed package a per-user cache ($XDG_CACHE_HOME or ~/.cache)/subcontact/<version>/fmus (never
-    inside site-packages)."""
+    inside site-packages). ``kind="python"``: the Python FMUs' directory beside it, ``fmus-python``."""
+    name = "fmus" if kind == "standalone" else f"fmus-{kind}"
     if in_source_tree():
-        return PKG_DIR.parent.parent / "build" / "fmus"
+        return PKG_DIR.parent.parent / "build" / name
     from . import __version__
     cache = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
-    return cache / "subcontact" / __version__ / "fmus"
+    return cache / "subcontact" / __version__ / name

@@ -41,7 +41,7 @@ def default_workers() -> int:
 
 def run_sweep(sweep: Sweep, out: Path, workers: int | None = None, dask: str | None = None,
               fmu_dir: Path | None = None, progress: bool = True, plots: bool = True,
-              checkpoint_s: float = 5.0, reuse: bool = True, warn=None) -> dict:
+              checkpoint_s: float = 5.0, reuse: bool = True, warn=None, kind: str = "standalone") -> dict:
     """Run every point of the sweep not already in ``out``'s table; returns a report dict
     (points, rows, executed, skipped, by status, wall time, files).
 
@@ -55,7 +55,8 @@ def run_sweep(sweep: Sweep, out: Path, workers: int | None = None, dask: str | N
     second sweep or run into it is refused, naming the first one's pid), and a resumed sweep must have
     the identity of the one that wrote the table (:func:`sweep_identity`; SweepError naming the
     difference otherwise). ``warn``: called with each warning (a damaged journal line; default: printed
-    to stderr)."""
+    to stderr). ``kind``: our FMUs of the default directory, "standalone" (default) or "python"
+    (fmustore.ensure_fmus)."""
     from ..results import ResultsDirError, ResultsTarget
     out = Path(out)
     if dask is not None:
@@ -68,7 +69,7 @@ def run_sweep(sweep: Sweep, out: Path, workers: int | None = None, dask: str | N
         with ResultsTarget(out).locked(marker=False):
             return _run_sweep_locked(sweep, out, workers=workers, dask=dask, fmu_dir=fmu_dir, progress=progress,
                                      plots=plots, checkpoint_s=checkpoint_s, reuse=reuse,
-                                     warn=warn or warn_stderr)
+                                     warn=warn or warn_stderr, kind=kind)
     except ResultsDirError as exc:
         raise SweepError(str(exc)) from None
 
@@ -252,7 +253,8 @@ def _execute(sweep: Sweep, out: Path, plan: _Plan, old, *, fmu_dir: Path, worker
 
 def _run_sweep_locked(sweep: Sweep, out: Path, workers: int | None = None, dask: str | None = None,
                       fmu_dir: Path | None = None, progress: bool = True, plots: bool = True,
-                      checkpoint_s: float = 5.0, reuse: bool = True, warn=warn_stderr) -> dict:
+                      checkpoint_s: float = 5.0, reuse: bool = True, warn=warn_stderr,
+                      kind: str = "standalone") -> dict:
     """run_sweep's work, with ``out`` locked."""
     t_enter = time.perf_counter()
     from .. import procs
@@ -260,7 +262,7 @@ def _run_sweep_locked(sweep: Sweep, out: Path, workers: int | None = None, dask:
     from ..results import write_json_atomic
     procs.remove_stale()               # what killed sweeps and runs left in the temporary directory
     prev = _previous_state(out, sweep)
-    fmu_dir = ensure_fmus(fmu_dir)
+    fmu_dir = ensure_fmus(fmu_dir, kind=kind)
     identity = sweep_identity(sweep, fmu_dir)
     old = read_table(out, kinds=column_kinds(sweep), warn=warn)
     if old is not None and len(old):
