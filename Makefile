@@ -3,7 +3,10 @@
 #   make test       the whole suite, lint and type checks (CI's command, .ci/run): the [dev] install
 #   make test-fast  the suite without the tests marked slow (pytest -m "not slow"), for the edit loop
 #   make lint       ruff and mypy over fmu_src (configured in pyproject.toml)
+# Both test targets run pytest in PYTEST_WORKERS processes (pytest-xdist; 0: in this one process).
 PYTHON ?= python3
+PYTEST_WORKERS ?= 2
+PYTEST := -m pytest -q -n $(PYTEST_WORKERS) --dist loadscope
 VENV   := .venv
 PY     := $(VENV)/bin/python
 CORE   := $(VENV)/.installed-core
@@ -50,11 +53,12 @@ lint: $(DEV)
 	$(PY) -m ruff check fmu_src
 	$(PY) -m mypy fmu_src/subcontact
 
+# a failing lint or test fails the target (make stops at the first failing command, with a non-zero status)
 test: test-setup lint
-	$(PY) -m pytest -q
+	$(PY) $(PYTEST)
 
 test-fast: $(DEV)
-	$(PY) -m pytest -q -m "not slow"
+	$(PY) $(PYTEST) -m "not slow"
 
 bench: $(DEV)
 	$(PY) benchmarks/run.py

@@ -7,6 +7,7 @@ map written out by hand) live here so that no test checks the core against the c
 from __future__ import annotations
 
 import math
+import os
 from pathlib import Path
 
 import numpy as np
@@ -68,22 +69,41 @@ def fmus(tmp_path_factory):
     """Our FMUs (subcontact.registry), built once per session by ``subcontact build`` in a fresh process
     and checked to contain their Linux binaries: a conftest_fmu.BuiltFmus (a Path to their directory).
 
-    The one build of the session: every test module that needs FMUs asks for this fixture. (A build in a
-    process that has already loaded a pythonfmu FMU must take care to use the installed pythonfmu, which
-    subcontact.build does; a separate process keeps the tests honest.)"""
+    The one build of the session: every test module that needs FMUs asks for this fixture. Under
+    pytest-xdist (``make test``: ``-n 2``) the workers share it: the first to get here builds into the
+    session's common temporary directory under a file lock, the others wait for it and take the same
+    files (pytest-xdist's documented pattern for a session fixture). Tests read these FMUs and never
+    write beside them; each process extracts them into a directory of its own (conftest_fmu.BuiltFmus).
+    (A build in a process that has already loaded a pythonfmu FMU must take care to use the installed
+    pythonfmu, which subcontact.build does; a separate process keeps the tests honest.)"""
+    import conftest_fmu
+    from filelock import FileLock
+
+    base = tmp_path_factory.getbasetemp()
+    shared = base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base
+    out, built = shared / "fmus", shared / "fmus.built"
+    with FileLock(str(shared / "fmus.lock")):
+        if not built.is_file():
+            _build_fmus(out)
+            built.write_text("ok\n")
+    conftest_fmu.UNZIP_ROOT = tmp_path_factory.mktemp("fmus_unzipped")
+    return conftest_fmu.BuiltFmus(out)
+
+
+def _build_fmus(out: Path) -> None:
+    import shutil
     import subprocess
     import sys
     import zipfile
 
-    from conftest_fmu import BuiltFmus
     from subcontact.registry import MODELS
 
-    out = tmp_path_factory.mktemp("fmus")
+    if out.exists():
+        shutil.rmtree(out)              # a build of this session that failed half-way
     root = Path(__file__).resolve().parent.parent
     r = subprocess.run([sys.executable, "-m", "subcontact", "build", "--python", "--out", str(out)], cwd=root,
-                       capture_output=True, text=True, timeout=600)
+                       capture_output=True, text=True, timeout=900)
     assert r.returncode == 0, f"subcontact build failed:\n{r.stderr}"
     for m in MODELS:
         with zipfile.ZipFile(out / f"{m}.fmu") as z:
             assert f"binaries/linux64/{m}.so" in z.namelist(), f"{m}.fmu built without its Linux binary"
-    return BuiltFmus(out)

@@ -41,6 +41,9 @@ VENV_PYTHON = sys.executable
 
 #: (directory, model) -> (unzip directory, fmpy ModelDescription), one extraction per FMU per session
 _UNZIPPED: dict[tuple[str, str], tuple[str, object]] = {}
+#: where this process extracts the session's FMUs (set by the ``fmus`` fixture to a directory of this
+#: test process: pytest-xdist's workers share the FMUs, not their extractions); None: beside the FMUs
+UNZIP_ROOT: Path | None = None
 
 
 class BuiltFmus(type(Path())):
@@ -66,8 +69,8 @@ class BuiltFmus(type(Path())):
         if key not in _UNZIPPED:
             from fmpy import extract, read_model_description
             fmu = str(self.path[model])
-            _UNZIPPED[key] = (str(extract(fmu, unzipdir=Path(self) / "_unzipped" / model)),
-                              read_model_description(fmu))
+            root = UNZIP_ROOT if UNZIP_ROOT is not None else Path(self) / "_unzipped"
+            _UNZIPPED[key] = (str(extract(fmu, unzipdir=root / model)), read_model_description(fmu))
         return _UNZIPPED[key]
 
     def __reduce__(self):

@@ -105,8 +105,8 @@ def test_every_fmu_carries_checked_bytecode_for_its_python_sources(fmus):
 
 def test_shipped_bytecode_does_not_depend_on_the_builds_optimization_level(fmus):
     """The .pyc a build ships (named for plain interpreters: no .opt-N) hold what a plain interpreter compiles,
-    whatever -O / PYTHONOPTIMIZE the build ran under: the same bytes (a build under PYTHONOPTIMIZE=2 used to
-    strip the asserts of the bundled pythonfmu and every docstring, and its FMU bytes differed)."""
+    whatever -O / PYTHONOPTIMIZE the build ran under: the same bytes (PYTHONOPTIMIZE=2 would strip the asserts
+    of the bundled pythonfmu and every docstring, and change the FMU's bytes)."""
     script = ("import hashlib, sys; from pathlib import Path; from subcontact.fmuzip import bytecode_files as _bytecode; "
               "b = _bytecode(Path(sys.argv[1])); print(len(b), hashlib.sha256(b''.join(b[k] for k in sorted(b))).hexdigest())")
     fmu = str(fmus.path["SubmarinePlant"])
@@ -343,6 +343,32 @@ def test_unwritable_cache_directory_falls_back_to_a_temporary_one(tiny_accel, tm
     a_file, b_file, two, three = _imported_compiled(pkg)
     assert a_file.endswith(SUFFIX) and b_file.endswith(SUFFIX), (a_file, b_file)
     assert (two, three) == (3.0, 4.5)
+
+
+def test_a_complete_cache_entry_is_kept_when_another_build_publishes_the_same(tmp_path):
+    """Two builds of the same sources that compiled at the same time (two test workers, two users): the
+    second to publish keeps the first one's entry, which a third build may be copying from at that moment;
+    an incomplete entry is replaced."""
+    from subcontact import accel
+
+    def built(name: str, data: bytes) -> Path:
+        out = tmp_path / name / "out"
+        (out / "tiny").mkdir(parents=True)
+        (out / "tiny" / ("a" + SUFFIX)).write_bytes(data)
+        (out / "tiny" / ("b" + SUFFIX)).write_bytes(data)
+        return out
+
+    entry = tmp_path / "cache" / "accel" / "key"
+    entry.parent.mkdir(parents=True)
+    accel._publish(built("first", b"first"), entry)
+    inode = (entry / "tiny" / ("a" + SUFFIX)).stat().st_ino
+    accel._publish(built("second", b"second"), entry)
+    a = entry / "tiny" / ("a" + SUFFIX)
+    assert a.read_bytes() == b"first" and a.stat().st_ino == inode
+    (entry / "tiny" / ("b" + SUFFIX)).unlink()              # an interrupted build's entry
+    accel._publish(built("third", b"third"), entry)
+    assert sorted(p.read_bytes() for p in entry.rglob("*" + SUFFIX)) == [b"third", b"third"]
+    assert sorted(p.name for p in entry.parent.iterdir()) == ["key"]     # no staging directory left
 
 
 def test_incomplete_cache_entry_is_rebuilt(tiny_accel, tmp_path, monkeypatch):

@@ -37,10 +37,9 @@ from pathlib import Path
 __all__ = ["COMPILED_MODULES", "AccelResult", "KernelError", "bundle_kernels", "compile_bundle", "cache_dir",
            "compiled_modules_in_fmu", "kernel_modules"]
 
-#: bundle-relative paths of the modules compiled in Cython's pure-Python mode (the per-step hot path that is
-#: not in C yet). core/control.py and fmu_glue/controller_slave.py are not among them: they cimported the
-#: kinematics and contact modules, whose formulas are now the C kernels' (they run as Python until the
-#: control laws move to C as well)
+#: bundle-relative paths of the modules compiled in Cython's pure-Python mode (the per-step Python of the
+#: FMUs: the glue, the references, thrusters and sensors). core/control.py is not among them: its laws
+#: are the C kernels' (_control_c), called once per sample
 COMPILED_MODULES = (
     "core/reference.py",
     "core/thrusters.py",
@@ -207,9 +206,13 @@ def _compile(tmp: Path, pkg_dir: Path, names) -> str | None:
 
 def _publish(out: Path, cached: Path):
     """Put a finished set of extension modules into the cache: a copy renamed into place, so that a
-    reader sees a whole entry or none; an incomplete entry left by an interrupted build is replaced.
-    The cache is an optimisation: failing to write it changes nothing else."""
+    reader sees a whole entry or none; an incomplete entry left by an interrupted build is replaced, a
+    complete one (another build of the same sources, compiled at the same time, published first) is kept
+    as it is, for a reader may be copying from it. The cache is an optimisation: failing to write it
+    changes nothing else."""
     try:
+        if cached.is_dir() and all((cached / p.relative_to(out)).is_file() for p in out.rglob("*") if p.is_file()):
+            return
         staging = Path(tempfile.mkdtemp(prefix=".publish-", dir=cached.parent))
         shutil.copytree(out, staging / "entry")
         if cached.exists():
