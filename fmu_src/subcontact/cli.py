@@ -119,6 +119,9 @@ def _new_file(path: Path, what: str):
 def _cmd_build(a) -> int:
     from .accel import compiled_modules_in_fmu
     from .build import build_all, fmi_layer, fmu_kind, standalone_status
+    if a.fmi == "3":
+        return _cmd_build3(a)
+    a.out = a.out or "build/fmus"
     _not_a_directory(Path(a.out), "--out")
     kind = "python" if a.python else "standalone"
     if kind == "standalone":
@@ -135,6 +138,20 @@ def _cmd_build(a) -> int:
         n = len(compiled_modules_in_fmu(path))
         layer = "our FMI layer" if fmi_layer(path) == "subcontact" else "pythonfmu 0.7.0's FMI binary"
         print(f"{model}: {path} ({f'{n} modules compiled with Cython' if n else 'pure Python'}) [{layer}]")
+    return 0
+
+
+def _cmd_build3(a) -> int:
+    from .build_fmi3 import FMI3_DEFAULT_OUT, build_all3
+    if a.python:
+        raise _Usage("--fmi 3 --python: Python FMUs have no FMI 3 build yet (the standalone C FMUs do)")
+    a.out = a.out or FMI3_DEFAULT_OUT
+    _not_a_directory(Path(a.out), "--out")
+    import zipfile
+    for model, path in build_all3(Path(a.out)).items():
+        with zipfile.ZipFile(path) as z:
+            plats = sorted({n.split("/")[1] for n in z.namelist() if n.startswith("binaries/")})
+        print(f"{model}: {path} (FMI 3.0, standalone C; binaries: {', '.join(plats)})")
     return 0
 
 

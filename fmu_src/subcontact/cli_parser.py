@@ -23,7 +23,10 @@ def _add_run_commands(sub, handlers) -> None:
     what = ("build our FMUs from the sources (the plant, the three controllers, the reference generator, "
             "thrusters, sensors: subcontact list names them)")
     b = sub.add_parser("build", help=what, description=what[0].upper() + what[1:] + ".")
-    b.add_argument("--out", default="build/fmus", help="output directory (default: build/fmus)")
+    b.add_argument("--out", default=None, help="output directory (default: build/fmus; --fmi 3: build/fmus3)")
+    b.add_argument("--fmi", choices=("2", "3"), default="2",
+                   help="FMI version of the standalone FMUs: 2 (default) or 3 (FMI 3.0 co-simulation with event "
+                        "mode: arrays, the controllers' sample clocks)")
     b.add_argument("--python", action="store_true",
                    help="build Python FMUs (pythonfmu + our FMI layer; they need Python with numpy on the host) "
                         "instead of the default standalone ones (C, no Python on the host)")

@@ -22,8 +22,8 @@ from pathlib import Path
 
 from ..core.errors import SubcontactError
 
-__all__ = ["NativeError", "PLATFORMS", "CFLAGS", "LAYER_FILES", "generated_vars_c", "shell_sources",
-           "compile_binary", "zig_available", "Platform"]
+__all__ = ["NativeError", "PLATFORMS", "FMI3_PLATFORMS", "LAYER3_FILES", "CFLAGS", "LAYER_FILES", "generated_vars_c",
+           "shell_sources", "compile_binary", "zig_available", "Platform"]
 
 HERE = Path(__file__).resolve().parent
 #: the layer's own files, copied into every FMU's sources/
@@ -50,6 +50,19 @@ PLATFORMS = {
     "aarch64-linux": Platform("aarch64-linux", "so", ("aarch64-linux-gnu.2.17",)),
     "darwin64": Platform("darwin64", "dylib", ("x86_64-macos", "aarch64-macos")),
 }
+
+
+#: the FMI 3.0 platform tuples (binaries/<tuple>/) and how each is compiled: thin binaries per architecture
+FMI3_PLATFORMS = {
+    "x86_64-linux": Platform("x86_64-linux", "so", ()),
+    "x86_64-windows": Platform("x86_64-windows", "dll", ("x86_64-windows-gnu",)),
+    "aarch64-linux": Platform("aarch64-linux", "so", ("aarch64-linux-gnu.2.17",)),
+    "x86_64-darwin": Platform("x86_64-darwin", "dylib", ("x86_64-macos",)),
+    "aarch64-darwin": Platform("aarch64-darwin", "dylib", ("aarch64-macos",)),
+}
+#: the FMI 3.0 layer's own files (with the shared sc_layer.c), copied into every FMI 3 FMU's sources/
+LAYER3_FILES = ("fmi3.c", "sc_layer.c", "sc_layer.h", "sc_model.h", "sc_fmi3.h", "fmi3Functions.h",
+                "fmi3FunctionTypes.h", "fmi3PlatformTypes.h")
 
 
 def _c_string(s: str) -> str:
@@ -92,7 +105,7 @@ def shell_sources(shell: Path, kernel_dir: Path) -> list[Path]:
     while todo:
         src = todo.pop()
         for name in _INCLUDE.findall(src.read_text()):
-            if name in LAYER_FILES:
+            if name in LAYER_FILES or name in LAYER3_FILES:
                 continue
             found = next((d / name for d in dirs if (d / name).is_file()), None)
             if found is None:
@@ -154,10 +167,11 @@ def _macho_cpu(data: bytes) -> tuple[int, int]:
     return cputype, subtype
 
 
-def compile_binary(platform: str, sources: list[Path], include_dirs: list[Path], out: Path,
+def compile_binary(platform, sources: list[Path], include_dirs: list[Path], out: Path,
                    model: str) -> Path:
-    """Compile ``sources`` into the shared library ``out`` for ``platform`` (a key of PLATFORMS)."""
-    plat = PLATFORMS[platform]
+    """Compile ``sources`` into the shared library ``out`` for ``platform`` (a key of PLATFORMS, or a
+    Platform: FMI3_PLATFORMS)."""
+    plat = platform if isinstance(platform, Platform) else PLATFORMS[platform]
     inc = [f"-I{d}" for d in include_dirs]
     srcs = [str(s) for s in sources if str(s).endswith(".c")]
     out.parent.mkdir(parents=True, exist_ok=True)

@@ -1,0 +1,160 @@
+"""What the FMI 3 tests (tests/test_fmi3_*.py) share: the builds (FMI 3 and, for comparison, FMI 2 standalone,
+Linux binaries only) and the plan of the native FMI 3 host (tests/native/host3.c).
+
+The FMI 3 plan is written here from the run's instances, connections and recorded signals (the same data the
+master and tests/native/plan.py get), element by element onto the FMI 3 arrays read from each FMU's
+modelDescription.xml: which variables are read and set at each communication point, in the Gauss-Seidel order
+of tests/native/plan.py, and each clocked FMU's clock.
+"""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+import zipfile
+from pathlib import Path
+
+from lxml import etree
+
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parent
+NATIVE = HERE / "native"
+
+
+def build_fmi2_standalone(out: Path, models) -> dict[str, Path]:
+    from subcontact.build import FMUS, build_standalone, source_digest
+    digest = source_digest()
+    return {d.model: build_standalone(d, out, digest, platforms=("linux64",)) for d in FMUS if d.model in models}
+
+
+def build_fmi3(out: Path, models) -> dict[str, Path]:
+    from subcontact.build_fmi3 import build_all3
+    return build_all3(out, models=models, platforms=("x86_64-linux",))
+
+
+def compile_host3(out_dir: Path) -> Path:
+    cc = shutil.which("cc") or shutil.which("gcc")
+    if cc is None:
+        raise RuntimeError("no C compiler (cc) on PATH")
+    exe = Path(out_dir) / "host3"
+    subprocess.run([cc, "-O2", "-std=gnu11", "-Wall", "-o", str(exe), str(NATIVE / "host3.c"), "-ldl", "-lm"],
+                   check=True, capture_output=True, text=True)
+    return exe
+
+
+class Md3:
+    """The FMI 3 variables of an FMU (modelDescription.xml): name -> (vr, type, size, clocks), and the
+    FMI 2 element names (base.elem) of each array, in order, from the FMI 2 table (specs)."""
+
+    def __init__(self, fmu: Path):
+        with zipfile.ZipFile(fmu) as z:
+            self.root = etree.fromstring(z.read("modelDescription.xml"))
+        self.token = self.root.get("instantiationToken")
+        self.model = self.root.find("CoSimulation").get("modelIdentifier")
+        self.vars = {}
+        for el in self.root.find("ModelVariables"):
+            dims = el.findall("Dimension")
+            self.vars[el.get("name")] = {"vr": int(el.get("valueReference")), "type": el.tag,
+                                         "clocks": el.get("clocks"), "causality": el.get("causality"),
+                                         "dims": dims, "el": el}
+        self.clocks = [v for v in self.vars.values() if v["type"] == "Clock"]
+        from subcontact.build import variables_of
+        from subcontact.build_fmi3 import fmi3_table
+        table = fmi3_table(self.model, variables_of(self.model))
+        self.elem = {}   # FMI 2 element name -> (FMI 3 name, index)
+        for v in table.vars:
+            for k, e in enumerate(v.elems):
+                self.elem[e.name] = (v.name, k)
+        self.size = {v.name: v.n for v in table.vars}
+        self.table = table
+
+
+def write_plan3(path: Path, instances, connections, record, t0: float, h: float, n_steps: int,
+                unzip_root: Path) -> None:
+    """The FMI 3 plan of a run (Gauss-Seidel, as tests/native/plan.py's)."""
+    units = []
+    for inst in instances:
+        fmu = Path(inst.fmu).resolve()
+        ud = Path(unzip_root) / inst.name
+        with zipfile.ZipFile(fmu) as z:
+            z.extractall(ud)
+        units.append((inst, Md3(fmu), ud))
+    index = {inst.name: j for j, (inst, _, _) in enumerate(units)}
+    reads: list[list[str]] = [[] for _ in units]          # FMI 3 variable names read, per unit
+
+    def offset(j: int, name: str) -> int:
+        md = units[j][1]
+        var, k = md.elem[name]
+        if var not in reads[j]:
+            reads[j].append(var)
+        o = 0
+        for r in reads[j]:
+            if r == var:
+                return o + k
+            o += md.size[r]
+        raise AssertionError
+
+    writes: list[dict[str, list]] = [{} for _ in units]   # dst FMI 3 variable -> [(src unit, elem name)] * n
+    for c in connections:
+        si, _, sv = c.src.partition(".")
+        di, _, dv = c.dst.partition(".")
+        md = units[index[di]][1]
+        var, k = md.elem[dv]
+        slot = writes[index[di]].setdefault(var, [None] * md.size[var])
+        slot[k] = (index[si], sv)
+    for j, w in enumerate(writes):
+        for var, slot in w.items():
+            assert None not in slot, f"{units[j][0].name}.{var}: only some elements connected"
+    # resolve the source offsets only after every read is known (offsets depend on the read order)
+    for w in writes:
+        for slot in w.values():
+            for s, name in slot:
+                offset(s, name)
+    rec = [(index[ref.partition(".")[0]], ref.partition(".")[2]) for _, ref in record]
+    for j, name in rec:
+        offset(j, name)
+    seq = []
+    done = set()
+    for j in range(len(units)):
+        for src in sorted({s for slot in writes[j].values() for s, _ in slot}):
+            if src not in done:
+                done.add(src)
+                if reads[src]:
+                    seq.append(f"r{src}")
+        if writes[j]:
+            seq.append(f"w{j}")
+        if j not in done:
+            done.add(j)
+            if reads[j]:
+                seq.append(f"r{j}")
+    lines = []
+    for j, (inst, md, ud) in enumerate(units):
+        so = ud / "binaries" / "x86_64-linux" / f"{md.model}.so"
+        clock = md.clocks[0]["vr"] if md.clocks else md.vars["time"]["vr"]
+        arr_in = next((v for v in md.table.vars if v.causality == "input" and v.n >= 2), None)
+        bad = arr_in or next(v for v in md.table.vars if v.kind == "Float64" and v.causality == "parameter")
+        lines.append(f"instance {so} {ud / 'resources'} {md.token} {inst.name} {int(bool(md.clocks))} {clock} "
+                     f"{bad.vr} {bad.n}")
+        # start values: whole FMI 3 variables, the unset elements at their table start values
+        starts: dict[str, list] = {}
+        for name, value in inst.start_values.items():
+            var, k = md.elem[name]
+            if var not in starts:
+                starts[var] = [e.start for e in md.table.by_name(var).elems]
+            starts[var][k] = float(value)
+        for var, vals in starts.items():
+            v = md.table.by_name(var)
+            kind = "I" if v.kind == "Int32" else "R"
+            lines.append(f"start {j} {kind} {v.vr} {len(vals)} " + " ".join(repr(float(x)) for x in vals))
+    lines.append(f"time {t0!r} {h!r} {n_steps}")
+    for j, (_, md, _) in enumerate(units):
+        lines.append(f"reads {j} {len(reads[j])} " + " ".join(f"{md.vars[r]['vr']} {md.size[r]}" for r in reads[j]))
+        if writes[j]:
+            md = units[j][1]
+            parts = []
+            for var, slot in writes[j].items():
+                parts.append(f"{md.vars[var]['vr']} {len(slot)} " + " ".join(f"{s} {offset(s, n)}" for s, n in slot))
+            lines.append(f"write {j} {len(writes[j])} " + " ".join(parts))
+    lines.append(f"seq {len(seq)} " + " ".join(seq))
+    lines.append(f"record {len(rec)} " + " ".join(f"{j} {offset(j, n)}" for j, n in rec))
+    Path(path).write_text("\n".join(lines) + "\n")

@@ -1,0 +1,124 @@
+"""The FMI 3.0 standalone FMUs in a native C host (tests/native/host3.c, no Python in it): the paper loop with
+the clocked sliding-PD controller equals the FMI 2.0 paper loop run by tests/native/host.c bit for bit, and
+misuse answers fmi3Error with a log line while the host lives on."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from fmi3_builds import NATIVE, ROOT, build_fmi2_standalone, build_fmi3, compile_host3, write_plan3
+
+sys.path.insert(0, str(NATIVE))
+from plan import compile_host, write_plan  # noqa: E402  (tests/native/plan.py: the FMI 2 host's plan)
+
+SCENARIO = ROOT / "scenarios" / "paper_setpoint.toml"
+STOP = 0.1           # s: 2000 steps of 50 us
+LOOP = ("SubmarinePlant", "SlidingPDController", "ReferenceGenerator")
+
+
+@pytest.fixture(scope="module")
+def builds(tmp_path_factory):
+    d2, d3 = tmp_path_factory.mktemp("fmi2"), tmp_path_factory.mktemp("fmi3")
+    build_fmi2_standalone(d2, LOOP)
+    build_fmi3(d3, LOOP)
+    return d2, d3
+
+
+@pytest.fixture(scope="module")
+def host3(tmp_path_factory):
+    return compile_host3(tmp_path_factory.mktemp("host3"))
+
+
+@pytest.fixture(scope="module")
+def host2(tmp_path_factory):
+    return compile_host(tmp_path_factory.mktemp("host2"))
+
+
+def _loop(builds, stop: float = STOP, run_name: str = "sliding_pd", fmi: int = 2):
+    """The paper loop of the scenario as the project assembles it (FMI 2 FMUs); fmi=3: the same instances,
+    connections and records on the FMI 3 FMUs of the same names."""
+    from dataclasses import replace
+
+    from subcontact.runner import closed_loop
+    from subcontact.scenario import load_scenario
+    from subcontact.timegrid import whole_steps
+    scen = load_scenario(SCENARIO)
+    run = next(r for r in scen.runs if r.name == run_name)
+    instances, con, record = closed_loop(scen, run, Path(builds[0]))
+    if fmi == 3:
+        instances = [replace(i, fmu=Path(builds[1]) / Path(i.fmu).name, start_values=dict(i.start_values))
+                     for i in instances]
+    return scen, instances, con, record, whole_steps(scen.start, stop, scen.step)
+
+
+def _env():
+    env = {k: v for k, v in os.environ.items() if not k.startswith("PYTHON") and k != "LD_PRELOAD"}
+    return env
+
+
+def _run(exe, *args):
+    return subprocess.run([str(exe), *map(str, args)], capture_output=True, text=True, timeout=600, env=_env())
+
+
+def test_paper_loop_fmi3_clocked_equals_fmi2_bit_for_bit(builds, host2, host3, tmp_path):
+    scen, inst2, con, record, n = _loop(builds)
+    write_plan(tmp_path / "plan2.txt", inst2, con, record, scen.start, scen.step, n, tmp_path / "u2", scen.algorithm)
+    r2 = _run(host2, "run", tmp_path / "plan2.txt", tmp_path / "out2.csv")
+    assert r2.returncode == 0, r2.stderr[-2000:]
+    _, inst3, con3, record3, _ = _loop(builds, fmi=3)
+    write_plan3(tmp_path / "plan3.txt", inst3, con3, record3, scen.start, scen.step, n, tmp_path / "u3")
+    r3 = _run(host3, "run", tmp_path / "plan3.txt", tmp_path / "out3.csv")
+    assert r3.returncode == 0, r3.stderr[-2000:]
+    a = np.loadtxt(tmp_path / "out2.csv", delimiter=",", ndmin=2)
+    b = np.loadtxt(tmp_path / "out3.csv", delimiter=",", ndmin=2)
+    assert a.shape == b.shape == (n + 1, len(record) + 1)
+    # the loop did something: the contact force rose from 0 towards the paper's set point
+    cols = [c for c, _ in record]
+    lam = a[:, 1 + cols.index(next(c for c in cols if c.endswith("lambda")))]
+    assert np.ptp(lam) > 1.0
+    assert np.array_equal(a, b), f"max |diff| {np.max(np.abs(a - b))}"
+
+
+def test_paper_loop_controller_at_a_slower_clock_holds_its_outputs(builds, host3, tmp_path):
+    """The controller's clock at 4 h (expected_step = 2e-4): its output u changes only every 4th step."""
+    scen, inst3, con3, record3, n = _loop(builds, stop=0.01, fmi=3)
+    ctrl = next(i for i in inst3 if Path(i.fmu).name == "SlidingPDController.fmu")
+    ctrl.start_values["expected_step"] = 4 * scen.step
+    record3 = list(record3) + [("u.X", f"{ctrl.name}.u.X")]
+    write_plan3(tmp_path / "plan3.txt", inst3, con3, record3, scen.start, scen.step, n, tmp_path / "u3")
+    r3 = _run(host3, "run", tmp_path / "plan3.txt", tmp_path / "out3.csv")
+    assert r3.returncode == 0, r3.stderr[-2000:]
+    b = np.loadtxt(tmp_path / "out3.csv", delimiter=",", ndmin=2)
+    u = b[:, -1]
+    changes = np.nonzero(np.diff(u))[0] + 1          # the rows where u took a new value
+    assert len(changes) > 10
+    assert set(changes % 4) == {0}, changes[:20]
+
+
+def test_misuse_is_fmi3_error_with_a_log_line_and_the_host_lives(builds, host3, tmp_path):
+    scen, inst3, con3, record3, n = _loop(builds, stop=0.001, fmi=3)
+    write_plan3(tmp_path / "plan3.txt", inst3, con3, record3, scen.start, scen.step, n, tmp_path / "u3")
+    r = _run(host3, "misuse", tmp_path / "plan3.txt")
+    assert r.returncode == 0, r.stderr[-2000:]
+    rows = [ln.split("\t") for ln in r.stdout.splitlines()]
+    names = {row[0] for row in rows}
+    assert len(names) == 3
+    for name in names:
+        assert [row[1] for row in rows if row[0] == name][-1] == "alive"
+    bad = [row for row in rows if row[1] != "alive" and not row[1].startswith("ok:")]
+    assert len(bad) >= 3 * 20
+    for fmu, case, status, n_err, last in bad:
+        assert status == "3", (fmu, case, status, last)            # fmi3Error
+        assert n_err == "1", (fmu, case, n_err, last)              # exactly one error line
+        assert fmu in last, (fmu, case, last)                      # naming the instance
+    for fmu, case, status, n_err, last in [row for row in rows if row[1].startswith("ok:")]:
+        assert status == "0" and n_err == "0", (fmu, case, status, last)
+    clocked = [row for row in bad if "clock" in row[1].lower()]
+    assert any("set it in event mode" in row[4] or "not active" in row[4] for row in clocked)
+    assert any("nValues" in row[4] for row in bad)
