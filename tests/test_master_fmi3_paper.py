@@ -131,3 +131,16 @@ def test_the_fmi_key_is_validated(tmp_path):
     p.write_text(base.replace('fmu = "SlidingPDController"\nstep = 1e-4\n', 'fmu = "SlidingPDController"\nfmi = 3\n'))
     scen = load_scenario(p)
     assert scen.system.component("controller").fmi == 3 and scen.system.component("plant").fmi is None
+
+
+def test_a_missing_fmi3_build_says_how_to_make_it(tmp_path):
+    from subcontact.assembly import assemble, fmi3_dir
+    from subcontact.cosim.system import InvalidSystem
+    scen = load_scenario(_scenario(tmp_path, "m", 2, 3, 2))
+    run = next(r for r in scen.runs if r.name == "sliding_pd")
+    d = tmp_path / "fmus"
+    d.mkdir()
+    with pytest.raises(InvalidSystem, match=r"component 'controller': .*SlidingPDController\.fmu: FMU file not found; "
+                                            r"the scenario asks for our FMI 3\.0 SlidingPDController \(fmi = 3\): "
+                                            r"build it with subcontact build --fmi 3 --out " + str(fmi3_dir(d))):
+        assemble(scen, run, d, warn=lambda msg: None)

@@ -421,6 +421,13 @@ def assemble(scen: Scenario, run, fmu_dir: Path, *, warn=None, fmu_remap=None,
     except InvalidSystem as exc:
         problems += exc.problems
     _checked(problems, rs, scen, run)
+    comps = {c.name: c for c in scen.system_of(run).components}
+    for j, prob in enumerate(problems):      # our FMI 3.0 FMUs are built on request only: say how
+        name = prob.partition("'")[2].partition("'")[0] if prob.startswith("component '") else ""
+        c = comps.get(name)
+        if c is not None and c.builtin and c.fmi == 3 and "not found" in prob:
+            problems[j] = (f"{prob}; the scenario asks for our FMI 3.0 {c.fmu} (fmi = 3): build it with "
+                           f"subcontact build --fmi 3 --out {fmi3_dir(fmu_dir)}")
     if problems:
         raise InvalidSystem(problems, where=where)
     say = warn or (lambda msg: print(msg, file=sys.stderr))
