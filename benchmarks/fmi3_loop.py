@@ -48,14 +48,27 @@ def _paper(fmu_dir: Path, controller_multiple: int = 1):
 
 
 def per_step(inst, con, rec, h: float, n: int, repeat: int, algorithm: str = "gauss-seidel", allow=()) -> dict:
+    """us per step: the stepping loop's wall time (the master's wall_time) and, less sensitive to a loaded
+    machine, this thread's CPU time per step from a run of 2n steps minus a run of n (the fixed costs
+    cancel); medians of ``repeat``."""
+    import time
+
     from subcontact.cosim.master import Master
-    out, executor = [], None
-    for _ in range(repeat):
+    out, cpu, executor = [], [], None
+
+    def one(steps):
         m = Master(inst, con, rec, algorithm=algorithm, allow_unconnected=allow, warn=lambda msg: None)
-        res = m.run(0.0, n * h, h, decimation=20)
+        t = time.thread_time()
+        res = m.run(0.0, steps * h, h, decimation=20)
+        return m, res, time.thread_time() - t
+    for _ in range(repeat):
+        m, res, c1 = one(n)
+        _, _, c2 = one(2 * n)
         out.append(res.wall_time / n * 1e6)
+        cpu.append((c2 - c1) / n * 1e6)
         executor = m.executor
-    return {"us_per_step": statistics.median(out), "runs": out, "executor": executor}
+    return {"us_per_step": statistics.median(out), "cpu_us_per_step": statistics.median(cpu), "runs": out,
+            "executor": executor}
 
 
 def main(argv=None) -> int:
