@@ -314,3 +314,23 @@ def test_the_test_counter_refuses_clock_misuse(models, tmp_path):
     assert b"its clock is not active" in log[-1][1]
     s.terminate()
     s.freeInstance()
+
+
+def test_pooled_fmi3_instances_are_reset_and_give_the_same_run(models):
+    """A sweep worker's InstancePool: the second run resets the FMI 3.0 instances (fmi3Reset) and re-reads the
+    clock's interval, which the run changes: 4 ms, then 2 ms."""
+    from subcontact.cosim.master import InstancePool
+    pool = InstancePool()
+    try:
+        out = []
+        for period in (0.004, 0.002, 0.004):
+            m = Master([Instance("c", models["counter"], {"period": period}), Instance("ss", models["ss"])], [],
+                       [("n", "c.ticks"), ("x", "ss.x[1]")], allow_unconnected=["c.*", "ss.*"], pool=pool,
+                       warn=lambda msg: None)
+            out.append(m.run(0.0, 0.02, 1e-3).data)
+        assert pool.instantiations == 2 and pool.resets == 4
+        np.testing.assert_array_equal(out[0][:, 1], np.arange(21) // 4 + 1)
+        np.testing.assert_array_equal(out[1][:, 1], np.arange(21) // 2 + 1)
+        assert np.array_equal(out[0], out[2])
+    finally:
+        pool.close()
