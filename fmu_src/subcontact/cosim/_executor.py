@@ -147,7 +147,7 @@ class CompiledLoop:
         all_steps = [op for _, steps in phases for op in steps]
         self.units = []                        # (unit, call name) per op, then per doStep
         ops = (_Op * max(len(all_seq), 1))()
-        from .master import ENTER, LEAVE, UPDATE, call_name
+        from .plan import ENTER, LEAVE, UPDATE, call_name
         for j, (is_read, op) in enumerate(all_seq):
             o = ops[j]
             u, fn, comp = op[:3]

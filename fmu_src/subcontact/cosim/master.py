@@ -30,29 +30,20 @@ import os
 import sys
 import time as _time
 from collections.abc import Iterable
-from ctypes import c_double, c_uint
 from dataclasses import dataclass
 
 import numpy as np
 
 from ..timegrid import whole_steps
-from . import fmpy_adapter
 from .outcome import CosimResult, Status
-from .plan import CallPlan, lean_phases, slice_getter
+from .plan import ENTER, CallPlan, call_name, lean_phases
 from .runstate import ACTIVE, PENDING, DeferredSignals, clear_stop, current_call, current_time, request_stop
-from .system import InvalidSystem, ModelInfo, check_system, gauss_seidel_order, resolve
+from .system import InvalidSystem, ModelInfo, check_system, gauss_seidel_order
 from .types import ALGORITHMS, FMI_STATUS, Connection, Instance, MasterError, RunTimeout
-from .units import EXTRACTED, InstancePool, InstRef, ReadBuffer, Unit, extracted_dir, log_tail, status_error, who
+from .units import EXTRACTED, InstancePool, InstRef, Unit, extracted_dir, log_tail, status_error, who
 
 __all__ = ["Instance", "Connection", "Master", "MasterError", "CosimResult", "Status", "CallPlan", "InvalidSystem",
            "InstancePool", "RunTimeout", "request_stop", "clear_stop", "current_call", "current_time", "lean_phases"]
-
-#: the kinds of a plan's FMI 3.0 event-mode ops (beside True: a read, False: a write): fmi3EnterEventMode with
-#: fmi3SetClock of the ticking clocks, the event iteration (fmi3UpdateDiscreteStates), fmi3EnterStepMode
-ENTER, UPDATE, LEAVE = 2, 3, 4
-
-#: the FMI 3.0 log categories the master asks for (where an FMU declares them): warnings and errors
-_STATUS_CATEGORIES = ("logStatusWarning", "logStatusDiscard", "logStatusError", "logStatusFatal")
 
 #: the unzipped FMUs of this process (units.extracted_dirs / adopt_extracted are the interface)
 _EXTRACTED = EXTRACTED
@@ -259,154 +250,10 @@ class Master:
 
     def _initialize3(self, u: Unit, inst: Instance, log_sink, errors_seen, t0: float, t_stop: float,
                      h: float) -> None:
-        """Instantiate (eventModeUsed when it has input clocks) and initialize an FMI 3.0 unit, read its
-        clocks' intervals and put its ticks on the base grid, then its initial event iteration (an
-        FMU with input clocks is in event mode after initialization) and step mode."""
-        from . import fmilog
-        clocked = bool(u.info.clocks)
-        if clocked and not getattr(u.md.coSimulation, "hasEventMode", False):
-            raise MasterError(f"{who(u)}: has input clocks but its modelDescription does not declare "
-                              f"hasEventMode=\"true\": the master drives clocks in Co-Simulation event mode")
-        if clocked and inst.step_multiple != 1:
-            raise MasterError(f"{who(u)}: has input clocks ({', '.join(u.info.clocks)}), which schedule it; its "
-                              f"step_multiple must be 1 (it steps at the base step), got {inst.step_multiple}")
-        if not u.instantiated:
-            if u.log3 is None:
-                u.log3 = fmilog.fmi3_logger(self._log_owner, u.name)
-            try:
-                fmpy_adapter.instantiate3(u.slave, logging_on=self.logging_on, event_mode_used=clocked,
-                                          environment=u.log3[1], log_message=u.log3[0])
-            except Exception as exc:  # noqa: BLE001 - fmpy raises a bare Exception here
-                raise MasterError(f"{who(u)}: could not instantiate: {exc}" + log_tail(log_sink, u.name)) from None
-            u.instantiated = True
-            if self.pool is not None:
-                self.pool.instantiations += 1
-            if self.logging_on:
-                # the standard's status categories only, where the FMU declares them: a clocked FMU's
-                # debug messages of every tick (logEvents) would cost a Python callback per tick
-                declared = {c.name for c in (u.md.logCategories or ())}
-                wanted = [c for c in _STATUS_CATEGORIES if c in declared]
-                if wanted:
-                    self._call3(u, "fmi3SetDebugLogging", lambda: u.slave.setDebugLogging(True, wanted))
-        u.initialized = False
-        structural = {k: v for k, v in inst.start_values.items()
-                      if (resolve(u.info, k) or (None,))[0] is not None
-                      and resolve(u.info, k)[0].causality == "structuralParameter"}
-        if structural:
-            self._call3(u, "fmi3EnterConfigurationMode", u.slave.enterConfigurationMode)
-            self._apply_start_values3(u, structural)
-            self._call3(u, "fmi3ExitConfigurationMode", u.slave.exitConfigurationMode)
-        self._call3(u, "fmi3EnterInitializationMode",
-                    lambda: u.slave.enterInitializationMode(startTime=t0, stopTime=t_stop))
-        self._apply_start_values3(u, {k: v for k, v in inst.start_values.items() if k not in structural})
-        self._call3(u, "fmi3ExitInitializationMode", u.slave.exitInitializationMode)
-        u.initialized = True
-        if u.name in errors_seen:
-            raise MasterError(f"{who(u)}: fmi3ExitInitializationMode reported an error: "
-                              + " | ".join(errors_seen[u.name][-3:]))
-        u.ticks = {}
-        if clocked:
-            u.ticks = self._clock_ticks(u, h)
-            for _ in range(100):
-                need, terminate, *_ = self._call3(u, "fmi3UpdateDiscreteStates", u.slave.updateDiscreteStates)
-                if terminate:
-                    raise MasterError(f"{who(u)}: asked to terminate the simulation (terminateSimulation) in its "
-                                      f"initial event iteration at t = {t0:.9g} s")
-                if not need:
-                    break
-            self._call3(u, "fmi3EnterStepMode", u.slave.enterStepMode)
-
-    @staticmethod
-    def _call3(u: Unit, name: str, fn):
-        try:
-            return fn()
-        except Exception as exc:  # noqa: BLE001 - fmpy raises FMICallException
-            raise status_error(u, name, getattr(exc, "status", 3)) from None
-
-    def _clock_ticks(self, u: Unit, h: float) -> dict[str, tuple[int, int]]:
-        """{clock: (m, s)}: each input clock ticks at t_k with k = s, s + m, s + 2m, ... The interval is
-        the FMU's (fmi3GetIntervalDecimal) for a 'fixed' clock and the modelDescription's intervalDecimal for
-        a 'constant' one; both it and the shift must be whole numbers of base steps."""
-        from ctypes import c_double as d
-        from ctypes import c_int
-        from ctypes import c_uint as vr_t
-        out = {}
-        for name, ck in u.info.clocks.items():
-            if ck.variability == "constant":
-                interval, shift = ck.interval, ck.shift or 0.0
-                if interval is None:
-                    raise MasterError(f"{who(u)}: clock '{name}' is 'constant' but its modelDescription gives no "
-                                      f"intervalDecimal")
-            elif ck.variability == "fixed":
-                vrs, vals, quals = (vr_t * 1)(ck.vr), (d * 1)(), (c_int * 1)()
-                self._call3(u, "fmi3GetIntervalDecimal",
-                            lambda vrs=vrs, vals=vals, quals=quals: u.slave.getIntervalDecimal(vrs, vals, quals))
-                interval = vals[0]
-                shift = ck.shift or 0.0
-                try:
-                    sh = (d * 1)()
-                    u.slave.getShiftDecimal(vrs, sh)
-                    shift = sh[0]
-                except Exception:  # noqa: BLE001 - an FMU without fmi3GetShiftDecimal: the modelDescription's
-                    pass
-            else:
-                raise MasterError(f"{who(u)}: clock '{name}' has intervalVariability '{ck.variability}'; the "
-                                  f"master schedules time-based periodic input clocks ('constant' or 'fixed')")
-            m = _whole(interval, h)
-            if m is None or m < 1:
-                raise MasterError(f"{who(u)}: clock '{name}' has the interval {interval!r} s, which is not a whole "
-                                  f"number of base steps of {h!r} s: its ticks must fall on the communication grid "
-                                  f"(choose a base step that divides it)")
-            s_ = _whole(shift, h)
-            if s_ is None or not 0 <= s_ < m:
-                raise MasterError(f"{who(u)}: clock '{name}' has the shift {shift!r} s, which is not a whole number "
-                                  f"of base steps of {h!r} s in [0, interval): its ticks must fall on the "
-                                  f"communication grid")
-            out[name] = (m, s_)
-        return out
-
-    def _apply_start_values3(self, u: Unit, values: dict) -> None:
-        """Start values of an FMI 3.0 unit: scalars, whole arrays (lists) and array elements ("A[2]", the
-        others keep their start values: an array is set whole), one call per variable."""
-        whole: dict[str, list] = {}
-        for name, val in values.items():
-            found = resolve(u.info, name)
-            if found is None:
-                raise MasterError(f"{who(u)} ({u.md.modelName}) has no variable '{name}'")
-            v, idx, base = found
-            if v.causality not in ("parameter", "input", "structuralParameter"):
-                raise MasterError(f"{who(u)}: '{name}' is a {v.causality}; only parameters and inputs take values")
-            size = u.info.size(base)
-            if base not in whole:
-                start = (v.start or "").split() if v.type != "String" else [v.start]
-                whole[base] = list(start) + [0] * (size - len(start)) if size > 1 else [v.start]
-            if idx is not None:
-                whole[base][idx - 1] = val
-            elif isinstance(val, (list, tuple)):
-                whole[base] = list(val)
-            else:
-                whole[base] = [val]
-        for base, vals in whole.items():
-            v = u.var(base)
-            t = v.type
-            try:
-                if t in ("Float64", "Float32"):
-                    getattr(u.slave, f"set{t}")([v.valueReference], [float(x) for x in vals])
-                elif t in ("Int8", "UInt8", "Int16", "UInt16", "Int32", "UInt32", "Int64", "UInt64", "Enumeration"):
-                    fn = "setInt64" if t == "Enumeration" else f"set{t}"
-                    getattr(u.slave, fn)([v.valueReference], [int(float(x)) for x in vals])
-                elif t == "Boolean":
-                    u.slave.setBoolean([v.valueReference], [x in (True, 1, "true", "1") for x in vals])
-                elif t == "String":
-                    u.slave.setString([v.valueReference], [str(x) for x in vals])
-                else:
-                    raise MasterError(f"{who(u)}: '{base}' is a {t}; the master sets Float, Int, Boolean and "
-                                      f"String variables")
-            except MasterError:
-                raise
-            except Exception as exc:  # noqa: BLE001
-                raise status_error(u, f"setting '{base}' = {vals if len(vals) > 1 else vals[0]!r}",
-                                   getattr(exc, "status", 3)) from None
+        """An FMI 3.0 unit's instantiation and initialization, its clocks on the base grid (cosim/fmi3.py)."""
+        from .fmi3 import initialize3
+        initialize3(u, inst, log_owner=self._log_owner, logging_on=self.logging_on, pool=self.pool,
+                    log_sink=log_sink, errors_seen=errors_seen, t0=t0, t_stop=t_stop, h=h)
 
     def _release(self, units: dict, clean: bool, log_cb) -> None:
         """Terminate and free (or pool) every unit, on every exit path."""
@@ -433,146 +280,10 @@ class Master:
             log_cb.close()
 
     def _plan(self, units: dict[str, Unit], order_names: list[str]) -> CallPlan:
-        """The flat call plan of one step (see CallPlan)."""
-        order = [units[n] for n in order_names]
-        position = {u.name: j for j, u in enumerate(order)}
-        jacobi = self.algorithm == "jacobi"
-        # dst -> [(read, first source value, number of values, dst variable, dst element or None, names)]
-        inputs: dict[str, list] = {u.name: [] for u in order}
-        for c in self.connections:
-            si, sv = c.split("src")
-            di, dv = c.split("dst")
-            su, du = units[si], units[di]
-            early = jacobi or c.delayed or position[si] >= position[di]
-            s_var, s_idx, s_base = resolve(su.info, sv) or (su.var(sv), None, sv)
-            d_var, d_idx, d_base = resolve(du.info, dv) or (du.var(dv), None, dv)
-            size = su.info.size(s_base)
-            rd = su.read_buffer("pre" if early else "post", su.info.clock_of(s_base) if su.fmi == 3 else None)
-            off = rd.want(s_base, s_var.valueReference, size)
-            n = 1 if s_idx is not None else size
-            inputs[di].append((rd, off + (s_idx - 1 if s_idx is not None else 0), n, d_base, d_idx,
-                               (dv, c.src, su)))
-        rec = []
-        for col, ref in self.record:
-            inst, _, var = ref.partition(".")
-            u = units[inst]
-            v, idx, base = resolve(u.info, var) or (u.var(var), None, var)
-            clock = u.info.clock_of(base) if u.fmi == 3 else None
-            pre, post = u.read_buffer("pre", clock), u.read_buffer("post", clock)
-            # the last read of the step: after the inputs are set, unless the unit is only read early
-            rd = pre if (jacobi or (pre.names and not post.names)) else post
-            rec.append((rd, rd.want(base, v.valueReference, u.info.size(base)) + (idx - 1 if idx else 0)))
-        for u in order:
-            u.bind()
-            u.sources = []
-        if any(u.fmi == 3 and u.calls3 is None for u in order):
-            raise MasterError("this fmpy exposes no FMI 3.0 function table (FMU3Slave._functions): the master "
-                              "cannot step FMI 3.0 FMUs with it")
-
-        def read_op(rd: ReadBuffer):
-            u = rd.unit
-            return (u, u.reader(rd), u.slave.component, rd.vr, rd.n, rd.buf)
-
-        def write_op(u: Unit, entries):
-            # inputs grouped by source read (the order of the variables in one set call is free), so that
-            # each source fills a contiguous slice of the set buffer with one C-level itemgetter
-            p = sorted(entries, key=lambda e: (position[e[0].unit.name], e[0].phase == "post"))
-            dvars: dict[str, int] = {}                   # dst variable -> its first slot
-            nslots = 0
-            for e in p:
-                if e[3] not in dvars:
-                    dvars[e[3]] = nslots
-                    nslots += u.info.size(e[3]) if u.fmi == 3 else 1
-            slot_src: list = [None] * nslots             # slot -> (read, source index)
-            names: list = [None] * nslots
-            for rd, first, n, dbase, didx, label in p:
-                lo = dvars[dbase] + (didx - 1 if didx is not None else 0)
-                for j in range(n):
-                    slot_src[lo + j] = (rd, first + j)
-                    names[lo + j] = (f"{label[0]}[{j + 1}]" if n > 1 else label[0], label[1], label[2])
-            groups: list[list] = []
-            for j, sj in enumerate(slot_src):
-                if sj is None:
-                    continue
-                if groups and groups[-1][3] is sj[0] and groups[-1][1] == j:
-                    groups[-1][1] = j + 1
-                    groups[-1][2].append(sj[1])
-                else:
-                    groups.append([j, j + 1, [sj[1]], sj[0]])
-            vr = (c_uint * max(len(dvars), 1))(*[u.var(d).valueReference for d in dvars])
-            buf = (c_double * max(nslots, 1))()
-            if u.fmi == 3 and None in slot_src:          # unconnected elements of an array keep their start
-                for d, lo in dvars.items():
-                    start = (u.var(d).start or "").split()
-                    for j, x in enumerate(start[:u.info.size(d)]):
-                        buf[lo + j] = float(x)
-            u.sources.append((buf, names))
-            return (u, u.writer(nslots), u.slave.component, vr, len(dvars), buf,
-                    [(lo, hi, slice_getter(idx), rd.buf) for lo, hi, idx, rd in groups])
-
-        # each unit's write ops, one per clock of its inputs (None: the unclocked ones), and its reads
-        writes: dict[str, list] = {}
-        for u in order:
-            by_clock: dict = {}
-            for e in inputs[u.name]:
-                by_clock.setdefault(u.info.clock_of(e[3]) if u.fmi == 3 else None, []).append(e)
-            writes[u.name] = [(clk, write_op(u, es)) for clk, es in by_clock.items()]
-        reads = {(u.name, ph): [(rd.clock, read_op(rd)) for rd in u.read_buffers() if rd.phase == ph and rd.n]
-                 for u in order for ph in ("pre", "post")}
-        mult = {i.name: i.step_multiple for i in self.instances}
-        period = 1
-        for m in [*mult.values(), *(m for u in order for m, _ in u.ticks.values())]:
-            period = period * m // math.gcd(period, m)
-        event_ops: dict = {}
-
-        def ticking(u: Unit, k: int) -> tuple:
-            return tuple(c for c, (m, s0) in u.ticks.items() if k % m == s0 % m)
-
-        def due(u: Unit, clock, k: int, tick: tuple) -> bool:
-            return k % mult[u.name] == 0 and (clock is None or clock in tick)
-
-        def events(u: Unit, tick: tuple):
-            if tick not in event_ops.setdefault(u.name, {}):
-                vrs = [u.info.clocks[c].vr for c in tick]
-                from ctypes import c_bool
-                c3 = u.calls3
-                event_ops[u.name][tick] = (
-                    (ENTER, (u, c3.enter, u.slave.component, (c_uint * len(vrs))(*vrs), len(vrs),
-                             (c_bool * len(vrs))(*([True] * len(vrs))))),
-                    (UPDATE, (u, c3.update, u.slave.component)),
-                    (LEAVE, (u, c3.leave, u.slave.component)))
-            return event_ops[u.name][tick]
-
-        phases = []
-        for k in range(period):
-            tick = {u.name: ticking(u, k) for u in order}
-            seq: list = []
-            for u in order:
-                seq += [(True, op) for clk, op in reads[(u.name, "pre")] if due(u, clk, k, tick[u.name])]
-            for u in order:
-                ws = [(False, op) for clk, op in writes[u.name] if due(u, clk, k, tick[u.name])]
-                rs = [] if jacobi else [(True, op) for clk, op in reads[(u.name, "post")]
-                                        if due(u, clk, k, tick[u.name])]
-                if tick[u.name]:
-                    enter, update, leave = events(u, tick[u.name])
-                    seq += [enter, *ws, update, *rs, leave]
-                else:
-                    seq += ws + rs
-            steps = [(u, u.do_step, u.slave.component, mult[u.name]) for u in order if k % mult[u.name] == 0]
-            phases.append((seq, steps))
-        phases = tuple(phases)
-        by_read: dict[int, tuple[ReadBuffer, list, list]] = {}
-        for j, (rd, i) in enumerate(rec):
-            by_read.setdefault(id(rd), (rd, [], []))
-            by_read[id(rd)][1].append(1 + j)
-            by_read[id(rd)][2].append(i)
-        rec_plan = [(rd, np.array(dst), np.array(src)) for rd, dst, src in by_read.values()]
-        step_ops = [(u, u.do_step, u.slave.component) for u in order]
-        if event_ops:           # the lean schedule is for plans of reads, writes and steps only
-            lean, deferred = (), ()
-        else:
-            lean, deferred = lean_phases(phases, {id(rd.buf) for rd, _, _ in rec_plan})
-        return CallPlan(phases[0][0], step_ops, rec_plan, order, phases, lean, deferred)
+        """The flat call plan of one step (see CallPlan and cosim/schedule.py)."""
+        from .schedule import build_plan
+        return build_plan(units, order_names, self.connections, self.record,
+                          {i.name: i.step_multiple for i in self.instances}, jacobi=self.algorithm == "jacobi")
 
     def _apply_start_values(self, u: Unit, values: dict):
         reals = []
@@ -775,31 +486,11 @@ class Master:
                     st.bar.update(1000)
 
 
-def _whole(x: float, h: float) -> int | None:
-    """x / h when it is a whole number (to 1e-9 relative), else None."""
-    if not math.isfinite(x):
-        return None
-    q = x / h
-    n = round(q)
-    return n if abs(q - n) <= 1e-9 * max(1.0, abs(q)) else None
-
-
 def _reads(ops, t) -> None:
     for u, fn, comp, vr, n, buf in ops:
         code = fn(comp, vr, n, buf)
         if code > 1:
             raise status_error(u, call_name(u, "get"), code, t)
-
-
-_CALLS = {2: {"get": "fmi2GetReal", "set": "fmi2SetReal", "step": "fmi2DoStep"},
-          3: {"get": "fmi3GetFloat64", "set": "fmi3SetFloat64", "step": "fmi3DoStep",
-              ENTER: "fmi3EnterEventMode/fmi3SetClock", UPDATE: "fmi3UpdateDiscreteStates",
-              LEAVE: "fmi3EnterStepMode"}}
-
-
-def call_name(u, what) -> str:
-    """The FMI function a plan's op of ``u`` calls ("get", "set", "step" or an event kind)."""
-    return _CALLS[getattr(u, "fmi", 2)][what]
 
 
 def _event(kind, op, t) -> None:

@@ -6,7 +6,25 @@ from __future__ import annotations
 import operator
 from typing import NamedTuple
 
-__all__ = ["CallPlan", "lean_phases", "split_deferred", "slice_getter"]
+__all__ = ["CallPlan", "lean_phases", "split_deferred", "slice_getter", "ENTER", "UPDATE", "LEAVE", "call_name"]
+
+#: the kinds of a plan's FMI 3.0 event-mode ops (beside True: a read, False: a write): fmi3EnterEventMode with
+#: fmi3SetClock of the ticking clocks, the event iteration (fmi3UpdateDiscreteStates), fmi3EnterStepMode
+ENTER, UPDATE, LEAVE = 2, 3, 4
+
+#: the FMI 3.0 log categories the master asks for (where an FMU declares them): warnings and errors
+_STATUS_CATEGORIES = ("logStatusWarning", "logStatusDiscard", "logStatusError", "logStatusFatal")
+
+_CALLS: dict[int, dict] = {2: {"get": "fmi2GetReal", "set": "fmi2SetReal", "step": "fmi2DoStep"},
+          3: {"get": "fmi3GetFloat64", "set": "fmi3SetFloat64", "step": "fmi3DoStep",
+              ENTER: "fmi3EnterEventMode/fmi3SetClock", UPDATE: "fmi3UpdateDiscreteStates",
+              LEAVE: "fmi3EnterStepMode"}}
+
+
+def call_name(u, what) -> str:
+    """The FMI function a plan's op of ``u`` calls ("get", "set", "step" or an event kind)."""
+    return _CALLS[getattr(u, "fmi", 2)][what]
+
 
 
 class CallPlan(NamedTuple):

@@ -158,7 +158,7 @@ class Unit:
         #: FMI 3.0: {input clock name: (ticks every m base steps, first tick at base step s)} of this run
         self.ticks: dict[str, tuple[int, int]] = {}
         self.calls3: Fmi3Calls | None = None
-        self.log3 = None                  # FMI 3.0: (log callback, instance environment)
+        self.log3: tuple | None = None    # FMI 3.0: (log callback, instance environment)
 
     def rebind(self, log_sink):
         """Ready a pooled unit for a new run: no outputs registered yet, the run's log sink."""
