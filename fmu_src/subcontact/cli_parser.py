@@ -28,7 +28,6 @@ def _add_run_commands(sub, handlers) -> None:
     b.add_argument("--fmi", choices=("2", "3"), default="2",
                    help="FMI version of the standalone FMUs: 2 (default) or 3 (FMI 3.0 co-simulation with event "
                         "mode: arrays, the controllers' sample clocks)")
->>>>>>> 4e5c20e
     b.add_argument("--python", action="store_true",
                    help="build Python FMUs (pythonfmu + our FMI layer; they need Python with numpy on the host) "
                         "instead of the default standalone ones (C, no Python on the host; every platform zig "
