@@ -37,7 +37,7 @@ run: $(CORE)
 # tests/native/host.c), qemu-user-static and libc6-arm64-cross (aarch64-linux binaries); the tests skip with a
 # reason without them.
 # Installs with apt-get as root; does nothing elsewhere.
-TEST_PACKAGES := wine64 gcc-mingw-w64-x86-64 qemu-user-static libc6-arm64-cross
+TEST_PACKAGES := wine64 gcc-mingw-w64-x86-64 qemu-user-static libc6-arm64-cross chromium
 test-setup:
 	@if command -v apt-get >/dev/null 2>&1 && [ "$$(id -u)" = 0 ]; then \
 	  missing=$$(for p in $(TEST_PACKAGES); do dpkg -s $$p >/dev/null 2>&1 || echo $$p; done); \

@@ -179,6 +179,24 @@ def _add_sweep_command(sub, handlers) -> None:
     sw.set_defaults(func=handlers["sweep"])
 
 
+def _add_score_command(sub, handlers) -> None:
+    """score."""
+    sc = sub.add_parser("score", help="score a controller FMU on the benchmark's task battery against the baselines "
+                        "(docs/benchmark.md)")
+    sc.add_argument("controller", metavar="CONTROLLER.fmu", help="an FMI 2.0 co-simulation FMU in the controller role "
+                    "(docs/interfaces.md)")
+    sc.add_argument("--tasks", help="comma-separated task names (tasks/*.toml) or task files (default: the whole battery)")
+    sc.add_argument("--workers", type=int, help="local worker processes (default: the number of cores)")
+    sc.add_argument("--dask", metavar="ADDRESS", help="run on a Dask cluster: a scheduler address (tcp://host:8786) "
+                    "or local:N for a LocalCluster of N processes")
+    sc.add_argument("--out", help="output directory for score.json and report.html (default: results/score/<FMU name>)")
+    sc.add_argument("--fmus", help="directory of built FMUs (default: build/fmus, built when missing or stale)")
+    sc.add_argument("--timeout", type=float, metavar="SECONDS", help="wall-clock limit of each run (a run past it is "
+                    "a failed row)")
+    sc.add_argument("--quiet", action="store_true", help="no progress bar")
+    sc.set_defaults(func=handlers["score"])
+
+
 def _add_reffiles_command(sub, handlers) -> None:
     """reference-files."""
     rf = sub.add_parser("reference-files", help="write <Model>_in.csv, _ref.csv, _ref.opt beside each FMU's sources")
@@ -194,6 +212,6 @@ def build_parser(handlers: dict) -> argparse.ArgumentParser:
     p.add_argument("--version", action="version", version=f"subcontact {__version__}")
     sub = p.add_subparsers(dest="command", required=True, parser_class=Parser)
     for add in (_add_run_commands, _add_check_commands, _add_file_commands, _add_tool_commands, _add_sweep_command,
-                _add_reffiles_command):
+                _add_score_command, _add_reffiles_command):
         add(sub, handlers)
     return p

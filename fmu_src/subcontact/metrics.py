@@ -18,7 +18,8 @@ from .fmu_glue.specs import Q_NAMES
 
 __all__ = ["transient_used", "after_transient", "settling_time", "summarize", "thruster_summary",
            "saturation_metrics", "chattering_metrics", "time_share", "sweep_metrics", "instability", "assess",
-           "UNSTABLE_FORCE_FACTOR", "approach_metrics", "setpoint_errors"]
+           "UNSTABLE_FORCE_FACTOR", "approach_metrics", "setpoint_errors", "contact_metrics", "posture_metrics",
+           "command_metrics", "score_metrics", "SCORE_UNITS"]
 
 _Q = ("x", "y", "z", "phi", "theta", "psi")
 
@@ -315,4 +316,93 @@ def setpoint_errors(col, transient: float = 0.5) -> dict:
         out[f"max_abs_error_after.{q}"] = float(np.max(np.abs(e[after])) * k)
     ez = np.asarray(col["q.z"], dtype=float) - np.asarray(col["q_d.z"], dtype=float)
     out["rms_error.z"] = float(np.sqrt(np.mean(ez ** 2)))
+    return out
+
+
+def contact_metrics(col: dict) -> dict:
+    """Contact losses (docs/metrics.md): in contact at a sample when the contact force is positive
+    (lambda > 0: the surface pushes the vehicle); from the first sample in contact on, ``contact_losses``
+    counts the samples where contact ends (in contact at t_k, not at t_k+1) and ``time_off_surface`` is the
+    time spent out of contact, each sample's state held until the next sample (s). Never in contact: no
+    losses counted and ``time_off_surface`` the whole run (``first_contact`` NaN)."""
+    t = np.asarray(col["time"], dtype=float)
+    lam = np.asarray(col["lambda"], dtype=float)
+    on = lam > 0.0
+    if len(t) < 2:
+        return {"contact_losses": math.nan, "time_off_surface": math.nan, "first_contact": math.nan}
+    if not on.any():
+        return {"contact_losses": 0, "time_off_surface": float(t[-1] - t[0]), "first_contact": math.nan}
+    i0 = int(np.argmax(on))
+    on_after, t_after = on[i0:], t[i0:]
+    losses = int(np.count_nonzero(on_after[:-1] & ~on_after[1:]))
+    off = float(np.sum(np.diff(t_after)[~on_after[:-1]])) if len(t_after) > 1 else 0.0
+    return {"contact_losses": losses, "time_off_surface": off, "first_contact": float(t[i0])}
+
+
+def posture_metrics(col: dict, after: np.ndarray, summary: dict) -> dict:
+    """The posture's errors after the transient: ``position_rms_error``, sqrt(mean |p - p_d|^2) of the
+    NED position (m), ``attitude_rms_error``, sqrt(mean |eta - eta_d|^2) of roll, pitch, yaw (rad); and
+    ``settling_posture``, the last of the 2 % settling times of the coordinates that start away from their
+    reference (the summary's ``settling_time_2pct.q.*``): NaN when none does, +inf when one has not settled."""
+    e = np.column_stack([np.asarray(col[f"q.{n}"], dtype=float) - np.asarray(col[f"q_d.{n}"], dtype=float)
+                         for n in Q_NAMES])
+    with np.errstate(over="ignore", invalid="ignore"):
+        pos = float(np.sqrt(np.mean(np.sum(e[after, :3] ** 2, axis=1)))) if after.any() else math.nan
+        att = float(np.sqrt(np.mean(np.sum(e[after, 3:] ** 2, axis=1)))) if after.any() else math.nan
+    st = [v for k, v in summary.get("settling_time_2pct", {}).items() if k.startswith("q.")]
+    if not st:
+        settle = math.nan
+    elif any(v is None or not math.isfinite(v) for v in st):
+        settle = math.inf
+    else:
+        settle = float(max(st))
+    return {"position_rms_error": pos, "attitude_rms_error": att, "settling_posture": settle}
+
+
+def command_metrics(col: dict) -> dict:
+    """The controller's thrust command u (the body-frame wrench it outputs, recorded as u.X .. u.N):
+    ``effort_force``, the time mean of |(u_X, u_Y, u_Z)| (N), ``effort_moment`` that of |(u_K, u_M, u_N)|
+    (N.m), and the chattering, ``chattering_force`` and ``chattering_moment``: the total variation
+    sum_k |u(t_k+1) - u(t_k)| (Euclidean norm of the change of each part) per second of run (N/s, N.m/s),
+    from the recorded samples (so at the recording interval); each sample's value held until the next."""
+    t = np.asarray(col["time"], dtype=float)
+    nan = math.nan
+    names = [f"u.{n}" for n in ("X", "Y", "Z", "K", "M", "N")]
+    if len(t) < 2 or not t[-1] > t[0] or any(n not in col for n in names):
+        return {"effort_force": nan, "effort_moment": nan, "chattering_force": nan, "chattering_moment": nan}
+    U = np.column_stack([np.asarray(col[n], dtype=float) for n in names])
+    T = float(t[-1] - t[0])
+    dt = np.diff(t)
+    d = np.diff(U, axis=0)
+    with np.errstate(over="ignore", invalid="ignore"):
+        return {"effort_force": float(np.sum(np.linalg.norm(U[:-1, :3], axis=1) * dt) / T),
+                "effort_moment": float(np.sum(np.linalg.norm(U[:-1, 3:], axis=1) * dt) / T),
+                "chattering_force": float(np.sum(np.linalg.norm(d[:, :3], axis=1)) / T),
+                "chattering_moment": float(np.sum(np.linalg.norm(d[:, 3:], axis=1)) / T)}
+
+
+#: the unit of every metric of a scorecard row (docs/metrics.md, docs/benchmark.md)
+SCORE_UNITS = {"lambda_rms_error": "N", "lambda_max_error": "N", "lambda_final_error": "N",
+               "settling_lambda": "s", "settling_posture": "s", "position_rms_error": "m",
+               "attitude_rms_error": "rad", "z_rms_error": "m", "theta_rms_error": "rad", "x_max_error": "m",
+               "contact_losses": "1", "time_off_surface": "s", "first_contact": "s",
+               "saturation_fraction": "1", "saturation_fraction_after_transient": "1",
+               "thrust_tv": "N/s", "effort_force": "N", "effort_moment": "N.m", "chattering_force": "N/s",
+               "chattering_moment": "N.m/s", "diverged_at": "s"}
+
+
+def score_metrics(columns, data, transient: float, summary: dict) -> dict:
+    """The metrics of a scorecard row (docs/benchmark.md) besides the sweep row's (:func:`sweep_metrics`):
+    contact losses, posture errors and settling, the command's effort and chattering; {} for a run with
+    fewer than two samples or without the plant's and reference's signals."""
+    if data is None or len(data) < 2:
+        return {}
+    col = {c: data[:, i] for i, c in enumerate(columns)}
+    need = [f"q.{n}" for n in Q_NAMES] + [f"q_d.{n}" for n in Q_NAMES] + ["lambda", "lambda_d"]
+    if any(c not in col for c in need):
+        return {}
+    after = after_transient(col, transient)
+    out = contact_metrics(col)
+    out.update(posture_metrics(col, after, summary))
+    out.update(command_metrics(col))
     return out

@@ -104,7 +104,8 @@ def resample(columns, data, t0: float, interval: float, t_stop: float) -> np.nda
 
 
 def run_task(task: dict, fmu_dir=None, fmu_blobs=None) -> dict:
-    """One row: simulate ``task["scenario"]``'s run ``task["run"]`` and compute its metrics. Never
+    """One row: simulate ``task["scenario"]``'s run ``task["run"]`` and compute its metrics (and, with
+    ``task["extra_metrics"]``, a module-level function (outcome, scenario) -> dict, its values too). Never
     raises for a failure of the run itself: that is the row's status."""
     t_start = time.perf_counter()
     remap = None
@@ -124,6 +125,8 @@ def run_task(task: dict, fmu_dir=None, fmu_blobs=None) -> dict:
     if out is not None:
         row.update(sweep_metrics(out.result.columns, out.result.data, out.summary["transient"],
                                  task.get("force_tolerance", 0.01), summary=out.summary))
+        if task.get("extra_metrics") is not None:     # a caller's further metrics of the outcome (subcontact score)
+            row.update(task["extra_metrics"](out, scen))
     run = next(r for r in scen.runs if r.name == task["run"])
     row["step"] = scen.step
     row["h_bound"], row["force_loop_rho"] = bounds(scen, run)
