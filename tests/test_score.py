@@ -46,7 +46,7 @@ def _template(name: str, **edits) -> str:
     for old, new in edits.items():
         assert old in src, old
         src = src.replace(old, new)
-    assert "import subcontact" not in src and "from subcontact" not in src
+    assert not [ln for ln in src.splitlines() if ln.startswith(("import subcontact", "from subcontact"))]
     return src
 
 

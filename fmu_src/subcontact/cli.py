@@ -433,37 +433,25 @@ def _cmd_sweep(a) -> int:
 
 def _cmd_score(a) -> int:
     from .fmustore import FMUError
-    from .results import ResultsDirError, ResultsTarget
-    from .score import ControllerError, TaskError, publish, score, summary_table, user_controller
+    from .results import ResultsDirError
+    from .score import ControllerError, TaskError, score_into, summary_table
     from .sweep import SweepError, check_dask_address
-    if a.workers is not None and a.workers < 1:
-        raise _Usage(f"--workers {a.workers}: must be >= 1")
-    if a.workers is not None and a.dask is not None:
-        raise _Usage("--workers and --dask: give one executor (the Dask cluster has its own workers)")
+    if a.workers is not None and (a.workers < 1 or a.dask is not None):
+        raise _Usage(f"--workers {a.workers}: must be >= 1" if a.workers < 1 else "--workers and --dask: give one")
     if a.timeout is not None and not (a.timeout > 0 and math.isfinite(a.timeout)):
         raise _Usage(f"--timeout {a.timeout}: must be a number of seconds > 0")
     try:
         if a.dask is not None:
             check_dask_address(a.dask)
-        user = user_controller(a.controller)
-        if not user.fits:
-            raise _Usage(user.reason())
-        from .score import load_tasks
-        tasks = load_tasks([t.strip() for t in a.tasks.split(",") if t.strip()] if a.tasks else None)
-        out = Path(a.out) if a.out else Path("results") / "score" / Path(a.controller).stem
-        ResultsTarget(out).check()          # a foreign or unusable --out is refused before any run
-        card = score(a.controller, [str(t.path) for t in tasks], workers=a.workers, dask=a.dask,
-                     fmu_dir=Path(a.fmus) if a.fmus else None, progress=not a.quiet, timeout=a.timeout)
-        files = publish(card, out)
+        card, files = score_into(a.controller, Path(a.out) if a.out else Path("results") / "score" /
+                                 Path(a.controller).stem, [t for t in (a.tasks or "").split(",") if t.strip()] or None,
+                                 workers=a.workers, dask=a.dask, fmu_dir=Path(a.fmus) if a.fmus else None,
+                                 progress=not a.quiet, timeout=a.timeout)
     except (ControllerError, TaskError, SweepError, ResultsDirError) as exc:
         raise _Usage(exc) from None
-    except FMUError as exc:
-        return _fail(2, str(exc))
-    except OSError as exc:
-        return _fail(2, f"score failed: {_os_reason(exc)}")
-    print(summary_table(card))
-    print(f"scorecard: {files['score']}")
-    print(f"report: {files['report']}")
+    except (FMUError, OSError) as exc:
+        return _fail(2, f"score failed: {_os_reason(exc) if isinstance(exc, OSError) else exc}")
+    print(summary_table(card) + f"\nscorecard: {files['score']}\nreport: {files['report']}")
     return 0
 
 
@@ -556,7 +544,8 @@ def _cmd_bench(a) -> int:
 _HANDLERS = {"bench": _cmd_bench, "build": _cmd_build, "build_fmu": _cmd_build_fmu, "compare": _cmd_compare,
              "crosscheck": _cmd_crosscheck, "crosscheck_export": _cmd_crosscheck_export,
              "describe": _cmd_describe, "export_ssp": _cmd_export_ssp, "list": _cmd_list, "plot": _cmd_plot,
-             "reffiles": _cmd_reffiles, "run": _cmd_run, "score": _cmd_score, "sweep": _cmd_sweep, "validate": _cmd_validate}
+             "reffiles": _cmd_reffiles, "run": _cmd_run, "score": _cmd_score,
+             "sweep": _cmd_sweep, "validate": _cmd_validate}
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -16,7 +16,8 @@ __all__ = ["data_root", "scenario_path", "shipped_scenarios", "sweep_path", "shi
 
 PKG_DIR = Path(__file__).resolve().parent
 #: the folders shipped as package data (pyproject.toml [tool.setuptools] package-dir)
-DATA_FOLDERS = ("plant_fmu", "controller_fmu", "thrusters_fmu", "sensors_fmu", "scenarios", "sweeps", "tasks", "examples")
+DATA_FOLDERS = ("plant_fmu", "controller_fmu", "thrusters_fmu", "sensors_fmu", "scenarios", "sweeps", "tasks",
+                "examples")
 
 
 def in_source_tree() -> bool:

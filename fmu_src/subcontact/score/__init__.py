@@ -10,10 +10,10 @@ terminal's table.
 from .battery import score
 from .card import Scorecard, summary_table
 from .controllers import BASELINE_NAMES, BASELINES, USER, ControllerError, user_controller
-from .publish import REPORT_FILE, SCORE_FILE, publish
+from .publish import REPORT_FILE, SCORE_FILE, publish, score_into
 from .report import html_report
 from .tasks import METRICS, Task, TaskError, load_task, load_tasks, shipped_tasks
 
-__all__ = ["score", "Scorecard", "summary_table", "publish", "html_report", "load_task", "load_tasks",
+__all__ = ["score", "Scorecard", "summary_table", "publish", "score_into", "html_report", "load_task", "load_tasks",
            "shipped_tasks", "Task", "TaskError", "ControllerError", "user_controller", "BASELINES",
            "BASELINE_NAMES", "USER", "METRICS", "SCORE_FILE", "REPORT_FILE"]

@@ -50,7 +50,8 @@ def plan(tasks: list[Task], user: UserController | None, timeout: float | None =
     """(executor tasks, rows known without running: skipped tasks and a user's FMU that does not fit the
     role, {task name: {variant name: Variant}})."""
     from ..sweep.spec import scenario_hash
-    todo, known = [], []
+    todo: list[dict] = []
+    known: list[dict] = []
     for task in tasks:
         names = ([USER] if user is not None else []) + [r["name"] for r in runs_for(None)] \
             + [r["name"] for r in task.runs]
@@ -78,8 +79,8 @@ def plan(tasks: list[Task], user: UserController | None, timeout: float | None =
 def score(controller, tasks=None, *, workers: int | None = None, dask: str | None = None,
           fmu_dir: Path | None = None, progress: bool = False, timeout: float | None = None,
           baselines_only: bool = False) -> Scorecard:
-    """Score the controller FMU ``controller`` on ``tasks`` (names or task files; None: the default
-    battery, tasks/*.toml) against the baselines, in memory: every run a row of the returned
+    """Score the controller FMU ``controller`` on ``tasks`` (names or task files, or loaded Tasks; None: the
+    default battery, tasks/*.toml) against the baselines, in memory: every run a row of the returned
     :class:`Scorecard`, whatever happened to it (a run that fails, diverges or is unstable is a row with
     its status and reason; a FMU that does not meet the controller role gives failed rows naming what is
     missing). ``workers``: local worker processes (default: one per core; 1 runs in this process);
@@ -88,7 +89,7 @@ def score(controller, tasks=None, *, workers: int | None = None, dask: str | Non
     from ..fmustore import ensure_fmus
     from ..sweep.run import default_workers
     t0 = time.perf_counter()
-    task_list = load_tasks(tasks)
+    task_list = list(tasks) if tasks and all(isinstance(t, Task) for t in tasks) else load_tasks(tasks)
     user = None if baselines_only else user_controller(controller)
     fmu_dir = ensure_fmus(fmu_dir, quiet=True)
     todo, rows = plan(task_list, user, timeout)

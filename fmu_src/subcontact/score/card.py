@@ -8,6 +8,7 @@ from __future__ import annotations
 import datetime
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 from ..metrics import SCORE_UNITS
 from .controllers import BASELINE_NAMES, BASELINES, USER
@@ -80,7 +81,8 @@ def _aggregate(task: Task, rows: list[dict]) -> dict:
     for c in dict.fromkeys(r["controller"] for r in rows):
         rs = [r for r in rows if r["controller"] == c]
         done = [r for r in rs if r["status"] == COMPLETED]
-        mean, worst = {}, {}
+        mean: dict[str, Any] = {}
+        worst: dict[str, Any] = {}
         lower_is_better = {th.metric: not math.isinf(th.max) or math.isinf(th.min) for th in task.thresholds}
         for m in METRICS:
             vals = [r["metrics"][m] for r in done if r["metrics"][m] is not None]
@@ -111,15 +113,16 @@ def _rank_key(task: Task, agg: dict, c: str):
 def build_scorecard(tasks: list[Task], user, raw_rows: list[dict], meta: dict) -> Scorecard:
     """The scorecard of the rows (the executors' rows and the rows known without a run)."""
     from .. import __version__
-    labels = {b["name"]: b["label"] for b in BASELINES}
+    labels: dict[str, str] = {b["name"]: b["label"] for b in BASELINES}
     if user is not None:
         labels[USER] = user.model or user.path.stem
     series = {}
     out_tasks = []
     for task in tasks:
         mine = [r for r in raw_rows if r.get("task") == task.name]
-        order = {v.name: i for i, v in enumerate(task.variants)}
-        ctrl_order = {n: i for i, n in enumerate([USER, *BASELINE_NAMES] + [r["name"] for r in task.runs])}
+        order: dict[Any, int] = {v.name: i for i, v in enumerate(task.variants)}
+        names = [USER, *BASELINE_NAMES] + [r["name"] for r in task.runs]
+        ctrl_order: dict[Any, int] = {n: i for i, n in enumerate(names)}
         mine.sort(key=lambda r: (ctrl_order.get(r["run"], 99), order.get(r.get("variant"), 0)))
         for r in task.runs:
             labels.setdefault(r["name"], r.get("label", r["name"]))
@@ -129,7 +132,7 @@ def build_scorecard(tasks: list[Task], user, raw_rows: list[dict], meta: dict) -
         rows = [_row(task, r) for r in mine]
         agg = _aggregate(task, rows)
         ranking = sorted((c for c in agg if not agg[c]["skipped"]), key=lambda c: _rank_key(task, agg, c))
-        entry = {"name": task.name, "description": task.description, "file": str(task.path),
+        entry: dict[str, Any] = {"name": task.name, "description": task.description, "file": str(task.path),
                  "scenario": str(task.scenario), "overrides": list(task.overrides),
                  "variants": [v.name for v in task.variants], "metrics": list(task.metrics),
                  "rank_by": task.rank_by, "pass_fraction": task.pass_fraction,
@@ -142,14 +145,14 @@ def build_scorecard(tasks: list[Task], user, raw_rows: list[dict], meta: dict) -
             entry["user_beats"] = [c for c in ranking[pos + 1:] if c in BASELINE_NAMES]
             entry["user_behind"] = [c for c in ranking[:pos] if c in BASELINE_NAMES]
         out_tasks.append(entry)
-    summary = {}
+    summary: dict[str, Any] = {}
     if user is not None:
         ran = [t for t in out_tasks if not t["skipped"]]
         summary = {"tasks": len(out_tasks), "scored": len(ran),
                    "passed": [t["name"] for t in ran if t["results"].get(USER, {}).get("passed")],
                    "beats": {b: [t["name"] for t in ran if b in t.get("user_beats", [])] for b in BASELINE_NAMES}}
     data = {"kind": "subcontact score", "format": FORMAT, "subcontact": __version__,
-            "created": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+            "created": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
             "controller": (None if user is None else
                            {"file": str(user.path), "model": user.model, "sha256": user.sha256,
                             "meets_role": user.fits, "problems": list(user.problems)}),

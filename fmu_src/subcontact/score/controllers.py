@@ -8,6 +8,7 @@ import copy
 import hashlib
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from ..core.errors import SubcontactError
 
@@ -17,7 +18,7 @@ __all__ = ["BASELINES", "BASELINE_NAMES", "USER", "ControllerError", "UserContro
 USER = "user"
 #: the baselines (docs/benchmark.md): the paper's sliding PD with the paper's gains, with the gains retuned for
 #: a real vehicle's rates and noise (docs/realistic.md, "How the gains were retuned"), and the paper's PD
-BASELINES = [
+BASELINES: list[dict[str, Any]] = [
     {"name": "sliding_pd_paper", "controller": "sliding_pd", "label": "sliding PD (paper gains)"},
     {"name": "sliding_pd_retuned", "controller": "sliding_pd", "label": "sliding PD (retuned gains)",
      "gains": {"k_d": 5.0, "sigma": 1.25, "beta": 3.03e-4}},
@@ -78,14 +79,14 @@ def runs_for(user: UserController | None, m_hat=None) -> list[dict]:
     ``m_hat``: the nominal vehicle's M_hat, which every controller keeps (a Monte Carlo over the vehicle
     with the controller told the nominal model only)."""
     from ..core.vehicle import DOF_NAMES
-    runs = []
+    runs: list[dict[str, Any]] = []
     if user is not None and user.fits:
         ctrl: dict = {"fmu": str(user.path)}
         if m_hat is not None and user.has_m_hat:
             ctrl["parameters"] = {f"M_hat.{d}": float(m) for d, m in zip(DOF_NAMES, m_hat)}
         runs.append({"name": USER, "controller": ctrl, "label": (user.model or user.path.stem)[:80]})
     for b in BASELINES:
-        r = copy.deepcopy(b)
+        r: dict[str, Any] = copy.deepcopy(b)
         if m_hat is not None:
             r.setdefault("gains", {})["M_hat"] = [float(m) for m in m_hat]
         runs.append(r)

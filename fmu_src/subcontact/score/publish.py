@@ -9,7 +9,7 @@ from ..results import ResultsTarget, atomic_write, write_json_atomic
 from .card import Scorecard
 from .report import html_report
 
-__all__ = ["publish", "SCORE_FILE", "REPORT_FILE"]
+__all__ = ["publish", "score_into", "SCORE_FILE", "REPORT_FILE"]
 
 SCORE_FILE = "score.json"
 REPORT_FILE = "report.html"
@@ -32,3 +32,20 @@ def publish(card: Scorecard, out_dir) -> dict[str, Path]:
         finally:
             procs.remove_tree(stage)
     return {"score": Path(out_dir) / SCORE_FILE, "report": Path(out_dir) / REPORT_FILE}
+
+
+def score_into(controller, out_dir, tasks=None, **options) -> tuple[Scorecard, dict[str, Path]]:
+    """``subcontact score``: refuse a controller FMU that does not meet the controller role (ControllerError
+    naming what is missing), a bad task (TaskError) or an unusable ``out_dir`` (ResultsDirError) before any
+    run; then :func:`~subcontact.score.battery.score` (``options``: its keyword arguments) and
+    :func:`publish`. Returns (the scorecard, its files)."""
+    from .battery import score
+    from .controllers import ControllerError, user_controller
+    from .tasks import load_tasks
+    user = user_controller(controller)
+    if not user.fits:
+        raise ControllerError(user.reason())
+    task_list = load_tasks(tasks)
+    ResultsTarget(Path(out_dir)).check()
+    card = score(controller, task_list, **options)
+    return card, publish(card, out_dir)

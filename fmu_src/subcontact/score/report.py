@@ -7,6 +7,7 @@ import base64
 import html
 import io
 import math
+from typing import Any
 
 from ..metrics import SCORE_UNITS
 from .card import Scorecard
@@ -18,7 +19,7 @@ _COLOURS = {USER: "#d62728", "sliding_pd_paper": "#1f77b4", "sliding_pd_retuned"
 _CSS = """
 body{font-family:sans-serif;margin:1.5em auto;max-width:1100px;color:#222;line-height:1.35}
 h1{font-size:1.5em}h2{font-size:1.2em;margin-top:1.6em;border-bottom:1px solid #ccc}
-table{border-collapse:collapse;margin:.6em 0;font-size:.85em}
+table{border-collapse:collapse;margin:.6em 0;font-size:.8em}div.w{overflow-x:auto}
 td,th{border:1px solid #ccc;padding:.25em .5em;text-align:right}th{background:#f3f3f3}
 td.l,th.l{text-align:left}.pass{background:#e3f5e1}.fail{background:#fbe3e1}.skip{background:#eee;color:#666}
 .note{color:#555;font-size:.9em}img{max-width:100%}code{background:#f3f3f3;padding:0 .2em}
@@ -48,13 +49,13 @@ def task_figure(card: Scorecard, task: dict) -> str | None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     variant = task["variants"][0] if task["variants"] else None
-    curves = [(c, card.series.get((task["name"], c, variant))) for c in task["results"]]
+    curves: list[tuple[str, Any]] = [(c, card.series.get((task["name"], c, variant))) for c in task["results"]]
     curves = [(c, s) for c, s in curves if s]
     if not curves:
         return None
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(10, 3.0), dpi=80)
     try:
-        ref = None
+        ref: Any = None
         for c, s in curves:
             col = _COLOURS.get(c)
             lam = [v if v is not None and math.isfinite(v) and abs(v) < 1e6 else math.nan for v in s["lambda"]]
@@ -136,7 +137,7 @@ def _task_section(card: Scorecard, t: dict) -> str:
                                 if a["runs"] > 1 and a["worst"].get(m) is not None else "") + "</td>" for m in ms)
                    + "</tr>")
     out.append("</table>")
-    parts.append("\n".join(out))
+    parts.append("<div class=w>" + "\n".join(out) + "</div>")
     if "user_beats" in t:
         beats = ", ".join(d["controllers"][b] for b in t["user_beats"]) or "none of the baselines"
         parts.append(f"<p><b>{_esc(d['controllers'][USER])}</b> beats {_esc(beats)} here.</p>")
@@ -165,7 +166,8 @@ def html_report(card: Scorecard) -> str:
                     f"subcontact {_esc(d['subcontact'])}; {_esc(d['created'])}; {d['run'].get('runs')} runs on "
                     f"{_esc(d['run'].get('executor'))} in {_fmt(d['run'].get('wall_time_s'))} s.</p>")
         if not c["meets_role"]:
-            head.append(f"<p class=fail>The FMU does not meet the controller role: {_esc('; '.join(c['problems']))}</p>")
+            head.append(f"<p class=fail>The FMU does not meet the controller role: "
+                        f"{_esc('; '.join(c['problems']))}</p>")
         s = d["summary"]
         head.append(f"<p>Passes <b>{len(s['passed'])}</b> of {s['scored']} tasks scored"
                     f" ({s['tasks'] - s['scored']} skipped).</p><ul>"

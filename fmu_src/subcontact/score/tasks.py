@@ -169,7 +169,8 @@ def _variants(rd: Reader, data: dict) -> list[Variant]:
         rd.no_unknown(v, where, {"name", "set"})
         name = rd.string(v, "name", where)
         if not name or not name.replace("_", "").replace("-", "").replace(".", "").isalnum() or name in names:
-            raise rd.err(f"{where}.name", f"must be a new name of letters, digits, '_', '-', '.', got {clip(repr(name))}")
+            raise rd.err(f"{where}.name", f"must be a new name of letters, digits, '_', '-', '.', "
+                                          f"got {clip(repr(name))}")
         names.add(name)
         sets = rd.strings(v, "set", where, '"KEY=VALUE" strings')
         for j, item in enumerate(sets):
@@ -288,15 +289,15 @@ def load_task(path) -> Task:
 def load_tasks(names=None) -> list[Task]:
     """The tasks named (shipped names or files; None: the default battery), every problem of every file
     at once (TaskError)."""
-    paths = [task_path(n) for n in names] if names else shipped_tasks()
-    if not paths:
+    given = [str(n) for n in names] if names else [str(p) for p in shipped_tasks()]
+    if not given:
         raise TaskError(f"no task files in {task_dir()}")
     tasks, problems = [], []
-    for p in paths:
+    for name in given:
+        p = task_path(name)
         if not p.is_file():
             known = ", ".join(q.stem for q in shipped_tasks())
-            problems.append(f"--tasks: {p.stem if len(Path(p).parts) <= 1 else p}: no such task file "
-                            f"({p}); shipped tasks: {known}")
+            problems.append(f"--tasks: {clip(name, 200)}: no such task file ({p}); shipped tasks: {known}")
             continue
         try:
             tasks.append(load_task(p))
