@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import resource
 import shutil
 import subprocess
 import sys
@@ -47,23 +48,30 @@ def main(argv=None) -> int:
         fmu = user_fmu(Path(tmp))
         for w in [int(x) for x in a.workers.split(",")]:
             load0 = os.getloadavg()
+            ru0 = resource.getrusage(resource.RUSAGE_CHILDREN), resource.getrusage(resource.RUSAGE_SELF)
             t0 = time.perf_counter()
             card = score(fmu, tasks, workers=w, fmu_dir=Path(a.fmus) if a.fmus else None)
             wall = time.perf_counter() - t0
+            ru1 = resource.getrusage(resource.RUSAGE_CHILDREN), resource.getrusage(resource.RUSAGE_SELF)
+            # CPU time of this process and of the (joined) worker processes: what the battery costs on an
+            # idle machine, whatever the load
+            cpu = sum((b.ru_utime + b.ru_stime) - (a.ru_utime + a.ru_stime) for a, b in zip(ru0, ru1))
             rows = [r for t in card.tasks for r in t["rows"]]
             status = {}
             for r in rows:
                 status[r["status"]] = status.get(r["status"], 0) + 1
             run_time = sum(r["wall_time_s"] or 0.0 for r in rows)
             res = {"workers": w, "wall_time_s": wall, "runs": len(rows), "status": status,
-                   "sum_of_run_times_s": run_time, "load_average_before": load0, "load_average_after": os.getloadavg()}
+                   "sum_of_run_times_s": run_time, "cpu_time_s": cpu, "load_average_before": load0,
+                   "load_average_after": os.getloadavg()}
             results.append(res)
             if a.publish and len(results) == 1:
                 from subcontact.score import publish, summary_table
                 publish(card, a.publish)
                 print(summary_table(card), flush=True)
             print(f"--workers {w}: {wall:.1f} s for {len(rows)} rows ({status}); sum of the runs' own times "
-                  f"{run_time:.1f} s; load average {load0[0]:.1f} -> {res['load_average_after'][0]:.1f}", flush=True)
+                  f"{run_time:.1f} s; CPU {cpu:.1f} s; load average {load0[0]:.1f} -> "
+                  f"{res['load_average_after'][0]:.1f}", flush=True)
     if len(results) > 1:
         base = next((r for r in results if r["workers"] == 1), None)
         for r in results:
