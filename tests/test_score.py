@@ -318,3 +318,18 @@ def test_report_opens_in_headless_chromium(scored, tmp_path):
     assert img.shape[0] >= 1000 and img.shape[1] >= 1000
     white = np.all(img > 0.97, axis=2).mean()
     assert white < 0.98 and img.std() > 0.05, (white, img.std())
+
+
+def test_dask_rows_equal_local_rows(tmp_path, user_fmu, fmus):
+    """--dask local:1 (the FMUs, the user's included, shipped to the worker as bytes) gives the rows of
+    one local worker, bit for bit."""
+    pytest.importorskip("distributed")
+    from subcontact.score import score
+    p = tmp_path / "tiny.toml"
+    p.write_text('[task]\nname = "tiny"\nscenario = "paper_setpoint"\nset = ["experiment.stop=0.1"]\n')
+    a = score(user_fmu, [str(p)], dask="local:1", fmu_dir=fmus)
+    b = score(user_fmu, [str(p)], workers=1, fmu_dir=fmus)
+    assert a.data["run"]["executor"] == "dask local:1"
+    ra = {r["controller"]: (r["status"], r["metrics"]) for r in a.rows()}
+    rb = {r["controller"]: (r["status"], r["metrics"]) for r in b.rows()}
+    assert ra == rb and {s for s, _ in ra.values()} == {"completed"}
