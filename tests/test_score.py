@@ -116,8 +116,10 @@ def test_score_json_has_every_metric_for_the_user_and_the_baselines(scored):
         assert r["seed"] == 2 and r["variant"] == "seed2"
         if r["status"] == "completed":
             assert isinstance(r["metrics"]["saturation_fraction"], float)
-    # without thrusters it is undefined (null), not zero
-    assert all(r["metrics"]["saturation_fraction"] is None for r in card["tasks"][0]["rows"])
+            assert isinstance(r["metrics"]["thrust_tv"], float) and r["metrics"]["thrust_tv"] > 0
+    # without thrusters they are undefined (null), not zero
+    assert all(r["metrics"]["saturation_fraction"] is None and r["metrics"]["thrust_tv"] is None
+               for r in card["tasks"][0]["rows"])
     # the terminal table names every task and the report was written beside score.json
     for t in card["tasks"]:
         assert t["name"] in scored["stdout"]
@@ -163,6 +165,9 @@ def test_baselines_equal_subcontact_run(scored, fmus, task, scenario, runs, sets
         assert m["lambda_final_error"] == s["final_error"]["lambda"]
         st = s["settling_time_2pct"].get("lambda")
         assert m["settling_lambda"] == st
+        if "thrusters" in s:     # the five-FMU system: saturation and chattering of the thrusters as summary.json's
+            assert m["saturation_fraction"] == s["thrusters"]["saturation_fraction"]
+            assert m["thrust_tv"] == s["thrusters"]["thrust_tv"]
         col = _csv(out / f"{theirs}.csv")
         tt = col["time"]
         after = tt >= tt[0] + s["transient"]

@@ -28,6 +28,9 @@ def row_extra(out, scen) -> dict:
     samples, for the report's figures (a worker's function: rows.run_task calls it)."""
     res = out.result
     m = score_metrics(res.columns, res.data, out.summary["transient"], out.summary)
+    thr = out.summary.get("thrusters", {})          # metrics.thruster_summary's, with a Thrusters component
+    if "thrust_tv" in thr:
+        m["thrust_tv"] = thr["thrust_tv"]
     cols = {c: i for i, c in enumerate(res.columns)}
     if len(res.data) and all(c in cols for c in ("lambda", "lambda_d", "q.z", "q_d.z")):
         idx = np.unique(np.linspace(0, len(res.data) - 1, min(SERIES_POINTS, len(res.data))).astype(int))
