@@ -26,8 +26,9 @@ __all__ = ["NativeError", "PLATFORMS", "FMI3_PLATFORMS", "LAYER3_FILES", "CFLAGS
            "shell_sources", "compile_binary", "zig_available", "Platform"]
 
 HERE = Path(__file__).resolve().parent
-#: the layer's own files, copied into every FMU's sources/
-LAYER_FILES = ("fmi2.c", "sc_model.h", "fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
+#: the FMI 2.0 layer's own files (with the shared sc_layer.c), copied into every FMU's sources/
+LAYER_FILES = ("fmi2.c", "sc_layer.c", "sc_layer.h", "sc_model.h", "fmi2Functions.h", "fmi2FunctionTypes.h",
+               "fmi2TypesPlatform.h")
 #: the compile flags of every build (the kernels' numbers are bit-identical to the Python core's with these:
 #: no contraction into FMA, no fast-math)
 CFLAGS = ("-O2", "-std=c99", "-ffp-contract=off", "-fno-fast-math", "-fvisibility=hidden")

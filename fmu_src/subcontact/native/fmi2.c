@@ -28,11 +28,12 @@
 #include <string.h>
 
 #include "fmi2Functions.h"
+#include "sc_layer.h"
 #include "sc_model.h"
 
 #define MAGIC 0x53434e54u        /* "SCNT" */
-#define STATE_MAGIC 0x53435354u  /* "SCST" */
-#define STATE_FORMAT 1u
+#define STATE_MAGIC 0x53435354u  /* "SCST": a State of this instance */
+#define STATE_FORMAT 0x20000002u /* FMI 2 layer, format 2 (sc_layer.c's header) */
 
 /* The FMI 2.0 co-simulation states, one bit each (stepInProgress and stepCanceled never occur: doStep
  * always completes) */
@@ -57,24 +58,13 @@ static const char *const STATE_NAME[] = {"instantiated", "initializationMode", "
                                          "terminated", "error"};
 static const char *const STATUS_CATEGORY[] = {"logStatusOK", "logStatusWarning", "logStatusDiscard",
                                               "logStatusError", "logStatusFatal", "logStatusPending"};
-
-/* the header of an FMU state (fixed-size fields, no padding); the values and the model's data follow */
-typedef struct {
-    uint32_t magic, format;
-    uint64_t guid_hash;
-    uint64_t size;               /* header + values + data, bytes */
-    uint64_t checksum;           /* FNV-1a of everything after the header */
-    uint32_t nvars, fmi_state;
-    uint64_t data_size;
-    double time, start_time;
-    int32_t dirty, configured, failed, changes;
-} StateHeader;
+#define N_STATES 6
 
 typedef struct State {
     struct State *next;
     uint32_t magic;
     size_t size;
-    unsigned char *bytes;        /* StateHeader, values, data */
+    unsigned char *bytes;        /* sc_layer.c's state: header, values, data */
 } State;
 
 typedef struct {
@@ -85,8 +75,7 @@ typedef struct {
     fmi2CallbackAllocateMemory alloc;
     fmi2CallbackFreeMemory free_;
     fmi2ComponentEnvironment env;
-    int logging_on, all_categories;
-    unsigned int categories;
+    sc_log_filter log;
     int dirty, configured, failed;
     int worst;                   /* the worst status logged during the current call */
     sc_ctx ctx;
@@ -96,12 +85,6 @@ typedef struct {
 /* ---------------------------------------------------------------------------------------------- */
 /* Logging                                                                                         */
 /* ---------------------------------------------------------------------------------------------- */
-static int wants(const Inst *c, int status) {
-    if (!c->logging_on || !c->logger) return 0;
-    if (status >= fmi2Error) return 1;
-    return c->all_categories || (c->categories & (1u << status));
-}
-
 static void deliver(const Inst *c, int status, const char *text) {
     size_t n = strlen(text), extra = 0;
     for (size_t i = 0; i < n; i++) extra += text[i] == '%';
@@ -121,23 +104,12 @@ static void deliver(const Inst *c, int status, const char *text) {
 static void vlog_(Inst *c, int status, const char *fmt, va_list ap) {
     if (status < 0 || status > fmi2Pending) status = fmi2Error;
     if (status > c->worst) c->worst = status;
-    if (!wants(c, status)) return;
+    if (!c->logger || !sc_log_wants(&c->log, status, -1)) return;
     char small[2048];
-    va_list again;
-    va_copy(again, ap);
-    int n = vsnprintf(small, sizeof small, fmt, ap);
-    if (n >= (int)sizeof small) {
-        char *big = (char *)malloc((size_t)n + 1);
-        if (big) {
-            vsnprintf(big, (size_t)n + 1, fmt, again);
-            deliver(c, status, big);
-            free(big);
-            va_end(again);
-            return;
-        }
-    }
-    va_end(again);
-    if (n >= 0) deliver(c, status, small);
+    const char *text;
+    char *big = sc_vformat(small, sizeof small, &text, fmt, ap);
+    deliver(c, status, text);
+    free(big);
 }
 
 #if defined(__GNUC__)
@@ -150,28 +122,9 @@ static void logf_(Inst *c, int status, const char *fmt, ...) {
     va_end(ap);
 }
 
-void sc_log(const sc_ctx *ctx, int status, const char *fmt, ...) {
-    Inst *c = (Inst *)ctx->instance;
-    char line[SC_MSG_SIZE];
-    va_list ap;
-    va_start(ap, fmt);
-    vsnprintf(line, sizeof line, fmt, ap);
-    va_end(ap);
+void sc_layer_log(void *instance, int status, const char *line) {
+    Inst *c = (Inst *)instance;
     logf_(c, status, "%s: %s", c->name, line);
-}
-
-int sc_fail(sc_ctx *ctx, int code, const char *fmt, ...) {
-    va_list ap;
-    va_start(ap, fmt);
-    vsnprintf(ctx->msg, sizeof ctx->msg, fmt, ap);
-    va_end(ap);
-    return code;
-}
-
-int sc_vr(const char *name) {
-    for (unsigned int i = 0; i < SC_MODEL.nvars; i++)
-        if (!strcmp(SC_MODEL.vars[i].name, name)) return (int)i;
-    return -1;
 }
 
 /* ---------------------------------------------------------------------------------------------- */
@@ -191,12 +144,8 @@ static const char *state_name(unsigned int st) {
 }
 
 static fmi2Status wrong_state(Inst *c, const char *fn, unsigned int allowed) {
-    char where[256] = "";
-    for (int i = 0; i < 6; i++)
-        if (allowed & (1u << i)) {
-            if (where[0]) strcat(where, ", ");
-            strcat(where, STATE_NAME[i]);
-        }
+    char where[256];
+    sc_state_list(where, sizeof where, allowed, STATE_NAME, N_STATES);
     const char *hint = "";
     if (c->state == ST_TERMINATED) hint = " (after fmi2Terminate: fmi2Reset, then initialize again, or free it)";
     else if (c->state == ST_ERROR) hint = " (an earlier call failed: fmi2Reset or free the instance)";
@@ -241,28 +190,13 @@ static int check_vrs(Inst *c, const char *fn, const fmi2ValueReference *vr, size
     return 1;
 }
 
-static void start_values(Inst *c) {
-    for (unsigned int i = 0; i < SC_MODEL.nvars; i++) c->ctx.vals[i] = SC_MODEL.vars[i].start;
-}
-
 static void fresh_instance(Inst *c) {
-    start_values(c);
+    sc_start_values(c->ctx.vals);
     memset(c->ctx.data, 0, SC_MODEL.impl->data_size ? SC_MODEL.impl->data_size : 1);
     c->ctx.time = c->ctx.start_time = 0.0;
     c->ctx.outputs_change_on_step = SC_MODEL.impl->outputs_change_on_step;
     c->dirty = 1;
     c->configured = c->failed = 0;
-}
-
-/* the first input that is not finite, or -1 */
-static int bad_input(const Inst *c) {
-    double s = 0.0;
-    for (unsigned int i = 0; i < SC_MODEL.nvars; i++)
-        if (SC_MODEL.vars[i].causality == SC_INPUT) s += c->ctx.vals[i];
-    if (s - s == 0.0) return -1;      /* finite (else an input is not, or the sum overflowed) */
-    for (unsigned int i = 0; i < SC_MODEL.nvars; i++)
-        if (SC_MODEL.vars[i].causality == SC_INPUT && !isfinite(c->ctx.vals[i])) return (int)i;
-    return -1;
 }
 
 static void log_bad_input(Inst *c, int i, int status, const char *tail) {
@@ -281,7 +215,7 @@ static void model_error(Inst *c, int code, const char *what) {
 /* the outputs for the current inputs, when something changed (getReal, and the start of a sampled step) */
 static int refresh(Inst *c, const char *tail) {
     if (!c->dirty || !c->configured || c->failed) return 1;
-    int i = bad_input(c);
+    int i = sc_bad_input(c->ctx.vals);
     if (i >= 0) {
         log_bad_input(c, i, fmi2Error, tail);
         return 0;
@@ -295,13 +229,6 @@ static int refresh(Inst *c, const char *tail) {
     }
     c->dirty = 0;
     return 1;
-}
-
-/* t + h, snapped to t0 + n h when it is that up to rounding (fmu_glue/slave.py, _grid_time) */
-static double grid_time(double t0, double t, double h) {
-    double n = floor((t + h - t0) / h + 0.5);
-    double tg = t0 + n * h;
-    return fabs(tg - (t + h)) <= 1e-9 * h ? tg : t + h;
 }
 
 static void *alloc0(Inst *c, size_t n) { return c->alloc(1, n ? n : 1); }
@@ -392,8 +319,8 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     c->state = ST_INSTANTIATED;
     c->logger = functions->logger;
     c->env = functions->componentEnvironment;
-    c->logging_on = loggingOn ? 1 : 0;
-    c->all_categories = 1;
+    c->log.on = loggingOn ? 1 : 0;
+    c->log.all = 1;
     c->ctx.instance = c;
     fresh_instance(c);
     logf_(c, fmi2OK, "%s: subcontact standalone FMU %s (C, no Python)", c->name, SC_MODEL.identifier);
@@ -426,30 +353,18 @@ void fmi2FreeInstance(fmi2Component comp) {
 fmi2Status fmi2SetDebugLogging(fmi2Component comp, fmi2Boolean loggingOn, size_t n, const fmi2String categories[]) {
     Inst *c = inst(comp);
     if (!c) return fmi2Error;
-    c->logging_on = loggingOn ? 1 : 0;
-    c->all_categories = n == 0;
-    c->categories = 0;
     if (n && !categories) {
+        sc_log_set(&c->log, loggingOn ? 1 : 0, 0, NULL, STATUS_CATEGORY, 0);
+        c->log.all = 0;
         logf_(c, fmi2Error, "%s: fmi2SetDebugLogging with %lu categories but a NULL array", c->name,
               (unsigned long)n);
         return fmi2Error;
     }
-    for (size_t i = 0; i < n; i++) {
-        const char *cat = categories[i];
-        int known = 0;
-        if (cat && !strcmp(cat, "logAll")) {
-            c->all_categories = 1;
-            known = 1;
-        }
-        for (int s = 0; s <= fmi2Fatal && cat; s++)
-            if (!strcmp(cat, STATUS_CATEGORY[s])) {
-                c->categories |= 1u << s;
-                known = 1;
-            }
-        if (!known) {
-            logf_(c, fmi2Error, "%s: fmi2SetDebugLogging: unknown log category '%s'", c->name, cat ? cat : "(null)");
-            return fmi2Error;
-        }
+    int bad = sc_log_set(&c->log, loggingOn ? 1 : 0, n, categories, STATUS_CATEGORY, fmi2Fatal + 1);
+    if (bad >= 0) {
+        logf_(c, fmi2Error, "%s: fmi2SetDebugLogging: unknown log category '%s'", c->name,
+              categories[bad] ? categories[bad] : "(null)");
+        return fmi2Error;
     }
     return fmi2OK;
 }
@@ -479,28 +394,12 @@ fmi2Status fmi2EnterInitializationMode(fmi2Component comp) {
     return fmi2OK;
 }
 
-/* the parameters against the table: finite, within min/max; 0 and a message if not */
-static int check_parameters(Inst *c) {
-    for (unsigned int i = 0; i < SC_MODEL.nvars; i++) {
-        const sc_var *v = &SC_MODEL.vars[i];
-        double x = c->ctx.vals[i];
-        if (v->causality != SC_PARAMETER) continue;
-        if (!isfinite(x))
-            return sc_fail(&c->ctx, 0, "'%s' must be a finite number, got %g", v->name, x);
-        if (v->has_min && x < v->min)
-            return sc_fail(&c->ctx, 0, "'%s' = %.17g is below its minimum %.17g", v->name, x, v->min);
-        if (v->has_max && x > v->max)
-            return sc_fail(&c->ctx, 0, "'%s' = %.17g is above its maximum %.17g", v->name, x, v->max);
-    }
-    return 1;
-}
-
 fmi2Status fmi2ExitInitializationMode(fmi2Component comp) {
     ENTER_IN(fmi2ExitInitializationMode, IN_EXIT_INIT)
     c->ctx.msg[0] = 0;
     memset(c->ctx.data, 0, SC_MODEL.impl->data_size ? SC_MODEL.impl->data_size : 1);
     c->ctx.outputs_change_on_step = SC_MODEL.impl->outputs_change_on_step;
-    int r = check_parameters(c) ? SC_MODEL.impl->configure(&c->ctx) : SCM_ERR_PARAMETER;
+    int r = sc_check_parameters(&c->ctx) ? SC_MODEL.impl->configure(&c->ctx) : SCM_ERR_PARAMETER;
     if (r < 0) {
         c->failed = 1;
         logf_(c, fmi2Error, "%s: invalid parameter: %s; the instance will not step", c->name,
@@ -512,7 +411,7 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component comp) {
     }
     c->configured = 1;
     c->dirty = 1;
-    int i = bad_input(c);
+    int i = sc_bad_input(c->ctx.vals);
     if (i >= 0) log_bad_input(c, i, fmi2Warning, " (at initialization)");
     else refresh(c, "");
     c->state = c->worst >= fmi2Error ? ST_ERROR : ST_STEP_COMPLETE;
@@ -655,7 +554,7 @@ fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real t, fmi2Real h, fmi2Boolean no
     int changes = c->ctx.outputs_change_on_step;
     if (c->dirty) {
         if (changes) {
-            int i = bad_input(c);
+            int i = sc_bad_input(c->ctx.vals);
             if (i >= 0) {
                 log_bad_input(c, i, fmi2Error, "");
                 return fmi2Error;
@@ -671,7 +570,7 @@ fmi2Status fmi2DoStep(fmi2Component comp, fmi2Real t, fmi2Real h, fmi2Boolean no
         model_error(c, r, "doStep");
         return fmi2Error;
     }
-    c->ctx.time = grid_time(c->ctx.start_time, t, h);
+    c->ctx.time = sc_grid_time(c->ctx.start_time, t, h);
     if (changes) c->dirty = r != SCM_OUTPUTS_WRITTEN;
     return (fmi2Status)c->worst;
 }
@@ -752,21 +651,6 @@ fmi2Status fmi2GetDirectionalDerivative(fmi2Component comp, const fmi2ValueRefer
 /* ---------------------------------------------------------------------------------------------- */
 /* FMU state                                                                                       */
 /* ---------------------------------------------------------------------------------------------- */
-static uint64_t fnv1a(const unsigned char *p, size_t n, uint64_t h) {
-    for (size_t i = 0; i < n; i++) {
-        h ^= p[i];
-        h *= 0x100000001b3ull;
-    }
-    return h;
-}
-#define FNV_BASIS 0xcbf29ce484222325ull
-
-static uint64_t guid_hash(void) { return fnv1a((const unsigned char *)SC_MODEL.guid, strlen(SC_MODEL.guid), FNV_BASIS); }
-
-static size_t state_size(void) {
-    return sizeof(StateHeader) + SC_MODEL.nvars * sizeof(double) + SC_MODEL.impl->data_size;
-}
-
 static State *find_state(Inst *c, const void *s) {
     for (State *p = c->states; p; p = p->next)
         if ((const void *)p == s && p->magic == STATE_MAGIC) return p;
@@ -776,12 +660,12 @@ static State *find_state(Inst *c, const void *s) {
 static State *new_state(Inst *c) {
     State *s = (State *)c->alloc(1, sizeof(State));
     if (!s) return NULL;
-    s->bytes = (unsigned char *)c->alloc(1, state_size());
+    s->bytes = (unsigned char *)c->alloc(1, sc_state_size());
     if (!s->bytes) {
         c->free_(s);
         return NULL;
     }
-    s->size = state_size();
+    s->size = sc_state_size();
     s->magic = STATE_MAGIC;
     s->next = c->states;
     c->states = s;
@@ -789,47 +673,12 @@ static State *new_state(Inst *c) {
 }
 
 static void capture(const Inst *c, State *s) {
-    StateHeader hd;
-    memset(&hd, 0, sizeof hd);
-    hd.magic = STATE_MAGIC;
-    hd.format = STATE_FORMAT;
-    hd.guid_hash = guid_hash();
-    hd.size = state_size();
-    hd.nvars = SC_MODEL.nvars;
-    hd.fmi_state = c->state;
-    hd.data_size = SC_MODEL.impl->data_size;
-    hd.time = c->ctx.time;
-    hd.start_time = c->ctx.start_time;
-    hd.dirty = c->dirty;
-    hd.configured = c->configured;
-    hd.failed = c->failed;
-    hd.changes = c->ctx.outputs_change_on_step;
-    unsigned char *p = s->bytes + sizeof hd;
-    memcpy(p, c->ctx.vals, SC_MODEL.nvars * sizeof(double));
-    memcpy(p + SC_MODEL.nvars * sizeof(double), c->ctx.data, SC_MODEL.impl->data_size);
-    hd.checksum = fnv1a(p, state_size() - sizeof hd, FNV_BASIS);
-    memcpy(s->bytes, &hd, sizeof hd);
+    sc_state_flags f = {c->state, 0, c->dirty, c->configured, c->failed, c->ctx.outputs_change_on_step,
+                        c->ctx.time, c->ctx.start_time};
+    sc_state_capture(&c->ctx, &f, STATE_FORMAT, s->bytes);
 }
 
-/* why bytes are not a state of this FMU (NULL: they are) */
-static const char *state_problem(const unsigned char *b, size_t size) {
-    StateHeader hd;
-    if (size < sizeof hd) return "shorter than a state's header";
-    memcpy(&hd, b, sizeof hd);
-    if (hd.magic != STATE_MAGIC) return "no state header (not bytes from fmi2SerializeFMUstate of this FMU)";
-    if (hd.format != STATE_FORMAT) return "another version of the state format";
-    if (hd.guid_hash != guid_hash()) return "a state of another FMU (or of another build of this one)";
-    if (hd.nvars != SC_MODEL.nvars || hd.data_size != SC_MODEL.impl->data_size || hd.size != state_size())
-        return "the sizes differ from this FMU's (another platform or build)";
-    if (size != state_size()) return "its length differs from the size its header gives";
-    if (hd.checksum != fnv1a(b + sizeof hd, size - sizeof hd, FNV_BASIS)) return "damaged (checksum mismatch)";
-    int valid = 0;
-    for (int i = 0; i < 6; i++) valid |= hd.fmi_state == 1u << i;
-    if (!valid) return "an unknown FMI state";
-    if (!isfinite(hd.time) || !isfinite(hd.start_time)) return "a time that is not a finite number";
-    if ((hd.dirty | hd.configured | hd.failed | hd.changes) & ~1) return "flags that are neither 0 nor 1";
-    return NULL;
-}
+#define ALL_STATES (ST_INSTANTIATED | ST_INIT | ST_STEP_COMPLETE | ST_STEP_FAILED | ST_TERMINATED | ST_ERROR)
 
 fmi2Status fmi2GetFMUstate(fmi2Component comp, fmi2FMUstate *FMUstate) {
     ENTER_IN(fmi2GetFMUstate, IN_ANY)
@@ -862,26 +711,22 @@ fmi2Status fmi2SetFMUstate(fmi2Component comp, fmi2FMUstate FMUstate) {
               "fmi2DeSerializeFMUstate, and not yet freed)", c->name);
         return fmi2Error;
     }
-    StateHeader hd;
-    memcpy(&hd, s->bytes, sizeof hd);
-    const unsigned char *p = s->bytes + sizeof hd;
-    if (hd.configured && SC_MODEL.impl->check_state) {
+    sc_state_flags f;
+    const void *data;
+    sc_state_peek(s->bytes, &f, &data);
+    if (f.configured && SC_MODEL.impl->check_state) {
         c->ctx.msg[0] = 0;
-        if (SC_MODEL.impl->check_state(&c->ctx, p + SC_MODEL.nvars * sizeof(double)) != SCM_OK) {
+        if (SC_MODEL.impl->check_state(&c->ctx, data) != SCM_OK) {
             logf_(c, fmi2Error, "%s: fmi2SetFMUstate: the state's model data is not consistent: %s", c->name,
                   c->ctx.msg[0] ? c->ctx.msg : "(no message)");
             return fmi2Error;
         }
     }
-    memcpy(c->ctx.vals, p, SC_MODEL.nvars * sizeof(double));
-    memcpy(c->ctx.data, p + SC_MODEL.nvars * sizeof(double), SC_MODEL.impl->data_size);
-    c->ctx.time = hd.time;
-    c->ctx.start_time = hd.start_time;
-    c->dirty = hd.dirty;
-    c->configured = hd.configured;
-    c->failed = hd.failed;
-    c->ctx.outputs_change_on_step = hd.changes;
-    c->state = hd.fmi_state;
+    sc_state_restore(&c->ctx, &f, s->bytes);
+    c->dirty = f.dirty;
+    c->configured = f.configured;
+    c->failed = f.failed;
+    c->state = f.fmi_state;
     return fmi2OK;
 }
 
@@ -947,7 +792,7 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component comp, const fmi2Byte serialized
               c->name);
         return fmi2Error;
     }
-    const char *why = serializedState ? state_problem((const unsigned char *)serializedState, size)
+    const char *why = serializedState ? sc_state_problem((const unsigned char *)serializedState, size, STATE_FORMAT, ALL_STATES)
                                       : "no bytes";
     if (why) {
         logf_(c, fmi2Error, "%s: fmi2DeSerializeFMUstate: %lu bytes that are not a state of this FMU (%s)", c->name,

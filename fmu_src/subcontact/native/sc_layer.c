@@ -58,7 +58,12 @@ int sc_log_set(sc_log_filter *f, int logging_on, size_t n, const char *const cat
                 mask |= 1u << k;
                 known = 1;
             }
-        if (!known) return (int)i;
+        if (!known) {   /* the categories before it apply (as the FMI 2 layer always did) */
+            f->on = logging_on;
+            f->all = all;
+            f->mask = mask;
+            return (int)i;
+        }
     }
     f->on = logging_on;
     f->all = all;

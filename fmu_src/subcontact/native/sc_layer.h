@@ -31,7 +31,8 @@ typedef struct {
 int sc_log_wants(const sc_log_filter *f, int status, int cat);
 
 /* set the filter from fmiXSetDebugLogging's arguments against the category names `names` (n_names of them;
- * "logAll" is accepted too); returns -1, or the index in `categories` of the first unknown name */
+ * "logAll" is accepted too); returns -1, or the index in `categories` of the first unknown name (the names
+ * before it are then in effect) */
 int sc_log_set(sc_log_filter *f, int logging_on, size_t n, const char *const categories[], const char *const names[],
                size_t n_names);
 
