@@ -19,7 +19,7 @@ from plan import compile_host, write_plan  # noqa: E402  (tests/native/plan.py: 
 
 SCENARIO = ROOT / "scenarios" / "paper_setpoint.toml"
 STOP = 0.1           # s: 2000 steps of 50 us
-LOOP = ("SubmarinePlant", "SlidingPDController", "ReferenceGenerator")
+LOOP = ("SubmarinePlant", "SlidingPDController", "PDController", "ApproachPushController", "ReferenceGenerator")
 
 
 @pytest.fixture(scope="module")
@@ -40,7 +40,7 @@ def host2(tmp_path_factory):
     return compile_host(tmp_path_factory.mktemp("host2"))
 
 
-def _loop(builds, stop: float = STOP, run_name: str = "sliding_pd", fmi: int = 2):
+def _loop(builds, stop: float = STOP, run_name: str = "sliding_pd", fmi: int = 2, scenario: Path = SCENARIO):
     """The paper loop of the scenario as the project assembles it (FMI 2 FMUs); fmi=3: the same instances,
     connections and records on the FMI 3 FMUs of the same names."""
     from dataclasses import replace
@@ -48,7 +48,7 @@ def _loop(builds, stop: float = STOP, run_name: str = "sliding_pd", fmi: int = 2
     from subcontact.runner import closed_loop
     from subcontact.scenario import load_scenario
     from subcontact.timegrid import whole_steps
-    scen = load_scenario(SCENARIO)
+    scen = load_scenario(scenario)
     run = next(r for r in scen.runs if r.name == run_name)
     instances, con, record = closed_loop(scen, run, Path(builds[0]))
     if fmi == 3:
@@ -66,12 +66,17 @@ def _run(exe, *args):
     return subprocess.run([str(exe), *map(str, args)], capture_output=True, text=True, timeout=600, env=_env())
 
 
-def test_paper_loop_fmi3_clocked_equals_fmi2_bit_for_bit(builds, host2, host3, tmp_path):
-    scen, inst2, con, record, n = _loop(builds)
+@pytest.mark.parametrize("scenario, run_name, stop", [("paper_setpoint", "sliding_pd", STOP),
+                                                       ("paper_setpoint", "pd", 0.02),
+                                                       ("approach_and_push", "approach_push", 0.02)])
+def test_paper_loop_fmi3_clocked_equals_fmi2_bit_for_bit(builds, host2, host3, tmp_path, scenario, run_name, stop):
+    """Each controller clocked at the loop's step (expected_step = h) against its FMI 2.0 run in host.c."""
+    path = ROOT / "scenarios" / f"{scenario}.toml"
+    scen, inst2, con, record, n = _loop(builds, stop, run_name, scenario=path)
     write_plan(tmp_path / "plan2.txt", inst2, con, record, scen.start, scen.step, n, tmp_path / "u2", scen.algorithm)
     r2 = _run(host2, "run", tmp_path / "plan2.txt", tmp_path / "out2.csv")
     assert r2.returncode == 0, r2.stderr[-2000:]
-    _, inst3, con3, record3, _ = _loop(builds, fmi=3)
+    _, inst3, con3, record3, _ = _loop(builds, stop, run_name, fmi=3, scenario=path)
     write_plan3(tmp_path / "plan3.txt", inst3, con3, record3, scen.start, scen.step, n, tmp_path / "u3")
     r3 = _run(host3, "run", tmp_path / "plan3.txt", tmp_path / "out3.csv")
     assert r3.returncode == 0, r3.stderr[-2000:]
@@ -80,8 +85,8 @@ def test_paper_loop_fmi3_clocked_equals_fmi2_bit_for_bit(builds, host2, host3, t
     assert a.shape == b.shape == (n + 1, len(record) + 1)
     # the loop did something: the contact force rose from 0 towards the paper's set point
     cols = [c for c, _ in record]
-    lam = a[:, 1 + cols.index(next(c for c in cols if c.endswith("lambda")))]
-    assert np.ptp(lam) > 1.0
+    u = a[:, 1 + cols.index(next(c for c in cols if c.endswith("u.X")))]
+    assert np.ptp(u) > 1.0                    # the controller's output moved
     assert np.array_equal(a, b), f"max |diff| {np.max(np.abs(a - b))}"
 
 
