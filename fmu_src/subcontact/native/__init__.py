@@ -43,11 +43,12 @@ class Platform:
     name: str            # the folder under binaries/
     ext: str             # the library's file extension
     zig_targets: tuple   # () for the system compiler; two targets for a macOS universal binary
+    cross_cc: str = ""   # a system cross compiler preferred to zig when it is on PATH ("": zig only)
 
 
 PLATFORMS = {
     "linux64": Platform("linux64", "so", ()),
-    "win64": Platform("win64", "dll", ("x86_64-windows-gnu",)),
+    "win64": Platform("win64", "dll", ("x86_64-windows-gnu",), "x86_64-w64-mingw32-gcc"),
     "aarch64-linux": Platform("aarch64-linux", "so", ("aarch64-linux-gnu.2.17",)),
     "darwin64": Platform("darwin64", "dylib", ("x86_64-macos", "aarch64-macos")),
 }
@@ -56,7 +57,7 @@ PLATFORMS = {
 #: the FMI 3.0 platform tuples (binaries/<tuple>/) and how each is compiled: thin binaries per architecture
 FMI3_PLATFORMS = {
     "x86_64-linux": Platform("x86_64-linux", "so", ()),
-    "x86_64-windows": Platform("x86_64-windows", "dll", ("x86_64-windows-gnu",)),
+    "x86_64-windows": Platform("x86_64-windows", "dll", ("x86_64-windows-gnu",), "x86_64-w64-mingw32-gcc"),
     "aarch64-linux": Platform("aarch64-linux", "so", ("aarch64-linux-gnu.2.17",)),
     "x86_64-darwin": Platform("x86_64-darwin", "dylib", ("x86_64-macos",)),
     "aarch64-darwin": Platform("aarch64-darwin", "dylib", ("aarch64-macos",)),
@@ -131,6 +132,17 @@ def _zig_cc(target: str) -> list[str]:
     return [sys.executable, "-m", "ziglang", "cc", "-target", target]
 
 
+def _cross_cc(plat: Platform) -> str | None:
+    """The system cross compiler of ``plat`` when it is on PATH and SUBCONTACT_CROSS is not "zig".
+
+    Debian's mingw-w64 builds a win64 DLL in about a second; zig compiles its own MinGW C runtime on first use
+    of a cache (tens of minutes on a 2-core machine), so the system compiler is preferred where installed. Both
+    link the same Windows C runtime functions, with the same flags (CFLAGS)."""
+    if not plat.cross_cc or os.environ.get("SUBCONTACT_CROSS", "").lower() == "zig":
+        return None
+    return shutil.which(plat.cross_cc)
+
+
 def _system_cc() -> str:
     cc = os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc")
     if not cc:
@@ -180,6 +192,12 @@ def compile_binary(platform, sources: list[Path], include_dirs: list[Path], out:
         _run([_system_cc(), *CFLAGS, "-fPIC", "-shared", "-o", str(out), *inc, *srcs,
               "-Wl,--gc-sections", "-Wl,--no-undefined", "-ffunction-sections", "-fdata-sections", "-s", "-lm"],
              f"{model}: compiling the {platform} binary")
+        return out
+    cross = _cross_cc(plat)
+    if cross:
+        _run([cross, *CFLAGS, "-shared", "-o", str(out), *inc, *srcs, "-static-libgcc", "-s",
+              "-Wl,--gc-sections", "-ffunction-sections", "-fdata-sections"],
+             f"{model}: compiling the {plat.name} binary ({Path(cross).name})")
         return out
     why = zig_available()
     if why:
