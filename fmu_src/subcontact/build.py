@@ -234,7 +234,7 @@ def _stage(fmu: FmuDef, stage: Path, digest: str, pure: bool = False) -> tuple[P
     return script, pkg, accel
 
 
-def _shell_class(fmu: FmuDef):
+def shell_class(fmu: FmuDef):
     """Import the shell from the repository (development mode: PACKAGE = subcontact)."""
     name = f"_subcontact_shell_{fmu.model}"
     if name in sys.modules:
@@ -250,7 +250,7 @@ def variables_of(model: str):
     """The variable table (list of specs.Var) of an FMU by model name."""
     for d in FMUS:
         if d.model == model:
-            return _shell_class(d).variables()
+            return shell_class(d).variables()
     raise KeyError(model)
 
 
@@ -334,7 +334,7 @@ def build_fmu(fmu: FmuDef, out_dir: Path, digest: str | None = None, pure: bool 
     digest = digest or source_digest()
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    variables = _shell_class(fmu).variables()
+    variables = shell_class(fmu).variables()
     with tempfile.TemporaryDirectory(prefix=f"subcontact-build-{fmu.model}-") as tmp:
         stage = Path(tmp) / "stage"
         stage.mkdir()
@@ -417,7 +417,7 @@ def _python_skeleton(fmu: FmuDef) -> bytes:
     """The modelDescription pythonfmu writes for the shell (what a Python build post-processes): the same
     variables, in the same order, with the same attributes."""
     from xml.etree import ElementTree
-    cls = _shell_class(fmu)
+    cls = shell_class(fmu)
     return ElementTree.tostring(cls(instance_name="dummyInstance", resources=None).to_xml())
 
 
@@ -440,7 +440,7 @@ def standalone_model_description(fmu: FmuDef, variables, digest: str, source_fil
     return etree.tostring(root, pretty_print=True, xml_declaration=True, encoding="UTF-8")
 
 
-def _zip_fmu(path: Path, files: dict[str, bytes]):
+def zip_fmu(path: Path, files: dict[str, bytes]):
     buf = io.BytesIO()
     with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as z:
         for name in sorted(files, key=lambda n: (n != "modelDescription.xml", n)):
@@ -473,7 +473,7 @@ def build_standalone(fmu: FmuDef, out_dir: Path, digest: str | None = None, plat
         raise BuildError(f"{fmu.model}: no C shell {fmu.c_shell} (no standalone build of this model yet)")
     digest = digest or source_digest()
     platforms = tuple(platforms or default_platforms())
-    variables = _shell_class(fmu).variables()
+    variables = shell_class(fmu).variables()
 
     def md(c_files):
         return standalone_model_description(fmu, variables, digest, c_files, platforms)
@@ -519,7 +519,7 @@ def write_standalone_fmu(model: str, guid: str, variables, c_shell: Path, model_
             out[f"binaries/{plat}/{model}.{ext}"] = lib.read_bytes()
         target = out_dir / f"{model}.fmu"
         part = out_dir / f".{model}.fmu.{os.getpid()}.part"
-        _zip_fmu(part, out)
+        zip_fmu(part, out)
         part.replace(target)
     return target
 

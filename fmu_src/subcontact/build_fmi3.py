@@ -39,8 +39,8 @@ from .build import (
     FMUS,
     BuildError,
     FmuDef,
-    _shell_class,
-    _zip_fmu,
+    shell_class,
+    zip_fmu,
     kernel_dir,
     source_digest,
     standalone_status,
@@ -196,7 +196,7 @@ def _num(x: float, kind: str) -> str:
 def model_description3(fmu: FmuDef, table: Table3, guid: str, digest: str, platforms) -> bytes:
     """modelDescription.xml (FMI 3.0 co-simulation with event mode) from the FMI 3 table."""
     ns = {"fmiVersion": "3.0", "modelName": fmu.model, "instantiationToken": guid,
-          "description": (_shell_class(fmu).__doc__ or fmu.model).strip().splitlines()[0],
+          "description": (shell_class(fmu).__doc__ or fmu.model).strip().splitlines()[0],
           "generationTool": f"subcontact {__version__} (standalone C FMI 3.0 layer; binaries: {', '.join(platforms)})",
           "version": f"{__version__}+{digest}", "variableNamingConvention": "flat"}
     root = etree.Element("fmiModelDescription", **ns)
@@ -350,7 +350,7 @@ def build_fmi3(fmu: FmuDef, out_dir: Path, digest: str | None = None, platforms=
     for p in platforms:
         if p not in FMI3_PLATFORMS:
             raise BuildError(f"unknown FMI 3 platform {p!r} (one of {', '.join(FMI3_PLATFORMS)})")
-    variables = _shell_class(fmu).variables()
+    variables = shell_class(fmu).variables()
     table = fmi3_table(fmu.model, variables)
     guid = fmi3_guid(fmu.model, digest)
     files = [NATIVE_DIR / f for f in LAYER3_FILES] + shell_sources(fmu.c_shell, kernels or kernel_dir())
@@ -383,7 +383,7 @@ def build_fmi3(fmu: FmuDef, out_dir: Path, digest: str | None = None, platforms=
             out[f"binaries/{plat}/{fmu.model}.{p.ext}"] = lib.read_bytes()
         target = out_dir / f"{fmu.model}.fmu"
         part = out_dir / f".{fmu.model}.fmu.{os.getpid()}.part"
-        _zip_fmu(part, out)
+        zip_fmu(part, out)
         part.replace(target)
     return target
 

@@ -8,41 +8,20 @@ Each branch calls a library function; nothing here computes.
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 from pathlib import Path
 
+from .cli_common import Terminated as _Terminated
+from .cli_common import Usage as _Usage
+from .cli_common import fail as _fail
+from .cli_common import on_sigterm as _on_sigterm
+from .cli_common import os_reason as _os_reason
+from .cli_common import timeout_option as _timeout_option
+from .cli_studies import cmd_score as _cmd_score
+from .cli_studies import cmd_sweep as _cmd_sweep
 from .timegrid import grid_problem, whole_steps
 
 __all__ = ["main"]
-
-
-def _fail(code: int, msg) -> int:
-    """Print the one-line reason (newlines folded, echoed values shortened), or one line per problem of
-    an input's error (``problems``, subcontact.reader.InputError), and return the exit status."""
-    from .core.textfile import clip
-    for problem in getattr(msg, "problems", None) or [msg]:
-        line = " | ".join(ln.strip() for ln in str(problem).splitlines() if ln.strip())
-        print(f"subcontact: error: {clip(line, 2000)}", file=sys.stderr)
-    return code
-
-
-def _os_reason(exc: OSError) -> str:
-    """'FILE: reason' of an OSError (the file it concerns, as the system reported it)."""
-    where = f"{exc.filename}" + (f" -> {exc.filename2}" if exc.filename2 else "") if exc.filename else ""
-    return f"{where}: {exc.strerror or exc}" if where else str(exc.strerror or exc)
-
-
-class _Terminated(BaseException):
-    """SIGTERM (what `timeout`, schedulers and `kill` send): unwind so that temporary files are removed."""
-
-
-def _on_sigterm(signum, frame):
-    raise _Terminated
-
-
-class _Usage(Exception):
-    """Bad usage or a bad scenario: main() prints the reason and exits 2."""
 
 
 def _scenario(a):
@@ -155,16 +134,6 @@ def _cmd_build3(a) -> int:
             plats = sorted({n.split("/")[1] for n in z.namelist() if n.startswith("binaries/")})
         print(f"{model}: {path} (FMI 3.0, standalone C; binaries: {', '.join(plats)})")
     return 0
-
-
-def _timeout_option(a):
-    """--timeout SECONDS as the override experiment.timeout (checked here, to name the option)."""
-    t = getattr(a, "timeout", None)
-    if t is None:
-        return
-    if not (t > 0.0 and math.isfinite(t)):
-        raise _Usage(f"--timeout {t}: must be a number of seconds > 0")
-    a.set = list(a.set) + [f"experiment.timeout={t!r}"]
 
 
 def _cmd_run(a) -> int:
@@ -397,82 +366,6 @@ def _cmd_compare(a) -> int:
     except OSError as exc:
         return _fail(2, f"cannot write {out}: {exc.strerror or exc}")
     print(f"{out} ({sum(len(v) for v in drawn.values())} lines in {len(signals)} panel(s))")
-    return 0
-
-
-def _cmd_sweep(a) -> int:
-    from .cosim.master import MasterError
-    from .fmustore import FMUError
-    from .resources import sweep_path
-    from .sweep import SweepError, check_dask_address, format_report, load_sweep, run_sweep
-    if a.workers is not None and a.workers < 1:
-        raise _Usage(f"--workers {a.workers}: must be >= 1")
-    if a.workers is not None and a.dask is not None:
-        raise _Usage("--workers and --dask: give one executor (the Dask cluster has its own workers)")
-    if a.dask is not None:
-        try:
-            check_dask_address(a.dask)
-        except SweepError as exc:
-            raise _Usage(str(exc)) from None
-    if not (a.checkpoint > 0.0 and math.isfinite(a.checkpoint)):
-        raise _Usage(f"--checkpoint {a.checkpoint}: must be a number of seconds > 0")
-    _timeout_option(a)
-    import signal
-
-    termed = []
-
-    def _term(signum, frame):
-        # SIGTERM ends a sweep like Ctrl-C (the master defers both to between steps, never raising inside
-        # an FMU, then calls this): the table keeps the finished runs; exit 128 + SIGTERM as `run` does
-        termed.append(signum)
-        raise KeyboardInterrupt
-    old_term = signal.signal(signal.SIGTERM, _term)
-    try:
-        sw = load_sweep(sweep_path(a.sweep), overrides=a.set)
-        out = Path(a.out) if a.out else Path("results") / "sweeps" / sw.name
-        report = run_sweep(sw, out, workers=a.workers, dask=a.dask, fmu_dir=Path(a.fmus) if a.fmus else None,
-                           progress=not a.quiet, plots=not a.no_plots, checkpoint_s=a.checkpoint,
-                           kind="python" if a.python else "standalone")
-        import pandas as pd
-        print(format_report(sw, report, pd.read_parquet(report["table"])))
-        return 0
-    except SweepError as exc:
-        raise _Usage(exc) from None
-    except FMUError as exc:
-        return _fail(2, str(exc))
-    except MasterError as exc:
-        return _fail(1, f"sweep failed: {exc}")
-    except OSError as exc:
-        return _fail(2, f"sweep failed: {_os_reason(exc)}")
-    except KeyboardInterrupt:
-        how = "terminated (SIGTERM)" if termed else "interrupted"
-        return _fail(128 + signal.SIGTERM if termed else 1,
-                     f"{how}; the table holds every run finished so far; run the same command again to resume")
-    finally:
-        signal.signal(signal.SIGTERM, old_term)
-
-
-def _cmd_score(a) -> int:
-    from .fmustore import FMUError
-    from .results import ResultsDirError
-    from .score import ControllerError, TaskError, score_into, summary_table
-    from .sweep import SweepError, check_dask_address
-    if a.workers is not None and (a.workers < 1 or a.dask is not None):
-        raise _Usage(f"--workers {a.workers}: must be >= 1" if a.workers < 1 else "--workers and --dask: give one")
-    if a.timeout is not None and not (a.timeout > 0 and math.isfinite(a.timeout)):
-        raise _Usage(f"--timeout {a.timeout}: must be a number of seconds > 0")
-    try:
-        if a.dask is not None:
-            check_dask_address(a.dask)
-        card, files = score_into(a.controller, Path(a.out) if a.out else Path("results") / "score" /
-                                 Path(a.controller).stem, [t for t in (a.tasks or "").split(",") if t.strip()] or None,
-                                 workers=a.workers, dask=a.dask, fmu_dir=Path(a.fmus) if a.fmus else None,
-                                 progress=not a.quiet, timeout=a.timeout)
-    except (ControllerError, TaskError, SweepError, ResultsDirError) as exc:
-        raise _Usage(exc) from None
-    except (FMUError, OSError) as exc:
-        return _fail(2, f"score failed: {_os_reason(exc) if isinstance(exc, OSError) else exc}")
-    print(summary_table(card) + f"\nscorecard: {files['score']}\nreport: {files['report']}")
     return 0
 
 
