@@ -21,7 +21,7 @@ static const char *const SC_DOF[6] = {"surge", "sway", "heave", "roll", "pitch",
 
 /* value references of the controllers' inputs and outputs */
 typedef struct {
-    int q[6], v[6], lam, q_d[6], q_dot_d[6], lam_d;
+    int q[6], v[6], lam, q_d[6], q_dot_d[6], lam_d, n[3];
     int u[6], S_qp[6], S_qF;
 } sc_controller_io;
 
@@ -50,6 +50,9 @@ static int sc_controller_io_init(sc_ctx *ctx, sc_controller_io *io) {
     SC_TRY(sc_vr_of(ctx, "", "lambda", &io->lam));
     SC_TRY(sc_vr_of(ctx, "", "lambda_d", &io->lam_d));
     SC_TRY(sc_vr_of(ctx, "", "S_qF", &io->S_qF));
+    SC_TRY(sc_vr_of(ctx, "n.", "x", &io->n[0]));
+    SC_TRY(sc_vr_of(ctx, "n.", "y", &io->n[1]));
+    SC_TRY(sc_vr_of(ctx, "n.", "z", &io->n[2]));
     return SCM_OK;
 }
 
@@ -94,6 +97,7 @@ static void sc_controller_read(const sc_ctx *ctx, const sc_controller_io *io, sc
     }
     in->lambda = v[io->lam];
     in->lambda_d = v[io->lam_d];
+    for (int i = 0; i < 3; i++) in->n_c[i] = v[io->n[i]];   /* the plant's contact normal; 0: not connected */
 }
 
 static void sc_controller_write(sc_ctx *ctx, const sc_controller_io *io, const sc_control_output *out) {

@@ -22,7 +22,7 @@ typedef struct {
     sc_plant_params p;
     sc_current_params cp;
     sc_plant_state s;
-    int iu[6], iout[28];
+    int iu[6], iout[28], in[3];
 } Data;
 
 static double par(sc_ctx *ctx, const char *fmt, const char *a) {
@@ -90,6 +90,12 @@ static int configure(sc_ctx *ctx) {
     c.current_sigma = par(ctx, "current.%s", "sigma");
     c.current_interval = par(ctx, "current.%s", "interval");
     c.current_seed = (int64_t)par(ctx, "current.%s", "seed");
+    c.surface = (int32_t)par(ctx, "wall.%s", "surface");
+    for (int i = 0; i < 3; i++) {
+        c.surf_c[i] = par(ctx, "wall.c.%s", XYZ[i]);
+        c.surf_axis[i] = par(ctx, "wall.axis.%s", XYZ[i]);
+    }
+    c.surf_radius = par(ctx, "wall.%s", "radius");
     if (sc_plant_init(&c, &d->p, &d->cp, ctx->msg, sizeof ctx->msg) != 0) return SCM_ERR_PARAMETER;
     if (sc_plant_start(&d->p, &d->cp, &c, ctx->start_time, &d->s, ctx->msg, sizeof ctx->msg) != 0)
         return SCM_ERR_PARAMETER;
@@ -104,6 +110,7 @@ static int configure(sc_ctx *ctx) {
     if (r == SCM_OK) r = resolve(ctx, &d->iout[k++], "%s", "F_t");
     if (r == SCM_OK) r = resolve(ctx, &d->iout[k++], "%s", "slip");
     for (int i = 0; i < 6 && r == SCM_OK; i++) r = resolve(ctx, &d->iu[i], "u.%s", U[i]);
+    for (int i = 0; i < 3 && r == SCM_OK; i++) r = resolve(ctx, &d->in[i], "n.%s", XYZ[i]);
     return r;
 }
 
@@ -112,7 +119,10 @@ static void read_u(const sc_ctx *ctx, const Data *d, double u[6]) {
 }
 
 static void write_out(sc_ctx *ctx, const Data *d, const double out[28]) {
+    double n[3];
     for (int i = 0; i < 28; i++) ctx->vals[d->iout[i]] = out[i];
+    sc_plant_normal(&d->p, d->s.x, n);   /* the contact normal n.x, n.y, n.z (the plane: wall.n) */
+    for (int i = 0; i < 3; i++) ctx->vals[d->in[i]] = n[i];
 }
 
 static int compute(sc_ctx *ctx) {

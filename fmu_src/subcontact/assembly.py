@@ -15,7 +15,15 @@ from pathlib import Path
 from .columns import COLUMNS, OWNER
 from .cosim.master import Connection, Instance, Master
 from .cosim.system import InvalidSystem
-from .fmu_glue.specs import ALGORITHM_CODES, CONTACT_MODE_CODES, PROFILE_CODES, Q_NAMES, REFERENCE_CHANNELS, V_NAMES
+from .fmu_glue.specs import (
+    ALGORITHM_CODES,
+    CONTACT_MODE_CODES,
+    PROFILE_CODES,
+    Q_NAMES,
+    REFERENCE_CHANNELS,
+    SURFACE_CODES,
+    V_NAMES,
+)
 from .fmustore import FMUError, check_fmu
 from .scenario import Scenario, force_loop_inputs, step_multiple
 
@@ -116,6 +124,11 @@ def role_parameters(scen: Scenario, run, role: str) -> dict:
         # friction, compliant contact and current
         out.update({"wall.mu_s": w.mu_s, "wall.mu_d": w.mu_d, "wall.v_eps": w.v_eps, "wall.v_stribeck": w.v_stribeck,
                     "wall.k": w.k, "wall.exponent": w.exponent, "wall.restitution": w.restitution})
+        if w.surface != "plane":    # a pipe or hull (docs/physics.md, "Curved contact surfaces")
+            out["wall.surface"] = SURFACE_CODES[w.surface]
+            out.update({f"wall.c.{a}": x for a, x in zip("xyz", w.center)})
+            out.update({f"wall.axis.{a}": x for a, x in zip("xyz", w.axis)})
+            out["wall.radius"] = w.radius
         c = scen.current
         out.update({"current.n": c.velocity[0], "current.e": c.velocity[1], "current.d": c.velocity[2],
                     "current.tau": c.tau, "current.sigma": c.sigma, "current.seed": c.seed,
@@ -127,7 +140,8 @@ def role_parameters(scen: Scenario, run, role: str) -> dict:
 
 
 _WALL_KEYS = {"normal": ("wall.n.x", "wall.n.y", "wall.n.z"), "offset": ("wall.d",),
-              "contact_point": ("wall.r_c.x", "wall.r_c.y", "wall.r_c.z"), "stiffness": ("wall.k",)}
+              "contact_point": ("wall.r_c.x", "wall.r_c.y", "wall.r_c.z"), "stiffness": ("wall.k",),
+              "center": ("wall.c.x", "wall.c.y", "wall.c.z"), "axis": ("wall.axis.x", "wall.axis.y", "wall.axis.z")}
 _INITIAL_KEYS = {"position": tuple(f"q0.{n}" for n in Q_NAMES[:3]),
                  "attitude": tuple(f"q0.{n}" for n in Q_NAMES[3:]),
                  "attitude_deg": tuple(f"q0.{n}" for n in Q_NAMES[3:]),

@@ -67,11 +67,15 @@ CONTRACTS = {
                   + _vec("v", V_NAMES, "output", _VEL, "body-frame velocity", ())
                   + (Signal("lambda", "output", "N", "normal contact force, > 0 when the wall pushes", _U_IN),)),
         optional=(_vec("q_dot", Q_NAMES, "output", _VEL, "time derivative of q", ())
-                  + (Signal("varphi", "output", "m", "constraint value (> 0: off the wall)", ()),)),
+                  + (Signal("varphi", "output", "m", "constraint value (> 0: off the wall)", ()),)
+                  + _vec("n", ("x", "y", "z"), "output", ("1",) * 3,
+                         "unit surface normal at the contact point, NED (the direction of J_varphi)", ())),
         parameters=(("vehicle.<name>", "[vehicle] preset and overrides (VehicleParams.to_flat names)"),
                     ("wall.n.x, wall.n.y, wall.n.z, wall.d", "[wall] normal and offset"),
                     ("wall.r_c.x, wall.r_c.y, wall.r_c.z", "[wall] contact_point (body frame)"),
                     ("wall.P, wall.D, wall.mode", "[wall] P, D, mode (0 bilateral, 1 unilateral, 2 none)"),
+                    ("wall.surface, wall.c.*, wall.axis.*, wall.radius",
+                     "[wall] surface (0 plane, 1 pipe, 2 hull), center, axis, radius"),
                     ("q0.<x..psi>, v0.<u..r>", "[initial] position, attitude, velocity"))),
     "controller": Contract(
         "controller", "the control law: measurements and references in, thrust out",
@@ -82,6 +86,8 @@ CONTRACTS = {
                   + _vec("q_d", Q_NAMES, "input", _LIN, "desired q")
                   + _vec("q_dot_d", Q_NAMES, "input", _VEL, "desired q_dot")
                   + (Signal("lambda_d", "input", "N", "desired contact force"),)
+                  + _vec("n", ("x", "y", "z"), "input", ("1",) * 3,
+                         "the plant's contact normal (J_varphi on a curved surface; all 0: the wall's)")
                   + _vec("S_qp", Q_NAMES, "output", _VEL, "position manifold (recorded)")
                   + (Signal("S_qF", "output", "N.s", "force manifold (recorded)"),
                      Signal("mode", "output", "1", "supervisor mode, 0 approach 1 push 2 back off (recorded)"))),

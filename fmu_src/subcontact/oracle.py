@@ -95,12 +95,15 @@ def run_loop(plant: Plant, controller, reference: Reference, x0, t0: float, t_st
     current = GaussMarkovCurrent(plant.current) if plant.flags & (CURRENT | COMPLIANT) else None
     env = None if current is None else plant.environment(None, current.value_at(t0))
     shown_prev = None               # the controller's output of the previous sample (Jacobi)
+    # a curved surface: the controller reads the plant's contact normal (the FMUs' n.x, n.y, n.z connection)
+    curved = None if plant.wall.surface == "plane" else True
     for k in range(n_steps + 1):
         t = t0 + k * h
         q_d, qd_d, lam_d = reference.evaluate(t)
         q, v = x[:6], x[6:12]
         lam = plant.contact_force(x, u_held, env=env, h=None if k == 0 else h)   # as the plant FMU: the step just taken
-        out, cstate = controller.output(cstate, t, Measurement(q, v, lam), q_d, qd_d, lam_d)
+        meas = Measurement(q, v, lam) if curved is None else Measurement(q, v, lam, plant.contact_normal(x))
+        out, cstate = controller.output(cstate, t, meas, q_d, qd_d, lam_d)
         varphi = plant.constraint_error(x)[0]
         # the controller's output as read at t_k: under Jacobi the held output of the previous sample
         # (at t0: the initial output, u_init with zero diagnostics)

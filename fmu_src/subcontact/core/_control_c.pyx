@@ -64,6 +64,7 @@ cdef extern from "sc_control.h" nogil:
         double q_d[6]
         double q_dot_d[6]
         double lambda_d
+        double n_c[3]
     ctypedef struct sc_control_output:
         double u[6]
         double u_q[6]
@@ -345,10 +346,17 @@ cdef class Law:
         cdef sc_control_output out
         cdef sc_control_state s, nxt
         cdef sc_supervisor_state ss, snx
-        cdef tuple m = _fields(meas, 3, "Measurement")
+        cdef tuple m = tuple(meas)
+        if len(m) == 4 and m[3] is None:
+            m = m[:3]
+        m = _fields(m, 4 if len(m) == 4 else 3, "Measurement")
         _load(m[0], inp.q, 6, "q")
         _load(m[1], inp.v, 6, "v")
         inp._lambda = m[2]
+        if len(m) == 4:     # the plant's contact normal (a curved surface)
+            _load(m[3], inp.n_c, 3, "n")
+        else:
+            inp.n_c[0] = inp.n_c[1] = inp.n_c[2] = 0.0
         _load(q_d, inp.q_d, 6, "q_d")
         _load(qd_d, inp.q_dot_d, 6, "q_dot_d")
         inp.lambda_d = lam_d
@@ -432,15 +440,18 @@ cdef class Sampler:
     cdef Py_ssize_t iqd[6]
     cdef Py_ssize_t iqdd[6]
     cdef Py_ssize_t ilam, ilamd, i_out, i_mode
+    cdef Py_ssize_t in_[3]
     cdef sc_control_state s, nxt
     cdef sc_supervisor_state ss, snx
     cdef readonly bint pending
     cdef readonly double t_pending
 
     def __init__(self, Law law, iq, iv, Py_ssize_t ilam, iqd, iqdd, Py_ssize_t ilamd, Py_ssize_t i_out,
-                 Py_ssize_t i_mode=-1):
+                 Py_ssize_t i_mode=-1, i_n=None):
         cdef Py_ssize_t i
         self.law = law
+        for i in range(3):   # the contact normal's inputs n.x, n.y, n.z (-1: the FMU has none)
+            self.in_[i] = -1 if i_n is None else i_n[i]
         for i in range(6):
             self.iq[i], self.iv[i], self.iqd[i], self.iqdd[i] = iq[i], iv[i], iqd[i], iqdd[i]
         self.ilam, self.ilamd, self.i_out, self.i_mode = ilam, ilamd, i_out, i_mode
@@ -460,6 +471,8 @@ cdef class Sampler:
             inp.q_dot_d[i] = vals[self.iqdd[i]]
         inp._lambda = vals[self.ilam]
         inp.lambda_d = vals[self.ilamd]
+        for i in range(3):
+            inp.n_c[i] = vals[self.in_[i]] if self.in_[i] >= 0 else 0.0
         if self.law.kind == SLIDING_PD:
             sc_sliding_pd_output(&self.law.sp, &self.s, t, &inp, &out, &self.nxt)
         elif self.law.kind == PD_LAW:

@@ -60,6 +60,22 @@ cdef extern from "sc_contact.h":
         double varphi, varphi_dot
         double a[6]
         double adot_v
+        double n[3]
+    ctypedef struct sc_surface:
+        int32_t kind
+        double n[3]
+        double d
+        double c[3]
+        double e[3]
+        double rho
+        double s0[3]
+        double m[3]
+    int sc_surface_init(sc_surface *s, int kind, const double *n, double d, const double *c,
+                        const double *axis, double rho)
+    void sc_surface_geometry(const sc_surface *s, const double *r_c, double x, double y, double z,
+                             const double *v, const double *R, sc_contact_geom *g)
+    double sc_surface_tolerance(const sc_surface *s, const double *r_c, double P, double D, const double *pos,
+                                double h)
     ctypedef struct sc_cerr:
         int kind
         double P, D, s1, s2, c1, c2, rate
@@ -113,6 +129,7 @@ cdef extern from "sc_plant.h":
     void sc_plant_constraint_error(const sc_plant_params *p, const double *x, double *out)
     void sc_plant_contact_out(const sc_plant_params *p, const double *x, double lam, double *out)
     void sc_plant_wrench_R(const double *n, const double *r_c, const double *R, double lam, double *out)
+    void sc_plant_normal(const sc_plant_params *p, const double *x, double *n)
     int SC_ERR_DIVERGED_ "SC_ERR_DIVERGED"
     int SC_ERR_CURRENT_ "SC_ERR_CURRENT"
     ctypedef struct sc_plant_config:
@@ -135,6 +152,10 @@ cdef extern from "sc_plant.h":
         double v0[6]
         double kappa, force_tol, h_max
         int32_t max_substeps
+        int32_t surface
+        double surf_c[3]
+        double surf_axis[3]
+        double surf_radius
     ctypedef struct sc_plant_state:
         double x[12]
         double env[7]
@@ -370,6 +391,55 @@ def contact_geometry_cs(n, double d, r_c, double x, double y, double z, v, R):
     _load(R, r, 9, "R")
     sc_contact_geometry(nn, d, c, x, y, z, w, r, &g)
     return (g.varphi, g.varphi_dot, g.a[0], g.a[1], g.a[2], g.a[3], g.a[4], g.a[5], g.adot_v)
+
+
+cdef int _surface(object surf, sc_surface *s) except -1:
+    """sc_surface_init from (kind, n, d, c, axis, radius)."""
+    cdef double nn[3]
+    cdef double c[3]
+    cdef double e[3]
+    kind, n, d, cc, axis, rho = surf
+    _load(n, nn, 3, "n")
+    _load(cc, c, 3, "c")
+    _load(axis, e, 3, "axis")
+    if sc_surface_init(s, kind, nn, d, c, e, rho) != 0:
+        raise ValueError(f"invalid contact surface {surf!r}")
+    return 0
+
+
+def surface_reference(surf):
+    """(s0, m) of a pipe or hull: the reference point on the surface and its unit normal (sc_surface)."""
+    cdef sc_surface s
+    _surface(surf, &s)
+    return _tup(s.s0, 3), _tup(s.m, 3)
+
+
+def surface_geometry_cs(surf, r_c, double x, double y, double z, v, R):
+    """sc_surface_geometry: (varphi, varphi_dot, a_1..a_6, adot_v, n_1..n_3); surf = (kind, n, d, c, axis,
+    radius)."""
+    cdef sc_surface s
+    cdef double c[3]
+    cdef double w[6]
+    cdef double r[9]
+    cdef sc_contact_geom g
+    _surface(surf, &s)
+    _load(r_c, c, 3, "r_c")
+    _load(v, w, 6, "v")
+    _load(R, r, 9, "R")
+    sc_surface_geometry(&s, c, x, y, z, w, r, &g)
+    return (g.varphi, g.varphi_dot, g.a[0], g.a[1], g.a[2], g.a[3], g.a[4], g.a[5], g.adot_v, g.n[0], g.n[1],
+            g.n[2])
+
+
+def surface_tolerance(surf, r_c, double P, double D, pos, h):
+    """sc_surface_tolerance (h None: no step taken yet)."""
+    cdef sc_surface s
+    cdef double c[3]
+    cdef double q[3]
+    _surface(surf, &s)
+    _load(r_c, c, 3, "r_c")
+    _load(pos[:3], q, 3, "pos")
+    return sc_surface_tolerance(&s, c, P, D, q, 0.0 if h is None else <double>h)
 
 
 def J_varphi_cs(n, double d, r_c, R, T):
@@ -646,6 +716,14 @@ cdef class PlantKernel:
         sc_plant_constraint_error(&self.p, xx, o)
         return _tup(o, 3)
 
+    def normal(self, x):
+        """The surface's unit normal (NED) at the contact point of x (sc_plant_normal)."""
+        cdef double xx[12]
+        cdef double o[3]
+        _load(x, xx, 12, "x")
+        sc_plant_normal(&self.p, xx, o)
+        return _tup(o, 3)
+
     def contact_out(self, x, double lam):
         """(F_c^(0) (6), friction force magnitude, slip speed)."""
         cdef double xx[12]
@@ -781,12 +859,12 @@ cdef class PlantModel:
         return (<char *>&self.s)[:sizeof(sc_plant_state)]
 
 
-_VEC_FIELDS = {"r_g": 3, "r_b": 3, "n": 3, "r_c": 3, "current_velocity": 3, "q0": 6, "v0": 6,
+_VEC_FIELDS = {"r_g": 3, "r_b": 3, "n": 3, "r_c": 3, "surf_c": 3, "surf_axis": 3, "current_velocity": 3, "q0": 6, "v0": 6,
                "damping_linear": 6, "damping_quadratic": 6, "inertia": 9, "added_mass": 36}
-_INT_FIELDS = ("mode", "max_substeps", "current_seed")
+_INT_FIELDS = ("mode", "max_substeps", "current_seed", "surface")
 _DOUBLE_FIELDS = ("mass", "volume", "rho", "g", "d", "P", "D", "mu_s", "mu_d", "v_eps", "v_stribeck", "k",
                   "exponent", "restitution", "current_tau", "current_sigma", "current_interval", "kappa",
-                  "force_tol", "h_max")
+                  "force_tol", "h_max", "surf_radius")
 
 
 cdef int _configure(sc_plant_config *c, dict cfg) except -1:
@@ -799,6 +877,8 @@ cdef int _configure(sc_plant_config *c, dict cfg) except -1:
             c.mode = val
         elif key == "max_substeps":
             c.max_substeps = val
+        elif key == "surface":
+            c.surface = val
         elif key == "current_seed":       # an integer seed modulo 2^64, as two's complement
             c.current_seed = <int64_t>(((int(val) + 2 ** 63) % 2 ** 64) - 2 ** 63)
         elif key in _DOUBLE_FIELDS:
@@ -815,6 +895,8 @@ cdef double *_vec_field(sc_plant_config *c, str key):
     if key == "n": return c.n
     if key == "r_c": return c.r_c
     if key == "current_velocity": return c.current_velocity
+    if key == "surf_c": return c.surf_c
+    if key == "surf_axis": return c.surf_axis
     if key == "q0": return c.q0
     if key == "v0": return c.v0
     if key == "damping_linear": return c.damping_linear
@@ -843,4 +925,5 @@ cdef double *_double_field(sc_plant_config *c, str key):
     if key == "current_interval": return &c.current_interval
     if key == "kappa": return &c.kappa
     if key == "force_tol": return &c.force_tol
+    if key == "surf_radius": return &c.surf_radius
     return &c.h_max

@@ -1,4 +1,10 @@
-"""Rigid planar wall: holonomic constraint and its Jacobians (paper Sec. 2.2-2.3).
+"""The contact surface: holonomic constraint and its Jacobians (paper Sec. 2.2-2.3).
+
+The surface is the paper's plane (the default, below), a pipe (cylinder, contact outside) or a hull (sphere,
+contact outside): ``Wall.surface``. For every surface varphi is the signed distance of the contact point
+from the surface, so a(q), F_c^(v) = a lambda and varphi_dot = a^T v keep the plane's form with n the unit
+normal at the contact point, and adot^T v gains the curvature term (R v_c)^T H (R v_c), H the Hessian of the
+distance (docs/physics.md, "Curved contact surfaces", (S1)-(S6)).
 
 The wall is the plane { p : n . p = d } with unit normal n (NED) pointing into free space.
 A body-fixed contact point r_c (body frame; the paper takes r_c = 0) gives the constraint
@@ -55,7 +61,8 @@ from . import _plant_c as _c
 from .errors import SubcontactError
 from .kinematics import pose_maps, rotation
 
-__all__ = ["Wall", "WallError", "CONTACT_MODES", "contact_geometry", "contact_geometry_cs", "J_varphi",
+__all__ = ["Wall", "WallError", "CONTACT_MODES", "SURFACES", "contact_geometry", "surface_geometry",
+           "contact_normal", "contact_geometry_cs", "J_varphi",
            "J_varphi_cs", "J_varphi_normalized", "J_varphi_normalized_cs", "friction_unit_cs",
            "friction_coefficient", "hunt_crossley_cs", "restitution_alpha", "varphi_tolerance", "V0_MIN",
            "VARPHI_ROUNDINGS"]
@@ -65,6 +72,11 @@ __all__ = ["Wall", "WallError", "CONTACT_MODES", "contact_geometry", "contact_ge
 #: "none": no wall;
 #: "compliant": unilateral, the normal force from the Hunt-Crossley law (HC) instead of the constraint.
 CONTACT_MODES = ("bilateral", "unilateral", "none", "compliant")
+
+#: contact surfaces, in the order of their codes (the FMU parameter wall.surface; SC_SURFACE_* in sc_contact.h):
+#: "plane" {p : n.p = d}; "pipe": the cylinder of radius `radius` about the axis through `center` along
+#: `axis`, contact outside; "hull": the sphere of radius `radius` about `center`, contact outside
+SURFACES = ("plane", "pipe", "hull")
 
 #: smallest impact velocity used in chi = alpha(e) / v_0 (m/s): a contact that starts at rest is damped
 #: as one at 1 mm/s (SC_V0_MIN)
@@ -82,9 +94,13 @@ class WallError(SubcontactError, ValueError):
 
 @dataclass(frozen=True)
 class Wall:
-    """Plane n.p = d (NED), body contact point r_c, constraint stabilization P, D (eq. (17)).
+    """Plane n.p = d (NED), or a pipe or hull (``surface``); body contact point r_c, constraint
+    stabilization P, D (eq. (17)).
 
-    n is normalised on construction (d scaled with it); a zero or non-finite normal is an error.
+    n is normalised on construction (d scaled with it); a zero or non-finite normal is an error. Pipe:
+    ``center`` a point of its axis, ``axis`` its direction (normalised), ``radius``; hull: ``center``,
+    ``radius``. n and d are not used by a pipe or hull (the controller's fallback J_varphi when it is not
+    given the plant's contact normal).
     """
 
     n: tuple[float, float, float] = (1.0, 0.0, 0.0)
@@ -103,6 +119,21 @@ class Wall:
     k: float = 1.0e6
     exponent: float = 1.5
     restitution: float = 0.5
+    #: the contact surface (SURFACES) and a pipe's or hull's geometry (NED, m)
+    surface: str = "plane"
+    center: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    axis: tuple[float, float, float] = (0.0, 1.0, 0.0)
+    radius: float = 1.0
+
+    @property
+    def surface_code(self) -> int:
+        """The surface's code (the FMU parameter wall.surface)."""
+        return SURFACES.index(self.surface)
+
+    @property
+    def surface_spec(self) -> tuple:
+        """(code, n, d, center, axis, radius): the kernel's surface (sc_surface_init)."""
+        return (self.surface_code, self.n, self.d, self.center, self.axis, self.radius)
 
     @property
     def friction(self) -> bool:
@@ -132,6 +163,21 @@ class Wall:
         for name in ("v_eps", "v_stribeck", "k"):
             if not getattr(self, name) > 0.0:
                 raise WallError(f"'{name}' must be > 0, got {getattr(self, name)}")
+        if self.surface not in SURFACES:
+            raise WallError(f"contact 'surface' must be one of {', '.join(SURFACES)}, got {self.surface!r}")
+        geo = list(self.center) + list(self.axis) + [self.radius]
+        for name, val in zip(["center[0]", "center[1]", "center[2]", "axis[0]", "axis[1]", "axis[2]", "radius"],
+                             geo):
+            if not isinstance(val, (int, float)) or isinstance(val, bool) or not math.isfinite(val):
+                raise WallError(f"wall parameter '{name}' must be a finite number, got {val!r}")
+        if len(self.center) != 3 or len(self.axis) != 3:
+            raise WallError(f"wall 'center' and 'axis' must have 3 entries, got {tuple(self.center)}, "
+                            f"{tuple(self.axis)}")
+        if not self.radius > 0.0:
+            raise WallError(f"wall 'radius' must be > 0 (m), got {self.radius}")
+        axis_unit = _c.wall_normalize(tuple(float(c) for c in self.axis), 0.0)
+        if axis_unit is None and self.surface == "pipe":
+            raise WallError(f"pipe 'axis' must be non-zero, got {tuple(self.axis)}")
         if self.exponent < 1.0:
             raise WallError(f"Hunt-Crossley 'exponent' must be >= 1, got {self.exponent}")
         if not 0.05 <= self.restitution <= 1.0:
@@ -139,6 +185,9 @@ class Wall:
         object.__setattr__(self, "n", unit[0])
         object.__setattr__(self, "d", unit[1])
         object.__setattr__(self, "r_c", tuple(float(c) for c in self.r_c))
+        object.__setattr__(self, "center", tuple(float(c) for c in self.center))
+        object.__setattr__(self, "axis", axis_unit[0] if axis_unit is not None else (0.0, 1.0, 0.0))
+        object.__setattr__(self, "radius", float(self.radius))
         object.__setattr__(self, "P", float(self.P))
         object.__setattr__(self, "D", float(self.D))
         for name in ("mu_s", "mu_d", "v_eps", "v_stribeck", "k", "exponent", "restitution"):
@@ -162,6 +211,21 @@ def contact_geometry(wall: Wall, q, v, R=None):
     return phi, phid, (a0, a1, a2, a3, a4, a5), adv
 
 
+def surface_geometry(wall: Wall, q, v, R=None):
+    """(varphi, varphi_dot, a, adot_v, n) at (q, v) for any surface (S1)-(S5): n the unit normal (NED) at
+    the contact point p + R r_c, a = (n_b, r_c x n_b), adot_v = -(omega x n_b) . v_c + (R v_c)^T H (R v_c).
+    The plane: the numbers of contact_geometry, n the wall's normal."""
+    if R is None:
+        R = rotation(q[3], q[4], q[5])
+    g = _c.surface_geometry_cs(wall.surface_spec, wall.r_c, q[0], q[1], q[2], v, R)
+    return g[0], g[1], g[2:8], g[8], g[9:12]
+
+
+def contact_normal(wall: Wall, q) -> tuple[float, float, float]:
+    """The unit normal (NED) of the surface at the contact point of q (the plant's outputs n.x, n.y, n.z)."""
+    return surface_geometry(wall, q, (0.0,) * 6)[4]
+
+
 #: contact_geometry on plain numbers: (varphi, varphi_dot, a_1..a_6, adot_v) from the wall's n, d, r_c, the
 #: position (x, y, z), v and R (row-major 9-tuple)
 contact_geometry_cs = _c.contact_geometry_cs
@@ -178,6 +242,8 @@ def varphi_tolerance(wall: Wall, q, h: float | None = None) -> float:
     paper's P, D): the error of a contact kept stays within delta / (1 - rho). h = None (no step taken
     yet): delta. Without position stabilisation (P = 0, sigma = 0) nothing restores varphi: delta.
     """
+    if wall.surface != "plane":
+        return _c.surface_tolerance(wall.surface_spec, wall.r_c, wall.P, wall.D, q, h)
     return _c.varphi_tolerance(wall.n, wall.d, wall.r_c, wall.P, wall.D, q, h)
 
 

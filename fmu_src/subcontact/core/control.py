@@ -25,6 +25,8 @@ int_{t0}^{t_k} f dt ~ sum_{j=1..k} Delta_j f_j, so it is zero at t0 as the paper
     I_p  = I_p,k-1 + Delta_k sgn(S_qp),  I_F = I_F,k-1 + Delta_k sgn(S_qF)
     S_vp = S_qp + gamma1 I_p,   S_vF = S_qF + gamma2 I_F       (32), (33)
     J    = J_varphi / ||J_varphi||,  Q = I - J^T J              (20)
+           (J_varphi = (n, (r_c x n_b)^T T^{-1}) with n the measured contact normal, Measurement.n, when
+           given: the paper's J_varphi(q) on a curved surface; else the wall's n)
     u_q  = -K_d (Q S_vp - beta J^T S_vF) + J^T (-lambda_d + S_F)
            + gamma2 J^T (tanh(mu S_qF) + eta I_F)              (34)
     u    = J_v(q)^{-T} u_q                                     (35)
@@ -175,6 +177,9 @@ class Measurement(NamedTuple):
     q: tuple[float, ...]
     v: tuple[float, ...]
     lam: float
+    #: the surface's unit normal (NED) at the contact point, from the plant (a curved surface); None: the
+    #: wall's n. The sliding PD's J_varphi of (20) is built on it
+    n: tuple[float, float, float] | None = None
 
 
 class ControlOutput(NamedTuple):

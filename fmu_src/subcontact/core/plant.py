@@ -108,7 +108,8 @@ class Plant:
             r_b=vehicle.r_b, inertia=[c for row in vehicle.inertia for c in row],
             added_mass=[c for row in vehicle.added_mass for c in row], damping_linear=vehicle.damping_linear,
             damping_quadratic=vehicle.damping_quadratic, n=wall.n, d=wall.d, r_c=wall.r_c, P=wall.P, D=wall.D,
-            mode=_MODE_CODES[wall.mode], mu_s=wall.mu_s, mu_d=wall.mu_d, v_eps=wall.v_eps,
+            mode=_MODE_CODES[wall.mode], surface=wall.surface_code, surf_c=wall.center, surf_axis=wall.axis,
+            surf_radius=wall.radius, mu_s=wall.mu_s, mu_d=wall.mu_d, v_eps=wall.v_eps,
             v_stribeck=wall.v_stribeck, k=wall.k, exponent=wall.exponent, restitution=wall.restitution,
             current_velocity=cur.velocity, current_tau=cur.tau, current_sigma=cur.sigma,
             current_interval=cur.interval, current_seed=cur.seed, kappa=opts.kappa, force_tol=opts.force_tol,
@@ -183,10 +184,14 @@ class Plant:
         """(varphi, varphi_dot) at x."""
         return self.kernel.constraint_error(x)[:2]
 
+    def contact_normal(self, x) -> tuple[float, float, float]:
+        """The surface's unit normal (NED) at the contact point of x (the plant FMU's n.x, n.y, n.z)."""
+        return self.kernel.normal(x)
+
     def contact_wrench_inertial(self, x, lam: float, R=None) -> tuple[float, ...]:
         """F_c^(0): the wall's wrench on the vehicle in NED, (n lambda, (R r_c) x n lambda) (eq. (9)),
         plus the friction (F1) at the contact point if the wall has friction. R: rotation(q) if known."""
-        if R is not None and not self.flags & FRICTION:
+        if R is not None and not self.flags & FRICTION and self.wall.surface == "plane":
             return _c.wrench_R(self.wall.n, self.wall.r_c, R, lam)
         return self.kernel.contact_out(x, lam)[:6]
 

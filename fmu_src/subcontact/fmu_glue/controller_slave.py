@@ -63,7 +63,8 @@ class ControllerSlave(SubcontactSlave):
         #: S_qF (and mode) written; at doStep the sample committed
         self._fast = ControllerSample(Sampler(
             self.law.kernel, iq, [idx[f"v.{n}"] for n in V_NAMES], idx["lambda"], [idx[f"q_d.{n}"] for n in Q_NAMES],
-            [idx[f"q_dot_d.{n}"] for n in Q_NAMES], idx["lambda_d"], iout[0], self._imode))
+            [idx[f"q_dot_d.{n}"] for n in Q_NAMES], idx["lambda_d"], iout[0], self._imode,
+            [idx[f"n.{c}"] for c in "xyz"] if "n.x" in idx else None))
         self._step_checked = False
         self._bound = None
         self._loop_params = None

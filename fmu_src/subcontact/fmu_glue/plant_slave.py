@@ -9,7 +9,7 @@ from __future__ import annotations
 import math
 import operator
 
-from ..core.contact import Wall, WallError
+from ..core.contact import SURFACES, Wall, WallError
 from ..core.current import Current, CurrentError, GaussMarkovCurrent
 from ..core.plant import COMPLIANT, CURRENT, Plant
 from ..core.vehicle import VehicleError, vehicle_from_flat
@@ -42,13 +42,19 @@ class PlantSlave(SubcontactSlave):
         mode = self.value("wall.mode")
         if mode not in _MODES:
             raise FmuParameterError(f"'wall.mode' must be 0, 1, 2 or 3, got {mode!r}")
+        surface = self.value("wall.surface")
+        if isinstance(surface, bool) or surface not in range(len(SURFACES)):
+            raise FmuParameterError(f"'wall.surface' must be 0 (plane), 1 (pipe) or 2 (hull), got {surface!r}")
         try:
             wall = Wall(n=self.values(("wall.n.x", "wall.n.y", "wall.n.z")), d=self.value("wall.d"),
                         r_c=self.values(("wall.r_c.x", "wall.r_c.y", "wall.r_c.z")),
                         P=self.value("wall.P"), D=self.value("wall.D"), mode=_MODES[mode],
                         mu_s=self.value("wall.mu_s"), mu_d=self.value("wall.mu_d"), v_eps=self.value("wall.v_eps"),
                         v_stribeck=self.value("wall.v_stribeck"), k=self.value("wall.k"),
-                        exponent=self.value("wall.exponent"), restitution=self.value("wall.restitution"))
+                        exponent=self.value("wall.exponent"), restitution=self.value("wall.restitution"),
+                        surface=SURFACES[surface], center=self.values(("wall.c.x", "wall.c.y", "wall.c.z")),
+                        axis=self.values(("wall.axis.x", "wall.axis.y", "wall.axis.z")),
+                        radius=self.value("wall.radius"))
         except WallError as exc:
             raise FmuParameterError(fmu_wall_message(exc)) from None
         try:
@@ -76,8 +82,13 @@ class PlantSlave(SubcontactSlave):
                                 + [idx["F_t"], idx["slip"]])
         #: the outputs are one slice of 28 in step_outputs' order (then _advance writes them in one go)
         self._iout_all = type(self._iout) is slice and self._iout.stop - self._iout.start == 28
+        #: the contact normal's outputs n.x, n.y, n.z: constant on the plane (written here), per step on a pipe or hull
+        self._in = [idx[name] for name in ("n.x", "n.y", "n.z")]
+        self._curved = wall.surface != "plane"
+        for i, c in zip(self._in, wall.n):
+            self._vals[i] = c
         self._fast = None
-        if not self._varying and self._iout_all and type(self)._advance is PlantSlave._advance:
+        if not self._varying and self._iout_all and not self._curved and type(self)._advance is PlantSlave._advance:
             self._fast = PlantStep(self.plant, [idx[f"u.{n}"] for n in U_NAMES], self._iout.start)
         if getattr(self, "current", None) is None or self.current.current != current:
             # (also when an FMU state restores other parameters: its generator state is then set on this one)
@@ -104,6 +115,12 @@ class PlantSlave(SubcontactSlave):
     def _write_outputs(self, x, u, env, h):
         q_dot, lam, varphi, F_c, F_t, slip = self.plant.outputs(x, u, env, h)
         self.write(self._iout, x + q_dot + (lam, varphi) + F_c + (F_t, slip))
+        if self._curved:
+            self._write_normal(x)
+
+    def _write_normal(self, x):
+        for i, c in zip(self._in, self.plant.contact_normal(x)):
+            self._vals[i] = c
 
     def _advance(self, t, h):
         u = self._get_u(self._vals)
@@ -116,6 +133,8 @@ class PlantSlave(SubcontactSlave):
             if not math.isfinite(sum(x)):
                 raise FmuDivergedError(_diverged(x))
             self._vals[self._iout] = r
+            if self._curved:
+                self._write_normal(x)
             self.x = x
             self._h_last = h
             return True

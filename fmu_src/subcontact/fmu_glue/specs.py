@@ -12,7 +12,7 @@ from ..core.vehicle import DOF_NAMES
 
 __all__ = ["Var", "Q_NAMES", "V_NAMES", "U_NAMES", "UNITS_SI", "plant_variables",
            "sliding_pd_variables", "pd_variables", "approach_push_variables", "reference_variables",
-           "CONTACT_MODE_CODES", "PROFILE_CODES", "ALGORITHM_CODES"]
+           "CONTACT_MODE_CODES", "SURFACE_CODES", "PROFILE_CODES", "ALGORITHM_CODES"]
 
 Q_NAMES = ("x", "y", "z", "phi", "theta", "psi")
 V_NAMES = ("u", "v", "w", "p", "q", "r")
@@ -23,6 +23,10 @@ _FRC = ("N", "N", "N", "N.m", "N.m", "N.m")
 
 #: Integer codes of the plant's contact mode parameter.
 CONTACT_MODE_CODES = {"bilateral": 0, "unilateral": 1, "none": 2, "compliant": 3}
+#: Integer codes of the plant's contact surface parameter (core/contact.py SURFACES).
+SURFACE_CODES = {"plane": 0, "pipe": 1, "hull": 2}
+#: the contact normal at the contact point: the plant's outputs, the controllers' optional inputs
+N_NAMES = ("n.x", "n.y", "n.z")
 #: Integer codes of the reference generator's profile kinds.
 PROFILE_CODES = {"constant": 0, "step": 1, "smooth_step": 2, "sinusoid": 3, "ramp": 4}
 
@@ -87,7 +91,9 @@ def fmu_wall_message(exc) -> str:
                       ("'d'", "'wall.d'"), ("'mode'", "'wall.mode'"), ("'mu_s'", "'wall.mu_s'"),
                       ("'mu_d'", "'wall.mu_d'"), ("'v_eps'", "'wall.v_eps'"), ("'v_stribeck'", "'wall.v_stribeck'"),
                       ("'k'", "'wall.k'"), ("'exponent'", "'wall.exponent'"),
-                      ("'restitution'", "'wall.restitution'")):
+                      ("'restitution'", "'wall.restitution'"), ("'surface'", "'wall.surface'"),
+                      ("'radius'", "'wall.radius'"), ("'center[", "'wall.c["), ("'axis'", "'wall.axis.x/y/z'"),
+                      ("'axis[", "'wall.axis[")):
         msg = msg.replace(core, fmu)
     return msg
 
@@ -183,7 +189,27 @@ def plant_variables(vehicle, wall) -> list[Var]:
         Var("current.interval", "parameter", "s", 1.0, "Interval T between the knots of the current's "
             "Gauss-Markov variation (linear between them; > 0)", min=0.0),
     ]
+    # the contact surface (docs/physics.md, "Curved contact surfaces") and its normal at the contact point
+    out.append(Var("wall.surface", "parameter", "1", SURFACE_CODES[wall.surface],
+                   "Contact surface: 0 plane (wall.n, wall.d), 1 pipe (cylinder about the axis through wall.c along "
+                   "wall.axis, radius wall.radius, contact outside), 2 hull (sphere about wall.c, radius wall.radius, "
+                   "contact outside)", type="Integer", min=0, max=2))
+    out += [Var(f"wall.c.{c}", "parameter", "m", wall.center[i], f"Pipe: a point of its axis; hull: its centre "
+                f"(NED), {c}") for i, c in enumerate("xyz")]
+    out += [Var(f"wall.axis.{c}", "parameter", "1", wall.axis[i], f"Pipe axis direction (NED, normalised), {c}")
+            for i, c in enumerate("xyz")]
+    out.append(Var("wall.radius", "parameter", "m", wall.radius, "Pipe or hull radius", min=0.0))
+    out += [Var(name, "output", "1", wall.n[i], f"Unit normal of the surface at the contact point (NED, into free "
+                f"space), {name[2]}: the direction of the contact force and of J_varphi") for i, name in
+            enumerate(N_NAMES)]
     return out
+
+
+def contact_normal_inputs() -> list[Var]:
+    """The controllers' optional inputs n.x, n.y, n.z: the plant's contact normal (0, 0, 0: not connected, the
+    wall parameter's normal is used)."""
+    return [Var(name, "input", "1", 0.0, f"Surface normal at the contact point from the plant (NED), {name[2]}; "
+                f"all 0: not connected (wall.n.*)") for name in N_NAMES]
 
 
 def _controller_io() -> list[Var]:
@@ -194,7 +220,7 @@ def _controller_io() -> list[Var]:
     ins += _vec("q_d", Q_NAMES, "input", _LIN, "Desired q")
     ins += _vec("q_dot_d", Q_NAMES, "input", _VEL, "Desired q_dot")
     ins.append(Var("lambda_d", "input", "N", 0.0, "Desired normal contact force"))
-    all_in = tuple(v.name for v in ins)
+    all_in = tuple(v.name for v in ins) + N_NAMES    # n.*: appended after the parameters (contact_normal_inputs)
     outs = []
     outs += _vec("u", U_NAMES, "output", _FRC, "Thrust wrench command, body frame", depends_on=all_in)
     outs += _vec("S_qp", Q_NAMES, "output", _VEL, "Position manifold S_qp, eq. (26)", depends_on=all_in)
@@ -246,7 +272,7 @@ def sliding_pd_variables(vehicle, wall, gains) -> list[Var]:
         Var("eta", "parameter", "1/s", g.eta, "Force integral gain eta, eq. (34)", min=0.0),
         Var("mu", "parameter", "1", g.mu, "tanh slope mu, eq. (34)", min=0.0),
     ]
-    return _controller_io() + params + _m_hat(vehicle) + _wall_geometry(wall) + _timing()
+    return _controller_io() + params + _m_hat(vehicle) + _wall_geometry(wall) + _timing() + contact_normal_inputs()
 
 
 def pd_variables(vehicle, wall, gains) -> list[Var]:
@@ -257,7 +283,7 @@ def pd_variables(vehicle, wall, gains) -> list[Var]:
         Var("sigma", "parameter", "1/s", g.sigma, "sigma of the S_qp diagnostic, eq. (24)", min=0.0),
         Var("alpha", "parameter", "1/s", g.alpha, "alpha of the S_qp diagnostic, eq. (25)", min=0.0),
     ]
-    return _controller_io() + params + _m_hat(vehicle) + _wall_geometry(wall) + _timing()
+    return _controller_io() + params + _m_hat(vehicle) + _wall_geometry(wall) + _timing() + contact_normal_inputs()
 
 
 #: the approach-and-push supervisor's own parameters: (name, unit, description), defaults from the core
@@ -290,7 +316,7 @@ def approach_push_variables(vehicle, wall, gains) -> list[Var]:
                type="Integer" if n in ("n_on", "n_off") else "Real") for n, u, d in _SUPERVISOR_VARS]
     sliding = [v for v in sliding_pd_variables(vehicle, wall, gains) if v.causality == "parameter"
                and not v.name.startswith(("M_hat.", "wall.", "expected_"))]
-    return io + sliding + sup + _m_hat(vehicle) + _wall_geometry(wall) + _timing()
+    return io + sliding + sup + _m_hat(vehicle) + _wall_geometry(wall) + _timing() + contact_normal_inputs()
 
 
 REFERENCE_CHANNELS = Q_NAMES + ("lambda",)

@@ -13,7 +13,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from ..core.contact import CONTACT_MODES, Wall, WallError
+from ..core.contact import CONTACT_MODES, SURFACES, Wall, WallError
 from ..core.control import GainError, PDGains, SlidingPDGains
 from ..core.current import Current, CurrentError
 from ..core.reference import PROFILE_KINDS, Profile, ProfileError, Reference
@@ -193,7 +193,8 @@ def _vehicle(rd: Reader, data: dict, path: Path, set_values: tuple):
 
 def _wall(rd: Reader, data: dict) -> Wall:
     wt = rd.table(data, "wall", {"normal", "offset", "contact_point", "P", "D", "mode", "mu_s", "mu_d", "v_eps",
-                                 "v_stribeck", "stiffness", "exponent", "restitution"})
+                                 "v_stribeck", "stiffness", "exponent", "restitution", "surface", "center", "axis",
+                                 "radius"})
     defaults = Wall()
     mu_s = rd.number(wt, "mu_s", "wall", default=defaults.mu_s, nonneg=True)
     try:
@@ -208,7 +209,11 @@ def _wall(rd: Reader, data: dict) -> Wall:
                     v_stribeck=rd.number(wt, "v_stribeck", "wall", default=defaults.v_stribeck, positive=True),
                     k=rd.number(wt, "stiffness", "wall", default=defaults.k, positive=True),
                     exponent=rd.number(wt, "exponent", "wall", default=defaults.exponent),
-                    restitution=rd.number(wt, "restitution", "wall", default=defaults.restitution))
+                    restitution=rd.number(wt, "restitution", "wall", default=defaults.restitution),
+                    surface=rd.string(wt, "surface", "wall", default="plane", choices=SURFACES),
+                    center=rd.vector(wt, "center", "wall", 3, default=defaults.center),
+                    axis=rd.vector(wt, "axis", "wall", 3, default=defaults.axis),
+                    radius=rd.number(wt, "radius", "wall", default=defaults.radius, positive=True))
     except WallError as exc:
         raise rd.err("wall", str(exc)) from None
 

@@ -59,6 +59,9 @@ void sc_contact_geometry(const double n[3], double d, const double r_c[3], doubl
     g->a[3] = m0;
     g->a[4] = m1;
     g->a[5] = m2;
+    g->n[0] = nx;
+    g->n[1] = ny;
+    g->n[2] = nz;
 }
 
 /* (8): J_varphi = a^T J_v */
@@ -300,4 +303,175 @@ double sc_cerr_max_substep(const sc_cerr *s, double tau, double tol, double kapp
             h = kappa / s->rate;
     }
     return h;
+}
+
+/* ---- curved surfaces: pipe and hull (docs/physics.md, (S1)-(S6)) ---------------------------------------- */
+
+static double norm3(const double a[3])
+{
+    return sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2]);
+}
+
+int sc_surface_init(sc_surface *s, int kind, const double n[3], double d, const double c[3],
+                    const double axis[3], double rho)
+{
+    double u0[3], ec, len, best;
+    int i, k;
+    for (i = 0; i < 3; ++i) {
+        s->n[i] = n[i];
+        s->c[i] = c[i];
+        s->e[i] = 0.0;
+        s->s0[i] = 0.0;
+        s->m[i] = 0.0;
+    }
+    s->d = d;
+    s->kind = kind;
+    s->pad_ = 0;
+    s->rho = rho;
+    if (kind == SC_SURFACE_PLANE)
+        return 0;
+    if (kind != SC_SURFACE_PIPE && kind != SC_SURFACE_HULL)
+        return -1;
+    if (!(isfinite(rho) && rho > 0.0) || !isfinite(c[0]) || !isfinite(c[1]) || !isfinite(c[2]))
+        return -1;
+    if (kind == SC_SURFACE_PIPE) {
+        if (!isfinite(axis[0]) || !isfinite(axis[1]) || !isfinite(axis[2]))
+            return -1;
+        if (sc_wall_normalize(axis, 0.0, s->e, &ec) != 0)
+            return -1;
+        /* u0 = P_e (0 - c): from the axis towards the origin */
+        ec = s->e[0] * c[0] + s->e[1] * c[1] + s->e[2] * c[2];
+        for (i = 0; i < 3; ++i)
+            u0[i] = -(c[i] - ec * s->e[i]);
+    } else {
+        for (i = 0; i < 3; ++i)
+            u0[i] = -c[i];
+    }
+    len = norm3(u0);
+    if (!(len > 1e-9 * (fabs(c[0]) + fabs(c[1]) + fabs(c[2]) + rho))) {
+        /* the origin on the axis (pipe) or at the centre (hull): any normal, the coordinate axis farthest
+           from the pipe's axis */
+        k = 0;
+        best = HUGE_VAL;
+        for (i = 0; i < 3; ++i)
+            if (fabs(s->e[i]) < best) {
+                best = fabs(s->e[i]);
+                k = i;
+            }
+        for (i = 0; i < 3; ++i)
+            u0[i] = (i == k ? 1.0 : 0.0) - s->e[k] * s->e[i];
+        len = norm3(u0);
+    }
+    for (i = 0; i < 3; ++i) {
+        s->m[i] = u0[i] / len;
+        s->s0[i] = c[i] + rho * s->m[i];
+    }
+    return 0;
+}
+
+/* The contact point's offset from the surface's axis (pipe) or centre (hull), u = rho m + y_perp (S2), (S3),
+ * y = p + R r_c - s0 (y_perp: y without its part along the pipe's axis), |u| and varphi. */
+static void curved_point(const sc_surface *s, const double r_c[3], double x, double y, double z,
+                         const double R[9], double u[3], double *r, double *phi)
+{
+    double yv[3], ye, my, yy;
+    int i;
+    yv[0] = (x + (R[0] * r_c[0] + R[1] * r_c[1] + R[2] * r_c[2])) - s->s0[0];
+    yv[1] = (y + (R[3] * r_c[0] + R[4] * r_c[1] + R[5] * r_c[2])) - s->s0[1];
+    yv[2] = (z + (R[6] * r_c[0] + R[7] * r_c[1] + R[8] * r_c[2])) - s->s0[2];
+    if (s->kind == SC_SURFACE_PIPE) {
+        ye = s->e[0] * yv[0] + s->e[1] * yv[1] + s->e[2] * yv[2];
+        for (i = 0; i < 3; ++i)
+            yv[i] = yv[i] - ye * s->e[i];
+    }
+    my = s->m[0] * yv[0] + s->m[1] * yv[1] + s->m[2] * yv[2];
+    yy = yv[0] * yv[0] + yv[1] * yv[1] + yv[2] * yv[2];
+    for (i = 0; i < 3; ++i)
+        u[i] = s->rho * s->m[i] + yv[i];
+    *r = norm3(u);
+    /* |u| - rho = (|u|^2 - rho^2) / (|u| + rho) = (2 rho m.y + |y|^2) / (|u| + rho): no cancellation (S2) */
+    *phi = (2.0 * s->rho * my + yy) / (*r + s->rho);
+}
+
+void sc_surface_normal(const sc_surface *s, const double r_c[3], double x, double y, double z, const double R[9],
+                       double n_out[3])
+{
+    double u[3], r, phi;
+    int i;
+    if (s->kind == SC_SURFACE_PLANE) {
+        for (i = 0; i < 3; ++i)
+            n_out[i] = s->n[i];
+        return;
+    }
+    curved_point(s, r_c, x, y, z, R, u, &r, &phi);
+    for (i = 0; i < 3; ++i)
+        n_out[i] = u[i] / r;
+}
+
+void sc_surface_geometry(const sc_surface *s, const double r_c[3], double x, double y, double z,
+                         const double v[6], const double R[9], sc_contact_geom *g)
+{
+    const double cx = r_c[0], cy = r_c[1], cz = r_c[2];
+    const double v0 = v[0], v1 = v[1], v2 = v[2], w0 = v[3], w1 = v[4], w2 = v[5];
+    double u[3], r, phi, n[3], nb0, nb1, nb2, m0, m1, m2, o0, o1, o2, s0, s1, s2, vw[3], t[3], k;
+    int i;
+    if (s->kind == SC_SURFACE_PLANE) {
+        sc_contact_geometry(s->n, s->d, r_c, x, y, z, v, R, g);
+        return;
+    }
+    curved_point(s, r_c, x, y, z, R, u, &r, &phi);
+    for (i = 0; i < 3; ++i)
+        n[i] = u[i] / r;                                   /* (S4): the gradient of varphi at p + R r_c */
+    nb0 = R[0] * n[0] + R[3] * n[1] + R[6] * n[2];         /* n_b = R^T n */
+    nb1 = R[1] * n[0] + R[4] * n[1] + R[7] * n[2];
+    nb2 = R[2] * n[0] + R[5] * n[1] + R[8] * n[2];
+    m0 = cy * nb2 - cz * nb1;                              /* r_c x n_b */
+    m1 = cz * nb0 - cx * nb2;
+    m2 = cx * nb1 - cy * nb0;
+    g->varphi = phi;
+    g->varphi_dot = nb0 * v0 + nb1 * v1 + nb2 * v2 + m0 * w0 + m1 * w1 + m2 * w2;   /* (8) */
+    o0 = w1 * nb2 - w2 * nb1;                              /* omega x n_b */
+    o1 = w2 * nb0 - w0 * nb2;
+    o2 = w0 * nb1 - w1 * nb0;
+    s0 = v0 + (w1 * cz - w2 * cy);                         /* v_c = v_1 + omega x r_c */
+    s1 = v1 + (w2 * cx - w0 * cz);
+    s2 = v2 + (w0 * cy - w1 * cx);
+    vw[0] = R[0] * s0 + R[1] * s1 + R[2] * s2;             /* the contact point's velocity (NED), R v_c */
+    vw[1] = R[3] * s0 + R[4] * s1 + R[5] * s2;
+    vw[2] = R[6] * s0 + R[7] * s1 + R[8] * s2;
+    /* (S5): (R v_c)^T H (R v_c), H = (I - n n^T [- e e^T]) / |u|: the tangential part of R v_c (across the
+       pipe's axis), squared, over the radius of curvature at the point */
+    k = n[0] * vw[0] + n[1] * vw[1] + n[2] * vw[2];
+    for (i = 0; i < 3; ++i)
+        t[i] = vw[i] - k * n[i];
+    if (s->kind == SC_SURFACE_PIPE) {
+        k = s->e[0] * t[0] + s->e[1] * t[1] + s->e[2] * t[2];
+        for (i = 0; i < 3; ++i)
+            t[i] = t[i] - k * s->e[i];
+    }
+    g->adot_v = -(o0 * s0 + o1 * s1 + o2 * s2) + (t[0] * t[0] + t[1] * t[1] + t[2] * t[2]) / r;
+    g->a[0] = nb0;
+    g->a[1] = nb1;
+    g->a[2] = nb2;
+    g->a[3] = m0;
+    g->a[4] = m1;
+    g->a[5] = m2;
+    for (i = 0; i < 3; ++i)
+        g->n[i] = n[i];
+}
+
+double sc_surface_tolerance(const sc_surface *s, const double r_c[3], double P, double D, const double pos[3],
+                            double h)
+{
+    double S, delta, re[2], im[2], sigma, restored;
+    if (s->kind == SC_SURFACE_PLANE)
+        return sc_varphi_tolerance(s->n, s->d, r_c, P, D, pos, h);
+    S = fabs(pos[0]) + fabs(pos[1]) + fabs(pos[2]) + norm3(r_c) + norm3(s->s0);
+    delta = SC_SURFACE_ROUNDINGS * 0x1.0p-53 * S;
+    if (!(h > 0.0))
+        return delta;
+    sc_constraint_roots(P, D, re, im);
+    sigma = re[1] > re[0] ? re[1] : re[0];
+    restored = -expm1(sigma * h);
+    return restored > 0.0 ? delta / restored : delta;
 }

@@ -1,6 +1,7 @@
-/* sc_contact: the rigid planar wall (paper Sec. 2.2-2.3): holonomic constraint, its Jacobians, the
+/* sc_contact: the contact surface (paper Sec. 2.2-2.3): holonomic constraint, its Jacobians, the
  * constraint stabilisation (17), the unilateral rule, friction at the contact point and the compliant
- * Hunt-Crossley law.
+ * Hunt-Crossley law. Surfaces: the plane (the paper's wall), a pipe (cylinder, contact outside) and a hull
+ * (sphere, contact outside); docs/physics.md, "Curved contact surfaces", eqs. (S1)-(S6).
  *
  * Wall { p : n . p = d }, unit normal n (NED) into free space, body-fixed contact point r_c:
  *     varphi(q) = n . (p + R r_c) - d,   > 0 free side, = 0 on the wall           (6), (48)
@@ -13,6 +14,8 @@
  * C99, libm only, no state. */
 #ifndef SC_CONTACT_H
 #define SC_CONTACT_H
+
+#include <stdint.h>
 
 #ifdef __cplusplus
 extern "C" {
@@ -28,8 +31,49 @@ typedef struct sc_contact_geom {
     double varphi;      /* (6) */
     double varphi_dot;  /* (8): a^T v */
     double a[6];        /* (n_b, r_c x n_b) */
-    double adot_v;      /* (d a / dt)^T v = -(omega x n_b) . (v_1 + omega x r_c) */
+    double adot_v;      /* (d a / dt)^T v = -(omega x n_b) . v_c + (R v_c)^T H (R v_c), v_c = v_1 + omega x r_c (S5) */
+    double n[3];        /* the unit normal at the contact point (NED), into free space */
 } sc_contact_geom;
+
+/* Surface kinds (the FMU parameter wall.surface). */
+enum { SC_SURFACE_PLANE = 0, SC_SURFACE_PIPE = 1, SC_SURFACE_HULL = 2 };
+/* roundings in the longest chain of a curved surface's computed varphi (S2), (S3) */
+#define SC_SURFACE_ROUNDINGS 32
+
+/* A contact surface. Plane: { p : n . p = d }. Pipe: the cylinder of radius rho about the axis through c
+ * with unit direction e. Hull: the sphere of radius rho about c. Pipe and hull are held by s0, the surface
+ * point nearest the NED origin, and m, the outward unit normal there (s0 = c + rho m), so that varphi is
+ * computed from the contact point's displacement from s0 without cancellation (S2), (S3). */
+typedef struct sc_surface {
+    int32_t kind;       /* SC_SURFACE_* */
+    int32_t pad_;
+    double n[3], d;     /* plane: unit normal (NED), offset */
+    double c[3];        /* pipe: axis point; hull: centre (as given) */
+    double e[3];        /* pipe: unit axis direction */
+    double rho;         /* pipe, hull: radius (m) */
+    double s0[3];       /* pipe, hull: the reference point on the surface */
+    double m[3];        /* pipe, hull: the unit normal at s0 */
+} sc_surface;
+
+/* The surface of the given kind: plane (n unit, d scaled with it: sc_wall_normalize), pipe (c, axis, rho),
+ * hull (c, rho); the arguments a kind does not use are ignored. Returns 0, or -1 (kind unknown, radius not
+ * finite and > 0, axis zero or not finite, c not finite). */
+int sc_surface_init(sc_surface *s, int kind, const double n[3], double d, const double c[3],
+                    const double axis[3], double rho);
+
+/* varphi, varphi_dot, a, adot_v and the normal at the contact point, for any surface (the plane: exactly
+ * sc_contact_geometry). */
+void sc_surface_geometry(const sc_surface *s, const double r_c[3], double x, double y, double z,
+                         const double v[6], const double R[9], sc_contact_geom *g);
+
+/* The unit normal (NED) at the contact point p + R r_c (the plane: n). */
+void sc_surface_normal(const sc_surface *s, const double r_c[3], double x, double y, double z, const double R[9],
+                       double n_out[3]);
+
+/* The unilateral rule's tolerance (sc_varphi_tolerance) for any surface: the plane's; pipe and hull with
+ * S = |x| + |y| + |z| + |r_c| + |s0| and SC_SURFACE_ROUNDINGS. */
+double sc_surface_tolerance(const sc_surface *s, const double r_c[3], double P, double D, const double pos[3],
+                            double h);
 
 /* Kinds of root pair of s^2 + D s + P = 0 (sc_cerr.kind). */
 enum { SC_CERR_FREE = 0, SC_CERR_REAL = 1, SC_CERR_COMPLEX = 2, SC_CERR_REPEATED = 3 };

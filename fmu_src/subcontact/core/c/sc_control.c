@@ -152,7 +152,9 @@ void sc_sliding_pd_output(const sc_sliding_pd_params *p, const sc_control_state 
     sc_trig_cs(in->q[3], in->q[4], in->q[5], &tr);              /* R and T at q: shared by (2), (20) and (35) */
     sc_pose_maps(&tr, R, T);
     errors(in, R, T, s->S_p0, first, decay, p->sigma, e, f, S_p0, out->S_qp);        /* (24)-(26) */
-    sc_J_varphi_normalized(p->wall.n, p->wall.d, p->wall.r_c, R, T, J);           /* J of (20) */
+    /* J of (20) at the contact point: the plant's normal there when given (a curved surface), else the wall's */
+    sc_J_varphi_normalized(in->n_c[0] != 0.0 || in->n_c[1] != 0.0 || in->n_c[2] != 0.0 ? in->n_c : p->wall.n,
+                           p->wall.d, p->wall.r_c, R, T, J);
 
     /* S_qF = S_F: S_dF = S_F(t0) exp(-eta (t - t0)) = 0 since S_F(t0) = 0, eqs. (28), (29) */
     for (i = 0; i < 6; i++)

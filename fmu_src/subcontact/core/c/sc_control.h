@@ -16,6 +16,7 @@
  *     I_p  = I_p,k-1 + Delta_k sgn(S_qp),  I_F = I_F,k-1 + Delta_k sgn(S_qF)
  *     S_vp = S_qp + gamma1 I_p,   S_vF = S_qF + gamma2 I_F      (32), (33)
  *     J    = J_varphi / ||J_varphi||,  Q = I - J^T J            (20)
+ *            (J_varphi = (n, (r_c x n_b)^T T^{-1}), n the measured contact normal n_c when given, else the wall's) 
  *     u_q  = -K_d (Q S_vp - beta J^T S_vF) + J^T (-lambda_d + S_F)
  *            + gamma2 J^T (tanh(mu S_qF) + eta I_F)             (34)
  *     u    = J_v(q)^{-T} u_q                                    (35)
@@ -98,6 +99,8 @@ typedef struct sc_control_input {
     double q_d[6];
     double q_dot_d[6];
     double lambda_d;
+    double n_c[3];          /* the surface's unit normal (NED) at the contact point, from the plant; (0, 0, 0):
+                               not given, the wall's n (J_varphi of (20) from it) */
 } sc_control_input;
 
 /* One sample's outputs. */

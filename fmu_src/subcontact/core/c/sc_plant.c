@@ -125,7 +125,7 @@ void sc_plant_xdot(const sc_plant_params *p, const double E[7], const double x[1
     for (i = 0; i < 6; ++i)                                 /* acc = M_v^{-1} (u - h_v), (1) */
         f[i] = u[i] - (c[i] + dv[i] + gv[i]);
     sc_mat6_vec(p->Mi, f, e);
-    sc_contact_geometry(p->n, p->d, p->r_c, x[0], x[1], x[2], v, R, &cg);
+    sc_surface_geometry(&p->surf, p->r_c, x[0], x[1], x[2], v, R, &cg);
     if (p->flags & SC_COMPLIANT) {
         lam = sc_hunt_crossley(p->co[0], p->co[1], cg.varphi, cg.varphi_dot, E[3]);
         if (lam != 0.0) {
@@ -167,7 +167,7 @@ void sc_plant_constraint_error(const sc_plant_params *p, const double x[12], dou
     double R[9], w[6];
     sc_trig_cs(x[3], x[4], x[5], &t);
     sc_rotation_cs(t.cph, t.sph, t.cth, t.sth, t.cps, t.sps, R);
-    sc_contact_geometry(p->n, p->d, p->r_c, x[0], x[1], x[2], x + 6, R, &cg);
+    sc_surface_geometry(&p->surf, p->r_c, x[0], x[1], x[2], x + 6, R, &cg);
     out[0] = cg.varphi;
     out[1] = cg.varphi_dot;
     out[2] = w_ma(p->MiA, cg.a, w);
@@ -186,7 +186,7 @@ int sc_plant_is_active(const sc_plant_params *p, const double E[7], const double
         return 0;
     }
     sc_plant_constraint_error(p, x, ce);
-    if (ce[0] > sc_varphi_tolerance(p->n, p->d, p->r_c, p->P, p->D, x, h))
+    if (ce[0] > sc_surface_tolerance(&p->surf, p->r_c, p->P, p->D, x, h))
         return 0;
     sc_plant_xdot(p, E, x, u, 0.0, 0, 1, f);
     return f[12] >= 0.0;
@@ -213,15 +213,20 @@ void sc_plant_contact_out(const sc_plant_params *p, const double x[12], double l
     sc_contact_geom cg;
     double R[9], b[6], s, al, fx, fy, fz, rx, ry, rz;
     const double *n = p->n, *r_c = p->r_c;
+    double nc[3];
     sc_trig_cs(x[3], x[4], x[5], &t);
     sc_rotation_cs(t.cph, t.sph, t.cth, t.sth, t.cps, t.sps, R);
+    if (p->surf.kind != SC_SURFACE_PLANE) {   /* the normal at the contact point */
+        sc_surface_normal(&p->surf, r_c, x[0], x[1], x[2], R, nc);
+        n = nc;
+    }
     if (!(p->flags & SC_FRICTION)) {
         sc_plant_wrench_R(n, r_c, R, lam, out);
         out[6] = 0.0;
         out[7] = 0.0;
         return;
     }
-    sc_contact_geometry(n, p->d, r_c, x[0], x[1], x[2], x + 6, R, &cg);
+    sc_surface_geometry(&p->surf, r_c, x[0], x[1], x[2], x + 6, R, &cg);
     sc_friction_unit(p->fr, r_c, cg.a[0], cg.a[1], cg.a[2], cg.varphi_dot, x + 6, b, &s);
     al = fabs(lam);
     /* force n lambda + R t |lambda| (NED), moment (R r_c) x force */
@@ -239,6 +244,21 @@ void sc_plant_contact_out(const sc_plant_params *p, const double x[12], double l
     out[5] = rx * fy - ry * fx;
     out[6] = al * sqrt(b[0] * b[0] + b[1] * b[1] + b[2] * b[2]);
     out[7] = s;
+}
+
+void sc_plant_normal(const sc_plant_params *p, const double x[12], double n[3])
+{
+    sc_trig t;
+    double R[9];
+    if (p->surf.kind == SC_SURFACE_PLANE) {
+        n[0] = p->n[0];
+        n[1] = p->n[1];
+        n[2] = p->n[2];
+        return;
+    }
+    sc_trig_cs(x[3], x[4], x[5], &t);
+    sc_rotation_cs(t.cph, t.sph, t.cth, t.sth, t.cps, t.sps, R);
+    sc_surface_normal(&p->surf, p->r_c, x[0], x[1], x[2], R, n);
 }
 
 void sc_plant_outputs(const sc_plant_params *p, const double E[7], const double x[12], const double u[6],
@@ -322,7 +342,7 @@ static void project(const sc_plant_params *p, double x[12], double e1, double e2
     int i;
     sc_trig_cs(x[3], x[4], x[5], &t);
     sc_pose_maps(&t, R, T);
-    sc_contact_geometry(p->n, p->d, p->r_c, x[0], x[1], x[2], v, R, &cg);
+    sc_surface_geometry(&p->surf, p->r_c, x[0], x[1], x[2], v, R, &cg);
     m_a = w_ma(p->MiA, cg.a, w);
     sc_q_dot_rt(R, T, w, q);
     dq = (e1 - cg.varphi) / m_a;
@@ -330,7 +350,7 @@ static void project(const sc_plant_params *p, double x[12], double e1, double e2
         x[i] = x[i] + dq * q[i];
     sc_trig_cs(x[3], x[4], x[5], &t);
     sc_rotation_cs(t.cph, t.sph, t.cth, t.sth, t.cps, t.sps, R);
-    sc_contact_geometry(p->n, p->d, p->r_c, x[0], x[1], x[2], v, R, &cg);
+    sc_surface_geometry(&p->surf, p->r_c, x[0], x[1], x[2], v, R, &cg);
     m_a = w_ma(p->MiA, cg.a, w);
     dv = (e2 - cg.varphi_dot) / m_a;
     for (i = 0; i < 6; ++i)
@@ -503,6 +523,9 @@ void sc_plant_config_defaults(sc_plant_config *c)
     c->force_tol = 1e-9;
     c->h_max = 1e-2;
     c->max_substeps = 100000;
+    c->surface = SC_SURFACE_PLANE;
+    c->surf_axis[1] = 1.0;
+    c->surf_radius = 1.0;
 }
 
 static int fail(char *msg, unsigned long len, const char *text, double value)
@@ -667,6 +690,7 @@ void sc_plant_derive(const sc_plant_config *c, sc_plant_params *p, sc_current_pa
         p->r_c[i] = c->r_c[i];
     }
     p->d = c->d;
+    (void)sc_surface_init(&p->surf, c->surface, c->n, c->d, c->surf_c, c->surf_axis, c->surf_radius);
     p->P = c->P;
     p->D = c->D;
     p->mode = c->mode;
@@ -792,6 +816,20 @@ int sc_plant_init(const sc_plant_config *c, sc_plant_params *p, sc_current_param
     }
     if (sc_wall_normalize(c->n, c->d, nn, &dd) != 0)
         return fail(msg, len, "wall normal 'wall.n.x', 'wall.n.y', 'wall.n.z' must be non-zero%.0s", 0.0);
+    if (c->surface < SC_SURFACE_PLANE || c->surface > SC_SURFACE_HULL)
+        return fail(msg, len, "'wall.surface' must be 0 (plane), 1 (pipe) or 2 (hull), got %.0f", (double)c->surface);
+    if (c->surface != SC_SURFACE_PLANE) {
+        sc_surface sf;
+        for (i = 0; i < 3; ++i)
+            if (!isfinite(c->surf_c[i]) || !isfinite(c->surf_axis[i]))
+                return fail(msg, len, "'wall.c.x/y/z' and 'wall.axis.x/y/z' must be finite numbers, got %.17g",
+                            isfinite(c->surf_c[i]) ? c->surf_axis[i] : c->surf_c[i]);
+        if (!(isfinite(c->surf_radius) && c->surf_radius > 0.0))
+            return fail(msg, len, "'wall.radius' must be a finite number > 0 (m), got %.17g", c->surf_radius);
+        if (sc_surface_init(&sf, c->surface, nn, dd, c->surf_c, c->surf_axis, c->surf_radius) != 0)
+            return fail(msg, len, "the pipe's axis 'wall.axis.x', 'wall.axis.y', 'wall.axis.z' must be non-zero%.0s",
+                        0.0);
+    }
     if (c->P < 0.0)
         return fail(msg, len, "constraint stabilization 'wall.P' must be >= 0 (1/s^2), got %.17g", c->P);
     if (c->D < 0.0)

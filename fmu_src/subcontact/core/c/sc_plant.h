@@ -70,6 +70,7 @@ typedef struct sc_plant_params {
     int32_t flags;      /* SC_FRICTION | SC_CURRENT | SC_COMPLIANT */
     int32_t mode;       /* SC_MODE_* */
     int32_t pad_;
+    sc_surface surf;    /* the contact surface (the plane: n, d as above) */
 } sc_plant_params;
 
 /* ---------------------------------------------------------------------------------------------------------
@@ -97,6 +98,11 @@ typedef struct sc_plant_config {
     double kappa, force_tol, h_max;
     int32_t max_substeps;
     int32_t pad1_;
+    /* the contact surface: wall.surface (SC_SURFACE_*, default the plane), wall.c.{x,y,z} (pipe: axis point;
+       hull: centre), wall.axis.{x,y,z} (pipe), wall.radius (pipe, hull) */
+    int32_t surface;
+    int32_t pad2_;
+    double surf_c[3], surf_axis[3], surf_radius;
 } sc_plant_config;
 
 /* The FMU's state between calls (plain data: FMU get/set/serialize state is a memcpy). */
@@ -134,6 +140,9 @@ void sc_plant_constraint_error(const sc_plant_params *p, const double x[12], dou
 
 /* (F_c^(0) (6), friction force magnitude, slip speed) at x for the normal force lam (eq. (9), (F1)). */
 void sc_plant_contact_out(const sc_plant_params *p, const double x[12], double lam, double out[8]);
+
+/* The surface's unit normal (NED) at the contact point of x (the FMU's outputs n.x, n.y, n.z). */
+void sc_plant_normal(const sc_plant_params *p, const double x[12], double n[3]);
 
 /* F_c^(0) = (n lambda, (R r_c) x n lambda) (eq. (9)). */
 void sc_plant_wrench_R(const double n[3], const double r_c[3], const double R[9], double lam, double out[6]);
