@@ -15,6 +15,8 @@ PROFILES = {
     "smooth_step": Profile(kind="smooth_step", value=1.0, amplitude=0.5, t0=0.3, duration=2.0),
     "sinusoid": Profile(kind="sinusoid", value=1.0, amplitude=0.5, period=5.0, t0=0.2, phase=0.4),
     "ramp": Profile(kind="ramp", value=-0.2, amplitude=0.8, t0=0.5, duration=1.5),
+    "smooth_sinusoid": Profile(kind="smooth_sinusoid", value=0.5, amplitude=2.0, t0=0.4, duration=3.0, period=7.0,
+                               phase=0.3),
 }
 KINKS = {"step": [0.7], "smooth_step": [], "ramp": [0.5, 2.0]}
 

@@ -240,3 +240,21 @@ def test_large_radius_across_the_motion_is_the_wall(rexrov, wall_run, surface):
     assert dq[0] < 2.0 * dz**2 / (2.0 * BIG) and dq.max() < 1e-6
     tilt = dz / BIG
     assert np.abs(wall_run["lambda"] - b["lambda"]).max() < tilt * np.abs(wall_run.block("u")).max()
+
+
+def test_smooth_sinusoid_pair_moves_along_the_arc():
+    """A path over a hull (the reference kind smooth_sinusoid): x_d = c_x + rho sin(a + pi/2), z_d = c_z + rho sin(a)
+    with the same smoothed argument a(t) stays on the circle of radius rho, sweeps 2 pi duration / period
+    from the phase, and starts and stops at rest; its rates are the derivative of the values."""
+    rho, c_x, c_z, a0, sweep = 5.0, -3.0, 1.0, 0.0, 0.1
+    period = 2 * math.pi * 4.0 / sweep
+    x = Profile(kind="smooth_sinusoid", value=c_x, amplitude=rho, t0=1.0, duration=4.0, period=period,
+                phase=a0 + math.pi / 2)
+    z = Profile(kind="smooth_sinusoid", value=c_z, amplitude=rho, t0=1.0, duration=4.0, period=period, phase=a0)
+    for t in np.linspace(0.0, 6.0, 61):
+        (xv, xr), (zv, zr) = x.evaluate(t), z.evaluate(t)
+        assert math.hypot(xv - c_x, zv - c_z) == pytest.approx(rho, abs=1e-14)
+        assert (xv - c_x) * xr + (zv - c_z) * zr == pytest.approx(0.0, abs=1e-12)   # tangent to the circle
+    assert x.evaluate(0.5) == (pytest.approx(c_x + rho), 0.0)
+    assert z.evaluate(5.5)[0] == pytest.approx(c_z + rho * math.sin(sweep), abs=1e-14)
+    assert z.evaluate(5.5)[1] == 0.0 and z.evaluate(1.0)[1] == 0.0

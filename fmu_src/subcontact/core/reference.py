@@ -8,6 +8,10 @@ Every channel is ``value + amplitude * shape(t)`` with an analytic time derivati
                    (quintic: zero rate and acceleration at both ends)
 * ``sinusoid``:    value + amplitude * sin(2 pi (t - t0)/period + phase)
 * ``ramp``:        value + amplitude * clip((t - t0)/duration, 0, 1)   (rate amplitude/duration inside)
+* ``smooth_sinusoid``: value + amplitude * sin(2 pi duration s((t - t0)/duration) / period + phase): the
+                   sinusoid on the quintically smoothed time, its argument sweeping 2 pi duration / period
+                   from phase, at rest at both ends. Two channels with phases 90 deg apart (and the same
+                   t0, duration, period) move a point along a circle's arc: a path over a hull
 
 The profiles are evaluated in C (core/c/sc_reference.c, the one implementation, which the standalone
 ReferenceGenerator FMU compiles in too) through ``subcontact.core._control_c``; this module keeps the
@@ -27,7 +31,7 @@ from .errors import SubcontactError
 __all__ = ["Profile", "Reference", "ProfileError", "PROFILE_KINDS"]
 
 #: in the order of their integer codes (sc_reference.h's SC_PROFILE_*, the FMU's ref.<channel>.kind)
-PROFILE_KINDS = ("constant", "step", "smooth_step", "sinusoid", "ramp")
+PROFILE_KINDS = ("constant", "step", "smooth_step", "sinusoid", "ramp", "smooth_sinusoid")
 
 
 class ProfileError(SubcontactError, ValueError):

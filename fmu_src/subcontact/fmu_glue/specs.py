@@ -28,7 +28,7 @@ SURFACE_CODES = {"plane": 0, "pipe": 1, "hull": 2}
 #: the contact normal at the contact point: the plant's outputs, the controllers' optional inputs
 N_NAMES = ("n.x", "n.y", "n.z")
 #: Integer codes of the reference generator's profile kinds.
-PROFILE_CODES = {"constant": 0, "step": 1, "smooth_step": 2, "sinusoid": 3, "ramp": 4}
+PROFILE_CODES = {"constant": 0, "step": 1, "smooth_step": 2, "sinusoid": 3, "ramp": 4, "smooth_sinusoid": 5}
 
 #: SI base-unit exponents of every unit used (kg, m, s, rad) for UnitDefinitions.
 UNITS_SI = {
@@ -154,6 +154,9 @@ def plant_variables(vehicle, wall) -> list[Var]:
     out.append(Var("F_t", "output", "N", 0.0, "Friction force magnitude at the contact point", depends_on=fb))
     out.append(Var("slip", "output", "m/s", 0.0, "Slip speed of the contact point along the wall (0 without "
                    "friction)"))
+    out += [Var(name, "output", "1", wall.n[i], f"Unit normal of the surface at the contact point (NED, into free "
+                f"space), {name[2]}: the direction of the contact force and of J_varphi") for i, name in
+            enumerate(N_NAMES)]
     for k, val in vehicle.to_flat().items():
         lo = 0.0 if k in ("mass", "volume", "rho", "g") else None
         hi = 0.0 if k.startswith("D_") else None
@@ -199,9 +202,6 @@ def plant_variables(vehicle, wall) -> list[Var]:
     out += [Var(f"wall.axis.{c}", "parameter", "1", wall.axis[i], f"Pipe axis direction (NED, normalised), {c}")
             for i, c in enumerate("xyz")]
     out.append(Var("wall.radius", "parameter", "m", wall.radius, "Pipe or hull radius", min=0.0))
-    out += [Var(name, "output", "1", wall.n[i], f"Unit normal of the surface at the contact point (NED, into free "
-                f"space), {name[2]}: the direction of the contact force and of J_varphi") for i, name in
-            enumerate(N_NAMES)]
     return out
 
 
@@ -220,7 +220,8 @@ def _controller_io() -> list[Var]:
     ins += _vec("q_d", Q_NAMES, "input", _LIN, "Desired q")
     ins += _vec("q_dot_d", Q_NAMES, "input", _VEL, "Desired q_dot")
     ins.append(Var("lambda_d", "input", "N", 0.0, "Desired normal contact force"))
-    all_in = tuple(v.name for v in ins) + N_NAMES    # n.*: appended after the parameters (contact_normal_inputs)
+    ins += contact_normal_inputs()
+    all_in = tuple(v.name for v in ins)
     outs = []
     outs += _vec("u", U_NAMES, "output", _FRC, "Thrust wrench command, body frame", depends_on=all_in)
     outs += _vec("S_qp", Q_NAMES, "output", _VEL, "Position manifold S_qp, eq. (26)", depends_on=all_in)
@@ -272,7 +273,7 @@ def sliding_pd_variables(vehicle, wall, gains) -> list[Var]:
         Var("eta", "parameter", "1/s", g.eta, "Force integral gain eta, eq. (34)", min=0.0),
         Var("mu", "parameter", "1", g.mu, "tanh slope mu, eq. (34)", min=0.0),
     ]
-    return _controller_io() + params + _m_hat(vehicle) + _wall_geometry(wall) + _timing() + contact_normal_inputs()
+    return _controller_io() + params + _m_hat(vehicle) + _wall_geometry(wall) + _timing()
 
 
 def pd_variables(vehicle, wall, gains) -> list[Var]:
@@ -283,7 +284,7 @@ def pd_variables(vehicle, wall, gains) -> list[Var]:
         Var("sigma", "parameter", "1/s", g.sigma, "sigma of the S_qp diagnostic, eq. (24)", min=0.0),
         Var("alpha", "parameter", "1/s", g.alpha, "alpha of the S_qp diagnostic, eq. (25)", min=0.0),
     ]
-    return _controller_io() + params + _m_hat(vehicle) + _wall_geometry(wall) + _timing() + contact_normal_inputs()
+    return _controller_io() + params + _m_hat(vehicle) + _wall_geometry(wall) + _timing()
 
 
 #: the approach-and-push supervisor's own parameters: (name, unit, description), defaults from the core
@@ -316,7 +317,7 @@ def approach_push_variables(vehicle, wall, gains) -> list[Var]:
                type="Integer" if n in ("n_on", "n_off") else "Real") for n, u, d in _SUPERVISOR_VARS]
     sliding = [v for v in sliding_pd_variables(vehicle, wall, gains) if v.causality == "parameter"
                and not v.name.startswith(("M_hat.", "wall.", "expected_"))]
-    return io + sliding + sup + _m_hat(vehicle) + _wall_geometry(wall) + _timing() + contact_normal_inputs()
+    return io + sliding + sup + _m_hat(vehicle) + _wall_geometry(wall) + _timing()
 
 
 REFERENCE_CHANNELS = Q_NAMES + ("lambda",)
@@ -335,7 +336,8 @@ def reference_variables(reference) -> list[Var]:
         p = f"ref.{ch}"
         params += [
             Var(f"{p}.kind", "parameter", "1", PROFILE_CODES[prof.kind],
-                "Profile: 0 constant, 1 step, 2 smooth_step, 3 sinusoid, 4 ramp", type="Integer", min=0, max=4),
+                "Profile: 0 constant, 1 step, 2 smooth_step, 3 sinusoid, 4 ramp, 5 smooth_sinusoid", type="Integer",
+                min=0, max=5),
             Var(f"{p}.value", "parameter", unit, prof.value, "Constant / initial value / offset"),
             Var(f"{p}.amplitude", "parameter", unit, prof.amplitude, "Step height or sinusoid amplitude"),
             Var(f"{p}.t0", "parameter", "s", prof.t0, "Start time of the step / ramp; sinusoid time origin"),

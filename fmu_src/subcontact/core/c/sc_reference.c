@@ -19,10 +19,10 @@ int sc_profile_check(const sc_profile *p, char *msg, size_t msg_len)
     const double vals[6] = {p->value, p->amplitude, p->t0, p->duration, p->period, p->phase};
     static const char *const names[6] = {"value", "amplitude", "t0", "duration", "period", "phase"};
     int i;
-    if (p->kind < SC_PROFILE_CONSTANT || p->kind > SC_PROFILE_RAMP) {
+    if (p->kind < SC_PROFILE_CONSTANT || p->kind > SC_PROFILE_SMOOTH_SINUSOID) {
         if (msg != NULL && msg_len > 0)
             snprintf(msg, msg_len, "profile 'kind' must be one of 0 (constant), 1 (step), 2 (smooth_step), "
-                     "3 (sinusoid), 4 (ramp), got %ld", (long)p->kind);
+                     "3 (sinusoid), 4 (ramp), 5 (smooth_sinusoid), got %ld", (long)p->kind);
         return SC_REFERENCE_EINVAL;
     }
     for (i = 0; i < 6; i++)
@@ -33,6 +33,10 @@ int sc_profile_check(const sc_profile *p, char *msg, size_t msg_len)
                                                              : "must be > 0 for smooth_step", "duration", p->duration);
     if (p->kind == SC_PROFILE_SINUSOID && !(p->period > 0.0))
         return fail(msg, msg_len, "must be > 0 for a sinusoid", "period", p->period);
+    if (p->kind == SC_PROFILE_SMOOTH_SINUSOID && !(p->period > 0.0))
+        return fail(msg, msg_len, "must be > 0 for smooth_sinusoid", "period", p->period);
+    if (p->kind == SC_PROFILE_SMOOTH_SINUSOID && !(p->duration > 0.0))
+        return fail(msg, msg_len, "must be > 0 for smooth_sinusoid", "duration", p->duration);
     return SC_REFERENCE_OK;
 }
 
@@ -67,6 +71,13 @@ void sc_profile_eval(const sc_profile *p, double t, double *value, double *rate)
         arg = w * (t - p->t0) + p->phase;
         *value = p->value + p->amplitude * sin(arg);
         *rate = p->amplitude * w * cos(arg);
+        return;
+    case SC_PROFILE_SMOOTH_SINUSOID:    /* value + amplitude sin(2 pi duration s(x) / period + phase) */
+        w = 2.0 * SC_PI / p->period;
+        sc_quintic_step((t - p->t0) / p->duration, &s, &ds);
+        arg = w * p->duration * s + p->phase;
+        *value = p->value + p->amplitude * sin(arg);
+        *rate = p->amplitude * w * ds * cos(arg);
         return;
     default:
         break;

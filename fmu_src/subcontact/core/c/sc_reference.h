@@ -21,7 +21,12 @@ enum {
     SC_PROFILE_STEP = 1,
     SC_PROFILE_SMOOTH_STEP = 2,
     SC_PROFILE_SINUSOID = 3,
-    SC_PROFILE_RAMP = 4
+    SC_PROFILE_RAMP = 4,
+    /* the sinusoid on the smoothed time tau = t0 + duration s((t - t0) / duration), s the quintic step: the
+       argument sweeps 2 pi duration / period from phase and stops, at rest at both ends. Two channels with the
+       same t0, duration, period and phases 90 deg apart move a point along a circle's arc (a path over a
+       hull, docs/physics.md) */
+    SC_PROFILE_SMOOTH_SINUSOID = 5
 };
 
 #define SC_REFERENCE_OK 0
@@ -46,7 +51,8 @@ typedef struct sc_reference_params {
 } sc_reference_params;
 
 /* 0, or SC_REFERENCE_EINVAL with a one-line message in msg (msg_len bytes, may be 0) naming the field:
- * kind outside 0-4, a non-finite number, duration <= 0 for smooth_step / ramp, period <= 0 for a sinusoid. */
+ * kind outside 0-5, a non-finite number, duration <= 0 for smooth_step / ramp / smooth_sinusoid, period <= 0 for
+ * a sinusoid or smooth_sinusoid. */
 int sc_profile_check(const sc_profile *p, char *msg, size_t msg_len);
 
 /* (value, rate) of one profile at t. */
