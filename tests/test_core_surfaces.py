@@ -258,3 +258,80 @@ def test_smooth_sinusoid_pair_moves_along_the_arc():
     assert x.evaluate(0.5) == (pytest.approx(c_x + rho), 0.0)
     assert z.evaluate(5.5)[0] == pytest.approx(c_z + rho * math.sin(sweep), abs=1e-14)
     assert z.evaluate(5.5)[1] == 0.0 and z.evaluate(1.0)[1] == 0.0
+
+
+# -- the contact modes and friction on a curved surface ----------------------------------------------
+def _on_pipe(wall, att=(0.1, -0.15, 0.2)):
+    """A pose with the contact point on the pipe's top (NED up: -z), at rest."""
+    from conftest import R_scipy
+    R = R_scipy(*att)
+    pc = np.asarray(wall.center) + np.array([0.0, 0.0, -wall.radius])
+    return tuple(pc - R @ np.asarray(wall.r_c)) + tuple(att) + (0.0,) * 6
+
+
+def test_unilateral_pipe_holds_a_push_and_releases_a_pull(rexrov):
+    """A body pressed onto a pipe (r_c != 0, tilted) with 2500 N along the normal stays on it, the force
+    compressive and steady (no release from varphi's rounding: the tolerance of the curved surface), and a
+    pull of 2500 N releases it at the first step (lambda = 0, varphi growing)."""
+    from subcontact.core.kinematics import rotation
+    wall = Wall(surface="pipe", center=(2.0, 0.0, 1.5), axis=(0.2, 1.0, 0.0), radius=0.4, r_c=(0.4, 0.15, -0.2),
+                mode="unilateral")
+    plant = Plant(rexrov, wall)
+    x = _on_pipe(wall)
+    R = np.array(rotation(*x[3:6])).reshape(3, 3)
+    n_b = R.T @ np.array(plant.contact_normal(x))
+    h = 5e-5
+
+    def push(F):   # the wrench of F along -n at the contact point, plus the restoring forces' cancellation
+        f = -F * n_b
+        from subcontact.core.vehicle import skew
+        return tuple(np.r_[f, skew(wall.r_c) @ f])
+    lam = []
+    xs = x
+    for k in range(600):
+        u = push(2500.0)
+        lam.append(plant.contact_force(xs, u, h=None if k == 0 else h))
+        xs = plant.step(xs, u, h)
+        assert plant.is_active(xs, u, h=h), k
+    lam = np.array(lam)
+    assert lam.min() > 0.0
+    assert np.abs(np.diff(lam)).max() < 5.0           # steady: no release-and-impact spikes (kN)
+    assert abs(plant.constraint_error(xs)[0]) < 1e-12
+    pull = push(-2500.0)
+    x1 = plant.step(xs, pull, h)
+    assert not plant.is_active(xs, pull, h=h)
+    assert plant.constraint_error(x1)[0] > 0.0
+
+
+def test_compliant_hull_force_is_hunt_crossley_of_the_distance(rexrov):
+    """mode compliant: lambda = k delta^n (1 + chi delta_dot), delta = -varphi the penetration into the sphere;
+    at rest, k delta^n."""
+    wall = Wall(surface="hull", center=(-3.0, 0.5, 1.0), radius=5.0, mode="compliant", k=2e6, exponent=1.5)
+    plant = Plant(rexrov, wall)
+    d = np.array([1.0, 0.2, -0.3]) / np.linalg.norm([1.0, 0.2, -0.3])
+    for delta in (1e-4, 1e-3, 4e-3):
+        p = np.asarray(wall.center) + (wall.radius - delta) * d
+        x = tuple(p) + (0.0,) * 9
+        phi = plant.constraint_error(x)[0]
+        assert phi == pytest.approx(-delta, rel=1e-10)      # the position's rounding, 1e-16 m of 1e-4 m
+        assert plant.contact_force(x, (0.0,) * 6) == pytest.approx(2e6 * (-phi)**1.5, rel=1e-13)
+        np.testing.assert_allclose(plant.contact_normal(x), d, atol=1e-15)
+
+
+def test_friction_on_a_pipe_opposes_the_slip_along_the_surface(rexrov, indep):
+    """The friction force (F_c minus the normal force lambda n) lies in the tangent plane at the contact point
+    and opposes the contact point's velocity there, with magnitude mu |lambda| (sliding well above v_eps)."""
+    wall = Wall(surface="pipe", center=(2.0, 0.0, 1.5), axis=(0.0, 1.0, 0.0), radius=0.4, r_c=(0.3, 0.0, 0.1),
+                mu_s=0.3, mu_d=0.3)
+    plant = Plant(rexrov, wall)
+    x = list(_on_pipe(wall, att=(0.0, 0.1, 0.0)))
+    x[6:12] = [0.2, 0.3, 0.0, 0.0, 0.0, 0.0]
+    n = np.array(plant.contact_normal(x))
+    R = indep.R(*x[3:6])
+    v_c = R @ (np.array(x[6:9]) + np.cross(x[9:12], wall.r_c))
+    v_t = v_c - (v_c @ n) * n
+    lam = 500.0
+    F = np.array(plant.contact_wrench_inertial(x, lam)[:3])
+    f = F - lam * n
+    assert abs(f @ n) < 1e-9
+    np.testing.assert_allclose(f, -0.3 * lam * v_t / np.sqrt(v_t @ v_t + wall.v_eps**2), rtol=1e-9)
