@@ -335,3 +335,31 @@ def test_friction_on_a_pipe_opposes_the_slip_along_the_surface(rexrov, indep):
     f = F - lam * n
     assert abs(f @ n) < 1e-9
     np.testing.assert_allclose(f, -0.3 * lam * v_t / np.sqrt(v_t @ v_t + wall.v_eps**2), rtol=1e-9)
+
+
+def test_sliding_pd_takes_J_varphi_from_the_measured_normal(rexrov):
+    """The paper's J_varphi(q) at a curved surface's contact point is the J_varphi of its tangent plane there:
+    the sliding PD given the contact normal n (Measurement.n) computes exactly what the sliding PD of the plane
+    with normal n computes, sample by sample; given the wall's own normal, exactly what it computes without."""
+    from subcontact.core.control import Measurement
+    gains = SlidingPDGains(M_hat=rexrov.M_hat())
+    r_c = (0.3, -0.1, 0.2)
+    n = np.array([0.8, 0.1, -0.5])
+    n = tuple(n / np.linalg.norm(n))
+    on_curve = SlidingPD(gains, Wall(r_c=r_c))
+    tangent = SlidingPD(gains, Wall(n=n, d=0.0, r_c=r_c))
+    plane = SlidingPD(gains, Wall(r_c=r_c))
+    rng = np.random.default_rng(7)
+    s1 = s2 = s3 = s4 = on_curve.initial_state()
+    for k in range(20):
+        q = tuple(rng.uniform(-0.3, 0.3, 6) + np.array([2.0, 0.0, 1.0, 0.0, 0.0, 0.0]))
+        v = tuple(rng.normal(size=6) * 0.1)
+        lam = 170.0 + rng.normal() * 5.0
+        qd, qdd = tuple(rng.uniform(-0.1, 0.1, 6)), tuple(rng.uniform(-0.1, 0.1, 6))
+        o1, s1 = on_curve.output(s1, k * 1e-3, Measurement(q, v, lam, n), qd, qdd, 170.0)
+        o2, s2 = tangent.output(s2, k * 1e-3, Measurement(q, v, lam), qd, qdd, 170.0)
+        assert o1 == o2
+        o3, s3 = plane.output(s3, k * 1e-3, Measurement(q, v, lam, (1.0, 0.0, 0.0)), qd, qdd, 170.0)
+        o4, s4 = plane.output(s4, k * 1e-3, Measurement(q, v, lam), qd, qdd, 170.0)
+        assert o3 == o4
+        assert o1.u != o4.u
