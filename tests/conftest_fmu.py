@@ -166,6 +166,7 @@ def loop_connections(ctrl: str = "ctrl", ref: str = "ref", plant: str = "plant",
                 (f"{plant}.q.{n}", f"{ctrl}.q.{n}")]
     con += [(f"{plant}.v.{n}", f"{ctrl}.v.{n}") for n in V]
     con += [(f"{plant}.lambda", f"{ctrl}.lambda"), (f"{ref}.lambda_d", f"{ctrl}.lambda_d")]
+    con += [(f"{plant}.n.{c}", f"{ctrl}.n.{c}") for c in "xyz"]      # the contact normal (J_varphi)
     if drive:
         con += [(f"{ctrl}.u.{n}", f"{plant}.u.{n}") for n in U]
     return con

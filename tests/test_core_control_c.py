@@ -142,6 +142,7 @@ int main(void)
         in.q[i] = q0[i]; in.v[i] = v0[i]; in.q_d[i] = qd[i]; in.q_dot_d[i] = qdd[i];
     }
     in.lambda = LAM0_; in.lambda_d = LAMD_;
+    in.n_c[0] = in.n_c[1] = in.n_c[2] = 0.0;   /* no contact normal given: the wall's */
     sc_control_state_init(&s0);
     sc_sliding_pd_output(&p, &s0, T0_, &in, &out, &s1);
     row("spd0", &out);

@@ -81,7 +81,7 @@ def test_plant_output_dependencies(fmus):
         assert d is not None, f"{name}: dependencies attribute missing (would mean 'all')"
         assert {int(i) for i in d.split()} == u_idx, (name, d)
     no_feedthrough = ([f"q.{n}" for n in Q] + [f"v.{n}" for n in V] + [f"q_dot.{n}" for n in Q]
-                      + ["varphi", "slip"])
+                      + ["varphi", "slip", "n.x", "n.y", "n.z"])
     for name in no_feedthrough:
         assert deps[index[name]] == "", (name, deps[index[name]])
     assert len(feedthrough) + len(no_feedthrough) == len(outputs)

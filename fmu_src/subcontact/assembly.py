@@ -18,6 +18,7 @@ from .cosim.system import InvalidSystem
 from .fmu_glue.specs import (
     ALGORITHM_CODES,
     CONTACT_MODE_CODES,
+    N_NAMES,
     PROFILE_CODES,
     Q_NAMES,
     REFERENCE_CHANNELS,
@@ -282,7 +283,15 @@ def run_system(scen: Scenario, run, fmu_dir: Path, fmu_remap=None) -> RunSystem:
         if not c.role and infos[c.name] is not None:
             record += [(f"{c.name}.{v.name}", f"{c.name}.{v.name}") for v in infos[c.name].md.modelVariables
                        if v.causality == "output" and v.type == "Real"]
-    return RunSystem(instances, connections, record, system.unconnected, roles,
+    # the controller's contact-normal inputs n.* mean "not connected" at their start value 0 (the wall's
+    # normal is used): left unconnected (a plant without n.*, a system without the connection) they are allowed
+    allowed = tuple(system.unconnected)
+    if ctrl is not None and infos[ctrl] is not None:
+        fed = {c.dst for c in connections}
+        allowed += tuple(f"{ctrl}.{n}" for n in N_NAMES
+                         if n in infos[ctrl].variables and infos[ctrl].variables[n].causality == "input"
+                         and f"{ctrl}.{n}" not in fed)
+    return RunSystem(instances, connections, record, allowed, roles,
                      frozenset(c.name for c in system.components if not c.builtin), not_taken)
 
 
