@@ -376,7 +376,7 @@ def run_system(scen: Scenario, run, fmu_dir: Path, fmu_remap=None) -> RunSystem:
     allowed = tuple(system.unconnected)
     if ctrl is not None and infos[ctrl] is not None:
         fed = {c.dst for c in connections}
-        allowed += tuple(f"{ctrl}.{n}" for n in N_NAMES
+        allowed += tuple(f"{ctrl}.{n}" for n in N_NAMES + ("n",)     # "n": the FMI 3 array
                          if n in infos[ctrl].variables and infos[ctrl].variables[n].causality == "input"
                          and f"{ctrl}.{n}" not in fed)
     return RunSystem(instances, connections, record, allowed, roles,
