@@ -15,7 +15,16 @@ from pathlib import Path
 from .columns import COLUMNS, OWNER
 from .cosim.master import Connection, Instance, Master
 from .cosim.system import FLOAT_TYPES, InvalidSystem, resolve
-from .fmu_glue.specs import ALGORITHM_CODES, CONTACT_MODE_CODES, PROFILE_CODES, Q_NAMES, REFERENCE_CHANNELS, V_NAMES
+from .fmu_glue.specs import (
+    ALGORITHM_CODES,
+    CONTACT_MODE_CODES,
+    N_NAMES,
+    PROFILE_CODES,
+    Q_NAMES,
+    REFERENCE_CHANNELS,
+    SURFACE_CODES,
+    V_NAMES,
+)
 from .fmustore import FMUError, check_fmu
 from .scenario import Scenario, force_loop_inputs, step_multiple
 
@@ -116,6 +125,11 @@ def role_parameters(scen: Scenario, run, role: str) -> dict:
         # friction, compliant contact and current
         out.update({"wall.mu_s": w.mu_s, "wall.mu_d": w.mu_d, "wall.v_eps": w.v_eps, "wall.v_stribeck": w.v_stribeck,
                     "wall.k": w.k, "wall.exponent": w.exponent, "wall.restitution": w.restitution})
+        if w.surface != "plane":    # a pipe or hull (docs/physics.md, "Curved contact surfaces")
+            out["wall.surface"] = SURFACE_CODES[w.surface]
+            out.update({f"wall.c.{a}": x for a, x in zip("xyz", w.center)})
+            out.update({f"wall.axis.{a}": x for a, x in zip("xyz", w.axis)})
+            out["wall.radius"] = w.radius
         c = scen.current
         out.update({"current.n": c.velocity[0], "current.e": c.velocity[1], "current.d": c.velocity[2],
                     "current.tau": c.tau, "current.sigma": c.sigma, "current.seed": c.seed,
@@ -127,7 +141,8 @@ def role_parameters(scen: Scenario, run, role: str) -> dict:
 
 
 _WALL_KEYS = {"normal": ("wall.n.x", "wall.n.y", "wall.n.z"), "offset": ("wall.d",),
-              "contact_point": ("wall.r_c.x", "wall.r_c.y", "wall.r_c.z"), "stiffness": ("wall.k",)}
+              "contact_point": ("wall.r_c.x", "wall.r_c.y", "wall.r_c.z"), "stiffness": ("wall.k",),
+              "center": ("wall.c.x", "wall.c.y", "wall.c.z"), "axis": ("wall.axis.x", "wall.axis.y", "wall.axis.z")}
 _INITIAL_KEYS = {"position": tuple(f"q0.{n}" for n in Q_NAMES[:3]),
                  "attitude": tuple(f"q0.{n}" for n in Q_NAMES[3:]),
                  "attitude_deg": tuple(f"q0.{n}" for n in Q_NAMES[3:]),
@@ -356,7 +371,15 @@ def run_system(scen: Scenario, run, fmu_dir: Path, fmu_remap=None) -> RunSystem:
                                for i in range(1, info.size(v.name) + 1)]
                 else:
                     record.append((f"{c.name}.{v.name}", f"{c.name}.{v.name}"))
-    return RunSystem(instances, connections, record, system.unconnected, roles,
+    # the controller's contact-normal inputs n.* mean "not connected" at their start value 0 (the wall's
+    # normal is used): left unconnected (a plant without n.*, a system without the connection) they are allowed
+    allowed = tuple(system.unconnected)
+    if ctrl is not None and infos[ctrl] is not None:
+        fed = {c.dst for c in connections}
+        allowed += tuple(f"{ctrl}.{n}" for n in N_NAMES + ("n",)     # "n": the FMI 3 array
+                         if n in infos[ctrl].variables and infos[ctrl].variables[n].causality == "input"
+                         and f"{ctrl}.{n}" not in fed)
+    return RunSystem(instances, connections, record, allowed, roles,
                      frozenset(c.name for c in system.components if not c.builtin), not_taken)
 
 

@@ -12,7 +12,7 @@ from ..core.vehicle import DOF_NAMES
 
 __all__ = ["Var", "Q_NAMES", "V_NAMES", "U_NAMES", "UNITS_SI", "plant_variables",
            "sliding_pd_variables", "pd_variables", "approach_push_variables", "reference_variables",
-           "CONTACT_MODE_CODES", "PROFILE_CODES", "ALGORITHM_CODES"]
+           "CONTACT_MODE_CODES", "SURFACE_CODES", "PROFILE_CODES", "ALGORITHM_CODES"]
 
 Q_NAMES = ("x", "y", "z", "phi", "theta", "psi")
 V_NAMES = ("u", "v", "w", "p", "q", "r")
@@ -23,8 +23,12 @@ _FRC = ("N", "N", "N", "N.m", "N.m", "N.m")
 
 #: Integer codes of the plant's contact mode parameter.
 CONTACT_MODE_CODES = {"bilateral": 0, "unilateral": 1, "none": 2, "compliant": 3}
+#: Integer codes of the plant's contact surface parameter (core/contact.py SURFACES).
+SURFACE_CODES = {"plane": 0, "pipe": 1, "hull": 2}
+#: the contact normal at the contact point: the plant's outputs, the controllers' optional inputs
+N_NAMES = ("n.x", "n.y", "n.z")
 #: Integer codes of the reference generator's profile kinds.
-PROFILE_CODES = {"constant": 0, "step": 1, "smooth_step": 2, "sinusoid": 3, "ramp": 4}
+PROFILE_CODES = {"constant": 0, "step": 1, "smooth_step": 2, "sinusoid": 3, "ramp": 4, "smooth_sinusoid": 5}
 
 #: SI base-unit exponents of every unit used (kg, m, s, rad) for UnitDefinitions.
 UNITS_SI = {
@@ -87,7 +91,9 @@ def fmu_wall_message(exc) -> str:
                       ("'d'", "'wall.d'"), ("'mode'", "'wall.mode'"), ("'mu_s'", "'wall.mu_s'"),
                       ("'mu_d'", "'wall.mu_d'"), ("'v_eps'", "'wall.v_eps'"), ("'v_stribeck'", "'wall.v_stribeck'"),
                       ("'k'", "'wall.k'"), ("'exponent'", "'wall.exponent'"),
-                      ("'restitution'", "'wall.restitution'")):
+                      ("'restitution'", "'wall.restitution'"), ("'surface'", "'wall.surface'"),
+                      ("'radius'", "'wall.radius'"), ("'center[", "'wall.c["), ("'axis'", "'wall.axis.x/y/z'"),
+                      ("'axis[", "'wall.axis[")):
         msg = msg.replace(core, fmu)
     return msg
 
@@ -148,6 +154,9 @@ def plant_variables(vehicle, wall) -> list[Var]:
     out.append(Var("F_t", "output", "N", 0.0, "Friction force magnitude at the contact point", depends_on=fb))
     out.append(Var("slip", "output", "m/s", 0.0, "Slip speed of the contact point along the wall (0 without "
                    "friction)"))
+    out += [Var(name, "output", "1", wall.n[i], f"Unit normal of the surface at the contact point (NED, into free "
+                f"space), {name[2]}: the direction of the contact force and of J_varphi") for i, name in
+            enumerate(N_NAMES)]
     for k, val in vehicle.to_flat().items():
         lo = 0.0 if k in ("mass", "volume", "rho", "g") else None
         hi = 0.0 if k.startswith("D_") else None
@@ -183,7 +192,24 @@ def plant_variables(vehicle, wall) -> list[Var]:
         Var("current.interval", "parameter", "s", 1.0, "Interval T between the knots of the current's "
             "Gauss-Markov variation (linear between them; > 0)", min=0.0),
     ]
+    # the contact surface (docs/physics.md, "Curved contact surfaces") and its normal at the contact point
+    out.append(Var("wall.surface", "parameter", "1", SURFACE_CODES[wall.surface],
+                   "Contact surface: 0 plane (wall.n, wall.d), 1 pipe (cylinder about the axis through wall.c along "
+                   "wall.axis, radius wall.radius, contact outside), 2 hull (sphere about wall.c, radius wall.radius, "
+                   "contact outside)", type="Integer", min=0, max=2))
+    out += [Var(f"wall.c.{c}", "parameter", "m", wall.center[i], f"Pipe: a point of its axis; hull: its centre "
+                f"(NED), {c}") for i, c in enumerate("xyz")]
+    out += [Var(f"wall.axis.{c}", "parameter", "1", wall.axis[i], f"Pipe axis direction (NED, normalised), {c}")
+            for i, c in enumerate("xyz")]
+    out.append(Var("wall.radius", "parameter", "m", wall.radius, "Pipe or hull radius", min=0.0))
     return out
+
+
+def contact_normal_inputs() -> list[Var]:
+    """The controllers' optional inputs n.x, n.y, n.z: the plant's contact normal (0, 0, 0: not connected, the
+    wall parameter's normal is used)."""
+    return [Var(name, "input", "1", 0.0, f"Surface normal at the contact point from the plant (NED), {name[2]}; "
+                f"all 0: not connected (wall.n.*)") for name in N_NAMES]
 
 
 def _controller_io() -> list[Var]:
@@ -194,6 +220,7 @@ def _controller_io() -> list[Var]:
     ins += _vec("q_d", Q_NAMES, "input", _LIN, "Desired q")
     ins += _vec("q_dot_d", Q_NAMES, "input", _VEL, "Desired q_dot")
     ins.append(Var("lambda_d", "input", "N", 0.0, "Desired normal contact force"))
+    ins += contact_normal_inputs()
     all_in = tuple(v.name for v in ins)
     outs = []
     outs += _vec("u", U_NAMES, "output", _FRC, "Thrust wrench command, body frame", depends_on=all_in)
@@ -309,7 +336,8 @@ def reference_variables(reference) -> list[Var]:
         p = f"ref.{ch}"
         params += [
             Var(f"{p}.kind", "parameter", "1", PROFILE_CODES[prof.kind],
-                "Profile: 0 constant, 1 step, 2 smooth_step, 3 sinusoid, 4 ramp", type="Integer", min=0, max=4),
+                "Profile: 0 constant, 1 step, 2 smooth_step, 3 sinusoid, 4 ramp, 5 smooth_sinusoid", type="Integer",
+                min=0, max=5),
             Var(f"{p}.value", "parameter", unit, prof.value, "Constant / initial value / offset"),
             Var(f"{p}.amplitude", "parameter", unit, prof.amplitude, "Step height or sinusoid amplitude"),
             Var(f"{p}.t0", "parameter", "s", prof.t0, "Start time of the step / ramp; sinusoid time origin"),
