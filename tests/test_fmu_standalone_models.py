@@ -73,14 +73,9 @@ def test_same_numbers_as_the_python_fmu(standalone, fmus, model):  # noqa: F811
     from fmpy import read_model_description
     outs = [v.name for v in read_model_description(str(fmus.path[model])).modelVariables
             if v.causality == "output"]
-    start = {}
-    if model == "Sensors":
-        # the noise: sc_rng here, numpy's PCG64 in a Python core that does not use sc_rng yet; the sampling,
-        # delays, bias and quantisation compared without it
-        start = {v.name: 0.0 for v in read_model_description(str(fmus.path[model])).modelVariables
-                 if v.name.startswith("noise_std.")}
-    got, _ = _simulate(standalone / f"{model}.fmu", model, outs, start)
-    want, _ = _simulate(fmus.path[model], model, outs, start)
+    # the Sensors' noise included: both kinds draw it from sc_rng (core/c/sc_rng.c) with the same seed
+    got, _ = _simulate(standalone / f"{model}.fmu", model, outs)
+    want, _ = _simulate(fmus.path[model], model, outs)
     assert got.dtype.names == want.dtype.names
     for name in got.dtype.names:
         if model in ("SubmarinePlant", "Thrusters"):
@@ -96,8 +91,6 @@ def test_same_numbers_as_the_python_fmu(standalone, fmus, model):  # noqa: F811
 @pytest.mark.parametrize("model", sorted(FOLDER))
 def test_shipped_reference_is_reproduced(standalone, model):
     _ready(model)
-    if model == "Sensors":
-        pytest.skip("Sensors_ref.csv holds numpy's noise sequence: regenerated when the Python core uses sc_rng")
     got, ref = _simulate(standalone / f"{model}.fmu", model)
     for name in ref.dtype.names[1:]:
         scale = max(1.0, float(np.max(np.abs(ref[name]))))
@@ -184,6 +177,60 @@ def test_paper_loop_in_a_host_without_python_is_the_masters_run(standalone, host
     # the loop regulates as the paper's: on the wall, pushing
     col = 1 + [c for c, _ in _plan(tmp_path / "again", standalone)[1][3]].index("lambda")
     assert 100.0 < got[-1, col] < 400.0, got[-1, col]
+
+
+REALISTIC = ROOT / "scenarios" / "realistic_setpoint.toml"
+REALISTIC_STOP = 0.05     # s: 1000 plant steps of 50 us, 50 controller, sensor and reference steps of 1 ms
+
+
+def _realistic(fmu_dir: Path, run_name: str, stop: float):
+    """(scenario, instances in the master's Gauss-Seidel order, connections, record, base steps, master's data)
+    of a run of the five-FMU realistic loop."""
+    from subcontact.cosim.master import Master
+    from subcontact.runner import closed_loop
+    from subcontact.scenario import load_scenario
+    from subcontact.timegrid import whole_steps
+    scen = load_scenario(REALISTIC)
+    run = next(r for r in scen.runs if r.name == run_name)
+    instances, con, record = closed_loop(scen, run, fmu_dir)
+    master = Master(instances, con, record, algorithm=scen.algorithm)
+    order = master.check()
+    instances = sorted(instances, key=lambda i: order.index(i.name))
+    data = master.run(scen.start, stop, scen.step).data
+    return scen, instances, con, record, whole_steps(scen.start, stop, scen.step), data
+
+
+@pytest.mark.parametrize("run_name", ["sliding_pd_retuned", "pd"])
+def test_realistic_loop_in_a_host_without_python_is_the_masters_run(standalone, host, tmp_path, run_name):
+    """The five-FMU loop of scenarios/realistic_setpoint.toml (reference and sliding-PD or PD controller at
+    1 kHz, thrusters and plant at 50 us, sensors with seeded noise at their own rates, Gauss-Seidel) run by the
+    native host with the standalone FMUs under `env -i`, every Python hidden: every sample bit-identical to our
+    master's run (fmpy, in this Python) of the same FMUs, with the multi-rate rules of docs/multirate.md."""
+    for m in ("SubmarinePlant", "SlidingPDController", "PDController", "ReferenceGenerator", "Thrusters", "Sensors"):
+        _ready(m)
+    from plan import write_plan
+
+    from test_fmu_native import hidden_python
+    scen, instances, con, record, n, want = _realistic(standalone, run_name, REALISTIC_STOP)
+    assert {i.name: i.step_multiple for i in instances} == {"reference": 20, "controller": 20, "sensors": 20,
+                                                            "thrusters": 1, "plant": 1}
+    plan = tmp_path / "plan.txt"
+    cols = write_plan(plan, instances, con, record, scen.start, scen.step, n, tmp_path / "unzipped", scen.algorithm)
+    proc = hidden_python([str(host), "run", str(plan), str(tmp_path / "out.csv")], tmp_path)
+    if proc is None:
+        pytest.skip("this machine does not allow `unshare -m` (needs root or user namespaces)")
+    assert proc.returncode == 0 and "VISIBLE" not in proc.stdout, (proc.stdout, proc.stderr[-2000:])
+    got = np.loadtxt(tmp_path / "out.csv", delimiter=",", ndmin=2)
+    assert got.shape == want.shape == (n + 1, 1 + len(cols))
+    assert np.array_equal(got, want), np.max(np.abs(got - want))
+    # the noise and the hold are in it: the measured position differs from the true one and changes at the
+    # position sensor's 20 Hz only (samples at t = 0 and 0.05 s in this window)
+    i_q, i_m = 1 + cols.index("q.x"), 1 + cols.index("sensors.q_m.x")
+    assert np.any(got[:, i_m] != got[:, i_q])
+    assert len(np.unique(got[:, i_m])) <= 2
+    # the thrusters' lag: tau follows u, not equal to it
+    i_u, i_tau = 1 + cols.index("u.X"), 1 + cols.index("thrusters.tau.X")
+    assert np.any(got[1:, i_u] != got[1:, i_tau])
 
 
 @pytest.mark.parametrize("var", ["PYTHONHOME", "PYTHONPATH", "PYTHONIOENCODING", "PYTHONHASHSEED", "PYTHONMALLOC",

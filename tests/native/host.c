@@ -5,7 +5,8 @@
  *
  *   host run PLAN OUT [THREADS]     runs the co-simulation PLAN (written by the test from a scenario: which
  *                                   FMUs, start values, the Gauss-Seidel call sequence, the recorded
- *                                   values) and writes every sample to OUT (%.17g, exact); THREADS > 1
+ *                                   values, each FMU's step in base steps: "mult J M") and writes every
+ *                                   sample to OUT (%.17g, exact); THREADS > 1
  *                                   runs that many copies at once, one per thread (OUT.0, OUT.1, ...)
  *   host misuse PLAN N              N bad calls of each class in this one process (every one must return
  *                                   fmi2Error), then checks that a fresh instance still steps
@@ -111,6 +112,7 @@ typedef struct {
     unsigned write_vr[MAXV];
     int write_src[MAXV], write_idx[MAXV];
     int nvars;
+    long mult;                   /* communication step in base steps (multi-rate; 1 by default) */
     int has_bad;                 /* an invalid parameter value (for misuse) */
     char bad_kind;
     unsigned bad_vr;
@@ -204,6 +206,12 @@ static void read_plan(const char *path, Plan *p) {
             Unit *u = &p->u[p->n++];
             if (fscanf(f, "%4095s %4095s %127s %127s %d", u->so, u->uri, u->guid, u->name, &u->nvars) != 5)
                 die("bad instance line");
+            u->mult = 1;
+        } else if (!strcmp(key, "mult")) {
+            int i;
+            long m;
+            if (fscanf(f, "%d %ld", &i, &m) != 2 || i < 0 || i >= p->n || m < 1) die("bad mult line");
+            p->u[i].mult = m;
         } else if (!strcmp(key, "start")) {
             int i;
             char kind[8];
@@ -302,6 +310,7 @@ static void *run_plan(void *arg) {
             int i = p->seq_inst[s];
             Unit *u = &p->u[i];
             fmi2Status st;
+            if (k % u->mult) continue;   /* not due: its outputs held, its inputs kept (docs/multirate.md) */
             if (p->seq_kind[s] == 'r') {
                 st = u->api.getReal(c[i], u->read_vr, (size_t)u->nread, rbuf[i]);
             } else {
@@ -320,7 +329,8 @@ static void *run_plan(void *arg) {
         fputc('\n', out);
         if (k == p->nsteps) break;
         for (int i = 0; i < p->n; i++) {
-            fmi2Status st = p->u[i].api.doStep(c[i], t, p->h, 1);
+            if (k % p->u[i].mult) continue;
+            fmi2Status st = p->u[i].api.doStep(c[i], t, p->u[i].mult == 1 ? p->h : (double)p->u[i].mult * p->h, 1);
             if (st > fmi2Warning) {
                 fprintf(stderr, "host: %s: fmi2DoStep at t = %g returned %d\n", p->u[i].name, t, (int)st);
                 a->rc = 1;

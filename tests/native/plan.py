@@ -92,6 +92,9 @@ def write_plan(path: Path, instances, connections, record, t0: float, h: float, 
             name, value = BAD_PARAMETER[model]
             v = var[j][name]
             lines.append(f"badparam {j} {'I' if v.type == 'Integer' else 'R'} {v.valueReference} {float(value)!r}")
+    for j, (inst, _, _) in enumerate(units):
+        if getattr(inst, "step_multiple", 1) != 1:      # multi-rate: due at k a multiple of it, doStep(t_k, m h)
+            lines.append(f"mult {j} {int(inst.step_multiple)}")
     lines.append(f"time {t0!r} {h!r} {n_steps}")
     for j in range(len(units)):
         lines.append(f"reads {j} {len(reads[j])} " + " ".join(map(str, reads[j])))
@@ -133,8 +136,9 @@ def dahlquist_fmu(out_dir: Path, platforms=("linux64",)) -> Path:
     import uuid
     from xml.etree import ElementTree as ET
 
-    from subcontact.build import FmuDef, postprocess_model_description, write_standalone_fmu
     from lxml import etree
+
+    from subcontact.build import FmuDef, postprocess_model_description, write_standalone_fmu
     variables = dahlquist_variables()
     guid = "{" + str(uuid.uuid5(uuid.NAMESPACE_URL, "subcontact/tests/Dahlquist")) + "}"
     root = ET.Element("fmiModelDescription", fmiVersion="2.0", modelName="Dahlquist", guid=guid)
