@@ -87,3 +87,23 @@ def fmus(tmp_path_factory):
         with zipfile.ZipFile(out / f"{m}.fmu") as z:
             assert f"binaries/linux64/{m}.so" in z.namelist(), f"{m}.fmu built without its Linux binary"
     return BuiltFmus(out)
+
+
+@pytest.fixture(scope="session")
+def standalone_fmus(tmp_path_factory):
+    """Our FMUs as `subcontact run` builds them when no --fmus is given (standalone C FMUs for this machine's
+    platform; fmustore.ensure_fmus), built once per session in a fresh process: a conftest_fmu.BuiltFmus. The
+    tests of runs use these; the tests of the Python FMUs use ``fmus``."""
+    import subprocess
+    import sys
+
+    from conftest_fmu import BuiltFmus
+    from subcontact.registry import MODELS
+
+    out = tmp_path_factory.mktemp("standalone_fmus")
+    code = ("import sys; from subcontact.build import build_all, host_platform; "
+            "build_all(sys.argv[1], kind='standalone', platforms=[host_platform()])")
+    r = subprocess.run([sys.executable, "-c", code, str(out)], capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, f"the standalone build failed:\n{r.stderr}"
+    assert all((out / f"{m}.fmu").is_file() for m in MODELS)
+    return BuiltFmus(out)

@@ -27,7 +27,6 @@ import pytest
 
 import subcontact
 from subcontact import cli, runner
-from subcontact.accel import COMPILED_MODULES
 from subcontact.core.kernel_files import KERNEL_EXTENSIONS
 from subcontact.runner import write_csv_atomic
 
@@ -51,7 +50,8 @@ DECIMATION = 20           # one CSV row per 1 ms
 # ------------------------------------------------------------------------------------------------
 # fixtures and helpers
 
-# the session fixture `fmus` (tests/conftest.py) builds the FMUs once, in a fresh process
+# the session fixtures `standalone_fmus` (what a run builds; the end-to-end runs) and `fmus` (Python FMUs) of
+# tests/conftest.py build the FMUs once, in a fresh process
 
 
 
@@ -61,15 +61,16 @@ def _run_cmd(scenario: str, stop: float, out: Path, fmu_dir: Path) -> list[str]:
 
 
 @pytest.fixture(scope="module")
-def e2e(tmp_path_factory, fmus):
-    """Run the set-point (1.5 s) and tracking (2.5 s) scenarios in parallel; {name: (out dir, proc)}."""
+def e2e(tmp_path_factory, standalone_fmus):
+    """Run the set-point (1.5 s) and tracking (2.5 s) scenarios in parallel with the FMUs a user's run builds
+    (standalone); {name: (out dir, proc)}."""
     jobs = {}
     for name, stop in (("paper_setpoint", 1.5), ("paper_tracking", 2.5)):
         base = tmp_path_factory.mktemp(name)
         out = base / "results"
         # one FMU directory per concurrent run: if the sources change under the test, each run
         # rebuilds its own copy instead of two processes rebuilding the same files at once
-        own = shutil.copytree(fmus, base / "fmus")
+        own = shutil.copytree(standalone_fmus, base / "fmus")
         jobs[name] = (out, subprocess.Popen(_run_cmd(name, stop, out, own), cwd=REPO, text=True,
                                             stdout=subprocess.PIPE, stderr=subprocess.PIPE))
     done = {}
@@ -264,11 +265,13 @@ def test_metadata_json(e2e, name, stop):
             f = Path(d["file"])
             if f.is_file():
                 assert d["sha256"] == hashlib.sha256(f.read_bytes()).hexdigest(), f"{run}.{iname}: digest"
-                with zipfile.ZipFile(f) as z:     # how the FMU ran: its Cython-compiled modules (default build),
-                    # not the C kernels' extension modules every Python FMU carries
+                with zipfile.ZipFile(f) as z:     # how the FMU ran: its Cython-compiled modules (a Python FMU),
+                    # not the C kernels' extension modules every Python FMU carries; none in a standalone one
                     n_so = sum(1 for nm in z.namelist() if nm.startswith("resources/") and nm.endswith(".so")
                                and nm.rpartition("/")[2].split(".")[0] not in KERNEL_EXTENSIONS)
-                assert d["compiled_modules"] == n_so == len(COMPILED_MODULES), f"{run}.{iname}: compiled"
+                    kind = "standalone" if any(nm.startswith("sources/") for nm in z.namelist()) else "python"
+                assert d["kind"] == kind == "standalone", f"{run}.{iname}: the run used {d['kind']} FMUs"
+                assert d["compiled_modules"] == n_so == 0, f"{run}.{iname}: compiled"
 
 
 # ------------------------------------------------------------------------------------------------

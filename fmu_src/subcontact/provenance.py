@@ -34,8 +34,11 @@ def versions() -> dict:
 
 
 def fmus_used(system) -> dict:
-    """{instance: {"file", "sha256", "user_fmu", "compiled_modules"}} of a checked system's FMUs."""
+    """{instance: {"file", "sha256", "user_fmu", "kind", "compiled_modules"}} of a checked system's FMUs; ``kind``:
+    "standalone" or "python" for ours (build.fmu_kind), None for a user's."""
     from .accel import compiled_modules_in_fmu
+    from .build import fmu_kind
     return {i.name: {"file": str(i.fmu), "sha256": sha256_of(i.fmu), "user_fmu": i.name in system.user_fmus,
+                     "kind": None if i.name in system.user_fmus else fmu_kind(i.fmu),
                      "compiled_modules": len(compiled_modules_in_fmu(i.fmu))}
             for i in system.instances}
