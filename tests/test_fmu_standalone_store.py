@@ -77,16 +77,22 @@ def test_a_directory_given_is_used_as_it_is_of_either_kind(store, fmus, tmp_path
     assert not store["standalone"].exists() and not store["python"].exists()
 
 
-def test_run_builds_standalone_and_python_with_the_option(store, tmp_path, capsys):
+def test_run_builds_standalone_and_python_with_the_option(store, fmus, tmp_path, capsys):  # noqa: F811
+    import json
+
     from subcontact import cli
     from subcontact.build import fmu_kind
     args = ["run", str(ROOT / "scenarios" / "paper_setpoint.toml"), "--stop", "0.002", "--quiet", "--no-figures",
             "--run", "sliding_pd"]
     assert cli.main(args + ["--out", str(tmp_path / "res")]) == 0
     assert {fmu_kind(p) for p in store["standalone"].glob("*.fmu")} == {"standalone"}
+    # --python: the Python FMUs' directory (filled with the session's Python FMUs: fresh, so nothing is built)
+    shutil.copytree(fmus.dir, store["python"])
     assert cli.main(args + ["--out", str(tmp_path / "res-py"), "--python"]) == 0
-    used = {fmu_kind(p) for p in store["python"].glob("*.fmu")}
-    assert used == {"python"}
+    for res, kind, where in (("res", "standalone", store["standalone"]), ("res-py", "python", store["python"])):
+        used = json.loads((tmp_path / res / "metadata.json").read_text())["fmus"]["sliding_pd"]
+        assert {d["kind"] for d in used.values()} == {kind}, res
+        assert {Path(d["file"]).parent for d in used.values()} == {where}, res
     a = (tmp_path / "res" / "sliding_pd.csv").read_text().splitlines()
     b = (tmp_path / "res-py" / "sliding_pd.csv").read_text().splitlines()
     assert len(a) == len(b) > 2 and a[0] == b[0]
