@@ -6,7 +6,8 @@ absolute figures.
 * ``native doStep``: ns per fmi2DoStep of each FMU of the paper loop in the native C host (tests/native/host.c
   ``bench``: this thread's CPU time, median of 5 x N calls), both kinds of FMU;
 * ``b``: the paper set-point co-simulation (scenarios/paper_setpoint.toml, sliding PD, h = 50 us) with our
-  master, us per step (the stepping loop only: the master's wall_time), median of R runs, both kinds;
+  master, us per step: the stepping loop's wall time (the master's wall_time) and the run's CPU time, median of
+  R runs, both kinds;
 * ``real-time factor`` of (b);
 * ``size``: each FMU file's bytes.
 
@@ -22,6 +23,7 @@ import os
 import statistics
 import sys
 import tempfile
+import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -36,18 +38,22 @@ def build(kind: str, out: Path) -> Path:
     return out
 
 
-def b_us_per_step(fmu_dir: Path, n: int, repeat: int) -> list[float]:
+def b_us_per_step(fmu_dir: Path, n: int, repeat: int) -> tuple[list[float], list[float]]:
+    """(wall, CPU) us per step of (b), R runs each: the stepping loop's wall time (the master's wall_time) and this
+    process's CPU time of the run (instantiation included), which a loaded machine inflates less."""
     from subcontact.cosim.master import Master
     from subcontact.runner import closed_loop
     from subcontact.scenario import load_scenario
     scen = load_scenario(SCENARIO)
     run = next(r for r in scen.runs if r.name == "sliding_pd")
     inst, con, rec = closed_loop(scen, run, fmu_dir)
-    out = []
+    wall, cpu = [], []
     for _ in range(repeat):
+        c0 = time.process_time()
         res = Master(inst, con, rec, algorithm=scen.algorithm).run(0.0, n * scen.step, scen.step, decimation=20)
-        out.append(res.wall_time / n * 1e6)
-    return out
+        cpu.append((time.process_time() - c0) / n * 1e6)
+        wall.append(res.wall_time / n * 1e6)
+    return wall, cpu
 
 
 def main(argv=None) -> int:
@@ -58,7 +64,7 @@ def main(argv=None) -> int:
     ap.add_argument("--repeat", type=int, default=3, help="runs of (b) (default 3)")
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "standalone.json")
     a = ap.parse_args(argv)
-    from run import native_calls   # benchmarks/run.py: the native host's bench mode on the paper plan
+    from run import native_calls  # benchmarks/run.py: the native host's bench mode on the paper plan
     with tempfile.TemporaryDirectory(prefix="subcontact-bench-standalone-") as tmp:
         dirs = {"python": a.python_fmus or build("python", Path(tmp) / "python"),
                 "standalone": a.standalone_fmus or build("standalone", Path(tmp) / "standalone")}
@@ -70,7 +76,7 @@ def main(argv=None) -> int:
                               (("plant", "SubmarinePlant"), ("controller", "SlidingPDController"),
                                ("reference", "ReferenceGenerator"), ("pd_alone", "PDController"))
                               if f"{inst} doStep" in calls},
-                "b_us": b_us_per_step(d, a.n, a.repeat),
+                **dict(zip(("b_us", "b_cpu_us"), b_us_per_step(d, a.n, a.repeat))),
                 "size_bytes": {m: (d / f"{m}.fmu").stat().st_size for m in PAPER},
             }
     py, sa = res["python"], res["standalone"]
@@ -79,8 +85,11 @@ def main(argv=None) -> int:
     for m in sorted(set(py["doStep_ns"]) & set(sa["doStep_ns"])):
         rows.append((f"native doStep {m} (ns)", py["doStep_ns"][m], sa["doStep_ns"][m]))
     bp, bs = statistics.median(py["b_us"]), statistics.median(sa["b_us"])
-    rows.append(("(b) paper loop, our master (us/step)", bp, bs))
+    rows.append(("(b) paper loop, our master, wall (us/step)", bp, bs))
     rows.append(("(b) real-time factor", h_us / bp, h_us / bs))
+    cp, cs = statistics.median(py["b_cpu_us"]), statistics.median(sa["b_cpu_us"])
+    rows.append(("(b) paper loop, our master, CPU (us/step)", cp, cs))
+    rows.append(("(b) real-time factor on CPU time", h_us / cp, h_us / cs))
     for m in PAPER:
         rows.append((f"size {m} (KB)", py["size_bytes"][m] / 1024, sa["size_bytes"][m] / 1024))
     res["table"] = [{"what": w, "python": p, "standalone": s, "ratio": s / p} for w, p, s in rows]
