@@ -1,9 +1,10 @@
 """The standalone FMUs' other platforms: the win64 DLLs (zig) run by a win64 build of the native host
 (tests/native/host.c, mingw-w64) under wine, the aarch64-linux libraries (zig) run by an aarch64 build of the
-host under qemu-user: the paper loop's CSV (and the Dahlquist test model's) equals the linux64 run's, every
-sample; darwin64 (a universal x86_64 + arm64 binary, zig) is checked for the FMI exports in each slice's
-Mach-O symbol table. Skipped with the reason where a tool is missing (`make test-setup` installs wine64,
-mingw-w64, qemu-user-static and the aarch64 C library with apt-get; zig is the ziglang package).
+host under qemu-user: the paper loop's and the five-FMU realistic loop's CSVs (and the Dahlquist test model's)
+equal the linux64 run's, every sample (win64: to 1e-12 of each column's scale where libm is called); darwin64
+(a universal x86_64 + arm64 binary, zig) is checked for the FMI exports in each slice's Mach-O symbol table.
+Skipped with the reason where a tool is missing (`make test-setup` installs wine64, mingw-w64, qemu-user-static
+and the aarch64 C library with apt-get; zig is the ziglang package).
 """
 
 from __future__ import annotations
@@ -28,6 +29,11 @@ AARCH64_SYSROOT = "/usr/aarch64-linux-gnu"
 MINGW = shutil.which("x86_64-w64-mingw32-gcc")
 PLATFORMS = ["linux64", "win64", "aarch64-linux", "darwin64"]
 PAPER = ("SubmarinePlant", "SlidingPDController", "PDController", "ReferenceGenerator")
+#: the realistic loop's FMUs besides the paper loop's (scenarios/realistic_setpoint.toml, run pd_retuned: the PD
+#: controller, which the paper loop's run here does not step)
+REALISTIC = ("Thrusters", "Sensors")
+#: built for every platform and checked (darwin64 exports, size), run on linux64 only
+BUILT_ONLY = ("ApproachPushController",)
 
 
 def _zig():
@@ -44,27 +50,36 @@ def host(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def fmus(tmp_path_factory) -> dict[str, Path]:
-    """Dahlquist and, where the kernels are in this tree, the paper loop's FMUs, for every platform."""
+    """Dahlquist and, where the kernels are in this tree, the paper loop's and the realistic loop's FMUs, for
+    every platform."""
     _zig()
     from subcontact.build import FMUS, build_standalone, standalone_status
     out = tmp_path_factory.mktemp("cross")
     paths = {"Dahlquist": dahlquist_fmu(out / "dahlquist", platforms=PLATFORMS)}
     status = standalone_status()
     for d in FMUS:
-        if d.model in PAPER and status[d.model] is None:
+        if d.model in PAPER + REALISTIC + BUILT_ONLY and status[d.model] is None:
             paths[d.model] = build_standalone(d, out / "paper", platforms=PLATFORMS)
     return paths
 
 
 def _plans(tmp: Path, fmus: dict, which: str):
-    """(linux64 plan, the plan's lines) for the Dahlquist run or the paper loop."""
+    """The linux64 plan of the Dahlquist run, the paper loop or the realistic loop."""
     if which == "dahlquist":
         from test_fmu_native import _plan
         return _plan(tmp, fmus["Dahlquist"])
-    missing = [m for m in PAPER if m not in fmus]
+    missing = [m for m in PAPER + (REALISTIC if which == "realistic loop" else ()) if m not in fmus]
     if missing:
         from subcontact.build import standalone_status
         pytest.skip(f"no standalone build of {', '.join(missing)}: {standalone_status()[missing[0]]}")
+    if which == "realistic loop":
+        from plan import write_plan
+
+        from test_fmu_standalone_models import _realistic
+        scen, instances, con, record, n, _ = _realistic(fmus["SubmarinePlant"].parent, "pd_retuned", 0.02)
+        write_plan(tmp / "plan.txt", instances, con, record, scen.start, scen.step, n, tmp / "unzipped",
+                   scen.algorithm)
+        return tmp / "plan.txt"
     from test_native_host import _plan
     return _plan(tmp, fmus["SubmarinePlant"].parent, stop=0.02, with_pd=False)[0]
 
@@ -93,7 +108,7 @@ def _linux_run(host, plan: Path, tmp: Path) -> np.ndarray:
     return np.loadtxt(tmp / "linux64.csv", delimiter=",", ndmin=2)
 
 
-@pytest.mark.parametrize("which", ["dahlquist", "paper loop"])
+@pytest.mark.parametrize("which", ["dahlquist", "paper loop", "realistic loop"])
 def test_win64_under_wine_equals_linux64(fmus, host, tmp_path, which):
     if not os.path.exists(WINE):
         pytest.skip(f"wine64 is not installed ({WINE}; make test-setup)")
@@ -121,7 +136,7 @@ def test_win64_under_wine_equals_linux64(fmus, host, tmp_path, which):
         assert rel <= 1e-12, rel
 
 
-@pytest.mark.parametrize("which", ["dahlquist", "paper loop"])
+@pytest.mark.parametrize("which", ["dahlquist", "paper loop", "realistic loop"])
 def test_aarch64_under_qemu_equals_linux64(fmus, host, tmp_path, which):
     if not QEMU:
         pytest.skip("qemu-user-static is not installed (make test-setup)")
