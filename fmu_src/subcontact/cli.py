@@ -1,4 +1,4 @@
-"""Command line: ``subcontact build | run | validate | list | plot | compare | sweep | export-ssp |
+"""Command line: ``subcontact build | run | validate | list | plot | compare | sweep | score | export-ssp |
 crosscheck | crosscheck-export | reference-files | bench`` (``subcontact COMMAND --help`` for each).
 
 Exit status: 0 success, 1 failed run, 2 bad usage or bad scenario; always a one-line reason on stderr.
@@ -119,6 +119,8 @@ def _new_file(path: Path, what: str):
 def _cmd_build(a) -> int:
     from .accel import compiled_modules_in_fmu
     from .build import build_all, fmi_layer, fmu_kind, standalone_status
+    if a.fmi == "3":
+        return _cmd_build3(a)
     kind = "python" if a.python else "standalone"
     if not a.python and (a.pure or a.export != "subcontact"):
         raise _Usage(f"{'--pure' if a.pure else '--export ' + a.export} is an option of Python FMUs: add --python")
@@ -138,6 +140,20 @@ def _cmd_build(a) -> int:
         n = len(compiled_modules_in_fmu(path))
         layer = "our FMI layer" if fmi_layer(path) == "subcontact" else "pythonfmu 0.7.0's FMI binary"
         print(f"{model}: {path} ({f'{n} modules compiled with Cython' if n else 'pure Python'}) [{layer}]")
+    return 0
+
+
+def _cmd_build3(a) -> int:
+    from .build_fmi3 import FMI3_DEFAULT_OUT, build_all3
+    if a.python:
+        raise _Usage("--fmi 3 --python: Python FMUs have no FMI 3 build yet (the standalone C FMUs do)")
+    a.out = a.out or FMI3_DEFAULT_OUT
+    _not_a_directory(Path(a.out), "--out")
+    import zipfile
+    for model, path in build_all3(Path(a.out)).items():
+        with zipfile.ZipFile(path) as z:
+            plats = sorted({n.split("/")[1] for n in z.namelist() if n.startswith("binaries/")})
+        print(f"{model}: {path} (FMI 3.0, standalone C; binaries: {', '.join(plats)})")
     return 0
 
 
@@ -436,6 +452,30 @@ def _cmd_sweep(a) -> int:
         signal.signal(signal.SIGTERM, old_term)
 
 
+def _cmd_score(a) -> int:
+    from .fmustore import FMUError
+    from .results import ResultsDirError
+    from .score import ControllerError, TaskError, score_into, summary_table
+    from .sweep import SweepError, check_dask_address
+    if a.workers is not None and (a.workers < 1 or a.dask is not None):
+        raise _Usage(f"--workers {a.workers}: must be >= 1" if a.workers < 1 else "--workers and --dask: give one")
+    if a.timeout is not None and not (a.timeout > 0 and math.isfinite(a.timeout)):
+        raise _Usage(f"--timeout {a.timeout}: must be a number of seconds > 0")
+    try:
+        if a.dask is not None:
+            check_dask_address(a.dask)
+        card, files = score_into(a.controller, Path(a.out) if a.out else Path("results") / "score" /
+                                 Path(a.controller).stem, [t for t in (a.tasks or "").split(",") if t.strip()] or None,
+                                 workers=a.workers, dask=a.dask, fmu_dir=Path(a.fmus) if a.fmus else None,
+                                 progress=not a.quiet, timeout=a.timeout)
+    except (ControllerError, TaskError, SweepError, ResultsDirError) as exc:
+        raise _Usage(exc) from None
+    except (FMUError, OSError) as exc:
+        return _fail(2, f"score failed: {_os_reason(exc) if isinstance(exc, OSError) else exc}")
+    print(summary_table(card) + f"\nscorecard: {files['score']}\nreport: {files['report']}")
+    return 0
+
+
 def _cmd_reffiles(a) -> int:
     from .fmustore import FMUError, ensure_fmus
     from .reffiles import make_reference_files
@@ -526,7 +566,8 @@ def _cmd_bench(a) -> int:
 _HANDLERS = {"bench": _cmd_bench, "build": _cmd_build, "build_fmu": _cmd_build_fmu, "compare": _cmd_compare,
              "crosscheck": _cmd_crosscheck, "crosscheck_export": _cmd_crosscheck_export,
              "describe": _cmd_describe, "export_ssp": _cmd_export_ssp, "list": _cmd_list, "plot": _cmd_plot,
-             "reffiles": _cmd_reffiles, "run": _cmd_run, "sweep": _cmd_sweep, "validate": _cmd_validate}
+             "reffiles": _cmd_reffiles, "run": _cmd_run, "score": _cmd_score,
+             "sweep": _cmd_sweep, "validate": _cmd_validate}
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -30,18 +30,17 @@ import os
 import sys
 import time as _time
 from collections.abc import Iterable
-from ctypes import c_double, c_uint
 from dataclasses import dataclass
 
 import numpy as np
 
 from ..timegrid import whole_steps
 from .outcome import CosimResult, Status
-from .plan import CallPlan, lean_phases, slice_getter
+from .plan import ENTER, CallPlan, call_name, lean_phases
 from .runstate import ACTIVE, PENDING, DeferredSignals, clear_stop, current_call, current_time, request_stop
 from .system import InvalidSystem, ModelInfo, check_system, gauss_seidel_order
 from .types import ALGORITHMS, FMI_STATUS, Connection, Instance, MasterError, RunTimeout
-from .units import EXTRACTED, InstancePool, InstRef, ReadBuffer, Unit, extracted_dir, log_tail, status_error, who
+from .units import EXTRACTED, InstancePool, InstRef, Unit, extracted_dir, log_tail, status_error, who
 
 __all__ = ["Instance", "Connection", "Master", "MasterError", "CosimResult", "Status", "CallPlan", "InvalidSystem",
            "InstancePool", "RunTimeout", "request_stop", "clear_stop", "current_call", "current_time", "lean_phases"]
@@ -109,11 +108,12 @@ class Master:
         log_sink: dict[str, list[str]] = {}
         errors_seen: dict[str, list[str]] = {}
         callbacks, log_cb = self._log_callbacks(log_sink, errors_seen)
+        self._log_owner = log_cb
         units: dict[str, Unit] = {}
         clean = False
         try:
             self._load(units, log_sink)
-            notes = self._initialize(units, log_sink, errors_seen, callbacks, t0, t_stop)
+            notes = self._initialize(units, log_sink, errors_seen, callbacks, t0, t_stop, h)
             plan = self._plan(units, order_names)     # after instantiation: it holds the component handles
             with DeferredSignals() as interrupted:
                 result = self._loop(plan, t0, h, n_steps, decimation, progress, progress_desc, interrupted)
@@ -213,7 +213,7 @@ class Master:
         u = units[inst.name] = self._new_unit(inst, u.unzip_dir, log_sink)
         return u
 
-    def _initialize(self, units, log_sink, errors_seen, callbacks, t0: float, t_stop: float) -> list:
+    def _initialize(self, units, log_sink, errors_seen, callbacks, t0: float, t_stop: float, h: float) -> list:
         """Instantiate and initialize every unit in the listed order (parameters only, no values flow
         yet); returns the run's notes (pooled instances replaced)."""
         notes: list = []
@@ -221,6 +221,9 @@ class Master:
             u = units[inst.name]
             if u.instantiated:  # from the pool: back to the state after instantiation
                 u = self._reset_pooled(units, inst, log_sink, notes)
+            if u.fmi == 3:
+                self._initialize3(u, inst, log_sink, errors_seen, t0, t_stop, h)
+                continue
             if not u.instantiated:
                 try:
                     u.slave.instantiate(callbacks=callbacks, loggingOn=self.logging_on)
@@ -244,6 +247,13 @@ class Master:
                 raise MasterError(f"{who(u)}: fmi2ExitInitializationMode reported an error: "
                                   + " | ".join(errors_seen[u.name][-3:]))
         return notes
+
+    def _initialize3(self, u: Unit, inst: Instance, log_sink, errors_seen, t0: float, t_stop: float,
+                     h: float) -> None:
+        """An FMI 3.0 unit's instantiation and initialization, its clocks on the base grid (cosim/fmi3.py)."""
+        from .fmi3 import initialize3
+        initialize3(u, inst, log_owner=self._log_owner, logging_on=self.logging_on, pool=self.pool,
+                    log_sink=log_sink, errors_seen=errors_seen, t0=t0, t_stop=t_stop, h=h)
 
     def _release(self, units: dict, clean: bool, log_cb) -> None:
         """Terminate and free (or pool) every unit, on every exit path."""
@@ -270,77 +280,10 @@ class Master:
             log_cb.close()
 
     def _plan(self, units: dict[str, Unit], order_names: list[str]) -> CallPlan:
-        """The flat call plan of one step (see CallPlan)."""
-        order = [units[n] for n in order_names]
-        position = {u.name: j for j, u in enumerate(order)}
-        jacobi = self.algorithm == "jacobi"
-        inputs: dict[str, list] = {u.name: [] for u in order}   # dst -> [(read, index, vr)]
-        for c in self.connections:
-            si, sv = c.split("src")
-            di, dv = c.split("dst")
-            su, du = units[si], units[di]
-            early = jacobi or c.delayed or position[si] >= position[di]
-            rd = su.pre if early else su.post
-            inputs[di].append((rd, rd.want(sv, su.var(sv).valueReference), du.var(dv).valueReference,
-                               (dv, c.src, su)))
-        rec = []
-        for col, ref in self.record:
-            inst, _, var = ref.partition(".")
-            u = units[inst]
-            # the last read of the step: after the inputs are set, unless the unit is only read early
-            rd = u.pre if (jacobi or (u.pre.names and not u.post.names)) else u.post
-            rec.append((rd, rd.want(var, u.var(var).valueReference)))
-        for u in order:
-            u.bind()
-            u.sources = []
-
-        def read_op(rd: ReadBuffer):
-            u = rd.unit
-            return (u, u.get_real, u.slave.component, rd.vr, rd.n, rd.buf)
-
-        def write_op(u: Unit):
-            # inputs grouped by source read (the order of one fmi2SetReal call's values is free), so
-            # that each source fills a contiguous slice of the set buffer with one C-level itemgetter
-            p = sorted(inputs[u.name], key=lambda e: (position[e[0].unit.name], e[0].phase == "post"))
-            n = len(p)
-            groups: list[list] = []
-            for j, (rd, i, _, _) in enumerate(p):
-                if groups and groups[-1][3] is rd:
-                    groups[-1][1] = j + 1
-                    groups[-1][2].append(i)
-                else:
-                    groups.append([j, j + 1, [i], rd])
-            vr = (c_uint * max(n, 1))(*[v for _, _, v, _ in p])
-            buf = (c_double * max(n, 1))()
-            u.sources.append((buf, [names for *_, names in p]))
-            return (u, u.set_real, u.slave.component, vr, n, buf,
-                    [(lo, hi, slice_getter(idx), rd.buf) for lo, hi, idx, rd in groups])
-
-        seq: list = [(True, read_op(u.pre)) for u in order if u.pre.n]
-        if jacobi:
-            seq += [(False, write_op(u)) for u in order if inputs[u.name]]
-        else:
-            for u in order:
-                if inputs[u.name]:
-                    seq.append((False, write_op(u)))
-                if u.post.n:
-                    seq.append((True, read_op(u.post)))
-        by_read: dict[int, tuple[ReadBuffer, list, list]] = {}
-        for j, (rd, i) in enumerate(rec):
-            by_read.setdefault(id(rd), (rd, [], []))
-            by_read[id(rd)][1].append(1 + j)
-            by_read[id(rd)][2].append(i)
-        rec_plan = [(rd, np.array(dst), np.array(src)) for rd, dst, src in by_read.values()]
-        step_ops = [(u, u.do_step, u.slave.component) for u in order]
-        mult = {i.name: i.step_multiple for i in self.instances}
-        period = 1
-        for m in mult.values():
-            period = period * m // math.gcd(period, m)
-        phases = tuple(([op for op in seq if k % mult[op[1][0].name] == 0],
-                        [(u, fn, comp, mult[u.name]) for u, fn, comp in step_ops if k % mult[u.name] == 0])
-                       for k in range(period))
-        lean, deferred = lean_phases(phases, {id(rd.buf) for rd, _, _ in rec_plan})
-        return CallPlan(seq, step_ops, rec_plan, order, phases, lean, deferred)
+        """The flat call plan of one step (see CallPlan and cosim/schedule.py)."""
+        from .schedule import build_plan
+        return build_plan(units, order_names, self.connections, self.record,
+                          {i.name: i.step_multiple for i in self.instances}, jacobi=self.algorithm == "jacobi")
 
     def _apply_start_values(self, u: Unit, values: dict):
         reals = []
@@ -505,18 +448,20 @@ class Master:
                 early, late = deferred[k % n_phases]
             _reads(early, t)                       # reads only the record needs
             for is_read, op in seq:
-                if is_read:
+                if is_read is True:
                     u, fn, comp, vr, n, buf = op
                     code = fn(comp, vr, n, buf)
                     if code > 1:
-                        raise status_error(u, "fmi2GetReal", code, t)
-                else:
+                        raise status_error(u, call_name(u, "get"), code, t)
+                elif is_read is False:
                     u, fn, comp, vr, n, buf, groups = op
                     for lo, hi, get, src in groups:
                         buf[lo:hi] = get(src)
                     code = fn(comp, vr, n, buf)
                     if code > 1:
-                        raise status_error(u, "fmi2SetReal", code, t)
+                        raise status_error(u, call_name(u, "set"), code, t)
+                else:
+                    _event(is_read, op, t)
             _reads(late, t)                        # reads only the record needs
             s = st.sample(t)
             if not np.isfinite(s).all():
@@ -532,7 +477,7 @@ class Master:
             for u, fn, comp, m in step_ops:
                 code = fn(comp, t, h if m == 1 else m * h, 1)
                 if code > 1:
-                    raise status_error(u, "fmi2DoStep", code, t)
+                    raise status_error(u, call_name(u, "step"), code, t)
             if k % 1000 == 999:
                 ACTIVE["k"] = k + 1
                 if st.interrupted.flag[0]:
@@ -545,7 +490,19 @@ def _reads(ops, t) -> None:
     for u, fn, comp, vr, n, buf in ops:
         code = fn(comp, vr, n, buf)
         if code > 1:
-            raise status_error(u, "fmi2GetReal", code, t)
+            raise status_error(u, call_name(u, "get"), code, t)
+
+
+def _event(kind, op, t) -> None:
+    """One FMI 3.0 event-mode op of a tick (see ENTER, UPDATE, LEAVE)."""
+    if kind == ENTER:
+        u, fn, comp, vr, n, vals = op
+        code = fn(comp, vr, n, vals)
+    else:
+        u, fn, comp = op
+        code = fn(comp)
+    if code > 1:
+        raise status_error(u, call_name(u, kind), code, t)
 
 
 @dataclass

@@ -22,12 +22,13 @@ from pathlib import Path
 
 from ..core.errors import SubcontactError
 
-__all__ = ["NativeError", "PLATFORMS", "CFLAGS", "LAYER_FILES", "generated_vars_c", "shell_sources",
-           "compile_binary", "zig_available", "Platform"]
+__all__ = ["NativeError", "PLATFORMS", "FMI3_PLATFORMS", "LAYER3_FILES", "CFLAGS", "LAYER_FILES", "generated_vars_c",
+           "shell_sources", "compile_binary", "zig_available", "Platform"]
 
 HERE = Path(__file__).resolve().parent
-#: the layer's own files, copied into every FMU's sources/
-LAYER_FILES = ("fmi2.c", "sc_model.h", "fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
+#: the FMI 2.0 layer's own files (with the shared sc_layer.c), copied into every FMU's sources/
+LAYER_FILES = ("fmi2.c", "sc_layer.c", "sc_layer.h", "sc_model.h", "fmi2Functions.h", "fmi2FunctionTypes.h",
+               "fmi2TypesPlatform.h")
 #: the compile flags of every build (the kernels' numbers are bit-identical to the Python core's with these:
 #: no contraction into FMA, no fast-math)
 CFLAGS = ("-O2", "-std=c99", "-ffp-contract=off", "-fno-fast-math", "-fvisibility=hidden")
@@ -42,14 +43,28 @@ class Platform:
     name: str            # the folder under binaries/
     ext: str             # the library's file extension
     zig_targets: tuple   # () for the system compiler; two targets for a macOS universal binary
+    cross_cc: str = ""   # a system cross compiler preferred to zig when it is on PATH ("": zig only)
 
 
 PLATFORMS = {
     "linux64": Platform("linux64", "so", ()),
-    "win64": Platform("win64", "dll", ("x86_64-windows-gnu",)),
+    "win64": Platform("win64", "dll", ("x86_64-windows-gnu",), "x86_64-w64-mingw32-gcc"),
     "aarch64-linux": Platform("aarch64-linux", "so", ("aarch64-linux-gnu.2.17",)),
     "darwin64": Platform("darwin64", "dylib", ("x86_64-macos", "aarch64-macos")),
 }
+
+
+#: the FMI 3.0 platform tuples (binaries/<tuple>/) and how each is compiled: thin binaries per architecture
+FMI3_PLATFORMS = {
+    "x86_64-linux": Platform("x86_64-linux", "so", ()),
+    "x86_64-windows": Platform("x86_64-windows", "dll", ("x86_64-windows-gnu",), "x86_64-w64-mingw32-gcc"),
+    "aarch64-linux": Platform("aarch64-linux", "so", ("aarch64-linux-gnu.2.17",)),
+    "x86_64-darwin": Platform("x86_64-darwin", "dylib", ("x86_64-macos",)),
+    "aarch64-darwin": Platform("aarch64-darwin", "dylib", ("aarch64-macos",)),
+}
+#: the FMI 3.0 layer's own files (with the shared sc_layer.c), copied into every FMI 3 FMU's sources/
+LAYER3_FILES = ("fmi3.c", "sc_layer.c", "sc_layer.h", "sc_model.h", "sc_fmi3.h", "fmi3Functions.h",
+                "fmi3FunctionTypes.h", "fmi3PlatformTypes.h")
 
 
 def _c_string(s: str) -> str:
@@ -92,7 +107,7 @@ def shell_sources(shell: Path, kernel_dir: Path) -> list[Path]:
     while todo:
         src = todo.pop()
         for name in _INCLUDE.findall(src.read_text()):
-            if name in LAYER_FILES:
+            if name in LAYER_FILES or name in LAYER3_FILES:
                 continue
             found = next((d / name for d in dirs if (d / name).is_file()), None)
             if found is None:
@@ -115,6 +130,17 @@ def zig_available() -> str | None:
 
 def _zig_cc(target: str) -> list[str]:
     return [sys.executable, "-m", "ziglang", "cc", "-target", target]
+
+
+def _cross_cc(plat: Platform) -> str | None:
+    """The system cross compiler of ``plat`` when it is on PATH and SUBCONTACT_CROSS is not "zig".
+
+    Debian's mingw-w64 builds a win64 DLL in about a second; zig compiles its own MinGW C runtime on first use
+    of a cache (tens of minutes on a 2-core machine), so the system compiler is preferred where installed. Both
+    link the same Windows C runtime functions, with the same flags (CFLAGS)."""
+    if not plat.cross_cc or os.environ.get("SUBCONTACT_CROSS", "").lower() == "zig":
+        return None
+    return shutil.which(plat.cross_cc)
 
 
 def _system_cc() -> str:
@@ -154,10 +180,11 @@ def _macho_cpu(data: bytes) -> tuple[int, int]:
     return cputype, subtype
 
 
-def compile_binary(platform: str, sources: list[Path], include_dirs: list[Path], out: Path,
+def compile_binary(platform, sources: list[Path], include_dirs: list[Path], out: Path,
                    model: str) -> Path:
-    """Compile ``sources`` into the shared library ``out`` for ``platform`` (a key of PLATFORMS)."""
-    plat = PLATFORMS[platform]
+    """Compile ``sources`` into the shared library ``out`` for ``platform`` (a key of PLATFORMS, or a
+    Platform: FMI3_PLATFORMS)."""
+    plat = platform if isinstance(platform, Platform) else PLATFORMS[platform]
     inc = [f"-I{d}" for d in include_dirs]
     srcs = [str(s) for s in sources if str(s).endswith(".c")]
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -165,6 +192,12 @@ def compile_binary(platform: str, sources: list[Path], include_dirs: list[Path],
         _run([_system_cc(), *CFLAGS, "-fPIC", "-shared", "-o", str(out), *inc, *srcs,
               "-Wl,--gc-sections", "-Wl,--no-undefined", "-ffunction-sections", "-fdata-sections", "-s", "-lm"],
              f"{model}: compiling the {platform} binary")
+        return out
+    cross = _cross_cc(plat)
+    if cross:
+        _run([cross, *CFLAGS, "-shared", "-o", str(out), *inc, *srcs, "-static-libgcc", "-s",
+              "-Wl,--gc-sections", "-ffunction-sections", "-fdata-sections"],
+             f"{model}: compiling the {plat.name} binary ({Path(cross).name})")
         return out
     why = zig_available()
     if why:
