@@ -107,3 +107,40 @@ def _build_fmus(out: Path) -> None:
     for m in MODELS:
         with zipfile.ZipFile(out / f"{m}.fmu") as z:
             assert f"binaries/linux64/{m}.so" in z.namelist(), f"{m}.fmu built without its Linux binary"
+
+
+@pytest.fixture(scope="session")
+def standalone_fmus(tmp_path_factory):
+    """Our FMUs as `subcontact run` builds them when no --fmus is given (standalone C FMUs for this machine's
+    platform; fmustore.ensure_fmus), built once per session in a fresh process, shared by pytest-xdist's
+    workers as ``fmus`` is: a conftest_fmu.BuiltFmus. The tests of runs use these; the tests of the Python FMUs
+    use ``fmus``."""
+    import conftest_fmu
+    from filelock import FileLock
+
+    base = tmp_path_factory.getbasetemp()
+    shared = base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base
+    out, built = shared / "standalone_fmus", shared / "standalone_fmus.built"
+    with FileLock(str(shared / "standalone_fmus.lock")):
+        if not built.is_file():
+            _build_standalone_fmus(out)
+            built.write_text("ok\n")
+    if conftest_fmu.UNZIP_ROOT is None:
+        conftest_fmu.UNZIP_ROOT = tmp_path_factory.mktemp("fmus_unzipped")
+    return conftest_fmu.BuiltFmus(out)
+
+
+def _build_standalone_fmus(out: Path) -> None:
+    import shutil
+    import subprocess
+    import sys
+
+    from subcontact.registry import MODELS
+
+    if out.exists():
+        shutil.rmtree(out)              # a build of this session that failed half-way
+    code = ("import sys; from subcontact.build import build_all, host_platform; "
+            "build_all(sys.argv[1], kind='standalone', platforms=[host_platform()])")
+    r = subprocess.run([sys.executable, "-c", code, str(out)], capture_output=True, text=True, timeout=900)
+    assert r.returncode == 0, f"the standalone build failed:\n{r.stderr}"
+    assert all((out / f"{m}.fmu").is_file() for m in MODELS)

@@ -69,7 +69,11 @@ class BuiltFmus(type(Path())):
         if key not in _UNZIPPED:
             from fmpy import extract, read_model_description
             fmu = str(self.path[model])
-            root = UNZIP_ROOT if UNZIP_ROOT is not None else Path(self) / "_unzipped"
+            import hashlib
+            # one folder per FMU directory: two directories' FMUs of one model (the Python and the standalone
+            # build) must not be extracted over each other
+            root = (UNZIP_ROOT / hashlib.sha256(str(self).encode()).hexdigest()[:12] if UNZIP_ROOT is not None
+                    else Path(self) / "_unzipped")
             _UNZIPPED[key] = (str(extract(fmu, unzipdir=root / model)), read_model_description(fmu))
         return _UNZIPPED[key]
 
