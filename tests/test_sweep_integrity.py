@@ -334,3 +334,55 @@ def test_a_sweep_names_its_base_scenario_and_is_named_like_a_scenario(tmp_path, 
     assert sweep_path("example.toml") == data_root() / "sweeps" / "example.toml"
     assert cli.main(["sweep", "no_such_sweep"]) == 2
     assert "no_such_sweep: sweep file not found" in capsys.readouterr().err
+
+
+# ------------------------------------------------------------------------------------------------
+# a user's controller FMU in the base scenario
+
+def _users_controller_scenario(tmp_path) -> Path:
+    """The paper's set-point with a second run on a user's controller FMU (its outputs unknown until it runs)."""
+    from fake_fmus import fake_fmu
+    fake_fmu(tmp_path / "My.fmu", "My", [("u.X", "output", "Real", None, None)])
+    text = (REPO / "scenarios" / "paper_setpoint.toml").read_text()
+    runs = text.index("[[runs]]")
+    text = (text[:runs] + '[[runs]]\nname = "sliding_pd"\ncontroller = "sliding_pd"\n\n'
+            '[[runs]]\nname = "mine"\ncontroller = { fmu = "My.fmu" }\n\n' + text[text.index("[outputs]"):])
+    (tmp_path / "base.toml").write_text(text)
+    return tmp_path / "base.toml"
+
+
+def test_a_thruster_plot_over_a_users_system_is_one_line(tmp_path, capsys):
+    """A plot of thrust_max.<i> whose index is not a number, over a system with a user's FMU (whose thrusters
+    are known only when it runs): a problem of the sweep file naming the plot, not a TypeError."""
+    _users_controller_scenario(tmp_path)
+    p = tmp_path / "s.toml"
+    p.write_text('[sweep]\nscenario = "base.toml"\n[grid]\n"wall.P" = [9e6]\n'
+                 '[[plots]]\nkind = "ecdf"\nmetric = "thrust_max.x"\n')
+    with pytest.raises(sw.SweepError) as info:
+        sw.load_sweep(p)
+    assert list(info.value.problems) == [f"{p}: plots[0].metric: 'thrust_max.x': no such thruster"]
+
+
+def test_a_vehicle_sweep_pins_the_model_of_our_controllers_only(tmp_path):
+    """[grid] over the vehicle with controller_model = "nominal": our controller's run keeps the base
+    vehicle's M_hat (an override of runs.0.gains.M_hat), the user's controller FMU (no gains) gets none."""
+    from subcontact.scenario import load_scenario
+    base = load_scenario(_users_controller_scenario(tmp_path))
+    p = tmp_path / "s.toml"
+    p.write_text('[sweep]\nscenario = "base.toml"\n[grid]\n"vehicle.overrides.mass" = [5000.0, 6000.0]\n')
+    s = sw.load_sweep(p)
+    pins = [o for o in sw.expand(s)[1].overrides if "M_hat" in o]
+    assert pins == [f"runs.0.gains.M_hat={sw.toml_value(list(base.runs[0].gains.M_hat))}"], pins
+    assert list(base.runs[0].gains.M_hat) == list(base.vehicle.M_hat()) and base.runs[1].gains is None
+
+
+def test_a_relative_distribution_without_its_base_value_is_a_sweep_error():
+    import numpy as np
+    with pytest.raises(sw.SweepError, match="needs the key's base value"):
+        sw.Dist("relative", pct=10.0).sample(np.random.default_rng(0), 3, None)
+
+
+def test_connecting_to_local_n_is_a_sweep_error():
+    """local:N starts a cluster of its own (run_dask); asked to connect to it, a SweepError, not a TypeError."""
+    with pytest.raises(sw.SweepError, match="--dask local:2: local:N starts a cluster of its own"):
+        sw_dask.connect_dask("local:2", object)

@@ -14,7 +14,7 @@ from pathlib import Path
 
 from .columns import COLUMNS, OWNER
 from .cosim.master import Connection, Instance, Master
-from .cosim.system import InvalidSystem
+from .cosim.system import InvalidSystem, ModelInfo
 from .fmu_glue.specs import ALGORITHM_CODES, CONTACT_MODE_CODES, PROFILE_CODES, Q_NAMES, REFERENCE_CHANNELS, V_NAMES
 from .fmustore import FMUError, check_fmu
 from .scenario import Scenario, force_loop_inputs, step_multiple
@@ -90,6 +90,7 @@ def role_parameters(scen: Scenario, run, role: str) -> dict:
     w = scen.wall
     geometry = {"wall.n.x": w.n[0], "wall.n.y": w.n[1], "wall.n.z": w.n[2], "wall.d": w.d,
                 "wall.r_c.x": w.r_c[0], "wall.r_c.y": w.r_c[1], "wall.r_c.z": w.r_c[2]}
+    out: dict[str, float]
     if role == "reference":
         out = {}
         for ch, p in zip(REFERENCE_CHANNELS, tuple(scen.reference.q) + (scen.reference.lam,)):
@@ -155,7 +156,7 @@ def given_values(scen: Scenario, run) -> dict[str, tuple[str, ...]]:
             t = t.get(k) if isinstance(t, dict) else None
         return t if isinstance(t, dict) else {}
 
-    out = {}
+    out: dict[str, tuple[str, ...]] = {}
     for k in table("vehicle", "overrides"):
         out[f"vehicle.overrides.{k}"] = (f"vehicle.{k}",)
     for k in table("wall"):
@@ -218,7 +219,7 @@ def run_system(scen: Scenario, run, fmu_dir: Path, fmu_remap=None) -> RunSystem:
     from .cosim.system import InvalidSystem, model_info
 
     system = scen.system_of(run)
-    infos = {}
+    infos: dict[str, ModelInfo | None] = {}
     for c in system.components:
         try:
             infos[c.name] = model_info(fmu_path(c, fmu_dir, fmu_remap))
@@ -258,15 +259,17 @@ def run_system(scen: Scenario, run, fmu_dir: Path, fmu_remap=None) -> RunSystem:
     for col in COLUMNS[1:]:
         role = OWNER[col.split(".")[0]]
         name = roles.get(role)
-        if name is not None and infos[name] is not None and col in infos[name].variables:
+        info = infos[name] if name is not None else None
+        if info is not None and col in info.variables:
             record.append((col, f"{name}.{col}"))
     ctrl = roles.get("controller")
-    if ctrl is not None and infos[ctrl] is not None and "mode" in infos[ctrl].variables \
-            and infos[ctrl].variables["mode"].causality == "output":
+    info = infos[ctrl] if ctrl is not None else None
+    if info is not None and "mode" in info.variables and info.variables["mode"].causality == "output":
         record.append(("mode", f"{ctrl}.mode"))      # the approach-and-push supervisor's mode
     for c in system.components:
-        if not c.role and infos[c.name] is not None:
-            record += [(f"{c.name}.{v.name}", f"{c.name}.{v.name}") for v in infos[c.name].md.modelVariables
+        info = infos[c.name]
+        if not c.role and info is not None:
+            record += [(f"{c.name}.{v.name}", f"{c.name}.{v.name}") for v in info.md.modelVariables
                        if v.causality == "output" and v.type == "Real"]
     return RunSystem(instances, connections, record, system.unconnected, roles,
                      frozenset(c.name for c in system.components if not c.builtin), not_taken)

@@ -239,6 +239,8 @@ def _shell_class(fmu: FmuDef):
     if name in sys.modules:
         return getattr(sys.modules[name], fmu.model)
     spec = importlib.util.spec_from_file_location(name, fmu.script_path)
+    if spec is None or spec.loader is None:
+        raise BuildError(f"{fmu.script_path}: cannot be imported as a Python module")
     mod = importlib.util.module_from_spec(spec)
     sys.modules[name] = mod
     spec.loader.exec_module(mod)

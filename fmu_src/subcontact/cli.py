@@ -511,6 +511,8 @@ def _cmd_bench(a) -> int:
     if not path.is_file():
         return _fail(2, f"{path} not found (the benchmarks live in the source tree)")
     spec = importlib.util.spec_from_file_location("subcontact_benchmarks_run", path)
+    if spec is None or spec.loader is None:
+        return _fail(2, f"{path}: cannot be imported as a Python module")
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
     return mod.main(a.args)

@@ -25,6 +25,7 @@ import math
 import os
 import sys
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -58,6 +59,7 @@ def run_fmpy(scen: Scenario, run, fmu_dir: Path, n_steps: int) -> np.ndarray:
     out = simulate_run(scen, run, fmu_dir, stop=scen.start + n_steps * scen.step, system=system, decimation=1,
                        keep_diverged=False)
     if out.status is Status.FAILED:
+        assert out.error is not None        # a failed run keeps its MasterError
         raise out.error
     by_ref = {ref: col for col, ref in system.record}
     cols = ["time"] + [by_ref[f"{i}.{v}"] for i, v in SIGNALS]
@@ -260,7 +262,7 @@ def crosscheck(scen: Scenario, tools=TOOLS, run: str | None = None, stop: float 
     if n is None:
         raise ValueError(f"stop {t_stop} s: (stop - start) is not a whole number of steps of {scen.step} s")
     fmu_dir = ensure_fmus(fmu_dir)
-    report = {"scenario": scen.name, "run": spec.name, "step": scen.step, "steps": n,
+    report: dict[str, Any] = {"scenario": scen.name, "run": spec.name, "step": scen.step, "steps": n,
               "reference": "fmpy (subcontact master, Jacobi)", "tools": {}}
     from . import procs
     procs.remove_stale()

@@ -11,6 +11,7 @@ row (:func:`sweep_metrics`), the instability assessment (:func:`instability`) an
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 
@@ -75,7 +76,7 @@ def summarize(columns, data, transient: float) -> dict:
                         f"{' ...' if len(missing) > 4 else ''} (components with the plant and reference roles)"}
     t = col["time"]
     after = after_transient(col, transient)
-    out = {"final_error": {}, "settling_time_2pct": {}, "rms_error": {}}
+    out: dict[str, Any] = {"final_error": {}, "settling_time_2pct": {}, "rms_error": {}}
     for n in Q_NAMES:
         e = col[f"q.{n}"] - col[f"q_d.{n}"]
         out["final_error"][f"q.{n}"] = float(e[-1])
@@ -109,7 +110,7 @@ def sweep_metrics(columns, data, transient: float, tol: float = 0.01, summary: d
     """The sweep table's metrics of one run's samples (``columns`` with ``time`` first). ``summary``: the
     run's :func:`summarize` result when the caller has it (the numbers ``subcontact run`` writes to
     summary.json; computed here otherwise)."""
-    m = {}
+    m: dict[str, Any] = {}
     if data is None or len(data) < 2:
         return m
     col = {c: data[:, i] for i, c in enumerate(columns)}

@@ -119,6 +119,7 @@ def run_loop(plant: Plant, controller, reference: Reference, x0, t0: float, t_st
         if current is None:
             x = plant.step(x, u_apply, h)
         else:   # as the plant FMU: the current linear over the step, from its value at t to that at t + h
+            assert env is not None              # set with the current
             V0, A, V1 = current.over(t, h)
             x, held = plant.step_env(x, u_apply, h, plant.environment(None, V0, env[3], A))
             env = plant.environment(None, V1, held[3], A)
@@ -177,6 +178,7 @@ def run_realistic_loop(plant: Plant, controller, reference: Reference, x0, t0: f
             lam = plant.contact_force(x, u_prev)
         q, v = x[:6], x[6:12]
         if sensors is not None:
+            assert sst is not None              # set with the sensors
             y = sensors.measure(sst, q + v + (lam,))
             qm, vm, lam_m = y[:6], y[6:12], y[12]
         else:
@@ -203,8 +205,10 @@ def run_realistic_loop(plant: Plant, controller, reference: Reference, x0, t0: f
         if not np.isfinite(x).all():
             raise FloatingPointError(f"the state is no longer finite at t = {t + h:.6g} s")
         if allocator is not None:
+            assert alloc is not None            # allocated at k = 0
             f = lag_step(f, alloc.f, factors)
         if sensors is not None:
+            assert sst is not None
             sensors.advance(sst, q + v + (lam,), h)
         u_prev = tau
     return RealisticResult(columns=columns, data=np.array(rows))

@@ -85,6 +85,7 @@ def simulate_run(scen, run, fmu_dir: Path, *, stop: float | None = None, warn=No
         system = assemble(scen, run, fmu_dir, warn=warn, fmu_remap=fmu_remap)
     master = system.master(warn=warn, pool=pool)
     keep = scen.allow_unstable_step if keep_diverged is None else keep_diverged
+    t_div: float | None                     # where the run diverged (None: it completed)
     try:
         res = master.run(scen.start, t_stop, scen.step, progress=progress,
                          decimation=scen.decimation if decimation is None else decimation,
@@ -163,7 +164,9 @@ def simulate_scenario(scen, fmu_dir: Path | None = None, *, stop: float | None =
     failed = {n: o.error for n, o in outcomes.items() if o.status is Status.FAILED}
     if failed and len(failed) == len(scen.runs):     # nothing to keep
         if len(failed) == 1:
-            raise next(iter(failed.values()))
+            error = next(iter(failed.values()))
+            assert error is not None        # a failed run keeps its MasterError
+            raise error
         raise MasterError("; ".join(f"run '{n}': {e}" for n, e in failed.items()))
     return ScenarioResults(scen, outcomes, t_stop, transient_used(scen, t_stop), fmus, versions())
 

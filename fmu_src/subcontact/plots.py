@@ -19,6 +19,7 @@ from __future__ import annotations
 import json
 import math
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -63,14 +64,16 @@ def _style(spec):
 
 
 #: the style of a second, third ... run of the same controller (the first keeps the paper's convention)
-_MORE = {"sliding_pd": (dict(ls="-.", color="C2"), dict(ls=(0, (5, 1, 1, 1, 1, 1)), color="C4")),
-         "pd": (dict(ls=(0, (1, 1)), color="C1", lw=2.2), dict(ls=(0, (3, 1, 1, 1)), color="C5", lw=1.8))}
+_MORE: dict[str, tuple[dict[str, Any], ...]] = {
+    "sliding_pd": (dict(ls="-.", color="C2"), dict(ls=(0, (5, 1, 1, 1, 1, 1)), color="C4")),
+    "pd": (dict(ls=(0, (1, 1)), color="C1", lw=2.2), dict(ls=(0, (3, 1, 1, 1)), color="C5", lw=1.8))}
 
 
 def _styles(specs) -> list[dict]:
     """One style per run, all different: the paper's convention for the first run of each controller
     (continuous sliding PD, dotted PD), another colour and dash pattern for each further one."""
-    out, seen = [], {}
+    out: list[dict] = []
+    seen: dict[str, int] = {}
     for spec in specs:
         base = _style(spec)
         n = seen.get(spec["controller"], 0)
@@ -118,8 +121,8 @@ def focus_ylim(ax, curves, refs=(), t_from: float = -math.inf, include_zero: boo
         lo, hi = min(lo, 0.0), max(hi, 0.0)
     span = max(hi - lo, 0.05 * max(abs(lo), abs(hi)), 1e-12)
     lim = (lo - pad * span, hi + pad * span)
-    every = [np.asarray(y, float) for _, _, y in curves] + vals
-    every = np.concatenate([v[np.isfinite(v)] for v in every])
+    finite = [np.asarray(y, float) for _, _, y in curves] + vals
+    every = np.concatenate([v[np.isfinite(v)] for v in finite])
     if every.size and (every.max() - every.min()) < min_ratio * (lim[1] - lim[0]):
         lo, hi = min(lim[0], float(every.min())), max(lim[1], float(every.max()))
         span = hi - lo
@@ -169,7 +172,7 @@ class _Figures:
             t0 = float(ref["time"][int(np.argmax(np.asarray(ref["mode"]) == 1.0))])
             after = " after the switch to push"
         t_ss = t0 + transient
-        out = []
+        out: list[tuple[str, Any]] = []
         for r, st in zip(runs, _styles([r["spec"] for r in runs])):
             r["style_kw"] = st
         # runs that did not complete (unstable, diverged) or whose contact force swings after the transient

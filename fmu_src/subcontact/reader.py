@@ -182,6 +182,11 @@ class Reader:
             raise self.err(f"{where}.{key}", f"must be finite numbers, got {clip(repr(v))}")
         return tuple(float(x) for x in v)
 
+    def vector3(self, d, key: str, where: str, default=None) -> tuple[float, float, float]:
+        """Three finite numbers (a point or a direction in 3-D)."""
+        x, y, z = self.vector(d, key, where, 3, default)
+        return x, y, z
+
     def radians(self, d, key: str, where: str, n=None, default=None):
         """An angle (or n angles) under a radian key; refused beyond 2 pi (degrees given by mistake)."""
         v = self.vector(d, key, where, n, default) if n else (self.number(d, key, where, default),)

@@ -51,8 +51,9 @@ def format_summary(summaries: dict, statuses: dict | None = None) -> str:
     caller has them (otherwise read from the summaries' text, as summary.json holds it)."""
     def status_of(name, s):
         return statuses[name] if statuses is not None and name in statuses else stored_status(s)
-    rows = [("run", "status", "lambda err end [N]", "max|lambda err| after transient [N]", "t_s lambda 2% [s]",
-             "z err end [m]", "theta err end [deg]", "t_s z 2% [s]", "RMS z err [m]", "us/step")]
+    rows: list[tuple[str, ...]] = [
+        ("run", "status", "lambda err end [N]", "max|lambda err| after transient [N]", "t_s lambda 2% [s]",
+         "z err end [m]", "theta err end [deg]", "t_s z 2% [s]", "RMS z err [m]", "us/step")]
     thr = any("thrusters" in s for s in summaries.values())
     if thr:      # saturation and chattering of the thrusters (the sweep's metrics)
         rows[0] = rows[0][:-1] + ("saturated [% time]", "thrust TV [kN/s]", rows[0][-1])

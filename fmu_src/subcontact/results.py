@@ -264,7 +264,7 @@ class ResultsTarget:
         self.real = Path(os.path.realpath(self.requested))
         self.parent = self.real.parent
         self.name = self.real.name
-        self._lock_fd = None
+        self._lock_fd: int | None = None
         self.inside = False
 
     # -- checks --------------------------------------------------------------------------------
@@ -522,7 +522,8 @@ def read_results(directory, require_summary: bool = True) -> tuple[dict, dict, l
     where = d / "metadata.json"
     scen = meta.get("scenario")
     specs = scen.get("runs") if isinstance(scen, dict) else None
-    if not isinstance(specs, list) or not specs or not all(isinstance(r, dict) for r in specs):
+    if not isinstance(scen, dict) or not isinstance(specs, list) or not specs \
+            or not all(isinstance(r, dict) for r in specs):
         raise ResultsReadError(f"{where}: no scenario.runs (a list of run tables)")
     if not isinstance(scen.get("name"), str):
         raise ResultsReadError(f"{where}: scenario.name is not a string")

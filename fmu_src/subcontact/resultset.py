@@ -13,6 +13,7 @@ import numpy as np
 from .assembly import CheckedSystem
 from .cosim.outcome import CosimResult, Status
 from .results import ResultsTarget, atomic_write, write_csv_atomic, write_json_atomic
+from .scenario import Scenario
 
 __all__ = ["RunOutcome", "ScenarioResults", "write_mat", "mat_name", "status_text"]
 
@@ -81,7 +82,7 @@ class ScenarioResults:
     """Every run of a scenario, in memory (:func:`subcontact.pipeline.simulate_scenario`): ``runs`` by
     name in the scenario's order, the stop and transient used, and each run's FMU provenance."""
 
-    scenario: object
+    scenario: Scenario
     runs: dict
     stop_used: float
     transient_used: float

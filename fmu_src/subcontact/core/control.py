@@ -201,7 +201,8 @@ class SlidingPD:
         self.wall = wall
         #: the C parameters (sc_sliding_pd_params); the controller FMUs sample the same object
         self.kernel = _control_c.sliding_pd(gains, wall)
-        self.output = self.kernel.output     # the C sample itself, without a Python frame per sample
+        # the C sample itself, without a Python frame per sample
+        self.output = self.kernel.output  # type: ignore[method-assign]
 
     @staticmethod
     def initial_state() -> ControllerState:
@@ -221,7 +222,7 @@ class PD:
         self.gains = gains
         self.wall = wall
         self.kernel = _control_c.pd(gains, wall)
-        self.output = self.kernel.output
+        self.output = self.kernel.output  # type: ignore[method-assign]
 
     @staticmethod
     def initial_state() -> ControllerState:

@@ -63,7 +63,7 @@ class Profile:
 
     def evaluate(self, t: float) -> tuple[float, float]:
         """(value, rate) at time t."""
-        return self._kernel.evaluate(t)
+        return self._kernel.evaluate(t)  # type: ignore[attr-defined]  # set by __post_init__
 
 
 def _zero6():
@@ -85,4 +85,4 @@ class Reference:
 
     def evaluate(self, t: float):
         """(q_d, q_dot_d, lambda_d) at t."""
-        return self._kernel.evaluate(t)
+        return self._kernel.evaluate(t)  # type: ignore[attr-defined]  # set by __post_init__

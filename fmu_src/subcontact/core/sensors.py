@@ -143,7 +143,7 @@ class Sensors:
                                               for g in self.groups], seed)
         except _io_c.KernelError as exc:
             raise SensorError(str(exc)) from None
-        self._h = None
+        self._h: float | None = None
 
     def initial_state(self) -> SensorState:
         return SensorState(self._kernel.initial_state())

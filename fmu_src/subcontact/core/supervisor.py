@@ -1,4 +1,4 @@
-"""Approach and push: a supervisor around the sliding PD (issue 14; the paper starts on the wall).
+"""Approach and push: a supervisor around the sliding PD (the paper starts on the wall).
 
 The paper's sliding PD (Sec. 3) assumes the contact is kept from t0: its force integral S_F acts at once.
 Started off the wall it winds up while lambda = 0 and hits the wall fast (docs/physics.md). The
@@ -121,7 +121,8 @@ class SupervisorState(NamedTuple):
 
     mode: int = APPROACH
     k: int = 0                                   # committed samples
-    count: int = 0                               # consecutive samples beyond the active threshold
+    # consecutive samples beyond the active threshold (the C struct's name; it shadows tuple.count)
+    count: int = 0  # type: ignore[assignment]
     t_s: float = 0.0                             # time of the last switch to PUSH
     q_s: tuple[float, ...] = (0.0,) * 6          # posture at that switch
     lam_s: float = 0.0                           # contact force at that switch
@@ -167,7 +168,7 @@ class ApproachPush:
         except _control_c.LawError as exc:                # lam_on against the push at the wall
             raise GainError(str(exc)) from None
         self.sliding = SlidingPD(gains.sliding, wall)
-        self.output = self.kernel.output                  # the C sample itself, without a Python frame
+        self.output = self.kernel.output  # type: ignore[method-assign]  # the C sample itself, without a Python frame
 
     @staticmethod
     def initial_state() -> SupervisorState:

@@ -109,8 +109,9 @@ def _address(obj) -> int:
         return obj
     if isinstance(obj, c_void_p):
         return obj.value or 0
-    if isinstance(obj, ctypes._CFuncPtr):           # noqa: SLF001 - the function's address
-        return ctypes.cast(obj, c_void_p).value
+    # the base class of every ctypes function type (typeshed does not export it)
+    if isinstance(obj, ctypes._CFuncPtr):  # type: ignore[attr-defined]  # noqa: SLF001 - the function's address
+        return ctypes.cast(obj, c_void_p).value or 0
     if hasattr(obj, "__array_interface__"):        # a numpy view of a buffer: where its first element is
         if obj.dtype.itemsize != 8 or not obj.flags["C_CONTIGUOUS"]:
             raise ValueError("recorded views must be contiguous float64")

@@ -32,6 +32,7 @@ import time as _time
 from collections.abc import Iterable
 from ctypes import c_double, c_uint
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -75,7 +76,7 @@ class Master:
         self.logging_on = logging_on
         self.warn = warn or (lambda msg: print(msg, file=sys.stderr))
         self.allow_unconnected = tuple(allow_unconnected)
-        self._infos: dict[str, ModelInfo] | None = None
+        self._infos: dict[str, ModelInfo] = {}         # filled by the check (_order then not None)
         self._order: list[str] | None = None
 
     def check(self) -> list[str]:
@@ -196,6 +197,7 @@ class Master:
     def _reset_pooled(self, units: dict, inst: Instance, log_sink: dict, notes: list) -> Unit:
         """A pooled unit back to the state after instantiation, or a fresh instance if it refuses fmi2Reset."""
         u, pool = units[inst.name], self.pool
+        assert pool is not None             # only a pooled unit is reset
         try:
             u.slave.reset()
             pool.resets += 1
@@ -343,7 +345,7 @@ class Master:
         return CallPlan(seq, step_ops, rec_plan, order, phases, lean, deferred)
 
     def _apply_start_values(self, u: Unit, values: dict):
-        reals = []
+        reals: list[tuple[int, float]] | None = []
         for name, val in values.items():
             v = u.var(name)
             if v.causality not in ("parameter", "input"):
@@ -447,9 +449,11 @@ class Master:
             exc.time = state.t
             raise
         except KeyboardInterrupt as exc:      # Ctrl-C (or SIGINT) between steps: the samples so far go with it
-            exc.partial = CosimResult(columns=["time"] + cols, data=data[:state.row + state.pending].copy(),
-                                      wall_time=_time.perf_counter() - t_wall, steps=state.k,
-                                      status=Status.INTERRUPTED, reason="interrupted (SIGINT)", time=state.t)
+            # an attribute of our own on the exception (the type system knows KeyboardInterrupt without it)
+            exc.partial = CosimResult(  # type: ignore[attr-defined]
+                columns=["time"] + cols, data=data[:state.row + state.pending].copy(),
+                wall_time=_time.perf_counter() - t_wall, steps=state.k,
+                status=Status.INTERRUPTED, reason="interrupted (SIGINT)", time=state.t)
             raise
         finally:
             ACTIVE.clear()
@@ -559,8 +563,8 @@ class _LoopState:
     data: np.ndarray
     rec_plan: list
     n_cols: int
-    interrupted: object
-    bar: object = None
+    interrupted: Any                      # runstate.DeferredSignals
+    bar: Any = None                       # a tqdm progress bar
     row: int = 0
     pending: bool = False
     k: int = 0

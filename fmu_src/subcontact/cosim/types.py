@@ -5,9 +5,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 from ..core.errors import SubcontactError
-from .outcome import Status
+from .outcome import CosimResult, Status
 
 __all__ = ["Instance", "Connection", "MasterError", "RunTimeout", "FMI_STATUS", "ALGORITHMS"]
 
@@ -24,9 +25,11 @@ class MasterError(SubcontactError, RuntimeError):
     not finite, or an FMU whose log says its state diverged), :attr:`Status.FAILED` otherwise.
     """
 
-    partial = None
-    time = None
+    partial: CosimResult | None = None
+    time: float | None = None
     status = Status.FAILED
+    #: subcontact.run: the Results of every run of the scenario, when some failed
+    results: Any = None
 
 
 class RunTimeout(MasterError):

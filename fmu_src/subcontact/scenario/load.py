@@ -88,6 +88,10 @@ def scenario_from_data(data: Mapping[str, Any], path: str | Path, set_values: tu
     if wall is not None and initial is not None:
         rd.section(_on_the_wall, rd, wall, *initial)
     rd.done()
+    # a section returns None only when it recorded a problem, and done() raised then
+    assert (meta is not None and ex is not None and veh is not None and wall is not None and current is not None
+            and initial is not None and reference is not None and system is not None and runs is not None
+            and outputs is not None)
     BUILDING.active = True
     try:
         scen = Scenario(path=path, name=meta[0], description=meta[1], **ex, vehicle=veh[0], vehicle_preset=veh[1],
@@ -134,6 +138,7 @@ def _experiment(rd: Reader, data: dict) -> dict:
     if problem is not None:
         raise rd.err("experiment.step", problem)
     n = whole_steps(start, stop, step)
+    assert n is not None                # whole_steps is None only on a grid problem
     algorithm = rd.string(ex, "algorithm", "experiment", default="gauss-seidel", choices=ALGORITHMS)
     if "decimation" in ex and "record_interval" in ex:
         raise rd.err("experiment.record_interval", "give either decimation (samples) or record_interval (s), "
@@ -197,9 +202,9 @@ def _wall(rd: Reader, data: dict) -> Wall:
     defaults = Wall()
     mu_s = rd.number(wt, "mu_s", "wall", default=defaults.mu_s, nonneg=True)
     try:
-        return Wall(n=rd.vector(wt, "normal", "wall", 3, default=(1.0, 0.0, 0.0)),
+        return Wall(n=rd.vector3(wt, "normal", "wall", default=(1.0, 0.0, 0.0)),
                     d=rd.number(wt, "offset", "wall", default=2.0),
-                    r_c=rd.vector(wt, "contact_point", "wall", 3, default=(0.0, 0.0, 0.0)),
+                    r_c=rd.vector3(wt, "contact_point", "wall", default=(0.0, 0.0, 0.0)),
                     P=rd.number(wt, "P", "wall", default=9e6),
                     D=rd.number(wt, "D", "wall", default=36e3),
                     mode=rd.string(wt, "mode", "wall", default="bilateral", choices=CONTACT_MODES),
@@ -219,7 +224,7 @@ def _current(rd: Reader, data: dict, start: float | None) -> Current:
     if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2**31:
         raise rd.err("current.seed", f"must be an integer within 0..2147483647, got {clip(repr(seed))}")
     try:
-        current = Current(velocity=rd.vector(ct, "velocity", "current", 3, default=(0.0, 0.0, 0.0)),
+        current = Current(velocity=rd.vector3(ct, "velocity", "current", default=(0.0, 0.0, 0.0)),
                           tau=rd.number(ct, "tau", "current", default=60.0, positive=True),
                           sigma=rd.number(ct, "sigma", "current", default=0.0, nonneg=True), seed=seed,
                           interval=rd.number(ct, "interval", "current", default=1.0, positive=True))
@@ -254,9 +259,10 @@ def _reference(rd: Reader, data: dict, q0) -> Reference | None:
     rt = rd.section(rd.table, data, "reference", set(CHANNELS))
     if rt is None:
         return None
-    profiles = [rd.section(_profile, rd, rt.get(ch), ch, q0[CHANNELS.index(ch)] if ch != "lambda" else 0.0)
+    sections = [rd.section(_profile, rd, rt.get(ch), ch, q0[CHANNELS.index(ch)] if ch != "lambda" else 0.0)
                 for ch in CHANNELS]
-    if any(p is None for p in profiles):
+    profiles = [p for p in sections if p is not None]
+    if len(profiles) < len(sections):
         return None
     th = profiles[CHANNELS.index("theta")]
     if abs(th.value) + abs(th.amplitude) >= PITCH_LIMIT:
@@ -276,7 +282,7 @@ def _profile(rd: Reader, t, ch: str, default_value: float) -> Profile:
     vals = {"value", "amplitude"}
     allowed = base | vals | ({"value_deg", "amplitude_deg"} if ch in ANGLES else set())
     rd.no_unknown(t, where, allowed)
-    kw = {"kind": rd.string(t, "kind", where, default="constant", choices=PROFILE_KINDS)}
+    kw: dict[str, Any] = {"kind": rd.string(t, "kind", where, default="constant", choices=PROFILE_KINDS)}
     for key in ("value", "amplitude", "phase"):
         deg = key + "_deg"
         if deg in t and key in t:
@@ -301,7 +307,9 @@ def _system(rd: Reader, data: dict, path: Path, ex: dict | None) -> tuple:
     """(the [system] of the scenario, or None for the default), its components' steps checked against
     the experiment's (when that was read)."""
     system = scenario_system(rd, data, path.parent)
-    for i, c in enumerate(system.components if system is not None and ex is not None else ()):
+    if system is None or ex is None:
+        return (system,)
+    for i, c in enumerate(system.components):
         if c.step is not None:
             from .stability import step_multiple
             start, stop, step = ex["start"], ex["stop"], ex["step"]
@@ -321,8 +329,9 @@ def _runs(rd: Reader, data: dict, path: Path, system, veh, wall) -> list[RunSpec
         rd.add(rd.err("runs", "missing: give at least one [[runs]] table (controller = \"sliding_pd\" or \"pd\")"))
         return None
     names: set[str] = set()
-    runs = [rd.section(_run, rd, r, i, path, system, veh, wall, names) for i, r in enumerate(runs_raw)]
-    return None if any(r is None for r in runs) else runs
+    sections = [rd.section(_run, rd, r, i, path, system, veh, wall, names) for i, r in enumerate(runs_raw)]
+    runs = [r for r in sections if r is not None]
+    return runs if len(runs) == len(sections) else None
 
 
 def _run_controller(rd: Reader, r: dict, i: int, path: Path, system, replace: list):
@@ -357,6 +366,7 @@ def _run(rd: Reader, r, i: int, path: Path, system, veh, wall, names: set) -> Ru
         if key in r:
             replace.append(role_component(rd, r[key], f"{where}.{key}", path.parent, key))
     for rep in replace:
+        assert rep.role is not None         # a replacement has the role it replaces
         if sys_for_roles.component(rep.role) is None:
             raise rd.err(f"{where}.{rep.role}", f"the system has no component with role {rep.role!r} to replace")
     rname = rd.string(r, "name", where, default=default_name)

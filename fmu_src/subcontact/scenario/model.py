@@ -8,7 +8,7 @@ import threading
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from .. import registry
 from ..core.contact import Wall
@@ -16,6 +16,9 @@ from ..core.current import Current
 from ..core.reference import Reference
 from ..core.vehicle import VehicleParams
 from ..reader import InputError
+
+if TYPE_CHECKING:
+    from ..core.control import PDGains, SlidingPDGains
 
 __all__ = ["ScenarioError", "ComponentSpec", "ConnectionSpec", "SystemSpec", "RunSpec", "Scenario", "DictOverride",
            "CONTROLLERS", "SLIDING_FORCE_LOOP", "BUILTIN_FMUS", "ROLES", "SLIDING_GAINS", "PD_GAINS", "CHANNELS",
@@ -121,7 +124,7 @@ class RunSpec:
     name: str
     controller: str                 # "sliding_pd" | "pd" (our controllers, with gains) | "fmu" (a user's)
     label: str
-    gains: object                   # SlidingPDGains | PDGains | None (controller = "fmu")
+    gains: SlidingPDGains | PDGains | None     # None: a user's controller (controller = "fmu")
     style: str = "-"
     components: tuple[ComponentSpec, ...] = ()    # replacements by role (controller, plant, reference)
 

@@ -75,11 +75,12 @@ def compliant_loop(scen: Scenario, run: RunSpec, G: float):
 
     from ..core.contact import V0_MIN, contact_geometry, restitution_alpha
     from ..core.stability import compliant_force_loop, hunt_crossley_linearised
+    from ..core.supervisor import ApproachPushGains
     w = scen.wall
     if w.mode != "compliant":
         return None
     lam0 = max(abs(scen.reference.lam.value) + abs(scen.reference.lam.amplitude), 1.0)
-    v0 = run.gains.v_contact if run.controller == "approach_push" else V0_MIN
+    v0 = run.gains.v_contact if isinstance(run.gains, ApproachPushGains) else V0_MIN
     k_lin, c = hunt_crossley_linearised(w.k, w.exponent, restitution_alpha(w.restitution) / max(v0, V0_MIN), lam0)
     _, _, a, _ = contact_geometry(w, scen.q0, (0.0,) * 6)
     a = np.array(a)

@@ -9,6 +9,7 @@ import zipfile
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 from lxml import etree
 
@@ -31,7 +32,7 @@ def ssv_values(root, where: str, ssp) -> dict:
     rd = Reader(f"{clip(ssp, 300)}: {where}", error=SspError)
     if local(root) != "ParameterSet":
         raise rd.err("", f"expected an ssv:ParameterSet, got {local(root)}")
-    out = {}
+    out: dict[str, tuple[Any, str | None]] = {}
     for par in root.iter(q("ssv", "Parameter")):
         rd.section(_parameter, rd, par, out)
     rd.done()

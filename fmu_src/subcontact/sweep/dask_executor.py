@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import time
 from pathlib import Path
+from typing import Any
 
 from .rows import run_task
 from .shipping import blobs_key, builtin_fmus, holds_fmus, user_fmus
@@ -32,6 +33,7 @@ def check_dask_address(address: str) -> tuple[str, int] | None:
             raise SweepError(f"--dask {address}: expected local:N with N >= 1 worker processes")
         return None
     rest = address
+    port: str | None
     if "://" in address:
         scheme, rest = address.split("://", 1)
         if scheme != "tcp":
@@ -115,7 +117,10 @@ def probe_scheduler(address: str, host: str, port: int) -> None:
 
 def connect_dask(address: str, client_class):
     """A distributed Client of the scheduler at ``address`` (checked and probed first), or SweepError."""
-    host, port = check_dask_address(address)
+    got = check_dask_address(address)
+    if got is None:
+        raise SweepError(f"--dask {address}: local:N starts a cluster of its own, there is no scheduler to connect to")
+    host, port = got
     probe_scheduler(address, host, port)
     url = f"tcp://[{host}]:{port}" if ":" in host else f"tcp://{host}:{port}"
     try:
@@ -144,10 +149,11 @@ def run_dask(tasks, fmu_dir: Path, address: str):
     try:
         # our FMUs and the users' FMUs of the systems go to every worker as bytes (a remote worker has
         # neither the client's build directory nor its files)
-        # only the FMUs the swept systems use; hashed once here (a worker used to hash all the bytes again
-        # for every task: ~0.1 s per task for seven 6 MB FMUs, as long as a 0.5 s run at the compiled
-        # loop's speed); not sent at all when every worker already holds them from an earlier sweep
-        # (broadcasting 42 MB took 0.7 s per sweep on a LocalCluster of 2)
+        # only the FMUs the swept systems use; hashed once here, not by a worker for every task (~0.1 s
+        # per task for seven 6 MB FMUs, as long as a 0.5 s run at the compiled loop's speed); not sent at
+        # all when every worker already holds them from an earlier sweep (broadcasting 42 MB took 0.7 s
+        # per sweep on a LocalCluster of 2)
+        blobs: dict[str, Any]
         try:
             blobs = {"builtin": {p.name: p.read_bytes() for p in sorted(Path(fmu_dir).glob("*.fmu"))
                                  if p.stem in builtin_fmus(tasks)},

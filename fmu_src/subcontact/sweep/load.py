@@ -11,12 +11,13 @@ from __future__ import annotations
 import math
 import os
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from ..core.textfile import InputFileError, clip, load_toml
 from ..reader import Reader, toml_kind, toml_value
-from ..scenario import ScenarioError, load_scenario
+from ..scenario import Scenario, ScenarioError, load_scenario
 from .spec import (
     DIST_KEYS,
     DISTRIBUTIONS,
@@ -82,13 +83,20 @@ def load_sweep(path, overrides=()) -> Sweep:
     counts = rd.section(_counts, rd, sw, grid_t, mc_t)
     outputs = rd.section(_outputs, rd, data, base, grid)
     plots = _plots(rd, data)
-    ok = head and base and counts and None not in grid and None not in mc
-    base_values = rd.section(_base_values, rd, base, mc, head["scenario"]) if ok else None
-    if ok and base_values is not None:
-        rd.section(_size, rd, grid, mc, counts[0], len(head["runs"]) or len(base.runs))
+    grid_ok = [g for g in grid if g is not None]
+    mc_ok = [d for d in mc if d is not None]
+    base_values = None
+    if head is not None and base is not None and counts is not None and len(grid_ok) == len(grid) \
+            and len(mc_ok) == len(mc):
+        base_values = rd.section(_base_values, rd, base, mc_ok, head["scenario"])
+        if base_values is not None:
+            rd.section(_size, rd, grid_ok, mc_ok, counts[0], len(head["runs"]) or len(base.runs))
     rd.done()
+    # a section returns None only when it recorded a problem, and done() raised then
+    assert (head is not None and base is not None and counts is not None and outputs is not None
+            and base_values is not None)
     sweep = Sweep(path=path, name=head["name"], description=head["description"], scenario=head["scenario"],
-                  fixed=tuple(head["fixed"]), grid=tuple(grid), montecarlo=tuple(mc), samples=int(counts[0]),
+                  fixed=tuple(head["fixed"]), grid=tuple(grid_ok), montecarlo=tuple(mc_ok), samples=int(counts[0]),
                   seed=int(counts[1]), runs=tuple(head["runs"]), pin_controller_model=(head["cm"] == "nominal"),
                   timeseries=outputs[0], force_tolerance=outputs[2], plots=tuple(plots),
                   timeseries_interval=outputs[1], base=base, base_values=base_values)
@@ -99,7 +107,7 @@ def load_sweep(path, overrides=()) -> Sweep:
     return sweep
 
 
-def _header(rd: Reader, data: dict, path: Path, overrides) -> dict:
+def _header(rd: Reader, data: dict, path: Path, overrides) -> dict[str, Any]:
     """The [sweep] table's keys (but samples and seed: :func:`_counts`)."""
     sw = rd.table(data, "sweep", _HEADER)
     if "scenario" not in sw:
@@ -122,7 +130,7 @@ def _header(rd: Reader, data: dict, path: Path, overrides) -> dict:
             "fixed": fixed + list(overrides), "runs": runs, "cm": cm}
 
 
-def _base(rd: Reader, path: Path, head: dict):
+def _base(rd: Reader, path: Path, head: dict) -> Scenario:
     """The base scenario (with the fixed overrides), its runs checked against ``[sweep] runs``."""
     try:
         base = load_scenario(head["scenario"], overrides=head["fixed"])
@@ -220,7 +228,7 @@ def _size(rd: Reader, grid: list, mc: list, samples: int, n_runs: int) -> None:
 
 def _base_values(rd: Reader, base, mc: list, scen_path: Path) -> dict:
     """The base values of the relative distributions."""
-    out = {}
+    out: dict[str, float] = {}
     for key, d in mc:
         if d.kind == "relative":
             b = base_value(base, key)
@@ -286,7 +294,8 @@ def _plot(rd: Reader, i: int, p) -> Plot:
             raise rd.err(f"{where}.title", f"matplotlib cannot draw {clip(repr(p['title']))}: {problem} "
                                            f"(a literal $ is \\$)")
     try:
-        return Plot(**{k: (float(v) if k == "threshold" else v) for k, v in p.items()})
+        kw: dict[str, Any] = {k: (float(v) if k == "threshold" else v) for k, v in p.items()}
+        return Plot(**kw)
     except (TypeError, ValueError) as exc:
         raise rd.err(where, str(exc)) from None
 
@@ -339,9 +348,9 @@ def _plot_columns(rd: Reader, sweep: Sweep, i: int, p: Plot) -> None:
         idx = p.column[len("thrust_max."):]
         if thrusters == 0:
             raise rd.err(f"plots[{i}].{what}", f"{p.column!r}: the swept runs' systems have no thrusters")
-        if not (idx.isdigit() and (thrusters is None or int(idx) < thrusters)):
-            raise rd.err(f"plots[{i}].{what}", f"{p.column!r}: no such thruster; the system has {thrusters} "
-                                               f"(thrust_max.0 .. thrust_max.{thrusters - 1})")
+        if not idx.isdigit() or (thrusters is not None and int(idx) >= thrusters):
+            has = f"; the system has {thrusters} (thrust_max.0 .. thrust_max.{thrusters - 1})" if thrusters else ""
+            raise rd.err(f"plots[{i}].{what}", f"{p.column!r}: no such thruster{has}")
     elif p.column not in METRICS and p.column not in numeric:
         raise rd.err(f"plots[{i}].{what}", f"must be a metric ({', '.join(METRICS)}), thrust_max.<i> or a "
                                            f"numeric varied key, got {p.column!r}")

@@ -83,7 +83,7 @@ def pre_extract(tasks, fmu_dir: Path) -> dict:
     Returns {FMU sha256: directory}, what the workers put into their extraction cache."""
     from ..cosim.system import InvalidSystem, model_info
     from ..runner import fmu_path
-    paths = set()
+    paths: set[Path] = set()
     for t in tasks:
         scen = t["scenario"]
         run = next(r for r in scen.runs if r.name == t["run"])
@@ -225,7 +225,8 @@ class LocalWorkers:
 
         # fork starts a worker in milliseconds (spawn: ~1 s of imports each); it is safe while this process
         # has loaded no FMU (an FMU's embedded state must not be duplicated), else spawn
-        self.ctx = mp.get_context("fork" if sys.platform == "linux" and not extracted_dirs() else "spawn")
+        self.ctx = (mp.get_context("fork") if sys.platform == "linux" and not extracted_dirs()
+                    else mp.get_context("spawn"))
         self.extracted = pre_extract(warm_tasks, fmu_dir)
         self.warm = [(t["scenario"], t["run"], str(fmu_dir)) for t in warm_tasks]
         self.workers = workers
@@ -239,6 +240,7 @@ class LocalWorkers:
                              daemon=True, name="subcontact-sweep-worker")
         p.start()
         there.close()
+        assert p.pid is not None            # set by start()
         procs.add_child(p.pid)
         return _Slot(p, here)
 
@@ -259,9 +261,9 @@ class LocalWorkers:
 
     def close(self, kill: bool = False):
         from .. import procs
-        if self.slots is None:
+        if not self.slots:
             return
-        slots, self.slots = self.slots, None
+        slots, self.slots = self.slots, []
         for s in slots:
             if not kill:
                 try:

@@ -11,7 +11,7 @@ from .spec import SweepError
 __all__ = ["blobs_key", "materialize", "holds_fmus", "builtin_fmus", "user_fmus"]
 
 
-_FMU_CACHE: dict[str, Path] = {}
+_FMU_CACHE: dict[str, tuple[Path, dict[str, str]]] = {}
 
 
 def blobs_key(blobs: dict) -> str:
@@ -20,7 +20,7 @@ def blobs_key(blobs: dict) -> str:
     return hashlib.sha256(b"".join(n.encode() + hashlib.sha256(b).digest() for n, b in parts)).hexdigest()
 
 
-def materialize(blobs: dict) -> tuple[Path, dict]:
+def materialize(blobs: dict) -> tuple[Path, dict[str, str]]:
     """Write shipped FMUs once per worker process into a private directory: ``blobs["builtin"]``
     ({file name: bytes}, our FMUs) and ``blobs["user"]`` ({the scenario's path: bytes}, users' FMUs of
     the systems). Returns (our FMUs' directory, {the scenario's path: local copy})."""
@@ -34,7 +34,7 @@ def materialize(blobs: dict) -> tuple[Path, dict]:
         d = Path(tempfile.mkdtemp(prefix="subcontact-fmus-"))
         for name, b in blobs.get("builtin", {}).items():
             (d / Path(name).name).write_bytes(b)
-        remap = {}
+        remap: dict[str, str] = {}
         if blobs.get("user"):
             (d / "user").mkdir()
         for i, (orig, b) in enumerate(sorted(blobs.get("user", {}).items())):
@@ -56,7 +56,7 @@ def holds_fmus(key: str) -> bool:
 
 def builtin_fmus(tasks) -> set[str]:
     """Our FMUs (model names) that the tasks' systems use."""
-    out = set()
+    out: set[str] = set()
     for t in tasks:
         scen = t["scenario"]
         run = next(r for r in scen.runs if r.name == t["run"])
@@ -66,7 +66,7 @@ def builtin_fmus(tasks) -> set[str]:
 
 def user_fmus(tasks) -> list[str]:
     """The users' FMU files of every task's system (absolute paths, as the scenarios hold them)."""
-    out = set()
+    out: set[str] = set()
     for t in tasks:
         scen = t["scenario"]
         run = next(r for r in scen.runs if r.name == t["run"])

@@ -53,6 +53,8 @@ class Dist:
             return rng.normal(self.mean, self.std, n)
         if self.kind == "loguniform":
             return np.exp(rng.uniform(math.log(self.low), math.log(self.high), n))
+        if base is None:
+            raise SweepError(f"dist = \"relative\" needs the key's base value (pct = {self.pct})")
         f = self.pct / 100.0
         return base * rng.uniform(1.0 - f, 1.0 + f, n)
 
@@ -92,9 +94,9 @@ class Sweep:
     pin_controller_model: bool            # M_hat of every run stays the nominal vehicle's
     timeseries: bool
     force_tolerance: float                # relative, for the lambda_ok criterion
+    base: Scenario = field(compare=False)     # the base scenario file, loaded with the fixed overrides
     plots: tuple[Plot, ...] = ()
     timeseries_interval: float | None = None   # the shared time grid's spacing (None: the coarsest run's)
-    base: Scenario | None = field(default=None, compare=False)
     base_values: dict = field(default_factory=dict, compare=False)
 
     @property
@@ -154,7 +156,8 @@ def sweep_pins(sweep: Sweep) -> list[str]:
     """Overrides that keep each run's M_hat at the base (nominal) vehicle's, when the vehicle varies."""
     if not sweep.pin_controller_model or not any(k.startswith("vehicle") for k in sweep.varied):
         return []
-    return [f"runs.{i}.gains.M_hat={toml_value(list(r.gains.M_hat))}" for i, r in enumerate(sweep.base.runs)]
+    return [f"runs.{i}.gains.M_hat={toml_value(list(r.gains.M_hat))}" for i, r in enumerate(sweep.base.runs)
+            if r.gains is not None]
 
 
 @dataclass(frozen=True)
@@ -174,7 +177,7 @@ def expand(sweep: Sweep) -> list[Point]:
     mc = {k: d.sample(rng, sweep.samples, sweep.base_values.get(k)) for k, d in sweep.montecarlo}
     n_mc = sweep.samples if sweep.montecarlo else 1
     pins = sweep_pins(sweep)
-    points = []
+    points: list[Point] = []
     for combo in combos:
         for j in range(n_mc):
             vals = dict(zip(keys, combo))
@@ -212,7 +215,7 @@ def sweep_identity(sweep: Sweep, fmu_dir: Path) -> dict:
     for k in ("file", "overrides", "name", "description"):
         r.pop(k, None)
     r["experiment"].pop("timeout", None)      # a limit on the wall clock, not part of what the rows compute
-    fmus = {}
+    fmus: dict[str, str | None] = {}
     for run in sweep.base.runs:
         if run.name in sweep.selected_runs():
             for c in sweep.base.system_of(run).components:

@@ -56,14 +56,14 @@ def read_table(out: Path, kinds: dict | None = None, warn=None):
     skipped, with a ``warn`` naming it: that point simply runs again."""
     import pandas as pd
     p = out / f"{TABLE}.parquet"
-    df = None
+    df: pd.DataFrame | None = None
     if p.is_file():
         try:
             df = pd.read_parquet(p)
         except Exception as exc:  # noqa: BLE001 - pyarrow raises several types for a damaged file
             raise SweepError(f"{p}: cannot read the existing table to resume ({exc}); move it away to start "
                              f"over") from None
-    extra = []
+    extra: list[dict] = []
     j = out / JOURNAL
     if j.is_file():
         have = set(df["hash"]) if df is not None and "hash" in df else set()
@@ -72,6 +72,7 @@ def read_table(out: Path, kinds: dict | None = None, warn=None):
         for i, line in enumerate(lines, 1):
             if not line.strip():
                 continue
+            problem: str | None
             try:
                 row = json.loads(line)
             except (ValueError, RecursionError):
