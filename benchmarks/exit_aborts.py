@@ -1,4 +1,4 @@
-"""Count aborts at process exit (issue 10 item 7): N fresh Python processes, each runs our master on the
+"""Count aborts at process exit: N fresh Python processes, each runs our master on the
 paper loop for a few steps with the given FMUs and then fmpy's band test (scipy's Fortran-backed code,
 where pythonfmu 0.7.0's binary made such processes abort at exit: "corrupted double-linked list", rc 134).
 

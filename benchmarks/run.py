@@ -1,4 +1,4 @@
-"""Benchmark suite (issue 6): microseconds per communication step, median and spread, one run, one machine.
+"""Benchmark suite: microseconds per communication step, median and spread, one run, one machine.
 
 Measurements (benchmarks/README.md explains each one):
 
@@ -590,9 +590,9 @@ def main(argv=None):
     rtf = h * 1e6 / res["b_cosim"]["median_us"] if "b_cosim" in res else None
     if rtf is not None:
         targets["real-time factor of (b) >= 1"] = rtf >= 1.0
-        targets["(b) <= 12 us per step (issue 12)"] = res["b_cosim"]["median_us"] <= 12.0
+        targets["(b) <= 12 us per step"] = res["b_cosim"]["median_us"] <= 12.0
         targets["real-time factor of (b) >= 4"] = rtf >= 4.0
-        targets["(b) <= 6 us per step, compiled loop (issue 12)"] = res["b_cosim"]["median_us"] <= 6.0
+        targets["(b) <= 6 us per step, compiled loop"] = res["b_cosim"]["median_us"] <= 6.0
         targets["real-time factor of (b) >= 8"] = rtf >= 8.0
     if "native_ns" in calls:
         layer = [v for k, v in calls["native_ns"].items() if k.endswith(("getReal(1)", "setReal(1)"))]
@@ -604,7 +604,7 @@ def main(argv=None):
     h_real = load_scenario(REALISTIC).step
     real_rtf = {k: h_real * 1e6 / v["median_us"] for k, v in res.items() if k.startswith("b_realistic.")}
     for k, v in real_rtf.items():
-        targets[f"real-time factor of {k} >= 1 (issue 13)"] = v >= 1.0
+        targets[f"real-time factor of {k} >= 1"] = v >= 1.0
     load = os.getloadavg() if hasattr(os, "getloadavg") else None
     out = {"measurements": res, "calls": calls, "ratios": ratios, "real_time_factor_b": rtf,
            "real_time_factor_b_realistic": real_rtf, "real_time_factor": real_rtf, "step_s": h,

@@ -1,4 +1,4 @@
-"""Sweep scaling and per-run overhead (issue 15): ``python benchmarks/sweep_scaling.py [--short] [--no-dask]``.
+"""Sweep scaling and per-run overhead: ``python benchmarks/sweep_scaling.py [--short] [--no-dask]``.
 
 1. 16 runs of 0.5 s (paper set-point, sliding PD, a grid over its force gain eta) with 1 and 2 local
    workers: parallel efficiency E2 = T1 / (2 T2), measured two ways: (a) the sweep itself
@@ -10,9 +10,9 @@
    workers' warm-up, every run, every row and the table). Not timed: the interpreter's start and imports
    (subcontact, pandas, pyarrow, fmpy, tqdm; (b) shows them), and, for (2), Dask's (``import
    distributed``, ~0.2 s: ``import_distributed_s``, measured apart in a fresh process).
-   (c) the same 16 points with runs of 2.5 s (``efficiency_local_2_long``, median of 3): the work 16 runs
-   of 0.5 s were when issue 15 was written (28.5 us per step then, 4.9 now), so that the sweep's fixed
-   costs weigh as they did then. No target; it separates the fixed costs from the scaling.
+   (c) the same 16 points with runs of 2.5 s (``efficiency_local_2_long``, median of 3): 2.5 s at 4.9 us
+   per step are the work of 0.5 s at 28.5 us per step (a slower loop), so that the sweep's fixed costs
+   weigh as they do against such runs. No target; it separates the fixed costs from the scaling.
 2. The same 16 runs on a Dask LocalCluster of 2 worker processes started beforehand and warmed by a
    small sweep (as a long-lived cluster is; its start ``dask_cluster_start_s`` is reported apart, not
    timed): E = T1 / (2 T_dask), the connection to the scheduler, the FMUs' check and every task's round
@@ -362,7 +362,7 @@ def main(argv=None) -> int:
         print(f"{k:40s} {v:.4g}" if isinstance(v, float) else f"{k:40s} {v}")
     targets = [("efficiency_local_2", ">=", 0.85), ("efficiency_dask_2", ">=", 0.8),
                ("overhead_fraction_reuse", "<=", 0.05)]
-    print("targets (issue 15)" + (" -- --short: too small to mean anything" if a.short else "")
+    print("targets" + (" -- --short: too small to mean anything" if a.short else "")
           + (f" -- load average {res['load_average_at_start']:.1f}: a shared machine, re-measure on a quiet one"
              if res["load_average_at_start"] > 1.0 else ""))
     verdict = {}

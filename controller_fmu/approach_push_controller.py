@@ -1,5 +1,5 @@
 """ApproachPushController FMU: approach the wall, detect the contact, hand over to the sliding PD without a
-bump, back off on a loss of contact (issue 14; core/supervisor.py).
+bump, back off on a loss of contact (core/supervisor.py).
 
 A thin pythonfmu shell over ``subcontact.core.supervisor.ApproachPush``, with the sliding PD's interface
 plus the output ``mode``. See README.md in this folder.

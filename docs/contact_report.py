@@ -1,4 +1,4 @@
-"""Regenerate the numbers and figures of docs/contact.md (issue 14).
+"""Regenerate the numbers and figures of docs/contact.md.
 
     python docs/contact_report.py run [approach|friction|current ...]   # co-simulations (FMUs), -> build/contact/
     python docs/contact_report.py report                                # tables (markdown), docs/img/contact_*.png

@@ -1,4 +1,4 @@
-"""Regenerate the numbers and figures of docs/realistic.md (issue 13) from the FMU co-simulation itself.
+"""Regenerate the numbers and figures of docs/realistic.md from the FMU co-simulation itself.
 
     python docs/realistic_report.py run      # the co-simulations (subcontact.run: FMUs under our master), -> build/realistic/
     python docs/realistic_report.py report   # the table (markdown, stdout) and the figures docs/img/realistic_*.png

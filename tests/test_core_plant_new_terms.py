@@ -1,4 +1,4 @@
-"""The plant stepper with issue 14's terms against scipy's Radau (the wave-one check of tests/test_core_plant.py
+"""The plant stepper with the contact and environment terms against scipy's Radau (the wave-one check of tests/test_core_plant.py
 extended): friction at the contact point (sliding and in the regularised sticking band), an ocean current in
 relative-velocity form, and the Hunt-Crossley compliant contact, alone and together.
 

@@ -1,4 +1,4 @@
-"""Sensors (issue 13 item 2): sampling, hold, delay, noise, bias, quantisation, reproducible state."""
+"""Sensors: sampling, hold, delay, noise, bias, quantisation, reproducible state."""
 
 from __future__ import annotations
 

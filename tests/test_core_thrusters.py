@@ -1,4 +1,4 @@
-"""Thrusters (issue 13 item 1): configuration matrix against uuv_simulator's TAM.yaml, allocation with
+"""Thrusters: configuration matrix against uuv_simulator's TAM.yaml, allocation with
 limits against independent solutions (numpy pinv, scipy lsq_linear and linprog), the first-order lag."""
 
 from __future__ import annotations

@@ -72,8 +72,8 @@ def mine(tmp_path, fmus):  # noqa: F811
 # -- identity of our FMUs ---------------------------------------------------------------------------
 
 def test_swapped_value_references_are_refused(tmp_path, capsys, mine):
-    """q.x and q.z with swapped value references (the version digest kept): before, the CSV had q.x = 1,
-    q.z = 2 (the read values land in the other column); now exit 2 naming the variable."""
+    """q.x and q.z with swapped value references (the version digest kept): read as they are, the CSV would
+    have the values in each other's column; exit 2 naming the variable, no results."""
     _md_edit(mine / "SubmarinePlant.fmu", lambda md: _swap_value_references(md, "q.x", "q.z"))
     rc, _, err = _run(capsys, mine, tmp_path / "out")
     line = one_line(err)
@@ -82,8 +82,8 @@ def test_swapped_value_references_are_refused(tmp_path, capsys, mine):
 
 
 def test_removed_parameter_is_refused(tmp_path, capsys, mine):
-    """vehicle.mass removed from our plant's modelDescription: before, --set vehicle.overrides.mass=3000
-    was silently ignored (the runner sets only the variables an FMU has); now exit 2."""
+    """vehicle.mass removed from our plant's modelDescription: --set vehicle.overrides.mass=3000 would be
+    silently ignored (the runner sets only the variables an FMU has); exit 2."""
     _md_edit(mine / "SubmarinePlant.fmu", lambda md: _remove_variable(md, "vehicle.mass"))
     rc, _, err = _run(capsys, mine, tmp_path / "out", "--set", "vehicle.overrides.mass=3000")
     line = one_line(err)
@@ -91,8 +91,8 @@ def test_removed_parameter_is_refused(tmp_path, capsys, mine):
 
 
 def test_swapped_controller_files_are_refused(tmp_path, capsys, mine):
-    """PDController.fmu and SlidingPDController.fmu swapped: before, run 'pd' ran the sliding PD under the
-    PD's label; now exit 2 naming the model the file holds."""
+    """PDController.fmu and SlidingPDController.fmu swapped: run 'pd' would run the sliding PD under the
+    PD's label; exit 2 naming the model the file holds."""
     a, b = mine / "PDController.fmu", mine / "SlidingPDController.fmu"
     a.rename(tmp_path / "x.fmu")
     b.rename(a)
@@ -130,7 +130,7 @@ def _user_plant_scenario(tmp_path, mine) -> tuple[Path, Path]:
 
 
 def test_an_override_no_fmu_takes_is_an_error(tmp_path, capsys, mine):
-    """A user's plant without vehicle.mass: --set vehicle.overrides.mass=3000 was silently ignored; now
+    """A user's plant without vehicle.mass: --set vehicle.overrides.mass=3000, which no FMU would take, is
     exit 2 naming the key, the component and its file."""
     scen, plant = _user_plant_scenario(tmp_path, mine)
     assert scen.read_text().count('plant = { fmu = "user/MyPlant.fmu" }') == 2

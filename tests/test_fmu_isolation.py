@@ -138,8 +138,8 @@ print(json.dumps(out))
 def test_pure_and_compiled_builds_in_one_process_each_run_their_own_glue(fmus, tmp_path):  # noqa: F811
     """A --pure build and a compiled build of the same sources, loaded one after the other in either order
     (the first one's extraction deleted): the compiled FMU takes the compiled glue's C interface, the pure
-    one runs Python methods. Both used to share one package name, so the second ran the first's modules:
-    pure first made the compiled FMU run pure Python (slower, silently), compiled first the reverse."""
+    one runs Python methods. Were their packages named alike, the second would run the first's modules: pure
+    first would make the compiled FMU run pure Python (slower, silently), compiled first the reverse."""
     from subcontact.build import build_all
     pure = build_all(tmp_path / "pure", models=["ReferenceGenerator"], pure=True)["ReferenceGenerator"]
     compiled = fmus.path["ReferenceGenerator"]

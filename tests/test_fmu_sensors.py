@@ -1,4 +1,4 @@
-"""Sensors FMU (issue 13 item 2): the built FMU under fmpy."""
+"""Sensors FMU: the built FMU under fmpy."""
 
 from __future__ import annotations
 

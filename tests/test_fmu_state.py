@@ -104,7 +104,7 @@ def test_serialized_fmu_state_repeats_bit_identically(stepped, fmus):
 @pytest.mark.parametrize("model", LOOP_MODELS)
 def test_a_state_from_before_initialization_restores_an_uninitialized_instance(fmus, model):  # noqa: F811
     """A state taken right after fmi2Instantiate, restored after a run, is that uninitialized instance again:
-    doStep is refused as by a fresh instance (it used to step on from the run's physical state at t = 0), the
+    doStep is refused as by a fresh instance (not a step on from the run's physical state at t = 0), the
     outputs are the fresh instance's, and initialized again it runs like a fresh one, bit for bit."""
     fresh = Slave(fmus, model, name=f"pre_fresh_{model}").instantiate()
     s = Slave(fmus, model, name=f"pre_{model}").instantiate()
@@ -135,7 +135,7 @@ def test_a_state_from_before_initialization_restores_an_uninitialized_instance(f
 def test_fmu_states_stay_valid_across_fmi2reset(stepped):
     """FMI 2.0 leaves an FMU state to the environment until fmi2FreeFMUstate, fmi2Reset included: a state taken
     before the reset can be set after it (the same steps then repeat bit for bit) and freed without an error
-    (the reset used to free every state: both calls were fmi2Error)."""
+    (a reset that freed every state would make both calls fmi2Error)."""
     model, s = stepped
     state = s.fmu.getFMUstate()
     first = _run(s, model, N_BEFORE, N)

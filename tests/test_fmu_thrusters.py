@@ -1,4 +1,4 @@
-"""Thrusters FMU (issue 13 item 1): the built FMU under fmpy against the core and independent solutions."""
+"""Thrusters FMU: the built FMU under fmpy against the core and independent solutions."""
 
 from __future__ import annotations
 

@@ -100,7 +100,8 @@ def test_zip_members_are_bounded_by_declared_and_actual_size(tmp_path):
 
 
 def test_an_fmu_whose_model_description_declares_3_gb_is_refused(tmp_path, capsys, fmus):
-    """A user's FMU in a scenario: fmpy read the member whole (MemoryError); now one line, exit 2."""
+    """A user's FMU in a scenario: read whole, as fmpy reads the member, it would be a MemoryError; one line,
+    exit 2."""
     fmu = fake_fmu(tmp_path / "Big.fmu", "Big", [("y", "output", "Real", None, None)])
     _declare(fmu, "modelDescription.xml", 3_000_000_000)
     scen = tmp_path / "s.toml"

@@ -66,7 +66,7 @@ def test_pooled_instances_log_to_their_run_after_other_runs_freed_their_callback
     script.write_text(SCRIPT)
     r = subprocess.run([sys.executable, str(script), str(fmus.dir), str(ROOT)], capture_output=True, text=True,
                        timeout=300, cwd=tmp_path)
-    assert r.returncode == 0, (r.returncode, r.stderr[-3000:])     # before the fix: -11 (SIGSEGV) or -4 (SIGILL)
+    assert r.returncode == 0, (r.returncode, r.stderr[-3000:])     # a freed callback: -11 (SIGSEGV) or -4 (SIGILL)
     got = json.loads(r.stdout.strip().splitlines()[-1])
     assert got["stray"] == [], got["stray"][:3]                     # no message reached an unrelated callback
     assert got["pooled"] == got["alone"], (got["pooled"], got["alone"])

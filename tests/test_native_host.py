@@ -254,10 +254,9 @@ def test_first_instances_made_while_another_fmu_is_still_starting_python(host, f
     is starting reports itself initialized (`host race ... late`: Py_IsInitialized, looked up by name). CPython
     says so before it has run site, so those FMUs' layers used an interpreter whose sys.path did not have the
     environment's packages yet. Here the Python's packages come through a .pth file processed after a slow
-    one (0.3 s), as in environments with editable installs or path hooks: before the fix, 3 of 3 processes
-    failed ("No module named 'numpy'"; in the plain venv only a narrow window: the one CI failure of the
-    race test above, 0 of 40 repeats here). Now a layer waits for the start-up lock, which the starting
-    copy holds until its interpreter and paths are complete."""
+    one (0.3 s), as in environments with editable installs or path hooks: a layer that did not wait would
+    fail here in every process ("No module named 'numpy'"; in the plain venv the window is narrow). A layer
+    waits for the start-up lock, which the starting copy holds until its interpreter and paths are complete."""
     import site
     import venv
     env_dir = tmp_path / "env"

@@ -235,8 +235,8 @@ def test_fmu_warnings_name_the_instance_once(tmp_path, fmus):
 
 
 def test_make_run_does_not_rebuild_unchanged_fmus():
-    """`make run` used to call `subcontact build` unconditionally (20 s); the run command builds only
-    missing or stale FMUs (runner.ensure_fmus compares the sources' digest)."""
+    """`make run` does not call `subcontact build` (20 s) itself: the run command builds only missing or
+    stale FMUs (runner.ensure_fmus compares the sources' digest)."""
     text = (REPO / "Makefile").read_text()
     run_rule = text.split("\nrun:")[1].split("\n\n")[0]
     assert "subcontact build" not in run_rule and "subcontact run" in run_rule

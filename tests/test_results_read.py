@@ -124,7 +124,7 @@ def test_plot_and_compare_refuse_them_too(res, tmp_path, capsys, damage):
 
 
 def test_a_run_name_outside_the_directory_is_never_read(res, tmp_path):
-    """A CSV two levels up with the right shape: load_results used to return it as run '../../x'."""
+    """A CSV two levels up with the right shape: load_results must not return it as run '../../x'."""
     shutil.copyfile(res / "pd.csv", tmp_path.parent / "x.csv")
     try:
         _json(res / "metadata.json", lambda m: m["scenario"]["runs"][1].__setitem__("name", "../../x"))

@@ -53,7 +53,8 @@ def test_bilateral_start_off_the_wall_is_refused(tmp_path, capsys):
 
 
 def test_result_size_over_the_limit_is_refused_naming_stop(tmp_path, capsys):
-    # 1e5 s (2e9 steps): 1e6 s is now refused earlier, double precision resolving t only to 2.3e-6 of a step
+    # 1e5 s (2e9 steps): 1e6 s is refused before the size check, double precision resolving t only to 2.3e-6
+    # of a step
     p = scenario(tmp_path, BASE.replace("stop = 5.0", "stop = 1.0e5").replace("decimation = 20", "decimation = 1"))
     rc, _, err = run_cli(capsys, ["run", str(p)])
     line = one_line(err)

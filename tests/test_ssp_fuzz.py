@@ -241,8 +241,8 @@ def test_damaged_archives_are_refused_in_one_line(tmp_path, capsys, exported, fm
 
 def test_a_source_under_another_sources_path_runs(tmp_path, capsys, exported, fmus):
     """Sources "resources/SubmarinePlant.fmu" and "resources/SubmarinePlant.fmu/SlidingPDController.fmu":
-    extracting by the archive's paths made a directory where the file was (FileExistsError); now each
-    source has its own directory, and the run gives the unmodified archive's numbers."""
+    extracted by the archive's paths, a directory would be where the file is (FileExistsError); each source
+    has its own directory, and the run gives the unmodified archive's numbers."""
     path = _file_and_path_under_it(exported, tmp_path / "case.ssp")
     rc, err = run_case(capsys, path, tmp_path / "a", fmus, "a file and a path under it")
     assert rc == 0, err

@@ -70,8 +70,8 @@ def lamda(tmp_path_factory):
 
 
 def test_plain_pythonfmu_fmu_run_and_validate_agree(plain, capsys, tmp_path, fmus):  # noqa: F811
-    """run accepts the template as pythonfmu builds it; validate --role controller said '1 problem(s)'
-    (fmpy: InitialUnknowns), exit 1, no hint; now OK with the warning and the build-fmu command."""
+    """run accepts the template as pythonfmu builds it, and so does validate --role controller: OK with the
+    warning (fmpy: InitialUnknowns) and the build-fmu command, not a problem and exit 1."""
     rc, _, err = run_cli(capsys, ["run", str(plain.parent / "s.toml"), "--stop", "0.01", "--fmus", str(fmus.dir),
                                   "--out", str(tmp_path / "out"), "--quiet"])
     assert rc == 0, err

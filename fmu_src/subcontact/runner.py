@@ -1,5 +1,5 @@
-"""The names callers of the single-run machinery have always imported from here, now kept in the modules
-of their concern: :mod:`.fmustore` (our FMUs and their checks), :mod:`.assembly` (scenario run ->
+"""The names callers of the single-run machinery import from here, defined in the modules of their
+concern: :mod:`.fmustore` (our FMUs and their checks), :mod:`.assembly` (scenario run ->
 checked system), :mod:`.pipeline` (the one run path), :mod:`.metrics`, :mod:`.resultset` (results in
 memory and their publication), :mod:`.report` (the summary table).
 

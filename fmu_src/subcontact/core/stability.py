@@ -78,7 +78,7 @@ def force_loop_bound(gains: SlidingPDGains, vehicle: VehicleParams | np.ndarray,
 
 
 # ------------------------------------------------------------------------------------------------
-# Generalisation (issue 13): the controller's own sample period, thruster lag, sensor rate and delay
+# Generalisation: the controller's own sample period, thruster lag, sensor rate and delay
 # ------------------------------------------------------------------------------------------------
 
 @dataclass(frozen=True)
@@ -205,7 +205,7 @@ def sampled_force_loop(G: float, h: float, n_c: int = 1, lag: float = 0.0, n_s: 
 
 
 # ------------------------------------------------------------------------------------------------
-# The sliding PD's force loop on a compliant wall (issue 14; docs/contact.md)
+# The sliding PD's force loop on a compliant wall (docs/contact.md)
 
 @dataclass(frozen=True)
 class CompliantForceLoop:

@@ -321,7 +321,7 @@ def reference_variables(reference) -> list[Var]:
 
 
 # ------------------------------------------------------------------------------------------------
-# Thrusters FMU (issue 13): commanded wrench -> allocation within limits -> first-order lag -> tau
+# Thrusters FMU: commanded wrench -> allocation within limits -> first-order lag -> tau
 # ------------------------------------------------------------------------------------------------
 
 #: Integer codes of the Thrusters FMU's ``allocation`` parameter.
@@ -371,7 +371,7 @@ def thrusters_variables(thrusters, method: str = "lsq", n_slots: int = THRUSTER_
 
 
 # ------------------------------------------------------------------------------------------------
-# Sensors FMU (issue 13): plant outputs -> sampled, delayed, noisy, quantised measurements
+# Sensors FMU: plant outputs -> sampled, delayed, noisy, quantised measurements
 # ------------------------------------------------------------------------------------------------
 
 #: the longest delay of a sensor group, samples (the sensors kernel's delay line, core/c/sc_sensors.h)
