@@ -14,13 +14,13 @@ from pathlib import Path
 
 from .columns import COLUMNS, OWNER
 from .cosim.master import Connection, Instance, Master
-from .cosim.system import InvalidSystem, ModelInfo
+from .cosim.system import FLOAT_TYPES, InvalidSystem, ModelInfo, resolve
 from .fmu_glue.specs import ALGORITHM_CODES, CONTACT_MODE_CODES, PROFILE_CODES, Q_NAMES, REFERENCE_CHANNELS, V_NAMES
 from .fmustore import FMUError, check_fmu
 from .scenario import Scenario, force_loop_inputs, step_multiple
 
 __all__ = ["CheckedSystem", "RunSystem", "FrozenDict", "assemble", "run_system", "role_parameters", "given_values",
-           "expand_connection", "fmu_path", "closed_loop", "record_units"]
+           "expand_connection", "fmu_path", "closed_loop", "record_units", "fmi3_dir", "fmi3_name"]
 
 
 class FrozenDict(dict):
@@ -180,13 +180,72 @@ def given_values(scen: Scenario, run) -> dict[str, tuple[str, ...]]:
     return out
 
 
+def _scalars(info, base: str) -> list[str]:
+    """The FMI 2.0 scalars "base.<suffix>" of an FMU, in value-reference order (an FMI 3.0 array's order)."""
+    names = [n for n in info.variables if n.startswith(base + ".")]
+    return sorted(names, key=lambda n: info.variables[n].valueReference)
+
+
+def _array_size(info, name: str) -> int | None:
+    """The number of elements of an FMI 3.0 array variable, None if ``name`` is no array."""
+    if info is None or getattr(info, "fmi", 2) != 3 or name not in info.variables:
+        return None
+    return info.size(name) if getattr(info.variables[name], "shape", None) else None
+
+
+def _element_sets():
+    from .core.vehicle import DOF_NAMES
+    from .fmu_glue.specs import U_NAMES
+    return (tuple(Q_NAMES), tuple(V_NAMES), tuple(U_NAMES), ("x", "y", "z"), tuple(DOF_NAMES),
+            ("fx", "fy", "fz", "mx", "my", "mz"))
+
+
+def fmi3_name(info, name: str) -> str:
+    """An FMI 2.0 scalar name of our variable tables ("q.x", "M_hat.y", "f.3") as the FMU ``info`` names
+    it: itself, or for an FMI 3.0 FMU that holds ``base`` as one array (FMI3.md: the group of scalars
+    ``base.<elem>`` is the array ``base``, the elements in the table's order), "base[i]"."""
+    if info is None or name in info.variables or getattr(info, "fmi", 2) != 3:
+        return name
+    base, _, elem = name.rpartition(".")
+    size = _array_size(info, base)
+    if not base or size is None:
+        return name
+    if elem.isdigit() and int(elem) < size:
+        return f"{base}[{int(elem) + 1}]"
+    for names in _element_sets():
+        if len(names) == size and elem in names:
+            return f"{base}[{names.index(elem) + 1}]"
+    return name
+
+
 def expand_connection(spec, src_info, dst_info) -> list[Connection]:
     """A connection spec as master connections: a base name ("plant.q") expands over the source's
-    variables "q.<suffix>"; optional connections whose ends are missing are dropped."""
+    variables "q.<suffix>"; optional connections whose ends are missing are dropped. An FMI 3.0 array
+    connects whole to an array ("plant.q" -> "controller.q"), and element by element to the FMI 2.0
+    scalars of the same base name (in value-reference order: "q.x" is "q[1]", ..., "q.psi" is "q[6]");
+    InvalidSystem when the two sides do not hold the same number of values."""
     si, _, sv = spec.src.partition(".")
     di, _, dv = spec.dst.partition(".")
     src_vars = src_info.variables if src_info is not None else {}
     dst_vars = dst_info.variables if dst_info is not None else {}
+    n_src, n_dst = _array_size(src_info, sv), _array_size(dst_info, dv)
+    if (n_src is None) != (n_dst is None) and src_info is not None and dst_info is not None:
+        # an FMI 3.0 array on one side, FMI 2.0 scalars "base.<suffix>" on the other
+        if n_dst is not None:
+            scalars = [sv] if sv in src_vars else _scalars(src_info, sv)
+            pairs = [(a, f"{dv}[{i}]") for i, a in enumerate(scalars, 1)]
+            n_other, where = len(scalars), spec.src
+        else:
+            scalars = [dv] if dv in dst_vars else _scalars(dst_info, dv)
+            pairs = [(f"{sv}[{i}]", b) for i, b in enumerate(scalars, 1)]
+            n_other, where = len(scalars), spec.dst
+        n_arr = n_dst if n_dst is not None else n_src
+        if n_other != n_arr and not (spec.optional and n_other == 0):
+            arr = spec.dst if n_dst is not None else spec.src
+            raise InvalidSystem([f"connection {spec.src} -> {spec.dst}: size mismatch, {arr} is an FMI 3.0 array "
+                                 f"of {n_arr} values and {where} {n_other} FMI 2.0 scalar"
+                                 f"{'s' if n_other != 1 else ''} ({', '.join(scalars[:8]) or 'none'})"])
+        return [Connection(f"{si}.{a}", f"{di}.{b}", delayed=spec.delayed) for a, b in pairs]
     if sv in src_vars or src_info is None:
         pairs = [(sv, dv)]
     else:
@@ -201,10 +260,20 @@ def expand_connection(spec, src_info, dst_info) -> list[Connection]:
     return out
 
 
+def fmi3_dir(fmu_dir: Path) -> Path:
+    """Where our FMI 3.0 FMUs are beside the FMI 2.0 ones: ``build/fmus`` -> ``build/fmus3`` (the directory
+    ``subcontact build --fmi 3`` writes by default)."""
+    p = Path(fmu_dir)
+    return p.parent / f"{p.name}3"
+
+
 def fmu_path(comp, fmu_dir: Path, remap=None) -> Path:
-    """The FMU file of a component: ours from ``fmu_dir``, a user's from its path, or from ``remap``
-    ({the scenario's path: a local copy}, e.g. a Dask worker's copy of the client's file)."""
+    """The FMU file of a component: ours from ``fmu_dir`` (``fmi = 3``: from :func:`fmi3_dir`), a user's
+    from its path, or from ``remap`` ({the scenario's path: a local copy}, e.g. a Dask worker's copy of the
+    client's file)."""
     if comp.builtin:
+        if getattr(comp, "fmi", 2) == 3:
+            return fmi3_dir(fmu_dir) / f"{comp.fmu}.fmu"
         return Path(fmu_dir) / f"{comp.fmu}.fmu"
     return Path(remap[comp.fmu]) if remap and comp.fmu in remap else Path(comp.fmu)
 
@@ -235,8 +304,15 @@ def run_system(scen: Scenario, run, fmu_dir: Path, fmu_remap=None) -> RunSystem:
             roles[c.role] = c.name
             if info is not None:
                 offered = role_parameters(scen, run, c.role)
-                start = {k: v for k, v in offered.items()
-                         if k in info.variables and info.variables[k].causality in ("parameter", "input")}
+                if info.fmi == 3:         # our FMI 3.0 FMUs hold the groups of scalars as arrays
+                    named = {k: fmi3_name(info, k) for k in offered}
+                    start = {named[k]: v for k, v in offered.items()
+                             if (resolve(info, named[k]) or (None,))[0] is not None
+                             and resolve(info, named[k])[0].causality in ("parameter", "input")}
+                    offered = {named[k]: v for k, v in offered.items()}
+                else:
+                    start = {k: v for k, v in offered.items()
+                             if k in info.variables and info.variables[k].causality in ("parameter", "input")}
                 if len(start) < len(offered):
                     not_taken[c.name] = tuple(k for k in offered if k not in start)
         if c.step is not None and info is not None and "expected_step" in info.variables:
@@ -250,8 +326,11 @@ def run_system(scen: Scenario, run, fmu_dir: Path, fmu_remap=None) -> RunSystem:
                          "expected_sensor_period": loop["n_s"] * scen.step, "expected_sensor_delay": loop["delay"]}
                 start.update({k: v for k, v in extra.items() if k in info.variables})
         start.update(c.parameters)
+        # a component with input clocks is scheduled by them (its step, if given, is its clock's interval:
+        # our controllers take it as expected_step above), not by a step multiple
+        clocked = info is not None and bool(info.clocks)
         instances.append(Instance(c.name, fmu_path(c, fmu_dir, fmu_remap), start,
-                                  step_multiple=step_multiple(c.step, scen.step) or 1))
+                                  step_multiple=1 if clocked else step_multiple(c.step, scen.step) or 1))
     connections = []
     for spec in system.connections:
         connections += expand_connection(spec, infos[spec.src.partition(".")[0]], infos[spec.dst.partition(".")[0]])
@@ -260,8 +339,10 @@ def run_system(scen: Scenario, run, fmu_dir: Path, fmu_remap=None) -> RunSystem:
         role = OWNER[col.split(".")[0]]
         name = roles.get(role)
         info = infos[name] if name is not None else None
-        if info is not None and col in info.variables:
-            record.append((col, f"{name}.{col}"))
+        if info is not None:
+            var = fmi3_name(info, col)
+            if resolve(info, var) is not None:
+                record.append((col, f"{name}.{var}"))
     ctrl = roles.get("controller")
     info = infos[ctrl] if ctrl is not None else None
     if info is not None and "mode" in info.variables and info.variables["mode"].causality == "output":
@@ -269,8 +350,14 @@ def run_system(scen: Scenario, run, fmu_dir: Path, fmu_remap=None) -> RunSystem:
     for c in system.components:
         info = infos[c.name]
         if not c.role and info is not None:
-            record += [(f"{c.name}.{v.name}", f"{c.name}.{v.name}") for v in info.md.modelVariables
-                       if v.causality == "output" and v.type == "Real"]
+            for v in info.md.modelVariables:
+                if v.causality != "output" or v.type not in FLOAT_TYPES:
+                    continue
+                if info.fmi == 3 and getattr(v, "shape", None):
+                    record += [(f"{c.name}.{v.name}[{i}]", f"{c.name}.{v.name}[{i}]")
+                               for i in range(1, info.size(v.name) + 1)]
+                else:
+                    record.append((f"{c.name}.{v.name}", f"{c.name}.{v.name}"))
     return RunSystem(instances, connections, record, system.unconnected, roles,
                      frozenset(c.name for c in system.components if not c.builtin), not_taken)
 
@@ -288,7 +375,9 @@ def record_units(instances, record) -> dict[str, str]:
     out = {"time": "s"}
     for col, ref in record:
         inst, _, var = ref.partition(".")
-        out[col] = model_info(by_name[inst].fmu).unit_of(var) or ""
+        info = model_info(by_name[inst].fmu)
+        found = resolve(info, var)
+        out[col] = (info.unit_of(found[2]) if found is not None else None) or ""
     return out
 
 
