@@ -76,8 +76,9 @@ def fmus(tmp_path_factory):
     write beside them; each process extracts them into a directory of its own (conftest_fmu.BuiltFmus).
     (A build in a process that has already loaded a pythonfmu FMU must take care to use the installed
     pythonfmu, which subcontact.build does; a separate process keeps the tests honest.)"""
-    import conftest_fmu
     from filelock import FileLock
+
+    import conftest_fmu
 
     base = tmp_path_factory.getbasetemp()
     shared = base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base

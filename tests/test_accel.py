@@ -213,6 +213,7 @@ def _run(fmu_dir, out, env=None):
     return {c: (out / f"{c}.csv").read_bytes() for c in ("sliding_pd", "pd")}
 
 
+@pytest.mark.slow   # a second build of every FMU (pure) and two co-simulations
 def test_pure_fmu_reproduces_the_compiled_one_in_cosimulation(fmus, tmp_path):
     """The fallback FMUs (their core as .py files, as on an interpreter the extension does not fit) give
     the same co-simulation, byte for byte in the result files. Each runs in its own process: FMUs of
@@ -229,6 +230,7 @@ def test_pure_fmu_reproduces_the_compiled_one_in_cosimulation(fmus, tmp_path):
     assert pure == comp
 
 
+@pytest.mark.slow   # a build with a failing compiler
 def test_failed_compilation_warns_and_builds_a_working_pure_fmu(tmp_path):
     env = dict(os.environ, CC="/bin/false", SUBCONTACT_CACHE_DIR=str(tmp_path / "cache"))
     env.pop("SUBCONTACT_PURE", None)

@@ -123,6 +123,7 @@ def report(crosscheck_run):
     return crosscheck_run[0]
 
 
+@pytest.mark.slow   # a cross-check: the loop in libcosim and ecos, each in a process of its own
 def test_crosscheck_leaves_nothing_in_tmpdir(crosscheck_run):
     """Its workers leave with os._exit, so what they extract (26-63 MB per cross-check) would stay in
     TMPDIR: each worker's TMPDIR is inside the cross-check's own temporary directory, removed with it."""
@@ -130,6 +131,7 @@ def test_crosscheck_leaves_nothing_in_tmpdir(crosscheck_run):
     assert not left, left[:10]
 
 
+@pytest.mark.slow   # the cross-check of the fixture above
 @pytest.mark.parametrize("tool", ["libcosim", "ecos"])
 def test_identical_fmus_agree_with_our_jacobi_run_to_1e9(report, tool):
     sigs = report["tools"][tool]
@@ -144,6 +146,7 @@ def test_identical_fmus_agree_with_our_jacobi_run_to_1e9(report, tool):
     assert report["steps"] == 2000
 
 
+@pytest.mark.slow   # the cross-check of the fixture above
 def test_the_compared_run_is_not_trivial(report, fmus):
     """The loop moves: lambda goes from its initial value to ~170 N within the compared window, so the
     agreement above is not that of two constants. Checked on our reference loop (independent of FMUs)."""
@@ -173,6 +176,7 @@ def friction_current_report(fmus, tmp_path_factory):
     return json.loads(out.read_text())
 
 
+@pytest.mark.slow   # a cross-check of the friction and current scenario
 @pytest.mark.parametrize("tool", ["libcosim", "ecos"])
 def test_friction_and_current_agree_across_tools_to_1e9(friction_current_report, tool):
     """The contact terms (friction with a Stribeck transition, a constant current in relative-velocity form)
@@ -209,6 +213,7 @@ def test_friction_current_scenario_exercises_friction_and_current():
     assert replace(s.wall).mu_s == 0.4 and s.current.velocity == (-0.3, 0.4, 0.0)
 
 
+@pytest.mark.slow   # a cross-check through the impact
 def test_approach_push_through_the_impact_agrees_across_tools(fmus, tmp_path):
     """The ApproachPushController in libcosim and ecos: a start 3 mm off the wall at 2 cm/s, 0.3 s through the
     rigid impact (a 1.8 MN sample) and the switch to push. ecos: bit-identical. libcosim: its step-time jitter

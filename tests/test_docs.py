@@ -149,6 +149,7 @@ def test_readme_commands_write_only_into_a_scratch_directory():
     assert bad == [], bad
 
 
+@pytest.mark.slow   # builds the user's controller FMU and runs the README's block
 def test_readmes_plug_in_example_leaves_the_checkout_as_it_was(tmp_path, fmus):
     """The README's own-controller block, run as written (with this test's Python for .venv/bin/subcontact and
     its FMUs for the run), from the checkout: git sees no new file."""

@@ -115,11 +115,13 @@ def _cli(scenario: Path, out: Path, loop: str, *extra: str):
     return sorted(out.glob("*.csv"))
 
 
-@pytest.mark.parametrize("scenario, extra", [(s, ()) for s in SCENARIOS] + [
+# the paper's set-point in the fast run; every other shipped scenario (two processes each) marked slow
+@pytest.mark.parametrize("scenario, extra", [
+    pytest.param(s, (), id=s.stem, marks=() if s.stem == "paper_setpoint" else pytest.mark.slow) for s in SCENARIOS] + [
     # multi-rate Jacobi with a decimation that does not divide the steps (the last sample still recorded)
-    (ROOT / "scenarios" / "realistic_setpoint.toml",
-     ("--set", 'experiment.algorithm="jacobi"', "--set", "experiment.decimation=7"))],
-    ids=[s.stem for s in SCENARIOS] + ["realistic_setpoint-jacobi-decimation7"])
+    pytest.param(ROOT / "scenarios" / "realistic_setpoint.toml",
+                 ("--set", 'experiment.algorithm="jacobi"', "--set", "experiment.decimation=7"),
+                 id="realistic_setpoint-jacobi-decimation7", marks=pytest.mark.slow)])
 def test_every_shipped_scenario_writes_the_same_csv_bytes_with_both_loops(fmus, tmp_path, scenario, extra):  # noqa: F811
     """Short horizons (0.03 s: 600 steps of 50 us, several 1 ms controller periods of the multi-rate
     scenario); the CSV files of the compiled loop and of the Python loop are the same bytes."""

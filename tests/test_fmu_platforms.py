@@ -22,6 +22,8 @@ import pytest
 sys.path.insert(0, str(Path(__file__).resolve().parent / "native"))
 from plan import HERE, compile_host, dahlquist_fmu  # noqa: E402
 
+pytestmark = pytest.mark.slow   # every test cross-compiles for the other platforms (zig) or runs under wine / qemu
+
 WINE = "/usr/lib/wine/wine64"
 QEMU = shutil.which("qemu-aarch64-static") or shutil.which("qemu-aarch64")
 AARCH64_SYSROOT = "/usr/aarch64-linux-gnu"

@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 
 import numpy as np
+import pytest
 from conftest_fmu import THETA0, Slave, loop_connections, run_python  # noqa: F401
 
 H = 5e-5
@@ -95,6 +96,7 @@ def _ours(fmus, n):
     return np.array(rows)
 
 
+@pytest.mark.slow   # the loop in libcosim
 def test_multirate_jacobi_equals_libcosim(fmus, tmp_path):
     n = int(round(T_END / H))
     _osp(fmus, tmp_path)
@@ -111,6 +113,7 @@ def test_multirate_jacobi_equals_libcosim(fmus, tmp_path):
     assert np.ptp(ours[:, 2]) > 10.0
 
 
+@pytest.mark.slow   # the loop in libcosim
 def test_master_multirate_jacobi_equals_libcosim(fmus, tmp_path):
     """The same with our master (Instance.step_multiple): its Jacobi multi-rate run equals libcosim."""
     from subcontact.cosim.master import Connection, Instance, Master

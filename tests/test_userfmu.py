@@ -75,6 +75,7 @@ runs = ["r"]
     return d / "sw.toml"
 
 
+@pytest.mark.slow   # builds a user's FMU (build-fmu) and sweeps it
 def test_built_fmu_has_our_layer_and_a_raising_do_step_is_a_failed_row(tmp_path, fmus):  # noqa: F811
     """A sweep of 3 points in one worker with a controller that raises in doStep: 3 failed rows naming
     fmi2DoStep at t = 0.01005 s (the first step after 0.01 s), exit 0, nothing left in TMPDIR.
@@ -126,7 +127,7 @@ def test_build_fmu_script_that_exits_at_import(tmp_path, call):
     assert os.listdir(tmp_path / "tmp") == []
 
 
-@pytest.mark.parametrize("workers", [1, 2])
+@pytest.mark.parametrize("workers", [1, pytest.param(2, marks=pytest.mark.slow)])   # 2: worker processes
 def test_reset_refused_runs_each_row_on_a_fresh_instance(tmp_path, c_fmu, fmus, workers):  # noqa: F811
     """The C controller's fmi2Reset returns fmi2Error: every row completes (before: every row, or every
     row after the first, failed), a row that ran on a fresh instance says so, and its numbers equal
@@ -235,6 +236,7 @@ plant = {{ fmu = "{plant}" }}
     return d / "p.toml"
 
 
+@pytest.mark.slow   # two builds of the plant template (pythonfmu, build-fmu) and a run
 def test_plain_pythonfmu_plant_refused_with_the_fix_then_runs_after_build_fmu(tmp_path, fmus, capsys):  # noqa: F811
     """pythonfmu alone: the run is refused as an algebraic loop, the message names the plant's missing
     dependencies and the fix. `build-fmu --role plant`: q, v declared with no dependencies, lambda on
