@@ -14,7 +14,7 @@ from pathlib import Path
 
 from .columns import COLUMNS, OWNER
 from .cosim.master import Connection, Instance, Master
-from .cosim.system import FLOAT_TYPES, InvalidSystem, resolve
+from .cosim.system import FLOAT_TYPES, InvalidSystem, ModelInfo, resolve
 from .fmu_glue.specs import (
     ALGORITHM_CODES,
     CONTACT_MODE_CODES,
@@ -99,6 +99,7 @@ def role_parameters(scen: Scenario, run, role: str) -> dict:
     w = scen.wall
     geometry = {"wall.n.x": w.n[0], "wall.n.y": w.n[1], "wall.n.z": w.n[2], "wall.d": w.d,
                 "wall.r_c.x": w.r_c[0], "wall.r_c.y": w.r_c[1], "wall.r_c.z": w.r_c[2]}
+    out: dict[str, float]
     if role == "reference":
         out = {}
         for ch, p in zip(REFERENCE_CHANNELS, tuple(scen.reference.q) + (scen.reference.lam,)):
@@ -170,7 +171,7 @@ def given_values(scen: Scenario, run) -> dict[str, tuple[str, ...]]:
             t = t.get(k) if isinstance(t, dict) else None
         return t if isinstance(t, dict) else {}
 
-    out = {}
+    out: dict[str, tuple[str, ...]] = {}
     for k in table("vehicle", "overrides"):
         out[f"vehicle.overrides.{k}"] = (f"vehicle.{k}",)
     for k in table("wall"):
@@ -302,7 +303,7 @@ def run_system(scen: Scenario, run, fmu_dir: Path, fmu_remap=None) -> RunSystem:
     from .cosim.system import InvalidSystem, model_info
 
     system = scen.system_of(run)
-    infos = {}
+    infos: dict[str, ModelInfo | None] = {}
     for c in system.components:
         try:
             infos[c.name] = model_info(fmu_path(c, fmu_dir, fmu_remap))
@@ -352,17 +353,18 @@ def run_system(scen: Scenario, run, fmu_dir: Path, fmu_remap=None) -> RunSystem:
     for col in COLUMNS[1:]:
         role = OWNER[col.split(".")[0]]
         name = roles.get(role)
-        if name is not None and infos[name] is not None:
-            var = fmi3_name(infos[name], col)
-            if resolve(infos[name], var) is not None:
+        info = infos[name] if name is not None else None
+        if info is not None:
+            var = fmi3_name(info, col)
+            if resolve(info, var) is not None:
                 record.append((col, f"{name}.{var}"))
     ctrl = roles.get("controller")
-    if ctrl is not None and infos[ctrl] is not None and "mode" in infos[ctrl].variables \
-            and infos[ctrl].variables["mode"].causality == "output":
+    info = infos[ctrl] if ctrl is not None else None
+    if info is not None and "mode" in info.variables and info.variables["mode"].causality == "output":
         record.append(("mode", f"{ctrl}.mode"))      # the approach-and-push supervisor's mode
     for c in system.components:
-        if not c.role and infos[c.name] is not None:
-            info = infos[c.name]
+        info = infos[c.name]
+        if not c.role and info is not None:
             for v in info.md.modelVariables:
                 if v.causality != "output" or v.type not in FLOAT_TYPES:
                     continue
@@ -374,10 +376,11 @@ def run_system(scen: Scenario, run, fmu_dir: Path, fmu_remap=None) -> RunSystem:
     # the controller's contact-normal inputs n.* mean "not connected" at their start value 0 (the wall's
     # normal is used): left unconnected (a plant without n.*, a system without the connection) they are allowed
     allowed = tuple(system.unconnected)
-    if ctrl is not None and infos[ctrl] is not None:
+    ctrl_info = infos[ctrl] if ctrl is not None else None
+    if ctrl_info is not None:
         fed = {c.dst for c in connections}
         allowed += tuple(f"{ctrl}.{n}" for n in N_NAMES + ("n",)     # "n": the FMI 3 array
-                         if n in infos[ctrl].variables and infos[ctrl].variables[n].causality == "input"
+                         if n in ctrl_info.variables and ctrl_info.variables[n].causality == "input"
                          and f"{ctrl}.{n}" not in fed)
     return RunSystem(instances, connections, record, allowed, roles,
                      frozenset(c.name for c in system.components if not c.builtin), not_taken)

@@ -39,11 +39,11 @@ from .build import (
     FMUS,
     BuildError,
     FmuDef,
-    shell_class,
-    zip_fmu,
     kernel_dir,
+    shell_class,
     source_digest,
     standalone_status,
+    zip_fmu,
 )
 from .core.vehicle import DOF_NAMES
 from .fmu_glue.specs import Q_NAMES, U_NAMES, UNITS_SI, V_NAMES
