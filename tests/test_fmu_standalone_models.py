@@ -83,14 +83,8 @@ def test_same_numbers_as_the_python_fmu(standalone, fmus, model):  # noqa: F811
     want, _ = _simulate(fmus.path[model], model, outs, start)
     assert got.dtype.names == want.dtype.names
     for name in got.dtype.names:
-        if model in ("SubmarinePlant", "Thrusters"):
-            # M_v^{-1} and G (plant), the allocation's pseudo-inverse (thrusters) are computed in C here, with
-            # LAPACK in a Python core that does not call the C kernels yet: the last bits may differ (measured:
-            # at most 2e-16 of a column's scale)
-            scale = max(1.0, float(np.max(np.abs(want[name]))))
-            assert np.max(np.abs(got[name] - want[name])) <= 1e-12 * scale, (model, name)
-        else:
-            assert np.array_equal(got[name], want[name]), (model, name, np.max(np.abs(got[name] - want[name])))
+        # the one C implementation in both (the plant's M_v^{-1} and G, the allocation's pseudo-inverse included)
+        assert np.array_equal(got[name], want[name]), (model, name, np.max(np.abs(got[name] - want[name])))
 
 
 @pytest.mark.parametrize("model", sorted(FOLDER))

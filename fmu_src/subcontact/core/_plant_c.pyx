@@ -162,7 +162,6 @@ cdef extern from "sc_current.h":
 cdef extern from "sc_plant.h":
     void sc_plant_config_defaults(sc_plant_config *c)
     void sc_plant_derive(const sc_plant_config *c, sc_plant_params *p, sc_current_params *cp)
-    void sc_plant_set_linear_algebra(sc_plant_params *p, const double *Mi, const double *MiA, double mi_max)
     int sc_plant_init(const sc_plant_config *c, sc_plant_params *p, sc_current_params *cp, char *msg,
                       unsigned long len)
     int sc_plant_start(const sc_plant_params *p, const sc_current_params *cp, const sc_plant_config *c, double t0,
@@ -531,13 +530,10 @@ cdef class PlantKernel:
         """M_v (row-major 36-tuple)."""
         return _tup(self.p.M, 36)
 
-    def set_linear_algebra(self, Mi, MiA, double mi_max):
-        """sc_plant_set_linear_algebra: M_v^{-1} (36), M_v^{-1} A (18), the largest eigenvalue of M_v^{-1}."""
-        cdef double a[36]
-        cdef double b[18]
-        _load(Mi, a, 36, "Mi")
-        _load(MiA, b, 18, "MiA")
-        sc_plant_set_linear_algebra(&self.p, a, b, mi_max)
+    @property
+    def Mi(self):
+        """M_v^{-1} (row-major 36-tuple): sc_plant_derive's Gauss-Jordan inverse, the one the kernels use."""
+        return _tup(self.p.Mi, 36)
 
     def params_bytes(self):
         """The sc_plant_params struct as bytes (what a C caller would hold)."""

@@ -23,8 +23,8 @@ again from the state, so integration drift decays through (17) exactly as the pa
 
 The equations and the stepper are in C, ``core/c/sc_plant.c`` (with sc_kinematics, sc_dynamics,
 sc_contact), called through ``subcontact.core._plant_c``; the standalone plant FMU compiles the same files.
-This module derives the plant's constants (M_v, M_v^{-1}, ...) from the vehicle, wall, current and options,
-holds them in the kernel's parameter struct and offers the Python API.
+sc_plant_derive derives the plant's constants (M_v, M_v^{-1}, ...) from the vehicle, wall, current and options
+into the kernel's parameter struct, for this module as for the standalone FMU; this module offers the Python API.
 """
 
 from __future__ import annotations
@@ -36,7 +36,7 @@ import numpy as np
 from . import _plant_c as _c
 from .contact import V0_MIN, Wall, restitution_alpha
 from .current import Current
-from .vehicle import VehicleParams, skew
+from .vehicle import VehicleParams
 
 __all__ = ["Plant", "StepperOptions", "ConstraintErrorSolution"]
 
@@ -69,10 +69,6 @@ ConstraintErrorSolution = _c.ConstraintErrorSolution
 FRICTION, CURRENT, COMPLIANT = 1, 2, 4
 #: contact mode codes of sc_plant_params.mode (the FMU parameter wall.mode)
 _MODE_CODES = {"bilateral": 0, "unilateral": 1, "none": 2, "compliant": 3}
-
-
-def _floats(a) -> tuple[float, ...]:
-    return tuple(float(x) for x in np.asarray(a, dtype=float).ravel())
 
 
 class Plant:
@@ -113,14 +109,10 @@ class Plant:
             current_velocity=cur.velocity, current_tau=cur.tau, current_sigma=cur.sigma,
             current_interval=cur.interval, current_seed=cur.seed, kappa=opts.kappa, force_tol=opts.force_tol,
             h_max=opts.h_max, max_substeps=opts.max_substeps)
-        M = np.array(self.kernel.M).reshape(6, 6)
-        self.M = M
-        # the linear algebra with LAPACK (numpy), as the Python core always did; a standalone FMU keeps
-        # sc_plant_init's Gauss-Jordan inverse and Jacobi eigenvalue (docs/architecture.md, "C kernels")
-        self.M_inv = np.linalg.inv(M)
-        A = np.vstack([np.eye(3), skew(wall.r_c)])
-        self.kernel.set_linear_algebra(_floats(self.M_inv), _floats(self.M_inv @ A),
-                                       float(np.linalg.eigvalsh(self.M_inv)[-1]))
+        #: M_v and M_v^{-1} (6x6): the kernel's, sc_plant_derive's Gauss-Jordan inverse (one derivation for the
+        #: Python core and the standalone FMU)
+        self.M = np.array(self.kernel.M).reshape(6, 6)
+        self.M_inv = np.array(self.kernel.Mi).reshape(6, 6)
         self.flags = self.kernel.flags
         self.alpha = restitution_alpha(wall.restitution)
         self._mode = wall.mode

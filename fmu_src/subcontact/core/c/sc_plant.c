@@ -628,23 +628,9 @@ static int asymmetric(const double *A, int n, int *pi, int *pj)
     return 0;
 }
 
-void sc_plant_set_linear_algebra(sc_plant_params *p, const double Mi[36], const double MiA[18], double mi_max)
-{
-    double rc2 = 0.0;
-    int i;
-    for (i = 0; i < 36; ++i)
-        p->Mi[i] = Mi[i];
-    for (i = 0; i < 18; ++i)
-        p->MiA[i] = MiA[i];
-    for (i = 0; i < 3; ++i)
-        rc2 = rc2 + p->r_c[i] * p->r_c[i];
-    /* G = |M_v^{-1}| (1 + |r_c|^2): a bound of the mobility of a unit wrench (t, r_c x t) at the contact point */
-    p->co[2] = mi_max * (1.0 + rc2);
-}
-
 void sc_plant_derive(const sc_plant_config *c, sc_plant_params *p, sc_current_params *cp)
 {
-    double ev[6], A[18], W, B, G;
+    double ev[6], A[18], W, B, G, rc2;
     int i, j, k;
     memset(p, 0, sizeof *p);
     /* M_RB (Fossen 2011 eq. (3.44)), M_v = M_RB + M_A (paper eq. (1)) */
@@ -714,7 +700,11 @@ void sc_plant_derive(const sc_plant_config *c, sc_plant_params *p, sc_current_pa
     for (i = 1; i < 6; ++i)
         if (ev[i] > G)
             G = ev[i];
-    sc_plant_set_linear_algebra(p, p->Mi, p->MiA, G);
+    rc2 = 0.0;
+    for (i = 0; i < 3; ++i)
+        rc2 = rc2 + p->r_c[i] * p->r_c[i];
+    /* G = |M_v^{-1}| (1 + |r_c|^2): a bound of the mobility of a unit wrench (t, r_c x t) at the contact point */
+    p->co[2] = G * (1.0 + rc2);
 }
 
 int sc_plant_init(const sc_plant_config *c, sc_plant_params *p, sc_current_params *cp, char *msg,

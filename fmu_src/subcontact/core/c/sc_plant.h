@@ -16,7 +16,7 @@
  * acceleration over the step (NED, m/s^2): V_c(t_k + tau) = V_c + A_c tau.
  *
  * The parameters are the plant's constants, derived once from the vehicle, wall, current and stepper
- * options (in Python by core/plant.py, Plant.__init__). C99, libm only, no globals, no allocation. */
+ * options by sc_plant_derive (the Python core's Plant.__init__ and the standalone FMU alike). C99, libm only, no globals, no allocation. */
 #ifndef SC_PLANT_H
 #define SC_PLANT_H
 
@@ -151,11 +151,6 @@ void sc_plant_derive(const sc_plant_config *c, sc_plant_params *p, sc_current_pa
  * and cp. Returns 0, or -1 with a one-line message naming the parameter in msg (at most len bytes). */
 int sc_plant_init(const sc_plant_config *c, sc_plant_params *p, sc_current_params *cp, char *msg,
                   unsigned long len);
-
-/* Replace the linear algebra sc_plant_init derived: M_v^{-1} (Mi), M_v^{-1} A (MiA) and the largest eigenvalue
- * mi_max of M_v^{-1} (G = mi_max (1 + |r_c|^2)). The Python core passes numpy's (LAPACK) values here, so that
- * its numbers stay those of its history; a standalone FMU keeps sc_plant_init's. Mi and MiA may alias p's. */
-void sc_plant_set_linear_algebra(sc_plant_params *p, const double Mi[36], const double MiA[18], double mi_max);
 
 /* The state at the start time t0 (exitInitializationMode): x = (q0, v0), the current at t0, no step yet.
  * Returns 0, or -1 (message in msg) if the current cannot be evaluated at t0 (t0 < 0). */
