@@ -2,36 +2,32 @@
  * ApproachPushController, standalone (C): the approach-and-push supervisor of sc_supervisor around the
  * sliding PD (core/supervisor.py's modes: approach, push, back off) behind the FMU's variables
  * (fmu_glue/specs.py, approach_push_variables: the sliding PD's interface plus the output mode), the C twin
- * of approach_push_controller.py. A sampled controller, as the sliding PD (sc_controller_shell.h).
+ * of approach_push_controller.py. A sampled controller, as the sliding PD (sc_controller_shell.h), with its
+ * force loop's stability warning.
  */
 #include "sc_controller_shell.h"
 #include "sc_supervisor.h"
 
 typedef struct {
-    sc_controller_io io;
+    sc_controller_shell sh;
     int imode;
     sc_supervisor_params law;
     sc_supervisor_state state, next;
-    int pending;
-    double t_pending;
 } Data;
+
+static void sample(const void *law, const void *state, double t, const sc_control_input *in, sc_control_output *out,
+                   void *next) {
+    sc_supervisor_output((const sc_supervisor_params *)law, (const sc_supervisor_state *)state, t, in, out,
+                         (sc_supervisor_state *)next);
+}
 
 static int configure(sc_ctx *ctx) {
     Data *d = (Data *)ctx->data;
     sc_supervisor_gains g;
     sc_control_wall w;
-    SC_TRY(sc_controller_io_init(ctx, &d->io));
+    SC_TRY(sc_controller_shell_init(ctx, &d->sh, &w, g.sliding.M_hat));
     SC_TRY(sc_vr_of(ctx, "", "mode", &d->imode));
-    SC_TRY(sc_controller_wall(ctx, &w));
-    sc_controller_m_hat(ctx, g.sliding.M_hat);
-    g.sliding.alpha = sc_param(ctx, "alpha");
-    g.sliding.beta = sc_param(ctx, "beta");
-    g.sliding.gamma1 = sc_param(ctx, "gamma1");
-    g.sliding.gamma2 = sc_param(ctx, "gamma2");
-    g.sliding.k_d = sc_param(ctx, "k_d");
-    g.sliding.sigma = sc_param(ctx, "sigma");
-    g.sliding.eta = sc_param(ctx, "eta");
-    g.sliding.mu = sc_param(ctx, "mu");
+    sc_controller_sliding_gains(ctx, &g.sliding);
     g.k_p_app = sc_param(ctx, "k_p_app");
     g.k_d_app = sc_param(ctx, "k_d_app");
     g.v_far = sc_param(ctx, "v_far");
@@ -48,31 +44,20 @@ static int configure(sc_ctx *ctx) {
     g.n_off = (int64_t)sc_param(ctx, "n_off");
     if (sc_supervisor_setup(&d->law, &g, &w, ctx->msg, sizeof ctx->msg) != SC_CONTROL_OK) return SCM_ERR_PARAMETER;
     sc_supervisor_state_init(&d->state);
-    d->pending = 0;
-    return SCM_OK;
+    return sc_controller_force_bound(ctx, &d->sh, &d->law.sliding, g.sliding.M_hat);
 }
 
 static int compute(sc_ctx *ctx) {
     Data *d = (Data *)ctx->data;
-    sc_control_input in;
-    sc_control_output out;
-    sc_controller_read(ctx, &d->io, &in);
-    sc_supervisor_output(&d->law, &d->state, ctx->time, &in, &out, &d->next);
-    sc_controller_write(ctx, &d->io, &out);
+    SC_TRY(sc_controller_compute(ctx, &d->sh, sample, &d->law, &d->state, &d->next));
     ctx->vals[d->imode] = (double)d->next.mode;
-    d->pending = 1;
-    d->t_pending = ctx->time;
     return SCM_OK;
 }
 
 static int advance(sc_ctx *ctx, double t, double h) {
     (void)t;
-    (void)h;
     Data *d = (Data *)ctx->data;
-    if (!d->pending || d->t_pending != ctx->time) compute(ctx);
-    d->state = d->next;
-    d->pending = 0;
-    return SCM_OK;
+    return sc_controller_advance(ctx, &d->sh, h, compute, &d->state, &d->next, sizeof d->state);
 }
 
 const sc_model_impl SC_IMPL = {sizeof(Data), 0, configure, compute, advance, NULL};

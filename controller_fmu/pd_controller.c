@@ -2,55 +2,44 @@
  * PDController, standalone (C): the PD of sc_control (paper Sec. 4) behind the
  * FMU's variables (fmu_glue/specs.py, pd_variables), the C twin of pd_controller.py; S_qp and S_qF are diagnostics.
  * A sampled controller: at each communication point the outputs u, S_qp, S_qF come from the committed
- * state and the inputs; doStep commits the sample (fmu_glue/controller_slave.py).
+ * state and the inputs; doStep commits the sample (fmu_glue/controller_slave.py; sc_controller_shell.h).
  */
 #include "sc_controller_shell.h"
 
 typedef struct {
-    sc_controller_io io;
+    sc_controller_shell sh;
     sc_pd_params law;
     sc_control_state state, next;   /* committed; after the pending sample */
-    int pending;                    /* a sample computed at t_pending, not yet committed */
-    double t_pending;
 } Data;
+
+static void sample(const void *law, const void *state, double t, const sc_control_input *in, sc_control_output *out,
+                   void *next) {
+    sc_pd_output((const sc_pd_params *)law, (const sc_control_state *)state, t, in, out, (sc_control_state *)next);
+}
 
 static int configure(sc_ctx *ctx) {
     Data *d = (Data *)ctx->data;
     sc_pd_gains g;
     sc_control_wall w;
-    SC_TRY(sc_controller_io_init(ctx, &d->io));
-    SC_TRY(sc_controller_wall(ctx, &w));
-    sc_controller_m_hat(ctx, g.M_hat);
+    SC_TRY(sc_controller_shell_init(ctx, &d->sh, &w, g.M_hat));
     g.k_p = sc_param(ctx, "k_p");
     g.k_d = sc_param(ctx, "k_d");
     g.sigma = sc_param(ctx, "sigma");
     g.alpha = sc_param(ctx, "alpha");
     if (sc_pd_setup(&d->law, &g, &w, ctx->msg, sizeof ctx->msg) != SC_CONTROL_OK) return SCM_ERR_PARAMETER;
     sc_control_state_init(&d->state);
-    d->pending = 0;
     return SCM_OK;
 }
 
 static int compute(sc_ctx *ctx) {
     Data *d = (Data *)ctx->data;
-    sc_control_input in;
-    sc_control_output out;
-    sc_controller_read(ctx, &d->io, &in);
-    sc_pd_output(&d->law, &d->state, ctx->time, &in, &out, &d->next);
-    sc_controller_write(ctx, &d->io, &out);
-    d->pending = 1;
-    d->t_pending = ctx->time;
-    return SCM_OK;
+    return sc_controller_compute(ctx, &d->sh, sample, &d->law, &d->state, &d->next);
 }
 
 static int advance(sc_ctx *ctx, double t, double h) {
     (void)t;
-    (void)h;
     Data *d = (Data *)ctx->data;
-    if (!d->pending || d->t_pending != ctx->time) compute(ctx);
-    d->state = d->next;
-    d->pending = 0;
-    return SCM_OK;
+    return sc_controller_advance(ctx, &d->sh, h, compute, &d->state, &d->next, sizeof d->state);
 }
 
 const sc_model_impl SC_IMPL = {sizeof(Data), 0, configure, compute, advance, NULL};

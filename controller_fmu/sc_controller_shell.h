@@ -1,14 +1,19 @@
 /*
  * What the three controller FMUs' C shells share (sliding_pd_controller.c, pd_controller.c,
  * approach_push_controller.c): their common interface (fmu_glue/specs.py, _controller_io) mapped onto
- * sc_control's structs, the wall and M_hat parameters, and the sampled-controller contract of the Python
+ * sc_control's structs, the wall and M_hat parameters, the sampled-controller contract of the Python
  * glue (fmu_glue/controller_slave.py): at a communication point the outputs are computed from the committed
- * state (and held until an input changes); doStep commits that sample.
+ * state (and held until an input changes); doStep commits that sample, and the sampled force loop's
+ * stability warning (sc_control's sc_force_loop_bound) at exitInitializationMode and at the first doStep.
+ * A shell keeps an sc_controller_shell at the start of its data and gives its law's sample as a
+ * sc_controller_sample_fn on its own parameter and state structs.
  */
 #ifndef SC_CONTROLLER_SHELL_H
 #define SC_CONTROLLER_SHELL_H
 
+#include <math.h>
 #include <stdio.h>
+#include <string.h>
 
 #include "sc_contact.h"
 #include "sc_control.h"
@@ -84,6 +89,18 @@ static void sc_controller_m_hat(sc_ctx *ctx, double M_hat[6]) {
     }
 }
 
+/* the sliding PD's gains (the SlidingPDController's and the ApproachPushController's parameters) besides M_hat */
+static void sc_controller_sliding_gains(sc_ctx *ctx, sc_sliding_pd_gains *g) {
+    g->alpha = sc_param(ctx, "alpha");
+    g->beta = sc_param(ctx, "beta");
+    g->gamma1 = sc_param(ctx, "gamma1");
+    g->gamma2 = sc_param(ctx, "gamma2");
+    g->k_d = sc_param(ctx, "k_d");
+    g->sigma = sc_param(ctx, "sigma");
+    g->eta = sc_param(ctx, "eta");
+    g->mu = sc_param(ctx, "mu");
+}
+
 static void sc_controller_read(const sc_ctx *ctx, const sc_controller_io *io, sc_control_input *in) {
     const double *v = ctx->vals;
     for (int i = 0; i < 6; i++) {
@@ -103,6 +120,94 @@ static void sc_controller_write(sc_ctx *ctx, const sc_controller_io *io, const s
         v[io->S_qp[i]] = out->S_qp[i];
     }
     v[io->S_qF] = out->S_qF;
+}
+
+/* one sample of the shell's law: from the committed state at t and the inputs, the outputs and the state after
+ * committing the sample (law and states: the shell's own structs) */
+typedef void (*sc_controller_sample_fn)(const void *law, const void *state, double t, const sc_control_input *in,
+                                        sc_control_output *out, void *next);
+
+/* what every controller shell keeps in its data (plain data: the FMU state is a copy of it) */
+typedef struct {
+    sc_controller_io io;
+    int pending;                 /* a sample computed at t_pending, not yet committed */
+    double t_pending;
+    int has_bound, step_checked; /* the force loop's check (the sliding PD's laws), at the first doStep too */
+    sc_force_check check;
+    double expected_step;
+} sc_controller_shell;
+
+/* configure's common part: the io, the wall and M_hat */
+static int sc_controller_shell_init(sc_ctx *ctx, sc_controller_shell *sh, sc_control_wall *w, double M_hat[6]) {
+    SC_TRY(sc_controller_io_init(ctx, &sh->io));
+    SC_TRY(sc_controller_wall(ctx, w));
+    sc_controller_m_hat(ctx, M_hat);
+    sh->pending = 0;
+    sh->has_bound = 0;
+    sh->step_checked = 0;
+    return SCM_OK;
+}
+
+/* the warning if the communication step h (named what) breaks the force loop's bound */
+static void sc_controller_check_step(const sc_ctx *ctx, const sc_controller_shell *sh, double h, const char *what) {
+    char msg[SC_MSG_SIZE];
+    if (sh->has_bound && sc_force_check_step(&sh->check, h, what, msg, sizeof msg))
+        sc_log(ctx, SC_LOG_WARNING, "%s", msg);
+}
+
+/* the sliding PD p's force-loop check: the bound at the inputs' start pose for the inertia diag(M_hat) and the
+ * importer's expected_algorithm, the rest of its loop from the expected_* parameters; expected_step checked
+ * (core/stability.py, fmu_glue/controller_slave.py) */
+static int sc_controller_force_bound(sc_ctx *ctx, sc_controller_shell *sh, const sc_sliding_pd_params *p,
+                                     const double M_hat[6]) {
+    double M[36], q[6];
+    sc_force_bound b;
+    int finite = 1;
+    memset(M, 0, sizeof M);
+    for (int i = 0; i < 6; i++) {
+        M[7 * i] = M_hat[i];
+        q[i] = ctx->vals[sh->io.q[i]];
+        finite = finite && isfinite(q[i]);
+    }
+    if (!finite) memset(q, 0, sizeof q);
+    if (sc_force_loop_bound(p, M, q, (int)sc_param(ctx, "expected_algorithm"), &b, ctx->msg, sizeof ctx->msg)
+            != SC_CONTROL_OK
+        || sc_force_check_init(&sh->check, &b, sc_param(ctx, "expected_plant_step"),
+                               sc_param(ctx, "expected_thruster_lag"), sc_param(ctx, "expected_sensor_period"),
+                               sc_param(ctx, "expected_sensor_delay"), ctx->msg, sizeof ctx->msg) != SC_CONTROL_OK)
+        return SCM_ERR_PARAMETER;
+    sh->has_bound = 1;
+    sh->expected_step = sc_param(ctx, "expected_step");
+    sc_controller_check_step(ctx, sh, sh->expected_step, "expected_step");
+    return SCM_OK;
+}
+
+/* compute: the law's sample at ctx->time from the committed state and the inputs, the outputs written */
+static int sc_controller_compute(sc_ctx *ctx, sc_controller_shell *sh, sc_controller_sample_fn sample,
+                                 const void *law, const void *state, void *next) {
+    sc_control_input in;
+    sc_control_output out;
+    sc_controller_read(ctx, &sh->io, &in);
+    sample(law, state, ctx->time, &in, &out, next);
+    sc_controller_write(ctx, &sh->io, &out);
+    sh->pending = 1;
+    sh->t_pending = ctx->time;
+    return SCM_OK;
+}
+
+/* advance: at the first doStep the step's check (when it is not expected_step, which configure checked); the
+ * sample at ctx->time computed if the inputs changed since (compute: the shell's), then committed (next into
+ * state, size bytes) */
+static int sc_controller_advance(sc_ctx *ctx, sc_controller_shell *sh, double h, int (*compute)(sc_ctx *ctx),
+                                 void *state, const void *next, size_t size) {
+    if (!sh->step_checked) {
+        sh->step_checked = 1;
+        if (fabs(h - sh->expected_step) > 1e-12 * h) sc_controller_check_step(ctx, sh, h, "the communication step");
+    }
+    if (!sh->pending || sh->t_pending != ctx->time) SC_TRY(compute(ctx));
+    memcpy(state, next, size);
+    sh->pending = 0;
+    return SCM_OK;
 }
 
 #endif

@@ -27,7 +27,7 @@ from subcontact.core.supervisor import ApproachPush, ApproachPushGains, Supervis
 CORE = Path(__file__).resolve().parents[1] / "fmu_src" / "subcontact" / "core"
 C_DIR = CORE / "c"
 OURS = ("sc_control.c", "sc_reference.c", "sc_supervisor.c")
-DEPS = ("sc_kinematics.c", "sc_contact.c")          # kplant's kinematics and wall geometry
+DEPS = ("sc_kinematics.c", "sc_dynamics.c", "sc_contact.c")          # kplant's kinematics, M_v^{-1} and wall geometry
 STRICT = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O2", "-ffp-contract=off", "-fno-fast-math"]
 
 Q0 = (2.0, 0.05, 1.1, 0.08, -0.12, 0.3)

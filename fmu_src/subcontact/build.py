@@ -99,7 +99,7 @@ def _bundle_files():
     for sub in _BUNDLED:
         for p in sorted((PKG_DIR / sub).rglob("*")):
             if p.is_file() and "__pycache__" not in p.parts and (
-                    p.suffix in (".py", ".pxd", ".toml", ".pyx")
+                    p.suffix in (".py", ".pxd", ".toml", ".pyx", ".pxi")
                     or (p.suffix in (".c", ".h") and p.parent.name == "c")):   # the C kernels' sources
                 yield p
 

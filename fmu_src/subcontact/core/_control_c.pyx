@@ -16,24 +16,13 @@ are thin wrappers over the objects here: parameter handling, validation of Pytho
 
 from libc.stdint cimport int64_t
 from libc.string cimport memset
-from cpython.ref cimport Py_INCREF
-from cpython.tuple cimport PyTuple_GET_ITEM, PyTuple_GET_SIZE, PyTuple_SET_ITEM
+
+include "_sc_common.pxi"
 
 cdef extern from "Python.h":
     # a tuple subclass's instance of n items, all NULL (what tuple.__new__(cls, items) allocates before it
     # copies the items in): the records are named tuples
     object PyType_GenericAlloc(type cls, Py_ssize_t n)
-
-cdef extern from *:
-    """
-    #ifndef SC_SOURCES_DIGEST
-    #define SC_SOURCES_DIGEST "unknown"
-    #endif
-    """
-    const char *SC_SOURCES_DIGEST
-
-#: digest of the C sources and this file when the module was built (core/kernel_files.py)
-SOURCES_DIGEST = SC_SOURCES_DIGEST.decode()
 
 cdef extern from "sc_control.h" nogil:
     ctypedef struct sc_control_wall:
@@ -70,12 +59,30 @@ cdef extern from "sc_control.h" nogil:
         double S_qp[6]
         double S_qF
     int SC_CONTROL_OK
+    int SC_CONTROL_EINVAL
     void sc_control_state_init(sc_control_state *s)
     int sc_sliding_pd_check(const sc_sliding_pd_gains *g, char *msg, size_t msg_len)
     int sc_pd_check(const sc_pd_gains *g, char *msg, size_t msg_len)
     int sc_sliding_pd_setup(sc_sliding_pd_params *p, const sc_sliding_pd_gains *g, const sc_control_wall *w,
                             char *msg, size_t msg_len)
     int sc_pd_setup(sc_pd_params *p, const sc_pd_gains *g, const sc_control_wall *w, char *msg, size_t msg_len)
+    ctypedef struct sc_force_bound:
+        double G, h_max, h_no_ringing
+        int algorithm
+    int sc_force_loop_bound(const sc_sliding_pd_params *p, const double *M, const double *q, int algorithm,
+                            sc_force_bound *b, char *msg, size_t msg_len)
+    ctypedef struct sc_sampled_loop:
+        double G, h, lag
+        int n_c, n_s, sensor_delay, extra_delay
+        double rho, gain_margin
+    int sc_sampled_force_loop(double G, double h, int n_c, double lag, int n_s, int sensor_delay, int extra_delay,
+                              sc_sampled_loop *out, char *msg, size_t msg_len)
+    void sc_sampled_loop_describe(const sc_sampled_loop *l, char *msg, size_t msg_len)
+    ctypedef struct sc_force_check:
+        sc_force_bound bound
+    int sc_force_check_init(sc_force_check *c, const sc_force_bound *b, double h0, double lag, double T_s, double d,
+                            char *msg, size_t msg_len)
+    int sc_force_check_step(const sc_force_check *c, double h, const char *what, char *msg, size_t msg_len)
     void sc_sliding_pd_output(const sc_sliding_pd_params *p, const sc_control_state *s, double t,
                               const sc_control_input *inp, sc_control_output *out, sc_control_state *next)
     void sc_pd_output(const sc_pd_params *p, const sc_control_state *s, double t, const sc_control_input *inp,
@@ -149,22 +156,6 @@ def register_records(state=None, output=None, supervisor_state=None):
 
 
 # -- conversions -----------------------------------------------------------------------------------
-cdef int _load(object src, double *dst, Py_ssize_t n, str what) except -1:
-    """dst[0..n-1] = src (a tuple fast, any sequence of n numbers otherwise)."""
-    cdef Py_ssize_t i
-    if type(src) is tuple:
-        if PyTuple_GET_SIZE(src) != n:
-            raise ValueError(f"'{what}' must have {n} entries, got {PyTuple_GET_SIZE(src)}")
-        for i in range(n):
-            dst[i] = <double><object>PyTuple_GET_ITEM(src, i)
-        return 0
-    if len(src) != n:
-        raise ValueError(f"'{what}' must have {n} entries, got {len(src)}")
-    for i in range(n):
-        dst[i] = src[i]
-    return 0
-
-
 cdef inline tuple _tup6(const double *x):
     return (x[0], x[1], x[2], x[3], x[4], x[5])
 
@@ -292,6 +283,67 @@ def check_supervisor(gains):
     cdef char msg[MSG]
     _supervisor_gains(gains, &g)
     return _message(sc_supervisor_check(&g, msg, MSG), msg)
+
+
+def force_loop_bound(gains, wall, M, q, int algorithm):
+    """sc_force_loop_bound of the sliding PD with these gains (SlidingPDGains, or the ApproachPushGains that
+    extend them) at the wall, for the inertia M (36, row-major) at pose q: (G, h_max, h_no_ringing)."""
+    cdef sc_sliding_pd_gains g
+    cdef sc_sliding_pd_params p
+    cdef sc_control_wall w
+    cdef sc_force_bound b
+    cdef double m[36]
+    cdef double qq[6]
+    cdef char msg[MSG]
+    _sliding_gains(gains, &g)
+    _wall(wall, &w)
+    _load(M, m, 36, "M")
+    _load(q, qq, 6, "q")
+    if sc_sliding_pd_setup(&p, &g, &w, msg, MSG) != SC_CONTROL_OK \
+            or sc_force_loop_bound(&p, m, qq, algorithm, &b, msg, MSG) != SC_CONTROL_OK:
+        raise LawError(_message(SC_CONTROL_EINVAL, msg))
+    return b.G, b.h_max, b.h_no_ringing
+
+
+def sampled_force_loop(double G, double h, int n_c, double lag, int n_s, int sensor_delay, int extra_delay):
+    """sc_sampled_force_loop: (rho, gain_margin); ValueError with the kernel's message."""
+    cdef sc_sampled_loop l
+    cdef char msg[MSG]
+    if sc_sampled_force_loop(G, h, n_c, lag, n_s, sensor_delay, extra_delay, &l, msg, MSG) != SC_CONTROL_OK:
+        raise ValueError(_message(SC_CONTROL_EINVAL, msg))
+    return l.rho, l.gain_margin
+
+
+def sampled_loop_describe(double G, double h, double lag, int n_c, int n_s, int sensor_delay, int extra_delay,
+                          double rho, double gain_margin):
+    """sc_sampled_loop_describe: the loop and its verdict in words."""
+    cdef sc_sampled_loop l
+    cdef char msg[MSG]
+    l.G, l.h, l.lag, l.n_c, l.n_s = G, h, lag, n_c, n_s
+    l.sensor_delay, l.extra_delay, l.rho, l.gain_margin = sensor_delay, extra_delay, rho, gain_margin
+    sc_sampled_loop_describe(&l, msg, MSG)
+    return (<bytes>msg).decode("utf-8", "replace")
+
+
+cdef class ForceCheck:
+    """The controller FMUs' force-loop check (sc_force_check): from the bound (G, h_max, h_no_ringing,
+    algorithm) and the expected_* parameters (h0, lag, T_s, d); ``step(h, what)``: the warning, or None."""
+    cdef sc_force_check c
+
+    def __init__(self, double G, double h_max, double h_no_ringing, int algorithm, double h0, double lag,
+                 double T_s, double d):
+        cdef sc_force_bound b
+        cdef char msg[MSG]
+        b.G, b.h_max, b.h_no_ringing, b.algorithm = G, h_max, h_no_ringing, algorithm
+        if sc_force_check_init(&self.c, &b, h0, lag, T_s, d, msg, MSG) != SC_CONTROL_OK:
+            raise LawError(_message(SC_CONTROL_EINVAL, msg))
+
+    def step(self, double h, str what):
+        cdef char msg[MSG]
+        cdef bytes w = what.encode()
+        if sc_force_check_step(&self.c, h, w, msg, MSG):
+            return (<bytes>msg).decode("utf-8", "replace")
+        return None
 
 
 def push_at_wall(gains, wall):

@@ -9,17 +9,7 @@ copied back. subcontact.core.thrusters and subcontact.core.sensors wrap this mod
 from libc.stdint cimport int32_t, int64_t, uint64_t
 from libc.string cimport memcpy, memset, strncpy
 
-
-cdef extern from *:
-    """
-    #ifndef SC_SOURCES_DIGEST
-    #define SC_SOURCES_DIGEST "unknown"
-    #endif
-    """
-    const char *SC_SOURCES_DIGEST
-
-#: digest of the C sources and this file when the module was built (core/kernel_files.py)
-SOURCES_DIGEST = SC_SOURCES_DIGEST.decode()
+include "_sc_common.pxi"
 
 
 cdef extern from "c/sc_rng.h":
@@ -136,16 +126,8 @@ cdef str _msg(char *buf):
     return buf.decode("utf-8", "replace")
 
 
-cdef tuple _tup(const double *x, int n):
-    return tuple([x[i] for i in range(n)])
-
-
-cdef void _fill(double *dst, object src, int n, str what) except *:
-    cdef Py_ssize_t i
-    if len(src) != n:
-        raise KernelInputError(f"'{what}' must be {n} numbers, got {len(src)}")
-    for i in range(n):
-        dst[i] = float(src[i])
+cdef inline int _fill(double *dst, object src, int n, str what) except -1:
+    return _load_as(src, dst, n, what, KernelInputError)
 
 
 # ------------------------------------------------------------------------------------------------

@@ -3,23 +3,10 @@
 functions, no arithmetic of its own. core/{kinematics,dynamics,contact,plant,current}.py wrap these in
 their public API; the standalone FMUs compile the same C files."""
 
-from cpython.tuple cimport PyTuple_New, PyTuple_SET_ITEM
-from cpython.float cimport PyFloat_FromDouble
-from cpython.ref cimport Py_INCREF
 from libc.stdint cimport int32_t, int64_t, uint64_t
 from libc.string cimport memcpy
 
-
-cdef extern from *:
-    """
-    #ifndef SC_SOURCES_DIGEST
-    #define SC_SOURCES_DIGEST "unknown"
-    #endif
-    """
-    const char *SC_SOURCES_DIGEST
-
-#: digest of the C sources and this file when the module was built (core/kernel_files.py)
-SOURCES_DIGEST = SC_SOURCES_DIGEST.decode()
+include "_sc_common.pxi"
 
 
 cdef extern from "sc_rng.h":
@@ -151,6 +138,10 @@ cdef extern from "sc_current.h":
         double left[3]
         double right[3]
         sc_rng_state rng
+    int SC_NAMES_FMU_ "SC_NAMES_FMU"
+    int SC_NAMES_API_ "SC_NAMES_API"
+    int sc_current_check(const double *velocity, double tau, double sigma, double interval, int names, char *msg,
+                         unsigned long len)
     void sc_current_init(sc_current_params *p, const double *velocity, double tau, double sigma,
                          double interval, uint64_t seed)
     void sc_current_restart(const sc_current_params *p, sc_current_state *s)
@@ -164,6 +155,7 @@ cdef extern from "sc_plant.h":
     void sc_plant_derive(const sc_plant_config *c, sc_plant_params *p, sc_current_params *cp)
     int sc_plant_init(const sc_plant_config *c, sc_plant_params *p, sc_current_params *cp, char *msg,
                       unsigned long len)
+    int sc_plant_check_vehicle(const sc_plant_config *c, int names, char *msg, unsigned long len)
     int sc_plant_start(const sc_plant_params *p, const sc_current_params *cp, const sc_plant_config *c, double t0,
                        sc_plant_state *s, char *msg, unsigned long len)
     void sc_plant_fmu_outputs(const sc_plant_params *p, const sc_plant_state *s, const double *u, double *out)
@@ -173,36 +165,6 @@ cdef extern from "sc_plant.h":
 
 VARPHI_ROUNDINGS = SC_VARPHI_ROUNDINGS_
 V0_MIN = SC_V0_MIN_
-
-
-# ---------------------------------------------------------------------------------------------------------
-# conversions
-cdef inline int _load(object seq, double *out, Py_ssize_t n, str what) except -1:
-    cdef Py_ssize_t i
-    cdef tuple t
-    if type(seq) is tuple:          # the common case: no generic indexing
-        t = <tuple>seq
-        if len(t) != n:
-            raise ValueError(f"{what} must have {n} components, got {len(t)}")
-        for i in range(n):
-            out[i] = t[i]
-        return 0
-    if len(seq) != n:
-        raise ValueError(f"{what} must have {n} components, got {len(seq)}")
-    for i in range(n):
-        out[i] = seq[i]
-    return 0
-
-
-cdef inline tuple _tup(const double *a, Py_ssize_t n):
-    cdef tuple t = PyTuple_New(n)
-    cdef Py_ssize_t i
-    cdef object f
-    for i in range(n):
-        f = PyFloat_FromDouble(a[i])
-        Py_INCREF(f)
-        PyTuple_SET_ITEM(t, i, f)
-    return t
 
 
 # ---------------------------------------------------------------------------------------------------------
@@ -775,6 +737,47 @@ cdef class PlantModel:
 
     def state_bytes(self):
         return (<char *>&self.s)[:sizeof(sc_plant_state)]
+
+
+def check_vehicle(**cfg):
+    """sc_plant_check_vehicle of the sc_plant_config with these fields (the vehicle's: mass, volume, rho, g, r_g,
+    r_b, inertia (9), added_mass (36), damping_linear, damping_quadratic): None, or the message, which names
+    the parameters as the Python API does (mass, I_o_12, damping_linear.surge)."""
+    cdef sc_plant_config c
+    cdef char msg[512]
+    sc_plant_config_defaults(&c)
+    _configure(&c, cfg)
+    msg[0] = 0
+    if sc_plant_check_vehicle(&c, SC_NAMES_API_, msg, sizeof(msg)) != 0:
+        return msg.decode()
+    return None
+
+
+def check_config(**cfg):
+    """sc_plant_init's checks of the sc_plant_config with these fields (the rest at sc_plant_config_defaults),
+    what the standalone plant FMU checks at exitInitializationMode: None, or the message, which names the
+    FMU's parameters (vehicle.mass, wall.P, current.tau, q0.theta)."""
+    cdef sc_plant_config c
+    cdef sc_plant_params p
+    cdef sc_current_params cp
+    cdef char msg[512]
+    sc_plant_config_defaults(&c)
+    _configure(&c, cfg)
+    msg[0] = 0
+    if sc_plant_init(&c, &p, &cp, msg, sizeof(msg)) != 0:
+        return msg.decode()
+    return None
+
+
+def check_current(velocity, double tau, double sigma, double interval):
+    """sc_current_check: None, or the message naming the parameter as the Python API does (tau, velocity.n)."""
+    cdef double v[3]
+    cdef char msg[512]
+    _load(velocity, v, 3, "velocity")
+    msg[0] = 0
+    if sc_current_check(v, tau, sigma, interval, SC_NAMES_API_, msg, sizeof(msg)) != 0:
+        return msg.decode()
+    return None
 
 
 _VEC_FIELDS = {"r_g": 3, "r_b": 3, "n": 3, "r_c": 3, "current_velocity": 3, "q0": 6, "v0": 6,

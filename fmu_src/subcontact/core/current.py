@@ -41,7 +41,6 @@ sigma sqrt(2 / (tau h)), growing without bound as h shrinks.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 from . import _plant_c as _c
@@ -71,15 +70,11 @@ class Current:
         for name, val in (("velocity.n", self.velocity[0]), ("velocity.e", self.velocity[1]),
                           ("velocity.d", self.velocity[2]), ("tau", self.tau), ("sigma", self.sigma),
                           ("interval", self.interval)):
-            if isinstance(val, bool) or not isinstance(val, (int, float)) or not math.isfinite(val):
+            if isinstance(val, bool) or not isinstance(val, (int, float)):
                 raise CurrentError(f"current '{name}' must be a finite number, got {val!r}")
-        if not self.tau > 0.0:
-            raise CurrentError(f"current 'tau' (correlation time) must be > 0 s, got {self.tau}")
-        if not self.interval > 0.0:
-            raise CurrentError(f"current 'interval' (between the Gauss-Markov knots) must be > 0 s, "
-                               f"got {self.interval}")
-        if self.sigma < 0.0:
-            raise CurrentError(f"current 'sigma' must be >= 0 m/s, got {self.sigma}")
+        msg = _c.check_current(self.velocity, self.tau, self.sigma, self.interval)   # the values: sc_current_check
+        if msg is not None:
+            raise CurrentError(f"current {msg}")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int):
             raise CurrentError(f"current 'seed' must be an integer, got {self.seed!r}")
         object.__setattr__(self, "velocity", tuple(float(c) for c in self.velocity))

@@ -15,8 +15,8 @@ KERNEL_EXTENSIONS = {
     "_plant_c": ("_plant_c.pyx", ("c/sc_rng.c", "c/sc_kinematics.c", "c/sc_dynamics.c", "c/sc_contact.c",
                                   "c/sc_current.c", "c/sc_plant.c")),
     "_io_c": ("_io_c.pyx", ("c/sc_rng.c", "c/sc_thrusters.c", "c/sc_sensors.c")),
-    "_control_c": ("_control_c.pyx", ("c/sc_kinematics.c", "c/sc_contact.c", "c/sc_control.c", "c/sc_reference.c",
-                                      "c/sc_supervisor.c")),
+    "_control_c": ("_control_c.pyx", ("c/sc_kinematics.c", "c/sc_dynamics.c", "c/sc_contact.c", "c/sc_control.c",
+                                      "c/sc_reference.c", "c/sc_supervisor.c")),
 }
 
 #: compile flags of every C kernel (the Python extensions and the standalone FMUs): IEEE operations in the
@@ -25,8 +25,9 @@ KERNEL_CFLAGS = ("-O2", "-ffp-contract=off", "-fno-fast-math")
 
 
 def kernel_sources(core_dir: Path = CORE_DIR) -> list[Path]:
-    """Every file the kernels are built from: the .pyx files and core/c/*.c, *.h, sorted."""
-    files = sorted(core_dir.glob("_*_c.pyx")) + sorted(core_dir.glob("c/*.[ch]"))
+    """Every file the kernels are built from: the .pyx files, their shared .pxi and core/c/*.c, *.h, sorted."""
+    files = (sorted(core_dir.glob("_*_c.pyx")) + sorted(core_dir.glob("_sc_*.pxi"))
+             + sorted(core_dir.glob("c/*.[ch]")))
     return [f for f in files if f.is_file()]
 
 

@@ -18,6 +18,9 @@ S_F,k = S_F,k-1 + h lambda~_k. Linearised:
 * Jacobi (one more step of delay, as libcosim and ecos):
       S_F,k = S_F,k-1 - h G S_F,k-2 + ...    z^2 - z + h G = 0, stable iff h < 1/G,
       real (non-oscillating) roots iff h <= 1/(4G).
+
+G, the bounds and the controller FMUs' warning are computed by the C kernel (core/c/sc_control.c,
+sc_force_loop_bound and sc_force_bound_warning), which the standalone controller FMUs compile in.
 """
 
 from __future__ import annotations
@@ -26,9 +29,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .contact import J_varphi_normalized, Wall, contact_geometry
+from . import _control_c
+from .contact import Wall
 from .control import SlidingPDGains
-from .kinematics import J_v_matrix
 from .vehicle import VehicleParams
 
 __all__ = ["ForceLoopBound", "force_loop_gain", "force_loop_bound", "CompliantForceLoop", "compliant_force_loop",
@@ -49,31 +52,28 @@ class ForceLoopBound:
                 f"h < {self.h_max:.6g} s ({self.algorithm}, loop gain G = {self.G:.6g} 1/s)")
 
 
+def _bound(gains: SlidingPDGains, vehicle: VehicleParams | np.ndarray, wall: Wall, q, algorithm: str):
+    """(G, h_max, h_no_ringing) from the C kernel (sc_control's sc_force_loop_bound, the formula above), the
+    one the standalone controller FMUs run."""
+    if algorithm not in ALGORITHMS:
+        raise ValueError(f"algorithm must be one of {', '.join(ALGORITHMS)}, got {algorithm!r}")
+    M = vehicle.M_v() if isinstance(vehicle, VehicleParams) else np.asarray(vehicle, dtype=float)
+    return _control_c.force_loop_bound(gains, wall, tuple(float(c) for c in M.ravel()),
+                                       tuple(float(c) for c in q), ALGORITHMS.index(algorithm))
+
+
 def force_loop_gain(gains: SlidingPDGains, vehicle: VehicleParams | np.ndarray, wall: Wall, q) -> float:
     """G (1/s) at pose q, the general formula above.
 
     ``vehicle`` is the plant's parameters, or a 6x6 inertia matrix (a controller that knows only
     M_hat passes diag(M_hat); for the paper's wall the result does not depend on M).
     """
-    M = vehicle.M_v() if isinstance(vehicle, VehicleParams) else np.asarray(vehicle, dtype=float)
-    M_inv = np.linalg.inv(M)
-    _, _, a, _ = contact_geometry(wall, q, (0.0,) * 6)
-    a = np.array(a)
-    J = np.array(J_varphi_normalized(wall, q))
-    Jv_inv_T = np.linalg.inv(J_v_matrix(q)).T
-    K = (1.0 + gains.gamma2 * gains.mu) * np.eye(6) + gains.beta * np.diag(gains.K_d)
-    return float(a @ M_inv @ Jv_inv_T @ K @ J / (a @ M_inv @ a))
+    return _bound(gains, vehicle, wall, q, "gauss-seidel")[0]
 
 
 def force_loop_bound(gains: SlidingPDGains, vehicle: VehicleParams | np.ndarray, wall: Wall, q,
                      algorithm: str = "gauss-seidel") -> ForceLoopBound:
-    if algorithm not in ALGORITHMS:
-        raise ValueError(f"algorithm must be one of {', '.join(ALGORITHMS)}, got {algorithm!r}")
-    G = force_loop_gain(gains, vehicle, wall, q)
-    gs = algorithm == "gauss-seidel"
-    h_max = (2.0 if gs else 1.0) / G
-    # ringing-free: root 1 - hG >= 0 (Gauss-Seidel); real roots of z^2 - z + hG, hG <= 1/4 (Jacobi)
-    h_no_ringing = (1.0 if gs else 0.25) / G
+    G, h_max, h_no_ringing = _bound(gains, vehicle, wall, q, algorithm)
     return ForceLoopBound(G=G, h_max=h_max, h_no_ringing=h_no_ringing, algorithm=algorithm)
 
 
@@ -92,7 +92,8 @@ class SampledForceLoop:
     force sensor every n_s steps, d samples:   y_k = lambda~ of the sample d samples back, held.
 
     ``rho``: spectral radius of the monodromy matrix over one common period lcm(n_c, n_s) (stable iff < 1);
-    ``gain_margin``: the factor on G at which rho reaches 1 (inf if none below 1e6).
+    ``gain_margin``: the factor on G at which rho reaches 1 (inf if none below 1e6). Both computed by the C
+    kernel (sc_control's sc_sampled_force_loop), as the standalone controller FMUs do.
     """
 
     G: float
@@ -116,54 +117,8 @@ class SampledForceLoop:
     def describe(self) -> str:
         """The loop and its verdict in words: one text for the scenario check and the controller FMU's
         warning (docs/force_loop_bound.md, "Generalised")."""
-        master = "Jacobi" if self.extra_delay else "Gauss-Seidel"
-        return (f"the sampled force loop with the controller every {self.T_c:.6g} s, base step {self.h:.6g} s, "
-                f"thruster lag {self.lag:.6g} s, force sensor every {self.n_s * self.h:.6g} s "
-                f"({self.sensor_delay} samples late), {master} master, is "
-                f"{'stable' if self.stable else 'unstable'}: spectral radius {self.rho:.4g}"
-                f"{' < 1' if self.stable else ' >= 1'}, loop gain G = {self.G:.6g} 1/s "
-                f"{'<' if self.stable else '>'} G_max = {self.G * self.gain_margin:.6g} 1/s")
-
-
-def _monodromy(G, h, n_c, lag, n_s, d, e):
-    """Monodromy matrix of the loop above (state: S_F, the u delay line, x, the sensor delay line, y)."""
-    import math as _m
-    a = _m.exp(-h / lag) if lag > 0.0 else 0.0
-    T_c = n_c * h
-    # indices: S | u_0 (held controller output) .. u_e (delivered) | x | m_0 (newest sample) .. m_d | y
-    iS, iu, ix = 0, 1, 2 + e
-    im = ix + 1
-    iy = im + d + 1
-    n = iy + 1
-    P = n_c * n_s // _gcd(n_c, n_s)
-    M = np.eye(n)
-    for k in range(P):
-        X = M                                  # columns: the state's response to each initial state
-        lam = -G * X[ix]
-        X = X.copy()
-        if k % n_s == 0:                       # sensor sample: shift the delay line, hold the delayed one
-            X[im + 1:im + d + 1] = X[im:im + d].copy()
-            X[im] = lam
-            X[iy] = X[im + d]
-        if k % n_c == 0:                       # controller sample
-            X[iS] = X[iS] + T_c * X[iy]
-            X[iu] = X[iS]
-        w = X[iu + e].copy()                   # what the thrusters / plant receive over [t_k, t_k+1)
-        X[ix] = a * X[ix] + (1.0 - a) * w
-        if e:
-            X[iu + 1:iu + e + 1] = X[iu:iu + e].copy()
-        M = X
-    return M
-
-
-def _gcd(a, b):
-    while b:
-        a, b = b, a % b
-    return a
-
-
-def _rho(G, h, n_c, lag, n_s, d, e):
-    return float(np.max(np.abs(np.linalg.eigvals(_monodromy(G, h, n_c, lag, n_s, d, e)))))
+        return _control_c.sampled_loop_describe(self.G, self.h, self.lag, self.n_c, self.n_s, self.sensor_delay,
+                                                self.extra_delay, self.rho, self.gain_margin)
 
 
 def sampled_force_loop(G: float, h: float, n_c: int = 1, lag: float = 0.0, n_s: int = 1, sensor_delay: int = 0,
@@ -173,33 +128,11 @@ def sampled_force_loop(G: float, h: float, n_c: int = 1, lag: float = 0.0, n_s: 
     With n_c = n_s = 1, no lag and no sensor delay it is the loop of :func:`force_loop_bound`:
     extra_delay = 0 is Gauss-Seidel (root 1 - hG), 1 is Jacobi (z^2 - z + hG).
     """
-    for name, val in (("n_c", n_c), ("n_s", n_s)):
-        if not isinstance(val, int) or val < 1:
-            raise ValueError(f"'{name}' must be an integer >= 1, got {val!r}")
-    for name, val in (("sensor_delay", sensor_delay), ("extra_delay", extra_delay)):
-        if not isinstance(val, int) or val < 0:
-            raise ValueError(f"'{name}' must be an integer >= 0, got {val!r}")
-    if not (G > 0.0 and h > 0.0 and lag >= 0.0):
-        raise ValueError(f"need G > 0, h > 0, lag >= 0; got G = {G!r}, h = {h!r}, lag = {lag!r}")
-    args = (h, n_c, lag, n_s, sensor_delay, extra_delay)
-    rho = _rho(G, *args)
-    # gain margin: the smallest factor > 0 on G with rho = 1 (bisection in log space)
-    lo, hi = 1e-9, 1e6
-    if _rho(G * hi, *args) < 1.0:
-        margin = float("inf")
-    else:
-        if _rho(G * lo, *args) >= 1.0:
-            margin = 0.0
-        else:
-            for _ in range(200):
-                mid = (lo * hi) ** 0.5
-                if _rho(G * mid, *args) < 1.0:
-                    lo = mid
-                else:
-                    hi = mid
-                if hi / lo < 1.0 + 1e-12:
-                    break
-            margin = lo
+    for name, val in (("n_c", n_c), ("n_s", n_s), ("sensor_delay", sensor_delay), ("extra_delay", extra_delay)):
+        if isinstance(val, bool) or not isinstance(val, int):
+            raise ValueError(f"'{name}' must be an integer, got {val!r}")
+    # the ranges; rho by Gelfand's formula, the gain margin by bisection: sc_control's sc_sampled_force_loop
+    rho, margin = _control_c.sampled_force_loop(float(G), float(h), n_c, float(lag), n_s, sensor_delay, extra_delay)
     return SampledForceLoop(G=G, h=h, n_c=n_c, lag=lag, n_s=n_s, sensor_delay=sensor_delay,
                             extra_delay=extra_delay, rho=rho, gain_margin=margin)
 

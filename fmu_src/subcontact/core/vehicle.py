@@ -204,10 +204,6 @@ def vehicle_from_flat(flat: Mapping[str, float], name: str = "custom", source: s
     )
 
 
-def _finite(x) -> bool:
-    return all(math.isfinite(float(v)) for v in np.ravel(x))
-
-
 #: relative tolerance between M_ij and M_ji: the published tables round the two triangles differently
 #: (RexROV: 10.774 / 10.775, a relative difference of 9.3e-5); a sign typo or a missing entry is far beyond it
 SYMMETRY_RTOL = 1e-3
@@ -222,49 +218,36 @@ def _asymmetric_entries(M: np.ndarray, rtol: float = SYMMETRY_RTOL):
             if abs(M[i, j] - M[j, i]) > max(rtol * max(abs(M[i, j]), abs(M[j, i])), floor)]
 
 
-def _check_symmetric(M: np.ndarray, what: str, src: str, name):
-    bad = _asymmetric_entries(M)
-    if bad:
-        shown = "; ".join(f"{name(i, j)} = {M[i, j]:.6g} but {name(j, i)} = {M[j, i]:.6g}" for i, j in bad[:4])
-        raise VehicleError(f"{src}: '{what}' must be symmetric (to a relative {SYMMETRY_RTOL:g}); {len(bad)} "
-                           f"pair(s) differ: {shown}{' ...' if len(bad) > 4 else ''}")
-
-
 def validate_vehicle(p: VehicleParams) -> None:
-    """Check physical admissibility; raise :class:`VehicleError` naming the parameter."""
+    """Check physical admissibility; raise :class:`VehicleError` naming the parameter.
+
+    Here the types and shapes; the values (positive, finite, symmetric, positive definite, dissipative) are
+    checked by the C kernel's sc_plant_check_vehicle, the check the standalone plant FMU runs."""
+    from . import _plant_c
     src = p.source
     for key in ("mass", "volume", "rho", "g"):
         val = getattr(p, key)
-        if not (isinstance(val, (int, float)) and math.isfinite(val) and val > 0.0):
+        if isinstance(val, bool) or not isinstance(val, (int, float)) or not _finite_number(val):
             raise VehicleError(f"{src}: '{key}' must be a finite number > 0, got {val!r}")
-    for key in ("r_g", "r_b"):
+    for key, shape in (("r_g", (3,)), ("r_b", (3,)), ("inertia", (3, 3)), ("added_mass", (6, 6)),
+                       ("damping_linear", (6,)), ("damping_quadratic", (6,))):
         val = getattr(p, key)
-        if len(val) != 3 or not _finite(val):
-            raise VehicleError(f"{src}: '{key}' must be 3 finite numbers (m), got {val!r}")
-    I = np.array(p.inertia, dtype=float)
-    if I.shape != (3, 3) or not _finite(I):
-        raise VehicleError(f"{src}: 'inertia' must be a finite 3x3 matrix, got shape {I.shape}")
-    _check_symmetric(I, "inertia", src, lambda i, j: f"I_o_{i + 1}{j + 1}")
-    if np.linalg.eigvalsh(I).min() <= 0.0:
-        raise VehicleError(f"{src}: 'inertia' must be positive definite (eigenvalues "
-                           f"{np.round(np.linalg.eigvalsh(I), 6).tolist()})")
-    MA = np.array(p.added_mass, dtype=float)
-    if MA.shape != (6, 6) or not _finite(MA):
-        raise VehicleError(f"{src}: 'added_mass' must be a finite 6x6 matrix, got shape {MA.shape}")
-    _check_symmetric(MA, "added_mass", src, lambda i, j: f"M_A_{i + 1}{j + 1}")
-    M = p.M_RB() + MA
-    eig = np.linalg.eigvalsh(M)
-    if eig.min() <= 0.0:
-        raise VehicleError(f"{src}: M_v = M_RB + M_A must be positive definite; smallest eigenvalue "
-                           f"{eig.min():.6g}")
-    for key in ("damping_linear", "damping_quadratic"):
-        val = getattr(p, key)
-        if len(val) != 6 or not _finite(val):
-            raise VehicleError(f"{src}: '{key}' must be 6 finite numbers, got {val!r}")
-        bad = [DOF_NAMES[i] for i, c in enumerate(val) if c > 0.0]
-        if bad:
-            raise VehicleError(f"{src}: '{key}' must be <= 0 (SNAME sign: dissipative); positive for "
-                               f"{', '.join(bad)}: {list(val)}")
+        try:
+            a = np.array(val, dtype=float)
+        except (TypeError, ValueError):
+            raise VehicleError(f"{src}: '{key}' must be {_SHAPE_WORDS[shape]}, got {clip(repr(val))}") from None
+        if a.shape != shape:
+            raise VehicleError(f"{src}: '{key}' must be {_SHAPE_WORDS[shape]}, got shape {a.shape}")
+    msg = _plant_c.check_vehicle(
+        mass=p.mass, volume=p.volume, rho=p.rho, g=p.g, r_g=p.r_g, r_b=p.r_b,
+        inertia=[float(c) for row in p.inertia for c in row],
+        added_mass=[float(c) for row in p.added_mass for c in row],
+        damping_linear=p.damping_linear, damping_quadratic=p.damping_quadratic)
+    if msg is not None:
+        raise VehicleError(f"{src}: {msg}")
+
+
+_SHAPE_WORDS = {(3,): "3 numbers", (6,): "6 numbers", (3, 3): "a 3x3 matrix", (6, 6): "a 6x6 matrix"}
 
 
 # --------------------------------------------------------------------------------------------

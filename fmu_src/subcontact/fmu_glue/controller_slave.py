@@ -7,6 +7,7 @@ from abc import abstractmethod
 import numpy as np
 from pythonfmu.enums import Fmi2Status
 
+from ..core._control_c import ForceCheck, LawError
 from ..core.contact import Wall, WallError
 from ..core.control import ControllerState, GainError, Sampler
 from ..core.stability import force_loop_bound
@@ -66,7 +67,6 @@ class ControllerSlave(SubcontactSlave):
             [idx[f"q_dot_d.{n}"] for n in Q_NAMES], idx["lambda_d"], iout[0], self._imode))
         self._step_checked = False
         self._bound = None
-        self._loop_params = None
         if self.checks_force_bound:
             q = [self._vals[i] for i in self._iq]
             if not all(np.isfinite(q)):
@@ -75,61 +75,21 @@ class ControllerSlave(SubcontactSlave):
             algorithms = {c: a for a, c in ALGORITHM_CODES.items()}
             if code not in algorithms:
                 raise FmuParameterError(f"'expected_algorithm' must be 0 (Gauss-Seidel) or 1 (Jacobi), got {code!r}")
-            self._bound = force_loop_bound(self.law.gains, np.diag(M_hat), wall, q, algorithms[code])
-            self._loop_params = self._generalised_loop()
+            b = force_loop_bound(self.law.gains, np.diag(M_hat), wall, q, algorithms[code])
+            # the bound and the rest of the importer's loop (expected_*: docs/force_loop_bound.md, "Generalised"),
+            # checked by the C kernel as in the standalone controller FMUs (sc_control's sc_force_check)
+            try:
+                self._bound = ForceCheck(b.G, b.h_max, b.h_no_ringing, code, *self.values(
+                    ("expected_plant_step", "expected_thruster_lag", "expected_sensor_period",
+                     "expected_sensor_delay")))
+            except LawError as exc:
+                raise FmuParameterError(str(exc)) from None
             self._check_step(self.value("expected_step"), "expected_step")
 
-    def _generalised_loop(self):
-        """(base step, lag, sensor period, sensor delay) from the expected_* parameters when the loop has
-        more than this controller at the base step (docs/force_loop_bound.md, "Generalised"); else None."""
-        h0, lag, T_s = self.values(("expected_plant_step", "expected_thruster_lag", "expected_sensor_period"))
-        d = self.value("expected_sensor_delay")
-        for name, x in (("expected_plant_step", h0), ("expected_thruster_lag", lag),
-                        ("expected_sensor_period", T_s)):
-            if not (x >= 0.0 and np.isfinite(x)):
-                raise FmuParameterError(f"'{name}' must be a finite number >= 0 s, got {x!r}")
-        if isinstance(d, bool) or not isinstance(d, int) or d < 0:
-            raise FmuParameterError(f"'expected_sensor_delay' must be an integer >= 0 (samples), got {d!r}")
-        if h0 == 0.0 and lag == 0.0 and T_s == 0.0 and d == 0:
-            return None
-        return h0, lag, T_s, d
-
-    @staticmethod
-    def _multiple(T, h0):
-        n = round(T / h0)
-        return n if n >= 1 and abs(n * h0 - T) <= 1e-9 * T else None
-
-    def _check_generalised(self, h, what):
-        from ..core.stability import sampled_force_loop
-        h0, lag, T_s, d = self._loop_params
-        h0 = h0 or h
-        n_c = self._multiple(h, h0)
-        n_s = self._multiple(T_s, h0) if T_s > 0.0 else 1
-        if n_c is None or n_s is None:
-            bad, val = ("expected_sensor_period", T_s) if n_c is not None else (what, h)
-            self.log(f"{self.instance_name}: {bad} = {val:.6g} s is not an integer multiple of "
-                     f"expected_plant_step = {h0:.6g} s: the force-loop stability bound was not checked",
-                     Fmi2Status.warning)
-            return
-        loop = sampled_force_loop(self._bound.G, h0, n_c=n_c, lag=lag, n_s=n_s, sensor_delay=d,
-                                  extra_delay=1 if self._bound.algorithm == "jacobi" else 0)
-        if not loop.stable:
-            self.log(f"{self.instance_name}: with {what} = {h:.6g} s and the expected_* parameters, "
-                     f"{loop.describe()}; see docs/force_loop_bound.md", Fmi2Status.warning)
-
     def _check_step(self, h, what):
-        b = self._bound
-        if b is None or not h > 0.0:
-            return
-        if self._loop_params is not None:
-            self._check_generalised(h, what)
-            return
-        if h >= b.h_max:
-            G = b.G
-            self.log(f"{self.instance_name}: {what} = {h:.6g} s breaks the sampled force-loop stability "
-                     f"bound h < {b.h_max:.6g} s for a {b.algorithm} master (Jacobi, e.g. libcosim and ecos: "
-                     f"h < 1/G = {1.0 / G:.6g} s; Gauss-Seidel: h < 2/G = {2.0 / G:.6g} s; G = {G:.6g} 1/s); "
-                     f"see docs/force_loop_bound.md", Fmi2Status.warning)
+        msg = None if self._bound is None else self._bound.step(h, what)
+        if msg is not None:
+            self.log(f"{self.instance_name}: {msg}", Fmi2Status.warning)
 
     def _compute(self):
         self._fast.compute(self, self._vals, self._time)

@@ -9,10 +9,11 @@ from __future__ import annotations
 import math
 import operator
 
+from ..core._plant_c import check_config
 from ..core.contact import Wall, WallError
 from ..core.current import Current, CurrentError, GaussMarkovCurrent
 from ..core.plant import COMPLIANT, CURRENT, Plant
-from ..core.vehicle import VehicleError, vehicle_from_flat
+from ..core.vehicle import DOF_NAMES, VehicleError, vehicle_from_flat
 from .slave import FastPath, FmuDivergedError, FmuParameterError, SubcontactSlave
 
 try:
@@ -25,23 +26,50 @@ from .specs import CONTACT_MODE_CODES, Q_NAMES, U_NAMES, V_NAMES, fmu_wall_messa
 __all__ = ["PlantSlave"]
 
 _MODES = {code: name for name, code in CONTACT_MODE_CODES.items()}
-#: 89 deg: the roll-pitch-yaw representation is singular at 90 deg
-_THETA_MAX = math.radians(89.0)
 
 
 class PlantSlave(SubcontactSlave):
     """The constrained vehicle as an FMU: the state x = (q, v) advances by Plant.step with u held."""
 
+    def _config(self) -> dict:
+        """The FMU's parameters as sc_plant_config's fields (sc_plant.h; the standalone shell's mapping)."""
+        v = self.value
+        flat = {s.name[len("vehicle."):]: self._vals[i] for i, s in enumerate(self._specs)
+                if s.name.startswith("vehicle.")}
+        I = [0.0] * 9
+        MA = [0.0] * 36
+        for i in range(3):
+            for j in range(i, 3):
+                I[3 * i + j] = I[3 * j + i] = flat[f"I_o_{i + 1}{j + 1}"]
+        for i in range(6):
+            for j in range(i, 6):
+                MA[6 * i + j] = MA[6 * j + i] = flat[f"M_A_{i + 1}{j + 1}"]
+        return dict(
+            mass=flat["mass"], volume=flat["volume"], rho=flat["rho"], g=flat["g"],
+            r_g=[flat[f"r_g.{c}"] for c in "xyz"], r_b=[flat[f"r_b.{c}"] for c in "xyz"], inertia=I, added_mass=MA,
+            damping_linear=[flat[f"D_lin.{d}"] for d in DOF_NAMES],
+            damping_quadratic=[flat[f"D_quad.{d}"] for d in DOF_NAMES],
+            n=self.values(("wall.n.x", "wall.n.y", "wall.n.z")), d=v("wall.d"),
+            r_c=self.values(("wall.r_c.x", "wall.r_c.y", "wall.r_c.z")), P=v("wall.P"), D=v("wall.D"),
+            mode=v("wall.mode"), mu_s=v("wall.mu_s"), mu_d=v("wall.mu_d"), v_eps=v("wall.v_eps"),
+            v_stribeck=v("wall.v_stribeck"), k=v("wall.k"), exponent=v("wall.exponent"),
+            restitution=v("wall.restitution"), current_velocity=self.values(("current.n", "current.e", "current.d")),
+            current_tau=v("current.tau"), current_sigma=v("current.sigma"), current_interval=v("current.interval"),
+            current_seed=v("current.seed"), q0=self.values([f"q0.{n}" for n in Q_NAMES]),
+            v0=self.values([f"v0.{n}" for n in V_NAMES]))
+
     def _configure(self):
+        # the parameters' checks: sc_plant_init's, as the standalone plant FMU (the same messages)
+        msg = check_config(**self._config())
+        if msg is not None:
+            raise FmuParameterError(msg)
         flat = {s.name[len("vehicle."):]: self._vals[i] for i, s in enumerate(self._specs)
                 if s.name.startswith("vehicle.")}
         try:
             veh = vehicle_from_flat(flat, name="FMU parameters", source="vehicle.* parameters")
         except VehicleError as exc:
-            raise FmuParameterError(str(exc).replace("'", "'vehicle.", 1)) from None
+            raise FmuParameterError(str(exc)) from None
         mode = self.value("wall.mode")
-        if mode not in _MODES:
-            raise FmuParameterError(f"'wall.mode' must be 0, 1, 2 or 3, got {mode!r}")
         try:
             wall = Wall(n=self.values(("wall.n.x", "wall.n.y", "wall.n.z")), d=self.value("wall.d"),
                         r_c=self.values(("wall.r_c.x", "wall.r_c.y", "wall.r_c.z")),
@@ -56,15 +84,9 @@ class PlantSlave(SubcontactSlave):
                               tau=self.value("current.tau"), sigma=self.value("current.sigma"),
                               seed=self.value("current.seed"), interval=self.value("current.interval"))
         except CurrentError as exc:
-            raise FmuParameterError(str(exc).replace("current '", "'current.").replace("velocity.", "")) from None
+            raise FmuParameterError(str(exc)) from None
         x_names = [s.name for s in self._specs if s.name.startswith(("q0.", "v0."))]
         x0 = self.values(x_names)
-        for name, x in zip(x_names, x0):
-            if not _finite(x):
-                raise FmuParameterError(f"initial state '{name}' must be finite, got {x!r}")
-        if abs(self.value("q0.theta")) >= _THETA_MAX:
-            raise FmuParameterError(f"'q0.theta' = {self.value('q0.theta')!r} rad: the pitch must be within "
-                                    f"+-89 deg (the roll-pitch-yaw singularity is at 90 deg)")
         self.plant = Plant(veh, wall, current=current)
         #: environment held by the FMU (current, compliant contact): None for the paper's plant
         self._varying = bool(self.plant.flags & (CURRENT | COMPLIANT))
@@ -189,7 +211,3 @@ def _diverged(x) -> str:
             "communication step for the controller's gains, or an unbounded input, is the usual cause (with wall "
             "friction also: a friction so large against the added-mass coupling that the rigid contact has no "
             "solution, Painleve's paradox)")
-
-
-def _finite(x) -> bool:
-    return isinstance(x, (int, float)) and math.isfinite(x)

@@ -6,6 +6,7 @@
 #include <string.h>
 
 #include "sc_contact.h"
+#include "sc_dynamics.h"
 #include "sc_kinematics.h"
 
 double sc_sgn(double x)
@@ -202,4 +203,292 @@ void sc_pd_output(const sc_pd_params *p, const sc_control_state *s, double t, co
     next->S_F = S_F;
     memcpy(next->I_p, s->I_p, sizeof s->I_p);
     next->I_F = s->I_F;
+}
+
+/* ---- the sampled force loop's bound -------------------------------------------------------------- */
+
+int sc_force_loop_bound(const sc_sliding_pd_params *p, const double M[36], const double q[6], int algorithm,
+                        sc_force_bound *b, char *msg, size_t msg_len)
+{
+    static const double zero[6] = {0.0, 0.0, 0.0, 0.0, 0.0, 0.0};
+    const double k0 = 1.0 + p->gamma2 * p->mu;
+    double Mi[36], R[9], T[9], J[6], y[6], z[6], w[6], num, den, G;
+    sc_contact_geom cg;
+    sc_trig tr;
+    int i;
+    if (algorithm != SC_MASTER_GAUSS_SEIDEL && algorithm != SC_MASTER_JACOBI) {
+        if (msg != NULL && msg_len > 0)
+            snprintf(msg, msg_len, "'expected_algorithm' must be 0 (Gauss-Seidel) or 1 (Jacobi), got %d", algorithm);
+        return SC_CONTROL_EINVAL;
+    }
+    if (sc_mat6_inverse(M, Mi) != 0) {
+        if (msg != NULL && msg_len > 0)
+            snprintf(msg, msg_len, "the force-loop bound needs a non-singular inertia (M_hat)");
+        return SC_CONTROL_EINVAL;
+    }
+    sc_trig_cs(q[3], q[4], q[5], &tr);
+    sc_pose_maps(&tr, R, T);
+    sc_contact_geometry(p->wall.n, p->wall.d, p->wall.r_c, q[0], q[1], q[2], zero, R, &cg);
+    sc_J_varphi_normalized(p->wall.n, p->wall.d, p->wall.r_c, R, T, J);
+    for (i = 0; i < 6; i++)
+        y[i] = (k0 + p->beta * p->K_d[i]) * J[i];          /* [(1 + gamma2 mu) I + beta K_d] J^T */
+    sc_map_u_q_rt(R, T, y, z);                              /* J_v^{-T} (...) */
+    sc_mat6_vec(Mi, z, w);
+    num = cg.a[0] * w[0] + cg.a[1] * w[1] + cg.a[2] * w[2] + cg.a[3] * w[3] + cg.a[4] * w[4] + cg.a[5] * w[5];
+    sc_mat6_vec(Mi, cg.a, w);
+    den = cg.a[0] * w[0] + cg.a[1] * w[1] + cg.a[2] * w[2] + cg.a[3] * w[3] + cg.a[4] * w[4] + cg.a[5] * w[5];
+    G = num / den;
+    if (!(isfinite(G) && G > 0.0)) {
+        if (msg != NULL && msg_len > 0)
+            snprintf(msg, msg_len, "the force-loop gain G = %g 1/s at this pose is not a finite number > 0", G);
+        return SC_CONTROL_EINVAL;
+    }
+    b->G = G;
+    b->algorithm = algorithm;
+    b->pad_ = 0;
+    b->h_max = (algorithm == SC_MASTER_GAUSS_SEIDEL ? 2.0 : 1.0) / G;
+    b->h_no_ringing = (algorithm == SC_MASTER_GAUSS_SEIDEL ? 1.0 : 0.25) / G;
+    return SC_CONTROL_OK;
+}
+
+int sc_force_bound_warning(const sc_force_bound *b, double h, const char *what, char *msg, size_t msg_len)
+{
+    if (!(h > 0.0) || !(h >= b->h_max))
+        return 0;
+    if (msg != NULL && msg_len > 0)
+        snprintf(msg, msg_len, "%s = %.6g s breaks the sampled force-loop stability bound h < %.6g s for a %s "
+                 "master (Jacobi, e.g. libcosim and ecos: h < 1/G = %.6g s; Gauss-Seidel: h < 2/G = %.6g s; "
+                 "G = %.6g 1/s); see docs/force_loop_bound.md", what, h, b->h_max,
+                 b->algorithm == SC_MASTER_JACOBI ? "jacobi" : "gauss-seidel", 1.0 / b->G, 2.0 / b->G, b->G);
+    return 1;
+}
+
+/* ---- the generalised sampled force loop ----------------------------------------------------------- */
+
+#define LOOP_N (SC_LOOP_MAX_DELAY + 6)
+
+static double max_abs(const double *X, int nn)
+{
+    double m = 0.0;
+    int i;
+    for (i = 0; i < nn; i++)
+        if (fabs(X[i]) > m)
+            m = fabs(X[i]);
+    return m;
+}
+
+/* the spectral radius of the n x n matrix A (row-major) by Gelfand's formula: rho = lim |A^k|^(1/k) on
+ * k = 2^m, the squares normalised (|.|: the largest entry), the logarithm of the scale kept divided by k */
+static double spectral_radius(const double *A, int n)
+{
+    double X[LOOP_N * LOOP_N], Y[LOOP_N * LOOP_N], ell = 0.0, w = 1.0, s, acc;
+    int i, j, k, it;
+    for (i = 0; i < n * n; i++)
+        X[i] = A[i];
+    for (it = 0; it < 64; it++) {
+        s = max_abs(X, n * n);
+        if (s == 0.0)
+            return 0.0;
+        for (i = 0; i < n * n; i++)
+            X[i] = X[i] / s;
+        ell = ell + w * log(s);
+        for (i = 0; i < n; i++)
+            for (j = 0; j < n; j++) {
+                acc = 0.0;
+                for (k = 0; k < n; k++)
+                    acc = acc + X[i * n + k] * X[k * n + j];
+                Y[i * n + j] = acc;
+            }
+        for (i = 0; i < n * n; i++)
+            X[i] = Y[i];
+        w = 0.5 * w;
+    }
+    s = max_abs(X, n * n);
+    return s == 0.0 ? 0.0 : exp(ell + w * log(s));
+}
+
+/* X (n x n, rows: the state's components S | u_0 .. u_e | x | m_0 .. m_d | y; columns: the response to each
+ * initial state) advanced over one common period of the loop with gain G */
+static void monodromy(double G, double h, int n_c, double lag, int n_s, int d, int e, double *X, int *n_out)
+{
+    const double a = lag > 0.0 ? exp(-h / lag) : 0.0, T_c = n_c * h;
+    const int iS = 0, iu = 1, ix = 2 + e, im = ix + 1, iy = im + d + 1, n = iy + 1;
+    int P, g, b, k, r, j;
+    double lam[LOOP_N], wv[LOOP_N];
+    for (g = n_c, b = n_s; b != 0;) {      /* gcd */
+        r = g % b;
+        g = b;
+        b = r;
+    }
+    P = n_c / g * n_s;
+    for (r = 0; r < n; r++)
+        for (j = 0; j < n; j++)
+            X[r * n + j] = r == j ? 1.0 : 0.0;
+    for (k = 0; k < P; k++) {
+        for (j = 0; j < n; j++)
+            lam[j] = -G * X[ix * n + j];
+        if (k % n_s == 0) {                 /* sensor sample: shift the delay line, hold the delayed one */
+            for (r = im + d; r > im; r--)
+                for (j = 0; j < n; j++)
+                    X[r * n + j] = X[(r - 1) * n + j];
+            for (j = 0; j < n; j++)
+                X[im * n + j] = lam[j];
+            for (j = 0; j < n; j++)
+                X[iy * n + j] = X[(im + d) * n + j];
+        }
+        if (k % n_c == 0) {                 /* controller sample */
+            for (j = 0; j < n; j++) {
+                X[iS * n + j] = X[iS * n + j] + T_c * X[iy * n + j];
+                X[iu * n + j] = X[iS * n + j];
+            }
+        }
+        for (j = 0; j < n; j++)             /* what the thrusters / plant receive over [t_k, t_k+1) */
+            wv[j] = X[(iu + e) * n + j];
+        for (j = 0; j < n; j++)
+            X[ix * n + j] = a * X[ix * n + j] + (1.0 - a) * wv[j];
+        for (r = iu + e; r > iu; r--)
+            for (j = 0; j < n; j++)
+                X[r * n + j] = X[(r - 1) * n + j];
+    }
+    *n_out = n;
+}
+
+static double loop_rho(double G, double h, int n_c, double lag, int n_s, int d, int e)
+{
+    double X[LOOP_N * LOOP_N];
+    int n;
+    monodromy(G, h, n_c, lag, n_s, d, e, X, &n);
+    return spectral_radius(X, n);
+}
+
+int sc_sampled_force_loop(double G, double h, int n_c, double lag, int n_s, int sensor_delay, int extra_delay,
+                          sc_sampled_loop *out, char *msg, size_t msg_len)
+{
+    double lo = 1e-9, hi = 1e6, mid, margin;
+    int i;
+    if (n_c < 1 || n_s < 1) {
+        if (msg != NULL && msg_len > 0)
+            snprintf(msg, msg_len, "'%s' must be an integer >= 1, got %d", n_c < 1 ? "n_c" : "n_s", n_c < 1 ? n_c : n_s);
+        return SC_CONTROL_EINVAL;
+    }
+    if (sensor_delay < 0 || extra_delay < 0 || sensor_delay + extra_delay > SC_LOOP_MAX_DELAY) {
+        if (msg != NULL && msg_len > 0)
+            snprintf(msg, msg_len, "'sensor_delay' (%d) and 'extra_delay' (%d) must be integers >= 0 of at most %d "
+                     "together", sensor_delay, extra_delay, SC_LOOP_MAX_DELAY);
+        return SC_CONTROL_EINVAL;
+    }
+    if (!(G > 0.0 && h > 0.0 && lag >= 0.0 && isfinite(G) && isfinite(h) && isfinite(lag))) {
+        if (msg != NULL && msg_len > 0)
+            snprintf(msg, msg_len, "need finite G > 0, h > 0, lag >= 0; got G = %.17g, h = %.17g, lag = %.17g", G, h,
+                     lag);
+        return SC_CONTROL_EINVAL;
+    }
+    out->G = G;
+    out->h = h;
+    out->lag = lag;
+    out->n_c = n_c;
+    out->n_s = n_s;
+    out->sensor_delay = sensor_delay;
+    out->extra_delay = extra_delay;
+    out->rho = loop_rho(G, h, n_c, lag, n_s, sensor_delay, extra_delay);
+    /* the gain margin: the smallest factor > 0 on G with rho = 1 (bisection in log space) */
+    if (loop_rho(G * hi, h, n_c, lag, n_s, sensor_delay, extra_delay) < 1.0) {
+        margin = HUGE_VAL;
+    } else if (loop_rho(G * lo, h, n_c, lag, n_s, sensor_delay, extra_delay) >= 1.0) {
+        margin = 0.0;
+    } else {
+        for (i = 0; i < 200; i++) {
+            mid = sqrt(lo * hi);
+            if (loop_rho(G * mid, h, n_c, lag, n_s, sensor_delay, extra_delay) < 1.0)
+                lo = mid;
+            else
+                hi = mid;
+            if (hi / lo < 1.0 + 1e-12)
+                break;
+        }
+        margin = lo;
+    }
+    out->gain_margin = margin;
+    return SC_CONTROL_OK;
+}
+
+void sc_sampled_loop_describe(const sc_sampled_loop *l, char *msg, size_t msg_len)
+{
+    const int stable = l->rho < 1.0;
+    if (msg == NULL || msg_len == 0)
+        return;
+    snprintf(msg, msg_len, "the sampled force loop with the controller every %.6g s, base step %.6g s, thruster lag "
+             "%.6g s, force sensor every %.6g s (%d samples late), %s master, is %s: spectral radius %.4g%s, loop "
+             "gain G = %.6g 1/s %s G_max = %.6g 1/s", l->n_c * l->h, l->h, l->lag, l->n_s * l->h, (int)l->sensor_delay,
+             l->extra_delay ? "Jacobi" : "Gauss-Seidel", stable ? "stable" : "unstable", l->rho,
+             stable ? " < 1" : " >= 1", l->G, stable ? "<" : ">", l->G * l->gain_margin);
+}
+
+int sc_force_check_init(sc_force_check *c, const sc_force_bound *b, double h0, double lag, double T_s, double d,
+                        char *msg, size_t msg_len)
+{
+    static const char *const names[3] = {"expected_plant_step", "expected_thruster_lag", "expected_sensor_period"};
+    const double x[3] = {h0, lag, T_s};
+    int i;
+    for (i = 0; i < 3; i++)
+        if (!(x[i] >= 0.0 && isfinite(x[i]))) {
+            if (msg != NULL && msg_len > 0)
+                snprintf(msg, msg_len, "'%s' must be a finite number >= 0 s, got %.17g", names[i], x[i]);
+            return SC_CONTROL_EINVAL;
+        }
+    if (!(d >= 0.0 && d == floor(d) && d <= SC_LOOP_MAX_DELAY - 1)) {
+        if (msg != NULL && msg_len > 0)
+            snprintf(msg, msg_len, "'expected_sensor_delay' must be an integer >= 0 and <= %d (samples), got %.17g",
+                     SC_LOOP_MAX_DELAY - 1, d);
+        return SC_CONTROL_EINVAL;
+    }
+    c->bound = *b;
+    c->h0 = h0;
+    c->lag = lag;
+    c->T_s = T_s;
+    c->d = (int32_t)d;
+    c->generalised = !(h0 == 0.0 && lag == 0.0 && T_s == 0.0 && d == 0.0);
+    return SC_CONTROL_OK;
+}
+
+/* n with |n h0 - T| <= 1e-9 T (n = T / h0 rounded half to even), or 0 if none >= 1 */
+static int multiple_of(double T, double h0)
+{
+    double n = nearbyint(T / h0);
+    return n >= 1.0 && n <= 1e9 && fabs(n * h0 - T) <= 1e-9 * T ? (int)n : 0;
+}
+
+int sc_force_check_step(const sc_force_check *c, double h, const char *what, char *msg, size_t msg_len)
+{
+    sc_sampled_loop loop;
+    char text[700];
+    double h0;
+    int n_c, n_s;
+    if (!(h > 0.0))
+        return 0;
+    if (!c->generalised)
+        return sc_force_bound_warning(&c->bound, h, what, msg, msg_len);
+    h0 = c->h0 > 0.0 ? c->h0 : h;
+    n_c = multiple_of(h, h0);
+    n_s = c->T_s > 0.0 ? multiple_of(c->T_s, h0) : 1;
+    if (n_c == 0 || n_s == 0) {
+        if (msg != NULL && msg_len > 0)
+            snprintf(msg, msg_len, "%s = %.6g s is not an integer multiple of expected_plant_step = %.6g s: the "
+                     "force-loop stability bound was not checked", n_c != 0 ? "expected_sensor_period" : what,
+                     n_c != 0 ? c->T_s : h, h0);
+        return 1;
+    }
+    if (sc_sampled_force_loop(c->bound.G, h0, n_c, c->lag, n_s, c->d, c->bound.algorithm == SC_MASTER_JACOBI, &loop,
+                              text, sizeof text) != SC_CONTROL_OK) {
+        if (msg != NULL && msg_len > 0)
+            snprintf(msg, msg_len, "the force-loop stability bound was not checked: %s", text);
+        return 1;
+    }
+    if (loop.rho < 1.0)
+        return 0;
+    sc_sampled_loop_describe(&loop, text, sizeof text);
+    if (msg != NULL && msg_len > 0)
+        snprintf(msg, msg_len, "with %s = %.6g s and the expected_* parameters, %s; see docs/force_loop_bound.md", what,
+                 h, text);
+    return 1;
 }

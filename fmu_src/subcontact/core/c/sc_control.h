@@ -118,6 +118,80 @@ void sc_control_state_init(sc_control_state *s);
 int sc_sliding_pd_check(const sc_sliding_pd_gains *g, char *msg, size_t msg_len);
 int sc_pd_check(const sc_pd_gains *g, char *msg, size_t msg_len);
 
+/* The sampled force loop of the sliding PD (docs/force_loop_bound.md; core/stability.py). With a rigid
+ * constraint, d lambda / d u = -a^T M^{-1} / (a^T M^{-1} a) (eq. (18)); the part of u_q (34) driven by
+ * S_F = int lambda~ dt is [(1 + gamma2 mu) I + beta K_d] J^T S_F (tanh linearised at 0), so the loop gain
+ * from S_F to -lambda at pose q is
+ *     G = a^T M^{-1} J_v^{-T} [(1 + gamma2 mu) I + beta K_d] J^T / (a^T M^{-1} a)      [1/s]
+ * (M: the plant's M_v, or diag(M_hat) in a controller that knows only M_hat; for the paper's wall, J = e_x
+ * and r_c = 0, G = 1 + gamma2 mu + beta K_d,x). The controller integrates S_F by the right-rectangle rule
+ * on the sampled lambda: with a Gauss-Seidel master S_F,k = (1 - h G) S_F,k-1 + ..., stable iff h < 2/G,
+ * without ringing iff h < 1/G; with a Jacobi master (one step more of delay, as libcosim and ecos)
+ * z^2 - z + h G = 0, stable iff h < 1/G, without ringing iff h <= 1/(4G). */
+#define SC_MASTER_GAUSS_SEIDEL 0
+#define SC_MASTER_JACOBI 1
+
+typedef struct sc_force_bound {
+    double G;               /* loop gain (1/s) */
+    double h_max;           /* largest stable communication step (s) */
+    double h_no_ringing;    /* largest step without oscillating transients (s) */
+    int32_t algorithm;      /* SC_MASTER_* */
+    int32_t pad_;
+} sc_force_bound;
+
+/* The bound of the sliding PD p (its wall, beta, gamma2, mu, K_d) at pose q for the inertia M (row-major
+ * 6x6) and the master algorithm. Returns SC_CONTROL_OK, or SC_CONTROL_EINVAL with a message if M is
+ * singular, the algorithm unknown, or G not a finite number > 0. */
+int sc_force_loop_bound(const sc_sliding_pd_params *p, const double M[36], const double q[6], int algorithm,
+                        sc_force_bound *b, char *msg, size_t msg_len);
+
+/* Whether the communication step h (what: how the caller names it, e.g. "expected_step") breaks the bound b:
+ * 1 with the warning's text in msg (the controller FMUs log it at initialization), else 0 (h <= 0: 0). */
+int sc_force_bound_warning(const sc_force_bound *b, double h, const char *what, char *msg, size_t msg_len);
+
+/* The generalised sampled force loop on the base grid t_k = k h (docs/force_loop_bound.md, "Generalised"):
+ *     controller every n_c steps (T_c = n_c h):  S_F <- S_F + T_c y_k,  u = S_F held;
+ *     delivered (e = extra_delay steps later):   w_k = u_{k-e};
+ *     thrusters (time constant T = lag):          x_{k+1} = a x_k + (1 - a) w_k,  a = exp(-h/T) (T = 0: a = 0);
+ *     plant (rigid contact):                      lambda~_k = -G x_k;
+ *     force sensor every n_s steps, d samples:   y_k = lambda~ of the sample d samples back, held.
+ * rho: the spectral radius of the monodromy matrix over one common period lcm(n_c, n_s) (stable iff < 1, by
+ * Gelfand's formula on repeated squares); gain_margin: the factor on G at which rho reaches 1 (bisection in
+ * log space over [1e-9, 1e6]; inf if none below 1e6, 0 if rho >= 1 already at 1e-9). With n_c = n_s = 1,
+ * no lag and no delay it is the loop of sc_force_loop_bound: e = 0 Gauss-Seidel, e = 1 Jacobi. */
+#define SC_LOOP_MAX_DELAY 56    /* sensor_delay + extra_delay at the most (the monodromy matrix is at most 62 x 62) */
+
+typedef struct sc_sampled_loop {
+    double G, h, lag;
+    int32_t n_c, n_s, sensor_delay, extra_delay;
+    double rho, gain_margin;
+} sc_sampled_loop;
+
+/* The loop above: SC_CONTROL_OK, or SC_CONTROL_EINVAL with a message naming the argument. */
+int sc_sampled_force_loop(double G, double h, int n_c, double lag, int n_s, int sensor_delay, int extra_delay,
+                          sc_sampled_loop *out, char *msg, size_t msg_len);
+
+/* The loop and its verdict in words (the scenario check's and the controller FMUs' text). */
+void sc_sampled_loop_describe(const sc_sampled_loop *l, char *msg, size_t msg_len);
+
+/* The controller FMUs' force-loop check (fmu_glue/controller_slave.py and the standalone shells): the bound at
+ * the start pose, and the rest of the importer's loop from the expected_* parameters: base (plant) step h0,
+ * thruster lag, force sensor period T_s and delay d (all 0: the closed-form bound on the step alone). */
+typedef struct sc_force_check {
+    sc_force_bound bound;
+    double h0, lag, T_s;
+    int32_t d, generalised;
+} sc_force_check;
+
+/* Check the expected_* parameters (finite >= 0; d an integer >= 0) and fill c from the bound b: SC_CONTROL_OK,
+ * or SC_CONTROL_EINVAL with a message naming the parameter. */
+int sc_force_check_init(sc_force_check *c, const sc_force_bound *b, double h0, double lag, double T_s, double d,
+                        char *msg, size_t msg_len);
+
+/* Whether the controller's communication step h (named what) breaks the force loop c: 1 with the warning's text
+ * in msg (also when the loop could not be checked: a step that is no integer multiple of the base step), or 0. */
+int sc_force_check_step(const sc_force_check *c, double h, const char *what, char *msg, size_t msg_len);
+
 /* Parameters from the gains (checked as above) and the wall (copied as given). */
 int sc_sliding_pd_setup(sc_sliding_pd_params *p, const sc_sliding_pd_gains *g, const sc_control_wall *w,
                         char *msg, size_t msg_len);

@@ -2,6 +2,51 @@
 #include "sc_current.h"
 
 #include <math.h>
+#include <stdio.h>
+
+int sc_current_check(const double velocity[3], double tau, double sigma, double interval, int names, char *msg,
+                     unsigned long len)
+{
+    static const char *const fmu[3] = {"current.n", "current.e", "current.d"};
+    static const char *const api[3] = {"velocity.n", "velocity.e", "velocity.d"};
+    const char *pre = names == SC_NAMES_API ? "" : "current.";
+    const char *what = NULL;
+    double got = 0.0;
+    int i;
+    char name[40];
+    for (i = 0; i < 3 && what == NULL; ++i)
+        if (!isfinite(velocity[i])) {
+            snprintf(name, sizeof name, "%s", names == SC_NAMES_API ? api[i] : fmu[i]);
+            what = "must be a finite number (m/s)";
+            got = velocity[i];
+        }
+    if (what == NULL) {
+        snprintf(name, sizeof name, "%s%s", pre, "tau");
+        if (!(isfinite(tau) && tau > 0.0)) {
+            what = "(correlation time) must be a finite number > 0 s";
+            got = tau;
+        }
+    }
+    if (what == NULL) {
+        snprintf(name, sizeof name, "%s%s", pre, "interval");
+        if (!(isfinite(interval) && interval > 0.0)) {
+            what = "(between the Gauss-Markov knots) must be a finite number > 0 s";
+            got = interval;
+        }
+    }
+    if (what == NULL) {
+        snprintf(name, sizeof name, "%s%s", pre, "sigma");
+        if (!(isfinite(sigma) && sigma >= 0.0)) {
+            what = "must be a finite number >= 0 m/s";
+            got = sigma;
+        }
+    }
+    if (what == NULL)
+        return 0;
+    if (msg != NULL && len > 0)
+        snprintf(msg, (size_t)len, "'%s' %s, got %.17g", name, what, got);
+    return -1;
+}
 
 void sc_current_init(sc_current_params *p, const double velocity[3], double tau, double sigma, double interval,
                      uint64_t seed)

@@ -34,7 +34,17 @@ typedef struct sc_current_state {
     sc_rng_state rng;
 } sc_current_state;
 
-/* Fill p (a and b derived). The caller has checked tau > 0, interval > 0, sigma >= 0, all finite. */
+/* how a check's message names the parameters: as the FMU's variables (current.tau, vehicle.D_lin.surge) or
+ * as the Python API's fields (tau, damping_linear.surge) */
+#define SC_NAMES_FMU 0
+#define SC_NAMES_API 1
+
+/* Check the current's parameters: velocity finite, tau > 0, interval > 0, sigma >= 0 (all finite). Returns 0,
+ * or -1 with a one-line message naming the parameter in msg (at most len bytes). */
+int sc_current_check(const double velocity[3], double tau, double sigma, double interval, int names, char *msg,
+                     unsigned long len);
+
+/* Fill p (a and b derived). The caller has checked the parameters (sc_current_check). */
 void sc_current_init(sc_current_params *p, const double velocity[3], double tau, double sigma, double interval,
                      uint64_t seed);
 

@@ -88,3 +88,41 @@ double sc_potential_energy(double W, double B, const double r_g[3], const double
     const double zB = q[2] + (r0 * r_b[0] + r1 * r_b[1] + r2 * r_b[2]);
     return -W * zG + B * zB;
 }
+
+/* Gauss-Jordan elimination with partial pivoting on [M | I] */
+int sc_mat6_inverse(const double M[36], double Mi[36])
+{
+    double a[6][12], f, t;
+    int i, j, k, piv;
+    for (i = 0; i < 6; ++i)
+        for (j = 0; j < 12; ++j)
+            a[i][j] = j < 6 ? M[6 * i + j] : (j - 6 == i ? 1.0 : 0.0);
+    for (k = 0; k < 6; ++k) {
+        piv = k;
+        for (i = k + 1; i < 6; ++i)
+            if (fabs(a[i][k]) > fabs(a[piv][k]))
+                piv = i;
+        if (a[piv][k] == 0.0)
+            return -1;
+        if (piv != k)
+            for (j = 0; j < 12; ++j) {
+                t = a[k][j];
+                a[k][j] = a[piv][j];
+                a[piv][j] = t;
+            }
+        f = a[k][k];
+        for (j = 0; j < 12; ++j)
+            a[k][j] /= f;
+        for (i = 0; i < 6; ++i) {
+            if (i == k || a[i][k] == 0.0)
+                continue;
+            f = a[i][k];
+            for (j = 0; j < 12; ++j)
+                a[i][j] -= f * a[k][j];
+        }
+    }
+    for (i = 0; i < 6; ++i)
+        for (j = 0; j < 6; ++j)
+            Mi[6 * i + j] = a[i][j + 6];
+    return 0;
+}

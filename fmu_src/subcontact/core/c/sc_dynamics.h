@@ -16,6 +16,10 @@ extern "C" {
  * body origin, I_o the rotational inertia about it (row-major 3x3), row-major 6x6 out. */
 void sc_rigid_body_inertia(double m, const double r_g[3], const double I_o[9], double M_RB[36]);
 
+/* Mi = M^{-1} of the row-major 6x6 matrix M (Gauss-Jordan elimination with partial pivoting): 0, or -1 if M
+ * is singular (Mi undefined). The one M_v^{-1} of the plant (sc_plant_derive) and of the force-loop bound. */
+int sc_mat6_inverse(const double M[36], double Mi[36]);
+
 /* out = M v, M row-major 6x6. */
 void sc_mat6_vec(const double M[36], const double v[6], double out[6]);
 

@@ -567,44 +567,6 @@ static double min_of(const double *v, int n)
     return m;
 }
 
-/* M^{-1} of the 6 x 6 matrix M by Gauss-Jordan elimination with partial pivoting; -1 if singular */
-static int inverse6(const double M[36], double Mi[36])
-{
-    double a[6][12], f, t;
-    int i, j, k, piv;
-    for (i = 0; i < 6; ++i)
-        for (j = 0; j < 12; ++j)
-            a[i][j] = j < 6 ? M[6 * i + j] : (j - 6 == i ? 1.0 : 0.0);
-    for (k = 0; k < 6; ++k) {
-        piv = k;
-        for (i = k + 1; i < 6; ++i)
-            if (fabs(a[i][k]) > fabs(a[piv][k]))
-                piv = i;
-        if (a[piv][k] == 0.0)
-            return -1;
-        if (piv != k)
-            for (j = 0; j < 12; ++j) {
-                t = a[k][j];
-                a[k][j] = a[piv][j];
-                a[piv][j] = t;
-            }
-        f = a[k][k];
-        for (j = 0; j < 12; ++j)
-            a[k][j] /= f;
-        for (i = 0; i < 6; ++i) {
-            if (i == k || a[i][k] == 0.0)
-                continue;
-            f = a[i][k];
-            for (j = 0; j < 12; ++j)
-                a[i][j] -= f * a[k][j];
-        }
-    }
-    for (i = 0; i < 6; ++i)
-        for (j = 0; j < 6; ++j)
-            Mi[6 * i + j] = a[i][j + 6];
-    return 0;
-}
-
 /* the first pair i < j with |A_ij - A_ji| > max(1e-3 max(|A_ij|, |A_ji|), 1e-9 max|A|) (vehicle.py) */
 static int asymmetric(const double *A, int n, int *pi, int *pj)
 {
@@ -679,7 +641,7 @@ void sc_plant_derive(const sc_plant_config *c, sc_plant_params *p, sc_current_pa
                     (uint64_t)c->current_seed);
     /* the linear algebra: M_v^{-1} (Gauss-Jordan), M_v^{-1} A with A = [I; S(r_c)], the largest eigenvalue of
        M_v^{-1} (Jacobi) */
-    if (inverse6(p->M, p->Mi) != 0)
+    if (sc_mat6_inverse(p->M, p->Mi) != 0)
         for (i = 0; i < 36; ++i)
             p->Mi[i] = NAN;
     for (i = 0; i < 3; ++i)
@@ -707,67 +669,114 @@ void sc_plant_derive(const sc_plant_config *c, sc_plant_params *p, sc_current_pa
     p->co[2] = G * (1.0 + rc2);
 }
 
-int sc_plant_init(const sc_plant_config *c, sc_plant_params *p, sc_current_params *cp, char *msg,
-                  unsigned long len)
+int sc_plant_check_vehicle(const sc_plant_config *c, int names, char *msg, unsigned long len)
 {
     static const char *const dof[6] = {"surge", "sway", "heave", "roll", "pitch", "yaw"};
-    double ev[6], nn[3], dd;
-    sc_plant_config cc;
-    int i, j;
-    const double pos[4] = {c->mass, c->volume, c->rho, c->g};
     static const char *const posname[4] = {"mass", "volume", "rho", "g"};
-    char buf[160];
-    /* the vehicle (vehicle.py, validate_vehicle) */
+    static const char *const xyz[3] = {"x", "y", "z"};
+    const double pos[4] = {c->mass, c->volume, c->rho, c->g};
+    const char *pre = names == SC_NAMES_API ? "" : "vehicle.";
+    const char *lin = names == SC_NAMES_API ? "damping_linear." : "vehicle.D_lin.";
+    const char *quad = names == SC_NAMES_API ? "damping_quadratic." : "vehicle.D_quad.";
+    double ev[6], MRB[36], M[36];
+    int i, j;
+    char buf[200];
     for (i = 0; i < 4; ++i)
         if (!(isfinite(pos[i]) && pos[i] > 0.0)) {
-            snprintf(buf, sizeof buf, "'vehicle.%s' must be a finite number > 0, got %%.17g", posname[i]);
+            snprintf(buf, sizeof buf, "'%s%s' must be a finite number > 0, got %%.17g", pre, posname[i]);
             return fail(msg, len, buf, pos[i]);
         }
-    for (i = 0; i < 3; ++i)
-        if (!isfinite(c->r_g[i]) || !isfinite(c->r_b[i]))
-            return fail(msg, len, "'vehicle.r_g' and 'vehicle.r_b' must be finite numbers (m)%.0s", 0.0);
+    for (i = 0; i < 3; ++i) {
+        if (!isfinite(c->r_g[i])) {
+            snprintf(buf, sizeof buf, "'%sr_g.%s' must be a finite number (m), got %%.17g", pre, xyz[i]);
+            return fail(msg, len, buf, c->r_g[i]);
+        }
+        if (!isfinite(c->r_b[i])) {
+            snprintf(buf, sizeof buf, "'%sr_b.%s' must be a finite number (m), got %%.17g", pre, xyz[i]);
+            return fail(msg, len, buf, c->r_b[i]);
+        }
+    }
     for (i = 0; i < 9; ++i)
-        if (!isfinite(c->inertia[i]))
-            return fail(msg, len, "'vehicle.I_o_ij' must be finite numbers, got %.17g", c->inertia[i]);
+        if (!isfinite(c->inertia[i])) {
+            snprintf(buf, sizeof buf, "'%sI_o_%d%d' must be a finite number (kg m^2), got %%.17g", pre, i / 3 + 1,
+                     i % 3 + 1);
+            return fail(msg, len, buf, c->inertia[i]);
+        }
     for (i = 0; i < 36; ++i)
-        if (!isfinite(c->added_mass[i]))
-            return fail(msg, len, "'vehicle.M_A_ij' must be finite numbers, got %.17g", c->added_mass[i]);
+        if (!isfinite(c->added_mass[i])) {
+            snprintf(buf, sizeof buf, "'%sM_A_%d%d' must be a finite number, got %%.17g", pre, i / 6 + 1, i % 6 + 1);
+            return fail(msg, len, buf, c->added_mass[i]);
+        }
     if (asymmetric(c->inertia, 3, &i, &j)) {
-        snprintf(buf, sizeof buf, "'vehicle.I_o_%d%d' = %%.6g differs from I_o_%d%d: the inertia must be "
-                 "symmetric (to a relative 0.001)", i + 1, j + 1, j + 1, i + 1);
-        return fail(msg, len, buf, c->inertia[3 * i + j]);
+        snprintf(buf, sizeof buf, "the inertia '%sI_o_ij' must be symmetric (to a relative 0.001): I_o_%d%d = %.6g "
+                 "but I_o_%d%d = %%.6g", pre, i + 1, j + 1, c->inertia[3 * i + j], j + 1, i + 1);
+        return fail(msg, len, buf, c->inertia[3 * j + i]);
     }
     sym_eigenvalues(c->inertia, 3, ev);
-    if (min_of(ev, 3) <= 0.0)
-        return fail(msg, len, "'vehicle.inertia' (I_o_ij) must be positive definite (smallest eigenvalue %.6g)",
-                    min_of(ev, 3));
+    if (min_of(ev, 3) <= 0.0) {
+        snprintf(buf, sizeof buf, "the inertia '%sI_o_ij' must be positive definite (smallest eigenvalue %%.6g)", pre);
+        return fail(msg, len, buf, min_of(ev, 3));
+    }
     if (asymmetric(c->added_mass, 6, &i, &j)) {
-        snprintf(buf, sizeof buf, "'vehicle.M_A_%d%d' = %%.6g differs from M_A_%d%d: the added mass must be "
-                 "symmetric (to a relative 0.001)", i + 1, j + 1, j + 1, i + 1);
-        return fail(msg, len, buf, c->added_mass[6 * i + j]);
+        snprintf(buf, sizeof buf, "the added mass '%sM_A_ij' must be symmetric (to a relative 0.001): M_A_%d%d = "
+                 "%.6g but M_A_%d%d = %%.6g", pre, i + 1, j + 1, c->added_mass[6 * i + j], j + 1, i + 1);
+        return fail(msg, len, buf, c->added_mass[6 * j + i]);
     }
     for (i = 0; i < 6; ++i) {
         if (!isfinite(c->damping_linear[i]) || !(c->damping_linear[i] <= 0.0)) {
-            snprintf(buf, sizeof buf, "'vehicle.D_lin.%s' must be a finite number <= 0 (SNAME sign: dissipative), "
-                     "got %%.17g", dof[i]);
+            snprintf(buf, sizeof buf, "'%s%s' must be a finite number <= 0 (SNAME sign: dissipative), got %%.17g",
+                     lin, dof[i]);
             return fail(msg, len, buf, c->damping_linear[i]);
         }
         if (!isfinite(c->damping_quadratic[i]) || !(c->damping_quadratic[i] <= 0.0)) {
-            snprintf(buf, sizeof buf, "'vehicle.D_quad.%s' must be a finite number <= 0 (SNAME sign: "
-                     "dissipative), got %%.17g", dof[i]);
+            snprintf(buf, sizeof buf, "'%s%s' must be a finite number <= 0 (SNAME sign: dissipative), got %%.17g",
+                     quad, dof[i]);
             return fail(msg, len, buf, c->damping_quadratic[i]);
         }
     }
-    {   /* M_v = M_RB + M_A positive definite */
-        double MRB[36], M[36];
-        sc_rigid_body_inertia(c->mass, c->r_g, c->inertia, MRB);
-        for (i = 0; i < 36; ++i)
-            M[i] = MRB[i] + c->added_mass[i];
-        sym_eigenvalues(M, 6, ev);
-        if (min_of(ev, 6) <= 0.0)
-            return fail(msg, len, "M_v = M_RB + M_A must be positive definite; smallest eigenvalue %.6g",
-                        min_of(ev, 6));
+    /* M_v = M_RB + M_A positive definite */
+    sc_rigid_body_inertia(c->mass, c->r_g, c->inertia, MRB);
+    for (i = 0; i < 36; ++i)
+        M[i] = MRB[i] + c->added_mass[i];
+    sym_eigenvalues(M, 6, ev);
+    if (min_of(ev, 6) <= 0.0)
+        return fail(msg, len, "M_v = M_RB + M_A must be positive definite; smallest eigenvalue %.6g", min_of(ev, 6));
+    return SC_OK;
+}
+
+int sc_plant_check_start(const sc_plant_config *c, char *msg, unsigned long len)
+{
+    static const char *const qn[6] = {"q0.x", "q0.y", "q0.z", "q0.phi", "q0.theta", "q0.psi"};
+    static const char *const vn[6] = {"v0.u", "v0.v", "v0.w", "v0.p", "v0.q", "v0.r"};
+    char buf[120];
+    int i;
+    for (i = 0; i < 6; ++i) {
+        if (!isfinite(c->q0[i])) {
+            snprintf(buf, sizeof buf, "initial state '%s' must be finite, got %%.17g", qn[i]);
+            return fail(msg, len, buf, c->q0[i]);
+        }
     }
+    for (i = 0; i < 6; ++i) {
+        if (!isfinite(c->v0[i])) {
+            snprintf(buf, sizeof buf, "initial state '%s' must be finite, got %%.17g", vn[i]);
+            return fail(msg, len, buf, c->v0[i]);
+        }
+    }
+    if (fabs(c->q0[4]) >= 89.0 * (SC_PI / 180.0))
+        return fail(msg, len, "'q0.theta' = %.17g rad: the pitch must be within +-89 deg (the roll-pitch-yaw "
+                    "singularity is at 90 deg)", c->q0[4]);
+    return SC_OK;
+}
+
+int sc_plant_init(const sc_plant_config *c, sc_plant_params *p, sc_current_params *cp, char *msg,
+                  unsigned long len)
+{
+    double nn[3], dd;
+    sc_plant_config cc;
+    int i;
+    char buf[160];
+    if (sc_plant_check_vehicle(c, SC_NAMES_FMU, msg, len) != SC_OK)
+        return SC_ERR_INVALID;
     /* the wall (contact.py, Wall) */
     {
         const double wv[16] = {c->n[0], c->n[1], c->n[2], c->d, c->r_c[0], c->r_c[1], c->r_c[2], c->P, c->D,
@@ -802,34 +811,11 @@ int sc_plant_init(const sc_plant_config *c, sc_plant_params *p, sc_current_param
     if (!(c->restitution >= 0.05 && c->restitution <= 1.0))
         return fail(msg, len, "coefficient of restitution 'wall.restitution' must be within [0.05, 1], got %.17g",
                     c->restitution);
-    /* the current (current.py, Current) */
-    for (i = 0; i < 3; ++i)
-        if (!isfinite(c->current_velocity[i]))
-            return fail(msg, len, "'current.n', 'current.e', 'current.d' must be finite numbers, got %.17g",
-                        c->current_velocity[i]);
-    if (!isfinite(c->current_tau) || !(c->current_tau > 0.0))
-        return fail(msg, len, "'current.tau' (correlation time) must be > 0 s, got %.17g", c->current_tau);
-    if (!isfinite(c->current_interval) || !(c->current_interval > 0.0))
-        return fail(msg, len, "'current.interval' (between the Gauss-Markov knots) must be > 0 s, got %.17g",
-                    c->current_interval);
-    if (!isfinite(c->current_sigma) || c->current_sigma < 0.0)
-        return fail(msg, len, "'current.sigma' must be >= 0 m/s, got %.17g", c->current_sigma);
-    /* the initial state (plant_slave.py) */
-    for (i = 0; i < 6; ++i) {
-        static const char *const qn[6] = {"q0.x", "q0.y", "q0.z", "q0.phi", "q0.theta", "q0.psi"};
-        static const char *const vn[6] = {"v0.u", "v0.v", "v0.w", "v0.p", "v0.q", "v0.r"};
-        if (!isfinite(c->q0[i])) {
-            snprintf(buf, sizeof buf, "initial state '%s' must be finite, got %%.17g", qn[i]);
-            return fail(msg, len, buf, c->q0[i]);
-        }
-        if (!isfinite(c->v0[i])) {
-            snprintf(buf, sizeof buf, "initial state '%s' must be finite, got %%.17g", vn[i]);
-            return fail(msg, len, buf, c->v0[i]);
-        }
-    }
-    if (fabs(c->q0[4]) >= 89.0 * (SC_PI / 180.0))
-        return fail(msg, len, "'q0.theta' = %.17g rad: the pitch must be within +-89 deg (the roll-pitch-yaw "
-                    "singularity is at 90 deg)", c->q0[4]);
+    if (sc_current_check(c->current_velocity, c->current_tau, c->current_sigma, c->current_interval,
+                         SC_NAMES_FMU, msg, len) != 0)
+        return SC_ERR_INVALID;
+    if (sc_plant_check_start(c, msg, len) != SC_OK)
+        return SC_ERR_INVALID;
     cc = *c;
     for (i = 0; i < 3; ++i)
         cc.n[i] = nn[i];

@@ -146,7 +146,16 @@ void sc_plant_config_defaults(sc_plant_config *c);
  * the normalisation of n, d; the Python core calls this with its validated parameters). */
 void sc_plant_derive(const sc_plant_config *c, sc_plant_params *p, sc_current_params *cp);
 
-/* Check c and derive p (M_v, M_v^{-1} by Gauss-Jordan elimination with partial pivoting, G from the largest
+/* Check the vehicle's parameters of c (physical admissibility: mass, volume, rho, g > 0, finite r_g, r_b,
+ * inertia and added mass finite and symmetric to a relative 1e-3, the inertia and M_v = M_RB + M_A positive
+ * definite, damping derivatives <= 0). names: SC_NAMES_FMU or SC_NAMES_API (sc_current.h). Returns 0, or -1
+ * with a one-line message naming the parameter in msg (at most len bytes). */
+int sc_plant_check_vehicle(const sc_plant_config *c, int names, char *msg, unsigned long len);
+
+/* Check the initial state q0, v0 of c (finite, the pitch within +-89 deg). Returns 0, or -1 with a message. */
+int sc_plant_check_start(const sc_plant_config *c, char *msg, unsigned long len);
+
+/* Check c (sc_plant_check_vehicle, the wall, sc_current_check, sc_plant_check_start) and derive p (M_v, M_v^{-1} by Gauss-Jordan elimination with partial pivoting, G from the largest
  * eigenvalue of M_v^{-1} by the Jacobi method, the restoring constants, the wall's unit normal, alpha(e))
  * and cp. Returns 0, or -1 with a one-line message naming the parameter in msg (at most len bytes). */
 int sc_plant_init(const sc_plant_config *c, sc_plant_params *p, sc_current_params *cp, char *msg,
