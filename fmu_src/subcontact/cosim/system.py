@@ -11,10 +11,11 @@ checked and ordered by what they declare, not by our variable tables:
   they would keep; allowed only when named in ``allow_unconnected`` or given a start value).
 * :func:`gauss_seidel_order` sorts the components from the connection graph and each output's declared
   direct feedthrough (ModelStructure/Outputs ``dependencies``; a missing attribute means "depends on
-  every input", FMI 2.0 sec. 2.2.8). A connection marked ``delayed`` is read before its source's inputs
-  are set at t_k (the source's output with the input it held over the previous step), so it does not
-  constrain the order. A cycle left is an algebraic loop: an error naming it as a path of components
-  and variables. Ties are broken by the listed order (a deterministic Kahn sort).
+  every input", FMI 2.0 sec. 2.2.8); an FMI 3.0 clocked output orders its consumers after its source too
+  (it changes at the source's tick, at the communication point). A connection marked ``delayed`` is read
+  before its source's inputs are set at t_k (the source's output with the input it held over the previous
+  step), so it does not constrain the order. A cycle left is an algebraic loop: an error naming it as a
+  path of components and variables. Ties are broken by the listed order (a deterministic Kahn sort).
 
 FMI 3.0 FMUs sit in the same systems: a Float64 variable connects with a Real one, an array variable is
 referred to whole by its name (``plant.q``: all its elements, in order) or by one element (``plant.q[2]``,
@@ -253,7 +254,7 @@ _INT_TYPES = ("Integer", "Int8", "UInt8", "Int16", "UInt16", "Int32", "UInt32", 
 def _value_problem(where: str, var, val, size: int = 1) -> str | None:
     if size > 1 or isinstance(val, (list, tuple)):
         if not isinstance(val, (list, tuple)):
-            return f"{where}: is an array of {size} values, got {val!r} (give a list, or one element as {where.rsplit(chr(39), 2)[-2]}[i])"
+            return f"{where}: is an array of {size} values, got {val!r} (give a list of {size}, or elements as name[i])"
         if len(val) != size:
             return f"{where}: is an array of {size} values, got {len(val)}"
         for x in val:
@@ -511,7 +512,10 @@ def gauss_seidel_order(instances, connections, infos: Mapping[str, ModelInfo]) -
         si, _, sv = c.src.partition(".")
         di, _, dv = c.dst.partition(".")
         sv = sv if sv in infos[si].variables else split_ref(sv)[0]
-        if infos[si].feedthrough.get(sv, frozenset()) & connected_inputs[si]:
+        # an FMI 3.0 clocked output changes at its clock's tick at t_k (in event mode): its consumers come
+        # after the source's tick, as after a direct feedthrough
+        clocked = infos[si].fmi == 3 and sv in infos[si].variables and infos[si].clock_of(sv) is not None
+        if clocked or infos[si].feedthrough.get(sv, frozenset()) & connected_inputs[si]:
             edges[si].setdefault(di, []).append(c)
     indeg = {n: 0 for n in names}
     for a in names:
