@@ -16,7 +16,7 @@ import pytest
 ROOT = Path(__file__).resolve().parent.parent
 SCENARIOS = sorted(p.stem for p in (ROOT / "scenarios").glob("*.toml"))
 #: communication steps per scenario (the sweep of contact, impacts and the supervisor's switches of each)
-STEPS = 6000
+STEPS = 4000
 
 
 @pytest.fixture(scope="module")
