@@ -16,7 +16,7 @@
  * acceleration over the step (NED, m/s^2): V_c(t_k + tau) = V_c + A_c tau.
  *
  * The parameters are the plant's constants, derived once from the vehicle, wall, current and stepper
- * options (in Python by core/plant.py, Plant.__init__). C99, libm only, no globals, no allocation. */
+ * options by sc_plant_derive (the Python core's Plant.__init__ and the standalone FMU alike). C99, libm only, no globals, no allocation. */
 #ifndef SC_PLANT_H
 #define SC_PLANT_H
 
@@ -155,16 +155,20 @@ void sc_plant_config_defaults(sc_plant_config *c);
  * the normalisation of n, d; the Python core calls this with its validated parameters). */
 void sc_plant_derive(const sc_plant_config *c, sc_plant_params *p, sc_current_params *cp);
 
-/* Check c and derive p (M_v, M_v^{-1} by Gauss-Jordan elimination with partial pivoting, G from the largest
+/* Check the vehicle's parameters of c (physical admissibility: mass, volume, rho, g > 0, finite r_g, r_b,
+ * inertia and added mass finite and symmetric to a relative 1e-3, the inertia and M_v = M_RB + M_A positive
+ * definite, damping derivatives <= 0). names: SC_NAMES_FMU or SC_NAMES_API (sc_current.h). Returns 0, or -1
+ * with a one-line message naming the parameter in msg (at most len bytes). */
+int sc_plant_check_vehicle(const sc_plant_config *c, int names, char *msg, unsigned long len);
+
+/* Check the initial state q0, v0 of c (finite, the pitch within +-89 deg). Returns 0, or -1 with a message. */
+int sc_plant_check_start(const sc_plant_config *c, char *msg, unsigned long len);
+
+/* Check c (sc_plant_check_vehicle, the wall, sc_current_check, sc_plant_check_start) and derive p (M_v, M_v^{-1} by Gauss-Jordan elimination with partial pivoting, G from the largest
  * eigenvalue of M_v^{-1} by the Jacobi method, the restoring constants, the wall's unit normal, alpha(e))
  * and cp. Returns 0, or -1 with a one-line message naming the parameter in msg (at most len bytes). */
 int sc_plant_init(const sc_plant_config *c, sc_plant_params *p, sc_current_params *cp, char *msg,
                   unsigned long len);
-
-/* Replace the linear algebra sc_plant_init derived: M_v^{-1} (Mi), M_v^{-1} A (MiA) and the largest eigenvalue
- * mi_max of M_v^{-1} (G = mi_max (1 + |r_c|^2)). The Python core passes numpy's (LAPACK) values here, so that
- * its numbers stay those of its history; a standalone FMU keeps sc_plant_init's. Mi and MiA may alias p's. */
-void sc_plant_set_linear_algebra(sc_plant_params *p, const double Mi[36], const double MiA[18], double mi_max);
 
 /* The state at the start time t0 (exitInitializationMode): x = (q0, v0), the current at t0, no step yet.
  * Returns 0, or -1 (message in msg) if the current cannot be evaluated at t0 (t0 < 0). */
