@@ -23,6 +23,24 @@ from subcontact.core.vehicle import VehicleError, load_vehicle
 MODELS = ("SubmarinePlant", "SlidingPDController", "ApproachPushController", "PDController")
 
 
+_UNZIPPED: dict = {}
+
+
+class StandaloneFmus(BuiltFmus):
+    """BuiltFmus of the standalone FMUs, extracted beside them (the session's extraction directory holds the
+    Python FMUs of the same model names)."""
+
+    __slots__ = ()
+
+    def unzip(self, model: str):
+        if model not in _UNZIPPED:
+            from fmpy import extract, read_model_description
+            fmu = str(self.path[model])
+            _UNZIPPED[model] = (str(extract(fmu, unzipdir=Path(self) / "_unzipped" / model)),
+                                read_model_description(fmu))
+        return _UNZIPPED[model]
+
+
 @pytest.fixture(scope="module")
 def standalone(tmp_path_factory) -> BuiltFmus:
     from subcontact.build import FMUS, build_standalone
@@ -30,7 +48,7 @@ def standalone(tmp_path_factory) -> BuiltFmus:
     for d in FMUS:
         if d.model in MODELS:
             build_standalone(d, out, platforms=["linux64"])
-    return BuiltFmus(out)
+    return StandaloneFmus(out)
 
 
 def _initialise(fmus, model, params, h=5e-5):
