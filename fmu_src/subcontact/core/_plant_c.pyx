@@ -31,6 +31,8 @@ cdef extern from "sc_kinematics.h":
     void sc_map_u_q_rt(const double *R, const double *T, const double *u_q, double *u)
 
 cdef extern from "sc_dynamics.h":
+    double sc_weight(double m, double g)
+    double sc_buoyancy(double rho, double g, double V)
     void sc_rigid_body_inertia(double m, const double *r_g, const double *I_o, double *M_RB)
     void sc_mat6_vec(const double *M, const double *v, double *out)
     void sc_coriolis_vector(const double *ab, const double *x, double *out)
@@ -244,6 +246,16 @@ def map_u_q_rt(R, T, u_q):
 
 # ---------------------------------------------------------------------------------------------------------
 # dynamics (sc_dynamics.h)
+def weight(double m, double g):
+    """W = m g, N (sc_weight)."""
+    return sc_weight(m, g)
+
+
+def buoyancy(double rho, double g, double V):
+    """B = rho g V, N (sc_buoyancy)."""
+    return sc_buoyancy(rho, g, V)
+
+
 def rigid_body_inertia(double m, r_g, I_o):
     """M_RB (Fossen 2011 eq. (3.44)) as a row-major 36-tuple; I_o row-major 9 numbers."""
     cdef double g[3]

@@ -102,13 +102,15 @@ class VehicleParams:
     # -- derived quantities (paper eq. (1); Fossen 2011 ch. 3, 6, 7) -----------------------------
     @property
     def weight(self) -> float:
-        """W = m g, N."""
-        return self.mass * self.g
+        """W = m g, N (sc_weight, core/c/sc_dynamics.c)."""
+        from . import _plant_c
+        return _plant_c.weight(self.mass, self.g)
 
     @property
     def buoyancy(self) -> float:
-        """B = rho g V, N."""
-        return self.rho * self.g * self.volume
+        """B = rho g V, N (sc_buoyancy, core/c/sc_dynamics.c)."""
+        from . import _plant_c
+        return _plant_c.buoyancy(self.rho, self.g, self.volume)
 
     def M_RB(self) -> np.ndarray:
         """Rigid-body inertia matrix about the body origin, including the CG offset (Fossen 2011 eq. (3.44),

@@ -126,3 +126,7 @@ int sc_mat6_inverse(const double M[36], double Mi[36])
             Mi[6 * i + j] = a[i][j + 6];
     return 0;
 }
+
+double sc_weight(double m, double g) { return m * g; }
+
+double sc_buoyancy(double rho, double g, double V) { return rho * g * V; }

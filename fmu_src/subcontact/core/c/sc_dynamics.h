@@ -14,6 +14,10 @@ extern "C" {
 
 /* M_RB = [[m I, -m S(r_g)], [m S(r_g), I_o]] (Fossen 2011 eq. (3.44)): the rigid-body inertia about the
  * body origin, I_o the rotational inertia about it (row-major 3x3), row-major 6x6 out. */
+/* weight W = m g and buoyancy B = rho g V, N (paper eq. (4), Fossen 2011 eq. (4.5)): the restoring forces' sizes */
+double sc_weight(double m, double g);
+double sc_buoyancy(double rho, double g, double V);
+
 void sc_rigid_body_inertia(double m, const double r_g[3], const double I_o[9], double M_RB[36]);
 
 /* Mi = M^{-1} of the row-major 6x6 matrix M (Gauss-Jordan elimination with partial pivoting): 0, or -1 if M

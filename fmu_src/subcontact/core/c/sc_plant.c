@@ -628,8 +628,8 @@ void sc_plant_derive(const sc_plant_config *c, sc_plant_params *p, sc_current_pa
         p->lin[i] = c->damping_linear[i];
         p->quad[i] = c->damping_quadratic[i];
     }
-    W = c->mass * c->g;                    /* W = m g */
-    B = c->rho * c->g * c->volume;         /* B = rho g V */
+    W = sc_weight(c->mass, c->g);
+    B = sc_buoyancy(c->rho, c->g, c->volume);
     sc_restoring_coefficients(W, B, c->r_g, c->r_b, p->gcoef);
     p->fk[0] = c->rho * c->volume;         /* m_d = rho V, the displaced water's mass */
     for (i = 0; i < 3; ++i) {
