@@ -10,7 +10,6 @@ base grid, mixed FMI 2.0 + FMI 3.0 systems, and the errors of misuse. Compiled a
 from __future__ import annotations
 
 import math
-import os
 import sys
 from pathlib import Path
 
@@ -20,7 +19,6 @@ import pytest
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from fmi3_models.build import build  # noqa: E402
-
 from subcontact.cosim.master import Connection, Instance, Master, MasterError  # noqa: E402
 from subcontact.cosim.system import InvalidSystem  # noqa: E402
 
@@ -32,6 +30,7 @@ def models(tmp_path_factory):
     out = tmp_path_factory.mktemp("fmi3_models")
     return {"ball": build("BouncingBall", out), "counter": build("ClockedCounter", out),
             "counter_const": build("ClockedCounter", out, constant_interval=0.003, name="ClockedCounter3ms"),
+            "counter_stop": build("ClockedCounter", out, stop_after=3, name="ClockedCounterStop"),
             "ss": build("StateSpace", out), "ss22": build("StateSpace", out, nx=2, nu=2, name="StateSpace22"),
             "ss_m": build("StateSpace", out, u_unit="m", name="StateSpaceMetres")}
 
@@ -89,6 +88,19 @@ def test_clocked_counter_counts_each_tick(models, loop):
     np.testing.assert_allclose(r.data[:, 3], (k // 4) * 4 * 1e-3, rtol=0, atol=1e-15)
 
 
+def test_ticks_at_one_instant_follow_the_connections(models, loop):
+    """a.count -> b.increment, both clocks ticking together (b listed first): the Gauss-Seidel order puts a's
+    tick first (a clocked output changes at its tick), so b adds a's count of the same instant:
+    a.count_j = j + 1, b.count_j = sum of (i + 1) for i <= j; the listed order would lag b by one tick."""
+    insts = [Instance("b", models["counter"], {"period": 0.002}), Instance("a", models["counter"], {"period": 0.002})]
+    m, r = _run(insts, [Connection("a.count", "b.increment")], [("a", "a.count"), ("b", "b.count")], 0.02, 1e-3,
+                allow=["a.increment"])
+    assert m.check() == ["a", "b"]
+    j = np.arange(21) // 2
+    np.testing.assert_array_equal(r.data[:, 1], j + 1)
+    np.testing.assert_array_equal(r.data[:, 2], (j + 1) * (j + 2) / 2)
+
+
 def test_constant_clock_interval_comes_from_the_model_description(models, loop):
     m, r = _run([Instance("c", models["counter_const"], {"period": 0.5})], [],
                 [("ticks", "c.ticks")], 0.03, 1e-3, allow=["c.increment"])
@@ -100,6 +112,18 @@ def test_clock_off_the_grid_is_an_error_naming_clock_and_interval(models):
                                           r"a whole number of base steps of 0\.001 s"):
         _run([Instance("c", models["counter"], {"period": 0.0025})], [], [("n", "c.ticks")], 0.01, 1e-3,
              allow=["c.increment"])
+
+
+def test_terminate_simulation_ends_the_run_with_its_samples(models, loop):
+    """The counter asks to end the simulation at its 3rd tick (t = 8 ms): MasterError naming the call and the
+    time, the samples before it kept."""
+    m = Master([Instance("c", models["counter_stop"], {"period": 0.004})], [], [("n", "c.ticks")],
+               allow_unconnected=["c.increment"], warn=lambda msg: None)
+    with pytest.raises(MasterError, match=r"instance 'c'.*fmi3UpdateDiscreteStates at t = 0\.008 s returned "
+                                          r"terminateSimulation") as exc:
+        m.run(0.0, 0.05, 1e-3)
+    assert exc.value.time == pytest.approx(0.008)
+    np.testing.assert_array_equal(exc.value.partial.data[:, 1], np.arange(8) // 4 + 1)
 
 
 def test_clocked_component_refuses_a_step_multiple(models):
@@ -266,8 +290,8 @@ def test_the_test_counter_refuses_clock_misuse(models, tmp_path):
     from ctypes import c_bool, c_double, c_uint
 
     from fmpy import extract, read_model_description
-    from fmpy.fmi3 import FMU3Slave
     from fmpy.fmi1 import FMICallException
+    from fmpy.fmi3 import FMU3Slave
     d = extract(str(models["counter"]), str(tmp_path / "c"))
     md = read_model_description(d)
     log = []
@@ -290,3 +314,23 @@ def test_the_test_counter_refuses_clock_misuse(models, tmp_path):
     assert b"its clock is not active" in log[-1][1]
     s.terminate()
     s.freeInstance()
+
+
+def test_pooled_fmi3_instances_are_reset_and_give_the_same_run(models):
+    """A sweep worker's InstancePool: the second run resets the FMI 3.0 instances (fmi3Reset) and re-reads the
+    clock's interval, which the run changes: 4 ms, then 2 ms."""
+    from subcontact.cosim.master import InstancePool
+    pool = InstancePool()
+    try:
+        out = []
+        for period in (0.004, 0.002, 0.004):
+            m = Master([Instance("c", models["counter"], {"period": period}), Instance("ss", models["ss"])], [],
+                       [("n", "c.ticks"), ("x", "ss.x[1]")], allow_unconnected=["c.*", "ss.*"], pool=pool,
+                       warn=lambda msg: None)
+            out.append(m.run(0.0, 0.02, 1e-3).data)
+        assert pool.instantiations == 2 and pool.resets == 4
+        np.testing.assert_array_equal(out[0][:, 1], np.arange(21) // 4 + 1)
+        np.testing.assert_array_equal(out[1][:, 1], np.arange(21) // 2 + 1)
+        assert np.array_equal(out[0], out[2])
+    finally:
+        pool.close()
