@@ -86,7 +86,12 @@ def test_ssp_structure_matches_the_fmus_and_the_scenario(ssp, fmus):
     kinds = {(e, c.get("name")): c.get("kind") for e, comp in comps.items()
              for c in comp.findall("ssd:Connectors/ssd:Connector", SSP1)}
     conns = ssd.findall(".//ssd:Connection", SSP1)
-    assert len(conns) == 6 * 3 + 6 + 2 + 6
+    # q, v, q_d, q_dot_d into the controller (6 each), u into the plant, lambda and lambda_d, and the plant's contact
+    # normal n.x, n.y, n.z into the controller
+    assert len(conns) == 6 * 3 + 6 + 2 + 6 + 3
+    assert {(c.get("startConnector"), c.get("endElement")) for c in conns
+            if c.get("startElement") == "plant" and c.get("startConnector").startswith("n.")} == \
+        {("n.x", "controller"), ("n.y", "controller"), ("n.z", "controller")}
     for c in conns:
         assert kinds[(c.get("startElement"), c.get("startConnector"))] == "output"
         assert kinds[(c.get("endElement"), c.get("endConnector"))] == "input"

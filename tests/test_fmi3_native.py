@@ -13,13 +13,14 @@ import numpy as np
 import pytest
 
 from fmi3_builds import NATIVE, ROOT, build_fmi2_standalone, build_fmi3, compile_host3, write_plan3
+from subcontact.registry import ROLES
 
 sys.path.insert(0, str(NATIVE))
 from plan import compile_host, write_plan  # noqa: E402  (tests/native/plan.py: the FMI 2 host's plan)
 
 SCENARIO = ROOT / "scenarios" / "paper_setpoint.toml"
 STOP = 0.1           # s: 2000 steps of 50 us
-LOOP = ("SubmarinePlant", "SlidingPDController", "PDController", "ApproachPushController", "ReferenceGenerator")
+LOOP = tuple(ROLES)     # the paper loop's FMUs: the plant, the three controllers, the reference generator
 
 
 @pytest.fixture(scope="module")

@@ -181,13 +181,15 @@ def _realistic(fmu_dir: Path, run_name: str, stop: float):
     """(scenario, instances in the master's Gauss-Seidel order, connections, record, base steps, master's data)
     of a run of the five-FMU realistic loop."""
     from subcontact.cosim.master import Master
-    from subcontact.runner import closed_loop
+    from subcontact.runner import run_system
     from subcontact.scenario import load_scenario
     from subcontact.timegrid import whole_steps
     scen = load_scenario(REALISTIC)
     run = next(r for r in scen.runs if r.name == run_name)
-    instances, con, record = closed_loop(scen, run, fmu_dir)
-    master = Master(instances, con, record, algorithm=scen.algorithm)
+    rs = run_system(scen, run, fmu_dir)
+    instances, con, record = list(rs.instances), list(rs.connections), list(rs.record)
+    # the controller's contact-normal inputs n.* stay unconnected in this system (the wall's normal is used)
+    master = Master(instances, con, record, algorithm=scen.algorithm, allow_unconnected=rs.allow_unconnected)
     order = master.check()
     instances = sorted(instances, key=lambda i: order.index(i.name))
     data = master.run(scen.start, stop, scen.step).data
@@ -200,8 +202,10 @@ def test_realistic_loop_in_a_host_without_python_is_the_masters_run(standalone, 
     1 kHz, thrusters and plant at 50 us, sensors with seeded noise at their own rates, Gauss-Seidel) run by the
     native host with the standalone FMUs under `env -i`, every Python hidden: every sample bit-identical to our
     master's run (fmpy, in this Python) of the same FMUs, with the multi-rate rules of docs/multirate.md."""
-    for m in ("SubmarinePlant", "SlidingPDController", "PDController", "ReferenceGenerator", "Thrusters", "Sensors"):
-        _ready(m)
+    from subcontact.registry import MODELS
+    for m in MODELS:                    # the realistic loop's six FMUs (every one but the approach-push controller)
+        if m != "ApproachPushController":
+            _ready(m)
     from plan import write_plan
 
     from test_fmu_native import hidden_python

@@ -54,7 +54,7 @@ def test_realistic_scenario_on_the_master_equals_the_core_loop(fmus, run_name, c
                                                               "sensors": 20, "plant": 1}
     rec = [("lambda", "plant.lambda"), ("q.z", "plant.q.z"), ("q.theta", "plant.q.theta"), ("u.Z", "controller.u.Z"),
            ("u.M", "controller.u.M"), ("tau.Z", "thrusters.tau.Z"), ("lambda_m", "sensors.lambda_m")]
-    res = Master(rs.instances, rs.connections, rec).run(0.0, T_END, s.step)
+    res = Master(rs.instances, rs.connections, rec, allow_unconnected=rs.allow_unconnected).run(0.0, T_END, s.step)
     veh, wall = load_vehicle("rexrov"), Wall()
     ref = Reference(q=(Profile(value=2.0), Profile(), Profile(value=1.5), Profile(), Profile(), Profile()),
                     lam=Profile(value=170.0))
