@@ -54,8 +54,9 @@ lint: $(DEV)
 	$(PY) -m mypy fmu_src/subcontact
 
 # a failing lint or test fails the target (make stops at the first failing command, with a non-zero status)
+# --durations: CI's log lists the 25 slowest tests (where the suite's time goes)
 test: test-setup lint
-	$(PY) $(PYTEST)
+	$(PY) $(PYTEST) --durations=25
 
 test-fast: $(DEV)
 	$(PY) $(PYTEST) -m "not slow"

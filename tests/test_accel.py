@@ -373,6 +373,7 @@ def test_a_complete_cache_entry_is_kept_when_another_build_publishes_the_same(tm
     assert sorted(p.name for p in entry.parent.iterdir()) == ["key"]     # no staging directory left
 
 
+@pytest.mark.slow
 def test_incomplete_cache_entry_is_rebuilt(tiny_accel, tmp_path, monkeypatch):
     """An entry with a module missing (an interrupted build) is compiled again and replaced whole; a
     complete entry is reused as it is."""
@@ -409,6 +410,7 @@ def test_incomplete_cache_entry_is_rebuilt(tiny_accel, tmp_path, monkeypatch):
     assert (two, three) == (3.0, 4.5)
 
 
+@pytest.mark.slow
 def test_unloadable_compiled_modules_fall_back_to_the_sources(fmus, tmp_path):
     """Compiled modules with this interpreter's ABI tag that cannot be loaded here (e.g. built against a
     newer C library; simulated by replacing them with junk) make the FMU import its .py files instead:

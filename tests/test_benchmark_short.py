@@ -6,7 +6,9 @@ import json
 import math
 from pathlib import Path
 
+import pytest
 
+pytestmark = pytest.mark.slow   # runs the benchmark scripts (their short modes) in subprocesses
 ROOT = Path(__file__).resolve().parent.parent
 KEYS = ("a0_trivial_pair", "a_floor", "a_floor_fmpy_lists", "b_cosim", "b_cosim_compiled", "b_cosim_python",
         "c_plant_step", "c_sliding_pd_law",

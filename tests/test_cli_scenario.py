@@ -401,6 +401,7 @@ print(json.dumps({"pythonfmu": pf, "binaries": {p.stem: [n for n in zipfile.ZipF
 """
 
 
+@pytest.mark.slow
 def test_build_after_loading_an_fmu_in_process_keeps_binaries(fmus, tmp_path):
     """Run the master (as the benchmark, a notebook or a test session does), then build in the same process:
     the built FMUs must still contain their binaries (an FMU's bundled pythonfmu copy shadows the real one)."""

@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+pytestmark = pytest.mark.slow   # two 3 s closed-loop runs on the curved surfaces
 ROOT = Path(__file__).resolve().parent.parent
 
 

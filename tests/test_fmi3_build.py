@@ -14,6 +14,7 @@ from lxml import etree
 
 from fmi3_builds import build_fmi2_standalone, build_fmi3
 
+pytestmark = pytest.mark.slow   # builds the seven FMI 3 FMUs
 PLANT_U = (-300.0, 0.0, 500.0, 0.0, -50.0, 0.0)
 H = 5e-5
 

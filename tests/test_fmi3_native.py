@@ -18,6 +18,7 @@ from subcontact.registry import ROLES
 sys.path.insert(0, str(NATIVE))
 from plan import compile_host, write_plan  # noqa: E402  (tests/native/plan.py: the FMI 2 host's plan)
 
+pytestmark = pytest.mark.slow   # builds the FMI 2 and FMI 3 FMUs and compiles the C hosts
 SCENARIO = ROOT / "scenarios" / "paper_setpoint.toml"
 STOP = 0.1           # s: 2000 steps of 50 us
 LOOP = tuple(ROLES)     # the paper loop's FMUs: the plant, the three controllers, the reference generator

@@ -129,12 +129,14 @@ def rebuilt(fmus, tmp_path_factory):
     return build_all(tmp_path_factory.mktemp("fmus_again"), kind="python")
 
 
+@pytest.mark.slow
 def test_build_twice_gives_identical_model_description(fmus, rebuilt):
     again = rebuilt
     for model in MODELS:
         assert _md_bytes(again[model]) == _md_bytes(fmus.path[model]), model
 
 
+@pytest.mark.slow
 def test_build_twice_gives_identical_archives(fmus, rebuilt):
     """Stronger than required: the whole .fmu is reproducible (fixed zip timestamps, no build date)."""
     again = rebuilt

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import pytest
 
+pytestmark = pytest.mark.slow   # libcosim and ecos runs of the standalone FMUs (the cross-tool checks are slow ones)
 ROOT = Path(__file__).resolve().parent.parent
 SIGNALS = ([f"plant.q.{n}" for n in ("x", "y", "z", "phi", "theta", "psi")]
            + [f"plant.v.{n}" for n in ("u", "v", "w", "p", "q", "r")] + ["plant.lambda"]

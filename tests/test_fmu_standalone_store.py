@@ -13,6 +13,7 @@ import pytest
 
 from subcontact.registry import MODELS
 
+pytestmark = pytest.mark.slow   # subcontact run and build in subprocesses, each building FMUs
 ROOT = Path(__file__).resolve().parent.parent
 
 

@@ -15,6 +15,7 @@ import pytest
 
 from subcontact.scenario import ScenarioError, load_scenario
 
+pytestmark = pytest.mark.slow   # builds the FMI 3 FMUs of the paper loop
 ROOT = Path(__file__).resolve().parent.parent
 PAPER = ("SubmarinePlant", "SlidingPDController", "ReferenceGenerator")
 

@@ -10,6 +10,7 @@ import zipfile
 from pathlib import Path
 
 import numpy as np
+import pytest
 from lxml import etree
 
 from subcontact import cli
@@ -83,6 +84,7 @@ def test_foreign_ssp_from_our_export_runs_bit_identically_to_the_scenario(tmp_pa
         (tmp_path / "b" / "summary.json").read_text())["sliding_pd"]["final_error"]["lambda"]
 
 
+@pytest.mark.slow
 def test_foreign_ssp_with_figures_lists_the_files_that_exist(tmp_path, fmus, capsys):  # noqa: F811
     ssp = _foreign(tmp_path, fmus)
     rc, out, err = _run(capsys, "run", ssp, "--scenario", SETPOINT, "--out", tmp_path / "a", "--stop", "0.1",

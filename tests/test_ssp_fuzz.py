@@ -294,6 +294,7 @@ def random_case(rng: random.Random, src: Path, dst: Path) -> Path:
     return edit_ssd(src, dst, edit)
 
 
+@pytest.mark.slow
 def test_random_mutations(tmp_path, capsys, exported, fmus):
     rng = random.Random(SEED)
     codes = []
