@@ -284,12 +284,16 @@ def test_cli_refuses_a_controller_that_misses_the_role(tmp_path, bad_fmus, fmus)
 
 
 def test_skipped_task_is_a_row_with_its_reason(tmp_path, user_fmu, fmus):
+    """A task whose scenario this installation does not have (a plant feature it ``requires``) is scored as
+    rows with status skipped and the reason, never an error that loses the scorecard."""
     from subcontact.score import score, summary_table
-    card = score(user_fmu, ["pipe_hold"], workers=1, fmu_dir=fmus)
-    t = card.task("pipe_hold")
-    if t["skipped"] is None:
-        pytest.skip("the pipe scenario is installed: the task runs")
-    assert "scenarios/pipe_hold.toml" in t["skipped"]
+    task = tmp_path / "needs_feature.toml"
+    task.write_text('[task]\nname = "needs_feature"\ndescription = "a task for a plant feature not installed"\n'
+                    'scenario = "no_such_scenario"\nrequires = "the plant\'s teleporter surface"\n'
+                    'rank_by = "lambda_rms_error"\n\n[thresholds]\nlambda_max_error = { max = 2.0 }\n')
+    card = score(user_fmu, [str(task)], workers=1, fmu_dir=fmus)
+    t = card.task("needs_feature")
+    assert "the plant's teleporter surface" in t["skipped"] and "no_such_scenario" in t["skipped"], t["skipped"]
     assert {r["status"] for r in t["rows"]} == {"skipped"} and len(t["rows"]) == 4
     assert "skipped" in summary_table(card)
 
