@@ -3,6 +3,9 @@
 host under qemu-user: the paper loop's and the five-FMU realistic loop's CSVs (and the Dahlquist test model's)
 equal the linux64 run's, every sample (win64: to 1e-12 of each column's scale where libm is called); darwin64
 (a universal x86_64 + arm64 binary, zig) is checked for the FMI exports in each slice's Mach-O symbol table.
+The FMI 3.0 builds the same way: the paper loop with the clocked sliding PD run by tests/native/host3.c built for
+x86_64-windows (under wine) and aarch64-linux (under qemu) equals its x86_64-linux run; the x86_64-darwin and
+aarch64-darwin binaries export every FMI 3.0 function the standard's header names.
 Skipped with the reason where a tool is missing (`make test-setup` installs wine64, mingw-w64, qemu-user-static
 and the aarch64 C library with apt-get; zig is the ziglang package).
 """
@@ -36,6 +39,8 @@ PAPER = ("SubmarinePlant", "SlidingPDController", "PDController", "ReferenceGene
 REALISTIC = ("Thrusters", "Sensors")
 #: built for every platform and checked (darwin64 exports, size), run on linux64 only
 BUILT_ONLY = ("ApproachPushController",)
+#: the FMI 3.0 paper loop: the reference generator, the clocked sliding PD, the plant
+PAPER3 = ("SubmarinePlant", "SlidingPDController", "ReferenceGenerator")
 
 
 def _zig():
@@ -204,3 +209,89 @@ def test_every_standalone_fmu_is_at_most_300_kb_with_all_platforms(fmus):
         with zipfile.ZipFile(path) as z:
             plats = {n.split("/")[1] for n in z.namelist() if n.startswith("binaries/")}
         assert plats == set(PLATFORMS), (model, plats)
+
+
+@pytest.fixture(scope="module")
+def fmus3(tmp_path_factory) -> dict[str, Path]:
+    """The FMI 3.0 paper loop's FMUs with the binaries of every FMI 3.0 platform we build."""
+    _zig()
+    from subcontact.build_fmi3 import build_all3
+    from subcontact.native import FMI3_PLATFORMS
+    return build_all3(tmp_path_factory.mktemp("cross3"), models=PAPER3, platforms=tuple(FMI3_PLATFORMS))
+
+
+def _paper_run3(fmus3, tmp: Path) -> tuple[Path, np.ndarray]:
+    """The FMI 3.0 paper loop's plan (20 ms, 400 steps, the controller's clock at every step) and its
+    x86_64-linux run by tests/native/host3.c."""
+    from fmi3_builds import build_fmi2_standalone, compile_host3, write_plan3
+
+    from test_fmi3_native import _loop
+    d2 = build_fmi2_standalone(tmp / "fmi2", PAPER3)["SubmarinePlant"].parent   # the loop is assembled on FMI 2.0
+    scen, inst3, con, record, n = _loop((d2, fmus3["SubmarinePlant"].parent), stop=0.02, fmi=3)
+    write_plan3(tmp / "plan3.txt", inst3, con, record, scen.start, scen.step, n, tmp / "u3")
+    host3 = compile_host3(tmp)
+    r = subprocess.run([str(host3), "run", str(tmp / "plan3.txt"), str(tmp / "x86_64-linux.csv")],
+                       capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr[-2000:]
+    want = np.loadtxt(tmp / "x86_64-linux.csv", delimiter=",", ndmin=2)
+    assert want.shape == (n + 1, len(record) + 1) and np.ptp(want[:, 1:], axis=0).max() > 1.0   # the loop moved
+    return tmp / "plan3.txt", want
+
+
+def test_fmi3_paper_loop_on_win64_under_wine_equals_x86_64_linux(fmus3, tmp_path):
+    if not os.path.exists(WINE):
+        pytest.skip(f"wine64 is not installed ({WINE}; make test-setup)")
+    if not MINGW:
+        pytest.skip("mingw-w64 (x86_64-w64-mingw32-gcc) is not installed (make test-setup)")
+    plan, want = _paper_run3(fmus3, tmp_path)
+    exe = tmp_path / "host3.exe"
+    subprocess.run([MINGW, "-O2", "-std=gnu11", "-D__USE_MINGW_ANSI_STDIO=1", "-o", str(exe), str(HERE / "host3.c"),
+                    "-static"], check=True, capture_output=True, text=True)
+    env = dict(os.environ, WINEDEBUG="-all", WINEPREFIX=str(tmp_path.parent / "wineprefix3"))
+    r = subprocess.run([WINE, str(exe), "run", "Z:" + str(_retarget(plan, "x86_64-windows", "dll", "Z:")),
+                        "Z:" + str(tmp_path / "win64.csv")], capture_output=True, text=True, timeout=1200, env=env)
+    assert r.returncode == 0, r.stderr[-2000:]
+    got = np.loadtxt(tmp_path / "win64.csv", delimiter=",", ndmin=2)
+    assert got.shape == want.shape
+    # as for FMI 2.0: the Windows C runtime's sin, cos, exp ... may differ from glibc's in the last bits
+    scale = np.maximum(1.0, np.max(np.abs(want), axis=0))
+    rel = float(np.max(np.abs(got - want) / scale))
+    print(f"FMI 3.0 win64 vs x86_64-linux: max |diff| / column scale = {rel:.3g}")
+    assert rel <= 1e-12, rel
+
+
+def test_fmi3_paper_loop_on_aarch64_under_qemu_equals_x86_64_linux(fmus3, tmp_path):
+    if not QEMU:
+        pytest.skip("qemu-user-static is not installed (make test-setup)")
+    if not os.path.exists(f"{AARCH64_SYSROOT}/lib/ld-linux-aarch64.so.1"):
+        pytest.skip(f"the aarch64 C library is not installed ({AARCH64_SYSROOT}: libc6-arm64-cross; make test-setup)")
+    plan, want = _paper_run3(fmus3, tmp_path)
+    exe = tmp_path / "host3_aarch64"
+    subprocess.run([sys.executable, "-m", "ziglang", "cc", "-target", "aarch64-linux-gnu.2.17", "-O2", "-std=gnu11",
+                    "-o", str(exe), str(HERE / "host3.c"), "-ldl", "-lm"], check=True, capture_output=True, text=True)
+    r = subprocess.run([QEMU, "-L", AARCH64_SYSROOT, str(exe), "run", str(_retarget(plan, "aarch64-linux", "so")),
+                        str(tmp_path / "aarch64.csv")], capture_output=True, text=True, timeout=1200)
+    assert r.returncode == 0, r.stderr[-2000:]
+    got = np.loadtxt(tmp_path / "aarch64.csv", delimiter=",", ndmin=2)
+    assert got.shape == want.shape and np.array_equal(got, want)
+
+
+def _fmi3_function_names() -> list[str]:
+    """Every function of the FMI 3.0 API, from the standard's header (fmi3Functions.h's fmi3FullName defines)."""
+    import re
+
+    from subcontact.native import HERE as NATIVE_DIR
+    text = (NATIVE_DIR / "fmi3Functions.h").read_text()
+    return re.findall(r"^#define (fmi3[A-Z]\w*)\s+fmi3FullName\(", text, flags=re.M)
+
+
+def test_fmi3_darwin_binaries_export_every_fmi3_function(fmus3):
+    names = _fmi3_function_names()
+    assert len(names) > 60 and "fmi3DoStep" in names and "fmi3SetClock" in names
+    for model, path in fmus3.items():
+        with zipfile.ZipFile(path) as z:
+            for plat, arch in (("x86_64-darwin", "x86_64"), ("aarch64-darwin", "arm64")):
+                exports = macho_exports(z.read(f"binaries/{plat}/{model}.dylib"))
+                assert set(exports) == {arch}, (model, plat, set(exports))
+                missing = [f for f in names if "_" + f not in exports[arch]]
+                assert not missing, (model, plat, missing)

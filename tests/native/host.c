@@ -30,32 +30,7 @@
  * Messages the FMUs log go to stderr when HOST_VERBOSE is set; errors are counted.
  */
 #define _GNU_SOURCE
-#ifdef _WIN32
-/* the win64 build of this host (mingw-w64, run under wine by the platform tests): the few POSIX calls it
- * makes, on the Windows API */
-#include <stdio.h>
-#include <windows.h>
-#define RTLD_NOW 0
-#define RTLD_LOCAL 0
-#define RTLD_DEFAULT NULL
-#define _SC_PAGESIZE 0
-static void *dlopen(const char *path, int flags) {
-    (void)flags;
-    return (void *)LoadLibraryA(path);
-}
-static void *dlsym(void *h, const char *name) { return h ? (void *)GetProcAddress((HMODULE)h, name) : NULL; }
-static const char *dlerror(void) {
-    static char buf[64];
-    snprintf(buf, sizeof buf, "Windows error %lu", (unsigned long)GetLastError());
-    return buf;
-}
-static long sysconf(int what) {
-    (void)what;
-    return 4096;
-}
-#else
-#include <dlfcn.h>
-#endif
+#include "dlcompat.h"
 #include <math.h>
 #include <pthread.h>
 #include <sched.h>

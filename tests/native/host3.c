@@ -1,6 +1,6 @@
 /*
  * A small native FMI 3.0 co-simulation host (no Python in this program), used by tests/test_fmi3_native.py.
- * It loads the FMUs' shared libraries with dlopen and
+ * It loads the FMUs' shared libraries with dlopen (LoadLibrary in its win64 build) and
  *
  *   host3 run PLAN OUT       runs the co-simulation PLAN (written by the test: FMUs, start values, the
  *                            Gauss-Seidel call sequence per communication point, the recorded values) and
@@ -18,7 +18,7 @@
  * Messages the FMUs log go to stderr when HOST_VERBOSE is set.
  */
 #define _GNU_SOURCE
-#include <dlfcn.h>
+#include "dlcompat.h"
 #include <math.h>
 #include <stdarg.h>
 #include <stdbool.h>

@@ -1,0 +1,32 @@
+/*
+ * What the test hosts (host.c, host3.c) need to load an FMU's shared library: dlopen, dlsym and dlerror from
+ * <dlfcn.h>, and on Windows (their win64 builds with mingw-w64, run under wine by tests/test_fmu_platforms.py)
+ * the same calls on the Windows API (LoadLibraryA, GetProcAddress), with sysconf's page size.
+ */
+#ifndef SC_TEST_DLCOMPAT_H
+#define SC_TEST_DLCOMPAT_H
+#ifdef _WIN32
+#include <stdio.h>
+#include <windows.h>
+#define RTLD_NOW 0
+#define RTLD_LOCAL 0
+#define RTLD_DEFAULT NULL
+#define _SC_PAGESIZE 0
+static inline void *dlopen(const char *path, int flags) {
+    (void)flags;
+    return (void *)LoadLibraryA(path);
+}
+static inline void *dlsym(void *h, const char *name) { return h ? (void *)GetProcAddress((HMODULE)h, name) : NULL; }
+static inline const char *dlerror(void) {
+    static char buf[64];
+    snprintf(buf, sizeof buf, "Windows error %lu", (unsigned long)GetLastError());
+    return buf;
+}
+static inline long sysconf(int what) {
+    (void)what;
+    return 4096;
+}
+#else
+#include <dlfcn.h>
+#endif
+#endif
