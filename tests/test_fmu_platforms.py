@@ -115,32 +115,47 @@ def _linux_run(host, plan: Path, tmp: Path) -> np.ndarray:
     return np.loadtxt(tmp / "linux64.csv", delimiter=",", ndmin=2)
 
 
-@pytest.mark.parametrize("which", ["dahlquist", "paper loop", "realistic loop"])
-def test_win64_under_wine_equals_linux64(fmus, host, tmp_path, which):
+def _need_wine() -> None:
     if not os.path.exists(WINE):
         pytest.skip(f"wine64 is not installed ({WINE}; make test-setup)")
     if not MINGW:
         pytest.skip("mingw-w64 (x86_64-w64-mingw32-gcc) is not installed (make test-setup)")
+
+
+def _wine_run(host_source: str, plan: Path, platform: str, tmp: Path, libs=()) -> np.ndarray:
+    """The plan's run by the win64 build (mingw-w64) of tests/native/HOST_SOURCE under wine, on the DLLs of
+    ``platform`` (win64 for FMI 2.0, x86_64-windows for FMI 3.0)."""
+    exe = tmp / (Path(host_source).stem + ".exe")
+    subprocess.run([MINGW, "-O2", "-std=gnu11", "-D__USE_MINGW_ANSI_STDIO=1", "-o", str(exe), str(HERE / host_source),
+                    "-static", *libs], check=True, capture_output=True, text=True)
+    env = dict(os.environ, WINEDEBUG="-all", WINEPREFIX=str(tmp.parent / f"wineprefix-{exe.stem}"))
+    r = subprocess.run([WINE, str(exe), "run", "Z:" + str(_retarget(plan, platform, "dll", "Z:")),
+                        "Z:" + str(tmp / "win64.csv")], capture_output=True, text=True, timeout=1200, env=env)
+    assert r.returncode == 0, r.stderr[-2000:]
+    return np.loadtxt(tmp / "win64.csv", delimiter=",", ndmin=2)
+
+
+def _libm_close(got: np.ndarray, want: np.ndarray, label: str) -> None:
+    """got equals want to 1e-12 of each column's scale (max(1, max |column|)): sin, cos, exp, tanh, atan2 ...
+    come from the Windows C runtime under wine, whose last bits may differ from glibc's (the toolchain notes
+    saw one product agree; the loops' libm calls do not all agree)."""
+    assert got.shape == want.shape
+    scale = np.maximum(1.0, np.max(np.abs(want), axis=0))
+    rel = float(np.max(np.abs(got - want) / scale))
+    print(f"{label}: max |diff| / column scale = {rel:.3g}")
+    assert rel <= 1e-12, rel
+
+
+@pytest.mark.parametrize("which", ["dahlquist", "paper loop", "realistic loop"])
+def test_win64_under_wine_equals_linux64(fmus, host, tmp_path, which):
+    _need_wine()
     plan = _plans(tmp_path, fmus, which)
     want = _linux_run(host, plan, tmp_path)
-    exe = tmp_path / "host.exe"
-    subprocess.run([MINGW, "-O2", "-std=gnu11", "-D__USE_MINGW_ANSI_STDIO=1", "-o", str(exe), str(HERE / "host.c"),
-                    "-static", "-lpthread"], check=True, capture_output=True, text=True)
-    env = dict(os.environ, WINEDEBUG="-all", WINEPREFIX=str(tmp_path.parent / "wineprefix"))
-    r = subprocess.run([WINE, str(exe), "run", "Z:" + str(_retarget(plan, "win64", "dll", "Z:")),
-                        "Z:" + str(tmp_path / "win64.csv")], capture_output=True, text=True, timeout=1200, env=env)
-    assert r.returncode == 0, r.stderr[-2000:]
-    got = np.loadtxt(tmp_path / "win64.csv", delimiter=",", ndmin=2)
-    assert got.shape == want.shape
+    got = _wine_run("host.c", plan, "win64", tmp_path, libs=("-lpthread",))
     if which == "dahlquist":
-        assert np.array_equal(got, want)          # +, -, * only: the same on every IEEE 754 machine
+        assert got.shape == want.shape and np.array_equal(got, want)   # +, -, * only: equal on every IEEE 754 machine
     else:
-        # sin, cos, exp, tanh, atan2 ... come from the Windows C runtime there: its last bits may differ from
-        # glibc's (the toolchain notes saw one product agree; the loop's libm calls do not all agree)
-        scale = np.maximum(1.0, np.max(np.abs(want), axis=0))
-        rel = float(np.max(np.abs(got - want) / scale))
-        print(f"win64 vs linux64: max |diff| / column scale = {rel:.3g}")
-        assert rel <= 1e-12, rel
+        _libm_close(got, want, "win64 vs linux64")
 
 
 @pytest.mark.parametrize("which", ["dahlquist", "paper loop", "realistic loop"])
@@ -239,25 +254,9 @@ def _paper_run3(fmus3, tmp: Path) -> tuple[Path, np.ndarray]:
 
 
 def test_fmi3_paper_loop_on_win64_under_wine_equals_x86_64_linux(fmus3, tmp_path):
-    if not os.path.exists(WINE):
-        pytest.skip(f"wine64 is not installed ({WINE}; make test-setup)")
-    if not MINGW:
-        pytest.skip("mingw-w64 (x86_64-w64-mingw32-gcc) is not installed (make test-setup)")
+    _need_wine()
     plan, want = _paper_run3(fmus3, tmp_path)
-    exe = tmp_path / "host3.exe"
-    subprocess.run([MINGW, "-O2", "-std=gnu11", "-D__USE_MINGW_ANSI_STDIO=1", "-o", str(exe), str(HERE / "host3.c"),
-                    "-static"], check=True, capture_output=True, text=True)
-    env = dict(os.environ, WINEDEBUG="-all", WINEPREFIX=str(tmp_path.parent / "wineprefix3"))
-    r = subprocess.run([WINE, str(exe), "run", "Z:" + str(_retarget(plan, "x86_64-windows", "dll", "Z:")),
-                        "Z:" + str(tmp_path / "win64.csv")], capture_output=True, text=True, timeout=1200, env=env)
-    assert r.returncode == 0, r.stderr[-2000:]
-    got = np.loadtxt(tmp_path / "win64.csv", delimiter=",", ndmin=2)
-    assert got.shape == want.shape
-    # as for FMI 2.0: the Windows C runtime's sin, cos, exp ... may differ from glibc's in the last bits
-    scale = np.maximum(1.0, np.max(np.abs(want), axis=0))
-    rel = float(np.max(np.abs(got - want) / scale))
-    print(f"FMI 3.0 win64 vs x86_64-linux: max |diff| / column scale = {rel:.3g}")
-    assert rel <= 1e-12, rel
+    _libm_close(_wine_run("host3.c", plan, "x86_64-windows", tmp_path), want, "FMI 3.0 win64 vs x86_64-linux")
 
 
 def test_fmi3_paper_loop_on_aarch64_under_qemu_equals_x86_64_linux(fmus3, tmp_path):
