@@ -20,7 +20,7 @@ from subcontact.core.current import Current, CurrentError
 from subcontact.core.stability import force_loop_bound, sampled_force_loop
 from subcontact.core.vehicle import VehicleError, load_vehicle
 
-MODELS = ("SubmarinePlant", "SlidingPDController", "ApproachPushController", "PDController")
+MODELS = ("SubmarinePlant", "SlidingPDController", "ApproachPushController", "PDController", "Thrusters")
 
 
 _UNZIPPED: dict = {}
@@ -83,6 +83,33 @@ def test_plant_parameters_refused_with_the_same_message(fmus, standalone, params
     sa_err, _ = _initialise(standalone, "SubmarinePlant", params)
     assert len(sa_err) == 1 and text in sa_err[0], sa_err
     assert py_err == sa_err                       # the whole log line, the kernel's message inside
+
+
+BAD_THRUSTERS = [
+    # the standalone FMU's FMI layer refuses these first, by the variables' declared min/max (sc_layer.c); the
+    # Python FMU has no such layer: its kernel check (sc_thr_init) refuses them
+    ({"thruster3.f_min": 5.0}, "'thruster3.f_min' must be a finite number <= 0 N, got 5"),
+    ({"thruster1.f_max": -2.0}, "'thruster1.f_max' must be a finite number >= 0 N, got -2"),
+    ({"thruster2.f_max": math.nan}, "'thruster2.f_max' must be a finite number >= 0 N, got nan"),
+    ({"thruster0.T": -0.1}, "'thruster0.T' must be a finite number >= 0 s, got -0.1"),
+    ({"dof_weight.M": -1.0}, "'dof_weight.M' must be a finite number > 0, got -1"),
+    ({"allocation": 7}, "'allocation' must be 0 (pinv-clip), 1 (pinv-scale) or 2 (lsq), got 7"),
+    # within the declared bounds: both FMUs' kernel check
+    ({"thruster6.weight": 0.0}, "'thruster6.weight' must be a finite number > 0, got 0"),
+]
+
+
+@pytest.mark.parametrize("params, text", BAD_THRUSTERS, ids=[next(iter(p)) for p, _ in BAD_THRUSTERS])
+def test_thruster_parameters_refused_by_the_kernels_check(fmus, standalone, params, text):
+    """The Python Thrusters FMU's value checks are the C kernel's (sc_thr_init, through core.thrusters), which
+    the standalone FMU runs: where the standalone's declared bounds do not refuse first, the same log line."""
+    py_err, _ = _initialise(fmus, "Thrusters", params)
+    sa_err, _ = _initialise(standalone, "Thrusters", params)
+    assert py_err == [f"inst: invalid parameter: {text}; the instance will not step"], py_err
+    (name,) = params
+    assert len(sa_err) == 1 and f"'{name}'" in sa_err[0] and "the instance will not step" in sa_err[0], sa_err
+    if name.endswith(".weight"):
+        assert py_err == sa_err
 
 
 def test_the_python_api_names_its_own_fields():

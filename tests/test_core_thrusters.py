@@ -232,10 +232,10 @@ def test_flat_roundtrip_and_padding(rex):
 def test_bad_input_messages(tmp_path):
     with pytest.raises(ThrusterError, match="allocation method must be one of pinv-clip, pinv-scale, lsq"):
         Allocator(load_thrusters("rexrov"), "qp")
-    with pytest.raises(ThrusterError, match="thruster 1: the limits must satisfy f_min <= 0 <= f_max"):
+    with pytest.raises(ThrusterError, match="'thruster1.f_max' must be a finite number >= 0 N, got -1"):
         ThrusterSet(name="x", B=((1.0, 0.0),) + ((0.0, 1.0),) * 5, f_max=(1.0, -1.0), f_min=(-1.0, -2.0),
                     time_constant=(0.0, 0.0))
-    with pytest.raises(ThrusterError, match="'thruster_weights' must all be > 0"):
+    with pytest.raises(ThrusterError, match=r"'thruster7\.weight' must be a finite number > 0, got 0"):
         Allocator(load_thrusters("rexrov"), "lsq", thruster_weights=[1.0] * 7 + [0.0])
     p = tmp_path / "t.toml"
     p.write_text('f_max = 1.0\nf_min = -1.0\ntime_constant = 0.1\n[[thruster]]\nposition = [0, 0, 0]\n'

@@ -93,7 +93,7 @@ def test_bad_parameter_is_named(fmus):
             s.setup({"thruster3.f_min": 5.0})
         assert exc.value.status == STATUS_ERROR
         text = "\n".join(log.with_status(STATUS_ERROR))
-        assert "thruster 3: the limits must satisfy f_min <= 0 <= f_max" in text
+        assert "'thruster3.f_min' must be a finite number <= 0 N, got 5" in text
         with pytest.raises(FMICallException):
             s.fmu.doStep(currentCommunicationPoint=0.0, communicationStepSize=H)
         assert math.isnan(s.get(['tau.X'])[0])

@@ -102,22 +102,24 @@ class ThrusterSet:
     sources: Mapping[str, str] = field(default_factory=dict, compare=False, hash=False)
 
     def __post_init__(self):
-        src = self.source
+        pre = f"{self.source}: " if self.source else ""    # the FMU's parameters have no file to name
         B = np.array(self.B, dtype=float)
-        if B.ndim != 2 or B.shape[0] != 6 or B.shape[1] < 1 or not np.all(np.isfinite(B)):
-            raise ThrusterError(f"{src}: the configuration matrix must be 6 rows of n finite numbers, "
-                                f"got shape {B.shape}")
+        if B.ndim != 2 or B.shape[0] != 6 or B.shape[1] < 1:
+            raise ThrusterError(f"{pre}the configuration matrix must be 6 rows of n numbers, got shape {B.shape}")
         n = B.shape[1]
         for key in ("f_max", "f_min", "time_constant"):
             val = getattr(self, key)
-            if len(val) != n or not all(isinstance(x, (int, float)) and math.isfinite(x) for x in val):
-                raise ThrusterError(f"{src}: '{key}' must be {n} finite numbers (one per thruster), got {val!r}")
-        for i, (lo, hi, T) in enumerate(zip(self.f_min, self.f_max, self.time_constant)):
-            if not (lo <= 0.0 <= hi):
-                raise ThrusterError(f"{src}: thruster {i}: the limits must satisfy f_min <= 0 <= f_max "
-                                    f"(N; f_min is the reverse limit, negative), got f_min = {lo!r}, f_max = {hi!r}")
-            if T < 0.0:
-                raise ThrusterError(f"{src}: thruster {i}: 'time_constant' must be >= 0 s, got {T!r}")
+            if len(val) != n or not all(isinstance(x, (int, float)) for x in val):
+                raise ThrusterError(f"{pre}'{key}' must be {n} numbers (one per thruster), got {val!r}")
+        if n > MAX_THRUSTERS:
+            raise ThrusterError(f"{pre}{n} thrusters, at most {MAX_THRUSTERS} are supported")
+        # the values (finite, f_min <= 0 <= f_max, time constants >= 0): the C kernel's check, the one the
+        # standalone Thrusters FMU runs (sc_thr_init), with unit weights
+        try:
+            _io_c.ThrusterModel(self.B, self.f_min, self.f_max, self.time_constant, [1.0] * n, [1.0] * 6,
+                                _CODES["lsq"])
+        except _io_c.KernelError as exc:
+            raise ThrusterError(f"{pre}{exc}") from None
 
     @property
     def n(self) -> int:
@@ -196,28 +198,28 @@ class Allocator:
     ``dof_weights`` (6, > 0): Q of the lsq residual (e.g. favour the contact-normal axis).
     """
 
-    def __init__(self, thrusters: ThrusterSet, method: str = "lsq", thruster_weights=None, dof_weights=None):
-        if method not in METHODS:
+    def __init__(self, thrusters: ThrusterSet, method: str | int = "lsq", thruster_weights=None, dof_weights=None):
+        # ``method`` is a name of METHODS or its code (the Thrusters FMU's 'allocation' parameter: 0, 1, 2); a
+        # code the kernel does not know is refused by the kernel's check, as in the standalone FMU
+        if isinstance(method, int) and not isinstance(method, bool):
+            code, method = method, (METHODS[method] if 0 <= method < len(METHODS) else str(method))
+        elif method in METHODS:
+            code = _CODES[method]
+        else:
             raise ThrusterError(f"allocation method must be one of {', '.join(METHODS)}, got {method!r}")
         self.thrusters = thrusters
         self.method = method
         n = thrusters.n
-        if n > MAX_THRUSTERS:
-            raise ThrusterError(f"{thrusters.source}: {n} thrusters, at most {MAX_THRUSTERS} are supported")
         w = np.ones(n) if thruster_weights is None else _vector(thruster_weights, n, "thruster_weights")
         q = np.ones(6) if dof_weights is None else _vector(dof_weights, 6, "dof_weights")
-        if np.any(w <= 0.0):
-            raise ThrusterError(f"'thruster_weights' must all be > 0, got {w.tolist()}")
-        if np.any(q <= 0.0):
-            raise ThrusterError(f"'dof_weights' must all be > 0, got {q.tolist()}")
         self.B = thrusters.matrix()
         self.lo = np.array(thrusters.f_min, dtype=float)
         self.hi = np.array(thrusters.f_max, dtype=float)
         try:
             self._model = _io_c.ThrusterModel(thrusters.B, thrusters.f_min, thrusters.f_max,
-                                              thrusters.time_constant, w.tolist(), q.tolist(), _CODES[method])
-        except _io_c.KernelError as exc:
-            raise ThrusterError(f"{thrusters.source}: {exc}") from None
+                                              thrusters.time_constant, w.tolist(), q.tolist(), code)
+        except _io_c.KernelError as exc:    # the weights' and the method's checks are the kernel's
+            raise ThrusterError(f"{thrusters.source}: {exc}" if thrusters.source else str(exc)) from None
         self.active = np.array(self._model.active)
         #: weighted pseudo-inverse B_W^+ = W^-1/2 (B W^-1/2)^+ (n x 6)
         self.B_pinv = np.array(self._model.B_pinv)

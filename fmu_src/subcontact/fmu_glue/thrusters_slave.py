@@ -13,11 +13,9 @@ import operator
 
 from ..core.thrusters import Allocator, ThrusterError, thrusters_from_flat
 from .slave import FmuInputError, FmuParameterError, SubcontactSlave
-from .specs import ALLOCATION_CODES, U_NAMES
+from .specs import U_NAMES
 
 __all__ = ["ThrustersSlave"]
-
-_METHODS = {code: name for name, code in ALLOCATION_CODES.items()}
 
 
 class ThrustersSlave(SubcontactSlave):
@@ -26,21 +24,13 @@ class ThrustersSlave(SubcontactSlave):
         idx = self._index
         n = sum(1 for s in self._specs if s.name.endswith(".f_max") and s.name.startswith("thruster"))
         flat = {s.name: self._vals[i] for i, s in enumerate(self._specs) if s.name.startswith("thruster")}
-        try:
-            ts = thrusters_from_flat(flat, n, name="FMU parameters", source="thruster* parameters")
-        except ThrusterError as exc:
-            raise FmuParameterError(str(exc)) from None
-        code = self.value("allocation")
-        if code not in _METHODS:
-            raise FmuParameterError(f"'allocation' must be 0 (pinv-clip), 1 (pinv-scale) or 2 (lsq), got {code!r}")
+        # every value check is the C kernel's (sc_thr_init, through ThrusterSet and Allocator): the message the
+        # standalone Thrusters FMU logs for the same parameter
         weights = self.values([f"thruster{i}.weight" for i in range(n)])
         dof_w = self.values([f"dof_weight.{c}" for c in U_NAMES])
-        for name, w in [(f"thruster{i}.weight", w) for i, w in enumerate(weights)] + \
-                [(f"dof_weight.{c}", w) for c, w in zip(U_NAMES, dof_w)]:
-            if not w > 0.0:
-                raise FmuParameterError(f"'{name}' must be > 0, got {w!r}")
         try:
-            self.alloc = Allocator(ts, _METHODS[code], thruster_weights=weights, dof_weights=dof_w)
+            ts = thrusters_from_flat(flat, n, name="FMU parameters", source="")
+            self.alloc = Allocator(ts, int(self.value("allocation")), thruster_weights=weights, dof_weights=dof_w)
         except ThrusterError as exc:
             raise FmuParameterError(str(exc)) from None
         self.thrusters = ts
