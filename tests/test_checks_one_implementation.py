@@ -20,7 +20,7 @@ from subcontact.core.current import Current, CurrentError
 from subcontact.core.stability import force_loop_bound, sampled_force_loop
 from subcontact.core.vehicle import VehicleError, load_vehicle
 
-MODELS = ("SubmarinePlant", "SlidingPDController", "ApproachPushController", "PDController", "Thrusters")
+MODELS = ("SubmarinePlant", "SlidingPDController", "ApproachPushController", "PDController", "Thrusters", "Sensors")
 
 
 _UNZIPPED: dict = {}
@@ -85,26 +85,31 @@ def test_plant_parameters_refused_with_the_same_message(fmus, standalone, params
     assert py_err == sa_err                       # the whole log line, the kernel's message inside
 
 
-BAD_THRUSTERS = [
-    # the standalone FMU's FMI layer refuses these first, by the variables' declared min/max (sc_layer.c); the
-    # Python FMU has no such layer: its kernel check (sc_thr_init) refuses them
-    ({"thruster3.f_min": 5.0}, "'thruster3.f_min' must be a finite number <= 0 N, got 5"),
-    ({"thruster1.f_max": -2.0}, "'thruster1.f_max' must be a finite number >= 0 N, got -2"),
-    ({"thruster2.f_max": math.nan}, "'thruster2.f_max' must be a finite number >= 0 N, got nan"),
-    ({"thruster0.T": -0.1}, "'thruster0.T' must be a finite number >= 0 s, got -0.1"),
-    ({"dof_weight.M": -1.0}, "'dof_weight.M' must be a finite number > 0, got -1"),
-    ({"allocation": 7}, "'allocation' must be 0 (pinv-clip), 1 (pinv-scale) or 2 (lsq), got 7"),
-    # within the declared bounds: both FMUs' kernel check
-    ({"thruster6.weight": 0.0}, "'thruster6.weight' must be a finite number > 0, got 0"),
+BAD_IO = [
+    # the standalone FMU's FMI layer refuses most of these first, by the variables' declared min/max
+    # (sc_layer.c); the Python FMU has no such layer: its kernel check (sc_thr_init, sc_sensors_check) refuses them
+    ("Thrusters", {"thruster3.f_min": 5.0}, "'thruster3.f_min' must be a finite number <= 0 N, got 5"),
+    ("Thrusters", {"thruster1.f_max": -2.0}, "'thruster1.f_max' must be a finite number >= 0 N, got -2"),
+    ("Thrusters", {"thruster2.f_max": math.nan}, "'thruster2.f_max' must be a finite number >= 0 N, got nan"),
+    ("Thrusters", {"thruster0.T": -0.1}, "'thruster0.T' must be a finite number >= 0 s, got -0.1"),
+    ("Thrusters", {"dof_weight.M": -1.0}, "'dof_weight.M' must be a finite number > 0, got -1"),
+    ("Thrusters", {"allocation": 7}, "'allocation' must be 0 (pinv-clip), 1 (pinv-scale) or 2 (lsq), got 7"),
+    # within the declared bounds: both FMUs' kernel check, the same line
+    ("Thrusters", {"thruster6.weight": 0.0}, "'thruster6.weight' must be a finite number > 0, got 0"),
+    ("Sensors", {"noise_std.lambda": -1.0}, "'noise_std.lambda' must be a finite number >= 0, got -1"),
+    ("Sensors", {"quantum.q.x": -0.1}, "'quantum.q.x' must be a finite number >= 0, got -0.1"),
+    ("Sensors", {"bias.v.u": math.nan}, "'bias.v.u' must be a finite number, got nan"),
+    ("Sensors", {"position.period": -1.0}, "'position.period' must be a finite number >= 0 s, got -1"),
 ]
 
 
-@pytest.mark.parametrize("params, text", BAD_THRUSTERS, ids=[next(iter(p)) for p, _ in BAD_THRUSTERS])
-def test_thruster_parameters_refused_by_the_kernels_check(fmus, standalone, params, text):
-    """The Python Thrusters FMU's value checks are the C kernel's (sc_thr_init, through core.thrusters), which
-    the standalone FMU runs: where the standalone's declared bounds do not refuse first, the same log line."""
-    py_err, _ = _initialise(fmus, "Thrusters", params)
-    sa_err, _ = _initialise(standalone, "Thrusters", params)
+@pytest.mark.parametrize("model, params, text", BAD_IO, ids=[next(iter(p)) for _, p, _ in BAD_IO])
+def test_thruster_and_sensor_parameters_refused_by_the_kernels_check(fmus, standalone, model, params, text):
+    """The Python Thrusters and Sensors FMUs' value checks are the C kernels' (through core.thrusters and
+    core.sensors), which the standalone FMUs run: where the standalone's declared bounds do not refuse first,
+    the same log line."""
+    py_err, _ = _initialise(fmus, model, params)
+    sa_err, _ = _initialise(standalone, model, params)
     assert py_err == [f"inst: invalid parameter: {text}; the instance will not step"], py_err
     (name,) = params
     assert len(sa_err) == 1 and f"'{name}'" in sa_err[0] and "the instance will not step" in sa_err[0], sa_err

@@ -102,9 +102,9 @@ def test_setting_inputs_twice_at_an_instant_keeps_the_noise():
 
 
 def test_bad_parameters():
-    with pytest.raises(SensorError, match="sensor group 'force': 'delay' must be an integer >= 0"):
+    with pytest.raises(SensorError, match=r"'force\.delay' must be an integer from 0 to 255 \(samples\), got -1"):
         SensorGroup("force", ("lambda",), delay=-1)
-    with pytest.raises(SensorError, match="sensor 'lambda': 'noise_std' must be >= 0"):
+    with pytest.raises(SensorError, match=r"'noise_std\.lambda' must be a finite number >= 0, got -1"):
         SensorGroup("force", ("lambda",), noise_std=(-1.0,))
     g = SensorGroup("velocity", ("u",), period=0.1)
     with pytest.raises(SensorError, match=r"'period' = 0.1 s is not an integer multiple of the communication step 0.0003"):

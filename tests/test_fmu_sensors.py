@@ -104,7 +104,7 @@ def test_bad_parameter_is_named(fmus):
         with pytest.raises(FMICallException) as exc:
             s.setup({"noise_std.lambda": -1.0})
         assert exc.value.status == STATUS_ERROR
-        assert "channel 'lambda': 'noise_std' must be >= 0" in "\n".join(log.with_status(STATUS_ERROR))
+        assert "'noise_std.lambda' must be a finite number >= 0, got -1" in "\n".join(log.with_status(STATUS_ERROR))
     finally:
         s.free()
 

@@ -24,7 +24,6 @@ the same noise. Setting the inputs several times at one instant re-evaluates m_j
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 from . import _io_c
@@ -65,17 +64,22 @@ class SensorGroup:
             val = getattr(self, key)
             if val is None:
                 object.__setattr__(self, key, (0.0,) * n)
-            elif len(val) != n or not all(isinstance(x, (int, float)) and math.isfinite(x) for x in val):
-                raise SensorError(f"sensor group '{self.name}': '{key}' must be {n} finite numbers, got {val!r}")
-        for key in ("noise_std", "quantum"):
-            for c, x in zip(self.channels, getattr(self, key)):
-                if x < 0.0:
-                    raise SensorError(f"sensor '{c}': '{key}' must be >= 0, got {x!r}")
-        if not (isinstance(self.period, (int, float)) and math.isfinite(self.period) and self.period >= 0.0):
-            raise SensorError(f"sensor group '{self.name}': 'period' must be a finite number >= 0 s, got {self.period!r}")
-        if isinstance(self.delay, bool) or not isinstance(self.delay, int) or self.delay < 0:
-            raise SensorError(f"sensor group '{self.name}': 'delay' must be an integer >= 0 (samples), "
-                              f"got {self.delay!r}")
+            elif len(val) != n or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in val):
+                raise SensorError(f"sensor group '{self.name}': '{key}' must be {n} numbers, got {val!r}")
+        if isinstance(self.period, bool) or not isinstance(self.period, (int, float)):
+            raise SensorError(f"sensor group '{self.name}': 'period' must be a number (s), got {self.period!r}")
+        if isinstance(self.delay, bool) or not isinstance(self.delay, int):
+            raise SensorError(f"sensor group '{self.name}': 'delay' must be an integer (samples), got {self.delay!r}")
+        # the values (finite, period >= 0, delay 0..MAX_DELAY, noise and quantum >= 0): the C kernel's check,
+        # the one the standalone Sensors FMU runs (sc_sensors_check), on this group alone
+        try:
+            _io_c.SensorModel([(self.name, self.channels, self.period, self.delay, self.noise_std, self.bias,
+                                self.quantum)], 0)
+        except _io_c.KernelError as exc:
+            raise SensorError(str(exc)) from None
+        except OverflowError:        # beyond the kernel's int32: out of its range too
+            raise SensorError(f"sensor group '{self.name}': 'delay' = {self.delay!r} samples is out of range "
+                              f"(0 to {MAX_DELAY})") from None
 
     def steps_per_sample(self, h: float) -> int:
         """N_g = period / h, which must be an integer (to 1e-9); 1 for period 0."""
@@ -134,10 +138,6 @@ class Sensors:
         if not self.groups or len(self.groups) > _io_c.SENSOR_GROUPS_MAX or i > MAX_CHANNELS:
             raise SensorError(f"a sensor set needs 1 to {_io_c.SENSOR_GROUPS_MAX} groups of at most {MAX_CHANNELS} "
                               f"channels in all, got {len(self.groups)} groups of {i} channels")
-        for g in self.groups:
-            if g.delay > MAX_DELAY:
-                raise SensorError(f"sensor group '{g.name}': 'delay' must be at most {MAX_DELAY} samples, "
-                                  f"got {g.delay!r}")
         try:
             self._kernel = _io_c.SensorModel([(g.name, g.channels, g.period, g.delay, g.noise_std, g.bias, g.quantum)
                                               for g in self.groups], seed)

@@ -30,11 +30,8 @@ class SensorsSlave(SubcontactSlave):
                     bias=self.values([f"bias.{c}" for c in chans]),
                     quantum=self.values([f"quantum.{c}" for c in chans])))
             self.sensors = Sensors(tuple(groups), seed=self.value("seed"))
-        except SensorError as exc:
-            msg = str(exc)
-            for group, *_ in SENSOR_GROUPS:
-                msg = msg.replace(f"sensor group '{group}': '", f"'{group}.")
-            raise FmuParameterError(msg.replace("sensor '", "channel '")) from None
+        except SensorError as exc:      # the kernel's check (sc_sensors_check): it names the FMU's variables
+            raise FmuParameterError(str(exc)) from None
         idx = self._index
         chans = [c for _g, cs, *_ in SENSOR_GROUPS for c in cs]
         self._iin = [idx[c] for c in chans]
