@@ -283,13 +283,19 @@ def test_cli_refuses_a_controller_that_misses_the_role(tmp_path, bad_fmus, fmus)
 
 
 def test_skipped_task_is_a_row_with_its_reason(tmp_path, user_fmu, fmus):
+    """A task whose scenario is not installed (a plant feature it `requires`) gives rows with status
+    skipped and the reason, for every controller, and the rest of the scorecard is scored."""
     from subcontact.score import score, summary_table
-    card = score(user_fmu, ["pipe_hold"], workers=1, fmu_dir=fmus)
-    t = card.task("pipe_hold")
-    if t["skipped"] is None:
-        pytest.skip("the pipe scenario is installed: the task runs")
-    assert "scenarios/pipe_hold.toml" in t["skipped"]
+    p = tmp_path / "future.toml"
+    p.write_text('[task]\nname = "future"\nscenario = "no_such_surface_task"\n'
+                 'requires = "a plant surface this installation lacks"\n')
+    q = tmp_path / "tiny.toml"
+    q.write_text('[task]\nname = "tiny"\nscenario = "paper_setpoint"\nset = ["experiment.stop=0.1"]\n')
+    card = score(user_fmu, [str(p), str(q)], workers=1, fmu_dir=fmus)
+    t = card.task("future")
+    assert "needs a plant surface this installation lacks" in t["skipped"] and "no_such_surface_task" in t["skipped"]
     assert {r["status"] for r in t["rows"]} == {"skipped"} and len(t["rows"]) == 4
+    assert {r["status"] for r in card.rows("tiny")} == {"completed"}
     assert "skipped" in summary_table(card)
 
 
