@@ -94,6 +94,7 @@ static int configure(sc_ctx *ctx) {
     for (int i = 0; i < 3; i++) {
         c.surf_c[i] = par(ctx, "wall.c.%s", XYZ[i]);
         c.surf_axis[i] = par(ctx, "wall.axis.%s", XYZ[i]);
+        c.surf_semi[i] = par(ctx, "wall.semi.%s", XYZ[i]);
     }
     c.surf_radius = par(ctx, "wall.%s", "radius");
     if (sc_plant_init(&c, &d->p, &d->cp, ctx->msg, sizeof ctx->msg) != 0) return SCM_ERR_PARAMETER;

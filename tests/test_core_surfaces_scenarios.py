@@ -1,4 +1,5 @@
-"""scenarios/pipe_hold.toml and scenarios/hull_slide.toml through the FMUs (SubmarinePlant on a pipe and a hull,
+"""scenarios/pipe_hold.toml, hull_slide.toml and hull_slide_ellipsoid.toml through the FMUs (SubmarinePlant on a
+pipe, a sphere and an ellipsoid,
 SlidingPDController reading the plant's contact normal n.*, ReferenceGenerator).
 
 Independent expectations: the paper's force target held on the curved surface (|lambda - 170| < 2 N after the
@@ -24,7 +25,7 @@ def _cols(r):
     return c
 
 
-@pytest.fixture(scope="module", params=["pipe_hold", "hull_slide"])
+@pytest.fixture(scope="module", params=["pipe_hold", "hull_slide", "hull_slide_ellipsoid"])
 def scenario(request, fmus):
     import subcontact
     path = ROOT / "scenarios" / f"{request.param}.toml"
@@ -33,8 +34,12 @@ def scenario(request, fmus):
 
 
 def _distance(scen, q):
-    """The contact point's signed distance from the surface (r_c = 0 here), from the definition."""
+    """The contact point's signed distance from the surface (r_c = 0 here), from the definition; on an
+    ellipsoid to first order, g / |grad g| with g = sum w_i^2 / a_i^2 - 1 (exact on the surface)."""
     w = q[:, :3] - np.asarray(scen.wall.center)
+    if scen.wall.ellipsoid:
+        A = np.asarray(scen.wall.semi_axes) ** 2
+        return (np.sum(w**2 / A, axis=1) - 1.0) / np.linalg.norm(2.0 * w / A, axis=1)
     if scen.wall.surface == "pipe":
         e = np.asarray(scen.wall.axis)
         w = w - np.outer(w @ e, e)

@@ -17,7 +17,7 @@ pytestmark = pytest.mark.slow
 #: the tasks on which the paper's sliding PD with its own gains must pass: §4.1, §4.2 and the tasks that
 #: are the paper's loop with one thing changed (a moving force reference, the step, a current, the surface)
 PAPER_LOOP = ("paper_setpoint", "paper_tracking", "force_tracking", "step_robustness", "current_onto",
-              "current_along", "pipe_hold", "hull_slide")
+              "current_along", "pipe_hold", "hull_slide", "hull_slide_ellipsoid")
 REALISTIC = ("realistic_1khz", "realistic_100hz")
 LAMBDA_D = 170.0
 

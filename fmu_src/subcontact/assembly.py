@@ -131,6 +131,8 @@ def role_parameters(scen: Scenario, run, role: str) -> dict:
             out.update({f"wall.c.{a}": x for a, x in zip("xyz", w.center)})
             out.update({f"wall.axis.{a}": x for a, x in zip("xyz", w.axis)})
             out["wall.radius"] = w.radius
+            if w.surface == "hull":
+                out.update({f"wall.semi.{a}": x for a, x in zip("xyz", w.semi_axes)})
         c = scen.current
         out.update({"current.n": c.velocity[0], "current.e": c.velocity[1], "current.d": c.velocity[2],
                     "current.tau": c.tau, "current.sigma": c.sigma, "current.seed": c.seed,
@@ -143,7 +145,8 @@ def role_parameters(scen: Scenario, run, role: str) -> dict:
 
 _WALL_KEYS = {"normal": ("wall.n.x", "wall.n.y", "wall.n.z"), "offset": ("wall.d",),
               "contact_point": ("wall.r_c.x", "wall.r_c.y", "wall.r_c.z"), "stiffness": ("wall.k",),
-              "center": ("wall.c.x", "wall.c.y", "wall.c.z"), "axis": ("wall.axis.x", "wall.axis.y", "wall.axis.z")}
+              "center": ("wall.c.x", "wall.c.y", "wall.c.z"), "axis": ("wall.axis.x", "wall.axis.y", "wall.axis.z"),
+              "semi_axes": ("wall.semi.x", "wall.semi.y", "wall.semi.z")}
 _INITIAL_KEYS = {"position": tuple(f"q0.{n}" for n in Q_NAMES[:3]),
                  "attitude": tuple(f"q0.{n}" for n in Q_NAMES[3:]),
                  "attitude_deg": tuple(f"q0.{n}" for n in Q_NAMES[3:]),

@@ -74,8 +74,8 @@ CONTRACTS = {
                     ("wall.n.x, wall.n.y, wall.n.z, wall.d", "[wall] normal and offset"),
                     ("wall.r_c.x, wall.r_c.y, wall.r_c.z", "[wall] contact_point (body frame)"),
                     ("wall.P, wall.D, wall.mode", "[wall] P, D, mode (0 bilateral, 1 unilateral, 2 none)"),
-                    ("wall.surface, wall.c.*, wall.axis.*, wall.radius",
-                     "[wall] surface (0 plane, 1 pipe, 2 hull), center, axis, radius"),
+                    ("wall.surface, wall.c.*, wall.axis.*, wall.radius, wall.semi.*",
+                     "[wall] surface (0 plane, 1 pipe, 2 hull), center, axis, radius, semi_axes"),
                     ("q0.<x..psi>, v0.<u..r>", "[initial] position, attitude, velocity"))),
     "controller": Contract(
         "controller", "the control law: measurements and references in, thrust out",

@@ -52,6 +52,7 @@ cdef extern from "sc_contact.h":
         double n[3]
     ctypedef struct sc_surface:
         int32_t kind
+        int32_t ellipsoid
         double n[3]
         double d
         double c[3]
@@ -59,8 +60,9 @@ cdef extern from "sc_contact.h":
         double rho
         double s0[3]
         double m[3]
+        double semi[3]
     int sc_surface_init(sc_surface *s, int kind, const double *n, double d, const double *c,
-                        const double *axis, double rho)
+                        const double *axis, double rho, const double *semi)
     void sc_surface_geometry(const sc_surface *s, const double *r_c, double x, double y, double z,
                              const double *v, const double *R, sc_contact_geom *g)
     double sc_surface_tolerance(const sc_surface *s, const double *r_c, double P, double D, const double *pos,
@@ -145,6 +147,7 @@ cdef extern from "sc_plant.h":
         double surf_c[3]
         double surf_axis[3]
         double surf_radius
+        double surf_semi[3]
     ctypedef struct sc_plant_state:
         double x[12]
         double env[7]
@@ -367,15 +370,19 @@ def contact_geometry_cs(n, double d, r_c, double x, double y, double z, v, R):
 
 
 cdef int _surface(object surf, sc_surface *s) except -1:
-    """sc_surface_init from (kind, n, d, c, axis, radius)."""
+    """sc_surface_init from (kind, n, d, c, axis, radius[, semi_axes]) (semi_axes: the hull's, 0 each: the
+    radius; absent: the sphere)."""
     cdef double nn[3]
     cdef double c[3]
     cdef double e[3]
-    kind, n, d, cc, axis, rho = surf
+    cdef double sa[3]
+    kind, n, d, cc, axis, rho = surf[:6]
+    semi = surf[6] if len(surf) > 6 else (0.0, 0.0, 0.0)
     _load(n, nn, 3, "n")
     _load(cc, c, 3, "c")
     _load(axis, e, 3, "axis")
-    if sc_surface_init(s, kind, nn, d, c, e, rho) != 0:
+    _load(semi, sa, 3, "semi_axes")
+    if sc_surface_init(s, kind, nn, d, c, e, rho, sa) != 0:
         raise ValueError(f"invalid contact surface {surf!r}")
     return 0
 
@@ -389,7 +396,7 @@ def surface_reference(surf):
 
 def surface_geometry_cs(surf, r_c, double x, double y, double z, v, R):
     """sc_surface_geometry: (varphi, varphi_dot, a_1..a_6, adot_v, n_1..n_3); surf = (kind, n, d, c, axis,
-    radius)."""
+    radius[, semi_axes])."""
     cdef sc_surface s
     cdef double c[3]
     cdef double w[6]
@@ -870,7 +877,7 @@ def check_current(velocity, double tau, double sigma, double interval):
     return None
 
 
-_VEC_FIELDS = {"r_g": 3, "r_b": 3, "n": 3, "r_c": 3, "surf_c": 3, "surf_axis": 3, "current_velocity": 3, "q0": 6, "v0": 6,
+_VEC_FIELDS = {"r_g": 3, "r_b": 3, "n": 3, "r_c": 3, "surf_c": 3, "surf_axis": 3, "surf_semi": 3, "current_velocity": 3, "q0": 6, "v0": 6,
                "damping_linear": 6, "damping_quadratic": 6, "inertia": 9, "added_mass": 36}
 _INT_FIELDS = ("mode", "max_substeps", "current_seed", "surface")
 _DOUBLE_FIELDS = ("mass", "volume", "rho", "g", "d", "P", "D", "mu_s", "mu_d", "v_eps", "v_stribeck", "k",
@@ -908,6 +915,7 @@ cdef double *_vec_field(sc_plant_config *c, str key):
     if key == "current_velocity": return c.current_velocity
     if key == "surf_c": return c.surf_c
     if key == "surf_axis": return c.surf_axis
+    if key == "surf_semi": return c.surf_semi
     if key == "q0": return c.q0
     if key == "v0": return c.v0
     if key == "damping_linear": return c.damping_linear

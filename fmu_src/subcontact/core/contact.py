@@ -1,10 +1,10 @@
 """The contact surface: holonomic constraint and its Jacobians (paper Sec. 2.2-2.3).
 
-The surface is the paper's plane (the default, below), a pipe (cylinder, contact outside) or a hull (sphere,
-contact outside): ``Wall.surface``. For every surface varphi is the signed distance of the contact point
+The surface is the paper's plane (the default, below), a pipe (cylinder, contact outside) or a hull (sphere
+or ellipsoid, contact outside): ``Wall.surface``. For every surface varphi is the signed distance of the contact point
 from the surface, so a(q), F_c^(v) = a lambda and varphi_dot = a^T v keep the plane's form with n the unit
 normal at the contact point, and adot^T v gains the curvature term (R v_c)^T H (R v_c), H the Hessian of the
-distance (docs/physics.md, "Curved contact surfaces", (S1)-(S6)).
+distance (docs/physics.md, "Curved contact surfaces", (S1)-(S9)).
 
 The wall is the plane { p : n . p = d } with unit normal n (NED) pointing into free space.
 A body-fixed contact point r_c (body frame; the paper takes r_c = 0) gives the constraint
@@ -75,7 +75,8 @@ CONTACT_MODES = ("bilateral", "unilateral", "none", "compliant")
 
 #: contact surfaces, in the order of their codes (the FMU parameter wall.surface; SC_SURFACE_* in sc_contact.h):
 #: "plane" {p : n.p = d}; "pipe": the cylinder of radius `radius` about the axis through `center` along
-#: `axis`, contact outside; "hull": the sphere of radius `radius` about `center`, contact outside
+#: `axis`, contact outside; "hull": the sphere of radius `radius` about `center`, or the ellipsoid about
+#: `center` with the semi-axes `semi_axes` along NED x, y, z (each 0: `radius`), contact outside
 SURFACES = ("plane", "pipe", "hull")
 
 #: smallest impact velocity used in chi = alpha(e) / v_0 (m/s): a contact that starts at rest is damped
@@ -99,8 +100,9 @@ class Wall:
 
     n is normalised on construction (d scaled with it); a zero or non-finite normal is an error. Pipe:
     ``center`` a point of its axis, ``axis`` its direction (normalised), ``radius``; hull: ``center``,
-    ``radius``. n and d are not used by a pipe or hull (the controller's fallback J_varphi when it is not
-    given the plant's contact normal).
+    ``radius`` and ``semi_axes``, the ellipsoid's semi-axes along NED x, y, z (each 0, the default: ``radius``;
+    three equal: the sphere of that radius). n and d are not used by a pipe or hull (the controller's fallback
+    J_varphi when it is not given the plant's contact normal).
     """
 
     n: tuple[float, float, float] = (1.0, 0.0, 0.0)
@@ -124,6 +126,7 @@ class Wall:
     center: tuple[float, float, float] = (0.0, 0.0, 0.0)
     axis: tuple[float, float, float] = (0.0, 1.0, 0.0)
     radius: float = 1.0
+    semi_axes: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     @property
     def surface_code(self) -> int:
@@ -132,8 +135,18 @@ class Wall:
 
     @property
     def surface_spec(self) -> tuple:
-        """(code, n, d, center, axis, radius): the kernel's surface (sc_surface_init)."""
-        return (self.surface_code, self.n, self.d, self.center, self.axis, self.radius)
+        """(code, n, d, center, axis, radius, semi_axes): the kernel's surface (sc_surface_init)."""
+        return (self.surface_code, self.n, self.d, self.center, self.axis, self.radius, self.semi_axes)
+
+    @property
+    def hull_semi_axes(self) -> tuple[float, float, float]:
+        """The hull's semi-axes along NED x, y, z (m), each 0 of ``semi_axes`` replaced by ``radius``."""
+        return tuple(s if s > 0.0 else self.radius for s in self.semi_axes)  # type: ignore[return-value]
+
+    @property
+    def ellipsoid(self) -> bool:
+        """A hull whose semi-axes differ (an ellipsoid; equal ones are the sphere)."""
+        return self.surface == "hull" and len(set(self.hull_semi_axes)) > 1
 
     @property
     def friction(self) -> bool:
@@ -175,6 +188,12 @@ class Wall:
                             f"{tuple(self.axis)}")
         if not self.radius > 0.0:
             raise WallError(f"wall 'radius' must be > 0 (m), got {self.radius}")
+        if len(self.semi_axes) != 3:
+            raise WallError(f"hull 'semi_axes' must have 3 entries, got {tuple(self.semi_axes)}")
+        for i, val in enumerate(self.semi_axes):
+            if not isinstance(val, (int, float)) or isinstance(val, bool) or not math.isfinite(val) or val < 0.0:
+                raise WallError(f"hull 'semi_axes[{i}]' must be a finite number >= 0 (m; 0: the radius), got "
+                                f"{val!r}")
         axis_unit = _c.wall_normalize(tuple(float(c) for c in self.axis), 0.0)
         if axis_unit is None and self.surface == "pipe":
             raise WallError(f"pipe 'axis' must be non-zero, got {tuple(self.axis)}")
@@ -188,6 +207,7 @@ class Wall:
         object.__setattr__(self, "center", tuple(float(c) for c in self.center))
         object.__setattr__(self, "axis", axis_unit[0] if axis_unit is not None else (0.0, 1.0, 0.0))
         object.__setattr__(self, "radius", float(self.radius))
+        object.__setattr__(self, "semi_axes", tuple(float(c) for c in self.semi_axes))
         object.__setattr__(self, "P", float(self.P))
         object.__setattr__(self, "D", float(self.D))
         for name in ("mu_s", "mu_d", "v_eps", "v_stribeck", "k", "exponent", "restitution"):

@@ -105,7 +105,7 @@ class Plant:
             added_mass=[c for row in vehicle.added_mass for c in row], damping_linear=vehicle.damping_linear,
             damping_quadratic=vehicle.damping_quadratic, n=wall.n, d=wall.d, r_c=wall.r_c, P=wall.P, D=wall.D,
             mode=_MODE_CODES[wall.mode], surface=wall.surface_code, surf_c=wall.center, surf_axis=wall.axis,
-            surf_radius=wall.radius, mu_s=wall.mu_s, mu_d=wall.mu_d, v_eps=wall.v_eps,
+            surf_radius=wall.radius, surf_semi=wall.semi_axes, mu_s=wall.mu_s, mu_d=wall.mu_d, v_eps=wall.v_eps,
             v_stribeck=wall.v_stribeck, k=wall.k, exponent=wall.exponent, restitution=wall.restitution,
             current_velocity=cur.velocity, current_tau=cur.tau, current_sigma=cur.sigma,
             current_interval=cur.interval, current_seed=cur.seed, kappa=opts.kappa, force_tol=opts.force_tol,

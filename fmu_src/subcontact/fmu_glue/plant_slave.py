@@ -58,7 +58,8 @@ class PlantSlave(SubcontactSlave):
             current_seed=v("current.seed"), q0=self.values([f"q0.{n}" for n in Q_NAMES]),
             v0=self.values([f"v0.{n}" for n in V_NAMES]), surface=v("wall.surface"),
             surf_c=self.values(("wall.c.x", "wall.c.y", "wall.c.z")),
-            surf_axis=self.values(("wall.axis.x", "wall.axis.y", "wall.axis.z")), surf_radius=v("wall.radius"))
+            surf_axis=self.values(("wall.axis.x", "wall.axis.y", "wall.axis.z")), surf_radius=v("wall.radius"),
+            surf_semi=self.values(("wall.semi.x", "wall.semi.y", "wall.semi.z")))
 
     def _configure(self):
         # the parameters' checks: sc_plant_init's, as the standalone plant FMU (the same messages)
@@ -82,7 +83,8 @@ class PlantSlave(SubcontactSlave):
                         exponent=self.value("wall.exponent"), restitution=self.value("wall.restitution"),
                         surface=SURFACES[surface], center=self.values(("wall.c.x", "wall.c.y", "wall.c.z")),
                         axis=self.values(("wall.axis.x", "wall.axis.y", "wall.axis.z")),
-                        radius=self.value("wall.radius"))
+                        radius=self.value("wall.radius"),
+                        semi_axes=self.values(("wall.semi.x", "wall.semi.y", "wall.semi.z")))
         except WallError as exc:
             raise FmuParameterError(fmu_wall_message(exc)) from None
         try:

@@ -92,7 +92,8 @@ def fmu_wall_message(exc) -> str:
                       ("'mu_d'", "'wall.mu_d'"), ("'v_eps'", "'wall.v_eps'"), ("'v_stribeck'", "'wall.v_stribeck'"),
                       ("'k'", "'wall.k'"), ("'exponent'", "'wall.exponent'"),
                       ("'restitution'", "'wall.restitution'"), ("'surface'", "'wall.surface'"),
-                      ("'radius'", "'wall.radius'"), ("'center[", "'wall.c["), ("'axis'", "'wall.axis.x/y/z'"),
+                      ("'radius'", "'wall.radius'"), ("'semi_axes[", "'wall.semi["),
+                      ("'semi_axes'", "'wall.semi.x/y/z'"), ("'center[", "'wall.c["), ("'axis'", "'wall.axis.x/y/z'"),
                       ("'axis[", "'wall.axis[")):
         msg = msg.replace(core, fmu)
     return msg
@@ -196,12 +197,15 @@ def plant_variables(vehicle, wall) -> list[Var]:
     out.append(Var("wall.surface", "parameter", "1", SURFACE_CODES[wall.surface],
                    "Contact surface: 0 plane (wall.n, wall.d), 1 pipe (cylinder about the axis through wall.c along "
                    "wall.axis, radius wall.radius, contact outside), 2 hull (sphere about wall.c, radius wall.radius, "
-                   "contact outside)", type="Integer", min=0, max=2))
+                   "or the ellipsoid about wall.c with the semi-axes wall.semi.*, contact outside)", type="Integer",
+                   min=0, max=2))
     out += [Var(f"wall.c.{c}", "parameter", "m", wall.center[i], f"Pipe: a point of its axis; hull: its centre "
                 f"(NED), {c}") for i, c in enumerate("xyz")]
     out += [Var(f"wall.axis.{c}", "parameter", "1", wall.axis[i], f"Pipe axis direction (NED, normalised), {c}")
             for i, c in enumerate("xyz")]
     out.append(Var("wall.radius", "parameter", "m", wall.radius, "Pipe or hull radius", min=0.0))
+    out += [Var(f"wall.semi.{c}", "parameter", "m", wall.semi_axes[i], f"Hull: the ellipsoid's semi-axis along "
+                f"NED {c} (0: wall.radius; three equal: the sphere)", min=0.0) for i, c in enumerate("xyz")]
     return out
 
 

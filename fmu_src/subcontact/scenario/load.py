@@ -199,9 +199,12 @@ def _vehicle(rd: Reader, data: dict, path: Path, set_values: tuple):
 def _wall(rd: Reader, data: dict) -> Wall:
     wt = rd.table(data, "wall", {"normal", "offset", "contact_point", "P", "D", "mode", "mu_s", "mu_d", "v_eps",
                                  "v_stribeck", "stiffness", "exponent", "restitution", "surface", "center", "axis",
-                                 "radius"})
+                                 "radius", "semi_axes"})
     defaults = Wall()
     mu_s = rd.number(wt, "mu_s", "wall", default=defaults.mu_s, nonneg=True)
+    if "semi_axes" in wt and wt.get("surface", "plane") != "hull":
+        raise rd.err("wall.semi_axes", f"only a hull (surface = \"hull\") has semi-axes; the surface is "
+                                       f"{clip(repr(wt.get('surface', 'plane')))}")
     try:
         return Wall(n=rd.vector3(wt, "normal", "wall", default=(1.0, 0.0, 0.0)),
                     d=rd.number(wt, "offset", "wall", default=2.0),
@@ -218,7 +221,8 @@ def _wall(rd: Reader, data: dict) -> Wall:
                     surface=rd.string(wt, "surface", "wall", default="plane", choices=SURFACES),
                     center=rd.vector3(wt, "center", "wall", default=defaults.center),
                     axis=rd.vector3(wt, "axis", "wall", default=defaults.axis),
-                    radius=rd.number(wt, "radius", "wall", default=defaults.radius, positive=True))
+                    radius=rd.number(wt, "radius", "wall", default=defaults.radius, positive=True),
+                    semi_axes=rd.vector3(wt, "semi_axes", "wall", default=defaults.semi_axes))
     except WallError as exc:
         raise rd.err("wall", str(exc)) from None
 
@@ -430,10 +434,11 @@ def _outputs(rd: Reader, data: dict, ex: dict | None) -> tuple[float, bool]:
 
 
 def _on_the_wall(rd: Reader, wall: Wall, q0, v0) -> None:
-    """The bilateral wall (the paper's constraint, always active) needs the vehicle on it at t0."""
+    """The bilateral wall (the paper's constraint, always active) needs the vehicle on it at t0 (on the
+    surface: a plane, pipe or hull)."""
     if wall.mode == "bilateral":
-        from ..core.contact import contact_geometry
-        phi, phid, _, _ = contact_geometry(wall, q0, v0)
+        from ..core.contact import surface_geometry
+        phi, phid, _, _, _ = surface_geometry(wall, q0, v0)
         if abs(phi) > 1e-6 or abs(phid) > 1e-6:
             raise rd.err("initial.position", f"the bilateral wall (the paper's constraint, always active) needs "
                                              f"the vehicle on it: varphi(q0) = {phi:.6g} m, varphi_dot = "

@@ -3,6 +3,7 @@
 #include "sc_contact.h"
 
 #include <math.h>
+#include <stddef.h>
 
 int sc_wall_normalize(const double n[3], double d, double n_out[3], double *d_out)
 {
@@ -305,7 +306,7 @@ double sc_cerr_max_substep(const sc_cerr *s, double tau, double tol, double kapp
     return h;
 }
 
-/* ---- curved surfaces: pipe and hull (docs/physics.md, (S1)-(S6)) ---------------------------------------- */
+/* ---- curved surfaces: pipe and hull (docs/physics.md, (S1)-(S9)) ---------------------------------------- */
 
 static double norm3(const double a[3])
 {
@@ -313,7 +314,7 @@ static double norm3(const double a[3])
 }
 
 int sc_surface_init(sc_surface *s, int kind, const double n[3], double d, const double c[3],
-                    const double axis[3], double rho)
+                    const double axis[3], double rho, const double semi[3])
 {
     double u0[3], ec, len, best;
     int i, k;
@@ -323,10 +324,11 @@ int sc_surface_init(sc_surface *s, int kind, const double n[3], double d, const 
         s->e[i] = 0.0;
         s->s0[i] = 0.0;
         s->m[i] = 0.0;
+        s->semi[i] = rho;
     }
     s->d = d;
     s->kind = kind;
-    s->pad_ = 0;
+    s->ellipsoid = 0;
     s->rho = rho;
     if (kind == SC_SURFACE_PLANE)
         return 0;
@@ -334,6 +336,20 @@ int sc_surface_init(sc_surface *s, int kind, const double n[3], double d, const 
         return -1;
     if (!(isfinite(rho) && rho > 0.0) || !isfinite(c[0]) || !isfinite(c[1]) || !isfinite(c[2]))
         return -1;
+    if (kind == SC_SURFACE_HULL && semi != NULL) {
+        /* each semi-axis 0: the radius; three equal: the sphere of that radius (the sphere's own code) */
+        for (i = 0; i < 3; ++i) {
+            if (!(isfinite(semi[i]) && semi[i] >= 0.0))
+                return -1;
+            s->semi[i] = semi[i] > 0.0 ? semi[i] : rho;
+        }
+        if (s->semi[0] == s->semi[1] && s->semi[1] == s->semi[2]) {
+            s->rho = rho = s->semi[0];
+        } else {
+            s->ellipsoid = 1;
+            return 0;
+        }
+    }
     if (kind == SC_SURFACE_PIPE) {
         if (!isfinite(axis[0]) || !isfinite(axis[1]) || !isfinite(axis[2]))
             return -1;
@@ -393,17 +409,108 @@ static void curved_point(const sc_surface *s, const double r_c[3], double x, dou
     *phi = (2.0 * s->rho * my + yy) / (*r + s->rho);
 }
 
+/* The ellipsoid's foot point (S7), (S8): y = p + R r_c - c and t the root of
+ *     F(t) = sum_i a_i^2 y_i^2 / (a_i^2 + t)^2 - 1,
+ * decreasing in t > -min a_i^2, t > 0 outside, t < 0 inside; with L_i = 1 / (a_i^2 + t) and w_i = y_i L_i the
+ * foot point is x_i = a_i^2 w_i, the outward normal there w / |w| and the signed distance varphi = t |w|.
+ * Newton from t = 0 in the bracket where F changes sign (bisection when a step leaves it), to the last ulp
+ * of t. Inside, the root nearest 0 is the foot point while the penetration is less than the smallest radius
+ * of curvature (a contact's millimetres against a hull's metres). */
+static void ellipsoid_point(const sc_surface *s, const double r_c[3], double x, double y, double z,
+                            const double R[9], double w[3], double L[3], double *wn, double *phi)
+{
+    double yv[3], A[3], amin2, amax, t, lo, hi, F, dF, tn;
+    int i, it;
+    yv[0] = (x + (R[0] * r_c[0] + R[1] * r_c[1] + R[2] * r_c[2])) - s->c[0];
+    yv[1] = (y + (R[3] * r_c[0] + R[4] * r_c[1] + R[5] * r_c[2])) - s->c[1];
+    yv[2] = (z + (R[6] * r_c[0] + R[7] * r_c[1] + R[8] * r_c[2])) - s->c[2];
+    amin2 = HUGE_VAL;
+    amax = 0.0;
+    for (i = 0; i < 3; ++i) {
+        A[i] = s->semi[i] * s->semi[i];
+        if (A[i] < amin2)
+            amin2 = A[i];
+        if (s->semi[i] > amax)
+            amax = s->semi[i];
+    }
+    /* the bracket: outside, F(amax |y| - amin^2) <= 0; inside, the pole at -amin^2 */
+    F = yv[0] * yv[0] / A[0] + yv[1] * yv[1] / A[1] + yv[2] * yv[2] / A[2] - 1.0;
+    if (F > 0.0) {
+        lo = 0.0;
+        hi = amax * norm3(yv) - amin2;
+    } else {
+        lo = -amin2;
+        hi = 0.0;
+    }
+    t = 0.0;
+    for (it = 0; it < 200 && F != 0.0; ++it) {
+        dF = 0.0;
+        F = -1.0;
+        for (i = 0; i < 3; ++i) {
+            L[i] = 1.0 / (A[i] + t);
+            w[i] = yv[i] * L[i];
+            F += A[i] * w[i] * w[i];
+            dF -= 2.0 * A[i] * w[i] * w[i] * L[i];
+        }
+        if (F > 0.0)
+            lo = t;
+        else if (F < 0.0)
+            hi = t;
+        else
+            break;
+        tn = t - F / dF;
+        if (!(tn > lo && tn < hi))
+            tn = 0.5 * (lo + hi);
+        if (fabs(tn - t) <= 0x1.0p-52 * (fabs(tn) + amin2)) {
+            t = tn;
+            break;
+        }
+        t = tn;
+    }
+    for (i = 0; i < 3; ++i) {
+        L[i] = 1.0 / (A[i] + t);
+        w[i] = yv[i] * L[i];
+    }
+    *wn = norm3(w);
+    *phi = t * *wn;
+}
+
+/* The ellipsoid's curvature term (S9): (R v_c)^T H (R v_c) with H = dn/dp_c, n = w / |w|:
+ *     dw/dy = diag(L) - (L o w) g^T,   g = (L o A o w) / (w^T (A o L o w))   (g = dt/dy)
+ *     (R v_c)^T H (R v_c) = t_v . (dw/dy R v_c) / |w|,   t_v = (I - n n^T) R v_c. */
+static double ellipsoid_curvature(const sc_surface *s, const double w[3], const double L[3], double wn,
+                                  const double n[3], const double vw[3])
+{
+    double A[3], tv[3], k, gv = 0.0, den = 0.0, q = 0.0;
+    int i;
+    k = n[0] * vw[0] + n[1] * vw[1] + n[2] * vw[2];
+    for (i = 0; i < 3; ++i) {
+        A[i] = s->semi[i] * s->semi[i];
+        tv[i] = vw[i] - k * n[i];
+        gv += L[i] * A[i] * w[i] * vw[i];
+        den += A[i] * w[i] * w[i] * L[i];
+    }
+    for (i = 0; i < 3; ++i)
+        q += tv[i] * (L[i] * vw[i] - L[i] * w[i] * gv / den);
+    return q / wn;
+}
+
 void sc_surface_normal(const sc_surface *s, const double r_c[3], double x, double y, double z, const double R[9],
                        double n_out[3])
 {
     double u[3], r, phi;
     int i;
+    double L[3];
     if (s->kind == SC_SURFACE_PLANE) {
         for (i = 0; i < 3; ++i)
             n_out[i] = s->n[i];
         return;
     }
-    curved_point(s, r_c, x, y, z, R, u, &r, &phi);
+    if (s->ellipsoid) {
+        ellipsoid_point(s, r_c, x, y, z, R, u, L, &r, &phi);
+    } else {
+        curved_point(s, r_c, x, y, z, R, u, &r, &phi);
+    }
     for (i = 0; i < 3; ++i)
         n_out[i] = u[i] / r;
 }
@@ -413,15 +520,19 @@ void sc_surface_geometry(const sc_surface *s, const double r_c[3], double x, dou
 {
     const double cx = r_c[0], cy = r_c[1], cz = r_c[2];
     const double v0 = v[0], v1 = v[1], v2 = v[2], w0 = v[3], w1 = v[4], w2 = v[5];
-    double u[3], r, phi, n[3], nb0, nb1, nb2, m0, m1, m2, o0, o1, o2, s0, s1, s2, vw[3], t[3], k;
+    double u[3], r, phi, n[3], nb0, nb1, nb2, m0, m1, m2, o0, o1, o2, s0, s1, s2, vw[3], t[3], k, L[3];
     int i;
     if (s->kind == SC_SURFACE_PLANE) {
         sc_contact_geometry(s->n, s->d, r_c, x, y, z, v, R, g);
         return;
     }
-    curved_point(s, r_c, x, y, z, R, u, &r, &phi);
+    if (s->ellipsoid) {
+        ellipsoid_point(s, r_c, x, y, z, R, u, L, &r, &phi);   /* u = w, r = |w| (S8) */
+    } else {
+        curved_point(s, r_c, x, y, z, R, u, &r, &phi);
+    }
     for (i = 0; i < 3; ++i)
-        n[i] = u[i] / r;                                   /* (S4): the gradient of varphi at p + R r_c */
+        n[i] = u[i] / r;                                   /* (S4), (S8): the gradient of varphi at p + R r_c */
     nb0 = R[0] * n[0] + R[3] * n[1] + R[6] * n[2];         /* n_b = R^T n */
     nb1 = R[1] * n[0] + R[4] * n[1] + R[7] * n[2];
     nb2 = R[2] * n[0] + R[5] * n[1] + R[8] * n[2];
@@ -441,15 +552,19 @@ void sc_surface_geometry(const sc_surface *s, const double r_c[3], double x, dou
     vw[2] = R[6] * s0 + R[7] * s1 + R[8] * s2;
     /* (S5): (R v_c)^T H (R v_c), H = (I - n n^T [- e e^T]) / |u|: the tangential part of R v_c (across the
        pipe's axis), squared, over the radius of curvature at the point */
-    k = n[0] * vw[0] + n[1] * vw[1] + n[2] * vw[2];
-    for (i = 0; i < 3; ++i)
-        t[i] = vw[i] - k * n[i];
-    if (s->kind == SC_SURFACE_PIPE) {
-        k = s->e[0] * t[0] + s->e[1] * t[1] + s->e[2] * t[2];
+    if (s->ellipsoid) {
+        g->adot_v = -(o0 * s0 + o1 * s1 + o2 * s2) + ellipsoid_curvature(s, u, L, r, n, vw);   /* (S9) */
+    } else {
+        k = n[0] * vw[0] + n[1] * vw[1] + n[2] * vw[2];
         for (i = 0; i < 3; ++i)
-            t[i] = t[i] - k * s->e[i];
+            t[i] = vw[i] - k * n[i];
+        if (s->kind == SC_SURFACE_PIPE) {
+            k = s->e[0] * t[0] + s->e[1] * t[1] + s->e[2] * t[2];
+            for (i = 0; i < 3; ++i)
+                t[i] = t[i] - k * s->e[i];
+        }
+        g->adot_v = -(o0 * s0 + o1 * s1 + o2 * s2) + (t[0] * t[0] + t[1] * t[1] + t[2] * t[2]) / r;
     }
-    g->adot_v = -(o0 * s0 + o1 * s1 + o2 * s2) + (t[0] * t[0] + t[1] * t[1] + t[2] * t[2]) / r;
     g->a[0] = nb0;
     g->a[1] = nb1;
     g->a[2] = nb2;
@@ -466,8 +581,14 @@ double sc_surface_tolerance(const sc_surface *s, const double r_c[3], double P, 
     double S, delta, re[2], im[2], sigma, restored;
     if (s->kind == SC_SURFACE_PLANE)
         return sc_varphi_tolerance(s->n, s->d, r_c, P, D, pos, h);
-    S = fabs(pos[0]) + fabs(pos[1]) + fabs(pos[2]) + norm3(r_c) + norm3(s->s0);
-    delta = SC_SURFACE_ROUNDINGS * 0x1.0p-53 * S;
+    if (s->ellipsoid) {
+        S = fabs(pos[0]) + fabs(pos[1]) + fabs(pos[2]) + norm3(r_c) + norm3(s->c)
+            + fmax(s->semi[0], fmax(s->semi[1], s->semi[2]));
+        delta = SC_ELLIPSOID_ROUNDINGS * 0x1.0p-53 * S;
+    } else {
+        S = fabs(pos[0]) + fabs(pos[1]) + fabs(pos[2]) + norm3(r_c) + norm3(s->s0);
+        delta = SC_SURFACE_ROUNDINGS * 0x1.0p-53 * S;
+    }
     if (!(h > 0.0))
         return delta;
     sc_constraint_roots(P, D, re, im);

@@ -1,7 +1,8 @@
 /* sc_contact: the contact surface (paper Sec. 2.2-2.3): holonomic constraint, its Jacobians, the
  * constraint stabilisation (17), the unilateral rule, friction at the contact point and the compliant
  * Hunt-Crossley law. Surfaces: the plane (the paper's wall), a pipe (cylinder, contact outside) and a hull
- * (sphere, contact outside); docs/physics.md, "Curved contact surfaces", eqs. (S1)-(S6).
+ * (sphere or axis-aligned ellipsoid, contact outside); docs/physics.md, "Curved contact surfaces", eqs.
+ * (S1)-(S9).
  *
  * Wall { p : n . p = d }, unit normal n (NED) into free space, body-fixed contact point r_c:
  *     varphi(q) = n . (p + R r_c) - d,   > 0 free side, = 0 on the wall           (6), (48)
@@ -39,27 +40,35 @@ typedef struct sc_contact_geom {
 enum { SC_SURFACE_PLANE = 0, SC_SURFACE_PIPE = 1, SC_SURFACE_HULL = 2 };
 /* roundings in the longest chain of a curved surface's computed varphi (S2), (S3) */
 #define SC_SURFACE_ROUNDINGS 32
+/* the ellipsoid's varphi (S7): the sphere's chain and the Newton solve's last residual, bounded by as many
+   again */
+#define SC_ELLIPSOID_ROUNDINGS 64
 
 /* A contact surface. Plane: { p : n . p = d }. Pipe: the cylinder of radius rho about the axis through c
- * with unit direction e. Hull: the sphere of radius rho about c. Pipe and hull are held by s0, the surface
- * point nearest the NED origin, and m, the outward unit normal there (s0 = c + rho m), so that varphi is
- * computed from the contact point's displacement from s0 without cancellation (S2), (S3). */
+ * with unit direction e. Hull: the sphere of radius rho about c, or the ellipsoid about c with the
+ * semi-axes semi[0..2] along NED x, y, z (ellipsoid = 1; a sphere when they are equal). Pipe and sphere
+ * are held by s0, the surface point nearest the NED origin, and m, the outward unit normal there (s0 = c +
+ * rho m), so that varphi is computed from the contact point's displacement from s0 without cancellation
+ * (S2), (S3); the ellipsoid's varphi is its signed distance from the foot point (S7). */
 typedef struct sc_surface {
     int32_t kind;       /* SC_SURFACE_* */
-    int32_t pad_;
+    int32_t ellipsoid;  /* hull: 1 an ellipsoid of unequal semi-axes, 0 the sphere */
     double n[3], d;     /* plane: unit normal (NED), offset */
     double c[3];        /* pipe: axis point; hull: centre (as given) */
     double e[3];        /* pipe: unit axis direction */
     double rho;         /* pipe, hull: radius (m) */
     double s0[3];       /* pipe, hull: the reference point on the surface */
     double m[3];        /* pipe, hull: the unit normal at s0 */
+    double semi[3];     /* hull: the semi-axes along NED x, y, z (m; all rho for the sphere) */
 } sc_surface;
 
 /* The surface of the given kind: plane (n unit, d scaled with it: sc_wall_normalize), pipe (c, axis, rho),
- * hull (c, rho); the arguments a kind does not use are ignored. Returns 0, or -1 (kind unknown, radius not
- * finite and > 0, axis zero or not finite, c not finite). */
+ * hull (c, rho, semi: the semi-axes along NED x, y, z, each 0 meaning rho; NULL: all rho); the arguments a
+ * kind does not use are ignored. A hull whose three semi-axes are equal is the sphere of that radius.
+ * Returns 0, or -1 (kind unknown, radius not finite and > 0, a semi-axis not finite and >= 0, axis zero or
+ * not finite, c not finite). */
 int sc_surface_init(sc_surface *s, int kind, const double n[3], double d, const double c[3],
-                    const double axis[3], double rho);
+                    const double axis[3], double rho, const double semi[3]);
 
 /* varphi, varphi_dot, a, adot_v and the normal at the contact point, for any surface (the plane: exactly
  * sc_contact_geometry). */
@@ -70,8 +79,9 @@ void sc_surface_geometry(const sc_surface *s, const double r_c[3], double x, dou
 void sc_surface_normal(const sc_surface *s, const double r_c[3], double x, double y, double z, const double R[9],
                        double n_out[3]);
 
-/* The unilateral rule's tolerance (sc_varphi_tolerance) for any surface: the plane's; pipe and hull with
- * S = |x| + |y| + |z| + |r_c| + |s0| and SC_SURFACE_ROUNDINGS. */
+/* The unilateral rule's tolerance (sc_varphi_tolerance) for any surface: the plane's; pipe and sphere with
+ * S = |x| + |y| + |z| + |r_c| + |s0| and SC_SURFACE_ROUNDINGS; the ellipsoid with S = |x| + |y| + |z| +
+ * |r_c| + |c| + its largest semi-axis and SC_ELLIPSOID_ROUNDINGS. */
 double sc_surface_tolerance(const sc_surface *s, const double r_c[3], double P, double D, const double pos[3],
                             double h);
 

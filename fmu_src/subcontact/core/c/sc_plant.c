@@ -638,7 +638,7 @@ void sc_plant_derive(const sc_plant_config *c, sc_plant_params *p, sc_current_pa
         p->r_c[i] = c->r_c[i];
     }
     p->d = c->d;
-    (void)sc_surface_init(&p->surf, c->surface, c->n, c->d, c->surf_c, c->surf_axis, c->surf_radius);
+    (void)sc_surface_init(&p->surf, c->surface, c->n, c->d, c->surf_c, c->surf_axis, c->surf_radius, c->surf_semi);
     p->P = c->P;
     p->D = c->D;
     p->mode = c->mode;
@@ -825,7 +825,14 @@ int sc_plant_init(const sc_plant_config *c, sc_plant_params *p, sc_current_param
                             isfinite(c->surf_c[i]) ? c->surf_axis[i] : c->surf_c[i]);
         if (!(isfinite(c->surf_radius) && c->surf_radius > 0.0))
             return fail(msg, len, "'wall.radius' must be a finite number > 0 (m), got %.17g", c->surf_radius);
-        if (sc_surface_init(&sf, c->surface, nn, dd, c->surf_c, c->surf_axis, c->surf_radius) != 0)
+        for (i = 0; i < 3; ++i)
+            if (!(isfinite(c->surf_semi[i]) && c->surf_semi[i] >= 0.0)) {
+                static const char *const sn[3] = {"x", "y", "z"};
+                snprintf(buf, sizeof buf, "the hull's semi-axis 'wall.semi.%s' must be a finite number >= 0 (m; 0: "
+                         "wall.radius), got %%.17g", sn[i]);
+                return fail(msg, len, buf, c->surf_semi[i]);
+            }
+        if (sc_surface_init(&sf, c->surface, nn, dd, c->surf_c, c->surf_axis, c->surf_radius, c->surf_semi) != 0)
             return fail(msg, len, "the pipe's axis 'wall.axis.x', 'wall.axis.y', 'wall.axis.z' must be non-zero%.0s",
                         0.0);
     }

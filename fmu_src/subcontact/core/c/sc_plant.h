@@ -99,10 +99,11 @@ typedef struct sc_plant_config {
     int32_t max_substeps;
     int32_t pad1_;
     /* the contact surface: wall.surface (SC_SURFACE_*, default the plane), wall.c.{x,y,z} (pipe: axis point;
-       hull: centre), wall.axis.{x,y,z} (pipe), wall.radius (pipe, hull) */
+       hull: centre), wall.axis.{x,y,z} (pipe), wall.radius (pipe, hull), wall.semi.{x,y,z} (hull: the
+       ellipsoid's semi-axes along NED x, y, z; 0, the default: wall.radius) */
     int32_t surface;
     int32_t pad2_;
-    double surf_c[3], surf_axis[3], surf_radius;
+    double surf_c[3], surf_axis[3], surf_radius, surf_semi[3];
 } sc_plant_config;
 
 /* The FMU's state between calls (plain data: FMU get/set/serialize state is a memcpy). */
