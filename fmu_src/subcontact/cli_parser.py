@@ -205,6 +205,9 @@ def _add_score_command(sub, handlers) -> None:
     sc.add_argument("--fmus", help="directory of built FMUs (default: build/fmus, built when missing or stale)")
     sc.add_argument("--timeout", type=float, metavar="SECONDS", help="wall-clock limit of each run (a run past it is "
                     "a failed row)")
+    sc.add_argument("--engine", choices=("subcontact", "libcosim", "ecos"), default="subcontact",
+                    help="co-simulation engine of the runs (default: ours; libcosim or ecos run the tasks their "
+                    "features allow in their Jacobi scheme, the others are skipped rows with the reason)")
     sc.add_argument("--quiet", action="store_true", help="no progress bar")
     sc.set_defaults(func=handlers["score"])
 

@@ -72,13 +72,15 @@ def cmd_score(a) -> int:
         raise Usage(f"--workers {a.workers}: must be >= 1" if a.workers < 1 else "--workers and --dask: give one")
     if a.timeout is not None and not (a.timeout > 0 and math.isfinite(a.timeout)):
         raise Usage(f"--timeout {a.timeout}: must be a number of seconds > 0")
+    if a.engine != "subcontact" and a.dask is not None:
+        raise Usage(f"--engine {a.engine} runs on this machine: give --workers, not --dask")
     try:
         if a.dask is not None:
             check_dask_address(a.dask)
         card, files = score_into(a.controller, Path(a.out) if a.out else Path("results") / "score" /
                                  Path(a.controller).stem, [t for t in (a.tasks or "").split(",") if t.strip()] or None,
                                  workers=a.workers, dask=a.dask, fmu_dir=Path(a.fmus) if a.fmus else None,
-                                 progress=not a.quiet, timeout=a.timeout)
+                                 progress=not a.quiet, timeout=a.timeout, engine=a.engine)
     except (ControllerError, TaskError, SweepError, ResultsDirError) as exc:
         raise Usage(exc) from None
     except (FMUError, OSError) as exc:

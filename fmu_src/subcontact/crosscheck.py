@@ -40,7 +40,7 @@ from .scenario import Scenario
 from .ssp import export_ssp
 from .timegrid import whole_steps
 
-__all__ = ["SIGNALS", "compare", "crosscheck", "format_table", "TOOLS"]
+__all__ = ["SIGNALS", "compare", "crosscheck", "format_table", "run_isolated", "TOOLS"]
 
 TOOLS = ("fmpy", "libcosim", "ecos")
 SIGNALS = ([("plant", f"q.{n}") for n in Q_NAMES] + [("plant", f"v.{n}") for n in V_NAMES]
@@ -73,13 +73,20 @@ class _Timing:
         self.name, self.start, self.step = name, start, step
 
 
-def _run_isolated(tool: str, scen: Scenario, ssp: Path, n_steps: int, tmp: Path) -> np.ndarray:
+def run_isolated(tool: str, scen, ssp: Path, n_steps: int, tmp: Path, signals=None) -> np.ndarray:
     """Run one external tool in its own process: libcosim and ecos each work alone, but loading both
-    into one process with these FMUs corrupts the heap at exit (glibc abort)."""
+    into one process with these FMUs corrupts the heap at exit (glibc abort). ``signals``: the
+    (instance, variable) pairs to record (default SIGNALS, from step 1), or with them the initial
+    sample too (rows 0..n: subcontact score's recording)."""
+    import json
     import subprocess
     out = tmp / f"{tool}.npy"
     cmd = [sys.executable, "-m", "subcontact.crosscheck", tool, str(ssp), str(n_steps), repr(scen.start),
            repr(scen.step), scen.name, str(out)]
+    if signals is not None:
+        sig = tmp / f"{tool}-signals.json"
+        sig.write_text(json.dumps([list(x) for x in signals]))
+        cmd.append(str(sig))
     import signal
 
     from . import procs
@@ -125,7 +132,9 @@ def _worker_env(tmp: Path, tool: str) -> dict:
     return {**os.environ, "TMPDIR": str(d), "TEMP": str(d), "TMP": str(d)}
 
 
-def run_libcosim(scen, ssp: Path, n_steps: int) -> np.ndarray:
+def run_libcosim(scen, ssp: Path, n_steps: int, signals=None) -> np.ndarray:
+    """libcosim's samples of ``signals`` (default SIGNALS) at steps 1..n; with ``signals`` given, also the
+    initial sample (step 0) as the first row."""
     from libcosimpy.CosimEnums import CosimVariableType
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
@@ -139,21 +148,29 @@ def run_libcosim(scen, ssp: Path, n_steps: int) -> np.ndarray:
     ts = CosimObserver.create_time_series(buffer_size=n_steps + 16)
     ex.add_observer(ts)
     keys = []
-    for inst, var in SIGNALS:
+    first = signals is not None
+    signals = SIGNALS if signals is None else signals
+    for inst, var in signals:
         idx = ex.slave_index_from_instance_name(inst)
         vr = {v.name.decode(): v.reference for v in ex.slave_variables(idx)}[var]
         ts.start_time_series(idx, vr, CosimVariableType.REAL)
         keys.append((idx, vr))
     if not ex.step(n_steps):
         raise RuntimeError("libcosim: step failed")
-    out = np.empty((n_steps, 1 + len(SIGNALS)))
+    out = np.empty((n_steps + first, 1 + len(signals)))
     for j, (idx, vr) in enumerate(keys):
         # from_step=1: libcosimpy 0.0.6 drops the last sample when asked from step 0
         t_ns, steps, vals = ts.time_series_real_samples(idx, vr, from_step=1, sample_count=n_steps)
         if len(vals) != n_steps or list(steps) != list(range(1, n_steps + 1)):
-            raise RuntimeError(f"libcosim returned {len(vals)} samples (steps {steps[:3]}...) for {SIGNALS[j]}")
-        out[:, 1 + j] = vals
-        out[:, 0] = scen.start + np.array(t_ns, dtype=np.int64) * 1e-9
+            raise RuntimeError(f"libcosim returned {len(vals)} samples (steps {steps[:3]}...) for {signals[j]}")
+        out[first:, 1 + j] = vals
+        out[first:, 0] = scen.start + np.array(t_ns, dtype=np.int64) * 1e-9
+        if first:
+            # (two asked for: libcosimpy 0.0.6 returns one fewer than asked from step 0)
+            t0, s0, v0 = ts.time_series_real_samples(idx, vr, from_step=0, sample_count=2)
+            if not len(s0) or s0[0] != 0:
+                raise RuntimeError(f"libcosim has no initial sample of {signals[j]}")
+            out[0, 0], out[0, 1 + j] = scen.start, v0[0]
     return out
 
 
@@ -163,14 +180,17 @@ def _preload_tbb():
         ctypes.CDLL(str(lib), mode=ctypes.RTLD_GLOBAL)
 
 
-def run_ecos(scen, ssp: Path, n_steps: int) -> np.ndarray:
+def run_ecos(scen, ssp: Path, n_steps: int, signals=None) -> np.ndarray:
+    """ecos's samples of ``signals`` (default SIGNALS) after steps 1..n (its listener's); with ``signals``
+    given, also the values after its initialisation as the first row."""
     _preload_tbb()
     from ecospy import EcosSimulation, SimulationListener
     from ecospy.lib import EcosLib
 
     EcosLib.set_log_level("warn")
     sim = EcosSimulation(ssp_path=str(ssp), step_size=scen.step)
-    names = [f"{i}::{v}" for i, v in SIGNALS]
+    first = signals is not None
+    names = [f"{i}::{v}" for i, v in (SIGNALS if signals is None else signals)]
     rows = []
 
     class _Rec(SimulationListener):
@@ -181,13 +201,15 @@ def run_ecos(scen, ssp: Path, n_steps: int) -> np.ndarray:
     try:
         if not sim.init(parameter_set=scen.name):
             raise RuntimeError("ecos: init failed")
+        if first:
+            rows.append([sim.get_real(n) for n in names])
         sim.step(n_steps)
     finally:
         sim.terminate()
-    if len(rows) != n_steps:
-        raise RuntimeError(f"ecos: {len(rows)} samples for {n_steps} steps")
-    out = np.empty((n_steps, 1 + len(SIGNALS)))
-    out[:, 0] = scen.start + scen.step * np.arange(1, n_steps + 1)   # by step index, not ecos's float sum
+    if len(rows) != n_steps + first:
+        raise RuntimeError(f"ecos: {len(rows) - first} samples for {n_steps} steps")
+    out = np.empty((n_steps + first, 1 + len(names)))
+    out[:, 0] = scen.start + scen.step * np.arange(1 - first, n_steps + 1)   # by step index, not ecos's float sum
     out[:, 1:] = np.array(rows)
     return out
 
@@ -274,7 +296,7 @@ def crosscheck(scen: Scenario, tools=TOOLS, run: str | None = None, stop: float 
         for tool in tools:
             if tool == "fmpy":
                 continue
-            data = _run_isolated(tool, scen, ssp, n, Path(tmp))
+            data = run_isolated(tool, scen, ssp, n, Path(tmp))
             # a tolerance scaled by the step (as timegrid's), not by |stop|
             if np.max(np.abs(data[:, 0] - ref[:, 0])) > max(1e-6 * scen.step, 4 * math.ulp(abs(t_stop))):
                 raise RuntimeError(f"{tool}: time labels do not match t_k = t0 + k h")
@@ -303,9 +325,11 @@ def format_table(report: dict) -> str:
 
 
 def _worker(argv):
-    tool, ssp, n, start, step, name, out = argv
+    import json
+    tool, ssp, n, start, step, name, out = argv[:7]
+    signals = [tuple(x) for x in json.loads(Path(argv[7]).read_text())] if len(argv) > 7 else None
     timing = _Timing(name, float(start), float(step))
-    data = (run_libcosim if tool == "libcosim" else run_ecos)(timing, Path(ssp), int(n))
+    data = (run_libcosim if tool == "libcosim" else run_ecos)(timing, Path(ssp), int(n), signals)
     np.save(out, data)
     sys.stdout.flush()
     # leave without running the native libraries' exit handlers (the result is on disk already)

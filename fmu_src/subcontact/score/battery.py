@@ -15,6 +15,7 @@ import numpy as np
 from ..metrics import score_metrics
 from .card import Scorecard, build_scorecard
 from .controllers import USER, UserController, runs_for, user_controller
+from .engines import ENGINES, JACOBI, OURS, engine_problem, run_engine_tasks
 from .tasks import Task, Variant, load_tasks, task_scenario
 
 __all__ = ["score", "plan", "row_extra", "SERIES_POINTS"]
@@ -49,9 +50,21 @@ def _nominal_m_hat(task: Task):
     return task_scenario(task, Variant("nominal"), runs_for(None)).vehicle.M_hat()
 
 
-def plan(tasks: list[Task], user: UserController | None, timeout: float | None = None):
-    """(executor tasks, rows known without running: skipped tasks and a user's FMU that does not fit the
-    role, {task name: {variant name: Variant}})."""
+def _variant_scenario(task: Task, v: Variant, runs, extra: tuple, engine: str):
+    """(the variant's scenario, '') or (None, why the engine cannot run it): another engine runs the
+    Jacobi scheme, which the scenario may refuse (a step beyond its force-loop bound)."""
+    from ..core.errors import SubcontactError
+    if engine == OURS:
+        return task_scenario(task, Variant(v.name, v.overrides + extra, v.seed, v.values), runs), ""
+    try:
+        return task_scenario(task, Variant(v.name, v.overrides + extra + (JACOBI,), v.seed, v.values), runs), ""
+    except SubcontactError as exc:
+        return None, f"{engine} is a Jacobi master, which this task's scenario refuses: {exc}"[:600]
+
+
+def plan(tasks: list[Task], user: UserController | None, timeout: float | None = None, engine: str = OURS):
+    """(executor tasks, rows known without running: skipped tasks, runs the engine cannot do and a user's
+    FMU that does not fit the role)."""
     from ..sweep.spec import scenario_hash
     todo: list[dict] = []
     known: list[dict] = []
@@ -67,9 +80,18 @@ def plan(tasks: list[Task], user: UserController | None, timeout: float | None =
                        "message": user.reason()} for v in task.variants]
         runs = runs_for(user, _nominal_m_hat(task))
         for v in task.variants:
-            extra = (f"experiment.timeout={timeout!r}",) if timeout is not None else ()
-            scen = task_scenario(task, Variant(v.name, v.overrides + extra, v.seed, v.values), runs)
+            extra = (f"experiment.timeout={timeout!r}",) if timeout is not None and engine == OURS else ()
+            scen, why = _variant_scenario(task, v, runs, extra, engine)
+            if scen is None:
+                known += [{"task": task.name, "variant": v.name, "run": r["name"], "status": "skipped",
+                           "message": why} for r in runs + list(task.runs)]
+                continue
             for run in scen.runs:
+                why = engine_problem(engine, scen, run)
+                if why:
+                    known.append({"task": task.name, "variant": v.name, "run": run.name, "status": "skipped",
+                                  "message": why})
+                    continue
                 todo.append({"point": len(todo), "run": run.name, "hash": scenario_hash(scen, run.name),
                              "values": {"task": task.name, "variant": v.name}, "scenario": scen,
                              "reuse": True, "extra_metrics": row_extra,
@@ -81,27 +103,39 @@ def plan(tasks: list[Task], user: UserController | None, timeout: float | None =
 
 def score(controller, tasks=None, *, workers: int | None = None, dask: str | None = None,
           fmu_dir: Path | None = None, progress: bool = False, timeout: float | None = None,
-          baselines_only: bool = False) -> Scorecard:
+          baselines_only: bool = False, engine: str = OURS) -> Scorecard:
     """Score the controller FMU ``controller`` on ``tasks`` (names or task files, or loaded Tasks; None: the
     default battery, tasks/*.toml) against the baselines, in memory: every run a row of the returned
     :class:`Scorecard`, whatever happened to it (a run that fails, diverges or is unstable is a row with
     its status and reason; a FMU that does not meet the controller role gives failed rows naming what is
     missing). ``workers``: local worker processes (default: one per core; 1 runs in this process);
     ``dask``: ``local:N`` or a scheduler's address instead. ``timeout``: wall-clock limit of each run (s).
-    Raises TaskError (a task file or name), ControllerError (not a readable file)."""
+    ``engine``: the co-simulation engine of the runs, ours (default) or libcosim or ecos
+    (:mod:`subcontact.score.engines`: the Jacobi scheme, ``workers`` engine processes at a time; what an
+    engine cannot run is a skipped row with the reason).
+    Raises TaskError (a task file or name), ControllerError (not a readable file), ValueError (the engine)."""
     from ..fmustore import ensure_fmus
     from ..sweep.run import default_workers
+    if engine not in ENGINES:
+        raise ValueError(f"engine {engine!r}: one of {', '.join(ENGINES)}")
+    if engine != OURS and dask:
+        raise ValueError(f"--engine {engine} runs on this machine: give --workers, not --dask")
     t0 = time.perf_counter()
     task_list = list(tasks) if tasks and all(isinstance(t, Task) for t in tasks) else load_tasks(tasks)
     user = None if baselines_only else user_controller(controller)
     fmu_dir = ensure_fmus(fmu_dir, quiet=True)
-    todo, rows = plan(task_list, user, timeout)
+    todo, rows = plan(task_list, user, timeout, engine)
     workers = workers or default_workers()
     executor = f"dask {dask}" if dask else f"local processes x {min(workers, max(1, len(todo)))}"
+    if engine != OURS:
+        executor = f"{engine} (Jacobi), {min(workers, max(1, len(todo)))} engine processes at a time"
     if todo:
         from ..sweep.dask_executor import run_dask
         from ..sweep.local import run_local
-        it = run_dask(todo, fmu_dir, dask) if dask else run_local(todo, fmu_dir, workers)
+        if engine != OURS:
+            it = run_engine_tasks(todo, fmu_dir, engine, workers)
+        else:
+            it = run_dask(todo, fmu_dir, dask) if dask else run_local(todo, fmu_dir, workers)
         bar = None
         if progress:
             import sys
@@ -118,7 +152,7 @@ def score(controller, tasks=None, *, workers: int | None = None, dask: str | Non
             if bar is not None:
                 bar.close()
     wall = time.perf_counter() - t0
-    meta = {"executor": executor, "wall_time_s": wall, "runs": len(todo),
+    meta = {"engine": engine, "executor": executor, "wall_time_s": wall, "runs": len(todo),
             "load_average": list(os.getloadavg()) if hasattr(os, "getloadavg") else None,
             "timeout": timeout if timeout is not None else math.nan}
     return build_scorecard(task_list, user, rows, meta)
