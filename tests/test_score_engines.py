@@ -75,6 +75,8 @@ def test_what_an_engine_cannot_run_is_skipped_with_the_reason(cards):
     assert step and {r["status"] for r in step} == {"skipped"}
     assert all("Jacobi" in r["reason"] and "bound" in r["reason"] for r in step), step[0]["reason"]
     assert card.task("realistic_1khz")["ranking"] == []
+    assert "at its own step" in card.task("realistic_1khz")["skipped"]     # the task, as a whole, was skipped
+    assert card.task("short")["skipped"] is None
 
 
 def test_ecos_posture_metrics_equal_ours(cards, fmus):

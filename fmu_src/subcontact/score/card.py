@@ -103,6 +103,16 @@ def _aggregate(task: Task, rows: list[dict]) -> dict:
     return out
 
 
+def _skipped(task: Task, rows: list[dict]):
+    """Why the whole task was skipped (its scenario not installed, or an engine that could run none of its
+    runs: the reasons of its rows), or None."""
+    if not task.available():
+        return task.skip_reason()
+    if rows and all(r["status"] == "skipped" for r in rows):
+        return "; ".join(dict.fromkeys(r["reason"] for r in rows))[:1000]
+    return None
+
+
 def _rank_key(task: Task, agg: dict, c: str):
     a = agg[c]
     v = a["mean"].get(task.rank_by)
@@ -138,7 +148,7 @@ def build_scorecard(tasks: list[Task], user, raw_rows: list[dict], meta: dict) -
                  "rank_by": task.rank_by, "pass_fraction": task.pass_fraction,
                  "thresholds": [{"metric": th.metric, "max": _number(th.max), "min": _number(th.min),
                                  "text": th.text()} for th in task.thresholds],
-                 "montecarlo": dict(task.montecarlo), "skipped": task.skip_reason() if not task.available() else None,
+                 "montecarlo": dict(task.montecarlo), "skipped": _skipped(task, rows),
                  "rows": rows, "results": agg, "ranking": ranking}
         if user is not None and USER in agg and not agg[USER]["skipped"]:
             pos = ranking.index(USER)
