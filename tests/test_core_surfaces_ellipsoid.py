@@ -256,3 +256,53 @@ def test_scenario_semi_axes(tmp_path):
         p.write_text(base.replace(old, new))
         with pytest.raises(ScenarioError, match=pattern):
             load_scenario(p)
+
+
+def test_compliant_ellipsoid_force_is_hunt_crossley_of_the_distance(rexrov):
+    """mode compliant on the ellipsoid: at rest, lambda = k delta^n with delta = -varphi the penetration; at
+    the end of the x semi-axis, within the radius of curvature there, the nearest surface point is the axis
+    end, so varphi = -delta exactly (to the position's rounding) and the normal is (1, 0, 0)."""
+    wall = Wall(surface="hull", center=(-3.0, 0.5, 1.0), semi_axes=SEMI, mode="compliant", k=2e6, exponent=1.5)
+    plant = Plant(rexrov, wall)
+    for delta in (1e-4, 1e-3, 4e-3):
+        x = (-3.0 + SEMI[0] - delta, 0.5, 1.0) + (0.0,) * 9
+        phi = plant.constraint_error(x)[0]
+        assert phi == pytest.approx(-delta, rel=1e-11)
+        assert plant.contact_force(x, (0.0,) * 6) == pytest.approx(2e6 * (-phi)**1.5, rel=1e-13)
+        np.testing.assert_allclose(plant.contact_normal(x), (1.0, 0.0, 0.0), atol=1e-15)
+
+
+def test_unilateral_ellipsoid_holds_a_push_and_releases_a_pull(rexrov, indep):
+    """A body pressed onto the ellipsoid off its axes (r_c != 0, tilted) with 2500 N along the normal stays on
+    it with a steady compressive force (the ellipsoid's unilateral tolerance absorbs varphi's rounding and the
+    Newton solve's), and a pull of 2500 N releases it at the first step."""
+    from subcontact.core.vehicle import skew
+    wall = Wall(surface="hull", center=(2.0, 0.0, 1.5), semi_axes=(1.2, 2.0, 0.8), r_c=(0.4, 0.15, -0.2),
+                mode="unilateral")
+    plant = Plant(rexrov, wall)
+    att = (0.1, -0.15, 0.2)
+    R = indep.R(*att)
+    a = np.asarray(wall.semi_axes)
+    d = np.array([0.5, -0.4, -0.75])
+    pc = np.asarray(wall.center) + a * d / np.linalg.norm(d)
+    x = tuple(pc - R @ np.asarray(wall.r_c)) + att + (0.0,) * 6
+    n_b = R.T @ np.array(plant.contact_normal(x))
+    h = 5e-5
+
+    def push(F):
+        f = -F * n_b
+        return tuple(np.r_[f, skew(wall.r_c) @ f])
+    lam = []
+    xs = x
+    for k in range(600):
+        u = push(2500.0)
+        lam.append(plant.contact_force(xs, u, h=None if k == 0 else h))
+        xs = plant.step(xs, u, h)
+        assert plant.is_active(xs, u, h=h), k
+    lam = np.array(lam)
+    assert lam.min() > 0.0 and np.abs(np.diff(lam)).max() < 5.0
+    assert abs(plant.constraint_error(xs)[0]) < 1e-12
+    pull = push(-2500.0)
+    x1 = plant.step(xs, pull, h)
+    assert not plant.is_active(xs, pull, h=h)
+    assert plant.constraint_error(x1)[0] > 0.0
