@@ -24,7 +24,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-pytestmark = pytest.mark.slow   # scores a user controller on a battery of closed-loop runs (and starts chromium)
 REPO = Path(__file__).resolve().parent.parent
 TEMPLATE = REPO / "examples" / "controller_template" / "pdpi_controller.py"
 PYTHONFMU = Path(sys.executable).parent / "pythonfmu"
@@ -284,17 +283,19 @@ def test_cli_refuses_a_controller_that_misses_the_role(tmp_path, bad_fmus, fmus)
 
 
 def test_skipped_task_is_a_row_with_its_reason(tmp_path, user_fmu, fmus):
-    """A task whose scenario this installation does not have (a plant feature it ``requires``) is scored as
-    rows with status skipped and the reason, never an error that loses the scorecard."""
+    """A task whose scenario is not installed (a plant feature it `requires`) gives rows with status
+    skipped and the reason, for every controller, and the rest of the scorecard is scored."""
     from subcontact.score import score, summary_table
-    task = tmp_path / "needs_feature.toml"
-    task.write_text('[task]\nname = "needs_feature"\ndescription = "a task for a plant feature not installed"\n'
-                    'scenario = "no_such_scenario"\nrequires = "the plant\'s teleporter surface"\n'
-                    'rank_by = "lambda_rms_error"\n\n[thresholds]\nlambda_max_error = { max = 2.0 }\n')
-    card = score(user_fmu, [str(task)], workers=1, fmu_dir=fmus)
-    t = card.task("needs_feature")
-    assert "the plant's teleporter surface" in t["skipped"] and "no_such_scenario" in t["skipped"], t["skipped"]
+    p = tmp_path / "future.toml"
+    p.write_text('[task]\nname = "future"\nscenario = "no_such_surface_task"\n'
+                 'requires = "a plant surface this installation lacks"\n')
+    q = tmp_path / "tiny.toml"
+    q.write_text('[task]\nname = "tiny"\nscenario = "paper_setpoint"\nset = ["experiment.stop=0.1"]\n')
+    card = score(user_fmu, [str(p), str(q)], workers=1, fmu_dir=fmus)
+    t = card.task("future")
+    assert "needs a plant surface this installation lacks" in t["skipped"] and "no_such_surface_task" in t["skipped"]
     assert {r["status"] for r in t["rows"]} == {"skipped"} and len(t["rows"]) == 4
+    assert {r["status"] for r in card.rows("tiny")} == {"completed"}
     assert "skipped" in summary_table(card)
 
 
