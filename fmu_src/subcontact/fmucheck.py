@@ -28,7 +28,7 @@ import sys
 import zipfile
 from pathlib import Path
 
-__all__ = ["FMI2_CS_FUNCTIONS", "binary_problems", "identity_problems", "probe_fmu",
+__all__ = ["FMI2_CS_FUNCTIONS", "FMI3_CS_FUNCTIONS", "binary_problems", "identity_problems", "probe_fmu",
            "expected_variables"]
 
 #: every function an FMI 2.0 co-simulation binary exports (FMI 2.0.x sec. 2.1 and 4.2; fmpy binds them all)
@@ -42,15 +42,30 @@ FMI2_CS_FUNCTIONS = (
     "fmi2DoStep", "fmi2CancelStep", "fmi2GetStatus", "fmi2GetRealStatus", "fmi2GetIntegerStatus",
     "fmi2GetBooleanStatus", "fmi2GetStringStatus")
 
+#: the FMI 3.0 functions a co-simulation binary exports (FMI 3.0 sec. 2.3: every function of the common and
+#: the co-simulation interface, supported or not)
+FMI3_CS_FUNCTIONS = tuple(f"fmi3{n}" for n in (
+    "GetVersion", "SetDebugLogging", "InstantiateCoSimulation", "FreeInstance", "EnterInitializationMode",
+    "ExitInitializationMode", "EnterEventMode", "Terminate", "Reset", "GetFloat32", "GetFloat64", "GetInt8",
+    "GetUInt8", "GetInt16", "GetUInt16", "GetInt32", "GetUInt32", "GetInt64", "GetUInt64", "GetBoolean",
+    "GetString", "GetBinary", "GetClock", "SetFloat32", "SetFloat64", "SetInt8", "SetUInt8", "SetInt16",
+    "SetUInt16", "SetInt32", "SetUInt32", "SetInt64", "SetUInt64", "SetBoolean", "SetString", "SetBinary",
+    "SetClock", "GetNumberOfVariableDependencies", "GetVariableDependencies", "GetFMUState", "SetFMUState",
+    "FreeFMUState", "SerializedFMUStateSize", "SerializeFMUState", "DeserializeFMUState",
+    "GetDirectionalDerivative", "GetAdjointDerivative", "EnterConfigurationMode", "ExitConfigurationMode",
+    "GetIntervalDecimal", "GetIntervalFraction", "GetShiftDecimal", "GetShiftFraction", "SetIntervalDecimal",
+    "SetIntervalFraction", "SetShiftDecimal", "SetShiftFraction", "EvaluateDiscreteStates",
+    "UpdateDiscreteStates", "EnterStepMode", "GetOutputDerivatives", "DoStep"))
+
 #: larger than any FMU binary we know of (pythonfmu's is ~1 MB, ours ~0.1 MB)
 BINARY_SIZE_LIMIT = 256 << 20
 
 _ET_DYN, _EM_X86_64, _PT_LOAD, _SHT_DYNSYM, _SHN_UNDEF = 3, 62, 1, 11, 0
 
 
-def elf_problems(data: bytes) -> list[str]:
-    """Problems of an x86-64 ELF shared object given as bytes (empty: complete, defines the FMI 2.0
-    co-simulation functions)."""
+def elf_problems(data: bytes, functions: tuple = FMI2_CS_FUNCTIONS, fmi: str = "2.0") -> list[str]:
+    """Problems of an x86-64 ELF shared object given as bytes (empty: complete, defines the FMI ``fmi``
+    co-simulation ``functions``)."""
     n = len(data)
     if n < 64 or data[:4] != b"\x7fELF":
         return [f"not an ELF shared object ({n} bytes, starts {data[:4]!r})"]
@@ -89,16 +104,17 @@ def elf_problems(data: bytes) -> list[str]:
                 continue
             end = data.find(b"\0", str_off + st_name, str_off + str_size)
             defined.add(data[str_off + st_name:end if end >= 0 else str_off + str_size].decode("latin-1"))
-    missing = [f for f in FMI2_CS_FUNCTIONS if f not in defined]
+    missing = [f for f in functions if f not in defined]
     if missing:
-        return [f"the binary does not export {len(missing)} of the {len(FMI2_CS_FUNCTIONS)} FMI 2.0 functions "
+        return [f"the binary does not export {len(missing)} of the {len(functions)} FMI {fmi} functions "
                 f"({', '.join(missing[:4])}{' ...' if len(missing) > 4 else ''})"]
     return []
 
 
 def binary_problems(fmu_path: Path, z: zipfile.ZipFile | None = None) -> list[str]:
-    """Problems of an FMU's Linux binary (``binaries/linux64/<modelIdentifier>.so``), read from the
-    archive and never loaded. An FMU without one gets one problem saying so."""
+    """Problems of an FMU's Linux binary (``binaries/linux64/<modelIdentifier>.so``; FMI 3.0:
+    ``binaries/x86_64-linux/``), read from the archive and never loaded. An FMU without one gets one
+    problem saying so."""
     from lxml import etree
     own = z is None
     try:
@@ -111,7 +127,8 @@ def binary_problems(fmu_path: Path, z: zipfile.ZipFile | None = None) -> list[st
             model = cs.get("modelIdentifier") if cs is not None else None
             if not model:
                 return ["modelDescription.xml declares no CoSimulation modelIdentifier"]
-            name = f"binaries/linux64/{model}.so"
+            fmi3 = root.get("fmiVersion") == "3.0"
+            name = f"binaries/{'x86_64-linux' if fmi3 else 'linux64'}/{model}.so"
             try:
                 info = z.getinfo(name)
             except KeyError:
@@ -125,6 +142,8 @@ def binary_problems(fmu_path: Path, z: zipfile.ZipFile | None = None) -> list[st
     except (OSError, zipfile.BadZipFile, EOFError, NotImplementedError, ValueError, KeyError,
             etree.XMLSyntaxError) as exc:
         return [f"cannot read the Linux binary from the archive: {exc}"]
+    if fmi3:
+        return [f"{name}: {p}" for p in elf_problems(data, FMI3_CS_FUNCTIONS, "3.0")]
     return [f"{name}: {p}" for p in elf_problems(data)]
 
 

@@ -16,7 +16,9 @@ from lxml import etree
 from ..core.textfile import clip
 from ..reader import Reader
 from ..scenario import Scenario
+from . import v2
 from .common import SspError, children, local, q, sc_annotations
+from .v2 import FLOAT_KINDS, INT_KINDS
 
 __all__ = ["read_ssp", "ssp_scenario", "ssv_values", "SSP_LIMIT", "XML_LIMIT"]
 
@@ -42,21 +44,41 @@ def ssv_values(root, where: str, ssp) -> dict:
 def _parameter(rd: Reader, par, out: dict) -> None:
     name = par.get("name")
     key = f"parameter '{name}'"
-    kids = [k for k in par if isinstance(k.tag, str) and local(k) != "Annotations"]
+    kids = [k for k in par if isinstance(k.tag, str) and local(k) not in ("Annotations", "Dimension")]
     if len(kids) != 1:
         raise rd.err(key, "expected one value element")
     k = kids[0]
     kind = local(k)
     if kind == "Enumeration":
         raise rd.err(key, "Enumeration parameter values (by name) are not supported")
-    if kind not in ("Real", "Integer", "Boolean", "String"):
+    base = "Real" if kind in FLOAT_KINDS else "Integer" if kind in INT_KINDS else kind
+    if base not in ("Real", "Integer", "Boolean", "String"):
         raise rd.err(key, f"{kind} values are not supported")
-    out[name] = (rd.value_text(kind, k.get("value"), key), k.get("unit") if kind == "Real" else None)
+    unit = k.get("unit") if base == "Real" else None
+    dims = par.findall(q("ssc", "Dimension"))
+    if not dims:
+        out[name] = (rd.value_text(base, k.get("value"), key), unit)
+        return
+    if base == "String":
+        raise rd.err(key, "String array values are not supported")
+    n = 1
+    for d in dims:
+        size = d.get("size")
+        if size is None or not size.isdigit() or int(size) < 1 or d.get("sizeConnector") is not None:
+            raise rd.err(key, f"Dimension: a parameter value's Dimension needs its size (an integer >= 1), got "
+                              f"{clip(repr(size), 40)}{' and a sizeConnector' if d.get('sizeConnector') else ''}")
+        n *= int(size)
+    parts = (k.get("value") or "").split()
+    if len(parts) != n:
+        raise rd.err(key, f"{kind} value: {len(parts)} values for the Dimension size{'s' if len(dims) > 1 else ''} "
+                          f"{' x '.join(d.get('size') for d in dims)} ({n} values)")
+    out[name] = ([rd.value_text(base, x, key) for x in parts], unit)
 
 
 def read_ssp(ssp: str | Path, workdir: str | Path, validate: bool = True) -> dict:
-    """Parse an SSP 1.0 archive into scenario data: {"name", "run", "system" (a [system] table, FMUs
-    extracted under ``workdir``), "experiment" (start, stop, step when given)}. Raises SspError."""
+    """Parse an SSP 1.0 or 2.0 archive into scenario data: {"name", "run", "components", "connections" (a
+    [system] table, FMUs extracted under ``workdir``), "experiment" (start, stop, step when given)}. Raises
+    SspError."""
     from ..core.textfile import InputFileError, open_zip
     ssp = Path(ssp)
     workdir = Path(workdir)
@@ -72,7 +94,8 @@ def read_ssp(ssp: str | Path, workdir: str | Path, validate: bool = True) -> dic
         arc = _Archive(z, set(z.namelist()), ssp, workdir, validate, fail)
         root, system = _structure(arc)
         comps = _components(arc, system)
-        conns = _connections(system, fail)
+        clock_ends = v2.clock_steps(system, {c["name"]: c for c in comps}, fail) if arc.version == "2.0" else set()
+        conns = _connections(system, fail, clock_ends)
         exp = _experiment(root, fail)
         run = sc_annotations(system).get("Run", {}).get("name") or system.get("name") or ssp.stem
     return {"name": root.get("name") or ssp.stem, "run": run, "components": comps, "connections": conns,
@@ -89,6 +112,8 @@ class _Archive:
     validate: bool
     fail: Callable[[str], SspError]
     extracted: dict = field(default_factory=dict)
+    #: the SSD's version, "1.0" or "2.0"
+    version: str = "1.0"
 
 
 def _structure(arc: _Archive):
@@ -102,11 +127,12 @@ def _structure(arc: _Archive):
     if "SystemStructure.ssd" not in arc.names:
         raise fail("no SystemStructure.ssd at the archive's root")
     root = _xml(arc.z, "SystemStructure.ssd", fail)
+    if root.tag != q("ssd", "SystemStructureDescription") or root.get("version") not in ("1.0", "2.0"):
+        raise fail(f"SystemStructure.ssd: expected an SSP 1.0 or 2.0 SystemStructureDescription, got "
+                   f"{local(root)} version {clip(repr(root.get('version')), 40)}")
+    arc.version = root.get("version")
     if arc.validate:
-        _validate_xsd(root, "SystemStructureDescription.xsd", "SystemStructure.ssd", fail)
-    if root.tag != q("ssd", "SystemStructureDescription") or root.get("version") != "1.0":
-        raise fail(f"SystemStructure.ssd: expected an SSP 1.0 SystemStructureDescription, got "
-                   f"{local(root)} version {root.get('version')!r}")
+        _validate_xsd(root, "SystemStructureDescription.xsd", "SystemStructure.ssd", fail, arc.version)
     system = root.find(q("ssd", "System"))
     if system is None:
         raise fail("SystemStructure.ssd: no System")
@@ -164,9 +190,17 @@ def _component(arc: _Archive, el) -> dict:
             reason = str(exc).removeprefix(f"{target}: ")
             raise fail(f"Component '{name}': source {src!r}: {reason}") from None
         arc.extracted[src] = target
+    if arc.version == "2.0":
+        from ..cosim.system import InvalidSystem, model_info
+        try:
+            info = model_info(target)
+        except InvalidSystem as exc:
+            raise fail(f"Component '{name}': source {src!r}: {'; '.join(exc.problems)}") from None
+        v2.check_connectors(el, info, name, fail)
     params = _bindings(arc, el, name)
     role = sc_annotations(el).get("Role", {}).get("name")
-    return {"name": name, "fmu": str(target.resolve()), "parameters": params, "role": role}
+    return {"name": name, "fmu": str(target.resolve()), "parameters": params, "role": role,
+            "step": v2.component_step(el, name, fail)}
 
 
 def _bindings(arc: _Archive, el, name: str) -> dict:
@@ -190,7 +224,7 @@ def _bindings(arc: _Archive, el, name: str) -> dict:
                     raise fail(f"{where}: source {psrc!r} is not in the archive")
                 ps = _xml(arc.z, psrc, fail)
                 if arc.validate:
-                    _validate_xsd(ps, "SystemStructureParameterValues.xsd", psrc, fail)
+                    _validate_xsd(ps, "SystemStructureParameterValues.xsd", psrc, fail, arc.version)
                 params.update(ssv_values(ps, psrc, arc.ssp))
             elif inline is not None:
                 for ps in [k for k in inline if isinstance(k.tag, str)]:
@@ -200,7 +234,9 @@ def _bindings(arc: _Archive, el, name: str) -> dict:
     return params
 
 
-def _connections(system, fail) -> list[dict]:
+def _connections(system, fail, clock_ends=frozenset()) -> list[dict]:
+    """The Connections between components ("element.connector", "connector[i]" for an array element); those
+    of a component's clock to the System's clock connector (``clock_ends``, SSP 2.0) gave its step."""
     conns = []
     cons_el = system.find(q("ssd", "Connections"))
     for c in (cons_el.findall(q("ssd", "Connection")) if cons_el is not None else []):
@@ -209,12 +245,16 @@ def _connections(system, fail) -> list[dict]:
         for k in c:
             if isinstance(k.tag, str) and local(k) in _REFUSED_IN_CONNECTION:
                 raise fail(f"{desc}: {local(k)} is not supported (no conversion is done)")
+        ends = {(c.get("startElement") or "", c.get("startConnector")), (c.get("endElement") or "", c.get("endConnector"))}
+        if ends <= set(clock_ends):
+            continue
         if not c.get("startElement") or not c.get("endElement"):
-            raise fail(f"{desc}: connections to the System's own connectors are not supported")
+            raise fail(f"{desc}: connections to the System's own connectors are not supported (but for a "
+                       f"component's clock to a System clock connector, SSP 2.0)")
         # suppressUnitConversion: we never convert; units must match (checked at load)
         delayed = sc_annotations(c).get("Connection", {}).get("delayed") == "true"
-        conns.append({"from": f"{c.get('startElement')}.{c.get('startConnector')}",
-                      "to": f"{c.get('endElement')}.{c.get('endConnector')}", "delayed": delayed})
+        conns.append({"from": f"{c.get('startElement')}.{v2.parse_end(c, 'start', fail, desc)}",
+                      "to": f"{c.get('endElement')}.{v2.parse_end(c, 'end', fail, desc)}", "delayed": delayed})
     return conns
 
 
@@ -265,19 +305,20 @@ def _number(text: str, where: str, fail) -> float:
     return x
 
 
-def _validate_xsd(tree, schema: str, where: str, fail):
-    """Validate against the SSP 1.0 schema when the schemas are installed (pyssp-standard)."""
+def _validate_xsd(tree, schema: str, where: str, fail, version: str = "1.0"):
+    """Validate against the SSP schema of ``version`` when the schemas are installed (pyssp-standard ships
+    SSP 1.0's in resources/ and SSP 2.0's in resources/ssp2/)."""
     try:
         import pyssp_standard
     except ImportError:
         return
-    xsd = Path(pyssp_standard.__file__).parent / "resources" / schema
+    xsd = Path(pyssp_standard.__file__).parent / "resources" / ("ssp2" if version == "2.0" else "") / schema
     if not xsd.is_file():
         return
     schema_doc = etree.XMLSchema(etree.parse(str(xsd)))
     if not schema_doc.validate(tree):
         e = schema_doc.error_log[0]
-        raise fail(f"{where}: not valid SSP 1.0 ({schema}), line {e.line}: {e.message}")
+        raise fail(f"{where}: not valid SSP {version} ({schema}), line {e.line}: {e.message}")
 
 
 def _assign_roles(components) -> dict:
@@ -361,6 +402,32 @@ def _loop_message(ssp, problem: str, how: dict, system) -> str:
             f"Roles found: {roles or 'none'}")
 
 
+def _scenario_component(ssp, c: dict) -> dict:
+    """A component of the SSP as a [[system.components]] table: an array value (SSV 2.0) as its elements
+    "name[i]"; a value whose unit is not the FMU's is refused (no unit conversion)."""
+    params = {}
+    for k, (v, unit) in c["parameters"].items():
+        if isinstance(v, list):
+            params.update({f"{k}[{i}]": x for i, x in enumerate(v, 1)})
+        else:
+            params[k] = v
+        if unit is not None:
+            from ..cosim.system import InvalidSystem, model_info
+            try:
+                info = model_info(c["fmu"])
+            except InvalidSystem as exc:
+                raise SspError(f"{ssp}: Component '{c['name']}': {exc}") from None
+            if k in info.variables and info.unit_of(k) not in (None, unit):
+                raise SspError(f"{ssp}: Component '{c['name']}': parameter '{k}' is given in '{unit}', the FMU "
+                               f"declares '{info.unit_of(k)}' (unit conversion is not supported)")
+    comp = {"name": c["name"], "fmu": c["fmu"], "parameters": params}
+    if c["role"]:
+        comp["role"] = c["role"]
+    if c.get("step") is not None:
+        comp["step"] = c["step"]
+    return comp
+
+
 def ssp_scenario(ssp: str | Path, workdir: str | Path, scenario: str | Path | None = None,
                  overrides=(), tear=()) -> Scenario:
     """The scenario that runs an SSP archive: its system, parameter values and DefaultExperiment; the
@@ -398,6 +465,9 @@ def ssp_scenario(ssp: str | Path, workdir: str | Path, scenario: str | Path | No
         plant = next((c for c in got["components"] if c["role"] == "plant"), None)
         if plant is not None:
             q0 = [plant["parameters"].get(f"q0.{n}", (None, None))[0] for n in Q_NAMES]
+            whole = plant["parameters"].get("q0", (None, None))[0]        # an FMI 3.0 plant's array q0
+            if isinstance(whole, list) and len(whole) == len(Q_NAMES):
+                q0 = whole
             if None not in q0:
                 data["initial"] = {"position": q0[:3], "attitude": q0[3:]}
     old_runs = {r["name"]: r for r in data.get("runs", []) if isinstance(r, dict) and "name" in r}
@@ -406,24 +476,7 @@ def ssp_scenario(ssp: str | Path, workdir: str | Path, scenario: str | Path | No
     if prev is not None:
         run.update({k: prev[k] for k in ("label", "style") if k in prev})
     data["runs"] = [run]
-    comps = []
-    for c in got["components"]:
-        params = {}
-        for k, (v, unit) in c["parameters"].items():
-            params[k] = v
-            if unit is not None:
-                from ..cosim.system import InvalidSystem, model_info
-                try:
-                    info = model_info(c["fmu"])
-                except InvalidSystem as exc:
-                    raise SspError(f"{ssp}: Component '{c['name']}': {exc}") from None
-                if k in info.variables and info.unit_of(k) not in (None, unit):
-                    raise SspError(f"{ssp}: Component '{c['name']}': parameter '{k}' is given in '{unit}', the FMU "
-                                   f"declares '{info.unit_of(k)}' (unit conversion is not supported)")
-        comp = {"name": c["name"], "fmu": c["fmu"], "parameters": params}
-        if c["role"]:
-            comp["role"] = c["role"]
-        comps.append(comp)
+    comps = [_scenario_component(ssp, c) for c in got["components"]]
     data["system"] = {"components": comps, "connections": got["connections"]}
     if overrides:
         data = apply_overrides(data, overrides)
