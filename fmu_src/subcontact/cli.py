@@ -388,7 +388,8 @@ def _cmd_export_ssp(a) -> int:
         return _fail(2, f"{a.out}: the output file must end in .ssp")
     _new_file(Path(a.out), "export-ssp:")
     try:
-        print(export_ssp(scen, Path(a.out), run=a.run, fmu_dir=Path(a.fmus) if a.fmus else None))
+        print(export_ssp(scen, Path(a.out), run=a.run, fmu_dir=Path(a.fmus) if a.fmus else None,
+                         version=f"{a.ssp}.0"))
     except FMUError as exc:
         return _fail(2, str(exc))
     except OSError as exc:

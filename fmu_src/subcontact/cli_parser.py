@@ -120,11 +120,16 @@ def _add_file_commands(sub, handlers) -> None:
     pl.add_argument("results_dir", metavar="DIR", help="a results directory written by subcontact run (or its "
                     "--out); the figures fig*.png are written into it")
     pl.set_defaults(func=handlers["plot"])
-    es = sub.add_parser("export-ssp", help="write an SSP 1.0 archive of a scenario's closed loop")
+    es = sub.add_parser("export-ssp", help="write an SSP archive (1.0, or 2.0 for FMI 3.0 components) of a "
+                        "scenario's closed loop")
     es.add_argument("scenario", help="scenario file or shipped scenario name (e.g. paper_setpoint)")
     es.add_argument("out", help="output file, e.g. paper_setpoint.ssp")
     es.add_argument("--run", help="which [[runs]] entry (default: the first)")
-    es.add_argument("--fmus", help="directory of built FMUs (default: build/fmus)")
+    es.add_argument("--fmus", help="directory of built FMUs (default: build/fmus; FMI 3.0 ones beside it, "
+                    "build/fmus3)")
+    es.add_argument("--ssp", choices=("1", "2"), default="1",
+                    help="SSP version: 1 (SSP 1.0, FMI 2.0 components; the default) or 2 (SSP 2.0: FMI 3.0 "
+                    "components with their arrays and clocks, beside FMI 2.0 ones)")
     es.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a scenario value, KEY=VALUE with a TOML value (repeatable), e.g. "
                    "--set experiment.step=1e-4 --set runs.0.gains.k_d=150 --set 'experiment.algorithm=\"jacobi\"'")
