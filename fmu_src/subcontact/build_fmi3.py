@@ -225,7 +225,10 @@ def model_description3(fmu: FmuDef, table: Table3, guid: str, digest: str, platf
     etree.SubElement(root, "DefaultExperiment", startTime="0.0", stopTime=repr(fmu.stop_time),
                      stepSize=repr(fmu.step_size))
     mv = etree.SubElement(root, "ModelVariables")
-    for v in table.vars:
+    # the structural parameters before the arrays they size: an importer that resolves a Dimension's
+    # valueReference while it reads the variables in order (fmusim 0.0.39 does) finds them
+    order = sorted(table.vars, key=lambda v: {"time": 0, "UInt64": 1}.get(v.kind, 2))
+    for v in order:
         a = {"name": v.name, "valueReference": str(v.vr)}
         if v.kind == "time":
             etree.SubElement(mv, "Float64", **a, causality="independent", variability="continuous",
