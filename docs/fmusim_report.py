@@ -1,7 +1,7 @@
 """Our FMI 3.0 FMUs in fmusim (the Modelica Association's FMI importer from the Reference FMUs) against the
 same FMUs driven through fmpy's FMU3Slave with fmusim's call sequence (docs/crosscheck.md, "fmusim").
 
-    python docs/fmusim_report.py --fmusim /tmp/fmusim_c/out/fmusim [--fmus build/fmus3] [--steps 400]
+    .venv/bin/python docs/fmusim_report.py --fmusim /tmp/fmusim_c/out/fmusim [--fmus build/fmus3] [--steps 400]
 
 Per FMU: fmusim runs it (``--interface-type cs``, a step of H = 50 us, constant inputs as start values;
 the clocked controller with ``--event-mode-used`` and its clock ``sample`` from an input file), writes its

@@ -122,6 +122,21 @@ def test_thruster_arrays_are_sized_by_a_structural_parameter(fmus3):
         assert el.find("Dimension").get("valueReference") == sp[0].get("valueReference")
 
 
+def test_structural_parameters_come_before_the_arrays_they_size(fmus3):
+    """An importer that resolves a Dimension's valueReference while it reads the variables in order (fmusim
+    0.0.39 crashed on the Thrusters otherwise, docs/crosscheck.md) finds the structural parameter."""
+    sized = 0
+    for model, path in fmus3.items():
+        seen = set()
+        for el in _md(path).find("ModelVariables"):
+            for d in el.findall("Dimension"):
+                if d.get("valueReference") is not None:
+                    assert d.get("valueReference") in seen, (model, el.get("name"))
+                    sized += 1
+            seen.add(el.get("valueReference"))
+    assert sized == 2                      # the Thrusters' f and f_cmd
+
+
 def test_build_description_validates_against_the_fmi3_schema(fmus3):
     import fmpy
     xsd = etree.XMLSchema(etree.parse(str(Path(fmpy.__file__).parent / "schema" / "fmi3" /

@@ -336,3 +336,22 @@ def test_fmpy_validates_the_fmus_the_ssp2_archive_carries(capsys, fmu_dir, work)
         p = work / f"validate-{Path(n).name}"
         p.write_bytes(m[n])
         assert validate_fmu(str(p)) == [], n
+
+
+def test_check_fmu_takes_fmi3_cosimulation_fmus_and_checks_their_binary(fmu_dir, work):
+    from subcontact.assembly import fmi3_dir
+    from subcontact.fmucheck import FMI3_CS_FUNCTIONS
+    from subcontact.fmustore import FMUError, check_fmu
+    good = fmi3_dir(fmu_dir) / "SubmarinePlant.fmu"
+    check_fmu(good, binaries=True)
+    # the FMI 2.0 plant's binary in the FMI 3.0 plant's place: no fmi3* function
+    bad = work / "SubmarinePlant3-fmi2-binary.fmu"
+    with zipfile.ZipFile(good) as zin, zipfile.ZipFile(fmu_dir / "SubmarinePlant.fmu") as z2, \
+            zipfile.ZipFile(bad, "w") as zout:
+        for n in zin.namelist():
+            data = z2.read("binaries/linux64/SubmarinePlant.so") if n.endswith(".so") else zin.read(n)
+            zout.writestr(n, data)
+    with pytest.raises(FMUError, match=rf"binaries/x86_64-linux/SubmarinePlant\.so: the binary does not export "
+                                       rf"{len(FMI3_CS_FUNCTIONS)} of the {len(FMI3_CS_FUNCTIONS)} FMI 3\.0 "
+                                       rf"functions \(fmi3GetVersion"):
+        check_fmu(bad, binaries=True)

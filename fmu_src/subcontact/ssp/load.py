@@ -245,7 +245,8 @@ def _connections(system, fail, clock_ends=frozenset()) -> list[dict]:
         for k in c:
             if isinstance(k.tag, str) and local(k) in _REFUSED_IN_CONNECTION:
                 raise fail(f"{desc}: {local(k)} is not supported (no conversion is done)")
-        ends = {(c.get("startElement") or "", c.get("startConnector")), (c.get("endElement") or "", c.get("endConnector"))}
+        ends = {(c.get("startElement") or "", c.get("startConnector")),
+                (c.get("endElement") or "", c.get("endConnector"))}
         if ends <= set(clock_ends):
             continue
         if not c.get("startElement") or not c.get("endElement"):

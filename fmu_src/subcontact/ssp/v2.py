@@ -21,6 +21,7 @@ one-dimensional, so an index list holds one index: the element.
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import Any
 
 from lxml import etree
 
@@ -75,7 +76,7 @@ def connector2(cons, v, info, used: set) -> None:
         etree.SubElement(c, q("ssd", "Clock"), name=ck.name)
 
 
-def clock_connectors(system, conns, clocked: list[tuple[str, object, float | None]]) -> None:
+def clock_connectors(system, conns, clocked: list[tuple[str, Any, float]]) -> None:
     """For each (component, ClockInfo, interval) whose interval the system sets: the System's output clock
     connector ``component.clock`` with the interval, and the connection from the component's clock."""
     if not clocked:
@@ -97,7 +98,7 @@ def connection_end(ref: str) -> tuple[str, dict]:
     return base, ({} if idx is None else {"indices": str(idx)})
 
 
-def array_value(md_var, size: int, given: dict[int, float]) -> list:
+def array_value(md_var, size: int, given: dict[int, Any]) -> list:
     """All ``size`` values of an array parameter: its start values from the modelDescription, the given
     elements ({index from 1: value}) over them."""
     start = str(md_var.start or "").split()
