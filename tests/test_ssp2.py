@@ -290,6 +290,11 @@ BAD = [
      r"'controller' has the parameter expected_step = 0\.0001 s"),
     ("no-interval", "SystemStructure.ssd", ' intervalDecimal="0.0001"', "",
      r"Connector 'controller\.sample': ssc:Clock has no intervalDecimal \(the interval of controller\.sample\)"),
+    ("to-a-clock", "SystemStructure.ssd", '<ssd:Connection startElement="controller" startConnector="sample" ',
+     '<ssd:Connection startElement="reference" startConnector="lambda_d" endElement="controller" '
+     'endConnector="sample"/><ssd:Connection startElement="controller" startConnector="sample" ',
+     r"connection reference\.lambda_d -> controller\.sample: controller\.sample is a clock; the master drives "
+     r"input clocks from their intervals"),
     ("version", "SystemStructure.ssd", 'version="2.0"', 'version="3.0"',
      r"SystemStructure\.ssd: expected an SSP 1\.0 or 2\.0 SystemStructureDescription, got "
      r"SystemStructureDescription version '3\.0'"),
@@ -328,14 +333,18 @@ def test_ssp1_refuses_fmi3_components_and_names_the_way(capsys, fmu_dir, work):
 
 
 def test_fmpy_validates_the_fmus_the_ssp2_archive_carries(capsys, fmu_dir, work):
+    from fmpy import read_model_description
     from fmpy.validation import validate_fmu
-    m = _members(_export(capsys, _realistic(work), work / "realistic.ssp", fmu_dir))
-    fmus = [n for n in m if n.endswith(".fmu")]
-    assert len(fmus) == 5
-    for n in fmus:
-        p = work / f"validate-{Path(n).name}"
-        p.write_bytes(m[n])
-        assert validate_fmu(str(p)) == [], n
+    versions = []
+    for ssp in (_export(capsys, _realistic(work), work / "realistic.ssp", fmu_dir),
+                _export(capsys, _paper(work, 2), work / "paper2.ssp", fmu_dir)):
+        m = _members(ssp)
+        for n in (n for n in m if n.endswith(".fmu")):
+            p = work / f"validate-{ssp.stem}-{Path(n).name}"
+            p.write_bytes(m[n])
+            assert validate_fmu(str(p)) == [], n
+            versions.append(read_model_description(str(p)).fmiVersion)
+    assert sorted(versions) == ["2.0"] + ["3.0"] * 7        # 5 FMI 3.0; the mixed loop's FMI 2.0 plant and 2
 
 
 def test_check_fmu_takes_fmi3_cosimulation_fmus_and_checks_their_binary(fmu_dir, work):
@@ -355,3 +364,18 @@ def test_check_fmu_takes_fmi3_cosimulation_fmus_and_checks_their_binary(fmu_dir,
                                        rf"{len(FMI3_CS_FUNCTIONS)} of the {len(FMI3_CS_FUNCTIONS)} FMI 3\.0 "
                                        rf"functions \(fmi3GetVersion"):
         check_fmu(bad, binaries=True)
+
+
+def test_random_mutations_of_an_ssp2_archive(capsys, fmu_dir, work, tmp_path):
+    """test_ssp_fuzz's seeded mutations (hostile attribute values, elements removed or duplicated, bytes
+    flipped) on the mixed loop's SSP 2.0 archive: each runs or is refused in one line, never a traceback."""
+    import random
+
+    from test_ssp_fuzz import SEED, random_case, run_case
+    src = _export(capsys, _paper(work, 2), work / "paper2.ssp", fmu_dir)
+    rng = random.Random(SEED + 2)
+    codes = []
+    for i in range(40):
+        path = random_case(rng, src, tmp_path / f"case{i}.ssp")
+        codes.append(run_case(capsys, path, tmp_path / f"out{i}", fmu_dir, f"SSP 2.0 random case {i}")[0])
+    assert 2 in codes and 0 in codes, codes
