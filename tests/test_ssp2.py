@@ -379,3 +379,54 @@ def test_random_mutations_of_an_ssp2_archive(capsys, fmu_dir, work, tmp_path):
         path = random_case(rng, src, tmp_path / f"case{i}.ssp")
         codes.append(run_case(capsys, path, tmp_path / f"out{i}", fmu_dir, f"SSP 2.0 random case {i}")[0])
     assert 2 in codes and 0 in codes, codes
+
+
+def _strip_ours(src: Path, dst: Path) -> Path:
+    """The archive without our org.subcontact annotations (roles, the delayed connection, steps, the run's
+    name): what another tool writes."""
+    m = _members(src)
+    root = etree.fromstring(m["SystemStructure.ssd"])
+    for ann in list(root.iter(f"{{{NS['ssc']}}}Annotation")):
+        if ann.get("type") == "org.subcontact":
+            anns = ann.getparent()
+            anns.remove(ann)
+            if len(anns) == 0:
+                anns.getparent().remove(anns)
+    m["SystemStructure.ssd"] = etree.tostring(root, xml_declaration=True, encoding="UTF-8")
+    assert b"org.subcontact" not in m["SystemStructure.ssd"]
+    with zipfile.ZipFile(dst, "w") as z:
+        for n, data in m.items():
+            z.writestr(n, data)
+    return dst
+
+
+def test_foreign_ssp2_of_our_fmi3_fmus_runs_as_the_scenario(capsys, fmu_dir, work):
+    """Without our annotations the FMI 3.0 components get their roles from their identity (our FMI 3.0 build's
+    instantiationToken), the loop is torn as the scenario's system tears it, and the run is the scenario's."""
+    scen = _paper(work, 3)
+    foreign = _strip_ours(_export(capsys, scen, work / "paper3.ssp", fmu_dir), work / "foreign3.ssp")
+    a = _run(capsys, scen, work / "scen3-f", fmu_dir) / "sliding_pd.csv"
+    b = next(_run(capsys, foreign, work / "ssp3-f", fmu_dir, "--scenario", scen).glob("*.csv"))
+    assert a.read_bytes() == b.read_bytes()
+
+
+def test_ssp2_applies_the_force_loop_bound_as_the_scenario_does(capsys, fmu_dir, work):
+    """A base step of 0.2 ms with the clocked controller every 0.4 ms breaks the sampled force loop: the
+    scenario path refuses it; so do our SSP 2.0 archive and a foreign one, with the same rule and numbers
+    (the controller's interval from its clock connection, the gains and M_hat from its SSV 2.0 values)."""
+    scen = work / "slow.toml"
+    scen.write_text(_paper(work, 3).read_text().replace("step = 1e-4\n", "step = 4e-4\n"))
+    args = ["--stop", "0.01", "--quiet", "--no-figures", "--fmus", fmu_dir]
+    rc, _, ref = _cli(capsys, "run", scen, "--set", "experiment.step=0.0002", "--out", work / "slow", *args)
+    assert rc == 2 and "the sampled force loop with the controller every 0.0004 s, base step 0.0002 s" in ref, ref
+    rule = ref.strip().splitlines()[-1].split("experiment.step: ", 1)[1].split(" (scenario ")[0]
+    ours = work / "slow.ssp"
+    rc, _, err = _cli(capsys, "export-ssp", scen, ours, "--ssp", "2", "--fmus", fmu_dir, "--set",
+                      "experiment.step=0.0002", "--set", "experiment.allow_unstable_step=true")
+    assert rc == 0, err
+    for ssp in (ours, _strip_ours(ours, work / "slow-foreign.ssp")):
+        rc, _, err = _cli(capsys, "run", ssp, "--out", work / ssp.stem, *args)
+        assert rc == 2, err
+        line = err.strip().splitlines()[-1]
+        assert line.startswith(f"subcontact: error: {ssp}: experiment.step: ") and line.endswith(
+            rule.replace("run 'sliding_pd'", f"run '{'sliding_pd' if ssp == ours else 'paper_setpoint'}'")), line

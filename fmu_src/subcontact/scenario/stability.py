@@ -41,7 +41,15 @@ def sliding_loop(scen: Scenario, run: RunSpec):
     def value(name):
         if name in comp.parameters:
             return float(comp.parameters[name])
-        return float(info.variables[name].start)
+        if name in info.variables:
+            return float(info.variables[name].start)
+        # an FMI 3.0 build holds M_hat.surge ... and wall.n.x ... as the arrays M_hat, wall.n (docs/fmi3.md)
+        base, _, elem = name.rpartition(".")
+        k = (DOF_NAMES.index(elem) if elem in DOF_NAMES else "xyz".index(elem)) + 1
+        if f"{base}[{k}]" in comp.parameters:
+            return float(comp.parameters[f"{base}[{k}]"])
+        return float(str(info.variables[base].start).split()[k - 1])
+
     gains = SlidingPDGains(M_hat=tuple(value(f"M_hat.{d}") for d in DOF_NAMES),
                            **{k: value(k) for k in SLIDING_GAINS})
     wall = Wall(n=tuple(value(f"wall.n.{c}") for c in "xyz"), d=value("wall.d"),
