@@ -430,3 +430,26 @@ def test_ssp2_applies_the_force_loop_bound_as_the_scenario_does(capsys, fmu_dir,
         line = err.strip().splitlines()[-1]
         assert line.startswith(f"subcontact: error: {ssp}: experiment.step: ") and line.endswith(
             rule.replace("run 'sliding_pd'", f"run '{'sliding_pd' if ssp == ours else 'paper_setpoint'}'")), line
+
+
+def test_ssp1_keeps_a_multirate_system_s_steps(capsys, fmu_dir, work):
+    """The FMI 2.0 multi-rate paper loop (reference and controller every 100 us, plant every 50 us) through
+    SSP 1.0: the components' steps travel as our Step annotation, and the run is the scenario's bit for bit
+    (read at 50 us, the controller's u would change every step; it holds for two)."""
+    scen = work / "multirate2.toml"
+    scen.write_text(_paper(work, 2).read_text().replace("fmi = 3\n", ""))
+    ssp = work / "multirate2.ssp"
+    rc, _, err = _cli(capsys, "export-ssp", scen, ssp, "--fmus", fmu_dir)
+    assert rc == 0, err
+    ssd = etree.fromstring(_members(ssp)["SystemStructure.ssd"])
+    assert ssd.get("version") == "1.0"
+    steps = {c.get("name"): [s.get("seconds") for s in c.iter("{https://subcontact.invalid/SSP/annotations/1}Step")]
+             for c in ssd.iterfind(".//ssd:Component", NS)}
+    assert steps == {"reference": ["0.0001"], "controller": ["0.0001"], "plant": []}
+    a = _run(capsys, scen, work / "mr-scen", fmu_dir) / "sliding_pd.csv"
+    b = _run(capsys, ssp, work / "mr-ssp", fmu_dir, "--scenario", scen) / "sliding_pd.csv"
+    assert a.read_bytes() == b.read_bytes()
+    c = _run(capsys, ssp, work / "mr-bare", fmu_dir) / "sliding_pd.csv"
+    u = [float(r.split(",")[1 + a.read_text().splitlines()[0].split(",")[1:].index("u.X")])
+         for r in c.read_text().splitlines()[1:]]
+    assert all(u[k] == u[k + 1] for k in range(0, 200, 2)) and any(u[k] != u[k + 1] for k in range(1, 200, 2))
