@@ -453,3 +453,15 @@ def test_ssp1_keeps_a_multirate_system_s_steps(capsys, fmu_dir, work):
     u = [float(r.split(",")[1 + a.read_text().splitlines()[0].split(",")[1:].index("u.X")])
          for r in c.read_text().splitlines()[1:]]
     assert all(u[k] == u[k + 1] for k in range(0, 200, 2)) and any(u[k] != u[k + 1] for k in range(1, 200, 2))
+
+
+def test_crosscheck_refuses_fmi3_components_by_name(capsys, fmu_dir, work):
+    """libcosim and ecos have no FMI 3.0 arrays (docs/crosscheck.md): the cross-check of a system with FMI 3.0
+    components is refused in one line naming them (it ended in a KeyError traceback)."""
+    rc, _, err = _cli(capsys, "crosscheck", _paper(work, 2), "--stop", "0.001", "--fmus", fmu_dir, "--quiet",
+                      "--out", work / "cc" / "crosscheck.json")
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert rc == 2 and len(lines) == 1 and "Traceback" not in err, err
+    assert ("components 'reference' (ReferenceGenerator.fmu), 'controller' (SlidingPDController.fmu) are FMI 3.0 "
+            "FMUs: the cross-check runs libcosim and ecos on the SSP 1.0 export") in lines[0], lines[0]
+    assert "'plant'" not in lines[0]                    # the FMI 2.0 plant is not named

@@ -411,13 +411,14 @@ def _cmd_crosscheck(a) -> int:
         print(f"note: {scen.path} uses {scen.algorithm}; the cross-check runs every tool with Jacobi "
               "(libcosim's and ecos's only scheme)", file=sys.stderr)
     from .fmustore import FMUError
+    from .reader import InputError
     out = Path(a.out) if a.out else _default_out(a, scen) / "crosscheck.json"
     _new_file(out, "--out")
     try:
         report = crosscheck(scen, tools=tools, run=a.run, stop=a.stop,
                             fmu_dir=Path(a.fmus) if a.fmus else None, out_json=out,
                             kind="python" if a.python else "standalone")
-    except FMUError as exc:
+    except (FMUError, InputError) as exc:
         return _fail(2, str(exc))
     except (RuntimeError, ValueError) as exc:
         return _fail(1, f"cross-check failed: {exc}")

@@ -263,6 +263,7 @@ def crosscheck(scen: Scenario, tools=TOOLS, run: str | None = None, stop: float 
     if n is None:
         raise ValueError(f"stop {t_stop} s: (stop - start) is not a whole number of steps of {scen.step} s")
     fmu_dir = ensure_fmus(fmu_dir, kind=kind)
+    _refuse_fmi3(scen, spec, fmu_dir)
     report: dict[str, Any] = {"scenario": scen.name, "run": spec.name, "step": scen.step, "steps": n,
               "reference": "fmpy (subcontact master, Jacobi)", "tools": {}}
     from . import procs
@@ -289,6 +290,27 @@ def crosscheck(scen: Scenario, tools=TOOLS, run: str | None = None, stop: float 
         make_results_dir(Path(out_json).parent)
         write_json_atomic(Path(out_json), report)
     return report
+
+
+def _refuse_fmi3(scen: Scenario, spec, fmu_dir: Path) -> None:
+    """The cross-check runs the SSP 1.0 export in libcosim and ecos, which have no FMI 3.0 arrays
+    (docs/crosscheck.md, "FMI 3.0: fmusim and ecos"): a system with an FMI 3.0 component is refused by name."""
+    from .assembly import run_system
+    from .cosim.system import InvalidSystem, model_info
+    from .scenario import ScenarioError
+    fmi3 = []
+    for inst in run_system(scen, spec, fmu_dir).instances:
+        try:
+            if model_info(inst.fmu).fmi == 3:
+                fmi3.append(f"'{inst.name}' ({Path(inst.fmu).name})")
+        except InvalidSystem:
+            continue                        # the run reports a missing or broken FMU with its reason
+    if fmi3:
+        raise ScenarioError(f"{scen.path}: run '{spec.name}': component{'s' if len(fmi3) > 1 else ''} "
+                            f"{', '.join(fmi3)} {'are' if len(fmi3) > 1 else 'is an'} FMI 3.0 FMU"
+                            f"{'s' if len(fmi3) > 1 else ''}: the cross-check runs libcosim and ecos on the SSP "
+                            f"1.0 export, and neither runs FMI 3.0 arrays (docs/crosscheck.md); use the FMI 2.0 "
+                            f"builds (no fmi = 3) or docs/fmusim_report.py for the FMI 3.0 FMUs alone")
 
 
 def format_table(report: dict) -> str:
