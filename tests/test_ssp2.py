@@ -465,3 +465,16 @@ def test_crosscheck_refuses_fmi3_components_by_name(capsys, fmu_dir, work):
     assert ("components 'reference' (ReferenceGenerator.fmu), 'controller' (SlidingPDController.fmu) are FMI 3.0 "
             "FMUs: the cross-check runs libcosim and ecos on the SSP 1.0 export") in lines[0], lines[0]
     assert "'plant'" not in lines[0]                    # the FMI 2.0 plant is not named
+
+
+def test_describe_lists_an_ssp2_system_with_its_array_elements(capsys, fmu_dir, work):
+    """`subcontact describe SYSTEM.ssp` on the mixed loop: one row per connection, an FMI 3.0 element with its
+    array's unit (q: none, elements in m and rad; lambda_d: N), the FMI 2.0 scalar with its own."""
+    rc, out, err = _cli(capsys, "describe", _export(capsys, _paper(work, 2), work / "paper2.ssp", fmu_dir),
+                        "--fmus", fmu_dir)
+    assert rc == 0 and "Traceback" not in err, err
+    rows = {tuple(ln.split()[:2]): ln.split()[2:] for ln in out.splitlines() if ln.startswith("    ")}
+    assert rows[("plant.q.x", "controller.q[1]")] == ["m"] and rows[("plant.q.phi", "controller.q[4]")] == ["rad"]
+    assert rows[("controller.u[1]", "plant.u.X")] == ["-"]
+    assert rows[("reference.lambda_d", "controller.lambda_d")] == ["N"]
+    assert rows[("plant.lambda", "controller.lambda")] == ["N", "yes"]

@@ -243,7 +243,7 @@ def _cmd_describe(a) -> int:
     """The system of each run: components (role, FMU, parameters set), the step order, the connection table."""
     from .assembly import run_system
     from .cosim.master import Master
-    from .cosim.system import InvalidSystem, model_info
+    from .cosim.system import InvalidSystem, model_info, resolve
     from .fmustore import ensure_fmus
 
     scen = _scenario(a)
@@ -276,7 +276,9 @@ def _cmd_describe(a) -> int:
         rows = [("source", "destination", "unit", "delayed")]
         for c in rs.connections:
             inst = next(x for x in rs.instances if x.name == c.split("src")[0])
-            rows.append((c.src, c.dst, model_info(inst.fmu).unit_of(c.split("src")[1]) or "-",
+            info = model_info(inst.fmu)
+            found = resolve(info, c.split("src")[1])        # an FMI 3.0 element "u[1]": its array's unit
+            rows.append((c.src, c.dst, (info.unit_of(found[2]) if found else None) or "-",
                          "yes" if c.delayed else ""))
         w = [max(len(r[k]) for r in rows) for k in range(4)]
         for r in rows:
