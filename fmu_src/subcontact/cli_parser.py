@@ -40,7 +40,7 @@ def _add_run_commands(sub, handlers) -> None:
     b.set_defaults(func=handlers["build"])
     r = sub.add_parser("run", help="co-simulate a scenario file and write results and figures")
     r.add_argument("scenario", help="scenario TOML file (e.g. my_study.toml), the name of a shipped scenario "
-                   "(e.g. paper_setpoint; see subcontact list) or an SSP 1.0 archive (SYSTEM.ssp)")
+                   "(e.g. paper_setpoint; see subcontact list) or an SSP 1.0 or 2.0 archive (SYSTEM.ssp)")
     r.add_argument("--scenario", dest="with_scenario", metavar="FILE",
                    help="with SYSTEM.ssp: a scenario adding what SSP does not carry (algorithm, decimation, "
                    "vehicle, wall, initial values, references, outputs)")
