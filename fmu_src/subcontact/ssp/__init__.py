@@ -10,13 +10,14 @@ Written with lxml; validated in the tests against the SSP 1.0 and 2.0 schemas sh
 What SSP has no element for is written as annotations of type ``org.subcontact`` (ignored by other
 tools): a connection's ``delayed`` flag, a component's role and own step, the run's name.
 
-Import (:func:`read_ssp`) runs an SSP 1.0 or 2.0 archive in our master: components (FMUs inside the archive),
-connections, parameter sets (``.ssv`` files and inline ParameterValues bound with ParameterBinding),
-DefaultExperiment (start, stop; the step from the OSP FixedStepAlgorithm annotation). What we cannot
-do is refused by name, never skipped: nested systems, signal dictionaries, parameter mappings,
-connection transformations (LinearTransformation and the mappings), connections to the system's own
-connectors (but for a component's clock to a System clock connector, SSP 2.0), components that are not FMUs, parameter bindings with a prefix, parameter values whose
-unit differs from the FMU's (no unit conversion).
+Import (:func:`read_ssp`) runs an SSP 1.0 or 2.0 archive in our master: components (FMUs inside the
+archive), connections, parameter sets (``.ssv`` files and inline ParameterValues bound with
+ParameterBinding), DefaultExperiment (start, stop; the step from the OSP FixedStepAlgorithm annotation).
+What we cannot do is refused by name, never skipped: nested systems, signal dictionaries, parameter
+mappings, connection transformations (LinearTransformation and the mappings), connections to the
+system's own connectors (but for a component's clock to a System clock connector, SSP 2.0), components
+that are not FMUs, parameter bindings with a prefix, parameter values whose unit differs from the FMU's
+(no unit conversion).
 
 The package: ``common`` (namespaces, annotations, the error), ``export`` and ``load`` (import), ``v2``
 (what SSP 2.0 adds).

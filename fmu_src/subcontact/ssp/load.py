@@ -1,7 +1,8 @@
 """SSP 1.0 and 2.0 import (``subcontact run SYSTEM.ssp [--scenario FILE]``): an archive's components (FMUs
-inside it; SSP 2.0: their connectors checked against the FMU), connections, parameter sets (``.ssv`` files and inline ParameterValues bound with ParameterBinding,
-read with the one input reader) and DefaultExperiment become a scenario run by our master. What we
-cannot do is refused by name, never skipped."""
+inside it; SSP 2.0: their connectors checked against the FMU), connections, parameter sets (``.ssv`` files
+and inline ParameterValues bound with ParameterBinding, read with the one input reader) and
+DefaultExperiment become a scenario run by our master. What we cannot do is refused by name, never
+skipped."""
 
 from __future__ import annotations
 
