@@ -243,7 +243,7 @@ def _cmd_describe(a) -> int:
     """The system of each run: components (role, FMU, parameters set), the step order, the connection table."""
     from .assembly import run_system
     from .cosim.master import Master
-    from .cosim.system import InvalidSystem, model_info
+    from .cosim.system import InvalidSystem, model_info, resolve
     from .fmustore import ensure_fmus
 
     scen = _scenario(a)
@@ -276,7 +276,9 @@ def _cmd_describe(a) -> int:
         rows = [("source", "destination", "unit", "delayed")]
         for c in rs.connections:
             inst = next(x for x in rs.instances if x.name == c.split("src")[0])
-            rows.append((c.src, c.dst, model_info(inst.fmu).unit_of(c.split("src")[1]) or "-",
+            info = model_info(inst.fmu)
+            found = resolve(info, c.split("src")[1])        # an FMI 3.0 element "u[1]": its array's unit
+            rows.append((c.src, c.dst, (info.unit_of(found[2]) if found else None) or "-",
                          "yes" if c.delayed else ""))
         w = [max(len(r[k]) for r in rows) for k in range(4)]
         for r in rows:
@@ -388,7 +390,8 @@ def _cmd_export_ssp(a) -> int:
         return _fail(2, f"{a.out}: the output file must end in .ssp")
     _new_file(Path(a.out), "export-ssp:")
     try:
-        print(export_ssp(scen, Path(a.out), run=a.run, fmu_dir=Path(a.fmus) if a.fmus else None))
+        print(export_ssp(scen, Path(a.out), run=a.run, fmu_dir=Path(a.fmus) if a.fmus else None,
+                         version=f"{a.ssp}.0"))
     except FMUError as exc:
         return _fail(2, str(exc))
     except OSError as exc:
@@ -410,13 +413,14 @@ def _cmd_crosscheck(a) -> int:
         print(f"note: {scen.path} uses {scen.algorithm}; the cross-check runs every tool with Jacobi "
               "(libcosim's and ecos's only scheme)", file=sys.stderr)
     from .fmustore import FMUError
+    from .reader import InputError
     out = Path(a.out) if a.out else _default_out(a, scen) / "crosscheck.json"
     _new_file(out, "--out")
     try:
         report = crosscheck(scen, tools=tools, run=a.run, stop=a.stop,
                             fmu_dir=Path(a.fmus) if a.fmus else None, out_json=out,
                             kind="python" if a.python else "standalone")
-    except FMUError as exc:
+    except (FMUError, InputError) as exc:
         return _fail(2, str(exc))
     except (RuntimeError, ValueError) as exc:
         return _fail(1, f"cross-check failed: {exc}")
