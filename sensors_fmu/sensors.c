@@ -3,6 +3,11 @@
  * (sc_sensors, noise from sc_rng), behind the FMU's variables (fmu_glue/specs.py, sensors_variables; groups
  * position, attitude, velocity, rate, force), the C twin of sensors.py / fmu_glue/sensors_slave.py. The
  * outputs at t + h depend on the inputs then: computed when read.
+ *
+ * FMI 2.0 (and the Python FMU): the groups sample on their own grid, '<group>.period' a multiple of the
+ * communication step (sc_sensors_advance at doStep). FMI 3.0: one input clock per group (the interval is
+ * '<group>.period'), and the FMI 3 layer calls sc_sensors_fmu_activate with the groups whose clocks are
+ * active; doStep only moves the time.
  */
 #include <stdio.h>
 #include <string.h>
@@ -87,6 +92,25 @@ static int check_state(sc_ctx *ctx, const void *data) {
     const Data *d = (const Data *)data;
     if (sc_sensors_check(&d->p, ctx->msg, sizeof ctx->msg) != 0) return SCM_ERR_FAILED;
     return sc_sensors_state_check(&d->p, &d->s, ctx->msg, sizeof ctx->msg) == 0 ? SCM_OK : SCM_ERR_FAILED;
+}
+
+/* FMI 3.0 (native/sc_fmi3.h, the generated table's activate): the activations of the groups whose clocks are
+ * set in `active` (bit g: the clock of group g, the clocks in GROUP order), in group order, so the noise is
+ * drawn as sc_sensors_advance draws it at a step where those groups sample. Writes those groups' outputs. */
+int sc_sensors_fmu_activate(sc_ctx *ctx, unsigned int active);
+int sc_sensors_fmu_activate(sc_ctx *ctx, unsigned int active) {
+    Data *d = (Data *)ctx->data;
+    double x[NCH], y[NCH];
+    int c0 = 0;
+    read_x(ctx, d, x);
+    for (int g = 0; g < 5; g++) {
+        if (active & (1u << g)) {
+            sc_sensors_activate(&d->p, &d->s, g, x, y);
+            for (int c = c0; c < c0 + NCHAN[g]; c++) ctx->vals[d->iout[c]] = y[c];
+        }
+        c0 += NCHAN[g];
+    }
+    return SCM_OK;
 }
 
 const sc_model_impl SC_IMPL = {sizeof(Data), 1, configure, compute, advance, check_state};

@@ -15,7 +15,10 @@ layer (native/fmi3.c, sharing native/sc_layer.c with fmi2.c) instead of fmi2.c. 
   (``intervalVariability="fixed"``, no intervalDecimal: the interval is the parameter ``expected_step``, which
   the importer reads with fmi3GetIntervalDecimal in initialization mode, as the standard requires for a fixed
   clock whose interval depends on a parameter; shift 0). Its inputs and outputs are clocked (``clocks=``,
-  variability discrete).
+  variability discrete). The Sensors have one such clock per sensor group, ``<group>.sample`` with the
+  interval ``<group>.period``, clocking that group's inputs and outputs only; a variable belongs to one clock,
+  so an array never spans two groups (the Sensors' q, v, q_m and v_m stay the scalars ``q.x`` ...), and the
+  FMI 3 layer activates the groups through the shell's ``sc_sensors_fmu_activate``.
 - structural parameter: the Thrusters' thruster slots ``n_slots`` (fmi3UInt64) gives the dimension of f and
   f_cmd (``<Dimension valueReference=...>``); the variable table has its slots fixed at build, so the FMU
   accepts only that value (another size is another build).
@@ -46,11 +49,11 @@ from .build import (
     zip_fmu,
 )
 from .core.vehicle import DOF_NAMES
-from .fmu_glue.specs import Q_NAMES, U_NAMES, UNITS_SI, V_NAMES
+from .fmu_glue.specs import Q_NAMES, SENSOR_GROUPS, U_NAMES, UNITS_SI, V_NAMES, measured_name
 
 __all__ = ["FMI3_DEFAULT_OUT", "Var3", "Clock3", "Table3", "fmi3_table", "model_description3",
            "build_description3", "generated_fmi3_c", "build_fmi3", "build_all3", "fmi3_guid",
-           "default_platforms3", "CLOCKED_MODELS"]
+           "default_platforms3", "CLOCKED_MODELS", "GROUP_CLOCKED"]
 
 FMI3_DEFAULT_OUT = "build/fmus3"
 
@@ -59,6 +62,10 @@ _COMPONENT_SETS = (Q_NAMES, V_NAMES, U_NAMES, ("x", "y", "z"), tuple(DOF_NAMES),
                    ("fx", "fy", "fz", "mx", "my", "mz"))
 #: the sampled models: their clock's name and the parameter whose value is its interval
 CLOCKED_MODELS = {e.model: ("sample", "expected_step") for e in registry.FMUS if e.role == "controller"}
+#: the models that sample per clock: [(clock, interval parameter, the table variables it clocks)] in the order
+#: of the shell's clock bits, and the shell's activate function (native/sc_fmi3.h)
+GROUP_CLOCKED = {"Sensors": ([(f"{g}.sample", f"{g}.period", (*chans, *(measured_name(c) for c in chans)))
+                              for g, chans, *_ in SENSOR_GROUPS], "sc_sensors_fmu_activate")}
 #: the models whose array size is a structural parameter: (parameter, arrays it sizes, description)
 STRUCTURAL = {"Thrusters": ("n_slots", ("f", "f_cmd"),
                             "Number of thruster slots: the size of f and f_cmd (idle slots have a zero column "
@@ -97,6 +104,7 @@ class Table3:
     vars: list
     clocks: list
     nvars_table: int
+    activate: str | None = None   # the shell's per-clock activation (GROUP_CLOCKED), or None
 
     def by_name(self, name: str) -> Var3:
         return next(v for v in self.vars if v.name == name)
@@ -110,6 +118,9 @@ def _base(name: str) -> tuple[str, str]:
 def fmi3_table(model: str, variables) -> Table3:
     """The FMI 3 variables of a model's table (module docstring)."""
     variables = list(variables)
+    # the clock of each table variable of a model that samples per clock (an array never spans two clocks)
+    group_clock = {name: k for k, (_, _, names) in enumerate(GROUP_CLOCKED.get(model, ((), None))[0])
+                   for name in names}
     bases: dict[str, int] = {}
     for v in variables:
         b, _ = _base(v.name)
@@ -123,7 +134,8 @@ def fmi3_table(model: str, variables) -> Table3:
         j = i
         if b:
             while (j + 1 < len(variables) and _base(variables[j + 1].name)[0] == b
-                   and variables[j + 1].causality == v.causality and variables[j + 1].type == v.type):
+                   and variables[j + 1].causality == v.causality and variables[j + 1].type == v.type
+                   and group_clock.get(variables[j + 1].name) == group_clock.get(v.name)):
                 j += 1
         run = variables[i:j + 1]
         elems = tuple(_base(x.name)[1] for x in run)
@@ -157,6 +169,22 @@ def fmi3_table(model: str, variables) -> Table3:
             if x.causality in ("input", "output"):
                 x.clock = 0
         extra += 1
+    activate = None
+    if model in GROUP_CLOCKED:
+        specs, activate = GROUP_CLOCKED[model]
+        index = {x.name: k for k, x in enumerate(variables)}
+        for k, (cname, param, names) in enumerate(specs):
+            if param not in index or any(n not in index for n in names):
+                raise BuildError(f"{model}: the clock {cname!r} names variables that are not in the table")
+            clocks.append(Clock3(extra, cname, index[param]))
+            out.append(Var3(cname, extra, "Clock", "input",
+                            description=f"Sample clock of the {cname.partition('.')[0]} group: activates every "
+                                        f"'{param}' seconds from the start time; the group's inputs are read and "
+                                        f"its outputs change only at its activations"))
+            extra += 1
+        for x in out:
+            if x.elems and x.elems[0].name in group_clock:
+                x.clock = group_clock[x.elems[0].name]
     if model in STRUCTURAL:
         pname, arrays, desc = STRUCTURAL[model]
         sizes = {len(out[k].elems) for k, x in enumerate(out) if x.name in arrays}
@@ -170,7 +198,7 @@ def fmi3_table(model: str, variables) -> Table3:
         extra += 1
     if len(clocks) > 32:
         raise BuildError(f"{model}: more than 32 clocks")
-    return Table3(out, clocks, nvars)
+    return Table3(out, clocks, nvars, activate)
 
 
 def _units(run) -> str | None:
@@ -322,8 +350,10 @@ def generated_fmi3_c(table: Table3) -> str:
              f"static const int BY_VR[{nvr}] = {{{', '.join(map(str, by_vr))}}};", ""]
     if clocks:
         lines += [f"static const sc3_clock CLOCKS[{len(clocks)}] = {{", *clocks, "};", ""]
+    if table.activate:
+        lines += [f"int {table.activate}(sc_ctx *ctx, unsigned int active);", ""]
     lines.append(f"const sc_fmi3_def SC_FMI3 = {{{len(rows)}u, VARS3, {nvr}u, BY_VR, {len(clocks)}u, "
-                 f"{'CLOCKS' if clocks else 'NULL'}}};")
+                 f"{'CLOCKS' if clocks else 'NULL'}, {table.activate or 'NULL'}}};")
     return "\n".join(lines) + "\n"
 
 

@@ -450,7 +450,8 @@ static int check_intervals(Inst *c) {
     for (unsigned int k = 0; k < SC_FMI3.nclocks; k++) {
         double T = clock_interval(c, k);
         if (!(T > 0.0) || !isfinite(T))
-            return sc_fail(&c->ctx, 0, "'%s' = %g is the interval of the clock '%s': it must be > 0",
+            return sc_fail(&c->ctx, 0, "'%s' = %g is the interval of the clock '%s': it must be > 0 s (a clock "
+                           "needs its period in seconds; 0, every step, has no clock interval)",
                            SC_MODEL.vars[SC_FMI3.clocks[k].interval_param].name, T,
                            var3(SC_FMI3.clocks[k].vr)->name);
     }
@@ -833,13 +834,47 @@ fmi3Status fmi3EvaluateDiscreteStates(fmi3Instance instance) {
     return unsupported(instance, "fmi3EvaluateDiscreteStates", "model exchange only");
 }
 
-/* an activation of the clocks: the outputs of the sample at the current time, then the sample is committed */
+/* an activation of the clocks: the outputs of the sample at the current time, then the sample is committed
+ * (a model with one clock: compute, then advance over the clock's interval; a model sampling per clock:
+ * its activate with the active clocks) */
+/* the time of an activation: the tick t0 + shift + n T of the first active clock nearest to the communication
+ * point (a sample of a clock of interval T at its n-th tick sees the time an FMI 2.0 model stepped by T sees,
+ * t0 + n T, rather than the base grid's t0 + m h, which may differ in the last bit), or the communication point
+ * when no tick is within 1e-9 T of it */
+static double tick_time(const Inst *c) {
+    for (unsigned int k = 0; k < SC_FMI3.nclocks; k++) {
+        if (!(c->active & (1u << k))) continue;
+        double T = clock_interval(c, k), t0 = c->ctx.start_time + SC_FMI3.clocks[k].shift;
+        double tk = t0 + floor((c->ctx.time - t0) / T + 0.5) * T;
+        return fabs(tk - c->ctx.time) <= 1e-9 * T ? tk : c->ctx.time;
+    }
+    return c->ctx.time;
+}
+
 static int tick(Inst *c) {
     c->dirty = 1;
-    if (!refresh(c, "")) return 0;
-    double h = clock_interval(c, 0);
-    c->ctx.msg[0] = 0;
-    int r = SC_MODEL.impl->advance(&c->ctx, c->ctx.time, h);
+    int r;
+    double t_step = c->ctx.time;
+    c->ctx.time = tick_time(c);
+    if (SC_FMI3.activate) {
+        int i = sc_bad_input(c->ctx.vals);
+        if (i >= 0) {
+            log_bad_input(c, i, fmi3Error, "");
+            c->ctx.time = t_step;
+            return 0;
+        }
+        c->ctx.msg[0] = 0;
+        r = SC_FMI3.activate(&c->ctx, c->active);
+    } else {
+        if (!refresh(c, "")) {
+            c->ctx.time = t_step;
+            return 0;
+        }
+        double h = clock_interval(c, 0);
+        c->ctx.msg[0] = 0;
+        r = SC_MODEL.impl->advance(&c->ctx, c->ctx.time, h);
+    }
+    c->ctx.time = t_step;
     if (r < 0) {
         if (r != SCM_ERR_INPUT) c->failed = 1;
         model_error(c, r, "the clock activation");

@@ -39,6 +39,11 @@ typedef struct {
     const int *by_vr;         /* value reference -> index in vars, or -1 */
     unsigned int nclocks;
     const sc3_clock *clocks;
+    /* NULL: a model with one clock, whose activation is the model's compute then advance (a step of the
+     * clock's interval). Else the model samples per clock (the Sensors' groups): activate(ctx, active) with
+     * bit k set for each active clock k (the order of clocks), which writes the outputs of those clocks and
+     * commits their samples; SCM_OK or an error code with a message. */
+    int (*activate)(sc_ctx *ctx, unsigned int active);
 } sc_fmi3_def;
 
 extern const sc_fmi3_def SC_FMI3;

@@ -141,28 +141,55 @@ static void sample(const sc_sensors_params *p, const sc_sensors_state *s, int g,
     }
 }
 
-/* the output of group g at step k: at a sample instant from the current sample (through the delay line),
- * else held */
-static void group_output(const sc_sensors_params *p, const sc_sensors_state *s, int g, const double *x, double *y)
+/* the output of group g at one of its sample instants: the current sample, through the delay line */
+static void sampled_output(const sc_sensors_params *p, const sc_sensors_state *s, int g, const double *x, double *y)
 {
     int c0 = first_channel(p, g), nc = p->n_channels[g], d = p->delay[g], i;
+    int len = s->fifo_len[g];
+    if (d == 0 || len == 0) {
+        sample(p, s, g, x, y);
+        return;
+    }
+    {
+        /* fifo[-d] when d samples exist, else the first, fifo[0] */
+        int pos = len >= d ? len - d : 0;
+        int slot = (s->fifo_head[g] + pos) % (SC_SEN_MAX_DELAY + 1);
+        for (i = 0; i < nc; ++i)
+            y[i] = s->fifo[slot][c0 + i];
+    }
+}
+
+/* the output of group g at step k: at a sample instant from the current sample, else held */
+static void group_output(const sc_sensors_params *p, const sc_sensors_state *s, int g, const double *x, double *y)
+{
+    int c0 = first_channel(p, g), nc = p->n_channels[g], i;
     if (s->k % s->steps[g] == 0 || !s->held_valid[g]) {
-        int len = s->fifo_len[g];
-        if (d == 0 || len == 0) {
-            sample(p, s, g, x, y);
-            return;
-        }
-        {
-            /* fifo[-d] when d samples exist, else the first, fifo[0] */
-            int pos = len >= d ? len - d : 0;
-            int slot = (s->fifo_head[g] + pos) % (SC_SEN_MAX_DELAY + 1);
-            for (i = 0; i < nc; ++i)
-                y[i] = s->fifo[slot][c0 + i];
-        }
+        sampled_output(p, s, g, x, y);
         return;
     }
     for (i = 0; i < nc; ++i)
         y[i] = s->held[c0 + i];
+}
+
+/* commit a sample of group g (inputs x, its output y): the sample joins the delay line (which keeps
+ * delay + 1), y is held, the next sample's noise is drawn */
+static void commit(const sc_sensors_params *p, sc_sensors_state *s, int g, const double *x, const double *y)
+{
+    int c0 = first_channel(p, g), nc = p->n_channels[g], slot, i;
+    double m[SC_SEN_MAX_CHANNELS];
+    sample(p, s, g, x, m);
+    if (s->fifo_len[g] == p->delay[g] + 1) {
+        s->fifo_head[g] = (s->fifo_head[g] + 1) % (SC_SEN_MAX_DELAY + 1);
+        s->fifo_len[g] -= 1;
+    }
+    slot = (s->fifo_head[g] + s->fifo_len[g]) % (SC_SEN_MAX_DELAY + 1);
+    for (i = 0; i < nc; ++i)
+        s->fifo[slot][c0 + i] = m[i];
+    s->fifo_len[g] += 1;
+    for (i = 0; i < nc; ++i)
+        s->held[c0 + i] = y[i];
+    s->held_valid[g] = 1;
+    draw(p, s, g);
 }
 
 void sc_sensors_measure(const sc_sensors_params *p, const sc_sensors_state *s, const double *x, double *y)
@@ -178,7 +205,7 @@ int sc_sensors_advance(const sc_sensors_params *p, sc_sensors_state *s, const do
                        char *msg, size_t msg_len)
 {
     int32_t steps[SC_SEN_MAX_GROUPS];
-    int g, i;
+    int g;
     for (g = 0; g < p->n_groups; ++g)
         if (sc_sensors_steps_per_sample(p->period[g], h, &steps[g]) != 0) {
             set_msg(msg, msg_len, "'%.*s.period' = %.15g s is not an integer multiple of the communication step "
@@ -191,27 +218,19 @@ int sc_sensors_advance(const sc_sensors_params *p, sc_sensors_state *s, const do
     s->has_h = 1;
     for (g = 0; g < p->n_groups; ++g) {
         if (s->k % s->steps[g] == 0 || !s->held_valid[g]) {
-            int c0 = first_channel(p, g), nc = p->n_channels[g], slot;
-            double y[SC_SEN_MAX_CHANNELS], m[SC_SEN_MAX_CHANNELS];
-            group_output(p, s, g, x, y);
-            sample(p, s, g, x, m);
-            /* the sample joins the delay line, which keeps delay + 1 */
-            if (s->fifo_len[g] == p->delay[g] + 1) {
-                s->fifo_head[g] = (s->fifo_head[g] + 1) % (SC_SEN_MAX_DELAY + 1);
-                s->fifo_len[g] -= 1;
-            }
-            slot = (s->fifo_head[g] + s->fifo_len[g]) % (SC_SEN_MAX_DELAY + 1);
-            for (i = 0; i < nc; ++i)
-                s->fifo[slot][c0 + i] = m[i];
-            s->fifo_len[g] += 1;
-            for (i = 0; i < nc; ++i)
-                s->held[c0 + i] = y[i];
-            s->held_valid[g] = 1;
-            draw(p, s, g);
+            double y[SC_SEN_MAX_CHANNELS];
+            sampled_output(p, s, g, x, y);
+            commit(p, s, g, x, y);
         }
     }
     s->k += 1;
     return 0;
+}
+
+void sc_sensors_activate(const sc_sensors_params *p, sc_sensors_state *s, int g, const double *x, double *y)
+{
+    sampled_output(p, s, g, x, y + first_channel(p, g));
+    commit(p, s, g, x, y + first_channel(p, g));
 }
 
 int sc_sensors_state_check(const sc_sensors_params *p, const sc_sensors_state *s, char *msg, size_t msg_len)

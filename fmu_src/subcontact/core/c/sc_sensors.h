@@ -90,6 +90,15 @@ void sc_sensors_measure(const sc_sensors_params *p, const sc_sensors_state *s, c
 int sc_sensors_advance(const sc_sensors_params *p, sc_sensors_state *s, const double *x, double h,
                        char *msg, size_t msg_len);
 
+/* An activation of group g (0 .. n_groups - 1) by the host instead of the step grid (the FMI 3.0 Sensors: one
+ * input clock per group): y of group g's channels (y[c] for the channels c of g, in the all-channels layout of
+ * sc_sensors_measure; the others are not written) is this sample, m_j through the delay line, and the sample is
+ * committed as sc_sensors_advance commits one at a sample instant (delay line, held output, the next sample's
+ * noise drawn). Activating the groups that sample at t_k in group order draws the noise that sc_sensors_advance
+ * draws at step k, so the clocked and the stepped sensors give the same numbers. The step index k and the
+ * other groups are not changed. */
+void sc_sensors_activate(const sc_sensors_params *p, sc_sensors_state *s, int g, const double *x, double *y);
+
 /* 0 if s is a state these parameters can have (a restored or deserialized one), else SC_SEN_EPARAM. */
 int sc_sensors_state_check(const sc_sensors_params *p, const sc_sensors_state *s, char *msg, size_t msg_len);
 

@@ -1,0 +1,111 @@
+"""The realistic five-FMU loop (scenarios/realistic_setpoint.toml: reference and sliding PD at 1 kHz, RexROV's
+thrusters, the plant at 50 us, the sensors with seeded noise at their own rates) with our FMI 3.0 FMUs on the
+master, the controller on its input clock and each sensor group on its own, equals the FMI 2.0 multi-rate run
+(controller, reference and sensors at step multiple 20) bit for bit; so does the mixed system (FMI 2.0 plant
+and thrusters, FMI 3.0 clocked controller and sensors).
+
+    reference --q_d, q_dot_d, lambda_d--> controller --u--> thrusters --tau--> plant
+    plant --q, v, lambda--> sensors (position 20 Hz, attitude 50 Hz, DVL 10 Hz, rates 50 Hz, force 100 Hz)
+          --q_m, v_m, lambda_m--> controller
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from subcontact.scenario import load_scenario
+
+ROOT = Path(__file__).resolve().parent.parent
+MODELS = ("SubmarinePlant", "SlidingPDController", "ReferenceGenerator", "Thrusters", "Sensors")
+COMPONENTS = {"reference": "ReferenceGenerator", "controller": "SlidingPDController", "thrusters": "Thrusters",
+              "sensors": "Sensors", "plant": "SubmarinePlant"}
+STOP = 0.25         # 5000 base steps: every group samples (the DVL 3 times), the controller 250 times
+
+
+def realistic(tmp: Path, name: str, fmi3: tuple = (), stop: float = STOP) -> Path:
+    """scenarios/realistic_setpoint.toml up to ``stop`` with ``fmi = 3`` for the components in ``fmi3``."""
+    text = (ROOT / "scenarios" / "realistic_setpoint.toml").read_text().replace("stop = 5.0", f"stop = {stop}")
+    text = text.replace("figures = true", "figures = false")
+    for comp in fmi3:
+        model = COMPONENTS[comp]
+        head = f'name = "{comp}"\n'
+        i = text.index(head)
+        j = text.index(f'fmu = "{model}"', i)
+        k = text.index("\n", j)
+        text = text[:k + 1] + "fmi = 3\n" + text[k + 1:]
+    p = tmp / f"{name}.toml"
+    p.write_text(text)
+    return p
+
+
+@pytest.fixture(scope="module")
+def fmu_dirs(tmp_path_factory):
+    """Our FMI 2.0 standalone FMUs in DIR and the FMI 3.0 builds in DIR3 (assembly's fmi3_dir)."""
+    from subcontact.assembly import fmi3_dir
+    from subcontact.build import build_all
+    from subcontact.build_fmi3 import build_all3
+    d = tmp_path_factory.mktemp("realistic") / "fmus"
+    build_all(d, models=list(MODELS), kind="standalone", platforms=["linux64"])
+    build_all3(fmi3_dir(d), models=list(MODELS), platforms=("x86_64-linux",))
+    return d
+
+
+def run_realistic(path: Path, fmu_dir: Path, run_name: str = "sliding_pd_retuned"):
+    from subcontact.assembly import assemble
+    scen = load_scenario(path)
+    run = next(r for r in scen.runs if r.name == run_name)
+    cs = assemble(scen, run, fmu_dir, warn=lambda msg: None)
+    m = cs.master(warn=lambda msg: None)
+    return cs, m, m.run(scen.start, scen.stop, scen.step)
+
+
+def same_columns(res, ref) -> np.ndarray:
+    """res's data in ref's columns: an FMI 3.0 array element 'x.tau[2]' is the FMI 2.0 scalar 'x.tau.Y'
+    (the order of the elements is the FMI 2 table's)."""
+    cols = {c: j for j, c in enumerate(res.columns)}
+    out = np.empty_like(ref.data)
+    groups: dict[str, list[str]] = {}
+    for c in ref.columns:
+        groups.setdefault(c.rpartition(".")[0], []).append(c)
+    for j, c in enumerate(ref.columns):
+        if c in cols:
+            out[:, j] = res.data[:, cols[c]]
+        else:
+            base = c.rpartition(".")[0]
+            out[:, j] = res.data[:, cols[f"{base}[{groups[base].index(c) + 1}]"]]
+    return out
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("loop", ["compiled", "python"])
+def test_fmi3_realistic_loop_with_clocked_sensors_equals_the_fmi2_multirate_run(fmu_dirs, tmp_path, loop,
+                                                                                 monkeypatch):
+    if loop == "python":
+        monkeypatch.setenv("SUBCONTACT_COMPILED_LOOP", "0")
+    _, m2, two = run_realistic(realistic(tmp_path, "fmi2"), fmu_dirs)
+    cs3, m3, three = run_realistic(realistic(tmp_path, "fmi3", tuple(COMPONENTS)), fmu_dirs)
+    csm, _, mixed = run_realistic(realistic(tmp_path, "mixed", ("reference", "controller", "sensors")), fmu_dirs)
+    assert m3.executor == loop
+    sen = cs3.infos["sensors"]
+    assert sen.fmi == 3 and sorted(sen.clocks) == sorted(f"{g}.sample" for g in
+                                                          ("position", "attitude", "velocity", "rate", "force"))
+    assert cs3.infos["controller"].clocks and csm.infos["plant"].fmi == 2 and csm.infos["thrusters"].fmi == 2
+    steps = {i.name: i.step_multiple for i in cs3.instances}
+    assert steps["sensors"] == steps["controller"] == 1 and steps["reference"] == 20   # the clocks schedule them
+    assert {i.name: i.step_multiple for i in csm.instances}["sensors"] == 1
+    assert len(two.data) == round(STOP / 5e-5) + 1 and np.isfinite(two.data).all()
+    assert mixed.columns == two.columns
+    assert np.array_equal(mixed.data, two.data)
+    assert sorted(three.columns) != sorted(two.columns)         # the FMI 3 thrusters' tau is an array
+    assert np.array_equal(same_columns(three, two), two.data)
+    # the noise is there and each group holds between its samples
+    t = two.data[:, 0]
+    for col, period in (("sensors.q_m.x", 0.05), ("sensors.v_m.u", 0.1), ("sensors.lambda_m", 0.01)):
+        y = two.data[:, two.columns.index(col)]
+        changes = t[1:][np.diff(y) != 0]
+        assert len(changes) >= 2 and np.allclose(changes / period, np.round(changes / period), atol=1e-9), col
+    true_x, meas_x = (two.data[:, two.columns.index(c)] for c in ("q.x", "sensors.q_m.x"))
+    assert 0.001 < np.std(meas_x - true_x) < 0.03             # sigma 1 cm, plus the hold
