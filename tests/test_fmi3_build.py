@@ -109,6 +109,30 @@ def test_controllers_have_a_fixed_periodic_input_clock_and_clocked_io(fmus3):
             assert not _md(fmus3[model]).findall("ModelVariables/Clock"), model
 
 
+def test_sensors_have_one_fixed_periodic_input_clock_per_group_clocking_that_group(fmus3):
+    """<group>.sample, interval <group>.period (fmi3GetIntervalDecimal), clocks the group's true inputs and
+    measured outputs only; no variable spans two groups (q, v, q_m, v_m stay scalars)."""
+    from subcontact.fmu_glue.specs import SENSOR_GROUPS, measured_name
+    root = _md(fmus3["Sensors"])
+    clocks = {el.get("name"): el for el in root.findall("ModelVariables/Clock")}
+    assert list(clocks) == [f"{g}.sample" for g, *_ in SENSOR_GROUPS]
+    by_name = {el.get("name"): el for el in root.find("ModelVariables")}
+    clocked = set()
+    for g, chans, *_ in SENSOR_GROUPS:
+        clk = clocks[f"{g}.sample"]
+        assert clk.get("causality") == "input" and clk.get("intervalVariability") == "fixed"
+        assert clk.get("intervalDecimal") is None and f"'{g}.period'" in clk.get("description")
+        for name in (*chans, *(measured_name(c) for c in chans)):
+            el = by_name[name]
+            assert el.get("clocks") == clk.get("valueReference") and el.get("variability") == "discrete", name
+            assert el.find("Dimension") is None
+            clocked.add(name)
+    io = {el.get("name") for el in root.find("ModelVariables") if el.get("causality") in ("input", "output")
+          and el.tag != "Clock"}
+    assert io == clocked and len(io) == 26
+    assert not root.find("ModelStructure").findall("InitialUnknown")
+
+
 def test_thruster_arrays_are_sized_by_a_structural_parameter(fmus3):
     if "Thrusters" not in fmus3:
         pytest.skip("no Thrusters build")

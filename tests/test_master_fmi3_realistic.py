@@ -25,10 +25,13 @@ COMPONENTS = {"reference": "ReferenceGenerator", "controller": "SlidingPDControl
 STOP = 0.25         # 5000 base steps: every group samples (the DVL 3 times), the controller 250 times
 
 
-def realistic(tmp: Path, name: str, fmi3: tuple = (), stop: float = STOP) -> Path:
-    """scenarios/realistic_setpoint.toml up to ``stop`` with ``fmi = 3`` for the components in ``fmi3``."""
+def realistic(tmp: Path, name: str, fmi3: tuple = (), stop: float = STOP, sensors: str = "") -> Path:
+    """scenarios/realistic_setpoint.toml up to ``stop`` with ``fmi = 3`` for the components in ``fmi3`` and
+    ``sensors`` (TOML lines) in the sensors component."""
     text = (ROOT / "scenarios" / "realistic_setpoint.toml").read_text().replace("stop = 5.0", f"stop = {stop}")
     text = text.replace("figures = true", "figures = false")
+    if sensors:
+        text = text.replace('name = "sensors"\n', f'name = "sensors"\n{sensors}\n')
     for comp in fmi3:
         model = COMPONENTS[comp]
         head = f'name = "{comp}"\n'
@@ -109,3 +112,49 @@ def test_fmi3_realistic_loop_with_clocked_sensors_equals_the_fmi2_multirate_run(
         assert len(changes) >= 2 and np.allclose(changes / period, np.round(changes / period), atol=1e-9), col
     true_x, meas_x = (two.data[:, two.columns.index(c)] for c in ("q.x", "sensors.q_m.x"))
     assert 0.001 < np.std(meas_x - true_x) < 0.03             # sigma 1 cm, plus the hold
+
+
+@pytest.mark.slow
+def test_a_period_of_zero_samples_every_step_of_the_component_in_both(fmu_dirs, tmp_path):
+    """force.period = 0: every step of the FMI 2.0 Sensors (1 ms); the FMI 3.0 Sensors' clock gets the
+    component's step as its interval (the FMU itself refuses 0: a clock needs seconds)."""
+    extra = 'parameters = { "force.period" = 0.0, "force.delay" = 2 }'
+    _, _, two = run_realistic(realistic(tmp_path, "z2", stop=0.05, sensors=extra), fmu_dirs)
+    cs3, _, three = run_realistic(realistic(tmp_path, "z3", ("sensors",), stop=0.05, sensors=extra), fmu_dirs)
+    start = next(i for i in cs3.instances if i.name == "sensors").start_values
+    assert start["force.period"] == 1e-3 and start["force.delay"] == 2
+    assert three.columns == two.columns and np.array_equal(three.data, two.data)
+    lam_m, lam = (two.data[:, two.columns.index(c)] for c in ("sensors.lambda_m", "lambda"))
+    t = two.data[:, 0]
+    changes = t[1:][np.diff(lam_m) != 0]
+    assert len(changes) > 40 and np.allclose(changes / 1e-3, np.round(changes / 1e-3), atol=1e-9)
+    k = np.searchsorted(t, 0.03 - 1e-12)             # two samples (2 ms) of delay, sigma 0.5 N
+    assert abs(lam_m[k] - lam[k - 40]) < 3.0 and abs(lam_m[k] - lam[k]) > 0.0
+
+
+@pytest.mark.slow
+def test_the_fmi3_sensors_refuse_a_period_of_zero(fmu_dirs, tmp_path):
+    from ctypes import c_double, c_int, c_uint
+
+    from fmpy import extract, read_model_description
+    from fmpy.fmi3 import FMU3Slave
+
+    from subcontact.assembly import fmi3_dir
+    path = fmi3_dir(fmu_dirs) / "Sensors.fmu"
+    md = read_model_description(str(path))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    lines = []
+    s = FMU3Slave(guid=md.guid, unzipDirectory=extract(str(path), unzipdir=str(tmp_path / "x")),
+                  modelIdentifier="Sensors", instanceName="sen")
+    s.instantiate(eventModeUsed=True, loggingOn=True,
+                  logMessage=lambda env, status, cat, msg: lines.append(msg.decode()))
+    s.enterInitializationMode(startTime=0.0)
+    s.setFloat64([vr["rate.period"]], [0.0])
+    vals, quals = (c_double * 1)(), (c_int * 1)()
+    with pytest.raises(Exception, match=r"status 3 \(error\)"):
+        s.getIntervalDecimal((c_uint * 1)(vr["rate.sample"]), vals, quals)
+    assert any("sen: fmi3GetIntervalDecimal: 'rate.period' = 0 is the interval of the clock 'rate.sample': "
+               "it must be > 0 s" in line for line in lines), lines
+    with pytest.raises(Exception, match=r"status 3 \(error\)"):
+        s.exitInitializationMode()
+    s.freeInstance()

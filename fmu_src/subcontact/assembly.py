@@ -233,6 +233,17 @@ def fmi3_name(info, name: str) -> str:
     return name
 
 
+def _period_zero_as_step(info, start: dict, step: float) -> None:
+    """Our FMI 3.0 Sensors: a group's ``<group>.period`` = 0 ("every step" of the FMI 2.0 FMU, which samples on
+    its own communication grid) becomes the component's step (the base step without one): the same samples,
+    and a clock needs its interval in seconds (the FMU refuses 0)."""
+    clocked_periods = {n for n in info.variables if n.endswith(".period")
+                       and f"{n.rpartition('.')[0]}.sample" in info.clocks}
+    for name in clocked_periods:
+        if name in start and float(start[name]) == 0.0:
+            start[name] = step
+
+
 def expand_connection(spec, src_info, dst_info) -> list[Connection]:
     """A connection spec as master connections: a base name ("plant.q") expands over the source's
     variables "q.<suffix>"; optional connections whose ends are missing are dropped. An FMI 3.0 array
@@ -341,6 +352,8 @@ def run_system(scen: Scenario, run, fmu_dir: Path, fmu_remap=None) -> RunSystem:
                          "expected_sensor_period": loop["n_s"] * scen.step, "expected_sensor_delay": loop["delay"]}
                 start.update({k: v for k, v in extra.items() if k in info.variables})
         start.update(c.parameters)
+        if c.builtin and info is not None and info.fmi == 3 and info.clocks:
+            _period_zero_as_step(info, start, c.step if c.step is not None else scen.step)
         # a component with input clocks is scheduled by them (its step, if given, is its clock's interval:
         # our controllers take it as expected_step above), not by a step multiple
         clocked = info is not None and bool(info.clocks)
