@@ -4,7 +4,8 @@ Linux binaries only) and the plan of the native FMI 3 host (tests/native/host3.c
 The FMI 3 plan is written here from the run's instances, connections and recorded signals (the same data the
 master and tests/native/plan.py get), element by element onto the FMI 3 arrays read from each FMU's
 modelDescription.xml: which variables are read and set at each communication point, in the Gauss-Seidel order
-of tests/native/plan.py, and each clocked FMU's clock.
+of tests/native/plan.py, each clocked FMU's clocks and the clock of each variable it is set, and the step
+multiple of an unclocked FMU stepped less often than the base step.
 """
 
 from __future__ import annotations
@@ -146,6 +147,10 @@ def write_plan3(path: Path, instances, connections, record, t0: float, h: float,
             v = md.table.by_name(var)
             kind = "I" if v.kind == "Int32" else "R"
             lines.append(f"start {j} {kind} {v.vr} {len(vals)} " + " ".join(repr(float(x)) for x in vals))
+        if len(md.clocks) > 1:          # the Sensors: a clock per group
+            lines.append(f"clocks {j} {len(md.clocks)} " + " ".join(str(c["vr"]) for c in md.clocks))
+        if getattr(inst, "step_multiple", 1) != 1:   # an unclocked FMU stepped every m base steps
+            lines.append(f"mult {j} {int(inst.step_multiple)}")
     lines.append(f"time {t0!r} {h!r} {n_steps}")
     for j, (_, md, _) in enumerate(units):
         lines.append(f"reads {j} {len(reads[j])} " + " ".join(f"{md.vars[r]['vr']} {md.size[r]}" for r in reads[j]))
@@ -155,6 +160,9 @@ def write_plan3(path: Path, instances, connections, record, t0: float, h: float,
             for var, slot in writes[j].items():
                 parts.append(f"{md.vars[var]['vr']} {len(slot)} " + " ".join(f"{s} {offset(s, n)}" for s, n in slot))
             lines.append(f"write {j} {len(writes[j])} " + " ".join(parts))
+            clock_index = {str(c["vr"]): k for k, c in enumerate(md.clocks)}
+            lines.append(f"wclocks {j} {len(writes[j])} "
+                         + " ".join(str(clock_index.get(md.vars[var]["clocks"] or "", -1)) for var in writes[j]))
     lines.append(f"seq {len(seq)} " + " ".join(seq))
     lines.append(f"record {len(rec)} " + " ".join(f"{j} {offset(j, n)}" for j, n in rec))
     Path(path).write_text("\n".join(lines) + "\n")

@@ -1,6 +1,7 @@
 """The FMI 3.0 standalone FMUs in a native C host (tests/native/host3.c, no Python in it): the paper loop with
-the clocked sliding-PD controller equals the FMI 2.0 paper loop run by tests/native/host.c bit for bit, and
-misuse answers fmi3Error with a log line while the host lives on."""
+the clocked sliding-PD controller equals the FMI 2.0 paper loop run by tests/native/host.c bit for bit; the
+five-FMU realistic loop with the clocked controller and the five clocked sensor groups equals the master's run
+bit for bit; misuse answers fmi3Error with a log line while the host lives on."""
 
 from __future__ import annotations
 
@@ -21,13 +22,21 @@ from plan import compile_host, write_plan  # noqa: E402  (tests/native/plan.py: 
 SCENARIO = ROOT / "scenarios" / "paper_setpoint.toml"
 STOP = 0.1           # s: 2000 steps of 50 us
 LOOP = tuple(ROLES)     # the paper loop's FMUs: the plant, the three controllers, the reference generator
+REALISTIC = ROOT / "scenarios" / "realistic_setpoint.toml"
+MODELS = (*LOOP, "Thrusters", "Sensors")      # and the realistic loop's
 
 
 @pytest.fixture(scope="module")
 def builds(tmp_path_factory):
-    d2, d3 = tmp_path_factory.mktemp("fmi2"), tmp_path_factory.mktemp("fmi3")
-    build_fmi2_standalone(d2, LOOP)
-    build_fmi3(d3, LOOP)
+    """FMI 2.0 standalone builds in D2, FMI 3.0 builds in D3 = assembly.fmi3_dir(D2) (where a scenario's
+    ``fmi = 3`` components are taken from)."""
+    from subcontact.assembly import fmi3_dir
+    d2 = tmp_path_factory.mktemp("fmi2") / "fmus"
+    d3 = fmi3_dir(d2)
+    d2.mkdir()
+    d3.mkdir()
+    build_fmi2_standalone(d2, MODELS)
+    build_fmi3(d3, MODELS)
     return d2, d3
 
 
@@ -128,3 +137,52 @@ def test_misuse_is_fmi3_error_with_a_log_line_and_the_host_lives(builds, host3, 
     clocked = [row for row in bad if "clock" in row[1].lower()]
     assert any("set it in event mode" in row[4] or "not active" in row[4] for row in clocked)
     assert any("nValues" in row[4] for row in bad)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("run_name", ["sliding_pd_retuned", "pd"])
+def test_realistic_loop_with_clocks_in_host3_is_the_masters_run(builds, host3, tmp_path, run_name):
+    """scenarios/realistic_setpoint.toml (reference at step multiple 20, controller on its 1 kHz clock, the five
+    sensor groups on their clocks at 10-100 Hz with seeded noise, thrusters and plant at 50 us, Gauss-Seidel)
+    on the FMI 3.0 FMUs in host3 equals the master's FMI 3.0 run and its FMI 2.0 multi-rate run bit for bit."""
+    from dataclasses import replace
+
+    from test_master_fmi3_realistic import COMPONENTS, realistic, run_realistic, same_columns
+
+    from subcontact.cosim.master import Master
+    from subcontact.runner import run_system
+    from subcontact.scenario import load_scenario
+    from subcontact.timegrid import whole_steps
+    stop = 0.12                                         # 2400 base steps: the DVL samples twice
+    scen = load_scenario(realistic(tmp_path, "r2", stop=stop))
+    run = next(r for r in scen.runs if r.name == run_name)
+    rs = run_system(scen, run, builds[0])
+    instances, con, record = list(rs.instances), list(rs.connections), list(rs.record)
+    master = Master(instances, con, record, algorithm=scen.algorithm, allow_unconnected=rs.allow_unconnected)
+    order = master.check()
+    want2 = master.run(scen.start, stop, scen.step)
+    cs3, _, three = run_realistic(realistic(tmp_path, "r3", tuple(COMPONENTS), stop=stop), builds[0], run_name)
+    assert list(cs3.order) == order
+    # the same instances on the FMI 3.0 builds: the clocked ones at the base step (their clocks schedule them)
+    inst3 = []
+    for i in sorted(instances, key=lambda i: order.index(i.name)):
+        fmu = Path(builds[1]) / Path(i.fmu).name
+        clocked = bool(cs3.infos[i.name].clocks)
+        inst3.append(replace(i, fmu=fmu, start_values=dict(i.start_values),
+                             step_multiple=1 if clocked else i.step_multiple))
+    assert {i.name: i.step_multiple for i in inst3} == {"reference": 20, "controller": 1, "sensors": 1,
+                                                        "thrusters": 1, "plant": 1}
+    n = whole_steps(scen.start, stop, scen.step)
+    write_plan3(tmp_path / "plan3.txt", inst3, con, record, scen.start, scen.step, n, tmp_path / "u3")
+    plan = (tmp_path / "plan3.txt").read_text()
+    assert "\nclocks " in plan and "\nwclocks " in plan and "\nmult " in plan
+    r3 = _run(host3, "run", tmp_path / "plan3.txt", tmp_path / "out3.csv")
+    assert r3.returncode == 0, r3.stderr[-2000:]
+    got = np.loadtxt(tmp_path / "out3.csv", delimiter=",", ndmin=2)
+    assert got.shape == want2.data.shape == (n + 1, 1 + len(record))
+    assert np.array_equal(got, want2.data), np.max(np.abs(got - want2.data))
+    assert np.array_equal(got, same_columns(three, want2))
+    cols = want2.columns
+    i_q, i_m = cols.index("q.x"), cols.index("sensors.q_m.x")
+    assert np.any(got[:, i_m] != got[:, i_q])            # noise
+    assert len(np.unique(got[:, i_m])) == 3              # 20 Hz: samples at 0, 0.05 and 0.1 s

@@ -4,12 +4,16 @@
  *
  *   host3 run PLAN OUT       runs the co-simulation PLAN (written by the test: FMUs, start values, the
  *                            Gauss-Seidel call sequence per communication point, the recorded values) and
- *                            writes every sample to OUT (%.17g). A clocked FMU (the plan gives its clock's value
- *                            reference) is instantiated with eventModeUsed = true; its clock interval is read
- *                            with fmi3GetIntervalDecimal in initialization mode; at each activation (every
- *                            interval / h steps from the start): fmi3EnterEventMode, fmi3SetClock, set the inputs,
- *                            fmi3UpdateDiscreteStates, get the outputs, fmi3EnterStepMode. Between activations its
- *                            inputs are not set and its held outputs are read.
+ *                            writes every sample to OUT (%.17g). A clocked FMU (the plan gives its clocks' value
+ *                            references, "clocks J N VR...", or the instance line its one clock) is instantiated
+ *                            with eventModeUsed = true; its clocks' intervals are read with fmi3GetIntervalDecimal
+ *                            in initialization mode; at each step where some of its clocks tick (every interval / h
+ *                            steps from the start): fmi3EnterEventMode, fmi3SetClock of the ticking clocks, set the
+ *                            inputs of those clocks ("wclocks J c..." gives each written variable's clock index, -1
+ *                            unclocked; default: all on the first clock), fmi3UpdateDiscreteStates, get the outputs,
+ *                            fmi3EnterStepMode. Between activations its clocked inputs are not set and its held
+ *                            outputs are read. "mult J M": an unclocked FMU stepped every M base steps (read and
+ *                            written only then, fmi3DoStep(t_k, M h); docs/multirate.md).
  *   host3 misuse PLAN        for each FMU of the plan, bad calls on a fresh instance (wrong state, unknown value
  *                            references, array size mismatch, NaN inputs, a clock set outside event mode, ...);
  *                            one line per call: FMU, case, returned status, error lines logged by that call, the
@@ -65,7 +69,12 @@ typedef struct {
     char so[4096], res[4096], token[128], name[128];
     Api api;
     int clocked;
-    unsigned clock_vr;
+    unsigned clock_vr;                   /* the first clock */
+    int nclocks;
+    unsigned clock_vrs[32];
+    long ratios[32];                     /* each clock's interval / h */
+    int write_clock[MAXV];               /* each written variable's clock index, -1: unclocked */
+    long mult;                           /* unclocked: stepped every mult base steps */
     int nstart;                          /* start values: per FMI 3 variable, its values */
     char start_kind[MAXV];
     unsigned start_vr[MAXV], start_n[MAXV], start_off[MAXV];
@@ -164,6 +173,25 @@ static void read_plan(const char *path, Plan *p) {
             if (fscanf(f, "%4095s %4095s %127s %127s %d %u %u %u", u->so, u->res, u->token, u->name, &u->clocked,
                        &u->clock_vr, &u->bad_vr, &u->bad_n) != 8)
                 die("bad instance line");
+            u->nclocks = u->clocked ? 1 : 0;
+            u->clock_vrs[0] = u->clock_vr;
+            u->mult = 1;
+        } else if (!strcmp(key, "clocks")) {
+            int n;
+            if (fscanf(f, "%d %d", &i, &n) != 2 || i < 0 || i >= p->n || n < 1 || n > 32) die("bad clocks line");
+            for (int k = 0; k < n; k++)
+                if (fscanf(f, "%u", &p->u[i].clock_vrs[k]) != 1) die("bad clocks line");
+            p->u[i].nclocks = n;
+            p->u[i].clock_vr = p->u[i].clock_vrs[0];
+        } else if (!strcmp(key, "wclocks")) {
+            int n;
+            if (fscanf(f, "%d %d", &i, &n) != 2 || i < 0 || i >= p->n || n > MAXV) die("bad wclocks line");
+            for (int k = 0; k < n; k++)
+                if (fscanf(f, "%d", &p->u[i].write_clock[k]) != 1) die("bad wclocks line");
+        } else if (!strcmp(key, "mult")) {
+            long m;
+            if (fscanf(f, "%d %ld", &i, &m) != 2 || i < 0 || i >= p->n || m < 1) die("bad mult line");
+            p->u[i].mult = m;
         } else if (!strcmp(key, "start")) {
             char kind[8];
             unsigned vr, n;
@@ -240,16 +268,30 @@ static fmi3Instance start(Unit *u, const Plan *p) {
         }
         if (st > fmi3Warning) die("%s: start value of vr %u: %s", u->name, u->start_vr[k], g_last_error);
     }
-    if (u->clocked) {
+    for (int k = 0; k < u->nclocks; k++) {
         double T;
         int q;
-        if (u->api.getInterval(c, &u->clock_vr, 1, &T, &q) > fmi3Warning) die("%s: fmi3GetIntervalDecimal", u->name);
+        if (u->api.getInterval(c, &u->clock_vrs[k], 1, &T, &q) > fmi3Warning)
+            die("%s: fmi3GetIntervalDecimal: %s", u->name, g_last_error);
         double r = T / p->h;
-        u->ratio = (long)floor(r + 0.5);
-        if (u->ratio < 1 || fabs(r - (double)u->ratio) > 1e-9 * r)
+        u->ratios[k] = (long)floor(r + 0.5);
+        if (u->ratios[k] < 1 || fabs(r - (double)u->ratios[k]) > 1e-9 * r)
             die("%s: clock interval %g is not a whole number of steps of %g", u->name, T, p->h);
     }
+    u->ratio = u->nclocks ? u->ratios[0] : 1;
     return c;
+}
+
+/* the clocks of u ticking at step k: their value references into vrs, their bits in *mask; how many */
+static int ticking(const Unit *u, long k, fmi3ValueReference *vrs, uint32_t *mask) {
+    int n = 0;
+    *mask = 0;
+    for (int j = 0; j < u->nclocks; j++)
+        if (k % u->ratios[j] == 0) {
+            vrs[n++] = u->clock_vrs[j];
+            *mask |= 1u << j;
+        }
+    return n;
 }
 
 static int cmd_run(Plan *p, const char *out_path) {
@@ -270,6 +312,7 @@ static int cmd_run(Plan *p, const char *out_path) {
             int i = p->seq_inst[s];
             Unit *u = &p->u[i];
             fmi3Status st = fmi3OK;
+            if (k % u->mult) continue;   /* not due: its outputs held, its inputs kept (docs/multirate.md) */
             if (p->seq_kind[s] == 'r') {
                 size_t o = 0;
                 for (int v = 0; v < u->nread && st <= fmi3Warning; v++) {
@@ -277,17 +320,21 @@ static int cmd_run(Plan *p, const char *out_path) {
                     o += u->read_n[v];
                 }
             } else {
-                int tick = u->clocked && k % u->ratio == 0;
-                if (u->clocked && !tick) continue;
+                fmi3ValueReference tvr[32];
+                uint32_t mask = 0;
+                int nt = u->clocked ? ticking(u, k, tvr, &mask) : 0, tick = nt > 0;
                 if (tick && !in_event[i]) st = u->api.enterEvent(c[i]);
                 if (tick && st <= fmi3Warning) {
-                    const bool on = true;
-                    st = u->api.setClock(c[i], &u->clock_vr, 1, &on);
+                    const bool on[32] = {true, true, true, true, true, true, true, true, true, true, true, true,
+                                         true, true, true, true, true, true, true, true, true, true, true, true,
+                                         true, true, true, true, true, true, true, true};
+                    st = u->api.setClock(c[i], tvr, (size_t)nt, on);
                 }
                 for (size_t j = 0; j < u->nwrite_vals; j++) wbuf[j] = rbuf[u->write_src[j]][u->write_off[j]];
                 size_t o = 0;
                 for (int v = 0; v < u->nwrite && st <= fmi3Warning; v++) {
-                    st = u->api.setF64(c[i], &u->write_vr[v], 1, &wbuf[o], u->write_n[v]);
+                    int ck = u->clocked ? u->write_clock[v] : -1;
+                    if (ck < 0 || (mask >> ck) & 1u) st = u->api.setF64(c[i], &u->write_vr[v], 1, &wbuf[o], u->write_n[v]);
                     o += u->write_n[v];
                 }
                 if (tick && st <= fmi3Warning) st = u->api.update(c[i], NULL, NULL, NULL, NULL, NULL, NULL);
@@ -306,9 +353,14 @@ static int cmd_run(Plan *p, const char *out_path) {
         /* an instance still in event mode (its first activation had no inputs to set) goes to step mode */
         for (int i = 0; i < p->n; i++)
             if (in_event[i]) {
-                if (p->u[i].clocked && k % p->u[i].ratio == 0) {
-                    const bool on = true;
-                    p->u[i].api.setClock(c[i], &p->u[i].clock_vr, 1, &on);
+                fmi3ValueReference tvr[32];
+                uint32_t mask;
+                int nt = ticking(&p->u[i], k, tvr, &mask);
+                if (nt) {
+                    const bool on[32] = {true, true, true, true, true, true, true, true, true, true, true, true,
+                                         true, true, true, true, true, true, true, true, true, true, true, true,
+                                         true, true, true, true, true, true, true, true};
+                    p->u[i].api.setClock(c[i], tvr, (size_t)nt, on);
                     p->u[i].api.update(c[i], NULL, NULL, NULL, NULL, NULL, NULL);
                 }
                 p->u[i].api.enterStep(c[i]);
@@ -321,7 +373,9 @@ static int cmd_run(Plan *p, const char *out_path) {
         for (int i = 0; i < p->n; i++) {
             bool ev, term, early;
             double last;
-            fmi3Status st = p->u[i].api.doStep(c[i], t, p->h, true, &ev, &term, &early, &last);
+            if (k % p->u[i].mult) continue;
+            double h = p->u[i].mult == 1 ? p->h : (double)p->u[i].mult * p->h;
+            fmi3Status st = p->u[i].api.doStep(c[i], t, h, true, &ev, &term, &early, &last);
             if (st > fmi3Warning) {
                 fprintf(stderr, "host3: %s: fmi3DoStep at t = %g returned %d: %s\n", p->u[i].name, t, (int)st,
                         g_last_error);
