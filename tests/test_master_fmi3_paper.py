@@ -144,3 +144,43 @@ def test_a_missing_fmi3_build_says_how_to_make_it(tmp_path):
                                             r"the scenario asks for our FMI 3\.0 SlidingPDController \(fmi = 3\): "
                                             r"build it with subcontact build --fmi 3 --out " + str(fmi3_dir(d))):
         assemble(scen, run, d, warn=lambda msg: None)
+
+
+@pytest.mark.slow
+def test_a_run_builds_the_missing_fmi3_fmus_beside_the_default_fmi2_ones(standalone_fmus, tmp_path, monkeypatch,
+                                                                         capsys):
+    """simulate_scenario (`subcontact run`) without --fmus: the FMI 3.0 builds the scenario asks for are made in
+    the directory beside the default one (build/fmus -> build/fmus3), this machine's binary only, and kept
+    while fresh; a directory given (--fmus) is used as it is, so its missing FMI 3.0 build is an error saying
+    how to make it."""
+    import shutil
+    import zipfile
+
+    from subcontact import fmustore
+    from subcontact.assembly import fmi3_dir
+    from subcontact.build_fmi3 import host_platform3
+    from subcontact.cosim.system import InvalidSystem
+    from subcontact.pipeline import simulate_scenario
+    d = tmp_path / "build" / "fmus"
+    shutil.copytree(standalone_fmus.dir, d)
+    monkeypatch.setattr(fmustore, "default_fmu_dir", lambda kind="standalone": d)
+    scen = load_scenario(_scenario(tmp_path, "auto", 3, 3, 2, stop=0.002))
+    res = simulate_scenario(scen, quiet=False)
+    assert "building FMI 3.0 FMUs into " + str(tmp_path / "build" / "fmus3") in capsys.readouterr().err
+    d3 = fmi3_dir(d)
+    # the pd run puts PDController in the controller role, FMI 3.0 as the component it replaces
+    assert sorted(p.name for p in d3.iterdir()) == ["PDController.fmu", "ReferenceGenerator.fmu",
+                                                   "SlidingPDController.fmu"]
+    for p in d3.iterdir():
+        with zipfile.ZipFile(p) as z:
+            assert {n.split("/")[1] for n in z.namelist() if n.startswith("binaries/")} == {host_platform3()}
+    assert {n: s.value for n, s in res.statuses().items()} == {"sliding_pd": "completed", "pd": "completed"}
+    stamps = {p.name: p.stat().st_mtime_ns for p in d3.iterdir()}
+    simulate_scenario(scen, quiet=False)                  # fresh: nothing rebuilt
+    assert "building" not in capsys.readouterr().err
+    assert {p.name: p.stat().st_mtime_ns for p in d3.iterdir()} == stamps
+    given = tmp_path / "given" / "fmus"
+    shutil.copytree(standalone_fmus.dir, given)
+    with pytest.raises(InvalidSystem, match=r"build it with subcontact build --fmi 3 --out " + str(fmi3_dir(given))):
+        simulate_scenario(scen, given)
+    assert not fmi3_dir(given).exists()

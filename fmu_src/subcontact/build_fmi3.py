@@ -53,7 +53,7 @@ from .fmu_glue.specs import Q_NAMES, SENSOR_GROUPS, U_NAMES, UNITS_SI, V_NAMES, 
 
 __all__ = ["FMI3_DEFAULT_OUT", "Var3", "Clock3", "Table3", "fmi3_table", "model_description3",
            "build_description3", "generated_fmi3_c", "build_fmi3", "build_all3", "fmi3_guid",
-           "default_platforms3", "CLOCKED_MODELS", "GROUP_CLOCKED"]
+           "default_platforms3", "host_platform3", "CLOCKED_MODELS", "GROUP_CLOCKED"]
 
 FMI3_DEFAULT_OUT = "build/fmus3"
 
@@ -366,6 +366,20 @@ def default_platforms3() -> tuple[str, ...]:
     """x86_64-linux, and the cross-compiled platforms when zig is installed."""
     from .native import FMI3_PLATFORMS, zig_available
     return ("x86_64-linux",) if zig_available() else tuple(FMI3_PLATFORMS)
+
+
+def host_platform3() -> str:
+    """The FMI 3.0 platform tuple of this machine (the binary a run's automatic build compiles); BuildError on
+    a machine we build no binary for."""
+    import platform
+    system, machine = platform.system(), platform.machine().lower()
+    arch = {"amd64": "x86_64", "x86_64": "x86_64", "aarch64": "aarch64", "arm64": "aarch64"}.get(machine)
+    os_ = {"Linux": "linux", "Windows": "windows", "Darwin": "darwin"}.get(system)
+    key = f"{arch}-{os_}"
+    from .native import FMI3_PLATFORMS
+    if arch is None or os_ is None or key not in FMI3_PLATFORMS:
+        raise BuildError(f"no FMI 3.0 binary for this machine ({system} {machine})")
+    return key
 
 
 def build_fmi3(fmu: FmuDef, out_dir: Path, digest: str | None = None, platforms=None,

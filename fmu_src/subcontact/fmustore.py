@@ -1,5 +1,6 @@
 """Our FMUs on disk: where they are (:func:`default_fmu_dir`), building them when stale
-(:func:`ensure_fmus`) and the checks every FMU file passes before anything loads it (:func:`check_fmu`)."""
+(:func:`ensure_fmus`; the FMI 3.0 builds a scenario asks for: :func:`ensure_fmus3`) and the checks every FMU
+file passes before anything loads it (:func:`check_fmu`)."""
 
 from __future__ import annotations
 
@@ -14,7 +15,8 @@ from .build import FMUS, build_all, source_digest
 from .core.errors import SubcontactError
 from .core.textfile import FMU_LIMIT, clip
 
-__all__ = ["FMUError", "FMU_SIZE_LIMIT", "default_fmu_dir", "check_fmu", "ensure_fmus"]
+__all__ = ["FMUError", "FMU_SIZE_LIMIT", "default_fmu_dir", "check_fmu", "ensure_fmus", "ensure_fmus3",
+           "fmi3_build_problem"]
 
 
 class FMUError(SubcontactError, ValueError):
@@ -161,3 +163,43 @@ def ensure_fmus(fmu_dir: Path | None = None, quiet: bool = True, kind: str = "st
         platforms = (host_platform(),) if kind == "standalone" else None
         build_all(fmu_dir, models=stale, kind=kind, platforms=platforms)
     return fmu_dir
+
+
+def fmi3_build_problem(path: Path, model: str, digest: str, platform: str) -> str | None:
+    """Why ``path`` is not our FMI 3.0 build of ``model`` from the sources ``digest`` with a binary for the FMI 3
+    ``platform`` (missing, damaged, another FMI version or model, other sources), or None."""
+    from lxml import etree
+    path = Path(path)
+    if not path.is_file():
+        return f"{path}: FMU file not found"
+    try:
+        with zipfile.ZipFile(path) as z:
+            names = set(z.namelist())
+            md = z.read("modelDescription.xml")
+        root = etree.fromstring(md, parser=etree.XMLParser(resolve_entities=False, no_network=True))
+    except (KeyError, OSError, zipfile.BadZipFile, etree.XMLSyntaxError, ValueError) as exc:
+        return f"{path}: not a readable FMU ({exc})"
+    if root.get("fmiVersion") != "3.0" or root.get("modelName") != model:
+        return f"{path}: not the FMI 3.0 {model} FMU"
+    if not root.get("version", "").endswith(f"+{digest}"):
+        return f"{path}: built from other sources (version {clip(root.get('version'), 60)!r})"
+    from .native import FMI3_PLATFORMS
+    if f"binaries/{platform}/{model}.{FMI3_PLATFORMS[platform].ext}" not in names:
+        return f"{path}: no {platform} binary"
+    return None
+
+
+def ensure_fmus3(fmu3_dir: Path, models, quiet: bool = True) -> Path:
+    """Our FMI 3.0 FMUs of ``models`` in ``fmu3_dir`` (the FMI 3 directory beside our default FMI 2.0 one,
+    ``build/fmus3``), (re)built for this machine's platform unless each is there, an FMI 3.0 build of that
+    model from the current sources with this machine's binary (:func:`fmi3_build_problem`)."""
+    from .build_fmi3 import build_all3, host_platform3
+    fmu3_dir = Path(fmu3_dir)
+    digest = source_digest()
+    platform = host_platform3()
+    stale = sorted(m for m in set(models) if fmi3_build_problem(fmu3_dir / f"{m}.fmu", m, digest, platform))
+    if stale:
+        if not quiet:
+            print(f"building FMI 3.0 FMUs into {fmu3_dir} ({', '.join(stale)})", file=sys.stderr)
+        build_all3(fmu3_dir, models=stale, platforms=(platform,))
+    return fmu3_dir

@@ -10,15 +10,17 @@ all call it. :func:`simulate_scenario` runs every run of a scenario (in memory, 
 from __future__ import annotations
 
 import math
+import os
 import sys
 from pathlib import Path
 
 import numpy as np
 
-from .assembly import CheckedSystem, assemble
+from .assembly import CheckedSystem, assemble, fmi3_dir
 from .cosim.master import MasterError
 from .cosim.outcome import CosimResult, Status
-from .fmustore import default_fmu_dir, ensure_fmus
+from . import fmustore
+from .fmustore import default_fmu_dir, ensure_fmus, ensure_fmus3
 from .metrics import instability, summarize, thruster_summary, transient_used
 from .results import ResultsTarget
 from .resultset import RunOutcome, ScenarioResults, status_text
@@ -129,9 +131,17 @@ def simulate_run(scen, run, fmu_dir: Path, *, stop: float | None = None, warn=No
 
 
 def _fmu_dir(scen, fmu_dir, quiet: bool, kind: str = "standalone") -> Path:
-    if any(c.builtin for r in scen.runs for c in scen.system_of(r).components):
-        return ensure_fmus(fmu_dir, quiet=quiet, kind=kind)
-    return Path(fmu_dir) if fmu_dir is not None else default_fmu_dir(kind)    # only the user's FMUs: build nothing
+    """Our FMUs' directory for a scenario: built or rebuilt where it is the default one (and, for the
+    components with ``fmi = 3``, their FMI 3.0 builds beside it, assembly.fmi3_dir); a directory given is
+    used as it is."""
+    comps = [c for r in scen.runs for c in scen.system_of(r).components if c.builtin]
+    if not comps:
+        return Path(fmu_dir) if fmu_dir is not None else default_fmu_dir(kind)    # only the user's FMUs: build nothing
+    d = ensure_fmus(fmu_dir, quiet=quiet, kind=kind)
+    fmi3 = {c.fmu for c in comps if c.fmi == 3}
+    if fmi3 and (fmu_dir is None or os.path.realpath(d) == os.path.realpath(fmustore.default_fmu_dir(kind))):
+        ensure_fmus3(fmi3_dir(d), fmi3, quiet=quiet)
+    return d
 
 
 def simulate_scenario(scen, fmu_dir: Path | None = None, *, stop: float | None = None, quiet: bool = True,
