@@ -88,8 +88,20 @@ def test_fmi3_realistic_loop_with_clocked_sensors_equals_the_fmi2_multirate_run(
                                                                                  monkeypatch):
     if loop == "python":
         monkeypatch.setenv("SUBCONTACT_COMPILED_LOOP", "0")
+    import subcontact.cosim.schedule as schedule
+    multiples: list[dict] = []
+    build_plan = schedule.build_plan
+
+    def spy(units, order, connections, record, mult, **kw):
+        multiples.append(dict(mult))
+        return build_plan(units, order, connections, record, mult, **kw)
+    monkeypatch.setattr(schedule, "build_plan", spy)
     _, m2, two = run_realistic(realistic(tmp_path, "fmi2"), fmu_dirs)
     cs3, m3, three = run_realistic(realistic(tmp_path, "fmi3", tuple(COMPONENTS)), fmu_dirs)
+    # the clocked units step from tick to tick: the controller every 1 ms, the sensors every 10 ms (the
+    # gcd of 10, 20, 50, 100 ms)
+    assert multiples[0] == {"reference": 20, "controller": 20, "sensors": 20, "thrusters": 1, "plant": 1}
+    assert multiples[1] == {"reference": 20, "controller": 20, "sensors": 200, "thrusters": 1, "plant": 1}
     csm, _, mixed = run_realistic(realistic(tmp_path, "mixed", ("reference", "controller", "sensors")), fmu_dirs)
     assert m3.executor == loop
     sen = cs3.infos["sensors"]

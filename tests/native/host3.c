@@ -13,7 +13,9 @@
  *                            unclocked; default: all on the first clock), fmi3UpdateDiscreteStates, get the outputs,
  *                            fmi3EnterStepMode. Between activations its clocked inputs are not set and its held
  *                            outputs are read. "mult J M": an unclocked FMU stepped every M base steps (read and
- *                            written only then, fmi3DoStep(t_k, M h); docs/multirate.md).
+ *                            written only then, fmi3DoStep(t_k, M h); docs/multirate.md). A clocked FMU (every
+ *                            variable of ours it exchanges is clocked) is read and stepped from tick to tick: every
+ *                            g base steps, g the gcd of its clocks' intervals / h and of the run's steps.
  *   host3 misuse PLAN        for each FMU of the plan, bad calls on a fresh instance (wrong state, unknown value
  *                            references, array size mismatch, NaN inputs, a clock set outside event mode, ...);
  *                            one line per call: FMU, case, returned status, error lines logged by that call, the
@@ -279,6 +281,19 @@ static fmi3Instance start(Unit *u, const Plan *p) {
             die("%s: clock interval %g is not a whole number of steps of %g", u->name, T, p->h);
     }
     u->ratio = u->nclocks ? u->ratios[0] : 1;
+    if (u->nclocks && p->nsteps > 0) {   /* a clocked FMU steps from tick to tick (all its variables are clocked) */
+        long g = p->nsteps;
+        for (int k = 0; k < u->nclocks; k++) {
+            long a = g, b = u->ratios[k];
+            while (b) {
+                long t = a % b;
+                a = b;
+                b = t;
+            }
+            g = a;
+        }
+        u->mult = g;
+    }
     return c;
 }
 

@@ -11,7 +11,7 @@ from .system import resolve
 from .types import Instance, MasterError
 from .units import Unit, log_tail, status_error, who
 
-__all__ = ["initialize3", "clock_ticks", "apply_start_values3", "whole", "STATUS_CATEGORIES"]
+__all__ = ["initialize3", "clock_ticks", "tick_step", "apply_start_values3", "whole", "STATUS_CATEGORIES"]
 
 #: the FMI 3.0 log categories the master asks for (where an FMU declares them): warnings and errors
 STATUS_CATEGORIES = ("logStatusWarning", "logStatusDiscard", "logStatusError", "logStatusFatal")
@@ -124,6 +124,23 @@ def clock_ticks(u: Unit, h: float) -> dict[str, tuple[int, int]]:
                               f"communication grid")
         out[name] = (m, s_)
     return out
+
+def tick_step(u: Unit, used, n_steps: int) -> int:
+    """The step multiple of an FMI 3.0 unit with input clocks: when every variable of it that the system uses
+    (``used``: connected or recorded names) belongs to one of its clocks, nothing is read or set between its
+    ticks, so it steps from tick to tick: g base steps, g the gcd of its clocks' intervals and shifts in base
+    steps and of the run's ``n_steps`` (every tick on its communication grid); else 1 (the base step)."""
+    if not u.ticks:
+        return 1
+    for name in used:
+        found = resolve(u.info, name)
+        if found is None or u.info.clock_of(found[2]) is None:
+            return 1
+    g = n_steps
+    for m, s0 in u.ticks.values():
+        g = math.gcd(g, math.gcd(m, s0))
+    return max(g, 1)
+
 
 def apply_start_values3(u: Unit, values: dict) -> None:
     """Start values of an FMI 3.0 unit: scalars, whole arrays (lists) and array elements ("A[2]", the

@@ -115,7 +115,7 @@ class Master:
         try:
             self._load(units, log_sink)
             notes = self._initialize(units, log_sink, errors_seen, callbacks, t0, t_stop, h)
-            plan = self._plan(units, order_names)     # after instantiation: it holds the component handles
+            plan = self._plan(units, order_names, n_steps)   # after instantiation: it holds the component handles
             with DeferredSignals() as interrupted:
                 result = self._loop(plan, t0, h, n_steps, decimation, progress, progress_desc, interrupted)
             result.notes.extend(notes)
@@ -281,11 +281,24 @@ class Master:
         if pool is None:
             log_cb.close()
 
-    def _plan(self, units: dict[str, Unit], order_names: list[str]) -> CallPlan:
-        """The flat call plan of one step (see CallPlan and cosim/schedule.py)."""
+    def _plan(self, units: dict[str, Unit], order_names: list[str], n_steps: int) -> CallPlan:
+        """The flat call plan of one step (see CallPlan and cosim/schedule.py). An FMI 3.0 unit whose used
+        variables are all clocked steps from tick to tick (fmi3.tick_step), the others by their step multiple."""
+        from .fmi3 import tick_step
         from .schedule import build_plan
-        return build_plan(units, order_names, self.connections, self.record,
-                          {i.name: i.step_multiple for i in self.instances}, jacobi=self.algorithm == "jacobi")
+        mult = {i.name: i.step_multiple for i in self.instances}
+        used: dict[str, set] = {n: set() for n in units}
+        for c in self.connections:
+            for end in ("src", "dst"):
+                inst, var = c.split(end)
+                used[inst].add(var)
+        for _, ref in self.record:
+            inst, _, var = ref.partition(".")
+            used[inst].add(var)
+        for name, u in units.items():
+            if u.fmi == 3 and u.ticks:
+                mult[name] = tick_step(u, used[name], n_steps)
+        return build_plan(units, order_names, self.connections, self.record, mult, jacobi=self.algorithm == "jacobi")
 
     def _apply_start_values(self, u: Unit, values: dict):
         reals: list[tuple[int, float]] | None = []
