@@ -126,9 +126,9 @@ def host_plans(case: str, fmu_dir: Path, tmp: Path, n: int) -> tuple[str, dict]:
     """(which host, {steps: plan file}) of a case for the native hosts, three recorded columns."""
     from dataclasses import replace
 
-    from fmi3_builds import write_plan3
     from plan import write_plan
 
+    from fmi3_builds import write_plan3
     from subcontact.cosim.master import Master
     from subcontact.runner import run_system
     from subcontact.scenario import load_scenario
@@ -205,8 +205,9 @@ def main(argv=None) -> int:
         child(a.child, a.fmus, a.steps)
         return 0
     cases = [c for c in CASES if not a.only or c in a.only.split(",")]
-    from fmi3_builds import compile_host3
     from plan import compile_host
+
+    from fmi3_builds import compile_host3
     load_before = os.getloadavg()
     res: dict = {"steps": a.steps, "repeat": a.repeat, "cases": {}}
     with tempfile.TemporaryDirectory(prefix="subcontact-bench-fmi3-") as tmp_s:

@@ -147,12 +147,11 @@ def test_realistic_loop_with_clocks_in_host3_is_the_masters_run(builds, host3, t
     on the FMI 3.0 FMUs in host3 equals the master's FMI 3.0 run and its FMI 2.0 multi-rate run bit for bit."""
     from dataclasses import replace
 
-    from test_master_fmi3_realistic import COMPONENTS, realistic, run_realistic, same_columns
-
     from subcontact.cosim.master import Master
     from subcontact.runner import run_system
     from subcontact.scenario import load_scenario
     from subcontact.timegrid import whole_steps
+    from test_master_fmi3_realistic import COMPONENTS, realistic, run_realistic, same_columns
     stop = 0.12                                         # 2400 base steps: the DVL samples twice
     scen = load_scenario(realistic(tmp_path, "r2", stop=stop))
     run = next(r for r in scen.runs if r.name == run_name)

@@ -173,8 +173,8 @@ def fmi3_table(model: str, variables) -> Table3:
     if model in GROUP_CLOCKED:
         specs, activate = GROUP_CLOCKED[model]
         index = {x.name: k for k, x in enumerate(variables)}
-        for k, (cname, param, names) in enumerate(specs):
-            if param not in index or any(n not in index for n in names):
+        for cname, param, members in specs:
+            if param not in index or any(n not in index for n in members):
                 raise BuildError(f"{model}: the clock {cname!r} names variables that are not in the table")
             clocks.append(Clock3(extra, cname, index[param]))
             out.append(Var3(cname, extra, "Clock", "input",

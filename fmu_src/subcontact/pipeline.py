@@ -16,10 +16,10 @@ from pathlib import Path
 
 import numpy as np
 
+from . import fmustore
 from .assembly import CheckedSystem, assemble, fmi3_dir
 from .cosim.master import MasterError
 from .cosim.outcome import CosimResult, Status
-from . import fmustore
 from .fmustore import default_fmu_dir, ensure_fmus, ensure_fmus3
 from .metrics import instability, summarize, thruster_summary, transient_used
 from .results import ResultsTarget
