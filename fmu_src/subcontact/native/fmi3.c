@@ -550,6 +550,11 @@ static fmi3Status get_values(Inst *c, const char *fn, const fmi3ValueReference v
     for (size_t i = 0; i < nvr; i++) {
         const sc3_var *v = var3(vr[i]);
         size_t n = var_size(c, v);
+        if (v->kind == SC3_FLOAT64) {          /* the table's values are the variable's, contiguous */
+            memcpy((fmi3Float64 *)values + o, c->ctx.vals + v->first, n * sizeof(double));
+            o += n;
+            continue;
+        }
         for (size_t j = 0; j < n; j++, o++) {
             double x = v->kind == SC3_TIME ? c->ctx.time : c->ctx.vals[v->first + j];
             if (kind == SC3_FLOAT64) ((fmi3Float64 *)values)[o] = x;
@@ -609,9 +614,12 @@ static fmi3Status set_values(Inst *c, const char *fn, const fmi3ValueReference v
     for (size_t i = 0; i < nvr; i++) {
         const sc3_var *v = var3(vr[i]);
         size_t n = var_size(c, v);
-        for (size_t j = 0; j < n; j++, o++)
-            c->ctx.vals[v->first + j] = kind == SC3_FLOAT64 ? ((const fmi3Float64 *)values)[o]
-                                                            : (double)((const fmi3Int32 *)values)[o];
+        if (kind == SC3_FLOAT64) {
+            memcpy(c->ctx.vals + v->first, (const fmi3Float64 *)values + o, n * sizeof(double));
+            o += n;
+            continue;
+        }
+        for (size_t j = 0; j < n; j++, o++) c->ctx.vals[v->first + j] = (double)((const fmi3Int32 *)values)[o];
     }
     c->dirty = 1;
     return (fmi3Status)c->worst;
