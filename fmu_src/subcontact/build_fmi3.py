@@ -48,7 +48,7 @@ from .build import (
 from .core.vehicle import DOF_NAMES
 from .fmu_glue.specs import Q_NAMES, U_NAMES, UNITS_SI, V_NAMES
 
-__all__ = ["FMI3_DEFAULT_OUT", "Var3", "Clock3", "Table3", "fmi3_table", "model_description3",
+__all__ = ["FMI3_DEFAULT_OUT", "Var3", "Clock3", "Table3", "Md3Options", "fmi3_table", "model_description3",
            "build_description3", "generated_fmi3_c", "build_fmi3", "build_all3", "fmi3_guid",
            "default_platforms3", "CLOCKED_MODELS"]
 
@@ -107,9 +107,19 @@ def _base(name: str) -> tuple[str, str]:
     return head, tail
 
 
-def fmi3_table(model: str, variables) -> Table3:
-    """The FMI 3 variables of a model's table (module docstring)."""
+#: the FMI 3 type of each FMI 2 type (only Float64 and Int32 runs become arrays)
+_TYPE3 = {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean", "String": "String"}
+
+
+def fmi3_table(model: str, variables, sampled: bool | None = None, structural: bool = True) -> Table3:
+    """The FMI 3 variables of a model's table (module docstring). ``sampled``: whether the model gets the sample
+    clock (None: our controllers, CLOCKED_MODELS); ``structural``: whether the models of STRUCTURAL get their
+    structural parameter."""
     variables = list(variables)
+    for v in variables:
+        if v.type not in _TYPE3:
+            raise BuildError(f"{model}: variable {v.name!r} has the type {v.type!r}, which has no FMI 3 build here "
+                             f"(Real, Integer, Boolean and String have)")
     bases: dict[str, int] = {}
     for v in variables:
         b, _ = _base(v.name)
@@ -127,13 +137,13 @@ def fmi3_table(model: str, variables) -> Table3:
                 j += 1
         run = variables[i:j + 1]
         elems = tuple(_base(x.name)[1] for x in run)
-        is_array = (len(run) >= 2 and bases.get(b) == len(run)
+        is_array = (len(run) >= 2 and bases.get(b) == len(run) and v.type in ("Real", "Integer")
                     and (elems in _COMPONENT_SETS or elems == tuple(str(k) for k in range(len(run)))))
         if is_array:
-            out.append(Var3(b, i, "Float64" if v.type == "Real" else "Int32", v.causality, list(run), i))
+            out.append(Var3(b, i, _TYPE3[v.type], v.causality, list(run), i))
             i = j + 1
         else:
-            out.append(Var3(v.name, i, "Float64" if v.type == "Real" else "Int32", v.causality, [v], i,
+            out.append(Var3(v.name, i, _TYPE3[v.type], v.causality, [v], i,
                             description=v.description))
             i += 1
     names = [v.name for v in out]
@@ -144,8 +154,8 @@ def fmi3_table(model: str, variables) -> Table3:
     out.insert(0, Var3("time", extra, "time", "independent", description="Simulation time"))
     extra += 1
     clocks: list[Clock3] = []
-    if model in CLOCKED_MODELS:
-        cname, param = CLOCKED_MODELS[model]
+    if (model in CLOCKED_MODELS) if sampled is None else sampled:
+        cname, param = CLOCKED_MODELS.get(model, ("sample", "expected_step"))
         index = {x.name: k for k, x in enumerate(variables)}
         if param not in index:
             raise BuildError(f"{model}: the clock's interval parameter {param!r} is not in the variable table")
@@ -157,7 +167,7 @@ def fmi3_table(model: str, variables) -> Table3:
             if x.causality in ("input", "output"):
                 x.clock = 0
         extra += 1
-    if model in STRUCTURAL:
+    if structural and model in STRUCTURAL:
         pname, arrays, desc = STRUCTURAL[model]
         sizes = {len(out[k].elems) for k, x in enumerate(out) if x.name in arrays}
         if len(sizes) != 1:
@@ -189,27 +199,46 @@ def _description(v: Var3) -> str:
     return f"{d} [{', '.join(elems)}]"
 
 
-def _num(x: float, kind: str) -> str:
+def _num(x, kind: str) -> str:
+    if kind == "Boolean":
+        return "true" if x and str(x).lower() not in ("false", "0", "0.0") else "false"
     return repr(float(x)) if kind == "Float64" else str(int(x))
 
 
-def model_description3(fmu: FmuDef, table: Table3, guid: str, digest: str, platforms) -> bytes:
-    """modelDescription.xml (FMI 3.0 co-simulation with event mode) from the FMI 3 table."""
-    ns = {"fmiVersion": "3.0", "modelName": fmu.model, "instantiationToken": guid,
-          "description": (shell_class(fmu).__doc__ or fmu.model).strip().splitlines()[0],
-          "generationTool": f"subcontact {__version__} (standalone C FMI 3.0 layer; binaries: {', '.join(platforms)})",
-          "version": f"{__version__}+{digest}", "variableNamingConvention": "flat"}
+@dataclass
+class Md3Options:
+    """What a Python FMU's FMI 3 modelDescription differs in from a standalone one's."""
+    generation: str                  # generationTool
+    description: str | None = None   # the model's description (None: the shell class's docstring)
+    needs_execution_tool: bool = True
+    flags: dict = field(default_factory=dict)   # CoSimulation capability flags that differ
+    version: str | None = None       # the model's version (None: ours + digest)
+
+
+def model_description3(fmu: FmuDef, table: Table3, guid: str, digest: str, platforms,
+                       options: Md3Options | None = None) -> bytes:
+    """modelDescription.xml (FMI 3.0 co-simulation with event mode) from the FMI 3 table (``options``: a Python
+    FMU's, on our FMI 3 layer for Python slaves)."""
+    gen = (options.generation if options else
+           f"subcontact {__version__} (standalone C FMI 3.0 layer; binaries: {', '.join(platforms)})")
+    desc = options.description if options and options.description is not None else \
+        (shell_class(fmu).__doc__ or fmu.model).strip().splitlines()[0]
+    ns = {"fmiVersion": "3.0", "modelName": fmu.model, "instantiationToken": guid, "description": desc,
+          "generationTool": gen, "version": (options.version if options and options.version else
+                                             f"{__version__}+{digest}"), "variableNamingConvention": "flat"}
     root = etree.Element("fmiModelDescription", **ns)
-    etree.SubElement(root, "CoSimulation", modelIdentifier=fmu.model, needsExecutionTool="false",
-                     canBeInstantiatedOnlyOncePerProcess="false", canGetAndSetFMUState="true",
-                     canSerializeFMUState="true", canHandleVariableCommunicationStepSize="true",
-                     hasEventMode="true", providesIntermediateUpdate="false",
-                     canReturnEarlyAfterIntermediateUpdate="false")
+    cs = {"modelIdentifier": fmu.model,
+          "needsExecutionTool": "true" if options and options.needs_execution_tool else "false",
+          "canBeInstantiatedOnlyOncePerProcess": "false", "canGetAndSetFMUState": "true",
+          "canSerializeFMUState": "true", "canHandleVariableCommunicationStepSize": "true",
+          "hasEventMode": "true", "providesIntermediateUpdate": "false",
+          "canReturnEarlyAfterIntermediateUpdate": "false", **(options.flags if options else {})}
+    etree.SubElement(root, "CoSimulation", **cs)
     units = sorted({e.unit for v in table.vars for e in v.elems if v.kind == "Float64" and e.unit})
     ud = etree.SubElement(root, "UnitDefinitions")
     for u in units:
         el = etree.SubElement(ud, "Unit", name=u)
-        base = UNITS_SI[u]
+        base = UNITS_SI.get(u, {})
         etree.SubElement(el, "BaseUnit", **{k: str(e) for k, e in base.items()})
         if u == "rad":
             etree.SubElement(el, "DisplayUnit", name="deg", factor=_DEG)
@@ -241,9 +270,10 @@ def model_description3(fmu: FmuDef, table: Table3, guid: str, digest: str, platf
             continue
         a["description"] = _description(v)
         a["causality"] = v.causality
+        given = getattr(v.elems[0], "variability", None)
         if v.causality == "parameter":
-            a["variability"] = "fixed"
-        elif v.clock >= 0 or v.kind == "Int32":
+            a["variability"] = "tunable" if given == "tunable" else "fixed"
+        elif v.clock >= 0 or v.kind != "Float64" or given == "discrete":
             a["variability"] = "discrete"
         else:
             a["variability"] = "continuous"
@@ -258,13 +288,15 @@ def model_description3(fmu: FmuDef, table: Table3, guid: str, digest: str, platf
                 a["displayUnit"] = "deg"
         mins = {e.min for e in v.elems}
         maxs = {e.max for e in v.elems}
-        if len(mins) == 1 and None not in mins:
+        if len(mins) == 1 and None not in mins and v.kind in ("Float64", "Int32"):
             a["min"] = _num(mins.pop(), v.kind)
-        if len(maxs) == 1 and None not in maxs:
+        if len(maxs) == 1 and None not in maxs and v.kind in ("Float64", "Int32"):
             a["max"] = _num(maxs.pop(), v.kind)
-        if v.causality != "output":
+        if v.causality != "output" and v.kind != "String":
             a["start"] = " ".join(_num(e.start, v.kind) for e in v.elems)
         el = etree.SubElement(mv, v.kind, **a)
+        if v.causality != "output" and v.kind == "String":
+            etree.SubElement(el, "Start", value=str(v.elems[0].start if v.elems[0].start is not None else ""))
         if len(v.elems) >= 2 or v.size_param >= 0:
             if v.size_param >= 0:
                 etree.SubElement(el, "Dimension", valueReference=str(table.vars[v.size_param].vr))

@@ -26,16 +26,24 @@ import sysconfig
 import tempfile
 from pathlib import Path
 
-__all__ = ["LAYER_FILES", "LayerError", "compile_layer", "compile_shared", "compiler", "config_text",
+__all__ = ["LAYER_FILES", "LAYER3_FILES", "LayerError", "compile_layer", "compile_layer3", "compile_shared", "compiler", "config_text",
            "build_libpython", "helpers_header"]
 
 _HERE = Path(__file__).resolve().parent
 #: the layer's C sources, compiled together into one library
-SOURCES = tuple(_HERE / n for n in ("fmi2c_python.c", "fmi2c_calls.c", "fmi2c_entry.c", "fmi2c_state.c"))
+SOURCES = tuple(_HERE / n for n in ("fmi2c_python.c", "fmi2c_calls.c", "fmi2c_slave.c", "fmi2c_entry.c",
+                                    "fmi2c_state.c"))
+#: the FMI 3.0 layer's C sources (the same slave machinery, the FMI 3.0 entry points; the standard's FMI 3 headers
+#: from subcontact/native/)
+SOURCES3 = tuple(_HERE / n for n in ("fmi2c_python.c", "fmi2c_calls.c", "fmi2c_slave.c", "fmi3c_entry.c"))
+_FMI3_HEADERS = _HERE.parent / "native"
 #: the Python helper program compiled into the library (fmi2c_helpers.h)
 HELPERS = _HERE / "fmi2c_helpers.py"
 #: every file the library is made from (the build's source digest covers them)
-LAYER_FILES = (_HERE / "fmi2c.h", *SOURCES, HELPERS)
+LAYER_FILES = (_HERE / "fmi2c.h", *SOURCES, _HERE / "fmi3c_entry.c", HELPERS)
+#: the files of the FMI 3.0 library
+LAYER3_FILES = (_HERE / "fmi2c.h", *SOURCES3, HELPERS,
+                *(_FMI3_HEADERS / n for n in ("fmi3Functions.h", "fmi3FunctionTypes.h", "fmi3PlatformTypes.h")))
 #: -z nodelete: the library stays mapped after dlclose (the per-thread state it keeps refers to it)
 CFLAGS = ["-O2", "-std=gnu11", "-ffp-contract=off", "-fno-fast-math", "-fPIC", "-fvisibility=hidden", "-Wall",
           "-Wextra", "-Wno-unused-parameter"]
@@ -81,13 +89,20 @@ def compile_layer() -> Path:
                     {"fmi2c_helpers.h": helpers_header(HELPERS.read_text(encoding="utf-8"))})
 
 
+def compile_layer3() -> Path:
+    """The compiled FMI 3.0 layer for Python slaves (cached); raises LayerError with the compiler's message."""
+    return _compile(SOURCES3, "fmi3c", LAYER3_FILES,
+                    {"fmi2c_helpers.h": helpers_header(HELPERS.read_text(encoding="utf-8"))},
+                    include=(_FMI3_HEADERS,))
+
+
 def compile_shared(source: Path, stem: str) -> Path:
     """A shared library from one C source, compiled with compiler() and cached per source, compiler and
     flags under the accel cache directory; raises LayerError with the compiler's message."""
     return _compile((Path(source),), stem, (Path(source),), {})
 
 
-def _compile(sources, stem: str, inputs, generated: dict[str, str]) -> Path:
+def _compile(sources, stem: str, inputs, generated: dict[str, str], include=()) -> Path:
     """A shared library from ``sources`` (plus headers ``generated`` in the build directory), cached per
     ``inputs``, compiler and flags."""
     from ..accel import writable_cache_root
@@ -104,7 +119,7 @@ def _compile(sources, stem: str, inputs, generated: dict[str, str]) -> Path:
         for name, text in generated.items():
             (Path(tmp) / name).write_text(text, encoding="utf-8")
         cmd = (compiler() + CFLAGS + shlex.split(os.environ.get("CFLAGS", "")) + ["-I", tmp]
-               + [str(s) for s in sources] + ["-o", str(out)] + LDFLAGS + shlex.split(os.environ.get("LDFLAGS", "")))
+               + [a for d in include for a in ("-I", str(d))] + [str(s) for s in sources] + ["-o", str(out)] + LDFLAGS + shlex.split(os.environ.get("LDFLAGS", "")))
         try:
             proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
         except (OSError, subprocess.SubprocessError) as exc:

@@ -206,6 +206,9 @@ typedef struct State {
     PyObject *obj;                      /* the slave's state object */
     PyObject *bytes;                    /* its serialization (cached by SerializedFMUstateSize) */
     unsigned int fmi_state;             /* the instance's FMI state when it was taken; 0: deserialized */
+    /* the FMI 3.0 layer's own part of a state (fmi3c_entry.c): time, start time, active clocks */
+    double time, start_time;
+    unsigned int active;
 } State;
 
 /* The FMI 2.0 co-simulation states (the standard's section 4.2.4), one bit each; stepInProgress and
@@ -256,6 +259,17 @@ typedef struct {
     char *module;
     char *cls;
     int visible;
+    /* FMI 3.0 (fmi3c_entry.c; zero for an FMI 2.0 instance) */
+    int fmi3;                           /* 1: an FMI 3.0 instance: logger3, not logger */
+    void *logger3;                      /* fmi3LogMessageCallback */
+    struct View3 *view3;                /* the FMI 3 variables onto the slave's (resources/subcontact_fmi3.txt) */
+    int event_mode_used;
+    double time, start_time;            /* the communication point (the FMI 3 variable time) */
+    unsigned int active;                /* bit k: clock k is active (event mode) */
+    unsigned int interval_told;         /* bit k: fmi3GetIntervalDecimal has given clock k's interval */
+    unsigned int *scratch_vr;           /* the slave's value references of one get/set call */
+    double *scratch;                    /* values of one get/set call (conversions) */
+    size_t nscratch;
 } Inst;
 
 static const char *const STATUS_CATEGORY[] = {"logStatusOK", "logStatusWarning", "logStatusDiscard",
@@ -292,6 +306,24 @@ PyObject *new_none(void);
 int check_vrs(Inst *c, const char *fn, const fmi2ValueReference *vr, size_t n, const void *values,
                      int kind);
 __attribute__((noinline, cold)) int wrong_state(Inst *c, const char *fn, unsigned int allowed);
+
+/* fmi2c_slave.c: what the FMI 2.0 and FMI 3.0 entry points share */
+char *uri_to_path(const char *uri, const char **why);
+char *own_resources(char *model, size_t nmodel);
+void release_states(Inst *c);
+void release_slave(Inst *c);
+void release_python(Inst *c);
+void free_inst(Inst *c);
+int create_slave(Inst *c);
+char *dupstr(const char *s);
+PyObject *vr_list(const fmi2ValueReference *vr, size_t n);
+int get_values(Inst *c, const char *getter, const fmi2ValueReference *vr, size_t n, void *out, int kind);
+int set_values(Inst *c, const char *setter, const fmi2ValueReference *vr, size_t n, const void *in, int kind);
+State *find_state(Inst *c, fmi2FMUstate s);
+State *new_state(Inst *c);
+void unlink_state(Inst *c, State *s);
+int slave_configured(Inst *c);
+int state_bytes(Inst *c, State *s);
 
 /* fmi2c_entry.c */
 EXPORT fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,

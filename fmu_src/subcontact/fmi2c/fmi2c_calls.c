@@ -20,7 +20,15 @@ static int wants(const Inst *c, int status) {
 
 /* Deliver one message. The logger takes a printf format: '%' is escaped so that hosts which format
  * (fmpy's proxy, most C hosts) print the text as it is. */
+typedef void (*logger3_fn)(void *, int, const char *, const char *);
+
 static void deliver(const Inst *c, int status, const char *category, const char *text) {
+    if (c->fmi3) {   /* FMI 3.0: the message is plain text, not a format */
+        if (!c->logger3 || !wants(c, status)) return;
+        if (status < 0 || status > fmi2Fatal) status = fmi2Error;
+        ((logger3_fn)c->logger3)(c->env, status, category && *category ? category : STATUS_CATEGORY[status], text);
+        return;
+    }
     if (!c->logger || !wants(c, status)) return;
     size_t n = strlen(text), extra = 0;
     for (size_t i = 0; i < n; i++) extra += text[i] == '%';

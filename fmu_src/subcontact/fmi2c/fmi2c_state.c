@@ -9,33 +9,6 @@
 /* ---------------------------------------------------------------------------------------------- */
 /* FMU state                                                                                       */
 /* ---------------------------------------------------------------------------------------------- */
-static State *find_state(Inst *c, fmi2FMUstate s) {
-    for (State *p = c->states; p; p = p->next)
-        if ((void *)p == s && p->magic == STATE_MAGIC) return p;
-    return NULL;
-}
-
-static State *new_state(Inst *c) {
-    State *s = calloc(1, sizeof(State));
-    if (!s) return NULL;
-    s->magic = STATE_MAGIC;
-    s->next = c->states;
-    c->states = s;
-    return s;
-}
-
-static void unlink_state(Inst *c, State *s) {
-    for (State **p = &c->states; *p; p = &(*p)->next)
-        if (*p == s) {
-            *p = s->next;
-            break;
-        }
-    if (s->obj) py.Py_DecRef(s->obj);
-    if (s->bytes) py.Py_DecRef(s->bytes);
-    s->magic = 0;
-    free(s);
-}
-
 EXPORT fmi2Status fmi2GetFMUstate(fmi2Component comp, fmi2FMUstate *FMUstate) {
     ENTER(fmi2GetFMUstate)
     if (!FMUstate) {
@@ -73,20 +46,6 @@ EXPORT fmi2Status fmi2GetFMUstate(fmi2Component comp, fmi2FMUstate *FMUstate) {
     st = finish(c, "fmi2GetFMUstate", st);
     ungil(g);
     return (fmi2Status)st;
-}
-
-/* the glue's slave: 1 initialized, 0 not; -1 another slave class (no such attribute) */
-static int slave_configured(Inst *c) {
-    PyGILState_STATE g = gil();
-    PyObject *v = py.PyObject_GetAttrString(c->slave, "_configured");
-    int r = -1;
-    if (v) {
-        r = py.PyObject_IsTrue(v) > 0;
-        py.Py_DecRef(v);
-    }
-    py.PyErr_Clear();
-    ungil(g);
-    return r;
 }
 
 EXPORT fmi2Status fmi2SetFMUstate(fmi2Component comp, fmi2FMUstate FMUstate) {
@@ -129,17 +88,6 @@ EXPORT fmi2Status fmi2FreeFMUstate(fmi2Component comp, fmi2FMUstate *FMUstate) {
     }
     *FMUstate = NULL;
     return fmi2OK;
-}
-
-static int state_bytes(Inst *c, State *s) {
-    if (s->bytes) return 1;
-    PyObject *f = py.PyDict_GetItemString(g_helpers, "state_bytes");
-    py.Py_IncRef(c->slave);
-    py.Py_IncRef(s->obj);
-    PyObject *args = tuple_of(2, c->slave, s->obj);
-    s->bytes = py.PyObject_CallObject(f, args);
-    py.Py_DecRef(args);
-    return s->bytes != NULL;
 }
 
 EXPORT fmi2Status fmi2SerializedFMUstateSize(fmi2Component comp, fmi2FMUstate FMUstate, size_t *size) {

@@ -55,6 +55,7 @@ class Var:
     min: float | None = None
     max: float | None = None
     depends_on: tuple[str, ...] = ()   # outputs: the inputs with direct feedthrough
+    variability: str | None = None     # a user's FMU: its variability (None: ours, from the causality)
 
 
 def default_vehicle_file(resources, package: str, preset: str = "rexrov"):
