@@ -212,10 +212,11 @@ def test_fmpy_refuses_nothing_and_state_restores_bit_for_bit(fmus3, tmp_path):
     s.freeInstance()
 
 
-def test_cli_refuses_fmi3_python_builds_and_bad_versions(tmp_path):
+def test_cli_refuses_fmi2_options_with_fmi3_and_bad_versions(tmp_path):
     import subprocess
     import sys
-    for args, said in ((["--fmi", "3", "--python"], "--fmi 3 --python"), (["--fmi", "4"], "--fmi")):
+    for args, said in ((["--fmi", "3", "--python", "--pure"], "--pure"), (["--fmi", "3", "--pure"], "--pure"),
+                       (["--fmi", "3", "--python", "--export", "pythonfmu"], "--export"), (["--fmi", "4"], "--fmi")):
         r = subprocess.run([sys.executable, "-m", "subcontact", "build", *args, "--out", str(tmp_path / "o")],
                            capture_output=True, text=True, timeout=120)
         assert r.returncode == 2 and said in r.stderr and "Traceback" not in r.stderr, r.stderr

@@ -125,7 +125,9 @@ def _cmd_build(a) -> int:
 def _cmd_build3(a) -> int:
     from .build_fmi3 import FMI3_DEFAULT_OUT, build_all3
     if a.python:
-        raise _Usage("--fmi 3 --python: Python FMUs have no FMI 3 build yet (the standalone C FMUs do)")
+        return _cmd_build3_python(a)
+    if a.pure or a.export != "subcontact":
+        raise _Usage(f"{'--pure' if a.pure else '--export ' + a.export} is an option of Python FMUs: add --python")
     a.out = a.out or FMI3_DEFAULT_OUT
     _not_a_directory(Path(a.out), "--out")
     import zipfile
@@ -133,6 +135,21 @@ def _cmd_build3(a) -> int:
         with zipfile.ZipFile(path) as z:
             plats = sorted({n.split("/")[1] for n in z.namelist() if n.startswith("binaries/")})
         print(f"{model}: {path} (FMI 3.0, standalone C; binaries: {', '.join(plats)})")
+    return 0
+
+
+def _cmd_build3_python(a) -> int:
+    from .accel import compiled_modules_in_fmu
+    from .python_fmi3 import PLATFORM3, PYTHON3_DEFAULT_OUT, build_all_python3
+    if a.pure or a.export != "subcontact":
+        raise _Usage(f"--fmi 3 --python: {'--pure' if a.pure else '--export ' + a.export} applies to FMI 2.0 Python "
+                     f"FMUs only (the FMI 3.0 ones carry our FMI 3 layer and the compiled glue)")
+    a.out = a.out or PYTHON3_DEFAULT_OUT
+    _not_a_directory(Path(a.out), "--out")
+    for model, path in build_all_python3(Path(a.out)).items():
+        n = len(compiled_modules_in_fmu(path))
+        print(f"{model}: {path} (FMI 3.0, Python: {f'{n} modules compiled with Cython' if n else 'pure Python'}; "
+              f"our FMI 3 layer; binaries: {PLATFORM3})")
     return 0
 
 
@@ -288,11 +305,12 @@ def _cmd_build_fmu(a) -> int:
     from .userfmu import UserFmuError, build_user_fmu
     try:
         path, problems = build_user_fmu(a.script, a.out, role=a.role, overwrite=a.overwrite,
-                                        project_files=a.file)
+                                        project_files=a.file, fmi=int(a.fmi))
     except UserFmuError as exc:
         return _fail(2, str(exc))
     role = f", role {a.role}" if a.role else ""
-    print(f"{path}: {'valid (fmpy: 0 problems' + role + ')' if not problems else str(len(problems)) + ' problem(s)'}")
+    version = ", FMI 3.0" if a.fmi == "3" else ""
+    print(f"{path}: {'valid (fmpy: 0 problems' + role + version + ')' if not problems else str(len(problems)) + ' problem(s)'}")
     for pr in problems:
         print(f"  {pr}")
     return 1 if problems else 0

@@ -24,10 +24,11 @@ def _add_run_commands(sub, handlers) -> None:
             "thrusters, sensors: subcontact list names them)")
     b = sub.add_parser("build", help=what, description=what[0].upper() + what[1:] + ".")
     b.add_argument("--out", default=None,
-                   help="output directory (default: build/fmus, with --python build/fmus-python, --fmi 3 build/fmus3)")
+                   help="output directory (default: build/fmus, with --python build/fmus-python, --fmi 3 build/fmus3, "
+                        "--fmi 3 --python build/fmus3-python)")
     b.add_argument("--fmi", choices=("2", "3"), default="2",
-                   help="FMI version of the standalone FMUs: 2 (default) or 3 (FMI 3.0 co-simulation with event "
-                        "mode: arrays, the controllers' sample clocks)")
+                   help="FMI version of the FMUs: 2 (default) or 3 (FMI 3.0 co-simulation with event mode: arrays, "
+                        "the controllers' sample clocks; standalone, or with --python Python FMUs)")
     b.add_argument("--python", action="store_true",
                    help="build Python FMUs (pythonfmu + our FMI layer; they need Python with numpy on the host) "
                         "instead of the default standalone ones (C, no Python on the host; every platform zig "
@@ -109,6 +110,9 @@ def _add_check_commands(sub, handlers) -> None:
     bf.add_argument("--out", default=".", help="output directory (default: the current directory)")
     bf.add_argument("--file", action="append", default=[], help="extra file or folder bundled in resources/")
     bf.add_argument("--overwrite", action="store_true", help="replace an existing <Model>.fmu in --out")
+    bf.add_argument("--fmi", choices=("2", "3"), default="2",
+                    help="FMI version of the FMU: 2 (default) or 3 (FMI 3.0 co-simulation: groups base.x..psi as "
+                         "fmi3Float64 arrays, our FMI 3 layer for Python slaves; docs/fmi3.md)")
     bf.set_defaults(func=handlers["build_fmu"])
 
 

@@ -186,19 +186,29 @@ def check_contract(fmu: str | Path, role: str) -> list[str]:
         return list(exc.problems)
     out = []
     for sig, required in [(s, True) for s in contract.required] + [(s, False) for s in contract.optional]:
-        v = info.variables.get(sig.name)
+        name = sig.name
+        v = info.variables.get(name)
+        if v is None and info.fmi == 3 and "." in name:
+            # FMI 3.0: the element base.elem of the array base (an array of mixed units has none: its
+            # description lists them, so only the causality and type are checked)
+            name = name.rpartition(".")[0]
+            v = info.variables.get(name)
+            if v is not None and info.size(name) < 2:
+                v = None
         if v is None:
             if required:
                 out.append(f"{sig.name}: missing (role {role} requires an {sig.causality} in {sig.unit})")
             continue
         if v.causality != sig.causality:
             out.append(f"{sig.name}: is {v.causality}, the {role} role expects an {sig.causality}")
-        if v.type != "Real":
+        if v.type not in ("Real", "Float64"):
             out.append(f"{sig.name}: is {v.type}, the {role} role expects Real")
-        elif not _same_unit(sig.unit, info.unit_of(sig.name), info):
-            out.append(f"{sig.name}: unit '{info.unit_of(sig.name)}', the {role} role expects '{sig.unit}'")
+        elif (name == sig.name or info.unit_of(name)) and not _same_unit(sig.unit, info.unit_of(name), info):
+            out.append(f"{sig.name}: unit '{info.unit_of(name)}', the {role} role expects '{sig.unit}'")
     from .cosim.system import did_you_mean
     known = {s.name for s in contract.required + contract.optional}
+    if info.fmi == 3:
+        known |= {n.rpartition(".")[0] for n in known if "." in n}
     for v in info.md.modelVariables:
         if v.causality == "input" and v.name not in known:
             hint = did_you_mean(v.name, known - info.variables.keys())

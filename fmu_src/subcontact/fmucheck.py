@@ -28,7 +28,7 @@ import sys
 import zipfile
 from pathlib import Path
 
-__all__ = ["FMI2_CS_FUNCTIONS", "binary_problems", "identity_problems", "probe_fmu",
+__all__ = ["FMI2_CS_FUNCTIONS", "FMI3_CS_FUNCTIONS", "binary_problems", "identity_problems", "probe_fmu",
            "expected_variables"]
 
 #: every function an FMI 2.0 co-simulation binary exports (FMI 2.0.x sec. 2.1 and 4.2; fmpy binds them all)
@@ -42,15 +42,25 @@ FMI2_CS_FUNCTIONS = (
     "fmi2DoStep", "fmi2CancelStep", "fmi2GetStatus", "fmi2GetRealStatus", "fmi2GetIntegerStatus",
     "fmi2GetBooleanStatus", "fmi2GetStringStatus")
 
+#: the FMI 3.0 functions a co-simulation binary exports (FMI 3.0 sec. 2.3 and 4; fmpy binds the common ones, those
+#: of co-simulation and of event mode)
+FMI3_CS_FUNCTIONS = (
+    "fmi3GetVersion", "fmi3SetDebugLogging", "fmi3InstantiateCoSimulation", "fmi3FreeInstance",
+    "fmi3EnterInitializationMode", "fmi3ExitInitializationMode", "fmi3EnterEventMode", "fmi3Terminate", "fmi3Reset",
+    "fmi3GetFloat64", "fmi3SetFloat64", "fmi3GetInt32", "fmi3SetInt32", "fmi3GetBoolean", "fmi3SetBoolean",
+    "fmi3GetString", "fmi3SetString", "fmi3GetFMUState", "fmi3SetFMUState", "fmi3FreeFMUState",
+    "fmi3SerializedFMUStateSize", "fmi3SerializeFMUState", "fmi3DeserializeFMUState", "fmi3EnterStepMode",
+    "fmi3DoStep", "fmi3UpdateDiscreteStates", "fmi3GetClock", "fmi3SetClock", "fmi3GetIntervalDecimal")
+
 #: larger than any FMU binary we know of (pythonfmu's is ~1 MB, ours ~0.1 MB)
 BINARY_SIZE_LIMIT = 256 << 20
 
 _ET_DYN, _EM_X86_64, _PT_LOAD, _SHT_DYNSYM, _SHN_UNDEF = 3, 62, 1, 11, 0
 
 
-def elf_problems(data: bytes) -> list[str]:
-    """Problems of an x86-64 ELF shared object given as bytes (empty: complete, defines the FMI 2.0
-    co-simulation functions)."""
+def elf_problems(data: bytes, functions=FMI2_CS_FUNCTIONS) -> list[str]:
+    """Problems of an x86-64 ELF shared object given as bytes (empty: complete, defines the co-simulation
+    functions ``functions``: FMI 2.0's, or FMI3_CS_FUNCTIONS)."""
     n = len(data)
     if n < 64 or data[:4] != b"\x7fELF":
         return [f"not an ELF shared object ({n} bytes, starts {data[:4]!r})"]
@@ -89,9 +99,10 @@ def elf_problems(data: bytes) -> list[str]:
                 continue
             end = data.find(b"\0", str_off + st_name, str_off + str_size)
             defined.add(data[str_off + st_name:end if end >= 0 else str_off + str_size].decode("latin-1"))
-    missing = [f for f in FMI2_CS_FUNCTIONS if f not in defined]
+    missing = [f for f in functions if f not in defined]
     if missing:
-        return [f"the binary does not export {len(missing)} of the {len(FMI2_CS_FUNCTIONS)} FMI 2.0 functions "
+        version = "3.0" if functions is FMI3_CS_FUNCTIONS else "2.0"
+        return [f"the binary does not export {len(missing)} of the {len(functions)} FMI {version} functions "
                 f"({', '.join(missing[:4])}{' ...' if len(missing) > 4 else ''})"]
     return []
 
@@ -111,7 +122,8 @@ def binary_problems(fmu_path: Path, z: zipfile.ZipFile | None = None) -> list[st
             model = cs.get("modelIdentifier") if cs is not None else None
             if not model:
                 return ["modelDescription.xml declares no CoSimulation modelIdentifier"]
-            name = f"binaries/linux64/{model}.so"
+            fmi3 = root.get("fmiVersion", "").startswith("3")
+            name = f"binaries/{'x86_64-linux' if fmi3 else 'linux64'}/{model}.so"
             try:
                 info = z.getinfo(name)
             except KeyError:
@@ -125,7 +137,7 @@ def binary_problems(fmu_path: Path, z: zipfile.ZipFile | None = None) -> list[st
     except (OSError, zipfile.BadZipFile, EOFError, NotImplementedError, ValueError, KeyError,
             etree.XMLSyntaxError) as exc:
         return [f"cannot read the Linux binary from the archive: {exc}"]
-    return [f"{name}: {p}" for p in elf_problems(data)]
+    return [f"{name}: {p}" for p in elf_problems(data, FMI3_CS_FUNCTIONS if fmi3 else FMI2_CS_FUNCTIONS)]
 
 
 def _variability(causality: str, typ: str) -> str:

@@ -38,8 +38,8 @@ _CHECKED: dict[tuple, str | None] = {}
 
 
 def check_fmu(path: Path, digest: str | None = None, binaries: bool = True, model: str | None = None) -> None:
-    """Raise FMUError (naming the file) unless ``path`` is a regular file holding a readable FMU 2.0
-    archive (with a complete Linux binary exporting the FMI 2.0 functions, read but never loaded, if
+    """Raise FMUError (naming the file) unless ``path`` is a regular file holding a readable FMI 2.0 or 3.0
+    co-simulation archive (with a complete Linux binary exporting the FMI functions, read but never loaded, if
     ``binaries``), built from the current sources (``digest``; None: any build) and, with ``model``,
     our FMU of that model: its modelDescription as our builder writes it (model name, GUID, variables
     with value references, causality, variability, types, units; :func:`.fmucheck.identity_problems`)."""
@@ -101,8 +101,9 @@ def _check_fmu_file(path: Path, digest, binaries, model) -> None:
         root = etree.fromstring(md, parser=etree.XMLParser(resolve_entities=False, no_network=True))
     except etree.XMLSyntaxError as exc:
         raise FMUError(f"{path}: modelDescription.xml is not well-formed XML: {exc}") from None
-    if root.tag != "fmiModelDescription" or root.get("fmiVersion") != "2.0" or root.find("CoSimulation") is None:
-        raise FMUError(f"{path}: not an FMI 2.0 co-simulation FMU")
+    if root.tag != "fmiModelDescription" or root.get("fmiVersion") not in ("2.0", "3.0") \
+            or root.find("CoSimulation") is None:
+        raise FMUError(f"{path}: not an FMI 2.0 or 3.0 co-simulation FMU")
     if digest is not None and not root.get("version", "").endswith(f"+{digest}"):
         raise FMUError(f"{path}: not an FMU built from these sources (its version is "
                        f"{clip(root.get('version'), 60)!r}, these sources are {__version__}+{digest}; "

@@ -120,7 +120,9 @@ def fmu_platform_problems(fmu_path: Path) -> list[str]:
         return [f"{fmu_path}: not a readable FMU: {exc}"]
     model = root.find("CoSimulation").get("modelIdentifier")
     out = []
-    for plat, ext in (("linux64", "so"), ("win64", "dll")):
+    platforms = (("x86_64-linux", "so"),) if root.get("fmiVersion", "").startswith("3") else \
+        (("linux64", "so"), ("win64", "dll"))
+    for plat, ext in platforms:
         if f"binaries/{plat}/{model}.{ext}" not in names:
             out.append(f"binaries/{plat}/{model}.{ext} is missing")
     return out

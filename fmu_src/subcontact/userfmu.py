@@ -142,9 +142,10 @@ def _check_out_dir(out_dir: Path):
 
 
 def build_user_fmu(script: str | Path, out_dir: str | Path = ".", role: str | None = None,
-                   overwrite: bool = False, project_files=()) -> tuple[Path, list[str]]:
-    """Build a user's pythonfmu script into ``out_dir/<Model>.fmu``; returns (path, problems) where
-    problems are fmpy's validation problems and the role contract's mismatches (empty: all good)."""
+                   overwrite: bool = False, project_files=(), fmi: int = 2) -> tuple[Path, list[str]]:
+    """Build a user's pythonfmu script into ``out_dir/<Model>.fmu`` (``fmi=3``: an FMI 3.0 FMU on our FMI 3 layer
+    for Python slaves, python_fmi3); returns (path, problems) where problems are fmpy's validation problems and
+    the role contract's mismatches (empty: all good)."""
     from fmpy import read_model_description
 
     from .build import FmuDef, postprocess_model_description
@@ -152,6 +153,8 @@ def build_user_fmu(script: str | Path, out_dir: str | Path = ".", role: str | No
     from .fmu_glue.specs import Var
     from .fmuzip import layer_files, rewrite_zip
 
+    if fmi not in (2, 3):
+        raise UserFmuError(f"fmi must be 2 or 3, got {fmi!r}")
     script = Path(script).resolve()
     if not script.is_file() or script.suffix != ".py":
         raise UserFmuError(f"{script}: not a Python script (.py)")
@@ -193,7 +196,7 @@ def build_user_fmu(script: str | Path, out_dir: str | Path = ".", role: str | No
                                        f"which {'are' if len(bad) > 1 else 'is'} not an input")
             variables.append(Var(v.name, v.causality, units.get(v.name) if v.type == "Real" else None,
                                  v.start if v.start is not None else 0.0, v.description or "", v.type,
-                                 depends_on=dep))
+                                 depends_on=dep, variability=v.variability))
         if deps is not None and set(deps) - names:
             raise UserFmuError(f"{script}: {model}.dependencies names unknown outputs {sorted(set(deps) - names)}")
         with zipfile.ZipFile(built) as z:
@@ -213,6 +216,8 @@ def build_user_fmu(script: str | Path, out_dir: str | Path = ".", role: str | No
         md_bytes = etree.tostring(root, pretty_print=True, xml_declaration=True, encoding="UTF-8")
         # our FMI layer as the Linux binary (pythonfmu's when it cannot be compiled here: a warning says so)
         rewrite_zip(built, md_bytes, layer_files("subcontact", model, module, md_bytes))
+        if fmi == 3:
+            built = _as_fmi3(built, Path(tmp) / "fmi3" / f"{model}.fmu", model, variables, md, orig, digest, script)
         part = out_dir / f".{model}.fmu.{os.getpid()}.part"
         try:
             out_dir.mkdir(parents=True, exist_ok=True)
@@ -222,6 +227,37 @@ def build_user_fmu(script: str | Path, out_dir: str | Path = ".", role: str | No
             part.unlink(missing_ok=True)
             raise UserFmuError(f"{target}: cannot write the FMU: {exc.strerror or exc}") from None
     return target, validate_fmu_file(target, role)
+
+
+def _as_fmi3(built: Path, target: Path, model: str, variables, md, orig, digest: str, script: Path) -> Path:
+    """The FMI 3.0 build of a user's FMU from its FMI 2.0 build ``built`` (python_fmi3.to_fmi3): the same
+    slave, unclocked (its doStep steps the slave), its variability and capability flags kept."""
+    from . import __version__
+    from .build import FmuDef
+    from .build_fmi3 import Md3Options, fmi3_table, model_description3
+    from .fmuzip import BuildError
+    from .python_fmi3 import PLATFORM3, python3_guid, to_fmi3
+    vrs = [v.valueReference for v in md.modelVariables]
+    if vrs != list(range(len(vrs))):
+        raise UserFmuError(f"{script}: the FMI 3 build needs the value references 0, 1, ... in the order of the "
+                           f"variables (pythonfmu's); this FMU has {vrs[:8]}...")
+    try:
+        table = fmi3_table(model, variables, sampled=False, structural=False)
+    except BuildError as exc:
+        raise UserFmuError(f"{script}: {exc}") from None
+    flags = {"canGetAndSetFMUState": orig.get("canGetAndSetFMUstate") or "false",
+             "canSerializeFMUState": orig.get("canSerializeFMUstate") or "false",
+             "canHandleVariableCommunicationStepSize": orig.get("canHandleVariableCommunicationStepSize") or "false"}
+    guid = python3_guid(model, digest)
+    opts = Md3Options(generation=f"subcontact {__version__} build-fmu (pythonfmu script; subcontact FMI 3.0 layer "
+                                 f"for Python; binaries: {PLATFORM3})",
+                      description=md.description or model, flags=flags, version=digest)
+    md3 = model_description3(FmuDef(model, str(script)), table, guid, digest, (PLATFORM3,), opts)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        return to_fmi3(built, target, table, md3, model, guid)
+    except BuildError as exc:
+        raise UserFmuError(f"{script}: {exc}") from None
 
 
 def validate_fmu_file(fmu: str | Path, role: str | None = None) -> list[str]:
@@ -237,7 +273,7 @@ def validate_fmu_file(fmu: str | Path, role: str | None = None) -> list[str]:
         problems = [str(x) for x in validate_fmu(str(p))]
     except Exception as exc:  # noqa: BLE001 - fmpy on a damaged archive
         return [f"{p}: not a readable FMU: {exc}"]
-    problems += [x for x in fmu_platform_problems(p) if "linux64" in x]
+    problems += [x for x in fmu_platform_problems(p) if "linux" in x]
     if role:
         problems += [f"role {role}: {x}" for x in check_contract(p, role)]
     return problems

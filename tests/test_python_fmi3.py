@@ -1,0 +1,296 @@
+"""FMI 3.0 builds of Python FMUs (subcontact.python_fmi3, the FMI 3 layer fmi2c/fmi3c_entry.c): our models
+(`build --python --fmi 3`) and a user's plain pythonfmu controller (`build-fmu --fmi 3`).
+
+* fmpy's validation finds no problem in any of them, and their variables (names, value references, types,
+  causalities, variabilities, arrays, clocks, start values) are the standalone FMI 3 FMUs' (one mapping);
+* in tests/native/host3.c (no Python in the host: the layer starts it) the paper loops with the Python FMI 3
+  plant, controllers and reference equal the standalone FMI 3 loops bit for bit (the kernels are the same C),
+  the sliding PD on its sample clock; misuse is fmi3Error with exactly one log line and the host lives on;
+* the user's PD/PI controller template built with --fmi 3 runs in our master against our FMI 3 plant and
+  reference and gives its FMI 2 build's run (against the FMI 2 plant and reference) bit for bit;
+* FMU state get/set/serialize and reset through fmpy's FMU3Slave: the same numbers again after a restore;
+  damaged state bytes, a wrong value reference, an nValues mismatch: fmi3Error naming it, the instance usable.
+"""
+
+from __future__ import annotations
+
+import sys
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+from lxml import etree
+
+from fmi3_builds import NATIVE, ROOT, build_fmi2_standalone, build_fmi3, compile_host3, write_plan3
+from subcontact.registry import ROLES
+
+sys.path.insert(0, str(NATIVE))
+
+LOOP = tuple(ROLES)
+TEMPLATE = ROOT / "examples" / "controller_template" / "pdpi_controller.py"
+H = 5e-5
+
+
+@pytest.fixture(scope="module")
+def builds(tmp_path_factory):
+    """FMI 2 standalone (the loop's instances), FMI 3 standalone, FMI 3 Python builds (all our models)."""
+    from subcontact.build import standalone_models
+    from subcontact.python_fmi3 import build_all_python3
+    d2, d3, p3 = (tmp_path_factory.mktemp(n) for n in ("fmi2", "fmi3", "python3"))
+    build_fmi2_standalone(d2, LOOP)
+    build_fmi3(d3, standalone_models())
+    build_all_python3(p3)
+    return d2, d3, p3
+
+
+@pytest.fixture(scope="module")
+def host3(tmp_path_factory):
+    return compile_host3(tmp_path_factory.mktemp("host3"))
+
+
+def _md(path: Path):
+    with zipfile.ZipFile(path) as z:
+        return etree.fromstring(z.read("modelDescription.xml"))
+
+
+def _variables(root) -> list[tuple]:
+    out = []
+    for el in root.find("ModelVariables"):
+        dims = [(d.get("start"), d.get("valueReference")) for d in el.findall("Dimension")]
+        out.append((el.tag, el.get("name"), el.get("valueReference"), el.get("causality"), el.get("variability"),
+                    el.get("start"), el.get("unit"), el.get("clocks"), el.get("intervalVariability"), tuple(dims)))
+    return out
+
+
+@pytest.mark.slow   # builds every model three ways
+def test_python_fmi3_builds_validate_and_have_the_standalone_variables(builds):
+    from fmpy.validation import validate_fmu
+
+    from subcontact.build import FMUS
+    _, d3, p3 = builds
+    for d in FMUS:
+        path = p3 / f"{d.model}.fmu"
+        assert validate_fmu(str(path)) == [], d.model
+        root = _md(path)
+        assert root.get("fmiVersion") == "3.0"
+        names = set(zipfile.ZipFile(path).namelist())
+        assert f"binaries/x86_64-linux/{d.model}.so" in names and not any(n.startswith("binaries/linux64")
+                                                                           for n in names)
+        std = d3 / f"{d.model}.fmu"
+        if std.is_file():
+            assert _variables(root) == _variables(_md(std)), d.model
+            s_ms, p_ms = _md(std).find("ModelStructure"), root.find("ModelStructure")
+            assert [(e.tag, e.attrib) for e in s_ms] == [(e.tag, e.attrib) for e in p_ms], d.model
+    ctrl = _md(p3 / "SlidingPDController.fmu")
+    clock = ctrl.find("ModelVariables/Clock[@name='sample']")
+    assert clock is not None and clock.get("intervalVariability") == "fixed"
+    assert ctrl.find("ModelVariables/Float64[@name='u']").get("clocks") == clock.get("valueReference")
+    assert ctrl.find("CoSimulation").get("needsExecutionTool") == "true"   # Python on the host
+
+
+def _run(exe, *args):
+    import os
+    import subprocess
+    env = {k: v for k, v in os.environ.items() if not k.startswith("PYTHON") and k != "LD_PRELOAD"}
+    return subprocess.run([str(exe), *map(str, args)], capture_output=True, text=True, timeout=600, env=env)
+
+
+def _plan(builds, fmi3_dir: Path, path: Path, run_name: str, stop: float, plan: Path, unzip: Path):
+    from dataclasses import replace
+
+    from subcontact.runner import closed_loop
+    from subcontact.scenario import load_scenario
+    from subcontact.timegrid import whole_steps
+    scen = load_scenario(path)
+    run = next(r for r in scen.runs if r.name == run_name)
+    instances, con, record = closed_loop(scen, run, Path(builds[0]))
+    instances = [replace(i, fmu=fmi3_dir / Path(i.fmu).name, start_values=dict(i.start_values)) for i in instances]
+    write_plan3(plan, instances, con, record, scen.start, scen.step, whole_steps(scen.start, stop, scen.step), unzip)
+    return record
+
+
+@pytest.mark.slow   # native host runs
+@pytest.mark.parametrize("scenario, run_name, stop", [("paper_setpoint", "sliding_pd", 0.1),
+                                                       ("paper_setpoint", "pd", 0.02),
+                                                       ("approach_and_push", "approach_push", 0.02)])
+def test_python_fmi3_loop_in_a_native_host_equals_the_standalone_fmi3_loop(builds, host3, tmp_path, scenario,
+                                                                         run_name, stop):
+    path = ROOT / "scenarios" / f"{scenario}.toml"
+    out = {}
+    for name, d in (("standalone", builds[1]), ("python", builds[2])):
+        record = _plan(builds, d, path, run_name, stop, tmp_path / f"{name}.txt", tmp_path / f"u_{name}")
+        r = _run(host3, "run", tmp_path / f"{name}.txt", tmp_path / f"{name}.csv")
+        assert r.returncode == 0, r.stderr[-2000:]
+        out[name] = np.loadtxt(tmp_path / f"{name}.csv", delimiter=",", ndmin=2)
+    a, b = out["standalone"], out["python"]
+    assert a.shape == b.shape and a.shape[0] == round(stop / H) + 1
+    cols = [c for c, _ in record]
+    u = a[:, 1 + cols.index(next(c for c in cols if c.endswith("u.X")))]
+    assert np.ptp(u) > 1.0                      # the clocked controller's output moved
+    assert np.array_equal(a, b), f"max |diff| {np.max(np.abs(a - b))}"
+
+
+@pytest.mark.slow   # a native host run
+def test_misuse_of_python_fmi3_fmus_is_fmi3_error_with_one_log_line(builds, host3, tmp_path):
+    _plan(builds, builds[2], ROOT / "scenarios" / "paper_setpoint.toml", "sliding_pd", 0.001, tmp_path / "p.txt",
+          tmp_path / "u")
+    r = _run(host3, "misuse", tmp_path / "p.txt")
+    assert r.returncode == 0, r.stderr[-2000:]
+    rows = [ln.split("\t") for ln in r.stdout.splitlines()]
+    names = {row[0] for row in rows}
+    assert len(names) == 3
+    for name in names:
+        assert [row[1] for row in rows if row[0] == name][-1] == "alive"
+    bad = [row for row in rows if row[1] != "alive" and not row[1].startswith("ok:")]
+    assert len(bad) >= 3 * 20
+    for fmu, case, status, n_err, last in bad:
+        assert (status, n_err) == ("3", "1"), (fmu, case, status, n_err, last)   # fmi3Error, one error line
+        assert last.startswith(f"{fmu}: "), (fmu, case, last)                    # naming the instance
+    for fmu, case, status, n_err, last in [row for row in rows if row[1].startswith("ok:")]:
+        assert status == "0" and n_err == "0", (fmu, case, status, last)
+    cases = {row[1] for row in bad}
+    assert {"getFloat64 unknown value reference", "setFloat64 nValues too large", "deserialize garbage",
+            "setFloat64 clocked input in StepMode", "doStep in EventMode"} <= cases
+    assert any("nValues" in row[4] for row in bad)
+
+
+SYSTEM = """
+[[system.components]]
+name = "reference"
+role = "reference"
+fmu = "ReferenceGenerator"
+{fmi}
+[[system.components]]
+name = "controller"
+role = "controller"
+fmu = "SlidingPDController"
+
+[[system.components]]
+name = "plant"
+role = "plant"
+fmu = "SubmarinePlant"
+{fmi}
+[[system.connections]]
+from = "reference.q_d"
+to = "controller.q_d"
+[[system.connections]]
+from = "reference.q_dot_d"
+to = "controller.q_dot_d"
+[[system.connections]]
+from = "reference.lambda_d"
+to = "controller.lambda_d"
+[[system.connections]]
+from = "plant.q"
+to = "controller.q"
+[[system.connections]]
+from = "plant.v"
+to = "controller.v"
+[[system.connections]]
+from = "plant.lambda"
+to = "controller.lambda"
+delayed = true
+[[system.connections]]
+from = "controller.u"
+to = "plant.u"
+
+[[runs]]
+name = "user"
+controller = {{ fmu = "{controller}", parameters = {{ k_f = 0.5 }} }}
+
+[outputs]
+transient = 0.05
+figures = false
+"""
+
+
+@pytest.mark.slow   # two build-fmu builds and two runs
+def test_user_controller_fmi3_build_runs_in_the_master_as_its_fmi2_build(builds, tmp_path):
+    """examples/controller_template built twice (FMI 2, --fmi 3): the FMI 3 one against our FMI 3 plant and
+    reference equals the FMI 2 one against the FMI 2 plant and reference, bit for bit, over 2000 steps."""
+    import shutil
+
+    from subcontact import cli
+    from subcontact.assembly import assemble, fmi3_dir
+    from subcontact.scenario import load_scenario
+    script = tmp_path / "pdpi_controller.py"
+    shutil.copyfile(TEMPLATE, script)
+    for fmi in ("2", "3"):
+        assert cli.main(["build-fmu", str(script), "--role", "controller", "--fmi", fmi, "--out",
+                         str(tmp_path / f"fmi{fmi}")]) == 0
+    user3 = tmp_path / "fmi3" / "PDPIController.fmu"
+    assert _md(user3).get("fmiVersion") == "3.0"
+    assert _md(user3).find("ModelVariables/Float64[@name='M_hat']").find("Dimension").get("start") == "6"
+    fmus = tmp_path / "fmus"            # our FMI 2 standalone FMUs, and their FMI 3 builds in fmus3
+    shutil.copytree(builds[0], fmus)
+    shutil.copytree(builds[1], fmi3_dir(fmus))
+    base = (ROOT / "scenarios" / "paper_setpoint.toml").read_text().replace("stop = 5.0", "stop = 0.1")
+    base = base.partition("[[runs]]")[0]
+    results = {}
+    for fmi in ("2", "3"):
+        p = tmp_path / f"s{fmi}.toml"
+        p.write_text(base + SYSTEM.format(fmi="fmi = 3" if fmi == "3" else "",
+                                          controller=tmp_path / f"fmi{fmi}" / "PDPIController.fmu"))
+        scen = load_scenario(p)
+        run = scen.runs[0]
+        cs = assemble(scen, run, fmus, warn=lambda msg: None)
+        assert cs.infos["controller"].fmi == int(fmi) and cs.infos["plant"].fmi == int(fmi)
+        results[fmi] = cs.master(warn=lambda msg: None).run(scen.start, scen.stop, scen.step)
+    two, three = results["2"], results["3"]
+    assert two.columns == three.columns and two.data.shape == (2001, len(two.columns))
+    lam = two.data[:, two.columns.index("lambda")]
+    assert np.isfinite(two.data).all() and lam.max() > 10.0      # the controller pushed into the wall
+    assert np.array_equal(two.data, three.data), f"max |diff| {np.max(np.abs(two.data - three.data))}"
+
+
+def test_state_restore_reset_and_refusals_through_fmpy(builds, tmp_path):
+    """The Python FMI 3 plant under fmpy's FMU3Slave: a state taken at t1 and set back (also through its bytes)
+    gives the same 50 steps again; reset starts over at the start values; a bad value reference, an nValues
+    mismatch, a NaN input and damaged state bytes are fmi3Error with a log line naming the instance, and the
+    instance steps on."""
+    from fmpy import extract, read_model_description
+    from fmpy.fmi3 import FMU3Slave
+    path = builds[2] / "SubmarinePlant.fmu"
+    md = read_model_description(str(path))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    lines = []
+    s = FMU3Slave(guid=md.guid, unzipDirectory=extract(str(path), unzipdir=str(tmp_path / "x")),
+                  modelIdentifier="SubmarinePlant", instanceName="p3")
+    s.instantiate(loggingOn=True, logMessage=lambda env, status, cat, msg: lines.append((status, msg.decode())))
+    s.enterInitializationMode(startTime=0.0)
+    s.setFloat64([vr["u"]], [-300.0, 0.0, 500.0, 0.0, -50.0, 0.0])
+    s.exitInitializationMode()
+    for k in range(50):
+        s.doStep(k * H, H)
+    assert s.getFloat64([vr["time"]]) == [pytest.approx(50 * H, rel=0, abs=1e-15)]
+    state = s.getFMUState()
+    blob = s.serializeFMUState(state)
+    ref = []
+    for k in range(50, 100):
+        s.doStep(k * H, H)
+        ref.append(s.getFloat64([vr["q"], vr["lambda"]], nValues=7))
+    assert ref[-1] != ref[0]
+    for st in (state, s.deserializeFMUState(blob)):
+        s.setFMUState(st)
+        again = []
+        for k in range(50, 100):
+            s.doStep(k * H, H)
+            again.append(s.getFloat64([vr["q"], vr["lambda"]], nValues=7))
+        assert again == ref
+    from fmpy.fmi1 import FMICallException
+    calls = [lambda: s.getFloat64([9999], nValues=1), lambda: s.getFloat64([vr["q"]], nValues=5),
+             lambda: s.setFloat64([vr["u"]], [float("nan")] * 6), lambda: s.deserializeFMUState(blob[:40] + b"x" * 8),
+             lambda: s.deserializeFMUState(b"\0" * len(blob))]
+    for f in calls:
+        before = len(lines)
+        with pytest.raises(FMICallException):
+            f()
+        new = lines[before:]
+        assert len(new) == 1 and new[0][0] == 3 and new[0][1].startswith("p3: "), new
+    s.doStep(100 * H, H)                          # still usable
+    s.reset()
+    s.enterInitializationMode(startTime=0.0)
+    s.exitInitializationMode()
+    assert s.getFloat64([vr["q"]], nValues=6) == [2.0, 0.0, 1.0, 0.0, 0.0, 0.0]
+    s.terminate()
+    s.freeInstance()
