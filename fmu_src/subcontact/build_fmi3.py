@@ -215,6 +215,44 @@ class Md3Options:
     version: str | None = None       # the model's version (None: ours + digest)
 
 
+def _table_variable(mv, v: Var3, table: Table3, a: dict) -> None:
+    """The ModelVariables element of a variable of the table (a scalar or an array of its entries)."""
+    a["description"] = _description(v)
+    a["causality"] = v.causality
+    given = getattr(v.elems[0], "variability", None)
+    if v.causality == "parameter":
+        a["variability"] = "tunable" if given == "tunable" else "fixed"
+    elif v.clock >= 0 or v.kind != "Float64" or given == "discrete":
+        a["variability"] = "discrete"
+    else:
+        a["variability"] = "continuous"
+    if v.clock >= 0:
+        a["clocks"] = str(table.clocks[v.clock].vr)
+    if v.causality == "parameter":
+        a["initial"] = "exact"
+    unit = _units(v.elems) if v.kind == "Float64" else None
+    if unit:
+        a["unit"] = unit
+        if unit == "rad":
+            a["displayUnit"] = "deg"
+    mins = {e.min for e in v.elems}
+    maxs = {e.max for e in v.elems}
+    if len(mins) == 1 and None not in mins and v.kind in ("Float64", "Int32"):
+        a["min"] = _num(mins.pop(), v.kind)
+    if len(maxs) == 1 and None not in maxs and v.kind in ("Float64", "Int32"):
+        a["max"] = _num(maxs.pop(), v.kind)
+    if v.causality != "output" and v.kind != "String":
+        a["start"] = " ".join(_num(e.start, v.kind) for e in v.elems)
+    el = etree.SubElement(mv, v.kind, **a)
+    if v.causality != "output" and v.kind == "String":
+        etree.SubElement(el, "Start", value=str(v.elems[0].start if v.elems[0].start is not None else ""))
+    if len(v.elems) >= 2 or v.size_param >= 0:
+        if v.size_param >= 0:
+            etree.SubElement(el, "Dimension", valueReference=str(table.vars[v.size_param].vr))
+        else:
+            etree.SubElement(el, "Dimension", start=str(len(v.elems)))
+
+
 def model_description3(fmu: FmuDef, table: Table3, guid: str, digest: str, platforms,
                        options: Md3Options | None = None) -> bytes:
     """modelDescription.xml (FMI 3.0 co-simulation with event mode) from the FMI 3 table (``options``: a Python
@@ -268,40 +306,7 @@ def model_description3(fmu: FmuDef, table: Table3, guid: str, digest: str, platf
             etree.SubElement(mv, "UInt64", **a, causality="structuralParameter", variability="fixed",
                              description=v.description, start=str(v.start), min=str(v.start), max=str(v.start))
             continue
-        a["description"] = _description(v)
-        a["causality"] = v.causality
-        given = getattr(v.elems[0], "variability", None)
-        if v.causality == "parameter":
-            a["variability"] = "tunable" if given == "tunable" else "fixed"
-        elif v.clock >= 0 or v.kind != "Float64" or given == "discrete":
-            a["variability"] = "discrete"
-        else:
-            a["variability"] = "continuous"
-        if v.clock >= 0:
-            a["clocks"] = str(table.clocks[v.clock].vr)
-        if v.causality == "parameter":
-            a["initial"] = "exact"
-        unit = _units(v.elems) if v.kind == "Float64" else None
-        if unit:
-            a["unit"] = unit
-            if unit == "rad":
-                a["displayUnit"] = "deg"
-        mins = {e.min for e in v.elems}
-        maxs = {e.max for e in v.elems}
-        if len(mins) == 1 and None not in mins and v.kind in ("Float64", "Int32"):
-            a["min"] = _num(mins.pop(), v.kind)
-        if len(maxs) == 1 and None not in maxs and v.kind in ("Float64", "Int32"):
-            a["max"] = _num(maxs.pop(), v.kind)
-        if v.causality != "output" and v.kind != "String":
-            a["start"] = " ".join(_num(e.start, v.kind) for e in v.elems)
-        el = etree.SubElement(mv, v.kind, **a)
-        if v.causality != "output" and v.kind == "String":
-            etree.SubElement(el, "Start", value=str(v.elems[0].start if v.elems[0].start is not None else ""))
-        if len(v.elems) >= 2 or v.size_param >= 0:
-            if v.size_param >= 0:
-                etree.SubElement(el, "Dimension", valueReference=str(table.vars[v.size_param].vr))
-            else:
-                etree.SubElement(el, "Dimension", start=str(len(v.elems)))
+        _table_variable(mv, v, table, a)
     ms = etree.SubElement(root, "ModelStructure")
     vr_of_elem = {e.name: v.vr for v in table.vars for e in v.elems}
     outs = [v for v in table.vars if v.causality == "output"]

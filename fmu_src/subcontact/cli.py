@@ -310,7 +310,8 @@ def _cmd_build_fmu(a) -> int:
         return _fail(2, str(exc))
     role = f", role {a.role}" if a.role else ""
     version = ", FMI 3.0" if a.fmi == "3" else ""
-    print(f"{path}: {'valid (fmpy: 0 problems' + role + version + ')' if not problems else str(len(problems)) + ' problem(s)'}")
+    ok = f"valid (fmpy: 0 problems{role}{version})"
+    print(f"{path}: {ok if not problems else str(len(problems)) + ' problem(s)'}")
     for pr in problems:
         print(f"  {pr}")
     return 1 if problems else 0

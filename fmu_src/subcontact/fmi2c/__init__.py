@@ -1,9 +1,13 @@
 """subcontact's own FMI 2.0 co-simulation layer in C, which replaces pythonfmu 0.7.0's binary.
 
 Its sources, by concern: ``fmi2c.h`` (design and internal interface), ``fmi2c_python.c`` (finding and
-starting Python), ``fmi2c_calls.c`` (logging, calls into the slave, instance checks), ``fmi2c_entry.c``
-(the FMI entry points), ``fmi2c_state.c`` (FMU states), and ``fmi2c_helpers.py``, the Python helper
-program the library runs in each process, compiled in as a C string (``fmi2c_helpers.h``, generated).
+starting Python), ``fmi2c_calls.c`` (logging, calls into the slave, instance checks), ``fmi2c_slave.c``
+(resource location, creating the slave, get/set through its methods, the FMU-state store), ``fmi2c_entry.c``
+(the FMI 2.0 entry points), ``fmi2c_state.c`` (FMI 2.0 FMU states), and ``fmi2c_helpers.py``, the Python
+helper program the library runs in each process, compiled in as a C string (``fmi2c_helpers.h``, generated).
+The FMI 3.0 library (:func:`compile_layer3`, for the FMI 3 builds of Python FMUs: subcontact.python_fmi3)
+is the same files with ``fmi3c_entry.c`` (the FMI 3.0 entry points, arrays through
+``resources/subcontact_fmi3.txt``) instead of the two FMI 2.0 ones.
 
 ``subcontact build`` compiles them once into one library (cached like the Cython modules, per sources,
 compiler and flags) with the C compiler that compiles the FMUs' hot modules, and puts the library into each FMU as
@@ -26,7 +30,8 @@ import sysconfig
 import tempfile
 from pathlib import Path
 
-__all__ = ["LAYER_FILES", "LAYER3_FILES", "LayerError", "compile_layer", "compile_layer3", "compile_shared", "compiler", "config_text",
+__all__ = ["LAYER_FILES", "LAYER3_FILES", "LayerError", "compile_layer", "compile_layer3", "compile_shared", "compiler",
+           "config_text",
            "build_libpython", "helpers_header"]
 
 _HERE = Path(__file__).resolve().parent
@@ -119,7 +124,8 @@ def _compile(sources, stem: str, inputs, generated: dict[str, str], include=()) 
         for name, text in generated.items():
             (Path(tmp) / name).write_text(text, encoding="utf-8")
         cmd = (compiler() + CFLAGS + shlex.split(os.environ.get("CFLAGS", "")) + ["-I", tmp]
-               + [a for d in include for a in ("-I", str(d))] + [str(s) for s in sources] + ["-o", str(out)] + LDFLAGS + shlex.split(os.environ.get("LDFLAGS", "")))
+               + [a for d in include for a in ("-I", str(d))] + [str(s) for s in sources] + ["-o", str(out)]
+               + LDFLAGS + shlex.split(os.environ.get("LDFLAGS", "")))
         try:
             proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
         except (OSError, subprocess.SubprocessError) as exc:

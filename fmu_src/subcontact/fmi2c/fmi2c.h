@@ -37,8 +37,11 @@
  *   when logging is on.
  *
  * This header is the layer's internal interface: its files are fmi2c_python.c (finding and starting
- * Python), fmi2c_calls.c (logging, calls into the slave, instance checks), fmi2c_entry.c (the FMI entry
- * points), fmi2c_state.c (FMU states) and the helper program fmi2c_helpers.py. Every function here has
+ * Python), fmi2c_calls.c (logging, calls into the slave, instance checks), fmi2c_slave.c (creating and
+ * releasing the slave, get/set through its methods, the FMU-state store), fmi2c_entry.c (the FMI entry
+ * points), fmi2c_state.c (FMU states) and the helper program fmi2c_helpers.py. The FMI 3.0 library for
+ * Python slaves is the same files with fmi3c_entry.c (the FMI 3.0 entry points on an FMI 3 view of the
+ * slave's variables) instead of fmi2c_entry.c and fmi2c_state.c; an Inst then has fmi3 set. Every function here has
  * hidden visibility (-fvisibility=hidden): only the fmi2* entry points (EXPORT) leave the library.
  */
 #ifndef SUBCONTACT_FMI2C_H
