@@ -32,7 +32,6 @@
 #include "sc_model.h"
 
 #define MAGIC 0x53434e54u        /* "SCNT" */
-#define STATE_MAGIC 0x53435354u  /* "SCST": a State of this instance */
 #define STATE_FORMAT 0x20000002u /* FMI 2 layer, format 2 (sc_layer.c's header) */
 
 /* The FMI 2.0 co-simulation states, one bit each (stepInProgress and stepCanceled never occur: doStep
@@ -60,13 +59,6 @@ static const char *const STATUS_CATEGORY[] = {"logStatusOK", "logStatusWarning",
                                               "logStatusError", "logStatusFatal", "logStatusPending"};
 #define N_STATES 6
 
-typedef struct State {
-    struct State *next;
-    uint32_t magic;
-    size_t size;
-    unsigned char *bytes;        /* sc_layer.c's state: header, values, data */
-} State;
-
 typedef struct {
     uint32_t magic;
     uint32_t state;
@@ -79,7 +71,7 @@ typedef struct {
     int dirty, configured, failed;
     int worst;                   /* the worst status logged during the current call */
     sc_ctx ctx;
-    State *states;
+    sc_state_store states;       /* the instance's FMU states (sc_layer.c) */
 } Inst;
 
 /* ---------------------------------------------------------------------------------------------- */
@@ -303,6 +295,8 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     if (!c) return NULL;
     c->alloc = alloc;
     c->free_ = free_;
+    c->states.alloc = alloc;
+    c->states.free_ = free_;
     size_t nlen = strlen(name) + 1;
     c->name = (char *)alloc0(c, nlen);
     c->ctx.vals = (double *)alloc0(c, SC_MODEL.nvars * sizeof(double));
@@ -327,22 +321,10 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     return c;
 }
 
-static void free_states(Inst *c) {
-    State *s = c->states;
-    while (s) {
-        State *next = s->next;
-        s->magic = 0;
-        c->free_(s->bytes);
-        c->free_(s);
-        s = next;
-    }
-    c->states = NULL;
-}
-
 void fmi2FreeInstance(fmi2Component comp) {
     Inst *c = inst(comp);
     if (!c) return;
-    free_states(c);
+    sc_store_free_all(&c->states);
     c->magic = 0;
     c->free_(c->ctx.vals);
     c->free_(c->ctx.data);
@@ -651,31 +633,10 @@ fmi2Status fmi2GetDirectionalDerivative(fmi2Component comp, const fmi2ValueRefer
 /* ---------------------------------------------------------------------------------------------- */
 /* FMU state                                                                                       */
 /* ---------------------------------------------------------------------------------------------- */
-static State *find_state(Inst *c, const void *s) {
-    for (State *p = c->states; p; p = p->next)
-        if ((const void *)p == s && p->magic == STATE_MAGIC) return p;
-    return NULL;
-}
-
-static State *new_state(Inst *c) {
-    State *s = (State *)c->alloc(1, sizeof(State));
-    if (!s) return NULL;
-    s->bytes = (unsigned char *)c->alloc(1, sc_state_size());
-    if (!s->bytes) {
-        c->free_(s);
-        return NULL;
-    }
-    s->size = sc_state_size();
-    s->magic = STATE_MAGIC;
-    s->next = c->states;
-    c->states = s;
-    return s;
-}
-
-static void capture(const Inst *c, State *s) {
+static sc_state_flags flags_of(const Inst *c) {
     sc_state_flags f = {c->state, 0, c->dirty, c->configured, c->failed, c->ctx.outputs_change_on_step,
                         c->ctx.time, c->ctx.start_time};
-    sc_state_capture(&c->ctx, &f, STATE_FORMAT, s->bytes);
+    return f;
 }
 
 #define ALL_STATES (ST_INSTANTIATED | ST_INIT | ST_STEP_COMPLETE | ST_STEP_FAILED | ST_TERMINATED | ST_ERROR)
@@ -686,43 +647,26 @@ fmi2Status fmi2GetFMUstate(fmi2Component comp, fmi2FMUstate *FMUstate) {
         logf_(c, fmi2Error, "%s: fmi2GetFMUstate with a NULL FMUstate pointer", c->name);
         return fmi2Error;
     }
-    State *s = NULL;
-    if (*FMUstate) {
-        s = find_state(c, *FMUstate);
-        if (!s) {
-            logf_(c, fmi2Error, "%s: fmi2GetFMUstate: *FMUstate is neither NULL nor a state of this instance",
-                  c->name);
-            return fmi2Error;
-        }
-    } else if (!(s = new_state(c))) {
-        logf_(c, fmi2Error, "%s: fmi2GetFMUstate: out of memory", c->name);
-        return fmi2Error;
-    }
-    capture(c, s);
-    *FMUstate = s;
-    return fmi2OK;
+    sc_state_flags f = flags_of(c);
+    int r = sc_store_get(&c->states, FMUstate, &c->ctx, &f, STATE_FORMAT);
+    if (r == SC_STORE_OK) return fmi2OK;
+    logf_(c, fmi2Error, "%s: fmi2GetFMUstate: %s", c->name,
+          r == SC_STORE_UNKNOWN ? "*FMUstate is neither NULL nor a state of this instance" : "out of memory");
+    return fmi2Error;
 }
 
 fmi2Status fmi2SetFMUstate(fmi2Component comp, fmi2FMUstate FMUstate) {
     ENTER_IN(fmi2SetFMUstate, IN_ANY)
-    State *s = find_state(c, FMUstate);
-    if (!s) {
-        logf_(c, fmi2Error, "%s: fmi2SetFMUstate: not a state of this instance (from fmi2GetFMUstate or "
-              "fmi2DeSerializeFMUstate, and not yet freed)", c->name);
+    sc_state_flags f;
+    char why[SC_MSG_SIZE + 64];
+    int r = sc_store_set(&c->states, FMUstate, &c->ctx, &f, why, sizeof why);
+    if (r != SC_STORE_OK) {
+        if (r == SC_STORE_UNKNOWN)
+            logf_(c, fmi2Error, "%s: fmi2SetFMUstate: not a state of this instance (from fmi2GetFMUstate or "
+                  "fmi2DeSerializeFMUstate, and not yet freed)", c->name);
+        else logf_(c, fmi2Error, "%s: fmi2SetFMUstate: %s", c->name, why);
         return fmi2Error;
     }
-    sc_state_flags f;
-    const void *data;
-    sc_state_peek(s->bytes, &f, &data);
-    if (f.configured && SC_MODEL.impl->check_state) {
-        c->ctx.msg[0] = 0;
-        if (SC_MODEL.impl->check_state(&c->ctx, data) != SCM_OK) {
-            logf_(c, fmi2Error, "%s: fmi2SetFMUstate: the state's model data is not consistent: %s", c->name,
-                  c->ctx.msg[0] ? c->ctx.msg : "(no message)");
-            return fmi2Error;
-        }
-    }
-    sc_state_restore(&c->ctx, &f, s->bytes);
     c->dirty = f.dirty;
     c->configured = f.configured;
     c->failed = f.failed;
@@ -733,50 +677,31 @@ fmi2Status fmi2SetFMUstate(fmi2Component comp, fmi2FMUstate FMUstate) {
 fmi2Status fmi2FreeFMUstate(fmi2Component comp, fmi2FMUstate *FMUstate) {
     Inst *c = inst(comp);
     if (!c) return fmi2Error;
-    if (!FMUstate || !*FMUstate) return fmi2OK;
-    State *s = find_state(c, *FMUstate);
-    if (!s) {
-        logf_(c, fmi2Error, "%s: fmi2FreeFMUstate: not a state of this instance", c->name);
-        return fmi2Error;
-    }
-    for (State **q = &c->states; *q; q = &(*q)->next)
-        if (*q == s) {
-            *q = s->next;
-            break;
-        }
-    s->magic = 0;
-    c->free_(s->bytes);
-    c->free_(s);
-    *FMUstate = NULL;
-    return fmi2OK;
+    if (sc_store_free(&c->states, FMUstate) == SC_STORE_OK) return fmi2OK;
+    logf_(c, fmi2Error, "%s: fmi2FreeFMUstate: not a state of this instance", c->name);
+    return fmi2Error;
 }
 
 fmi2Status fmi2SerializedFMUstateSize(fmi2Component comp, fmi2FMUstate FMUstate, size_t *size) {
     ENTER_IN(fmi2SerializedFMUstateSize, IN_ANY)
-    State *s = find_state(c, FMUstate);
-    if (!s || !size) {
+    if (!sc_store_find(&c->states, FMUstate) || !size) {
         logf_(c, fmi2Error, "%s: fmi2SerializedFMUstateSize: %s", c->name,
               size ? "not a state of this instance" : "NULL size pointer");
         return fmi2Error;
     }
-    *size = s->size;
+    *size = sc_state_size();
     return fmi2OK;
 }
 
 fmi2Status fmi2SerializeFMUstate(fmi2Component comp, fmi2FMUstate FMUstate, fmi2Byte serializedState[], size_t size) {
     ENTER_IN(fmi2SerializeFMUstate, IN_ANY)
-    State *s = find_state(c, FMUstate);
-    if (!s || !serializedState) {
-        logf_(c, fmi2Error, "%s: fmi2SerializeFMUstate: %s", c->name, s ? "NULL buffer" : "not a state of this instance");
-        return fmi2Error;
-    }
-    if (size < s->size) {
-        logf_(c, fmi2Error, "%s: fmi2SerializeFMUstate: the buffer has %lu bytes, the state needs %lu "
-              "(fmi2SerializedFMUstateSize)", c->name, (unsigned long)size, (unsigned long)s->size);
-        return fmi2Error;
-    }
-    memcpy(serializedState, s->bytes, s->size);
-    return fmi2OK;
+    char why[160];
+    int r = sc_store_serialize(&c->states, FMUstate, (unsigned char *)serializedState, size, why, sizeof why);
+    if (r == SC_STORE_OK) return fmi2OK;
+    if (r == SC_STORE_UNKNOWN) logf_(c, fmi2Error, "%s: fmi2SerializeFMUstate: not a state of this instance", c->name);
+    else logf_(c, fmi2Error, "%s: fmi2SerializeFMUstate: %s%s", c->name, why,
+               serializedState ? " (fmi2SerializedFMUstateSize)" : "");
+    return fmi2Error;
 }
 
 fmi2Status fmi2DeSerializeFMUstate(fmi2Component comp, const fmi2Byte serializedState[], size_t size,
@@ -786,24 +711,12 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component comp, const fmi2Byte serialized
         logf_(c, fmi2Error, "%s: fmi2DeSerializeFMUstate with a NULL %s", c->name, FMUstate ? "buffer" : "FMUstate");
         return fmi2Error;
     }
-    State *s = NULL;
-    if (*FMUstate && !(s = find_state(c, *FMUstate))) {
-        logf_(c, fmi2Error, "%s: fmi2DeSerializeFMUstate: *FMUstate is neither NULL nor a state of this instance",
-              c->name);
-        return fmi2Error;
-    }
-    const char *why = serializedState ? sc_state_problem((const unsigned char *)serializedState, size, STATE_FORMAT, ALL_STATES)
-                                      : "no bytes";
-    if (why) {
-        logf_(c, fmi2Error, "%s: fmi2DeSerializeFMUstate: %lu bytes that are not a state of this FMU (%s)", c->name,
-              (unsigned long)size, why);
-        return fmi2Error;
-    }
-    if (!s && !(s = new_state(c))) {
-        logf_(c, fmi2Error, "%s: fmi2DeSerializeFMUstate: out of memory", c->name);
-        return fmi2Error;
-    }
-    memcpy(s->bytes, serializedState, size);
-    *FMUstate = s;
-    return fmi2OK;
+    char why[256];
+    int r = sc_store_deserialize(&c->states, FMUstate, (const unsigned char *)serializedState, size, STATE_FORMAT,
+                                 ALL_STATES, 32, why, sizeof why);
+    if (r == SC_STORE_OK) return fmi2OK;
+    logf_(c, fmi2Error, "%s: fmi2DeSerializeFMUstate: %s", c->name,
+          r == SC_STORE_UNKNOWN ? "*FMUstate is neither NULL nor a state of this instance"
+                                : r == SC_STORE_NO_MEMORY ? "out of memory" : why);
+    return fmi2Error;
 }

@@ -60,12 +60,6 @@ static const char *const CATEGORY[] = {"logStatusOK", "logStatusWarning", "logSt
                                        "logStatusFatal", "logEvents"};
 #define N_CATEGORIES 6
 
-typedef struct State {
-    struct State *next;
-    uint32_t magic;
-    unsigned char *bytes;
-} State;
-
 typedef struct {
     uint32_t magic;
     uint32_t state;
@@ -80,7 +74,7 @@ typedef struct {
     uint32_t interval_told;      /* bit k: fmi3GetIntervalDecimal has given clock k's interval */
     uint64_t *structural;        /* the structural parameters' values, by index in SC_FMI3.vars */
     sc_ctx ctx;
-    State *states;
+    sc_state_store states;       /* the instance's FMU states (sc_layer.c) */
 } Inst;
 
 /* ---------------------------------------------------------------------------------------------- */
@@ -320,6 +314,8 @@ static fmi3Instance instantiate(const char *name, const char *token, int logging
         return NULL;
     }
     memcpy(c->name, name, nlen);
+    c->states.alloc = calloc;
+    c->states.free_ = free;
     c->magic = MAGIC;
     c->state = ST_INSTANTIATED;
     c->logger = logger;
@@ -384,22 +380,10 @@ fmi3Instance fmi3InstantiateScheduledExecution(fmi3String instanceName, fmi3Stri
     return NULL;
 }
 
-static void free_states(Inst *c) {
-    State *s = c->states;
-    while (s) {
-        State *next = s->next;
-        s->magic = 0;
-        free(s->bytes);
-        free(s);
-        s = next;
-    }
-    c->states = NULL;
-}
-
 void fmi3FreeInstance(fmi3Instance instance) {
     Inst *c = inst(instance);
     if (!c) return;
-    free_states(c);
+    sc_store_free_all(&c->states);
     c->magic = 0;
     free(c->ctx.vals);
     free(c->ctx.data);
@@ -1013,30 +997,10 @@ ME_ONLY(fmi3ActivateModelPartition, (fmi3Instance instance, fmi3ValueReference k
 /* ---------------------------------------------------------------------------------------------- */
 /* FMU state                                                                                       */
 /* ---------------------------------------------------------------------------------------------- */
-static State *find_state(Inst *c, const void *s) {
-    for (State *p = c->states; p; p = p->next)
-        if ((const void *)p == s && p->magic == MAGIC) return p;
-    return NULL;
-}
-
-static State *new_state(Inst *c) {
-    State *s = (State *)calloc(1, sizeof(State));
-    if (!s) return NULL;
-    s->bytes = (unsigned char *)calloc(1, sc_state_size());
-    if (!s->bytes) {
-        free(s);
-        return NULL;
-    }
-    s->magic = MAGIC;
-    s->next = c->states;
-    c->states = s;
-    return s;
-}
-
-static void capture(const Inst *c, State *s) {
+static sc_state_flags flags_of(const Inst *c) {
     sc_state_flags f = {c->state, c->active, c->dirty, c->configured, c->failed, c->ctx.outputs_change_on_step,
                         c->ctx.time, c->ctx.start_time};
-    sc_state_capture(&c->ctx, &f, STATE_FORMAT, s->bytes);
+    return f;
 }
 
 fmi3Status fmi3GetFMUState(fmi3Instance instance, fmi3FMUState *FMUState) {
@@ -1045,41 +1009,26 @@ fmi3Status fmi3GetFMUState(fmi3Instance instance, fmi3FMUState *FMUState) {
         logf_(c, fmi3Error, "%s: fmi3GetFMUState with a NULL FMUState pointer", c->name);
         return fmi3Error;
     }
-    State *s = NULL;
-    if (*FMUState) {
-        if (!(s = find_state(c, *FMUState))) {
-            logf_(c, fmi3Error, "%s: fmi3GetFMUState: *FMUState is neither NULL nor a state of this instance", c->name);
-            return fmi3Error;
-        }
-    } else if (!(s = new_state(c))) {
-        logf_(c, fmi3Error, "%s: fmi3GetFMUState: out of memory", c->name);
-        return fmi3Error;
-    }
-    capture(c, s);
-    *FMUState = s;
-    return fmi3OK;
+    sc_state_flags f = flags_of(c);
+    int r = sc_store_get(&c->states, FMUState, &c->ctx, &f, STATE_FORMAT);
+    if (r == SC_STORE_OK) return fmi3OK;
+    logf_(c, fmi3Error, "%s: fmi3GetFMUState: %s", c->name,
+          r == SC_STORE_UNKNOWN ? "*FMUState is neither NULL nor a state of this instance" : "out of memory");
+    return fmi3Error;
 }
 
 fmi3Status fmi3SetFMUState(fmi3Instance instance, fmi3FMUState FMUState) {
     ENTER_IN(fmi3SetFMUState, IN_STATE_API)
-    State *s = find_state(c, FMUState);
-    if (!s) {
-        logf_(c, fmi3Error, "%s: fmi3SetFMUState: not a state of this instance (from fmi3GetFMUState or "
-              "fmi3DeserializeFMUState, and not yet freed)", c->name);
+    sc_state_flags f;
+    char why[SC_MSG_SIZE + 64];
+    int r = sc_store_set(&c->states, FMUState, &c->ctx, &f, why, sizeof why);
+    if (r != SC_STORE_OK) {
+        if (r == SC_STORE_UNKNOWN)
+            logf_(c, fmi3Error, "%s: fmi3SetFMUState: not a state of this instance (from fmi3GetFMUState or "
+                  "fmi3DeserializeFMUState, and not yet freed)", c->name);
+        else logf_(c, fmi3Error, "%s: fmi3SetFMUState: %s", c->name, why);
         return fmi3Error;
     }
-    sc_state_flags f;
-    const void *data;
-    sc_state_peek(s->bytes, &f, &data);
-    if (f.configured && SC_MODEL.impl->check_state) {
-        c->ctx.msg[0] = 0;
-        if (SC_MODEL.impl->check_state(&c->ctx, data) != SCM_OK) {
-            logf_(c, fmi3Error, "%s: fmi3SetFMUState: the state's model data is not consistent: %s", c->name,
-                  c->ctx.msg[0] ? c->ctx.msg : "(no message)");
-            return fmi3Error;
-        }
-    }
-    sc_state_restore(&c->ctx, &f, s->bytes);
     c->state = f.fmi_state;
     c->active = f.extra;
     c->dirty = f.dirty;
@@ -1091,28 +1040,14 @@ fmi3Status fmi3SetFMUState(fmi3Instance instance, fmi3FMUState FMUState) {
 fmi3Status fmi3FreeFMUState(fmi3Instance instance, fmi3FMUState *FMUState) {
     Inst *c = inst(instance);
     if (!c) return fmi3Error;
-    if (!FMUState || !*FMUState) return fmi3OK;
-    State *s = find_state(c, *FMUState);
-    if (!s) {
-        logf_(c, fmi3Error, "%s: fmi3FreeFMUState: not a state of this instance", c->name);
-        return fmi3Error;
-    }
-    for (State **q = &c->states; *q; q = &(*q)->next)
-        if (*q == s) {
-            *q = s->next;
-            break;
-        }
-    s->magic = 0;
-    free(s->bytes);
-    free(s);
-    *FMUState = NULL;
-    return fmi3OK;
+    if (sc_store_free(&c->states, FMUState) == SC_STORE_OK) return fmi3OK;
+    logf_(c, fmi3Error, "%s: fmi3FreeFMUState: not a state of this instance", c->name);
+    return fmi3Error;
 }
 
 fmi3Status fmi3SerializedFMUStateSize(fmi3Instance instance, fmi3FMUState FMUState, size_t *size) {
     ENTER_IN(fmi3SerializedFMUStateSize, IN_STATE_API)
-    State *s = find_state(c, FMUState);
-    if (!s || !size) {
+    if (!sc_store_find(&c->states, FMUState) || !size) {
         logf_(c, fmi3Error, "%s: fmi3SerializedFMUStateSize: %s", c->name,
               size ? "not a state of this instance" : "NULL size pointer");
         return fmi3Error;
@@ -1124,18 +1059,13 @@ fmi3Status fmi3SerializedFMUStateSize(fmi3Instance instance, fmi3FMUState FMUSta
 fmi3Status fmi3SerializeFMUState(fmi3Instance instance, fmi3FMUState FMUState, fmi3Byte serializedState[],
                                  size_t size) {
     ENTER_IN(fmi3SerializeFMUState, IN_STATE_API)
-    State *s = find_state(c, FMUState);
-    if (!s || !serializedState) {
-        logf_(c, fmi3Error, "%s: fmi3SerializeFMUState: %s", c->name, s ? "NULL buffer" : "not a state of this instance");
-        return fmi3Error;
-    }
-    if (size < sc_state_size()) {
-        logf_(c, fmi3Error, "%s: fmi3SerializeFMUState: the buffer has %lu bytes, the state needs %lu "
-              "(fmi3SerializedFMUStateSize)", c->name, (unsigned long)size, (unsigned long)sc_state_size());
-        return fmi3Error;
-    }
-    memcpy(serializedState, s->bytes, sc_state_size());
-    return fmi3OK;
+    char why[160];
+    int r = sc_store_serialize(&c->states, FMUState, serializedState, size, why, sizeof why);
+    if (r == SC_STORE_OK) return fmi3OK;
+    if (r == SC_STORE_UNKNOWN) logf_(c, fmi3Error, "%s: fmi3SerializeFMUState: not a state of this instance", c->name);
+    else logf_(c, fmi3Error, "%s: fmi3SerializeFMUState: %s%s", c->name, why,
+               serializedState ? " (fmi3SerializedFMUStateSize)" : "");
+    return fmi3Error;
 }
 
 fmi3Status fmi3DeserializeFMUState(fmi3Instance instance, const fmi3Byte serializedState[], size_t size,
@@ -1145,28 +1075,12 @@ fmi3Status fmi3DeserializeFMUState(fmi3Instance instance, const fmi3Byte seriali
         logf_(c, fmi3Error, "%s: fmi3DeserializeFMUState with a NULL %s", c->name, FMUState ? "buffer" : "FMUState");
         return fmi3Error;
     }
-    State *s = NULL;
-    if (*FMUState && !(s = find_state(c, *FMUState))) {
-        logf_(c, fmi3Error, "%s: fmi3DeserializeFMUState: *FMUState is neither NULL nor a state of this instance",
-              c->name);
-        return fmi3Error;
-    }
-    const char *why = serializedState ? sc_state_problem(serializedState, size, STATE_FORMAT, ST_ALL) : "no bytes";
-    if (!why) {
-        sc_state_flags f;
-        sc_state_peek(serializedState, &f, NULL);
-        if (f.extra >> (SC_FMI3.nclocks < 32 ? SC_FMI3.nclocks : 31)) why = "clock bits of clocks this FMU lacks";
-    }
-    if (why) {
-        logf_(c, fmi3Error, "%s: fmi3DeserializeFMUState: %lu bytes that are not a state of this FMU (%s)", c->name,
-              (unsigned long)size, why);
-        return fmi3Error;
-    }
-    if (!s && !(s = new_state(c))) {
-        logf_(c, fmi3Error, "%s: fmi3DeserializeFMUState: out of memory", c->name);
-        return fmi3Error;
-    }
-    memcpy(s->bytes, serializedState, size);
-    *FMUState = s;
-    return fmi3OK;
+    char why[256];
+    int r = sc_store_deserialize(&c->states, FMUState, serializedState, size, STATE_FORMAT, ST_ALL, SC_FMI3.nclocks,
+                                 why, sizeof why);
+    if (r == SC_STORE_OK) return fmi3OK;
+    logf_(c, fmi3Error, "%s: fmi3DeserializeFMUState: %s", c->name,
+          r == SC_STORE_UNKNOWN ? "*FMUState is neither NULL nor a state of this instance"
+                                : r == SC_STORE_NO_MEMORY ? "out of memory" : why);
+    return fmi3Error;
 }

@@ -231,3 +231,128 @@ void sc_state_restore(sc_ctx *ctx, sc_state_flags *f, const unsigned char *b) {
     ctx->start_time = f->start_time;
     ctx->outputs_change_on_step = f->changes;
 }
+
+/* ---- the FMU-state store ---------------------------------------------------------------------- */
+#define NODE_MAGIC 0x53435354u  /* "SCST": a state of this store */
+
+sc_state_node *sc_store_find(const sc_state_store *st, const void *s) {
+    for (sc_state_node *p = st->head; p; p = p->next)
+        if ((const void *)p == s && p->magic == NODE_MAGIC) return p;
+    return NULL;
+}
+
+static sc_state_node *store_new(sc_state_store *st) {
+    sc_state_node *s = (sc_state_node *)st->alloc(1, sizeof(sc_state_node));
+    if (!s) return NULL;
+    s->bytes = (unsigned char *)st->alloc(1, sc_state_size());
+    if (!s->bytes) {
+        st->free_(s);
+        return NULL;
+    }
+    s->magic = NODE_MAGIC;
+    s->next = st->head;
+    st->head = s;
+    return s;
+}
+
+/* the state *state names (NULL: a new one); SC_STORE_UNKNOWN or SC_STORE_NO_MEMORY */
+static int store_target(sc_state_store *st, void **state, sc_state_node **out) {
+    if (*state) {
+        *out = sc_store_find(st, *state);
+        return *out ? SC_STORE_OK : SC_STORE_UNKNOWN;
+    }
+    *out = store_new(st);
+    return *out ? SC_STORE_OK : SC_STORE_NO_MEMORY;
+}
+
+int sc_store_get(sc_state_store *st, void **state, const sc_ctx *ctx, const sc_state_flags *flags, uint32_t format) {
+    sc_state_node *s;
+    int r = store_target(st, state, &s);
+    if (r != SC_STORE_OK) return r;
+    sc_state_capture(ctx, flags, format, s->bytes);
+    *state = s;
+    return SC_STORE_OK;
+}
+
+int sc_store_set(const sc_state_store *st, const void *state, sc_ctx *ctx, sc_state_flags *flags, char *why,
+                 size_t nwhy) {
+    sc_state_node *s = sc_store_find(st, state);
+    if (!s) return SC_STORE_UNKNOWN;
+    const void *data;
+    sc_state_peek(s->bytes, flags, &data);
+    if (flags->configured && SC_MODEL.impl->check_state) {
+        ctx->msg[0] = 0;
+        if (SC_MODEL.impl->check_state(ctx, data) != SCM_OK) {
+            snprintf(why, nwhy, "the state's model data is not consistent: %s", ctx->msg[0] ? ctx->msg : "(no message)");
+            return SC_STORE_REFUSED;
+        }
+    }
+    sc_state_restore(ctx, flags, s->bytes);
+    return SC_STORE_OK;
+}
+
+int sc_store_free(sc_state_store *st, void **state) {
+    if (!state || !*state) return SC_STORE_OK;
+    sc_state_node *s = sc_store_find(st, *state);
+    if (!s) return SC_STORE_UNKNOWN;
+    for (sc_state_node **q = &st->head; *q; q = &(*q)->next)
+        if (*q == s) {
+            *q = s->next;
+            break;
+        }
+    s->magic = 0;
+    st->free_(s->bytes);
+    st->free_(s);
+    *state = NULL;
+    return SC_STORE_OK;
+}
+
+void sc_store_free_all(sc_state_store *st) {
+    sc_state_node *s = st->head;
+    while (s) {
+        sc_state_node *next = s->next;
+        s->magic = 0;
+        st->free_(s->bytes);
+        st->free_(s);
+        s = next;
+    }
+    st->head = NULL;
+}
+
+int sc_store_serialize(const sc_state_store *st, const void *state, unsigned char *out, size_t size, char *why,
+                       size_t nwhy) {
+    sc_state_node *s = sc_store_find(st, state);
+    if (!s) return SC_STORE_UNKNOWN;
+    if (!out) {
+        snprintf(why, nwhy, "NULL buffer");
+        return SC_STORE_REFUSED;
+    }
+    if (size < sc_state_size()) {
+        snprintf(why, nwhy, "the buffer has %lu bytes, the state needs %lu", (unsigned long)size,
+                 (unsigned long)sc_state_size());
+        return SC_STORE_REFUSED;
+    }
+    memcpy(out, s->bytes, sc_state_size());
+    return SC_STORE_OK;
+}
+
+int sc_store_deserialize(sc_state_store *st, void **state, const unsigned char *bytes, size_t size, uint32_t format,
+                         uint32_t valid_states, unsigned int extra_bits, char *why, size_t nwhy) {
+    if (*state && !sc_store_find(st, *state)) return SC_STORE_UNKNOWN;
+    const char *problem = bytes ? sc_state_problem(bytes, size, format, valid_states) : "no bytes";
+    if (!problem && extra_bits < 32) {
+        sc_state_flags f;
+        sc_state_peek(bytes, &f, NULL);
+        if (f.extra >> extra_bits) problem = "clock bits of clocks this FMU lacks";
+    }
+    if (problem) {
+        snprintf(why, nwhy, "%lu bytes that are not a state of this FMU (%s)", (unsigned long)size, problem);
+        return SC_STORE_REFUSED;
+    }
+    sc_state_node *s;
+    int r = store_target(st, state, &s);
+    if (r != SC_STORE_OK) return r;
+    memcpy(s->bytes, bytes, size);
+    *state = s;
+    return SC_STORE_OK;
+}

@@ -76,4 +76,44 @@ void sc_state_peek(const unsigned char *bytes, sc_state_flags *flags, const void
 /* bytes (already checked) into ctx and flags */
 void sc_state_restore(sc_ctx *ctx, sc_state_flags *flags, const unsigned char *bytes);
 
+/* ---- the FMU-state store: an instance's states (both layers' fmiXGet/Set/Free/Serialize/DeserializeFMUstate;
+ * the layer logs, naming its call, what these functions return) --------------------------------------------- */
+typedef struct sc_state_node {
+    struct sc_state_node *next;
+    uint32_t magic;
+    unsigned char *bytes;        /* sc_state_size() bytes: header, values, data */
+} sc_state_node;
+
+typedef struct {
+    sc_state_node *head;
+    void *(*alloc)(size_t, size_t);   /* calloc-like (FMI 2.0: the host's allocateMemory) */
+    void (*free_)(void *);
+} sc_state_store;
+
+#define SC_STORE_OK 0
+#define SC_STORE_UNKNOWN 1       /* not a state of this instance (never taken, or freed) */
+#define SC_STORE_NO_MEMORY 2
+#define SC_STORE_REFUSED 3       /* the message is in `why` */
+
+/* the store's state `s` is, or NULL */
+sc_state_node *sc_store_find(const sc_state_store *st, const void *s);
+/* fmiXGetFMUstate: the state of ctx and flags into *state (an existing state of the store, or a new one when
+ * *state is NULL) */
+int sc_store_get(sc_state_store *st, void **state, const sc_ctx *ctx, const sc_state_flags *flags, uint32_t format);
+/* fmiXSetFMUstate: the state's values and data into ctx (after the model's check_state of a configured
+ * state's data: SC_STORE_REFUSED with its message in why), its flags into *flags */
+int sc_store_set(const sc_state_store *st, const void *state, sc_ctx *ctx, sc_state_flags *flags, char *why,
+                 size_t nwhy);
+/* fmiXFreeFMUstate: the state freed, *state NULL (a NULL state: nothing) */
+int sc_store_free(sc_state_store *st, void **state);
+/* every state freed (fmiXFreeInstance) */
+void sc_store_free_all(sc_state_store *st);
+/* fmiXSerializeFMUstate: the state's bytes into out (size bytes: at least sc_state_size()) */
+int sc_store_serialize(const sc_state_store *st, const void *state, unsigned char *out, size_t size, char *why,
+                       size_t nwhy);
+/* fmiXDeSerializeFMUstate: checked bytes (sc_state_problem, and clock bits below extra_bits) into *state (an
+ * existing state of the store, or a new one when *state is NULL) */
+int sc_store_deserialize(sc_state_store *st, void **state, const unsigned char *bytes, size_t size, uint32_t format,
+                         uint32_t valid_states, unsigned int extra_bits, char *why, size_t nwhy);
+
 #endif
