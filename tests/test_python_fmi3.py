@@ -35,12 +35,12 @@ H = 5e-5
 @pytest.fixture(scope="module")
 def builds(tmp_path_factory):
     """FMI 2 standalone (the loop's instances), FMI 3 standalone, FMI 3 Python builds (all our models)."""
+    from subcontact import cli
     from subcontact.build import standalone_models
-    from subcontact.python_fmi3 import build_all_python3
     d2, d3, p3 = (tmp_path_factory.mktemp(n) for n in ("fmi2", "fmi3", "python3"))
     build_fmi2_standalone(d2, LOOP)
     build_fmi3(d3, standalone_models())
-    build_all_python3(p3)
+    assert cli.main(["build", "--python", "--fmi", "3", "--out", str(p3)]) == 0
     return d2, d3, p3
 
 

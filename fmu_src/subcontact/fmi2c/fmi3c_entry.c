@@ -79,6 +79,10 @@ struct View3 {
     Var3 *vars;
     int *by_vr;                     /* FMI 3 value reference -> index in vars, or -1 */
     Clock3 clocks[MAX_CLOCKS];
+    /* the instance's clock intervals, read from the slave's (fixed) parameters once they are fixed: at
+     * fmi3ExitInitializationMode and at fmi3SetFMUState of a state after it; 0: not read */
+    int intervals_known;
+    double interval[MAX_CLOCKS];
 };
 
 /* resources/subcontact_fmi3.txt: "var <vr> <kind> <causality> <variability> <first> <n> <clock> <name>" and
@@ -537,13 +541,20 @@ static int clock_interval(Inst *c, const char *fn, unsigned int k, double *T) {
     return 1;
 }
 
+/* every clock's interval into the view's cache (the parameters are fixed from now on); 0 and a log line if
+ * one is not a finite number > 0 */
+static int read_intervals(Inst *c, const char *fn) {
+    c->view3->intervals_known = 0;
+    for (unsigned int k = 0; k < c->view3->nclocks; k++)
+        if (!clock_interval(c, fn, k, &c->view3->interval[k])) return 0;
+    c->view3->intervals_known = 1;
+    return 1;
+}
+
 fmi3Status fmi3ExitInitializationMode(fmi3Instance instance) {
     ENTER3(fmi3ExitInitializationMode, S3_INIT)
     int st = call0(c, "exit_initialization_mode", NULL, fmi3Error);
-    for (unsigned int k = 0; st < fmi3Error && k < c->view3->nclocks; k++) {
-        double T;
-        if (!clock_interval(c, "fmi3ExitInitializationMode", k, &T)) st = fmi3Error;
-    }
+    if (st < fmi3Error && !read_intervals(c, "fmi3ExitInitializationMode")) st = fmi3Error;
     c->active = 0;
     c->state = st >= fmi3Error ? S3_ERROR : c->event_mode_used ? S3_EVENT : S3_STEP;
     return (fmi3Status)st;
@@ -595,6 +606,7 @@ fmi3Status fmi3Reset(fmi3Instance instance) {
     }
     ungil(g);
     c->state = c->slave ? S3_INSTANTIATED : S3_ERROR;
+    c->view3->intervals_known = 0;
     c->time = c->start_time = 0.0;
     c->active = c->interval_told = 0;
     if (st >= fmi3Error) logf_(c, fmi3Error, "%s: fmi3Reset failed: the instance can only be freed", c->name);
@@ -1010,8 +1022,8 @@ fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance, fmi3Boolean *discrete
     if (nextEventTime) *nextEventTime = 0.0;
     if (!clocked(c) || !c->active) return fmi3OK;
     /* an activation: the sample for the inputs set now, committed over the clock's interval */
-    double T;
-    if (!clock_interval(c, "fmi3UpdateDiscreteStates", 0, &T)) return fmi3Error;
+    double T = c->view3->interval[0];
+    if (!c->view3->intervals_known && !clock_interval(c, "fmi3UpdateDiscreteStates", 0, &T)) return fmi3Error;
     fmi3Status st = slave_step(c, "fmi3UpdateDiscreteStates", c->time, T);
     if (st < fmi3Error) log_event(c, "%s: sample at t = %.17g", c->name, c->time);
     c->active = 0;
@@ -1187,6 +1199,8 @@ fmi3Status fmi3SetFMUState(fmi3Instance instance, fmi3FMUState FMUState) {
         c->time = s->time;
         c->start_time = s->start_time;
         c->active = s->active;
+        c->view3->intervals_known = 0;   /* the state's parameters: read again when they are fixed */
+        if ((c->state & (S3_EVENT | S3_STEP)) && clocked(c) && !read_intervals(c, "fmi3SetFMUState")) st = fmi3Error;
     }
     return (fmi3Status)st;
 }
