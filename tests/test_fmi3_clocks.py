@@ -1,7 +1,8 @@
 """The sliding-PD controller's input clock through fmpy's FMU3Slave (ctypes calls, no master of ours): the
 interval is the parameter expected_step, read with fmi3GetIntervalDecimal (Changed in initialization mode,
 Unchanged after it), the importer cannot set it; the outputs change only in fmi3UpdateDiscreteStates of an
-activation and equal the core law's sample; logging categories (logEvents) and logging off."""
+activation and equal the core law's sample; logging categories (logEvents) and logging off. Each for the
+standalone FMU and for the Python FMU's FMI 3 build."""
 
 from __future__ import annotations
 
@@ -15,9 +16,15 @@ from fmi3_builds import build_fmi3
 H = 5e-5
 
 
-@pytest.fixture(scope="module")
-def ctrl(tmp_path_factory):
+@pytest.fixture(scope="module", params=["standalone", "python"])
+def ctrl(request, tmp_path_factory):
+    """The standalone FMI 3 controller, and its Python FMI 3 build (the same clock on our FMI 3 layer for Python
+    slaves, subcontact.python_fmi3)."""
     d = tmp_path_factory.mktemp("fmi3c")
+    if request.param == "python":
+        from subcontact.build import FMUS
+        from subcontact.python_fmi3 import build_python3
+        return build_python3(next(f for f in FMUS if f.model == "SlidingPDController"), d)
     return build_fmi3(d, ("SlidingPDController",))["SlidingPDController"]
 
 

@@ -294,3 +294,90 @@ def test_state_restore_reset_and_refusals_through_fmpy(builds, tmp_path):
     assert s.getFloat64([vr["q"]], nValues=6) == [2.0, 0.0, 1.0, 0.0, 0.0, 0.0]
     s.terminate()
     s.freeInstance()
+
+
+MIXED = '''
+from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real, String
+
+
+class Mixed(Fmi2Slave):
+    """y = gain x (when on); the sign, a tag and a step count; raises in do_step for x > 1e5."""
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.x, self.gain, self.on, self.label = 0.0, 2, True, "abc"
+        self.y, self.positive, self.tag, self.count = 0.0, False, "", 0
+        c, v = Fmi2Causality, Fmi2Variability
+        self.register_variable(Real("x", causality=c.input))
+        self.register_variable(Integer("gain", causality=c.parameter, variability=v.tunable))
+        self.register_variable(Boolean("on", causality=c.parameter, variability=v.fixed))
+        self.register_variable(String("label", causality=c.parameter, variability=v.fixed))
+        self.register_variable(Real("y", causality=c.output))
+        self.register_variable(Boolean("positive", causality=c.output, variability=v.discrete))
+        self.register_variable(String("tag", causality=c.output, variability=v.discrete))
+        self.register_variable(Integer("count", causality=c.output, variability=v.discrete))
+
+    def do_step(self, current_time, step_size):
+        if self.x > 1e5:
+            raise RuntimeError("boom in do_step")
+        self.y = self.gain * self.x if self.on else 0.0
+        self.positive = self.y > 0
+        self.tag = f"{self.label}:{self.count}"
+        self.count += 1
+        return True
+'''
+
+
+@pytest.mark.slow   # build-fmu
+def test_user_fmu_int32_boolean_string_tunable_and_a_raising_step(tmp_path):
+    """A user's slave with Integer, Boolean and String variables built with --fmi 3: Int32, Boolean and String in
+    FMI 3 (values through, types checked); its tunable parameter changes in step mode, its fixed one does not;
+    an exception in its do_step is fmi3Error with the traceback logged, the time stays, the next step works."""
+    from fmpy import extract, read_model_description
+    from fmpy.fmi1 import FMICallException
+    from fmpy.fmi3 import FMU3Slave
+
+    from subcontact.userfmu import build_user_fmu
+    script = tmp_path / "mixed.py"
+    script.write_text(MIXED)
+    path, problems = build_user_fmu(script, tmp_path / "out", fmi=3)
+    assert problems == []
+    md = read_model_description(str(path))
+    types = {v.name: (v.type, v.causality, v.variability) for v in md.modelVariables}
+    assert types["gain"] == ("Int32", "parameter", "tunable") and types["on"] == ("Boolean", "parameter", "fixed")
+    assert types["label"][0] == "String" and types["count"][0] == "Int32" and types["positive"][0] == "Boolean"
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    lines = []
+    s = FMU3Slave(guid=md.guid, unzipDirectory=extract(str(path), unzipdir=str(tmp_path / "x")),
+                  modelIdentifier="Mixed", instanceName="m")
+    s.instantiate(loggingOn=True, logMessage=lambda env, st, cat, msg: lines.append((st, msg.decode())))
+    s.enterInitializationMode(startTime=0.0)
+    assert s.getString([vr["label"]]) == ["abc"] and s.getBoolean([vr["on"]]) == [True]
+    s.setInt32([vr["gain"]], [3])
+    s.setString([vr["label"]], ["lbl"])
+    s.setFloat64([vr["x"]], [1.5])
+    s.exitInitializationMode()
+    s.doStep(0.0, 0.1)
+    assert s.getFloat64([vr["y"]]) == [4.5] and s.getBoolean([vr["positive"]]) == [True]
+    assert s.getString([vr["tag"]]) == ["lbl:0"] and s.getInt32([vr["count"]]) == [1]
+    s.setInt32([vr["gain"]], [-2])                      # tunable: takes effect at the next step
+    s.doStep(0.1, 0.1)
+    assert s.getFloat64([vr["y"]]) == [-3.0] and s.getBoolean([vr["positive"]]) == [False]
+    for f, said in ((lambda: s.setBoolean([vr["on"]], [False]), "fixed parameter"),
+                    (lambda: s.setInt32([vr["y"]], [1]), "not Int32"),
+                    (lambda: s.getString([vr["gain"]]), "not String")):
+        before = len(lines)
+        with pytest.raises(FMICallException) as err:
+            f()
+        assert err.value.status == 3 and len(lines) == before + 1 and said in lines[-1][1], lines[before:]
+    s.setFloat64([vr["x"]], [2e5])
+    before = len(lines)
+    with pytest.raises(FMICallException) as err:
+        s.doStep(0.2, 0.1)
+    assert err.value.status == 3
+    assert any("boom in do_step" in m and "Traceback" in m for _, m in lines[before:]), lines[before:]
+    s.setFloat64([vr["x"]], [1.0])
+    s.doStep(0.2, 0.1)                                  # the failed step did not move the time
+    assert s.getFloat64([vr["y"]]) == [-2.0] and s.getInt32([vr["count"]]) == [3]
+    s.terminate()
+    s.freeInstance()

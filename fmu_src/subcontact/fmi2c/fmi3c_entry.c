@@ -178,6 +178,16 @@ static const Var3 *var3(const Inst *c, unsigned int vr) {
 
 static int clocked(const Inst *c) { return c->view3->nclocks > 0; }
 
+/* the name of the FMI 3 variable holding the slave's value reference vr2 (a clock's interval parameter) */
+static const char *name_of_slave_vr(const Inst *c, unsigned int vr2) {
+    for (unsigned int k = 0; k < c->view3->nvars; k++) {
+        const Var3 *x = &c->view3->vars[k];
+        if (x->kind != 'T' && x->kind != 'C' && x->kind != 'U' && x->first <= vr2 && vr2 < x->first + x->n)
+            return x->name;
+    }
+    return "?";
+}
+
 static int clock_index(const Inst *c, unsigned int vr) {
     for (unsigned int k = 0; k < c->view3->nclocks; k++)
         if (c->view3->clocks[k].vr == vr) return (int)k;
@@ -534,8 +544,8 @@ static int clock_interval(Inst *c, const char *fn, unsigned int k, double *T) {
     if (st >= fmi3Error) return 0;
     if (!(*T > 0.0) || !isfinite(*T)) {
         const Var3 *ck = var3(c, c->view3->clocks[k].vr);
-        logf_(c, fmi3Error, "%s: %s: the parameter with value reference %u = %g is the interval of the clock '%s': "
-              "it must be a finite number > 0", c->name, fn, vr, *T, ck ? ck->name : "?");
+        logf_(c, fmi3Error, "%s: %s: '%s' = %g is the interval of the clock '%s': it must be a finite number > 0",
+              c->name, fn, name_of_slave_vr(c, vr), *T, ck ? ck->name : "?");
         return 0;
     }
     return 1;
@@ -941,9 +951,10 @@ static fmi3Status interval_set_by_fmu(fmi3Instance instance, const char *fn, con
     if (!c) return fmi3Error;
     if (!check_clock_vrs(c, fn, vr, nvr, vr)) return fmi3Error;
     const Var3 *k = nvr ? var3(c, vr[0]) : NULL;
-    logf_(c, fmi3Error, "%s: %s: the clock %s has no intervalDecimal in the modelDescription: its interval is a "
-          "parameter of the FMU (set that in initialization mode, read it with fmi3GetIntervalDecimal)", c->name, fn,
-          k ? k->name : "(none)");
+    int ki = nvr ? clock_index(c, vr[0]) : -1;
+    logf_(c, fmi3Error, "%s: %s: the clock %s has no intervalDecimal in the modelDescription: its interval is the "
+          "parameter '%s' (set that in initialization mode, read it with fmi3GetIntervalDecimal)", c->name, fn,
+          k ? k->name : "(none)", ki >= 0 ? name_of_slave_vr(c, c->view3->clocks[ki].interval_vr) : "(none)");
     return fmi3Error;
 }
 fmi3Status fmi3SetIntervalDecimal(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
