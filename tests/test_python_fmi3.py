@@ -220,6 +220,7 @@ def test_user_controller_fmi3_build_runs_in_the_master_as_its_fmi2_build(builds,
                          str(tmp_path / f"fmi{fmi}")]) == 0
     user3 = tmp_path / "fmi3" / "PDPIController.fmu"
     assert _md(user3).get("fmiVersion") == "3.0"
+    assert cli.main(["validate", str(user3), "--role", "controller"]) == 0   # loads and instantiates in a child
     assert _md(user3).find("ModelVariables/Float64[@name='M_hat']").find("Dimension").get("start") == "6"
     fmus = tmp_path / "fmus"            # our FMI 2 standalone FMUs, and their FMI 3 builds in fmus3
     shutil.copytree(builds[0], fmus)

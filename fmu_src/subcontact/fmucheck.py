@@ -3,15 +3,17 @@ loaded, so a damaged one is a message, not a SIGBUS), the identity of our own FM
 variable tables say the modelDescription must declare), and a probe that loads the binary in a child
 process (``subcontact validate``).
 
-* :func:`binary_problems`: the ELF file ``binaries/linux64/<model>.so`` is a complete x86-64 shared
-  object (every loadable segment and the section table inside the file: a truncated binary is what
-  the dynamic loader maps past its end) that defines every FMI 2.0 co-simulation function.
+* :func:`binary_problems`: the ELF file ``binaries/linux64/<model>.so`` (FMI 3.0:
+  ``binaries/x86_64-linux/``) is a complete x86-64 shared object (every loadable segment and the section table
+  inside the file: a truncated binary is what the dynamic loader maps past its end) that defines every FMI 2.0
+  (3.0) co-simulation function.
 * :func:`identity_problems`: model name, model identifier, GUID, and each variable's name, value
   reference, causality, variability, type and unit, and the outputs' dependencies, against the
   variable table of the shell the FMU claims to be built from (a modelDescription edited after the
   build, or one FMU file renamed as another, is refused).
-* :func:`probe_fmu`: in a child process, load the binary, read fmi2GetVersion / fmi2GetTypesPlatform,
-  instantiate with the modelDescription's GUID and free the instance. A crash is reported with its signal.
+* :func:`probe_fmu`: in a child process, load the binary, read fmi2GetVersion / fmi2GetTypesPlatform
+  (FMI 3.0: fmi3GetVersion of binaries/x86_64-linux), instantiate with the modelDescription's GUID (FMI 3.0:
+  co-simulation, with event mode when it has clocks) and free the instance. A crash is reported with its signal.
 
 ``subcontact validate`` puts these together with the run's own checks (subcontact.validate); this module
 imports nothing of the run pipeline, which uses it.
@@ -253,7 +255,7 @@ def identity_problems(root, model: str, digest: str, z: zipfile.ZipFile | None =
 
 _PROBE = r"""
 import ctypes, json, os, shutil, sys, tempfile, zipfile
-fmu, model, guid = sys.argv[1:4]
+fmu, model, guid, fmi, clocked = sys.argv[1:6]
 out = {"stage": "extract"}
 def done():
     sys.stdout.write(json.dumps(out) + "\n"); sys.stdout.flush()
@@ -263,17 +265,29 @@ try:
         z.extractall(ud)
     out["stage"] = "load"
     sys.stdout.write(json.dumps(out) + "\n"); sys.stdout.flush()
-    lib = ctypes.CDLL(os.path.join(ud, "binaries", "linux64", model + ".so"))
-    lib.fmi2GetVersion.restype = ctypes.c_char_p
-    lib.fmi2GetTypesPlatform.restype = ctypes.c_char_p
-    out["version"] = lib.fmi2GetVersion().decode("latin-1")
-    out["types_platform"] = lib.fmi2GetTypesPlatform().decode("latin-1")
+    lib = ctypes.CDLL(os.path.join(ud, "binaries", "x86_64-linux" if fmi == "3" else "linux64", model + ".so"))
+    if fmi == "3":
+        lib.fmi3GetVersion.restype = ctypes.c_char_p
+        out["version"] = lib.fmi3GetVersion().decode("latin-1")
+        out["types_platform"] = "default"
+    else:
+        lib.fmi2GetVersion.restype = ctypes.c_char_p
+        lib.fmi2GetTypesPlatform.restype = ctypes.c_char_p
+        out["version"] = lib.fmi2GetVersion().decode("latin-1")
+        out["types_platform"] = lib.fmi2GetTypesPlatform().decode("latin-1")
     out["stage"] = "instantiate"
     sys.stdout.write(json.dumps(out) + "\n"); sys.stdout.flush()
-    from fmpy.fmi2 import FMU2Slave
-    s = FMU2Slave(guid=guid, unzipDirectory=ud, modelIdentifier=model, instanceName="probe")
+    if fmi == "3":
+        from fmpy.fmi3 import FMU3Slave
+        s = FMU3Slave(guid=guid, unzipDirectory=ud, modelIdentifier=model, instanceName="probe")
+    else:
+        from fmpy.fmi2 import FMU2Slave
+        s = FMU2Slave(guid=guid, unzipDirectory=ud, modelIdentifier=model, instanceName="probe")
     try:
-        s.instantiate(loggingOn=True, callbacks=None)
+        if fmi == "3":
+            s.instantiate(loggingOn=True, eventModeUsed=clocked == "1")
+        else:
+            s.instantiate(loggingOn=True, callbacks=None)
     except Exception as exc:
         out["instantiate"] = str(exc)
     else:
@@ -298,8 +312,12 @@ def probe_fmu(fmu_path: Path, timeout: float = 120.0) -> list[str]:
     except Exception as exc:  # noqa: BLE001 - fmpy raises bare Exception / ValidationError
         return [f"cannot read modelDescription.xml: {' '.join(str(exc).split())}"]
     model = md.coSimulation.modelIdentifier
+    fmi = "3" if str(md.fmiVersion).startswith("3") else "2"
+    clocked = "1" if any(v.type == "Clock" for v in md.modelVariables) else "0"
+    fn = f"fmi{fmi}Instantiate{'CoSimulation' if fmi == '3' else ''}"
     try:
-        r = subprocess.run([sys.executable, "-c", _PROBE, str(fmu_path), model, md.guid], capture_output=True,
+        r = subprocess.run([sys.executable, "-c", _PROBE, str(fmu_path), model, md.guid, fmi, clocked],
+                           capture_output=True,
                            text=True, timeout=timeout, env={**os.environ, "PYTHONFAULTHANDLER": ""})
     except subprocess.TimeoutExpired:
         return [f"loading and instantiating the binary did not finish within {timeout:g} s (probe process killed)"]
@@ -309,7 +327,7 @@ def probe_fmu(fmu_path: Path, timeout: float = 120.0) -> list[str]:
     except ValueError:
         last = {"stage": "start"}
     stages: dict[object, object] = {"extract": "extracting the archive", "load": "loading the binary",
-                                    "instantiate": "fmi2Instantiate", "free": "fmi2FreeInstance", "start": "starting"}
+                                    "instantiate": fn, "free": f"fmi{fmi}FreeInstance", "start": "starting"}
     stage = stages.get(last.get("stage"), last.get("stage"))
     if r.returncode < 0:
         try:
@@ -321,12 +339,12 @@ def probe_fmu(fmu_path: Path, timeout: float = 120.0) -> list[str]:
     if last.get("stage") != "done":
         tail = " ".join(r.stderr.strip().splitlines()[-1:]) or f"exit status {r.returncode}"
         return [f"the probe failed while {stage}: {tail}"]
-    if last.get("version") != "2.0":
-        problems.append(f"fmi2GetVersion returns {last.get('version')!r}, not '2.0'")
+    if last.get("version") != f"{fmi}.0":
+        problems.append(f"fmi{fmi}GetVersion returns {last.get('version')!r}, not '{fmi}.0'")
     if last.get("types_platform") != "default":
         problems.append(f"fmi2GetTypesPlatform returns {last.get('types_platform')!r}, not 'default'")
     if last.get("instantiate") != "ok":
         log = [ln.strip() for ln in r.stdout.splitlines() if ln.strip() and not ln.startswith("{")]
-        problems.append(f"fmi2Instantiate with the modelDescription's GUID {md.guid} failed: {last.get('instantiate')}"
+        problems.append(f"{fn} with the modelDescription's GUID {md.guid} failed: {last.get('instantiate')}"
                         + (f" (FMU log: {' | '.join(log[-2:])})" if log else ""))
     return problems
