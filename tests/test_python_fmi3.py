@@ -382,3 +382,28 @@ def test_user_fmu_int32_boolean_string_tunable_and_a_raising_step(tmp_path):
     assert s.getFloat64([vr["y"]]) == [-2.0] and s.getInt32([vr["count"]]) == [3]
     s.terminate()
     s.freeInstance()
+
+
+@pytest.mark.slow   # two 2000-step runs in the master
+def test_python_fmi3_paper_loop_in_the_master_equals_the_standalone_fmi3_loop(builds, tmp_path):
+    """The paper loop of tests/test_master_fmi3_paper.py (reference and sliding PD at 100 us: the controller's
+    clock at 2 h) with `fmi = 3` components, once on the standalone FMI 3 FMUs and once on the Python FMI 3
+    builds, in our master (a Python host: the layer uses its interpreter): the same numbers bit for bit."""
+    import shutil
+
+    from test_master_fmi3_paper import _run, _scenario
+
+    from subcontact.assembly import fmi3_dir
+    path = _scenario(tmp_path, "fmi3", 3, 3, 3)
+    out = {}
+    for name, d in (("standalone", builds[1]), ("python", builds[2])):
+        fmus = tmp_path / name / "fmus"
+        shutil.copytree(builds[0], fmus)
+        shutil.copytree(d, fmi3_dir(fmus))
+        cs, _, out[name] = _run(path, fmus)
+        assert cs.infos["controller"].fmi == 3 and cs.infos["controller"].clocks
+    a, b = out["standalone"], out["python"]
+    assert a.columns == b.columns and a.data.shape == (2001, len(a.columns))
+    u = a.data[:, a.columns.index("u.X")]
+    assert np.all(u[0:-1:2] == u[1::2]) and np.ptp(u) > 1.0      # held over the 100 us sample, and moving
+    assert np.array_equal(a.data, b.data), f"max |diff| {np.max(np.abs(a.data - b.data))}"

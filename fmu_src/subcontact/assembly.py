@@ -8,6 +8,7 @@ connections expanded over the FMUs' variables, the recorded columns); :func:`ass
 
 from __future__ import annotations
 
+import os
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -452,8 +453,10 @@ def assemble(scen: Scenario, run, fmu_dir: Path, *, warn=None, fmu_remap=None,
         name = prob.partition("'")[2].partition("'")[0] if prob.startswith("component '") else ""
         c = comps.get(name)
         if c is not None and c.builtin and c.fmi == 3 and "not found" in prob:
+            from .resources import default_fmu_dir
+            python = os.path.realpath(fmu_dir) == os.path.realpath(default_fmu_dir("python"))
             problems[j] = (f"{prob}; the scenario asks for our FMI 3.0 {c.fmu} (fmi = 3): build it with "
-                           f"subcontact build --fmi 3 --out {fmi3_dir(fmu_dir)}")
+                           f"subcontact build --fmi 3{' --python' if python else ''} --out {fmi3_dir(fmu_dir)}")
     if problems:
         raise InvalidSystem(problems, where=where)
     say = warn or (lambda msg: print(msg, file=sys.stderr))

@@ -25,7 +25,7 @@ def _add_run_commands(sub, handlers) -> None:
     b = sub.add_parser("build", help=what, description=what[0].upper() + what[1:] + ".")
     b.add_argument("--out", default=None,
                    help="output directory (default: build/fmus, with --python build/fmus-python, --fmi 3 build/fmus3, "
-                        "--fmi 3 --python build/fmus3-python)")
+                        "--fmi 3 --python build/fmus-python3)")
     b.add_argument("--fmi", choices=("2", "3"), default="2",
                    help="FMI version of the FMUs: 2 (default) or 3 (FMI 3.0 co-simulation with event mode: arrays, "
                         "the controllers' sample clocks; standalone, or with --python Python FMUs)")

@@ -1,5 +1,5 @@
 """FMI 3.0 co-simulation builds of Python FMUs: our models (``subcontact build --python --fmi 3``, default
-build/fmus3-python) and a user's pythonfmu script (``subcontact build-fmu SCRIPT --fmi 3``).
+build/fmus-python3) and a user's pythonfmu script (``subcontact build-fmu SCRIPT --fmi 3``).
 
 The Python side is the FMI 2.0 build's, unchanged: pythonfmu's slave object with scalar variables on value
 references (our glue, or the user's class). What differs is the FMI layer and the modelDescription:
@@ -34,7 +34,7 @@ from .build_fmi3 import Md3Options, Table3, fmi3_table, model_description3
 __all__ = ["PYTHON3_DEFAULT_OUT", "view_text", "python3_guid", "to_fmi3", "build_python3", "build_all_python3",
            "PLATFORM3"]
 
-PYTHON3_DEFAULT_OUT = "build/fmus3-python"
+PYTHON3_DEFAULT_OUT = "build/fmus-python3"   # beside build/fmus-python, as assembly.fmi3_dir finds it
 #: the one platform of a Python FMI 3 build (the layer is compiled here, for this machine)
 PLATFORM3 = "x86_64-linux"
 
