@@ -264,6 +264,8 @@ def test_state_restore_reset_and_refusals_through_fmpy(builds, tmp_path):
     for k in range(50):
         s.doStep(k * H, H)
     assert s.getFloat64([vr["time"]]) == [pytest.approx(50 * H, rel=0, abs=1e-15)]
+    q = s.getFloat64([vr["q"]], nValues=6)
+    assert s.getFloat64([vr["q"], vr["time"], vr["q"], vr["q"]], nValues=19) == q + [50 * H] + q + q
     state = s.getFMUState()
     blob = s.serializeFMUState(state)
     ref = []

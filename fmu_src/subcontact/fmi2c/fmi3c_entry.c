@@ -699,6 +699,25 @@ static int check_vrs3(Inst *c, const char *fn, const fmi3ValueReference *vr, siz
     return 1;
 }
 
+/* the scratch values hold doubles, ints or string pointers */
+_Static_assert(sizeof(const char *) <= sizeof(double) && sizeof(int) <= sizeof(double), "scratch value size");
+
+/* room for n values in the scratch arrays (a call may name a variable more than once); 0 and a log line when
+ * out of memory */
+static int scratch_for(Inst *c, const char *fn, size_t n) {
+    if (n <= c->nscratch) return 1;
+    unsigned int *vr = realloc(c->scratch_vr, n * sizeof(unsigned int));
+    if (vr) c->scratch_vr = vr;
+    double *x = vr ? realloc(c->scratch, n * sizeof(double)) : NULL;
+    if (x) c->scratch = x;
+    if (!vr || !x) {
+        logf_(c, fmi3Error, "%s: %s: out of memory for %lu values", c->name, fn, (unsigned long)n);
+        return 0;
+    }
+    c->nscratch = n;
+    return 1;
+}
+
 /* the slave's value references of the variables (time left out) into scratch_vr; their number */
 static size_t expand(Inst *c, const fmi3ValueReference vr[], size_t nvr) {
     size_t o = 0;
@@ -718,6 +737,7 @@ static fmi3Status get3(Inst *c, const char *fn, const fmi3ValueReference vr[], s
                        size_t nValues, char kind) {
     if (!check_vrs3(c, fn, vr, nvr, values, nValues, kind)) return fmi3Error;
     if (nvr == 0) return fmi3OK;
+    if (!scratch_for(c, fn, nValues)) return fmi3Error;
     size_t n = expand(c, vr, nvr);
     int st = fmi2OK;
     if (n) {
@@ -773,6 +793,7 @@ static fmi3Status set3(Inst *c, const char *fn, const fmi3ValueReference vr[], s
                        size_t nValues, char kind) {
     if (!check_vrs3(c, fn, vr, nvr, values, nValues, kind) || !settable3(c, fn, vr, nvr)) return fmi3Error;
     if (nvr == 0) return fmi3OK;
+    if (!scratch_for(c, fn, nValues)) return fmi3Error;
     size_t o = 0;
     for (size_t i = 0; i < nvr; i++) {
         const Var3 *v = var3(c, vr[i]);
