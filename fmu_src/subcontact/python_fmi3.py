@@ -29,7 +29,7 @@ from pathlib import Path
 
 from . import __version__
 from .build import FMUS, BuildError, FmuDef, build_fmu, shell_class, source_digest, zip_fmu
-from .build_fmi3 import Md3Options, Table3, fmi3_table, model_description3
+from .build_fmi3 import CLOCKED_MODELS, Md3Options, Table3, fmi3_table, model_description3
 
 __all__ = ["PYTHON3_DEFAULT_OUT", "view_text", "python3_guid", "to_fmi3", "build_python3", "build_all_python3",
            "PLATFORM3"]
@@ -111,6 +111,10 @@ def build_python3(fmu: FmuDef, out_dir: Path, digest: str | None = None) -> Path
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     table = fmi3_table(fmu.model, shell_class(fmu).variables())
+    if len(table.clocks) > 1 or (table.clocks and fmu.model not in CLOCKED_MODELS):
+        raise BuildError(f"{fmu.model}: its FMI 3 table has the clocks {[c.name for c in table.clocks]}; the FMI 3 "
+                         f"layer for Python slaves has one clock only, the sample clock of a sampled controller "
+                         f"(whose activation is the slave's do_step over the clock's interval)")
     guid = python3_guid(fmu.model, digest)
     opts = Md3Options(generation=f"subcontact {__version__} (pythonfmu 0.7.0 slave; subcontact FMI 3.0 layer for "
                                  f"Python; binaries: {PLATFORM3})")
