@@ -13,11 +13,12 @@ same ctypes cost for both versions), us per step, median of R runs of N steps:
   clock's activation (fmi3EnterEventMode, fmi3SetClock, set the inputs q, v, lambda, q_d, q_dot_d, lambda_d,
   fmi3UpdateDiscreteStates, get u, fmi3EnterStepMode) and fmi3DoStep.
 
-* ``native_loop`` (``--host``): the paper loop (reference, sliding PD, plant; scenarios/paper_setpoint.toml) of
-  these Python FMUs in the C hosts of the tests (tests/native/host.c for FMI 2.0, host3.c for FMI 3.0 with the
-  controller on its clock at every step; no Python in the host: the layer starts it), us per communication
-  step of the whole loop: (wall time of a 4200-step run - that of a 200-step run) / 4000, median of R; with
-  ``--callgrind`` also the instructions per step the same way (valgrind's callgrind: independent of the load).
+* ``native_loop_<python|standalone>_fmi<2|3>`` (``--host``): the paper loop (reference, sliding PD, plant;
+  scenarios/paper_setpoint.toml) in the C hosts of the tests (tests/native/host.c for FMI 2.0, host3.c for FMI
+  3.0 with the controller on its clock at every step; no Python in the host: our layer starts it), of the Python
+  FMUs and, as the hosts' own baseline, of the standalone ones, us per communication step of the whole loop:
+  (wall time of a 4200-step run - that of a 200-step run) / 4000, median of R; with ``--callgrind`` also the
+  instructions per step the same way (valgrind's callgrind: independent of the load).
 
 Prints one JSON object. Nothing is asserted; figures vary with the machine's load: compare ratios of one run.
 """
@@ -135,14 +136,34 @@ def _controller(s, vr, fmi: int, n: int) -> float:
     return (time.perf_counter() - t0) / n * 1e6
 
 
-def _native_loop(t: Path, repeat: int, callgrind: bool) -> dict:
+def _host_cost(host: Path, plan: Path, t: Path, repeat: int, callgrind: bool) -> tuple:
+    """(median wall time s, instructions or None) of one host run of a plan."""
     import os
     import subprocess
+    env = {k: v for k, v in os.environ.items() if not k.startswith("PYTHON") and k != "LD_PRELOAD"}
+    times = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        r = subprocess.run([str(host), "run", str(plan), str(t / "out.csv")], capture_output=True, text=True, env=env,
+                           timeout=600)
+        times.append(time.perf_counter() - t0)
+        if r.returncode != 0:
+            raise RuntimeError(r.stderr[-1000:])
+    ir = None
+    if callgrind:
+        cg = t / f"{plan.stem}.callgrind"
+        subprocess.run(["valgrind", "--tool=callgrind", f"--callgrind-out-file={cg}", str(host), "run", str(plan),
+                        str(t / "out.csv")], capture_output=True, text=True, env=env, timeout=3600, check=True)
+        ir = int(next(ln for ln in cg.read_text().splitlines() if ln.startswith("summary:")).split()[1])
+    return statistics.median(times), ir
+
+
+def _native_loop(t: Path, repeat: int, callgrind: bool) -> dict:
     import sys
     from dataclasses import replace
     root = Path(__file__).resolve().parent.parent
     sys.path[:0] = [str(root / "tests"), str(root / "tests" / "native")]
-    from fmi3_builds import compile_host3, write_plan3
+    from fmi3_builds import build_fmi2_standalone, build_fmi3, compile_host3, write_plan3
     from plan import compile_host, write_plan
 
     from subcontact.build import FMUS, build_fmu, source_digest
@@ -150,48 +171,33 @@ def _native_loop(t: Path, repeat: int, callgrind: bool) -> dict:
     from subcontact.runner import closed_loop
     from subcontact.scenario import load_scenario
     digest = source_digest()
+    models = ("SubmarinePlant", "SlidingPDController", "ReferenceGenerator")
     for d in FMUS:
-        if d.model in ("SubmarinePlant", "SlidingPDController", "ReferenceGenerator"):
-            build_fmu(d, t / "loop2", digest)
-            build_python3(d, t / "loop3", digest)
+        if d.model in models:
+            build_fmu(d, t / "python2", digest)
+            build_python3(d, t / "python3", digest)
+    build_fmi2_standalone(t / "standalone2", models)
+    build_fmi3(t / "standalone3", models)
     scen = load_scenario(root / "scenarios" / "paper_setpoint.toml")
     run = next(r for r in scen.runs if r.name == "sliding_pd")
-    inst2, con, record = closed_loop(scen, run, t / "loop2")
-    inst3 = [replace(i, fmu=t / "loop3" / Path(i.fmu).name, start_values=dict(i.start_values)) for i in inst2]
     hosts = {2: compile_host(t), 3: compile_host3(t)}
-    env = {k: v for k, v in os.environ.items() if not k.startswith("PYTHON") and k != "LD_PRELOAD"}
     out = {}
-    for fmi in (2, 3):
-        walls = {}
-        for n in (200, 4200):
-            plan = t / f"plan{fmi}_{n}.txt"
-            if fmi == 2:
-                write_plan(plan, inst2, con, record, scen.start, scen.step, n, t / f"u{fmi}_{n}", scen.algorithm)
-            else:
-                write_plan3(plan, inst3, con, record, scen.start, scen.step, n, t / f"u{fmi}_{n}")
-            times, irs = [], []
-            for _ in range(repeat):
-                t0 = time.perf_counter()
-                r = subprocess.run([str(hosts[fmi]), "run", str(plan), str(t / "out.csv")], capture_output=True,
-                                   text=True, env=env, timeout=600)
-                times.append(time.perf_counter() - t0)
-                if r.returncode != 0:
-                    raise RuntimeError(r.stderr[-1000:])
+    for kind in ("python", "standalone"):
+        inst2, con, record = closed_loop(scen, run, t / f"{kind}2")
+        inst3 = [replace(i, fmu=t / f"{kind}3" / Path(i.fmu).name, start_values=dict(i.start_values)) for i in inst2]
+        for fmi in (2, 3):
+            cost = {}
+            for n in (200, 4200):
+                plan = t / f"plan_{kind}{fmi}_{n}.txt"
+                if fmi == 2:
+                    write_plan(plan, inst2, con, record, scen.start, scen.step, n, t / plan.stem, scen.algorithm)
+                else:
+                    write_plan3(plan, inst3, con, record, scen.start, scen.step, n, t / plan.stem)
+                cost[n] = _host_cost(hosts[fmi], plan, t, repeat, callgrind)
+            key = f"native_loop_{kind}_fmi{fmi}"
+            out[key] = round((cost[4200][0] - cost[200][0]) / 4000 * 1e6, 3)
             if callgrind:
-                cg = t / f"cg{fmi}_{n}.out"
-                subprocess.run(["valgrind", "--tool=callgrind", f"--callgrind-out-file={cg}", str(hosts[fmi]),
-                                "run", str(plan), str(t / "out.csv")], capture_output=True, text=True, env=env,
-                               timeout=3600, check=True)
-                head = next(ln for ln in cg.read_text().splitlines() if ln.startswith("summary:"))
-                irs.append(int(head.split()[1]))
-            walls[n] = (statistics.median(times), irs[0] if irs else None)
-        out[f"native_loop_fmi{fmi}"] = round((walls[4200][0] - walls[200][0]) / 4000 * 1e6, 3)
-        if callgrind:
-            out[f"native_loop_fmi{fmi}_instructions"] = round((walls[4200][1] - walls[200][1]) / 4000)
-    for k in ("native_loop", "native_loop_instructions"):
-        a, b = (f"native_loop_fmi{v}" + k[len("native_loop"):] for v in (3, 2))
-        if a in out:
-            out[f"{k}_ratio_fmi3_over_fmi2"] = round(out[a] / out[b], 3)
+                out[key + "_instructions"] = round((cost[4200][1] - cost[200][1]) / 4000)
     return out
 
 
