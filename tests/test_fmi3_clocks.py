@@ -16,7 +16,7 @@ from fmi3_builds import build_fmi3
 H = 5e-5
 
 
-@pytest.fixture(scope="module", params=["standalone", "python"])
+@pytest.fixture(scope="module", params=["standalone", pytest.param("python", marks=pytest.mark.slow)])
 def ctrl(request, tmp_path_factory):
     """The standalone FMI 3 controller, and its Python FMI 3 build (the same clock on our FMI 3 layer for Python
     slaves, subcontact.python_fmi3)."""

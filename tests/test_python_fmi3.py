@@ -244,6 +244,7 @@ def test_user_controller_fmi3_build_runs_in_the_master_as_its_fmi2_build(builds,
     assert np.array_equal(two.data, three.data), f"max |diff| {np.max(np.abs(two.data - three.data))}"
 
 
+@pytest.mark.slow   # the builds
 def test_state_restore_reset_and_refusals_through_fmpy(builds, tmp_path):
     """The Python FMI 3 plant under fmpy's FMU3Slave: a state taken at t1 and set back (also through its bytes)
     gives the same 50 steps again; reset starts over at the start values; a bad value reference, an nValues
