@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+pytestmark = pytest.mark.slow   # scores a user controller on a battery of closed-loop runs (and starts chromium)
 REPO = Path(__file__).resolve().parent.parent
 TEMPLATE = REPO / "examples" / "controller_template" / "pdpi_controller.py"
 PYTHONFMU = Path(sys.executable).parent / "pythonfmu"
