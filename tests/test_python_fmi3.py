@@ -1,13 +1,15 @@
 """FMI 3.0 builds of Python FMUs (subcontact.python_fmi3, the FMI 3 layer fmi2c/fmi3c_entry.c): our models
-(`build --python --fmi 3`) and a user's plain pythonfmu controller (`build-fmu --fmi 3`).
+(`build --python --fmi 3`) and users' plain pythonfmu scripts (`build-fmu --fmi 3`).
 
 * fmpy's validation finds no problem in any of them, and their variables (names, value references, types,
   causalities, variabilities, arrays, clocks, start values) are the standalone FMI 3 FMUs' (one mapping);
 * in tests/native/host3.c (no Python in the host: the layer starts it) the paper loops with the Python FMI 3
   plant, controllers and reference equal the standalone FMI 3 loops bit for bit (the kernels are the same C),
   the sliding PD on its sample clock; misuse is fmi3Error with exactly one log line and the host lives on;
-* the user's PD/PI controller template built with --fmi 3 runs in our master against our FMI 3 plant and
-  reference and gives its FMI 2 build's run (against the FMI 2 plant and reference) bit for bit;
+* the same paper loop in our master (a Python host), the controller's clock at 2 h: Python FMI 3 = standalone FMI 3;
+* the user's PD/PI controller template (and the plant template) built with --fmi 3 runs in our master against
+  our FMI 3 FMUs and gives its FMI 2 build's run (against the FMI 2 FMUs) bit for bit;
+* a user slave's Int32, Boolean and String variables, its tunable parameter, and an exception in its do_step;
 * FMU state get/set/serialize and reset through fmpy's FMU3Slave: the same numbers again after a restore;
   damaged state bytes, a wrong value reference, an nValues mismatch: fmi3Error naming it, the instance usable.
 """
@@ -165,6 +167,7 @@ fmu = "ReferenceGenerator"
 name = "controller"
 role = "controller"
 fmu = "SlidingPDController"
+{fmi}
 
 [[system.components]]
 name = "plant"
@@ -196,7 +199,7 @@ to = "plant.u"
 
 [[runs]]
 name = "user"
-controller = {{ fmu = "{controller}", parameters = {{ k_f = 0.5 }} }}
+{run}
 
 [outputs]
 transient = 0.05
@@ -204,24 +207,33 @@ figures = false
 """
 
 
+PLANT_TEMPLATE = ROOT / "examples" / "plant_template" / "simple_plant.py"
+USERS = {"controller": (TEMPLATE, "PDPIController", 'controller = {{ fmu = "{user}", parameters = {{ k_f = 0.5 }} }}'),
+         "plant": (PLANT_TEMPLATE, "SimplePlant", 'controller = "sliding_pd"\nplant = {{ fmu = "{user}" }}')}
+
+
 @pytest.mark.slow   # two build-fmu builds and two runs
-def test_user_controller_fmi3_build_runs_in_the_master_as_its_fmi2_build(builds, tmp_path):
-    """examples/controller_template built twice (FMI 2, --fmi 3): the FMI 3 one against our FMI 3 plant and
-    reference equals the FMI 2 one against the FMI 2 plant and reference, bit for bit, over 2000 steps."""
+@pytest.mark.parametrize("role", sorted(USERS))
+def test_user_fmu_fmi3_build_runs_in_the_master_as_its_fmi2_build(builds, tmp_path, role):
+    """examples/controller_template (examples/plant_template) built twice (FMI 2, --fmi 3): the FMI 3 one against
+    our FMI 3 FMUs (the sliding PD on its clock) equals the FMI 2 one against the FMI 2 FMUs, bit for bit, over
+    2000 steps."""
     import shutil
 
     from subcontact import cli
     from subcontact.assembly import assemble, fmi3_dir
     from subcontact.scenario import load_scenario
-    script = tmp_path / "pdpi_controller.py"
-    shutil.copyfile(TEMPLATE, script)
+    template, model, run_line = USERS[role]
+    script = tmp_path / template.name
+    shutil.copyfile(template, script)
     for fmi in ("2", "3"):
-        assert cli.main(["build-fmu", str(script), "--role", "controller", "--fmi", fmi, "--out",
+        assert cli.main(["build-fmu", str(script), "--role", role, "--fmi", fmi, "--out",
                          str(tmp_path / f"fmi{fmi}")]) == 0
-    user3 = tmp_path / "fmi3" / "PDPIController.fmu"
+    user3 = tmp_path / "fmi3" / f"{model}.fmu"
     assert _md(user3).get("fmiVersion") == "3.0"
-    assert cli.main(["validate", str(user3), "--role", "controller"]) == 0   # loads and instantiates in a child
-    assert _md(user3).find("ModelVariables/Float64[@name='M_hat']").find("Dimension").get("start") == "6"
+    assert cli.main(["validate", str(user3), "--role", role]) == 0   # loads and instantiates in a child
+    array = "M_hat" if role == "controller" else "q"
+    assert _md(user3).find(f"ModelVariables/Float64[@name='{array}']").find("Dimension").get("start") == "6"
     fmus = tmp_path / "fmus"            # our FMI 2 standalone FMUs, and their FMI 3 builds in fmus3
     shutil.copytree(builds[0], fmus)
     shutil.copytree(builds[1], fmi3_dir(fmus))
@@ -230,12 +242,12 @@ def test_user_controller_fmi3_build_runs_in_the_master_as_its_fmi2_build(builds,
     results = {}
     for fmi in ("2", "3"):
         p = tmp_path / f"s{fmi}.toml"
-        p.write_text(base + SYSTEM.format(fmi="fmi = 3" if fmi == "3" else "",
-                                          controller=tmp_path / f"fmi{fmi}" / "PDPIController.fmu"))
+        user = tmp_path / f"fmi{fmi}" / f"{model}.fmu"
+        p.write_text(base + SYSTEM.format(fmi="fmi = 3" if fmi == "3" else "", run=run_line.format(user=user)))
         scen = load_scenario(p)
         run = scen.runs[0]
         cs = assemble(scen, run, fmus, warn=lambda msg: None)
-        assert cs.infos["controller"].fmi == int(fmi) and cs.infos["plant"].fmi == int(fmi)
+        assert {i.fmi for i in cs.infos.values()} == {int(fmi)}
         results[fmi] = cs.master(warn=lambda msg: None).run(scen.start, scen.stop, scen.step)
     two, three = results["2"], results["3"]
     assert two.columns == three.columns and two.data.shape == (2001, len(two.columns))
