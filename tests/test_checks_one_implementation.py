@@ -19,8 +19,10 @@ from subcontact.core.control import SlidingPDGains
 from subcontact.core.current import Current, CurrentError
 from subcontact.core.stability import force_loop_bound, sampled_force_loop
 from subcontact.core.vehicle import VehicleError, load_vehicle
+from subcontact.registry import MODELS as ALL_MODELS
 
-MODELS = ("SubmarinePlant", "SlidingPDController", "ApproachPushController", "PDController", "Thrusters", "Sensors")
+#: the models with parameter checks (every one but the reference generator)
+MODELS = tuple(m for m in ALL_MODELS if m != "ReferenceGenerator")
 
 
 _UNZIPPED: dict = {}

@@ -19,9 +19,9 @@ import pytest
 from subcontact.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parent.parent
-MODELS = ("SubmarinePlant", "SlidingPDController", "ReferenceGenerator", "Thrusters", "Sensors")
 COMPONENTS = {"reference": "ReferenceGenerator", "controller": "SlidingPDController", "thrusters": "Thrusters",
               "sensors": "Sensors", "plant": "SubmarinePlant"}
+MODELS = tuple(COMPONENTS.values())     # the realistic loop's FMUs
 STOP = 0.25         # 5000 base steps: every group samples (the DVL 3 times), the controller 250 times
 
 

@@ -80,7 +80,22 @@ def test_python_fmi3_builds_validate_and_have_the_standalone_variables(builds):
         assert f"binaries/x86_64-linux/{d.model}.so" in names and not any(n.startswith("binaries/linux64")
                                                                            for n in names)
         std = d3 / f"{d.model}.fmu"
-        if std.is_file():
+        if std.is_file() and d.model == "Sensors":
+            # the standalone Sensors have a clock per group; the Python build is unclocked (its groups sample on
+            # their own grid, as in FMI 2.0): the same variables otherwise, on the same value references
+            # (a group's channels form arrays across groups there, q[6] and v[6]; the clocked build keeps them
+            # scalars, an array never spans two clocks): the same value references carry the same causality
+            def covered(r):
+                out = {}
+                for tag, _name, vr, causality, *_rest, dims in _variables(r):
+                    if tag != "Clock":
+                        for k in range(int(dims[0][0]) if dims else 1):
+                            out[int(vr) + k] = causality
+                return out
+            assert [v for v in _variables(_md(std)) if v[0] == "Clock"]
+            assert not [v for v in _variables(root) if v[0] == "Clock"]
+            assert covered(root) == covered(_md(std))
+        elif std.is_file():
             assert _variables(root) == _variables(_md(std)), d.model
             s_ms, p_ms = _md(std).find("ModelStructure"), root.find("ModelStructure")
             assert [(e.tag, e.attrib) for e in s_ms] == [(e.tag, e.attrib) for e in p_ms], d.model

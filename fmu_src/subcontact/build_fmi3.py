@@ -119,14 +119,17 @@ def _base(name: str) -> tuple[str, str]:
 _TYPE3 = {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean", "String": "String"}
 
 
-def fmi3_table(model: str, variables, sampled: bool | None = None, structural: bool = True) -> Table3:
+def fmi3_table(model: str, variables, sampled: bool | None = None, structural: bool = True,
+               group_clocks: bool = True) -> Table3:
     """The FMI 3 variables of a model's table (module docstring). ``sampled``: whether the model gets the sample
     clock (None: our controllers, CLOCKED_MODELS); ``structural``: whether the models of STRUCTURAL get their
-    structural parameter."""
+    structural parameter; ``group_clocks``: whether the models of GROUP_CLOCKED get a clock per group (False:
+    unclocked, the groups sampling on their own grid as in FMI 2.0)."""
     variables = list(variables)
+    grouped = group_clocks and model in GROUP_CLOCKED
     # the clock of each table variable of a model that samples per clock (an array never spans two clocks)
-    group_clock = {name: k for k, (_, _, names) in enumerate(GROUP_CLOCKED.get(model, ((), None))[0])
-                   for name in names}
+    group_clock = {name: k for k, (_, _, names) in enumerate(GROUP_CLOCKED[model][0]) for name in names} \
+        if grouped else {}
     for v in variables:
         if v.type not in _TYPE3:
             raise BuildError(f"{model}: variable {v.name!r} has the type {v.type!r}, which has no FMI 3 build here "
@@ -180,7 +183,7 @@ def fmi3_table(model: str, variables, sampled: bool | None = None, structural: b
                 x.clock = 0
         extra += 1
     activate = None
-    if model in GROUP_CLOCKED:
+    if grouped:
         specs, activate = GROUP_CLOCKED[model]
         index = {x.name: k for k, x in enumerate(variables)}
         for cname, param, members in specs:

@@ -110,7 +110,9 @@ def build_python3(fmu: FmuDef, out_dir: Path, digest: str | None = None) -> Path
     digest = digest or source_digest()
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    table = fmi3_table(fmu.model, shell_class(fmu).variables())
+    # one clock per FMU at most (the sampled controllers'): the Sensors' groups sample on their own grid, as in
+    # the FMI 2.0 build, instead of the standalone FMI 3.0 Sensors' clock per group
+    table = fmi3_table(fmu.model, shell_class(fmu).variables(), group_clocks=False)
     if len(table.clocks) > 1 or (table.clocks and fmu.model not in CLOCKED_MODELS):
         raise BuildError(f"{fmu.model}: its FMI 3 table has the clocks {[c.name for c in table.clocks]}; the FMI 3 "
                          f"layer for Python slaves has one clock only, the sample clock of a sampled controller "
