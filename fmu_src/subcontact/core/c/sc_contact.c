@@ -583,7 +583,8 @@ double sc_surface_tolerance(const sc_surface *s, const double r_c[3], double P, 
         return sc_varphi_tolerance(s->n, s->d, r_c, P, D, pos, h);
     if (s->ellipsoid) {
         S = fabs(pos[0]) + fabs(pos[1]) + fabs(pos[2]) + norm3(r_c) + norm3(s->c)
-            + fmax(s->semi[0], fmax(s->semi[1], s->semi[2]));
+            + (s->semi[0] > s->semi[1] ? (s->semi[0] > s->semi[2] ? s->semi[0] : s->semi[2])
+                                        : (s->semi[1] > s->semi[2] ? s->semi[1] : s->semi[2]));
         delta = SC_ELLIPSOID_ROUNDINGS * 0x1.0p-53 * S;
     } else {
         S = fabs(pos[0]) + fabs(pos[1]) + fabs(pos[2]) + norm3(r_c) + norm3(s->s0);
