@@ -63,6 +63,7 @@ typedef struct {
     fmi3Status (*stateSize)(fmi3Instance, void *, size_t *);
     fmi3Status (*serialize)(fmi3Instance, void *, uint8_t *, size_t);
     fmi3Status (*deserialize)(fmi3Instance, const uint8_t *, size_t, void **);
+    fmi3Status (*setDebugLogging)(fmi3Instance, bool, size_t, const char *const *);
 } Api;
 
 #define MAXI 16
@@ -160,6 +161,7 @@ static void load(Unit *u) {
     u->api.stateSize = sym(h, "fmi3SerializedFMUStateSize");
     u->api.serialize = sym(h, "fmi3SerializeFMUState");
     u->api.deserialize = sym(h, "fmi3DeserializeFMUState");
+    u->api.setDebugLogging = sym(h, "fmi3SetDebugLogging");
 }
 
 static void read_plan(const char *path, Plan *p) {
@@ -257,6 +259,10 @@ static fmi3Instance start(Unit *u, const Plan *p) {
     fmi3Instance c = u->api.instantiate(u->name, u->token, u->res, false, true, u->clocked ? true : false, false,
                                         NULL, 0, NULL, logger, NULL);
     if (!c) die("%s: fmi3InstantiateCoSimulation returned NULL", u->name);
+    /* the standard's status categories only, as our master asks: no debug message per clock tick */
+    static const char *const status_categories[] = {"logStatusWarning", "logStatusDiscard", "logStatusError",
+                                                    "logStatusFatal"};
+    if (u->api.setDebugLogging(c, true, 4, status_categories) > fmi3Warning) die("%s: fmi3SetDebugLogging", u->name);
     double t_stop = p->t0 + (double)p->nsteps * p->h;
     if (u->api.enterInit(c, false, 0.0, p->t0, true, t_stop) > fmi3Warning) die("%s: enterInitializationMode", u->name);
     for (int k = 0; k < u->nstart; k++) {
