@@ -132,7 +132,8 @@ def write_plan3(path: Path, instances, connections, record, t0: float, h: float,
     for j, (inst, md, ud) in enumerate(units):
         so = ud / "binaries" / "x86_64-linux" / f"{md.model}.so"
         clock = md.clocks[0]["vr"] if md.clocks else md.vars["time"]["vr"]
-        arr_in = next((v for v in md.table.vars if v.causality == "input" and v.n >= 2), None)
+        arr_in = next((v for v in md.table.vars if v.causality == "input" and v.n >= 2),
+                      next((v for v in md.table.vars if v.causality == "input" and v.kind == "Float64"), None))
         bad = arr_in or next(v for v in md.table.vars if v.kind == "Float64" and v.causality == "parameter")
         lines.append(f"instance {so} {ud / 'resources'} {md.token} {inst.name} {int(bool(md.clocks))} {clock} "
                      f"{bad.vr} {bad.n}")

@@ -185,3 +185,23 @@ def test_realistic_loop_with_clocks_in_host3_is_the_masters_run(builds, host3, t
     i_q, i_m = cols.index("q.x"), cols.index("sensors.q_m.x")
     assert np.any(got[:, i_m] != got[:, i_q])            # noise
     assert len(np.unique(got[:, i_m])) == 3              # 20 Hz: samples at 0, 0.05 and 0.1 s
+
+
+def test_sensors_misuse_is_fmi3_error_with_a_log_line_and_the_host_lives(builds, host3, tmp_path):
+    """The clocked Sensors (five group clocks; host3 activates the first, position.sample): wrong states, a
+    clocked input (q.x) set in step mode or with its clock inactive, ... are fmi3Error with one log line."""
+    from dataclasses import replace
+    _, inst3, _, _, n = _loop(builds, stop=0.001, fmi=3)
+    sensors = replace(inst3[0], name="sensors", fmu=Path(builds[1]) / "Sensors.fmu", start_values={},
+                      step_multiple=1)
+    write_plan3(tmp_path / "plan3.txt", [sensors], [], [], 0.0, 5e-5, n, tmp_path / "u3")
+    r = _run(host3, "misuse", tmp_path / "plan3.txt")
+    assert r.returncode == 0, r.stderr[-2000:]
+    rows = [ln.split("\t") for ln in r.stdout.splitlines()]
+    assert rows[-1][:2] == ["sensors", "alive"]
+    bad = [row for row in rows if row[1] != "alive" and not row[1].startswith("ok:")]
+    assert len(bad) >= 20 and all(row[2] == "3" and row[3] == "1" and "sensors" in row[4] for row in bad), bad
+    by_case = {row[1]: row[4] for row in rows}
+    assert "value reference 0 (q.x) is a clocked input: set it in event mode" in \
+        by_case["setFloat64 clocked input in StepMode"]
+    assert "(q.x) is a clocked input and its clock is not active" in by_case["setFloat64 clocked input, clock inactive"]

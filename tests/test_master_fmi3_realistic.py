@@ -170,3 +170,42 @@ def test_the_fmi3_sensors_refuse_a_period_of_zero(fmu_dirs, tmp_path):
     with pytest.raises(Exception, match=r"status 3 \(error\)"):
         s.exitInitializationMode()
     s.freeInstance()
+
+
+@pytest.mark.slow
+def test_a_group_clock_activates_its_group_only(fmu_dirs, tmp_path):
+    """position.sample active: q.x can be set and q_m.x takes the new sample; the attitude group's input
+    q.phi is refused (its clock is not active) and q_m.phi keeps its value; then both clocks at once."""
+    from fmpy import extract, read_model_description
+    from fmpy.fmi3 import FMU3Slave
+
+    from subcontact.assembly import fmi3_dir
+    path = fmi3_dir(fmu_dirs) / "Sensors.fmu"
+    md = read_model_description(str(path))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    lines: list[str] = []
+    s = FMU3Slave(guid=md.guid, unzipDirectory=extract(str(path), unzipdir=str(tmp_path / "x")),
+                  modelIdentifier="Sensors", instanceName="sen")
+    s.instantiate(eventModeUsed=True, loggingOn=True,
+                  logMessage=lambda env, status, cat, msg: lines.append(msg.decode()))
+    s.enterInitializationMode(startTime=0.0)
+    quiet = [vr[f"{k}.{c}"] for k in ("noise_std", "quantum") for c in ("q.x", "q.y", "q.z", "q.phi")]
+    s.setFloat64(quiet, [0.0] * len(quiet))              # no noise, no quantum: the samples are the inputs
+    s.exitInitializationMode()                           # in event mode, no clock active
+    s.setClock([vr["position.sample"]], [True])
+    s.setFloat64([vr["q.x"]], [2.5])
+    with pytest.raises(Exception, match=r"status 3 \(error\)"):
+        s.setFloat64([vr["q.phi"]], [0.3])
+    assert "sen: fmi3SetFloat64: value reference 3 (q.phi) is a clocked input and its clock is not active" in lines[-1]
+    s.updateDiscreteStates()
+    assert s.getFloat64([vr["q_m.x"], vr["q_m.phi"]]) == [2.5, 0.0]
+    s.enterStepMode()
+    s.doStep(0.0, 0.05)
+    s.enterEventMode()
+    s.setClock([vr["position.sample"], vr["attitude.sample"]], [True, True])
+    s.setFloat64([vr["q.x"], vr["q.phi"]], [2.75, 0.3])
+    s.updateDiscreteStates()
+    assert s.getFloat64([vr["q_m.x"], vr["q_m.phi"]]) == [2.75, 0.3]
+    s.enterStepMode()
+    s.terminate()
+    s.freeInstance()
