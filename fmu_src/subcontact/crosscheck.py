@@ -157,20 +157,37 @@ def run_libcosim(scen, ssp: Path, n_steps: int, signals=None) -> np.ndarray:
         keys.append((idx, vr))
     if not ex.step(n_steps):
         raise RuntimeError("libcosim: step failed")
-    out = np.empty((n_steps + first, 1 + len(signals)))
+    if first:
+        return _libcosim_grid(ts, keys, signals, scen, n_steps)
+    out = np.empty((n_steps, 1 + len(signals)))
     for j, (idx, vr) in enumerate(keys):
         # from_step=1: libcosimpy 0.0.6 drops the last sample when asked from step 0
         t_ns, steps, vals = ts.time_series_real_samples(idx, vr, from_step=1, sample_count=n_steps)
         if len(vals) != n_steps or list(steps) != list(range(1, n_steps + 1)):
             raise RuntimeError(f"libcosim returned {len(vals)} samples (steps {steps[:3]}...) for {signals[j]}")
-        out[first:, 1 + j] = vals
-        out[first:, 0] = scen.start + np.array(t_ns, dtype=np.int64) * 1e-9
-        if first:
-            # (two asked for: libcosimpy 0.0.6 returns one fewer than asked from step 0)
-            t0, s0, v0 = ts.time_series_real_samples(idx, vr, from_step=0, sample_count=2)
-            if not len(s0) or s0[0] != 0:
-                raise RuntimeError(f"libcosim has no initial sample of {signals[j]}")
-            out[0, 0], out[0, 1 + j] = scen.start, v0[0]
+        out[:, 1 + j] = vals
+        out[:, 0] = scen.start + np.array(t_ns, dtype=np.int64) * 1e-9
+    return out
+
+
+def _libcosim_grid(ts, keys, signals, scen, n_steps: int) -> np.ndarray:
+    """Rows 0..n on the base grid t_k = t0 + k h: the initial sample, then every step's; a component that
+    runs at its own step (a multiple of the base step) is sampled at its own steps only, and its value is
+    held in between, as our master holds a slower component's outputs (docs/multirate.md)."""
+    out = np.empty((n_steps + 1, 1 + len(signals)))
+    out[:, 0] = scen.start + scen.step * np.arange(n_steps + 1)
+    for j, (idx, vr) in enumerate(keys):
+        # the initial sample: libcosimpy 0.0.6 asked from step 0 returns the samples of steps 0 .. count - 2
+        # (none for a slower component asked for fewer than its step), so ask for the whole run
+        _, s0, v0 = ts.time_series_real_samples(idx, vr, from_step=0, sample_count=n_steps + 1)
+        _, steps, vals = ts.time_series_real_samples(idx, vr, from_step=1, sample_count=n_steps)
+        if not len(s0) or s0[0] != 0:
+            raise RuntimeError(f"libcosim has no initial sample of {signals[j]}")
+        at = np.concatenate([[0], np.asarray(steps, dtype=np.int64)])
+        if len(at) < 2 or at[-1] != n_steps or np.any(np.diff(at) <= 0):
+            raise RuntimeError(f"libcosim returned {len(vals)} samples (steps {list(steps[:3])}...) for {signals[j]}")
+        v = np.concatenate([[v0[0]], np.asarray(vals, dtype=float)])
+        out[:, 1 + j] = v[np.searchsorted(at, np.arange(n_steps + 1), side="right") - 1]
     return out
 
 

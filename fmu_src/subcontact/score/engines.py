@@ -4,11 +4,13 @@ process, the same way the cross-check runs it (:func:`subcontact.crosscheck.run_
 recording the columns our master would record; the row's metrics are then computed by the same functions
 as for our engine's rows (metrics.summarize, sweep_metrics, score_metrics).
 
-What the engines can run: both are fixed-step Jacobi masters of FMI 2.0 co-simulation FMUs, every FMU at the
-one base step of the SSP. So a run is put on the Jacobi scheme (``experiment.algorithm = "jacobi"``: the
-controllers' stability checks are told so too), and a task is skipped, its rows saying why, when its system
-has a component at its own step (multi-rate: the real vehicle's tasks), an FMI 3.0 component (our FMI 3.0
-FMUs, clocks), or when its scenario refuses the Jacobi scheme (a step beyond the Jacobi force-loop bound).
+What the engines can run: both are fixed-step Jacobi masters of FMI 2.0 co-simulation FMUs. So a run is put
+on the Jacobi scheme (``experiment.algorithm = "jacobi"``: the controllers' stability checks are told so too),
+and a task is skipped, its rows saying why, when its system has an FMI 3.0 component (our FMI 3.0 FMUs,
+clocks), when its scenario refuses the Jacobi scheme (a step beyond the Jacobi force-loop bound), or, under
+ecos, which steps every FMU at the one base step, a component at its own step (the real vehicle's tasks).
+libcosim takes a component's own step from the SSP (the OSP annotation StepSizeHint, added to the exported
+archive here) with our master's multi-rate semantics (docs/multirate.md).
 """
 
 from __future__ import annotations
@@ -32,6 +34,11 @@ ENGINES = (OURS, "libcosim", "ecos")
 JACOBI = 'experiment.algorithm="jacobi"'
 
 
+#: the engines that take a component's own step from the SSP (libcosim: the OSP annotation StepSizeHint, with
+#: docs/multirate.md's semantics, tests/test_multirate_libcosim.py); ecos steps every FMU at the base step
+MULTIRATE = ("libcosim",)
+
+
 def engine_problem(engine: str, scen, run) -> str:
     """Why ``engine`` cannot run ``run`` of ``scen`` ('' when it can)."""
     if engine == OURS:
@@ -39,10 +46,41 @@ def engine_problem(engine: str, scen, run) -> str:
     for c in scen.system_of(run).components:
         if c.fmi == 3:
             return (f"{engine} runs FMI 2.0 co-simulation FMUs only; component '{c.name}' is FMI 3.0")
-        if c.step is not None and not math.isclose(c.step, scen.step, rel_tol=1e-12):
+        if (engine not in MULTIRATE and c.step is not None
+                and not math.isclose(c.step, scen.step, rel_tol=1e-12)):
             return (f"{engine} steps every FMU at the one base step of the SSP; component '{c.name}' runs at its "
                     f"own step {c.step:g} s (base {scen.step:g} s)")
     return ""
+
+
+def _with_step_hints(ssp: Path, steps: dict[str, float]) -> None:
+    """Give the SSP's components that run at their own step libcosim's annotation of it (osp:StepSizeHint in
+    an annotation of type com.opensimulationplatform), in place."""
+    import zipfile
+
+    from lxml import etree
+
+    from ..ssp.common import NS
+    with zipfile.ZipFile(ssp) as z:
+        items = [(i, z.read(i.filename)) for i in z.infolist()]
+    out = []
+    for info, data in items:
+        if info.filename == "SystemStructure.ssd":
+            root = etree.fromstring(data)
+            for comp in root.iter(f"{{{NS['ssd']}}}Component"):
+                h = steps.get(comp.get("name"))
+                if h is None:
+                    continue
+                anns = comp.find(f"{{{NS['ssd']}}}Annotations")
+                if anns is None:
+                    anns = etree.SubElement(comp, f"{{{NS['ssd']}}}Annotations")
+                ann = etree.SubElement(anns, f"{{{NS['ssc']}}}Annotation", type="com.opensimulationplatform")
+                etree.SubElement(ann, f"{{{NS['osp']}}}StepSizeHint", value=repr(float(h)))
+            data = etree.tostring(root, xml_declaration=True, encoding="UTF-8")
+        out.append((info, data))
+    with zipfile.ZipFile(ssp, "w", zipfile.ZIP_DEFLATED) as z:
+        for info, data in out:
+            z.writestr(info, data)
 
 
 def _engine_outcome(engine: str, scen, run, fmu_dir: Path, tmp: Path):
@@ -61,6 +99,9 @@ def _engine_outcome(engine: str, scen, run, fmu_dir: Path, tmp: Path):
         raise ValueError(f"(stop - start) is not a whole number of steps of {scen.step} s")
     t0 = time.perf_counter()
     ssp = export_ssp(scen, tmp / f"{scen.name}.ssp", run=run.name, fmu_dir=fmu_dir)
+    own = {i.name: i.step_multiple * scen.step for i in rs.instances if i.step_multiple > 1}
+    if own:
+        _with_step_hints(ssp, own)
     data = run_isolated(engine, scen, ssp, n, tmp, signals)
     wall = time.perf_counter() - t0
     keep = np.arange(0, n + 1, scen.decimation)
