@@ -88,7 +88,7 @@ def test_varphi_is_the_distance_to_the_surface(indep):
         s = y / a
         u0, w0 = math.atan2(s[1], s[0]), math.asin(np.clip(s[2] / np.linalg.norm(s), -1, 1))
 
-        def dist2(uw):
+        def dist2(uw, y=y):
             u, w = uw
             return float(np.sum((y - a * np.array([math.cos(u) * math.cos(w), math.sin(u) * math.cos(w),
                                                    math.sin(w)])) ** 2))

@@ -21,7 +21,8 @@ pytestmark = pytest.mark.slow
 
 REAL = ("[task]\nname = 'real'\nscenario = 'realistic_setpoint'\nseeds = [2]\n"
         "seed_keys = ['system.components.3.parameters.seed']\nset = [{sets}]\n")
-TASK = "[task]\nname = 'short'\nscenario = 'paper_setpoint'\nset = [{sets}]\n[thresholds]\nlambda_max_error = {{ max = 1.7 }}\n"
+TASK = ("[task]\nname = 'short'\nscenario = 'paper_setpoint'\nset = [{sets}]\n"
+        "[thresholds]\nlambda_max_error = {{ max = 1.7 }}\n")
 #: the signals' scales the metrics are made of: lambda up to ~220 N, positions of metres, angles of radians
 SCALE = {"N": 250.0, "m": 1.0, "rad": 1.0, "s": 1.0}
 
