@@ -48,7 +48,8 @@ HELPERS = _HERE / "fmi2c_helpers.py"
 LAYER_FILES = (_HERE / "fmi2c.h", *SOURCES, _HERE / "fmi3c_entry.c", HELPERS)
 #: the files of the FMI 3.0 library
 LAYER3_FILES = (_HERE / "fmi2c.h", *SOURCES3, HELPERS,
-                *(_FMI3_HEADERS / n for n in ("fmi3Functions.h", "fmi3FunctionTypes.h", "fmi3PlatformTypes.h")))
+                *(_FMI3_HEADERS / n for n in ("fmi3Functions.h", "fmi3FunctionTypes.h", "fmi3PlatformTypes.h",
+                                                "sc_fmi3_unsupported.h")))
 #: -z nodelete: the library stays mapped after dlclose (the per-thread state it keeps refers to it)
 CFLAGS = ["-O2", "-std=gnu11", "-ffp-contract=off", "-fno-fast-math", "-fPIC", "-fvisibility=hidden", "-Wall",
           "-Wextra", "-Wno-unused-parameter"]

@@ -63,8 +63,8 @@ FMI3_PLATFORMS = {
     "aarch64-darwin": Platform("aarch64-darwin", "dylib", ("aarch64-macos",)),
 }
 #: the FMI 3.0 layer's own files (with the shared sc_layer.c), copied into every FMI 3 FMU's sources/
-LAYER3_FILES = ("fmi3.c", "sc_layer.c", "sc_layer.h", "sc_model.h", "sc_fmi3.h", "fmi3Functions.h",
-                "fmi3FunctionTypes.h", "fmi3PlatformTypes.h")
+LAYER3_FILES = ("fmi3.c", "sc_layer.c", "sc_layer.h", "sc_model.h", "sc_fmi3.h", "sc_fmi3_unsupported.h",
+                "fmi3Functions.h", "fmi3FunctionTypes.h", "fmi3PlatformTypes.h")
 
 
 def _c_string(s: str) -> str:
