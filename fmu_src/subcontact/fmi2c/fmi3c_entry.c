@@ -951,28 +951,6 @@ static fmi3Status interval_set_by_fmu(fmi3Instance instance, const char *fn, con
           k ? k->name : "(none)", ki >= 0 ? name_of_slave_vr(c, c->view3->clocks[ki].interval_vr) : "(none)");
     return fmi3Error;
 }
-fmi3Status fmi3SetIntervalDecimal(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
-                                  const fmi3Float64 intervals[]) {
-    (void)intervals;
-    return interval_set_by_fmu(instance, "fmi3SetIntervalDecimal", vr, nvr);
-}
-fmi3Status fmi3SetIntervalFraction(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
-                                   const fmi3UInt64 counters[], const fmi3UInt64 resolutions[]) {
-    (void)counters;
-    (void)resolutions;
-    return interval_set_by_fmu(instance, "fmi3SetIntervalFraction", vr, nvr);
-}
-fmi3Status fmi3SetShiftDecimal(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
-                               const fmi3Float64 shifts[]) {
-    (void)shifts;
-    return interval_set_by_fmu(instance, "fmi3SetShiftDecimal", vr, nvr);
-}
-fmi3Status fmi3SetShiftFraction(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
-                                const fmi3UInt64 counters[], const fmi3UInt64 resolutions[]) {
-    (void)counters;
-    (void)resolutions;
-    return interval_set_by_fmu(instance, "fmi3SetShiftFraction", vr, nvr);
-}
 
 static fmi3Status unsupported(fmi3Instance instance, const char *fn, const char *why) {
     Inst *c = inst3(instance);

@@ -5,7 +5,10 @@
  * line naming the instance, the function and why, and returns fmi3Error. Included once, by a file that defines
  *   static fmi3Status unsupported(fmi3Instance instance, const char *fn, const char *why);
  *   static void early_log(fmi3LogMessageCallback logger, fmi3InstanceEnvironment env, const char *fmt, ...);
- * (the latter: a log line before an instance exists).
+ *   static fmi3Status interval_set_by_fmu(fmi3Instance instance, const char *fn, const fmi3ValueReference vr[],
+ *                                         size_t nvr);
+ * (early_log: a log line before an instance exists; interval_set_by_fmu: the refusal of a clock interval or
+ * shift set by the importer, which names the clock and its interval parameter).
  */
 #ifndef SC_FMI3_UNSUPPORTED_H
 #define SC_FMI3_UNSUPPORTED_H
@@ -40,7 +43,29 @@ fmi3Instance fmi3InstantiateScheduledExecution(fmi3String instanceName, fmi3Stri
     return NULL;
 }
 
-/* clocks: the intervals and shifts are decimal (parameters, s) */
+/* clocks: the FMU's intervals are its parameters (an importer does not set them), decimal (s) */
+fmi3Status fmi3SetIntervalDecimal(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
+                                  const fmi3Float64 intervals[]) {
+    (void)intervals;
+    return interval_set_by_fmu(instance, "fmi3SetIntervalDecimal", vr, nvr);
+}
+fmi3Status fmi3SetIntervalFraction(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
+                                   const fmi3UInt64 counters[], const fmi3UInt64 resolutions[]) {
+    (void)counters;
+    (void)resolutions;
+    return interval_set_by_fmu(instance, "fmi3SetIntervalFraction", vr, nvr);
+}
+fmi3Status fmi3SetShiftDecimal(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
+                               const fmi3Float64 shifts[]) {
+    (void)shifts;
+    return interval_set_by_fmu(instance, "fmi3SetShiftDecimal", vr, nvr);
+}
+fmi3Status fmi3SetShiftFraction(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
+                                const fmi3UInt64 counters[], const fmi3UInt64 resolutions[]) {
+    (void)counters;
+    (void)resolutions;
+    return interval_set_by_fmu(instance, "fmi3SetShiftFraction", vr, nvr);
+}
 fmi3Status fmi3GetIntervalFraction(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
                                    fmi3UInt64 counters[], fmi3UInt64 resolutions[], fmi3IntervalQualifier q[]) {
     (void)vr;
