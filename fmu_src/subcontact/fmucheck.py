@@ -306,13 +306,18 @@ try:
 finally:
     done()
     shutil.rmtree(ud, ignore_errors=True)
+# every call has returned: leave without the exit handlers, in which pythonfmu's own binaries abort now and then
+# (a static freed twice; ../shared/reference/fmi-toolchain-notes.md), so that the verdict does not vary run to run
+os._exit(0)
 """
 
 
 def probe_fmu(fmu_path: Path, timeout: float = 120.0) -> list[str]:
     """Load an FMU's Linux binary in a child process, read its FMI version and types platform,
     instantiate it with its modelDescription's GUID and free it; problems found (empty: it loads and
-    instantiates). A crash of the child is a problem naming the signal and the stage."""
+    instantiates). A crash of the child is a problem naming the signal and the stage. The child leaves with
+    _exit once every call has returned: a crash in the exit handlers (pythonfmu's binaries abort there at
+    random) is not the FMU's FMI behaviour."""
     from fmpy import read_model_description
     try:
         md = read_model_description(str(fmu_path), validate=False)
