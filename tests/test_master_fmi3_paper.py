@@ -185,3 +185,29 @@ def test_a_run_builds_the_missing_fmi3_fmus_beside_the_default_fmi2_ones(standal
     with pytest.raises(InvalidSystem, match=r"build it with subcontact build --fmi 3 --out " + str(fmi3_dir(given))):
         simulate_scenario(scen, given)
     assert not fmi3_dir(given).exists()
+
+
+@pytest.mark.slow
+def test_a_sweep_builds_the_missing_fmi3_fmus_as_a_run_does(standalone_fmus, tmp_path, monkeypatch):
+    """A sweep over a scenario whose components ask for FMI 3.0 (without --fmus) builds those beside the default
+    directory, as `subcontact run` does, and its rows are the runs' (completed)."""
+    import csv
+    import shutil
+
+    from subcontact import fmustore
+    from subcontact.assembly import fmi3_dir
+    from subcontact.sweep import load_sweep, run_sweep
+    d = tmp_path / "build" / "fmus"
+    shutil.copytree(standalone_fmus.dir, d)
+    monkeypatch.setattr(fmustore, "default_fmu_dir", lambda kind="standalone": d)
+    scen = _scenario(tmp_path, "auto", 3, 3, 2, stop=0.002)
+    sw = tmp_path / "sw.toml"
+    sw.write_text(f'[sweep]\nname = "fmi3"\nscenario = "{scen}"\nruns = ["sliding_pd"]\n\n'
+                  '[grid]\n"runs.0.gains.k_d" = [100.0, 200.0]\n')
+    report = run_sweep(load_sweep(sw), tmp_path / "out", workers=1, progress=False, plots=False)
+    # what the scenario's runs ask for (the sweep's base scenario keeps its pd run: PDController in FMI 3.0 too)
+    assert sorted(p.name for p in fmi3_dir(d).iterdir()) == ["PDController.fmu", "ReferenceGenerator.fmu",
+                                                             "SlidingPDController.fmu"]
+    with open(tmp_path / "out" / "table.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert len(rows) == 2 and {r["status"] for r in rows} == {"completed"}, (report, rows)

@@ -25,7 +25,7 @@ from .metrics import instability, summarize, thruster_summary, transient_used
 from .results import ResultsTarget
 from .resultset import RunOutcome, ScenarioResults, status_text
 
-__all__ = ["simulate_run", "simulate_scenario", "run_scenario", "run_and_publish", "RunOutcome", "ScenarioResults", "Status",
+__all__ = ["simulate_run", "simulate_scenario", "run_scenario", "run_and_publish", "ensure_fmi3_builds", "RunOutcome", "ScenarioResults", "Status",
            "CheckedSystem", "assemble", "RunInterrupted"]
 
 
@@ -138,10 +138,17 @@ def _fmu_dir(scen, fmu_dir, quiet: bool, kind: str = "standalone") -> Path:
     if not comps:
         return Path(fmu_dir) if fmu_dir is not None else default_fmu_dir(kind)    # only the user's FMUs: build nothing
     d = ensure_fmus(fmu_dir, quiet=quiet, kind=kind)
-    fmi3 = {c.fmu for c in comps if c.fmi == 3}
-    if fmi3 and (fmu_dir is None or os.path.realpath(d) == os.path.realpath(fmustore.default_fmu_dir(kind))):
-        ensure_fmus3(fmi3_dir(d), fmi3, quiet=quiet)
+    ensure_fmi3_builds(scen, d, quiet=quiet, kind=kind)
     return d
+
+
+def ensure_fmi3_builds(scen, fmu_dir: Path, quiet: bool = True, kind: str = "standalone") -> None:
+    """The FMI 3.0 builds of our FMUs that the scenario's components with ``fmi = 3`` ask for, (re)built beside
+    ``fmu_dir`` (assembly.fmi3_dir) when that is our default directory; a directory given is used as it is
+    (assembly then says how to build what is missing)."""
+    fmi3 = {c.fmu for r in scen.runs for c in scen.system_of(r).components if c.builtin and c.fmi == 3}
+    if fmi3 and os.path.realpath(fmu_dir) == os.path.realpath(fmustore.default_fmu_dir(kind)):
+        ensure_fmus3(fmi3_dir(fmu_dir), fmi3, quiet=quiet)
 
 
 def simulate_scenario(scen, fmu_dir: Path | None = None, *, stop: float | None = None, quiet: bool = True,

@@ -263,6 +263,8 @@ def _run_sweep_locked(sweep: Sweep, out: Path, workers: int | None = None, dask:
     procs.remove_stale()               # what killed sweeps and runs left in the temporary directory
     prev = _previous_state(out, sweep)
     fmu_dir = ensure_fmus(fmu_dir, kind=kind)
+    from ..pipeline import ensure_fmi3_builds
+    ensure_fmi3_builds(sweep.base, fmu_dir, kind=kind)     # the components with fmi = 3, as `subcontact run` does
     identity = sweep_identity(sweep, fmu_dir)
     old = read_table(out, kinds=column_kinds(sweep), warn=warn)
     if old is not None and len(old):
