@@ -58,6 +58,15 @@ class _Indep:
         J[3:6, 3:6] = T_inv_hand(q[3], q[4])
         return J
 
+    @staticmethod
+    def flow(q0, v, tau: float) -> np.ndarray:
+        """q(tau) for the constant body velocity v: q_dot = J_v(q)^{-1} v, integrated by scipy (DOP853)."""
+        from scipy.integrate import solve_ivp
+        if tau == 0.0:
+            return np.asarray(q0)
+        return solve_ivp(lambda _, q: np.linalg.solve(_Indep.J_v(q), v), (0.0, tau), q0, method="DOP853",
+                         rtol=1e-13, atol=1e-15).y[:, -1]
+
 
 @pytest.fixture(scope="session")
 def indep():

@@ -167,3 +167,25 @@ def write_plan3(path: Path, instances, connections, record, t0: float, h: float,
     lines.append(f"seq {len(seq)} " + " ".join(seq))
     lines.append(f"record {len(rec)} " + " ".join(f"{j} {offset(j, n)}" for j, n in rec))
     Path(path).write_text("\n".join(lines) + "\n")
+
+
+_CONNECTIONS = (("reference.q_d", "controller.q_d"), ("reference.q_dot_d", "controller.q_dot_d"),
+                ("reference.lambda_d", "controller.lambda_d"), ("plant.q", "controller.q"),
+                ("plant.v", "controller.v"), ("plant.lambda", "controller.lambda"), ("controller.u", "plant.u"))
+
+
+def paper_system(ref: int = 2, ctrl: int = 2, plant: int = 2, step: str | None = None) -> str:
+    """The paper loop as a scenario's [system] (reference, controller, plant; the plant's lambda into the
+    controller delayed, the loop's tear), each component in FMI ``ref``, ``ctrl``, ``plant`` (2 or 3), the
+    reference and the controller at their own ``step`` if given (its TOML text, e.g. "1e-4")."""
+    lines = []
+    for name, role, fmu, fmi, own in (("reference", "reference", "ReferenceGenerator", ref, step),
+                                      ("controller", "controller", "SlidingPDController", ctrl, step),
+                                      ("plant", "plant", "SubmarinePlant", plant, None)):
+        lines += ["[[system.components]]", f'name = "{name}"', f'role = "{role}"', f'fmu = "{fmu}"']
+        lines += [f"step = {own}"] if own is not None else []
+        lines += ["fmi = 3"] if fmi == 3 else []
+    for src, dst in _CONNECTIONS:
+        lines += ["[[system.connections]]", f'from = "{src}"', f'to = "{dst}"']
+        lines += ["delayed = true"] if src == "plant.lambda" else []
+    return "\n" + "\n".join(lines) + "\n"

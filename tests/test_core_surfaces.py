@@ -12,7 +12,6 @@ import math
 
 import numpy as np
 import pytest
-from scipy.integrate import solve_ivp
 
 from subcontact.core.contact import Wall, WallError, surface_geometry
 from subcontact.core.control import SlidingPD, SlidingPDGains
@@ -86,20 +85,6 @@ def test_J_varphi_is_the_numerical_gradient(spec, indep):
         assert phid == pytest.approx(grad @ q_dot, abs=1e-8)
 
 
-def _flow(q0, v, tau):
-    """q(tau) for the constant body velocity v: q_dot = J_v(q)^{-1} v, integrated by scipy."""
-    from conftest import R_scipy, T_inv_hand
-
-    def f(_, q):
-        J = np.zeros((6, 6))
-        J[:3, :3] = R_scipy(*q[3:6]).T
-        J[3:, 3:] = T_inv_hand(q[3], q[4])
-        return np.linalg.solve(J, v)
-    if tau == 0.0:
-        return np.asarray(q0)
-    return solve_ivp(f, (0.0, tau), q0, method="DOP853", rtol=1e-13, atol=1e-15).y[:, -1]
-
-
 @pytest.mark.parametrize("spec", [PIPE, HULL], ids=["pipe", "hull"])
 def test_curvature_term_is_the_second_derivative_of_varphi(spec, indep):
     """With v held (v_dot = 0), varphi'' = a^T v_dot + adot^T v = adot^T v: the kernel's adot_v against the
@@ -110,7 +95,7 @@ def test_curvature_term_is_the_second_derivative_of_varphi(spec, indep):
     for q, v in _states(spec, 3, indep, n=15):
         v = 0.5 * v
         adv = surface_geometry(wall, q, v)[3]
-        f = [varphi_np(spec, _flow(q, v, s), indep) for s in (-tau, 0.0, tau)]
+        f = [varphi_np(spec, indep.flow(q, v, s), indep) for s in (-tau, 0.0, tau)]
         fd = (f[0] - 2.0 * f[1] + f[2]) / tau**2
         worst = max(worst, abs(adv - fd) / (1.0 + abs(fd)))
         assert adv == pytest.approx(fd, rel=1e-4, abs=1e-5)

@@ -13,7 +13,6 @@ import math
 
 import numpy as np
 import pytest
-from scipy.integrate import solve_ivp
 from scipy.optimize import brentq, minimize
 
 from subcontact.core.contact import Wall, WallError, surface_geometry
@@ -113,20 +112,6 @@ def test_J_varphi_is_the_numerical_gradient(indep):
         assert phid == pytest.approx(grad @ q_dot, abs=2e-8)
 
 
-def _flow(q0, v, tau):
-    """q(tau) for the constant body velocity v: q_dot = J_v(q)^{-1} v, integrated by scipy."""
-    from conftest import R_scipy, T_inv_hand
-
-    def f(_, q):
-        J = np.zeros((6, 6))
-        J[:3, :3] = R_scipy(*q[3:6]).T
-        J[3:, 3:] = T_inv_hand(q[3], q[4])
-        return np.linalg.solve(J, v)
-    if tau == 0.0:
-        return np.asarray(q0)
-    return solve_ivp(f, (0.0, tau), q0, method="DOP853", rtol=1e-13, atol=1e-15).y[:, -1]
-
-
 def test_curvature_term_is_the_second_derivative_of_varphi(indep):
     """With v held, varphi'' = adot^T v: the kernel's adot_v (S9) against the second central difference of
     the scipy varphi along the motion q(t) that scipy integrates."""
@@ -135,7 +120,7 @@ def test_curvature_term_is_the_second_derivative_of_varphi(indep):
     for q, v in _states(ELL, 3, indep, n=15):
         v = 0.5 * v
         adv = surface_geometry(wall, q, v)[3]
-        f = [varphi_np(ELL, _flow(q, v, s), indep) for s in (-tau, 0.0, tau)]
+        f = [varphi_np(ELL, indep.flow(q, v, s), indep) for s in (-tau, 0.0, tau)]
         fd = (f[0] - 2.0 * f[1] + f[2]) / tau**2
         assert adv == pytest.approx(fd, rel=1e-4, abs=1e-5)
 

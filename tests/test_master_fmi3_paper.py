@@ -13,61 +13,18 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from fmi3_builds import paper_system
 from subcontact.scenario import ScenarioError, load_scenario
 
 pytestmark = pytest.mark.slow   # builds the FMI 3 FMUs of the paper loop
 ROOT = Path(__file__).resolve().parent.parent
 PAPER = ("SubmarinePlant", "SlidingPDController", "ReferenceGenerator")
 
-SYSTEM = """
-[[system.components]]
-name = "reference"
-role = "reference"
-fmu = "ReferenceGenerator"
-step = 1e-4
-{fmi_ref}
-[[system.components]]
-name = "controller"
-role = "controller"
-fmu = "SlidingPDController"
-step = 1e-4
-{fmi_ctrl}
-[[system.components]]
-name = "plant"
-role = "plant"
-fmu = "SubmarinePlant"
-{fmi_plant}
-[[system.connections]]
-from = "reference.q_d"
-to = "controller.q_d"
-[[system.connections]]
-from = "reference.q_dot_d"
-to = "controller.q_dot_d"
-[[system.connections]]
-from = "reference.lambda_d"
-to = "controller.lambda_d"
-[[system.connections]]
-from = "plant.q"
-to = "controller.q"
-[[system.connections]]
-from = "plant.v"
-to = "controller.v"
-[[system.connections]]
-from = "plant.lambda"
-to = "controller.lambda"
-delayed = true
-[[system.connections]]
-from = "controller.u"
-to = "plant.u"
-"""
-
-
 def _scenario(tmp: Path, name: str, ref: int, ctrl: int, plant: int, stop: float = 0.1) -> Path:
     base = (ROOT / "scenarios" / "paper_setpoint.toml").read_text()
     base = base.replace("stop = 5.0", f"stop = {stop}")
-    fmi = {k: (f"fmi = {v}" if v == 3 else "") for k, v in (("fmi_ref", ref), ("fmi_ctrl", ctrl), ("fmi_plant", plant))}
     p = tmp / f"{name}.toml"
-    p.write_text(base.replace("[outputs]", SYSTEM.format(**fmi) + "\n[outputs]"))
+    p.write_text(base.replace("[outputs]", paper_system(ref, ctrl, plant, step="1e-4") + "\n[outputs]"))
     return p
 
 

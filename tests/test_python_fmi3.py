@@ -24,7 +24,7 @@ import numpy as np
 import pytest
 from lxml import etree
 
-from fmi3_builds import NATIVE, ROOT, build_fmi2_standalone, build_fmi3, compile_host3, write_plan3
+from fmi3_builds import NATIVE, ROOT, build_fmi2_standalone, build_fmi3, compile_host3, paper_system, write_plan3
 from subcontact.registry import ROLES
 
 sys.path.insert(0, str(NATIVE))
@@ -172,46 +172,7 @@ def test_misuse_of_python_fmi3_fmus_is_fmi3_error_with_one_log_line(builds, host
     assert any("nValues" in row[4] for row in bad)
 
 
-SYSTEM = """
-[[system.components]]
-name = "reference"
-role = "reference"
-fmu = "ReferenceGenerator"
-{fmi}
-[[system.components]]
-name = "controller"
-role = "controller"
-fmu = "SlidingPDController"
-{fmi}
-
-[[system.components]]
-name = "plant"
-role = "plant"
-fmu = "SubmarinePlant"
-{fmi}
-[[system.connections]]
-from = "reference.q_d"
-to = "controller.q_d"
-[[system.connections]]
-from = "reference.q_dot_d"
-to = "controller.q_dot_d"
-[[system.connections]]
-from = "reference.lambda_d"
-to = "controller.lambda_d"
-[[system.connections]]
-from = "plant.q"
-to = "controller.q"
-[[system.connections]]
-from = "plant.v"
-to = "controller.v"
-[[system.connections]]
-from = "plant.lambda"
-to = "controller.lambda"
-delayed = true
-[[system.connections]]
-from = "controller.u"
-to = "plant.u"
-
+RUN = """
 [[runs]]
 name = "user"
 {run}
@@ -258,7 +219,8 @@ def test_user_fmu_fmi3_build_runs_in_the_master_as_its_fmi2_build(builds, tmp_pa
     for fmi in ("2", "3"):
         p = tmp_path / f"s{fmi}.toml"
         user = tmp_path / f"fmi{fmi}" / f"{model}.fmu"
-        p.write_text(base + SYSTEM.format(fmi="fmi = 3" if fmi == "3" else "", run=run_line.format(user=user)))
+        v = 3 if fmi == "3" else 2
+        p.write_text(base + paper_system(v, v, v) + RUN.format(run=run_line.format(user=user)))
         scen = load_scenario(p)
         run = scen.runs[0]
         cs = assemble(scen, run, fmus, warn=lambda msg: None)

@@ -21,6 +21,7 @@ from pathlib import Path
 import pytest
 from lxml import etree
 
+from fmi3_builds import paper_system
 from subcontact import cli
 
 pytestmark = pytest.mark.slow           # builds 14 FMUs, runs several loops
@@ -33,54 +34,11 @@ NS = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
       "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues"}
 FLOATS = ("Float64", "Real")
 
-SYSTEM = """
-[[system.components]]
-name = "reference"
-role = "reference"
-fmu = "ReferenceGenerator"
-step = 1e-4
-fmi = 3
-[[system.components]]
-name = "controller"
-role = "controller"
-fmu = "SlidingPDController"
-step = 1e-4
-fmi = 3
-[[system.components]]
-name = "plant"
-role = "plant"
-fmu = "SubmarinePlant"
-{plant_fmi}
-[[system.connections]]
-from = "reference.q_d"
-to = "controller.q_d"
-[[system.connections]]
-from = "reference.q_dot_d"
-to = "controller.q_dot_d"
-[[system.connections]]
-from = "reference.lambda_d"
-to = "controller.lambda_d"
-[[system.connections]]
-from = "plant.q"
-to = "controller.q"
-[[system.connections]]
-from = "plant.v"
-to = "controller.v"
-[[system.connections]]
-from = "plant.lambda"
-to = "controller.lambda"
-delayed = true
-[[system.connections]]
-from = "controller.u"
-to = "plant.u"
-"""
-
-
 def _paper(tmp: Path, plant_fmi: int) -> Path:
     """paper_setpoint with its loop of our FMI 3.0 FMUs (the plant FMI ``plant_fmi``), 0.1 s."""
     base = SETPOINT.read_text().replace("stop = 5.0", "stop = 0.1")
     p = tmp / f"paper_fmi3_plant{plant_fmi}.toml"
-    p.write_text(base.replace("[outputs]", SYSTEM.format(plant_fmi="fmi = 3" if plant_fmi == 3 else "")
+    p.write_text(base.replace("[outputs]", paper_system(3, 3, plant_fmi, step="1e-4")
                               + "\n[outputs]"))
     return p
 
