@@ -587,10 +587,11 @@ def test_sigterm_keeps_the_finished_rows_and_resume_completes(tmp_path, fmus, wo
     import subprocess
     import sys
     import time
-    # 12 runs of 1 s (~0.1-0.2 s each): the signal comes after the first row and well before the end (the
-    # table's first checkpoint is 5 s away: the table the signal leaves is the one written at termination)
+    # 12 runs of 4 s (80 000 steps, ~0.2-0.4 s each with the C kernels; 1 s runs all finished before the signal
+    # on a quiet machine): the signal comes after the first row and well before the end (the table's first
+    # checkpoint is 5 s away: the table the signal leaves is the one written at termination)
     etas = ", ".join(str(100.0 * k) for k in range(1, 13))
-    p = _write(tmp_path, _head(stop=1.0) + f'\n[grid]\n"runs.0.gains.eta" = [{etas}]\n')
+    p = _write(tmp_path, _head(stop=4.0) + f'\n[grid]\n"runs.0.gains.eta" = [{etas}]\n')
     out = tmp_path / "o"
     cmd = [sys.executable, "-m", "subcontact", "sweep", str(p), "--out", str(out), "--fmus", str(fmus),
            "--workers", workers, "--quiet"]
