@@ -168,3 +168,27 @@ def test_a_sweep_builds_the_missing_fmi3_fmus_as_a_run_does(standalone_fmus, tmp
     with open(tmp_path / "out" / "table.csv") as f:
         rows = list(csv.DictReader(f))
     assert len(rows) == 2 and {r["status"] for r in rows} == {"completed"}, (report, rows)
+
+
+@pytest.mark.slow
+def test_the_fmi3_example_gives_the_paper_scenarios_numbers(standalone_fmus, tmp_path, monkeypatch):
+    """examples/paper_setpoint_fmi3.toml (reference, clocked sliding PD or PD, plant: FMI 3.0, arrays connected
+    whole) runs as `subcontact run` runs it, building its FMI 3.0 FMUs, and both of its runs equal
+    scenarios/paper_setpoint.toml's (FMI 2.0) sample for sample, bit for bit (0.05 s: 1000 steps, one sample in 20)."""
+    import shutil
+
+    from subcontact import fmustore
+    from subcontact.pipeline import simulate_scenario
+    from subcontact.scenario import with_overrides
+    d = tmp_path / "build" / "fmus"
+    shutil.copytree(standalone_fmus.dir, d)
+    monkeypatch.setattr(fmustore, "default_fmu_dir", lambda kind="standalone": d)
+    stop = {"experiment.stop": 0.05}
+    three = simulate_scenario(with_overrides(load_scenario(ROOT / "examples" / "paper_setpoint_fmi3.toml"), stop))
+    two = simulate_scenario(with_overrides(load_scenario(ROOT / "scenarios" / "paper_setpoint.toml"), stop), d)
+    assert set(three.runs) == set(two.runs) == {"sliding_pd", "pd"}
+    for name in two.runs:
+        a, b = two.runs[name].result, three.runs[name].result
+        assert three.runs[name].system.infos["controller"].fmi == 3
+        assert a.columns == b.columns and len(a.data) == 51 and np.ptp(a.data[:, a.columns.index("u.X")]) > 1.0
+        assert np.array_equal(a.data, b.data), name

@@ -262,9 +262,11 @@ def _cmd_describe(a) -> int:
     from .cosim.master import Master
     from .cosim.system import InvalidSystem, model_info, resolve
     from .fmustore import ensure_fmus
+    from .pipeline import ensure_fmi3_builds
 
     scen = _scenario(a)
     fmu_dir = ensure_fmus(Path(a.fmus) if a.fmus else None)
+    ensure_fmi3_builds(scen, fmu_dir)          # the components with fmi = 3, as `run` builds them
     for run in scen.runs:
         if a.run and run.name != a.run:
             continue
