@@ -135,8 +135,6 @@ def test_sensors_have_one_fixed_periodic_input_clock_per_group_clocking_that_gro
 
 
 def test_thruster_arrays_are_sized_by_a_structural_parameter(fmus3):
-    if "Thrusters" not in fmus3:
-        pytest.skip("no Thrusters build")
     from subcontact.fmu_glue.specs import THRUSTER_SLOTS
     root = _md(fmus3["Thrusters"])
     sp = root.findall("ModelVariables/UInt64[@causality='structuralParameter']")

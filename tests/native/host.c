@@ -30,6 +30,7 @@
  * Messages the FMUs log go to stderr when HOST_VERBOSE is set; errors are counted.
  */
 #define _GNU_SOURCE
+#define HOST_NAME "host"
 #include "dlcompat.h"
 #include <math.h>
 #include <pthread.h>
@@ -133,22 +134,6 @@ static void logger(void *env, const char *name, fmi2Status st, const char *cat, 
 }
 
 static const fmi2CallbackFunctions CALLBACKS = {logger, calloc, free, NULL, NULL};
-
-static void die(const char *fmt, ...) {
-    va_list ap;
-    va_start(ap, fmt);
-    fprintf(stderr, "host: ");
-    vfprintf(stderr, fmt, ap);
-    fputc('\n', stderr);
-    va_end(ap);
-    exit(3);
-}
-
-static void *sym(void *h, const char *name) {
-    void *p = dlsym(h, name);
-    if (!p) die("%s: %s", name, dlerror());
-    return p;
-}
 
 static void load(Unit *u) {
     void *h = dlopen(u->so, RTLD_NOW | RTLD_LOCAL);

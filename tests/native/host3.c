@@ -24,6 +24,7 @@
  * Messages the FMUs log go to stderr when HOST_VERBOSE is set.
  */
 #define _GNU_SOURCE
+#define HOST_NAME "host3"
 #include "dlcompat.h"
 #include <math.h>
 #include <stdarg.h>
@@ -117,22 +118,6 @@ static void logger(void *env, fmi3Status st, const char *cat, const char *msg) {
         snprintf(g_last_error, sizeof g_last_error, "%s", msg ? msg : "");
     }
     if (g_verbose) fprintf(stderr, "[%d] (%s): %s\n", (int)st, cat ? cat : "", msg ? msg : "");
-}
-
-static void die(const char *fmt, ...) {
-    va_list ap;
-    va_start(ap, fmt);
-    fprintf(stderr, "host3: ");
-    vfprintf(stderr, fmt, ap);
-    fputc('\n', stderr);
-    va_end(ap);
-    exit(3);
-}
-
-static void *sym(void *h, const char *name) {
-    void *p = dlsym(h, name);
-    if (!p) die("%s: %s", name, dlerror());
-    return p;
 }
 
 static void load(Unit *u) {
