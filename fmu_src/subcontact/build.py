@@ -489,7 +489,7 @@ def write_standalone_fmu(model: str, guid: str, variables, c_shell: Path, model_
     """Compile a C shell with the layer and its kernels into ``out_dir/<model>.fmu``: ``model_description``
     (a function of the list of .c files of sources/) gives the modelDescription.xml, whose GUID is ``guid``."""
     from .native import HERE as NATIVE_DIR
-    from .native import LAYER_FILES, PLATFORMS, compile_binary, generated_vars_c, shell_sources
+    from .native import LAYER_FILES, PLATFORMS, generated_vars_c, shell_sources
     for p in platforms:
         if p not in PLATFORMS:
             raise BuildError(f"unknown platform {p!r} (one of {', '.join(PLATFORMS)})")
@@ -505,7 +505,15 @@ def write_standalone_fmu(model: str, guid: str, variables, c_shell: Path, model_
     out[f"sources/{vars_name}"] = generated_vars_c(model, guid, variables).encode()
     if readme is not None:
         out["documentation/README.md"] = Path(readme).read_bytes()
-    out_dir = Path(out_dir)
+    return compile_and_publish(out, model, c_files, [PLATFORMS[p] for p in platforms], Path(out_dir))
+
+
+def compile_and_publish(out: dict[str, bytes], model: str, c_files, platforms, out_dir: Path) -> Path:
+    """``out_dir/<model>.fmu`` from the archive's files ``out`` (name -> bytes), with a binary for each of
+    ``platforms`` (native.Platform) compiled from the archive's own ``sources/`` as shipped (an importer
+    compiling them gets this binary; ``c_files``: the sources/ files to compile), written beside the target
+    and renamed into place (a reader never sees a partial FMU). The standalone FMI 2.0 and FMI 3.0 builds."""
+    from .native import compile_binary
     out_dir.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix=f"subcontact-native-{model}-") as tmp:
         src = Path(tmp) / "sources"
@@ -513,12 +521,10 @@ def write_standalone_fmu(model: str, guid: str, variables, c_shell: Path, model_
         for name, data in out.items():
             if name.startswith("sources/"):
                 (src / name[len("sources/"):]).write_bytes(data)
-        # compiled from the FMU's sources/ as shipped: an importer compiling them gets this binary
         sources = [src / n for n in c_files]
         for plat in platforms:
-            ext = PLATFORMS[plat].ext
-            lib = compile_binary(plat, sources, [src], Path(tmp) / "bin" / plat / f"{model}.{ext}", model)
-            out[f"binaries/{plat}/{model}.{ext}"] = lib.read_bytes()
+            lib = compile_binary(plat, sources, [src], Path(tmp) / "bin" / plat.name / f"{model}.{plat.ext}", model)
+            out[f"binaries/{plat.name}/{model}.{plat.ext}"] = lib.read_bytes()
         target = out_dir / f"{model}.fmu"
         part = out_dir / f".{model}.fmu.{os.getpid()}.part"
         zip_fmu(part, out)

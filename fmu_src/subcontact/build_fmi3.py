@@ -29,8 +29,6 @@ layer (native/fmi3.c, sharing native/sc_layer.c with fmi2.c) instead of fmi2.c. 
 
 from __future__ import annotations
 
-import os
-import tempfile
 import uuid
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -42,11 +40,11 @@ from .build import (
     FMUS,
     BuildError,
     FmuDef,
+    compile_and_publish,
     kernel_dir,
     shell_class,
     source_digest,
     standalone_status,
-    zip_fmu,
 )
 from .core.vehicle import DOF_NAMES
 from .fmu_glue.specs import Q_NAMES, SENSOR_GROUPS, U_NAMES, UNITS_SI, V_NAMES, measured_name
@@ -428,7 +426,7 @@ def host_platform3() -> str:
 def build_fmi3(fmu: FmuDef, out_dir: Path, digest: str | None = None, platforms=None,
                kernels: Path | None = None) -> Path:
     """Build the FMI 3.0 standalone FMU of ``fmu`` (its C shell must exist) into ``out_dir/<Model>.fmu``."""
-    from .native import FMI3_PLATFORMS, LAYER3_FILES, compile_binary, generated_vars_c, shell_sources
+    from .native import FMI3_PLATFORMS, LAYER3_FILES, generated_vars_c, shell_sources
     from .native import HERE as NATIVE_DIR
     if not fmu.c_shell.is_file():
         raise BuildError(f"{fmu.model}: no C shell {fmu.c_shell} (no standalone build of this model yet)")
@@ -455,24 +453,7 @@ def build_fmi3(fmu: FmuDef, out_dir: Path, digest: str | None = None, platforms=
     readme = fmu.script_path.parent / "README.md"
     if readme.is_file():
         out["documentation/README.md"] = readme.read_bytes()
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory(prefix=f"subcontact-fmi3-{fmu.model}-") as tmp:
-        src = Path(tmp) / "sources"
-        src.mkdir()
-        for name, data in out.items():
-            if name.startswith("sources/"):
-                (src / name[len("sources/"):]).write_bytes(data)
-        sources = [src / n for n in c_files]
-        for plat in platforms:
-            p = FMI3_PLATFORMS[plat]
-            lib = compile_binary(p, sources, [src], Path(tmp) / "bin" / plat / f"{fmu.model}.{p.ext}", fmu.model)
-            out[f"binaries/{plat}/{fmu.model}.{p.ext}"] = lib.read_bytes()
-        target = out_dir / f"{fmu.model}.fmu"
-        part = out_dir / f".{fmu.model}.fmu.{os.getpid()}.part"
-        zip_fmu(part, out)
-        part.replace(target)
-    return target
+    return compile_and_publish(out, fmu.model, c_files, [FMI3_PLATFORMS[p] for p in platforms], Path(out_dir))
 
 
 def build_all3(out_dir: Path | str = FMI3_DEFAULT_OUT, models=None, platforms=None) -> dict[str, Path]:
