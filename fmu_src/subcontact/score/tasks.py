@@ -18,6 +18,7 @@ from pathlib import Path
 from ..core.textfile import InputFileError, clip, load_toml
 from ..metrics import SCORE_UNITS
 from ..reader import InputError, Reader, toml_value
+from ..sweep.load import base_scenario_path  # a task's scenario resolves as a sweep's does
 
 __all__ = ["TaskError", "Task", "Variant", "Threshold", "load_task", "load_tasks", "shipped_tasks", "task_path",
            "task_scenario", "METRICS", "DEFAULT_METRICS"]
@@ -115,16 +116,6 @@ def task_path(name: str) -> Path:
     return task_dir() / f"{stem}.toml"
 
 
-def _scenario_file(task_file: Path, name: str) -> Path:
-    from ..resources import scenario_path
-    p = Path(name)
-    if not p.is_absolute():
-        rel = task_file.parent / p
-        if os.path.exists(rel) or len(p.parts) > 1:
-            return rel
-    return scenario_path(name)
-
-
 def _head(rd: Reader, data: dict, path: Path) -> dict:
     t = rd.table(data, "task", _HEAD, required=("scenario",))
     name = rd.string(t, "name", "task", default=path.stem)
@@ -154,7 +145,7 @@ def _head(rd: Reader, data: dict, path: Path) -> dict:
         raise rd.err("task.seed_keys", "missing: the scenario keys that each of task.seeds sets")
     if seed_keys and not seeds:
         raise rd.err("task.seeds", "missing: task.seed_keys is given without seeds")
-    return {"name": name, "description": desc, "scenario": _scenario_file(path, scen), "scenario_name": scen,
+    return {"name": name, "description": desc, "scenario": base_scenario_path(path, scen), "scenario_name": scen,
             "overrides": tuple(overrides), "metrics": metrics, "rank_by": rank_by, "pass_fraction": frac,
             "requires": requires, "seeds": seeds, "seed_keys": seed_keys}
 
