@@ -85,19 +85,26 @@ def fmus(tmp_path_factory):
     write beside them; each process extracts them into a directory of its own (conftest_fmu.BuiltFmus).
     (A build in a process that has already loaded a pythonfmu FMU must take care to use the installed
     pythonfmu, which subcontact.build does; a separate process keeps the tests honest.)"""
-    from filelock import FileLock
-
     import conftest_fmu
+
+    out = _shared_build(tmp_path_factory, "fmus", _build_fmus)
+    conftest_fmu.UNZIP_ROOT = tmp_path_factory.mktemp("fmus_unzipped")
+    return conftest_fmu.BuiltFmus(out)
+
+
+def _shared_build(tmp_path_factory, name: str, build) -> Path:
+    """The directory ``name`` of the session's common temporary directory, made once by ``build(dir)``: under
+    pytest-xdist the first worker to get here builds under a file lock, the others wait and take its files."""
+    from filelock import FileLock
 
     base = tmp_path_factory.getbasetemp()
     shared = base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base
-    out, built = shared / "fmus", shared / "fmus.built"
-    with FileLock(str(shared / "fmus.lock")):
+    out, built = shared / name, shared / f"{name}.built"
+    with FileLock(str(shared / f"{name}.lock")):
         if not built.is_file():
-            _build_fmus(out)
+            build(out)
             built.write_text("ok\n")
-    conftest_fmu.UNZIP_ROOT = tmp_path_factory.mktemp("fmus_unzipped")
-    return conftest_fmu.BuiltFmus(out)
+    return out
 
 
 def _build_fmus(out: Path) -> None:
@@ -126,15 +133,8 @@ def standalone_fmus(tmp_path_factory):
     workers as ``fmus`` is: a conftest_fmu.BuiltFmus. The tests of runs use these; the tests of the Python FMUs
     use ``fmus``."""
     import conftest_fmu
-    from filelock import FileLock
 
-    base = tmp_path_factory.getbasetemp()
-    shared = base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base
-    out, built = shared / "standalone_fmus", shared / "standalone_fmus.built"
-    with FileLock(str(shared / "standalone_fmus.lock")):
-        if not built.is_file():
-            _build_standalone_fmus(out)
-            built.write_text("ok\n")
+    out = _shared_build(tmp_path_factory, "standalone_fmus", _build_standalone_fmus)
     if conftest_fmu.UNZIP_ROOT is None:
         conftest_fmu.UNZIP_ROOT = tmp_path_factory.mktemp("fmus_unzipped")
     return conftest_fmu.BuiltFmus(out)
