@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import shutil
 import subprocess
+import sys
 import zipfile
 from pathlib import Path
 
@@ -20,6 +21,8 @@ from lxml import etree
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 NATIVE = HERE / "native"
+sys.path.insert(0, str(NATIVE))
+from plan import gauss_seidel_sequence  # noqa: E402  (tests/native/plan.py: the FMI 2 host's plan)
 
 
 def build_fmi2_standalone(out: Path, models) -> dict[str, Path]:
@@ -114,20 +117,8 @@ def write_plan3(path: Path, instances, connections, record, t0: float, h: float,
     rec = [(index[ref.partition(".")[0]], ref.partition(".")[2]) for _, ref in record]
     for j, name in rec:
         offset(j, name)
-    seq = []
-    done = set()
-    for j in range(len(units)):
-        for src in sorted({s for slot in writes[j].values() for s, _ in slot}):
-            if src not in done:
-                done.add(src)
-                if reads[src]:
-                    seq.append(f"r{src}")
-        if writes[j]:
-            seq.append(f"w{j}")
-        if j not in done:
-            done.add(j)
-            if reads[j]:
-                seq.append(f"r{j}")
+    seq = gauss_seidel_sequence([{s for slot in w.values() for s, _ in slot} for w in writes],
+                                [bool(r) for r in reads])
     lines = []
     for j, (inst, md, ud) in enumerate(units):
         so = ud / "binaries" / "x86_64-linux" / f"{md.model}.so"

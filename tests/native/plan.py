@@ -62,23 +62,10 @@ def write_plan(path: Path, instances, connections, record, t0: float, h: float, 
         inst, _, name = ref.partition(".")
         rec.append((index[inst], want(index[inst], name)))
     # the call sequence of one communication point
-    seq = []
     if algorithm == "jacobi":
         seq = [f"r{j}" for j in range(len(units)) if reads[j]] + [f"w{j}" for j in range(len(units)) if writes[j]]
     else:
-        done = set()
-        for j in range(len(units)):
-            for src in sorted({s for _, s, _ in writes[j]}):
-                if src not in done:
-                    done.add(src)
-                    if reads[src]:
-                        seq.append(f"r{src}")
-            if writes[j]:
-                seq.append(f"w{j}")
-            if j not in done:
-                done.add(j)
-                if reads[j]:
-                    seq.append(f"r{j}")
+        seq = gauss_seidel_sequence([{s for _, s, _ in w} for w in writes], [bool(r) for r in reads])
     lines = []
     for j, (inst, md, ud) in enumerate(units):
         model = md.coSimulation.modelIdentifier
@@ -104,6 +91,27 @@ def write_plan(path: Path, instances, connections, record, t0: float, h: float, 
     lines.append(f"record {len(rec)} " + " ".join(f"{j} {i}" for j, i in rec))
     Path(path).write_text("\n".join(lines) + "\n")
     return [col for col, _ in record]
+
+
+def gauss_seidel_sequence(sources: list[set[int]], reads: list[bool]) -> list[str]:
+    """The calls of one Gauss-Seidel communication point over units 0..n-1 in order ("r<j>": read unit j's
+    outputs, "w<j>": set unit j's inputs): before unit j's inputs are set, the outputs of each unit it takes
+    them from (``sources[j]``) are read once, in unit order; a unit's own outputs are read after its inputs
+    are set (``reads[j]``: whether anything of unit j is read at all)."""
+    seq, done = [], set()
+    for j in range(len(sources)):
+        for src in sorted(sources[j]):
+            if src not in done:
+                done.add(src)
+                if reads[src]:
+                    seq.append(f"r{src}")
+        if sources[j]:
+            seq.append(f"w{j}")
+        if j not in done:
+            done.add(j)
+            if reads[j]:
+                seq.append(f"r{j}")
+    return seq
 
 
 def paper_plan(scenario: Path, run_name: str | None, fmu_dir: Path, path: Path, stop: float, unzip_root: Path):
