@@ -180,3 +180,20 @@ def paper_system(ref: int = 2, ctrl: int = 2, plant: int = 2, step: str | None =
         lines += ["[[system.connections]]", f'from = "{src}"', f'to = "{dst}"']
         lines += ["delayed = true"] if src == "plant.lambda" else []
     return "\n" + "\n".join(lines) + "\n"
+
+
+def misuse_refusals(stdout: str, n_fmus: int = 3) -> list[list[str]]:
+    """The refused calls of a ``host3 misuse`` run (one row per call: FMU, case, status, error lines, last
+    error), checked for what every FMI 3.0 FMU of ours must do: each of the ``n_fmus`` FMUs ends "alive" (a
+    fresh instance still initializes and steps), at least 20 refused calls each, every one fmi3Error with
+    exactly one error line."""
+    rows = [ln.split("\t") for ln in stdout.splitlines()]
+    names = {row[0] for row in rows}
+    assert len(names) == n_fmus, names
+    for name in names:
+        assert [row[1] for row in rows if row[0] == name][-1] == "alive", name
+    bad = [row for row in rows if row[1] != "alive" and not row[1].startswith("ok:")]
+    assert len(bad) >= n_fmus * 20
+    for fmu, case, status, n_err, last in bad:
+        assert (status, n_err) == ("3", "1"), (fmu, case, status, n_err, last)   # fmi3Error, one error line
+    return bad

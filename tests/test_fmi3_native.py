@@ -13,7 +13,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from fmi3_builds import NATIVE, ROOT, build_fmi2_standalone, build_fmi3, compile_host3, write_plan3
+from fmi3_builds import (NATIVE, ROOT, build_fmi2_standalone, build_fmi3, compile_host3, misuse_refusals,
+                         write_plan3)
 from subcontact.registry import ROLES
 
 sys.path.insert(0, str(NATIVE))
@@ -122,16 +123,9 @@ def test_misuse_is_fmi3_error_with_a_log_line_and_the_host_lives(builds, host3, 
     write_plan3(tmp_path / "plan3.txt", inst3, con3, record3, scen.start, scen.step, n, tmp_path / "u3")
     r = _run(host3, "misuse", tmp_path / "plan3.txt")
     assert r.returncode == 0, r.stderr[-2000:]
+    bad = misuse_refusals(r.stdout)
     rows = [ln.split("\t") for ln in r.stdout.splitlines()]
-    names = {row[0] for row in rows}
-    assert len(names) == 3
-    for name in names:
-        assert [row[1] for row in rows if row[0] == name][-1] == "alive"
-    bad = [row for row in rows if row[1] != "alive" and not row[1].startswith("ok:")]
-    assert len(bad) >= 3 * 20
-    for fmu, case, status, n_err, last in bad:
-        assert status == "3", (fmu, case, status, last)            # fmi3Error
-        assert n_err == "1", (fmu, case, n_err, last)              # exactly one error line
+    for fmu, case, _status, _n_err, last in bad:
         assert fmu in last, (fmu, case, last)                      # naming the instance
     for fmu, case, status, n_err, last in [row for row in rows if row[1].startswith("ok:")]:
         assert status == "0" and n_err == "0", (fmu, case, status, last)

@@ -24,7 +24,8 @@ import numpy as np
 import pytest
 from lxml import etree
 
-from fmi3_builds import NATIVE, ROOT, build_fmi2_standalone, build_fmi3, compile_host3, paper_system, write_plan3
+from fmi3_builds import (NATIVE, ROOT, build_fmi2_standalone, build_fmi3, compile_host3, misuse_refusals, paper_system,
+                         write_plan3)
 from subcontact.registry import ROLES
 
 sys.path.insert(0, str(NATIVE))
@@ -154,15 +155,9 @@ def test_misuse_of_python_fmi3_fmus_is_fmi3_error_with_one_log_line(builds, host
           tmp_path / "u")
     r = _run(host3, "misuse", tmp_path / "p.txt")
     assert r.returncode == 0, r.stderr[-2000:]
+    bad = misuse_refusals(r.stdout)
     rows = [ln.split("\t") for ln in r.stdout.splitlines()]
-    names = {row[0] for row in rows}
-    assert len(names) == 3
-    for name in names:
-        assert [row[1] for row in rows if row[0] == name][-1] == "alive"
-    bad = [row for row in rows if row[1] != "alive" and not row[1].startswith("ok:")]
-    assert len(bad) >= 3 * 20
-    for fmu, case, status, n_err, last in bad:
-        assert (status, n_err) == ("3", "1"), (fmu, case, status, n_err, last)   # fmi3Error, one error line
+    for fmu, case, _status, _n_err, last in bad:
         assert last.startswith(f"{fmu}: "), (fmu, case, last)                    # naming the instance
     for fmu, case, status, n_err, last in [row for row in rows if row[1].startswith("ok:")]:
         assert status == "0" and n_err == "0", (fmu, case, status, last)
